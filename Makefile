@@ -1,0 +1,38 @@
+# Two commands on a fresh machine: `make run` and `make test`.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+DEVSTAMP := $(VENV)/.installed-dev
+
+.PHONY: run test lint typecheck pytest bench clean
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q -e .
+	touch $@
+
+$(DEVSTAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q -e '.[dev]'
+	touch $@ $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/sonard run $(if $(CONFIG),--config $(CONFIG),)
+
+lint: $(DEVSTAMP)
+	$(BIN)/ruff check sonard tests tools
+	$(BIN)/mypy sonard
+
+pytest: $(DEVSTAMP)
+	$(BIN)/python -m pytest -q
+
+test: lint pytest
+
+bench: $(DEVSTAMP)
+	for b in tools/bench_*.py; do $(BIN)/python $$b || exit $$?; done
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

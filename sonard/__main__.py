@@ -1,0 +1,3 @@
+from sonard.cli import entry
+
+entry()

@@ -1,0 +1,64 @@
+"""The ``sonard`` command line (interfaces.md section 7).
+
+Each subcommand lives in its own module with ``add_parser(subparsers)`` and ``run(args)``.
+Errors a user can fix (configuration, input files) print one line naming the file, line or
+key and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from sonard import __version__
+from sonard.errors import SonardError
+
+# module name → subcommand, in the order --help lists them
+SUBCOMMANDS: tuple[tuple[str, str], ...] = (
+    ("run", "run"),
+    ("replay", "replay"),
+    ("record", "record"),
+    ("check-config", "check_config"),
+    ("sim", "sim"),
+    ("emulate", "emulate"),
+    ("plot", "plot"),
+    ("watch", "watch"),
+    ("faults", "faults"),
+)
+
+EXIT_BAD_INPUT = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sonard",
+        description="Perception from a ring of wide-angle ultrasonic sensors.",
+    )
+    parser.add_argument("--version", action="version", version=f"sonard {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for _, module in SUBCOMMANDS:
+        importlib.import_module(f"sonard.cli.{module}").add_parser(sub)
+    return parser
+
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        code: int = args.handler(args)
+    except SonardError as e:
+        print(f"sonard {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130
+    return code
+
+
+def entry() -> None:
+    sys.exit(main())

@@ -1,0 +1,35 @@
+"""``[daemon]``, ``[serial]`` and ``[zenoh]`` (interfaces.md section 1b)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from sonard.config.base import Section
+
+
+class DaemonConfig(Section):
+    robot_id: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$")] = "robot"
+    fault_db: str = "/var/lib/sonard/faults.sqlite3"
+    cycle_period_s: Annotated[float, Field(gt=0.0, le=10.0)] = 0.25
+    status_period_s: Annotated[float, Field(gt=0.0)] = 1.0
+    map_period_s: Annotated[float, Field(gt=0.0)] = 1.0
+    publish_echoes: bool = True
+    log_level: Literal["debug", "info", "warning", "error"] = "info"
+
+
+class SerialConfig(Section):
+    port: str = "emulator"
+    baudrate: Annotated[int, Field(gt=0)] = 115200
+
+    @property
+    def use_emulator(self) -> bool:
+        return self.port in ("", "emulator")
+
+
+class ZenohConfig(Section):
+    mode: Literal["peer", "client"] = "peer"
+    listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    connect: list[str] = Field(default_factory=list)
+    config_file: str = ""

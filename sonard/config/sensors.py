@@ -1,0 +1,104 @@
+"""``[sensors]``: the sensor geometry (interfaces.md section 1)."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+from pydantic import Field, model_validator
+
+from sonard.config.base import Section
+from sonard.geometry.ring import SensorMount, SensorRing, overlap
+from sonard.geometry.sound import speed_of_sound
+
+
+class MountConfig(Section):
+    x_m: float
+    y_m: float
+    heading_deg: float
+
+
+class SensorsConfig(Section):
+    count: Annotated[int, Field(ge=1, le=32)] | None = None
+    radius_m: Annotated[float, Field(gt=0.0)] = 0.25
+    spacing_deg: Annotated[float, Field(gt=0.0, le=360.0)] = 15.0
+    first_angle_deg: float = 0.0
+    cone_deg: Annotated[float, Field(gt=0.0, le=360.0)] = 60.0
+    neighbors: Annotated[int, Field(ge=0, le=16)] = 3
+    closed: bool = True
+    range_min_m: Annotated[float, Field(ge=0.0)] = 0.20
+    range_max_m: Annotated[float, Field(gt=0.0)] = 2.00
+    temperature_c: Annotated[float, Field(ge=-60.0, le=80.0)] = 20.0
+    mount: list[MountConfig] | None = None
+
+    @model_validator(mode="after")
+    def _geometry(self) -> SensorsConfig:
+        n = self.sensor_count
+        if self.mount is not None and self.count is not None and self.count != len(self.mount):
+            raise ValueError(
+                f"count: {self.count} disagrees with the {len(self.mount)} [[sensors.mount]] entries"
+            )
+        if self.mount is not None and not 1 <= len(self.mount) <= 32:
+            raise ValueError(f"mount: {len(self.mount)} mounts, the frame allows 1..32")
+        if self.range_min_m >= self.range_max_m:
+            raise ValueError(
+                f"range_min_m: {self.range_min_m} is not below range_max_m {self.range_max_m}"
+            )
+        if self.neighbors >= max(n, 1) and self.neighbors > 0:
+            raise ValueError(f"neighbors: {self.neighbors} is not below the sensor count {n}")
+        if self.neighbors > 0 and n > 1:
+            heads = self._headings()
+            cone = math.radians(self.cone_deg)
+            pairs = [
+                (i, (i + d) % n)
+                for i in range(n)
+                for d in range(1, self.neighbors + 1)
+                if self.closed or i + d < n
+            ]
+            worst = min((overlap(heads[i], heads[j], cone)[1] for i, j in pairs), default=1.0)
+            if worst <= 0.0:
+                raise ValueError(
+                    f"neighbors: the cones of sensors up to {self.neighbors} apart never overlap "
+                    f"(cone_deg {self.cone_deg}); lower neighbors or widen the cone"
+                )
+        return self
+
+    @property
+    def sensor_count(self) -> int:
+        if self.mount is not None:
+            return len(self.mount)
+        return self.count if self.count is not None else 24
+
+    def _headings(self) -> list[float]:
+        if self.mount is not None:
+            return [math.radians(m.heading_deg) for m in self.mount]
+        first = math.radians(self.first_angle_deg)
+        step = math.radians(self.spacing_deg)
+        return [first + i * step for i in range(self.sensor_count)]
+
+    @property
+    def speed_of_sound(self) -> float:
+        return speed_of_sound(self.temperature_c)
+
+    def ring(self) -> SensorRing:
+        """The sensor ring this section describes."""
+        kw = dict(
+            cone=math.radians(self.cone_deg),
+            neighbors=self.neighbors,
+            closed=self.closed,
+            range_min=self.range_min_m,
+            range_max=self.range_max_m,
+            speed_of_sound=self.speed_of_sound,
+        )
+        if self.mount is not None:
+            mounts = tuple(
+                SensorMount(m.x_m, m.y_m, math.radians(m.heading_deg)) for m in self.mount
+            )
+            return SensorRing(mounts=mounts, **kw)  # type: ignore[arg-type]
+        return SensorRing.uniform(
+            self.sensor_count,
+            self.radius_m,
+            math.radians(self.spacing_deg),
+            math.radians(self.first_angle_deg),
+            **kw,
+        )
