@@ -1,0 +1,36 @@
+"""Shared fixtures: paths to shipped files, free loopback ports, the real-data folder."""
+
+from __future__ import annotations
+
+import socket
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG_DIR = ROOT / "config"
+REAL_DATA = ROOT.parent / "shared" / "data" / "real"
+
+
+def free_tcp_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now (one per test)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def port() -> int:
+    return free_tcp_port()
+
+
+@pytest.fixture
+def xr4000_config() -> Path:
+    return CONFIG_DIR / "xr4000.toml"
+
+
+@pytest.fixture
+def real_data() -> Path:
+    if not REAL_DATA.is_dir():
+        pytest.skip(f"real recordings not present at {REAL_DATA}")
+    return REAL_DATA
