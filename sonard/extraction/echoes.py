@@ -1,0 +1,81 @@
+"""The echoes of one cycle as flat arrays, ready for the extractors."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.cycles.model import Cycle
+from sonard.geometry.ring import SensorRing
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True, slots=True)
+class EchoSet:
+    """One row per echo: the path it came by and its range about the (virtual) sensor.
+
+    ``range_m`` is c·t/2 for a direct echo and r = sqrt((c·t/2)² − s²) for a cross echo
+    (eq. 4.94, the circle about the virtual sensor); ``path_m`` the total acoustic path
+    (2d direct, c·t cross) for the exact ellipse.
+    """
+
+    path: IntArray
+    tx: IntArray
+    rx: IntArray
+    rank: IntArray  # 0 = first echo of its path
+    path_m: FloatArray
+    range_m: FloatArray
+    origin: FloatArray  # (E, 2)
+    axis: FloatArray
+    half_width: FloatArray
+    half_separation: FloatArray
+
+    @property
+    def count(self) -> int:
+        return int(self.path.shape[0])
+
+    @property
+    def is_direct(self) -> BoolArray:
+        return self.tx == self.rx
+
+    @staticmethod
+    def from_cycle(
+        cycle: Cycle,
+        ring: SensorRing,
+        later_echoes: bool = False,
+        exclude: BoolArray | None = None,
+    ) -> EchoSet:
+        """Echoes of a cycle; paths unknown to the ring, out of range or involving an excluded
+        (faulty) sensor are dropped."""
+        tx, rx, tof, rank = cycle.all_echoes()
+        keep = np.ones(tx.shape, dtype=np.bool_) if later_echoes else rank == 0
+        path = ring.paths.lookup(tx, rx)
+        keep &= path >= 0
+        if exclude is not None:
+            ex = np.asarray(exclude, dtype=np.bool_)
+            keep &= ~ex[np.clip(tx, 0, ex.shape[0] - 1)] & ~ex[np.clip(rx, 0, ex.shape[0] - 1)]
+        tx, rx, tof, rank, path = tx[keep], rx[keep], tof[keep], rank[keep], path[keep]
+        p = ring.paths
+        c = ring.speed_of_sound
+        path_m = tof * (c * 1e-6)
+        s = p.half_separation[path]
+        with np.errstate(invalid="ignore"):
+            rng = np.sqrt((0.5 * path_m) ** 2 - s * s)
+        ok = np.isfinite(rng) & (rng > 0.0) & (rng <= ring.range_max * 1.5)
+        return EchoSet(
+            path=path[ok],
+            tx=tx[ok],
+            rx=rx[ok],
+            rank=rank[ok],
+            path_m=path_m[ok],
+            range_m=rng[ok],
+            origin=p.origin[path[ok]],
+            axis=p.axis[path[ok]],
+            half_width=p.half_width[path[ok]],
+            half_separation=s[ok],
+        )

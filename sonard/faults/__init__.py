@@ -1,0 +1,1 @@
+"""Sensor fault detection and assessment (dissertation chapter 7)."""
