@@ -36,7 +36,8 @@ class SensorsConfig(Section):
         n = self.sensor_count
         if self.mount is not None and self.count is not None and self.count != len(self.mount):
             raise ValueError(
-                f"count: {self.count} disagrees with the {len(self.mount)} [[sensors.mount]] entries"
+                f"count: {self.count} disagrees with the {len(self.mount)} "
+                "[[sensors.mount]] entries"
             )
         if self.mount is not None and not 1 <= len(self.mount) <= 32:
             raise ValueError(f"mount: {len(self.mount)} mounts, the frame allows 1..32")

@@ -63,7 +63,10 @@ def parse_cycle(text: str, sensor_count: int, file: str = "<cycles>", line: int 
         raise CycleFileError(file, line, loc, err["msg"]) from None
     if rec.sensor_ok is not None and len(rec.sensor_ok) != sensor_count:
         raise CycleFileError(
-            file, line, "sensor_ok", f"has {len(rec.sensor_ok)} entries, the ring has {sensor_count}"
+            file,
+            line,
+            "sensor_ok",
+            f"has {len(rec.sensor_ok)} entries, the ring has {sensor_count}",
         )
     for k, (tx, rx, _) in enumerate(rec.echoes):
         if tx >= sensor_count or rx >= sensor_count:

@@ -34,7 +34,9 @@ class LaserScan:
 
     @property
     def angles(self) -> FloatArray:
-        return self.angle_min + self.angle_increment * np.arange(self.ranges.shape[0])
+        return self.angle_min + self.angle_increment * np.arange(
+            self.ranges.shape[0], dtype=np.float64
+        )
 
     def points(self) -> FloatArray:
         """(M, 2) robot-frame points of the returns."""

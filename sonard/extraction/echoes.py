@@ -41,7 +41,7 @@ class EchoSet:
 
     @property
     def is_direct(self) -> BoolArray:
-        return self.tx == self.rx
+        return np.equal(self.tx, self.rx)
 
     @staticmethod
     def from_cycle(

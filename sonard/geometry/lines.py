@@ -62,7 +62,8 @@ class Line:
     def distance(self, points: FloatArray) -> FloatArray:
         """Signed distance of points (…, 2): positive on the far side from the origin."""
         p = np.asarray(points, dtype=np.float64)
-        return p[..., 0] * math.cos(self.theta) + p[..., 1] * math.sin(self.theta) - self.rho
+        d: FloatArray = p[..., 0] * math.cos(self.theta) + p[..., 1] * math.sin(self.theta)
+        return d - self.rho
 
     def foot(self, point: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
         """Foot of the perpendicular from ``point``."""
@@ -141,7 +142,7 @@ class Segment:
     def on_line(line: Line, p1: tuple[float, float], p2: tuple[float, float]) -> Segment:
         """End points projected onto ``line``."""
         pts = line.project(np.array([p1, p2]))
-        return Segment(line, (float(pts[0, 0]), float(pts[0, 1])), (float(pts[1, 0]), float(pts[1, 1])))
+        return Segment(line, _pt(pts[0]), _pt(pts[1]))
 
     @property
     def length(self) -> float:
@@ -155,4 +156,8 @@ class Segment:
         """This robot-frame segment in the parent frame of ``pose``."""
         pts = pose.to_world(np.array([self.p1, self.p2]))
         line, _ = self.line.to_world(pose)
-        return Segment(line, (float(pts[0, 0]), float(pts[0, 1])), (float(pts[1, 0]), float(pts[1, 1])))
+        return Segment(line, _pt(pts[0]), _pt(pts[1]))
+
+
+def _pt(p: FloatArray) -> tuple[float, float]:
+    return (float(p[0]), float(p[1]))

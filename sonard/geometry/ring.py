@@ -10,7 +10,6 @@ domains are 60°, 45°, 30° and 15° wide.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,7 +54,7 @@ class EchoPaths:
 
     @property
     def is_direct(self) -> NDArray[np.bool_]:
-        return self.tx == self.rx
+        return np.equal(self.tx, self.rx)
 
     def lookup(self, tx: NDArray[np.int64], rx: NDArray[np.int64]) -> IntArray:
         """Path indices of (tx, rx) pairs; −1 for pairs that are not paths of this ring."""
@@ -146,9 +145,9 @@ class SensorRing:
         if tof.ndim == 2:
             s = s[:, None]
         c = self.speed_of_sound
-        return np.where(
-            s == 0.0, tof_to_direct_distance(tof, c), cross_circle_radius(tof_to_cross_path(tof, c), s)
-        )
+        direct = tof_to_direct_distance(tof, c)
+        cross = cross_circle_radius(tof_to_cross_path(tof, c), s)
+        return np.where(s == 0.0, direct, cross)
 
 
 def overlap(h_a: float, h_b: float, cone: float) -> tuple[float, float]:
