@@ -1,18 +1,154 @@
-"""``sonard replay``: not built yet (see the issue tracker)."""
+"""``sonard replay``: run recorded cycles through extraction, localisation and mapping."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
-from typing import Any
+import time
+from pathlib import Path
+from typing import IO, Any
+
+from sonard.config import load_config
+from sonard.cycles.jsonl import iter_cycles
+from sonard.errors import CycleFileError, SonardError
+from sonard.geometry.pose import Pose2
+from sonard.maps import load_map, write_map
+
+METHODS = ("psc", "tr", "laser")
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("replay", help="(not built yet)")
-    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p = sub.add_parser(
+        "replay",
+        help="run recorded cycles through the pipeline",
+        description="Extract lines, localise and build a map from a recorded-cycle file; one "
+        "result record (interfaces.md section 5) per cycle.",
+    )
+    p.add_argument("cycles", help="recorded cycles (JSON Lines)")
+    p.add_argument("--config", required=True, help="TOML configuration")
+    p.add_argument("--map", help="prior map (localisation); without it: SLAM")
+    p.add_argument("--out", help="result records (JSON Lines); default: none")
+    p.add_argument("--map-out", help="write the built map here")
+    p.add_argument("--extractor", default=None, help="comma-separated: psc,tr,laser")
+    p.add_argument("--skip-bad", action="store_true", help="skip and count bad input lines")
+    p.add_argument(
+        "--reset-pose", metavar="X,Y,TH", help="initial pose (m, m, rad) instead of the config's"
+    )
+    p.add_argument("--no-localize", action="store_true", help="extraction only")
+    p.add_argument("--quiet", action="store_true", help="no progress or summary")
     p.set_defaults(handler=run)
 
 
+def _parse_methods(text: str | None) -> list[str] | None:
+    if text is None:
+        return None
+    methods = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in methods if m not in METHODS]
+    if bad or not methods:
+        raise SonardError(f"--extractor: unknown method {', '.join(bad) or '(none)'}; "
+                          f"use {','.join(METHODS)}")
+    return methods
+
+
+def _parse_pose(text: str) -> Pose2:
+    try:
+        x, y, th = (float(v) for v in text.split(","))
+    except ValueError:
+        raise SonardError(f"--reset-pose: '{text}' is not X,Y,THETA") from None
+    return Pose2(x, y, th)
+
+
+def _count_lines(path: str) -> int | None:
+    try:
+        with open(path, "rb") as fh:
+            return sum(1 for line in fh if line.strip())
+    except OSError:
+        return None
+
+
+class _Progress:
+    """A progress bar on a terminal; nothing otherwise."""
+
+    def __init__(self, total: int | None, stream: IO[str]) -> None:
+        self.total = total
+        self.stream = stream
+        self.enabled = stream.isatty()
+        self.last = 0.0
+
+    def update(self, n: int, lines: int, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if not force and now - self.last < 0.1:
+            return
+        self.last = now
+        if self.total:
+            frac = min(1.0, n / self.total)
+            bar = "#" * int(30 * frac)
+            msg = f"\r[{bar:<30}] {n}/{self.total} cycles, {lines} lines"
+        else:
+            msg = f"\r{n} cycles, {lines} lines"
+        self.stream.write(msg)
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\n")
+
+
 def run(args: argparse.Namespace) -> int:
-    print("sonard replay: not built yet", file=sys.stderr)
-    return 1
+    from sonard.pipeline import CycleProcessor
+
+    cfg = load_config(args.config)
+    methods = _parse_methods(args.extractor)
+    prior = load_map(args.map) if args.map else None
+    if not Path(args.cycles).is_file():
+        raise CycleFileError(args.cycles, None, "", "no such file")
+    proc = CycleProcessor(cfg, prior, methods, localize=not args.no_localize)
+    if args.reset_pose:
+        proc.reset_pose(_parse_pose(args.reset_pose))
+    out = open(args.out, "w", encoding="utf-8") if args.out else None  # noqa: SIM115
+    errors: list[CycleFileError] = []
+    progress = _Progress(None if args.quiet else _count_lines(args.cycles), sys.stderr)
+    progress.enabled &= not args.quiet
+    n = 0
+    n_lines = 0
+    lost = 0
+    per_method: dict[str, int] = {}
+    t_total: list[float] = []
+    started = time.monotonic()
+    try:
+        for cycle in iter_cycles(args.cycles, proc.ring.count, args.skip_bad, errors):
+            result = proc.process(cycle)
+            if out is not None:
+                out.write(json.dumps(result.record(), separators=(",", ":")))
+                out.write("\n")
+            n += 1
+            n_lines += len(result.lines)
+            for ln in result.lines:
+                per_method[ln.method] = per_method.get(ln.method, 0) + 1
+            lost += int(result.estimate is not None and result.estimate.lost)
+            t_total.append(result.timing_ms["total"])
+            progress.update(n, n_lines)
+    finally:
+        progress.update(n, n_lines, force=True)
+        progress.close()
+        if out is not None:
+            out.close()
+    if args.map_out:
+        m = proc.line_map()
+        if m is not None:
+            write_map(args.map_out, m)
+    if not args.quiet:
+        t_total.sort()
+        med = t_total[len(t_total) // 2] if t_total else 0.0
+        counts = ", ".join(f"{k} {v}" for k, v in sorted(per_method.items())) or "none"
+        print(
+            f"sonard replay: {n} cycles in {time.monotonic() - started:.1f} s, lines: {counts}; "
+            f"median {med:.2f} ms/cycle; lost in {lost} cycles; {len(errors)} bad lines skipped",
+            file=sys.stderr,
+        )
+        for e in errors[:10]:
+            print(f"  skipped {e}", file=sys.stderr)
+    return 0

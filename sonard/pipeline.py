@@ -1,0 +1,138 @@
+"""The per-cycle processing chain shared by the daemon and ``sonard replay``.
+
+extraction (PSC, TR, laser) → EKF localisation against the prior map or the growing map
+(SLAM, decoupled strategy of 5.4: localise first, then add what is new) → map fusion.
+Pure: no I/O, no asyncio; the daemon runs it in a worker thread.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.model import SonardConfig
+from sonard.cycles.model import Cycle
+from sonard.extraction import extract
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import Line
+from sonard.geometry.pose import Pose2
+from sonard.localization import Localizer
+from sonard.localization.types import PoseEstimate
+from sonard.mapping.global_map import GlobalMap
+from sonard.mapping.types import MapTarget
+from sonard.maps.model import LineMap
+
+# lines of these methods feed the EKF and the map; PSC and TR see the same walls, so only
+# one sonar method is used for the pose to keep the measurements independent
+POSE_METHODS: tuple[str, ...] = ("tr", "psc", "laser")
+
+
+def prior_targets(m: LineMap) -> list[MapTarget]:
+    """Stationary targets (cov ``None``) from a prior map, sonar-invisible segments left out."""
+    out = []
+    for k, s in enumerate(m.segments):
+        if not s.sonar_visible:
+            continue
+        out.append(MapTarget(id=k, line=Line.through(s.p1, s.p2), p1=s.p1, p2=s.p2))
+    return out
+
+
+@dataclass(slots=True)
+class CycleResult:
+    """What one cycle produced; :meth:`record` is the result record (interfaces.md 5)."""
+
+    seq: int
+    t: float
+    lines: list[ExtractedLine]
+    estimate: PoseEstimate | None
+    timing_ms: dict[str, float]
+    confidence: dict[str, Any] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def record(self) -> dict[str, Any]:
+        return {
+            "seq": self.seq,
+            "t": self.t,
+            "lines": [ln.as_record() for ln in self.lines],
+            "pose": None if self.estimate is None else self.estimate.as_record(),
+            "confidence": self.confidence,
+            "timing_ms": {k: round(v, 3) for k, v in self.timing_ms.items()},
+        }
+
+
+class CycleProcessor:
+    """Runs one cycle through extraction, localisation and mapping; keeps the filter state."""
+
+    def __init__(
+        self,
+        cfg: SonardConfig,
+        prior_map: LineMap | None = None,
+        methods: Sequence[str] | None = None,
+        localize: bool = True,
+        build_map: bool = True,
+    ) -> None:
+        self.cfg = cfg
+        self.ring = cfg.sensors.ring()
+        self.methods = tuple(methods) if methods is not None else tuple(cfg.extraction.methods)
+        self.prior = prior_map
+        self._prior_targets = prior_targets(prior_map) if prior_map is not None else None
+        self.localizer = Localizer(cfg.localization) if localize else None
+        self.global_map = GlobalMap(cfg.mapping) if build_map else None
+        self.excluded: NDArray[np.bool_] = np.zeros(self.ring.count, dtype=np.bool_)
+        self.pose_methods = tuple(m for m in POSE_METHODS if m in self.methods)[:1]
+
+    @property
+    def slam(self) -> bool:
+        return self._prior_targets is None
+
+    def targets(self) -> list[MapTarget]:
+        if self._prior_targets is not None:
+            return self._prior_targets
+        return self.global_map.targets() if self.global_map is not None else []
+
+    def set_excluded(self, sensors: Sequence[int]) -> None:
+        """Sensors declared faulty: their echo paths are left out from the next cycle on."""
+        mask = np.zeros(self.ring.count, dtype=np.bool_)
+        mask[[s for s in sensors if 0 <= s < self.ring.count]] = True
+        self.excluded = mask
+
+    def reset_pose(self, pose: Pose2) -> None:
+        if self.localizer is not None:
+            self.localizer.reset(pose)
+
+    def process(self, cycle: Cycle, odom: Pose2 | None = None) -> CycleResult:
+        t0 = time.perf_counter()
+        exclude = self.excluded | ~cycle.sensor_ok.astype(np.bool_)
+        lines = extract(cycle, self.ring, self.cfg.extraction, self.methods, exclude)
+        t1 = time.perf_counter()
+        estimate = None
+        if self.localizer is not None:
+            used = [ln for ln in lines if ln.method in self.pose_methods and not ln.pseudo]
+            estimate = self.localizer.step(
+                cycle.t, odom if odom is not None else cycle.odom, used, self.targets()
+            )
+        t2 = time.perf_counter()
+        if self.global_map is not None and estimate is not None and not estimate.lost:
+            self.global_map.integrate(
+                estimate, [ln for ln in lines if ln.method in self.pose_methods], cycle.t
+            )
+        t3 = time.perf_counter()
+        timing = {
+            "extract": 1e3 * (t1 - t0),
+            "ekf": 1e3 * (t2 - t1),
+            "map": 1e3 * (t3 - t2),
+            "total": 1e3 * (t3 - t0),
+        }
+        return CycleResult(cycle.seq, cycle.t, lines, estimate, timing)
+
+    def line_map(self) -> LineMap | None:
+        """The map built so far (consolidated), or ``None`` when not building one."""
+        if self.global_map is None:
+            return None
+        self.global_map.consolidate()
+        return self.global_map.to_line_map()
