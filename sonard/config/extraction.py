@@ -4,19 +4,34 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from sonard.config.base import Section
 
 
 class PSCConfig(Section):
+    """Parameter space clustering (4.3.1); defaults from the text where it gives them.
+
+    The θ axis spans the full circle (−π, π], so its cell is 2π / ``theta_bins``
+    (0.0628 rad for the text's 100 cells); ρ spans [0, ``rho_bins`` · ``rho_step_m``).
+    ``threshold`` (not given numerically in the text) is on the low-pass filtered grid B,
+    whose filter has unit DC gain, so it reads as "votes per cell, locally averaged".
+    """
+
     points_per_arc: Annotated[int, Field(ge=2)] = 11  # np
     rho_bins: Annotated[int, Field(ge=4)] = 100
     theta_bins: Annotated[int, Field(ge=4)] = 100
     rho_step_m: Annotated[float, Field(gt=0.0)] = 0.03
-    theta_step_rad: Annotated[float, Field(gt=0.0)] = 0.0628
-    fir_size: Annotated[int, Field(ge=1)] = 11
-    fir_cutoff: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.2  # fc / fN
+    fir_size: Annotated[int, Field(ge=1)] = 11  # odd: zero phase about the centre cell
+    fir_cutoff: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.2  # fc / fN (eq. 4.13)
+    threshold: Annotated[float, Field(gt=0.0)] = 0.5
+    min_paths: Annotated[int, Field(ge=1)] = 3  # distinct echo paths a cluster needs
+
+    @model_validator(mode="after")
+    def _odd_filter(self) -> PSCConfig:
+        if self.fir_size % 2 == 0:
+            raise ValueError(f"fir_size: {self.fir_size} is even; a zero-phase FIR needs odd")
+        return self
 
 
 class TRConfig(Section):
@@ -26,13 +41,31 @@ class TRConfig(Section):
 
 
 class LaserLinesConfig(Section):
+    """Laser split-and-merge (4.2).
+
+    ``transitions_deg``: bearings (robot frame) where one scanner's field ends and the other's
+    begins (two antipodal scanners: 0 and 180); empty for a single 360° scanner.
+    """
+
     rmse_max_m: Annotated[float, Field(gt=0.0)] = 0.02
     pseudo_rho_m: Annotated[float, Field(ge=0.0)] = 0.4
     range_sigma_m: Annotated[float, Field(gt=0.0)] = 0.01
+    transitions_deg: list[float] = Field(default_factory=list)
+    min_points: Annotated[int, Field(ge=2)] = 2  # a group this small is still a line
+
+
+Method = Literal["psc", "tr", "laser"]
+
+
+def _default_methods() -> list[Method]:
+    return ["psc", "tr"]
 
 
 class ExtractionConfig(Section):
-    methods: list[Literal["psc", "tr", "laser"]] = Field(default_factory=lambda: ["psc", "tr"])
+    """``methods``: the extractors run each cycle; ``later_echoes``: use all echoes of a path,
+    not only the first."""
+
+    methods: list[Method] = Field(default_factory=_default_methods)
     later_echoes: bool = False
     psc: PSCConfig = Field(default_factory=PSCConfig)
     tr: TRConfig = Field(default_factory=TRConfig)

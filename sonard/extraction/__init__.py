@@ -1,0 +1,74 @@
+"""Straight line extraction from one cycle (dissertation chapter 4): PSC, TR and laser.
+
+:func:`extract` builds the cycle's :class:`EchoSet` once and runs the requested extractors.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.extraction import ExtractionConfig
+from sonard.cycles.model import Cycle
+from sonard.extraction.echoes import EchoSet
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.ring import SensorRing
+
+__all__ = ["EchoSet", "ExtractedLine", "extract", "echo_set"]
+
+KNOWN = ("psc", "tr", "laser")
+
+
+def echo_set(
+    cycle: Cycle,
+    ring: SensorRing,
+    cfg: ExtractionConfig,
+    exclude: NDArray[np.bool_] | None = None,
+) -> EchoSet:
+    """The echoes the sonar extractors use: first (or all) echoes, excluded and unfired
+    sensors (``cycle.sensor_ok`` false) left out."""
+    mask = np.zeros(ring.count, dtype=np.bool_)
+    if exclude is not None:
+        ex = np.asarray(exclude, dtype=np.bool_).reshape(-1)
+        mask[: min(ex.shape[0], ring.count)] |= ex[: ring.count]
+    ok = np.asarray(cycle.sensor_ok, dtype=np.bool_).reshape(-1)
+    if ok.shape[0] == ring.count:
+        mask |= ~ok
+    return EchoSet.from_cycle(cycle, ring, cfg.later_echoes, mask if mask.any() else None)
+
+
+def extract(
+    cycle: Cycle,
+    ring: SensorRing,
+    cfg: ExtractionConfig,
+    methods: Sequence[str] | None = None,
+    exclude: NDArray[np.bool_] | None = None,
+) -> list[ExtractedLine]:
+    """Lines of one cycle (robot frame) by each requested method, in the order requested.
+
+    ``methods`` defaults to ``cfg.methods``; ``exclude`` marks faulty sensors whose echo paths
+    are ignored. ``laser`` runs only when the cycle carries a scan.
+    """
+    wanted = tuple(cfg.methods if methods is None else methods)
+    bad = [m for m in wanted if m not in KNOWN]
+    if bad:
+        raise ValueError(f"unknown extractor {bad[0]!r} (known: {', '.join(KNOWN)})")
+    out: list[ExtractedLine] = []
+    sonar = any(m in ("psc", "tr") for m in wanted)
+    echoes = echo_set(cycle, ring, cfg, exclude) if sonar else None
+    for method in wanted:
+        if method == "psc" and echoes is not None:
+            from sonard.extraction.psc import extract_psc
+
+            out.extend(extract_psc(echoes, ring, cfg.psc))
+        elif method == "tr" and echoes is not None:
+            from sonard.extraction.tr import extract_tr  # written in parallel; import lazily
+
+            out.extend(extract_tr(echoes, ring, cfg.tr))
+        elif method == "laser" and cycle.laser is not None:
+            from sonard.extraction.laser import extract_laser
+
+            out.extend(extract_laser(cycle.laser, cfg.laser))
+    return out
