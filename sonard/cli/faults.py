@@ -1,18 +1,108 @@
-"""``sonard faults``: not built yet (see the issue tracker)."""
+"""``sonard faults list|show|tail``: read the fault protocol (for operators).
+
+The database is ``--db PATH``, else ``daemon.fault_db`` of ``--config`` (with the same
+fallback the daemon uses when that directory is not writable).
+"""
 
 from __future__ import annotations
 
 import argparse
+import datetime as dt
+import json
+import signal
 import sys
+import time
 from typing import Any
+
+from sonard.config.load import load_config
+from sonard.errors import ConfigError
+from sonard.faultlog.store import FaultEntry, FaultLog, open_readonly, resolve_fault_db
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("faults", help="(not built yet)")
-    p.add_argument("rest", nargs=argparse.REMAINDER)
-    p.set_defaults(handler=run)
+    p = sub.add_parser("faults", help="read the fault protocol (list, show, tail)")
+    p.set_defaults(handler=run, faults_cmd=None)
+    sp = p.add_subparsers(dest="faults_cmd", metavar="ACTION")
+
+    def common(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--db", help="fault database (default: daemon.fault_db of --config)")
+        q.add_argument("--config", help="sonard configuration file")
+        q.add_argument("--json", action="store_true", help="one JSON record per line")
+
+    ls = sp.add_parser("list", help="the newest entries, oldest first")
+    common(ls)
+    ls.add_argument("-n", "--limit", type=int, default=50)
+    ls.add_argument("--severity", choices=("critical", "warning", "cleared"))
+    ls.add_argument("--kind")
+    show = sp.add_parser("show", help="one entry with its evidence")
+    common(show)
+    show.add_argument("id", type=int)
+    tail = sp.add_parser("tail", help="the last entries, then (--follow) new ones as they come")
+    common(tail)
+    tail.add_argument("-n", "--lines", type=int, default=10)
+    tail.add_argument("-f", "--follow", action="store_true")
+    tail.add_argument("--interval", type=float, default=0.2, help=argparse.SUPPRESS)
+
+
+def _iso(t: float) -> str:
+    return dt.datetime.fromtimestamp(t, tz=dt.UTC).isoformat(timespec="milliseconds")
+
+
+def format_entry(e: FaultEntry) -> str:
+    sensors = ",".join(str(s) for s in e.sensors) or "-"
+    return f"{e.id:>6}  {_iso(e.t)}  {e.severity:<8}  {e.kind:<18}  {sensors:<10}  {e.message}"
+
+
+def _print(e: FaultEntry, as_json: bool) -> None:
+    print(json.dumps(e.as_record()) if as_json else format_entry(e), flush=True)
+
+
+def _open(args: argparse.Namespace) -> FaultLog:
+    if args.db:
+        return open_readonly(args.db)
+    cfg = load_config(args.config)
+    path, _ = resolve_fault_db(cfg.daemon.fault_db)
+    return open_readonly(path)
+
+
+def _stop(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def run(args: argparse.Namespace) -> int:
-    print("sonard faults: not built yet", file=sys.stderr)
-    return 1
+    if args.faults_cmd is None:
+        print("sonard faults: choose list, show or tail", file=sys.stderr)
+        return 2
+    log = _open(args)
+    try:
+        if args.faults_cmd == "list":
+            for e in log.history(limit=args.limit, severity=args.severity, kind=args.kind):
+                _print(e, args.json)
+        elif args.faults_cmd == "show":
+            got = log.get(args.id)
+            if got is None:
+                raise ConfigError(str(log.path), "id", f"no fault-protocol entry {args.id}")
+            if args.json:
+                _print(got, True)
+            else:
+                rec = got.as_record()
+                rec["time"] = _iso(got.t)
+                for k, v in rec.items():
+                    print(f"{k:>9}: {json.dumps(v) if isinstance(v, (list, dict)) else v}")
+        else:
+            entries = log.history(limit=args.lines)
+            for e in entries:
+                _print(e, args.json)
+            last = entries[-1].id if entries else 0
+            if args.follow:
+                signal.signal(signal.SIGTERM, _stop)
+            while args.follow:
+                time.sleep(args.interval)
+                for e in log.after(last):
+                    _print(e, args.json)
+                    last = e.id
+    except KeyboardInterrupt:
+        pass
+    finally:
+        log.close()
+    return 0
