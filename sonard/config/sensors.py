@@ -13,23 +13,23 @@ from sonard.geometry.sound import speed_of_sound
 
 
 class MountConfig(Section):
-    x_m: float
-    y_m: float
-    heading_deg: float
+    x_m: float  # robot frame, forward
+    y_m: float  # robot frame, left
+    heading_deg: float  # sensor axis, counter-clockwise from +x
 
 
 class SensorsConfig(Section):
-    count: Annotated[int, Field(ge=1, le=32)] | None = None
-    radius_m: Annotated[float, Field(gt=0.0)] = 0.25
-    spacing_deg: Annotated[float, Field(gt=0.0, le=360.0)] = 15.0
-    first_angle_deg: float = 0.0
-    cone_deg: Annotated[float, Field(gt=0.0, le=360.0)] = 60.0
-    neighbors: Annotated[int, Field(ge=0, le=16)] = 3
-    closed: bool = True
-    range_min_m: Annotated[float, Field(ge=0.0)] = 0.20
-    range_max_m: Annotated[float, Field(gt=0.0)] = 2.00
-    temperature_c: Annotated[float, Field(ge=-60.0, le=80.0)] = 20.0
-    mount: list[MountConfig] | None = None
+    count: Annotated[int, Field(ge=1, le=32)] | None = None  # sensors of a uniform ring (24)
+    radius_m: Annotated[float, Field(gt=0.0)] = 0.25  # ring radius
+    spacing_deg: Annotated[float, Field(gt=0.0, le=360.0)] = 15.0  # angle between neighbours
+    first_angle_deg: float = 0.0  # sensor 0 looks along this; index grows counter-clockwise
+    cone_deg: Annotated[float, Field(gt=0.0, le=360.0)] = 60.0  # full horizontal cone (3.3)
+    neighbors: Annotated[int, Field(ge=0, le=16)] = 3  # cross echoes up to this neighbour
+    closed: bool = True  # the last sensor neighbours the first
+    range_min_m: Annotated[float, Field(ge=0.0)] = 0.20  # direct echoes nearer: dead time
+    range_max_m: Annotated[float, Field(gt=0.0)] = 2.00  # attainable range on the axis
+    temperature_c: Annotated[float, Field(ge=-60.0, le=80.0)] = 20.0  # air, for c (eq. 2.2)
+    mount: list[MountConfig] | None = None  # explicit mounts in periphery order
 
     @model_validator(mode="after")
     def _geometry(self) -> SensorsConfig:

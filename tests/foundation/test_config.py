@@ -1,4 +1,4 @@
-"""Configuration: shipped files validate; every class of bad configuration exits 2 naming the key."""
+"""Configuration: shipped files validate; every kind of bad configuration exits 2 naming it."""
 
 from __future__ import annotations
 
@@ -29,7 +29,8 @@ def test_shipped_configs_are_valid(name: str) -> None:
 def test_check_config_exits_0_on_xr4000() -> None:
     r = sonard("check-config", "config/xr4000.toml")
     assert r.returncode == 0, r.stderr
-    assert "168 echo paths" in r.stdout and "60°, 45°, 30°, 15°" in r.stdout
+    assert "168 echo paths" in r.stdout
+    assert "60°, 45°, 30°, 15°" in r.stdout
 
 
 def test_maid_mounts_are_in_periphery_order() -> None:
@@ -37,7 +38,8 @@ def test_maid_mounts_are_in_periphery_order() -> None:
     import numpy as np
 
     steps = np.degrees(np.diff(np.unwrap(ring.headings)))
-    assert np.all(steps >= 0.0) and np.all(steps <= 22.5 + 1e-9)
+    assert np.all(steps >= 0.0)
+    assert np.all(steps <= 22.5 + 1e-9)
 
 
 BAD = [
@@ -79,12 +81,15 @@ def test_check_config_exits_2_naming_key(
     f.write_text(text)
     r = sonard("check-config", str(f))
     assert r.returncode == 2
-    assert key in r.stderr and str(f) in r.stderr and reason in r.stderr
+    assert key in r.stderr
+    assert str(f) in r.stderr
+    assert reason in r.stderr
 
 
 def test_missing_file_exits_2(tmp_path: Path) -> None:
     r = sonard("check-config", str(tmp_path / "nope.toml"))
-    assert r.returncode == 2 and "nope.toml" in r.stderr
+    assert r.returncode == 2
+    assert "nope.toml" in r.stderr
 
 
 def test_cli_help_and_version() -> None:
@@ -93,4 +98,5 @@ def test_cli_help_and_version() -> None:
     for cmd in ("run", "replay", "record", "check-config"):
         assert cmd in r.stdout
     v = sonard("--version")
-    assert v.returncode == 0 and v.stdout.startswith("sonard ")
+    assert v.returncode == 0
+    assert v.stdout.startswith("sonard ")

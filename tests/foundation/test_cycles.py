@@ -27,13 +27,16 @@ LINE = {
 
 def test_parse_holds_arrays_per_path() -> None:
     c = parse_cycle(json.dumps(LINE), 24)
-    assert c.seq == 17 and c.t == 4.25
-    assert c.tx.tolist() == [0, 0, 1] and c.rx.tolist() == [0, 1, 0]
+    assert c.seq == 17
+    assert c.t == 4.25
+    assert c.tx.tolist() == [0, 0, 1]
+    assert c.rx.tolist() == [0, 1, 0]
     assert c.tof_us.shape == (3, 4)
     assert c.n_echoes.tolist() == [1, 2, 0]
     assert c.tof_us[1, :2].tolist() == [5902.5, 9120.0]  # sorted ascending
     assert c.odom == Pose2(1.0, 0.5, 0.1)
-    assert c.laser is not None and math.isnan(c.laser.ranges[1])
+    assert c.laser is not None
+    assert math.isnan(c.laser.ranges[1])
     tx, rx, tof = c.first_echoes()
     assert tof.tolist() == [5830.0, 5902.5]
 
@@ -90,4 +93,5 @@ def test_laser_points_and_all_echoes() -> None:
     assert np.allclose(scan.points(), [[1.0, 0.0], [-2.0, 0.0]])
     c = Cycle.from_echo_lists(1, 0.0, [(0, 0, [1.0, 2.0]), (1, 1, [3.0])], 2)
     tx, rx, tof, rank = c.all_echoes()
-    assert tof.tolist() == [1.0, 2.0, 3.0] and rank.tolist() == [0, 1, 0]
+    assert tof.tolist() == [1.0, 2.0, 3.0]
+    assert rank.tolist() == [0, 1, 0]

@@ -35,7 +35,10 @@ def test_path_counts(ring: SensorRing) -> None:
     # every ordered pair of neighbours up to 3 apart, both ways, once
     pairs = set(zip(p.tx.tolist(), p.rx.tolist(), strict=True))
     assert len(pairs) == 168
-    assert (0, 23) in pairs and (23, 0) in pairs and (0, 21) in pairs and (0, 20) not in pairs
+    assert (0, 23) in pairs
+    assert (23, 0) in pairs
+    assert (0, 21) in pairs
+    assert (0, 20) not in pairs
 
 
 def test_detection_domains(ring: SensorRing) -> None:
@@ -61,7 +64,8 @@ def test_open_arrangement_has_no_wraparound() -> None:
         range_min=0.2, range_max=2.0, speed_of_sound=343.0,
     )
     pairs = set(zip(ring.paths.tx.tolist(), ring.paths.rx.tolist(), strict=True))
-    assert (0, 4) not in pairs and (4, 0) not in pairs
+    assert (0, 4) not in pairs
+    assert (4, 0) not in pairs
     assert ring.paths.count == 5 + 2 * (4 + 3)
 
 
@@ -88,10 +92,12 @@ def test_cross_distance_hand_computed(ring: SensorRing) -> None:
 
 def test_line_normalisation() -> None:
     line = Line.normalized(-1.0, 0.0)
-    assert line.rho == 1.0 and line.theta == pytest.approx(math.pi)
+    assert line.rho == 1.0
+    assert line.theta == pytest.approx(math.pi)
     assert wrap_angle(-math.pi) == math.pi
     through = Line.through((1.0, -1.0), (1.0, 1.0))
-    assert through.rho == pytest.approx(1.0) and through.theta == pytest.approx(0.0)
+    assert through.rho == pytest.approx(1.0)
+    assert through.theta == pytest.approx(0.0)
 
 
 @settings(max_examples=200, deadline=None)
