@@ -57,7 +57,7 @@ def _nested(t: object) -> type[BaseModel] | None:
         return t
     for arg in typing.get_args(t):
         m = _nested(arg)
-        if m is not None and not typing.get_origin(t) is list:
+        if m is not None:
             return m
     return None
 
