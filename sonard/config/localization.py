@@ -1,4 +1,8 @@
-"""``[localization]``: the EKF (dissertation chapter 5)."""
+"""``[localization]``: the EKF (dissertation chapter 5).
+
+Noise keys are standard deviations. The dissertation gives no numbers for Q(k); the defaults
+cover an odometry drift of about 5 % of the translation and 3°/m heading (docs/localization.md).
+"""
 
 from __future__ import annotations
 
@@ -8,10 +12,35 @@ from pydantic import Field
 
 from sonard.config.base import Section
 
+PosFloat = Annotated[float, Field(gt=0.0)]
+NonNegFloat = Annotated[float, Field(ge=0.0)]
+
 
 class LocalizationConfig(Section):
     plant: Literal["holonomic", "differential"] = "holonomic"
-    wheel_base_m: Annotated[float, Field(gt=0.0)] = 0.55
-    gate_chi2: Annotated[float, Field(gt=0.0)] = 9.21  # χ²(2 dof) at 99 %
-    lost_after_s: Annotated[float, Field(gt=0.0)] = 5.0
+    wheel_base_m: PosFloat = 0.55
+    gate_chi2: PosFloat = 9.21  # χ²(2 dof) at 99 %, per match
+    lost_after_s: PosFloat = 5.0
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # σ of the initial (x, y, θ) estimate: m, m, rad
+    initial_std: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = (0.05, 0.05, 0.035)
+    # process noise Q(k), growing with the motion between two odometry poses
+    trans_noise_frac: NonNegFloat = 0.05  # σ of a translation per metre translated
+    rot_noise_frac: NonNegFloat = 0.05  # σ of a rotation per radian rotated
+    heading_noise_rad_per_m: NonNegFloat = 0.0524  # σ of the heading per metre (3°/m)
+    trans_noise_floor_m: NonNegFloat = 0.001  # σ added every prediction
+    rot_noise_floor_rad: NonNegFloat = 0.001
+    # growth per second while no odometry arrives
+    idle_trans_noise_m_per_s: NonNegFloat = 0.01
+    idle_rot_noise_rad_per_s: NonNegFloat = 0.01
+    max_odom_step_m: PosFloat = 1.0  # larger jumps are odometry resets, not motion
+    # matching (5.3.1): which targets are detectable from the predicted pose
+    max_range_m: PosFloat = 6.0  # closest point of the target segment
+    min_range_m: NonNegFloat = 0.05  # the robot must be clearly on one side of the target
+    max_angle_diff_rad: PosFloat = 0.5  # coarse pre-gate on the wall normal
+    overlap_margin_m: NonNegFloat = 0.3  # allowed gap between projected segment and target
+    # lost detection: smoothed normalised innovation squared per degree of freedom
+    lost_nis_per_dof: PosFloat = 3.0
+    nis_smoothing: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2  # EMA weight of a cycle
+    # numerical guards
+    eig_floor: PosFloat = 1e-12  # smallest eigenvalue a covariance keeps

@@ -1,0 +1,28 @@
+"""EKF self-localization against a line map (dissertation chapter 5)."""
+
+from sonard.localization.ekf import PoseEKF, UpdateResult, make_spd
+from sonard.localization.localizer import Localizer, TargetsProvider, initial_covariance
+from sonard.localization.matching import Match, match_lines, stack
+from sonard.localization.measurement import TargetArrays, predict_target, predict_targets, residual
+from sonard.localization.plant import PlantPrediction, control_from_odometry, predict
+from sonard.localization.types import PoseEstimate
+
+__all__ = [
+    "Localizer",
+    "Match",
+    "PlantPrediction",
+    "PoseEKF",
+    "PoseEstimate",
+    "TargetArrays",
+    "TargetsProvider",
+    "UpdateResult",
+    "control_from_odometry",
+    "initial_covariance",
+    "make_spd",
+    "match_lines",
+    "predict",
+    "predict_target",
+    "predict_targets",
+    "residual",
+    "stack",
+]

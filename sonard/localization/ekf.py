@@ -1,0 +1,92 @@
+"""The extended Kalman filter on the robot pose (dissertation 5.2, eq. 5.10–5.19).
+
+A small own implementation modelled on filterpy's ``kalman.EKF`` (predict/update with an
+injectable residual), with the Joseph-form covariance update and guards that keep every
+covariance symmetric positive definite.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+from sonard.geometry.lines import wrap_angle
+
+FloatArray = NDArray[np.float64]
+Residual = Callable[[FloatArray, FloatArray], FloatArray]
+
+
+def make_spd(p: FloatArray, floor: float = 1e-12) -> FloatArray:
+    """``p`` symmetrised with its eigenvalues clipped to at least ``floor``."""
+    a = np.asarray(p, dtype=np.float64)
+    a = 0.5 * (a + a.T)
+    if not np.all(np.isfinite(a)):
+        raise ValueError("covariance has non-finite entries")
+    w, v = np.linalg.eigh(a)
+    if w[0] >= floor:
+        return a
+    w = np.maximum(w, floor)
+    out: FloatArray = (v * w) @ v.T
+    return 0.5 * (out + out.T)
+
+
+def plain_residual(a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+
+
+@dataclass(frozen=True, slots=True)
+class UpdateResult:
+    """Innovation ν (5.14), its covariance S (5.15), gain W (5.17) and ν' S⁻¹ ν."""
+
+    innovation: FloatArray
+    s: FloatArray
+    gain: FloatArray
+    nis: float
+
+
+class PoseEKF:
+    """State x̂ = (x, y, θ) in the world frame and its covariance P (eq. 5.23, 5.7)."""
+
+    __slots__ = ("x", "p", "eig_floor")
+
+    def __init__(self, x: FloatArray, p: FloatArray, eig_floor: float = 1e-12) -> None:
+        self.eig_floor = eig_floor
+        self.x = np.asarray(x, dtype=np.float64).copy()
+        self.x[2] = wrap_angle(float(self.x[2]))
+        self.p = make_spd(np.asarray(p, dtype=np.float64), eig_floor)
+
+    def predict(self, x_pred: FloatArray, f_x: FloatArray, q: FloatArray) -> None:
+        """x̂(k+1|k) = f[k, x̂(k|k), u(k)] (5.10), P(k+1|k) = fx P fxᵀ + Q (5.12)."""
+        self.x = np.asarray(x_pred, dtype=np.float64).copy()
+        self.x[2] = wrap_angle(float(self.x[2]))
+        self.p = make_spd(f_x @ self.p @ f_x.T + q, self.eig_floor)
+
+    def update(
+        self,
+        z: FloatArray,
+        z_pred: FloatArray,
+        h_x: FloatArray,
+        r: FloatArray,
+        residual: Residual = plain_residual,
+    ) -> UpdateResult:
+        """Update with the stacked measurement ``z`` against its prediction (5.13–5.19).
+
+        The covariance uses the Joseph form P = (I − W H) P (I − W H)ᵀ + W R Wᵀ, which equals
+        eq. 5.19 for the optimal gain but stays symmetric positive definite numerically.
+        """
+        nu = residual(z, z_pred)  # (5.14), angles wrapped by the residual
+        r = make_spd(r, self.eig_floor)
+        s = make_spd(h_x @ self.p @ h_x.T + r, self.eig_floor)  # (5.15)
+        cho = scipy.linalg.cho_factor(s, lower=True, check_finite=False)
+        ph_t = self.p @ h_x.T
+        gain = scipy.linalg.cho_solve(cho, ph_t.T, check_finite=False).T  # (5.17)
+        nis = float(nu @ scipy.linalg.cho_solve(cho, nu, check_finite=False))
+        self.x = self.x + gain @ nu  # (5.18)
+        self.x[2] = wrap_angle(float(self.x[2]))
+        i_kh = np.eye(self.x.shape[0]) - gain @ h_x
+        self.p = make_spd(i_kh @ self.p @ i_kh.T + gain @ r @ gain.T, self.eig_floor)
+        return UpdateResult(nu, s, gain, nis)

@@ -1,0 +1,154 @@
+"""Matching extracted lines with map targets (dissertation 5.3.1, validation gates).
+
+A target is a candidate for an extracted line when, at the predicted pose,
+
+- its segment is within ``max_range_m`` and the robot is at least ``min_range_m`` off its line;
+- it faces the robot from the side the echo came from: the predicted robot-frame normal
+  (pointing from the robot to the target) is within ``max_angle_diff_rad`` of the extracted
+  normal — a pose on the wrong side of a wall turns that normal by π;
+- the extracted segment, moved to the world frame, overlaps the target segment along the
+  target's direction (with ``overlap_margin_m`` plus the 3σ pose uncertainty);
+- the Mahalanobis distance νᵀ S⁻¹ ν of the innovation (angle wrapped) is within the χ² gate
+  ``gate_chi2`` with S = H P Hᵀ + R_line + R_target (eq. 5.46).
+
+Among the gated pairs a one-to-one assignment minimises the summed Mahalanobis distances
+(scipy.optimize.linear_sum_assignment).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+
+from sonard.config.localization import LocalizationConfig
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import wrap_angles
+from sonard.geometry.pose import Pose2
+from sonard.localization.measurement import TargetArrays, predict_targets
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True, slots=True)
+class Match:
+    """One correspondence: measurement z, prediction ẑ, Jacobian H and R = R_line + R_target."""
+
+    line_index: int
+    target_index: int
+    z: FloatArray
+    z_pred: FloatArray
+    h: FloatArray
+    r: FloatArray
+    d2: float
+
+
+def segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """Distance of the point ``p`` (2,) to the segments a–b (M, 2)."""
+    ab = b - a
+    ll = np.einsum("ij,ij->i", ab, ab)
+    t = np.where(ll > 0.0, np.einsum("ij,ij->i", p - a, ab) / np.where(ll > 0.0, ll, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    foot = a + t[:, None] * ab
+    return np.asarray(np.hypot(foot[:, 0] - p[0], foot[:, 1] - p[1]), dtype=np.float64)
+
+
+def match_lines(
+    lines: Sequence[ExtractedLine],
+    ta: TargetArrays,
+    pose: Pose2,
+    p: FloatArray,
+    cfg: LocalizationConfig,
+) -> list[Match]:
+    """Gated one-to-one matches of ``lines`` (robot frame) with the targets ``ta`` (world)."""
+    use = [i for i, ln in enumerate(lines) if not ln.pseudo]
+    if not use or ta.size == 0:
+        return []
+    n, m = len(use), ta.size
+    pred = predict_targets(ta, pose)
+
+    z_e = np.array([[lines[i].line.rho, lines[i].line.theta] for i in use])
+    r_e = np.array([lines[i].cov for i in use], dtype=np.float64).reshape(n, 2, 2)
+    ends_r = np.array([[lines[i].p1, lines[i].p2] for i in use], dtype=np.float64)
+
+    # detectable targets (range, robot clearly on one side)
+    pos = np.array([pose.x, pose.y])
+    dist = segment_distance(pos, ta.p1, ta.p2)
+    ok_t = (dist <= cfg.max_range_m) & (pred.z[:, 0] >= cfg.min_range_m)
+
+    # facing side: normals agree (N, M)
+    nu = np.empty((n, m, 2))
+    nu[..., 0] = z_e[:, None, 0] - pred.z[None, :, 0]
+    nu[..., 1] = wrap_angles(z_e[:, None, 1] - pred.z[None, :, 1])
+    ok = ok_t[None, :] & (np.abs(nu[..., 1]) <= cfg.max_angle_diff_rad)
+
+    # overlap along the target direction
+    ends_w = pose.to_world(ends_r)  # (N, 2, 2)
+    d = np.stack([-np.sin(ta.theta), np.cos(ta.theta)], axis=1)  # (M, 2)
+    te = np.einsum("nkc,mc->nkm", ends_w, d)  # (N, 2, M)
+    t1, t2 = np.einsum("mc,mc->m", ta.p1, d), np.einsum("mc,mc->m", ta.p2, d)
+    reach = np.max(np.hypot(ends_r[..., 0], ends_r[..., 1]), axis=1)  # (N,)
+    margin = (
+        cfg.overlap_margin_m
+        + 3.0 * math.sqrt(max(p[0, 0] + p[1, 1], 0.0))
+        + 3.0 * math.sqrt(max(p[2, 2], 0.0)) * reach
+    )
+    ok &= te.max(axis=1) >= np.minimum(t1, t2)[None, :] - margin[:, None]
+    ok &= te.min(axis=1) <= np.maximum(t1, t2)[None, :] + margin[:, None]
+    if not ok.any():
+        return []
+
+    # Mahalanobis gate, S = H P Hᵀ + R (5.46)
+    hph = pred.h @ p @ pred.h.transpose(0, 2, 1)  # (M, 2, 2)
+    s = hph[None, :, :, :] + pred.r[None, :, :, :] + r_e[:, None, :, :]
+    det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
+    det = np.where(det > 0.0, det, np.inf)
+    d2 = (
+        nu[..., 0] ** 2 * s[..., 1, 1]
+        - 2.0 * nu[..., 0] * nu[..., 1] * s[..., 0, 1]
+        + nu[..., 1] ** 2 * s[..., 0, 0]
+    ) / det
+    ok &= np.isfinite(d2) & (d2 <= cfg.gate_chi2)
+    if not ok.any():
+        return []
+
+    big = cfg.gate_chi2 * 1e3 + 1.0
+    cost = np.where(ok, d2, big)
+    rows, cols = linear_sum_assignment(cost)
+    out: list[Match] = []
+    for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
+        if not ok[i, j]:
+            continue
+        out.append(
+            Match(
+                line_index=use[i],
+                target_index=j,
+                z=z_e[i].copy(),
+                z_pred=pred.z[j].copy(),
+                h=pred.h[j].copy(),
+                r=r_e[i] + pred.r[j],
+                d2=float(d2[i, j]),
+            )
+        )
+    return out
+
+
+def stack(matches: Sequence[Match]) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Stacked z, ẑ, H and block-diagonal R of the matches (eq. 5.28, 5.30, 5.40, 5.45).
+
+    The measurements are interleaved (ρ1, θ1, ρ2, θ2, …) instead of all ρ first; the order
+    of the rows does not change the filter.
+    """
+    k = len(matches)
+    z = np.concatenate([mt.z for mt in matches])
+    zp = np.concatenate([mt.z_pred for mt in matches])
+    h = np.concatenate([mt.h for mt in matches], axis=0)
+    r = np.zeros((2 * k, 2 * k))
+    for i, mt in enumerate(matches):
+        r[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = mt.r
+    return z, zp, h, r

@@ -1,0 +1,165 @@
+"""Plant models f[k, x(k), u(k)] with Jacobians and motion-dependent process noise Q(k).
+
+The control input u(k) = (Δx, Δy, Δθ) is the motion between two consecutive odometry poses
+expressed in the earlier robot frame (eq. 5.34, ``Pose2.relative_to``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.localization import LocalizationConfig
+from sonard.geometry.lines import wrap_angle
+from sonard.geometry.pose import Pose2
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class PlantPrediction:
+    """Predicted state f(x, u), plant Jacobian ∂f/∂x and process noise Q."""
+
+    x: FloatArray
+    f_x: FloatArray
+    q: FloatArray
+
+
+def control_from_odometry(earlier: Pose2, later: Pose2) -> FloatArray:
+    """u(k) of eq. 5.34: the odometry motion in the earlier robot frame."""
+    m = later.relative_to(earlier)
+    return np.array([m.x, m.y, m.theta])
+
+
+# --- holonomic XR4000: point kinematics -------------------------------------------------
+
+
+def holonomic_f(x: FloatArray, u: FloatArray) -> FloatArray:
+    """Eq. 5.35."""
+    c, s = math.cos(x[2]), math.sin(x[2])
+    return np.array(
+        [x[0] + u[0] * c - u[1] * s, x[1] + u[0] * s + u[1] * c, wrap_angle(x[2] + u[2])]
+    )
+
+
+def holonomic_jacobian(x: FloatArray, u: FloatArray) -> FloatArray:
+    """Eq. 5.42: ∂f/∂x."""
+    c, s = math.cos(x[2]), math.sin(x[2])
+    return np.array(
+        [[1.0, 0.0, -u[0] * s - u[1] * c], [0.0, 1.0, u[0] * c - u[1] * s], [0.0, 0.0, 1.0]]
+    )
+
+
+def holonomic_control_jacobian(x: FloatArray, u: FloatArray) -> FloatArray:
+    """∂f/∂u of eq. 5.35: the rotation of the robot frame."""
+    c, s = math.cos(x[2]), math.sin(x[2])
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def holonomic_noise(u: FloatArray, cfg: LocalizationConfig) -> FloatArray:
+    """Covariance of u: σ grows with the distance travelled and the rotation."""
+    d = math.hypot(u[0], u[1])
+    var_t = cfg.trans_noise_floor_m**2 + (cfg.trans_noise_frac * d) ** 2
+    var_r = (
+        cfg.rot_noise_floor_rad**2
+        + (cfg.rot_noise_frac * abs(u[2])) ** 2
+        + (cfg.heading_noise_rad_per_m * d) ** 2
+    )
+    return np.diag([var_t, var_t, var_r])
+
+
+def predict_holonomic(x: FloatArray, u: FloatArray, cfg: LocalizationConfig) -> PlantPrediction:
+    g = holonomic_control_jacobian(x, u)
+    q = g @ holonomic_noise(u, cfg) @ g.T
+    return PlantPrediction(holonomic_f(x, u), holonomic_jacobian(x, u), 0.5 * (q + q.T))
+
+
+# --- differential drive wheelchair: unicycle ---------------------------------------------
+
+
+def unicycle_input(u: FloatArray) -> tuple[float, float]:
+    """(d, Δθ): the signed chord length and the heading change of an odometry delta.
+
+    A unicycle moving on an arc turns its chord by Δθ/2 against the start heading; the
+    lateral component of ``u`` beyond that (wheel slip, odometry noise) is not kinematic
+    and is dropped.
+    """
+    d = math.hypot(u[0], u[1])
+    if u[0] < 0.0:
+        d = -d
+    return d, float(u[2])
+
+
+def differential_f(x: FloatArray, u: FloatArray) -> FloatArray:
+    """x + d·cos(θ + Δθ/2), y + d·sin(θ + Δθ/2), θ + Δθ (exact for an arc)."""
+    d, dth = unicycle_input(u)
+    phi = x[2] + 0.5 * dth
+    return np.array([x[0] + d * math.cos(phi), x[1] + d * math.sin(phi), wrap_angle(x[2] + dth)])
+
+
+def differential_jacobian(x: FloatArray, u: FloatArray) -> FloatArray:
+    """∂f/∂x of :func:`differential_f`."""
+    d, dth = unicycle_input(u)
+    phi = x[2] + 0.5 * dth
+    return np.array(
+        [[1.0, 0.0, -d * math.sin(phi)], [0.0, 1.0, d * math.cos(phi)], [0.0, 0.0, 1.0]]
+    )
+
+
+def differential_control_jacobian(x: FloatArray, u: FloatArray) -> FloatArray:
+    """∂f/∂(d, Δθ) of :func:`differential_f`."""
+    d, dth = unicycle_input(u)
+    phi = x[2] + 0.5 * dth
+    c, s = math.cos(phi), math.sin(phi)
+    return np.array([[c, -0.5 * d * s], [s, 0.5 * d * c], [0.0, 1.0]])
+
+
+def differential_noise(u: FloatArray, cfg: LocalizationConfig) -> FloatArray:
+    """Covariance of (d, Δθ) from independent wheel errors σ = k·|wheel travel|.
+
+    Wheel travels s_r,l = s ± b·Δθ/2 with the arc length s; d = (s_r + s_l)/2 and
+    Δθ = (s_r − s_l)/b (the chord ≈ the arc for the covariance), b = ``wheel_base_m``.
+    """
+    d, dth = unicycle_input(u)
+    b = cfg.wheel_base_m
+    half = 0.5 * dth
+    arc = d if abs(half) < 1e-9 else d * half / math.sin(half)
+    s_r, s_l = arc + 0.5 * b * dth, arc - 0.5 * b * dth
+    k = cfg.trans_noise_frac
+    j = np.array([[0.5, 0.5], [1.0 / b, -1.0 / b]])
+    q: FloatArray = j @ np.diag([(k * s_r) ** 2, (k * s_l) ** 2]) @ j.T
+    q[0, 0] += cfg.trans_noise_floor_m**2
+    q[1, 1] += (
+        cfg.rot_noise_floor_rad**2
+        + (cfg.rot_noise_frac * abs(dth)) ** 2
+        + (cfg.heading_noise_rad_per_m * abs(d)) ** 2
+    )
+    return q
+
+
+def predict_differential(
+    x: FloatArray, u: FloatArray, cfg: LocalizationConfig
+) -> PlantPrediction:
+    g = differential_control_jacobian(x, u)
+    q = g @ differential_noise(u, cfg) @ g.T
+    # the unicycle cannot move sideways, but slip can: a lateral floor keeps Q definite
+    q[:2, :2] += np.eye(2) * cfg.trans_noise_floor_m**2
+    return PlantPrediction(differential_f(x, u), differential_jacobian(x, u), 0.5 * (q + q.T))
+
+
+def predict(x: FloatArray, u: FloatArray, cfg: LocalizationConfig) -> PlantPrediction:
+    """The plant model selected by ``cfg.plant``."""
+    if cfg.plant == "differential":
+        return predict_differential(x, u, cfg)
+    return predict_holonomic(x, u, cfg)
+
+
+def idle_noise(dt: float, cfg: LocalizationConfig) -> FloatArray:
+    """Q for ``dt`` seconds without odometry: a random walk in every coordinate."""
+    dt = max(dt, 0.0)
+    vt = cfg.trans_noise_floor_m**2 + cfg.idle_trans_noise_m_per_s**2 * dt
+    vr = cfg.rot_noise_floor_rad**2 + cfg.idle_rot_noise_rad_per_s**2 * dt
+    return np.diag([vt, vt, vr])
