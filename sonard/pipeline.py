@@ -85,6 +85,7 @@ class CycleProcessor:
         self.global_map = GlobalMap(cfg.mapping) if build_map else None
         self.excluded: NDArray[np.bool_] = np.zeros(self.ring.count, dtype=np.bool_)
         self.pose_methods = tuple(m for m in POSE_METHODS if m in self.methods)[:1]
+        self._pose_set = False
 
     @property
     def slam(self) -> bool:
@@ -104,6 +105,7 @@ class CycleProcessor:
     def reset_pose(self, pose: Pose2) -> None:
         if self.localizer is not None:
             self.localizer.reset(pose)
+            self._pose_set = True
 
     def process(self, cycle: Cycle, odom: Pose2 | None = None) -> CycleResult:
         t0 = time.perf_counter()
@@ -112,6 +114,10 @@ class CycleProcessor:
         t1 = time.perf_counter()
         estimate = None
         if self.localizer is not None:
+            start = odom if odom is not None else cycle.odom
+            if not self._pose_set and start is not None:
+                # recorded odometry is world-aligned at the start (interfaces.md 3)
+                self.reset_pose(start)
             used = [ln for ln in lines if ln.method in self.pose_methods and not ln.pseudo]
             estimate = self.localizer.step(
                 cycle.t, odom if odom is not None else cycle.odom, used, self.targets()
@@ -135,4 +141,5 @@ class CycleProcessor:
         if self.global_map is None:
             return None
         self.global_map.consolidate()
-        return self.global_map.to_line_map()
+        built: LineMap = self.global_map.to_line_map()
+        return built

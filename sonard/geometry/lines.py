@@ -76,7 +76,8 @@ class Line:
         p = np.asarray(points, dtype=np.float64)
         d = self.distance(p)[..., None]
         n = np.array([math.cos(self.theta), math.sin(self.theta)])
-        return p - d * n
+        feet: FloatArray = p - d * n
+        return feet
 
     def to_world(
         self, pose: Pose2, cov: FloatArray | None = None
