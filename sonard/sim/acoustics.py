@@ -1,0 +1,285 @@
+"""Specular echo geometry of a sensor ring in a polygonal world (dissertation 2.1.3, 3.3, 7.2).
+
+Pure and vectorised over (echo path × feature). Features are planes (segments) and concave
+corners; convex edges give diffuse reflections and are ignored (7.2). For every echo path
+of ``ring.paths`` the module returns the true acoustic path lengths tx → feature → rx of up
+to four echoes, ascending, merged when they arrive within one pulse duration.
+
+- Plane: the specular point Q is where the line tx → mirror(rx) meets the plane (mirror
+  construction; for a direct path Q is the perpendicular foot). It must lie on the segment,
+  tx and rx on the same side, the outgoing direction tx → Q inside tx's cone and the
+  incoming direction rx → Q inside rx's cone (3.3, Figs. 3.7/3.8).
+- Corner: retro-reflects along |tx − C| + |C − rx| when the directions C → tx and C → rx lie
+  in the corner's opening and C in both cones.
+- Occlusion: each leg (tx → Q, Q → rx) is tested against every sonar-visible segment.
+- Range: the maximal detectable path shrinks off-axis with the piston radiation
+  characteristic (eq. 2.3) of transmitter and receiver: L_max = 2·range_max·P(αt)·P(αr)·ρ
+  (image-source 1/L spreading against a fixed threshold; ρ the wall reflectivity).
+  docs/simulation.md derives it.
+- Dead time (3.3): a direct echo nearer than range_min is not measured; cross echoes are.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import brentq
+from scipy.special import j1
+
+from sonard.cycles.model import MAX_ECHOES
+from sonard.geometry.pose import Pose2
+from sonard.geometry.ring import SensorRing
+from sonard.geometry.sound import cross_circle_radius
+from sonard.sim.environment import Environment
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+PULSE_US = 300.0  # typical transmit pulse duration (3.3)
+LEG_EPS_M = 1e-3  # legs stop this short of the reflecting feature in the occlusion test
+_FIRST_ZERO_J1 = 3.8317059702075125
+
+
+@dataclass(frozen=True, slots=True)
+class Radiation:
+    """Piston radiation characteristic P(θ) = |2 J1(ka sin θ) / (ka sin θ)| (eq. 2.3)."""
+
+    ka: float
+
+    @staticmethod
+    def for_cone(half_cone: float, edge_db: float = -3.0) -> Radiation:
+        """ka so that the one-way characteristic is ``edge_db`` at the cone edge."""
+        target = 10.0 ** (edge_db / 20.0)
+        if not 0.0 < target < 1.0:
+            raise ValueError(f"edge_db {edge_db} must be negative")
+        x = brentq(lambda v: _piston(np.array([v]))[0] - target, 1e-9, _FIRST_ZERO_J1)
+        return Radiation(float(x) / math.sin(min(half_cone, 0.5 * math.pi)))
+
+    def gain(self, off_axis: ArrayLike) -> FloatArray:
+        x = self.ka * np.sin(np.minimum(np.abs(np.asarray(off_axis, dtype=np.float64)), np.pi / 2))
+        return _piston(x)
+
+
+def _piston(x: FloatArray) -> FloatArray:
+    out = np.ones_like(x)
+    nz = np.abs(x) > 1e-12
+    out[nz] = np.abs(2.0 * j1(x[nz]) / x[nz])
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class PathEchoes:
+    """Echoes of every path (ring.paths order): lengths ascending, NaN padded."""
+
+    length_m: FloatArray  # (P, MAX_ECHOES) total acoustic path tx → feature → rx
+    feature: IntArray  # (P, MAX_ECHOES) segment index, S + corner index, or −1
+    segment_count: int
+
+    def tof_us(self, speed_of_sound: float) -> FloatArray:
+        """Time of flight, tof = L / c (µs)."""
+        return self.length_m / speed_of_sound * 1e6
+
+    @property
+    def is_corner(self) -> BoolArray:
+        return self.feature >= self.segment_count
+
+    @property
+    def n_echoes(self) -> IntArray:
+        out: IntArray = np.count_nonzero(np.isfinite(self.length_m), axis=1).astype(np.int64)
+        return out
+
+
+def sensor_poses(ring: SensorRing, pose: Pose2 | ArrayLike) -> FloatArray:
+    """Robot pose per sensor (N, 3) from one pose or one per sensor."""
+    if isinstance(pose, Pose2):
+        arr = pose.as_array()
+    else:
+        arr = np.asarray(pose, dtype=np.float64)
+    if arr.shape == (3,):
+        return np.broadcast_to(arr, (ring.count, 3)).copy()
+    if arr.shape != (ring.count, 3):
+        raise ValueError(f"pose must be (3,) or ({ring.count}, 3), got {arr.shape}")
+    return arr
+
+
+def simulate_echoes(
+    ring: SensorRing,
+    env: Environment,
+    pose: Pose2 | ArrayLike,
+    *,
+    radiation: Radiation | None = None,
+    edge_db: float = -3.0,
+    pulse_us: float = PULSE_US,
+    attenuation: bool = True,
+    max_echoes: int = MAX_ECHOES,
+) -> PathEchoes:
+    """Echo path lengths of every path of ``ring`` in ``env``.
+
+    ``pose`` is the robot's world pose, or an (N, 3) array with the robot pose at each
+    sensor's firing time; path (tx, rx) uses the pose of its transmitter's firing.
+    """
+    paths = ring.paths
+    poses = sensor_poses(ring, pose)
+    rad = radiation or Radiation.for_cone(0.5 * ring.cone, edge_db)
+    pp = poses[paths.tx]  # (P, 3)
+    c, s = np.cos(pp[:, 2]), np.sin(pp[:, 2])
+    mpos = ring.positions
+    head = ring.headings
+
+    def world(k: IntArray) -> FloatArray:
+        m = mpos[k]
+        return np.stack(
+            [pp[:, 0] + c * m[:, 0] - s * m[:, 1], pp[:, 1] + s * m[:, 0] + c * m[:, 1]], axis=1
+        )
+
+    tpos = world(paths.tx)
+    rpos = world(paths.rx)
+    th = head[paths.tx] + pp[:, 2]
+    rh = head[paths.rx] + pp[:, 2]
+    half = 0.5 * ring.cone
+    lmax0 = 2.0 * ring.range_max
+    direct = paths.tx == paths.rx
+
+    occ = np.flatnonzero(env.sonar_visible)
+    q1, q2 = env.p1[occ], env.p2[occ]
+
+    # ---- planes (P, S) -------------------------------------------------------------
+    cand_len: list[FloatArray] = []
+    nseg = env.segment_count
+    if nseg:
+        p1, p2 = env.p1, env.p2
+        d = p2 - p1
+        seglen = np.hypot(d[:, 0], d[:, 1])
+        nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / seglen[:, None]
+        off = np.einsum("ij,ij->i", nrm, p1)
+        dt = tpos @ nrm.T - off  # signed distances of tx, rx to each line
+        dr = rpos @ nrm.T - off
+        same = (dt * dr > 0.0) & env.sonar_visible[None, :]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = dt / (dt + dr)
+        mirror = rpos[:, None, :] - 2.0 * dr[:, :, None] * nrm[None, :, :]  # (P, S, 2)
+        q = tpos[:, None, :] + u[:, :, None] * (mirror - tpos[:, None, :])
+        w = np.einsum("psk,sk->ps", q - p1[None], d) / (seglen * seglen)[None]
+        on = same & (w >= 0.0) & (w <= 1.0)
+        length = np.hypot(*(mirror - tpos[:, None, :]).transpose(2, 0, 1))
+        vq = q - tpos[:, None, :]
+        at = _wrap(np.arctan2(vq[..., 1], vq[..., 0]) - th[:, None])
+        vq = q - rpos[:, None, :]
+        ar = _wrap(np.arctan2(vq[..., 1], vq[..., 0]) - rh[:, None])
+        ok = on & (np.abs(at) <= half + 1e-12) & (np.abs(ar) <= half + 1e-12)
+        lim = lmax0 * env.reflectivity[None, :]
+        if attenuation:
+            lim = lim * rad.gain(at) * rad.gain(ar)
+        ok &= length <= lim
+        ok &= ~(direct[:, None] & (length < 2.0 * ring.range_min))
+        pi, si = np.nonzero(ok)
+        if pi.size:
+            qq = q[pi, si]
+            excl = occ[None, :] == si[:, None]
+            hit = _blocked(tpos[pi], qq, q1, q2, excl, end_b=True)
+            hit |= _blocked(rpos[pi], qq, q1, q2, excl, end_b=True)
+            ok[pi[hit], si[hit]] = False
+        cand_len.append(np.where(ok, length, np.nan))
+
+    # ---- corners (P, C) --------------------------------------------------------------
+    nc = env.corner_count
+    if nc:
+        cp = env.corners
+        vt = cp[None, :, :] - tpos[:, None, :]
+        vr = cp[None, :, :] - rpos[:, None, :]
+        lt = np.hypot(vt[..., 0], vt[..., 1])
+        lr = np.hypot(vr[..., 0], vr[..., 1])
+        length = lt + lr
+        at = _wrap(np.arctan2(vt[..., 1], vt[..., 0]) - th[:, None])
+        ar = _wrap(np.arctan2(vr[..., 1], vr[..., 0]) - rh[:, None])
+        bt = _wrap(np.arctan2(-vt[..., 1], -vt[..., 0]) - env.corner_bisector[None, :])
+        br = _wrap(np.arctan2(-vr[..., 1], -vr[..., 0]) - env.corner_bisector[None, :])
+        ho = env.corner_half_opening[None, :]
+        ok = (np.abs(at) <= half + 1e-12) & (np.abs(ar) <= half + 1e-12)
+        ok &= (np.abs(bt) < ho) & (np.abs(br) < ho)
+        lim = lmax0 * env.corner_reflectivity[None, :]
+        if attenuation:
+            lim = lim * rad.gain(at) * rad.gain(ar)
+        ok &= length <= lim
+        ok &= ~(direct[:, None] & (length < 2.0 * ring.range_min))
+        pi, ci = np.nonzero(ok)
+        if pi.size:
+            pt = cp[ci]
+            excl = (occ[None, :] == env.corner_segments[ci, 0:1]) | (
+                occ[None, :] == env.corner_segments[ci, 1:2]
+            )
+            hit = _blocked(tpos[pi], pt, q1, q2, excl, end_b=True)
+            hit |= _blocked(rpos[pi], pt, q1, q2, excl, end_b=True)
+            ok[pi[hit], ci[hit]] = False
+        cand_len.append(np.where(ok, length, np.nan))
+
+    npath = paths.count
+    if not cand_len:
+        return PathEchoes(
+            np.full((npath, max_echoes), np.nan), np.full((npath, max_echoes), -1, np.int64), nseg
+        )
+    allc = np.concatenate(cand_len, axis=1)
+    return _merge(allc, pulse_us * 1e-6 * ring.speed_of_sound, max_echoes, nseg)
+
+
+def _merge(cand: FloatArray, merge_m: float, k: int, nseg: int) -> PathEchoes:
+    """Ascending echoes; one arriving within a pulse length of the previous one merges."""
+    npath = cand.shape[0]
+    order = np.argsort(cand, axis=1, kind="stable")  # NaN last
+    ls = np.take_along_axis(cand, order, axis=1)
+    fin = np.isfinite(ls)
+    keep = fin.copy()
+    if ls.shape[1] > 1:
+        with np.errstate(invalid="ignore"):
+            keep[:, 1:] &= (ls[:, 1:] - ls[:, :-1]) > merge_m
+    rank = np.cumsum(keep, axis=1) - 1
+    sel = keep & (rank < k)
+    pi, ci = np.nonzero(sel)
+    out = np.full((npath, k), np.nan)
+    feat = np.full((npath, k), -1, dtype=np.int64)
+    out[pi, rank[pi, ci]] = ls[pi, ci]
+    feat[pi, rank[pi, ci]] = order[pi, ci]
+    return PathEchoes(out, feat, nseg)
+
+
+def _blocked(
+    a: FloatArray, b: FloatArray, q1: FloatArray, q2: FloatArray, excl: BoolArray, end_b: bool
+) -> BoolArray:
+    """Whether leg a → b (M legs) crosses any of the segments q1 → q2 (not excluded ones)."""
+    if q1.shape[0] == 0:
+        return np.zeros(a.shape[0], dtype=np.bool_)
+    r = b - a
+    if end_b:
+        ln = np.hypot(r[:, 0], r[:, 1])
+        scale = np.where(ln > LEG_EPS_M, (ln - LEG_EPS_M) / np.maximum(ln, 1e-300), 0.0)
+        r = r * scale[:, None]
+    sv = q2 - q1
+    den = r[:, None, 0] * sv[None, :, 1] - r[:, None, 1] * sv[None, :, 0]
+    wx = q1[None, :, 0] - a[:, None, 0]
+    wy = q1[None, :, 1] - a[:, None, 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (wx * sv[None, :, 1] - wy * sv[None, :, 0]) / den
+        uu = (wx * r[:, None, 1] - wy * r[:, None, 0]) / den
+    hit = (np.abs(den) > 1e-15) & (t > 0.0) & (t < 1.0) & (uu >= 0.0) & (uu <= 1.0) & ~excl
+    return np.asarray(hit.any(axis=1), dtype=np.bool_)
+
+
+def shortest_distances(
+    ring: SensorRing, echoes: PathEchoes, fill: float | None = None
+) -> FloatArray:
+    """Shortest detectable distance per path (7.2): c·t/2 direct, eq. 4.94 cross.
+
+    Paths with no echo get ``fill`` (the dissertation draws them at d_max; default NaN).
+    """
+    d = cross_circle_radius(echoes.length_m[:, 0], ring.paths.half_separation)
+    if fill is not None:
+        d = np.where(np.isfinite(d), d, fill)
+    return np.asarray(d, dtype=np.float64)
+
+
+def _wrap(a: FloatArray) -> FloatArray:
+    return np.asarray((a + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
