@@ -10,10 +10,11 @@ assessment of chapter 7 (simulation-based ``cs``, 7.3; neighborhood-based ``cn``
 overall ``co = λ1·cs + λ2·cn`` with threshold tf, eqs. 7.3–7.6) plugs in here later; until then
 the confidence record says honestly what is known:
 
-* ``simulation`` and ``neighborhood``: ``null`` (not computed);
-* ``overall[i]``: ``0.0`` for a sensor the board reports dead (or all sensors when the supply
-  voltage is missing), ``null`` otherwise (no perceptual evidence yet);
-* ``faulty``: those dead sensors; ``unassessed``: every other sensor.
+* ``simulation``, ``neighborhood`` and ``overall``: ``null`` (not computed; a board check gives
+  no confidence figure, and inventing one would mislead a controller);
+* ``faulty``: the sensors the board reports not connected or not fired (all sensors when the
+  supply voltage is missing); ``unassessed``: every other sensor (no perceptual evidence
+  either way this cycle).
 
 Events are edge-triggered: an entry when a condition starts, a ``cleared`` entry with the same
 kind and sensors when it ends. Pure: no I/O, no asyncio.
@@ -189,11 +190,10 @@ class FaultAssessor:
             )
 
         faulty = set(range(self.count)) if supply_bad else not_ok
-        overall: list[float | None] = [0.0 if i in faulty else None for i in range(self.count)]
         confidence: dict[str, Any] = {
             "simulation": None,
             "neighborhood": None,
-            "overall": overall,
+            "overall": None,
             "faulty": sorted(faulty),
             "unassessed": [i for i in range(self.count) if i not in faulty],
         }

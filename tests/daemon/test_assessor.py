@@ -37,7 +37,7 @@ def test_healthy_cycle_reports_nothing_and_all_unassessed() -> None:
     assert conf["simulation"] is None
     assert conf["faulty"] == []
     assert conf["unassessed"] == list(range(24))
-    assert conf["overall"] == [None] * 24
+    assert conf["overall"] is None
 
 
 def test_sensor_not_ok_warns_once_and_clears() -> None:
@@ -47,7 +47,6 @@ def test_sensor_not_ok_warns_once_and_clears() -> None:
     conf, ev = a.assess(cyc(1, dead=(17,)), now=1.25)
     assert ev == []
     assert conf["faulty"] == [17]
-    assert conf["overall"][17] == 0.0
     assert 17 not in conf["unassessed"]
     _, ev = a.assess(cyc(2), now=1.5)
     assert kinds(ev) == [("cleared", "sensor_not_ok", (17,))]
