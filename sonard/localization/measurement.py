@@ -90,9 +90,7 @@ def predict_targets(ta: TargetArrays, pose: Pose2) -> Predicted:
     return Predicted(z, h, 0.5 * (r + r.transpose(0, 2, 1)), sign)
 
 
-def predict_target(
-    target: MapTarget, pose: Pose2
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+def predict_target(target: MapTarget, pose: Pose2) -> tuple[FloatArray, FloatArray, FloatArray]:
     """ẑ (2,), H (2, 3) and the target's robot-frame covariance (2, 2) for one target."""
     line, cov = target.line.to_robot(pose, target.cov)
     h = target.line.jacobian_to_robot_wrt_pose(pose)

@@ -140,9 +140,7 @@ def differential_noise(u: FloatArray, cfg: LocalizationConfig) -> FloatArray:
     return q
 
 
-def predict_differential(
-    x: FloatArray, u: FloatArray, cfg: LocalizationConfig
-) -> PlantPrediction:
+def predict_differential(x: FloatArray, u: FloatArray, cfg: LocalizationConfig) -> PlantPrediction:
     g = differential_control_jacobian(x, u)
     q = g @ differential_noise(u, cfg) @ g.T
     # the unicycle cannot move sideways, but slip can: a lateral floor keeps Q definite
