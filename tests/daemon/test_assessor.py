@@ -1,12 +1,13 @@
-"""The fault assessment stage: board and link checks, edge-triggered entries."""
+"""The fault assessment stage: link-monitor events, faulty/unassessed sensors, lost pose."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from sonard.acquisition.link_monitor import LinkMonitor
 from sonard.config.model import SonardConfig
-from sonard.cycles.model import DSP_OVERRUN, SUPPLY_OK, Cycle
-from sonard.faults.assessor import FaultAssessor, blind_runs
+from sonard.cycles.model import SUPPLY_OK, Cycle
+from sonard.faults.assessor import FaultAssessor
 from sonard.faults.events import FaultEvent
 
 
@@ -20,63 +21,58 @@ def kinds(events: list[FaultEvent]) -> list[tuple[str, str, tuple[int, ...]]]:
     return [(e.severity, e.kind, e.sensors) for e in events]
 
 
-def test_blind_runs_wrap_on_closed_ring() -> None:
-    dead = [False] * 8
-    for i in (0, 1, 7, 4):
-        dead[i] = True
-    assert sorted(blind_runs(dead, closed=True)) == [(4,), (7, 0, 1)]
-    assert sorted(blind_runs(dead, closed=False)) == [(0, 1), (4,), (7,)]
-    assert blind_runs([True] * 3, closed=True) == [(0, 1, 2)]
-    assert blind_runs([False] * 3, closed=True) == []
-
-
 def test_healthy_cycle_reports_nothing_and_all_unassessed() -> None:
     a = FaultAssessor(SonardConfig())
     conf, events = a.assess(cyc(0), now=1.0)
     assert events == []
     assert conf["simulation"] is None
+    assert conf["overall"] is None
     assert conf["faulty"] == []
     assert conf["unassessed"] == list(range(24))
-    assert conf["overall"] is None
 
 
-def test_sensor_not_ok_warns_once_and_clears() -> None:
-    a = FaultAssessor(SonardConfig())
-    _, ev = a.assess(cyc(0, dead=(17,)), now=1.0)
-    assert kinds(ev) == [("warning", "sensor_not_ok", (17,))]
-    conf, ev = a.assess(cyc(1, dead=(17,)), now=1.25)
-    assert ev == []
-    assert conf["faulty"] == [17]
-    assert 17 not in conf["unassessed"]
-    _, ev = a.assess(cyc(2), now=1.5)
-    assert kinds(ev) == [("cleared", "sensor_not_ok", (17,))]
-
-
-def test_blind_sector_wider_than_configured_is_critical() -> None:
-    a = FaultAssessor(SonardConfig())  # blind_sector_max = 2
-    _, ev = a.assess(cyc(0, dead=(22, 23)), now=1.0)
-    assert [k for k in kinds(ev) if k[0] == "critical"] == []
-    _, ev = a.assess(cyc(1, dead=(22, 23, 0)), now=1.25)
-    assert kinds(ev) == [
-        ("warning", "sensor_not_ok", (0,)),
-        ("critical", "blind_sector", (22, 23, 0)),
+def test_with_the_real_link_monitor_sensor_declared_and_cleared() -> None:
+    cfg = SonardConfig()
+    mon = LinkMonitor.from_config(cfg)
+    a = FaultAssessor(cfg)
+    logged: list[FaultEvent] = []
+    seen_faulty = []
+    for k in range(8):
+        c = cyc(k, dead=(17,) if 1 <= k <= 4 else ())
+        conf, ev = a.assess(c, mon.on_cycle(c, 0.25 * k), now=float(k))
+        logged += ev
+        seen_faulty.append(conf["faulty"])
+    assert kinds(logged) == [
+        ("warning", "sensor_not_ok", (17,)),
+        ("cleared", "sensor_not_ok", (17,)),
     ]
-    _, ev = a.assess(cyc(2, dead=(23,)), now=1.5)
-    assert ("cleared", "blind_sector", (22, 23, 0)) in kinds(ev)
+    assert seen_faulty[0] == []
+    assert seen_faulty[1] == [17]  # not fired this cycle: faulty now, before the debounce
+    assert seen_faulty[5] == [17]  # fires again, still declared until the clearing
+    assert seen_faulty[7] == []
 
 
-def test_supply_overrun_localization_and_link_passthrough() -> None:
+def test_supply_makes_every_sensor_faulty() -> None:
+    a = FaultAssessor(SonardConfig())
+    conf, _ = a.assess(cyc(0, flags=0))
+    assert conf["faulty"] == list(range(24))
+    assert conf["unassessed"] == []
+    sup = FaultEvent(1.0, "critical", "supply_voltage", "missing")
+    a.assess(cyc(1, flags=0), [sup])
+    conf, _ = a.assess(cyc(2))  # flag back, not yet cleared by the monitor
+    assert conf["faulty"] == list(range(24))
+    conf, _ = a.assess(cyc(3), [FaultEvent(2.0, "cleared", "supply_voltage", "back")])
+    assert conf["faulty"] == []
+
+
+def test_localization_lost_and_link_passthrough() -> None:
     a = FaultAssessor(SonardConfig())
     link = FaultEvent(1.0, "warning", "crc_storm", "5 CRC errors/s", evidence={"rate": 5.0})
-    conf, ev = a.assess(cyc(0, flags=DSP_OVERRUN), [link], pose_lost=True, now=1.0)
-    assert kinds(ev) == [
-        ("warning", "crc_storm", ()),
-        ("critical", "supply_voltage", ()),
-        ("warning", "dsp_overrun", ()),
-        ("warning", "localization_lost", ()),
-    ]
-    assert conf["faulty"] == list(range(24))
+    _, ev = a.assess(cyc(0), [link], pose_lost=True, now=1.0)
+    assert kinds(ev) == [("warning", "crc_storm", ()), ("warning", "localization_lost", ())]
     _, ev = a.assess(cyc(1), pose_lost=None, now=1.25)
-    assert kinds(ev) == [("cleared", "supply_voltage", ()), ("cleared", "dsp_overrun", ())]
-    _, ev = a.assess(cyc(2), pose_lost=False, now=1.5)
+    assert ev == []
+    _, ev = a.assess(cyc(2), pose_lost=True, now=1.5)
+    assert ev == []
+    _, ev = a.assess(cyc(3), pose_lost=False, now=1.75)
     assert kinds(ev) == [("cleared", "localization_lost", ())]

@@ -1,0 +1,1 @@
+"""The sonard daemon: acquisition → processing → fault assessment → Zenoh (``sonard run``)."""
