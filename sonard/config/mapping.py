@@ -1,8 +1,8 @@
-"""``[mapping]``: global map building (dissertation chapter 6)."""
+"""``[mapping]``: global map building (dissertation chapter 6; docs/mapping.md)."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field
 
@@ -10,5 +10,46 @@ from sonard.config.base import Section
 
 
 class MappingConfig(Section):
+    """Keys of the global line map.
+
+    - ``rho_step_m``, ``theta_step_rad``: cell of the clustering-fusion grid in parameter space
+      (6.4.1: 0.10 m × 0.0628 rad); also the ``similar`` thresholds (Song & Tang: ds, θs) of the
+      incremental merge of a new segment into a map segment.
+    - ``merge_gate_chi2``: a segment whose midpoint is within ``rho_step_m`` of a map line
+      also merges when the two lines agree within this χ² (2 dof; 9.21 = 99 %), since sonar
+      lines are noisy in angle; 0 keeps only the grid thresholds.
+    - ``fusion``: ``clustering`` (6.4.1) or ``regression`` (6.4.2) for :meth:`consolidate`.
+    - ``regression_rmse_m``: RMSE threshold of the cumulative regression fusion (6.4.2: 0.02 m).
+    - ``link_min_m``, ``link_motion_factor``: Delaunay edges of the region formation (6.3) link
+      two segments when shorter than max(link_min_m, link_motion_factor × distance moved
+      between successive scans).
+    - ``max_gap_m``: collinear pieces further apart along the line stay separate segments
+      (Song & Tang's dp, "the minimum width the mobile robot can pass through").
+    - ``min_observations``: a segment is published (targets, map file) once observed this
+      often; prior-map segments always are.
+    - ``min_length_m``: shorter segments are not published.
+    - ``min_sigma_rho_m``, ``min_sigma_theta_rad``: floor of a map segment's (ρ, θ) standard
+      deviations; repeated observations from poses with correlated errors are not independent.
+    - ``laser_unmerged_ttl_s``: laser-only segments observed once are discarded after this
+      (6.5.3: unmergeable laser segments are discarded, unmergeable sonar segments are kept).
+    - ``max_segments``: cap of the map size; the oldest once-observed segments go first.
+    - ``hash_cell_m``: cell of the spatial hash used to find a new segment's neighbours.
+    - ``consolidate_period_s``: how often the daemon runs the full fusion pass.
+    """
+
     rho_step_m: Annotated[float, Field(gt=0.0)] = 0.10
-    theta_step_rad: Annotated[float, Field(gt=0.0)] = 0.0628
+    theta_step_rad: Annotated[float, Field(gt=0.0, lt=1.6)] = 0.0628
+    merge_gate_chi2: Annotated[float, Field(ge=0.0)] = 9.21
+    fusion: Literal["clustering", "regression"] = "clustering"
+    regression_rmse_m: Annotated[float, Field(gt=0.0)] = 0.02
+    link_min_m: Annotated[float, Field(gt=0.0)] = 0.5
+    link_motion_factor: Annotated[float, Field(ge=0.0)] = 2.0
+    max_gap_m: Annotated[float, Field(ge=0.0)] = 0.4
+    min_observations: Annotated[int, Field(ge=1)] = 2
+    min_length_m: Annotated[float, Field(ge=0.0)] = 0.05
+    min_sigma_rho_m: Annotated[float, Field(ge=0.0)] = 0.005
+    min_sigma_theta_rad: Annotated[float, Field(ge=0.0)] = 0.005
+    laser_unmerged_ttl_s: Annotated[float, Field(gt=0.0)] = 10.0
+    max_segments: Annotated[int, Field(ge=1)] = 5000
+    hash_cell_m: Annotated[float, Field(gt=0.0)] = 1.0
+    consolidate_period_s: Annotated[float, Field(gt=0.0)] = 1.0

@@ -1,0 +1,276 @@
+"""The incrementally built global line map (dissertation chapter 6, docs/mapping.md).
+
+Each cycle :meth:`GlobalMap.integrate` moves the new segments to the world frame (6.2) and
+merges each into a neighbouring map segment it is ``similar`` to (Song & Tang's ``similar``
+and Kalman ``merge``), found through a spatial hash, or keeps it as a new segment; the cost is
+bounded by the number of lines times the few segments near them. :meth:`consolidate`, run at a
+lower rate, is the chapter's full fusion over the map: regions by Delaunay triangulation (6.3),
+then clustering (6.4.1) or regression (6.4.2) fusion inside every region touched since the last
+run; unmergeable sonar segments are kept, unmergeable laser segments discarded (6.5.3).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from sonard.config.mapping import MappingConfig
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import Line
+from sonard.geometry.pose import Pose2
+from sonard.localization.types import PoseEstimate
+from sonard.mapping.fusion import (
+    FloatArray,
+    MapLine,
+    cluster_fusion,
+    extent,
+    floor_cov,
+    merge_into,
+    regions,
+    regression_fusion,
+    similar,
+)
+from sonard.mapping.transform import line_to_world
+from sonard.mapping.types import MapTarget
+from sonard.maps.model import LineMap, MapSegment
+
+_LASER = frozenset({"laser"})
+_PRIOR = "prior"
+
+
+class GlobalMap:
+    """World-frame line map with (ρ, θ) covariances and observation counts."""
+
+    def __init__(self, cfg: MappingConfig | None = None) -> None:
+        self.cfg = cfg or MappingConfig()
+        self._lines: dict[int, MapLine] = {}
+        self._hash: dict[tuple[int, int], set[int]] = {}
+        self._cells: dict[int, list[tuple[int, int]]] = {}
+        self._next_id = [0]
+        self._dirty: set[int] = set()
+        self._priors: list[MapSegment] = []
+        self._last_pose: Pose2 | None = None
+        self._max_step = 0.0
+        self._t = 0.0
+        self.revision = 0  # bumps whenever the map changes (the daemon publishes on change)
+
+    # ------------------------------------------------------------------ construction
+
+    @classmethod
+    def from_line_map(cls, line_map: LineMap, cfg: MappingConfig | None = None) -> GlobalMap:
+        """Start from a prior map; segments without ``cov`` are stationary (never move)."""
+        gm = cls(cfg)
+        for k, seg in enumerate(line_map.segments):
+            gm._priors.append(seg)
+            line = seg.line
+            cov: FloatArray | None = None
+            if seg.cov is not None:
+                cov = np.array(seg.cov, dtype=np.float64)
+                r, th = seg.extra.get("rho_m"), seg.extra.get("theta_rad")
+                if isinstance(r, int | float) and isinstance(th, int | float):
+                    line = Line.normalized(float(r), float(th))
+            q1, q2 = extent(line, np.array([seg.p1, seg.p2], dtype=np.float64))
+            methods = frozenset(seg.source.split("+")) if seg.source else frozenset({_PRIOR})
+            gm._put(MapLine(
+                id=gm._take_id(), rho=line.rho, theta=line.theta, cov=cov, p1=q1, p2=q2,
+                observations=seg.observations or 0, methods=methods, first_t=0.0, last_t=0.0,
+                prior=k,
+            ))
+        gm._dirty.clear()
+        return gm
+
+    # ------------------------------------------------------------------ per cycle
+
+    def integrate(self, estimate: PoseEstimate, lines: Sequence[ExtractedLine], t: float) -> None:
+        """Add one cycle's robot-frame lines seen from ``estimate`` (laser pseudo lines skipped)."""
+        pose = estimate.pose
+        if self._last_pose is not None:
+            step = math.hypot(pose.x - self._last_pose.x, pose.y - self._last_pose.y)
+            self._max_step = max(self._max_step, step)
+        self._last_pose = pose
+        self._t = max(self._t, t)
+        pose_cov: FloatArray | None = np.asarray(estimate.cov, dtype=np.float64)
+        if pose_cov is not None and (
+                pose_cov.shape != (3, 3) or not np.all(np.isfinite(pose_cov))):
+            pose_cov = None
+        cfg = self.cfg
+        floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
+        for ln in lines:
+            if ln.pseudo:
+                continue
+            cov_r = np.asarray(ln.cov, dtype=np.float64)
+            ends_r = np.array([ln.p1, ln.p2], dtype=np.float64)
+            if (cov_r.shape != (2, 2) or not np.all(np.isfinite(cov_r))
+                    or not np.all(np.isfinite(ends_r))):
+                continue
+            line_w, cov_w = line_to_world(ln.line, cov_r, pose, pose_cov)  # 6.2
+            cov_w = floor_cov(cov_w, *floor)
+            ends = line_w.project(pose.to_world(ends_r))  # eq. 6.2, then onto the line
+            methods = frozenset({ln.method})
+            best: tuple[float, int] | None = None
+            for sid in self._near(ends):
+                score = similar(self._lines[sid], line_w, cov_w, ends, cfg.rho_step_m,
+                                cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2)
+                if score is not None and (best is None or score < best[0]):
+                    best = (score, sid)
+            if best is not None:
+                merged = merge_into(self._lines[best[1]], line_w.rho, line_w.theta, cov_w, ends,
+                                    1, methods, t, floor)
+                self._put(merged)
+            else:
+                q1, q2 = extent(line_w, ends)
+                self._put(MapLine(
+                    id=self._take_id(), rho=line_w.rho, theta=line_w.theta, cov=cov_w,
+                    p1=q1, p2=q2, observations=1, methods=methods, first_t=t, last_t=t,
+                ))
+
+    def consolidate(self, t: float | None = None) -> None:
+        """The full fusion pass (6.3–6.4) over regions touched since the last call."""
+        now = self._t if t is None else t
+        cfg = self.cfg
+        self._prune(now)
+        if not self._dirty or len(self._lines) < 2:
+            self._dirty.clear()
+            self._max_step = 0.0
+            return
+        ids = list(self._lines)
+        segs = [self._lines[i] for i in ids]
+        ends = np.array([[s.p1, s.p2] for s in segs], dtype=np.float64)
+        link = max(cfg.link_min_m, cfg.link_motion_factor * self._max_step)
+        labels = regions(ends, link)
+        touched = {int(labels[k]) for k, i in enumerate(ids) if i in self._dirty}
+        floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
+        for lab in touched:
+            members = [segs[k] for k in np.flatnonzero(labels == lab)]
+            if len(members) < 2:
+                continue
+            if cfg.fusion == "clustering":
+                fused = cluster_fusion(members, self._next_id, cfg.rho_step_m,
+                                       cfg.theta_step_rad, floor, cfg.max_gap_m,
+                                       cfg.merge_gate_chi2)
+            else:
+                fused = regression_fusion(members, self._next_id, cfg.regression_rmse_m,
+                                          floor, cfg.max_gap_m)
+            keep = {m.id for m in fused}
+            for m in members:
+                if m.id not in keep:
+                    self._drop(m.id)
+            for m in fused:
+                if self._lines.get(m.id) is not m:
+                    self._put(m)
+        self._dirty.clear()
+        self._max_step = 0.0
+
+    # ------------------------------------------------------------------ outputs
+
+    def __len__(self) -> int:
+        return len(self._lines)
+
+    def segments(self) -> list[MapLine]:
+        """Every map segment, published or not, by id."""
+        return [self._lines[i] for i in sorted(self._lines)]
+
+    def published(self) -> list[MapLine]:
+        """Segments observed at least ``min_observations`` times (prior segments always)."""
+        cfg = self.cfg
+        return [
+            m for m in self.segments()
+            if (m.prior is not None or m.observations >= cfg.min_observations)
+            and m.length >= cfg.min_length_m
+        ]
+
+    def targets(self) -> list[MapTarget]:
+        """World-frame targets for the localizer; ``cov`` None for stationary prior segments."""
+        return [
+            MapTarget(id=m.id, line=m.line, p1=m.p1, p2=m.p2,
+                      cov=None if m.cov is None else m.cov.copy(), observations=m.observations)
+            for m in self.published()
+        ]
+
+    def to_line_map(self) -> LineMap:
+        """The published map as a :class:`LineMap` (round-trips through the map file)."""
+        out = []
+        for m in self.published():
+            prior = self._priors[m.prior] if m.prior is not None else None
+            extra = {} if prior is None else {
+                k: v for k, v in prior.extra.items() if k not in ("rho_m", "theta_rad")}
+            extra["rho_m"] = m.rho
+            extra["theta_rad"] = m.theta
+            if m.methods == {_PRIOR} and prior is not None and prior.source is None:
+                source = None
+            else:
+                source = "+".join(sorted(m.methods))
+            obs: int | None = m.observations
+            if prior is not None and prior.observations is None and m.observations == 0:
+                obs = None
+            cov = None if m.cov is None else (
+                (float(m.cov[0, 0]), float(m.cov[0, 1])), (float(m.cov[1, 0]), float(m.cov[1, 1])))
+            out.append(MapSegment(
+                p1=m.p1, p2=m.p2,
+                laser_visible=True if prior is None else prior.laser_visible,
+                sonar_visible=True if prior is None else prior.sonar_visible,
+                reflectivity=1.0 if prior is None else prior.reflectivity,
+                cov=cov, observations=obs, source=source, extra=extra,
+            ))
+        return LineMap(tuple(out))
+
+    # ------------------------------------------------------------------ internals
+
+    def _take_id(self) -> int:
+        self._next_id[0] += 1
+        return self._next_id[0] - 1
+
+    def _cells_for(self, pts: FloatArray) -> list[tuple[int, int]]:
+        margin = self.cfg.max_gap_m + self.cfg.rho_step_m
+        c = self.cfg.hash_cell_m
+        lo = np.floor((pts.min(axis=0) - margin) / c).astype(int)
+        hi = np.floor((pts.max(axis=0) + margin) / c).astype(int)
+        return [(i, j) for i in range(lo[0], hi[0] + 1) for j in range(lo[1], hi[1] + 1)]
+
+    def _near(self, ends: FloatArray) -> set[int]:
+        out: set[int] = set()
+        for cell in self._cells_for(ends):
+            out |= self._hash.get(cell, set())
+        return out
+
+    def _put(self, m: MapLine) -> None:
+        if m.id in self._lines:
+            self._unhash(m.id)
+        self._lines[m.id] = m
+        cells = self._cells_for(np.array([m.p1, m.p2]))
+        self._cells[m.id] = cells
+        for cell in cells:
+            self._hash.setdefault(cell, set()).add(m.id)
+        self._dirty.add(m.id)
+        self.revision += 1
+
+    def _unhash(self, sid: int) -> None:
+        for cell in self._cells.pop(sid, []):
+            bucket = self._hash.get(cell)
+            if bucket is not None:
+                bucket.discard(sid)
+                if not bucket:
+                    del self._hash[cell]
+
+    def _drop(self, sid: int) -> None:
+        self._unhash(sid)
+        del self._lines[sid]
+        self._dirty.discard(sid)
+        self.revision += 1
+
+    def _prune(self, now: float) -> None:
+        """6.5.3 for laser segments, then the size cap (oldest once-seen segments first)."""
+        ttl = self.cfg.laser_unmerged_ttl_s
+        for m in list(self._lines.values()):
+            if (m.prior is None and m.observations <= 1 and m.methods == _LASER
+                    and now - m.last_t > ttl):
+                self._drop(m.id)
+        excess = len(self._lines) - self.cfg.max_segments
+        if excess > 0:
+            victims = sorted((m for m in self._lines.values() if m.prior is None),
+                             key=lambda m: (m.observations, m.last_t))
+            for m in victims[:excess]:
+                self._drop(m.id)
+
