@@ -55,7 +55,8 @@ def test_two_noisy_observations_fuse_into_one(observe, rng) -> None:  # type: ig
         assert np.linalg.det(m.cov) < np.linalg.det(cw)
     assert on_wall(m.line, wall)
     [t] = gm.targets()
-    assert t.observations == 2 and t.cov is not None
+    assert t.observations == 2
+    assert t.cov is not None
 
 
 def test_single_observation_is_kept_but_not_published(observe) -> None:  # type: ignore[no-untyped-def]
@@ -117,7 +118,8 @@ def test_consolidate_merges_overlapping_map_segments(observe) -> None:  # type: 
     gm.consolidate()
     assert len(gm) == 1
     m = gm.segments()[0]
-    assert m.observations == 3 and m.length == pytest.approx(4.0, abs=1e-6)
+    assert m.observations == 3
+    assert m.length == pytest.approx(4.0, abs=1e-6)
 
 
 def test_distinct_walls_at_a_corner_and_a_doorway_stay_apart(observe) -> None:  # type: ignore[no-untyped-def]
@@ -158,7 +160,8 @@ def test_prior_segments_without_cov_are_stationary(observe, rng) -> None:  # typ
         gm.consolidate()
     [t] = gm.targets()
     assert t.cov is None
-    assert t.line.rho == pytest.approx(2.0) and t.line.theta == pytest.approx(0.0)
+    assert t.line.rho == pytest.approx(2.0)
+    assert t.line.theta == pytest.approx(0.0)
     assert min(t.p1[1], t.p2[1]) < -1.3  # the extent grew
     assert t.observations == 10
 
@@ -173,7 +176,9 @@ def test_round_trip_through_the_map_file(observe, rng, tmp_path: Path) -> None: 
     lm = gm.to_line_map()
     assert len(lm.segments) == 2
     for s in lm.segments:
-        assert s.cov is not None and s.observations == 6 and s.source == "psc"
+        assert s.cov is not None
+        assert s.observations == 6
+        assert s.source == "psc"
         assert {"rho_m", "theta_rad"} <= set(s.extra)
     f = tmp_path / "map.json"
     write_map(f, lm)
@@ -181,9 +186,11 @@ def test_round_trip_through_the_map_file(observe, rng, tmp_path: Path) -> None: 
     lm2 = back.to_line_map()
     assert len(lm2.segments) == len(lm.segments)
     for a, b in zip(lm.segments, lm2.segments, strict=True):
-        assert a.p1 == pytest.approx(b.p1, abs=1e-12) and a.p2 == pytest.approx(b.p2, abs=1e-12)
+        assert a.p1 == pytest.approx(b.p1, abs=1e-12)
+        assert a.p2 == pytest.approx(b.p2, abs=1e-12)
         assert np.allclose(a.cov, b.cov, rtol=0, atol=1e-15)
-        assert a.observations == b.observations and a.source == b.source
+        assert a.observations == b.observations
+        assert a.source == b.source
         assert a.extra["rho_m"] == pytest.approx(b.extra["rho_m"], abs=1e-12)
     # a continued SLAM map: targets keep their covariance; a prior without cov stays fixed
     assert all(t.cov is not None for t in back.targets())
@@ -194,12 +201,17 @@ def test_prior_round_trip_keeps_extras(tmp_path: Path) -> None:
                                 extra={"name": "glass"}),))
     lm = GlobalMap.from_line_map(prior).to_line_map()
     [s] = lm.segments
-    assert not s.laser_visible and s.reflectivity == 0.5 and s.extra["name"] == "glass"
-    assert s.cov is None and s.observations is None and s.source is None
+    assert not s.laser_visible
+    assert s.reflectivity == 0.5
+    assert s.extra["name"] == "glass"
+    assert s.cov is None
+    assert s.observations is None
+    assert s.source is None
     f = tmp_path / "m.json"
     write_map(f, lm)
     [s2] = load_map(f).segments
-    assert s2.extra["name"] == "glass" and not s2.laser_visible
+    assert s2.extra["name"] == "glass"
+    assert not s2.laser_visible
 
 
 def test_map_size_bounded_over_1000_observations(observe, rng) -> None:  # type: ignore[no-untyped-def]
@@ -223,5 +235,6 @@ def test_map_size_bounded_over_1000_observations(observe, rng) -> None:  # type:
     for w in walls:
         [m] = [m for m in gm.published() if on_wall(m.line, w)]
         assert m.observations > 900
-        assert m.cov is not None and m.cov[0, 0] >= 0.005**2 * 0.999
+        assert m.cov is not None
+        assert m.cov[0, 0] >= 0.005**2 * 0.999
     assert elapsed < 10.0  # 1000 cycles incl. 250 consolidations
