@@ -26,6 +26,7 @@ class PSCConfig(Section):
     fir_cutoff: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.2  # fc / fN (eq. 4.13)
     threshold: Annotated[float, Field(gt=0.0)] = 0.5
     min_paths: Annotated[int, Field(ge=1)] = 3  # distinct echo paths a cluster needs
+    weighting: Literal["none", "occupancy"] = "occupancy"  # centre: plain or B-weighted mean
 
     @model_validator(mode="after")
     def _odd_filter(self) -> PSCConfig:
@@ -35,22 +36,30 @@ class PSCConfig(Section):
 
 
 class TRConfig(Section):
+    """Tangential regression (4.3.2): solver, window of n ≥ 6 echoes (heuristic of the text,
+    a line needs n ≥ 3), RMSE < 0.02 m; ``range_sigma_min_m`` floors the residual σ used for
+    the (ρ, θ) covariance (noise-free windows would otherwise claim zero uncertainty)."""
+
     solver: Literal["exact", "approximate", "1d"] = "exact"
-    min_window: Annotated[int, Field(ge=2)] = 6
+    min_window: Annotated[int, Field(ge=3)] = 6
     rmse_max_m: Annotated[float, Field(gt=0.0)] = 0.02
+    range_sigma_min_m: Annotated[float, Field(gt=0.0)] = 0.005
 
 
 class LaserLinesConfig(Section):
     """Laser split-and-merge (4.2).
 
     ``transitions_deg``: bearings (robot frame) where one scanner's field ends and the other's
-    begins (two antipodal scanners: 0 and 180); empty for a single 360° scanner.
+    begins (two antipodal scanners: 0 and 180); empty for a single 360° scanner. A segment
+    whose first and last samples lie on either side of one, each within
+    ``transition_tol_deg`` of it, is a pseudo segment.
     """
 
     rmse_max_m: Annotated[float, Field(gt=0.0)] = 0.02
     pseudo_rho_m: Annotated[float, Field(ge=0.0)] = 0.4
     range_sigma_m: Annotated[float, Field(gt=0.0)] = 0.01
     transitions_deg: list[float] = Field(default_factory=list)
+    transition_tol_deg: Annotated[float, Field(ge=0.0)] = 3.0  # "coincide with" a limit angle
     min_points: Annotated[int, Field(ge=2)] = 2  # a group this small is still a line
 
 

@@ -163,7 +163,8 @@ def psc_stages(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> PSCStages:
     point_cluster = np.full((e_count, n_points), -1, dtype=np.int64)
     lines: list[ExtractedLine] = []
     if count:
-        lines = _clusters(echoes, arcs, cell, count, cfg, point_cluster)
+        weight = grid_b.reshape(-1)[flat] if cfg.weighting == "occupancy" else None
+        lines = _clusters(echoes, arcs, cell, count, cfg, point_cluster, weight)
     return PSCStages(arcs, grid_a, grid_b, labels, point_cluster, tuple(lines), rstep, tstep)
 
 
@@ -174,17 +175,24 @@ def _clusters(
     count: int,
     cfg: PSCConfig,
     point_cluster: IntArray,
+    weight: FloatArray | None,
 ) -> list[ExtractedLine]:
-    """Centres (4.15, 4.16), covariances (4.17), end points and paths of each component."""
+    """Centres (4.15, 4.16), covariances (4.17), end points and paths of each component.
+
+    With ``weight`` (the filtered occupancy of each point's cell) the centres are weighted
+    means; without, the text's plain means.
+    """
     e_idx, p_idx = np.nonzero(cell)
     lab = cell[e_idx, p_idx] - 1
     rho = arcs.rho[e_idx, p_idx]
     theta = arcs.theta[e_idx, p_idx]
     n = np.bincount(lab, minlength=count).astype(np.float64)
-    rho_c = np.bincount(lab, rho, count) / np.maximum(n, 1.0)  # eq. 4.15
+    w = np.ones_like(rho) if weight is None else weight[e_idx, p_idx]
+    wsum = np.maximum(np.bincount(lab, w, count), 1e-300)
+    rho_c = np.bincount(lab, w * rho, count) / wsum  # eq. 4.15
     # eq. 4.16 as a circular mean: θ is an angle and a cluster may straddle ±π
     theta_c = np.arctan2(
-        np.bincount(lab, np.sin(theta), count), np.bincount(lab, np.cos(theta), count)
+        np.bincount(lab, w * np.sin(theta), count), np.bincount(lab, w * np.cos(theta), count)
     )
     dr = rho - rho_c[lab]
     dt = wrap_angles(theta - theta_c[lab])

@@ -1,0 +1,210 @@
+"""Polygonal model from a laser scan by orthogonal regression (dissertation 4.2, Fig. 4.4–4.6).
+
+The scan (robot frame) is one list of points in bearing order. From the first point on, the
+list up to its end is fitted (eq. 4.3–4.12); while the RMSE exceeds the threshold the list is
+cut at the point farthest from the chord through its first and last point, and the part up
+to that point is fitted again. An accepted group ends at its dividing point, which starts the
+next group. A full 360° scan is then closed by fusing the last and the first group (Fig. 4.6).
+Consecutive lines are intersected into segments; segments with ρ < 0.4 m or bridging a scanner
+transition are pseudo segments.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.extraction import LaserLinesConfig
+from sonard.cycles.model import LaserScan
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import Line, wrap_angle
+
+FloatArray = NDArray[np.float64]
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Fit:
+    """An orthogonal regression line (eq. 4.4–4.6) and its RMSE (4.12)."""
+
+    rho: float
+    theta: float
+    rmse: float
+
+
+def fit_line(pts: FloatArray) -> Fit:
+    """Closed-form orthogonal regression of points (n, 2).
+
+    θ = ½·atan2(−2 Sxy, Syy − Sxx) (4.5), ρ = x̄ cos θ + ȳ sin θ (4.4),
+    SSE = ½ (Sxx + Syy − sqrt(4 Sxy² + (Syy − Sxx)²)) (4.6), RMSE = sqrt(SSE / n) (4.12).
+    """
+    n = pts.shape[0]
+    mean = pts.mean(axis=0)
+    d = pts - mean
+    sxx = float(d[:, 0] @ d[:, 0])  # eq. 4.9
+    syy = float(d[:, 1] @ d[:, 1])  # eq. 4.10
+    sxy = float(d[:, 0] @ d[:, 1])  # eq. 4.11
+    theta = 0.5 * math.atan2(-2.0 * sxy, syy - sxx)
+    rho = float(mean[0]) * math.cos(theta) + float(mean[1]) * math.sin(theta)
+    sse = 0.5 * (sxx + syy - math.sqrt(4.0 * sxy * sxy + (syy - sxx) ** 2))
+    return Fit(rho, theta, math.sqrt(max(sse, 0.0) / n))
+
+
+def _farthest(pts: FloatArray, i: int, j: int) -> int:
+    """Index in (i, j) of the point farthest from the chord through points i and j."""
+    a, b = pts[i], pts[j]
+    d = b - a
+    norm = math.hypot(float(d[0]), float(d[1]))
+    mid = pts[i + 1 : j]
+    if norm == 0.0:
+        dist = np.hypot(mid[:, 0] - a[0], mid[:, 1] - a[1])
+    else:
+        dist = np.abs(d[0] * (mid[:, 1] - a[1]) - d[1] * (mid[:, 0] - a[0])) / norm
+    return i + 1 + int(np.argmax(dist))
+
+
+def split_groups(
+    pts: FloatArray, rmse_max: float, split_first: bool = False
+) -> list[tuple[int, int]]:
+    """Groups [i, j] (inclusive, sharing their dividing points) of the points in order.
+
+    ``split_first``: cut the whole list once before the first fit (a closed 360° scan is never
+    one line; the text draws the first chord through the first and last sample).
+    """
+    m = pts.shape[0]
+    groups: list[tuple[int, int]] = []
+    start = 0
+    first = split_first
+    while start < m - 1:
+        end = m - 1
+        if first and end - start >= 2:
+            end = _farthest(pts, start, end)
+        first = False
+        while end - start >= 2 and fit_line(pts[start : end + 1]).rmse >= rmse_max:
+            end = _farthest(pts, start, end)
+        groups.append((start, end))
+        start = end
+    return groups
+
+
+def _intersect(a: Line, b: Line) -> Point | None:
+    det = math.sin(b.theta - a.theta)
+    if abs(det) < math.sin(math.radians(5.0)):
+        return None  # nearly parallel: the intersection says nothing
+    x = (a.rho * math.sin(b.theta) - b.rho * math.sin(a.theta)) / det
+    y = (b.rho * math.cos(a.theta) - a.rho * math.cos(b.theta)) / det
+    return (x, y)
+
+
+def _project(line: Line, p: FloatArray) -> Point:
+    q = line.project(p)
+    return (float(q[0]), float(q[1]))
+
+
+def line_covariance(
+    line: Line, pts: FloatArray, bearings: FloatArray, sigma_r: float
+) -> FloatArray:
+    """(ρ, θ) covariance of a regression line from the range noise of its points.
+
+    A point's range error σr moves it by σr·|cos α| across the line (α between the beam and
+    the normal). Rotating about the centroid and shifting along the normal are independent:
+    var θ = σ²/Σ(tᵢ − t̄)², var ρ = σ²/n + t̄²·var θ, cov = t̄·var θ with t the coordinate
+    along the line direction (−sin θ, cos θ) and σ² the mean perpendicular variance.
+    """
+    c, s = math.cos(line.theta), math.sin(line.theta)
+    cos_a = np.cos(bearings - line.theta)
+    sigma2 = float(np.mean((sigma_r * cos_a) ** 2))
+    sigma2 = max(sigma2, (0.1 * sigma_r) ** 2)
+    t = -pts[:, 0] * s + pts[:, 1] * c
+    tm = float(t.mean())
+    stt = max(float(((t - tm) ** 2).sum()), 1e-12)
+    var_t = sigma2 / stt
+    n = pts.shape[0]
+    return np.array([[sigma2 / n + tm * tm * var_t, tm * var_t], [tm * var_t, var_t]])
+
+
+def extract_laser(scan: LaserScan, cfg: LaserLinesConfig) -> list[ExtractedLine]:
+    """Real and pseudo segments of a scan's polygonal model (robot frame)."""
+    ok = np.isfinite(scan.ranges) & (scan.ranges > 0.0)
+    bearings = scan.angles[ok]
+    r = scan.ranges[ok]
+    pts = np.stack([r * np.cos(bearings), r * np.sin(bearings)], axis=1)
+    m = pts.shape[0]
+    if m < 2:
+        return []
+    span = abs(scan.angle_increment) * scan.ranges.shape[0]
+    closed = span >= 2.0 * math.pi - 1.5 * abs(scan.angle_increment)
+    groups = split_groups(pts, cfg.rmse_max_m, split_first=closed)
+    if closed and len(groups) >= 2:
+        groups = _fuse(pts, groups, cfg.rmse_max_m)
+    lines = []
+    for i, j in groups:
+        idx = _indices(i, j, m)
+        f = fit_line(pts[idx])
+        lines.append((Line.normalized(f.rho, f.theta), idx))
+    return _segments(lines, pts, bearings, closed, cfg)
+
+
+def _indices(i: int, j: int, m: int) -> NDArray[np.int64]:
+    """Point indices of group [i, j]; j < i wraps past the end of the list."""
+    if j >= i:
+        return np.arange(i, j + 1, dtype=np.int64)
+    return np.concatenate([np.arange(i, m), np.arange(0, j + 1)]).astype(np.int64)
+
+
+def _fuse(pts: FloatArray, groups: list[tuple[int, int]], rmse_max: float) -> list[tuple[int, int]]:
+    """Close the polygon: fit the last and first groups as one list (Fig. 4.6)."""
+    m = pts.shape[0]
+    (i_last, _), (_, j_first) = groups[-1], groups[0]
+    idx = _indices(i_last, j_first, m)
+    sub = split_groups(pts[idx], rmse_max)
+    fused = [((i_last + a) % m, (i_last + b) % m) for a, b in sub]
+    return fused + groups[1:-1]  # cyclic order: the fused groups end where groups[1] starts
+
+
+def _segments(
+    lines: list[tuple[Line, NDArray[np.int64]]],
+    pts: FloatArray,
+    bearings: FloatArray,
+    closed: bool,
+    cfg: LaserLinesConfig,
+) -> list[ExtractedLine]:
+    """End points at the intersections of consecutive lines, falling back on the projected
+    end samples where consecutive lines are nearly parallel or meet far from the samples."""
+    n = len(lines)
+    out: list[ExtractedLine] = []
+    transitions = [math.radians(a) for a in cfg.transitions_deg]
+    tol = math.radians(cfg.transition_tol_deg)
+    for k, (line, idx) in enumerate(lines):
+        first, last = pts[idx[0]], pts[idx[-1]]
+        p1 = _end(line, lines[k - 1][0] if closed or k > 0 else None, first)
+        p2 = _end(line, lines[(k + 1) % n][0] if closed or k < n - 1 else None, last)
+        pseudo = line.rho < cfg.pseudo_rho_m or _bridges(
+            bearings[idx[0]], bearings[idx[-1]], transitions, tol
+        )
+        if idx.shape[0] < cfg.min_points:
+            continue
+        cov = line_covariance(line, pts[idx], bearings[idx], cfg.range_sigma_m)
+        out.append(ExtractedLine("laser", line, cov, p1, p2, (), pseudo))
+    return out
+
+
+def _end(line: Line, other: Line | None, sample: FloatArray) -> Point:
+    if other is not None:
+        q = _intersect(line, other)
+        if q is not None and math.hypot(q[0] - sample[0], q[1] - sample[1]) <= 0.5:
+            return q
+    return _project(line, sample)
+
+
+def _bridges(b1: float, b2: float, transitions: list[float], tol: float) -> bool:
+    """Whether a group's first and last samples sit on either side of a scanner transition,
+    each within ``tol`` of it (the endpoints coincide with the scanners' limit angles)."""
+    for a in transitions:
+        d1, d2 = wrap_angle(b1 - a), wrap_angle(b2 - a)
+        if d1 <= 0.0 <= d2 and -d1 <= tol and d2 <= tol:
+            return True
+    return False

@@ -1,0 +1,273 @@
+"""PSC (4.3.1) on echo sets whose times of flight come from exact mirror geometry."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from sonard.config.extraction import ExtractionConfig, PSCConfig
+from sonard.cycles.model import Cycle
+from sonard.extraction import extract
+from sonard.extraction.echoes import EchoSet
+from sonard.extraction.psc import (
+    connected_components,
+    discretise_arcs,
+    extract_psc,
+    fir_kernel,
+    low_pass,
+    psc_stages,
+)
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import Line
+from sonard.geometry.ring import SensorRing
+
+Wall = tuple[tuple[float, float], tuple[float, float]]
+
+
+def xr4000() -> SensorRing:
+    return SensorRing.uniform(
+        24,
+        0.25,
+        math.radians(15.0),
+        0.0,
+        cone=math.radians(60.0),
+        neighbors=3,
+        closed=True,
+        range_min=0.2,
+        range_max=2.0,
+        speed_of_sound=343.4,
+    )
+
+
+def wall_echoes(
+    ring: SensorRing, walls: list[Wall], direct: bool = True
+) -> tuple[Cycle, dict[int, list[tuple[int, int]]]]:
+    """First echo of every path off the nearest wall by the mirror construction.
+
+    A direct echo at distance d takes 2d/c; a cross echo tx → wall → rx takes |tx' − rx|/c
+    with tx' the mirror image of tx; the reflection point must lie on the wall and inside
+    both sensors' cones. Returns the cycle and, per wall, the paths it answered.
+    """
+    pos, head, half = ring.positions, ring.headings, 0.5 * ring.cone
+    recs: list[tuple[int, int, list[float]]] = []
+    seen: dict[int, list[tuple[int, int]]] = {}
+    for tx, rx in ring.neighbor_pairs():
+        if tx == rx and not direct:
+            continue
+        best, who = math.inf, -1
+        for w, (p1, p2) in enumerate(walls):
+            a0, b0 = np.array(p1), np.array(p2)
+            length = float(np.hypot(*(b0 - a0)))
+            u = (b0 - a0) / length
+            n = np.array([-u[1], u[0]])
+            da, db = float((pos[tx] - a0) @ n), float((pos[rx] - a0) @ n)
+            if da * db <= 0.0:
+                continue
+            ta, tb = float((pos[tx] - a0) @ u), float((pos[rx] - a0) @ u)
+            tq = ta + (tb - ta) * abs(da) / (abs(da) + abs(db))
+            if not 0.0 <= tq <= length:
+                continue
+            q = a0 + tq * u
+            ok = True
+            for s in (tx, rx):
+                v = q - pos[s]
+                off = math.remainder(math.atan2(v[1], v[0]) - head[s], 2.0 * math.pi)
+                ok &= abs(off) <= half
+            path = float(np.hypot(*(pos[rx] - (pos[tx] - 2.0 * da * n))))
+            if ok and ring.range_min <= 0.5 * path <= ring.range_max and path < best:
+                best, who = path, w
+        if who >= 0:
+            recs.append((tx, rx, [best / ring.speed_of_sound * 1e6]))
+            seen.setdefault(who, []).append((tx, rx))
+        else:
+            recs.append((tx, rx, []))
+    return Cycle.from_echo_lists(0, 0.0, recs, ring.count), seen
+
+
+def true_line(wall: Wall) -> Line:
+    return Line.through(*wall)
+
+
+def near(line: ExtractedLine, truth: Line, drho: float = 0.015, dtheta_deg: float = 2.0) -> bool:
+    dt = abs(math.remainder(line.line.theta - truth.theta, 2.0 * math.pi))
+    return abs(line.line.rho - truth.rho) <= drho and math.degrees(dt) <= dtheta_deg
+
+
+def run(
+    walls: list[Wall], cfg: PSCConfig | None = None
+) -> tuple[list[ExtractedLine], dict[int, list[tuple[int, int]]]]:
+    ring = xr4000()
+    cycle, seen = wall_echoes(ring, walls)
+    return extract_psc(EchoSet.from_cycle(cycle, ring), ring, cfg or PSCConfig()), seen
+
+
+def test_one_wall_seen_by_many_paths() -> None:
+    wall: Wall = ((1.3, -3.0), (0.9, 3.0))  # oblique, ~1.1 m away
+    lines, seen = run([wall])
+    assert len(seen[0]) >= 6
+    assert len(lines) == 1
+    (got,) = lines
+    assert near(got, true_line(wall))
+    assert got.method == "psc"
+    assert set(got.paths) <= set(seen[0])
+    assert len(got.paths) >= 6
+    # the end points lie on the line, span the contributing sensors and are ordered
+    d = got.line.distance(np.array([got.p1, got.p2]))
+    assert np.all(np.abs(d) < 1e-9)
+    assert 0.1 < math.dist(got.p1, got.p2) < 1.0
+    assert got.cov.shape == (2, 2)
+    assert got.cov[0, 0] > 0.0
+    assert got.cov[1, 1] > 0.0
+
+
+def test_two_walls_at_a_corner() -> None:
+    walls: list[Wall] = [((1.2, -3.0), (1.2, 1.0)), ((1.2, 1.0), (-3.0, 1.0))]
+    lines, _ = run(walls)
+    assert len(lines) == 2
+    for w in walls:
+        assert sum(near(ln, true_line(w)) for ln in lines) == 1
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 1.5, -1.5])
+def test_wall_at_theta_pi_is_one_cluster(tilt_deg: float) -> None:
+    t = math.radians(tilt_deg)
+    c, s = math.cos(math.pi + t), math.sin(math.pi + t)
+    rho = 1.1
+    # the wall x cos θ + y sin θ = ρ with θ = π + tilt, from far below to far above
+    foot = np.array([rho * c, rho * s])
+    d = np.array([-s, c])
+    wall: Wall = (tuple(foot - 3.0 * d), tuple(foot + 3.0 * d))  # type: ignore[assignment]
+    lines, _ = run([wall])
+    assert len(lines) == 1
+    assert near(lines[0], Line.normalized(rho, math.pi + t))
+
+
+def test_cross_echo_only_wall() -> None:
+    ring = xr4000()
+    wall: Wall = ((1.2, -3.0), (1.2, 3.0))
+    cycle, seen = wall_echoes(ring, [wall], direct=False)
+    echoes = EchoSet.from_cycle(cycle, ring)
+    assert echoes.count >= 6
+    assert not echoes.is_direct.any()
+    lines = extract_psc(echoes, ring, PSCConfig())
+    assert len(lines) == 1
+    assert near(lines[0], true_line(wall))
+    assert all(a != b for a, b in lines[0].paths)
+
+
+def test_robust_to_an_outlying_sensor() -> None:
+    """4.3.3: one sensor with a grossly wrong reading does not spoil the PSC line."""
+    ring = xr4000()
+    wall: Wall = ((1.2, -3.0), (1.2, 3.0))
+    cycle, _ = wall_echoes(ring, [wall])
+    tof = cycle.tof_us.copy()
+    bad = (cycle.tx == 0) & (cycle.rx == 0)
+    tof[bad, 0] *= 0.6  # sensor 0 reports 0.57 m instead of 0.95 m
+    broken = Cycle(cycle.seq, cycle.t, cycle.tx, cycle.rx, tof, cycle.sensor_ok)
+    lines = extract_psc(EchoSet.from_cycle(broken, ring), ring, PSCConfig())
+    assert any(near(ln, true_line(wall)) for ln in lines)
+    assert all(
+        not near(ln, true_line(wall), 0.2, 20.0) or near(ln, true_line(wall)) for ln in lines
+    )
+
+
+def test_room_lines_and_speed() -> None:
+    walls: list[Wall] = [
+        ((1.5, -1.2), (1.5, 1.0)),
+        ((1.5, 1.0), (-1.3, 1.0)),
+        ((-1.3, 1.0), (-1.3, -1.2)),
+        ((-1.3, -1.2), (1.5, -1.2)),
+    ]
+    ring = xr4000()
+    cycle, _ = wall_echoes(ring, walls)
+    echoes = EchoSet.from_cycle(cycle, ring)
+    cfg = PSCConfig()
+    lines = extract_psc(echoes, ring, cfg)
+    assert len(lines) == 4
+    for w in walls:
+        assert sum(near(ln, true_line(w)) for ln in lines) == 1
+    times = []
+    for _ in range(20):
+        t0 = time.perf_counter()
+        extract_psc(echoes, ring, cfg)
+        times.append(time.perf_counter() - t0)
+    assert float(np.median(times)) < 0.02
+
+
+def test_ellipse_points_and_tangents() -> None:
+    """Cross echo arcs: points on the ellipse, potential lines reflect tx into rx."""
+    ring = xr4000()
+    cycle, _ = wall_echoes(ring, [((1.2, -3.0), (1.2, 3.0))], direct=False)
+    echoes = EchoSet.from_cycle(cycle, ring)
+    arcs = discretise_arcs(echoes, ring, 11)
+    f1 = ring.positions[echoes.tx][:, None, :]
+    f2 = ring.positions[echoes.rx][:, None, :]
+    total = np.linalg.norm(arcs.points - f1, axis=-1) + np.linalg.norm(arcs.points - f2, axis=-1)
+    np.testing.assert_allclose(
+        total, np.broadcast_to(echoes.path_m[:, None], total.shape), atol=1e-9
+    )
+    n = np.stack([np.cos(arcs.theta), np.sin(arcs.theta)], axis=-1)
+    np.testing.assert_allclose(np.sum(arcs.points * n, axis=-1), arcs.rho, atol=1e-9)
+    # the tangent is the bisector's normal: equal angles of incidence and reflection
+    u1 = (f1 - arcs.points) / np.linalg.norm(f1 - arcs.points, axis=-1, keepdims=True)
+    u2 = (f2 - arcs.points) / np.linalg.norm(f2 - arcs.points, axis=-1, keepdims=True)
+    np.testing.assert_allclose(np.sum(u1 * n, axis=-1), np.sum(u2 * n, axis=-1), atol=1e-9)
+    # arcs limited to the detection domain: bearings from the virtual sensor within ± half
+    v = arcs.points - echoes.origin[:, None, :]
+    off = np.remainder(np.arctan2(v[..., 1], v[..., 0]) - echoes.axis[:, None] + np.pi, 2 * np.pi)
+    assert np.all(np.abs(off - np.pi) <= echoes.half_width[:, None] + 1e-9)
+
+
+def test_filter_is_zero_phase_unit_gain_and_wraps_theta() -> None:
+    cfg = PSCConfig()
+    h = fir_kernel(cfg.fir_size, cfg.fir_cutoff)
+    np.testing.assert_allclose(h, h[::-1])
+    assert h.sum() == pytest.approx(1.0)
+    grid = np.zeros((cfg.rho_bins, cfg.theta_bins))
+    grid[50, 0] = 1.0
+    b = low_pass(grid, cfg)
+    assert b.sum() == pytest.approx(1.0)
+    assert np.unravel_index(np.argmax(b), b.shape) == (50, 0)
+    np.testing.assert_allclose(b[50, 1:6], b[50, -1:-6:-1])  # symmetric across the wrap
+    np.testing.assert_allclose(b[45:50, 0], b[55:50:-1, 0])
+
+
+def test_components_merge_across_theta_wrap() -> None:
+    mask = np.zeros((10, 12), dtype=np.bool_)
+    mask[3:5, 0] = True
+    mask[5, 11] = True  # diagonal neighbour of (4, 0) across the edge
+    mask[8, 6] = True
+    labels, count = connected_components(mask)
+    assert count == 2
+    assert labels[3, 0] == labels[5, 11] != labels[8, 6]
+
+
+def test_dispatcher_excludes_faulty_sensors() -> None:
+    ring = xr4000()
+    walls: list[Wall] = [((1.2, -3.0), (1.2, 3.0))]
+    cycle, _ = wall_echoes(ring, walls)
+    exclude = np.zeros(24, dtype=np.bool_)
+    exclude[0] = True
+    lines = extract(cycle, ring, ExtractionConfig(), ["psc"], exclude)
+    assert len(lines) == 1
+    assert all(0 not in p for p in lines[0].paths)
+    assert near(lines[0], true_line(walls[0]))
+    with pytest.raises(ValueError, match="unknown extractor"):
+        extract(cycle, ring, ExtractionConfig(), ["hough"])
+
+
+def test_stages_point_membership_matches_paths() -> None:
+    ring = xr4000()
+    cycle, _ = wall_echoes(ring, [((1.2, -3.0), (1.2, 1.0)), ((1.2, 1.0), (-3.0, 1.0))])
+    echoes = EchoSet.from_cycle(cycle, ring)
+    st = psc_stages(echoes, ring, PSCConfig())
+    for k, ln in enumerate(st.lines):
+        rows = np.nonzero((st.point_cluster == k).any(axis=1))[0]
+        assert set(zip(echoes.tx[rows].tolist(), echoes.rx[rows].tolist(), strict=True)) == set(
+            ln.paths
+        )
+    assert st.grid_a.sum() <= echoes.count * 11
+    assert st.labels.max() >= len(st.lines)
