@@ -175,12 +175,13 @@ def similar(a: MapLine, line: Line, cov: FloatArray, ends: FloatArray, ds: float
     mid = ends.mean(axis=0)
     if abs(float(la.distance(mid))) >= ds:
         return None
-    d2 = mahalanobis2(a.rho, a.theta, a.cov, line.rho, line.theta, cov, mid)
+    dist = np.abs(la.distance(ends))
     d_theta = abs(wrap_angle(line.theta - a.theta))
     d_theta = min(d_theta, math.pi - d_theta)
-    if d_theta < theta_s and float(np.abs(la.distance(ends)).max()) < ds:
-        return d2
-    return d2 if d2 < gate else None
+    if d_theta < theta_s and float(dist.max()) < ds:
+        return float(dist.mean())
+    d2 = mahalanobis2(a.rho, a.theta, a.cov, line.rho, line.theta, cov, mid)
+    return float(dist.mean()) if d2 < gate else None
 
 
 def extent(line: Line, points: FloatArray) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -298,14 +299,19 @@ def _pieces(line: Line, members: Sequence[MapLine], dp: float) -> list[list[int]
 
 
 def _consistent(line: Line, m: MapLine, ds: float, theta_s: float, gate: float) -> bool:
-    """``m`` lies along ``line`` (:func:`similar` without the gap condition)."""
+    """``m`` lies along a cluster's fused ``line``: its midpoint within 1.5 ds and its angle
+    within 1.5 θs, or the lines agree within the χ² ``gate``.
+
+    1.5 cells is the reach of a cluster member from the cluster centre on the grid before a
+    chain of cells would be needed; it stops chaining across walls 3 cells apart.
+    """
     ends = np.array([m.p1, m.p2])
     mid = ends.mean(axis=0)
-    if abs(float(line.distance(mid))) >= ds:
+    if abs(float(line.distance(mid))) >= 1.5 * ds:
         return False
     d_theta = abs(wrap_angle(line.theta - m.theta))
     d_theta = min(d_theta, math.pi - d_theta)
-    if d_theta < theta_s and float(np.abs(line.distance(ends)).max()) < ds:
+    if d_theta < 1.5 * theta_s:
         return True
     assert m.cov is not None
     return mahalanobis2(line.rho, line.theta, None, m.rho, m.theta, m.cov, mid) < gate
