@@ -1,18 +1,103 @@
-"""``sonard sim``: not built yet (see the issue tracker)."""
+"""``sonard sim``: simulate cycles of a scenario or map into a recorded-cycle file."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+import time
 from typing import Any
+
+from sonard.config import load_config
+from sonard.cycles.jsonl import cycle_to_json
+from sonard.errors import ConfigError
+from sonard.geometry.pose import Pose2
+from sonard.maps.mapfile import load_map
+from sonard.sim.faults import FaultSet
+from sonard.sim.scenarios import Scenario, load_scenario, map_scenario
+from sonard.sim.simulator import Simulator
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("sim", help="(not built yet)")
-    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p = sub.add_parser("sim", help="simulate echo cycles of a scenario or map")
+    p.add_argument("--config", help="TOML configuration (default: built-in defaults)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--map", help="map file (static pose)")
+    src.add_argument("--scenario", help="scenario name in config/scenarios/ or a file")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--pose", help="static robot pose x,y,theta (m, m, rad)")
+    where.add_argument("--path", choices=["static", "locations", "drive"], help="path to follow")
+    p.add_argument("--cycles", type=int, default=1, help="number of cycles (default 1)")
+    p.add_argument("--cycles-per-location", type=int, help="with --path locations")
+    p.add_argument("--noise", choices=["on", "off"], help="measurement noise (default: config)")
+    p.add_argument("--seed", type=int, help="random seed (default: config sim.seed)")
+    p.add_argument(
+        "--fault", action="append", default=[], metavar="SENSOR:KIND[:PARAM]",
+        help="inject a sensor fault (dead, disconnected, covered, hallucinating, "
+        "miscalibrated, squinting, intermittent); repeatable",
+    )
+    p.add_argument("--laser", action="store_true", help="add a simulated laser scan")
+    p.add_argument("--out", required=True, help="recorded-cycle file to write (- = stdout)")
+    p.add_argument("--truth", help="JSON Lines file of the true poses")
     p.set_defaults(handler=run)
 
 
+def parse_pose(text: str) -> Pose2:
+    try:
+        x, y, th = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError("--pose", "pose", f"{text!r} is not x,y,theta") from None
+    return Pose2(x, y, th)
+
+
+def build_simulator(args: argparse.Namespace, laser: bool) -> Simulator:
+    cfg = load_config(args.config)
+    if getattr(args, "map", None):
+        pose = parse_pose(args.pose) if getattr(args, "pose", None) else None
+        scenario: Scenario = map_scenario(load_map(args.map), start=pose)
+    else:
+        scenario = load_scenario(args.scenario or cfg.sim.scenario)
+    try:
+        faults = FaultSet.parse(args.fault, cfg.sensors.sensor_count)
+    except ValueError as e:
+        raise ConfigError("--fault", "fault", str(e)) from None
+    noise = None if args.noise is None else args.noise == "on"
+    pose = parse_pose(args.pose) if getattr(args, "pose", None) else None
+    return Simulator(
+        cfg, scenario, noise=noise, faults=faults, seed=args.seed,
+        path=getattr(args, "path", None), pose=pose, laser=laser,
+        cycles_per_location=getattr(args, "cycles_per_location", None),
+    )
+
+
 def run(args: argparse.Namespace) -> int:
-    print("sonard sim: not built yet", file=sys.stderr)
-    return 1
+    if args.cycles < 0:
+        raise ConfigError("--cycles", "cycles", f"{args.cycles} is negative")
+    sim = build_simulator(args, args.laser)
+    out = sys.stdout if args.out == "-" else open(args.out, "w", encoding="utf-8")  # noqa: SIM115
+    truth = open(args.truth, "w", encoding="utf-8") if args.truth else None  # noqa: SIM115
+    t0 = time.monotonic()
+    last = 0.0
+    try:
+        for seq in range(args.cycles):
+            sc = sim.cycle(seq)
+            out.write(cycle_to_json(sc.cycle) + "\n")
+            if truth is not None:
+                rec = {"seq": seq, "t": sc.cycle.t, "x_m": sc.truth.x, "y_m": sc.truth.y,
+                       "theta_rad": sc.truth.theta}
+                truth.write(json.dumps(rec) + "\n")
+            now = time.monotonic()
+            if now - last > 0.5 or seq + 1 == args.cycles:
+                last = now
+                print(f"\rsonard sim: {seq + 1}/{args.cycles} cycles", end="", file=sys.stderr)
+    finally:
+        if out is not sys.stdout:
+            out.close()
+        if truth is not None:
+            truth.close()
+    print(
+        f"\nsonard sim: {args.cycles} cycles of {sim.scenario.name} ({sim.path}) in "
+        f"{time.monotonic() - t0:.2f} s -> {args.out}",
+        file=sys.stderr,
+    )
+    return 0

@@ -1,8 +1,8 @@
-"""``[sim]``: the simulator and DSP board emulator."""
+"""``[sim]``: the simulator and DSP board emulator (docs/simulation.md)."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field
 
@@ -10,7 +10,23 @@ from sonard.config.base import Section
 
 
 class SimConfig(Section):
-    scenario: str = "office"
+    scenario: str = "office"  # name in config/scenarios/ or a scenario file path
+    path: Literal["static", "locations", "drive"] = "drive"
+    cycles_per_location: Annotated[int, Field(ge=1)] = 1
     seed: int = 1
     noise: bool = True
+    # echo model
+    cone_edge_db: Annotated[float, Field(lt=0.0)] = -3.0  # one-way piston level at the cone edge
+    pulse_us: Annotated[float, Field(ge=0.0)] = 300.0  # echoes closer than this merge (3.3)
+    # noise (switched off with noise = false / --noise off)
     tof_sigma_us: Annotated[float, Field(ge=0.0)] = 20.0
+    dropout_prob: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02
+    spurious_prob: Annotated[float, Field(ge=0.0, le=1.0)] = 0.01
+    laser_sigma_m: Annotated[float, Field(ge=0.0)] = 0.01
+    laser_max_range_m: Annotated[float, Field(gt=0.0)] = 20.0
+    # odometry drift (always applied; noise adds the random part)
+    odom_trans_scale: float = 0.01
+    odom_rot_scale: float = 0.01
+    odom_heading_bias_rad_per_m: float = 0.005
+    odom_trans_sigma: Annotated[float, Field(ge=0.0)] = 0.005
+    odom_rot_sigma: Annotated[float, Field(ge=0.0)] = 0.005

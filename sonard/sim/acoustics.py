@@ -160,7 +160,7 @@ def simulate_echoes(
         dr = rpos @ nrm.T - off
         same = (dt * dr > 0.0) & env.sonar_visible[None, :]
         with np.errstate(invalid="ignore", divide="ignore"):
-            u = dt / (dt + dr)
+            u = np.where(same, dt / (dt + dr), 0.0)
         mirror = rpos[:, None, :] - 2.0 * dr[:, :, None] * nrm[None, :, :]  # (P, S, 2)
         q = tpos[:, None, :] + u[:, :, None] * (mirror - tpos[:, None, :])
         w = np.einsum("psk,sk->ps", q - p1[None], d) / (seglen * seglen)[None]
