@@ -1,0 +1,518 @@
+"""Tangential regression (TR) line extraction (dissertation 4.3.2, docs/extraction-tr.md).
+
+Every echo is a circle about its (real or virtual) sensor: centre c_i = the path's origin,
+radius r_i = the range (direct c·t/2; cross eq. 4.94). A regression line x·cos θ + y·sin θ = ρ
+with the sensors on its origin side is the common tangent minimising
+
+    F(ρ, θ) = Σ (c_i·n(θ) + r_i − ρ)²                                           (eq. 4.30)
+
+Three solvers: the exact Lagrangian one (quartic in λ, 4.58–4.69), the approximate closed
+form (relaxed normal vector, normalised, 4.46–4.55 and 4.49–4.50) and the 1-D closed form
+(4.35–4.36, sensors on one straight line). The extractor orders the echoes by the axis angle
+of their (virtual) sensor, grows windows of ≥ ``min_window`` echoes while the fit is valid and
+fuses the end of the list with its start (the ring is closed).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.extraction import TRConfig
+from sonard.extraction.echoes import EchoSet
+from sonard.extraction.endpoints import segment_endpoints
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import Line, wrap_angles
+from sonard.geometry.ring import SensorRing
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+__all__ = [
+    "TangentFit",
+    "extract_tr",
+    "fit_windows",
+    "solve_1d",
+    "solve_approximate",
+    "solve_exact",
+]
+
+_DOMAIN_EPS = 1e-9  # rad; a perpendicular exactly on a domain boundary counts as inside
+
+
+@dataclass(frozen=True, slots=True)
+class TangentFit:
+    """One candidate tangent line: ρ, θ (not normalised), F = Σ residual² and n circles."""
+
+    rho: float
+    theta: float
+    sse: float
+    n: int
+
+    @property
+    def rmse(self) -> float:
+        return math.sqrt(max(self.sse, 0.0) / self.n)
+
+
+# --- single-window solvers ------------------------------------------------------------------
+
+
+def _centred(centres: FloatArray, radii: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    r = np.asarray(radii, dtype=np.float64).reshape(-1)
+    if c.shape[0] != r.shape[0] or c.shape[0] < 2:
+        raise ValueError("need at least two circles (centres (n, 2), radii (n,))")
+    return c, r, c - c.mean(axis=0)  # 4.51–4.52: centre of gravity in the origin
+
+
+def _fit(c: FloatArray, r: FloatArray, theta: float) -> TangentFit:
+    """ρ from 4.35/4.45/4.63 (mean of c·n + r) and F for a given θ."""
+    n = np.array([math.cos(theta), math.sin(theta)])
+    v = c @ n + r
+    rho = float(v.mean())
+    return TangentFit(rho, theta, float(np.sum((v - rho) ** 2)), int(r.shape[0]))
+
+
+def _sorted(fits: list[TangentFit]) -> tuple[TangentFit, ...]:
+    return tuple(sorted(fits, key=lambda f: f.sse))
+
+
+def solve_exact(centres: FloatArray, radii: FloatArray) -> tuple[TangentFit, ...]:
+    """Exact common tangent for any sensor arrangement (Lagrangian, eq. 4.58–4.69).
+
+    With S = Σ s's'ᵀ (centred sensors) and g = Σ m_i s'_i, the critical points satisfy
+    (S + λI) n = −g, |n| = 1 (4.64); inserting n(λ) = −adj(S + λI) g / det(S + λI)
+    (4.65–4.66) into |n|² = 1 gives the quartic det² − |adj g|² = 0 (4.67–4.68), solved
+    with ``numpy.roots``. Returns the candidate lines sorted by F (first = the solution);
+    where S + λI is singular (sensors on one line, 4.56–4.57) both mirror-image tangents
+    are returned.
+    """
+    c, r, s = _centred(centres, radii)
+    a, b, d = float(s[:, 0] @ s[:, 0]), float(s[:, 0] @ s[:, 1]), float(s[:, 1] @ s[:, 1])
+    gx, gy = float(r @ s[:, 0]), float(r @ s[:, 1])
+    p, q0 = a + d, a * d - b * b
+    ux, uy = d * gx - b * gy, a * gy - b * gx  # adj(S) g
+    coeffs = np.array(
+        [
+            1.0,
+            2.0 * p,
+            p * p + 2.0 * q0 - gx * gx - gy * gy,
+            2.0 * p * q0 - 2.0 * (gx * ux + gy * uy),
+            q0 * q0 - ux * ux - uy * uy,
+        ]
+    )
+    scale = max(p, math.hypot(gx, gy), 1e-300)
+    fits: list[TangentFit] = []
+    for lam in np.roots(coeffs):
+        if abs(lam.imag) > 1e-6 * scale:
+            continue
+        lr = float(lam.real)
+        det = q0 + p * lr + lr * lr
+        if abs(det) <= 1e-12 * scale * scale:
+            continue  # singular S + λI: the degenerate candidates below
+        nx = -((d + lr) * gx - b * gy) / det  # 4.65
+        ny = -((a + lr) * gy - b * gx) / det  # 4.66
+        fits.append(_fit(c, r, math.atan2(ny, nx)))
+    # S + λI singular at λ = −e_k: the eigen-direction v_k is free, |n| = 1 fixes it up to sign.
+    evals, evecs = np.linalg.eigh(np.array([[a, b], [b, d]]))
+    g = np.array([gx, gy])
+    for k in (0, 1):
+        o = 1 - k
+        vk, vo = evecs[:, k], evecs[:, o]
+        gap = evals[o] - evals[k]
+        if abs(float(vk @ g)) > 1e-9 * scale or abs(gap) <= 1e-15 * scale:
+            continue
+        no = -float(vo @ g) / gap
+        if abs(no) > 1.0:
+            continue
+        nk = math.sqrt(1.0 - no * no)
+        for sign in (1.0, -1.0):
+            n = sign * nk * vk + no * vo
+            fits.append(_fit(c, r, math.atan2(n[1], n[0])))
+    if not fits:
+        raise ValueError("no real root: degenerate circle set")
+    return _sorted(fits)
+
+
+def solve_approximate(centres: FloatArray, radii: FloatArray) -> tuple[TangentFit, ...]:
+    """Approximate closed form: drop |n| = 1, solve S n0 = −g (4.53–4.55), normalise (4.49–4.50).
+
+    Exact when n0 already is a unit vector (noise-free circles); fails (``ValueError``) for
+    sensors on one straight line, where det S = 0 (4.56–4.57).
+    """
+    c, r, s = _centred(centres, radii)
+    sm = s.T @ s
+    g = s.T @ r
+    det = float(sm[0, 0] * sm[1, 1] - sm[0, 1] ** 2)
+    if det <= 1e-12 * float(np.trace(sm)) ** 2:
+        raise ValueError("sensors on one straight line: the approximate solution is undefined")
+    n0x = (sm[0, 1] * g[1] - sm[1, 1] * g[0]) / det  # 4.54
+    n0y = (sm[0, 1] * g[0] - sm[0, 0] * g[1]) / det  # 4.55
+    return (_fit(c, r, math.atan2(n0y, n0x)),)
+
+
+def solve_1d(centres: FloatArray, radii: FloatArray) -> tuple[TangentFit, ...]:
+    """1-D closed form (4.35–4.36) along the principal axis of the sensors.
+
+    The sensors are taken as lying on their best-fit straight line (exact when they do):
+    with x_i their coordinates along it, θ' = ±arccos(−(Σ m_i x_i − n m̄ x̄)/(Σ x_i² − n x̄²))
+    relative to that line. Both mirror images are returned, sorted by F on the true centres.
+    """
+    c, r, s = _centred(centres, radii)
+    evals, evecs = np.linalg.eigh(s.T @ s)
+    u = evecs[:, 1]  # principal direction
+    x = s @ u
+    sxx = float(x @ x)
+    if sxx <= 0.0:
+        raise ValueError("all sensors at one point: the 1-D solution is undefined")
+    cos_t = min(1.0, max(-1.0, -float(r @ x) / sxx))  # 4.36 (x centred: x̄ = 0)
+    phi = math.atan2(u[1], u[0])
+    alpha = math.acos(cos_t)
+    return _sorted([_fit(c, r, phi + alpha), _fit(c, r, phi - alpha)])
+
+
+# --- batched fits over windows of the ordered echo list -------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class WindowFits:
+    """Fits of K windows: chosen θ, ρ, F, validity, and the sums the covariance needs
+    (n, Σx, Σy and the centred scatter a = Σx'², b = Σx'y', d = Σy'²)."""
+
+    rho: FloatArray
+    theta: FloatArray
+    sse: FloatArray
+    valid: BoolArray
+    sums: FloatArray  # (K, 6): n, Σx, Σy, a, b, d
+
+    def cov(self, k: int, sigma_min: float) -> FloatArray:
+        """Cov(ρ, θ) of window k (see :func:`covariance`)."""
+        nn, sx, sy, a, b, d = (float(v) for v in self.sums[k])
+        return covariance(float(self.theta[k]), float(self.sse[k]), nn, sx, sy, a, b, d, sigma_min)
+
+
+def _window_stats(pref: FloatArray, start: IntArray, length: IntArray) -> FloatArray:
+    out: FloatArray = pref[start + length] - pref[start]
+    return out
+
+
+def fit_windows(
+    centres: FloatArray,
+    radii: FloatArray,
+    start: IntArray,
+    length: IntArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    rmin: FloatArray,
+    cfg: TRConfig,
+) -> WindowFits:
+    """Fit and validate the windows [start, start + length) of an ordered circle list.
+
+    ``lo``/``hi`` bound the intersection of the window's detection domains (unwrapped, rad):
+    every perpendicular from a sensor to the line has direction θ, so the perpendicular falls
+    inside all domains iff θ lies in it. ``rmin`` is the window's least radius. Vectorised over
+    windows: the sums come from prefix sums.
+    """
+    c = np.asarray(centres, dtype=np.float64)
+    r = np.asarray(radii, dtype=np.float64)
+    x, y = c[:, 0], c[:, 1]
+    cols = np.stack([np.ones_like(r), x, y, x * x, x * y, y * y, r, r * x, r * y, r * r], axis=1)
+    pref = np.vstack([np.zeros((1, cols.shape[1])), np.cumsum(cols, axis=0)])
+    st = _window_stats(pref, start, length)
+    nn, sx, sy, sxx, sxy, syy, sr, srx, sry, srr = st.T
+    mx, my, mr = sx / nn, sy / nn, sr / nn
+    a = sxx - sx * mx
+    b = sxy - sx * my
+    d = syy - sy * my
+    gx = srx - sr * mx
+    gy = sry - sr * my
+    q = np.maximum(srr - sr * mr, 0.0)
+    # Eigenbasis of S: e1 ≤ e2, v2 = (cos φ, sin φ), v1 = (−sin φ, cos φ).
+    rad = np.hypot(0.5 * (a - d), b)
+    e1 = 0.5 * (a + d) - rad
+    e2 = 0.5 * (a + d) + rad
+    delta = 2.0 * rad
+    phi = 0.5 * np.arctan2(2.0 * b, a - d)
+    cp, sp = np.cos(phi), np.sin(phi)
+    h1 = -sp * gx + cp * gy
+    h2 = cp * gx + sp * gy
+    n1a, n2a, n1b, n2b = _solve_batch(cfg.solver, e1, e2, delta, h1, h2)
+    nx_a, ny_a = -sp * n1a + cp * n2a, cp * n1a + sp * n2a
+    nx_b, ny_b = -sp * n1b + cp * n2b, cp * n1b + sp * n2b
+    f_a = np.maximum(e1 * n1a**2 + e2 * n2a**2 + 2.0 * (h1 * n1a + h2 * n2a) + q, 0.0)
+    f_b = np.maximum(e1 * n1b**2 + e2 * n2b**2 + 2.0 * (h1 * n1b + h2 * n2b) + q, 0.0)
+    rho_a = nx_a * mx + ny_a * my + mr  # 4.69
+    rho_b = nx_b * mx + ny_b * my + mr
+    th_a, th_b = np.arctan2(ny_a, nx_a), np.arctan2(ny_b, nx_b)
+
+    ok_a = _valid(th_a, rho_a, f_a, nn, lo, hi, rmin, cfg)
+    ok_b = _valid(th_b, rho_b, f_b, nn, lo, hi, rmin, cfg)
+    # Mirror candidates (1-D, collinear): the valid one; both valid or both not: lower F.
+    use_b = (ok_b & ~ok_a) | ((ok_a == ok_b) & (f_b < f_a))
+    theta = np.where(use_b, th_b, th_a)
+    rho = np.where(use_b, rho_b, rho_a)
+    sse = np.where(use_b, f_b, f_a)
+    valid = np.where(use_b, ok_b, ok_a)
+    # Half-plane n·c_i < ρ for each member: implied when min r_i > sqrt(F) ≥ |residual|;
+    # check the rest member by member (rare: short ranges with large residuals).
+    unsure = valid & ~(rmin > np.sqrt(sse))
+    for k in np.flatnonzero(unsure):
+        i0, i1 = int(start[k]), int(start[k] + length[k])
+        fitted = rho[k] - (c[i0:i1, 0] * math.cos(theta[k]) + c[i0:i1, 1] * math.sin(theta[k]))
+        valid[k] = bool(np.all(fitted > 0.0))
+    return WindowFits(rho, theta, sse, valid, np.stack([nn, sx, sy, a, b, d], axis=1))
+
+
+def _solve_batch(
+    solver: str,
+    e1: FloatArray,
+    e2: FloatArray,
+    delta: FloatArray,
+    h1: FloatArray,
+    h2: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Unit normals (eigen-coordinates) of two candidates per window for each solver."""
+    tiny = 1e-300
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if solver == "approximate":
+            # 4.53–4.55 in the eigenbasis of S, normalised (4.49–4.50); singular S → NaN.
+            sing = e1 <= 1e-12 * np.maximum(e2, tiny)
+            n1 = np.where(sing, np.nan, -h1 / np.where(sing, 1.0, e1))
+            n2 = -h2 / np.maximum(e2, tiny)
+            norm = np.hypot(n1, n2)
+            n1, n2 = n1 / norm, n2 / norm
+            return n1, n2, n1, n2
+        if solver == "1d":
+            cos_t = np.clip(-h2 / np.maximum(e2, tiny), -1.0, 1.0)  # 4.36
+            sin_t = np.sqrt(1.0 - cos_t * cos_t)
+            return sin_t, cos_t, -sin_t, cos_t
+        return _exact_batch(e1, e2, delta, h1, h2)
+
+
+def _exact_batch(
+    e1: FloatArray, e2: FloatArray, delta: FloatArray, h1: FloatArray, h2: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Minimising critical point of the Lagrangian (4.58–4.68), vectorised.
+
+    The candidate with the least F is the one at the largest real root λ* of the quartic; it
+    satisfies S + λ*I ⪰ 0 (docs/extraction-tr.md). With μ = λ + e1 ≥ 0 the quartic reads
+    h1²/μ² + h2²/(μ + δ)² = 1 and λ* lies in max(|h1|, |h2| − δ) ≤ μ ≤ |h|; Newton on
+    1/|n(μ)| − 1 (concave, increasing) from the left bound converges monotonically (8 steps
+    reach machine precision on ring windows; tested against :func:`solve_exact`).
+    Hard case (h1 = 0, |h2| ≤ δ: S + λ*I singular): n1 = ±sqrt(1 − n2²), two candidates.
+    """
+    hn = np.hypot(h1, h2)
+    scale = np.maximum(hn + e2, 1e-300)
+    lo = np.maximum(np.maximum(np.abs(h1), np.abs(h2) - delta), 1e-15 * scale)
+    mu = lo.copy()
+    h1s, h2s = h1 * h1, h2 * h2
+    for _ in range(8):
+        s1 = h1s / (mu * mu)
+        md = mu + delta
+        s2 = h2s / (md * md)
+        nrm = np.sqrt(s1 + s2)
+        psi = 1.0 / nrm - 1.0
+        dpsi = (s1 / mu + s2 / md) / (nrm * nrm * nrm)
+        step = np.where(dpsi > 0.0, -psi / np.where(dpsi > 0.0, dpsi, 1.0), 0.0)
+        mu = np.clip(mu + step, lo, np.maximum(hn, lo))
+    hard = (np.abs(h1) <= 1e-10 * scale) & (np.abs(h2) <= delta)
+    n1 = -h1 / mu
+    n2 = -h2 / (mu + delta)
+    norm = np.hypot(n1, n2)
+    n1, n2 = n1 / norm, n2 / norm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        n2h = np.where(delta > 0.0, -h2 / np.where(delta > 0.0, delta, 1.0), 0.0)
+    n1h = np.sqrt(np.maximum(1.0 - n2h * n2h, 0.0))
+    n1a = np.where(hard, n1h, n1)
+    n2a = np.where(hard, n2h, n2)
+    n1b = np.where(hard, -n1h, n1)
+    return n1a, n2a, n1b, n2a
+
+
+def _valid(
+    theta: FloatArray,
+    rho: FloatArray,
+    sse: FloatArray,
+    nn: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    rmin: FloatArray,
+    cfg: TRConfig,
+) -> BoolArray:
+    """The validity conditions of 4.3.2 (RMSE, perpendicular in every domain, ρ ≥ 0)."""
+    ref = 0.5 * (lo + hi)
+    tu = ref + wrap_angles(theta - ref)
+    in_dom = (tu >= lo - _DOMAIN_EPS) & (tu <= hi + _DOMAIN_EPS)
+    rmse_ok = np.sqrt(sse / nn) < cfg.rmse_max_m
+    out: BoolArray = np.isfinite(theta) & np.isfinite(rho) & in_dom & rmse_ok & (rho >= 0.0)
+    return out & (rmin > 0.0)
+
+
+def covariance(
+    theta: float,
+    sse: float,
+    nn: float,
+    sx: float,
+    sy: float,
+    a: float,
+    b: float,
+    d: float,
+    sigma_min: float,
+) -> FloatArray:
+    """Cov(ρ, θ) = σ² (JᵀJ)⁻¹ of the residuals e_i = c_i·n(θ) + r_i − ρ (Gauss–Newton).
+
+    J rows (∂e/∂ρ, ∂e/∂θ) = (−1, t_i), t_i = c_i·(−sin θ, cos θ); σ² = F/(n − 2), floored at
+    ``sigma_min``²; det JᵀJ = n·Σ(t_i − t̄)² with Σ(t_i − t̄)² from the centred scatter.
+    """
+    ct, st = math.cos(theta), math.sin(theta)
+    t_sum = -st * sx + ct * sy
+    spread = st * st * a - 2.0 * st * ct * b + ct * ct * d
+    t2 = spread + t_sum * t_sum / nn
+    sigma2 = max(sse / max(nn - 2.0, 1.0), sigma_min * sigma_min)
+    det = max(nn * spread, 1e-12)
+    k = sigma2 / det
+    out: FloatArray = np.array([[k * t2, k * t_sum], [k * t_sum, k * nn]])
+    return out
+
+
+# --- the extraction procedure ---------------------------------------------------------------
+
+
+def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[ExtractedLine]:
+    """Lines of one cycle by tangential regression (4.3.2 "Process of Tangential Regression")."""
+    n0 = cfg.min_window
+    e = echoes.count
+    if e < n0:
+        return []
+    # Ascending axis angle; ties: the wider detection domain first, then the path id.
+    order = np.lexsort((echoes.path, -echoes.half_width, echoes.axis)).astype(np.int64)
+    closed = ring.closed
+    reps = 2 if closed else 1
+    idx = np.tile(order, reps)
+    turns = np.repeat(np.arange(reps, dtype=np.float64), e) * (2.0 * math.pi)
+    axis = echoes.axis[idx] + turns  # unwrapped over the doubled list
+    hw = echoes.half_width[idx]
+    dom_lo, dom_hi = axis - hw, axis + hw
+    centres = echoes.origin[idx]
+    radii = echoes.range_m[idx]
+
+    # Longest window from each start whose detection domains still intersect: its axes span
+    # at most two half-widths, which bounds the lengths worth looking at.
+    span = e if closed else 0
+    starts = np.arange(e, dtype=np.int64)
+    cap = np.minimum(e, (e + span) - starts)
+    reach = np.searchsorted(axis, axis[:e] + 2.0 * float(hw.max()) + 1e-6, side="right")
+    width = int(min(e, max(int((reach - starts).max()), n0)))
+    lmax, run_lo, run_hi, run_r = _running(dom_lo, dom_hi, radii, starts, cap, width)
+
+    def fit(w_start: IntArray, w_len: IntArray) -> WindowFits:
+        col = w_len - 1
+        lo, hi, rm = run_lo[w_start, col], run_hi[w_start, col], run_r[w_start, col]
+        return fit_windows(centres, radii, w_start, w_len, lo, hi, rm, cfg)
+
+    # Initial windows of n0 from every start, then growth n0 + 1 … lmax from the valid ones;
+    # growth stops at the first invalid window (the last valid one is adopted).
+    s1 = starts[lmax >= n0]
+    f1 = fit(s1, np.full(s1.shape, n0, dtype=np.int64))
+    ok1 = s1[f1.valid]
+    row1 = np.full(e, -1, dtype=np.int64)
+    row1[ok1] = np.flatnonzero(f1.valid)
+    grow = np.zeros(e, dtype=np.int64)
+    grow[ok1] = n0
+    counts = lmax[ok1] - n0
+    first2 = np.full(e, -1, dtype=np.int64)
+    more = counts > 0
+    g_start, g_count = ok1[more], counts[more]
+    f2: WindowFits | None = None
+    if g_start.size:
+        w_start = np.repeat(g_start, g_count)
+        first = np.cumsum(g_count) - g_count
+        w_len = n0 + 1 + (np.arange(w_start.size) - np.repeat(first, g_count))
+        f2 = fit(w_start, w_len)
+        big = np.iinfo(np.int64).max
+        first_bad = np.minimum.reduceat(np.where(f2.valid, big, w_len), first)
+        grow[g_start] = np.where(first_bad == big, lmax[g_start], first_bad - 1)
+        first2[g_start] = first
+
+    def chosen(s: int, ln: int) -> tuple[WindowFits, int]:
+        if ln == n0:
+            return f1, int(row1[s])
+        assert f2 is not None
+        return f2, int(first2[s]) + (ln - n0 - 1)
+
+    def scan(lo: int, hi: int) -> list[tuple[int, int]]:
+        """4.3.2: search valid elements in the list positions [lo, hi) (hi ≤ lo + e)."""
+        out: list[tuple[int, int]] = []
+        i = lo
+        while i + n0 <= hi:
+            g = min(int(grow[i % e]), hi - i)
+            if g >= n0:
+                out.append((i, g))
+                i += g
+            else:
+                i += 1
+        return out
+
+    elements = scan(0, e)
+    if closed:
+        elements = _fuse(elements, scan, e)
+
+    lines: list[ExtractedLine] = []
+    for s, ln in elements:
+        fits, k = chosen(s % e, ln)
+        rows = idx[(s % e) + np.arange(ln)]
+        line = Line.normalized(float(fits.rho[k]), float(fits.theta[k]))
+        cov = fits.cov(k, cfg.range_sigma_min_m)
+        p1, p2 = segment_endpoints(line, echoes, rows)
+        paths = tuple((int(echoes.tx[j]), int(echoes.rx[j])) for j in rows)
+        lines.append(ExtractedLine("tr", line, cov, p1, p2, paths))
+    return lines
+
+
+def _fuse(
+    elements: list[tuple[int, int]],
+    scan: Callable[[int, int], list[tuple[int, int]]],
+    e: int,
+) -> list[tuple[int, int]]:
+    """Data fusion between the last and the first sensors of the closed list (Fig. 4.28).
+
+    The positions from the start of the last element to the end of the first one form a new
+    list that is searched again; its one, two or three elements replace the former two. With
+    one element the whole list is searched again starting at it; with none, starting half way
+    round (the only windows not yet tried are those across the end of the list).
+    """
+    if len(elements) >= 2:
+        (s_f, l_f), (s_l, _) = elements[0], elements[-1]
+        return _merge_wrap(elements[1:-1], scan(s_l, e + s_f + l_f), e)
+    if len(elements) == 1:
+        s0 = elements[0][0]
+        return _merge_wrap([], scan(s0, s0 + e), e)
+    return _merge_wrap([], scan(e // 2, e // 2 + e), e)
+
+
+def _merge_wrap(
+    middle: list[tuple[int, int]], new: list[tuple[int, int]], e: int
+) -> list[tuple[int, int]]:
+    """Elements (start, length) ordered by their start position on the ring."""
+    out = middle + [(s % e, ln) for s, ln in new]
+    return sorted(out)
+
+
+def _running(
+    lo: FloatArray, hi: FloatArray, r: FloatArray, starts: IntArray, cap: IntArray, width: int
+) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+    """Per start: the largest length ≤ cap whose domains share a direction, and the running
+    domain intersection [max lo, min hi] and least radius for lengths 1 … width."""
+    idx = np.minimum(starts[:, None] + np.arange(width)[None, :], lo.shape[0] - 1)
+    run_lo = np.maximum.accumulate(lo[idx], axis=1)
+    run_hi = np.minimum.accumulate(hi[idx], axis=1)
+    run_r = np.minimum.accumulate(r[idx], axis=1)
+    ok = (run_lo <= run_hi + 2.0 * _DOMAIN_EPS) & (np.arange(width)[None, :] < cap[:, None])
+    # ok is a prefix of each row (running extrema only tighten): its count is the limit.
+    lmax: IntArray = ok.sum(axis=1).astype(np.int64)
+    return lmax, run_lo, run_hi, run_r
