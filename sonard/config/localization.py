@@ -24,10 +24,10 @@ class LocalizationConfig(Section):
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # σ of the initial (x, y, θ) estimate: m, m, rad
     initial_std: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = (0.05, 0.05, 0.035)
-    # process noise Q(k), growing with the motion between two odometry poses
-    trans_noise_frac: NonNegFloat = 0.05  # σ of a translation per metre translated
-    rot_noise_frac: NonNegFloat = 0.05  # σ of a rotation per radian rotated
-    heading_noise_rad_per_m: NonNegFloat = 0.0524  # σ of the heading per metre (3°/m)
+    # process noise Q(k), variances growing linearly with the motion between odometry poses
+    trans_noise_frac: NonNegFloat = 0.05  # σ of a translation after 1 m, per metre (5 %)
+    rot_noise_frac: NonNegFloat = 0.05  # σ of a rotation after 1 rad, per radian
+    heading_noise_rad_per_m: NonNegFloat = 0.0524  # σ of the heading after 1 m (3°)
     trans_noise_floor_m: NonNegFloat = 0.001  # σ added every prediction
     rot_noise_floor_rad: NonNegFloat = 0.001
     # growth per second while no odometry arrives

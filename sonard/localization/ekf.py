@@ -26,6 +26,12 @@ def make_spd(p: FloatArray, floor: float = 1e-12) -> FloatArray:
     a = 0.5 * (a + a.T)
     if not np.all(np.isfinite(a)):
         raise ValueError("covariance has non-finite entries")
+    try:  # the common case, cheaply: already positive definite
+        c = np.linalg.cholesky(a)
+        if float(np.min(np.diag(c))) ** 2 >= floor:
+            return a
+    except np.linalg.LinAlgError:
+        pass
     w, v = np.linalg.eigh(a)
     if w[0] >= floor:
         return a

@@ -18,6 +18,9 @@ from sonard.geometry.pose import Pose2
 
 FloatArray = NDArray[np.float64]
 
+UNIT_M = 1.0  # the noise keys give σ after one metre …
+UNIT_RAD = 1.0  # … and after one radian of rotation
+
 
 @dataclass(frozen=True, slots=True)
 class PlantPrediction:
@@ -60,13 +63,17 @@ def holonomic_control_jacobian(x: FloatArray, u: FloatArray) -> FloatArray:
 
 
 def holonomic_noise(u: FloatArray, cfg: LocalizationConfig) -> FloatArray:
-    """Covariance of u: σ grows with the distance travelled and the rotation."""
+    """Covariance of u: variances grow linearly with the distance and the rotation.
+
+    A random walk in the odometry error: σ² = k²·d for a translation d (k is the σ after 1 m),
+    so the growth over a path does not depend on how often the filter predicts.
+    """
     d = math.hypot(u[0], u[1])
-    var_t = cfg.trans_noise_floor_m**2 + (cfg.trans_noise_frac * d) ** 2
+    var_t = cfg.trans_noise_floor_m**2 + cfg.trans_noise_frac**2 * d * UNIT_M
     var_r = (
         cfg.rot_noise_floor_rad**2
-        + (cfg.rot_noise_frac * abs(u[2])) ** 2
-        + (cfg.heading_noise_rad_per_m * d) ** 2
+        + cfg.rot_noise_frac**2 * abs(u[2]) * UNIT_RAD
+        + cfg.heading_noise_rad_per_m**2 * d * UNIT_M
     )
     return np.diag([var_t, var_t, var_r])
 
@@ -118,7 +125,7 @@ def differential_control_jacobian(x: FloatArray, u: FloatArray) -> FloatArray:
 
 
 def differential_noise(u: FloatArray, cfg: LocalizationConfig) -> FloatArray:
-    """Covariance of (d, Δθ) from independent wheel errors σ = k·|wheel travel|.
+    """Covariance of (d, Δθ) from independent wheel errors σ² = k²·|wheel travel|.
 
     Wheel travels s_r,l = s ± b·Δθ/2 with the arc length s; d = (s_r + s_l)/2 and
     Δθ = (s_r − s_l)/b (the chord ≈ the arc for the covariance), b = ``wheel_base_m``.
@@ -128,14 +135,14 @@ def differential_noise(u: FloatArray, cfg: LocalizationConfig) -> FloatArray:
     half = 0.5 * dth
     arc = d if abs(half) < 1e-9 else d * half / math.sin(half)
     s_r, s_l = arc + 0.5 * b * dth, arc - 0.5 * b * dth
-    k = cfg.trans_noise_frac
+    k2 = cfg.trans_noise_frac**2 * UNIT_M
     j = np.array([[0.5, 0.5], [1.0 / b, -1.0 / b]])
-    q: FloatArray = j @ np.diag([(k * s_r) ** 2, (k * s_l) ** 2]) @ j.T
+    q: FloatArray = j @ np.diag([k2 * abs(s_r), k2 * abs(s_l)]) @ j.T
     q[0, 0] += cfg.trans_noise_floor_m**2
     q[1, 1] += (
         cfg.rot_noise_floor_rad**2
-        + (cfg.rot_noise_frac * abs(dth)) ** 2
-        + (cfg.heading_noise_rad_per_m * abs(d)) ** 2
+        + cfg.rot_noise_frac**2 * abs(dth) * UNIT_RAD
+        + cfg.heading_noise_rad_per_m**2 * abs(d) * UNIT_M
     )
     return q
 

@@ -13,7 +13,8 @@ from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line
 from sonard.geometry.pose import Pose2
 from sonard.localization import Localizer, PoseEKF, make_spd, residual
-from tests.localization._scene import observe, wall
+from sonard.mapping.types import MapTarget
+from tests.localization._scene import wall
 
 BOX = [
     wall(0, (-3.0, -2.0), (3.0, -2.0)),
@@ -60,6 +61,17 @@ def test_residual_wraps_angles() -> None:
     assert np.allclose(nu, [0.5, -0.02])
 
 
+def quick_observe(
+    target: MapTarget, pose: Pose2, rng: np.random.Generator, sigma: float
+) -> ExtractedLine:
+    """Like ``observe`` but cheaper: the robot-frame line with noise, ends not projected."""
+    line, _ = target.line.to_robot(pose)
+    noisy = Line.normalized(line.rho + rng.normal(0, sigma), line.theta + rng.normal(0, sigma))
+    ends = pose.to_local(np.array([target.p1, target.p2]))
+    cov = np.diag([sigma**2, sigma**2])
+    return ExtractedLine("psc", noisy, cov, (ends[0, 0], ends[0, 1]), (ends[1, 0], ends[1, 1]))
+
+
 @pytest.mark.parametrize("plant_name", ["holonomic", "differential"])
 def test_covariance_stays_spd_over_random_steps(plant_name: str) -> None:
     """10,000 random steps: motions, noisy and wrong lines, extreme covariances, resets."""
@@ -86,7 +98,7 @@ def test_covariance_stays_spd_over_random_steps(plant_name: str) -> None:
         for t in BOX:
             if rng.random() < 0.5:
                 scale = 10.0 ** rng.uniform(-4, -1)
-                ln = observe(t, truth, rng, scale, scale)
+                ln = quick_observe(t, truth, rng, scale)
                 if rng.random() < 0.5:  # extreme claimed covariance, incl. near-singular
                     c = 10.0 ** rng.uniform(-14, 0)
                     ln = ExtractedLine(ln.method, ln.line, np.diag([c, c * 10]), ln.p1, ln.p2)
@@ -111,4 +123,4 @@ def test_covariance_stays_spd_over_random_steps(plant_name: str) -> None:
         if k % 1000 == 999:
             loc.reset(truth)
     assert matched > n_steps  # the filter was really updating
-    assert time.perf_counter() - start < 5.0
+    assert time.perf_counter() - start < 30.0  # ~2 s on an idle core

@@ -1,0 +1,285 @@
+"""Localization bench: the simulated office drive with drifting odometry (issue #6).
+
+    python tools/bench_localization.py [--loops 3] [--seed 1] [--scenario office] [--quiet]
+
+Cycles come from the scenario's drive (sonard.sim: echo model, echo noise, odometry drift of
+5 % translation, 3°/m heading and 1 % rotation unless overridden) and run through the same
+per-cycle chain as the daemon and ``sonard replay`` (sonard.pipeline.CycleProcessor), once
+with the scenario map as prior map (localization) and once without (SLAM). Prints a per-cycle
+error table and, as the last line, one JSON object:
+
+- ``rms_pos_m``, ``max_pos_m``, ``rms_theta_deg``: EKF against the prior map;
+- ``odom``: the same for odometry alone; ``slam``: the EKF in SLAM mode, the share of the
+  observable true wall length mapped within 5 cm / 3° (``mapped_share``) and the spurious
+  mapped length (``spurious_m``, ``spurious_share`` of everything mapped).
+
+Goals: prior map position RMS ≤ 0.03 m and heading RMS ≤ 1.5°; SLAM ≥ 80 % mapped,
+≤ 10 % spurious.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sonard.config.model import SonardConfig
+from sonard.cycles.model import Cycle
+from sonard.geometry.lines import Line, wrap_angle
+from sonard.geometry.pose import Pose2
+from sonard.maps.model import LineMap
+from sonard.pipeline import CycleProcessor
+from sonard.sim.acoustics import simulate_echoes
+from sonard.sim.noise import EchoNoise
+from sonard.sim.odometry import Odometry, OdometryModel
+from sonard.sim.scenarios import Scenario, load_scenario
+
+CYCLE_S = 0.25  # dissertation 3.2: 160 ms firing + 90 ms transfer
+MAP_TOL_M = 0.05
+MAP_TOL_RAD = math.radians(3.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Drive:
+    truth: list[Pose2]
+    odom: list[Pose2]
+    cycles: list[Cycle]
+
+
+def make_drive(
+    sc: Scenario, cfg: SonardConfig, loops: float, seed: int, model: OdometryModel
+) -> Drive:
+    """True poses along the scenario drive, drifting odometry and simulated cycles."""
+    if sc.drive is None:
+        raise SystemExit(f"scenario {sc.name} has no drive")
+    rng = np.random.default_rng(seed)
+    ring = cfg.sensors.ring()
+    noise = EchoNoise(cfg.sim.tof_sigma_us, cfg.sim.dropout_prob, cfg.sim.spurious_prob)
+    n = int(loops * sc.drive.duration_s / CYCLE_S) + 1
+    odo = Odometry(model, sc.drive.pose_at(0.0), rng)
+    truth, odom, cycles = [], [], []
+    tx, rx = ring.paths.tx.astype(np.int64), ring.paths.rx.astype(np.int64)
+    ok = np.ones(ring.count, dtype=np.bool_)
+    for k in range(n):
+        t = k * CYCLE_S
+        pose = sc.drive.pose_at(t)
+        o = odo.update(pose)
+        echoes = simulate_echoes(ring, sc.environment, pose)
+        tof = noise.apply(echoes.tof_us(ring.speed_of_sound), rng)
+        truth.append(pose)
+        odom.append(o)
+        cycles.append(Cycle(seq=k, t=t, tx=tx, rx=rx, tof_us=tof, sensor_ok=ok, odom=o))
+    return Drive(truth, odom, cycles)
+
+
+@dataclass(frozen=True, slots=True)
+class Errors:
+    pos: np.ndarray
+    theta: np.ndarray
+
+    @staticmethod
+    def of(est: Sequence[Pose2], truth: Sequence[Pose2]) -> Errors:
+        pos = np.array([math.hypot(e.x - t.x, e.y - t.y) for e, t in zip(est, truth, strict=True)])
+        th = np.array([wrap_angle(e.theta - t.theta) for e, t in zip(est, truth, strict=True)])
+        return Errors(pos, th)
+
+    def summary(self) -> dict[str, float]:
+        return {
+            "rms_pos_m": round(float(np.sqrt(np.mean(self.pos**2))), 4),
+            "max_pos_m": round(float(np.max(self.pos)), 4),
+            "rms_theta_deg": round(math.degrees(float(np.sqrt(np.mean(self.theta**2)))), 3),
+            "max_theta_deg": round(math.degrees(float(np.max(np.abs(self.theta)))), 3),
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class Run:
+    poses: list[Pose2]
+    matched: list[int]
+    lost: list[bool]
+    built: LineMap | None
+    ms_per_cycle: float
+
+
+def run(cfg: SonardConfig, drive: Drive, prior: LineMap | None) -> Run:
+    proc = CycleProcessor(cfg, prior, build_map=prior is None)
+    poses, matched, lost = [], [], []
+    t0 = time.perf_counter()
+    for cyc in drive.cycles:
+        res = proc.process(cyc)
+        est = res.estimate
+        if est is None:
+            raise SystemExit("the pipeline produced no pose estimate")
+        poses.append(est.pose)
+        matched.append(est.matched)
+        lost.append(est.lost)
+    ms = 1e3 * (time.perf_counter() - t0) / max(len(drive.cycles), 1)
+    return Run(poses, matched, lost, proc.line_map() if prior is None else None, ms)
+
+
+def observable_intervals(
+    truth_map: LineMap, truth: Sequence[Pose2], reach_m: float
+) -> list[tuple[Line, np.ndarray, np.ndarray, float, float]]:
+    """Per sonar-visible wall: line, start, direction, and the part that came within reach.
+
+    A wall point counts as observable when a true robot position was within ``reach_m`` of it
+    on its perpendicular (a specular echo returns along the wall normal).
+    """
+    pts = np.array([[p.x, p.y] for p in truth])
+    out = []
+    for s in truth_map.segments:
+        if not s.sonar_visible:
+            continue
+        a, b = np.array(s.p1), np.array(s.p2)
+        length = float(np.linalg.norm(b - a))
+        d = (b - a) / length
+        nrm = np.array([-d[1], d[0]])
+        along = (pts - a) @ d
+        off = np.abs((pts - a) @ nrm)
+        ok = (along >= 0) & (along <= length) & (off <= reach_m)
+        if ok.any():
+            lo, hi = float(along[ok].min()), float(along[ok].max())
+            out.append((Line.through(s.p1, s.p2), a, d, lo, hi))
+    return out
+
+
+def map_quality(
+    built: LineMap, truth_map: LineMap, truth: Sequence[Pose2], reach_m: float
+) -> dict[str, float]:
+    """Share of observable true wall length mapped within 5 cm / 3°, and spurious length."""
+    walls = observable_intervals(truth_map, truth, reach_m)
+    all_walls = [
+        (Line.through(s.p1, s.p2), np.array(s.p1), np.array(s.p2))
+        for s in truth_map.segments
+        if s.sonar_visible
+    ]
+    covered: list[list[tuple[float, float]]] = [[] for _ in walls]
+    spurious = total = 0.0
+    for seg in built.segments:
+        p1, p2 = np.array(seg.p1), np.array(seg.p2)
+        length = float(np.linalg.norm(p2 - p1))
+        total += length
+        ln = Line.through(seg.p1, seg.p2)
+        good = False
+        for line, a, b in all_walls:
+            dth = abs(wrap_angle(2.0 * (ln.theta - line.theta))) / 2.0  # either normal sense
+            dist = np.abs(line.distance(np.array([p1, p2])))
+            if dth > MAP_TOL_RAD or dist.max() > MAP_TOL_M:
+                continue
+            d = (b - a) / np.linalg.norm(b - a)
+            lo, hi = sorted(((p1 - a) @ d, (p2 - a) @ d))
+            if hi >= -MAP_TOL_M and lo <= float(np.linalg.norm(b - a)) + MAP_TOL_M:
+                good = True
+        if not good:
+            spurious += length
+            continue
+        for k, (line, a, d, w_lo, w_hi) in enumerate(walls):
+            dth = abs(wrap_angle(2.0 * (ln.theta - line.theta))) / 2.0
+            if dth > MAP_TOL_RAD or np.abs(line.distance(np.array([p1, p2]))).max() > MAP_TOL_M:
+                continue
+            lo, hi = sorted(((p1 - a) @ d, (p2 - a) @ d))
+            lo, hi = max(lo, w_lo), min(hi, w_hi)
+            if hi > lo:
+                covered[k].append((lo, hi))
+    obs_len = sum(hi - lo for _, _, _, lo, hi in walls)
+    mapped = sum(_union(iv) for iv in covered)
+    return {
+        "observable_m": round(obs_len, 3),
+        "mapped_m": round(mapped, 3),
+        "mapped_share": round(mapped / obs_len, 4) if obs_len > 0 else 0.0,
+        "built_m": round(total, 3),
+        "spurious_m": round(spurious, 3),
+        "spurious_share": round(spurious / total, 4) if total > 0 else 0.0,
+    }
+
+
+def _union(iv: list[tuple[float, float]]) -> float:
+    total, end = 0.0, -math.inf
+    for lo, hi in sorted(iv):
+        if hi <= end:
+            continue
+        total += hi - max(lo, end)
+        end = hi
+    return total
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--scenario", default="office")
+    ap.add_argument("--loops", type=float, default=3.0, help="laps of the scenario drive")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--trans-drift", type=float, default=0.05, help="odometry translation scale")
+    ap.add_argument("--heading-drift", type=float, default=3.0, help="odometry heading °/m")
+    ap.add_argument("--rot-drift", type=float, default=0.01, help="odometry rotation scale")
+    ap.add_argument("--no-slam", action="store_true")
+    ap.add_argument("--quiet", action="store_true", help="no per-cycle table")
+    args = ap.parse_args(argv)
+
+    cfg = SonardConfig()
+    sc = load_scenario(args.scenario)
+    model = OdometryModel(
+        trans_scale=args.trans_drift,
+        rot_scale=args.rot_drift,
+        heading_bias_rad_per_m=math.radians(args.heading_drift),
+        trans_sigma=cfg.sim.odom_trans_sigma,
+        rot_sigma=cfg.sim.odom_rot_sigma,
+    )
+    drive = make_drive(sc, cfg, args.loops, args.seed, model)
+    prior = run(cfg, drive, sc.map)
+    slam = None if args.no_slam else run(cfg, drive, None)
+
+    e_ekf = Errors.of(prior.poses, drive.truth)
+    e_odo = Errors.of(drive.odom, drive.truth)
+    e_slam = Errors.of(slam.poses, drive.truth) if slam is not None else None
+    if not args.quiet:
+        head = f"{'k':>4} {'t_s':>6} {'ekf_m':>7} {'ekf_deg':>7} {'odo_m':>7} {'odo_deg':>7} "
+        head += f"{'match':>5} {'lost':>4}"
+        if e_slam is not None:
+            head += f" {'slam_m':>7} {'slam_deg':>8}"
+        print(head)
+        for k, cyc in enumerate(drive.cycles):
+            row = (
+                f"{k:4d} {cyc.t:6.2f} {e_ekf.pos[k]:7.3f} {math.degrees(e_ekf.theta[k]):7.2f} "
+                f"{e_odo.pos[k]:7.3f} {math.degrees(e_odo.theta[k]):7.2f} "
+                f"{prior.matched[k]:5d} {int(prior.lost[k]):4d}"
+            )
+            if e_slam is not None:
+                row += f" {e_slam.pos[k]:7.3f} {math.degrees(e_slam.theta[k]):8.2f}"
+            print(row)
+    out: dict[str, object] = {
+        "scenario": sc.name,
+        "cycles": len(drive.cycles),
+        "distance_m": round(
+            sum(
+                math.hypot(b.x - a.x, b.y - a.y)
+                for a, b in zip(drive.truth, drive.truth[1:], strict=False)
+            ),
+            2,
+        ),
+        **e_ekf.summary(),
+        "lost_cycles": int(sum(prior.lost)),
+        "matched_mean": round(float(np.mean(prior.matched)), 2),
+        "ms_per_cycle": round(prior.ms_per_cycle, 2),
+        "odom": e_odo.summary(),
+    }
+    if slam is not None and e_slam is not None:
+        quality = (
+            map_quality(slam.built, sc.map, drive.truth, cfg.sensors.range_max_m)
+            if slam.built is not None
+            else {}
+        )
+        out["slam"] = {**e_slam.summary(), "lost_cycles": int(sum(slam.lost)), **quality}
+    ok = e_ekf.summary()
+    out["goals_met"] = bool(ok["rms_pos_m"] <= 0.03 and ok["rms_theta_deg"] <= 1.5)
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
