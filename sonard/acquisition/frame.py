@@ -122,15 +122,36 @@ def encode_frame(cycle: Cycle) -> bytes:
     mask = int(np.dot(cycle.sensor_ok.astype(np.int64), 1 << np.arange(n_sensors, dtype=np.int64)))
     bt = cycle.board_time_us if cycle.board_time_us is not None else round(cycle.t * 1e6)
     tof = cycle.tof_us
-    ok = np.isfinite(tof)
-    counts = ok.sum(axis=1)
-    # times in wire order: ascending within a record, NaN padding dropped
+    counts = np.isfinite(tof).sum(axis=1).astype(np.intp)
+    if int(counts.max(initial=0)) > MAX_ECHOES:
+        raise ValueError(f"more than {MAX_ECHOES} echoes on a path")
+    # vectorised record layout: tx, rx, n, then n little-endian u16 (ascending, NaN dropped)
     ticks = np.clip(np.rint(np.sort(tof, axis=1)), 0, 0xFFFF)
-    records = []
-    for k in range(p):
-        c = int(counts[k])
-        records.append((int(cycle.tx[k]), int(cycle.rx[k]), ticks[k, :c].astype(np.int64).tolist()))
-    return encode_raw(cycle.seq, int(bt), n_sensors, mask, int(cycle.flags), records)
+    lengths = 3 + 2 * counts
+    offs = np.zeros(p, dtype=np.intp)
+    if p:
+        np.cumsum(lengths[:-1], out=offs[1:])
+    body = np.zeros(int(lengths.sum()), dtype=np.uint8)
+    body[offs] = cycle.tx
+    body[offs + 1] = cycle.rx
+    body[offs + 2] = counts
+    valid = _K[None, :] < counts[:, None]
+    pos = (offs[:, None] + 3 + 2 * _K[None, :])[valid]
+    vals = np.nan_to_num(ticks[valid]).astype(np.uint16)
+    body[pos] = vals & 0xFF
+    body[pos + 1] = vals >> 8
+    head = _HEADER.pack(
+        SYNC,
+        VERSION,
+        n_sensors,
+        cycle.seq & 0xFFFF,
+        int(bt) & 0xFFFFFFFF,
+        mask,
+        int(cycle.flags) & 0xFF,
+        p,
+    )
+    frame = head + body.tobytes()
+    return frame + struct.pack("<H", crc16_ccitt_false(frame[2:]))
 
 
 @dataclass(slots=True)
@@ -177,7 +198,7 @@ class FrameDecoder:
     reader that needs a monotonic host time builds a new cycle with it.
     """
 
-    __slots__ = ("_buf", "_pos", "_hdr", "_offs", "_o", "_skipping", "counters", "max_frame")
+    __slots__ = ("_buf", "_pos", "_hdr", "_counts", "_o", "_skipping", "counters", "max_frame")
 
     def __init__(self, max_frame_bytes: int = DEFAULT_MAX_FRAME_BYTES) -> None:
         if max_frame_bytes < HEADER_LEN + CRC_LEN:
@@ -187,7 +208,7 @@ class FrameDecoder:
         self._buf = bytearray()
         self._pos = 0
         self._hdr: tuple[int, int, int, int, int, int] | None = None  # N, seq, bt, mask, fl, P
-        self._offs: list[int] = []
+        self._counts: list[int] = []  # echo counts of the records walked so far
         self._o = HEADER_LEN
         self._skipping = False
 
@@ -222,7 +243,7 @@ class FrameDecoder:
 
     def _reset_candidate(self) -> None:
         self._hdr = None
-        self._offs = []
+        self._counts = []
         self._o = HEADER_LEN
 
     def _run(self, out: list[Cycle], final: bool) -> None:
@@ -306,34 +327,39 @@ class FrameDecoder:
                 return self._reject("too_long", HEADER_LEN)
             hdr = self._hdr = (n, seq, bt, mask, flags, p)
         n, seq, bt, mask, flags, p = hdr
-        offs = self._offs
-        o = self._o
-        limit = self.max_frame - CRC_LEN
-        remaining = p - len(offs)
-        # the record walk: one step per path record, never per byte
-        while remaining:
-            b = pos + o
-            if o + 3 > avail:
-                self._o = o
-                return False
-            ne = buf[b + 2]
+        counts = self._counts
+        o = pos + self._o  # absolute offset of the next record
+        last = len(buf) - 3  # a record header must fit
+        append = counts.append
+        # the record walk: one step per path record (its echo count), never per byte; the
+        # sensor indices are checked vectorised once the frame is complete
+        for _ in range(p - len(counts)):
+            if o > last:
+                break
+            ne = buf[o + 2]
             if ne > MAX_ECHOES:
-                return self._reject("bad_echo_count", o + 3)
-            if buf[b] >= n or buf[b + 1] >= n:
-                return self._reject("bad_sensor_index", o + 3)
-            offs.append(o)
-            o += 3 + 2 * ne
-            if o > limit:
-                return self._reject("too_long", o)
-            remaining -= 1
+                return self._reject("bad_echo_count", o - pos + 3)
+            append(ne)
+            o += 3 + ne + ne
+        o -= pos
         self._o = o
+        if len(counts) < p:
+            # at least one more record (3 bytes) and the CRC still to come
+            if o + 3 + CRC_LEN > self.max_frame:
+                return self._reject("too_long", o)
+            return False
         total = o + CRC_LEN
+        if total > self.max_frame:
+            return self._reject("too_long", o)
         if avail < total:
             return False
         frame = bytes(buf[pos : pos + total])
         if binascii.crc_hqx(memoryview(frame)[2:o], 0xFFFF) != frame[o] | (frame[o + 1] << 8):
             return self._reject("crc", total)
-        out.append(_build_cycle(frame, offs, n, seq, bt, mask, flags))
+        cyc = _build_cycle(frame, counts, n, seq, bt, mask, flags)
+        if cyc is None:
+            return self._reject("bad_sensor_index", total)
+        out.append(cyc)
         self.counters.frames += 1
         self._pos = pos + total
         self._reset_candidate()
@@ -369,13 +395,20 @@ def _intact_length(buf: bytearray, j: int, max_frame: int) -> int:
 
 
 def _build_cycle(
-    frame: bytes, offs: list[int], n: int, seq: int, bt: int, mask: int, flags: int
-) -> Cycle:
+    frame: bytes, counts: list[int], n: int, seq: int, bt: int, mask: int, flags: int
+) -> Cycle | None:
+    """The cycle of a complete frame whose CRC is good; None if a sensor index is >= N."""
     a = np.frombuffer(frame, dtype=np.uint8)
-    o = np.array(offs, dtype=np.intp)
+    ne = np.array(counts, dtype=np.intp)
+    o = np.empty(ne.shape[0], dtype=np.intp)
+    if o.shape[0]:
+        o[0] = HEADER_LEN
+        np.cumsum(3 + 2 * ne[:-1], out=o[1:])
+        o[1:] += HEADER_LEN
     tx = a[o].astype(np.int64)
     rx = a[o + 1].astype(np.int64)
-    ne = a[o + 2]
+    if o.shape[0] and (int(tx.max()) >= n or int(rx.max()) >= n):
+        return None
     valid = _K[None, :] < ne[:, None]
     idx = np.where(valid, o[:, None] + 3 + 2 * _K[None, :], 0)
     tof = a[idx].astype(np.float64) + 256.0 * a[idx + 1]

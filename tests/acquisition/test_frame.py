@@ -298,3 +298,26 @@ def test_random_noise_never_decodes_and_buffer_stays_bounded() -> None:
         assert dec.buffered <= 1024
     assert got == []
     assert dec.counters.rejected > 0
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(record, max_size=30), st.integers(0, 65535), st.integers(0, 3))
+def test_property_vectorised_encoder_equals_the_simple_one(
+    recs: list[tuple[int, int, list[int]]], seq: int, flags: int
+) -> None:
+    recs = [(tx, rx, sorted(t)) for tx, rx, t in recs]
+    c = Cycle.from_echo_lists(
+        seq,
+        0.0,
+        [(tx, rx, [float(v) for v in t]) for tx, rx, t in recs],
+        24,
+        board_time_us=seq * 7,
+        flags=flags,
+    )
+    assert encode_frame(c) == encode_raw(seq, seq * 7, 24, (1 << 24) - 1, flags, recs)
+
+
+def test_encoder_rounds_and_clips_times() -> None:
+    c = Cycle.from_echo_lists(0, 0.0, [(0, 0, [-5.0, 12.6, 70000.0])], 1)
+    (d,) = FrameDecoder().feed(encode_frame(c))
+    assert d.echo_lists() == [(0, 0, [0.0, 13.0, 65535.0])]
