@@ -85,6 +85,8 @@ def read_results(path: str | Path) -> _Track:
                 raise InputFileError(name, n, f"lines.{k}", "needs p1 and p2") from None
             if ends.shape != (2, 2):
                 raise InputFileError(name, n, f"lines.{k}", "p1 and p2 must be [x, y]")
+            if ln.get("pseudo"):
+                continue
             w = pose.to_world(ends) if ln.get("frame", "robot") == "robot" else ends
             tr.segs.append(((w[0, 0], w[0, 1]), (w[1, 0], w[1, 1]), method))
     return tr
@@ -139,8 +141,8 @@ def render(track: _Track, out: str | Path, built: LineMap | None = None,
     for p1, p2, method in track.segs:
         label = None if method in seen else f"aggregated ({method})"
         seen.add(method)
-        ax.plot([p1[0], p2[0]], [p1[1], p2[1]], color=colors.get(method, "tab:gray"), lw=0.5,
-                alpha=0.35, zorder=2, label=label)
+        ax.plot([p1[0], p2[0]], [p1[1], p2[1]], color=colors.get(method, "tab:gray"), lw=0.8,
+                alpha=0.5, zorder=2, label=label)
     if built is not None:
         first = True
         for s in built.segments:

@@ -117,3 +117,21 @@ def test_regions_single_linkage_over_delaunay() -> None:
     assert lab[0] == lab[1] == lab[3]
     assert lab[2] != lab[0]
     assert len(set(regions(ends, 0.1))) == 4
+
+
+def test_map_quality_scores_mapped_and_spurious_length() -> None:
+    from sonard.mapping.quality import map_quality
+    from sonard.maps import MapSegment
+
+    truth = [MapSegment((0.0, 0.0), (4.0, 0.0)), MapSegment((4.0, 0.0), (4.0, 2.0))]
+    built = [
+        MapSegment((0.0, 0.02), (3.0, 0.02)),  # 3 m of the first wall, within 5 cm
+        MapSegment((4.0, 0.0), (4.0, 1.0)),  # 1 m of the second
+        MapSegment((1.0, 1.0), (2.0, 1.0)),  # 1 m spurious
+        MapSegment((3.0, 0.0), (4.0, 0.1)),  # 5.7° off: spurious, maps nothing
+    ]
+    q = map_quality(built, truth)
+    assert q.true_length_m == pytest.approx(6.0)
+    assert q.mapped_length_m == pytest.approx(4.1, abs=0.03)  # 5 cm beyond the ends count
+    assert q.spurious_length_m == pytest.approx(1.0 + math.hypot(1.0, 0.1), abs=0.02)
+    assert q.mapped_share == pytest.approx(4.1 / 6.0, abs=0.01)
