@@ -37,6 +37,15 @@ class OdomMsg(BaseModel):
         return Pose2(self.x_m, self.y_m, self.theta_rad)
 
 
+class PoseResetMsg(BaseModel):
+    """``pose/reset`` query: {"x_m", "y_m", "theta_rad"} (body or selector parameters)."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+    x_m: Finite
+    y_m: Finite
+    theta_rad: Finite
+
+
 class LaserMsg(BaseModel):
     """``laser``: {"t", "angle_min_rad", "angle_increment_rad", "ranges_m"}; null = no return."""
 

@@ -17,6 +17,14 @@ class DaemonConfig(Section):
     map_period_s: Annotated[float, Field(gt=0.0)] = 1.0
     publish_echoes: bool = True
     log_level: Literal["debug", "info", "warning", "error"] = "info"
+    # a map file (interfaces.md 4) to localise against; empty: build the map (SLAM)
+    prior_map: str = ""
+    # backpressure: at most this many received, unprocessed cycles wait; older ones are dropped
+    max_pending_cycles: Annotated[int, Field(ge=1)] = 4
+    # plain status log line period when stdout is not a terminal (0: never)
+    status_log_period_s: Annotated[float, Field(ge=0.0)] = 10.0
+    # how often the link monitor checks for a lost link and error storms
+    link_check_period_s: Annotated[float, Field(gt=0.0)] = 0.1
 
 
 class SerialConfig(Section):
