@@ -26,7 +26,7 @@ from sonard.config.extraction import TRConfig
 from sonard.extraction.echoes import EchoSet
 from sonard.extraction.endpoints import segment_endpoints
 from sonard.extraction.types import ExtractedLine
-from sonard.geometry.lines import Line, wrap_angles
+from sonard.geometry.lines import Line, wrap_angle, wrap_angles
 from sonard.geometry.ring import SensorRing
 
 FloatArray = NDArray[np.float64]
@@ -47,7 +47,8 @@ _DOMAIN_EPS = 1e-9  # rad; a perpendicular exactly on a domain boundary counts a
 
 @dataclass(frozen=True, slots=True)
 class TangentFit:
-    """One candidate tangent line: ρ, θ (not normalised), F = Σ residual² and n circles."""
+    """One candidate tangent line: ρ, θ in (−π, π] (ρ may be negative: the line is then on
+    the other side of the origin), F = Σ residual² and the number of circles n."""
 
     rho: float
     theta: float
@@ -75,7 +76,7 @@ def _fit(c: FloatArray, r: FloatArray, theta: float) -> TangentFit:
     n = np.array([math.cos(theta), math.sin(theta)])
     v = c @ n + r
     rho = float(v.mean())
-    return TangentFit(rho, theta, float(np.sum((v - rho) ** 2)), int(r.shape[0]))
+    return TangentFit(rho, wrap_angle(theta), float(np.sum((v - rho) ** 2)), int(r.shape[0]))
 
 
 def _sorted(fits: list[TangentFit]) -> tuple[TangentFit, ...]:

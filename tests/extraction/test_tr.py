@@ -1,0 +1,449 @@
+"""Tangential regression (4.3.2): solvers against each other and against brute force, and the
+extractor on echo sets whose times of flight come from exact reflection geometry."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sonard.config.extraction import ExtractionConfig, TRConfig
+from sonard.config.load import load_config
+from sonard.cycles.model import Cycle
+from sonard.extraction import extract
+from sonard.extraction.echoes import EchoSet
+from sonard.extraction.tr import (
+    extract_tr,
+    fit_windows,
+    solve_1d,
+    solve_approximate,
+    solve_exact,
+)
+from sonard.geometry.lines import wrap_angle
+from sonard.geometry.ring import SensorRing
+
+ROOT = Path(__file__).resolve().parents[2]
+
+# A wall: (ρ, θ) and optionally its extent (t_min, t_max) along (−sin θ, cos θ).
+Wall = tuple[float, float] | tuple[float, float, float, float]
+
+
+@pytest.fixture(scope="module")
+def ring() -> SensorRing:
+    return load_config(ROOT / "config" / "xr4000.toml").sensors.ring()
+
+
+def reflection(ring: SensorRing, tx: int, rx: int, wall: Wall) -> float | None:
+    """Acoustic path length tx → wall → rx by the mirror construction, or None if the
+    reflection point is outside either cone, off the wall or beyond range."""
+    pos, head = ring.positions, ring.headings
+    rho, th = wall[0], wall[1]
+    n = np.array([math.cos(th), math.sin(th)])
+    dt, dr = rho - float(pos[tx] @ n), rho - float(pos[rx] @ n)
+    if dt <= 0.0 or dr <= 0.0:
+        return None
+    mirror = pos[rx] + 2.0 * dr * n
+    length = float(np.linalg.norm(mirror - pos[tx]))
+    p = pos[tx] + (mirror - pos[tx]) * dt / (dt + dr)
+    half = 0.5 * ring.cone
+    for s in (tx, rx):
+        v = p - pos[s]
+        if abs(wrap_angle(math.atan2(v[1], v[0]) - head[s])) > half:
+            return None
+    if len(wall) == 4:
+        t = -p[0] * n[1] + p[1] * n[0]
+        if not wall[2] <= t <= wall[3]:
+            return None
+    if 0.5 * length > ring.range_max:
+        return None
+    return length
+
+
+def wall_cycle(
+    ring: SensorRing,
+    walls: list[Wall],
+    *,
+    direct: bool = True,
+    cross: bool = True,
+    extra_m: dict[tuple[int, int], float] | None = None,
+    noise_m: float = 0.0,
+    seed: int = 0,
+) -> Cycle:
+    """A cycle whose first echo per path is the nearest wall reflection (exact geometry)."""
+    rng = np.random.default_rng(seed)
+    c = ring.speed_of_sound
+    recs: list[tuple[int, int, list[float]]] = []
+    for tx, rx in zip(ring.paths.tx.tolist(), ring.paths.rx.tolist(), strict=True):
+        if (tx == rx and not direct) or (tx != rx and not cross):
+            recs.append((tx, rx, []))
+            continue
+        lengths = [x for w in walls if (x := reflection(ring, tx, rx, w)) is not None]
+        if not lengths:
+            recs.append((tx, rx, []))
+            continue
+        path = min(lengths) + 2.0 * (extra_m or {}).get((tx, rx), 0.0)
+        path += 2.0 * noise_m * float(rng.normal())
+        recs.append((tx, rx, [path / c * 1e6]))
+    return Cycle.from_echo_lists(0, 0.0, recs, ring.count)
+
+
+def close_angle(a: float, b: float) -> float:
+    return abs(wrap_angle(a - b))
+
+
+def in_domains(echoes: EchoSet, line_theta: float, paths: tuple[tuple[int, int], ...]) -> bool:
+    for tx, rx in paths:
+        k = int(np.flatnonzero((echoes.tx == tx) & (echoes.rx == rx))[0])
+        if close_angle(line_theta, float(echoes.axis[k])) > float(echoes.half_width[k]) + 1e-9:
+            return False
+    return True
+
+
+# --- solvers ----------------------------------------------------------------------------
+
+
+def arc(deg_from: float, deg_to: float, step: float, radius: float = 0.25) -> np.ndarray:
+    a = np.deg2rad(np.arange(deg_from, deg_to + 1e-9, step))
+    return radius * np.c_[np.cos(a), np.sin(a)]
+
+
+def tangent_radii(c: np.ndarray, rho: float, theta: float) -> np.ndarray:
+    """Radii of circles about ``c`` tangent to the line (sensors on the origin side)."""
+    return rho - c @ np.array([math.cos(theta), math.sin(theta)])
+
+
+def brute_force(c: np.ndarray, r: np.ndarray, steps: int = 200_000) -> tuple[float, float]:
+    """min over θ of F(θ) with the optimal ρ (4.35), on a dense grid: (θ, F)."""
+    th = np.linspace(-math.pi, math.pi, steps, endpoint=False)
+    v = c[:, 0, None] * np.cos(th) + c[:, 1, None] * np.sin(th) + r[:, None]
+    f = ((v - v.mean(axis=0)) ** 2).sum(axis=0)
+    k = int(np.argmin(f))
+    return float(th[k]), float(f[k])
+
+
+@pytest.mark.parametrize(
+    "centres",
+    [
+        arc(-30, 30, 7.5),
+        arc(100, 190, 15),
+        np.array([[0.1, 0.0], [0.3, 0.2], [-0.2, 0.25], [0.0, -0.1], [0.2, -0.3], [-0.1, 0.05]]),
+    ],
+)
+def test_noise_free_circles_all_solvers_give_the_tangent(centres: np.ndarray) -> None:
+    rho, theta = 1.3, float(np.arctan2(centres[:, 1].mean(), centres[:, 0].mean()) + 0.05)
+    r = tangent_radii(centres, rho, theta)
+    for fits in (solve_exact(centres, r), solve_approximate(centres, r), solve_1d(centres, r)):
+        best = fits[0]
+        assert best.rho == pytest.approx(rho, abs=1e-9)
+        assert close_angle(best.theta, theta) < 1e-9
+        assert best.rmse < 1e-9
+
+
+def test_collinear_sensors_1d_equals_exact_and_approximate_is_undefined() -> None:
+    rng = np.random.default_rng(3)
+    u = np.array([math.cos(0.7), math.sin(0.7)])
+    c = np.outer(np.linspace(-0.4, 0.4, 7), u) + np.array([0.2, -0.1])
+    r = tangent_radii(c, 1.1, 0.7 + 1.2) + rng.normal(0.0, 0.004, 7)
+    exact, one_d = solve_exact(c, r), solve_1d(c, r)
+    # Two mirror-image tangents (reflected about the sensors' line), equal F (4.36 ±).
+    assert exact[0].sse == pytest.approx(exact[1].sse, rel=1e-9)
+    assert {round(f.theta, 9) for f in exact[:2]} == {round(f.theta, 9) for f in one_d}
+    for a, b in zip(
+        sorted(exact[:2], key=lambda f: f.theta), sorted(one_d, key=lambda f: f.theta), strict=True
+    ):
+        assert a.rho == pytest.approx(b.rho, abs=1e-12)
+        assert a.sse == pytest.approx(b.sse, rel=1e-9)
+    with pytest.raises(ValueError, match="straight line"):
+        solve_approximate(c, r)
+
+
+def test_two_dimensional_spread_with_noise_exact_is_the_global_minimum() -> None:
+    rng = np.random.default_rng(11)
+    c = np.array([[0.3 * math.cos(a), 0.3 * math.sin(a)] for a in np.linspace(0, 5.5, 9)])
+    r = tangent_radii(c, 1.6, 0.4) + rng.normal(0.0, 0.05, c.shape[0])
+    exact, approx, one_d = solve_exact(c, r)[0], solve_approximate(c, r)[0], solve_1d(c, r)[0]
+    th_bf, f_bf = brute_force(c, r)
+    assert close_angle(exact.theta, th_bf) < 1e-4
+    assert exact.sse == pytest.approx(f_bf, rel=1e-6)
+    # The relaxed (approximate) and the 1-D solutions are feasible lines, not the minimum.
+    assert approx.sse >= exact.sse
+    assert close_angle(approx.theta, exact.theta) > math.radians(0.05)
+    assert one_d.sse > exact.sse * 1.01
+    assert close_angle(one_d.theta, exact.theta) > math.radians(0.5)
+
+
+def test_isotropic_sensors_approximate_equals_exact() -> None:
+    """S ∝ I (the whole ring): (S + λI) n = −g makes n ∥ g for every λ, so normalising the
+    relaxed solution (4.49–4.50) is exact, whatever the noise."""
+    rng = np.random.default_rng(2)
+    c = arc(0, 345, 15)
+    r = tangent_radii(c, 2.0, -0.3) + rng.normal(0.0, 0.02, c.shape[0])
+    exact, approx = solve_exact(c, r)[0], solve_approximate(c, r)[0]
+    assert close_angle(exact.theta, approx.theta) < 1e-9
+    assert exact.rho == pytest.approx(approx.rho, abs=1e-12)
+    assert exact.sse == pytest.approx(approx.sse, rel=1e-9)
+
+
+def test_ring_arc_with_noise_exact_beats_approximate() -> None:
+    """A 60° arc of the ring is nearly one-dimensional: the relaxed solution is noise
+    sensitive (small eigenvalue of S), the exact one is not; 1-D is close to exact."""
+    rng = np.random.default_rng(5)
+    c = arc(-30, 30, 7.5)
+    worse = 0
+    for _ in range(20):
+        r = tangent_radii(c, 1.0, 0.1) + rng.normal(0.0, 0.005, c.shape[0])
+        exact, approx, one_d = (s(c, r)[0] for s in (solve_exact, solve_approximate, solve_1d))
+        assert exact.sse <= approx.sse * (1 + 1e-12)
+        assert exact.sse <= one_d.sse * (1 + 1e-12)
+        assert close_angle(one_d.theta, exact.theta) < math.radians(0.3)
+        worse += approx.sse > exact.sse * 1.01
+    assert worse >= 5
+
+
+def test_batched_fits_match_the_quartic_roots() -> None:
+    """The extractor's vectorised exact solver (largest root) equals solve_exact (numpy.roots,
+    all candidates, least F) on random windows of every kind."""
+    rng = np.random.default_rng(7)
+    cfg = TRConfig(rmse_max_m=1e9)
+    for trial in range(300):
+        n = int(rng.integers(3, 16))
+        if trial % 3 == 0:
+            c = rng.normal(size=(n, 2)) * rng.uniform(0.01, 1.0)
+        elif trial % 3 == 1:
+            a0 = rng.uniform(-math.pi, math.pi)
+            a = a0 + np.linspace(0.0, rng.uniform(0.2, 1.5), n)
+            c = 0.25 * np.c_[np.cos(a), np.sin(a)]
+        else:
+            u = rng.normal(size=2)
+            c = np.outer(rng.normal(size=n), u / np.linalg.norm(u)) + rng.normal(size=2)
+        r = tangent_radii(c, 2.0, rng.uniform(-math.pi, math.pi))
+        r = r + rng.normal(size=n) * rng.choice([0.0, 1e-3, 0.05, 0.5])
+        ref = solve_exact(c, r)[0]
+        one = np.array([0])
+        fit = fit_windows(
+            c, r, one, np.array([n]), np.array([-9.0]), np.array([9.0]), np.array([r.min()]), cfg
+        )
+        assert float(fit.sse[0]) == pytest.approx(ref.sse, rel=1e-9, abs=1e-12)
+
+
+# --- the extractor on constructed echo sets ---------------------------------------------
+
+
+def test_one_wall_seen_by_six_paths(ring: SensorRing) -> None:
+    # A short wall piece in front of sensors 1 and 2: exactly six echo paths see it.
+    wall: Wall = (1.0, 0.1, 0.02, 0.14)
+    echoes = EchoSet.from_cycle(wall_cycle(ring, [wall]), ring)
+    assert echoes.count == 6
+    lines = extract_tr(echoes, ring, TRConfig())
+    assert len(lines) == 1
+    ln = lines[0]
+    assert ln.method == "tr"
+    assert ln.line.rho == pytest.approx(1.0, abs=0.002)
+    assert close_angle(ln.line.theta, 0.1) < math.radians(0.3)
+    assert len(ln.paths) == 6
+    assert in_domains(echoes, ln.line.theta, ln.paths)
+
+
+def test_one_long_wall_takes_every_path_and_endpoints(ring: SensorRing) -> None:
+    echoes = EchoSet.from_cycle(wall_cycle(ring, [(1.0, 0.1)]), ring)
+    lines = extract_tr(echoes, ring, TRConfig())
+    assert len(lines) == 1
+    ln = lines[0]
+    assert len(ln.paths) == echoes.count
+    assert ln.line.rho == pytest.approx(1.0, abs=0.001)
+    assert close_angle(ln.line.theta, 0.1) < math.radians(0.1)
+    # End points: feet of the outermost perpendiculars from the contributing (virtual) sensors.
+    d = np.array([-math.sin(0.1), math.cos(0.1)])
+    t = echoes.origin @ d
+    ends = sorted([float(np.array(ln.p1) @ d), float(np.array(ln.p2) @ d)])
+    assert ends == pytest.approx([float(t.min()), float(t.max())], abs=0.003)
+    for p in (ln.p1, ln.p2):
+        assert p[0] * math.cos(0.1) + p[1] * math.sin(0.1) == pytest.approx(1.0, abs=0.002)
+    cov = ln.cov
+    assert cov.shape == (2, 2)
+    assert np.allclose(cov, cov.T)
+    assert np.all(np.linalg.eigvalsh(cov) > 0.0)
+
+
+@pytest.mark.parametrize("solver", ["exact", "approximate", "1d"])
+def test_corner_two_walls(ring: SensorRing, solver: str) -> None:
+    walls: list[Wall] = [(1.0, 0.3), (1.2, 0.3 + math.pi / 2)]
+    echoes = EchoSet.from_cycle(wall_cycle(ring, walls), ring)
+    lines = extract_tr(echoes, ring, TRConfig(solver=solver))
+    assert len(lines) == 2
+    found = sorted(lines, key=lambda x: x.line.theta)
+    for ln, (rho, th) in zip(found, walls, strict=True):
+        assert ln.line.rho == pytest.approx(rho, abs=0.002)
+        assert close_angle(ln.line.theta, th) < math.radians(0.3)
+        assert in_domains(echoes, ln.line.theta, ln.paths)
+    assert not set(found[0].paths) & set(found[1].paths)
+
+
+@pytest.mark.parametrize(
+    ("theta", "missing"), [(math.pi - 0.03, 0), (-math.pi + 0.03, 0), (math.pi, 1)]
+)
+def test_wall_behind_the_robot_fuses_across_the_list_end(
+    ring: SensorRing, theta: float, missing: int
+) -> None:
+    echoes = EchoSet.from_cycle(wall_cycle(ring, [(0.9, theta)]), ring)
+    # The ordered list starts near −π: the wall's echoes sit at both ends of it.
+    assert echoes.axis.min() < -2.8
+    assert echoes.axis.max() > 2.8
+    lines = extract_tr(echoes, ring, TRConfig())
+    assert len(lines) == 1
+    # θ = π: sensor 14's perpendicular lies exactly on its cone's edge (30°); the fitted θ,
+    # a hair off π, puts it just outside, so that one path is left out.
+    assert len(lines[0].paths) == echoes.count - missing
+    assert lines[0].line.rho == pytest.approx(0.9, abs=0.001)
+    assert close_angle(lines[0].line.theta, theta) < math.radians(0.1)
+
+
+def test_cross_echo_only_wall(ring: SensorRing) -> None:
+    echoes = EchoSet.from_cycle(wall_cycle(ring, [(1.1, -1.0)], direct=False), ring)
+    assert echoes.count >= 6
+    assert not echoes.is_direct.any()
+    lines = extract_tr(echoes, ring, TRConfig())
+    assert len(lines) == 1
+    ln = lines[0]
+    assert all(tx != rx for tx, rx in ln.paths)
+    assert ln.line.rho == pytest.approx(1.1, abs=0.002)
+    assert close_angle(ln.line.theta, -1.0) < math.radians(0.3)
+
+
+def test_room_of_four_walls(ring: SensorRing) -> None:
+    walls: list[Wall] = [
+        (1.0, 0.1),
+        (1.5, 0.1 + math.pi / 2),
+        (1.2, 0.1 + math.pi),
+        (1.4, 0.1 - math.pi / 2),
+    ]
+    echoes = EchoSet.from_cycle(wall_cycle(ring, walls, noise_m=0.002, seed=4), ring)
+    lines = extract_tr(echoes, ring, TRConfig())
+    assert len(lines) == 4
+    for rho, th in walls:
+        best = min(lines, key=lambda x: close_angle(x.line.theta, th))
+        assert best.line.rho == pytest.approx(rho, abs=0.01)
+        assert close_angle(best.line.theta, th) < math.radians(2.0)
+
+
+def test_every_member_sees_the_line_in_its_detection_domain(ring: SensorRing) -> None:
+    """Circles tangent to one line on every path, even those whose domain does not contain
+    its normal: TR keeps only windows whose perpendiculars fall inside every domain."""
+    c = ring.speed_of_sound
+    p = ring.paths
+    n = np.array([math.cos(0.2), math.sin(0.2)])
+    d = 1.2 - p.origin @ n  # distance of each (virtual) sensor to the line
+    path_len = 2.0 * np.sqrt(d * d + p.half_separation**2)  # inverse of eq. 4.94
+    recs = [
+        (int(a), int(b), [float(x) / c * 1e6] if x / 2 < 1.9 else [])
+        for a, b, x in zip(p.tx, p.rx, path_len, strict=True)
+    ]
+    echoes = EchoSet.from_cycle(Cycle.from_echo_lists(0, 0.0, recs, ring.count), ring)
+    lines = extract_tr(echoes, ring, TRConfig())
+    assert lines
+    for ln in lines:
+        assert in_domains(echoes, ln.line.theta, ln.paths)
+    best = max(lines, key=lambda x: len(x.paths))
+    assert close_angle(best.line.theta, 0.2) < 1e-6
+    seeing = np.abs(np.remainder(0.2 - echoes.axis + math.pi, 2 * math.pi) - math.pi)
+    assert len(best.paths) <= int(np.sum(seeing <= echoes.half_width + 1e-9))
+
+
+def test_rmse_threshold_rejects_noisy_walls(ring: SensorRing) -> None:
+    cyc = wall_cycle(ring, [(1.0, 0.1)], noise_m=0.05, seed=1)
+    echoes = EchoSet.from_cycle(cyc, ring)
+    assert extract_tr(echoes, ring, TRConfig()) == []
+    loose = extract_tr(echoes, ring, TRConfig(rmse_max_m=0.5))
+    assert len(loose) >= 1
+
+
+def test_min_window(ring: SensorRing) -> None:
+    echoes = EchoSet.from_cycle(wall_cycle(ring, [(1.0, 0.1)]), ring)
+    assert len(extract_tr(echoes, ring, TRConfig(min_window=echoes.count))) == 1
+    assert extract_tr(echoes, ring, TRConfig(min_window=echoes.count + 1)) == []
+
+
+def _middle_path(echoes: EchoSet) -> tuple[int, int]:
+    order = np.argsort(echoes.axis, kind="stable")
+    k = int(order[len(order) // 2])
+    return int(echoes.tx[k]), int(echoes.rx[k])
+
+
+def test_outlier_breaks_the_window_off(ring: SensorRing) -> None:
+    """4.3.3: TR is interrupted at a strong outlier (the RMSE rises), unlike PSC."""
+    clean = EchoSet.from_cycle(wall_cycle(ring, [(1.0, 0.1)]), ring)
+    bad = _middle_path(clean)
+    cyc = wall_cycle(ring, [(1.0, 0.1)], extra_m={bad: 0.15})
+    echoes = EchoSet.from_cycle(cyc, ring)
+    lines = extract_tr(echoes, ring, TRConfig())
+    assert len(extract_tr(clean, ring, TRConfig())[0].paths) == clean.count
+    assert all(bad not in ln.paths for ln in lines)
+    assert all(len(ln.paths) < echoes.count - 1 for ln in lines)
+    for ln in lines:  # what remains is still the wall
+        assert ln.line.rho == pytest.approx(1.0, abs=0.003)
+
+
+def test_excluding_the_faulty_sensor_restores_the_line(ring: SensorRing) -> None:
+    clean = EchoSet.from_cycle(wall_cycle(ring, [(1.0, 0.1)]), ring)
+    direct = [k for k in range(clean.count) if clean.tx[k] == clean.rx[k]]
+    sensor = int(clean.tx[direct[len(direct) // 2]])
+    cyc = wall_cycle(ring, [(1.0, 0.1)], extra_m={(sensor, sensor): 0.15})
+    exclude = np.zeros(ring.count, dtype=np.bool_)
+    exclude[sensor] = True
+    echoes = EchoSet.from_cycle(cyc, ring, exclude=exclude)
+    lines = extract_tr(echoes, ring, TRConfig())
+    assert len(lines) == 1
+    assert all(sensor not in pair for pair in lines[0].paths)
+    assert lines[0].line.rho == pytest.approx(1.0, abs=0.002)
+
+
+def test_covariance_grows_with_residuals(ring: SensorRing) -> None:
+    quiet = EchoSet.from_cycle(wall_cycle(ring, [(1.0, 0.1)]), ring)
+    noisy = EchoSet.from_cycle(wall_cycle(ring, [(1.0, 0.1)], noise_m=0.008, seed=3), ring)
+    cfg = TRConfig(rmse_max_m=0.05)
+    a = extract_tr(quiet, ring, cfg)[0]
+    b = max(extract_tr(noisy, ring, cfg), key=lambda x: len(x.paths))
+    assert b.cov[0, 0] > a.cov[0, 0]
+    assert b.cov[1, 1] > a.cov[1, 1]
+    # Noise-free: the floor σ = range_sigma_min_m keeps the covariance proper.
+    assert a.cov[0, 0] >= 0.005**2 / len(a.paths) * 0.5
+
+
+def test_dispatcher_runs_tr(ring: SensorRing) -> None:
+    cyc = wall_cycle(ring, [(1.0, 0.3), (1.2, 0.3 + math.pi / 2)])
+    lines = extract(cyc, ring, ExtractionConfig(methods=["tr"]))
+    assert [ln.method for ln in lines] == ["tr", "tr"]
+    rec = lines[0].as_record()
+    assert rec["method"] == "tr"
+    assert len(rec["paths"]) == len(lines[0].paths)
+
+
+def test_full_cycle_is_fast(ring: SensorRing) -> None:
+    """All 168 paths with an echo (walls plus clutter): the whole TR well under budget."""
+    rng = np.random.default_rng(9)
+    walls: list[Wall] = [
+        (1.0, 0.1),
+        (1.5, 0.1 + math.pi / 2),
+        (1.2, 0.1 + math.pi),
+        (1.4, 0.1 - math.pi / 2),
+    ]
+    base = wall_cycle(ring, walls)
+    c = ring.speed_of_sound
+    recs = [
+        (a, b, t or [float(rng.uniform(0.6, 1.9)) * (2.0 if a == b else 2.05) / c * 1e6])
+        for a, b, t in base.echo_lists()
+    ]
+    echoes = EchoSet.from_cycle(Cycle.from_echo_lists(0, 0.0, recs, ring.count), ring)
+    assert echoes.count == 168
+    cfg = TRConfig()
+    extract_tr(echoes, ring, cfg)
+    best = math.inf
+    for _ in range(20):
+        t0 = time.perf_counter()
+        lines = extract_tr(echoes, ring, cfg)
+        best = min(best, time.perf_counter() - t0)
+    assert len(lines) >= 3
+    assert best < 0.010  # measured ≈ 1 ms; generous for loaded CI machines
