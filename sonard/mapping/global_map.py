@@ -178,7 +178,7 @@ class GlobalMap:
         return [
             m for m in self.segments()
             if (m.prior is not None or m.observations >= cfg.min_observations)
-            and m.length >= cfg.min_length_m
+            and m.length >= cfg.min_length_m and m.length > 0.0
         ]
 
     def targets(self) -> list[MapTarget]:
