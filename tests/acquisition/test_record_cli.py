@@ -146,3 +146,43 @@ async def test_emulator_port_is_an_error(tmp_path: Path) -> None:
     assert b"serial.port" in err
     assert b"real serial port or pty" in err
     assert "x.jsonl" not in os.listdir(tmp_path)
+
+
+async def test_live_counter_on_a_terminal_and_sigint(tmp_path: Path, dev: PtyDevice) -> None:
+    out = tmp_path / "tty.jsonl"
+    master, slave = os.openpty()
+    os.set_blocking(master, False)
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable,
+        "-m",
+        "sonard",
+        "record",
+        "--config",
+        str(write_config(tmp_path, str(dev.path))),
+        "--out",
+        str(out),
+        stderr=slave,
+    )
+    os.close(slave)
+    seen = b""
+
+    async def read_until(marker: bytes) -> None:
+        nonlocal seen
+        for _ in range(500):
+            try:
+                seen += os.read(master, 4096)
+            except (BlockingIOError, OSError):
+                pass
+            if marker in seen:
+                return
+            await asyncio.sleep(0.02)
+
+    await read_until(b" connected ")  # the live line shows the link status
+    await dev.send(b"".join(mini_frame(s, echoes_of(s)) for s in range(4)))
+    await read_until(b"cycles 4 ")
+    proc.send_signal(signal.SIGINT)
+    assert await asyncio.wait_for(proc.wait(), 10) == 0
+    os.close(master)
+    assert b"\rcycles 4 " in seen
+    assert b"connected" in seen
+    assert [r["seq"] for r in lines(out)] == [0, 1, 2, 3]
