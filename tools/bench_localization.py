@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sonard.config.load import load_config
 from sonard.config.model import SonardConfig
 from sonard.cycles.model import Cycle
 from sonard.geometry.lines import Line, wrap_angle
@@ -211,6 +212,7 @@ def _union(iv: list[tuple[float, float]]) -> float:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--config", help="configuration file (default: built-in defaults)")
     ap.add_argument("--scenario", default="office")
     ap.add_argument("--loops", type=float, default=3.0, help="laps of the scenario drive")
     ap.add_argument("--seed", type=int, default=1)
@@ -221,7 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true", help="no per-cycle table")
     args = ap.parse_args(argv)
 
-    cfg = SonardConfig()
+    cfg = load_config(args.config) if args.config else SonardConfig()
     sc = load_scenario(args.scenario)
     model = OdometryModel(
         trans_scale=args.trans_drift,
