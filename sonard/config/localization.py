@@ -17,30 +17,26 @@ NonNegFloat = Annotated[float, Field(ge=0.0)]
 
 
 class LocalizationConfig(Section):
-    plant: Literal["holonomic", "differential"] = "holonomic"
-    wheel_base_m: PosFloat = 0.55
+    plant: Literal["holonomic", "differential"] = "holonomic"  # XR4000 (5.35) or wheelchair
+    wheel_base_m: PosFloat = 0.55  # differential drive: distance between the driven wheels
     gate_chi2: PosFloat = 9.21  # χ²(2 dof) at 99 %, per match
-    lost_after_s: PosFloat = 5.0
-    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    # σ of the initial (x, y, θ) estimate: m, m, rad
-    initial_std: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = (0.05, 0.05, 0.035)
+    lost_after_s: PosFloat = 5.0  # lost when no target matched for this long
+    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x m, y m, θ rad (world)
+    initial_std: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = (0.05, 0.05, 0.035)  # σ x, y, θ
     # process noise Q(k), variances growing linearly with the motion between odometry poses
     trans_noise_frac: NonNegFloat = 0.05  # σ of a translation after 1 m, per metre (5 %)
     rot_noise_frac: NonNegFloat = 0.05  # σ of a rotation after 1 rad, per radian
     heading_noise_rad_per_m: NonNegFloat = 0.0524  # σ of the heading after 1 m (3°)
     trans_noise_floor_m: NonNegFloat = 0.001  # σ added every prediction
-    rot_noise_floor_rad: NonNegFloat = 0.001
-    # growth per second while no odometry arrives
-    idle_trans_noise_m_per_s: NonNegFloat = 0.01
-    idle_rot_noise_rad_per_s: NonNegFloat = 0.01
+    rot_noise_floor_rad: NonNegFloat = 0.001  # σ added every prediction
+    idle_trans_noise_m_per_s: NonNegFloat = 0.01  # σ after 1 s without odometry
+    idle_rot_noise_rad_per_s: NonNegFloat = 0.01  # σ after 1 s without odometry
     max_odom_step_m: PosFloat = 1.0  # larger jumps are odometry resets, not motion
     # matching (5.3.1): which targets are detectable from the predicted pose
     max_range_m: PosFloat = 6.0  # closest point of the target segment
     min_range_m: NonNegFloat = 0.05  # the robot must be clearly on one side of the target
     max_angle_diff_rad: PosFloat = 0.5  # coarse pre-gate on the wall normal
     overlap_margin_m: NonNegFloat = 0.3  # allowed gap between projected segment and target
-    # lost detection: smoothed normalised innovation squared per degree of freedom
-    lost_nis_per_dof: PosFloat = 3.0
+    lost_nis_per_dof: PosFloat = 3.0  # lost when the smoothed NIS per dof exceeds this
     nis_smoothing: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2  # EMA weight of a cycle
-    # numerical guards
-    eig_floor: PosFloat = 1e-12  # smallest eigenvalue a covariance keeps
+    eig_floor: PosFloat = 1e-12  # smallest eigenvalue a covariance keeps (guard)
