@@ -226,6 +226,15 @@ class SerialSource:
     def _open(self) -> serial.Serial:
         return serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0)
 
+    async def _open_port(self) -> serial.Serial:
+        """Open in a worker thread; a port opened after a timeout or cancellation is closed."""
+        fut = asyncio.ensure_future(asyncio.to_thread(self._open))
+        try:
+            return await asyncio.wait_for(asyncio.shield(fut), self.open_timeout)
+        except BaseException:
+            fut.add_done_callback(_close_opened)
+            raise
+
     async def _run(self) -> None:
         loop = asyncio.get_running_loop()
         delay = self.initial
@@ -233,12 +242,16 @@ class SerialSource:
             while True:
                 self._set_status("connecting")
                 try:
-                    ser = await asyncio.wait_for(asyncio.to_thread(self._open), self.open_timeout)
+                    ser = await self._open_port()
                     lost: asyncio.Future[Exception | None] = loop.create_future()
                     proto = _Protocol(self._on_data, lost)
-                    transport, _ = await serial_asyncio.connection_for_serial(
-                        loop, lambda p=proto: p, ser
-                    )
+                    try:
+                        transport, _ = await serial_asyncio.connection_for_serial(
+                            loop, lambda p=proto: p, ser
+                        )
+                    except BaseException:
+                        ser.close()
+                        raise
                 except (OSError, serial.SerialException, TimeoutError, ValueError) as e:
                     self._failures += 1
                     self._error = f"open {self.port}: {e}"
@@ -268,3 +281,8 @@ class SerialSource:
                 await asyncio.sleep(delay)
         finally:
             self._connected_since = None
+
+
+def _close_opened(fut: asyncio.Future[serial.Serial]) -> None:
+    if not fut.cancelled() and fut.exception() is None:
+        fut.result().close()
