@@ -50,6 +50,8 @@ class LinkStats:
     last_seq: int | None = None
     last_frame_t: float | None = None
     max_interval_s: float = 0.0
+    corrupt_per_s: float = 0.0  # corrupt frames/s over the storm window (at the last tick)
+    truncated_per_s: float = 0.0
 
 
 class LinkMonitor:
@@ -274,8 +276,10 @@ class LinkMonitor:
         self._samples.append((t, tot[0], tot[1]))
         while len(self._samples) > 1 and self._samples[1][0] <= t - self.storm_window:
             self._samples.popleft()
-        t0, c0, r0 = self._samples[0]
+        _, c0, r0 = self._samples[0]
         ev: list[FaultEvent] = []
+        self.stats.corrupt_per_s = (tot[0] - c0) / self.storm_window
+        self.stats.truncated_per_s = (tot[1] - r0) / self.storm_window
         for kind, delta, what in (
             ("crc_storm", tot[0] - c0, "corrupt frames"),
             ("truncation_storm", tot[1] - r0, "truncated frames"),

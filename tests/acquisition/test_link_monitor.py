@@ -83,6 +83,8 @@ def test_crc_storm_and_truncation_storm_with_hysteresis() -> None:
         ev_all += m.tick(t, c)
     assert kinds(ev_all) == [("crc_storm", "warning", ())]
     assert ev_all[0].evidence["rate_per_s"] >= 2.0
+    assert 2.0 <= m.stats.corrupt_per_s <= 3.2
+    assert m.stats.truncated_per_s == 0.0
     ev_all = []
     for _ in range(30):  # quiet
         t += 0.5
