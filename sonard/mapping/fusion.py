@@ -451,3 +451,49 @@ def regression_fusion(region: Sequence[MapLine], next_id: list[int], rmse_max: f
                 sub, _ = orthogonal_regression(np.array([[q.p1, q.p2] for q in ms]).reshape(-1, 2))
                 out.append(_fuse_group(ms, _take(next_id), floor, line=sub))
     return out
+
+
+def _pair_similar(a: MapLine, b: MapLine, ds: float, theta_s: float, dp: float) -> bool:
+    """Song & Tang's ``similar`` between two map segments, symmetric: each midpoint within ds
+    of the other line, the angle below θs and the gap along the longer one at most dp."""
+    d_theta = abs(wrap_angle(a.theta - b.theta))
+    if min(d_theta, math.pi - d_theta) >= theta_s:
+        return False
+    la, lb = a.line, b.line
+    if abs(float(la.distance(np.array(b.midpoint)))) >= ds:
+        return False
+    if abs(float(lb.distance(np.array(a.midpoint)))) >= ds:
+        return False
+    ref = la if a.length >= b.length else lb
+    sa = along(ref, np.array([a.p1, a.p2]))
+    sb = along(ref, np.array([b.p1, b.p2]))
+    gap = max(float(sb.min()) - float(sa.max()), float(sa.min()) - float(sb.max()), 0.0)
+    return gap <= dp
+
+
+def similar_merge(region: Sequence[MapLine], next_id: list[int], ds: float, theta_s: float,
+                  dp: float, floor: tuple[float, float], passes: int = 3) -> list[MapLine]:
+    """Song & Tang's step 6 over a region: merge similar pairs of map segments in turn.
+
+    Run after the grid clustering: the Hough grid about the region's centroid separates two
+    observations of one wall that differ by a few degrees when the centroid is far along the
+    wall (Δρ = lever arm × Δθ); pairs are judged where they are. Most observed first.
+    """
+    fixed = [m for m in region if m.fixed]
+    items = sorted((m for m in region if not m.fixed),
+                   key=lambda m: (-m.observations, -m.length, m.id))
+    for _ in range(passes):
+        out: list[MapLine] = []
+        changed = False
+        for m in items:
+            for k, o in enumerate(out):
+                if _pair_similar(o, m, ds, theta_s, dp):
+                    out[k] = _fuse_group([o, m], _take(next_id), floor)
+                    changed = True
+                    break
+            else:
+                out.append(m)
+        items = out
+        if not changed:
+            break
+    return fixed + items

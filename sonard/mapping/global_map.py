@@ -31,6 +31,7 @@ from sonard.mapping.fusion import (
     regions,
     regression_fusion,
     similar,
+    similar_merge,
 )
 from sonard.mapping.transform import line_to_world
 from sonard.mapping.types import MapTarget
@@ -153,6 +154,8 @@ class GlobalMap:
             else:
                 fused = regression_fusion(members, self._next_id, cfg.regression_rmse_m,
                                           floor, cfg.max_gap_m)
+            fused = similar_merge(fused, self._next_id, cfg.rho_step_m,
+                                  1.5 * cfg.theta_step_rad, cfg.max_gap_m, floor)
             keep = {m.id for m in fused}
             for m in members:
                 if m.id not in keep:

@@ -238,3 +238,22 @@ def test_map_size_bounded_over_1000_observations(observe, rng) -> None:  # type:
         assert m.cov is not None
         assert m.cov[0, 0] >= 0.005**2 * 0.999
     assert elapsed < 10.0  # 1000 cycles incl. 250 consolidations
+
+
+def test_similar_merge_joins_a_few_degrees_apart_but_not_parallel_walls() -> None:
+    from sonard.mapping.fusion import MapLine, similar_merge
+
+    def seg(i: int, a: tuple[float, float], b: tuple[float, float], obs: int) -> MapLine:
+        ln = Line.through(a, b)
+        return MapLine(i, ln.rho, ln.theta, np.diag([1e-4, 1e-4]), a, b, obs,
+                       frozenset({"tr"}), 0.0, 0.0)
+
+    a = seg(0, (0.0, 1.0), (2.0, 1.0), 10)
+    b = seg(1, (0.5, 0.95), (2.5, 1.09), 5)  # 4° off, overlapping
+    c = seg(2, (0.0, 1.3), (2.0, 1.3), 10)  # parallel wall 0.3 m away
+    d = seg(3, (3.5, 1.0), (4.5, 1.0), 10)  # collinear beyond a 1 m doorway
+    out = similar_merge([a, b, c, d], [10], 0.10, 1.5 * 0.0628, 0.4, (0.005, 0.005))
+    assert len(out) == 3
+    [m] = [m for m in out if m.observations == 15]
+    assert on_wall(m.line, ((0.0, 1.0), (2.5, 1.0)), tol_rho=0.05)
+    assert max(m.p1[0], m.p2[0]) == pytest.approx(2.5, abs=0.01)
