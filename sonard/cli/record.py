@@ -66,7 +66,7 @@ class _Progress:
         self.period = period_s
         self.count = 0
         self.skipped = 0
-        self._last = 0.0
+        self._last = time.monotonic()
 
     def line(self) -> str:
         c = self.src.counters
@@ -97,7 +97,6 @@ async def _record(cfg: SonardConfig, out: IO[str], name: str, limit: int, period
     src = SerialSource.from_config(cfg)
     prog = _Progress(src, period)
     src.on_state = prog.on_state
-    prog._last = time.monotonic()
     n_sensors = cfg.sensors.sensor_count
     stop = asyncio.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
