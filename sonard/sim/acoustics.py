@@ -283,3 +283,17 @@ def shortest_distances(
 
 def _wrap(a: FloatArray) -> FloatArray:
     return np.asarray((a + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
+
+
+def simulated_distances(
+    ring: SensorRing,
+    env: Environment,
+    pose: Pose2 | ArrayLike,
+    *,
+    edge_db: float = -3.0,
+    fill: float | None = None,
+    attenuation: bool = True,
+) -> FloatArray:
+    """The simulation model of 7.2: shortest detectable distance of every path at ``pose``."""
+    echoes = simulate_echoes(ring, env, pose, edge_db=edge_db, attenuation=attenuation)
+    return shortest_distances(ring, echoes, fill)

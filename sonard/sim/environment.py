@@ -84,7 +84,6 @@ def find_corners(
 ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray]:
     """Concave corners of a set of segments: (points, bisector, half opening, segment pairs)."""
     n = p1.shape[0]
-    ends = [(i, e) for i in range(n) for e in (0, 1)]
     junctions: list[FloatArray] = []
     members: list[list[tuple[float, int]]] = []
 
@@ -97,29 +96,25 @@ def find_corners(
         junctions.append(point.copy())
         members.append([(angle, seg)])
 
-    for i, e in ends:
-        a = p1[i] if e == 0 else p2[i]
-        b = p2[i] if e == 0 else p1[i]
-        add(a, math.atan2(b[1] - a[1], b[0] - a[0]), i)
+    for i in range(n):
+        for a, b in ((p1[i], p2[i]), (p2[i], p1[i])):
+            add(a, math.atan2(b[1] - a[1], b[0] - a[0]), i)
     # T-junctions: an end point on the interior of another segment adds both of its directions
-    for i, e in ends:
-        a = p1[i] if e == 0 else p2[i]
-        for j in range(n):
-            if j == i:
-                continue
-            d = p2[j] - p1[j]
-            ln2 = float(d @ d)
-            w = float((a - p1[j]) @ d) / ln2
-            if not 0.0 < w < 1.0:
-                continue
-            foot = p1[j] + w * d
-            if float(np.hypot(*(a - foot))) > tol:
-                continue
-            if min(w, 1.0 - w) * math.sqrt(ln2) <= tol:
-                continue  # at j's end point: already a junction
-            ang = math.atan2(d[1], d[0])
-            add(a, ang, j)
-            add(a, _wrap(ang + math.pi), j)
+    if n > 1:
+        e = np.concatenate([p1, p2])  # (2n, 2) end points, row k belongs to segment k mod n
+        d = p2 - p1
+        ln2 = np.einsum("ij,ij->i", d, d)
+        w = np.einsum("kij,ij->ki", e[:, None, :] - p1[None, :, :], d)
+        w = w / ln2[None, :]
+        foot = p1[None, :, :] + w[:, :, None] * d[None, :, :]
+        dist = np.hypot(*(e[:, None, :] - foot).transpose(2, 0, 1))
+        inner = np.minimum(w, 1.0 - w) * np.sqrt(ln2)[None, :] > tol
+        own = (np.arange(2 * n) % n)[:, None] == np.arange(n)[None, :]
+        hit = (w > 0.0) & (w < 1.0) & (dist <= tol) & inner & ~own
+        for k, j in zip(*np.nonzero(hit), strict=True):
+            ang = math.atan2(d[j, 1], d[j, 0])
+            add(e[k], ang, int(j))
+            add(e[k], _wrap(ang + math.pi), int(j))
     pts: list[FloatArray] = []
     bis: list[float] = []
     half: list[float] = []

@@ -246,3 +246,116 @@ def test_group_poses_move_the_transmitters(ring: SensorRing) -> None:
     assert e.length_m[path(ring, 1, 1), 0] == pytest.approx(
         simulate_echoes(ring, env, Pose2(0, 0, 0)).length_m[path(ring, 1, 1), 0]
     )
+
+
+def test_corners_of_a_room_with_a_t_junction_and_an_l_wall() -> None:
+    room = [((0, 0), (4, 0)), ((4, 0), (4, 3)), ((4, 3), (0, 3)), ((0, 3), (0, 0))]
+    partition = [((2.0, 3.0), (2.0, 2.0))]  # T-junction on the north wall
+    lwall = [((1.0, 1.0), (2.0, 1.0)), ((2.0, 1.0), (2.0, 0.5))]  # free-standing L
+    env = Environment.from_segments(room + partition + lwall)
+    got = {(round(float(x), 3), round(float(y), 3), round(math.degrees(b)), round(math.degrees(h)))
+           for (x, y), b, h in zip(env.corners, env.corner_bisector, env.corner_half_opening,
+                                   strict=True)}
+    assert got == {
+        (0.0, 0.0, 45, 45), (4.0, 0.0, 135, 45), (4.0, 3.0, -135, 45), (0.0, 3.0, -45, 45),
+        (2.0, 3.0, -135, 45), (2.0, 3.0, -45, 45),  # both sides of the partition
+        (2.0, 1.0, -135, 45),  # the L's concave side faces (−x, −y); its convex side no corner
+    }
+
+
+def _first_hit(o: np.ndarray, target: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> float:
+    """Distance along the ray o → target to the first segment it meets (inf if none)."""
+    d = (target - o) / np.hypot(*(target - o))
+    best = math.inf
+    for a, b in zip(p1, p2, strict=True):
+        s = b - a
+        den = d[0] * s[1] - d[1] * s[0]
+        if abs(den) < 1e-12:
+            continue
+        w = a - o
+        t = (w[0] * s[1] - w[1] * s[0]) / den
+        u = (w[0] * d[1] - w[1] * d[0]) / den
+        if t > 1e-9 and -1e-9 <= u <= 1 + 1e-9:
+            best = min(best, t)
+    return best
+
+
+@pytest.mark.parametrize("where", [(0.0, 0.0, 0.0), (0.8, 0.8, 1.5707963), (-0.9, 0.3, 3.14159)])
+def test_office_matches_an_independent_ray_cast(ring: SensorRing, where: tuple) -> None:
+    from sonard.sim.scenarios import load_scenario
+
+    env = load_scenario("office").environment
+    pose = Pose2(*where)
+    e = simulate_echoes(ring, env, pose, attenuation=False)
+    world = pose.to_world(ring.positions)
+    head = ring.headings + pose.theta
+    half = ring.cone / 2
+    merge = 300e-6 * ring.speed_of_sound
+    compared = 0
+    for k in range(ring.paths.count):
+        i, j = ring.paths.tx[k], ring.paths.rx[k]
+        tx, rx = world[i], world[j]
+        cands: list[float] = []
+        ambiguous = False
+        for s in range(env.segment_count):
+            a, b = env.p1[s], env.p2[s]
+            u = (b - a) / np.hypot(*(b - a))
+            total, q, interior = _brute(tx, rx, a - 0.01 * u, b + 0.01 * u)
+            if not interior:
+                continue
+            w = float((q - a) @ u)
+            if min(abs(w), abs(w - float(np.hypot(*(b - a))))) < 1e-3:
+                ambiguous = True  # the specular point is at the segment's end
+                continue
+            if not 0.0 < w < float(np.hypot(*(b - a))):
+                continue
+            offs = (_off(q - tx, head[i]), _off(q - rx, head[j]))
+            if min(abs(o - half) for o in offs) < math.radians(0.2):
+                ambiguous = True
+                continue
+            if max(offs) > half:
+                continue
+            if total > 2 * ring.range_max or (i == j and total < 2 * ring.range_min):
+                continue
+            lt, lr = float(np.hypot(*(q - tx))), float(np.hypot(*(q - rx)))
+            ht, hr = _first_hit(tx, q, env.p1, env.p2), _first_hit(rx, q, env.p1, env.p2)
+            if ht < lt - 2e-3 or hr < lr - 2e-3:
+                continue
+            cands.append(total)
+        for c in range(env.corner_count):
+            cp = env.corners[c]
+            offs = (_off(cp - tx, head[i]), _off(cp - rx, head[j]))
+            opening = (_off(tx - cp, env.corner_bisector[c]), _off(rx - cp, env.corner_bisector[c]))
+            if max(offs) > half or max(opening) >= env.corner_half_opening[c]:
+                continue
+            lt, lr = float(np.hypot(*(cp - tx))), float(np.hypot(*(cp - rx)))
+            total = lt + lr
+            if total > 2 * ring.range_max or (i == j and total < 2 * ring.range_min):
+                continue
+            if _first_hit(tx, cp, env.p1, env.p2) < lt - 2e-3:
+                continue
+            if _first_hit(rx, cp, env.p1, env.p2) < lr - 2e-3:
+                continue
+            cands.append(total)
+        if ambiguous:
+            continue
+        cands.sort()
+        kept = [x for n, x in enumerate(cands) if n == 0 or x - cands[n - 1] > merge][:4]
+        got = [float(v) for v in e.length_m[k] if np.isfinite(v)]
+        assert len(got) == len(kept), (k, got, kept)
+        np.testing.assert_allclose(got, kept, atol=1e-3)
+        compared += len(kept)
+    assert compared > 10
+
+
+def test_simulation_model_of_7_2(ring: SensorRing) -> None:
+    from sonard.sim import simulated_distances
+
+    env = Environment.from_segments([((1.25, -3.0), (1.25, 3.0))])
+    d = simulated_distances(ring, env, Pose2(0.0, 0.0, 0.0), fill=ring.range_max)
+    assert d.shape == (168,)
+    assert d[path(ring, 0, 0)] == pytest.approx(1.0)
+    s = ring.paths.half_separation[path(ring, 0, 1)]
+    m = simulate_echoes(ring, env, Pose2(0, 0, 0)).length_m[path(ring, 0, 1), 0]
+    assert d[path(ring, 0, 1)] == pytest.approx(math.sqrt((m / 2) ** 2 - s**2))  # eq. 4.94
+    assert d[path(ring, 12, 12)] == ring.range_max  # facing away: no echo, drawn at d_max
