@@ -24,9 +24,13 @@ class PSCConfig(Section):
     rho_step_m: Annotated[float, Field(gt=0.0)] = 0.03
     fir_size: Annotated[int, Field(ge=1)] = 11  # odd: zero phase about the centre cell
     fir_cutoff: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.2  # fc / fN (eq. 4.13)
-    threshold: Annotated[float, Field(gt=0.0)] = 0.5
+    threshold: Annotated[float, Field(gt=0.0)] = 0.8
     min_paths: Annotated[int, Field(ge=1)] = 3  # distinct echo paths a cluster needs
     weighting: Literal["none", "occupancy"] = "occupancy"  # centre: plain or B-weighted mean
+    max_residual_m: Annotated[float, Field(ge=0.0)] = 0.03  # median path misfit; 0 = off
+    split_rounds: Annotated[int, Field(ge=0)] = 3  # re-threshold a misfitting cluster
+    split_factor: Annotated[float, Field(gt=1.0)] = 1.5  # threshold × this per round
+    corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.1  # drop corner phantoms; 0 = keep
 
     @model_validator(mode="after")
     def _odd_filter(self) -> PSCConfig:
@@ -44,6 +48,9 @@ class TRConfig(Section):
     min_window: Annotated[int, Field(ge=3)] = 6
     rmse_max_m: Annotated[float, Field(gt=0.0)] = 0.02
     range_sigma_min_m: Annotated[float, Field(gt=0.0)] = 0.005
+    # What the ordered list and the window count: "sensor" = real and virtual sensors (the
+    # paths (a, b) and (b, a) share one virtual sensor, both readings fitted); "path" = echoes.
+    window_unit: Literal["sensor", "path"] = "sensor"
 
 
 class LaserLinesConfig(Section):

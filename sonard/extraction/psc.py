@@ -158,29 +158,59 @@ def psc_stages(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> PSCStages:
     grid_a = np.bincount(flat[inside], minlength=rows * cols).astype(np.float64)
     grid_a = grid_a.reshape(rows, cols)
     grid_b = low_pass(grid_a, cfg)
-    labels, count = connected_components(grid_b >= cfg.threshold)
-    cell = np.where(inside, labels.reshape(-1)[flat], 0)  # (E, np) component of each point
     point_cluster = np.full((e_count, n_points), -1, dtype=np.int64)
+    weight = grid_b.reshape(-1)[flat] if cfg.weighting == "occupancy" else None
+    foci = (ring.positions[echoes.tx], ring.positions[echoes.rx])
+    labels = np.zeros((rows, cols), dtype=np.int64)
     lines: list[ExtractedLine] = []
-    if count:
-        weight = grid_b.reshape(-1)[flat] if cfg.weighting == "occupancy" else None
-        lines = _clusters(echoes, arcs, cell, count, cfg, point_cluster, weight)
+    level = cfg.threshold
+    comp, count = connected_components(grid_b >= level)
+    for round_ in range(cfg.split_rounds + 1):
+        if not count:
+            break
+        cell = np.where(inside, comp.reshape(-1)[flat], 0)  # (E, np) component of each point
+        found, mixed = _clusters(
+            echoes, foci, arcs, cell, count, cfg, point_cluster, weight, len(lines)
+        )
+        lines += found
+        done = (comp > 0) & ~np.isin(comp, mixed)
+        labels[done] = comp[done] + int(labels.max())
+        if not mixed or round_ == cfg.split_rounds:
+            break
+        # a blob of several reflectors: look again at its cells above a higher level
+        level *= cfg.split_factor
+        comp, count = connected_components(np.isin(comp, mixed) & (grid_b >= level))
     return PSCStages(arcs, grid_a, grid_b, labels, point_cluster, tuple(lines), rstep, tstep)
+
+
+def path_residuals(line: Line, f1: FloatArray, f2: FloatArray, path_m: FloatArray) -> FloatArray:
+    """Path length tx → line → rx by the mirror construction minus the measured one.
+
+    Zero for every echo of a true reflecting line (a direct echo: 2·distance); an arc whose
+    echo came from elsewhere (another wall, a corner) misses the line.
+    """
+    n = np.array([math.cos(line.theta), math.sin(line.theta)])
+    d1 = f1 @ n - line.rho
+    mirror = f1 - 2.0 * d1[:, None] * n
+    return np.asarray(np.hypot(*(mirror - f2).T) - path_m, dtype=np.float64)
 
 
 def _clusters(
     echoes: EchoSet,
+    foci: tuple[FloatArray, FloatArray],
     arcs: ArcPoints,
     cell: IntArray,
     count: int,
     cfg: PSCConfig,
     point_cluster: IntArray,
     weight: FloatArray | None,
-) -> list[ExtractedLine]:
+    first: int,
+) -> tuple[list[ExtractedLine], list[int]]:
     """Centres (4.15, 4.16), covariances (4.17), end points and paths of each component.
 
     With ``weight`` (the filtered occupancy of each point's cell) the centres are weighted
-    means; without, the text's plain means.
+    means; without, the text's plain means. Returns the lines and the labels of the
+    components whose echoes do not fit one line (median path misfit > ``max_residual_m``).
     """
     e_idx, p_idx = np.nonzero(cell)
     lab = cell[e_idx, p_idx] - 1
@@ -204,6 +234,7 @@ def _clusters(
     pair = np.unique(lab * (int(echoes.path.max()) + 1) + echoes.path[e_idx])
     n_paths = np.bincount(pair // (int(echoes.path.max()) + 1), minlength=count)
     out: list[ExtractedLine] = []
+    mixed: list[int] = []
     order = np.argsort(lab, kind="stable")
     bounds = np.searchsorted(lab[order], np.arange(count + 1))
     for k in range(count):
@@ -212,16 +243,61 @@ def _clusters(
         sel = order[bounds[k] : bounds[k + 1]]
         members = e_idx[sel]
         line = Line.normalized(float(rho_c[k]), float(theta_c[k]))
-        p1, p2 = segment_endpoints(line, echoes, members)
         rows = np.unique(members)
+        if cfg.max_residual_m > 0.0:
+            res = path_residuals(line, foci[0][rows], foci[1][rows], echoes.path_m[rows])
+            if float(np.median(np.abs(res))) > cfg.max_residual_m:
+                mixed.append(k + 1)  # echoes of several reflectors merged into one blob
+                continue
+        p1, p2 = segment_endpoints(line, echoes, members)
         paths = tuple(
             sorted(
                 {(int(a), int(b)) for a, b in zip(echoes.tx[rows], echoes.rx[rows], strict=True)}
             )
         )
         cov = np.array([[s_rr[k], s_rt[k]], [s_rt[k], s_tt[k]]])
-        point_cluster[e_idx[sel], p_idx[sel]] = len(out)
+        point_cluster[e_idx[sel], p_idx[sel]] = first + len(out)
         out.append(ExtractedLine("psc", line, cov, p1, p2, paths))
+    return out, mixed
+
+
+def corner_lines(
+    lines: list[ExtractedLine] | tuple[ExtractedLine, ...],
+    radius_m: float,
+    min_angle_rad: float = math.radians(60.0),
+    off_rad: float = math.radians(20.0),
+) -> NDArray[np.bool_]:
+    """Which lines are the phantom of a concave corner between two other lines.
+
+    A corner retro-reflects: every arc of its echoes passes through the corner point, so the
+    potential lines cluster at the line through the corner perpendicular to the bearing of
+    the sensors — a short "line" across the corner, oblique to both walls. A line is such a
+    phantom when it passes within ``radius_m`` of the intersection of two other lines that
+    meet at ≥ ``min_angle_rad``, its segment's midpoint lies within 2·``radius_m`` of it, and
+    it is oblique by ≥ ``off_rad`` to both.
+    """
+    n = len(lines)
+    out = np.zeros(n, dtype=np.bool_)
+    if n < 3:
+        return out
+    th = np.array([ln.line.theta for ln in lines])
+    rh = np.array([ln.line.rho for ln in lines])
+    mid = np.array([[0.5 * (ln.p1[0] + ln.p2[0]), 0.5 * (ln.p1[1] + ln.p2[1])] for ln in lines])
+    for i in range(n):
+        for j in range(i + 1, n):
+            det = math.sin(th[j] - th[i])
+            if abs(det) < math.sin(min_angle_rad):
+                continue
+            x = (rh[i] * math.sin(th[j]) - rh[j] * math.sin(th[i])) / det
+            y = (rh[j] * math.cos(th[i]) - rh[i] * math.cos(th[j])) / det
+            dist = np.abs(x * np.cos(th) + y * np.sin(th) - rh)
+            near = np.hypot(mid[:, 0] - x, mid[:, 1] - y) <= 2.0 * radius_m
+            oblique = (np.abs(np.sin(th - th[i])) >= math.sin(off_rad)) & (
+                np.abs(np.sin(th - th[j])) >= math.sin(off_rad)
+            )
+            hit = (dist <= radius_m) & near & oblique
+            hit[[i, j]] = False
+            out |= hit
     return out
 
 
@@ -229,4 +305,8 @@ def extract_psc(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[Extra
     """The lines PSC finds in one cycle's echoes (robot frame)."""
     if echoes.count == 0:
         return []
-    return list(psc_stages(echoes, ring, cfg).lines)
+    lines = psc_stages(echoes, ring, cfg).lines
+    if cfg.corner_radius_m > 0.0:
+        drop = corner_lines(lines, cfg.corner_radius_m)
+        return [ln for ln, d in zip(lines, drop, strict=True) if not d]
+    return list(lines)
