@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import Delaunay
+from scipy.spatial import Delaunay, QhullError
 
 from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
@@ -162,10 +162,15 @@ def similar(a: MapLine, line: Line, cov: FloatArray, ends: FloatArray, ds: float
     Song & Tang's ``similar``: the angle between the lines is below θs, both new end points
     are within ds of ``a``'s line, and the gap along ``a`` is at most dp. Because sonar lines
     are noisy in angle (PSC up to 7.4°, 4.3.3), a segment is also similar when its midpoint is
-    within ds of ``a``'s line, the gap condition holds, and the lines agree within the χ²
-    ``gate`` (0 disables this). Returns the squared Mahalanobis distance (the match score)
-    or ``None``.
+    within ds of ``a``'s line, the angle is below 3 θs, the gap condition holds, and the lines
+    agree within the χ² ``gate`` (0 disables this). Returns the mean distance of the new end
+    points from ``a``'s line (the match score: geometric, so an uncertain map segment does not
+    attract observations more than a well-observed one) or ``None``.
     """
+    d_theta = abs(wrap_angle(line.theta - a.theta))
+    d_theta = min(d_theta, math.pi - d_theta)
+    if d_theta >= 3.0 * theta_s:  # cheap rejection before any array work
+        return None
     la = a.line
     sa = along(la, np.array([a.p1, a.p2]))
     sn = along(la, ends)
@@ -176,8 +181,6 @@ def similar(a: MapLine, line: Line, cov: FloatArray, ends: FloatArray, ds: float
     if abs(float(la.distance(mid))) >= ds:
         return None
     dist = np.abs(la.distance(ends))
-    d_theta = abs(wrap_angle(line.theta - a.theta))
-    d_theta = min(d_theta, math.pi - d_theta)
     if d_theta < theta_s and float(dist.max()) < ds:
         return float(dist.mean())
     d2 = mahalanobis2(a.rho, a.theta, a.cov, line.rho, line.theta, cov, mid)
@@ -221,7 +224,10 @@ def regions(ends: FloatArray, link_m: float) -> NDArray[np.intp]:
         return np.zeros(n, dtype=np.intp)
     nodes = np.concatenate([ends[:, 0], ends[:, 1], ends.mean(axis=1)])
     owner = np.tile(np.arange(n), 3)
-    tri = Delaunay(nodes, qhull_options="QJ")  # joggle: collinear or duplicate nodes are fine
+    try:
+        tri = Delaunay(nodes)
+    except QhullError:  # all nodes collinear: joggle them
+        tri = Delaunay(nodes, qhull_options="QJ")
     s = tri.simplices
     a = np.concatenate([s[:, 0], s[:, 1], s[:, 2]])
     b = np.concatenate([s[:, 1], s[:, 2], s[:, 0]])

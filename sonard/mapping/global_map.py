@@ -56,6 +56,7 @@ class GlobalMap:
         self._max_step = 0.0
         self._t = 0.0
         self.revision = 0  # bumps whenever the map changes (the daemon publishes on change)
+        self.comparisons = 0  # map segments compared with new ones, in total (cost probe)
 
     # ------------------------------------------------------------------ construction
 
@@ -111,7 +112,9 @@ class GlobalMap:
             ends = line_w.project(pose.to_world(ends_r))  # eq. 6.2, then onto the line
             methods = frozenset({ln.method})
             best: tuple[float, int] | None = None
-            for sid in self._near(ends):
+            near = self._near(ends)
+            self.comparisons += len(near)
+            for sid in near:
                 score = similar(self._lines[sid], line_w, cov_w, ends, cfg.rho_step_m,
                                 cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2)
                 if score is not None and (best is None or score < best[0]):

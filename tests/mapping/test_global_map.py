@@ -257,3 +257,27 @@ def test_similar_merge_joins_a_few_degrees_apart_but_not_parallel_walls() -> Non
     [m] = [m for m in out if m.observations == 15]
     assert on_wall(m.line, ((0.0, 1.0), (2.5, 1.0)), tol_rho=0.05)
     assert max(m.p1[0], m.p2[0]) == pytest.approx(2.5, abs=0.01)
+
+
+def test_cost_per_line_does_not_grow_with_the_map(observe, rng) -> None:  # type: ignore[no-untyped-def]
+    gm = GlobalMap()
+    e0 = est(0.0, 0.0, 0.0, np.zeros((3, 3)))
+    walls = [((1.3 * i, 1.3 * j), (1.3 * i + 0.8, 1.3 * j + 0.1 * (i % 3)))
+             for i in range(40) for j in range(40)]
+    for w in walls:
+        gm.integrate(e0, [observe(w, e0.pose)] * 2, 0.0)
+    t0 = time.perf_counter()
+    gm.consolidate()
+    t_consolidate = time.perf_counter() - t0
+    assert len(gm) == len(walls)
+    before = gm.comparisons
+    local = walls[:10]
+    t0 = time.perf_counter()
+    for k in range(50):
+        e = est(rng.normal(0, 0.01), rng.normal(0, 0.01), 0.0)
+        gm.integrate(e, [observe(w, e.pose, rng) for w in local], 1.0 + k)
+    per_cycle = (time.perf_counter() - t0) / 50
+    assert (gm.comparisons - before) / (50 * len(local)) <= 12  # a few neighbours, not 1600
+    assert len(gm) == len(walls)
+    assert per_cycle < 0.05
+    assert t_consolidate < 2.0
