@@ -22,6 +22,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -104,12 +105,15 @@ def match(ln: ExtractedLine, walls: list[Wall]) -> tuple[int, float, float] | No
     return None if best is None else (best[1], best[2], best[3])
 
 
-def _time(fn: object, reps: int) -> tuple[list[ExtractedLine], float]:
+def _time(
+    fn: Callable[..., list[ExtractedLine]], args: tuple[object, ...], reps: int
+) -> tuple[list[ExtractedLine], float]:
+    """The result of fn(*args) and its best time in ms over ``reps`` runs."""
     out: list[ExtractedLine] = []
     best = math.inf
     for _ in range(reps):
         t0 = time.perf_counter()
-        out = fn()  # type: ignore[operator]
+        out = fn(*args)
         best = min(best, time.perf_counter() - t0)
     return out, best * 1e3
 
@@ -162,12 +166,10 @@ def main(argv: list[str] | None = None) -> int:
             echoes = echo_set(sc.cycle, ring, cfg.extraction)
             build_ms = (time.perf_counter() - t0) * 1e3
             results: dict[str, tuple[list[ExtractedLine], float]] = {
-                "psc": _time(lambda: extract_psc(echoes, ring, cfg.extraction.psc), args.reps)
+                "psc": _time(extract_psc, (echoes, ring, cfg.extraction.psc), args.reps)
             }
             if extract_tr is not None:
-                results["tr"] = _time(
-                    lambda: extract_tr(echoes, ring, cfg.extraction.tr), args.reps
-                )
+                results["tr"] = _time(extract_tr, (echoes, ring, cfg.extraction.tr), args.reps)
             cycle_ms.append(build_ms + sum(ms for _, ms in results.values()))
             for m, (lines, ms) in results.items():
                 tl = tallies[m]
