@@ -28,6 +28,7 @@ class PSCConfig(Section):
     min_paths: Annotated[int, Field(ge=1)] = 3  # distinct echo paths a cluster needs
     weighting: Literal["none", "occupancy"] = "occupancy"  # centre: plain or B-weighted mean
     max_residual_m: Annotated[float, Field(ge=0.0)] = 0.03  # median path misfit; 0 = off
+    refine_rounds: Annotated[int, Field(ge=0)] = 2  # centre again without misfitting echoes
     split_rounds: Annotated[int, Field(ge=0)] = 3  # re-threshold a misfitting cluster
     split_factor: Annotated[float, Field(gt=1.0)] = 1.5  # threshold × this per round
     corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.1  # drop corner phantoms; 0 = keep
@@ -48,9 +49,13 @@ class TRConfig(Section):
     min_window: Annotated[int, Field(ge=3)] = 6
     rmse_max_m: Annotated[float, Field(gt=0.0)] = 0.02
     range_sigma_min_m: Annotated[float, Field(gt=0.0)] = 0.005
-    # What the ordered list and the window count: "sensor" = real and virtual sensors (the
-    # paths (a, b) and (b, a) share one virtual sensor, both readings fitted); "path" = echoes.
+    # The ordered list: "sensor" = real and virtual sensors (the paths (a, b) and (b, a)
+    # share one virtual sensor; both readings are fitted, the window grows by a sensor);
+    # "path" = one entry per echo path.
     window_unit: Literal["sensor", "path"] = "sensor"
+    # Distinct (virtual) sensor positions a window needs besides min_window readings: two
+    # readings of one virtual sensor add no leverage on θ (docs/extraction-tr.md).
+    min_sensors: Annotated[int, Field(ge=1)] = 5
 
 
 class LaserLinesConfig(Section):

@@ -244,21 +244,41 @@ def _clusters(
         members = e_idx[sel]
         line = Line.normalized(float(rho_c[k]), float(theta_c[k]))
         rows = np.unique(members)
+        cov = np.array([[s_rr[k], s_rt[k]], [s_rt[k], s_tt[k]]])
         if cfg.max_residual_m > 0.0:
             res = path_residuals(line, foci[0][rows], foci[1][rows], echoes.path_m[rows])
             if float(np.median(np.abs(res))) > cfg.max_residual_m:
                 mixed.append(k + 1)  # echoes of several reflectors merged into one blob
                 continue
+            for _ in range(cfg.refine_rounds):
+                inlier = rows[np.abs(res) <= cfg.max_residual_m]
+                if inlier.shape[0] == rows.shape[0] or inlier.shape[0] < cfg.min_paths:
+                    break
+                # the centre again from the points of the echoes that fit the line
+                sel = sel[np.isin(e_idx[sel], inlier)]
+                members, rows = e_idx[sel], inlier
+                line, cov = _centre(rho[sel], theta[sel], w[sel])
+                res = path_residuals(line, foci[0][rows], foci[1][rows], echoes.path_m[rows])
         p1, p2 = segment_endpoints(line, echoes, members)
         paths = tuple(
             sorted(
                 {(int(a), int(b)) for a, b in zip(echoes.tx[rows], echoes.rx[rows], strict=True)}
             )
         )
-        cov = np.array([[s_rr[k], s_rt[k]], [s_rt[k], s_tt[k]]])
         point_cluster[e_idx[sel], p_idx[sel]] = first + len(out)
         out.append(ExtractedLine("psc", line, cov, p1, p2, paths))
     return out, mixed
+
+
+def _centre(rho: FloatArray, theta: FloatArray, w: FloatArray) -> tuple[Line, FloatArray]:
+    """Weighted centre (4.15, circular 4.16) and covariance (4.17) of one cluster's points."""
+    ws = max(float(w.sum()), 1e-300)
+    r = float(w @ rho) / ws
+    t = math.atan2(float(w @ np.sin(theta)), float(w @ np.cos(theta)))
+    dr, dt = rho - r, wrap_angles(theta - t)
+    dof = max(rho.shape[0] - 1, 1)
+    cov = np.array([[dr @ dr, dr @ dt], [dr @ dt, dt @ dt]]) / dof
+    return Line.normalized(r, t), cov
 
 
 def corner_lines(
