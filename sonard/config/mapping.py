@@ -34,7 +34,9 @@ class MappingConfig(Section):
       (6.5.3: unmergeable laser segments are discarded, unmergeable sonar segments are kept).
     - ``max_segments``: cap of the map size; the oldest once-observed segments go first.
     - ``hash_cell_m``: cell of the spatial hash used to find a new segment's neighbours.
-    - ``consolidate_period_s``: how often the daemon runs the full fusion pass.
+    - ``consolidate_period_s``: how often the full fusion pass runs; ``integrate`` starts it
+      itself when this long (cycle time ``t``) has passed since the last run; 0 = only when
+      ``consolidate`` is called.
     """
 
     rho_step_m: Annotated[float, Field(gt=0.0)] = 0.10
@@ -52,4 +54,4 @@ class MappingConfig(Section):
     laser_unmerged_ttl_s: Annotated[float, Field(gt=0.0)] = 10.0
     max_segments: Annotated[int, Field(ge=1)] = 5000
     hash_cell_m: Annotated[float, Field(gt=0.0)] = 1.0
-    consolidate_period_s: Annotated[float, Field(gt=0.0)] = 1.0
+    consolidate_period_s: Annotated[float, Field(ge=0.0)] = 1.0

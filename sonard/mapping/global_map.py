@@ -55,6 +55,7 @@ class GlobalMap:
         self._last_pose: Pose2 | None = None
         self._max_step = 0.0
         self._t = 0.0
+        self._last_consolidate: float | None = None
         self.revision = 0  # bumps whenever the map changes (the daemon publishes on change)
         self.comparisons = 0  # map segments compared with new ones, in total (cost probe)
 
@@ -86,7 +87,11 @@ class GlobalMap:
     # ------------------------------------------------------------------ per cycle
 
     def integrate(self, estimate: PoseEstimate, lines: Sequence[ExtractedLine], t: float) -> None:
-        """Add one cycle's robot-frame lines seen from ``estimate`` (laser pseudo lines skipped)."""
+        """Add one cycle's robot-frame lines seen from ``estimate`` (laser pseudo lines skipped).
+
+        Runs :meth:`consolidate` itself once ``consolidate_period_s`` has passed since the last
+        run (0: only when called).
+        """
         pose = estimate.pose
         if self._last_pose is not None:
             step = math.hypot(pose.x - self._last_pose.x, pose.y - self._last_pose.y)
@@ -129,10 +134,16 @@ class GlobalMap:
                     id=self._take_id(), rho=line_w.rho, theta=line_w.theta, cov=cov_w,
                     p1=q1, p2=q2, observations=1, methods=methods, first_t=t, last_t=t,
                 ))
+        period = cfg.consolidate_period_s
+        if self._last_consolidate is None:
+            self._last_consolidate = t
+        elif period > 0.0 and t - self._last_consolidate >= period:
+            self.consolidate(t)
 
     def consolidate(self, t: float | None = None) -> None:
         """The full fusion pass (6.3–6.4) over regions touched since the last call."""
         now = self._t if t is None else t
+        self._last_consolidate = now
         cfg = self.cfg
         self._prune(now)
         if not self._dirty or len(self._lines) < 2:

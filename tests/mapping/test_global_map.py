@@ -281,3 +281,18 @@ def test_cost_per_line_does_not_grow_with_the_map(observe, rng) -> None:  # type
     assert len(gm) == len(walls)
     assert per_cycle < 0.05
     assert t_consolidate < 2.0
+
+
+def test_integrate_consolidates_every_period(observe) -> None:  # type: ignore[no-untyped-def]
+    gm = GlobalMap(MappingConfig(consolidate_period_s=1.0))
+    e = est(0.0, 0.0, 0.0, np.zeros((3, 3)))
+    gm.integrate(e, [observe(((0.0, 1.0), (1.0, 1.0)), e.pose)], 0.0)
+    gm.integrate(e, [observe(((3.0, 1.0), (4.0, 1.0)), e.pose)], 0.25)
+    gm.integrate(e, [observe(((0.5, 1.0), (3.5, 1.0)), e.pose)], 0.5)
+    assert len(gm) == 2
+    gm.integrate(e, [], 1.0)  # one period after the first cycle
+    assert len(gm) == 1
+    off = GlobalMap(MappingConfig(consolidate_period_s=0.0))
+    for k, (a, b) in enumerate([(0.0, 1.0), (3.0, 4.0), (0.5, 3.5)]):
+        off.integrate(e, [observe(((a, 1.0), (b, 1.0)), e.pose)], 10.0 * k)
+    assert len(off) == 2
