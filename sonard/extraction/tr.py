@@ -385,55 +385,93 @@ def covariance(
 
 
 def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[ExtractedLine]:
-    """Lines of one cycle by tangential regression (4.3.2 "Process of Tangential Regression")."""
+    """Lines of one cycle by tangential regression (4.3.2 "Process of Tangential Regression").
+
+    Only first echoes take part (a later echo of a path is a second circle about the same
+    sensor that cannot be tangent to the same line). With ``window_unit = "sensor"`` the
+    list holds real and virtual sensors: the two cross paths (a, b) and (b, a) share one
+    virtual sensor, both readings enter the fit and the window grows sensor by sensor.
+    A window needs ``min_window`` readings from ``min_sensors`` distinct (virtual) sensors.
+    """
     n0 = cfg.min_window
-    e = echoes.count
+    use = np.flatnonzero(echoes.rank == 0)
+    if use.size < 3:
+        return []
+    tx, rx = echoes.tx[use], echoes.rx[use]
+    pair = np.minimum(tx, rx) * (ring.count + 1) + np.maximum(tx, rx)
+    # Ascending axis angle; ties: the wider detection domain first, then the sensor pair.
+    key = np.lexsort((echoes.path[use], pair, -echoes.half_width[use], echoes.axis[use]))
+    order = use[key].astype(np.int64)
+    e = int(order.size)
+    pk = pair[key]
+    new_sensor = np.ones(e, dtype=np.bool_)
+    new_sensor[1:] = pk[1:] != pk[:-1]
+    sid = np.cumsum(new_sensor) - 1  # (virtual) sensor of each entry, along the list
+    n_sens = int(sid[-1]) + 1
+    if cfg.window_unit == "sensor":
+        ustart = np.flatnonzero(new_sensor).astype(np.int64)
+    else:
+        ustart = np.arange(e, dtype=np.int64)
+    nu = int(ustart.size)
     if e < n0:
         return []
-    # Ascending axis angle; ties: the wider detection domain first, then the path id.
-    order = np.lexsort((echoes.path, -echoes.half_width, echoes.axis)).astype(np.int64)
     closed = ring.closed
     reps = 2 if closed else 1
     idx = np.tile(order, reps)
     turns = np.repeat(np.arange(reps, dtype=np.float64), e) * (2.0 * math.pi)
     axis = echoes.axis[idx] + turns  # unwrapped over the doubled list
     hw = echoes.half_width[idx]
-    dom_lo, dom_hi = axis - hw, axis + hw
     centres = echoes.origin[idx]
     radii = echoes.range_m[idx]
+    # Units (sensors or paths) over the doubled list: entry boundaries, domains, least radius.
+    ub = np.concatenate([ustart + k * e for k in range(reps)] + [np.array([reps * e])])
+    u_first = ub[:-1]
+    u_lo = axis[u_first] - hw[u_first]
+    u_hi = axis[u_first] + hw[u_first]
+    u_r = np.minimum.reduceat(radii, u_first)
+    u_axis = axis[u_first]
 
     # Longest window from each start whose detection domains still intersect: its axes span
     # at most two half-widths, which bounds the lengths worth looking at.
-    span = e if closed else 0
-    starts = np.arange(e, dtype=np.int64)
-    cap = np.minimum(e, (e + span) - starts)
-    reach = np.searchsorted(axis, axis[:e] + 2.0 * float(hw.max()) + 1e-6, side="right")
-    width = int(min(e, max(int((reach - starts).max()), n0)))
-    lmax, run_lo, run_hi, run_r = _running(dom_lo, dom_hi, radii, starts, cap, width)
+    span = nu if closed else 0
+    starts = np.arange(nu, dtype=np.int64)
+    cap = np.minimum(nu, (nu + span) - starts)
+    # Initial window: the fewest units from each start holding n0 readings from at least
+    # min_sensors distinct (virtual) sensors; nu + 1 where the rest of the list cannot.
+    sid2 = np.concatenate([sid + k * n_sens for k in range(reps)])
+    u_sid_last = sid2[ub[1:] - 1]
+    l_read = np.searchsorted(ub, ub[:nu] + n0, side="left") - starts
+    l_sens = np.searchsorted(u_sid_last, sid2[ub[:nu]] + cfg.min_sensors - 1, side="left") + 1
+    l0 = np.maximum(l_read, l_sens - starts)
+    l0 = np.where(l0 <= cap, l0, nu + 1)
+    reach = np.searchsorted(u_axis, u_axis[:nu] + 2.0 * float(hw.max()) + 1e-6, side="right")
+    width = int(min(nu, max(int((reach - starts).max()), int(l0.min()))))
+    lmax, run_lo, run_hi, run_r = _running(u_lo, u_hi, u_r, starts, cap, width)
 
     def fit(w_start: IntArray, w_len: IntArray) -> WindowFits:
         col = w_len - 1
         lo, hi, rm = run_lo[w_start, col], run_hi[w_start, col], run_r[w_start, col]
-        return fit_windows(centres, radii, w_start, w_len, lo, hi, rm, cfg)
+        e0 = ub[w_start]
+        return fit_windows(centres, radii, e0, ub[w_start + w_len] - e0, lo, hi, rm, cfg)
 
     # Initial windows of n0 from every start, then growth n0 + 1 … lmax from the valid ones;
     # growth stops at the first invalid window (the last valid one is adopted).
-    s1 = starts[lmax >= n0]
-    f1 = fit(s1, np.full(s1.shape, n0, dtype=np.int64))
+    s1 = starts[lmax >= l0]
+    f1 = fit(s1, l0[s1])
     ok1 = s1[f1.valid]
-    row1 = np.full(e, -1, dtype=np.int64)
+    row1 = np.full(nu, -1, dtype=np.int64)
     row1[ok1] = np.flatnonzero(f1.valid)
-    grow = np.zeros(e, dtype=np.int64)
-    grow[ok1] = n0
-    counts = lmax[ok1] - n0
-    first2 = np.full(e, -1, dtype=np.int64)
+    grow = np.zeros(nu, dtype=np.int64)
+    grow[ok1] = l0[ok1]
+    counts = lmax[ok1] - l0[ok1]
+    first2 = np.full(nu, -1, dtype=np.int64)
     more = counts > 0
     g_start, g_count = ok1[more], counts[more]
     f2: WindowFits | None = None
     if g_start.size:
         w_start = np.repeat(g_start, g_count)
         first = np.cumsum(g_count) - g_count
-        w_len = n0 + 1 + (np.arange(w_start.size) - np.repeat(first, g_count))
+        w_len = l0[w_start] + 1 + (np.arange(w_start.size) - np.repeat(first, g_count))
         f2 = fit(w_start, w_len)
         big = np.iinfo(np.int64).max
         first_bad = np.minimum.reduceat(np.where(f2.valid, big, w_len), first)
@@ -441,32 +479,33 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         first2[g_start] = first
 
     def chosen(s: int, ln: int) -> tuple[WindowFits, int]:
-        if ln == n0:
+        if ln == int(l0[s]):
             return f1, int(row1[s])
         assert f2 is not None
-        return f2, int(first2[s]) + (ln - n0 - 1)
+        return f2, int(first2[s]) + (ln - int(l0[s]) - 1)
 
     def scan(lo: int, hi: int) -> list[tuple[int, int]]:
-        """4.3.2: search valid elements in the list positions [lo, hi) (hi ≤ lo + e)."""
+        """4.3.2: search valid elements in the list positions [lo, hi) (hi ≤ lo + n)."""
         out: list[tuple[int, int]] = []
         i = lo
-        while i + n0 <= hi:
-            g = min(int(grow[i % e]), hi - i)
-            if g >= n0:
+        while i < hi:
+            g = min(int(grow[i % nu]), hi - i)
+            if g >= l0[i % nu] and g > 0:
                 out.append((i, g))
                 i += g
             else:
                 i += 1
         return out
 
-    elements = scan(0, e)
+    elements = scan(0, nu)
     if closed:
-        elements = _fuse(elements, scan, e)
+        elements = _fuse(elements, scan, nu)
 
     lines: list[ExtractedLine] = []
     for s, ln in elements:
-        fits, k = chosen(s % e, ln)
-        rows = idx[(s % e) + np.arange(ln)]
+        fits, k = chosen(s % nu, ln)
+        e0 = int(ub[s % nu])
+        rows = idx[e0 : int(ub[s % nu + ln])]
         line = Line.normalized(float(fits.rho[k]), float(fits.theta[k]))
         cov = fits.cov(k, cfg.range_sigma_min_m)
         p1, p2 = segment_endpoints(line, echoes, rows)

@@ -232,19 +232,43 @@ def test_batched_fits_match_the_quartic_roots() -> None:
 # --- the extractor on constructed echo sets ---------------------------------------------
 
 
-def test_one_wall_seen_by_six_paths(ring: SensorRing) -> None:
-    # A short wall piece in front of sensors 1 and 2: exactly six echo paths see it.
-    wall: Wall = (1.0, 0.1, 0.02, 0.14)
+def _sensors(echoes: EchoSet) -> set[tuple[int, int]]:
+    """Real and virtual sensors: (a, b) and (b, a) share one."""
+    return {
+        (min(a, b), max(a, b)) for a, b in zip(echoes.tx.tolist(), echoes.rx.tolist(), strict=True)
+    }
+
+
+def test_one_wall_seen_by_six_sensors(ring: SensorRing) -> None:
+    # A short wall piece in front of sensors 0 and 1: six (virtual) sensors, ten paths.
+    wall: Wall = (1.0, 0.1, -0.08, 0.07)
     echoes = EchoSet.from_cycle(wall_cycle(ring, [wall]), ring)
-    assert echoes.count == 6
+    assert len(_sensors(echoes)) == 6
+    assert echoes.count == 10
     lines = extract_tr(echoes, ring, TRConfig())
     assert len(lines) == 1
     ln = lines[0]
     assert ln.method == "tr"
     assert ln.line.rho == pytest.approx(1.0, abs=0.002)
     assert close_angle(ln.line.theta, 0.1) < math.radians(0.3)
-    assert len(ln.paths) == 6
+    assert len(ln.paths) == 10
     assert in_domains(echoes, ln.line.theta, ln.paths)
+
+
+def test_six_paths_from_four_sensors_need_the_path_list(ring: SensorRing) -> None:
+    """Six readings but only four (virtual) sensor positions: below min_sensors = 5 by
+    default; the literal per-path list (one entry per echo path) takes it."""
+    wall: Wall = (1.0, 0.1, 0.02, 0.14)
+    echoes = EchoSet.from_cycle(wall_cycle(ring, [wall]), ring)
+    assert echoes.count == 6
+    assert len(_sensors(echoes)) == 4
+    assert extract_tr(echoes, ring, TRConfig()) == []
+    assert extract_tr(echoes, ring, TRConfig(min_sensors=4)) != []
+    lines = extract_tr(echoes, ring, TRConfig(window_unit="path", min_sensors=1))
+    assert len(lines) == 1
+    assert len(lines[0].paths) == 6
+    assert lines[0].line.rho == pytest.approx(1.0, abs=0.002)
+    assert close_angle(lines[0].line.theta, 0.1) < math.radians(0.3)
 
 
 def test_one_long_wall_takes_every_path_and_endpoints(ring: SensorRing) -> None:
@@ -302,15 +326,16 @@ def test_wall_behind_the_robot_fuses_across_the_list_end(
 
 
 def test_cross_echo_only_wall(ring: SensorRing) -> None:
-    echoes = EchoSet.from_cycle(wall_cycle(ring, [(1.1, -1.0)], direct=False), ring)
+    echoes = EchoSet.from_cycle(wall_cycle(ring, [(1.5, 2.0)], direct=False), ring)
     assert echoes.count >= 6
     assert not echoes.is_direct.any()
     lines = extract_tr(echoes, ring, TRConfig())
     assert len(lines) == 1
     ln = lines[0]
     assert all(tx != rx for tx, rx in ln.paths)
-    assert ln.line.rho == pytest.approx(1.1, abs=0.002)
-    assert close_angle(ln.line.theta, -1.0) < math.radians(0.3)
+    assert len(ln.paths) == echoes.count
+    assert ln.line.rho == pytest.approx(1.5, abs=0.002)
+    assert close_angle(ln.line.theta, 2.0) < math.radians(0.3)
 
 
 def test_room_of_four_walls(ring: SensorRing) -> None:
