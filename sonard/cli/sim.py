@@ -74,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
     if args.cycles < 0:
         raise ConfigError("--cycles", "cycles", f"{args.cycles} is negative")
     sim = build_simulator(args, args.laser)
+    if sim.faults.link:
+        print("sonard sim: link faults act in the emulator only (ignored)", file=sys.stderr)
     out = sys.stdout if args.out == "-" else open(args.out, "w", encoding="utf-8")  # noqa: SIM115
     truth = open(args.truth, "w", encoding="utf-8") if args.truth else None  # noqa: SIM115
     t0 = time.monotonic()

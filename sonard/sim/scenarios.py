@@ -34,6 +34,8 @@ from sonard.maps.model import LineMap
 from sonard.sim.environment import Environment
 
 SCENARIO_DIR = Path(sonard.__file__).resolve().parent.parent / "config" / "scenarios"
+# an installed wheel may carry copies as package data
+PACKAGED_DIR = Path(sonard.__file__).resolve().parent / "data" / "scenarios"
 
 FloatArray = NDArray[np.float64]
 
@@ -156,7 +158,7 @@ def parse_scenario(data: Any, file: str = "<scenario>", name: str | None = None)
 
 
 def scenario_names() -> list[str]:
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.json"))
+    return sorted({p.stem for d in (SCENARIO_DIR, PACKAGED_DIR) for p in d.glob("*.json")})
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -164,6 +166,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     p = Path(name_or_path)
     if not p.suffix and not p.exists():
         p = SCENARIO_DIR / f"{name_or_path}.json"
+        if not p.exists():
+            p = PACKAGED_DIR / f"{name_or_path}.json"
         if not p.exists():
             raise ScenarioFileError(
                 str(name_or_path), None, "",
