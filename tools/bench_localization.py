@@ -2,8 +2,9 @@
 
     python tools/bench_localization.py [--loops 3] [--seed 1] [--scenario office] [--quiet]
 
-Cycles come from the scenario's drive (sonard.sim: echo model, echo noise, odometry drift of
-5 % translation, 3°/m heading and 1 % rotation unless overridden) and run through the same
+Cycles come from the scenario's drive (sonard.sim.simulator: echo model, echo noise, firing
+groups along the motion, odometry drift of 5 % translation, 3°/m heading and 1 % rotation
+unless overridden, plus the simulator's random odometry part) and run through the same
 per-cycle chain as the daemon and ``sonard replay`` (sonard.pipeline.CycleProcessor), once
 with the scenario map as prior map (localization) and once without (SLAM). Prints a per-cycle
 error table and, as the last line, one JSON object:
@@ -36,12 +37,9 @@ from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.maps.model import LineMap
 from sonard.pipeline import CycleProcessor
-from sonard.sim.acoustics import simulate_echoes
-from sonard.sim.noise import EchoNoise
-from sonard.sim.odometry import Odometry, OdometryModel
 from sonard.sim.scenarios import Scenario, load_scenario
+from sonard.sim.simulator import Simulator
 
-CYCLE_S = 0.25  # dissertation 3.2: 160 ms firing + 90 ms transfer
 MAP_TOL_M = 0.05
 MAP_TOL_RAD = math.radians(3.0)
 
@@ -53,29 +51,18 @@ class Drive:
     cycles: list[Cycle]
 
 
-def make_drive(
-    sc: Scenario, cfg: SonardConfig, loops: float, seed: int, model: OdometryModel
-) -> Drive:
-    """True poses along the scenario drive, drifting odometry and simulated cycles."""
+def make_drive(sc: Scenario, cfg: SonardConfig, loops: float, seed: int) -> Drive:
+    """Cycles of ``loops`` laps of the scenario drive from sonard.sim.simulator.Simulator."""
     if sc.drive is None:
         raise SystemExit(f"scenario {sc.name} has no drive")
-    rng = np.random.default_rng(seed)
-    ring = cfg.sensors.ring()
-    noise = EchoNoise(cfg.sim.tof_sigma_us, cfg.sim.dropout_prob, cfg.sim.spurious_prob)
-    n = int(loops * sc.drive.duration_s / CYCLE_S) + 1
-    odo = Odometry(model, sc.drive.pose_at(0.0), rng)
+    sim = Simulator(cfg, sc, seed=seed, path="drive")
+    n = int(loops * sc.drive.duration_s / sim.period) + 1
     truth, odom, cycles = [], [], []
-    tx, rx = ring.paths.tx.astype(np.int64), ring.paths.rx.astype(np.int64)
-    ok = np.ones(ring.count, dtype=np.bool_)
     for k in range(n):
-        t = k * CYCLE_S
-        pose = sc.drive.pose_at(t)
-        o = odo.update(pose)
-        echoes = simulate_echoes(ring, sc.environment, pose)
-        tof = noise.apply(echoes.tof_us(ring.speed_of_sound), rng)
-        truth.append(pose)
-        odom.append(o)
-        cycles.append(Cycle(seq=k, t=t, tx=tx, rx=rx, tof_us=tof, sensor_ok=ok, odom=o))
+        c = sim.cycle(k)
+        truth.append(c.truth)
+        odom.append(c.odom)
+        cycles.append(c.cycle)
     return Drive(truth, odom, cycles)
 
 
@@ -223,16 +210,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true", help="no per-cycle table")
     args = ap.parse_args(argv)
 
-    cfg = load_config(args.config) if args.config else SonardConfig()
-    sc = load_scenario(args.scenario)
-    model = OdometryModel(
-        trans_scale=args.trans_drift,
-        rot_scale=args.rot_drift,
-        heading_bias_rad_per_m=math.radians(args.heading_drift),
-        trans_sigma=cfg.sim.odom_trans_sigma,
-        rot_sigma=cfg.sim.odom_rot_sigma,
+    base = load_config(args.config) if args.config else SonardConfig()
+    sim_cfg = base.sim.model_copy(
+        update={
+            "odom_trans_scale": args.trans_drift,
+            "odom_rot_scale": args.rot_drift,
+            "odom_heading_bias_rad_per_m": math.radians(args.heading_drift),
+        }
     )
-    drive = make_drive(sc, cfg, args.loops, args.seed, model)
+    cfg = base.model_copy(update={"sim": sim_cfg})
+    sc = load_scenario(args.scenario)
+    drive = make_drive(sc, cfg, args.loops, args.seed)
     prior = run(cfg, drive, sc.map)
     slam = None if args.no_slam else run(cfg, drive, None)
 

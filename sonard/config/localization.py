@@ -32,6 +32,9 @@ class LocalizationConfig(Section):
     idle_trans_noise_m_per_s: NonNegFloat = 0.01  # σ after 1 s without odometry
     idle_rot_noise_rad_per_s: NonNegFloat = 0.01  # σ after 1 s without odometry
     max_odom_step_m: PosFloat = 1.0  # larger jumps are odometry resets, not motion
+    # echoes are fired group by group (3.2): line i is measured along the motion of the cycle
+    firing_groups: Annotated[int, Field(ge=1)] = 8  # sensor s fires in slot s mod groups
+    firing_slot_s: NonNegFloat = 0.020  # time between groups; 0 = no motion compensation
     # matching (5.3.1): which targets are detectable from the predicted pose
     max_range_m: PosFloat = 6.0  # closest point of the target segment
     min_range_m: NonNegFloat = 0.05  # the robot must be clearly on one side of the target

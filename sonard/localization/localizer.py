@@ -37,10 +37,19 @@ class Localizer:
     """The per-cycle pose filter; pure (no I/O), one instance per robot."""
 
     def __init__(
-        self, cfg: LocalizationConfig, targets_provider: TargetsProvider | None = None
+        self,
+        cfg: LocalizationConfig,
+        targets_provider: TargetsProvider | None = None,
+        *,
+        fire_offsets_s: Sequence[float] | None = None,
     ) -> None:
+        """``fire_offsets_s[s]``: firing time of sensor s after the cycle start (default from
+        ``firing_groups`` and ``firing_slot_s``)."""
         self.cfg = cfg
         self._provider = targets_provider
+        self._fire = None if fire_offsets_s is None else np.asarray(fire_offsets_s, dtype=float)
+        self._last_u = np.zeros(3)
+        self._last_dt = 0.0
         self._ekf = PoseEKF(
             np.asarray(cfg.initial_pose, dtype=np.float64), initial_covariance(cfg), cfg.eig_floor
         )
@@ -72,17 +81,45 @@ class Localizer:
     def _predict(self, t: float, odom: Pose2 | None) -> None:
         dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
         x = self._ekf.x
+        self._last_u = np.zeros(3)
+        self._last_dt = dt
         if odom is not None and self._last_odom is not None:
             u = plant.control_from_odometry(self._last_odom, odom)
             if math.hypot(u[0], u[1]) <= self.cfg.max_odom_step_m:
                 pr = plant.predict(x, u, self.cfg)
                 self._ekf.predict(pr.x, pr.f_x, pr.q)
+                self._last_u = u
             else:  # an odometry reset: no usable motion
                 self._ekf.predict(x, np.eye(3), plant.idle_noise(dt, self.cfg))
         elif self._last_t is not None:
             self._ekf.predict(x, np.eye(3), plant.idle_noise(dt, self.cfg))
         if odom is not None:
             self._last_odom = odom
+
+    def _fire_offset(self, sensor: int) -> float:
+        if self._fire is not None:
+            return float(self._fire[sensor]) if 0 <= sensor < self._fire.shape[0] else 0.0
+        return (sensor % self.cfg.firing_groups) * self.cfg.firing_slot_s
+
+    def measurement_shifts(self, lines: Sequence[ExtractedLine]) -> list[Pose2]:
+        """Per line, the motion from the cycle start to the mean firing time of its echoes.
+
+        The motion of the last cycle (odometry) stands in for the current velocity; lines
+        without echo paths (laser) are taken at the cycle start.
+        """
+        zero = Pose2(0.0, 0.0, 0.0)
+        if self._last_dt <= 0.0 or not np.any(self._last_u):
+            return [zero] * len(lines)
+        out = []
+        for ln in lines:
+            if not ln.paths:
+                out.append(zero)
+                continue
+            tau = float(np.mean([self._fire_offset(tx) for tx, _ in ln.paths]))
+            f = tau / self._last_dt
+            u = self._last_u
+            out.append(Pose2(f * float(u[0]), f * float(u[1]), f * float(u[2])))
+        return out
 
     def step(
         self,
@@ -106,7 +143,8 @@ class Localizer:
         nis = 0.0
         if lines and targets:
             ta = TargetArrays.from_targets(targets)
-            matches = match_lines(lines, ta, self.pose, self._ekf.p, self.cfg)
+            shifts = self.measurement_shifts(lines)
+            matches = match_lines(lines, ta, self.pose, self._ekf.p, self.cfg, shifts)
         if matches:
             z, zp, h, r = stack(matches)
             res = self._ekf.update(z, zp, h, r, residual)

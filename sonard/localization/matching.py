@@ -29,10 +29,13 @@ from sonard.config.localization import LocalizationConfig
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import wrap_angles
 from sonard.geometry.pose import Pose2
-from sonard.localization.measurement import TargetArrays, predict_targets
+from sonard.localization.measurement import Predicted, TargetArrays, predict_targets
+from sonard.localization.plant import holonomic_jacobian
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+ZERO = Pose2(0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,31 +67,52 @@ def match_lines(
     pose: Pose2,
     p: FloatArray,
     cfg: LocalizationConfig,
+    shifts: Sequence[Pose2] | None = None,
 ) -> list[Match]:
-    """Gated one-to-one matches of ``lines`` (robot frame) with the targets ``ta`` (world)."""
+    """Gated one-to-one matches of ``lines`` (robot frame) with the targets ``ta`` (world).
+
+    ``shifts[i]`` is the robot's motion from ``pose`` to where line i was measured (its echoes'
+    firing times, in the robot frame); line i is then predicted with h(x ⊕ shift) and the
+    Jacobian H(x ⊕ shift)·∂(x ⊕ shift)/∂x (eq. 5.42 with the shift as input).
+    """
     use = [i for i, ln in enumerate(lines) if not ln.pseudo]
     if not use or ta.size == 0:
         return []
     n, m = len(use), ta.size
-    pred = predict_targets(ta, pose)
 
     z_e = np.array([[lines[i].line.rho, lines[i].line.theta] for i in use])
     r_e = np.array([lines[i].cov for i in use], dtype=np.float64).reshape(n, 2, 2)
     ends_r = np.array([[lines[i].p1, lines[i].p2] for i in use], dtype=np.float64)
 
-    # detectable targets (range, robot clearly on one side)
-    pos = np.array([pose.x, pose.y])
-    dist = segment_distance(pos, ta.p1, ta.p2)
-    ok_t = (dist <= cfg.max_range_m) & (pred.z[:, 0] >= cfg.min_range_m)
+    # predictions per line at its measurement pose: z (N, M, 2), H (N, M, 2, 3), R_t (N, M, 2, 2)
+    x = pose.as_array()
+    z_p = np.empty((n, m, 2))
+    h_p = np.empty((n, m, 2, 3))
+    r_t = np.empty((n, m, 2, 2))
+    ends_w = np.empty((n, 2, 2))
+    ok_t = np.empty((n, m), dtype=np.bool_)
+    cache: dict[Pose2, tuple[Predicted, FloatArray, BoolArray]] = {}
+    for row, i in enumerate(use):
+        shift = shifts[i] if shifts is not None else ZERO
+        if shift not in cache:
+            at = pose.compose(shift)
+            pred = predict_targets(ta, at)
+            f = holonomic_jacobian(x, shift.as_array())
+            pos = np.array([at.x, at.y])
+            dist = segment_distance(pos, ta.p1, ta.p2)
+            seen = (dist <= cfg.max_range_m) & (pred.z[:, 0] >= cfg.min_range_m)
+            cache[shift] = (pred, pred.h @ f, seen)
+        pred, h_eff, seen = cache[shift]
+        z_p[row], h_p[row], r_t[row], ok_t[row] = pred.z, h_eff, pred.r, seen
+        ends_w[row] = pose.compose(shift).to_world(ends_r[row])
 
     # facing side: normals agree (N, M)
     nu = np.empty((n, m, 2))
-    nu[..., 0] = z_e[:, None, 0] - pred.z[None, :, 0]
-    nu[..., 1] = wrap_angles(z_e[:, None, 1] - pred.z[None, :, 1])
-    ok = ok_t[None, :] & (np.abs(nu[..., 1]) <= cfg.max_angle_diff_rad)
+    nu[..., 0] = z_e[:, None, 0] - z_p[..., 0]
+    nu[..., 1] = wrap_angles(z_e[:, None, 1] - z_p[..., 1])
+    ok = ok_t & (np.abs(nu[..., 1]) <= cfg.max_angle_diff_rad)
 
     # overlap along the target direction
-    ends_w = pose.to_world(ends_r)  # (N, 2, 2)
     d = np.stack([-np.sin(ta.theta), np.cos(ta.theta)], axis=1)  # (M, 2)
     te = np.einsum("nkc,mc->nkm", ends_w, d)  # (N, 2, M)
     t1, t2 = np.einsum("mc,mc->m", ta.p1, d), np.einsum("mc,mc->m", ta.p2, d)
@@ -104,8 +128,8 @@ def match_lines(
         return []
 
     # Mahalanobis gate, S = H P Hᵀ + R (5.46)
-    hph = pred.h @ p @ pred.h.transpose(0, 2, 1)  # (M, 2, 2)
-    s = hph[None, :, :, :] + pred.r[None, :, :, :] + r_e[:, None, :, :]
+    hph = h_p @ p @ h_p.transpose(0, 1, 3, 2)  # (N, M, 2, 2)
+    s = hph + r_t + r_e[:, None, :, :]
     det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
     det = np.where(det > 0.0, det, np.inf)
     d2 = (
@@ -129,9 +153,9 @@ def match_lines(
                 line_index=use[i],
                 target_index=j,
                 z=z_e[i].copy(),
-                z_pred=pred.z[j].copy(),
-                h=pred.h[j].copy(),
-                r=r_e[i] + pred.r[j],
+                z_pred=z_p[i, j].copy(),
+                h=h_p[i, j].copy(),
+                r=r_e[i] + r_t[i, j],
                 d2=float(d2[i, j]),
             )
         )

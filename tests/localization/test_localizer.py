@@ -9,7 +9,7 @@ import pytest
 
 from sonard.config.localization import LocalizationConfig
 from sonard.extraction.types import ExtractedLine
-from sonard.geometry.lines import Line
+from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.localization import Localizer, TargetArrays, match_lines
 from tests.localization._scene import observe, wall
@@ -198,3 +198,32 @@ def test_pseudo_lines_are_not_matched() -> None:
     ln = observe(CORNER[0], TRUE, rng)
     pseudo = ExtractedLine("laser", ln.line, ln.cov, ln.p1, ln.p2, pseudo=True)
     assert Localizer(cfg).step(0.0, None, [pseudo], CORNER).matched == 0
+
+
+@pytest.mark.parametrize(("slot", "limit_deg"), [(0.02, 0.3), (0.0, None)])
+def test_motion_during_the_cycle_is_compensated(slot: float, limit_deg: float | None) -> None:
+    """Turning on the spot: each line is measured when its sensor's group fires."""
+    cfg = LocalizationConfig(initial_pose=TRUE.as_array().tolist(), firing_slot_s=slot)
+    loc = Localizer(cfg)
+    rng = np.random.default_rng(13)
+    turn = 0.15  # rad per 0.25 s cycle
+    truth, odom = TRUE, Pose2(0.0, 0.0, 0.0)
+    errs = []
+    for k in range(30):
+        lines = []
+        for target, sensor in zip(CORNER, (5, 14), strict=True):  # groups 5 and 6
+            tau = (sensor % 8) * 0.02
+            at = truth.compose(Pose2(0.0, 0.0, turn * tau / 0.25))
+            ln = observe(target, at, rng, 0.002, 0.002)
+            lines.append(
+                ExtractedLine(ln.method, ln.line, ln.cov, ln.p1, ln.p2, ((sensor, sensor),))
+            )
+        est = loc.step(0.25 * k, odom, lines, CORNER)
+        errs.append(abs(wrap_angle(est.pose.theta - truth.theta)))
+        truth = truth.compose(Pose2(0.0, 0.0, turn))
+        odom = odom.compose(Pose2(0.0, 0.0, turn))
+    worst = math.degrees(max(errs[5:]))
+    if limit_deg is not None:
+        assert worst < limit_deg
+    else:  # uncompensated, the heading is biased by about half a group delay
+        assert worst > 1.0
