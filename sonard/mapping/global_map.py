@@ -150,7 +150,14 @@ class GlobalMap:
             self._dirty.clear()
             self._max_step = 0.0
             return
-        ids = list(self._lines)
+        # only the neighbourhood of what changed: segments sharing a hash cell with a changed
+        # one (cells cover the extent grown by max_gap_m + rho_step_m); everything else was
+        # consolidated before, so the cost follows the local map, not the whole map
+        near: set[int] = set()
+        for d in self._dirty:
+            for cell in self._cells.get(d, ()):
+                near |= self._hash.get(cell, set())
+        ids = sorted(near)
         segs = [self._lines[i] for i in ids]
         ends = np.array([[s.p1, s.p2] for s in segs], dtype=np.float64)
         link = max(cfg.link_min_m, cfg.link_motion_factor * self._max_step)
