@@ -357,7 +357,12 @@ class Daemon:
     async def _process_loop(self) -> None:
         loop = asyncio.get_running_loop()
         while True:
-            await self._wake.wait()
+            try:
+                await asyncio.wait_for(self._wake.wait(), self.period)
+            except TimeoutError:
+                # idle (no cycle: link down, board slow) but not hung: keep the watchdog fed
+                self.notifier.watchdog()
+                continue
             self._wake.clear()
             while (arr := self._take()) is not None:
                 cycle = arr.cycle

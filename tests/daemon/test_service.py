@@ -125,8 +125,11 @@ async def test_cycles_published_in_order_with_status_and_notify(
         assert st["cycles"]["dropped"] == 0
         assert st["latency_ms"]["p99"] is not None
         sent = [m for m in msgs if not m.startswith("STATUS=")]
-        assert sent[0].startswith("READY=1")
-        assert sent.count("WATCHDOG=1") == 20  # once per processed cycle
+        ready = [k for k, m in enumerate(sent) if m.startswith("READY=1")]
+        assert len(ready) == 1
+        assert (
+            sent.count("WATCHDOG=1") >= 20
+        )  # per processed cycle (and while idle)  # once per processed cycle
     finally:
         d.stop_event.set()
         assert await asyncio.wait_for(task, 3) == 0
@@ -244,3 +247,37 @@ async def test_zenoh_port_in_use_is_a_config_error(
             await Daemon(make_cfg(tmp_path, port, pty_pair.path), install_signals=False).run()
     finally:
         blocker.close()
+
+
+async def test_hung_pipeline_starves_the_watchdog(tmp_path: Path, port: int, pty_pair: Pty) -> None:
+    notify_path = str(tmp_path / "notify")
+    srv = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    srv.bind(notify_path)
+    srv.setblocking(False)
+    cfg = make_cfg(tmp_path, port, pty_pair.path, cycle_period_s=0.05)
+    d, task = await start(cfg, Notifier({"NOTIFY_SOCKET": notify_path, "WATCHDOG_USEC": "1"}))
+    loop = asyncio.get_running_loop()
+
+    def pings(wait_s: float) -> int:
+        n = 0
+        end = loop.time() + wait_s
+        while loop.time() < end:
+            try:
+                n += srv.recv(4096) == b"WATCHDOG=1"
+            except BlockingIOError:
+                __import__("time").sleep(0.01)
+        return n
+
+    try:
+        assert await asyncio.to_thread(pings, 0.3) > 0  # idle and healthy: fed
+        d._executor.submit(__import__("time").sleep, 1.5)  # the pipeline hangs
+        os.write(pty_pair.master, frame(0))
+        await asyncio.sleep(0.3)  # the loop is now waiting for the stuck pipeline
+        await asyncio.to_thread(pings, 0.1)  # discard what was queued before
+        assert await asyncio.to_thread(pings, 0.6) == 0
+        await asyncio.sleep(1.0)
+        assert await asyncio.to_thread(pings, 0.3) > 0  # back
+    finally:
+        d.stop_event.set()
+        assert await asyncio.wait_for(task, 3) == 0
+        srv.close()
