@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from sonard.config.extraction import ExtractionConfig, PSCConfig
+from sonard.cycles.jsonl import write_cycles
 from sonard.cycles.model import Cycle
 from sonard.extraction import extract
 from sonard.extraction.echoes import EchoSet
@@ -271,3 +275,96 @@ def test_stages_point_membership_matches_paths() -> None:
         )
     assert st.grid_a.sum() <= echoes.count * 11
     assert st.labels.max() >= len(st.lines)
+
+
+def _line(
+    rho: float, theta_deg: float, p1: tuple[float, float], p2: tuple[float, float]
+) -> ExtractedLine:
+    return ExtractedLine("psc", Line.normalized(rho, math.radians(theta_deg)), np.eye(2), p1, p2)
+
+
+def test_corner_phantom_detection() -> None:
+    from sonard.extraction.psc import corner_lines
+
+    walls = [
+        _line(1.2, 0.0, (1.2, 0.2), (1.2, 0.8)),
+        _line(1.0, 90.0, (0.3, 1.0), (0.9, 1.0)),
+    ]
+    # the line through the corner (1.2, 1.0) perpendicular to its bearing from the robot
+    b = math.atan2(1.0, 1.2)
+    rho = 1.2 * math.cos(b) + 1.0 * math.sin(b)
+    phantom = _line(rho, math.degrees(b), (1.17, 1.04), (1.23, 0.96))
+    parallel = _line(1.25, 0.0, (1.25, 0.9), (1.25, 1.1))  # a wall piece, not oblique
+    drop = corner_lines([*walls, phantom, parallel], 0.1)
+    assert drop.tolist() == [False, False, True, False]
+    assert not corner_lines([walls[0], phantom], 0.1).any()
+
+
+def test_simulated_office_locations() -> None:
+    """The simulated office's 17 locations: walls answered by ≥ 6 paths are found, and
+    almost every line lies on a wall (the bench's rule, tools/bench_extraction.py)."""
+    from sonard.config.model import SonardConfig
+    from sonard.sim.simulator import Simulator
+
+    cfg = SonardConfig()
+    sim = Simulator(cfg, "office", noise=True, seed=1, path="locations", cycles_per_location=1)
+    env = sim.scenario.environment
+    walls_found = walls_total = lines_total = lines_ok = 0
+    for loc in range(len(sim.scenario.locations)):
+        sc = sim.cycle(loc)
+        truth = [
+            Line.through(
+                tuple(sc.truth.to_local(env.p1[s][None, :])[0]),  # type: ignore[arg-type]
+                tuple(sc.truth.to_local(env.p2[s][None, :])[0]),  # type: ignore[arg-type]
+            )
+            for s in range(env.segment_count)
+        ]
+        first = sc.echoes.feature[:, 0]
+        count = np.bincount(
+            first[(first >= 0) & (first < env.segment_count)], minlength=env.segment_count
+        )
+        lines = extract(sc.cycle, sim.ring, cfg.extraction, ["psc"])
+        lines_total += len(lines)
+        lines_ok += sum(any(near(ln, t, 0.05, 6.0) for t in truth) for ln in lines)
+        for s in np.flatnonzero(count >= 6):
+            walls_total += 1
+            walls_found += any(near(ln, truth[s], 0.05, 6.0) for ln in lines)
+    assert walls_total >= 30
+    assert walls_found >= 0.85 * walls_total
+    assert lines_ok >= 0.85 * lines_total
+
+
+def test_plot_cycle_cli(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    ring = xr4000()
+    cycle, _ = wall_echoes(ring, [((1.2, -3.0), (1.2, 1.0)), ((1.2, 1.0), (-3.0, 1.0))])
+    cycle = Cycle(5, 1.0, cycle.tx, cycle.rx, cycle.tof_us, cycle.sensor_ok)
+    src = tmp_path / "cycles.jsonl"
+    with src.open("w") as fh:
+        write_cycles(fh, [cycle])
+    out = tmp_path / "fig.png"
+    cmd = [
+        sys.executable,
+        "-m",
+        "sonard",
+        "plot",
+        "cycle",
+        str(src),
+        "--seq",
+        "5",
+        "--out",
+        str(out),
+    ]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "2 psc" in done.stdout
+    bad = subprocess.run(
+        [*cmd[:-4], "--seq", "6", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert bad.returncode == 2
+    assert "no cycle with seq 6" in bad.stderr
