@@ -472,3 +472,50 @@ def test_full_cycle_is_fast(ring: SensorRing) -> None:
         best = min(best, time.perf_counter() - t0)
     assert len(lines) >= 3
     assert best < 0.010  # measured ≈ 1 ms; generous for loaded CI machines
+
+
+@pytest.mark.parametrize("unit", ["sensor", "path"])
+def test_both_list_kinds_find_the_corner(ring: SensorRing, unit: str) -> None:
+    walls: list[Wall] = [(1.0, 0.3), (1.2, 0.3 + math.pi / 2)]
+    echoes = EchoSet.from_cycle(wall_cycle(ring, walls, noise_m=0.002, seed=8), ring)
+    lines = extract_tr(echoes, ring, TRConfig(window_unit=unit))  # type: ignore[arg-type]
+    assert len(lines) == 2
+    for ln, (rho, th) in zip(sorted(lines, key=lambda x: x.line.theta), walls, strict=True):
+        assert ln.line.rho == pytest.approx(rho, abs=0.005)
+        assert close_angle(ln.line.theta, th) < math.radians(2.0)
+
+
+def test_open_ring_does_not_fuse_across_the_list_end(ring: SensorRing) -> None:
+    open_ring = SensorRing(
+        mounts=ring.mounts,
+        cone=ring.cone,
+        neighbors=ring.neighbors,
+        closed=False,
+        range_min=ring.range_min,
+        range_max=ring.range_max,
+        speed_of_sound=ring.speed_of_sound,
+    )
+    front = EchoSet.from_cycle(wall_cycle(open_ring, [(1.0, 0.1)]), open_ring)
+    lines = extract_tr(front, open_ring, TRConfig())
+    assert len(lines) == 1
+    assert lines[0].line.rho == pytest.approx(1.0, abs=0.002)
+    # Behind the robot the list ends cut the wall's sensors in two: no fusion on an open ring.
+    back = EchoSet.from_cycle(wall_cycle(open_ring, [(0.9, math.pi - 0.03)]), open_ring)
+    split = extract_tr(back, open_ring, TRConfig(min_sensors=3, min_window=3))
+    fused = extract_tr(back, ring, TRConfig(min_sensors=3, min_window=3))
+    assert split
+    assert all(len(ln.paths) < back.count for ln in split)
+    # The same echoes on the closed ring: fused into one line with every path.
+    assert len(fused) == 1
+    assert len(fused[0].paths) == back.count
+
+
+def test_later_echoes_are_ignored(ring: SensorRing) -> None:
+    base = wall_cycle(ring, [(1.0, 0.1)])
+    c = ring.speed_of_sound
+    recs = [(a, b, t + [t[0] + 0.8 / c * 1e6] if t else t) for a, b, t in base.echo_lists()]
+    cyc = Cycle.from_echo_lists(0, 0.0, recs, ring.count)
+    first = extract_tr(EchoSet.from_cycle(cyc, ring), ring, TRConfig())
+    every = extract_tr(EchoSet.from_cycle(cyc, ring, later_echoes=True), ring, TRConfig())
+    assert len(first) == len(every) == 1
+    assert first[0].line == every[0].line
