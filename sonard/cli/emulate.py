@@ -49,7 +49,7 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     try:
-        faults = FaultSet.parse(args.fault, cfg.sensors.sensor_count)
+        faults = FaultSet.parse([*cfg.sim.faults, *args.fault], cfg.sensors.sensor_count)
     except ValueError as e:
         raise ConfigError("--fault", "fault", str(e)) from None
     rate = args.rate if args.rate is not None else 1.0 / cfg.daemon.cycle_period_s

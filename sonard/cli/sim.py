@@ -58,7 +58,7 @@ def build_simulator(args: argparse.Namespace, laser: bool) -> Simulator:
     else:
         scenario = load_scenario(args.scenario or cfg.sim.scenario)
     try:
-        faults = FaultSet.parse(args.fault, cfg.sensors.sensor_count)
+        faults = FaultSet.parse([*cfg.sim.faults, *args.fault], cfg.sensors.sensor_count)
     except ValueError as e:
         raise ConfigError("--fault", "fault", str(e)) from None
     noise = None if args.noise is None else args.noise == "on"

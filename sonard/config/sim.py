@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from sonard.config.base import Section
 
@@ -15,6 +15,8 @@ class SimConfig(Section):
     cycles_per_location: Annotated[int, Field(ge=1)] = 1
     seed: int = 1
     noise: bool = True
+    # injected faults, as for --fault: "SENSOR:KIND[:PARAM]" or "link:KIND[:PARAM]"
+    faults: list[str] = Field(default_factory=list)
     # echo model
     cone_edge_db: Annotated[float, Field(lt=0.0)] = -3.0  # one-way piston level at the cone edge
     pulse_us: Annotated[float, Field(ge=0.0)] = 300.0  # echoes closer than this merge (3.3)
@@ -30,3 +32,11 @@ class SimConfig(Section):
     odom_heading_bias_rad_per_m: float = 0.005
     odom_trans_sigma: Annotated[float, Field(ge=0.0)] = 0.005
     odom_rot_sigma: Annotated[float, Field(ge=0.0)] = 0.005
+
+    @field_validator("faults")
+    @classmethod
+    def _faults(cls, v: list[str]) -> list[str]:
+        from sonard.sim.faults import FaultSet  # pure; imported late to keep config light
+
+        FaultSet.parse(v)  # ValueError names the bad entry
+        return v

@@ -45,10 +45,10 @@ class BoardEmulator:
         pose: Pose2 | None = None,
         laser: bool = False,
     ) -> None:
-        self.faults = faults or FaultSet()
         self.sim = Simulator(
-            config, scenario, noise, self.faults, seed, path=path, pose=pose, laser=laser
+            config, scenario, noise, faults, seed, path=path, pose=pose, laser=laser
         )
+        self.faults: FaultSet = self.sim.faults
         self.seq = 0
         self._rng = np.random.default_rng([self.sim.seed, 0x11F])
 

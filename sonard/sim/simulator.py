@@ -9,6 +9,7 @@ import numpy as np
 
 from sonard.config.model import SonardConfig
 from sonard.cycles.model import SUPPLY_OK, Cycle, LaserScan
+from sonard.errors import ConfigError
 from sonard.geometry.pose import Pose2
 from sonard.sim.acoustics import PathEchoes, Radiation, simulate_echoes
 from sonard.sim.faults import FaultSet
@@ -58,7 +59,11 @@ class Simulator:
             scenario if isinstance(scenario, Scenario) else load_scenario(scenario or sim.scenario)
         )
         self.noise_on = sim.noise if noise is None else noise
-        self.faults = faults or FaultSet()
+        try:
+            n = config.sensors.sensor_count
+            self.faults = faults if faults is not None else FaultSet.parse(sim.faults, n)
+        except ValueError as e:
+            raise ConfigError("[sim]", "sim.faults", str(e)) from None
         self.seed = sim.seed if seed is None else seed
         self.path: PathKind = path or ("static" if pose is not None else sim.path)
         if self.path == "drive" and self.scenario.drive is None:

@@ -206,3 +206,22 @@ def test_sim_command_bad_input_exits_2(tmp_path: Path) -> None:
         )
         assert r.returncode == 2, (extra, r.stderr)
         assert "error" in r.stderr
+
+
+def test_faults_from_the_config(tmp_path: Path) -> None:
+    from sonard.errors import ConfigError
+
+    good = tmp_path / "f.toml"
+    good.write_text('[sim]\nfaults = ["0:dead", "link:drop:0.5"]\n')
+    cfg = load_config(good)
+    sim = Simulator(cfg, map_scenario(WALL), noise=False)
+    assert sim.faults.sensors[0].kind == "dead"
+    assert sim.cycle(0).cycle.n_echoes[0] == 0
+    bad = tmp_path / "b.toml"
+    bad.write_text('[sim]\nfaults = ["0:deadish"]\n')
+    with pytest.raises(ConfigError, match="deadish"):
+        load_config(bad)
+    far = tmp_path / "c.toml"
+    far.write_text('[sim]\nfaults = ["40:dead"]\n')
+    with pytest.raises(ConfigError, match="outside"):
+        Simulator(load_config(far), map_scenario(WALL))
