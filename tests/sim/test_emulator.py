@@ -163,12 +163,16 @@ def test_emulate_command_pty_and_zenoh_odometry(xr4000_config: Path, port: int) 
     conf.insert_json5("scouting/multicast/enabled", "false")
     session = zenoh.open(conf)
     odom: list[dict[str, float]] = []
+    laser: list[dict[str, object]] = []
     sub = session.declare_subscriber(
         "sonard/robot/odom", lambda s: odom.append(json.loads(s.payload.to_bytes()))
     )
+    sub2 = session.declare_subscriber(
+        "sonard/robot/laser", lambda s: laser.append(json.loads(s.payload.to_bytes()))
+    )
     proc = subprocess.Popen(
         [sys.executable, "-m", "sonard", "emulate", "--config", str(xr4000_config),
-         "--scenario", "office", "--rate", "20", "--pty", "--cycles", "60",
+         "--scenario", "office", "--rate", "20", "--pty", "--cycles", "60", "--laser",
          "--zenoh-connect", f"tcp/127.0.0.1:{port}"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
@@ -186,9 +190,12 @@ def test_emulate_command_pty_and_zenoh_odometry(xr4000_config: Path, port: int) 
             proc.kill()
             proc.wait()
         sub.undeclare()
+        sub2.undeclare()
         session.close()
     assert len(odom) > 5
     assert set(odom[0]) == {"t", "x_m", "y_m", "theta_rad"}
+    assert len(laser) > 5
+    assert len(laser[0]["ranges_m"]) == 720  # type: ignore[arg-type]
 
 
 def test_emulate_command_without_zenoh_and_bad_fault(xr4000_config: Path) -> None:
@@ -206,3 +213,15 @@ def test_emulate_command_without_zenoh_and_bad_fault(xr4000_config: Path) -> Non
     )
     assert bad.returncode == 2
     assert "melt" in bad.stderr
+
+
+async def test_link_disconnect_silences_the_stream(cfg: SonardConfig) -> None:
+    emu = BoardEmulator(cfg, "office", noise=False, faults=FaultSet.parse(["link:disconnect:5"]))
+    master, slave, _ = open_pty()
+    try:
+        st = await stream(emu, master, 200.0, asyncio.Event(), max_cycles=20)
+    finally:
+        os.close(slave)
+        os.close(master)
+    assert st.frames_sent == 4  # frames 1-4, then 2 s of silence (longer than the run)
+    assert st.silent_cycles == 16
