@@ -35,6 +35,8 @@ BoolArray = NDArray[np.bool_]
 
 __all__ = [
     "TangentFit",
+    "WindowFits",
+    "covariance",
     "extract_tr",
     "fit_windows",
     "solve_1d",
