@@ -359,3 +359,25 @@ def test_simulation_model_of_7_2(ring: SensorRing) -> None:
     m = simulate_echoes(ring, env, Pose2(0, 0, 0)).length_m[path(ring, 0, 1), 0]
     assert d[path(ring, 0, 1)] == pytest.approx(math.sqrt((m / 2) ** 2 - s**2))  # eq. 4.94
     assert d[path(ring, 12, 12)] == ring.range_max  # facing away: no echo, drawn at d_max
+
+
+def test_reciprocity_and_rigid_motion_invariance(ring: SensorRing) -> None:
+    from sonard.sim.scenarios import load_scenario
+
+    env = load_scenario("office").environment
+    pose = Pose2(0.25, 0.8, 2.0)
+    e = simulate_echoes(ring, env, pose)
+    back = ring.paths.index[ring.paths.rx, ring.paths.tx]
+    # a static robot: tx → rx and rx → tx travel the same paths (the cones are the same)
+    np.testing.assert_allclose(np.nan_to_num(e.length_m), np.nan_to_num(e.length_m[back]))
+    # move the world and the robot together: nothing changes
+    g = Pose2(-3.0, 7.0, 1.1)
+    moved = Environment.from_segments(
+        [
+            MapSegment(tuple(g.to_world(a)), tuple(g.to_world(b)), reflectivity=float(r))
+            for a, b, r in zip(env.p1, env.p2, env.reflectivity, strict=True)
+        ]
+    )
+    e2 = simulate_echoes(ring, moved, g.compose(pose))
+    np.testing.assert_allclose(np.nan_to_num(e2.length_m), np.nan_to_num(e.length_m), atol=1e-9)
+    assert e.n_echoes.sum() > 20
