@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import errno
+import logging
 import os
 import tty
 from collections.abc import Callable
@@ -18,6 +19,7 @@ from sonard.emulator.board import BoardEmulator, EmulatedCycle
 from sonard.sim.faults import DISCONNECT_S
 
 MAX_PENDING = 65536
+log = logging.getLogger(__name__)
 
 
 @dataclass(slots=True)
@@ -99,7 +101,10 @@ async def stream(
                 st.frames_sent += 1
                 flush()
             if on_cycle is not None:
-                on_cycle(ec)
+                try:
+                    on_cycle(ec)
+                except Exception:  # a failing consumer must not stop the board
+                    log.exception("emulator on_cycle callback failed")
             next_t += period
             delay = next_t - loop.time()
             if delay < -period:  # fell behind (suspended): do not burst to catch up
