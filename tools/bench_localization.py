@@ -33,10 +33,14 @@ import numpy as np
 from sonard.config.load import load_config
 from sonard.config.model import SonardConfig
 from sonard.cycles.model import Cycle
+from sonard.extraction import extract
+from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
+from sonard.localization import Localizer
+from sonard.mapping.global_map import GlobalMap
 from sonard.maps.model import LineMap
-from sonard.pipeline import CycleProcessor
+from sonard.pipeline import POSE_METHODS, CycleProcessor, prior_targets
 from sonard.sim.scenarios import Scenario, load_scenario
 from sonard.sim.simulator import Simulator
 
@@ -95,13 +99,47 @@ class Run:
     ms_per_cycle: float
 
 
-def run(cfg: SonardConfig, drive: Drive, prior: LineMap | None) -> Run:
+def extract_all(cfg: SonardConfig, drive: Drive) -> list[list[ExtractedLine]]:
+    """The lines of every cycle by the method the pipeline uses for the pose."""
+    ring = cfg.sensors.ring()
+    methods = tuple(m for m in POSE_METHODS if m in cfg.extraction.methods)[:1]
+    return [extract(c, ring, cfg.extraction, methods) for c in drive.cycles]
+
+
+def run_chain(
+    cfg: SonardConfig, drive: Drive, lines: list[list[ExtractedLine]], prior: LineMap | None
+) -> Run:
+    """Localizer (with the ring: lines moved to the cycle start) → global map in SLAM mode."""
+    ring = cfg.sensors.ring()
+    loc = Localizer(cfg.localization, ring=ring)
+    loc.reset(drive.odom[0])  # recorded odometry is world-aligned at the start
+    targets = prior_targets(prior) if prior is not None else None
+    gmap = GlobalMap(cfg.mapping) if prior is None else None
+    poses, matched, lost = [], [], []
+    t0 = time.perf_counter()
+    for cyc, cyc_lines in zip(drive.cycles, lines, strict=True):
+        tg = targets if targets is not None else gmap.targets() if gmap is not None else []
+        est = loc.step(cyc.t, cyc.odom, [ln for ln in cyc_lines if not ln.pseudo], tg)
+        if gmap is not None and not est.lost:
+            gmap.integrate(est, loc.deskewed(cyc_lines), cyc.t)  # decoupled SLAM (5.4)
+        poses.append(est.pose)
+        matched.append(est.matched)
+        lost.append(est.lost)
+    ms = 1e3 * (time.perf_counter() - t0) / max(len(drive.cycles), 1)
+    built = None
+    if gmap is not None:
+        gmap.consolidate()
+        built = gmap.to_line_map()
+    return Run(poses, matched, lost, built, ms)
+
+
+def run_pipeline(cfg: SonardConfig, drive: Drive, prior: LineMap | None) -> Run:
+    """The same through sonard.pipeline.CycleProcessor, exactly as ``sonard replay`` runs."""
     proc = CycleProcessor(cfg, prior, build_map=prior is None)
     poses, matched, lost = [], [], []
     t0 = time.perf_counter()
     for cyc in drive.cycles:
-        res = proc.process(cyc)
-        est = res.estimate
+        est = proc.process(cyc).estimate
         if est is None:
             raise SystemExit("the pipeline produced no pose estimate")
         poses.append(est.pose)
@@ -207,6 +245,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--heading-drift", type=float, default=3.0, help="odometry heading °/m")
     ap.add_argument("--rot-drift", type=float, default=0.01, help="odometry rotation scale")
     ap.add_argument("--no-slam", action="store_true")
+    ap.add_argument(
+        "--pipeline", action="store_true", help="run through sonard.pipeline.CycleProcessor"
+    )
     ap.add_argument("--quiet", action="store_true", help="no per-cycle table")
     args = ap.parse_args(argv)
 
@@ -221,8 +262,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     cfg = base.model_copy(update={"sim": sim_cfg})
     sc = load_scenario(args.scenario)
     drive = make_drive(sc, cfg, args.loops, args.seed)
-    prior = run(cfg, drive, sc.map)
-    slam = None if args.no_slam else run(cfg, drive, None)
+    if args.pipeline:
+        prior = run_pipeline(cfg, drive, sc.map)
+        slam = None if args.no_slam else run_pipeline(cfg, drive, None)
+    else:
+        lines = extract_all(cfg, drive)
+        prior = run_chain(cfg, drive, lines, sc.map)
+        slam = None if args.no_slam else run_chain(cfg, drive, lines, None)
 
     e_ekf = Errors.of(prior.poses, drive.truth)
     e_odo = Errors.of(drive.odom, drive.truth)
@@ -244,6 +290,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(row)
     out: dict[str, object] = {
         "scenario": sc.name,
+        "chain": "pipeline" if args.pipeline else "localizer+global_map",
         "cycles": len(drive.cycles),
         "distance_m": round(
             sum(
@@ -255,7 +302,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         **e_ekf.summary(),
         "lost_cycles": int(sum(prior.lost)),
         "matched_mean": round(float(np.mean(prior.matched)), 2),
-        "ms_per_cycle": round(prior.ms_per_cycle, 2),
+        "ms_per_cycle": round(prior.ms_per_cycle, 2),  # localizer (+ extraction with --pipeline)
         "odom": e_odo.summary(),
     }
     if slam is not None and e_slam is not None:

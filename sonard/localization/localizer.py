@@ -18,10 +18,12 @@ from numpy.typing import NDArray
 from sonard.config.localization import LocalizationConfig
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.pose import Pose2
+from sonard.geometry.ring import SensorRing
 from sonard.localization import plant
 from sonard.localization.ekf import PoseEKF
-from sonard.localization.matching import Match, match_lines, stack
+from sonard.localization.matching import Match, jointly_compatible, match_lines, stack
 from sonard.localization.measurement import TargetArrays, residual
+from sonard.localization.motion import deskew, rotated
 from sonard.localization.types import PoseEstimate
 from sonard.mapping.types import MapTarget
 
@@ -41,13 +43,23 @@ class Localizer:
         cfg: LocalizationConfig,
         targets_provider: TargetsProvider | None = None,
         *,
+        ring: SensorRing | None = None,
         fire_offsets_s: Sequence[float] | None = None,
     ) -> None:
-        """``fire_offsets_s[s]``: firing time of sensor s after the cycle start (default from
-        ``firing_groups`` and ``firing_slot_s``)."""
+        """``ring``: the sensor ring; with it each line is also deskewed for the translation
+        while the groups fire (:mod:`sonard.localization.motion`) and the number of groups is
+        the ring's 2·neighbors + 2. ``fire_offsets_s[s]``: firing time of sensor s after the
+        cycle start (default: (s mod groups)·``firing_slot_s``)."""
         self.cfg = cfg
         self._provider = targets_provider
-        self._fire = None if fire_offsets_s is None else np.asarray(fire_offsets_s, dtype=float)
+        self._ring = ring
+        if fire_offsets_s is not None:
+            self._fire: FloatArray | None = np.asarray(fire_offsets_s, dtype=np.float64)
+        elif ring is not None:
+            groups = max(1, min(ring.count, 2 * ring.neighbors + 2))
+            self._fire = (np.arange(ring.count) % groups).astype(np.float64) * cfg.firing_slot_s
+        else:
+            self._fire = None
         self._last_u = np.zeros(3)
         self._last_dt = 0.0
         self._ekf = PoseEKF(
@@ -101,24 +113,55 @@ class Localizer:
             return float(self._fire[sensor]) if 0 <= sensor < self._fire.shape[0] else 0.0
         return (sensor % self.cfg.firing_groups) * self.cfg.firing_slot_s
 
+    def _tau(self, ln: ExtractedLine) -> float:
+        return float(np.mean([self._fire_offset(tx) for tx, _ in ln.paths]))
+
     def measurement_shifts(self, lines: Sequence[ExtractedLine]) -> list[Pose2]:
         """Per line, the motion from the cycle start to the mean firing time of its echoes.
 
         The motion of the last cycle (odometry) stands in for the current velocity; lines
-        without echo paths (laser) are taken at the cycle start.
+        without echo paths (laser) are taken at the cycle start. Zero for all lines when the
+        ring is known: :meth:`deskewed` has moved them to the cycle start already.
         """
         zero = Pose2(0.0, 0.0, 0.0)
-        if self._last_dt <= 0.0 or not np.any(self._last_u):
+        if self._ring is not None or self._last_dt <= 0.0 or not np.any(self._last_u):
             return [zero] * len(lines)
+        u = self._last_u
+        out = []
+        for ln in lines:
+            f = self._tau(ln) / self._last_dt if ln.paths else 0.0
+            out.append(Pose2(f * float(u[0]), f * float(u[1]), f * float(u[2])))
+        return out
+
+    def deskewed(self, lines: Sequence[ExtractedLine]) -> list[ExtractedLine]:
+        """Lines as seen from the pose at the cycle start (needs the ring's path origins).
+
+        Each echo is moved back by the translation until its group fired
+        (:func:`~sonard.localization.motion.deskew`), the line then turned by the rotation
+        until the mean firing time of its echoes. The velocity is the last odometry motion
+        (set by :meth:`step`), so call this after :meth:`step` of the same cycle — the
+        pipeline hands these lines to the map builder (decoupled SLAM, 5.4).
+        """
+        ring = self._ring
+        if ring is None or self._last_dt <= 0.0 or not np.any(self._last_u):
+            return list(lines)
+        v = self._last_u[:2] / self._last_dt
+        omega = float(self._last_u[2]) / self._last_dt
         out = []
         for ln in lines:
             if not ln.paths:
-                out.append(zero)
+                out.append(ln)
                 continue
-            tau = float(np.mean([self._fire_offset(tx) for tx, _ in ln.paths]))
-            f = tau / self._last_dt
-            u = self._last_u
-            out.append(Pose2(f * float(u[0]), f * float(u[1]), f * float(u[2])))
+            tx = np.array([a for a, _ in ln.paths], dtype=np.int64)
+            rx = np.array([b for _, b in ln.paths], dtype=np.int64)
+            ids = ring.paths.lookup(tx, rx)
+            ok = ids >= 0
+            if not ok.any():
+                out.append(ln)
+                continue
+            taus = np.array([self._fire_offset(int(a)) for a in tx[ok]])
+            moved = deskew(ln, ring.paths.origin[ids[ok]], taus, v)
+            out.append(rotated(moved, omega * float(taus.mean())))
         return out
 
     def step(
@@ -135,6 +178,7 @@ class Localizer:
         if self._last_t is None:
             self._last_match_t = t
         self._predict(t, odom)
+        lines = self.deskewed(lines)
         self._last_t = t
         if targets is None:
             targets = self._provider() if self._provider is not None else ()
@@ -145,6 +189,7 @@ class Localizer:
             ta = TargetArrays.from_targets(targets)
             shifts = self.measurement_shifts(lines)
             matches = match_lines(lines, ta, self.pose, self._ekf.p, self.cfg, shifts)
+            matches = jointly_compatible(matches, self._ekf.p, self.cfg)
         if matches:
             z, zp, h, r = stack(matches)
             res = self._ekf.update(z, zp, h, r, residual)

@@ -24,12 +24,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
+from scipy.stats import chi2
 
 from sonard.config.localization import LocalizationConfig
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import wrap_angles
 from sonard.geometry.pose import Pose2
-from sonard.localization.measurement import Predicted, TargetArrays, predict_targets
+from sonard.localization.measurement import Predicted, TargetArrays, predict_targets, residual
 from sonard.localization.plant import holonomic_jacobian
 
 FloatArray = NDArray[np.float64]
@@ -160,6 +161,34 @@ def match_lines(
             )
         )
     return out
+
+
+def joint_nis(matches: Sequence[Match], p: FloatArray) -> float:
+    """νᵀ S⁻¹ ν of the stacked matches (eq. 5.31, 5.46)."""
+    z, zp, h, r = stack(matches)
+    nu = residual(z, zp)
+    s = h @ p @ h.T + r
+    return float(nu @ np.linalg.solve(s, nu))
+
+
+def jointly_compatible(
+    matches: Sequence[Match], p: FloatArray, cfg: LocalizationConfig
+) -> list[Match]:
+    """The matches, minus those that contradict the others.
+
+    Each match passed its own gate, but two can still pull the pose apart (one of them
+    wrong). The stacked innovation must pass the χ²(2n) gate at the confidence of
+    ``gate_chi2`` (χ²(2) CDF = 1 − exp(−g/2)); otherwise the match whose removal lowers the
+    joint NIS most is dropped, and so on.
+    """
+    prob = 1.0 - math.exp(-0.5 * cfg.gate_chi2)
+    ms = list(matches)
+    while len(ms) > 1:
+        if joint_nis(ms, p) <= float(chi2.ppf(prob, 2 * len(ms))):
+            break
+        k = min(range(len(ms)), key=lambda i: joint_nis(ms[:i] + ms[i + 1 :], p))
+        ms.pop(k)
+    return ms
 
 
 def stack(matches: Sequence[Match]) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
