@@ -80,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
     truth = open(args.truth, "w", encoding="utf-8") if args.truth else None  # noqa: SIM115
     t0 = time.monotonic()
     last = 0.0
+    tty = sys.stderr.isatty()
     try:
         for seq in range(args.cycles):
             sc = sim.cycle(seq)
@@ -89,16 +90,21 @@ def run(args: argparse.Namespace) -> int:
                        "theta_rad": sc.truth.theta}
                 truth.write(json.dumps(rec) + "\n")
             now = time.monotonic()
-            if now - last > 0.5 or seq + 1 == args.cycles:
+            if tty and (now - last > 0.2 or seq + 1 == args.cycles):
                 last = now
                 print(f"\rsonard sim: {seq + 1}/{args.cycles} cycles", end="", file=sys.stderr)
+            elif not tty and now - last > 5.0:
+                last = now
+                print(f"sonard sim: {seq + 1}/{args.cycles} cycles", file=sys.stderr)
     finally:
         if out is not sys.stdout:
             out.close()
         if truth is not None:
             truth.close()
+    if tty:
+        print(file=sys.stderr)
     print(
-        f"\nsonard sim: {args.cycles} cycles of {sim.scenario.name} ({sim.path}) in "
+        f"sonard sim: {args.cycles} cycles of {sim.scenario.name} ({sim.path}) in "
         f"{time.monotonic() - t0:.2f} s -> {args.out}",
         file=sys.stderr,
     )
