@@ -4,7 +4,8 @@ The groups fire ``slot`` seconds apart, so the echoes of one line were measured 
 different robot positions. Driving at v towards a wall, a sensor firing τ later measures
 the wall (n·v)·τ closer; neighbouring sensors fire in consecutive slots, so the fitted line
 is tilted (about 3.5° at 0.2 m/s for the XR4000 ring) as well as shifted. :func:`deskew`
-moves every supporting echo back to the cycle start and refits the line (docs/localization.md).
+moves every supporting range back to the cycle start and refits the common tangent
+(docs/localization.md).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from sonard.geometry.lines import Line, Segment
 FloatArray = NDArray[np.float64]
 
 MIN_SPREAD_M = 0.01  # tangent points closer than this give no direction
+GAUSS_NEWTON_STEPS = 3
 
 
 def deskew(
@@ -30,28 +32,28 @@ def deskew(
 
     ``origins`` (K, 2) are the (virtual) sensor positions of the line's echo paths, ``taus``
     (K,) their firing times after the cycle start, ``velocity`` the robot-frame (vx, vy) in
-    m/s. The tangent points o_k + r_k·n of the fitted line are moved by (n·v)·τ_k along the
-    normal (the range at the cycle start) and the line is refitted by orthogonal regression;
-    for a robot at rest the refit returns the line unchanged.
+    m/s. The line is the common tangent of the echo circles, ρ − n(θ)·o_k = r_k; at the
+    cycle start every range was longer by δ_k = (n·v)·τ_k. The start-time tangent is the
+    least-squares solution of ρ − n(θ)·o_k = r_k + δ_k, by Gauss-Newton from the measured
+    line (Jacobian [1, −t·o_k], t the line direction). At rest the line is returned unchanged.
     """
     if origins.shape[0] == 0:
         return line
-    th = line.line.theta
+    rho, th = line.line.rho, line.line.theta
     n = np.array([math.cos(th), math.sin(th)])
-    r = line.line.rho - origins @ n  # ranges of the paths on the fitted line
-    closing = float(n @ velocity)
-    pts = origins + (r + closing * taus)[:, None] * n
-    c = pts.mean(axis=0)
-    t = np.array([-n[1], n[0]])
-    spread = float(np.ptp((pts - c) @ t)) if pts.shape[0] > 1 else 0.0
-    if spread < MIN_SPREAD_M:
-        new = Line.normalized(float(c @ n), th)
+    ranges = rho - origins @ n  # of the paths on the measured line
+    spread = float(np.ptp(origins @ np.array([-n[1], n[0]])))
+    if origins.shape[0] < 2 or spread < MIN_SPREAD_M:
+        new = Line.normalized(rho + float(n @ velocity) * float(np.mean(taus)), th)
     else:
-        _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
-        nn = vt[-1]
-        if nn @ n < 0.0:
-            nn = -nn
-        new = Line.normalized(float(c @ nn), math.atan2(nn[1], nn[0]))
+        for _ in range(GAUSS_NEWTON_STEPS):  # the tangent condition is non-linear in θ
+            n = np.array([math.cos(th), math.sin(th)])
+            t = np.array([-n[1], n[0]])
+            res = rho - origins @ n - (ranges + float(n @ velocity) * taus)
+            jac = np.stack([np.ones(origins.shape[0]), -(origins @ t)], axis=1)
+            step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+            rho, th = rho + float(step[0]), th + float(step[1])
+        new = Line.normalized(rho, th)
     seg = Segment.on_line(new, line.p1, line.p2)
     return replace(line, line=new, p1=seg.p1, p2=seg.p2)
 
