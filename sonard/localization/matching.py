@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -171,6 +172,12 @@ def joint_nis(matches: Sequence[Match], p: FloatArray) -> float:
     return float(nu @ np.linalg.solve(s, nu))
 
 
+@lru_cache(maxsize=256)
+def _joint_gate(gate_chi2: float, n: int) -> float:
+    """χ²(2n) quantile at the confidence of the per-match gate (χ²(2) CDF = 1 − e^(−g/2))."""
+    return float(chi2.ppf(1.0 - math.exp(-0.5 * gate_chi2), 2 * n))
+
+
 def jointly_compatible(
     matches: Sequence[Match], p: FloatArray, cfg: LocalizationConfig
 ) -> list[Match]:
@@ -181,10 +188,9 @@ def jointly_compatible(
     ``gate_chi2`` (χ²(2) CDF = 1 − exp(−g/2)); otherwise the match whose removal lowers the
     joint NIS most is dropped, and so on.
     """
-    prob = 1.0 - math.exp(-0.5 * cfg.gate_chi2)
     ms = list(matches)
     while len(ms) > 1:
-        if joint_nis(ms, p) <= float(chi2.ppf(prob, 2 * len(ms))):
+        if joint_nis(ms, p) <= _joint_gate(cfg.gate_chi2, len(ms)):
             break
         k = min(range(len(ms)), key=lambda i: joint_nis(ms[:i] + ms[i + 1 :], p))
         ms.pop(k)
