@@ -41,6 +41,7 @@ from sonard.localization import Localizer
 from sonard.mapping.global_map import GlobalMap
 from sonard.maps.model import LineMap
 from sonard.pipeline import POSE_METHODS, CycleProcessor, prior_targets
+from sonard.sim.faults import FaultSet
 from sonard.sim.scenarios import Scenario, load_scenario
 from sonard.sim.simulator import Simulator
 
@@ -55,11 +56,13 @@ class Drive:
     cycles: list[Cycle]
 
 
-def make_drive(sc: Scenario, cfg: SonardConfig, loops: float, seed: int) -> Drive:
+def make_drive(
+    sc: Scenario, cfg: SonardConfig, loops: float, seed: int, faults: FaultSet | None = None
+) -> Drive:
     """Cycles of ``loops`` laps of the scenario drive from sonard.sim.simulator.Simulator."""
     if sc.drive is None:
         raise SystemExit(f"scenario {sc.name} has no drive")
-    sim = Simulator(cfg, sc, seed=seed, path="drive")
+    sim = Simulator(cfg, sc, seed=seed, path="drive", faults=faults)
     n = int(loops * sc.drive.duration_s / sim.period) + 1
     truth, odom, cycles = [], [], []
     for k in range(n):
@@ -244,6 +247,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--trans-drift", type=float, default=0.05, help="odometry translation scale")
     ap.add_argument("--heading-drift", type=float, default=3.0, help="odometry heading °/m")
     ap.add_argument("--rot-drift", type=float, default=0.01, help="odometry rotation scale")
+    ap.add_argument("--fault", action="append", default=[], help="sim fault, e.g. 5:squinting:10")
     ap.add_argument("--no-slam", action="store_true")
     ap.add_argument(
         "--pipeline", action="store_true", help="run through sonard.pipeline.CycleProcessor"
@@ -261,7 +265,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     cfg = base.model_copy(update={"sim": sim_cfg})
     sc = load_scenario(args.scenario)
-    drive = make_drive(sc, cfg, args.loops, args.seed)
+    faults = FaultSet.parse(args.fault, cfg.sensors.ring().count) if args.fault else None
+    drive = make_drive(sc, cfg, args.loops, args.seed, faults)
     if args.pipeline:
         prior = run_pipeline(cfg, drive, sc.map)
         slam = None if args.no_slam else run_pipeline(cfg, drive, None)
@@ -290,6 +295,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(row)
     out: dict[str, object] = {
         "scenario": sc.name,
+        "faults": list(args.fault),
         "chain": "pipeline" if args.pipeline else "localizer+global_map",
         "cycles": len(drive.cycles),
         "distance_m": round(
