@@ -20,7 +20,7 @@ class LocalizationConfig(Section):
     plant: Literal["holonomic", "differential"] = "holonomic"  # XR4000 (5.35) or wheelchair
     wheel_base_m: PosFloat = 0.55  # differential drive: distance between the driven wheels
     gate_chi2: PosFloat = 9.21  # χ²(2 dof) at 99 %, per match
-    lost_after_s: PosFloat = 5.0  # lost when no target matched for this long
+    lost_after_s: PosFloat = 5.0  # lost when lines met targets but none matched this long
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x m, y m, θ rad (world)
     initial_std: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = (0.05, 0.05, 0.035)  # σ x, y, θ
     # process noise Q(k), variances growing linearly with the motion between odometry poses

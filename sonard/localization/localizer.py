@@ -67,7 +67,7 @@ class Localizer:
         )
         self._last_odom: Pose2 | None = None
         self._last_t: float | None = None
-        self._last_match_t: float | None = None
+        self._starve_since: float | None = None  # first cycle of the current unmatched run
         self._nis_ema = 0.0
         self.last_matches: list[Match] = []
 
@@ -86,7 +86,7 @@ class Localizer:
         if p.shape != (3, 3):
             raise ValueError(f"pose covariance must be 3×3, got {p.shape}")
         self._ekf = PoseEKF(pose.as_array(), p, self.cfg.eig_floor)
-        self._last_match_t = self._last_t
+        self._starve_since = None
         self._nis_ema = 0.0
         self.last_matches = []
 
@@ -175,8 +175,6 @@ class Localizer:
 
         ``targets`` defaults to the provider given at construction (none: prediction only).
         """
-        if self._last_t is None:
-            self._last_match_t = t
         self._predict(t, odom)
         lines = self.deskewed(lines)
         self._last_t = t
@@ -196,9 +194,15 @@ class Localizer:
             nis = res.nis
             a = self.cfg.nis_smoothing
             self._nis_ema = (1.0 - a) * self._nis_ema + a * nis / z.shape[0]
-            self._last_match_t = t
+            self._starve_since = None
+        elif targets and any(not ln.pseudo for ln in lines):
+            # lines and targets but no match; cycles without either neither count nor reset
+            # (an empty SLAM map or a featureless stretch is dead reckoning, not lost)
+            if self._starve_since is None:
+                self._starve_since = t
         self.last_matches = matches
 
-        starved = self._last_match_t is not None and t - self._last_match_t > self.cfg.lost_after_s
+        since = self._starve_since
+        starved = since is not None and t - since >= self.cfg.lost_after_s
         lost = starved or self._nis_ema > self.cfg.lost_nis_per_dof
         return PoseEstimate(self.pose, self.cov, lost=lost, matched=len(matches), nis=nis)

@@ -130,14 +130,32 @@ def test_lost_after_no_matches_and_recovery() -> None:
     cfg = LocalizationConfig(initial_pose=TRUE.as_array().tolist(), lost_after_s=1.0)
     loc = Localizer(cfg)
     rng = np.random.default_rng(8)
-    assert not loc.step(0.0, TRUE, [observe(t, TRUE, rng) for t in CORNER], CORNER).lost
-    assert not loc.step(0.9, TRUE, [], CORNER).lost
-    est = loc.step(1.5, TRUE, [], CORNER)
+    good = [observe(t, TRUE, rng) for t in CORNER]
+    # lines that match nothing (0.5 m off)
+    bad = [
+        ExtractedLine(g.method, Line(g.line.rho + 0.5, g.line.theta), g.cov, g.p1, g.p2)
+        for g in good
+    ]
+    assert not loc.step(0.0, TRUE, good, CORNER).lost
+    assert not loc.step(0.25, TRUE, bad, CORNER).lost
+    assert not loc.step(1.0, TRUE, bad, CORNER).lost
+    est = loc.step(1.25, TRUE, bad, CORNER)
     assert est.lost
     assert est.matched == 0
-    est = loc.step(1.75, TRUE, [observe(t, TRUE, rng) for t in CORNER], CORNER)
+    est = loc.step(1.5, TRUE, [observe(t, TRUE, rng) for t in CORNER], CORNER)
     assert not est.lost
     assert est.matched == 2
+
+
+def test_nothing_to_match_is_not_lost() -> None:
+    """No lines or no targets (empty SLAM map, open space): dead reckoning, not lost."""
+    loc = Localizer(LocalizationConfig(lost_after_s=1.0))
+    rng = np.random.default_rng(9)
+    lines = [observe(t, TRUE, rng) for t in CORNER]
+    for k in range(20):
+        assert not loc.step(
+            0.25 * k, TRUE, [] if k % 2 else lines, [] if k % 2 == 0 else CORNER
+        ).lost
 
 
 def test_lost_when_innovation_stays_high() -> None:
