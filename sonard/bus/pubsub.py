@@ -24,6 +24,34 @@ from sonard.bus.keys import Keys
 log = logging.getLogger("sonard.bus")
 
 
+# Quality of service per output key. Fault entries, safety stops and the per-cycle results
+# must arrive ("every cycle, in order"): BLOCK congestion control (a peer that stops reading
+# is disconnected after ``wait_before_close``, 0.5 s by default, see session.py, instead of
+# stalling the daemon), pose ``express`` (no batching delay). Bulky or periodic records
+# (echoes, status, map) may be dropped under congestion and go at low priority, on their own
+# queue, so they never crowd out the results.
+_QOS: dict[str, tuple[str, str, bool]] = {
+    "safety/stop": ("BLOCK", "REAL_TIME", True),
+    "faults": ("BLOCK", "INTERACTIVE_HIGH", True),
+    "pose": ("BLOCK", "DATA_HIGH", True),
+    "lines": ("BLOCK", "DATA_HIGH", False),
+    "confidence": ("BLOCK", "DATA_HIGH", False),
+    "echoes": ("DROP", "DATA_LOW", False),
+    "status": ("DROP", "DATA_LOW", False),
+    "map": ("DROP", "DATA_LOW", False),
+}
+
+
+def _declare(session: zenoh.Session, key: str, name: str) -> zenoh.Publisher:
+    cc, prio, express = _QOS.get(name, ("DROP", "DATA", False))
+    return session.declare_publisher(
+        key,
+        congestion_control=getattr(zenoh.CongestionControl, cc),
+        priority=getattr(zenoh.Priority, prio),
+        express=express,
+    )
+
+
 class Publishers:
     """One declared publisher per output key, created on first use; ``put(name, record)``."""
 
@@ -42,7 +70,7 @@ class Publishers:
         pub = self._pubs.get(name)
         try:
             if pub is None:
-                pub = self._session.declare_publisher(self._keys.key(name))
+                pub = _declare(self._session, self._keys.key(name), name)
                 self._pubs[name] = pub
             pub.put(payload)
         except Exception as e:  # a closed session must not kill the caller

@@ -1,7 +1,8 @@
 """Opening a Zenoh session from the ``[zenoh]`` section (interfaces.md 1b).
 
 Defaults: peer mode, the configured listen/connect endpoints, multicast scouting off, so that
-nothing leaves loopback unless configured. ``config_file`` (a full Zenoh JSON5 file: TLS,
+nothing leaves loopback unless configured; a peer that stops reading is disconnected after
+0.5 s rather than stalling the daemon's publications. ``config_file`` (a full Zenoh JSON5 file: TLS,
 access control) is the base when given; ``mode`` and the endpoints of ``[zenoh]`` are then
 applied over it.
 """
@@ -26,6 +27,11 @@ def zenoh_config(zcfg: ZenohConfig) -> zenoh.Config:
     else:
         conf = zenoh.Config()
         conf.insert_json5("scouting/multicast/enabled", "false")
+        # BLOCK publications (results, faults) wait at most this long for a peer that does not
+        # read before its link is closed (Zenoh's default is 5 s, longer than the watchdog)
+        conf.insert_json5(
+            "transport/link/tx/queue/congestion_control/block/wait_before_close", "500000"
+        )
     for key, value, name in (
         ("mode", zcfg.mode, "zenoh.mode"),
         ("listen/endpoints", zcfg.listen, "zenoh.listen"),

@@ -144,6 +144,11 @@ class Daemon:
         self.validator = InputValidator()
         self.latency_ms = Percentiles()
         self.processing_ms = Percentiles()
+        # where the latency goes: arrival → worker start, worker end → loop, publishing
+        self.queue_ms = Percentiles()
+        self.return_ms = Percentiles()
+        self.publish_ms = Percentiles()
+        self._work_started = 0.0
         self.ring: RingBuffer[Arrival] = RingBuffer(cfg.acquisition.ring_buffer_cycles)
         self._next = 0  # index (in appended order) of the next cycle to process
         self._wake = asyncio.Event()
@@ -258,8 +263,8 @@ class Daemon:
         except* _Shutdown:
             log.info("stopping on signal")
         except* Exception as eg:
-            for e in eg.exceptions:
-                log.error("task failed: %r", e, exc_info=e)
+            for exc in eg.exceptions:
+                log.error("task failed: %r", exc, exc_info=exc)
             code = 1
         finally:
             await self._shutdown(source)
@@ -344,6 +349,7 @@ class Daemon:
     ) -> tuple[dict[str, Any], list[FaultEvent]]:
         """In the pipeline thread: extraction → EKF → map update → fault assessment."""
         assert self.processor is not None
+        self._work_started = time.monotonic()
         result = self.processor.process(cycle, odom)
         t0 = time.perf_counter()
         pose_lost = None if result.estimate is None else bool(result.estimate.lost)
@@ -375,8 +381,12 @@ class Daemon:
                 record, events = await loop.run_in_executor(
                     self._executor, self._work, cycle, odom, link
                 )
+                back = time.monotonic()
                 self._publish_cycle(cycle, record)
                 done = time.monotonic()
+                self.queue_ms.add(1e3 * (self._work_started - arr.mono))
+                self.return_ms.add(1e3 * (back - self._work_started) - record["timing_ms"]["total"])
+                self.publish_ms.add(1e3 * (done - back))
                 lat = done - arr.mono
                 self.latency_ms.add(1e3 * lat)
                 self.processing_ms.add(float(record.get("timing_ms", {}).get("total", 0.0)))
@@ -522,6 +532,11 @@ class Daemon:
             },
             "latency_ms": self.latency_ms.summary(),
             "processing_ms": self.processing_ms.summary(),
+            "stages_ms": {
+                "queue": self.queue_ms.summary(),
+                "return": self.return_ms.summary(),
+                "publish": self.publish_ms.summary(),
+            },
             "link": link,
             "faulty": self.assessor.declared,
             "active_faults": [
