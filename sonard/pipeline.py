@@ -81,7 +81,8 @@ class CycleProcessor:
         self.methods = tuple(methods) if methods is not None else tuple(cfg.extraction.methods)
         self.prior = prior_map
         self._prior_targets = prior_targets(prior_map) if prior_map is not None else None
-        self.localizer = Localizer(cfg.localization) if localize else None
+        # with the ring the localizer undoes the motion between firing groups (20 ms apart)
+        self.localizer = Localizer(cfg.localization, ring=self.ring) if localize else None
         self.global_map = GlobalMap(cfg.mapping) if build_map else None
         self.excluded: NDArray[np.bool_] = np.zeros(self.ring.count, dtype=np.bool_)
         self.pose_methods = tuple(m for m in POSE_METHODS if m in self.methods)[:1]
@@ -124,9 +125,10 @@ class CycleProcessor:
             )
         t2 = time.perf_counter()
         if self.global_map is not None and estimate is not None and not estimate.lost:
-            self.global_map.integrate(
-                estimate, [ln for ln in lines if ln.method in self.pose_methods], cycle.t
-            )
+            mapped = [ln for ln in lines if ln.method in self.pose_methods]
+            if self.localizer is not None:
+                mapped = self.localizer.deskewed(mapped)
+            self.global_map.integrate(estimate, mapped, cycle.t)
         t3 = time.perf_counter()
         timing = {
             "extract": 1e3 * (t1 - t0),
