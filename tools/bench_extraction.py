@@ -1,44 +1,80 @@
-"""Line extraction accuracy and speed on the simulated office's 17 locations (dissertation 4.3.3).
+"""Line extraction accuracy and speed on a simulated scenario's locations (dissertation 4.3.3).
 
-For each location and method (PSC, TR): the extracted lines are matched to the true walls
-(the scenario's sonar-visible segments, collinear pieces joined, in the robot frame of the
-true pose). A line matches the wall minimising |Δρ|/3 cm + |Δθ|/3° among those within
-0.10 m and 10° whose extent its midpoint falls in (±0.3 m); unmatched lines are false lines.
-Recall counts the walls answered by ≥ 6 echo paths (first echoes of the noise-free geometry)
-that got a line. Prints a table per location, then one line of JSON:
+For each location, noise seed and method (PSC, TR) the extracted lines are compared with the
+true walls: the scenario's sonar-visible segments, collinear pieces joined, in the robot
+frame of the true pose.
+
+- A line **matches** a wall when |Δρ| ≤ 0.10 m, |Δθ| ≤ 10° and its segment overlaps the
+  wall's extent along the wall (the extracted p1–p2 projected onto the wall's line must
+  intersect the true extent, 0.05 m tolerance); among several, the wall minimising
+  |Δρ|/3 cm + |Δθ|/3°. A line matching no wall is a false line. Every matched line's |Δρ|,
+  |Δθ| enter the medians and maxima.
+- **recall** = walls that got a matching line / walls seen by ≥ 6 echo paths (first echoes of
+  the noise-free geometry whose feature is one of the wall's segments; the two directions of
+  a cross pair count as two paths).
+- **precision** = matching lines / all extracted lines.
+- ``ms_per_cycle`` = median over cycles of EchoSet + PSC + TR on one cycle (best of
+  ``--reps``), single-threaded BLAS.
+
+Goals (issue 5): median |Δρ| ≤ 0.015 m, median |Δθ| ≤ 2°, max no worse than the
+dissertation's (PSC 0.032 m / 7.4°, TR 0.036 m / 5.1°), recall ≥ 0.8, precision ≥ 0.9, and
+PSC + TR ≤ 5 ms per cycle. ``goals_met`` of a method holds when its pooled metrics and its
+metrics for every seed on its own meet them (and the time goal holds).
+
+Prints a table per location, then one line of JSON:
 
     {"psc": {"median_drho_m", "max_drho_m", "median_dtheta_deg", "max_dtheta_deg",
-             "recall", "precision", "lines", "false"}, "tr": {...}, "ms_per_cycle": ...}
+             "recall", "precision", "lines", "false", "ms_median", "goals_met"},
+     "tr": {...}, "ms_per_cycle": ..., "scenario": ..., "seeds": [...],
+     "per_seed": {"1": {"psc": {...}, "tr": {...}}, ...}, "goals_met": ...}
 
-``ms_per_cycle`` is the median over cycles of PSC + TR on one cycle (EchoSet built once).
+    python tools/bench_extraction.py [--config C] [--scenario office] [--seeds N]
+                                     [--first-seed S] [--no-noise] [--quiet]
 
-    python tools/bench_extraction.py [--config C] [--scenario office] [--seeds 1]
+``--seeds N`` runs the noise seeds S … S + N − 1 (S = ``--first-seed``, default the
+configuration's ``[sim] seed``, 1).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import math
-import sys
-import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+import os
 
-import numpy as np
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # "one core": set before numpy loads
 
-from sonard.config.load import load_config
-from sonard.extraction import echo_set
-from sonard.extraction.psc import extract_psc
-from sonard.extraction.types import ExtractedLine
-from sonard.geometry.lines import Line
-from sonard.geometry.pose import Pose2
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sonard.config.load import load_config  # noqa: E402
+from sonard.config.model import SonardConfig  # noqa: E402
+from sonard.extraction import echo_set  # noqa: E402
+from sonard.extraction.psc import extract_psc  # noqa: E402
+from sonard.extraction.tr import extract_tr  # noqa: E402
+from sonard.extraction.types import ExtractedLine  # noqa: E402
+from sonard.geometry.lines import Line  # noqa: E402
+from sonard.geometry.pose import Pose2  # noqa: E402
 
 GATE_RHO_M = 0.10
 GATE_THETA_RAD = math.radians(10.0)
-EXTENT_MARGIN_M = 0.3
+OVERLAP_TOL_M = 0.05
 MIN_PATHS = 6
 METHODS = ("psc", "tr")
+GOALS = {  # method: (max |Δρ| m, max |Δθ| °) of the dissertation (4.3.3)
+    "psc": (0.032, 7.4),
+    "tr": (0.036, 5.1),
+}
+GOAL_MEDIAN_DRHO_M = 0.015
+GOAL_MEDIAN_DTHETA_DEG = 2.0
+GOAL_RECALL = 0.8
+GOAL_PRECISION = 0.9
+GOAL_MS = 5.0
 
 
 @dataclass(slots=True)
@@ -60,6 +96,15 @@ class Tally:
     lines: int = 0
     false: int = 0
     ms: list[float] = field(default_factory=list)
+
+    def add(self, other: Tally) -> None:
+        self.drho += other.drho
+        self.dtheta += other.dtheta
+        self.walls += other.walls
+        self.found += other.found
+        self.lines += other.lines
+        self.false += other.false
+        self.ms += other.ms
 
 
 def _along(line: Line, p: np.ndarray) -> np.ndarray:
@@ -89,16 +134,16 @@ def robot_walls(p1: np.ndarray, p2: np.ndarray, visible: np.ndarray, pose: Pose2
 
 def match(ln: ExtractedLine, walls: list[Wall]) -> tuple[int, float, float] | None:
     """(wall index, |Δρ|, |Δθ|) of the best matching wall, or None (a false line)."""
-    mid = 0.5 * (np.array(ln.p1) + np.array(ln.p2))
+    ends = np.array([ln.p1, ln.p2], dtype=np.float64)
     best: tuple[float, int, float, float] | None = None
     for k, w in enumerate(walls):
         drho = abs(ln.line.rho - w.line.rho)
         dth = abs(math.remainder(ln.line.theta - w.line.theta, 2 * math.pi))
         if drho > GATE_RHO_M or dth > GATE_THETA_RAD:
             continue
-        t = float(_along(w.line, mid))
-        if not w.t_min - EXTENT_MARGIN_M <= t <= w.t_max + EXTENT_MARGIN_M:
-            continue
+        t = _along(w.line, ends)
+        if float(t.max()) < w.t_min - OVERLAP_TOL_M or float(t.min()) > w.t_max + OVERLAP_TOL_M:
+            continue  # the segments do not overlap
         score = drho / 0.03 + dth / math.radians(3.0)
         if best is None or score < best[0]:
             best = (score, k, drho, dth)
@@ -111,46 +156,70 @@ def _time(
     """The result of fn(*args) and its best time in ms over ``reps`` runs."""
     out: list[ExtractedLine] = []
     best = math.inf
-    for _ in range(reps):
+    for _ in range(max(reps, 1)):
         t0 = time.perf_counter()
         out = fn(*args)
         best = min(best, time.perf_counter() - t0)
     return out, best * 1e3
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", default=None)
-    ap.add_argument("--scenario", default="office")
-    ap.add_argument("--seeds", type=int, default=1, help="noise seeds per location")
-    ap.add_argument("--reps", type=int, default=5, help="timing repetitions (minimum kept)")
-    ap.add_argument("--no-noise", action="store_true")
-    args = ap.parse_args(argv)
+def summarise(tl: Tally, method: str, ms_per_cycle: float | None) -> dict[str, object]:
+    """The metrics of one tally and whether they meet the goals."""
+    dr, dt = np.array(tl.drho), np.array(tl.dtheta)
+    out: dict[str, object] = {
+        "median_drho_m": round(float(np.median(dr)), 5) if dr.size else None,
+        "max_drho_m": round(float(dr.max()), 5) if dr.size else None,
+        "median_dtheta_deg": round(float(np.median(dt)), 3) if dt.size else None,
+        "max_dtheta_deg": round(float(dt.max()), 3) if dt.size else None,
+        "recall": round(tl.found / tl.walls, 4) if tl.walls else None,
+        "precision": round((tl.lines - tl.false) / tl.lines, 4) if tl.lines else None,
+        "lines": tl.lines,
+        "false": tl.false,
+        "ms_median": round(float(np.median(tl.ms)), 3) if tl.ms else None,
+    }
+    max_dr, max_dt = GOALS[method]
+    ok = bool(
+        dr.size
+        and float(np.median(dr)) <= GOAL_MEDIAN_DRHO_M
+        and float(np.median(dt)) <= GOAL_MEDIAN_DTHETA_DEG
+        and float(dr.max()) <= max_dr
+        and float(dt.max()) <= max_dt
+        and (tl.walls == 0 or tl.found / tl.walls >= GOAL_RECALL)
+        and tl.lines
+        and (tl.lines - tl.false) / tl.lines >= GOAL_PRECISION
+        and (ms_per_cycle is None or ms_per_cycle <= GOAL_MS)
+    )
+    out["goals_met"] = ok
+    return out
 
+
+def evaluate(
+    cfg: SonardConfig,
+    scenario: str,
+    seeds: list[int],
+    *,
+    noise: bool = True,
+    reps: int = 5,
+    out: Callable[[str], None] | None = print,
+) -> dict[str, object]:
+    """Run the bench; ``out`` receives the table rows (None: silent). Returns the summary."""
     from sonard.sim.simulator import Simulator  # the simulation side of the project
 
-    cfg = load_config(args.config)
-    try:
-        from sonard.extraction.tr import extract_tr
-    except ImportError:
-        extract_tr = None  # type: ignore[assignment]
-    tallies = {m: Tally() for m in METHODS}
+    per_seed: dict[int, dict[str, Tally]] = {}
     cycle_ms: list[float] = []
-    print(
-        f"{'loc':>4} {'seed':>4} {'meth':>5} {'lines':>5} {'walls6':>6} {'found':>5} "
-        f"{'false':>5} {'max|dρ| m':>10} {'max|dθ| °':>10} {'ms':>6}"
-    )
-    for seed in range(args.seeds):
+    if out is not None:
+        out(
+            f"{'loc':>4} {'seed':>4} {'meth':>5} {'lines':>5} {'walls6':>6} {'found':>5} "
+            f"{'false':>5} {'max|dρ| m':>10} {'max|dθ| °':>10} {'ms':>6}"
+        )
+    for seed in seeds:
+        tallies = per_seed.setdefault(seed, {m: Tally() for m in METHODS})
         sim = Simulator(
-            cfg,
-            args.scenario,
-            noise=not args.no_noise,
-            seed=cfg.sim.seed + seed,
-            path="locations",
-            cycles_per_location=1,
+            cfg, scenario, noise=noise, seed=seed, path="locations", cycles_per_location=1
         )
         env = sim.scenario.environment
         n_loc = len(sim.scenario.locations) or 1
+        ring = sim.ring
         for loc in range(n_loc):
             sc = sim.cycle(loc)
             walls = robot_walls(env.p1, env.p2, env.sonar_visible, sc.truth)
@@ -161,15 +230,13 @@ def main(argv: list[str] | None = None) -> int:
                 if int(f) in seg_wall:
                     support[seg_wall[int(f)]] += 1
             seen6 = set(np.flatnonzero(support >= MIN_PATHS).tolist())
-            ring = sim.ring
             t0 = time.perf_counter()
             echoes = echo_set(sc.cycle, ring, cfg.extraction)
             build_ms = (time.perf_counter() - t0) * 1e3
-            results: dict[str, tuple[list[ExtractedLine], float]] = {
-                "psc": _time(extract_psc, (echoes, ring, cfg.extraction.psc), args.reps)
+            results = {
+                "psc": _time(extract_psc, (echoes, ring, cfg.extraction.psc), reps),
+                "tr": _time(extract_tr, (echoes, ring, cfg.extraction.tr), reps),
             }
-            if extract_tr is not None:
-                results["tr"] = _time(extract_tr, (echoes, ring, cfg.extraction.tr), args.reps)
             cycle_ms.append(build_ms + sum(ms for _, ms in results.values()))
             for m, (lines, ms) in results.items():
                 tl = tallies[m]
@@ -192,30 +259,56 @@ def main(argv: list[str] | None = None) -> int:
                 tl.found += len(seen6 & found)
                 tl.lines += len(lines)
                 tl.false += false
-                print(
-                    f"{loc + 1:>4} {seed:>4} {m:>5} {len(lines):>5} {len(seen6):>6} "
-                    f"{len(seen6 & found):>5} {false:>5} "
-                    f"{max(drs, default=float('nan')):>10.4f} "
-                    f"{max(dts, default=float('nan')):>10.2f} {ms:>6.2f}"
-                )
+                if out is not None:
+                    out(
+                        f"{loc + 1:>4} {seed:>4} {m:>5} {len(lines):>5} {len(seen6):>6} "
+                        f"{len(seen6 & found):>5} {false:>5} "
+                        f"{max(drs, default=float('nan')):>10.4f} "
+                        f"{max(dts, default=float('nan')):>10.2f} {ms:>6.2f}"
+                    )
+    ms_cycle = round(float(np.median(cycle_ms)), 3) if cycle_ms else None
     summary: dict[str, object] = {}
-    for m, tl in tallies.items():
-        if not tl.ms:
-            summary[m] = None
-            continue
-        dr, dt = np.array(tl.drho), np.array(tl.dtheta)
-        summary[m] = {
-            "median_drho_m": round(float(np.median(dr)), 5) if dr.size else None,
-            "max_drho_m": round(float(dr.max()), 5) if dr.size else None,
-            "median_dtheta_deg": round(float(np.median(dt)), 3) if dt.size else None,
-            "max_dtheta_deg": round(float(dt.max()), 3) if dt.size else None,
-            "recall": round(tl.found / tl.walls, 4) if tl.walls else None,
-            "precision": round((tl.lines - tl.false) / tl.lines, 4) if tl.lines else None,
-            "lines": tl.lines,
-            "false": tl.false,
-            "ms_median": round(float(np.median(tl.ms)), 3),
-        }
-    summary["ms_per_cycle"] = round(float(np.median(cycle_ms)), 3)
+    seed_rows: dict[str, object] = {}
+    for seed, tallies in per_seed.items():
+        seed_rows[str(seed)] = {m: summarise(tl, m, None) for m, tl in tallies.items()}
+    for m in METHODS:
+        pooled = Tally()
+        for tallies in per_seed.values():
+            pooled.add(tallies[m])
+        row = summarise(pooled, m, ms_cycle)
+        every = all(
+            bool(row_m["goals_met"])  # type: ignore[index]
+            for row_s in seed_rows.values()
+            for name, row_m in row_s.items()  # type: ignore[attr-defined]
+            if name == m
+        )
+        row["goals_met"] = bool(row["goals_met"]) and every
+        summary[m] = row
+    summary["ms_per_cycle"] = ms_cycle
+    summary["scenario"] = scenario
+    summary["seeds"] = list(seeds)
+    summary["per_seed"] = seed_rows
+    summary["goals_met"] = all(bool(summary[m]["goals_met"]) for m in METHODS)  # type: ignore[index]
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--config", default=None)
+    ap.add_argument("--scenario", default="office")
+    ap.add_argument("--seeds", type=int, default=1, help="number of noise seeds")
+    ap.add_argument("--first-seed", type=int, default=None, help="default: [sim] seed")
+    ap.add_argument("--reps", type=int, default=5, help="timing repetitions (minimum kept)")
+    ap.add_argument("--no-noise", action="store_true")
+    ap.add_argument("--quiet", action="store_true", help="no per-location table")
+    args = ap.parse_args(argv)
+    cfg = load_config(args.config)
+    first = cfg.sim.seed if args.first_seed is None else args.first_seed
+    seeds = list(range(first, first + max(args.seeds, 1)))
+    summary = evaluate(
+        cfg, args.scenario, seeds, noise=not args.no_noise, reps=args.reps,
+        out=None if args.quiet else print,
+    )
     print(json.dumps(summary))
     return 0
 

@@ -56,6 +56,9 @@ class TRConfig(Section):
     # Distinct (virtual) sensor positions a window needs besides min_window readings: two
     # readings of one virtual sensor add no leverage on θ (docs/extraction-tr.md).
     min_sensors: Annotated[int, Field(ge=1)] = 5
+    # Reciprocity check: a cross reading (a, b) enters the list only with its reverse (b, a)
+    # within this many metres of it (4.3.2: both should be identical); 0 = every reading.
+    reciprocity_m: Annotated[float, Field(ge=0.0)] = 0.02
 
 
 class LaserLinesConfig(Section):

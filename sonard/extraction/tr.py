@@ -397,12 +397,15 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
     """
     n0 = cfg.min_window
     use = np.flatnonzero(echoes.rank == 0)
+    if cfg.reciprocity_m > 0.0:
+        use = use[reciprocal(echoes, use, ring.count, cfg.reciprocity_m)]
     if use.size < 3:
         return []
     tx, rx = echoes.tx[use], echoes.rx[use]
     pair = np.minimum(tx, rx) * (ring.count + 1) + np.maximum(tx, rx)
     # Ascending axis angle; ties: the wider detection domain first, then the sensor pair.
-    key = np.lexsort((echoes.path[use], pair, -echoes.half_width[use], echoes.axis[use]))
+    ax_all = _axis_key(echoes.axis)
+    key = np.lexsort((echoes.path[use], pair, -echoes.half_width[use], ax_all[use]))
     order = use[key].astype(np.int64)
     e = int(order.size)
     pk = pair[key]
@@ -421,7 +424,7 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
     reps = 2 if closed else 1
     idx = np.tile(order, reps)
     turns = np.repeat(np.arange(reps, dtype=np.float64), e) * (2.0 * math.pi)
-    axis = echoes.axis[idx] + turns  # unwrapped over the doubled list
+    axis = ax_all[idx] + turns  # unwrapped over the doubled list
     hw = echoes.half_width[idx]
     centres = echoes.origin[idx]
     radii = echoes.range_m[idx]
@@ -500,7 +503,16 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         return out
 
     elements = scan(0, nu)
-    if closed:
+    if closed and not elements:
+        # No element inside the list: only windows across its end are left. Search from the
+        # first of them, so that none is cut by the end of the new list.
+        cross = [
+            i
+            for i in range(max(nu - width, 0), nu)
+            if grow[i] >= l0[i] and grow[i] > 0 and i + grow[i] > nu
+        ]
+        elements = _merge_wrap([], scan(cross[0], cross[0] + nu), nu) if cross else []
+    elif closed:
         elements = _fuse(elements, scan, nu)
 
     lines: list[ExtractedLine] = []
@@ -516,6 +528,46 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
     return lines
 
 
+def _axis_key(axis: FloatArray) -> FloatArray:
+    """Axis angles in [−π, π) rounded to 1e-9 rad, so that equal axes compare equal.
+
+    Without it, the two paths (a, b) and (b, a) of one virtual sensor at ±π may sort apart
+    (one at −π, one at π, other sensors between them) and count as two sensors.
+    """
+    a = np.round(np.mod(axis + math.pi, 2.0 * math.pi), 9)
+    out: FloatArray = np.where(a >= round(2.0 * math.pi, 9), 0.0, a) - math.pi
+    return out
+
+
+def reciprocal(echoes: EchoSet, rows: IntArray, count: int, tol: float) -> BoolArray:
+    """Which of ``rows`` pass the reciprocity check: direct echoes always; a cross echo
+    (a, b) when the reverse path (b, a) is among ``rows`` too and the two ranges agree within
+    ``tol`` ("the two cross echoes should ideally provide identical distance measurements",
+    4.3.2; Song & Tang's pair consistency). A cross reading without its confirmation (a
+    spurious echo, or a path whose reverse found nothing) is left out of the list.
+    """
+    tx, rx = echoes.tx[rows], echoes.rx[rows]
+    cross = tx != rx
+    out: BoolArray = ~cross
+    if not cross.any():
+        return out
+    key = np.minimum(tx, rx) * (count + 1) + np.maximum(tx, rx)
+    ck = key[cross]
+    order = np.argsort(ck, kind="stable")
+    ks = ck[order]
+    rs = echoes.range_m[rows][cross][order]
+    same = ks[1:] == ks[:-1]
+    agree = same & (np.abs(rs[1:] - rs[:-1]) <= tol)
+    ok = np.zeros(ks.shape[0], dtype=np.bool_)
+    ok[1:] |= agree
+    ok[:-1] |= agree
+    # exactly two readings per virtual sensor (first echoes): a triple cannot occur
+    back = np.empty_like(ok)
+    back[order] = ok
+    out[cross] = back
+    return out
+
+
 def _fuse(
     elements: list[tuple[int, int]],
     scan: Callable[[int, int], list[tuple[int, int]]],
@@ -525,16 +577,22 @@ def _fuse(
 
     The positions from the start of the last element to the end of the first one form a new
     list that is searched again; its one, two or three elements replace the former two. With
-    one element the whole list is searched again starting at it; with none, starting half way
-    round (the only windows not yet tried are those across the end of the list).
+    one element the whole list is searched again starting at it and starting after it (the
+    search covering more entries is kept). (With none, :func:`extract_tr` searches from the
+    first valid window across the list's end.)
     """
     if len(elements) >= 2:
         (s_f, l_f), (s_l, _) = elements[0], elements[-1]
         return _merge_wrap(elements[1:-1], scan(s_l, e + s_f + l_f), e)
     if len(elements) == 1:
-        s0 = elements[0][0]
-        return _merge_wrap([], scan(s0, s0 + e), e)
-    return _merge_wrap([], scan(e // 2, e // 2 + e), e)
+        # Starting at it lets it grow across the list's end; starting after it lets entries
+        # before it (across the list's end) start a window that grows into it. Keep the
+        # search that covers more entries (the first on a tie).
+        s0, l0 = elements[0]
+        at, after = scan(s0, s0 + e), scan(s0 + l0, s0 + l0 + e)
+        best = after if sum(n for _, n in after) > sum(n for _, n in at) else at
+        return _merge_wrap([], best, e)
+    return []  # no element: extract_tr searches the windows across the end itself
 
 
 def _merge_wrap(

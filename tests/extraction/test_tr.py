@@ -380,8 +380,9 @@ def test_every_member_sees_the_line_in_its_detection_domain(ring: SensorRing) ->
 def test_rmse_threshold_rejects_noisy_walls(ring: SensorRing) -> None:
     cyc = wall_cycle(ring, [(1.0, 0.1)], noise_m=0.05, seed=1)
     echoes = EchoSet.from_cycle(cyc, ring)
-    assert extract_tr(echoes, ring, TRConfig()) == []
-    loose = extract_tr(echoes, ring, TRConfig(rmse_max_m=0.5))
+    # reciprocity off: every reading enters the list, only the RMSE condition decides
+    assert extract_tr(echoes, ring, TRConfig(reciprocity_m=0.0)) == []
+    loose = extract_tr(echoes, ring, TRConfig(rmse_max_m=0.5, reciprocity_m=0.0))
     assert len(loose) >= 1
 
 
