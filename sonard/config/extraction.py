@@ -76,6 +76,11 @@ class LaserLinesConfig(Section):
     transitions_deg: list[float] = Field(default_factory=list)
     transition_tol_deg: Annotated[float, Field(ge=0.0)] = 3.0  # "coincide with" a limit angle
     min_points: Annotated[int, Field(ge=2)] = 2  # a group this small is still a line
+    # A group never spans beams without return, nor consecutive samples farther apart than
+    # max(gap_min_m, gap_factor · r · Δφ) (r the larger range, Δφ the beam spacing).
+    gap_min_m: Annotated[float, Field(gt=0.0)] = 0.2
+    gap_factor: Annotated[float, Field(gt=1.0)] = 5.0
+    gap_beams: Annotated[int, Field(ge=1)] = 2  # this many missing beams in a row break a run
 
 
 Method = Literal["psc", "tr", "laser"]

@@ -6,7 +6,8 @@ cut at the point farthest from the chord through its first and last point, and t
 to that point is fitted again. An accepted group ends at its dividing point, which starts the
 next group. A full 360° scan is then closed by fusing the last and the first group (Fig. 4.6).
 Consecutive lines are intersected into segments; segments with ρ < 0.4 m or bridging a scanner
-transition are pseudo segments.
+transition are pseudo segments. Groups never span a gap in the scan (no returns, or a jump
+between consecutive samples, :func:`scan_breaks`).
 """
 
 from __future__ import annotations
@@ -127,25 +128,99 @@ def line_covariance(
 
 
 def extract_laser(scan: LaserScan, cfg: LaserLinesConfig) -> list[ExtractedLine]:
-    """Real and pseudo segments of a scan's polygonal model (robot frame)."""
+    """Real and pseudo segments of a scan's polygonal model (robot frame).
+
+    The samples are first cut into runs at breaks (:func:`scan_breaks`): a group never spans
+    a run of beams without return (glass, open space) nor a jump between consecutive samples.
+    A closed 360° scan without any break is one cyclic list (wrap-around fusion, Fig. 4.6).
+    Each break is bridged by a pseudo segment between the samples either side of it.
+    """
     ok = np.isfinite(scan.ranges) & (scan.ranges > 0.0)
+    beam = np.flatnonzero(ok)
     bearings = scan.angles[ok]
     r = scan.ranges[ok]
     pts = np.stack([r * np.cos(bearings), r * np.sin(bearings)], axis=1)
     m = pts.shape[0]
     if m < 2:
         return []
-    span = abs(scan.angle_increment) * scan.ranges.shape[0]
+    n_beams = scan.ranges.shape[0]
+    span = abs(scan.angle_increment) * n_beams
     closed = span >= 2.0 * math.pi - 1.5 * abs(scan.angle_increment)
-    groups = split_groups(pts, cfg.rmse_max_m, split_first=closed)
-    if closed and len(groups) >= 2:
-        groups = _fuse(pts, groups, cfg.rmse_max_m)
-    lines = []
-    for i, j in groups:
-        idx = _indices(i, j, m)
-        f = fit_line(pts[idx])
-        lines.append((Line.normalized(f.rho, f.theta), idx))
-    return _segments(lines, pts, bearings, closed, cfg)
+    brk = scan_breaks(pts, r, beam, n_beams, abs(scan.angle_increment), closed, cfg)
+    if closed and not brk.any():
+        groups = split_groups(pts, cfg.rmse_max_m, split_first=True)
+        if len(groups) >= 2:
+            groups = _fuse(pts, groups, cfg.rmse_max_m)
+        lines = []
+        for i, j in groups:
+            idx = _indices(i, j, m)
+            f = fit_line(pts[idx])
+            lines.append((Line.normalized(f.rho, f.theta), idx))
+        return _segments(lines, pts, bearings, True, cfg)
+    # brk[k]: a break between sample k and the next (k = m − 1: the wrap to sample 0).
+    cuts = np.flatnonzero(brk[: m - 1]) + 1
+    runs = [np.arange(a, b, dtype=np.int64) for a, b in zip([0, *cuts], [*cuts, m], strict=True)]
+    if closed and not brk[m - 1] and len(runs) > 1:
+        runs[0] = np.concatenate([runs.pop(), runs[0]])  # the last run continues the first
+    out: list[ExtractedLine] = []
+    for k, run in enumerate(runs):
+        if run.shape[0] >= 2:
+            lines = []
+            for i, j in split_groups(pts[run], cfg.rmse_max_m):
+                idx = run[i : j + 1]
+                f = fit_line(pts[idx])
+                lines.append((Line.normalized(f.rho, f.theta), idx))
+            out += _segments(lines, pts, bearings, False, cfg)
+        if closed or k < len(runs) - 1:
+            bridge = _bridge(pts, bearings, int(run[-1]), int(runs[(k + 1) % len(runs)][0]), cfg)
+            if bridge is not None:
+                out.append(bridge)
+    return out
+
+
+def _bridge(
+    pts: FloatArray, bearings: FloatArray, a: int, b: int, cfg: LaserLinesConfig
+) -> ExtractedLine | None:
+    """The pseudo segment across a break, from the last sample of a run to the first of the
+    next (no surface was measured between them: the polygon closes, the map skips it)."""
+    p, q = pts[a], pts[b]
+    if a == b or math.hypot(float(q[0] - p[0]), float(q[1] - p[1])) < 1e-9:
+        return None
+    line = Line.through((float(p[0]), float(p[1])), (float(q[0]), float(q[1])))
+    two = np.stack([p, q])
+    cov = line_covariance(line, two, bearings[[a, b]], cfg.range_sigma_m)
+    return ExtractedLine(
+        "laser", line, cov, (float(p[0]), float(p[1])), (float(q[0]), float(q[1])), (), True
+    )
+
+
+def scan_breaks(
+    pts: FloatArray,
+    r: FloatArray,
+    beam: NDArray[np.int64],
+    n_beams: int,
+    step: float,
+    closed: bool,
+    cfg: LaserLinesConfig,
+) -> NDArray[np.bool_]:
+    """brk[k]: whether samples k and k + 1 (k = m − 1: the last and, for a closed scan, the
+    first) belong to different runs: ≥ ``gap_beams`` beams without return lie between them
+    (a single missing beam is a dropout and does not break), or they are
+    farther apart than max(``gap_min_m``, ``gap_factor`` · r · Δφ) with r the larger range
+    (a surface seen at incidence α spaces its samples r·Δφ/cos α; the factor admits
+    α up to acos(1/factor)). An open scan always breaks after its last sample.
+    """
+    m = pts.shape[0]
+    nxt = np.roll(np.arange(m), -1)
+    skipped = (beam[nxt] - beam) % n_beams > cfg.gap_beams  # a run of beams without return
+    if m == 1:
+        skipped[:] = True
+    dist = np.hypot(*(pts[nxt] - pts).T)
+    limit = np.maximum(cfg.gap_min_m, cfg.gap_factor * np.maximum(r, r[nxt]) * step)
+    out: NDArray[np.bool_] = skipped | (dist > limit)
+    if not closed:
+        out[m - 1] = True
+    return out
 
 
 def _indices(i: int, j: int, m: int) -> NDArray[np.int64]:

@@ -134,11 +134,61 @@ def test_scanner_transition_pseudo_segment() -> None:
     cfg = LaserLinesConfig(transitions_deg=[0.0, 180.0], pseudo_rho_m=0.0)
     lines = extract_laser(scan, cfg)
     pseudo = [ln for ln in lines if ln.pseudo]
+    # The no-return run at the seam at 0° breaks the groups and is bridged by a pseudo
+    # segment, with or without the configured transitions.
     assert len(pseudo) == 1
     assert min(pseudo[0].p1[0], pseudo[0].p2[0]) >= 1.4
     assert len(lines) - len(pseudo) == 5
     plain = extract_laser(scan, LaserLinesConfig(pseudo_rho_m=0.0))
-    assert not any(ln.pseudo for ln in plain)
+    assert sum(ln.pseudo for ln in plain) == 1
+
+
+def _spans(ln: ExtractedLine, y0: float, y1: float, x: float) -> bool:
+    """Whether a line segment near x = ``x`` covers part of y ∈ (y0, y1)."""
+    ys = sorted([ln.p1[1], ln.p2[1]])
+    near = abs(ln.p1[0] - x) < 0.05 and abs(ln.p2[0] - x) < 0.05
+    return near and ys[0] < y1 - 0.05 and ys[1] > y0 + 0.05
+
+
+def test_no_real_segment_across_a_window_without_returns() -> None:
+    """The office's east wall x = 3 has 1.5 m of glass (y ∈ [−0.5, 1]) the laser sees through:
+    no real segment may span it; a pseudo segment bridges it."""
+    from sonard.config.load import load_config
+    from sonard.sim.simulator import Simulator
+
+    cfg = load_config(None)
+    sim = Simulator(cfg, "office", noise=True, seed=1, path="locations", laser=True)
+    for seq in range(17):
+        sc = sim.cycle(seq)
+        assert sc.laser is not None
+        lines = extract_laser(sc.laser, cfg.extraction.laser)
+        # to the world frame: the window is at x = 3, y ∈ [−0.5, 1]
+        pose = sc.truth
+        world = []
+        for ln in lines:
+            a = pose.to_world(np.array([ln.p1]))[0]
+            b = pose.to_world(np.array([ln.p2]))[0]
+            world.append((ln, (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))))
+        for ln, a, b in world:
+            moved = ExtractedLine(ln.method, ln.line, ln.cov, a, b, (), ln.pseudo)
+            if _spans(moved, -0.5, 1.0, 3.0):
+                assert ln.pseudo, f"cycle {seq}: real segment {a}–{b} across the window"
+        assert any(ln.pseudo and _spans(
+            ExtractedLine(ln.method, ln.line, ln.cov, a, b, (), True), -0.5, 1.0, 3.0
+        ) for ln, a, b in world)
+
+
+def test_scan_breaks_at_gaps_not_at_single_dropouts() -> None:
+    scan = raycast(ROOM, noise=0.002)
+    r = scan.ranges.copy()
+    r[100] = np.nan  # one dropout on a wall: no break
+    scan1 = LaserScan(scan.angle_min, scan.angle_increment, r)
+    assert len(real(extract_laser(scan1, LaserLinesConfig()))) == 4
+    r[100:104] = np.nan  # four beams without return: a break
+    scan2 = LaserScan(scan.angle_min, scan.angle_increment, r)
+    lines = extract_laser(scan2, LaserLinesConfig())
+    assert len(real(lines)) == 5
+    assert sum(ln.pseudo for ln in lines) == 1
 
 
 def test_covariance_matches_monte_carlo() -> None:
