@@ -32,6 +32,10 @@ class PSCConfig(Section):
     split_rounds: Annotated[int, Field(ge=0)] = 3  # re-threshold a misfitting cluster
     split_factor: Annotated[float, Field(gt=1.0)] = 1.5  # threshold × this per round
     corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.1  # drop corner phantoms; 0 = keep
+    # The reported (ρ, θ) covariance: "spread" = eq. 4.17, the scatter of the cluster's points
+    # (σθ ≈ 0.1–0.25 rad); "centre" = that scatter / the number of echoes in the cluster, the
+    # uncertainty of the centre (what an EKF's measurement noise R should be).
+    covariance: Literal["spread", "centre"] = "spread"
 
     @model_validator(mode="after")
     def _odd_filter(self) -> PSCConfig:

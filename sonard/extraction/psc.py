@@ -259,6 +259,10 @@ def _clusters(
                 members, rows = e_idx[sel], inlier
                 line, cov = _centre(rho[sel], theta[sel], w[sel])
                 res = path_residuals(line, foci[0][rows], foci[1][rows], echoes.path_m[rows])
+        if cfg.covariance == "centre":
+            # the np points of one arc are one measurement: the centre of the cluster averages
+            # as many independent readings as it has echoes
+            cov = cov / float(rows.shape[0])
         p1, p2 = segment_endpoints(line, echoes, members)
         paths = tuple(
             sorted(

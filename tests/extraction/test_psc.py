@@ -368,3 +368,16 @@ def test_plot_cycle_cli(tmp_path: Path) -> None:
     )
     assert bad.returncode == 2
     assert "no cycle with seq 6" in bad.stderr
+
+
+def test_centre_covariance_is_the_spread_over_the_echoes() -> None:
+    """``covariance = "centre"``: eq. 4.17's spread divided by the cluster's echo count."""
+    wall: Wall = ((1.3, -3.0), (0.9, 3.0))
+    spread, _ = run([wall])
+    centre, _ = run([wall], PSCConfig(covariance="centre"))
+    assert len(spread) == len(centre) == 1
+    a, b = spread[0], centre[0]
+    assert a.line == b.line
+    assert np.allclose(b.cov * len(a.paths), a.cov)
+    assert math.sqrt(a.cov[1, 1]) > 0.05  # the spread of the points: several degrees
+    assert math.sqrt(b.cov[1, 1]) < math.sqrt(a.cov[1, 1]) / 2
