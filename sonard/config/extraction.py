@@ -63,6 +63,9 @@ class TRConfig(Section):
     # Reciprocity check: a cross reading (a, b) enters the list only with its reverse (b, a)
     # within this many metres of it (4.3.2: both should be identical); 0 = every reading.
     reciprocity_m: Annotated[float, Field(ge=0.0)] = 0.02
+    # Validity (b) with this tolerance: the fitted perpendicular may lie this far outside a
+    # member's detection domain (the fitted θ is uncertain by a few degrees).
+    domain_tol_deg: Annotated[float, Field(ge=0.0)] = 2.0
 
 
 class LaserLinesConfig(Section):

@@ -350,7 +350,8 @@ def _valid(
     """The validity conditions of 4.3.2 (RMSE, perpendicular in every domain, ρ ≥ 0)."""
     ref = 0.5 * (lo + hi)
     tu = ref + wrap_angles(theta - ref)
-    in_dom = (tu >= lo - _DOMAIN_EPS) & (tu <= hi + _DOMAIN_EPS)
+    tol = _DOMAIN_EPS + math.radians(cfg.domain_tol_deg)
+    in_dom = (tu >= lo - tol) & (tu <= hi + tol)
     rmse_ok = np.sqrt(sse / nn) < cfg.rmse_max_m
     out: BoolArray = np.isfinite(theta) & np.isfinite(rho) & in_dom & rmse_ok & (rho >= 0.0)
     return out & (rmin > 0.0)
@@ -451,7 +452,9 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
     l0 = np.where(l0 <= cap, l0, nu + 1)
     reach = np.searchsorted(u_axis, u_axis[:nu] + 2.0 * float(hw.max()) + 1e-6, side="right")
     width = int(min(nu, max(int((reach - starts).max()), int(l0.min()))))
-    lmax, run_lo, run_hi, run_r = _running(u_lo, u_hi, u_r, starts, cap, width)
+    lmax, run_lo, run_hi, run_r = _running(
+        u_lo, u_hi, u_r, starts, cap, width, _DOMAIN_EPS + math.radians(cfg.domain_tol_deg)
+    )
 
     def fit(w_start: IntArray, w_len: IntArray) -> WindowFits:
         col = w_len - 1
@@ -604,7 +607,13 @@ def _merge_wrap(
 
 
 def _running(
-    lo: FloatArray, hi: FloatArray, r: FloatArray, starts: IntArray, cap: IntArray, width: int
+    lo: FloatArray,
+    hi: FloatArray,
+    r: FloatArray,
+    starts: IntArray,
+    cap: IntArray,
+    width: int,
+    tol: float = _DOMAIN_EPS,
 ) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
     """Per start: the largest length ≤ cap whose domains share a direction, and the running
     domain intersection [max lo, min hi] and least radius for lengths 1 … width."""
@@ -612,7 +621,7 @@ def _running(
     run_lo = np.maximum.accumulate(lo[idx], axis=1)
     run_hi = np.minimum.accumulate(hi[idx], axis=1)
     run_r = np.minimum.accumulate(r[idx], axis=1)
-    ok = (run_lo <= run_hi + 2.0 * _DOMAIN_EPS) & (np.arange(width)[None, :] < cap[:, None])
+    ok = (run_lo <= run_hi + 2.0 * tol) & (np.arange(width)[None, :] < cap[:, None])
     # ok is a prefix of each row (running extrema only tighten): its count is the limit.
     lmax: IntArray = ok.sum(axis=1).astype(np.int64)
     return lmax, run_lo, run_hi, run_r

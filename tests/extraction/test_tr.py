@@ -307,19 +307,27 @@ def test_corner_two_walls(ring: SensorRing, solver: str) -> None:
 
 
 @pytest.mark.parametrize(
-    ("theta", "missing"), [(math.pi - 0.03, 0), (-math.pi + 0.03, 0), (math.pi, 1)]
+    ("theta", "tol", "missing"),
+    [
+        (math.pi - 0.03, 2.0, 0),
+        (-math.pi + 0.03, 2.0, 0),
+        (math.pi, 2.0, 0),
+        (math.pi - 0.03, 0.0, 0),
+        (math.pi, 0.0, 1),
+    ],
 )
 def test_wall_behind_the_robot_fuses_across_the_list_end(
-    ring: SensorRing, theta: float, missing: int
+    ring: SensorRing, theta: float, tol: float, missing: int
 ) -> None:
     echoes = EchoSet.from_cycle(wall_cycle(ring, [(0.9, theta)]), ring)
     # The ordered list starts near −π: the wall's echoes sit at both ends of it.
     assert echoes.axis.min() < -2.8
     assert echoes.axis.max() > 2.8
-    lines = extract_tr(echoes, ring, TRConfig())
+    lines = extract_tr(echoes, ring, TRConfig(domain_tol_deg=tol))
     assert len(lines) == 1
-    # θ = π: sensor 14's perpendicular lies exactly on its cone's edge (30°); the fitted θ,
-    # a hair off π, puts it just outside, so that one path is left out.
+    # θ = π: sensor 14's perpendicular lies exactly on its cone's edge (30°); without the
+    # domain tolerance the fitted θ, a hair off π, puts it just outside and that path is
+    # left out.
     assert len(lines[0].paths) == echoes.count - missing
     assert lines[0].line.rho == pytest.approx(0.9, abs=0.001)
     assert close_angle(lines[0].line.theta, theta) < math.radians(0.1)
@@ -520,3 +528,37 @@ def test_later_echoes_are_ignored(ring: SensorRing) -> None:
     every = extract_tr(EchoSet.from_cycle(cyc, ring, later_echoes=True), ring, TRConfig())
     assert len(first) == len(every) == 1
     assert first[0].line == every[0].line
+
+
+def test_domain_tolerance_admits_the_edge_sensor_only_within_it(ring: SensorRing) -> None:
+    """Validity (b) with ``domain_tol_deg``: a member whose domain misses the fitted
+    perpendicular by less than the tolerance stays; by more, the window stops before it."""
+    echoes = EchoSet.from_cycle(wall_cycle(ring, [(0.9, math.pi)]), ring)
+    strict = extract_tr(echoes, ring, TRConfig(domain_tol_deg=0.0))[0]
+    loose = extract_tr(echoes, ring, TRConfig(domain_tol_deg=2.0))[0]
+    assert len(loose.paths) == len(strict.paths) + 1
+    for ln, tol in ((strict, 0.0), (loose, 2.0)):
+        for tx, rx in ln.paths:
+            k = int(np.flatnonzero((echoes.tx == tx) & (echoes.rx == rx))[0])
+            off = close_angle(ln.line.theta, float(echoes.axis[k])) - float(echoes.half_width[k])
+            assert off <= math.radians(tol) + 1e-9
+
+
+def test_reciprocity_drops_an_unconfirmed_cross_reading(ring: SensorRing) -> None:
+    """A spurious first echo on one cross path of the wall would break TR off (4.3.3); the
+    reciprocity check leaves the virtual sensor out, and the wall is one line again."""
+    clean = EchoSet.from_cycle(wall_cycle(ring, [(1.0, 0.1)]), ring)
+    cross = [k for k in range(clean.count) if clean.tx[k] != clean.rx[k]]
+    order = sorted(cross, key=lambda k: float(clean.axis[k]))
+    k = order[len(order) // 2]
+    bad = (int(clean.tx[k]), int(clean.rx[k]))
+    cyc = wall_cycle(ring, [(1.0, 0.1)], extra_m={bad: -0.15})
+    echoes = EchoSet.from_cycle(cyc, ring)
+    off = extract_tr(echoes, ring, TRConfig(reciprocity_m=0.0))
+    assert all(len(ln.paths) < echoes.count - 2 for ln in off)  # broken off at the outlier
+    on = extract_tr(echoes, ring, TRConfig())
+    assert len(on) == 1
+    assert len(on[0].paths) == echoes.count - 2  # both readings of that virtual sensor out
+    assert bad not in on[0].paths
+    assert bad[::-1] not in on[0].paths
+    assert on[0].line.rho == pytest.approx(1.0, abs=0.002)
