@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from collections.abc import Sequence
 
@@ -30,6 +31,26 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
 
 EXIT_BAD_INPUT = 2
 
+_NUMBER_START = re.compile(r"^-[0-9.][^,]*,")  # a negative first component of a list
+
+
+def _join_negative_values(argv: Sequence[str]) -> list[str]:
+    """``--pose -0.5,0,0`` → ``--pose=-0.5,0,0``: argparse takes a value that starts with '-'
+    and is not a plain number for an option, so pose-like values would be refused."""
+    out: list[str] = []
+    args = list(argv)
+    k = 0
+    while k < len(args):
+        tok = args[k]
+        nxt = args[k + 1] if k + 1 < len(args) else None
+        if tok.startswith("--") and "=" not in tok and nxt and _NUMBER_START.match(nxt):
+            out.append(f"{tok}={nxt}")
+            k += 2
+            continue
+        out.append(tok)
+        k += 1
+    return out
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -46,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT

@@ -100,3 +100,11 @@ def test_cli_help_and_version() -> None:
     v = sonard("--version")
     assert v.returncode == 0
     assert v.stdout.startswith("sonard ")
+
+
+def test_pose_values_may_start_with_a_minus(tmp_path: Path) -> None:
+    out = tmp_path / "c.jsonl"
+    r = sonard("sim", "--scenario", "office", "--pose", "-0.5,0.1,-1.0", "--cycles", "1",
+               "--noise", "off", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert out.read_text().count("\n") == 1
