@@ -35,10 +35,12 @@ from sonard.config.model import SonardConfig
 from sonard.cycles.model import Cycle
 from sonard.extraction import extract
 from sonard.extraction.types import ExtractedLine
-from sonard.geometry.lines import Line, wrap_angle
+from sonard.geometry.lines import wrap_angle
 from sonard.geometry.pose import Pose2
+from sonard.geometry.ring import SensorRing
 from sonard.localization import Localizer
 from sonard.mapping.global_map import GlobalMap
+from sonard.mapping.quality import map_quality
 from sonard.maps.model import LineMap
 from sonard.pipeline import POSE_METHODS, CycleProcessor, prior_targets
 from sonard.sim.faults import FaultSet
@@ -47,6 +49,8 @@ from sonard.sim.simulator import Simulator
 
 MAP_TOL_M = 0.05
 MAP_TOL_RAD = math.radians(3.0)
+SLAM_MAPPED_MIN = 0.80  # of the observable true wall length (module doc)
+SLAM_SPURIOUS_MAX = 0.10  # of the built length
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,90 +156,51 @@ def run_pipeline(cfg: SonardConfig, drive: Drive, prior: LineMap | None) -> Run:
     return Run(poses, matched, lost, proc.line_map() if prior is None else None, ms)
 
 
-def observable_intervals(
-    truth_map: LineMap, truth: Sequence[Pose2], reach_m: float
-) -> list[tuple[Line, np.ndarray, np.ndarray, float, float]]:
-    """Per sonar-visible wall: line, start, direction, and the part that came within reach.
+def slam_map_quality(
+    built: LineMap, truth_map: LineMap, truth: Sequence[Pose2], ring: SensorRing, reach_m: float
+) -> dict[str, object]:
+    """The SLAM map scored by sonard.mapping.quality (5 cm / 3°, sampled every 1 cm).
 
-    A wall point counts as observable when a true robot position was within ``reach_m`` of it
-    on its perpendicular (a specular echo returns along the wall normal).
+    ``mapped_share`` is relative to the observable true wall length, ``mapped_share_total``
+    to the whole sonar-visible true wall length (module doc). The viewpoints are the echo
+    paths' (virtual) sensors of the ring at every true pose, with their axes and half
+    detection angles.
     """
-    pts = np.array([[p.x, p.y] for p in truth])
-    out = []
-    for s in truth_map.segments:
-        if not s.sonar_visible:
-            continue
-        a, b = np.array(s.p1), np.array(s.p2)
-        length = float(np.linalg.norm(b - a))
-        d = (b - a) / length
-        nrm = np.array([-d[1], d[0]])
-        along = (pts - a) @ d
-        off = np.abs((pts - a) @ nrm)
-        ok = (along >= 0) & (along <= length) & (off <= reach_m)
-        if ok.any():
-            lo, hi = float(along[ok].min()), float(along[ok].max())
-            out.append((Line.through(s.p1, s.p2), a, d, lo, hi))
-    return out
-
-
-def map_quality(
-    built: LineMap, truth_map: LineMap, truth: Sequence[Pose2], reach_m: float
-) -> dict[str, float]:
-    """Share of observable true wall length mapped within 5 cm / 3°, and spurious length."""
-    walls = observable_intervals(truth_map, truth, reach_m)
-    all_walls = [
-        (Line.through(s.p1, s.p2), np.array(s.p1), np.array(s.p2))
-        for s in truth_map.segments
-        if s.sonar_visible
-    ]
-    covered: list[list[tuple[float, float]]] = [[] for _ in walls]
-    spurious = total = 0.0
-    for seg in built.segments:
-        p1, p2 = np.array(seg.p1), np.array(seg.p2)
-        length = float(np.linalg.norm(p2 - p1))
-        total += length
-        ln = Line.through(seg.p1, seg.p2)
-        good = False
-        for line, a, b in all_walls:
-            dth = abs(wrap_angle(2.0 * (ln.theta - line.theta))) / 2.0  # either normal sense
-            dist = np.abs(line.distance(np.array([p1, p2])))
-            if dth > MAP_TOL_RAD or dist.max() > MAP_TOL_M:
-                continue
-            d = (b - a) / np.linalg.norm(b - a)
-            lo, hi = sorted(((p1 - a) @ d, (p2 - a) @ d))
-            if hi >= -MAP_TOL_M and lo <= float(np.linalg.norm(b - a)) + MAP_TOL_M:
-                good = True
-        if not good:
-            spurious += length
-            continue
-        for k, (line, a, d, w_lo, w_hi) in enumerate(walls):
-            dth = abs(wrap_angle(2.0 * (ln.theta - line.theta))) / 2.0
-            if dth > MAP_TOL_RAD or np.abs(line.distance(np.array([p1, p2]))).max() > MAP_TOL_M:
-                continue
-            lo, hi = sorted(((p1 - a) @ d, (p2 - a) @ d))
-            lo, hi = max(lo, w_lo), min(hi, w_hi)
-            if hi > lo:
-                covered[k].append((lo, hi))
-    obs_len = sum(hi - lo for _, _, _, lo, hi in walls)
-    mapped = sum(_union(iv) for iv in covered)
+    walls = LineMap(tuple(s for s in truth_map.segments if s.sonar_visible))
+    paths = ring.paths
+    view, head = [], []
+    for p in truth:
+        view.append(p.to_world(paths.origin))
+        head.append(paths.axis + p.theta)
+    pos = np.array(view, dtype=np.float64)  # (poses, paths, 2)
+    steps = np.hypot(*np.diff(pos, axis=0).transpose(2, 0, 1)) if len(truth) > 1 else None
+    tol = 0.5 * float(steps.max()) if steps is not None else None
+    q = map_quality(
+        built, walls, MAP_TOL_M, math.degrees(MAP_TOL_RAD), positions=pos.reshape(-1, 2),
+        reach_m=reach_m, headings=np.concatenate(head),
+        half_width=np.tile(paths.half_width, len(truth)), along_tol_m=tol,
+    )
+    obs = q.observable_length_m or 0.0
+    share_obs = q.mapped_share_observable or 0.0
     return {
-        "observable_m": round(obs_len, 3),
-        "mapped_m": round(mapped, 3),
-        "mapped_share": round(mapped / obs_len, 4) if obs_len > 0 else 0.0,
-        "built_m": round(total, 3),
-        "spurious_m": round(spurious, 3),
-        "spurious_share": round(spurious / total, 4) if total > 0 else 0.0,
+        "observable_m": round(obs, 3),
+        "mapped_m": round(q.mapped_observable_m or 0.0, 3),
+        "mapped_share": round(share_obs, 4),
+        "true_m": round(q.true_length_m, 3),
+        "mapped_total_m": round(q.mapped_length_m, 3),
+        "mapped_share_total": round(q.mapped_share, 4),
+        "built_m": round(q.built_length_m, 3),
+        "spurious_m": round(q.spurious_length_m, 3),
+        "spurious_share": round(q.spurious_share, 4),
+        "shares_relative_to": {
+            "mapped_share": "observable_m: sonar-visible true walls on the perpendicular of a "
+            f"(virtual) sensor at a true pose, within {reach_m:g} m, inside its detection "
+            "angle, in line of sight",
+            "mapped_share_total": "true_m: all sonar-visible true walls",
+            "spurious_share": "built_m: the built map length",
+        },
+        "segments": len(built.segments),
     }
-
-
-def _union(iv: list[tuple[float, float]]) -> float:
-    total, end = 0.0, -math.inf
-    for lo, hi in sorted(iv):
-        if hi <= end:
-            continue
-        total += hi - max(lo, end)
-        end = hi
-    return total
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -313,13 +278,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     if slam is not None and e_slam is not None:
         quality = (
-            map_quality(slam.built, sc.map, drive.truth, cfg.sensors.range_max_m)
+            slam_map_quality(
+                slam.built, sc.map, drive.truth, cfg.sensors.ring(), cfg.sensors.range_max_m
+            )
             if slam.built is not None
             else {}
         )
         out["slam"] = {**e_slam.summary(), "lost_cycles": int(sum(slam.lost)), **quality}
     ok = e_ekf.summary()
     out["goals_met"] = bool(ok["rms_pos_m"] <= 0.03 and ok["rms_theta_deg"] <= 1.5)
+    if slam is not None and "slam" in out:
+        sq = out["slam"]
+        assert isinstance(sq, dict)
+        out["slam_goals_met"] = bool(
+            sq.get("mapped_share", 0.0) >= SLAM_MAPPED_MIN
+            and sq.get("spurious_share", 1.0) <= SLAM_SPURIOUS_MAX
+        )
     print(json.dumps(out))
     return 0
 

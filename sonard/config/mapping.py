@@ -37,6 +37,17 @@ class MappingConfig(Section):
     - ``consolidate_period_s``: how often the full fusion pass runs; ``integrate`` starts it
       itself when this long (cycle time ``t``) has passed since the last run; 0 = only when
       ``consolidate`` is called.
+    - ``extent_trim``: a published segment ends at the k-th outermost observed end point,
+      k = ⌊extent_trim × observations⌋ (at most 7); 0 = the outermost (6.4.1).
+    - ``corner_phantoms``: flag short segments that are corner echoes and leave them out of
+      the published map (they stay in the map and keep merging); false = 6.5.3 as written.
+    - ``corner_max_length_m``: longest segment that can be a corner phantom.
+    - ``corner_wall_ratio``: the walls forming the corner are at least this many times longer.
+    - ``corner_reach_m``: two walls' lines meet at a corner within this of both segments.
+    - ``corner_line_tol_m``: the phantom's line passes within this of the corner (and a
+      phantom crossing a single wall does so within this of the wall segment).
+    - ``corner_radius_m``: the phantom segment lies within this of the corner.
+    - ``corner_min_angle_rad``: the phantom is at least this oblique to the walls (20°).
     """
 
     rho_step_m: Annotated[float, Field(gt=0.0)] = 0.10
@@ -55,3 +66,11 @@ class MappingConfig(Section):
     max_segments: Annotated[int, Field(ge=1)] = 5000
     hash_cell_m: Annotated[float, Field(gt=0.0)] = 1.0
     consolidate_period_s: Annotated[float, Field(ge=0.0)] = 1.0
+    extent_trim: Annotated[float, Field(ge=0.0, lt=0.5)] = 0.05
+    corner_phantoms: bool = True
+    corner_max_length_m: Annotated[float, Field(ge=0.0)] = 0.6
+    corner_wall_ratio: Annotated[float, Field(ge=1.0)] = 2.0
+    corner_reach_m: Annotated[float, Field(ge=0.0)] = 1.5
+    corner_line_tol_m: Annotated[float, Field(gt=0.0)] = 0.10
+    corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.30
+    corner_min_angle_rad: Annotated[float, Field(gt=0.0, lt=0.785)] = 0.35

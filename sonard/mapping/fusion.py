@@ -20,6 +20,7 @@ from sonard.geometry.pose import Pose2
 
 FloatArray = NDArray[np.float64]
 _FLIP = np.diag([-1.0, 1.0])
+EXT_KEEP = 8  # observed end points kept per side of a segment for the robust extent
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,6 +42,13 @@ class MapLine:
     first_t: float
     last_t: float
     prior: int | None = None  # index of the prior-map segment it came from
+    corner: bool = False  # judged a corner phantom at the last consolidation (not published)
+    ext: FloatArray | None = None  # observed end points, the EXT_KEEP outermost per side
+
+    @property
+    def end_points(self) -> FloatArray:
+        """The observed end points kept for the extent (``p1``, ``p2`` when none)."""
+        return np.array([self.p1, self.p2]) if self.ext is None else self.ext
 
     @property
     def line(self) -> Line:
@@ -193,6 +201,28 @@ def extent(line: Line, points: FloatArray) -> tuple[tuple[float, float], tuple[f
     return at(line, float(s.min())), at(line, float(s.max()))
 
 
+def outermost(line: Line, points: FloatArray, keep: int = EXT_KEEP) -> FloatArray:
+    """The ``keep`` points with the smallest and the ``keep`` with the largest projections."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if p.shape[0] <= 2 * keep:
+        return p
+    order = np.argsort(along(line, p), kind="stable")
+    out: FloatArray = p[np.concatenate([order[:keep], order[-keep:]])]
+    return out
+
+
+def robust_extent(line: Line, points: FloatArray, observations: int,
+                  trim: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Extent from the k-th outermost projections, k = ⌊trim · observations⌋ (< EXT_KEEP).
+
+    One stray end point (an echo from beyond the wall's end taken into the fit) does not
+    stretch the published segment; ``trim`` = 0 is the outermost projections of 6.4.1.
+    """
+    s = np.sort(along(line, points))
+    k = min(math.floor(trim * max(observations, 0)), EXT_KEEP - 1, (s.size - 1) // 2)
+    return at(line, float(s[k])), at(line, float(s[s.size - 1 - k]))
+
+
 def merge_into(a: MapLine, rho: float, theta: float, cov: FloatArray, ends: FloatArray,
                observations: int, methods: frozenset[str], t: float,
                floor: tuple[float, float]) -> MapLine:
@@ -207,7 +237,8 @@ def merge_into(a: MapLine, rho: float, theta: float, cov: FloatArray, ends: Floa
     q1, q2 = extent(line, np.vstack([np.array([a.p1, a.p2]), ends]))
     return replace(a, rho=r, theta=th, cov=p, p1=q1, p2=q2,
                    observations=a.observations + observations, methods=a.methods | methods,
-                   last_t=max(a.last_t, t))
+                   last_t=max(a.last_t, t),
+                   ext=outermost(line, np.vstack([a.end_points, ends])))
 
 
 # ----------------------------------------------------------------------------- regions (6.3)
@@ -281,7 +312,7 @@ def _fuse_group(members: Sequence[MapLine], new_id: int, floor: tuple[float, flo
         id=new_id, rho=rho, theta=theta, cov=cov, p1=q1, p2=q2,
         observations=sum(m.observations for m in members), methods=methods,
         first_t=min(m.first_t for m in members), last_t=max(m.last_t for m in members),
-        prior=ref.prior,
+        prior=ref.prior, ext=outermost(out_line, np.vstack([m.end_points for m in members])),
     )
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -21,15 +22,18 @@ from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line
 from sonard.geometry.pose import Pose2
 from sonard.localization.types import PoseEstimate
+from sonard.mapping.corners import CornerRule, absorbs, is_corner_phantom
 from sonard.mapping.fusion import (
     FloatArray,
     MapLine,
+    _fuse_group,
     cluster_fusion,
     extent,
     floor_cov,
     merge_into,
     regions,
     regression_fusion,
+    robust_extent,
     similar,
     similar_merge,
 )
@@ -133,6 +137,7 @@ class GlobalMap:
                 self._put(MapLine(
                     id=self._take_id(), rho=line_w.rho, theta=line_w.theta, cov=cov_w,
                     p1=q1, p2=q2, observations=1, methods=methods, first_t=t, last_t=t,
+                    ext=ends,
                 ))
         period = cfg.consolidate_period_s
         if self._last_consolidate is None:
@@ -184,6 +189,7 @@ class GlobalMap:
             for m in fused:
                 if self._lines.get(m.id) is not m:
                     self._put(m)
+        self._cleanup(near)
         self._dirty.clear()
         self._max_step = 0.0
 
@@ -197,13 +203,19 @@ class GlobalMap:
         return [self._lines[i] for i in sorted(self._lines)]
 
     def published(self) -> list[MapLine]:
-        """Segments observed at least ``min_observations`` times (prior segments always)."""
+        """Segments observed at least ``min_observations`` times (prior segments always),
+        corner phantoms left out; extents robust to stray end points (``extent_trim``)."""
         cfg = self.cfg
-        return [
-            m for m in self.segments()
-            if (m.prior is not None or m.observations >= cfg.min_observations)
-            and m.length >= cfg.min_length_m and m.length > 0.0
-        ]
+        out = []
+        for m in self.segments():
+            if m.prior is None and (m.observations < cfg.min_observations or m.corner):
+                continue
+            if m.prior is None and cfg.extent_trim > 0.0:
+                q1, q2 = robust_extent(m.line, m.end_points, m.observations, cfg.extent_trim)
+                m = replace(m, p1=q1, p2=q2)
+            if m.length >= cfg.min_length_m and m.length > 0.0:
+                out.append(m)
+        return out
 
     def targets(self) -> list[MapTarget]:
         """World-frame targets for the localizer; ``cov`` None for stationary prior segments."""
@@ -246,16 +258,17 @@ class GlobalMap:
         self._next_id[0] += 1
         return self._next_id[0] - 1
 
-    def _cells_for(self, pts: FloatArray) -> list[tuple[int, int]]:
-        margin = self.cfg.max_gap_m + self.cfg.rho_step_m
+    def _cells_for(self, pts: FloatArray, margin: float | None = None) -> list[tuple[int, int]]:
+        if margin is None:
+            margin = self.cfg.max_gap_m + self.cfg.rho_step_m
         c = self.cfg.hash_cell_m
         lo = np.floor((pts.min(axis=0) - margin) / c).astype(int)
         hi = np.floor((pts.max(axis=0) + margin) / c).astype(int)
         return [(i, j) for i in range(lo[0], hi[0] + 1) for j in range(lo[1], hi[1] + 1)]
 
-    def _near(self, ends: FloatArray) -> set[int]:
+    def _near(self, ends: FloatArray, margin: float | None = None) -> set[int]:
         out: set[int] = set()
-        for cell in self._cells_for(ends):
+        for cell in self._cells_for(ends, margin):
             out |= self._hash.get(cell, set())
         return out
 
@@ -283,6 +296,52 @@ class GlobalMap:
         del self._lines[sid]
         self._dirty.discard(sid)
         self.revision += 1
+
+    def _cleanup(self, near: set[int]) -> None:
+        """Short duplicates absorbed, corner phantoms flagged (docs/mapping.md, *Cleanup*).
+
+        Runs over the segments of the consolidated neighbourhood ``near`` (those still there
+        and the ones fusion made from them); the walls they are judged against come from the
+        spatial hash around each, so the cost stays local.
+        """
+        cfg = self.cfg
+        ids = {i for i in near if i in self._lines} | {i for i in self._dirty if i in self._lines}
+        floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
+        # 1. a short segment lying along a longer, better observed one is merged into it
+        for sid in sorted(ids, key=lambda i: self._lines[i].length if i in self._lines else 0):
+            s = self._lines.get(sid)
+            if s is None or s.fixed:
+                continue
+            hosts = [self._lines[i] for i in self._near(np.array([s.p1, s.p2]))
+                     if i != sid and i in self._lines]
+            hosts = [a for a in hosts if not a.fixed
+                     and absorbs(a, s, cfg.rho_step_m, 3.0 * cfg.theta_step_rad)]
+            if not hosts:
+                continue
+            a = max(hosts, key=lambda h: (h.observations, h.length))
+            fused = _fuse_group([a, s], a.id, floor)
+            self._drop(sid)
+            self._put(replace(fused, corner=a.corner))
+        if not cfg.corner_phantoms:
+            return
+        # 2. corner phantoms: kept (and merging) but not published
+        rule = CornerRule(cfg.corner_max_length_m, cfg.corner_wall_ratio, cfg.corner_reach_m,
+                          cfg.corner_line_tol_m, cfg.corner_radius_m, cfg.corner_min_angle_rad)
+        reach = cfg.corner_reach_m + cfg.corner_radius_m
+        for sid in sorted(i for i in ids if i in self._lines):
+            s = self._lines[sid]
+            if s.fixed:
+                continue
+            flag = False
+            if s.length <= rule.max_length_m:
+                walls = [self._lines[i] for i in self._near(np.array([s.p1, s.p2]), reach)
+                         if i in self._lines]
+                walls = [w for w in walls if not w.corner and (
+                    w.prior is not None or w.observations >= cfg.min_observations)]
+                flag = is_corner_phantom(s, walls, rule)
+            if flag != s.corner:
+                self._lines[sid] = replace(s, corner=flag)
+                self.revision += 1
 
     def _prune(self, now: float) -> None:
         """6.5.3 for laser segments, then the size cap (oldest once-seen segments first)."""
