@@ -50,27 +50,27 @@ class MappingConfig(Section):
     - ``corner_min_angle_rad``: the phantom is at least this oblique to the walls (20°).
     """
 
-    rho_step_m: Annotated[float, Field(gt=0.0)] = 0.10
-    theta_step_rad: Annotated[float, Field(gt=0.0, lt=1.6)] = 0.0628
-    merge_gate_chi2: Annotated[float, Field(ge=0.0)] = 9.21
-    fusion: Literal["clustering", "regression"] = "clustering"
-    regression_rmse_m: Annotated[float, Field(gt=0.0)] = 0.02
-    link_min_m: Annotated[float, Field(gt=0.0)] = 0.5
-    link_motion_factor: Annotated[float, Field(ge=0.0)] = 2.0
-    max_gap_m: Annotated[float, Field(ge=0.0)] = 0.4
-    min_observations: Annotated[int, Field(ge=1)] = 2
-    min_length_m: Annotated[float, Field(ge=0.0)] = 0.05
-    min_sigma_rho_m: Annotated[float, Field(ge=0.0)] = 0.005
-    min_sigma_theta_rad: Annotated[float, Field(ge=0.0)] = 0.005
-    laser_unmerged_ttl_s: Annotated[float, Field(gt=0.0)] = 10.0
-    max_segments: Annotated[int, Field(ge=1)] = 5000
-    hash_cell_m: Annotated[float, Field(gt=0.0)] = 1.0
-    consolidate_period_s: Annotated[float, Field(ge=0.0)] = 1.0
-    extent_trim: Annotated[float, Field(ge=0.0, lt=0.5)] = 0.05
-    corner_phantoms: bool = True
-    corner_max_length_m: Annotated[float, Field(ge=0.0)] = 0.6
-    corner_wall_ratio: Annotated[float, Field(ge=1.0)] = 2.0
-    corner_reach_m: Annotated[float, Field(ge=0.0)] = 1.5
-    corner_line_tol_m: Annotated[float, Field(gt=0.0)] = 0.10
-    corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.30
-    corner_min_angle_rad: Annotated[float, Field(gt=0.0, lt=0.785)] = 0.35
+    rho_step_m: Annotated[float, Field(gt=0.0)] = 0.10  # grid ρ cell (6.4.1); ds of similar
+    theta_step_rad: Annotated[float, Field(gt=0.0, lt=1.6)] = 0.0628  # grid θ cell (6.4.1); θs
+    merge_gate_chi2: Annotated[float, Field(ge=0.0)] = 9.21  # χ² alternative of similar; 0 = off
+    fusion: Literal["clustering", "regression"] = "clustering"  # consolidation: 6.4.1 or 6.4.2
+    regression_rmse_m: Annotated[float, Field(gt=0.0)] = 0.02  # RMSE threshold of 6.4.2
+    link_min_m: Annotated[float, Field(gt=0.0)] = 0.5  # smallest Delaunay link (6.3)
+    link_motion_factor: Annotated[float, Field(ge=0.0)] = 2.0  # × motion between scans (6.3)
+    max_gap_m: Annotated[float, Field(ge=0.0)] = 0.4  # further apart: separate (dp)
+    min_observations: Annotated[int, Field(ge=1)] = 2  # observations before publishing
+    min_length_m: Annotated[float, Field(ge=0.0)] = 0.05  # shorter: not published
+    min_sigma_rho_m: Annotated[float, Field(ge=0.0)] = 0.005  # floor of a segment σρ
+    min_sigma_theta_rad: Annotated[float, Field(ge=0.0)] = 0.005  # floor of a segment σθ
+    laser_unmerged_ttl_s: Annotated[float, Field(gt=0.0)] = 10.0  # once-seen laser dropped (6.5.3)
+    max_segments: Annotated[int, Field(ge=1)] = 5000  # map size cap
+    hash_cell_m: Annotated[float, Field(gt=0.0)] = 1.0  # spatial hash cell
+    consolidate_period_s: Annotated[float, Field(ge=0.0)] = 1.0  # fusion period; 0 = on call
+    extent_trim: Annotated[float, Field(ge=0.0, lt=0.5)] = 0.05  # end: k-th outermost, k=⌊trim·obs⌋
+    corner_phantoms: bool = True  # unpublish corner phantoms; false = 6.5.3
+    corner_max_length_m: Annotated[float, Field(ge=0.0)] = 0.6  # longest corner phantom
+    corner_wall_ratio: Annotated[float, Field(ge=1.0)] = 2.0  # walls ≥ this × phantom length
+    corner_reach_m: Annotated[float, Field(ge=0.0)] = 1.5  # corner within this of both walls
+    corner_line_tol_m: Annotated[float, Field(gt=0.0)] = 0.10  # phantom line to corner
+    corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.30  # phantom segment to corner
+    corner_min_angle_rad: Annotated[float, Field(gt=0.0, lt=0.785)] = 0.35  # oblique to the walls
