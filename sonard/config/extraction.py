@@ -27,7 +27,7 @@ class PSCConfig(Section):
     threshold: Annotated[float, Field(gt=0.0)] = 0.8
     min_paths: Annotated[int, Field(ge=1)] = 3  # distinct echo paths a cluster needs
     weighting: Literal["none", "occupancy"] = "occupancy"  # centre: plain or B-weighted mean
-    max_residual_m: Annotated[float, Field(ge=0.0)] = 0.03  # median path misfit; 0 = off
+    max_residual_m: Annotated[float, Field(ge=0.0)] = 0.02  # median path misfit; 0 = off
     refine_rounds: Annotated[int, Field(ge=0)] = 2  # centre again without misfitting echoes
     split_rounds: Annotated[int, Field(ge=0)] = 3  # re-threshold a misfitting cluster
     split_factor: Annotated[float, Field(gt=1.0)] = 1.5  # threshold × this per round
@@ -35,7 +35,7 @@ class PSCConfig(Section):
     # The reported (ρ, θ) covariance: "spread" = eq. 4.17, the scatter of the cluster's points
     # (σθ ≈ 0.1–0.25 rad); "centre" = that scatter / the number of echoes in the cluster, the
     # uncertainty of the centre (what an EKF's measurement noise R should be).
-    covariance: Literal["spread", "centre"] = "spread"
+    covariance: Literal["spread", "centre"] = "spread"  # eq. 4.17 or 4.17 / echoes
 
     @model_validator(mode="after")
     def _odd_filter(self) -> PSCConfig:
@@ -62,10 +62,10 @@ class TRConfig(Section):
     min_sensors: Annotated[int, Field(ge=1)] = 5
     # Reciprocity check: a cross reading (a, b) enters the list only with its reverse (b, a)
     # within this many metres of it (4.3.2: both should be identical); 0 = every reading.
-    reciprocity_m: Annotated[float, Field(ge=0.0)] = 0.02
+    reciprocity_m: Annotated[float, Field(ge=0.0)] = 0.02  # |r(a,b) − r(b,a)|; 0 = off
     # Validity (b) with this tolerance: the fitted perpendicular may lie this far outside a
     # member's detection domain (the fitted θ is uncertain by a few degrees).
-    domain_tol_deg: Annotated[float, Field(ge=0.0)] = 2.0
+    domain_tol_deg: Annotated[float, Field(ge=0.0)] = 2.0  # validity (b) tolerance
 
 
 class LaserLinesConfig(Section):
@@ -85,8 +85,8 @@ class LaserLinesConfig(Section):
     min_points: Annotated[int, Field(ge=2)] = 2  # a group this small is still a line
     # A group never spans beams without return, nor consecutive samples farther apart than
     # max(gap_min_m, gap_factor · r · Δφ) (r the larger range, Δφ the beam spacing).
-    gap_min_m: Annotated[float, Field(gt=0.0)] = 0.2
-    gap_factor: Annotated[float, Field(gt=1.0)] = 5.0
+    gap_min_m: Annotated[float, Field(gt=0.0)] = 0.2  # break: gap > max(this, …)
+    gap_factor: Annotated[float, Field(gt=1.0)] = 5.0  # … this · r · Δφ)
     gap_beams: Annotated[int, Field(ge=1)] = 2  # this many missing beams in a row break a run
 
 

@@ -250,15 +250,21 @@ def _clusters(
             if float(np.median(np.abs(res))) > cfg.max_residual_m:
                 mixed.append(k + 1)  # echoes of several reflectors merged into one blob
                 continue
+            weak = False
             for _ in range(cfg.refine_rounds):
                 inlier = rows[np.abs(res) <= cfg.max_residual_m]
-                if inlier.shape[0] == rows.shape[0] or inlier.shape[0] < cfg.min_paths:
+                if inlier.shape[0] == rows.shape[0]:
+                    break
+                if inlier.shape[0] < cfg.min_paths:
+                    weak = True  # fewer than min_paths echoes fit the line: no line
                     break
                 # the centre again from the points of the echoes that fit the line
                 sel = sel[np.isin(e_idx[sel], inlier)]
                 members, rows = e_idx[sel], inlier
                 line, cov = _centre(rho[sel], theta[sel], w[sel])
                 res = path_residuals(line, foci[0][rows], foci[1][rows], echoes.path_m[rows])
+            if weak:
+                continue
         if cfg.covariance == "centre":
             # the np points of one arc are one measurement: the centre of the cluster averages
             # as many independent readings as it has echoes
