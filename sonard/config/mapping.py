@@ -69,8 +69,8 @@ class MappingConfig(Section):
     extent_trim: Annotated[float, Field(ge=0.0, lt=0.5)] = 0.05  # end: k-th outermost, k=⌊trim·obs⌋
     corner_phantoms: bool = True  # unpublish corner phantoms; false = 6.5.3
     corner_max_length_m: Annotated[float, Field(ge=0.0)] = 0.6  # longest corner phantom
-    corner_wall_ratio: Annotated[float, Field(ge=1.0)] = 2.0  # walls ≥ this × phantom length
+    corner_wall_ratio: Annotated[float, Field(ge=1.0)] = 1.25  # walls ≥ this × phantom length
     corner_reach_m: Annotated[float, Field(ge=0.0)] = 1.5  # corner within this of both walls
-    corner_line_tol_m: Annotated[float, Field(gt=0.0)] = 0.10  # phantom line to corner
+    corner_line_tol_m: Annotated[float, Field(gt=0.0)] = 0.05  # phantom line to corner
     corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.30  # phantom segment to corner
     corner_min_angle_rad: Annotated[float, Field(gt=0.0, lt=0.785)] = 0.35  # oblique to the walls

@@ -27,9 +27,9 @@ class CornerRule:
     """Thresholds of :func:`is_corner_phantom` (the ``corner_*`` keys of ``[mapping]``)."""
 
     max_length_m: float = 0.6
-    wall_ratio: float = 2.0
+    wall_ratio: float = 1.25
     reach_m: float = 1.5
-    line_tol_m: float = 0.10
+    line_tol_m: float = 0.05
     radius_m: float = 0.30
     min_angle_rad: float = math.radians(20.0)
 
