@@ -32,6 +32,7 @@ class PSCConfig(Section):
     split_rounds: Annotated[int, Field(ge=0)] = 3  # re-threshold a misfitting cluster
     split_factor: Annotated[float, Field(gt=1.0)] = 1.5  # threshold × this per round
     corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.1  # drop corner phantoms; 0 = keep
+    corner_one_wall: bool = True  # also phantoms of corners with only one wall extracted
     # The reported (ρ, θ) covariance: "spread" = eq. 4.17, the scatter of the cluster's points
     # (σθ ≈ 0.1–0.25 rad); "centre" = that scatter / the number of echoes in the cluster, the
     # uncertainty of the centre (what an EKF's measurement noise R should be).
@@ -66,6 +67,8 @@ class TRConfig(Section):
     # Validity (b) with this tolerance: the fitted perpendicular may lie this far outside a
     # member's detection domain (the fitted θ is uncertain by a few degrees).
     domain_tol_deg: Annotated[float, Field(ge=0.0)] = 2.0  # validity (b) tolerance
+    # Corner phantoms dropped after extraction as in PSC (both rules); 0 = keep them.
+    corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.1
 
 
 class LaserLinesConfig(Section):

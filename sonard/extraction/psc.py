@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from scipy import ndimage, signal
 
 from sonard.config.extraction import PSCConfig
+from sonard.extraction.corners import corner_lines, corner_lines_one_wall
 from sonard.extraction.echoes import EchoSet
 from sonard.extraction.endpoints import segment_endpoints
 from sonard.extraction.types import ExtractedLine
@@ -29,6 +30,16 @@ from sonard.geometry.ring import SensorRing
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
+
+__all__ = [
+    "ArcPoints",
+    "PSCStages",
+    "corner_lines",
+    "corner_lines_one_wall",
+    "discretise_arcs",
+    "extract_psc",
+    "psc_stages",
+]
 
 TWO_PI = 2.0 * math.pi
 _EIGHT = np.ones((3, 3), dtype=np.int64)
@@ -291,46 +302,6 @@ def _centre(rho: FloatArray, theta: FloatArray, w: FloatArray) -> tuple[Line, Fl
     return Line.normalized(r, t), cov
 
 
-def corner_lines(
-    lines: list[ExtractedLine] | tuple[ExtractedLine, ...],
-    radius_m: float,
-    min_angle_rad: float = math.radians(60.0),
-    off_rad: float = math.radians(20.0),
-) -> NDArray[np.bool_]:
-    """Which lines are the phantom of a concave corner between two other lines.
-
-    A corner retro-reflects: every arc of its echoes passes through the corner point, so the
-    potential lines cluster at the line through the corner perpendicular to the bearing of
-    the sensors — a short "line" across the corner, oblique to both walls. A line is such a
-    phantom when it passes within ``radius_m`` of the intersection of two other lines that
-    meet at ≥ ``min_angle_rad``, its segment's midpoint lies within 2·``radius_m`` of it, and
-    it is oblique by ≥ ``off_rad`` to both.
-    """
-    n = len(lines)
-    out = np.zeros(n, dtype=np.bool_)
-    if n < 3:
-        return out
-    th = np.array([ln.line.theta for ln in lines])
-    rh = np.array([ln.line.rho for ln in lines])
-    mid = np.array([[0.5 * (ln.p1[0] + ln.p2[0]), 0.5 * (ln.p1[1] + ln.p2[1])] for ln in lines])
-    for i in range(n):
-        for j in range(i + 1, n):
-            det = math.sin(th[j] - th[i])
-            if abs(det) < math.sin(min_angle_rad):
-                continue
-            x = (rh[i] * math.sin(th[j]) - rh[j] * math.sin(th[i])) / det
-            y = (rh[j] * math.cos(th[i]) - rh[i] * math.cos(th[j])) / det
-            dist = np.abs(x * np.cos(th) + y * np.sin(th) - rh)
-            near = np.hypot(mid[:, 0] - x, mid[:, 1] - y) <= 2.0 * radius_m
-            oblique = (np.abs(np.sin(th - th[i])) >= math.sin(off_rad)) & (
-                np.abs(np.sin(th - th[j])) >= math.sin(off_rad)
-            )
-            hit = (dist <= radius_m) & near & oblique
-            hit[[i, j]] = False
-            out |= hit
-    return out
-
-
 def extract_psc(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[ExtractedLine]:
     """The lines PSC finds in one cycle's echoes (robot frame)."""
     if echoes.count == 0:
@@ -338,5 +309,7 @@ def extract_psc(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[Extra
     lines = psc_stages(echoes, ring, cfg).lines
     if cfg.corner_radius_m > 0.0:
         drop = corner_lines(lines, cfg.corner_radius_m)
+        if cfg.corner_one_wall:
+            drop |= corner_lines_one_wall(lines, cfg.corner_radius_m)
         return [ln for ln, d in zip(lines, drop, strict=True) if not d]
     return list(lines)

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.config.extraction import TRConfig
+from sonard.extraction.corners import corner_lines, corner_lines_one_wall
 from sonard.extraction.echoes import EchoSet
 from sonard.extraction.endpoints import segment_endpoints
 from sonard.extraction.types import ExtractedLine
@@ -528,6 +529,11 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         p1, p2 = segment_endpoints(line, echoes, rows)
         paths = tuple((int(echoes.tx[j]), int(echoes.rx[j])) for j in rows)
         lines.append(ExtractedLine("tr", line, cov, p1, p2, paths))
+    if cfg.corner_radius_m > 0.0 and len(lines) >= 2:
+        # addition (not in 4.3.2): corner phantoms, as in PSC (sonard.extraction.corners)
+        drop = corner_lines(lines, cfg.corner_radius_m)
+        drop |= corner_lines_one_wall(lines, cfg.corner_radius_m)
+        lines = [ln for ln, d in zip(lines, drop, strict=True) if not d]
     return lines
 
 

@@ -300,6 +300,27 @@ def test_corner_phantom_detection() -> None:
     assert not corner_lines([walls[0], phantom], 0.1).any()
 
 
+def test_corner_phantom_with_one_wall_extracted() -> None:
+    """Only the wall x = 1.2 was extracted: the phantom at the corner (1.2, 1.0) lies on its
+    line beyond its segment and is oblique to it; the wall and a wall in front are kept."""
+    from sonard.extraction.psc import corner_lines_one_wall
+
+    wall = _line(1.2, 0.0, (1.2, 0.2), (1.2, 0.8))
+    b = math.atan2(1.0, 1.2)
+    rho = 1.2 * math.cos(b) + 1.0 * math.sin(b)
+    phantom = _line(rho, math.degrees(b), (1.17, 1.04), (1.23, 0.96))
+    other = _line(1.0, 90.0, (-0.5, 1.0), (0.2, 1.0))  # a real wall, its midpoint far away
+    assert corner_lines_one_wall([wall, phantom, other], 0.1).tolist() == [False, True, False]
+    # inside the wall's segment (not at its end) it is no corner of that wall
+    inner = _line(1.2 * math.cos(0.6) + 0.5 * math.sin(0.6), math.degrees(0.6),
+                  (1.19, 0.52), (1.21, 0.48))
+    assert not corner_lines_one_wall([wall, inner], 0.1).any()
+    # the robot's own walls: two perpendicular walls do not drop each other
+    a = _line(1.0, 0.0, (1.0, -0.3), (1.0, 0.3))
+    c = _line(1.0, 90.0, (-0.3, 1.0), (0.3, 1.0))
+    assert not corner_lines_one_wall([a, c], 0.1).any()
+
+
 def test_simulated_office_locations() -> None:
     """The simulated office's 17 locations: walls answered by ≥ 6 paths are found, and
     almost every line lies on a wall (the bench's rule, tools/bench_extraction.py)."""

@@ -385,6 +385,30 @@ def test_every_member_sees_the_line_in_its_detection_domain(ring: SensorRing) ->
     assert len(best.paths) <= int(np.sum(seeing <= echoes.half_width + 1e-9))
 
 
+def test_corner_phantoms_are_dropped_on_the_office(ring: SensorRing) -> None:
+    """Simulated office, 17 locations: the lines ``corner_radius_m`` removes are exactly the
+    corner phantoms (each lies on another line's extension beyond its segment, or through
+    the corner of two others); ``corner_radius_m = 0`` keeps them."""
+    from sonard.extraction.corners import corner_lines, corner_lines_one_wall
+    from sonard.sim.simulator import Simulator
+
+    cfg = load_config(ROOT / "config" / "xr4000.toml")
+    sim = Simulator(cfg, "office", noise=True, seed=1, path="locations", cycles_per_location=1)
+    kept = dropped = 0
+    for seq in range(17):
+        echoes = EchoSet.from_cycle(sim.cycle(seq).cycle, ring)
+        every = extract_tr(echoes, ring, TRConfig(corner_radius_m=0.0))
+        lines = extract_tr(echoes, ring, TRConfig())
+        flags = corner_lines(every, 0.1) | corner_lines_one_wall(every, 0.1)
+        assert [ln.line for ln in lines] == [
+            ln.line for ln, f in zip(every, flags, strict=True) if not f
+        ]
+        kept += len(lines)
+        dropped += int(flags.sum())
+    assert dropped >= 1
+    assert kept >= 35
+
+
 def test_rmse_threshold_rejects_noisy_walls(ring: SensorRing) -> None:
     cyc = wall_cycle(ring, [(1.0, 0.1)], noise_m=0.05, seed=1)
     echoes = EchoSet.from_cycle(cyc, ring)
