@@ -268,27 +268,24 @@ def evaluate(
                     )
     ms_cycle = round(float(np.median(cycle_ms)), 3) if cycle_ms else None
     summary: dict[str, object] = {}
-    seed_rows: dict[str, object] = {}
+    seed_rows: dict[str, dict[str, dict[str, object]]] = {}
     for seed, tallies in per_seed.items():
         seed_rows[str(seed)] = {m: summarise(tl, m, None) for m, tl in tallies.items()}
+    met: dict[str, bool] = {}
     for m in METHODS:
         pooled = Tally()
         for tallies in per_seed.values():
             pooled.add(tallies[m])
         row = summarise(pooled, m, ms_cycle)
-        every = all(
-            bool(row_m["goals_met"])  # type: ignore[index]
-            for row_s in seed_rows.values()
-            for name, row_m in row_s.items()  # type: ignore[attr-defined]
-            if name == m
-        )
-        row["goals_met"] = bool(row["goals_met"]) and every
+        every = all(bool(rows[m]["goals_met"]) for rows in seed_rows.values())
+        met[m] = bool(row["goals_met"]) and every
+        row["goals_met"] = met[m]
         summary[m] = row
     summary["ms_per_cycle"] = ms_cycle
     summary["scenario"] = scenario
     summary["seeds"] = list(seeds)
     summary["per_seed"] = seed_rows
-    summary["goals_met"] = all(bool(summary[m]["goals_met"]) for m in METHODS)  # type: ignore[index]
+    summary["goals_met"] = all(met.values())
     return summary
 
 
