@@ -355,6 +355,44 @@ def test_simulated_office_locations() -> None:
     assert lines_ok >= 0.85 * lines_total
 
 
+@pytest.mark.parametrize(("seed", "loc"), [(22, 8), (27, 12), (28, 8)])
+def test_wall_next_to_a_corner_is_not_tilted(seed: int, loc: int) -> None:
+    """Office cycles where a concave corner 2–3 cm behind a wall's end used to pass as wall
+    echoes (misfit ≤ 0.03 m) and tilted PSC's line by 7.7–8.4°: with max_residual_m = 0.02 and
+    no line from fewer than min_paths fitting echoes, every line near a wall is within the
+    dissertation's 7.4°."""
+    from sonard.config.model import SonardConfig
+    from sonard.sim.simulator import Simulator
+
+    cfg = SonardConfig()
+    sim = Simulator(cfg, "office", noise=True, seed=seed, path="locations", cycles_per_location=1)
+    env = sim.scenario.environment
+    for k in range(loc):
+        sc = sim.cycle(k)
+    truth = [
+        Line.through(
+            tuple(sc.truth.to_local(env.p1[s][None, :])[0]),  # type: ignore[arg-type]
+            tuple(sc.truth.to_local(env.p2[s][None, :])[0]),  # type: ignore[arg-type]
+        )
+        for s in np.flatnonzero(env.sonar_visible)
+    ]
+    lines = extract(sc.cycle, sim.ring, cfg.extraction, ["psc"])
+    assert lines
+    for ln in lines:
+        for t in truth:
+            if near(ln, t, 0.05, 10.0):
+                assert near(ln, t, 0.05, 7.4)
+    if seed == 22:  # the former tolerance 0.03 m shows the tilt
+        echoes = EchoSet.from_cycle(sc.cycle, sim.ring)
+        worst = max(
+            abs(math.degrees(math.remainder(ln.line.theta - t.theta, 2.0 * math.pi)))
+            for ln in extract_psc(echoes, sim.ring, PSCConfig(max_residual_m=0.03))
+            for t in truth
+            if near(ln, t, 0.05, 10.0)
+        )
+        assert worst > 7.4
+
+
 def test_plot_cycle_cli(tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
     ring = xr4000()
