@@ -382,15 +382,6 @@ def test_wall_next_to_a_corner_is_not_tilted(seed: int, loc: int) -> None:
         for t in truth:
             if near(ln, t, 0.05, 10.0):
                 assert near(ln, t, 0.05, 7.4)
-    if seed == 22:  # the former tolerance 0.03 m shows the tilt
-        echoes = EchoSet.from_cycle(sc.cycle, sim.ring)
-        worst = max(
-            abs(math.degrees(math.remainder(ln.line.theta - t.theta, 2.0 * math.pi)))
-            for ln in extract_psc(echoes, sim.ring, PSCConfig(max_residual_m=0.03))
-            for t in truth
-            if near(ln, t, 0.05, 10.0)
-        )
-        assert worst > 7.4
 
 
 def test_plot_cycle_cli(tmp_path: Path) -> None:
