@@ -10,13 +10,14 @@ to four echoes, ascending, merged when they arrive within one pulse duration.
   tx and rx on the same side, the outgoing direction tx → Q inside tx's cone and the
   incoming direction rx → Q inside rx's cone (3.3, Figs. 3.7/3.8).
 - Corner: retro-reflects along |tx − C| + |C − rx| when the directions C → tx and C → rx lie
-  in the corner's opening and C in both cones.
+  strictly inside the corner's opening (not along one of its walls) and C in both cones.
 - Occlusion: each leg (tx → Q, Q → rx) is tested against every sonar-visible segment.
 - Range: the maximal detectable path shrinks off-axis with the piston radiation
   characteristic (eq. 2.3) of transmitter and receiver: L_max = 2·range_max·P(αt)·P(αr)·ρ
   (image-source 1/L spreading against a fixed threshold; ρ the wall reflectivity).
   docs/simulation.md derives it.
-- Dead time (3.3): a direct echo nearer than range_min is not measured; cross echoes are.
+- Dead time (3.3): a direct echo nearer than ``sensors.range_min_m`` is not measured; cross
+  echoes are. range_min governs, not the 1.2 ms of 3.3 (c·1.2 ms/2 = 0.206 m: docs).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ BoolArray = NDArray[np.bool_]
 
 PULSE_US = 300.0  # typical transmit pulse duration (3.3)
 LEG_EPS_M = 1e-3  # legs stop this short of the reflecting feature in the occlusion test
+OPENING_EPS_RAD = 1e-9  # a sensor exactly on a corner's opening boundary (grazing) hears none
 _FIRST_ZERO_J1 = 3.8317059702075125
 
 
@@ -200,7 +202,7 @@ def simulate_echoes(
         br = _wrap(np.arctan2(-vr[..., 1], -vr[..., 0]) - env.corner_bisector[None, :])
         ho = env.corner_half_opening[None, :]
         ok = (np.abs(at) <= half + 1e-12) & (np.abs(ar) <= half + 1e-12)
-        ok &= (np.abs(bt) < ho) & (np.abs(br) < ho)
+        ok &= (np.abs(bt) < ho - OPENING_EPS_RAD) & (np.abs(br) < ho - OPENING_EPS_RAD)
         lim = lmax0 * env.corner_reflectivity[None, :]
         if attenuation:
             lim = lim * rad.gain(at) * rad.gain(ar)

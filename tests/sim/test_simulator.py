@@ -172,7 +172,7 @@ def test_sim_command_writes_a_recording(tmp_path: Path, xr4000_config: Path) -> 
         capture_output=True, text=True, timeout=60,
     )
     assert r.returncode == 0, r.stderr
-    assert "17/17" in r.stderr
+    assert "17 cycles of office" in r.stderr
     cycles = list(iter_cycles(out, 24))
     assert len(cycles) == 17
     assert cycles[0].laser is not None
