@@ -1,8 +1,9 @@
 """Benchmark of the daemon as deployed: ``sonard run`` as a subprocess on a pty.
 
-For each run the emulator (in this process) writes frames to a pty at the given rate, and a
-Zenoh session here publishes the emulator's odometry and subscribes to ``pose`` and
-``status``. Measured:
+For each run the emulator prepares the frames of the run beforehand (so that simulating
+does not compete with the daemon for the CPU during the measurement); this process writes them
+to a pty at the given rate and a Zenoh session here publishes each cycle's odometry and
+subscribes to ``pose`` and ``status``. Measured:
 
 * latency from a frame's last byte written to the pty until its pose arrives here (p50, p99;
   CLOCK_MONOTONIC is system-wide, so both ends use the same clock);
@@ -40,9 +41,10 @@ from sonard.bus.pubsub import Subscription
 from sonard.bus.session import open_session
 from sonard.config.daemon import ZenohConfig
 from sonard.config.load import load_config
-from sonard.emulator import BoardEmulator, EmulatedCycle, open_pty, stream
+from sonard.emulator import BoardEmulator, open_pty
 
 TICK = os.sysconf("SC_CLK_TCK")
+LOG = os.environ.get("SONARD_BENCH_LOG", "")  # the daemons' stderr, for debugging
 PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
@@ -63,6 +65,18 @@ def cpu_s(pid: int) -> float:
 def rss_mb(pid: int) -> float:
     with open(f"/proc/{pid}/statm") as f:
         return int(f.read().split()[1]) * PAGE / 2**20
+
+
+def prepared(cfg: Any, cycles: int) -> list[tuple[int, bytes, bytes]]:
+    """(seq, frame, odom payload) of ``cycles`` emulated cycles, computed before the run."""
+    em = BoardEmulator(cfg)
+    out = []
+    for _ in range(cycles):
+        ec = em.next()
+        o = ec.odom
+        odom = json.dumps({"t": ec.cycle.t, "x_m": o.x, "y_m": o.y, "theta_rad": o.theta})
+        out.append((ec.cycle.seq % 65536, ec.frame, odom.encode()))
+    return out
 
 
 async def run_once(
@@ -96,10 +110,11 @@ link_lost_s = 2.0
     with contextlib.suppress(FileNotFoundError):
         link.unlink()
     link.symlink_to(path)
+    frames = prepared(cfg, cycles)
     proc = subprocess.Popen(  # noqa: ASYNC220
         [sys.executable, "-m", "sonard", "run", "--config", str(cfg_file)],
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=open(LOG, "a") if LOG else subprocess.DEVNULL,  # noqa: ASYNC230, SIM115
     )
     written: dict[int, float] = {}
     latency: dict[int, float] = {}
@@ -114,23 +129,34 @@ link_lost_s = 2.0
             except Exception:
                 await asyncio.sleep(0.1)
         assert client is not None, "daemon did not come up"
-        emulator = BoardEmulator(cfg)
         sess = client
 
-        def on_cycle(ec: EmulatedCycle) -> None:
-            written[ec.cycle.seq % 65536] = time.monotonic()  # after the frame's write
-            o = ec.odom
-            sess.put(
-                keys.odom,
-                json.dumps({"t": ec.cycle.t, "x_m": o.x, "y_m": o.y, "theta_rad": o.theta}),
-            )
+        async def feed() -> None:
+            """Write the prepared frames at ``rate``: the simulation cost stays out of the
+            measurement, the timestamp is taken right after the frame's last byte went out."""
+            loop = asyncio.get_running_loop()
+            next_t = loop.time()
+            for seq, frame, odom in frames:
+                sess.put(keys.odom, odom)  # the robot base's odometry of this cycle
+                view = memoryview(frame)
+                while view:
+                    try:
+                        view = view[os.write(master, view) :]
+                    except BlockingIOError:
+                        await asyncio.sleep(0.0005)
+                written[seq] = time.monotonic()
+                next_t += 1.0 / rate
+                await asyncio.sleep(max(0.0, next_t - loop.time()))
 
         async with (
             Subscription(client, keys.pose, maxsize=100_000) as poses,
             Subscription(client, keys.status, maxsize=10_000) as status,
         ):
-            await asyncio.sleep(1.5)  # the daemon warms up and opens the pty
-            stop = asyncio.Event()
+            # Zenoh needs a moment (longer while the daemon starts up) before our
+            # subscriptions reach its publishers: start once a status record got through
+            first = await status.get(15.0)
+            statuses.append(json.loads(first.payload))
+            await asyncio.sleep(0.5)
             t0 = time.monotonic()
             c0 = cpu_s(proc.pid)
 
@@ -151,7 +177,7 @@ link_lost_s = 2.0
                     await asyncio.sleep(1.0)
 
             tasks = [asyncio.create_task(f()) for f in (pose_reader, status_reader, memory)]
-            await stream(emulator, master, rate, stop, on_cycle, max_cycles=cycles)
+            await feed()
             await asyncio.sleep(1.5)  # the last poses and a status arrive
             c1 = cpu_s(proc.pid)
             t1 = time.monotonic()

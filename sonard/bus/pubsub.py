@@ -11,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
@@ -61,6 +61,13 @@ class Publishers:
         self._pubs: dict[str, zenoh.Publisher] = {}
         self.published: dict[str, int] = {}
         self.errors = 0
+
+    def declare(self, names: Iterable[str]) -> None:
+        """Declare publishers ahead of the first put: Zenoh needs a moment to match a new
+        publisher with remote subscribers, and samples put before that are not delivered."""
+        for name in names:
+            if name not in self._pubs:
+                self._pubs[name] = _declare(self._session, self._keys.key(name), name)
 
     def put(self, name: str, record: Any) -> None:
         """Publish ``record`` as JSON on ``sonard/<robot>/<name>``; errors are logged, counted."""

@@ -39,7 +39,7 @@ import zenoh
 from sonard.acquisition.frame import DecoderCounters
 from sonard.acquisition.link_monitor import LinkMonitor
 from sonard.acquisition.ring_buffer import RingBuffer
-from sonard.bus.keys import Keys
+from sonard.bus.keys import OUT_KEYS, Keys
 from sonard.bus.payloads import InputValidator, OdomMsg, PoseResetMsg
 from sonard.bus.pubsub import Publishers, Subscription, declare_json_queryable
 from sonard.bus.session import open_session
@@ -194,6 +194,7 @@ class Daemon:
             self._map_snapshot = map_to_dict(prior)
         self.session = open_session(self.cfg.zenoh)
         self.pubs = Publishers(self.session, self.keys)
+        self.pubs.declare(OUT_KEYS + ("odom",))
         self._queryables = [
             declare_json_queryable(self.session, self.keys.map, self._q_map),
             declare_json_queryable(self.session, self.keys.faults, self._q_faults),
@@ -224,7 +225,11 @@ class Daemon:
 
     async def run(self) -> int:
         self._loop = asyncio.get_running_loop()
-        self._open()
+        try:
+            self._open()
+        except BaseException:
+            self._close_resources()
+            raise
         try:
             await self._loop.run_in_executor(self._executor, self._warm_up)
         except Exception as e:  # noqa: BLE001 - a warm-up failure is not fatal
@@ -270,6 +275,21 @@ class Daemon:
             await self._shutdown(source)
         return code
 
+    def _close_resources(self) -> None:
+        for q in self._queryables:
+            with contextlib.suppress(Exception):
+                q.undeclare()
+        self._queryables = []
+        if self.faultlog is not None:
+            self.faultlog.close()
+            self.faultlog = None
+        if self.pubs is not None:
+            self.pubs.close()
+        if self.session is not None:
+            with contextlib.suppress(Exception):
+                self.session.close()  # type: ignore[no-untyped-call]
+            self.session = None
+
     async def _supervise(self) -> None:
         await self.stop_event.wait()
         raise _Shutdown
@@ -288,16 +308,7 @@ class Daemon:
         # flush the fault protocol: everything queued is committed and published
         while not self._faults_q.empty():
             self._record_fault(self._faults_q.get_nowait())
-        if self.faultlog is not None:
-            self.faultlog.close()
-        for q in self._queryables:
-            with contextlib.suppress(Exception):
-                q.undeclare()
-        if self.pubs is not None:
-            self.pubs.close()
-        if self.session is not None:
-            with contextlib.suppress(Exception):
-                self.session.close()  # type: ignore[no-untyped-call]
+        self._close_resources()
         self._status_line_end()
         self.notifier.close()
         log.info("sonard stopped", extra={"processed": self.counters.processed})
@@ -347,7 +358,8 @@ class Daemon:
     def _work(
         self, cycle: Cycle, odom: Pose2 | None, link_events: list[FaultEvent]
     ) -> tuple[dict[str, Any], list[FaultEvent]]:
-        """In the pipeline thread: extraction → EKF → map update → fault assessment."""
+        """In the pipeline thread: extraction → EKF → map update → fault assessment, then
+        the pose is published."""
         assert self.processor is not None
         self._work_started = time.monotonic()
         result = self.processor.process(cycle, odom)
@@ -358,7 +370,12 @@ class Daemon:
         result.confidence = confidence
         result.timing_ms["faults"] = ms
         result.timing_ms["total"] = result.timing_ms.get("total", 0.0) + ms
-        return result.record(), events
+        record = result.record()
+        # the pose goes out from here, without waiting for the hop back to the event loop
+        # (Zenoh publishers are thread-safe; the other records follow from the loop)
+        assert self.pubs is not None
+        self.pubs.put("pose", {"seq": record["seq"], "t": record["t"], "pose": record["pose"]})
+        return record, events
 
     async def _process_loop(self) -> None:
         loop = asyncio.get_running_loop()
@@ -406,7 +423,6 @@ class Daemon:
     def _publish_cycle(self, cycle: Cycle, record: dict[str, Any]) -> None:
         assert self.pubs is not None
         head = {"seq": record["seq"], "t": record["t"]}
-        self.pubs.put("pose", {**head, "pose": record["pose"]})
         self.pubs.put("lines", {**head, "lines": record["lines"]})
         self.pubs.put(
             "confidence",
