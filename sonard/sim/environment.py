@@ -124,14 +124,14 @@ def _junctions(
     contacts = _contacts(p1, p2, tol)
     if not contacts:
         return []
-    q = np.array([c[0] for c in contacts], dtype=np.float64)
-    near = np.hypot(*(q[:, None, :] - q[None, :, :]).transpose(2, 0, 1)) <= tol
+    where = np.array([c[0] for c in contacts], dtype=np.float64)
+    near = np.hypot(*(where[:, None, :] - where[None, :, :]).transpose(2, 0, 1)) <= tol
     count, label = connected_components(csr_matrix(near), directed=False)
     d = p2 - p1
     out: list[tuple[FloatArray, list[tuple[float, int]]]] = []
     for k in range(count):
         g = [c for c, lab in zip(contacts, label, strict=True) if lab == k]
-        point = np.mean([q for q, _ in g], axis=0)
+        point = np.mean(where[label == k], axis=0)
         legs: dict[int, set[int]] = {}
         for _, m in g:
             for seg, signs in m.items():
@@ -149,6 +149,8 @@ def _contacts(p1: FloatArray, p2: FloatArray, tol: float) -> list[Contact]:
     """Pairwise contacts of segments whose bounding boxes (grown by ``tol``) overlap."""
     lo, hi = np.minimum(p1, p2) - tol, np.maximum(p1, p2) + tol
     overlap = np.all((lo[:, None] <= hi[None, :]) & (lo[None, :] <= hi[:, None]), axis=2)
+    real = np.hypot(*(p2 - p1).T) > 1e-12  # zero-length segments have no direction
+    overlap &= real[:, None] & real[None, :]
     out: list[Contact] = []
     for i, j in zip(*np.nonzero(np.triu(overlap, 1)), strict=True):
         out += _pair_contacts(p1, p2, int(i), int(j), tol)
