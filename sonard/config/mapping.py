@@ -37,8 +37,9 @@ class MappingConfig(Section):
     - ``consolidate_period_s``: how often the full fusion pass runs; ``integrate`` starts it
       itself when this long (cycle time ``t``) has passed since the last run; 0 = only when
       ``consolidate`` is called.
-    - ``extent_trim``: a published segment ends at the k-th outermost observed end point,
-      k = ⌊extent_trim × observations⌋ (at most 7); 0 = the outermost (6.4.1).
+    - ``extent_stray_m``: a published segment's outermost observed end point is dropped
+      when the next one is further than this inside (repeatedly, at most 7 per side): one
+      stray echo does not stretch it; 0 = the outermost (6.4.1).
     - ``corner_phantoms``: flag short segments that are corner echoes and leave them out of
       the published map (they stay in the map and keep merging); false = 6.5.3 as written.
     - ``corner_max_length_m``: longest segment that can be a corner phantom.
@@ -66,7 +67,7 @@ class MappingConfig(Section):
     max_segments: Annotated[int, Field(ge=1)] = 5000  # map size cap
     hash_cell_m: Annotated[float, Field(gt=0.0)] = 1.0  # spatial hash cell
     consolidate_period_s: Annotated[float, Field(ge=0.0)] = 1.0  # fusion period; 0 = on call
-    extent_trim: Annotated[float, Field(ge=0.0, lt=0.5)] = 0.05  # end: k-th outermost, k=⌊trim·obs⌋
+    extent_stray_m: Annotated[float, Field(ge=0.0)] = 0.05  # lone end this far out: dropped
     corner_phantoms: bool = True  # unpublish corner phantoms; false = 6.5.3
     corner_max_length_m: Annotated[float, Field(ge=0.0)] = 0.6  # longest corner phantom
     corner_wall_ratio: Annotated[float, Field(ge=1.0)] = 1.25  # walls ≥ this × phantom length

@@ -211,16 +211,25 @@ def outermost(line: Line, points: FloatArray, keep: int = EXT_KEEP) -> FloatArra
     return out
 
 
-def robust_extent(line: Line, points: FloatArray, observations: int,
-                  trim: float) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Extent from the k-th outermost projections, k = ⌊trim · observations⌋ (< EXT_KEEP).
+def robust_extent(line: Line, points: FloatArray,
+                  stray: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Outermost projections (6.4.1) after dropping stray end points.
 
-    One stray end point (an echo from beyond the wall's end taken into the fit) does not
-    stretch the published segment; ``trim`` = 0 is the outermost projections of 6.4.1.
+    On each side, an outermost projection further than ``stray`` from the next one is
+    dropped, and so on, up to EXT_KEEP − 1 points and never more than half of them: an end
+    seen once, well beyond the others (an echo from past the wall's end taken into the fit),
+    does not stretch the published segment; two observations close together do.
+    ``stray`` = 0 keeps the outermost.
     """
     s = np.sort(along(line, points))
-    k = min(math.floor(trim * max(observations, 0)), EXT_KEEP - 1, (s.size - 1) // 2)
-    return at(line, float(s[k])), at(line, float(s[s.size - 1 - k]))
+    lo, hi = 0, s.size - 1
+    if stray > 0.0:
+        limit = min(EXT_KEEP - 1, (s.size - 1) // 2)
+        while lo < limit and s[lo + 1] - s[lo] > stray:
+            lo += 1
+        while s.size - 1 - hi < limit and s[hi] - s[hi - 1] > stray:
+            hi -= 1
+    return at(line, float(s[lo])), at(line, float(s[hi]))
 
 
 def merge_into(a: MapLine, rho: float, theta: float, cov: FloatArray, ends: FloatArray,

@@ -204,14 +204,14 @@ class GlobalMap:
 
     def published(self) -> list[MapLine]:
         """Segments observed at least ``min_observations`` times (prior segments always),
-        corner phantoms left out; extents robust to stray end points (``extent_trim``)."""
+        corner phantoms left out; extents robust to stray end points (``extent_stray_m``)."""
         cfg = self.cfg
         out = []
         for m in self.segments():
             if m.prior is None and (m.observations < cfg.min_observations or m.corner):
                 continue
-            if m.prior is None and cfg.extent_trim > 0.0:
-                q1, q2 = robust_extent(m.line, m.end_points, m.observations, cfg.extent_trim)
+            if m.prior is None and cfg.extent_stray_m > 0.0:
+                q1, q2 = robust_extent(m.line, m.end_points, cfg.extent_stray_m)
                 m = replace(m, p1=q1, p2=q2)
             if m.length >= cfg.min_length_m and m.length > 0.0:
                 out.append(m)

@@ -128,25 +128,28 @@ def test_short_duplicate_a_few_degrees_off_is_absorbed(observe, rng) -> None:  #
     assert m.observations == 8
 
 
-def test_published_extent_ignores_a_stray_end_point(observe) -> None:  # type: ignore[no-untyped-def]
+def test_published_extent_ignores_a_stray_end_point(observe, rng) -> None:  # type: ignore[no-untyped-def]
     wall = ((0.0, 1.0), (2.0, 1.0))
-    cfgs = {0.0: MappingConfig(extent_trim=0.0), 0.05: MappingConfig(extent_trim=0.05)}
     ends = {}
-    for trim, cfg in cfgs.items():
-        gm = GlobalMap(cfg)
+    for stray in (0.0, 0.05):
+        gm = GlobalMap(MappingConfig(extent_stray_m=stray))
         e = est(1.0, 0.0)
         for k in range(40):
-            gm.integrate(e, [observe(wall, e.pose)], 0.1 * k)
+            gm.integrate(e, [observe(wall, e.pose, rng, sigma_rho=0.0, sigma_theta=0.0,
+                                     sigma_end=0.01)], 0.1 * k)
         gm.integrate(e, [observe(((1.0, 1.0), (2.3, 1.0)), e.pose)], 4.0)  # 0.3 m overshoot
         gm.consolidate()
         [m] = gm.published()
-        ends[trim] = max(m.p1[0], m.p2[0])
-        assert gm.segments()[0].length == pytest.approx(2.3)  # the map keeps the outermost
-    assert ends[0.0] == pytest.approx(2.3)
-    assert ends[0.05] == pytest.approx(2.0)
+        ends[stray] = max(m.p1[0], m.p2[0])
+        assert max(gm.segments()[0].p1[0], gm.segments()[0].p2[0]) == pytest.approx(2.3)
+    assert ends[0.0] == pytest.approx(2.3)  # 6.4.1: the outermost projection
+    assert ends[0.05] == pytest.approx(2.0, abs=0.04)  # the stray is dropped, the end stays
     line = Line(1.0, math.pi / 2)
-    q1, q2 = robust_extent(line, np.array([[0.0, 1.0], [2.0, 1.0]]), 100, 0.05)
-    assert (q1[0], q2[0]) == pytest.approx((2.0, 0.0))  # two points: nothing to trim
+    pts = np.array([[x, 1.0] for x in (-0.3, 0.0, 0.01, 0.02, 1.0, 1.01, 1.3, 1.32)])
+    q1, q2 = robust_extent(line, pts, 0.05)
+    assert sorted((q1[0], q2[0])) == pytest.approx([0.0, 1.32])  # two ends close: kept
+    q1, q2 = robust_extent(line, pts[[0, 6]], 0.05)
+    assert sorted((q1[0], q2[0])) == pytest.approx([-0.3, 1.3])  # two points: nothing dropped
 
 
 def test_observable_needs_range_line_of_sight_and_facing() -> None:
