@@ -10,12 +10,31 @@ with the scenario map as prior map (localization) and once without (SLAM). Print
 error table and, as the last line, one JSON object:
 
 - ``rms_pos_m``, ``max_pos_m``, ``rms_theta_deg``: EKF against the prior map;
-- ``odom``: the same for odometry alone; ``slam``: the EKF in SLAM mode, the share of the
-  observable true wall length mapped within 5 cm / 3° (``mapped_share``) and the spurious
-  mapped length (``spurious_m``, ``spurious_share`` of everything mapped).
+- ``odom``: the same for odometry alone;
+- ``slam``: the EKF in SLAM mode and its map, scored by ``sonard.mapping.quality`` against
+  the scenario's sonar-visible walls, sampled every 1 cm. A true wall point is *mapped* when
+  a built segment passes within 5 cm of it at a direction within 3°; a built point is
+  *spurious* when no true wall does. The shares say what they are relative to
+  (``shares_relative_to``):
+  - ``mapped_share`` = ``mapped_m`` / ``observable_m``, the *observable* true wall length: the
+    wall points that lie on the perpendicular of an echo path's (virtual) sensor at one of the
+    drive's true poses (a specular echo returns along the wall normal), within
+    ``sensors.range_max_m`` of it, inside that path's detection angle (the sensor faces the
+    wall) and with no other wall between them (line of sight; this also removes the far
+    faces of closed objects and walls behind others);
+  - ``mapped_share_total`` = ``mapped_total_m`` / ``true_m``, the whole sonar-visible true
+    wall length of the map, seen or not;
+  - ``spurious_share`` = ``spurious_m`` / ``built_m``, the built map's length.
+- ``goals_met``: the prior-map goals; ``slam_goals_met``: the SLAM map goals.
 
-Goals: prior map position RMS ≤ 0.03 m and heading RMS ≤ 1.5°; SLAM ≥ 80 % mapped,
-≤ 10 % spurious.
+Goals: prior map position RMS ≤ 0.03 m and heading RMS ≤ 1.5°; SLAM ``mapped_share`` ≥ 0.80
+and ``spurious_share`` ≤ 0.10. The issue asks for "≥ 80 % of the true wall length mapped";
+the bench compares against the observable length because a map can only hold what the
+drive lets the sonar see: on the office drive 6.5 m of the 24.3 m of walls are observable
+(the rest is beyond 2 m of every sensor, behind the rack or the movable wall, or faces
+away), so ``mapped_share_total`` stays near 0.27 however good the map is (a little more
+than 6.5 / 24.3: the beams also catch wall points slightly off the sensors' perpendiculars).
+Both are printed.
 """
 
 from __future__ import annotations
