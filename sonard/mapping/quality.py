@@ -156,25 +156,41 @@ def observable(truth: Sequence[MapSegment] | LineMap, viewpoints: FloatArray, re
     tol = max(along_tol_m, 0.5 * step_m)
     hw = None if half_width is None else np.broadcast_to(
         np.asarray(half_width, dtype=np.float64), (pos.shape[0],))
-    nrm = np.stack([-td[:, 1], td[:, 0]], axis=1)
-    chunk = max(1, 2_000_000 // pos.shape[0])
-    for lo in range(0, tp.shape[0], chunk):
-        q, dq, nq = tp[lo:lo + chunk], td[lo:lo + chunk], nrm[lo:lo + chunk]
-        rel = pos[None] - q[:, None]  # (Q, V, 2)
-        along = np.abs(np.sum(rel * dq[:, None], axis=-1))
-        off = np.sum(rel * nq[:, None], axis=-1)
-        cand = (along <= tol) & (np.abs(off) <= reach_m) & (np.abs(off) > 0.0)
-        if headings is not None and hw is not None:
-            bearing = np.arctan2(-rel[..., 1], -rel[..., 0])  # viewpoint → q
-            dev = np.abs((bearing - np.asarray(headings)[None] + math.pi) % (2 * math.pi)
-                         - math.pi)
-            cand &= dev <= hw[None]
-        iq, iv = np.nonzero(cand)
+    head = None if headings is None else np.asarray(headings, dtype=np.float64)
+    for k in range(t.shape[0]):
+        idx = np.flatnonzero(owner == k)
+        if idx.size == 0:
+            continue
+        a, d = t[k, 0], td[idx[0]]
+        n = np.array([-d[1], d[0]])
+        s_q = (tp[idx] - a) @ d
+        a_v, o_v = (pos - a) @ d, (pos - a) @ n  # every sample of the wall is on its line
+        pre = np.flatnonzero((np.abs(o_v) <= reach_m) & (np.abs(o_v) > 0.0)
+                             & (a_v >= s_q.min() - tol) & (a_v <= s_q.max() + tol))
+        if pre.size == 0:
+            continue
+        pre = pre[np.argsort(a_v[pre], kind="stable")]
+        av = a_v[pre]
+        lo = np.searchsorted(av, s_q - tol, side="left")
+        hi = np.searchsorted(av, s_q + tol, side="right")
+        cnt = hi - lo
+        if int(cnt.sum()) == 0:
+            continue
+        iq = np.repeat(np.arange(idx.size), cnt)
+        iv = pre[np.repeat(lo, cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt,
+                                                                           cnt)]
+        q = tp[idx[iq]]
+        if head is not None and hw is not None:
+            rel = q - pos[iv]  # viewpoint → q
+            dev = np.abs((np.arctan2(rel[:, 1], rel[:, 0]) - head[iv] + math.pi)
+                         % (2 * math.pi) - math.pi)
+            keep = dev <= hw[iv]
+            iq, iv, q = iq[keep], iv[keep], q[keep]
         if iq.size == 0:
             continue
-        foot = q[iq] + off[iq, iv][:, None] * nq[iq]  # the viewpoint moved onto q's normal
-        seen = ~_crosses(q[iq], foot, t, owner[lo + iq], 0.5 * step_m + 1e-9)
-        ok[lo + iq[seen]] = True
+        foot = q + o_v[iv][:, None] * n  # the viewpoint moved onto q's normal
+        seen = ~_crosses(q, foot, t, np.full(iq.size, k), 0.5 * step_m + 1e-9)
+        ok[idx[iq[seen]]] = True
     return tp, tw, ok
 
 
