@@ -101,7 +101,7 @@ listen = ["tcp/127.0.0.1:{port}"]
 [acquisition]
 reconnect_initial_s = 0.05
 reconnect_max_s = 0.2
-link_lost_s = 2.0
+link_lost_s = 10.0
 """
     )
     cfg = load_config(cfg_file)

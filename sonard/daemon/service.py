@@ -152,6 +152,7 @@ class Daemon:
         self.ring: RingBuffer[Arrival] = RingBuffer(cfg.acquisition.ring_buffer_cycles)
         self._next = 0  # index (in appended order) of the next cycle to process
         self._wake = asyncio.Event()
+        self._cycle_done = asyncio.Event()  # set after each processed cycle (map scheduling)
         self.stop_event = asyncio.Event()
         self._faults_q: asyncio.Queue[FaultEvent] = asyncio.Queue()
         self._link_pending: list[FaultEvent] = []
@@ -225,9 +226,13 @@ class Daemon:
 
     async def run(self) -> int:
         self._loop = asyncio.get_running_loop()
+        if self._install_signals:  # from the start: a stop during start-up still exits 0
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self._loop.add_signal_handler(sig, self.stop_event.set)
         try:
             self._open()
         except BaseException:
+            self._remove_signals()
             self._close_resources()
             raise
         try:
@@ -245,9 +250,6 @@ class Daemon:
                 "fault_db": self.fault_db_path,
             },
         )
-        if self._install_signals:
-            for sig in (signal.SIGTERM, signal.SIGINT):
-                self._loop.add_signal_handler(sig, self.stop_event.set)
         code = 0
         try:
             async with asyncio.TaskGroup() as tg:
@@ -275,6 +277,11 @@ class Daemon:
             await self._shutdown(source)
         return code
 
+    def _remove_signals(self) -> None:
+        if self._install_signals and self._loop is not None:
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self._loop.remove_signal_handler(sig)
+
     def _close_resources(self) -> None:
         for q in self._queryables:
             with contextlib.suppress(Exception):
@@ -296,9 +303,7 @@ class Daemon:
 
     async def _shutdown(self, source: CycleSource) -> None:
         self.notifier.stopping()
-        if self._install_signals and self._loop is not None:
-            for sig in (signal.SIGTERM, signal.SIGINT):
-                self._loop.remove_signal_handler(sig)
+        self._remove_signals()
         stop = getattr(source, "stop", None)
         if stop is not None:
             with contextlib.suppress(Exception):
@@ -410,6 +415,7 @@ class Daemon:
                 if lat > self.period:
                     self.counters.deadline_misses += 1
                 self.counters.processed += 1
+                self._cycle_done.set()
                 self._rate_marks.append(done)
                 linked = {id(e) for e in link}
                 for ev in events:
@@ -503,6 +509,10 @@ class Daemon:
             await asyncio.sleep(self.cfg.daemon.map_period_s)
             if self.counters.processed == 0 or self.processor is None or not self.processor.slam:
                 continue
+            # right after a cycle: the map pass then runs in the gap before the next cycle
+            # instead of delaying one that arrives meanwhile
+            self._cycle_done.clear()
+            await self._cycle_done.wait()
             snap = await loop.run_in_executor(self._executor, self._map_now)
             if snap is not None and snap != self._map_snapshot:
                 self._map_snapshot = snap
