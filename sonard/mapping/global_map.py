@@ -55,6 +55,7 @@ class GlobalMap:
         self._cells: dict[int, list[tuple[int, int]]] = {}
         self._next_id = [0]
         self._dirty: set[int] = set()
+        self._pub: dict[int, tuple[MapLine, MapLine]] = {}  # published form, by map line
         self._priors: list[MapSegment] = []
         self._last_pose: Pose2 | None = None
         self._max_step = 0.0
@@ -211,8 +212,12 @@ class GlobalMap:
             if m.prior is None and (m.observations < cfg.min_observations or m.corner):
                 continue
             if m.prior is None and cfg.extent_stray_m > 0.0:
-                q1, q2 = robust_extent(m.line, m.end_points, cfg.extent_stray_m)
-                m = replace(m, p1=q1, p2=q2)
+                hit = self._pub.get(m.id)
+                if hit is None or hit[0] is not m:  # map lines are replaced when they change
+                    q1, q2 = robust_extent(m.line, m.end_points, cfg.extent_stray_m)
+                    hit = (m, replace(m, p1=q1, p2=q2))
+                    self._pub[m.id] = hit
+                m = hit[1]
             if m.length >= cfg.min_length_m and m.length > 0.0:
                 out.append(m)
         return out
@@ -294,6 +299,7 @@ class GlobalMap:
     def _drop(self, sid: int) -> None:
         self._unhash(sid)
         del self._lines[sid]
+        self._pub.pop(sid, None)
         self._dirty.discard(sid)
         self.revision += 1
 
