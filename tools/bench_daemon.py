@@ -62,6 +62,21 @@ def cpu_s(pid: int) -> float:
     return (int(parts[11]) + int(parts[12])) / TICK
 
 
+def thread_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds per thread name (``sonard-pipeline_0`` is the pipeline thread)."""
+    out: dict[str, float] = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                head, rest = f.read().rsplit(")", 1)
+        except OSError:
+            continue
+        name = head.split("(", 1)[1]
+        parts = rest.split()
+        out[name] = out.get(name, 0.0) + (int(parts[11]) + int(parts[12])) / TICK
+    return out
+
+
 def rss_mb(pid: int) -> float:
     with open(f"/proc/{pid}/statm") as f:
         return int(f.read().split()[1]) * PAGE / 2**20
@@ -159,6 +174,7 @@ link_lost_s = 10.0
             await asyncio.sleep(0.5)
             t0 = time.monotonic()
             c0 = cpu_s(proc.pid)
+            th0 = thread_cpu_s(proc.pid)
 
             async def pose_reader() -> None:
                 async for r in poses:
@@ -180,6 +196,7 @@ link_lost_s = 10.0
             await feed()
             await asyncio.sleep(1.5)  # the last poses and a status arrive
             c1 = cpu_s(proc.pid)
+            th1 = thread_cpu_s(proc.pid)
             t1 = time.monotonic()
             for t in tasks:
                 t.cancel()
@@ -207,6 +224,12 @@ link_lost_s = 10.0
         "latency_max_ms": round(float(lat_ms.max()), 3) if lat_ms.size else None,
         "cpu_ms_per_cycle": round(1e3 * (c1 - c0) / max(1, cycles), 3),
         "cpu_share": round((c1 - c0) / (t1 - t0), 4),
+        "cpu_ms_per_cycle_pipeline": round(
+            1e3
+            * sum(v - th0.get(k, 0.0) for k, v in th1.items() if k.startswith("sonard-pipelin"))
+            / max(1, cycles),
+            3,
+        ),
         "rss_mb": round(rss[-1][1], 1) if rss else None,
         "missing_poses": len(expected - got),
         "missing_first": sorted(expected - got)[:10],

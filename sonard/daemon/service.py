@@ -112,6 +112,14 @@ class Counters:
     errors: int = 0
 
 
+def _os_thread_name(name: str) -> None:
+    """Name the OS thread (``top -H``, ``/proc/<pid>/task/*/comm``); Linux only, best effort."""
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL(None).prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
+
+
 def _stamp(ev: FaultEvent) -> FaultEvent:
     """Wall-clock time for the protocol; producers use the monotonic clock for their logic."""
     return dataclasses.replace(ev, t=time.time(), evidence={**ev.evidence, "t_mono": ev.t})
@@ -172,7 +180,12 @@ class Daemon:
         self.processor: CycleProcessor | None = None
         self.assessor = FaultAssessor(cfg)
         self.monitor = LinkMonitor.from_config(cfg, start_t=time.monotonic())
-        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sonard-pipeline")
+        self._executor = ThreadPoolExecutor(
+            max_workers=1,
+            thread_name_prefix="sonard-pipeline",
+            initializer=_os_thread_name,
+            initargs=("sonard-pipeline",),
+        )
         self._loop: asyncio.AbstractEventLoop | None = None
         self._queryables: list[Any] = []
         self._embedded: Any = None
