@@ -1,8 +1,11 @@
 """Localization bench: the simulated office drive with drifting odometry (issue #6).
 
-    python tools/bench_localization.py [--loops 3] [--seed 1] [--scenario office] [--quiet]
+    python tools/bench_localization.py [--loops 3] [--seed 1] [--scenario office]
+                                       [--path drive|tour] [--quiet]
 
-Cycles come from the scenario's drive (sonard.sim.simulator: echo model, echo noise, firing
+Cycles come from the scenario's drive (``--path``: ``drive``, the default, or another named
+drive of the scenario such as the office ``tour`` that visits the whole room;
+sonard.sim.simulator: echo model, echo noise, firing
 groups along the motion, odometry drift of 5 % translation, 3°/m heading and 1 % rotation
 unless overridden, plus the simulator's random odometry part) and run through the same
 per-cycle chain as the daemon and ``sonard replay`` (sonard.pipeline.CycleProcessor), once
@@ -80,13 +83,19 @@ class Drive:
 
 
 def make_drive(
-    sc: Scenario, cfg: SonardConfig, loops: float, seed: int, faults: FaultSet | None = None
+    sc: Scenario,
+    cfg: SonardConfig,
+    loops: float,
+    seed: int,
+    faults: FaultSet | None = None,
+    path: str = "drive",
 ) -> Drive:
-    """Cycles of ``loops`` laps of the scenario drive from sonard.sim.simulator.Simulator."""
-    if sc.drive is None:
-        raise SystemExit(f"scenario {sc.name} has no drive")
-    sim = Simulator(cfg, sc, seed=seed, path="drive", faults=faults)
-    n = int(loops * sc.drive.duration_s / sim.period) + 1
+    """Cycles of ``loops`` laps of the scenario drive ``path`` from sonard.sim.Simulator."""
+    dp = sc.drive_named(path)
+    if dp is None:
+        raise SystemExit(f"scenario {sc.name} has no drive {path!r} ({', '.join(sc.path_names)})")
+    sim = Simulator(cfg, sc, seed=seed, path=path, faults=faults)
+    n = int(loops * dp.duration_s / sim.period) + 1
     truth, odom, cycles = [], [], []
     for k in range(n):
         c = sim.cycle(k)
@@ -226,6 +235,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--config", help="configuration file (default: built-in defaults)")
     ap.add_argument("--scenario", default="office")
+    ap.add_argument("--path", default="drive", help="the scenario drive (default: drive)")
     ap.add_argument("--loops", type=float, default=3.0, help="laps of the scenario drive")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--trans-drift", type=float, default=0.05, help="odometry translation scale")
@@ -250,7 +260,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     cfg = base.model_copy(update={"sim": sim_cfg})
     sc = load_scenario(args.scenario)
     faults = FaultSet.parse(args.fault, cfg.sensors.ring().count) if args.fault else None
-    drive = make_drive(sc, cfg, args.loops, args.seed, faults)
+    drive = make_drive(sc, cfg, args.loops, args.seed, faults, args.path)
     if args.pipeline:
         prior = run_pipeline(cfg, drive, sc.map)
         slam = None if args.no_slam else run_pipeline(cfg, drive, None)
@@ -279,6 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(row)
     out: dict[str, object] = {
         "scenario": sc.name,
+        "path": args.path,
         "faults": list(args.fault),
         "chain": "pipeline" if args.pipeline else "localizer+global_map",
         "cycles": len(drive.cycles),

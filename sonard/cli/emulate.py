@@ -11,6 +11,7 @@ import signal
 import sys
 from typing import Any
 
+from sonard.cli.sim import check_path
 from sonard.config import load_config
 from sonard.config.daemon import ZenohConfig
 from sonard.emulator.board import BoardEmulator, EmulatedCycle
@@ -24,7 +25,11 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("emulate", help="emulate the DSP board on a pty or serial device")
     p.add_argument("--config", help="TOML configuration (default: built-in defaults)")
     p.add_argument("--scenario", help="scenario name or file (default: config sim.scenario)")
-    p.add_argument("--path", choices=["static", "locations", "drive"], help="path to follow")
+    p.add_argument(
+        "--path", metavar="NAME",
+        help="path to follow: static, locations, drive (default) or another drive of the "
+        "scenario (paths.drives, e.g. tour for office)",
+    )
     p.add_argument("--rate", type=float, help="frames per second (default 1/cycle_period_s)")
     out = p.add_mutually_exclusive_group()
     out.add_argument("--pty", action="store_true", help="create a pseudo-terminal (default)")
@@ -56,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     if rate <= 0.0:
         raise ConfigError("--rate", "rate", f"{rate} is not positive")
     scenario = load_scenario(args.scenario or cfg.sim.scenario)
+    check_path(scenario, args.path)
     noise = None if args.noise is None else args.noise == "on"
     emu = BoardEmulator(
         cfg, scenario, noise, faults, args.seed, path=args.path, laser=args.laser

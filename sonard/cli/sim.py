@@ -14,7 +14,7 @@ from sonard.errors import ConfigError
 from sonard.geometry.pose import Pose2
 from sonard.maps.mapfile import load_map
 from sonard.sim.faults import FaultSet
-from sonard.sim.scenarios import Scenario, load_scenario, map_scenario
+from sonard.sim.scenarios import RESERVED_PATHS, Scenario, load_scenario, map_scenario
 from sonard.sim.simulator import Simulator
 
 
@@ -26,7 +26,11 @@ def add_parser(sub: Any) -> None:
     src.add_argument("--scenario", help="scenario name in config/scenarios/ or a file")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--pose", help="static robot pose x,y,theta (m, m, rad)")
-    where.add_argument("--path", choices=["static", "locations", "drive"], help="path to follow")
+    where.add_argument(
+        "--path", metavar="NAME",
+        help="path to follow: static, locations, drive (default) or another drive of the "
+        "scenario (paths.drives, e.g. tour for office)",
+    )
     p.add_argument("--cycles", type=int, default=1, help="number of cycles (default 1)")
     p.add_argument("--cycles-per-location", type=int, help="with --path locations")
     p.add_argument("--noise", choices=["on", "off"], help="measurement noise (default: config)")
@@ -50,6 +54,17 @@ def parse_pose(text: str) -> Pose2:
     return Pose2(x, y, th)
 
 
+def check_path(scenario: Scenario, path: str | None) -> None:
+    """``--path`` must name one of the scenario's paths (static, locations, drive fall back)."""
+    if path is None or path in RESERVED_PATHS or path in scenario.path_names:
+        return
+    raise ConfigError(
+        "--path", "path",
+        f"scenario {scenario.name} has no path {path!r} "
+        f"(choose from: {', '.join(scenario.path_names)})",
+    )
+
+
 def build_simulator(args: argparse.Namespace, laser: bool) -> Simulator:
     cfg = load_config(args.config)
     if getattr(args, "map", None):
@@ -61,6 +76,7 @@ def build_simulator(args: argparse.Namespace, laser: bool) -> Simulator:
         faults = FaultSet.parse([*cfg.sim.faults, *args.fault], cfg.sensors.sensor_count)
     except ValueError as e:
         raise ConfigError("--fault", "fault", str(e)) from None
+    check_path(scenario, getattr(args, "path", None))
     noise = None if args.noise is None else args.noise == "on"
     pose = parse_pose(args.pose) if getattr(args, "pose", None) else None
     return Simulator(

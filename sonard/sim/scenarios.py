@@ -1,16 +1,19 @@
-"""Simulation scenarios: a map, a 17-location path, a continuous drive and a start pose.
+"""Simulation scenarios: a map, a 17-location path, continuous drives and a start pose.
 
 Scenario file (JSON, ``config/scenarios/<name>.json``)::
 
     {"map": <map file object, interfaces.md section 4>,
      "paths": {"locations": [[x, y, theta], ...],
                "drive": {"waypoints": [[x, y], ...], "speed_m_s": 0.2,
-                         "turn_rate_rad_s": 0.5}},
+                         "turn_rate_rad_s": 0.5},
+               "drives": {"tour": {<like drive>}, ...}},
      "start": [x, y, theta]}
 
-The drive moves along the waypoint polyline at ``speed_m_s`` looking along each leg, and
-turns on the spot at ``turn_rate_rad_s`` at every waypoint (including the first, from the
-start heading); when the last waypoint equals the first, it loops, otherwise it stops there.
+``drive`` is the default drive (path name ``drive``); ``drives`` adds further named drives
+(optional; a name must not be ``static``, ``locations`` or ``drive``). Each drive moves
+along the waypoint polyline at ``speed_m_s`` looking along each leg, and turns on the spot
+at ``turn_rate_rad_s`` at every waypoint (including the first, from the start heading);
+when the last waypoint equals the first, it loops, otherwise it stops there.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from typing import Annotated, Any
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 import sonard
 from sonard.errors import InputFileError
@@ -51,10 +54,22 @@ class _Drive(BaseModel):
     turn_rate_rad_s: Annotated[float, Field(gt=0.0)] = 0.5
 
 
+RESERVED_PATHS = ("static", "locations", "drive")
+
+
 class _Paths(BaseModel):
     model_config = ConfigDict(extra="forbid")
     locations: list[tuple[float, float, float]] = Field(default_factory=list)
     drive: _Drive | None = None
+    drives: dict[str, _Drive] = Field(default_factory=dict)
+
+    @field_validator("drives")
+    @classmethod
+    def _names(cls, v: dict[str, _Drive]) -> dict[str, _Drive]:
+        for k in v:
+            if k in RESERVED_PATHS or not k:
+                raise ValueError(f"drive name {k!r} is reserved or empty")
+        return v
 
 
 class _Scenario(BaseModel):
@@ -133,6 +148,24 @@ class Scenario:
     start: Pose2
     locations: tuple[Pose2, ...]
     drive: DrivePath | None
+    # further named drives (paths.drives), in file order
+    drives: tuple[tuple[str, DrivePath], ...] = ()
+
+    def drive_named(self, name: str) -> DrivePath | None:
+        """The drive called ``name`` (``drive``: the default drive), None if there is none."""
+        if name == "drive":
+            return self.drive
+        return dict(self.drives).get(name)
+
+    @property
+    def path_names(self) -> tuple[str, ...]:
+        """The path names a Simulator accepts for this scenario."""
+        out = ["static"]
+        if self.locations:
+            out.append("locations")
+        if self.drive is not None:
+            out.append("drive")
+        return (*out, *(n for n, _ in self.drives))
 
 
 def parse_scenario(data: Any, file: str = "<scenario>", name: str | None = None) -> Scenario:
@@ -144,16 +177,18 @@ def parse_scenario(data: Any, file: str = "<scenario>", name: str | None = None)
         raise ScenarioFileError(file, None, loc, err["msg"]) from None
     m = parse_map(sc.map, file)
     start = Pose2(*sc.start)
-    drive = None
-    if sc.paths.drive is not None:
-        d = sc.paths.drive
-        drive = DrivePath(
+
+    def mk(d: _Drive) -> DrivePath:
+        return DrivePath(
             start, np.array(d.waypoints, dtype=np.float64), d.speed_m_s, d.turn_rate_rad_s
         )
+
+    drive = mk(sc.paths.drive) if sc.paths.drive is not None else None
+    drives = tuple((k, mk(d)) for k, d in sc.paths.drives.items())
     nm = name if name is not None else str(data.get("name", Path(file).stem))
     return Scenario(
         nm, m, Environment.from_map(m), start,
-        tuple(Pose2(*p) for p in sc.paths.locations), drive,
+        tuple(Pose2(*p) for p in sc.paths.locations), drive, drives,
     )
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
@@ -16,10 +15,11 @@ from sonard.sim.faults import FaultSet
 from sonard.sim.laser import laser_scan
 from sonard.sim.noise import EchoNoise
 from sonard.sim.odometry import Odometry, OdometryModel
-from sonard.sim.scenarios import Scenario, load_scenario
+from sonard.sim.scenarios import DrivePath, Scenario, load_scenario
 from sonard.sim.schedule import FiringSchedule
 
-PathKind = Literal["static", "locations", "drive"]
+# "static", "locations", "drive" or the name of one of the scenario's drives (paths.drives)
+PathKind = str
 
 
 @dataclass(frozen=True, slots=True)
@@ -35,9 +35,12 @@ class Simulator:
     """Cycles of a scenario; call :meth:`cycle` with increasing ``seq`` (odometry integrates).
 
     ``path``: ``static`` (``pose`` or the scenario start), ``locations`` (the scenario's
-    locations, ``cycles_per_location`` cycles each, staying at the last) or ``drive`` (the
+    locations, ``cycles_per_location`` cycles each, staying at the last), ``drive`` (the
     continuous drive, one cycle every ``daemon.cycle_period_s``; each firing group fires
-    from the pose at its own firing time).
+    from the pose at its own firing time) or the name of another drive of the scenario
+    (``paths.drives``, e.g. ``tour``; ``scenario.path_names`` lists them). A scenario without
+    a drive falls back from ``drive`` to ``locations``, without locations to ``static``; an
+    unknown name is a ConfigError.
     """
 
     def __init__(
@@ -70,6 +73,15 @@ class Simulator:
             self.path = "locations" if self.scenario.locations else "static"
         if self.path == "locations" and not self.scenario.locations:
             self.path = "static"
+        self.drive: DrivePath | None = None
+        if self.path not in ("static", "locations"):
+            self.drive = self.scenario.drive_named(self.path)
+            if self.drive is None:
+                raise ConfigError(
+                    "[sim]", "sim.path",
+                    f"scenario {self.scenario.name} has no path {self.path!r} "
+                    f"(known: {', '.join(self.scenario.path_names)})",
+                )
         self.static_pose = pose or self.scenario.start
         self.cycles_per_location = cycles_per_location or sim.cycles_per_location
         self.with_laser = laser
@@ -94,9 +106,8 @@ class Simulator:
 
     def pose_at(self, t: float) -> Pose2:
         """True robot pose at time t (s after the first cycle)."""
-        if self.path == "drive":
-            assert self.scenario.drive is not None
-            return self.scenario.drive.pose_at(t)
+        if self.drive is not None:
+            return self.drive.pose_at(t)
         if self.path == "locations":
             k = int(round(t / self.period)) // self.cycles_per_location
             return self.scenario.locations[min(k, len(self.scenario.locations) - 1)]
@@ -104,7 +115,7 @@ class Simulator:
 
     def sensor_poses(self, t0: float) -> np.ndarray:
         """(N, 3) robot pose at each sensor's firing time in the cycle starting at t0."""
-        if self.path != "drive":
+        if self.drive is None:
             return np.broadcast_to(self.pose_at(t0).as_array(), (self.ring.count, 3)).copy()
         offs = self.schedule.fire_offsets_s()
         per_group = {
