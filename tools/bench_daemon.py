@@ -260,7 +260,8 @@ link_lost_s = 10.0
 async def main(args: argparse.Namespace) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="sonard-bench-") as d:
         work = Path(d)
-        r4 = await run_once(4.0, int(4 * args.seconds), work)
+        # p99 needs samples: at least a minute at 4 Hz
+        r4 = await run_once(4.0, int(4 * max(args.seconds, 60.0)), work)
         r40 = await run_once(40.0, int(40 * args.seconds), work)
         soak = await run_once(args.soak_rate, args.soak_cycles, work, sample_memory=True)
     return {"4hz": r4, "40hz": r40, "soak": soak}
@@ -274,7 +275,7 @@ def cli() -> None:
     p.add_argument("--quick", action="store_true", help="10 s runs, a 2 000-cycle soak")
     args = p.parse_args()
     if args.quick:
-        args.seconds, args.soak_cycles = 10.0, 2000
+        args.seconds, args.soak_cycles = 10.0, 2000  # (the 4 Hz run stays a minute)
     res = asyncio.run(main(args))
     cols = (
         "rate_hz",
