@@ -37,7 +37,8 @@ drive lets the sonar see: on the office drive 6.5 m of the 24.3 m of walls are o
 (the rest is beyond 2 m of every sensor, behind the rack or the movable wall, or faces
 away), so ``mapped_share_total`` stays near 0.27 however good the map is (a little more
 than 6.5 / 24.3: the beams also catch wall points slightly off the sensors' perpendiculars).
-Both are printed.
+Both are printed. ``--path tour`` drives the whole office (19.4 m observable); there the SLAM
+map misses the goals, by the pose drift while exploring (docs/mapping.md, "The office tour").
 """
 
 from __future__ import annotations
