@@ -24,7 +24,7 @@ class DaemonConfig(Section):
     # plain status log line period when stdout is not a terminal (0: never)
     status_log_period_s: Annotated[float, Field(ge=0.0)] = 10.0
     # how often the link monitor checks for a lost link and error storms
-    link_check_period_s: Annotated[float, Field(gt=0.0)] = 0.1
+    link_check_period_s: Annotated[float, Field(gt=0.0)] = 0.25
 
 
 class SerialConfig(Section):

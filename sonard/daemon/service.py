@@ -397,9 +397,15 @@ class Daemon:
 
     async def _process_loop(self) -> None:
         loop = asyncio.get_running_loop()
+        # idle wake-ups only as often as the watchdog needs them (none without a watchdog)
+        idle = (
+            None
+            if self.notifier.watchdog_s is None
+            else max(self.period, self.notifier.watchdog_s / 4)
+        )
         while True:
             try:
-                await asyncio.wait_for(self._wake.wait(), self.period)
+                await asyncio.wait_for(self._wake.wait(), idle)
             except TimeoutError:
                 # idle (no cycle: link down, board slow) but not hung: keep the watchdog fed
                 self.notifier.watchdog()
