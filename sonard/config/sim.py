@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated
 
 from pydantic import Field, field_validator
 
@@ -11,7 +11,7 @@ from sonard.config.base import Section
 
 class SimConfig(Section):
     scenario: str = "office"  # name in config/scenarios/ or a scenario file path
-    path: Literal["static", "locations", "drive"] = "drive"
+    path: str = "drive"  # static, locations, drive or a named drive of the scenario (tour)
     cycles_per_location: Annotated[int, Field(ge=1)] = 1
     seed: int = 1
     noise: bool = True
