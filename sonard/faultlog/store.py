@@ -14,12 +14,12 @@ import os
 import sqlite3
 import tempfile
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from sonard.errors import ConfigError
-from sonard.faults.events import FaultEvent, Severity
+from sonard.faults.events import FaultEvent
 
 log = logging.getLogger("sonard.faultlog")
 
@@ -37,29 +37,15 @@ CREATE INDEX IF NOT EXISTS faults_t ON faults (t);
 """
 
 
-@dataclass(frozen=True, slots=True)
-class FaultEntry:
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FaultEntry(FaultEvent):
     """A stored fault-protocol entry: the event plus its id."""
 
     id: int
-    t: float
-    severity: Severity
-    kind: str
-    message: str
-    sensors: tuple[int, ...] = ()
-    evidence: dict[str, float] = field(default_factory=dict)
 
     def as_record(self) -> dict[str, object]:
         """The ``faults`` payload of interfaces.md 6 plus ``id`` and ``evidence``."""
-        return {
-            "id": self.id,
-            "t": self.t,
-            "severity": self.severity,
-            "kind": self.kind,
-            "sensors": list(self.sensors),
-            "message": self.message,
-            "evidence": dict(self.evidence),
-        }
+        return {"id": self.id, **FaultEvent.as_record(self)}
 
 
 def _row(r: tuple[Any, ...]) -> FaultEntry:
