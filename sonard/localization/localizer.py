@@ -69,6 +69,8 @@ class Localizer:
         self._last_t: float | None = None
         self._starve_since: float | None = None  # first cycle of the current unmatched run
         self._nis_ema = 0.0
+        # (lines given to the last step, their deskewed versions): the map gets the same ones
+        self._deskew_cache: tuple[tuple[ExtractedLine, ...], list[ExtractedLine]] = ((), [])
         self.last_matches: list[Match] = []
 
     @property
@@ -142,6 +144,11 @@ class Localizer:
         (set by :meth:`step`), so call this after :meth:`step` of the same cycle — the
         pipeline hands these lines to the map builder (decoupled SLAM, 5.4).
         """
+        cached_in, cached_out = self._deskew_cache
+        if len(cached_in) == len(lines) and all(
+            a is b for a, b in zip(cached_in, lines, strict=True)
+        ):
+            return list(cached_out)  # the lines step() already corrected this cycle
         ring = self._ring
         if ring is None or self._last_dt <= 0.0 or not np.any(self._last_u):
             return list(lines)
@@ -176,7 +183,10 @@ class Localizer:
         ``targets`` defaults to the provider given at construction (none: prediction only).
         """
         self._predict(t, odom)
-        lines = self.deskewed(lines)
+        self._deskew_cache = ((), [])
+        given = tuple(lines)
+        lines = self.deskewed(given)
+        self._deskew_cache = (given, list(lines))
         self._last_t = t
         if targets is None:
             targets = self._provider() if self._provider is not None else ()
