@@ -73,7 +73,7 @@ def test_bad_config_names_key(tmp_path: Path, label: str, text: str, key: str, r
     assert str(f) in str(e.value)
 
 
-@pytest.mark.parametrize(("label", "text", "key", "reason"), BAD[:3] + BAD[5:6], ids=lambda v: "")
+@pytest.mark.parametrize(("label", "text", "key", "reason"), BAD, ids=[b[0] for b in BAD])
 def test_check_config_exits_2_naming_key(
     tmp_path: Path, label: str, text: str, key: str, reason: str
 ) -> None:
