@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Literal
@@ -10,6 +9,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from sonard.errors import InputFileError
+from sonard.jsonlines import load_line, numbered_lines
 
 Cov2 = tuple[tuple[float, float], tuple[float, float]]
 
@@ -57,19 +57,10 @@ class ResultRecord(BaseModel):
 def iter_results(path: str | Path) -> Iterator[ResultRecord]:
     """Result records of a file in order; a bad line raises :class:`InputFileError`."""
     name = str(path)
-    try:
-        fh = open(path, encoding="utf-8")  # noqa: SIM115
-    except OSError as e:
-        raise InputFileError(name, None, "", e.strerror or str(e)) from None
-    with fh:
-        for n, text in enumerate(fh, start=1):
-            if not text.strip():
-                continue
-            try:
-                yield ResultRecord.model_validate(json.loads(text))
-            except json.JSONDecodeError as e:
-                raise InputFileError(name, n, "", f"not JSON: {e.msg}") from None
-            except ValidationError as e:
-                err = e.errors()[0]
-                loc = ".".join(str(p) for p in err["loc"])
-                raise InputFileError(name, n, loc, err["msg"]) from None
+    for n, text in numbered_lines(path):
+        try:
+            yield ResultRecord.model_validate(load_line(text, name, n))
+        except ValidationError as e:
+            err = e.errors()[0]
+            loc = ".".join(str(p) for p in err["loc"])
+            raise InputFileError(name, n, loc, err["msg"]) from None

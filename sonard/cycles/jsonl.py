@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from sonard.cycles.model import MAX_ECHOES, Cycle, LaserScan
 from sonard.errors import CycleFileError
 from sonard.geometry.pose import Pose2
+from sonard.jsonlines import load_line, numbered_lines
 
 NonNegInt = Annotated[int, Field(ge=0, le=255)]
 Tof = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -51,10 +52,7 @@ class CycleRecord(BaseModel):
 
 def parse_cycle(text: str, sensor_count: int, file: str = "<cycles>", line: int = 1) -> Cycle:
     """Parse one JSON line into a :class:`Cycle`; raises :class:`CycleFileError`."""
-    try:
-        raw = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise CycleFileError(file, line, "", f"not JSON: {e.msg} at column {e.colno}") from None
+    raw = load_line(text, file, line, CycleFileError)
     try:
         rec = CycleRecord.model_validate(raw)
     except ValidationError as e:
@@ -114,21 +112,14 @@ def iter_cycles(
     With ``skip_bad`` a bad line is appended to ``errors`` (when given) and skipped.
     """
     name = str(path)
-    try:
-        fh = open(path, encoding="utf-8")  # noqa: SIM115
-    except OSError as e:
-        raise CycleFileError(name, None, "", e.strerror or str(e)) from None
-    with fh:
-        for n, text in enumerate(fh, start=1):
-            if not text.strip():
-                continue
-            try:
-                yield parse_cycle(text, sensor_count, name, n)
-            except CycleFileError as e:
-                if not skip_bad:
-                    raise
-                if errors is not None:
-                    errors.append(e)
+    for n, text in numbered_lines(path, CycleFileError):
+        try:
+            yield parse_cycle(text, sensor_count, name, n)
+        except CycleFileError as e:
+            if not skip_bad:
+                raise
+            if errors is not None:
+                errors.append(e)
 
 
 def write_cycles(out: IO[str], cycles: Iterable[Cycle]) -> int:

@@ -9,7 +9,6 @@ record's pose (thin); the map file given by ``--map-out`` is drawn bold over the
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +18,7 @@ import numpy as np
 
 from sonard.errors import InputFileError
 from sonard.geometry.pose import Pose2
+from sonard.jsonlines import load_line, numbered_lines
 from sonard.maps import LineMap, load_map
 
 _ELLIPSES = 25  # at most this many covariance ellipses along the trajectory
@@ -47,17 +47,8 @@ def read_results(path: str | Path) -> _Track:
     """Poses, odometry and world-frame lines of a result file; bad lines name file:line."""
     name = str(path)
     tr = _Track()
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputFileError(name, None, "", e.strerror or str(e)) from None
-    for n, raw in enumerate(text.splitlines(), start=1):
-        if not raw.strip():
-            continue
-        try:
-            rec = json.loads(raw)
-        except json.JSONDecodeError as e:
-            raise InputFileError(name, n, "", f"not JSON: {e.msg}") from None
+    for n, raw in numbered_lines(path):
+        rec = load_line(raw, name, n)
         if not isinstance(rec, dict):
             raise InputFileError(name, n, "", "a result record must be a JSON object")
         seq = rec.get("seq", n)
@@ -96,19 +87,10 @@ def read_odometry(path: str | Path) -> dict[int, tuple[float, float, float]]:
     """``seq`` → odom pose from a recorded-cycle file (only those two fields are read)."""
     name = str(path)
     out: dict[int, tuple[float, float, float]] = {}
-    try:
-        with Path(path).open(encoding="utf-8") as f:
-            for n, raw in enumerate(f, start=1):
-                if not raw.strip():
-                    continue
-                try:
-                    rec = json.loads(raw)
-                except json.JSONDecodeError as e:
-                    raise InputFileError(name, n, "", f"not JSON: {e.msg}") from None
-                if isinstance(rec, dict) and isinstance(rec.get("odom"), dict):
-                    out[int(rec.get("seq", n))] = _pose(rec["odom"], name, n, "odom")
-    except OSError as e:
-        raise InputFileError(name, None, "", e.strerror or str(e)) from None
+    for n, raw in numbered_lines(path):
+        rec = load_line(raw, name, n)
+        if isinstance(rec, dict) and isinstance(rec.get("odom"), dict):
+            out[int(rec.get("seq", n))] = _pose(rec["odom"], name, n, "odom")
     return out
 
 
