@@ -110,8 +110,8 @@ class CycleProcessor:
 
     def process(self, cycle: Cycle, odom: Pose2 | None = None) -> CycleResult:
         t0 = time.perf_counter()
-        exclude = self.excluded | ~cycle.sensor_ok.astype(np.bool_)
-        lines = extract(cycle, self.ring, self.cfg.extraction, self.methods, exclude)
+        # sensors the board reports not ok are left out by the extraction itself
+        lines = extract(cycle, self.ring, self.cfg.extraction, self.methods, self.excluded)
         t1 = time.perf_counter()
         estimate = None
         if self.localizer is not None:

@@ -13,6 +13,9 @@ from numpy.typing import NDArray
 from sonard.config.extraction import ExtractionConfig
 from sonard.cycles.model import Cycle
 from sonard.extraction.echoes import EchoSet
+from sonard.extraction.laser import extract_laser
+from sonard.extraction.psc import extract_psc
+from sonard.extraction.tr import extract_tr
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.ring import SensorRing
 
@@ -60,15 +63,9 @@ def extract(
     echoes = echo_set(cycle, ring, cfg, exclude) if sonar else None
     for method in wanted:
         if method == "psc" and echoes is not None:
-            from sonard.extraction.psc import extract_psc
-
             out.extend(extract_psc(echoes, ring, cfg.psc))
         elif method == "tr" and echoes is not None:
-            from sonard.extraction.tr import extract_tr  # written in parallel; import lazily
-
             out.extend(extract_tr(echoes, ring, cfg.tr))
         elif method == "laser" and cycle.laser is not None:
-            from sonard.extraction.laser import extract_laser
-
             out.extend(extract_laser(cycle.laser, cfg.laser))
     return out
