@@ -22,6 +22,7 @@ from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line
 from sonard.geometry.pose import Pose2
 from sonard.localization import Localizer
+from sonard.localization.slam import CoupledSlam
 from sonard.localization.types import PoseEstimate
 from sonard.mapping.global_map import GlobalMap
 from sonard.mapping.types import MapTarget
@@ -82,8 +83,16 @@ class CycleProcessor:
         self.prior = prior_map
         self._prior_targets = prior_targets(prior_map) if prior_map is not None else None
         # with the ring the localizer undoes the motion between firing groups (20 ms apart)
-        self.localizer = Localizer(cfg.localization, ring=self.ring) if localize else None
-        self.global_map = GlobalMap(cfg.mapping) if build_map else None
+        self.localizer: Localizer | None = None
+        self.coupled: CoupledSlam | None = None  # coupled SLAM: pose and map in one filter
+        self.global_map: GlobalMap | None = None
+        coupled = prior_map is None and cfg.localization.slam == "coupled"
+        if localize and build_map and coupled:
+            self.coupled = CoupledSlam(cfg.localization, cfg.mapping, ring=self.ring)
+            self.localizer = self.coupled
+        else:
+            self.localizer = Localizer(cfg.localization, ring=self.ring) if localize else None
+            self.global_map = GlobalMap(cfg.mapping) if build_map else None
         self.excluded: NDArray[np.bool_] = np.zeros(self.ring.count, dtype=np.bool_)
         self.pose_methods = tuple(m for m in POSE_METHODS if m in self.methods)[:1]
         self._pose_set = False
@@ -95,6 +104,8 @@ class CycleProcessor:
     def targets(self) -> list[MapTarget]:
         if self._prior_targets is not None:
             return self._prior_targets
+        if self.coupled is not None:
+            return self.coupled.targets()
         return self.global_map.targets() if self.global_map is not None else []
 
     def set_excluded(self, sensors: Sequence[int]) -> None:
@@ -120,8 +131,12 @@ class CycleProcessor:
                 # recorded odometry is world-aligned at the start (interfaces.md 3)
                 self.reset_pose(start)
             used = [ln for ln in lines if ln.method in self.pose_methods and not ln.pseudo]
+            # coupled SLAM matches against, updates and extends its own targets in step()
             estimate = self.localizer.step(
-                cycle.t, odom if odom is not None else cycle.odom, used, self.targets()
+                cycle.t,
+                odom if odom is not None else cycle.odom,
+                used,
+                None if self.coupled is not None else self.targets(),
             )
         t2 = time.perf_counter()
         if self.global_map is not None and estimate is not None and not estimate.lost:
@@ -140,6 +155,9 @@ class CycleProcessor:
 
     def line_map(self) -> LineMap | None:
         """The map built so far (consolidated), or ``None`` when not building one."""
+        if self.coupled is not None:
+            self.coupled.consolidate()
+            return self.coupled.to_line_map()
         if self.global_map is None:
             return None
         self.global_map.consolidate()

@@ -62,6 +62,7 @@ from sonard.geometry.lines import wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.localization import Localizer
+from sonard.localization.slam import CoupledSlam
 from sonard.mapping.global_map import GlobalMap
 from sonard.mapping.quality import map_quality
 from sonard.maps.model import LineMap
@@ -145,16 +146,19 @@ def extract_all(cfg: SonardConfig, drive: Drive) -> list[list[ExtractedLine]]:
 def run_chain(
     cfg: SonardConfig, drive: Drive, lines: list[list[ExtractedLine]], prior: LineMap | None
 ) -> Run:
-    """Localizer (with the ring: lines moved to the cycle start) → global map in SLAM mode."""
+    """Localizer (with the ring: lines moved to the cycle start) against the prior map, or in
+    SLAM mode CoupledSlam (``localization.slam = "coupled"``) or Localizer → GlobalMap."""
     ring = cfg.sensors.ring()
-    loc = Localizer(cfg.localization, ring=ring)
+    coupled = prior is None and cfg.localization.slam == "coupled"
+    loc = (CoupledSlam(cfg.localization, cfg.mapping, ring=ring) if coupled
+           else Localizer(cfg.localization, ring=ring))
     loc.reset(drive.odom[0])  # recorded odometry is world-aligned at the start
     targets = prior_targets(prior) if prior is not None else None
-    gmap = GlobalMap(cfg.mapping) if prior is None else None
+    gmap = GlobalMap(cfg.mapping) if prior is None and not coupled else None
     poses, matched, lost = [], [], []
     t0 = time.perf_counter()
     for cyc, cyc_lines in zip(drive.cycles, lines, strict=True):
-        tg = targets if targets is not None else gmap.targets() if gmap is not None else []
+        tg = targets if targets is not None else gmap.targets() if gmap is not None else None
         est = loc.step(cyc.t, cyc.odom, [ln for ln in cyc_lines if not ln.pseudo], tg)
         if gmap is not None and not est.lost:
             gmap.integrate(est, loc.deskewed(cyc_lines), cyc.t)  # decoupled SLAM (5.4)
@@ -166,6 +170,9 @@ def run_chain(
     if gmap is not None:
         gmap.consolidate()
         built = gmap.to_line_map()
+    elif isinstance(loc, CoupledSlam):
+        loc.consolidate()
+        built = loc.to_line_map()
     return Run(poses, matched, lost, built, ms)
 
 
@@ -245,6 +252,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--fault", action="append", default=[], help="sim fault, e.g. 5:squinting:10")
     ap.add_argument("--no-slam", action="store_true")
     ap.add_argument(
+        "--slam",
+        choices=("coupled", "decoupled"),
+        help="SLAM strategy (localization.slam; default: the configuration's, coupled)",
+    )
+    ap.add_argument(
         "--pipeline", action="store_true", help="run through sonard.pipeline.CycleProcessor"
     )
     ap.add_argument("--quiet", action="store_true", help="no per-cycle table")
@@ -258,7 +270,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             "odom_heading_bias_rad_per_m": math.radians(args.heading_drift),
         }
     )
-    cfg = base.model_copy(update={"sim": sim_cfg})
+    loc_cfg = base.localization
+    if args.slam:
+        loc_cfg = loc_cfg.model_copy(update={"slam": args.slam})
+    cfg = base.model_copy(update={"sim": sim_cfg, "localization": loc_cfg})
     sc = load_scenario(args.scenario)
     faults = FaultSet.parse(args.fault, cfg.sensors.ring().count) if args.fault else None
     drive = make_drive(sc, cfg, args.loops, args.seed, faults, args.path)
@@ -292,7 +307,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "scenario": sc.name,
         "path": args.path,
         "faults": list(args.fault),
-        "chain": "pipeline" if args.pipeline else "localizer+global_map",
+        "chain": "pipeline" if args.pipeline else "localizer+slam",
+        "slam_strategy": cfg.localization.slam,
         "cycles": len(drive.cycles),
         "distance_m": round(
             sum(

@@ -17,6 +17,16 @@ NonNegFloat = Annotated[float, Field(ge=0.0)]
 
 
 class LocalizationConfig(Section):
+    # SLAM without a prior map (5.4): pose and targets in one state with all cross-covariances
+    # (5.51–5.52, loop closing) or the decoupled strategy (targets never move once placed)
+    slam: Literal["coupled", "decoupled"] = "coupled"
+    # coupled SLAM also estimates the odometry's systematic errors (state after the pose)
+    odom_calibration: bool = True  # translation scale, rotation scale, heading drift per metre
+    odom_scale_std: NonNegFloat = 0.05  # prior σ of the translation scale error (5 %)
+    odom_rot_scale_std: NonNegFloat = 0.02  # prior σ of the rotation scale error
+    odom_heading_bias_std_rad_per_m: NonNegFloat = 0.0524  # prior σ of the drift per metre (3°)
+    odom_calibration_walk_per_m: NonNegFloat = 0.001  # σ of each error's change per √m
+    odom_calibrated_noise_scale: NonNegFloat = 0.5  # Q's motion terms × this when calibrating
     plant: Literal["holonomic", "differential"] = "holonomic"  # XR4000 (5.35) or wheelchair
     wheel_base_m: PosFloat = 0.55  # differential drive: distance between the driven wheels
     gate_chi2: PosFloat = 9.21  # χ²(2 dof) at 99 %, per match

@@ -40,6 +40,11 @@ class MappingConfig(Section):
     - ``extent_stray_m``: a published segment's outermost observed end point is dropped
       when the next one is further than this inside (repeatedly, at most 7 per side): one
       stray echo does not stretch it; 0 = the outermost (6.4.1).
+    - ``promote_observations``: coupled SLAM (``localization.slam``): a candidate line is
+      observed this often before it becomes a target in the state.
+    - ``candidate_ttl_s``: coupled SLAM: a candidate not observed for this long is dropped.
+    - ``max_landmarks``: coupled SLAM: most targets in the state (its size is 6 + 2 × this;
+      the update costs O(size²)); beyond it new walls stay candidates.
     - ``corner_phantoms``: flag short segments that are corner echoes and leave them out of
       the published map (they stay in the map and keep merging); false = 6.5.3 as written.
     - ``corner_max_length_m``: longest segment that can be a corner phantom.
@@ -68,6 +73,9 @@ class MappingConfig(Section):
     hash_cell_m: Annotated[float, Field(gt=0.0)] = 1.0  # spatial hash cell
     consolidate_period_s: Annotated[float, Field(ge=0.0)] = 1.0  # fusion period; 0 = on call
     extent_stray_m: Annotated[float, Field(ge=0.0)] = 0.05  # lone end this far out: dropped
+    promote_observations: Annotated[int, Field(ge=1)] = 3  # coupled: candidate → target
+    candidate_ttl_s: Annotated[float, Field(gt=0.0)] = 10.0  # coupled: unseen candidate dropped
+    max_landmarks: Annotated[int, Field(ge=1)] = 150  # coupled: most targets in the state
     corner_phantoms: bool = True  # unpublish corner phantoms; false = 6.5.3
     corner_max_length_m: Annotated[float, Field(ge=0.0)] = 0.6  # longest corner phantom
     corner_wall_ratio: Annotated[float, Field(ge=1.0)] = 1.25  # walls ≥ this × phantom length

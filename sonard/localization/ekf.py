@@ -55,7 +55,10 @@ class UpdateResult:
 
 
 class PoseEKF:
-    """State x̂ = (x, y, θ) in the world frame and its covariance P (eq. 5.23, 5.7)."""
+    """State x̂ = (x, y, θ, …) in the world frame and its covariance P (eq. 5.23, 5.7).
+
+    The pose comes first; what follows (odometry calibration, SLAM targets) is carried along.
+    """
 
     __slots__ = ("x", "p", "eig_floor")
 
@@ -66,10 +69,21 @@ class PoseEKF:
         self.p = make_spd(np.asarray(p, dtype=np.float64), eig_floor)
 
     def predict(self, x_pred: FloatArray, f_x: FloatArray, q: FloatArray) -> None:
-        """x̂(k+1|k) = f[k, x̂(k|k), u(k)] (5.10), P(k+1|k) = fx P fxᵀ + Q (5.12)."""
-        self.x = np.asarray(x_pred, dtype=np.float64).copy()
-        self.x[2] = wrap_angle(float(self.x[2]))
-        self.p = make_spd(f_x @ self.p @ f_x.T + q, self.eig_floor)
+        """x̂(k+1|k) = f[k, x̂(k|k), u(k)] (5.10), P(k+1|k) = fx P fxᵀ + Q (5.12).
+
+        Only the leading m = len(x_pred) states move (``f_x`` and ``q`` are m×m): states after
+        them (map targets in SLAM) are stationary, so P_mm ← fx P_mm fxᵀ + Q, P_m· ← fx P_m·.
+        """
+        m = int(np.asarray(x_pred).shape[0])
+        x = self.x.copy()
+        x[:m] = x_pred
+        x[2] = wrap_angle(float(x[2]))
+        p = self.p.copy()
+        p[:m, :m] = f_x @ self.p[:m, :m] @ f_x.T + q
+        p[:m, m:] = f_x @ self.p[:m, m:]
+        p[m:, :m] = p[:m, m:].T
+        self.x = x
+        self.p = make_spd(p, self.eig_floor)
 
     def update(
         self,
@@ -82,17 +96,20 @@ class PoseEKF:
         """Update with the stacked measurement ``z`` against its prediction (5.13–5.19).
 
         The covariance uses the Joseph form P = (I − W H) P (I − W H)ᵀ + W R Wᵀ, which equals
-        eq. 5.19 for the optimal gain but stays symmetric positive definite numerically.
+        eq. 5.19 for the optimal gain but stays symmetric positive definite numerically. It is
+        expanded as P − W(HP) − (W(HP))ᵀ + W S Wᵀ, so a state of n (pose, calibration, map
+        targets) costs O(n²·m) for m measurements instead of products of n×n matrices.
         """
         nu = residual(z, z_pred)  # (5.14), angles wrapped by the residual
         r = make_spd(r, self.eig_floor)
-        s = make_spd(h_x @ self.p @ h_x.T + r, self.eig_floor)  # (5.15)
+        hp = h_x @ self.p
+        s = make_spd(hp @ h_x.T + r, self.eig_floor)  # (5.15)
         cho = scipy.linalg.cho_factor(s, lower=True, check_finite=False)
-        ph_t = self.p @ h_x.T
-        gain = scipy.linalg.cho_solve(cho, ph_t.T, check_finite=False).T  # (5.17)
+        gain = scipy.linalg.cho_solve(cho, hp, check_finite=False).T  # P Hᵀ S⁻¹ (5.17)
         nis = float(nu @ scipy.linalg.cho_solve(cho, nu, check_finite=False))
-        self.x = self.x + gain @ nu  # (5.18)
-        self.x[2] = wrap_angle(float(self.x[2]))
-        i_kh = np.eye(self.x.shape[0]) - gain @ h_x
-        self.p = make_spd(i_kh @ self.p @ i_kh.T + gain @ r @ gain.T, self.eig_floor)
+        x = self.x + gain @ nu  # (5.18)
+        x[2] = wrap_angle(float(x[2]))
+        whp = gain @ hp
+        self.x = x
+        self.p = make_spd(self.p - whp - whp.T + gain @ s @ gain.T, self.eig_floor)
         return UpdateResult(nu, s, gain, nis)

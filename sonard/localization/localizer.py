@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from sonard.config.localization import LocalizationConfig
 from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.localization import plant
@@ -33,6 +34,19 @@ TargetsProvider = Callable[[], Sequence[MapTarget]]
 
 def initial_covariance(cfg: LocalizationConfig) -> FloatArray:
     return np.diag(np.square(np.asarray(cfg.initial_std, dtype=np.float64)))
+
+
+def calibration_std(cfg: LocalizationConfig) -> FloatArray:
+    """Prior σ of the odometry corrections (s, r, b)."""
+    return np.array(
+        [cfg.odom_scale_std, cfg.odom_rot_scale_std, cfg.odom_heading_bias_std_rad_per_m]
+    )
+
+
+def corrected_motion(u: FloatArray, c: FloatArray) -> FloatArray:
+    """u' = ((1+s)Δx, (1+s)Δy, (1+r)Δθ + b·d), d = |(Δx, Δy)|, for c = (s, r, b)."""
+    d = math.hypot(float(u[0]), float(u[1]))
+    return np.array([u[0] * (1.0 + c[0]), u[1] * (1.0 + c[0]), u[2] * (1.0 + c[1]) + c[2] * d])
 
 
 class Localizer:
@@ -62,9 +76,23 @@ class Localizer:
             self._fire = None
         self._last_u = np.zeros(3)
         self._last_dt = 0.0
-        self._ekf = PoseEKF(
-            np.asarray(cfg.initial_pose, dtype=np.float64), initial_covariance(cfg), cfg.eig_floor
-        )
+        # odometry calibration c = (s, r, b) after the pose: translation and rotation scale
+        # corrections and a heading drift per metre, u' = ((1+s)Δx, (1+s)Δy, (1+r)Δθ + b·d)
+        self._nc = 3 if cfg.odom_calibration else 0
+        self._o = 3 + self._nc  # size of the pose and calibration block
+        x0 = np.concatenate([np.asarray(cfg.initial_pose, dtype=np.float64), np.zeros(self._nc)])
+        p0 = np.zeros((self._o, self._o))
+        p0[:3, :3] = initial_covariance(cfg)
+        p0[3:, 3:] = np.diag(np.square(calibration_std(cfg)[: self._nc]))
+        self._ekf = PoseEKF(x0, p0, cfg.eig_floor)
+        # with the systematic part in the state only the random part of the odometry error
+        # is process noise: the motion-proportional σ's scaled by odom_calibrated_noise_scale
+        k = cfg.odom_calibrated_noise_scale if self._nc else 1.0
+        self._plant_cfg = cfg.model_copy(update={
+            "trans_noise_frac": k * cfg.trans_noise_frac,
+            "rot_noise_frac": k * cfg.rot_noise_frac,
+            "heading_noise_rad_per_m": k * cfg.heading_noise_rad_per_m,
+        })
         self._last_odom: Pose2 | None = None
         self._last_t: float | None = None
         self._starve_since: float | None = None  # first cycle of the current unmatched run
@@ -80,35 +108,77 @@ class Localizer:
 
     @property
     def cov(self) -> FloatArray:
-        return self._ekf.p.copy()
+        """The 3×3 pose covariance."""
+        out: FloatArray = self._ekf.p[:3, :3].copy()
+        return out
+
+    @property
+    def calibration(self) -> tuple[float, ...]:
+        """The estimated odometry corrections (s, r, b); empty without calibration."""
+        return tuple(float(v) for v in self._ekf.x[3 : self._o])
 
     def reset(self, pose: Pose2, cov: FloatArray | None = None) -> None:
-        """Restart the filter at ``pose`` (covariance from ``initial_std`` when None)."""
-        p = initial_covariance(self.cfg) if cov is None else np.asarray(cov, dtype=np.float64)
-        if p.shape != (3, 3):
-            raise ValueError(f"pose covariance must be 3×3, got {p.shape}")
-        self._ekf = PoseEKF(pose.as_array(), p, self.cfg.eig_floor)
+        """Restart the pose at ``pose`` (covariance from ``initial_std`` when None); the states
+        after it (calibration, SLAM targets) stay, uncorrelated with the new pose."""
+        p3 = initial_covariance(self.cfg) if cov is None else np.asarray(cov, dtype=np.float64)
+        if p3.shape != (3, 3):
+            raise ValueError(f"pose covariance must be 3×3, got {p3.shape}")
+        rest_x, rest_p = self._ekf.x[3:].copy(), self._ekf.p[3:, 3:].copy()
+        n = 3 + rest_x.shape[0]
+        p = np.zeros((n, n))
+        p[:3, :3] = p3
+        p[3:, 3:] = rest_p
+        self._ekf = PoseEKF(np.concatenate([pose.as_array(), rest_x]), p, self.cfg.eig_floor)
         self._starve_since = None
         self._nis_ema = 0.0
         self.last_matches = []
 
     def _predict(self, t: float, odom: Pose2 | None) -> None:
         dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
-        x = self._ekf.x
+        x = self._ekf.x[:3]
         self._last_u = np.zeros(3)
         self._last_dt = dt
         if odom is not None and self._last_odom is not None:
             u = plant.control_from_odometry(self._last_odom, odom)
             if math.hypot(u[0], u[1]) <= self.cfg.max_odom_step_m:
-                pr = plant.predict(x, u, self.cfg)
-                self._ekf.predict(pr.x, pr.f_x, pr.q)
-                self._last_u = u
+                self._last_u = self._predict_motion(u)
             else:  # an odometry reset: no usable motion
                 self._ekf.predict(x, np.eye(3), plant.idle_noise(dt, self.cfg))
         elif self._last_t is not None:
             self._ekf.predict(x, np.eye(3), plant.idle_noise(dt, self.cfg))
         if odom is not None:
             self._last_odom = odom
+
+    def _predict_motion(self, u: FloatArray) -> FloatArray:
+        """Prediction by the plant model for the odometry motion ``u`` corrected by the
+        calibration; ∂f/∂c by central differences. Returns the motion used."""
+        nc = self._nc
+        x3 = self._ekf.x[:3].copy()
+        if nc == 0:
+            pr = plant.predict(x3, u, self.cfg)
+            self._ekf.predict(pr.x, pr.f_x, pr.q)
+            return u
+        c = self._ekf.x[3 : self._o].copy()
+        u_c = corrected_motion(u, c)
+        pr = plant.predict(x3, u_c, self._plant_cfg)
+        f_c = np.empty((3, nc))
+        eps = 1e-6
+        for i in range(nc):
+            dc = np.zeros(nc)
+            dc[i] = eps
+            diff = (plant.transition(x3, corrected_motion(u, c + dc), self.cfg)
+                    - plant.transition(x3, corrected_motion(u, c - dc), self.cfg))
+            diff[2] = wrap_angle(float(diff[2]))
+            f_c[:, i] = diff / (2.0 * eps)
+        a = np.eye(self._o)
+        a[:3, :3] = pr.f_x
+        a[:3, 3:] = f_c
+        q = np.zeros((self._o, self._o))
+        q[:3, :3] = pr.q
+        walk = self.cfg.odom_calibration_walk_per_m
+        q[3:, 3:] = np.eye(nc) * (walk * walk * math.hypot(float(u[0]), float(u[1])))
+        self._ekf.predict(np.concatenate([pr.x, c]), a, q)
+        return u_c
 
     def _fire_offset(self, sensor: int) -> float:
         if self._fire is not None:
@@ -182,30 +252,46 @@ class Localizer:
 
         ``targets`` defaults to the provider given at construction (none: prediction only).
         """
-        self._predict(t, odom)
-        self._deskew_cache = ((), [])
-        given = tuple(lines)
-        lines = self.deskewed(given)
-        self._deskew_cache = (given, list(lines))
-        self._last_t = t
+        lines = self._begin(t, odom, lines)
         if targets is None:
             targets = self._provider() if self._provider is not None else ()
 
         matches: list[Match] = []
-        nis = 0.0
         if lines and targets:
             ta = TargetArrays.from_targets(targets)
             shifts = self.measurement_shifts(lines)
-            matches = match_lines(lines, ta, self.pose, self._ekf.p, self.cfg, shifts)
-            matches = jointly_compatible(matches, self._ekf.p, self.cfg)
+            matches = match_lines(lines, ta, self.pose, self.cov, self.cfg, shifts)
+            matches = jointly_compatible(matches, self.cov, self.cfg)
+        return self._conclude(t, matches, bool(targets), lines)
+
+    def _begin(
+        self, t: float, odom: Pose2 | None, lines: Sequence[ExtractedLine]
+    ) -> list[ExtractedLine]:
+        """Prediction to ``t``; returns ``lines`` moved to the cycle start (:meth:`deskewed`)."""
+        self._predict(t, odom)
+        self._deskew_cache = ((), [])
+        given = tuple(lines)
+        out = self.deskewed(given)
+        self._deskew_cache = (given, list(out))
+        self._last_t = t
+        return out
+
+    def _conclude(
+        self, t: float, matches: list[Match], any_targets: bool, lines: Sequence[ExtractedLine]
+    ) -> PoseEstimate:
+        """The update with ``matches`` (5.47–5.49) and the lost test."""
+        nis = 0.0
         if matches:
             z, zp, h, r = stack(matches)
+            n = self._ekf.x.shape[0]
+            if h.shape[1] < n:  # pose-only Jacobians: the other states are not measured
+                h = np.hstack([h, np.zeros((h.shape[0], n - h.shape[1]))])
             res = self._ekf.update(z, zp, h, r, residual)
             nis = res.nis
             a = self.cfg.nis_smoothing
             self._nis_ema = (1.0 - a) * self._nis_ema + a * nis / z.shape[0]
             self._starve_since = None
-        elif targets and any(not ln.pseudo for ln in lines):
+        elif any_targets and any(not ln.pseudo for ln in lines):
             # lines and targets but no match; cycles without either neither count nor reset
             # (an empty SLAM map or a featureless stretch is dead reckoning, not lost)
             if self._starve_since is None:

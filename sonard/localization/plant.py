@@ -162,6 +162,13 @@ def predict(x: FloatArray, u: FloatArray, cfg: LocalizationConfig) -> PlantPredi
     return predict_holonomic(x, u, cfg)
 
 
+def transition(x: FloatArray, u: FloatArray, cfg: LocalizationConfig) -> FloatArray:
+    """f(x, u) of the plant model selected by ``cfg.plant`` (no Jacobian, no noise)."""
+    if cfg.plant == "differential":
+        return differential_f(x, u)
+    return holonomic_f(x, u)
+
+
 def idle_noise(dt: float, cfg: LocalizationConfig) -> FloatArray:
     """Q for ``dt`` seconds without odometry: a random walk in every coordinate."""
     dt = max(dt, 0.0)

@@ -115,3 +115,43 @@ def test_replay_missing_inputs_exit_2(tmp_path: Path) -> None:
     r = sonard("replay", str(empty), "--config", XR, "--map", str(tmp_path / "nomap.json"))
     assert r.returncode == 2
     assert "nomap.json" in r.stderr
+
+
+def _off_walls(built: Path, prior: Path) -> list[float]:
+    """Per built segment: the larger distance of its two end points from the nearest true
+    sonar-visible wall segment."""
+    import numpy as np
+
+    walls = [s for s in load_map(prior).segments if s.sonar_visible]
+
+    def dist(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+        pa, ba = np.subtract(p, a), np.subtract(b, a)
+        u = float(np.clip(pa @ ba / max(float(ba @ ba), 1e-12), 0.0, 1.0))
+        return float(np.hypot(*(pa - u * ba)))
+
+    out = []
+    for s in load_map(built).segments:
+        out.append(min(max(dist(s.p1, w.p1, w.p2), dist(s.p2, w.p1, w.p2)) for w in walls))
+    return out
+
+
+@pytest.mark.parametrize("strategy", ["coupled", "decoupled"])
+def test_replay_without_map_builds_one(
+    drive: tuple[Path, Path, Path], tmp_path: Path, strategy: str
+) -> None:
+    """SLAM (``localization.slam``): the pose follows the truth and the map lies on the walls."""
+    cycles, truth, prior = drive
+    cfg = tmp_path / "slam.toml"
+    setting = f'[localization]\nslam = "{strategy}"\n'
+    text = Path(XR).read_text().replace("[localization]\n", setting)
+    assert f'slam = "{strategy}"' in text
+    cfg.write_text(text)
+    out, map_out = tmp_path / "res.jsonl", tmp_path / "built.json"
+    r = sonard("replay", str(cycles), "--config", str(cfg), "--out", str(out),
+               "--map-out", str(map_out))
+    assert r.returncode == 0, r.stderr
+    errs = _errors(out, truth)
+    assert math.sqrt(sum(e * e for e in errs) / len(errs)) < 0.05
+    off = _off_walls(map_out, prior)
+    assert len(off) >= 4
+    assert sum(d <= 0.05 for d in off) >= 0.8 * len(off), off

@@ -1,0 +1,474 @@
+"""Coupled SLAM: the pose and the map targets in one state (dissertation 5.4, eq. 5.51–5.52).
+
+The system state is x_s = [x_r, t_1, …, t_n] with the robot pose x_r = (X, Y, Φ) and the
+world-frame target lines t_i = (ρ_i, θ_i); P_s keeps every robot–target and target–target
+cross-covariance (5.52). Re-observing a target therefore also corrects the targets that were
+placed from the same, drifted poses: when the robot comes back to a known wall, the walls it
+mapped on the way move with the pose (loop closing). The decoupled strategy of 5.4 drops
+those cross-covariances and never moves a target once placed (:mod:`sonard.mapping`).
+
+Each cycle (:meth:`CoupledSlam.step`):
+
+1. prediction of the pose block from odometry (5.41–5.43); cross-covariances P_rt ← F P_rt;
+2. matching of the extracted lines with the targets (5.3.1 gates with the marginal target
+   covariances), then per match the full Jacobian H = [∂h/∂x_r, 0 … ∂h/∂t_i … 0] with
+   ∂h/∂t_i = [[σ, σ(X sin θ_i − Y cos θ_i)], [0, 1]] (5.38–5.40 differentiated by the target),
+   the Mahalanobis gate and the joint compatibility test with the full S = H P_s Hᵀ + R;
+3. the stacked update of the whole state (Joseph form, 5.47–5.49);
+4. lines that matched no target go to a pool of *candidates*, merged there by Song & Tang's
+   ``similar`` and Kalman ``merge`` in the world frame (as the decoupled map does); a candidate
+   seen ``promote_observations`` times that is not a corner phantom becomes a target: the
+   state is augmented from this cycle's line z at the pose, t = g(x_r, z),
+   P_tt = G_r P_rr G_rᵀ + G_z R G_zᵀ, P_t· = G_r P_r· (6.2 with the cross terms kept);
+5. every ``consolidate_period_s``: two targets on the same wall (``similar``, and their
+   difference within the χ² gate of its full covariance P_ii + P_jj − P_ij − P_ji) are fused
+   by the constraint t_i − t_j = 0 and one of them removed; corner phantoms are removed.
+
+A target's extent (its end points along the line) is not part of the state: the observed
+end points are kept in the world frame and projected onto the current line (6.4.1, with
+``extent_stray_m``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.localization import LocalizationConfig
+from sonard.config.mapping import MappingConfig
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import Line, wrap_angle, wrap_angles
+from sonard.geometry.pose import Pose2
+from sonard.geometry.ring import SensorRing
+from sonard.localization.ekf import (
+    PoseEKF,
+)
+from sonard.localization.localizer import Localizer
+from sonard.localization.matching import Match, jointly_compatible, match_lines
+from sonard.localization.measurement import TargetArrays
+from sonard.localization.plant import holonomic_jacobian
+from sonard.localization.types import PoseEstimate
+from sonard.mapping.corners import CornerRule, is_corner_phantom
+from sonard.mapping.fusion import (
+    MapLine,
+    along,
+    extent,
+    floor_cov,
+    merge_into,
+    outermost,
+    robust_extent,
+    similar,
+)
+from sonard.mapping.fusion import at as point_at
+from sonard.mapping.transform import jacobian_to_world_wrt_pose, line_to_world
+from sonard.mapping.types import MapTarget
+from sonard.maps.model import LineMap, MapSegment
+
+FloatArray = NDArray[np.float64]
+_CONSTRAINT_VAR = 1e-10  # variance of the "same wall" constraint t_i − t_j = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Landmark:
+    """What the state does not hold of a target: its identity, extent and history."""
+
+    id: int
+    ends: FloatArray  # observed end points (world), the outermost per side (fusion.outermost)
+    extent: FloatArray  # (2, 2): the two of them robust_extent chose when ``ends`` last changed
+    observations: int
+    methods: frozenset[str]
+    first_t: float
+    last_t: float
+
+
+def target_jacobian(target: Line, at: Pose2) -> FloatArray:
+    """∂(ρ̂, θ̂)/∂(ρ_t, θ_t) of the robot-frame prediction of a target seen from ``at``.
+
+    From 5.38–5.40: ρ̂ = σ(ρ_t − X cos θ_t − Y sin θ_t), θ̂ = θ_t − Φ (+π when σ < 0), so
+    ∂ρ̂/∂ρ_t = σ, ∂ρ̂/∂θ_t = σ(X sin θ_t − Y cos θ_t), ∂θ̂/∂θ_t = 1.
+    """
+    c, s = math.cos(target.theta), math.sin(target.theta)
+    sign = -1.0 if target.rho - at.x * c - at.y * s < 0.0 else 1.0
+    return np.array([[sign, sign * (at.x * s - at.y * c)], [0.0, 1.0]])
+
+
+def world_line_jacobians(line_r: Line, at: Pose2) -> tuple[Line, FloatArray, FloatArray]:
+    """World line of a robot-frame line seen from ``at``, ∂/∂pose (2×3) and ∂/∂line (2×2)."""
+    line_w, _ = line_r.to_world(at)
+    tw = line_r.theta + at.theta
+    g_z = np.array([[1.0, -at.x * math.sin(tw) + at.y * math.cos(tw)], [0.0, 1.0]])
+    if line_r.rho + at.x * math.cos(tw) + at.y * math.sin(tw) < 0.0:
+        g_z[0] = -g_z[0]
+    return line_w, jacobian_to_world_wrt_pose(line_r, at), g_z
+
+
+class CoupledSlam(Localizer):
+    """Pose and line map in one EKF (module docstring); pure, one instance per robot."""
+
+    def __init__(
+        self,
+        cfg: LocalizationConfig,
+        mapping: MappingConfig | None = None,
+        *,
+        ring: SensorRing | None = None,
+        fire_offsets_s: Sequence[float] | None = None,
+    ) -> None:
+        super().__init__(cfg, None, ring=ring, fire_offsets_s=fire_offsets_s)
+        self.mapping = mapping or MappingConfig()
+        self._marks: list[Landmark] = []
+        self._pool: list[MapLine] = []
+        self._next_id = 0
+        self._last_maintain: float | None = None
+        self.revision = 0  # bumps whenever the map changes
+
+    # ------------------------------------------------------------------ state views
+
+    @property
+    def state_size(self) -> int:
+        return int(self._ekf.x.shape[0])
+
+    def __len__(self) -> int:
+        return len(self._marks)
+
+    def _line(self, k: int) -> Line:
+        x = self._ekf.x
+        i = self._o + 2 * k
+        return Line(float(x[i]), float(x[i + 1]))
+
+    def _block(self, k: int) -> FloatArray:
+        i = self._o + 2 * k
+        out: FloatArray = self._ekf.p[i : i + 2, i : i + 2].copy()
+        return out
+
+    def _extent(self, k: int) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The chosen end points projected onto the current line (which moves every update;
+        which end points are strays hardly changes with it, so they are chosen only when
+        the end points change)."""
+        line = self._line(k)
+        s_lo, s_hi = along(line, self._marks[k].extent)
+        return point_at(line, float(s_lo)), point_at(line, float(s_hi))
+
+    def _chosen(self, line: Line, ends: FloatArray) -> FloatArray:
+        return np.array(robust_extent(line, ends, self.mapping.extent_stray_m))
+
+    def map_lines(self) -> list[MapLine]:
+        """The targets as map segments (marginal covariance, robust extent)."""
+        out = []
+        for k, lm in enumerate(self._marks):
+            ln = self._line(k)
+            q1, q2 = self._extent(k)
+            out.append(MapLine(
+                id=lm.id, rho=ln.rho, theta=ln.theta, cov=self._block(k), p1=q1, p2=q2,
+                observations=lm.observations, methods=lm.methods, first_t=lm.first_t,
+                last_t=lm.last_t, ext=lm.ends,
+            ))
+        return out
+
+    def published(self) -> list[MapLine]:
+        """Targets at least ``min_length_m`` long (every target was seen often enough)."""
+        return [m for m in self.map_lines() if m.length >= self.mapping.min_length_m]
+
+    def targets(self) -> list[MapTarget]:
+        return [
+            MapTarget(id=m.id, line=m.line, p1=m.p1, p2=m.p2, cov=m.cov,
+                      observations=m.observations)
+            for m in self.published()
+        ]
+
+    def to_line_map(self) -> LineMap:
+        """The map (round-trips through the map file, readable back as a prior map)."""
+        out = []
+        for m in self.published():
+            assert m.cov is not None
+            out.append(MapSegment(
+                p1=m.p1, p2=m.p2,
+                cov=((float(m.cov[0, 0]), float(m.cov[0, 1])),
+                     (float(m.cov[1, 0]), float(m.cov[1, 1]))),
+                observations=m.observations, source="+".join(sorted(m.methods)),
+                extra={"rho_m": m.rho, "theta_rad": m.theta},
+            ))
+        return LineMap(tuple(out))
+
+    # ------------------------------------------------------------------ filter
+
+    def reset(self, pose: Pose2, cov: FloatArray | None = None) -> None:
+        """Restart the pose at ``pose``; the targets stay, uncorrelated with the new pose.
+
+        With no targets yet the pose *defines* the map frame: its covariance is then zero
+        (``initial_std`` would only add a common uncertainty to every target, which makes the
+        gates loose and is never observable).
+        """
+        if cov is None and not self._marks:
+            cov = np.zeros((3, 3))
+        super().reset(pose, cov)
+
+    def step(
+        self,
+        t: float,
+        odom: Pose2 | None,
+        lines: Sequence[ExtractedLine],
+        targets: Sequence[MapTarget] | None = None,
+    ) -> PoseEstimate:
+        """One cycle: prediction, matching, update of pose and map, new candidates and targets.
+
+        ``targets`` is ignored: the targets are the filter's own.
+        """
+        lines = self._begin(t, odom, lines)
+        shifts = self.measurement_shifts(lines)
+        matches = self._match(lines, shifts)
+        estimate = self._conclude(t, matches, bool(self._marks), lines)
+        self._normalize()
+        if matches:
+            self._observed(lines, shifts, matches, t)
+        if not estimate.lost:
+            taken = {m.line_index for m in matches}
+            self._explore(lines, shifts, taken, t)
+        if self._last_maintain is None:
+            self._last_maintain = t
+        elif t - self._last_maintain >= self.mapping.consolidate_period_s:
+            self.consolidate(t)
+        return estimate
+
+    def _match(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2]) -> list[Match]:
+        """Gated matches with full-state Jacobians and R = the line's covariance only."""
+        n = len(self._marks)
+        if n == 0 or not lines:
+            return []
+        pubs = self.map_lines()
+        ta = TargetArrays(
+            rho=np.array([m.rho for m in pubs]), theta=np.array([m.theta for m in pubs]),
+            p1=np.array([m.p1 for m in pubs]).reshape(n, 2),
+            p2=np.array([m.p2 for m in pubs]).reshape(n, 2),
+            cov=np.array([m.cov for m in pubs]).reshape(n, 2, 2),
+        )
+        pose = self.pose
+        cand = match_lines(lines, ta, pose, self._ekf.p[:3, :3], self.cfg, shifts)
+        x, p, dim = self._ekf.x, self._ekf.p, self.state_size
+        out = []
+        for m in cand:
+            j = m.target_index
+            at = pose.compose(shifts[m.line_index])
+            it = self._o + 2 * j
+            h = np.zeros((2, dim))
+            h[:, :3] = m.h
+            h[:, it : it + 2] = target_jacobian(Line(float(x[it]), float(x[it + 1])), at)
+            r = np.asarray(lines[m.line_index].cov, dtype=np.float64)
+            cols = [*range(self._o), it, it + 1]
+            hs = h[:, cols]
+            s_mat = hs @ p[np.ix_(cols, cols)] @ hs.T + r
+            nu = np.array([m.z[0] - m.z_pred[0], wrap_angle(float(m.z[1] - m.z_pred[1]))])
+            try:
+                d2 = float(nu @ np.linalg.solve(s_mat, nu))
+            except np.linalg.LinAlgError:
+                continue
+            if not d2 <= self.cfg.gate_chi2:
+                continue
+            out.append(Match(m.line_index, j, m.z, m.z_pred, h, r, d2))
+        return jointly_compatible(out, p, self.cfg)
+
+    def _normalize(self) -> None:
+        """Target lines back to ρ ≥ 0, θ in (−π, π]; a flip negates that ρ's row and column."""
+        x = self._ekf.x
+        o = self._o
+        if x.shape[0] <= o:
+            return
+        rho = x[o::2]
+        neg = np.flatnonzero(rho < 0.0)
+        if neg.size:
+            idx = o + 2 * neg
+            x[idx] = -x[idx]
+            x[idx + 1] += math.pi
+            p = self._ekf.p
+            p[idx, :] = -p[idx, :]
+            p[:, idx] = -p[:, idx]
+        x[o + 1 :: 2] = wrap_angles(x[o + 1 :: 2])
+
+    def _observed(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2],
+                  matches: Sequence[Match], t: float) -> None:
+        """Matched targets: end points, counts and methods after the update."""
+        pose = self.pose
+        for m in matches:
+            ln = lines[m.line_index]
+            k = m.target_index
+            lm = self._marks[k]
+            line_w = self._line(k)
+            ends = line_w.project(pose.compose(shifts[m.line_index]).to_world(
+                np.array([ln.p1, ln.p2], dtype=np.float64)))
+            ext = outermost(line_w, np.vstack([lm.ends, ends]))
+            self._marks[k] = replace(lm, ends=ext, extent=self._chosen(line_w, ext),
+                                     observations=lm.observations + 1,
+                                     methods=lm.methods | {ln.method}, last_t=t)
+        self.revision += 1
+
+    # ------------------------------------------------------------------ new targets
+
+    def _explore(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2],
+                 taken: set[int], t: float) -> None:
+        """Unmatched lines into the candidate pool; confirmed candidates become targets."""
+        cfg = self.mapping
+        floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
+        pose, pose_cov = self.pose, self.cov
+        walls: list[MapLine] | None = None
+        for i, ln in enumerate(lines):
+            if i in taken or ln.pseudo:
+                continue
+            cov_r = np.asarray(ln.cov, dtype=np.float64)
+            ends_r = np.array([ln.p1, ln.p2], dtype=np.float64)
+            if (cov_r.shape != (2, 2) or not np.all(np.isfinite(cov_r))
+                    or not np.all(np.isfinite(ends_r))):
+                continue
+            at = pose.compose(shifts[i])
+            line_w, cov_w = line_to_world(ln.line, cov_r, at, pose_cov)
+            cov_w = floor_cov(cov_w, *floor)
+            ends = line_w.project(at.to_world(ends_r))
+            if walls is None:
+                walls = self.map_lines()
+            if any(similar(w, line_w, cov_w, ends, cfg.rho_step_m, cfg.theta_step_rad,
+                           cfg.max_gap_m, cfg.merge_gate_chi2) is not None for w in walls):
+                continue  # along a target but gated out: not a new wall
+            best: tuple[float, int] | None = None
+            for k, c in enumerate(self._pool):
+                score = similar(c, line_w, cov_w, ends, cfg.rho_step_m, cfg.theta_step_rad,
+                                cfg.max_gap_m, cfg.merge_gate_chi2)
+                if score is not None and (best is None or score < best[0]):
+                    best = (score, k)
+            methods = frozenset({ln.method})
+            if best is None:
+                q1, q2 = extent(line_w, ends)
+                self._pool.append(MapLine(
+                    id=-1, rho=line_w.rho, theta=line_w.theta, cov=cov_w, p1=q1, p2=q2,
+                    observations=1, methods=methods, first_t=t, last_t=t, ext=ends,
+                ))
+                continue
+            k = best[1]
+            c = merge_into(self._pool[k], line_w.rho, line_w.theta, cov_w, ends, 1, methods,
+                           t, floor)
+            self._pool[k] = c
+            if (c.observations >= cfg.promote_observations and c.length >= cfg.min_length_m
+                    and len(self._marks) < cfg.max_landmarks
+                    and not is_corner_phantom(c, walls, self._corner_rule())):
+                del self._pool[k]
+                self._augment(ln, cov_r, at, shifts[i], c, t)
+                walls = None
+
+    def _augment(self, ln: ExtractedLine, cov_r: FloatArray, at: Pose2, shift: Pose2,
+                 cand: MapLine, t: float) -> None:
+        """A new target from the line ``ln`` seen at ``at`` (= pose ⊕ shift), cross terms kept."""
+        line_w, g_at, g_z = world_line_jacobians(ln.line, at)
+        g_r = g_at @ holonomic_jacobian(self._ekf.x[:3], shift.as_array())
+        x, p = self._ekf.x, self._ekf.p
+        n = x.shape[0]
+        p_xt = p[:, :3] @ g_r.T  # (n, 2)
+        p_tt = g_r @ p[:3, :3] @ g_r.T + g_z @ cov_r @ g_z.T
+        big = np.zeros((n + 2, n + 2))
+        big[:n, :n] = p
+        big[:n, n:] = p_xt
+        big[n:, :n] = p_xt.T
+        big[n:, n:] = 0.5 * (p_tt + p_tt.T)
+        x_new = np.concatenate([x, [line_w.rho, line_w.theta]])
+        self._ekf = PoseEKF(x_new, big, self.cfg.eig_floor)
+        ends = outermost(line_w, cand.end_points)
+        self._marks.append(Landmark(
+            id=self._next_id, ends=ends, extent=self._chosen(line_w, ends),
+            observations=cand.observations,
+            methods=cand.methods, first_t=cand.first_t, last_t=t,
+        ))
+        self._next_id += 1
+        self.revision += 1
+
+    # ------------------------------------------------------------------ maintenance
+
+    def _corner_rule(self) -> CornerRule:
+        c = self.mapping
+        return CornerRule(c.corner_max_length_m, c.corner_wall_ratio, c.corner_reach_m,
+                          c.corner_line_tol_m, c.corner_radius_m, c.corner_min_angle_rad)
+
+    def consolidate(self, t: float | None = None) -> None:
+        """Same-wall targets fused, corner phantoms removed, stale candidates dropped."""
+        now = self._last_t if t is None else t
+        if now is None:
+            return
+        self._last_maintain = now
+        cfg = self.mapping
+        self._pool = [c for c in self._pool if now - c.last_t <= cfg.candidate_ttl_s]
+        while self._fuse_one():
+            pass
+        if cfg.corner_phantoms:
+            rule = self._corner_rule()
+            lines = self.map_lines()
+            gone = [k for k, m in enumerate(lines) if m.length <= rule.max_length_m
+                    and is_corner_phantom(m, lines, rule)]
+            for k in reversed(gone):
+                self._remove(k)
+
+    def _fuse_one(self) -> bool:
+        """Fuse the first pair of targets that lie on the same wall; True when one was."""
+        cfg = self.mapping
+        lines = self.map_lines()
+        if len(lines) < 2:
+            return False
+        # cheap prefilter over all pairs: nearly parallel, facing the same way, and each
+        # midpoint near the other's line
+        th = np.array([m.theta for m in lines])
+        rho = np.array([m.rho for m in lines])
+        mid = np.array([m.midpoint for m in lines])
+        dth = np.abs(wrap_angles(th[:, None] - th[None, :]))
+        off = np.abs(mid[None, :, 0] * np.cos(th)[:, None] + mid[None, :, 1] * np.sin(th)[:, None]
+                     - rho[:, None])  # off[i, j]: midpoint j from line i
+        near = (dth < 3.0 * cfg.theta_step_rad) & (off < cfg.rho_step_m) & (off.T < cfg.rho_step_m)
+        p = self._ekf.p
+        for i, j in zip(*np.nonzero(np.triu(near, 1)), strict=True):
+            a, b = lines[int(i)], lines[int(j)]
+            assert b.cov is not None
+            ends = np.array([b.p1, b.p2])
+            if similar(a, b.line, b.cov, ends, cfg.rho_step_m, cfg.theta_step_rad,
+                       cfg.max_gap_m, 0.0) is None:
+                continue
+            ia, ib = self._o + 2 * int(i), self._o + 2 * int(j)
+            d = np.array([a.rho - b.rho, wrap_angle(a.theta - b.theta)])
+            c = (p[ia:ia + 2, ia:ia + 2] + p[ib:ib + 2, ib:ib + 2]
+                 - p[ia:ia + 2, ib:ib + 2] - p[ib:ib + 2, ia:ia + 2])
+            try:
+                d2 = float(d @ np.linalg.solve(c, d))
+            except np.linalg.LinAlgError:
+                continue
+            if cfg.merge_gate_chi2 > 0.0 and not d2 <= cfg.merge_gate_chi2:
+                continue
+            self._constrain_same(int(i), int(j))
+            return True
+        return False
+
+    def _constrain_same(self, i: int, j: int) -> None:
+        """Fuse target j into target i by the constraint t_i − t_j = 0, then remove j."""
+        dim = self.state_size
+        ia, ib = self._o + 2 * i, self._o + 2 * j
+        h = np.zeros((2, dim))
+        h[0, ia], h[1, ia + 1] = 1.0, 1.0
+        h[0, ib], h[1, ib + 1] = -1.0, -1.0
+        x = self._ekf.x
+        zp = np.array([x[ia] - x[ib], wrap_angle(float(x[ia + 1] - x[ib + 1]))])
+        self._ekf.update(np.zeros(2), zp, h, np.eye(2) * _CONSTRAINT_VAR,
+                         lambda z, z_pred: np.asarray(z - z_pred, dtype=np.float64))
+        self._normalize()
+        a, b = self._marks[i], self._marks[j]
+        line = self._line(i)
+        ends = outermost(line, np.vstack([a.ends, b.ends]))
+        self._marks[i] = replace(
+            a, ends=ends, extent=self._chosen(line, ends),
+            observations=a.observations + b.observations, methods=a.methods | b.methods,
+            first_t=min(a.first_t, b.first_t), last_t=max(a.last_t, b.last_t),
+        )
+        self._remove(j)
+
+    def _remove(self, k: int) -> None:
+        """Marginalise target k out of the state (drop its rows and columns)."""
+        keep = np.ones(self.state_size, dtype=np.bool_)
+        keep[self._o + 2 * k : self._o + 2 * k + 2] = False
+        self._ekf = PoseEKF(self._ekf.x[keep], self._ekf.p[np.ix_(keep, keep)],
+                                 self.cfg.eig_floor)
+        del self._marks[k]
+        self.revision += 1
