@@ -1,7 +1,7 @@
 """Localization bench: the simulated office drive with drifting odometry (issue #6).
 
     python tools/bench_localization.py [--loops 3] [--seed 1] [--scenario office]
-                                       [--path drive|tour] [--quiet]
+                                       [--path drive|tour] [--slam coupled|decoupled] [--quiet]
 
 Cycles come from the scenario's drive (``--path``: ``drive``, the default, or another named
 drive of the scenario such as the office ``tour`` that visits the whole room;
@@ -37,8 +37,9 @@ drive lets the sonar see: on the office drive 6.5 m of the 24.3 m of walls are o
 (the rest is beyond 2 m of every sensor, behind the rack or the movable wall, or faces
 away), so ``mapped_share_total`` stays near 0.27 however good the map is (a little more
 than 6.5 / 24.3: the beams also catch wall points slightly off the sensors' perpendiculars).
-Both are printed. ``--path tour`` drives the whole office (19.4 m observable); there the SLAM
-map misses the goals, by the pose drift while exploring (docs/mapping.md, "The office tour").
+Both are printed. ``--path tour`` drives the whole office (19.4 m observable; docs/mapping.md,
+"The office tour"): the coupled SLAM (``--slam coupled``, the default) meets the goals there,
+the decoupled strategy (``--slam decoupled``) does not.
 """
 
 from __future__ import annotations

@@ -86,8 +86,9 @@ class Localizer:
         p0[3:, 3:] = np.diag(np.square(calibration_std(cfg)[: self._nc]))
         self._ekf = PoseEKF(x0, p0, cfg.eig_floor)
         # with the systematic part in the state only the random part of the odometry error
-        # is process noise: the motion-proportional σ's scaled by odom_calibrated_noise_scale
-        k = cfg.odom_calibrated_noise_scale if self._nc else 1.0
+        # is process noise: the variances of the motion-proportional terms scaled by
+        # odom_calibrated_noise_scale (their σ's by its square root)
+        k = math.sqrt(cfg.odom_calibrated_noise_scale) if self._nc else 1.0
         self._plant_cfg = cfg.model_copy(update={
             "trans_noise_frac": k * cfg.trans_noise_frac,
             "rot_noise_frac": k * cfg.rot_noise_frac,

@@ -1,15 +1,17 @@
 """Coupled SLAM: the pose and the map targets in one state (dissertation 5.4, eq. 5.51–5.52).
 
-The system state is x_s = [x_r, t_1, …, t_n] with the robot pose x_r = (X, Y, Φ) and the
-world-frame target lines t_i = (ρ_i, θ_i); P_s keeps every robot–target and target–target
-cross-covariance (5.52). Re-observing a target therefore also corrects the targets that were
-placed from the same, drifted poses: when the robot comes back to a known wall, the walls it
-mapped on the way move with the pose (loop closing). The decoupled strategy of 5.4 drops
-those cross-covariances and never moves a target once placed (:mod:`sonard.mapping`).
+The system state is x_s = [x_r, c, t_1, …, t_n] with the robot pose x_r = (X, Y, Φ), the
+odometry calibration c (:class:`~sonard.localization.localizer.Localizer`, empty when off)
+and the world-frame target lines t_i = (ρ_i, θ_i); P_s keeps every robot–target and
+target–target cross-covariance (5.52). Re-observing a target therefore also corrects the
+targets that were placed from the same, drifted poses: when the robot comes back to a known
+wall, the walls it mapped on the way move with the pose (loop closing). The decoupled
+strategy of 5.4 drops those cross-covariances and never moves a target once placed
+(:mod:`sonard.mapping`).
 
 Each cycle (:meth:`CoupledSlam.step`):
 
-1. prediction of the pose block from odometry (5.41–5.43); cross-covariances P_rt ← F P_rt;
+1. prediction of the pose block from the calibrated odometry (5.41–5.43); P_rt ← F P_rt;
 2. matching of the extracted lines with the targets (5.3.1 gates with the marginal target
    covariances), then per match the full Jacobian H = [∂h/∂x_r, 0 … ∂h/∂t_i … 0] with
    ∂h/∂t_i = [[σ, σ(X sin θ_i − Y cos θ_i)], [0, 1]] (5.38–5.40 differentiated by the target),
@@ -83,6 +85,10 @@ class Landmark:
     methods: frozenset[str]
     first_t: float
     last_t: float
+
+
+def _positive_definite(c: FloatArray) -> bool:
+    return bool(c[0, 0] > 0.0 and c[0, 0] * c[1, 1] - c[0, 1] * c[1, 0] > 0.0)
 
 
 def target_jacobian(target: Line, at: Pose2) -> FloatArray:
@@ -230,7 +236,8 @@ class CoupledSlam(Localizer):
         if self._last_maintain is None:
             self._last_maintain = t
         elif t - self._last_maintain >= self.mapping.consolidate_period_s:
-            self.consolidate(t)
+            self.consolidate(t)  # a fusion of two targets also moves the pose
+            estimate = replace(estimate, pose=self.pose, cov=self.cov)
         return estimate
 
     def _match(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2]) -> list[Match]:
@@ -319,8 +326,8 @@ class CoupledSlam(Localizer):
             cov_r = np.asarray(ln.cov, dtype=np.float64)
             ends_r = np.array([ln.p1, ln.p2], dtype=np.float64)
             if (cov_r.shape != (2, 2) or not np.all(np.isfinite(cov_r))
-                    or not np.all(np.isfinite(ends_r))):
-                continue
+                    or not np.all(np.isfinite(ends_r)) or not _positive_definite(cov_r)):
+                continue  # a target must not start from a line without a usable covariance
             at = pose.compose(shifts[i])
             line_w, cov_w = line_to_world(ln.line, cov_r, at, pose_cov)
             cov_w = floor_cov(cov_w, *floor)

@@ -27,7 +27,8 @@ def frame(seq: int, paths: int = 20) -> bytes:
     return encode_raw(seq, 1000 * seq, 24, 0xFFFFFF, 1, recs)
 
 
-async def wait_for(pred: Callable[[], bool], within: float = 5.0) -> None:
+async def wait_for(pred: Callable[[], bool], within: float = 15.0) -> None:
+    """Poll ``pred``; ``within`` is a bound, not a delay (generous for a loaded CI machine)."""
     t0 = time.monotonic()
     while not pred():
         if time.monotonic() - t0 > within:

@@ -252,6 +252,18 @@ def test_a_corner_phantom_does_not_become_a_target() -> None:
     assert all(m.length > 1.0 for m in slam.map_lines())
 
 
+def test_a_line_without_a_usable_covariance_does_not_become_a_target() -> None:
+    slam = _slam()
+    at = Pose2(0.0, 0.0, 0.0)
+    good = _piece(1.0, -1.0, 1.0, at)
+    bad = ExtractedLine("tr", *_vertical(1.5, -1.0, 1.0, at))
+    bad = ExtractedLine(bad.method, bad.line, np.diag([-1e-4, 1e-4]), bad.p1, bad.p2)
+    for k in range(3 * slam.mapping.promote_observations):
+        slam.step(0.25 * k, at, [good, bad])
+    assert len(slam) == 1
+    assert abs(math.sin(slam.map_lines()[0].theta)) > 0.99  # the wall y = 1
+
+
 def _vertical(x: float, y1: float, y2: float, pose: Pose2) -> tuple:
     seg = Segment.from_points((x, y1), (x, y2)).transformed(pose.inverse())
     return seg.line, np.diag([1e-4, 1e-4]), seg.p1, seg.p2
@@ -310,7 +322,8 @@ def test_covariance_stays_spd_over_random_steps() -> None:
             lines.append(ExtractedLine("tr", Line.normalized(float(rng.uniform(0.3, 2.0)),
                                                              float(rng.uniform(-3, 3))),
                                        np.diag([1e-3, 1e-3]), (0.5, -0.2), (0.5, 0.2)))
-        slam.step(t, odom, lines)
+        est = slam.step(t, odom, lines)
+        assert est.pose == slam.pose  # also after a fusion that moved it (consolidate)
         t += 0.25
         if k % 500 == 499:
             slam.reset(truth)
