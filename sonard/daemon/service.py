@@ -592,8 +592,20 @@ class Daemon:
             "lines": len(rec.get("lines") or []),
             "pose": rec.get("pose"),
             "map_segments": len(self._map_snapshot.get("segments", [])),
+            "localization": self._localization_status(),
             "bad_input": dict(self.validator.rejected),
         }
+
+    def _localization_status(self) -> dict[str, Any] | None:
+        """The filter's mode and its odometry calibration (a drifting wheel shows here)."""
+        proc = self.processor
+        if proc is None or proc.localizer is None:
+            return None
+        mode = f"{proc.cfg.localization.slam}_slam" if proc.slam else "prior_map"
+        cal = proc.localizer.calibration  # a tuple read at once; the worker replaces the state
+        odom = None if len(cal) != 3 else {
+            "trans_scale": cal[0], "rot_scale": cal[1], "heading_drift_rad_per_m": cal[2]}
+        return {"mode": mode, "odom_calibration": odom}
 
     def status_line(self, s: dict[str, Any]) -> str:
         pose = s.get("pose")

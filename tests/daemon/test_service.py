@@ -124,6 +124,10 @@ async def test_cycles_published_in_order_with_status_and_notify(
         assert st["cycles"]["processed"] == 20
         assert st["cycles"]["dropped"] == 0
         assert st["latency_ms"]["p99"] is not None
+        assert st["localization"]["mode"] == "coupled_slam"  # no prior map
+        cal = st["localization"]["odom_calibration"]
+        assert set(cal) == {"trans_scale", "rot_scale", "heading_drift_rad_per_m"}
+        assert all(abs(v) < 0.5 for v in cal.values())
         sent = [m for m in msgs if not m.startswith("STATUS=")]
         ready = [k for k, m in enumerate(sent) if m.startswith("READY=1")]
         assert len(ready) == 1
