@@ -28,7 +28,9 @@ error table and, as the last line, one JSON object:
   - ``mapped_share_total`` = ``mapped_total_m`` / ``true_m``, the whole sonar-visible true
     wall length of the map, seen or not;
   - ``spurious_share`` = ``spurious_m`` / ``built_m``, the built map's length.
-- ``goals_met``: the prior-map goals; ``slam_goals_met``: the SLAM map goals.
+- ``goals_met``: the prior-map goals; ``slam_goals_met``: the SLAM map goals on the observable
+  length; ``slam_goals_met_total``: the same on the whole true wall length (``mapped_share_total``;
+  met by the office tour, which passes within reach of nearly every wall, not by the short drive).
 
 Goals: prior map position RMS ≤ 0.03 m and heading RMS ≤ 1.5°; SLAM ``mapped_share`` ≥ 0.80
 and ``spurious_share`` ≤ 0.10. The issue asks for "≥ 80 % of the true wall length mapped";
@@ -340,6 +342,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         assert isinstance(sq, dict)
         out["slam_goals_met"] = bool(
             sq.get("mapped_share", 0.0) >= SLAM_MAPPED_MIN
+            and sq.get("spurious_share", 1.0) <= SLAM_SPURIOUS_MAX
+        )
+        # the issue's words taken literally: of all true wall length, seen or not
+        out["slam_goals_met_total"] = bool(
+            sq.get("mapped_share_total", 0.0) >= SLAM_MAPPED_MIN
             and sq.get("spurious_share", 1.0) <= SLAM_SPURIOUS_MAX
         )
     print(json.dumps(out))

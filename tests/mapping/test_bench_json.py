@@ -31,3 +31,5 @@ def test_bench_reports_observable_and_total_shares() -> None:
     assert slam["mapped_total_m"] >= slam["mapped_m"]
     assert d["slam_goals_met"] == (slam["mapped_share"] >= 0.8
                                    and slam["spurious_share"] <= 0.1)
+    assert d["slam_goals_met_total"] == (slam["mapped_share_total"] >= 0.8
+                                         and slam["spurious_share"] <= 0.1)
