@@ -19,8 +19,9 @@ NonNegFloat = Annotated[float, Field(ge=0.0)]
 class LocalizationConfig(Section):
     # SLAM without a prior map (5.4): pose and targets in one state with all cross-covariances
     # (5.51–5.52, loop closing) or the decoupled strategy (targets never move once placed)
-    slam: Literal["coupled", "decoupled"] = "coupled"
-    # coupled SLAM also estimates the odometry's systematic errors (state after the pose)
+    slam: Literal["coupled", "decoupled"] = "coupled"  # no prior map: 5.51–5.52 or 5.4 decoupled
+    # the filter also estimates the odometry's systematic errors, in every mode (state after
+    # the pose)
     odom_calibration: bool = True  # translation scale, rotation scale, heading drift per metre
     odom_scale_std: NonNegFloat = 0.05  # prior σ of the translation scale error (5 %)
     odom_rot_scale_std: NonNegFloat = 0.02  # prior σ of the rotation scale error

@@ -43,7 +43,8 @@ class MappingConfig(Section):
     - ``promote_observations``: coupled SLAM (``localization.slam``): a candidate line is
       observed this often before it becomes a target in the state.
     - ``candidate_ttl_s``: coupled SLAM: a candidate not observed for this long is dropped.
-    - ``max_landmarks``: coupled SLAM: most targets in the state (its size is 6 + 2 × this;
+    - ``max_landmarks``: coupled SLAM: most targets in the state (its size is 6 + 2 × this
+      with the odometry calibration, 3 + 2 × this without;
       the update costs O(size²)); beyond it new walls stay candidates.
     - ``corner_phantoms``: flag short segments that are corner echoes and leave them out of
       the published map (they stay in the map and keep merging); false = 6.5.3 as written.

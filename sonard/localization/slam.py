@@ -233,9 +233,10 @@ class CoupledSlam(Localizer):
         if not estimate.lost:
             taken = {m.line_index for m in matches}
             self._explore(lines, shifts, taken, t)
+        period = self.mapping.consolidate_period_s
         if self._last_maintain is None:
             self._last_maintain = t
-        elif t - self._last_maintain >= self.mapping.consolidate_period_s:
+        elif period > 0.0 and t - self._last_maintain >= period:  # 0: only when called
             self.consolidate(t)  # a fusion of two targets also moves the pose
             estimate = replace(estimate, pose=self.pose, cov=self.cov)
         return estimate
