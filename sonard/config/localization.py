@@ -27,7 +27,8 @@ class LocalizationConfig(Section):
     odom_rot_scale_std: NonNegFloat = 0.02  # prior σ of the rotation scale error
     odom_heading_bias_std_rad_per_m: NonNegFloat = 0.0524  # prior σ of the drift per metre (3°)
     odom_calibration_walk_per_m: NonNegFloat = 0.001  # σ of each error's change per √m
-    odom_calibrated_noise_scale: NonNegFloat = 0.25  # variance of Q's motion terms × this
+    odom_calibrated_noise_scale: NonNegFloat = 1.0  # variance of Q's motion terms × this
+    slam_calibrated_noise_scale: NonNegFloat = 0.25  # the same in coupled SLAM
     plant: Literal["holonomic", "differential"] = "holonomic"  # XR4000 (5.35) or wheelchair
     wheel_base_m: PosFloat = 0.55  # differential drive: distance between the driven wheels
     gate_chi2: PosFloat = 9.21  # χ²(2 dof) at 99 %, per match

@@ -87,8 +87,8 @@ class Localizer:
         self._ekf = PoseEKF(x0, p0, cfg.eig_floor)
         # with the systematic part in the state only the random part of the odometry error
         # is process noise: the variances of the motion-proportional terms scaled by
-        # odom_calibrated_noise_scale (their σ's by its square root)
-        k = math.sqrt(cfg.odom_calibrated_noise_scale) if self._nc else 1.0
+        # _calibrated_noise_scale() (their σ's by its square root)
+        k = math.sqrt(self._calibrated_noise_scale()) if self._nc else 1.0
         self._plant_cfg = cfg.model_copy(update={
             "trans_noise_frac": k * cfg.trans_noise_frac,
             "rot_noise_frac": k * cfg.rot_noise_frac,
@@ -101,6 +101,9 @@ class Localizer:
         # (lines given to the last step, their deskewed versions): the map gets the same ones
         self._deskew_cache: tuple[tuple[ExtractedLine, ...], list[ExtractedLine]] = ((), [])
         self.last_matches: list[Match] = []
+
+    def _calibrated_noise_scale(self) -> float:
+        return self.cfg.odom_calibrated_noise_scale
 
     @property
     def pose(self) -> Pose2:

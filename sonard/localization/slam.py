@@ -131,6 +131,11 @@ class CoupledSlam(Localizer):
         self._last_maintain: float | None = None
         self.revision = 0  # bumps whenever the map changes
 
+    def _calibrated_noise_scale(self) -> float:
+        # the map's frame is unobservable: a filter that trusts the calibrated odometry less
+        # lets the whole map turn with the heading (docs/localization.md, SLAM)
+        return self.cfg.slam_calibrated_noise_scale
+
     # ------------------------------------------------------------------ state views
 
     @property

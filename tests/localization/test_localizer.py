@@ -240,9 +240,7 @@ def test_motion_during_the_cycle_is_compensated(slot: float, limit_deg: float | 
         errs.append(abs(wrap_angle(est.pose.theta - truth.theta)))
         truth = truth.compose(Pose2(0.0, 0.0, turn))
         odom = odom.compose(Pose2(0.0, 0.0, turn))
-    # after the start: the first cycle is measured during the turn before any odometry motion
-    # is known, and the calibrated filter (small process noise) takes ~10 cycles to shed it
-    worst = math.degrees(max(errs[10:]))
+    worst = math.degrees(max(errs[5:]))
     if limit_deg is not None:
         assert worst < limit_deg
     else:  # uncompensated, the heading is biased by about half a group delay
