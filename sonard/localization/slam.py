@@ -130,6 +130,7 @@ class CoupledSlam(Localizer):
         self._next_id = 0
         self._last_maintain: float | None = None
         self.revision = 0  # bumps whenever the map changes
+        self.reset(Pose2(*cfg.initial_pose))  # no targets yet: the start pose is the map frame
 
     def _calibrated_noise_scale(self) -> float:
         # the map's frame is unobservable: a filter that trusts the calibrated odometry less

@@ -269,6 +269,13 @@ def _vertical(x: float, y1: float, y2: float, pose: Pose2) -> tuple:
     return seg.line, np.diag([1e-4, 1e-4]), seg.p1, seg.p2
 
 
+def test_the_start_pose_defines_the_map_frame() -> None:
+    """Without targets the pose has no uncertainty relative to the map it starts."""
+    slam = CoupledSlam(LocalizationConfig(initial_pose=(1.0, 2.0, 0.5)), MappingConfig())
+    assert slam.pose == Pose2(1.0, 2.0, 0.5)
+    assert float(np.abs(slam.cov).max()) < 1e-9
+
+
 def test_reset_keeps_the_map_uncorrelated_with_the_new_pose() -> None:
     slam = _slam(calibrate=True)
     rng = np.random.default_rng(4)
