@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -149,6 +150,14 @@ def run(args: argparse.Namespace) -> int:
             f"median {med:.2f} ms/cycle; lost in {lost} cycles; {len(errors)} bad lines skipped",
             file=sys.stderr,
         )
+        cal = proc.localizer.calibration if proc.localizer is not None else ()
+        if len(cal) == 3:
+            print(
+                f"  odometry calibration: translation {100.0 * cal[0]:+.1f} %, rotation "
+                f"{100.0 * cal[1]:+.1f} %, heading {math.degrees(cal[2]):+.2f}°/m "
+                "(corrections the filter applies to the odometry)",
+                file=sys.stderr,
+            )
         for e in errors[:10]:
             print(f"  skipped {e}", file=sys.stderr)
     return 0

@@ -54,6 +54,7 @@ def test_replay_with_prior_map_tracks_the_truth(
                "--out", str(out), "--map-out", str(map_out))
     assert r.returncode == 0, r.stderr
     assert "120 cycles" in r.stderr
+    assert "odometry calibration: translation" in r.stderr  # what the filter learnt
     records = [json.loads(x) for x in out.read_text().splitlines()]
     assert len(records) == 120
     first = records[0]
