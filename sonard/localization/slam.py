@@ -46,9 +46,7 @@ from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line, wrap_angle, wrap_angles
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
-from sonard.localization.ekf import (
-    PoseEKF,
-)
+from sonard.localization.ekf import PoseEKF
 from sonard.localization.localizer import Localizer
 from sonard.localization.matching import Match, jointly_compatible, match_lines
 from sonard.localization.measurement import TargetArrays
@@ -397,9 +395,7 @@ class CoupledSlam(Localizer):
     # ------------------------------------------------------------------ maintenance
 
     def _corner_rule(self) -> CornerRule:
-        c = self.mapping
-        return CornerRule(c.corner_max_length_m, c.corner_wall_ratio, c.corner_reach_m,
-                          c.corner_line_tol_m, c.corner_radius_m, c.corner_min_angle_rad)
+        return CornerRule.from_config(self.mapping)
 
     def consolidate(self, t: float | None = None) -> None:
         """Same-wall targets fused, corner phantoms removed, stale candidates dropped."""

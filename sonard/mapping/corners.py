@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sonard.config.mapping import MappingConfig
 from sonard.geometry.lines import wrap_angle
 from sonard.mapping.fusion import FloatArray, MapLine, along
 
@@ -32,6 +33,11 @@ class CornerRule:
     line_tol_m: float = 0.05
     radius_m: float = 0.30
     min_angle_rad: float = math.radians(20.0)
+
+    @classmethod
+    def from_config(cls, cfg: MappingConfig) -> CornerRule:
+        return cls(cfg.corner_max_length_m, cfg.corner_wall_ratio, cfg.corner_reach_m,
+                   cfg.corner_line_tol_m, cfg.corner_radius_m, cfg.corner_min_angle_rad)
 
 
 def angle_between(a: MapLine, b: MapLine) -> float:

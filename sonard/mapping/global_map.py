@@ -331,8 +331,7 @@ class GlobalMap:
         if not cfg.corner_phantoms:
             return
         # 2. corner phantoms: kept (and merging) but not published
-        rule = CornerRule(cfg.corner_max_length_m, cfg.corner_wall_ratio, cfg.corner_reach_m,
-                          cfg.corner_line_tol_m, cfg.corner_radius_m, cfg.corner_min_angle_rad)
+        rule = CornerRule.from_config(cfg)
         reach = cfg.corner_reach_m + cfg.corner_radius_m
         for sid in sorted(i for i in ids if i in self._lines):
             s = self._lines[sid]
