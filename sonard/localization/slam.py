@@ -89,6 +89,29 @@ def _positive_definite(c: FloatArray) -> bool:
     return bool(c[0, 0] > 0.0 and c[0, 0] * c[1, 1] - c[0, 1] * c[1, 0] > 0.0)
 
 
+def _may_be_similar(a: Sequence[MapLine], b: Sequence[MapLine],
+                    cfg: MappingConfig) -> NDArray[np.bool_]:
+    """(len a, len b): pairs that can pass ``similar`` — a cheap vectorised necessary test:
+    nearly parallel and facing the same way (< 3 θs), b's midpoint within ds of a's line,
+    and b within dp of a's extent along a's line."""
+    ta = np.array([[m.rho, m.theta] for m in a]).reshape(-1, 2)
+    ends_b = np.array([[m.p1, m.p2] for m in b], dtype=np.float64).reshape(-1, 2, 2)
+    ends_a = np.array([[m.p1, m.p2] for m in a], dtype=np.float64).reshape(-1, 2, 2)
+    th_b = np.array([m.theta for m in b])
+    c, s = np.cos(ta[:, 1])[:, None], np.sin(ta[:, 1])[:, None]
+    dth = np.abs(wrap_angles(ta[:, 1][:, None] - th_b[None, :]))
+    dth = np.minimum(dth, math.pi - dth)  # as ``similar``: a line through the origin flips
+    mid = ends_b.mean(axis=1)  # (nb, 2)
+    off = np.abs(mid[None, :, 0] * c + mid[None, :, 1] * s - ta[:, 0][:, None])
+    ua = -ends_a[..., 0] * s + ends_a[..., 1] * c  # (na, 2): a's ends along a
+    ub = -ends_b[None, :, :, 0] * s[..., None] + ends_b[None, :, :, 1] * c[..., None]
+    gap = np.maximum(ub.min(axis=2) - ua.max(axis=1)[:, None],
+                     ua.min(axis=1)[:, None] - ub.max(axis=2))
+    out: NDArray[np.bool_] = ((dth < 3.0 * cfg.theta_step_rad) & (off < cfg.rho_step_m)
+                              & (gap <= cfg.max_gap_m))
+    return out
+
+
 def target_jacobian(target: Line, at: Pose2) -> FloatArray:
     """∂(ρ̂, θ̂)/∂(ρ_t, θ_t) of the robot-frame prediction of a target seen from ``at``.
 
@@ -167,12 +190,26 @@ class CoupledSlam(Localizer):
 
     def map_lines(self) -> list[MapLine]:
         """The targets as map segments (marginal covariance, robust extent)."""
+        n = len(self._marks)
+        if n == 0:
+            return []
+        o = self._o
+        t = self._ekf.x[o:].reshape(n, 2)
+        idx = o + 2 * np.arange(n)
+        p = self._ekf.p
+        cov = np.stack([p[idx, idx], p[idx, idx + 1], p[idx + 1, idx], p[idx + 1, idx + 1]],
+                       axis=1).reshape(n, 2, 2)
+        # the chosen end points projected onto each current line (_extent, vectorised)
+        c, s = np.cos(t[:, 1]), np.sin(t[:, 1])
+        chosen = np.stack([lm.extent for lm in self._marks])  # (n, 2, 2)
+        u = -chosen[..., 0] * s[:, None] + chosen[..., 1] * c[:, None]  # along each line
+        px = t[:, 0, None] * c[:, None] - u * s[:, None]
+        py = t[:, 0, None] * s[:, None] + u * c[:, None]
         out = []
         for k, lm in enumerate(self._marks):
-            ln = self._line(k)
-            q1, q2 = self._extent(k)
             out.append(MapLine(
-                id=lm.id, rho=ln.rho, theta=ln.theta, cov=self._block(k), p1=q1, p2=q2,
+                id=lm.id, rho=float(t[k, 0]), theta=float(t[k, 1]), cov=cov[k],
+                p1=(float(px[k, 0]), float(py[k, 0])), p2=(float(px[k, 1]), float(py[k, 1])),
                 observations=lm.observations, methods=lm.methods, first_t=lm.first_t,
                 last_t=lm.last_t, ext=lm.ends,
             ))
@@ -232,10 +269,11 @@ class CoupledSlam(Localizer):
         matches = self._match(lines, shifts)
         estimate = self._conclude(t, matches, bool(self._marks), lines)
         self._normalize()
+        apart: set[int] = set()
         if matches:
-            self._observed(lines, shifts, matches, t)
+            apart = self._observed(lines, shifts, matches, t)
         if not estimate.lost:
-            taken = {m.line_index for m in matches}
+            taken = {m.line_index for m in matches} - apart
             self._explore(lines, shifts, taken, t)
         period = self.mapping.consolidate_period_s
         if self._last_maintain is None:
@@ -300,9 +338,16 @@ class CoupledSlam(Localizer):
         x[o + 1 :: 2] = wrap_angles(x[o + 1 :: 2])
 
     def _observed(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2],
-                  matches: Sequence[Match], t: float) -> None:
-        """Matched targets: end points, counts and methods after the update."""
+                  matches: Sequence[Match], t: float) -> set[int]:
+        """Matched targets: end points, counts and methods after the update.
+
+        A line further than ``max_gap_m`` along the target from its extent is another piece
+        of the same wall line (the other side of a doorway): it corrected the pose and the
+        line, but does not stretch the target across the gap. Returns those lines' indices;
+        they go to the candidate pool to become a target of their own.
+        """
         pose = self.pose
+        apart: set[int] = set()
         for m in matches:
             ln = lines[m.line_index]
             k = m.target_index
@@ -310,11 +355,17 @@ class CoupledSlam(Localizer):
             line_w = self._line(k)
             ends = line_w.project(pose.compose(shifts[m.line_index]).to_world(
                 np.array([ln.p1, ln.p2], dtype=np.float64)))
+            s_new, s_old = along(line_w, ends), along(line_w, lm.extent)
+            gap = max(float(s_new.min() - s_old.max()), float(s_old.min() - s_new.max()))
+            if gap > self.mapping.max_gap_m:
+                apart.add(m.line_index)
+                continue
             ext = outermost(line_w, np.vstack([lm.ends, ends]))
             self._marks[k] = replace(lm, ends=ext, extent=self._chosen(line_w, ext),
                                      observations=lm.observations + 1,
                                      methods=lm.methods | {ln.method}, last_t=t)
         self.revision += 1
+        return apart
 
     # ------------------------------------------------------------------ new targets
 
@@ -339,8 +390,14 @@ class CoupledSlam(Localizer):
             ends = line_w.project(at.to_world(ends_r))
             if walls is None:
                 walls = self.map_lines()
-            if any(similar(w, line_w, cov_w, ends, cfg.rho_step_m, cfg.theta_step_rad,
-                           cfg.max_gap_m, cfg.merge_gate_chi2) is not None for w in walls):
+            q1, q2 = extent(line_w, ends)
+            probe = MapLine(id=-1, rho=line_w.rho, theta=line_w.theta, cov=cov_w, p1=q1, p2=q2,
+                            observations=1, methods=frozenset(), first_t=t, last_t=t)
+            close: NDArray[np.intp] = (np.flatnonzero(_may_be_similar(walls, [probe], cfg)[:, 0])
+                                       if walls else np.zeros(0, dtype=np.intp))
+            if any(similar(walls[int(j)], line_w, cov_w, ends, cfg.rho_step_m,
+                           cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2) is not None
+                   for j in close):
                 continue  # along a target but gated out: not a new wall
             best: tuple[float, int] | None = None
             for k, c in enumerate(self._pool):
@@ -421,15 +478,8 @@ class CoupledSlam(Localizer):
         lines = self.map_lines()
         if len(lines) < 2:
             return False
-        # cheap prefilter over all pairs: nearly parallel, facing the same way, and each
-        # midpoint near the other's line
-        th = np.array([m.theta for m in lines])
-        rho = np.array([m.rho for m in lines])
-        mid = np.array([m.midpoint for m in lines])
-        dth = np.abs(wrap_angles(th[:, None] - th[None, :]))
-        off = np.abs(mid[None, :, 0] * np.cos(th)[:, None] + mid[None, :, 1] * np.sin(th)[:, None]
-                     - rho[:, None])  # off[i, j]: midpoint j from line i
-        near = (dth < 3.0 * cfg.theta_step_rad) & (off < cfg.rho_step_m) & (off.T < cfg.rho_step_m)
+        near = _may_be_similar(lines, lines, cfg)
+        near &= near.T
         p = self._ekf.p
         for i, j in zip(*np.nonzero(np.triu(near, 1)), strict=True):
             a, b = lines[int(i)], lines[int(j)]

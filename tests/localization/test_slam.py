@@ -237,6 +237,28 @@ def test_two_targets_on_one_wall_are_fused() -> None:
     assert slam.state_size == 3 + 2
 
 
+def test_a_doorway_is_not_bridged() -> None:
+    """Two pieces of one wall line 0.9 m apart stay two targets, even when the pose is
+    uncertain enough for the matching to accept the far piece as the near target."""
+    slam = _slam()
+    at = Pose2(0.0, 0.0, 0.0)
+    t = 0.0
+    for _ in range(slam.mapping.promote_observations):
+        slam.step(t, at, [_piece(1.0, -1.0, 0.5, at)])
+        t += 0.25
+    # the pose becomes uncertain along the wall (a relocalisation): the matching margin now
+    # exceeds the 0.9 m gap, so the far piece also passes as the near target
+    slam.reset(at, np.diag([0.3**2, 0.01**2, 0.005**2]))
+    for _ in range(8):
+        slam.step(t, at, [_piece(1.0, 1.4, 2.4, at)])
+        t += 0.25
+    slam.consolidate(t)
+    spans = sorted(sorted((m.p1[0], m.p2[0])) for m in slam.map_lines())
+    assert len(spans) == 2, spans
+    assert spans[0][1] == pytest.approx(0.5, abs=0.05)
+    assert spans[1][0] == pytest.approx(1.4, abs=0.05)
+
+
 def test_a_corner_phantom_does_not_become_a_target() -> None:
     slam = _slam()
     at = Pose2(0.0, 0.0, 0.0)
