@@ -94,15 +94,25 @@ def resolve_fault_db(configured: str) -> tuple[Path, str | None]:
 class FaultLog:
     """Append-only fault journal. Thread-safe: one writer connection behind a lock."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, readonly: bool = False) -> None:
+        """``readonly``: a reader's connection (SQLite ``mode=ro``): nothing is created,
+        converted or checkpointed, so an operator with read access only can use it."""
         self.path = Path(path)
+        self.readonly = readonly
         self._lock = threading.Lock()
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=FULL")
-            self._db.executescript(SCHEMA)
+            if readonly:
+                uri = self.path.resolve().as_uri() + "?mode=ro"
+                self._db = sqlite3.connect(
+                    uri, uri=True, check_same_thread=False, isolation_level=None)
+                self._db.execute("SELECT count(*) FROM faults").fetchone()  # is it one?
+            else:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._db = sqlite3.connect(
+                    self.path, check_same_thread=False, isolation_level=None)
+                self._db.execute("PRAGMA journal_mode=WAL")
+                self._db.execute("PRAGMA synchronous=FULL")
+                self._db.executescript(SCHEMA)
         except (OSError, sqlite3.Error) as e:
             raise ConfigError(str(self.path), "daemon.fault_db", f"cannot open: {e}") from None
         self.appended = 0
@@ -175,16 +185,18 @@ class FaultLog:
 
     def close(self) -> None:
         with self._lock:
-            try:
-                self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
-            except sqlite3.Error as e:
-                log.debug("checkpoint failed: %s", e)
+            if not self.readonly:
+                try:
+                    self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+                except sqlite3.Error as e:
+                    log.debug("checkpoint failed: %s", e)
             self._db.close()
 
 
 def open_readonly(path: str | Path) -> FaultLog:
-    """Open an existing fault database (CLI); a missing file is a :class:`ConfigError`."""
+    """Open an existing fault database for reading (CLI); a missing file, or one that is not
+    a fault database, is a :class:`ConfigError`."""
     p = Path(path)
     if not p.is_file():
         raise ConfigError(str(p), "daemon.fault_db", "no fault database at this path")
-    return FaultLog(p)
+    return FaultLog(p, readonly=True)

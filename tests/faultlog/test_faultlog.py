@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -12,7 +13,8 @@ from pathlib import Path
 import pytest
 
 from sonard.cli import main
-from sonard.faultlog.store import FaultLog, resolve_fault_db
+from sonard.errors import ConfigError
+from sonard.faultlog.store import FaultLog, open_readonly, resolve_fault_db
 from sonard.faults.events import FaultEvent
 
 WRITER = r"""
@@ -155,3 +157,29 @@ def test_cli_tail_follow_sees_new_entries(tmp_path: Path) -> None:
         proc.terminate()
         proc.wait(5)
     assert proc.returncode == 0
+
+
+def test_readers_open_read_only_and_change_nothing(tmp_path: Path) -> None:
+    """The CLI's connection neither writes nor converts: an operator with read access only
+    can list the protocol while the daemon writes, and the file stays as it was."""
+    db = tmp_path / "faults.sqlite3"
+    writer = FaultLog(db)
+    ev = FaultEvent(t=1.0, severity="critical", kind="link_lost", message="m", sensors=())
+    writer.append(ev)
+    reader = open_readonly(db)  # while the writer is open (WAL in use)
+    assert [e.kind for e in reader.history()] == ["link_lost"]
+    writer.append(ev)
+    assert reader.count() == 2  # sees the writer's new entries
+    with pytest.raises(sqlite3.OperationalError):
+        reader._db.execute("DELETE FROM faults")
+    reader.close()
+    writer.close()
+    before = db.read_bytes()
+    reader = open_readonly(db)  # with the writer gone and the WAL checkpointed
+    assert reader.count() == 2
+    reader.close()
+    assert db.read_bytes() == before
+    junk = tmp_path / "junk.sqlite3"
+    junk.write_text("not a database")
+    with pytest.raises(ConfigError, match="cannot open"):
+        open_readonly(junk)
