@@ -63,10 +63,9 @@ from sonard.mapping.fusion import (
     robust_extent,
     similar,
 )
-from sonard.mapping.fusion import at as point_at
 from sonard.mapping.transform import jacobian_to_world_wrt_pose, line_to_world
 from sonard.mapping.types import MapTarget
-from sonard.maps.model import LineMap, MapSegment
+from sonard.maps.model import LineMap
 
 FloatArray = NDArray[np.float64]
 _CONSTRAINT_VAR = 1e-10  # variance of the "same wall" constraint t_i − t_j = 0
@@ -172,19 +171,6 @@ class CoupledSlam(Localizer):
         i = self._o + 2 * k
         return Line(float(x[i]), float(x[i + 1]))
 
-    def _block(self, k: int) -> FloatArray:
-        i = self._o + 2 * k
-        out: FloatArray = self._ekf.p[i : i + 2, i : i + 2].copy()
-        return out
-
-    def _extent(self, k: int) -> tuple[tuple[float, float], tuple[float, float]]:
-        """The chosen end points projected onto the current line (which moves every update;
-        which end points are strays hardly changes with it, so they are chosen only when
-        the end points change)."""
-        line = self._line(k)
-        s_lo, s_hi = along(line, self._marks[k].extent)
-        return point_at(line, float(s_lo)), point_at(line, float(s_hi))
-
     def _chosen(self, line: Line, ends: FloatArray) -> FloatArray:
         return np.array(robust_extent(line, ends, self.mapping.extent_stray_m))
 
@@ -199,7 +185,9 @@ class CoupledSlam(Localizer):
         p = self._ekf.p
         cov = np.stack([p[idx, idx], p[idx, idx + 1], p[idx + 1, idx], p[idx + 1, idx + 1]],
                        axis=1).reshape(n, 2, 2)
-        # the chosen end points projected onto each current line (_extent, vectorised)
+        # the chosen end points projected onto each current line (which moves every update;
+        # which end points are strays hardly changes with it, so they are chosen only when
+        # the end points change, in _chosen)
         c, s = np.cos(t[:, 1]), np.sin(t[:, 1])
         chosen = np.stack([lm.extent for lm in self._marks])  # (n, 2, 2)
         u = -chosen[..., 0] * s[:, None] + chosen[..., 1] * c[:, None]  # along each line
@@ -220,25 +208,11 @@ class CoupledSlam(Localizer):
         return [m for m in self.map_lines() if m.length >= self.mapping.min_length_m]
 
     def targets(self) -> list[MapTarget]:
-        return [
-            MapTarget(id=m.id, line=m.line, p1=m.p1, p2=m.p2, cov=m.cov,
-                      observations=m.observations)
-            for m in self.published()
-        ]
+        return [m.as_target() for m in self.published()]
 
     def to_line_map(self) -> LineMap:
         """The map (round-trips through the map file, readable back as a prior map)."""
-        out = []
-        for m in self.published():
-            assert m.cov is not None
-            out.append(MapSegment(
-                p1=m.p1, p2=m.p2,
-                cov=((float(m.cov[0, 0]), float(m.cov[0, 1])),
-                     (float(m.cov[1, 0]), float(m.cov[1, 1]))),
-                observations=m.observations, source="+".join(sorted(m.methods)),
-                extra={"rho_m": m.rho, "theta_rad": m.theta},
-            ))
-        return LineMap(tuple(out))
+        return LineMap(tuple(m.as_segment() for m in self.published()))
 
     # ------------------------------------------------------------------ filter
 
@@ -288,13 +262,7 @@ class CoupledSlam(Localizer):
         n = len(self._marks)
         if n == 0 or not lines:
             return []
-        pubs = self.map_lines()
-        ta = TargetArrays(
-            rho=np.array([m.rho for m in pubs]), theta=np.array([m.theta for m in pubs]),
-            p1=np.array([m.p1 for m in pubs]).reshape(n, 2),
-            p2=np.array([m.p2 for m in pubs]).reshape(n, 2),
-            cov=np.array([m.cov for m in pubs]).reshape(n, 2, 2),
-        )
+        ta = TargetArrays.from_targets([m.as_target() for m in self.map_lines()])
         pose = self.pose
         cand = match_lines(lines, ta, pose, self._ekf.p[:3, :3], self.cfg, shifts)
         x, p, dim = self._ekf.x, self._ekf.p, self.state_size

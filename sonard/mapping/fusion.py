@@ -17,6 +17,8 @@ from scipy.spatial import Delaunay, QhullError
 
 from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
+from sonard.mapping.types import MapTarget
+from sonard.maps.model import MapSegment
 
 FloatArray = NDArray[np.float64]
 _FLIP = np.diag([-1.0, 1.0])
@@ -65,6 +67,22 @@ class MapLine:
     @property
     def fixed(self) -> bool:
         return self.cov is None
+
+    def as_target(self) -> MapTarget:
+        """The segment as a localizer target (``cov`` None: a stationary prior segment)."""
+        return MapTarget(id=self.id, line=self.line, p1=self.p1, p2=self.p2,
+                         cov=None if self.cov is None else self.cov.copy(),
+                         observations=self.observations)
+
+    def as_segment(self) -> MapSegment:
+        """The segment for the map file: covariance, observations, the methods that saw it
+        and the exact (ρ, θ) in ``extra``."""
+        c = self.cov
+        cov = None if c is None else (
+            (float(c[0, 0]), float(c[0, 1])), (float(c[1, 0]), float(c[1, 1])))
+        return MapSegment(p1=self.p1, p2=self.p2, cov=cov, observations=self.observations,
+                          source="+".join(sorted(self.methods)),
+                          extra={"rho_m": self.rho, "theta_rad": self.theta})
 
 
 # ----------------------------------------------------------------------------- primitives

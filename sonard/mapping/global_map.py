@@ -224,37 +224,25 @@ class GlobalMap:
 
     def targets(self) -> list[MapTarget]:
         """World-frame targets for the localizer; ``cov`` None for stationary prior segments."""
-        return [
-            MapTarget(id=m.id, line=m.line, p1=m.p1, p2=m.p2,
-                      cov=None if m.cov is None else m.cov.copy(), observations=m.observations)
-            for m in self.published()
-        ]
+        return [m.as_target() for m in self.published()]
 
     def to_line_map(self) -> LineMap:
         """The published map as a :class:`LineMap` (round-trips through the map file)."""
         out = []
         for m in self.published():
-            prior = self._priors[m.prior] if m.prior is not None else None
-            extra = {} if prior is None else {
-                k: v for k, v in prior.extra.items() if k not in ("rho_m", "theta_rad")}
-            extra["rho_m"] = m.rho
-            extra["theta_rad"] = m.theta
-            if m.methods == {_PRIOR} and prior is not None and prior.source is None:
-                source = None
-            else:
-                source = "+".join(sorted(m.methods))
-            obs: int | None = m.observations
-            if prior is not None and prior.observations is None and m.observations == 0:
-                obs = None
-            cov = None if m.cov is None else (
-                (float(m.cov[0, 0]), float(m.cov[0, 1])), (float(m.cov[1, 0]), float(m.cov[1, 1])))
-            out.append(MapSegment(
-                p1=m.p1, p2=m.p2,
-                laser_visible=True if prior is None else prior.laser_visible,
-                sonar_visible=True if prior is None else prior.sonar_visible,
-                reflectivity=1.0 if prior is None else prior.reflectivity,
-                cov=cov, observations=obs, source=source, extra=extra,
-            ))
+            seg = m.as_segment()
+            if m.prior is not None:  # what the prior said that the map does not estimate
+                prior = self._priors[m.prior]
+                kept = {k: v for k, v in prior.extra.items() if k not in ("rho_m", "theta_rad")}
+                seg = replace(
+                    seg, laser_visible=prior.laser_visible, sonar_visible=prior.sonar_visible,
+                    reflectivity=prior.reflectivity, extra={**kept, **seg.extra},
+                    source=None if m.methods == {_PRIOR} and prior.source is None
+                    else seg.source,
+                    observations=None if prior.observations is None and m.observations == 0
+                    else seg.observations,
+                )
+            out.append(seg)
         return LineMap(tuple(out))
 
     # ------------------------------------------------------------------ internals
