@@ -57,13 +57,12 @@ from sonard.mapping.fusion import (
     MapLine,
     along,
     extent,
-    floor_cov,
     merge_into,
     outermost,
     robust_extent,
     similar,
 )
-from sonard.mapping.transform import jacobian_to_world_wrt_pose, line_to_world
+from sonard.mapping.transform import jacobian_to_world_wrt_pose, segment_to_world
 from sonard.mapping.types import MapTarget
 from sonard.maps.model import LineMap
 
@@ -347,21 +346,19 @@ class CoupledSlam(Localizer):
         for i, ln in enumerate(lines):
             if i in taken or ln.pseudo:
                 continue
-            cov_r = np.asarray(ln.cov, dtype=np.float64)
-            ends_r = np.array([ln.p1, ln.p2], dtype=np.float64)
-            if (cov_r.shape != (2, 2) or not np.all(np.isfinite(cov_r))
-                    or not np.all(np.isfinite(ends_r)) or not _positive_definite(cov_r)):
-                continue  # a target must not start from a line without a usable covariance
             at = pose.compose(shifts[i])
-            line_w, cov_w = line_to_world(ln.line, cov_r, at, pose_cov)
-            cov_w = floor_cov(cov_w, *floor)
-            ends = line_w.project(at.to_world(ends_r))
+            seen = segment_to_world(ln, at, pose_cov, floor)
+            cov_r = np.asarray(ln.cov, dtype=np.float64)
+            if seen is None or not _positive_definite(cov_r):
+                continue  # a target must not start from a line without a usable covariance
+            line_w, cov_w, ends = seen
+            methods = frozenset({ln.method})
+            q1, q2 = extent(line_w, ends)
+            new = MapLine(id=-1, rho=line_w.rho, theta=line_w.theta, cov=cov_w, p1=q1, p2=q2,
+                          observations=1, methods=methods, first_t=t, last_t=t, ext=ends)
             if walls is None:
                 walls = self.map_lines()
-            q1, q2 = extent(line_w, ends)
-            probe = MapLine(id=-1, rho=line_w.rho, theta=line_w.theta, cov=cov_w, p1=q1, p2=q2,
-                            observations=1, methods=frozenset(), first_t=t, last_t=t)
-            close: NDArray[np.intp] = (np.flatnonzero(_may_be_similar(walls, [probe], cfg)[:, 0])
+            close: NDArray[np.intp] = (np.flatnonzero(_may_be_similar(walls, [new], cfg)[:, 0])
                                        if walls else np.zeros(0, dtype=np.intp))
             if any(similar(walls[int(j)], line_w, cov_w, ends, cfg.rho_step_m,
                            cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2) is not None
@@ -373,13 +370,8 @@ class CoupledSlam(Localizer):
                                 cfg.max_gap_m, cfg.merge_gate_chi2)
                 if score is not None and (best is None or score < best[0]):
                     best = (score, k)
-            methods = frozenset({ln.method})
             if best is None:
-                q1, q2 = extent(line_w, ends)
-                self._pool.append(MapLine(
-                    id=-1, rho=line_w.rho, theta=line_w.theta, cov=cov_w, p1=q1, p2=q2,
-                    observations=1, methods=methods, first_t=t, last_t=t, ext=ends,
-                ))
+                self._pool.append(new)
                 continue
             k = best[1]
             c = merge_into(self._pool[k], line_w.rho, line_w.theta, cov_w, ends, 1, methods,

@@ -29,7 +29,6 @@ from sonard.mapping.fusion import (
     _fuse_group,
     cluster_fusion,
     extent,
-    floor_cov,
     merge_into,
     regions,
     regression_fusion,
@@ -37,7 +36,7 @@ from sonard.mapping.fusion import (
     similar,
     similar_merge,
 )
-from sonard.mapping.transform import line_to_world
+from sonard.mapping.transform import segment_to_world
 from sonard.mapping.types import MapTarget
 from sonard.maps.model import LineMap, MapSegment
 
@@ -112,14 +111,10 @@ class GlobalMap:
         for ln in lines:
             if ln.pseudo:
                 continue
-            cov_r = np.asarray(ln.cov, dtype=np.float64)
-            ends_r = np.array([ln.p1, ln.p2], dtype=np.float64)
-            if (cov_r.shape != (2, 2) or not np.all(np.isfinite(cov_r))
-                    or not np.all(np.isfinite(ends_r))):
+            seen = segment_to_world(ln, pose, pose_cov, floor)  # 6.2
+            if seen is None:
                 continue
-            line_w, cov_w = line_to_world(ln.line, cov_r, pose, pose_cov)  # 6.2
-            cov_w = floor_cov(cov_w, *floor)
-            ends = line_w.project(pose.to_world(ends_r))  # eq. 6.2, then onto the line
+            line_w, cov_w, ends = seen
             methods = frozenset({ln.method})
             best: tuple[float, int] | None = None
             near = self._near(ends)

@@ -7,8 +7,10 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line
 from sonard.geometry.pose import Pose2
+from sonard.mapping.fusion import floor_cov
 
 FloatArray = NDArray[np.float64]
 
@@ -43,6 +45,21 @@ def line_to_world(
         cov_w = cov_w + jp @ np.asarray(pose_cov, dtype=np.float64) @ jp.T
         cov_w = 0.5 * (cov_w + cov_w.T)
     return line_w, cov_w
+
+
+def segment_to_world(
+    ln: ExtractedLine, pose: Pose2, pose_cov: FloatArray | None, floor: tuple[float, float]
+) -> tuple[Line, FloatArray, FloatArray] | None:
+    """An extracted segment seen from ``pose`` in the world frame (6.2): its line, the
+    covariance (with the pose's, raised to the σ ``floor``) and its end points (eq. 6.2)
+    projected onto the line; ``None`` when its covariance or end points are not usable."""
+    cov_r = np.asarray(ln.cov, dtype=np.float64)
+    ends_r = np.array([ln.p1, ln.p2], dtype=np.float64)
+    if (cov_r.shape != (2, 2) or not np.all(np.isfinite(cov_r))
+            or not np.all(np.isfinite(ends_r))):
+        return None
+    line_w, cov_w = line_to_world(ln.line, cov_r, pose, pose_cov)
+    return line_w, floor_cov(cov_w, *floor), line_w.project(pose.to_world(ends_r))
 
 
 def points_to_world(pose: Pose2, p1: tuple[float, float], p2: tuple[float, float]) -> FloatArray:
