@@ -43,6 +43,12 @@ def prior_targets(m: LineMap) -> list[MapTarget]:
     return out
 
 
+def uses_coupled_slam(cfg: SonardConfig, prior_map: LineMap | None) -> bool:
+    """Whether the map is built in the filter's own state: no prior map and
+    ``localization.slam = "coupled"`` (otherwise the GlobalMap builds it, decoupled)."""
+    return prior_map is None and cfg.localization.slam == "coupled"
+
+
 @dataclass(slots=True)
 class CycleResult:
     """What one cycle produced; :meth:`record` is the result record (interfaces.md 5)."""
@@ -86,8 +92,7 @@ class CycleProcessor:
         self.localizer: Localizer | None = None
         self.coupled: CoupledSlam | None = None  # coupled SLAM: pose and map in one filter
         self.global_map: GlobalMap | None = None
-        coupled = prior_map is None and cfg.localization.slam == "coupled"
-        if localize and build_map and coupled:
+        if localize and build_map and uses_coupled_slam(cfg, prior_map):
             self.coupled = CoupledSlam(cfg.localization, cfg.mapping, ring=self.ring)
             self.localizer = self.coupled
         else:

@@ -69,7 +69,7 @@ from sonard.localization.slam import CoupledSlam
 from sonard.mapping.global_map import GlobalMap
 from sonard.mapping.quality import map_quality
 from sonard.maps.model import LineMap
-from sonard.pipeline import POSE_METHODS, CycleProcessor, prior_targets
+from sonard.pipeline import POSE_METHODS, CycleProcessor, prior_targets, uses_coupled_slam
 from sonard.sim.faults import FaultSet
 from sonard.sim.scenarios import Scenario, load_scenario
 from sonard.sim.simulator import Simulator
@@ -152,7 +152,7 @@ def run_chain(
     """Localizer (with the ring: lines moved to the cycle start) against the prior map, or in
     SLAM mode CoupledSlam (``localization.slam = "coupled"``) or Localizer → GlobalMap."""
     ring = cfg.sensors.ring()
-    coupled = prior is None and cfg.localization.slam == "coupled"
+    coupled = uses_coupled_slam(cfg, prior)
     loc = (CoupledSlam(cfg.localization, cfg.mapping, ring=ring) if coupled
            else Localizer(cfg.localization, ring=ring))
     loc.reset(drive.odom[0])  # recorded odometry is world-aligned at the start

@@ -4,6 +4,7 @@ fusion of same-wall targets, phantoms, reset and numerical health."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -36,10 +37,15 @@ def _line_diff(a: Line, b: Line) -> np.ndarray:
     return np.array([a.rho - b.rho, wrap_angle(a.theta - b.theta)])
 
 
+def _seen(p1: tuple[float, float], p2: tuple[float, float], pose: Pose2) -> ExtractedLine:
+    """The world segment p1–p2, seen exactly from ``pose`` (robot frame, σ = 1 cm)."""
+    seg = Segment.from_points(p1, p2).transformed(pose.inverse())
+    return ExtractedLine("tr", seg.line, np.diag([1e-4, 1e-4]), seg.p1, seg.p2)
+
+
 def _piece(y: float, x1: float, x2: float, pose: Pose2) -> ExtractedLine:
     """The stretch x1…x2 of the wall y = const, seen exactly from ``pose``."""
-    seg = Segment.from_points((x1, y), (x2, y)).transformed(pose.inverse())
-    return ExtractedLine("tr", seg.line, np.diag([1e-4, 1e-4]), seg.p1, seg.p2)
+    return _seen((x1, y), (x2, y), pose)
 
 
 def _wall_x(lines: list, x: float) -> float:
@@ -263,11 +269,10 @@ def test_a_corner_phantom_does_not_become_a_target() -> None:
     slam = _slam()
     at = Pose2(0.0, 0.0, 0.0)
     north = _piece(1.0, -1.0, 1.5, at)
-    east = ExtractedLine("tr", *_vertical(1.5, -1.0, 1.0, at))
+    east = _seen((1.5, -1.0), (1.5, 1.0), at)
     # the phantom: a short line through the corner (1.5, 1.0), 45° to both walls
     c, d = np.array([1.5, 1.0]), np.array([1.0, -1.0]) / math.sqrt(2.0)
-    seg = Segment.from_points(tuple(c - 0.15 * d), tuple(c + 0.15 * d))
-    phantom = ExtractedLine("tr", seg.line, np.diag([1e-4, 1e-4]), seg.p1, seg.p2)
+    phantom = _seen(tuple(c - 0.15 * d), tuple(c + 0.15 * d), at)
     for k in range(3 * slam.mapping.promote_observations):
         slam.step(0.25 * k, at, [north, east] if k < 3 else [north, east, phantom])
     assert len(slam) == 2
@@ -278,17 +283,11 @@ def test_a_line_without_a_usable_covariance_does_not_become_a_target() -> None:
     slam = _slam()
     at = Pose2(0.0, 0.0, 0.0)
     good = _piece(1.0, -1.0, 1.0, at)
-    bad = ExtractedLine("tr", *_vertical(1.5, -1.0, 1.0, at))
-    bad = ExtractedLine(bad.method, bad.line, np.diag([-1e-4, 1e-4]), bad.p1, bad.p2)
+    bad = replace(_seen((1.5, -1.0), (1.5, 1.0), at), cov=np.diag([-1e-4, 1e-4]))
     for k in range(3 * slam.mapping.promote_observations):
         slam.step(0.25 * k, at, [good, bad])
     assert len(slam) == 1
     assert abs(math.sin(slam.map_lines()[0].theta)) > 0.99  # the wall y = 1
-
-
-def _vertical(x: float, y1: float, y2: float, pose: Pose2) -> tuple:
-    seg = Segment.from_points((x, y1), (x, y2)).transformed(pose.inverse())
-    return seg.line, np.diag([1e-4, 1e-4]), seg.p1, seg.p2
 
 
 def test_the_start_pose_defines_the_map_frame() -> None:
