@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import socket
 from pathlib import Path
 
@@ -9,7 +10,21 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = ROOT / "config"
-REAL_DATA = ROOT.parent / "shared" / "data" / "real"
+
+
+
+def _real_data_dir() -> Path:
+    """``$SONARD_REAL_DATA``, else ``shared/`` beside the clone (CI), else the workplace copy."""
+    env = os.environ.get("SONARD_REAL_DATA")
+    if env:
+        return Path(env)
+    beside = ROOT.parent / "shared" / "data" / "real"
+    if beside.is_dir():
+        return beside
+    return Path("/work/shared/data/real")
+
+
+REAL_DATA = _real_data_dir()
 
 
 def free_tcp_port() -> int:
