@@ -1,0 +1,32 @@
+"""Input tasks: the ``odom`` and ``laser`` subscribers (validated, latest kept), and the
+embedded emulator's odometry going out on ``odom``."""
+
+from __future__ import annotations
+
+from sonard.bus.pubsub import Subscription
+from sonard.daemon.state import DaemonState, pose_record
+from sonard.geometry.pose import Pose2
+
+
+def publish_odom(st: DaemonState, t: float, pose: Pose2) -> None:
+    """Embedded emulator: its odometry goes out on ``odom`` like a wheelchair's would."""
+    if st.pubs is not None:
+        st.pubs.put("odom", {"t": t, **pose_record(pose)})
+
+
+async def odom_in(st: DaemonState) -> None:
+    assert st.session is not None
+    async with Subscription(st.session, st.keys.odom, maxsize=64) as sub:
+        async for r in sub:
+            m = st.validator.odom(r.payload)
+            if m is not None:
+                st.odom = m
+
+
+async def laser_in(st: DaemonState) -> None:
+    assert st.session is not None
+    async with Subscription(st.session, st.keys.laser, maxsize=8) as sub:
+        async for r in sub:
+            m = st.validator.laser(r.payload)
+            if m is not None:
+                st.laser = (r.mono, m.scan)

@@ -1,0 +1,137 @@
+"""The status task (``daemon.status_period_s``): the ``status`` record on Zenoh, sd_notify
+``STATUS=``, and the operator's terminal line (or a log line when not on a terminal)."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from typing import Any
+
+import numpy as np
+
+from sonard.daemon.state import CycleSource, DaemonState
+
+log = logging.getLogger("sonard.daemon")
+
+
+def status(st: DaemonState, source: CycleSource | None = None) -> dict[str, Any]:
+    now = time.monotonic()
+    marks = [m for m in st.rate_marks if now - m <= 5.0]
+    rate = (
+        (len(marks) - 1) / (marks[-1] - marks[0])
+        if len(marks) > 1 and marks[-1] > marks[0]
+        else 0.0
+    )
+    rec = st.last_record or {}
+    link: dict[str, Any] = {"up": st.monitor.link_up}
+    ls = st.monitor.stats
+    link.update(
+        frames=ls.frames,
+        late=ls.late,
+        lost_cycles=ls.lost_cycles,
+        duplicates=ls.duplicates,
+        out_of_order=ls.out_of_order,
+        links_lost=ls.links_lost,
+    )
+    if source is not None:
+        with contextlib.suppress(Exception):
+            link["decoder"] = source.counters.as_dict()
+        with contextlib.suppress(Exception):
+            s = source.state
+            link["state"] = s.as_dict() if hasattr(s, "as_dict") else str(s)
+    return {
+        "t": time.time(),
+        "uptime_s": round(now - st.started_mono, 3),
+        "seq": rec.get("seq"),
+        "rate_hz": round(rate, 3),
+        "cycles": {
+            "received": st.counters.received,
+            "processed": st.counters.processed,
+            "dropped": st.counters.dropped_backlog,
+            "deadline_misses": st.counters.deadline_misses,
+        },
+        "latency_ms": st.latency_ms.summary(),
+        "processing_ms": st.processing_ms.summary(),
+        "stages_ms": {
+            "queue": st.queue_ms.summary(),
+            "return": st.return_ms.summary(),
+            "publish": st.publish_ms.summary(),
+        },
+        "link": link,
+        "faulty": st.assessor.declared,
+        "active_faults": [
+            {"severity": e.severity, "kind": e.kind, "sensors": list(e.sensors)}
+            for e in st.active.values()
+        ],
+        "fault_entries": st.counters.fault_entries,
+        "lines": len(rec.get("lines") or []),
+        "pose": rec.get("pose"),
+        "map_segments": len(st.map_snapshot.get("segments", [])),
+        "localization": localization_status(st),
+        "bad_input": dict(st.validator.rejected),
+    }
+
+
+def localization_status(st: DaemonState) -> dict[str, Any] | None:
+    """The filter's mode and its odometry calibration (a drifting wheel shows here)."""
+    proc = st.processor
+    if proc is None or proc.localizer is None:
+        return None
+    mode = f"{proc.cfg.localization.slam}_slam" if proc.slam else "prior_map"
+    cal = proc.localizer.calibration  # a tuple read at once; the worker replaces the state
+    odom = (
+        None
+        if len(cal) != 3
+        else {"trans_scale": cal[0], "rot_scale": cal[1], "heading_drift_rad_per_m": cal[2]}
+    )
+    return {"mode": mode, "odom_calibration": odom}
+
+
+def status_line(s: dict[str, Any]) -> str:
+    pose = s.get("pose")
+    ptxt = (
+        f"({pose['x_m']:+.2f}, {pose['y_m']:+.2f}, {np.degrees(pose['theta_rad']):+.0f}°)"
+        + (" LOST" if pose.get("lost") else "")
+        if pose
+        else "(none)"
+    )
+    lat = s["latency_ms"]
+    ltxt = f"{lat['p50']:.1f}/{lat['p99']:.1f} ms" if lat["p50"] is not None else "-"
+    link = "up" if s["link"]["up"] else "DOWN"
+    return (
+        f"sonard {s['rate_hz']:4.1f} Hz  seq {s['seq']}  link {link}  lines {s['lines']:2d}"
+        f"  pose {ptxt}  map {s['map_segments']}  faults {len(s['active_faults'])}"
+        f"  latency p50/p99 {ltxt}  dropped {s['cycles']['dropped']}"
+        f"  late {s['cycles']['deadline_misses']}"
+    )
+
+
+def status_line_end(st: DaemonState) -> None:
+    out = st.status_out
+    if out is not None and out.isatty():
+        with contextlib.suppress(Exception):
+            out.write("\n")
+            out.flush()
+
+
+async def status_loop(st: DaemonState, source: CycleSource) -> None:
+    every = st.cfg.daemon.status_period_s
+    log_every = st.cfg.daemon.status_log_period_s
+    last_log = time.monotonic()
+    out = st.status_out
+    tty = out is not None and out.isatty()
+    while True:
+        await asyncio.sleep(every)
+        s = status(st, source)
+        assert st.pubs is not None
+        st.pubs.put("status", s)
+        line = status_line(s)
+        st.notifier.status(line)
+        if tty and out is not None:
+            out.write("\r\x1b[K" + line)
+            out.flush()
+        elif log_every > 0 and time.monotonic() - last_log >= log_every:
+            last_log = time.monotonic()
+            log.info(line)
