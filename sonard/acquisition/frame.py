@@ -31,6 +31,14 @@ never skips the whole claimed length of a bad frame (unlike pymodbus' framer, it
 forward, but never past a possible good frame): a frame cut short must not swallow the intact
 frame behind it; the CRC makes a false sync inside a bad frame harmless. The buffer never holds
 more than ``max_frame_bytes`` between calls.
+
+A frame cut short can still pass its CRC when the bytes that complete it are the head of the
+next frame (cut one byte short and its CRC's high byte is 0xA5, the next frame's first byte:
+1 in 256 such cuts). So after accepting a frame the decoder looks again at its tail: from the
+earliest position in it where a sync marker (or a prefix of ``sync, version, N`` reaching the
+frame's end) starts, a candidate is tried; if it is a good frame the short one has not
+swallowed it (``overlapped`` counts these). A candidate that starts inside an accepted frame
+and fails is no rejection and no garbage: those bytes belonged to a good frame.
 """
 
 from __future__ import annotations
@@ -170,6 +178,7 @@ class DecoderCounters:
     bad_sensor_index: int = 0
     too_long: int = 0
     truncated: int = 0
+    overlapped: int = 0  # good frames whose head was the tail of the frame accepted before
 
     @property
     def rejected(self) -> int:
@@ -198,7 +207,9 @@ class FrameDecoder:
     reader that needs a monotonic host time builds a new cycle with it.
     """
 
-    __slots__ = ("_buf", "_pos", "_hdr", "_counts", "_o", "_skipping", "counters", "max_frame")
+    __slots__ = (
+        "_buf", "_pos", "_hdr", "_counts", "_o", "_skipping", "_overlap", "counters", "max_frame"
+    )
 
     def __init__(self, max_frame_bytes: int = DEFAULT_MAX_FRAME_BYTES) -> None:
         if max_frame_bytes < HEADER_LEN + CRC_LEN:
@@ -211,6 +222,9 @@ class FrameDecoder:
         self._counts: list[int] = []  # echo counts of the records walked so far
         self._o = HEADER_LEN
         self._skipping = False
+        # end (buffer offset) of the frame accepted last while _pos is still inside it: the
+        # candidate at _pos is a second look at that frame's tail; 0 otherwise
+        self._overlap = 0
 
     @property
     def buffered(self) -> int:
@@ -230,11 +244,12 @@ class FrameDecoder:
         frames behind its sync are still decoded. The buffer is empty afterwards."""
         out: list[Cycle] = []
         self._run(out, final=True)
-        rest = len(self._buf) - self._pos
-        if rest:
+        rest = len(self._buf) - max(self._pos, self._overlap)
+        if rest > 0:
             self.counters.garbage_bytes += rest
         self._buf.clear()
         self._pos = 0
+        self._overlap = 0
         self._reset_candidate()
         self._skipping = False
         return out
@@ -250,25 +265,31 @@ class FrameDecoder:
         buf = self._buf
         c = self.counters
         while True:
+            if self._overlap and self._pos >= self._overlap:
+                self._overlap = 0
             if self._hdr is None and (
                 len(buf) - self._pos < 2 or buf[self._pos] != 0xA5 or buf[self._pos + 1] != 0x5A
             ):
                 i = buf.find(SYNC, self._pos)
                 if i < 0:
                     keep = 1 if len(buf) > self._pos and buf[-1] == 0xA5 else 0
-                    skipped = len(buf) - self._pos - keep
+                    skipped = len(buf) - max(self._pos, self._overlap) - keep
                     if skipped > 0:
                         c.garbage_bytes += skipped
                         if not self._skipping:
                             c.sync_lost += 1
                             self._skipping = True  # one event per garbage run
                     self._pos = len(buf) - keep
+                    if self._overlap and self._pos >= self._overlap:
+                        self._overlap = 0
                     break
-                if i > self._pos:
-                    c.garbage_bytes += i - self._pos
+                skipped = i - max(self._pos, self._overlap)
+                if skipped > 0:
+                    c.garbage_bytes += skipped
                     if not self._skipping:
                         c.sync_lost += 1
-                    self._pos = i
+                self._pos = i
+                continue  # the overlap end may have been passed
             status = self._try(out)
             if status:
                 continue
@@ -279,7 +300,24 @@ class FrameDecoder:
             break
         if self._pos:
             del buf[: self._pos]
+            self._overlap = max(0, self._overlap - self._pos)
             self._pos = 0
+
+    def _tail_start(self, lo: int, end: int) -> int:
+        """Earliest offset in ``[lo, end)`` where a frame could start whose head is the tail
+        of the frame ending at ``end``: a sync marker with a plausible version and N, or
+        their prefix cut by ``end``; -1 if none."""
+        buf = self._buf
+        j = buf.find(SYNC, lo, end)
+        while j >= 0:
+            if (j + 2 >= end or buf[j + 2] == VERSION) and (
+                j + 3 >= end or 1 <= buf[j + 3] <= MAX_SENSORS
+            ):
+                return j
+            j = buf.find(SYNC, j + 1, end)
+        if end - 1 >= lo and buf[end - 1] == 0xA5:
+            return end - 1
+        return -1
 
     def _intact_frame_inside(self) -> bool:
         """Whether a complete frame with a good CRC starts inside the pending candidate: then
@@ -295,6 +333,12 @@ class FrameDecoder:
 
     def _reject(self, kind: str, examined: int = 0, forced: bool = False) -> bool:
         buf, pos = self._buf, self._pos
+        if pos < self._overlap:
+            # a second look inside the frame accepted last: not a frame, nothing to count
+            j = self._tail_start(pos + 1, self._overlap)
+            self._pos = j if j >= 0 else self._overlap
+            self._reset_candidate()
+            return True
         if not forced:
             j = buf.find(_SYNC_V, pos + 2, pos + examined + 2)
             if j >= 0 and j + 3 < len(buf) and 1 <= buf[j + 3] <= MAX_SENSORS:
@@ -361,7 +405,13 @@ class FrameDecoder:
             return self._reject("bad_sensor_index", total)
         out.append(cyc)
         self.counters.frames += 1
-        self._pos = pos + total
+        end = pos + total
+        if pos < self._overlap:
+            self.counters.overlapped += 1
+        # a second look at this frame's tail: it may be the head of the next frame
+        j = self._tail_start(pos + 2, end)
+        self._pos = j if j >= 0 else end
+        self._overlap = end if j >= 0 else 0
         self._reset_candidate()
         self._skipping = False
         return True

@@ -7,9 +7,15 @@ Reconnect state machine (docs/acquisition.md)::
         \\--open failed--> disconnected (backoff doubles, capped)          stop() --> closed
 
 The first retry waits ``reconnect_initial_s``; each failed open doubles the wait up to
-``reconnect_max_s``; a successful open resets it. The port is opened in a worker thread, reads
-are event-loop callbacks, so nothing blocks the loop. On a disconnect the decoder is flushed: a
-partial frame counts as truncated.
+``reconnect_max_s``; a successful open resets it. While waiting, a device given by path (not a
+pyserial URL) is watched every ``watch_period_s``: when it appears (a replug) it is reopened at
+once and the backoff restarts, so a replug costs no more than that period, not the backoff.
+The port is opened in a worker thread, reads are event-loop callbacks, so nothing blocks the
+loop. On a disconnect the decoder is flushed: a partial frame counts as truncated.
+
+Logged (logger ``sonard.serial``): a disconnect with its cause and the time connected, a failed
+open when its cause changes and otherwise at most every ``failure_log_period_s`` (with the
+attempts so far), the device appearing, and the (re)connect with the time down.
 
 Use::
 
@@ -22,6 +28,8 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import logging
+import os
 import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
@@ -36,6 +44,7 @@ from sonard.cycles.model import Cycle
 
 Status = Literal["idle", "connecting", "connected", "disconnected", "closed"]
 _STOP = object()
+log = logging.getLogger("sonard.serial")
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,6 +104,8 @@ class SerialSource:
         use_host_time: bool = True,
         queue_size: int = 256,
         open_timeout_s: float = 5.0,
+        watch_period_s: float = 0.05,
+        failure_log_period_s: float = 30.0,
         clock: Callable[[], float] = time.monotonic,
         on_state: Callable[[LinkState], None] | None = None,
     ) -> None:
@@ -105,6 +116,8 @@ class SerialSource:
         self.max_delay = max(reconnect_max_s, reconnect_initial_s)
         self.use_host_time = use_host_time
         self.open_timeout = open_timeout_s
+        self.watch_period = watch_period_s
+        self.failure_log_period = failure_log_period_s
         self.clock = clock
         self.on_state = on_state
         self._queue: asyncio.Queue[object] = asyncio.Queue(maxsize=queue_size)
@@ -117,6 +130,9 @@ class SerialSource:
         self._retry = 0.0
         self._error = ""
         self._dropped = 0
+        self._logged_error = ""
+        self._logged_at = -1e18
+        self._attempts_down = 0  # failed opens since the link was last up
 
     @classmethod
     def from_config(cls, cfg: SonardConfig, **kw: Any) -> SerialSource:
@@ -235,6 +251,46 @@ class SerialSource:
             fut.add_done_callback(_close_opened)
             raise
 
+    def _device_path(self) -> str | None:
+        """The file to watch for a replug; None for a pyserial URL (socket://, loop://…)."""
+        return None if "://" in self.port else self.port
+
+    async def _wait_retry(self, delay: float) -> bool:
+        """Sleep out the backoff; True as soon as the device path appears after being absent."""
+        path = self._device_path()
+        if path is None or self.watch_period <= 0.0:
+            await asyncio.sleep(delay)
+            return False
+        loop = asyncio.get_running_loop()
+        end = loop.time() + delay
+        absent = not _exists(path)
+        while (left := end - loop.time()) > 0.0:
+            await asyncio.sleep(min(self.watch_period, left))
+            if not _exists(path):
+                absent = True
+            elif absent:
+                log.info("serial %s: device appeared, reopening now", self.port)
+                return True
+        return False
+
+    def _log_open_failure(self) -> None:
+        now = self.clock()
+        down = now - self._disconnected_since if self._disconnected_since is not None else 0.0
+        if self._error != self._logged_error:
+            log.warning(
+                "serial %s: cannot open (attempt %d, down %.1f s): %s",
+                self.port, self._attempts_down, down, self._error,
+            )
+        elif now - self._logged_at >= self.failure_log_period:
+            log.warning(
+                "serial %s: still cannot open after %d attempts over %.1f s: %s",
+                self.port, self._attempts_down, down, self._error,
+            )
+        else:
+            return
+        self._logged_error = self._error
+        self._logged_at = now
+
     async def _run(self) -> None:
         loop = asyncio.get_running_loop()
         delay = self.initial
@@ -254,18 +310,38 @@ class SerialSource:
                         raise
                 except (OSError, serial.SerialException, TimeoutError, ValueError) as e:
                     self._failures += 1
-                    self._error = f"open {self.port}: {e}"
+                    self._attempts_down += 1
+                    self._error = f"open {self.port}: {e or type(e).__name__}"
                     if self._disconnected_since is None:
                         self._disconnected_since = self.clock()
+                    self._log_open_failure()
                     self._retry = delay
                     self._set_status("disconnected")
-                    await asyncio.sleep(delay)
-                    delay = min(2.0 * delay, self.max_delay)
+                    if await self._wait_retry(delay):
+                        delay = self.initial
+                    else:
+                        delay = min(2.0 * delay, self.max_delay)
                     continue
                 delay = self.initial
+                now = self.clock()
+                if self._connects:
+                    down = now - self._disconnected_since if self._disconnected_since else 0.0
+                    log.info(
+                        "serial %s: reconnected after %.1f s down (%d failed opens)",
+                        self.port, down, self._attempts_down,
+                    )
+                elif self._attempts_down:
+                    log.info(
+                        "serial %s: opened after %d failed attempts", self.port,
+                        self._attempts_down,
+                    )
+                else:
+                    log.info("serial %s: opened at %d baud", self.port, self.baudrate)
                 self._connects += 1
-                self._connected_since = self.clock()
+                self._connected_since = now
                 self._disconnected_since = None
+                self._attempts_down = 0
+                self._logged_error = ""
                 self._retry = 0.0
                 self._set_status("connected")
                 try:
@@ -274,13 +350,24 @@ class SerialSource:
                     transport.close()
                     self._emit(self.decoder.flush(), self.clock())
                 self._error = f"{self.port}: {exc}" if exc is not None else f"{self.port}: closed"
+                now = self.clock()
+                up = now - self._connected_since
+                log.warning(
+                    "serial %s: disconnected after %.1f s connected: %s; reopening",
+                    self.port, up, exc if exc is not None else "closed by the device",
+                )
                 self._connected_since = None
-                self._disconnected_since = self.clock()
+                self._disconnected_since = now
                 self._retry = delay
                 self._set_status("disconnected")
-                await asyncio.sleep(delay)
+                await self._wait_retry(delay)
         finally:
             self._connected_since = None
+
+
+def _exists(path: str) -> bool:
+    """A stat of the device node (or its udev symlink): cheap, never waits on the device."""
+    return os.path.exists(path)
 
 
 def _close_opened(fut: asyncio.Future[serial.Serial]) -> None:

@@ -321,3 +321,88 @@ def test_encoder_rounds_and_clips_times() -> None:
     c = Cycle.from_echo_lists(0, 0.0, [(0, 0, [-5.0, 12.6, 70000.0])], 1)
     (d,) = FrameDecoder().feed(encode_frame(c))
     assert d.echo_lists() == [(0, 0, [0.0, 13.0, 65535.0])]
+
+
+# -- a frame cut short never swallows the next one (issue 17) --------------------------------
+
+
+def _frame_with_crc_tail(tail: bytes, seq: int = 3) -> bytes:
+    """A valid frame whose stored CRC ends with ``tail`` (found by varying the board time)."""
+    recs = [(k % 24, (k + 2) % 24, [800 + 37 * k, 5000 + k]) for k in range(9)]
+    base = encode_raw(seq, 0, 24, 0xFFFFFF, 1, recs)
+    for bt in range(1, 2_000_000):
+        f = _with_bt(base, bt)
+        if f.endswith(tail):
+            return f
+    raise AssertionError("no board time gives that CRC")
+
+
+def _with_bt(frame: bytes, bt: int) -> bytes:
+    body = bytearray(frame[:-2])
+    struct.pack_into("<I", body, 6, bt)
+    return with_crc(bytes(body))
+
+
+def _feed(dec: FrameDecoder, data: bytes, mode: str) -> list[Cycle]:
+    if mode == "whole":
+        out = dec.feed(data)
+    elif mode == "halved":
+        h = len(data) // 2
+        out = dec.feed(data[:h]) + dec.feed(data[h:])
+    else:
+        out = [c for b in data for c in dec.feed(bytes([b]))]
+    return out
+
+
+@pytest.mark.parametrize("mode", ["whole", "halved", "bytes"])
+@pytest.mark.parametrize("missing", [1, 2])
+def test_frame_cut_by_the_next_frames_sync_does_not_swallow_it(mode: str, missing: int) -> None:
+    # cut `missing` bytes short, and those bytes equal the next frame's first ones: the short
+    # frame's CRC passes on the next frame's head (1 cut in 256 for one byte)
+    short = _frame_with_crc_tail(b"\xa5" if missing == 1 else b"\xa5\x5a")
+    nxt = encode_frame(make_cycle(seq=40, paths=10, seed=4))
+    after = encode_frame(make_cycle(seq=41, paths=3, seed=5))
+    dec = FrameDecoder()
+    got = _feed(dec, good() + short[:-missing] + nxt + after, mode)
+    got += dec.flush()
+    assert [c.seq for c in got] == [1, 3, 40, 41]
+    assert same(got[2], make_cycle(seq=40, paths=10, seed=4))
+    assert dec.counters.frames == 4
+    assert dec.counters.overlapped == 1
+    assert dec.counters.garbage_bytes == 0
+    assert dec.counters.rejected == 0
+
+
+@pytest.mark.parametrize("mode", ["whole", "halved", "bytes"])
+def test_good_frame_ending_in_a5_then_noise_and_frames(mode: str) -> None:
+    f = _frame_with_crc_tail(b"\xa5")
+    dec = FrameDecoder()
+    got = _feed(dec, f + good() + f + b"\x5a\x00junk" + good() + f, mode) + dec.flush()
+    assert [c.seq for c in got] == [3, 1, 3, 1, 3]
+    assert dec.counters.overlapped == 0
+    assert dec.counters.rejected == 0
+    # the 0xA5 of the CRC is not garbage; "\x5a\x00junk" is (the tail's sync fails silently)
+    assert dec.counters.garbage_bytes == 6
+    assert dec.counters.sync_lost == 1
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(frame_st, st.integers(0, 3)), min_size=1, max_size=8), st.data())
+def test_property_a_cut_frame_never_costs_the_frame_behind_it(
+    items: list[tuple[bytes, int]], data: st.DataObject
+) -> None:
+    # every other frame is cut short by 0..3 bytes; all whole frames come out, in order
+    stream = b""
+    whole = []
+    for k, (f, cut) in enumerate(items):
+        if k % 2 and cut:
+            stream += f[:-cut]
+        else:
+            stream += f
+            whole.append(f)
+    want = [(c.seq, c.board_time_us, c.echo_lists()) for f in whole for c in FrameDecoder().feed(f)]
+    mode = data.draw(st.sampled_from(["whole", "halved", "bytes"]))
+    dec = FrameDecoder()
+    got = [(c.seq, c.board_time_us, c.echo_lists()) for c in _feed(dec, stream, mode) + dec.flush()]
+    it = iter(got)
+    assert all(w in it for w in want), (want, got)  # a subsequence: extras only from cut ones

@@ -207,3 +207,71 @@ async def test_stop_ends_iteration_and_closes(
     await asyncio.wait_for(col.task, 2.0)
     assert src.state.status == "closed"
     assert await src.get() is None
+
+
+@pytest.mark.parametrize("down_s", [3.0, 10.0])
+async def test_replug_is_noticed_at_once_and_the_first_frame_after_it_is_processed(
+    dev: PtyDevice, down_s: float, caplog: pytest.LogCaptureFixture
+) -> None:
+    # default backoff (0.1 s doubling to 5 s): after 10 s unplugged the next attempt could be
+    # up to 5 s away; watching the device path reopens within ~50 ms of the replug
+    caplog.set_level("INFO", logger="sonard.serial")
+    src = SerialSource(str(dev.path))
+    assert src.initial == 0.1 and src.max_delay == 5.0
+    dev.plug()
+    col = Collector(src)
+    try:
+        await wait_for(lambda: src.state.status == "connected")
+        await dev.send(frame(0))
+        await wait_for(lambda: col.seqs == [0])
+        dev.unplug()
+        await asyncio.sleep(down_s)
+        assert src.state.status == "disconnected"
+        failures = src.state.open_failures
+        assert failures >= 3  # it kept trying, backing off
+        dev.plug()
+        t_plug = time.monotonic()
+        # the board's first frame, one cycle period (0.25 s) after it comes back, then more
+        await asyncio.sleep(0.25)
+        await dev.send(frame(1))
+        await wait_for(lambda: len(col.cycles) >= 2, within=5.0)
+        await dev.send(frame(2))
+        await wait_for(lambda: len(col.cycles) >= 3, within=5.0)
+        assert col.seqs == [0, 1, 2]
+        assert src.state.reconnects == 1
+        assert src.state.connected_since is not None
+        assert src.state.connected_since - t_plug < 0.25  # reopened before the frame came
+    finally:
+        await src.stop()
+    text = [r.getMessage() for r in caplog.records if r.name == "sonard.serial"]
+    disc = [m for m in text if "disconnected after" in m]
+    assert len(disc) == 1 and "ttyFAKE" in disc[0]
+    fails = [m for m in text if "cannot open" in m]
+    # the cause is named; the same cause repeated is logged once (rate-limited), not per try
+    assert len(fails) == 1, text
+    assert "No such file or directory" in fails[0]
+    assert failures > len(fails)
+    assert any("device appeared" in m for m in text)
+    recon = [m for m in text if "reconnected after" in m]
+    assert len(recon) == 1
+    down = float(recon[0].split("reconnected after ")[1].split(" s")[0])
+    assert down == pytest.approx(down_s, abs=1.0)
+
+
+async def test_failed_opens_are_logged_again_after_the_rate_limit(
+    dev: PtyDevice, caplog: pytest.LogCaptureFixture
+) -> None:
+    caplog.set_level("INFO", logger="sonard.serial")
+    src = SerialSource(
+        str(dev.path), reconnect_initial_s=0.02, reconnect_max_s=0.05, failure_log_period_s=0.3
+    )
+    src.start()
+    try:
+        await asyncio.sleep(1.0)
+        n = src.state.open_failures
+    finally:
+        await src.stop()
+    fails = [r.getMessage() for r in caplog.records if "cannot open" in r.getMessage()]
+    assert n >= 10
+    assert 2 <= len(fails) <= 5, fails  # the first, then about one per 0.3 s
+    assert "still cannot open" in fails[-1] and "attempts" in fails[-1]
