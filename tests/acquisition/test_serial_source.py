@@ -217,7 +217,8 @@ async def test_replug_is_noticed_at_once_and_the_first_frame_after_it_is_process
     # up to 5 s away; watching the device path reopens within ~50 ms of the replug
     caplog.set_level("INFO", logger="sonard.serial")
     src = SerialSource(str(dev.path))
-    assert src.initial == 0.1 and src.max_delay == 5.0
+    assert src.initial == 0.1
+    assert src.max_delay == 5.0
     dev.plug()
     col = Collector(src)
     try:
@@ -245,7 +246,8 @@ async def test_replug_is_noticed_at_once_and_the_first_frame_after_it_is_process
         await src.stop()
     text = [r.getMessage() for r in caplog.records if r.name == "sonard.serial"]
     disc = [m for m in text if "disconnected after" in m]
-    assert len(disc) == 1 and "ttyFAKE" in disc[0]
+    assert len(disc) == 1
+    assert "ttyFAKE" in disc[0]
     fails = [m for m in text if "cannot open" in m]
     # the cause is named; the same cause repeated is logged once (rate-limited), not per try
     assert len(fails) == 1, text
@@ -274,4 +276,5 @@ async def test_failed_opens_are_logged_again_after_the_rate_limit(
     fails = [r.getMessage() for r in caplog.records if "cannot open" in r.getMessage()]
     assert n >= 10
     assert 2 <= len(fails) <= 5, fails  # the first, then about one per 0.3 s
-    assert "still cannot open" in fails[-1] and "attempts" in fails[-1]
+    assert "still cannot open" in fails[-1]
+    assert "attempts" in fails[-1]
