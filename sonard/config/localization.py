@@ -44,6 +44,10 @@ class LocalizationConfig(Section):
     idle_trans_noise_m_per_s: NonNegFloat = 0.01  # σ after 1 s without odometry
     idle_rot_noise_rad_per_s: NonNegFloat = 0.01  # σ after 1 s without odometry
     max_odom_step_m: PosFloat = 1.0  # larger jumps are odometry resets, not motion
+    # a motion faster than this between two cycles is a jump (robot moved between standing
+    # scans, carried, a late cycle): not a velocity during the cycle, lines not deskewed
+    max_speed_m_s: PosFloat = 1.0  # translation per second between two cycles
+    max_turn_rate_rad_s: PosFloat = 1.0  # rotation per second between two cycles
     # echoes are fired group by group (3.2): line i is measured along the motion of the cycle
     firing_groups: Annotated[int, Field(ge=1)] = 8  # sensor s fires in slot s mod groups
     firing_slot_s: NonNegFloat = 0.020  # time between groups; 0 = no motion compensation

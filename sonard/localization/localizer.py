@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,6 +77,7 @@ class Localizer:
             self._fire = None
         self._last_u = np.zeros(3)
         self._last_dt = 0.0
+        self._jumped = False  # the last prediction was a jump (:meth:`_predict`)
         # odometry calibration c = (s, r, b) after the pose: translation and rotation scale
         # corrections and a heading drift per metre, u' = ((1+s)Δx, (1+s)Δy, (1+r)Δθ + b·d)
         self._nc = 3 if cfg.odom_calibration else 0
@@ -142,10 +144,20 @@ class Localizer:
         x = self._ekf.x[:3]
         self._last_u = np.zeros(3)
         self._last_dt = dt
+        self._jumped = False
         if odom is not None and self._last_odom is not None:
             u = plant.control_from_odometry(self._last_odom, odom)
-            if math.hypot(u[0], u[1]) <= self.cfg.max_odom_step_m:
-                self._last_u = self._predict_motion(u)
+            d = math.hypot(u[0], u[1])
+            if d <= self.cfg.max_odom_step_m:
+                used = self._predict_motion(u)
+                # a jump (faster than the robot drives) happened between the cycles, not
+                # during this one: no velocity to deskew the lines with
+                self._jumped = dt <= 0.0 or (
+                    d > self.cfg.max_speed_m_s * dt
+                    or abs(float(u[2])) > self.cfg.max_turn_rate_rad_s * dt
+                )
+                if not self._jumped:
+                    self._last_u = used
             else:  # an odometry reset: no usable motion
                 self._ekf.predict(x, np.eye(3), plant.idle_noise(dt, self.cfg))
         elif self._last_t is not None:
@@ -261,11 +273,28 @@ class Localizer:
             targets = self._provider() if self._provider is not None else ()
 
         matches: list[Match] = []
+        nis = 0.0
         if lines and targets:
             ta = TargetArrays.from_targets(targets)
             shifts = self.measurement_shifts(lines)
             matches = match_lines(lines, ta, self.pose, self.cov, self.cfg, shifts)
             matches = jointly_compatible(matches, self.cov, self.cfg)
+            if self._jumped and matches:
+                # after a jump the gates were as wide as the jump's uncertainty: update with
+                # what matched, then gate the remaining lines again at the corrected pose
+                nis = self._update(matches)
+                rest = [i for i in range(len(lines)) if i not in {m.line_index for m in matches}]
+                taken = {m.target_index for m in matches}
+                more = match_lines([lines[i] for i in rest], ta, self.pose, self.cov, self.cfg,
+                                   [shifts[i] for i in rest])
+                more = jointly_compatible(
+                    [replace(m, line_index=rest[m.line_index]) for m in more
+                     if m.target_index not in taken],
+                    self.cov, self.cfg,
+                )
+                if more:
+                    nis += self._update(more)
+                return self._conclude(t, matches + more, True, lines, nis=nis, updated=True)
         return self._conclude(t, matches, bool(targets), lines)
 
     def _begin(
@@ -280,20 +309,31 @@ class Localizer:
         self._last_t = t
         return out
 
+    def _update(self, matches: Sequence[Match]) -> float:
+        """One stacked update with ``matches`` (5.47–5.49); returns its NIS."""
+        z, zp, h, r = stack(matches)
+        n = self._ekf.x.shape[0]
+        if h.shape[1] < n:  # pose-only Jacobians: the other states are not measured
+            h = np.hstack([h, np.zeros((h.shape[0], n - h.shape[1]))])
+        return self._ekf.update(z, zp, h, r, residual).nis
+
     def _conclude(
-        self, t: float, matches: list[Match], any_targets: bool, lines: Sequence[ExtractedLine]
+        self,
+        t: float,
+        matches: list[Match],
+        any_targets: bool,
+        lines: Sequence[ExtractedLine],
+        *,
+        nis: float = 0.0,
+        updated: bool = False,
     ) -> PoseEstimate:
-        """The update with ``matches`` (5.47–5.49) and the lost test."""
-        nis = 0.0
+        """The update with ``matches`` (5.47–5.49, unless ``updated`` already with the NIS
+        ``nis``) and the lost test."""
         if matches:
-            z, zp, h, r = stack(matches)
-            n = self._ekf.x.shape[0]
-            if h.shape[1] < n:  # pose-only Jacobians: the other states are not measured
-                h = np.hstack([h, np.zeros((h.shape[0], n - h.shape[1]))])
-            res = self._ekf.update(z, zp, h, r, residual)
-            nis = res.nis
+            if not updated:
+                nis = self._update(matches)
             a = self.cfg.nis_smoothing
-            self._nis_ema = (1.0 - a) * self._nis_ema + a * nis / z.shape[0]
+            self._nis_ema = (1.0 - a) * self._nis_ema + a * nis / (2 * len(matches))
             self._starve_since = None
         elif any_targets and any(not ln.pseudo for ln in lines):
             # lines and targets but no match; cycles without either neither count nor reset
