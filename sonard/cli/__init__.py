@@ -28,6 +28,7 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
     ("run", "run"),
     ("replay", "replay"),
     ("record", "record"),
+    ("import", "import_"),
     ("check-config", "check_config"),
     ("sim", "sim"),
     ("emulate", "emulate"),
