@@ -18,7 +18,9 @@ class MappingConfig(Section):
     - ``merge_gate_chi2``: a segment whose midpoint is within ``rho_step_m`` of a map line
       also merges when the two lines agree within this χ² (2 dof; 9.21 = 99 %), since sonar
       lines are noisy in angle; 0 keeps only the grid thresholds.
-    - ``fusion``: ``clustering`` (6.4.1) or ``regression`` (6.4.2) for :meth:`consolidate`.
+    - ``fusion``: ``clustering`` (6.4.1), ``regression`` (6.4.2) or ``song-tang`` (Song & Tang
+      section III: pairwise ``similar`` and DKF ``merge`` in (p, q); docs/song-tang.md) for
+      :meth:`consolidate`.
     - ``regression_rmse_m``: RMSE threshold of the cumulative regression fusion (6.4.2: 0.02 m).
     - ``link_min_m``, ``link_motion_factor``: Delaunay edges of the region formation (6.3) link
       two segments when shorter than max(link_min_m, link_motion_factor × distance moved
@@ -60,7 +62,7 @@ class MappingConfig(Section):
     rho_step_m: Annotated[float, Field(gt=0.0)] = 0.10  # grid ρ cell (6.4.1); ds of similar
     theta_step_rad: Annotated[float, Field(gt=0.0, lt=1.6)] = 0.0628  # grid θ cell (6.4.1); θs
     merge_gate_chi2: Annotated[float, Field(ge=0.0)] = 9.21  # χ² alternative of similar; 0 = off
-    fusion: Literal["clustering", "regression"] = "clustering"  # consolidation: 6.4.1 or 6.4.2
+    fusion: Literal["clustering", "regression", "song-tang"] = "clustering"  # 6.4.1/6.4.2/S&T
     regression_rmse_m: Annotated[float, Field(gt=0.0)] = 0.02  # RMSE threshold of 6.4.2
     link_min_m: Annotated[float, Field(gt=0.0)] = 0.5  # smallest Delaunay link (6.3)
     link_motion_factor: Annotated[float, Field(ge=0.0)] = 2.0  # × motion between scans (6.3)

@@ -36,6 +36,7 @@ from sonard.mapping.fusion import (
     similar,
     similar_merge,
 )
+from sonard.mapping.song_tang import song_tang_fusion
 from sonard.mapping.transform import segment_to_world
 from sonard.mapping.types import MapTarget
 from sonard.maps.model import LineMap, MapSegment
@@ -173,11 +174,15 @@ class GlobalMap:
                 fused = cluster_fusion(members, self._next_id, cfg.rho_step_m,
                                        cfg.theta_step_rad, floor, cfg.max_gap_m,
                                        cfg.merge_gate_chi2)
+            elif cfg.fusion == "song-tang":  # Song & Tang section III (docs/song-tang.md)
+                fused = song_tang_fusion(members, self._next_id, cfg.rho_step_m,
+                                         cfg.theta_step_rad, cfg.max_gap_m, floor)
             else:
                 fused = regression_fusion(members, self._next_id, cfg.regression_rmse_m,
                                           floor, cfg.max_gap_m)
-            fused = similar_merge(fused, self._next_id, cfg.rho_step_m,
-                                  1.5 * cfg.theta_step_rad, cfg.max_gap_m, floor)
+            if cfg.fusion != "song-tang":
+                fused = similar_merge(fused, self._next_id, cfg.rho_step_m,
+                                      1.5 * cfg.theta_step_rad, cfg.max_gap_m, floor)
             keep = {m.id for m in fused}
             for m in members:
                 if m.id not in keep:
