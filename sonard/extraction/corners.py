@@ -9,11 +9,30 @@ two rules drop such lines after extraction.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 
 from sonard.extraction.types import ExtractedLine
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+def _arrays(
+    lines: list[ExtractedLine] | tuple[ExtractedLine, ...],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """θ, ρ, p1 (n, 2) and p2 (n, 2) of the lines."""
+    a = np.array([(ln.line.theta, ln.line.rho, *ln.p1, *ln.p2) for ln in lines]).reshape(-1, 6)
+    return a[:, 0], a[:, 1], a[:, 2:4], a[:, 4:6]
+
+
+@lru_cache(maxsize=64)
+def _pairs(n: int) -> tuple[IntArray, IntArray]:
+    """Every pair i < j of n lines."""
+    i, j = np.triu_indices(n, 1)
+    return i.astype(np.int64), j.astype(np.int64)
 
 
 def corner_lines(
@@ -35,25 +54,29 @@ def corner_lines(
     out = np.zeros(n, dtype=np.bool_)
     if n < 3:
         return out
-    th = np.array([ln.line.theta for ln in lines])
-    rh = np.array([ln.line.rho for ln in lines])
-    mid = np.array([[0.5 * (ln.p1[0] + ln.p2[0]), 0.5 * (ln.p1[1] + ln.p2[1])] for ln in lines])
-    for i in range(n):
-        for j in range(i + 1, n):
-            det = math.sin(th[j] - th[i])
-            if abs(det) < math.sin(min_angle_rad):
-                continue
-            x = (rh[i] * math.sin(th[j]) - rh[j] * math.sin(th[i])) / det
-            y = (rh[j] * math.cos(th[i]) - rh[i] * math.cos(th[j])) / det
-            dist = np.abs(x * np.cos(th) + y * np.sin(th) - rh)
-            near = np.hypot(mid[:, 0] - x, mid[:, 1] - y) <= 2.0 * radius_m
-            oblique = (np.abs(np.sin(th - th[i])) >= math.sin(off_rad)) & (
-                np.abs(np.sin(th - th[j])) >= math.sin(off_rad)
-            )
-            hit = (dist <= radius_m) & near & oblique
-            hit[[i, j]] = False
-            out |= hit
-    return out
+    th, rh, p1, p2 = _arrays(lines)
+    mid = 0.5 * (p1 + p2)
+    i, j = _pairs(n)
+    det = np.sin(th[j] - th[i])
+    keep = np.abs(det) >= math.sin(min_angle_rad)
+    if not keep.any():
+        return out
+    i, j, det = i[keep], j[keep], det[keep]
+    s, c = np.sin(th), np.cos(th)
+    x = (rh[i] * s[j] - rh[j] * s[i]) / det  # the corner of lines i and j (pairs, )
+    y = (rh[j] * c[i] - rh[i] * c[j]) / det
+    dist = np.abs(x[:, None] * c[None, :] + y[:, None] * s[None, :] - rh[None, :])
+    near = np.hypot(mid[None, :, 0] - x[:, None], mid[None, :, 1] - y[:, None]) <= 2.0 * radius_m
+    off = math.sin(off_rad)
+    oblique = (np.abs(np.sin(th[None, :] - th[i][:, None])) >= off) & (
+        np.abs(np.sin(th[None, :] - th[j][:, None])) >= off
+    )
+    hit = (dist <= radius_m) & near & oblique  # (pairs, n)
+    pair = np.arange(i.shape[0])
+    hit[pair, i] = False
+    hit[pair, j] = False
+    found: NDArray[np.bool_] = np.asarray(hit.any(axis=0), dtype=np.bool_)
+    return found
 
 
 def corner_lines_one_wall(
@@ -73,18 +96,14 @@ def corner_lines_one_wall(
     n = len(lines)
     if n < 2:
         return np.zeros(n, dtype=np.bool_)
-    th = np.array([ln.line.theta for ln in lines])
-    rh = np.array([ln.line.rho for ln in lines])
-    p1 = np.array([ln.p1 for ln in lines])
-    p2 = np.array([ln.p2 for ln in lines])
+    th, rh, p1, p2 = _arrays(lines)
     mid = 0.5 * (p1 + p2)  # (n, 2)
-    nrm = np.stack([np.cos(th), np.sin(th)], axis=1)
-    dirv = np.stack([-np.sin(th), np.cos(th)], axis=1)
+    c, s = np.cos(th), np.sin(th)
     # [i, j]: line i's midpoint against line j
-    dist = np.abs(mid @ nrm.T - rh[None, :])
-    t = mid @ dirv.T
-    t1 = np.einsum("jc,jc->j", p1, dirv)
-    t2 = np.einsum("jc,jc->j", p2, dirv)
+    dist = np.abs(mid[:, 0:1] * c[None, :] + mid[:, 1:2] * s[None, :] - rh[None, :])
+    t = mid[:, 1:2] * c[None, :] - mid[:, 0:1] * s[None, :]
+    t1 = p1[:, 1] * c - p1[:, 0] * s
+    t2 = p2[:, 1] * c - p2[:, 0] * s
     outside = (t < np.minimum(t1, t2)[None, :]) | (t > np.maximum(t1, t2)[None, :])
     oblique = np.abs(np.sin(th[:, None] - th[None, :])) >= math.sin(off_rad)
     hit = (dist <= radius_m) & outside & oblique

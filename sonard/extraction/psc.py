@@ -6,7 +6,8 @@ reflecting line perpendicular to the reflection line to the (real or virtual) se
 transformed into (ρ, θ), accumulated in a grid A, low-pass filtered into B (11 × 11 zero-phase
 FIR, Hamming window, fc/fN = 0.2, eq. 4.13–4.14), thresholded and clustered by 8-connected
 components; the cluster centres (4.15–4.16) and covariances (4.17) are the lines. Everything
-is vectorised over all echoes at once.
+is vectorised over all echoes and all clusters at once; what depends only on the ring and the
+configuration (the arcs' bearings, the filter's footprint) is computed once per geometry.
 """
 
 from __future__ import annotations
@@ -22,10 +23,10 @@ from scipy import ndimage, signal
 from sonard.config.extraction import PSCConfig
 from sonard.extraction.corners import corner_lines, corner_lines_one_wall
 from sonard.extraction.echoes import EchoSet
-from sonard.extraction.endpoints import segment_endpoints
+from sonard.extraction.endpoints import perpendicular_feet, point_at
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line, wrap_angles
-from sonard.geometry.ring import SensorRing
+from sonard.geometry.ring import EchoPaths, SensorRing
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -34,6 +35,7 @@ BoolArray = NDArray[np.bool_]
 __all__ = [
     "ArcPoints",
     "PSCStages",
+    "arc_table",
     "corner_lines",
     "corner_lines_one_wall",
     "discretise_arcs",
@@ -68,6 +70,47 @@ class PSCStages:
     theta_step: float
 
 
+@dataclass(frozen=True, slots=True)
+class ArcTable:
+    """What the arcs of a ring's paths share whatever the ranges: (P, np) per path.
+
+    ``direction`` is the unit vector of each point's bearing φ from the (virtual) sensor,
+    ``cos_psi``/``sin_psi`` that bearing relative to the focal axis β (tx → rx; 0 direct).
+    """
+
+    direction: FloatArray  # (P, np, 2) (cos φ, sin φ)
+    cos_psi: FloatArray  # (P, np)
+    sin_psi: FloatArray  # (P, np)
+    beta: FloatArray  # (P,)
+    positions: FloatArray  # (N, 2) the sensors (ring.positions)
+
+
+_TABLES: dict[tuple[int, int], tuple[EchoPaths, ArcTable]] = {}
+_TABLES_MAX = 16
+
+
+def arc_table(ring: SensorRing, n_points: int) -> ArcTable:
+    """The per-path bearings of ``n_points`` points per arc, computed once per ring."""
+    paths = ring.paths
+    key = (id(paths), n_points)
+    hit = _TABLES.get(key)
+    if hit is not None and hit[0] is paths:
+        return hit[1]
+    pos = ring.positions
+    f1, f2 = pos[paths.tx], pos[paths.rx]
+    beta = np.arctan2(f2[:, 1] - f1[:, 1], f2[:, 0] - f1[:, 0])  # 0 for a direct path
+    frac = np.linspace(-1.0, 1.0, n_points)
+    phi = paths.axis[:, None] + paths.half_width[:, None] * frac[None, :]  # (P, np)
+    psi = phi - beta[:, None]
+    table = ArcTable(
+        np.stack([np.cos(phi), np.sin(phi)], -1), np.cos(psi), np.sin(psi), beta, pos
+    )
+    if len(_TABLES) >= _TABLES_MAX:
+        _TABLES.pop(next(iter(_TABLES)))
+    _TABLES[key] = (paths, table)
+    return table
+
+
 def discretise_arcs(echoes: EchoSet, ring: SensorRing, n_points: int) -> ArcPoints:
     """np equidistant points per echo arc and the potential reflecting line at each.
 
@@ -77,22 +120,16 @@ def discretise_arcs(echoes: EchoSet, ring: SensorRing, n_points: int) -> ArcPoin
     spaced in that bearing (equidistant on a circle; on these near-circular ellipses the
     spacing differs by < 1 %). The potential reflecting line is the tangent: its normal is
     the ellipse's gradient (u/a², v/b²) in the focal frame, i.e. the bisector of the focal
-    radii, and for a circle the ray from the sensor.
+    radii, and for a circle the ray from the sensor. The bearings come from the ring's
+    :func:`arc_table`; only the radii are per echo.
     """
-    pos = ring.positions
-    f1 = pos[echoes.tx]
-    f2 = pos[echoes.rx]
-    beta = np.arctan2(f2[:, 1] - f1[:, 1], f2[:, 0] - f1[:, 0])  # 0 for a direct echo
-    a = 0.5 * echoes.path_m
-    b = echoes.range_m
-    frac = np.linspace(-1.0, 1.0, n_points)
-    phi = echoes.axis[:, None] + echoes.half_width[:, None] * frac[None, :]  # (E, np)
-    psi = phi - beta[:, None]
-    cp, sp = np.cos(psi), np.sin(psi)
-    a2, b2 = a[:, None], b[:, None]
+    tab = arc_table(ring, n_points)
+    p = echoes.path
+    cp, sp = tab.cos_psi[p], tab.sin_psi[p]
+    a2, b2 = 0.5 * echoes.path_m[:, None], echoes.range_m[:, None]
     r = a2 * b2 / np.sqrt((b2 * cp) ** 2 + (a2 * sp) ** 2)  # polar form about the centre
-    pts = echoes.origin[:, None, :] + r[..., None] * np.stack([np.cos(phi), np.sin(phi)], -1)
-    gamma = np.arctan2(r * sp / (b2 * b2), r * cp / (a2 * a2)) + beta[:, None]
+    pts = echoes.origin[:, None, :] + r[..., None] * tab.direction[p]
+    gamma = np.arctan2(r * sp / (b2 * b2), r * cp / (a2 * a2)) + tab.beta[p][:, None]
     rho = pts[..., 0] * np.cos(gamma) + pts[..., 1] * np.sin(gamma)  # Hesse form, eq. 4.1
     theta = np.where(rho < 0.0, gamma + math.pi, gamma)
     return ArcPoints(pts, np.abs(rho), wrap_angles(theta))
@@ -109,23 +146,54 @@ def fir_kernel(size: int, cutoff: float) -> FloatArray:
     return np.asarray(h, dtype=np.float64)
 
 
-def low_pass(grid: FloatArray, cfg: PSCConfig) -> FloatArray:
-    """B = A ∗ h (eq. 4.14) with the ρ/θ topology of lines.
+@lru_cache(maxsize=4)
+def _spread_table(rows: int, cols: int, size: int, cutoff: float) -> tuple[IntArray, FloatArray]:
+    """Where each cell's votes land under the filter h ⊗ h, and with which tap.
 
-    θ is circular (wrap); below ρ = 0 the grid continues with the mirrored rows shifted by
-    π in θ (the line (−ρ, θ) is (ρ, θ + π)); beyond the last ρ row nothing.
+    ``target[c, j]`` is the flat index of the j-th cell of cell c's (size × size) footprint,
+    ``rows · cols`` (a dump cell) where it falls beyond the last ρ row. θ wraps; a footprint
+    row below ρ = 0 lands on the mirrored row shifted by π in θ (the line (−ρ, θ) is
+    (ρ, θ + π)): the footprint row r + d < 0 is the row −1 − r − d there, with the same tap
+    since h is symmetric (with an odd number of θ cells there is no such cell: dump).
     """
-    h = fir_kernel(cfg.fir_size, cfg.fir_cutoff)
-    k = cfg.fir_size // 2
-    rows, cols = grid.shape
-    below = grid[: min(k, rows)][::-1]
-    if cols % 2 == 0:
-        below = np.roll(below, cols // 2, axis=1)
-    else:
-        below = np.zeros_like(below)
-    padded = np.concatenate([below, grid], axis=0)
-    out = ndimage.convolve1d(padded, h, axis=0, mode="constant", cval=0.0)[below.shape[0] :]
-    return np.asarray(ndimage.convolve1d(out, h, axis=1, mode="wrap"), dtype=np.float64)
+    h = fir_kernel(size, cutoff)
+    k = size // 2
+    off = np.arange(-k, k + 1)
+    d, e = (o.ravel() for o in np.meshgrid(off, off, indexing="ij"))
+    r = np.arange(rows)[:, None, None]
+    t = np.arange(cols)[None, :, None]
+    rr = r + d[None, None, :]
+    below = rr < 0
+    col = np.where(below, t + cols // 2 + e, t + e) % cols
+    rr = np.where(below, -1 - r - d[None, None, :], rr)
+    dump = (rr >= rows) | (below & (cols % 2 == 1))
+    target = np.where(dump, rows * cols, rr * cols + col).reshape(rows * cols, -1)
+    return target.astype(np.intp), np.outer(h, h).ravel()
+
+
+def filter_votes(
+    cells: IntArray, votes: FloatArray, shape: tuple[int, int], cfg: PSCConfig
+) -> FloatArray:
+    """B = A ∗ (h ⊗ h) (eq. 4.14) from the occupied cells of A only, with the ρ/θ topology of
+    lines (θ circular; below ρ = 0 the mirrored rows shifted by π; beyond the last ρ row
+    nothing: :func:`_spread_table`).
+
+    A is sparse (a few hundred occupied cells of 10⁴): each occupied cell spreads its votes
+    over its footprint from a table made once per grid, the same sum as the dense separable
+    convolution for a fraction of the work.
+    """
+    rows, cols = shape
+    target, taps = _spread_table(rows, cols, cfg.fir_size, cfg.fir_cutoff)
+    spread = votes[:, None] * taps[None, :]
+    out = np.bincount(target[cells].ravel(), spread.ravel(), minlength=rows * cols + 1)
+    return np.asarray(out[: rows * cols], dtype=np.float64).reshape(rows, cols)
+
+
+def low_pass(grid: FloatArray, cfg: PSCConfig) -> FloatArray:
+    """B = A ∗ h (eq. 4.14) of a dense vote grid (see :func:`filter_votes`)."""
+    g = np.asarray(grid, dtype=np.float64)
+    cells = np.flatnonzero(g)
+    return filter_votes(cells, g.reshape(-1)[cells], (g.shape[0], g.shape[1]), cfg)
 
 
 def connected_components(mask: BoolArray) -> tuple[IntArray, int]:
@@ -135,6 +203,8 @@ def connected_components(mask: BoolArray) -> tuple[IntArray, int]:
     if count < 2:
         return labels, int(count)
     first, last = labels[:, 0], labels[:, -1]
+    if not (first.any() and last.any()):
+        return labels, int(count)
     parent = np.arange(count + 1)
 
     def root(i: int) -> int:
@@ -143,6 +213,7 @@ def connected_components(mask: BoolArray) -> tuple[IntArray, int]:
             i = int(parent[i])
         return i
 
+    merged = False
     for shift in (-1, 0, 1):  # 8-neighbours across the wrap edge
         lo = first[max(shift, 0) : len(first) + min(shift, 0)]
         hi = last[max(-shift, 0) : len(last) + min(-shift, 0)]
@@ -151,6 +222,9 @@ def connected_components(mask: BoolArray) -> tuple[IntArray, int]:
             ru, rv = root(u), root(v)
             if ru != rv:
                 parent[max(ru, rv)] = min(ru, rv)
+                merged = True
+    if not merged:
+        return labels, int(count)
     roots = np.array([root(i) for i in range(count + 1)], dtype=np.int64)
     uniq, dense = np.unique(roots, return_inverse=True)  # root 0 stays 0
     return dense.astype(np.int64)[labels], int(uniq.shape[0] - 1)
@@ -158,21 +232,32 @@ def connected_components(mask: BoolArray) -> tuple[IntArray, int]:
 
 def psc_stages(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> PSCStages:
     """Run PSC and keep every intermediate."""
+    stages = _run(echoes, ring, cfg, keep=True)
+    assert isinstance(stages, PSCStages)
+    return stages
+
+
+def _run(
+    echoes: EchoSet, ring: SensorRing, cfg: PSCConfig, keep: bool
+) -> PSCStages | tuple[ExtractedLine, ...]:
+    """PSC on one cycle; the lines only, or with ``keep`` every intermediate."""
     rows, cols = cfg.rho_bins, cfg.theta_bins
     rstep, tstep = cfg.rho_step_m, TWO_PI / cols
     arcs = discretise_arcs(echoes, ring, cfg.points_per_arc)
+    pos = arc_table(ring, cfg.points_per_arc).positions
     e_count, n_points = arcs.rho.shape
     ri = np.floor(arcs.rho / rstep).astype(np.int64)
-    ti = np.floor((arcs.theta + math.pi) / tstep).astype(np.int64) % cols
+    ti = np.floor((arcs.theta + math.pi) / tstep).astype(np.int64)
+    ti -= cols * (ti >= cols)  # θ = π is the cell of −π
     inside = ri < rows
     flat = np.where(inside, ri * cols + ti, 0)
-    grid_a = np.bincount(flat[inside], minlength=rows * cols).astype(np.float64)
-    grid_a = grid_a.reshape(rows, cols)
-    grid_b = low_pass(grid_a, cfg)
-    point_cluster = np.full((e_count, n_points), -1, dtype=np.int64)
+    counts = np.bincount(flat[inside], minlength=rows * cols)  # integer votes per cell
+    cells = np.flatnonzero(counts)
+    grid_b = filter_votes(cells, counts[cells].astype(np.float64), (rows, cols), cfg)
+    point_cluster = np.full((e_count, n_points), -1, dtype=np.int64) if keep else None
     weight = grid_b.reshape(-1)[flat] if cfg.weighting == "occupancy" else None
-    foci = (ring.positions[echoes.tx], ring.positions[echoes.rx])
-    labels = np.zeros((rows, cols), dtype=np.int64)
+    foci = (pos[echoes.tx], pos[echoes.rx])
+    labels = np.zeros((rows, cols), dtype=np.int64) if keep else None
     lines: list[ExtractedLine] = []
     level = cfg.threshold
     comp, count = connected_components(grid_b >= level)
@@ -184,13 +269,21 @@ def psc_stages(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> PSCStages:
             echoes, foci, arcs, cell, count, cfg, point_cluster, weight, len(lines)
         )
         lines += found
-        done = (comp > 0) & ~np.isin(comp, mixed)
-        labels[done] = comp[done] + int(labels.max())
+        is_mixed = np.zeros(count + 1, dtype=np.bool_)
+        is_mixed[mixed] = True
+        if labels is not None:
+            done = (comp > 0) & ~is_mixed[comp]
+            labels[done] = comp[done] + int(labels.max())
         if not mixed or round_ == cfg.split_rounds:
             break
         # a blob of several reflectors: look again at its cells above a higher level
         level *= cfg.split_factor
-        comp, count = connected_components(np.isin(comp, mixed) & (grid_b >= level))
+        comp, count = connected_components(is_mixed[comp] & (grid_b >= level))
+    if not keep:
+        return tuple(lines)
+    assert labels is not None
+    assert point_cluster is not None
+    grid_a = counts.astype(np.float64).reshape(rows, cols)
     return PSCStages(arcs, grid_a, grid_b, labels, point_cluster, tuple(lines), rstep, tstep)
 
 
@@ -213,7 +306,7 @@ def _clusters(
     cell: IntArray,
     count: int,
     cfg: PSCConfig,
-    point_cluster: IntArray,
+    point_cluster: IntArray | None,
     weight: FloatArray | None,
     first: int,
 ) -> tuple[list[ExtractedLine], list[int]]:
@@ -222,6 +315,8 @@ def _clusters(
     With ``weight`` (the filtered occupancy of each point's cell) the centres are weighted
     means; without, the text's plain means. Returns the lines and the labels of the
     components whose echoes do not fit one line (median path misfit > ``max_residual_m``).
+    The misfit test, the end points and the paths run for all components at once; only a
+    component with misfitting echoes is refined on its own.
     """
     e_idx, p_idx = np.nonzero(cell)
     lab = cell[e_idx, p_idx] - 1
@@ -241,54 +336,116 @@ def _clusters(
     s_rr = np.bincount(lab, dr * dr, count) / dof  # eq. 4.17
     s_rt = np.bincount(lab, dr * dt, count) / dof
     s_tt = np.bincount(lab, dt * dt, count) / dof
-    # distinct echo paths per cluster
-    pair = np.unique(lab * (int(echoes.path.max()) + 1) + echoes.path[e_idx])
-    n_paths = np.bincount(pair // (int(echoes.path.max()) + 1), minlength=count)
-    out: list[ExtractedLine] = []
+    # which echoes and how many distinct echo paths each cluster has
+    member = np.zeros((count, echoes.count), dtype=np.bool_)
+    member[lab, e_idx] = True
+    by_path = np.zeros((count, int(echoes.path.max()) + 1), dtype=np.bool_)
+    by_path[lab, echoes.path[e_idx]] = True
+    cand = np.flatnonzero((by_path.sum(axis=1) >= cfg.min_paths) & (n >= 2))
+    if cand.shape[0] == 0:
+        return [], []
+    # (cluster, echo) pairs, by cluster then echo: the rows of each candidate
+    ck, rows_all = np.nonzero(member[cand])
+    starts = np.searchsorted(ck, np.arange(cand.shape[0] + 1))
+    line_k = [Line.normalized(float(rho_c[k]), float(theta_c[k])) for k in cand.tolist()]
+    trig = np.array([(math.cos(ln.theta), math.sin(ln.theta), ln.rho) for ln in line_k])
+    c, s = trig[ck, 0], trig[ck, 1]
+    ok = np.ones(cand.shape[0], dtype=np.bool_)
+    refine = np.zeros(cand.shape[0], dtype=np.bool_)
+    res_all = np.zeros(0)
     mixed: list[int] = []
-    order = np.argsort(lab, kind="stable")
-    bounds = np.searchsorted(lab[order], np.arange(count + 1))
-    for k in range(count):
-        if n_paths[k] < cfg.min_paths or n[k] < 2:
+    if cfg.max_residual_m > 0.0:
+        # path misfit of every (cluster, echo) by the mirror construction (path_residuals)
+        f1, f2 = foci[0][rows_all], foci[1][rows_all]
+        d1 = 2.0 * (f1[:, 0] * c + f1[:, 1] * s - trig[ck, 2])
+        res_all = np.hypot(f1[:, 0] - d1 * c - f2[:, 0], f1[:, 1] - d1 * s - f2[:, 1])
+        res_all = np.abs(res_all - echoes.path_m[rows_all])
+        worst = np.maximum.reduceat(res_all, starts[:-1])
+        over = worst > cfg.max_residual_m
+        if over.any():
+            order = np.lexsort((res_all, ck))
+            srt = res_all[order]
+            size = starts[1:] - starts[:-1]
+            median = 0.5 * (srt[starts[:-1] + (size - 1) // 2] + srt[starts[:-1] + size // 2])
+            bad = median > cfg.max_residual_m  # echoes of several reflectors in one blob
+            mixed = (cand[bad] + 1).tolist()
+            ok = ~bad
+            if cfg.refine_rounds > 0:
+                refine = ok & over
+    # end points (segment_endpoints): extreme feet of the perpendiculars from the members
+    o = echoes.origin[rows_all]
+    foot = -o[:, 0] * s + o[:, 1] * c
+    t_lo = np.minimum.reduceat(foot, starts[:-1]).tolist()
+    t_hi = np.maximum.reduceat(foot, starts[:-1]).tolist()
+    tx_all = echoes.tx[rows_all].tolist()
+    rx_all = echoes.rx[rows_all].tolist()
+    bounds = starts.tolist()
+    out: list[ExtractedLine] = []
+    for j, k in enumerate(cand.tolist()):
+        if not ok[j]:
             continue
-        sel = order[bounds[k] : bounds[k + 1]]
-        members = e_idx[sel]
-        line = Line.normalized(float(rho_c[k]), float(theta_c[k]))
-        rows = np.unique(members)
+        lo, hi = bounds[j], bounds[j + 1]
+        line = line_k[j]
         cov = np.array([[s_rr[k], s_rt[k]], [s_rt[k], s_tt[k]]])
-        if cfg.max_residual_m > 0.0:
-            res = path_residuals(line, foci[0][rows], foci[1][rows], echoes.path_m[rows])
-            if float(np.median(np.abs(res))) > cfg.max_residual_m:
-                mixed.append(k + 1)  # echoes of several reflectors merged into one blob
-                continue
-            weak = False
-            for _ in range(cfg.refine_rounds):
-                inlier = rows[np.abs(res) <= cfg.max_residual_m]
-                if inlier.shape[0] == rows.shape[0]:
-                    break
-                if inlier.shape[0] < cfg.min_paths:
-                    weak = True  # fewer than min_paths echoes fit the line: no line
-                    break
-                # the centre again from the points of the echoes that fit the line
-                sel = sel[np.isin(e_idx[sel], inlier)]
-                members, rows = e_idx[sel], inlier
-                line, cov = _centre(rho[sel], theta[sel], w[sel])
-                res = path_residuals(line, foci[0][rows], foci[1][rows], echoes.path_m[rows])
-            if weak:
-                continue
+        sel: IntArray | None = None
+        if refine[j]:
+            fit = _refine(
+                echoes, foci, cfg, e_idx, rho, theta, w, np.flatnonzero(lab == k),
+                rows_all[lo:hi], res_all[lo:hi],
+            )
+            if fit is None:
+                continue  # fewer than min_paths echoes fit the line: no line
+            line, cov, rows, sel = fit
+            n_rows = rows.shape[0]
+            foot_r = perpendicular_feet(line, echoes.origin[rows])  # rows are distinct
+            p1, p2 = point_at(line, float(foot_r.min())), point_at(line, float(foot_r.max()))
+            pairs = set(zip(echoes.tx[rows].tolist(), echoes.rx[rows].tolist(), strict=True))
+        else:
+            n_rows = hi - lo
+            p1, p2 = point_at(line, t_lo[j]), point_at(line, t_hi[j])
+            pairs = set(zip(tx_all[lo:hi], rx_all[lo:hi], strict=True))
         if cfg.covariance == "centre":
             # the np points of one arc are one measurement: the centre of the cluster averages
             # as many independent readings as it has echoes
-            cov = cov / float(rows.shape[0])
-        p1, p2 = segment_endpoints(line, echoes, members)
-        paths = tuple(
-            sorted(
-                {(int(a), int(b)) for a, b in zip(echoes.tx[rows], echoes.rx[rows], strict=True)}
-            )
-        )
-        point_cluster[e_idx[sel], p_idx[sel]] = first + len(out)
-        out.append(ExtractedLine("psc", line, cov, p1, p2, paths))
+            cov = cov / float(n_rows)
+        if point_cluster is not None:
+            sel = np.flatnonzero(lab == k) if sel is None else sel
+            point_cluster[e_idx[sel], p_idx[sel]] = first + len(out)
+        out.append(ExtractedLine("psc", line, cov, p1, p2, tuple(sorted(pairs))))
     return out, mixed
+
+
+def _refine(
+    echoes: EchoSet,
+    foci: tuple[FloatArray, FloatArray],
+    cfg: PSCConfig,
+    e_idx: IntArray,
+    rho: FloatArray,
+    theta: FloatArray,
+    w: FloatArray,
+    sel: IntArray,
+    rows: IntArray,
+    res: FloatArray,
+) -> tuple[Line, FloatArray, IntArray, IntArray] | None:
+    """The centre again from the points of the echoes that fit the line (up to
+    ``refine_rounds`` times); None when fewer than ``min_paths`` echoes fit."""
+    line, cov = Line(0.0, 0.0), np.zeros((2, 2))
+    refined = False
+    for _ in range(cfg.refine_rounds):
+        inlier = rows[np.abs(res) <= cfg.max_residual_m]
+        if inlier.shape[0] == rows.shape[0]:
+            break
+        if inlier.shape[0] < cfg.min_paths:
+            return None
+        fits = np.zeros(echoes.count, dtype=np.bool_)
+        fits[inlier] = True
+        sel = sel[fits[e_idx[sel]]]
+        rows = inlier
+        line, cov = _centre(rho[sel], theta[sel], w[sel])
+        refined = True
+        res = path_residuals(line, foci[0][rows], foci[1][rows], echoes.path_m[rows])
+    assert refined  # called only for a cluster with a misfitting echo
+    return line, cov, rows, sel
 
 
 def _centre(rho: FloatArray, theta: FloatArray, w: FloatArray) -> tuple[Line, FloatArray]:
@@ -306,7 +463,8 @@ def extract_psc(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[Extra
     """The lines PSC finds in one cycle's echoes (robot frame)."""
     if echoes.count == 0:
         return []
-    lines = psc_stages(echoes, ring, cfg).lines
+    lines = _run(echoes, ring, cfg, keep=False)
+    assert isinstance(lines, tuple)
     if cfg.corner_radius_m > 0.0:
         drop = corner_lines(lines, cfg.corner_radius_m)
         if cfg.corner_one_wall:

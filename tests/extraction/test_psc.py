@@ -431,3 +431,30 @@ def test_centre_covariance_is_the_spread_over_the_echoes() -> None:
     assert np.allclose(b.cov * len(a.paths), a.cov)
     assert math.sqrt(a.cov[1, 1]) > 0.05  # the spread of the points: several degrees
     assert math.sqrt(b.cov[1, 1]) < math.sqrt(a.cov[1, 1]) / 2
+
+
+def test_lines_identical_to_the_saved_reference() -> None:
+    """The office locations, noise seed 1: the lines of the PSC before its per-geometry tables
+    and sparse filter (tests/extraction/data/psc_office_seed1.json), to rounding."""
+    import json
+
+    from sonard.config.load import load_config
+    from sonard.extraction import echo_set
+    from sonard.sim.simulator import Simulator
+
+    ref = json.loads((Path(__file__).parent / "data" / "psc_office_seed1.json").read_text())
+    cfg = load_config(None)
+    sim = Simulator(cfg, "office", noise=True, seed=1, path="locations", cycles_per_location=1)
+    assert len(sim.scenario.locations) == len(ref["cycles"])
+    for loc, want in enumerate(ref["cycles"]):
+        echoes = echo_set(sim.cycle(loc).cycle, sim.ring, cfg.extraction)
+        got = extract_psc(echoes, sim.ring, cfg.extraction.psc)
+        assert len(got) == len(want), f"location {loc + 1}"
+        for ln, w in zip(got, want, strict=True):
+            assert [list(p) for p in ln.paths] == w["paths"]
+            np.testing.assert_allclose(
+                [ln.line.rho, ln.line.theta, *ln.p1, *ln.p2],
+                [w["rho"], w["theta"], *w["p1"], *w["p2"]],
+                rtol=0.0, atol=1e-12,
+            )
+            np.testing.assert_allclose(ln.cov, w["cov"], rtol=1e-9, atol=1e-15)
