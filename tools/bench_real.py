@@ -1,0 +1,213 @@
+"""Real-data bench (issue #12): the whole chain on recordings made by real robots.
+
+    python tools/bench_real.py [--data DIR] [--config config/carmen.toml] [--logs aces,intel]
+                               [--odom chained|logged] [--cycles N] [--keep DIR] [--quiet]
+
+For each CARMEN log in the data folder (``--data``; default ``$SONARD_REAL_DATA``, else
+``shared/data/real`` beside the clone, else ``/work/shared/data/real``): ``sonard import carmen``
+(with ``--truth``), then ``sonard replay`` without a map (SLAM), both as subprocesses exactly as
+an operator runs them. Scored against the corrected poses, first pose aligned (the estimate
+is moved rigidly so that its first pose is the first corrected pose):
+
+- absolute trajectory error (ATE, position) RMS and max of the odometry alone and of sonard,
+  over all scans (a cycle without a pose counts as lost and is left out of the ATE);
+- lost cycles (``pose.lost`` or no pose), in all and after the first ten;
+- map segments (``--map-out``);
+- ms per scan (the result record's ``timing_ms.total``) median and p99, and the replay's wall
+  time. Timing figures are noisy on a shared machine; accuracy figures are not.
+
+Prints a table, then as the last line one JSON object: ``{"logs": {name: {"ate_rms_m",
+"ate_max_m", "odom_ate_rms_m", "odom_ate_max_m", "lost", "lost_after_10", "map_segments",
+"ms_per_scan_median", "ms_per_scan_p99", "cycles"}}, "goals": …}``. The goals (issue #12):
+sonard's ATE RMS at most a third of the odometry's, no cycle lost after the first ten, p99
+≤ 50 ms per scan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+CARMEN_LOGS = {"aces": "aces-corrected.log.gz", "intel": "intel-corrected.log.gz"}
+
+
+def default_data_dir() -> Path:
+    """``$SONARD_REAL_DATA``, else ``shared/data/real`` beside the clone, else the workplace."""
+    env = os.environ.get("SONARD_REAL_DATA")
+    if env:
+        return Path(env)
+    beside = ROOT.parent / "shared" / "data" / "real"
+    return beside if beside.is_dir() else Path("/work/shared/data/real")
+
+
+def sonard(*args: str | Path, quiet: bool = True) -> float:
+    """Run ``python -m sonard ARGS``; returns the wall time, raises on a non-zero exit."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    t0 = time.monotonic()
+    r = subprocess.run(
+        [sys.executable, "-m", "sonard", *map(str, args)],
+        capture_output=True, text=True, cwd=ROOT, env=env, check=False,
+    )
+    if r.returncode != 0:
+        raise SystemExit(f"bench_real: sonard {' '.join(map(str, args))} failed:\n{r.stderr}")
+    if not quiet and r.stderr:
+        sys.stderr.write(r.stderr)
+    return time.monotonic() - t0
+
+
+def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    with open(path, encoding="utf-8") as fh:
+        return [json.loads(line) for line in fh if line.strip()]
+
+
+def align_first(est: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Positions (N, 2) of the poses ``est`` (N, 3) moved rigidly so that est[0] = ref[0]."""
+    d = ref[0, 2] - est[0, 2]
+    c, s = math.cos(d), math.sin(d)
+    p = est[:, :2] - est[0, :2]
+    return np.stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]], axis=1) + ref[0, :2]
+
+
+def ate(est: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
+    """(RMS, max) position error after aligning the first poses."""
+    if est.shape[0] == 0:
+        return math.nan, math.nan
+    e = np.hypot(*(align_first(est, ref) - ref[:, :2]).T)
+    return float(np.sqrt(np.mean(e**2))), float(e.max())
+
+
+def pose_array(recs: Sequence[dict[str, Any] | None]) -> np.ndarray:
+    return np.array([[r["x_m"], r["y_m"], r["theta_rad"]] for r in recs if r is not None])
+
+
+@dataclass(frozen=True, slots=True)
+class CarmenScore:
+    cycles: int
+    ate_rms_m: float
+    ate_max_m: float
+    odom_ate_rms_m: float
+    odom_ate_max_m: float
+    lost: int
+    lost_after_10: int
+    map_segments: int
+    ms_per_scan_median: float
+    ms_per_scan_p99: float
+    replay_wall_s: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: (round(v, 4) if isinstance(v, float) else v)
+                for k, v in ((s, getattr(self, s)) for s in self.__slots__)}
+
+
+def score_carmen(cycles: Path, truth: Path, results: Path, map_file: Path,
+                 wall_s: float) -> CarmenScore:
+    cyc = read_jsonl(cycles)
+    ref_all = pose_array(read_jsonl(truth))
+    res = read_jsonl(results)
+    if not (len(cyc) == len(res) == ref_all.shape[0]):
+        raise SystemExit(f"bench_real: {len(cyc)} cycles, {len(res)} results, "
+                         f"{ref_all.shape[0]} truth poses")
+    odom = pose_array([c.get("odom") for c in cyc])
+    o_rms, o_max = ate(odom, ref_all) if odom.shape[0] == len(cyc) else (math.nan, math.nan)
+    has = [r["pose"] is not None for r in res]
+    est = pose_array([r["pose"] for r in res])
+    ref = ref_all[np.asarray(has, dtype=bool)]
+    s_rms, s_max = ate(est, ref)
+    lost_flags = [r["pose"] is None or bool(r["pose"].get("lost")) for r in res]
+    ms = np.array([r["timing_ms"]["total"] for r in res])
+    segs = len(json.loads(map_file.read_text())["segments"]) if map_file.is_file() else 0
+    return CarmenScore(
+        cycles=len(res),
+        ate_rms_m=s_rms, ate_max_m=s_max, odom_ate_rms_m=o_rms, odom_ate_max_m=o_max,
+        lost=sum(lost_flags), lost_after_10=sum(lost_flags[10:]), map_segments=segs,
+        ms_per_scan_median=float(np.median(ms)), ms_per_scan_p99=float(np.percentile(ms, 99)),
+        replay_wall_s=wall_s,
+    )
+
+
+def run_carmen(name: str, log: Path, work: Path, config: Path, odom: str, limit: int,
+               quiet: bool) -> CarmenScore:
+    cycles, truth = work / f"{name}.jsonl", work / f"{name}-truth.jsonl"
+    results, map_file = work / f"{name}-results.jsonl", work / f"{name}-map.json"
+    sonard("import", "carmen", log, "--out", cycles, "--truth", truth, "--odom", odom,
+           quiet=quiet)
+    if limit:
+        for p in (cycles, truth):
+            lines = p.read_text().splitlines(keepends=True)[:limit]
+            p.write_text("".join(lines))
+    wall = sonard("replay", cycles, "--config", config, "--out", results, "--map-out",
+                  map_file, quiet=quiet)
+    return score_carmen(cycles, truth, results, map_file, wall)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=default_data_dir())
+    ap.add_argument("--config", type=Path, default=ROOT / "config" / "carmen.toml")
+    ap.add_argument("--logs", default=",".join(CARMEN_LOGS), help="CARMEN logs: aces,intel")
+    ap.add_argument("--odom", choices=("chained", "logged"), default="chained")
+    ap.add_argument("--cycles", type=int, default=0, help="only the first N scans (0: all)")
+    ap.add_argument("--keep", type=Path, help="keep imported files, results and maps here")
+    ap.add_argument("--quiet", action="store_true", help="no replay summaries on stderr")
+    args = ap.parse_args(argv)
+    if not args.data.is_dir():
+        print(f"bench_real: no real recordings at {args.data} (set --data or "
+              "SONARD_REAL_DATA)", file=sys.stderr)
+        print(json.dumps({"logs": {}, "skipped": f"no data at {args.data}"}))
+        return 0
+    names = [n.strip() for n in args.logs.split(",") if n.strip()]
+    unknown = [n for n in names if n not in CARMEN_LOGS]
+    if unknown:
+        known = ", ".join(CARMEN_LOGS)
+        raise SystemExit(f"bench_real: unknown log {unknown[0]!r} (known: {known})")
+    scores: dict[str, CarmenScore] = {}
+    with tempfile.TemporaryDirectory(prefix="bench_real.") as tmp:
+        work = args.keep if args.keep is not None else Path(tmp)
+        work.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            log = args.data / CARMEN_LOGS[name]
+            if not log.is_file():
+                print(f"bench_real: {log} absent, skipped", file=sys.stderr)
+                continue
+            scores[name] = run_carmen(name, log, work, args.config, args.odom, args.cycles,
+                                      args.quiet)
+    print(f"CARMEN logs, odometry {args.odom}, config {args.config.name}, SLAM without a map "
+          "(ATE: position error, first pose aligned)")
+    head = (f"{'log':<7}{'scans':>6}{'odom RMS':>10}{'odom max':>10}{'ATE RMS':>9}"
+            f"{'ATE max':>9}{'ratio':>7}{'lost':>6}{'lost>10':>8}{'segs':>6}{'ms med':>8}"
+            f"{'ms p99':>8}{'wall s':>8}")
+    print(head)
+    for name, s in scores.items():
+        ratio = s.ate_rms_m / s.odom_ate_rms_m if s.odom_ate_rms_m > 0 else math.nan
+        print(f"{name:<7}{s.cycles:>6}{s.odom_ate_rms_m:>10.2f}{s.odom_ate_max_m:>10.2f}"
+              f"{s.ate_rms_m:>9.2f}{s.ate_max_m:>9.2f}{ratio:>7.2f}{s.lost:>6}"
+              f"{s.lost_after_10:>8}{s.map_segments:>6}{s.ms_per_scan_median:>8.1f}"
+              f"{s.ms_per_scan_p99:>8.1f}{s.replay_wall_s:>8.1f}")
+    goals = {
+        name: {
+            "ate_third_of_odom": bool(s.ate_rms_m <= s.odom_ate_rms_m / 3.0),
+            "none_lost_after_10": s.lost_after_10 == 0,
+            "p99_le_50ms": s.ms_per_scan_p99 <= 50.0,
+        }
+        for name, s in scores.items()
+    }
+    print(json.dumps({"odom": args.odom, "logs": {n: s.as_dict() for n, s in scores.items()},
+                      "goals": goals}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
