@@ -66,6 +66,7 @@ def rows(model: type[BaseModel], prefix: str) -> list[tuple[str, str, str, str]]
     out: list[tuple[str, str, str, str]] = []
     notes = _comments(model)
     for name, f in model.model_fields.items():
+        name = f.alias or name  # the TOML spelling ([dual-scanner])
         key = f"{prefix}.{name}" if prefix else name
         sub = _nested(f.annotation)
         is_list = typing.get_origin(f.annotation) is list or "list[" in str(f.annotation)

@@ -2,6 +2,7 @@
 
 sonard plot cycle CYCLES.jsonl --config C --seq N --out FIG.png   # PSC stages, segments
 sonard plot map RESULTS.jsonl --map-out M2 --out FIG.png          # trajectory and map
+sonard plot scan SCANS.jsonl --seq N --out FIG.png                # a dual scan (Song & Tang)
 """
 
 from __future__ import annotations
@@ -31,13 +32,21 @@ def add_parser(sub: Any) -> None:
     m.add_argument("--cycles", default=None, help="recorded cycles for the odometry track")
     m.add_argument("--out", default=None, help="figure file (default RESULTS.png)")
     m.set_defaults(handler=run, plot_run="map")
+    s = kinds.add_parser("scan", help="one recorded dual scan: fused points, EDKF walls, "
+                         "camera boundaries (Song & Tang)")
+    s.add_argument("scans", metavar="SCANS.jsonl", help="recorded dual-scan file")
+    s.add_argument("--config", default=None, help="TOML configuration (default: built-in)")
+    s.add_argument("--seq", type=int, default=None, help="scan seq (default: the first)")
+    s.add_argument("--out", required=True, help="figure file (.png, .svg, .pdf)")
+    s.set_defaults(handler=run, plot_run="scan")
     p.set_defaults(handler=run, plot_run=None)
 
 
 def run(args: argparse.Namespace) -> int:
     kind = getattr(args, "plot_run", None)
     if kind is None:
-        print("sonard plot: choose a kind: cycle or map (see sonard plot --help)", file=sys.stderr)
+        print("sonard plot: choose a kind: cycle, map or scan (see sonard plot --help)",
+              file=sys.stderr)
         return EXIT_BAD_INPUT
     if importlib.util.find_spec("matplotlib") is None:
         print(
@@ -46,6 +55,10 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
+    if kind == "scan":
+        from sonard.plots.dualscan import run_scan
+
+        return run_scan(args)
     if kind == "cycle":
         from sonard.plots.cycle import run_cycle
 

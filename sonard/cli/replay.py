@@ -26,7 +26,7 @@ def add_parser(sub: Any) -> None:
         description="Extract lines, localise and build a map from a recorded-cycle file; one "
         "result record (interfaces.md section 5) per cycle.",
     )
-    p.add_argument("cycles", help="recorded cycles (JSON Lines)")
+    p.add_argument("cycles", help="recorded cycles or dual scans (JSON Lines)")
     p.add_argument("--config", required=True, help="TOML configuration")
     p.add_argument("--map", help="prior map (localisation); without it: SLAM")
     p.add_argument("--out", help="result records (JSON Lines); default: none")
@@ -102,6 +102,12 @@ def run(args: argparse.Namespace) -> int:
     from sonard.pipeline import CycleProcessor
 
     cfg = load_config(args.config)
+    from sonard.dualscan.scanfile import sniff
+
+    if sniff(args.cycles):  # a recorded dual-scan file (interfaces.md section 8)
+        from sonard.cli.replay_dualscan import run_dualscan
+
+        return run_dualscan(args, cfg)
     methods = _parse_methods(args.extractor)
     prior = load_map(args.map) if args.map else None
     if not Path(args.cycles).is_file():

@@ -7,6 +7,7 @@ from pydantic import Field
 from sonard.config.acquisition import AcquisitionConfig
 from sonard.config.base import Section
 from sonard.config.daemon import DaemonConfig, SerialConfig, ZenohConfig
+from sonard.config.dualscan import DualScannerConfig
 from sonard.config.extraction import ExtractionConfig
 from sonard.config.faults import FaultsConfig
 from sonard.config.localization import LocalizationConfig
@@ -26,3 +27,5 @@ class SonardConfig(Section):
     mapping: MappingConfig = Field(default_factory=MappingConfig)
     faults: FaultsConfig = Field(default_factory=FaultsConfig)
     sim: SimConfig = Field(default_factory=SimConfig)
+    dual_scanner: DualScannerConfig = Field(default_factory=DualScannerConfig,
+                                            alias="dual-scanner")  # Song & Tang head

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from sonard.dualscan.camera import Camera
 from sonard.dualscan.geometry import DualScanner
+from sonard.dualscan.record import DualScanRecord, ImageRef
 from sonard.geometry.pose import Pose2
 
 FloatArray = NDArray[np.float64]
@@ -211,6 +212,15 @@ def simulate_scan(scene: DualScene, pose: Pose2, g: DualScanner, noise: ScanNois
         for k in range(0, theta.size, cam.every_steps):
             images.append((k, render(scene, pose, float(theta[k]), cam, noise, rng)))
     return SimulatedScan(pose=pose, theta=theta, d1=d1, d2=d2, images=tuple(images))
+
+
+def as_record(scan: SimulatedScan, seq: int, t: float,
+              stem: str = "scan") -> tuple[DualScanRecord, list[NDArray[np.uint8]]]:
+    """The simulated scan as a recorded dual scan (images named ``{stem}_{seq}_{step}.pgm``)."""
+    refs = tuple(ImageRef(k, f"{stem}_{seq:04d}_{k:03d}.pgm") for k, _ in scan.images)
+    rec = DualScanRecord(seq=seq, t=t, angles=scan.theta, d1=scan.d1, d2=scan.d2,
+                         pose=scan.pose, images=refs)
+    return rec, [img for _, img in scan.images]
 
 
 def first_hits(scene: DualScene, pose: Pose2, bearings: FloatArray) -> tuple[NDArray[np.intp],
