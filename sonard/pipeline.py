@@ -126,8 +126,11 @@ class CycleProcessor:
 
     def process(self, cycle: Cycle, odom: Pose2 | None = None) -> CycleResult:
         t0 = time.perf_counter()
+        steps: dict[str, float] = {}  # extract_echoes, extract_<method>
         # sensors the board reports not ok are left out by the extraction itself
-        lines = extract(cycle, self.ring, self.cfg.extraction, self.methods, self.excluded)
+        lines = extract(
+            cycle, self.ring, self.cfg.extraction, self.methods, self.excluded, timing=steps
+        )
         t1 = time.perf_counter()
         estimate = None
         if self.localizer is not None:
@@ -155,6 +158,7 @@ class CycleProcessor:
             "ekf": 1e3 * (t2 - t1),
             "map": 1e3 * (t3 - t2),
             "total": 1e3 * (t3 - t0),
+            **steps,
         }
         return CycleResult(cycle.seq, cycle.t, lines, estimate, timing)
 

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -48,11 +49,13 @@ def extract(
     cfg: ExtractionConfig,
     methods: Sequence[str] | None = None,
     exclude: NDArray[np.bool_] | None = None,
+    timing: dict[str, float] | None = None,
 ) -> list[ExtractedLine]:
     """Lines of one cycle (robot frame) by each requested method, in the order requested.
 
     ``methods`` defaults to ``cfg.methods``; ``exclude`` marks faulty sensors whose echo paths
-    are ignored. ``laser`` runs only when the cycle carries a scan.
+    are ignored. ``laser`` runs only when the cycle carries a scan. With ``timing`` the ms of
+    each step go there: ``extract_echoes`` (the EchoSet) and ``extract_<method>``.
     """
     wanted = tuple(cfg.methods if methods is None else methods)
     bad = [m for m in wanted if m not in KNOWN]
@@ -60,12 +63,20 @@ def extract(
         raise ValueError(f"unknown extractor {bad[0]!r} (known: {', '.join(KNOWN)})")
     out: list[ExtractedLine] = []
     sonar = any(m in ("psc", "tr") for m in wanted)
+    t0 = time.perf_counter()
     echoes = echo_set(cycle, ring, cfg, exclude) if sonar else None
+    if timing is not None and sonar:
+        timing["extract_echoes"] = 1e3 * (time.perf_counter() - t0)
     for method in wanted:
+        t0 = time.perf_counter()
         if method == "psc" and echoes is not None:
             out.extend(extract_psc(echoes, ring, cfg.psc))
         elif method == "tr" and echoes is not None:
             out.extend(extract_tr(echoes, ring, cfg.tr))
         elif method == "laser" and cycle.laser is not None:
             out.extend(extract_laser(cycle.laser, cfg.laser))
+        else:
+            continue
+        if timing is not None:
+            timing[f"extract_{method}"] = 1e3 * (time.perf_counter() - t0)
     return out

@@ -1,0 +1,258 @@
+"""Per-stage cost of the whole per-cycle chain (issue 13): extraction by method, EKF, map,
+fault assessment, from the pipeline's own ``timing_ms``.
+
+    python tools/bench_pipeline.py [--config C] [--laps 3] [--slam-laps 12] [--seed 1]
+                                   [--data DIR] [--real-scans N] [--no-real] [--quiet]
+
+Three runs, each through ``sonard.pipeline.CycleProcessor`` exactly as ``sonard replay`` and
+the daemon run it, followed by the daemon's fault assessment (``FaultAssessor.assess``, timed
+as the daemon's processing task does when the pipeline does not time it itself):
+
+1. **office drive, prior map** (``--laps`` laps of the simulated office drive, the scenario map
+   as prior map, as ``sonard replay --map``): median and p99 ms per stage —
+   ``extract_echoes``, ``extract_psc``, ``extract_tr`` (``extract`` is their sum), ``ekf``,
+   ``map``, ``faults`` and the chain (``total`` + ``faults``).
+2. **office tour in SLAM** (``--slam-laps`` laps of the office ``tour``, no prior map, the
+   configuration's SLAM strategy): the chain's median, p99 and max per lap, with the number
+   of map targets at the lap's end, so growth with the map is visible.
+3. **CARMEN logs in SLAM** (when the real-data folder holds them: ``--data``, else
+   ``$SONARD_REAL_DATA``, ``shared/`` beside the clone, ``/work/shared/data/real``): each log
+   imported with ``sonard import carmen`` (a subprocess, into a temporary folder), replayed
+   with ``config/carmen.toml`` and no prior map; ms per scan against the scan index in blocks
+   of 25 scans (median, p99, max). ``--real-scans N`` keeps the first N scans of each log.
+
+The machine is shared: wall-clock figures (``timing_ms``, what a deadline sees) are noisy under
+load from other processes; ``chain_cpu`` is the same chain in CPU time of this process
+(``time.process_time`` around ``process`` plus the fault assessment's ms), which time slicing
+does not inflate. ``psc_ms_p50`` is compared with issue 13's measurement
+of the PSC before its speed-up (1.29 ms per cycle, office): ``psc_speedup_vs_issue``.
+
+Goals (issue 13): chain ≤ 3 ms median and ≤ 6 ms p99 on the office drive with a prior map;
+≤ 10 ms p99 in SLAM at any map size (``slam_ms_p99_max``: the largest p99 of any lap of the
+tour and any block of a CARMEN log); PSC ≤ 1.29 / 3 = 0.43 ms median. The last line is one
+JSON object with ``chain_ms_p50``, ``chain_ms_p99``, ``slam_ms_p99_max``, ``psc_ms_p50`` and
+the per-stage, per-lap and per-block figures.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # "one core": set before numpy loads
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Iterable, Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sonard.config.load import load_config  # noqa: E402
+from sonard.config.model import SonardConfig  # noqa: E402
+from sonard.cycles.jsonl import iter_cycles  # noqa: E402
+from sonard.cycles.model import Cycle  # noqa: E402
+from sonard.faults.assessor import FaultAssessor  # noqa: E402
+from sonard.maps.model import LineMap  # noqa: E402
+from sonard.pipeline import CycleProcessor  # noqa: E402
+from sonard.sim.scenarios import load_scenario  # noqa: E402
+from sonard.sim.simulator import Simulator  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+ISSUE_PSC_MS = 1.29  # issue 13: PSC per cycle, office, before the speed-up
+GOAL_CHAIN_P50_MS = 3.0
+GOAL_CHAIN_P99_MS = 6.0
+GOAL_SLAM_P99_MS = 10.0
+GOAL_PSC_MS = ISSUE_PSC_MS / 3.0
+STAGES = ("extract_echoes", "extract_psc", "extract_tr", "extract_laser", "extract", "ekf",
+          "map", "faults", "chain", "chain_cpu")
+BLOCK = 25  # scans per block of a real log
+CARMEN_LOGS = ("aces-corrected.log.gz", "intel-corrected.log.gz")
+
+
+def real_data_dir(arg: str | None) -> Path:
+    """--data, else $SONARD_REAL_DATA, else shared/ beside the clone, else the workplace copy."""
+    if arg:
+        return Path(arg)
+    env = os.environ.get("SONARD_REAL_DATA")
+    if env:
+        return Path(env)
+    beside = ROOT.parent / "shared" / "data" / "real"
+    return beside if beside.is_dir() else Path("/work/shared/data/real")
+
+
+def stats(values: Sequence[float]) -> dict[str, float | None]:
+    """Median, p99 and max (ms, 3 decimals)."""
+    if not values:
+        return {"p50": None, "p99": None, "max": None, "n": 0}
+    a = np.asarray(values, dtype=np.float64)
+    p50, p99 = np.percentile(a, [50.0, 99.0])
+    return {"p50": round(float(p50), 3), "p99": round(float(p99), 3),
+            "max": round(float(a.max()), 3), "n": int(a.size)}
+
+
+def run(
+    cfg: SonardConfig, cycles: Iterable[Cycle], prior: LineMap | None
+) -> tuple[list[dict[str, float]], list[int]]:
+    """Every cycle through the pipeline and the fault assessment: the timing_ms of each and
+    the number of map targets after it."""
+    proc = CycleProcessor(cfg, prior)
+    assessor = FaultAssessor(cfg)
+    timings: list[dict[str, float]] = []
+    sizes: list[int] = []
+    for cyc in cycles:
+        c0 = time.process_time()
+        result = proc.process(cyc)
+        cpu = 1e3 * (time.process_time() - c0)
+        timing = dict(result.timing_ms)
+        if "faults" not in timing:  # as the daemon's processing task (sonard.daemon.processing)
+            t0 = time.perf_counter()
+            lost = None if result.estimate is None else bool(result.estimate.lost)
+            assessor.assess(cyc, (), pose_lost=lost, now=cyc.t)
+            timing["faults"] = 1e3 * (time.perf_counter() - t0)
+            timing["chain"] = timing["total"] + timing["faults"]
+        else:
+            timing["chain"] = timing["total"]
+        timing["chain_cpu"] = cpu + timing["faults"]  # the chain in CPU time (load-proof)
+        timings.append(timing)
+        sizes.append(len(proc.targets()) if prior is None else 0)
+    return timings, sizes
+
+
+def sim_cycles(cfg: SonardConfig, path: str, laps: float, seed: int) -> tuple[list[Cycle], int]:
+    """The simulated cycles of ``laps`` laps of the office drive ``path`` and cycles per lap."""
+    sc = load_scenario(cfg.sim.scenario)
+    dp = sc.drive_named(path)
+    if dp is None:
+        raise SystemExit(f"scenario {sc.name} has no drive {path!r}")
+    sim = Simulator(cfg, sc, seed=seed, path=path)
+    per_lap = int(dp.duration_s / sim.period) + 1
+    n = int(laps * dp.duration_s / sim.period) + 1
+    return [sim.cycle(k).cycle for k in range(n)], per_lap
+
+
+def carmen_cycles(log: Path, tmp: Path, scans: int) -> list[Cycle]:
+    """The log imported by ``sonard import carmen`` (a subprocess), first ``scans`` cycles."""
+    out = tmp / (log.name.split(".")[0] + ".jsonl")
+    cmd = [sys.executable, "-m", "sonard", "import", "carmen", str(log), "--out", str(out),
+           "--quiet"]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise SystemExit(f"sonard import carmen {log}: {done.stderr.strip()}")
+    cycles = list(iter_cycles(out))
+    return cycles[:scans] if scans > 0 else cycles
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--config", default=None, help="configuration (default config/xr4000.toml)")
+    ap.add_argument("--laps", type=float, default=3.0, help="laps of the office drive")
+    ap.add_argument("--slam-laps", type=float, default=12, help="laps of the office tour (SLAM)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--data", default=None, help="real-data folder (CARMEN logs)")
+    ap.add_argument("--real-scans", type=int, default=0, help="first N scans per log; 0 = all")
+    ap.add_argument("--no-real", action="store_true", help="skip the CARMEN logs")
+    ap.add_argument("--quiet", action="store_true", help="no tables")
+    args = ap.parse_args(argv)
+    say = (lambda s: None) if args.quiet else print
+    cfg = load_config(args.config)
+    sc = load_scenario(cfg.sim.scenario)
+    out: dict[str, object] = {"scenario": sc.name, "seed": args.seed}
+
+    # 1. office drive against the prior map
+    cycles, _ = sim_cycles(cfg, "drive", args.laps, args.seed)
+    timings, _ = run(cfg, cycles, sc.map)
+    stage = {s: stats([t[s] for t in timings if s in t]) for s in STAGES}
+    stage = {s: v for s, v in stage.items() if v["n"]}
+    say(f"office drive, prior map: {len(cycles)} cycles ({args.laps:g} laps), ms per cycle")
+    say(f"{'stage':>15} {'p50':>8} {'p99':>8} {'max':>8}")
+    for s, v in stage.items():
+        say(f"{s:>15} {v['p50']:>8.3f} {v['p99']:>8.3f} {v['max']:>8.3f}")
+    out["drive"] = {"cycles": len(cycles), "laps": args.laps, "stages": stage}
+
+    # 2. office tour in SLAM
+    slam_p99: list[float] = []
+    if args.slam_laps > 0:
+        cycles, per_lap = sim_cycles(cfg, "tour", args.slam_laps, args.seed)
+        timings, sizes = run(cfg, cycles, None)
+        laps = []
+        say(f"\noffice tour, SLAM ({cfg.localization.slam}): {len(cycles)} cycles, "
+            f"{per_lap} per lap; chain ms per lap")
+        say(f"{'lap':>4} {'p50':>8} {'p99':>8} {'max':>8} {'targets':>8} {'ekf p99':>8}")
+        for k in range(0, len(cycles), per_lap):
+            part = timings[k : k + per_lap]
+            if len(part) < per_lap // 2 and laps:
+                break  # a short last part is no lap (unless it is all there is)
+            row = stats([t["chain"] for t in part])
+            row["targets"] = sizes[min(k + per_lap, len(sizes)) - 1]
+            row["ekf_p99"] = stats([t["ekf"] for t in part])["p99"]
+            laps.append(row)
+            say(f"{len(laps):>4} {row['p50']:>8.3f} {row['p99']:>8.3f} {row['max']:>8.3f} "
+                f"{row['targets']:>8} {row['ekf_p99']:>8.3f}")
+        slam_p99 += [float(r["p99"]) for r in laps if r["p99"] is not None]
+        tour = {s: stats([t[s] for t in timings if s in t]) for s in STAGES}
+        out["tour_slam"] = {
+            "cycles": len(cycles), "laps": laps, "stages": {s: v for s, v in tour.items() if v["n"]}
+        }
+
+    # 3. CARMEN logs in SLAM
+    data = real_data_dir(args.data)
+    logs = [data / n for n in CARMEN_LOGS if (data / n).is_file()]
+    if args.no_real or not logs:
+        reason = "--no-real" if args.no_real else f"no CARMEN log in {data}"
+        say(f"\nCARMEN logs: skipped ({reason})")
+        out["carmen"] = {"skipped": reason}
+    else:
+        ccfg = load_config(str(ROOT / "config" / "carmen.toml"))
+        real: dict[str, object] = {}
+        with tempfile.TemporaryDirectory(prefix="bench_pipeline_") as tmp:
+            for log in logs:
+                cycles = carmen_cycles(log, Path(tmp), args.real_scans)
+                timings, sizes = run(ccfg, cycles, None)
+                say(f"\n{log.name}, SLAM ({ccfg.localization.slam}): {len(cycles)} scans; "
+                    f"chain ms per block of {BLOCK} scans")
+                say(f"{'scans':>9} {'p50':>8} {'p99':>8} {'max':>8} {'targets':>8}")
+                blocks = []
+                for k in range(0, len(cycles), BLOCK):
+                    row = stats([t["chain"] for t in timings[k : k + BLOCK]])
+                    row["first_scan"] = k
+                    row["targets"] = sizes[min(k + BLOCK, len(sizes)) - 1]
+                    blocks.append(row)
+                    say(f"{k:>4}-{k + BLOCK - 1:<4} {row['p50']:>8.3f} {row['p99']:>8.3f} "
+                        f"{row['max']:>8.3f} {row['targets']:>8}")
+                slam_p99 += [float(r["p99"]) for r in blocks if r["p99"] is not None]
+                real[log.name] = {"scans": len(cycles), "blocks": blocks,
+                                  "chain": stats([t["chain"] for t in timings])}
+        out["carmen"] = real
+
+    chain = stage["chain"]
+    psc = stage.get("extract_psc", {"p50": None})
+    psc_p50 = psc["p50"]
+    out.update({
+        "chain_ms_p50": chain["p50"],
+        "chain_ms_p99": chain["p99"],
+        "chain_cpu_ms_p50": stage["chain_cpu"]["p50"],
+        "chain_cpu_ms_p99": stage["chain_cpu"]["p99"],
+        "slam_ms_p99_max": round(max(slam_p99), 3) if slam_p99 else None,
+        "psc_ms_p50": psc_p50,
+        "psc_ms_issue": ISSUE_PSC_MS,
+        "psc_speedup_vs_issue": round(ISSUE_PSC_MS / psc_p50, 2) if psc_p50 else None,
+    })
+    goals = {
+        "chain_p50": chain["p50"] is not None and chain["p50"] <= GOAL_CHAIN_P50_MS,
+        "chain_p99": chain["p99"] is not None and chain["p99"] <= GOAL_CHAIN_P99_MS,
+        "slam_p99": bool(slam_p99) and max(slam_p99) <= GOAL_SLAM_P99_MS,
+        "psc_p50": psc_p50 is not None and psc_p50 <= GOAL_PSC_MS,
+    }
+    out["goals"] = goals
+    out["goals_met"] = all(goals.values())
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
