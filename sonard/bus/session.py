@@ -10,20 +10,32 @@ applied over it.
 from __future__ import annotations
 
 import json
+import os
+import re
 
 import zenoh
 
 from sonard.config.daemon import ZenohConfig
 from sonard.errors import ConfigError
 
+_RUST_WHERE = re.compile(r"\s+at \S+\.rs:\d+\.?$")
+
+
+def _plain(e: Exception) -> str:
+    """Zenoh's error text without the Rust source location it appends."""
+    return _RUST_WHERE.sub("", str(e))
+
 
 def zenoh_config(zcfg: ZenohConfig) -> zenoh.Config:
     """The :class:`zenoh.Config` for ``zcfg``; raises :class:`ConfigError` on a bad file/key."""
     if zcfg.config_file:
+        if not os.access(zcfg.config_file, os.R_OK):
+            reason = "no such file" if not os.path.exists(zcfg.config_file) else "not readable"
+            raise ConfigError(zcfg.config_file, "zenoh.config_file", reason)
         try:
             conf = zenoh.Config.from_file(zcfg.config_file)
         except Exception as e:  # zenoh raises ZError (or OSError) for a bad file
-            raise ConfigError(zcfg.config_file, "zenoh.config_file", str(e)) from None
+            raise ConfigError(zcfg.config_file, "zenoh.config_file", _plain(e)) from None
     else:
         conf = zenoh.Config()
         conf.insert_json5("scouting/multicast/enabled", "false")
@@ -40,7 +52,7 @@ def zenoh_config(zcfg: ZenohConfig) -> zenoh.Config:
         try:
             conf.insert_json5(key, json.dumps(value))
         except Exception as e:
-            raise ConfigError("[zenoh]", name, str(e)) from None
+            raise ConfigError("[zenoh]", name, _plain(e)) from None
     return conf
 
 
@@ -52,5 +64,7 @@ def open_session(zcfg: ZenohConfig) -> zenoh.Session:
     except Exception as e:
         where = ", ".join(zcfg.listen) or "(no listen endpoint)"
         raise ConfigError(
-            zcfg.config_file or "[zenoh]", "zenoh", f"cannot open a Zenoh session on {where}: {e}"
+            zcfg.config_file or "[zenoh]",
+            "zenoh",
+            f"cannot open a Zenoh session on {where}: {_plain(e)}",
         ) from None

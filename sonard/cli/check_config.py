@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from typing import Any
 
+from sonard.bus.session import zenoh_config
+from sonard.cli.run import require_port
 from sonard.config import load_config
+from sonard.errors import ConfigError
 
 
 def add_parser(sub: Any) -> None:
@@ -17,6 +21,12 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.file)
+    zenoh_config(cfg.zenoh)  # the endpoints and a given zenoh.config_file, as run opens them
+    warnings: list[str] = []
+    try:
+        require_port(cfg, args.file)
+    except ConfigError as e:
+        warnings.append(f"{e} (sonard run refuses this file; replay, sim and plot accept it)")
     ring = cfg.sensors.ring()
     paths = ring.paths
     direct = int(paths.is_direct.sum())
@@ -30,6 +40,19 @@ def run(args: argparse.Namespace) -> int:
         f"  speed of sound {ring.speed_of_sound:.2f} m/s at {cfg.sensors.temperature_c:g} °C, "
         f"range {ring.range_min:g}–{ring.range_max:g} m"
     )
+    if cfg.serial.use_emulator and not warnings:
+        warnings.append(
+            f"{args.file}: serial.port: {cfg.serial.port!r}: the built-in DSP board emulator "
+            "(SIMULATED cycles, source=emulator)"
+        )
     port = "built-in emulator" if cfg.serial.use_emulator else cfg.serial.port
+    if "port" not in cfg.serial.model_fields_set:
+        port = "not set"
     print(f"  serial: {port} at {cfg.serial.baudrate} bit/s; robot_id {cfg.daemon.robot_id}")
+    z = cfg.zenoh
+    print(f"  zenoh: {z.mode}, listen {', '.join(z.listen) or '-'}, connect "
+          f"{', '.join(z.connect) or '-'}" + (f", config_file {z.config_file}" if z.config_file
+                                              else ""))
+    for w in warnings:
+        print(f"sonard check-config: warning: {w}", file=sys.stderr)
     return 0

@@ -129,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
         for cycle in iter_cycles(args.cycles, proc.ring.count, args.skip_bad, errors):
             result = proc.process(cycle)
             if out is not None:
-                out.write(json.dumps(result.record(), separators=(",", ":")))
+                rec = {**result.record(), "source": "replay"}  # t: the recorded time
+                out.write(json.dumps(rec, separators=(",", ":")))
                 out.write("\n")
             n += 1
             n_lines += len(result.lines)

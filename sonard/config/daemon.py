@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import re
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import AfterValidator, Field
 
 from sonard.config.base import Section
 
@@ -36,8 +37,36 @@ class SerialConfig(Section):
         return self.port in ("", "emulator")
 
 
+_IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+_OTHER_PROTOCOLS = ("unixsock-stream", "unixpipe", "serial", "vsock")
+_HOST_PORT = re.compile(r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):(\d{1,5})$")
+
+
+def check_endpoint(value: str) -> str:
+    """A Zenoh locator ``PROTOCOL/ADDRESS:PORT`` (optionally ``?metadata`` / ``#config``)."""
+    proto, sep, rest = value.partition("/")
+    address = rest.split("?", 1)[0].split("#", 1)[0]
+    example = "expected PROTOCOL/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447"
+    if not sep or proto not in _IP_PROTOCOLS + _OTHER_PROTOCOLS:
+        known = ", ".join(_IP_PROTOCOLS + _OTHER_PROTOCOLS)
+        raise ValueError(f"{value!r}: unknown protocol {proto!r} (known: {known}); {example}")
+    if proto in _OTHER_PROTOCOLS:
+        if not address:
+            raise ValueError(f"{value!r}: no address after {proto}/")
+        return value
+    m = _HOST_PORT.match(address)
+    if m is None:
+        raise ValueError(f"{value!r}: not ADDRESS:PORT; {example}")
+    if not 0 <= int(m.group(2)) <= 65535:
+        raise ValueError(f"{value!r}: port {m.group(2)} out of range 0..65535")
+    return value
+
+
+Endpoint = Annotated[str, AfterValidator(check_endpoint)]
+
+
 class ZenohConfig(Section):
     mode: Literal["peer", "client"] = "peer"
-    listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
-    connect: list[str] = Field(default_factory=list)
+    listen: list[Endpoint] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    connect: list[Endpoint] = Field(default_factory=list)
     config_file: str = ""

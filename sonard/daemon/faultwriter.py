@@ -43,7 +43,8 @@ def publish_fault(st: DaemonState, entry_id: int, ev: FaultEvent) -> None:
     rec = ev.as_record()
     rec["id"] = entry_id
     st.pubs.put("faults", rec)
-    lvl = logging.WARNING if ev.severity != "cleared" else logging.INFO
+    # a critical entry (link lost, blind sector, supply voltage: a safety stop) is an error
+    lvl = {"critical": logging.ERROR, "cleared": logging.INFO}.get(ev.severity, logging.WARNING)
     log.log(
         lvl,
         f"fault {ev.severity}: {ev.kind}: {ev.message}",

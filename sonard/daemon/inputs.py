@@ -3,15 +3,27 @@ embedded emulator's odometry going out on ``odom``."""
 
 from __future__ import annotations
 
+import time
+
 from sonard.bus.pubsub import Subscription
 from sonard.daemon.state import DaemonState, pose_record
 from sonard.geometry.pose import Pose2
 
 
 def publish_odom(st: DaemonState, t: float, pose: Pose2) -> None:
-    """Embedded emulator: its odometry goes out on ``odom`` like a wheelchair's would."""
+    """Embedded emulator: its odometry goes out on ``odom`` like a wheelchair's would, on
+    the bus clock (``t`` UTC wall clock, ``t_mono`` monotonic; ``t_sim`` the emulator's)."""
     if st.pubs is not None:
-        st.pubs.put("odom", {"t": t, **pose_record(pose)})
+        st.pubs.put(
+            "odom",
+            {
+                "t": time.time(),
+                "t_mono": time.monotonic(),
+                "t_sim": t,
+                "source": "emulator",
+                **pose_record(pose),
+            },
+        )
 
 
 async def odom_in(st: DaemonState) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 from sonard.cycles.jsonl import cycle_to_dict
 from sonard.cycles.model import Cycle
 from sonard.daemon.reader import take
-from sonard.daemon.state import DaemonState
+from sonard.daemon.state import DaemonState, wall_time
 from sonard.faults.events import FaultEvent
 from sonard.geometry.pose import Pose2
 
@@ -23,10 +23,14 @@ log = logging.getLogger("sonard.daemon")
 
 
 def work(
-    st: DaemonState, cycle: Cycle, odom: Pose2 | None, link_events: list[FaultEvent]
+    st: DaemonState,
+    cycle: Cycle,
+    odom: Pose2 | None,
+    link_events: list[FaultEvent],
+    head: dict[str, Any],
 ) -> tuple[dict[str, Any], list[FaultEvent]]:
     """In the pipeline thread: extraction → EKF → map update → fault assessment, then
-    the pose is published."""
+    the pose is published (``head``: seq, t, t_mono, source of every per-cycle record)."""
     assert st.processor is not None
     st.work_started = time.monotonic()
     result = st.processor.process(cycle, odom)
@@ -41,7 +45,7 @@ def work(
     # the pose goes out from here, without waiting for the hop back to the event loop
     # (Zenoh publishers are thread-safe; the other records follow from the loop)
     assert st.pubs is not None
-    st.pubs.put("pose", {"seq": record["seq"], "t": record["t"], "pose": record["pose"]})
+    st.pubs.put("pose", {**head, "pose": record["pose"]})
     return record, events
 
 
@@ -66,9 +70,12 @@ async def process_loop(st: DaemonState) -> None:
                     cycle = dataclasses.replace(cycle, laser=scan)
             odom = st.odom.pose if st.odom is not None else None
             link, st.link_pending = st.link_pending, []
-            record, events = await loop.run_in_executor(st.executor, work, st, cycle, odom, link)
+            head = cycle_head(st, cycle, arr.mono)
+            record, events = await loop.run_in_executor(
+                st.executor, work, st, cycle, odom, link, head
+            )
             back = time.monotonic()
-            publish_cycle(st, cycle, record)
+            publish_cycle(st, cycle, record, head)
             done = time.monotonic()
             st.queue_ms.add(1e3 * (st.work_started - arr.mono))
             st.return_ms.add(1e3 * (back - st.work_started) - record["timing_ms"]["total"])
@@ -78,7 +85,9 @@ async def process_loop(st: DaemonState) -> None:
             st.processing_ms.add(float(record.get("timing_ms", {}).get("total", 0.0)))
             if lat > st.period:
                 st.counters.deadline_misses += 1
+                st.miss_marks.append(done)
             st.counters.processed += 1
+            st.last_cycle_mono = done
             st.cycle_done.set()
             st.rate_marks.append(done)
             linked = {id(e) for e in link}
@@ -91,14 +100,27 @@ async def process_loop(st: DaemonState) -> None:
             st.notifier.watchdog()  # from the processing path: a hung pipeline stops it
 
 
-def publish_cycle(st: DaemonState, cycle: Cycle, record: dict[str, Any]) -> None:
+def cycle_head(st: DaemonState, cycle: Cycle, arrival_mono: float) -> dict[str, Any]:
+    """The common fields of a cycle's records: ``t`` is the UTC wall-clock time of its
+    arrival, ``t_mono`` the cycle's own time (host monotonic clock by default), ``source``
+    ``serial`` or ``emulator`` (docs/zenoh.md)."""
+    return {
+        "seq": cycle.seq,
+        "t": round(wall_time(arrival_mono), 6),
+        "t_mono": cycle.t,
+        "source": st.source_kind,
+    }
+
+
+def publish_cycle(
+    st: DaemonState, cycle: Cycle, record: dict[str, Any], head: dict[str, Any]
+) -> None:
     assert st.pubs is not None
-    head = {"seq": record["seq"], "t": record["t"]}
     st.pubs.put("lines", {**head, "lines": record["lines"]})
     st.pubs.put(
         "confidence",
         {**head, "confidence": record["confidence"], "timing_ms": record["timing_ms"]},
     )
     if st.cfg.daemon.publish_echoes:
-        st.pubs.put("echoes", cycle_to_dict(cycle))
+        st.pubs.put("echoes", {**cycle_to_dict(cycle), **head})
     st.last_record = record

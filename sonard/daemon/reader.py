@@ -42,6 +42,7 @@ def take(st: DaemonState) -> Arrival | None:
     oldest = appended - len(st.ring)
     if st.next < oldest:
         st.counters.dropped_backlog += oldest - st.next
+        st.drop_marks.append((time.monotonic(), oldest - st.next))
         st.next = oldest
     waiting = appended - st.next
     if waiting <= 0:
@@ -49,6 +50,7 @@ def take(st: DaemonState) -> Arrival | None:
     limit = st.cfg.daemon.max_pending_cycles
     if waiting > limit:
         st.counters.dropped_backlog += waiting - limit
+        st.drop_marks.append((time.monotonic(), waiting - limit))
         st.next = appended - limit
     item = st.ring[st.next - oldest]
     st.next += 1

@@ -181,6 +181,13 @@ class Daemon:
             log.warning("pipeline warm-up failed: %s", e)
         source = self._source if self._source is not None else self._make_source()
         self.source = source
+        st.source_kind = "emulator" if self._embedded is not None else "serial"
+        if self._embedded is not None:
+            log.warning(
+                "SIMULATED cycles: the built-in DSP board emulator runs instead of a serial "
+                "port; every record says source=emulator (set serial.port for the robot)",
+                extra={"scenario": st.cfg.sim.scenario},
+            )
         log.info(
             "sonard started",
             extra={

@@ -100,6 +100,12 @@ def pose_record(p: Pose2) -> dict[str, float]:
     return {"x_m": p.x, "y_m": p.y, "theta_rad": p.theta}
 
 
+def wall_time(mono: float) -> float:
+    """UTC wall-clock seconds since the epoch of a ``time.monotonic()`` instant (the bus's
+    ``t``, ROS time convention; ``t_mono`` keeps the monotonic value)."""
+    return time.time() - (time.monotonic() - mono)
+
+
 class DaemonState:
     """Everything the tasks share. Resources (session, publishers, fault log, processor) are
     ``None`` until :meth:`Daemon._open` has run."""
@@ -108,6 +114,9 @@ class DaemonState:
         self, cfg: SonardConfig, notifier: Notifier, status_out: IO[str] | None
     ) -> None:
         self.cfg = cfg
+        # where the cycles come from: "serial" (the DSP board) or "emulator" (simulated),
+        # published in every record (status, pose, lines, confidence, echoes)
+        self.source_kind = "emulator" if cfg.serial.use_emulator else "serial"
         self.keys = Keys(cfg.daemon.robot_id)
         self.period = cfg.daemon.cycle_period_s
         self.notifier = notifier
@@ -135,6 +144,10 @@ class DaemonState:
         self.map_snapshot: dict[str, Any] = {"frame": "world", "segments": []}
         self.map_version = 0
         self.rate_marks: deque[float] = deque(maxlen=64)
+        self.last_cycle_mono: float | None = None  # when the last cycle was processed
+        # (monotonic, count) of every deadline miss / backlog drop: "recent" for the level
+        self.miss_marks: deque[float] = deque(maxlen=64)
+        self.drop_marks: deque[tuple[float, int]] = deque(maxlen=64)
         self.started_mono = time.monotonic()
         self.fault_db_path = ""
         self.session: zenoh.Session | None = None

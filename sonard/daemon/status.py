@@ -1,5 +1,13 @@
 """The status task (``daemon.status_period_s``): the ``status`` record on Zenoh, sd_notify
-``STATUS=``, and the operator's terminal line (or a log line when not on a terminal)."""
+``STATUS=``, and the operator's terminal line (or a log line when not on a terminal).
+
+``level`` is the health at a glance, with ROS diagnostics' levels (docs/zenoh.md):
+``STALE`` no cycle processed for ``STALE_PERIODS`` cycle periods (or none yet); ``ERROR`` the
+link is down or a critical fault is active; ``WARN`` a warning fault is active, cycles missed
+their deadline or were dropped in the last ``RECENT_S`` seconds, the pose is lost, bad input
+arrived recently, or the cycles are simulated (the emulator); else ``OK``. ``reasons`` says
+why, one short text per cause, worst first.
+"""
 
 from __future__ import annotations
 
@@ -14,6 +22,45 @@ import numpy as np
 from sonard.daemon.state import CycleSource, DaemonState
 
 log = logging.getLogger("sonard.daemon")
+
+LEVELS = ("OK", "WARN", "ERROR", "STALE")  # diagnostic_msgs/DiagnosticStatus 0..3
+STALE_PERIODS = 4.0
+RECENT_S = 10.0
+
+
+def health(st: DaemonState, s: dict[str, Any], now: float) -> tuple[str, list[str]]:
+    """(level, reasons) of a status record ``s`` at monotonic time ``now``."""
+    found: list[tuple[int, str]] = []
+    last = st.last_cycle_mono
+    stale_s = STALE_PERIODS * st.period
+    if last is None:
+        found.append((3, "no cycle processed yet"))
+    elif now - last > stale_s:
+        found.append((3, f"no cycle processed for {now - last:.1f} s"))
+    link = s["link"]
+    if not link["up"]:
+        state = link.get("state")
+        cause = state.get("last_error") if isinstance(state, dict) else ""
+        found.append((2, f"serial link down: {cause}" if cause else "serial link down"))
+    for f in s["active_faults"]:
+        sensors = ",".join(map(str, f["sensors"]))
+        text = f"{f['kind']}" + (f" (sensors {sensors})" if sensors else "")
+        found.append((2 if f["severity"] == "critical" else 1, f"{f['severity']} fault {text}"))
+    misses = sum(1 for m in st.miss_marks if now - m <= RECENT_S)
+    if misses:
+        found.append((1, f"{misses} cycles over the deadline in {RECENT_S:g} s"))
+    drops = sum(n for m, n in st.drop_marks if now - m <= RECENT_S)
+    if drops:
+        found.append((1, f"{drops} cycles dropped (backlog) in {RECENT_S:g} s"))
+    pose = s.get("pose")
+    if isinstance(pose, dict) and pose.get("lost"):
+        found.append((1, "pose lost"))
+    if st.source_kind == "emulator":
+        found.append((1, "simulated cycles (built-in emulator), not the robot's sensors"))
+    if not found:
+        return "OK", []
+    found.sort(key=lambda f: -f[0])
+    return LEVELS[found[0][0]], [r for _, r in found]
 
 
 def status(st: DaemonState, source: CycleSource | None = None) -> dict[str, Any]:
@@ -41,8 +88,12 @@ def status(st: DaemonState, source: CycleSource | None = None) -> dict[str, Any]
         with contextlib.suppress(Exception):
             s = source.state
             link["state"] = s.as_dict() if hasattr(s, "as_dict") else str(s)
-    return {
+    record: dict[str, Any] = {
         "t": time.time(),
+        "t_mono": now,
+        "source": st.source_kind,
+        "level": "OK",
+        "reasons": [],
         "uptime_s": round(now - st.started_mono, 3),
         "seq": rec.get("seq"),
         "rate_hz": round(rate, 3),
@@ -72,6 +123,8 @@ def status(st: DaemonState, source: CycleSource | None = None) -> dict[str, Any]
         "localization": localization_status(st),
         "bad_input": dict(st.validator.rejected),
     }
+    record["level"], record["reasons"] = health(st, record, now)
+    return record
 
 
 def localization_status(st: DaemonState) -> dict[str, Any] | None:
@@ -100,8 +153,11 @@ def status_line(s: dict[str, Any]) -> str:
     lat = s["latency_ms"]
     ltxt = f"{lat['p50']:.1f}/{lat['p99']:.1f} ms" if lat["p50"] is not None else "-"
     link = "up" if s["link"]["up"] else "DOWN"
+    level = s.get("level", "OK")
+    why = f" ({s['reasons'][0]})" if level != "OK" and s.get("reasons") else ""
     return (
-        f"sonard {s['rate_hz']:4.1f} Hz  seq {s['seq']}  link {link}  lines {s['lines']:2d}"
+        f"sonard {level}{why}  {s.get('source', '?')}  {s['rate_hz']:4.1f} Hz  seq {s['seq']}"
+        f"  link {link}  lines {s['lines']:2d}"
         f"  pose {ptxt}  map {s['map_segments']}  faults {len(s['active_faults'])}"
         f"  latency p50/p99 {ltxt}  dropped {s['cycles']['dropped']}"
         f"  late {s['cycles']['deadline_misses']}"

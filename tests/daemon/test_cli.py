@@ -34,7 +34,7 @@ def test_run_exits_2_when_zenoh_cannot_open(tmp_path: Path, port: int) -> None:
     try:
         cfg = tmp_path / "c.toml"
         cfg.write_text(
-            f'[daemon]\nfault_db = "{tmp_path / "f.db"}"\n'
+            f'[daemon]\nfault_db = "{tmp_path / "f.db"}"\n[serial]\nport = "emulator"\n'
             f'[zenoh]\nlisten = ["tcp/127.0.0.1:{port}"]\n'
         )
         p = subprocess.run(
@@ -52,7 +52,8 @@ def test_embedded_emulator_live_status_watch_and_fallback_db(tmp_path: Path, por
     cfg = tmp_path / "c.toml"
     cfg.write_text(
         '[daemon]\nfault_db = "/proc/sonard-not-writable/faults.sqlite3"\nrobot_id = "cli"\n'
-        f'status_period_s = 0.25\n[zenoh]\nlisten = ["tcp/127.0.0.1:{port}"]\n'
+        f'status_period_s = 0.25\n[serial]\nport = "emulator"\n'
+        f'[zenoh]\nlisten = ["tcp/127.0.0.1:{port}"]\n'
     )
     state = tmp_path / "state"
     master, slave = os.openpty()
