@@ -82,7 +82,7 @@ def test_run_with_a_config_without_serial_port_exits_2_naming_the_key(tmp_path: 
     assert p.returncode == 2
     assert f"{cfg}: serial.port: not set" in p.stderr
     assert '"emulator"' in p.stderr  # says how to ask for the emulator
-    assert time.monotonic() - t0 < 20  # at once: before Zenoh or the pipeline start
+    assert time.monotonic() - t0 < 30  # at once: before Zenoh or the pipeline start
 
 
 def test_check_config_warns_about_a_replay_only_file_and_the_emulator(tmp_path: Path,

@@ -81,16 +81,25 @@ def test_daemon_runs_10_s_on_the_emulator_under_the_units_filter(
         f'[serial]\nport = "emulator"\n'
         f'[zenoh]\nlisten = ["tcp/127.0.0.1:{port}"]\n'
     )
-    p = subprocess.Popen(
-        [*sandbox, "--list", "--", SONARD, "run", "--config", str(cfg)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-    )
+    log = tmp_path / "stderr.log"
+    with log.open("w") as f:
+        p = subprocess.Popen(
+            [*sandbox, "--list", "--", SONARD, "run", "--config", str(cfg)],
+            stdout=subprocess.DEVNULL, stderr=f, text=True,
+        )
+    # start-up (imports) can take long on a loaded machine: 10 s from the first cycle on
+    end = time.monotonic() + 90.0
+    while time.monotonic() < end and p.poll() is None:
+        if "first cycle processed" in log.read_text():
+            break
+        time.sleep(0.2)
     end = time.monotonic() + 10.0
     while time.monotonic() < end and p.poll() is None:
         time.sleep(0.2)
     alive = p.poll() is None
     p.send_signal(signal.SIGTERM)
-    _, err = p.communicate(timeout=20)
+    p.wait(timeout=20)
+    err = log.read_text()
     assert alive, f"the daemon died under the unit's filter (status {p.returncode}):\n{err}"
     assert p.returncode == 0, err
     assert "applied SystemCallFilter" in err
@@ -98,7 +107,7 @@ def test_daemon_runs_10_s_on_the_emulator_under_the_units_filter(
     assert "first cycle processed" in err
     m = re.search(r'msg="sonard stopped" processed=(\d+)', err)
     assert m is not None, err
-    assert int(m.group(1)) >= 10, err
+    assert int(m.group(1)) >= 10, err  # 10 s at 4 Hz: about 40
 
 
 def test_security_rating_ok_or_better() -> None:
