@@ -1,10 +1,11 @@
 """Vertical boundaries from the platform camera (Song & Tang section II-E).
 
 1) In an active window (the band of rows about the horizon, the scanner's plane) the image
-   is sharpened (I − k ∇²I), its horizontal gradient taken (Sobel) and binarised with a
-   dynamic threshold (mean + k·std of the window's gradient magnitude, at least a floor);
-   a vertical edge is a run of columns where most window rows are set; its column is the
-   gradient-weighted centroid of the run.
+   is smoothed along the columns (a vertical edge survives, pixel noise does not), sharpened
+   (I − k ∇²I), its horizontal gradient taken (Sobel) and binarised with a
+   dynamic threshold (median + k·MAD of the window's gradient magnitude, at least a floor);
+   a vertical edge is a run of columns where most window rows are set; its sub-pixel column
+   is the parabola vertex through the peak of the run's column gradient profile.
 2) Edges of two consecutive images (platform turned between them) are matched by bearing
    and polarity; a matched pair is a boundary whose direction is the mean bearing.
 3) :func:`sonard.dualscan.walls.fix_ends` fixes segment end points on these directions.
@@ -54,8 +55,9 @@ class EdgeRules:
     """Parameters of the boundary detection."""
 
     window_half_rows: int = 12  # active window: cy ± this
+    smooth_rows: int = 5  # column-wise mean over this many rows before sharpening (1 = off)
     sharpen: float = 0.5  # k of I − k ∇²I
-    threshold_k: float = 3.0  # dynamic threshold: mean + k·std
+    threshold_k: float = 3.0  # dynamic threshold: median + k·MAD
     min_contrast: float = 40.0  # floor of the threshold (Sobel units, 8-bit image)
     min_vertical: float = 0.6  # share of window rows set for a vertical edge
     match_tol_rad: float = math.radians(0.6)  # bearings of one edge in two images
@@ -86,10 +88,16 @@ def vertical_edges(image: NDArray[np.uint8], cam: Camera,
     win = active_window(image, cam, rules)
     if win.size == 0:
         return []
+    if rules.smooth_rows > 1:  # vertical edges survive averaging along the columns; noise not
+        win = ndimage.uniform_filter1d(win, size=rules.smooth_rows, axis=0, mode="nearest")
     sharp = win - rules.sharpen * ndimage.laplace(win, mode="nearest")
     gx = ndimage.sobel(sharp, axis=1, mode="nearest")
     mag = np.abs(gx)
-    thr = max(float(mag.mean() + rules.threshold_k * mag.std()), rules.min_contrast)
+    # dynamic threshold from the window's own gradient statistics; median and MAD, so that a
+    # few strong edges do not raise it over the weak ones
+    med = float(np.median(mag))
+    mad = 1.4826 * float(np.median(np.abs(mag - med)))
+    thr = max(med + rules.threshold_k * mad, rules.min_contrast)
     binary = mag > thr
     share = binary.mean(axis=0)
     cols = share >= rules.min_vertical
@@ -98,16 +106,23 @@ def vertical_edges(image: NDArray[np.uint8], cam: Camera,
     labels, n = ndimage.label(cols)
     if n == 0:
         return []
+    # sub-pixel column: parabola through the peak of the column profile of the (unsharpened)
+    # horizontal gradient inside each run; sharpening's side lobes would bias a centroid
+    profile = ndimage.sobel(win, axis=1, mode="nearest").sum(axis=0)
     weight = np.where(binary, mag, 0.0).sum(axis=0)
-    signed = gx.sum(axis=0)
     idx = np.arange(1, n + 1)
-    x = np.arange(win.shape[1], dtype=np.float64)
-    w_sum = ndimage.sum(weight, labels, idx)
-    centre = ndimage.sum(weight * x, labels, idx) / w_sum
-    pol = np.sign(ndimage.sum(signed, labels, idx))
-    strength = ndimage.maximum(weight, labels, idx) / win.shape[0]
-    return [Edge(float(c), int(p), float(s)) for c, p, s in zip(centre, pol, strength,
-                                                                 strict=True)]
+    peaks = ndimage.maximum_position(np.abs(profile), labels, idx)
+    edges = []
+    for (j,), s_max in zip(peaks, ndimage.maximum(weight, labels, idx), strict=True):
+        j = int(j)
+        c = float(j)
+        if 0 < j < profile.size - 1:
+            a, b, d = abs(profile[j - 1]), abs(profile[j]), abs(profile[j + 1])
+            den = a - 2.0 * b + d
+            if den < 0.0:
+                c = j + 0.5 * (a - d) / den
+        edges.append(Edge(c, int(np.sign(profile[j])), float(s_max) / win.shape[0]))
+    return edges
 
 
 def _wrap(a: FloatArray) -> FloatArray:

@@ -50,6 +50,7 @@ class FusedReadings:
     d: FloatArray
     sigma_d: FloatArray
     psi: FloatArray
+    sigma_psi: FloatArray
     side: FloatArray
     situation: NDArray[np.int8]
     verdict: NDArray[np.int8]
@@ -120,6 +121,19 @@ def fused_sigma(d1: FloatArray, d2: FloatArray, g: DualScanner) -> FloatArray:
     return out
 
 
+def incidence_sigma(d1: FloatArray, d2: FloatArray, g: DualScanner) -> FloatArray:
+    """σ of the estimated incidence ψ from σ of each reading (first order)."""
+    h = 1e-6
+
+    def psi(a: FloatArray, b: FloatArray) -> FloatArray:
+        return incidence(a, b, g)[0]
+
+    g1 = (psi(d1 + h, d2) - psi(d1 - h, d2)) / (2.0 * h)
+    g2 = (psi(d1, d2 + h) - psi(d1, d2 - h)) / (2.0 * h)
+    out: FloatArray = g.sigma_range_m * np.sqrt(g1 * g1 + g2 * g2)
+    return out
+
+
 def apply_constraints(theta: FloatArray, d1: FloatArray, d2: FloatArray,
                       g: DualScanner) -> FusedReadings:
     """The three constraints of II-C and the fused distance for one scan (vectorised).
@@ -143,7 +157,8 @@ def apply_constraints(theta: FloatArray, d1: FloatArray, d2: FloatArray,
     ok = verdict == OK
     d = np.where(ok, fused_distance(d1, d2, g), np.nan)
     sig = np.where(ok, fused_sigma(d1, d2, g), np.nan)
+    sig_psi = np.where(ok, incidence_sigma(d1, d2, g), np.nan)
     side = np.where(d1 <= d2, 1.0, -1.0)
     return FusedReadings(theta=theta, d1=d1, d2=d2, d=d, sigma_d=sig,
-                         psi=np.where(ok, psi, np.nan), side=side, situation=sit,
+                         psi=np.where(ok, psi, np.nan), sigma_psi=sig_psi, side=side, situation=sit,
                          verdict=verdict)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -60,7 +61,8 @@ def process_scan(rec: DualScanRecord, images: Sequence[tuple[int, NDArray[np.uin
         shots = [(float(rec.angles[k]), img) for k, img in images]
         full = len(images) * setup.camera.every_steps >= rec.angles.size
         bounds = match_boundaries(shots, setup.camera, setup.edges, closed=full)
-        fixed = fix_ends(walls, bounds)
+        fixed = fix_ends(walls, bounds, fused,
+                         inward_rad=setup.scanner.half_beam + math.radians(2.0))
     t2 = time.perf_counter()
     return ScanResult(fused=fused, walls=tuple(fixed), sonar_walls=tuple(walls),
                       boundaries=bounds,

@@ -291,9 +291,9 @@ def merge_scene() -> DualScene:
     walls = [Surface(outline[i], outline[(i + 1) % 6], greys[i], 2.5, f"W{i}")
              for i in range(6)]
     cabinet = _box(0.8, 2.6, 1.6, 3.2, (235.0, 30.0, 235.0, 30.0), 1.8, "C")
-    positions = (Pose2(0.2, 0.0, 0.0), Pose2(1.8, 0.3, 0.2), Pose2(3.4, 0.5, -0.1),
-                 Pose2(4.8, 0.6, 0.0), Pose2(2.0, 1.4, 1.2), Pose2(1.9, 3.3, 1.6),
-                 Pose2(0.2, 4.0, 3.0))
+    positions = (Pose2(0.2, 0.0, 0.0), Pose2(1.8, 0.3, 0.2), Pose2(3.6, 0.5, -0.1),
+                 Pose2(5.0, 0.6, 0.0), Pose2(1.2, 1.6, 1.2), Pose2(2.3, 2.9, 1.6),
+                 Pose2(1.2, 4.2, 3.0))
     return DualScene("merge", tuple(walls + cabinet), positions)
 
 
