@@ -1,7 +1,8 @@
 """The per-cycle processing chain shared by the daemon and ``sonard replay``.
 
 extraction (PSC, TR, laser) → EKF localisation against the prior map or the growing map
-(SLAM, decoupled strategy of 5.4: localise first, then add what is new) → map fusion.
+(SLAM, decoupled strategy of 5.4: localise first, then add what is new) → map fusion → fault
+assessment (chapter 7; sensors declared faulty are left out of the next cycle's extraction).
 Pure: no I/O, no asyncio; the daemon runs it in a worker thread.
 """
 
@@ -19,6 +20,8 @@ from sonard.config.model import SonardConfig
 from sonard.cycles.model import Cycle
 from sonard.extraction import extract
 from sonard.extraction.types import ExtractedLine
+from sonard.faults.assessor import FaultAssessor
+from sonard.faults.events import FaultEvent
 from sonard.geometry.lines import Line
 from sonard.geometry.pose import Pose2
 from sonard.localization import Localizer
@@ -60,6 +63,7 @@ class CycleResult:
     timing_ms: dict[str, float]
     confidence: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    events: list[FaultEvent] = field(default_factory=list)  # for the fault protocol
 
     def record(self) -> dict[str, Any]:
         return {
@@ -101,6 +105,7 @@ class CycleProcessor:
         self.excluded: NDArray[np.bool_] = np.zeros(self.ring.count, dtype=np.bool_)
         self.pose_methods = tuple(m for m in POSE_METHODS if m in self.methods)[:1]
         self._pose_set = False
+        self.assessor = FaultAssessor(cfg, prior_map)
 
     @property
     def slam(self) -> bool:
@@ -124,7 +129,15 @@ class CycleProcessor:
             self.localizer.reset(pose)
             self._pose_set = True
 
-    def process(self, cycle: Cycle, odom: Pose2 | None = None) -> CycleResult:
+    def process(
+        self,
+        cycle: Cycle,
+        odom: Pose2 | None = None,
+        link_events: Sequence[FaultEvent] = (),
+        now: float | None = None,
+    ) -> CycleResult:
+        """One cycle; ``link_events``: the link monitor's events since the last cycle (for the
+        assessment), ``now``: the clock of the fault events (default: wall clock)."""
         t0 = time.perf_counter()
         steps: dict[str, float] = {}  # extract_echoes, extract_<method>
         # sensors the board reports not ok are left out by the extraction itself
@@ -153,14 +166,24 @@ class CycleProcessor:
                 mapped = self.localizer.deskewed(mapped)
             self.global_map.integrate(estimate, mapped, cycle.t)
         t3 = time.perf_counter()
+        lost = None if estimate is None else bool(estimate.lost)
+        confidence, events = self.assessor.assess(
+            cycle, link_events, pose_lost=lost, now=now,
+            pose=None if estimate is None or estimate.lost else estimate.pose,
+            targets=None if self._prior_targets is not None else self.targets(),
+            lines=lines,
+        )
+        self.set_excluded(self.assessor.declared)
+        t4 = time.perf_counter()
         timing = {
             "extract": 1e3 * (t1 - t0),
             "ekf": 1e3 * (t2 - t1),
             "map": 1e3 * (t3 - t2),
-            "total": 1e3 * (t3 - t0),
+            "faults": 1e3 * (t4 - t3),
+            "total": 1e3 * (t4 - t0),
             **steps,
         }
-        return CycleResult(cycle.seq, cycle.t, lines, estimate, timing)
+        return CycleResult(cycle.seq, cycle.t, lines, estimate, timing, confidence, events=events)
 
     def line_map(self) -> LineMap | None:
         """The map built so far (consolidated), or ``None`` when not building one."""

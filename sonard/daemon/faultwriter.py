@@ -22,7 +22,7 @@ def stamp(ev: FaultEvent) -> FaultEvent:
 def record_fault(st: DaemonState, ev: FaultEvent) -> None:
     """Synchronous commit then publish (the shutdown flush)."""
     assert st.faultlog is not None
-    ev = stamp(ev)
+    ev = st.faultlog.with_clears(stamp(ev))
     try:
         entry_id = st.faultlog.append(ev)
     except Exception as e:  # noqa: BLE001 - the protocol must not stop the service
@@ -69,6 +69,7 @@ async def fault_writer(st: DaemonState) -> None:
     while True:
         ev = stamp(await st.faults_q.get())
         try:
+            ev = await asyncio.to_thread(st.faultlog.with_clears, ev)
             entry_id = await asyncio.to_thread(st.faultlog.append, ev)
         except Exception as e:  # noqa: BLE001
             st.counters.errors += 1

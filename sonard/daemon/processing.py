@@ -33,14 +33,9 @@ def work(
     the pose is published (``head``: seq, t, t_mono, source of every per-cycle record)."""
     assert st.processor is not None
     st.work_started = time.monotonic()
-    result = st.processor.process(cycle, odom)
-    t0 = time.perf_counter()
-    pose_lost = None if result.estimate is None else bool(result.estimate.lost)
-    confidence, events = st.assessor.assess(cycle, link_events, pose_lost=pose_lost)
-    ms = 1e3 * (time.perf_counter() - t0)
-    result.confidence = confidence
-    result.timing_ms["faults"] = ms
-    result.timing_ms["total"] = result.timing_ms.get("total", 0.0) + ms
+    # the fault assessment is part of the pipeline: the same in ``sonard replay``
+    result = st.processor.process(cycle, odom, link_events, now=time.monotonic())
+    events = result.events
     record = result.record()
     # the pose goes out from here, without waiting for the hop back to the event loop
     # (Zenoh publishers are thread-safe; the other records follow from the loop)

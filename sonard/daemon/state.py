@@ -32,7 +32,6 @@ from sonard.config.model import SonardConfig
 from sonard.cycles.model import Cycle, LaserScan
 from sonard.daemon.notify import Notifier
 from sonard.faultlog.store import FaultLog
-from sonard.faults.assessor import FaultAssessor
 from sonard.faults.events import FaultEvent
 from sonard.geometry.pose import Pose2
 from sonard.pipeline import CycleProcessor
@@ -154,7 +153,6 @@ class DaemonState:
         self.pubs: Publishers | None = None
         self.faultlog: FaultLog | None = None
         self.processor: CycleProcessor | None = None
-        self.assessor = FaultAssessor(cfg)
         self.monitor = LinkMonitor.from_config(cfg, start_t=time.monotonic())
         # every call into the pipeline (process, line_map, reset_pose) goes through this
         self.executor = ThreadPoolExecutor(

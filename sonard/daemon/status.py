@@ -111,7 +111,7 @@ def status(st: DaemonState, source: CycleSource | None = None) -> dict[str, Any]
             "publish": st.publish_ms.summary(),
         },
         "link": link,
-        "faulty": st.assessor.declared,
+        "faulty": st.processor.assessor.declared if st.processor is not None else [],
         "active_faults": [
             {"severity": e.severity, "kind": e.kind, "sensors": list(e.sensors)}
             for e in st.active.values()

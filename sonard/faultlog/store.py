@@ -14,7 +14,7 @@ import os
 import sqlite3
 import tempfile
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +55,9 @@ def _row(r: tuple[Any, ...]) -> FaultEntry:
         severity=r[2],
         kind=str(r[3]),
         sensors=tuple(int(v) for v in json.loads(r[4])),
-        evidence={str(k): float(v) for k, v in json.loads(r[5]).items()},
+        evidence={
+            str(k): v if isinstance(v, str) else float(v) for k, v in json.loads(r[5]).items()
+        },
         message=str(r[6]),
     )
 
@@ -128,7 +130,9 @@ class FaultLog:
                     ev.severity,
                     ev.kind,
                     json.dumps([int(s) for s in ev.sensors]),
-                    json.dumps({k: float(v) for k, v in ev.evidence.items()}),
+                    json.dumps(
+                        {k: v if isinstance(v, str) else float(v) for k, v in ev.evidence.items()}
+                    ),
                     ev.message,
                 ),
             )  # autocommit mode: the INSERT is its own transaction, fsynced (synchronous=FULL)
@@ -136,6 +140,24 @@ class FaultLog:
             rowid = cur.lastrowid
             assert rowid is not None
             return int(rowid)
+
+    def with_clears(self, ev: FaultEvent) -> FaultEvent:
+        """A ``cleared`` event naming the id it clears (evidence ``clears``, message suffix):
+        the newest earlier entry of the same kind and sensors that is not a ``cleared``."""
+        if ev.severity != "cleared" or "clears" in ev.evidence:
+            return ev
+        with self._lock:
+            row = self._db.execute(
+                "SELECT id, severity FROM faults WHERE kind = ? AND sensors = ?"
+                " ORDER BY id DESC LIMIT 1",
+                (ev.kind, json.dumps([int(s) for s in ev.sensors])),
+            ).fetchone()
+        if row is None or row[1] == "cleared":
+            return ev
+        return replace(
+            ev, message=f"{ev.message} (clears #{int(row[0])})",
+            evidence={**ev.evidence, "clears": float(row[0])},
+        )
 
     def _query(self, sql: str, args: tuple[Any, ...]) -> list[FaultEntry]:
         with self._lock:

@@ -3,6 +3,7 @@ fault protocol records (interfaces.md section 6 ``faults``)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -16,7 +17,7 @@ class FaultEvent:
     ``kind`` names the condition (e.g. ``link_lost``, ``crc_storm``, ``sensor_not_ok``,
     ``blind_sector``, ``supply_voltage``, ``dsp_overrun``, ``localization_lost``); a
     ``cleared`` entry with the same kind (and sensors) ends it. ``evidence`` holds the figures
-    that led to it (counts, rates, confidences).
+    that led to it (counts, rates, confidences; the diagnosis of a sensor fault as text).
     """
 
     t: float
@@ -24,7 +25,7 @@ class FaultEvent:
     kind: str
     message: str
     sensors: tuple[int, ...] = ()
-    evidence: dict[str, float] = field(default_factory=dict)
+    evidence: Mapping[str, float | str] = field(default_factory=dict)
 
     def as_record(self) -> dict[str, object]:
         return {

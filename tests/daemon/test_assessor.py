@@ -25,8 +25,10 @@ def test_healthy_cycle_reports_nothing_and_all_unassessed() -> None:
     a = FaultAssessor(SonardConfig())
     conf, events = a.assess(cyc(0), now=1.0)
     assert events == []
-    assert conf["simulation"] is None
-    assert conf["overall"] is None
+    assert conf["simulation"] is None  # no model: step 2 only (7.5)
+    assert len(conf["neighborhood"]) == 24
+    assert conf["overall"] == conf["neighborhood"]
+    assert conf["threshold"] == [round(1.0 / 35.0, 4)] * 24  # tf = 1/mn
     assert conf["faulty"] == []
     assert conf["unassessed"] == list(range(24))
 

@@ -1,0 +1,154 @@
+"""Sequential decision and diagnosis per sensor (dissertation 2.3.1–2.3.4, beyond 7.5).
+
+:class:`SensorTracker` keeps, per sensor, the CUSUM of the cycles' evidence (declare), the
+opposite CUSUM while declared (reintegrate), a window of the cycles' verdicts (intermittent
+faults: dead in a fraction of the cycles) and the episode's signature for the diagnosis:
+
+========================= ==============================================================
+kind                      signature over the cycles since the evidence started
+========================= ==============================================================
+dead (blind, 2.3.2)       none of its paths heard anything while echoes were expected
+covered                   only its direct path hears, a near constant short distance
+miscalibrated             its cross pairs disagree by a constant ratio received/sent and
+                          its direct reading by the same scale: scale = median ratio
+hallucinating             its readings are early or heard where nothing is expected
+squinting                 heard readings agree, but echoes are missing in some of its
+                          paths and present where none is expected (the cone moved);
+                          the offset is estimated by the assessor from the model
+intermittent              dead-like in some cycles, healthy in the others
+========================= ==============================================================
+
+Pure numpy state; no I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.faults import FaultsConfig
+from sonard.faults.evidence import EARLY, ERR, EXTRA, LATE, MISSING, NCAT, OK, CycleEvidence
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+KINDS = ("dead", "covered", "hallucinating", "miscalibrated", "squinting", "intermittent")
+COVERED_MAX_M = 0.45  # a covered membrane rings at a short constant distance
+COVERED_SPREAD_M = 0.03
+SCALE_MIN = 0.06  # |scale − 1| above this is a miscalibration
+
+
+@dataclass(frozen=True, slots=True)
+class Diagnosis:
+    """The kind of a declared fault and its size (scale factor, heading offset, fraction)."""
+
+    kind: str
+    size: float | None = None
+    unit: str = ""
+    figures: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(slots=True)
+class _Episode:
+    cats: NDArray[np.int64]
+    direct: list[float] = field(default_factory=list)
+    ratios: list[float] = field(default_factory=list)
+    cycles: int = 0
+    dead_like: int = 0
+    assessed: int = 0
+
+
+class SensorTracker:
+    """CUSUM declare/reintegrate and the diagnosis signature of every sensor."""
+
+    def __init__(self, count: int, cfg: FaultsConfig) -> None:
+        self.cfg = cfg
+        self.count = count
+        self.s = np.zeros(count)  # evidence for a fault
+        self.r = np.zeros(count)  # evidence of recovery (while declared)
+        self.declared = np.zeros(count, dtype=np.bool_)
+        self.window = np.zeros((cfg.intermittent_window, count), dtype=np.int8)  # 1 bad, -1 good
+        self.k = 0
+        self.episodes = [_Episode(np.zeros(NCAT, np.int64)) for _ in range(count)]
+
+    def update(self, ev: CycleEvidence) -> tuple[list[int], list[int]]:
+        """Fold in one cycle; returns (newly declared, newly reintegrated) sensors."""
+        cfg = self.cfg
+        llr = ev.llr
+        assessed = ev.informative >= cfg.min_rows
+        strong = assessed & (llr >= 0.75 * cfg.cycle_llr_max)
+        good = assessed & (llr < 0.0)
+        self.window[self.k % cfg.intermittent_window] = np.where(strong, 1, np.where(good, -1, 0))
+        self.k += 1
+        # episode signatures (restart when the evidence for a fault has gone back to zero)
+        for i in np.flatnonzero(~self.declared & (self.s <= 0.0) & (llr > 0.0)).tolist():
+            self.episodes[i] = _Episode(np.zeros(NCAT, np.int64))
+        for i in np.flatnonzero(assessed | self.declared).tolist():
+            e = self.episodes[i]
+            if self.declared[i] and e.cycles >= 4 * cfg.intermittent_window:
+                continue  # the diagnosis is made; keep the episode as it was
+            e.cats += ev.categories[i]
+            e.cycles += 1
+            e.assessed += int(assessed[i])
+            if not ev.own_heard[i] and ev.own_expected[i]:
+                e.dead_like += 1
+            if np.isfinite(ev.direct_d[i]):
+                e.direct.append(float(ev.direct_d[i]))
+            if np.isfinite(ev.ratios[i]):
+                e.ratios.append(float(ev.ratios[i]))
+        self.s = np.where(self.declared, 0.0, np.maximum(0.0, self.s + llr))
+        self.r = np.where(self.declared, np.maximum(0.0, self.r - llr), 0.0)
+        bad_count = (self.window == 1).sum(axis=0)
+        good_count = (self.window == -1).sum(axis=0)
+        intermittent = (bad_count >= cfg.intermittent_bad) & (good_count >= 1)
+        new = ~self.declared & ((self.s >= cfg.declare_llr) | intermittent)
+        back = self.declared & (self.r >= cfg.clear_llr) & (bad_count == 0)
+        self.declared = (self.declared | new) & ~back
+        self.s[new | back] = 0.0
+        self.r[new | back] = 0.0
+        if back.any():
+            self.window[:, back] = 0
+        return np.flatnonzero(new).tolist(), np.flatnonzero(back).tolist()
+
+    def diagnose(self, i: int) -> Diagnosis:
+        """The kind and size of sensor ``i``'s fault from its episode (2.3.1)."""
+        e = self.episodes[i]
+        c = e.cats
+        heard_rows = int(c[OK] + c[LATE] + c[EARLY] + c[EXTRA] + c[ERR])
+        figures = {
+            "rows_ok": float(c[OK]), "rows_late": float(c[LATE]), "rows_early": float(c[EARLY]),
+            "rows_missing": float(c[MISSING]), "rows_extra": float(c[EXTRA]),
+            "rows_error": float(c[ERR]), "cycles": float(e.cycles),
+            "dead_like_cycles": float(e.dead_like),
+        }
+        w = self.window[:, i]
+        bad, good = int((w == 1).sum()), int((w == -1).sum())
+        if bad and good and good >= 0.25 * (bad + good) and e.dead_like and e.dead_like < e.cycles:
+            frac = e.dead_like / max(e.cycles, 1)
+            return Diagnosis("intermittent", round(frac, 3), "fraction", figures)
+        if e.dead_like >= max(1, e.cycles - 1) and heard_rows == 0:
+            return Diagnosis("dead", None, "", figures)
+        d = np.array(e.direct)
+        if (
+            d.size >= 2
+            and float(np.median(d)) < COVERED_MAX_M
+            and float(np.ptp(d)) < COVERED_SPREAD_M
+            and c[MISSING] > c[OK]
+        ):
+            return Diagnosis("covered", round(float(np.median(d)), 3), "m", figures)
+        r = np.array(e.ratios)
+        if r.size >= 2:
+            scale = float(np.median(r))
+            spread = float(np.median(np.abs(r - scale)))
+            if abs(scale - 1.0) > SCALE_MIN and spread < 0.5 * abs(scale - 1.0):
+                figures["scale_spread"] = spread
+                return Diagnosis("miscalibrated", round(scale, 4), "factor", figures)
+        if c[EARLY] + c[EXTRA] > c[LATE] + c[MISSING]:
+            return Diagnosis("hallucinating", None, "", figures)
+        if c[MISSING] > 0 and c[OK] + c[EXTRA] > 0 and c[EARLY] + c[LATE] <= c[OK]:
+            return Diagnosis("squinting", None, "deg", figures)
+        if heard_rows == 0:
+            return Diagnosis("dead", None, "", figures)
+        return Diagnosis("dead" if c[MISSING] >= heard_rows else "hallucinating", None, "", figures)

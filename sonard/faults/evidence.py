@@ -1,0 +1,221 @@
+"""Deciding on evidence (beyond the text, docs/faults.md).
+
+The text declares a sensor faulty when co < tf = 1/(ms + mn): one agreeing row clears it, and
+rows where real and reference both read d_max agree trivially. Here every row is sorted first:
+
+* step-1 row (pair vs model): informative when the pair heard an echo, the model expects one,
+  or the two directions disagree (error code). Categories: ``ok`` (|Dr − Ds| ≤ agree_m),
+  ``late``, ``early``, ``missing`` (expected, silent), ``extra`` (heard, none expected),
+  ``error``.
+* step-2 row (pair vs independent overlapping pair): informative only when both heard (the
+  domains overlap only partly, so a silent vs a heard path says nothing) or the pair under
+  test gives the error code; ``ok`` when |Δρ| ≤ agree_m.
+
+Rows are not evidence about their owner when another sensor of the row (the partner of a
+cross pair, the reference's sensors) is declared faulty (masking) or is clearly more suspect
+this cycle (explaining away: a dead sensor's neighbours lose their shared cross paths, the
+dead one is to blame). Paths of a neighbour order that the whole ring never hears (real
+recordings without cross echoes) are not informative either.
+
+Per sensor and cycle the informative rows give a Bernoulli log-likelihood ratio (healthy:
+P(disagree) = p_healthy, faulty: p_faulty), capped per cycle because rows share paths; a
+one-sided CUSUM declares at ``declare_llr``, the opposite CUSUM reintegrates at
+``clear_llr``. A sensor without informative rows is ``unassessed``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.faults import FaultsConfig
+from sonard.faults.confidence import ERROR, HEARD, SILENT, UNHEARD, ArcElements, PairReadings
+from sonard.faults.rows import AssessmentRows
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+# categories of a row
+OK, LATE, EARLY, MISSING, EXTRA, ERR = range(6)
+NCAT = 6
+RANGE_EPS_M = 0.02  # a distance within this of d_max counts as "nothing heard"
+
+
+def _others(rows: AssessmentRows, owner: IntArray, pairs: list[IntArray]) -> IntArray:
+    cols = []
+    for p in pairs:
+        for s in (rows.pair_a[p], rows.pair_b[p]):
+            cols.append(np.where(s == owner, -1, s))
+    return np.stack(cols, axis=1).astype(np.int64)
+
+
+@dataclass(frozen=True, slots=True)
+class CycleEvidence:
+    """What one cycle says about each sensor."""
+
+    informative: IntArray  # (N,) informative rows counted
+    bad: IntArray  # (N,)
+    llr: FloatArray  # (N,) capped log-likelihood ratio faulty : healthy
+    categories: IntArray  # (N, NCAT) counts per category
+    own_heard: BoolArray  # (N,) any of its own pairs heard an echo
+    own_expected: BoolArray  # (N,) the model or a neighbour expects it to hear one
+    direct_d: FloatArray  # (N,) its direct reading (NaN: silent)
+    ratios: FloatArray  # (N,) median received/transmitted length ratio over its cross pairs
+
+
+class EvidenceRows:
+    """Static row bookkeeping of a ring for :meth:`cycle`."""
+
+    def __init__(self, rows: AssessmentRows, arcs: ArcElements, cfg: FaultsConfig) -> None:
+        self.rows = rows
+        self.arcs = arcs
+        self.cfg = cfg
+        n = rows.count
+        so = _others(rows, rows.sim_owner, [rows.sim_pair])
+        self.sim_others = np.concatenate([so, np.full_like(so, -1)], axis=1)
+        self.nb_others = _others(rows, arcs.rows_owner, [arcs.rows_test, arcs.rows_ref])
+        self.sim_order = rows.pair_order[rows.sim_pair]
+        self.nb_order = np.maximum(rows.pair_order[arcs.rows_test], rows.pair_order[arcs.rows_ref])
+        # (owner, pair) combination of each step-2 row: its index among the step-1 rows
+        lut = np.full((rows.count, rows.pair_count), -1, dtype=np.int64)
+        lut[rows.sim_owner, rows.sim_pair] = np.arange(rows.sim_pair.shape[0])
+        self.nb_op = lut[arcs.rows_owner, arcs.rows_test]
+        self.l_bad = math.log(cfg.p_faulty / cfg.p_healthy)
+        self.l_good = math.log((1.0 - cfg.p_faulty) / (1.0 - cfg.p_healthy))
+        self.n = n
+        direct = rows.pair_a == rows.pair_b
+        self.direct_pair = np.full(n, -1, dtype=np.int64)
+        self.direct_pair[rows.pair_a[direct]] = np.flatnonzero(direct)
+        # cross pairs per sensor: (owner, pair, sign) — ratio received by owner / sent by it
+        cross = np.flatnonzero(~direct)
+        self.x_owner = np.concatenate([rows.pair_a[cross], rows.pair_b[cross]])
+        self.x_pair = np.concatenate([cross, cross])
+        self.x_owner_is_b = np.concatenate(
+            [np.zeros(cross.size, np.bool_), np.ones(cross.size, np.bool_)]
+        )
+        self.max_order = int(rows.pair_order.max()) if rows.pair_count else 0
+
+    def cycle(
+        self,
+        real: PairReadings,
+        sim: FloatArray | None,
+        nb_x: FloatArray,
+        dmax: float,
+        declared: BoolArray,
+        available: BoolArray,
+    ) -> CycleEvidence:
+        """Sort this cycle's rows into per-(sensor, pair) verdicts; ``available[k]``: paths of
+        neighbour order k are heard somewhere on the ring (else not informative)."""
+        cfg = self.cfg
+        rows, arcs, n = self.rows, self.arcs, self.n
+        st = real.status
+        heard = (st == HEARD) & (np.nan_to_num(real.distance, nan=dmax) < dmax - RANGE_EPS_M)
+        sp = rows.sim_pair
+        nop = sp.shape[0]  # (owner, pair) combinations = the step-1 rows
+        expected_by = np.zeros(n, dtype=np.bool_)
+        # the error code counts once per (owner, pair)
+        cat_err = np.where((st[sp] == ERROR) & available[self.sim_order], ERR, -1)
+        parts_op = [np.arange(nop)]
+        parts_cat = [cat_err]
+        parts_oth = [self.sim_others]
+        if sim is not None:
+            exp = sim[sp] < dmax - RANGE_EPS_M
+            h = heard[sp]
+            s = st[sp]
+            x = real.distance[sp] - sim[sp]
+            cat = np.full(sp.shape, -1, dtype=np.int64)
+            both = h & exp
+            with np.errstate(invalid="ignore"):
+                cat[both & (np.abs(x) <= cfg.agree_m)] = OK
+                cat[both & (x > cfg.agree_m)] = LATE
+                cat[both & (x < -cfg.agree_m)] = EARLY
+            cat[exp & (s == SILENT)] = MISSING
+            cat[exp & (s == HEARD) & ~h] = MISSING
+            cat[h & ~exp] = EXTRA
+            cat[(s == ERROR) | (s == UNHEARD)] = -1
+            cat[~available[self.sim_order]] = -1
+            parts_op.append(np.arange(nop))
+            parts_cat.append(cat)
+            parts_oth.append(self.sim_others)
+            np.logical_or.at(expected_by, rows.sim_owner, exp & available[self.sim_order])
+        t, r = arcs.rows_test, arcs.rows_ref
+        cat = np.full(t.shape, -1, dtype=np.int64)
+        hb = heard[t] & heard[r]
+        with np.errstate(invalid="ignore"):
+            cat[hb & (np.abs(nb_x) <= cfg.agree_m)] = OK
+            cat[hb & (nb_x > cfg.agree_m)] = LATE
+            cat[hb & (nb_x < -cfg.agree_m)] = EARLY
+        cat[~available[self.nb_order]] = -1
+        parts_op.append(self.nb_op)
+        parts_cat.append(cat)
+        parts_oth.append(self.nb_others)
+        op = np.concatenate(parts_op)
+        cats = np.concatenate(parts_cat)
+        others = np.concatenate(parts_oth)
+        oth_valid = others >= 0
+        oth = np.where(oth_valid, others, 0)
+        # masking: rows involving a declared-faulty other sensor say nothing about the owner
+        keep = (cats >= 0) & ~(declared[oth] & oth_valid).any(axis=1)
+        owner_op = rows.sim_owner
+
+        def verdicts(keep_rows: BoolArray) -> tuple[IntArray, IntArray, IntArray]:
+            cc = np.bincount(
+                op[keep_rows] * NCAT + cats[keep_rows], minlength=nop * NCAT
+            ).reshape(nop, NCAT)
+            tot = cc.sum(axis=1)
+            nbad = tot - cc[:, OK]
+            inf_p = tot > 0
+            bad_p = inf_p & (nbad > cc[:, OK])
+            ni = np.bincount(owner_op, inf_p, minlength=n).astype(np.int64)
+            nb = np.bincount(owner_op, bad_p, minlength=n).astype(np.int64)
+            return ni, nb, cc
+
+        ni, nb, _ = verdicts(keep)
+        frac = np.where(ni > 0, nb / np.maximum(ni, 1), 0.0)
+        frac = np.where(declared, 1.0, frac)
+        # explain away rows whose other sensors are clearly more suspect this cycle
+        row_owner = owner_op[op]
+        of = np.where(oth_valid, frac[oth], 0.0).max(axis=1)
+        keep &= ~((of > 0.5) & (of > frac[row_owner] + 0.2))
+        ni2, nb2, cc = verdicts(keep)
+        llr = nb2 * self.l_bad + (ni2 - nb2) * self.l_good
+        cap = cfg.cycle_llr_max
+        llr = np.where(ni2 >= cfg.min_rows, np.clip(llr, -cap, cap), 0.0)
+        cats_counted = np.zeros((n, NCAT), dtype=np.int64)
+        np.add.at(cats_counted, owner_op, cc)
+        own_heard = np.zeros(n, dtype=np.bool_)
+        np.logical_or.at(own_heard, rows.pair_a, heard & available[rows.pair_order])
+        np.logical_or.at(own_heard, rows.pair_b, heard & available[rows.pair_order])
+        # a neighbour expects an echo: an overlapping independent pair heard one
+        np.logical_or.at(expected_by, arcs.rows_owner, heard[r] & available[self.nb_order])
+        dp = self.direct_pair
+        dq = np.maximum(dp, 0)
+        direct_d = np.where((dp >= 0) & heard[dq], real.distance[dq], np.nan)
+        # received/transmitted length ratio of the owner's cross pairs (both heard)
+        la = real.length_ab[self.x_pair]
+        lb = real.length_ba[self.x_pair]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.where(self.x_owner_is_b, la / lb, lb / la)
+        okr = np.isfinite(ratio)
+        # masked partners give no ratio
+        partner = np.where(self.x_owner_is_b, rows.pair_a[self.x_pair], rows.pair_b[self.x_pair])
+        okr &= ~declared[partner]
+        ratios = np.full(n, np.nan)
+        if okr.any():
+            o = self.x_owner[okr]
+            v = ratio[okr]
+            order = np.lexsort((v, o))
+            o, v = o[order], v[order]
+            starts = np.searchsorted(o, np.arange(n), side="left")
+            ends = np.searchsorted(o, np.arange(n), side="right")
+            cnt = ends - starts
+            has = cnt > 0
+            mid = starts + np.maximum(cnt - 1, 0) // 2
+            mid2 = starts + cnt // 2
+            med = 0.5 * (v[np.minimum(mid, v.size - 1)] + v[np.minimum(mid2, v.size - 1)])
+            ratios = np.where(has, med, np.nan)
+        return CycleEvidence(ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios)

@@ -1,0 +1,244 @@
+"""Fault detection bench (issue #11): every sensor fault kind, several positions and scenes.
+
+    OPENBLAS_NUM_THREADS=1 python tools/bench_faults.py [--positions 6] [--cycles 24]
+                                                        [--onset 8] [--quiet]
+
+Cycles come from the simulator (sonard.sim.simulator: echo model, echo noise, firing groups
+along the motion, odometry drift) and run through the same per-cycle chain as the daemon and
+``sonard replay`` (sonard.pipeline.CycleProcessor, fault assessment included). A fault is
+injected from cycle ``--onset`` on (the cycles before come from the same simulator without
+it: same seed, same odometry), so a SLAM map exists when it starts.
+
+Scenes: ``standing`` (office, static at the start pose, prior map), ``driving`` (office
+drive, prior map), ``slam`` (office drive, no prior map: the model is the map being built),
+``corridor`` (corridor drive, SLAM). Noise: the simulator's default and twice it (σ of the
+times of flight, dropout and spurious echo probabilities doubled).
+
+Figures per fault kind: detection rate (declared with the right kind before the run ends),
+latency in cycles after the onset (declared at cycle k → k − onset + 1), diagnosis accuracy
+(kind; size within 20 % for miscalibrated (scale − 1) and squinting (offset)), and false
+alarms per 10,000 faultless sensor-cycles (every sensor of the faultless runs, and the
+sensors other than the faulty one in the fault runs, neighbours included). ``timing_ms``:
+median of ``timing_ms.faults`` (noisy on a shared machine).
+
+Goals (issue #11): dead, covered, hallucinating declared within 3 cycles, 30 % miscalibration
+and 20° squint within 8, in ≥ 99 % of the runs, each with its kind; zero false alarms over
+≥ 20,000 faultless sensor-cycles; median fault assessment ≤ 1 ms. Last line: one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from sonard.config.model import SonardConfig
+from sonard.pipeline import CycleProcessor
+from sonard.sim.faults import FaultSet
+from sonard.sim.scenarios import load_scenario
+from sonard.sim.simulator import Simulator
+
+# kind, parameter, latency goal (cycles), size truth (None: no size)
+FAULTS: list[tuple[str, float, int, float | None]] = [
+    ("dead", 0.0, 3, None),
+    ("covered", 1300.0, 3, None),
+    ("hallucinating", 1.0, 3, None),
+    ("miscalibrated", 1.3, 8, 1.3),
+    ("squinting", 20.0, 8, 20.0),
+    ("intermittent", 0.3, 24, None),
+]
+SCENES = {
+    "standing": ("office", "static", True),
+    "driving": ("office", "drive", True),
+    "slam": ("office", "drive", False),
+    "corridor": ("corridor", "drive", False),
+}
+
+
+@dataclass
+class Run:
+    scene: str
+    noise: float
+    kind: str
+    sensor: int
+    declared_at: int | None
+    diag_kind: str | None
+    size: float | None
+    false_alarms: int
+    faultless_sensor_cycles: int
+
+
+def config(noise: float) -> SonardConfig:
+    cfg = SonardConfig()
+    s = cfg.sim
+    sim = s.model_copy(
+        update={
+            "tof_sigma_us": s.tof_sigma_us * noise,
+            "dropout_prob": min(1.0, s.dropout_prob * noise),
+            "spurious_prob": min(1.0, s.spurious_prob * noise),
+        }
+    )
+    return cfg.model_copy(update={"sim": sim})
+
+
+def run_case(
+    scene: str, noise: float, spec: str | None, cycles: int, onset: int, seed: int
+) -> tuple[Run, list[float]]:
+    cfg = config(noise)
+    name, path, prior = SCENES[scene]
+    scen = load_scenario(name)
+    healthy = Simulator(cfg, scen, faults=FaultSet(), seed=seed, path=path)
+    faulty = Simulator(
+        cfg, scen, faults=FaultSet.parse([spec] if spec else []), seed=seed, path=path
+    )
+    proc = CycleProcessor(cfg, scen.map if prior else None)
+    sensor = int(spec.split(":")[0]) if spec else -1
+    declared_at = None
+    diag_kind = None
+    size = None
+    fa = 0
+    clean = 0
+    timing = []
+    fa_sensors: set[int] = set()
+    for k in range(cycles):
+        a = healthy.cycle(k)
+        b = faulty.cycle(k)
+        sc = b if (spec and k >= onset) else a
+        res = proc.process(sc.cycle, now=float(k))
+        timing.append(res.timing_ms["faults"])
+        for ev in res.events:
+            if ev.severity == "cleared" or not ev.sensors:
+                continue
+            if ev.kind in ("blind_sector", "localization_lost"):
+                continue
+            for s in ev.sensors:
+                if s == sensor and k >= onset and declared_at is None:
+                    declared_at = k
+                    diag_kind = ev.kind
+                    v = ev.evidence.get("size")
+                    size = float(v) if isinstance(v, (int, float)) else None
+                elif s != sensor:
+                    fa_sensors.add(s)
+        faulty_now = set(res.confidence["faulty"]) if res.confidence else set()
+        for s in range(proc.ring.count):
+            if s == sensor and k >= onset:
+                continue
+            clean += 1
+            if s in faulty_now and s != sensor:
+                fa += 1
+    kind = spec.split(":")[1] if spec else "none"
+    return Run(scene, noise, kind, sensor, declared_at, diag_kind, size, fa, clean), timing
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--positions", type=int, default=6)
+    ap.add_argument("--cycles", type=int, default=24)
+    ap.add_argument("--onset", type=int, default=8)
+    ap.add_argument("--clean-runs", type=int, default=4, help="faultless runs per scene/noise")
+    ap.add_argument("--scenes", default="standing,driving,slam,corridor")
+    ap.add_argument("--kinds", default=",".join(f[0] for f in FAULTS))
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    scenes = [s for s in args.scenes.split(",") if s]
+    kinds = [f for f in FAULTS if f[0] in args.kinds.split(",")]
+    n = SonardConfig().sensors.sensor_count
+    positions = [int(round(i * n / args.positions)) % n for i in range(args.positions)]
+    positions = [(p + 1) % n for p in positions]  # not only the cardinal sensors
+    runs: list[Run] = []
+    timing: list[float] = []
+    t0 = time.monotonic()
+    for scene in scenes:
+        for noise in (1.0, 2.0):
+            for rep in range(args.clean_runs):
+                r, tm = run_case(scene, noise, None, args.cycles * 2, 0, 100 + rep)
+                runs.append(r)
+                timing += tm
+            for kind, param, _, _ in kinds:
+                for j, pos in enumerate(positions):
+                    spec = f"{pos}:{kind}:{param}"
+                    r, tm = run_case(scene, noise, spec, args.cycles, args.onset, 1 + j)
+                    runs.append(r)
+                    timing += tm
+                    if not args.quiet:
+                        lat = None if r.declared_at is None else r.declared_at - args.onset + 1
+                        print(
+                            f"{scene:<9} noise×{noise:.0f} {spec:<22} declared "
+                            f"{'-' if lat is None else lat:>3}  as {r.diag_kind or '-':<14}"
+                            f" size {r.size if r.size is not None else '-'!s:<8} "
+                            f"false alarms {r.false_alarms}",
+                            file=sys.stderr,
+                        )
+    per_kind: dict[str, dict[str, float | int | None]] = {}
+    all_met = True
+    print(f"{'kind':<14} {'runs':>5} {'rate':>6} {'in goal':>8} {'kind ok':>8} {'size ok':>8} "
+          f"{'lat med':>8} {'lat max':>8}")
+    for kind, _param, goal, truth in kinds:
+        rs = [r for r in runs if r.kind == kind]
+        det = [r for r in rs if r.declared_at is not None]
+        lats = [r.declared_at - args.onset + 1 for r in det if r.declared_at is not None]
+        right = [r for r in det if r.diag_kind == kind]
+        in_goal = [
+            r for r in right
+            if r.declared_at is not None and r.declared_at - args.onset + 1 <= goal
+        ]
+        size_ok = None
+        if truth is not None:
+            ok = 0
+            for r in right:
+                if r.size is None:
+                    continue
+                if kind == "miscalibrated":
+                    ok += abs((r.size - 1.0) - (truth - 1.0)) <= 0.2 * abs(truth - 1.0)
+                else:
+                    ok += abs(r.size - truth) <= 0.2 * abs(truth)
+            size_ok = ok / max(len(right), 1)
+        entry: dict[str, float | int | None] = {
+            "runs": len(rs),
+            "detection_rate": round(len(det) / max(len(rs), 1), 4),
+            "within_goal_rate": round(len(in_goal) / max(len(rs), 1), 4),
+            "goal_cycles": goal,
+            "kind_accuracy": round(len(right) / max(len(det), 1), 4),
+            "size_accuracy": None if size_ok is None else round(size_ok, 4),
+            "latency_median": float(np.median(lats)) if lats else None,
+            "latency_max": int(max(lats)) if lats else None,
+        }
+        per_kind[kind] = entry
+        if kind != "intermittent":
+            all_met &= entry["within_goal_rate"] is not None and float(
+                entry["within_goal_rate"] or 0.0
+            ) >= 0.99
+        print(
+            f"{kind:<14} {len(rs):>5} {entry['detection_rate']:>6} {entry['within_goal_rate']:>8} "
+            f"{entry['kind_accuracy']:>8} {entry['size_accuracy']!s:>8} "
+            f"{entry['latency_median']!s:>8} {entry['latency_max']!s:>8}"
+        )
+    fa = sum(r.false_alarms for r in runs)
+    clean = sum(r.faultless_sensor_cycles for r in runs)
+    fa_rate = 1e4 * fa / max(clean, 1)
+    med = float(np.median(timing)) if timing else 0.0
+    print(f"false alarms: {fa} in {clean} faultless sensor-cycles ({fa_rate:.2f} per 10,000); "
+          f"fault assessment median {med:.3f} ms; {time.monotonic() - t0:.0f} s")
+    all_met &= fa == 0 and clean >= 20000
+    out = {
+        "per_kind": per_kind,
+        "false_alarms": fa,
+        "faultless_sensor_cycles": clean,
+        "false_alarms_per_10k": round(fa_rate, 3),
+        "timing_ms_faults_median": round(med, 3),
+        "timing_goal_met": med <= 1.0,
+        "scenes": scenes,
+        "noise_levels": [1.0, 2.0],
+        "positions": positions,
+        "goals_met": bool(all_met),
+    }
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
