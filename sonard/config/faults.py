@@ -28,6 +28,8 @@ class FaultsConfig(Section):
     cycle_llr_max: Annotated[float, Field(gt=0.0)] = 4.0  # evidence of one cycle is capped
     declare_llr: Annotated[float, Field(gt=0.0)] = 10.0  # CUSUM level that declares a fault
     clear_llr: Annotated[float, Field(gt=0.0)] = 12.0  # sustained recovery that reintegrates
+    expect_max_m: Annotated[float, Field(gt=0.0)] = 1.6  # a missing echo counts nearer (map)
+    expect_max_slam_m: Annotated[float, Field(gt=0.0)] = 1.2  # … with a SLAM / laser model
     min_rows: Annotated[int, Field(ge=1)] = 2  # informative rows needed for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them

@@ -319,7 +319,10 @@ class FaultAssessor:
         for b in board:
             declared_mask[b] = True
         avail = self._availability(real)
-        ev = self.evidence.cycle(real, sim, res.nb_x, ring.range_max, declared_mask, avail)
+        ev = self.evidence.cycle(
+            real, sim, res.nb_x, ring.range_max, declared_mask, avail,
+            model_complete=self.model_source == "map",
+        )
         new, back = self.tracker.update(ev)
         events: list[FaultEvent] = []
         for i in new:

@@ -41,6 +41,7 @@ HEARD = 0
 SILENT = 1  # listened, no echo: reads d_max
 ERROR = 2  # the two directions disagree (the text's error code)
 UNHEARD = 3  # not in this cycle (neither direction listened)
+CANDIDATE_SIGMA = 1.5  # step 2 compares element pairs within this many σθ of the closest
 
 
 def f_conf(x: FloatArray, alpha: float) -> FloatArray:
@@ -122,8 +123,8 @@ class ArcElements:
     u_ref: IntArray  # (U,)
     row_u: IntArray  # (Rn,) unique overlap of each independent row
     row_flip: BoolArray  # (Rn,) the row is (ref, test) of its unique overlap: Δρ negated
-    dc: FloatArray  # (U, np, np) arc offset difference c_ref − c_test
-    theta_term: FloatArray  # (U, np, np) (Δθ)²/(σθ1 + σθ2)²
+    dc: FloatArray  # (U, K) arc offset difference c_ref − c_test of the candidate pairs
+    theta_term: FloatArray  # (U, K) (Δθ)²/(σθ1 + σθ2)² (inf: padding)
     rows_owner: IntArray  # (Rn,)
     rows_test: IntArray  # (Rn,)
     rows_ref: IntArray  # (Rn,)
@@ -150,13 +151,23 @@ class ArcElements:
         sig_t = np.maximum(2.0 * half / max(n_points - 1, 1), 1e-3)
         dth = (phi[ur][:, None, :] - phi[ut][:, :, None] + np.pi) % (2.0 * np.pi) - np.pi
         st = (sig_t[ut] + sig_t[ur])[:, None, None]
+        theta = np.square(dth / st).reshape(uniq.shape[0], -1)
+        dc = (c[ur][:, None, :] - c[ut][:, :, None]).reshape(uniq.shape[0], -1)
+        # only the element pairs closest in θ can be the closest pair (eq. 7.2): the others
+        # differ by more than CANDIDATE_SIGMA σθ, which no ρ agreement within reach makes up
+        keep = theta <= theta.min(axis=1, keepdims=True) + CANDIDATE_SIGMA**2
+        k = int(keep.sum(axis=1).max()) if keep.size else 0
+        order = np.argsort(np.where(keep, theta, np.inf), axis=1, kind="stable")[:, :k]
         return ArcElements(
             u_test=ut,
             u_ref=ur,
             row_u=inv.astype(np.int64).reshape(-1),
             row_flip=t != lo,
-            dc=c[ur][:, None, :] - c[ut][:, :, None],
-            theta_term=np.square(dth / st),
+            dc=np.take_along_axis(dc, order, axis=1),
+            theta_term=np.where(
+                np.take_along_axis(keep, order, axis=1),
+                np.take_along_axis(theta, order, axis=1), np.inf,
+            ),
             rows_owner=rows.ov_owner[ind],
             rows_test=t,
             rows_ref=r,
@@ -165,11 +176,10 @@ class ArcElements:
     def delta_rho(self, dist: FloatArray, sigma_rho: float) -> FloatArray:
         """(Rn,) Δρ = ρ_test − ρ_ref of the closest pair of line elements of each row."""
         dr = dist[self.u_ref] - dist[self.u_test]  # (U,)
-        drho = dr[:, None, None] + self.dc  # ρ_ref − ρ_test per element pair
-        d = np.square(drho) / (4.0 * sigma_rho * sigma_rho) + self.theta_term
-        flat = d.reshape(d.shape[0], -1)
-        k = np.argmin(np.where(np.isfinite(flat), flat, np.inf), axis=1)
-        best = -np.take_along_axis(drho.reshape(d.shape[0], -1), k[:, None], axis=1)[:, 0]
+        drho = dr[:, None] + self.dc  # ρ_ref − ρ_test per candidate element pair
+        d = np.square(drho) * (0.25 / (sigma_rho * sigma_rho)) + self.theta_term
+        k = np.argmin(d, axis=1)
+        best = -np.take_along_axis(drho, k[:, None], axis=1)[:, 0]
         out = best[self.row_u]
         return np.asarray(np.where(self.row_flip, -out, out), dtype=np.float64)
 

@@ -107,6 +107,7 @@ class EvidenceRows:
         dmax: float,
         declared: BoolArray,
         available: BoolArray,
+        model_complete: bool = True,
     ) -> CycleEvidence:
         """Sort this cycle's rows into per-(sensor, pair) verdicts; ``available[k]``: paths of
         neighbour order k are heard somewhere on the ring (else not informative)."""
@@ -122,6 +123,7 @@ class EvidenceRows:
         parts_op = [np.arange(nop)]
         parts_cat = [cat_err]
         parts_oth = [self.sim_others]
+        parts_src = [np.zeros(nop, np.int64)]
         if sim is not None:
             exp = sim[sp] < dmax - RANGE_EPS_M
             h = heard[sp]
@@ -133,16 +135,28 @@ class EvidenceRows:
                 cat[both & (np.abs(x) <= cfg.agree_m)] = OK
                 cat[both & (x > cfg.agree_m)] = LATE
                 cat[both & (x < -cfg.agree_m)] = EARLY
-            cat[exp & (s == SILENT)] = MISSING
-            cat[exp & (s == HEARD) & ~h] = MISSING
-            cat[h & ~exp] = EXTRA
+            # a missing echo only counts where the model's echo is well within reach (the
+            # model's reflectivity and extent are uncertain near the range limit)
+            sure = sim[sp] < (cfg.expect_max_m if model_complete else cfg.expect_max_slam_m)
+            cat[exp & sure & (s == SILENT)] = MISSING
+            cat[exp & sure & (s == HEARD) & ~h] = MISSING
+            cat[h & ~exp] = EXTRA if model_complete else -1  # an unmapped object
             cat[(s == ERROR) | (s == UNHEARD)] = -1
             cat[~available[self.sim_order]] = -1
             parts_op.append(np.arange(nop))
             parts_cat.append(cat)
             parts_oth.append(self.sim_others)
+            parts_src.append(np.ones(nop, np.int64))
             np.logical_or.at(expected_by, rows.sim_owner, exp & available[self.sim_order])
         t, r = arcs.rows_test, arcs.rows_ref
+        # the model is confirmed where a pair hears what it predicts
+        model_ok = np.zeros(rows.pair_count, dtype=np.bool_)
+        if sim is not None:
+            with np.errstate(invalid="ignore"):
+                model_ok = (
+                    heard & (sim < dmax - RANGE_EPS_M)
+                    & (np.abs(real.distance - sim) <= cfg.agree_m)
+                )
         cat = np.full(t.shape, -1, dtype=np.int64)
         hb = heard[t] & heard[r]
         with np.errstate(invalid="ignore"):
@@ -153,23 +167,41 @@ class EvidenceRows:
         parts_op.append(self.nb_op)
         parts_cat.append(cat)
         parts_oth.append(self.nb_others)
+        parts_src.append(np.full(t.shape, 2, np.int64))
+        corr_row = np.concatenate(
+            [np.zeros(nop * (len(parts_op) - 1), np.bool_), model_ok[r] & available[self.nb_order]]
+        )
         op = np.concatenate(parts_op)
+        src = np.concatenate(parts_src)
         cats = np.concatenate(parts_cat)
         others = np.concatenate(parts_oth)
         oth_valid = others >= 0
         oth = np.where(oth_valid, others, 0)
         # masking: rows involving a declared-faulty other sensor say nothing about the owner
-        keep = (cats >= 0) & ~(declared[oth] & oth_valid).any(axis=1)
+        keep = ~(declared[oth] & oth_valid).any(axis=1)
         owner_op = rows.sim_owner
 
         def verdicts(keep_rows: BoolArray) -> tuple[IntArray, IntArray, IntArray]:
-            cc = np.bincount(
-                op[keep_rows] * NCAT + cats[keep_rows], minlength=nop * NCAT
-            ).reshape(nop, NCAT)
-            tot = cc.sum(axis=1)
-            nbad = tot - cc[:, OK]
-            inf_p = tot > 0
-            bad_p = inf_p & (nbad > cc[:, OK])
+            # per (owner, pair): the error code is bad; one agreeing independent overlap or
+            # the model's agreement is good (7.5's reasoning: one agreeing reference
+            # suffices); else the model's disagreement is bad; without a model, a heard
+            # reading that all (≥ 3) overlapping references contradict is bad
+            kc = keep_rows & corr_row
+            kr = keep_rows & (cats >= 0)
+            cc = np.bincount(op[kr] * NCAT + cats[kr], minlength=nop * NCAT).reshape(nop, NCAT)
+            srcs = np.bincount(op[kr] * 3 + src[kr], minlength=nop * 3).reshape(nop, 3)
+            nb_ok = np.bincount(op[kr & (src == 2) & (cats == OK)], minlength=nop)
+            sim_ok = np.bincount(op[kr & (src == 1) & (cats == OK)], minlength=nop)
+            # the model's disagreement counts only where an independent overlapping pair
+            # confirms the model (a wrong or incomplete model is not the sensor's fault)
+            corroborated = np.bincount(op[kc], minlength=nop) > 0
+            sim_bad = np.where(corroborated, srcs[:, 1] - sim_ok, 0)
+            err = srcs[:, 0] > 0
+            good = ~err & ((nb_ok > 0) | (sim_ok > 0))
+            bad_p = err | (~good & (sim_bad > 0))
+            if sim is None:
+                bad_p |= ~good & (srcs[:, 2] >= 3)
+            inf_p = good | bad_p
             ni = np.bincount(owner_op, inf_p, minlength=n).astype(np.int64)
             nb = np.bincount(owner_op, bad_p, minlength=n).astype(np.int64)
             return ni, nb, cc
