@@ -23,13 +23,15 @@ class FaultsConfig(Section):
     consistency_m: Annotated[float, Field(gt=0.0)] = 0.15  # both directions agree (7.3)
     # --- decisions on evidence (beyond the text, docs/faults.md) ---
     agree_m: Annotated[float, Field(gt=0.0)] = 0.12  # a row agrees when |difference| ≤ this
-    p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.2  # P(row disagrees | healthy)
-    p_faulty: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.8  # P(row disagrees | faulty)
+    p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.1  # P(row disagrees | healthy)
+    p_faulty: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.9  # P(row disagrees | faulty)
     cycle_llr_max: Annotated[float, Field(gt=0.0)] = 4.0  # evidence of one cycle is capped
+    cusum_drift: Annotated[float, Field(ge=0.0)] = 0.5  # subtracted per cycle (CUSUM reference)
     declare_llr: Annotated[float, Field(gt=0.0)] = 10.0  # CUSUM level that declares a fault
     clear_llr: Annotated[float, Field(gt=0.0)] = 12.0  # sustained recovery that reintegrates
     expect_max_m: Annotated[float, Field(gt=0.0)] = 1.6  # a missing echo counts nearer (map)
     expect_max_slam_m: Annotated[float, Field(gt=0.0)] = 1.2  # … with a SLAM / laser model
+    sure_margin_deg: Annotated[float, Field(ge=0.0, lt=15.0)] = 4.0  # cone narrowed by 2×
     min_rows: Annotated[int, Field(ge=1)] = 2  # informative rows needed for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them

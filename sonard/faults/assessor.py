@@ -62,13 +62,13 @@ from sonard.sim.environment import Environment
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-SQUINT_GRID_DEG = np.arange(-40.0, 40.01, 2.5)
-SQUINT_CYCLES = 6
+SQUINT_GRID_DEG = np.arange(-35.0, 35.01, 2.5)
+SQUINT_CYCLES = 3
 AVAIL_WINDOW = 20
 
 
 def _r(v: FloatArray | None) -> list[float] | None:
-    return None if v is None else [round(float(x), 4) for x in v]
+    return None if v is None else [float(x) for x in np.round(v, 4).tolist()]
 
 
 def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
@@ -101,9 +101,14 @@ class FaultAssessor:
         self.count = self.ring.count
         self.rows = AssessmentRows.from_ring(self.ring)
         self.arcs = ArcElements.build(self.rows, self.ring, cfg.faults.arc_points)
-        self.evidence = EvidenceRows(self.rows, self.arcs, cfg.faults)
+        self.evidence = EvidenceRows(self.rows, self.arcs, cfg.faults, self.ring)
         self.tracker = SensorTracker(self.count, cfg.faults)
         self.model = SimulationModel.for_ring(self.ring, cfg.sim.cone_edge_db)
+        # the pessimistic model: a narrower cone, so that an echo it predicts does not hinge
+        # on the pose estimate or a grazing incidence (missing echoes are judged against it)
+        margin = 2.0 * math.radians(cfg.faults.sure_margin_deg)
+        narrow = replace(self.ring, cone=self.ring.cone - margin)
+        self.sure_model = SimulationModel.for_ring(narrow, cfg.sim.cone_edge_db)
         self.prior_env = Environment.from_map(prior_map) if prior_map is not None else None
         loc = cfg.localization
         self.fire_offsets = np.asarray(
@@ -281,7 +286,8 @@ class FaultAssessor:
             perceptual = set()
             unassessed = [i for i in range(self.count) if i not in board]
         faulty = board | perceptual
-        events += self._blind_sector(faulty, cycle.seq, t_now)
+        if not (self._supply_bad or not cycle.supply_ok):  # that one is critical by itself
+            events += self._blind_sector(faulty, cycle.seq, t_now)
         confidence["faulty"] = sorted(faulty)
         confidence["unassessed"] = [i for i in unassessed if i not in faulty]
         return confidence, events
@@ -302,9 +308,14 @@ class FaultAssessor:
         length, listened = path_lengths(cycle, ring)
         real = pair_readings(self.rows, ring, length, listened, fc.consistency_m)
         env, poses = self._model_env(pose, targets, lines)
-        sim = None
+        sim = sure = sim_path = None
         if env is not None and poses is not None:
-            sim = simulated_pairs(self.rows, ring, self.model.distances(env, poses))
+            sim_path = self.model.distances(env, poses)
+            sim = simulated_pairs(self.rows, ring, sim_path)
+            # the pessimistic model only matters where an expected echo is missing
+            silent = (real.status == 1) & (sim < ring.range_max - 0.02)
+            if silent.any():
+                sure = simulated_pairs(self.rows, ring, self.sure_model.distances(env, poses))
             self._history.append((env, poses, real))
             del self._history[:-SQUINT_CYCLES]
         else:
@@ -320,7 +331,8 @@ class FaultAssessor:
             declared_mask[b] = True
         avail = self._availability(real)
         ev = self.evidence.cycle(
-            real, sim, res.nb_x, ring.range_max, declared_mask, avail,
+            real, sim, res.nb_x, ring.range_max, declared_mask, avail, sure=sure,
+            sim_path=sim_path,
             model_complete=self.model_source == "map",
         )
         new, back = self.tracker.update(ev)

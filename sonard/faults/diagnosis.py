@@ -98,7 +98,8 @@ class SensorTracker:
                 e.direct.append(float(ev.direct_d[i]))
             if np.isfinite(ev.ratios[i]):
                 e.ratios.append(float(ev.ratios[i]))
-        self.s = np.where(self.declared, 0.0, np.maximum(0.0, self.s + llr))
+        step = np.where(assessed, llr - cfg.cusum_drift, 0.0)
+        self.s = np.where(self.declared, 0.0, np.maximum(0.0, self.s + step))
         self.r = np.where(self.declared, np.maximum(0.0, self.r - llr), 0.0)
         bad_count = (self.window == 1).sum(axis=0)
         good_count = (self.window == -1).sum(axis=0)

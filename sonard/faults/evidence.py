@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from sonard.config.faults import FaultsConfig
 from sonard.faults.confidence import ERROR, HEARD, SILENT, UNHEARD, ArcElements, PairReadings
 from sonard.faults.rows import AssessmentRows
+from sonard.geometry.ring import SensorRing
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -67,10 +68,22 @@ class CycleEvidence:
     ratios: FloatArray  # (N,) median received/transmitted length ratio over its cross pairs
 
 
+def real_len_to_tof(
+    real: PairReadings, rows: AssessmentRows, sp: IntArray, ring: SensorRing
+) -> FloatArray:
+    """Time of flight (µs) of the direction each (owner, pair) received."""
+    owner_is_b = rows.sim_owner == rows.pair_b[sp]
+    length = np.where(owner_is_b, real.length_ab[sp], real.length_ba[sp])
+    return np.asarray(length / ring.speed_of_sound * 1e6, dtype=np.float64)
+
+
 class EvidenceRows:
     """Static row bookkeeping of a ring for :meth:`cycle`."""
 
-    def __init__(self, rows: AssessmentRows, arcs: ArcElements, cfg: FaultsConfig) -> None:
+    def __init__(
+        self, rows: AssessmentRows, arcs: ArcElements, cfg: FaultsConfig, ring: SensorRing
+    ) -> None:
+        self.ring = ring
         self.rows = rows
         self.arcs = arcs
         self.cfg = cfg
@@ -108,6 +121,8 @@ class EvidenceRows:
         declared: BoolArray,
         available: BoolArray,
         model_complete: bool = True,
+        sure: FloatArray | None = None,
+        sim_path: FloatArray | None = None,
     ) -> CycleEvidence:
         """Sort this cycle's rows into per-(sensor, pair) verdicts; ``available[k]``: paths of
         neighbour order k are heard somewhere on the ring (else not informative)."""
@@ -119,7 +134,17 @@ class EvidenceRows:
         nop = sp.shape[0]  # (owner, pair) combinations = the step-1 rows
         expected_by = np.zeros(n, dtype=np.bool_)
         # the error code counts once per (owner, pair)
-        cat_err = np.where((st[sp] == ERROR) & available[self.sim_order], ERR, -1)
+        is_err = (st[sp] == ERROR) & available[self.sim_order]
+        if sim_path is not None:
+            # the directions of a cross pair fire at different times: the model predicts
+            # each direction at its transmitter's pose; the error code is the owner's only
+            # when the direction it received disagrees with the model's prediction
+            recv = np.where(rows.sim_owner == rows.pair_b[sp], rows.pair_ab[sp], rows.pair_ba[sp])
+            got = self.ring.distances(recv, real_len_to_tof(real, rows, sp, self.ring))
+            want = np.where(np.isfinite(sim_path[recv]), np.minimum(sim_path[recv], dmax), dmax)
+            got = np.where(np.isfinite(got), np.minimum(got, dmax), dmax)
+            is_err &= np.abs(got - want) > cfg.agree_m
+        cat_err = np.where(is_err, ERR, -1)
         parts_op = [np.arange(nop)]
         parts_cat = [cat_err]
         parts_oth = [self.sim_others]
@@ -137,9 +162,11 @@ class EvidenceRows:
                 cat[both & (x < -cfg.agree_m)] = EARLY
             # a missing echo only counts where the model's echo is well within reach (the
             # model's reflectivity and extent are uncertain near the range limit)
-            sure = sim[sp] < (cfg.expect_max_m if model_complete else cfg.expect_max_slam_m)
-            cat[exp & sure & (s == SILENT)] = MISSING
-            cat[exp & sure & (s == HEARD) & ~h] = MISSING
+            sure_d = (sim if sure is None else sure)[sp]
+            sure_exp = sure_d < (cfg.expect_max_m if model_complete else cfg.expect_max_slam_m)
+            sure_exp &= np.abs(sure_d - sim[sp]) <= cfg.agree_m
+            cat[exp & sure_exp & (s == SILENT)] = MISSING
+            cat[exp & sure_exp & (s == HEARD) & ~h] = MISSING
             cat[h & ~exp] = EXTRA if model_complete else -1  # an unmapped object
             cat[(s == ERROR) | (s == UNHEARD)] = -1
             cat[~available[self.sim_order]] = -1
@@ -178,7 +205,7 @@ class EvidenceRows:
         oth_valid = others >= 0
         oth = np.where(oth_valid, others, 0)
         # masking: rows involving a declared-faulty other sensor say nothing about the owner
-        keep = ~(declared[oth] & oth_valid).any(axis=1)
+        keep: BoolArray = np.asarray(~(declared[oth] & oth_valid).any(axis=1), dtype=np.bool_)
         owner_op = rows.sim_owner
 
         def verdicts(keep_rows: BoolArray) -> tuple[IntArray, IntArray, IntArray]:
