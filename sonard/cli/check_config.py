@@ -36,6 +36,14 @@ def run(args: argparse.Namespace) -> int:
         f"  {ring.count} sensors, {paths.count} echo paths ({direct} direct, "
         f"{paths.count - direct} cross), detection domains {', '.join(f'{w:g}°' for w in widths)}"
     )
+    disjoint = ring.disjoint_pairs()
+    if disjoint:
+        configured = len({(min(a, b), max(a, b)) for a, b in ring.configured_pairs() if a != b})
+        listed = ", ".join(f"{a}-{b}" for a, b in disjoint)
+        print(
+            f"  {len(disjoint)} of {configured} neighbour pairs left out (cones never "
+            f"overlap): {listed}"
+        )
     print(
         f"  speed of sound {ring.speed_of_sound:.2f} m/s at {cfg.sensors.temperature_c:g} °C, "
         f"range {ring.range_min:g}–{ring.range_max:g} m"

@@ -48,6 +48,9 @@ class SensorsConfig(Section):
         if self.neighbors >= max(n, 1) and self.neighbors > 0:
             raise ValueError(f"neighbors: {self.neighbors} is not below the sensor count {n}")
         if self.neighbors > 0 and n > 1:
+            # pairs whose cones never overlap are left out of the path set (SensorRing.
+            # disjoint_pairs; check-config lists them); refused only when no pair overlaps
+            # at all: then every configured cross echo is impossible
             heads = self._headings()
             cone = math.radians(self.cone_deg)
             pairs = [
@@ -56,11 +59,12 @@ class SensorsConfig(Section):
                 for d in range(1, self.neighbors + 1)
                 if self.closed or i + d < n
             ]
-            worst = min((overlap(heads[i], heads[j], cone)[1] for i, j in pairs), default=1.0)
-            if worst <= 0.0:
+            best = max((overlap(heads[i], heads[j], cone)[1] for i, j in pairs), default=1.0)
+            if best <= 0.0:
                 raise ValueError(
-                    f"neighbors: the cones of sensors up to {self.neighbors} apart never overlap "
-                    f"(cone_deg {self.cone_deg}); lower neighbors or widen the cone"
+                    f"neighbors: the cones of sensors up to {self.neighbors} apart never "
+                    f"overlap, not one pair (cone_deg {self.cone_deg}): no cross echo is "
+                    "possible; set neighbors = 0 or widen the cone"
                 )
         return self
 

@@ -120,7 +120,14 @@ class SensorRing:
         return np.array([m.heading for m in self.mounts], dtype=np.float64)
 
     def neighbor_pairs(self) -> list[tuple[int, int]]:
-        """(tx, rx) of every path: per transmitter, the direct path then rx at offsets ±1 … ±k."""
+        """(tx, rx) of every path: per transmitter, the direct path then rx at offsets ±1 … ±k
+        whose cone overlaps the transmitter's (:meth:`configured_pairs` less
+        :meth:`disjoint_pairs`: no echo can go from tx to a wall and back to rx)."""
+        return [p for p in self.configured_pairs() if p[0] == p[1] or self._overlaps(*p)]
+
+    def configured_pairs(self) -> list[tuple[int, int]]:
+        """Every (tx, rx) the ``neighbors`` setting names: the direct path, then rx at offsets
+        ±1 … ±k, whether or not the two cones overlap."""
         n = self.count
         out: list[tuple[int, int]] = []
         for tx in range(n):
@@ -136,6 +143,18 @@ class SensorRing:
                         seen.add(rx)
                         out.append((tx, rx))
         return out
+
+    def disjoint_pairs(self) -> list[tuple[int, int]]:
+        """The configured neighbour pairs (a < b) whose cones never overlap: left out of the
+        path set (a rectangular body's corners turn faster than the cone is wide)."""
+        return sorted(
+            {(min(a, b), max(a, b)) for a, b in self.configured_pairs() if a != b}
+            - {(min(a, b), max(a, b)) for a, b in self.neighbor_pairs() if a != b}
+        )
+
+    def _overlaps(self, a: int, b: int) -> bool:
+        # cones exactly edge to edge (60° apart with 60° cones) share no bearing either
+        return overlap(self.mounts[a].heading, self.mounts[b].heading, self.cone)[1] > 1e-9
 
     def distances(self, path: IntArray, tof_us: FloatArray) -> FloatArray:
         """Range of each echo about its (virtual) sensor: c·t/2 direct, eq. 4.94 cross."""
