@@ -45,9 +45,14 @@ class MappingConfig(Section):
     - ``promote_observations``: coupled SLAM (``localization.slam``): a candidate line is
       observed this often before it becomes a target in the state.
     - ``candidate_ttl_s``: coupled SLAM: a candidate not observed for this long is dropped.
-    - ``max_landmarks``: coupled SLAM: most targets in the state (its size is 6 + 2 × this
-      with the odometry calibration, 3 + 2 × this without;
-      the update costs O(size²)); beyond it new walls stay candidates.
+    - ``max_landmarks``: coupled SLAM: most targets in the filter's state at once, the
+      nearest to the robot (its size is 6 + 2 × this with the odometry calibration, 3 + 2 ×
+      this without; the update costs O(size²)); the others wait in the stored map and come
+      back when they are among the nearest again. The map itself has no size limit.
+    - ``active_radius_m``: coupled SLAM: targets within this of the robot are in the state,
+      stored targets come back into it within this; lines further away start no target.
+    - ``active_hysteresis_m``: coupled SLAM: a target leaves the state (marginalised into the
+      stored map with its marginal covariance) beyond ``active_radius_m`` + this.
     - ``corner_phantoms``: flag short segments that are corner echoes and leave them out of
       the published map (they stay in the map and keep merging); false = 6.5.3 as written.
     - ``corner_max_length_m``: longest segment that can be a corner phantom.
@@ -78,7 +83,9 @@ class MappingConfig(Section):
     extent_stray_m: Annotated[float, Field(ge=0.0)] = 0.05  # lone end this far out: dropped
     promote_observations: Annotated[int, Field(ge=1)] = 3  # coupled: candidate → target
     candidate_ttl_s: Annotated[float, Field(gt=0.0)] = 10.0  # coupled: unseen candidate dropped
-    max_landmarks: Annotated[int, Field(ge=1)] = 150  # coupled: most targets in the state
+    max_landmarks: Annotated[int, Field(ge=1)] = 80  # coupled: most targets in the state
+    active_radius_m: Annotated[float, Field(gt=0.0)] = 8.0  # coupled: targets in the state
+    active_hysteresis_m: Annotated[float, Field(ge=0.0)] = 2.0  # coupled: leave beyond r + this
     corner_phantoms: bool = True  # unpublish corner phantoms; false = 6.5.3
     corner_max_length_m: Annotated[float, Field(ge=0.0)] = 0.6  # longest corner phantom
     corner_wall_ratio: Annotated[float, Field(ge=1.0)] = 1.25  # walls ≥ this × phantom length

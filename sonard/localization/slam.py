@@ -29,6 +29,13 @@ Each cycle (:meth:`CoupledSlam.step`):
 A target's extent (its end points along the line) is not part of the state: the observed
 end points are kept in the world frame and projected onto the current line (6.4.1, with
 ``extent_stray_m``).
+
+Bounded cost (docs/mapping.md, *Bounded cost*): only the targets near the robot are in the
+state. Before matching, targets further than ``active_radius_m`` + ``active_hysteresis_m``
+(or beyond the ``max_landmarks`` nearest) are marginalised out into the *stored map* with
+their marginal covariance; stored targets within ``active_radius_m`` come back into the
+state with that covariance and no correlation with the pose or the other targets. The map
+(``map_lines``, ``targets``, ``to_line_map``) is the active and the stored targets together.
 """
 
 from __future__ import annotations
@@ -83,24 +90,65 @@ class Landmark:
     last_t: float
 
 
+@dataclass(frozen=True, slots=True)
+class StoredTarget:
+    """A target marginalised out of the state: its line, marginal covariance and bookkeeping."""
+
+    mark: Landmark
+    rho: float
+    theta: float
+    cov: FloatArray
+
+    def segment(self) -> FloatArray:
+        """The chosen extent projected onto the line, (2, 2)."""
+        return Line(self.rho, self.theta).project(self.mark.extent)
+
+
+def segment_distances(pos: FloatArray, seg: FloatArray) -> FloatArray:
+    """Distance of the point ``pos`` (2,) to the segments ``seg`` (n, 2, 2)."""
+    a, b = seg[:, 0], seg[:, 1]
+    ab = b - a
+    ll = np.einsum("ij,ij->i", ab, ab)
+    u = np.einsum("ij,ij->i", pos - a, ab) / np.where(ll > 0.0, ll, 1.0)
+    foot = a + np.clip(np.where(ll > 0.0, u, 0.0), 0.0, 1.0)[:, None] * ab
+    return np.asarray(np.hypot(foot[:, 0] - pos[0], foot[:, 1] - pos[1]), dtype=np.float64)
+
+
+Geometry = tuple[FloatArray, FloatArray, FloatArray]  # ρ (n,), θ (n,), end points (n, 2, 2)
+
+
+def _concat(a: Geometry, b: Geometry) -> Geometry:
+    return (np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]]),
+            np.concatenate([a[2], b[2]]))
+
+
 def _positive_definite(c: FloatArray) -> bool:
     return bool(c[0, 0] > 0.0 and c[0, 0] * c[1, 1] - c[0, 1] * c[1, 0] > 0.0)
 
 
+def _geometry(lines: Sequence[MapLine]) -> Geometry:
+    return (np.array([m.rho for m in lines], dtype=np.float64),
+            np.array([m.theta for m in lines], dtype=np.float64),
+            np.array([[m.p1, m.p2] for m in lines], dtype=np.float64).reshape(-1, 2, 2))
+
+
 def _may_be_similar(a: Sequence[MapLine], b: Sequence[MapLine],
                     cfg: MappingConfig) -> NDArray[np.bool_]:
+    """(len a, len b): pairs that can pass ``similar`` (:func:`_similar_mask`)."""
+    return _similar_mask(_geometry(a), _geometry(b), cfg)
+
+
+def _similar_mask(ga: Geometry, gb: Geometry, cfg: MappingConfig) -> NDArray[np.bool_]:
     """(len a, len b): pairs that can pass ``similar`` — a cheap vectorised necessary test:
     nearly parallel and facing the same way (< 3 θs), b's midpoint within ds of a's line,
     and b within dp of a's extent along a's line."""
-    ta = np.array([[m.rho, m.theta] for m in a]).reshape(-1, 2)
-    ends_b = np.array([[m.p1, m.p2] for m in b], dtype=np.float64).reshape(-1, 2, 2)
-    ends_a = np.array([[m.p1, m.p2] for m in a], dtype=np.float64).reshape(-1, 2, 2)
-    th_b = np.array([m.theta for m in b])
-    c, s = np.cos(ta[:, 1])[:, None], np.sin(ta[:, 1])[:, None]
-    dth = np.abs(wrap_angles(ta[:, 1][:, None] - th_b[None, :]))
+    rho_a, th_a, ends_a = ga
+    _, th_b, ends_b = gb
+    c, s = np.cos(th_a)[:, None], np.sin(th_a)[:, None]
+    dth = np.abs(wrap_angles(th_a[:, None] - th_b[None, :]))
     dth = np.minimum(dth, math.pi - dth)  # as ``similar``: a line through the origin flips
     mid = ends_b.mean(axis=1)  # (nb, 2)
-    off = np.abs(mid[None, :, 0] * c + mid[None, :, 1] * s - ta[:, 0][:, None])
+    off = np.abs(mid[None, :, 0] * c + mid[None, :, 1] * s - rho_a[:, None])
     ua = -ends_a[..., 0] * s + ends_a[..., 1] * c  # (na, 2): a's ends along a
     ub = -ends_b[None, :, :, 0] * s[..., None] + ends_b[None, :, :, 1] * c[..., None]
     gap = np.maximum(ub.min(axis=2) - ua.max(axis=1)[:, None],
@@ -144,7 +192,9 @@ class CoupledSlam(Localizer):
     ) -> None:
         super().__init__(cfg, None, ring=ring, fire_offsets_s=fire_offsets_s)
         self.mapping = mapping or MappingConfig()
-        self._marks: list[Landmark] = []
+        self._marks: list[Landmark] = []  # the targets in the state, in state order
+        self._stored: list[StoredTarget] = []  # the targets marginalised out (far away)
+        self._stored_seg: FloatArray | None = None  # their segments (n, 2, 2), cached
         self._pool: list[MapLine] = []
         self._next_id = 0
         self._last_maintain: float | None = None
@@ -163,6 +213,12 @@ class CoupledSlam(Localizer):
         return int(self._ekf.x.shape[0])
 
     def __len__(self) -> int:
+        """Targets in the map: in the state and stored."""
+        return len(self._marks) + len(self._stored)
+
+    @property
+    def active_count(self) -> int:
+        """Targets in the filter's state."""
         return len(self._marks)
 
     def _line(self, k: int) -> Line:
@@ -174,7 +230,22 @@ class CoupledSlam(Localizer):
         return np.array(robust_extent(line, ends, self.mapping.extent_stray_m))
 
     def map_lines(self) -> list[MapLine]:
-        """The targets as map segments (marginal covariance, robust extent)."""
+        """All targets, in the state and stored, as map segments (marginal covariance,
+        robust extent)."""
+        return self._active_lines() + [self._stored_line(st) for st in self._stored]
+
+    @staticmethod
+    def _stored_line(st: StoredTarget) -> MapLine:
+        seg = st.segment()
+        lm = st.mark
+        return MapLine(id=lm.id, rho=st.rho, theta=st.theta, cov=st.cov.copy(),
+                       p1=(float(seg[0, 0]), float(seg[0, 1])),
+                       p2=(float(seg[1, 0]), float(seg[1, 1])),
+                       observations=lm.observations, methods=lm.methods, first_t=lm.first_t,
+                       last_t=lm.last_t, ext=lm.ends)
+
+    def _active_lines(self) -> list[MapLine]:
+        """The targets in the state as map segments."""
         n = len(self._marks)
         if n == 0:
             return []
@@ -222,7 +293,7 @@ class CoupledSlam(Localizer):
         (``initial_std`` would only add a common uncertainty to every target, which makes the
         gates loose and is never observable).
         """
-        if cov is None and not self._marks:
+        if cov is None and not self._marks and not self._stored:
             cov = np.zeros((3, 3))
         super().reset(pose, cov)
 
@@ -238,6 +309,7 @@ class CoupledSlam(Localizer):
         ``targets`` is ignored: the targets are the filter's own.
         """
         lines = self._begin(t, odom, lines)
+        self._window()
         shifts = self.measurement_shifts(lines)
         matches = self._match(lines, shifts)
         estimate = self._conclude(t, matches, bool(self._marks), lines)
@@ -261,7 +333,7 @@ class CoupledSlam(Localizer):
         n = len(self._marks)
         if n == 0 or not lines:
             return []
-        ta = TargetArrays.from_targets([m.as_target() for m in self.map_lines()])
+        ta = TargetArrays.from_targets([m.as_target() for m in self._active_lines()])
         pose = self.pose
         cand = match_lines(lines, ta, pose, self._ekf.p[:3, :3], self.cfg, shifts)
         x, p, dim = self._ekf.x, self._ekf.p, self.state_size
@@ -334,18 +406,149 @@ class CoupledSlam(Localizer):
         self.revision += 1
         return apart
 
+
+    # ------------------------------------------------------------------ active window
+
+    def _active_segments(self) -> FloatArray:
+        """The segments of the targets in the state, (n, 2, 2)."""
+        lines = self._active_lines()
+        return np.array([[m.p1, m.p2] for m in lines], dtype=np.float64).reshape(-1, 2, 2)
+
+    def _stored_segments(self) -> FloatArray:
+        if self._stored_seg is None:
+            self._stored_seg = np.array([st.segment() for st in self._stored],
+                                        dtype=np.float64).reshape(-1, 2, 2)
+        return self._stored_seg
+
+    def _stored_near(self) -> list[MapLine]:
+        """Stored targets within ``active_radius_m`` + ``active_hysteresis_m`` (those left
+        out of the state by ``max_landmarks``): a line along one of them is no new wall."""
+        if not self._stored:
+            return []
+        cfg = self.mapping
+        d = segment_distances(self._ekf.x[:2].copy(), self._stored_segments())
+        near = np.flatnonzero(d <= cfg.active_radius_m + cfg.active_hysteresis_m)
+        return [self._stored_line(self._stored[k]) for k in near.tolist()]
+
+    def _window(self) -> None:
+        """Keep the targets near the robot in the state, the others in the stored map.
+
+        Active targets beyond ``active_radius_m`` + ``active_hysteresis_m`` leave; stored
+        targets within ``active_radius_m`` enter; of all that would then be in the state the
+        ``max_landmarks`` nearest stay. Cost: O(stored) vectorised distances, and a change of
+        the state (O(state²)) only when the set changes.
+        """
+        cfg = self.mapping
+        n, m = len(self._marks), len(self._stored)
+        if n == 0 and m == 0:
+            return
+        pos = self._ekf.x[:2].copy()
+        d_act = segment_distances(pos, self._active_segments()) if n else np.zeros(0)
+        d_st = segment_distances(pos, self._stored_segments()) if m else np.zeros(0)
+        stay = np.flatnonzero(d_act <= cfg.active_radius_m + cfg.active_hysteresis_m)
+        enter = np.flatnonzero(d_st <= cfg.active_radius_m)
+        if stay.size + enter.size > cfg.max_landmarks:
+            d = np.concatenate([d_act[stay], d_st[enter]])
+            keep = np.sort(np.argsort(d, kind="stable")[: cfg.max_landmarks])
+            enter = enter[keep[keep >= stay.size] - stay.size]
+            stay = stay[keep[keep < stay.size]]
+        if stay.size == n and enter.size == 0:
+            return
+        self._store(np.setdiff1d(np.arange(n), stay))
+        self._activate(enter)
+
+    def _store(self, leave: NDArray[np.intp]) -> None:
+        """Marginalise the targets ``leave`` (indices into the state's targets) into the
+        stored map: their marginal covariance is kept, their correlations dropped."""
+        if leave.size == 0:
+            return
+        lines = self._active_lines()
+        for k in leave.tolist():
+            ml = lines[k]
+            assert ml.cov is not None
+            self._stored.append(StoredTarget(self._marks[k], ml.rho, ml.theta, ml.cov.copy()))
+        keep = np.ones(self.state_size, dtype=np.bool_)
+        idx = self._o + 2 * leave
+        keep[idx] = False
+        keep[idx + 1] = False
+        self._ekf = PoseEKF(self._ekf.x[keep], self._ekf.p[np.ix_(keep, keep)],
+                            self.cfg.eig_floor)
+        gone = set(leave.tolist())
+        self._marks = [lm for k, lm in enumerate(self._marks) if k not in gone]
+        self._stored_seg = None
+
+    def _activate(self, enter: NDArray[np.intp]) -> None:
+        """Bring the stored targets ``enter`` back into the state with their stored
+        covariance, uncorrelated with the pose and the other targets."""
+        if enter.size == 0:
+            return
+        back = [self._stored[k] for k in enter.tolist()]
+        x, p = self._ekf.x, self._ekf.p
+        n, k = x.shape[0], 2 * len(back)
+        big = np.zeros((n + k, n + k))
+        big[:n, :n] = p
+        for j, st in enumerate(back):
+            big[n + 2 * j : n + 2 * j + 2, n + 2 * j : n + 2 * j + 2] = st.cov
+        x_new = np.concatenate([x, np.array([[st.rho, st.theta] for st in back]).ravel()])
+        self._ekf = PoseEKF(x_new, big, self.cfg.eig_floor)
+        self._marks.extend(st.mark for st in back)
+        gone = set(enter.tolist())
+        self._stored = [st for j, st in enumerate(self._stored) if j not in gone]
+        self._stored_seg = None
+
+    @classmethod
+    def from_line_map(cls, line_map: LineMap, cfg: LocalizationConfig,
+                      mapping: MappingConfig | None = None, *, ring: SensorRing | None = None,
+                      t: float = 0.0) -> CoupledSlam:
+        """Continue a map: its segments become stored targets (``cov`` from the file, the
+        ``min_sigma_*`` floor when it has none); those near the robot enter the state at
+        the first step."""
+        slam = cls(cfg, mapping, ring=ring)
+        mc = slam.mapping
+        floor = np.diag([mc.min_sigma_rho_m ** 2, mc.min_sigma_theta_rad ** 2])
+        for seg in line_map.segments:
+            line = Line.through(seg.p1, seg.p2)
+            ends = np.array([seg.p1, seg.p2], dtype=np.float64)
+            cov = floor if seg.cov is None else np.asarray(seg.cov, dtype=np.float64)
+            mark = Landmark(id=slam._next_id, ends=outermost(line, ends),
+                            extent=slam._chosen(line, ends), observations=seg.observations or 1,
+                            methods=frozenset((seg.source or "prior").split("+")), first_t=t,
+                            last_t=t)
+            slam._stored.append(StoredTarget(mark, line.rho, line.theta, cov.copy()))
+            slam._next_id += 1
+        slam.revision += 1
+        return slam
+
     # ------------------------------------------------------------------ new targets
 
     def _explore(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2],
                  taken: set[int], t: float) -> None:
-        """Unmatched lines into the candidate pool; confirmed candidates become targets."""
+        """Unmatched lines into the candidate pool; confirmed candidates become targets.
+
+        Only lines within ``active_radius_m`` of the robot are mapped (a target further away
+        would leave the state at once; it is mapped when the robot comes nearer), and
+        candidates further than ``active_radius_m`` + ``active_hysteresis_m`` are dropped, so
+        the pool, like the state, holds only what is near the robot.
+        """
         cfg = self.mapping
         floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
         pose, pose_cov = self.pose, self.cov
+        if self._pool:
+            far = segment_distances(self._ekf.x[:2].copy(), _geometry(self._pool)[2])
+            self._pool = [c for c, d in zip(self._pool, far.tolist(), strict=True)
+                          if d <= cfg.active_radius_m + cfg.active_hysteresis_m]
+        use = [i for i, ln in enumerate(lines) if i not in taken and not ln.pseudo]
+        if not use:
+            return
+        ends_r = np.array([[lines[i].p1, lines[i].p2] for i in use], dtype=np.float64)
+        near_r = segment_distances(np.zeros(2), ends_r.reshape(-1, 2, 2))
         walls: list[MapLine] | None = None
-        for i, ln in enumerate(lines):
-            if i in taken or ln.pseudo:
-                continue
+        g_walls: Geometry | None = None
+        g_pool = _geometry(self._pool)
+        for i, d_r in zip(use, near_r.tolist(), strict=True):
+            if d_r > cfg.active_radius_m:
+                continue  # the target would leave the state at once; mapped when nearer
+            ln = lines[i]
             at = pose.compose(shifts[i])
             seen = segment_to_world(ln, at, pose_cov, floor)
             cov_r = np.asarray(ln.cov, dtype=np.float64)
@@ -356,31 +559,37 @@ class CoupledSlam(Localizer):
             q1, q2 = extent(line_w, ends)
             new = MapLine(id=-1, rho=line_w.rho, theta=line_w.theta, cov=cov_w, p1=q1, p2=q2,
                           observations=1, methods=methods, first_t=t, last_t=t, ext=ends)
+            g_new = _geometry([new])
             if walls is None:
-                walls = self.map_lines()
-            close: NDArray[np.intp] = (np.flatnonzero(_may_be_similar(walls, [new], cfg)[:, 0])
-                                       if walls else np.zeros(0, dtype=np.intp))
+                walls = self._active_lines() + self._stored_near()
+                g_walls = _geometry(walls)
+            assert g_walls is not None
+            close = np.flatnonzero(_similar_mask(g_walls, g_new, cfg)[:, 0])
             if any(similar(walls[int(j)], line_w, cov_w, ends, cfg.rho_step_m,
                            cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2) is not None
                    for j in close):
                 continue  # along a target but gated out: not a new wall
             best: tuple[float, int] | None = None
-            for k, c in enumerate(self._pool):
-                score = similar(c, line_w, cov_w, ends, cfg.rho_step_m, cfg.theta_step_rad,
-                                cfg.max_gap_m, cfg.merge_gate_chi2)
+            for k in np.flatnonzero(_similar_mask(g_pool, g_new, cfg)[:, 0]).tolist():
+                score = similar(self._pool[k], line_w, cov_w, ends, cfg.rho_step_m,
+                                cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2)
                 if score is not None and (best is None or score < best[0]):
                     best = (score, k)
             if best is None:
                 self._pool.append(new)
+                g_pool = _concat(g_pool, g_new)
                 continue
             k = best[1]
             c = merge_into(self._pool[k], line_w.rho, line_w.theta, cov_w, ends, 1, methods,
                            t, floor)
             self._pool[k] = c
+            g_c = _geometry([c])
+            for arr, row in zip(g_pool, g_c, strict=True):
+                arr[k] = row[0]
             if (c.observations >= cfg.promote_observations and c.length >= cfg.min_length_m
-                    and len(self._marks) < cfg.max_landmarks
                     and not is_corner_phantom(c, walls, self._corner_rule())):
                 del self._pool[k]
+                g_pool = tuple(np.delete(arr, k, axis=0) for arr in g_pool)  # type: ignore[assignment]
                 self._augment(ln, cov_r, at, shifts[i], c, t)
                 walls = None
 
@@ -426,7 +635,7 @@ class CoupledSlam(Localizer):
             pass
         if cfg.corner_phantoms:
             rule = self._corner_rule()
-            lines = self.map_lines()
+            lines = self._active_lines()
             gone = [k for k, m in enumerate(lines) if m.length <= rule.max_length_m
                     and is_corner_phantom(m, lines, rule)]
             for k in reversed(gone):
@@ -435,7 +644,7 @@ class CoupledSlam(Localizer):
     def _fuse_one(self) -> bool:
         """Fuse the first pair of targets that lie on the same wall; True when one was."""
         cfg = self.mapping
-        lines = self.map_lines()
+        lines = self._active_lines()
         if len(lines) < 2:
             return False
         near = _may_be_similar(lines, lines, cfg)

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sonard.config.mapping import MappingConfig
 from sonard.geometry.lines import wrap_angle
@@ -87,28 +88,71 @@ def is_corner_phantom(s: MapLine, walls: Sequence[MapLine], rule: CornerRule) ->
     """
     if s.fixed or s.length > rule.max_length_m or s.length <= 0.0:
         return False
-    big = [w for w in walls if w.id != s.id and w.length >= rule.wall_ratio * s.length]
-    oblique = [w for w in big if angle_between(s, w) >= rule.min_angle_rad]
-    for i, a in enumerate(oblique):
-        if angle_between(s, a) <= 0.5 * math.pi - rule.min_angle_rad:
-            x = _intersection(s, a)
-            if x is not None:
-                sx = float(along(s.line, x))
-                s_lo, s_hi = sorted(float(v) for v in along(s.line, np.array([s.p1, s.p2])))
-                margin = rule.line_tol_m / 3.0
-                if (s_lo + margin <= sx <= s_hi - margin
-                        and _point_segment(x, a) <= rule.line_tol_m):
-                    return True
-        for b in oblique[i + 1:]:
-            if angle_between(a, b) < _WALL_ANGLE_MIN:
-                continue
-            c = _intersection(a, b)
-            if c is None:
-                continue
-            if (_point_segment(c, a) <= rule.reach_m and _point_segment(c, b) <= rule.reach_m
-                    and _near_corner(s, c, rule)):
-                return True
-    return False
+    ws = [w for w in walls if w.id != s.id and w.length >= rule.wall_ratio * s.length]
+    if not ws:
+        return False
+    # vectorised over the walls (the loops of the definition above, in numpy)
+    th = np.array([w.theta for w in ws])
+    rho = np.array([w.rho for w in ws])
+    seg = np.array([[w.p1, w.p2] for w in ws], dtype=np.float64)  # (k, 2, 2)
+    ang_s = _angles(s.theta, th)
+    ob = ang_s >= rule.min_angle_rad
+    th, rho, seg, ang_s = th[ob], rho[ob], seg[ob], ang_s[ob]
+    if th.size == 0:
+        return False
+    # one wall: s crosses it
+    one = ang_s <= 0.5 * math.pi - rule.min_angle_rad
+    x, ok = _intersections(s.rho, s.theta, rho, th)
+    sx = along(s.line, x)
+    s_lo, s_hi = sorted(float(v) for v in along(s.line, np.array([s.p1, s.p2])))
+    margin = rule.line_tol_m / 3.0
+    one &= ok & (sx >= s_lo + margin) & (sx <= s_hi - margin)
+    if one.any() and bool(np.any(_point_segments(x[one], seg[one]) <= rule.line_tol_m)):
+        return True
+    # two walls at least 60° apart meeting near s
+    i, j = np.triu_indices(th.size, 1)
+    pair = _angles(th[i], th[j]) >= _WALL_ANGLE_MIN
+    i, j = i[pair], j[pair]
+    if i.size == 0:
+        return False
+    c, ok = _intersections(rho[i], th[i], rho[j], th[j])
+    near = (ok & (_point_segments(c, seg[i]) <= rule.reach_m)
+            & (_point_segments(c, seg[j]) <= rule.reach_m)
+            & (np.abs(s.line.distance(c)) <= rule.line_tol_m))
+    if not near.any():
+        return False
+    ends = np.broadcast_to(np.array([s.p1, s.p2], dtype=np.float64), (int(near.sum()), 2, 2))
+    return bool(np.any(_point_segments(c[near], ends) <= rule.radius_m))
+
+
+def _angles(a: float | FloatArray, b: FloatArray) -> FloatArray:
+    """:func:`angle_between` of directions ``a`` and ``b``, vectorised."""
+    d = np.abs(np.remainder(np.asarray(a) - b + math.pi, 2.0 * math.pi) - math.pi)
+    return np.asarray(np.minimum(d, math.pi - d), dtype=np.float64)
+
+
+def _intersections(rho_a: float | FloatArray, th_a: float | FloatArray, rho_b: FloatArray,
+                   th_b: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """:func:`_intersection` vectorised: points (k, 2) and whether the lines are not parallel.
+
+    cos a·x + sin a·y = ρa, cos b·x + sin b·y = ρb, det = sin(b − a) (Cramer's rule)."""
+    det = np.cos(th_a) * np.sin(th_b) - np.sin(th_a) * np.cos(th_b)
+    ok = np.abs(det) >= 1e-9
+    safe = np.where(ok, det, 1.0)
+    x = (rho_a * np.sin(th_b) - rho_b * np.sin(th_a)) / safe
+    y = (rho_b * np.cos(th_a) - rho_a * np.cos(th_b)) / safe
+    return np.stack([x, y], axis=-1), np.asarray(ok, dtype=np.bool_)
+
+
+def _point_segments(p: FloatArray, seg: FloatArray) -> FloatArray:
+    """:func:`_point_segment` vectorised: points (k, 2) to segments (k, 2, 2)."""
+    q1, q2 = seg[:, 0], seg[:, 1]
+    d = q2 - q1
+    ll = np.einsum("ij,ij->i", d, d)
+    u = np.clip(np.einsum("ij,ij->i", p - q1, d) / np.where(ll > 0.0, ll, 1.0), 0.0, 1.0)
+    u = np.where(ll > 0.0, u, 0.0)
+    foot = q1 + u[:, None] * d
+    return np.asarray(np.hypot(*(p - foot).T), dtype=np.float64)
 
 
 def absorbs(a: MapLine, s: MapLine, ds: float, theta_max: float) -> bool:
