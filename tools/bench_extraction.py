@@ -49,6 +49,7 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -60,6 +61,7 @@ from sonard.extraction.tr import extract_tr  # noqa: E402
 from sonard.extraction.types import ExtractedLine  # noqa: E402
 from sonard.geometry.lines import Line  # noqa: E402
 from sonard.geometry.pose import Pose2  # noqa: E402
+from sonard.sim.noise import NOISE_LEVELS  # noqa: E402
 
 GATE_RHO_M = 0.10
 GATE_THETA_RAD = math.radians(10.0)
@@ -75,6 +77,15 @@ GOAL_MEDIAN_DTHETA_DEG = 2.0
 GOAL_RECALL = 0.8
 GOAL_PRECISION = 0.9
 GOAL_MS = 5.0
+# issue 14, at the harsh noise level (sonard.sim.noise.HARSH), on the ring and the wheelchair
+HARSH_MEDIAN_DTHETA_DEG = 1.5
+HARSH_MAX_DTHETA_DEG = 6.0
+HARSH_MEDIAN_DRHO_M = 0.01
+HARSH_RECALL = 0.85
+HARSH_PRECISION = 0.95
+ROOT = Path(__file__).resolve().parent.parent
+BODY_CONFIG = {"wheelchair": str(ROOT / "config" / "wheelchair.toml")}
+BODY_SCENARIO = {"ring": "office", "wheelchair": "corridor"}
 
 
 @dataclass(slots=True)
@@ -289,24 +300,81 @@ def evaluate(
     return summary
 
 
+def harsh_goals(summary: dict[str, object]) -> dict[str, bool]:
+    """Issue 14's goals at the harsh level, per method (pooled figures)."""
+    met: dict[str, bool] = {}
+    for m in METHODS:
+        row = summary[m]
+        assert isinstance(row, dict)
+        met[m] = bool(
+            row["median_dtheta_deg"] is not None
+            and row["median_dtheta_deg"] <= HARSH_MEDIAN_DTHETA_DEG
+            and row["max_dtheta_deg"] <= HARSH_MAX_DTHETA_DEG
+            and row["median_drho_m"] <= HARSH_MEDIAN_DRHO_M
+            and (row["recall"] is None or row["recall"] >= HARSH_RECALL)
+            and row["precision"] is not None
+            and row["precision"] >= HARSH_PRECISION
+        )
+    return met
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    ap.add_argument("--config", default=None)
-    ap.add_argument("--scenario", default="office")
+    ap.add_argument("--config", default=None, help="the ring body's configuration")
+    ap.add_argument("--scenario", default=None,
+                    help="default: office (ring), corridor (wheelchair)")
     ap.add_argument("--seeds", type=int, default=1, help="number of noise seeds")
     ap.add_argument("--first-seed", type=int, default=None, help="default: [sim] seed")
     ap.add_argument("--reps", type=int, default=5, help="timing repetitions (minimum kept)")
     ap.add_argument("--no-noise", action="store_true")
+    ap.add_argument("--noise", choices=("default", "harsh", "both"), default="default",
+                    help="noise level (sonard.sim.noise.NOISE_LEVELS)")
+    ap.add_argument("--body", choices=("ring", "wheelchair", "both"), default="ring",
+                    help="ring: --config (xr4000); wheelchair: config/wheelchair.toml")
     ap.add_argument("--quiet", action="store_true", help="no per-location table")
     args = ap.parse_args(argv)
-    cfg = load_config(args.config)
-    first = cfg.sim.seed if args.first_seed is None else args.first_seed
-    seeds = list(range(first, first + max(args.seeds, 1)))
-    summary = evaluate(
-        cfg, args.scenario, seeds, noise=not args.no_noise, reps=args.reps,
-        out=None if args.quiet else print,
-    )
-    print(json.dumps(summary))
+    bodies = ("ring", "wheelchair") if args.body == "both" else (args.body,)
+    levels = ("default", "harsh") if args.noise == "both" else (args.noise,)
+    runs: dict[str, dict[str, object]] = {}
+    for body in bodies:
+        base = load_config(args.config if body == "ring" else BODY_CONFIG[body])
+        scenario = args.scenario or BODY_SCENARIO[body]
+        first = base.sim.seed if args.first_seed is None else args.first_seed
+        seeds = list(range(first, first + max(args.seeds, 1)))
+        for level in levels:
+            cfg = base.model_copy(
+                update={"sim": base.sim.model_copy(update=NOISE_LEVELS[level])}
+            )
+            if not args.quiet:
+                print(f"# body {body}, scenario {scenario}, noise {level}")
+            summary = evaluate(
+                cfg, scenario, seeds, noise=not args.no_noise, reps=args.reps,
+                out=None if args.quiet else print,
+            )
+            summary["body"] = body
+            summary["noise"] = level
+            if level == "harsh":
+                summary["harsh_goals_met"] = harsh_goals(summary)
+            runs[f"{body}/{level}"] = summary
+    print(f"{'run':>18} {'meth':>5} {'med|dρ|':>8} {'max|dρ|':>8} {'med|dθ|':>8} "
+          f"{'max|dθ|':>8} {'recall':>7} {'prec':>7} {'ms':>6}")
+    for name, sm in runs.items():
+        for m in METHODS:
+            r = sm[m]
+            assert isinstance(r, dict)
+            print(f"{name:>18} {m:>5} {r['median_drho_m']!s:>8} {r['max_drho_m']!s:>8} "
+                  f"{r['median_dtheta_deg']!s:>8} {r['max_dtheta_deg']!s:>8} "
+                  f"{r['recall']!s:>7} {r['precision']!s:>7} {r['ms_median']!s:>6}")
+    if len(runs) == 1:
+        print(json.dumps(next(iter(runs.values()))))
+    else:
+        harsh = [all(v.values()) for sm in runs.values()
+                 if isinstance(v := sm.get("harsh_goals_met"), dict)]
+        print(json.dumps({
+            "runs": runs,
+            "goals_met": all(bool(sm["goals_met"]) for sm in runs.values()),
+            "harsh_goals_met": all(harsh) if harsh else None,
+        }))
     return 0
 
 

@@ -22,6 +22,10 @@ class SimConfig(Section):
     pulse_us: Annotated[float, Field(ge=0.0)] = 300.0  # echoes closer than this merge (3.3)
     # noise (switched off with noise = false / --noise off)
     tof_sigma_us: Annotated[float, Field(ge=0.0)] = 20.0
+    # range noise of the acoustic path, σ = range_sigma_m + range_sigma_rel · path (m); 0 = off.
+    # The benches' harsh level: 0.003 + 0.004 · path (sonard.sim.noise.HARSH)
+    range_sigma_m: Annotated[float, Field(ge=0.0)] = 0.0
+    range_sigma_rel: Annotated[float, Field(ge=0.0)] = 0.0
     dropout_prob: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02
     spurious_prob: Annotated[float, Field(ge=0.0, le=1.0)] = 0.01
     laser_sigma_m: Annotated[float, Field(ge=0.0)] = 0.01

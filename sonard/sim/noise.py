@@ -1,6 +1,10 @@
-"""Measurement noise of the simulated ring: time-of-flight jitter, dropouts, spurious echoes.
+"""Measurement noise of the simulated ring: time-of-flight jitter, range noise growing with
+the path, dropouts, spurious echoes.
 
 All draws come from the caller's seeded generator; :data:`NO_NOISE` switches everything off.
+:data:`HARSH` is the documented harsh level of the benches (docs/simulation.md): range noise
+of 3 mm + 0.4 % of the path (what an independent specular simulator and real rings show, issue
+14), on top of the default jitter, with 5 % dropouts and 2 % spurious echoes.
 """
 
 from __future__ import annotations
@@ -22,6 +26,11 @@ class EchoNoise:
     spurious_prob: float = 0.01  # a path hears one random echo (per path and cycle)
     min_tof_us: float = 1200.0  # spurious echoes after the dead time …
     max_tof_us: float = 12000.0  # … within the 12 ms measuring window (3.2)
+    # range noise on the acoustic path (tx → wall → rx): σ = range_sigma_m + range_sigma_rel ·
+    # path, Gaussian, independent of the jitter above; 0 = off (the default level)
+    range_sigma_m: float = 0.0
+    range_sigma_rel: float = 0.0
+    speed_m_per_us: float = 343.4e-6  # converts the path noise into time of flight
 
     def apply(self, tof_us: FloatArray, rng: np.random.Generator) -> FloatArray:
         """Noisy copy of (P, MAX_ECHOES) times of flight, ascending, NaN padded."""
@@ -30,6 +39,11 @@ class EchoNoise:
         if self.tof_sigma_us > 0.0:
             t[fin] += rng.normal(0.0, self.tof_sigma_us, int(fin.sum()))
             t[fin] = np.maximum(t[fin], 0.0)
+        if self.range_sigma_m > 0.0 or self.range_sigma_rel > 0.0:
+            path = t[fin] * self.speed_m_per_us
+            sigma = self.range_sigma_m + self.range_sigma_rel * path
+            t[fin] = np.maximum(t[fin] + rng.normal(0.0, 1.0, path.shape) * sigma
+                                / self.speed_m_per_us, 0.0)
         if self.dropout_prob > 0.0:
             t[fin & (rng.random(t.shape) < self.dropout_prob)] = np.nan
         if self.spurious_prob > 0.0:
@@ -42,3 +56,12 @@ class EchoNoise:
 
 
 NO_NOISE = EchoNoise(0.0, 0.0, 0.0)
+
+# the harsh level of the benches ([sim] keys; docs/simulation.md, docs/extraction-*.md)
+HARSH: dict[str, float] = {
+    "range_sigma_m": 0.003,
+    "range_sigma_rel": 0.004,
+    "dropout_prob": 0.05,
+    "spurious_prob": 0.02,
+}
+NOISE_LEVELS: dict[str, dict[str, float]] = {"default": {}, "harsh": HARSH}

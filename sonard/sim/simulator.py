@@ -95,6 +95,8 @@ class Simulator:
             sim.tof_sigma_us, sim.dropout_prob, sim.spurious_prob,
             min_tof_us=2.0 * self.ring.range_min / self.c * 1e6,
             max_tof_us=2.0 * self.ring.range_max / self.c * 1e6,
+            range_sigma_m=sim.range_sigma_m, range_sigma_rel=sim.range_sigma_rel,
+            speed_m_per_us=self.c * 1e-6,
         )
         model = OdometryModel(
             sim.odom_trans_scale, sim.odom_rot_scale, sim.odom_heading_bias_rad_per_m,
