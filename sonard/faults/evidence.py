@@ -184,6 +184,12 @@ class EvidenceRows:
                     heard & (sim < dmax - RANGE_EPS_M)
                     & (np.abs(real.distance - sim) <= cfg.agree_m)
                 )
+        # a surveyed (prior) map the ring confirms as a whole needs no local confirmation
+        confirmed = False
+        if sim is not None and model_complete:
+            with np.errstate(invalid="ignore"):
+                both = heard & (sim < dmax - RANGE_EPS_M)
+            confirmed = bool(both.sum() >= 3 and model_ok.sum() >= 0.7 * both.sum())
         cat = np.full(t.shape, -1, dtype=np.int64)
         hb = heard[t] & heard[r]
         with np.errstate(invalid="ignore"):
@@ -221,7 +227,7 @@ class EvidenceRows:
             sim_ok = np.bincount(op[kr & (src == 1) & (cats == OK)], minlength=nop)
             # the model's disagreement counts only where an independent overlapping pair
             # confirms the model (a wrong or incomplete model is not the sensor's fault)
-            corroborated = np.bincount(op[kc], minlength=nop) > 0
+            corroborated = (np.bincount(op[kc], minlength=nop) > 0) | confirmed
             sim_bad = np.where(corroborated, srcs[:, 1] - sim_ok, 0)
             err = srcs[:, 0] > 0
             good = ~err & ((nb_ok > 0) | (sim_ok > 0))
