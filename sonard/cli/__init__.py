@@ -31,6 +31,7 @@ SUBCOMMANDS: tuple[tuple[str, str], ...] = (
     ("import", "import_"),
     ("check-config", "check_config"),
     ("sim", "sim"),
+    ("sim-dualscan", "sim_dualscan"),
     ("emulate", "emulate"),
     ("plot", "plot"),
     ("watch", "watch"),

@@ -107,3 +107,16 @@ def test_replay_and_plot_a_dual_scan_file(tmp_path: Path) -> None:
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert fig.stat().st_size > 10000
+
+
+def test_sim_dualscan_cli_writes_a_replayable_file(tmp_path: Path) -> None:
+    out = tmp_path / "rect.jsonl"
+    r = subprocess.run([*SONARD, "sim-dualscan", "rectangular", "--no-camera", "--seed", "3",
+                        "--out", str(out)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    (rec, images), = list(iter_scans(out))
+    assert images == []
+    assert rec.pose is not None
+    r = subprocess.run([*SONARD, "sim-dualscan", "nowhere", "--out", str(out)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2

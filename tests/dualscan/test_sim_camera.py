@@ -150,3 +150,36 @@ def test_camera_fixes_the_end_points() -> None:
         assert f.camera_ends == (True, True)
         assert err_cam < 0.03
         assert err_sonar > 3 * err_cam
+
+
+def test_fix_ends_takes_the_boundary_nearest_the_sonar_end_and_respects_occluders() -> None:
+    from dataclasses import replace as dc_replace
+
+    from sonard.dualscan.fused import FusedReadings
+    from sonard.dualscan.pq import hesse_cov, pq_from_hesse
+    from sonard.dualscan.walls import Wall
+
+    u = pq_from_hesse(2.0, 0.0)  # the wall x = 2
+    line, cov = hesse_cov(u, np.eye(2) * 1e-6)
+    wall = Wall(u=u, cov_pq=np.eye(2) * 1e-6, line=line, cov=cov, p1=(2.0, -0.9),
+                p2=(2.0, 0.9), steps=(), history=np.zeros((0, 2)))
+    b_hi = math.atan2(0.9, 2.0)
+    # boundaries: 5° inside the upper sonar end (the wall's real end: echoes from the end
+    # itself stretched the sonar extent), and 20° beyond it; one 30° below the lower end
+    bounds = np.array([b_hi - math.radians(5), b_hi + math.radians(20),
+                       -b_hi - math.radians(30)])
+    (f,) = fix_ends([wall], bounds, inward_rad=math.radians(13))
+    assert f.camera_ends == (True, True)
+    assert f.p2[1] == pytest.approx(2.0 * math.tan(b_hi - math.radians(5)))
+    assert f.p1[1] == pytest.approx(2.0 * math.tan(-b_hi - math.radians(30)))
+    # a reading 1 m in front of the wall 10° below the lower end hides the wall beyond it
+    n = 1
+    fused = FusedReadings(theta=np.array([-b_hi - math.radians(10)]), d1=np.ones(n),
+                          d2=np.ones(n), d=np.ones(n), sigma_d=np.ones(n), psi=np.zeros(n),
+                          sigma_psi=np.ones(n), side=np.ones(n),
+                          situation=np.ones(n, dtype=np.int8),
+                          verdict=np.zeros(n, dtype=np.int8))
+    (g,) = fix_ends([wall], bounds, fused, inward_rad=math.radians(13))
+    assert g.camera_ends == (False, True)
+    assert g.p1 == wall.p1
+    assert dc_replace(g, camera_ends=(True, True)).p2 == f.p2
