@@ -15,8 +15,35 @@ import time
 from typing import Any
 
 from sonard.config.load import load_config
-from sonard.errors import ConfigError
+from sonard.errors import ConfigError, SonardError
 from sonard.faultlog.store import FaultEntry, FaultLog, open_readonly, resolve_fault_db
+from sonard.faults.events import KINDS, SEVERITIES
+
+_AGE = {"s": 1.0, "m": 60.0, "h": 3600.0, "d": 86400.0}
+
+
+def parse_since(text: str, now: float | None = None) -> float:
+    """``--since``: ISO time, epoch seconds, or an age (30s, 10m, 2h, 1d) → epoch seconds."""
+    t = text.strip()
+    now = time.time() if now is None else now
+    if len(t) > 1 and t[-1] in _AGE:
+        try:
+            return now - float(t[:-1]) * _AGE[t[-1]]
+        except ValueError:
+            pass
+    try:
+        return float(t)
+    except ValueError:
+        pass
+    try:
+        d = dt.datetime.fromisoformat(t)
+    except ValueError:
+        raise SonardError(
+            f"--since: {text!r} is not an ISO time, epoch seconds or an age like 10m"
+        ) from None
+    if d.tzinfo is None:
+        d = d.replace(tzinfo=dt.UTC)
+    return d.timestamp()
 
 
 def add_parser(sub: Any) -> None:
@@ -32,8 +59,13 @@ def add_parser(sub: Any) -> None:
     ls = sp.add_parser("list", help="the newest entries, oldest first")
     common(ls)
     ls.add_argument("-n", "--limit", type=int, default=50)
-    ls.add_argument("--severity", choices=("critical", "warning", "cleared"))
-    ls.add_argument("--kind")
+    ls.add_argument("--severity", choices=SEVERITIES)
+    ls.add_argument("--kind", help=f"one of {', '.join(KINDS)}")
+    ls.add_argument("--sensor", type=int, help="entries naming this sensor (0-based)")
+    ls.add_argument(
+        "--since", help="ISO time (2026-05-01T12:00, UTC unless an offset is given), epoch "
+        "seconds, or an age: 30s, 10m, 2h, 1d"
+    )
     show = sp.add_parser("show", help="one entry with its evidence")
     common(show)
     show.add_argument("id", type=int)
@@ -73,10 +105,22 @@ def run(args: argparse.Namespace) -> int:
     if args.faults_cmd is None:
         print("sonard faults: choose list, show or tail", file=sys.stderr)
         return 2
+    since = None
+    if args.faults_cmd == "list":
+        if args.kind is not None and args.kind not in KINDS:
+            raise SonardError(f"--kind: unknown kind {args.kind!r}; one of {', '.join(KINDS)}")
+        if args.since is not None:
+            since = parse_since(args.since)
+        if args.sensor is not None and args.sensor < 0:
+            raise SonardError(f"--sensor: {args.sensor} is not a sensor index (0-based)")
     log = _open(args)
     try:
         if args.faults_cmd == "list":
-            for e in log.history(limit=args.limit, severity=args.severity, kind=args.kind):
+            entries = log.history(
+                limit=args.limit, severity=args.severity, kind=args.kind,
+                since_t=since, sensor=args.sensor,
+            )
+            for e in entries:
                 _print(e, args.json)
         elif args.faults_cmd == "show":
             got = log.get(args.id)
@@ -87,8 +131,14 @@ def run(args: argparse.Namespace) -> int:
             else:
                 rec = got.as_record()
                 rec["time"] = _iso(got.t)
+                evidence = rec.pop("evidence", {})
                 for k, v in rec.items():
                     print(f"{k:>9}: {json.dumps(v) if isinstance(v, (list, dict)) else v}")
+                print(" evidence:")
+                assert isinstance(evidence, dict)
+                for k, v in evidence.items():  # the diagnosis: kind, size, location, time
+                    val = f"{v:.6g}" if isinstance(v, float) else str(v)
+                    print(f"   {k:>18}: {val}")
         else:
             entries = log.history(limit=args.lines)
             for e in entries:

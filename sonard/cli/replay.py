@@ -17,6 +17,7 @@ from sonard.geometry.pose import Pose2
 from sonard.maps import load_map, write_map
 
 METHODS = ("psc", "tr", "laser")
+MAX_FAULT_LINES = 50
 
 
 def add_parser(sub: Any) -> None:
@@ -123,11 +124,14 @@ def run(args: argparse.Namespace) -> int:
     n_lines = 0
     lost = 0
     per_method: dict[str, int] = {}
+    faults: list[tuple[int, Any]] = []  # (seq, FaultEvent) of the fault protocol
     t_total: list[float] = []
     started = time.monotonic()
     try:
         for cycle in iter_cycles(args.cycles, proc.ring.count, args.skip_bad, errors):
-            result = proc.process(cycle)
+            # the same chain as the daemon's, fault assessment included (recorded time)
+            result = proc.process(cycle, now=cycle.t)
+            faults += [(cycle.seq, ev) for ev in result.events]
             if out is not None:
                 rec = {**result.record(), "source": "replay"}  # t: the recorded time
                 out.write(json.dumps(rec, separators=(",", ":")))
@@ -165,6 +169,15 @@ def run(args: argparse.Namespace) -> int:
                 "(corrections the filter applies to the odometry)",
                 file=sys.stderr,
             )
+        print(f"  fault entries: {len(faults)}"
+              + (f", faulty at the end: {proc.assessor.declared}" if faults else ""),
+              file=sys.stderr)
+        for seq, ev in faults[:MAX_FAULT_LINES]:
+            sensors = ",".join(str(v) for v in ev.sensors) or "-"
+            print(f"    seq {seq:>6}  t {ev.t:10.3f}  {ev.severity:<8} {ev.kind:<18} "
+                  f"sensors {sensors:<8} {ev.message}", file=sys.stderr)
+        if len(faults) > MAX_FAULT_LINES:
+            print(f"    … {len(faults) - MAX_FAULT_LINES} more", file=sys.stderr)
         for e in errors[:10]:
             print(f"  skipped {e}", file=sys.stderr)
     return 0

@@ -176,8 +176,10 @@ class FaultLog:
         since_t: float | None = None,
         severity: str | None = None,
         kind: str | None = None,
+        sensor: int | None = None,
     ) -> list[FaultEntry]:
-        """The newest ``limit`` entries matching the filters, oldest first."""
+        """The newest ``limit`` entries matching the filters, oldest first (``sensor``:
+        entries naming that sensor)."""
         where = ["id > ?"]
         args: list[Any] = [after_id]
         if since_t is not None:
@@ -189,6 +191,9 @@ class FaultLog:
         if kind:
             where.append("kind = ?")
             args.append(kind)
+        if sensor is not None:
+            where.append("EXISTS (SELECT 1 FROM json_each(faults.sensors) WHERE value = ?)")
+            args.append(int(sensor))
         sql = (
             f"SELECT * FROM (SELECT * FROM faults WHERE {' AND '.join(where)}"  # noqa: S608
             " ORDER BY id DESC LIMIT ?) ORDER BY id"

@@ -287,7 +287,7 @@ class FaultAssessor:
             unassessed = [i for i in range(self.count) if i not in board]
         faulty = board | perceptual
         if not (self._supply_bad or not cycle.supply_ok):  # that one is critical by itself
-            events += self._blind_sector(faulty, cycle.seq, t_now)
+            events += self._blind_sector(faulty, board, cycle.seq, t_now)
         confidence["faulty"] = sorted(faulty)
         confidence["unassessed"] = [i for i in unassessed if i not in faulty]
         return confidence, events
@@ -397,10 +397,14 @@ class FaultAssessor:
             (i,), evidence,
         )
 
-    def _blind_sector(self, faulty: set[int], seq: int, t_now: float) -> list[FaultEvent]:
+    def _blind_sector(
+        self, faulty: set[int], board: set[int], seq: int, t_now: float
+    ) -> list[FaultEvent]:
+        """A sector of only board-level (not ok) sensors is the link monitor's entry."""
         mask = np.zeros(self.count, dtype=np.bool_)
         mask[list(faulty)] = True
         runs = sectors(mask, self.ring.closed) if faulty else []
+        runs = [r for r in runs if not set(r) <= board]
         widest = max(runs, key=len) if runs else []
         limit = self.fcfg.blind_sector_max
         out: list[FaultEvent] = []

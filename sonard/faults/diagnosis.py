@@ -29,12 +29,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.config.faults import FaultsConfig
+from sonard.faults.events import SENSOR_KINDS
 from sonard.faults.evidence import EARLY, ERR, EXTRA, LATE, MISSING, NCAT, OK, CycleEvidence
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-KINDS = ("dead", "covered", "hallucinating", "miscalibrated", "squinting", "intermittent")
+KINDS = SENSOR_KINDS
 COVERED_MAX_M = 0.45  # a covered membrane rings at a short constant distance
 COVERED_SPREAD_M = 0.03
 SCALE_MIN = 0.06  # |scale − 1| above this is a miscalibration

@@ -8,6 +8,15 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 Severity = Literal["critical", "warning", "cleared"]
+SEVERITIES = ("critical", "warning", "cleared")
+# every kind a producer reports: link and board level (acquisition.link_monitor), the
+# processing chain, the perceptual diagnosis (faults.diagnosis.KINDS)
+LINK_KINDS = (
+    "link_lost", "crc_storm", "truncation_storm", "sensor_not_ok", "supply_voltage",
+    "dsp_overrun",
+)
+SENSOR_KINDS = ("dead", "covered", "hallucinating", "miscalibrated", "squinting", "intermittent")
+KINDS = (*LINK_KINDS, "blind_sector", "localization_lost", *SENSOR_KINDS)
 
 
 @dataclass(frozen=True, slots=True)
