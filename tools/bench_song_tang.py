@@ -6,6 +6,8 @@ echoes; ``large``: 15 mm, 8 grey levels, 60 % multipath):
 
 - **IV-A** rectangular walled space, one scan: per wall |Δρ|, |Δθ| of the EDKF line against
   the true wall (robot frame), readings rejected per constraint;
+  The same readings with d = (d1 + d2)/2 on the platform axis (no fused distance: the
+  beam-opening error of Fig. 2 kept) give the ``uncorrected_*`` figures;
 - **IV-B** room with a rectangular table, one scan: walls as above, and the end-point errors
   of every segment against the true ends of its visible part, sonar only (outermost fused
   readings) and with the camera's boundaries (II-E);
@@ -49,7 +51,7 @@ from sonard.config.model import SonardConfig  # noqa: E402
 from sonard.dualscan.merge import PQSegment, merge_all  # noqa: E402
 from sonard.dualscan.pq import frame_change  # noqa: E402
 from sonard.dualscan.process import ScanSetup, process_scan  # noqa: E402
-from sonard.dualscan.walls import Wall  # noqa: E402
+from sonard.dualscan.walls import Wall, extract_walls  # noqa: E402
 from sonard.geometry.lines import Line, wrap_angle  # noqa: E402
 from sonard.geometry.pose import Pose2  # noqa: E402
 from sonard.localization.types import PoseEstimate  # noqa: E402
@@ -96,6 +98,13 @@ def one_scan(scene: DualScene, setup: ScanSetup, noise: ScanNoise, seed: int,
     rec, imgs = as_record(sim, 0, 0.0)
     res = process_scan(rec, list(zip([r.step for r in rec.images], imgs, strict=True)), setup)
     rows = []
+    # baseline without the fused distance (Fig. 2's error kept): d = (d1 + d2)/2 on the axis
+    raw = replace(res.fused, d=np.where(res.fused.accepted, 0.5 * (rec.d1 + rec.d2), np.nan))
+    for w in extract_walls(raw, setup.scanner, setup.walls):
+        k = _surface_of(scene, pose, w)
+        dr, dt = _dline(w.line, _truth_line(scene, k, pose))
+        rows.append({"surface": scene.surfaces[k].name, "uncorrected": True, "drho": dr,
+                     "dtheta": dt, "readings": len(w.steps)})
     for w, s in zip(res.walls, res.sonar_walls, strict=True):
         k = _surface_of(scene, pose, s)
         dr, dt = _dline(w.line, _truth_line(scene, k, pose))
@@ -186,6 +195,7 @@ def _quality(scene: DualScene, segs: list[tuple[Line, tuple[float, float],
 def run_level(setup: ScanSetup, mcfg: MappingConfig, noise: ScanNoise, seeds: list[int],
               quiet: bool) -> dict[str, Any]:
     walls: list[dict[str, Any]] = []
+    plain: list[dict[str, Any]] = []
     rej = {"range": 0, "pair": 0, "incidence": 0, "accepted": 0}
     for exp, scene in (("IV-A", rectangular_room()), ("IV-B", table_room())):
         for seed in seeds:
@@ -194,7 +204,8 @@ def run_level(setup: ScanSetup, mcfg: MappingConfig, noise: ScanNoise, seeds: li
                 rej[k] += v
             for r in rows:
                 r["exp"], r["seed"] = exp, seed
-            walls.extend(rows)
+            walls.extend(r for r in rows if not r.get("uncorrected"))
+            plain.extend(r for r in rows if r.get("uncorrected"))
     es = [e for r in walls if "err_sonar" in r for e in r["err_sonar"]]
     ec = [e for r in walls if "err_camera" in r for e in r["err_camera"]]
     merges = [merge_experiment(setup, mcfg, noise, s) for s in seeds]
@@ -223,6 +234,8 @@ def run_level(setup: ScanSetup, mcfg: MappingConfig, noise: ScanNoise, seeds: li
         "median_drho_m": float(np.median([r["drho"] for r in walls])),
         "median_dtheta_deg": float(np.median([r["dtheta"] for r in walls])),
         "walls": len(walls),
+        "uncorrected_max_drho_m": max((r["drho"] for r in plain), default=math.nan),
+        "uncorrected_max_dtheta_deg": max((r["dtheta"] for r in plain), default=math.nan),
         "endpoint_err_camera_m": float(np.mean(ec)),
         "endpoint_err_sonar_only_m": float(np.mean(es)),
         "endpoint_err_camera_max_m": float(np.max(ec)),
@@ -273,7 +286,9 @@ def main() -> int:
     out["seconds"] = time.perf_counter() - t0
     if not args.quiet:
         for name, lv in levels.items():
-            print(f"{name}: max Δρ {lv['max_drho_m']:.4f} m, max Δθ {lv['max_dtheta_deg']:.3f}°, "
+            print(f"{name}: max Δρ {lv['max_drho_m']:.4f} m, max Δθ {lv['max_dtheta_deg']:.3f}° "
+                  f"(without the fused distance {lv['uncorrected_max_drho_m']:.4f} m, "
+                  f"{lv['uncorrected_max_dtheta_deg']:.3f}°), "
                   f"end points camera {lv['endpoint_err_camera_m']:.3f} m vs sonar only "
                   f"{lv['endpoint_err_sonar_only_m']:.3f} m (×{lv['endpoint_ratio']:.1f}); "
                   f"merge max Δρ {lv['merge_max_drho_m']:.4f} m, Δθ "
