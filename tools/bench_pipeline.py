@@ -135,7 +135,7 @@ def sim_cycles(cfg: SonardConfig, path: str, laps: float, seed: int) -> tuple[li
     return [sim.cycle(k).cycle for k in range(n)], per_lap
 
 
-def carmen_cycles(log: Path, tmp: Path, scans: int) -> list[Cycle]:
+def carmen_cycles(log: Path, tmp: Path, scans: int, sensor_count: int) -> list[Cycle]:
     """The log imported by ``sonard import carmen`` (a subprocess), first ``scans`` cycles."""
     out = tmp / (log.name.split(".")[0] + ".jsonl")
     cmd = [sys.executable, "-m", "sonard", "import", "carmen", str(log), "--out", str(out),
@@ -143,7 +143,7 @@ def carmen_cycles(log: Path, tmp: Path, scans: int) -> list[Cycle]:
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise SystemExit(f"sonard import carmen {log}: {done.stderr.strip()}")
-    cycles = list(iter_cycles(out))
+    cycles = list(iter_cycles(out, sensor_count))
     return cycles[:scans] if scans > 0 else cycles
 
 
@@ -211,7 +211,9 @@ def main(argv: list[str] | None = None) -> int:
         real: dict[str, object] = {}
         with tempfile.TemporaryDirectory(prefix="bench_pipeline_") as tmp:
             for log in logs:
-                cycles = carmen_cycles(log, Path(tmp), args.real_scans)
+                cycles = carmen_cycles(
+                    log, Path(tmp), args.real_scans, ccfg.sensors.sensor_count
+                )
                 timings, sizes = run(ccfg, cycles, None)
                 say(f"\n{log.name}, SLAM ({ccfg.localization.slam}): {len(cycles)} scans; "
                     f"chain ms per block of {BLOCK} scans")
