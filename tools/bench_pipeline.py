@@ -224,7 +224,8 @@ def main(argv: list[str] | None = None) -> int:
                     row["first_scan"] = k
                     row["targets"] = sizes[min(k + BLOCK, len(sizes)) - 1]
                     blocks.append(row)
-                    say(f"{k:>4}-{k + BLOCK - 1:<4} {row['p50']:>8.3f} {row['p99']:>8.3f} "
+                    last = min(k + BLOCK, len(cycles)) - 1
+                    say(f"{k:>4}-{last:<4} {row['p50']:>8.3f} {row['p99']:>8.3f} "
                         f"{row['max']:>8.3f} {row['targets']:>8}")
                 slam_p99 += [float(r["p99"]) for r in blocks if r["p99"] is not None]
                 real[log.name] = {"scans": len(cycles), "blocks": blocks,
