@@ -14,6 +14,7 @@ import io
 import os
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 from typing import IO, Any
 
 from sonard.importers.common import BadInput, ImportInputError, Progress, optional_writer
@@ -53,6 +54,35 @@ def add_parser(sub: Any) -> None:
     )
     _common(c)
     c.set_defaults(handler=run_carmen)
+
+    r = fmt.add_parser(
+        "ranges",
+        help="per-sensor range table (CSV, one row per cycle), e.g. the SCITOS G5 ring",
+        description="One cycle per row: each range as a direct echo (tof = 2r/c); a range at "
+        "or above [importer] no_return_m is no echo. Column order, row period: [importer] "
+        "csv_columns, csv_period_s; the ring: [sensors].",
+    )
+    r.add_argument("table", help="CSV file: one range column per sensor, then anything")
+    r.add_argument("--config", required=True, help="TOML configuration ([sensors], [importer])")
+    r.add_argument("--out", required=True, help="recorded cycles to write (JSON Lines)")
+    _common(r)
+    r.set_defaults(handler=run_ranges)
+
+    b = fmt.add_parser(
+        "rosbag",
+        help="ROS 1 or ROS 2 bag (also MCAP): sonar, laser, odometry topics",
+        description="Sonar as sensor_msgs/PointCloud, PointCloud2 or Range, "
+        "sensor_msgs/LaserScan, nav_msgs/Odometry (read with the rosbags library). Topics "
+        "default to the config's [importer] keys.",
+    )
+    b.add_argument("bag", help="a ROS 1 .bag file or a ROS 2 bag folder / .mcap / .db3")
+    b.add_argument("--config", required=True, help="TOML configuration ([sensors], [importer])")
+    b.add_argument("--out", required=True, help="recorded cycles to write (JSON Lines)")
+    b.add_argument("--sonar-topic", help="sonar topic (PointCloud, PointCloud2 or Range)")
+    b.add_argument("--odom-topic", help="nav_msgs/Odometry topic")
+    b.add_argument("--laser-topic", help="sensor_msgs/LaserScan topic")
+    _common(b)
+    b.set_defaults(handler=run_rosbag)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -156,4 +186,79 @@ def run_carmen(args: argparse.Namespace) -> int:
             )
         for e in bad.errors[:10]:
             print(f"  skipped {e}", file=sys.stderr)
+    return 0
+
+
+def _summary(fmt: str, n: int, out: str, extra: str, bad: BadInput, quiet: bool) -> None:
+    if quiet:
+        return
+    print(
+        f"sonard import {fmt}: {n} cycles to {out}{extra}; {bad.count} bad "
+        f"{'messages' if fmt == 'rosbag' else 'lines'} skipped",
+        file=sys.stderr,
+    )
+    for e in bad.errors[:10]:
+        print(f"  skipped {e}", file=sys.stderr)
+
+
+def run_ranges(args: argparse.Namespace) -> int:
+    from sonard.config import load_config
+    from sonard.importers.ranges import column_sensors, cycles
+
+    cfg = load_config(args.config)
+    ring = cfg.sensors.ring()
+    sensors = column_sensors(cfg.importer.csv_columns, ring.count, args.config)
+    bad = BadInput(skip_bad=args.skip_bad)
+    src = _Lines(args.table)
+    prog = Progress("ranges", src.size, enabled=not args.quiet)
+    no_echo = 0
+    try:
+        with optional_writer(args.out) as out:
+            assert out is not None
+            for rec in cycles(
+                _progress_lines(src, prog), args.table, sensors, cfg.importer.no_return_m,
+                cfg.sensors.speed_of_sound, cfg.importer.csv_period_s, bad,
+            ):
+                no_echo += sum(1 for e in rec["echoes"] if not e[2])
+                out.write(rec)
+            n = out.count
+            if n == 0:
+                raise ImportInputError(args.table, None, "", "no rows")
+    finally:
+        prog.close()
+        src.close()
+    share = no_echo / max(1, n * len(sensors))
+    _summary("ranges", n, args.out, f" ({100.0 * share:.1f} % of readings no echo)", bad,
+             args.quiet)
+    return 0
+
+
+def run_rosbag(args: argparse.Namespace) -> int:
+    from sonard.config import load_config
+    from sonard.importers.rosbag import Topics, cycles, read_bag
+
+    cfg = load_config(args.config)
+    imp = cfg.importer
+    topics = Topics(
+        sonar=args.sonar_topic if args.sonar_topic is not None else imp.sonar_topic,
+        odom=args.odom_topic if args.odom_topic is not None else imp.odom_topic,
+        laser=args.laser_topic if args.laser_topic is not None else imp.laser_topic,
+    )
+    if not (topics.sonar or topics.laser):
+        raise ImportInputError(args.bag, None, "--sonar-topic/--laser-topic", "none given")
+    bad = BadInput(skip_bad=args.skip_bad)
+    prog = Progress("rosbag", 1.0, enabled=not args.quiet)
+    try:
+        content = read_bag(Path(args.bag), cfg, topics, bad, prog.update)
+    finally:
+        prog.close()
+    with optional_writer(args.out) as out:
+        assert out is not None
+        for rec in cycles(content, cfg):
+            out.write(rec)
+        n = out.count
+        if n == 0:
+            raise ImportInputError(args.bag, None, "", "no sonar or laser message")
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(content.counts.items()))
+    _summary("rosbag", n, args.out, f" (messages: {counts})", bad, args.quiet)
     return 0

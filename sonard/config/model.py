@@ -10,6 +10,7 @@ from sonard.config.daemon import DaemonConfig, SerialConfig, ZenohConfig
 from sonard.config.dualscan import DualScannerConfig
 from sonard.config.extraction import ExtractionConfig
 from sonard.config.faults import FaultsConfig
+from sonard.config.importer import ImporterConfig
 from sonard.config.localization import LocalizationConfig
 from sonard.config.mapping import MappingConfig
 from sonard.config.sensors import SensorsConfig
@@ -29,3 +30,4 @@ class SonardConfig(Section):
     sim: SimConfig = Field(default_factory=SimConfig)
     dual_scanner: DualScannerConfig = Field(default_factory=DualScannerConfig,
                                             alias="dual-scanner")  # Song & Tang head
+    importer: ImporterConfig = Field(default_factory=ImporterConfig)

@@ -19,7 +19,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from sonard.errors import InputFileError
+from sonard.geometry.lines import wrap_angle
 
 
 class ImportInputError(InputFileError):
@@ -132,3 +136,27 @@ def optional_writer(path: str | Path | None) -> Iterator[AtomicJsonLines | None]
         return
     with AtomicJsonLines(path) as w:
         yield w
+
+
+def interpolate_poses(
+    ts: NDArray[np.float64], poses: NDArray[np.float64], t: float
+) -> tuple[float, float, float] | None:
+    """The pose (x, y, θ) at time t between samples (ts ascending, poses (N, 3)); θ along the
+    shorter arc; clamped to the first / last sample outside; ``None`` without samples."""
+    m = ts.shape[0]
+    if m == 0:
+        return None
+    j = int(np.searchsorted(ts, t, side="right"))
+    if j <= 0:
+        return float(poses[0, 0]), float(poses[0, 1]), float(poses[0, 2])
+    if j >= m:
+        return float(poses[-1, 0]), float(poses[-1, 1]), float(poses[-1, 2])
+    t0, t1 = float(ts[j - 1]), float(ts[j])
+    a, b = poses[j - 1], poses[j]
+    f = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
+    dth = wrap_angle(float(b[2] - a[2]))
+    return (
+        float(a[0] + f * (b[0] - a[0])),
+        float(a[1] + f * (b[1] - a[1])),
+        wrap_angle(float(a[2]) + f * dth),
+    )
