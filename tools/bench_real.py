@@ -69,8 +69,10 @@ def sonard(*args: str | Path, quiet: bool = True) -> float:
 
 
 def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """The records of a JSON Lines file, a header record (cycle format 2) left out."""
     with open(path, encoding="utf-8") as fh:
-        return [json.loads(line) for line in fh if line.strip()]
+        recs = [json.loads(line) for line in fh if line.strip()]
+    return [r for r in recs if not ("header" in r and "echoes" not in r)]
 
 
 def align_first(est: np.ndarray, ref: np.ndarray) -> np.ndarray:
@@ -145,8 +147,8 @@ def run_carmen(name: str, log: Path, work: Path, config: Path, odom: str, limit:
     sonard("import", "carmen", log, "--out", cycles, "--truth", truth, "--odom", odom,
            quiet=quiet)
     if limit:
-        for p in (cycles, truth):
-            lines = p.read_text().splitlines(keepends=True)[:limit]
+        for p, extra in ((cycles, 1), (truth, 0)):  # the cycle file starts with its header
+            lines = p.read_text().splitlines(keepends=True)[: limit + extra]
             p.write_text("".join(lines))
     wall = sonard("replay", cycles, "--config", config, "--out", results, "--map-out",
                   map_file, quiet=quiet)

@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
+from sonard.cycles.header import header_record
 from sonard.importers.common import BadInput, ImportInputError, Progress, optional_writer
 
 GZIP_MAGIC = b"\x1f\x8b"
@@ -153,8 +154,20 @@ def run_carmen(args: argparse.Namespace) -> int:
     n_odom = 0
     last_t = -float("inf")
     repaired: list[float] = []  # how far back each repaired scan's timestamp went
+    rear = any(s.rear for s in log.scans)
+    front = any(not s.rear for s in log.scans)
+    laser = {
+        "scanners": [n for n, used in (("front", front), ("rear", rear)) if used],
+        "fov_deg": args.fov_deg,
+        "front_offset_m": log.front_offset_m,
+        "rear_offset_m": log.rear_offset_m,
+        "frame": "robot origin (offsets applied)",
+    }
+    source = {"kind": "carmen", "file": Path(args.log).name,
+              "options": {"odom": args.odom, "max_range_m": args.max_range_m}}
     with optional_writer(args.out) as out, optional_writer(args.truth) as truth:
         assert out is not None
+        out.write(header_record(source, None, laser), count=False)
         for rec, pose in cycles(log, opts):
             if rec["t"] <= last_t:
                 # the logs' timestamps jitter (up to ~0.9 s back on the Intel log); file order
@@ -215,6 +228,8 @@ def run_ranges(args: argparse.Namespace) -> int:
     try:
         with optional_writer(args.out) as out:
             assert out is not None
+            source = {"kind": "ranges", "file": Path(args.table).name, "config": args.config}
+            out.write(header_record(source, cfg.sensors), count=False)
             for rec in cycles(
                 _progress_lines(src, prog), args.table, sensors, cfg.importer.no_return_m,
                 cfg.sensors.speed_of_sound, cfg.importer.csv_period_s, bad,
@@ -254,6 +269,10 @@ def run_rosbag(args: argparse.Namespace) -> int:
         prog.close()
     with optional_writer(args.out) as out:
         assert out is not None
+        source = {"kind": "rosbag", "file": Path(args.bag).name, "config": args.config,
+                  "topics": {"sonar": topics.sonar, "odom": topics.odom, "laser": topics.laser}}
+        sensors = cfg.sensors if topics.sonar else None
+        out.write(header_record(source, sensors), count=False)
         for rec in cycles(content, cfg):
             out.write(rec)
         n = out.count

@@ -99,6 +99,21 @@ class _Progress:
             self.stream.write("\n")
 
 
+def _warn_geometry(cycles: str, config: str, cfg: Any) -> None:
+    """A warning when the file's header record (format 2) names another sensor geometry."""
+    from sonard.cycles.header import geometry_differences, read_header
+
+    header = read_header(cycles)
+    diffs = [] if header is None else geometry_differences(header, cfg.sensors)
+    if diffs:
+        more = f" (and {len(diffs) - 3} more)" if len(diffs) > 3 else ""
+        print(
+            f"sonard replay: warning: {cycles}: header: the recording's sensor geometry "
+            f"disagrees with [sensors] of {config}: {'; '.join(diffs[:3])}{more}",
+            file=sys.stderr,
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     from sonard.pipeline import CycleProcessor
 
@@ -113,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
     prior = load_map(args.map) if args.map else None
     if not Path(args.cycles).is_file():
         raise CycleFileError(args.cycles, None, "", "no such file")
+    _warn_geometry(args.cycles, args.config, cfg)
     proc = CycleProcessor(cfg, prior, methods, localize=not args.no_localize)
     if args.reset_pose:
         proc.reset_pose(_parse_pose(args.reset_pose))

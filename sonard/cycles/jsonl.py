@@ -15,6 +15,7 @@ from typing import IO, Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from sonard.cycles.header import is_header, parse_header
 from sonard.cycles.model import MAX_ECHOES, Cycle, LaserScan
 from sonard.errors import CycleFileError
 from sonard.geometry.pose import Pose2
@@ -107,12 +108,21 @@ def iter_cycles(
     skip_bad: bool = False,
     errors: list[CycleFileError] | None = None,
 ) -> Iterator[Cycle]:
-    """Cycles of a recorded file in order; blank lines are ignored.
+    """Cycles of a recorded file in order; blank lines and a header record on the first line
+    (sonard.cycles.header) are skipped.
 
     With ``skip_bad`` a bad line is appended to ``errors`` (when given) and skipped.
     """
     name = str(path)
+    first = True
     for n, text in numbered_lines(path, CycleFileError):
+        if first:
+            first = False
+            if '"header"' in text:  # an optional header record (format version 2)
+                raw = load_line(text, name, n, CycleFileError)
+                if is_header(raw):
+                    parse_header(raw, name, n)
+                    continue
         try:
             yield parse_cycle(text, sensor_count, name, n)
         except CycleFileError as e:

@@ -111,11 +111,12 @@ class AtomicJsonLines:
         self._fh = os.fdopen(fd, "w", encoding="utf-8")
         return self
 
-    def write(self, record: dict[str, Any]) -> None:
+    def write(self, record: dict[str, Any], count: bool = True) -> None:
+        """Write one record (``count=False``: a header, not counted)."""
         assert self._fh is not None
         self._fh.write(json.dumps(record, separators=(",", ":"), allow_nan=False))
         self._fh.write("\n")
-        self.count += 1
+        self.count += int(count)
 
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         assert self._fh is not None

@@ -26,7 +26,9 @@ def sonard(*args: str | Path) -> subprocess.CompletedProcess[str]:
 
 
 def records(path: Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    """The cycles (or results) of a JSON Lines file; a cycle file's header record left out."""
+    recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return [r for r in recs if "header" not in r]
 
 
 def compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple:

@@ -25,7 +25,9 @@ def sonard(*args: str | Path) -> subprocess.CompletedProcess[str]:
 
 
 def records(path: Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    """The cycles (or results) of a JSON Lines file; a cycle file's header record left out."""
+    recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return [r for r in recs if "header" not in r]
 
 
 def row(ranges: list[float], label: str = "Move-Forward") -> str:
@@ -89,7 +91,7 @@ def test_real_scitos_table(real_data: Path, tmp_path: Path) -> None:
 
     assert mean_range(range(4, 9)) < 0.6 * mean_range(range(16, 21))
     head = tmp_path / "head.jsonl"
-    head.write_text("".join(out.read_text().splitlines(keepends=True)[:60]))
+    head.write_text("".join(out.read_text().splitlines(keepends=True)[:61]))
     r = sonard("replay", head, "--config", SCITOS, "--out", res)
     assert r.returncode == 0, r.stderr
     assert len(records(res)) == 60

@@ -35,7 +35,9 @@ def sonard(*args: str | Path) -> subprocess.CompletedProcess[str]:
 
 
 def records(path: Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    """The cycles (or results) of a JSON Lines file; a cycle file's header record left out."""
+    recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return [r for r in recs if "header" not in r]
 
 
 def header(t: float, frame: str = "base_link") -> Any:
@@ -244,7 +246,7 @@ def test_real_pioneer_bag(real_data: Path, tmp_path: Path) -> None:
     assert first[0] == pytest.approx(1.035, abs=0.01)
     assert first[7] == pytest.approx(0.974, abs=0.01)
     head = tmp_path / "head.jsonl"
-    head.write_text("".join(out.read_text().splitlines(keepends=True)[:120]))
+    head.write_text("".join(out.read_text().splitlines(keepends=True)[:121]))
     r = sonard("replay", head, "--config", PIONEER, "--out", res)
     assert r.returncode == 0, r.stderr
     assert len(records(res)) == 120
