@@ -9,6 +9,7 @@ two rules drop such lines after extraction.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -35,6 +36,24 @@ def _pairs(n: int) -> tuple[IntArray, IntArray]:
     return i.astype(np.int64), j.astype(np.int64)
 
 
+@dataclass(frozen=True, slots=True)
+class _Geometry:
+    """The lines as arrays: θ, ρ, cos θ, sin θ, end points and segment midpoints."""
+
+    th: FloatArray
+    rh: FloatArray
+    c: FloatArray
+    s: FloatArray
+    p1: FloatArray  # (n, 2)
+    p2: FloatArray
+    mid: FloatArray
+
+    @staticmethod
+    def of(lines: list[ExtractedLine] | tuple[ExtractedLine, ...]) -> _Geometry:
+        th, rh, p1, p2 = _arrays(lines)
+        return _Geometry(th, rh, np.cos(th), np.sin(th), p1, p2, 0.5 * (p1 + p2))
+
+
 def corner_lines(
     lines: list[ExtractedLine] | tuple[ExtractedLine, ...],
     radius_m: float,
@@ -50,19 +69,22 @@ def corner_lines(
     meet at ≥ ``min_angle_rad``, its segment's midpoint lies within 2·``radius_m`` of it, and
     it is oblique by ≥ ``off_rad`` to both.
     """
-    n = len(lines)
-    out = np.zeros(n, dtype=np.bool_)
-    if n < 3:
-        return out
-    th, rh, p1, p2 = _arrays(lines)
-    mid = 0.5 * (p1 + p2)
+    if len(lines) < 3:
+        return np.zeros(len(lines), dtype=np.bool_)
+    return _between_two(_Geometry.of(lines), radius_m, min_angle_rad, off_rad)
+
+
+def _between_two(
+    g: _Geometry, radius_m: float, min_angle_rad: float, off_rad: float
+) -> NDArray[np.bool_]:
+    n = g.th.shape[0]
+    th, rh, c, s, mid = g.th, g.rh, g.c, g.s, g.mid
     i, j = _pairs(n)
     det = np.sin(th[j] - th[i])
     keep = np.abs(det) >= math.sin(min_angle_rad)
     if not keep.any():
-        return out
+        return np.zeros(n, dtype=np.bool_)
     i, j, det = i[keep], j[keep], det[keep]
-    s, c = np.sin(th), np.cos(th)
     x = (rh[i] * s[j] - rh[j] * s[i]) / det  # the corner of lines i and j (pairs, )
     y = (rh[j] * c[i] - rh[i] * c[j]) / det
     dist = np.abs(x[:, None] * c[None, :] + y[:, None] * s[None, :] - rh[None, :])
@@ -93,12 +115,13 @@ def corner_lines_one_wall(
     perpendicular, and the robot (radius ≥ 0.25 m) cannot stand within ``radius_m`` of the
     other wall's line.
     """
-    n = len(lines)
-    if n < 2:
-        return np.zeros(n, dtype=np.bool_)
-    th, rh, p1, p2 = _arrays(lines)
-    mid = 0.5 * (p1 + p2)  # (n, 2)
-    c, s = np.cos(th), np.sin(th)
+    if len(lines) < 2:
+        return np.zeros(len(lines), dtype=np.bool_)
+    return _one_wall(_Geometry.of(lines), radius_m, off_rad)
+
+
+def _one_wall(g: _Geometry, radius_m: float, off_rad: float) -> NDArray[np.bool_]:
+    th, rh, c, s, p1, p2, mid = g.th, g.rh, g.c, g.s, g.p1, g.p2, g.mid
     # [i, j]: line i's midpoint against line j
     dist = np.abs(mid[:, 0:1] * c[None, :] + mid[:, 1:2] * s[None, :] - rh[None, :])
     t = mid[:, 1:2] * c[None, :] - mid[:, 0:1] * s[None, :]
@@ -110,3 +133,21 @@ def corner_lines_one_wall(
     np.fill_diagonal(hit, False)
     found: NDArray[np.bool_] = np.asarray(hit.any(axis=1), dtype=np.bool_)
     return found
+
+
+def corner_phantoms(
+    lines: list[ExtractedLine] | tuple[ExtractedLine, ...],
+    radius_m: float,
+    one_wall: bool = True,
+) -> NDArray[np.bool_]:
+    """Both rules at once (:func:`corner_lines`, and with ``one_wall``
+    :func:`corner_lines_one_wall`), the lines' arrays built once."""
+    n = len(lines)
+    if n < 2 or (n < 3 and not one_wall):
+        return np.zeros(n, dtype=np.bool_)
+    g = _Geometry.of(lines)
+    drop = (_between_two(g, radius_m, math.radians(60.0), math.radians(20.0)) if n >= 3
+            else np.zeros(n, dtype=np.bool_))
+    if one_wall:
+        drop |= _one_wall(g, radius_m, math.radians(20.0))
+    return drop

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from scipy import ndimage, signal
 
 from sonard.config.extraction import PSCConfig
-from sonard.extraction.corners import corner_lines, corner_lines_one_wall
+from sonard.extraction.corners import corner_lines, corner_lines_one_wall, corner_phantoms
 from sonard.extraction.echoes import EchoSet
 from sonard.extraction.endpoints import perpendicular_feet, point_at
 from sonard.extraction.types import ExtractedLine
@@ -339,9 +339,13 @@ def _clusters(
     # which echoes and how many distinct echo paths each cluster has
     member = np.zeros((count, echoes.count), dtype=np.bool_)
     member[lab, e_idx] = True
-    by_path = np.zeros((count, int(echoes.path.max()) + 1), dtype=np.bool_)
-    by_path[lab, echoes.path[e_idx]] = True
-    cand = np.flatnonzero((by_path.sum(axis=1) >= cfg.min_paths) & (n >= 2))
+    if (echoes.rank > 0).any():  # later echoes: one path may bring several echoes
+        by_path = np.zeros((count, int(echoes.path.max()) + 1), dtype=np.bool_)
+        by_path[lab, echoes.path[e_idx]] = True
+        n_paths = by_path.sum(axis=1)
+    else:  # first echoes only: one echo per path
+        n_paths = member.sum(axis=1)
+    cand = np.flatnonzero((n_paths >= cfg.min_paths) & (n >= 2))
     if cand.shape[0] == 0:
         return [], []
     # (cluster, echo) pairs, by cluster then echo: the rows of each candidate
@@ -466,8 +470,6 @@ def extract_psc(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[Extra
     lines = _run(echoes, ring, cfg, keep=False)
     assert isinstance(lines, tuple)
     if cfg.corner_radius_m > 0.0:
-        drop = corner_lines(lines, cfg.corner_radius_m)
-        if cfg.corner_one_wall:
-            drop |= corner_lines_one_wall(lines, cfg.corner_radius_m)
+        drop = corner_phantoms(lines, cfg.corner_radius_m, cfg.corner_one_wall)
         return [ln for ln, d in zip(lines, drop, strict=True) if not d]
     return list(lines)

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.config.extraction import TRConfig
-from sonard.extraction.corners import corner_lines, corner_lines_one_wall
+from sonard.extraction.corners import corner_phantoms
 from sonard.extraction.echoes import EchoSet
 from sonard.extraction.endpoints import segment_endpoints
 from sonard.extraction.types import ExtractedLine
@@ -531,8 +531,7 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         lines.append(ExtractedLine("tr", line, cov, p1, p2, paths))
     if cfg.corner_radius_m > 0.0 and len(lines) >= 2:
         # addition (not in 4.3.2): corner phantoms, as in PSC (sonard.extraction.corners)
-        drop = corner_lines(lines, cfg.corner_radius_m)
-        drop |= corner_lines_one_wall(lines, cfg.corner_radius_m)
+        drop = corner_phantoms(lines, cfg.corner_radius_m)
         lines = [ln for ln, d in zip(lines, drop, strict=True) if not d]
     return lines
 
