@@ -356,7 +356,7 @@ class FaultAssessor:
         perceptual = {int(i) for i in np.flatnonzero(self.tracker.declared)}
         unassessed = [
             i for i in range(self.count)
-            if ev.informative[i] < fc.min_rows and i not in perceptual
+            if ev.informative[i] < ev.need[i] and i not in perceptual
         ]
         return perceptual, unassessed, events
 

@@ -78,7 +78,7 @@ class SensorTracker:
         """Fold in one cycle; returns (newly declared, newly reintegrated) sensors."""
         cfg = self.cfg
         llr = ev.llr
-        assessed = ev.informative >= cfg.min_rows
+        assessed = ev.informative >= ev.need
         strong = assessed & (llr >= 0.75 * cfg.cycle_llr_max)
         good = assessed & (llr < 0.0)
         self.window[self.k % cfg.intermittent_window] = np.where(strong, 1, np.where(good, -1, 0))

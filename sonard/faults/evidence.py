@@ -66,6 +66,7 @@ class CycleEvidence:
     own_expected: BoolArray  # (N,) the model or a neighbour expects it to hear one
     direct_d: FloatArray  # (N,) its direct reading (NaN: silent)
     ratios: FloatArray  # (N,) median received/transmitted length ratio over its cross pairs
+    need: IntArray  # (N,) informative pairs needed for a verdict this cycle
 
 
 def real_len_to_tof(
@@ -217,8 +218,7 @@ class EvidenceRows:
         def verdicts(keep_rows: BoolArray) -> tuple[IntArray, IntArray, IntArray]:
             # per (owner, pair): the error code is bad; one agreeing independent overlap or
             # the model's agreement is good (7.5's reasoning: one agreeing reference
-            # suffices); else the model's disagreement is bad; without a model, a heard
-            # reading that all (≥ 3) overlapping references contradict is bad
+            # suffices); else the model's disagreement is bad
             kc = keep_rows & corr_row
             kr = keep_rows & (cats >= 0)
             cc = np.bincount(op[kr] * NCAT + cats[kr], minlength=nop * NCAT).reshape(nop, NCAT)
@@ -232,8 +232,9 @@ class EvidenceRows:
             err = srcs[:, 0] > 0
             good = ~err & ((nb_ok > 0) | (sim_ok > 0))
             bad_p = err | (~good & (sim_bad > 0))
-            if sim is None:
-                bad_p |= ~good & (srcs[:, 2] >= 3)
+            # without a model the overlaps only confirm: neighbours legitimately disagree
+            # (partly overlapping cones, specular surfaces: 16 % of a real ring's sensor
+            # cycles looked faulty when their disagreement counted), so it is not evidence
             inf_p = good | bad_p
             ni = np.bincount(owner_op, inf_p, minlength=n).astype(np.int64)
             nb = np.bincount(owner_op, bad_p, minlength=n).astype(np.int64)
@@ -249,7 +250,14 @@ class EvidenceRows:
         ni2, nb2, cc = verdicts(keep)
         llr = nb2 * self.l_bad + (ni2 - nb2) * self.l_good
         cap = cfg.cycle_llr_max
-        llr = np.where(ni2 >= cfg.min_rows, np.clip(llr, -cap, cap), 0.0)
+        # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
+        # needs only as many
+        listened_pairs = (st[sp] != UNHEARD) & available[self.sim_order]
+        need = np.minimum(
+            cfg.min_rows, np.bincount(owner_op, listened_pairs, minlength=n)
+        ).astype(np.int64)
+        need = np.maximum(need, 1)
+        llr = np.where(ni2 >= need, np.clip(llr, -cap, cap), 0.0)
         cats_counted = np.zeros((n, NCAT), dtype=np.int64)
         np.add.at(cats_counted, owner_op, cc)
         own_heard = np.zeros(n, dtype=np.bool_)
@@ -283,4 +291,6 @@ class EvidenceRows:
             mid2 = starts + cnt // 2
             med = 0.5 * (v[np.minimum(mid, v.size - 1)] + v[np.minimum(mid2, v.size - 1)])
             ratios = np.where(has, med, np.nan)
-        return CycleEvidence(ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios)
+        return CycleEvidence(
+            ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios, need
+        )
