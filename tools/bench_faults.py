@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import sys
 import time
 from dataclasses import dataclass
@@ -134,6 +135,10 @@ def run_case(
     return Run(scene, noise, kind, sensor, declared_at, diag_kind, size, fa, clean), timing
 
 
+def _case(c: tuple[str, float, str | None, int, int, int]) -> tuple[Run, list[float]]:
+    return run_case(*c)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--positions", type=int, default=6)
@@ -143,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", default="standing,driving,slam,corridor")
     ap.add_argument("--kinds", default=",".join(f[0] for f in FAULTS))
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (timing: use 1)")
     args = ap.parse_args(argv)
     scenes = [s for s in args.scenes.split(",") if s]
     kinds = [f for f in FAULTS if f[0] in args.kinds.split(",")]
@@ -152,27 +158,29 @@ def main(argv: list[str] | None = None) -> int:
     runs: list[Run] = []
     timing: list[float] = []
     t0 = time.monotonic()
+    cases: list[tuple[str, float, str | None, int, int, int]] = []
     for scene in scenes:
         for noise in (1.0, 2.0):
             for rep in range(args.clean_runs):
-                r, tm = run_case(scene, noise, None, args.cycles * 2, 0, 100 + rep)
-                runs.append(r)
-                timing += tm
+                cases.append((scene, noise, None, args.cycles * 2, 0, 100 + rep))
             for kind, param, _, _ in kinds:
                 for j, pos in enumerate(positions):
-                    spec = f"{pos}:{kind}:{param}"
-                    r, tm = run_case(scene, noise, spec, args.cycles, args.onset, 1 + j)
-                    runs.append(r)
-                    timing += tm
-                    if not args.quiet:
-                        lat = None if r.declared_at is None else r.declared_at - args.onset + 1
-                        print(
-                            f"{scene:<9} noise×{noise:.0f} {spec:<22} declared "
-                            f"{'-' if lat is None else lat:>3}  as {r.diag_kind or '-':<14}"
-                            f" size {r.size if r.size is not None else '-'!s:<8} "
-                            f"false alarms {r.false_alarms}",
-                            file=sys.stderr,
-                        )
+                    cases.append(
+                        (scene, noise, f"{pos}:{kind}:{param}", args.cycles, args.onset, 1 + j)
+                    )
+    with multiprocessing.Pool(args.jobs) as pool:
+        for r, tm in pool.imap(_case, cases):
+            runs.append(r)
+            timing += tm
+            if not args.quiet and r.kind != "none":
+                lat = None if r.declared_at is None else r.declared_at - args.onset + 1
+                print(
+                    f"{r.scene:<9} noise×{r.noise:.0f} {r.sensor:>2}:{r.kind:<14} declared "
+                    f"{'-' if lat is None else lat:>3}  as {r.diag_kind or '-':<14}"
+                    f" size {r.size if r.size is not None else '-'!s:<8} "
+                    f"false alarms {r.false_alarms}",
+                    file=sys.stderr, flush=True,
+                )
     per_kind: dict[str, dict[str, float | int | None]] = {}
     all_met = True
     print(f"{'kind':<14} {'runs':>5} {'rate':>6} {'in goal':>8} {'kind ok':>8} {'size ok':>8} "

@@ -16,23 +16,24 @@ from sonard.config.base import Section
 class FaultsConfig(Section):
     enabled: bool = True  # perceptual assessment (7.3–7.5); board and link checks always run
     alpha_m: Annotated[float, Field(gt=0.0)] = 0.1  # f(x) = exp(−(x/α)²), 7.3
-    threshold: Annotated[float, Field(ge=0.0, le=1.0)] = 1.0 / 42.0  # tf, 7.5 (informative)
+    # tf of 7.5 as published; unset: 1/(ms + mn) from the geometry's row counts (1/42)
+    threshold: Annotated[float, Field(ge=0.0, le=1.0)] | None = None
     blind_sector_max: Annotated[int, Field(ge=1)] = 2  # wider blind sectors are critical
     arc_points: Annotated[int, Field(ge=2, le=64)] = 11  # np line elements per arc (7.4)
     sigma_rho_m: Annotated[float, Field(gt=0.0)] = 0.02  # σρ of a line element (eq. 7.2)
     consistency_m: Annotated[float, Field(gt=0.0)] = 0.15  # both directions agree (7.3)
     # --- decisions on evidence (beyond the text, docs/faults.md) ---
     agree_m: Annotated[float, Field(gt=0.0)] = 0.12  # a row agrees when |difference| ≤ this
-    p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.1  # P(row disagrees | healthy)
-    p_faulty: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.9  # P(row disagrees | faulty)
+    p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.1  # P(a pair's verdict is bad | healthy)
+    p_faulty: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.9  # P(a pair's verdict is bad | faulty)
     cycle_llr_max: Annotated[float, Field(gt=0.0)] = 4.0  # evidence of one cycle is capped
     cusum_drift: Annotated[float, Field(ge=0.0)] = 0.5  # subtracted per cycle (CUSUM reference)
     declare_llr: Annotated[float, Field(gt=0.0)] = 10.0  # CUSUM level that declares a fault
     clear_llr: Annotated[float, Field(gt=0.0)] = 12.0  # sustained recovery that reintegrates
     expect_max_m: Annotated[float, Field(gt=0.0)] = 1.6  # a missing echo counts nearer (map)
     expect_max_slam_m: Annotated[float, Field(gt=0.0)] = 1.2  # … with a SLAM / laser model
-    sure_margin_deg: Annotated[float, Field(ge=0.0, lt=15.0)] = 4.0  # cone narrowed by 2×
-    min_rows: Annotated[int, Field(ge=1)] = 2  # informative rows needed for a cycle's verdict
+    sure_margin_deg: Annotated[float, Field(ge=0.0, lt=15.0)] = 4.0  # pessimistic model: cone narrowed by 2×
+    min_rows: Annotated[int, Field(ge=1)] = 2  # informative pairs for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them
-    path_availability_min: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02  # see docs
+    path_availability_min: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02  # a neighbour order heard less: ignored

@@ -321,6 +321,8 @@ class FaultAssessor:
         else:
             self._history.clear()
         res = confidences(self.rows, self.arcs, real, sim, fc.alpha_m, fc.sigma_rho_m)
+        if fc.threshold is not None:
+            res = replace(res, tf=np.full(self.count, fc.threshold))
         self.last = res
         confidence.update(
             simulation=_r(res.cs), neighborhood=_r(res.cn), overall=_r(res.co),
