@@ -32,8 +32,8 @@ class FaultsConfig(Section):
     clear_llr: Annotated[float, Field(gt=0.0)] = 12.0  # sustained recovery that reintegrates
     expect_max_m: Annotated[float, Field(gt=0.0)] = 1.6  # a missing echo counts nearer (map)
     expect_max_slam_m: Annotated[float, Field(gt=0.0)] = 1.2  # … with a SLAM / laser model
-    sure_margin_deg: Annotated[float, Field(ge=0.0, lt=15.0)] = 4.0  # pessimistic model: cone narrowed by 2×
+    sure_margin_deg: Annotated[float, Field(ge=0.0, lt=15.0)] = 4.0  # cone narrowed by 2× (missing)
     min_rows: Annotated[int, Field(ge=1)] = 2  # informative pairs for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them
-    path_availability_min: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02  # a neighbour order heard less: ignored
+    path_availability_min: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02  # heard less: ignored
