@@ -16,11 +16,27 @@ is moved rigidly so that its first pose is the first corrected pose):
 - ms per scan (the result record's ``timing_ms.total``) median and p99, and the replay's wall
   time. Timing figures are noisy on a shared machine; accuracy figures are not.
 
-Prints a table, then as the last line one JSON object: ``{"logs": {name: {"ate_rms_m",
+The sonar recordings (``--sonar scitos,pioneer``; ``--sonar ""`` for none): the SCITOS G5
+table through ``sonard import ranges`` with ``config/scitos.toml`` and the Pioneer 3-DX bag
+through ``sonard import rosbag`` with ``config/pioneer3dx.toml``, replayed without a map.
+These sensors are taken as healthy; scored from the result records:
+
+- lines per cycle (PSC, TR) and cycles with at least one line;
+- line stability from cycle to cycle: the share of a cycle's lines that match a line of the
+  same method in the previous cycle (ρ within 0.10 m, θ within 10°, the previous line moved
+  into the current robot frame by the odometry when there is any), and the median |Δρ|, |Δθ|
+  of those matches;
+- the fault assessment's false alarms: for each sensor the share of cycles in which the
+  result record's ``confidence.faulty`` lists it; ``faulty_share_max`` is the worst sensor,
+  ``faulty_any_share`` the share of cycles with any sensor declared faulty; goal: no sensor
+  faulty in more than 1 % of cycles;
+- whether the replay finished (it must never fail on them).
+
+Prints tables, then as the last line one JSON object: ``{"logs": {name: {"ate_rms_m",
 "ate_max_m", "odom_ate_rms_m", "odom_ate_max_m", "lost", "lost_after_10", "map_segments",
-"ms_per_scan_median", "ms_per_scan_p99", "cycles"}}, "goals": …}``. The goals (issue #12):
-sonard's ATE RMS at most a third of the odometry's, no cycle lost after the first ten, p99
-≤ 50 ms per scan.
+"ms_per_scan_median", "ms_per_scan_p99", "cycles"}}, "sonar": {name: {…}}, "goals": …}``.
+The CARMEN goals (issue #12): sonard's ATE RMS at most a third of the odometry's, no cycle
+lost after the first ten, p99 ≤ 50 ms per scan.
 """
 
 from __future__ import annotations
@@ -155,12 +171,137 @@ def run_carmen(name: str, log: Path, work: Path, config: Path, odom: str, limit:
     return score_carmen(cycles, truth, results, map_file, wall)
 
 
+SONAR = {
+    "scitos": ("ranges", "scitos-g5-24sonar.csv", "scitos.toml"),
+    "pioneer": ("rosbag", "pioneer3dx-corridor/short_corredor_fast_250822.bag", "pioneer3dx.toml"),
+}
+MATCH_RHO_M = 0.10
+MATCH_THETA_RAD = math.radians(10.0)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _moved(lines: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Lines (ρ, θ) (K, 2) of the previous robot frame in the current one, the robot having
+    moved by d = (dx, dy, dθ) in the previous frame; ρ ≥ 0 kept by flipping the normal."""
+    rho = lines[:, 0] - (d[0] * np.cos(lines[:, 1]) + d[1] * np.sin(lines[:, 1]))
+    th = lines[:, 1] - d[2]
+    flip = rho < 0.0
+    return np.stack([np.abs(rho), _wrap(np.where(flip, th + math.pi, th))], axis=1)
+
+
+def line_stability(res: list[dict[str, Any]], odom: list[dict[str, Any] | None]) -> dict[str, Any]:
+    """Share of lines matching a line of the previous cycle (module doc) and match errors."""
+    matched = total = 0
+    drho: list[float] = []
+    dth: list[float] = []
+    for k in range(1, len(res)):
+        d = np.zeros(3)
+        a, b = odom[k - 1], odom[k]
+        if a is not None and b is not None:
+            c, s_ = math.cos(a["theta_rad"]), math.sin(a["theta_rad"])
+            dx, dy = b["x_m"] - a["x_m"], b["y_m"] - a["y_m"]
+            d = np.array([c * dx + s_ * dy, -s_ * dx + c * dy,
+                          float(_wrap(np.array(b["theta_rad"] - a["theta_rad"])))])
+        for method in ("psc", "tr"):
+            cur = np.array([[ln["rho_m"], ln["theta_rad"]] for ln in res[k]["lines"]
+                            if ln["method"] == method]).reshape(-1, 2)
+            prev = np.array([[ln["rho_m"], ln["theta_rad"]] for ln in res[k - 1]["lines"]
+                             if ln["method"] == method]).reshape(-1, 2)
+            total += cur.shape[0]
+            if cur.shape[0] == 0 or prev.shape[0] == 0:
+                continue
+            p = _moved(prev, d)
+            er = np.abs(cur[:, None, 0] - p[None, :, 0])
+            et = np.abs(_wrap(cur[:, None, 1] - p[None, :, 1]))
+            ok = (er <= MATCH_RHO_M) & (et <= MATCH_THETA_RAD)
+            cost = np.where(ok, er / MATCH_RHO_M + et / MATCH_THETA_RAD, np.inf)
+            best = np.argmin(cost, axis=1)
+            hit = np.isfinite(cost[np.arange(cur.shape[0]), best])
+            matched += int(hit.sum())
+            drho.extend(er[np.arange(cur.shape[0]), best][hit].tolist())
+            dth.extend(et[np.arange(cur.shape[0]), best][hit].tolist())
+    return {
+        "stable_share": matched / total if total else math.nan,
+        "match_drho_median_m": float(np.median(drho)) if drho else math.nan,
+        "match_dtheta_median_deg": math.degrees(float(np.median(dth))) if dth else math.nan,
+    }
+
+
+def score_sonar(cycles: Path, results: Path, sensors: int, ok: bool, wall_s: float,
+                why: str) -> dict[str, Any]:
+    cyc = read_jsonl(cycles)
+    res = read_jsonl(results) if results.is_file() else []
+    n = len(res)
+    out: dict[str, Any] = {"cycles_imported": len(cyc), "cycles": n, "replay_ok": ok,
+                           "replay_wall_s": round(wall_s, 1)}
+    if not ok:
+        out["replay_error"] = why
+    if n == 0:
+        return out
+    per = [len(r["lines"]) for r in res]
+    by_method = {m: sum(1 for r in res for ln in r["lines"] if ln["method"] == m) / n
+                 for m in ("psc", "tr")}
+    faulty = np.zeros((n, sensors), dtype=bool)
+    assessed = 0
+    for k, r in enumerate(res):
+        conf = r.get("confidence") or {}
+        if conf:
+            assessed += 1
+        for s_ in conf.get("faulty", []) or []:
+            if 0 <= int(s_) < sensors:
+                faulty[k, int(s_)] = True
+    share = faulty.mean(axis=0)
+    ms = np.array([r["timing_ms"]["total"] for r in res])
+    out.update({
+        "lines_per_cycle": float(np.mean(per)),
+        "lines_per_cycle_psc": by_method["psc"],
+        "lines_per_cycle_tr": by_method["tr"],
+        "cycles_with_lines_share": float(np.mean(np.array(per) > 0)),
+        **line_stability(res, [c.get("odom") for c in cyc[:n]]),
+        "assessed_cycles": assessed,
+        "faulty_share_max": float(share.max()),
+        "faulty_share_max_sensor": int(share.argmax()),
+        "faulty_any_share": float(faulty.any(axis=1).mean()),
+        "ms_per_cycle_median": float(np.median(ms)),
+        "ms_per_cycle_p99": float(np.percentile(ms, 99)),
+    })
+    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}
+
+
+def run_sonar(name: str, data: Path, work: Path, limit: int, quiet: bool) -> dict[str, Any]:
+    kind, rel, conf = SONAR[name]
+    config = ROOT / "config" / conf
+    cycles, results = work / f"{name}.jsonl", work / f"{name}-results.jsonl"
+    sonard("import", kind, data / rel, "--config", config, "--out", cycles, quiet=quiet)
+    if limit:
+        lines = cycles.read_text().splitlines(keepends=True)[: limit + 1]
+        cycles.write_text("".join(lines))
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    t0 = time.monotonic()
+    r = subprocess.run(
+        [sys.executable, "-m", "sonard", "replay", str(cycles), "--config", str(config),
+         "--out", str(results)], capture_output=True, text=True, cwd=ROOT, env=env, check=False,
+    )
+    wall = time.monotonic() - t0
+    if not quiet and r.stderr:
+        sys.stderr.write(r.stderr)
+    from sonard.config import load_config
+
+    count = load_config(config).sensors.sensor_count
+    why = r.stderr.strip().splitlines()[-1] if r.returncode != 0 and r.stderr.strip() else ""
+    return score_sonar(cycles, results, count, r.returncode == 0, wall, why)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=default_data_dir())
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "carmen.toml")
     ap.add_argument("--logs", default=",".join(CARMEN_LOGS), help="CARMEN logs: aces,intel")
     ap.add_argument("--odom", choices=("chained", "logged"), default="chained")
+    ap.add_argument("--sonar", default=",".join(SONAR), help="sonar recordings: scitos,pioneer")
     ap.add_argument("--cycles", type=int, default=0, help="only the first N scans (0: all)")
     ap.add_argument("--keep", type=Path, help="keep imported files, results and maps here")
     ap.add_argument("--quiet", action="store_true", help="no replay summaries on stderr")
@@ -171,6 +312,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps({"logs": {}, "skipped": f"no data at {args.data}"}))
         return 0
     names = [n.strip() for n in args.logs.split(",") if n.strip()]
+    sonar_names = [n.strip() for n in args.sonar.split(",") if n.strip()]
+    bad_sonar = [n for n in sonar_names if n not in SONAR]
+    if bad_sonar:
+        raise SystemExit(f"bench_real: unknown sonar recording {bad_sonar[0]!r} "
+                         f"(known: {', '.join(SONAR)})")
     unknown = [n for n in names if n not in CARMEN_LOGS]
     if unknown:
         known = ", ".join(CARMEN_LOGS)
@@ -186,6 +332,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 continue
             scores[name] = run_carmen(name, log, work, args.config, args.odom, args.cycles,
                                       args.quiet)
+        sonar: dict[str, dict[str, Any]] = {}
+        for name in sonar_names:
+            if not (args.data / SONAR[name][1]).is_file():
+                print(f"bench_real: {args.data / SONAR[name][1]} absent, skipped", file=sys.stderr)
+                continue
+            sonar[name] = run_sonar(name, args.data, work, args.cycles, args.quiet)
     print(f"CARMEN logs, odometry {args.odom}, config {args.config.name}, SLAM without a map "
           "(ATE: position error, first pose aligned)")
     head = (f"{'log':<7}{'scans':>6}{'odom RMS':>10}{'odom max':>10}{'ATE RMS':>9}"
@@ -198,7 +350,23 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{s.ate_rms_m:>9.2f}{s.ate_max_m:>9.2f}{ratio:>7.2f}{s.lost:>6}"
               f"{s.lost_after_10:>8}{s.map_segments:>6}{s.ms_per_scan_median:>8.1f}"
               f"{s.ms_per_scan_p99:>8.1f}{s.replay_wall_s:>8.1f}")
-    goals = {
+    print()
+    print("Sonar recordings (sensors taken as healthy), no map: lines per cycle, line "
+          "stability, fault false alarms")
+    print(f"{'rec':<8}{'cycles':>7}{'lines/c':>8}{'psc/c':>7}{'tr/c':>7}{'with':>6}"
+          f"{'stable':>7}{'dρ cm':>7}{'dθ °':>6}{'faulty max':>11}{'any':>7}{'ms p99':>8}"
+          f"{'ok':>4}")
+    for name, q in sonar.items():
+        if "lines_per_cycle" not in q:
+            print(f"{name:<8}{q['cycles']:>7}  replay ok: {q['replay_ok']}")
+            continue
+        print(f"{name:<8}{q['cycles']:>7}{q['lines_per_cycle']:>8.2f}"
+              f"{q['lines_per_cycle_psc']:>7.2f}{q['lines_per_cycle_tr']:>7.2f}"
+              f"{q['cycles_with_lines_share']:>6.2f}{q['stable_share']:>7.2f}"
+              f"{100 * q['match_drho_median_m']:>7.1f}{q['match_dtheta_median_deg']:>6.1f}"
+              f"{q['faulty_share_max']:>11.3f}{q['faulty_any_share']:>7.3f}"
+              f"{q['ms_per_cycle_p99']:>8.1f}{'yes' if q['replay_ok'] else 'NO':>4}")
+    goals: dict[str, dict[str, bool]] = {
         name: {
             "ate_third_of_odom": bool(s.ate_rms_m <= s.odom_ate_rms_m / 3.0),
             "none_lost_after_10": s.lost_after_10 == 0,
@@ -206,8 +374,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         }
         for name, s in scores.items()
     }
+    for name, q in sonar.items():
+        goals[name] = {
+            "replay_ok": bool(q["replay_ok"]),
+            "faulty_le_1pct": bool(q.get("faulty_share_max", 1.0) <= 0.01),
+        }
     print(json.dumps({"odom": args.odom, "logs": {n: s.as_dict() for n, s in scores.items()},
-                      "goals": goals}))
+                      "sonar": sonar, "goals": goals}))
     return 0
 
 

@@ -82,7 +82,9 @@ async def start(cfg: Path, out: Path, *extra: str) -> asyncio.subprocess.Process
 
 
 def lines(path: Path) -> list[dict[str, object]]:
-    return [json.loads(x) for x in path.read_text(encoding="utf-8").splitlines() if x.strip()]
+    """The cycles of a recorded file (its header record, format 2, left out)."""
+    recs = [json.loads(x) for x in path.read_text(encoding="utf-8").splitlines() if x.strip()]
+    return [r for r in recs if "header" not in r]
 
 
 async def test_records_every_intact_frame_and_nothing_else(tmp_path: Path, dev: PtyDevice) -> None:

@@ -49,3 +49,19 @@ def test_ate_of_a_heading_error_at_the_start() -> None:
     rms, mx = b.ate(est, ref)
     assert mx == pytest.approx(e[10])
     assert rms == pytest.approx(float(np.sqrt(np.mean(e**2))))
+
+
+def test_line_stability_follows_the_odometry() -> None:
+    """A wall x = 2 (ρ 2, θ 0) seen from a robot that then drives 0.5 m forward and turns
+    0.1 rad is at ρ 1.5, θ −0.1 in the new frame: it matches; a line 1 m off does not."""
+    b = _bench()
+    wall = {"method": "tr", "rho_m": 2.0, "theta_rad": 0.0}
+    seen = {"method": "tr", "rho_m": 1.5, "theta_rad": -0.1}
+    far = {"method": "tr", "rho_m": 2.5, "theta_rad": -0.1}
+    res = [{"lines": [wall]}, {"lines": [seen, far]}]
+    odom = [{"x_m": 0.0, "y_m": 0.0, "theta_rad": 0.0},
+            {"x_m": 0.5, "y_m": 0.0, "theta_rad": 0.1}]
+    s = b.line_stability(res, odom)
+    assert s["stable_share"] == pytest.approx(0.5)
+    assert s["match_drho_median_m"] == pytest.approx(0.0, abs=1e-9)
+    assert b.line_stability(res, [None, None])["stable_share"] == pytest.approx(0.0)
