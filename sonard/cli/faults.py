@@ -74,6 +74,40 @@ def add_parser(sub: Any) -> None:
     tail.add_argument("-n", "--lines", type=int, default=10)
     tail.add_argument("-f", "--follow", action="store_true")
     tail.add_argument("--interval", type=float, default=0.2, help=argparse.SUPPRESS)
+    _add_prune(sp)
+
+
+def _add_prune(sp: Any) -> None:
+    """``sonard faults prune``: retention (sonard/faultlog/retention.py)."""
+    pr = sp.add_parser("prune", help="delete or archive entries older than the retention age")
+    pr.add_argument("--db", help="fault database (default: daemon.fault_db of --config)")
+    pr.add_argument("--config", help="sonard configuration file (daemon.fault_retention_days)")
+    pr.add_argument("--older-than-days", type=float,
+                    help="retention age (default: daemon.fault_retention_days of --config)")
+    pr.add_argument("--archive", help="append the pruned entries to this JSON Lines file")
+    pr.add_argument("--dry-run", action="store_true", help="count only, change nothing")
+    pr.set_defaults(handler=_prune)
+
+
+def _prune(args: argparse.Namespace) -> int:
+    from sonard.faultlog.retention import prune
+
+    cfg = load_config(args.config) if args.config else None
+    days = args.older_than_days
+    if days is None and cfg is not None and cfg.daemon.fault_retention_days > 0:
+        days = cfg.daemon.fault_retention_days
+    if days is None or days <= 0 or days != days:
+        raise ConfigError(args.config or "--older-than-days", "daemon.fault_retention_days",
+                          "no retention age: give --older-than-days D (> 0) or set the key")
+    path = args.db or (resolve_fault_db(cfg.daemon.fault_db)[0] if cfg else None)
+    if path is None:
+        raise ConfigError("--db", "daemon.fault_db", "give --db or --config")
+    r = prune(path, days * 86400.0, archive=args.archive, dry_run=args.dry_run)
+    verb = "would prune" if args.dry_run else "pruned"
+    print(f"{path}: {verb} {r.pruned} entries older than {days:g} days"
+          + (f" (archived to {args.archive})" if args.archive and not args.dry_run else "")
+          + f"; kept {r.held} old entries of active faults; {r.remaining} remain")
+    return 0
 
 
 def _iso(t: float) -> str:

@@ -13,6 +13,9 @@ from sonard.config.base import Section
 class DaemonConfig(Section):
     robot_id: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$")] = "robot"
     fault_db: str = "/var/lib/sonard/faults.sqlite3"
+    # sonard faults prune deletes entries older than this (days; 0: keep everything);
+    # an entry of a still active fault is never pruned
+    fault_retention_days: Annotated[float, Field(ge=0.0)] = 0.0
     cycle_period_s: Annotated[float, Field(gt=0.0, le=10.0)] = 0.25
     status_period_s: Annotated[float, Field(gt=0.0)] = 1.0
     map_period_s: Annotated[float, Field(gt=0.0)] = 1.0

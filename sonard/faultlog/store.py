@@ -90,7 +90,10 @@ def resolve_fault_db(configured: str) -> tuple[Path, str | None]:
     for c in candidates:
         if _writable_dir(c.parent):
             return c, f"fault database {p} is not writable; using {c} instead"
-    raise ConfigError(configured, "daemon.fault_db", "not writable, and no fallback is writable")
+    tried = ", ".join(str(c) for c in candidates)
+    raise ConfigError(
+        configured, "daemon.fault_db", f"not writable, and no fallback is writable (tried {tried})"
+    )
 
 
 class FaultLog:
