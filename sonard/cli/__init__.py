@@ -70,13 +70,19 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for _, module in SUBCOMMANDS:
         importlib.import_module(f"sonard.cli.{module}").add_parser(sub)
+    from sonard.cli.help import document
+
+    document(parser)
     return parser
 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from sonard.cli.help import rename_old_options
+
     parser = build_parser()
-    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
+    argv = rename_old_options(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(_join_negative_values(argv))
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT

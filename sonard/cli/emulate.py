@@ -44,7 +44,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--cycles", type=int, help="stop after N cycles (default: run until killed)")
     p.add_argument("--no-zenoh", action="store_true", help="do not publish odometry on Zenoh")
     p.add_argument(
-        "--zenoh-connect",
+        "--connect",
+        dest="zenoh_connect",
         help="comma-separated endpoints to connect to (default: the config's zenoh.listen "
         "and zenoh.connect, where the daemon listens); the emulator itself listens nowhere",
     )

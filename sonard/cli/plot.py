@@ -29,7 +29,8 @@ def add_parser(sub: Any) -> None:
     m.add_argument("results", metavar="RESULTS.jsonl", help="result records of sonard replay")
     m.add_argument("--map-out", dest="map_out", default=None, help="map written by the run")
     m.add_argument("--map", default=None, help="prior map drawn for comparison")
-    m.add_argument("--cycles", default=None, help="recorded cycles for the odometry track")
+    m.add_argument("--cycles-file", dest="cycles", default=None,
+                   help="recorded cycles for the odometry track (was --cycles)")
     m.add_argument("--out", default=None, help="figure file (default RESULTS.png)")
     m.set_defaults(handler=run, plot_run="map")
     s = kinds.add_parser("scan", help="one recorded dual scan: fused points, EDKF walls, "

@@ -35,7 +35,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--extractor", default=None, help="comma-separated: psc,tr,laser")
     p.add_argument("--skip-bad", action="store_true", help="skip and count bad input lines")
     p.add_argument(
-        "--reset-pose", metavar="X,Y,TH", help="initial pose (m, m, rad) instead of the config's"
+        "--pose", dest="reset_pose", metavar="X,Y,TH",  # was --reset-pose
+        help="initial pose (m, m, rad) instead of the config's",
     )
     p.add_argument("--no-localize", action="store_true", help="extraction only")
     p.add_argument("--quiet", action="store_true", help="no progress or summary")
@@ -57,7 +58,7 @@ def _parse_pose(text: str) -> Pose2:
     try:
         x, y, th = (float(v) for v in text.split(","))
     except ValueError:
-        raise SonardError(f"--reset-pose: '{text}' is not X,Y,THETA") from None
+        raise SonardError(f"--pose: '{text}' is not X,Y,THETA") from None
     return Pose2(x, y, th)
 
 

@@ -31,7 +31,27 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--robot-id", help="robot id of the key prefix (default from --config)")
     p.add_argument("--json", action="store_true", help="print the JSON only")
     p.add_argument("-n", "--count", type=int, default=0, help="stop after N samples")
+    p.add_argument(
+        "--wait-s",
+        type=float,
+        default=5.0,
+        help="report on stderr when nothing arrived after this many seconds (default 5; "
+        "watch keeps waiting)",
+    )
     p.set_defaults(handler=run)
+
+
+def _no_publisher(session: Any, endpoints: list[str], selectors: list[str], wait: float) -> str:
+    """The stderr line when nothing arrived after ``wait`` s: is anybody at the endpoint?"""
+    peers: list[Any] = []
+    with contextlib.suppress(Exception):
+        peers = list(session.info.peers_zid()) + list(session.info.routers_zid())
+    where = ", ".join(endpoints)
+    if not peers:
+        why = f"nothing answers at {where} (is sonard run listening there?)"
+    else:
+        why = f"connected to {where}, but nobody publishes {' '.join(selectors)} (robot id?)"
+    return f"sonard watch: no publisher after {wait:g} s: {why}; still waiting"
 
 
 def _selectors(keys: Keys, names: list[str]) -> list[str]:
@@ -59,13 +79,16 @@ async def _watch(args: argparse.Namespace) -> int:
         or (list(cfg.zenoh.listen) if cfg is not None else ["tcp/127.0.0.1:7447"]),
         config_file=cfg.zenoh.config_file if cfg is not None else "",
     )
+    selectors = _selectors(keys, args.keys)
+    print(f"sonard watch: connecting to {', '.join(zc.connect)}; keys {' '.join(selectors)}",
+          file=sys.stderr, flush=True)
     session = open_session(zc)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, stop.set)
     seen = 0
-    subs = [Subscription(session, sel).open() for sel in _selectors(keys, args.keys)]
+    subs = [Subscription(session, sel).open() for sel in selectors]
     queue: asyncio.Queue[tuple[str, bytes]] = asyncio.Queue()
 
     async def pump(sub: Subscription) -> None:
@@ -74,10 +97,20 @@ async def _watch(args: argparse.Namespace) -> int:
 
     pumps = [asyncio.create_task(pump(s)) for s in subs]
     stopper = asyncio.create_task(stop.wait())
+    reported = False
     try:
         while not stop.is_set():
             getter = asyncio.create_task(queue.get())
-            done, _ = await asyncio.wait({getter, stopper}, return_when=asyncio.FIRST_COMPLETED)
+            wait = None if seen or reported or args.wait_s <= 0 else args.wait_s
+            done, _ = await asyncio.wait(
+                {getter, stopper}, timeout=wait, return_when=asyncio.FIRST_COMPLETED
+            )
+            if not done:  # nothing yet after --wait-s
+                getter.cancel()
+                reported = True
+                print(_no_publisher(session, zc.connect, selectors, args.wait_s),
+                      file=sys.stderr, flush=True)
+                continue
             if getter not in done:
                 getter.cancel()
                 break
