@@ -60,6 +60,11 @@ HELP: dict[str, tuple[str, tuple[str, ...]]] = {
             "--out one.jsonl",
         ),
     ),
+    "sim-dualscan": (
+        "Simulate the Song & Tang dual scanner (and camera) over a scene into a recorded "
+        "dual-scan file.",
+        ("sonard sim-dualscan rectangular --out scans.jsonl --noise large --seed 2",),
+    ),
     "emulate": (
         "Emulate the DSP board: write serial frames of a simulated drive to a pseudo-terminal "
         "or serial device (and its odometry on Zenoh) for a daemon to read.",

@@ -111,7 +111,8 @@ def _check_help(path: str, text: str) -> None:
     description = rest.split("\n\n")[0]
     assert description, path
     assert not description.startswith(("positional", "options")), path
-    assert "examples:\n  sonard " + path.split()[0] in text, path
+    hint = f"{path}: give it examples in HELP of sonard/cli/help.py"
+    assert "examples:\n  sonard " + path.split()[0] in text, hint
 
 
 def test_every_subcommand_help_has_a_description_and_an_example(
