@@ -2,8 +2,8 @@
 fresh venv, runs ``sonard sim``, ``sonard replay`` and ``sonard run`` from outside the source
 tree; no deprecation warning on build, install or import; the daemon never imports matplotlib.
 
-The dependencies' wheels are downloaded once into ``.venv/wheelhouse`` (kept between runs);
-the fresh venv installs from there without an index.
+The dependencies' wheels are downloaded once into ``~/.cache/sonard/wheelhouse`` (kept between
+runs and clones, like pip's own cache); the fresh venv installs from there without an index.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-WHEELHOUSE = ROOT / ".venv" / "wheelhouse"
+CACHE = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+WHEELHOUSE = CACHE / "sonard" / "wheelhouse"
 pytestmark = pytest.mark.timeout(900)
 
 
