@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -98,10 +98,18 @@ class StoredTarget:
     rho: float
     theta: float
     cov: FloatArray
+    seg: FloatArray = field(init=False)  # the chosen extent projected onto the line, (2, 2)
+    line: MapLine = field(init=False)  # the target as a map segment
 
-    def segment(self) -> FloatArray:
-        """The chosen extent projected onto the line, (2, 2)."""
-        return Line(self.rho, self.theta).project(self.mark.extent)
+    def __post_init__(self) -> None:
+        seg = Line(self.rho, self.theta).project(self.mark.extent)
+        lm = self.mark
+        object.__setattr__(self, "seg", seg)
+        object.__setattr__(self, "line", MapLine(
+            id=lm.id, rho=self.rho, theta=self.theta, cov=self.cov,
+            p1=(float(seg[0, 0]), float(seg[0, 1])), p2=(float(seg[1, 0]), float(seg[1, 1])),
+            observations=lm.observations, methods=lm.methods, first_t=lm.first_t,
+            last_t=lm.last_t, ext=lm.ends))
 
 
 def segment_distances(pos: FloatArray, seg: FloatArray) -> FloatArray:
@@ -195,6 +203,7 @@ class CoupledSlam(Localizer):
         self._marks: list[Landmark] = []  # the targets in the state, in state order
         self._stored: list[StoredTarget] = []  # the targets marginalised out (far away)
         self._stored_seg: FloatArray | None = None  # their segments (n, 2, 2), cached
+        self._lines_cache: tuple[tuple[bytes, bytes, tuple[int, ...]], list[MapLine]] | None = None
         self._pool: list[MapLine] = []
         self._next_id = 0
         self._last_maintain: float | None = None
@@ -232,20 +241,18 @@ class CoupledSlam(Localizer):
     def map_lines(self) -> list[MapLine]:
         """All targets, in the state and stored, as map segments (marginal covariance,
         robust extent)."""
-        return self._active_lines() + [self._stored_line(st) for st in self._stored]
-
-    @staticmethod
-    def _stored_line(st: StoredTarget) -> MapLine:
-        seg = st.segment()
-        lm = st.mark
-        return MapLine(id=lm.id, rho=st.rho, theta=st.theta, cov=st.cov.copy(),
-                       p1=(float(seg[0, 0]), float(seg[0, 1])),
-                       p2=(float(seg[1, 0]), float(seg[1, 1])),
-                       observations=lm.observations, methods=lm.methods, first_t=lm.first_t,
-                       last_t=lm.last_t, ext=lm.ends)
+        return self._active_lines() + [st.line for st in self._stored]
 
     def _active_lines(self) -> list[MapLine]:
-        """The targets in the state as map segments."""
+        """The targets in the state as map segments (cached until the state changes)."""
+        o = self._o
+        key = (self._ekf.x.tobytes(), np.diagonal(self._ekf.p)[o:].tobytes(),
+               tuple(id(lm) for lm in self._marks))
+        if self._lines_cache is None or self._lines_cache[0] != key:
+            self._lines_cache = (key, self._compute_active_lines())
+        return list(self._lines_cache[1])
+
+    def _compute_active_lines(self) -> list[MapLine]:
         n = len(self._marks)
         if n == 0:
             return []
@@ -357,7 +364,16 @@ class CoupledSlam(Localizer):
             if not d2 <= self.cfg.gate_chi2:
                 continue
             out.append(Match(m.line_index, j, m.z, m.z_pred, h, r, d2))
-        return jointly_compatible(out, p, self.cfg)
+        if len(out) < 2:
+            return out
+        # the joint test on the states the matches measure (H is zero elsewhere): exact, and
+        # its cost follows the matches, not the state size
+        idx = np.array(sorted({*range(self._o)} | {self._o + 2 * m.target_index + d
+                                                   for m in out for d in (0, 1)}))
+        sub = [replace(m, h=m.h[:, idx]) for m in out]
+        kept = {(m.line_index, m.target_index)
+                for m in jointly_compatible(sub, p[np.ix_(idx, idx)], self.cfg)}
+        return [m for m in out if (m.line_index, m.target_index) in kept]
 
     def _normalize(self) -> None:
         """Target lines back to ρ ≥ 0, θ in (−π, π]; a flip negates that ρ's row and column."""
@@ -416,7 +432,7 @@ class CoupledSlam(Localizer):
 
     def _stored_segments(self) -> FloatArray:
         if self._stored_seg is None:
-            self._stored_seg = np.array([st.segment() for st in self._stored],
+            self._stored_seg = np.array([st.seg for st in self._stored],
                                         dtype=np.float64).reshape(-1, 2, 2)
         return self._stored_seg
 
@@ -428,7 +444,7 @@ class CoupledSlam(Localizer):
         cfg = self.mapping
         d = segment_distances(self._ekf.x[:2].copy(), self._stored_segments())
         near = np.flatnonzero(d <= cfg.active_radius_m + cfg.active_hysteresis_m)
-        return [self._stored_line(self._stored[k]) for k in near.tolist()]
+        return [self._stored[k].line for k in near.tolist()]
 
     def _window(self) -> None:
         """Keep the targets near the robot in the state, the others in the stored map.
@@ -628,6 +644,7 @@ class CoupledSlam(Localizer):
         now = self._last_t if t is None else t
         if now is None:
             return
+        since = -math.inf if self._last_maintain is None else self._last_maintain
         self._last_maintain = now
         cfg = self.mapping
         self._pool = [c for c in self._pool if now - c.last_t <= cfg.candidate_ttl_s]
@@ -636,8 +653,9 @@ class CoupledSlam(Localizer):
         if cfg.corner_phantoms:
             rule = self._corner_rule()
             lines = self._active_lines()
+            # a target not seen since the last consolidation was judged then already
             gone = [k for k, m in enumerate(lines) if m.length <= rule.max_length_m
-                    and is_corner_phantom(m, lines, rule)]
+                    and m.last_t >= since and is_corner_phantom(m, lines, rule)]
             for k in reversed(gone):
                 self._remove(k)
 
