@@ -25,11 +25,13 @@ from sonard.faults.events import FaultEvent
 from sonard.geometry.lines import Line
 from sonard.geometry.pose import Pose2
 from sonard.localization import Localizer
+from sonard.localization.relocalise import direct_ranges
 from sonard.localization.slam import CoupledSlam
 from sonard.localization.types import PoseEstimate
 from sonard.mapping.global_map import GlobalMap
 from sonard.mapping.types import MapTarget
 from sonard.maps.model import LineMap
+from sonard.sim.environment import Environment
 
 # lines of these methods feed the EKF and the map; PSC and TR see the same walls, so only
 # one sonar method is used for the pose to keep the measurements independent
@@ -100,7 +102,10 @@ class CycleProcessor:
             self.coupled = CoupledSlam(cfg.localization, cfg.mapping, ring=self.ring)
             self.localizer = self.coupled
         else:
-            self.localizer = Localizer(cfg.localization, ring=self.ring) if localize else None
+            env = Environment.from_map(prior_map) if prior_map is not None else None
+            self.localizer = (
+                Localizer(cfg.localization, ring=self.ring, environment=env) if localize else None
+            )
             self.global_map = GlobalMap(cfg.mapping) if build_map else None
         self.excluded: NDArray[np.bool_] = np.zeros(self.ring.count, dtype=np.bool_)
         self.pose_methods = tuple(m for m in POSE_METHODS if m in self.methods)[:1]
@@ -129,6 +134,15 @@ class CycleProcessor:
             self.localizer.reset(pose)
             self._pose_set = True
 
+    def relocalise(self) -> bool:
+        """Find the pose from the prior map in the next cycles (docs/localization.md,
+        *Relocalisation*); False without a prior map (SLAM has no map to search)."""
+        if self.localizer is None or self._prior_targets is None:
+            return False
+        self.localizer.relocalise()
+        self._pose_set = True
+        return True
+
     def process(
         self,
         cycle: Cycle,
@@ -148,10 +162,16 @@ class CycleProcessor:
         estimate = None
         if self.localizer is not None:
             start = odom if odom is not None else cycle.odom
+            if not self._pose_set and self.cfg.localization.relocalise_at_start:
+                self.relocalise()
             if not self._pose_set and start is not None:
                 # recorded odometry is world-aligned at the start (interfaces.md 3)
                 self.reset_pose(start)
             used = [ln for ln in lines if ln.method in self.pose_methods and not ln.pseudo]
+            if self.localizer.relocalising:  # its echo score wants the direct echoes
+                self.localizer.give_ranges(
+                    direct_ranges(self.ring, cycle.tx, cycle.rx, cycle.tof_us)
+                )
             # coupled SLAM matches against, updates and extends its own targets in step()
             estimate = self.localizer.step(
                 cycle.t,

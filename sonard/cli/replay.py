@@ -38,6 +38,10 @@ def add_parser(sub: Any) -> None:
         "--pose", dest="reset_pose", metavar="X,Y,TH",  # was --reset-pose
         help="initial pose (m, m, rad) instead of the config's",
     )
+    p.add_argument(
+        "--relocalise", action="store_true",
+        help="no initial pose: find it from the --map first (docs/localization.md)",
+    )
     p.add_argument("--no-localize", action="store_true", help="extraction only")
     p.add_argument("--quiet", action="store_true", help="no progress or summary")
     p.set_defaults(handler=run)
@@ -131,8 +135,12 @@ def run(args: argparse.Namespace) -> int:
         raise CycleFileError(args.cycles, None, "", "no such file")
     _warn_geometry(args.cycles, args.config, cfg)
     proc = CycleProcessor(cfg, prior, methods, localize=not args.no_localize)
+    if args.relocalise and args.reset_pose:
+        raise SonardError("--relocalise and --reset-pose exclude each other")
     if args.reset_pose:
         proc.reset_pose(_parse_pose(args.reset_pose))
+    if args.relocalise and not proc.relocalise():
+        raise SonardError("--relocalise needs a prior map (--map) and localisation")
     out = open(args.out, "w", encoding="utf-8") if args.out else None  # noqa: SIM115
     errors: list[CycleFileError] = []
     progress = _Progress(None if args.quiet else _count_lines(args.cycles), sys.stderr)
@@ -186,6 +194,15 @@ def run(args: argparse.Namespace) -> int:
                 "(corrections the filter applies to the odometry)",
                 file=sys.stderr,
             )
+        rel = proc.localizer.last_relocalised if proc.localizer is not None else None
+        if rel is not None:
+            print(
+                f"  relocalised after {rel.cycles} cycles at ({rel.pose.x:.3f} m, "
+                f"{rel.pose.y:.3f} m, {math.degrees(rel.pose.theta):.1f}°)",
+                file=sys.stderr,
+            )
+        elif args.relocalise:
+            print("  not relocalised: no unambiguous pose found", file=sys.stderr)
         print(f"  fault entries: {len(faults)}"
               + (f", faulty at the end: {proc.assessor.declared}" if faults else ""),
               file=sys.stderr)

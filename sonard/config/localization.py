@@ -58,4 +58,22 @@ class LocalizationConfig(Section):
     overlap_margin_m: NonNegFloat = 0.3  # allowed gap between projected segment and target
     lost_nis_per_dof: PosFloat = 3.0  # lost when the smoothed NIS per dof exceeds this
     nis_smoothing: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2  # EMA weight of a cycle
+    # relocalisation (global localisation against the map, docs/localization.md)
+    relocalise_at_start: bool = False  # find the pose from the map first, not initial_pose
+    relocalise_when_lost: bool = True  # start a relocalisation when the lost flag is raised
+    reloc_pair_angle_rad: PosFloat = 0.5  # two lines of a hypothesis pair differ this much
+    reloc_angle_tol_rad: PosFloat = 0.14  # θ tolerance of a line against a target (8°)
+    reloc_rho_tol_m: PosFloat = 0.05  # ρ tolerance of a line against a target
+    reloc_miss_share: Annotated[float, Field(ge=0.0, le=1.0)] = 0.4  # of the lines unexplained
+    reloc_confirm_cycles: Annotated[int, Field(ge=1)] = 3  # cycles the same best pose
+    reloc_min_lines: Annotated[int, Field(ge=2)] = 6  # lines the best pose explains
+    reloc_margin: PosFloat = 3.0  # score ahead of every rival pose (lines, echoes)
+    reloc_distinct_m: PosFloat = 0.25  # rival poses differ by this much in position …
+    reloc_distinct_rad: PosFloat = 0.17  # … or in heading
+    reloc_expect_m: NonNegFloat = 1.0  # a wall this close on its normal must be seen …
+    reloc_miss_weight: NonNegFloat = 2.0  # … or costs a pose this many explained lines
+    reloc_echo_hypotheses: Annotated[int, Field(ge=1)] = 12  # best poses scored by echoes
+    reloc_echo_cycles: Annotated[int, Field(ge=1)] = 3  # cycles of echoes they are scored on
+    reloc_echo_weight: NonNegFloat = 2.0  # per sensor: weight of the echo confidence (7.3)
+    reloc_window_cycles: Annotated[int, Field(ge=1)] = 10  # cycles of lines in the local scan
     eig_floor: PosFloat = 1e-12  # smallest eigenvalue a covariance keeps (guard)

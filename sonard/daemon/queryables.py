@@ -130,7 +130,10 @@ def q_faults(st: DaemonState, params: dict[str, str], body: bytes | None) -> Any
 
 def q_pose_reset(st: DaemonState, params: dict[str, str], body: bytes | None) -> Any:
     """``get sonard/<id>/pose/reset`` with a JSON body {"x_m", "y_m", "theta_rad"} or the
-    same as selector parameters: restart the filter at that world pose."""
+    same as selector parameters: restart the filter at that world pose. With no pose (no
+    body or ``{}``, no parameters): relocalise against the prior map."""
+    if not (body or b"").strip(b" \t\r\n{}") and not params:
+        return _relocalise(st)
     try:
         if body:
             parse_params("pose/reset", params, {})
@@ -152,3 +155,15 @@ def q_pose_reset(st: DaemonState, params: dict[str, str], body: bytes | None) ->
     loop.call_soon_threadsafe(lambda: loop.run_in_executor(st.executor, proc.reset_pose, pose))
     log.info("pose reset requested", extra=pose_record(pose))
     return {"ok": True, "pose": pose_record(pose)}
+
+
+def _relocalise(st: DaemonState) -> Any:
+    assert st.processor is not None
+    proc = st.processor
+    if proc.prior is None or proc.localizer is None:
+        raise BadQuery("pose/reset: no pose given and no prior map to relocalise against")
+    loop = st.loop
+    assert loop is not None
+    loop.call_soon_threadsafe(lambda: loop.run_in_executor(st.executor, proc.relocalise))
+    log.info("relocalisation requested")
+    return {"ok": True, "relocalising": True}

@@ -26,8 +26,10 @@ from sonard.localization.ekf import PoseEKF
 from sonard.localization.matching import Match, jointly_compatible, match_lines, stack
 from sonard.localization.measurement import TargetArrays, residual
 from sonard.localization.motion import deskew, rotated
+from sonard.localization.relocalise import Relocalised, Relocaliser
 from sonard.localization.types import PoseEstimate
 from sonard.mapping.types import MapTarget
+from sonard.sim.environment import Environment
 
 FloatArray = NDArray[np.float64]
 TargetsProvider = Callable[[], Sequence[MapTarget]]
@@ -60,13 +62,16 @@ class Localizer:
         *,
         ring: SensorRing | None = None,
         fire_offsets_s: Sequence[float] | None = None,
+        environment: Environment | None = None,
     ) -> None:
         """``ring``: the sensor ring; with it each line is also deskewed for the translation
         while the groups fire (:mod:`sonard.localization.motion`) and the number of groups is
         the ring's 2·neighbors + 2. ``fire_offsets_s[s]``: firing time of sensor s after the
-        cycle start (default: (s mod groups)·``firing_slot_s``)."""
+        cycle start (default: (s mod groups)·``firing_slot_s``). ``environment``: the prior
+        map's walls (reflectivities) for the relocalisation's echo model."""
         self.cfg = cfg
         self._provider = targets_provider
+        self._environment = environment
         self._ring = ring
         if fire_offsets_s is not None:
             self._fire: FloatArray | None = np.asarray(fire_offsets_s, dtype=np.float64)
@@ -103,6 +108,38 @@ class Localizer:
         # (lines given to the last step, their deskewed versions): the map gets the same ones
         self._deskew_cache: tuple[tuple[ExtractedLine, ...], list[ExtractedLine]] = ((), [])
         self.last_matches: list[Match] = []
+        self._reloc: Relocaliser | None = None
+        self._ranges: FloatArray | None = None
+        self.last_relocalised: Relocalised | None = None  # the last relocalisation's result
+        if cfg.relocalise_at_start:
+            self.relocalise()
+
+    def give_ranges(self, ranges: FloatArray | None) -> None:
+        """The coming cycle's first direct echo per sensor (m, NaN: none;
+        :func:`~sonard.localization.relocalise.direct_ranges`), for the relocalisation's echo
+        score; used by the next :meth:`step` only."""
+        self._ranges = ranges
+
+    @property
+    def relocalising(self) -> bool:
+        """Whether a global localisation is running (:meth:`relocalise`)."""
+        return self._reloc is not None
+
+    def relocalise(self) -> None:
+        """Forget the pose and find it again from the map (relocalise.py) in the next cycles;
+        until then every estimate is ``lost``. An explicit :meth:`reset` ends it."""
+        ring = self._ring
+        direct = None
+        if ring is not None:
+            direct = replace(ring, neighbors=0)
+        clearance = 0.2 if ring is None else 0.8 * float(
+            min(math.hypot(m.x, m.y) for m in ring.mounts)
+        )
+        fire = None
+        if ring is not None:
+            fire = np.array([self._fire_offset(k) for k in range(ring.count)])
+        self._reloc = Relocaliser(self.cfg, clearance, ring=direct, fire_offsets_s=fire,
+                                  environment=self._environment)
 
     def _calibrated_noise_scale(self) -> float:
         return self.cfg.odom_calibrated_noise_scale
@@ -135,6 +172,7 @@ class Localizer:
         p[:3, :3] = p3
         p[3:, 3:] = rest_p
         self._ekf = PoseEKF(np.concatenate([pose.as_array(), rest_x]), p, self.cfg.eig_floor)
+        self._reloc = None
         self._starve_since = None
         self._nis_ema = 0.0
         self.last_matches = []
@@ -267,11 +305,46 @@ class Localizer:
         """One cycle: prediction from ``odom``, matching of ``lines``, update.
 
         ``targets`` defaults to the provider given at construction (none: prediction only).
+        While relocalising (:meth:`relocalise`, or lost with ``relocalise_when_lost``) the
+        lines go to the relocaliser instead; the estimate is ``lost`` until it succeeds.
         """
         lines = self._begin(t, odom, lines)
         if targets is None:
             targets = self._provider() if self._provider is not None else ()
+        if self._reloc is not None:
+            ranges, self._ranges = self._ranges, None
+            return self._relocalise_step(odom, lines, targets, ranges)
+        est = self._track(t, lines, targets)
+        if est.lost and self.cfg.relocalise_when_lost and targets and all(
+            tg.cov is None for tg in targets
+        ):
+            self.relocalise()  # from the next cycle on, against a prior map only
+        return est
 
+    def _relocalise_step(
+        self,
+        odom: Pose2 | None,
+        lines: Sequence[ExtractedLine],
+        targets: Sequence[MapTarget],
+        ranges: FloatArray | None,
+    ) -> PoseEstimate:
+        reloc = self._reloc
+        assert reloc is not None
+        vel = self._last_u / self._last_dt if self._last_dt > 0.0 else None  # 0 after a jump
+        found = reloc.step(odom, lines, TargetArrays.from_targets(targets), ranges, vel) if (
+            targets
+        ) else None
+        self.last_matches = []
+        if found is None:
+            return PoseEstimate(self.pose, self.cov, lost=True)
+        self.reset(found.pose, found.cov)
+        self.last_relocalised = found
+        return PoseEstimate(self.pose, self.cov, lost=False)
+
+    def _track(
+        self, t: float, lines: Sequence[ExtractedLine], targets: Sequence[MapTarget]
+    ) -> PoseEstimate:
+        """Matching against ``targets`` and the update (5.3)."""
         matches: list[Match] = []
         nis = 0.0
         if lines and targets:

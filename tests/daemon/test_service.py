@@ -210,6 +210,9 @@ async def test_faults_logged_published_and_queryable(
             query_json, client, keys.pose_reset + "?x_m=1.5;y_m=-2;theta_rad=0.5"
         )
         assert reset == [{"ok": True, "pose": {"x_m": 1.5, "y_m": -2.0, "theta_rad": 0.5}}]
+        # no pose: relocalise, which needs a prior map (this daemon builds its own)
+        again = await asyncio.to_thread(query_json, client, keys.pose_reset)
+        assert "no prior map" in again[0]["error"]
         m = await asyncio.to_thread(query_json, client, keys.map)
         assert m[0]["frame"] == "world"
     finally:

@@ -76,7 +76,8 @@ def quick_observe(
 def test_covariance_stays_spd_over_random_steps(plant_name: str) -> None:
     """10,000 random steps: motions, noisy and wrong lines, extreme covariances, resets."""
     rng = np.random.default_rng(2026)
-    cfg = LocalizationConfig(plant=plant_name, initial_std=(0.02, 0.02, 0.01), lost_after_s=1.0)
+    cfg = LocalizationConfig(plant=plant_name, initial_std=(0.02, 0.02, 0.01), lost_after_s=1.0,
+                             relocalise_when_lost=False)  # the filter alone
     loc = Localizer(cfg)
     truth = Pose2(0.5, 0.3, 0.0)
     odom = Pose2(0.0, 0.0, 0.0)

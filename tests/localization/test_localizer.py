@@ -127,7 +127,10 @@ def test_odometry_jump_is_not_motion() -> None:
 
 
 def test_lost_after_no_matches_and_recovery() -> None:
-    cfg = LocalizationConfig(initial_pose=TRUE.as_array().tolist(), lost_after_s=1.0)
+    # the flag itself (relocalise_when_lost would take over once lost: test_relocalise.py)
+    cfg = LocalizationConfig(
+        initial_pose=TRUE.as_array().tolist(), lost_after_s=1.0, relocalise_when_lost=False
+    )
     loc = Localizer(cfg)
     rng = np.random.default_rng(8)
     good = [observe(t, TRUE, rng) for t in CORNER]
@@ -161,7 +164,8 @@ def test_nothing_to_match_is_not_lost() -> None:
 def test_lost_when_innovation_stays_high() -> None:
     """Lines noisier than their covariance claims keep the NIS high: the pose is lost."""
     cfg = LocalizationConfig(
-        initial_pose=TRUE.as_array().tolist(), lost_nis_per_dof=3.0, gate_chi2=500.0
+        initial_pose=TRUE.as_array().tolist(), lost_nis_per_dof=3.0, gate_chi2=500.0,
+        relocalise_when_lost=False,
     )
     loc = Localizer(cfg)
     rng = np.random.default_rng(9)

@@ -73,6 +73,28 @@ def test_replay_with_prior_map_tracks_the_truth(
     assert len(built.segments) > 0
 
 
+def test_replay_relocalise_finds_the_pose_without_an_initial_one(
+    drive: tuple[Path, Path, Path], tmp_path: Path
+) -> None:
+    """``--relocalise``: the pose comes from the map; lost until then, on the truth after."""
+    cycles, truth, prior = drive
+    out = tmp_path / "res.jsonl"
+    r = sonard("replay", str(cycles), "--config", XR, "--map", str(prior), "--relocalise",
+               "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "relocalised after" in r.stderr
+    records = [json.loads(x) for x in out.read_text().splitlines()]
+    lost = [rec["pose"]["lost"] for rec in records]
+    first = lost.index(False)
+    assert 0 < first <= 10
+    assert all(lost[:first])
+    errs = _errors(out, truth)
+    assert max(errs[first:]) < 0.15
+    bad = sonard("replay", str(cycles), "--config", XR, "--relocalise")
+    assert bad.returncode == 2
+    assert "--relocalise needs a prior map" in bad.stderr
+
+
 def test_replay_extractor_choice_and_bad_choice(
     drive: tuple[Path, Path, Path], tmp_path: Path
 ) -> None:

@@ -1,0 +1,446 @@
+"""Global localisation against a line map: relocalisation without a usable pose (issue #14).
+
+Chapter 5 tracks a known pose; it says nothing about finding one. sonard does it by
+hypothesis generation and tracking (docs/localization.md, *Relocalisation*):
+
+1. **hypotheses from line pairs**: two extracted lines whose normals differ by at least
+   ``reloc_pair_angle_rad`` fix a pose when matched to two map targets at the same angle to
+   each other: the heading from one normal, Φ = θ'_a − θ_i, the position from the two
+   measurement equations of eq. 5.38 solved for (X, Y), n'_a·(X, Y) = ρ'_a − ρ_i and
+   n'_b·(X, Y) = ρ'_b − ρ_j (θ', ρ' the target oriented so that its normal points away from
+   the robot, as the measured one does). Every ordered pair of targets in both orientations
+   is tried, all at once (numpy);
+2. **scored by all lines**: a candidate is kept when every line of the cycle (all but one
+   from four lines on) is explained by a target at that pose (ρ, θ within tolerance, the
+   segments overlapping, the facing side right) and the pose is free (``clearance_m`` from
+   every wall, inside the map's extent);
+3. **confirmed over cycles**: each kept candidate becomes a track, a pose EKF of its own
+   moved by the odometry (plant model) and updated with the matches of each cycle through
+   the ordinary gates (5.3.1, joint compatibility). A track that leaves more than
+   ``reloc_miss_share`` of its lines unexplained dies. The best track is taken when it is
+   ``reloc_confirm_cycles`` old, has matched at least ``reloc_min_lines`` lines on two
+   non-parallel walls, and every other track (further than ``reloc_distinct_m`` /
+   ``reloc_distinct_rad``) has explained fewer lines than it over the cycles they both
+   lived, by ``reloc_margin_lines``.
+
+Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.localization import LocalizationConfig
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import wrap_angles
+from sonard.geometry.pose import Pose2
+from sonard.geometry.ring import SensorRing
+from sonard.localization.ekf import PoseEKF
+from sonard.localization.matching import jointly_compatible, match_lines, stack
+from sonard.localization.measurement import TargetArrays, residual
+from sonard.sim.acoustics import Radiation, shortest_distances, simulate_echoes
+from sonard.sim.environment import Environment
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+MAX_PAIRS = 60  # line pairs of the local scan that make hypotheses
+CHUNK = 512  # hypotheses scored at once (memory)
+ECHO_ALPHA_M = 0.1  # α of the simulation-based confidence f(x) = exp(−(x/α)²) (7.3)
+OVERLAP_MARGIN_M = 0.15  # segment overlap tolerance of a candidate's explanation
+
+
+@dataclass(frozen=True, slots=True)
+class Relocalised:
+    """A confirmed pose with its covariance, after ``cycles`` cycles of relocalisation."""
+
+    pose: Pose2
+    cov: FloatArray
+    cycles: int
+    hypotheses: int
+
+
+def _oriented(ta: TargetArrays) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Each target in both orientations: ρ' (2M,), θ' (2M,), target index (2M,)."""
+    rho = np.concatenate([ta.rho, -ta.rho])
+    th = wrap_angles(np.concatenate([ta.theta, ta.theta + math.pi]))
+    idx = np.concatenate([np.arange(ta.size), np.arange(ta.size)])
+    return rho, th, idx
+
+
+def free_poses(xy: FloatArray, ta: TargetArrays, clearance_m: float) -> BoolArray:
+    """Positions (K, 2) inside the targets' extent and at least ``clearance_m`` from all."""
+    ends = np.concatenate([ta.p1, ta.p2])
+    lo, hi = ends.min(axis=0), ends.max(axis=0)
+    ok: BoolArray = np.all((xy > lo) & (xy < hi), axis=1)
+    ab = ta.p2 - ta.p1  # (M, 2)
+    ll = np.maximum(np.einsum("mc,mc->m", ab, ab), 1e-12)
+    rel = xy[:, None, :] - ta.p1[None, :, :]  # (K, M, 2)
+    t = np.clip(np.einsum("kmc,mc->km", rel, ab) / ll, 0.0, 1.0)
+    gap = rel - t[..., None] * ab[None, :, :]
+    ok &= np.hypot(gap[..., 0], gap[..., 1]).min(axis=1, initial=np.inf) >= clearance_m
+    return ok
+
+
+def explained(
+    poses: FloatArray,
+    z: FloatArray,
+    ends: FloatArray,
+    ta: TargetArrays,
+    rho_tol: float,
+    theta_tol: float,
+) -> tuple[BoolArray, BoolArray]:
+    """(K, N): whether line n (robot frame z (N, 2), segment ``ends`` (N, 2, 2)) is explained
+    at pose k (K, 3) by some target: ρ and θ within tolerance, facing side right (eq. 5.38
+    with ρ̂ > 0), the segment overlapping the target's; and (K, M): whether target m explains
+    some line."""
+    rho_o, th_o, idx = _oriented(ta)
+    c, s = np.cos(th_o), np.sin(th_o)
+    x, y, phi = poses[:, 0:1], poses[:, 1:2], poses[:, 2:3]
+    rho_hat = rho_o[None, :] - x * c[None, :] - y * s[None, :]  # (K, 2M)
+    th_hat = th_o[None, :] - phi  # (K, 2M)
+    drho = np.abs(z[None, :, None, 0] - rho_hat[:, None, :])  # (K, N, 2M)
+    dth = np.abs(wrap_angles(z[None, :, None, 1] - th_hat[:, None, :]))
+    ok = (rho_hat[:, None, :] > 0.0) & (drho <= rho_tol) & (dth <= theta_tol)
+    # overlap along the target direction (the segment moved to the world frame)
+    cp, sp = np.cos(poses[:, 2])[:, None, None], np.sin(poses[:, 2])[:, None, None]
+    ex, ey = ends[None, ..., 0], ends[None, ..., 1]  # (1, N, 2)
+    wx = poses[:, None, None, 0] + cp * ex - sp * ey  # (K, N, 2)
+    wy = poses[:, None, None, 1] + sp * ex + cp * ey
+    d = np.stack([-np.sin(ta.theta), np.cos(ta.theta)], axis=1)[idx]  # (2M, 2)
+    te = wx[..., None] * d[:, 0] + wy[..., None] * d[:, 1]  # (K, N, 2, 2M)
+    t1 = np.einsum("mc,mc->m", ta.p1[idx], d)
+    t2 = np.einsum("mc,mc->m", ta.p2[idx], d)
+    lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
+    ok &= te.max(axis=2) >= lo - OVERLAP_MARGIN_M
+    ok &= te.min(axis=2) <= hi + OVERLAP_MARGIN_M
+    lines_ok: BoolArray = np.asarray(ok.any(axis=2), dtype=np.bool_)
+    seen = np.asarray(ok.any(axis=1), dtype=np.bool_)  # (K, 2M)
+    targets_ok: BoolArray = seen[:, : ta.size] | seen[:, ta.size :]
+    return lines_ok, targets_ok
+
+
+def expected(poses: FloatArray, ta: TargetArrays, reach_m: float, inset_m: float) -> BoolArray:
+    """(K, M): targets a ring at pose k cannot miss: the foot of the perpendicular from the
+    robot lies on the segment (``inset_m`` inside its ends) within ``reach_m``, and no other
+    target crosses the way to it (a specular wall echoes along its normal)."""
+    d = np.stack([-np.sin(ta.theta), np.cos(ta.theta)], axis=1)  # (M, 2)
+    nrm = np.stack([np.cos(ta.theta), np.sin(ta.theta)], axis=1)
+    xy = poses[:, None, :2]  # (K, 1, 2)
+    dist = ta.rho[None, :] - poses[:, :2] @ nrm.T  # (K, M) signed, positive: origin side
+    foot = xy + dist[..., None] * nrm[None, :, :]  # (K, M, 2)
+    t = np.einsum("kmc,mc->km", foot, d)
+    t1, t2 = np.einsum("mc,mc->m", ta.p1, d), np.einsum("mc,mc->m", ta.p2, d)
+    lo, hi = np.minimum(t1, t2) + inset_m, np.maximum(t1, t2) - inset_m
+    ok = (np.abs(dist) <= reach_m) & (np.abs(dist) > 0.05) & (t >= lo) & (t <= hi)
+    # occlusion: the way robot → foot (K, M) crossed by target j (strictly inside both)
+    a0 = np.broadcast_to(xy, foot.shape)[:, :, None, :]  # (K, M, 1, 2)
+    a1 = foot[:, :, None, :]
+    b0, b1 = ta.p1[None, None, :, :], ta.p2[None, None, :, :]  # (1, 1, M, 2)
+
+    def cross(u: FloatArray, v: FloatArray) -> FloatArray:
+        return np.asarray(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0], dtype=np.float64)
+
+    r, q = a1 - a0, b1 - b0
+    den = cross(r, q)
+    den = np.where(np.abs(den) < 1e-12, np.nan, den)
+    with np.errstate(invalid="ignore"):
+        ua = cross(b0 - a0, q) / den
+        ub = cross(b0 - a0, r) / den
+    hit = (ua > 1e-6) & (ua < 1.0 - 1e-3) & (ub >= 0.0) & (ub <= 1.0)
+    m = ta.size
+    hit[:, np.arange(m), np.arange(m)] = False
+    ok &= ~hit.any(axis=2)
+    out: BoolArray = ok
+    return out
+
+
+def pair_poses(
+    z: FloatArray, pairs: tuple[NDArray[np.int64], NDArray[np.int64]], ta: TargetArrays,
+    cfg: LocalizationConfig,
+) -> FloatArray:
+    """Poses (K, 3) from the line pairs (i, j) matched to every target pair (module doc, 1)."""
+    rho_o, th_o, idx = _oriented(ta)
+    m2 = rho_o.shape[0]
+    ii, jj = pairs
+    grid = np.meshgrid(np.arange(m2), np.arange(m2), indexing="ij")
+    a, b = grid[0].ravel(), grid[1].ravel()
+    distinct = idx[a] != idx[b]
+    a, b = a[distinct], b[distinct]
+    # (pairs, target pairs): the heading from each line, consistent within tolerance
+    phi_a = wrap_angles(th_o[a][None, :] - z[ii, 1][:, None])
+    phi_b = wrap_angles(th_o[b][None, :] - z[jj, 1][:, None])
+    dphi = wrap_angles(phi_b - phi_a)
+    pi_, ti = np.nonzero(np.abs(dphi) <= cfg.reloc_angle_tol_rad)
+    ta_, tb_ = a[ti], b[ti]
+    li, lj = ii[pi_], jj[pi_]
+    phi = wrap_angles(phi_a[pi_, ti] + 0.5 * dphi[pi_, ti])
+    # n'_a·X = ρ'_a − ρ_i, n'_b·X = ρ'_b − ρ_j (eq. 5.38 solved for the position)
+    ca, sa, cb, sb = np.cos(th_o[ta_]), np.sin(th_o[ta_]), np.cos(th_o[tb_]), np.sin(th_o[tb_])
+    ra, rb = rho_o[ta_] - z[li, 0], rho_o[tb_] - z[lj, 0]
+    det = ca * sb - sa * cb
+    good = np.abs(det) > math.sin(cfg.reloc_pair_angle_rad) * 0.8
+    det = np.where(good, det, 1.0)
+    x = (ra * sb - rb * sa) / det
+    y = (ca * rb - cb * ra) / det
+    out: FloatArray = np.stack([x, y, phi], axis=1)[good]
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class _Seen:
+    """A line of an earlier cycle and the odometry pose of that cycle."""
+
+    line: ExtractedLine
+    odom: Pose2
+
+
+def _moved(ln: ExtractedLine, rel: Pose2) -> tuple[float, float, FloatArray]:
+    """(ρ, θ, ends (2, 2)) of a line of frame ``rel`` in the current frame."""
+    line, _ = ln.line.to_world(rel)
+    ends = rel.to_world(np.array([ln.p1, ln.p2], dtype=np.float64))
+    return line.rho, line.theta, ends
+
+
+class Relocaliser:
+    """Global localisation over cycles (module doc); one instance per relocalisation.
+
+    The lines of the last ``reloc_window_cycles`` cycles are carried into the current robot
+    frame by the odometry (a local scan: a few decimetres of driving, within the match
+    tolerances even at 5 % and 3°/m drift), so hypotheses come from and are scored by the lines
+    of several cycles at once, and a hypothesis found late is judged on the same evidence as
+    one found early.
+    """
+
+    def __init__(
+        self,
+        cfg: LocalizationConfig,
+        clearance_m: float = 0.2,
+        *,
+        ring: SensorRing | None = None,
+        edge_db: float = -3.0,
+        fire_offsets_s: FloatArray | None = None,
+        environment: Environment | None = None,
+    ) -> None:
+        """``ring``: the sensor ring; with it the best poses by lines are also scored by the
+        cycle's direct echoes against the simulation model of 7.2 (:meth:`step`'s
+        ``ranges``). ``environment``: the map's walls with their reflectivities for that model
+        (default: built from the targets, reflectivity 1)."""
+        self.cfg = cfg
+        self.clearance_m = clearance_m
+        self._ring = ring
+        self._fire = fire_offsets_s  # firing time of each sensor after the cycle start
+        self._rad = Radiation.for_cone(0.5 * ring.cone, edge_db) if ring is not None else None
+        self._given_env = environment
+        self._env: tuple[int, Environment] | None = None
+        self._seen: list[list[_Seen]] = []
+        # (odometry, ranges, robot-frame velocity (vx, vy, ω)) of the window
+        self._echoes: list[tuple[Pose2, FloatArray, FloatArray]] = []
+        self._streak: list[Pose2] = []  # the best pose of consecutive cycles (current frame)
+        self._last_odom: Pose2 = Pose2(0.0, 0.0, 0.0)
+        self.cycles = 0
+        self.hypotheses = 0
+        self.best: Pose2 | None = None
+
+    def step(
+        self,
+        odom: Pose2 | None,
+        lines: Sequence[ExtractedLine],
+        ta: TargetArrays,
+        ranges: FloatArray | None = None,
+        velocity: FloatArray | None = None,
+    ) -> Relocalised | None:
+        """One cycle: ``odom`` the cycle's odometry pose (None: not known, the robot taken to
+        stand), ``lines`` the cycle's lines (robot frame), ``ta`` the map targets, ``ranges``
+        the first direct echo of each sensor (m, NaN: none; :func:`direct_ranges`),
+        ``velocity`` the robot-frame (vx, vy, ω) while the groups fired (None: standing)."""
+        self.cycles += 1
+        if odom is None:
+            odom = self._last_odom
+        moved = odom.relative_to(self._last_odom)
+        self._last_odom = odom
+        self._streak = [p.compose(moved) for p in self._streak]  # world poses driven on
+        self._seen.append([_Seen(ln, odom) for ln in lines if not ln.pseudo])
+        self._seen = self._seen[-self.cfg.reloc_window_cycles :]
+        if ranges is not None:
+            vel = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=np.float64)
+            self._echoes = [*self._echoes, (odom, ranges, vel)][-self.cfg.reloc_echo_cycles :]
+        local = [(s, odom.inverse().compose(s.odom)) for cyc in self._seen for s in cyc]
+        n = len(local)
+        if n < 2 or ta.size < 2:
+            return None
+        rows = [_moved(s.line, rel) for s, rel in local]
+        z = np.array([[r[0], r[1]] for r in rows])
+        ends = np.array([r[2] for r in rows])
+        newest = np.array([rel == Pose2(0.0, 0.0, 0.0) for _, rel in local])
+        ii, jj = np.triu_indices(n, 1)
+        sep = np.abs(wrap_angles(z[ii, 1] - z[jj, 1]))
+        keep = (sep >= self.cfg.reloc_pair_angle_rad) & (
+            sep <= math.pi - self.cfg.reloc_pair_angle_rad
+        )
+        ii, jj = ii[keep], jj[keep]
+        if ii.size == 0:
+            self._streak = []
+            return None
+        if ii.size > MAX_PAIRS:  # the longest lines carry the pose best
+            length = np.hypot(*(ends[:, 1] - ends[:, 0]).T)
+            order = np.argsort(-(length[ii] + length[jj]) - 10.0 * (newest[ii] | newest[jj]))
+            ii, jj = ii[order[:MAX_PAIRS]], jj[order[:MAX_PAIRS]]
+        poses = pair_poses(z, (ii, jj), ta, self.cfg)
+        if poses.shape[0]:
+            # many pairs give the same pose: one per 2 cm × 1°
+            key = np.round(poses / np.array([0.02, 0.02, math.radians(1.0)])).astype(np.int64)
+            _, first = np.unique(key, axis=0, return_index=True)
+            poses = poses[np.sort(first)]
+            poses = poses[free_poses(poses[:, :2], ta, self.clearance_m)]
+        self.hypotheses = int(poses.shape[0])
+        if poses.shape[0] == 0:
+            self._streak = []
+            return None
+        scored = [
+            self._score(poses[k : k + CHUNK], z, ends, ta)
+            for k in range(0, poses.shape[0], CHUNK)
+        ]
+        counts = np.concatenate([sc[0] for sc in scored])  # lines explained
+        score = np.concatenate([sc[1] for sc in scored])  # minus targets missed
+        if ranges is not None and self._ring is not None:
+            top = self._top(poses, score)
+            poses, counts = poses[top], counts[top]
+            back = [(e_odom.relative_to(odom), rng, vel) for e_odom, rng, vel in self._echoes]
+            score = score[top] + self.cfg.reloc_echo_weight * self._echo_score(poses, back, ta)
+        k_best = int(np.argmax(score))
+        best = poses[k_best]
+        bp = Pose2(float(best[0]), float(best[1]), float(best[2]))
+        self.best = bp
+        dist = np.hypot(poses[:, 0] - best[0], poses[:, 1] - best[1])
+        dth = np.abs(wrap_angles(poses[:, 2] - best[2]))
+        rival = (dist > self.cfg.reloc_distinct_m) | (dth > self.cfg.reloc_distinct_rad)
+        rival_s = float(score[rival].max(initial=-np.inf))
+        cfg = self.cfg
+        lines_n = int(counts[k_best])
+        clear = (
+            lines_n >= cfg.reloc_min_lines
+            and lines_n >= (1.0 - cfg.reloc_miss_share) * n
+            and float(score[k_best]) - rival_s >= cfg.reloc_margin
+        )
+        same = bool(self._streak) and not self._distinct(self._streak[-1], bp)
+        self._streak = (self._streak if same else []) + [bp] if clear else []
+        if len(self._streak) < cfg.reloc_confirm_cycles:
+            return None
+        return self._refine(bp, [s.line for s, rel in local if rel == Pose2(0.0, 0.0, 0.0)],
+                            ta, len(poses))
+
+    def _score(
+        self, poses: FloatArray, z: FloatArray, ends: FloatArray, ta: TargetArrays
+    ) -> tuple[NDArray[np.int64], FloatArray]:
+        """Lines explained; and the same minus ``reloc_miss_weight`` per target the pose
+        cannot miss that explains none of them."""
+        lines_ok, targets_ok = explained(
+            poses, z, ends, ta, self.cfg.reloc_rho_tol_m, self.cfg.reloc_angle_tol_rad
+        )
+        exp = expected(poses, ta, self.cfg.reloc_expect_m, 0.15)
+        missing = (exp & ~targets_ok).sum(axis=1)
+        count = lines_ok.sum(axis=1)
+        return count, count - self.cfg.reloc_miss_weight * missing
+
+    def _top(self, poses: FloatArray, score: FloatArray) -> NDArray[np.int64]:
+        """Indices of the ``reloc_echo_hypotheses`` best distinct poses (greedy)."""
+        order = np.argsort(-score, kind="stable")
+        out: list[int] = []
+        for k in order.tolist():
+            p = poses[k]
+            if all(
+                math.hypot(p[0] - poses[j][0], p[1] - poses[j][1]) > self.cfg.reloc_distinct_m
+                or abs(math.remainder(p[2] - poses[j][2], 2 * math.pi))
+                > self.cfg.reloc_distinct_rad
+                for j in out
+            ):
+                out.append(k)
+                if len(out) >= self.cfg.reloc_echo_hypotheses:
+                    break
+        return np.array(out, dtype=np.int64)
+
+    def _environment(self, ta: TargetArrays) -> Environment:
+        if self._given_env is not None:
+            return self._given_env
+        key = hash((ta.p1.tobytes(), ta.p2.tobytes()))
+        if self._env is None or self._env[0] != key:
+            segs = [((float(a[0]), float(a[1])), (float(b[0]), float(b[1])))
+                    for a, b in zip(ta.p1, ta.p2, strict=True)]
+            self._env = (key, Environment.from_segments(segs))
+        return self._env[1]
+
+    def _echo_score(
+        self,
+        poses: FloatArray,
+        window: Sequence[tuple[Pose2, FloatArray, FloatArray]],
+        ta: TargetArrays,
+    ) -> FloatArray:
+        """Mean over the window's cycles of Σ over the sensors of f(d − d_sim) − 1,
+        f(x) = exp(−(x/α)²) (7.3, α = 0.1 m): d the measured first direct echo, d_sim the
+        shortest detectable distance of the simulation model (7.2) at the pose moved back by
+        the odometry to that cycle and on by the velocity to each sensor's firing time
+        (``window``: (motion to that cycle, ranges, velocity)); no echo counts as
+        ``range_max``, as 7.3 draws it."""
+        ring = self._ring
+        assert ring is not None
+        env = self._environment(ta)
+        direct = ring.paths.tx == ring.paths.rx
+        out = np.zeros(poses.shape[0])
+        fire = self._fire if self._fire is not None else np.zeros(ring.count)
+        for rel, ranges, vel in window:
+            d = np.where(np.isfinite(ranges), ranges, ring.range_max)
+            step = fire[:, None] * vel[None, :]  # (N, 3) motion to each firing, robot frame
+            for k, p in enumerate(poses):
+                at = Pose2(float(p[0]), float(p[1]), float(p[2])).compose(rel)
+                c, s_ = math.cos(at.theta), math.sin(at.theta)
+                per_sensor = np.stack([
+                    at.x + c * step[:, 0] - s_ * step[:, 1],
+                    at.y + s_ * step[:, 0] + c * step[:, 1],
+                    at.theta + step[:, 2],
+                ], axis=1)
+                sim = shortest_distances(
+                    ring, simulate_echoes(ring, env, per_sensor, radiation=self._rad),
+                    fill=ring.range_max,
+                )[direct]
+                out[k] += float(np.sum(np.exp(-np.square((d - sim) / ECHO_ALPHA_M)) - 1.0))
+        return out / max(len(window), 1)
+
+    def _distinct(self, a: Pose2, b: Pose2) -> bool:
+        return (
+            math.hypot(a.x - b.x, a.y - b.y) > self.cfg.reloc_distinct_m
+            or abs(float(wrap_angles(np.array([a.theta - b.theta]))[0]))
+            > self.cfg.reloc_distinct_rad
+        )
+
+    def _refine(
+        self, pose: Pose2, lines: Sequence[ExtractedLine], ta: TargetArrays, k: int
+    ) -> Relocalised:
+        """The confirmed pose updated with this cycle's matches (5.47–5.49) from a prior as
+        wide as the tolerances."""
+        std = np.array([self.cfg.reloc_rho_tol_m, self.cfg.reloc_rho_tol_m,
+                        self.cfg.reloc_angle_tol_rad]) / 2.0
+        ekf = PoseEKF(pose.as_array(), np.diag(std**2), self.cfg.eig_floor)
+        ms = jointly_compatible(match_lines(lines, ta, pose, ekf.p, self.cfg), ekf.p, self.cfg)
+        if ms:
+            z, zp, h, r = stack(ms)
+            ekf.update(z, zp, h, r, residual)
+        x = ekf.x
+        return Relocalised(Pose2(float(x[0]), float(x[1]), float(x[2])), ekf.p.copy(),
+                           self.cycles, k)
+
+
+def direct_ranges(ring: SensorRing, tx: NDArray[np.int64], rx: NDArray[np.int64],
+                  tof_us: FloatArray) -> FloatArray:
+    """The first direct echo of each sensor (m; NaN when none) from a cycle's path records:
+    d = c·t/2 (2.1.2)."""
+    out = np.full(ring.count, np.nan)
+    direct = (tx == rx) & (tx >= 0) & (tx < ring.count)
+    first = tof_us[:, 0] if tof_us.ndim == 2 else tof_us
+    out[tx[direct]] = first[direct] * 1e-6 * ring.speed_of_sound / 2.0
+    return out

@@ -1,0 +1,166 @@
+"""Relocalisation (issue #14): global localisation against a line map, at start and when lost."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sonard.config.localization import LocalizationConfig
+from sonard.config.model import SonardConfig
+from sonard.cycles.model import Cycle
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import wrap_angle
+from sonard.geometry.pose import Pose2
+from sonard.localization import Localizer
+from sonard.localization.measurement import TargetArrays
+from sonard.localization.relocalise import Relocaliser, explained, pair_poses
+from sonard.mapping.types import MapTarget
+from sonard.pipeline import CycleProcessor
+from sonard.sim.scenarios import load_scenario
+from sonard.sim.simulator import Simulator
+from tests.localization._scene import observe, wall
+
+# an L-shaped room: no symmetry that maps it onto itself
+ROOM = [
+    wall(0, (0.0, 0.0), (4.0, 0.0)),
+    wall(1, (4.0, 0.0), (4.0, 2.0)),
+    wall(2, (4.0, 2.0), (2.0, 2.0)),
+    wall(3, (2.0, 2.0), (2.0, 3.0)),
+    wall(4, (2.0, 3.0), (0.0, 3.0)),
+    wall(5, (0.0, 3.0), (0.0, 0.0)),
+]
+
+
+def test_a_pair_of_lines_gives_the_pose() -> None:
+    """Two non-parallel lines matched to two walls fix the pose (eq. 5.38 solved)."""
+    truth = Pose2(1.1, 0.9, 0.7)
+    ta = TargetArrays.from_targets(ROOM)
+    rng = np.random.default_rng(1)
+    lines = [observe(ROOM[0], truth, rng, 0.0, 0.0), observe(ROOM[5], truth, rng, 0.0, 0.0)]
+    z = np.array([[ln.line.rho, ln.line.theta] for ln in lines])
+    poses = pair_poses(z, (np.array([0]), np.array([1])), ta, LocalizationConfig())
+    err = np.hypot(poses[:, 0] - truth.x, poses[:, 1] - truth.y) + np.abs(
+        np.array([wrap_angle(float(t) - truth.theta) for t in poses[:, 2]])
+    )
+    assert float(err.min()) < 1e-9
+    ends = np.array([[ln.p1, ln.p2] for ln in lines])
+    lines_ok, targets_ok = explained(poses, z, ends, ta, 0.05, 0.14)
+    k = int(np.argmin(err))
+    assert lines_ok[k].all()
+    assert targets_ok[k, [0, 5]].all()
+
+
+def short(target: MapTarget, pose: Pose2, rng: np.random.Generator) -> ExtractedLine:
+    """The wall as a sonar sees it: 0.4 m around the foot of the perpendicular, with noise."""
+    ln = observe(target, pose, rng, 0.003, 0.01)
+    foot = np.array(ln.line.foot())
+    d = np.array([-math.sin(ln.line.theta), math.cos(ln.line.theta)])
+    return replace(ln, p1=tuple(foot - 0.2 * d), p2=tuple(foot + 0.2 * d))
+
+
+def test_relocaliser_finds_the_pose_and_refuses_to_guess() -> None:
+    """Lines of the L room over a few cycles: the pose is found; a single wall (one
+    direction) never gives a pose."""
+    cfg = LocalizationConfig()
+    truth = Pose2(1.5, 2.4, -2.5)
+    ta = TargetArrays.from_targets(ROOM)
+    rng = np.random.default_rng(2)
+    reloc = Relocaliser(cfg)
+    found = None
+    for _ in range(8):
+        lines = [short(ROOM[k], truth, rng) for k in (3, 4, 5, 0)]
+        found = reloc.step(Pose2(0.0, 0.0, 0.0), lines, ta)
+        if found is not None:
+            break
+    assert found is not None
+    assert math.hypot(found.pose.x - truth.x, found.pose.y - truth.y) < 0.03
+    assert abs(wrap_angle(found.pose.theta - truth.theta)) < math.radians(2.0)
+    one = Relocaliser(cfg)
+    for _ in range(8):
+        assert one.step(Pose2(0.0, 0.0, 0.0), [short(ROOM[0], truth, rng)], ta) is None
+
+
+def test_reset_ends_a_relocalisation() -> None:
+    loc = Localizer(LocalizationConfig(relocalise_at_start=True))
+    assert loc.relocalising
+    est = loc.step(0.0, Pose2(0.0, 0.0, 0.0), [], ROOM)
+    assert est.lost
+    loc.reset(Pose2(1.0, 1.0, 0.0))
+    assert not loc.relocalising
+    assert not loc.step(0.25, Pose2(0.0, 0.0, 0.0), [], ROOM).lost
+
+
+@pytest.fixture(scope="module")
+def tour() -> tuple[SonardConfig, list[Pose2], list[Cycle]]:
+    base = SonardConfig()
+    sim = base.sim.model_copy(update={
+        "odom_trans_scale": 0.05, "odom_rot_scale": 0.01,
+        "odom_heading_bias_rad_per_m": math.radians(3.0),
+    })
+    cfg = base.model_copy(update={"sim": sim})
+    s = Simulator(cfg, load_scenario("office"), seed=3, path="tour")
+    cycles = [s.cycle(k) for k in range(330)]
+    return cfg, [c.truth for c in cycles], [c.cycle for c in cycles]
+
+
+@pytest.mark.parametrize("k0", [20, 75, 140, 205, 260])
+def test_relocalises_from_a_random_start(
+    tour: tuple[SonardConfig, list[Pose2], list[Cycle]], k0: int
+) -> None:
+    """No initial pose: within 10 cycles the pipeline's pose is found, within 0.3 m."""
+    cfg, truth, cycles = tour
+    loc = cfg.localization.model_copy(update={"relocalise_at_start": True})
+    proc = CycleProcessor(cfg.model_copy(update={"localization": loc}),
+                          load_scenario("office").map, build_map=False)
+    for i in range(10):
+        est = proc.process(cycles[k0 + i]).estimate
+        assert est is not None
+        if not est.lost:
+            t = truth[k0 + i]
+            assert math.hypot(est.pose.x - t.x, est.pose.y - t.y) < 0.3
+            assert abs(wrap_angle(est.pose.theta - t.theta)) < math.radians(10.0)
+            return
+    pytest.fail("not relocalised within 10 cycles")
+
+
+def test_kidnapped_robot_is_lost_then_relocalised_with_fault_entries(
+    tour: tuple[SonardConfig, list[Pose2], list[Cycle]],
+) -> None:
+    """Carried 2 m without odometry: lost is raised (fault entry localization_lost), the
+    relocalisation starts by itself and finds the pose within 10 cycles (entry cleared)."""
+    cfg, truth, cycles = tour
+    k1 = 60
+    xy = np.array([[p.x, p.y] for p in truth])
+    d = np.hypot(*(xy - xy[k1]).T)
+    k2 = int(np.flatnonzero((d > 1.9) & (d < 2.1) & (np.arange(len(xy)) > 150))[0])
+    proc = CycleProcessor(cfg, load_scenario("office").map, build_map=False)
+    proc.reset_pose(truth[k1 - 20])
+    for k in range(k1 - 20, k1 + 1):
+        proc.process(cycles[k])
+    o1, o2 = cycles[k1].odom, cycles[k2].odom
+    assert o1 is not None
+    assert o2 is not None
+    shift = o1.compose(o2.inverse())
+    lost_at = None
+    kinds = []
+    for i in range(1, len(cycles) - k2):
+        c = cycles[k2 + i]
+        assert c.odom is not None
+        moved = replace(c, t=cycles[k1].t + 0.25 * i, odom=shift.compose(c.odom))
+        res = proc.process(moved, now=moved.t)
+        est = res.estimate
+        assert est is not None
+        kinds += [(ev.kind, ev.severity) for ev in res.events if ev.kind == "localization_lost"]
+        if est.lost and lost_at is None:
+            lost_at = i
+        if lost_at is not None and not est.lost:
+            t = truth[k2 + i]
+            assert i - lost_at <= 10
+            assert math.hypot(est.pose.x - t.x, est.pose.y - t.y) < 0.3
+            break
+    else:
+        pytest.fail(f"not relocalised (lost at {lost_at})")
+    assert kinds == [("localization_lost", "warning"), ("localization_lost", "cleared")]

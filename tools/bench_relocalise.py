@@ -1,0 +1,225 @@
+"""Relocalisation bench (issue #14): global localisation against the office map.
+
+    python tools/bench_relocalise.py [--trials 100] [--kidnaps 100] [--seed 1] [--quiet]
+                                     [--config FILE] [--harsh]
+
+Cycles of the office ``tour`` (it visits the whole room) from sonard.sim.simulator with the
+bench odometry (5 % translation, 3°/m heading, 1 % rotation drift plus the simulator's
+random part), run through sonard.pipeline.CycleProcessor exactly as ``sonard replay`` does:
+
+- **random start**: a trial starts at a random cycle of the tour (a random place and heading
+  in the office) with ``relocalise_at_start``: no initial pose. It succeeds when the first
+  estimate that is not ``lost`` (the relocalisation's) comes within ``--cycles`` (10) cycles
+  and within 0.3 m of the truth; a *wrong* relocalisation is one further than 0.3 m (or 10°).
+- **kidnap**: the filter tracks the tour from the true pose for 20 cycles, then the robot is
+  carried 1.8–2.2 m to another place of the tour without odometry (the odometry goes on from
+  where it was). The pipeline must declare the pose ``lost`` and, from there,
+  relocalise (``relocalise_when_lost``) within ``--cycles`` cycles; counted from the first
+  ``lost`` cycle.
+
+Trials alternate between two simulated tours (seeds ``--seed`` and ``--seed`` + 1). Prints a
+per-trial table and, last, one JSON line: ``found_share`` (random start, within the cycles
+and right), ``wrong`` (all trials), ``kidnap_found_share``, cycles to relocalise (median,
+max), ``goals_met`` (≥ 95 % both, no wrong relocalisation).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from sonard.config.load import load_config
+from sonard.config.model import SonardConfig
+from sonard.cycles.model import Cycle
+from sonard.geometry.lines import wrap_angle
+from sonard.geometry.pose import Pose2
+from sonard.pipeline import CycleProcessor
+from sonard.sim.scenarios import load_scenario
+from sonard.sim.simulator import Simulator
+
+WRONG_M = 0.3
+WRONG_DEG = 10.0
+GOAL_SHARE = 0.95
+
+
+@dataclass(frozen=True, slots=True)
+class Tour:
+    truth: list[Pose2]
+    cycles: list[Cycle]
+
+
+def make_tour(cfg: SonardConfig, seed: int) -> Tour:
+    sc = load_scenario("office")
+    sim = Simulator(cfg, sc, seed=seed, path="tour")
+    dp = sc.drive_named("tour")
+    assert dp is not None
+    n = int(dp.duration_s / sim.period)
+    out = [sim.cycle(k) for k in range(n)]
+    return Tour([c.truth for c in out], [c.cycle for c in out])
+
+
+def error(est: Pose2, truth: Pose2) -> tuple[float, float]:
+    return (
+        math.hypot(est.x - truth.x, est.y - truth.y),
+        math.degrees(abs(wrap_angle(est.theta - truth.theta))),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class Trial:
+    kind: str
+    start: int
+    cycles: int | None  # to the relocalisation (None: not within the run)
+    err_m: float | None
+    err_deg: float | None
+    lost_at: int | None = None  # kidnap: cycles from the kidnap to the first lost estimate
+
+    @property
+    def wrong(self) -> bool:
+        return self.err_m is not None and (
+            self.err_m > WRONG_M or (self.err_deg or 0.0) > WRONG_DEG
+        )
+
+
+def random_start(cfg: SonardConfig, tour: Tour, k0: int, max_cycles: int) -> Trial:
+    loc = cfg.localization.model_copy(update={"relocalise_at_start": True})
+    proc = CycleProcessor(cfg.model_copy(update={"localization": loc}),
+                          load_scenario("office").map, build_map=False)
+    for i in range(3 * max_cycles):
+        k = (k0 + i) % len(tour.cycles)
+        est = proc.process(tour.cycles[k]).estimate
+        assert est is not None
+        if not est.lost:
+            e, d = error(est.pose, tour.truth[k])
+            return Trial("start", k0, i + 1, e, d)
+    return Trial("start", k0, None, None, None)
+
+
+def kidnap(cfg: SonardConfig, tour: Tour, k1: int, k2: int, max_cycles: int) -> Trial:
+    """Track 20 cycles up to k1, then go on from k2 with the odometry continued from k1."""
+    proc = CycleProcessor(cfg, load_scenario("office").map, build_map=False)
+    proc.reset_pose(tour.truth[k1 - 20])
+    for k in range(k1 - 20, k1 + 1):
+        c = tour.cycles[k]
+        proc.process(c)
+    o1, o2 = tour.cycles[k1].odom, tour.cycles[k2].odom
+    assert o1 is not None
+    assert o2 is not None
+    shift = o1.compose(o2.inverse())  # odometry continues from where it was
+    lost_at: int | None = None
+    t1 = tour.cycles[k1].t
+    for i in range(1, 200):
+        k = (k2 + i) % len(tour.cycles)
+        c = tour.cycles[k]
+        assert c.odom is not None
+        moved = replace(c, t=t1 + 0.25 * i, odom=shift.compose(c.odom))
+        est = proc.process(moved).estimate
+        assert est is not None
+        if est.lost and lost_at is None:
+            lost_at = i
+        if lost_at is not None and not est.lost:
+            e, d = error(est.pose, tour.truth[k])
+            return Trial("kidnap", k1, i - lost_at, e, d, lost_at)
+        if lost_at is not None and i - lost_at > 3 * max_cycles:
+            break
+    return Trial("kidnap", k1, None, None, None, lost_at)
+
+
+def kidnap_pairs(tour: Tour, rng: np.random.Generator, n: int) -> list[tuple[int, int]]:
+    xy = np.array([[p.x, p.y] for p in tour.truth])
+    out: list[tuple[int, int]] = []
+    while len(out) < n:
+        k1 = int(rng.integers(40, len(xy) - 1))
+        d = np.hypot(*(xy - xy[k1]).T)
+        far = np.flatnonzero((d >= 1.8) & (d <= 2.2))
+        if far.size:
+            out.append((k1, int(rng.choice(far))))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--config", help="configuration file (default: built-in defaults)")
+    ap.add_argument("--trials", type=int, default=100, help="random-start trials")
+    ap.add_argument("--kidnaps", type=int, default=100, help="kidnap trials")
+    ap.add_argument("--cycles", type=int, default=10, help="cycles allowed to relocalise")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--quiet", action="store_true", help="no per-trial table")
+    args = ap.parse_args(argv)
+
+    base = load_config(args.config) if args.config else SonardConfig()
+    sim = base.sim.model_copy(update={
+        "odom_trans_scale": 0.05, "odom_rot_scale": 0.01,
+        "odom_heading_bias_rad_per_m": math.radians(3.0),
+    })
+    cfg = base.model_copy(update={"sim": sim})
+    tours = [make_tour(cfg, args.seed), make_tour(cfg, args.seed + 1)]
+    rng = np.random.default_rng([args.seed, 14])
+    trials: list[Trial] = []
+    t0 = time.perf_counter()
+    for i in range(args.trials):
+        tour = tours[i % 2]
+        trials.append(random_start(cfg, tour, int(rng.integers(0, len(tour.cycles))), args.cycles))
+    t_start = time.perf_counter() - t0
+    pairs = [kidnap_pairs(tours[i % 2], rng, 1)[0] for i in range(args.kidnaps)]
+    for i, (k1, k2) in enumerate(pairs):
+        trials.append(kidnap(cfg, tours[i % 2], k1, k2, args.cycles))
+    if not args.quiet:
+        print(f"{'kind':>6} {'start':>5} {'lost_at':>7} {'cycles':>6} {'err_m':>6} {'err_deg':>7}")
+        for tr in trials:
+            print(
+                f"{tr.kind:>6} {tr.start:5d} {tr.lost_at if tr.lost_at is not None else '-':>7} "
+                f"{tr.cycles if tr.cycles is not None else '-':>6} "
+                f"{tr.err_m if tr.err_m is not None else float('nan'):6.3f} "
+                f"{tr.err_deg if tr.err_deg is not None else float('nan'):7.2f}"
+                + ("  WRONG" if tr.wrong else "")
+            )
+
+    def found(tr: Trial) -> bool:
+        return tr.cycles is not None and tr.cycles <= args.cycles and not tr.wrong
+
+    starts = [tr for tr in trials if tr.kind == "start"]
+    kids = [tr for tr in trials if tr.kind == "kidnap"]
+    right = [tr for tr in trials if tr.cycles is not None and not tr.wrong]
+    cyc = [tr.cycles for tr in starts if tr.cycles is not None]
+    kcyc = [tr.cycles for tr in kids if tr.cycles is not None]
+    out: dict[str, object] = {
+        "scenario": "office",
+        "path": "tour",
+        "max_cycles": args.cycles,
+        "trials": len(starts),
+        "found_share": round(sum(map(found, starts)) / max(len(starts), 1), 3),
+        "cycles_median": float(np.median(cyc)) if cyc else None,
+        "cycles_max": int(max(cyc)) if cyc else None,
+        "kidnaps": len(kids),
+        "kidnap_declared_lost": sum(1 for tr in kids if tr.lost_at is not None),
+        "kidnap_lost_after_median": (
+            float(np.median([tr.lost_at for tr in kids if tr.lost_at is not None]))
+            if any(tr.lost_at is not None for tr in kids) else None
+        ),
+        "kidnap_found_share": round(sum(map(found, kids)) / max(len(kids), 1), 3),
+        "kidnap_cycles_median": float(np.median(kcyc)) if kcyc else None,
+        "kidnap_cycles_max": int(max(kcyc)) if kcyc else None,
+        "wrong": sum(1 for tr in trials if tr.wrong),
+        "err_m_max": round(max((tr.err_m or 0.0) for tr in right), 4) if right else None,
+        "err_deg_max": round(max((tr.err_deg or 0.0) for tr in right), 2) if right else None,
+        "s_per_start_trial": round(t_start / max(len(starts), 1), 3),
+    }
+    out["goals_met"] = bool(
+        out["found_share"] >= GOAL_SHARE  # type: ignore[operator]
+        and (not kids or out["kidnap_found_share"] >= GOAL_SHARE)  # type: ignore[operator]
+        and out["wrong"] == 0
+    )
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
