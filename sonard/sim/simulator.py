@@ -135,6 +135,15 @@ class Simulator:
         )
         rng = np.random.default_rng([self.seed, seq])
         tof = geo.tof_us(self.c)
+        if self.true_ring.paths.count != self.ring.paths.count or not np.array_equal(
+            self.true_ring.paths.tx, self.ring.paths.tx
+        ):
+            # a squinting sensor's cones may overlap other neighbours than configured: the
+            # board listens on the configured paths; one whose cones no longer meet is silent
+            ids = self.true_ring.paths.lookup(self.ring.paths.tx, self.ring.paths.rx)
+            full = np.full((self.ring.paths.count, tof.shape[1]), np.nan)
+            full[ids >= 0] = tof[ids[ids >= 0]]
+            tof = full
         paths = self.ring.paths
         ok = np.ones(self.ring.count, dtype=np.bool_)
         tof, ok = self.faults.apply(
