@@ -28,7 +28,7 @@ class FaultsConfig(Section):
     p_faulty: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.9  # P(a pair's verdict is bad | faulty)
     cycle_llr_max: Annotated[float, Field(gt=0.0)] = 4.0  # evidence of one cycle is capped
     cusum_drift: Annotated[float, Field(ge=0.0)] = 0.5  # subtracted per cycle (CUSUM reference)
-    declare_llr: Annotated[float, Field(gt=0.0)] = 10.0  # CUSUM level that declares a fault
+    declare_llr: Annotated[float, Field(gt=0.0)] = 9.0  # CUSUM level that declares a fault
     clear_llr: Annotated[float, Field(gt=0.0)] = 12.0  # sustained recovery that reintegrates
     expect_max_m: Annotated[float, Field(gt=0.0)] = 1.6  # a missing echo counts nearer (map)
     expect_max_slam_m: Annotated[float, Field(gt=0.0)] = 1.2  # … with a SLAM / laser model

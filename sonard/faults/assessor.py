@@ -221,8 +221,12 @@ class FaultAssessor:
             ring = replace(self.ring, mounts=tuple(mounts))
             model = replace(self.model, ring=ring)
             score = 0.0
+            ids = ring.paths.lookup(self.ring.paths.tx, self.ring.paths.rx)
             for env, poses, real in self._history:
-                sim = simulated_pairs(rows, ring, model.distances(env, poses))[mine]
+                got = model.distances(env, poses)
+                # the turned sensor's cones may meet other neighbours: configured paths only
+                path_d = np.where(ids >= 0, got[np.maximum(ids, 0)], np.nan)
+                sim = simulated_pairs(rows, self.ring, path_d)[mine]
                 d = real.distance[mine]
                 st = real.status[mine]
                 ok = st <= 1

@@ -73,6 +73,7 @@ class SensorTracker:
         self.window = np.zeros((cfg.intermittent_window, count), dtype=np.int8)  # 1 bad, -1 good
         self.k = 0
         self.episodes = [_Episode(np.zeros(NCAT, np.int64)) for _ in range(count)]
+        self.by_window = np.zeros(count, dtype=np.bool_)  # declared as intermittent
 
     def update(self, ev: CycleEvidence) -> tuple[list[int], list[int]]:
         """Fold in one cycle; returns (newly declared, newly reintegrated) sensors."""
@@ -105,7 +106,9 @@ class SensorTracker:
         bad_count = (self.window == 1).sum(axis=0)
         good_count = (self.window == -1).sum(axis=0)
         intermittent = (bad_count >= cfg.intermittent_bad) & (good_count >= 1)
-        new = ~self.declared & ((self.s >= cfg.declare_llr) | intermittent)
+        by_cusum = self.s >= cfg.declare_llr
+        new = ~self.declared & (by_cusum | intermittent)
+        self.by_window = new & ~by_cusum
         back = self.declared & (self.r >= cfg.clear_llr) & (bad_count == 0)
         self.declared = (self.declared | new) & ~back
         self.s[new | back] = 0.0
@@ -127,8 +130,9 @@ class SensorTracker:
         }
         w = self.window[:, i]
         bad, good = int((w == 1).sum()), int((w == -1).sum())
-        if bad and good and good >= 0.25 * (bad + good) and e.dead_like and e.dead_like < e.cycles:
-            frac = e.dead_like / max(e.cycles, 1)
+        if self.by_window[i]:
+            # bad cycles between good ones: the sustained evidence of a CUSUM was not there
+            frac = bad / max(bad + good, 1)
             return Diagnosis("intermittent", round(frac, 3), "fraction", figures)
         if e.dead_like >= max(1, e.cycles - 1) and heard_rows == 0:
             return Diagnosis("dead", None, "", figures)
