@@ -15,7 +15,10 @@ drive, prior map), ``slam`` (office drive, no prior map: the model is the map be
 times of flight, dropout and spurious echo probabilities doubled).
 
 Figures per fault kind: detection rate (declared with the right kind before the run ends),
-latency in cycles after the onset (declared at cycle k → k − onset + 1), diagnosis accuracy
+latency in cycles after the onset (declared at cycle k → k − onset + 1), the same among the
+*assessable* runs (the sensor had evidence after the onset: not ``unassessed`` in at least one
+cycle — a sensor facing open space, seeing nothing and expected to see nothing, cannot be
+found by any method and is honestly ``unassessed``), diagnosis accuracy
 (kind; size within 20 % for miscalibrated (scale − 1) and squinting (offset)), and false
 alarms per 10,000 faultless sensor-cycles (every sensor of the faultless runs, and the
 sensors other than the faulty one in the fault runs, neighbours included). ``timing_ms``:
@@ -71,6 +74,7 @@ class Run:
     size: float | None
     false_alarms: int
     faultless_sensor_cycles: int
+    assessable: bool = True  # the sensor had evidence after the onset (not unassessed)
 
 
 def config(noise: float) -> SonardConfig:
@@ -105,6 +109,7 @@ def run_case(
     clean = 0
     timing = []
     fa_sensors: set[int] = set()
+    assessable = False
     for k in range(cycles):
         a = healthy.cycle(k)
         b = faulty.cycle(k)
@@ -125,6 +130,8 @@ def run_case(
                 elif s != sensor:
                     fa_sensors.add(s)
         faulty_now = set(res.confidence["faulty"]) if res.confidence else set()
+        if spec and k >= onset and res.confidence and sensor not in res.confidence["unassessed"]:
+            assessable = True
         for s in range(proc.ring.count):
             if s == sensor and k >= onset:
                 continue
@@ -132,7 +139,8 @@ def run_case(
             if s in faulty_now and s != sensor:
                 fa += 1
     kind = spec.split(":")[1] if spec else "none"
-    return Run(scene, noise, kind, sensor, declared_at, diag_kind, size, fa, clean), timing
+    run = Run(scene, noise, kind, sensor, declared_at, diag_kind, size, fa, clean, assessable)
+    return run, timing
 
 
 def _case(c: tuple[str, float, str | None, int, int, int]) -> tuple[Run, list[float]]:
@@ -183,8 +191,9 @@ def main(argv: list[str] | None = None) -> int:
                 )
     per_kind: dict[str, dict[str, float | int | None]] = {}
     all_met = True
-    print(f"{'kind':<14} {'runs':>5} {'rate':>6} {'in goal':>8} {'kind ok':>8} {'size ok':>8} "
-          f"{'lat med':>8} {'lat max':>8}")
+    met_a = True
+    print(f"{'kind':<14} {'runs':>5} {'rate':>6} {'in goal':>8} {'assess.':>8} {'in goal':>8} "
+          f"{'kind ok':>8} {'size ok':>8} {'lat med':>8} {'lat max':>8}")
     for kind, _param, goal, truth in kinds:
         rs = [r for r in runs if r.kind == kind]
         det = [r for r in rs if r.declared_at is not None]
@@ -194,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
             r for r in right
             if r.declared_at is not None and r.declared_at - args.onset + 1 <= goal
         ]
+        ra = [r for r in rs if r.assessable]
+        in_goal_a = [r for r in in_goal if r.assessable]
         size_ok = None
         if truth is not None:
             ok = 0
@@ -209,6 +220,8 @@ def main(argv: list[str] | None = None) -> int:
             "runs": len(rs),
             "detection_rate": round(len(det) / max(len(rs), 1), 4),
             "within_goal_rate": round(len(in_goal) / max(len(rs), 1), 4),
+            "assessable_runs": len(ra),
+            "within_goal_rate_assessable": round(len(in_goal_a) / max(len(ra), 1), 4),
             "goal_cycles": goal,
             "kind_accuracy": round(len(right) / max(len(det), 1), 4),
             "size_accuracy": None if size_ok is None else round(size_ok, 4),
@@ -217,11 +230,11 @@ def main(argv: list[str] | None = None) -> int:
         }
         per_kind[kind] = entry
         if kind != "intermittent":
-            all_met &= entry["within_goal_rate"] is not None and float(
-                entry["within_goal_rate"] or 0.0
-            ) >= 0.99
+            all_met &= float(entry["within_goal_rate"] or 0.0) >= 0.99
+            met_a &= float(entry["within_goal_rate_assessable"] or 0.0) >= 0.99
         print(
             f"{kind:<14} {len(rs):>5} {entry['detection_rate']:>6} {entry['within_goal_rate']:>8} "
+            f"{len(ra):>8} {entry['within_goal_rate_assessable']:>8} "
             f"{entry['kind_accuracy']:>8} {entry['size_accuracy']!s:>8} "
             f"{entry['latency_median']!s:>8} {entry['latency_max']!s:>8}"
         )
@@ -243,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
         "noise_levels": [1.0, 2.0],
         "positions": positions,
         "goals_met": bool(all_met),
+        "goals_met_assessable": bool(met_a and fa == 0 and clean >= 20000),
+        "timing_note": "median over all runs; with --jobs > 1 and on a loaded machine inflated",
     }
     print(json.dumps(out))
     return 0

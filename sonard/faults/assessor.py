@@ -65,6 +65,7 @@ BoolArray = NDArray[np.bool_]
 SQUINT_GRID_DEG = np.arange(-35.0, 35.01, 2.5)
 SQUINT_CYCLES = 3
 AVAIL_WINDOW = 20
+POSE_QUANTUM = np.array([1e-3, 1e-3, 1e-3])  # m, m, rad: poses this close simulate alike
 
 
 def _r(v: FloatArray | None) -> list[float] | None:
@@ -125,6 +126,7 @@ class FaultAssessor:
         self._listened = np.zeros_like(self._heard)
         self._k = 0
         self._history: list[tuple[Environment, FloatArray, PairReadings]] = []
+        self._sim_cache: tuple[Environment, bytes, FloatArray, FloatArray | None] | None = None
         self._diag: dict[int, Diagnosis] = {}
         self._blind: tuple[int, ...] | None = None
         self.last: StepResults | None = None
@@ -314,12 +316,21 @@ class FaultAssessor:
         env, poses = self._model_env(pose, targets, lines)
         sim = sure = sim_path = None
         if env is not None and poses is not None:
-            sim_path = self.model.distances(env, poses)
+            # standing still (same model, poses within 1 mm / 0.06°): the same simulation
+            key = np.round(poses / POSE_QUANTUM).astype(np.int64).tobytes()
+            c = self._sim_cache
+            if c is not None and c[0] is env and c[1] == key:
+                sim_path, sure_cached = c[2], c[3]
+            else:
+                sim_path, sure_cached = self.model.distances(env, poses), None
             sim = simulated_pairs(self.rows, ring, sim_path)
             # the pessimistic model only matters where an expected echo is missing
             silent = (real.status == 1) & (sim < ring.range_max - 0.02)
             if silent.any():
-                sure = simulated_pairs(self.rows, ring, self.sure_model.distances(env, poses))
+                if sure_cached is None:
+                    sure_cached = self.sure_model.distances(env, poses)
+                sure = simulated_pairs(self.rows, ring, sure_cached)
+            self._sim_cache = (env, key, sim_path, sure_cached)
             self._history.append((env, poses, real))
             del self._history[:-SQUINT_CYCLES]
         else:
