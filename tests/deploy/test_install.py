@@ -60,7 +60,11 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Installed:
     build = sh(sys.executable, "-m", "pip", "wheel", "--no-deps", "-w", tmp / "dist", ROOT)
     (wheel,) = (tmp / "dist").glob("sonard-*.whl")
     WHEELHOUSE.mkdir(parents=True, exist_ok=True)
+    for old in WHEELHOUSE.glob("sonard-*.whl"):  # pip download would reuse its metadata
+        old.unlink()
     sh(sys.executable, "-m", "pip", "download", "-q", "-d", WHEELHOUSE, wheel)
+    for copy in WHEELHOUSE.glob("sonard-*.whl"):
+        copy.unlink()
     venv = tmp / "venv"
     sh(sys.executable, "-m", "venv", venv)
     inst = sh(venv / "bin" / "python", "-m", "pip", "install", "--no-index", "--find-links",

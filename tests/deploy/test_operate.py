@@ -110,6 +110,12 @@ def test_emulator_is_said_everywhere_with_one_clock(tmp_path: Path, port: int) -
     try:
         names = {"status", "pose", "lines", "confidence", "echoes"}
         got = collect(port, names, until=30.0, want=3)
+        w = sonard("watch", "status", "-n", "1", "--robot-id", "op", "--connect",
+                   f"tcp/127.0.0.1:{port}")
+        assert w.returncode == 0, w.stderr
+        assert w.stdout.startswith("status {")
+        assert '"source":"emulator"' in w.stdout
+        assert '"level":"WARN"' in w.stdout
         screen = b""
         end = time.monotonic() + 5
         while time.monotonic() < end and b"emulator" not in screen:
