@@ -217,10 +217,22 @@ def build_filters(service: list[tuple[str, str]]) -> list[tuple[str, int, list]]
             (eperm, "shmat", [(2, SCMP_CMP_MASKED_EQ, 0o100000, 0o100000)]),  # SHM_EXEC
         ]))
     if "RestrictAddressFamilies" in cfg:
-        fams = {getattr(socket, f) for v in cfg["RestrictAddressFamilies"] for f in v.split()}
+        # an allow list ("AF_UNIX AF_INET"), a deny list ("~AF_PACKET") or "none"
+        allowed: set[int] = set(range(46))
+        started = False  # the first entry decides: allow list, or everything but
+        for v in cfg["RestrictAddressFamilies"]:
+            if v == "":
+                allowed, started = set(range(46)), False
+                continue
+            invert = v.startswith("~")
+            if not started and not invert:
+                allowed = set()
+            started = True
+            fams = {getattr(socket, f) for f in v.lstrip("~").split() if f != "none"}
+            allowed = allowed - fams if invert else allowed | fams
         filters.append(("RestrictAddressFamilies", SCMP_ACT_ALLOW, [
             (SCMP_ACT_ERRNO(errno.EAFNOSUPPORT), "socket", [(0, SCMP_CMP_EQ, f, 0)])
-            for f in range(46) if f not in fams
+            for f in range(46) if f not in allowed
         ]))
     ns = last.get("RestrictNamespaces", "no")
     if ns.lower() not in ("no", "false", "0", "off", ""):

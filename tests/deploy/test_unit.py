@@ -145,3 +145,36 @@ def test_sandbox_tool_refuses_a_missing_unit(tmp_path: Path) -> None:
     )
     assert p.returncode == 2
     assert "No such file" in p.stderr
+
+
+def test_sandbox_follows_systemds_list_rules(sandbox: list[str]) -> None:
+    """The first entry decides allow or deny list; later entries add or (``~``) remove."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("unit_sandbox", ROOT / "tools" /
+                                                  "unit_sandbox.py")
+    assert spec is not None
+    assert spec.loader is not None
+    us = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(us)
+    groups = us.syscall_groups()
+    allow, names = us.allowed_syscalls(["@system-service", "~@privileged @resources", "mbind"],
+                                       groups)
+    assert allow
+    assert "mbind" in names
+    assert "sched_setaffinity" not in names
+    assert "execve" in names  # @default is implied by an allow list
+    allow, names = us.allowed_syscalls(["~@mount", "~@reboot"], groups)
+    assert not allow
+    assert {"mount", "reboot"} <= names
+
+    def denied(*values: str) -> set[int]:
+        f = dict((n, r) for n, _, r in us.build_filters(
+            [("RestrictAddressFamilies", v) for v in values]))
+        return {cmp[0][2] for _, _, cmp in f["RestrictAddressFamilies"]}
+
+    import socket
+
+    assert socket.AF_NETLINK in denied("AF_UNIX AF_INET", "AF_INET6")
+    assert socket.AF_INET6 not in denied("AF_UNIX AF_INET", "AF_INET6")
+    assert denied("~AF_PACKET") == {socket.AF_PACKET}
