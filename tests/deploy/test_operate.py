@@ -232,3 +232,12 @@ def test_replay_keeps_the_recorded_times_and_says_replay(tmp_path: Path) -> None
     results = [json.loads(ln) for ln in out.read_text().splitlines()]
     assert [r["t"] for r in results] == recorded
     assert {r["source"] for r in results} == {"replay"}
+
+
+def test_shipped_configs_name_their_serial_port() -> None:
+    """``make run CONFIG=config/maid.toml`` (README) runs: every shipped file names the port."""
+    for name in ("maid.toml", "xr4000.toml"):
+        p = sonard("check-config", str(Path(__file__).parents[2] / "config" / name))
+        assert p.returncode == 0, p.stderr
+        assert "not set" not in p.stderr
+        assert "SIMULATED" in p.stderr  # both are the emulator demo
