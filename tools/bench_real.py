@@ -1,6 +1,6 @@
 """Real-data bench (issue #12): the whole chain on recordings made by real robots.
 
-    python tools/bench_real.py [--data DIR] [--config config/carmen.toml] [--logs aces,intel]
+    python tools/bench_real.py [--data DIR] [--config config/carmen.toml] [--logs aces,intel,LOG…]
                                [--odom chained|logged] [--cycles N] [--keep DIR] [--quiet]
 
 For each CARMEN log in the data folder (``--data``; default ``$SONARD_REAL_DATA``, else
@@ -299,7 +299,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=default_data_dir())
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "carmen.toml")
-    ap.add_argument("--logs", default=",".join(CARMEN_LOGS), help="CARMEN logs: aces,intel")
+    ap.add_argument("--logs", default=",".join(CARMEN_LOGS),
+                    help="CARMEN logs: aces,intel, or paths of other CARMEN logs")
     ap.add_argument("--odom", choices=("chained", "logged"), default="chained")
     ap.add_argument("--sonar", default=",".join(SONAR), help="sonar recordings: scitos,pioneer")
     ap.add_argument("--cycles", type=int, default=0, help="only the first N scans (0: all)")
@@ -317,7 +318,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if bad_sonar:
         raise SystemExit(f"bench_real: unknown sonar recording {bad_sonar[0]!r} "
                          f"(known: {', '.join(SONAR)})")
-    unknown = [n for n in names if n not in CARMEN_LOGS]
+    paths = {n: Path(n) for n in names if n not in CARMEN_LOGS and Path(n).is_file()}
+    unknown = [n for n in names if n not in CARMEN_LOGS and n not in paths]
     if unknown:
         known = ", ".join(CARMEN_LOGS)
         raise SystemExit(f"bench_real: unknown log {unknown[0]!r} (known: {known})")
@@ -326,12 +328,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         work = args.keep if args.keep is not None else Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
         for name in names:
-            log = args.data / CARMEN_LOGS[name]
+            log = paths[name] if name in paths else args.data / CARMEN_LOGS[name]
             if not log.is_file():
                 print(f"bench_real: {log} absent, skipped", file=sys.stderr)
                 continue
-            scores[name] = run_carmen(name, log, work, args.config, args.odom, args.cycles,
-                                      args.quiet)
+            key = log.name.split(".")[0] if name in paths else name
+            scores[key] = run_carmen(key, log, work, args.config, args.odom, args.cycles,
+                                     args.quiet)
         sonar: dict[str, dict[str, Any]] = {}
         for name in sonar_names:
             if not (args.data / SONAR[name][1]).is_file():
