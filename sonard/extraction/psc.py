@@ -198,36 +198,51 @@ def low_pass(grid: FloatArray, cfg: PSCConfig) -> FloatArray:
 
 def connected_components(mask: BoolArray) -> tuple[IntArray, int]:
     """8-connected components of ``mask`` with the θ axis (columns) closed into a circle."""
+    labels, lut, count = _components(mask)
+    return (labels if lut is None else lut[labels]), count
+
+
+def _components(mask: BoolArray) -> tuple[IntArray, IntArray | None, int]:
+    """The raster labels of ``mask`` and, when the θ wrap merged some, the look-up table
+    raster label → component (numbered by first cell in raster order, 0 = none)."""
     labels, count = ndimage.label(mask, structure=_EIGHT)
-    labels = labels.astype(np.int64)
     if count < 2:
-        return labels, int(count)
+        return labels, None, int(count)
     first, last = labels[:, 0], labels[:, -1]
     if not (first.any() and last.any()):
-        return labels, int(count)
-    parent = np.arange(count + 1)
+        return labels, None, int(count)
+    parent = list(range(count + 1))
 
     def root(i: int) -> int:
         while parent[i] != i:
             parent[i] = parent[parent[i]]
-            i = int(parent[i])
+            i = parent[i]
         return i
 
     merged = False
-    for shift in (-1, 0, 1):  # 8-neighbours across the wrap edge
-        lo = first[max(shift, 0) : len(first) + min(shift, 0)]
-        hi = last[max(-shift, 0) : len(last) + min(-shift, 0)]
-        both = (lo > 0) & (hi > 0)
-        for u, v in set(zip(lo[both].tolist(), hi[both].tolist(), strict=True)):
-            ru, rv = root(u), root(v)
-            if ru != rv:
-                parent[max(ru, rv)] = min(ru, rv)
-                merged = True
+    hi_all = last.tolist()
+    n = len(hi_all)
+    for r, u in zip(np.flatnonzero(first).tolist(), first[first > 0].tolist(), strict=True):
+        for q in (r - 1, r, r + 1):  # 8-neighbours across the wrap edge
+            v = hi_all[q] if 0 <= q < n else 0
+            if v:
+                ru, rv = root(u), root(v)
+                if ru != rv:
+                    parent[max(ru, rv)] = min(ru, rv)
+                    merged = True
     if not merged:
-        return labels, int(count)
-    roots = np.array([root(i) for i in range(count + 1)], dtype=np.int64)
-    uniq, dense = np.unique(roots, return_inverse=True)  # root 0 stays 0
-    return dense.astype(np.int64)[labels], int(uniq.shape[0] - 1)
+        return labels, None, int(count)
+    # a root is the smallest raster label of its component: renumber the roots in order
+    dense = [0] * (count + 1)
+    next_id = 0
+    for i in range(1, count + 1):
+        r = root(i)
+        if r == i:
+            next_id += 1
+            dense[i] = next_id
+        else:
+            dense[i] = dense[r]
+    return labels, np.array(dense, dtype=labels.dtype), next_id
 
 
 def psc_stages(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> PSCStages:
@@ -249,42 +264,81 @@ def _run(
     ri = np.floor(arcs.rho / rstep).astype(np.int64)
     ti = np.floor((arcs.theta + math.pi) / tstep).astype(np.int64)
     ti -= cols * (ti >= cols)  # θ = π is the cell of −π
-    inside = ri < rows
-    flat = np.where(inside, ri * cols + ti, 0)
-    counts = np.bincount(flat[inside], minlength=rows * cols)  # integer votes per cell
+    inside = (ri < rows).ravel()
+    flat = (ri * cols + ti).ravel()
+    # the points inside the grid, in (echo, point) order, and what the rounds share of them
+    pt_all = np.flatnonzero(inside)
+    pt_cell = flat[pt_all]
+    counts = np.bincount(pt_cell, minlength=rows * cols)  # integer votes per cell
     cells = np.flatnonzero(counts)
     grid_b = filter_votes(cells, counts[cells].astype(np.float64), (rows, cols), cfg)
-    point_cluster = np.full((e_count, n_points), -1, dtype=np.int64) if keep else None
-    weight = grid_b.reshape(-1)[flat] if cfg.weighting == "occupancy" else None
+    flat_b = grid_b.reshape(-1)
+    theta_in = arcs.theta.reshape(-1)[pt_all]
+    pts = _Points(
+        pt_all // n_points,
+        arcs.rho.reshape(-1)[pt_all],
+        theta_in,
+        np.sin(theta_in),
+        np.cos(theta_in),
+        flat_b[pt_cell] if cfg.weighting == "occupancy" else None,
+        bool((echoes.rank > 0).any()),
+    )
+    point_cluster = np.full(e_count * n_points, -1, dtype=np.int64) if keep else None
     foci = (pos[echoes.tx], pos[echoes.rx])
     labels = np.zeros((rows, cols), dtype=np.int64) if keep else None
     lines: list[ExtractedLine] = []
     level = cfg.threshold
-    comp, count = connected_components(grid_b >= level)
+    raster, lut, count = _components((flat_b >= level).reshape(rows, cols))
     for round_ in range(cfg.split_rounds + 1):
         if not count:
             break
-        cell = np.where(inside, comp.reshape(-1)[flat], 0)  # (E, np) component of each point
+        lab_all = raster.reshape(-1)[pt_cell]  # component of each inside point, 0 = none
+        if lut is not None:
+            lab_all = lut[lab_all]
+        hit = np.flatnonzero(lab_all)
         found, mixed = _clusters(
-            echoes, foci, arcs, cell, count, cfg, point_cluster, weight, len(lines)
+            echoes, foci, pts, hit, lab_all[hit] - 1, count, cfg, keep
         )
-        lines += found
+        if point_cluster is not None:
+            for ln, members in found:
+                point_cluster[pt_all[members]] = len(lines)
+                lines.append(ln)
+        else:
+            lines += [ln for ln, _ in found]
         is_mixed = np.zeros(count + 1, dtype=np.bool_)
         is_mixed[mixed] = True
         if labels is not None:
+            comp = raster if lut is None else lut[raster]
             done = (comp > 0) & ~is_mixed[comp]
             labels[done] = comp[done] + int(labels.max())
         if not mixed or round_ == cfg.split_rounds:
             break
         # a blob of several reflectors: look again at its cells above a higher level
         level *= cfg.split_factor
-        comp, count = connected_components(is_mixed[comp] & (grid_b >= level))
+        again = is_mixed if lut is None else is_mixed[lut]
+        raster, lut, count = _components(again[raster] & (grid_b >= level))
     if not keep:
         return tuple(lines)
     assert labels is not None
     assert point_cluster is not None
     grid_a = counts.astype(np.float64).reshape(rows, cols)
-    return PSCStages(arcs, grid_a, grid_b, labels, point_cluster, tuple(lines), rstep, tstep)
+    return PSCStages(
+        arcs, grid_a, grid_b, labels, point_cluster.reshape(e_count, n_points), tuple(lines),
+        rstep, tstep,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class _Points:
+    """The arc points inside the grid, flat in (echo, point) order, shared by the rounds."""
+
+    echo: IntArray  # the echo of each point
+    rho: FloatArray
+    theta: FloatArray
+    sin: FloatArray  # sin θ, cos θ
+    cos: FloatArray
+    weight: FloatArray | None  # the filtered occupancy of each point's cell ("occupancy")
+    later: bool  # later echoes present: one path may bring several echoes
 
 
 def path_residuals(line: Line, f1: FloatArray, f2: FloatArray, path_m: FloatArray) -> FloatArray:
@@ -302,33 +356,33 @@ def path_residuals(line: Line, f1: FloatArray, f2: FloatArray, path_m: FloatArra
 def _clusters(
     echoes: EchoSet,
     foci: tuple[FloatArray, FloatArray],
-    arcs: ArcPoints,
-    cell: IntArray,
+    pts: _Points,
+    hit: IntArray,
+    lab: IntArray,
     count: int,
     cfg: PSCConfig,
-    point_cluster: IntArray | None,
-    weight: FloatArray | None,
-    first: int,
-) -> tuple[list[ExtractedLine], list[int]]:
+    keep: bool,
+) -> tuple[list[tuple[ExtractedLine, IntArray]], list[int]]:
     """Centres (4.15, 4.16), covariances (4.17), end points and paths of each component.
 
-    With ``weight`` (the filtered occupancy of each point's cell) the centres are weighted
-    means; without, the text's plain means. Returns the lines and the labels of the
-    components whose echoes do not fit one line (median path misfit > ``max_residual_m``).
-    The misfit test, the end points and the paths run for all components at once; only a
-    component with misfitting echoes is refined on its own.
+    ``hit`` are the points (indices into ``pts``) in a component, ``lab`` its index. With
+    the points' weights (the filtered occupancy of each point's cell) the centres are
+    weighted means; without, the text's plain means. Returns the lines with their points and
+    the labels of the components whose echoes do not fit one line (median path misfit >
+    ``max_residual_m``); the points of a line only with ``keep``. The misfit test, the end
+    points and the paths run for all components at once; only a component with misfitting
+    echoes is refined on its own.
     """
-    e_idx, p_idx = np.nonzero(cell)
-    lab = cell[e_idx, p_idx] - 1
-    rho = arcs.rho[e_idx, p_idx]
-    theta = arcs.theta[e_idx, p_idx]
+    e_idx = pts.echo[hit]
+    rho = pts.rho[hit]
+    theta = pts.theta[hit]
     n = np.bincount(lab, minlength=count).astype(np.float64)
-    w = np.ones_like(rho) if weight is None else weight[e_idx, p_idx]
+    w = np.ones_like(rho) if pts.weight is None else pts.weight[hit]
     wsum = np.maximum(np.bincount(lab, w, count), 1e-300)
     rho_c = np.bincount(lab, w * rho, count) / wsum  # eq. 4.15
     # eq. 4.16 as a circular mean: θ is an angle and a cluster may straddle ±π
     theta_c = np.arctan2(
-        np.bincount(lab, w * np.sin(theta), count), np.bincount(lab, w * np.cos(theta), count)
+        np.bincount(lab, w * pts.sin[hit], count), np.bincount(lab, w * pts.cos[hit], count)
     )
     dr = rho - rho_c[lab]
     dt = wrap_angles(theta - theta_c[lab])
@@ -339,7 +393,7 @@ def _clusters(
     # which echoes and how many distinct echo paths each cluster has
     member = np.zeros((count, echoes.count), dtype=np.bool_)
     member[lab, e_idx] = True
-    if (echoes.rank > 0).any():  # later echoes: one path may bring several echoes
+    if pts.later:  # later echoes: one path may bring several echoes
         by_path = np.zeros((count, int(echoes.path.max()) + 1), dtype=np.bool_)
         by_path[lab, echoes.path[e_idx]] = True
         n_paths = by_path.sum(axis=1)
@@ -351,11 +405,12 @@ def _clusters(
     # (cluster, echo) pairs, by cluster then echo: the rows of each candidate
     ck, rows_all = np.nonzero(member[cand])
     starts = np.searchsorted(ck, np.arange(cand.shape[0] + 1))
-    line_k = [Line.normalized(float(rho_c[k]), float(theta_c[k])) for k in cand.tolist()]
+    line_k = [Line.normalized(r, t) for r, t in zip(rho_c[cand].tolist(),
+                                                    theta_c[cand].tolist(), strict=True)]
     trig = np.array([(math.cos(ln.theta), math.sin(ln.theta), ln.rho) for ln in line_k])
     c, s = trig[ck, 0], trig[ck, 1]
-    ok = np.ones(cand.shape[0], dtype=np.bool_)
-    refine = np.zeros(cand.shape[0], dtype=np.bool_)
+    n_cand = cand.shape[0]
+    bad = refine = np.zeros(n_cand, dtype=np.bool_)
     res_all = np.zeros(0)
     mixed: list[int] = []
     if cfg.max_residual_m > 0.0:
@@ -373,26 +428,28 @@ def _clusters(
             median = 0.5 * (srt[starts[:-1] + (size - 1) // 2] + srt[starts[:-1] + size // 2])
             bad = median > cfg.max_residual_m  # echoes of several reflectors in one blob
             mixed = (cand[bad] + 1).tolist()
-            ok = ~bad
             if cfg.refine_rounds > 0:
-                refine = ok & over
+                refine = ~bad & over
     # end points (segment_endpoints): extreme feet of the perpendiculars from the members
     o = echoes.origin[rows_all]
-    foot = -o[:, 0] * s + o[:, 1] * c
+    foot = o[:, 1] * c - o[:, 0] * s
     t_lo = np.minimum.reduceat(foot, starts[:-1]).tolist()
     t_hi = np.maximum.reduceat(foot, starts[:-1]).tolist()
     tx_all = echoes.tx[rows_all].tolist()
     rx_all = echoes.rx[rows_all].tolist()
+    rr, rt, tt = s_rr[cand].tolist(), s_rt[cand].tolist(), s_tt[cand].tolist()
     bounds = starts.tolist()
-    out: list[ExtractedLine] = []
-    for j, k in enumerate(cand.tolist()):
-        if not ok[j]:
-            continue
+    use = np.flatnonzero(~bad).tolist()
+    refine_l = refine.tolist()
+    cand_l = cand.tolist()
+    centre = cfg.covariance == "centre"
+    out: list[tuple[ExtractedLine, IntArray]] = []
+    for j in use:
         lo, hi = bounds[j], bounds[j + 1]
         line = line_k[j]
-        cov = np.array([[s_rr[k], s_rt[k]], [s_rt[k], s_tt[k]]])
-        sel: IntArray | None = None
-        if refine[j]:
+        cov = np.array([[rr[j], rt[j]], [rt[j], tt[j]]])
+        if refine_l[j]:
+            k = cand_l[j]
             fit = _refine(
                 echoes, foci, cfg, e_idx, rho, theta, w, np.flatnonzero(lab == k),
                 rows_all[lo:hi], res_all[lo:hi],
@@ -403,19 +460,19 @@ def _clusters(
             n_rows = rows.shape[0]
             foot_r = perpendicular_feet(line, echoes.origin[rows])  # rows are distinct
             p1, p2 = point_at(line, float(foot_r.min())), point_at(line, float(foot_r.max()))
-            pairs = set(zip(echoes.tx[rows].tolist(), echoes.rx[rows].tolist(), strict=True))
+            pairs = tuple(sorted(set(zip(echoes.tx[rows].tolist(), echoes.rx[rows].tolist(),
+                                         strict=True))))
+            members = hit[sel]
         else:
             n_rows = hi - lo
             p1, p2 = point_at(line, t_lo[j]), point_at(line, t_hi[j])
-            pairs = set(zip(tx_all[lo:hi], rx_all[lo:hi], strict=True))
-        if cfg.covariance == "centre":
+            pairs = tuple(sorted(set(zip(tx_all[lo:hi], rx_all[lo:hi], strict=True))))
+            members = hit[lab == cand_l[j]] if keep else hit[:0]
+        if centre:
             # the np points of one arc are one measurement: the centre of the cluster averages
             # as many independent readings as it has echoes
             cov = cov / float(n_rows)
-        if point_cluster is not None:
-            sel = np.flatnonzero(lab == k) if sel is None else sel
-            point_cluster[e_idx[sel], p_idx[sel]] = first + len(out)
-        out.append(ExtractedLine("psc", line, cov, p1, p2, tuple(sorted(pairs))))
+        out.append((ExtractedLine("psc", line, cov, p1, p2, pairs), members))
     return out, mixed
 
 
