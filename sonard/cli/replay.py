@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
 from typing import IO, Any
 
 from sonard.config import load_config
+from sonard.cycles.bounds import InputBounds
 from sonard.cycles.jsonl import iter_cycles
 from sonard.errors import CycleFileError, SonardError
 from sonard.geometry.pose import Pose2
@@ -64,6 +66,20 @@ def _parse_pose(text: str) -> Pose2:
     except ValueError:
         raise SonardError(f"--pose: '{text}' is not X,Y,THETA") from None
     return Pose2(x, y, th)
+
+
+def check_output_path(option: str, path: str) -> None:
+    """An output file the command will write: its directory exists and is writable, and it is
+    not a directory itself; checked before any work starts (a SonardError otherwise)."""
+    target = Path(path)
+    if target.is_dir():
+        raise SonardError(f"{option}: {path} is a directory, not a file")
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        raise SonardError(f"{option}: {path}: no such directory {parent}")
+    writable = os.access(parent, os.W_OK | os.X_OK)
+    if not writable or (target.exists() and not os.access(target, os.W_OK)):
+        raise SonardError(f"{option}: {path}: not writable")
 
 
 def _count_lines(path: str) -> int | None:
@@ -122,6 +138,11 @@ def _warn_geometry(cycles: str, config: str, cfg: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from sonard.pipeline import CycleProcessor
 
+    for option, path in (("--out", args.out), ("--map-out", args.map_out)):
+        if path:
+            check_output_path(option, path)
+    if args.out and args.map_out and Path(args.out).resolve() == Path(args.map_out).resolve():
+        raise SonardError(f"--out and --map-out are the same file {args.out}")
     cfg = load_config(args.config)
     from sonard.dualscan.scanfile import sniff
 
@@ -141,7 +162,10 @@ def run(args: argparse.Namespace) -> int:
         proc.reset_pose(_parse_pose(args.reset_pose))
     if args.relocalise and not proc.relocalise():
         raise SonardError("--relocalise needs a prior map (--map) and localisation")
-    out = open(args.out, "w", encoding="utf-8") if args.out else None  # noqa: SIM115
+    try:
+        out = open(args.out, "w", encoding="utf-8") if args.out else None  # noqa: SIM115
+    except OSError as e:
+        raise SonardError(f"--out: {args.out}: {e.strerror or e}") from None
     errors: list[CycleFileError] = []
     progress = _Progress(None if args.quiet else _count_lines(args.cycles), sys.stderr)
     progress.enabled &= not args.quiet
@@ -153,7 +177,14 @@ def run(args: argparse.Namespace) -> int:
     t_total: list[float] = []
     started = time.monotonic()
     try:
-        for cycle in iter_cycles(args.cycles, proc.ring.count, args.skip_bad, errors):
+        for cycle in iter_cycles(
+            args.cycles,
+            proc.ring.count,
+            args.skip_bad,
+            errors,
+            paths=proc.ring.paths,
+            bounds=InputBounds.from_config(cfg.inputs),
+        ):
             # the same chain as the daemon's, fault assessment included (recorded time)
             result = proc.process(cycle, now=cycle.t)
             faults += [(cycle.seq, ev) for ev in result.events]
@@ -176,7 +207,10 @@ def run(args: argparse.Namespace) -> int:
     if args.map_out:
         m = proc.line_map()
         if m is not None:
-            write_map(args.map_out, m)
+            try:
+                write_map(args.map_out, m)
+            except OSError as e:
+                raise SonardError(f"--map-out: {args.map_out}: {e.strerror or e}") from None
     if not args.quiet:
         t_total.sort()
         med = t_total[len(t_total) // 2] if t_total else 0.0
@@ -212,6 +246,6 @@ def run(args: argparse.Namespace) -> int:
                   f"sensors {sensors:<8} {ev.message}", file=sys.stderr)
         if len(faults) > MAX_FAULT_LINES:
             print(f"    … {len(faults) - MAX_FAULT_LINES} more", file=sys.stderr)
-        for e in errors[:10]:
-            print(f"  skipped {e}", file=sys.stderr)
+        for bad in errors[:10]:
+            print(f"  skipped {bad}", file=sys.stderr)
     return 0

@@ -10,10 +10,13 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
-from sonard.config.base import Section
+from sonard.config.base import Section, StrictFloat, TomlTuple
 
 PosFloat = Annotated[float, Field(gt=0.0)]
 NonNegFloat = Annotated[float, Field(ge=0.0)]
+NonNegItem = Annotated[StrictFloat, Field(ge=0.0)]
+Triple = Annotated[tuple[StrictFloat, StrictFloat, StrictFloat], TomlTuple]
+NonNegTriple = Annotated[tuple[NonNegItem, NonNegItem, NonNegItem], TomlTuple]
 
 
 class LocalizationConfig(Section):
@@ -33,8 +36,8 @@ class LocalizationConfig(Section):
     wheel_base_m: PosFloat = 0.55  # differential drive: distance between the driven wheels
     gate_chi2: PosFloat = 9.21  # χ²(2 dof) at 99 %, per match
     lost_after_s: PosFloat = 5.0  # lost when lines met targets but none matched this long
-    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x m, y m, θ rad (world)
-    initial_std: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = (0.05, 0.05, 0.035)  # σ x, y, θ
+    initial_pose: Triple = (0.0, 0.0, 0.0)  # x m, y m, θ rad (world)
+    initial_std: NonNegTriple = (0.05, 0.05, 0.035)  # σ x, y, θ
     # process noise Q(k), variances growing linearly with the motion between odometry poses
     trans_noise_frac: NonNegFloat = 0.05  # σ of a translation after 1 m, per metre (5 %)
     rot_noise_frac: NonNegFloat = 0.05  # σ of a rotation after 1 rad, per radian

@@ -11,6 +11,7 @@ from sonard.config.dualscan import DualScannerConfig
 from sonard.config.extraction import ExtractionConfig
 from sonard.config.faults import FaultsConfig
 from sonard.config.importer import ImporterConfig
+from sonard.config.inputs import InputsConfig
 from sonard.config.localization import LocalizationConfig
 from sonard.config.mapping import MappingConfig
 from sonard.config.sensors import SensorsConfig
@@ -27,6 +28,7 @@ class SonardConfig(Section):
     localization: LocalizationConfig = Field(default_factory=LocalizationConfig)
     mapping: MappingConfig = Field(default_factory=MappingConfig)
     faults: FaultsConfig = Field(default_factory=FaultsConfig)
+    inputs: InputsConfig = Field(default_factory=InputsConfig)
     sim: SimConfig = Field(default_factory=SimConfig)
     dual_scanner: DualScannerConfig = Field(default_factory=DualScannerConfig,
                                             alias="dual-scanner")  # Song & Tang head

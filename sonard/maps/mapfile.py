@@ -1,4 +1,6 @@
-"""The map file (interfaces.md section 4), validated at the boundary."""
+"""The map file (interfaces.md section 4), validated at the boundary: strict types (no bool
+or string coercion), finite numbers only; every problem is a :class:`MapFileError` naming the
+file and the field."""
 
 from __future__ import annotations
 
@@ -16,8 +18,11 @@ _KNOWN = ("p1", "p2", "laser_visible", "sonar_visible", "reflectivity", "cov", "
           "source")
 
 
+_STRICT = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
+
+
 class _Seg(BaseModel):
-    model_config = ConfigDict(extra="allow")
+    model_config = _STRICT
     p1: tuple[float, float]
     p2: tuple[float, float]
     laser_visible: bool = True
@@ -29,17 +34,33 @@ class _Seg(BaseModel):
 
 
 class _Map(BaseModel):
-    model_config = ConfigDict(extra="allow")
+    model_config = _STRICT
     frame: str = "world"
     segments: list[_Seg]
 
 
+def _error(e: ValidationError, file: str) -> MapFileError:
+    err = e.errors()[0]
+    if err["type"] == "json_invalid":
+        why = str(err.get("ctx", {}).get("error", err["msg"]))
+        return MapFileError(file, None, "", f"not JSON: {why}")
+    return MapFileError(file, None, ".".join(str(p) for p in err["loc"]), err["msg"])
+
+
 def parse_map(data: Any, file: str = "<map>") -> LineMap:
+    """A map from a parsed JSON document, validated as its JSON text (strict JSON mode)."""
     try:
-        m = _Map.model_validate(data)
+        text = json.dumps(data)
+    except (TypeError, ValueError, RecursionError) as e:
+        raise MapFileError(file, None, "", f"not a JSON document: {e}") from None
+    try:
+        m = _Map.model_validate_json(text)
     except ValidationError as e:
-        err = e.errors()[0]
-        raise MapFileError(file, None, ".".join(str(p) for p in err["loc"]), err["msg"]) from None
+        raise _error(e, file) from None
+    return _build(m, file)
+
+
+def _build(m: _Map, file: str) -> LineMap:
     segs = []
     for k, s in enumerate(m.segments):
         if math.dist(s.p1, s.p2) == 0.0:
@@ -59,14 +80,18 @@ def parse_map(data: Any, file: str = "<map>") -> LineMap:
 def load_map(path: str | Path) -> LineMap:
     name = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        raw = Path(path).read_bytes()
     except OSError as e:
         raise MapFileError(name, None, "", e.strerror or str(e)) from None
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise MapFileError(name, e.lineno, "", f"not JSON: {e.msg}") from None
-    return parse_map(data, name)
+        raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise MapFileError(name, None, "", f"not UTF-8 text (byte {e.start + 1})") from None
+    try:
+        m = _Map.model_validate_json(raw)  # strict JSON mode; jiter bounds the nesting depth
+    except ValidationError as e:
+        raise _error(e, name) from None
+    return _build(m, name)
 
 
 def map_to_dict(m: LineMap) -> dict[str, Any]:
