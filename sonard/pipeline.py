@@ -111,6 +111,7 @@ class CycleProcessor:
         self.pose_methods = tuple(m for m in POSE_METHODS if m in self.methods)[:1]
         self._pose_set = False
         self.assessor = FaultAssessor(cfg, prior_map)
+        self.stage = ""  # the stage running now (read by the daemon's stuck-pipeline watch)
 
     @property
     def slam(self) -> bool:
@@ -154,11 +155,13 @@ class CycleProcessor:
         assessment), ``now``: the clock of the fault events (default: wall clock)."""
         t0 = time.perf_counter()
         steps: dict[str, float] = {}  # extract_echoes, extract_<method>
+        self.stage = "extract"
         # sensors the board reports not ok are left out by the extraction itself
         lines = extract(
             cycle, self.ring, self.cfg.extraction, self.methods, self.excluded, timing=steps
         )
         t1 = time.perf_counter()
+        self.stage = "ekf"
         estimate = None
         if self.localizer is not None:
             start = odom if odom is not None else cycle.odom
@@ -180,12 +183,14 @@ class CycleProcessor:
                 None if self.coupled is not None else self.targets(),
             )
         t2 = time.perf_counter()
+        self.stage = "map"
         if self.global_map is not None and estimate is not None and not estimate.lost:
             mapped = [ln for ln in lines if ln.method in self.pose_methods]
             if self.localizer is not None:
                 mapped = self.localizer.deskewed(mapped)
             self.global_map.integrate(estimate, mapped, cycle.t)
         t3 = time.perf_counter()
+        self.stage = "faults"
         lost = None if estimate is None else bool(estimate.lost)
         confidence, events = self.assessor.assess(
             cycle, link_events, pose_lost=lost, now=now,
@@ -195,6 +200,7 @@ class CycleProcessor:
         )
         self.set_excluded(self.assessor.declared)
         t4 = time.perf_counter()
+        self.stage = ""
         timing = {
             "extract": 1e3 * (t1 - t0),
             "ekf": 1e3 * (t2 - t1),

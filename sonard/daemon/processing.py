@@ -33,8 +33,12 @@ def work(
     the pose is published (``head``: seq, t, t_mono, source of every per-cycle record)."""
     assert st.processor is not None
     st.work_started = time.monotonic()
-    # the fault assessment is part of the pipeline: the same in ``sonard replay``
-    result = st.processor.process(cycle, odom, link_events, now=time.monotonic())
+    st.work_busy = True
+    try:
+        # the fault assessment is part of the pipeline: the same in ``sonard replay``
+        result = st.processor.process(cycle, odom, link_events, now=time.monotonic())
+    finally:
+        st.work_busy = False
     events = result.events
     record = result.record()
     # the pose goes out from here, without waiting for the hop back to the event loop
@@ -78,6 +82,7 @@ async def process_loop(st: DaemonState) -> None:
             lat = done - arr.mono
             st.latency_ms.add(1e3 * lat)
             st.processing_ms.add(float(record.get("timing_ms", {}).get("total", 0.0)))
+            events = [*events, *st.stage_deadline.check(time.monotonic(), record["timing_ms"])]
             if lat > st.period:
                 st.counters.deadline_misses += 1
                 st.miss_marks.append(done)

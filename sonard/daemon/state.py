@@ -27,9 +27,11 @@ from sonard.acquisition.link_monitor import LinkMonitor
 from sonard.acquisition.ring_buffer import RingBuffer
 from sonard.bus.keys import Keys
 from sonard.bus.payloads import InputValidator, OdomMsg
-from sonard.bus.pubsub import Publishers
+from sonard.bus.pubsub import Publishers, Subscription
 from sonard.config.model import SonardConfig
+from sonard.cycles.bounds import InputBounds
 from sonard.cycles.model import Cycle, LaserScan
+from sonard.daemon.deadline import StageDeadline
 from sonard.daemon.notify import Notifier
 from sonard.faultlog.store import FaultLog
 from sonard.faults.events import FaultEvent
@@ -121,7 +123,8 @@ class DaemonState:
         self.notifier = notifier
         self.status_out = status_out
         self.counters = Counters()
-        self.validator = InputValidator()
+        self.validator = InputValidator(InputBounds.from_config(cfg.inputs))
+        self.subscriptions: dict[str, Subscription] = {}  # input key → its bounded queue
         self.latency_ms = Percentiles()
         self.processing_ms = Percentiles()
         # where the latency goes: arrival → worker start, worker end → loop, publishing
@@ -129,6 +132,8 @@ class DaemonState:
         self.return_ms = Percentiles()
         self.publish_ms = Percentiles()
         self.work_started = 0.0  # written by the pipeline thread
+        self.work_busy = False  # written by the pipeline thread: a cycle is in flight
+        self.stage_deadline = StageDeadline(self.period)  # stage over the period: a warning
         self.ring: RingBuffer[Arrival] = RingBuffer(cfg.acquisition.ring_buffer_cycles)
         self.next = 0  # index (in appended order) of the next cycle to process
         self.wake = asyncio.Event()
