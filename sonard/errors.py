@@ -7,7 +7,9 @@
      ├── InputFileError     a recorded-cycle, map or result file is wrong (CLI exit 2)
      │    ├── CycleFileError
      │    └── MapFileError
-     └── LinkError          the serial link to the DSP board failed (the daemon reconnects)
+     ├── LinkError          the serial link to the DSP board failed (the daemon reconnects)
+     └── EnvironmentalError the machine, not the configuration (an endpoint in use): exit 1,
+                            so systemd restarts the service
 
 Every message names the file, line or key and what is wrong.
 """
@@ -51,3 +53,8 @@ class MapFileError(InputFileError):
 
 class LinkError(SonardError):
     """The serial link to the DSP board failed."""
+
+
+class EnvironmentalError(SonardError):
+    """A failure of the environment, not of the configuration (e.g. a Zenoh endpoint another
+    process holds): the CLI exits 1, which the systemd unit retries (2 it does not)."""

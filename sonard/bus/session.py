@@ -5,6 +5,11 @@ nothing leaves loopback unless configured; a peer that stops reading is disconne
 0.5 s rather than stalling the daemon's publications. ``config_file`` (a full Zenoh JSON5 file: TLS,
 access control) is the base when given; ``mode`` and the endpoints of ``[zenoh]`` are then
 applied over it.
+
+Deployment mode (``unix_socket``, on in the systemd unit): the session listens only on a Unix
+socket, chmod 0660 after opening, in the unit's RuntimeDirectory (0750, owned by the service
+user): a local user outside the daemon's group can neither connect (publish on
+``sonard/<robot_id>/**``, query ``pose/reset``) nor create the endpoint first.
 """
 
 from __future__ import annotations
@@ -16,7 +21,12 @@ import re
 import zenoh
 
 from sonard.config.daemon import ZenohConfig
-from sonard.errors import ConfigError
+from sonard.errors import ConfigError, EnvironmentalError
+
+# Zenoh's message for a listener that cannot bind (os error 98 / 99): the machine's state (an
+# endpoint another process holds, an address not up yet), not a configuration error
+_ENVIRONMENTAL = ("Address already in use", "os error 98", "Cannot assign requested address",
+                  "os error 99")
 
 _RUST_WHERE = re.compile(r"\s+at \S+\.rs:\d+\.?$")
 
@@ -46,7 +56,7 @@ def zenoh_config(zcfg: ZenohConfig) -> zenoh.Config:
         )
     for key, value, name in (
         ("mode", zcfg.mode, "zenoh.mode"),
-        ("listen/endpoints", zcfg.listen, "zenoh.listen"),
+        ("listen/endpoints", listen_endpoints(zcfg), "zenoh.listen"),
         ("connect/endpoints", zcfg.connect, "zenoh.connect"),
     ):
         try:
@@ -56,15 +66,44 @@ def zenoh_config(zcfg: ZenohConfig) -> zenoh.Config:
     return conf
 
 
+def listen_endpoints(zcfg: ZenohConfig) -> list[str]:
+    """Where the session listens: only the Unix socket in deployment mode, else ``listen``."""
+    if zcfg.unix_socket:
+        return [f"unixsock-stream/{zcfg.unix_socket}"]
+    return list(zcfg.listen)
+
+
+def _restrict_socket(path: str) -> None:
+    """The daemon's Unix socket: owner and group may connect, nobody else (connect(2) needs
+    write permission on the socket file). Zenoh creates it with the process umask."""
+    os.chmod(path, 0o660)
+
+
 def open_session(zcfg: ZenohConfig) -> zenoh.Session:
-    """Open a session; a failure (bad endpoint, port in use) raises :class:`ConfigError`."""
+    """Open a session; a bad endpoint raises :class:`ConfigError`, an endpoint in use (or an
+    address not on this host yet) :class:`EnvironmentalError`."""
     conf = zenoh_config(zcfg)
     try:
-        return zenoh.open(conf)
+        session = zenoh.open(conf)
     except Exception as e:
-        where = ", ".join(zcfg.listen) or "(no listen endpoint)"
+        where = ", ".join(listen_endpoints(zcfg)) or "(no listen endpoint)"
+        if any(m in str(e) for m in _ENVIRONMENTAL):
+            raise EnvironmentalError(
+                f"cannot open a Zenoh session on {where}: the endpoint is in use or not "
+                f"available on this host (another process holds it?): {_plain(e)}"
+            ) from None
         raise ConfigError(
             zcfg.config_file or "[zenoh]",
             "zenoh",
             f"cannot open a Zenoh session on {where}: {_plain(e)}",
         ) from None
+    if zcfg.unix_socket:
+        try:
+            _restrict_socket(zcfg.unix_socket)
+        except OSError as e:
+            session.close()  # type: ignore[no-untyped-call]
+            raise EnvironmentalError(
+                f"zenoh.unix_socket: cannot restrict {zcfg.unix_socket} to mode 0660: "
+                f"{e.strerror or e}"
+            ) from None
+    return session

@@ -7,15 +7,33 @@ key and exit 2.
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import os
-import re
+import signal
 import sys
-from collections.abc import Sequence
 
-from sonard import __version__
-from sonard.errors import SonardError
+
+def _early_stop(signum: int, frame: object) -> None:
+    raise SystemExit(0)
+
+
+def _install_early_stop(argv: list[str]) -> None:
+    """``sonard run``: SIGTERM / SIGINT before the daemon's loop handlers are in place (while
+    numpy, zenoh and the configuration load, or the session opens) exit 0, as a stop does."""
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command == "run":
+        signal.signal(signal.SIGTERM, _early_stop)
+        signal.signal(signal.SIGINT, _early_stop)
+
+
+_install_early_stop(sys.argv[1:])  # first of all: before the imports below take their time
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import os  # noqa: E402
+import re  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+
+from sonard import __version__  # noqa: E402
+from sonard.errors import EnvironmentalError, SonardError  # noqa: E402
 
 # one BLAS thread, set before numpy loads: the filter's matrices are small and a cycle is
 # latency-bound; on a 2-core robot PC OpenBLAS' threads cost more in wake-ups than they
@@ -88,6 +106,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     try:
         code: int = args.handler(args)
+    except EnvironmentalError as e:
+        print(f"sonard {args.command}: error: {e}", file=sys.stderr)
+        return 1
     except SonardError as e:
         print(f"sonard {args.command}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

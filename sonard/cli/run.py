@@ -4,8 +4,9 @@ No silent simulation: a configuration file must name ``serial.port`` (the DSP bo
 or ``"emulator"``); a file without it exits 2 naming the key. The built-in DSP board emulator
 (office scenario through a pseudo-terminal) runs only with ``port = "emulator"`` or with no
 configuration at all (the demo of ``make run``), and then says so in a warning, in ``status``
-(level WARN) and in every record (``"source": "emulator"``). Exit 0 after SIGTERM/SIGINT, 2 on
-bad configuration or when Zenoh cannot be opened.
+(level WARN) and in every record (``"source": "emulator"``). Exit 0 after SIGTERM/SIGINT (at
+any moment, start-up included), 2 on bad configuration, 1 when the environment fails (a Zenoh
+endpoint another process holds).
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ def add_parser(sub: Any) -> None:
         epilog=(
             "examples:\n"
             "  sonard run                                   # demo on the built-in emulator\n"
-            "  sonard run --config /etc/sonard/sonard.toml  # the robot (serial.port set)"
+            "  sonard run --config /etc/sonard/sonard.toml  # the robot (serial.port set)\n"
+            "  sonard run --config /etc/sonard/sonard.toml --unix-socket /run/sonard/zenoh.sock"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -47,6 +49,12 @@ def add_parser(sub: Any) -> None:
         help='configuration file (TOML) with serial.port (a device or "emulator"); '
         "default: the built-in emulator demo",
     )
+    p.add_argument(
+        "--unix-socket",
+        metavar="PATH",
+        help="deployment mode: listen only on this Unix socket (mode 0660), no TCP "
+        "(sets zenoh.unix_socket; the systemd unit passes %%t/sonard/zenoh.sock)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -54,6 +62,10 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.config is not None:
         require_port(cfg, args.config)
+    if getattr(args, "unix_socket", None):
+        cfg = cfg.model_copy(
+            update={"zenoh": cfg.zenoh.model_copy(update={"unix_socket": args.unix_socket})}
+        )
     from sonard.daemon.logs import setup_logging
     from sonard.daemon.service import run_daemon
 

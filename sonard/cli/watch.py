@@ -18,7 +18,7 @@ from typing import Any
 
 from sonard.bus.keys import Keys
 from sonard.bus.pubsub import Subscription
-from sonard.bus.session import open_session
+from sonard.bus.session import listen_endpoints, open_session
 from sonard.config.daemon import ZenohConfig
 from sonard.config.load import load_config
 
@@ -76,7 +76,9 @@ async def _watch(args: argparse.Namespace) -> int:
         mode="peer",
         listen=[],
         connect=args.connect
-        or (list(cfg.zenoh.listen) if cfg is not None else ["tcp/127.0.0.1:7447"]),
+        or (
+            listen_endpoints(cfg.zenoh) if cfg is not None else ["tcp/127.0.0.1:7447"]
+        ),
         config_file=cfg.zenoh.config_file if cfg is not None else "",
     )
     selectors = _selectors(keys, args.keys)

@@ -73,3 +73,6 @@ class ZenohConfig(Section):
     listen: list[Endpoint] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
     connect: list[Endpoint] = Field(default_factory=list)
     config_file: str = ""
+    # deployment mode (the systemd unit's): listen only on this Unix socket, made 0660 (owner
+    # and the daemon's group); `listen` is then not used and no IP endpoint is opened
+    unix_socket: str = ""  # path of the daemon's only endpoint (mode 0660); "" = TCP listen

@@ -29,6 +29,7 @@ def publish_odom(st: DaemonState, t: float, pose: Pose2) -> None:
 async def odom_in(st: DaemonState) -> None:
     assert st.session is not None
     async with Subscription(st.session, st.keys.odom, maxsize=64) as sub:
+        st.subscriptions["odom"] = sub  # its drops show in status
         async for r in sub:
             m = st.validator.odom(r.payload)
             if m is not None:
@@ -38,6 +39,7 @@ async def odom_in(st: DaemonState) -> None:
 async def laser_in(st: DaemonState) -> None:
     assert st.session is not None
     async with Subscription(st.session, st.keys.laser, maxsize=8) as sub:
+        st.subscriptions["laser"] = sub
         async for r in sub:
             m = st.validator.laser(r.payload)
             if m is not None:

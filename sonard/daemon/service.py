@@ -41,7 +41,16 @@ from sonard.bus.pubsub import Publishers
 from sonard.bus.session import open_session
 from sonard.config.model import SonardConfig
 from sonard.cycles.model import Cycle
-from sonard.daemon import faultwriter, inputs, maploop, processing, queryables, reader, status
+from sonard.daemon import (
+    deadline,
+    faultwriter,
+    inputs,
+    maploop,
+    processing,
+    queryables,
+    reader,
+    status,
+)
 from sonard.daemon.notify import Notifier
 from sonard.daemon.state import Arrival, Counters, CycleSource, DaemonState, Percentiles
 from sonard.faultlog.store import FaultLog, resolve_fault_db
@@ -205,6 +214,7 @@ class Daemon:
                     tg.create_task(reader.read_cycles(st, source), name="serial-reader"),
                     tg.create_task(reader.check_link(st, source), name="link-monitor"),
                     tg.create_task(processing.process_loop(st), name="processing"),
+                    tg.create_task(deadline.pipeline_watch(st), name="pipeline-watch"),
                     tg.create_task(faultwriter.fault_writer(st), name="fault-protocol"),
                     tg.create_task(maploop.map_loop(st), name="map-fusion"),
                     tg.create_task(status.status_loop(st, source), name="status"),
@@ -228,6 +238,9 @@ class Daemon:
         if self._install_signals and self.st.loop is not None:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 self.st.loop.remove_signal_handler(sig)
+            # already stopping: a further SIGTERM (systemd's, a second kill) must not turn the
+            # clean shutdown into a death by signal
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
     def _close_resources(self) -> None:
         st = self.st

@@ -122,6 +122,9 @@ def status(st: DaemonState, source: CycleSource | None = None) -> dict[str, Any]
         "map_segments": len(st.map_snapshot.get("segments", [])),
         "localization": localization_status(st),
         "bad_input": dict(st.validator.rejected),
+        "bad_input_kinds": dict(st.validator.kinds),
+        # input messages dropped because the subscriber's bounded queue was full (oldest first)
+        "input_queue_drops": {k: sub.dropped for k, sub in st.subscriptions.items()},
     }
     record["level"], record["reasons"] = health(st, record, now)
     return record

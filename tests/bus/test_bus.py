@@ -39,10 +39,13 @@ def test_config_defaults_disable_multicast_and_use_endpoints(port: int) -> None:
     assert json.loads(conf.get_json("mode")) == "peer"
 
 
-def test_port_in_use_is_a_config_error(port: int) -> None:
+def test_port_in_use_is_an_environmental_error(port: int) -> None:
+    # another process holding the port is the machine's state, not the configuration (exit 1)
+    from sonard.errors import EnvironmentalError
+
     a = open_session(ZenohConfig(listen=[f"tcp/127.0.0.1:{port}"]))
     try:
-        with pytest.raises(ConfigError, match="cannot open a Zenoh session"):
+        with pytest.raises(EnvironmentalError, match="cannot open a Zenoh session"):
             open_session(ZenohConfig(listen=[f"tcp/127.0.0.1:{port}"]))
     finally:
         a.close()

@@ -29,7 +29,9 @@ def test_run_bad_config_exits_2_naming_the_key(tmp_path: Path) -> None:
     assert "unknown key" in p.stderr
 
 
-def test_run_exits_2_when_zenoh_cannot_open(tmp_path: Path, port: int) -> None:
+def test_run_exits_1_when_the_zenoh_endpoint_is_in_use(tmp_path: Path, port: int) -> None:
+    """Another process holding the endpoint is the environment, not the configuration: exit 1
+    (the unit restarts the service), never 2 (RestartPreventExitStatus would keep it down)."""
     blocker = open_session(ZenohConfig(listen=[f"tcp/127.0.0.1:{port}"]))
     try:
         cfg = tmp_path / "c.toml"
@@ -40,8 +42,10 @@ def test_run_exits_2_when_zenoh_cannot_open(tmp_path: Path, port: int) -> None:
         p = subprocess.run(
             [*SONARD, "run", "--config", str(cfg)], capture_output=True, text=True, timeout=30
         )
-        assert p.returncode == 2
+        assert p.returncode == 1, p.stderr
         assert "cannot open a Zenoh session" in p.stderr
+        assert "in use" in p.stderr
+        assert "Traceback" not in p.stderr
     finally:
         blocker.close()
 

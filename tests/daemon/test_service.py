@@ -245,14 +245,14 @@ async def test_bad_input_payloads_counted_never_fatal(
         client.close()
 
 
-async def test_zenoh_port_in_use_is_a_config_error(
+async def test_zenoh_port_in_use_is_an_environmental_error(
     tmp_path: Path, port: int, pty_pair: Pty
 ) -> None:
-    from sonard.errors import ConfigError
+    from sonard.errors import EnvironmentalError
 
     blocker = open_session(ZenohConfig(listen=[f"tcp/127.0.0.1:{port}"]))
     try:
-        with pytest.raises(ConfigError, match="Zenoh"):
+        with pytest.raises(EnvironmentalError, match="in use"):
             await Daemon(make_cfg(tmp_path, port, pty_pair.path), install_signals=False).run()
     finally:
         blocker.close()

@@ -1,0 +1,101 @@
+"""The daemon's edges (issue 17): SIGTERM at any moment of ``sonard run`` exits 0 (real
+subprocesses); the input subscriptions' queue drops appear in ``status``."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from sonard.bus.keys import Keys
+from sonard.bus.session import open_session
+from sonard.config.daemon import ZenohConfig
+from sonard.daemon.status import status
+from tests.conftest import free_tcp_port
+from tests.daemon.test_service import Pty, make_cfg, pty_pair, start
+
+__all__ = ["pty_pair"]  # the fixture, re-used
+
+
+def catches_sigterm(pid: int) -> bool:
+    """Whether the process has a SIGTERM handler (``SigCgt`` in /proc/PID/status)."""
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    cgt = next(int(ln.split()[1], 16) for ln in text.splitlines() if ln.startswith("SigCgt:"))
+    return bool(cgt & (1 << (signal.SIGTERM - 1)))
+
+
+def test_sigterm_at_any_moment_of_start_up_and_running_exits_0(tmp_path: Path) -> None:
+    # The handler is the first thing sonard's code does (before numpy, zenoh, pydantic load);
+    # from then on — imports, configuration, the fault database and session opening, the
+    # warm-up, steady running — every moment exits 0, never -15. (Before it, only the
+    # interpreter's own start-up runs; systemd counts a SIGTERM death it caused as clean.)
+    delays = [0.0, 0.05, 0.15, 0.3, 0.5, 0.8, 1.2, 2.0, 4.0]
+    procs = []
+    for k, delay in enumerate(delays):
+        cfg = tmp_path / f"c{k}.toml"
+        cfg.write_text(
+            f'[daemon]\nfault_db = "{tmp_path / f"f{k}.db"}"\nstatus_log_period_s = 0\n'
+            f'[serial]\nport = "emulator"\n'
+            f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_tcp_port()}"]\n'
+        )
+        p = subprocess.Popen(
+            [sys.executable, "-m", "sonard", "run", "--config", str(cfg)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        )
+        procs.append((delay, p, time.monotonic()))
+    windows = []
+    for _, p, t0 in procs:
+        while not catches_sigterm(p.pid):
+            assert p.poll() is None
+            assert time.monotonic() - t0 < 30
+            time.sleep(0.001)
+        windows.append(time.monotonic() - t0)
+    t_ready = time.monotonic()
+    for delay, p, _ in sorted(procs, key=lambda x: x[0]):
+        time.sleep(max(0.0, t_ready + delay - time.monotonic()))
+        p.send_signal(signal.SIGTERM)
+    for delay, p, _ in procs:
+        _, err = p.communicate(timeout=60)
+        assert p.returncode == 0, (delay, p.returncode, err[-2000:])
+        assert "Traceback" not in err, (delay, err)
+    print(f"SIGTERM handler in place {min(windows):.3f}..{max(windows):.3f} s after spawn")
+
+
+async def test_input_queue_drops_are_in_status(tmp_path: Path, port: int, pty_pair: Pty) -> None:
+    cfg = make_cfg(tmp_path, port, pty_pair.path)
+    d, task = await start(cfg)
+    client = open_session(ZenohConfig(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
+    keys = Keys("t")
+    try:
+        for _ in range(100):
+            if "laser" in d.st.subscriptions and "odom" in d.st.subscriptions:
+                break
+            await asyncio.sleep(0.05)
+        await asyncio.sleep(0.3)
+        scan = json.dumps({"t": 1.0, "angle_min_rad": 0.0, "angle_increment_rad": 0.01,
+                           "ranges_m": [1.0, 2.0]}).encode()
+        # the event loop is busy (this coroutine does not yield) while 100 scans arrive: the
+        # laser queue (8 deep) keeps the newest, the rest are dropped and counted
+        for _ in range(100):
+            client.put(keys.laser, scan)
+        time.sleep(1.0)  # noqa: ASYNC251 - blocking the loop on purpose: they all arrive
+        await asyncio.sleep(0.5)
+        rec = status(d.st, d.source)
+        drops = rec["input_queue_drops"]
+        assert set(drops) == {"odom", "laser"}
+        assert drops["laser"] == d.st.subscriptions["laser"].dropped
+        assert drops["laser"] > 0
+        assert drops["laser"] + d.st.validator.accepted["laser"] == 100
+        assert drops["odom"] == 0
+        assert rec["bad_input"] == {"odom": 0, "laser": 0}
+    finally:
+        d.stop_event.set()
+        assert await asyncio.wait_for(task, 5) == 0
+        client.close()
