@@ -15,6 +15,7 @@ from sonard.dualscan.record import (
     parse_record,
 )
 from sonard.errors import InputFileError
+from sonard.jsonlines import load_line, numbered_lines
 
 
 class ScanFileError(InputFileError):
@@ -29,7 +30,7 @@ def sniff(path: str | Path) -> bool:
                 if line.strip():
                     try:
                         return is_dualscan(json.loads(line))
-                    except json.JSONDecodeError:
+                    except (ValueError, RecursionError):  # not JSON, or nested too deeply
                         return False
     except (OSError, UnicodeDecodeError):
         return False
@@ -39,31 +40,23 @@ def sniff(path: str | Path) -> bool:
 def iter_scans(path: str | Path) -> Iterator[tuple[DualScanRecord, list[tuple[int, Image]]]]:
     """Each record with its images loaded (step, image); errors name file, line and field."""
     p = Path(path)
-    try:
-        fh = open(p, encoding="utf-8")  # noqa: SIM115
-    except OSError as e:
-        raise ScanFileError(str(p), None, "", e.strerror or "cannot open") from None
-    with fh:
-        for n, line in enumerate(fh, start=1):
-            if not line.strip():
-                continue
+    # binary-safe lines and JSON that names the line (not UTF-8, NaN, nested too deeply)
+    for n, line in numbered_lines(p, ScanFileError):
+        try:
+            rec = parse_record(load_line(line, str(p), n, ScanFileError))
+        except ScanRecordError as e:
+            raise ScanFileError(str(p), n, e.field, e.reason) from None
+        images: list[tuple[int, Image]] = []
+        for k, ref in enumerate(rec.images):
+            f = p.parent / ref.file
             try:
-                rec = parse_record(json.loads(line))
-            except json.JSONDecodeError as e:
-                raise ScanFileError(str(p), n, "", f"not JSON: {e.msg}") from None
-            except ScanRecordError as e:
-                raise ScanFileError(str(p), n, e.field, e.reason) from None
-            images: list[tuple[int, Image]] = []
-            for k, ref in enumerate(rec.images):
-                f = p.parent / ref.file
-                try:
-                    images.append((ref.step, decode(f.read_bytes())))
-                except OSError as e:
-                    raise ScanFileError(str(p), n, f"images[{k}].file",
-                                        f"{f}: {e.strerror or 'cannot read'}") from None
-                except ImageFormatError as e:
-                    raise ScanFileError(str(p), n, f"images[{k}].file", f"{f}: {e}") from None
-            yield rec, images
+                images.append((ref.step, decode(f.read_bytes())))
+            except OSError as e:
+                raise ScanFileError(str(p), n, f"images[{k}].file",
+                                    f"{f}: {e.strerror or 'cannot read'}") from None
+            except ImageFormatError as e:
+                raise ScanFileError(str(p), n, f"images[{k}].file", f"{f}: {e}") from None
+        yield rec, images
 
 
 def write_scans(path: str | Path, scans: Sequence[tuple[DualScanRecord, Sequence[Image]]],
