@@ -45,10 +45,12 @@ def test_sigterm_at_any_moment_of_start_up_and_running_exits_0(tmp_path: Path) -
             f'[serial]\nport = "emulator"\n'
             f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_tcp_port()}"]\n'
         )
+        log = (tmp_path / f"err{k}.log").open("w")  # a file, not a pipe nobody reads yet
         p = subprocess.Popen(
             [sys.executable, "-m", "sonard", "run", "--config", str(cfg)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+            stdout=subprocess.DEVNULL, stderr=log, text=True,
         )
+        log.close()
         procs.append((delay, p, time.monotonic()))
     windows = []
     for _, p, t0 in procs:
@@ -61,8 +63,16 @@ def test_sigterm_at_any_moment_of_start_up_and_running_exits_0(tmp_path: Path) -
     for delay, p, _ in sorted(procs, key=lambda x: x[0]):
         time.sleep(max(0.0, t_ready + delay - time.monotonic()))
         p.send_signal(signal.SIGTERM)
-    for delay, p, _ in procs:
-        _, err = p.communicate(timeout=60)
+    for k, (delay, p, _) in enumerate(procs):
+        try:
+            p.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+            err = (tmp_path / f"err{k}.log").read_text()
+            why = f"no exit 60 s after SIGTERM at {delay} s:\n{err[-3000:]}"
+            raise AssertionError(why) from None
+        err = (tmp_path / f"err{k}.log").read_text()
         assert p.returncode == 0, (delay, p.returncode, err[-2000:])
         assert "Traceback" not in err, (delay, err)
     print(f"SIGTERM handler in place {min(windows):.3f}..{max(windows):.3f} s after spawn")
