@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from sonard.config.sensors import SensorsConfig
 from sonard.errors import CycleFileError
+from sonard.jsonlines import numbered_lines
 
 FORMAT = "sonard-cycles"
 VERSION = 2  # 1: no header; 2: optional header record on the first line
@@ -80,18 +81,13 @@ def parse_header(raw: Any, file: str, line: int) -> CycleFileHeader:
 def read_header(path: str | Path) -> CycleFileHeader | None:
     """The header of a recorded-cycle file, ``None`` when its first line is a cycle."""
     name = str(path)
-    try:
-        with open(path, encoding="utf-8") as fh:
-            for n, text in enumerate(fh, start=1):
-                if not text.strip():
-                    continue
-                try:
-                    raw = json.loads(text)
-                except json.JSONDecodeError:
-                    return None  # the cycle reader reports it
-                return parse_header(raw, name, n) if is_header(raw) else None
-    except OSError as e:
-        raise CycleFileError(name, None, "", e.strerror or str(e)) from None
+    # binary-safe (a line that is not UTF-8 is an error naming it); unreadable: CycleFileError
+    for n, text in numbered_lines(path, CycleFileError):
+        try:
+            raw = json.loads(text)
+        except (ValueError, RecursionError):  # not JSON, nested too deeply
+            return None  # the cycle reader reports it
+        return parse_header(raw, name, n) if is_header(raw) else None
     return None
 
 
