@@ -141,7 +141,6 @@ class SensorTracker:
             d.size >= 2
             and float(np.median(d)) < COVERED_MAX_M
             and float(np.ptp(d)) < COVERED_SPREAD_M
-            and c[MISSING] > c[OK]
         ):
             return Diagnosis("covered", round(float(np.median(d)), 3), "m", figures)
         r = np.array(e.ratios)

@@ -177,9 +177,12 @@ class EvidenceRows:
             parts_src.append(np.ones(nop, np.int64))
             np.logical_or.at(expected_by, rows.sim_owner, exp & available[self.sim_order])
         t, r = arcs.rows_test, arcs.rows_ref
-        # the model is confirmed where a pair hears what it predicts
+        # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
+        # where a pair is silent as predicted)
         model_ok = np.zeros(rows.pair_count, dtype=np.bool_)
+        model_quiet = np.zeros(rows.pair_count, dtype=np.bool_)
         if sim is not None:
+            model_quiet = (st == SILENT) & (sim >= dmax - RANGE_EPS_M)
             with np.errstate(invalid="ignore"):
                 model_ok = (
                     heard & (sim < dmax - RANGE_EPS_M)
@@ -202,9 +205,9 @@ class EvidenceRows:
         parts_cat.append(cat)
         parts_oth.append(self.nb_others)
         parts_src.append(np.full(t.shape, 2, np.int64))
-        corr_row = np.concatenate(
-            [np.zeros(nop * (len(parts_op) - 1), np.bool_), model_ok[r] & available[self.nb_order]]
-        )
+        lead = np.zeros(nop * (len(parts_op) - 1), np.bool_)
+        corr_row = np.concatenate([lead, model_ok[r] & available[self.nb_order]])
+        quiet_row = np.concatenate([lead, model_quiet[r] & available[self.nb_order]])
         op = np.concatenate(parts_op)
         src = np.concatenate(parts_src)
         cats = np.concatenate(parts_cat)
@@ -220,6 +223,7 @@ class EvidenceRows:
             # the model's agreement is good (7.5's reasoning: one agreeing reference
             # suffices); else the model's disagreement is bad
             kc = keep_rows & corr_row
+            kq = keep_rows & quiet_row
             kr = keep_rows & (cats >= 0)
             cc = np.bincount(op[kr] * NCAT + cats[kr], minlength=nop * NCAT).reshape(nop, NCAT)
             srcs = np.bincount(op[kr] * 3 + src[kr], minlength=nop * 3).reshape(nop, 3)
@@ -228,7 +232,10 @@ class EvidenceRows:
             # the model's disagreement counts only where an independent overlapping pair
             # confirms the model (a wrong or incomplete model is not the sensor's fault)
             corroborated = (np.bincount(op[kc], minlength=nop) > 0) | confirmed
-            sim_bad = np.where(corroborated, srcs[:, 1] - sim_ok, 0)
+            quiet = (np.bincount(op[kq], minlength=nop) > 0) | confirmed
+            sim_extra = np.bincount(op[kr & (src == 1) & (cats == EXTRA)], minlength=nop)
+            sim_bad = np.where(corroborated, srcs[:, 1] - sim_ok - sim_extra, 0)
+            sim_bad += np.where(quiet, sim_extra, 0)
             err = srcs[:, 0] > 0
             good = ~err & ((nb_ok > 0) | (sim_ok > 0))
             bad_p = err | (~good & (sim_bad > 0))

@@ -66,7 +66,11 @@ def test_list_filters(tmp_path: Path) -> None:
     assert listed("--kind", "dead") == [ids[2], ids[4]]
     assert listed("--severity", "critical") == [ids[0], ids[3]]
     assert listed("--since", "30m") == ids[1:]
-    assert listed("--since", "45s", "--sensor", "5") == [ids[4]]
+    log = FaultLog(db)
+    t_cleared = log.get(ids[4]).t  # type: ignore[union-attr]
+    log.close()
+    # epoch seconds (an age like 45s would depend on how fast this machine runs the CLI)
+    assert listed("--since", str(t_cleared - 5.0), "--sensor", "5") == [ids[4]]
     assert listed("--since", "2000-01-01T00:00") == ids
     bad = cli("list", "--db", str(db), "--kind", "deadd")
     assert bad.returncode == 2
