@@ -171,7 +171,8 @@ class CycleProcessor:
                 # recorded odometry is world-aligned at the start (interfaces.md 3)
                 self.reset_pose(start)
             used = [ln for ln in lines if ln.method in self.pose_methods and not ln.pseudo]
-            if self.localizer.relocalising:  # its echo score wants the direct echoes
+            if self._prior_targets is not None and self.coupled is None:
+                # the relocalisation and the echo lost test want the direct echoes
                 self.localizer.give_ranges(
                     direct_ranges(self.ring, cycle.tx, cycle.rx, cycle.tof_us)
                 )

@@ -60,6 +60,9 @@ class LocalizationConfig(Section):
     max_angle_diff_rad: PosFloat = 0.5  # coarse pre-gate on the wall normal
     overlap_margin_m: NonNegFloat = 0.3  # allowed gap between projected segment and target
     lost_nis_per_dof: PosFloat = 3.0  # lost when the smoothed NIS per dof exceeds this
+    # direct echoes against the simulation model at the pose (7.3's f): a wrong place is lost
+    lost_echo_agreement: Annotated[float, Field(ge=0.0, le=1.0)] = 0.65  # 0: no echo test
+    lost_echo_every: Annotated[int, Field(ge=1)] = 4  # cycles between two echo tests
     nis_smoothing: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2  # EMA weight of a cycle
     # relocalisation (global localisation against the map, docs/localization.md)
     relocalise_at_start: bool = False  # find the pose from the map first, not initial_pose

@@ -26,9 +26,10 @@ from sonard.localization.ekf import PoseEKF
 from sonard.localization.matching import Match, jointly_compatible, match_lines, stack
 from sonard.localization.measurement import TargetArrays, residual
 from sonard.localization.motion import deskew, rotated
-from sonard.localization.relocalise import Relocalised, Relocaliser
+from sonard.localization.relocalise import Relocalised, Relocaliser, echo_agreement
 from sonard.localization.types import PoseEstimate
 from sonard.mapping.types import MapTarget
+from sonard.sim.acoustics import Radiation
 from sonard.sim.environment import Environment
 
 FloatArray = NDArray[np.float64]
@@ -110,6 +111,13 @@ class Localizer:
         self.last_matches: list[Match] = []
         self._reloc: Relocaliser | None = None
         self._ranges: FloatArray | None = None
+        self._agreement = 1.0  # smoothed echo agreement at the pose (lost test)
+        self._checks = 0
+        self._direct = replace(ring, neighbors=0) if ring is not None else None
+        self._radiation = (
+            Radiation.for_cone(0.5 * ring.cone) if ring is not None and environment is not None
+            else None
+        )
         self.last_relocalised: Relocalised | None = None  # the last relocalisation's result
         if cfg.relocalise_at_start:
             self.relocalise()
@@ -129,9 +137,7 @@ class Localizer:
         """Forget the pose and find it again from the map (relocalise.py) in the next cycles;
         until then every estimate is ``lost``. An explicit :meth:`reset` ends it."""
         ring = self._ring
-        direct = None
-        if ring is not None:
-            direct = replace(ring, neighbors=0)
+        direct = self._direct
         clearance = 0.2 if ring is None else 0.8 * float(
             min(math.hypot(m.x, m.y) for m in ring.mounts)
         )
@@ -173,6 +179,7 @@ class Localizer:
         p[3:, 3:] = rest_p
         self._ekf = PoseEKF(np.concatenate([pose.as_array(), rest_x]), p, self.cfg.eig_floor)
         self._reloc = None
+        self._agreement = 1.0
         self._starve_since = None
         self._nis_ema = 0.0
         self.last_matches = []
@@ -311,15 +318,34 @@ class Localizer:
         lines = self._begin(t, odom, lines)
         if targets is None:
             targets = self._provider() if self._provider is not None else ()
+        ranges, self._ranges = self._ranges, None
         if self._reloc is not None:
-            ranges, self._ranges = self._ranges, None
             return self._relocalise_step(odom, lines, targets, ranges)
         est = self._track(t, lines, targets)
+        if ranges is not None and self._echo_check(ranges):
+            est = replace(est, lost=True)
         if est.lost and self.cfg.relocalise_when_lost and targets and all(
             tg.cov is None for tg in targets
         ):
             self.relocalise()  # from the next cycle on, against a prior map only
         return est
+
+    def _echo_check(self, ranges: FloatArray) -> bool:
+        """Every ``lost_echo_every`` cycles: the direct echoes against the simulation model at
+        the estimated pose (7.3's f, mean over the sensors), smoothed; True (lost) when the
+        smoothed agreement is below ``lost_echo_agreement``. A pose that matched walls but is
+        in the wrong place (a kidnapped robot locked onto similar walls) fails here."""
+        env, ring = self._environment, self._direct
+        if env is None or ring is None or self.cfg.lost_echo_agreement <= 0.0:
+            return False
+        self._checks += 1
+        if self._checks % self.cfg.lost_echo_every == 0:
+            fire = np.array([self._fire_offset(k) for k in range(ring.count)])
+            vel = self._last_u / self._last_dt if self._last_dt > 0.0 else np.zeros(3)
+            a = float(np.mean(echo_agreement(ring, env, self.pose, ranges, fire, vel,
+                                             self._radiation)))
+            self._agreement = 0.5 * (self._agreement + a)
+        return self._agreement < self.cfg.lost_echo_agreement
 
     def _relocalise_step(
         self,

@@ -390,25 +390,13 @@ class Relocaliser:
         ring = self._ring
         assert ring is not None
         env = self._environment(ta)
-        direct = ring.paths.tx == ring.paths.rx
-        out = np.zeros(poses.shape[0])
         fire = self._fire if self._fire is not None else np.zeros(ring.count)
+        out = np.zeros(poses.shape[0])
         for rel, ranges, vel in window:
-            d = np.where(np.isfinite(ranges), ranges, ring.range_max)
-            step = fire[:, None] * vel[None, :]  # (N, 3) motion to each firing, robot frame
             for k, p in enumerate(poses):
                 at = Pose2(float(p[0]), float(p[1]), float(p[2])).compose(rel)
-                c, s_ = math.cos(at.theta), math.sin(at.theta)
-                per_sensor = np.stack([
-                    at.x + c * step[:, 0] - s_ * step[:, 1],
-                    at.y + s_ * step[:, 0] + c * step[:, 1],
-                    at.theta + step[:, 2],
-                ], axis=1)
-                sim = shortest_distances(
-                    ring, simulate_echoes(ring, env, per_sensor, radiation=self._rad),
-                    fill=ring.range_max,
-                )[direct]
-                out[k] += float(np.sum(np.exp(-np.square((d - sim) / ECHO_ALPHA_M)) - 1.0))
+                f = echo_agreement(ring, env, at, ranges, fire, vel, self._rad)
+                out[k] += float(np.sum(f - 1.0))
         return out / max(len(window), 1)
 
     def _distinct(self, a: Pose2, b: Pose2) -> bool:
@@ -443,4 +431,34 @@ def direct_ranges(ring: SensorRing, tx: NDArray[np.int64], rx: NDArray[np.int64]
     direct = (tx == rx) & (tx >= 0) & (tx < ring.count)
     first = tof_us[:, 0] if tof_us.ndim == 2 else tof_us
     out[tx[direct]] = first[direct] * 1e-6 * ring.speed_of_sound / 2.0
+    return out
+
+
+def echo_agreement(
+    ring: SensorRing,
+    env: Environment,
+    pose: Pose2,
+    ranges: FloatArray,
+    fire_offsets_s: FloatArray,
+    velocity: FloatArray,
+    radiation: Radiation | None = None,
+) -> FloatArray:
+    """Per sensor f(d − d_sim), f(x) = exp(−(x/α)²), α = 0.1 m (7.3): ``ranges`` d the
+    measured first direct echoes (NaN: none, taken as ``range_max`` as 7.3 draws it), d_sim
+    the shortest detectable distance of the simulation model (7.2) with the robot at
+    ``pose`` moved on by ``velocity`` (robot frame vx, vy, ω) to each sensor's firing time.
+    ``ring`` is a ring of direct paths only (``neighbors = 0``)."""
+    step = fire_offsets_s[:, None] * velocity[None, :]  # (N, 3) motion to each firing
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    per_sensor = np.stack([
+        pose.x + c * step[:, 0] - s * step[:, 1],
+        pose.y + s * step[:, 0] + c * step[:, 1],
+        pose.theta + step[:, 2],
+    ], axis=1)
+    direct = ring.paths.tx == ring.paths.rx
+    sim = shortest_distances(
+        ring, simulate_echoes(ring, env, per_sensor, radiation=radiation), fill=ring.range_max
+    )[direct]
+    d = np.where(np.isfinite(ranges), ranges, ring.range_max)
+    out: FloatArray = np.exp(-np.square((d - sim) / ECHO_ALPHA_M))
     return out

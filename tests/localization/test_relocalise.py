@@ -126,6 +126,21 @@ def test_relocalises_from_a_random_start(
     pytest.fail("not relocalised within 10 cycles")
 
 
+def test_tracking_the_true_pose_is_never_lost(
+    tour: tuple[SonardConfig, list[Pose2], list[Cycle]],
+) -> None:
+    """The echo test (lost_echo_agreement) and the rest of the lost test stay quiet while
+    the pose is right."""
+    cfg, truth, cycles = tour
+    proc = CycleProcessor(cfg, load_scenario("office").map, build_map=False)
+    proc.reset_pose(truth[0])
+    for c, t in zip(cycles[:160], truth[:160], strict=True):
+        est = proc.process(c).estimate
+        assert est is not None
+        assert not est.lost
+        assert math.hypot(est.pose.x - t.x, est.pose.y - t.y) < 0.05
+
+
 def test_kidnapped_robot_is_lost_then_relocalised_with_fault_entries(
     tour: tuple[SonardConfig, list[Pose2], list[Cycle]],
 ) -> None:
@@ -158,6 +173,7 @@ def test_kidnapped_robot_is_lost_then_relocalised_with_fault_entries(
             lost_at = i
         if lost_at is not None and not est.lost:
             t = truth[k2 + i]
+            assert lost_at <= 12  # the echoes disagree with the map at the carried-off pose
             assert i - lost_at <= 10
             assert math.hypot(est.pose.x - t.x, est.pose.y - t.y) < 0.3
             break
