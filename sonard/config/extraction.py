@@ -91,6 +91,11 @@ class LaserLinesConfig(Section):
     gap_min_m: Annotated[float, Field(gt=0.0)] = 0.2  # break: gap > max(this, …)
     gap_factor: Annotated[float, Field(gt=1.0)] = 5.0  # … this · r · Δφ)
     gap_beams: Annotated[int, Field(ge=1)] = 2  # this many missing beams in a row break a run
+    # Model error of a real line beyond the range noise (walls not flat, mixed pixels, scanner
+    # bias), independent of its point count: σ across the line at its midpoint and σ of its
+    # direction, added to the covariance (docs/real-data.md); 0 = the range noise alone.
+    line_sigma_m: Annotated[float, Field(ge=0.0)] = 0.0  # σ across the line at its midpoint
+    line_sigma_theta_rad: Annotated[float, Field(ge=0.0)] = 0.0  # σ of its direction
 
 
 Method = Literal["psc", "tr", "laser"]

@@ -127,6 +127,15 @@ def line_covariance(
     return np.array([[sigma2 / n + tm * tm * var_t, tm * var_t], [tm * var_t, var_t]])
 
 
+def model_error(line: Line, pts: FloatArray, sigma_m: float, sigma_theta: float) -> FloatArray:
+    """(ρ, θ) covariance of an error σ_m across the line at the points' centroid and σ_θ of
+    its direction: var ρ = σ_m² + t̄² σ_θ², cov = t̄ σ_θ² (t̄ the centroid along the line, as
+    in :func:`line_covariance`)."""
+    tm = float(np.mean(-pts[:, 0] * math.sin(line.theta) + pts[:, 1] * math.cos(line.theta)))
+    b = sigma_theta * sigma_theta
+    return np.array([[sigma_m * sigma_m + tm * tm * b, tm * b], [tm * b, b]])
+
+
 def extract_laser(scan: LaserScan, cfg: LaserLinesConfig) -> list[ExtractedLine]:
     """Real and pseudo segments of a scan's polygonal model (robot frame).
 
@@ -263,6 +272,7 @@ def _segments(
         if idx.shape[0] < cfg.min_points:
             continue
         cov = line_covariance(line, pts[idx], bearings[idx], cfg.range_sigma_m)
+        cov = cov + model_error(line, pts[idx], cfg.line_sigma_m, cfg.line_sigma_theta_rad)
         out.append(ExtractedLine("laser", line, cov, p1, p2, (), pseudo))
     return out
 

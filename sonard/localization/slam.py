@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,14 +53,18 @@ from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line, wrap_angle, wrap_angles
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
-from sonard.localization.ekf import PoseEKF
-from sonard.localization.localizer import Localizer
-from sonard.localization.matching import Match, jointly_compatible, match_lines
-from sonard.localization.measurement import TargetArrays
-from sonard.localization.plant import holonomic_jacobian
-from sonard.localization.types import PoseEstimate
-from sonard.mapping.corners import CornerRule, is_corner_phantom
-from sonard.mapping.fusion import (
+from sonard.landmarks.bookkeeping import (
+    Geometry,
+    Landmark,
+    StoredTarget,
+    concat,
+    geometry_of,
+    may_be_similar,
+    segment_distances,
+    similar_mask,
+)
+from sonard.landmarks.corners import CornerRule, corner_phantoms, is_corner_phantom
+from sonard.landmarks.segments import (
     MapLine,
     along,
     extent,
@@ -69,93 +73,22 @@ from sonard.mapping.fusion import (
     robust_extent,
     similar,
 )
-from sonard.mapping.transform import jacobian_to_world_wrt_pose, segment_to_world
-from sonard.mapping.types import MapTarget
+from sonard.landmarks.transform import jacobian_to_world_wrt_pose, segment_to_world
+from sonard.landmarks.types import MapTarget
+from sonard.localization.ekf import PoseEKF
+from sonard.localization.localizer import Localizer
+from sonard.localization.matching import Match, jointly_compatible, match_lines
+from sonard.localization.measurement import TargetArrays
+from sonard.localization.plant import holonomic_jacobian
+from sonard.localization.types import PoseEstimate
 from sonard.maps.model import LineMap
 
 FloatArray = NDArray[np.float64]
 _CONSTRAINT_VAR = 1e-10  # variance of the "same wall" constraint t_i − t_j = 0
 
 
-@dataclass(frozen=True, slots=True)
-class Landmark:
-    """What the state does not hold of a target: its identity, extent and history."""
-
-    id: int
-    ends: FloatArray  # observed end points (world), the outermost per side (fusion.outermost)
-    extent: FloatArray  # (2, 2): the two of them robust_extent chose when ``ends`` last changed
-    observations: int
-    methods: frozenset[str]
-    first_t: float
-    last_t: float
-
-
-@dataclass(frozen=True, slots=True)
-class StoredTarget:
-    """A target marginalised out of the state: its line, marginal covariance and bookkeeping."""
-
-    mark: Landmark
-    rho: float
-    theta: float
-    cov: FloatArray
-
-    def segment(self) -> FloatArray:
-        """The chosen extent projected onto the line, (2, 2)."""
-        return Line(self.rho, self.theta).project(self.mark.extent)
-
-
-def segment_distances(pos: FloatArray, seg: FloatArray) -> FloatArray:
-    """Distance of the point ``pos`` (2,) to the segments ``seg`` (n, 2, 2)."""
-    a, b = seg[:, 0], seg[:, 1]
-    ab = b - a
-    ll = np.einsum("ij,ij->i", ab, ab)
-    u = np.einsum("ij,ij->i", pos - a, ab) / np.where(ll > 0.0, ll, 1.0)
-    foot = a + np.clip(np.where(ll > 0.0, u, 0.0), 0.0, 1.0)[:, None] * ab
-    return np.asarray(np.hypot(foot[:, 0] - pos[0], foot[:, 1] - pos[1]), dtype=np.float64)
-
-
-Geometry = tuple[FloatArray, FloatArray, FloatArray]  # ρ (n,), θ (n,), end points (n, 2, 2)
-
-
-def _concat(a: Geometry, b: Geometry) -> Geometry:
-    return (np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]]),
-            np.concatenate([a[2], b[2]]))
-
-
 def _positive_definite(c: FloatArray) -> bool:
     return bool(c[0, 0] > 0.0 and c[0, 0] * c[1, 1] - c[0, 1] * c[1, 0] > 0.0)
-
-
-def _geometry(lines: Sequence[MapLine]) -> Geometry:
-    return (np.array([m.rho for m in lines], dtype=np.float64),
-            np.array([m.theta for m in lines], dtype=np.float64),
-            np.array([[m.p1, m.p2] for m in lines], dtype=np.float64).reshape(-1, 2, 2))
-
-
-def _may_be_similar(a: Sequence[MapLine], b: Sequence[MapLine],
-                    cfg: MappingConfig) -> NDArray[np.bool_]:
-    """(len a, len b): pairs that can pass ``similar`` (:func:`_similar_mask`)."""
-    return _similar_mask(_geometry(a), _geometry(b), cfg)
-
-
-def _similar_mask(ga: Geometry, gb: Geometry, cfg: MappingConfig) -> NDArray[np.bool_]:
-    """(len a, len b): pairs that can pass ``similar`` — a cheap vectorised necessary test:
-    nearly parallel and facing the same way (< 3 θs), b's midpoint within ds of a's line,
-    and b within dp of a's extent along a's line."""
-    rho_a, th_a, ends_a = ga
-    _, th_b, ends_b = gb
-    c, s = np.cos(th_a)[:, None], np.sin(th_a)[:, None]
-    dth = np.abs(wrap_angles(th_a[:, None] - th_b[None, :]))
-    dth = np.minimum(dth, math.pi - dth)  # as ``similar``: a line through the origin flips
-    mid = ends_b.mean(axis=1)  # (nb, 2)
-    off = np.abs(mid[None, :, 0] * c + mid[None, :, 1] * s - rho_a[:, None])
-    ua = -ends_a[..., 0] * s + ends_a[..., 1] * c  # (na, 2): a's ends along a
-    ub = -ends_b[None, :, :, 0] * s[..., None] + ends_b[None, :, :, 1] * c[..., None]
-    gap = np.maximum(ub.min(axis=2) - ua.max(axis=1)[:, None],
-                     ua.min(axis=1)[:, None] - ub.max(axis=2))
-    out: NDArray[np.bool_] = ((dth < 3.0 * cfg.theta_step_rad) & (off < cfg.rho_step_m)
-                              & (gap <= cfg.max_gap_m))
-    return out
 
 
 def target_jacobian(target: Line, at: Pose2) -> FloatArray:
@@ -195,6 +128,9 @@ class CoupledSlam(Localizer):
         self._marks: list[Landmark] = []  # the targets in the state, in state order
         self._stored: list[StoredTarget] = []  # the targets marginalised out (far away)
         self._stored_seg: FloatArray | None = None  # their segments (n, 2, 2), cached
+        # (state bytes, the landmarks themselves (held: compared by identity), their lines)
+        self._lines_cache: (tuple[tuple[bytes, bytes], tuple[Landmark, ...], list[MapLine]]
+                            | None) = None
         self._pool: list[MapLine] = []
         self._next_id = 0
         self._last_maintain: float | None = None
@@ -232,20 +168,20 @@ class CoupledSlam(Localizer):
     def map_lines(self) -> list[MapLine]:
         """All targets, in the state and stored, as map segments (marginal covariance,
         robust extent)."""
-        return self._active_lines() + [self._stored_line(st) for st in self._stored]
-
-    @staticmethod
-    def _stored_line(st: StoredTarget) -> MapLine:
-        seg = st.segment()
-        lm = st.mark
-        return MapLine(id=lm.id, rho=st.rho, theta=st.theta, cov=st.cov.copy(),
-                       p1=(float(seg[0, 0]), float(seg[0, 1])),
-                       p2=(float(seg[1, 0]), float(seg[1, 1])),
-                       observations=lm.observations, methods=lm.methods, first_t=lm.first_t,
-                       last_t=lm.last_t, ext=lm.ends)
+        return self._active_lines() + [st.line for st in self._stored]
 
     def _active_lines(self) -> list[MapLine]:
-        """The targets in the state as map segments."""
+        """The targets in the state as map segments (cached until the state changes)."""
+        o = self._o
+        key = (self._ekf.x.tobytes(), self._ekf.p[o:, o:].tobytes())
+        c = self._lines_cache
+        if (c is None or c[0] != key or len(c[1]) != len(self._marks)
+                or any(a is not b for a, b in zip(c[1], self._marks, strict=True))):
+            c = (key, tuple(self._marks), self._compute_active_lines())
+            self._lines_cache = c
+        return list(c[2])
+
+    def _compute_active_lines(self) -> list[MapLine]:
         n = len(self._marks)
         if n == 0:
             return []
@@ -416,7 +352,7 @@ class CoupledSlam(Localizer):
 
     def _stored_segments(self) -> FloatArray:
         if self._stored_seg is None:
-            self._stored_seg = np.array([st.segment() for st in self._stored],
+            self._stored_seg = np.array([st.seg for st in self._stored],
                                         dtype=np.float64).reshape(-1, 2, 2)
         return self._stored_seg
 
@@ -428,7 +364,7 @@ class CoupledSlam(Localizer):
         cfg = self.mapping
         d = segment_distances(self._ekf.x[:2].copy(), self._stored_segments())
         near = np.flatnonzero(d <= cfg.active_radius_m + cfg.active_hysteresis_m)
-        return [self._stored_line(self._stored[k]) for k in near.tolist()]
+        return [self._stored[k].line for k in near.tolist()]
 
     def _window(self) -> None:
         """Keep the targets near the robot in the state, the others in the stored map.
@@ -534,7 +470,7 @@ class CoupledSlam(Localizer):
         floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
         pose, pose_cov = self.pose, self.cov
         if self._pool:
-            far = segment_distances(self._ekf.x[:2].copy(), _geometry(self._pool)[2])
+            far = segment_distances(self._ekf.x[:2].copy(), geometry_of(self._pool)[2])
             self._pool = [c for c, d in zip(self._pool, far.tolist(), strict=True)
                           if d <= cfg.active_radius_m + cfg.active_hysteresis_m]
         use = [i for i, ln in enumerate(lines) if i not in taken and not ln.pseudo]
@@ -544,7 +480,7 @@ class CoupledSlam(Localizer):
         near_r = segment_distances(np.zeros(2), ends_r.reshape(-1, 2, 2))
         walls: list[MapLine] | None = None
         g_walls: Geometry | None = None
-        g_pool = _geometry(self._pool)
+        g_pool = geometry_of(self._pool)
         for i, d_r in zip(use, near_r.tolist(), strict=True):
             if d_r > cfg.active_radius_m:
                 continue  # the target would leave the state at once; mapped when nearer
@@ -559,31 +495,31 @@ class CoupledSlam(Localizer):
             q1, q2 = extent(line_w, ends)
             new = MapLine(id=-1, rho=line_w.rho, theta=line_w.theta, cov=cov_w, p1=q1, p2=q2,
                           observations=1, methods=methods, first_t=t, last_t=t, ext=ends)
-            g_new = _geometry([new])
+            g_new = geometry_of([new])
             if walls is None:
                 walls = self._active_lines() + self._stored_near()
-                g_walls = _geometry(walls)
+                g_walls = geometry_of(walls)
             assert g_walls is not None
-            close = np.flatnonzero(_similar_mask(g_walls, g_new, cfg)[:, 0])
+            close = np.flatnonzero(similar_mask(g_walls, g_new, cfg)[:, 0])
             if any(similar(walls[int(j)], line_w, cov_w, ends, cfg.rho_step_m,
                            cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2) is not None
                    for j in close):
                 continue  # along a target but gated out: not a new wall
             best: tuple[float, int] | None = None
-            for k in np.flatnonzero(_similar_mask(g_pool, g_new, cfg)[:, 0]).tolist():
+            for k in np.flatnonzero(similar_mask(g_pool, g_new, cfg)[:, 0]).tolist():
                 score = similar(self._pool[k], line_w, cov_w, ends, cfg.rho_step_m,
                                 cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2)
                 if score is not None and (best is None or score < best[0]):
                     best = (score, k)
             if best is None:
                 self._pool.append(new)
-                g_pool = _concat(g_pool, g_new)
+                g_pool = concat(g_pool, g_new)
                 continue
             k = best[1]
             c = merge_into(self._pool[k], line_w.rho, line_w.theta, cov_w, ends, 1, methods,
                            t, floor)
             self._pool[k] = c
-            g_c = _geometry([c])
+            g_c = geometry_of([c])
             for arr, row in zip(g_pool, g_c, strict=True):
                 arr[k] = row[0]
             if (c.observations >= cfg.promote_observations and c.length >= cfg.min_length_m
@@ -635,9 +571,7 @@ class CoupledSlam(Localizer):
             pass
         if cfg.corner_phantoms:
             rule = self._corner_rule()
-            lines = self._active_lines()
-            gone = [k for k, m in enumerate(lines) if m.length <= rule.max_length_m
-                    and is_corner_phantom(m, lines, rule)]
+            gone = corner_phantoms(self._active_lines(), rule)
             for k in reversed(gone):
                 self._remove(k)
 
@@ -647,7 +581,7 @@ class CoupledSlam(Localizer):
         lines = self._active_lines()
         if len(lines) < 2:
             return False
-        near = _may_be_similar(lines, lines, cfg)
+        near = may_be_similar(lines, lines, cfg)
         near &= near.T
         p = self._ekf.p
         for i, j in zip(*np.nonzero(np.triu(near, 1)), strict=True):

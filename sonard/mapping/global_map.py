@@ -21,8 +21,9 @@ from sonard.config.mapping import MappingConfig
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line
 from sonard.geometry.pose import Pose2
-from sonard.localization.types import PoseEstimate
-from sonard.mapping.corners import CornerRule, absorbs, is_corner_phantom
+from sonard.landmarks.corners import CornerRule, absorbs, is_corner_phantom
+from sonard.landmarks.transform import segment_to_world
+from sonard.landmarks.types import MapTarget, PoseWithCovariance
 from sonard.mapping.fusion import (
     FloatArray,
     MapLine,
@@ -37,8 +38,6 @@ from sonard.mapping.fusion import (
     similar_merge,
 )
 from sonard.mapping.song_tang import song_tang_fusion
-from sonard.mapping.transform import segment_to_world
-from sonard.mapping.types import MapTarget
 from sonard.maps.model import LineMap, MapSegment
 
 _LASER = frozenset({"laser"})
@@ -91,7 +90,8 @@ class GlobalMap:
 
     # ------------------------------------------------------------------ per cycle
 
-    def integrate(self, estimate: PoseEstimate, lines: Sequence[ExtractedLine], t: float) -> None:
+    def integrate(self, estimate: PoseWithCovariance, lines: Sequence[ExtractedLine],
+                  t: float) -> None:
         """Add one cycle's robot-frame lines seen from ``estimate`` (laser pseudo lines skipped).
 
         Runs :meth:`consolidate` itself once ``consolidate_period_s`` has passed since the last

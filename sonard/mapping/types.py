@@ -1,26 +1,4 @@
-"""Map targets: the world-frame lines the localizer matches against."""
+"""Map targets (defined in :mod:`sonard.landmarks.types`, below mapping and localization)."""
 
-from __future__ import annotations
-
-from dataclasses import dataclass
-
-import numpy as np
-from numpy.typing import NDArray
-
-from sonard.geometry.lines import Line
-
-
-@dataclass(frozen=True, slots=True)
-class MapTarget:
-    """A world-frame target line with its segment end points.
-
-    ``cov`` is the 2×2 (ρ, θ) covariance of an uncertain (SLAM) target and ``None`` for a
-    stationary prior-map target (dissertation 5.4).
-    """
-
-    id: int
-    line: Line
-    p1: tuple[float, float]
-    p2: tuple[float, float]
-    cov: NDArray[np.float64] | None = None
-    observations: int = 0
+from sonard.landmarks.types import MapTarget as MapTarget
+from sonard.landmarks.types import PoseWithCovariance as PoseWithCovariance

@@ -1,0 +1,103 @@
+"""The coupled SLAM's landmark records: what the filter's state does not hold of a target
+(:class:`Landmark`), a target marginalised out of the state (:class:`StoredTarget`), and the
+vectorised neighbour tests over many segments (distances, the ``similar`` pre-filter)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.mapping import MappingConfig
+from sonard.geometry.lines import Line, wrap_angles
+from sonard.landmarks.segments import MapLine
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class Landmark:
+    """What the state does not hold of a target: its identity, extent and history."""
+
+    id: int
+    ends: FloatArray  # observed end points (world), the outermost per side (fusion.outermost)
+    extent: FloatArray  # (2, 2): the two of them robust_extent chose when ``ends`` last changed
+    observations: int
+    methods: frozenset[str]
+    first_t: float
+    last_t: float
+
+
+@dataclass(frozen=True, slots=True)
+class StoredTarget:
+    """A target marginalised out of the state: its line, marginal covariance and bookkeeping."""
+
+    mark: Landmark
+    rho: float
+    theta: float
+    cov: FloatArray
+    seg: FloatArray = field(init=False)  # the chosen extent projected onto the line, (2, 2)
+    line: MapLine = field(init=False)  # the target as a map segment
+
+    def __post_init__(self) -> None:
+        seg = Line(self.rho, self.theta).project(self.mark.extent)
+        lm = self.mark
+        object.__setattr__(self, "seg", seg)
+        object.__setattr__(self, "line", MapLine(
+            id=lm.id, rho=self.rho, theta=self.theta, cov=self.cov,
+            p1=(float(seg[0, 0]), float(seg[0, 1])), p2=(float(seg[1, 0]), float(seg[1, 1])),
+            observations=lm.observations, methods=lm.methods, first_t=lm.first_t,
+            last_t=lm.last_t, ext=lm.ends))
+
+
+def segment_distances(pos: FloatArray, seg: FloatArray) -> FloatArray:
+    """Distance of the point ``pos`` (2,) to the segments ``seg`` (n, 2, 2)."""
+    a, b = seg[:, 0], seg[:, 1]
+    ab = b - a
+    ll = np.einsum("ij,ij->i", ab, ab)
+    u = np.einsum("ij,ij->i", pos - a, ab) / np.where(ll > 0.0, ll, 1.0)
+    foot = a + np.clip(np.where(ll > 0.0, u, 0.0), 0.0, 1.0)[:, None] * ab
+    return np.asarray(np.hypot(foot[:, 0] - pos[0], foot[:, 1] - pos[1]), dtype=np.float64)
+
+
+Geometry = tuple[FloatArray, FloatArray, FloatArray]  # ρ (n,), θ (n,), end points (n, 2, 2)
+
+
+def concat(a: Geometry, b: Geometry) -> Geometry:
+    return (np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]]),
+            np.concatenate([a[2], b[2]]))
+
+
+def geometry_of(lines: Sequence[MapLine]) -> Geometry:
+    return (np.array([m.rho for m in lines], dtype=np.float64),
+            np.array([m.theta for m in lines], dtype=np.float64),
+            np.array([[m.p1, m.p2] for m in lines], dtype=np.float64).reshape(-1, 2, 2))
+
+
+def may_be_similar(a: Sequence[MapLine], b: Sequence[MapLine],
+                    cfg: MappingConfig) -> NDArray[np.bool_]:
+    """(len a, len b): pairs that can pass ``similar`` (:func:`similar_mask`)."""
+    return similar_mask(geometry_of(a), geometry_of(b), cfg)
+
+
+def similar_mask(ga: Geometry, gb: Geometry, cfg: MappingConfig) -> NDArray[np.bool_]:
+    """(len a, len b): pairs that can pass ``similar`` — a cheap vectorised necessary test:
+    nearly parallel and facing the same way (< 3 θs), b's midpoint within ds of a's line,
+    and b within dp of a's extent along a's line."""
+    rho_a, th_a, ends_a = ga
+    _, th_b, ends_b = gb
+    c, s = np.cos(th_a)[:, None], np.sin(th_a)[:, None]
+    dth = np.abs(wrap_angles(th_a[:, None] - th_b[None, :]))
+    dth = np.minimum(dth, math.pi - dth)  # as ``similar``: a line through the origin flips
+    mid = ends_b.mean(axis=1)  # (nb, 2)
+    off = np.abs(mid[None, :, 0] * c + mid[None, :, 1] * s - rho_a[:, None])
+    ua = -ends_a[..., 0] * s + ends_a[..., 1] * c  # (na, 2): a's ends along a
+    ub = -ends_b[None, :, :, 0] * s[..., None] + ends_b[None, :, :, 1] * c[..., None]
+    gap = np.maximum(ub.min(axis=2) - ua.max(axis=1)[:, None],
+                     ua.min(axis=1)[:, None] - ub.max(axis=2))
+    out: NDArray[np.bool_] = ((dth < 3.0 * cfg.theta_step_rad) & (off < cfg.rho_step_m)
+                              & (gap <= cfg.max_gap_m))
+    return out

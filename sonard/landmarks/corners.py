@@ -1,0 +1,213 @@
+"""Corner phantoms and short duplicates among map segments (docs/mapping.md, *Cleanup*).
+
+A concave corner returns an echo from every direction within the beam; the extractors turn
+those echoes into a short line through the corner, normal to the direction from the robot
+to it: a *phantom* roughly 45° oblique to both walls. The functions here are pure geometry
+over :class:`~sonard.landmarks.segments.MapLine`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.config.mapping import MappingConfig
+from sonard.geometry.lines import wrap_angle
+from sonard.landmarks.segments import FloatArray, MapLine, along
+
+# two walls form a corner when they are at least this far from parallel ("roughly
+# perpendicular": 90° ± 30°)
+_WALL_ANGLE_MIN = math.radians(60.0)
+
+
+@dataclass(frozen=True, slots=True)
+class CornerRule:
+    """Thresholds of :func:`is_corner_phantom` (the ``corner_*`` keys of ``[mapping]``)."""
+
+    max_length_m: float = 0.6
+    wall_ratio: float = 1.25
+    reach_m: float = 1.5
+    line_tol_m: float = 0.05
+    radius_m: float = 0.30
+    min_angle_rad: float = math.radians(20.0)
+
+    @classmethod
+    def from_config(cls, cfg: MappingConfig) -> CornerRule:
+        return cls(cfg.corner_max_length_m, cfg.corner_wall_ratio, cfg.corner_reach_m,
+                   cfg.corner_line_tol_m, cfg.corner_radius_m, cfg.corner_min_angle_rad)
+
+
+def angle_between(a: MapLine, b: MapLine) -> float:
+    """Angle between the two lines' directions, in [0, π/2]."""
+    d = abs(wrap_angle(a.theta - b.theta))
+    return min(d, math.pi - d)
+
+
+def _point_segment(p: FloatArray, a: MapLine) -> float:
+    """Distance of point ``p`` from segment ``a``."""
+    q1, q2 = np.array(a.p1), np.array(a.p2)
+    d = q2 - q1
+    ll = float(d @ d)
+    u = 0.0 if ll <= 0.0 else min(max(float((p - q1) @ d) / ll, 0.0), 1.0)
+    return float(np.hypot(*(p - (q1 + u * d))))
+
+
+def _intersection(a: MapLine, b: MapLine) -> FloatArray | None:
+    """Intersection of the two (infinite) lines, ``None`` when (nearly) parallel."""
+    m = np.array([[math.cos(a.theta), math.sin(a.theta)], [math.cos(b.theta), math.sin(b.theta)]])
+    if abs(float(np.linalg.det(m))) < 1e-9:
+        return None
+    return np.asarray(np.linalg.solve(m, np.array([a.rho, b.rho])), dtype=np.float64)
+
+
+def _near_corner(s: MapLine, c: FloatArray, rule: CornerRule) -> bool:
+    """``s``'s line passes within ``line_tol_m`` of ``c`` and the segment within ``radius_m``."""
+    return (abs(float(s.line.distance(c))) <= rule.line_tol_m
+            and _point_segment(c, s) <= rule.radius_m)
+
+
+def is_corner_phantom(s: MapLine, walls: Sequence[MapLine], rule: CornerRule) -> bool:
+    """Whether the short segment ``s`` is the phantom line of a concave corner.
+
+    ``walls`` are the confirmed map segments near ``s``; only those at least ``wall_ratio``
+    times longer than ``s`` count. ``s`` is a phantom when it is at most ``max_length_m`` long
+    and either
+
+    1. (two walls) two walls at least 60° apart have their lines' intersection c within
+       ``reach_m`` of both segments, ``s`` is at least ``min_angle_rad`` oblique to both,
+       and ``s``'s line passes within ``line_tol_m`` of c with the segment within
+       ``radius_m`` of it; or
+    2. (one wall, the other unmapped) ``s`` crosses a wall: it is oblique to it by
+       ``min_angle_rad`` … 90° − ``min_angle_rad``, the intersection of the two lines lies
+       inside ``s`` (at least ``line_tol_m`` / 3 from both its ends) and within ``line_tol_m``
+       of the wall segment. A real wall ends at another wall; it does not pass through it.
+    """
+    if s.fixed or s.length > rule.max_length_m or s.length <= 0.0:
+        return False
+    return _phantom(s, WallArrays.of(walls), rule)
+
+
+@dataclass(frozen=True, slots=True)
+class WallArrays:
+    """The segments :func:`is_corner_phantom` compares with, as arrays (built once for many
+    phantom tests: :func:`corner_phantoms`)."""
+
+    ids: NDArray[np.int64]
+    theta: FloatArray
+    rho: FloatArray
+    seg: FloatArray  # (k, 2, 2)
+    length: FloatArray
+
+    @classmethod
+    def of(cls, walls: Sequence[MapLine]) -> WallArrays:
+        seg = np.array([[w.p1, w.p2] for w in walls], dtype=np.float64).reshape(-1, 2, 2)
+        return cls(np.array([w.id for w in walls], dtype=np.int64),
+                   np.array([w.theta for w in walls], dtype=np.float64),
+                   np.array([w.rho for w in walls], dtype=np.float64), seg,
+                   np.hypot(*(seg[:, 1] - seg[:, 0]).T))
+
+
+def corner_phantoms(lines: Sequence[MapLine], rule: CornerRule) -> list[int]:
+    """Indices of the segments of ``lines`` that :func:`is_corner_phantom` flags among
+    ``lines``, the arrays built once."""
+    walls = WallArrays.of(lines)
+    return [k for k, s in enumerate(lines)
+            if not s.fixed and 0.0 < s.length <= rule.max_length_m
+            and _phantom(s, walls, rule)]
+
+
+def _phantom(s: MapLine, walls: WallArrays, rule: CornerRule) -> bool:
+    """:func:`is_corner_phantom` of a short movable ``s`` against the arrays ``walls``."""
+    s_len = s.length
+    ends_s = np.array([s.p1, s.p2], dtype=np.float64)
+    # a wall further than reach + radius + |s| from s's midpoint can take part in neither rule
+    mid = ends_s.mean(axis=0)
+    far = _point_segments(np.broadcast_to(mid, (walls.ids.size, 2)), walls.seg)
+    use = ((walls.ids != s.id) & (walls.length >= rule.wall_ratio * s_len)
+           & (far <= rule.reach_m + rule.radius_m + s_len))
+    if not use.any():
+        return False
+    # vectorised over the walls (the loops of the definition above, in numpy)
+    th, rho, seg = walls.theta[use], walls.rho[use], walls.seg[use]
+    ang_s = _angles(s.theta, th)
+    ob = ang_s >= rule.min_angle_rad
+    th, rho, seg, ang_s = th[ob], rho[ob], seg[ob], ang_s[ob]
+    if th.size == 0:
+        return False
+    # one wall: s crosses it
+    one = ang_s <= 0.5 * math.pi - rule.min_angle_rad
+    x, ok = _intersections(s.rho, s.theta, rho, th)
+    sx = along(s.line, x)
+    s_lo, s_hi = sorted(float(v) for v in along(s.line, ends_s))
+    margin = rule.line_tol_m / 3.0
+    one &= ok & (sx >= s_lo + margin) & (sx <= s_hi - margin)
+    if one.any() and bool(np.any(_point_segments(x[one], seg[one]) <= rule.line_tol_m)):
+        return True
+    # two walls at least 60° apart meeting near s
+    i, j = np.triu_indices(th.size, 1)
+    pair = _angles(th[i], th[j]) >= _WALL_ANGLE_MIN
+    i, j = i[pair], j[pair]
+    if i.size == 0:
+        return False
+    c, ok = _intersections(rho[i], th[i], rho[j], th[j])
+    near = (ok & (_point_segments(c, seg[i]) <= rule.reach_m)
+            & (_point_segments(c, seg[j]) <= rule.reach_m)
+            & (np.abs(s.line.distance(c)) <= rule.line_tol_m))
+    if not near.any():
+        return False
+    ends = np.broadcast_to(ends_s, (int(near.sum()), 2, 2))
+    return bool(np.any(_point_segments(c[near], ends) <= rule.radius_m))
+
+
+def _angles(a: float | FloatArray, b: FloatArray) -> FloatArray:
+    """:func:`angle_between` of directions ``a`` and ``b``, vectorised."""
+    d = np.abs(np.remainder(np.asarray(a) - b + math.pi, 2.0 * math.pi) - math.pi)
+    return np.asarray(np.minimum(d, math.pi - d), dtype=np.float64)
+
+
+def _intersections(rho_a: float | FloatArray, th_a: float | FloatArray, rho_b: FloatArray,
+                   th_b: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """:func:`_intersection` vectorised: points (k, 2) and whether the lines are not parallel.
+
+    cos a·x + sin a·y = ρa, cos b·x + sin b·y = ρb, det = sin(b − a) (Cramer's rule)."""
+    det = np.cos(th_a) * np.sin(th_b) - np.sin(th_a) * np.cos(th_b)
+    ok = np.abs(det) >= 1e-9
+    safe = np.where(ok, det, 1.0)
+    x = (rho_a * np.sin(th_b) - rho_b * np.sin(th_a)) / safe
+    y = (rho_b * np.cos(th_a) - rho_a * np.cos(th_b)) / safe
+    return np.stack([x, y], axis=-1), np.asarray(ok, dtype=np.bool_)
+
+
+def _point_segments(p: FloatArray, seg: FloatArray) -> FloatArray:
+    """:func:`_point_segment` vectorised: points (k, 2) to segments (k, 2, 2)."""
+    q1, q2 = seg[:, 0], seg[:, 1]
+    d = q2 - q1
+    ll = np.einsum("ij,ij->i", d, d)
+    u = np.clip(np.einsum("ij,ij->i", p - q1, d) / np.where(ll > 0.0, ll, 1.0), 0.0, 1.0)
+    u = np.where(ll > 0.0, u, 0.0)
+    foot = q1 + u[:, None] * d
+    return np.asarray(np.hypot(*(p - foot).T), dtype=np.float64)
+
+
+def absorbs(a: MapLine, s: MapLine, ds: float, theta_max: float) -> bool:
+    """Whether the shorter, less observed ``s`` is another observation of ``a``.
+
+    Both of ``s``'s end points lie within ``ds`` of ``a``'s line, the angle is below
+    ``theta_max`` and ``s`` overlaps ``a``'s extent: a short sonar segment whose angle is off
+    by a few degrees (σθ of a 0.2 m TR line is ≈ 2°) but which lies along the wall.
+    """
+    if a.id == s.id or s.fixed or a.length <= s.length or a.observations < s.observations:
+        return False
+    if angle_between(a, s) >= theta_max:
+        return False
+    ends = np.array([s.p1, s.p2])
+    if float(np.abs(a.line.distance(ends)).max()) >= ds:
+        return False
+    la = a.line
+    sa = along(la, np.array([a.p1, a.p2]))
+    sn = along(la, ends)
+    return float(sn.max()) > float(sa.min()) and float(sn.min()) < float(sa.max())
