@@ -90,8 +90,8 @@ def test_every_queryable_answers_a_bad_parameter_naming_it(tmp_path: Path, port:
         assert "unknown parameter 'x'" in err(keys.map + "?x=1")
         assert "parameter x_m='abc'" in err(keys.pose_reset + "?x_m=abc;y_m=0;theta_rad=0")
         assert "parameter theta_rad" in err(keys.pose_reset + "?x_m=1;y_m=0")
-        e = err(keys.pose_reset)
-        assert e.startswith("pose/reset: parameter x_m")
+        # no pose at all asks for a relocalisation, which needs a prior map (none here)
+        assert err(keys.pose_reset).startswith("pose/reset: no pose given")
         # a good one still works, and sensor filters the history
         assert isinstance(query_json(s, keys.faults + "?sensor=5;limit=3")[0], list)
         reset = query_json(s, keys.pose_reset + "?x_m=1;y_m=2;theta_rad=0.5")
