@@ -154,12 +154,17 @@ def test_run_without_any_config_is_the_emulator_demo_with_a_warning(tmp_path: Pa
         p = subprocess.Popen(["unshare", "--net", "sh", "-c", inner], cwd=tmp_path,
                              stdout=subprocess.DEVNULL, stderr=f, text=True,
                              env={**os.environ, "STATE_DIRECTORY": str(tmp_path)})
-    end = time.monotonic() + 40
-    while time.monotonic() < end and p.poll() is None:
-        if "first cycle processed" in log.read_text():
-            break
-        time.sleep(0.2)
-    stop(p)
+    try:
+        end = time.monotonic() + 40
+        while time.monotonic() < end and p.poll() is None:
+            if "first cycle processed" in log.read_text():
+                break
+            time.sleep(0.2)
+    finally:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)  # the daemon, through unshare's exec
+        p.wait(timeout=20)
+    assert p.returncode == 0
     err = log.read_text()
     assert "SIMULATED cycles" in err
     assert "first cycle processed" in err
