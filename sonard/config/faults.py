@@ -33,6 +33,10 @@ class FaultsConfig(Section):
     expect_max_m: Annotated[float, Field(gt=0.0)] = 1.6  # a missing echo counts nearer (map)
     expect_max_slam_m: Annotated[float, Field(gt=0.0)] = 1.2  # … with a SLAM / laser model
     sure_margin_deg: Annotated[float, Field(ge=0.0, lt=15.0)] = 4.0  # cone narrowed by 2× (missing)
+    # a map built from the sonar itself (SLAM) or the laser lines as evidence against a sensor
+    # (off: on the real SCITOS ring it declared healthy sensors in 57 % of the first cycles;
+    # the model then only confirms sensors)
+    slam_model_evidence: bool = False
     min_rows: Annotated[int, Field(ge=1)] = 2  # informative pairs for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them

@@ -236,6 +236,8 @@ class EvidenceRows:
             sim_extra = np.bincount(op[kr & (src == 1) & (cats == EXTRA)], minlength=nop)
             sim_bad = np.where(corroborated, srcs[:, 1] - sim_ok - sim_extra, 0)
             sim_bad += np.where(quiet, sim_extra, 0)
+            if not (model_complete or cfg.slam_model_evidence):
+                sim_bad = np.zeros_like(sim_bad)  # a self-built model only confirms
             err = srcs[:, 0] > 0
             good = ~err & ((nb_ok > 0) | (sim_ok > 0))
             bad_p = err | (~good & (sim_bad > 0))
