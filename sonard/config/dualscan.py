@@ -19,8 +19,8 @@ if TYPE_CHECKING:  # the algorithm modules import the config package: imported l
 class DualScanCameraConfig(Section):
     """``[dual-scanner.camera]``: pinhole intrinsics (pixels), mounting and boundary detection."""
 
-    width_px: Annotated[int, Field(ge=8)] = 320
-    height_px: Annotated[int, Field(ge=8)] = 120
+    width_px: Annotated[int, Field(ge=8)] = 320  # image width (pixels)
+    height_px: Annotated[int, Field(ge=8)] = 120  # image height (pixels)
     fx_px: Annotated[float, Field(gt=0.0)] = 360.0  # focal length, columns
     fy_px: Annotated[float, Field(gt=0.0)] = 360.0  # focal length, rows
     cx_px: float = 159.5  # principal point column (pixel centres at integers)

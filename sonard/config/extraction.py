@@ -19,12 +19,12 @@ class PSCConfig(Section):
     """
 
     points_per_arc: Annotated[int, Field(ge=2)] = 11  # np
-    rho_bins: Annotated[int, Field(ge=4)] = 100
-    theta_bins: Annotated[int, Field(ge=4)] = 100
-    rho_step_m: Annotated[float, Field(gt=0.0)] = 0.03
+    rho_bins: Annotated[int, Field(ge=4)] = 100  # ρ cells of the grid
+    theta_bins: Annotated[int, Field(ge=4)] = 100  # θ cells over (−π, π]
+    rho_step_m: Annotated[float, Field(gt=0.0)] = 0.03  # ρ cell size (m)
     fir_size: Annotated[int, Field(ge=1)] = 11  # odd: zero phase about the centre cell
     fir_cutoff: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.2  # fc / fN (eq. 4.13)
-    threshold: Annotated[float, Field(gt=0.0)] = 0.8
+    threshold: Annotated[float, Field(gt=0.0)] = 0.8  # cluster level on grid B (votes/cell)
     min_paths: Annotated[int, Field(ge=1)] = 3  # distinct echo paths a cluster needs
     weighting: Literal["none", "occupancy"] = "occupancy"  # centre: plain or B-weighted mean
     max_residual_m: Annotated[float, Field(ge=0.0)] = 0.02  # median path misfit; 0 = off
@@ -50,17 +50,17 @@ class TRConfig(Section):
     a line needs n ≥ 3), RMSE < 0.02 m; ``range_sigma_min_m`` floors the residual σ used for
     the (ρ, θ) covariance (noise-free windows would otherwise claim zero uncertainty)."""
 
-    solver: Literal["exact", "approximate", "1d"] = "exact"
-    min_window: Annotated[int, Field(ge=3)] = 6
-    rmse_max_m: Annotated[float, Field(gt=0.0)] = 0.02
-    range_sigma_min_m: Annotated[float, Field(gt=0.0)] = 0.005
+    solver: Literal["exact", "approximate", "1d"] = "exact"  # Lagrangian, relaxed normal or 1-D
+    min_window: Annotated[int, Field(ge=3)] = 6  # fewest echoes in a window
+    rmse_max_m: Annotated[float, Field(gt=0.0)] = 0.02  # largest window fit RMSE (m)
+    range_sigma_min_m: Annotated[float, Field(gt=0.0)] = 0.005  # floor of the residual σ (m)
     # The ordered list: "sensor" = real and virtual sensors (the paths (a, b) and (b, a)
     # share one virtual sensor; both readings are fitted, the window grows by a sensor);
     # "path" = one entry per echo path.
-    window_unit: Literal["sensor", "path"] = "sensor"
+    window_unit: Literal["sensor", "path"] = "sensor"  # list entry: (virtual) sensor or path
     # Distinct (virtual) sensor positions a window needs besides min_window readings: two
     # readings of one virtual sensor add no leverage on θ (docs/extraction-tr.md).
-    min_sensors: Annotated[int, Field(ge=1)] = 5
+    min_sensors: Annotated[int, Field(ge=1)] = 5  # distinct (virtual) sensors per window
     # Reciprocity check: a cross reading (a, b) enters the list only with its reverse (b, a)
     # within this many metres of it (4.3.2: both should be identical); 0 = every reading.
     reciprocity_m: Annotated[float, Field(ge=0.0)] = 0.02  # |r(a,b) − r(b,a)|; 0 = off
@@ -68,7 +68,7 @@ class TRConfig(Section):
     # member's detection domain (the fitted θ is uncertain by a few degrees).
     domain_tol_deg: Annotated[float, Field(ge=0.0)] = 2.0  # validity (b) tolerance
     # Corner phantoms dropped after extraction as in PSC (both rules); 0 = keep them.
-    corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.1
+    corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.1  # drop corner phantoms (m); 0 = keep
 
 
 class LaserLinesConfig(Section):
@@ -80,10 +80,10 @@ class LaserLinesConfig(Section):
     ``transition_tol_deg`` of it, is a pseudo segment.
     """
 
-    rmse_max_m: Annotated[float, Field(gt=0.0)] = 0.02
-    pseudo_rho_m: Annotated[float, Field(ge=0.0)] = 0.4
-    range_sigma_m: Annotated[float, Field(gt=0.0)] = 0.01
-    transitions_deg: list[float] = Field(default_factory=list)
+    rmse_max_m: Annotated[float, Field(gt=0.0)] = 0.02  # split: largest line fit RMSE (m)
+    pseudo_rho_m: Annotated[float, Field(ge=0.0)] = 0.4  # ρ below this (m): pseudo segment
+    range_sigma_m: Annotated[float, Field(gt=0.0)] = 0.01  # beam range σ for the covariance (m)
+    transitions_deg: list[float] = Field(default_factory=list)  # bearings where scanners meet (deg)
     transition_tol_deg: Annotated[float, Field(ge=0.0)] = 3.0  # "coincide with" a limit angle
     min_points: Annotated[int, Field(ge=2)] = 2  # a group this small is still a line
     # A group never spans beams without return, nor consecutive samples farther apart than
@@ -109,8 +109,8 @@ class ExtractionConfig(Section):
     """``methods``: the extractors run each cycle; ``later_echoes``: use all echoes of a path,
     not only the first."""
 
-    methods: list[Method] = Field(default_factory=_default_methods)
-    later_echoes: bool = False
+    methods: list[Method] = Field(default_factory=_default_methods)  # extractors run each cycle
+    later_echoes: bool = False  # use all echoes of a path, not only the first
     psc: PSCConfig = Field(default_factory=PSCConfig)
     tr: TRConfig = Field(default_factory=TRConfig)
     laser: LaserLinesConfig = Field(default_factory=LaserLinesConfig)

@@ -17,7 +17,7 @@ class FaultsConfig(Section):
     enabled: bool = True  # perceptual assessment (7.3–7.5); board and link checks always run
     alpha_m: Annotated[float, Field(gt=0.0)] = 0.1  # f(x) = exp(−(x/α)²), 7.3
     # tf of 7.5 as published; unset: 1/(ms + mn) from the geometry's row counts (1/42)
-    threshold: Annotated[float, Field(ge=0.0, le=1.0)] | None = None
+    threshold: Annotated[float, Field(ge=0.0, le=1.0)] | None = None  # tf (7.5); unset: 1/(ms + mn)
     blind_sector_max: Annotated[int, Field(ge=1)] = 2  # wider blind sectors are critical
     arc_points: Annotated[int, Field(ge=2, le=64)] = 11  # np line elements per arc (7.4)
     sigma_rho_m: Annotated[float, Field(gt=0.0)] = 0.02  # σρ of a line element (eq. 7.2)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import runpy
 import subprocess
 import sys
 from pathlib import Path
@@ -108,3 +109,20 @@ def test_pose_values_may_start_with_a_minus(tmp_path: Path) -> None:
                "--noise", "off", "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert out.read_text().count("\n") == 1
+
+
+GEN_DOC = ROOT / "tools" / "gen_config_doc.py"
+
+
+def test_configuration_doc_is_up_to_date() -> None:
+    r = subprocess.run([sys.executable, str(GEN_DOC), "--check"], capture_output=True, text=True,
+                       timeout=60, cwd=ROOT, check=False)
+    assert r.returncode == 0, r.stderr
+
+
+def test_every_config_key_has_a_meaning() -> None:
+    tool = runpy.run_path(str(GEN_DOC))  # __name__ is not "__main__": main() does not run
+    rows = tool["rows"](tool["SonardConfig"], "")
+    assert len(rows) > 100  # the whole tree was walked
+    missing = [key for key, _type, _default, meaning in rows if not meaning.strip()]
+    assert missing == [], f"keys without a meaning (add a trailing # comment): {missing}"
