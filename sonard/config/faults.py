@@ -36,7 +36,7 @@ class FaultsConfig(Section):
     # a map built from the sonar itself (SLAM) or the laser lines as evidence against a sensor
     # (off: on the real SCITOS ring it declared healthy sensors in 57 % of the first cycles;
     # the model then only confirms sensors)
-    slam_model_evidence: bool = False
+    slam_model_evidence: bool = False  # a self-built model may also fault a sensor
     min_rows: Annotated[int, Field(ge=1)] = 2  # informative pairs for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them
