@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import os
 import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -25,6 +28,20 @@ def _real_data_dir() -> Path:
 
 
 REAL_DATA = _real_data_dir()
+
+
+def run_sonard(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    """``python -m sonard ARGS`` as a user would type it, from the repository root."""
+    return subprocess.run(
+        [sys.executable, "-m", "sonard", *map(str, args)],
+        capture_output=True, text=True, timeout=120, cwd=ROOT, check=False,
+    )
+
+
+def jsonl_records(path: Path) -> list[dict]:
+    """The cycles (or results) of a JSON Lines file; a cycle file's header record left out."""
+    recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return [r for r in recs if "header" not in r]
 
 
 def free_tcp_port() -> int:

@@ -4,31 +4,17 @@ present) on the two real logs; the CLI runs as a real subprocess."""
 from __future__ import annotations
 
 import gzip
-import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tests.conftest import CONFIG_DIR, ROOT
+from tests.conftest import jsonl_records as records
+from tests.conftest import run_sonard as sonard
 
 EXCERPT = ROOT / "tests" / "data" / "aces-excerpt.log"
-
-
-def sonard(*args: str | Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "sonard", *map(str, args)],
-        capture_output=True, text=True, timeout=120, cwd=ROOT, check=False,
-    )
-
-
-def records(path: Path) -> list[dict]:
-    """The cycles (or results) of a JSON Lines file; a cycle file's header record left out."""
-    recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return [r for r in recs if "header" not in r]
 
 
 def compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple:

@@ -4,8 +4,6 @@ the reader, checked against the configuration by ``sonard replay``."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -15,15 +13,9 @@ from sonard.cycles.header import geometry_differences, header_record, read_heade
 from sonard.cycles.jsonl import iter_cycles
 from sonard.errors import CycleFileError
 from tests.conftest import CONFIG_DIR, ROOT
+from tests.conftest import run_sonard as sonard
 
 CYCLE = {"seq": 0, "t": 0.0, "echoes": [[0, 0, [2000.0]]]}
-
-
-def sonard(*args: str | Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "sonard", *map(str, args)],
-        capture_output=True, text=True, timeout=120, cwd=ROOT, check=False,
-    )
 
 
 def write(path: Path, *recs: dict) -> Path:

@@ -3,31 +3,17 @@ ranges → direct echoes, no echo at 5.0, bad rows; the real table when present.
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import CONFIG_DIR, ROOT
+from tests.conftest import CONFIG_DIR
+from tests.conftest import jsonl_records as records
+from tests.conftest import run_sonard as sonard
 
 SCITOS = CONFIG_DIR / "scitos.toml"
 C = math.sqrt(1.402 * 287.0 * 293.15)  # speed of sound at 20 °C (interfaces.md 1)
-
-
-def sonard(*args: str | Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "sonard", *map(str, args)],
-        capture_output=True, text=True, timeout=120, cwd=ROOT, check=False,
-    )
-
-
-def records(path: Path) -> list[dict]:
-    """The cycles (or results) of a JSON Lines file; a cycle file's header record left out."""
-    recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return [r for r in recs if "header" not in r]
 
 
 def row(ranges: list[float], label: str = "Move-Forward") -> str:

@@ -3,10 +3,7 @@ MCAP and SQLite storage) and, when present, on the real Pioneer 3-DX bag; real s
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +14,9 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_typestore
 
-from tests.conftest import CONFIG_DIR, ROOT
+from tests.conftest import CONFIG_DIR
+from tests.conftest import jsonl_records as records
+from tests.conftest import run_sonard as sonard
 
 TS = get_typestore(Stores.ROS1_NOETIC)
 C = math.sqrt(1.402 * 287.0 * 293.15)  # speed of sound at 20 °C (interfaces.md 1)
@@ -25,19 +24,6 @@ PIONEER = CONFIG_DIR / "pioneer3dx.toml"
 # the Pioneer's mounts in the config's sensor order (right to left), ARIA point index
 MOUNTS = [(0.069, -0.136, -90), (0.114, -0.119, -50), (0.148, -0.078, -30), (0.166, -0.027, -10),
           (0.166, 0.027, 10), (0.148, 0.078, 30), (0.114, 0.119, 50), (0.069, 0.136, 90)]
-
-
-def sonard(*args: str | Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "sonard", *map(str, args)],
-        capture_output=True, text=True, timeout=120, cwd=ROOT, check=False,
-    )
-
-
-def records(path: Path) -> list[dict]:
-    """The cycles (or results) of a JSON Lines file; a cycle file's header record left out."""
-    recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return [r for r in recs if "header" not in r]
 
 
 def header(t: float, frame: str = "base_link") -> Any:
