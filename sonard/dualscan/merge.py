@@ -6,13 +6,17 @@ A segment is u = (p, q) with covariance P (p·x + q·y = 1) and two end points o
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from sonard.dualscan.pq import hesse_from_pq
 from sonard.geometry.lines import Line
+
+T = TypeVar("T")
 
 FloatArray = NDArray[np.float64]
 
@@ -96,21 +100,27 @@ def merge(a: PQSegment, b: PQSegment) -> PQSegment:
                      observations=a.observations + b.observations)
 
 
-def merge_all(segments: list[PQSegment], theta_s: float, d_s: float,
-              d_p: float) -> list[PQSegment]:
-    """Step 6 of section III: merge similar pairs until none is left (most observed first)."""
-    items = sorted(segments, key=lambda s: -s.observations)
+def merge_until_stable(items: list[T], is_similar: Callable[[T, T], bool],
+                       merged: Callable[[T, T], T]) -> list[T]:
+    """Step 6 of section III's loop: merge the first similar pair in order until none is left."""
     changed = True
     while changed:
         changed = False
-        out: list[PQSegment] = []
+        out: list[T] = []
         for s in items:
             for k, o in enumerate(out):
-                if similar(o, s, theta_s, d_s, d_p):
-                    out[k] = merge(o, s)
+                if is_similar(o, s):
+                    out[k] = merged(o, s)
                     changed = True
                     break
             else:
                 out.append(s)
         items = out
     return items
+
+
+def merge_all(segments: list[PQSegment], theta_s: float, d_s: float,
+              d_p: float) -> list[PQSegment]:
+    """Step 6 of section III: merge similar pairs until none is left (most observed first)."""
+    items = sorted(segments, key=lambda s: -s.observations)
+    return merge_until_stable(items, lambda a, b: similar(a, b, theta_s, d_s, d_p), merge)

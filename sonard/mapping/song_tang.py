@@ -16,7 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from sonard.dualscan.merge import PQSegment, merge, similar
+from sonard.dualscan.merge import PQSegment, merge, merge_until_stable, similar
 from sonard.dualscan.pq import hesse_cov, pq_cov
 from sonard.geometry.lines import Line
 from sonard.geometry.pose import Pose2
@@ -92,19 +92,10 @@ def song_tang_fusion(region: Sequence[MapLine], next_id: list[int], ds: float, t
                 break
         else:
             rest.append(m)
-    changed = True
-    while changed:
-        changed = False
-        out: list[MapLine] = []
-        for m in rest:
-            for k, o in enumerate(out):
-                if pair_similar(o, m, ds, theta_s, dp):
-                    nid = next_id[0]
-                    next_id[0] += 1
-                    out[k] = pair_merge(o, m, nid, floor)
-                    changed = True
-                    break
-            else:
-                out.append(m)
-        rest = out
+    def merged(a: MapLine, b: MapLine) -> MapLine:
+        nid = next_id[0]
+        next_id[0] += 1
+        return pair_merge(a, b, nid, floor)
+
+    rest = merge_until_stable(rest, lambda a, b: pair_similar(a, b, ds, theta_s, dp), merged)
     return list(absorbed.values()) + rest
