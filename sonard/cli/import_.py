@@ -64,9 +64,7 @@ def add_parser(sub: Any) -> None:
         "csv_columns, csv_period_s; the ring: [sensors].",
     )
     r.add_argument("table", help="CSV file: one range column per sensor, then anything")
-    r.add_argument("--config", required=True, help="TOML configuration ([sensors], [importer])")
-    r.add_argument("--out", required=True, help="recorded cycles to write (JSON Lines)")
-    _common(r)
+    _common(r, config=True)
     r.set_defaults(handler=run_ranges)
 
     b = fmt.add_parser(
@@ -77,16 +75,19 @@ def add_parser(sub: Any) -> None:
         "default to the config's [importer] keys.",
     )
     b.add_argument("bag", help="a ROS 1 .bag file or a ROS 2 bag folder / .mcap / .db3")
-    b.add_argument("--config", required=True, help="TOML configuration ([sensors], [importer])")
-    b.add_argument("--out", required=True, help="recorded cycles to write (JSON Lines)")
     b.add_argument("--sonar-topic", help="sonar topic (PointCloud, PointCloud2 or Range)")
     b.add_argument("--odom-topic", help="nav_msgs/Odometry topic")
     b.add_argument("--laser-topic", help="sensor_msgs/LaserScan topic")
-    _common(b)
+    _common(b, config=True)
     b.set_defaults(handler=run_rosbag)
 
 
-def _common(p: argparse.ArgumentParser) -> None:
+def _common(p: argparse.ArgumentParser, *, config: bool = False) -> None:
+    if config:
+        p.add_argument(
+            "--config", required=True, help="TOML configuration ([sensors], [importer])"
+        )
+        p.add_argument("--out", required=True, help="recorded cycles to write (JSON Lines)")
     p.add_argument("--skip-bad", action="store_true", help="count bad lines and carry on")
     p.add_argument("--quiet", action="store_true", help="no progress or summary")
 
