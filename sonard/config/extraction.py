@@ -64,11 +64,17 @@ class TRConfig(Section):
     # Reciprocity check: a cross reading (a, b) enters the list only with its reverse (b, a)
     # within this many metres of it (4.3.2: both should be identical); 0 = every reading.
     reciprocity_m: Annotated[float, Field(ge=0.0)] = 0.02  # |r(a,b) − r(b,a)|; 0 = off
+    # ... plus this fraction of the range (range noise grows with the path)
+    reciprocity_rel: Annotated[float, Field(ge=0.0)] = 0.01  # |r(a,b) − r(b,a)| per metre of range
     # Validity (b) with this tolerance: the fitted perpendicular may lie this far outside a
     # member's detection domain (the fitted θ is uncertain by a few degrees).
     domain_tol_deg: Annotated[float, Field(ge=0.0)] = 2.0  # validity (b) tolerance
     # Corner phantoms dropped after extraction as in PSC (both rules); 0 = keep them.
     corner_radius_m: Annotated[float, Field(ge=0.0)] = 0.1  # drop corner phantoms (m); 0 = keep
+    # Exact solver: when the least-F tangent fails validity, try the other local minimum of F,
+    # the one nearest the members' domains (the far-side tangent of a nearly straight row of
+    # sensors can win under range noise; docs/extraction-tr.md section 6).
+    valid_side: bool = True  # use the valid-side local minimum of F
 
 
 class LaserLinesConfig(Section):

@@ -262,6 +262,27 @@ def fit_windows(
     rho = np.where(use_b, rho_b, rho_a)
     sse = np.where(use_b, f_b, f_a)
     valid = np.where(use_b, ok_b, ok_a)
+    if cfg.solver == "exact" and cfg.valid_side and not bool(valid.all()):
+        # The other minimum (addition, docs/extraction-tr.md section 6): F(θ) on the unit
+        # circle has up to two local minima, roughly the tangents on either side of a nearly
+        # straight row of sensors. Along a 30° arc of the ring the row bends by only
+        # R (1 − cos 15°) ≈ 9 mm, so range noise of that size makes the far-side tangent (its
+        # perpendicular pointing back at the robot, outside every domain) the global minimum
+        # and the window invalid, although the near-side minimum meets both conditions.
+        # As for the 1-D mirror images ("only one solution for θ may fulfill both
+        # conditions"), the window then uses the local minimum inside the domains.
+        kw = np.flatnonzero(~valid)
+        th_c = _min_near(a[kw], b[kw], d[kw], gx[kw], gy[kw], lo[kw], hi[kw], cfg)
+        cc, sc = np.cos(th_c), np.sin(th_c)
+        f_c = np.maximum(
+            a[kw] * cc * cc + 2.0 * b[kw] * cc * sc + d[kw] * sc * sc
+            + 2.0 * (gx[kw] * cc + gy[kw] * sc) + q[kw],
+            0.0,
+        )
+        rho_c = cc * mx[kw] + sc * my[kw] + mr[kw]  # 4.69
+        ok_c = _valid(th_c, rho_c, f_c, nn[kw], lo[kw], hi[kw], rmin[kw], cfg)
+        kk = kw[ok_c]
+        theta[kk], rho[kk], sse[kk], valid[kk] = th_c[ok_c], rho_c[ok_c], f_c[ok_c], True
     # Half-plane n·c_i < ρ for each member: implied when min r_i > sqrt(F) ≥ |residual|;
     # check the rest member by member (rare: short ranges with large residuals).
     unsure = valid & ~(rmin > np.sqrt(sse))
@@ -270,6 +291,42 @@ def fit_windows(
         fitted = rho[k] - (c[i0:i1, 0] * math.cos(theta[k]) + c[i0:i1, 1] * math.sin(theta[k]))
         valid[k] = bool(np.all(fitted > 0.0))
     return WindowFits(rho, theta, sse, valid, np.stack([nn, sx, sy, a, b, d], axis=1))
+
+
+def _min_near(
+    a: FloatArray,
+    b: FloatArray,
+    d: FloatArray,
+    gx: FloatArray,
+    gy: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    cfg: TRConfig,
+) -> FloatArray:
+    """θ of the local minimum of F(θ) = nᵀSn + 2gᵀn + q (4.30, centred) nearest the windows'
+    domain intersection [lo, hi]: the least F on a grid over the intersection widened by the
+    tolerance and 5°, then Newton steps on F'(θ) = 0 (kept where F'' > 0, clipped to one grid
+    step). Vectorised over windows."""
+    widen = math.radians(cfg.domain_tol_deg + 5.0)
+    lo_w, hi_w = lo - widen, np.maximum(hi, lo) + widen
+    grid = np.linspace(0.0, 1.0, 25)
+    th = lo_w[:, None] + (hi_w - lo_w)[:, None] * grid[None, :]
+    c, s = np.cos(th), np.sin(th)
+    f = (a[:, None] * c * c + 2.0 * b[:, None] * c * s + d[:, None] * s * s
+         + 2.0 * (gx[:, None] * c + gy[:, None] * s))
+    t: FloatArray = th[np.arange(th.shape[0]), np.argmin(f, axis=1)]
+    step_max = (hi_w - lo_w) / 24.0
+    for _ in range(4):
+        c, s = np.cos(t), np.sin(t)
+        c2, s2 = c * c - s * s, 2.0 * s * c
+        # F(θ) = ½(a + d) + ½(a − d) cos 2θ + b sin 2θ + 2 gx cos θ + 2 gy sin θ + q
+        f1 = -(a - d) * s2 + 2.0 * b * c2 - 2.0 * gx * s + 2.0 * gy * c
+        f2 = -2.0 * (a - d) * c2 - 4.0 * b * s2 - 2.0 * gx * c - 2.0 * gy * s
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(f2 > 0.0, -f1 / np.where(f2 > 0.0, f2, 1.0), 0.0)
+        t = t + np.clip(step, -step_max, step_max)
+    out: FloatArray = wrap_angles(t)
+    return out
 
 
 def _solve_batch(
@@ -400,7 +457,7 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
     n0 = cfg.min_window
     use = np.flatnonzero(echoes.rank == 0)
     if cfg.reciprocity_m > 0.0:
-        use = use[reciprocal(echoes, use, ring.count, cfg.reciprocity_m)]
+        use = use[reciprocal(echoes, use, ring.count, cfg.reciprocity_m, cfg.reciprocity_rel)]
     if use.size < 3:
         return []
     tx, rx = echoes.tx[use], echoes.rx[use]
@@ -547,12 +604,15 @@ def _axis_key(axis: FloatArray) -> FloatArray:
     return out
 
 
-def reciprocal(echoes: EchoSet, rows: IntArray, count: int, tol: float) -> BoolArray:
+def reciprocal(
+    echoes: EchoSet, rows: IntArray, count: int, tol: float, rel: float = 0.0
+) -> BoolArray:
     """Which of ``rows`` pass the reciprocity check: direct echoes always; a cross echo
     (a, b) when the reverse path (b, a) is among ``rows`` too and the two ranges agree within
-    ``tol`` ("the two cross echoes should ideally provide identical distance measurements",
-    4.3.2; Song & Tang's pair consistency). A cross reading without its confirmation (a
-    spurious echo, or a path whose reverse found nothing) is left out of the list.
+    ``tol`` + ``rel`` · range ("the two cross echoes should ideally provide identical distance
+    measurements", 4.3.2; Song & Tang's pair consistency; the range noise grows with range).
+    A cross reading without its confirmation (a spurious echo, or a path whose reverse found
+    nothing) is left out of the list.
     """
     tx, rx = echoes.tx[rows], echoes.rx[rows]
     cross = tx != rx
@@ -565,7 +625,8 @@ def reciprocal(echoes: EchoSet, rows: IntArray, count: int, tol: float) -> BoolA
     ks = ck[order]
     rs = echoes.range_m[rows][cross][order]
     same = ks[1:] == ks[:-1]
-    agree = same & (np.abs(rs[1:] - rs[:-1]) <= tol)
+    lim = tol + rel * np.minimum(rs[1:], rs[:-1])  # range noise grows with the range
+    agree = same & (np.abs(rs[1:] - rs[:-1]) <= lim)
     ok = np.zeros(ks.shape[0], dtype=np.bool_)
     ok[1:] |= agree
     ok[:-1] |= agree

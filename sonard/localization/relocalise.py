@@ -48,6 +48,7 @@ from sonard.sim.environment import Environment
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
 
 MAX_PAIRS = 60  # line pairs of the local scan that make hypotheses
 CHUNK = 512  # hypotheses scored at once (memory)
@@ -65,11 +66,11 @@ class Relocalised:
     hypotheses: int
 
 
-def _oriented(ta: TargetArrays) -> tuple[FloatArray, FloatArray, FloatArray]:
+def _oriented(ta: TargetArrays) -> tuple[FloatArray, FloatArray, IntArray]:
     """Each target in both orientations: ρ' (2M,), θ' (2M,), target index (2M,)."""
     rho = np.concatenate([ta.rho, -ta.rho])
     th = wrap_angles(np.concatenate([ta.theta, ta.theta + math.pi]))
-    idx = np.concatenate([np.arange(ta.size), np.arange(ta.size)])
+    idx: IntArray = np.concatenate([np.arange(ta.size), np.arange(ta.size)]).astype(np.int64)
     return rho, th, idx
 
 

@@ -586,3 +586,25 @@ def test_reciprocity_drops_an_unconfirmed_cross_reading(ring: SensorRing) -> Non
     assert bad not in on[0].paths
     assert bad[::-1] not in on[0].paths
     assert on[0].line.rho == pytest.approx(1.0, abs=0.002)
+
+
+def test_far_side_minimum_does_not_invalidate_a_ring_arc_window() -> None:
+    """Five sensors on a 30° arc of the 0.25 m ring, a wall 1.2 m ahead. Range errors of the
+    size of the arc's bend (9 mm) that flatten it make the far-side tangent (perpendicular
+    pointing back at the ring) the least F: the literal window is invalid, the valid-side
+    local minimum (default) is the wall within a few degrees."""
+    phi = np.radians([-15.0, -7.5, 0.0, 7.5, 15.0])
+    c = 0.25 * np.c_[np.cos(phi), np.sin(phi)]
+    r = tangent_radii(c, 1.2, 0.0)
+    bend = c[:, 0] - c[:, 0].mean()
+    r = r + 1.6 * bend + np.array([0.0, 1e-3, -1e-3, 0.5e-3, 0.0])  # flattened, and noise
+    assert abs(close_angle(solve_exact(c, r)[0].theta, math.pi)) < math.radians(10.0)
+    one, n = np.array([0]), np.array([5])
+    lo, hi = np.array([math.radians(-15.0)]), np.array([math.radians(15.0)])
+    rmin = np.array([r.min()])
+    literal = fit_windows(c, r, one, n, lo, hi, rmin, TRConfig(valid_side=False))
+    assert not bool(literal.valid[0])
+    fit = fit_windows(c, r, one, n, lo, hi, rmin, TRConfig())
+    assert bool(fit.valid[0])
+    assert abs(close_angle(float(fit.theta[0]), 0.0)) < math.radians(5.0)
+    assert float(fit.rho[0]) == pytest.approx(1.2, abs=0.01)
