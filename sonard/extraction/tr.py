@@ -262,16 +262,19 @@ def fit_windows(
     rho = np.where(use_b, rho_b, rho_a)
     sse = np.where(use_b, f_b, f_a)
     valid = np.where(use_b, ok_b, ok_a)
-    if cfg.solver == "exact" and cfg.valid_side and not bool(valid.all()):
-        # The other minimum (addition, docs/extraction-tr.md section 6): F(θ) on the unit
-        # circle has up to two local minima, roughly the tangents on either side of a nearly
-        # straight row of sensors. Along a 30° arc of the ring the row bends by only
-        # R (1 − cos 15°) ≈ 9 mm, so range noise of that size makes the far-side tangent (its
-        # perpendicular pointing back at the robot, outside every domain) the global minimum
-        # and the window invalid, although the near-side minimum meets both conditions.
-        # As for the 1-D mirror images ("only one solution for θ may fulfill both
-        # conditions"), the window then uses the local minimum inside the domains.
-        kw = np.flatnonzero(~valid)
+    # The other minimum (addition, docs/extraction-tr.md section 6): F(θ) on the unit circle
+    # has up to two local minima, roughly the tangents on either side of a nearly straight
+    # row of sensors. Along a 30° arc of the ring the row bends by only R (1 − cos 15°) ≈
+    # 9 mm, so range noise of that size makes the far-side tangent (its perpendicular pointing
+    # back at the robot, outside every domain) the global minimum and the window invalid,
+    # although the near-side minimum meets both conditions. As for the 1-D mirror images
+    # ("only one solution for θ may fulfill both conditions"), the window then uses the local
+    # minimum inside the domains. Its F is no less than the least F, so only windows that
+    # failed on the side of the line (not on the RMSE) are tried.
+    kw = np.zeros(0, dtype=np.int64)
+    if cfg.solver == "exact" and cfg.valid_side:
+        kw = np.flatnonzero(~valid & (np.sqrt(sse / nn) < cfg.rmse_max_m) & (rmin > 0.0))
+    if kw.size:
         th_c = _min_near(a[kw], b[kw], d[kw], gx[kw], gy[kw], lo[kw], hi[kw], cfg)
         cc, sc = np.cos(th_c), np.sin(th_c)
         f_c = np.maximum(
@@ -309,13 +312,13 @@ def _min_near(
     step). Vectorised over windows."""
     widen = math.radians(cfg.domain_tol_deg + 5.0)
     lo_w, hi_w = lo - widen, np.maximum(hi, lo) + widen
-    grid = np.linspace(0.0, 1.0, 25)
+    grid = np.linspace(0.0, 1.0, 13)
     th = lo_w[:, None] + (hi_w - lo_w)[:, None] * grid[None, :]
     c, s = np.cos(th), np.sin(th)
     f = (a[:, None] * c * c + 2.0 * b[:, None] * c * s + d[:, None] * s * s
          + 2.0 * (gx[:, None] * c + gy[:, None] * s))
     t: FloatArray = th[np.arange(th.shape[0]), np.argmin(f, axis=1)]
-    step_max = (hi_w - lo_w) / 24.0
+    step_max = (hi_w - lo_w) / 12.0
     for _ in range(4):
         c, s = np.cos(t), np.sin(t)
         c2, s2 = c * c - s * s, 2.0 * s * c

@@ -133,6 +133,11 @@ class Localizer:
         """Whether a global localisation is running (:meth:`relocalise`)."""
         return self._reloc is not None
 
+    @property
+    def relocalisation_cycles(self) -> int:
+        """Cycles the running relocalisation has taken (0: none running)."""
+        return self._reloc.cycles if self._reloc is not None else 0
+
     def relocalise(self) -> None:
         """Forget the pose and find it again from the map (relocalise.py) in the next cycles;
         until then every estimate is ``lost``. An explicit :meth:`reset` ends it."""
@@ -327,7 +332,15 @@ class Localizer:
         if est.lost and self.cfg.relocalise_when_lost and targets and all(
             tg.cov is None for tg in targets
         ):
-            self.relocalise()  # from the next cycle on, against a prior map only
+            # against a prior map only; this cycle's lines and echoes are the first evidence
+            # of the relocalisation (they were seen where the robot is now)
+            self.relocalise()
+            kept = self.last_matches
+            out = self._relocalise_step(odom, lines, targets, ranges)
+            if out.lost:
+                self.last_matches = kept
+                return est
+            return out
         return est
 
     def _echo_check(self, ranges: FloatArray) -> bool:

@@ -171,6 +171,9 @@ def test_kidnapped_robot_is_lost_then_relocalised_with_fault_entries(
         kinds += [(ev.kind, ev.severity) for ev in res.events if ev.kind == "localization_lost"]
         if est.lost and lost_at is None:
             lost_at = i
+            # the relocalisation starts with the cycle that raised the flag
+            assert proc.localizer is not None
+            assert proc.localizer.relocalisation_cycles == 1
         if lost_at is not None and not est.lost:
             t = truth[k2 + i]
             assert lost_at <= 12  # the echoes disagree with the map at the carried-off pose
