@@ -1,8 +1,14 @@
-"""The wheel carries the configuration files and scenarios under ``sonard/data/``.
+"""The wheel carries the configuration files and scenarios under ``sonard/data/``, and the
+compiled PSC kernel.
 
 They live in ``config/`` of the source tree (where the docs, tests and ``make run`` use them);
 package data cannot reach outside the package, so ``build_py`` copies them in. An editable
 install reads them from ``config/`` directly.
+
+``sonard.extraction._pscc`` (``sonard/extraction/_pscc.c``, issue 13) is PSC's votes, filter,
+labelling and cluster statistics in C, the numpy code's operations in the same order (no
+fused multiply-add: ``-ffp-contract=off``), bit-identical lines; it needs only Python's
+headers. It is optional: without a compiler the build goes on and PSC runs in numpy.
 """
 
 from __future__ import annotations
@@ -10,11 +16,18 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from setuptools import setup
+from setuptools import Extension, setup
 from setuptools.command.build_py import build_py
 
 ROOT = Path(__file__).resolve().parent
 DATA = {"": "config/*.toml", "scenarios": "config/scenarios/*.json"}
+PSC_KERNEL = Extension(
+    "sonard.extraction._pscc",
+    ["sonard/extraction/_pscc.c"],
+    extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
+    libraries=["m"],
+    optional=True,
+)
 
 
 class BuildPy(build_py):  # type: ignore[misc]
@@ -29,4 +42,4 @@ class BuildPy(build_py):  # type: ignore[misc]
                 shutil.copy2(src, dest / src.name)
 
 
-setup(cmdclass={"build_py": BuildPy})
+setup(cmdclass={"build_py": BuildPy}, ext_modules=[PSC_KERNEL])

@@ -28,6 +28,11 @@ from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line, wrap_angles
 from sonard.geometry.ring import EchoPaths, SensorRing
 
+try:  # the compiled kernel (setup.py builds it; without a compiler PSC runs in numpy)
+    from sonard.extraction import _pscc
+except ImportError:  # pragma: no cover - depends on the build
+    _pscc = None  # type: ignore[assignment]
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
@@ -44,6 +49,8 @@ __all__ = [
 ]
 
 TWO_PI = 2.0 * math.pi
+# corner_phantoms' angles: two walls meet at >= 60 deg, a phantom is >= 20 deg oblique to both
+_SIN_CORNER, _SIN_OFF = math.sin(math.radians(60.0)), math.sin(math.radians(20.0))
 _EIGHT = np.ones((3, 3), dtype=np.int64)
 
 
@@ -255,7 +262,122 @@ def psc_stages(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> PSCStages:
 def _run(
     echoes: EchoSet, ring: SensorRing, cfg: PSCConfig, keep: bool
 ) -> PSCStages | tuple[ExtractedLine, ...]:
-    """PSC on one cycle; the lines only, or with ``keep`` every intermediate."""
+    """PSC on one cycle; the lines only, or with ``keep`` every intermediate: the compiled
+    kernel when it is built (:func:`_run_kernel`), else numpy (:func:`_run_numpy`)."""
+    if _pscc is not None:
+        return _run_kernel(echoes, ring, cfg, keep)
+    return _run_numpy(echoes, ring, cfg, keep)
+
+
+def _run_kernel(
+    echoes: EchoSet, ring: SensorRing, cfg: PSCConfig, keep: bool
+) -> PSCStages | tuple[ExtractedLine, ...]:
+    """:func:`_run_numpy` with the votes, the filter, the labelling and the clusters'
+    statistics, misfits and end points in the compiled kernel (``sonard/extraction/_pscc.c``),
+    the same operations in the same order (bit-identical lines); the arcs stay numpy and the
+    refinement of a cluster with misfitting echoes stays :func:`_refine`."""
+    rows, cols = cfg.rho_bins, cfg.theta_bins
+    n_cells = rows * cols
+    arcs = discretise_arcs(echoes, ring, cfg.points_per_arc)
+    pos = arc_table(ring, cfg.points_per_arc).positions
+    e_count, n_points = arcs.rho.shape
+    target, taps = _spread_table(rows, cols, cfg.fir_size, cfg.fir_cutoff)
+    rho_all, theta_all = arcs.rho.reshape(-1), arcs.theta.reshape(-1)
+    cell = np.empty(e_count * n_points, dtype=np.int64)
+    counts = np.empty(n_cells, dtype=np.int64)
+    flat_b = np.empty(n_cells, dtype=np.float64)
+    raster = np.empty(n_cells, dtype=np.int64)
+    level = cfg.threshold
+    count = _pscc.grid(rho_all, theta_all, rows, cols, cfg.rho_step_m, TWO_PI / cols,
+                        target, taps, level, cell, counts, flat_b, raster)
+    sin_all, cos_all = np.sin(theta_all), np.cos(theta_all)
+    occupancy = cfg.weighting == "occupancy"
+    weight = flat_b if occupancy else None
+    later = bool((echoes.rank > 0).any())
+    refine_on = cfg.refine_rounds > 0 and cfg.max_residual_m > 0.0
+    centre = cfg.covariance == "centre"
+    foci = (pos[echoes.tx], pos[echoes.rx])
+    origin = np.ascontiguousarray(echoes.origin, dtype=np.float64)
+    pt_lab: IntArray | None = None  # each point's component (for refinement and ``keep``)
+    w_all: FloatArray | None = None
+    echo_of: IntArray | None = None
+    point_cluster = np.full(e_count * n_points, -1, dtype=np.int64) if keep else None
+    labels = np.zeros((rows, cols), dtype=np.int64) if keep else None
+    lines: list[ExtractedLine] = []
+    for round_ in range(cfg.split_rounds + 1):
+        if not count:
+            break
+        found, mixed = _pscc.clusters(
+            cell, raster, count, n_points, rho_all, theta_all, sin_all, cos_all, weight,
+            echoes.path, echoes.tx, echoes.rx, echoes.path_m, origin, pos, later,
+            cfg.min_paths, cfg.max_residual_m, refine_on,
+        )
+        if keep or any(f[12] is not None for f in found):
+            inside = cell >= 0
+            pt_lab = np.where(inside, raster[np.where(inside, cell, 0)], 0)
+        for k, r, t, rr, rt, tt, x1, y1, x2, y2, pairs, n_rows, f_rows, f_res in found:
+            line = Line(r, t)
+            cov = np.array([[rr, rt], [rt, tt]])
+            if f_rows is not None:
+                assert pt_lab is not None
+                if w_all is None:
+                    w_all = (flat_b[np.where(cell >= 0, cell, 0)] if occupancy
+                             else np.ones(e_count * n_points))
+                    echo_of = np.arange(e_count * n_points) // n_points
+                assert echo_of is not None
+                fit = _refine(
+                    echoes, foci, cfg, echo_of, rho_all, theta_all, w_all,
+                    np.flatnonzero(pt_lab == k + 1), np.array(f_rows, dtype=np.int64),
+                    np.array(f_res, dtype=np.float64),
+                )
+                if fit is None:
+                    continue  # fewer than min_paths echoes fit the line: no line
+                line, cov, sel_rows, members = fit
+                n_rows = sel_rows.shape[0]
+                foot_r = perpendicular_feet(line, echoes.origin[sel_rows])
+                p1 = point_at(line, float(foot_r.min()))
+                p2 = point_at(line, float(foot_r.max()))
+                pairs = tuple(sorted(set(zip(echoes.tx[sel_rows].tolist(),
+                                             echoes.rx[sel_rows].tolist(), strict=True))))
+                if point_cluster is not None:
+                    point_cluster[members] = len(lines)
+            else:
+                p1, p2 = (x1, y1), (x2, y2)
+                if point_cluster is not None:
+                    assert pt_lab is not None
+                    point_cluster[pt_lab == k + 1] = len(lines)
+            if centre:
+                cov = cov / float(n_rows)
+            assert pairs is not None
+            lines.append(ExtractedLine("psc", line, cov, p1, p2, pairs))
+        is_mixed = np.zeros(count + 1, dtype=np.uint8)
+        is_mixed[mixed] = 1
+        if labels is not None:
+            comp = raster.reshape(rows, cols)
+            done = (comp > 0) & (is_mixed[comp] == 0)
+            labels[done] = comp[done] + int(labels.max())
+        if not mixed or round_ == cfg.split_rounds:
+            break
+        # a blob of several reflectors: look again at its cells above a higher level
+        level *= cfg.split_factor
+        nxt = np.empty(n_cells, dtype=np.int64)
+        count = _pscc.label(flat_b, level, raster, is_mixed, rows, cols, nxt)
+        raster = nxt
+    if not keep:
+        return tuple(lines)
+    assert labels is not None
+    assert point_cluster is not None
+    return PSCStages(
+        arcs, counts.astype(np.float64).reshape(rows, cols), flat_b.reshape(rows, cols),
+        labels, point_cluster.reshape(e_count, n_points), tuple(lines), cfg.rho_step_m,
+        TWO_PI / cols,
+    )
+
+
+def _run_numpy(
+    echoes: EchoSet, ring: SensorRing, cfg: PSCConfig, keep: bool
+) -> PSCStages | tuple[ExtractedLine, ...]:
+    """PSC on one cycle in numpy (the reference of the compiled kernel)."""
     rows, cols = cfg.rho_bins, cfg.theta_bins
     rstep, tstep = cfg.rho_step_m, TWO_PI / cols
     arcs = discretise_arcs(echoes, ring, cfg.points_per_arc)
@@ -527,6 +649,12 @@ def extract_psc(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[Extra
     lines = _run(echoes, ring, cfg, keep=False)
     assert isinstance(lines, tuple)
     if cfg.corner_radius_m > 0.0:
-        drop = corner_phantoms(lines, cfg.corner_radius_m, cfg.corner_one_wall)
+        if _pscc is not None:  # the rules of corner_phantoms, compiled
+            geometry = [v for ln in lines
+                        for v in (ln.line.theta, ln.line.rho, *ln.p1, *ln.p2)]
+            drop = _pscc.corners(geometry, cfg.corner_radius_m, _SIN_CORNER, _SIN_OFF,
+                                 cfg.corner_one_wall)
+        else:
+            drop = corner_phantoms(lines, cfg.corner_radius_m, cfg.corner_one_wall).tolist()
         return [ln for ln, d in zip(lines, drop, strict=True) if not d]
     return list(lines)

@@ -1,0 +1,31 @@
+"""The compiled PSC kernel (``_pscc.c``): arrays are C-contiguous numpy arrays."""
+
+import numpy as np
+from numpy.typing import NDArray
+
+_F = NDArray[np.float64]
+_I = NDArray[np.int64]
+
+def grid(
+    rho: _F, theta: _F, rows: int, cols: int, rstep: float, tstep: float,
+    target: NDArray[np.intp], taps: _F, level: float,
+    cell_out: _I, counts_out: _I, b_out: _F, labels_out: _I, /,
+) -> int: ...
+def label(
+    b: _F, level: float, prev: _I | None, mixed: NDArray[np.uint8] | None, rows: int,
+    cols: int, labels_out: _I, /,
+) -> int: ...
+def clusters(
+    cell: _I, labels: _I, count: int, n_points: int, rho: _F, theta: _F, sin: _F, cos: _F,
+    weight: _F | None, path: _I, tx: _I, rx: _I, path_m: _F, origin: _F, positions: _F,
+    later: bool, min_paths: int, max_residual: float, refine: bool, /,
+) -> tuple[
+    list[tuple[int, float, float, float, float, float, float, float, float, float,
+               tuple[tuple[int, int], ...] | None, int, list[int] | None,
+               list[float] | None]],
+    list[int],
+]: ...
+def corners(
+    geometry: list[float], radius: float, sin_min_angle: float, sin_off: float,
+    one_wall: bool, /,
+) -> list[bool]: ...

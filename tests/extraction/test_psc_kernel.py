@@ -1,0 +1,127 @@
+"""The compiled PSC kernel (sonard/extraction/_pscc.c) gives the numpy code's lines, bit for bit.
+
+The kernel repeats the numpy code's operations in the same order (votes, sparse filter,
+labelling, cluster statistics, misfits, end points, corner rules), so on the simulated office
+every line — ρ, θ, covariance, end points, paths — must be the same double. Its per-cluster
+trigonometry is the C library's, which is what numpy uses for float64 on x86-64 without
+AVX-512 (checked below); where numpy's own SIMD routines differ from it by an ulp, the lines
+may differ by as much, and the comparison allows 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sonard.config.extraction import ExtractionConfig
+from sonard.config.load import load_config
+from sonard.extraction import echo_set, psc
+from sonard.extraction.echoes import EchoSet
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.ring import SensorRing
+from sonard.sim.scenarios import load_scenario
+from sonard.sim.simulator import Simulator
+
+
+def _numpy_is_libm() -> bool:
+    """numpy's float64 sin, cos, arctan2 and hypot equal the C library's (math.*)."""
+    x = np.random.default_rng(3).uniform(-7.0, 7.0, 2000)
+    y = np.roll(x, 1)
+    return bool(
+        np.array_equal(np.sin(x), [math.sin(v) for v in x])
+        and np.array_equal(np.cos(x), [math.cos(v) for v in x])
+        and np.array_equal(np.arctan2(y, x), [math.atan2(a, b) for a, b in zip(y, x, strict=True)])
+    )
+
+
+EXACT = _numpy_is_libm()
+
+
+def _cycles(later: bool) -> tuple[SensorRing, list[EchoSet]]:
+    """Office locations (noise seed 2) and 30 cycles of the office drive (seed 4)."""
+    cfg = load_config(None)
+    ecfg = cfg.extraction.model_copy(update={"later_echoes": later})
+    sim = Simulator(cfg, "office", noise=True, seed=2, path="locations", cycles_per_location=1)
+    sets = [echo_set(sim.cycle(k).cycle, sim.ring, ecfg)
+            for k in range(len(sim.scenario.locations))]
+    drive = Simulator(cfg, load_scenario(cfg.sim.scenario), seed=4, path="drive")
+    sets += [echo_set(drive.cycle(k).cycle, drive.ring, ecfg) for k in range(0, 90, 3)]
+    return sim.ring, sets
+
+
+@pytest.fixture(scope="module")
+def office() -> tuple[SensorRing, list[EchoSet]]:
+    return _cycles(later=False)
+
+
+def _same(a: list[ExtractedLine], b: list[ExtractedLine]) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert x.paths == y.paths
+        got = [x.line.rho, x.line.theta, *x.p1, *x.p2, *x.cov.ravel()]
+        want = [y.line.rho, y.line.theta, *y.p1, *y.p2, *y.cov.ravel()]
+        if EXACT:
+            assert got == want
+        else:
+            np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-12)
+
+
+def test_compiled_kernel_is_built() -> None:
+    """setup.py builds the kernel (optional only so that an install without a compiler works)."""
+    assert psc._pscc is not None
+
+
+CONFIGS = [
+    {},
+    {"weighting": "none"},
+    {"covariance": "centre", "corner_one_wall": False},
+    {"max_residual_m": 0.0},
+    {"refine_rounds": 0, "split_rounds": 1},
+    {"threshold": 0.5, "min_paths": 2},
+    {"corner_radius_m": 0.3},
+]
+
+
+@pytest.mark.parametrize("update", CONFIGS, ids=[",".join(u) or "default" for u in CONFIGS])
+def test_compiled_kernel_gives_the_numpy_lines(
+    office: tuple[SensorRing, list[EchoSet]], update: dict[str, object],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    ring, sets = office
+    cfg = ExtractionConfig().psc.model_copy(update=update)
+    fast = [psc.extract_psc(e, ring, cfg) for e in sets]
+    monkeypatch.setattr(psc, "_pscc", None)
+    slow = [psc.extract_psc(e, ring, cfg) for e in sets]
+    assert sum(len(v) for v in slow) > len(sets)  # lines to compare
+    for a, b in zip(fast, slow, strict=True):
+        _same(a, b)
+
+
+def test_compiled_kernel_with_later_echoes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """All echoes of a path (several per path: distinct paths counted per cluster)."""
+    ring, sets = _cycles(later=True)
+    assert any(bool((e.rank > 0).any()) for e in sets)
+    cfg = ExtractionConfig().psc
+    fast = [psc.extract_psc(e, ring, cfg) for e in sets[:25]]
+    monkeypatch.setattr(psc, "_pscc", None)
+    for e, a in zip(sets[:25], fast, strict=True):
+        _same(a, psc.extract_psc(e, ring, cfg))
+
+
+def test_compiled_kernel_gives_the_numpy_stages(
+    office: tuple[SensorRing, list[EchoSet]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """psc_stages: the same grids A and B, cluster labels and point membership."""
+    ring, sets = office
+    cfg = ExtractionConfig().psc
+    fast = [psc.psc_stages(e, ring, cfg) for e in sets[:20]]
+    monkeypatch.setattr(psc, "_pscc", None)
+    for e, a in zip(sets[:20], fast, strict=True):
+        b = psc.psc_stages(e, ring, cfg)
+        assert np.array_equal(a.grid_a, b.grid_a)
+        assert np.array_equal(a.grid_b, b.grid_b)  # sums in the same order
+        assert np.array_equal(a.labels, b.labels)
+        assert np.array_equal(a.point_cluster, b.point_cluster)
+        _same(list(a.lines), list(b.lines))
