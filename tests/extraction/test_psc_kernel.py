@@ -70,7 +70,10 @@ def _same(a: list[ExtractedLine], b: list[ExtractedLine]) -> None:
 
 def test_compiled_kernel_is_built() -> None:
     """setup.py builds the kernel (optional only so that an install without a compiler works)."""
-    assert psc._pscc is not None
+    assert psc._pscc is not None, (
+        "sonard.extraction._pscc is not built: pip install -e . (or python setup.py "
+        "build_ext --inplace) with a C compiler"
+    )
 
 
 CONFIGS = [
