@@ -23,9 +23,12 @@ as the daemon's processing task does when the pipeline does not time it itself):
 
 The machine is shared: wall-clock figures (``timing_ms``, what a deadline sees) are noisy under
 load from other processes; ``chain_cpu`` is the same chain in CPU time of this process
-(``time.process_time`` around ``process`` plus the fault assessment's ms), which time slicing
-does not inflate. ``psc_ms_p50`` is compared with issue 13's measurement
-of the PSC before its speed-up (1.29 ms per cycle, office): ``psc_speedup_vs_issue``.
+(``time.process_time`` around ``process``, which runs the fault assessment itself, or around
+``process`` and the bench's own assessment when it does not), which time slicing does not
+inflate. (Until 2026-12-21 the fault assessment's wall ms was added to a ``process`` that
+already held it: the double-counted faults stage made ``chain_cpu`` exceed ``chain``.)
+``psc_ms_p50`` is compared with issue 13's measurement of the PSC before its speed-up
+(1.29 ms per cycle, office): ``psc_speedup_vs_issue``.
 
 Goals (issue 13): chain ≤ 3 ms median and ≤ 6 ms p99 on the office drive with a prior map;
 ≤ 10 ms p99 in SLAM at any map size (``slam_ms_p99_max``: the largest p99 of any lap of the
@@ -110,14 +113,15 @@ def run(
         cpu = 1e3 * (time.process_time() - c0)
         timing = dict(result.timing_ms)
         if "faults" not in timing:  # as the daemon's processing task (sonard.daemon.processing)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             lost = None if result.estimate is None else bool(result.estimate.lost)
             assessor.assess(cyc, (), pose_lost=lost, now=cyc.t)
             timing["faults"] = 1e3 * (time.perf_counter() - t0)
             timing["chain"] = timing["total"] + timing["faults"]
-        else:
+            cpu += 1e3 * (time.process_time() - c0)
+        else:  # the pipeline assessed the cycle itself: process() holds the faults stage
             timing["chain"] = timing["total"]
-        timing["chain_cpu"] = cpu + timing["faults"]  # the chain in CPU time (load-proof)
+        timing["chain_cpu"] = cpu  # the chain in CPU time (load-proof)
         timings.append(timing)
         sizes.append(len(proc.targets()) if prior is None else 0)
     return timings, sizes
