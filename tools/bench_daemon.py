@@ -13,10 +13,19 @@ subscribes to ``pose`` and ``status``. Measured:
 * a soak: an hour-equivalent of 4 Hz cycles (14 400) at an accelerated rate with the RSS
   sampled every second; memory is flat when the growth after warm-up stays small.
 
-Goals (issue #7): p99 ≤ 20 ms and CPU ≤ 5 % of a core at 4 Hz, no drops at 40 Hz, flat
-memory. Prints a table, then one line of JSON.
+Every run is SLAM (no prior map: the coupled SLAM of ``localization.slam``) on the emulator's
+office tour with the fault assessment, as ``sonard run`` without ``daemon.prior_map``.
 
-    python tools/bench_daemon.py [--quick] [--seconds S] [--soak-cycles N] [--soak-rate HZ]
+Goals (issue #7): p99 ≤ 20 ms and CPU ≤ 5 % of a core at 4 Hz, no drops at 40 Hz, flat
+memory; (issue #13) the 10-minute 40 Hz soak in SLAM without deadline misses. Prints a table,
+then one line of JSON.
+
+    python tools/bench_daemon.py [--quick] [--seconds S] [--soak-cycles N | --soak-minutes M]
+                                 [--soak-rate HZ] [--runs 4hz,40hz,soak]
+
+The issue #13 soak alone (10 minutes at 40 Hz, ~3 minutes of frame preparation first):
+
+    python tools/bench_daemon.py --runs soak --soak-minutes 10 --soak-rate 40
 """
 
 from __future__ import annotations
@@ -82,6 +91,17 @@ def rss_mb(pid: int) -> float:
         return int(f.read().split()[1]) * PAGE / 2**20
 
 
+def stop_fields(path: Path, start: int) -> dict[str, str]:
+    """The plain ``key=value`` fields of the daemon's ``sonard stopped`` log line."""
+    out: dict[str, str] = {}
+    with open(path, errors="replace") as f:
+        f.seek(start)
+        for line in f:
+            if 'msg="sonard stopped"' in line:
+                out = dict(kv.split("=", 1) for kv in line.split() if "=" in kv and '"' not in kv)
+    return out
+
+
 def prepared(cfg: Any, cycles: int) -> list[tuple[int, bytes, bytes]]:
     """(seq, frame, odom payload) of ``cycles`` emulated cycles, computed before the run."""
     em = BoardEmulator(cfg)
@@ -92,6 +112,18 @@ def prepared(cfg: Any, cycles: int) -> list[tuple[int, bytes, bytes]]:
         odom = json.dumps({"t": ec.cycle.t, "x_m": o.x, "y_m": o.y, "theta_rad": o.theta})
         out.append((ec.cycle.seq % 65536, ec.frame, odom.encode()))
     return out
+
+
+RT_PRIORITY = 0  # --rt-priority: SCHED_RR for the feeder and the daemon during a run
+
+
+def set_rt(priority: int) -> None:
+    """SCHED_RR at ``priority`` for this process (inherited by the daemon started next), or
+    back to SCHED_OTHER with 0: timings undisturbed by other load on a shared machine."""
+    if priority > 0:
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(priority))
+    else:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 async def run_once(
@@ -126,15 +158,21 @@ link_lost_s = 10.0
         link.unlink()
     link.symlink_to(path)
     frames = prepared(cfg, cycles)
+    if RT_PRIORITY:
+        set_rt(RT_PRIORITY)
+    err_path = Path(LOG) if LOG else workdir / f"daemon-{rate:g}.log"
+    err_start = err_path.stat().st_size if err_path.exists() else 0
+    err = open(err_path, "a")  # noqa: ASYNC230, SIM115 - closed below
     proc = subprocess.Popen(  # noqa: ASYNC220
         [sys.executable, "-m", "sonard", "run", "--config", str(cfg_file)],
         stdout=subprocess.DEVNULL,
-        stderr=open(LOG, "a") if LOG else subprocess.DEVNULL,  # noqa: ASYNC230, SIM115
+        stderr=err,
     )
     written: dict[int, float] = {}
     latency: dict[int, float] = {}
     statuses: list[dict[str, Any]] = []
     rss: list[tuple[float, float]] = []
+    stage_ms: dict[str, list[float]] = {}
     client = None
     try:
         for _ in range(100):
@@ -166,6 +204,7 @@ link_lost_s = 10.0
         async with (
             Subscription(client, keys.pose, maxsize=100_000) as poses,
             Subscription(client, keys.status, maxsize=10_000) as status,
+            Subscription(client, keys.confidence, maxsize=100_000) as confidence,
         ):
             # Zenoh needs a moment (longer while the daemon starts up) before our
             # subscriptions reach its publishers: start once a status record got through
@@ -183,6 +222,14 @@ link_lost_s = 10.0
                     if w is not None and seq not in latency:
                         latency[seq] = r.mono - w
 
+            async def stage_reader() -> None:
+                """The chain's own stage times of every cycle (``confidence.timing_ms``)."""
+                async for r in confidence:
+                    tm = json.loads(r.payload).get("timing_ms") or {}
+                    for k in ("extract", "ekf", "map", "faults", "total"):
+                        if k in tm:
+                            stage_ms.setdefault(k, []).append(float(tm[k]))
+
             async def status_reader() -> None:
                 async for r in status:
                     statuses.append(json.loads(r.payload))
@@ -192,7 +239,10 @@ link_lost_s = 10.0
                     rss.append((time.monotonic() - t0, rss_mb(proc.pid)))
                     await asyncio.sleep(1.0)
 
-            tasks = [asyncio.create_task(f()) for f in (pose_reader, status_reader, memory)]
+            tasks = [
+                asyncio.create_task(f())
+                for f in (pose_reader, status_reader, stage_reader, memory)
+            ]
             await feed()
             await asyncio.sleep(1.5)  # the last poses and a status arrive
             c1 = cpu_s(proc.pid)
@@ -211,6 +261,11 @@ link_lost_s = 10.0
                 proc.kill()
         os.close(master)
         os.close(slave)
+        err.close()
+        if RT_PRIORITY:
+            set_rt(0)
+    # the daemon's own account at its stop: collector pauses (docs/daemon.md)
+    stopped = stop_fields(err_path, err_start)
     warm = 10
     lat_ms = np.array([1e3 * v for s, v in sorted(latency.items()) if s >= warm])
     got = {s for s in latency if s >= warm}
@@ -240,6 +295,24 @@ link_lost_s = 10.0
         "processing_p99_ms": last.get("processing_ms", {}).get("p99"),
         "processing_p50_ms": last.get("processing_ms", {}).get("p50"),
         "stages_ms": last.get("stages_ms"),
+        "chain_stages_ms": {
+            k: {
+                "p50": round(float(np.percentile(v, 50)), 3),
+                "p99": round(float(np.percentile(v, 99)), 3),
+                "max": round(float(np.max(v)), 3),
+            }
+            for k, v in stage_ms.items()
+            if v
+        },
+        "map_segments": last.get("map_segments"),
+        "gc_collections": stopped.get("gc_collections"),
+        "gc_longest_ms": float(stopped["gc_longest_ms"]) if "gc_longest_ms" in stopped else None,
+        "localization_mode": (last.get("localization") or {}).get("mode"),
+        "cpu_ms_per_cycle_by_thread": {
+            k: round(1e3 * (v - th0.get(k, 0.0)) / max(1, cycles), 3)
+            for k, v in sorted(th1.items())
+            if v - th0.get(k, 0.0) > 0.0
+        },
     }
     if sample_memory and len(rss) > 10:
         a = np.array(rss)
@@ -258,53 +331,112 @@ link_lost_s = 10.0
 
 
 async def main(args: argparse.Namespace) -> dict[str, Any]:
+    out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="sonard-bench-") as d:
         work = Path(d)
-        # p99 needs samples: at least a minute at 4 Hz
-        r4 = await run_once(4.0, int(4 * max(args.seconds, 60.0)), work)
-        r40 = await run_once(40.0, int(40 * args.seconds), work)
-        soak = await run_once(args.soak_rate, args.soak_cycles, work, sample_memory=True)
-    return {"4hz": r4, "40hz": r40, "soak": soak}
+        if "4hz" in args.runs:  # p99 needs samples: at least a minute at 4 Hz
+            out["4hz"] = await run_once(4.0, int(4 * max(args.seconds, 60.0)), work)
+        if "40hz" in args.runs:
+            out["40hz"] = await run_once(40.0, int(40 * args.seconds), work)
+        if "soak" in args.runs:
+            out["soak"] = await run_once(
+                args.soak_rate, args.soak_cycles, work, sample_memory=True
+            )
+    return out
+
+
+COLS = (
+    "rate_hz",
+    "cycles",
+    "latency_p50_ms",
+    "latency_p99_ms",
+    "latency_max_ms",
+    "processing_p50_ms",
+    "processing_p99_ms",
+    "cpu_ms_per_cycle",
+    "cpu_share",
+    "rss_mb",
+    "missing_poses",
+    "dropped",
+    "deadline_misses",
+    "map_segments",
+)
 
 
 def cli() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=30.0, help="length of the 4 and 40 Hz runs")
     p.add_argument("--soak-cycles", type=int, default=14_400, help="one hour at 4 Hz")
+    p.add_argument(
+        "--soak-minutes", type=float, default=None,
+        help="soak length in minutes at --soak-rate (instead of --soak-cycles)",
+    )
     p.add_argument("--soak-rate", type=float, default=40.0)
+    p.add_argument(
+        "--runs", default="4hz,40hz,soak",
+        help="comma-separated subset of 4hz, 40hz, soak (default: all three)",
+    )
+    p.add_argument(
+        "--rt-priority", type=int, default=0,
+        help="run the feeder and the daemon at SCHED_RR priority N (root or CAP_SYS_NICE): "
+        "A/B timings on a machine shared with other work (the frames are prepared at normal "
+        "priority)",
+    )
     p.add_argument("--quick", action="store_true", help="10 s runs, a 2 000-cycle soak")
     args = p.parse_args()
+    global RT_PRIORITY
+    RT_PRIORITY = args.rt_priority
     if args.quick:
         args.seconds, args.soak_cycles = 10.0, 2000  # (the 4 Hz run stays a minute)
+    if args.soak_minutes is not None:
+        args.soak_cycles = int(round(60.0 * args.soak_minutes * args.soak_rate))
+    args.runs = {r.strip() for r in args.runs.split(",") if r.strip()}
+    unknown = args.runs - {"4hz", "40hz", "soak"}
+    if unknown or not args.runs:
+        p.error(f"--runs: unknown {', '.join(sorted(unknown)) or '(none given)'}")
     res = asyncio.run(main(args))
-    cols = (
-        "rate_hz",
-        "cycles",
-        "latency_p50_ms",
-        "latency_p99_ms",
-        "latency_max_ms",
-        "cpu_ms_per_cycle",
-        "cpu_share",
-        "rss_mb",
-        "missing_poses",
-        "dropped",
-        "deadline_misses",
-    )
-    print(f"{'run':<6}" + "".join(f"{c:>17}" for c in cols))
+    print(f"{'run':<6}" + "".join(f"{c:>18}" for c in COLS))
     for name, r in res.items():
-        print(f"{name:<6}" + "".join(f"{str(r.get(c)):>17}" for c in cols))
-    s = res["soak"]
-    print(
-        f"soak memory: start {s.get('rss_start_mb')} MB, end {s.get('rss_end_mb')} MB, "
-        f"growth {s.get('rss_growth_mb')} MB, slope {s.get('rss_slope_mb_per_h')} MB/h"
-    )
-    r4, r40 = res["4hz"], res["40hz"]
-    goals = {
-        "p99_le_20ms_at_4hz": r4["latency_p99_ms"] is not None and r4["latency_p99_ms"] <= 20.0,
-        "cpu_le_5pct_at_4hz": r4["cpu_share"] <= 0.05,
-        "no_drops_at_40hz": r40["missing_poses"] == 0 and r40["dropped"] == 0,
-        "flat_memory": s.get("rss_growth_mb") is not None and s["rss_growth_mb"] < 20.0,
-    }
+        print(f"{name:<6}" + "".join(f"{str(r.get(c)):>18}" for c in COLS))
+    for name, r in res.items():
+        print(
+            f"{name}: daemon stages (p50/p99 ms) "
+            + ", ".join(
+                f"{k} {v.get('p50')}/{v.get('p99')} max {v.get('max')}"
+                for k, v in (r.get("stages_ms") or {}).items()
+            )
+            + f"; CPU ms per cycle by thread {r.get('cpu_ms_per_cycle_by_thread')}"
+        )
+        print(
+            f"{name}: chain stages (p50/p99 ms) "
+            + ", ".join(
+                f"{k} {v['p50']}/{v['p99']} max {v['max']}"
+                for k, v in (r.get("chain_stages_ms") or {}).items()
+            )
+            + f"; gc collections (gen 0,1,2) {r.get('gc_collections')}, "
+            f"longest {r.get('gc_longest_ms')} ms"
+        )
+    s = res.get("soak", {})
+    if s:
+        print(
+            f"soak memory: start {s.get('rss_start_mb')} MB, end {s.get('rss_end_mb')} MB, "
+            f"growth {s.get('rss_growth_mb')} MB, slope {s.get('rss_slope_mb_per_h')} MB/h; "
+            f"map {s.get('map_segments')} segments ({s.get('localization_mode')})"
+        )
+    goals: dict[str, bool] = {}
+    r4, r40 = res.get("4hz"), res.get("40hz")
+    if r4 is not None:
+        goals["p99_le_20ms_at_4hz"] = (
+            r4["latency_p99_ms"] is not None and r4["latency_p99_ms"] <= 20.0
+        )
+        goals["cpu_le_5pct_at_4hz"] = r4["cpu_share"] <= 0.05
+    if r40 is not None:
+        goals["no_drops_at_40hz"] = r40["missing_poses"] == 0 and r40["dropped"] == 0
+    if s:
+        goals["flat_memory"] = s.get("rss_growth_mb") is not None and s["rss_growth_mb"] < 20.0
+        if s.get("rate_hz") == 40.0:
+            goals["soak_40hz_no_deadline_misses"] = s.get("deadline_misses") == 0
+            goals["soak_40hz_no_drops"] = s["missing_poses"] == 0 and s.get("dropped") == 0
     print("goals: " + ", ".join(f"{k}={'ok' if v else 'MISSED'}" for k, v in goals.items()))
     print(json.dumps({"bench": "daemon", **res, "goals": goals}))
 

@@ -1,9 +1,10 @@
-"""The map task: every ``daemon.map_period_s`` consolidate the map in the pipeline thread,
-right after a cycle, and publish ``map`` when it changed."""
+"""The map task: every ``daemon.map_period_s`` consolidate the map in the pipeline thread
+while it has no cycle to process, and publish ``map`` when it changed."""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from typing import Any
 
 from sonard.daemon.state import DaemonState
@@ -18,14 +19,16 @@ def map_now(st: DaemonState) -> dict[str, Any] | None:
 
 async def map_loop(st: DaemonState) -> None:
     loop = asyncio.get_running_loop()
+    every = st.cfg.daemon.map_period_s
     while True:
-        await asyncio.sleep(st.cfg.daemon.map_period_s)
+        await asyncio.sleep(every)
         if st.counters.processed == 0 or st.processor is None or not st.processor.slam:
             continue
-        # right after a cycle: the map pass then runs in the gap before the next cycle
-        # instead of delaying one that arrives meanwhile
-        st.cycle_done.clear()
-        await st.cycle_done.wait()
+        # in a gap between cycles (the last one done, none waiting) so that the map pass does
+        # not delay a cycle; a pipeline that never has a gap still gets its map pass after
+        # another period
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(st.pipeline_idle.wait(), every)
         snap = await loop.run_in_executor(st.executor, map_now, st)
         if snap is not None and snap != st.map_snapshot:
             st.map_snapshot = snap

@@ -44,6 +44,7 @@ from sonard.cycles.model import Cycle
 from sonard.daemon import (
     deadline,
     faultwriter,
+    gcpause,
     inputs,
     maploop,
     processing,
@@ -188,6 +189,10 @@ class Daemon:
             await loop.run_in_executor(st.executor, self._warm_up)
         except Exception as e:  # noqa: BLE001 - a warm-up failure is not fatal
             log.warning("pipeline warm-up failed: %s", e)
+        # everything alive now lives as long as the daemon: out of the collector's way (a
+        # full collection of it is a 100-200 ms stop of every thread, docs/daemon.md)
+        frozen = gcpause.freeze_startup()
+        st.gc.install()
         source = self._source if self._source is not None else self._make_source()
         self.source = source
         st.source_kind = "emulator" if self._embedded is not None else "serial"
@@ -204,6 +209,7 @@ class Daemon:
                 "serial": "emulator" if self._embedded else st.cfg.serial.port,
                 "listen": ",".join(st.cfg.zenoh.listen),
                 "fault_db": st.fault_db_path,
+                "gc_frozen": frozen,
             },
         )
         code = 0
@@ -276,7 +282,16 @@ class Daemon:
         self._close_resources()
         status.status_line_end(st)
         st.notifier.close()
-        log.info("sonard stopped", extra={"processed": st.counters.processed})
+        st.gc.remove()
+        log.info(
+            "sonard stopped",
+            extra={
+                "processed": st.counters.processed,
+                "deadline_misses": st.counters.deadline_misses,
+                "dropped": st.counters.dropped_backlog,
+                **st.gc.log_fields(),
+            },
+        )
 
 
 def run_daemon(cfg: SonardConfig, status_out: IO[str] | None = None) -> int:

@@ -32,6 +32,7 @@ from sonard.config.model import SonardConfig
 from sonard.cycles.bounds import InputBounds
 from sonard.cycles.model import Cycle, LaserScan
 from sonard.daemon.deadline import StageDeadline
+from sonard.daemon.gcpause import GcPauses
 from sonard.daemon.notify import Notifier
 from sonard.faultlog.store import FaultLog
 from sonard.faults.events import FaultEvent
@@ -131,13 +132,17 @@ class DaemonState:
         self.queue_ms = Percentiles()
         self.return_ms = Percentiles()
         self.publish_ms = Percentiles()
+        self.chain_cpu_ms = Percentiles()  # CPU time of the chain (processing_ms is wall)
+        self.gc = GcPauses()  # every collection's pause (status.stages_ms.gc)
         self.work_started = 0.0  # written by the pipeline thread
         self.work_busy = False  # written by the pipeline thread: a cycle is in flight
         self.stage_deadline = StageDeadline(self.period)  # stage over the period: a warning
         self.ring: RingBuffer[Arrival] = RingBuffer(cfg.acquisition.ring_buffer_cycles)
         self.next = 0  # index (in appended order) of the next cycle to process
         self.wake = asyncio.Event()
-        self.cycle_done = asyncio.Event()  # set after each processed cycle (map scheduling)
+        self.cycle_done = asyncio.Event()  # set after each processed cycle
+        # set while the pipeline thread has no cycle (the map pass runs then)
+        self.pipeline_idle = asyncio.Event()
         self.stop_event = asyncio.Event()
         self.faults_q: asyncio.Queue[FaultEvent] = asyncio.Queue()
         self.link_pending: list[FaultEvent] = []

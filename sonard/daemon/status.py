@@ -109,6 +109,8 @@ def status(st: DaemonState, source: CycleSource | None = None) -> dict[str, Any]
             "queue": st.queue_ms.summary(),
             "return": st.return_ms.summary(),
             "publish": st.publish_ms.summary(),
+            "chain_cpu": st.chain_cpu_ms.summary(),
+            "gc": st.gc.summary(),
         },
         "link": link,
         "faulty": st.processor.assessor.declared if st.processor is not None else [],
