@@ -31,7 +31,7 @@ from sonard.config.localization import LocalizationConfig
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import wrap_angles
 from sonard.geometry.pose import Pose2
-from sonard.localization.measurement import Predicted, TargetArrays, predict_targets, residual
+from sonard.localization.measurement import TargetArrays, predict_targets, residual
 from sonard.localization.plant import holonomic_jacobian
 
 FloatArray = NDArray[np.float64]
@@ -93,20 +93,21 @@ def match_lines(
     r_t = np.empty((n, m, 2, 2))
     ends_w = np.empty((n, 2, 2))
     ok_t = np.empty((n, m), dtype=np.bool_)
-    cache: dict[Pose2, tuple[Predicted, FloatArray, BoolArray]] = {}
+    # the lines measured from the same pose (all of them when the ring deskews: no shift)
+    # share one prediction; elementwise the same figures as line by line
+    groups: dict[Pose2, list[int]] = {}
     for row, i in enumerate(use):
-        shift = shifts[i] if shifts is not None else ZERO
-        if shift not in cache:
-            at = pose.compose(shift)
-            pred = predict_targets(ta, at)
-            f = holonomic_jacobian(x, shift.as_array())
-            pos = np.array([at.x, at.y])
-            dist = segment_distance(pos, ta.p1, ta.p2)
-            seen = (dist <= cfg.max_range_m) & (pred.z[:, 0] >= cfg.min_range_m)
-            cache[shift] = (pred, pred.h @ f, seen)
-        pred, h_eff, seen = cache[shift]
-        z_p[row], h_p[row], r_t[row], ok_t[row] = pred.z, h_eff, pred.r, seen
-        ends_w[row] = pose.compose(shift).to_world(ends_r[row])
+        groups.setdefault(shifts[i] if shifts is not None else ZERO, []).append(row)
+    for shift, rows_k in groups.items():
+        at = pose.compose(shift)
+        pred = predict_targets(ta, at)
+        f = holonomic_jacobian(x, shift.as_array())
+        pos = np.array([at.x, at.y])
+        dist = segment_distance(pos, ta.p1, ta.p2)
+        seen = (dist <= cfg.max_range_m) & (pred.z[:, 0] >= cfg.min_range_m)
+        sel = slice(None) if len(rows_k) == n else rows_k
+        z_p[sel], h_p[sel], r_t[sel], ok_t[sel] = pred.z, pred.h @ f, pred.r, seen
+        ends_w[sel] = at.to_world(ends_r[sel])
 
     # facing side: normals agree (N, M)
     nu = np.empty((n, m, 2))
@@ -115,9 +116,12 @@ def match_lines(
     ok = ok_t & (np.abs(nu[..., 1]) <= cfg.max_angle_diff_rad)
 
     # overlap along the target direction
-    d = np.stack([-np.sin(ta.theta), np.cos(ta.theta)], axis=1)  # (M, 2)
+    sin_t = np.sin(ta.theta) if ta.sin is None else ta.sin
+    cos_t = np.cos(ta.theta) if ta.cos is None else ta.cos
+    d = np.stack([-sin_t, cos_t], axis=1)  # (M, 2)
     te = np.einsum("nkc,mc->nkm", ends_w, d)  # (N, 2, M)
-    t1, t2 = np.einsum("mc,mc->m", ta.p1, d), np.einsum("mc,mc->m", ta.p2, d)
+    t1 = np.einsum("mc,mc->m", ta.p1, d) if ta.t1 is None else ta.t1
+    t2 = np.einsum("mc,mc->m", ta.p2, d) if ta.t2 is None else ta.t2
     reach = np.max(np.hypot(ends_r[..., 0], ends_r[..., 1]), axis=1)  # (N,)
     margin = (
         cfg.overlap_margin_m

@@ -32,13 +32,22 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True, slots=True)
 class TargetArrays:
-    """Map targets as arrays: (M,) ρ, θ; (M, 2) end points; (M, 2, 2) covariance (0 if None)."""
+    """Map targets as arrays: (M,) ρ, θ; (M, 2) end points; (M, 2, 2) covariance (0 if None).
+
+    ``cos``/``sin`` (cos θ, sin θ) and ``t1``/``t2`` (the end points along the direction
+    (−sin θ, cos θ)) depend only on the targets: :meth:`from_targets` computes them once per
+    target set (None: computed where needed).
+    """
 
     rho: FloatArray
     theta: FloatArray
     p1: FloatArray
     p2: FloatArray
     cov: FloatArray
+    cos: FloatArray | None = None
+    sin: FloatArray | None = None
+    t1: FloatArray | None = None
+    t2: FloatArray | None = None
 
     @property
     def size(self) -> int:
@@ -46,18 +55,41 @@ class TargetArrays:
 
     @staticmethod
     def from_targets(targets: Sequence[MapTarget]) -> TargetArrays:
+        """The arrays of ``targets``; the same target objects as the last call (a prior map,
+        or a map that did not change since) give the last call's arrays."""
+        global _last_targets
+        last_in, last_out = _last_targets  # one read: another thread may replace the pair
+        if len(last_in) == len(targets) and all(
+            a is b for a, b in zip(last_in, targets, strict=True)
+        ) and last_out is not None:
+            return last_out
         m = len(targets)
         cov = np.zeros((m, 2, 2))
         for i, t in enumerate(targets):
             if t.cov is not None:
                 cov[i] = t.cov
-        return TargetArrays(
+        theta = np.array([t.line.theta for t in targets], dtype=np.float64)
+        p1 = np.array([t.p1 for t in targets], dtype=np.float64).reshape(m, 2)
+        p2 = np.array([t.p2 for t in targets], dtype=np.float64).reshape(m, 2)
+        c, s = np.cos(theta), np.sin(theta)
+        d = np.stack([-s, c], axis=1)  # the targets' directions (M, 2)
+        out = TargetArrays(
             rho=np.array([t.line.rho for t in targets], dtype=np.float64),
-            theta=np.array([t.line.theta for t in targets], dtype=np.float64),
-            p1=np.array([t.p1 for t in targets], dtype=np.float64).reshape(m, 2),
-            p2=np.array([t.p2 for t in targets], dtype=np.float64).reshape(m, 2),
+            theta=theta,
+            p1=p1,
+            p2=p2,
             cov=cov,
+            cos=c,
+            sin=s,
+            t1=np.einsum("mc,mc->m", p1, d),
+            t2=np.einsum("mc,mc->m", p2, d),
         )
+        _last_targets = (tuple(targets), out)
+        return out
+
+
+# the last target set and its arrays (MapTarget is frozen: same objects, same arrays)
+_last_targets: tuple[tuple[MapTarget, ...], TargetArrays | None] = ((), None)
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,7 +104,8 @@ class Predicted:
 
 def predict_targets(ta: TargetArrays, pose: Pose2) -> Predicted:
     """Eq. 5.38–5.40 and 5.45 for all targets at once (module docstring)."""
-    c, s = np.cos(ta.theta), np.sin(ta.theta)
+    c = np.cos(ta.theta) if ta.cos is None else ta.cos
+    s = np.sin(ta.theta) if ta.sin is None else ta.sin
     rho_r = ta.rho - pose.x * c - pose.y * s
     sign = np.where(rho_r < 0.0, -1.0, 1.0)
     z = np.empty((ta.size, 2))
