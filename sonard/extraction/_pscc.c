@@ -7,7 +7,8 @@
  * 8-connected components of B >= level with the theta axis closed (numbered by their first
  * cell in raster order, as scipy.ndimage.label and the wrap merge do), and the cluster
  * statistics (4.15-4.17), path misfits, medians and end points of every candidate cluster.
- * Refinement of a cluster with misfitting echoes stays in Python (BLAS dot products).
+ * The arcs (discretise_arcs) too. Refinement of a cluster with misfitting echoes stays in
+ * Python (BLAS dot products).
  *
  * No numpy C API: arrays arrive through the buffer protocol (C-contiguous, dtypes checked by
  * size), so the build needs only Python's headers. Compiled with -ffp-contract=off: no fused
@@ -627,7 +628,81 @@ done:
     return ret;
 }
 
+
+/* ---------------------------------------------------------------- arcs */
+
+/* arcs(path, path_m, range_m, origin, cos_psi, sin_psi, direction, beta, n_points,
+ *      pts_out, rho_out, theta_out, sin_out, cos_out) -> None
+ * psc.discretise_arcs for every echo (per echo e and point j of its path's table row):
+ * a = path_m / 2, b = range_m, r = a b / sqrt((b cos psi)^2 + (a sin psi)^2), the point
+ * origin + r (cos phi, sin phi), the tangent's normal gamma = atan2(r sin psi / b^2,
+ * r cos psi / a^2) + beta, rho = x cos gamma + y sin gamma (4.1), theta = gamma (+ pi when
+ * rho < 0) wrapped, |rho|; and sin theta, cos theta of the wrapped theta. */
+static PyObject *py_arcs(PyObject *self, PyObject *args) {
+    PyObject *o[14];
+    Py_ssize_t npoints;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOnOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7], &npoints, &o[8], &o[9], &o[10], &o[11], &o[12]))
+        return NULL;
+    Buf b[13];
+    memset(b, 0, sizeof(b));
+    PyObject *ret = NULL;
+    static const char *names[13] = {"path", "path_m", "range_m", "origin", "cos_psi", "sin_psi",
+                                    "direction", "beta", "pts", "rho", "theta", "sin", "cos"};
+    for (int i = 0; i < 13; i++) {
+        if (get(o[i], &b[i], 8, i >= 8, 0, names[i]) < 0) goto done;
+    }
+    Py_ssize_t ne = NELEM(b[0]), np_ = npoints, npath = NELEM(b[7]);
+    if (np_ <= 0 || NELEM(b[1]) != ne || NELEM(b[2]) != ne || NELEM(b[3]) != 2 * ne ||
+        NELEM(b[4]) != npath * np_ || NELEM(b[5]) != npath * np_ ||
+        NELEM(b[6]) != 2 * npath * np_ || NELEM(b[8]) != 2 * ne * np_ ||
+        NELEM(b[9]) != ne * np_ || NELEM(b[10]) != ne * np_ || NELEM(b[11]) != ne * np_ ||
+        NELEM(b[12]) != ne * np_) {
+        PyErr_SetString(PyExc_ValueError, "arcs: array sizes differ");
+        goto done;
+    }
+    const int64_t *path = (const int64_t *)b[0].view.buf;
+    const double *path_m = (const double *)b[1].view.buf, *range_m = (const double *)b[2].view.buf;
+    const double *origin = (const double *)b[3].view.buf;
+    const double *cpsi = (const double *)b[4].view.buf, *spsi = (const double *)b[5].view.buf;
+    const double *dir = (const double *)b[6].view.buf, *beta = (const double *)b[7].view.buf;
+    double *pts = (double *)b[8].view.buf, *rho = (double *)b[9].view.buf;
+    double *theta = (double *)b[10].view.buf, *so = (double *)b[11].view.buf;
+    double *co = (double *)b[12].view.buf;
+    for (Py_ssize_t e = 0; e < ne; e++) {
+        int64_t p = path[e];
+        if (p < 0 || p >= npath) {
+            PyErr_SetString(PyExc_ValueError, "arcs: path index out of range");
+            goto done;
+        }
+        double a2 = 0.5 * path_m[e], b2 = range_m[e];
+        double ox = origin[2 * e], oy = origin[2 * e + 1], bt = beta[p];
+        for (Py_ssize_t j = 0; j < np_; j++) {
+            Py_ssize_t q = p * np_ + j, i = e * np_ + j;
+            double cp = cpsi[q], sp = spsi[q];
+            double u = b2 * cp, v = a2 * sp;
+            double r = (a2 * b2) / sqrt(u * u + v * v);
+            double x = ox + r * dir[2 * q], y = oy + r * dir[2 * q + 1];
+            double gamma = atan2((r * sp) / (b2 * b2), (r * cp) / (a2 * a2)) + bt;
+            double h = x * cos(gamma) + y * sin(gamma);
+            double t = wrap(h < 0.0 ? gamma + M_PI : gamma);
+            pts[2 * i] = x;
+            pts[2 * i + 1] = y;
+            rho[i] = fabs(h);
+            theta[i] = t;
+            so[i] = sin(t);
+            co[i] = cos(t);
+        }
+    }
+    Py_INCREF(Py_None);
+    ret = Py_None;
+done:
+    release(b, 13);
+    return ret;
+}
+
 static PyMethodDef methods[] = {
+    {"arcs", py_arcs, METH_VARARGS, "The discretised echo arcs and their potential lines."},
     {"grid", py_grid, METH_VARARGS, "Votes, sparse low-pass and components of one cycle."},
     {"label", py_label, METH_VARARGS, "Components of B >= level (within mixed components)."},
     {"corners", py_corners, METH_VARARGS, "Which lines are corner phantoms (both rules)."},

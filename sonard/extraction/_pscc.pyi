@@ -6,6 +6,11 @@ from numpy.typing import NDArray
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 
+def arcs(
+    path: _I, path_m: _F, range_m: _F, origin: _F, cos_psi: _F, sin_psi: _F, direction: _F,
+    beta: _F, n_points: int, pts_out: _F, rho_out: _F, theta_out: _F, sin_out: _F,
+    cos_out: _F, /,
+) -> None: ...
 def grid(
     rho: _F, theta: _F, rows: int, cols: int, rstep: float, tstep: float,
     target: NDArray[np.intp], taps: _F, level: float,

@@ -274,15 +274,25 @@ def _run_kernel(
 ) -> PSCStages | tuple[ExtractedLine, ...]:
     """:func:`_run_numpy` with the votes, the filter, the labelling and the clusters'
     statistics, misfits and end points in the compiled kernel (``sonard/extraction/_pscc.c``),
-    the same operations in the same order (bit-identical lines); the arcs stay numpy and the
-    refinement of a cluster with misfitting echoes stays :func:`_refine`."""
+    the same operations in the same order (bit-identical lines), and the arcs
+    (:func:`discretise_arcs`) there too; the refinement of a cluster with misfitting echoes
+    stays :func:`_refine`."""
     rows, cols = cfg.rho_bins, cfg.theta_bins
     n_cells = rows * cols
-    arcs = discretise_arcs(echoes, ring, cfg.points_per_arc)
-    pos = arc_table(ring, cfg.points_per_arc).positions
-    e_count, n_points = arcs.rho.shape
+    tab = arc_table(ring, cfg.points_per_arc)
+    pos = tab.positions
+    e_count, n_points = echoes.count, cfg.points_per_arc
+    n_all = e_count * n_points
+    # discretise_arcs, and sin θ, cos θ of every point
+    pts_all = np.empty((e_count, n_points, 2), dtype=np.float64)
+    rho_all, theta_all = np.empty(n_all), np.empty(n_all)
+    sin_all, cos_all = np.empty(n_all), np.empty(n_all)
+    _pscc.arcs(
+        echoes.path, np.ascontiguousarray(echoes.path_m), np.ascontiguousarray(echoes.range_m),
+        np.ascontiguousarray(echoes.origin), tab.cos_psi, tab.sin_psi, tab.direction, tab.beta,
+        n_points, pts_all, rho_all, theta_all, sin_all, cos_all,
+    )
     target, taps = _spread_table(rows, cols, cfg.fir_size, cfg.fir_cutoff)
-    rho_all, theta_all = arcs.rho.reshape(-1), arcs.theta.reshape(-1)
     cell = np.empty(e_count * n_points, dtype=np.int64)
     counts = np.empty(n_cells, dtype=np.int64)
     flat_b = np.empty(n_cells, dtype=np.float64)
@@ -290,7 +300,6 @@ def _run_kernel(
     level = cfg.threshold
     count = _pscc.grid(rho_all, theta_all, rows, cols, cfg.rho_step_m, TWO_PI / cols,
                         target, taps, level, cell, counts, flat_b, raster)
-    sin_all, cos_all = np.sin(theta_all), np.cos(theta_all)
     occupancy = cfg.weighting == "occupancy"
     weight = flat_b if occupancy else None
     later = bool((echoes.rank > 0).any())
@@ -367,6 +376,8 @@ def _run_kernel(
         return tuple(lines)
     assert labels is not None
     assert point_cluster is not None
+    arcs = ArcPoints(pts_all, rho_all.reshape(e_count, n_points),
+                     theta_all.reshape(e_count, n_points))
     return PSCStages(
         arcs, counts.astype(np.float64).reshape(rows, cols), flat_b.reshape(rows, cols),
         labels, point_cluster.reshape(e_count, n_points), tuple(lines), cfg.rho_step_m,

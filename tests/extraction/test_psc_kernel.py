@@ -1,8 +1,8 @@
 """The compiled PSC kernel (sonard/extraction/_pscc.c) gives the numpy code's lines, bit for bit.
 
-The kernel repeats the numpy code's operations in the same order (votes, sparse filter,
+The kernel repeats the numpy code's operations in the same order (arcs, votes, sparse filter,
 labelling, cluster statistics, misfits, end points, corner rules), so on the simulated office
-every line — ρ, θ, covariance, end points, paths — must be the same double. Its per-cluster
+every line — ρ, θ, covariance, end points, paths — must be the same double. Its
 trigonometry is the C library's, which is what numpy uses for float64 on x86-64 without
 AVX-512 (checked below); where numpy's own SIMD routines differ from it by an ulp, the lines
 may differ by as much, and the comparison allows 1e-12.
@@ -71,8 +71,8 @@ def _same(a: list[ExtractedLine], b: list[ExtractedLine]) -> None:
 def test_compiled_kernel_is_built() -> None:
     """setup.py builds the kernel (optional only so that an install without a compiler works)."""
     assert psc._pscc is not None, (
-        "sonard.extraction._pscc is not built: pip install -e . (or python setup.py "
-        "build_ext --inplace) with a C compiler"
+        "sonard.extraction._pscc is not built: pip install -e . (or pip wheel .) "
+        "with a C compiler"
     )
 
 
@@ -116,13 +116,20 @@ def test_compiled_kernel_with_later_echoes(monkeypatch: pytest.MonkeyPatch) -> N
 def test_compiled_kernel_gives_the_numpy_stages(
     office: tuple[SensorRing, list[EchoSet]], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """psc_stages: the same grids A and B, cluster labels and point membership."""
+    """psc_stages: the same arc points and potential lines, grids A and B, cluster labels and
+    point membership."""
     ring, sets = office
     cfg = ExtractionConfig().psc
     fast = [psc.psc_stages(e, ring, cfg) for e in sets[:20]]
     monkeypatch.setattr(psc, "_pscc", None)
     for e, a in zip(sets[:20], fast, strict=True):
         b = psc.psc_stages(e, ring, cfg)
+        for got, want in ((a.arcs.points, b.arcs.points), (a.arcs.rho, b.arcs.rho),
+                          (a.arcs.theta, b.arcs.theta)):
+            if EXACT:
+                assert np.array_equal(got, want)
+            else:
+                np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-12)
         assert np.array_equal(a.grid_a, b.grid_a)
         assert np.array_equal(a.grid_b, b.grid_b)  # sums in the same order
         assert np.array_equal(a.labels, b.labels)
