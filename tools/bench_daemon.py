@@ -102,6 +102,20 @@ def stop_fields(path: Path, start: int) -> dict[str, str]:
     return out
 
 
+def by_minute(
+    rows: list[tuple[int, float, float, float]], rate: float
+) -> list[dict[str, float]]:
+    """Per minute of cycles (in arrival order): the median faults, ekf and total chain ms."""
+    n = max(1, int(round(60.0 * rate)))
+    out = []
+    for k in range(0, len(rows), n):
+        a = np.array([r[1:] for r in rows[k : k + n]])
+        p = np.median(a, axis=0)
+        out.append({"minute": k // n, "faults": round(float(p[0]), 2),
+                    "ekf": round(float(p[1]), 2), "total": round(float(p[2]), 2)})
+    return out
+
+
 def prepared(cfg: Any, cycles: int) -> list[tuple[int, bytes, bytes]]:
     """(seq, frame, odom payload) of ``cycles`` emulated cycles, computed before the run."""
     em = BoardEmulator(cfg)
@@ -173,6 +187,7 @@ link_lost_s = 10.0
     statuses: list[dict[str, Any]] = []
     rss: list[tuple[float, float]] = []
     stage_ms: dict[str, list[float]] = {}
+    stage_seq: list[tuple[int, float, float, float]] = []  # (seq, faults, ekf, total) ms
     client = None
     try:
         for _ in range(100):
@@ -225,10 +240,14 @@ link_lost_s = 10.0
             async def stage_reader() -> None:
                 """The chain's own stage times of every cycle (``confidence.timing_ms``)."""
                 async for r in confidence:
-                    tm = json.loads(r.payload).get("timing_ms") or {}
+                    rec = json.loads(r.payload)
+                    tm = rec.get("timing_ms") or {}
                     for k in ("extract", "ekf", "map", "faults", "total"):
                         if k in tm:
                             stage_ms.setdefault(k, []).append(float(tm[k]))
+                    if "total" in tm:
+                        stage_seq.append((int(rec["seq"]), float(tm.get("faults", 0.0)),
+                                          float(tm.get("ekf", 0.0)), float(tm["total"])))
 
             async def status_reader() -> None:
                 async for r in status:
@@ -304,6 +323,10 @@ link_lost_s = 10.0
             for k, v in stage_ms.items()
             if v
         },
+        # growth over the run: the chain's median per minute of cycles (seq is mod 65536)
+        "chain_p50_ms_by_minute": by_minute(stage_seq, rate),
+        "faulty": last.get("faulty"),
+        "fault_entries": last.get("fault_entries"),
         "map_segments": last.get("map_segments"),
         "gc_collections": stopped.get("gc_collections"),
         "gc_longest_ms": float(stopped["gc_longest_ms"]) if "gc_longest_ms" in stopped else None,
@@ -416,6 +439,15 @@ def cli() -> None:
             + f"; gc collections (gen 0,1,2) {r.get('gc_collections')}, "
             f"longest {r.get('gc_longest_ms')} ms"
         )
+    for name, r in res.items():
+        if len(r.get("chain_p50_ms_by_minute") or []) > 1:
+            print(
+                f"{name}: chain median per minute (faults/ekf/total ms) "
+                + ", ".join(
+                    f"{m['minute']}: {m['faults']}/{m['ekf']}/{m['total']}"
+                    for m in r["chain_p50_ms_by_minute"]
+                )
+            )
     s = res.get("soak", {})
     if s:
         print(
