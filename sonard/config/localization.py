@@ -19,6 +19,26 @@ Triple = Annotated[tuple[StrictFloat, StrictFloat, StrictFloat], TomlTuple]
 NonNegTriple = Annotated[tuple[NonNegItem, NonNegItem, NonNegItem], TomlTuple]
 
 
+class ScanMatchConfig(Section):
+    """Laser scan matching as the motion prior of coupled SLAM (docs/real-data.md, *Scan
+    matching*; :mod:`sonard.localization.scanmatch`): the scan's laser lines aligned to those
+    of the last ``history_scans`` scans, fused with the odometry by information."""
+
+    mode: Literal["auto", "off"] = "auto"  # auto: on when a cycle has laser lines; off: never
+    history_scans: Annotated[int, Field(ge=1)] = 5  # scans in the local reference
+    spacing_m: PosFloat = 0.1  # lines are sampled every this along their length
+    max_dist_m: PosFloat = 0.6  # first correspondence distance (halved each round) …
+    min_dist_m: PosFloat = 0.15  # … down to this (also the inlier distance)
+    huber_m: PosFloat = 0.03  # Huber threshold of the point-to-line residual
+    max_angle_rad: PosFloat = 0.26  # paired samples' segments parallel within this (15°)
+    rotation_search_rad: NonNegFloat = 0.35  # direction-histogram search around the odometry
+    iterations: Annotated[int, Field(ge=1)] = 4  # Gauss–Newton steps per distance round
+    min_inliers: Annotated[int, Field(ge=3)] = 20  # fewer inlier samples: odometry only
+    min_inlier_share: Annotated[float, Field(ge=0.0, le=1.0)] = 0.2  # of the samples' weight
+    point_sigma_m: PosFloat = 0.03  # floor of a sample's residual σ for the covariance
+    correlation_m: PosFloat = 2.0  # one independent sample per this length of a line
+
+
 class LocalizationConfig(Section):
     # SLAM without a prior map (5.4): pose and targets in one state with all cross-covariances
     # (5.51–5.52, loop closing) or the decoupled strategy (targets never move once placed)
@@ -83,3 +103,5 @@ class LocalizationConfig(Section):
     reloc_echo_weight: NonNegFloat = 2.0  # per sensor: weight of the echo confidence (7.3)
     reloc_window_cycles: Annotated[int, Field(ge=1)] = 10  # cycles of lines in the local scan
     eig_floor: PosFloat = 1e-12  # smallest eigenvalue a covariance keeps (guard)
+    # laser scan matching as the motion prior of coupled SLAM ([localization.scan_match])
+    scan_match: ScanMatchConfig = Field(default_factory=ScanMatchConfig)

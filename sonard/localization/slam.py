@@ -41,6 +41,7 @@ state with that covariance and no correlation with the pose or the other targets
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -79,7 +80,13 @@ from sonard.localization.ekf import PoseEKF
 from sonard.localization.localizer import Localizer
 from sonard.localization.matching import Match, jointly_compatible, match_lines
 from sonard.localization.measurement import TargetArrays
-from sonard.localization.plant import holonomic_jacobian
+from sonard.localization.plant import (
+    holonomic_control_jacobian,
+    holonomic_f,
+    holonomic_jacobian,
+    holonomic_noise,
+)
+from sonard.localization.scanmatch import Reference, align, fuse_motion
 from sonard.localization.types import PoseEstimate
 from sonard.maps.model import LineMap
 
@@ -135,6 +142,14 @@ class CoupledSlam(Localizer):
         self._next_id = 0
         self._last_maintain: float | None = None
         self.revision = 0  # bumps whenever the map changes
+        # scan matching (docs/real-data.md): this cycle's laser segments (robot frame), those
+        # of the last scans placed in the scan matcher's own frame (world-like, drifting), the
+        # last scan's pose in that frame and this cycle's (None: not aligned this cycle)
+        self._scan_now: FloatArray | None = None
+        self._scan_hist: deque[FloatArray] = deque(maxlen=cfg.scan_match.history_scans)
+        self._chain: FloatArray | None = None
+        self._chain_now: FloatArray | None = None
+        self.scan_matched = 0  # cycles whose motion prior came from scan matching
         self.reset(Pose2(*cfg.initial_pose))  # no targets yet: the start pose is the map frame
 
     def _calibrated_noise_scale(self) -> float:
@@ -232,6 +247,8 @@ class CoupledSlam(Localizer):
         if cov is None and not self._marks and not self._stored:
             cov = np.zeros((3, 3))
         super().reset(pose, cov)
+        self._scan_hist.clear()  # a new start: no motion to the reference scans is known
+        self._chain = None
 
     def step(
         self,
@@ -244,6 +261,8 @@ class CoupledSlam(Localizer):
 
         ``targets`` is ignored: the targets are the filter's own.
         """
+        self._scan_now = self._scan_segments(lines)
+        self._chain_now = None
         lines = self._begin(t, odom, lines)
         self._window()
         shifts = self.measurement_shifts(lines)
@@ -262,7 +281,75 @@ class CoupledSlam(Localizer):
         elif period > 0.0 and t - self._last_maintain >= period:  # 0: only when called
             self.consolidate(t)  # a fusion of two targets also moves the pose
             estimate = replace(estimate, pose=self.pose, cov=self.cov)
+        self._keep_scan()
         return estimate
+
+    # ------------------------------------------------------------------ scan matching
+
+    def _scan_segments(self, lines: Sequence[ExtractedLine]) -> FloatArray | None:
+        """The laser segments (robot frame, (n, 2, 2)) of a cycle when scan matching is on
+        (``scan_match.mode`` auto and the cycle has laser lines), else ``None``."""
+        if self.cfg.scan_match.mode == "off":
+            return None
+        seg = [(ln.p1, ln.p2) for ln in lines if ln.method == "laser" and not ln.pseudo]
+        if not seg:
+            return None
+        return np.asarray(seg, dtype=np.float64).reshape(-1, 2, 2)
+
+    def _keep_scan(self) -> None:
+        """This cycle's scan into the reference, at its pose in the scan matcher's frame: the
+        aligned pose, else the last one moved by the odometry; without either (the first
+        scan, no odometry, a reset) the reference restarts with this scan alone."""
+        seg = self._scan_now
+        if seg is None:
+            return
+        x = self._chain_now
+        if x is None or self._chain is None:
+            self._scan_hist.clear()
+            x = self._ekf.x[:3].copy()
+        c, s = math.cos(float(x[2])), math.sin(float(x[2]))
+        self._scan_hist.append(seg @ np.array([[c, s], [-s, c]]) + x[:2])
+        self._chain = x
+
+    def _predict_motion(self, u: FloatArray) -> FloatArray:
+        """The odometry prediction, or with a laser scan and reference scans the motion of
+        the odometry and of the scan alignment fused by information (scanmatch.py).
+
+        The scan is aligned to the last ``history_scans`` scans placed in the scan matcher's
+        own frame (a chain of alignments: the filter's updates do not disturb it), from the
+        last scan's pose there moved by the odometry; the aligned motion is the pose found
+        relative to the last scan's, with the alignment's covariance; the odometry's is the
+        plant noise of the raw odometry (the calibration is left out of such a step: the
+        scan measures the motion the calibration would correct)."""
+        seg, prev = self._scan_now, self._chain
+        if seg is None or prev is None or not self._scan_hist:
+            return super()._predict_motion(u)
+        o = self._o
+        x3 = self._ekf.x[:3].copy()
+        u_o = np.asarray(u, dtype=np.float64)
+        ref = Reference(np.concatenate(list(self._scan_hist)), self.cfg.scan_match.spacing_m)
+        guess = holonomic_f(prev, u_o)
+        found = align(seg, ref, guess, self.cfg.scan_match)
+        if found is None:
+            self._chain_now = guess
+            return super()._predict_motion(u)
+        self._chain_now = found.pose
+        g0 = holonomic_control_jacobian(prev, u_o)  # the last scan's frame in the chain
+        rel = Pose2(*found.pose).relative_to(Pose2(*prev))
+        u_s = np.array([rel.x, rel.y, rel.theta])
+        q_s = g0.T @ found.cov @ g0
+        # the odometry with its full (uncalibrated) noise: the scan measures what the
+        # calibration would correct, and the calibration stays out of this step
+        u_f, q_f, _ = fuse_motion(u_o, holonomic_noise(u_o, self.cfg), u_s, q_s)
+        g = holonomic_control_jacobian(x3, u_f)
+        a = np.eye(o)
+        a[:3, :3] = holonomic_jacobian(x3, u_f)
+        q = np.zeros((o, o))
+        q[:3, :3] = g @ q_f @ g.T
+        self._ekf.predict(np.concatenate([holonomic_f(x3, u_f), self._ekf.x[3:o]]), a,
+                          0.5 * (q + q.T))
+        self.scan_matched += 1
+        return u_f
 
     def _match(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2]) -> list[Match]:
         """Gated matches with full-state Jacobians and R = the line's covariance only."""
