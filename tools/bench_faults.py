@@ -16,13 +16,20 @@ times of flight, dropout and spurious echo probabilities doubled).
 
 Figures per fault kind: detection rate (declared with the right kind before the run ends),
 latency in cycles after the onset (declared at cycle k → k − onset + 1), the same among the
-*assessable* runs (the sensor had evidence after the onset: not ``unassessed`` in at least one
-cycle — a sensor facing open space, seeing nothing and expected to see nothing, cannot be
-found by any method and is honestly ``unassessed``), diagnosis accuracy
+*assessable* runs — decided from the simulator's noise-free truth, not by the assessor: the
+fault changed what the sensor's paths measure within the goal window (a dead, miscalibrated
+or intermittent sensor had an echo to lose or scale; a squinting one reads a first echo
+that differs by more than 2·agree_m, or hears where it would not, or not where it would;
+covered and hallucinating sensors always are). A dead sensor with nothing within range
+cannot be found by any method: such runs are counted and reported, not hidden; the
+assessor's own count (``assessed``: not ``unassessed`` in at least one cycle) is printed
+too. Diagnosis accuracy
 (kind; size within 20 % for miscalibrated (scale − 1) and squinting (offset)), and false
 alarms per 10,000 faultless sensor-cycles (every sensor of the faultless runs, and the
-sensors other than the faulty one in the fault runs, neighbours included). ``timing_ms``:
-median of ``timing_ms.faults`` (noisy on a shared machine).
+sensors other than the faulty one in the fault runs, neighbours included; the two neighbours
+of the faulty sensor are also counted on their own). ``timing_ms``: median of
+``timing_ms.faults`` (wall clock, noisy on a shared machine) and of the assessment's thread
+CPU time.
 
 Goals (issue #11): dead, covered, hallucinating declared within 3 cycles, 30 % miscalibration
 and 20° squint within 8, in ≥ 99 % of the runs, each with its kind; zero false alarms over
@@ -37,14 +44,16 @@ import multiprocessing
 import sys
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from sonard.config.model import SonardConfig
+from sonard.geometry.ring import SensorRing
 from sonard.pipeline import CycleProcessor
 from sonard.sim.faults import FaultSet
 from sonard.sim.scenarios import load_scenario
-from sonard.sim.simulator import Simulator
+from sonard.sim.simulator import SimCycle, Simulator
 
 # kind, parameter, latency goal (cycles), size truth (None: no size)
 FAULTS: list[tuple[str, float, int, float | None]] = [
@@ -55,6 +64,7 @@ FAULTS: list[tuple[str, float, int, float | None]] = [
     ("squinting", 20.0, 8, 20.0),
     ("intermittent", 0.3, 24, None),
 ]
+AGREE_M = SonardConfig().faults.agree_m
 SCENES = {
     "standing": ("office", "static", True),
     "driving": ("office", "drive", True),
@@ -74,7 +84,10 @@ class Run:
     size: float | None
     false_alarms: int
     faultless_sensor_cycles: int
-    assessable: bool = True  # the sensor had evidence after the onset (not unassessed)
+    assessable: bool = True  # physically: the fault changed what its paths measure (truth)
+    assessed: bool = True  # the assessor had evidence after the onset (not unassessed)
+    neighbour_false_alarms: int = 0  # of the two sensors next to the faulty one
+    neighbour_sensor_cycles: int = 0
 
 
 def config(noise: float) -> SonardConfig:
@@ -90,8 +103,41 @@ def config(noise: float) -> SonardConfig:
     return cfg.model_copy(update={"sim": sim})
 
 
+def _first(echoes_m: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Noise-free first echo lengths of the masked paths (inf: none)."""
+    v = echoes_m[mask, 0]
+    return np.where(np.isfinite(v), v, np.inf)
+
+
+def changed(kind: str, sensor: int, a: SimCycle, b: SimCycle, ring: SensorRing,
+            true_ring: SensorRing) -> bool:
+    """Whether the fault physically changes what ``sensor``'s paths measure this cycle
+    (noise-free truth of both twins): a dead sensor in front of nothing within range, or a
+    squinting one whose turned cone sees the same wall at the same distance, cannot be found
+    by any method (counted as not assessable, and reported)."""
+    if kind in ("covered", "hallucinating"):
+        return True  # they add echoes
+    paths = ring.paths
+    mine = (paths.tx == sensor) | (paths.rx == sensor)
+    if kind == "miscalibrated":
+        mine = paths.rx == sensor
+    h = _first(a.echoes.length_m, mine)
+    if kind != "squinting":
+        return bool(np.isfinite(h).any())
+    ids = true_ring.paths.lookup(paths.tx, paths.rx)
+    full = np.full(paths.count, np.inf)
+    got = b.echoes.length_m[np.maximum(ids, 0), 0]
+    full[ids >= 0] = np.where(np.isfinite(got[ids >= 0]), got[ids >= 0], np.inf)
+    f = full[mine]
+    both = np.isfinite(h) & np.isfinite(f)
+    gap = np.abs(np.where(both, h - f, 0.0))
+    diff = np.where(both, gap > 2.0 * AGREE_M, np.isfinite(h) != np.isfinite(f))
+    return bool(diff.any())
+
+
 def run_case(
-    scene: str, noise: float, spec: str | None, cycles: int, onset: int, seed: int
+    scene: str, noise: float, spec: str | None, cycles: int, onset: int, seed: int,
+    goal: int = 3,
 ) -> tuple[Run, list[float]]:
     cfg = config(noise)
     name, path, prior = SCENES[scene]
@@ -101,6 +147,16 @@ def run_case(
         cfg, scen, faults=FaultSet.parse([spec] if spec else []), seed=seed, path=path
     )
     proc = CycleProcessor(cfg, scen.map if prior else None)
+    cpu: list[float] = []
+    assess = proc.assessor.assess
+
+    def timed(*a: Any, **kw: Any) -> Any:
+        t = time.thread_time()
+        out = assess(*a, **kw)
+        cpu.append(1e3 * (time.thread_time() - t))
+        return out
+
+    proc.assessor.assess = timed  # type: ignore[method-assign]
     sensor = int(spec.split(":")[0]) if spec else -1
     declared_at = None
     diag_kind = None
@@ -109,7 +165,14 @@ def run_case(
     clean = 0
     timing = []
     fa_sensors: set[int] = set()
+    nfa = 0
+    nclean = 0
+    n = proc.ring.count
+    nbrs = {(sensor - 1) % n, (sensor + 1) % n} if spec else set()
+    assessed = False
     assessable = False
+    kind = spec.split(":")[1] if spec else "none"
+    true_ring = faulty.true_ring
     for k in range(cycles):
         a = healthy.cycle(k)
         b = faulty.cycle(k)
@@ -131,19 +194,25 @@ def run_case(
                     fa_sensors.add(s)
         faulty_now = set(res.confidence["faulty"]) if res.confidence else set()
         if spec and k >= onset and res.confidence and sensor not in res.confidence["unassessed"]:
-            assessable = True
+            assessed = True
+        if spec and onset <= k < onset + goal and not assessable:
+            assessable = changed(kind, sensor, a, b, proc.ring, true_ring)
         for s in range(proc.ring.count):
             if s == sensor and k >= onset:
                 continue
             clean += 1
+            nclean += s in nbrs
             if s in faulty_now and s != sensor:
                 fa += 1
-    kind = spec.split(":")[1] if spec else "none"
-    run = Run(scene, noise, kind, sensor, declared_at, diag_kind, size, fa, clean, assessable)
-    return run, timing
+                nfa += s in nbrs
+    run = Run(
+        scene, noise, kind, sensor, declared_at, diag_kind, size, fa, clean, assessable, assessed,
+        nfa, nclean,
+    )
+    return run, [*timing, *(-c for c in cpu)]
 
 
-def _case(c: tuple[str, float, str | None, int, int, int]) -> tuple[Run, list[float]]:
+def _case(c: tuple[str, float, str | None, int, int, int, int]) -> tuple[Run, list[float]]:
     return run_case(*c)
 
 
@@ -165,35 +234,39 @@ def main(argv: list[str] | None = None) -> int:
     positions = [(p + 1) % n for p in positions]  # not only the cardinal sensors
     runs: list[Run] = []
     timing: list[float] = []
+    cpu: list[float] = []
     t0 = time.monotonic()
-    cases: list[tuple[str, float, str | None, int, int, int]] = []
+    cases: list[tuple[str, float, str | None, int, int, int, int]] = []
     for scene in scenes:
         for noise in (1.0, 2.0):
             for rep in range(args.clean_runs):
-                cases.append((scene, noise, None, args.cycles * 2, 0, 100 + rep))
-            for kind, param, _, _ in kinds:
+                cases.append((scene, noise, None, args.cycles * 2, 0, 100 + rep, 3))
+            for kind, param, goal, _ in kinds:
                 for j, pos in enumerate(positions):
                     cases.append(
-                        (scene, noise, f"{pos}:{kind}:{param}", args.cycles, args.onset, 1 + j)
+                        (scene, noise, f"{pos}:{kind}:{param}", args.cycles, args.onset, 1 + j,
+                         min(goal, args.cycles - args.onset))
                     )
     with multiprocessing.Pool(args.jobs) as pool:
         for r, tm in pool.imap(_case, cases):
             runs.append(r)
-            timing += tm
+            timing += [t for t in tm if t >= 0.0]
+            cpu += [-t for t in tm if t < 0.0]
             if not args.quiet and r.kind != "none":
                 lat = None if r.declared_at is None else r.declared_at - args.onset + 1
                 print(
                     f"{r.scene:<9} noise×{r.noise:.0f} {r.sensor:>2}:{r.kind:<14} declared "
                     f"{'-' if lat is None else lat:>3}  as {r.diag_kind or '-':<14}"
                     f" size {r.size if r.size is not None else '-'!s:<8} "
-                    f"false alarms {r.false_alarms}",
+                    f"false alarms {r.false_alarms}"
+                    f"{'' if r.assessable else '  (not assessable)'}",
                     file=sys.stderr, flush=True,
                 )
     per_kind: dict[str, dict[str, float | int | None]] = {}
     all_met = True
     met_a = True
     print(f"{'kind':<14} {'runs':>5} {'rate':>6} {'in goal':>8} {'assess.':>8} {'in goal':>8} "
-          f"{'kind ok':>8} {'size ok':>8} {'lat med':>8} {'lat max':>8}")
+          f"{'assessed':>8} {'kind ok':>8} {'size ok':>8} {'lat med':>8} {'lat max':>8}")
     for kind, _param, goal, truth in kinds:
         rs = [r for r in runs if r.kind == kind]
         det = [r for r in rs if r.declared_at is not None]
@@ -204,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
             if r.declared_at is not None and r.declared_at - args.onset + 1 <= goal
         ]
         ra = [r for r in rs if r.assessable]
+        rd = [r for r in rs if r.assessed]
         in_goal_a = [r for r in in_goal if r.assessable]
         size_ok = None
         if truth is not None:
@@ -221,6 +295,7 @@ def main(argv: list[str] | None = None) -> int:
             "detection_rate": round(len(det) / max(len(rs), 1), 4),
             "within_goal_rate": round(len(in_goal) / max(len(rs), 1), 4),
             "assessable_runs": len(ra),
+            "assessed_runs": len(rd),
             "within_goal_rate_assessable": round(len(in_goal_a) / max(len(ra), 1), 4),
             "goal_cycles": goal,
             "kind_accuracy": round(len(right) / max(len(det), 1), 4),
@@ -234,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
             met_a &= float(entry["within_goal_rate_assessable"] or 0.0) >= 0.99
         print(
             f"{kind:<14} {len(rs):>5} {entry['detection_rate']:>6} {entry['within_goal_rate']:>8} "
-            f"{len(ra):>8} {entry['within_goal_rate_assessable']:>8} "
+            f"{len(ra):>8} {entry['within_goal_rate_assessable']:>8} {len(rd):>8} "
             f"{entry['kind_accuracy']:>8} {entry['size_accuracy']!s:>8} "
             f"{entry['latency_median']!s:>8} {entry['latency_max']!s:>8}"
         )
@@ -242,22 +317,30 @@ def main(argv: list[str] | None = None) -> int:
     clean = sum(r.faultless_sensor_cycles for r in runs)
     fa_rate = 1e4 * fa / max(clean, 1)
     med = float(np.median(timing)) if timing else 0.0
-    print(f"false alarms: {fa} in {clean} faultless sensor-cycles ({fa_rate:.2f} per 10,000); "
-          f"fault assessment median {med:.3f} ms; {time.monotonic() - t0:.0f} s")
+    cpu_med = float(np.median(cpu)) if cpu else 0.0
+    nfa = sum(r.neighbour_false_alarms for r in runs)
+    nclean = sum(r.neighbour_sensor_cycles for r in runs)
+    print(f"false alarms: {fa} in {clean} faultless sensor-cycles ({fa_rate:.2f} per 10,000), "
+          f"{nfa} in the {nclean} of the faulty sensor's neighbours; fault assessment median "
+          f"{med:.3f} ms wall, {cpu_med:.3f} ms CPU; {time.monotonic() - t0:.0f} s")
     all_met &= fa == 0 and clean >= 20000
     out = {
         "per_kind": per_kind,
         "false_alarms": fa,
         "faultless_sensor_cycles": clean,
         "false_alarms_per_10k": round(fa_rate, 3),
+        "neighbour_false_alarms": nfa,
+        "neighbour_sensor_cycles": nclean,
         "timing_ms_faults_median": round(med, 3),
+        "timing_ms_faults_cpu_median": round(cpu_med, 3),
         "timing_goal_met": med <= 1.0,
         "scenes": scenes,
         "noise_levels": [1.0, 2.0],
         "positions": positions,
         "goals_met": bool(all_met),
         "goals_met_assessable": bool(met_a and fa == 0 and clean >= 20000),
-        "timing_note": "median over all runs; with --jobs > 1 and on a loaded machine inflated",
+        "timing_note": "timing_ms.faults (wall) median over all runs, inflated with --jobs > 1 "
+        "and on a loaded machine; cpu: thread CPU time of the assessment",
     }
     print(json.dumps(out))
     return 0
