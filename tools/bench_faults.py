@@ -130,7 +130,7 @@ def changed(kind: str, sensor: int, a: SimCycle, b: SimCycle, ring: SensorRing,
     full[ids >= 0] = np.where(np.isfinite(got[ids >= 0]), got[ids >= 0], np.inf)
     f = full[mine]
     both = np.isfinite(h) & np.isfinite(f)
-    gap = np.abs(np.where(both, h - f, 0.0))
+    gap = np.abs(np.where(both, h, 0.0) - np.where(both, f, 0.0))
     diff = np.where(both, gap > 2.0 * AGREE_M, np.isfinite(h) != np.isfinite(f))
     return bool(diff.any())
 

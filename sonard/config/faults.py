@@ -30,7 +30,7 @@ class FaultsConfig(Section):
     cusum_drift: Annotated[float, Field(ge=0.0)] = 0.5  # subtracted per cycle (CUSUM reference)
     declare_llr: Annotated[float, Field(gt=0.0)] = 9.0  # CUSUM level that declares a fault
     clear_llr: Annotated[float, Field(gt=0.0)] = 12.0  # sustained recovery that reintegrates
-    expect_max_m: Annotated[float, Field(gt=0.0)] = 1.6  # a missing echo counts nearer (map)
+    expect_max_m: Annotated[float, Field(gt=0.0)] = 1.85  # a missing echo counts nearer (map)
     expect_max_slam_m: Annotated[float, Field(gt=0.0)] = 1.2  # … with a SLAM / laser model
     sure_margin_deg: Annotated[float, Field(ge=0.0, lt=15.0)] = 4.0  # cone narrowed by 2× (missing)
     # a map built from the sonar itself (SLAM) or the laser lines as evidence against a sensor
@@ -40,4 +40,12 @@ class FaultsConfig(Section):
     min_rows: Annotated[int, Field(ge=1)] = 2  # informative pairs for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them
+    # covered: a direct echo this near, constant within covered_spread_m over
+    # covered_cycles cycles, while its cross pairs to the first neighbours are silent
+    covered_max_m: Annotated[float, Field(gt=0.0)] = 0.45  # a blocked membrane rings nearer
+    covered_spread_m: Annotated[float, Field(gt=0.0)] = 0.03  # … at a constant distance
+    covered_cycles: Annotated[int, Field(ge=1)] = 2  # cycles of that signature that declare
+    # squint: test sensors that disagree with a confirmed prior map for 3 cycles against
+    # turned cones (one simulation per offset, at most one sensor per cycle)
+    squint_search: bool = True  # declare squinting sensors found by the heading search
     path_availability_min: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02  # heard less: ignored

@@ -27,6 +27,7 @@ Pure: no I/O, no asyncio.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Iterable, Sequence
@@ -50,11 +51,11 @@ from sonard.faults.confidence import (
 )
 from sonard.faults.diagnosis import Diagnosis, SensorTracker
 from sonard.faults.events import FaultEvent
-from sonard.faults.evidence import EvidenceRows
+from sonard.faults.evidence import CycleEvidence, EvidenceRows
 from sonard.faults.model import SimulationModel, environment_from_segments, firing_poses, nearby
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.pose import Pose2
-from sonard.geometry.ring import SensorMount
+from sonard.geometry.ring import SensorMount, SensorRing
 from sonard.mapping.types import MapTarget
 from sonard.maps.model import LineMap
 from sonard.sim.environment import Environment
@@ -64,12 +65,28 @@ BoolArray = NDArray[np.bool_]
 
 SQUINT_GRID_DEG = np.arange(-35.0, 35.01, 2.5)
 SQUINT_CYCLES = 3
+SQUINT_MIN_DEG = 5.0  # a smaller best offset is the configured heading
+SQUINT_MARGIN = 0.15  # m per cycle by which a turned cone must explain the readings better
+SQUINT_DETECT_M = 0.25  # … to declare a sensor squinting on that alone
+SQUINT_TIE_M = 0.03  # m per cycle: offsets that fit as well as the best one
 AVAIL_WINDOW = 20
 POSE_QUANTUM = np.array([1e-3, 1e-3, 1e-3])  # m, m, rad: poses this close simulate alike
 
 
 def _r(v: FloatArray | None) -> list[float] | None:
     return None if v is None else [float(x) for x in np.round(v, 4).tolist()]
+
+
+def turned(ring: SensorRing, i: int, delta: float) -> SensorRing:
+    """``ring`` with sensor i's heading turned by ``delta`` on the configured paths (the
+    board listens on those; a path whose cones no longer meet simply hears nothing): the
+    paths are not rebuilt, which makes the squint search one simulation per offset."""
+    mounts = list(ring.mounts)
+    m = mounts[i]
+    mounts[i] = SensorMount(m.x, m.y, m.heading + delta)
+    out = copy.copy(ring)
+    object.__setattr__(out, "mounts", tuple(mounts))
+    return out
 
 
 def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
@@ -128,6 +145,8 @@ class FaultAssessor:
         self._history: list[tuple[Environment, FloatArray, PairReadings]] = []
         self._sim_cache: tuple[Environment, bytes, FloatArray, FloatArray | None] | None = None
         self._diag: dict[int, Diagnosis] = {}
+        self._bad_run = np.zeros(self.count, dtype=np.int64)  # cycles in a row with a bad pair
+        self._searched = np.full(self.count, -SQUINT_CYCLES, dtype=np.int64)  # squint search
         self._blind: tuple[int, ...] | None = None
         self.last: StepResults | None = None
         self.model_source: str | None = None
@@ -209,34 +228,85 @@ class FaultAssessor:
 
     # -- squint offset ------------------------------------------------------------------------
 
-    def _squint_offset(self, i: int) -> float | None:
-        """Heading offset of sensor i that best explains its recent readings (model search)."""
+    def _squint_offset(self, i: int) -> tuple[float, float, float, float] | None:
+        """Heading offset of sensor i that best explains its recent readings (model search):
+        (offset, its score, the score of the configured heading, the score of a dead
+        sensor), scores summed over the last cycles (lower is better)."""
         if not self._history:
             return None
         rows = self.rows
+        dmax = self.ring.range_max
         mine = np.flatnonzero((rows.pair_a == i) | (rows.pair_b == i))
-        best: tuple[float, float] | None = None
+
+        def score(sim: FloatArray, real: PairReadings) -> float:
+            d = real.distance[mine]
+            ok = real.status[mine] <= 1
+            dd = np.abs(np.where(ok, d, 0.0) - sim)
+            return float(np.sum(np.where(ok, np.minimum(dd, 0.5), 0.25)))
+
+        dead = sum(score(np.full(mine.size, dmax), real) for _, _, real in self._history)
+        scores: list[tuple[float, float]] = []
         for deg in SQUINT_GRID_DEG:
-            mounts = list(self.ring.mounts)
-            m = mounts[i]
-            mounts[i] = SensorMount(m.x, m.y, m.heading + math.radians(float(deg)))
-            ring = replace(self.ring, mounts=tuple(mounts))
-            model = replace(self.model, ring=ring)
-            score = 0.0
-            ids = ring.paths.lookup(self.ring.paths.tx, self.ring.paths.rx)
+            model = replace(self.model, ring=turned(self.ring, i, math.radians(float(deg))))
+            total = 0.0
             for env, poses, real in self._history:
-                got = model.distances(env, poses)
-                # the turned sensor's cones may meet other neighbours: configured paths only
-                path_d = np.where(ids >= 0, got[np.maximum(ids, 0)], np.nan)
-                sim = simulated_pairs(rows, self.ring, path_d)[mine]
-                d = real.distance[mine]
-                st = real.status[mine]
-                ok = st <= 1
-                dd = np.abs(np.where(ok, d, 0.0) - sim)
-                score += float(np.sum(np.where(ok, np.minimum(dd, 0.5), 0.25)))
-            if best is None or score < best[0] - 1e-9:
-                best = (score, float(deg))
-        return None if best is None else best[1]
+                path_d = model.distances(env, poses)
+                total += score(simulated_pairs(rows, self.ring, path_d)[mine], real)
+            scores.append((total, float(deg)))
+        best = min(scores)
+        at0 = min(scores, key=lambda v: abs(v[1]))[0]
+        # a flat wall fits a range of offsets alike: the centre of the run of offsets
+        # within SQUINT_TIE_M per cycle of the best one around it
+        tol = best[0] + SQUINT_TIE_M * len(self._history)
+        j = [v[1] for v in scores].index(best[1])
+        lo = hi = j
+        while lo > 0 and scores[lo - 1][0] <= tol:
+            lo -= 1
+        while hi < len(scores) - 1 and scores[hi + 1][0] <= tol:
+            hi += 1
+        return 0.5 * (scores[lo][1] + scores[hi][1]), best[0], at0, dead
+
+    def _squint_detect(self, ev: CycleEvidence, board: set[int]) -> dict[int, Diagnosis]:
+        """Squint as evidence (beyond the text): a sensor whose pairs disagree with a
+        confirmed prior map in SQUINT_CYCLES cycles in a row while it still hears is tested
+        against turned cones; a turned cone that explains its readings clearly better (by
+        SQUINT_DETECT_M per cycle) than the configured heading and than silence declares it
+        squinting. At most one search per cycle (each costs one simulation per offset)."""
+        k = self._k
+        bad = ev.bad > 0
+        self._bad_run = np.where(bad, self._bad_run + 1, 0)
+        if len(self._history) < SQUINT_CYCLES:
+            return {}
+        cand = [
+            int(i) for i in np.flatnonzero(self._bad_run >= SQUINT_CYCLES)
+            if not self.tracker.declared[i] and int(i) not in board
+            and k - self._searched[i] >= SQUINT_CYCLES and self._heard_lately(int(i))
+        ]
+        if not cand:
+            return {}
+        i = max(cand, key=lambda j: (int(ev.bad[j]), -j))
+        self._searched[i] = k
+        fit = self._squint_offset(i)
+        if fit is None:
+            return {}
+        off, best, at0, dead = fit
+        margin = SQUINT_DETECT_M * len(self._history)
+        if abs(off) < SQUINT_MIN_DEG or best > min(at0, dead) - margin:
+            return {}
+        figures = {"squint_score": best, "configured_score": at0, "dead_score": dead}
+        return {i: Diagnosis("squinting", off, "deg", figures)}
+
+    def _heard_lately(self, i: int) -> bool:
+        """Whether sensor i heard an echo on any of its pairs in the recent cycles."""
+        rows = self.rows
+        mine = (rows.pair_a == i) | (rows.pair_b == i)
+        dmax = self.ring.range_max - 0.02
+        for _, _, real in self._history:
+            st = real.status[mine]
+            d = real.distance[mine]
+            if ((st == 2) | ((st == 0) & (np.nan_to_num(d, nan=dmax) < dmax))).any():
+                return True
+        return False
 
     # -- the assessment -----------------------------------------------------------------------
 
@@ -353,13 +423,34 @@ class FaultAssessor:
             model_complete=self.model_source == "map",
         )
         new, back = self.tracker.update(ev)
+        squint: dict[int, Diagnosis] = {}
+        if sim is not None and self.model_source == "map" and fc.squint_search:
+            squint = self._squint_detect(ev, board)
+            for i in squint:
+                self.tracker.force(i)
+            new = sorted(set(new) | set(squint))
         events: list[FaultEvent] = []
         for i in new:
+            if i in squint:
+                self._diag[i] = squint[i]
+                events.append(self._declare_event(i, squint[i], cycle, res, t_now))
+                continue
             d = self.tracker.diagnose(i)
-            if d.kind == "squinting" and sim is not None:
-                off = self._squint_offset(i)
-                if off is not None:
-                    d = replace(d, size=off)
+            if d.kind in ("squinting", "dead") and sim is not None and self._heard_lately(i):
+                # a squinting sensor still hears, at distances that fit a turned cone: squint
+                # when a turned cone explains the readings clearly better than the configured
+                # one and than silence (a sensor that heard nothing cannot tell)
+                fit = self._squint_offset(i)
+                if fit is not None:
+                    off, best, at0, dead = fit
+                    margin = SQUINT_MARGIN * len(self._history)
+                    if abs(off) >= SQUINT_MIN_DEG and best < min(at0, dead) - margin:
+                        d = replace(
+                            d, kind="squinting", size=off, unit="deg",
+                            figures={**d.figures, "squint_score": best, "dead_score": dead},
+                        )
+                    elif d.kind == "squinting":
+                        d = replace(d, size=off)
             self._diag[i] = d
             events.append(self._declare_event(i, d, cycle, res, t_now))
         for i in back:

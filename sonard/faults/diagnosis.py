@@ -36,8 +36,6 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 KINDS = SENSOR_KINDS
-COVERED_MAX_M = 0.45  # a covered membrane rings at a short constant distance
-COVERED_SPREAD_M = 0.03
 SCALE_MIN = 0.06  # |scale − 1| above this is a miscalibration
 
 
@@ -74,6 +72,9 @@ class SensorTracker:
         self.k = 0
         self.episodes = [_Episode(np.zeros(NCAT, np.int64)) for _ in range(count)]
         self.by_window = np.zeros(count, dtype=np.bool_)  # declared as intermittent
+        self.cov_run = np.zeros(count, dtype=np.int64)  # cycles of the covered signature
+        self.cov_d = np.full(count, np.nan)  # … and its ringing distance
+        self.by_cover = np.zeros(count, dtype=np.bool_)  # declared as covered
 
     def update(self, ev: CycleEvidence) -> tuple[list[int], list[int]]:
         """Fold in one cycle; returns (newly declared, newly reintegrated) sensors."""
@@ -106,16 +107,32 @@ class SensorTracker:
         bad_count = (self.window == 1).sum(axis=0)
         good_count = (self.window == -1).sum(axis=0)
         intermittent = (bad_count >= cfg.intermittent_bad) & (good_count >= 1)
+        # covered: the signature (a near direct echo all its first-neighbour cross paths
+        # miss) at a constant distance in covered_cycles consecutive cycles
+        d = ev.direct_d
+        with np.errstate(invalid="ignore"):
+            same = np.abs(d - self.cov_d) <= cfg.covered_spread_m
+        cont = ev.covered & (self.cov_run > 0) & same
+        self.cov_run = np.where(cont, self.cov_run + 1, np.where(ev.covered, 1, 0))
+        self.cov_d = np.where(cont, self.cov_d, np.where(ev.covered, d, np.nan))
+        by_cover = self.cov_run >= cfg.covered_cycles
         by_cusum = self.s >= cfg.declare_llr
-        new = ~self.declared & (by_cusum | intermittent)
-        self.by_window = new & ~by_cusum
-        back = self.declared & (self.r >= cfg.clear_llr) & (bad_count == 0)
+        new = ~self.declared & (by_cusum | intermittent | by_cover)
+        self.by_cover = new & by_cover
+        self.by_window = new & ~by_cusum & ~by_cover
+        back = self.declared & (self.r >= cfg.clear_llr) & (bad_count == 0) & ~ev.covered
         self.declared = (self.declared | new) & ~back
         self.s[new | back] = 0.0
         self.r[new | back] = 0.0
         if back.any():
             self.window[:, back] = 0
         return np.flatnonzero(new).tolist(), np.flatnonzero(back).tolist()
+
+    def force(self, i: int) -> None:
+        """Declare sensor i on evidence found elsewhere (the assessor's squint search)."""
+        self.declared[i] = True
+        self.s[i] = 0.0
+        self.r[i] = 0.0
 
     def diagnose(self, i: int) -> Diagnosis:
         """The kind and size of sensor ``i``'s fault from its episode (2.3.1)."""
@@ -130,6 +147,8 @@ class SensorTracker:
         }
         w = self.window[:, i]
         bad, good = int((w == 1).sum()), int((w == -1).sum())
+        if self.by_cover[i]:
+            return Diagnosis("covered", round(float(self.cov_d[i]), 3), "m", figures)
         if self.by_window[i]:
             # bad cycles between good ones: the sustained evidence of a CUSUM was not there
             frac = bad / max(bad + good, 1)
@@ -139,8 +158,8 @@ class SensorTracker:
         d = np.array(e.direct)
         if (
             d.size >= 2
-            and float(np.median(d)) < COVERED_MAX_M
-            and float(np.ptp(d)) < COVERED_SPREAD_M
+            and float(np.median(d)) < self.cfg.covered_max_m
+            and float(np.ptp(d)) < self.cfg.covered_spread_m
         ):
             return Diagnosis("covered", round(float(np.median(d)), 3), "m", figures)
         r = np.array(e.ratios)

@@ -44,6 +44,7 @@ BoolArray = NDArray[np.bool_]
 OK, LATE, EARLY, MISSING, EXTRA, ERR = range(6)
 NCAT = 6
 RANGE_EPS_M = 0.02  # a distance within this of d_max counts as "nothing heard"
+COVERED_CLEAR_M = 0.3  # covered: nothing within this beyond its ringing (neighbours, model)
 
 
 def _others(rows: AssessmentRows, owner: IntArray, pairs: list[IntArray]) -> IntArray:
@@ -67,6 +68,7 @@ class CycleEvidence:
     direct_d: FloatArray  # (N,) its direct reading (NaN: silent)
     ratios: FloatArray  # (N,) median received/transmitted length ratio over its cross pairs
     need: IntArray  # (N,) informative pairs needed for a verdict this cycle
+    covered: BoolArray  # (N,) a near direct echo its available cross pairs all miss
 
 
 def real_len_to_tof(
@@ -204,7 +206,7 @@ class EvidenceRows:
         parts_op.append(self.nb_op)
         parts_cat.append(cat)
         parts_oth.append(self.nb_others)
-        parts_src.append(np.full(t.shape, 2, np.int64))
+        parts_src.append(np.full(t.shape[0], 2, dtype=np.int64))
         lead = np.zeros(nop * (len(parts_op) - 1), np.bool_)
         corr_row = np.concatenate([lead, model_ok[r] & available[self.nb_order]])
         quiet_row = np.concatenate([lead, model_quiet[r] & available[self.nb_order]])
@@ -266,7 +268,10 @@ class EvidenceRows:
             cfg.min_rows, np.bincount(owner_op, listened_pairs, minlength=n)
         ).astype(np.int64)
         need = np.maximum(need, 1)
-        llr = np.where(ni2 >= need, np.clip(llr, -cap, cap), 0.0)
+        # the cap grows with the disagreeing pairs: min_rows bad pairs are one cap's worth,
+        # so many strongly disagreeing pairs suffice in one cycle (7.5: one cycle suffices)
+        hi = cap * np.maximum(1.0, nb2 / max(cfg.min_rows, 1))
+        llr = np.where(ni2 >= need, np.clip(llr, -cap, hi), 0.0)
         cats_counted = np.zeros((n, NCAT), dtype=np.int64)
         np.add.at(cats_counted, owner_op, cc)
         own_heard = np.zeros(n, dtype=np.bool_)
@@ -300,6 +305,35 @@ class EvidenceRows:
             mid2 = starts + cnt // 2
             med = 0.5 * (v[np.minimum(mid, v.size - 1)] + v[np.minimum(mid2, v.size - 1)])
             ratios = np.where(has, med, np.nan)
+        # covered (blocked membrane): a direct echo nearer than covered_max_m while all its
+        # available cross pairs (both directions) are silent — a reflector that near in its
+        # cone would be heard on the cross paths to the first neighbours too
+        xs = self.x_pair
+        x_av = available[rows.pair_order[xs]] & (st[xs] != UNHEARD) & ~declared[partner]
+        x_silent = x_av & (st[xs] == SILENT)
+        n_av = np.bincount(self.x_owner, x_av, minlength=n)
+        n_silent = np.bincount(self.x_owner, x_silent, minlength=n)
+        first = rows.pair_order[xs] == 1
+        n_first = np.bincount(self.x_owner, x_silent & first, minlength=n)
+        near = np.nan_to_num(direct_d, nan=dmax)
+        covered = (
+            np.isfinite(direct_d) & (near < cfg.covered_max_m)
+            & (n_av >= 2) & (n_silent == n_av) & (n_first >= 2)
+        )
+        # … and nothing else there: the neighbours' direct paths hear nothing that near (an
+        # oblique wall close by is heard directly but on no cross path), and the model, if
+        # any, expects no echo that near
+        idx = np.arange(n)
+        for nb_i in (idx - 1, idx + 1):
+            ok_nb = (nb_i >= 0) & (nb_i < n)
+            if self.ring.closed:
+                nb_i, ok_nb = nb_i % n, np.ones(n, np.bool_)
+            nb_i = np.clip(nb_i, 0, n - 1)
+            covered &= ~ok_nb | ~(near[nb_i] < near + COVERED_CLEAR_M)
+        if sim is not None:
+            with np.errstate(invalid="ignore"):
+                covered &= ~(sim[dq] < near + COVERED_CLEAR_M)
         return CycleEvidence(
-            ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios, need
+            ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios, need,
+            np.asarray(covered, dtype=np.bool_),
         )

@@ -161,31 +161,44 @@ def simulate_echoes(
         dt = tpos @ nrm.T - off  # signed distances of tx, rx to each line
         dr = rpos @ nrm.T - off
         same = (dt * dr > 0.0) & env.sonar_visible[None, :]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            u = np.where(same, dt / (dt + dr), 0.0)
-        mirror = rpos[:, None, :] - 2.0 * dr[:, :, None] * nrm[None, :, :]  # (P, S, 2)
-        q = tpos[:, None, :] + u[:, :, None] * (mirror - tpos[:, None, :])
-        w = np.einsum("psk,sk->ps", q - p1[None], d) / (seglen * seglen)[None]
-        on = same & (w >= 0.0) & (w <= 1.0)
-        length = np.hypot(*(mirror - tpos[:, None, :]).transpose(2, 0, 1))
-        vq = q - tpos[:, None, :]
-        at = _wrap(np.arctan2(vq[..., 1], vq[..., 0]) - th[:, None])
-        vq = q - rpos[:, None, :]
-        ar = _wrap(np.arctan2(vq[..., 1], vq[..., 0]) - rh[:, None])
-        ok = on & (np.abs(at) <= half + 1e-12) & (np.abs(ar) <= half + 1e-12)
-        lim = lmax0 * env.reflectivity[None, :]
+        # the specular path is at least |dt + dr| long and the radiation characteristic at
+        # most 1: farther planes cannot echo (an exact pre-test, no result changes)
+        same &= np.abs(dt + dr) <= (lmax0 * env.reflectivity)[None, :]
+        # the remaining tests on the candidates only (tx and rx on the same side): most
+        # (path, segment) combinations fail there, and the angles and the radiation
+        # characteristic are the costly part
+        pi, si = np.nonzero(same)
+        dtc, drc = dt[pi, si], dr[pi, si]
+        u = dtc / (dtc + drc)
+        ns = nrm[si]
+        tp, rp = tpos[pi], rpos[pi]
+        mirror = rp - 2.0 * drc[:, None] * ns  # (M, 2)
+        q = tp + u[:, None] * (mirror - tp)
+        dd = d[si]
+        w = ((q[:, 0] - p1[si, 0]) * dd[:, 0] + (q[:, 1] - p1[si, 1]) * dd[:, 1]) / (
+            seglen[si] * seglen[si]
+        )
+        keep = (w >= 0.0) & (w <= 1.0)
+        pi, si, q, mirror, tp, rp = pi[keep], si[keep], q[keep], mirror[keep], tp[keep], rp[keep]
+        length = np.hypot(mirror[:, 0] - tp[:, 0], mirror[:, 1] - tp[:, 1])
+        at = _wrap(np.arctan2(q[:, 1] - tp[:, 1], q[:, 0] - tp[:, 0]) - th[pi])
+        ar = _wrap(np.arctan2(q[:, 1] - rp[:, 1], q[:, 0] - rp[:, 0]) - rh[pi])
+        keep = (np.abs(at) <= half + 1e-12) & (np.abs(ar) <= half + 1e-12)
+        keep &= ~(direct[pi] & (length < 2.0 * ring.range_min))
+        pi, si, q, length, at, ar = pi[keep], si[keep], q[keep], length[keep], at[keep], ar[keep]
+        lim = lmax0 * env.reflectivity[si]
         if attenuation:
             lim = lim * rad.gain(at) * rad.gain(ar)
-        ok &= length <= lim
-        ok &= ~(direct[:, None] & (length < 2.0 * ring.range_min))
-        pi, si = np.nonzero(ok)
+        keep = length <= lim
+        pi, si, q, length = pi[keep], si[keep], q[keep], length[keep]
         if pi.size:
-            qq = q[pi, si]
             excl = occ[None, :] == si[:, None]
-            hit = _blocked(tpos[pi], qq, q1, q2, excl, end_b=True)
-            hit |= _blocked(rpos[pi], qq, q1, q2, excl, end_b=True)
-            ok[pi[hit], si[hit]] = False
-        cand_len.append(np.where(ok, length, np.nan))
+            hit = _blocked(tpos[pi], q, q1, q2, excl, end_b=True)
+            hit |= _blocked(rpos[pi], q, q1, q2, excl, end_b=True)
+            pi, si, length = pi[~hit], si[~hit], length[~hit]
+        plane = np.full((paths.count, nseg), np.nan)
+        plane[pi, si] = length
+        cand_len.append(plane)
 
     # ---- corners (P, C) --------------------------------------------------------------
     nc = env.corner_count
@@ -196,19 +209,26 @@ def simulate_echoes(
         lt = np.hypot(vt[..., 0], vt[..., 1])
         lr = np.hypot(vr[..., 0], vr[..., 1])
         length = lt + lr
-        at = _wrap(np.arctan2(vt[..., 1], vt[..., 0]) - th[:, None])
-        ar = _wrap(np.arctan2(vr[..., 1], vr[..., 0]) - rh[:, None])
-        bt = _wrap(np.arctan2(-vt[..., 1], -vt[..., 0]) - env.corner_bisector[None, :])
-        br = _wrap(np.arctan2(-vr[..., 1], -vr[..., 0]) - env.corner_bisector[None, :])
-        ho = env.corner_half_opening[None, :]
-        ok = (np.abs(at) <= half + 1e-12) & (np.abs(ar) <= half + 1e-12)
-        ok &= (np.abs(bt) < ho - OPENING_EPS_RAD) & (np.abs(br) < ho - OPENING_EPS_RAD)
-        lim = lmax0 * env.corner_reflectivity[None, :]
-        if attenuation:
-            lim = lim * rad.gain(at) * rad.gain(ar)
-        ok &= length <= lim
+        # the range limit at the radiation maximum first (exact pre-test), then the angles
+        # on the candidates only
+        ok = length <= lmax0 * env.corner_reflectivity[None, :]
         ok &= ~(direct[:, None] & (length < 2.0 * ring.range_min))
         pi, ci = np.nonzero(ok)
+        vtc, vrc, lc = vt[pi, ci], vr[pi, ci], length[pi, ci]
+        at = _wrap(np.arctan2(vtc[:, 1], vtc[:, 0]) - th[pi])
+        ar = _wrap(np.arctan2(vrc[:, 1], vrc[:, 0]) - rh[pi])
+        bis = env.corner_bisector[ci]
+        bt = _wrap(np.arctan2(-vtc[:, 1], -vtc[:, 0]) - bis)
+        br = _wrap(np.arctan2(-vrc[:, 1], -vrc[:, 0]) - bis)
+        ho = env.corner_half_opening[ci]
+        keep = (np.abs(at) <= half + 1e-12) & (np.abs(ar) <= half + 1e-12)
+        keep &= (np.abs(bt) < ho - OPENING_EPS_RAD) & (np.abs(br) < ho - OPENING_EPS_RAD)
+        pi, ci, at, ar, lc = pi[keep], ci[keep], at[keep], ar[keep], lc[keep]
+        lim = lmax0 * env.corner_reflectivity[ci]
+        if attenuation:
+            lim = lim * rad.gain(at) * rad.gain(ar)
+        keep = lc <= lim
+        pi, ci, lc = pi[keep], ci[keep], lc[keep]
         if pi.size:
             pt = cp[ci]
             excl = (occ[None, :] == env.corner_segments[ci, 0:1]) | (
@@ -216,8 +236,10 @@ def simulate_echoes(
             )
             hit = _blocked(tpos[pi], pt, q1, q2, excl, end_b=True)
             hit |= _blocked(rpos[pi], pt, q1, q2, excl, end_b=True)
-            ok[pi[hit], ci[hit]] = False
-        cand_len.append(np.where(ok, length, np.nan))
+            pi, ci, lc = pi[~hit], ci[~hit], lc[~hit]
+        corner = np.full((paths.count, nc), np.nan)
+        corner[pi, ci] = lc
+        cand_len.append(corner)
 
     npath = paths.count
     if not cand_len:
