@@ -42,7 +42,7 @@ class FaultsConfig(Section):
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them
     # covered: a direct echo this near, constant within covered_spread_m over
     # covered_cycles cycles, while its cross pairs to the first neighbours are silent
-    covered_max_m: Annotated[float, Field(gt=0.0)] = 0.45  # a blocked membrane rings nearer
+    covered_max_m: Annotated[float, Field(gt=0.0)] = 0.26  # a blocked membrane rings nearer
     covered_spread_m: Annotated[float, Field(gt=0.0)] = 0.03  # … at a constant distance
     covered_cycles: Annotated[int, Field(ge=1)] = 2  # cycles of that signature that declare
     # squint: test sensors that disagree with a confirmed prior map for 3 cycles against

@@ -51,11 +51,14 @@ from sonard.faults.confidence import (
 )
 from sonard.faults.diagnosis import Diagnosis, SensorTracker
 from sonard.faults.events import FaultEvent
-from sonard.faults.evidence import CycleEvidence, EvidenceRows
+from sonard.faults.evidence import (
+    CycleEvidence,
+    EvidenceRows,
+)
 from sonard.faults.model import SimulationModel, environment_from_segments, firing_poses, nearby
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.pose import Pose2
-from sonard.geometry.ring import SensorMount, SensorRing
+from sonard.geometry.ring import SensorMount
 from sonard.mapping.types import MapTarget
 from sonard.maps.model import LineMap
 from sonard.sim.environment import Environment
@@ -75,18 +78,6 @@ POSE_QUANTUM = np.array([1e-3, 1e-3, 1e-3])  # m, m, rad: poses this close simul
 
 def _r(v: FloatArray | None) -> list[float] | None:
     return None if v is None else [float(x) for x in np.round(v, 4).tolist()]
-
-
-def turned(ring: SensorRing, i: int, delta: float) -> SensorRing:
-    """``ring`` with sensor i's heading turned by ``delta`` on the configured paths (the
-    board listens on those; a path whose cones no longer meet simply hears nothing): the
-    paths are not rebuilt, which makes the squint search one simulation per offset."""
-    mounts = list(ring.mounts)
-    m = mounts[i]
-    mounts[i] = SensorMount(m.x, m.y, m.heading + delta)
-    out = copy.copy(ring)
-    object.__setattr__(out, "mounts", tuple(mounts))
-    return out
 
 
 def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
@@ -145,7 +136,9 @@ class FaultAssessor:
         self._history: list[tuple[Environment, FloatArray, PairReadings]] = []
         self._sim_cache: tuple[Environment, bytes, FloatArray, FloatArray | None] | None = None
         self._diag: dict[int, Diagnosis] = {}
-        self._bad_run = np.zeros(self.count, dtype=np.int64)  # cycles in a row with a bad pair
+        self._board_mask = np.zeros(self.count, dtype=np.bool_)
+        self._squint_steady = False
+        self._odd = np.zeros((SQUINT_CYCLES, self.count), dtype=np.bool_)  # disagreeing rows
         self._searched = np.full(self.count, -SQUINT_CYCLES, dtype=np.int64)  # squint search
         self._blind: tuple[int, ...] | None = None
         self.last: StepResults | None = None
@@ -236,7 +229,11 @@ class FaultAssessor:
             return None
         rows = self.rows
         dmax = self.ring.range_max
-        mine = np.flatnonzero((rows.pair_a == i) | (rows.pair_b == i))
+        mine = (rows.pair_a == i) | (rows.pair_b == i)
+        # pairs with a declared partner say nothing about i (masking)
+        gone = self.tracker.declared | self._board_mask
+        mine &= ~gone[rows.pair_a] & ~gone[rows.pair_b] | (rows.pair_a == rows.pair_b)
+        mine = np.flatnonzero(mine)
 
         def score(sim: FloatArray, real: PairReadings) -> float:
             d = real.distance[mine]
@@ -245,14 +242,41 @@ class FaultAssessor:
             return float(np.sum(np.where(ok, np.minimum(dd, 0.5), 0.25)))
 
         dead = sum(score(np.full(mine.size, dmax), real) for _, _, real in self._history)
-        scores: list[tuple[float, float]] = []
-        for deg in SQUINT_GRID_DEG:
-            model = replace(self.model, ring=turned(self.ring, i, math.radians(float(deg))))
-            total = 0.0
-            for env, poses, real in self._history:
-                path_d = model.distances(env, poses)
-                total += score(simulated_pairs(rows, self.ring, path_d)[mine], real)
-            scores.append((total, float(deg)))
+        # all trial headings in one simulation per cycle: K turned copies of sensor i appended
+        # to the ring, its pairs' paths repeated with i replaced by each copy
+        paths = self.ring.paths
+        sub = np.unique(rows.pair_ab[mine])  # the paths its pairs are simulated on
+        grid = np.radians(SQUINT_GRID_DEG)
+        n, k = self.count, grid.shape[0]
+        m = self.ring.mounts[i]
+        view = copy.copy(self.ring)
+        object.__setattr__(view, "mounts", self.ring.mounts + tuple(
+            SensorMount(m.x, m.y, m.heading + float(g)) for g in grid
+        ))
+        copies = (n + np.arange(k))[:, None]
+        tx = np.where(paths.tx[sub] == i, copies, paths.tx[sub]).reshape(-1)
+        rx = np.where(paths.rx[sub] == i, copies, paths.rx[sub]).reshape(-1)
+        half = np.tile(paths.half_separation[sub], k)
+        at = np.searchsorted(sub, rows.pair_ab[mine])
+        per_cycle: list[FloatArray] = []
+        for env, poses, real in self._history:
+            px = np.concatenate([poses, np.repeat(poses[i : i + 1], k, axis=0)])
+            d = self.model.pair_distances(env, px, tx, rx, half, ring=view).reshape(k, -1)
+            sim = np.where(np.isfinite(d[:, at]), np.minimum(d[:, at], dmax), dmax)
+            dist = real.distance[mine]
+            ok = real.status[mine] <= 1
+            dd = np.abs(np.where(ok, dist, 0.0)[None, :] - sim)
+            per_cycle.append(np.sum(np.where(ok[None, :], np.minimum(dd, 0.5), 0.25), axis=1))
+        pc = np.array(per_cycle)
+        totals = pc.sum(axis=0)
+        k0 = int(np.argmin(np.abs(SQUINT_GRID_DEG)))
+        jb = int(np.argmin(totals))
+        # the turned cone must fit better in every cycle, not on the sum only
+        self._squint_steady = bool(
+            np.all(pc[:, jb] <= pc[:, k0] - SQUINT_DETECT_M / SQUINT_CYCLES)
+            and 0 < jb < k - 1  # an optimum at the edge of the search is none
+        )
+        scores = [(float(t), float(g)) for t, g in zip(totals, SQUINT_GRID_DEG, strict=True)]
         best = min(scores)
         at0 = min(scores, key=lambda v: abs(v[1]))[0]
         # a flat wall fits a range of offsets alike: the centre of the run of offsets
@@ -267,18 +291,17 @@ class FaultAssessor:
         return 0.5 * (scores[lo][1] + scores[hi][1]), best[0], at0, dead
 
     def _squint_detect(self, ev: CycleEvidence, board: set[int]) -> dict[int, Diagnosis]:
-        """Squint as evidence (beyond the text): a sensor whose pairs disagree with a
-        confirmed prior map in SQUINT_CYCLES cycles in a row while it still hears is tested
+        """Squint as evidence (beyond the text): a sensor with a bad pair verdict against a
+        prior map in all but one of the last SQUINT_CYCLES cycles while it still hears is tested
         against turned cones; a turned cone that explains its readings clearly better (by
         SQUINT_DETECT_M per cycle) than the configured heading and than silence declares it
         squinting. At most one search per cycle (each costs one simulation per offset)."""
         k = self._k
-        bad = ev.bad > 0
-        self._bad_run = np.where(bad, self._bad_run + 1, 0)
+        self._odd[k % SQUINT_CYCLES] = ev.bad > 0
         if len(self._history) < SQUINT_CYCLES:
             return {}
         cand = [
-            int(i) for i in np.flatnonzero(self._bad_run >= SQUINT_CYCLES)
+            int(i) for i in np.flatnonzero(self._odd.sum(axis=0) >= SQUINT_CYCLES - 1)
             if not self.tracker.declared[i] and int(i) not in board
             and k - self._searched[i] >= SQUINT_CYCLES and self._heard_lately(int(i))
         ]
@@ -292,6 +315,8 @@ class FaultAssessor:
         off, best, at0, dead = fit
         margin = SQUINT_DETECT_M * len(self._history)
         if abs(off) < SQUINT_MIN_DEG or best > min(at0, dead) - margin:
+            return {}
+        if not self._squint_steady:
             return {}
         figures = {"squint_score": best, "configured_score": at0, "dead_score": dead}
         return {i: Diagnosis("squinting", off, "deg", figures)}
@@ -413,9 +438,9 @@ class FaultAssessor:
             simulation=_r(res.cs), neighborhood=_r(res.cn), overall=_r(res.co),
             threshold=_r(res.tf), model=self.model_source,
         )
-        declared_mask = self.tracker.declared.copy()
-        for b in board:
-            declared_mask[b] = True
+        self._board_mask = np.zeros(self.count, dtype=np.bool_)
+        self._board_mask[sorted(board)] = True
+        declared_mask = self.tracker.declared | self._board_mask
         avail = self._availability(real)
         ev = self.evidence.cycle(
             real, sim, res.nb_x, ring.range_max, declared_mask, avail, sure=sure,

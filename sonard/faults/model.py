@@ -22,8 +22,14 @@ from numpy.typing import NDArray
 
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
+from sonard.geometry.sound import cross_circle_radius
 from sonard.maps.model import LineMap, MapSegment
-from sonard.sim.acoustics import Radiation, shortest_distances, simulate_echoes
+from sonard.sim.acoustics import (
+    Radiation,
+    shortest_distances,
+    simulate_echoes,
+    simulate_pairs,
+)
 from sonard.sim.environment import Environment
 
 FloatArray = NDArray[np.float64]
@@ -74,19 +80,49 @@ class SimulationModel:
             ring, Radiation.for_cone(0.5 * ring.cone, cone_edge_db), ring.range_max + body + 0.1
         )
 
-    def distances(self, env: Environment, poses: FloatArray | Pose2) -> FloatArray:
+    def distances(
+        self, env: Environment, poses: FloatArray | Pose2, subset: IntArray | None = None
+    ) -> FloatArray:
         """(P,) shortest detectable distance per path (NaN: no detectable echo).
 
         ``poses``: the robot pose, or (N, 3) the pose at each sensor's firing (world frame of
-        ``env``)."""
+        ``env``); ``subset``: only these paths (the others NaN)."""
         arr = poses.as_array() if isinstance(poses, Pose2) else np.asarray(poses, np.float64)
         centre = arr[:2] if arr.ndim == 1 else arr.mean(axis=0)[:2]
         spread = 0.0 if arr.ndim == 1 else float(np.ptp(arr[:, :2], axis=0).max())
         local = nearby(env, centre, self.reach + spread)
         if local.segment_count == 0:
             return np.full(self.ring.paths.count, np.nan)
-        echoes = simulate_echoes(self.ring, local, arr, radiation=self.radiation)
-        return shortest_distances(self.ring, echoes)
+        echoes = simulate_echoes(self.ring, local, arr, radiation=self.radiation, subset=subset)
+        if subset is None:
+            return shortest_distances(self.ring, echoes)
+        out = np.full(self.ring.paths.count, np.nan)
+        out[subset] = cross_circle_radius(
+            echoes.length_m[:, 0], self.ring.paths.half_separation[subset]
+        )
+        return out
+
+
+    def pair_distances(
+        self,
+        env: Environment,
+        poses: FloatArray,
+        tx: IntArray,
+        rx: IntArray,
+        half_separation: FloatArray,
+        ring: SensorRing | None = None,
+    ) -> FloatArray:
+        """Shortest detectable distance of arbitrary (tx, rx) pairs of ``ring`` (default the
+        model's; NaN: no echo); ``poses`` (ring.count, 3) or (3,)."""
+        ring = self.ring if ring is None else ring
+        arr = np.asarray(poses, np.float64)
+        centre = arr[:2] if arr.ndim == 1 else arr.mean(axis=0)[:2]
+        spread = 0.0 if arr.ndim == 1 else float(np.ptp(arr[:, :2], axis=0).max())
+        local = nearby(env, centre, self.reach + spread)
+        if local.segment_count == 0:
+            return np.full(tx.shape[0], np.nan)
+        echoes = simulate_pairs(ring, local, arr, tx, rx, radiation=self.radiation)
+        return np.asarray(cross_circle_radius(echoes.length_m[:, 0], half_separation))
 
 
 def environment_from_map(m: LineMap) -> Environment:

@@ -32,7 +32,7 @@ from scipy.special import j1
 
 from sonard.cycles.model import MAX_ECHOES
 from sonard.geometry.pose import Pose2
-from sonard.geometry.ring import SensorRing
+from sonard.geometry.ring import EchoPaths, SensorRing
 from sonard.geometry.sound import cross_circle_radius
 from sonard.sim.environment import Environment
 
@@ -95,6 +95,16 @@ class PathEchoes:
         return out
 
 
+@dataclass(frozen=True, slots=True)
+class _PathSubset:
+    tx: IntArray
+    rx: IntArray
+
+    @property
+    def count(self) -> int:
+        return int(self.tx.shape[0])
+
+
 def sensor_poses(ring: SensorRing, pose: Pose2 | ArrayLike) -> FloatArray:
     """Robot pose per sensor (N, 3) from one pose or one per sensor."""
     if isinstance(pose, Pose2):
@@ -118,13 +128,49 @@ def simulate_echoes(
     pulse_us: float = PULSE_US,
     attenuation: bool = True,
     max_echoes: int = MAX_ECHOES,
+    subset: IntArray | None = None,
 ) -> PathEchoes:
     """Echo path lengths of every path of ``ring`` in ``env``.
 
     ``pose`` is the robot's world pose, or an (N, 3) array with the robot pose at each
     sensor's firing time; path (tx, rx) uses the pose of its transmitter's firing.
+    ``subset``: only these paths (indices into ``ring.paths``), rows in that order — the
+    same results as the full call's rows, for a fraction of the cost.
     """
-    paths = ring.paths
+    paths = ring.paths if subset is None else _PathSubset(ring.paths.tx[subset],
+                                                          ring.paths.rx[subset])
+    return _simulate(ring, env, pose, paths, radiation, edge_db, pulse_us, attenuation,
+                     max_echoes)
+
+
+def simulate_pairs(
+    ring: SensorRing,
+    env: Environment,
+    pose: Pose2 | ArrayLike,
+    tx: IntArray,
+    rx: IntArray,
+    *,
+    radiation: Radiation | None = None,
+) -> PathEchoes:
+    """Echoes of arbitrary (tx, rx) sensor pairs of ``ring`` (rows in that order), with
+    the geometry of :func:`simulate_echoes`: e.g. the paths of one sensor at several
+    trial headings in one call (the fault assessment's squint search)."""
+    return _simulate(ring, env, pose, _PathSubset(np.asarray(tx, np.int64),
+                                                  np.asarray(rx, np.int64)),
+                     radiation, -3.0, PULSE_US, True, MAX_ECHOES)
+
+
+def _simulate(
+    ring: SensorRing,
+    env: Environment,
+    pose: Pose2 | ArrayLike,
+    paths: EchoPaths | _PathSubset,
+    radiation: Radiation | None,
+    edge_db: float,
+    pulse_us: float,
+    attenuation: bool,
+    max_echoes: int,
+) -> PathEchoes:
     poses = sensor_poses(ring, pose)
     rad = radiation or Radiation.for_cone(0.5 * ring.cone, edge_db)
     pp = poses[paths.tx]  # (P, 3)
