@@ -258,7 +258,7 @@ class FaultAssessor:
         rx = np.where(paths.rx[sub] == i, copies, paths.rx[sub]).reshape(-1)
         half = np.tile(paths.half_separation[sub], k)
         at = np.searchsorted(sub, rows.pair_ab[mine])
-        per_cycle: list[FloatArray] = []
+        per_pair: list[FloatArray] = []  # (K, pairs) score per cycle
         for env, poses, real in self._history:
             px = np.concatenate([poses, np.repeat(poses[i : i + 1], k, axis=0)])
             d = self.model.pair_distances(env, px, tx, rx, half, ring=view).reshape(k, -1)
@@ -266,15 +266,26 @@ class FaultAssessor:
             dist = real.distance[mine]
             ok = real.status[mine] <= 1
             dd = np.abs(np.where(ok, dist, 0.0)[None, :] - sim)
-            per_cycle.append(np.sum(np.where(ok[None, :], np.minimum(dd, 0.5), 0.25), axis=1))
-        pc = np.array(per_cycle)
+            per_pair.append(np.where(ok[None, :], np.minimum(dd, 0.5), 0.25))
+        pp = np.array(per_pair)  # (H, K, pairs)
+        pc = pp.sum(axis=2)
         totals = pc.sum(axis=0)
         k0 = int(np.argmin(np.abs(SQUINT_GRID_DEG)))
         jb = int(np.argmin(totals))
+        # the gain must not hinge on one partner or pair: a squinting neighbour disturbs the
+        # pairs it shares with a healthy sensor, which a turned cone of the healthy one may
+        # explain
+        gain = (pp[:, k0, :] - pp[:, jb, :]).sum(axis=0)
+        partner = np.where(rows.pair_a[mine] == i, rows.pair_b[mine], rows.pair_a[mine])
+        by_partner = np.bincount(partner, gain, minlength=self.count)
+        by_partner[i] = 0.0  # its direct pair is its own, counted as a single pair below
+        # … nor on one pair (a direct path grazing a wall flips with the pose error)
+        rest = float(gain.sum() - max(0.0, float(by_partner.max()), float(gain.max())))
         # the turned cone must fit better in every cycle, not on the sum only
         self._squint_steady = bool(
             np.all(pc[:, jb] <= pc[:, k0] - SQUINT_DETECT_M / SQUINT_CYCLES)
             and 0 < jb < k - 1  # an optimum at the edge of the search is none
+            and rest >= SQUINT_DETECT_M * len(self._history)
         )
         scores = [(float(t), float(g)) for t, g in zip(totals, SQUINT_GRID_DEG, strict=True)]
         best = min(scores)

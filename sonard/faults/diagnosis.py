@@ -113,8 +113,12 @@ class SensorTracker:
         with np.errstate(invalid="ignore"):
             same = np.abs(d - self.cov_d) <= cfg.covered_spread_m
         cont = ev.covered & (self.cov_run > 0) & same
-        self.cov_run = np.where(cont, self.cov_run + 1, np.where(ev.covered, 1, 0))
-        self.cov_d = np.where(cont, self.cov_d, np.where(ev.covered, d, np.nan))
+        # a cycle whose ringing echo dropped out (its direct path silent) holds the run
+        hold = ~ev.covered & ~np.isfinite(d) & (self.cov_run > 0)
+        self.cov_run = np.where(
+            cont, self.cov_run + 1, np.where(hold, self.cov_run, np.where(ev.covered, 1, 0))
+        )
+        self.cov_d = np.where(cont | hold, self.cov_d, np.where(ev.covered, d, np.nan))
         by_cover = self.cov_run >= cfg.covered_cycles
         by_cusum = self.s >= cfg.declare_llr
         new = ~self.declared & (by_cusum | intermittent | by_cover)

@@ -106,7 +106,8 @@ faults = ["23:dead", "0:dead", "1:dead"]
         assert crit[0][1] == "critical"
         assert sorted(json.loads(crit[0][3])) == [0, 1, 23]
         assert stop["fault_id"] == crit[0][0]
-        assert {r[2] for r in rows if r[2] != "blind_sector"} == {"dead"}
+        # (a loaded machine may add the daemon's own stage_overrun: timing, not a sensor)
+        assert {r[2] for r in rows if r[2] not in ("blind_sector", "stage_overrun")} == {"dead"}
         proc.send_signal(signal.SIGTERM)
         assert await asyncio.to_thread(proc.wait, 5) == 0
     finally:

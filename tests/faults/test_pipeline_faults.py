@@ -61,3 +61,51 @@ def test_no_evidence_is_unassessed_not_healthy() -> None:
     assert res.confidence is not None
     assert res.confidence["unassessed"] == list(range(24))
     assert res.confidence["faulty"] == []
+
+
+def _first_declaration(
+    spec: str, prior: bool, cycles: int, onset: int = 3, seed: int = 2
+) -> tuple[int | None, str | None, float | None, set[int]]:
+    cfg = SonardConfig()
+    scen = load_scenario("office")
+    healthy = Simulator(cfg, scen, faults=FaultSet(), seed=seed, path="static")
+    faulty = Simulator(cfg, scen, faults=FaultSet.parse([spec]), seed=seed, path="static")
+    proc = CycleProcessor(cfg, scen.map if prior else None)
+    sensor = int(spec.split(":")[0])
+    others: set[int] = set()
+    for k in range(cycles):
+        sc = faulty.cycle(k) if k >= onset else healthy.cycle(k)
+        res = proc.process(sc.cycle, now=float(k))
+        for ev in res.events:
+            if ev.severity != "warning" or not ev.sensors:
+                continue
+            if ev.sensors == (sensor,):
+                size = ev.evidence.get("size")
+                return k - onset + 1, ev.kind, size if isinstance(size, float) else None, others
+            others.update(ev.sensors)
+    return None, None, None, others
+
+
+def test_covered_sensor_is_covered_within_three_cycles_without_a_map() -> None:
+    """The covered signature needs no model: a ringing direct echo just past the dead time,
+    at a constant distance, that no cross path to its first neighbours and no neighbour's
+    direct path hears."""
+    latency, kind, size, others = _first_declaration("13:covered", prior=False, cycles=8)
+    assert latency is not None
+    assert latency <= 3
+    assert kind == "covered"
+    assert size is not None
+    assert abs(size - 0.223) < 0.02
+    assert others == set()
+
+
+def test_squinting_sensor_is_found_with_its_offset() -> None:
+    """A sensor turned by 20° that still hears, at distances the turned cone explains: the
+    heading search over turned cones finds it and its offset (prior map)."""
+    latency, kind, size, others = _first_declaration("9:squinting:20", prior=True, cycles=12)
+    assert latency is not None
+    assert latency <= 8
+    assert kind == "squinting"
+    assert size is not None
+    assert abs(size - 20.0) <= 4.0
+    assert others == set()

@@ -4,6 +4,7 @@ true cones meet other neighbours than configured."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -54,3 +55,40 @@ def test_squinting_cycle_keeps_the_configured_paths() -> None:
     assert cyc.tof_us.shape[0] == cyc.tx.shape[0] == sim.ring.paths.count
     gone = sim.true_ring.paths.lookup(sim.ring.paths.tx, sim.ring.paths.rx) < 0
     assert np.isnan(cyc.tof_us[gone]).all()
+
+
+def test_model_on_path_subsets_and_trial_pairs_equals_the_full_simulation() -> None:
+    """The fault model's cheaper calls (a subset of paths; arbitrary pairs of an extended
+    ring, as the squint search uses) give the full simulation's results bit for bit."""
+    import copy
+    import math
+
+    from sonard.faults.model import SimulationModel
+    from sonard.geometry.ring import SensorMount
+    from sonard.sim.scenarios import load_scenario
+
+    ring = SonardConfig().sensors.ring()
+    env = load_scenario("office").environment
+    model = SimulationModel.for_ring(ring)
+    pose = np.array([1.0, 1.5, 0.4])
+    full = model.distances(env, pose)
+    sub = np.array([0, 5, 17, 40, 99])
+    part = model.distances(env, pose, subset=sub)
+    assert np.array_equal(part[sub], full[sub], equal_nan=True)
+    assert np.isnan(np.delete(part, sub)).all()
+    # sensor 4 turned by 10° as an appended copy: its paths equal a ring rebuilt turned
+    m = ring.mounts[4]
+    turned_m = SensorMount(m.x, m.y, m.heading + math.radians(10.0))
+    view = copy.copy(ring)
+    object.__setattr__(view, "mounts", (*ring.mounts, turned_m))
+    mine = np.flatnonzero((ring.paths.tx == 4) | (ring.paths.rx == 4))
+    tx = np.where(ring.paths.tx[mine] == 4, ring.count, ring.paths.tx[mine])
+    rx = np.where(ring.paths.rx[mine] == 4, ring.count, ring.paths.rx[mine])
+    got = model.pair_distances(env, pose, tx, rx, ring.paths.half_separation[mine], ring=view)
+    mounts = list(ring.mounts)
+    mounts[4] = turned_m
+    rebuilt = dataclasses.replace(ring, mounts=tuple(mounts))
+    ref = dataclasses.replace(model, ring=rebuilt).distances(env, pose)
+    ids = rebuilt.paths.lookup(ring.paths.tx[mine], ring.paths.rx[mine])
+    want = np.where(ids >= 0, ref[np.maximum(ids, 0)], np.nan)
+    assert np.array_equal(got, want, equal_nan=True)
