@@ -303,7 +303,7 @@ class FaultAssessor:
 
     def _squint_detect(self, ev: CycleEvidence, board: set[int]) -> dict[int, Diagnosis]:
         """Squint as evidence (beyond the text): a sensor with a bad pair verdict against a
-        prior map in all but one of the last SQUINT_CYCLES cycles while it still hears is tested
+        prior map in each of the last SQUINT_CYCLES cycles while it still hears is tested
         against turned cones; a turned cone that explains its readings clearly better (by
         SQUINT_DETECT_M per cycle) than the configured heading and than silence declares it
         squinting. At most one search per cycle (each costs one simulation per offset)."""
@@ -312,7 +312,7 @@ class FaultAssessor:
         if len(self._history) < SQUINT_CYCLES:
             return {}
         cand = [
-            int(i) for i in np.flatnonzero(self._odd.sum(axis=0) >= SQUINT_CYCLES - 1)
+            int(i) for i in np.flatnonzero(self._odd.sum(axis=0) >= SQUINT_CYCLES)
             if not self.tracker.declared[i] and int(i) not in board
             and k - self._searched[i] >= SQUINT_CYCLES and self._heard_lately(int(i))
         ]
