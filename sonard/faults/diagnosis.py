@@ -151,7 +151,9 @@ class SensorTracker:
         }
         w = self.window[:, i]
         bad, good = int((w == 1).sum()), int((w == -1).sum())
-        if self.by_cover[i]:
+        if self.by_cover[i] or (self.cov_run[i] >= 1 and np.isfinite(self.cov_d[i])):
+            # declared on the covered signature, or by the CUSUM (its silent cross pairs
+            # are missing echoes) while the signature holds
             return Diagnosis("covered", round(float(self.cov_d[i]), 3), "m", figures)
         if self.by_window[i]:
             # bad cycles between good ones: the sustained evidence of a CUSUM was not there
