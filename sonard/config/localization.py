@@ -102,6 +102,8 @@ class LocalizationConfig(Section):
     reloc_echo_cycles: Annotated[int, Field(ge=1)] = 3  # cycles of echoes they are scored on
     reloc_echo_weight: NonNegFloat = 2.0  # per sensor: weight of the echo confidence (7.3)
     reloc_window_cycles: Annotated[int, Field(ge=1)] = 10  # cycles of lines in the local scan
+    # only parallel lines in view: hypotheses from single lines, sampled along the target
+    reloc_line_step_m: NonNegFloat = 0.05  # sample step along a wall (m); 0 = pairs only
     eig_floor: PosFloat = 1e-12  # smallest eigenvalue a covariance keeps (guard)
     # laser scan matching as the motion prior of coupled SLAM ([localization.scan_match])
     scan_match: ScanMatchConfig = Field(default_factory=ScanMatchConfig)

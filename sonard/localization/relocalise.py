@@ -9,7 +9,10 @@ hypothesis generation and tracking (docs/localization.md, *Relocalisation*):
    measurement equations of eq. 5.38 solved for (X, Y), n'_a·(X, Y) = ρ'_a − ρ_i and
    n'_b·(X, Y) = ρ'_b − ρ_j (θ', ρ' the target oriented so that its normal points away from
    the robot, as the measured one does). Every ordered pair of targets in both orientations
-   is tried, all at once (numpy);
+   is tried, all at once (numpy). When every line of the local scan is parallel to the
+   others, single lines matched to targets fix the heading and the distance, and the
+   position along the target is sampled (``reloc_line_step_m``); such hypotheses need the
+   echoes, and every pose within the margin by lines must have been echo-scored;
 2. **scored by all lines**: a candidate is kept when every line of the cycle (all but one
    from four lines on) is explained by a target at that pose (ρ, θ within tolerance, the
    segments overlapping, the facing side right) and the pose is free (``clearance_m`` from
@@ -51,6 +54,9 @@ BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 MAX_PAIRS = 60  # line pairs of the local scan that make hypotheses
+MAX_SINGLE = 3  # lines that make hypotheses alone when all lines are parallel
+MAX_NEAR = 8  # neighbours of the echo-best single-line hypothesis scored by echoes too
+ANGLE_NEAR_RAD = math.radians(2.0)  # … within this heading of it
 CHUNK = 512  # hypotheses scored at once (memory)
 ECHO_ALPHA_M = 0.1  # α of the simulation-based confidence f(x) = exp(−(x/α)²) (7.3)
 OVERLAP_MARGIN_M = 0.15  # segment overlap tolerance of a candidate's explanation
@@ -193,6 +199,29 @@ def pair_poses(
     return out
 
 
+def line_poses(z: FloatArray, lines: IntArray, ta: TargetArrays, step_m: float) -> FloatArray:
+    """Poses (K, 3) from single lines matched to every target (each orientation): the heading
+    Φ = θ'_t − θ_i and the distance n'_t·(X, Y) = ρ'_t − ρ_i from eq. 5.38, the position
+    along the target sampled every ``step_m`` over its extent and 1 m beyond its ends."""
+    rho_o, th_o, idx = _oriented(ta)
+    li = np.repeat(lines, rho_o.shape[0])
+    to = np.tile(np.arange(rho_o.shape[0]), lines.shape[0])
+    c, s = np.cos(th_o[to]), np.sin(th_o[to])
+    t1 = -s * ta.p1[idx[to], 0] + c * ta.p1[idx[to], 1]
+    t2 = -s * ta.p2[idx[to], 0] + c * ta.p2[idx[to], 1]
+    lo = np.minimum(t1, t2) - 1.0
+    count = (np.floor((np.maximum(t1, t2) + 1.0 - lo) / step_m) + 1).astype(np.int64)
+    rep = np.repeat(np.arange(li.shape[0]), count)
+    first = np.cumsum(count) - count
+    along = lo[rep] + step_m * (np.arange(rep.shape[0]) - first[rep])
+    dist = rho_o[to[rep]] - z[li[rep], 0]
+    x = dist * c[rep] - along * s[rep]
+    y = dist * s[rep] + along * c[rep]
+    phi = wrap_angles(th_o[to[rep]] - z[li[rep], 1])
+    out: FloatArray = np.stack([x, y, phi], axis=1)
+    return out
+
+
 @dataclass(frozen=True, slots=True)
 class _Seen:
     """A line of an earlier cycle and the odometry pose of that cycle."""
@@ -285,14 +314,21 @@ class Relocaliser:
             sep <= math.pi - self.cfg.reloc_pair_angle_rad
         )
         ii, jj = ii[keep], jj[keep]
-        if ii.size == 0:
+        length = np.hypot(*(ends[:, 1] - ends[:, 0]).T)
+        single = ii.size == 0
+        if single and (self.cfg.reloc_line_step_m <= 0.0 or ranges is None or self._ring is None):
             self._streak = []
             return None
-        if ii.size > MAX_PAIRS:  # the longest lines carry the pose best
-            length = np.hypot(*(ends[:, 1] - ends[:, 0]).T)
-            order = np.argsort(-(length[ii] + length[jj]) - 10.0 * (newest[ii] | newest[jj]))
-            ii, jj = ii[order[:MAX_PAIRS]], jj[order[:MAX_PAIRS]]
-        poses = pair_poses(z, (ii, jj), ta, self.cfg)
+        if single:
+            # only parallel walls in view (driving along a wall): one line fixes the heading
+            # and the distance to a target, the position along it is sampled (module doc, 1)
+            pick = np.argsort(-length - 10.0 * newest)[:MAX_SINGLE]
+            poses = line_poses(z, pick.astype(np.int64), ta, self.cfg.reloc_line_step_m)
+        else:
+            if ii.size > MAX_PAIRS:  # the longest lines carry the pose best
+                order = np.argsort(-(length[ii] + length[jj]) - 10.0 * (newest[ii] | newest[jj]))
+                ii, jj = ii[order[:MAX_PAIRS]], jj[order[:MAX_PAIRS]]
+            poses = pair_poses(z, (ii, jj), ta, self.cfg)
         if poses.shape[0]:
             # many pairs give the same pose: one per 2 cm × 1°
             key = np.round(poses / np.array([0.02, 0.02, math.radians(1.0)])).astype(np.int64)
@@ -309,11 +345,32 @@ class Relocaliser:
         ]
         counts = np.concatenate([sc[0] for sc in scored])  # lines explained
         score = np.concatenate([sc[1] for sc in scored])  # minus targets missed
+        line_score = score
+        unscored = -np.inf  # line score of the best distinct pose not scored by echoes
         if ranges is not None and self._ring is not None:
-            top = self._top(poses, score)
-            poses, counts = poses[top], counts[top]
+            n_top = self.cfg.reloc_echo_hypotheses
+            top = self._top(poses, score, n_top + 1)
+            if single and top.shape[0] > n_top:
+                unscored = float(score[top[n_top]])
+            top = top[:n_top]
             back = [(e_odom.relative_to(odom), rng, vel) for e_odom, rng, vel in self._echoes]
-            score = score[top] + self.cfg.reloc_echo_weight * self._echo_score(poses, back, ta)
+            echo = self._echo_score(poses[top], back, ta)
+            if single:
+                # the samples along a wall differ only in their echoes, and _top kept one per
+                # reloc_distinct_m: score the echo-best one's neighbours too
+                k0 = int(top[int(np.argmax(score[top] + self.cfg.reloc_echo_weight * echo))])
+                near = np.flatnonzero(
+                    (np.hypot(poses[:, 0] - poses[k0, 0], poses[:, 1] - poses[k0, 1])
+                     <= self.cfg.reloc_distinct_m)
+                    & (np.abs(wrap_angles(poses[:, 2] - poses[k0, 2])) <= ANGLE_NEAR_RAD)
+                    & (score >= score[k0] - 1.0)
+                )
+                near = near[~np.isin(near, top)][:MAX_NEAR]
+                top = np.concatenate([top, near])
+                echo = np.concatenate([echo, self._echo_score(poses[near], back, ta)])
+            poses, counts = poses[top], counts[top]
+            line_score = score[top]
+            score = line_score + self.cfg.reloc_echo_weight * echo
         k_best = int(np.argmax(score))
         best = poses[k_best]
         bp = Pose2(float(best[0]), float(best[1]), float(best[2]))
@@ -329,6 +386,10 @@ class Relocaliser:
             and lines_n >= (1.0 - cfg.reloc_miss_share) * n
             and float(score[k_best]) - rival_s >= cfg.reloc_margin
         )
+        if single:
+            # along a wall the lines leave many places alike: every place within the margin
+            # by lines must have been scored by the echoes
+            clear = clear and unscored < float(line_score[k_best]) - cfg.reloc_margin
         same = bool(self._streak) and not self._distinct(self._streak[-1], bp)
         self._streak = (self._streak if same else []) + [bp] if clear else []
         if len(self._streak) < cfg.reloc_confirm_cycles:
@@ -349,8 +410,8 @@ class Relocaliser:
         count = lines_ok.sum(axis=1)
         return count, count - self.cfg.reloc_miss_weight * missing
 
-    def _top(self, poses: FloatArray, score: FloatArray) -> NDArray[np.int64]:
-        """Indices of the ``reloc_echo_hypotheses`` best distinct poses (greedy)."""
+    def _top(self, poses: FloatArray, score: FloatArray, limit: int) -> NDArray[np.int64]:
+        """Indices of the ``limit`` best distinct poses (greedy)."""
         order = np.argsort(-score, kind="stable")
         out: list[int] = []
         for k in order.tolist():
@@ -362,7 +423,7 @@ class Relocaliser:
                 for j in out
             ):
                 out.append(k)
-                if len(out) >= self.cfg.reloc_echo_hypotheses:
+                if len(out) >= limit:
                     break
         return np.array(out, dtype=np.int64)
 

@@ -16,7 +16,7 @@ from sonard.geometry.lines import wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.localization import Localizer
 from sonard.localization.measurement import TargetArrays
-from sonard.localization.relocalise import Relocaliser, explained, pair_poses
+from sonard.localization.relocalise import Relocaliser, explained, line_poses, pair_poses
 from sonard.mapping.types import MapTarget
 from sonard.pipeline import CycleProcessor
 from sonard.sim.scenarios import load_scenario
@@ -183,3 +183,20 @@ def test_kidnapped_robot_is_lost_then_relocalised_with_fault_entries(
     else:
         pytest.fail(f"not relocalised (lost at {lost_at})")
     assert kinds == [("localization_lost", "warning"), ("localization_lost", "cleared")]
+
+
+def test_one_line_gives_the_heading_and_distance_along_the_wall_sampled() -> None:
+    """A single line matched to its wall: among the samples along the wall is the true pose
+    (within half a step along it, exact across it and in heading)."""
+    truth = Pose2(1.13, 0.9, 0.7)
+    ta = TargetArrays.from_targets(ROOM)
+    rng = np.random.default_rng(1)
+    ln = observe(ROOM[0], truth, rng, 0.0, 0.0)
+    z = np.array([[ln.line.rho, ln.line.theta]])
+    poses = line_poses(z, np.array([0], dtype=np.int64), ta, 0.05)
+    head = np.abs(np.array([wrap_angle(float(t) - truth.theta) for t in poses[:, 2]]))
+    err = np.hypot(poses[:, 0] - truth.x, poses[:, 1] - truth.y)
+    k = int(np.argmin(err + head))
+    assert head[k] < 1e-9
+    assert abs(poses[k, 1] - truth.y) < 1e-9  # across the wall y = 0: exact
+    assert err[k] <= 0.025 + 1e-9  # along it: the nearest sample
