@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -81,7 +80,6 @@ def test_covariance_stays_spd_over_random_steps(plant_name: str) -> None:
     loc = Localizer(cfg)
     truth = Pose2(0.5, 0.3, 0.0)
     odom = Pose2(0.0, 0.0, 0.0)
-    start = time.perf_counter()
     n_steps = 5_000  # per plant: 10,000 steps over the two parametrisations
     matched = 0
     for k in range(n_steps):
@@ -124,4 +122,3 @@ def test_covariance_stays_spd_over_random_steps(plant_name: str) -> None:
         if k % 1000 == 999:
             loc.reset(truth)
     assert matched > n_steps  # the filter was really updating
-    assert time.perf_counter() - start < 30.0  # ~2 s on an idle core

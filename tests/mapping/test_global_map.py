@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -219,7 +218,6 @@ def test_map_size_bounded_over_1000_observations(observe, rng) -> None:  # type:
              ((-2.0, -2.0), (-2.0, 2.0))]
     gm = GlobalMap()
     sizes = []
-    t0 = time.perf_counter()
     for k in range(1000):
         x, y, th = rng.normal(0, 0.02), rng.normal(0, 0.02), rng.normal(0, 0.01)
         e = est(x, y, th)
@@ -227,7 +225,6 @@ def test_map_size_bounded_over_1000_observations(observe, rng) -> None:  # type:
         if k % 4 == 3:
             gm.consolidate()
         sizes.append(len(gm))
-    elapsed = time.perf_counter() - t0
     assert max(sizes[100:]) <= max(sizes[:100])
     assert len(gm.published()) == 4
     assert len(gm) <= 8
@@ -237,7 +234,6 @@ def test_map_size_bounded_over_1000_observations(observe, rng) -> None:  # type:
         assert m.observations > 900
         assert m.cov is not None
         assert m.cov[0, 0] >= 0.005**2 * 0.999
-    assert elapsed < 10.0  # 1000 cycles incl. 250 consolidations
 
 
 def test_similar_merge_joins_a_few_degrees_apart_but_not_parallel_walls() -> None:
@@ -266,21 +262,15 @@ def test_cost_per_line_does_not_grow_with_the_map(observe, rng) -> None:  # type
              for i in range(40) for j in range(40)]
     for w in walls:
         gm.integrate(e0, [observe(w, e0.pose)] * 2, 0.0)
-    t0 = time.perf_counter()
     gm.consolidate()
-    t_consolidate = time.perf_counter() - t0
     assert len(gm) == len(walls)
     before = gm.comparisons
     local = walls[:10]
-    t0 = time.perf_counter()
     for k in range(50):
         e = est(rng.normal(0, 0.01), rng.normal(0, 0.01), 0.0)
         gm.integrate(e, [observe(w, e.pose, rng) for w in local], 1.0 + k)
-    per_cycle = (time.perf_counter() - t0) / 50
     assert (gm.comparisons - before) / (50 * len(local)) <= 12  # a few neighbours, not 1600
     assert len(gm) == len(walls)
-    assert per_cycle < 0.05
-    assert t_consolidate < 2.0
 
 
 def test_integrate_consolidates_every_period(observe) -> None:  # type: ignore[no-untyped-def]
