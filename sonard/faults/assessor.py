@@ -315,6 +315,7 @@ class FaultAssessor:
             int(i) for i in np.flatnonzero(self._odd.sum(axis=0) >= SQUINT_CYCLES)
             if not self.tracker.declared[i] and int(i) not in board
             and self.tracker.cov_run[i] == 0  # a covered sensor rings: not a turned cone
+            and not ev.direct_d[i] < self.fcfg.covered_max_m  # … nor when only it rings
             and k - self._searched[i] >= SQUINT_CYCLES and self._heard_lately(int(i))
         ]
         if not cand:
