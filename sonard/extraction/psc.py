@@ -287,9 +287,13 @@ def _run_kernel(
     pts_all = np.empty((e_count, n_points, 2), dtype=np.float64)
     rho_all, theta_all = np.empty(n_all), np.empty(n_all)
     sin_all, cos_all = np.empty(n_all), np.empty(n_all)
+    # the kernel takes C-contiguous int64 / float64 arrays (no copy when they are already)
+    e_path, e_tx, e_rx = (np.ascontiguousarray(a, dtype=np.int64)
+                          for a in (echoes.path, echoes.tx, echoes.rx))
+    e_path_m, e_range, origin = (np.ascontiguousarray(a, dtype=np.float64)
+                                 for a in (echoes.path_m, echoes.range_m, echoes.origin))
     _pscc.arcs(
-        echoes.path, np.ascontiguousarray(echoes.path_m), np.ascontiguousarray(echoes.range_m),
-        np.ascontiguousarray(echoes.origin), tab.cos_psi, tab.sin_psi, tab.direction, tab.beta,
+        e_path, e_path_m, e_range, origin, tab.cos_psi, tab.sin_psi, tab.direction, tab.beta,
         n_points, pts_all, rho_all, theta_all, sin_all, cos_all,
     )
     target, taps = _spread_table(rows, cols, cfg.fir_size, cfg.fir_cutoff)
@@ -306,7 +310,6 @@ def _run_kernel(
     refine_on = cfg.refine_rounds > 0 and cfg.max_residual_m > 0.0
     centre = cfg.covariance == "centre"
     foci = (pos[echoes.tx], pos[echoes.rx])
-    origin = np.ascontiguousarray(echoes.origin, dtype=np.float64)
     pt_lab: IntArray | None = None  # each point's component (for refinement and ``keep``)
     w_all: FloatArray | None = None
     echo_of: IntArray | None = None
@@ -318,7 +321,7 @@ def _run_kernel(
             break
         found, mixed = _pscc.clusters(
             cell, raster, count, n_points, rho_all, theta_all, sin_all, cos_all, weight,
-            echoes.path, echoes.tx, echoes.rx, echoes.path_m, origin, pos, later,
+            e_path, e_tx, e_rx, e_path_m, origin, pos, later,
             cfg.min_paths, cfg.max_residual_m, refine_on,
         )
         if keep or any(f[12] is not None for f in found):
