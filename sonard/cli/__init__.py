@@ -7,21 +7,18 @@ key and exit 2.
 
 from __future__ import annotations
 
-import signal
 import sys
 
-
-def _early_stop(signum: int, frame: object) -> None:
-    raise SystemExit(0)
+from sonard import earlystop
 
 
 def _install_early_stop(argv: list[str]) -> None:
     """``sonard run``: SIGTERM / SIGINT before the daemon's loop handlers are in place (while
-    numpy, zenoh and the configuration load, or the session opens) exit 0, as a stop does."""
+    numpy, zenoh and the configuration load, or the session opens) exit 0, as a stop does
+    (sonard/earlystop.py: also when Python drops the handler's exception inside an import)."""
     command = next((a for a in argv if not a.startswith("-")), None)
     if command == "run":
-        signal.signal(signal.SIGTERM, _early_stop)
-        signal.signal(signal.SIGINT, _early_stop)
+        earlystop.install()
 
 
 _install_early_stop(sys.argv[1:])  # first of all: before the imports below take their time

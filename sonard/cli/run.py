@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from sonard import earlystop
 from sonard.config.load import load_config
 from sonard.config.model import SonardConfig
 from sonard.errors import ConfigError
@@ -59,6 +60,7 @@ def add_parser(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    earlystop.raise_if_requested()  # a stop while the command line's imports ran
     cfg = load_config(args.config)
     if args.config is not None:
         require_port(cfg, args.config)
@@ -69,5 +71,6 @@ def run(args: argparse.Namespace) -> int:
     from sonard.daemon.logs import setup_logging
     from sonard.daemon.service import run_daemon
 
+    earlystop.raise_if_requested()
     setup_logging(cfg.daemon.log_level)
     return run_daemon(cfg)

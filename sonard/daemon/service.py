@@ -35,6 +35,7 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from typing import IO, Any
 
+from sonard import earlystop
 from sonard.bus.keys import OUT_KEYS, Keys
 from sonard.bus.payloads import InputValidator, OdomMsg
 from sonard.bus.pubsub import Publishers
@@ -179,6 +180,8 @@ class Daemon:
         if self._install_signals:  # from the start: a stop during start-up still exits 0
             for sig in (signal.SIGTERM, signal.SIGINT):
                 loop.add_signal_handler(sig, st.stop_event.set)
+            if earlystop.requested():  # a stop that came before these handlers
+                st.stop_event.set()
         try:
             self._open()
         except BaseException:
