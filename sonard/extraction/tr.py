@@ -374,6 +374,7 @@ def _exact_batch(
     scale = np.maximum(hn + e2, 1e-300)
     lo = np.maximum(np.maximum(np.abs(h1), np.abs(h2) - delta), 1e-15 * scale)
     mu = lo.copy()
+    hi = np.maximum(hn, lo)
     h1s, h2s = h1 * h1, h2 * h2
     for _ in range(8):
         s1 = h1s / (mu * mu)
@@ -383,7 +384,7 @@ def _exact_batch(
         psi = 1.0 / nrm - 1.0
         dpsi = (s1 / mu + s2 / md) / (nrm * nrm * nrm)
         step = np.where(dpsi > 0.0, -psi / np.where(dpsi > 0.0, dpsi, 1.0), 0.0)
-        mu = np.clip(mu + step, lo, np.maximum(hn, lo))
+        mu = np.clip(mu + step, lo, hi)
     hard = (np.abs(h1) <= 1e-10 * scale) & (np.abs(h2) <= delta)
     n1 = -h1 / mu
     n2 = -h2 / (mu + delta)
@@ -523,35 +524,29 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         e0 = ub[w_start]
         return fit_windows(centres, radii, e0, ub[w_start + w_len] - e0, lo, hi, rm, cfg)
 
-    # Initial windows of n0 from every start, then growth n0 + 1 … lmax from the valid ones;
-    # growth stops at the first invalid window (the last valid one is adopted).
+    # Initial windows of n0 from every start, then growth n0 + 1 … lmax; growth stops at the
+    # first invalid window (the last valid one is adopted). All lengths of every start are
+    # fitted in one batch (a window's fit does not depend on the others; the few growth
+    # windows of invalid starts cost less than a second batch).
     s1 = starts[lmax >= l0]
-    f1 = fit(s1, l0[s1])
-    ok1 = s1[f1.valid]
-    row1 = np.full(nu, -1, dtype=np.int64)
-    row1[ok1] = np.flatnonzero(f1.valid)
+    cnt = lmax[s1] - l0[s1] + 1
+    row0 = np.full(nu, -1, dtype=np.int64)
     grow = np.zeros(nu, dtype=np.int64)
-    grow[ok1] = l0[ok1]
-    counts = lmax[ok1] - l0[ok1]
-    first2 = np.full(nu, -1, dtype=np.int64)
-    more = counts > 0
-    g_start, g_count = ok1[more], counts[more]
-    f2: WindowFits | None = None
-    if g_start.size:
-        w_start = np.repeat(g_start, g_count)
-        first = np.cumsum(g_count) - g_count
-        w_len = l0[w_start] + 1 + (np.arange(w_start.size) - np.repeat(first, g_count))
-        f2 = fit(w_start, w_len)
+    fa: WindowFits | None = None
+    if s1.size:
+        w_start = np.repeat(s1, cnt)
+        first = np.cumsum(cnt) - cnt
+        w_len = l0[w_start] + (np.arange(w_start.size) - np.repeat(first, cnt))
+        fa = fit(w_start, w_len)
         big = np.iinfo(np.int64).max
-        first_bad = np.minimum.reduceat(np.where(f2.valid, big, w_len), first)
-        grow[g_start] = np.where(first_bad == big, lmax[g_start], first_bad - 1)
-        first2[g_start] = first
+        first_bad = np.minimum.reduceat(np.where(fa.valid, big, w_len), first)
+        ok1 = fa.valid[first]
+        grow[s1[ok1]] = np.where(first_bad[ok1] == big, lmax[s1[ok1]], first_bad[ok1] - 1)
+        row0[s1] = first
 
     def chosen(s: int, ln: int) -> tuple[WindowFits, int]:
-        if ln == int(l0[s]):
-            return f1, int(row1[s])
-        assert f2 is not None
-        return f2, int(first2[s]) + (ln - int(l0[s]) - 1)
+        assert fa is not None
+        return fa, int(row0[s]) + (ln - int(l0[s]))
 
     def scan(lo: int, hi: int) -> list[tuple[int, int]]:
         """4.3.2: search valid elements in the list positions [lo, hi) (hi ≤ lo + n)."""
