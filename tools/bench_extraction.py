@@ -30,6 +30,13 @@ Prints a table per location, then one line of JSON:
 
     python tools/bench_extraction.py [--config C] [--scenario office] [--seeds N]
                                      [--first-seed S] [--no-noise] [--quiet]
+                                     [--heading-offset DEG]
+
+``--heading-offset DEG`` turns the robot at every location by DEG (the positions stay). The
+scenarios' locations face the walls square, so every wall normal lies on a sensor axis (ring:
+a multiple of 15°) and the set of paths that hear a wall is symmetric about its normal; an
+offset that is not a multiple of the sensor spacing checks the figures away from that special
+case (docs/extraction-tr.md section 10).
 
 ``--seeds N`` runs the noise seeds S … S + N − 1 (S = ``--first-seed``, default the
 configuration's ``[sim] seed``, 1).
@@ -48,7 +55,7 @@ import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
+from dataclasses import dataclass, field, replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -212,9 +219,18 @@ def evaluate(
     noise: bool = True,
     reps: int = 5,
     out: Callable[[str], None] | None = print,
+    heading_offset_deg: float = 0.0,
 ) -> dict[str, object]:
-    """Run the bench; ``out`` receives the table rows (None: silent). Returns the summary."""
+    """Run the bench; ``out`` receives the table rows (None: silent). Returns the summary.
+    ``heading_offset_deg`` turns the robot at every location (positions unchanged)."""
+    from sonard.sim.scenarios import load_scenario
     from sonard.sim.simulator import Simulator  # the simulation side of the project
+
+    scene = load_scenario(scenario)
+    if heading_offset_deg:
+        turn = math.radians(heading_offset_deg)
+        scene = replace(scene, locations=tuple(
+            Pose2(p.x, p.y, p.theta + turn) for p in scene.locations))
 
     per_seed: dict[int, dict[str, Tally]] = {}
     cycle_ms: list[float] = []
@@ -226,7 +242,7 @@ def evaluate(
     for seed in seeds:
         tallies = per_seed.setdefault(seed, {m: Tally() for m in METHODS})
         sim = Simulator(
-            cfg, scenario, noise=noise, seed=seed, path="locations", cycles_per_location=1
+            cfg, scene, noise=noise, seed=seed, path="locations", cycles_per_location=1
         )
         env = sim.scenario.environment
         n_loc = len(sim.scenario.locations) or 1
@@ -294,6 +310,7 @@ def evaluate(
         summary[m] = row
     summary["ms_per_cycle"] = ms_cycle
     summary["scenario"] = scenario
+    summary["heading_offset_deg"] = heading_offset_deg
     summary["seeds"] = list(seeds)
     summary["per_seed"] = seed_rows
     summary["goals_met"] = all(met.values())
@@ -332,6 +349,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--body", choices=("ring", "wheelchair", "both"), default="ring",
                     help="ring: --config (xr4000); wheelchair: config/wheelchair.toml")
     ap.add_argument("--quiet", action="store_true", help="no per-location table")
+    ap.add_argument("--heading-offset", type=float, default=0.0,
+                    help="turn the robot at every location by this many degrees")
     args = ap.parse_args(argv)
     bodies = ("ring", "wheelchair") if args.body == "both" else (args.body,)
     levels = ("default", "harsh") if args.noise == "both" else (args.noise,)
@@ -349,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"# body {body}, scenario {scenario}, noise {level}")
             summary = evaluate(
                 cfg, scenario, seeds, noise=not args.no_noise, reps=args.reps,
-                out=None if args.quiet else print,
+                out=None if args.quiet else print, heading_offset_deg=args.heading_offset,
             )
             summary["body"] = body
             summary["noise"] = level
