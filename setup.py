@@ -1,5 +1,5 @@
 """The wheel carries the configuration files and scenarios under ``sonard/data/``, and the
-compiled PSC kernel.
+compiled PSC and echo geometry kernels.
 
 They live in ``config/`` of the source tree (where the docs, tests and ``make run`` use them);
 package data cannot reach outside the package, so ``build_py`` copies them in. An editable
@@ -9,6 +9,9 @@ install reads them from ``config/`` directly.
 labelling and cluster statistics in C, the numpy code's operations in the same order (no
 fused multiply-add: ``-ffp-contract=off``), bit-identical lines; it needs only Python's
 headers. It is optional: without a compiler the build goes on and PSC runs in numpy.
+``sonard.sim._acousticsc`` (``sonard/sim/_acousticsc.c``, issues 11/13) is the simulator's echo
+geometry (the fault assessment's simulation model) the same way: the numpy code of
+``sonard.sim.acoustics`` operation for operation, bit-identical echoes, optional.
 """
 
 from __future__ import annotations
@@ -28,6 +31,13 @@ PSC_KERNEL = Extension(
     libraries=["m"],
     optional=True,
 )
+ACOUSTICS_KERNEL = Extension(  # sonard/sim/_acousticsc.c: the echo geometry, bit-identical
+    "sonard.sim._acousticsc",
+    ["sonard/sim/_acousticsc.c"],
+    extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
+    libraries=["m"],
+    optional=True,
+)
 
 
 class BuildPy(build_py):  # type: ignore[misc]
@@ -42,4 +52,4 @@ class BuildPy(build_py):  # type: ignore[misc]
                 shutil.copy2(src, dest / src.name)
 
 
-setup(cmdclass={"build_py": BuildPy}, ext_modules=[PSC_KERNEL])
+setup(cmdclass={"build_py": BuildPy}, ext_modules=[PSC_KERNEL, ACOUSTICS_KERNEL])

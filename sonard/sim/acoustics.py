@@ -36,6 +36,11 @@ from sonard.geometry.ring import EchoPaths, SensorRing
 from sonard.geometry.sound import cross_circle_radius
 from sonard.sim.environment import Environment
 
+try:  # the compiled geometry (sonard/sim/_acousticsc.c, built by setup.py; optional)
+    from sonard.sim import _acousticsc
+except ImportError:  # pragma: no cover - no compiler at install time: the numpy code runs
+    _acousticsc = None  # type: ignore[assignment]
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
@@ -173,6 +178,9 @@ def _simulate(
 ) -> PathEchoes:
     poses = sensor_poses(ring, pose)
     rad = radiation or Radiation.for_cone(0.5 * ring.cone, edge_db)
+    if _acousticsc is not None:
+        return _simulate_compiled(ring, env, poses, paths, rad, pulse_us, attenuation,
+                                  max_echoes)
     pp = poses[paths.tx]  # (P, 3)
     c, s = np.cos(pp[:, 2]), np.sin(pp[:, 2])
     mpos = ring.positions
@@ -294,6 +302,69 @@ def _simulate(
         )
     allc = np.concatenate(cand_len, axis=1)
     return _merge(allc, pulse_us * 1e-6 * ring.speed_of_sound, max_echoes, nseg)
+
+
+def _mount_tables(ring: SensorRing) -> tuple[FloatArray, FloatArray]:
+    """``ring.positions`` and ``ring.headings`` (built from the mounts on every access),
+    kept for the last ring seen (the same object with the same mounts)."""
+    hit = _MOUNTS.get(id(ring))
+    if hit is not None and hit[0] is ring and hit[1] is ring.mounts:
+        return hit[2], hit[3]
+    pos = np.ascontiguousarray(ring.positions, dtype=np.float64)
+    head = np.ascontiguousarray(ring.headings, dtype=np.float64)
+    if len(_MOUNTS) >= 8:
+        _MOUNTS.clear()
+    _MOUNTS[id(ring)] = (ring, ring.mounts, pos, head)
+    return pos, head
+
+
+_MOUNTS: dict[int, tuple[SensorRing, tuple[object, ...], FloatArray, FloatArray]] = {}
+
+
+def _simulate_compiled(
+    ring: SensorRing,
+    env: Environment,
+    poses: FloatArray,
+    paths: EchoPaths | _PathSubset,
+    rad: Radiation,
+    pulse_us: float,
+    attenuation: bool,
+    max_echoes: int,
+) -> PathEchoes:
+    """The numpy code of :func:`_simulate` in the compiled kernel (``_acousticsc.c``): the
+    same operations in the same order, every (path, feature) in one pass, bit-identical
+    echoes. The signed distances to the planes stay numpy's (a matrix product: BLAS's
+    rounding)."""
+    npath, nseg, nc = paths.count, env.segment_count, env.corner_count
+    f64, c = np.float64, np.ascontiguousarray
+    pos, head = _mount_tables(ring)
+    tx, rx = c(paths.tx, np.int64), c(paths.rx, np.int64)
+    tpos, rpos = np.empty((npath, 2)), np.empty((npath, 2))
+    th, rh = np.empty(npath), np.empty(npath)
+    direct = np.empty(npath, dtype=np.bool_)
+    _acousticsc.world(npath, poses.shape[0], pos.shape[0], c(poses, f64), pos, head, tx, rx,
+                      tpos, rpos, th, rh, direct)
+    p1 = c(env.p1, f64)
+    d = env.p2 - p1
+    seglen = np.hypot(d[:, 0], d[:, 1])
+    nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / seglen[:, None]
+    off = np.einsum("ij,ij->i", nrm, p1)
+    dt = tpos @ nrm.T - off
+    dr = rpos @ nrm.T - off
+    vis = c(env.sonar_visible, np.bool_)
+    occ = np.flatnonzero(vis)
+    length = np.empty((npath, max_echoes))
+    feature = np.empty((npath, max_echoes), dtype=np.int64)
+    _acousticsc.simulate(
+        npath, nseg, nc, occ.shape[0], tpos, rpos, th, rh, direct, p1, c(d, f64),
+        c(seglen, f64), c(nrm, f64), c(dt, f64), c(dr, f64), c(env.reflectivity, f64), vis,
+        c(env.corners, f64), c(env.corner_bisector, f64), c(env.corner_half_opening, f64),
+        c(env.corner_segments, np.int64), c(env.corner_reflectivity, f64), c(occ, np.int64),
+        c(p1[occ], f64), c(env.p2[occ], f64), length, feature, 0.5 * ring.cone,
+        2.0 * ring.range_max, ring.range_min, attenuation, rad.ka,
+        pulse_us * 1e-6 * ring.speed_of_sound, max_echoes,
+    )
+    return PathEchoes(length, feature, nseg)
 
 
 def _merge(cand: FloatArray, merge_m: float, k: int, nseg: int) -> PathEchoes:

@@ -1,0 +1,434 @@
+/* The compiled specular echo geometry (issue 11/13; sonard/sim/acoustics.py).
+ *
+ * The same arithmetic as the numpy code of sonard.sim.acoustics._simulate, operation for
+ * operation, so the echoes are bit-identical (tests/sim/test_acoustics_kernel.py): for every
+ * echo path and every plane the specular point by the mirror construction, its tests (same
+ * side, on the segment, both cones, dead time, range limit with the piston radiation
+ * characteristic of eq. 2.3, occlusion of both legs); for every corner the retro-reflection
+ * tests; then the ascending merge of echoes within one pulse length (_merge). The numpy code
+ * filters (path, feature) combinations test after test; here each combination runs the same
+ * tests in one pass, which changes no value (every test is a pure filter).
+ *
+ * The signed distances of the sensors to the planes (a matrix product in numpy, BLAS's
+ * rounding) arrive computed by numpy. J1 is the Cephes rational approximation that
+ * scipy.special.j1 evaluates (same coefficients, same Horner order); sin, cos, atan2, hypot
+ * and fmod are the C library's, which numpy uses for float64 on x86-64 without AVX-512.
+ *
+ * No numpy C API: arrays arrive through the buffer protocol (C-contiguous, item sizes
+ * checked), so the build needs only Python's headers. Compiled with -ffp-contract=off: no
+ * fused multiply-add, every product is rounded as numpy rounds it.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define LEG_EPS_M 1e-3
+#define OPENING_EPS_RAD 1e-9
+#define PI 3.141592653589793
+#define TWO_PI (2.0 * PI)
+
+typedef struct {
+    Py_buffer view;
+    int held;
+} Buf;
+
+static void release(Buf *b, int n) {
+    for (int i = 0; i < n; i++) {
+        if (b[i].held) {
+            PyBuffer_Release(&b[i].view);
+            b[i].held = 0;
+        }
+    }
+}
+
+/* Acquire obj's C-contiguous buffer with `count` elements of `item` bytes (count < 0: any). */
+static int get(PyObject *obj, Buf *b, Py_ssize_t item, Py_ssize_t count, int writable,
+               const char *name) {
+    b->held = 0;
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, &b->view, flags) < 0) return -1;
+    b->held = 1;
+    if (b->view.itemsize != item) {
+        PyErr_Format(PyExc_TypeError, "%s: item size %zd, expected %zd", name,
+                     b->view.itemsize, item);
+        return -1;
+    }
+    if (count >= 0 && b->view.len != count * item) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd elements, expected %zd", name,
+                     b->view.len / item, count);
+        return -1;
+    }
+    return 0;
+}
+
+/* (a + pi) % (2 pi) - pi with numpy's float remainder (npy_divmod: fmod, then the sign of
+ * the divisor). */
+static double wrap(double a) {
+    double m = fmod(a + PI, TWO_PI);
+    if (m != 0.0) {
+        if ((TWO_PI < 0.0) != (m < 0.0)) m += TWO_PI;
+    } else {
+        m = 0.0;
+    }
+    return m - PI;
+}
+
+/* scipy.special.j1 (Cephes j1.c): the rational approximation below 5, the asymptotic form
+ * above. */
+static const double RP[4] = {-8.99971225705559398224E8, 4.52228297998194034323E11,
+                             -7.27494245221818276015E13, 3.68295732863852883286E15};
+static const double RQ[8] = {6.20836478118054335476E2, 2.56987256757748830383E5,
+                             8.35146791431949253037E7, 2.21511595479792499675E10,
+                             4.74914122079991414898E12, 7.84369607876235854894E14,
+                             8.95222336184627338078E16, 5.32278620332680085395E18};
+static const double PP[7] = {7.62125616208173112003E-4, 7.31397056940917570436E-2,
+                             1.12719608129684925192E0, 5.11207951146807644818E0,
+                             8.42404590141772420927E0, 5.21451598682361504063E0,
+                             1.00000000000000000254E0};
+static const double PQ[7] = {5.71323128072548699714E-4, 6.88455908754495404082E-2,
+                             1.10514232634061696926E0, 5.07386386128601488557E0,
+                             8.39985554327604159757E0, 5.20982848682361821619E0,
+                             9.99999999999999997461E-1};
+static const double QP[8] = {5.10862594750176621635E-2, 4.98213872951233449420E0,
+                             7.58238284132545283818E1, 3.66779609360150777800E2,
+                             7.10856304998926107277E2, 5.97489612400613639965E2,
+                             2.11688757100572135698E2, 2.52070205858023719784E1};
+static const double QQ[7] = {7.42373277035675149943E1, 1.05644886038262816351E3,
+                             4.98641058337653607651E3, 9.56231892404756170795E3,
+                             7.99704160447350683650E3, 2.82619278517639096600E3,
+                             3.36093607810698293419E2};
+
+/* sum c[i] z^(n-1-i), leading coefficient c[0] */
+static double horner(double z, const double *c, int n) {
+    double acc = c[0];
+    for (int i = 1; i < n; i++) acc = acc * z + c[i];
+    return acc;
+}
+
+/* the same with an implicit leading coefficient 1 */
+static double horner1(double z, const double *c, int n) {
+    double acc = z + c[0];
+    for (int i = 1; i < n; i++) acc = acc * z + c[i];
+    return acc;
+}
+
+static double bessel_j1(double x) {
+    double w = x < 0.0 ? -x : x;
+    if (w <= 5.0) {
+        double z = x * x;
+        w = horner(z, RP, 4) / horner1(z, RQ, 8);
+        return w * x * (z - 1.46819706421238932572E1) * (z - 4.92184563216946036703E1);
+    }
+    w = 5.0 / x;
+    double z = w * w;
+    double p = horner(z, PP, 7) / horner(z, PQ, 7);
+    double q = horner(z, QP, 8) / horner1(z, QQ, 7);
+    double xn = x - 2.35619449019234492885;
+    p = p * cos(xn) - w * q * sin(xn);
+    return p * 7.9788456080286535587989E-1 / sqrt(x);
+}
+
+/* Radiation.gain: P(theta) = |2 J1(x) / x|, x = ka sin(min(|theta|, pi/2)) (eq. 2.3) */
+static double gain(double ka, double off_axis) {
+    double a = fabs(off_axis);
+    double x = ka * sin(a < PI / 2 ? a : PI / 2);
+    if (!(fabs(x) > 1e-12)) return 1.0;
+    return fabs(2.0 * bessel_j1(x) / x);
+}
+
+typedef struct {
+    const double *q1, *q2; /* (O, 2) sonar-visible segments */
+    const int64_t *idx;    /* (O,) their indices in the environment */
+    Py_ssize_t n;
+} Occluders;
+
+/* _blocked: whether leg a -> b (stopping LEG_EPS_M short of b) crosses a segment other than
+ * ex0, ex1. */
+static int blocked(const Occluders *o, double ax, double ay, double bx, double by,
+                   int64_t ex0, int64_t ex1) {
+    double rx = bx - ax, ry = by - ay;
+    double ln = hypot(rx, ry);
+    double scale = ln > LEG_EPS_M ? (ln - LEG_EPS_M) / (ln > 1e-300 ? ln : 1e-300) : 0.0;
+    rx = rx * scale;
+    ry = ry * scale;
+    for (Py_ssize_t j = 0; j < o->n; j++) {
+        if (o->idx[j] == ex0 || o->idx[j] == ex1) continue;
+        double q1x = o->q1[2 * j], q1y = o->q1[2 * j + 1];
+        double svx = o->q2[2 * j] - q1x, svy = o->q2[2 * j + 1] - q1y;
+        double den = rx * svy - ry * svx;
+        if (!(fabs(den) > 1e-15)) continue;
+        double wx = q1x - ax, wy = q1y - ay;
+        double t = (wx * svy - wy * svx) / den;
+        double uu = (wx * ry - wy * rx) / den;
+        if (t > 0.0 && t < 1.0 && uu >= 0.0 && uu <= 1.0) return 1;
+    }
+    return 0;
+}
+
+/* An exact pre-test before the costly angles: whether direction (vx, vy) is certainly more
+ * than the test's angle plus 1e-6 rad away from the unit direction (c, s), cmin the cosine of
+ * that angle. The cosine from the dot product errs by a few ulps, the 1e-9 margin covers it
+ * many times over, and atan2's angle errs by far less than 1e-6: a direction rejected here
+ * fails the exact test (|wrap(atan2 - heading)| <= limit) too, so no result changes. */
+static int surely_outside(double vx, double vy, double c, double s, double cmin) {
+    double n = sqrt(vx * vx + vy * vy);
+    return vx * c + vy * s < (cmin - 1e-9) * n;
+}
+
+/* cos(limit + 1e-6), or -2 (never outside) when that reaches pi */
+static double pre_cos(double limit) {
+    double a = limit + 1e-6;
+    return a < PI ? cos(a) : -2.0;
+}
+
+typedef struct {
+    double len;
+    int64_t col;
+} Cand;
+
+enum {
+    A_TPOS, A_RPOS, A_TH, A_RH, A_DIRECT,
+    A_P1, A_D, A_SEGLEN, A_NRM, A_DT, A_DR, A_REFL, A_VIS,
+    A_CP, A_BIS, A_HO, A_CSEG, A_CREFL,
+    A_OCC, A_Q1, A_Q2,
+    A_LEN_OUT, A_FEAT_OUT,
+    N_ARR
+};
+
+static PyObject *simulate(PyObject *self, PyObject *args) {
+    PyObject *o[N_ARR];
+    Py_ssize_t np_, ns, nc, no, k;
+    double half, lmax0, range_min, ka, merge_m;
+    int attenuation;
+    if (!PyArg_ParseTuple(args, "nnnnOOOOOOOOOOOOOOOOOOOOOOOdddpddn", &np_, &ns, &nc, &no,
+                          &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8],
+                          &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15], &o[16],
+                          &o[17], &o[18], &o[19], &o[20], &o[21], &o[22], &half, &lmax0,
+                          &range_min, &attenuation, &ka, &merge_m, &k))
+        return NULL;
+    if (np_ < 0 || ns < 0 || nc < 0 || no < 0 || k < 1) {
+        PyErr_SetString(PyExc_ValueError, "negative sizes or k < 1");
+        return NULL;
+    }
+    static const char *names[N_ARR] = {
+        "tpos", "rpos", "th", "rh", "direct", "p1", "d", "seglen", "nrm", "dt", "dr", "refl",
+        "visible", "corners", "bisector", "half_opening", "corner_segments",
+        "corner_reflectivity", "occ", "q1", "q2", "length_out", "feature_out"};
+    const Py_ssize_t item[N_ARR] = {8, 8, 8, 8, 1, 8, 8, 8, 8, 8, 8, 8, 1,
+                                    8, 8, 8, 8, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t count[N_ARR] = {
+        2 * np_, 2 * np_, np_, np_, np_, 2 * ns, 2 * ns, ns, 2 * ns, np_ * ns, np_ * ns, ns, ns,
+        2 * nc, nc, nc, 2 * nc, nc, no, 2 * no, 2 * no, np_ * k, np_ * k};
+    Buf b[N_ARR];
+    memset(b, 0, sizeof(b));
+    for (int i = 0; i < N_ARR; i++) {
+        if (get(o[i], &b[i], item[i], count[i], i >= A_LEN_OUT, names[i]) < 0) {
+            release(b, N_ARR);
+            return NULL;
+        }
+    }
+#define D(i) ((const double *)b[i].view.buf)
+    const double *tpos = D(A_TPOS), *rpos = D(A_RPOS), *th = D(A_TH), *rh = D(A_RH);
+    const uint8_t *direct = (const uint8_t *)b[A_DIRECT].view.buf;
+    const double *p1 = D(A_P1), *dd = D(A_D), *seglen = D(A_SEGLEN), *nrm = D(A_NRM);
+    const double *dtm = D(A_DT), *drm = D(A_DR), *refl = D(A_REFL);
+    const uint8_t *vis = (const uint8_t *)b[A_VIS].view.buf;
+    const double *cp = D(A_CP), *bis = D(A_BIS), *ho = D(A_HO), *crefl = D(A_CREFL);
+    const int64_t *cseg = (const int64_t *)b[A_CSEG].view.buf;
+    Occluders occ = {D(A_Q1), D(A_Q2), (const int64_t *)b[A_OCC].view.buf, no};
+    double *len_out = (double *)b[A_LEN_OUT].view.buf;
+    int64_t *feat_out = (int64_t *)b[A_FEAT_OUT].view.buf;
+#undef D
+    Cand *cand = (Cand *)malloc(sizeof(Cand) * (size_t)(ns + nc + 1));
+    double *bdir = (double *)malloc(sizeof(double) * (size_t)(3 * nc + 1));
+    if (!cand || !bdir) {
+        free(cand);
+        free(bdir);
+        release(b, N_ARR);
+        return PyErr_NoMemory();
+    }
+    const double cone = half + 1e-12;
+    const double dead = 2.0 * range_min;
+    const double cone_cos = pre_cos(cone);
+    for (Py_ssize_t c = 0; c < nc; c++) { /* bisector directions, opening pre-test cosines */
+        bdir[3 * c] = cos(bis[c]);
+        bdir[3 * c + 1] = sin(bis[c]);
+        bdir[3 * c + 2] = pre_cos(ho[c] - OPENING_EPS_RAD);
+    }
+
+    for (Py_ssize_t p = 0; p < np_; p++) {
+        const double tx = tpos[2 * p], ty = tpos[2 * p + 1];
+        const double rx = rpos[2 * p], ry = rpos[2 * p + 1];
+        const int dir = direct[p] != 0;
+        const double tc = cos(th[p]), ts = sin(th[p]), rc = cos(rh[p]), rs = sin(rh[p]);
+        Py_ssize_t m = 0;
+        /* planes */
+        for (Py_ssize_t s = 0; s < ns; s++) {
+            double dt = dtm[p * ns + s], dr = drm[p * ns + s];
+            if (!(dt * dr > 0.0) || !vis[s]) continue;
+            double reach = lmax0 * refl[s];
+            if (!(fabs(dt + dr) <= reach)) continue;
+            double u = dt / (dt + dr);
+            double nx = nrm[2 * s], ny = nrm[2 * s + 1];
+            double mx = rx - 2.0 * dr * nx, my = ry - 2.0 * dr * ny;
+            double qx = tx + u * (mx - tx), qy = ty + u * (my - ty);
+            double ddx = dd[2 * s], ddy = dd[2 * s + 1];
+            double w = ((qx - p1[2 * s]) * ddx + (qy - p1[2 * s + 1]) * ddy) /
+                       (seglen[s] * seglen[s]);
+            if (!(w >= 0.0 && w <= 1.0)) continue;
+            if (surely_outside(qx - tx, qy - ty, tc, ts, cone_cos) ||
+                surely_outside(qx - rx, qy - ry, rc, rs, cone_cos))
+                continue;
+            double length = hypot(mx - tx, my - ty);
+            double at = wrap(atan2(qy - ty, qx - tx) - th[p]);
+            double ar = wrap(atan2(qy - ry, qx - rx) - rh[p]);
+            if (!(fabs(at) <= cone && fabs(ar) <= cone)) continue;
+            if (dir && length < dead) continue;
+            double lim = reach;
+            if (attenuation) lim = lim * gain(ka, at) * gain(ka, ar);
+            if (!(length <= lim)) continue;
+            if (blocked(&occ, tx, ty, qx, qy, s, s) || blocked(&occ, rx, ry, qx, qy, s, s))
+                continue;
+            cand[m].len = length;
+            cand[m].col = s;
+            m++;
+        }
+        /* corners */
+        for (Py_ssize_t c = 0; c < nc; c++) {
+            double cx = cp[2 * c], cy = cp[2 * c + 1];
+            double vtx = cx - tx, vty = cy - ty, vrx = cx - rx, vry = cy - ry;
+            if (surely_outside(vtx, vty, tc, ts, cone_cos) ||
+                surely_outside(vrx, vry, rc, rs, cone_cos) ||
+                surely_outside(-vtx, -vty, bdir[3 * c], bdir[3 * c + 1], bdir[3 * c + 2]) ||
+                surely_outside(-vrx, -vry, bdir[3 * c], bdir[3 * c + 1], bdir[3 * c + 2]))
+                continue;
+            double length = hypot(vtx, vty) + hypot(vrx, vry);
+            double reach = lmax0 * crefl[c];
+            if (!(length <= reach)) continue;
+            if (dir && length < dead) continue;
+            double at = wrap(atan2(vty, vtx) - th[p]);
+            double ar = wrap(atan2(vry, vrx) - rh[p]);
+            if (!(fabs(at) <= cone && fabs(ar) <= cone)) continue;
+            double bt = wrap(atan2(-vty, -vtx) - bis[c]);
+            double br = wrap(atan2(-vry, -vrx) - bis[c]);
+            double open = ho[c] - OPENING_EPS_RAD;
+            if (!(fabs(bt) < open && fabs(br) < open)) continue;
+            double lim = reach;
+            if (attenuation) lim = lim * gain(ka, at) * gain(ka, ar);
+            if (!(length <= lim)) continue;
+            int64_t e0 = cseg[2 * c], e1 = cseg[2 * c + 1];
+            if (blocked(&occ, tx, ty, cx, cy, e0, e1) || blocked(&occ, rx, ry, cx, cy, e0, e1))
+                continue;
+            cand[m].len = length;
+            cand[m].col = ns + c;
+            m++;
+        }
+        /* _merge: ascending (stable: equal lengths keep the column order), an echo within
+         * merge_m of the previous one merges, at most k */
+        for (Py_ssize_t i = 1; i < m; i++) {
+            Cand v = cand[i];
+            Py_ssize_t j = i;
+            while (j > 0 && cand[j - 1].len > v.len) {
+                cand[j] = cand[j - 1];
+                j--;
+            }
+            cand[j] = v;
+        }
+        double *lo = len_out + p * k;
+        int64_t *fo = feat_out + p * k;
+        Py_ssize_t r = 0;
+        for (Py_ssize_t i = 0; i < m && r < k; i++) {
+            if (i > 0 && !(cand[i].len - cand[i - 1].len > merge_m)) continue;
+            lo[r] = cand[i].len;
+            fo[r] = cand[i].col;
+            r++;
+        }
+        for (; r < k; r++) {
+            lo[r] = NAN;
+            fo[r] = -1;
+        }
+    }
+    free(cand);
+    free(bdir);
+    release(b, N_ARR);
+    Py_RETURN_NONE;
+}
+
+/* The sensors' world poses of every path (acoustics._simulate's world()): the transmitter's
+ * firing pose pp, tx and rx mounted on it: x = (pp.x + c m.x) - s m.y,
+ * y = (pp.y + s m.x) + c m.y, heading m.heading + pp.theta. */
+static PyObject *world(PyObject *self, PyObject *args) {
+    PyObject *o[10];
+    Py_ssize_t np_, nposes, nmounts;
+    if (!PyArg_ParseTuple(args, "nnnOOOOOOOOOO", &np_, &nposes, &nmounts, &o[0], &o[1], &o[2],
+                          &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9]))
+        return NULL;
+    static const char *names[10] = {"poses", "positions", "headings", "tx", "rx",
+                                    "tpos_out", "rpos_out", "th_out", "rh_out", "direct_out"};
+    const Py_ssize_t item[10] = {8, 8, 8, 8, 8, 8, 8, 8, 8, 1};
+    const Py_ssize_t count[10] = {3 * nposes, 2 * nmounts, nmounts, np_, np_,
+                                  2 * np_, 2 * np_, np_, np_, np_};
+    Buf b[10];
+    memset(b, 0, sizeof(b));
+    for (int i = 0; i < 10; i++) {
+        if (get(o[i], &b[i], item[i], count[i], i >= 5, names[i]) < 0) {
+            release(b, 10);
+            return NULL;
+        }
+    }
+    const double *poses = (const double *)b[0].view.buf;
+    const double *pos = (const double *)b[1].view.buf, *head = (const double *)b[2].view.buf;
+    const int64_t *tx = (const int64_t *)b[3].view.buf, *rx = (const int64_t *)b[4].view.buf;
+    double *tpos = (double *)b[5].view.buf, *rpos = (double *)b[6].view.buf;
+    double *th = (double *)b[7].view.buf, *rh = (double *)b[8].view.buf;
+    uint8_t *direct = (uint8_t *)b[9].view.buf;
+    for (Py_ssize_t p = 0; p < np_; p++) {
+        int64_t t = tx[p], r = rx[p];
+        if (t < 0 || t >= nposes || t >= nmounts || r < 0 || r >= nmounts) {
+            release(b, 10);
+            PyErr_Format(PyExc_IndexError, "path %zd: sensor index out of range", p);
+            return NULL;
+        }
+        const double *pp = poses + 3 * t;
+        double c = cos(pp[2]), s = sin(pp[2]);
+        tpos[2 * p] = pp[0] + c * pos[2 * t] - s * pos[2 * t + 1];
+        tpos[2 * p + 1] = pp[1] + s * pos[2 * t] + c * pos[2 * t + 1];
+        rpos[2 * p] = pp[0] + c * pos[2 * r] - s * pos[2 * r + 1];
+        rpos[2 * p + 1] = pp[1] + s * pos[2 * r] + c * pos[2 * r + 1];
+        th[p] = head[t] + pp[2];
+        rh[p] = head[r] + pp[2];
+        direct[p] = t == r;
+    }
+    release(b, 10);
+    Py_RETURN_NONE;
+}
+
+static PyObject *py_j1(PyObject *self, PyObject *arg) {
+    double x = PyFloat_AsDouble(arg);
+    if (x == -1.0 && PyErr_Occurred()) return NULL;
+    return PyFloat_FromDouble(bessel_j1(x));
+}
+
+static PyObject *py_wrap(PyObject *self, PyObject *arg) {
+    double x = PyFloat_AsDouble(arg);
+    if (x == -1.0 && PyErr_Occurred()) return NULL;
+    return PyFloat_FromDouble(wrap(x));
+}
+
+static PyMethodDef methods[] = {
+    {"simulate", simulate, METH_VARARGS, "Echoes of every path (see acoustics._simulate)."},
+    {"world", world, METH_VARARGS, "Sensor world poses of every path (acoustics._simulate)."},
+    {"j1", py_j1, METH_O, "Bessel J1 as scipy.special.j1 computes it."},
+    {"wrap", py_wrap, METH_O, "(a + pi) % (2 pi) - pi as numpy computes it."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_acousticsc",
+    "The compiled echo geometry (sonard.sim.acoustics).", -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__acousticsc(void) { return PyModule_Create(&module); }

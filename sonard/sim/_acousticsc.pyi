@@ -1,0 +1,23 @@
+"""The compiled echo geometry (``_acousticsc.c``): arrays are C-contiguous numpy arrays."""
+
+import numpy as np
+from numpy.typing import NDArray
+
+_F = NDArray[np.float64]
+_I = NDArray[np.int64]
+_B = NDArray[np.bool_]
+
+def world(
+    paths: int, poses_count: int, mounts: int, poses: _F, positions: _F, headings: _F,
+    tx: _I, rx: _I, tpos_out: _F, rpos_out: _F, th_out: _F, rh_out: _F, direct_out: _B, /,
+) -> None: ...
+def simulate(
+    paths: int, segments: int, corners: int, occluders: int, tpos: _F, rpos: _F, th: _F,
+    rh: _F, direct: _B, p1: _F, d: _F, seglen: _F, nrm: _F, dt: _F, dr: _F, refl: _F,
+    visible: _B, corner_xy: _F, bisector: _F, half_opening: _F, corner_segments: _I,
+    corner_reflectivity: _F, occ: _I, q1: _F, q2: _F, length_out: _F, feature_out: _I,
+    half_cone: float, lmax0: float, range_min: float, attenuation: bool, ka: float,
+    merge_m: float, max_echoes: int, /,
+) -> None: ...
+def j1(x: float, /) -> float: ...
+def wrap(a: float, /) -> float: ...
