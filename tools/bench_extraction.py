@@ -38,6 +38,12 @@ a multiple of 15°) and the set of paths that hear a wall is symmetric about its
 offset that is not a multiple of the sensor spacing checks the figures away from that special
 case (docs/extraction-tr.md section 10).
 
+``--cycles N`` (default 1) takes N cycles at each location while the robot stands, and TR
+extracts from the echoes of all N together (``stack_echoes``: one least-squares fit of the
+readings of every cycle); PSC and the walls use the last cycle. The simulator's noise is
+independent from cycle to cycle, a real ring's at a standing pose is not (the same surface
+and the same multipath give much the same error), so N > 1 overstates what standing buys.
+
 ``--seeds N`` runs the noise seeds S … S + N − 1 (S = ``--first-seed``, default the
 configuration's ``[sim] seed``, 1).
 """
@@ -64,7 +70,7 @@ from sonard.config.load import load_config  # noqa: E402
 from sonard.config.model import SonardConfig  # noqa: E402
 from sonard.extraction import echo_set  # noqa: E402
 from sonard.extraction.psc import extract_psc  # noqa: E402
-from sonard.extraction.tr import extract_tr  # noqa: E402
+from sonard.extraction.tr import extract_tr, stack_echoes  # noqa: E402
 from sonard.extraction.types import ExtractedLine  # noqa: E402
 from sonard.geometry.lines import Line  # noqa: E402
 from sonard.geometry.pose import Pose2  # noqa: E402
@@ -220,9 +226,11 @@ def evaluate(
     reps: int = 5,
     out: Callable[[str], None] | None = print,
     heading_offset_deg: float = 0.0,
+    cycles: int = 1,
 ) -> dict[str, object]:
     """Run the bench; ``out`` receives the table rows (None: silent). Returns the summary.
-    ``heading_offset_deg`` turns the robot at every location (positions unchanged)."""
+    ``heading_offset_deg`` turns the robot at every location (positions unchanged); TR uses
+    the last ``cycles`` standing cycles at each location together."""
     from sonard.sim.scenarios import load_scenario
     from sonard.sim.simulator import Simulator  # the simulation side of the project
 
@@ -242,13 +250,14 @@ def evaluate(
     for seed in seeds:
         tallies = per_seed.setdefault(seed, {m: Tally() for m in METHODS})
         sim = Simulator(
-            cfg, scene, noise=noise, seed=seed, path="locations", cycles_per_location=1
+            cfg, scene, noise=noise, seed=seed, path="locations", cycles_per_location=cycles
         )
         env = sim.scenario.environment
         n_loc = len(sim.scenario.locations) or 1
         ring = sim.ring
         for loc in range(n_loc):
-            sc = sim.cycle(loc)
+            earlier = [sim.cycle(loc * cycles + j) for j in range(cycles - 1)]
+            sc = sim.cycle(loc * cycles + cycles - 1)
             walls = robot_walls(env.p1, env.p2, env.sonar_visible, sc.truth)
             seg_wall = {s: k for k, w in enumerate(walls) for s in w.segments}
             first = sc.echoes.feature[:, 0]
@@ -260,9 +269,13 @@ def evaluate(
             t0 = time.perf_counter()
             echoes = echo_set(sc.cycle, ring, cfg.extraction)
             build_ms = (time.perf_counter() - t0) * 1e3
+            tr_echoes = echoes
+            if earlier:  # the robot stood: the echoes of every cycle in one set
+                tr_echoes = stack_echoes(
+                    [echo_set(c.cycle, ring, cfg.extraction) for c in earlier] + [echoes])
             results = {
                 "psc": _time(extract_psc, (echoes, ring, cfg.extraction.psc), reps),
-                "tr": _time(extract_tr, (echoes, ring, cfg.extraction.tr), reps),
+                "tr": _time(extract_tr, (tr_echoes, ring, cfg.extraction.tr), reps),
             }
             cycle_ms.append(build_ms + sum(ms for _, ms in results.values()))
             for m, (lines, ms) in results.items():
@@ -311,6 +324,7 @@ def evaluate(
     summary["ms_per_cycle"] = ms_cycle
     summary["scenario"] = scenario
     summary["heading_offset_deg"] = heading_offset_deg
+    summary["cycles"] = cycles
     summary["seeds"] = list(seeds)
     summary["per_seed"] = seed_rows
     summary["goals_met"] = all(met.values())
@@ -351,6 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true", help="no per-location table")
     ap.add_argument("--heading-offset", type=float, default=0.0,
                     help="turn the robot at every location by this many degrees")
+    ap.add_argument("--cycles", type=int, default=1,
+                    help="standing cycles per location that TR uses together")
     args = ap.parse_args(argv)
     bodies = ("ring", "wheelchair") if args.body == "both" else (args.body,)
     levels = ("default", "harsh") if args.noise == "both" else (args.noise,)
@@ -369,6 +385,7 @@ def main(argv: list[str] | None = None) -> int:
             summary = evaluate(
                 cfg, scenario, seeds, noise=not args.no_noise, reps=args.reps,
                 out=None if args.quiet else print, heading_offset_deg=args.heading_offset,
+                cycles=max(args.cycles, 1),
             )
             summary["body"] = body
             summary["noise"] = level

@@ -75,6 +75,10 @@ class TRConfig(Section):
     # the one nearest the members' domains (the far-side tangent of a nearly straight row of
     # sensors can win under range noise; docs/extraction-tr.md section 6).
     valid_side: bool = True  # use the valid-side local minimum of F
+    # A found line is fitted again without the readings whose residual exceeds this many
+    # robust σ (MAD; at least range_sigma_min_m) and 2 · rmse_max_m: test (a) dilutes one
+    # far-off reading in a long window (stacked cycles; docs/extraction-tr.md section 10).
+    outlier_k: Annotated[float, Field(ge=0.0)] = 4.0  # outlier residual in robust σ; 0 = off
 
 
 class LaserLinesConfig(Section):

@@ -28,6 +28,7 @@ from sonard.extraction.echoes import EchoSet
 from sonard.extraction.endpoints import segment_endpoints
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line, wrap_angle, wrap_angles
+from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 
 FloatArray = NDArray[np.float64]
@@ -43,6 +44,7 @@ __all__ = [
     "solve_1d",
     "solve_approximate",
     "solve_exact",
+    "stack_echoes",
 ]
 
 _DOMAIN_EPS = 1e-9  # rad; a perpendicular exactly on a domain boundary counts as inside
@@ -449,6 +451,44 @@ def covariance(
 # --- the extraction procedure ---------------------------------------------------------------
 
 
+def stack_echoes(sets: list[EchoSet], frames: list[Pose2] | None = None) -> EchoSet:
+    """The echoes of several cycles as one set for TR (addition, docs/extraction-tr.md 10).
+
+    ``frames[k]`` is the robot frame of cycle k in the frame the lines are wanted in (the last
+    cycle's, from odometry; None: all the same, the robot stood). Each echo keeps its circle:
+    the (virtual) sensor's position and axis are moved into that frame, the range is unchanged,
+    so 4.30 sums over the readings of every cycle. A (virtual) sensor stays one list entry
+    (same sensor pair), so ``min_sensors`` still counts positions on the body, not readings.
+    """
+    if not sets:
+        raise ValueError("no echo set to stack")
+    if frames is not None and len(frames) != len(sets):
+        raise ValueError("one frame per echo set")
+    origins, axes = [], []
+    for k, es in enumerate(sets):
+        f = frames[k] if frames is not None else None
+        if f is None:
+            origins.append(es.origin)
+            axes.append(es.axis)
+        else:
+            origins.append(f.to_world(es.origin))
+            axes.append(wrap_angles(es.axis + f.theta))
+    cat = np.concatenate
+    return EchoSet(
+        path=cat([es.path for es in sets]),
+        tx=cat([es.tx for es in sets]),
+        rx=cat([es.rx for es in sets]),
+        rank=cat([es.rank for es in sets]),
+        path_m=cat([es.path_m for es in sets]),
+        range_m=cat([es.range_m for es in sets]),
+        origin=cat(origins).reshape(-1, 2),
+        axis=cat(axes),
+        half_width=cat([es.half_width for es in sets]),
+        half_separation=cat([es.half_separation for es in sets]),
+    )
+
+
+
 def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[ExtractedLine]:
     """Lines of one cycle by tangential regression (4.3.2 "Process of Tangential Regression").
 
@@ -581,6 +621,14 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         rows = idx[e0 : int(ub[s % nu + ln])]
         line = Line.normalized(float(fits.rho[k]), float(fits.theta[k]))
         cov = fits.cov(k, cfg.range_sigma_min_m)
+        if cfg.outlier_k > 0.0:
+            refit = _inlier_refit(
+                echoes.origin[rows], echoes.range_m[rows], float(fits.rho[k]),
+                float(fits.theta[k]), float(fits.sse[k]), cfg,
+            )
+            if refit is not None:
+                keep, line, cov = refit
+                rows = rows[keep]
         p1, p2 = segment_endpoints(line, echoes, rows)
         paths = tuple((int(echoes.tx[j]), int(echoes.rx[j])) for j in rows)
         lines.append(ExtractedLine("tr", line, cov, p1, p2, paths))
@@ -589,6 +637,50 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         drop = corner_phantoms(lines, cfg.corner_radius_m)
         lines = [ln for ln, d in zip(lines, drop, strict=True) if not d]
     return lines
+
+
+def _inlier_refit(
+    c: FloatArray, r: FloatArray, rho: float, theta: float, sse: float, cfg: TRConfig
+) -> tuple[BoolArray, Line, FloatArray] | None:
+    """The window's fit again without its outlying readings (addition, docs/extraction-tr.md
+    section 10), or None when it has none.
+
+    A reading is an outlier when its residual (4.29) exceeds both ``outlier_k`` robust σ
+    (1.4826 × the median absolute deviation, at least ``range_sigma_min_m``) and twice the
+    RMSE bound of test (a). Test (a) alone lets one reading 5–10 cm off pass in a window of
+    many readings (stacked cycles: 30–40), where it turns the line by several degrees; no
+    residual exceeds sqrt(F), so a window with sqrt(F) within the bound is not looked at.
+    The refit minimises 4.30 over the inliers by Newton steps on F'(θ) = 0 from the window's
+    θ (the local minimum on the valid side), ρ from 4.69; ``min_window`` readings must remain.
+    """
+    floor = 2.0 * cfg.rmse_max_m
+    if sse <= floor * floor:
+        return None
+    n = np.array([math.cos(theta), math.sin(theta)])
+    res = c @ n + r - rho
+    sig = max(1.4826 * float(np.median(np.abs(res - np.median(res)))), cfg.range_sigma_min_m)
+    keep = np.abs(res) <= max(cfg.outlier_k * sig, floor)
+    if bool(keep.all()) or int(keep.sum()) < max(cfg.min_window, 3):
+        return None
+    ci, ri = c[keep], r[keep]
+    sc = ci - ci.mean(axis=0)
+    a, b, d = float(sc[:, 0] @ sc[:, 0]), float(sc[:, 0] @ sc[:, 1]), float(sc[:, 1] @ sc[:, 1])
+    gx, gy = float(ri @ sc[:, 0]), float(ri @ sc[:, 1])
+    t = theta
+    for _ in range(6):  # F(θ) = nᵀSn + 2gᵀn + q (centred, section 1)
+        ct, st = math.cos(t), math.sin(t)
+        c2, s2 = ct * ct - st * st, 2.0 * st * ct
+        f1 = -(a - d) * s2 + 2.0 * b * c2 - 2.0 * gx * st + 2.0 * gy * ct
+        f2 = -2.0 * (a - d) * c2 - 4.0 * b * s2 - 2.0 * gx * ct - 2.0 * gy * st
+        if f2 <= 0.0:
+            break
+        t -= max(-0.1, min(0.1, f1 / f2))
+    vi = ci @ np.array([math.cos(t), math.sin(t)]) + ri
+    rho_i = float(vi.mean())  # 4.69
+    sse_i = float(np.sum((vi - rho_i) ** 2))
+    nn, sx, sy = float(keep.sum()), float(ci[:, 0].sum()), float(ci[:, 1].sum())
+    cov = covariance(t, sse_i, nn, sx, sy, a, b, d, cfg.range_sigma_min_m)
+    return keep, Line.normalized(rho_i, t), cov
 
 
 def _axis_key(axis: FloatArray) -> FloatArray:
@@ -628,7 +720,8 @@ def reciprocal(
     ok = np.zeros(ks.shape[0], dtype=np.bool_)
     ok[1:] |= agree
     ok[:-1] |= agree
-    # exactly two readings per virtual sensor (first echoes): a triple cannot occur
+    # two readings per virtual sensor and cycle (first echoes); with stacked cycles
+    # (stack_echoes) a reading agreeing with a neighbour in this order is confirmed
     back = np.empty_like(ok)
     back[order] = ok
     out[cross] = back
