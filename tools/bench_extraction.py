@@ -36,7 +36,7 @@ Prints a table per location, then one line of JSON:
 scenarios' locations face the walls square, so every wall normal lies on a sensor axis (ring:
 a multiple of 15°) and the set of paths that hear a wall is symmetric about its normal; an
 offset that is not a multiple of the sensor spacing checks the figures away from that special
-case (docs/extraction-tr.md section 10).
+case (docs/extraction-tr.md section 11).
 
 ``--cycles N`` (default 1) takes N cycles at each location while the robot stands, and TR
 extracts from the echoes of all N together (``stack_echoes``: one least-squares fit of the

@@ -77,7 +77,7 @@ class TRConfig(Section):
     valid_side: bool = True  # use the valid-side local minimum of F
     # A found line is fitted again without the readings whose residual exceeds this many
     # robust σ (MAD; at least range_sigma_min_m) and 2 · rmse_max_m: test (a) dilutes one
-    # far-off reading in a long window (stacked cycles; docs/extraction-tr.md section 10).
+    # far-off reading in a long window (stacked cycles; docs/extraction-tr.md section 11).
     outlier_k: Annotated[float, Field(ge=0.0)] = 4.0  # outlier residual in robust σ; 0 = off
 
 

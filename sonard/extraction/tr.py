@@ -452,7 +452,8 @@ def covariance(
 
 
 def stack_echoes(sets: list[EchoSet], frames: list[Pose2] | None = None) -> EchoSet:
-    """The echoes of several cycles as one set for TR (addition, docs/extraction-tr.md 10).
+    """The echoes of several cycles as one set for TR (addition, docs/extraction-tr.md
+    section 11).
 
     ``frames[k]`` is the robot frame of cycle k in the frame the lines are wanted in (the last
     cycle's, from odometry; None: all the same, the robot stood). Each echo keeps its circle:
@@ -643,7 +644,7 @@ def _inlier_refit(
     c: FloatArray, r: FloatArray, rho: float, theta: float, sse: float, cfg: TRConfig
 ) -> tuple[BoolArray, Line, FloatArray] | None:
     """The window's fit again without its outlying readings (addition, docs/extraction-tr.md
-    section 10), or None when it has none.
+    section 11), or None when it has none.
 
     A reading is an outlier when its residual (4.29) exceeds both ``outlier_k`` robust σ
     (1.4826 × the median absolute deviation, at least ``range_sigma_min_m``) and twice the

@@ -1,5 +1,5 @@
 """TR over several cycles (stack_echoes) and the refit without outlying readings
-(docs/extraction-tr.md section 10)."""
+(docs/extraction-tr.md section 11)."""
 
 from __future__ import annotations
 
