@@ -13,6 +13,7 @@ between consecutive samples, :func:`scan_breaks`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,16 +80,40 @@ def split_groups(
     groups: list[tuple[int, int]] = []
     start = 0
     first = split_first
+    rmse = _prefix_rmse(pts)
     while start < m - 1:
         end = m - 1
         if first and end - start >= 2:
             end = _farthest(pts, start, end)
         first = False
-        while end - start >= 2 and fit_line(pts[start : end + 1]).rmse >= rmse_max:
+        while end - start >= 2 and rmse(start, end) >= rmse_max:
             end = _farthest(pts, start, end)
         groups.append((start, end))
         start = end
     return groups
+
+
+def _prefix_rmse(pts: FloatArray) -> Callable[[int, int], float]:
+    """The RMSE (4.6, 4.12) of :func:`fit_line` of any points [i, j] (inclusive) in O(1):
+    prefix sums of x, y, x², y², xy (taken about the first point, which keeps the centred
+    sums (4.9–4.11) well conditioned), evaluated in scalars."""
+    q = pts - pts[0]
+    zero = np.zeros((1, 5))
+    c = np.concatenate([zero, np.cumsum(np.stack(
+        [q[:, 0], q[:, 1], q[:, 0] * q[:, 0], q[:, 1] * q[:, 1], q[:, 0] * q[:, 1]], axis=1),
+        axis=0)]).tolist()
+
+    def rmse(i: int, j: int) -> float:
+        a, b = c[i], c[j + 1]
+        n = j - i + 1
+        sx, sy = b[0] - a[0], b[1] - a[1]
+        sxx = b[2] - a[2] - sx * sx / n  # eq. 4.9
+        syy = b[3] - a[3] - sy * sy / n  # eq. 4.10
+        sxy = b[4] - a[4] - sx * sy / n  # eq. 4.11
+        sse = 0.5 * (sxx + syy - math.sqrt(4.0 * sxy * sxy + (syy - sxx) ** 2))
+        return math.sqrt(max(sse, 0.0) / n)
+
+    return rmse
 
 
 def _intersect(a: Line, b: Line) -> Point | None:
@@ -171,7 +196,7 @@ def extract_laser(scan: LaserScan, cfg: LaserLinesConfig) -> list[ExtractedLine]
     runs = [np.arange(a, b, dtype=np.int64) for a, b in zip([0, *cuts], [*cuts, m], strict=True)]
     if closed and not brk[m - 1] and len(runs) > 1:
         runs[0] = np.concatenate([runs.pop(), runs[0]])  # the last run continues the first
-    out: list[ExtractedLine] = []
+    pieces: list[list[tuple[Line, NDArray[np.int64]]] | ExtractedLine] = []
     for k, run in enumerate(runs):
         if run.shape[0] >= 2:
             lines = []
@@ -179,11 +204,21 @@ def extract_laser(scan: LaserScan, cfg: LaserLinesConfig) -> list[ExtractedLine]
                 idx = run[i : j + 1]
                 f = fit_line(pts[idx])
                 lines.append((Line.normalized(f.rho, f.theta), idx))
-            out += _segments(lines, pts, bearings, False, cfg)
+            pieces.append(lines)
         if closed or k < len(runs) - 1:
             bridge = _bridge(pts, bearings, int(run[-1]), int(runs[(k + 1) % len(runs)][0]), cfg)
             if bridge is not None:
-                out.append(bridge)
+                pieces.append(bridge)
+    # the covariances of all runs' lines at once, then the segments in scan order
+    kept = [g for piece in pieces if isinstance(piece, list) for g in piece
+            if g[1].shape[0] >= cfg.min_points]
+    covs = iter(_covariances(kept, pts, bearings, cfg))
+    out: list[ExtractedLine] = []
+    for piece in pieces:
+        if isinstance(piece, list):
+            out += _segments(piece, pts, bearings, False, cfg, covs)
+        else:
+            out.append(piece)
     return out
 
 
@@ -195,12 +230,25 @@ def _bridge(
     p, q = pts[a], pts[b]
     if a == b or math.hypot(float(q[0] - p[0]), float(q[1] - p[1])) < 1e-9:
         return None
-    line = Line.through((float(p[0]), float(p[1])), (float(q[0]), float(q[1])))
-    two = np.stack([p, q])
-    cov = line_covariance(line, two, bearings[[a, b]], cfg.range_sigma_m)
-    return ExtractedLine(
-        "laser", line, cov, (float(p[0]), float(p[1])), (float(q[0]), float(q[1])), (), True
-    )
+    px, py, qx, qy = float(p[0]), float(p[1]), float(q[0]), float(q[1])
+    line = Line.through((px, py), (qx, qy))
+    cov = _two_point_covariance(line, px, py, qx, qy, float(bearings[a]), float(bearings[b]),
+                                cfg.range_sigma_m)
+    return ExtractedLine("laser", line, cov, (px, py), (qx, qy), (), True)
+
+
+def _two_point_covariance(line: Line, px: float, py: float, qx: float, qy: float,
+                          bp: float, bq: float, sigma_r: float) -> FloatArray:
+    """:func:`line_covariance` of the line through two points, in scalars."""
+    c, s = math.cos(line.theta), math.sin(line.theta)
+    sigma2 = 0.5 * ((sigma_r * math.cos(bp - line.theta)) ** 2
+                    + (sigma_r * math.cos(bq - line.theta)) ** 2)
+    sigma2 = max(sigma2, (0.1 * sigma_r) ** 2)
+    tp, tq = -px * s + py * c, -qx * s + qy * c
+    tm = 0.5 * (tp + tq)
+    stt = max((tp - tm) ** 2 + (tq - tm) ** 2, 1e-12)
+    var_t = sigma2 / stt
+    return np.array([[sigma2 / 2 + tm * tm * var_t, tm * var_t], [tm * var_t, var_t]])
 
 
 def scan_breaks(
@@ -255,25 +303,58 @@ def _segments(
     bearings: FloatArray,
     closed: bool,
     cfg: LaserLinesConfig,
+    covs: Iterator[FloatArray] | None = None,
 ) -> list[ExtractedLine]:
     """End points at the intersections of consecutive lines, falling back on the projected
-    end samples where consecutive lines are nearly parallel or meet far from the samples."""
+    end samples where consecutive lines are nearly parallel or meet far from the samples.
+    ``covs``: the covariances of the lines with at least ``min_points`` points, in order
+    (:func:`_covariances`; computed here when not given)."""
     n = len(lines)
     out: list[ExtractedLine] = []
     transitions = [math.radians(a) for a in cfg.transitions_deg]
     tol = math.radians(cfg.transition_tol_deg)
-    for k, (line, idx) in enumerate(lines):
+    keep = [k for k, (_, idx) in enumerate(lines) if idx.shape[0] >= cfg.min_points]
+    if covs is None:
+        covs = iter(_covariances([lines[k] for k in keep], pts, bearings, cfg))
+    for k in keep:
+        cov = next(covs)
+        line, idx = lines[k]
         first, last = pts[idx[0]], pts[idx[-1]]
         p1 = _end(line, lines[k - 1][0] if closed or k > 0 else None, first)
         p2 = _end(line, lines[(k + 1) % n][0] if closed or k < n - 1 else None, last)
         pseudo = line.rho < cfg.pseudo_rho_m or _bridges(
-            bearings[idx[0]], bearings[idx[-1]], transitions, tol
+            float(bearings[idx[0]]), float(bearings[idx[-1]]), transitions, tol
         )
-        if idx.shape[0] < cfg.min_points:
-            continue
-        cov = line_covariance(line, pts[idx], bearings[idx], cfg.range_sigma_m)
-        cov = cov + model_error(line, pts[idx], cfg.line_sigma_m, cfg.line_sigma_theta_rad)
         out.append(ExtractedLine("laser", line, cov, p1, p2, (), pseudo))
+    return out
+
+
+def _covariances(lines: list[tuple[Line, NDArray[np.int64]]], pts: FloatArray,
+                 bearings: FloatArray, cfg: LaserLinesConfig) -> FloatArray:
+    """(k, 2, 2): :func:`line_covariance` + :func:`model_error` of each line from its points,
+    all lines at once (sums over each line's points by ``np.add.reduceat``)."""
+    k = len(lines)
+    if k == 0:
+        return np.zeros((0, 2, 2))
+    idx = np.concatenate([i for _, i in lines])
+    count = np.array([i.shape[0] for _, i in lines], dtype=np.int64)
+    start = np.cumsum(count) - count
+    theta = np.array([ln.theta for ln, _ in lines], dtype=np.float64)
+    th = np.repeat(theta, count)
+    p = pts[idx]
+    sigma_r = cfg.range_sigma_m
+    cos_a = np.cos(bearings[idx] - th)
+    sigma2 = np.add.reduceat((sigma_r * cos_a) ** 2, start) / count
+    sigma2 = np.maximum(sigma2, (0.1 * sigma_r) ** 2)
+    t = -p[:, 0] * np.sin(th) + p[:, 1] * np.cos(th)  # along each line
+    tm = np.add.reduceat(t, start) / count
+    stt = np.maximum(np.add.reduceat((t - np.repeat(tm, count)) ** 2, start), 1e-12)
+    var_t = sigma2 / stt
+    b = cfg.line_sigma_theta_rad ** 2
+    out = np.empty((k, 2, 2))
+    out[:, 0, 0] = sigma2 / count + tm * tm * var_t + cfg.line_sigma_m ** 2 + tm * tm * b
+    out[:, 0, 1] = out[:, 1, 0] = tm * var_t + tm * b
+    out[:, 1, 1] = var_t + b
     return out
 
 

@@ -113,11 +113,65 @@ class WallArrays:
 
 def corner_phantoms(lines: Sequence[MapLine], rule: CornerRule) -> list[int]:
     """Indices of the segments of ``lines`` that :func:`is_corner_phantom` flags among
-    ``lines``, the arrays built once."""
+    ``lines``: the tests of :func:`_phantom` for all short segments at once (S short
+    segments × W walls, and S × the wall pairs that meet at ≥ 60° within ``reach_m`` of both
+    — a pair's corner does not depend on the short segment, so it is computed once)."""
     walls = WallArrays.of(lines)
-    return [k for k, s in enumerate(lines)
-            if not s.fixed and 0.0 < s.length <= rule.max_length_m
-            and _phantom(s, walls, rule)]
+    cand = np.array([k for k, s in enumerate(lines)
+                     if not s.fixed and 0.0 < s.length <= rule.max_length_m], dtype=np.int64)
+    if cand.size == 0 or walls.ids.size < 2:
+        return []
+    th_s, rho_s = walls.theta[cand], walls.rho[cand]
+    ends_s = walls.seg[cand]  # (S, 2, 2)
+    len_s = walls.length[cand]
+    n_s, n_w = cand.size, walls.ids.size
+    mid = ends_s.mean(axis=1)  # (S, 2)
+    seg_w = np.broadcast_to(walls.seg, (n_s, n_w, 2, 2)).reshape(-1, 2, 2)
+    far = _point_segments(np.repeat(mid, n_w, axis=0), seg_w).reshape(n_s, n_w)
+    use = ((walls.ids[None, :] != walls.ids[cand][:, None])
+           & (walls.length[None, :] >= rule.wall_ratio * len_s[:, None])
+           & (far <= (rule.reach_m + rule.radius_m + len_s)[:, None]))
+    ang_s = _angles(th_s[:, None], walls.theta[None, :])  # (S, W)
+    use &= ang_s >= rule.min_angle_rad
+    flag = np.zeros(n_s, dtype=np.bool_)
+    sin_s, cos_s = np.sin(th_s), np.cos(th_s)
+    # one wall: s crosses it
+    one = use & (ang_s <= 0.5 * math.pi - rule.min_angle_rad)
+    if one.any():
+        x, ok = _intersections(rho_s[:, None], th_s[:, None], walls.rho[None, :],
+                               walls.theta[None, :])  # (S, W, 2)
+        sx = -x[..., 0] * sin_s[:, None] + x[..., 1] * cos_s[:, None]
+        se = -ends_s[..., 0] * sin_s[:, None] + ends_s[..., 1] * cos_s[:, None]  # (S, 2)
+        margin = rule.line_tol_m / 3.0
+        one &= (ok & (sx >= se.min(axis=1)[:, None] + margin)
+                & (sx <= se.max(axis=1)[:, None] - margin))
+        si, wi = np.nonzero(one)
+        hit = _point_segments(x[si, wi], walls.seg[wi]) <= rule.line_tol_m
+        flag[si[hit]] = True
+    # two walls at least 60° apart meeting near s: the pairs among the walls any s may use
+    rest = ~flag
+    cols = np.flatnonzero(use[rest].any(axis=0))
+    if cols.size >= 2:
+        i, j = np.triu_indices(cols.size, 1)
+        i, j = cols[i], cols[j]
+        pair = _angles(walls.theta[i], walls.theta[j]) >= _WALL_ANGLE_MIN
+        i, j = i[pair], j[pair]
+        c, ok = _intersections(walls.rho[i], walls.theta[i], walls.rho[j], walls.theta[j])
+        ok &= ((_point_segments(c, walls.seg[i]) <= rule.reach_m)
+               & (_point_segments(c, walls.seg[j]) <= rule.reach_m))
+        i, j, c = i[ok], j[ok], c[ok]
+        if i.size:
+            rows = np.flatnonzero(rest)
+            both = use[rows][:, i] & use[rows][:, j]  # (S', P)
+            dist = np.abs(c[None, :, 0] * cos_s[rows, None] + c[None, :, 1] * sin_s[rows, None]
+                          - rho_s[rows, None])
+            near = both & (dist <= rule.line_tol_m)
+            si, pi = np.nonzero(near)
+            if si.size:
+                hit = _point_segments(c[pi], ends_s[rows[si]]) <= rule.radius_m
+                flag[rows[si[hit]]] = True
+    out: list[int] = cand[flag].tolist()
+    return out
 
 
 def _phantom(s: MapLine, walls: WallArrays, rule: CornerRule) -> bool:

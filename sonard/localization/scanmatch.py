@@ -142,56 +142,91 @@ def _rot(theta: float) -> FloatArray:
     return np.array([[c, -s], [s, c]])
 
 
-def _icp(scan: Samples, ref: Reference, start: FloatArray,
-         p: ScanMatchConfig) -> tuple[FloatArray, FloatArray, float, FloatArray] | None:
-    """Point-to-line ICP from ``start``; (pose, Σ w JᵀJ, inlier weight, inlier residuals)."""
+_Round = tuple[FloatArray, FloatArray, float, FloatArray]  # pose, Σ w JᵀJ, inlier weight, e
+
+
+class _Query:
+    """The reference's normals with one extra row for cKDTree's "no neighbour" index."""
+
+    def __init__(self, ref: Reference) -> None:
+        self.n = ref.samples.size
+        self.normals = np.vstack([ref.samples.normals, np.zeros((1, 2))])
+        self.points = np.vstack([ref.samples.points, np.zeros((1, 2))])
+
+
+def _icp_round(scan: Samples, ref: Reference, rq: _Query, x: FloatArray, dist: float,
+               p: ScanMatchConfig) -> _Round | None:
+    """One correspondence-distance round of point-to-line ICP (up to ``iterations``
+    Gauss–Newton steps) from ``x``; ``None`` when fewer than 3 samples pair up."""
     tree = ref.tree
     assert tree is not None
-    x = start.copy()
-    dist = p.max_dist_m
     cos_max = math.cos(p.max_angle_rad)
-    k = min(3, ref.samples.size)
-    a = np.zeros((3, 3))
-    w_in = 0.0
-    e_in = np.zeros(0)
-    while True:
-        for _ in range(p.iterations):
-            r = _rot(float(x[2]))
-            q = scan.points @ r.T + x[:2]
-            nq = scan.normals @ r.T
-            dd, ii = tree.query(q, k=k, distance_upper_bound=dist)
-            dd = dd.reshape(q.shape[0], k)
-            ii = ii.reshape(q.shape[0], k)
-            valid = np.isfinite(dd)
-            ii_safe = np.where(valid, ii, 0)
-            par = np.abs(np.einsum("mkj,mj->mk", ref.samples.normals[ii_safe], nq)) >= cos_max
-            ok = valid & par
-            has = ok.any(axis=1)
-            if int(has.sum()) < 3:
-                return None
-            first = np.argmax(ok, axis=1)
-            rows = np.flatnonzero(has)
-            j = ii_safe[rows, first[rows]]
-            n = ref.samples.normals[j]
-            e = np.einsum("mj,mj->m", n, q[rows] - ref.samples.points[j])
-            rp = scan.points[rows] @ r.T  # R p
-            jac = np.stack([n[:, 0], n[:, 1], -n[:, 0] * rp[:, 1] + n[:, 1] * rp[:, 0]], axis=1)
-            ae = np.abs(e)
-            w = np.where(ae <= p.huber_m, 1.0, p.huber_m / np.maximum(ae, 1e-12))
-            a = (jac * w[:, None]).T @ jac
-            b = (jac * w[:, None]).T @ e
-            try:
-                delta = -np.linalg.solve(a + 1e-9 * np.eye(3), b)
-            except np.linalg.LinAlgError:
-                return None
-            x = x + delta
-            w_in, e_in = float(w.sum()), e
-            if abs(delta[2]) < 1e-5 and math.hypot(delta[0], delta[1]) < 1e-4:
-                break
+    k = min(3, rq.n)
+    x = x.copy()
+    out: _Round | None = None
+    for _ in range(p.iterations):
+        r = _rot(float(x[2]))
+        q = scan.points @ r.T + x[:2]
+        nq = scan.normals @ r.T
+        _, ii = tree.query(q, k=k, distance_upper_bound=dist)
+        ii = ii.reshape(q.shape[0], k)  # rq.n: no neighbour (its normal is 0: not parallel)
+        nr = rq.normals[ii]  # (m, k, 2)
+        ok = np.abs(nr[..., 0] * nq[:, None, 0] + nr[..., 1] * nq[:, None, 1]) >= cos_max
+        has = ok.any(axis=1)
+        rows = np.flatnonzero(has)
+        if rows.shape[0] < 3:
+            return None
+        j = ii[rows, np.argmax(ok[rows], axis=1)]
+        n = rq.normals[j]
+        dq = q[rows] - rq.points[j]
+        e = n[:, 0] * dq[:, 0] + n[:, 1] * dq[:, 1]
+        rp = scan.points[rows] @ r.T  # R p
+        jac = np.stack([n[:, 0], n[:, 1], -n[:, 0] * rp[:, 1] + n[:, 1] * rp[:, 0]], axis=1)
+        ae = np.abs(e)
+        w = np.where(ae <= p.huber_m, 1.0, p.huber_m / np.maximum(ae, 1e-12))
+        jw = jac * w[:, None]
+        a = jw.T @ jac
+        b = jw.T @ e
+        try:
+            delta = -np.linalg.solve(a + 1e-9 * np.eye(3), b)
+        except np.linalg.LinAlgError:
+            return None
+        x = x + delta
+        out = (x, a, float(w.sum()), e)
+        if abs(delta[2]) < 1e-5 and math.hypot(delta[0], delta[1]) < 1e-4:
+            break
+    return out
+
+
+def _icp(scan: Samples, ref: Reference, starts: Sequence[FloatArray],
+         p: ScanMatchConfig) -> _Round | None:
+    """Point-to-line ICP from each start, the correspondence distance halved each round from
+    ``max_dist_m`` down to ``min_dist_m``; the start with the largest inlier weight wins.
+    The starts run round by round: one that has reached the pose of another (1 mm, 0.006°)
+    would end there too, and stops."""
+    rq = _Query(ref)
+    live: list[_Round] = [(np.asarray(x0, dtype=np.float64), np.zeros((3, 3)), 0.0,
+                           np.zeros(0)) for x0 in starts]
+    dist = p.max_dist_m
+    while live:
+        nxt: list[_Round] = []
+        for st in live:
+            out = _icp_round(scan, ref, rq, st[0], dist, p)
+            if out is None:
+                continue
+            twin = next((m for m, o in enumerate(nxt)
+                         if abs(float(o[0][2] - out[0][2])) < 1e-4
+                         and math.hypot(float(o[0][0] - out[0][0]),
+                                        float(o[0][1] - out[0][1])) < 1e-3), None)
+            if twin is None:
+                nxt.append(out)
+            elif out[2] > nxt[twin][2]:
+                nxt[twin] = out
+        live = nxt
         if dist <= p.min_dist_m:
             break
         dist = max(p.min_dist_m, 0.5 * dist)
-    return x, a, w_in, e_in
+    return max(live, key=lambda o: o[2]) if live else None
 
 
 def align(scan_segments: FloatArray, ref: Reference, guess: FloatArray,
@@ -211,13 +246,12 @@ def align(scan_segments: FloatArray, ref: Reference, guess: FloatArray,
     for d in rotation_candidates(scan_w, ref.segments, p.rotation_search_rad)[:1]:
         if all(abs(d - s) > 0.01 for s in starts):
             starts.append(d)
-    best: tuple[FloatArray, FloatArray, float, FloatArray] | None = None
+    x0s = []
     for d in starts:
         x0 = g.copy()
         x0[2] += d  # turned about the robot: the odometry's heading is its weak part
-        out = _icp(scan, ref, x0, p)
-        if out is not None and (best is None or out[2] > best[2]):
-            best = out
+        x0s.append(x0)
+    best = _icp(scan, ref, x0s, p)
     if best is None:
         return None
     x, a, w_in, e = best

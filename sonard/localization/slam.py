@@ -55,10 +55,8 @@ from sonard.geometry.lines import Line, wrap_angle, wrap_angles
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.landmarks.bookkeeping import (
-    Geometry,
     Landmark,
     StoredTarget,
-    concat,
     geometry_of,
     may_be_similar,
     segment_distances,
@@ -135,6 +133,11 @@ class CoupledSlam(Localizer):
         self._marks: list[Landmark] = []  # the targets in the state, in state order
         self._stored: list[StoredTarget] = []  # the targets marginalised out (far away)
         self._stored_seg: FloatArray | None = None  # their segments (n, 2, 2), cached
+        # the published stored targets as MapTarget (the fault assessment asks every cycle;
+        # a map of a thousand segments is rebuilt only when the stored map changes)
+        self._stored_pub: list[MapTarget] | None = None
+        # by the stored record's identity (held, so the identity is not reused), while stored
+        self._pub_of: dict[int, tuple[StoredTarget, MapTarget]] = {}
         # (state bytes, the landmarks themselves (held: compared by identity), their lines)
         self._lines_cache: (tuple[tuple[bytes, bytes], tuple[Landmark, ...], list[MapLine]]
                             | None) = None
@@ -196,11 +199,12 @@ class CoupledSlam(Localizer):
             self._lines_cache = c
         return list(c[2])
 
-    def _compute_active_lines(self) -> list[MapLine]:
-        n = len(self._marks)
-        if n == 0:
+    def _compute_active_lines(self, first: int = 0) -> list[MapLine]:
+        """The targets ``first``, ``first`` + 1, … of the state as map segments."""
+        n = len(self._marks) - first
+        if n <= 0:
             return []
-        o = self._o
+        o = self._o + 2 * first
         t = self._ekf.x[o:].reshape(n, 2)
         idx = o + 2 * np.arange(n)
         p = self._ekf.p
@@ -210,12 +214,13 @@ class CoupledSlam(Localizer):
         # which end points are strays hardly changes with it, so they are chosen only when
         # the end points change, in _chosen)
         c, s = np.cos(t[:, 1]), np.sin(t[:, 1])
-        chosen = np.stack([lm.extent for lm in self._marks])  # (n, 2, 2)
+        marks = self._marks[first:]
+        chosen = np.stack([lm.extent for lm in marks])  # (n, 2, 2)
         u = -chosen[..., 0] * s[:, None] + chosen[..., 1] * c[:, None]  # along each line
         px = t[:, 0, None] * c[:, None] - u * s[:, None]
         py = t[:, 0, None] * s[:, None] + u * c[:, None]
         out = []
-        for k, lm in enumerate(self._marks):
+        for k, lm in enumerate(marks):
             out.append(MapLine(
                 id=lm.id, rho=float(t[k, 0]), theta=float(t[k, 1]), cov=cov[k],
                 p1=(float(px[k, 0]), float(py[k, 0])), p2=(float(px[k, 1]), float(py[k, 1])),
@@ -229,7 +234,19 @@ class CoupledSlam(Localizer):
         return [m for m in self.map_lines() if m.length >= self.mapping.min_length_m]
 
     def targets(self) -> list[MapTarget]:
-        return [m.as_target() for m in self.published()]
+        """The published targets (:meth:`published`) as localizer targets."""
+        if self._stored_pub is None:
+            have = self._pub_of
+            pub: dict[int, tuple[StoredTarget, MapTarget]] = {}
+            for st in self._stored:
+                e = have.get(id(st))
+                pub[id(st)] = e if e is not None and e[0] is st else (st, st.line.as_target())
+            self._pub_of = pub
+            self._stored_pub = [pub[id(st)][1] for st in self._stored
+                                if st.line.length >= self.mapping.min_length_m]
+        active = [m.as_target() for m in self._active_lines()
+                  if m.length >= self.mapping.min_length_m]
+        return active + self._stored_pub
 
     def to_line_map(self) -> LineMap:
         """The map (round-trips through the map file, readable back as a prior map)."""
@@ -499,6 +516,7 @@ class CoupledSlam(Localizer):
         gone = set(leave.tolist())
         self._marks = [lm for k, lm in enumerate(self._marks) if k not in gone]
         self._stored_seg = None
+        self._stored_pub = None
 
     def _activate(self, enter: NDArray[np.intp]) -> None:
         """Bring the stored targets ``enter`` back into the state with their stored
@@ -518,6 +536,7 @@ class CoupledSlam(Localizer):
         gone = set(enter.tolist())
         self._stored = [st for j, st in enumerate(self._stored) if j not in gone]
         self._stored_seg = None
+        self._stored_pub = None
 
     @classmethod
     def from_line_map(cls, line_map: LineMap, cfg: LocalizationConfig,
@@ -565,9 +584,8 @@ class CoupledSlam(Localizer):
             return
         ends_r = np.array([[lines[i].p1, lines[i].p2] for i in use], dtype=np.float64)
         near_r = segment_distances(np.zeros(2), ends_r.reshape(-1, 2, 2))
-        walls: list[MapLine] | None = None
-        g_walls: Geometry | None = None
-        g_pool = geometry_of(self._pool)
+        # the lines within reach in the world frame (the pose does not change in this pass)
+        items: list[tuple[int, Pose2, Line, FloatArray, FloatArray, FloatArray, MapLine]] = []
         for i, d_r in zip(use, near_r.tolist(), strict=True):
             if d_r > cfg.active_radius_m:
                 continue  # the target would leave the state at once; mapped when nearer
@@ -578,43 +596,50 @@ class CoupledSlam(Localizer):
             if seen is None or not _positive_definite(cov_r):
                 continue  # a target must not start from a line without a usable covariance
             line_w, cov_w, ends = seen
-            methods = frozenset({ln.method})
             q1, q2 = extent(line_w, ends)
             new = MapLine(id=-1, rho=line_w.rho, theta=line_w.theta, cov=cov_w, p1=q1, p2=q2,
-                          observations=1, methods=methods, first_t=t, last_t=t, ext=ends)
-            g_new = geometry_of([new])
-            if walls is None:
-                walls = self._active_lines() + self._stored_near()
-                g_walls = geometry_of(walls)
-            assert g_walls is not None
-            close = np.flatnonzero(similar_mask(g_walls, g_new, cfg)[:, 0])
+                          observations=1, methods=frozenset({ln.method}), first_t=t,
+                          last_t=t, ext=ends)
+            items.append((i, at, line_w, cov_w, ends, cov_r, new))
+        if not items:
+            return
+        # the cheap ``similar`` pre-tests of every line at once: against the walls (again
+        # after a new target), and a row per candidate kept up to date as the pool changes
+        g_items = geometry_of([it[6] for it in items])
+        walls = self._active_lines() + self._stored_near()
+        wall_mask = similar_mask(geometry_of(walls), g_items, cfg)
+        pool_mask = similar_mask(geometry_of(self._pool), g_items, cfg)
+        for col, (i, at, line_w, cov_w, ends, cov_r, new) in enumerate(items):
+            ln = lines[i]
+            close = np.flatnonzero(wall_mask[:, col])
             if any(similar(walls[int(j)], line_w, cov_w, ends, cfg.rho_step_m,
                            cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2) is not None
                    for j in close):
                 continue  # along a target but gated out: not a new wall
             best: tuple[float, int] | None = None
-            for k in np.flatnonzero(similar_mask(g_pool, g_new, cfg)[:, 0]).tolist():
+            for k in np.flatnonzero(pool_mask[:, col]).tolist():
                 score = similar(self._pool[k], line_w, cov_w, ends, cfg.rho_step_m,
                                 cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2)
                 if score is not None and (best is None or score < best[0]):
                     best = (score, k)
             if best is None:
                 self._pool.append(new)
-                g_pool = concat(g_pool, g_new)
+                pool_mask = np.vstack([pool_mask, similar_mask(geometry_of([new]), g_items, cfg)])
                 continue
             k = best[1]
-            c = merge_into(self._pool[k], line_w.rho, line_w.theta, cov_w, ends, 1, methods,
+            c = merge_into(self._pool[k], line_w.rho, line_w.theta, cov_w, ends, 1, new.methods,
                            t, floor)
             self._pool[k] = c
-            g_c = geometry_of([c])
-            for arr, row in zip(g_pool, g_c, strict=True):
-                arr[k] = row[0]
+            pool_mask[k] = similar_mask(geometry_of([c]), g_items, cfg)[0]
             if (c.observations >= cfg.promote_observations and c.length >= cfg.min_length_m
                     and not is_corner_phantom(c, walls, self._corner_rule())):
                 del self._pool[k]
-                g_pool = tuple(np.delete(arr, k, axis=0) for arr in g_pool)  # type: ignore[assignment]
+                pool_mask = np.delete(pool_mask, k, axis=0)
                 self._augment(ln, cov_r, at, shifts[i], c, t)
-                walls = None
+                # the other targets did not move: the new one joins the walls
+                added = self._compute_active_lines(len(self._marks) - 1)
+                walls = walls + added
+                wall_mask = np.vstack([wall_mask, similar_mask(geometry_of(added), g_items, cfg)])
 
     def _augment(self, ln: ExtractedLine, cov_r: FloatArray, at: Pose2, shift: Pose2,
                  cand: MapLine, t: float) -> None:
