@@ -321,6 +321,57 @@ def _mount_tables(ring: SensorRing) -> tuple[FloatArray, FloatArray]:
 _MOUNTS: dict[int, tuple[SensorRing, tuple[object, ...], FloatArray, FloatArray]] = {}
 
 
+@dataclass(frozen=True, slots=True)
+class _EnvTables:
+    """Per-environment arrays of the compiled kernel (C-contiguous), the planes' unit normals
+    and offsets computed as the numpy code computes them."""
+
+    p1: FloatArray
+    d: FloatArray
+    seglen: FloatArray
+    nrm: FloatArray
+    off: FloatArray
+    refl: FloatArray
+    visible: BoolArray
+    occ: IntArray
+    q1: FloatArray
+    q2: FloatArray
+    corners: FloatArray
+    bisector: FloatArray
+    half_opening: FloatArray
+    corner_segments: IntArray
+    corner_refl: FloatArray
+
+
+def _env_tables(env: Environment) -> _EnvTables:
+    """The kernel's tables of ``env``, kept for the last few environments seen (the same
+    object with the same arrays: the simulator's world, an unchanged local model)."""
+    hit = _ENVS.get(id(env))
+    if hit is not None and hit[0] is env and hit[1] is env.p1 and hit[2] is env.p2:
+        return hit[3]
+    f64, c = np.float64, np.ascontiguousarray
+    p1 = c(env.p1, f64)
+    d = env.p2 - p1
+    seglen = np.hypot(d[:, 0], d[:, 1])
+    nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / seglen[:, None]
+    off = np.einsum("ij,ij->i", nrm, p1)
+    vis = c(env.sonar_visible, np.bool_)
+    occ = np.flatnonzero(vis).astype(np.int64)
+    t = _EnvTables(
+        p1, c(d, f64), c(seglen, f64), c(nrm, f64), c(off, f64), c(env.reflectivity, f64),
+        vis, occ, c(p1[occ], f64), c(env.p2[occ], f64), c(env.corners, f64),
+        c(env.corner_bisector, f64), c(env.corner_half_opening, f64),
+        c(env.corner_segments, np.int64), c(env.corner_reflectivity, f64),
+    )
+    if len(_ENVS) >= 8:
+        _ENVS.clear()
+    _ENVS[id(env)] = (env, env.p1, env.p2, t)
+    return t
+
+
+_ENVS: dict[int, tuple[Environment, FloatArray, FloatArray, _EnvTables]] = {}
+
+
 def _simulate_compiled(
     ring: SensorRing,
     env: Environment,
@@ -344,24 +395,16 @@ def _simulate_compiled(
     direct = np.empty(npath, dtype=np.bool_)
     _acousticsc.world(npath, poses.shape[0], pos.shape[0], c(poses, f64), pos, head, tx, rx,
                       tpos, rpos, th, rh, direct)
-    p1 = c(env.p1, f64)
-    d = env.p2 - p1
-    seglen = np.hypot(d[:, 0], d[:, 1])
-    nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / seglen[:, None]
-    off = np.einsum("ij,ij->i", nrm, p1)
-    dt = tpos @ nrm.T - off
-    dr = rpos @ nrm.T - off
-    vis = c(env.sonar_visible, np.bool_)
-    occ = np.flatnonzero(vis)
+    t = _env_tables(env)
+    dt = tpos @ t.nrm.T - t.off
+    dr = rpos @ t.nrm.T - t.off
     length = np.empty((npath, max_echoes))
     feature = np.empty((npath, max_echoes), dtype=np.int64)
     _acousticsc.simulate(
-        npath, nseg, nc, occ.shape[0], tpos, rpos, th, rh, direct, p1, c(d, f64),
-        c(seglen, f64), c(nrm, f64), c(dt, f64), c(dr, f64), c(env.reflectivity, f64), vis,
-        c(env.corners, f64), c(env.corner_bisector, f64), c(env.corner_half_opening, f64),
-        c(env.corner_segments, np.int64), c(env.corner_reflectivity, f64), c(occ, np.int64),
-        c(p1[occ], f64), c(env.p2[occ], f64), length, feature, 0.5 * ring.cone,
-        2.0 * ring.range_max, ring.range_min, attenuation, rad.ka,
+        npath, nseg, nc, t.occ.shape[0], tpos, rpos, th, rh, direct, t.p1, t.d, t.seglen,
+        t.nrm, c(dt, f64), c(dr, f64), t.refl, t.visible, t.corners, t.bisector,
+        t.half_opening, t.corner_segments, t.corner_refl, t.occ, t.q1, t.q2, length, feature,
+        0.5 * ring.cone, 2.0 * ring.range_max, ring.range_min, attenuation, rad.ka,
         pulse_us * 1e-6 * ring.speed_of_sound, max_echoes,
     )
     return PathEchoes(length, feature, nseg)
