@@ -180,18 +180,28 @@ def test_echoes_merge_within_the_pulse() -> None:
 
 def _brute(
     tx: np.ndarray, rx: np.ndarray, p1: np.ndarray, p2: np.ndarray
-) -> tuple[float, np.ndarray, bool]:
-    """Minimum of |tx − p| + |p − rx| over p on the segment, by sampling and refinement."""
-    lo, hi = 0.0, 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimum of |tx − p| + |p − rx| over p on the segment, by sampling and refinement;
+    rows of (M, 2) arrays (or single points, broadcast): (M,) totals, (M, 2) points,
+    (M,) whether the minimum is interior to the segment. The sum of distances is convex
+    along the segment: the sampled minimum's neighbours bracket the true one, each round
+    narrows the bracket 50-fold."""
+    tx, rx, p1, p2 = np.broadcast_arrays(*(np.atleast_2d(np.asarray(v, float))
+                                          for v in (tx, rx, p1, p2)))
+    m = tx.shape[0]
+    lo, hi = np.zeros(m), np.ones(m)
+    rows = np.arange(m)
     for _ in range(6):
-        w = np.linspace(lo, hi, 2001)
-        pts = p1[None] + w[:, None] * (p2 - p1)[None]
-        total = np.hypot(*(pts - tx).T) + np.hypot(*(pts - rx).T)
-        k = int(np.argmin(total))
-        step = (hi - lo) / 2000
-        lo, hi = max(0.0, w[k] - 2 * step), min(1.0, w[k] + 2 * step)
-    interior = 1e-6 < w[k] < 1 - 1e-6
-    return float(total[k]), pts[k], interior
+        w = np.linspace(lo, hi, 201, axis=1)  # (M, 201)
+        pts = p1[:, None, :] + w[..., None] * (p2 - p1)[:, None, :]
+        total = (np.hypot(pts[..., 0] - tx[:, None, 0], pts[..., 1] - tx[:, None, 1])
+                 + np.hypot(pts[..., 0] - rx[:, None, 0], pts[..., 1] - rx[:, None, 1]))
+        k = np.argmin(total, axis=1)
+        step = (hi - lo) / 200
+        wk = w[rows, k]
+        lo, hi = np.maximum(0.0, wk - 2 * step), np.minimum(1.0, wk + 2 * step)
+    interior = (1e-6 < wk) & (wk < 1 - 1e-6)
+    return total[rows, k], pts[rows, k], interior
 
 
 def _off(v: np.ndarray, heading: float) -> float:
@@ -211,9 +221,10 @@ def test_single_walls_match_brute_force(ring: SensorRing) -> None:
         p1, p2 = dist * n + a * t, dist * n + b * t
         env = Environment.from_segments([(tuple(p1), tuple(p2))])
         e = simulate_echoes(ring, env, Pose2(0.0, 0.0, 0.0), attenuation=False)
+        totals, qs, interiors = _brute(pos[ring.paths.tx], pos[ring.paths.rx], p1, p2)
         for k in range(ring.paths.count):
             tx, rx = pos[ring.paths.tx[k]], pos[ring.paths.rx[k]]
-            total, q, interior = _brute(tx, rx, p1, p2)
+            total, q, interior = float(totals[k]), qs[k], bool(interiors[k])
             expect = (
                 interior
                 and _off(q - tx, head[ring.paths.tx[k]]) <= ring.cone / 2
@@ -292,6 +303,12 @@ def test_office_matches_an_independent_ray_cast(ring: SensorRing, where: tuple) 
     half = ring.cone / 2
     merge = 300e-6 * ring.speed_of_sound
     compared = 0
+    brute = []  # per segment, over all paths at once
+    for s in range(env.segment_count):
+        a, b = env.p1[s], env.p2[s]
+        u = (b - a) / np.hypot(*(b - a))
+        brute.append(_brute(world[ring.paths.tx], world[ring.paths.rx], a - 0.01 * u,
+                            b + 0.01 * u))
     for k in range(ring.paths.count):
         i, j = ring.paths.tx[k], ring.paths.rx[k]
         tx, rx = world[i], world[j]
@@ -300,7 +317,7 @@ def test_office_matches_an_independent_ray_cast(ring: SensorRing, where: tuple) 
         for s in range(env.segment_count):
             a, b = env.p1[s], env.p2[s]
             u = (b - a) / np.hypot(*(b - a))
-            total, q, interior = _brute(tx, rx, a - 0.01 * u, b + 0.01 * u)
+            total, q, interior = (float(brute[s][0][k]), brute[s][1][k], bool(brute[s][2][k]))
             if not interior:
                 continue
             w = float((q - a) @ u)
