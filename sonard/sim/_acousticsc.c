@@ -64,6 +64,10 @@ static int get(PyObject *obj, Buf *b, Py_ssize_t item, Py_ssize_t count, int wri
     return 0;
 }
 
+/* a and b are the same double, bit for bit (cos and sin of one are those of the other; -0.0
+ * and 0.0 have sines of different sign) */
+static int same_bits(double a, double b) { return memcmp(&a, &b, sizeof(double)) == 0; }
+
 /* (a + pi) % (2 pi) - pi with numpy's float remainder (npy_divmod: fmod, then the sign of
  * the divisor). */
 static double wrap(double a) {
@@ -259,11 +263,24 @@ static PyObject *simulate(PyObject *self, PyObject *args) {
         bdir[3 * c + 2] = pre_cos(ho[c] - OPENING_EPS_RAD);
     }
 
+    double last_th = 0.0, tc = 1.0, ts = 0.0, rc = 1.0, rs = 0.0;
     for (Py_ssize_t p = 0; p < np_; p++) {
         const double tx = tpos[2 * p], ty = tpos[2 * p + 1];
         const double rx = rpos[2 * p], ry = rpos[2 * p + 1];
         const int dir = direct[p] != 0;
-        const double tc = cos(th[p]), ts = sin(th[p]), rc = cos(rh[p]), rs = sin(rh[p]);
+        /* a transmitter's paths are consecutive: its heading's cosine and sine once */
+        if (p == 0 || !same_bits(th[p], last_th)) {
+            last_th = th[p];
+            tc = cos(last_th);
+            ts = sin(last_th);
+        }
+        if (same_bits(rh[p], last_th)) {
+            rc = tc;
+            rs = ts;
+        } else {
+            rc = cos(rh[p]);
+            rs = sin(rh[p]);
+        }
         Py_ssize_t m = 0;
         /* planes */
         for (Py_ssize_t s = 0; s < ns; s++) {
@@ -385,6 +402,7 @@ static PyObject *world(PyObject *self, PyObject *args) {
     double *tpos = (double *)b[5].view.buf, *rpos = (double *)b[6].view.buf;
     double *th = (double *)b[7].view.buf, *rh = (double *)b[8].view.buf;
     uint8_t *direct = (uint8_t *)b[9].view.buf;
+    double last = 0.0, c = 1.0, s = 0.0;
     for (Py_ssize_t p = 0; p < np_; p++) {
         int64_t t = tx[p], r = rx[p];
         if (t < 0 || t >= nposes || t >= nmounts || r < 0 || r >= nmounts) {
@@ -393,7 +411,11 @@ static PyObject *world(PyObject *self, PyObject *args) {
             return NULL;
         }
         const double *pp = poses + 3 * t;
-        double c = cos(pp[2]), s = sin(pp[2]);
+        if (p == 0 || !same_bits(pp[2], last)) { /* a transmitter's paths are consecutive */
+            last = pp[2];
+            c = cos(last);
+            s = sin(last);
+        }
         tpos[2 * p] = pp[0] + c * pos[2 * t] - s * pos[2 * t + 1];
         tpos[2 * p + 1] = pp[1] + s * pos[2 * t] + c * pos[2 * t + 1];
         rpos[2 * p] = pp[0] + c * pos[2 * r] - s * pos[2 * r + 1];
