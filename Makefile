@@ -29,8 +29,11 @@ lint: $(DEVSTAMP)
 	$(BIN)/ruff check sonard tests tools
 	$(BIN)/mypy sonard
 
+# the suite in parallel (pytest-xdist, one worker per core; a test file stays on one worker,
+# so its module fixtures are built once): on a 2-core CI machine about half the time
+JOBS ?= auto
 pytest: $(DEVSTAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(JOBS) --dist loadfile
 
 test: lint pytest
 

@@ -139,9 +139,24 @@ reconnect_max_s = 0.3
             poses = got.get("pose", [])
             assert len(poses) >= 40, proc.stderr.read() if proc.poll() is not None else ""
             first = poses[0]["seq"]
+            window = range(first, first + 40)
+            missing: set[int] | None = None
             for name in ("pose", "lines", "confidence"):
-                seqs = [m["seq"] for m in got[name] if m["seq"] >= first][:40]
-                assert seqs == list(range(first, first + 40)), (name, got.get("status", [])[-1:])
+                seqs = [m["seq"] for m in got[name] if m["seq"] in window]
+                assert seqs == sorted(set(seqs)), (name, seqs)  # in order, none twice
+                gone = set(window) - set(seqs)
+                assert missing is None or gone == missing, (name, gone, missing)  # whole cycles
+                missing = gone
+            if missing:
+                # on a loaded machine the daemon may shed a cycle it cannot reach in time:
+                # then it is counted in the status (docs/daemon.md), never lost silently
+                def counted() -> bool:
+                    return any(
+                        s["cycles"]["dropped"] >= len(missing or ()) for s in got.get("status", [])
+                    )
+
+                await collect(sub, counted, 5.0)
+                assert counted(), (sorted(missing), got.get("status", [])[-1:])
             assert "faulty" in got["confidence"][-1]["confidence"]
             # the pose is close to the emulator's truth
             errs = []

@@ -9,6 +9,7 @@ import re
 import select
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -47,10 +48,18 @@ def collect(port: int, names: set[str], until: float, want: int = 2) -> dict[str
     """Samples of the robot "op"'s keys until each name has ``want`` or the deadline."""
     keys = Keys("op")
     got: dict[str, list[Any]] = {}
+    end = time.monotonic() + until
+    # the daemon's listener first (its start-up takes seconds on a loaded machine; a session
+    # opened before it would wait out Zenoh's growing reconnect delay)
+    while time.monotonic() < end:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+            break
+        except OSError:
+            time.sleep(0.1)
     s = open_session(ZenohConfig(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
     sub = s.declare_subscriber(keys.all)
     try:
-        end = time.monotonic() + until
         while time.monotonic() < end and any(len(got.get(n, [])) < want for n in names):
             r = sub.try_recv()
             if r is None:

@@ -4,7 +4,6 @@ extractor on echo sets whose times of flight come from exact reflection geometry
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -479,8 +478,9 @@ def test_dispatcher_runs_tr(ring: SensorRing) -> None:
     assert len(rec["paths"]) == len(lines[0].paths)
 
 
-def test_full_cycle_is_fast(ring: SensorRing) -> None:
-    """All 168 paths with an echo (walls plus clutter): the whole TR well under budget."""
+def test_full_cycle_with_every_path_echoing(ring: SensorRing) -> None:
+    """All 168 paths with an echo (walls plus clutter): TR still finds the walls (its speed
+    is measured in tools/bench_extraction.py and bench_pipeline.py, not here)."""
     rng = np.random.default_rng(9)
     walls: list[Wall] = [
         (1.0, 0.1),
@@ -497,14 +497,12 @@ def test_full_cycle_is_fast(ring: SensorRing) -> None:
     echoes = EchoSet.from_cycle(Cycle.from_echo_lists(0, 0.0, recs, ring.count), ring)
     assert echoes.count == 168
     cfg = TRConfig()
-    extract_tr(echoes, ring, cfg)
-    best = math.inf
-    for _ in range(20):
-        t0 = time.perf_counter()
-        lines = extract_tr(echoes, ring, cfg)
-        best = min(best, time.perf_counter() - t0)
+    lines = extract_tr(echoes, ring, cfg)
     assert len(lines) >= 3
-    assert best < 0.010  # measured ≈ 1 ms; generous for loaded CI machines
+    again = extract_tr(echoes, ring, cfg)  # no state carried from call to call
+    assert [(ln.line.rho, ln.line.theta) for ln in again] == [
+        (ln.line.rho, ln.line.theta) for ln in lines
+    ]
 
 
 @pytest.mark.parametrize("unit", ["sensor", "path"])

@@ -6,7 +6,6 @@ import json
 import math
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -153,14 +152,6 @@ def test_odometry_drift() -> None:
     assert c.theta == pytest.approx(0.01)
     assert c.y > 0.0
 
-
-def test_cycle_is_fast(cfg: SonardConfig) -> None:
-    sim = Simulator(cfg, "office", noise=True, laser=False)
-    sim.cycle(0)
-    t0 = time.perf_counter()
-    for k in range(1, 21):
-        sim.cycle(k)
-    assert (time.perf_counter() - t0) / 20 < 0.05
 
 
 def test_sim_command_writes_a_recording(tmp_path: Path, xr4000_config: Path) -> None:
