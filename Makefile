@@ -11,8 +11,8 @@ $(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
-# setup.py builds the compiled PSC kernel: a changed kernel source is built again
-KERNEL := setup.py sonard/extraction/_pscc.c
+# setup.py builds the compiled kernels (PSC, echo geometry): a changed source is built again
+KERNEL := setup.py $(wildcard sonard/*/*.c)
 
 $(STAMP): pyproject.toml $(KERNEL) | $(BIN)/python
 	$(BIN)/pip install -q -e .
