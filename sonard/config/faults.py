@@ -37,6 +37,17 @@ class FaultsConfig(Section):
     # (off: on the real SCITOS ring it declared healthy sensors in 57 % of the first cycles;
     # the model then only confirms sensors)
     slam_model_evidence: bool = False  # a self-built model may also fault a sensor
+    # a sensor silent on every pair is judged against the sonar lines the other sensors
+    # extracted this cycle (neighbourhood geometry, 7.4 beyond the text: works with SLAM and
+    # without a model); lines need this many supporting paths from >= 2 other sensors
+    neighbour_model: bool = True  # a silent sensor's expected echoes from its neighbours' lines
+    neighbour_min_paths: Annotated[int, Field(ge=2)] = 4  # supporting paths of such a line
+    neighbour_expect_max_m: Annotated[float, Field(gt=0.0)] = 1.5  # a missing echo counts nearer
+    neighbour_memory: Annotated[int, Field(ge=0, le=5)] = 3  # earlier cycles' lines kept (moved)
+    neighbour_shrink_m: Annotated[float, Field(ge=0.0)] = 0.05  # lines shortened (pessimistic)
+    # … but a sensor that heard nothing at all on any pair misses the echoes such a model
+    # predicts where an independent pair confirms it (a dead sensor under SLAM)
+    slam_quiet_evidence: bool = True  # a self-built model's missing echoes fault a silent sensor
     min_rows: Annotated[int, Field(ge=1)] = 2  # informative pairs for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them

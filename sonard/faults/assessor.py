@@ -54,8 +54,15 @@ from sonard.faults.events import FaultEvent
 from sonard.faults.evidence import (
     CycleEvidence,
     EvidenceRows,
+    quiet_sensors,
 )
-from sonard.faults.model import SimulationModel, environment_from_segments, firing_poses, nearby
+from sonard.faults.model import (
+    SimulationModel,
+    _point_segment_distance,
+    environment_from_segments,
+    firing_poses,
+    nearby,
+)
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorMount
@@ -100,6 +107,18 @@ def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
     return runs
 
 
+def _planes(segs: Sequence[tuple[tuple[float, float], tuple[float, float]]]) -> Environment:
+    """Bare planes, no corners: lines extracted in one cycle do not say where walls meet
+    (and overlapping copies of one wall must not make a corner reflector)."""
+    p1 = np.array([a for a, _ in segs], dtype=np.float64).reshape(-1, 2)
+    p2 = np.array([b for _, b in segs], dtype=np.float64).reshape(-1, 2)
+    k = p1.shape[0]
+    return Environment(
+        p1, p2, np.ones(k, np.bool_), np.ones(k, np.bool_), np.ones(k), np.zeros((0, 2)),
+        np.zeros(0), np.zeros(0), np.zeros((0, 2), np.int64), np.zeros(0),
+    )
+
+
 class FaultAssessor:
     """Confidences every cycle, faults declared on evidence, link and board faults kept."""
 
@@ -130,6 +149,8 @@ class FaultAssessor:
         self._velocity = np.zeros(3)
         self._slam_key: tuple[tuple[float, ...], ...] | None = None
         self._slam_env: Environment | None = None
+        self._prev_heard: BoolArray | None = None  # per pair, heard in the previous cycle
+        self._nb_memory: list[list[tuple[FloatArray, FloatArray, frozenset[int]]]] = []
         self._heard = np.zeros((AVAIL_WINDOW, int(self.rows.pair_order.max()) + 1))
         self._listened = np.zeros_like(self._heard)
         self._k = 0
@@ -218,6 +239,90 @@ class FaultAssessor:
         listened = self._listened.sum(axis=0)
         frac = self._heard.sum(axis=0) / np.maximum(listened, 1.0)
         return np.asarray((frac >= self.fcfg.path_availability_min) & (listened > 0))
+
+    def _neighbour_model(
+        self,
+        lines: Sequence[ExtractedLine] | None,
+        real: PairReadings,
+        gone: BoolArray,
+        pose: Pose2 | None,
+    ) -> tuple[FloatArray | None, FloatArray | None]:
+        """Per pair, the distance the sonar lines of this and the last
+        ``neighbour_memory`` cycles predict for the sensors that heard nothing on any pair
+        (beyond the text: the neighbourhood's geometry as a model, also with SLAM and without
+        any model). Only lines supported by at least ``neighbour_min_paths`` paths of two or
+        more sensors, none of them declared, count; earlier cycles' lines are moved by the
+        pose estimate (none without one). A silent sensor supports none of this cycle's
+        lines: the evidence is its neighbours' geometry, or its own and its neighbours' of
+        the last cycles (a wall does not vanish from every path at once while the robot
+        moves a few cm). One simulation of the silent sensors' paths (and one with the
+        narrowed cone), robot frame, each sensor at its firing time."""
+        fc = self.fcfg
+        n = self.count
+        if not fc.neighbour_model:
+            return None, None
+        segs: list[tuple[FloatArray, FloatArray, frozenset[int]]] = []
+        old: list[tuple[FloatArray, FloatArray, frozenset[int]]] = []
+        for ln in lines or ():
+            if ln.method == "laser" or ln.pseudo or len(ln.paths) < fc.neighbour_min_paths:
+                continue
+            who = frozenset(int(a) for pth in ln.paths for a in pth if 0 <= int(a) < n)
+            if len(who) >= 2:
+                segs.append((np.asarray(ln.p1, np.float64), np.asarray(ln.p2, np.float64), who))
+        past = self._nb_memory
+        if pose is None:
+            past.clear()
+        else:
+            c, s_ = math.cos(pose.theta), math.sin(pose.theta)
+            rot = np.array([[c, -s_], [s_, c]])
+            xy = np.array([pose.x, pose.y])
+            world = [(rot @ p1 + xy, rot @ p2 + xy, w) for p1, p2, w in segs]
+            old = [seg for cyc in past for seg in cyc]
+            past.append(world)
+            del past[: max(0, len(past) - fc.neighbour_memory)]
+            # earlier cycles' lines into this cycle's robot frame
+            segs = segs + [((p1 - xy) @ rot, (p2 - xy) @ rot, w) for p1, p2, w in old]
+        if not segs:
+            return None, None
+        rows = self.rows
+        quiet = quiet_sensors(rows, real, self.ring.range_max) & ~gone
+        if not quiet.any():
+            return None, None
+        # this cycle's lines; of the earlier cycles' only those a now silent sensor supported
+        # (the others are seen again this cycle, or gone)
+        now = len(segs) - len(old)
+        use = [
+            ((float(p1[0]), float(p1[1])), (float(p2[0]), float(p2[1])))
+            for j, (p1, p2, w) in enumerate(segs)
+            if not any(gone[a] for a in w) and (j < now or any(quiet[a] for a in w))
+        ]
+        if not use:
+            return None, None
+        # the pessimistic model only (as for a missing echo against the map): the narrowed
+        # cone on the lines shortened at both ends (an extracted line's end points are
+        # uncertain; a wall that ends is not the sensor's fault), lines within reach only
+        cut = fc.neighbour_shrink_m
+        reach = fc.neighbour_expect_max_m + float(np.max(np.hypot(*self.ring.positions.T)))
+        short = []
+        for a, b in use:
+            pa, pb = np.asarray(a), np.asarray(b)
+            ll = float(np.hypot(*(pb - pa)))
+            if ll <= 2.0 * cut + 0.02:
+                continue
+            u = (pb - pa) / ll
+            qa, qb = pa + cut * u, pb - cut * u
+            if _point_segment_distance(np.zeros(2), qa[None, :], qb[None, :])[0] > reach:
+                continue
+            short.append(((float(qa[0]), float(qa[1])), (float(qb[0]), float(qb[1]))))
+        if not short:
+            return None, None
+        poses = firing_poses(Pose2(0.0, 0.0, 0.0), self._velocity, self.fire_offsets)
+        paths = self.ring.paths
+        subset = np.flatnonzero(quiet[paths.tx] | quiet[paths.rx]).astype(np.int64)
+        d_sure = self.sure_model.distances(_planes(short), poses, subset)
+        mask = quiet[rows.pair_a] | quiet[rows.pair_b]
+        nbm = np.where(mask, simulated_pairs(rows, self.ring, d_sure), self.ring.range_max)
+        return np.asarray(nbm, np.float64), None
 
     # -- squint offset ------------------------------------------------------------------------
 
@@ -455,11 +560,14 @@ class FaultAssessor:
         self._board_mask[sorted(board)] = True
         declared_mask = self.tracker.declared | self._board_mask
         avail = self._availability(real)
+        nbm, nbm_sure = self._neighbour_model(lines, real, declared_mask, pose)
         ev = self.evidence.cycle(
             real, sim, res.nb_x, ring.range_max, declared_mask, avail, sure=sure,
-            sim_path=sim_path,
+            sim_path=sim_path, nbm=nbm, nbm_sure=nbm_sure, prev_heard=self._prev_heard,
             model_complete=self.model_source == "map",
         )
+        dm = ring.range_max - 0.02
+        self._prev_heard = (real.status == 0) & (np.nan_to_num(real.distance, nan=dm) < dm)
         new, back = self.tracker.update(ev)
         squint: dict[int, Diagnosis] = {}
         if sim is not None and self.model_source == "map" and fc.squint_search:

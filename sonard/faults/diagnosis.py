@@ -101,7 +101,12 @@ class SensorTracker:
                 e.direct.append(float(ev.direct_d[i]))
             if np.isfinite(ev.ratios[i]):
                 e.ratios.append(float(ev.ratios[i]))
-        step = np.where(assessed, llr - cfg.cusum_drift, 0.0)
+        # a cycle with too few informative pairs for a verdict but only agreeing ones (a
+        # sensor hearing a single path as expected) is weak evidence of health: it decays
+        # the CUSUM in proportion (else one silent cycle's evidence would wait for the next)
+        weak_good = ~assessed & (ev.informative > 0) & (ev.bad == 0)
+        decay = -cfg.cycle_llr_max * ev.informative / np.maximum(ev.need, 1)
+        step = np.where(assessed, llr - cfg.cusum_drift, np.where(weak_good, decay, 0.0))
         self.s = np.where(self.declared, 0.0, np.maximum(0.0, self.s + step))
         self.r = np.where(self.declared, np.maximum(0.0, self.r - llr), 0.0)
         bad_count = (self.window == 1).sum(axis=0)

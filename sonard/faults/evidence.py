@@ -55,6 +55,25 @@ def _others(rows: AssessmentRows, owner: IntArray, pairs: list[IntArray]) -> Int
     return np.stack(cols, axis=1).astype(np.int64)
 
 
+def quiet_sensors(rows: AssessmentRows, real: PairReadings, dmax: float) -> BoolArray:
+    """(N,) sensors that heard nothing on any of their (at least two) listened pairs this
+    cycle — what a dead sensor looks like; an error code (one direction's spurious echo)
+    does not count as heard."""
+    n = rows.count
+    listened = real.status != UNHEARD
+    heard = (real.status == HEARD) & (
+        np.nan_to_num(real.distance, nan=dmax) < dmax - RANGE_EPS_M
+    )
+    cross = rows.pair_a != rows.pair_b
+    n_l = np.bincount(rows.pair_a, listened, minlength=n) + np.bincount(
+        rows.pair_b, listened & cross, minlength=n
+    )
+    n_h = np.bincount(rows.pair_a, heard, minlength=n) + np.bincount(
+        rows.pair_b, heard & cross, minlength=n
+    )
+    return np.asarray((n_l >= 2) & (n_h == 0), dtype=np.bool_)
+
+
 @dataclass(frozen=True, slots=True)
 class CycleEvidence:
     """What one cycle says about each sensor."""
@@ -126,9 +145,15 @@ class EvidenceRows:
         model_complete: bool = True,
         sure: FloatArray | None = None,
         sim_path: FloatArray | None = None,
+        nbm: FloatArray | None = None,
+        nbm_sure: FloatArray | None = None,
+        prev_heard: BoolArray | None = None,
     ) -> CycleEvidence:
         """Sort this cycle's rows into per-(sensor, pair) verdicts; ``available[k]``: paths of
-        neighbour order k are heard somewhere on the ring (else not informative)."""
+        neighbour order k are heard somewhere on the ring (else not informative); ``nbm``,
+        ``nbm_sure``: per pair, the distance the other sensors' lines of this cycle predict
+        (and with the narrowed cone), for the sensors silent on every pair (d_max: none);
+        ``prev_heard``: per pair, heard in the previous cycle."""
         cfg = self.cfg
         rows, arcs, n = self.rows, self.arcs, self.n
         st = real.status
@@ -178,6 +203,20 @@ class EvidenceRows:
             parts_oth.append(self.sim_others)
             parts_src.append(np.ones(nop, np.int64))
             np.logical_or.at(expected_by, rows.sim_owner, exp & available[self.sim_order])
+        if nbm is not None:
+            # the neighbourhood's lines (beyond the text): a sensor silent on every pair
+            # misses echoes that lines confirmed by its neighbours predict well within reach;
+            # only missing echoes count (the lines are a partial model)
+            sure_n = nbm if nbm_sure is None else nbm_sure
+            exp_n = (nbm[sp] < cfg.neighbour_expect_max_m) & (
+                np.abs(sure_n[sp] - nbm[sp]) <= cfg.agree_m
+            )
+            cat = np.where(exp_n & (st[sp] == SILENT) & available[self.sim_order], MISSING, -1)
+            parts_op.append(np.arange(nop))
+            parts_cat.append(cat.astype(np.int64))
+            parts_oth.append(self.sim_others)
+            parts_src.append(np.full(nop, 3, np.int64))
+            np.logical_or.at(expected_by, rows.sim_owner, cat == MISSING)
         t, r = arcs.rows_test, arcs.rows_ref
         # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
         # where a pair is silent as predicted)
@@ -207,7 +246,7 @@ class EvidenceRows:
         parts_cat.append(cat)
         parts_oth.append(self.nb_others)
         parts_src.append(np.full(t.shape[0], 2, dtype=np.int64))
-        lead = np.zeros(nop * (len(parts_op) - 1), np.bool_)
+        lead = np.zeros(sum(a.shape[0] for a in parts_op[:-1]), np.bool_)
         corr_row = np.concatenate([lead, model_ok[r] & available[self.nb_order]])
         quiet_row = np.concatenate([lead, model_quiet[r] & available[self.nb_order]])
         op = np.concatenate(parts_op)
@@ -219,8 +258,12 @@ class EvidenceRows:
         # masking: rows involving a declared-faulty other sensor say nothing about the owner
         keep: BoolArray = np.asarray(~(declared[oth] & oth_valid).any(axis=1), dtype=np.bool_)
         owner_op = rows.sim_owner
+        quiet_op = quiet_sensors(rows, real, dmax)[owner_op]
+        lost_op = (
+            np.zeros(nop, np.bool_) if prev_heard is None else prev_heard[sp] & (st[sp] == SILENT)
+        )
 
-        def verdicts(keep_rows: BoolArray) -> tuple[IntArray, IntArray, IntArray]:
+        def verdicts(keep_rows: BoolArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
             # per (owner, pair): the error code is bad; one agreeing independent overlap or
             # the model's agreement is good (7.5's reasoning: one agreeing reference
             # suffices); else the model's disagreement is bad
@@ -228,7 +271,7 @@ class EvidenceRows:
             kq = keep_rows & quiet_row
             kr = keep_rows & (cats >= 0)
             cc = np.bincount(op[kr] * NCAT + cats[kr], minlength=nop * NCAT).reshape(nop, NCAT)
-            srcs = np.bincount(op[kr] * 3 + src[kr], minlength=nop * 3).reshape(nop, 3)
+            srcs = np.bincount(op[kr] * 4 + src[kr], minlength=nop * 4).reshape(nop, 4)
             nb_ok = np.bincount(op[kr & (src == 2) & (cats == OK)], minlength=nop)
             sim_ok = np.bincount(op[kr & (src == 1) & (cats == OK)], minlength=nop)
             # the model's disagreement counts only where an independent overlapping pair
@@ -239,26 +282,39 @@ class EvidenceRows:
             sim_bad = np.where(corroborated, srcs[:, 1] - sim_ok - sim_extra, 0)
             sim_bad += np.where(quiet, sim_extra, 0)
             if not (model_complete or cfg.slam_model_evidence):
-                sim_bad = np.zeros_like(sim_bad)  # a self-built model only confirms
+                # a self-built model only confirms — except for a sensor that heard nothing
+                # at all: its echoes missing where an independent pair confirms the model
+                sim_miss = np.bincount(
+                    op[kr & (src == 1) & (cats == MISSING)], minlength=nop
+                )
+                sim_bad = np.where(
+                    corroborated & quiet_op & cfg.slam_quiet_evidence, sim_miss, 0
+                )
             err = srcs[:, 0] > 0
             good = ~err & ((nb_ok > 0) | (sim_ok > 0))
-            bad_p = err | (~good & (sim_bad > 0))
+            bad_n = ~good & (srcs[:, 3] > 0)
+            bad_m = err | (~good & (sim_bad > 0))  # against the model or the error code
+            bad_p = bad_m | bad_n
+            # a pair the lines predict that was heard in the previous cycle is an echo lost
+            # from one cycle to the next: as strong as the model's disagreement
+            bad_m = bad_m | (bad_n & lost_op)
             # without a model the overlaps only confirm: neighbours legitimately disagree
             # (partly overlapping cones, specular surfaces: 16 % of a real ring's sensor
             # cycles looked faulty when their disagreement counted), so it is not evidence
             inf_p = good | bad_p
             ni = np.bincount(owner_op, inf_p, minlength=n).astype(np.int64)
             nb = np.bincount(owner_op, bad_p, minlength=n).astype(np.int64)
-            return ni, nb, cc
+            nbm_ = np.bincount(owner_op, bad_m, minlength=n).astype(np.int64)
+            return ni, nb, cc, nbm_
 
-        ni, nb, _ = verdicts(keep)
+        ni, nb, _, _ = verdicts(keep)
         frac = np.where(ni > 0, nb / np.maximum(ni, 1), 0.0)
         frac = np.where(declared, 1.0, frac)
         # explain away rows whose other sensors are clearly more suspect this cycle
         row_owner = owner_op[op]
         of = np.where(oth_valid, frac[oth], 0.0).max(axis=1)
         keep &= ~((of > 0.5) & (of > frac[row_owner] + 0.2))
-        ni2, nb2, cc = verdicts(keep)
+        ni2, nb2, cc, nb_model = verdicts(keep)
         llr = nb2 * self.l_bad + (ni2 - nb2) * self.l_good
         cap = cfg.cycle_llr_max
         # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
@@ -270,7 +326,11 @@ class EvidenceRows:
         need = np.maximum(need, 1)
         # the cap grows with the disagreeing pairs: min_rows bad pairs are one cap's worth,
         # so many strongly disagreeing pairs suffice in one cycle (7.5: one cycle suffices)
-        hi = cap * np.maximum(1.0, nb2 / max(cfg.min_rows, 1))
+        # … but not the neighbourhood's lines alone (a partial model, whose predicted cross
+        # paths hinge on the fitted line's angle) unless the pairs were heard last cycle:
+        # one cap per cycle, so a sensor silent against them is declared after three
+        # cycles, not after one dropout
+        hi = cap * np.maximum(1.0, nb_model / max(cfg.min_rows, 1))
         llr = np.where(ni2 >= need, np.clip(llr, -cap, hi), 0.0)
         cats_counted = np.zeros((n, NCAT), dtype=np.int64)
         np.add.at(cats_counted, owner_op, cc)

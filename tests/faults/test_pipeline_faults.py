@@ -109,3 +109,13 @@ def test_squinting_sensor_is_found_with_its_offset() -> None:
     assert size is not None
     assert abs(size - 20.0) <= 4.0
     assert others == set()
+
+
+def test_dead_sensor_declared_without_a_prior_map() -> None:
+    """With only the map being built (SLAM), a dead sensor is silent on every path: the
+    lines its neighbours (and it, before it died) extracted predict echoes it misses."""
+    latency, kind, _, others = _first_declaration("17:dead", prior=False, cycles=7)
+    assert latency is not None
+    assert latency <= 3
+    assert kind == "dead"
+    assert others == set()
