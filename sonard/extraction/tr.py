@@ -459,7 +459,10 @@ def stack_echoes(sets: list[EchoSet], frames: list[Pose2] | None = None) -> Echo
     cycle's, from odometry; None: all the same, the robot stood). Each echo keeps its circle:
     the (virtual) sensor's position and axis are moved into that frame, the range is unchanged,
     so 4.30 sums over the readings of every cycle. A (virtual) sensor stays one list entry
-    (same sensor pair), so ``min_sensors`` still counts positions on the body, not readings.
+    (same sensor pair), so ``min_sensors`` still counts positions on the body, not readings;
+    when the frames turn the body, the turned axes of one pair can sort apart and count twice,
+    and the reciprocity check compares readings of one pair across cycles (tested standing and
+    moved along a wall only).
     """
     if not sets:
         raise ValueError("no echo set to stack")
