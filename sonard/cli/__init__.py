@@ -76,15 +76,25 @@ def _join_negative_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
-def build_parser() -> argparse.ArgumentParser:
+def chosen_command(argv: Sequence[str]) -> str | None:
+    """The subcommand named first on the command line, when it is one of ours."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return first if first in dict(SUBCOMMANDS) else None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line, or (``only``) just that subcommand: each subcommand module
+    loads what it needs (numpy, scipy, the simulator …), and all of them together take
+    seconds to import that ``sonard faults list`` does not need."""
     parser = argparse.ArgumentParser(
         prog="sonard",
         description="Perception from a ring of wide-angle ultrasonic sensors.",
     )
     parser.add_argument("--version", action="version", version=f"sonard {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for _, module in SUBCOMMANDS:
-        importlib.import_module(f"sonard.cli.{module}").add_parser(sub)
+    for name, module in SUBCOMMANDS:
+        if only is None or name == only:
+            importlib.import_module(f"sonard.cli.{module}").add_parser(sub)
     from sonard.cli.help import document
 
     document(parser)
@@ -95,8 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     from sonard.cli.help import rename_old_options
 
-    parser = build_parser()
     argv = rename_old_options(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(chosen_command(argv))
     args = parser.parse_args(_join_negative_values(argv))
     if args.command is None:
         parser.print_help()
