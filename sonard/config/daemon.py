@@ -31,6 +31,10 @@ class DaemonConfig(Section):
     status_log_period_s: Annotated[float, Field(ge=0.0)] = 10.0  # log period, no tty (s); 0 = off
     # how often the link monitor checks for a lost link and error storms
     link_check_period_s: Annotated[float, Field(gt=0.0)] = 0.25  # link monitor check period (s)
+    # a stop that has not finished after this long (a thread stuck in a library): every
+    # thread's stack goes to stderr (the journal) and the process exits 1; below the unit's
+    # TimeoutStopSec = 5 s, so the log says where it hung instead of systemd's SIGKILL
+    stop_timeout_s: Annotated[float, Field(gt=0.0)] = 4.0  # stop watchdog: stacks, exit 1 (s)
 
 
 class SerialConfig(Section):

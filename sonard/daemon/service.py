@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import faulthandler
 import logging
 import signal
 import sys
@@ -80,10 +81,14 @@ class Daemon:
         status_out: IO[str] | None = None,
         install_signals: bool = True,
         notifier: Notifier | None = None,
+        stop_watchdog: bool = False,
     ) -> None:
+        """``stop_watchdog`` (``sonard run``: the process is the daemon's): a stop that takes
+        longer than ``daemon.stop_timeout_s`` dumps every thread's stack and exits 1."""
         self.st = DaemonState(cfg, notifier if notifier is not None else Notifier(), status_out)
         self._source = source
         self._install_signals = install_signals
+        self._stop_watchdog = stop_watchdog
         self._queryables: list[Any] = []
         self._embedded: Any = None
         self._tasks: list[asyncio.Task[None]] = []
@@ -275,6 +280,11 @@ class Daemon:
         st = self.st
         st.notifier.stopping()
         self._remove_signals()
+        if self._stop_watchdog:
+            # faulthandler's own C thread: it fires even when a stuck thread holds the GIL
+            # (Zenoh's teardown waiting on a callback that waits for the GIL), and it also
+            # covers the interpreter's exit (the pipeline thread is joined there)
+            faulthandler.dump_traceback_later(st.cfg.daemon.stop_timeout_s, exit=True)
         stop = getattr(source, "stop", None)
         if stop is not None:
             with contextlib.suppress(Exception):
@@ -302,7 +312,7 @@ def run_daemon(cfg: SonardConfig, status_out: IO[str] | None = None) -> int:
     out = status_out if status_out is not None else sys.stdout
 
     async def main() -> int:
-        return await Daemon(cfg, status_out=out).run()
+        return await Daemon(cfg, status_out=out, stop_watchdog=True).run()
 
     try:
         import uvloop

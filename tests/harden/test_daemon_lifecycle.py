@@ -109,3 +109,52 @@ async def test_input_queue_drops_are_in_status(tmp_path: Path, port: int, pty_pa
         d.stop_event.set()
         assert await asyncio.wait_for(task, 5) == 0
         client.close()
+
+
+STUCK_STOP = """
+import asyncio, sys, time
+from sonard.config.load import parse_config
+from sonard.daemon.logs import setup_logging
+from sonard.daemon.service import Daemon
+
+cfg = parse_config({"daemon": {"fault_db": sys.argv[1], "stop_timeout_s": 1.0,
+                               "status_log_period_s": 0},
+                    "serial": {"port": "emulator"}, "zenoh": {"listen": [sys.argv[2]]}})
+
+def stuck_in_a_library(self):  # as a teardown that never returns would
+    time.sleep(120)
+
+Daemon._close_resources = stuck_in_a_library
+setup_logging("info")
+sys.exit(asyncio.run(Daemon(cfg, stop_watchdog=True).run()))
+"""
+
+
+def test_a_stop_stuck_in_teardown_ends_in_stop_timeout_with_every_stack(tmp_path: Path) -> None:
+    # the unit gives a stop 5 s before SIGKILL; the watchdog ends it first and says where
+    log_path = tmp_path / "err.log"
+    with log_path.open("w") as log:
+        p = subprocess.Popen(
+            [sys.executable, "-c", STUCK_STOP, str(tmp_path / "f.db"),
+             f"tcp/127.0.0.1:{free_tcp_port()}"],
+            stdout=subprocess.DEVNULL, stderr=log, text=True,
+        )
+    try:
+        end = time.monotonic() + 60
+        while "first cycle processed" not in log_path.read_text():
+            assert p.poll() is None, log_path.read_text()
+            assert time.monotonic() < end, log_path.read_text()
+            time.sleep(0.1)
+        p.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        code = p.wait(timeout=30)
+        took = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    err = log_path.read_text()
+    assert code == 1, err
+    assert took >= 1.0, took  # not before the timeout
+    assert "stuck_in_a_library" in err, err  # where it hung
+    assert err.count("Thread 0x") >= 2, err  # every thread's stack
