@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import socket
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -66,3 +68,15 @@ def real_data() -> Path:
     if not REAL_DATA.is_dir():
         pytest.skip(f"real recordings not present at {REAL_DATA}")
     return REAL_DATA
+
+
+def numpy_is_libm() -> bool:
+    """numpy's float64 sin, cos and arctan2 equal the C library's (math.*): the compiled
+    kernels (PSC, echo geometry) then give numpy's results bit for bit."""
+    x = np.random.default_rng(3).uniform(-7.0, 7.0, 2000)
+    y = np.roll(x, 1)
+    return bool(
+        np.array_equal(np.sin(x), [math.sin(v) for v in x])
+        and np.array_equal(np.cos(x), [math.cos(v) for v in x])
+        and np.array_equal(np.arctan2(y, x), [math.atan2(a, b) for a, b in zip(y, x, strict=True)])
+    )

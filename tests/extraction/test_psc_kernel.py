@@ -10,8 +10,6 @@ may differ by as much, and the comparison allows 1e-12.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -23,20 +21,10 @@ from sonard.extraction.types import ExtractedLine
 from sonard.geometry.ring import SensorRing
 from sonard.sim.scenarios import load_scenario
 from sonard.sim.simulator import Simulator
+from tests.conftest import numpy_is_libm
 
-
-def _numpy_is_libm() -> bool:
-    """numpy's float64 sin, cos, arctan2 and hypot equal the C library's (math.*)."""
-    x = np.random.default_rng(3).uniform(-7.0, 7.0, 2000)
-    y = np.roll(x, 1)
-    return bool(
-        np.array_equal(np.sin(x), [math.sin(v) for v in x])
-        and np.array_equal(np.cos(x), [math.cos(v) for v in x])
-        and np.array_equal(np.arctan2(y, x), [math.atan2(a, b) for a, b in zip(y, x, strict=True)])
-    )
-
-
-EXACT = _numpy_is_libm()
+# the compiled kernels call libm; bit-identity needs numpy's ufuncs to be libm too
+EXACT = numpy_is_libm()
 
 
 def _cycles(later: bool) -> tuple[SensorRing, list[EchoSet]]:

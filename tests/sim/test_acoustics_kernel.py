@@ -25,20 +25,10 @@ from sonard.sim import acoustics
 from sonard.sim.acoustics import PathEchoes, Radiation, simulate_echoes, simulate_pairs
 from sonard.sim.environment import Environment
 from sonard.sim.scenarios import load_scenario
+from tests.conftest import numpy_is_libm
 
-
-def _numpy_is_libm() -> bool:
-    """numpy's float64 sin, cos and arctan2 equal the C library's (math.*)."""
-    x = np.random.default_rng(3).uniform(-7.0, 7.0, 2000)
-    y = np.roll(x, 1)
-    return bool(
-        np.array_equal(np.sin(x), [math.sin(v) for v in x])
-        and np.array_equal(np.cos(x), [math.cos(v) for v in x])
-        and np.array_equal(np.arctan2(y, x), [math.atan2(a, b) for a, b in zip(y, x, strict=True)])
-    )
-
-
-EXACT = _numpy_is_libm()
+# the compiled kernels call libm; bit-identity needs numpy's ufuncs to be libm too
+EXACT = numpy_is_libm()
 
 
 def _same(a: PathEchoes, b: PathEchoes) -> None:
