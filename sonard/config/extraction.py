@@ -36,7 +36,21 @@ class PSCConfig(Section):
     # The reported (ρ, θ) covariance: "spread" = eq. 4.17, the scatter of the cluster's points
     # (σθ ≈ 0.1–0.25 rad); "centre" = that scatter / the number of echoes in the cluster, the
     # uncertainty of the centre (what an EKF's measurement noise R should be).
-    covariance: Literal["spread", "centre"] = "spread"  # eq. 4.17 or 4.17 / echoes
+    # "fit" = σ² (JᵀJ)⁻¹ of the member-echo fit (fit_lines; the cluster's "spread" when unfitted).
+    covariance: Literal["spread", "centre", "fit"] = "spread"  # eq. 4.17, 4.17 / echoes, or fit
+    # The cluster centre fitted to its member echoes' tangency conditions (Gauss–Newton from
+    # the centre; docs/extraction-psc.md item 14): the centre of gravity is biased when the
+    # paths hearing a wall are not symmetric about its normal. 0 = the text's centre.
+    fit_rounds: Annotated[int, Field(ge=0)] = 2  # Gauss–Newton steps per fit; 0 = off (the text)
+    fit_gate_m: Annotated[float, Field(gt=0.0)] = 0.1  # member's path misfit to the centre (m)
+    fit_sigma_m: Annotated[float, Field(gt=0.0)] = 0.007  # path noise σ of one echo (m)
+    fit_sigma_rel: Annotated[float, Field(ge=0.0)] = 0.0  # ... plus this fraction of the path
+    fit_prior_deg: Annotated[float, Field(ge=0.0)] = 0.0  # σ of the centre's θ as a prior; 0 = none
+    fit_reject_k: Annotated[float, Field(gt=0.0)] = 3.0  # member misfit to the fit, in σ
+    fit_keep_k: Annotated[float, Field(ge=0.0)] = 2.0  # fitted θ within this many σθ: centre's θ
+    fit_max_sigma_deg: Annotated[float, Field(gt=0.0)] = 2.0  # σθ of the fit above: centre's θ
+    fit_max_deg: Annotated[float, Field(gt=0.0)] = 15.0  # largest θ move from the centre (deg)
+    fit_max_rho_m: Annotated[float, Field(gt=0.0)] = 0.05  # largest ρ move from the centre (m)
 
     @model_validator(mode="after")
     def _odd_filter(self) -> PSCConfig:

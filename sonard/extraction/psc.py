@@ -5,7 +5,8 @@ path's detection domain — is cut into np equidistant points; at each point a p
 reflecting line perpendicular to the reflection line to the (real or virtual) sensor is Hough
 transformed into (ρ, θ), accumulated in a grid A, low-pass filtered into B (11 × 11 zero-phase
 FIR, Hamming window, fc/fN = 0.2, eq. 4.13–4.14), thresholded and clustered by 8-connected
-components; the cluster centres (4.15–4.16) and covariances (4.17) are the lines. Everything
+components; the cluster centres (4.15–4.16) and covariances (4.17) are the lines, each then
+fitted to its member echoes' tangency conditions (:func:`fit_lines`, an addition). Everything
 is vectorised over all echoes and all clusters at once; what depends only on the ring and the
 configuration (the arcs' bearings, the filter's footprint) is computed once per geometry.
 """
@@ -656,12 +657,178 @@ def _centre(rho: FloatArray, theta: FloatArray, w: FloatArray) -> tuple[Line, Fl
     return Line.normalized(r, t), cov
 
 
+def fit_lines(
+    lines: tuple[ExtractedLine, ...], echoes: EchoSet, ring: SensorRing, cfg: PSCConfig
+) -> tuple[ExtractedLine, ...]:
+    """Each cluster's line fitted to its member echoes (addition; docs/extraction-psc.md 14).
+
+    The cluster centre (4.15, 4.16) is the centre of gravity of the potential lines in the
+    cells above the threshold: it lies where the arcs' curves cross (the true line) only when
+    the points around the crossing are spread symmetrically about it, i.e. when the paths
+    hearing the wall are symmetric about its normal. The members of a line are, for each of
+    its ``paths``, the echo of that path whose path misfit to the cluster centre is least and
+    within ``fit_gate_m``; the residual of member i (the mirror construction of
+    :func:`path_residuals`) is
+
+        r_i(ρ, θ) = |tx_i′ − rx_i| − m_i,   tx_i′ = tx_i − 2 (n·tx_i − ρ) n,   n = (cos θ, sin θ)
+
+    (a direct echo, tx = rx: 2 |n·p_i − ρ| − 2 d_i, the circle's tangency; a cross echo: the
+    line touches the ellipse with foci tx, rx and major axis m, the arc of eq. 4.94), with
+    σ_i = ``fit_sigma_m`` + ``fit_sigma_rel`` · m_i. (ρ, θ) minimises Σ (r_i / σ_i)² by
+    ``fit_rounds`` Gauss–Newton steps from the cluster centre, with the Jacobian
+
+        ∂r/∂ρ = 2 g·n / |g|,   ∂r/∂θ = −2 g·((t·tx) n + (n·tx − ρ) t) / |g|,
+
+    g = tx′ − rx, t = (−sin θ, cos θ); members misfitting by more than ``fit_reject_k`` σ_i
+    are then dropped and the fit repeated, all lines at once. Its covariance is
+    C = s² (JᵀWJ)⁻¹, s² = max(χ² / (n − 2), 1). When the fitted θ is within ``fit_keep_k``
+    σθ of the centre's, the centre's θ is kept and only ρ is fitted (the data do not tell
+    the two apart); a fit moving θ by more than ``fit_max_deg`` or ρ by more than
+    ``fit_max_rho_m``, or with fewer than three members, keeps the cluster centre. The end
+    points are the extreme feet of the members' (virtual) sensors on the line (as
+    :func:`segment_endpoints`); with ``covariance = "fit"`` the covariance is C. The lines
+    keep their paths.
+    """
+    if cfg.fit_rounds == 0 or not lines or echoes.count == 0:
+        return lines
+    pos = ring.positions
+    n_pos = pos.shape[0]
+    key_e = echoes.tx * n_pos + echoes.rx
+    pl = np.array([i for i, ln in enumerate(lines) for _ in ln.paths], dtype=np.int64)
+    pk = np.array([a * n_pos + b for ln in lines for a, b in ln.paths], dtype=np.int64)
+    if pk.shape[0] == 0:
+        return lines
+    pair, e = np.nonzero(pk[:, None] == key_e[None, :])
+    li = pl[pair]
+    n_l = len(lines)
+    rho0 = np.array([ln.line.rho for ln in lines])
+    th0 = np.array([ln.line.theta for ln in lines])
+    f1, f2, m = pos[echoes.tx[e]], pos[echoes.rx[e]], echoes.path_m[e]
+    z1 = f1[:, 0] + 1j * f1[:, 1]  # the foci as complex numbers
+    z2 = f2[:, 0] + 1j * f2[:, 1]
+
+    def misfit(rho: FloatArray, th: FloatArray, li: IntArray, z1: NDArray[np.complex128],
+               z2: NDArray[np.complex128], m: FloatArray) -> tuple[FloatArray, FloatArray,
+                                                                   FloatArray]:
+        """r_i and its Jacobian, with n = e^{iθ}: q = tx·n̄ = (n·tx) + i (t·tx),
+        G = (tx′ − rx) n̄, ∂r/∂ρ = 2 Re G / |G|, ∂r/∂θ = −2 Re(G (t·tx − i d1)) / |G|."""
+        n = np.exp(1j * th)[li]
+        q = z1 * n.conjugate()
+        d1 = q.real - rho[li]
+        big_g = q - 2.0 * d1 - z2 * n.conjugate()
+        glen = np.maximum(np.abs(big_g), 1e-12)
+        jr = 2.0 * big_g.real / glen
+        jt = -2.0 * (big_g * (q.imag - 1j * d1)).real / glen
+        return glen - m, jr, jt
+
+    res0, _, _ = misfit(rho0, th0, li, z1, z2, m)
+    # one echo per path: the best-fitting echo of each (line, path), within the gate
+    best = np.full(pk.shape[0], np.inf)
+    np.minimum.at(best, pair, np.abs(res0))
+    use = (np.abs(res0) == best[pair]) & (np.abs(res0) <= cfg.fit_gate_m)
+    _, first = np.unique(pair[use], return_index=True)  # ties: the first echo
+    sel = np.flatnonzero(use)[first]
+    li, e, z1, z2, m = li[sel], e[sel], z1[sel], z2[sel], m[sel]
+    sig = cfg.fit_sigma_m + cfg.fit_sigma_rel * m
+    w = 1.0 / (sig * sig)
+    need = max(cfg.min_paths, 3)
+    prior = math.radians(cfg.fit_prior_deg) ** -2 if cfg.fit_prior_deg > 0.0 else 0.0
+    lines_ix = np.arange(n_l)[:, None]
+
+    def normal_equations(
+        rho: FloatArray, th: FloatArray, li: IntArray, z1: NDArray[np.complex128],
+        z2: NDArray[np.complex128], m: FloatArray, w: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Per line JᵀWJ (a, b, d) and JᵀWr (u, v), and χ² (one product over all lines)."""
+        res, jr, jt = misfit(rho, th, li, z1, z2, m)
+        wr, wt = w * jr, w * jt
+        cols = np.stack([wr * jr, wr * jt, wt * jt, wr * res, wt * res, w * res * res], 1)
+        sums = (li[None, :] == lines_ix).astype(np.float64) @ cols
+        if prior:  # the cluster centre's θ as a prior of σ = fit_prior_deg (a term of χ²)
+            sums[:, 2] += prior
+            sums[:, 4] += prior * wrap_angles(th - th0)
+        return sums, res
+
+    def gauss_newton(
+        rho: FloatArray, th: FloatArray, li: IntArray, z1: NDArray[np.complex128],
+        z2: NDArray[np.complex128], m: FloatArray, w: FloatArray, ok: BoolArray,
+    ) -> tuple[FloatArray, FloatArray, BoolArray]:
+        for _ in range(cfg.fit_rounds):
+            sums, _ = normal_equations(rho, th, li, z1, z2, m, w)
+            a, b, d, u, v = sums[:, 0], sums[:, 1], sums[:, 2], sums[:, 3], sums[:, 4]
+            det = a * d - b * b
+            ok = ok & (det > 1e-9 * np.maximum(a * d, 1e-300))
+            safe = np.where(ok, det, 1.0)
+            rho = np.where(ok, rho - (d * u - b * v) / safe, rho)
+            th = np.where(ok, th - (a * v - b * u) / safe, th)
+        return rho, th, ok
+
+    cnt = np.bincount(li, minlength=n_l)
+    ok = cnt >= need
+    rho, th, ok = gauss_newton(rho0, th0, li, z1, z2, m, w, ok)
+    # members misfitting the fitted line by more than fit_reject_k σ (σ scaled by the line's
+    # own misfit when it exceeds the model: s of this fit) are dropped, and the fit repeated
+    sums, res = normal_equations(rho, th, li, z1, z2, m, w)
+    scale = np.sqrt(np.maximum(sums[:, 5] / np.maximum(cnt - 2, 1), 1.0))
+    keep = np.abs(res) <= cfg.fit_reject_k * sig * scale[li]
+    if not keep.all():
+        li, e, z1, z2, m, w = li[keep], e[keep], z1[keep], z2[keep], m[keep], w[keep]
+        cnt = np.bincount(li, minlength=n_l)
+        ok &= cnt >= need
+        rho, th, ok = gauss_newton(rho, th, li, z1, z2, m, w, ok)
+        sums, res = normal_equations(rho, th, li, z1, z2, m, w)
+    a, b, d = sums[:, 0], sums[:, 1], sums[:, 2]
+    s2 = np.maximum(sums[:, 5] / np.maximum(cnt - 2, 1), 1.0)
+    det = np.where(ok, a * d - b * b, 1.0)
+    var_th = s2 * a / det  # C = s² (JᵀWJ)⁻¹
+    dth = wrap_angles(th - th0)
+    # θ within fit_keep_k σθ of the centre's, a θ the members hardly fix (σθ above
+    # fit_max_sigma_deg) or a move beyond fit_max_deg: keep the centre's θ, fit ρ alone
+    same = ok & ((dth * dth <= cfg.fit_keep_k ** 2 * var_th)
+                 | (var_th > math.radians(cfg.fit_max_sigma_deg) ** 2)
+                 | (np.abs(dth) > math.radians(cfg.fit_max_deg)))
+    if same.any():
+        th = np.where(same, th0, th)
+        sums_s, _ = normal_equations(rho, th, li, z1, z2, m, w)
+        a_s, u_s = sums_s[:, 0], sums_s[:, 3]
+        rho = np.where(same & (a_s > 0.0), rho - u_s / np.where(a_s > 0.0, a_s, 1.0), rho)
+    ok &= np.abs(rho - rho0) <= cfg.fit_max_rho_m
+    if not ok.any():
+        return lines
+    flip = rho < 0.0  # Line.normalized's (−ρ, θ) → (ρ, θ + π), for the feet's direction
+    rho, th = np.where(flip, -rho, rho), np.where(flip, th + math.pi, th)
+    # end points: extreme feet of the members' (virtual) sensors on the fitted line
+    o = echoes.origin[e]
+    foot = o[:, 1] * np.cos(th)[li] - o[:, 0] * np.sin(th)[li]
+    t_lo = np.full(n_l, np.inf)
+    t_hi = np.full(n_l, -np.inf)
+    np.minimum.at(t_lo, li, foot)
+    np.maximum.at(t_hi, li, foot)
+    cov_fit = cfg.covariance == "fit"
+    out: list[ExtractedLine] = []
+    for i, ln in enumerate(lines):
+        if not ok[i]:
+            out.append(ln)
+            continue
+        line = Line.normalized(float(rho[i]), float(th[i]))
+        cov = ln.cov
+        if cov_fit:
+            k = float(s2[i] / det[i])
+            cov = np.array([[d[i] * k, -b[i] * k], [-b[i] * k, a[i] * k]])
+        out.append(ExtractedLine("psc", line, cov,
+                                 point_at(line, float(t_lo[i])), point_at(line, float(t_hi[i])),
+                                 ln.paths))
+    return tuple(out)
+
+
 def extract_psc(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[ExtractedLine]:
-    """The lines PSC finds in one cycle's echoes (robot frame)."""
+    """The lines PSC finds in one cycle's echoes (robot frame), each fitted to its member
+    echoes (:func:`fit_lines`)."""
     if echoes.count == 0:
         return []
     lines = _run(echoes, ring, cfg, keep=False)
     assert isinstance(lines, tuple)
+    lines = fit_lines(lines, echoes, ring, cfg)
     if cfg.corner_radius_m > 0.0:
         if _pscc is not None:  # the rules of corner_phantoms, compiled
             geometry = [v for ln in lines

@@ -428,7 +428,8 @@ def test_centre_covariance_is_the_spread_over_the_echoes() -> None:
 
 def test_lines_identical_to_the_saved_reference() -> None:
     """The office locations, noise seed 1: the lines of the PSC before its per-geometry tables
-    and sparse filter (tests/extraction/data/psc_office_seed1.json), to rounding."""
+    and sparse filter (tests/extraction/data/psc_office_seed1.json), to rounding; the cluster
+    centres of the text (``fit_rounds = 0``: the reference predates the member fit)."""
     import json
 
     from sonard.config.load import load_config
@@ -441,7 +442,8 @@ def test_lines_identical_to_the_saved_reference() -> None:
     assert len(sim.scenario.locations) == len(ref["cycles"])
     for loc, want in enumerate(ref["cycles"]):
         echoes = echo_set(sim.cycle(loc).cycle, sim.ring, cfg.extraction)
-        got = extract_psc(echoes, sim.ring, cfg.extraction.psc)
+        got = extract_psc(echoes, sim.ring, cfg.extraction.psc.model_copy(
+            update={"fit_rounds": 0}))
         assert len(got) == len(want), f"location {loc + 1}"
         for ln, w in zip(got, want, strict=True):
             assert [list(p) for p in ln.paths] == w["paths"]
@@ -451,3 +453,55 @@ def test_lines_identical_to_the_saved_reference() -> None:
                 rtol=0.0, atol=1e-12,
             )
             np.testing.assert_allclose(ln.cov, w["cov"], rtol=1e-9, atol=1e-15)
+
+
+def _turned_wall(normal_deg: float, dist: float = 1.2, half: float = 1.5) -> Wall:
+    n = (math.cos(math.radians(normal_deg)), math.sin(math.radians(normal_deg)))
+    t = (-n[1], n[0])
+    return ((dist * n[0] - half * t[0], dist * n[1] - half * t[1]),
+            (dist * n[0] + half * t[0], dist * n[1] + half * t[1]))
+
+
+@pytest.mark.parametrize("normal_deg", [3.75, 7.0, 11.25, -40.0])
+def test_member_fit_removes_the_centre_bias_off_the_sensor_axes(normal_deg: float) -> None:
+    """A wall whose normal lies between sensor axes: the cluster centre (4.15, 4.16) is off
+    by up to a few degrees (the hearing paths are not symmetric about the normal); the fit of
+    the member echoes' tangency conditions (fit_lines) puts the line where the echoes are."""
+    wall = _turned_wall(normal_deg)
+    truth = true_line(wall)
+    centre, _ = run([wall], PSCConfig(fit_rounds=0))
+    fitted, _ = run([wall], PSCConfig(fit_rounds=4, fit_keep_k=0.0, covariance="fit"))
+    assert len(centre) == len(fitted) == 1
+    c, f = centre[0], fitted[0]
+    assert f.paths == c.paths  # the same cluster
+    err = abs(math.degrees(math.remainder(f.line.theta - truth.theta, 2.0 * math.pi)))
+    assert err < 0.01
+    assert abs(f.line.rho - truth.rho) < 1e-4
+    # its covariance: positive definite, the fit's (a fraction of a degree, not eq. 4.17's)
+    assert np.all(np.linalg.eigvalsh(f.cov) > 0.0)
+    assert math.sqrt(f.cov[1, 1]) < math.sqrt(c.cov[1, 1])
+    # the end points are on the fitted line
+    for p in (f.p1, f.p2):
+        assert abs(p[0] * math.cos(f.line.theta) + p[1] * math.sin(f.line.theta)
+                   - f.line.rho) < 1e-9
+
+
+def test_member_fit_bias_is_real_for_the_text_centre() -> None:
+    """The defect the fit addresses: some off-axis heading puts the text's centre > 1° off."""
+    worst = 0.0
+    for normal_deg in (3.75, 7.0, 11.25):
+        wall = _turned_wall(normal_deg)
+        (c,), _ = run([wall], PSCConfig(fit_rounds=0))
+        err = math.remainder(c.line.theta - true_line(wall).theta, 2.0 * math.pi)
+        worst = max(worst, abs(math.degrees(err)))
+    assert worst > 1.0
+
+
+def test_member_fit_keeps_the_centre_angle_within_its_own_uncertainty() -> None:
+    """fit_keep_k: a fitted θ within that many σθ of the centre's keeps the centre's θ (ρ is
+    still fitted); a huge keep_k therefore leaves θ alone."""
+    wall = _turned_wall(7.0)
+    (c,), _ = run([wall], PSCConfig(fit_rounds=0))
+    (k,), _ = run([wall], PSCConfig(fit_rounds=4, fit_keep_k=1e6))
+    assert k.line.theta == c.line.theta
+    assert abs(k.line.rho - true_line(wall).rho) <= abs(c.line.rho - true_line(wall).rho) + 1e-6

@@ -72,6 +72,7 @@ CONFIGS = [
     {"refine_rounds": 0, "split_rounds": 1},
     {"threshold": 0.5, "min_paths": 2},
     {"corner_radius_m": 0.3},
+    {"fit_rounds": 4, "covariance": "fit"},  # fit_lines runs after either path
 ]
 
 
