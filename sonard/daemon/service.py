@@ -310,6 +310,9 @@ class Daemon:
 def run_daemon(cfg: SonardConfig, status_out: IO[str] | None = None) -> int:
     """Run the service to completion on uvloop when available."""
     out = status_out if status_out is not None else sys.stdout
+    # `kill -USR1 <pid>`: every thread's stack to stderr (the journal), from the C signal
+    # handler, so it answers even when the event loop or the GIL is stuck
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
 
     async def main() -> int:
         return await Daemon(cfg, status_out=out, stop_watchdog=True).run()

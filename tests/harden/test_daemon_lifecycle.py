@@ -67,10 +67,12 @@ def test_sigterm_at_any_moment_of_start_up_and_running_exits_0(tmp_path: Path) -
         try:
             p.wait(timeout=60)
         except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGUSR1)  # every thread's stack into its log
+            time.sleep(1.0)
             p.kill()
             p.wait()
             err = (tmp_path / f"err{k}.log").read_text()
-            why = f"no exit 60 s after SIGTERM at {delay} s:\n{err[-3000:]}"
+            why = f"no exit 60 s after SIGTERM at {delay} s:\n{err[-12000:]}"
             raise AssertionError(why) from None
         err = (tmp_path / f"err{k}.log").read_text()
         assert p.returncode == 0, (delay, p.returncode, err[-2000:])
