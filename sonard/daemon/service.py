@@ -65,6 +65,8 @@ __all__ = ["Arrival", "Counters", "CycleSource", "Daemon", "Percentiles", "run_d
 
 log = logging.getLogger("sonard.daemon")
 
+LOOP_STALL_S = 4.0  # a stalled event loop: every thread's stack to stderr (``_watch_loop``)
+
 
 class _Shutdown(Exception):
     """Raised by the supervisor task to end the task group on SIGTERM/SIGINT."""
@@ -237,6 +239,8 @@ class Daemon:
                 ]
                 if self._embedded is not None:
                     self._tasks.append(tg.create_task(self._embedded.run(), name="emulator"))
+                if self._stop_watchdog:
+                    self._tasks.append(tg.create_task(self._watch_loop(), name="loop-watch"))
                 self.started.set()
         except* _Shutdown:
             log.info("stopping on signal")
@@ -271,6 +275,18 @@ class Daemon:
             with contextlib.suppress(Exception):
                 st.session.close()  # type: ignore[no-untyped-call]
             st.session = None
+
+    async def _watch_loop(self) -> None:
+        """Every second re-arms faulthandler's timer: an event loop that stalls for
+        ``LOOP_STALL_S`` gets every thread's stack written to stderr from faulthandler's C
+        thread (it fires while the loop or the GIL is stuck), before systemd's watchdog
+        (WatchdogSec=5s) restarts the service, so the journal says where it stood."""
+        try:
+            while True:
+                faulthandler.dump_traceback_later(LOOP_STALL_S, exit=False)
+                await asyncio.sleep(1.0)
+        finally:
+            faulthandler.cancel_dump_traceback_later()
 
     async def _supervise(self) -> None:
         await self.st.stop_event.wait()

@@ -160,3 +160,55 @@ def test_a_stop_stuck_in_teardown_ends_in_stop_timeout_with_every_stack(tmp_path
     assert took >= 1.0, took  # not before the timeout
     assert "stuck_in_a_library" in err, err  # where it hung
     assert err.count("Thread 0x") >= 2, err  # every thread's stack
+
+
+STALLED_LOOP = """
+import asyncio, sys, time
+from sonard.config.load import parse_config
+from sonard.daemon.logs import setup_logging
+from sonard.daemon.service import Daemon
+
+cfg = parse_config({"daemon": {"fault_db": sys.argv[1], "status_log_period_s": 0},
+                    "serial": {"port": "emulator"}, "zenoh": {"listen": [sys.argv[2]]}})
+
+def blocking_call_on_the_loop():  # as a library call that never yields would
+    print("stalling", file=sys.stderr, flush=True)
+    time.sleep(6.0)
+
+async def main():
+    d = Daemon(cfg, stop_watchdog=True)
+    task = asyncio.create_task(d.run())
+    await d.started.wait()
+    asyncio.get_running_loop().call_later(0.5, blocking_call_on_the_loop)
+    return await task
+
+setup_logging("info")
+sys.exit(asyncio.run(main()))
+"""
+
+
+def test_a_stalled_event_loop_writes_every_stack_and_the_daemon_goes_on(tmp_path: Path) -> None:
+    log_path = tmp_path / "err.log"
+    with log_path.open("w") as log:
+        p = subprocess.Popen(
+            [sys.executable, "-c", STALLED_LOOP, str(tmp_path / "f.db"),
+             f"tcp/127.0.0.1:{free_tcp_port()}"],
+            stdout=subprocess.DEVNULL, stderr=log, text=True,
+        )
+    try:
+        end = time.monotonic() + 90
+        while "Timeout (0:00:04)!" not in log_path.read_text():
+            assert p.poll() is None, log_path.read_text()
+            assert time.monotonic() < end, log_path.read_text()
+            time.sleep(0.1)
+        time.sleep(3.0)  # the stall ends; the daemon carries on
+        assert p.poll() is None, log_path.read_text()
+        p.send_signal(signal.SIGTERM)
+        code = p.wait(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    err = log_path.read_text()
+    assert code == 0, err
+    assert "blocking_call_on_the_loop" in err, err  # the stack says where the loop stood
