@@ -4,11 +4,13 @@ subprocesses); the input subscriptions' queue drops appear in ``status``."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from sonard.bus.keys import Keys
@@ -113,48 +115,66 @@ async def test_input_queue_drops_are_in_status(tmp_path: Path, port: int, pty_pa
         client.close()
 
 
-STUCK_STOP = """
-import asyncio, sys, time
+# a daemon as `sonard run` has it (stop watchdog, logs on stderr), in a subprocess; the
+# script after it changes one thing and ends by running it
+DAEMON_SCRIPT = """
+import asyncio, json, sys, time
 from sonard.config.load import parse_config
 from sonard.daemon.logs import setup_logging
 from sonard.daemon.service import Daemon
 
-cfg = parse_config({"daemon": {"fault_db": sys.argv[1], "stop_timeout_s": 1.0,
-                               "status_log_period_s": 0},
-                    "serial": {"port": "emulator"}, "zenoh": {"listen": [sys.argv[2]]}})
+daemon = {"fault_db": sys.argv[1], "status_log_period_s": 0, **json.loads(sys.argv[3])}
+cfg = parse_config({"daemon": daemon, "serial": {"port": "emulator"},
+                    "zenoh": {"listen": [sys.argv[2]]}})
+setup_logging("info")
+"""
 
+
+@contextlib.contextmanager
+def daemon_script(
+    tmp_path: Path, script: str, **daemon: object
+) -> Iterator[tuple[subprocess.Popen[str], Path]]:
+    """The daemon of DAEMON_SCRIPT + ``script`` running, and its stderr log; killed after."""
+    log_path = tmp_path / "err.log"
+    with log_path.open("w") as log:
+        p = subprocess.Popen(
+            [sys.executable, "-c", DAEMON_SCRIPT + script, str(tmp_path / "f.db"),
+             f"tcp/127.0.0.1:{free_tcp_port()}", json.dumps(daemon)],
+            stdout=subprocess.DEVNULL, stderr=log, text=True,
+        )
+    try:
+        yield p, log_path
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
+def wait_in_log(p: subprocess.Popen[str], log_path: Path, text: str, within_s: float) -> None:
+    end = time.monotonic() + within_s
+    while text not in log_path.read_text():
+        assert p.poll() is None, log_path.read_text()
+        assert time.monotonic() < end, log_path.read_text()
+        time.sleep(0.1)
+
+
+STUCK_STOP = """
 def stuck_in_a_library(self):  # as a teardown that never returns would
     time.sleep(120)
 
 Daemon._close_resources = stuck_in_a_library
-setup_logging("info")
 sys.exit(asyncio.run(Daemon(cfg, stop_watchdog=True).run()))
 """
 
 
 def test_a_stop_stuck_in_teardown_ends_in_stop_timeout_with_every_stack(tmp_path: Path) -> None:
     # the unit gives a stop 5 s before SIGKILL; the watchdog ends it first and says where
-    log_path = tmp_path / "err.log"
-    with log_path.open("w") as log:
-        p = subprocess.Popen(
-            [sys.executable, "-c", STUCK_STOP, str(tmp_path / "f.db"),
-             f"tcp/127.0.0.1:{free_tcp_port()}"],
-            stdout=subprocess.DEVNULL, stderr=log, text=True,
-        )
-    try:
-        end = time.monotonic() + 60
-        while "first cycle processed" not in log_path.read_text():
-            assert p.poll() is None, log_path.read_text()
-            assert time.monotonic() < end, log_path.read_text()
-            time.sleep(0.1)
+    with daemon_script(tmp_path, STUCK_STOP, stop_timeout_s=1.0) as (p, log_path):
+        wait_in_log(p, log_path, "first cycle processed", 60)
         p.send_signal(signal.SIGTERM)
         t0 = time.monotonic()
         code = p.wait(timeout=30)
         took = time.monotonic() - t0
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
     err = log_path.read_text()
     assert code == 1, err
     assert took >= 1.0, took  # not before the timeout
@@ -163,14 +183,6 @@ def test_a_stop_stuck_in_teardown_ends_in_stop_timeout_with_every_stack(tmp_path
 
 
 STALLED_LOOP = """
-import asyncio, sys, time
-from sonard.config.load import parse_config
-from sonard.daemon.logs import setup_logging
-from sonard.daemon.service import Daemon
-
-cfg = parse_config({"daemon": {"fault_db": sys.argv[1], "status_log_period_s": 0},
-                    "serial": {"port": "emulator"}, "zenoh": {"listen": [sys.argv[2]]}})
-
 def blocking_call_on_the_loop():  # as a library call that never yields would
     print("stalling", file=sys.stderr, flush=True)
     time.sleep(6.0)
@@ -182,33 +194,17 @@ async def main():
     asyncio.get_running_loop().call_later(0.5, blocking_call_on_the_loop)
     return await task
 
-setup_logging("info")
 sys.exit(asyncio.run(main()))
 """
 
 
 def test_a_stalled_event_loop_writes_every_stack_and_the_daemon_goes_on(tmp_path: Path) -> None:
-    log_path = tmp_path / "err.log"
-    with log_path.open("w") as log:
-        p = subprocess.Popen(
-            [sys.executable, "-c", STALLED_LOOP, str(tmp_path / "f.db"),
-             f"tcp/127.0.0.1:{free_tcp_port()}"],
-            stdout=subprocess.DEVNULL, stderr=log, text=True,
-        )
-    try:
-        end = time.monotonic() + 90
-        while "Timeout (0:00:04)!" not in log_path.read_text():
-            assert p.poll() is None, log_path.read_text()
-            assert time.monotonic() < end, log_path.read_text()
-            time.sleep(0.1)
+    with daemon_script(tmp_path, STALLED_LOOP) as (p, log_path):
+        wait_in_log(p, log_path, "Timeout (0:00:04)!", 90)
         time.sleep(3.0)  # the stall ends; the daemon carries on
         assert p.poll() is None, log_path.read_text()
         p.send_signal(signal.SIGTERM)
         code = p.wait(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
     err = log_path.read_text()
     assert code == 0, err
     assert "blocking_call_on_the_loop" in err, err  # the stack says where the loop stood
