@@ -12,7 +12,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install -q --upgrade pip
 
 # setup.py builds the compiled kernels (PSC, echo geometry): a changed source is built again
-KERNEL := setup.py $(wildcard sonard/*/*.c)
+KERNEL := setup.py $(wildcard sonard/*.h sonard/*/*.c)
 
 $(STAMP): pyproject.toml $(KERNEL) | $(BIN)/python
 	$(BIN)/pip install -q -e .

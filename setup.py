@@ -24,19 +24,17 @@ from setuptools.command.build_py import build_py
 
 ROOT = Path(__file__).resolve().parent
 DATA = {"": "config/*.toml", "scenarios": "config/scenarios/*.json"}
-PSC_KERNEL = Extension(
-    "sonard.extraction._pscc",
-    ["sonard/extraction/_pscc.c"],
-    extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
-    libraries=["m"],
-    optional=True,
-)
+# both kernels reach numpy arrays through sonard/_kernel_buffers.h (the buffer protocol)
+KERNEL_BUILD = {
+    "extra_compile_args": ["-O2", "-ffp-contract=off", "-fno-fast-math"],
+    "libraries": ["m"],
+    "include_dirs": ["sonard"],
+    "depends": ["sonard/_kernel_buffers.h"],
+    "optional": True,
+}
+PSC_KERNEL = Extension("sonard.extraction._pscc", ["sonard/extraction/_pscc.c"], **KERNEL_BUILD)
 ACOUSTICS_KERNEL = Extension(  # sonard/sim/_acousticsc.c: the echo geometry, bit-identical
-    "sonard.sim._acousticsc",
-    ["sonard/sim/_acousticsc.c"],
-    extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
-    libraries=["m"],
-    optional=True,
+    "sonard.sim._acousticsc", ["sonard/sim/_acousticsc.c"], **KERNEL_BUILD
 )
 
 

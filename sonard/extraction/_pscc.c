@@ -14,49 +14,15 @@
  * size), so the build needs only Python's headers. Compiled with -ffp-contract=off: no fused
  * multiply-add, every product is rounded as numpy rounds it.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "_kernel_buffers.h" /* includes Python.h first */
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
-typedef struct {
-    Py_buffer view;
-    int held;
-} Buf;
-
-static void release(Buf *b, int n) {
-    for (int i = 0; i < n; i++) {
-        if (b[i].held) {
-            PyBuffer_Release(&b[i].view);
-            b[i].held = 0;
-        }
-    }
-}
-
-/* Acquire obj's buffer (writable if asked) with elements of `item` bytes; None gives an empty
- * buffer when allowed. */
 static int get(PyObject *obj, Buf *b, Py_ssize_t item, int writable, int none_ok,
                const char *name) {
-    b->held = 0;
-    if (obj == Py_None) {
-        if (none_ok) {
-            memset(&b->view, 0, sizeof(b->view));
-            return 0;
-        }
-        PyErr_Format(PyExc_TypeError, "%s: None not allowed", name);
-        return -1;
-    }
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, &b->view, flags) < 0) return -1;
-    b->held = 1;
-    if (b->view.itemsize != item) {
-        PyErr_Format(PyExc_TypeError, "%s: item size %zd, expected %zd", name,
-                     b->view.itemsize, item);
-        return -1;
-    }
-    return 0;
+    return get_buffer(obj, b, item, -1, writable, none_ok, name);
 }
 
 #define NELEM(b) ((b).view.len / ((b).view.itemsize ? (b).view.itemsize : 1))

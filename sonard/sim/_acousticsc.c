@@ -18,8 +18,7 @@
  * checked), so the build needs only Python's headers. Compiled with -ffp-contract=off: no
  * fused multiply-add, every product is rounded as numpy rounds it.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "_kernel_buffers.h" /* includes Python.h first */
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -30,38 +29,9 @@
 #define PI 3.141592653589793
 #define TWO_PI (2.0 * PI)
 
-typedef struct {
-    Py_buffer view;
-    int held;
-} Buf;
-
-static void release(Buf *b, int n) {
-    for (int i = 0; i < n; i++) {
-        if (b[i].held) {
-            PyBuffer_Release(&b[i].view);
-            b[i].held = 0;
-        }
-    }
-}
-
-/* Acquire obj's C-contiguous buffer with `count` elements of `item` bytes (count < 0: any). */
 static int get(PyObject *obj, Buf *b, Py_ssize_t item, Py_ssize_t count, int writable,
                const char *name) {
-    b->held = 0;
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, &b->view, flags) < 0) return -1;
-    b->held = 1;
-    if (b->view.itemsize != item) {
-        PyErr_Format(PyExc_TypeError, "%s: item size %zd, expected %zd", name,
-                     b->view.itemsize, item);
-        return -1;
-    }
-    if (count >= 0 && b->view.len != count * item) {
-        PyErr_Format(PyExc_ValueError, "%s: %zd elements, expected %zd", name,
-                     b->view.len / item, count);
-        return -1;
-    }
-    return 0;
+    return get_buffer(obj, b, item, count, writable, 0, name);
 }
 
 /* a and b are the same double, bit for bit (cos and sin of one are those of the other; -0.0
