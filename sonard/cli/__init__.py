@@ -12,12 +12,16 @@ import sys
 from sonard import earlystop
 
 
+def _first_word(argv: Sequence[str]) -> str | None:
+    """The first argument that is not an option: the subcommand's name, if any."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def _install_early_stop(argv: list[str]) -> None:
     """``sonard run``: SIGTERM / SIGINT before the daemon's loop handlers are in place (while
     numpy, zenoh and the configuration load, or the session opens) exit 0, as a stop does
     (sonard/earlystop.py: also when Python drops the handler's exception inside an import)."""
-    command = next((a for a in argv if not a.startswith("-")), None)
-    if command == "run":
+    if _first_word(argv) == "run":
         earlystop.install()
 
 
@@ -78,7 +82,7 @@ def _join_negative_values(argv: Sequence[str]) -> list[str]:
 
 def chosen_command(argv: Sequence[str]) -> str | None:
     """The subcommand named first on the command line, when it is one of ours."""
-    first = next((a for a in argv if not a.startswith("-")), None)
+    first = _first_word(argv)
     return first if first in dict(SUBCOMMANDS) else None
 
 
