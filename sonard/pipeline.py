@@ -196,7 +196,12 @@ class CycleProcessor:
         confidence, events = self.assessor.assess(
             cycle, link_events, pose_lost=lost, now=now,
             pose=None if estimate is None or estimate.lost else estimate.pose,
-            targets=None if self._prior_targets is not None else self.targets(),
+            # the map being built is the model only for the perceptual assessment
+            targets=(
+                self.targets()
+                if self._prior_targets is None and self.cfg.faults.enabled
+                else None
+            ),
             lines=lines,
         )
         self.set_excluded(self.assessor.declared)
