@@ -223,9 +223,15 @@ class Daemon:
             },
         )
         code = 0
+        if self._stop_watchdog:
+            # armed before the tasks start: a loop stuck in a task's first step (a Zenoh
+            # declaration, say) is dumped too, before the loop watch's first turn
+            faulthandler.dump_traceback_later(LOOP_STALL_S, exit=False)
         try:
             async with asyncio.TaskGroup() as tg:
-                self._tasks = [
+                if self._stop_watchdog:  # first, so it runs before any other task's first step
+                    self._tasks.append(tg.create_task(self._watch_loop(), name="loop-watch"))
+                self._tasks += [
                     tg.create_task(self._supervise(), name="supervisor"),
                     tg.create_task(reader.read_cycles(st, source), name="serial-reader"),
                     tg.create_task(reader.check_link(st, source), name="link-monitor"),
@@ -239,8 +245,6 @@ class Daemon:
                 ]
                 if self._embedded is not None:
                     self._tasks.append(tg.create_task(self._embedded.run(), name="emulator"))
-                if self._stop_watchdog:
-                    self._tasks.append(tg.create_task(self._watch_loop(), name="loop-watch"))
                 self.started.set()
         except* _Shutdown:
             log.info("stopping on signal")

@@ -208,3 +208,30 @@ def test_a_stalled_event_loop_writes_every_stack_and_the_daemon_goes_on(tmp_path
     err = log_path.read_text()
     assert code == 0, err
     assert "blocking_call_on_the_loop" in err, err  # the stack says where the loop stood
+
+
+STALLED_START = """
+import sonard.daemon.service as service
+
+real_odom_in = service.inputs.odom_in
+
+async def declaring_that_blocks(st):  # as a Zenoh declaration stuck on the loop would
+    print("stalling", file=sys.stderr, flush=True)
+    time.sleep(6.0)
+    await real_odom_in(st)
+
+service.inputs.odom_in = declaring_that_blocks
+sys.exit(asyncio.run(Daemon(cfg, stop_watchdog=True).run()))
+"""
+
+
+def test_a_loop_stalled_in_a_task_start_is_dumped_too(tmp_path: Path) -> None:
+    # the hang seen once: the loop blocked while the tasks started, before the watch ran
+    with daemon_script(tmp_path, STALLED_START) as (p, log_path):
+        wait_in_log(p, log_path, "Timeout (0:00:04)!", 90)
+        wait_in_log(p, log_path, "first cycle processed", 60)  # and then it goes on
+        p.send_signal(signal.SIGTERM)
+        code = p.wait(timeout=30)
+    err = log_path.read_text()
+    assert code == 0, err
+    assert "declaring_that_blocks" in err, err
