@@ -2,10 +2,12 @@
 
     python tools/bench_localization.py [--loops 3] [--seed 1] [--scenario office]
                                        [--path drive|tour] [--slam coupled|decoupled] [--quiet]
+                                       [--noise default|harsh] [--config config/wheelchair.toml]
 
 Cycles come from the scenario's drive (``--path``: ``drive``, the default, or another named
 drive of the scenario such as the office ``tour`` that visits the whole room;
-sonard.sim.simulator: echo model, echo noise, firing
+sonard.sim.simulator: echo model, echo noise at ``--noise`` (``default`` or the documented
+``harsh`` level, sonard.sim.noise.HARSH, docs/simulation.md), firing
 groups along the motion, odometry drift of 5 % translation, 3°/m heading and 1 % rotation
 unless overridden, plus the simulator's random odometry part) and run through the same
 per-cycle chain as the daemon and ``sonard replay`` (sonard.pipeline.CycleProcessor), once
@@ -71,6 +73,7 @@ from sonard.mapping.quality import map_quality
 from sonard.maps.model import LineMap
 from sonard.pipeline import POSE_METHODS, CycleProcessor, prior_targets, uses_coupled_slam
 from sonard.sim.faults import FaultSet
+from sonard.sim.noise import NOISE_LEVELS
 from sonard.sim.scenarios import Scenario, load_scenario
 from sonard.sim.simulator import Simulator
 
@@ -263,11 +266,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--pipeline", action="store_true", help="run through sonard.pipeline.CycleProcessor"
     )
     ap.add_argument("--quiet", action="store_true", help="no per-cycle table")
+    ap.add_argument("--noise", choices=tuple(NOISE_LEVELS), default="default",
+                    help="noise level of the echoes (sonard.sim.noise.NOISE_LEVELS)")
     args = ap.parse_args(argv)
 
     base = load_config(args.config) if args.config else SonardConfig()
     sim_cfg = base.sim.model_copy(
         update={
+            **NOISE_LEVELS[args.noise],
             "odom_trans_scale": args.trans_drift,
             "odom_rot_scale": args.rot_drift,
             "odom_heading_bias_rad_per_m": math.radians(args.heading_drift),
@@ -309,6 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out: dict[str, object] = {
         "scenario": sc.name,
         "path": args.path,
+        "noise": args.noise,
         "faults": list(args.fault),
         "chain": "pipeline" if args.pipeline else "localizer+slam",
         "slam_strategy": cfg.localization.slam,

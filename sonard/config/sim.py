@@ -26,6 +26,16 @@ class SimConfig(Section):
     # The benches' harsh level: 0.003 + 0.004 · path (sonard.sim.noise.HARSH)
     range_sigma_m: Annotated[float, Field(ge=0.0)] = 0.0  # path noise σ, constant part (m)
     range_sigma_rel: Annotated[float, Field(ge=0.0)] = 0.0  # path noise σ per m of path
+    # issue 14's harsh effects (sonard.sim.multipath, docs/simulation.md section 2); 0 = off.
+    # Air temperature error: drawn once per run in ±this (K); the times of flight follow the
+    # true speed of sound, the ring assumes sensors.temperature_c
+    temperature_offset_max_k: Annotated[float, Field(ge=0.0)] = 0.0  # air temperature error (K)
+    # two-bounce (specular second-order) ghosts: amplitude factor of the image-source limit
+    ghost_gain: Annotated[float, Field(ge=0.0)] = 0.0  # two-bounce ghost amplitude; 0 = off
+    # diffuse returns of walls beyond the specular condition: amplitude of a rough wall
+    rough_gain: Annotated[float, Field(ge=0.0)] = 0.0  # rough-surface return amplitude; 0 = off
+    # a path also hears a firing-group neighbour's echo (per path and cycle)
+    crosstalk_prob: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0  # group crosstalk (0–1)
     dropout_prob: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02  # share of echoes lost (0–1)
     spurious_prob: Annotated[float, Field(ge=0.0, le=1.0)] = 0.01  # paths given a false echo (0–1)
     laser_sigma_m: Annotated[float, Field(ge=0.0)] = 0.01  # simulated laser range σ (m)

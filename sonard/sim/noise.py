@@ -1,10 +1,13 @@
 """Measurement noise of the simulated ring: time-of-flight jitter, range noise growing with
-the path, dropouts, spurious echoes.
+the path, dropouts, spurious echoes (the echo geometry's additions at the harsh level, ghosts,
+rough returns, crosstalk and the air temperature error, are in sonard.sim.multipath and
+sonard.sim.simulator).
 
 All draws come from the caller's seeded generator; :data:`NO_NOISE` switches everything off.
 :data:`HARSH` is the documented harsh level of the benches (docs/simulation.md): range noise
 of 3 mm + 0.4 % of the path (what an independent specular simulator and real rings show, issue
-14), on top of the default jitter, with 5 % dropouts and 2 % spurious echoes.
+14), on top of the default jitter, with 5 % dropouts and 2 % spurious echoes, and the air
+temperature off by up to 10 K, two-bounce ghosts, rough-wall returns and group crosstalk.
 """
 
 from __future__ import annotations
@@ -63,5 +66,11 @@ HARSH: dict[str, float] = {
     "range_sigma_rel": 0.004,
     "dropout_prob": 0.05,
     "spurious_prob": 0.02,
+    # sonard.sim.multipath and the air (issue 14): per-run temperature error in ±10 K,
+    # two-bounce ghosts at the image-source amplitude, rough walls at −20 dB, 3 % crosstalk
+    "temperature_offset_max_k": 10.0,
+    "ghost_gain": 1.0,
+    "rough_gain": 0.1,
+    "crosstalk_prob": 0.03,
 }
 NOISE_LEVELS: dict[str, dict[str, float]] = {"default": {}, "harsh": HARSH}

@@ -10,9 +10,11 @@ from sonard.config.model import SonardConfig
 from sonard.cycles.model import SUPPLY_OK, Cycle, LaserScan
 from sonard.errors import ConfigError
 from sonard.geometry.pose import Pose2
+from sonard.geometry.sound import speed_of_sound
 from sonard.sim.acoustics import PathEchoes, Radiation, simulate_echoes
 from sonard.sim.faults import FaultSet
 from sonard.sim.laser import laser_scan
+from sonard.sim.multipath import Multipath
 from sonard.sim.noise import EchoNoise
 from sonard.sim.odometry import Odometry, OdometryModel
 from sonard.sim.scenarios import DrivePath, Scenario, load_scenario
@@ -98,6 +100,16 @@ class Simulator:
             range_sigma_m=sim.range_sigma_m, range_sigma_rel=sim.range_sigma_rel,
             speed_m_per_us=self.c * 1e-6,
         )
+        # issue 14's harsh effects (sonard.sim.multipath; all off by default): a per-run air
+        # temperature error (the times of flight follow the true c(T0 + ΔT), the board and the
+        # extraction assume the configured c(T0)), ghosts, rough returns, group crosstalk
+        self.multipath = Multipath(sim.ghost_gain, sim.rough_gain, sim.crosstalk_prob)
+        self.temperature_offset_k = 0.0
+        self.c_air = self.c
+        if self.noise_on and sim.temperature_offset_max_k > 0.0:
+            self.temperature_offset_k = float(np.random.default_rng([self.seed, 0x7E3]).uniform(
+                -sim.temperature_offset_max_k, sim.temperature_offset_max_k))
+            self.c_air = speed_of_sound(config.sensors.temperature_c + self.temperature_offset_k)
         model = OdometryModel(
             sim.odom_trans_scale, sim.odom_rot_scale, sim.odom_heading_bias_rad_per_m,
             sim.odom_trans_sigma if self.noise_on else 0.0,
@@ -129,12 +141,22 @@ class Simulator:
     def cycle(self, seq: int) -> SimCycle:
         t = seq * self.period
         truth = self.pose_at(t)
+        poses = self.sensor_poses(t)
         geo = simulate_echoes(
-            self.true_ring, self.scenario.environment, self.sensor_poses(t),
+            self.true_ring, self.scenario.environment, poses,
             radiation=self.radiation, pulse_us=self.config.sim.pulse_us,
         )
         rng = np.random.default_rng([self.seed, seq])
-        tof = geo.tof_us(self.c)
+        if self.noise_on and self.multipath.active:
+            # its own stream: the draws of the noise below are those without these effects
+            length = self.multipath.apply(
+                self.true_ring, self.scenario.environment, poses, geo,
+                self.schedule.group_of(), self.radiation, self.config.sim.pulse_us,
+                np.random.default_rng([self.seed, seq, 0x14]),
+            )
+            tof = length / self.c_air * 1e6
+        else:
+            tof = geo.tof_us(self.c_air)  # tof = L / c (c_air is c unless the air is off)
         if self.true_ring.paths.count != self.ring.paths.count or not np.array_equal(
             self.true_ring.paths.tx, self.ring.paths.tx
         ):
