@@ -88,6 +88,23 @@ class Run:
     assessed: bool = True  # the assessor had evidence after the onset (not unassessed)
     neighbour_false_alarms: int = 0  # of the two sensors next to the faulty one
     neighbour_sensor_cycles: int = 0
+    truth_paths: int = 0  # noise-free: the sensor's paths with an echo in the goal window (max)
+    truth_near_m: float = float("inf")  # … nearest first echo (half the acoustic length)
+    first_assessed: int | None = None  # cycle after the onset with a verdict (1-based)
+
+
+def reason(r: Run, goal: int, onset: int) -> str | None:
+    """Why a fault run missed its goal (None: within it)."""
+    if r.declared_at is not None:
+        lat = r.declared_at - onset + 1
+        if r.diag_kind != r.kind:
+            return f"wrong kind ({r.diag_kind})"
+        if lat > goal:
+            return "declared late"
+        return None
+    if not r.assessable:
+        return "not assessable"
+    return "never" if r.assessed else "unassessed"
 
 
 def config(noise: float) -> SonardConfig:
@@ -171,6 +188,9 @@ def run_case(
     nbrs = {(sensor - 1) % n, (sensor + 1) % n} if spec else set()
     assessed = False
     assessable = False
+    first_assessed: int | None = None
+    truth_paths = 0
+    truth_near = float("inf")
     kind = spec.split(":")[1] if spec else "none"
     true_ring = faulty.true_ring
     for k in range(cycles):
@@ -194,9 +214,17 @@ def run_case(
                     fa_sensors.add(s)
         faulty_now = set(res.confidence["faulty"]) if res.confidence else set()
         if spec and k >= onset and res.confidence and sensor not in res.confidence["unassessed"]:
+            if not assessed:
+                first_assessed = k - onset + 1
             assessed = True
-        if spec and onset <= k < onset + goal and not assessable:
-            assessable = changed(kind, sensor, a, b, proc.ring, true_ring)
+        if spec and onset <= k < onset + goal:
+            assessable = assessable or changed(kind, sensor, a, b, proc.ring, true_ring)
+            paths = proc.ring.paths
+            h = _first(a.echoes.length_m, (paths.tx == sensor) | (paths.rx == sensor))
+            fin = h[np.isfinite(h)]
+            truth_paths = max(truth_paths, int(fin.size))
+            if fin.size:
+                truth_near = min(truth_near, 0.5 * float(fin.min()))
         for s in range(proc.ring.count):
             if s == sensor and k >= onset:
                 continue
@@ -207,7 +235,7 @@ def run_case(
                 nfa += s in nbrs
     run = Run(
         scene, noise, kind, sensor, declared_at, diag_kind, size, fa, clean, assessable, assessed,
-        nfa, nclean,
+        nfa, nclean, truth_paths, truth_near, first_assessed,
     )
     return run, [*timing, *(-c for c in cpu)]
 
@@ -313,6 +341,27 @@ def main(argv: list[str] | None = None) -> int:
             f"{entry['kind_accuracy']:>8} {entry['size_accuracy']!s:>8} "
             f"{entry['latency_median']!s:>8} {entry['latency_max']!s:>8}"
         )
+    goals = {k: g for k, _p, g, _t in kinds}
+    misses: dict[str, dict[str, int]] = {}
+    miss_rows = []
+    for r in runs:
+        if r.kind == "none":
+            continue
+        why = reason(r, goals[r.kind], args.onset)
+        if why is None:
+            continue
+        group = why.split(" (")[0]
+        misses.setdefault(r.kind, {})
+        misses[r.kind][group] = misses[r.kind].get(group, 0) + 1
+        miss_rows.append((r.kind, r.scene, r.noise, r.sensor, why, r))
+    print("misses (kind, scene, noise, sensor: why; latency; first verdict; noise-free truth of "
+          "the goal window: its paths with an echo, nearest)")
+    for kind, scene, noise, sensor, why, r in sorted(miss_rows, key=lambda m: m[:4]):
+        lat = "-" if r.declared_at is None else str(r.declared_at - args.onset + 1)
+        fa_ = "-" if r.first_assessed is None else str(r.first_assessed)
+        near = f"{r.truth_near_m:.2f} m" if np.isfinite(r.truth_near_m) else "none"
+        print(f"  {kind:<14} {scene:<9} ×{noise:.0f} {sensor:>2}: {why:<26} lat {lat:>3} "
+              f"verdict {fa_:>3}  truth {r.truth_paths:>2} paths, {near}")
     fa = sum(r.false_alarms for r in runs)
     clean = sum(r.faultless_sensor_cycles for r in runs)
     fa_rate = 1e4 * fa / max(clean, 1)
@@ -326,6 +375,7 @@ def main(argv: list[str] | None = None) -> int:
     all_met &= fa == 0 and clean >= 20000
     out = {
         "per_kind": per_kind,
+        "misses": misses,
         "false_alarms": fa,
         "faultless_sensor_cycles": clean,
         "false_alarms_per_10k": round(fa_rate, 3),

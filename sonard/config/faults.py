@@ -59,4 +59,12 @@ class FaultsConfig(Section):
     # squint: test sensors that disagree with a confirmed prior map for 3 cycles against
     # turned cones (one simulation per offset, at most one sensor per cycle)
     squint_search: bool = True  # declare squinting sensors found by the heading search
+    # hallucinating (beyond the text): both directions of a cross pair hear the same echoes
+    # (reciprocity, within consistency_m); a sensor whose received directions hold echoes the
+    # other directions lack is tested sequentially (Bernoulli per compared pair, CUSUM to
+    # declare_llr); an echo heard on the pair in the previous cycle within this is real
+    reciprocity: bool = True  # declare hallucinating sensors on the reciprocity test
+    recip_persist_m: Annotated[float, Field(ge=0.0)] = 0.2  # … previous cycle's echo: real
+    recip_p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.05  # P(extra | healthy), pair
+    recip_p_faulty: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # P(extra | hallucinating)
     path_availability_min: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02  # heard less: ignored

@@ -32,6 +32,7 @@ import math
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import replace
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -54,7 +55,9 @@ from sonard.faults.events import FaultEvent
 from sonard.faults.evidence import (
     CycleEvidence,
     EvidenceRows,
+    all_lengths,
     quiet_sensors,
+    reciprocity,
 )
 from sonard.faults.model import (
     SimulationModel,
@@ -80,6 +83,7 @@ SQUINT_MARGIN = 0.15  # m per cycle by which a turned cone must explain the read
 SQUINT_DETECT_M = 0.25  # … to declare a sensor squinting on that alone
 SQUINT_TIE_M = 0.03  # m per cycle: offsets that fit as well as the best one
 AVAIL_WINDOW = 20
+SLAM_REUSE_M = 0.005  # a SLAM model whose segments moved less than this is reused
 POSE_QUANTUM = np.array([1e-3, 1e-3, 1e-3])  # m, m, rad: poses this close simulate alike
 
 
@@ -147,9 +151,10 @@ class FaultAssessor:
         self._lost = False
         self._prev: tuple[float, Pose2] | None = None
         self._velocity = np.zeros(3)
-        self._slam_key: tuple[tuple[float, ...], ...] | None = None
+        self._slam_key: FloatArray | None = None
         self._slam_env: Environment | None = None
         self._prev_heard: BoolArray | None = None  # per pair, heard in the previous cycle
+        self._prev_lengths: FloatArray | None = None  # every echo of every path, last cycle
         self._nb_memory: list[list[tuple[FloatArray, FloatArray, frozenset[int]]]] = []
         self._heard = np.zeros((AVAIL_WINDOW, int(self.rows.pair_order.max()) + 1))
         self._listened = np.zeros_like(self._heard)
@@ -190,8 +195,11 @@ class FaultAssessor:
             return self.prior_env, firing_poses(pose, v, self.fire_offsets)
         if pose is not None and targets:
             xy = np.array([pose.x, pose.y])
-            p1 = np.array([t.p1 for t in targets], dtype=np.float64).reshape(-1, 2)
-            p2 = np.array([t.p2 for t in targets], dtype=np.float64).reshape(-1, 2)
+            # one pass over the map (it grows with the run): end points as one flat array
+            ends = np.fromiter(
+                chain.from_iterable(t.p1 + t.p2 for t in targets), np.float64, 4 * len(targets)
+            ).reshape(-1, 4)
+            p1, p2 = ends[:, :2], ends[:, 2:]
             env = Environment(
                 p1, p2, np.ones(len(p1), np.bool_), np.ones(len(p1), np.bool_),
                 np.ones(len(p1)), np.zeros((0, 2)), np.zeros(0), np.zeros(0),
@@ -199,9 +207,14 @@ class FaultAssessor:
             )
             near = nearby(env, xy, self.model.reach + 0.5)
             if near.segment_count:
-                key = tuple(tuple(np.round(np.concatenate([a, b]), 3).tolist())
-                            for a, b in zip(near.p1, near.p2, strict=True))
-                if key != self._slam_key:
+                # the map's targets are refined every cycle by fractions of a mm: the model
+                # (corners found in O(segments²)) is rebuilt only when a segment within reach
+                # moved by SLAM_REUSE_M or the set changed
+                key = np.concatenate([near.p1, near.p2], axis=1)
+                old = self._slam_key
+                if old is None or old.shape != key.shape or not np.all(
+                    np.abs(old - key) <= SLAM_REUSE_M
+                ):
                     self._slam_key = key
                     segs = zip(near.p1.tolist(), near.p2.tolist(), strict=True)
                     self._slam_env = environment_from_segments(
@@ -566,6 +579,14 @@ class FaultAssessor:
             sim_path=sim_path, nbm=nbm, nbm_sure=nbm_sure, prev_heard=self._prev_heard,
             model_complete=self.model_source == "map",
         )
+        if fc.reciprocity:
+            lengths = all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
+            rp, rx_ = reciprocity(
+                self.rows, lengths, listened, self._prev_lengths, declared_mask,
+                fc.consistency_m, fc.recip_persist_m,
+            )
+            self._prev_lengths = lengths
+            ev = replace(ev, recip_pairs=rp, recip_extra=rx_)
         dm = ring.range_max - 0.02
         self._prev_heard = (real.status == 0) & (np.nan_to_num(real.distance, nan=dm) < dm)
         new, back = self.tracker.update(ev)

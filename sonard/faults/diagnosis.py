@@ -75,6 +75,11 @@ class SensorTracker:
         self.cov_run = np.zeros(count, dtype=np.int64)  # cycles of the covered signature
         self.cov_d = np.full(count, np.nan)  # … and its ringing distance
         self.by_cover = np.zeros(count, dtype=np.bool_)  # declared as covered
+        self.h = np.zeros(count)  # reciprocity evidence of hallucination (CUSUM)
+        self.by_recip = np.zeros(count, dtype=np.bool_)  # declared as hallucinating by it
+        self.h_llr = np.zeros(count)  # … this cycle's
+        self.l_extra = np.log(cfg.recip_p_faulty / cfg.recip_p_healthy)
+        self.l_same = np.log((1.0 - cfg.recip_p_faulty) / (1.0 - cfg.recip_p_healthy))
 
     def update(self, ev: CycleEvidence) -> tuple[list[int], list[int]]:
         """Fold in one cycle; returns (newly declared, newly reintegrated) sensors."""
@@ -101,6 +106,13 @@ class SensorTracker:
                 e.direct.append(float(ev.direct_d[i]))
             if np.isfinite(ev.ratios[i]):
                 e.ratios.append(float(ev.ratios[i]))
+            # a healthy sensor's episode never restarts: keep its recent cycles only (the
+            # lists grew by one entry per cycle for the whole run)
+            keep = 4 * cfg.intermittent_window
+            if len(e.direct) > 2 * keep:
+                del e.direct[:-keep]
+            if len(e.ratios) > 2 * keep:
+                del e.ratios[:-keep]
         # a cycle with too few informative pairs for a verdict but only agreeing ones (a
         # sensor hearing a single path as expected) is weak evidence of health: it decays
         # the CUSUM in proportion (else one silent cycle's evidence would wait for the next)
@@ -108,7 +120,15 @@ class SensorTracker:
         decay = -cfg.cycle_llr_max * ev.informative / np.maximum(ev.need, 1)
         step = np.where(assessed, llr - cfg.cusum_drift, np.where(weak_good, decay, 0.0))
         self.s = np.where(self.declared, 0.0, np.maximum(0.0, self.s + step))
-        self.r = np.where(self.declared, np.maximum(0.0, self.r - llr), 0.0)
+        # reciprocity (hallucinating): Bernoulli per compared cross pair, its own CUSUM
+        h_llr = np.zeros(self.count)
+        if cfg.reciprocity and ev.recip_pairs is not None and ev.recip_extra is not None:
+            h_llr = ev.recip_extra * self.l_extra + (ev.recip_pairs - ev.recip_extra) * self.l_same
+        self.h_llr = h_llr
+        self.h = np.where(self.declared, 0.0, np.maximum(0.0, self.h + h_llr))
+        # a sensor declared on it recovers on it too (its other rows may agree all along)
+        rec = llr + np.where(self.declared & self.by_recip, h_llr, 0.0)
+        self.r = np.where(self.declared, np.maximum(0.0, self.r - rec), 0.0)
         bad_count = (self.window == 1).sum(axis=0)
         good_count = (self.window == -1).sum(axis=0)
         intermittent = (bad_count >= cfg.intermittent_bad) & (good_count >= 1)
@@ -126,13 +146,20 @@ class SensorTracker:
         self.cov_d = np.where(cont | hold, self.cov_d, np.where(ev.covered, d, np.nan))
         by_cover = self.cov_run >= cfg.covered_cycles
         by_cusum = self.s >= cfg.declare_llr
-        new = ~self.declared & (by_cusum | intermittent | by_cover)
+        by_recip = self.h >= cfg.declare_llr
+        new = ~self.declared & (by_cusum | intermittent | by_cover | by_recip)
         self.by_cover = new & by_cover
-        self.by_window = new & ~by_cusum & ~by_cover
-        back = self.declared & (self.r >= cfg.clear_llr) & (bad_count == 0) & ~ev.covered
+        self.by_recip = np.where(new, by_recip & ~by_cover, self.by_recip)
+        self.by_window = new & ~by_cusum & ~by_cover & ~by_recip
+        back = (
+            self.declared & (self.r >= cfg.clear_llr) & (bad_count == 0) & ~ev.covered
+            & ~(h_llr > 0.0)  # still hearing echoes its partners do not
+        )
         self.declared = (self.declared | new) & ~back
         self.s[new | back] = 0.0
         self.r[new | back] = 0.0
+        self.h[new | back] = 0.0
+        self.by_recip[back] = False
         if back.any():
             self.window[:, back] = 0
         return np.flatnonzero(new).tolist(), np.flatnonzero(back).tolist()
@@ -160,6 +187,9 @@ class SensorTracker:
             # declared on the covered signature, or by the CUSUM (its silent cross pairs
             # are missing echoes) while the signature holds
             return Diagnosis("covered", round(float(self.cov_d[i]), 3), "m", figures)
+        if self.by_recip[i]:
+            # echoes on the directions it receives that the reverse directions lack
+            return Diagnosis("hallucinating", None, "", figures)
         if self.by_window[i]:
             # bad cycles between good ones: the sustained evidence of a CUSUM was not there
             frac = bad / max(bad + good, 1)

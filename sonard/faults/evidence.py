@@ -88,6 +88,80 @@ class CycleEvidence:
     ratios: FloatArray  # (N,) median received/transmitted length ratio over its cross pairs
     need: IntArray  # (N,) informative pairs needed for a verdict this cycle
     covered: BoolArray  # (N,) a near direct echo its available cross pairs all miss
+    # reciprocity (hallucinating): its cross pairs compared both ways, and those where the
+    # direction it received has echoes the other direction lacks (and none lacking)
+    recip_pairs: IntArray | None = None
+    recip_extra: IntArray | None = None
+
+
+def all_lengths(cycle_tx: IntArray, cycle_rx: IntArray, tof_us: FloatArray,
+                ring: SensorRing) -> FloatArray:
+    """(P, MAX_ECHOES) acoustic lengths c·t of every echo of every ring path (NaN: none or
+    not listened)."""
+    ids = ring.paths.lookup(cycle_tx, cycle_rx)
+    ok = ids >= 0
+    out = np.full((ring.paths.count, tof_us.shape[1]), np.nan)
+    out[ids[ok]] = tof_us[ok] * (ring.speed_of_sound * 1e-6)
+    return out
+
+
+def _matched(x: FloatArray, y: FloatArray, tol: float) -> BoolArray:
+    """(Q, E) whether each echo of ``x`` has one in ``y`` (same row) within ``tol``."""
+    d = np.abs(x[:, :, None] - y[:, None, :])
+    with np.errstate(invalid="ignore"):
+        near = np.where(np.isfinite(d), d, np.inf).min(axis=2) <= tol
+    return np.asarray(near, dtype=np.bool_)
+
+
+def reciprocity(
+    rows: AssessmentRows,
+    lengths: FloatArray,
+    listened: BoolArray,
+    prev: FloatArray | None,
+    declared: BoolArray,
+    tol_m: float,
+    persist_m: float,
+) -> tuple[IntArray, IntArray]:
+    """Per sensor: (cross pairs compared both ways, those whose direction received by the
+    sensor holds echoes the other direction lacks while the other holds none it lacks).
+
+    Sound paths are reciprocal (a → wall → b is b → wall → a), so both directions of a
+    cross pair hear the same echoes, up to the noise and to the few cm the robot moves
+    between the two firings. A sensor that hears echoes that are not there (hallucinating,
+    2.3.2) adds them to every direction it *receives* only — its partners' receptions of its
+    own pulses are clean — which no other fault does (a scaled time base moves every echo
+    of the received direction: the other direction then lacks some too; a dead or covered
+    sensor adds none). An echo lost in the other direction (a dropout) looks alike; an echo
+    also heard on the same pair in the previous cycle (``prev``, within ``persist_m``) is
+    such a real reflector and is not counted (a hallucinated one is new every cycle).
+    Echoes beyond the last of a full list are not compared (the list is cut at
+    MAX_ECHOES). Pairs with a declared partner are not compared."""
+    n = rows.count
+    cross = np.flatnonzero(rows.pair_a != rows.pair_b)
+    ab, ba = rows.pair_ab[cross], rows.pair_ba[cross]
+    a, b = rows.pair_a[cross], rows.pair_b[cross]
+    xa, xb = lengths[ab], lengths[ba]  # received by b, received by a
+    last = xa.shape[1] - 1
+    lim = np.minimum(
+        np.where(np.isfinite(xa[:, last]), xa[:, last], np.inf),
+        np.where(np.isfinite(xb[:, last]), xb[:, last], np.inf),
+    )[:, None] + tol_m
+    fa, fb = np.isfinite(xa), np.isfinite(xb)
+    with np.errstate(invalid="ignore"):
+        ua = fa & ~_matched(xa, xb, tol_m) & (xa <= lim)
+        ub = fb & ~_matched(xb, xa, tol_m) & (xb <= lim)
+    na, nb = ua.copy(), ub.copy()
+    if prev is not None:
+        before = np.concatenate([prev[ab], prev[ba]], axis=1)
+        na &= ~_matched(xa, before, persist_m)
+        nb &= ~_matched(xb, before, persist_m)
+    comp = listened[ab] & listened[ba]
+    comp_b, comp_a = comp & ~declared[a], comp & ~declared[b]  # the partner is not declared
+    extra_b = comp_b & na.any(axis=1) & ~ub.any(axis=1)
+    extra_a = comp_a & nb.any(axis=1) & ~ua.any(axis=1)
+    pairs = np.bincount(a, comp_a, minlength=n) + np.bincount(b, comp_b, minlength=n)
+    extra = np.bincount(b, extra_b, minlength=n) + np.bincount(a, extra_a, minlength=n)
+    return pairs.astype(np.int64), extra.astype(np.int64)
 
 
 def real_len_to_tof(

@@ -119,3 +119,14 @@ def test_dead_sensor_declared_without_a_prior_map() -> None:
     assert latency <= 3
     assert kind == "dead"
     assert others == set()
+
+
+def test_hallucinating_sensor_is_hallucinating_within_three_cycles_without_a_map() -> None:
+    """Reciprocity needs no model: the directions sensor 21 receives hold echoes the
+    directions its neighbours receive from it lack — even facing open space, where its
+    first echoes have nothing to disagree with."""
+    latency, kind, _, others = _first_declaration("21:hallucinating:1.0", prior=False, cycles=7)
+    assert latency is not None
+    assert latency <= 3
+    assert kind == "hallucinating"
+    assert others == set()
