@@ -5,10 +5,10 @@ They live in ``config/`` of the source tree (where the docs, tests and ``make ru
 package data cannot reach outside the package, so ``build_py`` copies them in. An editable
 install reads them from ``config/`` directly.
 
-``sonard.extraction._pscc`` (``sonard/extraction/_pscc.c``, issue 13) is PSC's votes, filter,
-labelling and cluster statistics in C, the numpy code's operations in the same order (no
-fused multiply-add: ``-ffp-contract=off``), bit-identical lines; it needs only Python's
-headers. It is optional: without a compiler the build goes on and PSC runs in numpy.
+``sonard.extraction._pscc`` (``sonard/extraction/_pscc.c``, issue 13) is PSC in C (arcs,
+votes, filter, labelling, cluster statistics, refinement, split rounds, member fit, corner
+rules), the numpy code's operations in the same order (no fused multiply-add:
+``-ffp-contract=off``), bit-identical lines; it needs only Python's headers. It is optional: without a compiler the build goes on and PSC runs in numpy.
 ``sonard.sim._acousticsc`` (``sonard/sim/_acousticsc.c``, issues 11/13) is the simulator's echo
 geometry (the fault assessment's simulation model) the same way: the numpy code of
 ``sonard.sim.acoustics`` operation for operation, bit-identical echoes, optional.

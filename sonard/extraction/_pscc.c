@@ -1,14 +1,16 @@
 /* The compiled PSC kernel (issue 13; docs/extraction-psc.md, "Speed").
  *
  * The same arithmetic as the numpy code in sonard/extraction/psc.py, operation for operation
- * and in the same order of additions, so the lines are bit-identical (the test
- * test_compiled_kernel_gives_the_numpy_lines): votes per cell (4.1), the sparse low-pass
- * B = A * (h x h) from the occupied cells only (4.13-4.14, the order of np.bincount), the
- * 8-connected components of B >= level with the theta axis closed (numbered by their first
- * cell in raster order, as scipy.ndimage.label and the wrap merge do), and the cluster
- * statistics (4.15-4.17), path misfits, medians and end points of every candidate cluster.
- * The arcs (discretise_arcs) too. Refinement of a cluster with misfitting echoes stays in
- * Python (BLAS dot products).
+ * and in the same order of additions, so the lines are bit-identical (the tests of
+ * tests/extraction/test_psc_kernel.py): the arcs (discretise_arcs), votes per cell (4.1), the
+ * sparse low-pass B = A * (h x h) from the occupied cells only (4.13-4.14, the order of
+ * np.bincount), the 8-connected components of B >= level with the theta axis closed
+ * (numbered by their first cell in raster order, as scipy.ndimage.label and the wrap merge
+ * do), the cluster statistics (4.15-4.17), path misfits, medians, end points of every
+ * candidate cluster, the refinement of a cluster with misfitting echoes (_refine, _centre:
+ * numpy's pairwise sums), the split rounds, the member fit (fit_lines: sums in member order,
+ * as np.bincount) and the corner rules. extract() runs the whole chain of extract_psc in one
+ * call; the other functions are its steps, for psc_stages.
  *
  * No numpy C API: arrays arrive through the buffer protocol (C-contiguous, dtypes checked by
  * size), so the build needs only Python's headers. Compiled with -ffp-contract=off: no fused
@@ -96,89 +98,14 @@ static Py_ssize_t components(const uint8_t *mask, Py_ssize_t rows, Py_ssize_t co
     return (Py_ssize_t)next;
 }
 
-/* label(b, level, prev, mixed, rows, cols, labels_out) -> count
- * The components of b >= level, restricted to the cells whose prev label is marked in mixed
- * (when prev is not None). */
-static PyObject *py_label(PyObject *self, PyObject *args) {
-    PyObject *ob, *oprev, *omixed, *olab;
-    double level;
-    Py_ssize_t rows, cols;
-    if (!PyArg_ParseTuple(args, "OdOOnnO", &ob, &level, &oprev, &omixed, &rows, &cols, &olab))
-        return NULL;
-    Buf b[4];
-    memset(b, 0, sizeof(b));
-    PyObject *ret = NULL;
-    uint8_t *mask = NULL;
-    if (get(ob, &b[0], 8, 0, 0, "b") < 0 || get(oprev, &b[1], 8, 0, 1, "prev") < 0 ||
-        get(omixed, &b[2], 1, 0, 1, "mixed") < 0 || get(olab, &b[3], 8, 1, 0, "labels") < 0)
-        goto done;
-    Py_ssize_t n = rows * cols;
-    if (NELEM(b[0]) != n || NELEM(b[3]) != n || (b[1].held && NELEM(b[1]) != n)) {
-        PyErr_SetString(PyExc_ValueError, "label: grid sizes differ");
-        goto done;
-    }
-    const double *B = (const double *)b[0].view.buf;
-    const int64_t *prev = b[1].held ? (const int64_t *)b[1].view.buf : NULL;
-    const uint8_t *mixed = b[2].held ? (const uint8_t *)b[2].view.buf : NULL;
-    Py_ssize_t nmixed = b[2].held ? NELEM(b[2]) : 0;
-    mask = (uint8_t *)malloc((size_t)n);
-    if (mask == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    for (Py_ssize_t c = 0; c < n; c++) {
-        int m = B[c] >= level;
-        if (m && prev != NULL) {
-            int64_t p = prev[c];
-            m = p >= 0 && p < nmixed && mixed[p];
-        }
-        mask[c] = (uint8_t)m;
-    }
-    Py_ssize_t count = components(mask, rows, cols, (int64_t *)b[3].view.buf);
-    if (count < 0) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    ret = PyLong_FromSsize_t(count);
-done:
-    free(mask);
-    release(b, 4);
-    return ret;
-}
+/* ---------------------------------------------------------------- votes and filter */
 
-/* grid(rho, theta, rows, cols, rstep, tstep, target, taps, level,
- *      cell_out, counts_out, b_out, labels_out) -> count
- * rho/theta: the arc points (E*np, robot frame, rho >= 0); cell_out: each point's cell or -1
- * beyond the last rho row; counts_out: votes per cell; b_out: B; labels_out: the components
- * of B >= level. */
-static PyObject *py_grid(PyObject *self, PyObject *args) {
-    PyObject *orho, *otheta, *otarget, *otaps, *ocell, *ocounts, *ob, *olab;
-    Py_ssize_t rows, cols;
-    double rstep, tstep, level;
-    if (!PyArg_ParseTuple(args, "OOnnddOOdOOOO", &orho, &otheta, &rows, &cols, &rstep, &tstep,
-                          &otarget, &otaps, &level, &ocell, &ocounts, &ob, &olab))
-        return NULL;
-    Buf b[8];
-    memset(b, 0, sizeof(b));
-    PyObject *ret = NULL;
-    uint8_t *mask = NULL;
-    if (get(orho, &b[0], 8, 0, 0, "rho") < 0 || get(otheta, &b[1], 8, 0, 0, "theta") < 0 ||
-        get(otarget, &b[2], sizeof(Py_ssize_t), 0, 0, "target") < 0 ||
-        get(otaps, &b[3], 8, 0, 0, "taps") < 0 || get(ocell, &b[4], 8, 1, 0, "cell") < 0 ||
-        get(ocounts, &b[5], 8, 1, 0, "counts") < 0 || get(ob, &b[6], 8, 1, 0, "b") < 0 ||
-        get(olab, &b[7], 8, 1, 0, "labels") < 0)
-        goto done;
-    Py_ssize_t n = rows * cols, npt = NELEM(b[0]), k = NELEM(b[3]);
-    if (NELEM(b[1]) != npt || NELEM(b[4]) != npt || NELEM(b[2]) != n * k ||
-        NELEM(b[5]) != n || NELEM(b[6]) != n || NELEM(b[7]) != n) {
-        PyErr_SetString(PyExc_ValueError, "grid: array sizes differ");
-        goto done;
-    }
-    const double *rho = (const double *)b[0].view.buf, *theta = (const double *)b[1].view.buf;
-    const Py_ssize_t *target = (const Py_ssize_t *)b[2].view.buf;
-    const double *taps = (const double *)b[3].view.buf;
-    int64_t *cell = (int64_t *)b[4].view.buf, *counts = (int64_t *)b[5].view.buf;
-    double *B = (double *)b[6].view.buf;
+/* The cell of each arc point (-1 beyond the last rho row), the votes per cell and B. */
+static void grid_core(const double *rho, const double *theta, Py_ssize_t npt, Py_ssize_t rows,
+                      Py_ssize_t cols, double rstep, double tstep, const Py_ssize_t *target,
+                      const double *taps, Py_ssize_t k, int64_t *cell, int64_t *counts,
+                      double *B) {
+    Py_ssize_t n = rows * cols;
     memset(counts, 0, (size_t)n * sizeof(int64_t));
     for (Py_ssize_t i = 0; i < npt; i++) {
         /* ri = floor(rho / rstep), ti = floor((theta + pi) / tstep), theta = pi in cell 0 */
@@ -205,20 +132,102 @@ static PyObject *py_grid(PyObject *self, PyObject *args) {
             if (t < n) B[t] += v * taps[j];
         }
     }
-    mask = (uint8_t *)malloc((size_t)n);
-    if (mask == NULL) {
-        PyErr_NoMemory();
+}
+
+/* The components of B >= level, restricted (prev != NULL) to the cells whose previous label
+ * is marked in mixed (nmixed entries); -1 when out of memory. */
+static Py_ssize_t label_core(const double *B, double level, const int64_t *prev,
+                             const uint8_t *mixed, Py_ssize_t nmixed, Py_ssize_t rows,
+                             Py_ssize_t cols, int64_t *labels) {
+    Py_ssize_t n = rows * cols;
+    uint8_t *mask = (uint8_t *)malloc((size_t)n);
+    if (mask == NULL) return -1;
+    for (Py_ssize_t c = 0; c < n; c++) {
+        int m = B[c] >= level;
+        if (m && prev != NULL) {
+            int64_t p = prev[c];
+            m = p >= 0 && p < nmixed && mixed[p];
+        }
+        mask[c] = (uint8_t)m;
+    }
+    Py_ssize_t count = components(mask, rows, cols, labels);
+    free(mask);
+    return count;
+}
+
+/* label(b, level, prev, mixed, rows, cols, labels_out) -> count
+ * The components of b >= level, restricted to the cells whose prev label is marked in mixed
+ * (when prev is not None). */
+static PyObject *py_label(PyObject *self, PyObject *args) {
+    PyObject *ob, *oprev, *omixed, *olab;
+    double level;
+    Py_ssize_t rows, cols;
+    if (!PyArg_ParseTuple(args, "OdOOnnO", &ob, &level, &oprev, &omixed, &rows, &cols, &olab))
+        return NULL;
+    Buf b[4];
+    memset(b, 0, sizeof(b));
+    PyObject *ret = NULL;
+    if (get(ob, &b[0], 8, 0, 0, "b") < 0 || get(oprev, &b[1], 8, 0, 1, "prev") < 0 ||
+        get(omixed, &b[2], 1, 0, 1, "mixed") < 0 || get(olab, &b[3], 8, 1, 0, "labels") < 0)
+        goto done;
+    Py_ssize_t n = rows * cols;
+    if (NELEM(b[0]) != n || NELEM(b[3]) != n || (b[1].held && NELEM(b[1]) != n)) {
+        PyErr_SetString(PyExc_ValueError, "label: grid sizes differ");
         goto done;
     }
-    for (Py_ssize_t c = 0; c < n; c++) mask[c] = (uint8_t)(B[c] >= level);
-    Py_ssize_t count = components(mask, rows, cols, (int64_t *)b[7].view.buf);
+    Py_ssize_t count = label_core(
+        (const double *)b[0].view.buf, level,
+        b[1].held ? (const int64_t *)b[1].view.buf : NULL,
+        b[2].held ? (const uint8_t *)b[2].view.buf : NULL, b[2].held ? NELEM(b[2]) : 0, rows,
+        cols, (int64_t *)b[3].view.buf);
     if (count < 0) {
         PyErr_NoMemory();
         goto done;
     }
     ret = PyLong_FromSsize_t(count);
 done:
-    free(mask);
+    release(b, 4);
+    return ret;
+}
+
+/* grid(rho, theta, rows, cols, rstep, tstep, target, taps, level,
+ *      cell_out, counts_out, b_out, labels_out) -> count
+ * rho/theta: the arc points (E*np, robot frame, rho >= 0); cell_out: each point's cell or -1
+ * beyond the last rho row; counts_out: votes per cell; b_out: B; labels_out: the components
+ * of B >= level. */
+static PyObject *py_grid(PyObject *self, PyObject *args) {
+    PyObject *orho, *otheta, *otarget, *otaps, *ocell, *ocounts, *ob, *olab;
+    Py_ssize_t rows, cols;
+    double rstep, tstep, level;
+    if (!PyArg_ParseTuple(args, "OOnnddOOdOOOO", &orho, &otheta, &rows, &cols, &rstep, &tstep,
+                          &otarget, &otaps, &level, &ocell, &ocounts, &ob, &olab))
+        return NULL;
+    Buf b[8];
+    memset(b, 0, sizeof(b));
+    PyObject *ret = NULL;
+    if (get(orho, &b[0], 8, 0, 0, "rho") < 0 || get(otheta, &b[1], 8, 0, 0, "theta") < 0 ||
+        get(otarget, &b[2], sizeof(Py_ssize_t), 0, 0, "target") < 0 ||
+        get(otaps, &b[3], 8, 0, 0, "taps") < 0 || get(ocell, &b[4], 8, 1, 0, "cell") < 0 ||
+        get(ocounts, &b[5], 8, 1, 0, "counts") < 0 || get(ob, &b[6], 8, 1, 0, "b") < 0 ||
+        get(olab, &b[7], 8, 1, 0, "labels") < 0)
+        goto done;
+    Py_ssize_t n = rows * cols, npt = NELEM(b[0]), k = NELEM(b[3]);
+    if (NELEM(b[1]) != npt || NELEM(b[4]) != npt || NELEM(b[2]) != n * k ||
+        NELEM(b[5]) != n || NELEM(b[6]) != n || NELEM(b[7]) != n) {
+        PyErr_SetString(PyExc_ValueError, "grid: array sizes differ");
+        goto done;
+    }
+    double *B = (double *)b[6].view.buf;
+    grid_core((const double *)b[0].view.buf, (const double *)b[1].view.buf, npt, rows, cols,
+              rstep, tstep, (const Py_ssize_t *)b[2].view.buf, (const double *)b[3].view.buf,
+              k, (int64_t *)b[4].view.buf, (int64_t *)b[5].view.buf, B);
+    Py_ssize_t count = label_core(B, level, NULL, NULL, 0, rows, cols, (int64_t *)b[7].view.buf);
+    if (count < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    ret = PyLong_FromSsize_t(count);
+done:
     release(b, 8);
     return ret;
 }
@@ -252,6 +261,36 @@ static void normalized(double *rho, double *theta) {
     *theta = (w == -M_PI) ? M_PI : w;
 }
 
+/* np.maximum: NaN propagates */
+static double npmax(double a, double b) {
+    if (isnan(a)) return a;
+    if (isnan(b)) return b;
+    return a >= b ? a : b;
+}
+
+/* numpy's pairwise sum of a contiguous float64 array (np.add.reduce, what ndarray.sum()
+ * does): blocks of 8 accumulators up to 128 elements, halves beyond. */
+static double pairwise(const double *a, Py_ssize_t n) {
+    if (n < 8) {
+        double r = -0.0;
+        for (Py_ssize_t i = 0; i < n; i++) r += a[i];
+        return r;
+    }
+    if (n <= 128) {
+        double r[8];
+        Py_ssize_t i;
+        for (int j = 0; j < 8; j++) r[j] = a[j];
+        for (i = 8; i < n - (n % 8); i += 8)
+            for (int j = 0; j < 8; j++) r[j] += a[i + j];
+        double res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for (; i < n; i++) res += a[i];
+        return res;
+    }
+    Py_ssize_t n2 = n / 2;
+    n2 -= n2 % 8;
+    return pairwise(a, n2) + pairwise(a + n2, n - n2);
+}
+
 static int cmp_double(const void *a, const void *b) {
     double x = *(const double *)a, y = *(const double *)b;
     return (x > y) - (x < y);
@@ -261,6 +300,265 @@ static int cmp_pair(const void *a, const void *b) {
     const int64_t *x = (const int64_t *)a, *y = (const int64_t *)b;
     if (x[0] != y[0]) return (x[0] > y[0]) - (x[0] < y[0]);
     return (x[1] > y[1]) - (x[1] < y[1]);
+}
+
+/* The sorted distinct (tx, rx) pairs of m echoes, into pairs (2 m); returns their number. */
+static Py_ssize_t distinct_pairs(const int64_t *rows, Py_ssize_t m, const int64_t *tx,
+                                 const int64_t *rx, int64_t *pairs) {
+    for (Py_ssize_t j = 0; j < m; j++) {
+        pairs[2 * j] = tx[rows[j]];
+        pairs[2 * j + 1] = rx[rows[j]];
+    }
+    qsort(pairs, (size_t)m, 2 * sizeof(int64_t), cmp_pair);
+    Py_ssize_t u = 0;
+    for (Py_ssize_t j = 0; j < m; j++) {
+        if (u > 0 && pairs[2 * j] == pairs[2 * (u - 1)] &&
+            pairs[2 * j + 1] == pairs[2 * (u - 1) + 1])
+            continue;
+        pairs[2 * u] = pairs[2 * j];
+        pairs[2 * u + 1] = pairs[2 * j + 1];
+        u++;
+    }
+    return u;
+}
+
+/* The extreme feet o_y c - o_x s of the (virtual) sensors of m echoes on a line of normal
+ * (c, s) (endpoints.perpendicular_feet). */
+static void feet_range(const int64_t *rows, Py_ssize_t m, const double *origin, double c,
+                       double s, double *t_lo, double *t_hi) {
+    double lo = 0.0, hi = 0.0;
+    for (Py_ssize_t j = 0; j < m; j++) {
+        int64_t e = rows[j];
+        double foot = origin[2 * e + 1] * c - origin[2 * e] * s;
+        if (j == 0 || foot < lo) lo = foot;
+        if (j == 0 || foot > hi) hi = foot;
+    }
+    *t_lo = lo;
+    *t_hi = hi;
+}
+
+/* The echoes and arc points of one cycle, as the kernel's steps share them. */
+typedef struct {
+    Py_ssize_t ne, npoints, npt, ncell, nsens, npath;
+    const int64_t *path, *tx, *rx;
+    const double *path_m, *origin, *pos;
+    const int64_t *cell;                  /* each point's cell or -1 */
+    const double *rho, *theta, *sn, *cs;  /* per point */
+    const double *wgrid;                  /* B (a point weighs B at its cell), NULL: plain */
+    int later;                            /* later echoes: count distinct paths */
+} Scene;
+
+/* A candidate cluster: the normalised centre, eq. 4.17's moments; for one to refine its m
+ * echoes (rows) and misfits in the found lists at off, else the end points and its npairs
+ * distinct (tx, rx) pairs at off. */
+typedef struct {
+    Py_ssize_t k, m, off, npairs;
+    double rho, theta, s_rr, s_rt, s_tt, p1x, p1y, p2x, p2y;
+    int refine;
+} Cand;
+
+typedef struct {
+    Cand *cand;
+    int64_t *mixed; /* 1-based labels of the components of several reflectors */
+    int64_t *ia;    /* rows of the candidates to refine, (tx, rx) pairs of the others */
+    double *da;     /* misfits of the rows */
+    Py_ssize_t ncand, nmixed;
+    /* work */
+    double *acc, *res, *srt;
+    uint8_t *member;
+    int64_t *rows;
+} Found;
+
+static void found_free(Found *f) {
+    free(f->cand);
+    free(f->mixed);
+    free(f->ia);
+    free(f->da);
+    free(f->acc);
+    free(f->res);
+    free(f->srt);
+    free(f->member);
+    free(f->rows);
+    memset(f, 0, sizeof(*f));
+}
+
+#define NA 10 /* per component: n, sum w, w rho, w sin, w cos, rho_c, theta_c, s_rr, s_rt, s_tt */
+
+/* _clusters of psc.py for the count components of lab: the sums in point order (the
+ * bincounts), the candidates (min_paths distinct paths, two points), their misfits, medians,
+ * end points and pairs. 0, or -1 when out of memory. */
+static int clusters_core(const Scene *sc, const int64_t *lab, Py_ssize_t count,
+                         Py_ssize_t min_paths, double max_res, int refine_on, Found *f) {
+    Py_ssize_t ne = sc->ne, npt = sc->npt, npath = sc->npath;
+    const int64_t *tx = sc->tx, *rx = sc->rx, *path = sc->path;
+    const double *pos = sc->pos, *origin = sc->origin, *path_m = sc->path_m;
+    memset(f, 0, sizeof(*f));
+    Py_ssize_t width = sc->later ? npath : ne;
+    f->cand = (Cand *)malloc((size_t)(count + 1) * sizeof(Cand));
+    f->mixed = (int64_t *)malloc((size_t)(count + 1) * sizeof(int64_t));
+    f->ia = (int64_t *)malloc((size_t)(2 * npt + 2) * sizeof(int64_t));
+    f->da = (double *)malloc((size_t)(npt + 1) * sizeof(double));
+    f->acc = (double *)calloc((size_t)(count * NA + 1), sizeof(double));
+    f->member = (uint8_t *)calloc((size_t)(count * (ne + (sc->later ? npath : 0)) + 1), 1);
+    f->res = (double *)malloc((size_t)(ne + 1) * sizeof(double));
+    f->srt = (double *)malloc((size_t)(ne + 1) * sizeof(double));
+    f->rows = (int64_t *)malloc((size_t)(ne + 1) * sizeof(int64_t));
+    if (f->cand == NULL || f->mixed == NULL || f->ia == NULL || f->da == NULL ||
+        f->acc == NULL || f->member == NULL || f->res == NULL || f->srt == NULL ||
+        f->rows == NULL)
+        return -1;
+    if (count == 0) return 0;
+    double *acc = f->acc;
+    uint8_t *member = f->member;
+    for (Py_ssize_t i = 0; i < npt; i++) {
+        int64_t c = sc->cell[i];
+        if (c < 0 || c >= sc->ncell) continue;
+        int64_t k = lab[c];
+        if (k <= 0 || k > count) continue;
+        double *a = acc + (k - 1) * NA;
+        double w = sc->wgrid ? sc->wgrid[c] : 1.0;
+        a[0] += 1.0;
+        a[1] += w;
+        a[2] += w * sc->rho[i];
+        a[3] += w * sc->sn[i];
+        a[4] += w * sc->cs[i];
+        Py_ssize_t e = i / sc->npoints;
+        member[(k - 1) * ne + e] = 1;
+        if (sc->later) member[count * ne + (k - 1) * npath + path[e]] = 1;
+    }
+    for (Py_ssize_t k = 0; k < count; k++) {
+        double *a = acc + k * NA;
+        double wsum = a[1] > 1e-300 ? a[1] : 1e-300; /* np.maximum(., 1e-300) */
+        a[5] = a[2] / wsum;
+        a[6] = atan2(a[3], a[4]);
+    }
+    for (Py_ssize_t i = 0; i < npt; i++) {
+        int64_t c = sc->cell[i];
+        if (c < 0 || c >= sc->ncell) continue;
+        int64_t k = lab[c];
+        if (k <= 0 || k > count) continue;
+        double *a = acc + (k - 1) * NA;
+        double dr = sc->rho[i] - a[5];
+        double dt = wrap(sc->theta[i] - a[6]);
+        a[7] += dr * dr;
+        a[8] += dr * dt;
+        a[9] += dt * dt;
+    }
+    double *res = f->res, *srt = f->srt;
+    int64_t *rows_buf = f->rows;
+    Py_ssize_t used = 0; /* of ia (and da) */
+    for (Py_ssize_t k = 0; k < count; k++) {
+        double *a = acc + k * NA;
+        const uint8_t *mrow = member + k * ne;
+        const uint8_t *prow = sc->later ? member + count * ne + k * npath : mrow;
+        Py_ssize_t n_paths = 0;
+        for (Py_ssize_t j = 0; j < width; j++) n_paths += prow[j];
+        if (!(n_paths >= min_paths && a[0] >= 2.0)) continue;
+        double n = a[0];
+        double dof = n - 1.0 > 1.0 ? n - 1.0 : 1.0;
+        double lr = a[5], lt = a[6];
+        normalized(&lr, &lt);
+        double c = cos(lt), s = sin(lt);
+        Py_ssize_t m = 0;
+        for (Py_ssize_t e = 0; e < ne; e++)
+            if (mrow[e]) rows_buf[m++] = e;
+        int over = 0;
+        if (max_res > 0.0) {
+            double worst = -INFINITY;
+            for (Py_ssize_t j = 0; j < m; j++) {
+                int64_t e = rows_buf[j];
+                double f1x = pos[2 * tx[e]], f1y = pos[2 * tx[e] + 1];
+                double f2x = pos[2 * rx[e]], f2y = pos[2 * rx[e] + 1];
+                double d1 = 2.0 * ((f1x * c + f1y * s) - lr);
+                double h = hypot((f1x - d1 * c) - f2x, (f1y - d1 * s) - f2y);
+                res[j] = fabs(h - path_m[e]);
+                if (res[j] > worst || j == 0) worst = res[j];
+            }
+            over = worst > max_res;
+            if (over) {
+                memcpy(srt, res, (size_t)m * sizeof(double));
+                qsort(srt, (size_t)m, sizeof(double), cmp_double);
+                double median = 0.5 * (srt[(m - 1) / 2] + srt[m / 2]);
+                if (median > max_res) {
+                    f->mixed[f->nmixed++] = k + 1; /* echoes of several reflectors */
+                    continue;
+                }
+            }
+        }
+        Cand *cd = f->cand + f->ncand++;
+        cd->k = k;
+        cd->m = m;
+        cd->rho = lr;
+        cd->theta = lt;
+        cd->s_rr = a[7] / dof;
+        cd->s_rt = a[8] / dof;
+        cd->s_tt = a[9] / dof;
+        cd->refine = over && refine_on;
+        cd->off = used;
+        if (cd->refine) {
+            memcpy(f->ia + used, rows_buf, (size_t)m * sizeof(int64_t));
+            memcpy(f->da + used, res, (size_t)m * sizeof(double));
+            cd->npairs = 0;
+            cd->p1x = cd->p1y = cd->p2x = cd->p2y = 0.0;
+            used += m;
+        } else {
+            /* end points: extreme feet of the members' (virtual) sensors; point_at:
+             * (rho c - t s, rho s + t c) */
+            double t_lo, t_hi;
+            feet_range(rows_buf, m, origin, c, s, &t_lo, &t_hi);
+            cd->p1x = lr * c - t_lo * s;
+            cd->p1y = lr * s + t_lo * c;
+            cd->p2x = lr * c - t_hi * s;
+            cd->p2y = lr * s + t_hi * c;
+            cd->npairs = distinct_pairs(rows_buf, m, tx, rx, f->ia + used);
+            used += 2 * cd->npairs;
+        }
+    }
+    return 0;
+}
+
+/* Check a cycle's arrays (per echo: path, tx, rx, path_m, origin; positions) and fill sc's
+ * echo part; -1 with an exception set. */
+static int scene_echoes(Scene *sc, Buf *path, Buf *tx, Buf *rx, Buf *path_m, Buf *origin,
+                        Buf *pos, const char *who) {
+    Py_ssize_t ne = NELEM(*path);
+    if (NELEM(*tx) != ne || NELEM(*rx) != ne || NELEM(*path_m) != ne ||
+        NELEM(*origin) != 2 * ne) {
+        PyErr_Format(PyExc_ValueError, "%s: echo array sizes differ", who);
+        return -1;
+    }
+    sc->ne = ne;
+    sc->path = (const int64_t *)path->view.buf;
+    sc->tx = (const int64_t *)tx->view.buf;
+    sc->rx = (const int64_t *)rx->view.buf;
+    sc->path_m = (const double *)path_m->view.buf;
+    sc->origin = (const double *)origin->view.buf;
+    sc->pos = (const double *)pos->view.buf;
+    sc->nsens = NELEM(*pos) / 2;
+    sc->npath = 0;
+    for (Py_ssize_t e = 0; e < ne; e++) {
+        if (sc->tx[e] < 0 || sc->tx[e] >= sc->nsens || sc->rx[e] < 0 ||
+            sc->rx[e] >= sc->nsens || sc->path[e] < 0) {
+            PyErr_Format(PyExc_ValueError, "%s: sensor or path index out of range", who);
+            return -1;
+        }
+        if (sc->path[e] + 1 > sc->npath) sc->npath = sc->path[e] + 1;
+    }
+    return 0;
+}
+
+static PyObject *pairs_tuple(const int64_t *pairs, Py_ssize_t n) {
+    PyObject *pt = PyTuple_New(n);
+    if (pt == NULL) return NULL;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        PyObject *p = Py_BuildValue("(LL)", (long long)pairs[2 * j], (long long)pairs[2 * j + 1]);
+        if (p == NULL) {
+            Py_DECREF(pt);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(pt, j, p);
+    }
+    return pt;
 }
 
 /* clusters(cell, labels, count, n_points, rho, theta, sin, cos, weight,
@@ -288,10 +586,9 @@ static PyObject *py_clusters(PyObject *self, PyObject *args) {
         return NULL;
     Buf b[13];
     memset(b, 0, sizeof(b));
+    Found f;
+    memset(&f, 0, sizeof(f));
     PyObject *ret = NULL, *lines = NULL, *mixed = NULL;
-    double *acc = NULL, *res = NULL, *srt = NULL;
-    uint8_t *member = NULL;
-    int64_t *rows_buf = NULL, *pairs = NULL;
     if (get(ocell, &b[0], 8, 0, 0, "cell") < 0 || get(olab, &b[1], 8, 0, 0, "labels") < 0 ||
         get(orho, &b[2], 8, 0, 0, "rho") < 0 || get(otheta, &b[3], 8, 0, 0, "theta") < 0 ||
         get(osin, &b[4], 8, 0, 0, "sin") < 0 || get(ocos, &b[5], 8, 0, 0, "cos") < 0 ||
@@ -300,234 +597,435 @@ static PyObject *py_clusters(PyObject *self, PyObject *args) {
         get(opm, &b[10], 8, 0, 0, "path_m") < 0 || get(oorg, &b[11], 8, 0, 0, "origin") < 0 ||
         get(opos, &b[12], 8, 0, 0, "positions") < 0)
         goto done;
-    Py_ssize_t npt = NELEM(b[0]), ncell = NELEM(b[1]), ne = NELEM(b[7]);
-    Py_ssize_t nsens = NELEM(b[12]) / 2;
+    Scene sc;
+    if (scene_echoes(&sc, &b[7], &b[8], &b[9], &b[10], &b[11], &b[12], "clusters") < 0)
+        goto done;
+    Py_ssize_t npt = NELEM(b[0]), ncell = NELEM(b[1]);
     if (NELEM(b[2]) != npt || NELEM(b[3]) != npt || NELEM(b[4]) != npt ||
-        NELEM(b[5]) != npt || (b[6].held && NELEM(b[6]) != ncell) || NELEM(b[8]) != ne ||
-        NELEM(b[9]) != ne || NELEM(b[10]) != ne || NELEM(b[11]) != 2 * ne ||
-        npoints <= 0 || npt != ne * npoints || count < 0) {
+        NELEM(b[5]) != npt || (b[6].held && NELEM(b[6]) != ncell) || npoints <= 0 ||
+        npt != sc.ne * npoints || count < 0) {
         PyErr_SetString(PyExc_ValueError, "clusters: array sizes differ");
         goto done;
     }
-    const int64_t *cell = (const int64_t *)b[0].view.buf, *lab = (const int64_t *)b[1].view.buf;
-    const double *rho = (const double *)b[2].view.buf, *theta = (const double *)b[3].view.buf;
-    const double *sn = (const double *)b[4].view.buf, *cs = (const double *)b[5].view.buf;
-    const double *wgrid = b[6].held ? (const double *)b[6].view.buf : NULL;
-    const int64_t *path = (const int64_t *)b[7].view.buf, *tx = (const int64_t *)b[8].view.buf;
-    const int64_t *rx = (const int64_t *)b[9].view.buf;
-    const double *path_m = (const double *)b[10].view.buf, *origin = (const double *)b[11].view.buf;
-    const double *pos = (const double *)b[12].view.buf;
-    for (Py_ssize_t e = 0; e < ne; e++) {
-        if (tx[e] < 0 || tx[e] >= nsens || rx[e] < 0 || rx[e] >= nsens) {
-            PyErr_SetString(PyExc_ValueError, "clusters: sensor index out of range");
-            goto done;
-        }
+    sc.npoints = npoints;
+    sc.npt = npt;
+    sc.ncell = ncell;
+    sc.cell = (const int64_t *)b[0].view.buf;
+    sc.rho = (const double *)b[2].view.buf;
+    sc.theta = (const double *)b[3].view.buf;
+    sc.sn = (const double *)b[4].view.buf;
+    sc.cs = (const double *)b[5].view.buf;
+    sc.wgrid = b[6].held ? (const double *)b[6].view.buf : NULL;
+    sc.later = later;
+    if (clusters_core(&sc, (const int64_t *)b[1].view.buf, count, min_paths, max_res,
+                      refine_on, &f) < 0) {
+        PyErr_NoMemory();
+        goto done;
     }
-    lines = PyList_New(0);
-    mixed = PyList_New(0);
+    lines = PyList_New(f.ncand);
+    mixed = PyList_New(f.nmixed);
     if (lines == NULL || mixed == NULL) goto done;
-    if (count == 0) goto build;
-    /* per component: n, sum w, sum w rho, sum w sin, sum w cos, rho_c, theta_c, s_rr, s_rt,
-     * s_tt (the bincounts of _clusters, in point order) */
-    const int NA = 10;
-    acc = (double *)calloc((size_t)(count * NA), sizeof(double));
-    Py_ssize_t npath = 0;
-    for (Py_ssize_t e = 0; e < ne; e++)
-        if (path[e] + 1 > npath) npath = path[e] + 1;
-    Py_ssize_t width = later ? npath : ne;
-    member = (uint8_t *)calloc((size_t)(count * (ne + (later ? npath : 0)) + 1), 1);
-    if (acc == NULL || member == NULL) {
-        PyErr_NoMemory();
-        goto done;
+    for (Py_ssize_t j = 0; j < f.nmixed; j++) {
+        PyObject *v = PyLong_FromLongLong(f.mixed[j]);
+        if (v == NULL) goto done;
+        PyList_SET_ITEM(mixed, j, v);
     }
-    for (Py_ssize_t i = 0; i < npt; i++) {
-        int64_t c = cell[i];
-        if (c < 0 || c >= ncell) continue;
-        int64_t k = lab[c];
-        if (k <= 0 || k > count) continue;
-        double *a = acc + (k - 1) * NA;
-        double w = wgrid ? wgrid[c] : 1.0;
-        a[0] += 1.0;
-        a[1] += w;
-        a[2] += w * rho[i];
-        a[3] += w * sn[i];
-        a[4] += w * cs[i];
-        Py_ssize_t e = i / npoints;
-        member[(k - 1) * ne + e] = 1;
-        if (later) member[count * ne + (k - 1) * npath + path[e]] = 1;
-    }
-    for (Py_ssize_t k = 0; k < count; k++) {
-        double *a = acc + k * NA;
-        double wsum = a[1] > 1e-300 ? a[1] : 1e-300; /* np.maximum(., 1e-300) */
-        a[5] = a[2] / wsum;
-        a[6] = atan2(a[3], a[4]);
-    }
-    for (Py_ssize_t i = 0; i < npt; i++) {
-        int64_t c = cell[i];
-        if (c < 0 || c >= ncell) continue;
-        int64_t k = lab[c];
-        if (k <= 0 || k > count) continue;
-        double *a = acc + (k - 1) * NA;
-        double dr = rho[i] - a[5];
-        double dt = wrap(theta[i] - a[6]);
-        a[7] += dr * dr;
-        a[8] += dr * dt;
-        a[9] += dt * dt;
-    }
-    res = (double *)malloc((size_t)(ne + 1) * sizeof(double));
-    srt = (double *)malloc((size_t)(ne + 1) * sizeof(double));
-    rows_buf = (int64_t *)malloc((size_t)(ne + 1) * sizeof(int64_t));
-    pairs = (int64_t *)malloc((size_t)(2 * ne + 2) * sizeof(int64_t));
-    if (res == NULL || srt == NULL || rows_buf == NULL || pairs == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    for (Py_ssize_t k = 0; k < count; k++) {
-        double *a = acc + k * NA;
-        const uint8_t *mrow = member + k * ne;
-        const uint8_t *prow = later ? member + count * ne + k * npath : mrow;
-        Py_ssize_t n_paths = 0;
-        for (Py_ssize_t j = 0; j < width; j++) n_paths += prow[j];
-        if (!(n_paths >= min_paths && a[0] >= 2.0)) continue;
-        double n = a[0];
-        double dof = n - 1.0 > 1.0 ? n - 1.0 : 1.0;
-        double s_rr = a[7] / dof, s_rt = a[8] / dof, s_tt = a[9] / dof;
-        double lr = a[5], lt = a[6];
-        normalized(&lr, &lt);
-        double c = cos(lt), s = sin(lt);
-        Py_ssize_t m = 0;
-        for (Py_ssize_t e = 0; e < ne; e++)
-            if (mrow[e]) rows_buf[m++] = e;
-        int over = 0;
-        if (max_res > 0.0) {
-            double worst = -INFINITY;
-            for (Py_ssize_t j = 0; j < m; j++) {
-                int64_t e = rows_buf[j];
-                double f1x = pos[2 * tx[e]], f1y = pos[2 * tx[e] + 1];
-                double f2x = pos[2 * rx[e]], f2y = pos[2 * rx[e] + 1];
-                double d1 = 2.0 * ((f1x * c + f1y * s) - lr);
-                double h = hypot((f1x - d1 * c) - f2x, (f1y - d1 * s) - f2y);
-                res[j] = fabs(h - path_m[e]);
-                if (res[j] > worst || j == 0) worst = res[j];
-            }
-            over = worst > max_res;
-            if (over) {
-                memcpy(srt, res, (size_t)m * sizeof(double));
-                qsort(srt, (size_t)m, sizeof(double), cmp_double);
-                double median = 0.5 * (srt[(m - 1) / 2] + srt[m / 2]);
-                if (median > max_res) {
-                    PyObject *v = PyLong_FromSsize_t(k + 1);
-                    if (v == NULL || PyList_Append(mixed, v) < 0) {
-                        Py_XDECREF(v);
-                        goto done;
-                    }
-                    Py_DECREF(v);
-                    continue; /* echoes of several reflectors in one blob */
-                }
-            }
-        }
-        int refine = over && refine_on;
-        PyObject *item = NULL;
-        if (refine) {
-            PyObject *rl = PyList_New(m), *ql = PyList_New(m);
+    for (Py_ssize_t j = 0; j < f.ncand; j++) {
+        const Cand *cd = f.cand + j;
+        PyObject *item;
+        if (cd->refine) {
+            PyObject *rl = PyList_New(cd->m), *ql = PyList_New(cd->m);
             if (rl == NULL || ql == NULL) {
                 Py_XDECREF(rl);
                 Py_XDECREF(ql);
                 goto done;
             }
-            for (Py_ssize_t j = 0; j < m; j++) {
-                PyList_SET_ITEM(rl, j, PyLong_FromLongLong(rows_buf[j]));
-                PyList_SET_ITEM(ql, j, PyFloat_FromDouble(res[j]));
+            for (Py_ssize_t i = 0; i < cd->m; i++) {
+                PyList_SET_ITEM(rl, i, PyLong_FromLongLong(f.ia[cd->off + i]));
+                PyList_SET_ITEM(ql, i, PyFloat_FromDouble(f.da[cd->off + i]));
             }
-            item = Py_BuildValue("(ndddddddddOnNN)", k, lr, lt, s_rr, s_rt, s_tt, 0.0, 0.0,
-                                 0.0, 0.0, Py_None, m, rl, ql);
+            item = Py_BuildValue("(ndddddddddOnNN)", cd->k, cd->rho, cd->theta, cd->s_rr,
+                                 cd->s_rt, cd->s_tt, 0.0, 0.0, 0.0, 0.0, Py_None, cd->m, rl,
+                                 ql);
         } else {
-            /* end points: extreme feet o_y c - o_x s of the members' (virtual) sensors */
-            double t_lo = 0.0, t_hi = 0.0;
-            for (Py_ssize_t j = 0; j < m; j++) {
-                int64_t e = rows_buf[j];
-                double foot = origin[2 * e + 1] * c - origin[2 * e] * s;
-                if (j == 0 || foot < t_lo) t_lo = foot;
-                if (j == 0 || foot > t_hi) t_hi = foot;
-                pairs[2 * j] = tx[e];
-                pairs[2 * j + 1] = rx[e];
-            }
-            qsort(pairs, (size_t)m, 2 * sizeof(int64_t), cmp_pair);
-            Py_ssize_t u = 0;
-            for (Py_ssize_t j = 0; j < m; j++) {
-                if (u > 0 && pairs[2 * j] == pairs[2 * (u - 1)] &&
-                    pairs[2 * j + 1] == pairs[2 * (u - 1) + 1])
-                    continue;
-                pairs[2 * u] = pairs[2 * j];
-                pairs[2 * u + 1] = pairs[2 * j + 1];
-                u++;
-            }
-            PyObject *pt = PyTuple_New(u);
+            PyObject *pt = pairs_tuple(f.ia + cd->off, cd->npairs);
             if (pt == NULL) goto done;
-            for (Py_ssize_t j = 0; j < u; j++)
-                PyTuple_SET_ITEM(pt, j, Py_BuildValue("(LL)", (long long)pairs[2 * j],
-                                                      (long long)pairs[2 * j + 1]));
-            /* point_at: (rho c - t s, rho s + t c) */
-            item = Py_BuildValue("(ndddddddddNnOO)", k, lr, lt, s_rr, s_rt, s_tt,
-                                 lr * c - t_lo * s, lr * s + t_lo * c, lr * c - t_hi * s,
-                                 lr * s + t_hi * c, pt, m, Py_None, Py_None);
+            item = Py_BuildValue("(ndddddddddNnOO)", cd->k, cd->rho, cd->theta, cd->s_rr,
+                                 cd->s_rt, cd->s_tt, cd->p1x, cd->p1y, cd->p2x, cd->p2y, pt,
+                                 cd->m, Py_None, Py_None);
         }
-        if (item == NULL || PyList_Append(lines, item) < 0) {
-            Py_XDECREF(item);
-            goto done;
-        }
-        Py_DECREF(item);
+        if (item == NULL) goto done;
+        PyList_SET_ITEM(lines, j, item);
     }
-build:
     ret = PyTuple_Pack(2, lines, mixed);
 done:
     Py_XDECREF(lines);
     Py_XDECREF(mixed);
-    free(acc);
-    free(member);
-    free(res);
-    free(srt);
-    free(rows_buf);
-    free(pairs);
+    found_free(&f);
     release(b, 13);
     return ret;
 }
 
+/* ---------------------------------------------------------------- refinement */
+
+/* Work space of _centre/_refine: n points at most. */
+typedef struct {
+    int64_t *sel;              /* the component's points */
+    double *r, *t, *w, *p, *q; /* gathered rho, theta, weight; products */
+    uint8_t *fits;             /* per echo */
+    int64_t *rows;             /* per echo */
+    double *res;
+} Work;
+
+static void work_free(Work *w) {
+    free(w->sel);
+    free(w->r);
+    free(w->t);
+    free(w->w);
+    free(w->p);
+    free(w->q);
+    free(w->fits);
+    free(w->rows);
+    free(w->res);
+    memset(w, 0, sizeof(*w));
+}
+
+static int work_alloc(Work *w, Py_ssize_t npt, Py_ssize_t ne) {
+    size_t n = (size_t)npt + 1, m = (size_t)ne + 1;
+    w->sel = (int64_t *)malloc(n * sizeof(int64_t));
+    w->r = (double *)malloc(n * sizeof(double));
+    w->t = (double *)malloc(n * sizeof(double));
+    w->w = (double *)malloc(n * sizeof(double));
+    w->p = (double *)malloc(n * sizeof(double));
+    w->q = (double *)malloc(n * sizeof(double));
+    w->fits = (uint8_t *)malloc(m);
+    w->rows = (int64_t *)malloc(m * sizeof(int64_t));
+    w->res = (double *)malloc(m * sizeof(double));
+    return (w->sel && w->r && w->t && w->w && w->p && w->q && w->fits && w->rows && w->res)
+               ? 0 : -1;
+}
+
+/* _centre of psc.py: weighted centre (4.15, circular 4.16) and covariance (4.17) of n points
+ * (r, t, w), with numpy's pairwise sums of the products; the line normalised. */
+static void centre_core(Work *wk, Py_ssize_t n, double *rho, double *theta, double cov[3]) {
+    double *r = wk->r, *t = wk->t, *w = wk->w, *p = wk->p, *q = wk->q;
+    double ws = pairwise(w, n);
+    if (1e-300 > ws) ws = 1e-300; /* max(ws, 1e-300) */
+    for (Py_ssize_t i = 0; i < n; i++) p[i] = w[i] * r[i];
+    double rc = pairwise(p, n) / ws;
+    for (Py_ssize_t i = 0; i < n; i++) p[i] = w[i] * sin(t[i]);
+    double sy = pairwise(p, n);
+    for (Py_ssize_t i = 0; i < n; i++) p[i] = w[i] * cos(t[i]);
+    double tc = atan2(sy, pairwise(p, n));
+    /* p = dr, q = dt, then their products */
+    for (Py_ssize_t i = 0; i < n; i++) {
+        p[i] = r[i] - rc;
+        q[i] = wrap(t[i] - tc);
+    }
+    double dof = (double)(n - 1 > 1 ? n - 1 : 1);
+    for (Py_ssize_t i = 0; i < n; i++) w[i] = p[i] * q[i]; /* w is free now */
+    double rt = pairwise(w, n);
+    for (Py_ssize_t i = 0; i < n; i++) w[i] = p[i] * p[i];
+    double rr = pairwise(w, n);
+    for (Py_ssize_t i = 0; i < n; i++) w[i] = q[i] * q[i];
+    double tt = pairwise(w, n);
+    cov[0] = rr / dof;
+    cov[1] = rt / dof;
+    cov[2] = tt / dof;
+    normalized(&rc, &tc);
+    *rho = rc;
+    *theta = tc;
+}
+
+/* _refine of psc.py for candidate cd of component labels lab: the centre again from the
+ * points of the echoes that fit the line, up to rounds times. 1 with the line, cov and the
+ * fitting echoes (wk->rows, *nrows); 0 when fewer than min_paths echoes fit. */
+static int refine_core(const Scene *sc, const int64_t *lab, const Cand *cd, const int64_t *rows0,
+                       const double *res0, Py_ssize_t rounds, Py_ssize_t min_paths,
+                       double max_res, Work *wk, double *rho, double *theta, double cov[3],
+                       Py_ssize_t *nrows) {
+    /* the component's points, in point order */
+    Py_ssize_t ns = 0;
+    for (Py_ssize_t i = 0; i < sc->npt; i++) {
+        int64_t c = sc->cell[i];
+        if (c >= 0 && c < sc->ncell && lab[c] == cd->k + 1) wk->sel[ns++] = i;
+    }
+    Py_ssize_t m = cd->m;
+    memcpy(wk->rows, rows0, (size_t)m * sizeof(int64_t));
+    memcpy(wk->res, res0, (size_t)m * sizeof(double));
+    int refined = 0;
+    for (Py_ssize_t round = 0; round < rounds; round++) {
+        Py_ssize_t n_in = 0;
+        for (Py_ssize_t j = 0; j < m; j++) n_in += fabs(wk->res[j]) <= max_res;
+        if (n_in == m) break;
+        if (n_in < min_paths) return 0;
+        memset(wk->fits, 0, (size_t)sc->ne);
+        Py_ssize_t u = 0;
+        for (Py_ssize_t j = 0; j < m; j++) {
+            if (fabs(wk->res[j]) <= max_res) {
+                wk->fits[wk->rows[j]] = 1;
+                wk->rows[u++] = wk->rows[j];
+            }
+        }
+        m = u;
+        Py_ssize_t v = 0;
+        for (Py_ssize_t j = 0; j < ns; j++) {
+            int64_t i = wk->sel[j];
+            if (wk->fits[i / sc->npoints]) wk->sel[v++] = i;
+        }
+        ns = v;
+        for (Py_ssize_t j = 0; j < ns; j++) {
+            int64_t i = wk->sel[j];
+            wk->r[j] = sc->rho[i];
+            wk->t[j] = sc->theta[i];
+            wk->w[j] = sc->wgrid ? sc->wgrid[sc->cell[i]] : 1.0;
+        }
+        centre_core(wk, ns, rho, theta, cov);
+        refined = 1;
+        /* path_residuals: the mirror construction */
+        double c = cos(*theta), s = sin(*theta);
+        for (Py_ssize_t j = 0; j < m; j++) {
+            int64_t e = wk->rows[j];
+            const double *f1 = sc->pos + 2 * sc->tx[e], *f2 = sc->pos + 2 * sc->rx[e];
+            double d1 = 2.0 * ((f1[0] * c + f1[1] * s) - *rho);
+            wk->res[j] = hypot((f1[0] - d1 * c) - f2[0], (f1[1] - d1 * s) - f2[1]) -
+                         sc->path_m[e];
+        }
+    }
+    if (!refined) return 0; /* called only for a cluster with a misfitting echo */
+    *nrows = m;
+    return 1;
+}
+
+/* ---------------------------------------------------------------- member fit */
+
+/* A line of the cycle: (rho, theta) normalised, cov (2 x 2, row major), end points, and its
+ * npairs (tx, rx) pairs at poff of the pairs vector. */
+typedef struct {
+    double rho, theta, cov[4], p1x, p1y, p2x, p2y;
+    Py_ssize_t poff, npairs;
+} OutLine;
+
+typedef struct {
+    Py_ssize_t rounds, min_paths;
+    double gate, sigma_m, sigma_rel, prior, reject_k, keep_k2, max_sigma2, max_th, max_rho;
+    int cov_fit;
+} FitCfg;
+
+/* A member echo of a line: its foci, path and weight 1 / sigma^2. */
+typedef struct {
+    double x1, y1, x2, y2, m, sig, w, res;
+    int64_t e;
+} Member;
+
+/* fit_lines' misfit r_i = |tx' - rx| - m_i of a member, and its Jacobian (jr, jt). */
+static double misfit(const Member *q, double rho, double c, double s, double *jr, double *jt) {
+    double qr = q->x1 * c + q->y1 * s, qi = q->y1 * c - q->x1 * s;
+    double d1 = qr - rho;
+    double gr = (qr - 2.0 * d1) - (q->x2 * c + q->y2 * s);
+    double gi = qi - (q->y2 * c - q->x2 * s);
+    double glen = npmax(hypot(gr, gi), 1e-12);
+    if (jr != NULL) {
+        *jr = 2.0 * gr / glen;
+        *jt = -2.0 * (gr * qi + gi * d1) / glen;
+    }
+    return glen - q->m;
+}
+
+/* normal_equations of fit_lines for one line: JtWJ (a, b, d), JtWr (u, v), chi^2, summed in
+ * member order from 0 (np.bincount); each member's residual into its res. */
+static void normal_eq(Member *mm, Py_ssize_t n, double rho, double th, double th0,
+                      double prior, double sums[6]) {
+    double c = cos(th), s = sin(th);
+    for (int i = 0; i < 6; i++) sums[i] = 0.0;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        double jr, jt;
+        double r = misfit(mm + j, rho, c, s, &jr, &jt);
+        double w = mm[j].w, wr = w * jr, wt = w * jt;
+        sums[0] += wr * jr;
+        sums[1] += wr * jt;
+        sums[2] += wt * jt;
+        sums[3] += wr * r;
+        sums[4] += wt * r;
+        sums[5] += w * r * r;
+        mm[j].res = r;
+    }
+    if (prior != 0.0) { /* the centre's theta as a prior (a term of chi^2) */
+        sums[2] += prior;
+        sums[4] += prior * wrap(th - th0);
+    }
+}
+
+/* gauss_newton of fit_lines for one line */
+static void gauss_newton(Member *mm, Py_ssize_t n, const FitCfg *fc, double th0, double *rho,
+                         double *th, int *ok) {
+    double sums[6];
+    for (Py_ssize_t k = 0; k < fc->rounds; k++) {
+        normal_eq(mm, n, *rho, *th, th0, fc->prior, sums);
+        double a = sums[0], b = sums[1], d = sums[2], u = sums[3], v = sums[4];
+        double det = a * d - b * b;
+        *ok = *ok && (det > 1e-9 * npmax(a * d, 1e-300));
+        if (*ok) {
+            *rho = *rho - (d * u - b * v) / det;
+            *th = *th - (a * v - b * u) / det;
+        }
+    }
+}
+
+/* Per line of the fit: the state across the phases. */
+typedef struct {
+    double rho, th, sums[6];
+    Py_ssize_t off, n; /* its members */
+    int ok;
+} FitLine;
+
+/* fit_lines of psc.py (docs/extraction-psc.md item 14) on nl lines in place: the same steps
+ * per line, with the one coupling of the numpy code (a second fit of every line when any
+ * line dropped a member). -1 when out of memory. */
+static int fit_core(const Scene *sc, OutLine *lines, Py_ssize_t nl, const int64_t *pairs,
+                    const FitCfg *fc) {
+    if (fc->rounds == 0 || nl == 0 || sc->ne == 0) return 0;
+    Py_ssize_t total = 0;
+    for (Py_ssize_t i = 0; i < nl; i++) total += lines[i].npairs;
+    Member *mm = (Member *)malloc((size_t)(total + 1) * sizeof(Member));
+    FitLine *fl = (FitLine *)malloc((size_t)nl * sizeof(FitLine));
+    if (mm == NULL || fl == NULL) {
+        free(mm);
+        free(fl);
+        return -1;
+    }
+    Py_ssize_t need = fc->min_paths > 3 ? fc->min_paths : 3;
+    const double *pos = sc->pos;
+    Py_ssize_t used = 0;
+    int any_drop = 0;
+    for (Py_ssize_t i = 0; i < nl; i++) {
+        OutLine *ln = lines + i;
+        FitLine *f = fl + i;
+        double c0 = cos(ln->theta), s0 = sin(ln->theta);
+        f->off = used;
+        /* one echo per path: the best-fitting echo of each (line, path) within the gate
+         * (ties: the first echo) */
+        for (Py_ssize_t p = 0; p < ln->npairs; p++) {
+            int64_t ptx = pairs[2 * (ln->poff + p)], prx = pairs[2 * (ln->poff + p) + 1];
+            double best = INFINITY;
+            int64_t arg = -1;
+            for (Py_ssize_t e = 0; e < sc->ne; e++) {
+                if (sc->tx[e] != ptx || sc->rx[e] != prx) continue;
+                Member q = {pos[2 * ptx], pos[2 * ptx + 1], pos[2 * prx], pos[2 * prx + 1],
+                            sc->path_m[e], 0.0, 0.0, 0.0, e};
+                double r = fabs(misfit(&q, ln->rho, c0, s0, NULL, NULL));
+                if (isnan(best)) continue;
+                if (isnan(r) || r < best) {
+                    best = r;
+                    arg = e;
+                }
+            }
+            if (arg < 0 || !(best <= fc->gate)) continue;
+            Member *q = mm + used++;
+            q->x1 = pos[2 * ptx];
+            q->y1 = pos[2 * ptx + 1];
+            q->x2 = pos[2 * prx];
+            q->y2 = pos[2 * prx + 1];
+            q->m = sc->path_m[arg];
+            q->sig = fc->sigma_m + fc->sigma_rel * q->m;
+            q->w = 1.0 / (q->sig * q->sig);
+            q->e = arg;
+        }
+        f->n = used - f->off;
+        f->ok = f->n >= need;
+        f->rho = ln->rho;
+        f->th = ln->theta;
+        gauss_newton(mm + f->off, f->n, fc, ln->theta, &f->rho, &f->th, &f->ok);
+        /* members misfitting the fit by more than reject_k sigma (sigma scaled by the line's
+         * own s when it exceeds the model) are dropped */
+        normal_eq(mm + f->off, f->n, f->rho, f->th, ln->theta, fc->prior, f->sums);
+        double dof = (double)(f->n - 2 > 1 ? f->n - 2 : 1);
+        double scale = sqrt(npmax(f->sums[5] / dof, 1.0));
+        for (Py_ssize_t j = 0; j < f->n; j++) {
+            Member *q = mm + f->off + j;
+            if (!(fabs(q->res) <= fc->reject_k * q->sig * scale)) any_drop = 1;
+        }
+    }
+    if (any_drop) { /* the fit repeated, every line */
+        for (Py_ssize_t i = 0; i < nl; i++) {
+            FitLine *f = fl + i;
+            double dof = (double)(f->n - 2 > 1 ? f->n - 2 : 1);
+            double scale = sqrt(npmax(f->sums[5] / dof, 1.0));
+            Py_ssize_t u = 0;
+            for (Py_ssize_t j = 0; j < f->n; j++) {
+                Member *q = mm + f->off + j;
+                if (fabs(q->res) <= fc->reject_k * q->sig * scale) mm[f->off + u++] = *q;
+            }
+            f->n = u;
+            f->ok = f->ok && f->n >= need;
+            gauss_newton(mm + f->off, f->n, fc, lines[i].theta, &f->rho, &f->th, &f->ok);
+            normal_eq(mm + f->off, f->n, f->rho, f->th, lines[i].theta, fc->prior, f->sums);
+        }
+    }
+    for (Py_ssize_t i = 0; i < nl; i++) {
+        OutLine *ln = lines + i;
+        FitLine *f = fl + i;
+        double a = f->sums[0], b = f->sums[1], d = f->sums[2];
+        double dof = (double)(f->n - 2 > 1 ? f->n - 2 : 1);
+        double s2 = npmax(f->sums[5] / dof, 1.0);
+        double det = f->ok ? a * d - b * b : 1.0;
+        double var_th = s2 * a / det; /* C = s^2 (JtWJ)^-1 */
+        double rho = f->rho, th = f->th, th0 = ln->theta;
+        double dth = wrap(th - th0);
+        /* theta within keep_k sigma of the centre's, hardly fixed, or moved too far: the
+         * centre's theta, rho alone */
+        int same = f->ok && ((dth * dth <= fc->keep_k2 * var_th) || (var_th > fc->max_sigma2) ||
+                             (fabs(dth) > fc->max_th));
+        if (same) {
+            double ss[6];
+            th = th0;
+            normal_eq(mm + f->off, f->n, rho, th, th0, fc->prior, ss);
+            if (ss[0] > 0.0) rho = rho - ss[3] / ss[0];
+        }
+        if (!(f->ok && fabs(rho - ln->rho) <= fc->max_rho)) continue; /* the centre stays */
+        if (rho < 0.0) { /* Line.normalized's (-rho, theta) -> (rho, theta + pi) */
+            rho = -rho;
+            th = th + M_PI;
+        }
+        /* end points: extreme feet of the members' (virtual) sensors on the fitted line */
+        double c = cos(th), s = sin(th);
+        double t_lo = INFINITY, t_hi = -INFINITY;
+        for (Py_ssize_t j = 0; j < f->n; j++) {
+            int64_t e = mm[f->off + j].e;
+            double foot = sc->origin[2 * e + 1] * c - sc->origin[2 * e] * s;
+            if (foot < t_lo) t_lo = foot;
+            if (foot > t_hi) t_hi = foot;
+        }
+        normalized(&rho, &th);
+        double cl = cos(th), sl = sin(th);
+        ln->rho = rho;
+        ln->theta = th;
+        ln->p1x = rho * cl - t_lo * sl;
+        ln->p1y = rho * sl + t_lo * cl;
+        ln->p2x = rho * cl - t_hi * sl;
+        ln->p2y = rho * sl + t_hi * cl;
+        if (fc->cov_fit) {
+            double k = s2 / det;
+            ln->cov[0] = d * k;
+            ln->cov[1] = -b * k;
+            ln->cov[2] = -b * k;
+            ln->cov[3] = a * k;
+        }
+    }
+    free(mm);
+    free(fl);
+    return 0;
+}
 
 /* ---------------------------------------------------------------- corner phantoms */
 
-/* corners(geometry, radius, sin_min_angle, sin_off, one_wall) -> list of bool
- * geometry: (theta, rho, p1x, p1y, p2x, p2y) per line, flat; the rules of
- * sonard.extraction.corners.corner_phantoms (between two lines, and with one_wall the one-wall
- * rule), the same arithmetic. */
-static PyObject *py_corners(PyObject *self, PyObject *args) {
-    PyObject *og;
-    double radius, sin_min, sin_off;
-    int one_wall;
-    if (!PyArg_ParseTuple(args, "Odddp", &og, &radius, &sin_min, &sin_off, &one_wall))
-        return NULL;
-    PyObject *seq = PySequence_Fast(og, "corners: geometry must be a sequence");
-    if (seq == NULL) return NULL;
-    Py_ssize_t len = PySequence_Fast_GET_SIZE(seq);
-    if (len % 6 != 0) {
-        Py_DECREF(seq);
-        PyErr_SetString(PyExc_ValueError, "corners: six numbers per line");
-        return NULL;
-    }
-    Py_ssize_t n = len / 6;
-    PyObject *ret = NULL;
-    double *g = (double *)malloc((size_t)(len + 1) * sizeof(double));
+/* The rules of sonard.extraction.corners.corner_phantoms (between two lines, and with
+ * one_wall the one-wall rule), the same arithmetic, on n lines g = (theta, rho, p1x, p1y,
+ * p2x, p2y) each; drop (n, zeroed) marks the phantoms. -1 when out of memory. */
+static int corners_core(const double *g, Py_ssize_t n, double radius, double sin_min,
+                        double sin_off, int one_wall, uint8_t *drop) {
     double *c = (double *)malloc((size_t)(n + 1) * 4 * sizeof(double));
-    uint8_t *drop = (uint8_t *)calloc((size_t)n + 1, 1);
-    if (g == NULL || c == NULL || drop == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    PyObject **items = PySequence_Fast_ITEMS(seq);
-    for (Py_ssize_t i = 0; i < len; i++) {
-        g[i] = PyFloat_AsDouble(items[i]);
-        if (g[i] == -1.0 && PyErr_Occurred()) goto done;
-    }
+    if (c == NULL) return -1;
     /* per line: cos, sin, midpoint (0.5 * (p1 + p2)) */
     double *cs = c, *sn = c + n, *mx = c + 2 * n, *my = c + 3 * n;
     for (Py_ssize_t l = 0; l < n; l++) {
@@ -579,6 +1077,43 @@ static PyObject *py_corners(PyObject *self, PyObject *args) {
     }
 #undef TH
 #undef RH
+    free(c);
+    return 0;
+}
+
+/* corners(geometry, radius, sin_min_angle, sin_off, one_wall) -> list of bool
+ * geometry: (theta, rho, p1x, p1y, p2x, p2y) per line, flat (corners_core). */
+static PyObject *py_corners(PyObject *self, PyObject *args) {
+    PyObject *og;
+    double radius, sin_min, sin_off;
+    int one_wall;
+    if (!PyArg_ParseTuple(args, "Odddp", &og, &radius, &sin_min, &sin_off, &one_wall))
+        return NULL;
+    PyObject *seq = PySequence_Fast(og, "corners: geometry must be a sequence");
+    if (seq == NULL) return NULL;
+    Py_ssize_t len = PySequence_Fast_GET_SIZE(seq);
+    if (len % 6 != 0) {
+        Py_DECREF(seq);
+        PyErr_SetString(PyExc_ValueError, "corners: six numbers per line");
+        return NULL;
+    }
+    Py_ssize_t n = len / 6;
+    PyObject *ret = NULL;
+    double *g = (double *)malloc((size_t)(len + 1) * sizeof(double));
+    uint8_t *drop = (uint8_t *)calloc((size_t)n + 1, 1);
+    if (g == NULL || drop == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    PyObject **items = PySequence_Fast_ITEMS(seq);
+    for (Py_ssize_t i = 0; i < len; i++) {
+        g[i] = PyFloat_AsDouble(items[i]);
+        if (g[i] == -1.0 && PyErr_Occurred()) goto done;
+    }
+    if (corners_core(g, n, radius, sin_min, sin_off, one_wall, drop) < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
     ret = PyList_New(n);
     if (ret == NULL) goto done;
     for (Py_ssize_t l = 0; l < n; l++) {
@@ -588,22 +1123,51 @@ static PyObject *py_corners(PyObject *self, PyObject *args) {
     }
 done:
     free(g);
-    free(c);
     free(drop);
     Py_DECREF(seq);
     return ret;
 }
 
-
 /* ---------------------------------------------------------------- arcs */
 
-/* arcs(path, path_m, range_m, origin, cos_psi, sin_psi, direction, beta, n_points,
- *      pts_out, rho_out, theta_out, sin_out, cos_out) -> None
- * psc.discretise_arcs for every echo (per echo e and point j of its path's table row):
+/* psc.discretise_arcs for every echo (per echo e and point j of its path's table row):
  * a = path_m / 2, b = range_m, r = a b / sqrt((b cos psi)^2 + (a sin psi)^2), the point
  * origin + r (cos phi, sin phi), the tangent's normal gamma = atan2(r sin psi / b^2,
  * r cos psi / a^2) + beta, rho = x cos gamma + y sin gamma (4.1), theta = gamma (+ pi when
- * rho < 0) wrapped, |rho|; and sin theta, cos theta of the wrapped theta. */
+ * rho < 0) wrapped, |rho|; and sin theta, cos theta of the wrapped theta. pts may be NULL.
+ * The paths are in range (checked by the caller). */
+static void arcs_core(const int64_t *path, const double *path_m, const double *range_m,
+                      const double *origin, Py_ssize_t ne, const double *cpsi,
+                      const double *spsi, const double *dir, const double *beta,
+                      Py_ssize_t np_, double *pts, double *rho, double *theta, double *so,
+                      double *co) {
+    for (Py_ssize_t e = 0; e < ne; e++) {
+        int64_t p = path[e];
+        double a2 = 0.5 * path_m[e], b2 = range_m[e];
+        double ox = origin[2 * e], oy = origin[2 * e + 1], bt = beta[p];
+        for (Py_ssize_t j = 0; j < np_; j++) {
+            Py_ssize_t q = p * np_ + j, i = e * np_ + j;
+            double cp = cpsi[q], sp = spsi[q];
+            double u = b2 * cp, v = a2 * sp;
+            double r = (a2 * b2) / sqrt(u * u + v * v);
+            double x = ox + r * dir[2 * q], y = oy + r * dir[2 * q + 1];
+            double gamma = atan2((r * sp) / (b2 * b2), (r * cp) / (a2 * a2)) + bt;
+            double h = x * cos(gamma) + y * sin(gamma);
+            double t = wrap(h < 0.0 ? gamma + M_PI : gamma);
+            if (pts != NULL) {
+                pts[2 * i] = x;
+                pts[2 * i + 1] = y;
+            }
+            rho[i] = fabs(h);
+            theta[i] = t;
+            so[i] = sin(t);
+            co[i] = cos(t);
+        }
+    }
+}
+
+/* arcs(path, path_m, range_m, origin, cos_psi, sin_psi, direction, beta, n_points,
+ *      pts_out, rho_out, theta_out, sin_out, cos_out) -> None (arcs_core) */
 static PyObject *py_arcs(PyObject *self, PyObject *args) {
     PyObject *o[14];
     Py_ssize_t npoints;
@@ -628,41 +1192,287 @@ static PyObject *py_arcs(PyObject *self, PyObject *args) {
         goto done;
     }
     const int64_t *path = (const int64_t *)b[0].view.buf;
-    const double *path_m = (const double *)b[1].view.buf, *range_m = (const double *)b[2].view.buf;
-    const double *origin = (const double *)b[3].view.buf;
-    const double *cpsi = (const double *)b[4].view.buf, *spsi = (const double *)b[5].view.buf;
-    const double *dir = (const double *)b[6].view.buf, *beta = (const double *)b[7].view.buf;
-    double *pts = (double *)b[8].view.buf, *rho = (double *)b[9].view.buf;
-    double *theta = (double *)b[10].view.buf, *so = (double *)b[11].view.buf;
-    double *co = (double *)b[12].view.buf;
     for (Py_ssize_t e = 0; e < ne; e++) {
-        int64_t p = path[e];
-        if (p < 0 || p >= npath) {
+        if (path[e] < 0 || path[e] >= npath) {
             PyErr_SetString(PyExc_ValueError, "arcs: path index out of range");
             goto done;
         }
-        double a2 = 0.5 * path_m[e], b2 = range_m[e];
-        double ox = origin[2 * e], oy = origin[2 * e + 1], bt = beta[p];
-        for (Py_ssize_t j = 0; j < np_; j++) {
-            Py_ssize_t q = p * np_ + j, i = e * np_ + j;
-            double cp = cpsi[q], sp = spsi[q];
-            double u = b2 * cp, v = a2 * sp;
-            double r = (a2 * b2) / sqrt(u * u + v * v);
-            double x = ox + r * dir[2 * q], y = oy + r * dir[2 * q + 1];
-            double gamma = atan2((r * sp) / (b2 * b2), (r * cp) / (a2 * a2)) + bt;
-            double h = x * cos(gamma) + y * sin(gamma);
-            double t = wrap(h < 0.0 ? gamma + M_PI : gamma);
-            pts[2 * i] = x;
-            pts[2 * i + 1] = y;
-            rho[i] = fabs(h);
-            theta[i] = t;
-            so[i] = sin(t);
-            co[i] = cos(t);
-        }
     }
+    arcs_core(path, (const double *)b[1].view.buf, (const double *)b[2].view.buf,
+              (const double *)b[3].view.buf, ne, (const double *)b[4].view.buf,
+              (const double *)b[5].view.buf, (const double *)b[6].view.buf,
+              (const double *)b[7].view.buf, np_, (double *)b[8].view.buf,
+              (double *)b[9].view.buf, (double *)b[10].view.buf, (double *)b[11].view.buf,
+              (double *)b[12].view.buf);
     Py_INCREF(Py_None);
     ret = Py_None;
 done:
+    release(b, 13);
+    return ret;
+}
+
+/* ---------------------------------------------------------------- the whole chain */
+
+/* Growable arrays of the lines and their pairs. */
+typedef struct {
+    OutLine *v;
+    Py_ssize_t n, cap;
+    int64_t *pairs; /* (tx, rx) */
+    Py_ssize_t np, pcap;
+} Lines;
+
+static OutLine *lines_add(Lines *L, const int64_t *pairs, Py_ssize_t npairs) {
+    if (L->n == L->cap) {
+        Py_ssize_t cap = L->cap ? 2 * L->cap : 16;
+        OutLine *v = (OutLine *)realloc(L->v, (size_t)cap * sizeof(OutLine));
+        if (v == NULL) return NULL;
+        L->v = v;
+        L->cap = cap;
+    }
+    if (L->np + npairs > L->pcap) {
+        Py_ssize_t cap = L->pcap ? 2 * L->pcap : 256;
+        while (cap < L->np + npairs) cap *= 2;
+        int64_t *p = (int64_t *)realloc(L->pairs, (size_t)cap * 2 * sizeof(int64_t));
+        if (p == NULL) return NULL;
+        L->pairs = p;
+        L->pcap = cap;
+    }
+    OutLine *ln = L->v + L->n++;
+    memcpy(L->pairs + 2 * L->np, pairs, (size_t)npairs * 2 * sizeof(int64_t));
+    ln->poff = L->np;
+    ln->npairs = npairs;
+    L->np += npairs;
+    return ln;
+}
+
+/* extract(path, tx, rx, path_m, range_m, origin, later, cos_psi, sin_psi, direction, beta,
+ *         positions, target, taps, ints, floats) -> list of
+ *   (rho, theta, c00, c01, c10, c11, p1x, p1y, p2x, p2y, pairs)
+ * extract_psc of one cycle: the arcs, votes, filter, labelling, clusters, refinement and split
+ * rounds of _run (keep=False), the member fit (fit_lines) and the corner rules.
+ * ints: n_points, rows, cols, split_rounds, refine_rounds, min_paths, fit_rounds, occupancy,
+ *   centre, cov_fit, corner_one_wall;
+ * floats: rho_step, theta_step, threshold, split_factor, max_residual, fit_gate, fit_sigma,
+ *   fit_sigma_rel, fit_prior (sigma^-2, 0 = none), fit_reject_k, fit_keep_k^2,
+ *   fit_max_sigma^2 (rad^2), fit_max (rad), fit_max_rho, corner_radius, sin of the corner
+ *   angle, sin of the phantom's obliquity. */
+static PyObject *py_extract(PyObject *self, PyObject *args) {
+    PyObject *o[14], *oints, *ofl;
+    int later;
+    if (!PyArg_ParseTuple(args, "OOOOOOpOOOOOOOO!O!", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &later, &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12],
+                          &PyTuple_Type, &oints, &PyTuple_Type, &ofl))
+        return NULL;
+    Py_ssize_t npoints, rows, cols, split_rounds, refine_rounds;
+    int occupancy, centre, one_wall;
+    FitCfg fc;
+    double rstep, tstep, level, split_factor, max_res, corner_radius, sin_corner, sin_off;
+    if (!PyArg_ParseTuple(oints, "nnnnnnnpppp", &npoints, &rows, &cols, &split_rounds,
+                          &refine_rounds, &fc.min_paths, &fc.rounds, &occupancy, &centre,
+                          &fc.cov_fit, &one_wall) ||
+        !PyArg_ParseTuple(ofl, "ddddddddddddddddd", &rstep, &tstep, &level, &split_factor,
+                          &max_res, &fc.gate, &fc.sigma_m, &fc.sigma_rel, &fc.prior,
+                          &fc.reject_k, &fc.keep_k2, &fc.max_sigma2, &fc.max_th, &fc.max_rho,
+                          &corner_radius, &sin_corner, &sin_off))
+        return NULL;
+    Buf b[13];
+    memset(b, 0, sizeof(b));
+    static const char *names[13] = {"path", "tx", "rx", "path_m", "range_m", "origin",
+                                    "cos_psi", "sin_psi", "direction", "beta", "positions",
+                                    "target", "taps"};
+    Scene sc;
+    Work wk;
+    Found f;
+    Lines L;
+    memset(&wk, 0, sizeof(wk));
+    memset(&f, 0, sizeof(f));
+    memset(&L, 0, sizeof(L));
+    PyObject *ret = NULL;
+    double *fbuf = NULL, *g = NULL;
+    int64_t *ibuf = NULL;
+    uint8_t *flags = NULL, *drop = NULL;
+    for (int i = 0; i < 13; i++) {
+        Py_ssize_t item = i == 11 ? (Py_ssize_t)sizeof(Py_ssize_t) : 8;
+        if (get(o[i], &b[i], item, 0, 0, names[i]) < 0) goto done;
+    }
+    if (scene_echoes(&sc, &b[0], &b[1], &b[2], &b[3], &b[5], &b[10], "extract") < 0) goto done;
+    Py_ssize_t ne = sc.ne, npath = NELEM(b[9]), n = rows * cols, k = NELEM(b[12]);
+    if (npoints <= 0 || rows <= 0 || cols <= 0 || NELEM(b[4]) != ne ||
+        NELEM(b[6]) != npath * npoints || NELEM(b[7]) != npath * npoints ||
+        NELEM(b[8]) != 2 * npath * npoints || NELEM(b[11]) != n * k || sc.npath > npath) {
+        PyErr_SetString(PyExc_ValueError, "extract: array sizes differ");
+        goto done;
+    }
+    Py_ssize_t npt = ne * npoints;
+    /* per point: rho, theta, sin, cos; per cell: B. cell per point; counts, two label grids */
+    fbuf = (double *)malloc((size_t)(4 * npt + n + 1) * sizeof(double));
+    ibuf = (int64_t *)malloc((size_t)(npt + 3 * n + 1) * sizeof(int64_t));
+    if (fbuf == NULL || ibuf == NULL || work_alloc(&wk, npt, ne) < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double *rho = fbuf, *theta = fbuf + npt, *sn = fbuf + 2 * npt, *cs = fbuf + 3 * npt;
+    double *B = fbuf + 4 * npt;
+    int64_t *cell = ibuf, *counts = ibuf + npt, *raster = ibuf + npt + n;
+    int64_t *nxt = ibuf + npt + 2 * n;
+    arcs_core(sc.path, sc.path_m, (const double *)b[4].view.buf, sc.origin, ne,
+              (const double *)b[6].view.buf, (const double *)b[7].view.buf,
+              (const double *)b[8].view.buf, (const double *)b[9].view.buf, npoints, NULL,
+              rho, theta, sn, cs);
+    grid_core(rho, theta, npt, rows, cols, rstep, tstep, (const Py_ssize_t *)b[11].view.buf,
+              (const double *)b[12].view.buf, k, cell, counts, B);
+    Py_ssize_t count = label_core(B, level, NULL, NULL, 0, rows, cols, raster);
+    if (count < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    sc.npoints = npoints;
+    sc.npt = npt;
+    sc.ncell = n;
+    sc.cell = cell;
+    sc.rho = rho;
+    sc.theta = theta;
+    sc.sn = sn;
+    sc.cs = cs;
+    sc.wgrid = occupancy ? B : NULL;
+    sc.later = later;
+    int refine_on = refine_rounds > 0 && max_res > 0.0;
+    for (Py_ssize_t round = 0; round <= split_rounds && count > 0; round++) {
+        if (clusters_core(&sc, raster, count, fc.min_paths, max_res, refine_on, &f) < 0) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t j = 0; j < f.ncand; j++) {
+            const Cand *cd = f.cand + j;
+            OutLine *ln;
+            double cov[3], n_rows;
+            if (cd->refine) {
+                double lr, lt;
+                Py_ssize_t nr;
+                if (!refine_core(&sc, raster, cd, f.ia + cd->off, f.da + cd->off,
+                                 refine_rounds, fc.min_paths, max_res, &wk, &lr, &lt, cov, &nr))
+                    continue; /* fewer than min_paths echoes fit the line: no line */
+                double c = cos(lt), s = sin(lt), t_lo, t_hi;
+                feet_range(wk.rows, nr, sc.origin, c, s, &t_lo, &t_hi);
+                /* wk.rows' pairs into f.ia past the candidates (ia holds 2 npt + 2) */
+                int64_t *tmp = (int64_t *)malloc((size_t)(2 * nr + 2) * sizeof(int64_t));
+                if (tmp == NULL) {
+                    PyErr_NoMemory();
+                    goto done;
+                }
+                Py_ssize_t np_ = distinct_pairs(wk.rows, nr, sc.tx, sc.rx, tmp);
+                ln = lines_add(&L, tmp, np_);
+                free(tmp);
+                if (ln == NULL) {
+                    PyErr_NoMemory();
+                    goto done;
+                }
+                ln->rho = lr;
+                ln->theta = lt;
+                ln->p1x = lr * c - t_lo * s;
+                ln->p1y = lr * s + t_lo * c;
+                ln->p2x = lr * c - t_hi * s;
+                ln->p2y = lr * s + t_hi * c;
+                n_rows = (double)nr;
+            } else {
+                ln = lines_add(&L, f.ia + cd->off, cd->npairs);
+                if (ln == NULL) {
+                    PyErr_NoMemory();
+                    goto done;
+                }
+                ln->rho = cd->rho;
+                ln->theta = cd->theta;
+                ln->p1x = cd->p1x;
+                ln->p1y = cd->p1y;
+                ln->p2x = cd->p2x;
+                ln->p2y = cd->p2y;
+                cov[0] = cd->s_rr;
+                cov[1] = cd->s_rt;
+                cov[2] = cd->s_tt;
+                n_rows = (double)cd->m;
+            }
+            if (centre) { /* the centre of the cluster: as many readings as echoes */
+                for (int i = 0; i < 3; i++) cov[i] = cov[i] / n_rows;
+            }
+            ln->cov[0] = cov[0];
+            ln->cov[1] = cov[1];
+            ln->cov[2] = cov[1];
+            ln->cov[3] = cov[2];
+        }
+        if (f.nmixed == 0 || round == split_rounds) break;
+        /* a blob of several reflectors: look again at its cells above a higher level */
+        level *= split_factor;
+        flags = (uint8_t *)calloc((size_t)count + 1, 1);
+        if (flags == NULL) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t j = 0; j < f.nmixed; j++) flags[f.mixed[j]] = 1;
+        count = label_core(B, level, raster, flags, count + 1, rows, cols, nxt);
+        free(flags);
+        flags = NULL;
+        if (count < 0) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        int64_t *swap = raster;
+        raster = nxt;
+        nxt = swap;
+        found_free(&f);
+    }
+    if (fit_core(&sc, L.v, L.n, L.pairs, &fc) < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    drop = (uint8_t *)calloc((size_t)L.n + 1, 1);
+    g = (double *)malloc((size_t)(6 * L.n + 1) * sizeof(double));
+    if (drop == NULL || g == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    if (corner_radius > 0.0) {
+        for (Py_ssize_t i = 0; i < L.n; i++) {
+            const OutLine *ln = L.v + i;
+            double *q = g + 6 * i;
+            q[0] = ln->theta;
+            q[1] = ln->rho;
+            q[2] = ln->p1x;
+            q[3] = ln->p1y;
+            q[4] = ln->p2x;
+            q[5] = ln->p2y;
+        }
+        if (corners_core(g, L.n, corner_radius, sin_corner, sin_off, one_wall, drop) < 0) {
+            PyErr_NoMemory();
+            goto done;
+        }
+    }
+    PyObject *out = PyList_New(0);
+    if (out == NULL) goto done;
+    for (Py_ssize_t i = 0; i < L.n; i++) {
+        if (drop[i]) continue;
+        const OutLine *ln = L.v + i;
+        PyObject *pt = pairs_tuple(L.pairs + 2 * ln->poff, ln->npairs);
+        PyObject *item = pt == NULL ? NULL
+            : Py_BuildValue("(ddddddddddN)", ln->rho, ln->theta, ln->cov[0], ln->cov[1],
+                            ln->cov[2], ln->cov[3], ln->p1x, ln->p1y, ln->p2x, ln->p2y, pt);
+        if (item == NULL || PyList_Append(out, item) < 0) {
+            Py_XDECREF(item);
+            Py_DECREF(out);
+            goto done;
+        }
+        Py_DECREF(item);
+    }
+    ret = out;
+done:
+    free(fbuf);
+    free(ibuf);
+    free(flags);
+    free(drop);
+    free(g);
+    free(L.v);
+    free(L.pairs);
+    work_free(&wk);
+    found_free(&f);
     release(b, 13);
     return ret;
 }
@@ -673,6 +1483,7 @@ static PyMethodDef methods[] = {
     {"label", py_label, METH_VARARGS, "Components of B >= level (within mixed components)."},
     {"corners", py_corners, METH_VARARGS, "Which lines are corner phantoms (both rules)."},
     {"clusters", py_clusters, METH_VARARGS, "Centres, covariances, misfits of the clusters."},
+    {"extract", py_extract, METH_VARARGS, "The lines of one cycle (extract_psc)."},
     {NULL, NULL, 0, NULL},
 };
 

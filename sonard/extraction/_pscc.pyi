@@ -34,3 +34,10 @@ def corners(
     geometry: list[float], radius: float, sin_min_angle: float, sin_off: float,
     one_wall: bool, /,
 ) -> list[bool]: ...
+def extract(
+    path: _I, tx: _I, rx: _I, path_m: _F, range_m: _F, origin: _F, later: bool,
+    cos_psi: _F, sin_psi: _F, direction: _F, beta: _F, positions: _F,
+    target: NDArray[np.intp], taps: _F, ints: tuple[int | bool, ...],
+    floats: tuple[float, ...], /,
+) -> list[tuple[float, float, float, float, float, float, float, float, float, float,
+                tuple[tuple[int, int], ...]]]: ...

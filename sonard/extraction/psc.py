@@ -484,10 +484,10 @@ def path_residuals(line: Line, f1: FloatArray, f2: FloatArray, path_m: FloatArra
     Zero for every echo of a true reflecting line (a direct echo: 2·distance); an arc whose
     echo came from elsewhere (another wall, a corner) misses the line.
     """
-    n = np.array([math.cos(line.theta), math.sin(line.theta)])
-    d1 = f1 @ n - line.rho
-    mirror = f1 - 2.0 * d1[:, None] * n
-    return np.asarray(np.hypot(*(mirror - f2).T) - path_m, dtype=np.float64)
+    c, s = math.cos(line.theta), math.sin(line.theta)
+    d1 = 2.0 * ((f1[:, 0] * c + f1[:, 1] * s) - line.rho)  # elementwise (no BLAS): the kernel's
+    return np.asarray(np.hypot((f1[:, 0] - d1 * c) - f2[:, 0], (f1[:, 1] - d1 * s) - f2[:, 1])
+                      - path_m, dtype=np.float64)
 
 
 def _clusters(
@@ -648,12 +648,14 @@ def _refine(
 
 def _centre(rho: FloatArray, theta: FloatArray, w: FloatArray) -> tuple[Line, FloatArray]:
     """Weighted centre (4.15, circular 4.16) and covariance (4.17) of one cluster's points."""
+    # sums of products, not BLAS dot products: numpy's pairwise sum, which the kernel repeats
     ws = max(float(w.sum()), 1e-300)
-    r = float(w @ rho) / ws
-    t = math.atan2(float(w @ np.sin(theta)), float(w @ np.cos(theta)))
+    r = float((w * rho).sum()) / ws
+    t = math.atan2(float((w * np.sin(theta)).sum()), float((w * np.cos(theta)).sum()))
     dr, dt = rho - r, wrap_angles(theta - t)
     dof = max(rho.shape[0] - 1, 1)
-    cov = np.array([[dr @ dr, dr @ dt], [dr @ dt, dt @ dt]]) / dof
+    rt = float((dr * dt).sum())
+    cov = np.array([[float((dr * dr).sum()), rt], [rt, float((dt * dt).sum())]]) / dof
     return Line.normalized(r, t), cov
 
 
@@ -704,57 +706,59 @@ def fit_lines(
     rho0 = np.array([ln.line.rho for ln in lines])
     th0 = np.array([ln.line.theta for ln in lines])
     f1, f2, m = pos[echoes.tx[e]], pos[echoes.rx[e]], echoes.path_m[e]
-    z1 = f1[:, 0] + 1j * f1[:, 1]  # the foci as complex numbers
-    z2 = f2[:, 0] + 1j * f2[:, 1]
+    x1, y1, x2, y2 = f1[:, 0], f1[:, 1], f2[:, 0], f2[:, 1]
 
-    def misfit(rho: FloatArray, th: FloatArray, li: IntArray, z1: NDArray[np.complex128],
-               z2: NDArray[np.complex128], m: FloatArray) -> tuple[FloatArray, FloatArray,
-                                                                   FloatArray]:
-        """r_i and its Jacobian, with n = e^{iθ}: q = tx·n̄ = (n·tx) + i (t·tx),
-        G = (tx′ − rx) n̄, ∂r/∂ρ = 2 Re G / |G|, ∂r/∂θ = −2 Re(G (t·tx − i d1)) / |G|."""
-        n = np.exp(1j * th)[li]
-        q = z1 * n.conjugate()
-        d1 = q.real - rho[li]
-        big_g = q - 2.0 * d1 - z2 * n.conjugate()
-        glen = np.maximum(np.abs(big_g), 1e-12)
-        jr = 2.0 * big_g.real / glen
-        jt = -2.0 * (big_g * (q.imag - 1j * d1)).real / glen
+    def misfit(rho: FloatArray, th: FloatArray, li: IntArray, x1: FloatArray, y1: FloatArray,
+               x2: FloatArray, y2: FloatArray, m: FloatArray
+               ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """r_i and its Jacobian: with n = (c, s), t = (−s, c), q = (n·tx, t·tx), G = the
+        mirror image tx′ − rx in the (n, t) frame = (n·tx − 2 d − n·rx, t·tx − t·rx),
+        ∂r/∂ρ = 2 G_n / |G|, ∂r/∂θ = −2 (G_n t·tx + G_t d) / |G| (the kernel's arithmetic)."""
+        c, s = np.cos(th)[li], np.sin(th)[li]
+        qr, qi = x1 * c + y1 * s, y1 * c - x1 * s
+        d1 = qr - rho[li]
+        gr = (qr - 2.0 * d1) - (x2 * c + y2 * s)
+        gi = qi - (y2 * c - x2 * s)
+        glen = np.maximum(np.hypot(gr, gi), 1e-12)
+        jr = 2.0 * gr / glen
+        jt = -2.0 * (gr * qi + gi * d1) / glen
         return glen - m, jr, jt
 
-    res0, _, _ = misfit(rho0, th0, li, z1, z2, m)
+    res0, _, _ = misfit(rho0, th0, li, x1, y1, x2, y2, m)
     # one echo per path: the best-fitting echo of each (line, path), within the gate
     best = np.full(pk.shape[0], np.inf)
     np.minimum.at(best, pair, np.abs(res0))
     use = (np.abs(res0) == best[pair]) & (np.abs(res0) <= cfg.fit_gate_m)
     _, first = np.unique(pair[use], return_index=True)  # ties: the first echo
     sel = np.flatnonzero(use)[first]
-    li, e, z1, z2, m = li[sel], e[sel], z1[sel], z2[sel], m[sel]
+    li, e, m = li[sel], e[sel], m[sel]
+    x1, y1, x2, y2 = x1[sel], y1[sel], x2[sel], y2[sel]
     sig = cfg.fit_sigma_m + cfg.fit_sigma_rel * m
     w = 1.0 / (sig * sig)
     need = max(cfg.min_paths, 3)
     prior = math.radians(cfg.fit_prior_deg) ** -2 if cfg.fit_prior_deg > 0.0 else 0.0
-    lines_ix = np.arange(n_l)[:, None]
 
     def normal_equations(
-        rho: FloatArray, th: FloatArray, li: IntArray, z1: NDArray[np.complex128],
-        z2: NDArray[np.complex128], m: FloatArray, w: FloatArray,
+        rho: FloatArray, th: FloatArray, li: IntArray, x1: FloatArray, y1: FloatArray,
+        x2: FloatArray, y2: FloatArray, m: FloatArray, w: FloatArray,
     ) -> tuple[FloatArray, FloatArray]:
-        """Per line JᵀWJ (a, b, d) and JᵀWr (u, v), and χ² (one product over all lines)."""
-        res, jr, jt = misfit(rho, th, li, z1, z2, m)
+        """Per line JᵀWJ (a, b, d), JᵀWr (u, v) and χ²: sums in member order (bincount)."""
+        res, jr, jt = misfit(rho, th, li, x1, y1, x2, y2, m)
         wr, wt = w * jr, w * jt
-        cols = np.stack([wr * jr, wr * jt, wt * jt, wr * res, wt * res, w * res * res], 1)
-        sums = (li[None, :] == lines_ix).astype(np.float64) @ cols
+        sums: FloatArray = np.stack(
+            [np.bincount(li, v, n_l).astype(np.float64, copy=False)
+             for v in (wr * jr, wr * jt, wt * jt, wr * res, wt * res, w * res * res)], 1)
         if prior:  # the cluster centre's θ as a prior of σ = fit_prior_deg (a term of χ²)
             sums[:, 2] += prior
             sums[:, 4] += prior * wrap_angles(th - th0)
         return sums, res
 
     def gauss_newton(
-        rho: FloatArray, th: FloatArray, li: IntArray, z1: NDArray[np.complex128],
-        z2: NDArray[np.complex128], m: FloatArray, w: FloatArray, ok: BoolArray,
+        rho: FloatArray, th: FloatArray, li: IntArray, x1: FloatArray, y1: FloatArray,
+        x2: FloatArray, y2: FloatArray, m: FloatArray, w: FloatArray, ok: BoolArray,
     ) -> tuple[FloatArray, FloatArray, BoolArray]:
         for _ in range(cfg.fit_rounds):
-            sums, _ = normal_equations(rho, th, li, z1, z2, m, w)
+            sums, _ = normal_equations(rho, th, li, x1, y1, x2, y2, m, w)
             a, b, d, u, v = sums[:, 0], sums[:, 1], sums[:, 2], sums[:, 3], sums[:, 4]
             det = a * d - b * b
             ok = ok & (det > 1e-9 * np.maximum(a * d, 1e-300))
@@ -765,18 +769,19 @@ def fit_lines(
 
     cnt = np.bincount(li, minlength=n_l)
     ok = cnt >= need
-    rho, th, ok = gauss_newton(rho0, th0, li, z1, z2, m, w, ok)
+    rho, th, ok = gauss_newton(rho0, th0, li, x1, y1, x2, y2, m, w, ok)
     # members misfitting the fitted line by more than fit_reject_k σ (σ scaled by the line's
     # own misfit when it exceeds the model: s of this fit) are dropped, and the fit repeated
-    sums, res = normal_equations(rho, th, li, z1, z2, m, w)
+    sums, res = normal_equations(rho, th, li, x1, y1, x2, y2, m, w)
     scale = np.sqrt(np.maximum(sums[:, 5] / np.maximum(cnt - 2, 1), 1.0))
     keep = np.abs(res) <= cfg.fit_reject_k * sig * scale[li]
     if not keep.all():
-        li, e, z1, z2, m, w = li[keep], e[keep], z1[keep], z2[keep], m[keep], w[keep]
+        li, e, m, w = li[keep], e[keep], m[keep], w[keep]
+        x1, y1, x2, y2 = x1[keep], y1[keep], x2[keep], y2[keep]
         cnt = np.bincount(li, minlength=n_l)
         ok &= cnt >= need
-        rho, th, ok = gauss_newton(rho, th, li, z1, z2, m, w, ok)
-        sums, res = normal_equations(rho, th, li, z1, z2, m, w)
+        rho, th, ok = gauss_newton(rho, th, li, x1, y1, x2, y2, m, w, ok)
+        sums, res = normal_equations(rho, th, li, x1, y1, x2, y2, m, w)
     a, b, d = sums[:, 0], sums[:, 1], sums[:, 2]
     s2 = np.maximum(sums[:, 5] / np.maximum(cnt - 2, 1), 1.0)
     det = np.where(ok, a * d - b * b, 1.0)
@@ -789,7 +794,7 @@ def fit_lines(
                  | (np.abs(dth) > math.radians(cfg.fit_max_deg)))
     if same.any():
         th = np.where(same, th0, th)
-        sums_s, _ = normal_equations(rho, th, li, z1, z2, m, w)
+        sums_s, _ = normal_equations(rho, th, li, x1, y1, x2, y2, m, w)
         a_s, u_s = sums_s[:, 0], sums_s[:, 3]
         rho = np.where(same & (a_s > 0.0), rho - u_s / np.where(a_s > 0.0, a_s, 1.0), rho)
     ok &= np.abs(rho - rho0) <= cfg.fit_max_rho_m
@@ -826,16 +831,51 @@ def extract_psc(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[Extra
     echoes (:func:`fit_lines`)."""
     if echoes.count == 0:
         return []
+    if _pscc is not None:
+        return _extract_kernel(echoes, ring, cfg)
     lines = _run(echoes, ring, cfg, keep=False)
     assert isinstance(lines, tuple)
     lines = fit_lines(lines, echoes, ring, cfg)
     if cfg.corner_radius_m > 0.0:
-        if _pscc is not None:  # the rules of corner_phantoms, compiled
-            geometry = [v for ln in lines
-                        for v in (ln.line.theta, ln.line.rho, *ln.p1, *ln.p2)]
-            drop = _pscc.corners(geometry, cfg.corner_radius_m, _SIN_CORNER, _SIN_OFF,
-                                 cfg.corner_one_wall)
-        else:
-            drop = corner_phantoms(lines, cfg.corner_radius_m, cfg.corner_one_wall).tolist()
+        drop = corner_phantoms(lines, cfg.corner_radius_m, cfg.corner_one_wall).tolist()
         return [ln for ln, d in zip(lines, drop, strict=True) if not d]
     return list(lines)
+
+
+def _kernel_numbers(cfg: PSCConfig) -> tuple[tuple[int | bool, ...], tuple[float, ...]]:
+    """The configuration as the kernel's ``extract`` takes it (its integer and float tuples),
+    the derived constants computed as :func:`fit_lines` computes them."""
+    prior = math.radians(cfg.fit_prior_deg) ** -2 if cfg.fit_prior_deg > 0.0 else 0.0
+    ints = (cfg.points_per_arc, cfg.rho_bins, cfg.theta_bins, cfg.split_rounds,
+            cfg.refine_rounds, cfg.min_paths, cfg.fit_rounds, cfg.weighting == "occupancy",
+            cfg.covariance == "centre", cfg.covariance == "fit", cfg.corner_one_wall)
+    floats = (cfg.rho_step_m, TWO_PI / cfg.theta_bins, cfg.threshold, cfg.split_factor,
+              cfg.max_residual_m, cfg.fit_gate_m, cfg.fit_sigma_m, cfg.fit_sigma_rel, prior,
+              cfg.fit_reject_k, cfg.fit_keep_k ** 2, math.radians(cfg.fit_max_sigma_deg) ** 2,
+              math.radians(cfg.fit_max_deg), cfg.fit_max_rho_m, cfg.corner_radius_m,
+              _SIN_CORNER, _SIN_OFF)
+    return ints, floats
+
+
+def _extract_kernel(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[ExtractedLine]:
+    """:func:`extract_psc` in one call of the compiled kernel: the arcs, votes, filter,
+    labelling, clusters, refinement and split rounds of :func:`_run_numpy`, the member fit
+    (:func:`fit_lines`) and the corner rules (:func:`corner_phantoms`), the numpy code's
+    operations in its order (the same lines)."""
+    tab = arc_table(ring, cfg.points_per_arc)
+    target, taps = _spread_table(cfg.rho_bins, cfg.theta_bins, cfg.fir_size, cfg.fir_cutoff)
+    ints, floats = _kernel_numbers(cfg)
+    found = _pscc.extract(
+        np.ascontiguousarray(echoes.path, dtype=np.int64),
+        np.ascontiguousarray(echoes.tx, dtype=np.int64),
+        np.ascontiguousarray(echoes.rx, dtype=np.int64),
+        np.ascontiguousarray(echoes.path_m, dtype=np.float64),
+        np.ascontiguousarray(echoes.range_m, dtype=np.float64),
+        np.ascontiguousarray(echoes.origin, dtype=np.float64),
+        bool((echoes.rank > 0).any()),
+        tab.cos_psi, tab.sin_psi, tab.direction, tab.beta, tab.positions, target, taps,
+        ints, floats,
+    )
+    return [ExtractedLine("psc", Line(r, t), np.array([[c00, c01], [c10, c11]]), (x1, y1),
+                          (x2, y2), pairs)
+            for r, t, c00, c01, c10, c11, x1, y1, x2, y2, pairs in found]

@@ -1,9 +1,12 @@
 """The compiled PSC kernel (sonard/extraction/_pscc.c) gives the numpy code's lines, bit for bit.
 
-The kernel repeats the numpy code's operations in the same order (arcs, votes, sparse filter,
-labelling, cluster statistics, misfits, end points, corner rules), so on the simulated office
-every line — ρ, θ, covariance, end points, paths — must be the same double. Its
-trigonometry is the C library's, which is what numpy uses for float64 on x86-64 without
+``extract_psc`` with the kernel is one call (``_pscc.extract``: arcs, votes, sparse filter,
+labelling, cluster statistics, misfits, refinement, split rounds, the member fit and the corner
+rules); without it, the numpy reference (``_run_numpy``, ``fit_lines``, ``corner_phantoms``).
+The kernel repeats the numpy code's operations in the same order (the fit's and the
+refinement's sums as ``np.bincount`` and numpy's pairwise sum add, no BLAS), so on the
+simulated office every line — ρ, θ, covariance, end points, paths — must be the same double.
+Its trigonometry is the C library's, which is what numpy uses for float64 on x86-64 without
 AVX-512 (checked below); where numpy's own SIMD routines differ from it by an ulp, the lines
 may differ by as much, and the comparison allows 1e-12.
 """
@@ -57,11 +60,13 @@ def _same(a: list[ExtractedLine], b: list[ExtractedLine]) -> None:
 
 
 def test_compiled_kernel_is_built() -> None:
-    """setup.py builds the kernel (optional only so that an install without a compiler works)."""
+    """setup.py builds the kernel (optional only so that an install without a compiler works),
+    and it is the one of this source (with the whole chain, ``extract``)."""
     assert psc._pscc is not None, (
         "sonard.extraction._pscc is not built: pip install -e . (or pip wheel .) "
         "with a C compiler"
     )
+    assert hasattr(psc._pscc, "extract"), "a stale _pscc build: pip install -e . again"
 
 
 CONFIGS = [
@@ -72,7 +77,9 @@ CONFIGS = [
     {"refine_rounds": 0, "split_rounds": 1},
     {"threshold": 0.5, "min_paths": 2},
     {"corner_radius_m": 0.3},
-    {"fit_rounds": 4, "covariance": "fit"},  # fit_lines runs after either path
+    {"fit_rounds": 4, "covariance": "fit"},  # the member fit: kernel and fit_lines
+    {"fit_prior_deg": 2.0, "fit_sigma_rel": 0.004, "fit_keep_k": 0.0},
+    {"fit_rounds": 0},  # the text's centres
 ]
 
 
@@ -124,3 +131,42 @@ def test_compiled_kernel_gives_the_numpy_stages(
         assert np.array_equal(a.labels, b.labels)
         assert np.array_equal(a.point_cluster, b.point_cluster)
         _same(list(a.lines), list(b.lines))
+
+
+def _moved(a: list[ExtractedLine], b: list[ExtractedLine]) -> int:
+    """Lines of a that are not in b (same paths, another ρ, θ or end point)."""
+    return sum(1 for x, y in zip(a, b, strict=False)
+               if (x.line, x.p1, x.p2) != (y.line, y.p1, y.p2))
+
+
+def test_the_comparison_reaches_the_fit_and_the_refinement(
+    office: tuple[SensorRing, list[EchoSet]],
+) -> None:
+    """On these cycles the member fit moves lines and the refinement of misfitting clusters
+    changes some: the comparisons above hold for both, not only for plain centres."""
+    ring, sets = office
+    cfg = ExtractionConfig().psc
+    base = [psc.extract_psc(e, ring, cfg) for e in sets]
+    no_fit = cfg.model_copy(update={"fit_rounds": 0})
+    moved = [_moved(a, psc.extract_psc(e, ring, no_fit)) for e, a in zip(sets, base, strict=True)]
+    assert sum(moved) >= 10
+    no_refine = cfg.model_copy(update={"refine_rounds": 0})
+    assert any([(x.line, x.paths) for x in a] !=
+               [(x.line, x.paths) for x in psc.extract_psc(e, ring, no_refine)]
+               for e, a in zip(sets, base, strict=True))
+
+
+def test_member_fit_of_the_kernel_equals_fit_lines(
+    office: tuple[SensorRing, list[EchoSet]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The fit on its own: the kernel's lines equal fit_lines (numpy) applied to the kernel's
+    unfitted lines, with the corner rules off and the fit's covariance reported."""
+    ring, sets = office
+    cfg = ExtractionConfig().psc.model_copy(update={"corner_radius_m": 0.0,
+                                                    "covariance": "fit"})
+    centres = cfg.model_copy(update={"fit_rounds": 0})
+    fast = [psc.extract_psc(e, ring, cfg) for e in sets]
+    unfitted = [tuple(psc.extract_psc(e, ring, centres)) for e in sets]
+    monkeypatch.setattr(psc, "_pscc", None)
+    for e, a, u in zip(sets, fast, unfitted, strict=True):
+        _same(a, list(psc.fit_lines(u, e, ring, cfg)))
