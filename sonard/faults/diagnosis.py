@@ -140,6 +140,8 @@ class SensorTracker:
         cont = ev.covered & (self.cov_run > 0) & same
         # a cycle whose ringing echo dropped out (its direct path silent) holds the run
         hold = ~ev.covered & ~np.isfinite(d) & (self.cov_run > 0)
+        if ev.covered_hold is not None:  # … and one with a single spurious cross echo
+            hold |= ~ev.covered & ev.covered_hold & (self.cov_run > 0) & same
         self.cov_run = np.where(
             cont, self.cov_run + 1, np.where(hold, self.cov_run, np.where(ev.covered, 1, 0))
         )

@@ -88,6 +88,7 @@ class CycleEvidence:
     ratios: FloatArray  # (N,) median received/transmitted length ratio over its cross pairs
     need: IntArray  # (N,) informative pairs needed for a verdict this cycle
     covered: BoolArray  # (N,) a near direct echo its available cross pairs all miss
+    covered_hold: BoolArray | None = None  # (N,) the covered signature but one echo: held
     # reciprocity (hallucinating): its cross pairs compared both ways, and those where the
     # direction it received has echoes the other direction lacks (and none lacking)
     recip_pairs: IntArray | None = None
@@ -450,24 +451,44 @@ class EvidenceRows:
         first = rows.pair_order[xs] == 1
         n_first = np.bincount(self.x_owner, x_silent & first, minlength=n)
         near = np.nan_to_num(direct_d, nan=dmax)
-        covered = (
-            np.isfinite(direct_d) & (near < cfg.covered_max_m)
-            & (n_av >= 2) & (n_silent == n_av) & (n_first >= 2)
-        )
+        # one direction of one cross pair heard something (a spurious echo on a partner's
+        # reception, or on its own): the signature neither holds nor fails — the run is held
+        x_err = x_av & (st[xs] == ERROR)
+        n_err = np.bincount(self.x_owner, x_err, minlength=n)
+        n_first_err = np.bincount(self.x_owner, x_err & first, minlength=n)
+        base = np.isfinite(direct_d) & (near < cfg.covered_max_m) & (n_av >= 2)
+        covered = base & (n_silent == n_av) & (n_first >= 2)
+        hold = base & (n_err == 1) & (n_silent + 1 == n_av) & (n_first + n_first_err >= 2)
         # … and nothing else there: the neighbours' direct paths hear nothing that near (an
         # oblique wall close by is heard directly but on no cross path), and the model, if
-        # any, expects no echo that near
+        # any, expects no echo that near. Where the model (map, SLAM or laser) predicts a
+        # neighbour's direct reading, that reading is the modelled wall, not an object at the
+        # sensor; and where it does (or a prior map the ring confirms), a modelled echo that
+        # the near reading comes before by more than agree_m is not what the sensor hears — a
+        # healthy one hears that wall and its reading would agree with the model
+        clear = np.ones(n, np.bool_)
+        local = np.zeros(n, np.bool_)
+        sure_map = sim is not None and model_complete and confirmed
         idx = np.arange(n)
         for nb_i in (idx - 1, idx + 1):
             ok_nb = (nb_i >= 0) & (nb_i < n)
             if self.ring.closed:
                 nb_i, ok_nb = nb_i % n, np.ones(n, np.bool_)
             nb_i = np.clip(nb_i, 0, n - 1)
-            covered &= ~ok_nb | ~(near[nb_i] < near + COVERED_CLEAR_M)
+            near_nb = near[nb_i] < near + COVERED_CLEAR_M
+            if sim is not None:
+                explained = ok_nb & (dp[nb_i] >= 0) & model_ok[dq[nb_i]]
+                near_nb &= ~explained
+                local |= explained
+            clear &= ~ok_nb | ~near_nb
         if sim is not None:
             with np.errstate(invalid="ignore"):
-                covered &= ~(sim[dq] < near + COVERED_CLEAR_M)
+                near_sim = sim[dq] < near + COVERED_CLEAR_M
+                near_sim &= ~((sim[dq] - near > cfg.agree_m) & (local | sure_map))
+            clear &= ~near_sim
+        covered &= clear
+        hold &= clear
         return CycleEvidence(
             ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios, need,
-            np.asarray(covered, dtype=np.bool_),
+            np.asarray(covered, dtype=np.bool_), covered_hold=np.asarray(hold, dtype=np.bool_),
         )

@@ -130,3 +130,16 @@ def test_hallucinating_sensor_is_hallucinating_within_three_cycles_without_a_map
     assert latency <= 3
     assert kind == "hallucinating"
     assert others == set()
+
+
+def test_covered_sensor_in_front_of_a_near_wall_is_covered_with_the_map() -> None:
+    """Sensor 17 faces a wall at 0.36 m that its neighbours hear directly: their readings are
+    the mapped wall (the model predicts them), and the ringing at 0.22 m comes before the
+    wall the map puts in its cone — a healthy sensor would hear that wall."""
+    latency, kind, size, others = _first_declaration("17:covered", prior=True, cycles=8)
+    assert latency is not None
+    assert latency <= 3
+    assert kind == "covered"
+    assert size is not None
+    assert abs(size - 0.223) < 0.02
+    assert others == set()
