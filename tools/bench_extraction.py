@@ -68,7 +68,7 @@ import numpy as np  # noqa: E402
 
 from sonard.config.load import load_config  # noqa: E402
 from sonard.config.model import SonardConfig  # noqa: E402
-from sonard.extraction import echo_set  # noqa: E402
+from sonard.extraction import echo_set, tr_echo_set  # noqa: E402
 from sonard.extraction.psc import extract_psc  # noqa: E402
 from sonard.extraction.tr import extract_tr, stack_echoes  # noqa: E402
 from sonard.extraction.types import ExtractedLine  # noqa: E402
@@ -269,10 +269,11 @@ def evaluate(
             t0 = time.perf_counter()
             echoes = echo_set(sc.cycle, ring, cfg.extraction)
             build_ms = (time.perf_counter() - t0) * 1e3
-            tr_echoes = echoes
+            tr_echoes = tr_echo_set(sc.cycle, ring, cfg.extraction, echoes)  # as extract()
             if earlier:  # the robot stood: the echoes of every cycle in one set
                 tr_echoes = stack_echoes(
-                    [echo_set(c.cycle, ring, cfg.extraction) for c in earlier] + [echoes])
+                    [tr_echo_set(c.cycle, ring, cfg.extraction, echo_set(
+                        c.cycle, ring, cfg.extraction)) for c in earlier] + [tr_echoes])
             results = {
                 "psc": _time(extract_psc, (echoes, ring, cfg.extraction.psc), reps),
                 "tr": _time(extract_tr, (tr_echoes, ring, cfg.extraction.tr), reps),

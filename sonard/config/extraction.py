@@ -93,6 +93,9 @@ class TRConfig(Section):
     # robust σ (MAD; at least range_sigma_min_m) and 2 · rmse_max_m: test (a) dilutes one
     # far-off reading in a long window (stacked cycles; docs/extraction-tr.md section 11).
     outlier_k: Annotated[float, Field(ge=0.0)] = 4.0  # outlier residual in robust σ; 0 = off
+    # With later echoes in the echo set (extraction.later_echoes): a second list of each
+    # path's second echo where the first is used or hides one (docs/extraction-tr.md 12).
+    second_echo_pass: bool = True  # TR over second echoes too (needs later_echoes)
 
 
 class LaserLinesConfig(Section):

@@ -20,7 +20,7 @@ from sonard.extraction.tr import extract_tr
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.ring import SensorRing
 
-__all__ = ["EchoSet", "ExtractedLine", "extract", "echo_set"]
+__all__ = ["EchoSet", "ExtractedLine", "extract", "echo_set", "tr_echo_set"]
 
 KNOWN = ("psc", "tr", "laser")
 
@@ -30,9 +30,11 @@ def echo_set(
     ring: SensorRing,
     cfg: ExtractionConfig,
     exclude: NDArray[np.bool_] | None = None,
+    later_echoes: bool | None = None,
 ) -> EchoSet:
-    """The echoes the sonar extractors use: first (or all) echoes, excluded and unfired
-    sensors (``cycle.sensor_ok`` false) left out."""
+    """The echoes the sonar extractors use: first (or all) echoes (``cfg.later_echoes``
+    unless ``later_echoes`` says), excluded and unfired sensors (``cycle.sensor_ok`` false)
+    left out."""
     mask = np.zeros(ring.count, dtype=np.bool_)
     if exclude is not None:
         ex = np.asarray(exclude, dtype=np.bool_).reshape(-1)
@@ -40,7 +42,22 @@ def echo_set(
     ok = np.asarray(cycle.sensor_ok, dtype=np.bool_).reshape(-1)
     if ok.shape[0] == ring.count:
         mask |= ~ok
-    return EchoSet.from_cycle(cycle, ring, cfg.later_echoes, mask if mask.any() else None)
+    later = cfg.later_echoes if later_echoes is None else later_echoes
+    return EchoSet.from_cycle(cycle, ring, later, mask if mask.any() else None)
+
+
+def tr_echo_set(
+    cycle: Cycle,
+    ring: SensorRing,
+    cfg: ExtractionConfig,
+    echoes: EchoSet,
+    exclude: NDArray[np.bool_] | None = None,
+) -> EchoSet:
+    """TR's echoes: ``echoes``, or with every later echo when TR's second-echo pass wants
+    them and the set holds first echoes only (docs/extraction-tr.md section 12)."""
+    if not cfg.tr.second_echo_pass or cfg.later_echoes:
+        return echoes
+    return echo_set(cycle, ring, cfg, exclude, later_echoes=True)
 
 
 def extract(
@@ -72,7 +89,7 @@ def extract(
         if method == "psc" and echoes is not None:
             out.extend(extract_psc(echoes, ring, cfg.psc))
         elif method == "tr" and echoes is not None:
-            out.extend(extract_tr(echoes, ring, cfg.tr))
+            out.extend(extract_tr(tr_echo_set(cycle, ring, cfg, echoes, exclude), ring, cfg.tr))
         elif method == "laser" and cycle.laser is not None:
             out.extend(extract_laser(cycle.laser, cfg.laser))
         else:

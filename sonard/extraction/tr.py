@@ -502,12 +502,61 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
     virtual sensor, both readings enter the fit and the window grows sensor by sensor.
     A window needs ``min_window`` readings from ``min_sensors`` distinct (virtual) sensors.
     """
+    first = np.flatnonzero(echoes.rank == 0)
+    lines, used = _extract_rows(echoes, first, ring, cfg)
+    if cfg.second_echo_pass and lines is not None and bool((echoes.rank > 0).any()):
+        # addition (docs/extraction-tr.md section 12): a near return (a rough wall's diffuse
+        # echo, crosstalk, a spurious echo) can hide the echo of the wall behind it on a
+        # path; the list again with each path's second echo where its first echo is used by
+        # a line or has a second one behind it: lines with a second echo among their
+        # readings, not found before, are added
+        lay = _second_layer(echoes, first, np.concatenate(used) if used else first[:0])
+        more, rows2 = _extract_rows(echoes, lay, ring, cfg)
+        lines += [ln for ln, r in zip(more or [], rows2, strict=True)
+                  if bool((echoes.rank[r] > 0).any()) and not _near_any(ln, lines)]
+    if lines is None:
+        return []
+    if cfg.corner_radius_m > 0.0 and len(lines) >= 2:
+        # addition (not in 4.3.2): corner phantoms, as in PSC (sonard.extraction.corners)
+        drop = corner_phantoms(lines, cfg.corner_radius_m)
+        lines = [ln for ln, d in zip(lines, drop, strict=True) if not d]
+    return lines
+
+
+def _second_layer(echoes: EchoSet, first: IntArray, used: IntArray) -> IntArray:
+    """Rows of the second list: per path its second echo where it has one (its first echo
+    is then either used by a line or a nearer return hiding it), else its first echo if no
+    line used it."""
+    second = np.flatnonzero(echoes.rank == 1)
+    has2 = np.zeros(int(echoes.path.max(initial=-1)) + 1, dtype=np.bool_)
+    has2[echoes.path[second]] = True
+    is_used = np.zeros(echoes.count, dtype=np.bool_)
+    is_used[used] = True
+    keep1 = first[~has2[echoes.path[first]] & ~is_used[first]]
+    return np.sort(np.concatenate([keep1, second])).astype(np.int64)
+
+
+def _near_any(ln: ExtractedLine, lines: list[ExtractedLine]) -> bool:
+    """Whether a line of the second list repeats one of the first (5 cm, 5°)."""
+    for o in lines:
+        if abs(o.line.rho - ln.line.rho) <= _DUP_RHO_M and abs(
+            math.remainder(o.line.theta - ln.line.theta, 2.0 * math.pi)
+        ) <= _DUP_THETA_RAD:
+            return True
+    return False
+
+
+def _extract_rows(
+    echoes: EchoSet, use: IntArray, ring: SensorRing, cfg: TRConfig
+) -> tuple[list[ExtractedLine] | None, list[IntArray]]:
+    """TR over the readings ``use`` (one per path): the lines before the corner rule and the
+    rows each uses (None: too few readings)."""
     n0 = cfg.min_window
-    use = np.flatnonzero(echoes.rank == 0)
+    none: tuple[None, list[IntArray]] = (None, [])
     if cfg.reciprocity_m > 0.0:
         use = use[reciprocal(echoes, use, ring.count, cfg.reciprocity_m, cfg.reciprocity_rel)]
     if use.size < 3:
-        return []
+        return none
     tx, rx = echoes.tx[use], echoes.rx[use]
     pair = np.minimum(tx, rx) * (ring.count + 1) + np.maximum(tx, rx)
     # Ascending axis angle; ties: the wider detection domain first, then the sensor pair.
@@ -526,7 +575,7 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         ustart = np.arange(e, dtype=np.int64)
     nu = int(ustart.size)
     if e < n0:
-        return []
+        return none
     closed = ring.closed
     reps = 2 if closed else 1
     idx = np.tile(order, reps)
@@ -619,6 +668,7 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         elements = _fuse(elements, scan, nu)
 
     lines: list[ExtractedLine] = []
+    used: list[IntArray] = []
     for s, ln in elements:
         fits, k = chosen(s % nu, ln)
         e0 = int(ub[s % nu])
@@ -636,11 +686,12 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         p1, p2 = segment_endpoints(line, echoes, rows)
         paths = tuple((int(echoes.tx[j]), int(echoes.rx[j])) for j in rows)
         lines.append(ExtractedLine("tr", line, cov, p1, p2, paths))
-    if cfg.corner_radius_m > 0.0 and len(lines) >= 2:
-        # addition (not in 4.3.2): corner phantoms, as in PSC (sonard.extraction.corners)
-        drop = corner_phantoms(lines, cfg.corner_radius_m)
-        lines = [ln for ln, d in zip(lines, drop, strict=True) if not d]
-    return lines
+        used.append(rows)
+    return lines, used
+
+
+_DUP_RHO_M = 0.05
+_DUP_THETA_RAD = math.radians(5.0)
 
 
 def _inlier_refit(

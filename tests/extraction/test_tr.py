@@ -542,14 +542,21 @@ def test_open_ring_does_not_fuse_across_the_list_end(ring: SensorRing) -> None:
 
 
 def test_later_echoes_are_ignored(ring: SensorRing) -> None:
+    """The first-echo list of 4.3.2 ignores later echoes; the second-echo pass (section 12)
+    leaves the first list's line as it is and reads the later echoes as the surface behind."""
     base = wall_cycle(ring, [(1.0, 0.1)])
     c = ring.speed_of_sound
     recs = [(a, b, t + [t[0] + 0.8 / c * 1e6] if t else t) for a, b, t in base.echo_lists()]
     cyc = Cycle.from_echo_lists(0, 0.0, recs, ring.count)
     first = extract_tr(EchoSet.from_cycle(cyc, ring), ring, TRConfig())
-    every = extract_tr(EchoSet.from_cycle(cyc, ring, later_echoes=True), ring, TRConfig())
+    literal = TRConfig(second_echo_pass=False)
+    every = extract_tr(EchoSet.from_cycle(cyc, ring, later_echoes=True), ring, literal)
     assert len(first) == len(every) == 1
     assert first[0].line == every[0].line
+    both = extract_tr(EchoSet.from_cycle(cyc, ring, later_echoes=True), ring, TRConfig())
+    assert both[0].line == first[0].line
+    assert len(both) == 2
+    assert both[1].line.rho == pytest.approx(1.4, abs=0.01)  # every echo 0.4 m behind
 
 
 def test_domain_tolerance_admits_the_edge_sensor_only_within_it(ring: SensorRing) -> None:
