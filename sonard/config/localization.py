@@ -56,6 +56,10 @@ class LocalizationConfig(Section):
     wheel_base_m: PosFloat = 0.55  # differential drive: distance between the driven wheels
     gate_chi2: PosFloat = 9.21  # χ²(2 dof) at 99 %, per match
     lost_after_s: PosFloat = 5.0  # lost when lines met targets but none matched this long
+    # a cycle whose motion came from a laser scan alignment (coupled SLAM) pauses that clock
+    # while the pose σ grown since the last match stays within both bounds (docs/real-data.md)
+    lost_held_position_sigma_m: NonNegFloat = 0.5  # σ of the position grown since a match
+    lost_held_heading_sigma_rad: NonNegFloat = 0.087  # σ of the heading grown since (5°)
     initial_pose: Triple = (0.0, 0.0, 0.0)  # x m, y m, θ rad (world)
     initial_std: NonNegTriple = (0.05, 0.05, 0.035)  # σ x, y, θ
     # process noise Q(k), variances growing linearly with the motion between odometry poses

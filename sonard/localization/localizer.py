@@ -84,6 +84,9 @@ class Localizer:
         self._last_u = np.zeros(3)
         self._last_dt = 0.0
         self._jumped = False  # the last prediction was a jump (:meth:`_predict`)
+        # this cycle's motion prior was measured against the last scans (scan matching,
+        # :class:`~sonard.localization.slam.CoupledSlam`), not dead reckoning on the wheels
+        self._held = False
         # odometry calibration c = (s, r, b) after the pose: translation and rotation scale
         # corrections and a heading drift per metre, u' = ((1+s)Δx, (1+s)Δy, (1+r)Δθ + b·d)
         self._nc = 3 if cfg.odom_calibration else 0
@@ -105,6 +108,8 @@ class Localizer:
         self._last_odom: Pose2 | None = None
         self._last_t: float | None = None
         self._starve_since: float | None = None  # first cycle of the current unmatched run
+        self._p_matched = initial_covariance(cfg)  # pose covariance after the last match
+        self._unheld = False  # an unmatched cycle since the last match was not held
         self._nis_ema = 0.0
         # (lines given to the last step, their deskewed versions): the map gets the same ones
         self._deskew_cache: tuple[tuple[ExtractedLine, ...], list[ExtractedLine]] = ((), [])
@@ -186,6 +191,8 @@ class Localizer:
         self._reloc = None
         self._agreement = 1.0
         self._starve_since = None
+        self._unheld = False
+        self._p_matched = p3.copy()
         self._nis_ema = 0.0
         self.last_matches = []
 
@@ -195,6 +202,7 @@ class Localizer:
         self._last_u = np.zeros(3)
         self._last_dt = dt
         self._jumped = False
+        self._held = False
         if odom is not None and self._last_odom is not None:
             u = plant.control_from_odometry(self._last_odom, odom)
             d = math.hypot(u[0], u[1])
@@ -429,6 +437,15 @@ class Localizer:
             h = np.hstack([h, np.zeros((h.shape[0], n - h.shape[1]))])
         return self._ekf.update(z, zp, h, r, residual).nis
 
+    def _drift_within_bounds(self) -> bool:
+        """Whether the pose σ grown since the last match (or reset) is within
+        ``lost_held_position_sigma_m`` and ``lost_held_heading_sigma_rad``."""
+        d = np.diag(self._ekf.p[:3, :3] - self._p_matched)
+        pos = math.sqrt(max(float(d[0] + d[1]), 0.0))
+        head = math.sqrt(max(float(d[2]), 0.0))
+        return (pos <= self.cfg.lost_held_position_sigma_m
+                and head <= self.cfg.lost_held_heading_sigma_rad)
+
     def _conclude(
         self,
         t: float,
@@ -447,11 +464,23 @@ class Localizer:
             a = self.cfg.nis_smoothing
             self._nis_ema = (1.0 - a) * self._nis_ema + a * nis / (2 * len(matches))
             self._starve_since = None
+            self._unheld = False
+            self._p_matched = self._ekf.p[:3, :3].copy()
         elif any_targets and any(not ln.pseudo for ln in lines):
             # lines and targets but no match; cycles without either neither count nor reset
             # (an empty SLAM map or a featureless stretch is dead reckoning, not lost)
-            if self._starve_since is None:
-                self._starve_since = t
+            if self._held and not self._unheld and self._drift_within_bounds():
+                # the motion was measured against the last scans, not dead reckoned: the
+                # pose is as good as its covariance says; the clock pauses
+                if self._starve_since is not None:
+                    self._starve_since += self._last_dt
+            else:
+                # dead reckoning (or the σ grew beyond the bounds): the clock runs, and keeps
+                # running until a match — an alignment after a refused one may be to a scan
+                # of the place the robot was carried to, not to where the map is
+                self._unheld = True
+                if self._starve_since is None:
+                    self._starve_since = t
         self.last_matches = matches
 
         since = self._starve_since

@@ -280,7 +280,10 @@ class CoupledSlam(Localizer):
         """
         self._scan_now = self._scan_segments(lines)
         self._chain_now = None
+        first = self._last_t is None
         lines = self._begin(t, odom, lines)
+        if first:
+            self._held = True  # the first cycle has no motion: nothing was dead reckoned
         self._window()
         shifts = self.measurement_shifts(lines)
         matches = self._match(lines, shifts)
@@ -366,6 +369,7 @@ class CoupledSlam(Localizer):
         self._ekf.predict(np.concatenate([holonomic_f(x3, u_f), self._ekf.x[3:o]]), a,
                           0.5 * (q + q.T))
         self.scan_matched += 1
+        self._held = True  # the lost test: this motion was measured, not dead reckoned
         return u_f
 
     def _match(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2]) -> list[Match]:

@@ -7,7 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from sonard.config.localization import ScanMatchConfig
+from sonard.config.localization import LocalizationConfig, ScanMatchConfig
+from sonard.config.mapping import MappingConfig
+from sonard.extraction.types import ExtractedLine
+from sonard.geometry.lines import Line, Segment
+from sonard.geometry.pose import Pose2
 from sonard.localization.scanmatch import (
     Reference,
     align,
@@ -15,6 +19,8 @@ from sonard.localization.scanmatch import (
     rotation_candidates,
     sample_segments,
 )
+from sonard.localization.slam import CoupledSlam
+from sonard.maps.model import LineMap, MapSegment
 
 
 def _room() -> np.ndarray:
@@ -92,3 +98,86 @@ def test_fuse_motion_is_the_information_weighted_mean() -> None:
     assert np.allclose(u, [1.16, 0.16, 0.1])  # weights 0.2 / 0.8, heading on the odometry's branch
     assert np.allclose(q, np.eye(3) * 0.008)
     assert np.allclose(k, np.eye(3) * 0.2)
+
+
+# --------------------------------------------------------------------------- the lost test
+
+
+def _laser(world: np.ndarray, pose: Pose2, rng: np.random.Generator, sigma_rho: float,
+           sigma_theta: float) -> list[ExtractedLine]:
+    """The world segments ``world`` (n, 2, 2) as laser lines seen from ``pose``: each line
+    off by N(0, σ) in ρ and θ (a real wall's disagreement from scan to scan), its claimed
+    covariance that of the point model (σρ 1 mm, σθ 0.01°: far too small, as on the real
+    logs; docs/real-data.md)."""
+    out = []
+    for p1, p2 in world:
+        seg = Segment.from_points(tuple(p1), tuple(p2)).transformed(pose.inverse())
+        line = Line.normalized(seg.line.rho + rng.normal(0.0, sigma_rho),
+                               seg.line.theta + rng.normal(0.0, sigma_theta))
+        s = Segment.on_line(line, seg.p1, seg.p2)
+        out.append(ExtractedLine("laser", line, np.diag([1e-6, 3e-8]), s.p1, s.p2))
+    return out
+
+
+def _outdated_map_run(**loc: object) -> tuple[list[bool], list[int]]:
+    """Lost flags and matches of SLAM continuing a map whose corridor walls are 0.3 m off
+    (the walls y = ±1.3 were mapped, the corridor is ±1.0 wide, with door frames every 3 m
+    that the map does not have): 0.5 m per scan, 2 s apart; every scan aligns with the last
+    ones, no line passes a target's gate."""
+    cfg = LocalizationConfig(odom_calibration=False, lost_after_s=1.5, **loc)  # type: ignore[arg-type]
+    old = LineMap(tuple(MapSegment(p1=(-2.0, y), p2=(12.0, y), cov=((1e-4, 0.0), (0.0, 1e-6)),
+                                   observations=5, source="laser") for y in (-1.3, 1.3)))
+    slam = CoupledSlam.from_line_map(old, cfg, MappingConfig())
+    rng = np.random.default_rng(4)
+    lost, matched = [], []
+    for k in range(10):
+        pose = Pose2(0.5 * k, 0.0, 0.0)
+        view = [[[pose.x - 6.0, y], [pose.x + 6.0, y]] for y in (-1.0, 1.0)]
+        view += [[[d, 1.0], [d, 1.3]] for d in range(-1, 11, 3) if abs(d - pose.x) < 5.0]
+        est = slam.step(2.0 * k, pose, _laser(np.array(view), pose, rng, 0.0005, 0.0001))
+        lost.append(est.lost)
+        matched.append(est.matched)
+    return lost, matched
+
+
+def test_an_unmatched_scan_aligned_drive_is_not_lost() -> None:
+    """SLAM on an outdated map: lines and targets but no match while every scan aligns with
+    the last ones. The pose is held by the measured motion: not lost, and the walls as they
+    are now are mapped (then matched). With a bound on the σ grown since the last match that
+    the drive exceeds, the clock runs: lost after ``lost_after_s`` (one scan), and a lost pose
+    maps nothing, so it stays lost."""
+    lost, matched = _outdated_map_run()
+    assert matched[0] == 0
+    assert not any(lost)
+    assert all(m > 0 for m in matched[4:])  # the corridor's walls mapped from the held pose
+    lost, matched = _outdated_map_run(lost_held_position_sigma_m=0.001)
+    assert not lost[0]
+    assert all(lost[2:])
+    assert not any(matched)
+
+
+def test_a_kidnapped_laser_robot_is_lost() -> None:
+    """SLAM in the room, then the robot is carried 4 m and turned (the odometry does not
+    move): the scan does not align with the last ones and its lines fit no target: lost
+    after ``lost_after_s`` — also while the next scans align with the first one seen there
+    (an alignment after a refused one may be to the place the robot was carried to) — and a
+    lost pose maps nothing, so the room it was carried to never matches."""
+    cfg = LocalizationConfig(odom_calibration=False, lost_after_s=1.5)
+    slam = CoupledSlam(cfg, MappingConfig())
+    rng = np.random.default_rng(5)
+    room = _room()
+    t = 0.0
+    for k in range(8):
+        pose = Pose2(0.1 * k, 0.05 * k, 0.02 * k)
+        assert not slam.step(t, pose, _laser(room, pose, rng, 0.002, 0.001)).lost
+        t += 1.0
+    assert slam.active_count >= 4
+    odom = Pose2(0.7, 0.35, 0.14)  # the wheels stand while the robot is carried
+    carried = Pose2(4.0, 2.5, 0.14 + math.radians(70.0))
+    elsewhere = _room() + np.array([6.0, 5.0])  # a room the map does not have
+    lost = []
+    for _ in range(8):
+        lost.append(slam.step(t, odom, _laser(elsewhere, carried, rng, 0.002, 0.001)).lost)
+        t += 1.0
+    assert not lost[0]
+    assert all(lost[2:])
