@@ -35,24 +35,48 @@ def deskew(
     m/s. The line is the common tangent of the echo circles, ρ − n(θ)·o_k = r_k; at the
     cycle start every range was longer by δ_k = (n·v)·τ_k. The start-time tangent is the
     least-squares solution of ρ − n(θ)·o_k = r_k + δ_k, by Gauss-Newton from the measured
-    line (Jacobian [1, −t·o_k], t the line direction). At rest the line is returned unchanged.
+    line (Jacobian [1, −t·o_k], t the line direction; each step's 2 × 2 normal equations solved
+    in closed form from the data's moments). At rest the line is returned unchanged.
     """
     if origins.shape[0] == 0:
         return line
     rho, th = line.line.rho, line.line.theta
-    n = np.array([math.cos(th), math.sin(th)])
-    ranges = rho - origins @ n  # of the paths on the measured line
-    spread = float(np.ptp(origins @ np.array([-n[1], n[0]])))
-    if origins.shape[0] < 2 or spread < MIN_SPREAD_M:
-        new = Line.normalized(rho + float(n @ velocity) * float(np.mean(taus)), th)
+    vx, vy = float(velocity[0]), float(velocity[1])
+    c, s = math.cos(th), math.sin(th)
+    ranges = rho - origins @ np.array([c, s])  # of the paths on the measured line
+    k = origins.shape[0]
+    spread = float(np.ptp(origins @ np.array([-s, c]))) if k >= 2 else 0.0
+    if spread < MIN_SPREAD_M:
+        new = Line.normalized(rho + (c * vx + s * vy) * float(np.mean(taus)), th)
     else:
+        # Gauss-Newton on r_k = ρ − n·o_k − ranges_k − (n·v) τ_k, Jacobian row [1, −a_k],
+        # a_k = t·o_k, with every sum from the data's means and centred second moments (one
+        # product for the whole fit, the steps in closed form). With o_k = ō + o′_k and the
+        # same for ranges and τ: a_k = A + a′_k, r_k = R + e_k (Σa′ = Σe = 0), so the normal
+        # equations [[K, −KA], [−KA, KA² + Q]] δ = −[KR, −(KAR + P)], Q = Σa′², P = Σa′e,
+        # give δθ = P / Q, δρ = Aδθ − R (Q = K var(a) > 0: the spread).
+        data = np.column_stack((origins, ranges, taus))
+        mean = data.mean(axis=0)
+        cen = data - mean
+        g = cen.T @ cen  # centred second moments of (x, y, range, τ)
+        mx, my, mr, mt = (float(v) for v in mean)
+        sxx, sxy, syy, sxr, syr, sxt, syt = (
+            float(g[0, 0]), float(g[0, 1]), float(g[1, 1]), float(g[0, 2]), float(g[1, 2]),
+            float(g[0, 3]), float(g[1, 3]))
         for _ in range(GAUSS_NEWTON_STEPS):  # the tangent condition is non-linear in θ
-            n = np.array([math.cos(th), math.sin(th)])
-            t = np.array([-n[1], n[0]])
-            res = rho - origins @ n - (ranges + float(n @ velocity) * taus)
-            jac = np.stack([np.ones(origins.shape[0]), -(origins @ t)], axis=1)
-            step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
-            rho, th = rho + float(step[0]), th + float(step[1])
+            c, s = math.cos(th), math.sin(th)
+            w = c * vx + s * vy  # n·v
+            big_a = c * my - s * mx  # t·ō
+            big_r = rho - (c * mx + s * my) - mr - w * mt
+            q = c * c * syy - 2.0 * c * s * sxy + s * s * sxx  # Σ (t·o′)²
+            # P = Σ a′_k e_k, e_k = −n·o′_k − range′_k − w τ′_k
+            p = -(c * s * (syy - sxx) + (c * c - s * s) * sxy) - (c * syr - s * sxr) \
+                - w * (c * syt - s * sxt)
+            if not q > 0.0:
+                break
+            d_th = p / q
+            rho += big_a * d_th - big_r
+            th += d_th
         new = Line.normalized(rho, th)
     seg = Segment.on_line(new, line.p1, line.p2)
     return replace(line, line=new, p1=seg.p1, p2=seg.p2)
