@@ -129,4 +129,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def entry() -> None:
-    sys.exit(main())
+    try:
+        code = main()
+    except BaseException:
+        # a stop during ``sonard run``'s start-up raises SystemExit(0) wherever it lands; in
+        # an extension module's initialisation that comes out as "ImportError: initialization
+        # failed" (seen with scipy.signal under load): a stop it was, exit 0 as a stop does
+        if earlystop.requested():
+            sys.exit(0)
+        raise
+    sys.exit(code)

@@ -91,6 +91,7 @@ class Daemon:
         self._source = source
         self._install_signals = install_signals
         self._stop_watchdog = stop_watchdog
+        self._stopping = False
         self._queryables: list[Any] = []
         self._embedded: Any = None
         self._tasks: list[asyncio.Task[None]] = []
@@ -286,25 +287,35 @@ class Daemon:
         thread (it fires while the loop or the GIL is stuck), before systemd's watchdog
         (WatchdogSec=5s) restarts the service, so the journal says where it stood."""
         try:
-            while True:
+            while not self._stopping:
                 faulthandler.dump_traceback_later(LOOP_STALL_S, exit=False)
                 await asyncio.sleep(1.0)
         finally:
-            faulthandler.cancel_dump_traceback_later()
+            if not self._stopping:  # stopping: the stop watchdog's timer stays armed
+                faulthandler.cancel_dump_traceback_later()
 
     async def _supervise(self) -> None:
         await self.st.stop_event.wait()
+        self._arm_stop_watchdog()
         raise _Shutdown
+
+    def _arm_stop_watchdog(self) -> None:
+        """From the stop signal on, not only from ``_shutdown``: a task that does not end
+        when the task group cancels it (a library call blocking in its ``finally``) would
+        otherwise hang the stop before ``_shutdown`` is reached, silently. faulthandler's
+        own C thread: it fires even when a stuck thread holds the GIL (Zenoh's teardown
+        waiting on a callback that waits for the GIL), and it also covers the interpreter's
+        exit (the pipeline thread is joined there). Armed once: the deadline counts from
+        the stop signal."""
+        if self._stop_watchdog and not self._stopping:
+            faulthandler.dump_traceback_later(self.st.cfg.daemon.stop_timeout_s, exit=True)
+        self._stopping = True
 
     async def _shutdown(self, source: CycleSource) -> None:
         st = self.st
         st.notifier.stopping()
         self._remove_signals()
-        if self._stop_watchdog:
-            # faulthandler's own C thread: it fires even when a stuck thread holds the GIL
-            # (Zenoh's teardown waiting on a callback that waits for the GIL), and it also
-            # covers the interpreter's exit (the pipeline thread is joined there)
-            faulthandler.dump_traceback_later(st.cfg.daemon.stop_timeout_s, exit=True)
+        self._arm_stop_watchdog()  # a task failure ends the group without the supervisor
         stop = getattr(source, "stop", None)
         if stop is not None:
             with contextlib.suppress(Exception):

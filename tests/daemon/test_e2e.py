@@ -103,12 +103,18 @@ reconnect_max_s = 0.3
             )
 
     board = Board(link, cfg, on_cycle)
-    proc = subprocess.Popen(  # noqa: ASYNC220 - Popen returns at once
-        [sys.executable, "-m", "sonard", "run", "--config", str(cfg_file)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    err_path = tmp_path / "stderr.log"  # a file: a pipe nobody reads would fill and block it
+    with err_path.open("w") as err_file:
+        proc = subprocess.Popen(  # noqa: ASYNC220 - Popen returns at once
+            [sys.executable, "-m", "sonard", "run", "--config", str(cfg_file)],
+            stdout=subprocess.DEVNULL,
+            stderr=err_file,
+            text=True,
+        )
+
+    def err() -> str:
+        return err_path.read_text()[-12000:]
+
     client = None
     try:
         await asyncio.sleep(0.3)
@@ -137,7 +143,7 @@ reconnect_max_s = 0.3
             # 1) every cycle arrives, in order, on lines, pose and confidence
             await collect(sub, lambda: len(got.get("pose", [])) >= 42, 30.0)
             poses = got.get("pose", [])
-            assert len(poses) >= 40, proc.stderr.read() if proc.poll() is not None else ""
+            assert len(poses) >= 40, err()
             first = poses[0]["seq"]
             window = range(first, first + 40)
             missing: set[int] | None = None
@@ -207,8 +213,9 @@ reconnect_max_s = 0.3
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         code = await asyncio.to_thread(proc.wait, 5)
-        assert code == 0
-        assert time.monotonic() - t0 < 2.0
+        took = time.monotonic() - t0
+        assert code == 0, err()
+        assert took < 2.0, (took, err())
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -235,3 +235,36 @@ def test_a_loop_stalled_in_a_task_start_is_dumped_too(tmp_path: Path) -> None:
     err = log_path.read_text()
     assert code == 0, err
     assert "declaring_that_blocks" in err, err
+
+
+STUCK_TASK_END = """
+import sonard.daemon.service as service
+
+real_odom_in = service.inputs.odom_in
+
+async def undeclaring_that_blocks(st):  # as a subscriber's teardown stuck on the loop would
+    try:
+        await real_odom_in(st)
+    finally:
+        print("stuck in teardown", file=sys.stderr, flush=True)
+        time.sleep(120)
+
+service.inputs.odom_in = undeclaring_that_blocks
+sys.exit(asyncio.run(Daemon(cfg, stop_watchdog=True).run()))
+"""
+
+
+def test_a_task_stuck_in_its_teardown_ends_the_stop_in_stop_timeout(tmp_path: Path) -> None:
+    # the hang seen under load (no exit, nothing on stderr after SIGINT): a task that does not
+    # end when the task group cancels it held the stop before the shutdown's own watchdog
+    with daemon_script(tmp_path, STUCK_TASK_END, stop_timeout_s=1.0) as (p, log_path):
+        wait_in_log(p, log_path, "first cycle processed", 60)
+        p.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        code = p.wait(timeout=30)
+        took = time.monotonic() - t0
+    err = log_path.read_text()
+    assert "stuck in teardown" in err, err
+    assert code == 1, err
+    assert 1.0 <= took < 20, took
+    assert "undeclaring_that_blocks" in err, err  # the stack says where it stood

@@ -45,3 +45,41 @@ def test_without_a_stop_the_check_points_let_start_up_go_on() -> None:
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout.strip() == "False"
     assert done.returncode == 0
+
+
+# A SIGTERM that lands inside an extension module's initialisation: CPython turns the
+# handler's SystemExit into "ImportError: initialization failed" (seen with scipy.signal under
+# load, exit 1 with a traceback). The stop is on record, so the command exits 0 as a stop does.
+STOP_IN_EXTENSION_INIT = """
+import os, signal, sys
+import sonard.cli as cli
+from sonard import earlystop
+earlystop.install()
+def main():
+    try:  # as the interpreter does around an extension module's init function
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(1000):
+            pass
+    except SystemExit as e:
+        raise ImportError("initialization failed") from e
+    return 0 if {stop} else 3
+if not {stop}:
+    def main():
+        raise ImportError("initialization failed")
+cli.main = main
+cli.entry()
+"""
+
+
+def test_a_stop_that_broke_an_import_during_start_up_exits_0_without_a_traceback() -> None:
+    done = subprocess.run([sys.executable, "-c", STOP_IN_EXTENSION_INIT.format(stop=True)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
+
+
+def test_an_import_that_fails_without_a_stop_is_still_an_error() -> None:
+    done = subprocess.run([sys.executable, "-c", STOP_IN_EXTENSION_INIT.format(stop=False)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1
+    assert "ImportError: initialization failed" in done.stderr
