@@ -196,10 +196,13 @@ class CycleProcessor:
         confidence, events = self.assessor.assess(
             cycle, link_events, pose_lost=lost, now=now,
             pose=None if estimate is None or estimate.lost else estimate.pose,
-            # the map being built is the model only for the perceptual assessment
+            # the map being built is the model only for the perceptual assessment, and only
+            # in a cycle with odometry: without it the pose is a random walk from the last
+            # one, and a wrong pose makes the model's echoes wrong (docs/faults.md)
             targets=(
                 self.targets()
                 if self._prior_targets is None and self.cfg.faults.enabled
+                and (odom is not None or cycle.odom is not None)
                 else None
             ),
             lines=lines,

@@ -34,6 +34,7 @@ async def odom_in(st: DaemonState) -> None:
             m = st.validator.odom(r.payload)
             if m is not None:
                 st.odom = m
+                st.odom_history.add(r.mono, m.pose)
 
 
 async def laser_in(st: DaemonState) -> None:

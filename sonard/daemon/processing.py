@@ -87,13 +87,14 @@ def work(
 
 
 def submit(st: DaemonState, arr: Arrival) -> InFlight:
-    """Hand ``arr`` to the pipeline thread with the latest laser scan and odometry."""
+    """Hand ``arr`` to the pipeline thread with the latest laser scan and the odometry of the
+    moment it was decoded."""
     cycle = arr.cycle
     if cycle.laser is None and st.laser is not None:
         t_l, scan = st.laser
         if time.monotonic() - t_l <= st.period:
             cycle = dataclasses.replace(cycle, laser=scan)
-    odom = st.odom.pose if st.odom is not None else None
+    odom = st.odom_history.at(arr.mono)  # at the cycle's decoding, not the newest
     link, st.link_pending = st.link_pending, []
     head = cycle_head(st, cycle, arr.mono)
     assert st.loop is not None

@@ -11,6 +11,7 @@ says otherwise (the pipeline thread writes ``work_started``; Zenoh threads read 
 from __future__ import annotations
 
 import asyncio
+import bisect
 import contextlib
 import time
 from collections import deque
@@ -36,6 +37,7 @@ from sonard.daemon.gcpause import GcPauses
 from sonard.daemon.notify import Notifier
 from sonard.faultlog.store import FaultLog
 from sonard.faults.events import FaultEvent
+from sonard.geometry.lines import wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.pipeline import CycleProcessor
 
@@ -102,6 +104,39 @@ def pose_record(p: Pose2) -> dict[str, float]:
     return {"x_m": p.x, "y_m": p.y, "theta_rad": p.theta}
 
 
+class OdomHistory:
+    """The odometry received in the last seconds, by arrival (host monotonic) time: a cycle
+    is paired with the odometry of the moment it was decoded, not with the newest one — a
+    cycle that waited in the backlog (start-up, a slow cycle before it) would otherwise get
+    the motion of the cycles after it, and those the motion of none."""
+
+    def __init__(self, maxlen: int = 512) -> None:
+        self._mono: deque[float] = deque(maxlen=maxlen)
+        self._pose: deque[Pose2] = deque(maxlen=maxlen)
+
+    def add(self, mono: float, pose: Pose2) -> None:
+        if self._mono and mono < self._mono[-1]:
+            mono = self._mono[-1]  # arrival times never go back
+        self._mono.append(mono)
+        self._pose.append(pose)
+
+    def at(self, mono: float) -> Pose2 | None:
+        """The odometry at ``mono``: interpolated between the samples around it (heading on
+        the shorter arc), the newest one after them all, the oldest one before them all."""
+        if not self._mono:
+            return None
+        k = bisect.bisect_right(self._mono, mono)
+        if k == len(self._mono):
+            return self._pose[-1]
+        if k == 0:
+            return self._pose[0]
+        m0, m1 = self._mono[k - 1], self._mono[k]
+        a, b = self._pose[k - 1], self._pose[k]
+        f = 0.0 if m1 <= m0 else (mono - m0) / (m1 - m0)
+        return Pose2(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y),
+                     wrap_angle(a.theta + f * wrap_angle(b.theta - a.theta)))
+
+
 def wall_time(mono: float) -> float:
     """UTC wall-clock seconds since the epoch of a ``time.monotonic()`` instant (the bus's
     ``t``, ROS time convention; ``t_mono`` keeps the monotonic value)."""
@@ -147,7 +182,8 @@ class DaemonState:
         self.faults_q: asyncio.Queue[FaultEvent] = asyncio.Queue()
         self.link_pending: list[FaultEvent] = []
         self.active: dict[tuple[str, tuple[int, ...]], FaultEvent] = {}
-        self.odom: OdomMsg | None = None
+        self.odom: OdomMsg | None = None  # the newest
+        self.odom_history = OdomHistory()
         self.laser: tuple[float, LaserScan] | None = None
         self.last_record: dict[str, Any] | None = None
         self.map_snapshot: dict[str, Any] = {"frame": "world", "segments": []}

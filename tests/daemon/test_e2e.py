@@ -98,7 +98,6 @@ reconnect_max_s = 0.3
         if client_holder:
             o = ec.odom
             client_holder[0].put(
-                keys.odom,
                 f'{{"t": {ec.cycle.t}, "x_m": {o.x}, "y_m": {o.y}, "theta_rad": {o.theta}}}',
             )
 
@@ -125,7 +124,16 @@ reconnect_max_s = 0.3
             except Exception:
                 await asyncio.sleep(0.2)
         assert client is not None
-        client_holder.append(client)
+        # the odometry goes out on a publisher that the daemon's subscriber matches before the
+        # board starts: a put before Zenoh has the route is dropped, and a drive without
+        # odometry is another test (tests/pipeline/test_faults_without_odometry.py)
+        odom_pub = client.declare_publisher(keys.odom)
+        for _ in range(300):
+            if odom_pub.matching_status.matching:
+                break
+            await asyncio.sleep(0.05)
+        assert odom_pub.matching_status.matching, err()
+        client_holder.append(odom_pub)
         got: dict[str, list[dict[str, Any]]] = {}
 
         async def collect(sub: Subscription, until: Any, wait_s: float) -> None:
@@ -164,6 +172,10 @@ reconnect_max_s = 0.3
                 await collect(sub, counted, 5.0)
                 assert counted(), (sorted(missing), got.get("status", [])[-1:])
             assert "faulty" in got["confidence"][-1]["confidence"]
+            # a faultless board: no sensor is declared faulty (no wolf cried)
+            named = [f for f in got.get("faults", []) if f.get("sensors")]
+            assert not named, named
+            assert all(not c["confidence"]["faulty"] for c in got["confidence"]), err()
             # the pose is close to the emulator's truth
             errs = []
             for m in poses[-10:]:
