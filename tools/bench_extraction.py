@@ -46,6 +46,11 @@ and the same multipath give much the same error), so N > 1 overstates what stand
 
 ``--seeds N`` runs the noise seeds S … S + N − 1 (S = ``--first-seed``, default the
 configuration's ``[sim] seed``, 1).
+
+``--sim KEY=VALUE`` (repeatable) sets a ``[sim]`` key on top of the noise level, e.g.
+``--noise harsh --sim rough_gain=0`` for the harsh level without rough-wall returns: the
+error budget of the harsh goals by artefact (docs/extraction-psc.md, "Which harsh goals fail
+and why").
 """
 
 from __future__ import annotations
@@ -350,6 +355,19 @@ def harsh_goals(summary: dict[str, object]) -> dict[str, bool]:
     return met
 
 
+def sim_overrides(items: list[str]) -> dict[str, float]:
+    """``KEY=VALUE`` strings as [sim] keys (float values); unknown keys are refused."""
+    from sonard.config.sim import SimConfig
+
+    out: dict[str, float] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in SimConfig.model_fields:
+            raise SystemExit(f"--sim {item!r}: expected KEY=VALUE with a [sim] key")
+        out[key] = float(value)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--config", default=None, help="the ring body's configuration")
@@ -368,7 +386,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="turn the robot at every location by this many degrees")
     ap.add_argument("--cycles", type=int, default=1,
                     help="standing cycles per location that TR uses together")
+    ap.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
+                    help="a [sim] key set on top of the noise level (repeatable)")
     args = ap.parse_args(argv)
+    extra = sim_overrides(args.sim)
     bodies = ("ring", "wheelchair") if args.body == "both" else (args.body,)
     levels = ("default", "harsh") if args.noise == "both" else (args.noise,)
     runs: dict[str, dict[str, object]] = {}
@@ -379,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
         seeds = list(range(first, first + max(args.seeds, 1)))
         for level in levels:
             cfg = base.model_copy(
-                update={"sim": base.sim.model_copy(update=NOISE_LEVELS[level])}
+                update={"sim": base.sim.model_copy(update={**NOISE_LEVELS[level], **extra})}
             )
             if not args.quiet:
                 print(f"# body {body}, scenario {scenario}, noise {level}")
