@@ -28,6 +28,9 @@ class PSCConfig(Section):
     min_paths: Annotated[int, Field(ge=1)] = 3  # distinct echo paths a cluster needs
     weighting: Literal["none", "occupancy"] = "occupancy"  # centre: plain or B-weighted mean
     max_residual_m: Annotated[float, Field(ge=0.0)] = 0.02  # median path misfit; 0 = off
+    # ... or more for a cluster whose members span L along the line: up to L · tan(this),
+    # the misfit that turns the line by this angle (docs/extraction-psc.md item 15); 0 = off
+    max_residual_deg: Annotated[float, Field(ge=0.0, lt=45.0)] = 3.0  # or span · tan(this) (deg)
     refine_rounds: Annotated[int, Field(ge=0)] = 2  # centre again without misfitting echoes
     split_rounds: Annotated[int, Field(ge=0)] = 3  # re-threshold a misfitting cluster
     split_factor: Annotated[float, Field(gt=1.0)] = 1.5  # threshold × this per round

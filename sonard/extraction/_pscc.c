@@ -354,6 +354,7 @@ typedef struct {
 typedef struct {
     Py_ssize_t k, m, off, npairs;
     double rho, theta, s_rr, s_rt, s_tt, p1x, p1y, p2x, p2y;
+    double tol; /* misfit_tolerance of psc.py */
     int refine;
 } Cand;
 
@@ -385,10 +386,12 @@ static void found_free(Found *f) {
 #define NA 10 /* per component: n, sum w, w rho, w sin, w cos, rho_c, theta_c, s_rr, s_rt, s_tt */
 
 /* _clusters of psc.py for the count components of lab: the sums in point order (the
- * bincounts), the candidates (min_paths distinct paths, two points), their misfits, medians,
- * end points and pairs. 0, or -1 when out of memory. */
+ * bincounts), the candidates (min_paths distinct paths, two points), their misfits against
+ * the tolerance max(max_res, span of the members' feet * tan_a), medians, end points and
+ * pairs. 0, or -1 when out of memory. */
 static int clusters_core(const Scene *sc, const int64_t *lab, Py_ssize_t count,
-                         Py_ssize_t min_paths, double max_res, int refine_on, Found *f) {
+                         Py_ssize_t min_paths, double max_res, double tan_a, int refine_on,
+                         Found *f) {
     Py_ssize_t ne = sc->ne, npt = sc->npt, npath = sc->npath;
     const int64_t *tx = sc->tx, *rx = sc->rx, *path = sc->path;
     const double *pos = sc->pos, *origin = sc->origin, *path_m = sc->path_m;
@@ -462,6 +465,12 @@ static int clusters_core(const Scene *sc, const int64_t *lab, Py_ssize_t count,
         Py_ssize_t m = 0;
         for (Py_ssize_t e = 0; e < ne; e++)
             if (mrow[e]) rows_buf[m++] = e;
+        /* end points: extreme feet of the members' (virtual) sensors; their span is the
+         * lever arm of the misfit tolerance (np.maximum(max_res, span * tan_a)) */
+        double t_lo, t_hi;
+        feet_range(rows_buf, m, origin, c, s, &t_lo, &t_hi);
+        double tol = (t_hi - t_lo) * tan_a;
+        if (!(tol > max_res)) tol = max_res;
         int over = 0;
         if (max_res > 0.0) {
             double worst = -INFINITY;
@@ -474,12 +483,12 @@ static int clusters_core(const Scene *sc, const int64_t *lab, Py_ssize_t count,
                 res[j] = fabs(h - path_m[e]);
                 if (res[j] > worst || j == 0) worst = res[j];
             }
-            over = worst > max_res;
+            over = worst > tol;
             if (over) {
                 memcpy(srt, res, (size_t)m * sizeof(double));
                 qsort(srt, (size_t)m, sizeof(double), cmp_double);
                 double median = 0.5 * (srt[(m - 1) / 2] + srt[m / 2]);
-                if (median > max_res) {
+                if (median > tol) {
                     f->mixed[f->nmixed++] = k + 1; /* echoes of several reflectors */
                     continue;
                 }
@@ -494,6 +503,7 @@ static int clusters_core(const Scene *sc, const int64_t *lab, Py_ssize_t count,
         cd->s_rt = a[8] / dof;
         cd->s_tt = a[9] / dof;
         cd->refine = over && refine_on;
+        cd->tol = tol;
         cd->off = used;
         if (cd->refine) {
             memcpy(f->ia + used, rows_buf, (size_t)m * sizeof(int64_t));
@@ -502,10 +512,7 @@ static int clusters_core(const Scene *sc, const int64_t *lab, Py_ssize_t count,
             cd->p1x = cd->p1y = cd->p2x = cd->p2y = 0.0;
             used += m;
         } else {
-            /* end points: extreme feet of the members' (virtual) sensors; point_at:
-             * (rho c - t s, rho s + t c) */
-            double t_lo, t_hi;
-            feet_range(rows_buf, m, origin, c, s, &t_lo, &t_hi);
+            /* end points (t_lo, t_hi above); point_at: (rho c - t s, rho s + t c) */
             cd->p1x = lr * c - t_lo * s;
             cd->p1y = lr * s + t_lo * c;
             cd->p2x = lr * c - t_hi * s;
@@ -562,27 +569,29 @@ static PyObject *pairs_tuple(const int64_t *pairs, Py_ssize_t n) {
 }
 
 /* clusters(cell, labels, count, n_points, rho, theta, sin, cos, weight,
- *          path, tx, rx, path_m, origin, positions, later, min_paths, max_residual, refine)
+ *          path, tx, rx, path_m, origin, positions, later, min_paths, max_residual,
+ *          tan_residual, refine)
  *   -> (lines, mixed)
  * cell: each arc point's cell or -1; labels: the component of each cell (0 = none), count of
  * them; rho .. cos: per arc point; weight: B (the point's weight is B at its cell) or None
  * (plain means); path .. origin: per echo; positions: the sensors (N, 2).
  * lines: per accepted candidate in component order, (k, rho, theta, s_rr, s_rt, s_tt,
- *   p1x, p1y, p2x, p2y, pairs, n_rows, rows, res) with k the 0-based component, the
+ *   p1x, p1y, p2x, p2y, pairs, n_rows, rows, res, tol) with k the 0-based component, the
  *   normalised centre, eq. 4.17's moments, the end points, the sorted distinct (tx, rx)
  *   pairs; rows and res (the echoes and their misfits) only for a candidate to refine
- *   (then the end points and pairs are to be recomputed), else None.
- * mixed: 1-based labels of the components whose median misfit exceeds max_residual. */
+ *   (then the end points and pairs are to be recomputed), else None; tol the candidate's
+ *   misfit tolerance max(max_residual, span of the feet * tan_residual).
+ * mixed: 1-based labels of the components whose median misfit exceeds their tolerance. */
 static PyObject *py_clusters(PyObject *self, PyObject *args) {
     PyObject *ocell, *olab, *orho, *otheta, *osin, *ocos, *ow, *opath, *otx, *orx, *opm,
         *oorg, *opos;
     Py_ssize_t count, npoints;
     int later, refine_on;
     Py_ssize_t min_paths;
-    double max_res;
-    if (!PyArg_ParseTuple(args, "OOnnOOOOOOOOOOOpndp", &ocell, &olab, &count, &npoints, &orho,
+    double max_res, tan_a;
+    if (!PyArg_ParseTuple(args, "OOnnOOOOOOOOOOOpnddp", &ocell, &olab, &count, &npoints, &orho,
                           &otheta, &osin, &ocos, &ow, &opath, &otx, &orx, &opm, &oorg, &opos,
-                          &later, &min_paths, &max_res, &refine_on))
+                          &later, &min_paths, &max_res, &tan_a, &refine_on))
         return NULL;
     Buf b[13];
     memset(b, 0, sizeof(b));
@@ -617,7 +626,7 @@ static PyObject *py_clusters(PyObject *self, PyObject *args) {
     sc.cs = (const double *)b[5].view.buf;
     sc.wgrid = b[6].held ? (const double *)b[6].view.buf : NULL;
     sc.later = later;
-    if (clusters_core(&sc, (const int64_t *)b[1].view.buf, count, min_paths, max_res,
+    if (clusters_core(&sc, (const int64_t *)b[1].view.buf, count, min_paths, max_res, tan_a,
                       refine_on, &f) < 0) {
         PyErr_NoMemory();
         goto done;
@@ -644,15 +653,15 @@ static PyObject *py_clusters(PyObject *self, PyObject *args) {
                 PyList_SET_ITEM(rl, i, PyLong_FromLongLong(f.ia[cd->off + i]));
                 PyList_SET_ITEM(ql, i, PyFloat_FromDouble(f.da[cd->off + i]));
             }
-            item = Py_BuildValue("(ndddddddddOnNN)", cd->k, cd->rho, cd->theta, cd->s_rr,
+            item = Py_BuildValue("(ndddddddddOnNNd)", cd->k, cd->rho, cd->theta, cd->s_rr,
                                  cd->s_rt, cd->s_tt, 0.0, 0.0, 0.0, 0.0, Py_None, cd->m, rl,
-                                 ql);
+                                 ql, cd->tol);
         } else {
             PyObject *pt = pairs_tuple(f.ia + cd->off, cd->npairs);
             if (pt == NULL) goto done;
-            item = Py_BuildValue("(ndddddddddNnOO)", cd->k, cd->rho, cd->theta, cd->s_rr,
+            item = Py_BuildValue("(ndddddddddNnOOd)", cd->k, cd->rho, cd->theta, cd->s_rr,
                                  cd->s_rt, cd->s_tt, cd->p1x, cd->p1y, cd->p2x, cd->p2y, pt,
-                                 cd->m, Py_None, Py_None);
+                                 cd->m, Py_None, Py_None, cd->tol);
         }
         if (item == NULL) goto done;
         PyList_SET_ITEM(lines, j, item);
@@ -738,7 +747,8 @@ static void centre_core(Work *wk, Py_ssize_t n, double *rho, double *theta, doub
 }
 
 /* _refine of psc.py for candidate cd of component labels lab: the centre again from the
- * points of the echoes that fit the line, up to rounds times. 1 with the line, cov and the
+ * points of the echoes that fit the line within max_res (the candidate's tol), up to rounds
+ * times. 1 with the line, cov and the
  * fitting echoes (wk->rows, *nrows); 0 when fewer than min_paths echoes fit. */
 static int refine_core(const Scene *sc, const int64_t *lab, const Cand *cd, const int64_t *rows0,
                        const double *res0, Py_ssize_t rounds, Py_ssize_t min_paths,
@@ -1252,7 +1262,8 @@ static OutLine *lines_add(Lines *L, const int64_t *pairs, Py_ssize_t npairs) {
  * rounds of _run (keep=False), the member fit (fit_lines) and the corner rules.
  * ints: n_points, rows, cols, split_rounds, refine_rounds, min_paths, fit_rounds, occupancy,
  *   centre, cov_fit, corner_one_wall;
- * floats: rho_step, theta_step, threshold, split_factor, max_residual, fit_gate, fit_sigma,
+ * floats: rho_step, theta_step, threshold, split_factor, max_residual, tan_residual (tan of
+ *   max_residual_deg, 0 = off), fit_gate, fit_sigma,
  *   fit_sigma_rel, fit_prior (sigma^-2, 0 = none), fit_reject_k, fit_keep_k^2,
  *   fit_max_sigma^2 (rad^2), fit_max (rad), fit_max_rho, corner_radius, sin of the corner
  *   angle, sin of the phantom's obliquity. */
@@ -1266,12 +1277,13 @@ static PyObject *py_extract(PyObject *self, PyObject *args) {
     Py_ssize_t npoints, rows, cols, split_rounds, refine_rounds;
     int occupancy, centre, one_wall;
     FitCfg fc;
-    double rstep, tstep, level, split_factor, max_res, corner_radius, sin_corner, sin_off;
+    double rstep, tstep, level, split_factor, max_res, tan_a, corner_radius, sin_corner,
+        sin_off;
     if (!PyArg_ParseTuple(oints, "nnnnnnnpppp", &npoints, &rows, &cols, &split_rounds,
                           &refine_rounds, &fc.min_paths, &fc.rounds, &occupancy, &centre,
                           &fc.cov_fit, &one_wall) ||
-        !PyArg_ParseTuple(ofl, "ddddddddddddddddd", &rstep, &tstep, &level, &split_factor,
-                          &max_res, &fc.gate, &fc.sigma_m, &fc.sigma_rel, &fc.prior,
+        !PyArg_ParseTuple(ofl, "dddddddddddddddddd", &rstep, &tstep, &level, &split_factor,
+                          &max_res, &tan_a, &fc.gate, &fc.sigma_m, &fc.sigma_rel, &fc.prior,
                           &fc.reject_k, &fc.keep_k2, &fc.max_sigma2, &fc.max_th, &fc.max_rho,
                           &corner_radius, &sin_corner, &sin_off))
         return NULL;
@@ -1338,7 +1350,8 @@ static PyObject *py_extract(PyObject *self, PyObject *args) {
     sc.later = later;
     int refine_on = refine_rounds > 0 && max_res > 0.0;
     for (Py_ssize_t round = 0; round <= split_rounds && count > 0; round++) {
-        if (clusters_core(&sc, raster, count, fc.min_paths, max_res, refine_on, &f) < 0) {
+        if (clusters_core(&sc, raster, count, fc.min_paths, max_res, tan_a, refine_on, &f) <
+            0) {
             PyErr_NoMemory();
             goto done;
         }
@@ -1350,7 +1363,8 @@ static PyObject *py_extract(PyObject *self, PyObject *args) {
                 double lr, lt;
                 Py_ssize_t nr;
                 if (!refine_core(&sc, raster, cd, f.ia + cd->off, f.da + cd->off,
-                                 refine_rounds, fc.min_paths, max_res, &wk, &lr, &lt, cov, &nr))
+                                 refine_rounds, fc.min_paths, cd->tol, &wk, &lr, &lt, cov,
+                                 &nr))
                     continue; /* fewer than min_paths echoes fit the line: no line */
                 double c = cos(lt), s = sin(lt), t_lo, t_hi;
                 feet_range(wk.rows, nr, sc.origin, c, s, &t_lo, &t_hi);

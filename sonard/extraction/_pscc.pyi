@@ -23,11 +23,11 @@ def label(
 def clusters(
     cell: _I, labels: _I, count: int, n_points: int, rho: _F, theta: _F, sin: _F, cos: _F,
     weight: _F | None, path: _I, tx: _I, rx: _I, path_m: _F, origin: _F, positions: _F,
-    later: bool, min_paths: int, max_residual: float, refine: bool, /,
+    later: bool, min_paths: int, max_residual: float, tan_residual: float, refine: bool, /,
 ) -> tuple[
     list[tuple[int, float, float, float, float, float, float, float, float, float,
                tuple[tuple[int, int], ...] | None, int, list[int] | None,
-               list[float] | None]],
+               list[float] | None, float]],
     list[int],
 ]: ...
 def corners(

@@ -323,12 +323,12 @@ def _run_kernel(
         found, mixed = _pscc.clusters(
             cell, raster, count, n_points, rho_all, theta_all, sin_all, cos_all, weight,
             e_path, e_tx, e_rx, e_path_m, origin, pos, later,
-            cfg.min_paths, cfg.max_residual_m, refine_on,
+            cfg.min_paths, cfg.max_residual_m, _tan_deg(cfg.max_residual_deg), refine_on,
         )
         if keep or any(f[12] is not None for f in found):
             inside = cell >= 0
             pt_lab = np.where(inside, raster[np.where(inside, cell, 0)], 0)
-        for k, r, t, rr, rt, tt, x1, y1, x2, y2, pairs, n_rows, f_rows, f_res in found:
+        for k, r, t, rr, rt, tt, x1, y1, x2, y2, pairs, n_rows, f_rows, f_res, f_tol in found:
             line = Line(r, t)
             cov = np.array([[rr, rt], [rt, tt]])
             if f_rows is not None:
@@ -341,7 +341,7 @@ def _run_kernel(
                 fit = _refine(
                     echoes, foci, cfg, echo_of, rho_all, theta_all, w_all,
                     np.flatnonzero(pt_lab == k + 1), np.array(f_rows, dtype=np.int64),
-                    np.array(f_res, dtype=np.float64),
+                    np.array(f_res, dtype=np.float64), f_tol,
                 )
                 if fit is None:
                     continue  # fewer than min_paths echoes fit the line: no line
@@ -550,6 +550,12 @@ def _clusters(
     bad = refine = np.zeros(n_cand, dtype=np.bool_)
     res_all = np.zeros(0)
     mixed: list[int] = []
+    # end points (segment_endpoints): extreme feet of the perpendiculars from the members
+    o = echoes.origin[rows_all]
+    foot = o[:, 1] * c - o[:, 0] * s
+    lo_f = np.minimum.reduceat(foot, starts[:-1])
+    hi_f = np.maximum.reduceat(foot, starts[:-1])
+    tol = misfit_tolerance(cfg, hi_f - lo_f)
     if cfg.max_residual_m > 0.0:
         # path misfit of every (cluster, echo) by the mirror construction (path_residuals)
         f1, f2 = foci[0][rows_all], foci[1][rows_all]
@@ -557,21 +563,17 @@ def _clusters(
         res_all = np.hypot(f1[:, 0] - d1 * c - f2[:, 0], f1[:, 1] - d1 * s - f2[:, 1])
         res_all = np.abs(res_all - echoes.path_m[rows_all])
         worst = np.maximum.reduceat(res_all, starts[:-1])
-        over = worst > cfg.max_residual_m
+        over = worst > tol
         if over.any():
             order = np.lexsort((res_all, ck))
             srt = res_all[order]
             size = starts[1:] - starts[:-1]
             median = 0.5 * (srt[starts[:-1] + (size - 1) // 2] + srt[starts[:-1] + size // 2])
-            bad = median > cfg.max_residual_m  # echoes of several reflectors in one blob
+            bad = median > tol  # echoes of several reflectors in one blob
             mixed = (cand[bad] + 1).tolist()
             if cfg.refine_rounds > 0:
                 refine = ~bad & over
-    # end points (segment_endpoints): extreme feet of the perpendiculars from the members
-    o = echoes.origin[rows_all]
-    foot = o[:, 1] * c - o[:, 0] * s
-    t_lo = np.minimum.reduceat(foot, starts[:-1]).tolist()
-    t_hi = np.maximum.reduceat(foot, starts[:-1]).tolist()
+    t_lo, t_hi = lo_f.tolist(), hi_f.tolist()
     tx_all = echoes.tx[rows_all].tolist()
     rx_all = echoes.rx[rows_all].tolist()
     rr, rt, tt = s_rr[cand].tolist(), s_rt[cand].tolist(), s_tt[cand].tolist()
@@ -589,7 +591,7 @@ def _clusters(
             k = cand_l[j]
             fit = _refine(
                 echoes, foci, cfg, e_idx, rho, theta, w, np.flatnonzero(lab == k),
-                rows_all[lo:hi], res_all[lo:hi],
+                rows_all[lo:hi], res_all[lo:hi], float(tol[j]),
             )
             if fit is None:
                 continue  # fewer than min_paths echoes fit the line: no line
@@ -613,6 +615,20 @@ def _clusters(
     return out, mixed
 
 
+def _tan_deg(deg: float) -> float:
+    """tan of an angle in degrees, as the kernel receives it (0 for 0)."""
+    return math.tan(math.radians(deg)) if deg > 0.0 else 0.0
+
+
+def misfit_tolerance(cfg: PSCConfig, span: FloatArray) -> FloatArray:
+    """The path misfit a cluster's echo may have (step 9, docs/extraction-psc.md item 15):
+    ``max_residual_m``, or more for a cluster whose members' feet span ``span`` metres along
+    the line: an echo misfitting by e at the end of that lever arm turns the line by at most
+    about e / span, so up to span · tan(``max_residual_deg``) it costs no more angle than
+    the noise does."""
+    return np.maximum(cfg.max_residual_m, span * _tan_deg(cfg.max_residual_deg))
+
+
 def _refine(
     echoes: EchoSet,
     foci: tuple[FloatArray, FloatArray],
@@ -624,13 +640,15 @@ def _refine(
     sel: IntArray,
     rows: IntArray,
     res: FloatArray,
+    tol: float,
 ) -> tuple[Line, FloatArray, IntArray, IntArray] | None:
-    """The centre again from the points of the echoes that fit the line (up to
-    ``refine_rounds`` times); None when fewer than ``min_paths`` echoes fit."""
+    """The centre again from the points of the echoes that fit the line within ``tol``
+    (the cluster's :func:`misfit_tolerance`; up to ``refine_rounds`` times); None when fewer
+    than ``min_paths`` echoes fit."""
     line, cov = Line(0.0, 0.0), np.zeros((2, 2))
     refined = False
     for _ in range(cfg.refine_rounds):
-        inlier = rows[np.abs(res) <= cfg.max_residual_m]
+        inlier = rows[np.abs(res) <= tol]
         if inlier.shape[0] == rows.shape[0]:
             break
         if inlier.shape[0] < cfg.min_paths:
@@ -850,7 +868,8 @@ def _kernel_numbers(cfg: PSCConfig) -> tuple[tuple[int | bool, ...], tuple[float
             cfg.refine_rounds, cfg.min_paths, cfg.fit_rounds, cfg.weighting == "occupancy",
             cfg.covariance == "centre", cfg.covariance == "fit", cfg.corner_one_wall)
     floats = (cfg.rho_step_m, TWO_PI / cfg.theta_bins, cfg.threshold, cfg.split_factor,
-              cfg.max_residual_m, cfg.fit_gate_m, cfg.fit_sigma_m, cfg.fit_sigma_rel, prior,
+              cfg.max_residual_m, _tan_deg(cfg.max_residual_deg), cfg.fit_gate_m,
+              cfg.fit_sigma_m, cfg.fit_sigma_rel, prior,
               cfg.fit_reject_k, cfg.fit_keep_k ** 2, math.radians(cfg.fit_max_sigma_deg) ** 2,
               math.radians(cfg.fit_max_deg), cfg.fit_max_rho_m, cfg.corner_radius_m,
               _SIN_CORNER, _SIN_OFF)

@@ -21,6 +21,7 @@ from sonard.extraction.psc import (
     extract_psc,
     fir_kernel,
     low_pass,
+    misfit_tolerance,
     psc_stages,
 )
 from sonard.extraction.types import ExtractedLine
@@ -505,3 +506,15 @@ def test_member_fit_keeps_the_centre_angle_within_its_own_uncertainty() -> None:
     (k,), _ = run([wall], PSCConfig(fit_rounds=4, fit_keep_k=1e6))
     assert k.line.theta == c.line.theta
     assert abs(k.line.rho - true_line(wall).rho) <= abs(c.line.rho - true_line(wall).rho) + 1e-6
+
+
+def test_misfit_tolerance_grows_with_the_lever_arm_only() -> None:
+    """max(max_residual_m, span · tan(max_residual_deg)): a ring cluster (three sensors, feet
+    0.13 m apart; five sensors 0.25 m) keeps the fixed 0.02 m, a flat face's 0.6 m span gets
+    0.6 · tan 3° = 31 mm, and 0° is the fixed test everywhere."""
+    cfg = PSCConfig()
+    tol = misfit_tolerance(cfg, np.array([0.0, 0.13, 0.25, 0.6]))
+    assert tol.tolist()[:3] == [0.02, 0.02, 0.02]
+    assert tol[3] == pytest.approx(0.6 * math.tan(math.radians(3.0)))
+    off = misfit_tolerance(cfg.model_copy(update={"max_residual_deg": 0.0}), np.array([5.0]))
+    assert off.tolist() == [0.02]

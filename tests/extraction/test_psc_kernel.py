@@ -80,6 +80,8 @@ CONFIGS = [
     {"fit_rounds": 4, "covariance": "fit"},  # the member fit: kernel and fit_lines
     {"fit_prior_deg": 2.0, "fit_sigma_rel": 0.004, "fit_keep_k": 0.0},
     {"fit_rounds": 0},  # the text's centres
+    {"max_residual_deg": 0.0},  # the fixed misfit tolerance
+    {"max_residual_deg": 20.0},  # the lever-arm tolerance decides on the ring too
 ]
 
 
@@ -150,6 +152,11 @@ def test_the_comparison_reaches_the_fit_and_the_refinement(
     no_fit = cfg.model_copy(update={"fit_rounds": 0})
     moved = [_moved(a, psc.extract_psc(e, ring, no_fit)) for e, a in zip(sets, base, strict=True)]
     assert sum(moved) >= 10
+    # the lever-arm tolerance (item 15): at 20° it exceeds 0.02 m for ring clusters
+    wide = cfg.model_copy(update={"max_residual_deg": 20.0})
+    assert any([(x.line, x.paths) for x in a] !=
+               [(x.line, x.paths) for x in psc.extract_psc(e, ring, wide)]
+               for e, a in zip(sets, base, strict=True))
     no_refine = cfg.model_copy(update={"refine_rounds": 0})
     assert any([(x.line, x.paths) for x in a] !=
                [(x.line, x.paths) for x in psc.extract_psc(e, ring, no_refine)]

@@ -8,10 +8,13 @@ from pathlib import Path
 
 import pytest
 
+from sonard.config.extraction import PSCConfig
 from sonard.config.load import load_config
+from sonard.config.model import SonardConfig
 from sonard.extraction import echo_set
 from sonard.extraction.psc import extract_psc
 from sonard.extraction.tr import extract_tr
+from sonard.sim.noise import HARSH
 from sonard.sim.simulator import Simulator
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -36,3 +39,37 @@ def test_both_corridor_walls_from_the_wheelchair(method: str) -> None:
                 for ln in lines
             )
     assert found >= 5, found
+
+
+def _side_walls_found(cfg: SonardConfig, psc_cfg: PSCConfig, seeds: tuple[int, ...]) -> int:
+    """Corridor side walls (ρ = 1 m, θ = ±90° from the centre line) PSC finds within 3 cm
+    and 3° at the 17 locations of each seed."""
+    found = 0
+    for seed in seeds:
+        sim = Simulator(cfg, "corridor", noise=True, seed=seed, path="locations",
+                        cycles_per_location=1)
+        for loc in range(len(sim.scenario.locations)):
+            sc = sim.cycle(loc)
+            lines = extract_psc(echo_set(sc.cycle, sim.ring, cfg.extraction), sim.ring, psc_cfg)
+            for side in (1.0, -1.0):
+                want = math.copysign(math.pi / 2, side)
+                found += any(
+                    abs(ln.line.rho - 1.0) < 0.03
+                    and abs(math.remainder(ln.line.theta - want, 2 * math.pi)) < math.radians(3.0)
+                    for ln in lines
+                )
+    return found
+
+
+def test_harsh_side_walls_need_the_lever_arm_misfit_tolerance() -> None:
+    """At the harsh level a side wall's echoes misfit the cluster centre by 1.5–3σ of the path
+    noise (≈ 13 mm at a 2 m path); the fixed 0.02 m test (max_residual_deg = 0) splits or
+    empties the cluster and the wall is lost. The side faces' sensors span 0.4–0.5 m along
+    the wall, so the lever-arm tolerance admits those echoes (docs/extraction-psc.md item 15)."""
+    cfg = load_config(ROOT / "config" / "wheelchair.toml")
+    cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=HARSH)})
+    fixed = cfg.extraction.psc.model_copy(update={"max_residual_deg": 0.0})
+    with_arm = _side_walls_found(cfg, cfg.extraction.psc, (1, 2))
+    without = _side_walls_found(cfg, fixed, (1, 2))
+    assert with_arm >= 56, with_arm  # of 68 (2 seeds × 17 locations × 2 walls)
+    assert with_arm >= without + 5, (with_arm, without)
