@@ -850,14 +850,53 @@ def extract_psc(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[Extra
     if echoes.count == 0:
         return []
     if _pscc is not None:
-        return _extract_kernel(echoes, ring, cfg)
+        return tangent_to_members(_extract_kernel(echoes, ring, cfg), echoes, ring, cfg)
     lines = _run(echoes, ring, cfg, keep=False)
     assert isinstance(lines, tuple)
     lines = fit_lines(lines, echoes, ring, cfg)
     if cfg.corner_radius_m > 0.0:
         drop = corner_phantoms(lines, cfg.corner_radius_m, cfg.corner_one_wall).tolist()
-        return [ln for ln, d in zip(lines, drop, strict=True) if not d]
-    return list(lines)
+        lines = tuple(ln for ln, d in zip(lines, drop, strict=True) if not d)
+    return tangent_to_members(list(lines), echoes, ring, cfg)
+
+
+def tangent_to_members(
+    lines: list[ExtractedLine], echoes: EchoSet, ring: SensorRing, cfg: PSCConfig
+) -> list[ExtractedLine]:
+    """The lines that are the reflector of at least ``min_paths`` of their own paths: a path
+    counts when one of its echoes misfits the final line (mirror construction, step 9) by no
+    more than the line's :func:`misfit_tolerance` (its end points span its members' feet).
+    The cluster's misfit test (step 9) is made against the centre before the refinement and
+    the member fit move it, and a refinement round's misfits are not tested again; a line
+    whose paths no longer fit it is no common tangent of them (docs/extraction-psc.md item
+    16). Off with ``max_residual_m = 0``."""
+    if cfg.max_residual_m <= 0.0 or not lines:
+        return lines
+    n = ring.count
+    code = echoes.tx.astype(np.int64) * n + echoes.rx.astype(np.int64)
+    order = np.argsort(code, kind="stable")
+    srt = code[order]
+    per = [len(ln.paths) for ln in lines]
+    pair = np.array([a * n + b for ln in lines for a, b in ln.paths], dtype=np.int64)
+    owner = np.repeat(np.arange(len(lines)), per)
+    lo = np.searchsorted(srt, pair, "left")
+    many = np.searchsorted(srt, pair, "right") - lo  # echoes of each (line, path)
+    slot = np.repeat(np.arange(pair.shape[0]), many)
+    first = np.cumsum(many) - many
+    rows = order[np.repeat(lo, many) + np.arange(slot.shape[0]) - np.repeat(first, many)]
+    par = np.array([(ln.line.rho, math.cos(ln.line.theta), math.sin(ln.line.theta),
+                     math.dist(ln.p1, ln.p2)) for ln in lines])
+    pr, c, s = par[owner[slot], 0], par[owner[slot], 1], par[owner[slot], 2]
+    pos = ring.positions
+    f1, f2 = pos[echoes.tx[rows]], pos[echoes.rx[rows]]
+    d1 = 2.0 * ((f1[:, 0] * c + f1[:, 1] * s) - pr)
+    res = np.abs(np.hypot((f1[:, 0] - d1 * c) - f2[:, 0], (f1[:, 1] - d1 * s) - f2[:, 1])
+                 - echoes.path_m[rows])
+    best = np.full(pair.shape[0], np.inf)
+    np.minimum.at(best, slot, res)  # the best echo of each (line, path)
+    fits = best <= misfit_tolerance(cfg, par[:, 3])[owner]
+    count = np.bincount(owner, weights=fits, minlength=len(lines))
+    return [ln for ln, k in zip(lines, count.tolist(), strict=True) if k >= cfg.min_paths]
 
 
 def _kernel_numbers(cfg: PSCConfig) -> tuple[tuple[int | bool, ...], tuple[float, ...]]:

@@ -23,6 +23,7 @@ from sonard.extraction.psc import (
     low_pass,
     misfit_tolerance,
     psc_stages,
+    tangent_to_members,
 )
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line
@@ -518,3 +519,30 @@ def test_misfit_tolerance_grows_with_the_lever_arm_only() -> None:
     assert tol[3] == pytest.approx(0.6 * math.tan(math.radians(3.0)))
     off = misfit_tolerance(cfg.model_copy(update={"max_residual_deg": 0.0}), np.array([5.0]))
     assert off.tolist() == [0.02]
+
+
+def test_a_line_its_paths_do_not_fit_is_dropped() -> None:
+    """tangent_to_members keeps every line PSC extracts on the office (each is the common
+    tangent of its paths' echoes within 0.02 m) and drops the same lines moved 3 cm along
+    their normals (every path then misfits by 6 cm), unless the misfit test is off."""
+    from dataclasses import replace
+
+    from sonard.config.model import SonardConfig
+    from sonard.sim.simulator import Simulator
+
+    cfg = SonardConfig()
+    sim = Simulator(cfg, "office", noise=True, seed=1, path="locations", cycles_per_location=1)
+    kept = moved_kept = total = 0
+    off = cfg.extraction.psc.model_copy(update={"max_residual_m": 0.0})
+    for loc in range(len(sim.scenario.locations)):
+        echoes = EchoSet.from_cycle(sim.cycle(loc).cycle, sim.ring)
+        lines = extract_psc(echoes, sim.ring, cfg.extraction.psc)
+        moved = [replace(ln, line=Line.normalized(ln.line.rho + 0.03, ln.line.theta))
+                 for ln in lines]
+        total += len(lines)
+        kept += len(tangent_to_members(lines, echoes, sim.ring, cfg.extraction.psc))
+        moved_kept += len(tangent_to_members(moved, echoes, sim.ring, cfg.extraction.psc))
+        assert tangent_to_members(moved, echoes, sim.ring, off) == moved
+    assert total > 30
+    assert kept == total
+    assert moved_kept == 0

@@ -73,3 +73,27 @@ def test_harsh_side_walls_need_the_lever_arm_misfit_tolerance() -> None:
     without = _side_walls_found(cfg, fixed, (1, 2))
     assert with_arm >= 56, with_arm  # of 68 (2 seeds × 17 locations × 2 walls)
     assert with_arm >= without + 5, (with_arm, without)
+
+
+def test_harsh_side_wall_lines_are_tangent_to_their_paths() -> None:
+    """A side wall heard by four paths with one cross echo 5 cm long (its specular echo lost,
+    a later return first) gives a cluster whose centre the refinement and the member fit do
+    not bring to the wall (5–6° off, corridor seeds 4 and 5): its paths misfit the final line
+    by 2–5 cm, beyond the line's tolerance, and ``tangent_to_members`` drops it. The side-wall
+    lines left are within 3° on seeds 4 and 5 (docs/extraction-psc.md item 16)."""
+    cfg = load_config(ROOT / "config" / "wheelchair.toml")
+    cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=HARSH)})
+    worst = 0.0
+    for seed in (4, 5):
+        sim = Simulator(cfg, "corridor", noise=True, seed=seed, path="locations",
+                        cycles_per_location=1)
+        for loc in range(len(sim.scenario.locations)):
+            sc = sim.cycle(loc)
+            for ln in extract_psc(echo_set(sc.cycle, sim.ring, cfg.extraction), sim.ring,
+                                  cfg.extraction.psc):
+                for side in (1.0, -1.0):
+                    off = abs(math.remainder(ln.line.theta - math.copysign(math.pi / 2, side),
+                                             2 * math.pi))
+                    if abs(ln.line.rho - 1.0) < 0.1 and off < math.radians(10.0):
+                        worst = max(worst, math.degrees(off))
+    assert 0.0 < worst < 3.0, worst
