@@ -1259,7 +1259,8 @@ static OutLine *lines_add(Lines *L, const int64_t *pairs, Py_ssize_t npairs) {
  *         positions, target, taps, ints, floats) -> list of
  *   (rho, theta, c00, c01, c10, c11, p1x, p1y, p2x, p2y, pairs)
  * extract_psc of one cycle: the arcs, votes, filter, labelling, clusters, refinement and split
- * rounds of _run (keep=False), the member fit (fit_lines) and the corner rules.
+ * rounds of _run (keep=False), the member fit (fit_lines), the corner rules and
+ * tangent_to_members.
  * ints: n_points, rows, cols, split_rounds, refine_rounds, min_paths, fit_rounds, occupancy,
  *   centre, cov_fit, corner_one_wall;
  * floats: rho_step, theta_step, threshold, split_factor, max_residual, tan_residual (tan of
@@ -1458,6 +1459,32 @@ static PyObject *py_extract(PyObject *self, PyObject *args) {
         if (corners_core(g, L.n, corner_radius, sin_corner, sin_off, one_wall, drop) < 0) {
             PyErr_NoMemory();
             goto done;
+        }
+    }
+    if (max_res > 0.0) {
+        /* tangent_to_members of psc.py: a line needs min_paths of its paths with an echo
+         * misfitting it by at most its tolerance max(max_res, segment length * tan_a) */
+        for (Py_ssize_t i = 0; i < L.n; i++) {
+            if (drop[i]) continue;
+            const OutLine *ln = L.v + i;
+            double c = cos(ln->theta), s = sin(ln->theta);
+            double tol = hypot(ln->p2x - ln->p1x, ln->p2y - ln->p1y) * tan_a;
+            if (!(tol > max_res)) tol = max_res;
+            const int64_t *pp = L.pairs + 2 * ln->poff;
+            Py_ssize_t fits = 0;
+            for (Py_ssize_t j = 0; j < ln->npairs; j++) {
+                double best = INFINITY;
+                for (Py_ssize_t e = 0; e < sc.ne; e++) {
+                    if (sc.tx[e] != pp[2 * j] || sc.rx[e] != pp[2 * j + 1]) continue;
+                    const double *f1 = sc.pos + 2 * sc.tx[e], *f2 = sc.pos + 2 * sc.rx[e];
+                    double d1 = 2.0 * ((f1[0] * c + f1[1] * s) - ln->rho);
+                    double r = fabs(hypot((f1[0] - d1 * c) - f2[0], (f1[1] - d1 * s) - f2[1]) -
+                                    sc.path_m[e]);
+                    if (r < best) best = r;
+                }
+                fits += best <= tol;
+            }
+            if (fits < fc.min_paths) drop[i] = 1;
         }
     }
     PyObject *out = PyList_New(0);

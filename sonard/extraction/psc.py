@@ -850,7 +850,7 @@ def extract_psc(echoes: EchoSet, ring: SensorRing, cfg: PSCConfig) -> list[Extra
     if echoes.count == 0:
         return []
     if _pscc is not None:
-        return tangent_to_members(_extract_kernel(echoes, ring, cfg), echoes, ring, cfg)
+        return _extract_kernel(echoes, ring, cfg)  # tangent_to_members included
     lines = _run(echoes, ring, cfg, keep=False)
     assert isinstance(lines, tuple)
     lines = fit_lines(lines, echoes, ring, cfg)
@@ -885,7 +885,8 @@ def tangent_to_members(
     first = np.cumsum(many) - many
     rows = order[np.repeat(lo, many) + np.arange(slot.shape[0]) - np.repeat(first, many)]
     par = np.array([(ln.line.rho, math.cos(ln.line.theta), math.sin(ln.line.theta),
-                     math.dist(ln.p1, ln.p2)) for ln in lines])
+                     ln.p2[0] - ln.p1[0], ln.p2[1] - ln.p1[1]) for ln in lines])
+    span = np.hypot(par[:, 3], par[:, 4])  # the segment's length, as the kernel's hypot
     pr, c, s = par[owner[slot], 0], par[owner[slot], 1], par[owner[slot], 2]
     pos = ring.positions
     f1, f2 = pos[echoes.tx[rows]], pos[echoes.rx[rows]]
@@ -894,7 +895,7 @@ def tangent_to_members(
                  - echoes.path_m[rows])
     best = np.full(pair.shape[0], np.inf)
     np.minimum.at(best, slot, res)  # the best echo of each (line, path)
-    fits = best <= misfit_tolerance(cfg, par[:, 3])[owner]
+    fits = best <= misfit_tolerance(cfg, span)[owner]
     count = np.bincount(owner, weights=fits, minlength=len(lines))
     return [ln for ln, k in zip(lines, count.tolist(), strict=True) if k >= cfg.min_paths]
 

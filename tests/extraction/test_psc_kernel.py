@@ -177,3 +177,32 @@ def test_member_fit_of_the_kernel_equals_fit_lines(
     monkeypatch.setattr(psc, "_pscc", None)
     for e, a, u in zip(sets, fast, unfitted, strict=True):
         _same(a, list(psc.fit_lines(u, e, ring, cfg)))
+
+
+def test_kernel_drops_the_lines_numpy_drops_as_not_tangent(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The wheelchair at the harsh level (corridor seeds 4 and 5), where tangent_to_members
+    drops lines and the lever-arm tolerance exceeds 0.02 m: kernel and numpy lines equal."""
+    from pathlib import Path
+
+    from sonard.sim.noise import HARSH
+
+    root = Path(__file__).resolve().parents[2]
+    cfg = load_config(root / "config" / "wheelchair.toml")
+    cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=HARSH)})
+    sets: list[EchoSet] = []
+    ring = None
+    for seed in (4, 5):
+        sim = Simulator(cfg, "corridor", noise=True, seed=seed, path="locations",
+                        cycles_per_location=1)
+        ring = sim.ring
+        sets += [echo_set(sim.cycle(k).cycle, sim.ring, cfg.extraction) for k in range(17)]
+    assert ring is not None
+    pc = cfg.extraction.psc
+    fast = [psc.extract_psc(e, ring, pc) for e in sets]
+    monkeypatch.setattr(psc, "_pscc", None)
+    for e, a in zip(sets, fast, strict=True):
+        _same(a, psc.extract_psc(e, ring, pc))
+    monkeypatch.setattr(psc, "tangent_to_members", lambda lines, *_: lines)
+    assert sum(len(psc.extract_psc(e, ring, pc)) for e in sets) > sum(len(a) for a in fast)
