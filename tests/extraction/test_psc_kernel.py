@@ -80,6 +80,8 @@ CONFIGS = [
     {"fit_rounds": 4, "covariance": "fit"},  # the member fit: kernel and fit_lines
     {"fit_prior_deg": 2.0, "fit_sigma_rel": 0.004, "fit_keep_k": 0.0},
     {"fit_rounds": 0},  # the text's centres
+    {"max_residual_deg": 0.0},  # the fixed misfit tolerance
+    {"max_residual_deg": 20.0},  # the lever-arm tolerance decides on the ring too
 ]
 
 
@@ -150,6 +152,11 @@ def test_the_comparison_reaches_the_fit_and_the_refinement(
     no_fit = cfg.model_copy(update={"fit_rounds": 0})
     moved = [_moved(a, psc.extract_psc(e, ring, no_fit)) for e, a in zip(sets, base, strict=True)]
     assert sum(moved) >= 10
+    # the lever-arm tolerance (item 15): at 20° it exceeds 0.02 m for ring clusters
+    wide = cfg.model_copy(update={"max_residual_deg": 20.0})
+    assert any([(x.line, x.paths) for x in a] !=
+               [(x.line, x.paths) for x in psc.extract_psc(e, ring, wide)]
+               for e, a in zip(sets, base, strict=True))
     no_refine = cfg.model_copy(update={"refine_rounds": 0})
     assert any([(x.line, x.paths) for x in a] !=
                [(x.line, x.paths) for x in psc.extract_psc(e, ring, no_refine)]
@@ -170,3 +177,32 @@ def test_member_fit_of_the_kernel_equals_fit_lines(
     monkeypatch.setattr(psc, "_pscc", None)
     for e, a, u in zip(sets, fast, unfitted, strict=True):
         _same(a, list(psc.fit_lines(u, e, ring, cfg)))
+
+
+def test_kernel_drops_the_lines_numpy_drops_as_not_tangent(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The wheelchair at the harsh level (corridor seeds 4 and 5), where tangent_to_members
+    drops lines and the lever-arm tolerance exceeds 0.02 m: kernel and numpy lines equal."""
+    from pathlib import Path
+
+    from sonard.sim.noise import HARSH
+
+    root = Path(__file__).resolve().parents[2]
+    cfg = load_config(root / "config" / "wheelchair.toml")
+    cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=HARSH)})
+    sets: list[EchoSet] = []
+    ring = None
+    for seed in (4, 5):
+        sim = Simulator(cfg, "corridor", noise=True, seed=seed, path="locations",
+                        cycles_per_location=1)
+        ring = sim.ring
+        sets += [echo_set(sim.cycle(k).cycle, sim.ring, cfg.extraction) for k in range(17)]
+    assert ring is not None
+    pc = cfg.extraction.psc
+    fast = [psc.extract_psc(e, ring, pc) for e in sets]
+    monkeypatch.setattr(psc, "_pscc", None)
+    for e, a in zip(sets, fast, strict=True):
+        _same(a, psc.extract_psc(e, ring, pc))
+    monkeypatch.setattr(psc, "tangent_to_members", lambda lines, *_: lines)
+    assert sum(len(psc.extract_psc(e, ring, pc)) for e in sets) > sum(len(a) for a in fast)
