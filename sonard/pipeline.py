@@ -111,6 +111,9 @@ class CycleProcessor:
         self.pose_methods = tuple(m for m in POSE_METHODS if m in self.methods)[:1]
         self._pose_set = False
         self.assessor = FaultAssessor(cfg, prior_map)
+        # SLAM targets first mapped in a cycle without odometry (docs/faults.md): no fault model
+        self._known_ids: set[int] = set()
+        self._blind_ids: set[int] = set()
         self.stage = ""  # the stage running now (read by the daemon's stuck-pipeline watch)
 
     @property
@@ -123,6 +126,26 @@ class CycleProcessor:
         if self.coupled is not None:
             return self.coupled.targets()
         return self.global_map.targets() if self.global_map is not None else []
+
+    def _model_targets(self, odometry: bool) -> list[MapTarget] | None:
+        """The map being built as the perceptual assessment's model: only in a cycle with
+        odometry, and without the targets first mapped in a cycle without it — there the pose
+        is a random walk from the last one, a wrong pose makes wrong targets, and their echoes
+        are "missed" by sensors facing open space (docs/faults.md)."""
+        if self._prior_targets is not None or not self.cfg.faults.enabled:
+            return None
+        targets = self.targets()
+        ids = {t.id for t in targets}
+        new = ids - self._known_ids
+        if new:
+            self._known_ids |= new
+            if not odometry:
+                self._blind_ids |= new
+        if not odometry:
+            return None
+        if not self._blind_ids:
+            return targets
+        return [t for t in targets if t.id not in self._blind_ids]
 
     def set_excluded(self, sensors: Sequence[int]) -> None:
         """Sensors declared faulty: their echo paths are left out from the next cycle on."""
@@ -196,15 +219,7 @@ class CycleProcessor:
         confidence, events = self.assessor.assess(
             cycle, link_events, pose_lost=lost, now=now,
             pose=None if estimate is None or estimate.lost else estimate.pose,
-            # the map being built is the model only for the perceptual assessment, and only
-            # in a cycle with odometry: without it the pose is a random walk from the last
-            # one, and a wrong pose makes the model's echoes wrong (docs/faults.md)
-            targets=(
-                self.targets()
-                if self._prior_targets is None and self.cfg.faults.enabled
-                and (odom is not None or cycle.odom is not None)
-                else None
-            ),
+            targets=self._model_targets(odom is not None or cycle.odom is not None),
             lines=lines,
         )
         self.set_excluded(self.assessor.declared)
