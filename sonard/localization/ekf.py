@@ -7,12 +7,13 @@ covariance symmetric positive definite.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 from sonard.geometry.lines import wrap_angle
 
@@ -20,24 +21,45 @@ FloatArray = NDArray[np.float64]
 Residual = Callable[[FloatArray, FloatArray], FloatArray]
 
 
-def make_spd(p: FloatArray, floor: float = 1e-12) -> FloatArray:
-    """``p`` symmetrised with its eigenvalues clipped to at least ``floor``."""
+# LAPACK's Cholesky factorisation and solve, called directly: the routines scipy's
+# cho_factor / cho_solve call, without their per-call checks (a few µs each on 2 × 2 … 6 × 6)
+_potrf = lapack.dpotrf
+_potrs = lapack.dpotrs
+
+
+def _spd_factor(p: FloatArray, floor: float) -> tuple[FloatArray, FloatArray | None]:
+    """:func:`make_spd` of ``p`` and, when it is ``p`` symmetrised and positive definite, its
+    lower Cholesky factor (LAPACK potrf, lower triangle; the upper one is not cleared)."""
     a = np.asarray(p, dtype=np.float64)
     a = 0.5 * (a + a.T)
-    if not np.all(np.isfinite(a)):
+    # a finite sum means finite entries (an inf or nan would carry into it)
+    if not math.isfinite(float(a.sum())) and not np.all(np.isfinite(a)):
         raise ValueError("covariance has non-finite entries")
-    try:  # the common case, cheaply: already positive definite
-        c = np.linalg.cholesky(a)
-        if float(np.min(np.diag(c))) ** 2 >= floor:
-            return a
-    except np.linalg.LinAlgError:
-        pass
+    if a.size == 0:
+        return a, a
+    # the common case, cheaply: already positive definite
+    c, info = _potrf(a, lower=1, clean=0)
+    if info == 0 and min(c.diagonal().tolist()) ** 2 >= floor:
+        return a, c
     w, v = np.linalg.eigh(a)
     if w[0] >= floor:
-        return a
+        return a, None
     w = np.maximum(w, floor)
     out: FloatArray = (v * w) @ v.T
-    return 0.5 * (out + out.T)
+    return 0.5 * (out + out.T), None
+
+
+def make_spd(p: FloatArray, floor: float = 1e-12) -> FloatArray:
+    """``p`` symmetrised with its eigenvalues clipped to at least ``floor``."""
+    return _spd_factor(p, floor)[0]
+
+
+def _solve(c: FloatArray, b: FloatArray) -> FloatArray:
+    """S⁻¹ b from the lower Cholesky factor ``c`` of S (LAPACK potrs)."""
+    x, info = _potrs(c, b, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"potrs: illegal argument {-info}")
+    return np.asarray(x, dtype=np.float64)
 
 
 def plain_residual(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -103,10 +125,13 @@ class PoseEKF:
         nu = residual(z, z_pred)  # (5.14), angles wrapped by the residual
         r = make_spd(r, self.eig_floor)
         hp = h_x @ self.p
-        s = make_spd(hp @ h_x.T + r, self.eig_floor)  # (5.15)
-        cho = scipy.linalg.cho_factor(s, lower=True, check_finite=False)
-        gain = scipy.linalg.cho_solve(cho, hp, check_finite=False).T  # P Hᵀ S⁻¹ (5.17)
-        nis = float(nu @ scipy.linalg.cho_solve(cho, nu, check_finite=False))
+        s, cho = _spd_factor(hp @ h_x.T + r, self.eig_floor)  # (5.15)
+        if cho is None:  # S was clipped: factor the clipped one
+            cho, info = _potrf(s, lower=1, clean=0)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"{info}-th leading minor not positive definite")
+        gain = _solve(cho, hp).T  # P Hᵀ S⁻¹ (5.17)
+        nis = float(nu @ _solve(cho, nu))
         x = self.x + gain @ nu  # (5.18)
         x[2] = wrap_angle(float(x[2]))
         whp = gain @ hp
