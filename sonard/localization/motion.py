@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.extraction.types import ExtractedLine
-from sonard.geometry.lines import Line, Segment
+from sonard.geometry.lines import Line
 
 FloatArray = NDArray[np.float64]
 
@@ -45,7 +45,11 @@ def deskew(
     c, s = math.cos(th), math.sin(th)
     ranges = rho - origins @ np.array([c, s])  # of the paths on the measured line
     k = origins.shape[0]
-    spread = float(np.ptp(origins @ np.array([-s, c]))) if k >= 2 else 0.0
+    if k >= 2:
+        along = origins @ np.array([-s, c])
+        spread = float(along.max() - along.min())
+    else:
+        spread = 0.0
     if spread < MIN_SPREAD_M:
         new = Line.normalized(rho + (c * vx + s * vy) * float(np.mean(taus)), th)
     else:
@@ -55,14 +59,16 @@ def deskew(
         # same for ranges and τ: a_k = A + a′_k, r_k = R + e_k (Σa′ = Σe = 0), so the normal
         # equations [[K, −KA], [−KA, KA² + Q]] δ = −[KR, −(KAR + P)], Q = Σa′², P = Σa′e,
         # give δθ = P / Q, δρ = Aδθ − R (Q = K var(a) > 0: the spread).
-        data = np.column_stack((origins, ranges, taus))
-        mean = data.mean(axis=0)
+        data = np.empty((k, 4))
+        data[:, :2] = origins
+        data[:, 2] = ranges
+        data[:, 3] = taus
+        mean = np.add.reduce(data, axis=0) / k  # what ndarray.mean computes
         cen = data - mean
-        g = cen.T @ cen  # centred second moments of (x, y, range, τ)
-        mx, my, mr, mt = (float(v) for v in mean)
+        g = (cen.T @ cen).tolist()  # centred second moments of (x, y, range, τ)
+        mx, my, mr, mt = mean.tolist()
         sxx, sxy, syy, sxr, syr, sxt, syt = (
-            float(g[0, 0]), float(g[0, 1]), float(g[1, 1]), float(g[0, 2]), float(g[1, 2]),
-            float(g[0, 3]), float(g[1, 3]))
+            g[0][0], g[0][1], g[1][1], g[0][2], g[1][2], g[0][3], g[1][3])
         for _ in range(GAUSS_NEWTON_STEPS):  # the tangent condition is non-linear in θ
             c, s = math.cos(th), math.sin(th)
             w = c * vx + s * vy  # n·v
@@ -78,8 +84,15 @@ def deskew(
             rho += big_a * d_th - big_r
             th += d_th
         new = Line.normalized(rho, th)
-    seg = Segment.on_line(new, line.p1, line.p2)
-    return replace(line, line=new, p1=seg.p1, p2=seg.p2)
+    return replace(line, line=new, p1=_foot(new, line.p1), p2=_foot(new, line.p2))
+
+
+def _foot(line: Line, p: tuple[float, float]) -> tuple[float, float]:
+    """The foot of ``p`` on ``line``: :meth:`Segment.on_line`'s projection of one end point
+    (:meth:`Line.project`), in the same operations on floats."""
+    c, s = math.cos(line.theta), math.sin(line.theta)
+    d = p[0] * c + p[1] * s - line.rho
+    return (p[0] - d * c, p[1] - d * s)
 
 
 def rotated(line: ExtractedLine, angle: float) -> ExtractedLine:
