@@ -53,12 +53,21 @@ class Match:
     d2: float
 
 
-def segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
-    """Distance of the point ``p`` (2,) to the segments a–b (M, 2)."""
-    ab = b - a
-    ll = np.einsum("ij,ij->i", ab, ab)
+def segment_distance(
+    p: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+    ab: FloatArray | None = None,
+    ll: FloatArray | None = None,
+) -> FloatArray:
+    """Distance of the point ``p`` (2,) to the segments a–b (M, 2); ``ab`` (b − a) and
+    ``ll`` (|b − a|²) when known already."""
+    if ab is None:
+        ab = b - a
+    if ll is None:
+        ll = np.einsum("ij,ij->i", ab, ab)
     t = np.where(ll > 0.0, np.einsum("ij,ij->i", p - a, ab) / np.where(ll > 0.0, ll, 1.0), 0.0)
-    t = np.clip(t, 0.0, 1.0)
+    t = np.minimum(np.maximum(t, 0.0), 1.0)  # np.clip without its wrapper
     foot = a + t[:, None] * ab
     return np.asarray(np.hypot(foot[:, 0] - p[0], foot[:, 1] - p[1]), dtype=np.float64)
 
@@ -91,6 +100,7 @@ def match_lines(
     z_p = np.empty((n, m, 2))
     h_p = np.empty((n, m, 2, 3))
     r_t = np.empty((n, m, 2, 2))
+    hph = np.empty((n, m, 2, 2))  # H P Hᵀ, the same for the lines of one measurement pose
     ends_w = np.empty((n, 2, 2))
     ok_t = np.empty((n, m), dtype=np.bool_)
     # the lines measured from the same pose (all of them when the ring deskews: no shift)
@@ -103,10 +113,12 @@ def match_lines(
         pred = predict_targets(ta, at)
         f = holonomic_jacobian(x, shift.as_array())
         pos = np.array([at.x, at.y])
-        dist = segment_distance(pos, ta.p1, ta.p2)
+        dist = segment_distance(pos, ta.p1, ta.p2, ta.ab, ta.ab2)
         seen = (dist <= cfg.max_range_m) & (pred.z[:, 0] >= cfg.min_range_m)
         sel = slice(None) if len(rows_k) == n else rows_k
-        z_p[sel], h_p[sel], r_t[sel], ok_t[sel] = pred.z, pred.h @ f, pred.r, seen
+        h_k = pred.h @ f
+        z_p[sel], h_p[sel], r_t[sel], ok_t[sel] = pred.z, h_k, pred.r, seen
+        hph[sel] = h_k @ p @ h_k.transpose(0, 2, 1)
         ends_w[sel] = at.to_world(ends_r[sel])
 
     # facing side: normals agree (N, M)
@@ -118,7 +130,7 @@ def match_lines(
     # overlap along the target direction
     sin_t = np.sin(ta.theta) if ta.sin is None else ta.sin
     cos_t = np.cos(ta.theta) if ta.cos is None else ta.cos
-    d = np.stack([-sin_t, cos_t], axis=1)  # (M, 2)
+    d = np.stack([-sin_t, cos_t], axis=1) if ta.direction is None else ta.direction  # (M, 2)
     te = np.einsum("nkc,mc->nkm", ends_w, d)  # (N, 2, M)
     t1 = np.einsum("mc,mc->m", ta.p1, d) if ta.t1 is None else ta.t1
     t2 = np.einsum("mc,mc->m", ta.p2, d) if ta.t2 is None else ta.t2
@@ -134,8 +146,7 @@ def match_lines(
         return []
 
     # Mahalanobis gate, S = H P Hᵀ + R (5.46)
-    hph = h_p @ p @ h_p.transpose(0, 1, 3, 2)  # (N, M, 2, 2)
-    s = hph + r_t + r_e[:, None, :, :]
+    s = hph + r_t + r_e[:, None, :, :]  # (N, M, 2, 2)
     det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
     det = np.where(det > 0.0, det, np.inf)
     d2 = (

@@ -34,9 +34,11 @@ FloatArray = NDArray[np.float64]
 class TargetArrays:
     """Map targets as arrays: (M,) ρ, θ; (M, 2) end points; (M, 2, 2) covariance (0 if None).
 
-    ``cos``/``sin`` (cos θ, sin θ) and ``t1``/``t2`` (the end points along the direction
-    (−sin θ, cos θ)) depend only on the targets: :meth:`from_targets` computes them once per
-    target set (None: computed where needed).
+    ``cos``/``sin`` (cos θ, sin θ), ``t1``/``t2`` (the end points along the direction
+    (−sin θ, cos θ)), ``direction`` (that direction, (M, 2)), ``ab`` (p2 − p1) and ``ab2``
+    (|p2 − p1|²) depend only on the targets: :meth:`from_targets` computes them once per
+    target set (None: computed where needed). ``stationary``: every ``cov`` is zero (a prior
+    map), so the targets add nothing to R.
     """
 
     rho: FloatArray
@@ -48,6 +50,10 @@ class TargetArrays:
     sin: FloatArray | None = None
     t1: FloatArray | None = None
     t2: FloatArray | None = None
+    direction: FloatArray | None = None
+    ab: FloatArray | None = None
+    ab2: FloatArray | None = None
+    stationary: bool = False
 
     @property
     def size(self) -> int:
@@ -65,14 +71,17 @@ class TargetArrays:
             return last_out
         m = len(targets)
         cov = np.zeros((m, 2, 2))
+        stationary = True
         for i, t in enumerate(targets):
             if t.cov is not None:
                 cov[i] = t.cov
+                stationary = False
         theta = np.array([t.line.theta for t in targets], dtype=np.float64)
         p1 = np.array([t.p1 for t in targets], dtype=np.float64).reshape(m, 2)
         p2 = np.array([t.p2 for t in targets], dtype=np.float64).reshape(m, 2)
         c, s = np.cos(theta), np.sin(theta)
         d = np.stack([-s, c], axis=1)  # the targets' directions (M, 2)
+        ab = p2 - p1
         out = TargetArrays(
             rho=np.array([t.line.rho for t in targets], dtype=np.float64),
             theta=theta,
@@ -83,6 +92,10 @@ class TargetArrays:
             sin=s,
             t1=np.einsum("mc,mc->m", p1, d),
             t2=np.einsum("mc,mc->m", p2, d),
+            direction=d,
+            ab=ab,
+            ab2=np.einsum("ij,ij->i", ab, ab),
+            stationary=stationary,
         )
         _last_targets = (tuple(targets), out)
         return out
@@ -115,6 +128,8 @@ def predict_targets(ta: TargetArrays, pose: Pose2) -> Predicted:
     h[:, 0, 0] = -sign * c
     h[:, 0, 1] = -sign * s
     h[:, 1, 2] = -1.0
+    if ta.stationary:  # J_t 0 J_tᵀ
+        return Predicted(z, h, np.zeros((ta.size, 2, 2)), sign)
     jt = np.zeros((ta.size, 2, 2))
     jt[:, 0, 0] = sign
     jt[:, 0, 1] = sign * (pose.x * s - pose.y * c)
