@@ -11,8 +11,6 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, QhullError
 
 from sonard.geometry.lines import Line, wrap_angle
@@ -60,9 +58,31 @@ def regions(ends: FloatArray, link_m: float) -> NDArray[np.intp]:
     b = np.concatenate([s[:, 1], s[:, 2], s[:, 0]])
     keep = np.hypot(*(nodes[a] - nodes[b]).T) <= link_m
     oa, ob = owner[a[keep]], owner[b[keep]]
-    g = coo_matrix((np.ones(oa.size), (oa, ob)), shape=(n, n))
-    _, labels = connected_components(g, directed=False)
-    return np.asarray(labels, dtype=np.intp)
+    return components(n, oa, ob)
+
+
+def components(n: int, a: NDArray[np.intp], b: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Connected components of the undirected graph on ``n`` nodes with edges a[k]–b[k]:
+    labels 0, 1, … in the order of each component's smallest node (what scipy's
+    ``connected_components`` numbers them by, without building a sparse matrix).
+
+    Every node takes the smallest label among its neighbours' and its label's label (min-label
+    propagation with pointer jumping) until the labels stop changing; each node is then
+    labelled with its component's smallest node.
+    """
+    lab = np.arange(n, dtype=np.intp)
+    if a.size:
+        while True:
+            low = np.minimum(lab[a], lab[b])
+            new = lab.copy()
+            np.minimum.at(new, a, low)
+            np.minimum.at(new, b, low)
+            new = new[new]
+            if np.array_equal(new, lab):
+                break
+            lab = new
+    _, labels = np.unique(lab, return_inverse=True)
+    return np.asarray(labels, dtype=np.intp).reshape(n)
 
 
 # ----------------------------------------------------------------------------- fusion (6.4)

@@ -255,9 +255,15 @@ class GlobalMap:
         if margin is None:
             margin = self.cfg.max_gap_m + self.cfg.rho_step_m
         c = self.cfg.hash_cell_m
-        lo = np.floor((pts.min(axis=0) - margin) / c).astype(int)
-        hi = np.floor((pts.max(axis=0) + margin) / c).astype(int)
-        return [(i, j) for i in range(lo[0], hi[0] + 1) for j in range(lo[1], hi[1] + 1)]
+        rows = pts.tolist()  # a few end points: the bounds in floats, as numpy would
+        xs, ys = [r[0] for r in rows], [r[1] for r in rows]
+        if not all(map(math.isfinite, xs + ys)):  # (not reached: what numpy made of it)
+            lo = np.floor((pts.min(axis=0) - margin) / c).astype(int)
+            hi = np.floor((pts.max(axis=0) + margin) / c).astype(int)
+            return [(i, j) for i in range(lo[0], hi[0] + 1) for j in range(lo[1], hi[1] + 1)]
+        i0, i1 = math.floor((min(xs) - margin) / c), math.floor((max(xs) + margin) / c)
+        j0, j1 = math.floor((min(ys) - margin) / c), math.floor((max(ys) + margin) / c)
+        return [(i, j) for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]
 
     def _near(self, ends: FloatArray, margin: float | None = None) -> set[int]:
         out: set[int] = set()
