@@ -66,6 +66,10 @@ class CycleResult:
     confidence: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
     events: list[FaultEvent] = field(default_factory=list)  # for the fault protocol
+    # the stages of timing_ms (extract, ekf, map, faults, total) in CPU time of this process
+    # (time.process_time): what the stage cost, without the time slices other processes took
+    # on a shared machine; not part of the result record
+    cpu_ms: dict[str, float] = field(default_factory=dict)
 
     def record(self) -> dict[str, Any]:
         return {
@@ -153,14 +157,14 @@ class CycleProcessor:
     ) -> CycleResult:
         """One cycle; ``link_events``: the link monitor's events since the last cycle (for the
         assessment), ``now``: the clock of the fault events (default: wall clock)."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         steps: dict[str, float] = {}  # extract_echoes, extract_<method>
         self.stage = "extract"
         # sensors the board reports not ok are left out by the extraction itself
         lines = extract(
             cycle, self.ring, self.cfg.extraction, self.methods, self.excluded, timing=steps
         )
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         self.stage = "ekf"
         estimate = None
         if self.localizer is not None:
@@ -183,14 +187,14 @@ class CycleProcessor:
                 used,
                 None if self.coupled is not None else self.targets(),
             )
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         self.stage = "map"
         if self.global_map is not None and estimate is not None and not estimate.lost:
             mapped = [ln for ln in lines if ln.method in self.pose_methods]
             if self.localizer is not None:
                 mapped = self.localizer.deskewed(mapped)
             self.global_map.integrate(estimate, mapped, cycle.t)
-        t3 = time.perf_counter()
+        t3, c3 = time.perf_counter(), time.process_time()
         self.stage = "faults"
         lost = None if estimate is None else bool(estimate.lost)
         confidence, events = self.assessor.assess(
@@ -205,7 +209,7 @@ class CycleProcessor:
             lines=lines,
         )
         self.set_excluded(self.assessor.declared)
-        t4 = time.perf_counter()
+        t4, c4 = time.perf_counter(), time.process_time()
         self.stage = ""
         timing = {
             "extract": 1e3 * (t1 - t0),
@@ -215,7 +219,15 @@ class CycleProcessor:
             "total": 1e3 * (t4 - t0),
             **steps,
         }
-        return CycleResult(cycle.seq, cycle.t, lines, estimate, timing, confidence, events=events)
+        cpu = {
+            "extract": 1e3 * (c1 - c0),
+            "ekf": 1e3 * (c2 - c1),
+            "map": 1e3 * (c3 - c2),
+            "faults": 1e3 * (c4 - c3),
+            "total": 1e3 * (c4 - c0),
+        }
+        return CycleResult(cycle.seq, cycle.t, lines, estimate, timing, confidence, events=events,
+                           cpu_ms=cpu)
 
     def line_map(self) -> LineMap | None:
         """The map built so far (consolidated), or ``None`` when not building one."""

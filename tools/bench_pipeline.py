@@ -27,6 +27,8 @@ load from other processes; ``chain_cpu`` is the same chain in CPU time of this p
 ``process`` and the bench's own assessment when it does not), which time slicing does not
 inflate. (Until 2026-12-21 the fault assessment's wall ms was added to a ``process`` that
 already held it: the double-counted faults stage made ``chain_cpu`` exceed ``chain``.)
+``extract_cpu``, ``ekf_cpu``, ``map_cpu`` and ``faults_cpu`` are the pipeline's stages in CPU
+time (``CycleResult.cpu_ms``): the per-stage figures to compare across runs on a loaded machine.
 ``psc_ms_p50`` is compared with issue 13's measurement of the PSC before its speed-up
 (1.29 ms per cycle, office): ``psc_speedup_vs_issue``.
 
@@ -72,7 +74,9 @@ GOAL_CHAIN_P99_MS = 6.0
 GOAL_SLAM_P99_MS = 10.0
 GOAL_PSC_MS = ISSUE_PSC_MS / 3.0
 STAGES = ("extract_echoes", "extract_psc", "extract_tr", "extract_laser", "extract", "ekf",
-          "map", "faults", "chain", "chain_cpu")
+          "map", "faults", "extract_cpu", "ekf_cpu", "map_cpu", "faults_cpu", "chain",
+          "chain_cpu")
+CPU_STAGES = ("extract", "ekf", "map", "faults")  # CycleResult.cpu_ms → <stage>_cpu
 BLOCK = 25  # scans per block of a real log
 CARMEN_LOGS = ("aces-corrected.log.gz", "intel-corrected.log.gz")
 
@@ -112,6 +116,9 @@ def run(
         result = proc.process(cyc)
         cpu = 1e3 * (time.process_time() - c0)
         timing = dict(result.timing_ms)
+        for k in CPU_STAGES:
+            if k in result.cpu_ms:
+                timing[f"{k}_cpu"] = result.cpu_ms[k]
         if "faults" not in timing:  # as the daemon's processing task (sonard.daemon.processing)
             t0, c0 = time.perf_counter(), time.process_time()
             lost = None if result.estimate is None else bool(result.estimate.lost)
@@ -183,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.slam_laps > 0:
         cycles, per_lap = sim_cycles(cfg, "tour", args.slam_laps, args.seed)
         timings, sizes = run(cfg, cycles, None)
-        laps = []
+        laps: list[dict[str, float | None]] = []
         say(f"\noffice tour, SLAM ({cfg.localization.slam}): {len(cycles)} cycles, "
             f"{per_lap} per lap; chain ms per lap")
         say(f"{'lap':>4} {'p50':>8} {'p99':>8} {'max':>8} {'targets':>8} {'ekf p99':>8}")
