@@ -134,14 +134,15 @@ def match_lines(
     te = np.einsum("nkc,mc->nkm", ends_w, d)  # (N, 2, M)
     t1 = np.einsum("mc,mc->m", ta.p1, d) if ta.t1 is None else ta.t1
     t2 = np.einsum("mc,mc->m", ta.p2, d) if ta.t2 is None else ta.t2
-    reach = np.max(np.hypot(ends_r[..., 0], ends_r[..., 1]), axis=1)  # (N,)
+    norm = np.hypot(ends_r[..., 0], ends_r[..., 1])  # (N, 2)
+    reach = np.maximum(norm[:, 0], norm[:, 1])  # (N,): the max over the two end points
     margin = (
         cfg.overlap_margin_m
         + 3.0 * math.sqrt(max(p[0, 0] + p[1, 1], 0.0))
         + 3.0 * math.sqrt(max(p[2, 2], 0.0)) * reach
     )
-    ok &= te.max(axis=1) >= np.minimum(t1, t2)[None, :] - margin[:, None]
-    ok &= te.min(axis=1) <= np.maximum(t1, t2)[None, :] + margin[:, None]
+    ok &= np.maximum(te[:, 0], te[:, 1]) >= np.minimum(t1, t2)[None, :] - margin[:, None]
+    ok &= np.minimum(te[:, 0], te[:, 1]) <= np.maximum(t1, t2)[None, :] + margin[:, None]
     if not ok.any():
         return []
 
