@@ -20,7 +20,18 @@ latency in cycles after the onset (declared at cycle k → k − onset + 1), the
 fault changed what the sensor's paths measure within the goal window (a dead, miscalibrated
 or intermittent sensor had an echo to lose or scale; a squinting one reads a first echo
 that differs by more than 2·agree_m, or hears where it would not, or not where it would;
-covered and hallucinating sensors always are). A dead sensor with nothing within range
+covered and hallucinating sensors always are). A miscalibrated sensor whose scaled echoes
+all fall past the 12 ms measuring window has nothing scaled to measure (its received
+directions are silent): not assessable as miscalibrated. For the kinds that lose or scale
+echoes (dead, intermittent, miscalibrated) the bench also notes whether an echo survives the
+tolerance of the cone — is there with every cone narrowed by 2·``faults.sure_margin_deg`` (the
+noise-free truth of the true ring and world). Runs whose echoes are only at a cone's edge
+stay assessable (that margin is the assessor's own parameter, so it must not define the
+denominator); they are marked "cone edge only" among the misses and the figures without them
+are printed as well (``…_robust``). A run that is not assessable is still scored: the faulty
+sensor must never be reported healthy (neither ``faulty`` nor ``unassessed``) after the onset
+on no evidence (``reported_healthy_runs``, over the not assessable runs of dead, covered and
+intermittent sensors). A dead sensor with nothing within range
 cannot be found by any method: such runs are counted and reported, not hidden; the
 assessor's own count (``assessed``: not ``unassessed`` in at least one cycle) is printed
 too. Diagnosis accuracy
@@ -40,10 +51,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import multiprocessing
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -51,6 +63,7 @@ import numpy as np
 from sonard.config.model import SonardConfig
 from sonard.geometry.ring import SensorRing
 from sonard.pipeline import CycleProcessor
+from sonard.sim.acoustics import simulate_echoes
 from sonard.sim.faults import FaultSet
 from sonard.sim.scenarios import load_scenario
 from sonard.sim.simulator import SimCycle, Simulator
@@ -65,6 +78,7 @@ FAULTS: list[tuple[str, float, int, float | None]] = [
     ("intermittent", 0.3, 24, None),
 ]
 AGREE_M = SonardConfig().faults.agree_m
+WINDOW_M = 12000.0e-6 * SonardConfig().sensors.ring().speed_of_sound  # 12 ms window (3.2)
 SCENES = {
     "standing": ("office", "static", True),
     "driving": ("office", "drive", True),
@@ -91,6 +105,8 @@ class Run:
     truth_paths: int = 0  # noise-free: the sensor's paths with an echo in the goal window (max)
     truth_near_m: float = float("inf")  # … nearest first echo (half the acoustic length)
     first_assessed: int | None = None  # cycle after the onset with a verdict (1-based)
+    edge_only: bool = False  # assessable, but its echoes only at the edge of its cone
+    healthy_cycles: int = 0  # cycles after the onset reported healthy before it was declared
 
 
 def reason(r: Run, goal: int, onset: int) -> str | None:
@@ -104,7 +120,8 @@ def reason(r: Run, goal: int, onset: int) -> str | None:
         return None
     if not r.assessable:
         return "not assessable"
-    return "never" if r.assessed else "unassessed"
+    why = "never" if r.assessed else "unassessed"
+    return f"{why} (cone edge only)" if r.edge_only else why
 
 
 def config(noise: float) -> SonardConfig:
@@ -126,8 +143,24 @@ def _first(echoes_m: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(v), v, np.inf)
 
 
+def robust_first(sim: Simulator, k: int, sensor: int) -> np.ndarray:
+    """Noise-free first echo lengths of ``sensor``'s paths in cycle ``k`` with every cone
+    narrowed by 2·``faults.sure_margin_deg`` (inf: none): the echoes that survive the
+    mounting and pose tolerance (an echo only at the edge of a cone is not one a healthy
+    sensor can be relied on to hear)."""
+    ring = sim.ring
+    margin = 2.0 * math.radians(SonardConfig().faults.sure_margin_deg)
+    narrow = replace(sim.true_ring, cone=ring.cone - margin)
+    geo = simulate_echoes(
+        narrow, sim.scenario.environment, sim.sensor_poses(k * sim.period),
+        radiation=sim.radiation,
+    )
+    paths = narrow.paths
+    return _first(geo.length_m, (paths.tx == sensor) | (paths.rx == sensor))
+
+
 def changed(kind: str, sensor: int, a: SimCycle, b: SimCycle, ring: SensorRing,
-            true_ring: SensorRing) -> bool:
+            true_ring: SensorRing, scale: float | None = None) -> bool:
     """Whether the fault physically changes what ``sensor``'s paths measure this cycle
     (noise-free truth of both twins): a dead sensor in front of nothing within range, or a
     squinting one whose turned cone sees the same wall at the same distance, cannot be found
@@ -139,6 +172,10 @@ def changed(kind: str, sensor: int, a: SimCycle, b: SimCycle, ring: SensorRing,
     if kind == "miscalibrated":
         mine = paths.rx == sensor
     h = _first(a.echoes.length_m, mine)
+    if kind == "miscalibrated" and scale is not None:
+        # a scaled echo past the measuring window is lost, not scaled: nothing to measure
+        # the time base with (that path just looks silent one way)
+        h = np.where(h * scale <= WINDOW_M, h, np.inf)
     if kind != "squinting":
         return bool(np.isfinite(h).any())
     ids = true_ring.paths.lookup(paths.tx, paths.rx)
@@ -189,6 +226,8 @@ def run_case(
     assessed = False
     assessable = False
     first_assessed: int | None = None
+    robust_echo = False  # an echo in the goal window that survives the cone tolerance
+    healthy_cycles = 0
     truth_paths = 0
     truth_near = float("inf")
     kind = spec.split(":")[1] if spec else "none"
@@ -213,12 +252,21 @@ def run_case(
                 elif s != sensor:
                     fa_sensors.add(s)
         faulty_now = set(res.confidence["faulty"]) if res.confidence else set()
+        if (spec and k >= onset and declared_at is None and res.confidence
+                and sensor not in res.confidence["unassessed"] and sensor not in faulty_now):
+            healthy_cycles += 1
         if spec and k >= onset and res.confidence and sensor not in res.confidence["unassessed"]:
             if not assessed:
                 first_assessed = k - onset + 1
             assessed = True
         if spec and onset <= k < onset + goal:
-            assessable = assessable or changed(kind, sensor, a, b, proc.ring, true_ring)
+            if kind in ("dead", "intermittent", "miscalibrated") and not robust_echo:
+                robust_echo = bool(np.isfinite(robust_first(healthy, k, sensor)).any())
+            if not assessable:
+                assessable = changed(
+                    kind, sensor, a, b, proc.ring, true_ring,
+                    float(spec.split(":")[2]) if kind == "miscalibrated" else None,
+                )
             paths = proc.ring.paths
             h = _first(a.echoes.length_m, (paths.tx == sensor) | (paths.rx == sensor))
             fin = h[np.isfinite(h)]
@@ -236,6 +284,8 @@ def run_case(
     run = Run(
         scene, noise, kind, sensor, declared_at, diag_kind, size, fa, clean, assessable, assessed,
         nfa, nclean, truth_paths, truth_near, first_assessed,
+        assessable and not robust_echo and kind in ("dead", "intermittent", "miscalibrated"),
+        healthy_cycles,
     )
     return run, [*timing, *(-c for c in cpu)]
 
@@ -305,6 +355,8 @@ def main(argv: list[str] | None = None) -> int:
             if r.declared_at is not None and r.declared_at - args.onset + 1 <= goal
         ]
         ra = [r for r in rs if r.assessable]
+        rr = [r for r in ra if not r.edge_only]
+        un = [r for r in rs if not r.assessable and kind in ("dead", "covered", "intermittent")]
         rd = [r for r in rs if r.assessed]
         in_goal_a = [r for r in in_goal if r.assessable]
         size_ok = None
@@ -325,6 +377,13 @@ def main(argv: list[str] | None = None) -> int:
             "assessable_runs": len(ra),
             "assessed_runs": len(rd),
             "within_goal_rate_assessable": round(len(in_goal_a) / max(len(ra), 1), 4),
+            "assessable_runs_robust": len(rr),
+            "within_goal_rate_robust": round(
+                len([r for r in in_goal_a if not r.edge_only]) / max(len(rr), 1), 4
+            ),
+            "unassessable_runs_reported_healthy": (
+                len([r for r in un if r.healthy_cycles > 0]) if un else None
+            ),
             "goal_cycles": goal,
             "kind_accuracy": round(len(right) / max(len(det), 1), 4),
             "size_accuracy": None if size_ok is None else round(size_ok, 4),

@@ -67,4 +67,12 @@ class FaultsConfig(Section):
     recip_persist_m: Annotated[float, Field(ge=0.0)] = 0.2  # … previous cycle's echo: real
     recip_p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.05  # P(extra | healthy), pair
     recip_p_faulty: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # P(extra | hallucinating)
+    # miscalibrated (beyond the text): the first echoes of a cross pair both ways differ by
+    # a ratio (received / sent) off by more than scale_dev on pairs with >= 2 partners within
+    # scale_window cycles; Bernoulli per compared pair, CUSUM to declare_llr
+    scale_test: bool = True  # declare miscalibrated sensors on the time-base test
+    scale_dev: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.1  # |ratio − 1| beyond this is off
+    scale_window: Annotated[int, Field(ge=1, le=20)] = 4  # cycles for the second partner
+    scale_p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.05  # P(off | healthy), pair
+    scale_p_faulty: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.8  # P(off | miscalibrated)
     path_availability_min: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02  # heard less: ignored

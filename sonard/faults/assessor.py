@@ -58,6 +58,7 @@ from sonard.faults.evidence import (
     all_lengths,
     quiet_sensors,
     reciprocity,
+    time_base,
 )
 from sonard.faults.model import (
     SimulationModel,
@@ -587,6 +588,11 @@ class FaultAssessor:
             )
             self._prev_lengths = lengths
             ev = replace(ev, recip_pairs=rp, recip_extra=rx_)
+        if fc.scale_test:
+            if not fc.reciprocity:
+                lengths = all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
+            sp_, sq_ = time_base(self.rows, lengths, declared_mask, fc.consistency_m, fc.scale_dev)
+            ev = replace(ev, scale_pairs=sp_, scale_ratio=sq_)
         dm = ring.range_max - 0.02
         self._prev_heard = (real.status == 0) & (np.nan_to_num(real.distance, nan=dm) < dm)
         new, back = self.tracker.update(ev)

@@ -78,6 +78,13 @@ class SensorTracker:
         self.h = np.zeros(count)  # reciprocity evidence of hallucination (CUSUM)
         self.by_recip = np.zeros(count, dtype=np.bool_)  # declared as hallucinating by it
         self.h_llr = np.zeros(count)  # … this cycle's
+        self.m = np.zeros(count)  # time-base evidence of miscalibration (CUSUM)
+        self.by_scale = np.zeros(count, dtype=np.bool_)
+        self.m_llr = np.zeros(count)
+        self.off_hist = np.zeros((cfg.scale_window, count, count), dtype=np.int8)  # ±1 per partner
+        self.scale_seen: list[list[float]] = [[] for _ in range(count)]  # ratios while off
+        self.l_off = np.log(cfg.scale_p_faulty / cfg.scale_p_healthy)
+        self.l_on = np.log((1.0 - cfg.scale_p_faulty) / (1.0 - cfg.scale_p_healthy))
         self.l_extra = np.log(cfg.recip_p_faulty / cfg.recip_p_healthy)
         self.l_same = np.log((1.0 - cfg.recip_p_faulty) / (1.0 - cfg.recip_p_healthy))
 
@@ -126,8 +133,12 @@ class SensorTracker:
             h_llr = ev.recip_extra * self.l_extra + (ev.recip_pairs - ev.recip_extra) * self.l_same
         self.h_llr = h_llr
         self.h = np.where(self.declared, 0.0, np.maximum(0.0, self.h + h_llr))
+        m_llr = self._scale_llr(ev) if cfg.scale_test else np.zeros(self.count)
+        self.m_llr = m_llr
+        self.m = np.where(self.declared, 0.0, np.maximum(0.0, self.m + m_llr))
         # a sensor declared on it recovers on it too (its other rows may agree all along)
         rec = llr + np.where(self.declared & self.by_recip, h_llr, 0.0)
+        rec += np.where(self.declared & self.by_scale, m_llr, 0.0)
         self.r = np.where(self.declared, np.maximum(0.0, self.r - rec), 0.0)
         bad_count = (self.window == 1).sum(axis=0)
         good_count = (self.window == -1).sum(axis=0)
@@ -149,22 +160,55 @@ class SensorTracker:
         by_cover = self.cov_run >= cfg.covered_cycles
         by_cusum = self.s >= cfg.declare_llr
         by_recip = self.h >= cfg.declare_llr
-        new = ~self.declared & (by_cusum | intermittent | by_cover | by_recip)
+        by_scale = self.m >= cfg.declare_llr
+        new = ~self.declared & (by_cusum | intermittent | by_cover | by_recip | by_scale)
         self.by_cover = new & by_cover
         self.by_recip = np.where(new, by_recip & ~by_cover, self.by_recip)
-        self.by_window = new & ~by_cusum & ~by_cover & ~by_recip
+        self.by_scale = np.where(new, by_scale & ~by_recip & ~by_cover, self.by_scale)
+        self.by_window = new & ~by_cusum & ~by_cover & ~by_recip & ~by_scale
         back = (
             self.declared & (self.r >= cfg.clear_llr) & (bad_count == 0) & ~ev.covered
             & ~(h_llr > 0.0)  # still hearing echoes its partners do not
+            & ~(m_llr > 0.0)  # … or at another time base than theirs
         )
         self.declared = (self.declared | new) & ~back
         self.s[new | back] = 0.0
         self.r[new | back] = 0.0
         self.h[new | back] = 0.0
+        self.m[new | back] = 0.0
         self.by_recip[back] = False
+        self.by_scale[back] = False
         if back.any():
             self.window[:, back] = 0
         return np.flatnonzero(new).tolist(), np.flatnonzero(back).tolist()
+
+    def _scale_llr(self, ev: CycleEvidence) -> FloatArray:
+        """The time-base test's evidence this cycle: a compared pair whose ratio is off
+        counts against the sensor only if, within ``scale_window`` cycles, it was off the
+        same way with another partner too (the partner of a miscalibrated sensor sees the
+        inverse ratio on that one pair only)."""
+        n = self.count
+        if ev.scale_pairs is None or ev.scale_ratio is None:
+            return np.zeros(n)
+        q = ev.scale_ratio
+        sign = np.where(np.isfinite(q), np.sign(np.nan_to_num(q, nan=1.0) - 1.0), 0.0)
+        now = sign.astype(np.int8)
+        w = self.cfg.scale_window
+        self.off_hist[self.k % w] = now
+        hist = self.off_hist
+        up = (hist == 1).any(axis=0)  # (N, N) partners off upwards within the window
+        dn = (hist == -1).any(axis=0)
+        n_up, n_dn = up.sum(axis=1), dn.sum(axis=1)
+        cnt_up = np.where(n_up >= 2, (now == 1).sum(axis=1), 0)
+        cnt_dn = np.where(n_dn >= 2, (now == -1).sum(axis=1), 0)
+        bad = np.maximum(cnt_up, cnt_dn)
+        good = np.maximum(ev.scale_pairs - (now != 0).sum(axis=1), 0)
+        for i in np.flatnonzero(bad > 0).tolist():
+            side = 1 if cnt_up[i] >= cnt_dn[i] else -1
+            seen = self.scale_seen[i]
+            seen.extend(float(v) for v in q[i][now[i] == side])
+            del seen[: max(0, len(seen) - 4 * self.cfg.intermittent_window)]
+        return np.asarray(bad * self.l_off + good * self.l_on, dtype=np.float64)
 
     def force(self, i: int) -> None:
         """Declare sensor i on evidence found elsewhere (the assessor's squint search)."""
@@ -192,6 +236,10 @@ class SensorTracker:
         if self.by_recip[i]:
             # echoes on the directions it receives that the reverse directions lack
             return Diagnosis("hallucinating", None, "", figures)
+        if self.by_scale[i] and self.scale_seen[i]:
+            # its first echoes both ways differ by a constant ratio with several partners
+            scale = float(np.median(self.scale_seen[i]))
+            return Diagnosis("miscalibrated", round(scale, 4), "factor", figures)
         if self.by_window[i]:
             # bad cycles between good ones: the sustained evidence of a CUSUM was not there
             frac = bad / max(bad + good, 1)

@@ -93,6 +93,10 @@ class CycleEvidence:
     # direction it received has echoes the other direction lacks (and none lacking)
     recip_pairs: IntArray | None = None
     recip_extra: IntArray | None = None
+    # time base (miscalibrated): cross pairs whose first echoes both ways were compared, and
+    # per (sensor, partner) the ratio received / sent where it is off by more than scale_dev
+    scale_pairs: IntArray | None = None
+    scale_ratio: FloatArray | None = None  # (N, N), NaN where not off
 
 
 def all_lengths(cycle_tx: IntArray, cycle_rx: IntArray, tof_us: FloatArray,
@@ -492,3 +496,39 @@ class EvidenceRows:
             ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios, need,
             np.asarray(covered, dtype=np.bool_), covered_hold=np.asarray(hold, dtype=np.bool_),
         )
+
+
+def time_base(
+    rows: AssessmentRows,
+    lengths: FloatArray,
+    declared: BoolArray,
+    tol_m: float,
+    dev: float,
+) -> tuple[IntArray, FloatArray]:
+    """Per sensor the cross pairs whose first echoes were compared both ways, and per
+    (sensor, partner) the ratio received / sent of the first echo where it is off by more
+    than ``dev`` (and by more than ``tol_m``); NaN elsewhere.
+
+    Reciprocity again: both directions of a cross pair measure the same path, so a sensor
+    whose time base is off (miscalibrated, 2.3.2) reads every echo it receives scaled — the
+    first echo it receives is ``scale`` × the one its partner receives from it, on every pair.
+    A first echo lost in one direction makes the second echo look scaled: pairs where either
+    direction's first echo matches the other's second are not compared."""
+    n = rows.count
+    cross = np.flatnonzero(rows.pair_a != rows.pair_b)
+    ab, ba = rows.pair_ab[cross], rows.pair_ba[cross]
+    a, b = rows.pair_a[cross], rows.pair_b[cross]
+    xa, xb = lengths[ab], lengths[ba]  # received by b, received by a
+    with np.errstate(invalid="ignore", divide="ignore"):
+        drop = (np.abs(xa[:, 0] - xb[:, 1]) <= tol_m) | (np.abs(xb[:, 0] - xa[:, 1]) <= tol_m)
+        comp = np.isfinite(xa[:, 0]) & np.isfinite(xb[:, 0]) & ~drop
+        q = xa[:, 0] / xb[:, 0]  # received by b / sent by b
+        off = comp & (np.abs(xa[:, 0] - xb[:, 0]) > tol_m) & (np.abs(q - 1.0) > dev)
+    pairs = np.bincount(a, comp & ~declared[b], minlength=n) + np.bincount(
+        b, comp & ~declared[a], minlength=n
+    )
+    ratio = np.full((n, n), np.nan)
+    ratio[b[off], a[off]] = q[off]
+    ratio[a[off], b[off]] = 1.0 / q[off]
+    ratio[:, declared] = np.nan
+    return pairs.astype(np.int64), ratio

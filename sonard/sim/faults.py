@@ -148,7 +148,11 @@ class FaultSet:
                 t[on] = np.nan
                 t[(tx == s) & (rx == s), 0] = f.param
             elif kind == "miscalibrated":
-                t[rx == s] *= f.param
+                on_rx = rx == s
+                scaled = t[on_rx] * f.param
+                # a time past the measuring window is not measured (3.2): lost, not scaled
+                scaled[scaled > max_tof_us] = np.nan
+                t[on_rx] = np.sort(scaled, axis=1)
             elif kind == "hallucinating":
                 rows = np.flatnonzero(rx == s)
                 n = rng.poisson(f.param, rows.size)
