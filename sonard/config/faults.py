@@ -59,6 +59,9 @@ class FaultsConfig(Section):
     # squint: test sensors that disagree with a confirmed prior map for 3 cycles against
     # turned cones (one simulation per offset, at most one sensor per cycle)
     squint_search: bool = True  # declare squinting sensors found by the heading search
+    # … also search a sensor the confirmed map disagrees with in each of those cycles where
+    # an agreeing overlap made the pair good (a turned cone hears a wall its neighbours hear)
+    squint_model_trigger: bool = True  # the map's outvoted disagreement starts the search too
     # hallucinating (beyond the text): both directions of a cross pair hear the same echoes
     # (reciprocity, within consistency_m); a sensor whose received directions hold echoes the
     # other directions lack is tested sequentially (Bernoulli per compared pair, CUSUM to

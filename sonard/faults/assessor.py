@@ -427,7 +427,10 @@ class FaultAssessor:
         SQUINT_DETECT_M per cycle) than the configured heading and than silence declares it
         squinting. At most one search per cycle (each costs one simulation per offset)."""
         k = self._k
-        self._odd[k % SQUINT_CYCLES] = ev.bad > 0
+        odd = ev.bad > 0
+        if self.fcfg.squint_model_trigger and ev.model_dis is not None:
+            odd |= ev.model_dis > 0  # … or the confirmed map disagreed, outvoted by an overlap
+        self._odd[k % SQUINT_CYCLES] = odd
         if len(self._history) < SQUINT_CYCLES:
             return {}
         cand = [

@@ -97,6 +97,8 @@ class CycleEvidence:
     # per (sensor, partner) the ratio received / sent where it is off by more than scale_dev
     scale_pairs: IntArray | None = None
     scale_ratio: FloatArray | None = None  # (N, N), NaN where not off
+    # pairs the (confirmed) model disagrees with, good or bad (the squint search's trigger)
+    model_dis: IntArray | None = None
 
 
 def all_lengths(cycle_tx: IntArray, cycle_rx: IntArray, tof_us: FloatArray,
@@ -342,7 +344,9 @@ class EvidenceRows:
             np.zeros(nop, np.bool_) if prev_heard is None else prev_heard[sp] & (st[sp] == SILENT)
         )
 
-        def verdicts(keep_rows: BoolArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+        def verdicts(
+            keep_rows: BoolArray,
+        ) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray]:
             # per (owner, pair): the error code is bad; one agreeing independent overlap or
             # the model's agreement is good (7.5's reasoning: one agreeing reference
             # suffices); else the model's disagreement is bad
@@ -384,16 +388,19 @@ class EvidenceRows:
             ni = np.bincount(owner_op, inf_p, minlength=n).astype(np.int64)
             nb = np.bincount(owner_op, bad_p, minlength=n).astype(np.int64)
             nbm_ = np.bincount(owner_op, bad_m, minlength=n).astype(np.int64)
-            return ni, nb, cc, nbm_
+            # the model's confirmed disagreement, even where an agreeing overlap made the
+            # pair good (a turned cone hears a real wall its neighbours hear too)
+            dis = np.bincount(owner_op, ~err & (sim_ok == 0) & (sim_bad > 0), minlength=n)
+            return ni, nb, cc, nbm_, dis.astype(np.int64)
 
-        ni, nb, _, _ = verdicts(keep)
+        ni, nb, _, _, _ = verdicts(keep)
         frac = np.where(ni > 0, nb / np.maximum(ni, 1), 0.0)
         frac = np.where(declared, 1.0, frac)
         # explain away rows whose other sensors are clearly more suspect this cycle
         row_owner = owner_op[op]
         of = np.where(oth_valid, frac[oth], 0.0).max(axis=1)
         keep &= ~((of > 0.5) & (of > frac[row_owner] + 0.2))
-        ni2, nb2, cc, nb_model = verdicts(keep)
+        ni2, nb2, cc, nb_model, model_dis = verdicts(keep)
         llr = nb2 * self.l_bad + (ni2 - nb2) * self.l_good
         cap = cfg.cycle_llr_max
         # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
@@ -495,6 +502,7 @@ class EvidenceRows:
         return CycleEvidence(
             ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios, need,
             np.asarray(covered, dtype=np.bool_), covered_hold=np.asarray(hold, dtype=np.bool_),
+            model_dis=model_dis,
         )
 
 

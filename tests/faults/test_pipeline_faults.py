@@ -64,12 +64,12 @@ def test_no_evidence_is_unassessed_not_healthy() -> None:
 
 
 def _first_declaration(
-    spec: str, prior: bool, cycles: int, onset: int = 3, seed: int = 2
+    spec: str, prior: bool, cycles: int, onset: int = 3, seed: int = 2, path: str = "static"
 ) -> tuple[int | None, str | None, float | None, set[int]]:
     cfg = SonardConfig()
     scen = load_scenario("office")
-    healthy = Simulator(cfg, scen, faults=FaultSet(), seed=seed, path="static")
-    faulty = Simulator(cfg, scen, faults=FaultSet.parse([spec]), seed=seed, path="static")
+    healthy = Simulator(cfg, scen, faults=FaultSet(), seed=seed, path=path)
+    faulty = Simulator(cfg, scen, faults=FaultSet.parse([spec]), seed=seed, path=path)
     proc = CycleProcessor(cfg, scen.map if prior else None)
     sensor = int(spec.split(":")[0])
     others: set[int] = set()
@@ -103,6 +103,21 @@ def test_squinting_sensor_is_found_with_its_offset() -> None:
     """A sensor turned by 20° that still hears, at distances the turned cone explains: the
     heading search over turned cones finds it and its offset (prior map)."""
     latency, kind, size, others = _first_declaration("9:squinting:20", prior=True, cycles=12)
+    assert latency is not None
+    assert latency <= 8
+    assert kind == "squinting"
+    assert size is not None
+    assert abs(size - 20.0) <= 4.0
+    assert others == set()
+
+
+def test_squint_towards_a_neighbour_is_found_though_every_overlap_agrees() -> None:
+    """Sensor 21 turned by 20° towards sensor 22 hears a wall 22 hears too (every overlap
+    agrees, no pair is bad); only the prior map says its configured cone cannot see it. The
+    map's outvoted disagreement starts the heading search, which finds the offset."""
+    latency, kind, size, others = _first_declaration(
+        "21:squinting:20", prior=True, cycles=16, onset=8, seed=6, path="drive"
+    )
     assert latency is not None
     assert latency <= 8
     assert kind == "squinting"
