@@ -112,15 +112,13 @@ def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
     return runs
 
 
-def _planes(segs: Sequence[tuple[tuple[float, float], tuple[float, float]]]) -> Environment:
-    """Bare planes, no corners: lines extracted in one cycle do not say where walls meet
-    (and overlapping copies of one wall must not make a corner reflector)."""
-    p1 = np.array([a for a, _ in segs], dtype=np.float64).reshape(-1, 2)
-    p2 = np.array([b for _, b in segs], dtype=np.float64).reshape(-1, 2)
-    k = p1.shape[0]
+def _planes_xy(ends: FloatArray) -> Environment:
+    """:func:`_planes` from (L, 4) end points x1, y1, x2, y2."""
+    k = ends.shape[0]
     return Environment(
-        p1, p2, np.ones(k, np.bool_), np.ones(k, np.bool_), np.ones(k), np.zeros((0, 2)),
-        np.zeros(0), np.zeros(0), np.zeros((0, 2), np.int64), np.zeros(0),
+        np.ascontiguousarray(ends[:, :2]), np.ascontiguousarray(ends[:, 2:]), np.ones(k, np.bool_),
+        np.ones(k, np.bool_), np.ones(k), np.zeros((0, 2)), np.zeros(0), np.zeros(0),
+        np.zeros((0, 2), np.int64), np.zeros(0),
     )
 
 
@@ -156,7 +154,7 @@ class FaultAssessor:
         self._slam_env: Environment | None = None
         self._prev_heard: BoolArray | None = None  # per pair, heard in the previous cycle
         self._prev_lengths: FloatArray | None = None  # every echo of every path, last cycle
-        self._nb_memory: list[list[tuple[FloatArray, FloatArray, frozenset[int]]]] = []
+        self._nb_memory: list[tuple[FloatArray, BoolArray]] = []  # world ends, supporters
         self._heard = np.zeros((AVAIL_WINDOW, int(self.rows.pair_order.max()) + 1))
         self._listened = np.zeros_like(self._heard)
         self._k = 0
@@ -275,28 +273,43 @@ class FaultAssessor:
         n = self.count
         if not fc.neighbour_model:
             return None, None
-        segs: list[tuple[FloatArray, FloatArray, frozenset[int]]] = []
-        old: list[tuple[FloatArray, FloatArray, frozenset[int]]] = []
+        # this cycle's lines as arrays: end points (L, 2) and who supports them (L, N)
+        ends: list[tuple[float, float, float, float]] = []
+        members: list[list[int]] = []
         for ln in lines or ():
             if ln.method == "laser" or ln.pseudo or len(ln.paths) < fc.neighbour_min_paths:
                 continue
-            who = frozenset(int(a) for pth in ln.paths for a in pth if 0 <= int(a) < n)
+            who = sorted({int(a) for pth in ln.paths for a in pth if 0 <= int(a) < n})
             if len(who) >= 2:
-                segs.append((np.asarray(ln.p1, np.float64), np.asarray(ln.p2, np.float64), who))
+                ends.append((ln.p1[0], ln.p1[1], ln.p2[0], ln.p2[1]))
+                members.append(who)
+        e = np.array(ends, dtype=np.float64).reshape(-1, 4)
+        w = np.zeros((len(members), n), dtype=np.bool_)
+        for j, who in enumerate(members):
+            w[j, who] = True
         past = self._nb_memory
+        now = e.shape[0]
         if pose is None:
             past.clear()
         else:
             c, s_ = math.cos(pose.theta), math.sin(pose.theta)
-            rot = np.array([[c, -s_], [s_, c]])
-            xy = np.array([pose.x, pose.y])
-            world = [(rot @ p1 + xy, rot @ p2 + xy, w) for p1, p2, w in segs]
-            old = [seg for cyc in past for seg in cyc]
-            past.append(world)
+            x0, y0 = pose.x, pose.y
+            world = np.empty_like(e)
+            world[:, 0::2] = c * e[:, 0::2] - s_ * e[:, 1::2] + x0
+            world[:, 1::2] = s_ * e[:, 0::2] + c * e[:, 1::2] + y0
+            if past:
+                ow = np.concatenate([q for q, _ in past])
+                om = np.concatenate([m_ for _, m_ in past])
+                # earlier cycles' lines into this cycle's robot frame
+                dx, dy = ow[:, 0::2] - x0, ow[:, 1::2] - y0
+                back = np.empty_like(ow)
+                back[:, 0::2] = dx * c + dy * s_
+                back[:, 1::2] = -dx * s_ + dy * c
+                e = np.concatenate([e, back])
+                w = np.concatenate([w, om])
+            past.append((world, w[:now]))
             del past[: max(0, len(past) - fc.neighbour_memory)]
-            # earlier cycles' lines into this cycle's robot frame
-            segs = segs + [((p1 - xy) @ rot, (p2 - xy) @ rot, w) for p1, p2, w in old]
-        if not segs:
+        if e.shape[0] == 0:
             return None, None
         rows = self.rows
         quiet = quiet_sensors(rows, real, self.ring.range_max) & ~gone
@@ -304,36 +317,26 @@ class FaultAssessor:
             return None, None
         # this cycle's lines; of the earlier cycles' only those a now silent sensor supported
         # (the others are seen again this cycle, or gone)
-        now = len(segs) - len(old)
-        use = [
-            ((float(p1[0]), float(p1[1])), (float(p2[0]), float(p2[1])))
-            for j, (p1, p2, w) in enumerate(segs)
-            if not any(gone[a] for a in w) and (j < now or any(quiet[a] for a in w))
-        ]
-        if not use:
-            return None, None
+        use = ~(w & gone).any(axis=1) & ((np.arange(e.shape[0]) < now) | (w & quiet).any(axis=1))
         # the pessimistic model only (as for a missing echo against the map): the narrowed
         # cone on the lines shortened at both ends (an extracted line's end points are
         # uncertain; a wall that ends is not the sensor's fault), lines within reach only
         cut = fc.neighbour_shrink_m
         reach = fc.neighbour_expect_max_m + float(np.max(np.hypot(*self.ring.positions.T)))
-        short = []
-        for a, b in use:
-            pa, pb = np.asarray(a), np.asarray(b)
-            ll = float(np.hypot(*(pb - pa)))
-            if ll <= 2.0 * cut + 0.02:
-                continue
-            u = (pb - pa) / ll
-            qa, qb = pa + cut * u, pb - cut * u
-            if _point_segment_distance(np.zeros(2), qa[None, :], qb[None, :])[0] > reach:
-                continue
-            short.append(((float(qa[0]), float(qa[1])), (float(qb[0]), float(qb[1]))))
-        if not short:
+        pa, pb = e[use, :2], e[use, 2:]
+        ll = np.hypot(pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1])
+        long_ = ll > 2.0 * cut + 0.02
+        pa, pb, ll = pa[long_], pb[long_], ll[long_]
+        u = (pb - pa) / ll[:, None]
+        qa, qb = pa + cut * u, pb - cut * u
+        near = _point_segment_distance(np.zeros(2), qa, qb) <= reach
+        if not near.any():
             return None, None
+        planes = np.concatenate([qa[near], qb[near]], axis=1)
         poses = firing_poses(Pose2(0.0, 0.0, 0.0), self._velocity, self.fire_offsets)
         paths = self.ring.paths
         subset = np.flatnonzero(quiet[paths.tx] | quiet[paths.rx]).astype(np.int64)
-        d_sure = self.sure_model.distances(_planes(short), poses, subset)
+        d_sure = self.sure_model.distances(_planes_xy(planes), poses, subset)
         mask = quiet[rows.pair_a] | quiet[rows.pair_b]
         nbm = np.where(mask, simulated_pairs(rows, self.ring, d_sure), self.ring.range_max)
         return np.asarray(nbm, np.float64), None
