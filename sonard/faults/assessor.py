@@ -467,7 +467,7 @@ class FaultAssessor:
         for _, _, real in self._history:
             st = real.status[mine]
             d = real.distance[mine]
-            if ((st == 2) | ((st == 0) & (np.nan_to_num(d, nan=dmax) < dmax))).any():
+            if ((st == 2) | ((st == 0) & (d < dmax))).any():  # NaN < dmax: False
                 return True
         return False
 
@@ -600,7 +600,7 @@ class FaultAssessor:
             sp_, sq_ = time_base(self.rows, lengths, declared_mask, fc.consistency_m, fc.scale_dev)
             ev = replace(ev, scale_pairs=sp_, scale_ratio=sq_)
         dm = ring.range_max - 0.02
-        self._prev_heard = (real.status == 0) & (np.nan_to_num(real.distance, nan=dm) < dm)
+        self._prev_heard = (real.status == 0) & (real.distance < dm)  # NaN: False
         new, back = self.tracker.update(ev)
         squint: dict[int, Diagnosis] = {}
         if sim is not None and self.model_source == "map" and fc.squint_search:

@@ -212,13 +212,13 @@ def confidences(
     if sim is not None:
         dx = np.where(ok, real.distance - sim, np.nan)
         sim_x = dx[rows.sim_pair]
-        fs = np.where(np.isfinite(sim_x), f_conf(np.nan_to_num(sim_x), alpha), 0.0)
+        fs = np.where(np.isfinite(sim_x), f_conf(np.where(np.isnan(sim_x), 0.0, sim_x), alpha), 0.0)
         cs = np.bincount(rows.sim_owner, fs, minlength=n) / np.maximum(rows.ms, 1)
     dist = np.where(ok, real.distance, 0.0)
     nb = arcs.delta_rho(dist, sigma_rho)
     valid = ok[arcs.rows_test] & ok[arcs.rows_ref]
     nb_x = np.where(valid, nb, np.nan)
-    fn = np.where(valid, f_conf(np.nan_to_num(nb_x), alpha), 0.0)
+    fn = np.where(valid, f_conf(np.where(np.isnan(nb_x), 0.0, nb_x), alpha), 0.0)
     cn = np.bincount(arcs.rows_owner, fn, minlength=n) / np.maximum(rows.mn, 1)
     l1, l2, tf = rows.weights(cs is not None)
     co = l2 * cn if cs is None else l1 * cs + l2 * cn

@@ -61,9 +61,7 @@ def quiet_sensors(rows: AssessmentRows, real: PairReadings, dmax: float) -> Bool
     does not count as heard."""
     n = rows.count
     listened = real.status != UNHEARD
-    heard = (real.status == HEARD) & (
-        np.nan_to_num(real.distance, nan=dmax) < dmax - RANGE_EPS_M
-    )
+    heard = (real.status == HEARD) & (real.distance < dmax - RANGE_EPS_M)  # NaN: False
     cross = rows.pair_a != rows.pair_b
     n_l = np.bincount(rows.pair_a, listened, minlength=n) + np.bincount(
         rows.pair_b, listened & cross, minlength=n
@@ -171,6 +169,11 @@ def reciprocity(
     return pairs.astype(np.int64), extra.astype(np.int64)
 
 
+def _any_by(index: IntArray, value: BoolArray, n: int) -> BoolArray:
+    """Per bin of ``index`` (0…n−1) whether any of its ``value`` is true."""
+    return np.asarray(np.bincount(index, value, minlength=n) > 0, dtype=np.bool_)
+
+
 def real_len_to_tof(
     real: PairReadings, rows: AssessmentRows, sp: IntArray, ring: SensorRing
 ) -> FloatArray:
@@ -214,6 +217,10 @@ class EvidenceRows:
             [np.zeros(cross.size, np.bool_), np.ones(cross.size, np.bool_)]
         )
         self.max_order = int(rows.pair_order.max()) if rows.pair_count else 0
+        # (owner, category) bin of every (owner, pair) × category count
+        self.cat_index = (
+            rows.sim_owner[:, None] * NCAT + np.arange(NCAT)[None, :]
+        ).ravel().astype(np.int64)
 
     def cycle(
         self,
@@ -238,7 +245,7 @@ class EvidenceRows:
         cfg = self.cfg
         rows, arcs, n = self.rows, self.arcs, self.n
         st = real.status
-        heard = (st == HEARD) & (np.nan_to_num(real.distance, nan=dmax) < dmax - RANGE_EPS_M)
+        heard = (st == HEARD) & (real.distance < dmax - RANGE_EPS_M)  # NaN: False
         sp = rows.sim_pair
         nop = sp.shape[0]  # (owner, pair) combinations = the step-1 rows
         expected_by = np.zeros(n, dtype=np.bool_)
@@ -283,7 +290,7 @@ class EvidenceRows:
             parts_cat.append(cat)
             parts_oth.append(self.sim_others)
             parts_src.append(np.ones(nop, np.int64))
-            np.logical_or.at(expected_by, rows.sim_owner, exp & available[self.sim_order])
+            expected_by |= _any_by(rows.sim_owner, exp & available[self.sim_order], n)
         if nbm is not None:
             # the neighbourhood's lines (beyond the text): a sensor silent on every pair
             # misses echoes that lines confirmed by its neighbours predict well within reach;
@@ -297,7 +304,7 @@ class EvidenceRows:
             parts_cat.append(cat.astype(np.int64))
             parts_oth.append(self.sim_others)
             parts_src.append(np.full(nop, 3, np.int64))
-            np.logical_or.at(expected_by, rows.sim_owner, cat == MISSING)
+            expected_by |= _any_by(rows.sim_owner, cat == MISSING, n)
         t, r = arcs.rows_test, arcs.rows_ref
         # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
         # where a pair is silent as predicted)
@@ -418,13 +425,13 @@ class EvidenceRows:
         # cycles, not after one dropout
         hi = cap * np.maximum(1.0, nb_model / max(cfg.min_rows, 1))
         llr = np.where(ni2 >= need, np.clip(llr, -cap, hi), 0.0)
-        cats_counted = np.zeros((n, NCAT), dtype=np.int64)
-        np.add.at(cats_counted, owner_op, cc)
-        own_heard = np.zeros(n, dtype=np.bool_)
-        np.logical_or.at(own_heard, rows.pair_a, heard & available[rows.pair_order])
-        np.logical_or.at(own_heard, rows.pair_b, heard & available[rows.pair_order])
+        cats_counted = np.bincount(
+            self.cat_index, cc.ravel(), minlength=n * NCAT
+        ).reshape(n, NCAT).astype(np.int64)
+        ha = heard & available[rows.pair_order]
+        own_heard = _any_by(rows.pair_a, ha, n) | _any_by(rows.pair_b, ha, n)
         # a neighbour expects an echo: an overlapping independent pair heard one
-        np.logical_or.at(expected_by, arcs.rows_owner, heard[r] & available[self.nb_order])
+        expected_by |= _any_by(arcs.rows_owner, heard[r] & available[self.nb_order], n)
         dp = self.direct_pair
         dq = np.maximum(dp, 0)
         direct_d = np.where((dp >= 0) & heard[dq], real.distance[dq], np.nan)
@@ -461,7 +468,7 @@ class EvidenceRows:
         n_silent = np.bincount(self.x_owner, x_silent, minlength=n)
         first = rows.pair_order[xs] == 1
         n_first = np.bincount(self.x_owner, x_silent & first, minlength=n)
-        near = np.nan_to_num(direct_d, nan=dmax)
+        near = np.where(np.isnan(direct_d), dmax, direct_d)
         # one direction of one cross pair heard something (a spurious echo on a partner's
         # reception, or on its own): the signature neither holds nor fails — the run is held
         x_err = x_av & (st[xs] == ERROR)
