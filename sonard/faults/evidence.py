@@ -112,10 +112,8 @@ def all_lengths(cycle_tx: IntArray, cycle_rx: IntArray, tof_us: FloatArray,
 
 def _matched(x: FloatArray, y: FloatArray, tol: float) -> BoolArray:
     """(Q, E) whether each echo of ``x`` has one in ``y`` (same row) within ``tol``."""
-    d = np.abs(x[:, :, None] - y[:, None, :])
-    with np.errstate(invalid="ignore"):
-        near = np.where(np.isfinite(d), d, np.inf).min(axis=2) <= tol
-    return np.asarray(near, dtype=np.bool_)
+    d = np.abs(x[:, :, None] - y[:, None, :])  # NaN where either has no echo: not near
+    return np.asarray((d <= tol).any(axis=2), dtype=np.bool_)
 
 
 def reciprocity(
@@ -424,7 +422,7 @@ class EvidenceRows:
         # one cap per cycle, so a sensor silent against them is declared after three
         # cycles, not after one dropout
         hi = cap * np.maximum(1.0, nb_model / max(cfg.min_rows, 1))
-        llr = np.where(ni2 >= need, np.clip(llr, -cap, hi), 0.0)
+        llr = np.where(ni2 >= need, np.minimum(np.maximum(llr, -cap), hi), 0.0)
         cats_counted = np.bincount(
             self.cat_index, cc.ravel(), minlength=n * NCAT
         ).reshape(n, NCAT).astype(np.int64)
@@ -492,7 +490,7 @@ class EvidenceRows:
             ok_nb = (nb_i >= 0) & (nb_i < n)
             if self.ring.closed:
                 nb_i, ok_nb = nb_i % n, np.ones(n, np.bool_)
-            nb_i = np.clip(nb_i, 0, n - 1)
+            nb_i = np.minimum(np.maximum(nb_i, 0), n - 1)
             near_nb = near[nb_i] < near + COVERED_CLEAR_M
             if sim is not None:
                 explained = ok_nb & (dp[nb_i] >= 0) & model_ok[dq[nb_i]]

@@ -39,7 +39,7 @@ IntArray = NDArray[np.int64]
 def _point_segment_distance(pt: FloatArray, p1: FloatArray, p2: FloatArray) -> FloatArray:
     d = p2 - p1
     ll = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
-    w = np.clip(((pt[None, :] - p1) * d).sum(axis=1) / ll, 0.0, 1.0)
+    w = np.minimum(np.maximum(((pt[None, :] - p1) * d).sum(axis=1) / ll, 0.0), 1.0)
     q = p1 + w[:, None] * d
     return np.asarray(np.hypot(q[:, 0] - pt[0], q[:, 1] - pt[1]), dtype=np.float64)
 
