@@ -49,16 +49,6 @@ class Diagnosis:
     figures: dict[str, float] = field(default_factory=dict)
 
 
-@dataclass(slots=True)
-class _Episode:
-    cats: NDArray[np.int64]
-    direct: list[float] = field(default_factory=list)
-    ratios: list[float] = field(default_factory=list)
-    cycles: int = 0
-    dead_like: int = 0
-    assessed: int = 0
-
-
 class SensorTracker:
     """CUSUM declare/reintegrate and the diagnosis signature of every sensor."""
 
@@ -70,7 +60,18 @@ class SensorTracker:
         self.declared = np.zeros(count, dtype=np.bool_)
         self.window = np.zeros((cfg.intermittent_window, count), dtype=np.int8)  # 1 bad, -1 good
         self.k = 0
-        self.episodes = [_Episode(np.zeros(NCAT, np.int64)) for _ in range(count)]
+        # the episode of each sensor (since its evidence started): row counts per category,
+        # cycles, assessed and dead-like cycles, and its recent direct readings and ratios
+        # (ring of at most 2·keep entries, trimmed to the last keep when full)
+        self.keep = 4 * cfg.intermittent_window
+        self.ep_cats = np.zeros((count, NCAT), dtype=np.int64)
+        self.ep_cycles = np.zeros(count, dtype=np.int64)
+        self.ep_assessed = np.zeros(count, dtype=np.int64)
+        self.ep_dead_like = np.zeros(count, dtype=np.int64)
+        self.ep_direct = np.zeros((count, 2 * self.keep + 1))
+        self.ep_ratios = np.zeros((count, 2 * self.keep + 1))
+        self.ep_n_direct = np.zeros(count, dtype=np.int64)
+        self.ep_n_ratios = np.zeros(count, dtype=np.int64)
         self.by_window = np.zeros(count, dtype=np.bool_)  # declared as intermittent
         self.cov_run = np.zeros(count, dtype=np.int64)  # cycles of the covered signature
         self.cov_d = np.full(count, np.nan)  # … and its ringing distance
@@ -98,28 +99,21 @@ class SensorTracker:
         self.window[self.k % cfg.intermittent_window] = np.where(strong, 1, np.where(good, -1, 0))
         self.k += 1
         # episode signatures (restart when the evidence for a fault has gone back to zero)
-        for i in np.flatnonzero(~self.declared & (self.s <= 0.0) & (llr > 0.0)).tolist():
-            self.episodes[i] = _Episode(np.zeros(NCAT, np.int64))
-        for i in np.flatnonzero(assessed | self.declared).tolist():
-            e = self.episodes[i]
-            if self.declared[i] and e.cycles >= 4 * cfg.intermittent_window:
-                continue  # the diagnosis is made; keep the episode as it was
-            e.cats += ev.categories[i]
-            e.cycles += 1
-            e.assessed += int(assessed[i])
-            if not ev.own_heard[i] and ev.own_expected[i]:
-                e.dead_like += 1
-            if np.isfinite(ev.direct_d[i]):
-                e.direct.append(float(ev.direct_d[i]))
-            if np.isfinite(ev.ratios[i]):
-                e.ratios.append(float(ev.ratios[i]))
-            # a healthy sensor's episode never restarts: keep its recent cycles only (the
-            # lists grew by one entry per cycle for the whole run)
-            keep = 4 * cfg.intermittent_window
-            if len(e.direct) > 2 * keep:
-                del e.direct[:-keep]
-            if len(e.ratios) > 2 * keep:
-                del e.ratios[:-keep]
+        restart = ~self.declared & (self.s <= 0.0) & (llr > 0.0)
+        if restart.any():
+            for arr in (self.ep_cats, self.ep_cycles, self.ep_assessed, self.ep_dead_like,
+                        self.ep_n_direct, self.ep_n_ratios):
+                arr[restart] = 0
+        # … the diagnosis of a long-declared sensor is made: keep its episode as it was
+        upd = (assessed | self.declared) & ~(self.declared & (self.ep_cycles >= self.keep))
+        self.ep_cats[upd] += ev.categories[upd]
+        self.ep_cycles += upd
+        self.ep_assessed += upd & assessed
+        self.ep_dead_like += upd & ~ev.own_heard & ev.own_expected
+        # a healthy sensor's episode never restarts: keep its recent cycles only
+        self._append(self.ep_direct, self.ep_n_direct, upd & np.isfinite(ev.direct_d),
+                     ev.direct_d)
+        self._append(self.ep_ratios, self.ep_n_ratios, upd & np.isfinite(ev.ratios), ev.ratios)
         # a cycle with too few informative pairs for a verdict but only agreeing ones (a
         # sensor hearing a single path as expected) is weak evidence of health: it decays
         # the CUSUM in proportion (else one silent cycle's evidence would wait for the next)
@@ -210,6 +204,18 @@ class SensorTracker:
             del seen[: max(0, len(seen) - 4 * self.cfg.intermittent_window)]
         return np.asarray(bad * self.l_off + good * self.l_on, dtype=np.float64)
 
+    def _append(self, buf: FloatArray, cnt: NDArray[np.int64], on: BoolArray,
+                value: FloatArray) -> None:
+        """Append ``value[i]`` to sensor i's ring ``buf`` where ``on``; a ring longer than
+        2·keep keeps its last keep entries."""
+        idx = np.flatnonzero(on)
+        buf[idx, cnt[idx]] = value[idx]
+        cnt[idx] += 1
+        k = self.keep
+        for i in np.flatnonzero(cnt > 2 * k).tolist():
+            buf[i, :k] = buf[i, cnt[i] - k : cnt[i]].copy()
+            cnt[i] = k
+
     def force(self, i: int) -> None:
         """Declare sensor i on evidence found elsewhere (the assessor's squint search)."""
         self.declared[i] = True
@@ -218,14 +224,14 @@ class SensorTracker:
 
     def diagnose(self, i: int) -> Diagnosis:
         """The kind and size of sensor ``i``'s fault from its episode (2.3.1)."""
-        e = self.episodes[i]
-        c = e.cats
+        c = self.ep_cats[i]
+        cycles, dead_like = int(self.ep_cycles[i]), int(self.ep_dead_like[i])
         heard_rows = int(c[OK] + c[LATE] + c[EARLY] + c[EXTRA] + c[ERR])
         figures = {
             "rows_ok": float(c[OK]), "rows_late": float(c[LATE]), "rows_early": float(c[EARLY]),
             "rows_missing": float(c[MISSING]), "rows_extra": float(c[EXTRA]),
-            "rows_error": float(c[ERR]), "cycles": float(e.cycles),
-            "dead_like_cycles": float(e.dead_like),
+            "rows_error": float(c[ERR]), "cycles": float(cycles),
+            "dead_like_cycles": float(dead_like),
         }
         w = self.window[:, i]
         bad, good = int((w == 1).sum()), int((w == -1).sum())
@@ -244,16 +250,16 @@ class SensorTracker:
             # bad cycles between good ones: the sustained evidence of a CUSUM was not there
             frac = bad / max(bad + good, 1)
             return Diagnosis("intermittent", round(frac, 3), "fraction", figures)
-        if e.dead_like >= max(1, e.cycles - 1) and heard_rows == 0:
+        if dead_like >= max(1, cycles - 1) and heard_rows == 0:
             return Diagnosis("dead", None, "", figures)
-        d = np.array(e.direct)
+        d = self.ep_direct[i, : self.ep_n_direct[i]]
         if (
             d.size >= 2
             and float(np.median(d)) < self.cfg.covered_max_m
             and float(np.ptp(d)) < self.cfg.covered_spread_m
         ):
             return Diagnosis("covered", round(float(np.median(d)), 3), "m", figures)
-        r = np.array(e.ratios)
+        r = self.ep_ratios[i, : self.ep_n_ratios[i]]
         if r.size >= 2:
             scale = float(np.median(r))
             spread = float(np.median(np.abs(r - scale)))
