@@ -45,6 +45,7 @@ OK, LATE, EARLY, MISSING, EXTRA, ERR = range(6)
 NCAT = 6
 RANGE_EPS_M = 0.02  # a distance within this of d_max counts as "nothing heard"
 COVERED_CLEAR_M = 0.3  # covered: nothing within this beyond its ringing (neighbours, model)
+MODEL_MEMORY = 3  # cycles a neighbour's reading the model agreed with stays the modelled wall
 
 
 def _others(rows: AssessmentRows, owner: IntArray, pairs: list[IntArray]) -> IntArray:
@@ -215,6 +216,11 @@ class EvidenceRows:
             [np.zeros(cross.size, np.bool_), np.ones(cross.size, np.bool_)]
         )
         self.max_order = int(rows.pair_order.max()) if rows.pair_count else 0
+        # per pair: the reading the model last agreed with, and the cycles since (a wall at
+        # the edge of a cone is in the model in one cycle, not in the next: the pose
+        # estimate moves by millimetres)
+        self.agreed_d = np.full(rows.pair_count, np.nan)
+        self.agreed_age = np.full(rows.pair_count, 1 << 30, dtype=np.int64)
         # (owner, category) bin of every (owner, pair) × category count
         self.cat_index = (
             rows.sim_owner[:, None] * NCAT + np.arange(NCAT)[None, :]
@@ -315,6 +321,15 @@ class EvidenceRows:
                     heard & (sim < dmax - RANGE_EPS_M)
                     & (np.abs(real.distance - sim) <= cfg.agree_m)
                 )
+        # … or agreed within the last MODEL_MEMORY cycles with this same reading
+        self.agreed_age += 1
+        self.agreed_age[model_ok] = 0
+        self.agreed_d[model_ok] = real.distance[model_ok]
+        with np.errstate(invalid="ignore"):
+            model_ok_lately = model_ok | (
+                heard & (self.agreed_age < MODEL_MEMORY)
+                & (np.abs(real.distance - self.agreed_d) <= cfg.agree_m)
+            )
         # a surveyed (prior) map the ring confirms as a whole needs no local confirmation
         confirmed = False
         if sim is not None and model_complete:
@@ -493,7 +508,7 @@ class EvidenceRows:
             nb_i = np.minimum(np.maximum(nb_i, 0), n - 1)
             near_nb = near[nb_i] < near + COVERED_CLEAR_M
             if sim is not None:
-                explained = ok_nb & (dp[nb_i] >= 0) & model_ok[dq[nb_i]]
+                explained = ok_nb & (dp[nb_i] >= 0) & model_ok_lately[dq[nb_i]]
                 near_nb &= ~explained
                 local |= explained
             clear &= ~ok_nb | ~near_nb

@@ -126,6 +126,20 @@ def test_squint_towards_a_neighbour_is_found_though_every_overlap_agrees() -> No
     assert others == set()
 
 
+def test_covered_next_to_a_wall_at_the_edge_of_a_neighbours_cone() -> None:
+    """Sensor 20 hears a wall at 0.38 m at the edge of its cone, which the map's model
+    predicts in one cycle and not in the next (the pose estimate moves by millimetres): a
+    reading the model agreed with in the last cycles is still the modelled wall, so it does
+    not block the covered signature of sensor 21 next to it."""
+    latency, kind, _, others = _first_declaration(
+        "21:covered:1300", prior=True, cycles=12, onset=8, seed=6
+    )
+    assert latency is not None
+    assert latency <= 3
+    assert kind == "covered"
+    assert others == set()
+
+
 def test_dead_sensor_declared_without_a_prior_map() -> None:
     """With only the map being built (SLAM), a dead sensor is silent on every path: the
     lines its neighbours (and it, before it died) extracted predict echoes it misses."""
