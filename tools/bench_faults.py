@@ -30,9 +30,11 @@ stay assessable (that margin is the assessor's own parameter, so it must not def
 denominator); they are marked "cone edge only" among the misses and the figures without them
 are printed as well (``…_robust``). A run that is not assessable is still scored: the faulty
 sensor must never be reported healthy (neither ``faulty`` nor ``unassessed``) after the onset
-on no evidence (``reported_healthy_runs``, over the not assessable runs of dead, covered and
-intermittent sensors). A dead sensor with nothing within range
-cannot be found by any method: such runs are counted and reported, not hidden; the
+on no evidence (``unassessable_runs_reported_healthy``, over the not assessable runs of dead,
+covered and intermittent sensors); ``runs_reported_healthy`` counts it over every run of a
+kind (reported healthy in some cycle after the onset, before it was declared). A dead
+sensor with nothing within range cannot be found by any method: such runs are counted and
+reported, not hidden; the
 assessor's own count (``assessed``: not ``unassessed`` in at least one cycle) is printed
 too. Diagnosis accuracy
 (kind; size within 20 % for miscalibrated (scale − 1) and squinting (offset)), and false
@@ -384,6 +386,10 @@ def main(argv: list[str] | None = None) -> int:
             "unassessable_runs_reported_healthy": (
                 len([r for r in un if r.healthy_cycles > 0]) if un else None
             ),
+            # every run: the faulty sensor reported healthy after the onset before it was
+            # declared (a dead sensor "unassessed" is not missed silently; one called healthy is)
+            "runs_reported_healthy": len([r for r in rs if r.healthy_cycles > 0]),
+            "reported_healthy_cycles_max": max((r.healthy_cycles for r in rs), default=0),
             "goal_cycles": goal,
             "kind_accuracy": round(len(right) / max(len(det), 1), 4),
             "size_accuracy": None if size_ok is None else round(size_ok, 4),

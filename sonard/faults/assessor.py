@@ -602,6 +602,18 @@ class FaultAssessor:
         dm = ring.range_max - 0.02
         self._prev_heard = (real.status == 0) & (real.distance < dm)  # NaN: False
         new, back = self.tracker.update(ev)
+        for i in list(back):
+            # a squinting sensor's rows agree with its neighbours' (the turned cone hears real
+            # walls): it is reintegrated only when a turned cone no longer explains its
+            # readings better than the configured heading
+            if self._diag.get(i, Diagnosis("dead")).kind == "squinting" and sim is not None:
+                fit = self._squint_offset(i)
+                if fit is not None:
+                    off, best, at0, dead = fit
+                    margin = SQUINT_MARGIN * len(self._history)
+                    if abs(off) >= SQUINT_MIN_DEG and best < min(at0, dead) - margin:
+                        self.tracker.force(i)
+                        back.remove(i)
         squint: dict[int, Diagnosis] = {}
         if sim is not None and self.model_source == "map" and fc.squint_search:
             squint = self._squint_detect(ev, board)

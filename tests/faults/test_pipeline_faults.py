@@ -126,6 +126,22 @@ def test_squint_towards_a_neighbour_is_found_though_every_overlap_agrees() -> No
     assert others == set()
 
 
+def test_a_squinting_sensor_stays_declared_while_it_squints() -> None:
+    """Its rows agree with its neighbours' (the turned cone hears real walls), so the
+    recovery CUSUM climbs; it is not reintegrated while a turned cone still explains its
+    readings better than the configured heading (it was cleared and declared again)."""
+    cfg = SonardConfig()
+    scen = load_scenario("office")
+    healthy = Simulator(cfg, scen, faults=FaultSet(), seed=6, path="drive")
+    faulty = Simulator(cfg, scen, faults=FaultSet.parse(["21:squinting:20"]), seed=6, path="drive")
+    proc = CycleProcessor(cfg, scen.map)
+    kinds: list[tuple[str, str]] = []
+    for k in range(24):
+        res = proc.process((faulty if k >= 8 else healthy).cycle(k).cycle, now=float(k))
+        kinds += [(ev.kind, ev.severity) for ev in res.events if ev.sensors == (21,)]
+    assert kinds == [("squinting", "warning")]
+
+
 def test_covered_next_to_a_wall_at_the_edge_of_a_neighbours_cone() -> None:
     """Sensor 20 hears a wall at 0.38 m at the edge of its cone, which the map's model
     predicts in one cycle and not in the next (the pose estimate moves by millimetres): a
