@@ -147,10 +147,15 @@ class SensorTracker:
         hold = ~ev.covered & ~np.isfinite(d) & (self.cov_run > 0)
         if ev.covered_hold is not None:  # … and one with a single spurious cross echo
             hold |= ~ev.covered & ev.covered_hold & (self.cov_run > 0) & same
+        # … which may also start a run (with a spurious cross echo in most cycles, noise × 2,
+        # the full signature is seen only every few cycles); declaring still takes a full one
+        start = ev.covered
+        if ev.covered_hold is not None:
+            start = start | (ev.covered_hold & (self.cov_run == 0))
         self.cov_run = np.where(
-            cont, self.cov_run + 1, np.where(hold, self.cov_run, np.where(ev.covered, 1, 0))
+            cont, self.cov_run + 1, np.where(hold, self.cov_run, np.where(start, 1, 0))
         )
-        self.cov_d = np.where(cont | hold, self.cov_d, np.where(ev.covered, d, np.nan))
+        self.cov_d = np.where(cont | hold, self.cov_d, np.where(start, d, np.nan))
         by_cover = self.cov_run >= cfg.covered_cycles
         by_cusum = self.s >= cfg.declare_llr
         by_recip = self.h >= cfg.declare_llr

@@ -1,0 +1,45 @@
+"""The covered signature's run in the tracker: a cycle with a single spurious cross echo
+(``covered_hold``) holds a run and may start one, but declaring takes a full signature."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sonard.config.model import SonardConfig
+from sonard.faults.diagnosis import SensorTracker
+from sonard.faults.evidence import NCAT, CycleEvidence
+
+CFG = SonardConfig()
+N = CFG.sensors.ring().count
+
+
+def _ev(covered: set[int], hold: set[int], d: float = 0.225) -> CycleEvidence:
+    z = np.zeros(N, np.int64)
+    direct = np.full(N, np.nan)
+    for i in covered | hold:
+        direct[i] = d
+    cov = np.zeros(N, np.bool_)
+    cov[sorted(covered)] = True
+    hol = np.zeros(N, np.bool_)
+    hol[sorted(hold)] = True
+    return CycleEvidence(
+        z, z, np.zeros(N), np.zeros((N, NCAT), np.int64), np.zeros(N, np.bool_),
+        np.zeros(N, np.bool_), direct, np.full(N, np.nan), np.ones(N, np.int64), cov,
+        covered_hold=hol,
+    )
+
+
+def test_a_spurious_echo_cycle_starts_a_run_a_full_signature_declares() -> None:
+    t = SensorTracker(N, CFG.faults)
+    assert t.update(_ev(set(), {5})) == ([], [])  # held signature: a run, no declaration
+    assert t.update(_ev(set(), {5})) == ([], [])  # … held again: still none
+    new, _ = t.update(_ev({5}, set()))  # the full signature at the same distance
+    assert new == [5]
+    assert t.diagnose(5).kind == "covered"
+
+
+def test_held_cycles_alone_never_declare() -> None:
+    t = SensorTracker(N, CFG.faults)
+    for _ in range(10):
+        new, _ = t.update(_ev(set(), {5}))
+        assert new == []
