@@ -147,11 +147,12 @@ class SensorTracker:
         hold = ~ev.covered & ~np.isfinite(d) & (self.cov_run > 0)
         if ev.covered_hold is not None:  # … and one with a single spurious cross echo
             hold |= ~ev.covered & ev.covered_hold & (self.cov_run > 0) & same
-        # … which may also start a run (with a spurious cross echo in most cycles, noise × 2,
-        # the full signature is seen only every few cycles); declaring still takes a full one
+        # … which may also start a run when the echo is on a partner's reception (with a
+        # spurious cross echo in most cycles, noise × 2, the full signature is seen only every
+        # few cycles); declaring still takes a full one
         start = ev.covered
-        if ev.covered_hold is not None:
-            start = start | (ev.covered_hold & (self.cov_run == 0))
+        if ev.covered_start is not None:
+            start = start | (ev.covered_start & (self.cov_run == 0))
         self.cov_run = np.where(
             cont, self.cov_run + 1, np.where(hold, self.cov_run, np.where(start, 1, 0))
         )

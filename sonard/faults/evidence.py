@@ -88,6 +88,7 @@ class CycleEvidence:
     need: IntArray  # (N,) informative pairs needed for a verdict this cycle
     covered: BoolArray  # (N,) a near direct echo its available cross pairs all miss
     covered_hold: BoolArray | None = None  # (N,) the covered signature but one echo: held
+    covered_start: BoolArray | None = None  # (N,) … that echo on a partner's reception: starts
     # reciprocity (hallucinating): its cross pairs compared both ways, and those where the
     # direction it received has echoes the other direction lacks (and none lacking)
     recip_pairs: IntArray | None = None
@@ -490,6 +491,11 @@ class EvidenceRows:
         base = np.isfinite(direct_d) & (near < cfg.covered_max_m) & (n_av >= 2)
         covered = base & (n_silent == n_av) & (n_first >= 2)
         hold = base & (n_err == 1) & (n_silent + 1 == n_av) & (n_first + n_first_err >= 2)
+        # … a run may start on one only when the echo is on a partner's reception of its pulse
+        # (noise): a hallucinating sensor's extra echoes are on the directions it receives
+        own_rx = np.where(self.x_owner_is_b, real.length_ab[xs], real.length_ba[xs])
+        n_err_own = np.bincount(self.x_owner, x_err & np.isfinite(own_rx), minlength=n)
+        start = hold & (n_err_own == 0)
         # … and nothing else there: the neighbours' direct paths hear nothing that near (an
         # oblique wall close by is heard directly but on no cross path), and the model, if
         # any, expects no echo that near. Where the model (map, SLAM or laser) predicts a
@@ -519,10 +525,11 @@ class EvidenceRows:
             clear &= ~near_sim
         covered &= clear
         hold &= clear
+        start &= clear
         return CycleEvidence(
             ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios, need,
             np.asarray(covered, dtype=np.bool_), covered_hold=np.asarray(hold, dtype=np.bool_),
-            model_dis=model_dis,
+            model_dis=model_dis, covered_start=np.asarray(start, dtype=np.bool_),
         )
 
 

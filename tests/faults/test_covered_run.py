@@ -1,5 +1,6 @@
 """The covered signature's run in the tracker: a cycle with a single spurious cross echo
-(``covered_hold``) holds a run and may start one, but declaring takes a full signature."""
+(``covered_hold``) holds a run and, when the echo is on a partner's reception
+(``covered_start``), may start one; declaring takes a full signature."""
 
 from __future__ import annotations
 
@@ -13,7 +14,9 @@ CFG = SonardConfig()
 N = CFG.sensors.ring().count
 
 
-def _ev(covered: set[int], hold: set[int], d: float = 0.225) -> CycleEvidence:
+def _ev(
+    covered: set[int], hold: set[int], d: float = 0.225, partner_heard: bool = True
+) -> CycleEvidence:
     z = np.zeros(N, np.int64)
     direct = np.full(N, np.nan)
     for i in covered | hold:
@@ -25,7 +28,7 @@ def _ev(covered: set[int], hold: set[int], d: float = 0.225) -> CycleEvidence:
     return CycleEvidence(
         z, z, np.zeros(N), np.zeros((N, NCAT), np.int64), np.zeros(N, np.bool_),
         np.zeros(N, np.bool_), direct, np.full(N, np.nan), np.ones(N, np.int64), cov,
-        covered_hold=hol,
+        covered_hold=hol, covered_start=hol if partner_heard else np.zeros(N, np.bool_),
     )
 
 
@@ -43,3 +46,17 @@ def test_held_cycles_alone_never_declare() -> None:
     for _ in range(10):
         new, _ = t.update(_ev(set(), {5}))
         assert new == []
+
+
+def test_an_echo_on_its_own_reception_does_not_start_a_run() -> None:
+    """A hallucinating sensor's extra echo is on a direction it receives: such a held cycle
+    holds a run but does not start one."""
+    t = SensorTracker(N, CFG.faults)
+    assert t.update(_ev(set(), {5}, partner_heard=False)) == ([], [])
+    assert t.cov_run[5] == 0
+    new, _ = t.update(_ev({5}, set()))
+    assert new == []  # one full signature: a run of one
+    new, _ = t.update(_ev(set(), {5}, partner_heard=False))
+    assert new == []  # held
+    new, _ = t.update(_ev({5}, set()))
+    assert new == [5]
