@@ -59,6 +59,9 @@ class FaultsConfig(Section):
     # squint: test sensors that disagree with a confirmed prior map for 3 cycles against
     # turned cones (one simulation per offset, at most one sensor per cycle)
     squint_search: bool = True  # declare squinting sensors found by the heading search
+    # … also search a sensor the confirmed map disagrees with in each of those cycles where
+    # an agreeing overlap made the pair good (a turned cone hears a wall its neighbours hear)
+    squint_model_trigger: bool = True  # the map's outvoted disagreement starts the search too
     # hallucinating (beyond the text): both directions of a cross pair hear the same echoes
     # (reciprocity, within consistency_m); a sensor whose received directions hold echoes the
     # other directions lack is tested sequentially (Bernoulli per compared pair, CUSUM to
@@ -67,4 +70,12 @@ class FaultsConfig(Section):
     recip_persist_m: Annotated[float, Field(ge=0.0)] = 0.2  # … previous cycle's echo: real
     recip_p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.05  # P(extra | healthy), pair
     recip_p_faulty: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5  # P(extra | hallucinating)
+    # miscalibrated (beyond the text): the first echoes of a cross pair both ways differ by
+    # a ratio (received / sent) off by more than scale_dev on pairs with >= 2 partners within
+    # scale_window cycles; Bernoulli per compared pair, CUSUM to declare_llr
+    scale_test: bool = True  # declare miscalibrated sensors on the time-base test
+    scale_dev: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.1  # |ratio − 1| beyond this is off
+    scale_window: Annotated[int, Field(ge=1, le=20)] = 4  # cycles for the second partner
+    scale_p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.05  # P(off | healthy), pair
+    scale_p_faulty: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.8  # P(off | miscalibrated)
     path_availability_min: Annotated[float, Field(ge=0.0, le=1.0)] = 0.02  # heard less: ignored

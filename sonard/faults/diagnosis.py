@@ -49,16 +49,6 @@ class Diagnosis:
     figures: dict[str, float] = field(default_factory=dict)
 
 
-@dataclass(slots=True)
-class _Episode:
-    cats: NDArray[np.int64]
-    direct: list[float] = field(default_factory=list)
-    ratios: list[float] = field(default_factory=list)
-    cycles: int = 0
-    dead_like: int = 0
-    assessed: int = 0
-
-
 class SensorTracker:
     """CUSUM declare/reintegrate and the diagnosis signature of every sensor."""
 
@@ -70,7 +60,18 @@ class SensorTracker:
         self.declared = np.zeros(count, dtype=np.bool_)
         self.window = np.zeros((cfg.intermittent_window, count), dtype=np.int8)  # 1 bad, -1 good
         self.k = 0
-        self.episodes = [_Episode(np.zeros(NCAT, np.int64)) for _ in range(count)]
+        # the episode of each sensor (since its evidence started): row counts per category,
+        # cycles, assessed and dead-like cycles, and its recent direct readings and ratios
+        # (ring of at most 2·keep entries, trimmed to the last keep when full)
+        self.keep = 4 * cfg.intermittent_window
+        self.ep_cats = np.zeros((count, NCAT), dtype=np.int64)
+        self.ep_cycles = np.zeros(count, dtype=np.int64)
+        self.ep_assessed = np.zeros(count, dtype=np.int64)
+        self.ep_dead_like = np.zeros(count, dtype=np.int64)
+        self.ep_direct = np.zeros((count, 2 * self.keep + 1))
+        self.ep_ratios = np.zeros((count, 2 * self.keep + 1))
+        self.ep_n_direct = np.zeros(count, dtype=np.int64)
+        self.ep_n_ratios = np.zeros(count, dtype=np.int64)
         self.by_window = np.zeros(count, dtype=np.bool_)  # declared as intermittent
         self.cov_run = np.zeros(count, dtype=np.int64)  # cycles of the covered signature
         self.cov_d = np.full(count, np.nan)  # … and its ringing distance
@@ -78,6 +79,13 @@ class SensorTracker:
         self.h = np.zeros(count)  # reciprocity evidence of hallucination (CUSUM)
         self.by_recip = np.zeros(count, dtype=np.bool_)  # declared as hallucinating by it
         self.h_llr = np.zeros(count)  # … this cycle's
+        self.m = np.zeros(count)  # time-base evidence of miscalibration (CUSUM)
+        self.by_scale = np.zeros(count, dtype=np.bool_)
+        self.m_llr = np.zeros(count)
+        self.off_hist = np.zeros((cfg.scale_window, count, count), dtype=np.int8)  # ±1 per partner
+        self.scale_seen: list[list[float]] = [[] for _ in range(count)]  # ratios while off
+        self.l_off = np.log(cfg.scale_p_faulty / cfg.scale_p_healthy)
+        self.l_on = np.log((1.0 - cfg.scale_p_faulty) / (1.0 - cfg.scale_p_healthy))
         self.l_extra = np.log(cfg.recip_p_faulty / cfg.recip_p_healthy)
         self.l_same = np.log((1.0 - cfg.recip_p_faulty) / (1.0 - cfg.recip_p_healthy))
 
@@ -91,28 +99,21 @@ class SensorTracker:
         self.window[self.k % cfg.intermittent_window] = np.where(strong, 1, np.where(good, -1, 0))
         self.k += 1
         # episode signatures (restart when the evidence for a fault has gone back to zero)
-        for i in np.flatnonzero(~self.declared & (self.s <= 0.0) & (llr > 0.0)).tolist():
-            self.episodes[i] = _Episode(np.zeros(NCAT, np.int64))
-        for i in np.flatnonzero(assessed | self.declared).tolist():
-            e = self.episodes[i]
-            if self.declared[i] and e.cycles >= 4 * cfg.intermittent_window:
-                continue  # the diagnosis is made; keep the episode as it was
-            e.cats += ev.categories[i]
-            e.cycles += 1
-            e.assessed += int(assessed[i])
-            if not ev.own_heard[i] and ev.own_expected[i]:
-                e.dead_like += 1
-            if np.isfinite(ev.direct_d[i]):
-                e.direct.append(float(ev.direct_d[i]))
-            if np.isfinite(ev.ratios[i]):
-                e.ratios.append(float(ev.ratios[i]))
-            # a healthy sensor's episode never restarts: keep its recent cycles only (the
-            # lists grew by one entry per cycle for the whole run)
-            keep = 4 * cfg.intermittent_window
-            if len(e.direct) > 2 * keep:
-                del e.direct[:-keep]
-            if len(e.ratios) > 2 * keep:
-                del e.ratios[:-keep]
+        restart = ~self.declared & (self.s <= 0.0) & (llr > 0.0)
+        if restart.any():
+            for arr in (self.ep_cats, self.ep_cycles, self.ep_assessed, self.ep_dead_like,
+                        self.ep_n_direct, self.ep_n_ratios):
+                arr[restart] = 0
+        # … the diagnosis of a long-declared sensor is made: keep its episode as it was
+        upd = (assessed | self.declared) & ~(self.declared & (self.ep_cycles >= self.keep))
+        self.ep_cats[upd] += ev.categories[upd]
+        self.ep_cycles += upd
+        self.ep_assessed += upd & assessed
+        self.ep_dead_like += upd & ~ev.own_heard & ev.own_expected
+        # a healthy sensor's episode never restarts: keep its recent cycles only
+        self._append(self.ep_direct, self.ep_n_direct, upd & np.isfinite(ev.direct_d),
+                     ev.direct_d)
+        self._append(self.ep_ratios, self.ep_n_ratios, upd & np.isfinite(ev.ratios), ev.ratios)
         # a cycle with too few informative pairs for a verdict but only agreeing ones (a
         # sensor hearing a single path as expected) is weak evidence of health: it decays
         # the CUSUM in proportion (else one silent cycle's evidence would wait for the next)
@@ -126,8 +127,12 @@ class SensorTracker:
             h_llr = ev.recip_extra * self.l_extra + (ev.recip_pairs - ev.recip_extra) * self.l_same
         self.h_llr = h_llr
         self.h = np.where(self.declared, 0.0, np.maximum(0.0, self.h + h_llr))
+        m_llr = self._scale_llr(ev) if cfg.scale_test else np.zeros(self.count)
+        self.m_llr = m_llr
+        self.m = np.where(self.declared, 0.0, np.maximum(0.0, self.m + m_llr))
         # a sensor declared on it recovers on it too (its other rows may agree all along)
         rec = llr + np.where(self.declared & self.by_recip, h_llr, 0.0)
+        rec += np.where(self.declared & self.by_scale, m_llr, 0.0)
         self.r = np.where(self.declared, np.maximum(0.0, self.r - rec), 0.0)
         bad_count = (self.window == 1).sum(axis=0)
         good_count = (self.window == -1).sum(axis=0)
@@ -142,29 +147,80 @@ class SensorTracker:
         hold = ~ev.covered & ~np.isfinite(d) & (self.cov_run > 0)
         if ev.covered_hold is not None:  # … and one with a single spurious cross echo
             hold |= ~ev.covered & ev.covered_hold & (self.cov_run > 0) & same
+        # … which may also start a run when the echo is on a partner's reception (with a
+        # spurious cross echo in most cycles, noise × 2, the full signature is seen only every
+        # few cycles); declaring still takes a full one
+        start = ev.covered
+        if ev.covered_start is not None:
+            start = start | (ev.covered_start & (self.cov_run == 0))
         self.cov_run = np.where(
-            cont, self.cov_run + 1, np.where(hold, self.cov_run, np.where(ev.covered, 1, 0))
+            cont, self.cov_run + 1, np.where(hold, self.cov_run, np.where(start, 1, 0))
         )
-        self.cov_d = np.where(cont | hold, self.cov_d, np.where(ev.covered, d, np.nan))
+        self.cov_d = np.where(cont | hold, self.cov_d, np.where(start, d, np.nan))
         by_cover = self.cov_run >= cfg.covered_cycles
         by_cusum = self.s >= cfg.declare_llr
         by_recip = self.h >= cfg.declare_llr
-        new = ~self.declared & (by_cusum | intermittent | by_cover | by_recip)
+        by_scale = self.m >= cfg.declare_llr
+        new = ~self.declared & (by_cusum | intermittent | by_cover | by_recip | by_scale)
         self.by_cover = new & by_cover
         self.by_recip = np.where(new, by_recip & ~by_cover, self.by_recip)
-        self.by_window = new & ~by_cusum & ~by_cover & ~by_recip
+        self.by_scale = np.where(new, by_scale & ~by_recip & ~by_cover, self.by_scale)
+        self.by_window = new & ~by_cusum & ~by_cover & ~by_recip & ~by_scale
         back = (
             self.declared & (self.r >= cfg.clear_llr) & (bad_count == 0) & ~ev.covered
             & ~(h_llr > 0.0)  # still hearing echoes its partners do not
+            & ~(m_llr > 0.0)  # … or at another time base than theirs
         )
         self.declared = (self.declared | new) & ~back
         self.s[new | back] = 0.0
         self.r[new | back] = 0.0
         self.h[new | back] = 0.0
+        self.m[new | back] = 0.0
         self.by_recip[back] = False
+        self.by_scale[back] = False
         if back.any():
             self.window[:, back] = 0
         return np.flatnonzero(new).tolist(), np.flatnonzero(back).tolist()
+
+    def _scale_llr(self, ev: CycleEvidence) -> FloatArray:
+        """The time-base test's evidence this cycle: a compared pair whose ratio is off
+        counts against the sensor only if, within ``scale_window`` cycles, it was off the
+        same way with another partner too (the partner of a miscalibrated sensor sees the
+        inverse ratio on that one pair only)."""
+        n = self.count
+        if ev.scale_pairs is None or ev.scale_ratio is None:
+            return np.zeros(n)
+        q = ev.scale_ratio
+        sign = np.where(np.isfinite(q), np.sign(np.nan_to_num(q, nan=1.0) - 1.0), 0.0)
+        now = sign.astype(np.int8)
+        w = self.cfg.scale_window
+        self.off_hist[self.k % w] = now
+        hist = self.off_hist
+        up = (hist == 1).any(axis=0)  # (N, N) partners off upwards within the window
+        dn = (hist == -1).any(axis=0)
+        n_up, n_dn = up.sum(axis=1), dn.sum(axis=1)
+        cnt_up = np.where(n_up >= 2, (now == 1).sum(axis=1), 0)
+        cnt_dn = np.where(n_dn >= 2, (now == -1).sum(axis=1), 0)
+        bad = np.maximum(cnt_up, cnt_dn)
+        good = np.maximum(ev.scale_pairs - (now != 0).sum(axis=1), 0)
+        for i in np.flatnonzero(bad > 0).tolist():
+            side = 1 if cnt_up[i] >= cnt_dn[i] else -1
+            seen = self.scale_seen[i]
+            seen.extend(float(v) for v in q[i][now[i] == side])
+            del seen[: max(0, len(seen) - 4 * self.cfg.intermittent_window)]
+        return np.asarray(bad * self.l_off + good * self.l_on, dtype=np.float64)
+
+    def _append(self, buf: FloatArray, cnt: NDArray[np.int64], on: BoolArray,
+                value: FloatArray) -> None:
+        """Append ``value[i]`` to sensor i's ring ``buf`` where ``on``; a ring longer than
+        2·keep keeps its last keep entries."""
+        idx = np.flatnonzero(on)
+        buf[idx, cnt[idx]] = value[idx]
+        cnt[idx] += 1
+        k = self.keep
+        for i in np.flatnonzero(cnt > 2 * k).tolist():
+            buf[i, :k] = buf[i, cnt[i] - k : cnt[i]].copy()
+            cnt[i] = k
 
     def force(self, i: int) -> None:
         """Declare sensor i on evidence found elsewhere (the assessor's squint search)."""
@@ -174,14 +230,14 @@ class SensorTracker:
 
     def diagnose(self, i: int) -> Diagnosis:
         """The kind and size of sensor ``i``'s fault from its episode (2.3.1)."""
-        e = self.episodes[i]
-        c = e.cats
+        c = self.ep_cats[i]
+        cycles, dead_like = int(self.ep_cycles[i]), int(self.ep_dead_like[i])
         heard_rows = int(c[OK] + c[LATE] + c[EARLY] + c[EXTRA] + c[ERR])
         figures = {
             "rows_ok": float(c[OK]), "rows_late": float(c[LATE]), "rows_early": float(c[EARLY]),
             "rows_missing": float(c[MISSING]), "rows_extra": float(c[EXTRA]),
-            "rows_error": float(c[ERR]), "cycles": float(e.cycles),
-            "dead_like_cycles": float(e.dead_like),
+            "rows_error": float(c[ERR]), "cycles": float(cycles),
+            "dead_like_cycles": float(dead_like),
         }
         w = self.window[:, i]
         bad, good = int((w == 1).sum()), int((w == -1).sum())
@@ -192,20 +248,24 @@ class SensorTracker:
         if self.by_recip[i]:
             # echoes on the directions it receives that the reverse directions lack
             return Diagnosis("hallucinating", None, "", figures)
+        if self.by_scale[i] and self.scale_seen[i]:
+            # its first echoes both ways differ by a constant ratio with several partners
+            scale = float(np.median(self.scale_seen[i]))
+            return Diagnosis("miscalibrated", round(scale, 4), "factor", figures)
         if self.by_window[i]:
             # bad cycles between good ones: the sustained evidence of a CUSUM was not there
             frac = bad / max(bad + good, 1)
             return Diagnosis("intermittent", round(frac, 3), "fraction", figures)
-        if e.dead_like >= max(1, e.cycles - 1) and heard_rows == 0:
+        if dead_like >= max(1, cycles - 1) and heard_rows == 0:
             return Diagnosis("dead", None, "", figures)
-        d = np.array(e.direct)
+        d = self.ep_direct[i, : self.ep_n_direct[i]]
         if (
             d.size >= 2
             and float(np.median(d)) < self.cfg.covered_max_m
             and float(np.ptp(d)) < self.cfg.covered_spread_m
         ):
             return Diagnosis("covered", round(float(np.median(d)), 3), "m", figures)
-        r = np.array(e.ratios)
+        r = self.ep_ratios[i, : self.ep_n_ratios[i]]
         if r.size >= 2:
             scale = float(np.median(r))
             spread = float(np.median(np.abs(r - scale)))

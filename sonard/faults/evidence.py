@@ -45,6 +45,7 @@ OK, LATE, EARLY, MISSING, EXTRA, ERR = range(6)
 NCAT = 6
 RANGE_EPS_M = 0.02  # a distance within this of d_max counts as "nothing heard"
 COVERED_CLEAR_M = 0.3  # covered: nothing within this beyond its ringing (neighbours, model)
+MODEL_MEMORY = 3  # cycles a neighbour's reading the model agreed with stays the modelled wall
 
 
 def _others(rows: AssessmentRows, owner: IntArray, pairs: list[IntArray]) -> IntArray:
@@ -61,9 +62,7 @@ def quiet_sensors(rows: AssessmentRows, real: PairReadings, dmax: float) -> Bool
     does not count as heard."""
     n = rows.count
     listened = real.status != UNHEARD
-    heard = (real.status == HEARD) & (
-        np.nan_to_num(real.distance, nan=dmax) < dmax - RANGE_EPS_M
-    )
+    heard = (real.status == HEARD) & (real.distance < dmax - RANGE_EPS_M)  # NaN: False
     cross = rows.pair_a != rows.pair_b
     n_l = np.bincount(rows.pair_a, listened, minlength=n) + np.bincount(
         rows.pair_b, listened & cross, minlength=n
@@ -89,10 +88,17 @@ class CycleEvidence:
     need: IntArray  # (N,) informative pairs needed for a verdict this cycle
     covered: BoolArray  # (N,) a near direct echo its available cross pairs all miss
     covered_hold: BoolArray | None = None  # (N,) the covered signature but one echo: held
+    covered_start: BoolArray | None = None  # (N,) … that echo on a partner's reception: starts
     # reciprocity (hallucinating): its cross pairs compared both ways, and those where the
     # direction it received has echoes the other direction lacks (and none lacking)
     recip_pairs: IntArray | None = None
     recip_extra: IntArray | None = None
+    # time base (miscalibrated): cross pairs whose first echoes both ways were compared, and
+    # per (sensor, partner) the ratio received / sent where it is off by more than scale_dev
+    scale_pairs: IntArray | None = None
+    scale_ratio: FloatArray | None = None  # (N, N), NaN where not off
+    # pairs the (confirmed) model disagrees with, good or bad (the squint search's trigger)
+    model_dis: IntArray | None = None
 
 
 def all_lengths(cycle_tx: IntArray, cycle_rx: IntArray, tof_us: FloatArray,
@@ -108,10 +114,8 @@ def all_lengths(cycle_tx: IntArray, cycle_rx: IntArray, tof_us: FloatArray,
 
 def _matched(x: FloatArray, y: FloatArray, tol: float) -> BoolArray:
     """(Q, E) whether each echo of ``x`` has one in ``y`` (same row) within ``tol``."""
-    d = np.abs(x[:, :, None] - y[:, None, :])
-    with np.errstate(invalid="ignore"):
-        near = np.where(np.isfinite(d), d, np.inf).min(axis=2) <= tol
-    return np.asarray(near, dtype=np.bool_)
+    d = np.abs(x[:, :, None] - y[:, None, :])  # NaN where either has no echo: not near
+    return np.asarray((d <= tol).any(axis=2), dtype=np.bool_)
 
 
 def reciprocity(
@@ -165,6 +169,11 @@ def reciprocity(
     return pairs.astype(np.int64), extra.astype(np.int64)
 
 
+def _any_by(index: IntArray, value: BoolArray, n: int) -> BoolArray:
+    """Per bin of ``index`` (0…n−1) whether any of its ``value`` is true."""
+    return np.asarray(np.bincount(index, value, minlength=n) > 0, dtype=np.bool_)
+
+
 def real_len_to_tof(
     real: PairReadings, rows: AssessmentRows, sp: IntArray, ring: SensorRing
 ) -> FloatArray:
@@ -208,6 +217,15 @@ class EvidenceRows:
             [np.zeros(cross.size, np.bool_), np.ones(cross.size, np.bool_)]
         )
         self.max_order = int(rows.pair_order.max()) if rows.pair_count else 0
+        # per pair: the reading the model last agreed with, and the cycles since (a wall at
+        # the edge of a cone is in the model in one cycle, not in the next: the pose
+        # estimate moves by millimetres)
+        self.agreed_d = np.full(rows.pair_count, np.nan)
+        self.agreed_age = np.full(rows.pair_count, 1 << 30, dtype=np.int64)
+        # (owner, category) bin of every (owner, pair) × category count
+        self.cat_index = (
+            rows.sim_owner[:, None] * NCAT + np.arange(NCAT)[None, :]
+        ).ravel().astype(np.int64)
 
     def cycle(
         self,
@@ -232,7 +250,7 @@ class EvidenceRows:
         cfg = self.cfg
         rows, arcs, n = self.rows, self.arcs, self.n
         st = real.status
-        heard = (st == HEARD) & (np.nan_to_num(real.distance, nan=dmax) < dmax - RANGE_EPS_M)
+        heard = (st == HEARD) & (real.distance < dmax - RANGE_EPS_M)  # NaN: False
         sp = rows.sim_pair
         nop = sp.shape[0]  # (owner, pair) combinations = the step-1 rows
         expected_by = np.zeros(n, dtype=np.bool_)
@@ -277,7 +295,7 @@ class EvidenceRows:
             parts_cat.append(cat)
             parts_oth.append(self.sim_others)
             parts_src.append(np.ones(nop, np.int64))
-            np.logical_or.at(expected_by, rows.sim_owner, exp & available[self.sim_order])
+            expected_by |= _any_by(rows.sim_owner, exp & available[self.sim_order], n)
         if nbm is not None:
             # the neighbourhood's lines (beyond the text): a sensor silent on every pair
             # misses echoes that lines confirmed by its neighbours predict well within reach;
@@ -291,7 +309,7 @@ class EvidenceRows:
             parts_cat.append(cat.astype(np.int64))
             parts_oth.append(self.sim_others)
             parts_src.append(np.full(nop, 3, np.int64))
-            np.logical_or.at(expected_by, rows.sim_owner, cat == MISSING)
+            expected_by |= _any_by(rows.sim_owner, cat == MISSING, n)
         t, r = arcs.rows_test, arcs.rows_ref
         # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
         # where a pair is silent as predicted)
@@ -304,6 +322,15 @@ class EvidenceRows:
                     heard & (sim < dmax - RANGE_EPS_M)
                     & (np.abs(real.distance - sim) <= cfg.agree_m)
                 )
+        # … or agreed within the last MODEL_MEMORY cycles with this same reading
+        self.agreed_age += 1
+        self.agreed_age[model_ok] = 0
+        self.agreed_d[model_ok] = real.distance[model_ok]
+        with np.errstate(invalid="ignore"):
+            model_ok_lately = model_ok | (
+                heard & (self.agreed_age < MODEL_MEMORY)
+                & (np.abs(real.distance - self.agreed_d) <= cfg.agree_m)
+            )
         # a surveyed (prior) map the ring confirms as a whole needs no local confirmation
         confirmed = False
         if sim is not None and model_complete:
@@ -338,7 +365,9 @@ class EvidenceRows:
             np.zeros(nop, np.bool_) if prev_heard is None else prev_heard[sp] & (st[sp] == SILENT)
         )
 
-        def verdicts(keep_rows: BoolArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+        def verdicts(
+            keep_rows: BoolArray,
+        ) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray]:
             # per (owner, pair): the error code is bad; one agreeing independent overlap or
             # the model's agreement is good (7.5's reasoning: one agreeing reference
             # suffices); else the model's disagreement is bad
@@ -380,16 +409,19 @@ class EvidenceRows:
             ni = np.bincount(owner_op, inf_p, minlength=n).astype(np.int64)
             nb = np.bincount(owner_op, bad_p, minlength=n).astype(np.int64)
             nbm_ = np.bincount(owner_op, bad_m, minlength=n).astype(np.int64)
-            return ni, nb, cc, nbm_
+            # the model's confirmed disagreement, even where an agreeing overlap made the
+            # pair good (a turned cone hears a real wall its neighbours hear too)
+            dis = np.bincount(owner_op, ~err & (sim_ok == 0) & (sim_bad > 0), minlength=n)
+            return ni, nb, cc, nbm_, dis.astype(np.int64)
 
-        ni, nb, _, _ = verdicts(keep)
+        ni, nb, _, _, _ = verdicts(keep)
         frac = np.where(ni > 0, nb / np.maximum(ni, 1), 0.0)
         frac = np.where(declared, 1.0, frac)
         # explain away rows whose other sensors are clearly more suspect this cycle
         row_owner = owner_op[op]
         of = np.where(oth_valid, frac[oth], 0.0).max(axis=1)
         keep &= ~((of > 0.5) & (of > frac[row_owner] + 0.2))
-        ni2, nb2, cc, nb_model = verdicts(keep)
+        ni2, nb2, cc, nb_model, model_dis = verdicts(keep)
         llr = nb2 * self.l_bad + (ni2 - nb2) * self.l_good
         cap = cfg.cycle_llr_max
         # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
@@ -406,14 +438,14 @@ class EvidenceRows:
         # one cap per cycle, so a sensor silent against them is declared after three
         # cycles, not after one dropout
         hi = cap * np.maximum(1.0, nb_model / max(cfg.min_rows, 1))
-        llr = np.where(ni2 >= need, np.clip(llr, -cap, hi), 0.0)
-        cats_counted = np.zeros((n, NCAT), dtype=np.int64)
-        np.add.at(cats_counted, owner_op, cc)
-        own_heard = np.zeros(n, dtype=np.bool_)
-        np.logical_or.at(own_heard, rows.pair_a, heard & available[rows.pair_order])
-        np.logical_or.at(own_heard, rows.pair_b, heard & available[rows.pair_order])
+        llr = np.where(ni2 >= need, np.minimum(np.maximum(llr, -cap), hi), 0.0)
+        cats_counted = np.bincount(
+            self.cat_index, cc.ravel(), minlength=n * NCAT
+        ).reshape(n, NCAT).astype(np.int64)
+        ha = heard & available[rows.pair_order]
+        own_heard = _any_by(rows.pair_a, ha, n) | _any_by(rows.pair_b, ha, n)
         # a neighbour expects an echo: an overlapping independent pair heard one
-        np.logical_or.at(expected_by, arcs.rows_owner, heard[r] & available[self.nb_order])
+        expected_by |= _any_by(arcs.rows_owner, heard[r] & available[self.nb_order], n)
         dp = self.direct_pair
         dq = np.maximum(dp, 0)
         direct_d = np.where((dp >= 0) & heard[dq], real.distance[dq], np.nan)
@@ -450,7 +482,7 @@ class EvidenceRows:
         n_silent = np.bincount(self.x_owner, x_silent, minlength=n)
         first = rows.pair_order[xs] == 1
         n_first = np.bincount(self.x_owner, x_silent & first, minlength=n)
-        near = np.nan_to_num(direct_d, nan=dmax)
+        near = np.where(np.isnan(direct_d), dmax, direct_d)
         # one direction of one cross pair heard something (a spurious echo on a partner's
         # reception, or on its own): the signature neither holds nor fails — the run is held
         x_err = x_av & (st[xs] == ERROR)
@@ -459,6 +491,11 @@ class EvidenceRows:
         base = np.isfinite(direct_d) & (near < cfg.covered_max_m) & (n_av >= 2)
         covered = base & (n_silent == n_av) & (n_first >= 2)
         hold = base & (n_err == 1) & (n_silent + 1 == n_av) & (n_first + n_first_err >= 2)
+        # … a run may start on one only when the echo is on a partner's reception of its pulse
+        # (noise): a hallucinating sensor's extra echoes are on the directions it receives
+        own_rx = np.where(self.x_owner_is_b, real.length_ab[xs], real.length_ba[xs])
+        n_err_own = np.bincount(self.x_owner, x_err & np.isfinite(own_rx), minlength=n)
+        start = hold & (n_err_own == 0)
         # … and nothing else there: the neighbours' direct paths hear nothing that near (an
         # oblique wall close by is heard directly but on no cross path), and the model, if
         # any, expects no echo that near. Where the model (map, SLAM or laser) predicts a
@@ -474,10 +511,10 @@ class EvidenceRows:
             ok_nb = (nb_i >= 0) & (nb_i < n)
             if self.ring.closed:
                 nb_i, ok_nb = nb_i % n, np.ones(n, np.bool_)
-            nb_i = np.clip(nb_i, 0, n - 1)
+            nb_i = np.minimum(np.maximum(nb_i, 0), n - 1)
             near_nb = near[nb_i] < near + COVERED_CLEAR_M
             if sim is not None:
-                explained = ok_nb & (dp[nb_i] >= 0) & model_ok[dq[nb_i]]
+                explained = ok_nb & (dp[nb_i] >= 0) & model_ok_lately[dq[nb_i]]
                 near_nb &= ~explained
                 local |= explained
             clear &= ~ok_nb | ~near_nb
@@ -488,7 +525,45 @@ class EvidenceRows:
             clear &= ~near_sim
         covered &= clear
         hold &= clear
+        start &= clear
         return CycleEvidence(
             ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios, need,
             np.asarray(covered, dtype=np.bool_), covered_hold=np.asarray(hold, dtype=np.bool_),
+            model_dis=model_dis, covered_start=np.asarray(start, dtype=np.bool_),
         )
+
+
+def time_base(
+    rows: AssessmentRows,
+    lengths: FloatArray,
+    declared: BoolArray,
+    tol_m: float,
+    dev: float,
+) -> tuple[IntArray, FloatArray]:
+    """Per sensor the cross pairs whose first echoes were compared both ways, and per
+    (sensor, partner) the ratio received / sent of the first echo where it is off by more
+    than ``dev`` (and by more than ``tol_m``); NaN elsewhere.
+
+    Reciprocity again: both directions of a cross pair measure the same path, so a sensor
+    whose time base is off (miscalibrated, 2.3.2) reads every echo it receives scaled — the
+    first echo it receives is ``scale`` × the one its partner receives from it, on every pair.
+    A first echo lost in one direction makes the second echo look scaled: pairs where either
+    direction's first echo matches the other's second are not compared."""
+    n = rows.count
+    cross = np.flatnonzero(rows.pair_a != rows.pair_b)
+    ab, ba = rows.pair_ab[cross], rows.pair_ba[cross]
+    a, b = rows.pair_a[cross], rows.pair_b[cross]
+    xa, xb = lengths[ab], lengths[ba]  # received by b, received by a
+    with np.errstate(invalid="ignore", divide="ignore"):
+        drop = (np.abs(xa[:, 0] - xb[:, 1]) <= tol_m) | (np.abs(xb[:, 0] - xa[:, 1]) <= tol_m)
+        comp = np.isfinite(xa[:, 0]) & np.isfinite(xb[:, 0]) & ~drop
+        q = xa[:, 0] / xb[:, 0]  # received by b / sent by b
+        off = comp & (np.abs(xa[:, 0] - xb[:, 0]) > tol_m) & (np.abs(q - 1.0) > dev)
+    pairs = np.bincount(a, comp & ~declared[b], minlength=n) + np.bincount(
+        b, comp & ~declared[a], minlength=n
+    )
+    ratio = np.full((n, n), np.nan)
+    ratio[b[off], a[off]] = q[off]
+    ratio[a[off], b[off]] = 1.0 / q[off]
+    ratio[:, declared] = np.nan
+    return pairs.astype(np.int64), ratio

@@ -64,12 +64,12 @@ def test_no_evidence_is_unassessed_not_healthy() -> None:
 
 
 def _first_declaration(
-    spec: str, prior: bool, cycles: int, onset: int = 3, seed: int = 2
+    spec: str, prior: bool, cycles: int, onset: int = 3, seed: int = 2, path: str = "static"
 ) -> tuple[int | None, str | None, float | None, set[int]]:
     cfg = SonardConfig()
     scen = load_scenario("office")
-    healthy = Simulator(cfg, scen, faults=FaultSet(), seed=seed, path="static")
-    faulty = Simulator(cfg, scen, faults=FaultSet.parse([spec]), seed=seed, path="static")
+    healthy = Simulator(cfg, scen, faults=FaultSet(), seed=seed, path=path)
+    faulty = Simulator(cfg, scen, faults=FaultSet.parse([spec]), seed=seed, path=path)
     proc = CycleProcessor(cfg, scen.map if prior else None)
     sensor = int(spec.split(":")[0])
     others: set[int] = set()
@@ -108,6 +108,51 @@ def test_squinting_sensor_is_found_with_its_offset() -> None:
     assert kind == "squinting"
     assert size is not None
     assert abs(size - 20.0) <= 4.0
+    assert others == set()
+
+
+def test_squint_towards_a_neighbour_is_found_though_every_overlap_agrees() -> None:
+    """Sensor 21 turned by 20° towards sensor 22 hears a wall 22 hears too (every overlap
+    agrees, no pair is bad); only the prior map says its configured cone cannot see it. The
+    map's outvoted disagreement starts the heading search, which finds the offset."""
+    latency, kind, size, others = _first_declaration(
+        "21:squinting:20", prior=True, cycles=16, onset=8, seed=6, path="drive"
+    )
+    assert latency is not None
+    assert latency <= 8
+    assert kind == "squinting"
+    assert size is not None
+    assert abs(size - 20.0) <= 4.0
+    assert others == set()
+
+
+def test_a_squinting_sensor_stays_declared_while_it_squints() -> None:
+    """Its rows agree with its neighbours' (the turned cone hears real walls), so the
+    recovery CUSUM climbs; it is not reintegrated while a turned cone still explains its
+    readings better than the configured heading (it was cleared and declared again)."""
+    cfg = SonardConfig()
+    scen = load_scenario("office")
+    healthy = Simulator(cfg, scen, faults=FaultSet(), seed=6, path="drive")
+    faulty = Simulator(cfg, scen, faults=FaultSet.parse(["21:squinting:20"]), seed=6, path="drive")
+    proc = CycleProcessor(cfg, scen.map)
+    kinds: list[tuple[str, str]] = []
+    for k in range(24):
+        res = proc.process((faulty if k >= 8 else healthy).cycle(k).cycle, now=float(k))
+        kinds += [(ev.kind, ev.severity) for ev in res.events if ev.sensors == (21,)]
+    assert kinds == [("squinting", "warning")]
+
+
+def test_covered_next_to_a_wall_at_the_edge_of_a_neighbours_cone() -> None:
+    """Sensor 20 hears a wall at 0.38 m at the edge of its cone, which the map's model
+    predicts in one cycle and not in the next (the pose estimate moves by millimetres): a
+    reading the model agreed with in the last cycles is still the modelled wall, so it does
+    not block the covered signature of sensor 21 next to it."""
+    latency, kind, _, others = _first_declaration(
+        "21:covered:1300", prior=True, cycles=12, onset=8, seed=6
+    )
+    assert latency is not None
+    assert latency <= 3
+    assert kind == "covered"
     assert others == set()
 
 
