@@ -259,8 +259,18 @@ class Localizer:
             return float(self._fire[sensor]) if 0 <= sensor < self._fire.shape[0] else 0.0
         return (sensor % self.cfg.firing_groups) * self.cfg.firing_slot_s
 
+    def _fire_offsets(self, sensors: NDArray[np.int64]) -> NDArray[np.float64]:
+        """:meth:`_fire_offset` of every sensor at once (the same values)."""
+        fire = self._fire
+        if fire is not None:
+            inside = (sensors >= 0) & (sensors < fire.shape[0])
+            at = np.where(inside, sensors, 0)
+            return np.where(inside, fire[at], 0.0).astype(np.float64)
+        return ((sensors % self.cfg.firing_groups) * self.cfg.firing_slot_s).astype(np.float64)
+
     def _tau(self, ln: ExtractedLine) -> float:
-        return float(np.mean([self._fire_offset(tx) for tx, _ in ln.paths]))
+        tx = np.array(ln.paths, dtype=np.int64).reshape(-1, 2)[:, 0]
+        return float(np.mean(self._fire_offsets(tx)))
 
     def measurement_shifts(self, lines: Sequence[ExtractedLine]) -> list[Pose2]:
         """Per line, the motion from the cycle start to the mean firing time of its echoes.
@@ -303,14 +313,14 @@ class Localizer:
             if not ln.paths:
                 out.append(ln)
                 continue
-            tx = np.array([a for a, _ in ln.paths], dtype=np.int64)
-            rx = np.array([b for _, b in ln.paths], dtype=np.int64)
+            txrx = np.array(ln.paths, dtype=np.int64).reshape(-1, 2)
+            tx, rx = txrx[:, 0], txrx[:, 1]
             ids = ring.paths.lookup(tx, rx)
             ok = ids >= 0
             if not ok.any():
                 out.append(ln)
                 continue
-            taus = np.array([self._fire_offset(int(a)) for a in tx[ok]])
+            taus = self._fire_offsets(tx[ok])
             moved = deskew(ln, ring.paths.origin[ids[ok]], taus, v)
             out.append(rotated(moved, omega * float(taus.mean())))
         return out
