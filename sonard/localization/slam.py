@@ -55,6 +55,7 @@ from sonard.geometry.lines import Line, wrap_angle, wrap_angles
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.landmarks.bookkeeping import (
+    Geometry,
     Landmark,
     StoredTarget,
     geometry_of,
@@ -608,11 +609,25 @@ class CoupledSlam(Localizer):
         if not items:
             return
         # the cheap ``similar`` pre-tests of every line at once: against the walls (again
-        # after a new target), and a row per candidate kept up to date as the pool changes
+        # after a new target), and a row per candidate kept up to date as the pool changes;
+        # a row written while line ``col`` is handled is only read for the lines after it
         g_items = geometry_of([it[6] for it in items])
+        n_items = len(items)
         walls = self._active_lines() + self._stored_near()
         wall_mask = similar_mask(geometry_of(walls), g_items, cfg)
         pool_mask = similar_mask(geometry_of(self._pool), g_items, cfg)
+        # a line that joins the pool unmerged is its own item: its row is the items' own
+        self_mask = similar_mask(g_items, g_items, cfg)
+
+        def later_row(g: Geometry, col: int) -> NDArray[np.bool_]:
+            """The pre-test rows of ``g`` against the lines after ``col`` (False before)."""
+            out = np.zeros((g[0].shape[0], n_items), dtype=np.bool_)
+            if col + 1 < n_items:
+                out[:, col + 1 :] = similar_mask(
+                    g, (g_items[0][col + 1 :], g_items[1][col + 1 :], g_items[2][col + 1 :]),
+                    cfg)
+            return out
+
         for col, (i, at, line_w, cov_w, ends, cov_r, new) in enumerate(items):
             ln = lines[i]
             close = np.flatnonzero(wall_mask[:, col])
@@ -628,13 +643,13 @@ class CoupledSlam(Localizer):
                     best = (score, k)
             if best is None:
                 self._pool.append(new)
-                pool_mask = np.vstack([pool_mask, similar_mask(geometry_of([new]), g_items, cfg)])
+                pool_mask = np.vstack([pool_mask, self_mask[col : col + 1]])
                 continue
             k = best[1]
             c = merge_into(self._pool[k], line_w.rho, line_w.theta, cov_w, ends, 1, new.methods,
                            t, floor)
             self._pool[k] = c
-            pool_mask[k] = similar_mask(geometry_of([c]), g_items, cfg)[0]
+            pool_mask[k] = later_row(geometry_of([c]), col)[0]
             if (c.observations >= cfg.promote_observations and c.length >= cfg.min_length_m
                     and not is_corner_phantom(c, walls, self._corner_rule())):
                 del self._pool[k]
@@ -643,7 +658,7 @@ class CoupledSlam(Localizer):
                 # the other targets did not move: the new one joins the walls
                 added = self._compute_active_lines(len(self._marks) - 1)
                 walls = walls + added
-                wall_mask = np.vstack([wall_mask, similar_mask(geometry_of(added), g_items, cfg)])
+                wall_mask = np.vstack([wall_mask, later_row(geometry_of(added), col)])
 
     def _augment(self, ln: ExtractedLine, cov_r: FloatArray, at: Pose2, shift: Pose2,
                  cand: MapLine, t: float) -> None:
