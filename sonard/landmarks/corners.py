@@ -91,6 +91,13 @@ def is_corner_phantom(s: MapLine, walls: Sequence[MapLine], rule: CornerRule) ->
     return _phantom(s, WallArrays.of(walls), rule)
 
 
+def is_corner_phantom_among(s: MapLine, walls: WallArrays, rule: CornerRule) -> bool:
+    """:func:`is_corner_phantom` with the walls given as arrays (built once for many tests)."""
+    if s.fixed or s.length > rule.max_length_m or s.length <= 0.0:
+        return False
+    return _phantom(s, walls, rule)
+
+
 @dataclass(frozen=True, slots=True)
 class WallArrays:
     """The segments :func:`is_corner_phantom` compares with, as arrays (built once for many
@@ -110,15 +117,30 @@ class WallArrays:
                    np.array([w.rho for w in walls], dtype=np.float64), seg,
                    np.hypot(*(seg[:, 1] - seg[:, 0]).T))
 
+    @classmethod
+    def from_geometry(cls, ids: NDArray[np.int64],
+                      geometry: tuple[FloatArray, FloatArray, FloatArray]) -> WallArrays:
+        """The same arrays from the segments' ids and their (ρ, θ, end points (k, 2, 2))."""
+        rho, theta, seg = geometry
+        return cls(ids, theta, rho, seg, np.hypot(*(seg[:, 1] - seg[:, 0]).T))
+
 
 def corner_phantoms(lines: Sequence[MapLine], rule: CornerRule) -> list[int]:
     """Indices of the segments of ``lines`` that :func:`is_corner_phantom` flags among
     ``lines``: the tests of :func:`_phantom` for all short segments at once (S short
     segments × W walls, and S × the wall pairs that meet at ≥ 60° within ``reach_m`` of both
     — a pair's corner does not depend on the short segment, so it is computed once)."""
-    walls = WallArrays.of(lines)
-    cand = np.array([k for k, s in enumerate(lines)
-                     if not s.fixed and 0.0 < s.length <= rule.max_length_m], dtype=np.int64)
+    return corner_phantoms_among(WallArrays.of(lines), [s.fixed for s in lines], rule)
+
+
+def corner_phantoms_among(walls: WallArrays, fixed: Sequence[bool],
+                          rule: CornerRule) -> list[int]:
+    """:func:`corner_phantoms` of segments given as arrays (``fixed``: which are stationary
+    prior segments, never phantoms)."""
+    ends = walls.seg.tolist()
+    cand = np.array([k for k, (f, (p1, p2)) in enumerate(zip(fixed, ends, strict=True))
+                     if not f and 0.0 < math.dist(p1, p2) <= rule.max_length_m],
+                    dtype=np.int64)
     if cand.size == 0 or walls.ids.size < 2:
         return []
     th_s, rho_s = walls.theta[cand], walls.rho[cand]

@@ -58,12 +58,17 @@ from sonard.landmarks.bookkeeping import (
     Geometry,
     Landmark,
     StoredTarget,
+    concat,
     geometry_of,
-    may_be_similar,
     segment_distances,
     similar_mask,
 )
-from sonard.landmarks.corners import CornerRule, corner_phantoms, is_corner_phantom
+from sonard.landmarks.corners import (
+    CornerRule,
+    WallArrays,
+    corner_phantoms_among,
+    is_corner_phantom_among,
+)
 from sonard.landmarks.segments import (
     MapLine,
     along,
@@ -118,6 +123,64 @@ def world_line_jacobians(line_r: Line, at: Pose2) -> tuple[Line, FloatArray, Flo
     return line_w, jacobian_to_world_wrt_pose(line_r, at), g_z
 
 
+def _take(g: Geometry, idx: NDArray[np.intp]) -> Geometry:
+    return g[0][idx], g[1][idx], g[2][idx]
+
+
+class _ActiveView:
+    """The targets in the state as arrays (ρ, θ, marginal covariance, segment), with their
+    :class:`MapLine` records built only when asked for; valid while the targets' part of the
+    state (``key``) and the landmark records (``marks``, by identity) stay the same."""
+
+    __slots__ = ("key_x", "key_c", "marks", "rho", "theta", "cov", "seg", "_lines", "_ta")
+
+    def __init__(self, key_x: bytes, key_c: bytes, marks: tuple[Landmark, ...],
+                 t: FloatArray, cov: FloatArray, seg: FloatArray) -> None:
+        self.key_x, self.key_c, self.marks = key_x, key_c, marks
+        self.rho = t[:, 0].copy()
+        self.theta = t[:, 1].copy()
+        self.cov, self.seg = cov, seg
+        self._lines: list[MapLine | None] = [None] * len(marks)
+        self._ta: TargetArrays | None = None
+
+    @property
+    def size(self) -> int:
+        return len(self.marks)
+
+    def geometry(self) -> Geometry:
+        """(ρ, θ, segments) as :func:`geometry_of` gives them for :meth:`lines`."""
+        return self.rho, self.theta, self.seg
+
+    def line(self, k: int) -> MapLine:
+        m = self._lines[k]
+        if m is None:
+            lm, sg = self.marks[k], self.seg[k]
+            m = MapLine(
+                id=lm.id, rho=float(self.rho[k]), theta=float(self.theta[k]), cov=self.cov[k],
+                p1=(float(sg[0, 0]), float(sg[0, 1])), p2=(float(sg[1, 0]), float(sg[1, 1])),
+                observations=lm.observations, methods=lm.methods, first_t=lm.first_t,
+                last_t=lm.last_t, ext=lm.ends,
+            )
+            self._lines[k] = m
+        return m
+
+    def lines(self) -> list[MapLine]:
+        return [self.line(k) for k in range(len(self.marks))]
+
+    def target_arrays(self) -> TargetArrays:
+        """:meth:`TargetArrays.from_targets` of the targets (as_target of :meth:`lines`)."""
+        if self._ta is None:
+            theta = self.theta
+            p1, p2 = self.seg[:, 0].copy(), self.seg[:, 1].copy()
+            c, s = np.cos(theta), np.sin(theta)
+            d = np.stack([-s, c], axis=1)
+            self._ta = TargetArrays(rho=self.rho, theta=theta, p1=p1, p2=p2,
+                                    cov=self.cov.copy(), cos=c, sin=s,
+                                    t1=np.einsum("mc,mc->m", p1, d),
+                                    t2=np.einsum("mc,mc->m", p2, d))
+        return self._ta
+
+
 class CoupledSlam(Localizer):
     """Pose and line map in one EKF (module docstring); pure, one instance per robot."""
 
@@ -133,15 +196,14 @@ class CoupledSlam(Localizer):
         self.mapping = mapping or MappingConfig()
         self._marks: list[Landmark] = []  # the targets in the state, in state order
         self._stored: list[StoredTarget] = []  # the targets marginalised out (far away)
-        self._stored_seg: FloatArray | None = None  # their segments (n, 2, 2), cached
+        self._stored_geo: Geometry | None = None  # their lines (ρ, θ, segments), cached
         # the published stored targets as MapTarget (the fault assessment asks every cycle;
         # a map of a thousand segments is rebuilt only when the stored map changes)
         self._stored_pub: list[MapTarget] | None = None
         # by the stored record's identity (held, so the identity is not reused), while stored
         self._pub_of: dict[int, tuple[StoredTarget, MapTarget]] = {}
-        # (state bytes, the landmarks themselves (held: compared by identity), their lines)
-        self._lines_cache: (tuple[tuple[bytes, bytes], tuple[Landmark, ...], list[MapLine]]
-                            | None) = None
+        # the targets in the state as arrays and lines, cached until they change
+        self._view: _ActiveView | None = None
         self._pool: list[MapLine] = []
         self._next_id = 0
         self._last_maintain: float | None = None
@@ -191,44 +253,54 @@ class CoupledSlam(Localizer):
 
     def _active_lines(self) -> list[MapLine]:
         """The targets in the state as map segments (cached until the state changes)."""
-        o = self._o
-        key = (self._ekf.x.tobytes(), self._ekf.p[o:, o:].tobytes())
-        c = self._lines_cache
-        if (c is None or c[0] != key or len(c[1]) != len(self._marks)
-                or any(a is not b for a, b in zip(c[1], self._marks, strict=True))):
-            c = (key, tuple(self._marks), self._compute_active_lines())
-            self._lines_cache = c
-        return list(c[2])
+        return self._active().lines()
 
-    def _compute_active_lines(self, first: int = 0) -> list[MapLine]:
-        """The targets ``first``, ``first`` + 1, … of the state as map segments."""
-        n = len(self._marks) - first
-        if n <= 0:
-            return []
-        o = self._o + 2 * first
-        t = self._ekf.x[o:].reshape(n, 2)
+    def _active(self) -> _ActiveView:
+        """The targets in the state as arrays and lines: the cached view while the targets'
+        part of the state (x[o:], their marginal covariances) and the landmarks are the same;
+        when only targets were appended (a new target), the rows before them are kept."""
+        o, n = self._o, len(self._marks)
+        x, p = self._ekf.x, self._ekf.p
         idx = o + 2 * np.arange(n)
-        p = self._ekf.p
         cov = np.stack([p[idx, idx], p[idx, idx + 1], p[idx + 1, idx], p[idx + 1, idx + 1]],
                        axis=1).reshape(n, 2, 2)
-        # the chosen end points projected onto each current line (which moves every update;
-        # which end points are strays hardly changes with it, so they are chosen only when
-        # the end points change, in _chosen)
+        key_x, key_c = x[o:].tobytes(), cov.tobytes()
+        v = self._view
+        if v is not None and v.key_x == key_x and v.key_c == key_c and len(v.marks) == n and all(
+                a is b for a, b in zip(v.marks, self._marks, strict=True)):
+            return v
+        first = 0
+        if v is not None and 0 < len(v.marks) <= n:
+            k = len(v.marks)
+            if (key_x[: 16 * k] == v.key_x and key_c[: 32 * k] == v.key_c
+                    and all(a is b for a, b in zip(v.marks, self._marks, strict=False))):
+                first = k
+        t = x[o:].reshape(n, 2)
+        seg = self._segments(t[first:], self._marks[first:])
+        if first:
+            assert v is not None
+            seg = np.concatenate([v.seg, seg])
+        nv = _ActiveView(key_x, key_c, tuple(self._marks), t, cov, seg)
+        if first:
+            assert v is not None
+            nv._lines[:first] = v._lines
+        self._view = nv
+        return nv
+
+    @staticmethod
+    def _segments(t: FloatArray, marks: Sequence[Landmark]) -> FloatArray:
+        """The chosen end points of ``marks`` projected onto their current lines ``t`` (n, 2)
+        (which move every update; which end points are strays hardly changes with it, so
+        they are chosen only when the end points change, in _chosen): (n, 2, 2)."""
+        n = t.shape[0]
+        if n == 0:
+            return np.zeros((0, 2, 2))
         c, s = np.cos(t[:, 1]), np.sin(t[:, 1])
-        marks = self._marks[first:]
         chosen = np.stack([lm.extent for lm in marks])  # (n, 2, 2)
         u = -chosen[..., 0] * s[:, None] + chosen[..., 1] * c[:, None]  # along each line
         px = t[:, 0, None] * c[:, None] - u * s[:, None]
         py = t[:, 0, None] * s[:, None] + u * c[:, None]
-        out = []
-        for k, lm in enumerate(marks):
-            out.append(MapLine(
-                id=lm.id, rho=float(t[k, 0]), theta=float(t[k, 1]), cov=cov[k],
-                p1=(float(px[k, 0]), float(py[k, 0])), p2=(float(px[k, 1]), float(py[k, 1])),
-                observations=lm.observations, methods=lm.methods, first_t=lm.first_t,
-                last_t=lm.last_t, ext=lm.ends,
-            ))
-        return out
+        return np.stack([px, py], axis=-1)
 
     def published(self) -> list[MapLine]:
         """Targets at least ``min_length_m`` long (every target was seen often enough)."""
@@ -378,7 +450,7 @@ class CoupledSlam(Localizer):
         n = len(self._marks)
         if n == 0 or not lines:
             return []
-        ta = TargetArrays.from_targets([m.as_target() for m in self._active_lines()])
+        ta = self._active().target_arrays()
         pose = self.pose
         cand = match_lines(lines, ta, pose, self._ekf.p[:3, :3], self.cfg, shifts)
         x, p, dim = self._ekf.x, self._ekf.p, self.state_size
@@ -456,24 +528,29 @@ class CoupledSlam(Localizer):
 
     def _active_segments(self) -> FloatArray:
         """The segments of the targets in the state, (n, 2, 2)."""
-        lines = self._active_lines()
-        return np.array([[m.p1, m.p2] for m in lines], dtype=np.float64).reshape(-1, 2, 2)
+        return self._active().seg
 
     def _stored_segments(self) -> FloatArray:
-        if self._stored_seg is None:
-            self._stored_seg = np.array([st.seg for st in self._stored],
-                                        dtype=np.float64).reshape(-1, 2, 2)
-        return self._stored_seg
+        return self._stored_geometry()[2]
 
-    def _stored_near(self) -> list[MapLine]:
+    def _stored_geometry(self) -> Geometry:
+        """:func:`geometry_of` the stored targets' lines, cached until the stored map changes."""
+        if self._stored_geo is None:
+            seg = np.array([st.seg for st in self._stored], dtype=np.float64).reshape(-1, 2, 2)
+            self._stored_geo = (np.array([st.rho for st in self._stored], dtype=np.float64),
+                                np.array([st.theta for st in self._stored], dtype=np.float64),
+                                seg)
+        return self._stored_geo
+
+    def _stored_near(self) -> NDArray[np.intp]:
         """Stored targets within ``active_radius_m`` + ``active_hysteresis_m`` (those left
-        out of the state by ``max_landmarks``): a line along one of them is no new wall."""
+        out of the state by ``max_landmarks``; indices): a line along one of them is no new
+        wall."""
         if not self._stored:
-            return []
+            return np.zeros(0, dtype=np.intp)
         cfg = self.mapping
         d = segment_distances(self._ekf.x[:2].copy(), self._stored_segments())
-        near = np.flatnonzero(d <= cfg.active_radius_m + cfg.active_hysteresis_m)
-        return [self._stored[k].line for k in near.tolist()]
+        return np.flatnonzero(d <= cfg.active_radius_m + cfg.active_hysteresis_m)
 
     def _window(self) -> None:
         """Keep the targets near the robot in the state, the others in the stored map.
@@ -507,9 +584,9 @@ class CoupledSlam(Localizer):
         stored map: their marginal covariance is kept, their correlations dropped."""
         if leave.size == 0:
             return
-        lines = self._active_lines()
+        view = self._active()
         for k in leave.tolist():
-            ml = lines[k]
+            ml = view.line(k)
             assert ml.cov is not None
             self._stored.append(StoredTarget(self._marks[k], ml.rho, ml.theta, ml.cov.copy()))
         keep = np.ones(self.state_size, dtype=np.bool_)
@@ -520,7 +597,7 @@ class CoupledSlam(Localizer):
                             self.cfg.eig_floor)
         gone = set(leave.tolist())
         self._marks = [lm for k, lm in enumerate(self._marks) if k not in gone]
-        self._stored_seg = None
+        self._stored_geo = None
         self._stored_pub = None
 
     def _activate(self, enter: NDArray[np.intp]) -> None:
@@ -540,7 +617,7 @@ class CoupledSlam(Localizer):
         self._marks.extend(st.mark for st in back)
         gone = set(enter.tolist())
         self._stored = [st for j, st in enumerate(self._stored) if j not in gone]
-        self._stored_seg = None
+        self._stored_geo = None
         self._stored_pub = None
 
     @classmethod
@@ -613,8 +690,20 @@ class CoupledSlam(Localizer):
         # a row written while line ``col`` is handled is only read for the lines after it
         g_items = geometry_of([it[6] for it in items])
         n_items = len(items)
-        walls = self._active_lines() + self._stored_near()
-        wall_mask = similar_mask(geometry_of(walls), g_items, cfg)
+        # the walls: the targets in the state, the stored ones near, the targets added here;
+        # ``wall_of`` says which (≥ 0: a target in the state, < 0: stored −1 − index); their
+        # records are built only for the walls a line is compared with
+        view = self._active()
+        near = self._stored_near()
+        wall_of = [*range(view.size), *(-1 - near).tolist()]
+        wall_geo = concat(view.geometry(), _take(self._stored_geometry(), near))
+        wall_arrays: WallArrays | None = None
+
+        def wall(j: int) -> MapLine:
+            r = wall_of[j]
+            return view.line(r) if r >= 0 else self._stored[-1 - r].line
+
+        wall_mask = similar_mask(wall_geo, g_items, cfg)
         pool_mask = similar_mask(geometry_of(self._pool), g_items, cfg)
         # a line that joins the pool unmerged is its own item: its row is the items' own
         self_mask = similar_mask(g_items, g_items, cfg)
@@ -631,7 +720,7 @@ class CoupledSlam(Localizer):
         for col, (i, at, line_w, cov_w, ends, cov_r, new) in enumerate(items):
             ln = lines[i]
             close = np.flatnonzero(wall_mask[:, col])
-            if any(similar(walls[int(j)], line_w, cov_w, ends, cfg.rho_step_m,
+            if any(similar(wall(int(j)), line_w, cov_w, ends, cfg.rho_step_m,
                            cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2) is not None
                    for j in close):
                 continue  # along a target but gated out: not a new wall
@@ -650,15 +739,28 @@ class CoupledSlam(Localizer):
                            t, floor)
             self._pool[k] = c
             pool_mask[k] = later_row(geometry_of([c]), col)[0]
-            if (c.observations >= cfg.promote_observations and c.length >= cfg.min_length_m
-                    and not is_corner_phantom(c, walls, self._corner_rule())):
+            if c.observations >= cfg.promote_observations and c.length >= cfg.min_length_m:
+                if wall_arrays is None:
+                    wall_arrays = self._wall_arrays(wall_of, wall_geo)
+                if is_corner_phantom_among(c, wall_arrays, self._corner_rule()):
+                    continue
                 del self._pool[k]
                 pool_mask = np.delete(pool_mask, k, axis=0)
                 self._augment(ln, cov_r, at, shifts[i], c, t)
                 # the other targets did not move: the new one joins the walls
-                added = self._compute_active_lines(len(self._marks) - 1)
-                walls = walls + added
-                wall_mask = np.vstack([wall_mask, later_row(geometry_of(added), col)])
+                view = self._active()
+                added = _take(view.geometry(), np.array([view.size - 1]))
+                wall_of.append(view.size - 1)
+                wall_geo = concat(wall_geo, added)
+                wall_arrays = None
+                wall_mask = np.vstack([wall_mask, later_row(added, col)])
+
+    def _wall_arrays(self, wall_of: Sequence[int], geo: Geometry) -> WallArrays:
+        """:meth:`WallArrays.of` the walls of :meth:`_explore` (``wall_of``, geometry ``geo``)."""
+        marks = self._marks
+        ids = np.array([marks[r].id if r >= 0 else self._stored[-1 - r].mark.id
+                        for r in wall_of], dtype=np.int64)
+        return WallArrays.from_geometry(ids, geo)
 
     def _augment(self, ln: ExtractedLine, cov_r: FloatArray, at: Pose2, shift: Pose2,
                  cand: MapLine, t: float) -> None:
@@ -702,21 +804,24 @@ class CoupledSlam(Localizer):
             pass
         if cfg.corner_phantoms:
             rule = self._corner_rule()
-            gone = corner_phantoms(self._active_lines(), rule)
+            view = self._active()
+            ids = np.array([lm.id for lm in view.marks], dtype=np.int64)
+            gone = corner_phantoms_among(WallArrays.from_geometry(ids, view.geometry()),
+                                         [False] * view.size, rule)
             for k in reversed(gone):
                 self._remove(k)
 
     def _fuse_one(self) -> bool:
         """Fuse the first pair of targets that lie on the same wall; True when one was."""
         cfg = self.mapping
-        lines = self._active_lines()
-        if len(lines) < 2:
+        view = self._active()
+        if view.size < 2:
             return False
-        near = may_be_similar(lines, lines, cfg)
+        near = similar_mask(view.geometry(), view.geometry(), cfg)
         near &= near.T
         p = self._ekf.p
         for i, j in zip(*np.nonzero(np.triu(near, 1)), strict=True):
-            a, b = lines[int(i)], lines[int(j)]
+            a, b = view.line(int(i)), view.line(int(j))
             assert b.cov is not None
             ends = np.array([b.p1, b.p2])
             if similar(a, b.line, b.cov, ends, cfg.rho_step_m, cfg.theta_step_rad,
