@@ -194,6 +194,8 @@ def similar(a: MapLine, line: Line, cov: FloatArray, ends: FloatArray, ds: float
     d_theta = min(d_theta, math.pi - d_theta)
     if d_theta >= 3.0 * theta_s:  # cheap rejection before any array work
         return None
+    if ends.shape == (2, 2):
+        return _similar_two(a, line, cov, ends, d_theta, ds, theta_s, dp, gate)
     la = a.line
     sa = along(la, np.array([a.p1, a.p2]))
     sn = along(la, ends)
@@ -208,6 +210,28 @@ def similar(a: MapLine, line: Line, cov: FloatArray, ends: FloatArray, ds: float
         return float(dist.mean())
     d2 = mahalanobis2(a.rho, a.theta, a.cov, line.rho, line.theta, cov, mid)
     return float(dist.mean()) if d2 < gate else None
+
+
+def _similar_two(a: MapLine, line: Line, cov: FloatArray, ends: FloatArray, d_theta: float,
+                 ds: float, theta_s: float, dp: float, gate: float) -> float | None:
+    """:func:`similar` of a segment given by its two end points, in scalars (the same
+    operations in the same order as the array form: the same result to the bit)."""
+    c, s = math.cos(a.theta), math.sin(a.theta)
+    e: list[float] = ends.ravel().tolist()
+    x1, y1, x2, y2 = e
+    sa1, sa2 = -a.p1[0] * s + a.p1[1] * c, -a.p2[0] * s + a.p2[1] * c
+    sn1, sn2 = -x1 * s + y1 * c, -x2 * s + y2 * c
+    gap = max(min(sn1, sn2) - max(sa1, sa2), min(sa1, sa2) - max(sn1, sn2), 0.0)
+    if gap > dp:
+        return None
+    mx, my = (x1 + x2) / 2.0, (y1 + y2) / 2.0
+    if abs(mx * c + my * s - a.rho) >= ds:
+        return None
+    d1, d2_ = abs(x1 * c + y1 * s - a.rho), abs(x2 * c + y2 * s - a.rho)
+    if d_theta < theta_s and max(d1, d2_) < ds:
+        return (d1 + d2_) / 2.0
+    d2 = mahalanobis2(a.rho, a.theta, a.cov, line.rho, line.theta, cov, np.array([mx, my]))
+    return (d1 + d2_) / 2.0 if d2 < gate else None
 
 
 def extent(line: Line, points: FloatArray) -> tuple[tuple[float, float], tuple[float, float]]:
