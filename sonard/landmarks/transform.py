@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from sonard.extraction.types import ExtractedLine
-from sonard.geometry.lines import Line
+from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.landmarks.segments import floor_cov
 
@@ -65,3 +66,67 @@ def segment_to_world(
 def points_to_world(pose: Pose2, p1: tuple[float, float], p2: tuple[float, float]) -> FloatArray:
     """End points (eq. 6.2) as a (2, 2) array."""
     return pose.to_world(np.array([p1, p2], dtype=np.float64))
+
+
+def segments_to_world(
+    lines: Sequence[ExtractedLine], poses: Sequence[Pose2], pose_cov: FloatArray,
+    floor: tuple[float, float],
+) -> list[tuple[Line, FloatArray, FloatArray] | None]:
+    """:func:`segment_to_world` of many segments, each seen from its own pose, at once.
+
+    The same operations in the same order, element by element (the 2×2 products stacked):
+    the same results to the bit.
+    """
+    out: list[tuple[Line, FloatArray, FloatArray] | None] = [None] * len(lines)
+    use: list[int] = []
+    for k, ln in enumerate(lines):
+        c = np.asarray(ln.cov, dtype=np.float64)
+        if (c.shape == (2, 2) and all(math.isfinite(v) for v in c.ravel().tolist())
+                and all(math.isfinite(v) for v in (*ln.p1, *ln.p2))):
+            use.append(k)
+    if not use:
+        return out
+    n = len(use)
+    cov_r = np.array([lines[k].cov for k in use], dtype=np.float64).reshape(n, 2, 2)
+    ends_r = np.array([[lines[k].p1, lines[k].p2] for k in use], dtype=np.float64)
+    rho_r = np.array([lines[k].line.rho for k in use], dtype=np.float64)
+    th_r = np.array([lines[k].line.theta for k in use], dtype=np.float64)
+    px = np.array([poses[k].x for k in use], dtype=np.float64)
+    py = np.array([poses[k].y for k in use], dtype=np.float64)
+    ph = np.array([poses[k].theta for k in use], dtype=np.float64)
+    # Line.to_world and its _finish
+    tw = th_r + ph
+    c, s = np.cos(tw), np.sin(tw)
+    rw = rho_r + px * c + py * s
+    flip = rw < 0.0
+    j = np.zeros((n, 2, 2))
+    j[:, 0, 0] = 1.0
+    j[:, 0, 1] = -px * s + py * c
+    j[:, 1, 1] = 1.0
+    j[flip, 0] = -j[flip, 0]
+    rho_w = np.where(flip, -rw, rw)
+    th_w = np.array([wrap_angle(v) for v in np.where(flip, tw + math.pi, tw).tolist()])
+    cw = j @ cov_r @ np.swapaxes(j, 1, 2)
+    cw = 0.5 * (cw + np.swapaxes(cw, 1, 2))
+    # line_to_world: the pose's covariance by jacobian_to_world_wrt_pose
+    jp = np.zeros((n, 2, 3))
+    jp[:, 0, 0] = c
+    jp[:, 0, 1] = s
+    jp[:, 0, 2] = -px * s + py * c
+    jp[:, 1, 2] = 1.0
+    jp[flip, 0] = -jp[flip, 0]
+    cw = cw + jp @ np.asarray(pose_cov, dtype=np.float64) @ np.swapaxes(jp, 1, 2)
+    cw = 0.5 * (cw + np.swapaxes(cw, 1, 2))
+    # floor_cov
+    cw[:, 0, 0] = np.maximum(cw[:, 0, 0], floor[0] * floor[0])
+    cw[:, 1, 1] = np.maximum(cw[:, 1, 1], floor[1] * floor[1])
+    # Pose2.to_world of the end points, then Line.project onto the world line
+    cp, sp = np.cos(ph)[:, None], np.sin(ph)[:, None]
+    ex = px[:, None] + cp * ends_r[..., 0] - sp * ends_r[..., 1]
+    ey = py[:, None] + sp * ends_r[..., 0] + cp * ends_r[..., 1]
+    cn, sn = np.cos(th_w)[:, None], np.sin(th_w)[:, None]
+    d = ex * cn + ey * sn - rho_w[:, None]
+    ends = np.stack([ex - d * cn, ey - d * sn], axis=-1)  # (n, 2, 2)
+    for m, k in enumerate(use):
+        out[k] = (Line(float(rho_w[m]), float(th_w[m])), cw[m], ends[m])
+    return out

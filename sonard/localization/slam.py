@@ -78,7 +78,7 @@ from sonard.landmarks.segments import (
     robust_extent,
     similar,
 )
-from sonard.landmarks.transform import jacobian_to_world_wrt_pose, segment_to_world
+from sonard.landmarks.transform import jacobian_to_world_wrt_pose, segments_to_world
 from sonard.landmarks.types import MapTarget
 from sonard.localization.ekf import PoseEKF
 from sonard.localization.localizer import Localizer
@@ -668,12 +668,14 @@ class CoupledSlam(Localizer):
         near_r = segment_distances(np.zeros(2), ends_r.reshape(-1, 2, 2))
         # the lines within reach in the world frame (the pose does not change in this pass)
         items: list[tuple[int, Pose2, Line, FloatArray, FloatArray, FloatArray, MapLine]] = []
-        for i, d_r in zip(use, near_r.tolist(), strict=True):
-            if d_r > cfg.active_radius_m:
-                continue  # the target would leave the state at once; mapped when nearer
+        # (a target further than active_radius_m would leave the state at once; it is
+        # mapped when the robot comes nearer)
+        reach = [i for i, d_r in zip(use, near_r.tolist(), strict=True)
+                 if d_r <= cfg.active_radius_m]
+        ats = [pose.compose(shifts[i]) for i in reach]
+        seen_all = segments_to_world([lines[i] for i in reach], ats, pose_cov, floor)
+        for i, at, seen in zip(reach, ats, seen_all, strict=True):
             ln = lines[i]
-            at = pose.compose(shifts[i])
-            seen = segment_to_world(ln, at, pose_cov, floor)
             cov_r = np.asarray(ln.cov, dtype=np.float64)
             if seen is None or not _positive_definite(cov_r):
                 continue  # a target must not start from a line without a usable covariance
