@@ -230,6 +230,8 @@ def _similar_two(a: MapLine, line: Line, cov: FloatArray, ends: FloatArray, d_th
     d1, d2_ = abs(x1 * c + y1 * s - a.rho), abs(x2 * c + y2 * s - a.rho)
     if d_theta < theta_s and max(d1, d2_) < ds:
         return (d1 + d2_) / 2.0
+    if gate <= 0.0:  # the χ² form disabled (d2 < gate would need d2 < 0)
+        return None
     d2 = mahalanobis2(a.rho, a.theta, a.cov, line.rho, line.theta, cov, np.array([mx, my]))
     return (d1 + d2_) / 2.0 if d2 < gate else None
 
