@@ -123,6 +123,13 @@ def world_line_jacobians(line_r: Line, at: Pose2) -> tuple[Line, FloatArray, Flo
     return line_w, jacobian_to_world_wrt_pose(line_r, at), g_z
 
 
+def _geometry_of_stored(stored: Sequence[StoredTarget]) -> Geometry:
+    """:func:`geometry_of` the stored targets' lines (their ρ, θ and projected extents)."""
+    return (np.array([st.rho for st in stored], dtype=np.float64),
+            np.array([st.theta for st in stored], dtype=np.float64),
+            np.array([st.seg for st in stored], dtype=np.float64).reshape(-1, 2, 2))
+
+
 def _take(g: Geometry, idx: NDArray[np.intp]) -> Geometry:
     return g[0][idx], g[1][idx], g[2][idx]
 
@@ -536,10 +543,7 @@ class CoupledSlam(Localizer):
     def _stored_geometry(self) -> Geometry:
         """:func:`geometry_of` the stored targets' lines, cached until the stored map changes."""
         if self._stored_geo is None:
-            seg = np.array([st.seg for st in self._stored], dtype=np.float64).reshape(-1, 2, 2)
-            self._stored_geo = (np.array([st.rho for st in self._stored], dtype=np.float64),
-                                np.array([st.theta for st in self._stored], dtype=np.float64),
-                                seg)
+            self._stored_geo = _geometry_of_stored(self._stored)
         return self._stored_geo
 
     def _stored_near(self) -> NDArray[np.intp]:
@@ -585,10 +589,14 @@ class CoupledSlam(Localizer):
         if leave.size == 0:
             return
         view = self._active()
+        added: list[StoredTarget] = []
         for k in leave.tolist():
             ml = view.line(k)
             assert ml.cov is not None
-            self._stored.append(StoredTarget(self._marks[k], ml.rho, ml.theta, ml.cov.copy()))
+            added.append(StoredTarget(self._marks[k], ml.rho, ml.theta, ml.cov.copy()))
+        self._stored.extend(added)
+        if self._stored_geo is not None:  # the cached arrays gain the same rows
+            self._stored_geo = concat(self._stored_geo, _geometry_of_stored(added))
         keep = np.ones(self.state_size, dtype=np.bool_)
         idx = self._o + 2 * leave
         keep[idx] = False
@@ -597,7 +605,6 @@ class CoupledSlam(Localizer):
                             self.cfg.eig_floor)
         gone = set(leave.tolist())
         self._marks = [lm for k, lm in enumerate(self._marks) if k not in gone]
-        self._stored_geo = None
         self._stored_pub = None
 
     def _activate(self, enter: NDArray[np.intp]) -> None:
@@ -617,7 +624,10 @@ class CoupledSlam(Localizer):
         self._marks.extend(st.mark for st in back)
         gone = set(enter.tolist())
         self._stored = [st for j, st in enumerate(self._stored) if j not in gone]
-        self._stored_geo = None
+        if self._stored_geo is not None:  # the cached arrays lose the same rows
+            stay = np.ones(self._stored_geo[0].shape[0], dtype=np.bool_)
+            stay[enter] = False
+            self._stored_geo = _take(self._stored_geo, np.flatnonzero(stay))
         self._stored_pub = None
 
     @classmethod
@@ -640,6 +650,7 @@ class CoupledSlam(Localizer):
                             last_t=t)
             slam._stored.append(StoredTarget(mark, line.rho, line.theta, cov.copy()))
             slam._next_id += 1
+        slam._stored_geo = None
         slam.revision += 1
         return slam
 
