@@ -238,6 +238,12 @@ def _similar_two(a: MapLine, line: Line, cov: FloatArray, ends: FloatArray, d_th
 
 def extent(line: Line, points: FloatArray) -> tuple[tuple[float, float], tuple[float, float]]:
     """Outermost projections of ``points`` on ``line`` (6.4.1), ordered along the line."""
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.shape == (2, 2):  # in scalars: the same operations as below
+        sn, c = math.sin(line.theta), math.cos(line.theta)
+        e: list[float] = pts.ravel().tolist()
+        s1, s2 = -e[0] * sn + e[1] * c, -e[2] * sn + e[3] * c
+        return at(line, min(s1, s2)), at(line, max(s1, s2))
     s = along(line, points)
     return at(line, float(s.min())), at(line, float(s.max()))
 

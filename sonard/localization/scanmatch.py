@@ -137,6 +137,9 @@ class Reference:
         self.tree = cKDTree(self.samples.points) if self.samples.size else None
 
 
+_REG = 1e-9 * np.eye(3)  # the regularisation of the normal equations (the same values each call)
+
+
 def _rot(theta: float) -> FloatArray:
     c, s = math.cos(theta), math.sin(theta)
     return np.array([[c, -s], [s, c]])
@@ -181,14 +184,16 @@ def _icp_round(scan: Samples, ref: Reference, rq: _Query, x: FloatArray, dist: f
         dq = q[rows] - rq.points[j]
         e = n[:, 0] * dq[:, 0] + n[:, 1] * dq[:, 1]
         rp = scan.points[rows] @ r.T  # R p
-        jac = np.stack([n[:, 0], n[:, 1], -n[:, 0] * rp[:, 1] + n[:, 1] * rp[:, 0]], axis=1)
+        jac = np.empty((rows.shape[0], 3))
+        jac[:, :2] = n
+        jac[:, 2] = -n[:, 0] * rp[:, 1] + n[:, 1] * rp[:, 0]
         ae = np.abs(e)
         w = np.where(ae <= p.huber_m, 1.0, p.huber_m / np.maximum(ae, 1e-12))
         jw = jac * w[:, None]
         a = jw.T @ jac
         b = jw.T @ e
         try:
-            delta = -np.linalg.solve(a + 1e-9 * np.eye(3), b)
+            delta = -np.linalg.solve(a + _REG, b)
         except np.linalg.LinAlgError:
             return None
         x = x + delta

@@ -46,6 +46,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
 from sonard.config.localization import LocalizationConfig
@@ -268,9 +269,10 @@ class CoupledSlam(Localizer):
         when only targets were appended (a new target), the rows before them are kept."""
         o, n = self._o, len(self._marks)
         x, p = self._ekf.x, self._ekf.p
-        idx = o + 2 * np.arange(n)
-        cov = np.stack([p[idx, idx], p[idx, idx + 1], p[idx + 1, idx], p[idx + 1, idx + 1]],
-                       axis=1).reshape(n, 2, 2)
+        d = p[o:, o:]  # its 2×2 diagonal blocks: the targets' marginal covariances
+        cov = np.ascontiguousarray(as_strided(
+            d, shape=(n, 2, 2), strides=(2 * (d.strides[0] + d.strides[1]), *d.strides),
+            writeable=False))
         key_x, key_c = x[o:].tobytes(), cov.tobytes()
         v = self._view
         if v is not None and v.key_x == key_x and v.key_c == key_c and len(v.marks) == n and all(
