@@ -660,7 +660,32 @@ class CoupledSlam(Localizer):
 
     def _explore(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2],
                  taken: set[int], t: float) -> None:
-        """Unmatched lines into the candidate pool; confirmed candidates become targets.
+        """:meth:`_explore_pass` with the new targets' covariance checked once at the end.
+
+        Each new target appends rows to P that leave the rows before it as they were; P
+        stays exactly symmetric, and when the whole augmented P is positive definite so is
+        each of its leading blocks (the state after each earlier new target), which
+        :class:`PoseEKF` would then have kept as it was. So the pass appends the targets
+        without the check (one Cholesky factorisation per new target saved) and checks the
+        result once; in the rare other case it is undone and run again checking each.
+        """
+        snap = (self._ekf, list(self._marks), list(self._pool), self._next_id, self.revision)
+        if not self._explore_pass(lines, shifts, taken, t, defer=True):
+            return
+        ekf = self._ekf
+        checked = PoseEKF(ekf.x, ekf.p, self.cfg.eig_floor)
+        if np.array_equal(checked.p, ekf.p):
+            self._ekf = checked
+            return
+        self._ekf, self._marks, self._pool, self._next_id, self.revision = (
+            snap[0], snap[1], snap[2], snap[3], snap[4])
+        self._view = None
+        self._explore_pass(lines, shifts, taken, t, defer=False)
+
+    def _explore_pass(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2],
+                      taken: set[int], t: float, defer: bool) -> bool:
+        """Unmatched lines into the candidate pool; confirmed candidates become targets
+        (``defer``: the state's covariance is not checked after each; True when one was).
 
         Only lines within ``active_radius_m`` of the robot are mapped (a target further away
         would leave the state at once; it is mapped when the robot comes nearer), and
@@ -676,7 +701,7 @@ class CoupledSlam(Localizer):
                           if d <= cfg.active_radius_m + cfg.active_hysteresis_m]
         use = [i for i, ln in enumerate(lines) if i not in taken and not ln.pseudo]
         if not use:
-            return
+            return False
         ends_r = np.array([[lines[i].p1, lines[i].p2] for i in use], dtype=np.float64)
         near_r = segment_distances(np.zeros(2), ends_r.reshape(-1, 2, 2))
         # the lines within reach in the world frame (the pose does not change in this pass)
@@ -699,7 +724,7 @@ class CoupledSlam(Localizer):
                           last_t=t, ext=ends)
             items.append((i, at, line_w, cov_w, ends, cov_r, new))
         if not items:
-            return
+            return False
         # the cheap ``similar`` pre-tests of every line at once: against the walls (again
         # after a new target), and a row per candidate kept up to date as the pool changes;
         # a row written while line ``col`` is handled is only read for the lines after it
@@ -732,6 +757,7 @@ class CoupledSlam(Localizer):
                     cfg)
             return out
 
+        augmented = False
         for col, (i, at, line_w, cov_w, ends, cov_r, new) in enumerate(items):
             ln = lines[i]
             close = np.flatnonzero(wall_mask[:, col])
@@ -761,7 +787,8 @@ class CoupledSlam(Localizer):
                     continue
                 del self._pool[k]
                 pool_mask = np.delete(pool_mask, k, axis=0)
-                self._augment(ln, cov_r, at, shifts[i], c, t)
+                self._augment(ln, cov_r, at, shifts[i], c, t, defer)
+                augmented = True
                 # the other targets did not move: the new one joins the walls
                 view = self._active()
                 added = _take(view.geometry(), np.array([view.size - 1]))
@@ -769,6 +796,7 @@ class CoupledSlam(Localizer):
                 wall_geo = concat(wall_geo, added)
                 wall_arrays = None
                 wall_mask = np.vstack([wall_mask, later_row(added, col)])
+        return augmented
 
     def _wall_arrays(self, wall_of: Sequence[int], geo: Geometry) -> WallArrays:
         """:meth:`WallArrays.of` the walls of :meth:`_explore` (``wall_of``, geometry ``geo``)."""
@@ -778,8 +806,9 @@ class CoupledSlam(Localizer):
         return WallArrays.from_geometry(ids, geo)
 
     def _augment(self, ln: ExtractedLine, cov_r: FloatArray, at: Pose2, shift: Pose2,
-                 cand: MapLine, t: float) -> None:
-        """A new target from the line ``ln`` seen at ``at`` (= pose ⊕ shift), cross terms kept."""
+                 cand: MapLine, t: float, defer: bool = False) -> None:
+        """A new target from the line ``ln`` seen at ``at`` (= pose ⊕ shift), cross terms kept
+        (``defer``: the covariance is checked by the caller, :meth:`_explore`)."""
         line_w, g_at, g_z = world_line_jacobians(ln.line, at)
         g_r = g_at @ holonomic_jacobian(self._ekf.x[:3], shift.as_array())
         x, p = self._ekf.x, self._ekf.p
@@ -792,7 +821,12 @@ class CoupledSlam(Localizer):
         big[n:, :n] = p_xt.T
         big[n:, n:] = 0.5 * (p_tt + p_tt.T)
         x_new = np.concatenate([x, [line_w.rho, line_w.theta]])
-        self._ekf = PoseEKF(x_new, big, self.cfg.eig_floor)
+        if defer:
+            raw = object.__new__(PoseEKF)
+            raw.x, raw.p, raw.eig_floor = x_new, big, self.cfg.eig_floor
+            self._ekf = raw
+        else:
+            self._ekf = PoseEKF(x_new, big, self.cfg.eig_floor)
         ends = outermost(line_w, cand.end_points)
         self._marks.append(Landmark(
             id=self._next_id, ends=ends, extent=self._chosen(line_w, ends),
