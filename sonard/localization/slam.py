@@ -192,6 +192,10 @@ class _ActiveView:
 class CoupledSlam(Localizer):
     """Pose and line map in one EKF (module docstring); pure, one instance per robot."""
 
+    # new targets of one pass checked once at its end (:meth:`_explore`; False: after each,
+    # the same result)
+    defer_target_checks = True
+
     def __init__(
         self,
         cfg: LocalizationConfig,
@@ -669,6 +673,9 @@ class CoupledSlam(Localizer):
         without the check (one Cholesky factorisation per new target saved) and checks the
         result once; in the rare other case it is undone and run again checking each.
         """
+        if not self.defer_target_checks:
+            self._explore_pass(lines, shifts, taken, t, defer=False)
+            return
         snap = (self._ekf, list(self._marks), list(self._pool), self._next_id, self.revision)
         if not self._explore_pass(lines, shifts, taken, t, defer=True):
             return

@@ -361,3 +361,56 @@ def test_covariance_stays_spd_over_random_steps() -> None:
             assert float(np.linalg.eigvalsh(p).min()) > 0.0
     assert 4 <= len(slam) <= 12
     assert math.hypot(slam.pose.x - truth.x, slam.pose.y - truth.y) < 0.1
+
+
+def _run_rooms(slam: CoupledSlam, steps: int, seed: int) -> None:
+    """A walk past many walls, several of them confirmed in the same cycle."""
+    rng = np.random.default_rng(seed)
+    walls = [wall(k, (-2.0 + 1.5 * k, 1.0 + 0.1 * k), (-1.0 + 1.5 * k, 1.0 + 0.1 * k))
+             for k in range(8)] + [NORTH, WEST, EAST]
+    truth = odom = Pose2(0.0, 0.0, 0.0)
+    for k in range(steps):
+        step = Pose2(0.08, float(rng.uniform(-0.01, 0.01)), float(rng.uniform(-0.02, 0.02)))
+        truth = truth.compose(step)
+        odom = odom.compose(Pose2(step.x * 1.02, step.y, step.theta + 0.003))
+        lines = [observe(w, truth, rng, 0.005, 0.005) for w in walls]
+        slam.step(0.25 * k, odom, lines)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_new_targets_checked_once_per_pass_give_the_same_state(seed: int) -> None:
+    """The covariance check after the whole pass instead of after each new target (a leading
+    block of a positive definite P is positive definite) changes nothing, to the bit."""
+    a, b = _slam(calibrate=True), _slam(calibrate=True)
+    b.defer_target_checks = False
+    _run_rooms(a, 40, seed)
+    _run_rooms(b, 40, seed)
+    assert len(a) == len(b) >= 6
+    np.testing.assert_array_equal(a._ekf.x, b._ekf.x)
+    np.testing.assert_array_equal(a._ekf.p, b._ekf.p)
+    assert [m.id for m in a._marks] == [m.id for m in b._marks]
+
+
+def test_a_pass_whose_check_fails_is_undone_and_run_again(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """When the augmented covariance is not kept as it is, the pass is run again with the
+    check after each new target: the same state as that way from the start."""
+    import sonard.localization.slam as slam_module
+
+    reruns = []
+    original = CoupledSlam._explore_pass
+
+    def counted(self, *args, defer):  # type: ignore[no-untyped-def]
+        if not defer:
+            reruns.append(1)
+        return original(self, *args, defer=defer)
+
+    a, b = _slam(), _slam()
+    b.defer_target_checks = False
+    monkeypatch.setattr(CoupledSlam, "_explore_pass", counted)
+    monkeypatch.setattr(slam_module.np, "array_equal", lambda x, y: False)
+    _run_rooms(a, 30, 5)
+    monkeypatch.undo()
+    _run_rooms(b, 30, 5)
+    assert reruns  # the fallback ran
+    np.testing.assert_array_equal(a._ekf.x, b._ekf.x)
+    np.testing.assert_array_equal(a._ekf.p, b._ekf.p)
