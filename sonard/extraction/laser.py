@@ -126,8 +126,11 @@ def _intersect(a: Line, b: Line) -> Point | None:
 
 
 def _project(line: Line, p: FloatArray) -> Point:
-    q = line.project(p)
-    return (float(q[0]), float(q[1]))
+    """:meth:`Line.project` of one point, in scalars (the same operations)."""
+    x, y = float(p[0]), float(p[1])
+    c, s = math.cos(line.theta), math.sin(line.theta)
+    d = x * c + y * s - line.rho
+    return (x - d * c, y - d * s)
 
 
 def line_covariance(
