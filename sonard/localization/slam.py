@@ -586,12 +586,30 @@ class CoupledSlam(Localizer):
             stay = stay[keep[keep < stay.size]]
         if stay.size == n and enter.size == 0:
             return
-        self._store(np.setdiff1d(np.arange(n), stay))
+        leave = np.setdiff1d(np.arange(n), stay)
+        if leave.size == 0 or enter.size == 0 or not self.defer_target_checks:
+            self._store(leave)
+            self._activate(enter)
+            return
+        # both: the covariance checked once, for the state after both (the state after the
+        # first is a leading block of it, as in _explore); otherwise undone, checked each
+        snap = (self._ekf, list(self._marks), list(self._stored), self._stored_geo)
+        self._store(leave, check=False)
+        self._activate(enter, check=False)
+        ekf = self._ekf
+        checked = PoseEKF(ekf.x, ekf.p, self.cfg.eig_floor)
+        if np.array_equal(checked.p, ekf.p):
+            self._ekf = checked
+            return
+        self._ekf, self._marks, self._stored, self._stored_geo = snap
+        self._view = None
+        self._store(leave)
         self._activate(enter)
 
-    def _store(self, leave: NDArray[np.intp]) -> None:
+    def _store(self, leave: NDArray[np.intp], check: bool = True) -> None:
         """Marginalise the targets ``leave`` (indices into the state's targets) into the
-        stored map: their marginal covariance is kept, their correlations dropped."""
+        stored map: their marginal covariance is kept, their correlations dropped
+        (``check`` False: the covariance is checked by the caller, :meth:`_window`)."""
         if leave.size == 0:
             return
         view = self._active()
@@ -607,15 +625,15 @@ class CoupledSlam(Localizer):
         idx = self._o + 2 * leave
         keep[idx] = False
         keep[idx + 1] = False
-        self._ekf = PoseEKF(self._ekf.x[keep], self._ekf.p[np.ix_(keep, keep)],
-                            self.cfg.eig_floor)
+        self._ekf = self._new_ekf(self._ekf.x[keep], self._ekf.p[np.ix_(keep, keep)], check)
         gone = set(leave.tolist())
         self._marks = [lm for k, lm in enumerate(self._marks) if k not in gone]
         self._stored_pub = None
 
-    def _activate(self, enter: NDArray[np.intp]) -> None:
+    def _activate(self, enter: NDArray[np.intp], check: bool = True) -> None:
         """Bring the stored targets ``enter`` back into the state with their stored
-        covariance, uncorrelated with the pose and the other targets."""
+        covariance, uncorrelated with the pose and the other targets (``check``: as
+        :meth:`_store`'s)."""
         if enter.size == 0:
             return
         back = [self._stored[k] for k in enter.tolist()]
@@ -626,7 +644,7 @@ class CoupledSlam(Localizer):
         for j, st in enumerate(back):
             big[n + 2 * j : n + 2 * j + 2, n + 2 * j : n + 2 * j + 2] = st.cov
         x_new = np.concatenate([x, np.array([[st.rho, st.theta] for st in back]).ravel()])
-        self._ekf = PoseEKF(x_new, big, self.cfg.eig_floor)
+        self._ekf = self._new_ekf(x_new, big, check)
         self._marks.extend(st.mark for st in back)
         gone = set(enter.tolist())
         self._stored = [st for j, st in enumerate(self._stored) if j not in gone]
@@ -805,6 +823,16 @@ class CoupledSlam(Localizer):
                 wall_mask = np.vstack([wall_mask, later_row(added, col)])
         return augmented
 
+    def _new_ekf(self, x: FloatArray, p: FloatArray, check: bool) -> PoseEKF:
+        """A :class:`PoseEKF` of ``x``, ``p``; without ``check`` ``p`` is taken as it is (the
+        caller checks it later: :meth:`_explore`, :meth:`_window`)."""
+        if check:
+            return PoseEKF(x, p, self.cfg.eig_floor)
+        raw = object.__new__(PoseEKF)
+        raw.x, raw.p, raw.eig_floor = np.array(x, dtype=np.float64), p, self.cfg.eig_floor
+        raw.x[2] = wrap_angle(float(raw.x[2]))
+        return raw
+
     def _wall_arrays(self, wall_of: Sequence[int], geo: Geometry) -> WallArrays:
         """:meth:`WallArrays.of` the walls of :meth:`_explore` (``wall_of``, geometry ``geo``)."""
         marks = self._marks
@@ -828,12 +856,7 @@ class CoupledSlam(Localizer):
         big[n:, :n] = p_xt.T
         big[n:, n:] = 0.5 * (p_tt + p_tt.T)
         x_new = np.concatenate([x, [line_w.rho, line_w.theta]])
-        if defer:
-            raw = object.__new__(PoseEKF)
-            raw.x, raw.p, raw.eig_floor = x_new, big, self.cfg.eig_floor
-            self._ekf = raw
-        else:
-            self._ekf = PoseEKF(x_new, big, self.cfg.eig_floor)
+        self._ekf = self._new_ekf(x_new, big, not defer)
         ends = outermost(line_w, cand.end_points)
         self._marks.append(Landmark(
             id=self._next_id, ends=ends, extent=self._chosen(line_w, ends),

@@ -127,3 +127,54 @@ def test_the_map_keeps_growing_beyond_the_state_and_comes_back_into_it() -> None
     off = np.array([segment_distances(np.array(e), true_seg).min() for e in ends])
     assert len(ends) >= 40
     assert np.mean(off < 0.05) >= 0.95, f"{np.mean(off < 0.05):.2f} of the ends within 5 cm"
+
+
+def _corridor(slam: CoupledSlam, steps: int) -> None:
+    """Down a corridor of 1 m wall pieces: targets leave and enter the state every few steps."""
+    rng = np.random.default_rng(7)
+    pieces = [((1.6 * k, y), (1.6 * k + 1.0, y)) for k in range(-1, 12) for y in (-1.0, 1.0)]
+    path = [0.1 * k for k in range(steps // 2)]
+    for k, x in enumerate(path + path[::-1]):
+        truth = Pose2(x, 0.0, 0.0)
+        seen = [_seen(p, q, truth, rng) for p, q in pieces
+                if abs(0.5 * (p[0] + q[0]) - x) < 2.5]
+        slam.step(0.25 * k, Pose2(x + 0.001 * k, 0.0, 0.0), seen)
+
+
+def _corridor_slam(defer: bool) -> CoupledSlam:
+    mapping = MappingConfig(max_landmarks=8, active_radius_m=2.0, active_hysteresis_m=0.5)
+    slam = CoupledSlam(LocalizationConfig(odom_calibration=False), mapping)
+    slam.reset(Pose2(0.0, 0.0, 0.0))
+    slam.defer_target_checks = defer
+    return slam
+
+
+def test_the_window_checked_once_gives_the_same_state(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Targets leaving and entering the state in one cycle: the covariance checked once for
+    both changes, after each, or (the check failing) undone and redone give the same state."""
+    import sonard.localization.slam as slam_module
+
+    runs = {}
+    for name, defer in (("once", True), ("each", False)):
+        runs[name] = _corridor_slam(defer)
+        _corridor(runs[name], 160)
+    both = []
+    original = CoupledSlam._activate
+
+    def counted(self, enter, check=True):  # type: ignore[no-untyped-def]
+        if check and enter.size and len(self._stored) > 0:
+            both.append(1)
+        return original(self, enter, check)
+
+    monkeypatch.setattr(CoupledSlam, "_activate", counted)
+    monkeypatch.setattr(slam_module.np, "array_equal", lambda x, y: False)
+    runs["redone"] = _corridor_slam(True)
+    _corridor(runs["redone"], 160)
+    monkeypatch.undo()
+    assert both  # targets came back into the state, the check redone
+    assert len(runs["once"]) >= 10
+    for name in ("each", "redone"):
+        np.testing.assert_array_equal(runs[name]._ekf.x, runs["once"]._ekf.x)
+        np.testing.assert_array_equal(runs[name]._ekf.p, runs["once"]._ekf.p)
+        assert [m.id for m in runs[name]._marks] == [m.id for m in runs["once"]._marks]
+        assert len(runs[name]) == len(runs["once"])
