@@ -92,7 +92,7 @@ def similar_mask(ga: Geometry, gb: Geometry, cfg: MappingConfig) -> NDArray[np.b
     c, s = np.cos(th_a)[:, None], np.sin(th_a)[:, None]
     dth = np.abs(wrap_angles(th_a[:, None] - th_b[None, :]))
     dth = np.minimum(dth, math.pi - dth)  # as ``similar``: a line through the origin flips
-    mid = ends_b.mean(axis=1)  # (nb, 2)
+    mid = (ends_b[:, 0] + ends_b[:, 1]) / 2.0  # (nb, 2): the mean of the two ends
     off = np.abs(mid[None, :, 0] * c + mid[None, :, 1] * s - rho_a[:, None])
     ua = -ends_a[..., 0] * s + ends_a[..., 1] * c  # (na, 2): a's ends along a
     ub = -ends_b[None, :, :, 0] * s[..., None] + ends_b[None, :, :, 1] * c[..., None]

@@ -81,8 +81,8 @@ def segments_to_world(
     use: list[int] = []
     for k, ln in enumerate(lines):
         c = np.asarray(ln.cov, dtype=np.float64)
-        if (c.shape == (2, 2) and all(math.isfinite(v) for v in c.ravel().tolist())
-                and all(math.isfinite(v) for v in (*ln.p1, *ln.p2))):
+        if (c.shape == (2, 2) and all(map(math.isfinite, c.ravel().tolist()))
+                and all(map(math.isfinite, (*ln.p1, *ln.p2)))):
             use.append(k)
     if not use:
         return out

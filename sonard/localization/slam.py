@@ -41,6 +41,7 @@ state with that covariance and no correlation with the pose or the other targets
 from __future__ import annotations
 
 import math
+import operator
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import replace
@@ -280,13 +281,13 @@ class CoupledSlam(Localizer):
         key_x, key_c = x[o:].tobytes(), cov.tobytes()
         v = self._view
         if v is not None and v.key_x == key_x and v.key_c == key_c and len(v.marks) == n and all(
-                a is b for a, b in zip(v.marks, self._marks, strict=True)):
+                map(operator.is_, v.marks, self._marks)):
             return v
         first = 0
         if v is not None and 0 < len(v.marks) <= n:
             k = len(v.marks)
             if (key_x[: 16 * k] == v.key_x and key_c[: 32 * k] == v.key_c
-                    and all(a is b for a, b in zip(v.marks, self._marks, strict=False))):
+                    and all(map(operator.is_, v.marks, self._marks))):
                 first = k
         t = x[o:].reshape(n, 2)
         seg = self._segments(t[first:], self._marks[first:])
@@ -785,13 +786,13 @@ class CoupledSlam(Localizer):
         augmented = False
         for col, (i, at, line_w, cov_w, ends, cov_r, new) in enumerate(items):
             ln = lines[i]
-            close = np.flatnonzero(wall_mask[:, col])
+            close = wall_mask[:, col].nonzero()[0]
             if any(similar(wall(int(j)), line_w, cov_w, ends, cfg.rho_step_m,
                            cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2) is not None
                    for j in close):
                 continue  # along a target but gated out: not a new wall
             best: tuple[float, int] | None = None
-            for k in np.flatnonzero(pool_mask[:, col]).tolist():
+            for k in pool_mask[:, col].nonzero()[0].tolist():
                 score = similar(self._pool[k], line_w, cov_w, ends, cfg.rho_step_m,
                                 cfg.theta_step_rad, cfg.max_gap_m, cfg.merge_gate_chi2)
                 if score is not None and (best is None or score < best[0]):
