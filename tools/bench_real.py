@@ -34,9 +34,10 @@ These sensors are taken as healthy; scored from the result records:
 
 Prints tables, then as the last line one JSON object: ``{"logs": {name: {"ate_rms_m",
 "ate_max_m", "odom_ate_rms_m", "odom_ate_max_m", "lost", "lost_after_10", "map_segments",
-"ms_per_scan_median", "ms_per_scan_p99", "cycles"}}, "sonar": {name: {…}}, "goals": …}``.
-The CARMEN goals (issue #12): sonard's ATE RMS at most a third of the odometry's, no cycle
-lost after the first ten, p99 ≤ 50 ms per scan.
+"ms_per_scan_median", "ms_per_scan_p99", "ms_per_scan_p99_by_quarter", "cycles"}}, "sonar":
+{name: {…}}, "goals": …}``. The CARMEN goals (issue #12): sonard's ATE RMS at most a third of
+the odometry's, no cycle lost after the first ten, p99 ≤ 50 ms per scan at every map size (over
+the log and in each of its quarters, the map growing along it).
 """
 
 from __future__ import annotations
@@ -123,11 +124,16 @@ class CarmenScore:
     map_segments: int
     ms_per_scan_median: float
     ms_per_scan_p99: float
+    ms_per_scan_p99_by_quarter: tuple[float, ...]  # the map grows along the log
     replay_wall_s: float
 
     def as_dict(self) -> dict[str, Any]:
-        return {k: (round(v, 4) if isinstance(v, float) else v)
-                for k, v in ((s, getattr(self, s)) for s in self.__slots__)}
+        def r(v: Any) -> Any:
+            if isinstance(v, float):
+                return round(v, 4)
+            return [r(x) for x in v] if isinstance(v, tuple) else v
+
+        return {k: r(getattr(self, k)) for k in self.__slots__}
 
 
 def score_carmen(cycles: Path, truth: Path, results: Path, map_file: Path,
@@ -152,6 +158,9 @@ def score_carmen(cycles: Path, truth: Path, results: Path, map_file: Path,
         ate_rms_m=s_rms, ate_max_m=s_max, odom_ate_rms_m=o_rms, odom_ate_max_m=o_max,
         lost=sum(lost_flags), lost_after_10=sum(lost_flags[10:]), map_segments=segs,
         ms_per_scan_median=float(np.median(ms)), ms_per_scan_p99=float(np.percentile(ms, 99)),
+        ms_per_scan_p99_by_quarter=tuple(
+            float(np.percentile(q, 99)) for q in np.array_split(ms, 4) if q.size
+        ),
         replay_wall_s=wall_s,
     )
 
@@ -345,14 +354,15 @@ def main(argv: Sequence[str] | None = None) -> int:
           "(ATE: position error, first pose aligned)")
     head = (f"{'log':<7}{'scans':>6}{'odom RMS':>10}{'odom max':>10}{'ATE RMS':>9}"
             f"{'ATE max':>9}{'ratio':>7}{'lost':>6}{'lost>10':>8}{'segs':>6}{'ms med':>8}"
-            f"{'ms p99':>8}{'wall s':>8}")
+            f"{'ms p99':>8}{'wall s':>8}  p99 by quarter (map growing)")
     print(head)
     for name, s in scores.items():
         ratio = s.ate_rms_m / s.odom_ate_rms_m if s.odom_ate_rms_m > 0 else math.nan
         print(f"{name:<7}{s.cycles:>6}{s.odom_ate_rms_m:>10.2f}{s.odom_ate_max_m:>10.2f}"
               f"{s.ate_rms_m:>9.2f}{s.ate_max_m:>9.2f}{ratio:>7.2f}{s.lost:>6}"
               f"{s.lost_after_10:>8}{s.map_segments:>6}{s.ms_per_scan_median:>8.1f}"
-              f"{s.ms_per_scan_p99:>8.1f}{s.replay_wall_s:>8.1f}")
+              f"{s.ms_per_scan_p99:>8.1f}{s.replay_wall_s:>8.1f}  "
+              + " ".join(f"{q:.1f}" for q in s.ms_per_scan_p99_by_quarter))
     print()
     print("Sonar recordings (sensors taken as healthy), no map: lines per cycle, line "
           "stability, fault false alarms")
@@ -373,7 +383,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         name: {
             "ate_third_of_odom": bool(s.ate_rms_m <= s.odom_ate_rms_m / 3.0),
             "none_lost_after_10": s.lost_after_10 == 0,
-            "p99_le_50ms": s.ms_per_scan_p99 <= 50.0,
+            # at every map size: in each quarter of the log, not only over all of it
+            "p99_le_50ms": max((s.ms_per_scan_p99, *s.ms_per_scan_p99_by_quarter)) <= 50.0,
         }
         for name, s in scores.items()
     }
