@@ -120,6 +120,11 @@ class OdomHistory:
         self._mono.append(mono)
         self._pose.append(pose)
 
+    @property
+    def newest_mono(self) -> float | None:
+        """When the newest odometry arrived (``None``: none yet)."""
+        return self._mono[-1] if self._mono else None
+
     def at(self, mono: float) -> Pose2 | None:
         """The odometry at ``mono``: interpolated between the samples around it (heading on
         the shorter arc), the newest one after them all, the oldest one before them all."""

@@ -5,7 +5,8 @@
 ``STALE`` no cycle processed for ``STALE_PERIODS`` cycle periods (or none yet); ``ERROR`` the
 link is down or a critical fault is active; ``WARN`` a warning fault is active, cycles missed
 their deadline or were dropped in the last ``RECENT_S`` seconds, the pose is lost, bad input
-arrived recently, or the cycles are simulated (the emulator); else ``OK``. ``reasons`` says
+arrived recently, the filter has had no odometry for ``ODOM_STALE_S`` (or none yet), or the
+cycles are simulated (the emulator); else ``OK``. ``reasons`` says
 why, one short text per cause, worst first.
 """
 
@@ -26,6 +27,7 @@ log = logging.getLogger("sonard.daemon")
 LEVELS = ("OK", "WARN", "ERROR", "STALE")  # diagnostic_msgs/DiagnosticStatus 0..3
 STALE_PERIODS = 4.0
 RECENT_S = 10.0
+ODOM_STALE_S = 1.0  # odometry older than this (or 4 cycle periods) is missing
 
 
 def health(st: DaemonState, s: dict[str, Any], now: float) -> tuple[str, list[str]]:
@@ -52,6 +54,15 @@ def health(st: DaemonState, s: dict[str, Any], now: float) -> tuple[str, list[st
     drops = sum(n for m, n in st.drop_marks if now - m <= RECENT_S)
     if drops:
         found.append((1, f"{drops} cycles dropped (backlog) in {RECENT_S:g} s"))
+    proc = st.processor
+    if proc is not None and proc.localizer is not None and last is not None:
+        # the filter predicts a random walk without odometry; the map being built is then no
+        # fault model (docs/faults.md)
+        t_odom = st.odom_history.newest_mono
+        if t_odom is None:
+            found.append((1, f"no odometry received on {st.keys.odom}"))
+        elif now - t_odom > max(ODOM_STALE_S, STALE_PERIODS * st.period):
+            found.append((1, f"no odometry for {now - t_odom:.1f} s on {st.keys.odom}"))
     pose = s.get("pose")
     if isinstance(pose, dict) and pose.get("lost"):
         found.append((1, "pose lost"))
@@ -183,9 +194,18 @@ async def status_loop(st: DaemonState, source: CycleSource) -> None:
     last_log = time.monotonic()
     out = st.status_out
     tty = out is not None and out.isatty()
+    odom_missing = False
     while True:
         await asyncio.sleep(every)
         s = status(st, source)
+        missing = next((r for r in s["reasons"] if r.startswith("no odometry")), None)
+        if (missing is not None) != odom_missing:  # said once per episode, in the journal
+            odom_missing = missing is not None
+            if missing is not None:
+                log.warning("%s: the pose is predicted as a random walk and the map being "
+                            "built is no fault model until it comes", missing)
+            else:
+                log.info("odometry arrives again on %s", st.keys.odom)
         assert st.pubs is not None
         st.pubs.put("status", s)
         line = status_line(s)
