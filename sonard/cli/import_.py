@@ -34,7 +34,7 @@ def add_parser(sub: Any) -> None:
 
     c = fmt.add_parser(
         "carmen",
-        help="CARMEN laser log (FLASER/RLASER + ODOM), plain or gzip",
+        help="CARMEN laser log (FLASER/RLASER, ROBOTLASER1/2, RAWLASER1/2 + ODOM), plain or gzip",
         description="One cycle per laser scan: the scan as `laser` (robot frame, max-range "
         "values as no return), the wheel odometry interpolated to the scan's time as `odom`; "
         "the corrected pose of each scan to --truth.",
@@ -48,10 +48,18 @@ def add_parser(sub: Any) -> None:
     c.add_argument("--fov-deg", type=float, default=180.0, help="field of view per scanner")
     c.add_argument(
         "--odom",
-        choices=("chained", "logged"),
+        choices=("chained", "logged", "laser"),
         default="chained",
         help="chained: undo the SLAM's per-scan re-anchoring of the odometry (default); "
-        "logged: the ODOM values as written",
+        "logged: the ODOM values as written; laser: the odom_x odom_y odom_theta of FLASER / "
+        "RLASER lines (ROBOTLASER: the robot pose), for logs without ODOM lines",
+    )
+    c.add_argument(
+        "--truth-from",
+        choices=("auto", "line", "truepos"),
+        default="auto",
+        help="truth: TRUEPOS lines if the log has any, else the pose on each laser line "
+        "(auto); line; truepos",
     )
     _common(c)
     c.set_defaults(handler=run_carmen)
@@ -109,7 +117,9 @@ class _Lines:
             if head == GZIP_MAGIC
             else self.raw
         )
-        self.text = io.TextIOWrapper(binary, encoding="utf-8", errors="strict")
+        # utf-8-sig: a byte-order mark is not part of the first message; CRLF line ends are
+        # read as LF (universal newlines)
+        self.text = io.TextIOWrapper(binary, encoding="utf-8-sig", errors="strict")
         self.count = 0
 
     @property
@@ -137,11 +147,13 @@ def _progress_lines(lines: _Lines, prog: Progress) -> Iterator[tuple[int, str]]:
 
 
 def run_carmen(args: argparse.Namespace) -> int:
-    from sonard.importers.carmen import CarmenOptions, cycles, parse_log
+    from sonard.importers.carmen import CarmenOptions, import_cycles, parse_log, truth_source
 
-    opts = CarmenOptions(max_range_m=args.max_range_m, fov_deg=args.fov_deg, odom=args.odom)
     if not (args.max_range_m > 0.0 and 0.0 < args.fov_deg <= 360.0):
         raise ImportInputError(args.log, None, "--max-range-m/--fov-deg", "out of range")
+    opts = CarmenOptions(
+        max_range_m=args.max_range_m, fov_deg=args.fov_deg, odom=args.odom, truth=args.truth_from
+    )
     bad = BadInput(skip_bad=args.skip_bad)
     src = _Lines(args.log)
     prog = Progress("carmen", src.size, enabled=not args.quiet)
@@ -151,53 +163,112 @@ def run_carmen(args: argparse.Namespace) -> int:
         prog.close()
         src.close()
     if not log.scans:
-        raise ImportInputError(args.log, None, "", "no FLASER or RLASER line")
+        found = ", ".join(f"{k} {v}" for k, v in sorted(log.ignored.items())) or "nothing"
+        raise ImportInputError(
+            args.log, None, "",
+            "no laser line (FLASER, RLASER, ROBOTLASER1/2, RAWLASER1/2); found: " + found,
+        )
+    truth_from = truth_source(log, opts)
+    if args.truth and truth_from is None:
+        raise ImportInputError(
+            args.log, None, "--truth",
+            "this log has no ground truth (no TRUEPOS line"
+            + (", and RAWLASER lines carry no pose)" if opts.truth == "auto" else ")")
+            + "; import without --truth",
+        )
+    if args.odom != "laser" and not log.odom_t:
+        odom_note = "no ODOM line: the cycles carry no odometry (--odom laser takes the pose " \
+            "fields of the laser lines, if they are odometry)"
+    elif args.odom == "laser" and not any(
+        s.line_odom is not None or s.pose is not None for s in log.scans
+    ):
+        raise ImportInputError(args.log, None, "--odom laser", "the laser lines carry no pose")
+    else:
+        odom_note = ""
     n_odom = 0
     last_t = -float("inf")
     repaired: list[float] = []  # how far back each repaired scan's timestamp went
+    far: list[float] = []  # odometry gaps over opts.odom_gap_s
+    kinds = sorted({s.kind for s in log.scans})
     rear = any(s.rear for s in log.scans)
     front = any(not s.rear for s in log.scans)
-    laser = {
+    laser: dict[str, Any] = {
         "scanners": [n for n, used in (("front", front), ("rear", rear)) if used],
         "fov_deg": args.fov_deg,
         "front_offset_m": log.front_offset_m,
         "rear_offset_m": log.rear_offset_m,
         "frame": "robot origin (offsets applied)",
     }
+    if kinds not in (["FLASER"], ["RLASER"], ["FLASER", "RLASER"]):
+        laser["messages"] = kinds
+        del laser["fov_deg"]  # the new-format lines carry their own angles
+    if log.front_side_m or log.front_angular_rad:
+        laser["front_side_offset_m"] = log.front_side_m
+        laser["front_angular_offset_rad"] = log.front_angular_rad
     source = {"kind": "carmen", "file": Path(args.log).name,
               "options": {"odom": args.odom, "max_range_m": args.max_range_m}}
     with optional_writer(args.out) as out, optional_writer(args.truth) as truth:
         assert out is not None
         out.write(header_record(source, None, laser), count=False)
-        for rec, pose in cycles(log, opts):
+        for cyc in import_cycles(log, opts):
+            rec, pose = cyc.record, cyc.truth
             if rec["t"] <= last_t:
                 # the logs' timestamps jitter (up to ~0.9 s back on the Intel log); file order
                 # is the order of events, and a cycle's t must increase (interfaces.md 3)
                 repaired.append(last_t - rec["t"])
-                rec["t"] = pose["t"] = round(last_t + 1e-3, 6)
+                rec["t"] = round(last_t + 1e-3, 6)
+                if pose is not None:
+                    pose["t"] = rec["t"]
             last_t = rec["t"]
             n_odom += int("odom" in rec)
+            if cyc.odom_gap_s is not None and cyc.odom_gap_s > opts.odom_gap_s:
+                far.append(cyc.odom_gap_s)
             out.write(rec)
             if truth is not None:
+                assert pose is not None
                 truth.write(pose)
         n_cycles = out.count
     if not args.quiet:
         ignored = ", ".join(f"{k} {v}" for k, v in sorted(log.ignored.items())) or "none"
+        new_kinds = "" if kinds == ["FLASER"] else f"{' + '.join(kinds)}, "
         print(
-            f"sonard import carmen: {n_cycles} cycles ({len(log.scans)} laser lines, "
-            f"{n_odom} with odometry from {len(log.odom_t)} ODOM samples, odometry {args.odom}, "
-            f"{log.reanchors} re-anchoring lines removed) to {args.out}"
-            + (f", truth to {args.truth}" if args.truth else "")
+            f"sonard import carmen: {n_cycles} cycles ({new_kinds}{len(log.scans)} laser "
+            f"lines, {n_odom} with odometry from {len(log.odom_t)} ODOM samples, odometry "
+            f"{args.odom}, {log.reanchors} re-anchoring lines removed) to {args.out}"
+            + (f", truth ({'TRUEPOS' if truth_from == 'truepos' else 'laser line poses'}) "
+               f"to {args.truth}" if args.truth else "")
             + f"; laser offsets front {log.front_offset_m} m rear {log.rear_offset_m} m; "
             f"ignored: {ignored}; {bad.count} bad lines skipped",
             file=sys.stderr,
         )
+        if odom_note:
+            print(f"  {odom_note}", file=sys.stderr)
         if repaired:
             print(
                 f"  {len(repaired)} scan timestamps not after the previous one (up to "
                 f"{max(repaired):.3f} s back): set 1 ms after it",
                 file=sys.stderr,
             )
+        if log.odom_back:
+            print(f"  {log.odom_back} ODOM timestamps earlier than the one before (the "
+                  "bracketing pair nearest the scan's place in the file is used)",
+                  file=sys.stderr)
+        if far:
+            print(
+                f"  {len(far)} scans have no ODOM sample within {opts.odom_gap_s:g} s (up to "
+                f"{max(far):.1f} s away): their odometry is interpolated over the gap or held "
+                "from the nearest sample",
+                file=sys.stderr,
+            )
+        if log.beams_nonfinite or log.beams_nonpositive:
+            print(
+                f"  no return: {log.beams_nonfinite} NaN/inf ranges, "
+                f"{log.beams_nonpositive} ranges ≤ 0",
+                file=sys.stderr,
+            )
+        if log.truncated is not None:
+            print(f"  dropped the unterminated last line (truncated log): {log.truncated}",
+                  file=sys.stderr)
         for e in bad.errors[:10]:
             print(f"  skipped {e}", file=sys.stderr)
     return 0

@@ -9,9 +9,29 @@ Lines read (CARMEN text log, docs/real-data.md):
   ``RLASER`` (same fields): n ranges in metres, beam 0 on the scanner's right, counter-clockwise
   (front scanner: −fov/2 … ; rear scanner: π − fov/2 …). With fov = 180° an even n gives
   fov/n spacing (180 → 1° from −90° to +89°), an odd n fov/(n − 1) (181 → 1°, −90° … +90°).
-  ``x y theta`` is the corrected pose (the truth file); the ``odom_*`` fields are not used.
+  ``x y theta`` is the corrected pose (the truth file); the ``odom_*`` fields are the
+  odometry only with ``--odom laser``.
+- ``ROBOTLASER1`` / ``ROBOTLASER2`` (front / rear scanner): ``laser_type start_angle fov
+  angular_res max_range accuracy remission_mode n r_0 … r_{n−1} n_rem rem_0 …  laser_x laser_y
+  laser_theta robot_x robot_y robot_theta tv rv forward_safety side_safety turn_axis ts host
+  logger_ts``: beam k at ``start_angle + k·angular_res`` in the scanner's frame; the scanner's
+  mounting is the laser pose seen from the robot pose; the robot pose is the pose of the line.
+- ``RAWLASER1`` … ``RAWLASER4``: ``laser_type start_angle fov angular_res max_range accuracy
+  remission_mode n r_0 … n_rem rem_0 … ts host logger_ts``: no pose; RAWLASER1 is the front
+  scanner (mounting from ``PARAM robot_frontlaser_offset``, ``robot_frontlaser_side_offset``,
+  ``robot_frontlaser_angular_offset``), RAWLASER2 the rear one (``robot_rearlaser_offset``,
+  facing back); RAWLASER3/4 (and the old LASER3/LASER4) have no documented mounting and are
+  counted and ignored.
+- ``TRUEPOS true_x true_y true_theta odom_x odom_y odom_theta ts host logger_ts`` (simulator
+  logs): ground truth; when present it is the truth file (interpolated to each scan's time).
 
-Everything else (``#``, ``SYNC``, ``NEFF``, ``TRUEPOS``, …) is counted and ignored.
+A scanner reported by several message kinds (a log with both ``ROBOTLASER1`` and ``RAWLASER1``
+or ``FLASER`` for the same readings) is imported from one kind only: ROBOTLASER before
+FLASER/RLASER before RAWLASER; the other kinds are counted as duplicates. Ranges that are not
+finite, ≤ 0 or ≥ the max range (the smaller of ``--max-range-m`` and the line's
+``max_range``) are no return, and counted. Everything else (``#``, ``SYNC``, ``NEFF``, …) is
+counted and ignored. Field layouts: the CARMEN logger's header (carmen.sourceforge.net,
+logger_playback.html) and docs/real-data.md.
 
 Odometry (``odom`` mode ``chained``, the default). A corrected log written by a SLAM system
 re-anchors its odometry after every scan: right after the FLASER line comes an ``ODOM`` line
@@ -42,12 +62,28 @@ from sonard.geometry.pose import Pose2
 from sonard.importers.common import BadInput, ImportInputError
 
 FloatArray = NDArray[np.float64]
-OdomMode = Literal["chained", "logged"]
+OdomMode = Literal["chained", "logged", "laser"]
+TruthMode = Literal["auto", "line", "truepos"]
 
 FRONT_OFFSET = "robot_frontlaser_offset"
 REAR_OFFSET = "robot_rearlaser_offset"
-IGNORED = ("#", "SYNC", "NEFF", "TRUEPOS", "PARAM")
+FRONT_SIDE = "robot_frontlaser_side_offset"
+FRONT_ANGULAR = "robot_frontlaser_angular_offset"
+OFFSET_PARAMS = (FRONT_OFFSET, REAR_OFFSET, FRONT_SIDE, FRONT_ANGULAR)
+IGNORED = ("#", "SYNC", "NEFF", "PARAM")
+# laser messages → (scanner, family priority: lower wins when a scanner has several kinds)
+LASER_KINDS: dict[str, tuple[str, int]] = {
+    "ROBOTLASER1": ("front", 0),
+    "ROBOTLASER2": ("rear", 0),
+    "FLASER": ("front", 1),
+    "RLASER": ("rear", 1),
+    "RAWLASER1": ("front", 2),
+    "RAWLASER2": ("rear", 2),
+}
+UNMOUNTED = ("RAWLASER3", "RAWLASER4", "LASER3", "LASER4")  # no documented mounting
 _SAME_POSE = 1e-5  # m / rad: an ODOM line repeating the scan's pose re-anchors the odometry
+_MOUNT_EPS_M = 1e-4  # a ROBOTLASER mounting closer than this to the origin is the origin
+_MOUNT_EPS_RAD = 1e-5
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,22 +91,29 @@ class CarmenOptions:
     """How a CARMEN log is read (the ``sonard import carmen`` options)."""
 
     max_range_m: float = 50.0  # ranges ≥ this (50 or 81.91 in these logs) are no return
-    fov_deg: float = 180.0  # field of view of one scanner
+    fov_deg: float = 180.0  # field of view of one FLASER / RLASER scanner
     odom: OdomMode = "chained"
-    merge_rear_s: float = 0.05  # an RLASER this close to an FLASER joins it in one 360° scan
+    truth: TruthMode = "auto"
+    merge_rear_s: float = 0.05  # a rear scan this close to a front scan joins it in one scan
     window: int = 60  # ODOM samples searched on either side of a scan's place in the file
+    odom_gap_s: float = 1.0  # a scan's odometry from a sample further away is reported
 
 
 @dataclass(frozen=True, slots=True)
 class LaserLine:
-    """One FLASER or RLASER line."""
+    """One laser line (any kind), its beams in the robot frame before the mounting shift."""
 
     line: int
     rear: bool
     t: float
     ranges: FloatArray  # metres, NaN = no return
-    pose: Pose2  # the corrected pose on the line
+    pose: Pose2 | None  # the pose on the line (FLASER x y theta, ROBOTLASER robot pose)
     odom_index: int  # ODOM samples read before this line
+    kind: str = "FLASER"
+    angles: tuple[float, float] | None = None  # (beam 0, spacing) in the scanner's frame
+    mount: Pose2 | None = None  # the scanner in the robot frame, from the line (ROBOTLASER)
+    line_odom: Pose2 | None = None  # FLASER / RLASER odom_x odom_y odom_theta
+    truepos_index: int = 0  # TRUEPOS samples read before this line
 
 
 @dataclass(slots=True)
@@ -82,8 +125,16 @@ class CarmenLog:
     odom_pose: list[Pose2] = field(default_factory=list)
     front_offset_m: float = 0.0
     rear_offset_m: float = 0.0
+    front_side_m: float = 0.0
+    front_angular_rad: float = 0.0
     reanchors: int = 0
     ignored: dict[str, int] = field(default_factory=dict)
+    true_t: list[float] = field(default_factory=list)
+    true_pose: list[Pose2] = field(default_factory=list)
+    beams_nonfinite: int = 0
+    beams_nonpositive: int = 0
+    odom_back: int = 0  # ODOM samples earlier than the one before them
+    truncated: ImportInputError | None = None  # the unterminated last line, dropped
 
 
 def beam_geometry(n: int, fov_rad: float, rear: bool) -> tuple[float, float]:
@@ -93,16 +144,21 @@ def beam_geometry(n: int, fov_rad: float, rear: bool) -> tuple[float, float]:
     return start, inc
 
 
-def to_origin(ranges: FloatArray, angle_min: float, inc: float, dx: float) -> FloatArray:
-    """Ranges of a scanner at (dx, 0) facing like the robot, seen from the robot's origin on
-    the same beam grid: each return goes to the beam nearest its bearing from the origin (the
-    nearest return wins a beam); beams that receive none are no return."""
-    if dx == 0.0:
+def to_origin(
+    ranges: FloatArray, angle_min: float, inc: float, dx: float, dy: float = 0.0
+) -> FloatArray:
+    """Ranges of a scanner at (dx, dy) whose beam 0 points at ``angle_min`` in the robot frame,
+    seen from the robot's origin on the same beam grid: each return goes to the beam nearest
+    its bearing from the origin (the nearest return wins a beam); beams that receive none are
+    no return."""
+    if dx == 0.0 and dy == 0.0:
         return ranges
     a = angle_min + inc * np.arange(ranges.shape[0])
     ok = np.isfinite(ranges)
     x = dx + ranges[ok] * np.cos(a[ok])
     y = ranges[ok] * np.sin(a[ok])
+    if dy != 0.0:
+        y = dy + y
     r = np.hypot(x, y)
     b = np.mod(np.arctan2(y, x) - angle_min, 2.0 * math.pi)
     k = np.rint(b / inc).astype(np.int64)
@@ -126,13 +182,37 @@ def _finite(vals: list[float], name: str, line: int, what: str) -> None:
         raise ImportInputError(name, line, what, "not finite")
 
 
+def _count(tok: list[str], i: int, name: str, line: int, what: str, least: int) -> int:
+    if len(tok) <= i:
+        raise ImportInputError(name, line, what, "missing (line ends early)")
+    try:
+        v = float(tok[i])
+    except ValueError:
+        raise ImportInputError(name, line, what, f"'{tok[i]}' is not a count") from None
+    if not (math.isfinite(v) and v.is_integer()):
+        raise ImportInputError(name, line, what, f"'{tok[i]}' is not a count")
+    if v < least or v > 100_000:
+        raise ImportInputError(name, line, what, f"{int(v)}, need {least} … 100000")
+    return int(v)
+
+
+def _need(tok: list[str], need: int, name: str, line: int, kind: str, what: str) -> None:
+    if len(tok) < need:
+        raise ImportInputError(
+            name, line, kind, f"{len(tok) - 1} fields, need {need - 1} ({what}; truncated?)"
+        )
+
+
 def parse_log(
     lines: Iterable[tuple[int, str]],
     name: str,
     opts: CarmenOptions,
     bad: BadInput,
 ) -> CarmenLog:
-    """Read a CARMEN log's lines (number, text); malformed lines go to ``bad``."""
+    """Read a CARMEN log's lines (number, text); malformed lines go to ``bad``.
+
+    A malformed last line without a line end (a log cut off while it was written) is dropped
+    and kept in ``truncated`` instead."""
     log = CarmenLog()
     shift = Pose2(0.0, 0.0, 0.0)  # chained = shift ⊕ logged
     last_laser: LaserLine | None = None  # the previous message was this laser line
@@ -149,33 +229,78 @@ def parse_log(
                 (ts,) = _floats(tok[7:8], name, n, "ODOM timestamp")
                 _finite([x, y, th, ts], name, n, "ODOM")
                 pose = Pose2(x, y, wrap_angle(th))
-                if last_laser is not None and (ts == 0.0 or _same(pose, last_laser.pose)):
+                if last_laser is not None and last_laser.pose is not None and (
+                    ts == 0.0 or _same(pose, last_laser.pose)
+                ):
                     # the SLAM's re-anchoring of its odometry at the scan (module doc)
                     log.reanchors += 1
                     if opts.odom == "chained" and log.odom_pose:
                         shift = log.odom_pose[-1].compose(pose.inverse())
                     last_laser = None
                     continue
+                if log.odom_t and ts < log.odom_t[-1]:
+                    log.odom_back += 1
                 log.odom_t.append(ts)
                 log.odom_pose.append(shift.compose(pose))
                 last_laser = None
-            elif kind in ("FLASER", "RLASER"):
-                last_laser = _laser(tok, n, name, opts, len(log.odom_t))
+            elif kind in LASER_KINDS:
+                last_laser = _laser(tok, n, name, opts, log)
                 log.scans.append(last_laser)
-            elif kind == "PARAM" and len(tok) >= 3 and tok[1] in (FRONT_OFFSET, REAR_OFFSET):
+            elif kind == "TRUEPOS":
+                if len(tok) < 8:
+                    raise ImportInputError(name, n, "TRUEPOS", f"{len(tok) - 1} fields, need 9")
+                x, y, th = _floats(tok[1:4], name, n, "TRUEPOS true_x true_y true_theta")
+                (ts,) = _floats(tok[7:8], name, n, "TRUEPOS timestamp")
+                _finite([x, y, th, ts], name, n, "TRUEPOS")
+                log.true_t.append(ts)
+                log.true_pose.append(Pose2(x, y, wrap_angle(th)))
+                last_laser = None
+            elif kind == "PARAM" and len(tok) >= 3 and tok[1] in OFFSET_PARAMS:
                 (v,) = _floats(tok[2:3], name, n, tok[1])
                 _finite([v], name, n, tok[1])
                 if tok[1] == FRONT_OFFSET:
                     log.front_offset_m = v
-                else:
+                elif tok[1] == REAR_OFFSET:
                     log.rear_offset_m = v
+                elif tok[1] == FRONT_SIDE:
+                    log.front_side_m = v
+                else:
+                    log.front_angular_rad = v
             else:
-                key = kind if kind in IGNORED or kind.startswith("#") else f"{kind} (unknown)"
-                key = "#" if kind.startswith("#") else key
+                if kind.startswith("#"):
+                    key = "#"
+                elif kind in IGNORED:
+                    key = kind
+                elif kind in UNMOUNTED:
+                    key = f"{kind} (no mounting known, not imported)"
+                else:
+                    key = f"{kind} (unknown)"
                 log.ignored[key] = log.ignored.get(key, 0) + 1
         except ImportInputError as e:
+            if not text.endswith("\n"):
+                log.truncated = e  # only the last line of a file can lack its line end
+                continue
             bad.report(e)
+    _one_kind_per_scanner(log)
     return log
+
+
+def _one_kind_per_scanner(log: CarmenLog) -> None:
+    """Keep, per scanner, the laser lines of its best message kind (module doc)."""
+    best: dict[str, int] = {}
+    for s in log.scans:
+        side, prio = LASER_KINDS[s.kind]
+        best[side] = min(prio, best.get(side, prio))
+    keep: list[LaserLine] = []
+    for s in log.scans:
+        side, prio = LASER_KINDS[s.kind]
+        if prio == best[side]:
+            keep.append(s)
+        else:
+            key = f"{s.kind} (same scanner as a preferred kind)"
+            log.ignored[key] = log.ignored.get(key, 0) + 1
+    if len(keep) != len(log.scans):
+        log.scans = keep
 
 
 def _same(a: Pose2, b: Pose2) -> bool:
@@ -186,54 +311,123 @@ def _same(a: Pose2, b: Pose2) -> bool:
     )
 
 
-def _laser(tok: list[str], line: int, name: str, opts: CarmenOptions, k: int) -> LaserLine:
+def _clean(r: FloatArray, max_range: float, log: CarmenLog) -> None:
+    bad = ~np.isfinite(r)
+    log.beams_nonfinite += int(bad.sum())
+    neg = ~bad & (r <= 0.0)
+    log.beams_nonpositive += int(neg.sum())
+    r[bad | neg | (r >= max_range)] = np.nan
+
+
+def _laser(tok: list[str], line: int, name: str, opts: CarmenOptions, log: CarmenLog) -> LaserLine:
     kind = tok[0]
-    if len(tok) < 2:
-        raise ImportInputError(name, line, kind, "no beam count")
-    try:
-        n = int(tok[1])
-    except ValueError:
-        raise ImportInputError(name, line, f"{kind} n", f"'{tok[1]}' is not a count") from None
-    if n < 2:
-        raise ImportInputError(name, line, f"{kind} n", f"{n} beams, need at least 2")
-    need = 2 + n + 7
-    if len(tok) < need:
-        raise ImportInputError(
-            name, line, kind, f"{len(tok)} fields, {n} beams need {need} (ranges, 6 pose, ts)"
+    rear = LASER_KINDS[kind][0] == "rear"
+    k, kt = len(log.odom_t), len(log.true_t)
+    if kind in ("FLASER", "RLASER"):
+        if len(tok) < 2:
+            raise ImportInputError(name, line, kind, "no beam count")
+        try:
+            n = int(tok[1])
+        except ValueError:
+            raise ImportInputError(name, line, f"{kind} n", f"'{tok[1]}' is not a count") from None
+        if n < 2:
+            raise ImportInputError(name, line, f"{kind} n", f"{n} beams, need at least 2")
+        need = 2 + n + 7
+        if len(tok) < need:
+            raise ImportInputError(
+                name, line, kind, f"{len(tok)} fields, {n} beams need {need} (ranges, 6 pose, ts)"
+            )
+        r = np.array(_floats(tok[2 : 2 + n], name, line, f"{kind} ranges"), dtype=np.float64)
+        x, y, th = _floats(tok[2 + n : 5 + n], name, line, f"{kind} x y theta")
+        ox, oy, oth = _floats(tok[5 + n : 8 + n], name, line, f"{kind} odom_x odom_y odom_theta")
+        (ts,) = _floats(tok[8 + n : 9 + n], name, line, f"{kind} timestamp")
+        _finite([x, y, th, ts], name, line, kind)
+        _finite([ox, oy, oth], name, line, f"{kind} odom_x odom_y odom_theta")
+        _clean(r, opts.max_range_m, log)
+        return LaserLine(
+            line, rear, ts, r, Pose2(x, y, wrap_angle(th)), k, kind,
+            line_odom=Pose2(ox, oy, wrap_angle(oth)), truepos_index=kt,
         )
-    r = np.array(_floats(tok[2 : 2 + n], name, line, f"{kind} ranges"), dtype=np.float64)
-    x, y, th = _floats(tok[2 + n : 5 + n], name, line, f"{kind} x y theta")
-    (ts,) = _floats(tok[8 + n : 9 + n], name, line, f"{kind} timestamp")
-    _finite([x, y, th, ts], name, line, kind)
-    r[~np.isfinite(r) | (r <= 0.0) | (r >= opts.max_range_m)] = np.nan
-    return LaserLine(line, kind == "RLASER", ts, r, Pose2(x, y, wrap_angle(th)), k)
+    # RAWLASERk / ROBOTLASERk: 7 scanner fields, n, ranges, n_rem, remissions, …
+    _need(tok, 9, name, line, kind, "7 scanner fields and the beam count")
+    head = _floats(tok[1:8], name, line, f"{kind} laser_type … remission_mode")
+    _finite(head, name, line, f"{kind} laser_type … remission_mode")
+    start, fov, res, max_r = head[1], head[2], head[3], head[4]
+    if not res > 0.0:
+        raise ImportInputError(name, line, f"{kind} angular_res", f"{res}, need > 0")
+    n = _count(tok, 8, name, line, f"{kind} num_readings", 1)
+    i = 9 + n
+    _need(tok, i + 1, name, line, kind, f"{n} ranges and the remission count")
+    if (n - 1) * res > 2.0 * math.pi * (1.0 + 1e-6):
+        raise ImportInputError(
+            name, line, f"{kind} angular_res",
+            f"{n} beams {res} rad apart span {math.degrees((n - 1) * res):.1f}° > 360°",
+        )
+    r = np.array(_floats(tok[9:i], name, line, f"{kind} ranges"), dtype=np.float64)
+    m = _count(tok, i, name, line, f"{kind} num_remissions", 0)
+    i += 1 + m
+    pose: Pose2 | None = None
+    mount: Pose2 | None = None
+    if kind.startswith("ROBOTLASER"):
+        _need(tok, i + 12, name, line, kind, f"{n} ranges, {m} remissions, 2 poses, 5 fields, ts")
+        lp = _floats(tok[i : i + 3], name, line, f"{kind} laser_x laser_y laser_theta")
+        rp = _floats(tok[i + 3 : i + 6], name, line, f"{kind} robot_x robot_y robot_theta")
+        _finite(lp + rp, name, line, f"{kind} poses")
+        pose = Pose2(rp[0], rp[1], wrap_angle(rp[2]))
+        rel = pose.inverse().compose(Pose2(lp[0], lp[1], wrap_angle(lp[2])))
+        mount = Pose2(
+            rel.x if abs(rel.x) >= _MOUNT_EPS_M else 0.0,
+            rel.y if abs(rel.y) >= _MOUNT_EPS_M else 0.0,
+            rel.theta if abs(rel.theta) >= _MOUNT_EPS_RAD else 0.0,
+        )
+        i += 11
+    else:
+        _need(tok, i + 1, name, line, kind, f"{n} ranges, {m} remissions, ts")
+    (ts,) = _floats(tok[i : i + 1], name, line, f"{kind} timestamp")
+    _finite([ts], name, line, f"{kind} timestamp")
+    top = min(opts.max_range_m, max_r) if max_r > 0.0 else opts.max_range_m
+    _clean(r, top, log)
+    del fov  # the beams' angles follow from start and res; fov is not needed
+    return LaserLine(
+        line, rear, ts, r, pose, k, kind, angles=(start, res), mount=mount, truepos_index=kt
+    )
 
 
-def odom_at(log: CarmenLog, t: float, k: int, window: int) -> Pose2 | None:
-    """The odometry at time t for a scan after the first k ODOM samples in the file."""
-    m = len(log.odom_t)
+def _pose_at(
+    times: list[float], poses: list[Pose2], t: float, k: int, window: int
+) -> tuple[Pose2, float] | None:
+    """The pose at time t for a line after the first k samples in the file, and how far in
+    time the nearest sample used is from t."""
+    m = len(times)
     if m == 0:
         return None
     if m == 1:
-        return log.odom_pose[0]
+        return poses[0], abs(times[0] - t)
     lo = max(0, k - window)
     hi = min(m - 1, k + window)  # brackets (j, j + 1) for j in [lo, hi)
-    ts = np.asarray(log.odom_t[lo : hi + 1])
+    ts = np.asarray(times[lo : hi + 1])
     j_all = np.nonzero((ts[:-1] <= t) & (t <= ts[1:]))[0]
     if j_all.shape[0] == 0:
         j = lo + int(np.argmin(np.abs(ts - t)))
-        return log.odom_pose[j]
+        return poses[j], abs(times[j] - t)
     j = lo + int(j_all[np.argmin(np.abs(lo + j_all - (k - 1)))])
-    t0, t1 = log.odom_t[j], log.odom_t[j + 1]
-    a, b = log.odom_pose[j], log.odom_pose[j + 1]
+    t0, t1 = times[j], times[j + 1]
+    a, b = poses[j], poses[j + 1]
+    gap = min(t - t0, t1 - t)
     if t1 <= t0:
-        return b
+        return b, gap
     f = (t - t0) / (t1 - t0)
     return Pose2(
         a.x + f * (b.x - a.x),
         a.y + f * (b.y - a.y),
         wrap_angle(a.theta + f * wrap_angle(b.theta - a.theta)),
-    )
+    ), gap
+
+
+def odom_at(log: CarmenLog, t: float, k: int, window: int) -> Pose2 | None:
+    """The odometry at time t for a scan after the first k ODOM samples in the file."""
+    got = _pose_at(log.odom_t, log.odom_pose, t, k, window)
+    return None if got is None else got[0]
 
 
 def _scan_record(rng: FloatArray, angle_min: float, inc: float) -> dict[str, Any]:
@@ -244,50 +438,109 @@ def _scan_record(rng: FloatArray, angle_min: float, inc: float) -> dict[str, Any
     }
 
 
+def _mount(log: CarmenLog, s: LaserLine) -> Pose2:
+    """The scanner of a line in the robot frame (x, y, heading)."""
+    if s.mount is not None:
+        return s.mount
+    if s.rear:
+        return Pose2(-log.rear_offset_m, 0.0, math.pi)
+    return Pose2(log.front_offset_m, log.front_side_m, log.front_angular_rad)
+
+
+def _robot_frame(
+    log: CarmenLog, s: LaserLine, fov: float
+) -> tuple[FloatArray, float, float]:
+    """(ranges from the robot's origin, beam 0 angle, spacing) of one line."""
+    mt = _mount(log, s)
+    if s.angles is None:  # FLASER / RLASER: the grid from the beam count and --fov-deg
+        start, inc = beam_geometry(s.ranges.shape[0], fov, s.rear)
+        if mt.theta != 0.0 and not s.rear:
+            start = start + mt.theta
+    else:
+        start, inc = s.angles[0] + mt.theta, s.angles[1]
+        start = wrap_angle(start)
+    return to_origin(s.ranges, start, inc, mt.x, mt.y), start, inc
+
+
+@dataclass(frozen=True, slots=True)
+class Cycle:
+    """One imported cycle: the recorded-cycle record, the truth record (None: no truth) and
+    how far the odometry's nearest sample was from the scan (s; None: no odometry)."""
+
+    record: dict[str, Any]
+    truth: dict[str, Any] | None
+    odom_gap_s: float | None
+
+
+def truth_source(log: CarmenLog, opts: CarmenOptions) -> str | None:
+    """Where the truth file comes from: "truepos", "line" (the pose on each laser line), or
+    None (the log has none)."""
+    if opts.truth == "truepos" or (opts.truth == "auto" and log.true_t):
+        return "truepos" if log.true_t else None
+    return "line" if all(s.pose is not None for s in log.scans) else None
+
+
 def cycles(log: CarmenLog, opts: CarmenOptions) -> Iterator[tuple[dict[str, Any], dict[str, Any]]]:
-    """(recorded-cycle record, truth record) per scan; a rear scan within ``merge_rear_s`` of a
-    front scan with the same beams (fov 180°) joins it as one 360° scan."""
+    """(recorded-cycle record, truth record) per scan (the FLASER pose as truth; see
+    :func:`import_cycles` for the general case)."""
+    for c in import_cycles(log, opts):
+        assert c.truth is not None
+        yield c.record, c.truth
+
+
+def import_cycles(log: CarmenLog, opts: CarmenOptions) -> Iterator[Cycle]:
+    """One :class:`Cycle` per scan; a rear scan within ``merge_rear_s`` of a front scan on the
+    continuing beam grid (same spacing, together at most 360°) joins it as one scan."""
     fov = math.radians(opts.fov_deg)
+    truth_from = truth_source(log, opts)
     scans = log.scans
     seq = 0
     i = 0
     while i < len(scans):
         s = scans[i]
-        start, inc = beam_geometry(s.ranges.shape[0], fov, s.rear)
-        rng = to_origin(s.ranges, start, inc, -log.rear_offset_m if s.rear else log.front_offset_m)
+        rng, start, inc = _robot_frame(log, s, fov)
         used = 1
         nxt = scans[i + 1] if i + 1 < len(scans) else None
-        if (
-            nxt is not None
-            and nxt.rear != s.rear
-            and abs(nxt.t - s.t) <= opts.merge_rear_s
-            and nxt.ranges.shape[0] == s.ranges.shape[0]
-            and math.isclose(inc * s.ranges.shape[0], math.pi)
-        ):
+        if nxt is not None and nxt.rear != s.rear and abs(nxt.t - s.t) <= opts.merge_rear_s:
             front, rear = (s, nxt) if not s.rear else (nxt, s)
-            f0, _ = beam_geometry(front.ranges.shape[0], fov, False)
-            r0, _ = beam_geometry(rear.ranges.shape[0], fov, True)
-            rng = np.concatenate(
-                [
-                    to_origin(front.ranges, f0, inc, log.front_offset_m),
-                    to_origin(rear.ranges, r0, inc, -log.rear_offset_m),
-                ]
-            )
-            start, s, used = f0, front, 2
+            fr, f0, finc = _robot_frame(log, front, fov)
+            rr, r0, rinc = _robot_frame(log, rear, fov)
+            nf, nr = fr.shape[0], rr.shape[0]
+            if (
+                math.isclose(finc, rinc)
+                and (nf + nr) * finc <= 2.0 * math.pi * (1.0 + 1e-9)
+                and abs(wrap_angle(f0 + nf * finc - r0)) < 1e-6
+            ):
+                rng = np.concatenate([fr, rr])
+                start, inc, s, used = f0, finc, front, 2
         rec: dict[str, Any] = {"seq": seq, "t": s.t}
-        odom = odom_at(log, s.t, s.odom_index, opts.window)
+        gap: float | None = None
+        if opts.odom == "laser":
+            odom = s.line_odom if s.line_odom is not None else s.pose
+            gap = None if odom is None else 0.0
+        else:
+            got = _pose_at(log.odom_t, log.odom_pose, s.t, s.odom_index, opts.window)
+            odom, gap = (None, None) if got is None else got
         if odom is not None:
             rec["odom"] = {"x_m": odom.x, "y_m": odom.y, "theta_rad": odom.theta}
         rec["echoes"] = []
         rec["laser"] = _scan_record(rng, start, inc)
-        truth = {
-            "seq": seq,
-            "t": s.t,
-            "x_m": s.pose.x,
-            "y_m": s.pose.y,
-            "theta_rad": s.pose.theta,
-            "line": s.line,
-        }
-        yield rec, truth
+        truth: dict[str, Any] | None = None
+        tp: Pose2 | None = None
+        if truth_from == "line":
+            tp = s.pose
+        elif truth_from == "truepos":
+            got_t = _pose_at(log.true_t, log.true_pose, s.t, s.truepos_index, opts.window)
+            tp = None if got_t is None else got_t[0]
+        if tp is not None:
+            truth = {
+                "seq": seq,
+                "t": s.t,
+                "x_m": tp.x,
+                "y_m": tp.y,
+                "theta_rad": tp.theta,
+                "line": s.line,
+            }
+        yield Cycle(rec, truth, gap)
         seq += 1
         i += used
