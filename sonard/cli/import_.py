@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 import gzip
 import io
+import math
 import os
+import statistics
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -189,6 +191,7 @@ def run_carmen(args: argparse.Namespace) -> int:
     last_t = -float("inf")
     repaired: list[float] = []  # how far back each repaired scan's timestamp went
     far: list[float] = []  # odometry gaps over opts.odom_gap_s
+    pose_vs_odom: list[float] = []  # distance of each truth pose from the cycle's odometry
     kinds = sorted({s.kind for s in log.scans})
     rear = any(s.rear for s in log.scans)
     front = any(not s.rear for s in log.scans)
@@ -224,6 +227,9 @@ def run_carmen(args: argparse.Namespace) -> int:
             if cyc.odom_gap_s is not None and cyc.odom_gap_s > opts.odom_gap_s:
                 far.append(cyc.odom_gap_s)
             out.write(rec)
+            if pose is not None and "odom" in rec:
+                pose_vs_odom.append(math.hypot(pose["x_m"] - rec["odom"]["x_m"],
+                                               pose["y_m"] - rec["odom"]["y_m"]))
             if truth is not None:
                 assert pose is not None
                 truth.write(pose)
@@ -243,6 +249,16 @@ def run_carmen(args: argparse.Namespace) -> int:
         )
         if odom_note:
             print(f"  {odom_note}", file=sys.stderr)
+        if (
+            args.truth and truth_from == "line" and log.reanchors == 0
+            and len(pose_vs_odom) >= 2 and statistics.median(pose_vs_odom) < 0.01
+        ):
+            print(
+                "  warning: the poses on the laser lines follow the ODOM odometry (median "
+                f"{statistics.median(pose_vs_odom):.4f} m apart): they are probably the "
+                "robot's odometry, not corrected poses, so the truth file is odometry",
+                file=sys.stderr,
+            )
         if repaired:
             print(
                 f"  {len(repaired)} scan timestamps not after the previous one (up to "
@@ -297,6 +313,7 @@ def run_ranges(args: argparse.Namespace) -> int:
     src = _Lines(args.table)
     prog = Progress("ranges", src.size, enabled=not args.quiet)
     no_echo = 0
+    notes: list[str] = []
     try:
         with optional_writer(args.out) as out:
             assert out is not None
@@ -304,7 +321,7 @@ def run_ranges(args: argparse.Namespace) -> int:
             out.write(header_record(source, cfg.sensors), count=False)
             for rec in cycles(
                 _progress_lines(src, prog), args.table, sensors, cfg.importer.no_return_m,
-                cfg.sensors.speed_of_sound, cfg.importer.csv_period_s, bad,
+                cfg.sensors.speed_of_sound, cfg.importer.csv_period_s, bad, notes,
             ):
                 no_echo += sum(1 for e in rec["echoes"] if not e[2])
                 out.write(rec)
@@ -317,6 +334,9 @@ def run_ranges(args: argparse.Namespace) -> int:
     share = no_echo / max(1, n * len(sensors))
     _summary("ranges", n, args.out, f" ({100.0 * share:.1f} % of readings no echo)", bad,
              args.quiet)
+    if not args.quiet:
+        for note in notes:
+            print(f"  {note}", file=sys.stderr)
     return 0
 
 

@@ -6,6 +6,11 @@ else — the SCITOS table's action label — ignored). ``[importer] csv_columns`
 Each range becomes a direct echo with time of flight 2·r/c (c from ``sensors.temperature_c``),
 so that the direct distance c·tof/2 of interfaces.md section 3 is the range again. Row k has
 ``t = k · csv_period_s``; there is no odometry.
+
+Cells are separated by commas, else by semicolons, else by blanks or tabs. Lines starting
+with ``#`` are comments. A first row whose range cells are all not numbers is a header row and
+skipped; a malformed last row without a line end (a file cut off while written) is dropped
+and said so (``notes``).
 """
 
 from __future__ import annotations
@@ -47,6 +52,22 @@ def column_sensors(columns: Sequence[int], sensor_count: int, name: str) -> list
     return cols
 
 
+def _cells(text: str) -> list[str]:
+    body = text.strip()
+    for sep in (",", ";"):
+        if sep in body:
+            return [v.strip() for v in body.split(sep)]
+    return body.split()
+
+
+def _is_number(v: str) -> bool:
+    try:
+        float(v)
+    except ValueError:
+        return False
+    return True
+
+
 def cycles(
     rows: Iterable[tuple[int, str]],
     name: str,
@@ -55,16 +76,23 @@ def cycles(
     c: float,
     period_s: float,
     bad: BadInput,
+    notes: list[str] | None = None,
 ) -> Iterator[dict[str, Any]]:
-    """Recorded-cycle records of the table's rows (number, text); bad rows go to ``bad``."""
+    """Recorded-cycle records of the table's rows (number, text); bad rows go to ``bad``,
+    what was skipped on purpose (a header row, a truncated last row) to ``notes``."""
     n = len(sensors)
     seq = 0
     row = -1  # data rows so far, bad ones included: row k was read at k · period_s
     for line, text in rows:
-        cells = [v.strip() for v in text.strip().split(",")]
-        if not any(cells):
+        cells = _cells(text)
+        if not any(cells) or cells[0].startswith("#"):
             continue
-        row += 1
+        if row == -1 and not any(_is_number(v) for v in cells[:n]):
+            if notes is not None:
+                notes.append(f"{name}:{line}: header row skipped ({', '.join(cells[:3])}, …)")
+            row = -2  # only the first row can be a header
+            continue
+        row = max(row, -1) + 1
         try:
             if len(cells) < n:
                 raise ImportInputError(name, line, "", f"{len(cells)} columns, need {n} ranges")
@@ -76,6 +104,10 @@ def cycles(
             if k is not None:
                 raise ImportInputError(name, line, f"column {k + 1}", f"range {r[k]} is invalid")
         except ImportInputError as e:
+            if not text.endswith("\n"):  # only the last line of a file can lack its line end
+                if notes is not None:
+                    notes.append(f"dropped the unterminated last row (truncated file): {e}")
+                continue
             bad.report(e)
             continue
         yield {

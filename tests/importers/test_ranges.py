@@ -81,3 +81,34 @@ def test_real_scitos_table(real_data: Path, tmp_path: Path) -> None:
     r = sonard("replay", head, "--config", SCITOS, "--out", res)
     assert r.returncode == 0, r.stderr
     assert len(records(res)) == 60
+
+
+@pytest.mark.parametrize("sep", [",", ";", "\t", " "])
+def test_header_comments_separators_and_truncated_last_row(tmp_path: Path, sep: str) -> None:
+    """A header row, comment lines, CRLF and any of , ; tab blank as separator read the same;
+    a last row cut off without its line end is dropped and said so; the same row in the middle
+    of the file is an error naming its line."""
+    r0 = [1.0 + 0.1 * k for k in range(24)]
+    good = sep.join(f"{v:.3f}" for v in r0) + sep + "Move-Forward\r\n"
+    head = sep.join(f"US{k + 1}" for k in range(24)) + sep + "Class\r\n"
+    table = tmp_path / "t.csv"
+    table.write_bytes((head + "# a comment\r\n" + good + good + good[:40]).encode())
+    out = tmp_path / "c.jsonl"
+    r = sonard("import", "ranges", table, "--config", SCITOS, "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert f"{table}:1: header row skipped (US1, US2, US3, …)" in r.stderr
+    assert f"dropped the unterminated last row (truncated file): {table}:5:" in r.stderr
+    c = records(out)
+    assert len(c) == 2
+    d0 = {e[0]: C * e[2][0] * 1e-6 / 2.0 for e in c[0]["echoes"]}
+    assert d0[0] == pytest.approx(r0[0], abs=1e-5)
+    assert d0[23] == pytest.approx(r0[1], abs=1e-5)
+    table.write_bytes((good + good[:40] + "\n" + good).encode())
+    r = sonard("import", "ranges", table, "--config", SCITOS, "--out", out)
+    assert r.returncode == 2
+    assert f"{table}:2:" in r.stderr
+    assert "Traceback" not in r.stderr
+    table.write_bytes((head + head + good).encode())  # a second header is an error
+    r = sonard("import", "ranges", table, "--config", SCITOS, "--out", out)
+    assert r.returncode == 2
+    assert f"{table}:2: range: not a number" in r.stderr
