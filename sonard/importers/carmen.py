@@ -229,8 +229,8 @@ def parse_log(
                 (ts,) = _floats(tok[7:8], name, n, "ODOM timestamp")
                 _finite([x, y, th, ts], name, n, "ODOM")
                 pose = Pose2(x, y, wrap_angle(th))
-                if last_laser is not None and last_laser.pose is not None and (
-                    ts == 0.0 or _same(pose, last_laser.pose)
+                if last_laser is not None and (
+                    ts == 0.0 or (last_laser.pose is not None and _same(pose, last_laser.pose))
                 ):
                     # the SLAM's re-anchoring of its odometry at the scan (module doc)
                     log.reanchors += 1
@@ -254,7 +254,6 @@ def parse_log(
                 _finite([x, y, th, ts], name, n, "TRUEPOS")
                 log.true_t.append(ts)
                 log.true_pose.append(Pose2(x, y, wrap_angle(th)))
-                last_laser = None
             elif kind == "PARAM" and len(tok) >= 3 and tok[1] in OFFSET_PARAMS:
                 (v,) = _floats(tok[2:3], name, n, tok[1])
                 _finite([v], name, n, tok[1])
