@@ -401,3 +401,52 @@ def test_replay_of_a_robotlaser_import(tmp_path: Path) -> None:
     recs = records(res)
     assert len(recs) == 4
     assert all(len(rec["lines"]) >= 2 for rec in recs)
+
+
+def test_poses_that_are_odometry_are_flagged(tmp_path: Path) -> None:
+    """A raw log (the laser lines' pose is the odometry, no re-anchoring): --truth warns that
+    the truth file would be odometry."""
+    body = ""
+    for k in range(5):
+        p = (0.1 * k, 0.0, 0.0)
+        body += odom(p, float(k)) + flaser([1.0] * 180, p, float(k) + 0.001)
+    log = tmp_path / "raw.log"
+    log.write_text(body)
+    err = run_ok(log, "--out", tmp_path / "c.jsonl", "--truth", tmp_path / "t.jsonl")
+    assert "warning: the poses on the laser lines follow the ODOM odometry" in err
+
+
+@pytest.mark.parametrize("kind", ["ROBOTLASER1", "RAWLASER1"])
+def test_real_log_in_the_new_message_formats(real_data: Path, tmp_path: Path,
+                                             kind: str) -> None:
+    """The ACES log rewritten as ROBOTLASER1 lines (or RAWLASER1 + TRUEPOS lines), with CRLF
+    line ends, imports to the same cycles as the FLASER original, and the same truth."""
+    res = repr(math.pi / 180)
+    conv = tmp_path / f"aces-{kind}.log"
+    with gzip.open(real_data / "aces-corrected.log.gz", "rt") as f, open(
+        conv, "w", newline=""
+    ) as o:
+        for ln in f:
+            t = ln.split()
+            if not t or t[0] != "FLASER":
+                o.write(ln.rstrip("\n") + "\r\n")
+                continue
+            n = int(t[1])
+            r, pose, rest = t[2 : 2 + n], " ".join(t[2 + n : 5 + n]), " ".join(t[8 + n :])
+            head = f"0 {-math.pi / 2!r} {math.pi!r} {res} 81.9 0.01 0 {n} " + " ".join(r)
+            if kind == "ROBOTLASER1":
+                o.write(f"ROBOTLASER1 {head} 0 {pose} {pose} 0 0 0.5 0.3 0 {rest}\r\n")
+            else:
+                o.write(f"RAWLASER1 {head} 0 {rest}\r\nTRUEPOS {pose} {pose} {rest}\r\n")
+    out0, tru0 = tmp_path / "c0.jsonl", tmp_path / "t0.jsonl"
+    run_ok(real_data / "aces-corrected.log.gz", "--out", out0, "--truth", tru0, "--quiet")
+    out1, tru1 = tmp_path / "c1.jsonl", tmp_path / "t1.jsonl"
+    run_ok(conv, "--out", out1, "--truth", tru1, "--quiet")
+    assert records(out1) == records(out0)
+    t0, t1 = records(tru0), records(tru1)
+    assert len(t0) == len(t1) == 440
+    for a, b in zip(t0, t1, strict=True):
+        assert a["t"] == b["t"]
+        assert (a["x_m"], a["y_m"], a["theta_rad"]) == pytest.approx(
+            (b["x_m"], b["y_m"], b["theta_rad"]), abs=1e-12
+        )
