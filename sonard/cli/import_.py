@@ -47,7 +47,11 @@ def add_parser(sub: Any) -> None:
     c.add_argument(
         "--max-range-m", type=float, default=50.0, help="ranges ≥ this are no return (50)"
     )
-    c.add_argument("--fov-deg", type=float, default=180.0, help="field of view per scanner")
+    c.add_argument(
+        "--fov-deg", type=float, default=None,
+        help="field of view of an FLASER/RLASER scanner (default: 100 for 100, 101, 200, 201, "
+        "400, 401 beams — a SICK LMS's 100° modes — else 180)",
+    )
     c.add_argument(
         "--odom",
         choices=("chained", "logged", "laser"),
@@ -149,9 +153,15 @@ def _progress_lines(lines: _Lines, prog: Progress) -> Iterator[tuple[int, str]]:
 
 
 def run_carmen(args: argparse.Namespace) -> int:
-    from sonard.importers.carmen import CarmenOptions, import_cycles, parse_log, truth_source
+    from sonard.importers.carmen import (
+        CarmenOptions,
+        import_cycles,
+        old_fov_deg,
+        parse_log,
+        truth_source,
+    )
 
-    if not (args.max_range_m > 0.0 and 0.0 < args.fov_deg <= 360.0):
+    if not (args.max_range_m > 0.0 and (args.fov_deg is None or 0.0 < args.fov_deg <= 360.0)):
         raise ImportInputError(args.log, None, "--max-range-m/--fov-deg", "out of range")
     opts = CarmenOptions(
         max_range_m=args.max_range_m, fov_deg=args.fov_deg, odom=args.odom, truth=args.truth_from
@@ -195,9 +205,12 @@ def run_carmen(args: argparse.Namespace) -> int:
     kinds = sorted({s.kind for s in log.scans})
     rear = any(s.rear for s in log.scans)
     front = any(not s.rear for s in log.scans)
+    # FLASER / RLASER: the (widest) field of view their beam counts were read with
+    old_fovs = {old_fov_deg(s.ranges.shape[0], args.fov_deg) for s in log.scans if s.angles is None}
+    fov_deg = max(old_fovs) if old_fovs else 180.0
     laser: dict[str, Any] = {
         "scanners": [n for n, used in (("front", front), ("rear", rear)) if used],
-        "fov_deg": args.fov_deg,
+        "fov_deg": fov_deg,
         "front_offset_m": log.front_offset_m,
         "rear_offset_m": log.rear_offset_m,
         "frame": "robot origin (offsets applied)",

@@ -9,8 +9,10 @@ Lines read (CARMEN text log, docs/real-data.md):
   ``RLASER`` (same fields): n ranges in metres, beam 0 on the scanner's right, counter-clockwise
   (front scanner: −fov/2 … ; rear scanner: π − fov/2 …). With fov = 180° an even n gives
   fov/n spacing (180 → 1° from −90° to +89°), an odd n fov/(n − 1) (181 → 1°, −90° … +90°).
-  ``x y theta`` is the corrected pose (the truth file); the ``odom_*`` fields are the
-  odometry only with ``--odom laser``.
+  ``x y theta`` is the corrected pose of the scanner (the truth file gets the robot's: moved
+  back by the front mounting, when it is not 0); the ``odom_*`` fields are the odometry only
+  with ``--odom laser``. Without ``--fov-deg``, 100, 101, 200, 201, 400 and 401 beams are a
+  SICK LMS's 100° modes, other counts 180°.
 - ``ROBOTLASER1`` / ``ROBOTLASER2`` (front / rear scanner): ``laser_type start_angle fov
   angular_res max_range accuracy remission_mode n r_0 … r_{n−1} n_rem rem_0 …  laser_x laser_y
   laser_theta robot_x robot_y robot_theta tv rv forward_safety side_safety turn_axis ts host
@@ -91,7 +93,7 @@ class CarmenOptions:
     """How a CARMEN log is read (the ``sonard import carmen`` options)."""
 
     max_range_m: float = 50.0  # ranges ≥ this (50 or 81.91 in these logs) are no return
-    fov_deg: float = 180.0  # field of view of one FLASER / RLASER scanner
+    fov_deg: float | None = None  # field of view of one FLASER / RLASER scanner; None: by n
     odom: OdomMode = "chained"
     truth: TruthMode = "auto"
     merge_rear_s: float = 0.05  # a rear scan this close to a front scan joins it in one scan
@@ -135,6 +137,18 @@ class CarmenLog:
     beams_nonpositive: int = 0
     odom_back: int = 0  # ODOM samples earlier than the one before them
     truncated: ImportInputError | None = None  # the unterminated last line, dropped
+
+
+SICK_100_DEG = (100, 101, 200, 201, 400, 401)  # beam counts only a 100° SICK LMS scan gives
+
+
+def old_fov_deg(n: int, fov_deg: float | None) -> float:
+    """The field of view of an FLASER / RLASER line with n beams: ``fov_deg`` when given, else
+    100° for the beam counts of a SICK LMS's 100° modes (1°, 0.5°, 0.25°: 101, 201, 401 beams,
+    or one fewer), else 180°."""
+    if fov_deg is not None:
+        return fov_deg
+    return 100.0 if n in SICK_100_DEG else 180.0
 
 
 def beam_geometry(n: int, fov_rad: float, rear: bool) -> tuple[float, float]:
@@ -447,12 +461,13 @@ def _mount(log: CarmenLog, s: LaserLine) -> Pose2:
 
 
 def _robot_frame(
-    log: CarmenLog, s: LaserLine, fov: float
+    log: CarmenLog, s: LaserLine, fov_deg: float | None
 ) -> tuple[FloatArray, float, float]:
     """(ranges from the robot's origin, beam 0 angle, spacing) of one line."""
     mt = _mount(log, s)
     if s.angles is None:  # FLASER / RLASER: the grid from the beam count and --fov-deg
-        start, inc = beam_geometry(s.ranges.shape[0], fov, s.rear)
+        n = s.ranges.shape[0]
+        start, inc = beam_geometry(n, math.radians(old_fov_deg(n, fov_deg)), s.rear)
         if mt.theta != 0.0 and not s.rear:
             start = start + mt.theta
     else:
@@ -490,7 +505,7 @@ def cycles(log: CarmenLog, opts: CarmenOptions) -> Iterator[tuple[dict[str, Any]
 def import_cycles(log: CarmenLog, opts: CarmenOptions) -> Iterator[Cycle]:
     """One :class:`Cycle` per scan; a rear scan within ``merge_rear_s`` of a front scan on the
     continuing beam grid (same spacing, together at most 360°) joins it as one scan."""
-    fov = math.radians(opts.fov_deg)
+    fov = opts.fov_deg
     truth_from = truth_source(log, opts)
     scans = log.scans
     seq = 0
@@ -528,6 +543,12 @@ def import_cycles(log: CarmenLog, opts: CarmenOptions) -> Iterator[Cycle]:
         tp: Pose2 | None = None
         if truth_from == "line":
             tp = s.pose
+            if tp is not None and s.kind == "FLASER":
+                # x y theta of an FLASER line is the scanner's pose (CARMEN): the robot's is
+                # that pose moved back by the mounting
+                mt = _mount(log, s)
+                if mt.x != 0.0 or mt.y != 0.0 or mt.theta != 0.0:
+                    tp = tp.compose(mt.inverse())
         elif truth_from == "truepos":
             got_t = _pose_at(log.true_t, log.true_pose, s.t, s.truepos_index, opts.window)
             tp = None if got_t is None else got_t[0]

@@ -450,3 +450,35 @@ def test_real_log_in_the_new_message_formats(real_data: Path, tmp_path: Path,
         assert (a["x_m"], a["y_m"], a["theta_rad"]) == pytest.approx(
             (b["x_m"], b["y_m"], b["theta_rad"]), abs=1e-12
         )
+
+
+@pytest.mark.parametrize(("n", "fov", "inc"), [(401, 100.0, 0.25), (201, 100.0, 0.5),
+                                               (101, 100.0, 1.0), (361, 180.0, 0.5),
+                                               (180, 180.0, 1.0)])
+def test_flaser_field_of_view_from_the_beam_count(tmp_path: Path, n: int, fov: float,
+                                                  inc: float) -> None:
+    """Without --fov-deg, the beam counts of a SICK LMS's 100° modes are read as 100°."""
+    log = tmp_path / "f.log"
+    log.write_text(odom((0.0, 0.0, 0.0), 0.0) + flaser([1.0] * n, (0.0, 0.0, 0.0), 0.5))
+    out = tmp_path / "c.jsonl"
+    run_ok(log, "--out", out, "--quiet")
+    las = records(out)[0]["laser"]
+    assert las["angle_min_rad"] == pytest.approx(math.radians(-fov / 2))
+    assert las["angle_increment_rad"] == pytest.approx(math.radians(inc))
+
+
+def test_flaser_pose_is_the_scanners_and_truth_is_the_robots(tmp_path: Path) -> None:
+    """With the scanner 0.4 m in front, an FLASER's x y theta is the scanner's pose: the
+    truth is the robot's pose 0.4 m behind it along its heading."""
+    th = 0.5
+    laser_pose = (3.0 + 0.4 * math.cos(th), 1.0 + 0.4 * math.sin(th), th)
+    log = tmp_path / "o.log"
+    log.write_text(
+        "PARAM robot_frontlaser_offset 0.4 nohost 0\n"
+        + odom((0.0, 0.0, 0.0), 0.0)
+        + flaser([1.0] * 180, laser_pose, 0.5, odom=(3.0, 1.0, th))
+    )
+    truth = tmp_path / "t.jsonl"
+    run_ok(log, "--out", tmp_path / "c.jsonl", "--truth", truth, "--quiet")
+    t = records(truth)[0]
+    assert (t["x_m"], t["y_m"], t["theta_rad"]) == pytest.approx((3.0, 1.0, th))
