@@ -9,8 +9,9 @@ Lines read (CARMEN text log, docs/real-data.md):
   ``RLASER`` (same fields): n ranges in metres, beam 0 on the scanner's right, counter-clockwise
   (front scanner: −fov/2 … ; rear scanner: π − fov/2 …). With fov = 180° an even n gives
   fov/n spacing (180 → 1° from −90° to +89°), an odd n fov/(n − 1) (181 → 1°, −90° … +90°).
-  ``x y theta`` is the corrected pose of the scanner (the truth file gets the robot's: moved
-  back by the front mounting, when it is not 0); the ``odom_*`` fields are the odometry only
+  ``x y theta`` is the pose of the scanner (the truth file gets the robot's: moved back by
+  the front mounting, unless the log shows the two are the same: a re-anchoring ODOM line or
+  the line's own odom fields repeat it); the ``odom_*`` fields are the odometry only
   with ``--odom laser``. Without ``--fov-deg``, 100, 101, 200, 201, 400 and 401 beams are a
   SICK LMS's 100° modes, other counts 180°.
 - ``ROBOTLASER1`` / ``ROBOTLASER2`` (front / rear scanner): ``laser_type start_angle fov
@@ -130,6 +131,7 @@ class CarmenLog:
     front_side_m: float = 0.0
     front_angular_rad: float = 0.0
     reanchors: int = 0
+    reanchors_same: int = 0  # re-anchoring ODOM lines that repeat the laser line's pose
     ignored: dict[str, int] = field(default_factory=dict)
     true_t: list[float] = field(default_factory=list)
     true_pose: list[Pose2] = field(default_factory=list)
@@ -248,6 +250,8 @@ def parse_log(
                 ):
                     # the SLAM's re-anchoring of its odometry at the scan (module doc)
                     log.reanchors += 1
+                    if last_laser.pose is not None and _same(pose, last_laser.pose):
+                        log.reanchors_same += 1
                     if opts.odom == "chained" and log.odom_pose:
                         shift = log.odom_pose[-1].compose(pose.inverse())
                     last_laser = None
@@ -476,6 +480,18 @@ def _robot_frame(
     return to_origin(s.ranges, start, inc, mt.x, mt.y), start, inc
 
 
+def _scanner_pose(log: CarmenLog, s: LaserLine) -> bool:
+    """Whether the x y theta of an FLASER line is the scanner's pose apart from the robot's: a
+    mounting other than the origin, and the log does not say it is the robot's (an ODOM line
+    re-anchored on it, or the line's own odom fields equal to it)."""
+    mt = _mount(log, s)
+    if mt.x == 0.0 and mt.y == 0.0 and mt.theta == 0.0:
+        return False
+    if log.reanchors_same > 0:
+        return False
+    return s.pose is not None and not (s.line_odom is not None and _same(s.pose, s.line_odom))
+
+
 @dataclass(frozen=True, slots=True)
 class Cycle:
     """One imported cycle: the recorded-cycle record, the truth record (None: no truth) and
@@ -543,12 +559,10 @@ def import_cycles(log: CarmenLog, opts: CarmenOptions) -> Iterator[Cycle]:
         tp: Pose2 | None = None
         if truth_from == "line":
             tp = s.pose
-            if tp is not None and s.kind == "FLASER":
+            if tp is not None and s.kind == "FLASER" and _scanner_pose(log, s):
                 # x y theta of an FLASER line is the scanner's pose (CARMEN): the robot's is
                 # that pose moved back by the mounting
-                mt = _mount(log, s)
-                if mt.x != 0.0 or mt.y != 0.0 or mt.theta != 0.0:
-                    tp = tp.compose(mt.inverse())
+                tp = tp.compose(_mount(log, s).inverse())
         elif truth_from == "truepos":
             got_t = _pose_at(log.true_t, log.true_pose, s.t, s.truepos_index, opts.window)
             tp = None if got_t is None else got_t[0]

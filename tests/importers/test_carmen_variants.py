@@ -482,3 +482,12 @@ def test_flaser_pose_is_the_scanners_and_truth_is_the_robots(tmp_path: Path) -> 
     run_ok(log, "--out", tmp_path / "c.jsonl", "--truth", truth, "--quiet")
     t = records(truth)[0]
     assert (t["x_m"], t["y_m"], t["theta_rad"]) == pytest.approx((3.0, 1.0, th))
+    # a log whose line pose is repeated by its odom fields wrote the robot's pose there
+    log.write_text(
+        "PARAM robot_frontlaser_offset 0.4 nohost 0\n"
+        + odom((0.0, 0.0, 0.0), 0.0)
+        + flaser([1.0] * 180, (3.0, 1.0, th), 0.5)
+    )
+    run_ok(log, "--out", tmp_path / "c.jsonl", "--truth", truth, "--quiet")
+    t = records(truth)[0]
+    assert (t["x_m"], t["y_m"], t["theta_rad"]) == pytest.approx((3.0, 1.0, th))
