@@ -424,6 +424,13 @@ def _pose_at(
     hi = min(m - 1, k + window)  # brackets (j, j + 1) for j in [lo, hi)
     ts = np.asarray(times[lo : hi + 1])
     j_all = np.nonzero((ts[:-1] <= t) & (t <= ts[1:]))[0]
+    if j_all.shape[0] == 0 and (lo > 0 or hi < m - 1):
+        # no pair around t near the line's place in the file (a log written sorted by message
+        # kind, or long stretches of one kind): look through all samples
+        every = np.asarray(times)
+        j_every = np.nonzero((every[:-1] <= t) & (t <= every[1:]))[0]
+        if j_every.shape[0]:
+            lo, ts, j_all = 0, every, j_every
     if j_all.shape[0] == 0:
         j = lo + int(np.argmin(np.abs(ts - t)))
         return poses[j], abs(times[j] - t)

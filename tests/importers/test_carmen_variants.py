@@ -491,3 +491,17 @@ def test_flaser_pose_is_the_scanners_and_truth_is_the_robots(tmp_path: Path) -> 
     run_ok(log, "--out", tmp_path / "c.jsonl", "--truth", truth, "--quiet")
     t = records(truth)[0]
     assert (t["x_m"], t["y_m"], t["theta_rad"]) == pytest.approx((3.0, 1.0, th))
+
+
+def test_log_sorted_by_message_kind(tmp_path: Path) -> None:
+    """All ODOM lines first, then all laser lines (a log written sorted by kind): each scan
+    still gets the odometry of its time."""
+    body = "".join(odom((0.1 * k, 0.0, 0.0), float(k)) for k in range(300))
+    body += "".join(flaser([1.0] * 180, (0.0, 0.0, 0.0), k + 0.5) for k in range(0, 290, 50))
+    log = tmp_path / "sorted.log"
+    log.write_text(body)
+    out = tmp_path / "c.jsonl"
+    err = run_ok(log, "--out", out)
+    assert "no ODOM sample within" not in err
+    xs = [c["odom"]["x_m"] for c in records(out)]
+    assert xs == pytest.approx([0.1 * (k + 0.5) for k in range(0, 290, 50)])
