@@ -37,9 +37,12 @@ def add_parser(sub: Any) -> None:
     c = fmt.add_parser(
         "carmen",
         help="CARMEN laser log (FLASER/RLASER, ROBOTLASER1/2, RAWLASER1/2 + ODOM), plain or gzip",
-        description="One cycle per laser scan: the scan as `laser` (robot frame, max-range "
-        "values as no return), the wheel odometry interpolated to the scan's time as `odom`; "
-        "the corrected pose of each scan to --truth.",
+        description="One cycle per laser scan (FLASER/RLASER, ROBOTLASER1/2, RAWLASER1/2; one "
+        "kind per scanner): the scan as `laser` (robot frame, mounting applied, max-range, NaN "
+        "and negative values as no return), the ODOM odometry interpolated to the scan's time "
+        "as `odom`; to --truth the TRUEPOS poses if the log has any, else the pose on each "
+        "laser line. A malformed line stops the import with FILE:LINE (exit 2); a truncated "
+        "last line is dropped with a warning (docs/real-data.md).",
     )
     c.add_argument("log", help="CARMEN log (plain text or gzip)")
     c.add_argument("--out", required=True, help="recorded cycles to write (JSON Lines)")
