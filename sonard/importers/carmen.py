@@ -73,6 +73,7 @@ REAR_OFFSET = "robot_rearlaser_offset"
 FRONT_SIDE = "robot_frontlaser_side_offset"
 FRONT_ANGULAR = "robot_frontlaser_angular_offset"
 OFFSET_PARAMS = (FRONT_OFFSET, REAR_OFFSET, FRONT_SIDE, FRONT_ANGULAR)
+REAR_UNUSED = ("robot_rearlaser_side_offset", "robot_rearlaser_angular_offset")
 IGNORED = ("#", "SYNC", "NEFF", "PARAM")
 # laser messages → (scanner, family priority: lower wins when a scanner has several kinds)
 LASER_KINDS: dict[str, tuple[str, int]] = {
@@ -283,6 +284,9 @@ def parse_log(
                     log.front_side_m = v
                 else:
                     log.front_angular_rad = v
+            elif kind == "PARAM" and len(tok) >= 3 and tok[1] in REAR_UNUSED:
+                key = f"PARAM {tok[1]} {tok[2]} (not applied: the rear scanner faces back)"
+                log.ignored[key] = log.ignored.get(key, 0) + 1
             else:
                 if kind.startswith("#"):
                     key = "#"

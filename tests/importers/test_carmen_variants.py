@@ -212,9 +212,11 @@ def test_rear_rawlaser_faces_back_and_joins_the_front_scan(tmp_path: Path) -> No
         + rawlaser([1.0] * 180, 1.0, start=-math.pi / 2, res=res)
         + rawlaser([2.0] * 180, 1.01, start=-math.pi / 2, res=res, kind="RAWLASER2")
         + rawlaser([3.0] * 180, 2.0, start=-math.pi / 2, res=res, kind="RAWLASER2")
+        + "PARAM robot_rearlaser_angular_offset 3.14159 nohost 0\n"
     )
     out = tmp_path / "c.jsonl"
-    run_ok(log, "--out", out, "--quiet")
+    err = run_ok(log, "--out", out)
+    assert "PARAM robot_rearlaser_angular_offset 3.14159 (not applied" in err
     c = records(out)
     assert len(c) == 2
     assert len(ranges_of(c[0])) == 360
