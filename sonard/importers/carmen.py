@@ -340,6 +340,22 @@ def _clean(r: FloatArray, max_range: float, log: CarmenLog) -> None:
     r[bad | neg | (r >= max_range)] = np.nan
 
 
+def _line_odom(
+    tok: list[str], name: str, line: int, kind: str, opts: CarmenOptions
+) -> Pose2 | None:
+    """The odom fields of an FLASER / RLASER line; unused unless ``--odom laser``, so they
+    are checked only then (None when they are not numbers)."""
+    what = f"{kind} odom_x odom_y odom_theta"
+    try:
+        ox, oy, oth = _floats(tok, name, line, what)
+        _finite([ox, oy, oth], name, line, what)
+    except ImportInputError:
+        if opts.odom == "laser":
+            raise
+        return None
+    return Pose2(ox, oy, wrap_angle(oth))
+
+
 def _laser(tok: list[str], line: int, name: str, opts: CarmenOptions, log: CarmenLog) -> LaserLine:
     kind = tok[0]
     rear = LASER_KINDS[kind][0] == "rear"
@@ -360,14 +376,12 @@ def _laser(tok: list[str], line: int, name: str, opts: CarmenOptions, log: Carme
             )
         r = np.array(_floats(tok[2 : 2 + n], name, line, f"{kind} ranges"), dtype=np.float64)
         x, y, th = _floats(tok[2 + n : 5 + n], name, line, f"{kind} x y theta")
-        ox, oy, oth = _floats(tok[5 + n : 8 + n], name, line, f"{kind} odom_x odom_y odom_theta")
         (ts,) = _floats(tok[8 + n : 9 + n], name, line, f"{kind} timestamp")
         _finite([x, y, th, ts], name, line, kind)
-        _finite([ox, oy, oth], name, line, f"{kind} odom_x odom_y odom_theta")
         _clean(r, opts.max_range_m, log)
         return LaserLine(
             line, rear, ts, r, Pose2(x, y, wrap_angle(th)), k, kind,
-            line_odom=Pose2(ox, oy, wrap_angle(oth)), truepos_index=kt,
+            line_odom=_line_odom(tok[5 + n : 8 + n], name, line, kind, opts), truepos_index=kt,
         )
     # RAWLASERk / ROBOTLASERk: 7 scanner fields, n, ranges, n_rem, remissions, …
     _need(tok, 9, name, line, kind, "7 scanner fields and the beam count")

@@ -279,6 +279,12 @@ def test_no_odom_lines_said_clearly_and_odom_from_laser_lines(tmp_path: Path) ->
     run_ok(log, "--out", out, "--odom", "laser", "--quiet")
     o = [c["odom"] for c in records(out)]
     assert (o[1]["x_m"], o[1]["y_m"], o[1]["theta_rad"]) == pytest.approx((0.9, 0.1, 0.05))
+    bad = tmp_path / "badodom.log"  # garbage odom fields matter only when they are used
+    bad.write_text(odom((0.0, 0.0, 0.0), 0.0) + flaser([1.0] * 180, (0, 0, 0), 1.0,
+                                                       odom=(math.nan, 0.0, 0.0)))
+    run_ok(bad, "--out", out, "--quiet")
+    assert f"{bad}:2: FLASER odom_x odom_y odom_theta: not finite" in run_fails(
+        bad, "--odom", "laser")
     raw = tmp_path / "raw.log"
     raw.write_text(rawlaser([1.0] * 10, 1.0, start=0.0, res=0.01))
     assert "the laser lines carry no pose" in run_fails(raw, "--odom", "laser")
