@@ -381,11 +381,15 @@ def run_rosbag(args: argparse.Namespace) -> int:
                   "topics": {"sonar": topics.sonar, "odom": topics.odom, "laser": topics.laser}}
         sensors = cfg.sensors if topics.sonar else None
         out.write(header_record(source, sensors), count=False)
-        for rec in cycles(content, cfg):
+        dropped: list[float] = []
+        for rec in cycles(content, cfg, dropped):
             out.write(rec)
         n = out.count
         if n == 0:
             raise ImportInputError(args.bag, None, "", "no sonar or laser message")
     counts = ", ".join(f"{k} {v}" for k, v in sorted(content.counts.items()))
     _summary("rosbag", n, args.out, f" (messages: {counts})", bad, args.quiet)
+    if dropped and not args.quiet:
+        print(f"  {len(dropped)} cycles stamped at or before the previous one dropped (the "
+              "earlier cycle stands)", file=sys.stderr)
     return 0

@@ -195,7 +195,8 @@ def read_bag(
 
 def _laser_record(msg: Any) -> dict[str, Any]:
     r = np.asarray(msg.ranges, dtype=np.float64)
-    ok = np.isfinite(r) & (r >= float(msg.range_min)) & (r <= float(msg.range_max)) & (r > 0.0)
+    # a range at range_max is how many drivers write "no return" (REP 117 asks for +inf)
+    ok = np.isfinite(r) & (r >= float(msg.range_min)) & (r < float(msg.range_max)) & (r > 0.0)
     inc = float(msg.angle_increment)
     if not (math.isfinite(inc) and inc > 0.0 and math.isfinite(float(msg.angle_min))):
         raise ValueError(f"angle_increment {inc} / angle_min {msg.angle_min} unusable")
@@ -228,15 +229,19 @@ def _range_cycles(
     return out
 
 
-def cycles(content: BagContent, cfg: SonardConfig) -> Iterator[dict[str, Any]]:
-    """Recorded-cycle records in time order (strictly increasing ``t``)."""
+def cycles(
+    content: BagContent, cfg: SonardConfig, dropped: list[float] | None = None
+) -> Iterator[dict[str, Any]]:
+    """Recorded-cycle records in time order (strictly increasing ``t``); a cycle stamped at or
+    before the previous one is dropped and its stamp appended to ``dropped``."""
     c = cfg.sensors.speed_of_sound
     no_ret = cfg.importer.no_return_m
     ots = np.asarray(content.odom_t, dtype=np.float64)
     ops = np.asarray(content.odom_pose, dtype=np.float64).reshape(-1, 3)
     order = np.argsort(ots, kind="stable")
     ots, ops = ots[order], ops[order]
-    lts = np.asarray([t for t, _ in content.laser], dtype=np.float64)
+    laser = sorted(content.laser, key=lambda m: m[0])  # stable: file order among equal stamps
+    lts = np.asarray([t for t, _ in laser], dtype=np.float64)
     events: list[tuple[float, dict[int, float] | None]]
     if content.sonar:
         sonar = content.sonar
@@ -249,6 +254,8 @@ def cycles(content: BagContent, cfg: SonardConfig) -> Iterator[dict[str, Any]]:
     seq = 0
     for k, (t, reading) in enumerate(events):
         if t <= last:
+            if dropped is not None:
+                dropped.append(t)
             continue  # a repeated or out-of-order stamp: the earlier cycle stands
         last = t
         rec: dict[str, Any] = {"seq": seq, "t": round(t, 6)}
@@ -257,13 +264,13 @@ def cycles(content: BagContent, cfg: SonardConfig) -> Iterator[dict[str, Any]]:
             rec["odom"] = {"x_m": pose[0], "y_m": pose[1], "theta_rad": pose[2]}
         if reading is None:
             rec["echoes"] = []
-            rec["laser"] = content.laser[k][1]
+            rec["laser"] = laser[k][1]
         else:
             sensors = sorted(reading)
             rec["echoes"] = direct_echoes([reading[s] for s in sensors], sensors, no_ret, c)
             if lts.shape[0]:
                 j = int(np.searchsorted(lts, t, side="right")) - 1
                 if j >= 0 and t - lts[j] <= LASER_MAX_AGE_S:
-                    rec["laser"] = content.laser[j][1]
+                    rec["laser"] = laser[j][1]
         yield rec
         seq += 1

@@ -236,3 +236,30 @@ def test_real_pioneer_bag(real_data: Path, tmp_path: Path) -> None:
     r = sonard("replay", head, "--config", PIONEER, "--out", res)
     assert r.returncode == 0, r.stderr
     assert len(records(res)) == 120
+
+
+def test_laser_stamps_out_of_order_and_range_max(tmp_path: Path) -> None:
+    """Scans whose header stamps go back are put in time order, not lost; a repeated stamp is
+    dropped and said so; a range equal to range_max is no return."""
+    def scan_at(t: float, last: float) -> Any:
+        r = np.array([1.0, 30.0, last], dtype=np.float32)
+        return TS.types["sensor_msgs/msg/LaserScan"](
+            header=header(t, "laser"), angle_min=-1.0, angle_max=1.0, angle_increment=1.0,
+            time_increment=0.0, scan_time=0.1, range_min=0.1, range_max=30.0, ranges=r,
+            intensities=np.zeros(0, dtype=np.float32),
+        )
+
+    stamps = [1.0, 0.9, 1.2, 1.2]
+    bag = write(tmp_path / "l.bag", [
+        ("/scan", "sensor_msgs/msg/LaserScan", 1.0 + 0.1 * k, scan_at(t, float(k + 2)))
+        for k, t in enumerate(stamps)
+    ])
+    out = tmp_path / "c.jsonl"
+    r = sonard("import", "rosbag", bag, "--config", PIONEER, "--out", out, "--laser-topic",
+               "/scan", "--sonar-topic", "", "--odom-topic", "")
+    assert r.returncode == 0, r.stderr
+    assert "1 cycles stamped at or before the previous one dropped" in r.stderr
+    c = records(out)
+    assert [x["t"] for x in c] == pytest.approx([0.9, 1.0, 1.2])
+    assert [x["laser"]["ranges_m"] for x in c] == [[1.0, None, 3.0], [1.0, None, 2.0],
+                                                   [1.0, None, 4.0]]
