@@ -169,8 +169,10 @@ def run_carmen(name: str, log: Path, work: Path, config: Path, odom: str, limit:
                quiet: bool) -> CarmenScore:
     cycles, truth = work / f"{name}.jsonl", work / f"{name}-truth.jsonl"
     results, map_file = work / f"{name}-results.jsonl", work / f"{name}-map.json"
+    # the import's warnings (odometry missing, truth that is odometry, damaged lines) are
+    # always shown: on an unseen log they say what the figures mean
     sonard("import", "carmen", log, "--out", cycles, "--truth", truth, "--odom", odom,
-           quiet=quiet)
+           quiet=False)
     if limit:
         for p, extra in ((cycles, 1), (truth, 0)):  # the cycle file starts with its header
             lines = p.read_text().splitlines(keepends=True)[: limit + extra]
@@ -310,7 +312,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "carmen.toml")
     ap.add_argument("--logs", default=",".join(CARMEN_LOGS),
                     help="CARMEN logs: aces,intel, or paths of other CARMEN logs")
-    ap.add_argument("--odom", choices=("chained", "logged"), default="chained")
+    ap.add_argument("--odom", choices=("chained", "logged", "laser"), default="chained",
+                    help="the import's --odom (laser: the laser lines' own odometry fields, "
+                         "for logs without ODOM lines)")
     ap.add_argument("--sonar", default=",".join(SONAR), help="sonar recordings: scitos,pioneer")
     ap.add_argument("--cycles", type=int, default=0, help="only the first N scans (0: all)")
     ap.add_argument("--keep", type=Path, help="keep imported files, results and maps here")
