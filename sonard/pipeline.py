@@ -141,10 +141,9 @@ class CycleProcessor:
         targets = self.targets()
         ids = {t.id for t in targets}
         new = ids - self._known_ids
-        if new:
-            self._known_ids |= new
-            if not odometry:
-                self._blind_ids |= new
+        self._known_ids = ids  # a target that comes back (fused, long again) is new again
+        if new and not odometry:
+            self._blind_ids |= new
         if not odometry:
             return None
         if not self._blind_ids:

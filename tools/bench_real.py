@@ -37,7 +37,8 @@ Prints tables, then as the last line one JSON object: ``{"logs": {name: {"ate_rm
 "ms_per_scan_median", "ms_per_scan_p99", "ms_per_scan_p99_by_quarter", "cycles"}}, "sonar":
 {name: {…}}, "goals": …}``. The CARMEN goals (issue #12): sonard's ATE RMS at most a third of
 the odometry's, no cycle lost after the first ten, p99 ≤ 50 ms per scan at every map size (over
-the log and in each of its quarters, the map growing along it).
+the log and in each of its quarters, the map growing along it; a quarter of ACES is 110 scans,
+so its p99 is about its second-slowest scan: stricter than the log's p99, and noisier).
 """
 
 from __future__ import annotations

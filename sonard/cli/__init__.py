@@ -136,6 +136,10 @@ def entry() -> None:
         # an extension module's initialisation that comes out as "ImportError: initialization
         # failed" (seen with scipy.signal under load): a stop it was, exit 0 as a stop does
         if earlystop.requested():
+            e = sys.exc_info()[1]
+            if not isinstance(e, SystemExit):
+                print(f"sonard: stopped during start-up ({type(e).__name__}: {e})",
+                      file=sys.stderr)
             sys.exit(0)
         raise
     sys.exit(code)

@@ -23,7 +23,7 @@ import numpy as np
 
 from sonard.cycles.model import Cycle
 from sonard.daemon.reader import take
-from sonard.daemon.state import Arrival, DaemonState, wall_time
+from sonard.daemon.state import Arrival, DaemonState, odom_max_age_s, wall_time
 from sonard.faults.events import FaultEvent
 from sonard.geometry.pose import Pose2
 
@@ -94,7 +94,8 @@ def submit(st: DaemonState, arr: Arrival) -> InFlight:
         t_l, scan = st.laser
         if time.monotonic() - t_l <= st.period:
             cycle = dataclasses.replace(cycle, laser=scan)
-    odom = st.odom_history.at(arr.mono)  # at the cycle's decoding, not the newest
+    # at the cycle's decoding, not the newest; none when it stopped coming
+    odom = st.odom_history.at(arr.mono, odom_max_age_s(st.period))
     link, st.link_pending = st.link_pending, []
     head = cycle_head(st, cycle, arr.mono)
     assert st.loop is not None

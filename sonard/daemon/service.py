@@ -246,6 +246,10 @@ class Daemon:
                 ]
                 if self._embedded is not None:
                     self._tasks.append(tg.create_task(self._embedded.run(), name="emulator"))
+                for t in self._tasks:
+                    # a failed task ends the group as a stop does: the stop watchdog is armed
+                    # before the group's cancellation reaches the other tasks' teardown
+                    t.add_done_callback(self._arm_on_failure)
                 self.started.set()
         except* _Shutdown:
             log.info("stopping on signal")
@@ -298,6 +302,10 @@ class Daemon:
         await self.st.stop_event.wait()
         self._arm_stop_watchdog()
         raise _Shutdown
+
+    def _arm_on_failure(self, task: asyncio.Task[Any]) -> None:
+        if not task.cancelled() and task.exception() is not None:
+            self._arm_stop_watchdog()
 
     def _arm_stop_watchdog(self) -> None:
         """From the stop signal on, not only from ``_shutdown``: a task that does not end

@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import bisect
 import contextlib
+import math
 import time
 from collections import deque
 from collections.abc import AsyncIterator
@@ -104,6 +105,14 @@ def pose_record(p: Pose2) -> dict[str, float]:
     return {"x_m": p.x, "y_m": p.y, "theta_rad": p.theta}
 
 
+ODOM_STALE_S = 1.0  # odometry older than this (or 4 cycle periods) at a cycle is missing
+
+
+def odom_max_age_s(period_s: float) -> float:
+    """How old the newest odometry may be at a cycle before the cycle has none."""
+    return max(ODOM_STALE_S, 4.0 * period_s)
+
+
 class OdomHistory:
     """The odometry received in the last seconds, by arrival (host monotonic) time: a cycle
     is paired with the odometry of the moment it was decoded, not with the newest one — a
@@ -125,14 +134,16 @@ class OdomHistory:
         """When the newest odometry arrived (``None``: none yet)."""
         return self._mono[-1] if self._mono else None
 
-    def at(self, mono: float) -> Pose2 | None:
+    def at(self, mono: float, max_age_s: float = math.inf) -> Pose2 | None:
         """The odometry at ``mono``: interpolated between the samples around it (heading on
-        the shorter arc), the newest one after them all, the oldest one before them all."""
+        the shorter arc), the newest one after them all, the oldest one before them all;
+        ``None`` when there is none, or when the newest is more than ``max_age_s`` older than
+        ``mono`` (odometry that stopped is missing, not a robot standing still)."""
         if not self._mono:
             return None
         k = bisect.bisect_right(self._mono, mono)
         if k == len(self._mono):
-            return self._pose[-1]
+            return self._pose[-1] if mono - self._mono[-1] <= max_age_s else None
         if k == 0:
             return self._pose[0]
         m0, m1 = self._mono[k - 1], self._mono[k]

@@ -5,7 +5,7 @@
 ``STALE`` no cycle processed for ``STALE_PERIODS`` cycle periods (or none yet); ``ERROR`` the
 link is down or a critical fault is active; ``WARN`` a warning fault is active, cycles missed
 their deadline or were dropped in the last ``RECENT_S`` seconds, the pose is lost, bad input
-arrived recently, the filter has had no odometry for ``ODOM_STALE_S`` (or none yet), or the
+arrived recently, the filter has had no odometry for ``state.ODOM_STALE_S`` (or none yet), or the
 cycles are simulated (the emulator); else ``OK``. ``reasons`` says
 why, one short text per cause, worst first.
 """
@@ -20,14 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from sonard.daemon.state import CycleSource, DaemonState
+from sonard.daemon.state import CycleSource, DaemonState, odom_max_age_s
 
 log = logging.getLogger("sonard.daemon")
 
 LEVELS = ("OK", "WARN", "ERROR", "STALE")  # diagnostic_msgs/DiagnosticStatus 0..3
 STALE_PERIODS = 4.0
 RECENT_S = 10.0
-ODOM_STALE_S = 1.0  # odometry older than this (or 4 cycle periods) is missing
 
 
 def health(st: DaemonState, s: dict[str, Any], now: float) -> tuple[str, list[str]]:
@@ -61,7 +60,7 @@ def health(st: DaemonState, s: dict[str, Any], now: float) -> tuple[str, list[st
         t_odom = st.odom_history.newest_mono
         if t_odom is None:
             found.append((1, f"no odometry received on {st.keys.odom}"))
-        elif now - t_odom > max(ODOM_STALE_S, STALE_PERIODS * st.period):
+        elif now - t_odom > odom_max_age_s(st.period):
             found.append((1, f"no odometry for {now - t_odom:.1f} s on {st.keys.odom}"))
     pose = s.get("pose")
     if isinstance(pose, dict) and pose.get("lost"):

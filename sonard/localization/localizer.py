@@ -263,6 +263,8 @@ class Localizer:
         """:meth:`_fire_offset` of every sensor at once (the same values)."""
         fire = self._fire
         if fire is not None:
+            if fire.size == 0:
+                return np.zeros(sensors.shape, dtype=np.float64)
             inside = (sensors >= 0) & (sensors < fire.shape[0])
             at = np.where(inside, sensors, 0)
             return np.where(inside, fire[at], 0.0).astype(np.float64)

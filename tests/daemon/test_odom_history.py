@@ -63,3 +63,12 @@ def test_an_arrival_time_that_goes_back_does_not_reorder_the_history() -> None:
     p = h.at(5.5)
     assert p is not None
     assert p.x == 2.0
+
+
+def test_odometry_that_stopped_coming_is_missing_not_a_robot_standing_still() -> None:
+    h = OdomHistory()
+    h.add(5.0, Pose2(1.0, 0.0, 0.0))
+    h.add(6.0, Pose2(2.0, 0.0, 0.0))
+    assert h.at(6.5, max_age_s=1.0) is not None
+    assert h.at(7.5, max_age_s=1.0) is None
+    assert h.at(5.5, max_age_s=0.1) is not None  # between two samples: interpolated

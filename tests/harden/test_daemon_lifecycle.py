@@ -268,3 +268,42 @@ def test_a_task_stuck_in_its_teardown_ends_the_stop_in_stop_timeout(tmp_path: Pa
     assert code == 1, err
     assert 1.0 <= took < 20, took
     assert "undeclaring_that_blocks" in err, err  # the stack says where it stood
+
+
+FAILED_TASK_STUCK_TEARDOWN = """
+import sonard.daemon.service as service
+
+real_odom_in, real_laser_in = service.inputs.odom_in, service.inputs.laser_in
+
+async def undeclaring_that_blocks(st):  # as a subscriber's teardown stuck on the loop would
+    try:
+        await real_odom_in(st)
+    finally:
+        print("stuck in teardown", file=sys.stderr, flush=True)
+        time.sleep(120)
+
+async def failing(st):
+    await asyncio.sleep(2.0)
+    raise RuntimeError("a task fails")
+
+service.inputs.odom_in = undeclaring_that_blocks
+service.inputs.laser_in = failing
+sys.exit(asyncio.run(Daemon(cfg, stop_watchdog=True).run()))
+"""
+
+
+def test_a_failed_task_with_another_stuck_in_teardown_ends_in_stop_timeout(
+    tmp_path: Path,
+) -> None:
+    # a task failure ends the group as a stop does: the watchdog must be armed before the
+    # other tasks' teardown, not only in the shutdown after the group
+    with daemon_script(tmp_path, FAILED_TASK_STUCK_TEARDOWN, stop_timeout_s=1.0) as (p, log):
+        wait_in_log(p, log, "stuck in teardown", 90)
+        t0 = time.monotonic()
+        code = p.wait(timeout=30)
+        took = time.monotonic() - t0
+    err = log.read_text()
+    assert code == 1, err
+    assert took < 10, took
+    assert "Timeout (0:00:01)!" in err, err
+    assert "undeclaring_that_blocks" in err, err

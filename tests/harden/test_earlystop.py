@@ -76,6 +76,7 @@ def test_a_stop_that_broke_an_import_during_start_up_exits_0_without_a_traceback
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr, done.stderr
+    assert "stopped during start-up (ImportError: initialization failed)" in done.stderr
 
 
 def test_an_import_that_fails_without_a_stop_is_still_an_error() -> None:
