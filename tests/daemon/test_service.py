@@ -9,6 +9,7 @@ import socket
 import sqlite3
 import tty
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -63,6 +64,17 @@ def pty_pair():  # type: ignore[no-untyped-def]
     p = Pty()
     yield p
     p.close()
+
+
+async def matched_publisher(session: Any, key: str) -> Any:
+    """A publisher on ``key`` once the daemon's subscriber matches it: a put before Zenoh has
+    the route is dropped."""
+    pub = session.declare_publisher(key)
+    for _ in range(200):
+        if pub.matching_status.matching:
+            return pub
+        await asyncio.sleep(0.05)
+    raise AssertionError(f"no subscriber matched {key} in 10 s")
 
 
 async def start(
@@ -229,11 +241,12 @@ async def test_bad_input_payloads_counted_never_fatal(
     client = open_session(ZenohConfig(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
     keys = Keys("t")
     try:
-        await asyncio.sleep(0.5)
-        client.put(keys.odom, b"garbage")
-        client.put(keys.odom, json.dumps({"t": 1, "x_m": "a", "y_m": 0, "theta_rad": 0}).encode())
-        client.put(keys.laser, b'{"t": 1}')
-        client.put(keys.odom, json.dumps({"t": 1, "x_m": 1.0, "y_m": 0, "theta_rad": 0}).encode())
+        odom = await matched_publisher(client, keys.odom)
+        laser = await matched_publisher(client, keys.laser)
+        odom.put(b"garbage")
+        odom.put(json.dumps({"t": 1, "x_m": "a", "y_m": 0, "theta_rad": 0}).encode())
+        laser.put(b'{"t": 1}')
+        odom.put(json.dumps({"t": 1, "x_m": 1.0, "y_m": 0, "theta_rad": 0}).encode())
         await asyncio.sleep(0.5)
         assert d.validator.rejected == {"odom": 2, "laser": 1}
         assert d.validator.accepted["odom"] == 1

@@ -60,12 +60,20 @@ async def test_40000_point_laser_message_is_rejected_and_costs_less_than_a_cycle
         await feed(pty_pair, 8, period)
         before = st.counters.processed
         assert before >= 4
+        # a publisher the daemon's laser subscriber matches: a put before Zenoh has the
+        # route is dropped (one of the two was, now and then, under load)
+        pub = client.declare_publisher(keys.laser)
+        for _ in range(200):
+            if pub.matching_status.matching:
+                break
+            await asyncio.sleep(0.05)
+        assert pub.matching_status.matching
         # ranges alternating 0 and 10^6 m (the probe), and a plausible 0..10 m one
         for far in (1e6, 10.0):
             scan = {"t": time.time(), "angle_min_rad": -3.14159,
                     "angle_increment_rad": 2 * 3.14159 / 40_000,
                     "ranges_m": [0.0 if k % 2 else far for k in range(40_000)]}
-            client.put(keys.laser, json.dumps(scan).encode())
+            pub.put(json.dumps(scan).encode())
         t_sent = time.monotonic()
         n_lat = len(st.latency_ms._d)
         await feed(pty_pair, 8, period, first=8)

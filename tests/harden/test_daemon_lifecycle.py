@@ -18,7 +18,7 @@ from sonard.bus.session import open_session
 from sonard.config.daemon import ZenohConfig
 from sonard.daemon.status import status
 from tests.conftest import free_tcp_port
-from tests.daemon.test_service import Pty, make_cfg, pty_pair, start
+from tests.daemon.test_service import Pty, make_cfg, matched_publisher, pty_pair, start
 
 __all__ = ["pty_pair"]  # the fixture, re-used
 
@@ -92,13 +92,13 @@ async def test_input_queue_drops_are_in_status(tmp_path: Path, port: int, pty_pa
             if "laser" in d.st.subscriptions and "odom" in d.st.subscriptions:
                 break
             await asyncio.sleep(0.05)
-        await asyncio.sleep(0.3)
+        laser = await matched_publisher(client, keys.laser)
         scan = json.dumps({"t": 1.0, "angle_min_rad": 0.0, "angle_increment_rad": 0.01,
                            "ranges_m": [1.0, 2.0]}).encode()
         # the event loop is busy (this coroutine does not yield) while 100 scans arrive: the
         # laser queue (8 deep) keeps the newest, the rest are dropped and counted
         for _ in range(100):
-            client.put(keys.laser, scan)
+            laser.put(scan)
         time.sleep(1.0)  # noqa: ASYNC251 - blocking the loop on purpose: they all arrive
         await asyncio.sleep(0.5)
         rec = status(d.st, d.source)
