@@ -186,6 +186,17 @@ def to_origin(
     return out
 
 
+def _pose_line(tok: list[str], name: str, n: int, fields: str) -> tuple[Pose2, float]:
+    """The pose (fields 1-3) and timestamp (field 7) of an ODOM or TRUEPOS line."""
+    kind = tok[0]
+    if len(tok) < 8:
+        raise ImportInputError(name, n, kind, f"{len(tok) - 1} fields, need 9")
+    x, y, th = _floats(tok[1:4], name, n, f"{kind} {fields}")
+    (ts,) = _floats(tok[7:8], name, n, f"{kind} timestamp")
+    _finite([x, y, th, ts], name, n, kind)
+    return Pose2(x, y, wrap_angle(th)), ts
+
+
 def _floats(tok: list[str], name: str, line: int, what: str) -> list[float]:
     try:
         vals = [float(v) for v in tok]
@@ -240,12 +251,7 @@ def parse_log(
         kind = tok[0]
         try:
             if kind == "ODOM":
-                if len(tok) < 8:
-                    raise ImportInputError(name, n, "ODOM", f"{len(tok) - 1} fields, need 9")
-                x, y, th = _floats(tok[1:4], name, n, "ODOM x y theta")
-                (ts,) = _floats(tok[7:8], name, n, "ODOM timestamp")
-                _finite([x, y, th, ts], name, n, "ODOM")
-                pose = Pose2(x, y, wrap_angle(th))
+                pose, ts = _pose_line(tok, name, n, "x y theta")
                 if last_laser is not None and (
                     ts == 0.0 or (last_laser.pose is not None and _same(pose, last_laser.pose))
                 ):
@@ -266,13 +272,9 @@ def parse_log(
                 last_laser = _laser(tok, n, name, opts, log)
                 log.scans.append(last_laser)
             elif kind == "TRUEPOS":
-                if len(tok) < 8:
-                    raise ImportInputError(name, n, "TRUEPOS", f"{len(tok) - 1} fields, need 9")
-                x, y, th = _floats(tok[1:4], name, n, "TRUEPOS true_x true_y true_theta")
-                (ts,) = _floats(tok[7:8], name, n, "TRUEPOS timestamp")
-                _finite([x, y, th, ts], name, n, "TRUEPOS")
+                pose, ts = _pose_line(tok, name, n, "true_x true_y true_theta")
                 log.true_t.append(ts)
-                log.true_pose.append(Pose2(x, y, wrap_angle(th)))
+                log.true_pose.append(pose)
             elif kind == "PARAM" and len(tok) >= 3 and tok[1] in OFFSET_PARAMS:
                 (v,) = _floats(tok[2:3], name, n, tok[1])
                 _finite([v], name, n, tok[1])

@@ -14,10 +14,25 @@ from sonard.config.model import SonardConfig
 from sonard.extraction import echo_set
 from sonard.extraction.psc import extract_psc
 from sonard.extraction.tr import extract_tr
+from sonard.extraction.types import ExtractedLine
 from sonard.sim.noise import HARSH
 from sonard.sim.simulator import Simulator
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def _sides_found(lines: list[ExtractedLine]) -> int:
+    """How many of the corridor's walls y = ±1 m (robot frame: ρ = 1, θ = ±90°) a line matches
+    within 3 cm and 3°."""
+    found = 0
+    for side in (1.0, -1.0):
+        want = math.copysign(math.pi / 2, side)
+        found += any(
+            abs(ln.line.rho - 1.0) < 0.03
+            and abs(math.remainder(ln.line.theta - want, 2 * math.pi)) < math.radians(3.0)
+            for ln in lines
+        )
+    return found
 
 
 @pytest.mark.parametrize("method", ["psc", "tr"])
@@ -31,13 +46,7 @@ def test_both_corridor_walls_from_the_wheelchair(method: str) -> None:
         lines = (extract_psc(echoes, sim.ring, cfg.extraction.psc) if method == "psc"
                  else extract_tr(echoes, sim.ring, cfg.extraction.tr))
         # the walls y = ±1 in the robot frame (heading 0, y = 0): ρ = 1, θ = ±90°
-        for side in (1.0, -1.0):
-            want = math.copysign(math.pi / 2, side)
-            found += any(
-                abs(ln.line.rho - 1.0) < 0.03
-                and abs(math.remainder(ln.line.theta - want, 2 * math.pi)) < math.radians(3.0)
-                for ln in lines
-            )
+        found += _sides_found(lines)
     assert found >= 5, found
 
 
@@ -51,13 +60,7 @@ def _side_walls_found(cfg: SonardConfig, psc_cfg: PSCConfig, seeds: tuple[int, .
         for loc in range(len(sim.scenario.locations)):
             sc = sim.cycle(loc)
             lines = extract_psc(echo_set(sc.cycle, sim.ring, cfg.extraction), sim.ring, psc_cfg)
-            for side in (1.0, -1.0):
-                want = math.copysign(math.pi / 2, side)
-                found += any(
-                    abs(ln.line.rho - 1.0) < 0.03
-                    and abs(math.remainder(ln.line.theta - want, 2 * math.pi)) < math.radians(3.0)
-                    for ln in lines
-                )
+            found += _sides_found(lines)
     return found
 
 

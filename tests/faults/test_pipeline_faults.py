@@ -86,44 +86,43 @@ def _first_declaration(
     return None, None, None, others
 
 
+def _assert_declared(
+    got: tuple[int | None, str | None, float | None, set[int]],
+    within: int, kind: str, size: float, tol: float, strict: bool = False,
+) -> None:
+    """Declared within ``within`` cycles with its kind and size (± ``tol``), nobody else."""
+    latency, k, sz, others = got
+    assert latency is not None
+    assert latency <= within
+    assert k == kind
+    assert sz is not None
+    assert abs(sz - size) < tol if strict else abs(sz - size) <= tol
+    assert others == set()
+
+
 def test_covered_sensor_is_covered_within_three_cycles_without_a_map() -> None:
     """The covered signature needs no model: a ringing direct echo just past the dead time,
     at a constant distance, that no cross path to its first neighbours and no neighbour's
     direct path hears."""
-    latency, kind, size, others = _first_declaration("13:covered", prior=False, cycles=8)
-    assert latency is not None
-    assert latency <= 3
-    assert kind == "covered"
-    assert size is not None
-    assert abs(size - 0.223) < 0.02
-    assert others == set()
+    got = _first_declaration("13:covered", prior=False, cycles=8)
+    _assert_declared(got, within=3, kind="covered", size=0.223, tol=0.02, strict=True)
 
 
 def test_squinting_sensor_is_found_with_its_offset() -> None:
     """A sensor turned by 20° that still hears, at distances the turned cone explains: the
     heading search over turned cones finds it and its offset (prior map)."""
-    latency, kind, size, others = _first_declaration("9:squinting:20", prior=True, cycles=12)
-    assert latency is not None
-    assert latency <= 8
-    assert kind == "squinting"
-    assert size is not None
-    assert abs(size - 20.0) <= 4.0
-    assert others == set()
+    got = _first_declaration("9:squinting:20", prior=True, cycles=12)
+    _assert_declared(got, within=8, kind="squinting", size=20.0, tol=4.0)
 
 
 def test_squint_towards_a_neighbour_is_found_though_every_overlap_agrees() -> None:
     """Sensor 21 turned by 20° towards sensor 22 hears a wall 22 hears too (every overlap
     agrees, no pair is bad); only the prior map says its configured cone cannot see it. The
     map's outvoted disagreement starts the heading search, which finds the offset."""
-    latency, kind, size, others = _first_declaration(
+    got = _first_declaration(
         "21:squinting:20", prior=True, cycles=16, onset=8, seed=6, path="drive"
     )
-    assert latency is not None
-    assert latency <= 8
-    assert kind == "squinting"
-    assert size is not None
-    assert abs(size - 20.0) <= 4.0
-    assert others == set()
+    _assert_declared(got, within=8, kind="squinting", size=20.0, tol=4.0)
 
 
 def test_a_squinting_sensor_stays_declared_while_it_squints() -> None:
@@ -181,10 +180,5 @@ def test_covered_sensor_in_front_of_a_near_wall_is_covered_with_the_map() -> Non
     """Sensor 17 faces a wall at 0.36 m that its neighbours hear directly: their readings are
     the mapped wall (the model predicts them), and the ringing at 0.22 m comes before the
     wall the map puts in its cone — a healthy sensor would hear that wall."""
-    latency, kind, size, others = _first_declaration("17:covered", prior=True, cycles=8)
-    assert latency is not None
-    assert latency <= 3
-    assert kind == "covered"
-    assert size is not None
-    assert abs(size - 0.223) < 0.02
-    assert others == set()
+    got = _first_declaration("17:covered", prior=True, cycles=8)
+    _assert_declared(got, within=3, kind="covered", size=0.223, tol=0.02, strict=True)

@@ -158,6 +158,15 @@ def wait_in_log(p: subprocess.Popen[str], log_path: Path, text: str, within_s: f
         time.sleep(0.1)
 
 
+def stop_and_time(p: subprocess.Popen[str], log_path: Path) -> tuple[int, float, str]:
+    """SIGTERM once the first cycle is processed: (exit code, seconds to exit, stderr)."""
+    wait_in_log(p, log_path, "first cycle processed", 60)
+    p.send_signal(signal.SIGTERM)
+    t0 = time.monotonic()
+    code = p.wait(timeout=30)
+    return code, time.monotonic() - t0, log_path.read_text()
+
+
 STUCK_STOP = """
 def stuck_in_a_library(self):  # as a teardown that never returns would
     time.sleep(120)
@@ -170,12 +179,7 @@ sys.exit(asyncio.run(Daemon(cfg, stop_watchdog=True).run()))
 def test_a_stop_stuck_in_teardown_ends_in_stop_timeout_with_every_stack(tmp_path: Path) -> None:
     # the unit gives a stop 5 s before SIGKILL; the watchdog ends it first and says where
     with daemon_script(tmp_path, STUCK_STOP, stop_timeout_s=1.0) as (p, log_path):
-        wait_in_log(p, log_path, "first cycle processed", 60)
-        p.send_signal(signal.SIGTERM)
-        t0 = time.monotonic()
-        code = p.wait(timeout=30)
-        took = time.monotonic() - t0
-    err = log_path.read_text()
+        code, took, err = stop_and_time(p, log_path)
     assert code == 1, err
     assert took >= 1.0, took  # not before the timeout
     assert "stuck_in_a_library" in err, err  # where it hung
@@ -237,7 +241,7 @@ def test_a_loop_stalled_in_a_task_start_is_dumped_too(tmp_path: Path) -> None:
     assert "declaring_that_blocks" in err, err
 
 
-STUCK_TASK_END = """
+STUCK_ODOM_TEARDOWN = """
 import sonard.daemon.service as service
 
 real_odom_in = service.inputs.odom_in
@@ -250,46 +254,29 @@ async def undeclaring_that_blocks(st):  # as a subscriber's teardown stuck on th
         time.sleep(120)
 
 service.inputs.odom_in = undeclaring_that_blocks
-sys.exit(asyncio.run(Daemon(cfg, stop_watchdog=True).run()))
 """
+RUN = "sys.exit(asyncio.run(Daemon(cfg, stop_watchdog=True).run()))\n"
+STUCK_TASK_END = STUCK_ODOM_TEARDOWN + RUN
 
 
 def test_a_task_stuck_in_its_teardown_ends_the_stop_in_stop_timeout(tmp_path: Path) -> None:
     # the hang seen under load (no exit, nothing on stderr after SIGINT): a task that does not
     # end when the task group cancels it held the stop before the shutdown's own watchdog
     with daemon_script(tmp_path, STUCK_TASK_END, stop_timeout_s=1.0) as (p, log_path):
-        wait_in_log(p, log_path, "first cycle processed", 60)
-        p.send_signal(signal.SIGTERM)
-        t0 = time.monotonic()
-        code = p.wait(timeout=30)
-        took = time.monotonic() - t0
-    err = log_path.read_text()
+        code, took, err = stop_and_time(p, log_path)
     assert "stuck in teardown" in err, err
     assert code == 1, err
     assert 1.0 <= took < 20, took
     assert "undeclaring_that_blocks" in err, err  # the stack says where it stood
 
 
-FAILED_TASK_STUCK_TEARDOWN = """
-import sonard.daemon.service as service
-
-real_odom_in, real_laser_in = service.inputs.odom_in, service.inputs.laser_in
-
-async def undeclaring_that_blocks(st):  # as a subscriber's teardown stuck on the loop would
-    try:
-        await real_odom_in(st)
-    finally:
-        print("stuck in teardown", file=sys.stderr, flush=True)
-        time.sleep(120)
-
+FAILED_TASK_STUCK_TEARDOWN = STUCK_ODOM_TEARDOWN + """
 async def failing(st):
     await asyncio.sleep(2.0)
     raise RuntimeError("a task fails")
 
-service.inputs.odom_in = undeclaring_that_blocks
 service.inputs.laser_in = failing
-sys.exit(asyncio.run(Daemon(cfg, stop_watchdog=True).run()))
-"""
+""" + RUN
 
 
 def test_a_failed_task_with_another_stuck_in_teardown_ends_in_stop_timeout(
