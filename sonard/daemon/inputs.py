@@ -13,11 +13,17 @@ from sonard.geometry.pose import Pose2
 def publish_odom(st: DaemonState, t: float, pose: Pose2) -> None:
     """Embedded emulator: its odometry goes out on ``odom`` like a wheelchair's would, on
     the bus clock (``t`` UTC wall clock, ``t_mono`` monotonic; ``t_sim`` the emulator's)."""
+    stamp = time.time()
+    # into the history now, in the loop step that wrote the cycle's frame: through Zenoh it
+    # would often arrive after the reader took the frame (a cycle of lag); the copy that comes
+    # back on the subscription is known by its stamp and skipped
+    st.odom_history.add(time.monotonic(), pose)
+    st.own_odom_stamps.append(stamp)
     if st.pubs is not None:
         st.pubs.put(
             "odom",
             {
-                "t": time.time(),
+                "t": stamp,
                 "t_mono": time.monotonic(),
                 "t_sim": t,
                 "source": "emulator",
@@ -34,7 +40,8 @@ async def odom_in(st: DaemonState) -> None:
             m = st.validator.odom(r.payload)
             if m is not None:
                 st.odom = m
-                st.odom_history.add(r.mono, m.pose)
+                if m.t not in st.own_odom_stamps:  # the embedded emulator's, added already
+                    st.odom_history.add(r.mono, m.pose)
 
 
 async def laser_in(st: DaemonState) -> None:

@@ -200,6 +200,7 @@ class DaemonState:
         self.active: dict[tuple[str, tuple[int, ...]], FaultEvent] = {}
         self.odom: OdomMsg | None = None  # the newest
         self.odom_history = OdomHistory()
+        self.own_odom_stamps: deque[float] = deque(maxlen=16)  # the embedded emulator's
         self.laser: tuple[float, LaserScan] | None = None
         self.last_record: dict[str, Any] | None = None
         self.map_snapshot: dict[str, Any] = {"frame": "world", "segments": []}
