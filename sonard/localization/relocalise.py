@@ -10,9 +10,11 @@ hypothesis generation and tracking (docs/localization.md, *Relocalisation*):
    n'_b·(X, Y) = ρ'_b − ρ_j (θ', ρ' the target oriented so that its normal points away from
    the robot, as the measured one does). Every ordered pair of targets in both orientations
    is tried, all at once (numpy). When every line of the local scan is parallel to the
-   others, single lines matched to targets fix the heading and the distance, and the
-   position along the target is sampled (``reloc_line_step_m``); such hypotheses need the
-   echoes, and every pose within the margin by lines must have been echo-scored;
+   others, or no pair gives a free pose (a wall beside a ghost line whose angle to it fits
+   no two targets), single lines matched to targets fix the heading and the distance, and
+   the position along the target is sampled (``reloc_line_step_m``); such hypotheses need
+   the echoes, and every distinct pose within the margin by lines is echo-scored (up to
+   ``MAX_PLATEAU``; beyond that nothing is confirmed);
 2. **scored by all lines**: a candidate is kept when every line of the cycle (all but one
    from four lines on) is explained by a target at that pose (ρ, θ within tolerance, the
    segments overlapping, the facing side right) and the pose is free (``clearance_m`` from
@@ -25,6 +27,12 @@ hypothesis generation and tracking (docs/localization.md, *Relocalisation*):
    non-parallel walls, and every other track (further than ``reloc_distinct_m`` /
    ``reloc_distinct_rad``) has explained fewer lines than it over the cycles they both
    lived, by ``reloc_margin_lines``.
+
+   (As implemented: the best pose, driven on by the odometry, must stay the best cycle after
+   cycle and be *clear* — ``reloc_min_lines``, ``reloc_miss_share``, ``reloc_margin`` ahead
+   of every distinct rival — in ``reloc_confirm_cycles`` of those cycles; a cycle in which
+   it stays best without being clear neither counts nor restarts; a distinct best pose, or
+   a cycle without hypotheses, restarts.)
 
 Pure: no I/O.
 """
@@ -55,6 +63,7 @@ IntArray = NDArray[np.int64]
 
 MAX_PAIRS = 60  # line pairs of the local scan that make hypotheses
 MAX_SINGLE = 3  # lines that make hypotheses alone when all lines are parallel
+MAX_PLATEAU = 400  # single-line hypotheses within the margin echo-scored (office: 70–230)
 MAX_NEAR = 8  # neighbours of the echo-best single-line hypothesis scored by echoes too
 ANGLE_NEAR_RAD = math.radians(2.0)  # … within this heading of it
 CHUNK = 512  # hypotheses scored at once (memory)
@@ -272,6 +281,7 @@ class Relocaliser:
         # (odometry, ranges, robot-frame velocity (vx, vy, ω)) of the window
         self._echoes: list[tuple[Pose2, FloatArray, FloatArray]] = []
         self._streak: list[Pose2] = []  # the best pose of consecutive cycles (current frame)
+        self._clear = 0  # cycles of the streak in which its pose was clear (step, 5)
         self._last_odom: Pose2 = Pose2(0.0, 0.0, 0.0)
         self.cycles = 0
         self.hypotheses = 0
@@ -315,29 +325,28 @@ class Relocaliser:
         )
         ii, jj = ii[keep], jj[keep]
         length = np.hypot(*(ends[:, 1] - ends[:, 0]).T)
-        single = ii.size == 0
-        if single and (self.cfg.reloc_line_step_m <= 0.0 or ranges is None or self._ring is None):
-            self._streak = []
-            return None
-        if single:
-            # only parallel walls in view (driving along a wall): one line fixes the heading
-            # and the distance to a target, the position along it is sampled (module doc, 1)
-            pick = np.argsort(-length - 10.0 * newest)[:MAX_SINGLE]
-            poses = line_poses(z, pick.astype(np.int64), ta, self.cfg.reloc_line_step_m)
-        else:
+        poses = np.zeros((0, 3))
+        if ii.size:
             if ii.size > MAX_PAIRS:  # the longest lines carry the pose best
                 order = np.argsort(-(length[ii] + length[jj]) - 10.0 * (newest[ii] | newest[jj]))
                 ii, jj = ii[order[:MAX_PAIRS]], jj[order[:MAX_PAIRS]]
-            poses = pair_poses(z, (ii, jj), ta, self.cfg)
-        if poses.shape[0]:
-            # many pairs give the same pose: one per 2 cm × 1°
-            key = np.round(poses / np.array([0.02, 0.02, math.radians(1.0)])).astype(np.int64)
-            _, first = np.unique(key, axis=0, return_index=True)
-            poses = poses[np.sort(first)]
-            poses = poses[free_poses(poses[:, :2], ta, self.clearance_m)]
+            poses = self._distinct_free(pair_poses(z, (ii, jj), ta, self.cfg), ta)
+        # only parallel walls in view (driving along a wall), or no pair matching any two
+        # targets (a pair with a ghost line: a wall seen beside a phantom of a corner): one
+        # line fixes the heading and the distance to a target, the position along it is
+        # sampled (module doc, 1)
+        single = poses.shape[0] == 0
+        if single and (self.cfg.reloc_line_step_m <= 0.0 or ranges is None or self._ring is None):
+            self._streak, self._clear = [], 0
+            return None
+        if single:
+            pick = np.argsort(-length - 10.0 * newest)[:MAX_SINGLE]
+            poses = self._distinct_free(
+                line_poses(z, pick.astype(np.int64), ta, self.cfg.reloc_line_step_m), ta
+            )
         self.hypotheses = int(poses.shape[0])
         if poses.shape[0] == 0:
-            self._streak = []
+            self._streak, self._clear = [], 0
             return None
         scored = [
             self._score(poses[k : k + CHUNK], z, ends, ta)
@@ -349,7 +358,14 @@ class Relocaliser:
         unscored = -np.inf  # line score of the best distinct pose not scored by echoes
         if ranges is not None and self._ring is not None:
             n_top = self.cfg.reloc_echo_hypotheses
-            top = self._top(poses, score, n_top + 1)
+            if single:
+                # the plateau of look-alike places along a wall: every distinct pose within
+                # the margin by lines is echo-scored (up to MAX_PLATEAU of them)
+                top = self._top(poses, score, MAX_PLATEAU + 1)
+                level = float(score[top[0]]) - self.cfg.reloc_margin
+                n_top = min(max(n_top, int(np.sum(score[top] >= level))), MAX_PLATEAU)
+            else:
+                top = self._top(poses, score, n_top + 1)
             if single and top.shape[0] > n_top:
                 unscored = float(score[top[n_top]])
             top = top[:n_top]
@@ -390,12 +406,28 @@ class Relocaliser:
             # along a wall the lines leave many places alike: every place within the margin
             # by lines must have been scored by the echoes
             clear = clear and unscored < float(line_score[k_best]) - cfg.reloc_margin
+        # the same best pose (driven on by the odometry) cycle after cycle; a cycle where it
+        # stays best but is not clear keeps it, without counting: a distinct best pose (or no
+        # hypothesis) starts again
         same = bool(self._streak) and not self._distinct(self._streak[-1], bp)
-        self._streak = (self._streak if same else []) + [bp] if clear else []
-        if len(self._streak) < cfg.reloc_confirm_cycles:
+        if not same:
+            self._streak, self._clear = [], 0
+        self._streak = [bp]
+        self._clear += int(clear)
+        if self._clear < cfg.reloc_confirm_cycles:
             return None
         return self._refine(bp, [s.line for s, rel in local if rel == Pose2(0.0, 0.0, 0.0)],
                             ta, len(poses))
+
+    def _distinct_free(self, poses: FloatArray, ta: TargetArrays) -> FloatArray:
+        """One pose per 2 cm × 1° (many pairs give the same pose), the free ones only."""
+        if poses.shape[0] == 0:
+            return poses
+        key = np.round(poses / np.array([0.02, 0.02, math.radians(1.0)])).astype(np.int64)
+        _, first = np.unique(key, axis=0, return_index=True)
+        poses = poses[np.sort(first)]
+        out: FloatArray = poses[free_poses(poses[:, :2], ta, self.clearance_m)]
+        return out
 
     def _score(
         self, poses: FloatArray, z: FloatArray, ends: FloatArray, ta: TargetArrays

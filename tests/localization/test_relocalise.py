@@ -12,13 +12,15 @@ from sonard.config.localization import LocalizationConfig
 from sonard.config.model import SonardConfig
 from sonard.cycles.model import Cycle
 from sonard.extraction.types import ExtractedLine
-from sonard.geometry.lines import wrap_angle
+from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.localization import Localizer
 from sonard.localization.measurement import TargetArrays
 from sonard.localization.relocalise import Relocaliser, explained, line_poses, pair_poses
 from sonard.mapping.types import MapTarget
 from sonard.pipeline import CycleProcessor
+from sonard.sim.acoustics import simulated_distances
+from sonard.sim.environment import Environment
 from sonard.sim.scenarios import load_scenario
 from sonard.sim.simulator import Simulator
 from tests.localization._scene import observe, wall
@@ -200,3 +202,27 @@ def test_one_line_gives_the_heading_and_distance_along_the_wall_sampled() -> Non
     assert head[k] < 1e-9
     assert abs(poses[k, 1] - truth.y) < 1e-9  # across the wall y = 0: exact
     assert err[k] <= 0.025 + 1e-9  # along it: the nearest sample
+
+
+def test_a_ghost_line_beside_one_wall_falls_back_to_single_line_hypotheses() -> None:
+    """One wall in view and a phantom line whose angle to it fits no two walls of the map:
+    the pair gives no hypothesis, so the wall alone does (sampled along it, scored by the
+    echoes), and the best of them is the true pose — not no hypothesis at all."""
+    cfg = LocalizationConfig()
+    truth = Pose2(2.6, 0.9, 1.9)
+    ta = TargetArrays.from_targets(ROOM)
+    ring = replace(SonardConfig().sensors.ring(), neighbors=0)
+    env = Environment.from_segments([(t.p1, t.p2) for t in ROOM])
+    ranges = simulated_distances(ring, env, truth, fill=ring.range_max)
+    rng = np.random.default_rng(4)
+    reloc = Relocaliser(cfg, ring=ring, environment=env)
+    for _ in range(3):
+        wall_line = short(ROOM[0], truth, rng)
+        # a phantom 32° off the wall's normal, 0.3 m further out
+        ghost_th = wall_line.line.theta + math.radians(32.0)
+        ghost = replace(wall_line, line=Line.normalized(wall_line.line.rho + 0.3, ghost_th))
+        reloc.step(Pose2(0.0, 0.0, 0.0), [wall_line, ghost], ta, ranges)
+        assert reloc.hypotheses > 0
+    assert reloc.best is not None
+    assert math.hypot(reloc.best.x - truth.x, reloc.best.y - truth.y) < 0.1
+    assert abs(wrap_angle(reloc.best.theta - truth.theta)) < math.radians(3.0)
