@@ -13,8 +13,9 @@ hypothesis generation and tracking (docs/localization.md, *Relocalisation*):
    others, or no pair gives a free pose (a wall beside a ghost line whose angle to it fits
    no two targets), single lines matched to targets fix the heading and the distance, and
    the position along the target is sampled (``reloc_line_step_m``); such hypotheses need
-   the echoes, and every distinct pose within the margin by lines is echo-scored (up to
-   ``MAX_PLATEAU``; beyond that nothing is confirmed);
+   the echoes, and every distinct pose within the margin by lines (of the best by lines and
+   of the one the echoes choose) is echo-scored (up to ``MAX_PLATEAU``; beyond that nothing
+   is confirmed);
 2. **scored by all lines**: a candidate is kept when every line of the cycle (all but one
    from four lines on) is explained by a target at that pose (ρ, θ within tolerance, the
    segments overlapping, the facing side right) and the pose is free (``clearance_m`` from
@@ -358,23 +359,22 @@ class Relocaliser:
         unscored = -np.inf  # line score of the best distinct pose not scored by echoes
         if ranges is not None and self._ring is not None:
             n_top = self.cfg.reloc_echo_hypotheses
+            w, margin = self.cfg.reloc_echo_weight, self.cfg.reloc_margin
             if single:
                 # the plateau of look-alike places along a wall: every distinct pose within
                 # the margin by lines is echo-scored (up to MAX_PLATEAU of them)
-                top = self._top(poses, score, MAX_PLATEAU + 1)
-                level = float(score[top[0]]) - self.cfg.reloc_margin
-                n_top = min(max(n_top, int(np.sum(score[top] >= level))), MAX_PLATEAU)
+                ranked = self._top(poses, score, MAX_PLATEAU + 1)
+                level = float(score[ranked[0]]) - margin
+                n_top = min(max(n_top, int(np.sum(score[ranked] >= level))), MAX_PLATEAU)
             else:
-                top = self._top(poses, score, n_top + 1)
-            if single and top.shape[0] > n_top:
-                unscored = float(score[top[n_top]])
-            top = top[:n_top]
+                ranked = self._top(poses, score, n_top + 1)
+            top = ranked[:n_top]
             back = [(e_odom.relative_to(odom), rng, vel) for e_odom, rng, vel in self._echoes]
             echo = self._echo_score(poses[top], back, ta)
             if single:
                 # the samples along a wall differ only in their echoes, and _top kept one per
                 # reloc_distinct_m: score the echo-best one's neighbours too
-                k0 = int(top[int(np.argmax(score[top] + self.cfg.reloc_echo_weight * echo))])
+                k0 = int(top[int(np.argmax(score[top] + w * echo))])
                 near = np.flatnonzero(
                     (np.hypot(poses[:, 0] - poses[k0, 0], poses[:, 1] - poses[k0, 1])
                      <= self.cfg.reloc_distinct_m)
@@ -384,6 +384,20 @@ class Relocaliser:
                 near = near[~np.isin(near, top)][:MAX_NEAR]
                 top = np.concatenate([top, near])
                 echo = np.concatenate([echo, self._echo_score(poses[near], back, ta)])
+                # the plateau is the margin below the line score of the pose the echoes chose
+                # (it may trail the best by lines): score the rest of it too
+                while True:
+                    chosen = float(score[top[int(np.argmax(score[top] + w * echo))]])
+                    need = min(int(np.sum(score[ranked] >= chosen - margin)), MAX_PLATEAU)
+                    if need <= n_top:
+                        break
+                    more = ranked[n_top:need]
+                    more = more[~np.isin(more, top)]
+                    top = np.concatenate([top, more])
+                    echo = np.concatenate([echo, self._echo_score(poses[more], back, ta)])
+                    n_top = need
+                if ranked.shape[0] > n_top:
+                    unscored = float(score[ranked[n_top]])
             poses, counts = poses[top], counts[top]
             line_score = score[top]
             score = line_score + self.cfg.reloc_echo_weight * echo
