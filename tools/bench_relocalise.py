@@ -1,11 +1,13 @@
 """Relocalisation bench (issue #14): global localisation against the office map.
 
     python tools/bench_relocalise.py [--trials 100] [--kidnaps 100] [--seed 1] [--quiet]
-                                     [--config FILE] [--harsh]
+                                     [--config FILE] [--noise default|harsh]
 
 Cycles of the office ``tour`` (it visits the whole room) from sonard.sim.simulator with the
 bench odometry (5 % translation, 3°/m heading, 1 % rotation drift plus the simulator's
-random part), run through sonard.pipeline.CycleProcessor exactly as ``sonard replay`` does:
+random part) and the echo noise at ``--noise`` (``default`` or the documented ``harsh`` level,
+sonard.sim.noise.HARSH), run through sonard.pipeline.CycleProcessor exactly as ``sonard
+replay`` does:
 
 - **random start**: a trial starts at a random cycle of the tour (a random place and heading
   in the office) with ``relocalise_at_start``: no initial pose. It succeeds when the first
@@ -41,6 +43,7 @@ from sonard.cycles.model import Cycle
 from sonard.geometry.lines import wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.pipeline import CycleProcessor
+from sonard.sim.noise import NOISE_LEVELS
 from sonard.sim.scenarios import load_scenario
 from sonard.sim.simulator import Simulator
 
@@ -152,12 +155,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--cycles", type=int, default=10, help="cycles allowed to relocalise")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--quiet", action="store_true", help="no per-trial table")
+    ap.add_argument("--noise", choices=tuple(NOISE_LEVELS), default="default",
+                    help="noise level of the echoes (sonard.sim.noise.NOISE_LEVELS)")
     args = ap.parse_args(argv)
 
     base = load_config(args.config) if args.config else SonardConfig()
     sim = base.sim.model_copy(update={
         "odom_trans_scale": 0.05, "odom_rot_scale": 0.01,
         "odom_heading_bias_rad_per_m": math.radians(3.0),
+        **NOISE_LEVELS[args.noise],
     })
     cfg = base.model_copy(update={"sim": sim})
     tours = [make_tour(cfg, args.seed), make_tour(cfg, args.seed + 1)]
@@ -193,6 +199,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out: dict[str, object] = {
         "scenario": "office",
         "path": "tour",
+        "noise": args.noise,
         "max_cycles": args.cycles,
         "trials": len(starts),
         "found_share": round(sum(map(found, starts)) / max(len(starts), 1), 3),
