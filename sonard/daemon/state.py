@@ -38,7 +38,6 @@ from sonard.daemon.gcpause import GcPauses
 from sonard.daemon.notify import Notifier
 from sonard.faultlog.store import FaultLog
 from sonard.faults.events import FaultEvent
-from sonard.geometry.lines import wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.pipeline import CycleProcessor
 
@@ -146,11 +145,8 @@ class OdomHistory:
             return self._pose[-1] if mono - self._mono[-1] <= max_age_s else None
         if k == 0:
             return self._pose[0]
-        m0, m1 = self._mono[k - 1], self._mono[k]
-        a, b = self._pose[k - 1], self._pose[k]
-        f = 0.0 if m1 <= m0 else (mono - m0) / (m1 - m0)
-        return Pose2(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y),
-                     wrap_angle(a.theta + f * wrap_angle(b.theta - a.theta)))
+        m0, m1 = self._mono[k - 1], self._mono[k]  # m0 <= mono < m1
+        return self._pose[k - 1].lerp(self._pose[k], (mono - m0) / (m1 - m0))
 
 
 def wall_time(mono: float) -> float:

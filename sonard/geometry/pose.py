@@ -32,6 +32,14 @@ class Pose2:
         c, s = math.cos(self.theta), math.sin(self.theta)
         return Pose2(-c * self.x - s * self.y, s * self.x - c * self.y, wrap_angle(-self.theta))
 
+    def lerp(self, other: Pose2, f: float) -> Pose2:
+        """The pose a fraction ``f`` of the way from self to ``other`` (θ on the shorter arc)."""
+        return Pose2(
+            self.x + f * (other.x - self.x),
+            self.y + f * (other.y - self.y),
+            wrap_angle(self.theta + f * wrap_angle(other.theta - self.theta)),
+        )
+
     def relative_to(self, earlier: Pose2) -> Pose2:
         """The motion from ``earlier`` to self in the earlier frame (eq. 5.34's control input)."""
         return earlier.inverse().compose(self)

@@ -460,12 +460,7 @@ def _pose_at(
     gap = min(t - t0, t1 - t)
     if t1 <= t0:
         return b, gap
-    f = (t - t0) / (t1 - t0)
-    return Pose2(
-        a.x + f * (b.x - a.x),
-        a.y + f * (b.y - a.y),
-        wrap_angle(a.theta + f * wrap_angle(b.theta - a.theta)),
-    ), gap
+    return a.lerp(b, (t - t0) / (t1 - t0)), gap
 
 
 def odom_at(log: CarmenLog, t: float, k: int, window: int) -> Pose2 | None:

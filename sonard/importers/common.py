@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.errors import InputFileError
-from sonard.geometry.lines import wrap_angle
+from sonard.geometry.pose import Pose2
 
 
 class ImportInputError(InputFileError):
@@ -153,11 +153,6 @@ def interpolate_poses(
     if j >= m:
         return float(poses[-1, 0]), float(poses[-1, 1]), float(poses[-1, 2])
     t0, t1 = float(ts[j - 1]), float(ts[j])
-    a, b = poses[j - 1], poses[j]
-    f = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
-    dth = wrap_angle(float(b[2] - a[2]))
-    return (
-        float(a[0] + f * (b[0] - a[0])),
-        float(a[1] + f * (b[1] - a[1])),
-        wrap_angle(float(a[2]) + f * dth),
-    )
+    a, b = Pose2(*poses[j - 1].tolist()), Pose2(*poses[j].tolist())
+    p = a.lerp(b, 0.0 if t1 <= t0 else (t - t0) / (t1 - t0))
+    return p.x, p.y, p.theta
