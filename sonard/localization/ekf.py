@@ -84,11 +84,16 @@ class PoseEKF:
 
     __slots__ = ("x", "p", "eig_floor")
 
-    def __init__(self, x: FloatArray, p: FloatArray, eig_floor: float = 1e-12) -> None:
+    def __init__(
+        self, x: FloatArray, p: FloatArray, eig_floor: float = 1e-12, check: bool = True
+    ) -> None:
+        """``check`` False: ``p`` is taken as it is, not made symmetric positive definite
+        (a caller that checks a whole batch of changes once, as the coupled SLAM does)."""
         self.eig_floor = eig_floor
         self.x = np.asarray(x, dtype=np.float64).copy()
         self.x[2] = wrap_angle(float(self.x[2]))
-        self.p = make_spd(np.asarray(p, dtype=np.float64), eig_floor)
+        p = np.asarray(p, dtype=np.float64)
+        self.p = make_spd(p, eig_floor) if check else p
 
     def predict(self, x_pred: FloatArray, f_x: FloatArray, q: FloatArray) -> None:
         """x̂(k+1|k) = f[k, x̂(k|k), u(k)] (5.10), P(k+1|k) = fx P fxᵀ + Q (5.12).

@@ -76,20 +76,26 @@ class TargetArrays:
             if t.cov is not None:
                 cov[i] = t.cov
                 stationary = False
-        theta = np.array([t.line.theta for t in targets], dtype=np.float64)
-        p1 = np.array([t.p1 for t in targets], dtype=np.float64).reshape(m, 2)
-        p2 = np.array([t.p2 for t in targets], dtype=np.float64).reshape(m, 2)
+        out = TargetArrays.from_arrays(
+            np.array([t.line.rho for t in targets], dtype=np.float64),
+            np.array([t.line.theta for t in targets], dtype=np.float64),
+            np.array([t.p1 for t in targets], dtype=np.float64).reshape(m, 2),
+            np.array([t.p2 for t in targets], dtype=np.float64).reshape(m, 2),
+            cov,
+            stationary,
+        )
+        _last_targets = (tuple(targets), out)
+        return out
+
+    @staticmethod
+    def from_arrays(rho: FloatArray, theta: FloatArray, p1: FloatArray, p2: FloatArray,
+                    cov: FloatArray, stationary: bool = False) -> TargetArrays:
+        """The arrays with everything that depends only on the targets computed once."""
         c, s = np.cos(theta), np.sin(theta)
         d = np.stack([-s, c], axis=1)  # the targets' directions (M, 2)
         ab = p2 - p1
-        out = TargetArrays(
-            rho=np.array([t.line.rho for t in targets], dtype=np.float64),
-            theta=theta,
-            p1=p1,
-            p2=p2,
-            cov=cov,
-            cos=c,
-            sin=s,
+        return TargetArrays(
+            rho=rho, theta=theta, p1=p1, p2=p2, cov=cov, cos=c, sin=s,
             t1=np.einsum("mc,mc->m", p1, d),
             t2=np.einsum("mc,mc->m", p2, d),
             direction=d,
@@ -97,8 +103,6 @@ class TargetArrays:
             ab2=np.einsum("ij,ij->i", ab, ab),
             stationary=stationary,
         )
-        _last_targets = (tuple(targets), out)
-        return out
 
 
 # the last target set and its arrays (MapTarget is frozen: same objects, same arrays)

@@ -179,14 +179,8 @@ class _ActiveView:
     def target_arrays(self) -> TargetArrays:
         """:meth:`TargetArrays.from_targets` of the targets (as_target of :meth:`lines`)."""
         if self._ta is None:
-            theta = self.theta
-            p1, p2 = self.seg[:, 0].copy(), self.seg[:, 1].copy()
-            c, s = np.cos(theta), np.sin(theta)
-            d = np.stack([-s, c], axis=1)
-            self._ta = TargetArrays(rho=self.rho, theta=theta, p1=p1, p2=p2,
-                                    cov=self.cov.copy(), cos=c, sin=s,
-                                    t1=np.einsum("mc,mc->m", p1, d),
-                                    t2=np.einsum("mc,mc->m", p2, d))
+            self._ta = TargetArrays.from_arrays(self.rho, self.theta, self.seg[:, 0].copy(),
+                                                self.seg[:, 1].copy(), self.cov.copy())
         return self._ta
 
 
@@ -597,15 +591,23 @@ class CoupledSlam(Localizer):
         snap = (self._ekf, list(self._marks), list(self._stored), self._stored_geo)
         self._store(leave, check=False)
         self._activate(enter, check=False)
-        ekf = self._ekf
-        checked = PoseEKF(ekf.x, ekf.p, self.cfg.eig_floor)
-        if np.array_equal(checked.p, ekf.p):
-            self._ekf = checked
+        if self._passes_check():
             return
         self._ekf, self._marks, self._stored, self._stored_geo = snap
         self._view = None
         self._store(leave)
         self._activate(enter)
+
+    def _passes_check(self) -> bool:
+        """Whether the state's covariance, changed without :class:`PoseEKF`'s check, passes
+        it unchanged (then the state is the checked one; else the caller undoes and redoes
+        its changes checking each)."""
+        ekf = self._ekf
+        checked = PoseEKF(ekf.x, ekf.p, self.cfg.eig_floor)
+        if not np.array_equal(checked.p, ekf.p):
+            return False
+        self._ekf = checked
+        return True
 
     def _store(self, leave: NDArray[np.intp], check: bool = True) -> None:
         """Marginalise the targets ``leave`` (indices into the state's targets) into the
@@ -626,7 +628,8 @@ class CoupledSlam(Localizer):
         idx = self._o + 2 * leave
         keep[idx] = False
         keep[idx + 1] = False
-        self._ekf = self._new_ekf(self._ekf.x[keep], self._ekf.p[np.ix_(keep, keep)], check)
+        self._ekf = PoseEKF(self._ekf.x[keep], self._ekf.p[np.ix_(keep, keep)],
+                            self.cfg.eig_floor, check=check)
         gone = set(leave.tolist())
         self._marks = [lm for k, lm in enumerate(self._marks) if k not in gone]
         self._stored_pub = None
@@ -645,7 +648,7 @@ class CoupledSlam(Localizer):
         for j, st in enumerate(back):
             big[n + 2 * j : n + 2 * j + 2, n + 2 * j : n + 2 * j + 2] = st.cov
         x_new = np.concatenate([x, np.array([[st.rho, st.theta] for st in back]).ravel()])
-        self._ekf = self._new_ekf(x_new, big, check)
+        self._ekf = PoseEKF(x_new, big, self.cfg.eig_floor, check=check)
         self._marks.extend(st.mark for st in back)
         gone = set(enter.tolist())
         self._stored = [st for j, st in enumerate(self._stored) if j not in gone]
@@ -698,10 +701,7 @@ class CoupledSlam(Localizer):
         snap = (self._ekf, list(self._marks), list(self._pool), self._next_id, self.revision)
         if not self._explore_pass(lines, shifts, taken, t, defer=True):
             return
-        ekf = self._ekf
-        checked = PoseEKF(ekf.x, ekf.p, self.cfg.eig_floor)
-        if np.array_equal(checked.p, ekf.p):
-            self._ekf = checked
+        if self._passes_check():
             return
         self._ekf, self._marks, self._pool, self._next_id, self.revision = (
             snap[0], snap[1], snap[2], snap[3], snap[4])
@@ -824,16 +824,6 @@ class CoupledSlam(Localizer):
                 wall_mask = np.vstack([wall_mask, later_row(added, col)])
         return augmented
 
-    def _new_ekf(self, x: FloatArray, p: FloatArray, check: bool) -> PoseEKF:
-        """A :class:`PoseEKF` of ``x``, ``p``; without ``check`` ``p`` is taken as it is (the
-        caller checks it later: :meth:`_explore`, :meth:`_window`)."""
-        if check:
-            return PoseEKF(x, p, self.cfg.eig_floor)
-        raw = object.__new__(PoseEKF)
-        raw.x, raw.p, raw.eig_floor = np.array(x, dtype=np.float64), p, self.cfg.eig_floor
-        raw.x[2] = wrap_angle(float(raw.x[2]))
-        return raw
-
     def _wall_arrays(self, wall_of: Sequence[int], geo: Geometry) -> WallArrays:
         """:meth:`WallArrays.of` the walls of :meth:`_explore` (``wall_of``, geometry ``geo``)."""
         marks = self._marks
@@ -857,7 +847,7 @@ class CoupledSlam(Localizer):
         big[n:, :n] = p_xt.T
         big[n:, n:] = 0.5 * (p_tt + p_tt.T)
         x_new = np.concatenate([x, [line_w.rho, line_w.theta]])
-        self._ekf = self._new_ekf(x_new, big, not defer)
+        self._ekf = PoseEKF(x_new, big, self.cfg.eig_floor, check=not defer)
         ends = outermost(line_w, cand.end_points)
         self._marks.append(Landmark(
             id=self._next_id, ends=ends, extent=self._chosen(line_w, ends),
