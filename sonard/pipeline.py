@@ -54,6 +54,17 @@ def uses_coupled_slam(cfg: SonardConfig, prior_map: LineMap | None) -> bool:
     return prior_map is None and cfg.localization.slam == "coupled"
 
 
+STAGES = ("extract", "ekf", "map", "faults")  # the chain's stages in order (timing_ms)
+
+
+def stage_ms(marks: Sequence[float]) -> dict[str, float]:
+    """ms of each of :data:`STAGES` between consecutive clock ``marks`` (one before the
+    first stage, one after each), and the ``total``."""
+    out = {s: 1e3 * (b - a) for s, a, b in zip(STAGES, marks[:-1], marks[1:], strict=True)}
+    out["total"] = 1e3 * (marks[-1] - marks[0])
+    return out
+
+
 @dataclass(slots=True)
 class CycleResult:
     """What one cycle produced; :meth:`record` is the result record (interfaces.md 5)."""
@@ -228,23 +239,9 @@ class CycleProcessor:
         self.set_excluded(self.assessor.declared)
         t4, c4 = time.perf_counter(), time.process_time()
         self.stage = ""
-        timing = {
-            "extract": 1e3 * (t1 - t0),
-            "ekf": 1e3 * (t2 - t1),
-            "map": 1e3 * (t3 - t2),
-            "faults": 1e3 * (t4 - t3),
-            "total": 1e3 * (t4 - t0),
-            **steps,
-        }
-        cpu = {
-            "extract": 1e3 * (c1 - c0),
-            "ekf": 1e3 * (c2 - c1),
-            "map": 1e3 * (c3 - c2),
-            "faults": 1e3 * (c4 - c3),
-            "total": 1e3 * (c4 - c0),
-        }
+        timing = {**stage_ms((t0, t1, t2, t3, t4)), **steps}
         return CycleResult(cycle.seq, cycle.t, lines, estimate, timing, confidence, events=events,
-                           cpu_ms=cpu)
+                           cpu_ms=stage_ms((c0, c1, c2, c3, c4)))
 
     def line_map(self) -> LineMap | None:
         """The map built so far (consolidated), or ``None`` when not building one."""

@@ -14,11 +14,10 @@ import time
 from typing import TYPE_CHECKING
 
 from sonard.faults.events import FaultEvent
+from sonard.pipeline import STAGES
 
 if TYPE_CHECKING:  # the state holds a StageDeadline
     from sonard.daemon.state import DaemonState
-
-STAGES = ("extract", "ekf", "map", "faults")
 
 
 class StageDeadline:

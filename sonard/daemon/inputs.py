@@ -13,18 +13,18 @@ from sonard.geometry.pose import Pose2
 def publish_odom(st: DaemonState, t: float, pose: Pose2) -> None:
     """Embedded emulator: its odometry goes out on ``odom`` like a wheelchair's would, on
     the bus clock (``t`` UTC wall clock, ``t_mono`` monotonic; ``t_sim`` the emulator's)."""
-    stamp = time.time()
+    stamp, mono = time.time(), time.monotonic()
     # into the history now, in the loop step that wrote the cycle's frame: through Zenoh it
     # would often arrive after the reader took the frame (a cycle of lag); the copy that comes
     # back on the subscription is known by its stamp and skipped
-    st.odom_history.add(time.monotonic(), pose)
+    st.odom_history.add(mono, pose)
     st.own_odom_stamps.append(stamp)
     if st.pubs is not None:
         st.pubs.put(
             "odom",
             {
                 "t": stamp,
-                "t_mono": time.monotonic(),
+                "t_mono": mono,
                 "t_sim": t,
                 "source": "emulator",
                 **pose_record(pose),

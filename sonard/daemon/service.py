@@ -323,7 +323,9 @@ class Daemon:
         st = self.st
         st.notifier.stopping()
         self._remove_signals()
-        self._arm_stop_watchdog()  # a task failure ends the group without the supervisor
+        # (armed already by the supervisor or a failed task's callback; this covers any other
+        # way out of the group: an error in its body, run() itself cancelled)
+        self._arm_stop_watchdog()
         stop = getattr(source, "stop", None)
         if stop is not None:
             with contextlib.suppress(Exception):

@@ -5,9 +5,9 @@
 ``STALE`` no cycle processed for ``STALE_PERIODS`` cycle periods (or none yet); ``ERROR`` the
 link is down or a critical fault is active; ``WARN`` a warning fault is active, cycles missed
 their deadline or were dropped in the last ``RECENT_S`` seconds, the pose is lost, bad input
-arrived recently, the filter has had no odometry for ``state.ODOM_STALE_S`` (or none yet), or the
-cycles are simulated (the emulator); else ``OK``. ``reasons`` says
-why, one short text per cause, worst first.
+arrived recently, the filter has no odometry (:func:`missing_odometry`), or the cycles are
+simulated (the emulator); else ``OK``. ``reasons`` says why, one short text per cause, worst
+first.
 """
 
 from __future__ import annotations
@@ -53,15 +53,9 @@ def health(st: DaemonState, s: dict[str, Any], now: float) -> tuple[str, list[st
     drops = sum(n for m, n in st.drop_marks if now - m <= RECENT_S)
     if drops:
         found.append((1, f"{drops} cycles dropped (backlog) in {RECENT_S:g} s"))
-    proc = st.processor
-    if proc is not None and proc.localizer is not None and last is not None:
-        # the filter predicts a random walk without odometry; the map being built is then no
-        # fault model (docs/faults.md)
-        t_odom = st.odom_history.newest_mono
-        if t_odom is None:
-            found.append((1, f"no odometry received on {st.keys.odom}"))
-        elif now - t_odom > odom_max_age_s(st.period):
-            found.append((1, f"no odometry for {now - t_odom:.1f} s on {st.keys.odom}"))
+    missing = missing_odometry(st, now)
+    if missing is not None:
+        found.append((1, missing))
     pose = s.get("pose")
     if isinstance(pose, dict) and pose.get("lost"):
         found.append((1, "pose lost"))
@@ -71,6 +65,21 @@ def health(st: DaemonState, s: dict[str, Any], now: float) -> tuple[str, list[st
         return "OK", []
     found.sort(key=lambda f: -f[0])
     return LEVELS[found[0][0]], [r for _, r in found]
+
+
+def missing_odometry(st: DaemonState, now: float) -> str | None:
+    """Why the localising filter has no odometry at monotonic time ``now`` (None: it has, or
+    nothing localises yet): it then predicts a random walk, and the map being built is no
+    fault model (docs/faults.md)."""
+    proc = st.processor
+    if proc is None or proc.localizer is None or st.last_cycle_mono is None:
+        return None
+    t_odom = st.odom_history.newest_mono
+    if t_odom is None:
+        return f"no odometry received on {st.keys.odom}"
+    if now - t_odom > odom_max_age_s(st.period):
+        return f"no odometry for {now - t_odom:.1f} s on {st.keys.odom}"
+    return None
 
 
 def status(st: DaemonState, source: CycleSource | None = None) -> dict[str, Any]:
@@ -197,7 +206,7 @@ async def status_loop(st: DaemonState, source: CycleSource) -> None:
     while True:
         await asyncio.sleep(every)
         s = status(st, source)
-        missing = next((r for r in s["reasons"] if r.startswith("no odometry")), None)
+        missing = missing_odometry(st, time.monotonic())
         if (missing is not None) != odom_missing:  # said once per episode, in the journal
             odom_missing = missing is not None
             if missing is not None:

@@ -113,7 +113,9 @@ def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
 
 
 def _planes_xy(ends: FloatArray) -> Environment:
-    """:func:`_planes` from (L, 4) end points x1, y1, x2, y2."""
+    """Bare planes, no corners, from (L, 4) end points x1, y1, x2, y2: lines extracted in one
+    cycle do not say where walls meet (and overlapping copies of one wall must not make a
+    corner reflector); the map's targets before :func:`nearby` picks those within reach."""
     k = ends.shape[0]
     return Environment(
         np.ascontiguousarray(ends[:, :2]), np.ascontiguousarray(ends[:, 2:]), np.ones(k, np.bool_),
@@ -198,13 +200,7 @@ class FaultAssessor:
             ends = np.fromiter(
                 chain.from_iterable(t.p1 + t.p2 for t in targets), np.float64, 4 * len(targets)
             ).reshape(-1, 4)
-            p1, p2 = ends[:, :2], ends[:, 2:]
-            env = Environment(
-                p1, p2, np.ones(len(p1), np.bool_), np.ones(len(p1), np.bool_),
-                np.ones(len(p1)), np.zeros((0, 2)), np.zeros(0), np.zeros(0),
-                np.zeros((0, 2), np.int64), np.zeros(0),
-            )
-            near = nearby(env, xy, self.model.reach + 0.5)
+            near = nearby(_planes_xy(ends), xy, self.model.reach + 0.5)
             if near.segment_count:
                 # the map's targets are refined every cycle by fractions of a mm: the model
                 # (corners found in O(segments²)) is rebuilt only when a segment within reach

@@ -86,16 +86,17 @@ def is_corner_phantom(s: MapLine, walls: Sequence[MapLine], rule: CornerRule) ->
        inside ``s`` (at least ``line_tol_m`` / 3 from both its ends) and within ``line_tol_m``
        of the wall segment. A real wall ends at another wall; it does not pass through it.
     """
-    if s.fixed or s.length > rule.max_length_m or s.length <= 0.0:
-        return False
-    return _phantom(s, WallArrays.of(walls), rule)
+    return _short_movable(s, rule) and _phantom(s, WallArrays.of(walls), rule)
 
 
 def is_corner_phantom_among(s: MapLine, walls: WallArrays, rule: CornerRule) -> bool:
     """:func:`is_corner_phantom` with the walls given as arrays (built once for many tests)."""
-    if s.fixed or s.length > rule.max_length_m or s.length <= 0.0:
-        return False
-    return _phantom(s, walls, rule)
+    return _short_movable(s, rule) and _phantom(s, walls, rule)
+
+
+def _short_movable(s: MapLine, rule: CornerRule) -> bool:
+    """Whether ``s`` may be a phantom at all: not a stationary prior segment, and short."""
+    return not (s.fixed or s.length > rule.max_length_m or s.length <= 0.0)
 
 
 @dataclass(frozen=True, slots=True)

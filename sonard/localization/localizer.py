@@ -153,7 +153,7 @@ class Localizer:
         )
         fire = None
         if ring is not None:
-            fire = np.array([self._fire_offset(k) for k in range(ring.count)])
+            fire = self._fire_offsets(np.arange(ring.count))
         self._reloc = Relocaliser(self.cfg, clearance, ring=direct, fire_offsets_s=fire,
                                   environment=self._environment)
 
@@ -254,13 +254,9 @@ class Localizer:
         self._ekf.predict(np.concatenate([pr.x, c]), a, q)
         return u_c
 
-    def _fire_offset(self, sensor: int) -> float:
-        if self._fire is not None:
-            return float(self._fire[sensor]) if 0 <= sensor < self._fire.shape[0] else 0.0
-        return (sensor % self.cfg.firing_groups) * self.cfg.firing_slot_s
-
     def _fire_offsets(self, sensors: NDArray[np.int64]) -> NDArray[np.float64]:
-        """:meth:`_fire_offset` of every sensor at once (the same values)."""
+        """When each of ``sensors`` fired after the cycle start (s): the ring's firing offsets
+        (0 for a sensor it does not have), else its group's slot."""
         fire = self._fire
         if fire is not None:
             if fire.size == 0:
@@ -373,7 +369,7 @@ class Localizer:
             return False
         self._checks += 1
         if self._checks % self.cfg.lost_echo_every == 0:
-            fire = np.array([self._fire_offset(k) for k in range(ring.count)])
+            fire = self._fire_offsets(np.arange(ring.count))
             vel = self._last_u / self._last_dt if self._last_dt > 0.0 else np.zeros(3)
             a = float(np.mean(echo_agreement(ring, env, self.pose, ranges, fire, vel,
                                              self._radiation)))

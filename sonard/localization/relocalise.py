@@ -281,8 +281,8 @@ class Relocaliser:
         self._seen: list[list[_Seen]] = []
         # (odometry, ranges, robot-frame velocity (vx, vy, ω)) of the window
         self._echoes: list[tuple[Pose2, FloatArray, FloatArray]] = []
-        self._streak: list[Pose2] = []  # the best pose of consecutive cycles (current frame)
-        self._clear = 0  # cycles of the streak in which its pose was clear (step, 5)
+        self._best: Pose2 | None = None  # the last cycle's best pose (current frame)
+        self._clear = 0  # cycles with the same best pose (not distinct) in which it was clear
         self._last_odom: Pose2 = Pose2(0.0, 0.0, 0.0)
         self.cycles = 0
         self.hypotheses = 0
@@ -305,7 +305,8 @@ class Relocaliser:
             odom = self._last_odom
         moved = odom.relative_to(self._last_odom)
         self._last_odom = odom
-        self._streak = [p.compose(moved) for p in self._streak]  # world poses driven on
+        if self._best is not None:  # driven on by the odometry
+            self._best = self._best.compose(moved)
         self._seen.append([_Seen(ln, odom) for ln in lines if not ln.pseudo])
         self._seen = self._seen[-self.cfg.reloc_window_cycles :]
         if ranges is not None:
@@ -338,7 +339,7 @@ class Relocaliser:
         # sampled (module doc, 1)
         single = poses.shape[0] == 0
         if single and (self.cfg.reloc_line_step_m <= 0.0 or ranges is None or self._ring is None):
-            self._streak, self._clear = [], 0
+            self._best, self._clear = None, 0
             return None
         if single:
             pick = np.argsort(-length - 10.0 * newest)[:MAX_SINGLE]
@@ -347,7 +348,7 @@ class Relocaliser:
             )
         self.hypotheses = int(poses.shape[0])
         if poses.shape[0] == 0:
-            self._streak, self._clear = [], 0
+            self._best, self._clear = None, 0
             return None
         scored = [
             self._score(poses[k : k + CHUNK], z, ends, ta)
@@ -423,10 +424,9 @@ class Relocaliser:
         # the same best pose (driven on by the odometry) cycle after cycle; a cycle where it
         # stays best but is not clear keeps it, without counting: a distinct best pose (or no
         # hypothesis) starts again
-        same = bool(self._streak) and not self._distinct(self._streak[-1], bp)
-        if not same:
-            self._streak, self._clear = [], 0
-        self._streak = [bp]
+        if self._best is None or self._distinct(self._best, bp):
+            self._clear = 0
+        self._best = bp
         self._clear += int(clear)
         if self._clear < cfg.reloc_confirm_cycles:
             return None
