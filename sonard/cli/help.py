@@ -58,6 +58,9 @@ HELP: dict[str, tuple[str, tuple[str, ...]]] = {
             "sonard sim --scenario office --cycles 100 --out cycles.jsonl",
             "sonard sim --scenario office --pose 1.0,0.5,0.0 --noise off --fault 3:dead "
             "--out one.jsonl",
+            "sonard sim --scenario office --cycles 60 --fault 5:dead --out f.jsonl "
+            "--map-out office-map.json",
+            "sonard replay f.jsonl --config config/xr4000.toml --map office-map.json",
         ),
     ),
     "sim-dualscan": (

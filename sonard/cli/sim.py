@@ -10,9 +10,9 @@ from typing import Any
 
 from sonard.config import load_config
 from sonard.cycles.jsonl import cycle_to_json
-from sonard.errors import ConfigError
+from sonard.errors import ConfigError, SonardError
 from sonard.geometry.pose import Pose2
-from sonard.maps.mapfile import load_map
+from sonard.maps.mapfile import load_map, write_map
 from sonard.sim.faults import FaultSet
 from sonard.sim.scenarios import RESERVED_PATHS, Scenario, load_scenario, map_scenario
 from sonard.sim.simulator import Simulator
@@ -43,6 +43,11 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--laser", action="store_true", help="add a simulated laser scan")
     p.add_argument("--out", required=True, help="recorded-cycle file to write (- = stdout)")
     p.add_argument("--truth", help="JSON Lines file of the true poses")
+    p.add_argument(
+        "--map-out",
+        help="write the scene's map (the truth) as a map file: the prior map for "
+        "`sonard replay --map`",
+    )
     p.set_defaults(handler=run)
 
 
@@ -90,6 +95,11 @@ def run(args: argparse.Namespace) -> int:
     if args.cycles < 0:
         raise ConfigError("--cycles", "cycles", f"{args.cycles} is negative")
     sim = build_simulator(args, args.laser)
+    if args.map_out:
+        try:
+            write_map(args.map_out, sim.scenario.map)
+        except OSError as e:
+            raise SonardError(f"--map-out: {args.map_out}: {e.strerror or e}") from None
     if sim.faults.link:
         print("sonard sim: link faults act in the emulator only (ignored)", file=sys.stderr)
     out = sys.stdout if args.out == "-" else open(args.out, "w", encoding="utf-8")  # noqa: SIM115

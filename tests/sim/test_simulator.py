@@ -15,6 +15,7 @@ from sonard.config.load import load_config
 from sonard.config.model import SonardConfig
 from sonard.cycles.jsonl import iter_cycles
 from sonard.geometry.pose import Pose2
+from sonard.maps.mapfile import load_map
 from sonard.maps.model import LineMap, MapSegment
 from sonard.sim.acoustics import simulate_echoes
 from sonard.sim.faults import FaultSet
@@ -186,6 +187,25 @@ def test_sim_command_static_pose_on_a_map(tmp_path: Path) -> None:
     first = next(iter_cycles(out, 24))
     c = load_config(None).sensors.speed_of_sound
     assert first.tof_us[0, 0] == pytest.approx(2.0 / c * 1e6)
+
+
+def test_sim_command_writes_the_scene_map_for_replay(tmp_path: Path, xr4000_config: Path) -> None:
+    out, m = tmp_path / "c.jsonl", tmp_path / "office-map.json"
+    r = subprocess.run(
+        [sys.executable, "-m", "sonard", "sim", "--config", str(xr4000_config),
+         "--scenario", "office", "--cycles", "4", "--fault", "5:dead", "--out", str(out),
+         "--map-out", str(m)],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    assert load_map(m) == load_scenario("office").map
+    r = subprocess.run(
+        [sys.executable, "-m", "sonard", "sim", "--scenario", "office", "--out", str(out),
+         "--map-out", str(tmp_path / "no" / "such" / "m.json")],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert r.returncode == 2
+    assert "--map-out:" in r.stderr
 
 
 def test_sim_command_bad_input_exits_2(tmp_path: Path) -> None:
