@@ -87,6 +87,12 @@ class LocalizationConfig(Section):
     # direct echoes against the simulation model at the pose (7.3's f): a wrong place is lost
     lost_echo_agreement: Annotated[float, Field(ge=0.0, le=1.0)] = 0.65  # 0: no echo test
     lost_echo_every: Annotated[int, Field(ge=1)] = 4  # cycles between two echo tests
+    # … relative to what this run showed while localised (noisier rings and rooms agree less
+    # at the right pose): lost also needs the smoothed agreement this many standard deviations
+    # of a test below the run's mean agreement; never above lost_echo_agreement, never below
+    # lost_echo_floor
+    lost_echo_sigmas: Annotated[float, Field(ge=0.0)] = 4.0  # test std devs below the run's mean
+    lost_echo_floor: Annotated[float, Field(ge=0.0, le=1.0)] = 0.4  # lowest threshold
     nis_smoothing: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2  # EMA weight of a cycle
     # relocalisation (global localisation against the map, docs/localization.md)
     relocalise_at_start: bool = False  # find the pose from the map first, not initial_pose

@@ -34,6 +34,9 @@ from sonard.sim.environment import Environment
 
 FloatArray = NDArray[np.float64]
 TargetsProvider = Callable[[], Sequence[MapTarget]]
+# weight of a new echo test in the lost test's reference once it has 20 (about 20 s at 4 Hz)
+REF_EMA = 0.05
+REF_MIN = 6  # echo tests in the reference before it lowers the lost threshold
 
 
 def initial_covariance(cfg: LocalizationConfig) -> FloatArray:
@@ -117,6 +120,11 @@ class Localizer:
         self._reloc: Relocaliser | None = None
         self._ranges: FloatArray | None = None
         self._agreement = 1.0  # smoothed echo agreement at the pose (lost test)
+        # the agreement of this run while localised (mean, then a slow EMA): the reference
+        # of the lost test; kept over resets (it belongs to the ring and the room, not the pose)
+        self._agree_ref: float | None = None
+        self._agree_var = 0.0  # … and the variance of one test about it
+        self._agree_ref_n = 0
         self._checks = 0
         self._direct = replace(ring, neighbors=0) if ring is not None else None
         self._radiation = (
@@ -343,7 +351,7 @@ class Localizer:
         if self._reloc is not None:
             return self._relocalise_step(odom, lines, targets, ranges)
         est = self._track(t, lines, targets)
-        if ranges is not None and self._echo_check(ranges):
+        if ranges is not None and self._echo_check(ranges, not est.lost and est.matched >= 2):
             est = replace(est, lost=True)
         if est.lost and self.cfg.relocalise_when_lost and targets and all(
             tg.cov is None for tg in targets
@@ -359,11 +367,20 @@ class Localizer:
             return out
         return est
 
-    def _echo_check(self, ranges: FloatArray) -> bool:
+    def _echo_check(self, ranges: FloatArray, localised: bool) -> bool:
         """Every ``lost_echo_every`` cycles: the direct echoes against the simulation model at
         the estimated pose (7.3's f, mean over the sensors), smoothed; True (lost) when the
-        smoothed agreement is below ``lost_echo_agreement``. A pose that matched walls but is
-        in the wrong place (a kidnapped robot locked onto similar walls) fails here."""
+        smoothed agreement is below the threshold. A pose that matched walls but is in the
+        wrong place (a kidnapped robot locked onto similar walls) fails here.
+
+        The threshold is ``lost_echo_agreement``, lowered (down to ``lost_echo_floor``) to
+        ``lost_echo_sigmas`` standard deviations of a test below the mean agreement this run
+        showed in tests that passed while ``localised`` (matched at least two walls, not lost):
+        rough walls, dropouts and crosstalk make a noisy ring agree less at the right pose (0.74
+        median on the harsh office tour against 0.99 at the default noise), and a fixed
+        threshold then raised lost on a pose within a centimetre. A kidnap drops the agreement
+        within a few tests, faster than the reference follows, and those tests fail.
+        """
         env, ring = self._environment, self._direct
         if env is None or ring is None or self.cfg.lost_echo_agreement <= 0.0:
             return False
@@ -374,7 +391,23 @@ class Localizer:
             a = float(np.mean(echo_agreement(ring, env, self.pose, ranges, fire, vel,
                                              self._radiation)))
             self._agreement = 0.5 * (self._agreement + a)
-        return self._agreement < self.cfg.lost_echo_agreement
+            # the reference learns from tests that pass by themselves (not the smoothed value,
+            # which lags): the first tests after a kidnap, the filter still locked onto
+            # similar walls, must not drag it down
+            if localised and a >= self._echo_threshold():
+                self._agree_ref_n += 1
+                w = max(1.0 / self._agree_ref_n, REF_EMA)
+                ref = a if self._agree_ref is None else self._agree_ref
+                self._agree_var = (1.0 - w) * (self._agree_var + w * (a - ref) ** 2)
+                self._agree_ref = (1.0 - w) * ref + w * a
+        return self._agreement < self._echo_threshold()
+
+    def _echo_threshold(self) -> float:
+        top = self.cfg.lost_echo_agreement
+        if self._agree_ref is None or self._agree_ref_n < REF_MIN:
+            return top
+        low = self._agree_ref - self.cfg.lost_echo_sigmas * math.sqrt(self._agree_var)
+        return min(top, max(self.cfg.lost_echo_floor, low))
 
     def _relocalise_step(
         self,

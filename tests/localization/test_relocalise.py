@@ -21,6 +21,7 @@ from sonard.mapping.types import MapTarget
 from sonard.pipeline import CycleProcessor
 from sonard.sim.acoustics import simulated_distances
 from sonard.sim.environment import Environment
+from sonard.sim.noise import HARSH
 from sonard.sim.scenarios import load_scenario
 from sonard.sim.simulator import Simulator
 from tests.localization._scene import observe, wall
@@ -141,6 +142,26 @@ def test_tracking_the_true_pose_is_never_lost(
         assert est is not None
         assert not est.lost
         assert math.hypot(est.pose.x - t.x, est.pose.y - t.y) < 0.05
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_a_noisy_ring_at_the_right_pose_is_never_lost(seed: int) -> None:
+    """At the harsh noise level (rough walls, dropouts, crosstalk) the direct echoes agree
+    less with the model at the right pose (0.74 median against 0.99): the echo test's
+    threshold follows the agreement the run shows while localised, so no lost is raised on a
+    pose within centimetres (the fixed threshold raised it from cycle 115 of seed 1)."""
+    base = SonardConfig()
+    cfg = base.model_copy(update={"sim": base.sim.model_copy(update=dict(HARSH))})
+    s = Simulator(cfg, load_scenario("office"), seed=seed, path="tour")
+    proc = CycleProcessor(cfg, load_scenario("office").map, build_map=False)
+    for k in range(240):
+        c = s.cycle(k)
+        if k == 0:
+            proc.reset_pose(c.truth)
+        est = proc.process(c.cycle).estimate
+        assert est is not None
+        assert not est.lost, f"lost at cycle {k}"
+        assert math.hypot(est.pose.x - c.truth.x, est.pose.y - c.truth.y) < 0.05
 
 
 def test_kidnapped_robot_is_lost_then_relocalised_with_fault_entries(
