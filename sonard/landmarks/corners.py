@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from sonard.config.mapping import MappingConfig
 from sonard.geometry.lines import wrap_angle
+from sonard.landmarks.linalg import solve
 from sonard.landmarks.segments import FloatArray, MapLine, along
 
 # two walls form a corner when they are at least this far from parallel ("roughly
@@ -61,7 +62,7 @@ def _intersection(a: MapLine, b: MapLine) -> FloatArray | None:
     m = np.array([[math.cos(a.theta), math.sin(a.theta)], [math.cos(b.theta), math.sin(b.theta)]])
     if abs(float(np.linalg.det(m))) < 1e-9:
         return None
-    return np.asarray(np.linalg.solve(m, np.array([a.rho, b.rho])), dtype=np.float64)
+    return solve(m, np.array([a.rho, b.rho]))
 
 
 def _near_corner(s: MapLine, c: FloatArray, rule: CornerRule) -> bool:

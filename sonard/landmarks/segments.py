@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
+from sonard.landmarks.linalg import solve
 from sonard.landmarks.types import MapTarget
 from sonard.maps.model import MapSegment
 
@@ -115,7 +116,7 @@ def kalman_merge(
         return u1, None
     s = p1 + p2
     try:
-        k = np.linalg.solve(s.T, p1.T).T  # P1 S⁻¹
+        k = solve(s.T, p1.T).T  # P1 S⁻¹
     except np.linalg.LinAlgError:
         return u1, p1
     diff = np.array([u2[0] - u1[0], wrap_angle(float(u2[1] - u1[1]))])
@@ -173,7 +174,7 @@ def mahalanobis2(rho1: float, theta1: float, cov1: FloatArray | None, rho2: floa
     diff = np.array([r2 - l1.rho, t2 - l1.theta])
     s = c2 if c1 is None else c1 + c2
     try:
-        return float(diff @ np.linalg.solve(s, diff))
+        return float(diff @ solve(s, diff))
     except np.linalg.LinAlgError:
         return math.inf
 

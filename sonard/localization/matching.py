@@ -31,6 +31,7 @@ from sonard.config.localization import LocalizationConfig
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import wrap_angles
 from sonard.geometry.pose import Pose2
+from sonard.landmarks.linalg import solve
 from sonard.localization.measurement import TargetArrays, predict_targets, residual
 from sonard.localization.plant import holonomic_jacobian
 
@@ -185,7 +186,7 @@ def joint_nis(matches: Sequence[Match], p: FloatArray) -> float:
     z, zp, h, r = stack(matches)
     nu = residual(z, zp)
     s = h @ p @ h.T + r
-    return float(nu @ np.linalg.solve(s, nu))
+    return float(nu @ solve(s, nu))
 
 
 @lru_cache(maxsize=256)

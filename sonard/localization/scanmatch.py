@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from sonard.config.localization import ScanMatchConfig
+from sonard.landmarks.linalg import inv, solve
 
 FloatArray = NDArray[np.float64]
 
@@ -149,12 +150,15 @@ _Round = tuple[FloatArray, FloatArray, float, FloatArray]  # pose, Σ w JᵀJ, i
 
 
 class _Query:
-    """The reference's normals with one extra row for cKDTree's "no neighbour" index."""
+    """The reference's normals and points with one extra row for cKDTree's "no neighbour"
+    index, each coordinate its own contiguous array (gathers of one column)."""
 
     def __init__(self, ref: Reference) -> None:
         self.n = ref.samples.size
-        self.normals = np.vstack([ref.samples.normals, np.zeros((1, 2))])
-        self.points = np.vstack([ref.samples.points, np.zeros((1, 2))])
+        normals = np.vstack([ref.samples.normals, np.zeros((1, 2))])
+        points = np.vstack([ref.samples.points, np.zeros((1, 2))])
+        self.nx, self.ny = normals[:, 0].copy(), normals[:, 1].copy()
+        self.px, self.py = points[:, 0].copy(), points[:, 1].copy()
 
 
 def _icp_round(scan: Samples, ref: Reference, rq: _Query, x: FloatArray, dist: float,
@@ -167,33 +171,36 @@ def _icp_round(scan: Samples, ref: Reference, rq: _Query, x: FloatArray, dist: f
     k = min(3, rq.n)
     x = x.copy()
     out: _Round | None = None
+    pts = scan.points
+    m = pts.shape[0]
+    every = np.arange(m)
     for _ in range(p.iterations):
-        r = _rot(float(x[2]))
-        q = scan.points @ r.T + x[:2]
-        nq = scan.normals @ r.T
+        rt = _rot(float(x[2])).T
+        q = pts @ rt + x[:2]
+        nq = scan.normals @ rt
         _, ii = tree.query(q, k=k, distance_upper_bound=dist)
-        ii = ii.reshape(q.shape[0], k)  # rq.n: no neighbour (its normal is 0: not parallel)
-        nr = rq.normals[ii]  # (m, k, 2)
-        ok = np.abs(nr[..., 0] * nq[:, None, 0] + nr[..., 1] * nq[:, None, 1]) >= cos_max
-        has = ok.any(axis=1)
-        rows = np.flatnonzero(has)
+        ii = ii.reshape(m, k)  # rq.n: no neighbour (its normal is 0: not parallel)
+        ok = np.abs(rq.nx[ii] * nq[:, 0:1] + rq.ny[ii] * nq[:, 1:2]) >= cos_max
+        first = ok.argmax(axis=1)  # the nearest parallel one of each sample's neighbours
+        rows = np.flatnonzero(ok[every, first])
         if rows.shape[0] < 3:
             return None
-        j = ii[rows, np.argmax(ok[rows], axis=1)]
-        n = rq.normals[j]
-        dq = q[rows] - rq.points[j]
-        e = n[:, 0] * dq[:, 0] + n[:, 1] * dq[:, 1]
-        rp = scan.points[rows] @ r.T  # R p
+        j = ii[rows, first[rows]]
+        nx, ny = rq.nx[j], rq.ny[j]
+        qr = q[rows]
+        e = nx * (qr[:, 0] - rq.px[j]) + ny * (qr[:, 1] - rq.py[j])
+        rp = pts[rows] @ rt  # R p
         jac = np.empty((rows.shape[0], 3))
-        jac[:, :2] = n
-        jac[:, 2] = -n[:, 0] * rp[:, 1] + n[:, 1] * rp[:, 0]
+        jac[:, 0] = nx
+        jac[:, 1] = ny
+        jac[:, 2] = -nx * rp[:, 1] + ny * rp[:, 0]
         ae = np.abs(e)
         w = np.where(ae <= p.huber_m, 1.0, p.huber_m / np.maximum(ae, 1e-12))
         jw = jac * w[:, None]
         a = jw.T @ jac
         b = jw.T @ e
         try:
-            delta = -np.linalg.solve(a + _REG, b)
+            delta = -solve(a + _REG, b)
         except np.linalg.LinAlgError:
             return None
         x = x + delta
@@ -267,7 +274,7 @@ def align(scan_segments: FloatArray, ref: Reference, guess: FloatArray,
     rms = float(np.sqrt(np.mean(np.square(np.clip(e, -p.huber_m, p.huber_m)))))
     sigma2 = max(p.point_sigma_m, rms) ** 2 * (p.correlation_m / p.spacing_m)
     # a direction without information (a corridor's length) keeps a huge, finite variance
-    cov = sigma2 * np.linalg.inv(a + 1e-9 * (1.0 + np.trace(a)) * np.eye(3))
+    cov = sigma2 * inv(a + 1e-9 * (1.0 + np.trace(a)) * np.eye(3))
     cov = 0.5 * (cov + cov.T)
     x[2] = math.atan2(math.sin(float(x[2])), math.cos(float(x[2])))
     return Alignment(x, cov, inliers, share, rms)
@@ -281,9 +288,9 @@ def fuse_motion(u_odom: FloatArray, q_odom: FloatArray, u_scan: FloatArray,
     weight of the odometry (∂u/∂u_o)."""
     us = np.asarray(u_scan, dtype=np.float64).copy()
     us[2] = float(u_odom[2]) + math.remainder(float(us[2] - u_odom[2]), 2.0 * math.pi)
-    io = np.linalg.inv(q_odom)
-    is_ = np.linalg.inv(q_scan)
-    q = np.linalg.inv(io + is_)
+    io = inv(q_odom)
+    is_ = inv(q_scan)
+    q = inv(io + is_)
     q = 0.5 * (q + q.T)
     u = q @ (io @ u_odom + is_ @ us)
     return u, q, q @ io

@@ -71,6 +71,7 @@ from sonard.landmarks.corners import (
     corner_phantoms_among,
     is_corner_phantom_among,
 )
+from sonard.landmarks.linalg import solve
 from sonard.landmarks.segments import (
     MapLine,
     along,
@@ -476,7 +477,7 @@ class CoupledSlam(Localizer):
             s_mat = hs @ p[np.ix_(cols, cols)] @ hs.T + r
             nu = np.array([m.z[0] - m.z_pred[0], wrap_angle(float(m.z[1] - m.z_pred[1]))])
             try:
-                d2 = float(nu @ np.linalg.solve(s_mat, nu))
+                d2 = float(nu @ solve(s_mat, nu))
             except np.linalg.LinAlgError:
                 continue
             if not d2 <= self.cfg.gate_chi2:
@@ -902,7 +903,7 @@ class CoupledSlam(Localizer):
             c = (p[ia:ia + 2, ia:ia + 2] + p[ib:ib + 2, ib:ib + 2]
                  - p[ia:ia + 2, ib:ib + 2] - p[ib:ib + 2, ia:ia + 2])
             try:
-                d2 = float(d @ np.linalg.solve(c, d))
+                d2 = float(d @ solve(c, d))
             except np.linalg.LinAlgError:
                 continue
             if cfg.merge_gate_chi2 > 0.0 and not d2 <= cfg.merge_gate_chi2:

@@ -15,6 +15,7 @@ from scipy.spatial import Delaunay, QhullError
 
 from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
+from sonard.landmarks.linalg import inv
 
 # the segment and its primitives, shared with the coupled SLAM, re-exported
 from sonard.landmarks.segments import _FLIP as _FLIP
@@ -115,8 +116,8 @@ def _fuse_group(members: Sequence[MapLine], new_id: int, floor: tuple[float, flo
             assert m.cov is not None
             _, _, c = align(m.rho, m.theta, m.cov, theta)
             assert c is not None
-            info += np.linalg.inv(c)
-        cov = np.asarray(np.linalg.inv(info), dtype=np.float64)
+            info += inv(c)
+        cov = inv(info)
     rho, theta, cov = normalize(rho, theta, cov)
     if cov is not None:
         cov = floor_cov(0.5 * (cov + cov.T), *floor)
