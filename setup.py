@@ -12,6 +12,9 @@ rules), the numpy code's operations in the same order (no fused multiply-add:
 ``sonard.sim._acousticsc`` (``sonard/sim/_acousticsc.c``, issues 11/13) is the simulator's echo
 geometry (the fault assessment's simulation model) the same way: the numpy code of
 ``sonard.sim.acoustics`` operation for operation, bit-identical echoes, optional.
+``sonard.faults._faultsc`` (``sonard/faults/_faultsc.c``, issues 11/13) is the fault
+assessment's numeric hot spots (model elements within reach, eq. 7.2's closest line elements,
+echo matching) the same way, bit-identical, optional (``sonard.faults.kernels`` falls back).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from setuptools.command.build_py import build_py
 
 ROOT = Path(__file__).resolve().parent
 DATA = {"": "config/*.toml", "scenarios": "config/scenarios/*.json"}
-# both kernels reach numpy arrays through sonard/_kernel_buffers.h (the buffer protocol)
+# the kernels reach numpy arrays through sonard/_kernel_buffers.h (the buffer protocol)
 KERNEL_BUILD = {
     "extra_compile_args": ["-O2", "-ffp-contract=off", "-fno-fast-math"],
     "libraries": ["m"],
@@ -35,6 +38,9 @@ KERNEL_BUILD = {
 PSC_KERNEL = Extension("sonard.extraction._pscc", ["sonard/extraction/_pscc.c"], **KERNEL_BUILD)
 ACOUSTICS_KERNEL = Extension(  # sonard/sim/_acousticsc.c: the echo geometry, bit-identical
     "sonard.sim._acousticsc", ["sonard/sim/_acousticsc.c"], **KERNEL_BUILD
+)
+FAULTS_KERNEL = Extension(  # sonard/faults/_faultsc.c: the fault assessment's numerics
+    "sonard.faults._faultsc", ["sonard/faults/_faultsc.c"], **KERNEL_BUILD
 )
 
 
@@ -50,4 +56,4 @@ class BuildPy(build_py):  # type: ignore[misc]
                 shutil.copy2(src, dest / src.name)
 
 
-setup(cmdclass={"build_py": BuildPy}, ext_modules=[PSC_KERNEL, ACOUSTICS_KERNEL])
+setup(cmdclass={"build_py": BuildPy}, ext_modules=[PSC_KERNEL, ACOUSTICS_KERNEL, FAULTS_KERNEL])

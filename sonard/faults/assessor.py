@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 from sonard.config.model import SonardConfig
 from sonard.cycles.model import Cycle
 from sonard.extraction.types import ExtractedLine
+from sonard.faults import kernels
 from sonard.faults.confidence import (
     ArcElements,
     PairReadings,
@@ -62,10 +63,8 @@ from sonard.faults.evidence import (
 )
 from sonard.faults.model import (
     SimulationModel,
-    _point_segment_distance,
     environment_from_segments,
     firing_poses,
-    nearby,
 )
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.pose import Pose2
@@ -200,7 +199,7 @@ class FaultAssessor:
             ends = np.fromiter(
                 chain.from_iterable(t.p1 + t.p2 for t in targets), np.float64, 4 * len(targets)
             ).reshape(-1, 4)
-            near = nearby(_planes_xy(ends), xy, self.model.reach + 0.5)
+            near = kernels.nearby(_planes_xy(ends), xy, self.model.reach + 0.5)
             if near.segment_count:
                 # the map's targets are refined every cycle by fractions of a mm: the model
                 # (corners found in O(segments²)) is rebuilt only when a segment within reach
@@ -275,7 +274,7 @@ class FaultAssessor:
         for ln in lines or ():
             if ln.method == "laser" or ln.pseudo or len(ln.paths) < fc.neighbour_min_paths:
                 continue
-            who = sorted({int(a) for pth in ln.paths for a in pth if 0 <= int(a) < n})
+            who = kernels.supporters(ln.paths, n)
             if len(who) >= 2:
                 ends.append((ln.p1[0], ln.p1[1], ln.p2[0], ln.p2[1]))
                 members.append(who)
@@ -318,14 +317,14 @@ class FaultAssessor:
         # cone on the lines shortened at both ends (an extracted line's end points are
         # uncertain; a wall that ends is not the sensor's fault), lines within reach only
         cut = fc.neighbour_shrink_m
-        reach = fc.neighbour_expect_max_m + float(np.max(np.hypot(*self.ring.positions.T)))
+        reach = fc.neighbour_expect_max_m + kernels.body_radius(self.ring)
         pa, pb = e[use, :2], e[use, 2:]
         ll = np.hypot(pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1])
         long_ = ll > 2.0 * cut + 0.02
         pa, pb, ll = pa[long_], pb[long_], ll[long_]
         u = (pb - pa) / ll[:, None]
         qa, qb = pa + cut * u, pb - cut * u
-        near = _point_segment_distance(np.zeros(2), qa, qb) <= reach
+        near = kernels.point_segment_distance(np.zeros(2), qa, qb) <= reach
         if not near.any():
             return None, None
         planes = np.concatenate([qa[near], qb[near]], axis=1)

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.cycles.model import Cycle
+from sonard.faults import kernels
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.ring import SensorRing
 from sonard.geometry.sound import cross_circle_radius
@@ -215,7 +216,7 @@ def confidences(
         fs = np.where(np.isfinite(sim_x), f_conf(np.where(np.isnan(sim_x), 0.0, sim_x), alpha), 0.0)
         cs = np.bincount(rows.sim_owner, fs, minlength=n) / np.maximum(rows.ms, 1)
     dist = np.where(ok, real.distance, 0.0)
-    nb = arcs.delta_rho(dist, sigma_rho)
+    nb = kernels.delta_rho(arcs, dist, sigma_rho)
     valid = ok[arcs.rows_test] & ok[arcs.rows_ref]
     nb_x = np.where(valid, nb, np.nan)
     fn = np.where(valid, f_conf(np.where(np.isnan(nb_x), 0.0, nb_x), alpha), 0.0)

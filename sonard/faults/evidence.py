@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.config.faults import FaultsConfig
+from sonard.faults import kernels
 from sonard.faults.confidence import ERROR, HEARD, SILENT, UNHEARD, ArcElements, PairReadings
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.ring import SensorRing
@@ -153,13 +154,13 @@ def reciprocity(
     )[:, None] + tol_m
     fa, fb = np.isfinite(xa), np.isfinite(xb)
     with np.errstate(invalid="ignore"):
-        ua = fa & ~_matched(xa, xb, tol_m) & (xa <= lim)
-        ub = fb & ~_matched(xb, xa, tol_m) & (xb <= lim)
+        ua = fa & ~kernels.matched(xa, xb, tol_m) & (xa <= lim)
+        ub = fb & ~kernels.matched(xb, xa, tol_m) & (xb <= lim)
     na, nb = ua.copy(), ub.copy()
     if prev is not None:
         before = np.concatenate([prev[ab], prev[ba]], axis=1)
-        na &= ~_matched(xa, before, persist_m)
-        nb &= ~_matched(xb, before, persist_m)
+        na &= ~kernels.matched(xa, before, persist_m)
+        nb &= ~kernels.matched(xb, before, persist_m)
     comp = listened[ab] & listened[ba]
     comp_b, comp_a = comp & ~declared[a], comp & ~declared[b]  # the partner is not declared
     extra_b = comp_b & na.any(axis=1) & ~ub.any(axis=1)
@@ -355,10 +356,8 @@ class EvidenceRows:
         src = np.concatenate(parts_src)
         cats = np.concatenate(parts_cat)
         others = np.concatenate(parts_oth)
-        oth_valid = others >= 0
-        oth = np.where(oth_valid, others, 0)
         # masking: rows involving a declared-faulty other sensor say nothing about the owner
-        keep: BoolArray = np.asarray(~(declared[oth] & oth_valid).any(axis=1), dtype=np.bool_)
+        keep: BoolArray = kernels.none_of(declared, others)
         owner_op = rows.sim_owner
         quiet_op = quiet_sensors(rows, real, dmax)[owner_op]
         lost_op = (
@@ -419,7 +418,7 @@ class EvidenceRows:
         frac = np.where(declared, 1.0, frac)
         # explain away rows whose other sensors are clearly more suspect this cycle
         row_owner = owner_op[op]
-        of = np.where(oth_valid, frac[oth], 0.0).max(axis=1)
+        of = kernels.max_of(frac, others, 0.0)
         keep &= ~((of > 0.5) & (of > frac[row_owner] + 0.2))
         ni2, nb2, cc, nb_model, model_dis = verdicts(keep)
         llr = nb2 * self.l_bad + (ni2 - nb2) * self.l_good

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from sonard.faults import kernels
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.geometry.sound import cross_circle_radius
@@ -90,7 +91,7 @@ class SimulationModel:
         arr = poses.as_array() if isinstance(poses, Pose2) else np.asarray(poses, np.float64)
         centre = arr[:2] if arr.ndim == 1 else arr.mean(axis=0)[:2]
         spread = 0.0 if arr.ndim == 1 else float(np.ptp(arr[:, :2], axis=0).max())
-        local = nearby(env, centre, self.reach + spread)
+        local = kernels.nearby(env, centre, self.reach + spread)
         if local.segment_count == 0:
             return np.full(self.ring.paths.count, np.nan)
         echoes = simulate_echoes(self.ring, local, arr, radiation=self.radiation, subset=subset)
@@ -118,7 +119,7 @@ class SimulationModel:
         arr = np.asarray(poses, np.float64)
         centre = arr[:2] if arr.ndim == 1 else arr.mean(axis=0)[:2]
         spread = 0.0 if arr.ndim == 1 else float(np.ptp(arr[:, :2], axis=0).max())
-        local = nearby(env, centre, self.reach + spread)
+        local = kernels.nearby(env, centre, self.reach + spread)
         if local.segment_count == 0:
             return np.full(tx.shape[0], np.nan)
         echoes = simulate_pairs(ring, local, arr, tx, rx, radiation=self.radiation)

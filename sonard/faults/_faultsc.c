@@ -1,0 +1,398 @@
+/* The compiled numeric parts of the fault assessment (issues 11/13; sonard/faults/kernels.py).
+ *
+ * Only geometry and bookkeeping that encode no decision: which model elements are within
+ * reach of the robot (the simulation model's local part, sonard.faults.model.nearby, and the
+ * point–segment distance behind it), the closest pair of line elements of every overlap
+ * (eq. 7.2, ArcElements.delta_rho), which echoes of one list have one in another within a
+ * tolerance (the reciprocity test's evidence._matched), the sensors of a line's paths (the
+ * neighbour model), and per evidence row whether any / the largest value of its other
+ * sensors (masking, explaining away). Each is the numpy code's arithmetic operation for
+ * operation (the numpy
+ * code stays the reference and the fallback, tests/faults/test_kernels.py), so the results
+ * are bit-identical: compiled with -ffp-contract=off (no fused multiply-add), hypot is the C
+ * library's as numpy's, numpy's NaN rules of maximum, minimum and argmin kept.
+ *
+ * No numpy C API: arrays arrive through the buffer protocol (C-contiguous, item sizes and
+ * counts checked, sonard/_kernel_buffers.h), so the build needs only Python's headers.
+ */
+#include "_kernel_buffers.h" /* includes Python.h first */
+#include <math.h>
+#include <stdint.h>
+
+static int get(PyObject *obj, Buf *b, Py_ssize_t item, Py_ssize_t count, int writable,
+               const char *name) {
+    return get_buffer(obj, b, item, count, writable, 0, name);
+}
+
+/* numpy's maximum / minimum: a NaN operand gives NaN */
+static double np_max(double a, double b) { return (a != a || a >= b) ? a : b; }
+static double np_min(double a, double b) { return (a != a || a <= b) ? a : b; }
+
+/* The distance of (x, y) to each segment p1[s] → p2[s]: model._point_segment_distance's
+ * arithmetic (shared by within). */
+static double seg_distance(double x, double y, double ax, double ay, double bx, double by) {
+    double dx = bx - ax, dy = by - ay;
+    double ll = np_max(dx * dx + dy * dy, 1e-300);
+    double w = ((x - ax) * dx + (y - ay) * dy) / ll;
+    w = np_min(np_max(w, 0.0), 1.0);
+    double qx = ax + w * dx, qy = ay + w * dy;
+    return hypot(qx - x, qy - y);
+}
+
+/* within(x, y, p1, p2, corners, corner_segments, radius, keep_out, corner_keep_out) -> kept
+ *
+ * sonard.faults.model.nearby's masks: keep[s] = distance of (x, y) to segment p1[s] → p2[s]
+ * (_point_segment_distance) <= radius; corner_keep[c] = hypot(corner − (x, y)) <= radius and
+ * both of its segments kept. Returns the number of segments kept. */
+static PyObject *within(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    double x, y, radius;
+    if (!PyArg_ParseTuple(args, "ddOOOOdOO", &x, &y, &o[0], &o[1], &o[2], &o[3], &radius,
+                          &o[4], &o[5]))
+        return NULL;
+    Buf b[6];
+    for (int i = 0; i < 6; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (get(o[0], &b[0], 8, -1, 0, "p1") < 0) goto done;
+    Py_ssize_t ns = b[0].view.len / 16;
+    if (get(o[1], &b[1], 8, 2 * ns, 0, "p2") < 0) goto done;
+    if (get(o[2], &b[2], 8, -1, 0, "corners") < 0) goto done;
+    Py_ssize_t nc = b[2].view.len / 16;
+    if (get(o[3], &b[3], 8, 2 * nc, 0, "corner_segments") < 0) goto done;
+    if (get(o[4], &b[4], 1, ns, 1, "keep_out") < 0) goto done;
+    if (get(o[5], &b[5], 1, nc, 1, "corner_keep_out") < 0) goto done;
+    {
+        const double *p1 = b[0].view.buf, *p2 = b[1].view.buf, *cxy = b[2].view.buf;
+        const int64_t *cs = b[3].view.buf;
+        uint8_t *keep = b[4].view.buf, *ck = b[5].view.buf;
+        Py_ssize_t kept = 0;
+        for (Py_ssize_t s = 0; s < ns; s++) {
+            keep[s] = seg_distance(x, y, p1[2 * s], p1[2 * s + 1], p2[2 * s], p2[2 * s + 1]) <=
+                      radius;
+            kept += keep[s];
+        }
+        for (Py_ssize_t c = 0; c < nc; c++) {
+            int64_t s0 = cs[2 * c], s1 = cs[2 * c + 1];
+            if (s0 < 0 || s0 >= ns || s1 < 0 || s1 >= ns) {
+                PyErr_SetString(PyExc_IndexError, "corner_segments: segment out of range");
+                goto done;
+            }
+            ck[c] = hypot(cxy[2 * c] - x, cxy[2 * c + 1] - y) <= radius && keep[s0] && keep[s1];
+        }
+        res = PyLong_FromSsize_t(kept);
+    }
+done:
+    release(b, 6);
+    return res;
+}
+
+/* delta_rho(dist, u_ref, u_test, dc, theta_term, row_u, row_flip, scale, ordered, out)
+ *
+ * ArcElements.delta_rho: per unique overlap u, drho = (dist[ref] − dist[test]) + dc[u, k]
+ * over its K candidate element pairs, the pair of least drho²·scale + theta_term[u, k]
+ * (the first least, a NaN first; scale = 0.25/σρ²), Δρ = −drho there; per row r that of its
+ * overlap row_u[r], negated where row_flip[r].
+ *
+ * ``ordered``: every row of theta_term ascends and dc is finite (ArcElements.build orders the
+ * candidates by θ). Then no later candidate can be less than the least so far once its
+ * theta_term reaches it (drho²·scale >= 0, and adding it rounds to no less), and a NaN can
+ * only come from dist (then the first candidate is NaN): the scan stops there, same result. */
+static PyObject *delta_rho(PyObject *self, PyObject *args) {
+    PyObject *o[8];
+    double scale;
+    int ordered;
+    if (!PyArg_ParseTuple(args, "OOOOOOOdpO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &scale, &ordered, &o[7]))
+        return NULL;
+    Buf b[8];
+    for (int i = 0; i < 8; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    double *best = NULL;
+    if (get(o[0], &b[0], 8, -1, 0, "dist") < 0) goto done;
+    Py_ssize_t nq = b[0].view.len / 8;
+    if (get(o[1], &b[1], 8, -1, 0, "u_ref") < 0) goto done;
+    Py_ssize_t nu = b[1].view.len / 8;
+    if (get(o[2], &b[2], 8, nu, 0, "u_test") < 0) goto done;
+    if (get(o[3], &b[3], 8, -1, 0, "dc") < 0) goto done;
+    Py_ssize_t k = nu ? b[3].view.len / 8 / nu : 0;
+    if (b[3].view.len != 8 * nu * k) {
+        PyErr_SetString(PyExc_ValueError, "dc: not (U, K)");
+        goto done;
+    }
+    if (get(o[4], &b[4], 8, nu * k, 0, "theta_term") < 0) goto done;
+    if (get(o[5], &b[5], 8, -1, 0, "row_u") < 0) goto done;
+    Py_ssize_t nr = b[5].view.len / 8;
+    if (get(o[6], &b[6], 1, nr, 0, "row_flip") < 0) goto done;
+    if (get(o[7], &b[7], 8, nr, 1, "out") < 0) goto done;
+    if (nu > 0 && k == 0) {
+        PyErr_SetString(PyExc_ValueError, "dc: no candidate element pairs");
+        goto done;
+    }
+    best = PyMem_Malloc((size_t)(nu ? nu : 1) * sizeof(double));
+    if (best == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    {
+        const double *dist = b[0].view.buf, *dc = b[3].view.buf, *th = b[4].view.buf;
+        const int64_t *ur = b[1].view.buf, *ut = b[2].view.buf, *ru = b[5].view.buf;
+        const uint8_t *flip = b[6].view.buf;
+        double *out = b[7].view.buf;
+        for (Py_ssize_t u = 0; u < nu; u++) {
+            if (ur[u] < 0 || ur[u] >= nq || ut[u] < 0 || ut[u] >= nq) {
+                PyErr_SetString(PyExc_IndexError, "u_ref/u_test: pair out of range");
+                goto done;
+            }
+            double dr = dist[ur[u]] - dist[ut[u]];
+            const double *dcu = dc + u * k, *thu = th + u * k;
+            double dmin = 0.0, at = 0.0;
+            for (Py_ssize_t j = 0; j < k; j++) {
+                if (ordered && j > 0 && thu[j] >= dmin) break;
+                double drho = dr + dcu[j];
+                double d = drho * drho * scale + thu[j];
+                if (j == 0 || d < dmin || (d != d && dmin == dmin)) {
+                    dmin = d;
+                    at = drho;
+                    if (d != d) break; /* argmin: the first NaN */
+                }
+            }
+            best[u] = -at;
+        }
+        for (Py_ssize_t r = 0; r < nr; r++) {
+            if (ru[r] < 0 || ru[r] >= nu) {
+                PyErr_SetString(PyExc_IndexError, "row_u: overlap out of range");
+                goto done;
+            }
+            double v = best[ru[r]];
+            out[r] = flip[r] ? -v : v;
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    PyMem_Free(best);
+    release(b, 8);
+    return res;
+}
+
+/* matched(x, y, tol, out): x (Q, E), y (Q, F), out (Q, E) bool: whether x[q, e] has an echo
+ * y[q, f] with |x − y| <= tol (evidence._matched; NaN: none near). */
+static PyObject *matched(PyObject *self, PyObject *args) {
+    PyObject *o[3];
+    Py_ssize_t nq, ne, nf;
+    double tol;
+    if (!PyArg_ParseTuple(args, "nnnOOdO", &nq, &ne, &nf, &o[0], &o[1], &tol, &o[2]))
+        return NULL;
+    Buf b[3];
+    for (int i = 0; i < 3; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (nq < 0 || ne < 0 || nf < 0) {
+        PyErr_SetString(PyExc_ValueError, "negative shape");
+        goto done;
+    }
+    if (get(o[0], &b[0], 8, nq * ne, 0, "x") < 0) goto done;
+    if (get(o[1], &b[1], 8, nq * nf, 0, "y") < 0) goto done;
+    if (get(o[2], &b[2], 1, nq * ne, 1, "out") < 0) goto done;
+    {
+        const double *xs = b[0].view.buf, *ys = b[1].view.buf;
+        uint8_t *out = b[2].view.buf;
+        for (Py_ssize_t q = 0; q < nq; q++) {
+            const double *xq = xs + q * ne, *yq = ys + q * nf;
+            for (Py_ssize_t e = 0; e < ne; e++) {
+                uint8_t hit = 0;
+                for (Py_ssize_t f = 0; f < nf && !hit; f++) hit = fabs(xq[e] - yq[f]) <= tol;
+                out[q * ne + e] = hit;
+            }
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(b, 3);
+    return res;
+}
+
+/* segment_distance(x, y, p1, p2, out): model._point_segment_distance. */
+static PyObject *segment_distance(PyObject *self, PyObject *args) {
+    PyObject *o[3];
+    double x, y;
+    if (!PyArg_ParseTuple(args, "ddOOO", &x, &y, &o[0], &o[1], &o[2])) return NULL;
+    Buf b[3];
+    for (int i = 0; i < 3; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (get(o[0], &b[0], 8, -1, 0, "p1") < 0) goto done;
+    Py_ssize_t ns = b[0].view.len / 16;
+    if (get(o[1], &b[1], 8, 2 * ns, 0, "p2") < 0) goto done;
+    if (get(o[2], &b[2], 8, ns, 1, "out") < 0) goto done;
+    {
+        const double *p1 = b[0].view.buf, *p2 = b[1].view.buf;
+        double *out = b[2].view.buf;
+        for (Py_ssize_t s = 0; s < ns; s++)
+            out[s] = seg_distance(x, y, p1[2 * s], p1[2 * s + 1], p2[2 * s], p2[2 * s + 1]);
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(b, 3);
+    return res;
+}
+
+/* supporters(paths, n) -> list: the sensors 0…n−1 named in a line's (tx, rx) paths, sorted
+ * and unique, each taken as int() takes it (the neighbour model's members of a line). */
+static PyObject *supporters(PyObject *self, PyObject *args) {
+    PyObject *paths;
+    Py_ssize_t n;
+    if (!PyArg_ParseTuple(args, "On", &paths, &n)) return NULL;
+    if (n < 0) {
+        PyErr_SetString(PyExc_ValueError, "n < 0");
+        return NULL;
+    }
+    unsigned char *mark = PyMem_Calloc((size_t)(n ? n : 1), 1);
+    if (mark == NULL) return PyErr_NoMemory();
+    PyObject *res = NULL, *outer = PySequence_Fast(paths, "paths: not a sequence");
+    if (outer == NULL) goto done;
+    Py_ssize_t np_ = PySequence_Fast_GET_SIZE(outer);
+    for (Py_ssize_t i = 0; i < np_; i++) {
+        PyObject *inner = PySequence_Fast(PySequence_Fast_GET_ITEM(outer, i),
+                                          "paths: a path is not a sequence");
+        if (inner == NULL) goto done;
+        Py_ssize_t m = PySequence_Fast_GET_SIZE(inner);
+        for (Py_ssize_t j = 0; j < m; j++) {
+            PyObject *v = PyNumber_Long(PySequence_Fast_GET_ITEM(inner, j));
+            if (v == NULL) {
+                Py_DECREF(inner);
+                goto done;
+            }
+            int overflow = 0;
+            long long a = PyLong_AsLongLongAndOverflow(v, &overflow);
+            Py_DECREF(v);
+            if (a == -1 && PyErr_Occurred()) {
+                Py_DECREF(inner);
+                goto done;
+            }
+            if (!overflow && a >= 0 && a < (long long)n) mark[a] = 1;
+        }
+        Py_DECREF(inner);
+    }
+    res = PyList_New(0);
+    if (res == NULL) goto done;
+    for (Py_ssize_t a = 0; a < n; a++) {
+        if (!mark[a]) continue;
+        PyObject *v = PyLong_FromSsize_t(a);
+        if (v == NULL || PyList_Append(res, v) < 0) {
+            Py_XDECREF(v);
+            Py_CLEAR(res);
+            goto done;
+        }
+        Py_DECREF(v);
+    }
+done:
+    Py_XDECREF(outer);
+    PyMem_Free(mark);
+    return res;
+}
+
+/* Per row r of others (R, C; −1: no sensor) over its C columns v = values[others] (fill where
+ * −1): none_of: no v is true (~(declared[oth] & valid).any(axis=1)); max_of: the largest v,
+ * numpy's max (a NaN wins: np.where(valid, values[oth], fill).max(axis=1)). */
+static int rows_args(PyObject *args, Buf *b, Py_ssize_t item, double *fill, int with_fill,
+                     Py_ssize_t *nv, Py_ssize_t *nr, Py_ssize_t *nc) {
+    PyObject *o[3];
+    for (int i = 0; i < 3; i++) b[i].held = 0;
+    if (with_fill) {
+        if (!PyArg_ParseTuple(args, "nOOdO", nc, &o[0], &o[1], fill, &o[2])) return -1;
+    } else if (!PyArg_ParseTuple(args, "nOOO", nc, &o[0], &o[1], &o[2])) {
+        return -1;
+    }
+    if (*nc <= 0) {
+        PyErr_SetString(PyExc_ValueError, "columns <= 0");
+        return -1;
+    }
+    if (get(o[0], &b[0], item, -1, 0, "values") < 0) return -1;
+    *nv = b[0].view.len / item;
+    if (get(o[1], &b[1], 8, -1, 0, "others") < 0) return -1;
+    *nr = b[1].view.len / 8 / *nc;
+    if (b[1].view.len != 8 * *nr * *nc) {
+        PyErr_SetString(PyExc_ValueError, "others: not (R, columns)");
+        return -1;
+    }
+    if (get(o[2], &b[2], item, *nr, 1, "out") < 0) return -1;
+    const int64_t *oth = b[1].view.buf;
+    for (Py_ssize_t i = 0; i < *nr * *nc; i++) {
+        if (oth[i] >= *nv) {
+            PyErr_SetString(PyExc_IndexError, "others: sensor out of range");
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static PyObject *none_of(PyObject *self, PyObject *args) {
+    Buf b[3];
+    Py_ssize_t nv, nr, nc;
+    PyObject *res = NULL;
+    if (rows_args(args, b, 1, NULL, 0, &nv, &nr, &nc) < 0) goto done;
+    {
+        const uint8_t *val = b[0].view.buf;
+        const int64_t *oth = b[1].view.buf;
+        uint8_t *out = b[2].view.buf;
+        for (Py_ssize_t r = 0; r < nr; r++) {
+            uint8_t any = 0;
+            for (Py_ssize_t c = 0; c < nc; c++) {
+                int64_t s = oth[r * nc + c];
+                any |= s >= 0 && val[s];
+            }
+            out[r] = !any;
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(b, 3);
+    return res;
+}
+
+static PyObject *max_of(PyObject *self, PyObject *args) {
+    Buf b[3];
+    Py_ssize_t nv, nr, nc;
+    double fill;
+    PyObject *res = NULL;
+    if (rows_args(args, b, 8, &fill, 1, &nv, &nr, &nc) < 0) goto done;
+    {
+        const double *val = b[0].view.buf;
+        const int64_t *oth = b[1].view.buf;
+        double *out = b[2].view.buf;
+        for (Py_ssize_t r = 0; r < nr; r++) {
+            double m = 0.0;
+            for (Py_ssize_t c = 0; c < nc; c++) {
+                int64_t s = oth[r * nc + c];
+                double v = s >= 0 ? val[s] : fill;
+                m = c == 0 ? v : np_max(m, v);
+            }
+            out[r] = m;
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(b, 3);
+    return res;
+}
+
+static PyMethodDef methods[] = {
+    {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
+    {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
+    {"matched", matched, METH_VARARGS, "Echoes with one in another list (evidence._matched)."},
+    {"segment_distance", segment_distance, METH_VARARGS, "model._point_segment_distance."},
+    {"supporters", supporters, METH_VARARGS, "Sensors 0…n−1 of a line's paths, sorted."},
+    {"none_of", none_of, METH_VARARGS, "Rows with no true value among their sensors."},
+    {"max_of", max_of, METH_VARARGS, "Per row the largest value of its sensors."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_faultsc",
+    "The compiled numeric parts of the fault assessment (sonard.faults.kernels).", -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__faultsc(void) { return PyModule_Create(&module); }

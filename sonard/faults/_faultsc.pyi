@@ -1,0 +1,25 @@
+"""The compiled numeric parts of the fault assessment (``_faultsc.c``): arrays are C-contiguous
+numpy arrays."""
+
+import numpy as np
+from numpy.typing import NDArray
+
+_F = NDArray[np.float64]
+_I = NDArray[np.int64]
+_B = NDArray[np.bool_]
+
+def within(
+    x: float, y: float, p1: _F, p2: _F, corners: _F, corner_segments: _I, radius: float,
+    keep_out: _B, corner_keep_out: _B, /,
+) -> int: ...
+def delta_rho(
+    dist: _F, u_ref: _I, u_test: _I, dc: _F, theta_term: _F, row_u: _I, row_flip: _B,
+    scale: float, ordered: bool, out: _F, /,
+) -> None: ...
+def matched(
+    rows: int, echoes: int, others: int, x: _F, y: _F, tol: float, out: _B, /,
+) -> None: ...
+def segment_distance(x: float, y: float, p1: _F, p2: _F, out: _F, /) -> None: ...
+def supporters(paths: object, n: int, /) -> list[int]: ...
+def none_of(columns: int, flags: _B, others: _I, out: _B, /) -> None: ...
+def max_of(columns: int, values: _F, others: _I, fill: float, out: _F, /) -> None: ...

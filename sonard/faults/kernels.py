@@ -1,0 +1,192 @@
+"""The fault assessment's numeric hot spots in C (``sonard/faults/_faultsc.c``), with the numpy
+code as reference and fallback (issues 11/13).
+
+Only parts that encode no decision: the simulation model's local part (which segments and
+corners of the model are within reach, :func:`sonard.faults.model.nearby`), the closest pair
+of line elements of every overlap (eq. 7.2, :meth:`ArcElements.delta_rho`) and the echo
+matching of the reciprocity test (:func:`sonard.faults.evidence._matched`). Each function
+gives the reference's result bit for bit (tests/faults/test_kernels.py); without the
+compiled module (no compiler at install time) it runs the reference.
+
+:func:`nearby` also keeps its last results: while the same elements of the same model are
+within reach it returns the same local :class:`Environment` object, so the simulator's
+per-environment tables (``sonard.sim.acoustics._env_tables``) are not rebuilt every cycle.
+Pure (the memo is a cache of values that depend on the arguments only).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sonard.geometry.ring import SensorRing
+from sonard.sim.environment import Environment
+
+try:  # the compiled kernels (sonard/faults/_faultsc.c, built by setup.py; optional)
+    from sonard.faults import _faultsc
+except ImportError:  # pragma: no cover - no compiler at install time: the numpy code runs
+    _faultsc = None  # type: ignore[assignment]
+
+if TYPE_CHECKING:
+    from sonard.faults.confidence import ArcElements
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+MEMO_SIZE = 4  # local models kept (the prior map or SLAM model, its pessimistic twin, …)
+_memo: list[tuple[Environment, bytes, bytes, Environment]] = []
+
+
+def compiled() -> bool:
+    """Whether the compiled kernels are in use."""
+    return _faultsc is not None
+
+
+def nearby(env: Environment, xy: FloatArray, radius: float) -> Environment:
+    """:func:`sonard.faults.model.nearby`: the segments and corners of ``env`` within
+    ``radius`` of ``xy``; the same object as last time when nothing changed."""
+    if _faultsc is None or env.segment_count == 0:
+        from sonard.faults.model import nearby as reference  # model imports this module
+
+        return reference(env, xy, radius)
+    keep = np.empty(env.segment_count, dtype=np.bool_)
+    ck = np.empty(env.corner_count, dtype=np.bool_)
+    c, f64 = np.ascontiguousarray, np.float64
+    kept = _faultsc.within(
+        float(xy[0]), float(xy[1]), c(env.p1, f64), c(env.p2, f64), c(env.corners, f64),
+        c(env.corner_segments, np.int64), float(radius), keep, ck,
+    )
+    if kept == env.segment_count:
+        return env
+    kb, cb = keep.tobytes(), ck.tobytes()
+    for i, (e, k, cc, local) in enumerate(_memo):
+        if e is env and k == kb and cc == cb:
+            if i:
+                _memo.insert(0, _memo.pop(i))
+            return local
+    new = np.full(env.segment_count, -1, dtype=np.int64)
+    new[keep] = np.arange(kept)
+    local = Environment(
+        env.p1[keep], env.p2[keep], env.laser_visible[keep], env.sonar_visible[keep],
+        env.reflectivity[keep], env.corners[ck].reshape(-1, 2), env.corner_bisector[ck],
+        env.corner_half_opening[ck], new[env.corner_segments[ck]].reshape(-1, 2),
+        env.corner_reflectivity[ck],
+    )
+    _memo.insert(0, (env, kb, cb, local))
+    del _memo[MEMO_SIZE:]
+    return local
+
+
+def delta_rho(arcs: ArcElements, dist: FloatArray, sigma_rho: float) -> FloatArray:
+    """:meth:`ArcElements.delta_rho`: (Rn,) Δρ of the closest pair of line elements."""
+    if _faultsc is None or arcs.dc.shape[1] == 0:
+        return arcs.delta_rho(dist, sigma_rho)
+    arrays, ordered = _arc_tables(arcs)
+    out = np.empty(arcs.row_u.shape[0])
+    _faultsc.delta_rho(
+        np.ascontiguousarray(dist, np.float64), *arrays, 0.25 / (sigma_rho * sigma_rho),
+        ordered, out,
+    )
+    return out
+
+
+_ArcArrays = tuple[IntArray, IntArray, FloatArray, FloatArray, IntArray, BoolArray]
+_arcs: list[tuple[ArcElements, _ArcArrays, bool]] = []
+
+
+def _arc_tables(arcs: ArcElements) -> tuple[_ArcArrays, bool]:
+    """The kernel's arrays of ``arcs`` (C-contiguous) and whether its candidates ascend in θ
+    with finite offsets (the kernel's early stop), kept for the last ones seen (the same
+    object: ArcElements is built once per ring)."""
+    for a, arrays, ordered in _arcs:
+        if a is arcs:
+            return arrays, ordered
+    c, i64, f64 = np.ascontiguousarray, np.int64, np.float64
+    th = c(arcs.theta_term, f64)
+    ordered = bool(np.all(np.isfinite(arcs.dc)) and np.all(th[:, 1:] >= th[:, :-1]))
+    arrays = (c(arcs.u_ref, i64), c(arcs.u_test, i64), c(arcs.dc, f64), th,
+              c(arcs.row_u, i64), c(arcs.row_flip, np.bool_))
+    _arcs.insert(0, (arcs, arrays, ordered))
+    del _arcs[MEMO_SIZE:]
+    return arrays, ordered
+
+
+def matched(x: FloatArray, y: FloatArray, tol: float) -> BoolArray:
+    """:func:`sonard.faults.evidence._matched`: (Q, E) whether each echo of ``x`` has one in
+    ``y`` (same row) within ``tol``."""
+    if _faultsc is None:
+        from sonard.faults.evidence import _matched  # evidence imports this module
+
+        return _matched(x, y, tol)
+    out = np.empty(x.shape, dtype=np.bool_)
+    c = np.ascontiguousarray
+    _faultsc.matched(
+        x.shape[0], x.shape[1], y.shape[1], c(x, np.float64), c(y, np.float64), float(tol), out
+    )
+    return out
+
+
+def point_segment_distance(pt: FloatArray, p1: FloatArray, p2: FloatArray) -> FloatArray:
+    """:func:`sonard.faults.model._point_segment_distance`: distance of ``pt`` to each
+    segment p1 → p2."""
+    if _faultsc is None:
+        from sonard.faults.model import _point_segment_distance  # model imports this module
+
+        return _point_segment_distance(pt, p1, p2)
+    out = np.empty(p1.shape[0])
+    c = np.ascontiguousarray
+    _faultsc.segment_distance(float(pt[0]), float(pt[1]), c(p1, np.float64), c(p2, np.float64),
+                              out)
+    return out
+
+
+def supporters(paths: Sequence[Sequence[int]], n: int) -> list[int]:
+    """The sensors 0 … n−1 named in a line's (tx, rx) ``paths``, sorted, each once."""
+    if _faultsc is None:
+        return sorted({int(a) for pth in paths for a in pth if 0 <= int(a) < n})
+    return _faultsc.supporters(paths, n)
+
+
+def none_of(flags: BoolArray, others: IntArray) -> BoolArray:
+    """(R,) rows of ``others`` (R, C; −1: no sensor) none of whose sensors is flagged:
+    ``~(flags[oth] & valid).any(axis=1)``."""
+    if _faultsc is None or others.shape[1] == 0:
+        valid = others >= 0
+        oth = np.where(valid, others, 0)
+        return np.asarray(~(flags[oth] & valid).any(axis=1), dtype=np.bool_)
+    out = np.empty(others.shape[0], dtype=np.bool_)
+    c = np.ascontiguousarray
+    _faultsc.none_of(others.shape[1], c(flags, np.bool_), c(others, np.int64), out)
+    return out
+
+
+def max_of(values: FloatArray, others: IntArray, fill: float) -> FloatArray:
+    """(R,) the largest value of each row's sensors (``fill`` for −1, no sensor):
+    ``np.where(valid, values[oth], fill).max(axis=1)``."""
+    if _faultsc is None or others.shape[1] == 0:
+        valid = others >= 0
+        oth = np.where(valid, others, 0)
+        return np.asarray(np.where(valid, values[oth], fill).max(axis=1), dtype=np.float64)
+    out = np.empty(others.shape[0])
+    c = np.ascontiguousarray
+    _faultsc.max_of(others.shape[1], c(values, np.float64), c(others, np.int64), float(fill), out)
+    return out
+
+
+def body_radius(ring: SensorRing) -> float:
+    """The largest distance of a sensor from the robot's centre (``ring.positions`` is built
+    from the mounts on every access: kept per ring)."""
+    for r, mounts, v in _bodies:
+        if r is ring and mounts is ring.mounts:
+            return v
+    v = float(np.max(np.hypot(*ring.positions.T)))
+    _bodies.insert(0, (ring, ring.mounts, v))
+    del _bodies[MEMO_SIZE:]
+    return v
+
+
+_bodies: list[tuple[SensorRing, tuple[object, ...], float]] = []

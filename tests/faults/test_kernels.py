@@ -1,0 +1,241 @@
+"""The fault assessment's compiled kernels (sonard/faults/_faultsc.c) give the numpy code's
+results bit for bit, and the assessment runs the same without them (the numpy fallback).
+
+The kernels only compute (no libm call other than hypot, which numpy's float64 hypot is),
+so every value must be the same double: the tests compare with ``array_equal``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sonard.config.load import load_config
+from sonard.config.model import SonardConfig
+from sonard.config.sensors import MountConfig, SensorsConfig
+from sonard.faults import evidence, kernels, model
+from sonard.faults.assessor import FaultAssessor
+from sonard.faults.confidence import ArcElements
+from sonard.faults.rows import AssessmentRows
+from sonard.geometry.ring import SensorRing
+from sonard.pipeline import CycleProcessor
+from sonard.sim.environment import Environment
+from sonard.sim.faults import FaultSet
+from sonard.sim.scenarios import load_scenario
+from sonard.sim.simulator import Simulator
+
+
+@pytest.fixture(scope="module")
+def cfg() -> SonardConfig:
+    return load_config(None)
+
+
+def _rings(cfg: SonardConfig) -> list[SensorRing]:
+    """The configured 24-ring and an 18-sensor body with explicit mounts, closed and open."""
+    mounts = [
+        MountConfig(
+            x_m=0.5 * math.cos(math.radians(20 * k)), y_m=0.3 * math.sin(math.radians(20 * k)),
+            heading_deg=20.0 * k,
+        )
+        for k in range(18)
+    ]
+    body = [
+        SensorsConfig(mount=mounts, neighbors=2, cone_deg=60.0, closed=c).ring()
+        for c in (True, False)
+    ]
+    return [cfg.sensors.ring(), *body]
+
+
+def test_compiled_kernels_are_built() -> None:
+    """setup.py builds the kernels (a compiler is present here and in CI)."""
+    assert kernels.compiled()
+
+
+@pytest.mark.parametrize("name", ["office", "rectangle", "corridor"])
+def test_nearby_equals_numpy_and_is_kept(name: str) -> None:
+    env = Environment.from_map(load_scenario(name).map)
+    rng = np.random.default_rng(len(name))
+    pts = np.concatenate([env.p1, env.p2])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    partial = 0
+    for xy in rng.uniform(lo, hi, size=(40, 2)):
+        for radius in (0.5, 3.0, 6.5, 1e3):
+            got = kernels.nearby(env, xy, radius)
+            want = model.nearby(env, xy, radius)
+            assert got.segment_count == want.segment_count
+            assert got.corner_count == want.corner_count
+            for f in ("p1", "p2", "laser_visible", "sonar_visible", "reflectivity", "corners",
+                      "corner_bisector", "corner_half_opening", "corner_segments",
+                      "corner_reflectivity"):
+                np.testing.assert_array_equal(getattr(got, f), getattr(want, f), err_msg=f)
+            # the same elements within reach: the same local model object (kept tables)
+            again = kernels.nearby(env, xy + 1e-9, radius)
+            same = np.array_equal(
+                kernels.point_segment_distance(xy + 1e-9, env.p1, env.p2) <= radius,
+                model._point_segment_distance(xy, env.p1, env.p2) <= radius,
+            )
+            if same and env.corner_count == 0:
+                assert again is got
+            partial += 0 < got.segment_count < env.segment_count
+            np.testing.assert_array_equal(
+                kernels.point_segment_distance(xy, env.p1, env.p2),
+                model._point_segment_distance(xy, env.p1, env.p2),
+            )
+    assert partial > 20  # the cases cut the model, not only take all or nothing
+
+
+def test_nearby_of_the_same_place_is_the_same_object() -> None:
+    env = Environment.from_map(load_scenario("office").map)
+    xy = env.p1[0] + 0.2
+    a = kernels.nearby(env, xy, 1.0)
+    assert 0 < a.segment_count < env.segment_count
+    assert kernels.nearby(env, xy.copy(), 1.0) is a
+    assert kernels.nearby(env, xy, 1e3) is env  # everything within reach: the model itself
+    other = Environment.from_map(load_scenario("office").map)  # equal, but another model
+    assert kernels.nearby(other, xy, 1.0) is not a
+
+
+def test_point_segment_distance_degenerate_segments() -> None:
+    p1 = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, -1.0], [0.5, 0.5]])
+    p2 = np.array([[0.0, 0.0], [3.0, 1.0], [2.0, 4.0], [0.5, 0.5 + 1e-170]])
+    for pt in (np.zeros(2), np.array([2.0, 1.0]), np.array([-3.0, 7.5])):
+        np.testing.assert_array_equal(
+            kernels.point_segment_distance(pt, p1, p2), model._point_segment_distance(pt, p1, p2)
+        )
+
+
+def test_delta_rho_equals_numpy(cfg: SonardConfig) -> None:
+    rng = np.random.default_rng(11)
+    for ring in _rings(cfg):
+        rows = AssessmentRows.from_ring(ring)
+        for points in (1, 2, cfg.faults.arc_points):
+            arcs = ArcElements.build(rows, ring, points)
+            for trial in range(30):
+                dist = rng.uniform(0.0, ring.range_max, rows.pair_count)
+                dist[rng.random(rows.pair_count) < 0.3] = 0.0  # error / unheard pairs
+                if trial % 3 == 0:  # readings that agree: the closest pairs decide
+                    dist = np.full(rows.pair_count, rng.uniform(0.3, 3.0))
+                for sigma in (cfg.faults.sigma_rho_m, 0.2):
+                    np.testing.assert_array_equal(
+                        kernels.delta_rho(arcs, dist, sigma), arcs.delta_rho(dist, sigma)
+                    )
+
+
+def test_delta_rho_without_the_early_stop(cfg: SonardConfig) -> None:
+    """Candidates not in ascending θ (another ordering than ArcElements.build's): the full
+    scan gives the reference too, first least pair and a NaN reading included."""
+    ring = cfg.sensors.ring()
+    rows = AssessmentRows.from_ring(ring)
+    arcs = ArcElements.build(rows, ring, cfg.faults.arc_points)
+    rng = np.random.default_rng(5)
+    perm = rng.permuted(np.tile(np.arange(arcs.dc.shape[1]), (arcs.dc.shape[0], 1)), axis=1)
+    shuffled = ArcElements(
+        arcs.u_test, arcs.u_ref, arcs.row_u, arcs.row_flip,
+        np.ascontiguousarray(np.take_along_axis(arcs.dc, perm, axis=1)),
+        np.ascontiguousarray(np.take_along_axis(arcs.theta_term, perm, axis=1)),
+        arcs.rows_owner, arcs.rows_test, arcs.rows_ref,
+    )
+    assert not kernels._arc_tables(shuffled)[1]
+    assert kernels._arc_tables(arcs)[1]
+    dist = rng.uniform(0.0, 3.0, rows.pair_count)
+    dist[3] = np.nan
+    for a in (arcs, shuffled):
+        np.testing.assert_array_equal(
+            kernels.delta_rho(a, dist, 0.02), a.delta_rho(dist, 0.02)
+        )
+
+
+def test_matched_equals_numpy() -> None:
+    rng = np.random.default_rng(2)
+    for q, e, f in ((0, 4, 8), (7, 4, 4), (50, 4, 8), (9, 1, 3)):
+        x = np.round(rng.uniform(0.0, 5.0, (q, e)), 2)
+        y = np.round(rng.uniform(0.0, 5.0, (q, f)), 2)
+        x[rng.random(x.shape) < 0.3] = np.nan
+        y[rng.random(y.shape) < 0.3] = np.nan
+        if q:
+            y[:, 0] = x[:, 0] + 0.01  # exactly at the tolerance, a float's width either side
+        for tol in (0.0, 0.01, 0.1):
+            np.testing.assert_array_equal(
+                kernels.matched(x, y, tol), evidence._matched(x, y, tol)
+            )
+
+
+def test_supporters_of_a_line() -> None:
+    paths: Any = ((3, 3), (3, 4), (4, 3), (23, 0), (np.int64(5), np.int64(4)), (-1, 2), (24, 1))
+    want = sorted({int(a) for pth in paths for a in pth if 0 <= int(a) < 24})
+    assert kernels.supporters(paths, 24) == want == [0, 1, 2, 3, 4, 5, 23]
+    assert kernels.supporters((), 24) == []
+    assert kernels.supporters([[2**70, 1]], 24) == [1]
+    with pytest.raises(ValueError, match="invalid literal"):  # as int("a")
+        kernels.supporters([(1, "a")], 24)
+
+
+def test_rows_of_other_sensors() -> None:
+    rng = np.random.default_rng(8)
+    n = 24
+    others = rng.integers(-1, n, (300, 4)).astype(np.int64)
+    others[:10] = -1  # rows without any other sensor
+    flags = rng.random(n) < 0.2
+    values = np.where(rng.random(n) < 0.5, rng.random(n), 0.0)
+    values[[2, 7]] = 1.0
+    valid = others >= 0
+    oth = np.where(valid, others, 0)
+    np.testing.assert_array_equal(
+        kernels.none_of(flags, others), ~(flags[oth] & valid).any(axis=1)
+    )
+    np.testing.assert_array_equal(
+        kernels.max_of(values, others, 0.0), np.where(valid, values[oth], 0.0).max(axis=1)
+    )
+    values[5] = np.nan
+    np.testing.assert_array_equal(
+        kernels.max_of(values, others, -1.0), np.where(valid, values[oth], -1.0).max(axis=1)
+    )
+    with pytest.raises(IndexError):
+        kernels.none_of(flags, np.full((2, 4), n, dtype=np.int64))
+
+
+def test_body_radius(cfg: SonardConfig) -> None:
+    for ring in _rings(cfg):
+        assert kernels.body_radius(ring) == float(np.max(np.hypot(*ring.positions.T)))
+
+
+def _assessments(cfg: SonardConfig, prior: bool, spec: str, cycles: int) -> list[Any]:
+    """Every cycle's confidence record, events and internal figures of the chain with a
+    fault from cycle 4 on."""
+    scen = load_scenario(cfg.sim.scenario)
+    healthy = Simulator(cfg, scen, faults=FaultSet(), seed=3, path="drive")
+    faulty = Simulator(cfg, scen, faults=FaultSet.parse([spec]), seed=3, path="drive")
+    proc = CycleProcessor(cfg, scen.map if prior else None)
+    out: list[Any] = []
+    assessor: FaultAssessor = proc.assessor
+    for k in range(cycles):
+        sc = faulty.cycle(k) if k >= 4 else healthy.cycle(k)
+        res = proc.process(sc.cycle, now=float(k))
+        last = assessor.last
+        assert last is not None
+        out.append((res.confidence, [repr(e) for e in res.events], last.cn, last.cs, last.nb_x,
+                    [(ln.p1, ln.p2) for ln in res.lines]))
+    return out
+
+
+@pytest.mark.parametrize(("prior", "spec"), [(True, "5:dead"), (False, "9:covered")])
+def test_assessment_without_the_kernels_is_the_same(
+    cfg: SonardConfig, prior: bool, spec: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The numpy fallback (no compiler at install time) runs and gives the same records,
+    events and figures, cycle for cycle, with a prior map and in SLAM."""
+    compiled = _assessments(cfg, prior, spec, 14)
+    with monkeypatch.context() as m:
+        m.setattr(kernels, "_faultsc", None)
+        assert not kernels.compiled()
+        reference = _assessments(cfg, prior, spec, 14)
+    assert any(r[0]["faulty"] for r in compiled)  # the fault was found
+    for a, b in zip(compiled, reference, strict=True):
+        assert a[0] == b[0]
+        assert a[1] == b[1]
+        for x, y in zip(a[2:5], b[2:5], strict=True):
+            np.testing.assert_array_equal(x, y)
+        assert a[5] == b[5]
