@@ -5,8 +5,9 @@
  * point–segment distance behind it), the closest pair of line elements of every overlap
  * (eq. 7.2, ArcElements.delta_rho), which echoes of one list have one in another within a
  * tolerance (the reciprocity test's evidence._matched), the sensors of a line's paths (the
- * neighbour model), and per evidence row whether any / the largest value of its other
- * sensors (masking, explaining away). Each is the numpy code's arithmetic operation for
+ * neighbour model), per evidence row whether any / the largest value of its other sensors
+ * (masking, explaining away), per bin whether any row is true, and a cycle's acoustic
+ * lengths per ring path (path_lengths, all_lengths). Each is the numpy code's arithmetic operation for
  * operation (the numpy
  * code stays the reference and the fallback, tests/faults/test_kernels.py), so the results
  * are bit-identical: compiled with -ffp-contract=off (no fused multiply-add), hypot is the C
@@ -18,6 +19,7 @@
 #include "_kernel_buffers.h" /* includes Python.h first */
 #include <math.h>
 #include <stdint.h>
+#include <string.h>
 
 static int get(PyObject *obj, Buf *b, Py_ssize_t item, Py_ssize_t count, int writable,
                const char *name) {
@@ -379,6 +381,101 @@ done:
     return res;
 }
 
+/* any_by(index, value, out): per bin i of out (n,) whether any value[m] with index[m] == i
+ * is true (evidence._any_by: np.bincount(index, value, minlength=n) > 0). */
+static PyObject *any_by(PyObject *self, PyObject *args) {
+    PyObject *o[3];
+    if (!PyArg_ParseTuple(args, "OOO", &o[0], &o[1], &o[2])) return NULL;
+    Buf b[3];
+    for (int i = 0; i < 3; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (get(o[0], &b[0], 8, -1, 0, "index") < 0) goto done;
+    Py_ssize_t m = b[0].view.len / 8;
+    if (get(o[1], &b[1], 1, m, 0, "value") < 0) goto done;
+    if (get(o[2], &b[2], 1, -1, 1, "out") < 0) goto done;
+    {
+        const int64_t *idx = b[0].view.buf;
+        const uint8_t *val = b[1].view.buf;
+        uint8_t *out = b[2].view.buf;
+        Py_ssize_t n = b[2].view.len;
+        memset(out, 0, (size_t)n);
+        for (Py_ssize_t k = 0; k < m; k++) {
+            if (idx[k] < 0 || idx[k] >= n) {
+                PyErr_SetString(PyExc_ValueError, "index: bin out of range");
+                goto done;
+            }
+            out[idx[k]] |= val[k] != 0;
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(b, 3);
+    return res;
+}
+
+/* lengths(rows, echoes, tx, rx, tof, index, factor, first_only, out, listened_out)
+ *
+ * The acoustic lengths of one cycle's receptions per ring path (confidence.path_lengths,
+ * evidence.all_lengths): reception m of (tx[m], rx[m]) is path index[tx, rx] (N × N, −1: not
+ * a path; a sensor outside 0…N−1: none); out[path] = tof[m] · factor (its first echo only
+ * when first_only: out (P,), else every echo: out (P, E), NaN elsewhere), listened[path]. A
+ * path received twice keeps the last reception, as numpy's fancy assignment does. */
+static PyObject *lengths(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    Py_ssize_t nm, ne;
+    double factor;
+    int first_only;
+    if (!PyArg_ParseTuple(args, "nnOOOOdpOO", &nm, &ne, &o[0], &o[1], &o[2], &o[3], &factor,
+                          &first_only, &o[4], &o[5]))
+        return NULL;
+    Buf b[6];
+    for (int i = 0; i < 6; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (nm < 0 || ne < 1) {
+        PyErr_SetString(PyExc_ValueError, "bad shape");
+        goto done;
+    }
+    if (get(o[0], &b[0], 8, nm, 0, "tx") < 0) goto done;
+    if (get(o[1], &b[1], 8, nm, 0, "rx") < 0) goto done;
+    if (get(o[2], &b[2], 8, nm * ne, 0, "tof") < 0) goto done;
+    if (get(o[3], &b[3], 8, -1, 0, "index") < 0) goto done;
+    Py_ssize_t nn = 0;
+    while ((nn + 1) * (nn + 1) * 8 <= b[3].view.len) nn++;
+    if (nn * nn * 8 != b[3].view.len) {
+        PyErr_SetString(PyExc_ValueError, "index: not N x N");
+        goto done;
+    }
+    if (get(o[5], &b[5], 1, -1, 1, "listened_out") < 0) goto done;
+    Py_ssize_t np_ = b[5].view.len;
+    Py_ssize_t width = first_only ? 1 : ne;
+    if (get(o[4], &b[4], 8, np_ * width, 1, "out") < 0) goto done;
+    {
+        const int64_t *tx = b[0].view.buf, *rx = b[1].view.buf, *index = b[3].view.buf;
+        const double *tof = b[2].view.buf;
+        double *out = b[4].view.buf;
+        uint8_t *listened = b[5].view.buf;
+        for (Py_ssize_t i = 0; i < np_ * width; i++) out[i] = NAN;
+        memset(listened, 0, (size_t)np_);
+        for (Py_ssize_t m = 0; m < nm; m++) {
+            if (tx[m] < 0 || tx[m] >= nn || rx[m] < 0 || rx[m] >= nn) continue;
+            int64_t p = index[tx[m] * nn + rx[m]];
+            if (p < 0) continue;
+            if (p >= np_) {
+                PyErr_SetString(PyExc_IndexError, "index: path out of range");
+                goto done;
+            }
+            for (Py_ssize_t e = 0; e < width; e++) out[p * width + e] = tof[m * ne + e] * factor;
+            listened[p] = 1;
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(b, 6);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
@@ -387,6 +484,8 @@ static PyMethodDef methods[] = {
     {"supporters", supporters, METH_VARARGS, "Sensors 0…n−1 of a line's paths, sorted."},
     {"none_of", none_of, METH_VARARGS, "Rows with no true value among their sensors."},
     {"max_of", max_of, METH_VARARGS, "Per row the largest value of its sensors."},
+    {"any_by", any_by, METH_VARARGS, "Per bin whether any value is true (evidence._any_by)."},
+    {"lengths", lengths, METH_VARARGS, "A cycle's acoustic lengths per ring path."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -48,7 +48,6 @@ from sonard.faults.confidence import (
     StepResults,
     confidences,
     pair_readings,
-    path_lengths,
     simulated_pairs,
 )
 from sonard.faults.diagnosis import Diagnosis, SensorTracker
@@ -56,8 +55,6 @@ from sonard.faults.events import FaultEvent
 from sonard.faults.evidence import (
     CycleEvidence,
     EvidenceRows,
-    all_lengths,
-    quiet_sensors,
     reciprocity,
     time_base,
 )
@@ -307,7 +304,7 @@ class FaultAssessor:
         if e.shape[0] == 0:
             return None, None
         rows = self.rows
-        quiet = quiet_sensors(rows, real, self.ring.range_max) & ~gone
+        quiet = kernels.quiet_sensors(rows, real, self.ring.range_max) & ~gone
         if not quiet.any():
             return None, None
         # this cycle's lines; of the earlier cycles' only those a now silent sensor supported
@@ -539,7 +536,7 @@ class FaultAssessor:
         fc = self.fcfg
         ring = self.ring
         self._motion(cycle.t, pose)
-        length, listened = path_lengths(cycle, ring)
+        length, listened = kernels.path_lengths(cycle, ring)
         real = pair_readings(self.rows, ring, length, listened, fc.consistency_m)
         env, poses = self._model_env(pose, targets, lines)
         sim = sure = sim_path = None
@@ -582,7 +579,7 @@ class FaultAssessor:
             model_complete=self.model_source == "map",
         )
         if fc.reciprocity:
-            lengths = all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
+            lengths = kernels.all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
             rp, rx_ = reciprocity(
                 self.rows, lengths, listened, self._prev_lengths, declared_mask,
                 fc.consistency_m, fc.recip_persist_m,
@@ -591,7 +588,7 @@ class FaultAssessor:
             ev = replace(ev, recip_pairs=rp, recip_extra=rx_)
         if fc.scale_test:
             if not fc.reciprocity:
-                lengths = all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
+                lengths = kernels.all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
             sp_, sq_ = time_base(self.rows, lengths, declared_mask, fc.consistency_m, fc.scale_dev)
             ev = replace(ev, scale_pairs=sp_, scale_ratio=sq_)
         dm = ring.range_max - 0.02

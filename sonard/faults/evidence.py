@@ -296,7 +296,7 @@ class EvidenceRows:
             parts_cat.append(cat)
             parts_oth.append(self.sim_others)
             parts_src.append(np.ones(nop, np.int64))
-            expected_by |= _any_by(rows.sim_owner, exp & available[self.sim_order], n)
+            expected_by |= kernels.any_by(rows.sim_owner, exp & available[self.sim_order], n)
         if nbm is not None:
             # the neighbourhood's lines (beyond the text): a sensor silent on every pair
             # misses echoes that lines confirmed by its neighbours predict well within reach;
@@ -310,7 +310,7 @@ class EvidenceRows:
             parts_cat.append(cat.astype(np.int64))
             parts_oth.append(self.sim_others)
             parts_src.append(np.full(nop, 3, np.int64))
-            expected_by |= _any_by(rows.sim_owner, cat == MISSING, n)
+            expected_by |= kernels.any_by(rows.sim_owner, cat == MISSING, n)
         t, r = arcs.rows_test, arcs.rows_ref
         # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
         # where a pair is silent as predicted)
@@ -359,7 +359,7 @@ class EvidenceRows:
         # masking: rows involving a declared-faulty other sensor say nothing about the owner
         keep: BoolArray = kernels.none_of(declared, others)
         owner_op = rows.sim_owner
-        quiet_op = quiet_sensors(rows, real, dmax)[owner_op]
+        quiet_op = kernels.quiet_sensors(rows, real, dmax)[owner_op]
         lost_op = (
             np.zeros(nop, np.bool_) if prev_heard is None else prev_heard[sp] & (st[sp] == SILENT)
         )
@@ -442,9 +442,9 @@ class EvidenceRows:
             self.cat_index, cc.ravel(), minlength=n * NCAT
         ).reshape(n, NCAT).astype(np.int64)
         ha = heard & available[rows.pair_order]
-        own_heard = _any_by(rows.pair_a, ha, n) | _any_by(rows.pair_b, ha, n)
+        own_heard = kernels.any_by(rows.pair_a, ha, n) | kernels.any_by(rows.pair_b, ha, n)
         # a neighbour expects an echo: an overlapping independent pair heard one
-        expected_by |= _any_by(arcs.rows_owner, heard[r] & available[self.nb_order], n)
+        expected_by |= kernels.any_by(arcs.rows_owner, heard[r] & available[self.nb_order], n)
         dp = self.direct_pair
         dq = np.maximum(dp, 0)
         direct_d = np.where((dp >= 0) & heard[dq], real.distance[dq], np.nan)

@@ -31,7 +31,9 @@ except ImportError:  # pragma: no cover - no compiler at install time: the numpy
     _faultsc = None  # type: ignore[assignment]
 
 if TYPE_CHECKING:
-    from sonard.faults.confidence import ArcElements
+    from sonard.cycles.model import Cycle
+    from sonard.faults.confidence import ArcElements, PairReadings
+    from sonard.faults.rows import AssessmentRows
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -190,3 +192,72 @@ def body_radius(ring: SensorRing) -> float:
 
 
 _bodies: list[tuple[SensorRing, tuple[object, ...], float]] = []
+
+
+def any_by(index: IntArray, value: BoolArray, n: int) -> BoolArray:
+    """:func:`sonard.faults.evidence._any_by`: per bin of ``index`` (0…n−1) whether any of
+    its ``value`` is true."""
+    if _faultsc is None:
+        from sonard.faults.evidence import _any_by  # evidence imports this module
+
+        return _any_by(index, value, n)
+    out = np.empty(n, dtype=np.bool_)
+    c = np.ascontiguousarray
+    _faultsc.any_by(c(index, np.int64), c(value, np.bool_), out)
+    return out
+
+
+def path_lengths(cycle: Cycle, ring: SensorRing) -> tuple[FloatArray, BoolArray]:
+    """:func:`sonard.faults.confidence.path_lengths`: (P,) first-echo acoustic length of
+    every ring path (NaN: none) and whether it was listened to."""
+    tof = cycle.tof_us
+    if _faultsc is None or tof.ndim != 2 or tof.shape[1] == 0:
+        from sonard.faults.confidence import path_lengths as reference
+
+        return reference(cycle, ring)
+    out = np.empty(ring.paths.count)
+    listened = np.empty(ring.paths.count, dtype=np.bool_)
+    _lengths(cycle.tx, cycle.rx, tof, ring, True, out, listened)
+    return out, listened
+
+
+def all_lengths(tx: IntArray, rx: IntArray, tof_us: FloatArray, ring: SensorRing) -> FloatArray:
+    """:func:`sonard.faults.evidence.all_lengths`: (P, MAX_ECHOES) acoustic length of every
+    echo of every ring path (NaN: none or not listened)."""
+    if _faultsc is None or tof_us.ndim != 2 or tof_us.shape[1] == 0:
+        from sonard.faults.evidence import all_lengths as reference
+
+        return reference(tx, rx, tof_us, ring)
+    out = np.empty((ring.paths.count, tof_us.shape[1]))
+    listened = np.empty(ring.paths.count, dtype=np.bool_)
+    _lengths(tx, rx, tof_us, ring, False, out, listened)
+    return out
+
+
+def _lengths(
+    tx: IntArray, rx: IntArray, tof: FloatArray, ring: SensorRing, first: bool,
+    out: FloatArray, listened: BoolArray,
+) -> None:
+    c, i64 = np.ascontiguousarray, np.int64
+    _faultsc.lengths(
+        tof.shape[0], tof.shape[1], c(tx, i64), c(rx, i64), c(tof, np.float64),
+        c(ring.paths.index, i64), ring.speed_of_sound * 1e-6, first, out, listened,
+    )
+
+
+_quiet: list[tuple[AssessmentRows, PairReadings, float, BoolArray]] = []
+
+
+def quiet_sensors(rows: AssessmentRows, real: PairReadings, dmax: float) -> BoolArray:
+    """:func:`sonard.faults.evidence.quiet_sensors`, kept for the last readings (the
+    assessment asks twice a cycle: the neighbour model, the evidence). Read-only."""
+    if _quiet:
+        r, p, d, q = _quiet[0]
+        if r is rows and p is real and d == dmax:
+            return q
+    from sonard.faults.evidence import quiet_sensors as reference
+
+    q = reference(rows, real, dmax)
+    q.flags.writeable = False
+    _quiet[:] = [(rows, real, dmax, q)]
+    return q

@@ -8,6 +8,7 @@ so every value must be the same double: the tests compare with ``array_equal``.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -16,7 +17,7 @@ import pytest
 from sonard.config.load import load_config
 from sonard.config.model import SonardConfig
 from sonard.config.sensors import MountConfig, SensorsConfig
-from sonard.faults import evidence, kernels, model
+from sonard.faults import confidence, evidence, kernels, model
 from sonard.faults.assessor import FaultAssessor
 from sonard.faults.confidence import ArcElements
 from sonard.faults.rows import AssessmentRows
@@ -195,6 +196,57 @@ def test_rows_of_other_sensors() -> None:
     )
     with pytest.raises(IndexError):
         kernels.none_of(flags, np.full((2, 4), n, dtype=np.int64))
+
+
+def test_any_by_equals_numpy() -> None:
+    rng = np.random.default_rng(4)
+    for m, n in ((0, 5), (40, 24), (840, 24), (30, 60)):
+        index = rng.integers(0, n, m).astype(np.int64)
+        value = rng.random(m) < 0.2
+        np.testing.assert_array_equal(
+            kernels.any_by(index, value, n), evidence._any_by(index, value, n)
+        )
+    with pytest.raises(ValueError, match="out of range"):
+        kernels.any_by(np.array([0, 5]), np.array([True, True]), 5)
+
+
+def test_lengths_of_a_cycle_equal_numpy(cfg: SonardConfig) -> None:
+    """Every reception of a simulated cycle, plus receptions that are no ring path (a sensor
+    outside the ring, a pair beyond the neighbours) and a path received twice."""
+    ring = cfg.sensors.ring()
+    scen = load_scenario(cfg.sim.scenario)
+    sim = Simulator(cfg, scen, faults=FaultSet.parse(["3:hallucinating"]), seed=2, path="drive")
+    for k in range(6):
+        cyc = sim.cycle(k).cycle
+        tx = np.concatenate([cyc.tx, [0, 30, -1, 0, cyc.tx[0]]]).astype(np.int64)
+        rx = np.concatenate([cyc.rx, [12, 1, 2, 0, cyc.rx[0]]]).astype(np.int64)
+        tof = np.concatenate([cyc.tof_us, np.full((5, cyc.tof_us.shape[1]), 900.0 + k)])
+        cyc = replace(cyc, tx=tx, rx=rx, tof_us=tof)
+        got, got_l = kernels.path_lengths(cyc, ring)
+        want, want_l = confidence.path_lengths(cyc, ring)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(got_l, want_l)
+        np.testing.assert_array_equal(
+            kernels.all_lengths(tx, rx, tof, ring), evidence.all_lengths(tx, rx, tof, ring)
+        )
+
+
+def test_quiet_sensors_kept_for_the_same_readings(cfg: SonardConfig) -> None:
+    ring = cfg.sensors.ring()
+    rows = AssessmentRows.from_ring(ring)
+    scen = load_scenario(cfg.sim.scenario)
+    sim = Simulator(cfg, scen, faults=FaultSet.parse(["7:dead"]), seed=2, path="drive")
+    for k in range(3):
+        length, listened = confidence.path_lengths(sim.cycle(k).cycle, ring)
+        real = confidence.pair_readings(rows, ring, length, listened, cfg.faults.consistency_m)
+        q = kernels.quiet_sensors(rows, real, ring.range_max)
+        np.testing.assert_array_equal(q, evidence.quiet_sensors(rows, real, ring.range_max))
+        assert q[7]
+        assert kernels.quiet_sensors(rows, real, ring.range_max) is q
+        assert not q.flags.writeable
+        np.testing.assert_array_equal(
+            kernels.quiet_sensors(rows, real, 1.0), evidence.quiet_sensors(rows, real, 1.0)
+        )
 
 
 def test_body_radius(cfg: SonardConfig) -> None:
