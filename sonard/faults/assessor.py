@@ -41,13 +41,13 @@ from numpy.typing import NDArray
 from sonard.config.model import SonardConfig
 from sonard.cycles.model import Cycle
 from sonard.extraction.types import ExtractedLine
+from sonard.faults import kernels
 from sonard.faults.confidence import (
     ArcElements,
     PairReadings,
     StepResults,
     confidences,
     pair_readings,
-    path_lengths,
     simulated_pairs,
 )
 from sonard.faults.diagnosis import Diagnosis, SensorTracker
@@ -55,17 +55,13 @@ from sonard.faults.events import FaultEvent
 from sonard.faults.evidence import (
     CycleEvidence,
     EvidenceRows,
-    all_lengths,
-    quiet_sensors,
     reciprocity,
     time_base,
 )
 from sonard.faults.model import (
     SimulationModel,
-    _point_segment_distance,
     environment_from_segments,
     firing_poses,
-    nearby,
 )
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.pose import Pose2
@@ -200,7 +196,7 @@ class FaultAssessor:
             ends = np.fromiter(
                 chain.from_iterable(t.p1 + t.p2 for t in targets), np.float64, 4 * len(targets)
             ).reshape(-1, 4)
-            near = nearby(_planes_xy(ends), xy, self.model.reach + 0.5)
+            near = kernels.nearby(_planes_xy(ends), xy, self.model.reach + 0.5)
             if near.segment_count:
                 # the map's targets are refined every cycle by fractions of a mm: the model
                 # (corners found in O(segments²)) is rebuilt only when a segment within reach
@@ -275,7 +271,7 @@ class FaultAssessor:
         for ln in lines or ():
             if ln.method == "laser" or ln.pseudo or len(ln.paths) < fc.neighbour_min_paths:
                 continue
-            who = sorted({int(a) for pth in ln.paths for a in pth if 0 <= int(a) < n})
+            who = kernels.supporters(ln.paths, n)
             if len(who) >= 2:
                 ends.append((ln.p1[0], ln.p1[1], ln.p2[0], ln.p2[1]))
                 members.append(who)
@@ -308,7 +304,7 @@ class FaultAssessor:
         if e.shape[0] == 0:
             return None, None
         rows = self.rows
-        quiet = quiet_sensors(rows, real, self.ring.range_max) & ~gone
+        quiet = kernels.quiet_sensors(rows, real, self.ring.range_max) & ~gone
         if not quiet.any():
             return None, None
         # this cycle's lines; of the earlier cycles' only those a now silent sensor supported
@@ -318,14 +314,14 @@ class FaultAssessor:
         # cone on the lines shortened at both ends (an extracted line's end points are
         # uncertain; a wall that ends is not the sensor's fault), lines within reach only
         cut = fc.neighbour_shrink_m
-        reach = fc.neighbour_expect_max_m + float(np.max(np.hypot(*self.ring.positions.T)))
+        reach = fc.neighbour_expect_max_m + kernels.body_radius(self.ring)
         pa, pb = e[use, :2], e[use, 2:]
         ll = np.hypot(pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1])
         long_ = ll > 2.0 * cut + 0.02
         pa, pb, ll = pa[long_], pb[long_], ll[long_]
         u = (pb - pa) / ll[:, None]
         qa, qb = pa + cut * u, pb - cut * u
-        near = _point_segment_distance(np.zeros(2), qa, qb) <= reach
+        near = kernels.point_segment_distance(np.zeros(2), qa, qb) <= reach
         if not near.any():
             return None, None
         planes = np.concatenate([qa[near], qb[near]], axis=1)
@@ -540,7 +536,7 @@ class FaultAssessor:
         fc = self.fcfg
         ring = self.ring
         self._motion(cycle.t, pose)
-        length, listened = path_lengths(cycle, ring)
+        length, listened = kernels.path_lengths(cycle, ring)
         real = pair_readings(self.rows, ring, length, listened, fc.consistency_m)
         env, poses = self._model_env(pose, targets, lines)
         sim = sure = sim_path = None
@@ -583,7 +579,7 @@ class FaultAssessor:
             model_complete=self.model_source == "map",
         )
         if fc.reciprocity:
-            lengths = all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
+            lengths = kernels.all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
             rp, rx_ = reciprocity(
                 self.rows, lengths, listened, self._prev_lengths, declared_mask,
                 fc.consistency_m, fc.recip_persist_m,
@@ -592,7 +588,7 @@ class FaultAssessor:
             ev = replace(ev, recip_pairs=rp, recip_extra=rx_)
         if fc.scale_test:
             if not fc.reciprocity:
-                lengths = all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
+                lengths = kernels.all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
             sp_, sq_ = time_base(self.rows, lengths, declared_mask, fc.consistency_m, fc.scale_dev)
             ev = replace(ev, scale_pairs=sp_, scale_ratio=sq_)
         dm = ring.range_max - 0.02
