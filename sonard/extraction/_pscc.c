@@ -10,7 +10,8 @@
  * candidate cluster, the refinement of a cluster with misfitting echoes (_refine, _centre:
  * numpy's pairwise sums), the split rounds, the member fit (fit_lines: sums in member order,
  * as np.bincount) and the corner rules. extract() runs the whole chain of extract_psc in one
- * call; the other functions are its steps, for psc_stages.
+ * call; the other functions are its steps, for psc_stages. tr_fit is TR's window fit
+ * (tr.fit_windows with the exact solver), the operations of tr.fit_windows_numpy in order.
  *
  * No numpy C API: arrays arrive through the buffer protocol (C-contiguous, dtypes checked by
  * size), so the build needs only Python's headers. Compiled with -ffp-contract=off: no fused
@@ -1518,6 +1519,222 @@ done:
     return ret;
 }
 
+/* ---------------------------------------------------------------- TR windows */
+
+/* np.minimum: NaN propagates */
+static double npmin(double a, double b) {
+    if (isnan(a)) return a;
+    if (isnan(b)) return b;
+    return a <= b ? a : b;
+}
+
+/* tr._valid for one window: validity (a) RMSE, (b) the perpendicular in every domain within
+ * tol (lo, hi unwrapped about their middle), rho >= 0, finite, rmin > 0 */
+static int tr_valid(double theta, double rho, double sse, double nn, double lo, double hi,
+                    double rmin, double rmse_max, double tol) {
+    double ref = 0.5 * (lo + hi);
+    double tu = ref + wrap(theta - ref);
+    int in_dom = (tu >= lo - tol) && (tu <= hi + tol);
+    int rmse_ok = sqrt(sse / nn) < rmse_max;
+    return isfinite(theta) && isfinite(rho) && in_dom && rmse_ok && (rho >= 0.0) &&
+           (rmin > 0.0);
+}
+
+/* tr._min_near for one window: theta of the local minimum of F nearest [lo, hi] (grid of
+ * 13, then 4 clipped Newton steps), wrapped */
+static double tr_min_near(double a, double b, double d, double gx, double gy, double lo,
+                          double hi, double widen, const double *grid) {
+    double lo_w = lo - widen, hi_w = npmax(hi, lo) + widen;
+    double span = hi_w - lo_w;
+    double best = 0.0, t = 0.0;
+    int have = 0;
+    for (int j = 0; j < 13; j++) {
+        double th = lo_w + span * grid[j];
+        double c = cos(th), s = sin(th);
+        double f = ((a * c) * c + ((2.0 * b) * c) * s + (d * s) * s) +
+                   2.0 * (gx * c + gy * s);
+        /* np.argmin: the first least value, or the first NaN */
+        if (isnan(f)) {
+            t = th;
+            break;
+        }
+        if (!have || f < best) {
+            best = f;
+            t = th;
+            have = 1;
+        }
+    }
+    double step_max = span / 12.0;
+    for (int it = 0; it < 4; it++) {
+        double c = cos(t), s = sin(t);
+        double c2 = c * c - s * s, s2 = (2.0 * s) * c;
+        double f1 = ((-(a - d)) * s2 + (2.0 * b) * c2 - (2.0 * gx) * s) + (2.0 * gy) * c;
+        double f2 = (((-2.0 * (a - d)) * c2 - (4.0 * b) * s2) - (2.0 * gx) * c) -
+                    (2.0 * gy) * s;
+        double step = f2 > 0.0 ? (-f1) / f2 : 0.0;
+        t = t + npmin(npmax(step, -step_max), step_max);
+    }
+    return wrap(t);
+}
+
+/* tr.fit_windows with the exact solver (tr._exact_batch), operation for operation: prefix
+ * sums of the circle columns (sequential, as np.cumsum), the window sums, the eigenbasis of
+ * S, Newton on the quartic's largest root, both candidates, validity, the valid-side minimum
+ * (valid_side) and the half-plane check of the unsure windows. */
+static PyObject *py_tr_fit(PyObject *self, PyObject *args) {
+    PyObject *oc, *orad, *ost, *oln, *olo, *ohi, *ormin, *ogrid, *orho, *oth, *osse, *ova,
+        *osums;
+    double rmse_max, tol, widen;
+    int valid_side;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOdddpOOOOO", &oc, &orad, &ost, &oln, &olo, &ohi,
+                          &ormin, &ogrid, &rmse_max, &tol, &widen, &valid_side, &orho, &oth,
+                          &osse, &ova, &osums))
+        return NULL;
+    Buf b[13];
+    memset(b, 0, sizeof(b));
+    PyObject *ret = NULL;
+    double *pref = NULL;
+    if (get(orad, &b[1], 8, 0, 0, "radii") < 0) goto done;
+    Py_ssize_t ne = NELEM(b[1]);
+    if (get_buffer(oc, &b[0], 8, 2 * ne, 0, 0, "centres") < 0) goto done;
+    if (get(ost, &b[2], 8, 0, 0, "start") < 0) goto done;
+    Py_ssize_t nk = NELEM(b[2]);
+    if (get_buffer(oln, &b[3], 8, nk, 0, 0, "length") < 0 ||
+        get_buffer(olo, &b[4], 8, nk, 0, 0, "lo") < 0 ||
+        get_buffer(ohi, &b[5], 8, nk, 0, 0, "hi") < 0 ||
+        get_buffer(ormin, &b[6], 8, nk, 0, 0, "rmin") < 0 ||
+        get_buffer(ogrid, &b[7], 8, 13, 0, 0, "grid") < 0 ||
+        get_buffer(orho, &b[8], 8, nk, 1, 0, "rho_out") < 0 ||
+        get_buffer(oth, &b[9], 8, nk, 1, 0, "theta_out") < 0 ||
+        get_buffer(osse, &b[10], 8, nk, 1, 0, "sse_out") < 0 ||
+        get_buffer(ova, &b[11], 1, nk, 1, 0, "valid_out") < 0 ||
+        get_buffer(osums, &b[12], 8, 6 * nk, 1, 0, "sums_out") < 0)
+        goto done;
+    const double *c = (const double *)b[0].view.buf, *r = (const double *)b[1].view.buf;
+    const int64_t *start = (const int64_t *)b[2].view.buf;
+    const int64_t *length = (const int64_t *)b[3].view.buf;
+    const double *lo = (const double *)b[4].view.buf, *hi = (const double *)b[5].view.buf;
+    const double *rmin = (const double *)b[6].view.buf, *grid = (const double *)b[7].view.buf;
+    double *rho_o = (double *)b[8].view.buf, *th_o = (double *)b[9].view.buf;
+    double *sse_o = (double *)b[10].view.buf, *sums_o = (double *)b[12].view.buf;
+    uint8_t *va_o = (uint8_t *)b[11].view.buf;
+    for (Py_ssize_t k = 0; k < nk; k++) {
+        if (start[k] < 0 || length[k] < 1 || start[k] + length[k] > ne) {
+            PyErr_SetString(PyExc_IndexError, "tr_fit: window beyond the list");
+            goto done;
+        }
+    }
+    pref = (double *)malloc((size_t)(ne + 1) * 10 * sizeof(double));
+    if (pref == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (int j = 0; j < 10; j++) pref[j] = 0.0;
+    for (Py_ssize_t i = 0; i < ne; i++) {
+        double x = c[2 * i], y = c[2 * i + 1], ri = r[i];
+        double col[10] = {1.0, x, y, x * x, x * y, y * y, ri, ri * x, ri * y, ri * ri};
+        const double *p = pref + 10 * i;
+        double *q = pref + 10 * (i + 1);
+        for (int j = 0; j < 10; j++) q[j] = p[j] + col[j];
+    }
+    for (Py_ssize_t k = 0; k < nk; k++) {
+        const double *p1 = pref + 10 * (start[k] + length[k]), *p0 = pref + 10 * start[k];
+        double nn = p1[0] - p0[0], sx = p1[1] - p0[1], sy = p1[2] - p0[2];
+        double sxx = p1[3] - p0[3], sxy = p1[4] - p0[4], syy = p1[5] - p0[5];
+        double sr = p1[6] - p0[6], srx = p1[7] - p0[7], sry = p1[8] - p0[8];
+        double srr = p1[9] - p0[9];
+        double mx = sx / nn, my = sy / nn, mr = sr / nn;
+        double a = sxx - sx * mx, bb = sxy - sx * my, d = syy - sy * my;
+        double gx = srx - sr * mx, gy = sry - sr * my;
+        double q = npmax(srr - sr * mr, 0.0);
+        double rad = hypot(0.5 * (a - d), bb);
+        double e1 = 0.5 * (a + d) - rad, e2 = 0.5 * (a + d) + rad, delta = 2.0 * rad;
+        double phi = 0.5 * atan2(2.0 * bb, a - d);
+        double cp = cos(phi), sp = sin(phi);
+        double h1 = (-sp) * gx + cp * gy, h2 = cp * gx + sp * gy;
+        /* _exact_batch */
+        double hn = hypot(h1, h2);
+        double scale = npmax(hn + e2, 1e-300);
+        double lo_mu = npmax(npmax(fabs(h1), fabs(h2) - delta), 1e-15 * scale);
+        double mu = lo_mu, hi_mu = npmax(hn, lo_mu);
+        double h1s = h1 * h1, h2s = h2 * h2;
+        for (int it = 0; it < 8; it++) {
+            double s1 = h1s / (mu * mu);
+            double md = mu + delta;
+            double s2 = h2s / (md * md);
+            double nrm = sqrt(s1 + s2);
+            double psi = 1.0 / nrm - 1.0;
+            double dpsi = (s1 / mu + s2 / md) / ((nrm * nrm) * nrm);
+            double step = dpsi > 0.0 ? (-psi) / dpsi : 0.0;
+            mu = npmin(npmax(mu + step, lo_mu), hi_mu);
+        }
+        int hard = (fabs(h1) <= 1e-10 * scale) && (fabs(h2) <= delta);
+        double n1 = (-h1) / mu, n2 = (-h2) / (mu + delta);
+        double norm = hypot(n1, n2);
+        n1 = n1 / norm;
+        n2 = n2 / norm;
+        double n2h = delta > 0.0 ? (-h2) / delta : 0.0;
+        double n1h = sqrt(npmax(1.0 - n2h * n2h, 0.0));
+        double n1a = hard ? n1h : n1, n2a = hard ? n2h : n2, n1b = hard ? -n1h : n1;
+        double n2b = n2a;
+        double nxa = (-sp) * n1a + cp * n2a, nya = cp * n1a + sp * n2a;
+        double nxb = (-sp) * n1b + cp * n2b, nyb = cp * n1b + sp * n2b;
+        double fa = npmax(((e1 * (n1a * n1a) + e2 * (n2a * n2a)) +
+                           2.0 * (h1 * n1a + h2 * n2a)) + q, 0.0);
+        double fb = npmax(((e1 * (n1b * n1b) + e2 * (n2b * n2b)) +
+                           2.0 * (h1 * n1b + h2 * n2b)) + q, 0.0);
+        double rho_a = (nxa * mx + nya * my) + mr, rho_b = (nxb * mx + nyb * my) + mr;
+        double th_a = atan2(nya, nxa), th_b = atan2(nyb, nxb);
+        int ok_a = tr_valid(th_a, rho_a, fa, nn, lo[k], hi[k], rmin[k], rmse_max, tol);
+        int ok_b = tr_valid(th_b, rho_b, fb, nn, lo[k], hi[k], rmin[k], rmse_max, tol);
+        int use_b = (ok_b && !ok_a) || ((ok_a == ok_b) && (fb < fa));
+        double theta = use_b ? th_b : th_a, rho = use_b ? rho_b : rho_a;
+        double sse = use_b ? fb : fa;
+        int valid = use_b ? ok_b : ok_a;
+        if (valid_side && !valid && (sqrt(sse / nn) < rmse_max) && (rmin[k] > 0.0)) {
+            double thc = tr_min_near(a, bb, d, gx, gy, lo[k], hi[k], widen, grid);
+            double cc = cos(thc), sc = sin(thc);
+            double fc = npmax(((((a * cc) * cc + ((2.0 * bb) * cc) * sc) + (d * sc) * sc) +
+                               2.0 * (gx * cc + gy * sc)) + q, 0.0);
+            double rho_c = (cc * mx + sc * my) + mr;
+            if (tr_valid(thc, rho_c, fc, nn, lo[k], hi[k], rmin[k], rmse_max, tol)) {
+                theta = thc;
+                rho = rho_c;
+                sse = fc;
+                valid = 1;
+            }
+        }
+        /* half-plane n.c_i < rho of every member unless min r_i > sqrt(F) implies it */
+        if (valid && !(rmin[k] > sqrt(sse))) {
+            double ct = cos(theta), st = sin(theta);
+            for (int64_t i = start[k]; i < start[k] + length[k]; i++) {
+                double fitted = rho - (c[2 * i] * ct + c[2 * i + 1] * st);
+                if (!(fitted > 0.0)) {
+                    valid = 0;
+                    break;
+                }
+            }
+        }
+        rho_o[k] = rho;
+        th_o[k] = theta;
+        sse_o[k] = sse;
+        va_o[k] = (uint8_t)valid;
+        double *sm = sums_o + 6 * k;
+        sm[0] = nn;
+        sm[1] = sx;
+        sm[2] = sy;
+        sm[3] = a;
+        sm[4] = bb;
+        sm[5] = d;
+    }
+    Py_INCREF(Py_None);
+    ret = Py_None;
+done:
+    free(pref);
+    release(b, 13);
+    return ret;
+}
+
 static PyMethodDef methods[] = {
     {"arcs", py_arcs, METH_VARARGS, "The discretised echo arcs and their potential lines."},
     {"grid", py_grid, METH_VARARGS, "Votes, sparse low-pass and components of one cycle."},
@@ -1525,6 +1742,7 @@ static PyMethodDef methods[] = {
     {"corners", py_corners, METH_VARARGS, "Which lines are corner phantoms (both rules)."},
     {"clusters", py_clusters, METH_VARARGS, "Centres, covariances, misfits of the clusters."},
     {"extract", py_extract, METH_VARARGS, "The lines of one cycle (extract_psc)."},
+    {"tr_fit", py_tr_fit, METH_VARARGS, "TR: fit and validate windows (tr.fit_windows)."},
     {NULL, NULL, 0, NULL},
 };
 

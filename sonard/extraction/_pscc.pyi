@@ -41,3 +41,8 @@ def extract(
     floats: tuple[float, ...], /,
 ) -> list[tuple[float, float, float, float, float, float, float, float, float, float,
                 tuple[tuple[int, int], ...]]]: ...
+def tr_fit(
+    centres: _F, radii: _F, start: _I, length: _I, lo: _F, hi: _F, rmin: _F, grid: _F,
+    rmse_max: float, tol: float, widen: float, valid_side: bool, rho_out: _F, theta_out: _F,
+    sse_out: _F, valid_out: NDArray[np.bool_], sums_out: _F, /,
+) -> None: ...

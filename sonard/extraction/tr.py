@@ -41,13 +41,20 @@ __all__ = [
     "covariance",
     "extract_tr",
     "fit_windows",
+    "fit_windows_numpy",
     "solve_1d",
     "solve_approximate",
     "solve_exact",
     "stack_echoes",
 ]
 
+try:  # the compiled kernel (setup.py builds it; without a compiler TR runs in numpy)
+    from sonard.extraction import _pscc
+except ImportError:  # pragma: no cover - depends on the build
+    _pscc = None  # type: ignore[assignment]
+
 _DOMAIN_EPS = 1e-9  # rad; a perpendicular exactly on a domain boundary counts as inside
+_GRID = np.linspace(0.0, 1.0, 13)  # _min_near's grid over the widened domain intersection
 
 
 @dataclass(frozen=True, slots=True)
@@ -222,8 +229,43 @@ def fit_windows(
     ``lo``/``hi`` bound the intersection of the window's detection domains (unwrapped, rad):
     every perpendicular from a sensor to the line has direction θ, so the perpendicular falls
     inside all domains iff θ lies in it. ``rmin`` is the window's least radius. Vectorised over
-    windows: the sums come from prefix sums.
+    windows: the sums come from prefix sums. With the exact solver the compiled kernel
+    (``_pscc.tr_fit``, issue 13) does it window by window, the operations of
+    :func:`fit_windows_numpy` in their order (bit-identical fits); else numpy.
     """
+    if _pscc is not None and cfg.solver == "exact":
+        c = np.ascontiguousarray(centres, dtype=np.float64)
+        k = int(np.shape(start)[0])
+        rho, theta, sse = np.empty(k), np.empty(k), np.empty(k)
+        valid = np.empty(k, dtype=np.bool_)
+        sums = np.empty((k, 6))
+        _pscc.tr_fit(
+            c, np.ascontiguousarray(radii, dtype=np.float64),
+            np.ascontiguousarray(start, dtype=np.int64),
+            np.ascontiguousarray(length, dtype=np.int64),
+            np.ascontiguousarray(lo, dtype=np.float64),
+            np.ascontiguousarray(hi, dtype=np.float64),
+            np.ascontiguousarray(rmin, dtype=np.float64), _GRID, cfg.rmse_max_m,
+            _DOMAIN_EPS + math.radians(cfg.domain_tol_deg),
+            math.radians(cfg.domain_tol_deg + 5.0), cfg.valid_side, rho, theta, sse,
+            valid, sums,
+        )
+        return WindowFits(rho, theta, sse, valid, sums)
+    return fit_windows_numpy(centres, radii, start, length, lo, hi, rmin, cfg)
+
+
+def fit_windows_numpy(
+    centres: FloatArray,
+    radii: FloatArray,
+    start: IntArray,
+    length: IntArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    rmin: FloatArray,
+    cfg: TRConfig,
+) -> WindowFits:
+    """:func:`fit_windows` in numpy (the reference of the compiled kernel, and the
+    approximate and 1-D solvers)."""
     c = np.asarray(centres, dtype=np.float64)
     r = np.asarray(radii, dtype=np.float64)
     x, y = c[:, 0], c[:, 1]
@@ -314,8 +356,7 @@ def _min_near(
     step). Vectorised over windows."""
     widen = math.radians(cfg.domain_tol_deg + 5.0)
     lo_w, hi_w = lo - widen, np.maximum(hi, lo) + widen
-    grid = np.linspace(0.0, 1.0, 13)
-    th = lo_w[:, None] + (hi_w - lo_w)[:, None] * grid[None, :]
+    th = lo_w[:, None] + (hi_w - lo_w)[:, None] * _GRID[None, :]
     c, s = np.cos(th), np.sin(th)
     f = (a[:, None] * c * c + 2.0 * b[:, None] * c * s + d[:, None] * s * s
          + 2.0 * (gx[:, None] * c + gy[:, None] * s))
