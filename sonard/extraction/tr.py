@@ -53,6 +53,7 @@ try:  # the compiled kernel (setup.py builds it; without a compiler TR runs in n
 except ImportError:  # pragma: no cover - depends on the build
     _pscc = None  # type: ignore[assignment]
 
+_INT64_MAX = int(np.iinfo(np.int64).max)
 _DOMAIN_EPS = 1e-9  # rad; a perpendicular exactly on a domain boundary counts as inside
 _GRID = np.linspace(0.0, 1.0, 13)  # _min_near's grid over the widened domain intersection
 
@@ -205,7 +206,7 @@ class WindowFits:
 
     def cov(self, k: int, sigma_min: float) -> FloatArray:
         """Cov(ρ, θ) of window k (see :func:`covariance`)."""
-        nn, sx, sy, a, b, d = (float(v) for v in self.sums[k])
+        nn, sx, sy, a, b, d = self.sums[k].tolist()
         return covariance(float(self.theta[k]), float(self.sse[k]), nn, sx, sy, a, b, d, sigma_min)
 
 
@@ -559,9 +560,21 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         return []
     if cfg.corner_radius_m > 0.0 and len(lines) >= 2:
         # addition (not in 4.3.2): corner phantoms, as in PSC (sonard.extraction.corners)
-        drop = corner_phantoms(lines, cfg.corner_radius_m)
+        drop = _corner_drop(lines, cfg.corner_radius_m)
         lines = [ln for ln, d in zip(lines, drop, strict=True) if not d]
     return lines
+
+
+_SIN_CORNER, _SIN_OFF = math.sin(math.radians(60.0)), math.sin(math.radians(20.0))
+
+
+def _corner_drop(lines: list[ExtractedLine], radius: float) -> list[bool]:
+    """:func:`corner_phantoms` (both rules) of the lines: the compiled kernel's loop over line
+    pairs (``_pscc.corners``, the same arithmetic as PSC uses) when it is built."""
+    if _pscc is None:
+        return [bool(d) for d in corner_phantoms(lines, radius)]
+    geo = [v for ln in lines for v in (ln.line.theta, ln.line.rho, *ln.p1, *ln.p2)]
+    return _pscc.corners(geo, radius, _SIN_CORNER, _SIN_OFF, True)
 
 
 def _second_layer(echoes: EchoSet, first: IntArray, used: IntArray) -> IntArray:
@@ -619,7 +632,7 @@ def _extract_rows(
         return none
     closed = ring.closed
     reps = 2 if closed else 1
-    idx = np.tile(order, reps)
+    idx = np.concatenate([order] * reps) if reps > 1 else order
     turns = np.repeat(np.arange(reps, dtype=np.float64), e) * (2.0 * math.pi)
     axis = ax_all[idx] + turns  # unwrapped over the doubled list
     hw = echoes.half_width[idx]
@@ -672,7 +685,7 @@ def _extract_rows(
         first = np.cumsum(cnt) - cnt
         w_len = l0[w_start] + (np.arange(w_start.size) - np.repeat(first, cnt))
         fa = fit(w_start, w_len)
-        big = np.iinfo(np.int64).max
+        big = _INT64_MAX
         first_bad = np.minimum.reduceat(np.where(fa.valid, big, w_len), first)
         ok1 = fa.valid[first]
         grow[s1[ok1]] = np.where(first_bad[ok1] == big, lmax[s1[ok1]], first_bad[ok1] - 1)
@@ -725,7 +738,7 @@ def _extract_rows(
                 keep, line, cov = refit
                 rows = rows[keep]
         p1, p2 = segment_endpoints(line, echoes, rows)
-        paths = tuple((int(echoes.tx[j]), int(echoes.rx[j])) for j in rows)
+        paths = tuple(zip(echoes.tx[rows].tolist(), echoes.rx[rows].tolist(), strict=True))
         lines.append(ExtractedLine("tr", line, cov, p1, p2, paths))
         used.append(rows)
     return lines, used

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import Delaunay, QhullError
+from scipy.spatial import cKDTree
 
 from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
@@ -44,19 +44,23 @@ def regions(ends: FloatArray, link_m: float) -> NDArray[np.intp]:
 
     ``ends`` is (n, 2, 2). Nodes are the midpoints (6.3) and, because merged map segments are
     long, also the end points, so that collinear pieces meeting end to end link up.
+
+    The components of the Delaunay edges up to ``link_m`` are those of *all* node pairs up to
+    ``link_m`` (single linkage): a pair p, q within it is either a Delaunay edge (no other node
+    in the closed disk on the diameter pq) or has a node r in that disk, both of whose
+    distances to p and q are shorter, and so on. So the pairs come from a k-d tree
+    (``query_pairs``, microseconds) instead of a triangulation (qhull: about 2 ms even for ten
+    segments); unlike qhull, which keeps one of two coincident nodes, two segments sharing an
+    end point exactly are linked through it.
     """
     n = ends.shape[0]
     if n <= 1:
         return np.zeros(n, dtype=np.intp)
     nodes = np.concatenate([ends[:, 0], ends[:, 1], ends.mean(axis=1)])
     owner = np.tile(np.arange(n), 3)
-    try:
-        tri = Delaunay(nodes)
-    except QhullError:  # all nodes collinear: joggle them
-        tri = Delaunay(nodes, qhull_options="QJ")
-    s = tri.simplices
-    a = np.concatenate([s[:, 0], s[:, 1], s[:, 2]])
-    b = np.concatenate([s[:, 1], s[:, 2], s[:, 0]])
+    # the tree's radius a little wide, the link decided by the same hypot as always
+    pairs = cKDTree(nodes).query_pairs(link_m * (1.0 + 1e-9), output_type="ndarray")
+    a, b = pairs[:, 0], pairs[:, 1]
     keep = np.hypot(*(nodes[a] - nodes[b]).T) <= link_m
     oa, ob = owner[a[keep]], owner[b[keep]]
     return components(n, oa, ob)
