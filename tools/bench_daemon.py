@@ -205,7 +205,7 @@ link_lost_s = 10.0
             loop = asyncio.get_running_loop()
             next_t = loop.time()
             for seq, frame, odom in frames:
-                sess.put(keys.odom, odom)  # the robot base's odometry of this cycle
+                odom_pub.put(odom)  # the robot base's odometry of this cycle
                 view = memoryview(frame)
                 while view:
                     try:
@@ -225,6 +225,14 @@ link_lost_s = 10.0
             # subscriptions reach its publishers: start once a status record got through
             first = await status.get(15.0)
             statuses.append(json.loads(first.payload))
+            # … and a put before the daemon's odometry subscriber matches is dropped
+            odom_pub = sess.declare_publisher(keys.odom)
+            for _ in range(200):
+                if odom_pub.matching_status.matching:
+                    break
+                await asyncio.sleep(0.05)
+            else:
+                raise AssertionError("the daemon's odometry subscriber did not match in 10 s")
             await asyncio.sleep(0.5)
             t0 = time.monotonic()
             c0 = cpu_s(proc.pid)
