@@ -10,6 +10,7 @@ first, then let the map builder add the lines at the returned pose.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 
@@ -37,6 +38,7 @@ TargetsProvider = Callable[[], Sequence[MapTarget]]
 # weight of a new echo test in the lost test's reference once it has 20 (about 20 s at 4 Hz)
 REF_EMA = 0.05
 REF_MIN = 6  # echo tests in the reference before it lowers the lost threshold
+REF_DELAY = 3  # echo tests a test waits (no lost meanwhile) before it joins the reference
 
 
 def initial_covariance(cfg: LocalizationConfig) -> FloatArray:
@@ -124,6 +126,7 @@ class Localizer:
         # of the lost test; kept over resets (it belongs to the ring and the room, not the pose)
         self._agree_ref: float | None = None
         self._agree_var = 0.0  # … and the variance of one test about it
+        self._agree_pending: deque[float] = deque()  # passed tests waiting for REF_DELAY more
         self._agree_ref_n = 0
         self._checks = 0
         self._direct = replace(ring, neighbors=0) if ring is not None else None
@@ -351,7 +354,7 @@ class Localizer:
         if self._reloc is not None:
             return self._relocalise_step(odom, lines, targets, ranges)
         est = self._track(t, lines, targets)
-        if ranges is not None and self._echo_check(ranges, not est.lost and est.matched >= 2):
+        if ranges is not None and self._echo_check(ranges, not est.lost):
             est = replace(est, lost=True)
         if est.lost and self.cfg.relocalise_when_lost and targets and all(
             tg.cov is None for tg in targets
@@ -375,7 +378,8 @@ class Localizer:
 
         The threshold is ``lost_echo_agreement``, lowered (down to ``lost_echo_floor``) to
         ``lost_echo_sigmas`` standard deviations of a test below the mean agreement this run
-        showed in tests that passed while ``localised`` (matched at least two walls, not lost):
+        showed in tests that passed while ``localised`` (not lost), each one joining it
+        REF_DELAY tests later if no lost came meanwhile:
         rough walls, dropouts and crosstalk make a noisy ring agree less at the right pose (0.74
         median on the harsh office tour against 0.99 at the default noise), and a fixed
         threshold then raised lost on a pose within a centimetre. A kidnap drops the agreement
@@ -391,16 +395,28 @@ class Localizer:
             a = float(np.mean(echo_agreement(ring, env, self.pose, ranges, fire, vel,
                                              self._radiation)))
             self._agreement = 0.5 * (self._agreement + a)
-            # the reference learns from tests that pass by themselves (not the smoothed value,
-            # which lags): the first tests after a kidnap, the filter still locked onto
-            # similar walls, must not drag it down
-            if localised and a >= self._echo_threshold():
-                self._agree_ref_n += 1
-                w = max(1.0 / self._agree_ref_n, REF_EMA)
-                ref = a if self._agree_ref is None else self._agree_ref
-                self._agree_var = (1.0 - w) * (self._agree_var + w * (a - ref) ** 2)
-                self._agree_ref = (1.0 - w) * ref + w * a
+            lost = self._agreement < self._echo_threshold()
+            # the reference learns from tests that passed by themselves (not the smoothed
+            # value, which lags), and only REF_DELAY tests later, when no lost came since: the
+            # first tests after a kidnap, the filter still locked onto similar walls, must not
+            # drag it down before the test catches the kidnap
+            if not localised or lost:
+                self._agree_pending.clear()
+            elif a >= self._echo_threshold():
+                self._agree_pending.append(a)
+                if len(self._agree_pending) > REF_DELAY:
+                    self._learn_agreement(self._agree_pending.popleft())
+            return lost
         return self._agreement < self._echo_threshold()
+
+    def _learn_agreement(self, a: float) -> None:
+        """One test into the reference: the mean of the first 1/REF_EMA, then an exponential
+        average (and the variance about it)."""
+        self._agree_ref_n += 1
+        w = max(1.0 / self._agree_ref_n, REF_EMA)
+        ref = a if self._agree_ref is None else self._agree_ref
+        self._agree_var = (1.0 - w) * (self._agree_var + w * (a - ref) ** 2)
+        self._agree_ref = (1.0 - w) * ref + w * a
 
     def _echo_threshold(self) -> float:
         top = self.cfg.lost_echo_agreement

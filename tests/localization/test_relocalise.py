@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from sonard.config.load import load_config
 from sonard.config.localization import LocalizationConfig
 from sonard.config.model import SonardConfig
 from sonard.cycles.model import Cycle
@@ -25,6 +27,8 @@ from sonard.sim.noise import HARSH
 from sonard.sim.scenarios import load_scenario
 from sonard.sim.simulator import Simulator
 from tests.localization._scene import observe, wall
+
+ROOT = Path(__file__).resolve().parents[2]
 
 # an L-shaped room: no symmetry that maps it onto itself
 ROOM = [
@@ -144,17 +148,22 @@ def test_tracking_the_true_pose_is_never_lost(
         assert math.hypot(est.pose.x - t.x, est.pose.y - t.y) < 0.05
 
 
-@pytest.mark.parametrize("seed", [1, 3])
-def test_a_noisy_ring_at_the_right_pose_is_never_lost(seed: int) -> None:
+@pytest.mark.parametrize(("body", "path", "seed", "cycles"), [
+    ("xr4000", "tour", 1, 240), ("xr4000", "tour", 3, 240), ("wheelchair", "drive", 4, 100),
+])
+def test_a_noisy_ring_at_the_right_pose_is_never_lost(
+    body: str, path: str, seed: int, cycles: int
+) -> None:
     """At the harsh noise level (rough walls, dropouts, crosstalk) the direct echoes agree
     less with the model at the right pose (0.74 median against 0.99): the echo test's
-    threshold follows the agreement the run shows while localised, so no lost is raised on a
-    pose within centimetres (the fixed threshold raised it from cycle 115 of seed 1)."""
-    base = SonardConfig()
+    threshold follows the agreement the run shows while not lost, so no lost is raised on a
+    pose within centimetres (the fixed threshold raised it from cycle 115 of the ring's seed 1;
+    the wheelchair body, which matches one wall in most cycles, at cycle 67)."""
+    base = load_config(ROOT / "config" / f"{body}.toml")
     cfg = base.model_copy(update={"sim": base.sim.model_copy(update=dict(HARSH))})
-    s = Simulator(cfg, load_scenario("office"), seed=seed, path="tour")
+    s = Simulator(cfg, load_scenario("office"), seed=seed, path=path)
     proc = CycleProcessor(cfg, load_scenario("office").map, build_map=False)
-    for k in range(240):
+    for k in range(cycles):
         c = s.cycle(k)
         if k == 0:
             proc.reset_pose(c.truth)
