@@ -2,6 +2,7 @@
 
     python tools/bench_relocalise.py [--trials 100] [--kidnaps 100] [--seed 1] [--quiet]
                                      [--config FILE] [--noise default|harsh]
+                                     [--only s3,k17,…] [--trace]
 
 Cycles of the office ``tour`` (it visits the whole room) from sonard.sim.simulator with the
 bench odometry (5 % translation, 3°/m heading, 1 % rotation drift plus the simulator's
@@ -20,9 +21,15 @@ replay`` does:
   ``lost`` cycle.
 
 Trials alternate between two simulated tours (seeds ``--seed`` and ``--seed`` + 1). Prints a
-per-trial table and, last, one JSON line: ``found_share`` (random start, within the cycles
+per-trial table (a line per trial as it ends: ``s<i>`` the i-th random start, ``k<i>`` the
+i-th kidnap) and, last, one JSON line: ``found_share`` (random start, within the cycles
 and right), ``wrong`` (all trials), ``kidnap_found_share``, cycles to relocalise (median,
 max), ``goals_met`` (≥ 95 % both, no wrong relocalisation).
+
+``--only s3,k17`` runs only those trials (the same ones as in the full run: every trial's
+start is drawn all the same), to iterate on the failing ones; the shares are then over the
+trials run. ``--trace`` prints, for every relocalising cycle of each trial run, the
+relocaliser's state (``Relocaliser.trace``) with the error of its best pose against the truth.
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import TextIO
 
 import numpy as np
 
@@ -91,7 +99,74 @@ class Trial:
         )
 
 
-def random_start(cfg: SonardConfig, tour: Tour, k0: int, max_cycles: int) -> Trial:
+class Tracer:
+    """``--trace`` (print) and ``--dump`` (JSON lines) of the relocaliser's state per cycle."""
+
+    def __init__(self, show: bool, dump: TextIO | None) -> None:
+        self.show, self.dump = show, dump
+        self.trial = ""
+        self._held: object | None = None
+
+    @property
+    def on(self) -> bool:
+        return self.show or self.dump is not None
+
+    def begin(self, trial: str) -> None:
+        self.trial, self._held = trial, None
+        if self.show:
+            print(trial, flush=True)
+
+    def cycle(self, proc: CycleProcessor, truth: Pose2, i: int) -> None:
+        """The running relocaliser's state of this cycle; the relocaliser of the previous
+        cycle is held (the localizer drops it in the cycle that succeeds)."""
+        reloc = getattr(proc.localizer, "_reloc", None)
+        if reloc is not None:
+            self._held = reloc
+        if self._held is None:
+            return
+        info = dict(getattr(self._held, "trace", {}))
+        if int(info.get("cycle", -1)) != getattr(self._held, "cycles", -2):
+            return
+        best = info.pop("best", None)
+        arrays = {k: info.pop(k) for k in list(info) if isinstance(info[k], np.ndarray)}
+        err = ""
+        if isinstance(best, Pose2):
+            e, d = error(best, truth)
+            info["err_m"], info["err_deg"] = round(e, 3), round(d, 2)
+            err = f" best_err {e:.2f} m {d:.1f}°"
+        if self.dump is not None:
+            self.dump.write(json.dumps({"trial": self.trial, "i": i, **info}) + "\n")
+        if self.show:
+            if "poses" in arrays:  # the scored pose nearest the truth: its scores and rank
+                err += _near(arrays, truth)
+            print(f"    {i:3d}{err} " + " ".join(f"{k} {v}" for k, v in info.items()),
+                  flush=True)
+
+
+def _near(arrays: dict[str, np.ndarray], truth: Pose2) -> str:
+    out = ""
+    for prefix, score_key in (("all_", "all_line_score"), ("", "score")):
+        poses = arrays[prefix + "poses"]
+        d = np.hypot(poses[:, 0] - truth.x, poses[:, 1] - truth.y)
+        dth = np.degrees(np.abs(np.remainder(poses[:, 2] - truth.theta + math.pi, 2 * math.pi)
+                                - math.pi))
+        near = np.flatnonzero((d < 0.1) & (dth < 4.0))
+        tag = "all" if prefix else "scored"
+        if not near.size:
+            out += f" | {tag}: truth absent"
+            continue
+        sc = arrays[score_key]
+        k = int(near[np.argmax(sc[near])])
+        rank = int(np.sum(sc > sc[k]))
+        out += f" | {tag}: truth score {sc[k]:.2f} rank {rank}"
+        if not prefix:
+            out += f" lines {arrays['line_score'][k]:.1f} n {int(arrays['counts'][k])}"
+    return out
+
+
+def random_start(
+    cfg: SonardConfig, tour: Tour, k0: int, max_cycles: int, trace: Tracer | None = None
+) -> Trial:
     loc = cfg.localization.model_copy(update={"relocalise_at_start": True})
     proc = CycleProcessor(cfg.model_copy(update={"localization": loc}),
                           load_scenario("office").map, build_map=False)
@@ -99,13 +174,18 @@ def random_start(cfg: SonardConfig, tour: Tour, k0: int, max_cycles: int) -> Tri
         k = (k0 + i) % len(tour.cycles)
         est = proc.process(tour.cycles[k]).estimate
         assert est is not None
+        if trace is not None:
+            trace.cycle(proc, tour.truth[k], i + 1)
         if not est.lost:
             e, d = error(est.pose, tour.truth[k])
             return Trial("start", k0, i + 1, e, d)
     return Trial("start", k0, None, None, None)
 
 
-def kidnap(cfg: SonardConfig, tour: Tour, k1: int, k2: int, max_cycles: int) -> Trial:
+def kidnap(
+    cfg: SonardConfig, tour: Tour, k1: int, k2: int, max_cycles: int,
+    trace: Tracer | None = None,
+) -> Trial:
     """Track 20 cycles up to k1, then go on from k2 with the odometry continued from k1."""
     proc = CycleProcessor(cfg, load_scenario("office").map, build_map=False)
     proc.reset_pose(tour.truth[k1 - 20])
@@ -127,6 +207,8 @@ def kidnap(cfg: SonardConfig, tour: Tour, k1: int, k2: int, max_cycles: int) -> 
         assert est is not None
         if est.lost and lost_at is None:
             lost_at = i
+        if trace is not None and lost_at is not None:
+            trace.cycle(proc, tour.truth[k], i - lost_at + 1)
         if lost_at is not None and not est.lost:
             e, d = error(est.pose, tour.truth[k])
             return Trial("kidnap", k1, i - lost_at, e, d, lost_at)
@@ -157,7 +239,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true", help="no per-trial table")
     ap.add_argument("--noise", choices=tuple(NOISE_LEVELS), default="default",
                     help="noise level of the echoes (sonard.sim.noise.NOISE_LEVELS)")
+    ap.add_argument("--only", default="",
+                    help="run only these trials: s<i> random start, k<i> kidnap (comma list)")
+    ap.add_argument("--trace", action="store_true",
+                    help="print the relocaliser's state in every relocalising cycle")
+    ap.add_argument("--dump", default="",
+                    help="write the relocaliser's state of every cycle as JSON lines to this "
+                         "file, never confirming (to study confirmation rules offline)")
     args = ap.parse_args(argv)
+    only = {x.strip() for x in args.only.split(",") if x.strip()}
 
     base = load_config(args.config) if args.config else SonardConfig()
     sim = base.sim.model_copy(update={
@@ -166,27 +256,47 @@ def main(argv: Sequence[str] | None = None) -> int:
         **NOISE_LEVELS[args.noise],
     })
     cfg = base.model_copy(update={"sim": sim})
+    dump = open(args.dump, "w") if args.dump else None  # noqa: SIM115
+    if dump is not None:  # every trial runs its full length: never confirmed
+        cfg = cfg.model_copy(update={"localization": cfg.localization.model_copy(
+            update={"reloc_confirm_cycles": 10**6})})
+    tracer = Tracer(args.trace, dump) if args.trace or dump is not None else None
     tours = [make_tour(cfg, args.seed), make_tour(cfg, args.seed + 1)]
     rng = np.random.default_rng([args.seed, 14])
     trials: list[Trial] = []
+    if not args.quiet:
+        print(f"{'trial':>5} {'kind':>6} {'start':>5} {'lost_at':>7} {'cycles':>6} {'err_m':>6} "
+              f"{'err_deg':>7}", flush=True)
+
+    def show(name: str, tr: Trial) -> None:
+        trials.append(tr)
+        if args.quiet:
+            return
+        print(
+            f"{name:>5} {tr.kind:>6} {tr.start:5d} "
+            f"{tr.lost_at if tr.lost_at is not None else '-':>7} "
+            f"{tr.cycles if tr.cycles is not None else '-':>6} "
+            f"{tr.err_m if tr.err_m is not None else float('nan'):6.3f} "
+            f"{tr.err_deg if tr.err_deg is not None else float('nan'):7.2f}"
+            + ("  WRONG" if tr.wrong else "")
+            + ("  MISS" if tr.cycles is None or tr.cycles > args.cycles else ""),
+            flush=True,
+        )
+
     t0 = time.perf_counter()
-    for i in range(args.trials):
-        tour = tours[i % 2]
-        trials.append(random_start(cfg, tour, int(rng.integers(0, len(tour.cycles))), args.cycles))
+    starts_k = [int(rng.integers(0, len(tours[i % 2].cycles))) for i in range(args.trials)]
+    for i, k0 in enumerate(starts_k):
+        if not only or f"s{i}" in only:
+            if tracer is not None:
+                tracer.begin(f"s{i}")
+            show(f"s{i}", random_start(cfg, tours[i % 2], k0, args.cycles, tracer))
     t_start = time.perf_counter() - t0
     pairs = [kidnap_pairs(tours[i % 2], rng, 1)[0] for i in range(args.kidnaps)]
     for i, (k1, k2) in enumerate(pairs):
-        trials.append(kidnap(cfg, tours[i % 2], k1, k2, args.cycles))
-    if not args.quiet:
-        print(f"{'kind':>6} {'start':>5} {'lost_at':>7} {'cycles':>6} {'err_m':>6} {'err_deg':>7}")
-        for tr in trials:
-            print(
-                f"{tr.kind:>6} {tr.start:5d} {tr.lost_at if tr.lost_at is not None else '-':>7} "
-                f"{tr.cycles if tr.cycles is not None else '-':>6} "
-                f"{tr.err_m if tr.err_m is not None else float('nan'):6.3f} "
-                f"{tr.err_deg if tr.err_deg is not None else float('nan'):7.2f}"
-                + ("  WRONG" if tr.wrong else "")
-            )
+        if not only or f"k{i}" in only:
+            if tracer is not None:
+                tracer.begin(f"k{i}")
+            show(f"k{i}", kidnap(cfg, tours[i % 2], k1, k2, args.cycles, tracer))
 
     def found(tr: Trial) -> bool:
         return tr.cycles is not None and tr.cycles <= args.cycles and not tr.wrong
@@ -225,6 +335,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         and out["wrong"] == 0
     )
     print(json.dumps(out))
+    if dump is not None:
+        dump.close()
     return 0
 
 

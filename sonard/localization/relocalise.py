@@ -142,6 +142,31 @@ def explained(
     return lines_ok, targets_ok
 
 
+def corner_lines(
+    poses: FloatArray, z: FloatArray, env: Environment, rho_tol: float, theta_tol: float
+) -> BoolArray:
+    """(K, N): whether line n (robot frame z (N, 2)) is the phantom of a concave corner of
+    ``env`` at pose k (K, 3): a corner retro-reflects like a point (7.2), and the line fitted to
+    its echoes passes within ``rho_tol`` of it with its normal within 2·``theta_tol`` of the
+    bearing to it, the robot inside the corner's opening."""
+    k, n = poses.shape[0], z.shape[0]
+    if env.corner_count == 0 or n == 0:
+        return np.zeros((k, n), dtype=np.bool_)
+    w = env.corners[None, :, :] - poses[:, None, :2]  # (K, C, 2) robot → corner, world
+    bearing = np.arctan2(w[..., 1], w[..., 0])  # (K, C)
+    inside = np.abs(wrap_angles(bearing + math.pi - env.corner_bisector[None, :])) < (
+        env.corner_half_opening[None, :]
+    )
+    th_w = z[None, :, 1] + poses[:, 2:3]  # (K, N) the line's normal, world
+    c, s = np.cos(th_w), np.sin(th_w)
+    dist = w[:, None, :, 0] * c[..., None] + w[:, None, :, 1] * s[..., None]  # (K, N, C)
+    ok = (np.abs(dist - z[None, :, None, 0]) <= rho_tol) & (
+        np.abs(wrap_angles(th_w[..., None] - bearing[:, None, :])) <= 2.0 * theta_tol
+    ) & inside[:, None, :]
+    out: BoolArray = np.asarray(ok.any(axis=2), dtype=np.bool_)
+    return out
+
+
 def expected(poses: FloatArray, ta: TargetArrays, reach_m: float, inset_m: float) -> BoolArray:
     """(K, M): targets a ring at pose k cannot miss: the foot of the perpendicular from the
     robot lies on the segment (``inset_m`` inside its ends) within ``reach_m``, and no other
@@ -232,6 +257,30 @@ def line_poses(z: FloatArray, lines: IntArray, ta: TargetArrays, step_m: float) 
     return out
 
 
+def _keys(poses: FloatArray) -> IntArray:
+    """The 2 cm × 1° cell of each pose (K, 3) → (K, 3) integers."""
+    out: IntArray = np.round(poses / np.array([0.02, 0.02, math.radians(1.0)])).astype(np.int64)
+    return out
+
+
+def _keys_in(poses: FloatArray, among: FloatArray) -> BoolArray:
+    """(K,): whether pose k falls in the 2 cm × 1° cell of one of ``among``."""
+    a, b = _keys(poses), _keys(among)
+    out: BoolArray = np.any(np.all(a[:, None, :] == b[None, :, :], axis=2), axis=1)
+    return out
+
+
+def _driven(poses: FloatArray, moved: Pose2) -> FloatArray:
+    """Poses (K, 3) ⊕ ``moved`` (the odometry motion in each pose's frame)."""
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    out: FloatArray = np.stack([
+        poses[:, 0] + c * moved.x - s * moved.y,
+        poses[:, 1] + s * moved.x + c * moved.y,
+        wrap_angles(poses[:, 2] + moved.theta),
+    ], axis=1)
+    return out
+
+
 @dataclass(frozen=True, slots=True)
 class _Seen:
     """A line of an earlier cycle and the odometry pose of that cycle."""
@@ -282,11 +331,15 @@ class Relocaliser:
         # (odometry, ranges, robot-frame velocity (vx, vy, ω)) of the window
         self._echoes: list[tuple[Pose2, FloatArray, FloatArray]] = []
         self._best: Pose2 | None = None  # the last cycle's best pose (current frame)
+        # the last cycle's best distinct poses (current frame): hypotheses of this cycle too
+        self._carry: FloatArray = np.zeros((0, 3))
         self._clear = 0  # cycles with the same best pose (not distinct) in which it was clear
         self._last_odom: Pose2 = Pose2(0.0, 0.0, 0.0)
         self.cycles = 0
         self.hypotheses = 0
         self.best: Pose2 | None = None
+        # this cycle's figures, for diagnosis (tools/bench_relocalise.py --trace)
+        self.trace: dict[str, object] = {}
 
     def step(
         self,
@@ -301,12 +354,14 @@ class Relocaliser:
         the first direct echo of each sensor (m, NaN: none; :func:`direct_ranges`),
         ``velocity`` the robot-frame (vx, vy, ω) while the groups fired (None: standing)."""
         self.cycles += 1
+        self.trace = {"cycle": self.cycles}
         if odom is None:
             odom = self._last_odom
         moved = odom.relative_to(self._last_odom)
         self._last_odom = odom
         if self._best is not None:  # driven on by the odometry
             self._best = self._best.compose(moved)
+        self._carry = _driven(self._carry, moved)
         self._seen.append([_Seen(ln, odom) for ln in lines if not ln.pseudo])
         self._seen = self._seen[-self.cfg.reloc_window_cycles :]
         if ranges is not None:
@@ -320,6 +375,7 @@ class Relocaliser:
         z = np.array([[r[0], r[1]] for r in rows])
         ends = np.array([r[2] for r in rows])
         newest = np.array([rel == Pose2(0.0, 0.0, 0.0) for _, rel in local])
+        self.trace["lines"] = n
         ii, jj = np.triu_indices(n, 1)
         sep = np.abs(wrap_angles(z[ii, 1] - z[jj, 1]))
         keep = (sep >= self.cfg.reloc_pair_angle_rad) & (
@@ -332,23 +388,31 @@ class Relocaliser:
             if ii.size > MAX_PAIRS:  # the longest lines carry the pose best
                 order = np.argsort(-(length[ii] + length[jj]) - 10.0 * (newest[ii] | newest[jj]))
                 ii, jj = ii[order[:MAX_PAIRS]], jj[order[:MAX_PAIRS]]
-            poses = self._distinct_free(pair_poses(z, (ii, jj), ta, self.cfg), ta)
+            poses = pair_poses(z, (ii, jj), ta, self.cfg)
         # only parallel walls in view (driving along a wall), or no pair matching any two
         # targets (a pair with a ghost line: a wall seen beside a phantom of a corner): one
         # line fixes the heading and the distance to a target, the position along it is
         # sampled (module doc, 1)
+        poses = self._distinct_free(poses, ta)
         single = poses.shape[0] == 0
         if single and (self.cfg.reloc_line_step_m <= 0.0 or ranges is None or self._ring is None):
-            self._best, self._clear = None, 0
+            self._best, self._clear, self._carry = None, 0, np.zeros((0, 3))
             return None
         if single:
             pick = np.argsort(-length - 10.0 * newest)[:MAX_SINGLE]
             poses = self._distinct_free(
                 line_poses(z, pick.astype(np.int64), ta, self.cfg.reloc_line_step_m), ta
             )
+        # the last cycle's best poses, driven on by the odometry, stay hypotheses: a pose
+        # found from one line (or one pair) is still scored when this cycle's lines make
+        # other hypotheses (module doc, 3)
+        carried = np.zeros(0, dtype=np.int64)
+        if self._carry.shape[0]:
+            poses = self._distinct_free(np.concatenate([poses, self._carry]), ta)
+            carried = np.flatnonzero(_keys_in(poses, self._carry))
         self.hypotheses = int(poses.shape[0])
         if poses.shape[0] == 0:
-            self._best, self._clear = None, 0
+            self._best, self._clear, self._carry = None, 0, np.zeros((0, 3))
             return None
         scored = [
             self._score(poses[k : k + CHUNK], z, ends, ta)
@@ -357,6 +421,7 @@ class Relocaliser:
         counts = np.concatenate([sc[0] for sc in scored])  # lines explained
         score = np.concatenate([sc[1] for sc in scored])  # minus targets missed
         line_score = score
+        self.trace.update({"all_poses": poses, "all_line_score": score})
         unscored = -np.inf  # line score of the best distinct pose not scored by echoes
         if ranges is not None and self._ring is not None:
             n_top = self.cfg.reloc_echo_hypotheses
@@ -370,6 +435,9 @@ class Relocaliser:
             else:
                 ranked = self._top(poses, score, n_top + 1)
             top = ranked[:n_top]
+            # the carried poses are scored by the echoes whatever their line score: the echoes
+            # chose them in the last cycle
+            top = np.concatenate([top, carried[~np.isin(carried, top)]])
             back = [(e_odom.relative_to(odom), rng, vel) for e_odom, rng, vel in self._echoes]
             echo = self._echo_score(poses[top], back, ta)
             if single:
@@ -403,6 +471,7 @@ class Relocaliser:
             line_score = score[top]
             score = line_score + self.cfg.reloc_echo_weight * echo
         k_best = int(np.argmax(score))
+        self._carry = poses[self._top(poses, score, self.cfg.reloc_echo_hypotheses)]
         best = poses[k_best]
         bp = Pose2(float(best[0]), float(best[1]), float(best[2]))
         self.best = bp
@@ -412,9 +481,10 @@ class Relocaliser:
         rival_s = float(score[rival].max(initial=-np.inf))
         cfg = self.cfg
         lines_n = int(counts[k_best])
+        accounted = self._accounted(best, z, ends, ta)
         clear = (
             lines_n >= cfg.reloc_min_lines
-            and lines_n >= (1.0 - cfg.reloc_miss_share) * n
+            and accounted >= (1.0 - cfg.reloc_miss_share) * n
             and float(score[k_best]) - rival_s >= cfg.reloc_margin
         )
         if single:
@@ -424,10 +494,19 @@ class Relocaliser:
         # the same best pose (driven on by the odometry) cycle after cycle; a cycle where it
         # stays best but is not clear keeps it, without counting: a distinct best pose (or no
         # hypothesis) starts again
-        if self._best is None or self._distinct(self._best, bp):
+        restart = self._best is None or self._distinct(self._best, bp)
+        if restart:
             self._clear = 0
         self._best = bp
         self._clear += int(clear)
+        self.trace.update({
+            "poses": poses, "score": score, "line_score": line_score, "counts": counts,
+            "best": bp, "single": single, "hyp": self.hypotheses, "explained": lines_n,
+            "accounted": accounted, "restart": restart,
+            "margin": round(float(score[k_best]) - rival_s, 2),
+            "unscored_gap": round(float(line_score[k_best]) - unscored, 2),
+            "clear": clear, "count": self._clear,
+        })
         if self._clear < cfg.reloc_confirm_cycles:
             return None
         return self._refine(bp, [s.line for s, rel in local if rel == Pose2(0.0, 0.0, 0.0)],
@@ -437,7 +516,7 @@ class Relocaliser:
         """One pose per 2 cm × 1° (many pairs give the same pose), the free ones only."""
         if poses.shape[0] == 0:
             return poses
-        key = np.round(poses / np.array([0.02, 0.02, math.radians(1.0)])).astype(np.int64)
+        key = _keys(poses)
         _, first = np.unique(key, axis=0, return_index=True)
         poses = poses[np.sort(first)]
         out: FloatArray = poses[free_poses(poses[:, :2], ta, self.clearance_m)]
@@ -455,6 +534,17 @@ class Relocaliser:
         missing = (exp & ~targets_ok).sum(axis=1)
         count = lines_ok.sum(axis=1)
         return count, count - self.cfg.reloc_miss_weight * missing
+
+    def _accounted(
+        self, pose: FloatArray, z: FloatArray, ends: FloatArray, ta: TargetArrays
+    ) -> int:
+        """Lines at ``pose`` (3,) explained by a target or the phantoms of a corner
+        (:func:`corner_lines`): what the lines leave unexplained (``reloc_miss_share``)."""
+        p = pose[None, :]
+        tol_r, tol_a = self.cfg.reloc_rho_tol_m, self.cfg.reloc_angle_tol_rad
+        lines_ok, _ = explained(p, z, ends, ta, tol_r, tol_a)
+        ok = lines_ok | corner_lines(p, z, self._environment(ta), tol_r, tol_a)
+        return int(ok.sum())
 
     def _top(self, poses: FloatArray, score: FloatArray, limit: int) -> NDArray[np.int64]:
         """Indices of the ``limit`` best distinct poses (greedy)."""
