@@ -30,10 +30,14 @@ hypothesis generation and tracking (docs/localization.md, *Relocalisation*):
    lived, by ``reloc_margin_lines``.
 
    (As implemented: the best pose, driven on by the odometry, must stay the best cycle after
-   cycle and be *clear* — ``reloc_min_lines``, ``reloc_miss_share``, ``reloc_margin`` ahead
-   of every distinct rival — in ``reloc_confirm_cycles`` of those cycles; a cycle in which
-   it stays best without being clear neither counts nor restarts; a distinct best pose, or
-   a cycle without hypotheses, restarts.)
+   cycle and be *clear* — ``reloc_min_lines``, ``reloc_miss_share`` (lines explained by a
+   target or by the phantom of a concave corner), a third of ``reloc_margin`` ahead of every
+   distinct rival — in ``reloc_confirm_cycles`` of those cycles, with their margins (each
+   counted up to twice ``reloc_margin``) summing to ``reloc_confirm_cycles`` ×
+   ``reloc_margin``; a cycle in which it stays best without being clear neither counts nor
+   restarts; a distinct best pose, a cycle without hypotheses or an odometry reset
+   (``max_odom_step_m``) restarts. The last cycle's best distinct poses, driven on by the
+   odometry, are hypotheses of the next cycle too.)
 
 Pure: no I/O.
 """
@@ -67,6 +71,11 @@ MAX_SINGLE = 3  # lines that make hypotheses alone when all lines are parallel
 MAX_PLATEAU = 400  # single-line hypotheses within the margin echo-scored (office: 70–230)
 MAX_NEAR = 8  # neighbours of the echo-best single-line hypothesis scored by echoes too
 ANGLE_NEAR_RAD = math.radians(2.0)  # … within this heading of it
+# confirmation: a cycle counts when the best pose leads every rival by MARGIN_FLOOR ×
+# reloc_margin; the pose is taken after reloc_confirm_cycles such cycles whose margins, each
+# counted up to MARGIN_CAP × reloc_margin, sum to reloc_confirm_cycles × reloc_margin
+MARGIN_FLOOR = 1.0 / 3.0
+MARGIN_CAP = 2.0
 CHUNK = 512  # hypotheses scored at once (memory)
 ECHO_ALPHA_M = 0.1  # α of the simulation-based confidence f(x) = exp(−(x/α)²) (7.3)
 OVERLAP_MARGIN_M = 0.15  # segment overlap tolerance of a candidate's explanation
@@ -334,7 +343,8 @@ class Relocaliser:
         # the last cycle's best distinct poses (current frame): hypotheses of this cycle too
         self._carry: FloatArray = np.zeros((0, 3))
         self._clear = 0  # cycles with the same best pose (not distinct) in which it was clear
-        self._last_odom: Pose2 = Pose2(0.0, 0.0, 0.0)
+        self._lead = 0.0  # the margins of those cycles, summed (each at most MARGIN_CAP ×)
+        self._last_odom: Pose2 | None = None
         self.cycles = 0
         self.hypotheses = 0
         self.best: Pose2 | None = None
@@ -355,10 +365,18 @@ class Relocaliser:
         ``velocity`` the robot-frame (vx, vy, ω) while the groups fired (None: standing)."""
         self.cycles += 1
         self.trace = {"cycle": self.cycles}
+        zero = Pose2(0.0, 0.0, 0.0)
+        last = self._last_odom
         if odom is None:
-            odom = self._last_odom
-        moved = odom.relative_to(self._last_odom)
+            odom = last if last is not None else zero
+        moved = odom.relative_to(last) if last is not None else zero
         self._last_odom = odom
+        if math.hypot(moved.x, moved.y) > self.cfg.max_odom_step_m:
+            # an odometry reset, not motion (as the localizer takes it): nothing of the window
+            # can be carried into this frame, start again
+            self._seen, self._echoes, self._carry = [], [], np.zeros((0, 3))
+            self._restart()
+            self.trace["odom_reset"] = True
         if self._best is not None:  # driven on by the odometry
             self._best = self._best.compose(moved)
         self._carry = _driven(self._carry, moved)
@@ -396,7 +414,8 @@ class Relocaliser:
         poses = self._distinct_free(poses, ta)
         single = poses.shape[0] == 0
         if single and (self.cfg.reloc_line_step_m <= 0.0 or ranges is None or self._ring is None):
-            self._best, self._clear, self._carry = None, 0, np.zeros((0, 3))
+            self._restart()
+            self._carry = np.zeros((0, 3))
             return None
         if single:
             pick = np.argsort(-length - 10.0 * newest)[:MAX_SINGLE]
@@ -412,7 +431,8 @@ class Relocaliser:
             carried = np.flatnonzero(_keys_in(poses, self._carry))
         self.hypotheses = int(poses.shape[0])
         if poses.shape[0] == 0:
-            self._best, self._clear, self._carry = None, 0, np.zeros((0, 3))
+            self._restart()
+            self._carry = np.zeros((0, 3))
             return None
         scored = [
             self._score(poses[k : k + CHUNK], z, ends, ta)
@@ -482,35 +502,50 @@ class Relocaliser:
         cfg = self.cfg
         lines_n = int(counts[k_best])
         accounted = self._accounted(best, z, ends, ta)
+        margin = float(score[k_best]) - rival_s
         clear = (
             lines_n >= cfg.reloc_min_lines
             and accounted >= (1.0 - cfg.reloc_miss_share) * n
-            and float(score[k_best]) - rival_s >= cfg.reloc_margin
+            and margin >= MARGIN_FLOOR * cfg.reloc_margin
         )
         if single:
             # along a wall the lines leave many places alike: every place within the margin
             # by lines must have been scored by the echoes
             clear = clear and unscored < float(line_score[k_best]) - cfg.reloc_margin
-        # the same best pose (driven on by the odometry) cycle after cycle; a cycle where it
-        # stays best but is not clear keeps it, without counting: a distinct best pose (or no
-        # hypothesis) starts again
+        # the same best pose (driven on by the odometry) cycle after cycle, its margins summed
+        # over the cycles it was clear in; a cycle where it stays best but is not clear keeps
+        # it, without counting: a distinct best pose (or no hypothesis) starts again
         restart = self._best is None or self._distinct(self._best, bp)
         if restart:
-            self._clear = 0
+            self._restart()
         self._best = bp
-        self._clear += int(clear)
+        if clear:
+            self._clear += 1
+            self._lead += min(margin, MARGIN_CAP * cfg.reloc_margin)
         self.trace.update({
             "poses": poses, "score": score, "line_score": line_score, "counts": counts,
             "best": bp, "single": single, "hyp": self.hypotheses, "explained": lines_n,
             "accounted": accounted, "restart": restart,
-            "margin": round(float(score[k_best]) - rival_s, 2),
+            "margin": round(margin, 2), "lead": round(self._lead, 2),
             "unscored_gap": round(float(line_score[k_best]) - unscored, 2),
             "clear": clear, "count": self._clear,
         })
-        if self._clear < cfg.reloc_confirm_cycles:
+        if rival.any():
+            k_r = int(np.flatnonzero(rival)[int(np.argmax(score[rival]))])
+            self.trace.update({
+                "rival_m": round(float(dist[k_r]), 2),
+                "rival_deg": round(math.degrees(float(dth[k_r])), 1),
+                "rival_line_gap": round(float(line_score[k_best] - line_score[k_r]), 2),
+            })
+        if (self._clear < cfg.reloc_confirm_cycles
+                or self._lead < cfg.reloc_confirm_cycles * cfg.reloc_margin):
             return None
         return self._refine(bp, [s.line for s, rel in local if rel == Pose2(0.0, 0.0, 0.0)],
                             ta, len(poses))
+
+    def _restart(self) -> None:
+        """No best pose: the confirmation starts again."""
+        self._best, self._clear, self._lead = None, 0, 0.0
 
     def _distinct_free(self, poses: FloatArray, ta: TargetArrays) -> FloatArray:
         """One pose per 2 cm × 1° (many pairs give the same pose), the free ones only."""

@@ -226,3 +226,28 @@ def test_a_ghost_line_beside_one_wall_falls_back_to_single_line_hypotheses() -> 
     assert reloc.best is not None
     assert math.hypot(reloc.best.x - truth.x, reloc.best.y - truth.y) < 0.1
     assert abs(wrap_angle(reloc.best.theta - truth.theta)) < math.radians(3.0)
+
+
+def test_an_odometry_reset_starts_the_relocalisation_again() -> None:
+    """An odometry jump beyond ``max_odom_step_m`` is a reset, not motion: the lines seen
+    before it are not carried into the new frame (they would be 2 m off), the confirmation
+    starts again, and the pose is found from the lines after it."""
+    cfg = LocalizationConfig()
+    truth = Pose2(1.5, 2.4, -2.5)
+    ta = TargetArrays.from_targets(ROOM)
+    rng = np.random.default_rng(3)
+    reloc = Relocaliser(cfg)
+    lines = [short(ROOM[k], truth, rng) for k in (3, 4, 5, 0)]
+    assert reloc.step(Pose2(0.0, 0.0, 0.0), lines, ta) is None
+    found = None
+    for i in range(8):
+        lines = [short(ROOM[k], truth, rng) for k in (3, 4, 5, 0)]
+        found = reloc.step(Pose2(2.0, 0.0, 0.0), lines, ta)
+        if i == 0:
+            assert reloc.trace.get("odom_reset") is True
+            assert reloc.trace["lines"] == len(lines)  # the earlier cycle's lines dropped
+        if found is not None:
+            break
+    assert found is not None
+    assert found.cycles >= 4  # the cycle before the reset did not count
+    assert math.hypot(found.pose.x - truth.x, found.pose.y - truth.y) < 0.03
