@@ -27,7 +27,12 @@ from sonard.localization.ekf import PoseEKF
 from sonard.localization.matching import Match, jointly_compatible, match_lines, stack
 from sonard.localization.measurement import TargetArrays, residual
 from sonard.localization.motion import deskew, rotated
-from sonard.localization.relocalise import Relocalised, Relocaliser, echo_agreement
+from sonard.localization.relocalise import (
+    Relocalised,
+    Relocaliser,
+    corner_lines,
+    echo_agreement,
+)
 from sonard.localization.types import PoseEstimate
 from sonard.mapping.types import MapTarget
 from sonard.sim.acoustics import Radiation
@@ -503,6 +508,21 @@ class Localizer:
         return (pos <= self.cfg.lost_held_position_sigma_m
                 and head <= self.cfg.lost_held_heading_sigma_rad)
 
+    def _unexplained(self, lines: Sequence[ExtractedLine]) -> bool:
+        """Whether some line is neither a pseudo line nor, with a prior map, the phantom of
+        one of its concave corners at the pose (:func:`corner_lines`): facing a corner the
+        ring sees a short line across the bearing to it (7.2) that matches no wall — a
+        wheelchair turning in a room's corner saw nothing else for 5 s and was lost at a
+        pose 2 cm off."""
+        real = [ln for ln in lines if not ln.pseudo]
+        if not real or self._environment is None or self._environment.corner_count == 0:
+            return bool(real)
+        z = np.array([[ln.line.rho, ln.line.theta] for ln in real])
+        p = np.array([[self.pose.x, self.pose.y, self.pose.theta]])
+        corner = corner_lines(p, z, self._environment, self.cfg.reloc_rho_tol_m,
+                              self.cfg.reloc_angle_tol_rad)
+        return not bool(corner.all())
+
     def _conclude(
         self,
         t: float,
@@ -523,7 +543,7 @@ class Localizer:
             self._starve_since = None
             self._unheld = False
             self._p_matched = self._ekf.p[:3, :3].copy()
-        elif any_targets and any(not ln.pseudo for ln in lines):
+        elif any_targets and self._unexplained(lines):
             # lines and targets but no match; cycles without either neither count nor reset
             # (an empty SLAM map or a featureless stretch is dead reckoning, not lost)
             if self._held and not self._unheld and self._drift_within_bounds():

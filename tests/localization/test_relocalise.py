@@ -173,6 +173,25 @@ def test_a_noisy_ring_at_the_right_pose_is_never_lost(
         assert math.hypot(est.pose.x - c.truth.x, est.pose.y - c.truth.y) < 0.05
 
 
+def test_facing_a_corner_is_not_lost() -> None:
+    """The wheelchair body turning in the rectangle room's middle faces its corners for
+    seconds: the lines it sees are the corners' phantoms (a short line across the bearing to
+    the corner, at the corner's distance), matching no wall; they do not run the lost clock
+    (lost_after_s), which raised lost at cycle 40 on a pose 2 cm off."""
+    cfg = load_config(ROOT / "config" / "wheelchair.toml")
+    scene = load_scenario("rectangle")
+    s = Simulator(cfg, scene, seed=7, path="drive")
+    proc = CycleProcessor(cfg, scene.map, build_map=False)
+    for k in range(60):
+        c = s.cycle(k)
+        if k == 0:
+            proc.reset_pose(c.truth)
+        est = proc.process(c.cycle).estimate
+        assert est is not None
+        assert not est.lost, f"lost at cycle {k}"
+        assert math.hypot(est.pose.x - c.truth.x, est.pose.y - c.truth.y) < 0.05
+
+
 def test_kidnapped_robot_is_lost_then_relocalised_with_fault_entries(
     tour: tuple[SonardConfig, list[Pose2], list[Cycle]],
 ) -> None:
