@@ -135,10 +135,11 @@ def corner_phantoms(lines: Sequence[MapLine], rule: CornerRule) -> list[int]:
     return corner_phantoms_among(WallArrays.of(lines), [s.fixed for s in lines], rule)
 
 
-def corner_phantoms_among(walls: WallArrays, fixed: Sequence[bool],
-                          rule: CornerRule) -> list[int]:
+def corner_phantoms_among(walls: WallArrays, fixed: Sequence[bool], rule: CornerRule,
+                          is_wall: NDArray[np.bool_] | None = None) -> list[int]:
     """:func:`corner_phantoms` of segments given as arrays (``fixed``: which are stationary
-    prior segments, never phantoms)."""
+    prior segments, never phantoms; ``is_wall``: which may serve as walls, default all —
+    :func:`is_corner_phantom`'s ``walls`` for every segment at once)."""
     ends = walls.seg.tolist()
     cand = np.array([k for k, (f, (p1, p2)) in enumerate(zip(fixed, ends, strict=True))
                      if not f and 0.0 < math.dist(p1, p2) <= rule.max_length_m],
@@ -155,6 +156,8 @@ def corner_phantoms_among(walls: WallArrays, fixed: Sequence[bool],
     use = ((walls.ids[None, :] != walls.ids[cand][:, None])
            & (walls.length[None, :] >= rule.wall_ratio * len_s[:, None])
            & (far <= (rule.reach_m + rule.radius_m + len_s)[:, None]))
+    if is_wall is not None:
+        use &= is_wall[None, :]
     ang_s = _angles(th_s[:, None], walls.theta[None, :])  # (S, W)
     use &= ang_s >= rule.min_angle_rad
     flag = np.zeros(n_s, dtype=np.bool_)

@@ -21,7 +21,7 @@ from sonard.config.mapping import MappingConfig
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line
 from sonard.geometry.pose import Pose2
-from sonard.landmarks.corners import CornerRule, absorbs, is_corner_phantom
+from sonard.landmarks.corners import CornerRule, WallArrays, absorbs, corner_phantoms_among
 from sonard.landmarks.transform import segment_to_world
 from sonard.landmarks.types import MapTarget, PoseWithCovariance
 from sonard.mapping.fusion import (
@@ -324,20 +324,29 @@ class GlobalMap:
             self._put(replace(fused, corner=a.corner))
         if not cfg.corner_phantoms:
             return
-        # 2. corner phantoms: kept (and merging) but not published
+        # 2. corner phantoms: kept (and merging) but not published; every short segment of
+        # the neighbourhood against the walls near any of them at once (the arrays once)
         rule = CornerRule.from_config(cfg)
         reach = cfg.corner_reach_m + cfg.corner_radius_m
-        for sid in sorted(i for i in ids if i in self._lines):
+        movable = [i for i in sorted(ids) if i in self._lines and not self._lines[i].fixed]
+        short = {i for i in movable if self._lines[i].length <= rule.max_length_m}
+        flags = dict.fromkeys(movable, False)
+        if short:
+            pool = set(short)
+            for sid in short:
+                s = self._lines[sid]
+                pool |= {i for i in self._near(np.array([s.p1, s.p2]), reach) if i in self._lines}
+            order = sorted(pool)
+            segs = [self._lines[i] for i in order]
+            is_wall = np.array([not w.corner and (
+                w.prior is not None or w.observations >= cfg.min_observations) for w in segs],
+                dtype=np.bool_)
+            hits = corner_phantoms_among(WallArrays.of(segs), [i not in short for i in order],
+                                         rule, is_wall)
+            for k in hits:
+                flags[order[k]] = True
+        for sid, flag in flags.items():
             s = self._lines[sid]
-            if s.fixed:
-                continue
-            flag = False
-            if s.length <= rule.max_length_m:
-                walls = [self._lines[i] for i in self._near(np.array([s.p1, s.p2]), reach)
-                         if i in self._lines]
-                walls = [w for w in walls if not w.corner and (
-                    w.prior is not None or w.observations >= cfg.min_observations)]
-                flag = is_corner_phantom(s, walls, rule)
             if flag != s.corner:
                 self._lines[sid] = replace(s, corner=flag)
                 self.revision += 1
