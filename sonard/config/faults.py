@@ -33,6 +33,13 @@ class FaultsConfig(Section):
     expect_max_m: Annotated[float, Field(gt=0.0)] = 1.85  # a missing echo counts nearer (map)
     expect_max_slam_m: Annotated[float, Field(gt=0.0)] = 1.2  # … with a SLAM / laser model
     sure_margin_deg: Annotated[float, Field(ge=0.0, lt=15.0)] = 4.0  # cone narrowed by 2× (missing)
+    # what a healthy sensor *may* hear is no evidence against it: the echoes of a cone widened
+    # by 2 × sure_margin_deg, and the diffuse returns of walls as rough as this amplitude
+    # (the simulator's rough-wall model at rough_gain × speckle; 0: none)
+    may_rough_gain: Annotated[float, Field(ge=0.0)] = 0.3  # a wall's diffuse return, max amp.
+    # … and in three cycles on end (the squint search): the speckle changes as the robot
+    # moves, so a diffuse return is heard steadily only at about its mean amplitude
+    may_rough_gain_steady: Annotated[float, Field(ge=0.0)] = 0.1  # … steadily (squint search)
     # a map built from the sonar itself (SLAM) or the laser lines as evidence against a sensor
     # (off: on the real SCITOS ring it declared healthy sensors in 57 % of the first cycles;
     # the model then only confirms sensors)

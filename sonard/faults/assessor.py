@@ -55,12 +55,14 @@ from sonard.faults.events import FaultEvent
 from sonard.faults.evidence import (
     CycleEvidence,
     EvidenceRows,
+    _possible,
     all_lengths,
     quiet_sensors,
     reciprocity,
     time_base,
 )
 from sonard.faults.model import (
+    PossibleEchoes,
     SimulationModel,
     _point_segment_distance,
     environment_from_segments,
@@ -142,6 +144,10 @@ class FaultAssessor:
         margin = 2.0 * math.radians(cfg.faults.sure_margin_deg)
         narrow = replace(self.ring, cone=self.ring.cone - margin)
         self.sure_model = SimulationModel.for_ring(narrow, cfg.sim.cone_edge_db)
+        # … and the permissive one: what a healthy sensor may hear (a wider cone, the
+        # diffuse returns of rough walls) is not evidence against it
+        wide = replace(self.ring, cone=self.ring.cone + margin)
+        self.wide_model = SimulationModel.for_ring(wide, cfg.sim.cone_edge_db)
         self.prior_env = Environment.from_map(prior_map) if prior_map is not None else None
         loc = cfg.localization
         self.fire_offsets = np.asarray(
@@ -160,8 +166,11 @@ class FaultAssessor:
         self._heard = np.zeros((AVAIL_WINDOW, int(self.rows.pair_order.max()) + 1))
         self._listened = np.zeros_like(self._heard)
         self._k = 0
-        self._history: list[tuple[Environment, FloatArray, PairReadings]] = []
-        self._sim_cache: tuple[Environment, bytes, FloatArray, FloatArray | None] | None = None
+        # per recent cycle the model, the firing poses, the readings and what may be heard
+        self._history: list[tuple[Environment, FloatArray, PairReadings, PossibleEchoes]] = []
+        self._sim_cache: tuple[
+            Environment, bytes, FloatArray, FloatArray | None, PossibleEchoes
+        ] | None = None
         self._diag: dict[int, Diagnosis] = {}
         self._board_mask = np.zeros(self.count, dtype=np.bool_)
         self._squint_steady = False
@@ -339,10 +348,14 @@ class FaultAssessor:
 
     # -- squint offset ------------------------------------------------------------------------
 
-    def _squint_offset(self, i: int) -> tuple[float, float, float, float] | None:
+    def _squint_offset(self, i: int, lenient: bool = False
+                       ) -> tuple[float, float, float, float] | None:
         """Heading offset of sensor i that best explains its recent readings (model search):
         (offset, its score, the score of the configured heading, the score of a dead
-        sensor), scores summed over the last cycles (lower is better)."""
+        sensor), scores summed over the last cycles (lower is better). ``lenient``: the
+        configured heading also explains what a healthy sensor may hear there steadily
+        (declaring a sensor on the search alone); else only its specular echoes (telling
+        squint from dead in a sensor declared anyway, keeping a squinting one declared)."""
         if not self._history:
             return None
         rows = self.rows
@@ -359,7 +372,7 @@ class FaultAssessor:
             dd = np.abs(np.where(ok, d, 0.0) - sim)
             return float(np.sum(np.where(ok, np.minimum(dd, 0.5), 0.25)))
 
-        dead = sum(score(np.full(mine.size, dmax), real) for _, _, real in self._history)
+        dead = sum(score(np.full(mine.size, dmax), real) for _, _, real, _ in self._history)
         # all trial headings in one simulation per cycle: K turned copies of sensor i appended
         # to the ring, its pairs' paths repeated with i replaced by each copy
         paths = self.ring.paths
@@ -377,18 +390,24 @@ class FaultAssessor:
         half = np.tile(paths.half_separation[sub], k)
         at = np.searchsorted(sub, rows.pair_ab[mine])
         per_pair: list[FloatArray] = []  # (K, pairs) score per cycle
-        for env, poses, real in self._history:
+        k0 = int(np.argmin(np.abs(SQUINT_GRID_DEG)))
+        for env, poses, real, may in self._history:
             px = np.concatenate([poses, np.repeat(poses[i : i + 1], k, axis=0)])
             d = self.model.pair_distances(env, px, tx, rx, half, ring=view).reshape(k, -1)
             sim = np.where(np.isfinite(d[:, at]), np.minimum(d[:, at], dmax), dmax)
             dist = real.distance[mine]
             ok = real.status[mine] <= 1
             dd = np.abs(np.where(ok, dist, 0.0)[None, :] - sim)
+            if lenient:
+                both = np.concatenate([rows.pair_ab[mine], rows.pair_ba[mine]])
+                with np.errstate(invalid="ignore"):
+                    heard = ok & (dist < dmax - 0.02)
+                pos = _possible(np.concatenate([dist, dist]), may.at(both), self.fcfg.agree_m)
+                dd[k0, heard & (pos[: mine.size] | pos[mine.size:])] = 0.0
             per_pair.append(np.where(ok[None, :], np.minimum(dd, 0.5), 0.25))
         pp = np.array(per_pair)  # (H, K, pairs)
         pc = pp.sum(axis=2)
         totals = pc.sum(axis=0)
-        k0 = int(np.argmin(np.abs(SQUINT_GRID_DEG)))
         jb = int(np.argmin(totals))
         # the gain must not hinge on one partner or pair: a squinting neighbour disturbs the
         # pairs it shares with a healthy sensor, which a turned cone of the healthy one may
@@ -443,7 +462,7 @@ class FaultAssessor:
             return {}
         i = max(cand, key=lambda j: (int(ev.bad[j]), -j))
         self._searched[i] = k
-        fit = self._squint_offset(i)
+        fit = self._squint_offset(i, lenient=True)
         if fit is None:
             return {}
         off, best, at0, dead = fit
@@ -460,7 +479,7 @@ class FaultAssessor:
         rows = self.rows
         mine = (rows.pair_a == i) | (rows.pair_b == i)
         dmax = self.ring.range_max - 0.02
-        for _, _, real in self._history:
+        for _, _, real, _ in self._history:
             st = real.status[mine]
             d = real.distance[mine]
             if ((st == 2) | ((st == 0) & (d < dmax))).any():  # NaN < dmax: False
@@ -543,15 +562,17 @@ class FaultAssessor:
         length, listened = path_lengths(cycle, ring)
         real = pair_readings(self.rows, ring, length, listened, fc.consistency_m)
         env, poses = self._model_env(pose, targets, lines)
-        sim = sure = sim_path = None
+        sim = sure = sim_path = may = None
         if env is not None and poses is not None:
             # standing still (same model, poses within 1 mm / 0.06°): the same simulation
             key = np.round(poses / POSE_QUANTUM).astype(np.int64).tobytes()
             c = self._sim_cache
             if c is not None and c[0] is env and c[1] == key:
-                sim_path, sure_cached = c[2], c[3]
+                sim_path, sure_cached, may = c[2], c[3], c[4]
             else:
                 sim_path, sure_cached = self.model.distances(env, poses), None
+                may = PossibleEchoes(self.model, self.wide_model, env, poses,
+                                     fc.may_rough_gain)
             sim = simulated_pairs(self.rows, ring, sim_path)
             # the pessimistic model only matters where an expected echo is missing
             silent = (real.status == 1) & (sim < ring.range_max - 0.02)
@@ -559,8 +580,13 @@ class FaultAssessor:
                 if sure_cached is None:
                     sure_cached = self.sure_model.distances(env, poses)
                 sure = simulated_pairs(self.rows, ring, sure_cached)
-            self._sim_cache = (env, key, sim_path, sure_cached)
-            self._history.append((env, poses, real))
+            self._sim_cache = (env, key, sim_path, sure_cached, may)
+
+            # what may be heard in three cycles on end: the diffuse returns at their mean
+            # amplitude (the speckle changes from cycle to cycle as the robot moves)
+            steady = PossibleEchoes(self.model, self.wide_model, env, poses,
+                                    fc.may_rough_gain_steady)
+            self._history.append((env, poses, real, steady))
             del self._history[:-SQUINT_CYCLES]
         else:
             self._history.clear()
@@ -580,7 +606,7 @@ class FaultAssessor:
         ev = self.evidence.cycle(
             real, sim, res.nb_x, ring.range_max, declared_mask, avail, sure=sure,
             sim_path=sim_path, nbm=nbm, nbm_sure=nbm_sure, prev_heard=self._prev_heard,
-            model_complete=self.model_source == "map",
+            model_complete=self.model_source == "map", may=may,
         )
         if fc.reciprocity:
             lengths = all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from sonard.config.faults import FaultsConfig
 from sonard.faults.confidence import ERROR, HEARD, SILENT, UNHEARD, ArcElements, PairReadings
+from sonard.faults.model import PossibleEchoes
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.ring import SensorRing
 
@@ -169,6 +170,12 @@ def reciprocity(
     return pairs.astype(np.int64), extra.astype(np.int64)
 
 
+def _possible(d: FloatArray, cand: FloatArray, tol: float) -> BoolArray:
+    """(M,) whether each reading ``d`` is within ``tol`` of one of its (M, K) candidates."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray((np.abs(cand - d[:, None]) <= tol).any(axis=1), dtype=np.bool_)
+
+
 def _any_by(index: IntArray, value: BoolArray, n: int) -> BoolArray:
     """Per bin of ``index`` (0…n−1) whether any of its ``value`` is true."""
     return np.asarray(np.bincount(index, value, minlength=n) > 0, dtype=np.bool_)
@@ -222,6 +229,8 @@ class EvidenceRows:
         # estimate moves by millimetres)
         self.agreed_d = np.full(rows.pair_count, np.nan)
         self.agreed_age = np.full(rows.pair_count, 1 << 30, dtype=np.int64)
+        # per pair the first echo lengths of both directions in the previous cycle
+        self.prev_len = np.full((rows.pair_count, 2), np.nan)
         # (owner, category) bin of every (owner, pair) × category count
         self.cat_index = (
             rows.sim_owner[:, None] * NCAT + np.arange(NCAT)[None, :]
@@ -241,12 +250,15 @@ class EvidenceRows:
         nbm: FloatArray | None = None,
         nbm_sure: FloatArray | None = None,
         prev_heard: BoolArray | None = None,
+        may: PossibleEchoes | None = None,
     ) -> CycleEvidence:
         """Sort this cycle's rows into per-(sensor, pair) verdicts; ``available[k]``: paths of
         neighbour order k are heard somewhere on the ring (else not informative); ``nbm``,
         ``nbm_sure``: per pair, the distance the other sensors' lines of this cycle predict
         (and with the narrowed cone), for the sensors silent on every pair (d_max: none);
-        ``prev_heard``: per pair, heard in the previous cycle."""
+        ``prev_heard``: per pair, heard in the previous cycle; ``may``: per path the
+        distances at which a healthy sensor may hear an echo in the model (a widened cone,
+        diffuse returns of rough walls): a reading there is no evidence against it."""
         cfg = self.cfg
         rows, arcs, n = self.rows, self.arcs, self.n
         st = real.status
@@ -265,11 +277,22 @@ class EvidenceRows:
             want = np.where(np.isfinite(sim_path[recv]), np.minimum(sim_path[recv], dmax), dmax)
             got = np.where(np.isfinite(got), np.minimum(got, dmax), dmax)
             is_err &= np.abs(got - want) > cfg.agree_m
-        cat_err = np.where(is_err, ERR, -1)
+        else:
+            # no model: the error code is the owner's when the direction it received is the
+            # silent one, or holds an echo this pair did not hear in the previous cycle (a
+            # reflector heard before that one direction misses now — a dropout, a rough
+            # wall's speckle — says nothing against the sensor that heard it)
+            own = np.where(rows.sim_owner == rows.pair_b[sp], real.length_ab[sp],
+                           real.length_ba[sp])
+            seen = _possible(own, self.prev_len[sp], cfg.recip_persist_m)
+            is_err &= ~(np.isfinite(own) & seen)
+        self.prev_len = np.stack([real.length_ab, real.length_ba], axis=1)
         parts_op = [np.arange(nop)]
-        parts_cat = [cat_err]
+        parts_cat: list[IntArray] = [np.zeros(0, np.int64)]  # error codes, below (may clears)
         parts_oth = [self.sim_others]
         parts_src = [np.zeros(nop, np.int64)]
+        excused_le = np.zeros(nop, np.bool_)
+        excused_x = np.zeros(nop, np.bool_)
         if sim is not None:
             exp = sim[sp] < dmax - RANGE_EPS_M
             h = heard[sp]
@@ -289,6 +312,25 @@ class EvidenceRows:
             cat[exp & sure_exp & (s == SILENT)] = MISSING
             cat[exp & sure_exp & (s == HEARD) & ~h] = MISSING
             cat[h & ~exp] = EXTRA if model_complete else -1  # an unmapped object
+            if may is not None and sim_path is not None:
+                # an echo a healthy sensor may hear there (a wall at a cone's edge, a rough
+                # wall's diffuse return) is neither agreement nor evidence against it, nor is
+                # the error code of a direction that received such an echo (one simulation
+                # of this cycle's doubtful paths)
+                doubt = np.flatnonzero(h & (cat >= 0) & (cat != OK))
+                ie = np.flatnonzero(is_err)
+                sd = sp[doubt]
+                d_may = may.at(np.concatenate([recv[ie], rows.pair_ab[sd], rows.pair_ba[sd]]))
+                dr = real.distance[sd]
+                pos = _possible(np.concatenate([got[ie], dr, dr]), d_may, cfg.agree_m)
+                is_err[ie[pos[: ie.size]]] = False
+                nd = doubt.size
+                exc = doubt[pos[ie.size: ie.size + nd] | pos[ie.size + nd:]]
+                # … though still a hint for the squint search (a turned cone hears what a
+                # wide one may: only the heading search can tell, and it decides)
+                excused_le[exc] = (cat[exc] == LATE) | (cat[exc] == EARLY)
+                excused_x[exc] = cat[exc] == EXTRA
+                cat[exc] = -1
             cat[(s == ERROR) | (s == UNHEARD)] = -1
             cat[~available[self.sim_order]] = -1
             parts_op.append(np.arange(nop))
@@ -296,6 +338,7 @@ class EvidenceRows:
             parts_oth.append(self.sim_others)
             parts_src.append(np.ones(nop, np.int64))
             expected_by |= _any_by(rows.sim_owner, exp & available[self.sim_order], n)
+        parts_cat[0] = np.where(is_err, ERR, -1)
         if nbm is not None:
             # the neighbourhood's lines (beyond the text): a sensor silent on every pair
             # misses echoes that lines confirmed by its neighbours predict well within reach;
@@ -411,7 +454,10 @@ class EvidenceRows:
             nbm_ = np.bincount(owner_op, bad_m, minlength=n).astype(np.int64)
             # the model's confirmed disagreement, even where an agreeing overlap made the
             # pair good (a turned cone hears a real wall its neighbours hear too)
-            dis = np.bincount(owner_op, ~err & (sim_ok == 0) & (sim_bad > 0), minlength=n)
+            k1 = keep_rows[nop: 2 * nop] if sim is not None else np.zeros(nop, np.bool_)
+            hint = (corroborated & excused_le & k1) | (quiet & excused_x & k1)
+            dis = np.bincount(owner_op, ~err & (sim_ok == 0) & ((sim_bad > 0) | hint),
+                              minlength=n)
             return ni, nb, cc, nbm_, dis.astype(np.int64)
 
         ni, nb, _, _, _ = verdicts(keep)
@@ -523,6 +569,11 @@ class EvidenceRows:
                 near_sim = sim[dq] < near + COVERED_CLEAR_M
                 near_sim &= ~((sim[dq] - near > cfg.agree_m) & (local | sure_map))
             clear &= ~near_sim
+        cand = np.flatnonzero((covered | hold | start) & clear & (dp >= 0))
+        if may is not None and cand.size:
+            # … nor where the model says a healthy sensor may hear that near echo (a wall at
+            # its cone's edge: heard or not as the pose estimate moves by millimetres)
+            clear[cand] &= ~_possible(near[cand], may.at(rows.pair_ab[dq[cand]]), cfg.agree_m)
         covered &= clear
         hold &= clear
         start &= clear

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +32,7 @@ from sonard.sim.acoustics import (
     simulate_pairs,
 )
 from sonard.sim.environment import Environment
+from sonard.sim.multipath import _World, rough_echoes
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -123,6 +125,118 @@ class SimulationModel:
             return np.full(tx.shape[0], np.nan)
         echoes = simulate_pairs(ring, local, arr, tx, rx, radiation=self.radiation)
         return np.asarray(cross_circle_radius(echoes.length_m[:, 0], half_separation))
+
+
+class _UnitSpeckle(np.random.Generator):
+    """A generator whose Rayleigh draws are all the mean (1): the rough-wall model's
+    amplitude without its random speckle."""
+
+    def rayleigh(self, scale: object = 1.0, size: object = None) -> Any:  # noqa: ARG002
+        return np.ones(size if size is not None else ())
+
+
+_UNIT_SPECKLE = _UnitSpeckle(np.random.PCG64(0))
+
+
+def possible_distances(
+    model: SimulationModel, wide: SimulationModel, env: Environment, poses: FloatArray,
+    subset: IntArray | None = None, rough_gain: float = 0.3,
+) -> FloatArray:
+    """(P, K) distances at which a healthy sensor *may* hear an echo on each path (NaN
+    padded): every echo of ``wide`` (a widened cone: a wall at a cone's edge is heard or not
+    as the pose estimate moves by millimetres) and the diffuse return of every wall without
+    a specular echo from its nearest point inside both cones of ``model`` (the simulator's
+    rough-wall geometry and amplitude, :func:`sonard.sim.multipath.rough_echoes`, for walls
+    as rough as ``rough_gain`` with unit speckle: whether a wall is that rough no map knows,
+    but a diffuse return is weak, so only near walls give one). What may be heard is not
+    evidence against a sensor (docs/faults.md); ``subset``: only these paths."""
+    return PossibleEchoes(model, wide, env, poses, rough_gain).table(subset)
+
+
+class PossibleEchoes:
+    """:func:`possible_distances` on demand: simulated only for the paths asked for (a
+    cycle's doubtful readings are a few of its paths) and kept (standing still: the same
+    model and poses, the same object)."""
+
+    def __init__(
+        self, model: SimulationModel, wide: SimulationModel, env: Environment,
+        poses: FloatArray, rough_gain: float,
+    ) -> None:
+        ring = model.ring
+        arr = np.asarray(poses, np.float64)
+        self.poses = np.broadcast_to(arr, (ring.count, 3)) if arr.ndim == 1 else arr
+        self.model, self.wide, self.env, self.rough_gain = model, wide, env, rough_gain
+        self._rows: dict[int, FloatArray] = {}
+        self._local: tuple[Environment, Environment | None, _World] | None = None
+
+    def _prepare(self) -> tuple[Environment, Environment | None, _World]:
+        if self._local is None:
+            ring, arr = self.model.ring, self.poses
+            centre = arr.mean(axis=0)[:2]
+            spread = float(np.ptp(arr[:, :2], axis=0).max())
+            local = nearby(self.env, centre, self.wide.reach + spread)
+            # a diffuse return is heard only if lt·lr ≤ range_max²·amplitude (amplitude ≤
+            # reflectivity·gain): only walls that near, and what may occlude them, count
+            near = None
+            if self.rough_gain > 0.0 and local.segment_count:
+                refl = max(1.0, float(local.reflectivity.max()))
+                body = self.model.reach - ring.range_max - 0.1
+                r = ring.range_max * math.sqrt(self.rough_gain * refl) + body + spread
+                near = nearby(local, centre, r)
+                near = near if near.segment_count else None
+            self._local = (local, near, _World.of(ring, arr))
+        return self._local
+
+    def table(self, subset: IntArray | None = None) -> FloatArray:
+        """(P, K) every path's possible distances (NaN padded; ``subset``: only these)."""
+        ring, arr = self.model.ring, self.poses
+        npath = ring.paths.count
+        local, near, world = self._prepare()
+        if local.segment_count == 0:
+            return np.full((npath, 1), np.nan)
+        hs = ring.paths.half_separation
+        # the widened ring may have more paths (cones that overlap only when widened):
+        # simulate this ring's (tx, rx) pairs with the wide cone
+        sel = np.arange(npath) if subset is None else np.asarray(subset, np.int64)
+        spec = simulate_pairs(self.wide.ring, local, arr, ring.paths.tx[sel],
+                              ring.paths.rx[sel], radiation=self.wide.radiation)
+        d_spec = np.full((npath, spec.length_m.shape[1]), np.nan)
+        d_spec[sel] = cross_circle_radius(spec.length_m, hs[sel][:, None])
+        if near is None:
+            return np.asarray(d_spec, np.float64)
+        # the diffuse returns: walls with a specular echo on the path in the configured
+        # cone give none there (the simulator's rule)
+        geo = simulate_echoes(ring, near, arr, radiation=self.model.radiation, subset=sel)
+        w = world
+        w = _World(w.tpos[sel], w.rpos[sel], w.th[sel], w.rh[sel], w.direct[sel], w.spos)
+        pi, ln = rough_echoes(ring, near, w, geo, self.model.radiation, self.rough_gain,
+                              _UNIT_SPECKLE)
+        pi = sel[pi]
+        if pi.size == 0:
+            return np.asarray(d_spec, np.float64)
+        order = np.argsort(pi, kind="stable")
+        pi, ln = pi[order], ln[order]
+        first = np.searchsorted(pi, pi, side="left")
+        col = np.arange(pi.size) - first
+        rough = np.full((npath, int(col.max()) + 1), np.nan)
+        rough[pi, col] = cross_circle_radius(ln, hs[pi])
+        return np.asarray(np.concatenate([d_spec, rough], axis=1), np.float64)
+
+    def at(self, paths: IntArray) -> FloatArray:
+        """(len(paths), K) the possible distances of these paths (NaN padded)."""
+        p = np.asarray(paths, np.int64).ravel()
+        todo = np.asarray(sorted({int(k) for k in np.unique(p)} - self._rows.keys()), np.int64)
+        if todo.size:
+            d = self.table(todo)
+            for k in todo.tolist():
+                row = d[k]
+                self._rows[k] = row[np.isfinite(row)]
+        width = max([self._rows[k].size for k in p.tolist()] + [1])
+        out = np.full((p.size, width), np.nan)
+        for i, k in enumerate(p.tolist()):
+            row = self._rows[k]
+            out[i, : row.size] = row
+        return out
 
 
 def environment_from_map(m: LineMap) -> Environment:

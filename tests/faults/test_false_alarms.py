@@ -1,0 +1,78 @@
+"""Must not cry wolf: what a healthy sensor *may* hear is no evidence against it."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from sonard.config.model import SonardConfig
+from sonard.faults.model import SimulationModel, environment_from_segments, possible_distances
+from sonard.pipeline import CycleProcessor
+from sonard.sim.environment import Environment
+from sonard.sim.faults import FaultSet
+from sonard.sim.scenarios import load_scenario
+from sonard.sim.simulator import Simulator
+
+
+def _entries(cycles: int, seed: int, path: str, **sim: float) -> list[tuple[int, int, str]]:
+    cfg = SonardConfig()
+    if sim:
+        cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=sim)})
+    scen = load_scenario("office")
+    src = Simulator(cfg, scen, faults=FaultSet(), seed=seed, path=path)
+    proc = CycleProcessor(cfg, scen.map)
+    out = []
+    for k in range(cycles):
+        res = proc.process(src.cycle(k).cycle, now=float(k))
+        out += [(k, s, ev.kind) for ev in res.events if ev.severity == "warning"
+                for s in ev.sensors]
+    return out
+
+
+def test_a_desk_at_the_edge_of_a_cone_is_not_a_covered_sensor() -> None:
+    """The office tour passes the low desk 0.45 m away: sensor 16 hears it at 0.235 m at
+    its cone's edge (30° off its normal) while its neighbours and cross paths are silent —
+    the covered signature, but one the wide cone's model explains (it was declared covered
+    at cycle 37 when only the configured cone's model was asked)."""
+    assert _entries(45, seed=1, path="tour") == []
+
+
+def test_diffuse_returns_of_rough_walls_are_not_faults() -> None:
+    """Rough walls at −20 dB (the harsh noise level's): their diffuse returns are first
+    echoes the map's specular model does not predict (asking the specular model only:
+    9 squinting and 6 hallucinating entries in these 120 cycles of the office drive)."""
+    assert _entries(120, seed=1, path="drive", rough_gain=0.1) == []
+
+
+def test_may_holds_the_cone_edge_and_near_diffuse_returns_only() -> None:
+    """A wall 0.5 m ahead at 33° off sensor 0's normal (outside its 60° cone, inside the
+    cone widened by 2 × 4°) is a possible echo; a wall 0.6 m away at 50° off (outside both)
+    only as the diffuse return of a rough wall from its nearest point inside the cone, and
+    the same wall 1.5 m away not even so (a diffuse return is weak)."""
+    ring = SonardConfig().sensors.ring()
+    model = SimulationModel.for_ring(ring)
+    wide = SimulationModel.for_ring(replace(ring, cone=ring.cone + np.radians(16.0)))
+    m0 = ring.mounts[0]
+    direct = int(ring.paths.index[0, 0])
+
+    def wall_at(dist: float, off_deg: float) -> Environment:
+        # a long wall whose normal from sensor 0 points off_deg off the sensor's heading
+        a = m0.heading + np.radians(off_deg)
+        n = np.array([np.cos(a), np.sin(a)])
+        foot = np.array([m0.x, m0.y]) + dist * n
+        t = np.array([-n[1], n[0]])
+        a1, a2 = foot - 3 * t, foot + 3 * t
+        return environment_from_segments([((a1[0], a1[1]), (a2[0], a2[1]))])
+
+    pose = np.zeros(3)
+    edge = wall_at(0.5, 33.0)
+    assert not np.isfinite(model.distances(edge, pose)[direct])
+    may = possible_distances(model, wide, edge, pose, rough_gain=0.0)
+    assert np.nanmin(np.abs(may[direct] - 0.5)) < 0.02
+    side = wall_at(0.6, 50.0)
+    assert np.isnan(possible_distances(model, wide, side, pose, rough_gain=0.0)[direct]).all()
+    rough = possible_distances(model, wide, side, pose, rough_gain=0.3)[direct]
+    assert abs(np.nanmin(rough) - 0.6 / np.cos(np.radians(20.0))) < 0.03
+    far = wall_at(1.5, 50.0)
+    assert np.isnan(possible_distances(model, wide, far, pose, rough_gain=0.3)[direct]).all()
