@@ -109,6 +109,9 @@ class Run:
     first_assessed: int | None = None  # cycle after the onset with a verdict (1-based)
     edge_only: bool = False  # assessable, but its echoes only at the edge of its cone
     healthy_cycles: int = 0  # cycles after the onset reported healthy before it was declared
+    # squinting: the turned sensor hears nothing on any of its paths in the whole goal window
+    # (noise-free truth of the faulty twin) — in those cycles no different from a dead one
+    silent_truth: bool = False
 
 
 def reason(r: Run, goal: int, onset: int) -> str | None:
@@ -124,6 +127,11 @@ def reason(r: Run, goal: int, onset: int) -> str | None:
         return "not assessable"
     why = "never" if r.assessed else "unassessed"
     return f"{why} (cone edge only)" if r.edge_only else why
+
+
+def _why(r: Run, goal: int, onset: int) -> str | None:
+    why = reason(r, goal, onset)
+    return f"{why} (turned: silent)" if why is not None and r.silent_truth else why
 
 
 def config(noise: float) -> SonardConfig:
@@ -229,6 +237,7 @@ def run_case(
     assessable = False
     first_assessed: int | None = None
     robust_echo = False  # an echo in the goal window that survives the cone tolerance
+    turned_heard = False  # squinting: the faulty twin's truth has an echo on its paths
     healthy_cycles = 0
     truth_paths = 0
     truth_near = float("inf")
@@ -269,6 +278,12 @@ def run_case(
                     kind, sensor, a, b, proc.ring, true_ring,
                     float(spec.split(":")[2]) if kind == "miscalibrated" else None,
                 )
+            if kind == "squinting" and not turned_heard:
+                tp = true_ring.paths
+                turned_heard = bool(
+                    np.isfinite(_first(b.echoes.length_m, (tp.tx == sensor) | (tp.rx == sensor)))
+                    .any()
+                )
             paths = proc.ring.paths
             h = _first(a.echoes.length_m, (paths.tx == sensor) | (paths.rx == sensor))
             fin = h[np.isfinite(h)]
@@ -287,7 +302,7 @@ def run_case(
         scene, noise, kind, sensor, declared_at, diag_kind, size, fa, clean, assessable, assessed,
         nfa, nclean, truth_paths, truth_near, first_assessed,
         assessable and not robust_echo and kind in ("dead", "intermittent", "miscalibrated"),
-        healthy_cycles,
+        healthy_cycles, kind == "squinting" and not turned_heard,
     )
     return run, [*timing, *(-c for c in cpu)]
 
@@ -391,6 +406,13 @@ def main(argv: list[str] | None = None) -> int:
             "runs_reported_healthy": len([r for r in rs if r.healthy_cycles > 0]),
             "reported_healthy_cycles_max": max((r.healthy_cycles for r in rs), default=0),
             "goal_cycles": goal,
+            # squinting: runs whose turned sensor hears nothing in the goal window (truth),
+            # indistinguishable from a dead sensor there; the rate over the others beside
+            "silent_runs": len([r for r in rs if r.silent_truth]) if kind == "squinting" else None,
+            "within_goal_rate_not_silent": round(
+                len([r for r in in_goal if not r.silent_truth])
+                / max(len([r for r in rs if not r.silent_truth]), 1), 4
+            ) if kind == "squinting" else None,
             "kind_accuracy": round(len(right) / max(len(det), 1), 4),
             "size_accuracy": None if size_ok is None else round(size_ok, 4),
             "latency_median": float(np.median(lats)) if lats else None,
@@ -412,7 +434,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in runs:
         if r.kind == "none":
             continue
-        why = reason(r, goals[r.kind], args.onset)
+        why = _why(r, goals[r.kind], args.onset)
         if why is None:
             continue
         group = why.split(" (")[0]

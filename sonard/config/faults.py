@@ -52,6 +52,12 @@ class FaultsConfig(Section):
     neighbour_expect_max_m: Annotated[float, Field(gt=0.0)] = 1.5  # a missing echo counts nearer
     neighbour_memory: Annotated[int, Field(ge=0, le=5)] = 3  # earlier cycles' lines kept (moved)
     neighbour_shrink_m: Annotated[float, Field(ge=0.0)] = 0.05  # lines shortened (pessimistic)
+    # the gap signature (model-free): a sensor silent on every pair while both its periphery
+    # neighbours hear one plane directly (distances within gap_tol_m, nearer than gap_max_m):
+    # such a plane faces it well inside its cone; its direct and first cross pairs miss it
+    gap_evidence: bool = True  # a silent sensor between two neighbours hearing one plane
+    gap_max_m: Annotated[float, Field(gt=0.0)] = 1.6  # … both neighbours' echoes nearer
+    gap_tol_m: Annotated[float, Field(gt=0.0)] = 0.06  # … and this close to each other
     # … but a sensor that heard nothing at all on any pair misses the echoes such a model
     # predicts where an independent pair confirms it (a dead sensor under SLAM)
     slam_quiet_evidence: bool = True  # a self-built model's missing echoes fault a silent sensor

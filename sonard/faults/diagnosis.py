@@ -256,7 +256,11 @@ class SensorTracker:
             # bad cycles between good ones: the sustained evidence of a CUSUM was not there
             frac = bad / max(bad + good, 1)
             return Diagnosis("intermittent", round(frac, 3), "fraction", figures)
-        if dead_like >= max(1, cycles - 1) and heard_rows == 0:
+        if dead_like >= max(1, cycles - 1) and (heard_rows == 0 or cycles >= 3):
+            # silent while echoes were expected in every cycle of the episode but one: a
+            # stray echo in that one (noise × 2: a dead sensor's path hears a spurious echo
+            # in ~2 % of cycles, and one agreeing with the map made it "squinting") is no
+            # sign of life; a squinting sensor is told apart by the heading search
             return Diagnosis("dead", None, "", figures)
         d = self.ep_direct[i, : self.ep_n_direct[i]]
         if (

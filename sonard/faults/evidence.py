@@ -231,10 +231,112 @@ class EvidenceRows:
         self.agreed_age = np.full(rows.pair_count, 1 << 30, dtype=np.int64)
         # per pair the first echo lengths of both directions in the previous cycle
         self.prev_len = np.full((rows.pair_count, 2), np.nan)
+        self._gap_static()
+        self.gap_prev = np.zeros(n, dtype=np.bool_)  # the gap signature held last cycle
         # (owner, category) bin of every (owner, pair) × category count
         self.cat_index = (
             rows.sim_owner[:, None] * NCAT + np.arange(NCAT)[None, :]
         ).ravel().astype(np.int64)
+
+    def _gap_static(self) -> None:
+        """The gap signature's geometry (beyond the text, model-free): for sensor s between
+        its periphery neighbours l and r, the bearings where a plane heard directly by both
+        l and r can face — the intersection of their cones, [-15°, 15°] about s on the
+        24-ring — and the (owner, pair) rows of s whose domain contains that interval (its
+        direct path and its cross pairs with l and r): a plane both neighbours hear
+        specularly faces s well inside those domains, at about their distance, and its
+        foot points for l and s and r lie within a few cm of each other (no door fits
+        between), so a healthy s hears it on each of those pairs."""
+        rows, ring, n = self.rows, self.ring, self.n
+        paths = ring.paths
+        half = 0.5 * ring.cone
+        heads = ring.headings
+        lut = np.full((n, rows.pair_count), -1, dtype=np.int64)
+        lut[rows.sim_owner, rows.sim_pair] = np.arange(rows.sim_pair.shape[0])
+        pair_of = {(int(a), int(b)): q for q, (a, b) in enumerate(
+            zip(rows.pair_a.tolist(), rows.pair_b.tolist(), strict=True))}
+        sens, left, right, op, outer_l, outer_r = [], [], [], [], [], []
+        for s in range(n):
+            if ring.closed:
+                lo_, hi_ = (s - 1) % n, (s + 1) % n
+            elif 0 < s < n - 1:
+                lo_, hi_ = s - 1, s + 1
+            else:
+                continue
+            if ring.neighbors < 1 or len({lo_, s, hi_}) < 3:
+                continue
+            o_l = math.remainder(heads[lo_] - heads[s], 2.0 * math.pi)
+            o_r = math.remainder(heads[hi_] - heads[s], 2.0 * math.pi)
+            lo, hi = max(o_l, o_r) - half, min(o_l, o_r) + half
+            if lo >= hi:
+                continue
+            for a, b in ((s, s), (min(lo_, s), max(lo_, s)), (min(s, hi_), max(s, hi_))):
+                q = pair_of.get((a, b))
+                if q is None:
+                    continue
+                ab = rows.pair_ab[q]
+                ax = math.remainder(paths.axis[ab] - heads[s], 2.0 * math.pi)
+                hw = paths.half_width[ab]
+                if ax - hw <= lo + 1e-9 and hi <= ax + hw + 1e-9 and lut[s, q] >= 0:
+                    sens.append(s)
+                    left.append(lo_)
+                    right.append(hi_)
+                    op.append(int(lut[s, q]))
+                    # the next sensors out (a convex edge pointing at s: its faces come nearer)
+                    outer_l.append((lo_ - 1) % n if ring.closed else lo_ - 1)
+                    outer_r.append((hi_ + 1) % n if ring.closed else hi_ + 1)
+        self.gap_sensor = np.array(sens, dtype=np.int64)
+        self.gap_left = np.array(left, dtype=np.int64)
+        self.gap_right = np.array(right, dtype=np.int64)
+        self.gap_op = np.array(op, dtype=np.int64)
+        self.gap_outer_l = np.array(outer_l, dtype=np.int64)
+        self.gap_outer_r = np.array(outer_r, dtype=np.int64)
+        partner = np.where(
+            rows.pair_a[rows.sim_pair[self.gap_op]] == self.gap_sensor,
+            rows.pair_b[rows.sim_pair[self.gap_op]], rows.pair_a[rows.sim_pair[self.gap_op]],
+        ) if self.gap_op.size else np.zeros(0, np.int64)
+        partner = np.where(partner == self.gap_sensor, -1, partner)
+        oth = np.stack(
+            [partner, self.gap_left, self.gap_right, np.full_like(partner, -1)], axis=1
+        ) if self.gap_op.size else np.zeros((0, 4), np.int64)
+        # the partner (l or r) appears twice: once is enough for masking
+        oth[:, 1] = np.where(oth[:, 1] == oth[:, 0], -1, oth[:, 1])
+        oth[:, 2] = np.where(oth[:, 2] == oth[:, 0], -1, oth[:, 2])
+        self.gap_others = oth.astype(np.int64)
+
+    def gap(
+        self, real: PairReadings, dmax: float, quiet: BoolArray,
+        model_quiet: BoolArray | None = None,
+    ) -> BoolArray:
+        """(N,) the gap signature this cycle: s silent on every pair while both periphery
+        neighbours hear a plane directly nearer than ``gap_max_m`` at distances within
+        ``gap_tol_m`` of each other (one plane facing s), neither of the next sensors out
+        nearer than its neighbour by ``gap_tol_m``/3 (the faces of a convex edge pointing
+        at s come nearer outwards, one plane's recede), and — with a confirmed map — the
+        map not predicting silence on s's direct path (an edge the map knows)."""
+        cfg, n = self.cfg, self.n
+        out = np.zeros(n, dtype=np.bool_)
+        if not cfg.gap_evidence or self.gap_sensor.size == 0:
+            return out
+        dp = self.direct_pair
+        heard = (real.status == HEARD) & (real.distance < dmax - RANGE_EPS_M)
+        dd = np.where((dp >= 0) & heard[np.maximum(dp, 0)], real.distance[np.maximum(dp, 0)],
+                      np.inf)
+        s, lft, rgt = self.gap_sensor, self.gap_left, self.gap_right
+        dl, dr = dd[lft], dd[rgt]
+        ok = quiet[s] & (dl < cfg.gap_max_m) & (dr < cfg.gap_max_m)
+        with np.errstate(invalid="ignore"):
+            ok &= np.abs(dl - dr) <= cfg.gap_tol_m
+        ol, orr = self.gap_outer_l, self.gap_outer_r
+        vl = (ol >= 0) & (ol < n)
+        vr = (orr >= 0) & (orr < n)
+        near_l = np.where(vl, dd[np.clip(ol, 0, n - 1)], np.inf) < dl - cfg.gap_tol_m / 3.0
+        near_r = np.where(vr, dd[np.clip(orr, 0, n - 1)], np.inf) < dr - cfg.gap_tol_m / 3.0
+        ok &= ~near_l & ~near_r
+        if model_quiet is not None:
+            ok &= ~model_quiet[s]
+        out[s[ok]] = True
+        return out
 
     def cycle(
         self,
@@ -353,6 +455,24 @@ class EvidenceRows:
             parts_oth.append(self.sim_others)
             parts_src.append(np.full(nop, 3, np.int64))
             expected_by |= _any_by(rows.sim_owner, cat == MISSING, n)
+        # the gap signature (beyond the text, model-free): silent between two neighbours that
+        # hear one plane facing it; counted on its pairs that plane must reach
+        quiet_n = quiet_sensors(rows, real, dmax)
+        model_quiet = None
+        if sim is not None and model_complete:
+            model_quiet = (self.direct_pair >= 0) & (
+                sim[np.maximum(self.direct_pair, 0)] >= dmax - RANGE_EPS_M
+            )
+        gap = self.gap(real, dmax, quiet_n, model_quiet)
+        gap_strong = gap & self.gap_prev
+        self.gap_prev = gap
+        if self.gap_op.size:
+            g_row = gap[self.gap_sensor] & (st[sp[self.gap_op]] == SILENT) & available[0]
+            parts_op.append(self.gap_op)
+            parts_cat.append(np.where(g_row, MISSING, -1).astype(np.int64))
+            parts_oth.append(self.gap_others)
+            parts_src.append(np.full(self.gap_op.size, 4, np.int64))
+            expected_by |= _any_by(self.gap_sensor, g_row, n)
         t, r = arcs.rows_test, arcs.rows_ref
         # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
         # where a pair is silent as predicted)
@@ -403,7 +523,8 @@ class EvidenceRows:
         # masking: rows involving a declared-faulty other sensor say nothing about the owner
         keep: BoolArray = np.asarray(~(declared[oth] & oth_valid).any(axis=1), dtype=np.bool_)
         owner_op = rows.sim_owner
-        quiet_op = quiet_sensors(rows, real, dmax)[owner_op]
+        quiet_op = quiet_n[owner_op]
+        gap_strong_op = gap_strong[owner_op]
         lost_op = (
             np.zeros(nop, np.bool_) if prev_heard is None else prev_heard[sp] & (st[sp] == SILENT)
         )
@@ -418,7 +539,7 @@ class EvidenceRows:
             kq = keep_rows & quiet_row
             kr = keep_rows & (cats >= 0)
             cc = np.bincount(op[kr] * NCAT + cats[kr], minlength=nop * NCAT).reshape(nop, NCAT)
-            srcs = np.bincount(op[kr] * 4 + src[kr], minlength=nop * 4).reshape(nop, 4)
+            srcs = np.bincount(op[kr] * 5 + src[kr], minlength=nop * 5).reshape(nop, 5)
             nb_ok = np.bincount(op[kr & (src == 2) & (cats == OK)], minlength=nop)
             sim_ok = np.bincount(op[kr & (src == 1) & (cats == OK)], minlength=nop)
             # the model's disagreement counts only where an independent overlapping pair
@@ -439,12 +560,15 @@ class EvidenceRows:
                 )
             err = srcs[:, 0] > 0
             good = ~err & ((nb_ok > 0) | (sim_ok > 0))
-            bad_n = ~good & (srcs[:, 3] > 0)
+            bad_n = ~good & ((srcs[:, 3] > 0) | (srcs[:, 4] > 0))
             bad_m = err | (~good & (sim_bad > 0))  # against the model or the error code
             bad_p = bad_m | bad_n
             # a pair the lines predict that was heard in the previous cycle is an echo lost
             # from one cycle to the next: as strong as the model's disagreement
             bad_m = bad_m | (bad_n & lost_op)
+            # … and the gap signature held in two consecutive cycles (one cycle's may be a
+            # dropout of its direct path next to a wall both neighbours hear)
+            bad_m = bad_m | (~good & (srcs[:, 4] > 0) & gap_strong_op)
             # without a model the overlaps only confirm: neighbours legitimately disagree
             # (partly overlapping cones, specular surfaces: 16 % of a real ring's sensor
             # cycles looked faulty when their disagreement counted), so it is not evidence
