@@ -61,6 +61,9 @@ class FaultsConfig(Section):
     # … but a sensor that heard nothing at all on any pair misses the echoes such a model
     # predicts where an independent pair confirms it (a dead sensor under SLAM)
     slam_quiet_evidence: bool = True  # a self-built model's missing echoes fault a silent sensor
+    # … what must be heard there: its segments as bare planes (its corners are where built
+    # segments meet, not necessarily walls), shortened at both ends (uncertain end points)
+    slam_shrink_m: Annotated[float, Field(ge=0.0)] = 0.15  # SLAM segments shortened (missing)
     min_rows: Annotated[int, Field(ge=1)] = 2  # informative pairs for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them

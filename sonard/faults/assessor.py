@@ -114,6 +114,19 @@ def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
     return runs
 
 
+def _shortened(env: Environment, cut: float) -> Environment | None:
+    """The segments of ``env`` shortened by ``cut`` at both ends (shorter ones dropped), as
+    a model of planes only (None: none left)."""
+    d = env.p2 - env.p1
+    ll = np.hypot(d[:, 0], d[:, 1])
+    keep = ll > 2.0 * cut + 0.02
+    if not keep.any():
+        return None
+    u = d[keep] / ll[keep][:, None]
+    qa, qb = env.p1[keep] + cut * u, env.p2[keep] - cut * u
+    return _planes_xy(np.concatenate([qa, qb], axis=1))
+
+
 def _planes_xy(ends: FloatArray) -> Environment:
     """Bare planes, no corners, from (L, 4) end points x1, y1, x2, y2: lines extracted in one
     cycle do not say where walls meet (and overlapping copies of one wall must not make a
@@ -160,6 +173,7 @@ class FaultAssessor:
         self._velocity = np.zeros(3)
         self._slam_key: FloatArray | None = None
         self._slam_env: Environment | None = None
+        self._slam_sure_env: Environment | None = None
         self._prev_heard: BoolArray | None = None  # per pair, heard in the previous cycle
         self._prev_lengths: FloatArray | None = None  # every echo of every path, last cycle
         self._nb_memory: list[tuple[FloatArray, BoolArray]] = []  # world ends, supporters
@@ -224,6 +238,10 @@ class FaultAssessor:
                     self._slam_env = environment_from_segments(
                         [((a[0], a[1]), (b[0], b[1])) for a, b in segs]
                     )
+                    # what *must* be heard: bare planes (the model's corners are where built
+                    # segments meet, not necessarily walls: a corner retro-reflects widely),
+                    # shortened at both ends (a mapped segment's end points are uncertain)
+                    self._slam_sure_env = _shortened(near, self.fcfg.slam_shrink_m)
                 self.model_source = "slam"
                 return self._slam_env, firing_poses(pose, v, self.fire_offsets)
         laser = [ln for ln in (lines or ()) if ln.method == "laser" and not ln.pseudo]
@@ -578,7 +596,11 @@ class FaultAssessor:
             silent = (real.status == 1) & (sim < ring.range_max - 0.02)
             if silent.any():
                 if sure_cached is None:
-                    sure_cached = self.sure_model.distances(env, poses)
+                    sure_env = self._slam_sure_env if self.model_source == "slam" else env
+                    sure_cached = (
+                        np.full(ring.paths.count, np.nan) if sure_env is None
+                        else self.sure_model.distances(sure_env, poses)
+                    )
                 sure = simulated_pairs(self.rows, ring, sure_cached)
             self._sim_cache = (env, key, sim_path, sure_cached, may)
 

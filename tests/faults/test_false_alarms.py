@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from sonard.config.load import load_config
 from sonard.config.model import SonardConfig
 from sonard.faults.model import SimulationModel, environment_from_segments, possible_distances
 from sonard.pipeline import CycleProcessor
@@ -13,17 +14,21 @@ from sonard.sim.environment import Environment
 from sonard.sim.faults import FaultSet
 from sonard.sim.scenarios import load_scenario
 from sonard.sim.simulator import Simulator
+from tests.conftest import CONFIG_DIR
 
 
-def _entries(cycles: int, seed: int, path: str, **sim: float) -> list[tuple[int, int, str]]:
-    cfg = SonardConfig()
+def _entries(
+    cycles: int, seed: int, path: str, prior: bool = True, start: int = 0, xr: bool = False,
+    **sim: float,
+) -> list[tuple[int, int, str]]:
+    cfg = load_config(CONFIG_DIR / "xr4000.toml") if xr else SonardConfig()
     if sim:
         cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=sim)})
     scen = load_scenario("office")
     src = Simulator(cfg, scen, faults=FaultSet(), seed=seed, path=path)
-    proc = CycleProcessor(cfg, scen.map)
+    proc = CycleProcessor(cfg, scen.map if prior else None)
     out = []
-    for k in range(cycles):
+    for k in range(start, cycles):
         res = proc.process(src.cycle(k).cycle, now=float(k))
         out += [(k, s, ev.kind) for ev in res.events if ev.severity == "warning"
                 for s in ev.sensors]
@@ -43,6 +48,15 @@ def test_diffuse_returns_of_rough_walls_are_not_faults() -> None:
     echoes the map's specular model does not predict (asking the specular model only:
     9 squinting and 6 hallucinating entries in these 120 cycles of the office drive)."""
     assert _entries(120, seed=1, path="drive", rough_gain=0.1) == []
+
+
+def test_the_built_maps_corners_do_not_make_silent_sensors_dead() -> None:
+    """SLAM: at the end of the office drive the map being built predicted an echo at 0.6 m
+    on sensor 8's paths where nothing is (a corner where two built segments meet): sensor 8,
+    silent as it should be, was declared dead at cycle 286 (config/xr4000.toml). What must
+    be heard comes from the segments as bare planes, shortened at both ends."""
+    got = _entries(292, seed=1, path="drive", prior=False, xr=True)
+    assert [e for e in got if e[0] >= 270 and e[1] == 8] == []
 
 
 def test_may_holds_the_cone_edge_and_near_diffuse_returns_only() -> None:
