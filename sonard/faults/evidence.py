@@ -467,7 +467,7 @@ class EvidenceRows:
         gap_strong = gap & self.gap_prev
         self.gap_prev = gap
         if self.gap_op.size:
-            g_row = gap[self.gap_sensor] & (st[sp[self.gap_op]] == SILENT) & available[0]
+            g_row = gap_strong[self.gap_sensor] & (st[sp[self.gap_op]] == SILENT) & available[0]
             parts_op.append(self.gap_op)
             parts_cat.append(np.where(g_row, MISSING, -1).astype(np.int64))
             parts_oth.append(self.gap_others)

@@ -56,30 +56,39 @@ def test_silent_between_two_neighbours_hearing_one_plane() -> None:
     real = _readings({4: 1.00, 6: 1.02, 3: 1.04, 7: 1.05})
     ev = _cycle(er, real)
     assert er.gap_prev[5]
+    # one cycle is no evidence yet (two walls at equal distances, a dropout of the
+    # next sensor out that would have shown an edge: a healthy sensor between was "dead")
+    assert ev.bad[5] == 0
+    ev = _cycle(er, real)
     assert ev.bad[5] == 3
     assert ev.informative[5] == 3
     assert ev.categories[5, MISSING] == 3
-    assert 0.0 < ev.llr[5] <= CFG.faults.cycle_llr_max  # one cycle: one cap at most
-    ev2 = _cycle(er, real)
-    assert ev2.llr[5] > CFG.faults.cycle_llr_max  # held two cycles: strong
+    assert ev.llr[5] > CFG.faults.cycle_llr_max  # held two cycles: strong
     # the neighbours themselves hear: nothing against them from it
     assert ev.bad[4] == 0
     assert ev.bad[6] == 0
 
 
-def test_no_gap_when_the_neighbours_hear_different_things() -> None:
+def _twice(real: PairReadings) -> tuple[EvidenceRows, CycleEvidence]:
+    """A fresh assessment's second cycle of the same readings (the gap counts once held)."""
     er = _rows()
-    assert not _cycle(er, _readings({4: 1.0, 6: 1.3})) .bad[5]  # two planes
+    _cycle(er, real)
+    return er, _cycle(er, real)
+
+
+def test_no_gap_when_the_neighbours_hear_different_things() -> None:
+    er, ev = _twice(_readings({4: 1.0, 6: 1.3}))  # two planes
+    assert not ev.bad[5]
     assert not er.gap_prev.any()
-    assert not _cycle(er, _readings({4: 1.0})).bad[5]  # one neighbour only
-    assert not _cycle(er, _readings({4: 1.7, 6: 1.7})).bad[5]  # beyond gap_max_m
+    assert not _twice(_readings({4: 1.0}))[1].bad[5]  # one neighbour only
+    assert not _twice(_readings({4: 1.7, 6: 1.7}))[1].bad[5]  # beyond gap_max_m
 
 
 def test_no_gap_when_the_sensor_hears_or_a_convex_edge_points_at_it() -> None:
-    er = _rows()
-    assert not _cycle(er, _readings({4: 1.0, 6: 1.0, 5: 1.0})).bad[5]
+    assert not _twice(_readings({4: 1.0, 6: 1.0, 5: 1.0}))[1].bad[5]
     # the faces of an edge pointing at 5 come nearer outwards: 3 and 7 nearer than 4 and 6
-    assert not _cycle(er, _readings({4: 1.0, 6: 1.0, 3: 0.97, 7: 0.97})).bad[5]
+    er, ev = _twice(_readings({4: 1.0, 6: 1.0, 3: 0.97, 7: 0.97}))
+    assert not ev.bad[5]
     assert not er.gap_prev[5]
 
 
@@ -87,6 +96,7 @@ def test_a_map_predicting_silence_vetoes_it() -> None:
     er = _rows()
     real = _readings({4: 1.0, 6: 1.0})
     sim = np.full(ROWS.pair_count, DMAX)  # the (prior) map: nothing in front of anyone
+    _cycle(er, real, sim, complete=True)
     ev = _cycle(er, real, sim, complete=True)
     assert not er.gap_prev[5]
     assert ev.categories[5, MISSING] == 0
@@ -99,4 +109,5 @@ def test_a_map_predicting_silence_vetoes_it() -> None:
 def test_off_by_config() -> None:
     cfg = CFG.faults.model_copy(update={"gap_evidence": False})
     er = EvidenceRows(ROWS, ARCS, cfg, RING)
+    _cycle(er, _readings({4: 1.0, 6: 1.0}))
     assert _cycle(er, _readings({4: 1.0, 6: 1.0})).bad[5] == 0
