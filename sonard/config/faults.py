@@ -33,6 +33,13 @@ class FaultsConfig(Section):
     expect_max_m: Annotated[float, Field(gt=0.0)] = 1.85  # a missing echo counts nearer (map)
     expect_max_slam_m: Annotated[float, Field(gt=0.0)] = 1.2  # … with a SLAM / laser model
     sure_margin_deg: Annotated[float, Field(ge=0.0, lt=15.0)] = 4.0  # cone narrowed by 2× (missing)
+    # what a healthy sensor *may* hear is no evidence against it: the echoes of a cone widened
+    # by 2 × sure_margin_deg, and the diffuse returns of walls as rough as this amplitude
+    # (the simulator's rough-wall model at rough_gain × speckle; 0: none)
+    may_rough_gain: Annotated[float, Field(ge=0.0)] = 0.3  # a wall's diffuse return, max amp.
+    # … and in three cycles on end (the squint search): the speckle changes as the robot
+    # moves, so a diffuse return is heard steadily only at about its mean amplitude
+    may_rough_gain_steady: Annotated[float, Field(ge=0.0)] = 0.1  # … steadily (squint search)
     # a map built from the sonar itself (SLAM) or the laser lines as evidence against a sensor
     # (off: on the real SCITOS ring it declared healthy sensors in 57 % of the first cycles;
     # the model then only confirms sensors)
@@ -45,9 +52,18 @@ class FaultsConfig(Section):
     neighbour_expect_max_m: Annotated[float, Field(gt=0.0)] = 1.5  # a missing echo counts nearer
     neighbour_memory: Annotated[int, Field(ge=0, le=5)] = 3  # earlier cycles' lines kept (moved)
     neighbour_shrink_m: Annotated[float, Field(ge=0.0)] = 0.05  # lines shortened (pessimistic)
+    # the gap signature (model-free): a sensor silent on every pair while both its periphery
+    # neighbours hear one plane directly (distances within gap_tol_m, nearer than gap_max_m):
+    # such a plane faces it well inside its cone; its direct and first cross pairs miss it
+    gap_evidence: bool = True  # a silent sensor between two neighbours hearing one plane
+    gap_max_m: Annotated[float, Field(gt=0.0)] = 1.6  # … both neighbours' echoes nearer
+    gap_tol_m: Annotated[float, Field(gt=0.0)] = 0.06  # … and this close to each other
     # … but a sensor that heard nothing at all on any pair misses the echoes such a model
     # predicts where an independent pair confirms it (a dead sensor under SLAM)
     slam_quiet_evidence: bool = True  # a self-built model's missing echoes fault a silent sensor
+    # … what must be heard there: its segments as bare planes (its corners are where built
+    # segments meet, not necessarily walls), shortened at both ends (uncertain end points)
+    slam_shrink_m: Annotated[float, Field(ge=0.0)] = 0.15  # SLAM segments shortened (missing)
     min_rows: Annotated[int, Field(ge=1)] = 2  # informative pairs for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them

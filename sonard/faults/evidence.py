@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from sonard.config.faults import FaultsConfig
 from sonard.faults import kernels
 from sonard.faults.confidence import ERROR, HEARD, SILENT, UNHEARD, ArcElements, PairReadings
+from sonard.faults.model import PossibleEchoes
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.ring import SensorRing
 
@@ -170,6 +171,12 @@ def reciprocity(
     return pairs.astype(np.int64), extra.astype(np.int64)
 
 
+def _possible(d: FloatArray, cand: FloatArray, tol: float) -> BoolArray:
+    """(M,) whether each reading ``d`` is within ``tol`` of one of its (M, K) candidates."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray((np.abs(cand - d[:, None]) <= tol).any(axis=1), dtype=np.bool_)
+
+
 def _any_by(index: IntArray, value: BoolArray, n: int) -> BoolArray:
     """Per bin of ``index`` (0…n−1) whether any of its ``value`` is true."""
     return np.asarray(np.bincount(index, value, minlength=n) > 0, dtype=np.bool_)
@@ -223,10 +230,114 @@ class EvidenceRows:
         # estimate moves by millimetres)
         self.agreed_d = np.full(rows.pair_count, np.nan)
         self.agreed_age = np.full(rows.pair_count, 1 << 30, dtype=np.int64)
+        # per pair the first echo lengths of both directions in the previous cycle
+        self.prev_len = np.full((rows.pair_count, 2), np.nan)
+        self._gap_static()
+        self.gap_prev = np.zeros(n, dtype=np.bool_)  # the gap signature held last cycle
         # (owner, category) bin of every (owner, pair) × category count
         self.cat_index = (
             rows.sim_owner[:, None] * NCAT + np.arange(NCAT)[None, :]
         ).ravel().astype(np.int64)
+
+    def _gap_static(self) -> None:
+        """The gap signature's geometry (beyond the text, model-free): for sensor s between
+        its periphery neighbours l and r, the bearings where a plane heard directly by both
+        l and r can face — the intersection of their cones, [-15°, 15°] about s on the
+        24-ring — and the (owner, pair) rows of s whose domain contains that interval (its
+        direct path and its cross pairs with l and r): a plane both neighbours hear
+        specularly faces s well inside those domains, at about their distance, and its
+        foot points for l and s and r lie within a few cm of each other (no door fits
+        between), so a healthy s hears it on each of those pairs."""
+        rows, ring, n = self.rows, self.ring, self.n
+        paths = ring.paths
+        half = 0.5 * ring.cone
+        heads = ring.headings
+        lut = np.full((n, rows.pair_count), -1, dtype=np.int64)
+        lut[rows.sim_owner, rows.sim_pair] = np.arange(rows.sim_pair.shape[0])
+        pair_of = {(int(a), int(b)): q for q, (a, b) in enumerate(
+            zip(rows.pair_a.tolist(), rows.pair_b.tolist(), strict=True))}
+        sens, left, right, op, outer_l, outer_r = [], [], [], [], [], []
+        for s in range(n):
+            if ring.closed:
+                lo_, hi_ = (s - 1) % n, (s + 1) % n
+            elif 0 < s < n - 1:
+                lo_, hi_ = s - 1, s + 1
+            else:
+                continue
+            if ring.neighbors < 1 or len({lo_, s, hi_}) < 3:
+                continue
+            o_l = math.remainder(heads[lo_] - heads[s], 2.0 * math.pi)
+            o_r = math.remainder(heads[hi_] - heads[s], 2.0 * math.pi)
+            lo, hi = max(o_l, o_r) - half, min(o_l, o_r) + half
+            if lo >= hi:
+                continue
+            for a, b in ((s, s), (min(lo_, s), max(lo_, s)), (min(s, hi_), max(s, hi_))):
+                q = pair_of.get((a, b))
+                if q is None:
+                    continue
+                ab = rows.pair_ab[q]
+                ax = math.remainder(paths.axis[ab] - heads[s], 2.0 * math.pi)
+                hw = paths.half_width[ab]
+                if ax - hw <= lo + 1e-9 and hi <= ax + hw + 1e-9 and lut[s, q] >= 0:
+                    sens.append(s)
+                    left.append(lo_)
+                    right.append(hi_)
+                    op.append(int(lut[s, q]))
+                    # the next sensors out (a convex edge pointing at s: its faces come nearer)
+                    outer_l.append((lo_ - 1) % n if ring.closed else lo_ - 1)
+                    outer_r.append((hi_ + 1) % n if ring.closed else hi_ + 1)
+        self.gap_sensor = np.array(sens, dtype=np.int64)
+        self.gap_left = np.array(left, dtype=np.int64)
+        self.gap_right = np.array(right, dtype=np.int64)
+        self.gap_op = np.array(op, dtype=np.int64)
+        self.gap_outer_l = np.array(outer_l, dtype=np.int64)
+        self.gap_outer_r = np.array(outer_r, dtype=np.int64)
+        partner = np.where(
+            rows.pair_a[rows.sim_pair[self.gap_op]] == self.gap_sensor,
+            rows.pair_b[rows.sim_pair[self.gap_op]], rows.pair_a[rows.sim_pair[self.gap_op]],
+        ) if self.gap_op.size else np.zeros(0, np.int64)
+        partner = np.where(partner == self.gap_sensor, -1, partner)
+        oth = np.stack(
+            [partner, self.gap_left, self.gap_right, np.full_like(partner, -1)], axis=1
+        ) if self.gap_op.size else np.zeros((0, 4), np.int64)
+        # the partner (l or r) appears twice: once is enough for masking
+        oth[:, 1] = np.where(oth[:, 1] == oth[:, 0], -1, oth[:, 1])
+        oth[:, 2] = np.where(oth[:, 2] == oth[:, 0], -1, oth[:, 2])
+        self.gap_others = oth.astype(np.int64)
+
+    def gap(
+        self, real: PairReadings, dmax: float, quiet: BoolArray,
+        model_quiet: BoolArray | None = None,
+    ) -> BoolArray:
+        """(N,) the gap signature this cycle: s silent on every pair while both periphery
+        neighbours hear a plane directly nearer than ``gap_max_m`` at distances within
+        ``gap_tol_m`` of each other (one plane facing s), neither of the next sensors out
+        nearer than its neighbour by ``gap_tol_m``/3 (the faces of a convex edge pointing
+        at s come nearer outwards, one plane's recede), and — with a confirmed map — the
+        map not predicting silence on s's direct path (an edge the map knows)."""
+        cfg, n = self.cfg, self.n
+        out = np.zeros(n, dtype=np.bool_)
+        if not cfg.gap_evidence or self.gap_sensor.size == 0:
+            return out
+        dp = self.direct_pair
+        heard = (real.status == HEARD) & (real.distance < dmax - RANGE_EPS_M)
+        dd = np.where((dp >= 0) & heard[np.maximum(dp, 0)], real.distance[np.maximum(dp, 0)],
+                      np.inf)
+        s, lft, rgt = self.gap_sensor, self.gap_left, self.gap_right
+        dl, dr = dd[lft], dd[rgt]
+        ok = quiet[s] & (dl < cfg.gap_max_m) & (dr < cfg.gap_max_m)
+        with np.errstate(invalid="ignore"):
+            ok &= np.abs(dl - dr) <= cfg.gap_tol_m
+        ol, orr = self.gap_outer_l, self.gap_outer_r
+        vl = (ol >= 0) & (ol < n)
+        vr = (orr >= 0) & (orr < n)
+        near_l = np.where(vl, dd[np.clip(ol, 0, n - 1)], np.inf) < dl - cfg.gap_tol_m / 3.0
+        near_r = np.where(vr, dd[np.clip(orr, 0, n - 1)], np.inf) < dr - cfg.gap_tol_m / 3.0
+        ok &= ~near_l & ~near_r
+        if model_quiet is not None:
+            ok &= ~model_quiet[s]
+        out[s[ok]] = True
+        return out
 
     def cycle(
         self,
@@ -242,12 +353,15 @@ class EvidenceRows:
         nbm: FloatArray | None = None,
         nbm_sure: FloatArray | None = None,
         prev_heard: BoolArray | None = None,
+        may: PossibleEchoes | None = None,
     ) -> CycleEvidence:
         """Sort this cycle's rows into per-(sensor, pair) verdicts; ``available[k]``: paths of
         neighbour order k are heard somewhere on the ring (else not informative); ``nbm``,
         ``nbm_sure``: per pair, the distance the other sensors' lines of this cycle predict
         (and with the narrowed cone), for the sensors silent on every pair (d_max: none);
-        ``prev_heard``: per pair, heard in the previous cycle."""
+        ``prev_heard``: per pair, heard in the previous cycle; ``may``: per path the
+        distances at which a healthy sensor may hear an echo in the model (a widened cone,
+        diffuse returns of rough walls): a reading there is no evidence against it."""
         cfg = self.cfg
         rows, arcs, n = self.rows, self.arcs, self.n
         st = real.status
@@ -266,11 +380,22 @@ class EvidenceRows:
             want = np.where(np.isfinite(sim_path[recv]), np.minimum(sim_path[recv], dmax), dmax)
             got = np.where(np.isfinite(got), np.minimum(got, dmax), dmax)
             is_err &= np.abs(got - want) > cfg.agree_m
-        cat_err = np.where(is_err, ERR, -1)
+        else:
+            # no model: the error code is the owner's when the direction it received is the
+            # silent one, or holds an echo this pair did not hear in the previous cycle (a
+            # reflector heard before that one direction misses now — a dropout, a rough
+            # wall's speckle — says nothing against the sensor that heard it)
+            own = np.where(rows.sim_owner == rows.pair_b[sp], real.length_ab[sp],
+                           real.length_ba[sp])
+            seen = _possible(own, self.prev_len[sp], cfg.recip_persist_m)
+            is_err &= ~(np.isfinite(own) & seen)
+        self.prev_len = np.stack([real.length_ab, real.length_ba], axis=1)
         parts_op = [np.arange(nop)]
-        parts_cat = [cat_err]
+        parts_cat: list[IntArray] = [np.zeros(0, np.int64)]  # error codes, below (may clears)
         parts_oth = [self.sim_others]
         parts_src = [np.zeros(nop, np.int64)]
+        excused_le = np.zeros(nop, np.bool_)
+        excused_x = np.zeros(nop, np.bool_)
         if sim is not None:
             exp = sim[sp] < dmax - RANGE_EPS_M
             h = heard[sp]
@@ -290,6 +415,25 @@ class EvidenceRows:
             cat[exp & sure_exp & (s == SILENT)] = MISSING
             cat[exp & sure_exp & (s == HEARD) & ~h] = MISSING
             cat[h & ~exp] = EXTRA if model_complete else -1  # an unmapped object
+            if may is not None and sim_path is not None:
+                # an echo a healthy sensor may hear there (a wall at a cone's edge, a rough
+                # wall's diffuse return) is neither agreement nor evidence against it, nor is
+                # the error code of a direction that received such an echo (one simulation
+                # of this cycle's doubtful paths)
+                doubt = np.flatnonzero(h & (cat >= 0) & (cat != OK))
+                ie = np.flatnonzero(is_err)
+                sd = sp[doubt]
+                d_may = may.at(np.concatenate([recv[ie], rows.pair_ab[sd], rows.pair_ba[sd]]))
+                dr = real.distance[sd]
+                pos = _possible(np.concatenate([got[ie], dr, dr]), d_may, cfg.agree_m)
+                is_err[ie[pos[: ie.size]]] = False
+                nd = doubt.size
+                exc = doubt[pos[ie.size: ie.size + nd] | pos[ie.size + nd:]]
+                # … though still a hint for the squint search (a turned cone hears what a
+                # wide one may: only the heading search can tell, and it decides)
+                excused_le[exc] = (cat[exc] == LATE) | (cat[exc] == EARLY)
+                excused_x[exc] = cat[exc] == EXTRA
+                cat[exc] = -1
             cat[(s == ERROR) | (s == UNHEARD)] = -1
             cat[~available[self.sim_order]] = -1
             parts_op.append(np.arange(nop))
@@ -297,6 +441,7 @@ class EvidenceRows:
             parts_oth.append(self.sim_others)
             parts_src.append(np.ones(nop, np.int64))
             expected_by |= kernels.any_by(rows.sim_owner, exp & available[self.sim_order], n)
+        parts_cat[0] = np.where(is_err, ERR, -1)
         if nbm is not None:
             # the neighbourhood's lines (beyond the text): a sensor silent on every pair
             # misses echoes that lines confirmed by its neighbours predict well within reach;
@@ -311,6 +456,24 @@ class EvidenceRows:
             parts_oth.append(self.sim_others)
             parts_src.append(np.full(nop, 3, np.int64))
             expected_by |= kernels.any_by(rows.sim_owner, cat == MISSING, n)
+        # the gap signature (beyond the text, model-free): silent between two neighbours that
+        # hear one plane facing it; counted on its pairs that plane must reach
+        quiet_n = kernels.quiet_sensors(rows, real, dmax)
+        model_quiet = None
+        if sim is not None and model_complete:
+            model_quiet = (self.direct_pair >= 0) & (
+                sim[np.maximum(self.direct_pair, 0)] >= dmax - RANGE_EPS_M
+            )
+        gap = self.gap(real, dmax, quiet_n, model_quiet)
+        gap_strong = gap & self.gap_prev
+        self.gap_prev = gap
+        if self.gap_op.size:
+            g_row = gap_strong[self.gap_sensor] & (st[sp[self.gap_op]] == SILENT) & available[0]
+            parts_op.append(self.gap_op)
+            parts_cat.append(np.where(g_row, MISSING, -1).astype(np.int64))
+            parts_oth.append(self.gap_others)
+            parts_src.append(np.full(self.gap_op.size, 4, np.int64))
+            expected_by |= kernels.any_by(self.gap_sensor, g_row, n)
         t, r = arcs.rows_test, arcs.rows_ref
         # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
         # where a pair is silent as predicted)
@@ -359,7 +522,8 @@ class EvidenceRows:
         # masking: rows involving a declared-faulty other sensor say nothing about the owner
         keep: BoolArray = kernels.none_of(declared, others)
         owner_op = rows.sim_owner
-        quiet_op = kernels.quiet_sensors(rows, real, dmax)[owner_op]
+        quiet_op = quiet_n[owner_op]
+        gap_strong_op = gap_strong[owner_op]
         lost_op = (
             np.zeros(nop, np.bool_) if prev_heard is None else prev_heard[sp] & (st[sp] == SILENT)
         )
@@ -374,7 +538,7 @@ class EvidenceRows:
             kq = keep_rows & quiet_row
             kr = keep_rows & (cats >= 0)
             cc = np.bincount(op[kr] * NCAT + cats[kr], minlength=nop * NCAT).reshape(nop, NCAT)
-            srcs = np.bincount(op[kr] * 4 + src[kr], minlength=nop * 4).reshape(nop, 4)
+            srcs = np.bincount(op[kr] * 5 + src[kr], minlength=nop * 5).reshape(nop, 5)
             nb_ok = np.bincount(op[kr & (src == 2) & (cats == OK)], minlength=nop)
             sim_ok = np.bincount(op[kr & (src == 1) & (cats == OK)], minlength=nop)
             # the model's disagreement counts only where an independent overlapping pair
@@ -395,12 +559,15 @@ class EvidenceRows:
                 )
             err = srcs[:, 0] > 0
             good = ~err & ((nb_ok > 0) | (sim_ok > 0))
-            bad_n = ~good & (srcs[:, 3] > 0)
+            bad_n = ~good & ((srcs[:, 3] > 0) | (srcs[:, 4] > 0))
             bad_m = err | (~good & (sim_bad > 0))  # against the model or the error code
             bad_p = bad_m | bad_n
             # a pair the lines predict that was heard in the previous cycle is an echo lost
             # from one cycle to the next: as strong as the model's disagreement
             bad_m = bad_m | (bad_n & lost_op)
+            # … and the gap signature held in two consecutive cycles (one cycle's may be a
+            # dropout of its direct path next to a wall both neighbours hear)
+            bad_m = bad_m | (~good & (srcs[:, 4] > 0) & gap_strong_op)
             # without a model the overlaps only confirm: neighbours legitimately disagree
             # (partly overlapping cones, specular surfaces: 16 % of a real ring's sensor
             # cycles looked faulty when their disagreement counted), so it is not evidence
@@ -410,7 +577,10 @@ class EvidenceRows:
             nbm_ = np.bincount(owner_op, bad_m, minlength=n).astype(np.int64)
             # the model's confirmed disagreement, even where an agreeing overlap made the
             # pair good (a turned cone hears a real wall its neighbours hear too)
-            dis = np.bincount(owner_op, ~err & (sim_ok == 0) & (sim_bad > 0), minlength=n)
+            k1 = keep_rows[nop: 2 * nop] if sim is not None else np.zeros(nop, np.bool_)
+            hint = (corroborated & excused_le & k1) | (quiet & excused_x & k1)
+            dis = np.bincount(owner_op, ~err & (sim_ok == 0) & ((sim_bad > 0) | hint),
+                              minlength=n)
             return ni, nb, cc, nbm_, dis.astype(np.int64)
 
         ni, nb, _, _, _ = verdicts(keep)
@@ -522,6 +692,11 @@ class EvidenceRows:
                 near_sim = sim[dq] < near + COVERED_CLEAR_M
                 near_sim &= ~((sim[dq] - near > cfg.agree_m) & (local | sure_map))
             clear &= ~near_sim
+        cand = np.flatnonzero((covered | hold | start) & clear & (dp >= 0))
+        if may is not None and cand.size:
+            # … nor where the model says a healthy sensor may hear that near echo (a wall at
+            # its cone's edge: heard or not as the pose estimate moves by millimetres)
+            clear[cand] &= ~_possible(near[cand], may.at(rows.pair_ab[dq[cand]]), cfg.agree_m)
         covered &= clear
         hold &= clear
         start &= clear
