@@ -37,6 +37,8 @@ class FaultsConfig(Section):
     # by 2 × sure_margin_deg, and the diffuse returns of walls as rough as this amplitude
     # (the simulator's rough-wall model at rough_gain × speckle; 0: none)
     may_rough_gain: Annotated[float, Field(ge=0.0)] = 0.3  # a wall's diffuse return, max amp.
+    # … and a firing-group member's first echo heard on a path (crosstalk, 3.2)
+    may_crosstalk: bool = True  # crosstalk in a firing group may be heard
     # … and in three cycles on end (the squint search): the speckle changes as the robot
     # moves, so a diffuse return is heard steadily only at about its mean amplitude
     may_rough_gain_steady: Annotated[float, Field(ge=0.0)] = 0.1  # … steadily (squint search)

@@ -174,6 +174,11 @@ class FaultAssessor:
         self._slam_key: FloatArray | None = None
         self._slam_env: Environment | None = None
         self._slam_sure_env: Environment | None = None
+        # the firing groups (sensor s fires in slot s mod groups): crosstalk between members
+        self._group_of = (
+            np.arange(self.count, dtype=np.int64) % cfg.localization.firing_groups
+            if cfg.faults.may_crosstalk else None
+        )
         self._prev_heard: BoolArray | None = None  # per pair, heard in the previous cycle
         self._prev_lengths: FloatArray | None = None  # every echo of every path, last cycle
         self._nb_memory: list[tuple[FloatArray, BoolArray]] = []  # world ends, supporters
@@ -590,7 +595,7 @@ class FaultAssessor:
             else:
                 sim_path, sure_cached = self.model.distances(env, poses), None
                 may = PossibleEchoes(self.model, self.wide_model, env, poses,
-                                     fc.may_rough_gain)
+                                     fc.may_rough_gain, self._group_of)
             sim = simulated_pairs(self.rows, ring, sim_path)
             # the pessimistic model only matters where an expected echo is missing
             silent = (real.status == 1) & (sim < ring.range_max - 0.02)
@@ -634,7 +639,8 @@ class FaultAssessor:
             lengths = all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
             rp, rx_ = reciprocity(
                 self.rows, lengths, listened, self._prev_lengths, declared_mask,
-                fc.consistency_m, fc.recip_persist_m,
+                fc.consistency_m, fc.recip_persist_m, may=may,
+                half_separation=ring.paths.half_separation, may_tol_m=fc.agree_m,
             )
             self._prev_lengths = lengths
             ev = replace(ev, recip_pairs=rp, recip_extra=rx_)

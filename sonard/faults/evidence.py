@@ -36,6 +36,7 @@ from sonard.faults.confidence import ERROR, HEARD, SILENT, UNHEARD, ArcElements,
 from sonard.faults.model import PossibleEchoes
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.ring import SensorRing
+from sonard.geometry.sound import cross_circle_radius
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -127,6 +128,9 @@ def reciprocity(
     declared: BoolArray,
     tol_m: float,
     persist_m: float,
+    may: PossibleEchoes | None = None,
+    half_separation: FloatArray | None = None,
+    may_tol_m: float = 0.12,
 ) -> tuple[IntArray, IntArray]:
     """Per sensor: (cross pairs compared both ways, those whose direction received by the
     sensor holds echoes the other direction lacks while the other holds none it lacks).
@@ -141,7 +145,10 @@ def reciprocity(
     also heard on the same pair in the previous cycle (``prev``, within ``persist_m``) is
     such a real reflector and is not counted (a hallucinated one is new every cycle).
     Echoes beyond the last of a full list are not compared (the list is cut at
-    MAX_ECHOES). Pairs with a declared partner are not compared."""
+    MAX_ECHOES). Pairs with a declared partner are not compared. ``may`` (with the paths'
+    ``half_separation``): an echo a healthy sensor may hear on that path (within
+    ``may_tol_m`` as a distance: a group member's crosstalk, a rough wall's diffuse return
+    whose speckle differs between the two directions' firings) is not extra."""
     n = rows.count
     cross = np.flatnonzero(rows.pair_a != rows.pair_b)
     ab, ba = rows.pair_ab[cross], rows.pair_ba[cross]
@@ -163,6 +170,20 @@ def reciprocity(
         nb &= ~_matched(xb, before, persist_m)
     comp = listened[ab] & listened[ba]
     comp_b, comp_a = comp & ~declared[a], comp & ~declared[b]  # the partner is not declared
+    if may is not None and half_separation is not None:
+        # only where it can matter: a sensor with one extra pair among its compared ones
+        # gains no evidence (log(pf/ph) < the others' log((1−ph)/(1−pf)))
+        pre = np.bincount(b, comp_b & na.any(axis=1) & ~ub.any(axis=1), minlength=n)
+        pre += np.bincount(a, comp_a & nb.any(axis=1) & ~ua.any(axis=1), minlength=n)
+        suspect = pre >= 2
+        for nx, x, path, rx in ((na, xa, ab, b), (nb, xb, ba, a)):
+            at = np.flatnonzero(nx.any(axis=1) & suspect[rx])
+            if at.size:
+                d = cross_circle_radius(x[at], half_separation[path[at]][:, None])
+                cand = may.at(path[at])
+                with np.errstate(invalid="ignore"):
+                    hit = (np.abs(d[:, :, None] - cand[:, None, :]) <= may_tol_m).any(axis=2)
+                nx[at] &= ~hit
     extra_b = comp_b & na.any(axis=1) & ~ub.any(axis=1)
     extra_a = comp_a & nb.any(axis=1) & ~ua.any(axis=1)
     pairs = np.bincount(a, comp_a, minlength=n) + np.bincount(b, comp_b, minlength=n)

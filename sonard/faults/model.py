@@ -26,13 +26,14 @@ from sonard.geometry.ring import SensorRing
 from sonard.geometry.sound import cross_circle_radius
 from sonard.maps.model import LineMap, MapSegment
 from sonard.sim.acoustics import (
+    PathEchoes,
     Radiation,
     shortest_distances,
     simulate_echoes,
     simulate_pairs,
 )
 from sonard.sim.environment import Environment
-from sonard.sim.multipath import _World, rough_echoes
+from sonard.sim.multipath import _World, crosstalk_echoes, rough_echoes
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -138,6 +139,38 @@ class _UnitSpeckle(np.random.Generator):
 _UNIT_SPECKLE = _UnitSpeckle(np.random.PCG64(0))
 
 
+class _Draws(np.random.Generator):
+    """A generator whose uniform draws are given: the crosstalk model's per-path hit and
+    member pick made deterministic (every path hit, the member of the given slot)."""
+
+    def __init__(self, draws: list[FloatArray]) -> None:
+        super().__init__(np.random.PCG64(0))
+        self._draws = list(draws)
+
+    def random(self, size: object = None, dtype: object = None, out: object = None) -> Any:  # noqa: ARG002
+        return self._draws.pop(0)
+
+
+def _crosstalk(ring: SensorRing, env: Environment, w: _World, geo: Any, group_of: IntArray
+               ) -> tuple[IntArray, FloatArray]:
+    """(path, length) of every group member's crosstalk on every path (the simulator's
+    geometry, :func:`sonard.sim.multipath.crosstalk_echoes`, each member in turn)."""
+    npath = ring.paths.count
+    tx = ring.paths.tx
+    size = np.bincount(group_of, minlength=int(group_of.max()) + 1)[group_of[tx]] - 1
+    out_p, out_l = [], []
+    for j in range(int(size.max(initial=0))):
+        pick = (j + 0.5) / np.maximum(size, 1)
+        pi, ln = crosstalk_echoes(ring, env, w, geo, group_of, 1.0,
+                                  _Draws([np.zeros(npath), pick.astype(np.float64)]))
+        keep = j < size[pi]
+        out_p.append(pi[keep])
+        out_l.append(ln[keep])
+    if not out_p:
+        return np.zeros(0, np.int64), np.zeros(0)
+    return np.concatenate(out_p), np.concatenate(out_l)
+
+
 def possible_distances(
     model: SimulationModel, wide: SimulationModel, env: Environment, poses: FloatArray,
     subset: IntArray | None = None, rough_gain: float = 0.3,
@@ -160,13 +193,15 @@ class PossibleEchoes:
 
     def __init__(
         self, model: SimulationModel, wide: SimulationModel, env: Environment,
-        poses: FloatArray, rough_gain: float,
+        poses: FloatArray, rough_gain: float, group_of: IntArray | None = None,
     ) -> None:
         ring = model.ring
         arr = np.asarray(poses, np.float64)
         self.poses = np.broadcast_to(arr, (ring.count, 3)) if arr.ndim == 1 else arr
         self.model, self.wide, self.env, self.rough_gain = model, wide, env, rough_gain
+        self.group_of = group_of
         self._rows: dict[int, FloatArray] = {}
+        self._xtalk: tuple[IntArray, FloatArray] | None = None
         self._local: tuple[Environment, Environment | None, _World] | None = None
 
     def _prepare(self) -> tuple[Environment, Environment | None, _World]:
@@ -202,6 +237,21 @@ class PossibleEchoes:
                               ring.paths.rx[sel], radiation=self.wide.radiation)
         d_spec = np.full((npath, spec.length_m.shape[1]), np.nan)
         d_spec[sel] = cross_circle_radius(spec.length_m, hs[sel][:, None])
+        if self.group_of is not None:
+            # crosstalk in a firing group: a member's own first echo heard on the path
+            if self._xtalk is None:
+                # only the members' own (direct) first echoes matter
+                direct = np.flatnonzero(ring.paths.tx == ring.paths.rx)
+                geo_d = simulate_echoes(ring, local, arr, radiation=self.model.radiation,
+                                        subset=direct)
+                length = np.full((npath, geo_d.length_m.shape[1]), np.nan)
+                feature = np.full((npath, geo_d.feature.shape[1]), -1, dtype=np.int64)
+                length[direct], feature[direct] = geo_d.length_m, geo_d.feature
+                geo_all = PathEchoes(length, feature, geo_d.segment_count)
+                self._xtalk = _crosstalk(ring, local, world, geo_all, self.group_of)
+            xp, xl = self._xtalk
+            keep = np.isin(xp, sel)
+            d_spec = _with_columns(d_spec, xp[keep], cross_circle_radius(xl[keep], hs[xp[keep]]))
         if near is None:
             return np.asarray(d_spec, np.float64)
         # the diffuse returns: walls with a specular echo on the path in the configured
@@ -212,15 +262,7 @@ class PossibleEchoes:
         pi, ln = rough_echoes(ring, near, w, geo, self.model.radiation, self.rough_gain,
                               _UNIT_SPECKLE)
         pi = sel[pi]
-        if pi.size == 0:
-            return np.asarray(d_spec, np.float64)
-        order = np.argsort(pi, kind="stable")
-        pi, ln = pi[order], ln[order]
-        first = np.searchsorted(pi, pi, side="left")
-        col = np.arange(pi.size) - first
-        rough = np.full((npath, int(col.max()) + 1), np.nan)
-        rough[pi, col] = cross_circle_radius(ln, hs[pi])
-        return np.asarray(np.concatenate([d_spec, rough], axis=1), np.float64)
+        return _with_columns(d_spec, pi, cross_circle_radius(ln, hs[pi]))
 
     def at(self, paths: IntArray) -> FloatArray:
         """(len(paths), K) the possible distances of these paths (NaN padded)."""
@@ -237,6 +279,18 @@ class PossibleEchoes:
             row = self._rows[k]
             out[i, : row.size] = row
         return out
+
+
+def _with_columns(table: FloatArray, path: IntArray, value: FloatArray) -> FloatArray:
+    """``table`` (P, K) with the (path, value) entries appended as further columns."""
+    if path.size == 0:
+        return np.asarray(table, np.float64)
+    order = np.argsort(path, kind="stable")
+    path, value = path[order], value[order]
+    col = np.arange(path.size) - np.searchsorted(path, path, side="left")
+    extra = np.full((table.shape[0], int(col.max()) + 1), np.nan)
+    extra[path, col] = value
+    return np.asarray(np.concatenate([table, extra], axis=1), np.float64)
 
 
 def environment_from_map(m: LineMap) -> Environment:

@@ -12,6 +12,7 @@ from sonard.faults.model import SimulationModel, environment_from_segments, poss
 from sonard.pipeline import CycleProcessor
 from sonard.sim.environment import Environment
 from sonard.sim.faults import FaultSet
+from sonard.sim.noise import HARSH
 from sonard.sim.scenarios import load_scenario
 from sonard.sim.simulator import Simulator
 from tests.conftest import CONFIG_DIR
@@ -48,6 +49,16 @@ def test_diffuse_returns_of_rough_walls_are_not_faults() -> None:
     echoes the map's specular model does not predict (asking the specular model only:
     9 squinting and 6 hallucinating entries in these 120 cycles of the office drive)."""
     assert _entries(120, seed=1, path="drive", rough_gain=0.1) == []
+
+
+def test_crosstalk_in_a_firing_group_is_not_hallucinating() -> None:
+    """Harsh noise (3 % crosstalk per path): a group member's first echo heard on the
+    paths one sensor receives is what the reciprocity test calls an extra echo — the other
+    directions lack it. Sensor 13 was declared hallucinating at cycle 228 of the office
+    drive; the crosstalk the map predicts (the simulator's geometry, every member) may be
+    heard."""
+    got = _entries(232, seed=2, path="drive", xr=True, **HARSH)
+    assert [e for e in got if e[1] == 13] == []
 
 
 def test_the_built_maps_corners_do_not_make_silent_sensors_dead() -> None:
