@@ -154,6 +154,12 @@ def _near(arrays: dict[str, np.ndarray], truth: Pose2) -> str:
         tag = "all" if prefix else "scored"
         if not near.size:
             out += f" | {tag}: truth absent"
+            close = np.flatnonzero((d < 0.3) & (dth < 10.0))
+            if close.size:  # the nearest pose within a wrong relocalisation's bounds
+                sc = arrays[score_key]
+                k = int(close[np.argmin(d[close] + 0.02 * dth[close])])
+                out += (f" (nearest {d[k]:.2f} m {dth[k]:.1f}° score {sc[k]:.2f}"
+                        f" rank {int(np.sum(sc > sc[k]))})")
             continue
         sc = arrays[score_key]
         k = int(near[np.argmax(sc[near])])

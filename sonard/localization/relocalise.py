@@ -69,7 +69,8 @@ IntArray = NDArray[np.int64]
 MAX_PAIRS = 60  # line pairs of the local scan that make hypotheses
 MAX_SINGLE = 3  # lines that make hypotheses alone when all lines are parallel
 MAX_PLATEAU = 400  # single-line hypotheses within the margin echo-scored (office: 70–230)
-MAX_NEAR = 8  # neighbours of the echo-best single-line hypothesis scored by echoes too
+MAX_NEAR = 8  # neighbours of an echo-best single-line hypothesis scored by echoes too
+REFINE_TOP = 3  # … of so many of the best
 ANGLE_NEAR_RAD = math.radians(2.0)  # … within this heading of it
 # confirmation: a cycle counts when the best pose leads every rival by MARGIN_FLOOR ×
 # reloc_margin; the pose is taken after reloc_confirm_cycles such cycles whose margins, each
@@ -462,17 +463,21 @@ class Relocaliser:
             echo = self._echo_score(poses[top], back, ta)
             if single:
                 # the samples along a wall differ only in their echoes, and _top kept one per
-                # reloc_distinct_m: score the echo-best one's neighbours too
-                k0 = int(top[int(np.argmax(score[top] + w * echo))])
-                near = np.flatnonzero(
-                    (np.hypot(poses[:, 0] - poses[k0, 0], poses[:, 1] - poses[k0, 1])
-                     <= self.cfg.reloc_distinct_m)
-                    & (np.abs(wrap_angles(poses[:, 2] - poses[k0, 2])) <= ANGLE_NEAR_RAD)
-                    & (score >= score[k0] - 1.0)
-                )
-                near = near[~np.isin(near, top)][:MAX_NEAR]
-                top = np.concatenate([top, near])
-                echo = np.concatenate([echo, self._echo_score(poses[near], back, ta)])
+                # reloc_distinct_m: score the nearest neighbours of the REFINE_TOP best too (a
+                # place 0.1 m along the wall from the true one loses its echoes across, and
+                # the mirror place would win against it)
+                order = np.argsort(-(score[top] + w * echo), kind="stable")[:REFINE_TOP]
+                for k0 in top[order].tolist():
+                    gap = np.hypot(poses[:, 0] - poses[k0, 0], poses[:, 1] - poses[k0, 1])
+                    near = np.flatnonzero(
+                        (gap <= self.cfg.reloc_distinct_m)
+                        & (np.abs(wrap_angles(poses[:, 2] - poses[k0, 2])) <= ANGLE_NEAR_RAD)
+                        & (score >= score[k0] - 1.0)
+                    )
+                    near = near[~np.isin(near, top)]
+                    near = near[np.argsort(gap[near], kind="stable")[:MAX_NEAR]]
+                    top = np.concatenate([top, near])
+                    echo = np.concatenate([echo, self._echo_score(poses[near], back, ta)])
                 # the plateau is the margin below the line score of the pose the echoes chose
                 # (it may trail the best by lines): score the rest of it too
                 while True:
