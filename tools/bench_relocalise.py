@@ -2,7 +2,7 @@
 
     python tools/bench_relocalise.py [--trials 100] [--kidnaps 100] [--seed 1] [--quiet]
                                      [--config FILE] [--noise default|harsh]
-                                     [--only s3,k17,…] [--trace]
+                                     [--only s3,k17,…] [--trace] [--dump FILE]
 
 Cycles of the office ``tour`` (it visits the whole room) from sonard.sim.simulator with the
 bench odometry (5 % translation, 3°/m heading, 1 % rotation drift plus the simulator's
@@ -30,6 +30,12 @@ max), ``goals_met`` (≥ 95 % both, no wrong relocalisation).
 start is drawn all the same), to iterate on the failing ones; the shares are then over the
 trials run. ``--trace`` prints, for every relocalising cycle of each trial run, the
 relocaliser's state (``Relocaliser.trace``) with the error of its best pose against the truth.
+``--dump FILE`` writes that state of every relocalising cycle as JSON lines with the
+confirmation switched off, so that every trial runs ``3 × --cycles`` cycles and a
+confirmation rule can be replayed offline on the same evidence (the carried hypotheses do
+not depend on it). Caveat: a relocalisation started by a false ``lost`` in a kidnap trial's
+20 tracking cycles never ends there, so the kidnap meets a running relocalisation; such
+trials are those whose first dumped cycle has ``cycle`` > 1 (leave them out).
 """
 
 from __future__ import annotations

@@ -31,7 +31,7 @@ hypothesis generation and tracking (docs/localization.md, *Relocalisation*):
 
    (As implemented: the best pose, driven on by the odometry, must stay the best cycle after
    cycle and be *clear* — ``reloc_min_lines``, ``reloc_miss_share`` (lines explained by a
-   target or by the phantom of a concave corner), a third of ``reloc_margin`` ahead of every
+   target or by the phantom of a concave corner), two thirds of ``reloc_margin`` ahead of every
    distinct rival — in ``reloc_confirm_cycles`` of those cycles, with their margins (each
    counted up to twice ``reloc_margin``) summing to ``reloc_confirm_cycles`` ×
    ``reloc_margin``; a cycle in which it stays best without being clear neither counts nor
@@ -75,7 +75,7 @@ ANGLE_NEAR_RAD = math.radians(2.0)  # … within this heading of it
 # confirmation: a cycle counts when the best pose leads every rival by MARGIN_FLOOR ×
 # reloc_margin; the pose is taken after reloc_confirm_cycles such cycles whose margins, each
 # counted up to MARGIN_CAP × reloc_margin, sum to reloc_confirm_cycles × reloc_margin
-MARGIN_FLOOR = 1.0 / 3.0
+MARGIN_FLOOR = 2.0 / 3.0
 MARGIN_CAP = 2.0
 CHUNK = 512  # hypotheses scored at once (memory)
 ECHO_ALPHA_M = 0.1  # α of the simulation-based confidence f(x) = exp(−(x/α)²) (7.3)
