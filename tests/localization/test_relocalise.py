@@ -300,3 +300,23 @@ def test_an_odometry_reset_starts_the_relocalisation_again() -> None:
     assert found is not None
     assert found.cycles >= 4  # the cycle before the reset did not count
     assert math.hypot(found.pose.x - truth.x, found.pose.y - truth.y) < 0.03
+
+
+def test_a_symmetric_room_is_never_relocalised_wrongly() -> None:
+    """The rectangle room looks the same turned by 180°: a relocalisation from a start
+    without a pose may refuse for as long as it likes, but never take the twin (the wheelchair
+    body, seed 2, start at cycle 28 of the drive: summed margins counted from a third of the
+    margin took it at the 8th cycle, 1.9 m off — the pose carried and refined from the last
+    cycle out-scores a raw hypothesis of its twin by 2–2.6 in every cycle)."""
+    cfg = load_config(ROOT / "config" / "wheelchair.toml")
+    loc = cfg.localization.model_copy(update={"relocalise_at_start": True})
+    cfg = cfg.model_copy(update={"localization": loc})
+    scene = load_scenario("rectangle")
+    s = Simulator(cfg, scene, seed=2, path="drive")
+    cycles = [s.cycle(k) for k in range(60)]
+    proc = CycleProcessor(cfg, scene.map, build_map=False)
+    for c in cycles[28:58]:
+        est = proc.process(c.cycle).estimate
+        assert est is not None
+        if not est.lost:
+            assert math.hypot(est.pose.x - c.truth.x, est.pose.y - c.truth.y) < 0.3
