@@ -148,6 +148,24 @@ def test_tracking_the_true_pose_is_never_lost(
         assert math.hypot(est.pose.x - t.x, est.pose.y - t.y) < 0.05
 
 
+def assert_tracked_never_lost(
+    cfg: SonardConfig, scene_name: str, path: str, seed: int, cycles: int
+) -> None:
+    """Track a simulated drive against its prior map from the true start: never lost, the
+    position within 5 cm."""
+    scene = load_scenario(scene_name)
+    s = Simulator(cfg, scene, seed=seed, path=path)
+    proc = CycleProcessor(cfg, scene.map, build_map=False)
+    for k in range(cycles):
+        c = s.cycle(k)
+        if k == 0:
+            proc.reset_pose(c.truth)
+        est = proc.process(c.cycle).estimate
+        assert est is not None
+        assert not est.lost, f"lost at cycle {k}"
+        assert math.hypot(est.pose.x - c.truth.x, est.pose.y - c.truth.y) < 0.05
+
+
 @pytest.mark.parametrize(("body", "path", "seed", "cycles"), [
     ("xr4000", "tour", 1, 240), ("xr4000", "tour", 3, 240), ("wheelchair", "drive", 4, 100),
 ])
@@ -161,16 +179,7 @@ def test_a_noisy_ring_at_the_right_pose_is_never_lost(
     the wheelchair body, which matches one wall in most cycles, at cycle 67)."""
     base = load_config(ROOT / "config" / f"{body}.toml")
     cfg = base.model_copy(update={"sim": base.sim.model_copy(update=dict(HARSH))})
-    s = Simulator(cfg, load_scenario("office"), seed=seed, path=path)
-    proc = CycleProcessor(cfg, load_scenario("office").map, build_map=False)
-    for k in range(cycles):
-        c = s.cycle(k)
-        if k == 0:
-            proc.reset_pose(c.truth)
-        est = proc.process(c.cycle).estimate
-        assert est is not None
-        assert not est.lost, f"lost at cycle {k}"
-        assert math.hypot(est.pose.x - c.truth.x, est.pose.y - c.truth.y) < 0.05
+    assert_tracked_never_lost(cfg, "office", path, seed, cycles)
 
 
 def test_facing_a_corner_is_not_lost() -> None:
@@ -179,17 +188,7 @@ def test_facing_a_corner_is_not_lost() -> None:
     the corner, at the corner's distance), matching no wall; they do not run the lost clock
     (lost_after_s), which raised lost at cycle 40 on a pose 2 cm off."""
     cfg = load_config(ROOT / "config" / "wheelchair.toml")
-    scene = load_scenario("rectangle")
-    s = Simulator(cfg, scene, seed=7, path="drive")
-    proc = CycleProcessor(cfg, scene.map, build_map=False)
-    for k in range(60):
-        c = s.cycle(k)
-        if k == 0:
-            proc.reset_pose(c.truth)
-        est = proc.process(c.cycle).estimate
-        assert est is not None
-        assert not est.lost, f"lost at cycle {k}"
-        assert math.hypot(est.pose.x - c.truth.x, est.pose.y - c.truth.y) < 0.05
+    assert_tracked_never_lost(cfg, "rectangle", "drive", 7, 60)
 
 
 def test_kidnapped_robot_is_lost_then_relocalised_with_fault_entries(
