@@ -193,9 +193,9 @@ def reciprocity(
 
 
 def _possible(d: FloatArray, cand: FloatArray, tol: float) -> BoolArray:
-    """(M,) whether each reading ``d`` is within ``tol`` of one of its (M, K) candidates."""
-    with np.errstate(invalid="ignore"):
-        return np.asarray((np.abs(cand - d[:, None]) <= tol).any(axis=1), dtype=np.bool_)
+    """(M,) whether each reading ``d`` is within ``tol`` of one of its (M, K) candidates
+    (:func:`_matched` of one echo per row)."""
+    return kernels.matched(np.asarray(d, np.float64)[:, None], cand, tol)[:, 0]
 
 
 def _any_by(index: IntArray, value: BoolArray, n: int) -> BoolArray:

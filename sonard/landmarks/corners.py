@@ -135,13 +135,14 @@ def corner_phantoms(lines: Sequence[MapLine], rule: CornerRule) -> list[int]:
     return corner_phantoms_among(WallArrays.of(lines), [s.fixed for s in lines], rule)
 
 
-def corner_phantoms_among(walls: WallArrays, fixed: Sequence[bool], rule: CornerRule,
+def corner_phantoms_among(walls: WallArrays, exempt: Sequence[bool], rule: CornerRule,
                           is_wall: NDArray[np.bool_] | None = None) -> list[int]:
-    """:func:`corner_phantoms` of segments given as arrays (``fixed``: which are stationary
-    prior segments, never phantoms; ``is_wall``: which may serve as walls, default all —
-    :func:`is_corner_phantom`'s ``walls`` for every segment at once)."""
+    """:func:`corner_phantoms` of segments given as arrays (``exempt``: which are never
+    phantoms — stationary prior segments, or segments only there as walls; ``is_wall``:
+    which may serve as walls, default all — :func:`is_corner_phantom`'s ``walls`` for every
+    segment at once)."""
     ends = walls.seg.tolist()
-    cand = np.array([k for k, (f, (p1, p2)) in enumerate(zip(fixed, ends, strict=True))
+    cand = np.array([k for k, (f, (p1, p2)) in enumerate(zip(exempt, ends, strict=True))
                      if not f and 0.0 < math.dist(p1, p2) <= rule.max_length_m],
                     dtype=np.int64)
     if cand.size == 0 or walls.ids.size < 2:

@@ -129,10 +129,10 @@ class Localizer:
         self._agreement = 1.0  # smoothed echo agreement at the pose (lost test)
         # the agreement of this run while localised (mean, then a slow EMA): the reference
         # of the lost test; kept over resets (it belongs to the ring and the room, not the pose)
-        self._agree_ref: float | None = None
+        self._agree_ref = 0.0
         self._agree_var = 0.0  # … and the variance of one test about it
+        self._agree_ref_n = 0  # tests in it (the first one sets it: weight 1)
         self._agree_pending: deque[float] = deque()  # passed tests waiting for REF_DELAY more
-        self._agree_ref_n = 0
         self._checks = 0
         self._direct = replace(ring, neighbors=0) if ring is not None else None
         self._radiation = (
@@ -419,13 +419,12 @@ class Localizer:
         average (and the variance about it)."""
         self._agree_ref_n += 1
         w = max(1.0 / self._agree_ref_n, REF_EMA)
-        ref = a if self._agree_ref is None else self._agree_ref
-        self._agree_var = (1.0 - w) * (self._agree_var + w * (a - ref) ** 2)
-        self._agree_ref = (1.0 - w) * ref + w * a
+        self._agree_var = (1.0 - w) * (self._agree_var + w * (a - self._agree_ref) ** 2)
+        self._agree_ref = (1.0 - w) * self._agree_ref + w * a
 
     def _echo_threshold(self) -> float:
         top = self.cfg.lost_echo_agreement
-        if self._agree_ref is None or self._agree_ref_n < REF_MIN:
+        if self._agree_ref_n < REF_MIN:
             return top
         low = self._agree_ref - self.cfg.lost_echo_sigmas * math.sqrt(self._agree_var)
         return min(top, max(self.cfg.lost_echo_floor, low))
