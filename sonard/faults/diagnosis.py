@@ -178,6 +178,10 @@ class SensorTracker:
         self.m[new | back] = 0.0
         self.by_recip[back] = False
         self.by_scale[back] = False
+        # a reintegrated sensor starts a new covered run: one held through its recovery (its
+        # direct path silent all along) would declare it again in the next cycle
+        self.cov_run[back] = 0
+        self.cov_d[back] = np.nan
         if back.any():
             self.window[:, back] = 0
         return np.flatnonzero(new).tolist(), np.flatnonzero(back).tolist()

@@ -60,3 +60,37 @@ def test_an_echo_on_its_own_reception_does_not_start_a_run() -> None:
     assert new == []  # held
     new, _ = t.update(_ev({5}, set()))
     assert new == [5]
+
+
+def _recovering(d: float = float("nan")) -> CycleEvidence:
+    """A cycle of clear health evidence for every sensor, direct paths at ``d``."""
+    z = np.zeros(N, np.int64)
+    return CycleEvidence(
+        np.full(N, 3, np.int64), z, np.full(N, -CFG.faults.cycle_llr_max),
+        np.zeros((N, NCAT), np.int64), np.ones(N, np.bool_), np.ones(N, np.bool_),
+        np.full(N, d), np.full(N, np.nan), np.ones(N, np.int64), np.zeros(N, np.bool_),
+    )
+
+
+def test_a_reintegrated_sensor_is_not_declared_covered_again_by_the_old_run() -> None:
+    """Recovery with a silent direct path holds the covered run (a dropped ringing echo);
+    once the sensor is reintegrated that run is over: it takes a new signature to declare
+    it again (the 40 Hz SLAM tour flickered warning/cleared every 3–4 cycles)."""
+    t = SensorTracker(N, CFG.faults)
+    t.update(_ev({5}, set()))
+    new, _ = t.update(_ev({5}, set()))
+    assert new == [5]
+    back: list[int] = []
+    for _ in range(20):
+        _, back = t.update(_recovering())
+        if back:
+            break
+    assert back == [5]
+    for _ in range(6):
+        new, back = t.update(_recovering())
+        assert new == []
+        assert back == []
+    assert not t.declared[5]
+    t.update(_ev({5}, set()))  # the signature again: a run of one
+    new, _ = t.update(_ev({5}, set()))
+    assert new == [5]
