@@ -471,6 +471,12 @@ class EvidenceRows:
             exp_n = (nbm[sp] < cfg.neighbour_expect_max_m) & (
                 np.abs(sure_n[sp] - nbm[sp]) <= cfg.agree_m
             )
+            if sim is not None and model_complete:
+                # … not where a surveyed map predicts silence (as for the gap signature):
+                # it has what the lines lack — an object nearer than the dead time that
+                # hides the wall the neighbours hear (a wheelchair's front sensors at a
+                # table edge, 0.20 m, then silent: declared dead on the lines alone)
+                exp_n &= sim[sp] < dmax - RANGE_EPS_M
             cat = np.where(exp_n & (st[sp] == SILENT) & available[self.sim_order], MISSING, -1)
             parts_op.append(np.arange(nop))
             parts_cat.append(cat.astype(np.int64))

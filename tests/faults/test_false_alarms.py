@@ -101,3 +101,20 @@ def test_may_holds_the_cone_edge_and_near_diffuse_returns_only() -> None:
     assert abs(np.nanmin(rough) - 0.6 / np.cos(np.radians(20.0))) < 0.03
     far = wall_at(1.5, 50.0)
     assert np.isnan(possible_distances(model, wide, far, pose, rough_gain=0.3)[direct]).all()
+
+
+def test_silence_a_surveyed_map_predicts_is_not_outvoted_by_the_neighbours_lines() -> None:
+    """The wheelchair drives up to a table edge: its front sensors 1 and 2 hear it down to
+    0.20 m (the dead time), then nothing — the map predicts that silence (the edge is nearer
+    than the dead time and hides the wall behind it), but the line of the wall 0.45 m ahead
+    that the outer front sensors hear predicted echoes on their paths: both were declared
+    dead at cycle 83 on the neighbours' lines alone."""
+    cfg = load_config(CONFIG_DIR / "wheelchair.toml")
+    scen = load_scenario("office")
+    src = Simulator(cfg, scen, faults=FaultSet(), seed=7)
+    proc = CycleProcessor(cfg, scen.map)
+    dead = []
+    for k in range(90):
+        res = proc.process(src.cycle(k).cycle, now=float(k))
+        dead += [(k, ev.sensors) for ev in res.events if ev.kind == "dead"]
+    assert dead == []
