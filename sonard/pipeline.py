@@ -234,7 +234,7 @@ class CycleProcessor:
             cycle, link_events, pose_lost=lost, now=now,
             pose=None if estimate is None or estimate.lost else estimate.pose,
             targets=self._model_targets(odom is not None or cycle.odom is not None),
-            lines=lines,
+            lines=lines, pose_cov=None if estimate is None else estimate.cov,
         )
         self.set_excluded(self.assessor.declared)
         t4, c4 = time.perf_counter(), time.process_time()

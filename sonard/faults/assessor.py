@@ -164,6 +164,7 @@ class FaultAssessor:
         )
         self._declared: set[int] = set()  # link / board level
         self._supply_bad = False
+        self._pose_certain = True  # the pose is known well enough for the prior map's model
         self._lost = False
         self._prev: tuple[float, Pose2] | None = None
         self._velocity = np.zeros(3)
@@ -215,7 +216,7 @@ class FaultAssessor:
         lines: Sequence[ExtractedLine] | None,
     ) -> tuple[Environment | None, FloatArray | None]:
         v = self._velocity
-        if pose is not None and self.prior_env is not None:
+        if pose is not None and self.prior_env is not None and self._pose_certain:
             self.model_source = "map"
             return self.prior_env, firing_poses(pose, v, self.fire_offsets)
         if pose is not None and targets:
@@ -252,6 +253,17 @@ class FaultAssessor:
             return env, firing_poses(Pose2(0.0, 0.0, 0.0), v, self.fire_offsets)
         self.model_source = None
         return None, None
+
+    def _certain(self, cov: FloatArray) -> bool:
+        """Whether a pose with covariance ``cov`` is known well enough to simulate the prior
+        map from it (1 σ of heading and of the worst position direction)."""
+        c = np.asarray(cov, dtype=np.float64)
+        if c.shape != (3, 3) or not np.all(np.isfinite(c)):
+            return False
+        heading = math.degrees(math.sqrt(max(float(c[2, 2]), 0.0)))
+        position = math.sqrt(max(float(np.linalg.eigvalsh(c[:2, :2])[-1]), 0.0))
+        return (heading <= self.fcfg.model_heading_sigma_deg
+                and position <= self.fcfg.model_position_sigma_m)
 
     def _motion(self, t: float, pose: Pose2 | None) -> None:
         if pose is None:
@@ -517,14 +529,19 @@ class FaultAssessor:
         pose: Pose2 | None = None,
         targets: Sequence[MapTarget] | None = None,
         lines: Sequence[ExtractedLine] | None = None,
+        pose_cov: FloatArray | None = None,
     ) -> tuple[dict[str, Any], list[FaultEvent]]:
         """The confidence record of ``cycle`` and the fault events to record.
 
         ``link_events``: the link monitor's events since the previous call (passed through);
         ``pose_lost``: the localizer's ``lost`` flag (``None``: no estimate); ``pose``: the
-        estimated pose at the cycle start (``None``: none or lost); ``targets``: the map being
-        built (SLAM); ``lines``: this cycle's extracted lines (laser lines as a model).
+        estimated pose at the cycle start (``None``: none or lost) and ``pose_cov`` its 3×3
+        covariance (the prior map is no model at a pose less certain than
+        ``faults.model_heading_sigma_deg`` / ``model_position_sigma_m``); ``targets``: the
+        map being built (SLAM); ``lines``: this cycle's extracted lines (laser lines as a
+        model).
         """
+        self._pose_certain = pose_cov is None or self._certain(pose_cov)
         t_now = time.time() if now is None else now
         events = list(link_events)
         for ev in events:

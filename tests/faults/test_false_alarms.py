@@ -118,3 +118,23 @@ def test_silence_a_surveyed_map_predicts_is_not_outvoted_by_the_neighbours_lines
         res = proc.process(src.cycle(k).cycle, now=float(k))
         dead += [(k, ev.sensors) for ev in res.events if ev.kind == "dead"]
     assert dead == []
+
+
+def test_the_prior_map_is_no_model_at_a_pose_the_filter_barely_knows() -> None:
+    """A Pioneer's 16 direct-only sonars match few walls: its heading σ grows to ~40° and
+    the estimate drifts 7° off, so the map's walls are a cone's width off the simulated
+    ones; sensor 1, hearing a real wall the model at that pose lacks, was declared
+    hallucinating at cycle 194 of the office drive (faultless). Beyond 5° / 0.3 m (1 σ) the
+    map is not used as a model: such sensors are unassessed, not faulty."""
+    cfg = load_config(CONFIG_DIR / "pioneer3dx.toml")
+    scen = load_scenario("office")
+    src = Simulator(cfg, scen, faults=FaultSet(), seed=7)
+    proc = CycleProcessor(cfg, scen.map)
+    entries = []
+    models = set()
+    for k in range(198):
+        res = proc.process(src.cycle(k).cycle, now=float(k))
+        entries += [(k, ev.kind, ev.sensors) for ev in res.events if ev.sensors]
+        models.add(res.confidence["model"])
+    assert entries == []
+    assert None in models  # the uncertain cycles had no model
