@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from sonard.cycles.model import MAX_ECHOES
 from sonard.faults import kernels
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
@@ -34,7 +35,12 @@ from sonard.sim.acoustics import (
     simulate_pairs,
 )
 from sonard.sim.environment import Environment
-from sonard.sim.multipath import _World, crosstalk_echoes, rough_echoes
+from sonard.sim.multipath import (
+    _World,
+    crosstalk_candidates,
+    crosstalk_members,
+    rough_echoes,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -140,38 +146,6 @@ class _UnitSpeckle(np.random.Generator):
 _UNIT_SPECKLE = _UnitSpeckle(np.random.PCG64(0))
 
 
-class _Draws(np.random.Generator):
-    """A generator whose uniform draws are given: the crosstalk model's per-path hit and
-    member pick made deterministic (every path hit, the member of the given slot)."""
-
-    def __init__(self, draws: list[FloatArray]) -> None:
-        super().__init__(np.random.PCG64(0))
-        self._draws = list(draws)
-
-    def random(self, size: object = None, dtype: object = None, out: object = None) -> Any:  # noqa: ARG002
-        return self._draws.pop(0)
-
-
-def _crosstalk(ring: SensorRing, env: Environment, w: _World, geo: Any, group_of: IntArray
-               ) -> tuple[IntArray, FloatArray]:
-    """(path, length) of every group member's crosstalk on every path (the simulator's
-    geometry, :func:`sonard.sim.multipath.crosstalk_echoes`, each member in turn)."""
-    npath = ring.paths.count
-    tx = ring.paths.tx
-    size = np.bincount(group_of, minlength=int(group_of.max()) + 1)[group_of[tx]] - 1
-    out_p, out_l = [], []
-    for j in range(int(size.max(initial=0))):
-        pick = (j + 0.5) / np.maximum(size, 1)
-        pi, ln = crosstalk_echoes(ring, env, w, geo, group_of, 1.0,
-                                  _Draws([np.zeros(npath), pick.astype(np.float64)]))
-        keep = j < size[pi]
-        out_p.append(pi[keep])
-        out_l.append(ln[keep])
-    if not out_p:
-        return np.zeros(0, np.int64), np.zeros(0)
-    return np.concatenate(out_p), np.concatenate(out_l)
-
-
 def possible_distances(
     model: SimulationModel, wide: SimulationModel, env: Environment, poses: FloatArray,
     subset: IntArray | None = None, rough_gain: float = 0.3,
@@ -202,7 +176,8 @@ class PossibleEchoes:
         self.model, self.wide, self.env, self.rough_gain = model, wide, env, rough_gain
         self.group_of = group_of
         self._rows: dict[int, FloatArray] = {}
-        self._xtalk: tuple[IntArray, FloatArray] | None = None
+        # the members' own first echoes (the crosstalk's sources), simulated once each
+        self._own: dict[int, tuple[FloatArray, IntArray]] = {}
         self._local: tuple[Environment, Environment | None, _World] | None = None
 
     def _prepare(self) -> tuple[Environment, Environment | None, _World]:
@@ -210,7 +185,7 @@ class PossibleEchoes:
             ring, arr = self.model.ring, self.poses
             centre = arr.mean(axis=0)[:2]
             spread = float(np.ptp(arr[:, :2], axis=0).max())
-            local = nearby(self.env, centre, self.wide.reach + spread)
+            local = kernels.nearby(self.env, centre, self.wide.reach + spread)
             # a diffuse return is heard only if lt·lr ≤ range_max²·amplitude (amplitude ≤
             # reflectivity·gain): only walls that near, and what may occlude them, count
             near = None
@@ -218,7 +193,7 @@ class PossibleEchoes:
                 refl = max(1.0, float(local.reflectivity.max()))
                 body = self.model.reach - ring.range_max - 0.1
                 r = ring.range_max * math.sqrt(self.rough_gain * refl) + body + spread
-                near = nearby(local, centre, r)
+                near = kernels.nearby(local, centre, r)
                 near = near if near.segment_count else None
             self._local = (local, near, _World.of(ring, arr))
         return self._local
@@ -239,20 +214,11 @@ class PossibleEchoes:
         d_spec = np.full((npath, spec.length_m.shape[1]), np.nan)
         d_spec[sel] = cross_circle_radius(spec.length_m, hs[sel][:, None])
         if self.group_of is not None:
-            # crosstalk in a firing group: a member's own first echo heard on the path
-            if self._xtalk is None:
-                # only the members' own (direct) first echoes matter
-                direct = np.flatnonzero(ring.paths.tx == ring.paths.rx)
-                geo_d = simulate_echoes(ring, local, arr, radiation=self.model.radiation,
-                                        subset=direct)
-                length = np.full((npath, geo_d.length_m.shape[1]), np.nan)
-                feature = np.full((npath, geo_d.feature.shape[1]), -1, dtype=np.int64)
-                length[direct], feature[direct] = geo_d.length_m, geo_d.feature
-                geo_all = PathEchoes(length, feature, geo_d.segment_count)
-                self._xtalk = _crosstalk(ring, local, world, geo_all, self.group_of)
-            xp, xl = self._xtalk
-            keep = np.isin(xp, sel)
-            d_spec = _with_columns(d_spec, xp[keep], cross_circle_radius(xl[keep], hs[xp[keep]]))
+            # crosstalk in a firing group: a member's own (direct) first echo heard on the
+            # path; only the members of these paths' transmitters' groups are simulated
+            xp, xl = crosstalk_candidates(ring, local, world, self._own_echoes(local, sel),
+                                          self.group_of, sel)
+            d_spec = _with_columns(d_spec, xp, cross_circle_radius(xl, hs[xp]))
         if near is None:
             return np.asarray(d_spec, np.float64)
         # the diffuse returns: walls with a specular echo on the path in the configured
@@ -264,6 +230,26 @@ class PossibleEchoes:
                               _UNIT_SPECKLE)
         pi = sel[pi]
         return _with_columns(d_spec, pi, cross_circle_radius(ln, hs[pi]))
+
+    def _own_echoes(self, local: Environment, sel: IntArray) -> PathEchoes:
+        """The direct echoes (every path's row, NaN elsewhere) of the group members
+        :func:`crosstalk_candidates` needs for the paths ``sel``."""
+        assert self.group_of is not None
+        ring = self.model.ring
+        members = crosstalk_members(ring, self.group_of, sel)
+        direct = ring.paths.lookup(members, members)
+        members, direct = members[direct >= 0], direct[direct >= 0]
+        new = [i for i, k in enumerate(members.tolist()) if k not in self._own]
+        if new:
+            geo = simulate_echoes(ring, local, self.poses, radiation=self.model.radiation,
+                                  subset=direct[new])
+            for j, i in enumerate(new):
+                self._own[int(members[i])] = (geo.length_m[j], geo.feature[j])
+        length = np.full((ring.paths.count, MAX_ECHOES), np.nan)
+        feature = np.full((ring.paths.count, MAX_ECHOES), -1, dtype=np.int64)
+        for k, p in zip(members.tolist(), direct.tolist(), strict=True):
+            length[p], feature[p] = self._own[k]
+        return PathEchoes(length, feature, local.segment_count)
 
     def at(self, paths: IntArray) -> FloatArray:
         """(len(paths), K) the possible distances of these paths (NaN padded)."""

@@ -9,6 +9,10 @@
  * filters (path, feature) combinations test after test; here each combination runs the same
  * tests in one pass, which changes no value (every test is a pure filter).
  *
+ * rough() is sonard.sim.multipath.rough_echoes after its speckle draws (the diffuse returns
+ * of rough walls, the fault model's "may be heard") the same way: every (path, wall) in the
+ * numpy code's row-major order, its tests in one pass (tests/sim/test_multipath.py).
+ *
  * The signed distances of the sensors to the planes (a matrix product in numpy, BLAS's
  * rounding) arrive computed by numpy. J1 is the Cephes rational approximation that
  * scipy.special.j1 evaluates (same coefficients, same Horner order); sin, cos, atan2, hypot
@@ -398,6 +402,142 @@ static PyObject *world(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* numpy's maximum / minimum of two doubles (NaN propagates from either) */
+static double np_max(double a, double b) { return (a >= b || isnan(a)) ? a : b; }
+static double np_min(double a, double b) { return (a <= b || isnan(a)) ? a : b; }
+static double np_sign(double a) { return a > 0.0 ? 1.0 : (a < 0.0 ? -1.0 : (a == 0.0 ? 0.0 : a)); }
+
+/* multipath._cone_interval for one (sensor, wall): [lo, hi] along the wall line (metres
+ * from p1 along the unit direction e) of the points whose bearing from x lies within +-half
+ * of h (empty: lo = inf, hi = -inf). */
+static void cone_interval(double x0, double x1, double h, double half, double p10, double p11,
+                          double e0, double e1, double n0, double n1, double off, double edge,
+                          double *out_lo, double *out_hi) {
+    double delta = (x0 * n0 + x1 * n1) - off;
+    double dist = fabs(delta);
+    double sg = -np_sign(delta);
+    double tw0 = sg * n0, tw1 = sg * n1;
+    double a0 = (x0 - delta * n0) - p10, a1 = (x1 - delta * n1) - p11;
+    double t_foot = a0 * e0 + a1 * e1;
+    double side = np_sign(tw0 * e1 - tw1 * e0);
+    double c0 = wrap(h - atan2(tw1, tw0));
+    double lo = np_max(c0 - half, -edge);
+    double hi = np_min(c0 + half, edge);
+    double t1 = t_foot + side * dist * tan(lo);
+    double t2 = t_foot + side * dist * tan(hi);
+    if (lo >= hi) {
+        *out_lo = INFINITY;
+        *out_hi = -INFINITY;
+        return;
+    }
+    *out_lo = np_min(t1, t2);
+    *out_hi = np_max(t1, t2);
+}
+
+enum {
+    R_TPOS, R_RPOS, R_TH, R_RH, R_DIRECT, R_SPEC, R_SPECKLE,
+    R_P1, R_P2, R_D, R_LEN, R_NRM, R_OFF, R_REFL, R_ROWS_OUT, R_LEN_OUT, N_ROUGH
+};
+
+/* multipath.rough_echoes after its draws: for every path p and sonar-visible wall k without
+ * a specular echo on p (spec), the diffuse return from the nearest point of k inside both
+ * cones, its amplitude test and the occlusion of both legs; the numpy code's operations in
+ * its order, the (p, k) combinations in its (row-major) order. Returns how many it wrote. */
+static PyObject *rough(PyObject *self, PyObject *args) {
+    PyObject *o[N_ROUGH];
+    Py_ssize_t np_, ns;
+    double rm2, gain_, half, range_min, ka, edge;
+    if (!PyArg_ParseTuple(args, "nnOOOOOOOOOOOOOOOOdddddd", &np_, &ns, &o[0], &o[1], &o[2],
+                          &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11],
+                          &o[12], &o[13], &o[14], &o[15], &rm2, &gain_, &half, &range_min,
+                          &ka, &edge))
+        return NULL;
+    if (np_ < 0 || ns < 0) {
+        PyErr_SetString(PyExc_ValueError, "negative sizes");
+        return NULL;
+    }
+    static const char *names[N_ROUGH] = {
+        "tpos", "rpos", "th", "rh", "direct", "spec", "speckle", "p1", "p2", "d", "length",
+        "nrm", "off", "refl", "rows_out", "length_out"};
+    const Py_ssize_t item[N_ROUGH] = {8, 8, 8, 8, 1, 1, 8, 8, 8, 8, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t count[N_ROUGH] = {2 * np_, 2 * np_, np_, np_, np_, np_ * ns, np_ * ns,
+                                       2 * ns, 2 * ns, 2 * ns, ns, 2 * ns, ns, ns,
+                                       np_ * ns, np_ * ns};
+    Buf b[N_ROUGH];
+    memset(b, 0, sizeof(b));
+    for (int i = 0; i < N_ROUGH; i++) {
+        if (get(o[i], &b[i], item[i], count[i], i >= R_ROWS_OUT, names[i]) < 0) {
+            release(b, N_ROUGH);
+            return NULL;
+        }
+    }
+#define RB(i) ((const double *)b[i].view.buf)
+    const double *tpos = RB(R_TPOS), *rpos = RB(R_RPOS), *th = RB(R_TH), *rh = RB(R_RH);
+    const uint8_t *direct = (const uint8_t *)b[R_DIRECT].view.buf;
+    const uint8_t *spec = (const uint8_t *)b[R_SPEC].view.buf;
+    const double *speckle = RB(R_SPECKLE), *p1 = RB(R_P1), *d = RB(R_D), *len = RB(R_LEN);
+    const double *nrm = RB(R_NRM), *off = RB(R_OFF), *refl = RB(R_REFL);
+#undef RB
+    int64_t *rows_out = (int64_t *)b[R_ROWS_OUT].view.buf;
+    double *len_out = (double *)b[R_LEN_OUT].view.buf;
+    int64_t *idx = (int64_t *)malloc((size_t)(ns > 0 ? ns : 1) * sizeof(int64_t));
+    if (!idx) {
+        release(b, N_ROUGH);
+        return PyErr_NoMemory();
+    }
+    for (Py_ssize_t k = 0; k < ns; k++) idx[k] = (int64_t)k;
+    Occluders occ = {p1, (const double *)b[R_P2].view.buf, idx, ns};
+    Py_ssize_t m = 0;
+    for (Py_ssize_t p = 0; p < np_; p++) {
+        double tp0 = tpos[2 * p], tp1 = tpos[2 * p + 1];
+        double rp0 = rpos[2 * p], rp1 = rpos[2 * p + 1];
+        for (Py_ssize_t k = 0; k < ns; k++) {
+            if (spec[p * ns + k]) continue;
+            double n0 = nrm[2 * k], n1 = nrm[2 * k + 1];
+            double dt = (tp0 * n0 + tp1 * n1) - off[k];
+            double dr = (rp0 * n0 + rp1 * n1) - off[k];
+            double sp = speckle[p * ns + k];
+            if (!(dt * dr > 0.0)) continue;
+            /* the exact pre-test: lt lr >= |dt| |dr|, every factor at most 1 */
+            if (!(fabs(dt * dr) <= rm2 * refl[k] * gain_ * sp)) continue;
+            double p10 = p1[2 * k], p11 = p1[2 * k + 1];
+            double e0 = d[2 * k] / len[k], e1 = d[2 * k + 1] / len[k];
+            double m0 = rp0 - 2.0 * dr * n0, m1 = rp1 - 2.0 * dr * n1;
+            double u = dt / (dt + dr);
+            double q0 = tp0 + u * (m0 - tp0), q1 = tp1 + u * (m1 - tp1);
+            double t_star = (q0 - p10) * e0 + (q1 - p11) * e1;
+            double lo_t, hi_t, lo_r, hi_r;
+            cone_interval(tp0, tp1, th[p], half, p10, p11, e0, e1, n0, n1, off[k], edge,
+                          &lo_t, &hi_t);
+            cone_interval(rp0, rp1, rh[p], half, p10, p11, e0, e1, n0, n1, off[k], edge,
+                          &lo_r, &hi_r);
+            double lo = np_max(np_max(lo_t, lo_r), 0.0);
+            double hi = np_min(np_min(hi_t, hi_r), len[k]);
+            if (!(lo <= hi)) continue;
+            double t_c = np_min(np_max(t_star, np_min(lo, hi)), hi);
+            if (!(fabs(t_c - t_star) > 1e-6)) continue; /* beyond the specular condition */
+            double pt0 = p10 + t_c * e0, pt1 = p11 + t_c * e1;
+            double vt0 = pt0 - tp0, vt1 = pt1 - tp1, vr0 = pt0 - rp0, vr1 = pt1 - rp1;
+            double lt = hypot(vt0, vt1), lr = hypot(vr0, vr1);
+            double length = lt + lr;
+            if (direct[p] && length < 2.0 * range_min) continue;
+            double at = wrap(atan2(vt1, vt0) - th[p]);
+            double ar = wrap(atan2(vr1, vr0) - rh[p]);
+            double cos_in = sqrt(fabs(dt) / lt * fabs(dr) / lr);
+            double amp = refl[k] * gain_ * gain(ka, at) * gain(ka, ar) * cos_in * sp;
+            if (!(lt * lr <= rm2 * amp)) continue;
+            if (blocked(&occ, tp0, tp1, pt0, pt1, (int64_t)k, (int64_t)k)) continue;
+            if (blocked(&occ, rp0, rp1, pt0, pt1, (int64_t)k, (int64_t)k)) continue;
+            rows_out[m] = (int64_t)p;
+            len_out[m] = length;
+            m++;
+        }
+    }
+    free(idx);
+    release(b, N_ROUGH);
+    return PyLong_FromSsize_t(m);
+}
+
 static PyObject *py_j1(PyObject *self, PyObject *arg) {
     double x = PyFloat_AsDouble(arg);
     if (x == -1.0 && PyErr_Occurred()) return NULL;
@@ -413,6 +553,7 @@ static PyObject *py_wrap(PyObject *self, PyObject *arg) {
 static PyMethodDef methods[] = {
     {"simulate", simulate, METH_VARARGS, "Echoes of every path (see acoustics._simulate)."},
     {"world", world, METH_VARARGS, "Sensor world poses of every path (acoustics._simulate)."},
+    {"rough", rough, METH_VARARGS, "Diffuse returns of rough walls (multipath.rough_echoes)."},
     {"j1", py_j1, METH_O, "Bessel J1 as scipy.special.j1 computes it."},
     {"wrap", py_wrap, METH_O, "(a + pi) % (2 pi) - pi as numpy computes it."},
     {NULL, NULL, 0, NULL},

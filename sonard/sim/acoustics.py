@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -44,6 +45,12 @@ except ImportError:  # pragma: no cover - no compiler at install time: the numpy
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
+
+
+def compiled_kernel() -> ModuleType | None:
+    """The compiled module (``None``: the numpy code runs), looked up at each call: the
+    parity tests switch it off here for every user (sonard.sim.multipath too)."""
+    return _acousticsc
 
 PULSE_US = 300.0  # typical transmit pulse duration (3.3)
 LEG_EPS_M = 1e-3  # legs stop this short of the reflecting feature in the occlusion test

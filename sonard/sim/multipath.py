@@ -29,7 +29,11 @@ model of 7.2 and is not changed); each one is off when its ``[sim]`` key is 0, t
   additional echo, or as an early one when it is shorter than the path's own.
 
 Pure and vectorised over (path × wall pair) and (path × wall); the random draws come from the
-caller's generator, a fixed number per cycle.
+caller's generator, a fixed number per cycle. The rough-surface returns run in the compiled
+kernel (``_acousticsc.rough``: the numpy code's operations in its order, bit-identical; the
+numpy code is the reference and the fallback). The fault model asks what *may* be heard:
+:func:`crosstalk_candidates` is the crosstalk of every group member on the paths it is asked
+for (the same geometry, no draws).
 """
 
 from __future__ import annotations
@@ -41,7 +45,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.geometry.ring import SensorRing
-from sonard.sim.acoustics import PathEchoes, Radiation, _blocked, _merge, _wrap
+from sonard.sim import acoustics
+from sonard.sim.acoustics import (
+    PathEchoes,
+    Radiation,
+    _blocked,
+    _merge,
+    _mount_tables,
+    _wrap,
+)
 from sonard.sim.environment import Environment
 
 FloatArray = NDArray[np.float64]
@@ -113,7 +125,7 @@ class _World:
     @staticmethod
     def of(ring: SensorRing, poses: FloatArray) -> _World:
         tx, rx = ring.paths.tx, ring.paths.rx
-        mpos, head = ring.positions, ring.headings
+        mpos, head = _mount_tables(ring)
         pp = poses[tx]
         c, s = np.cos(pp[:, 2]), np.sin(pp[:, 2])
 
@@ -141,6 +153,18 @@ class _Walls:
 
     @staticmethod
     def of(env: Environment) -> _Walls:
+        """The walls of ``env``, kept for the last environments seen (the same object with
+        the same arrays: the fault model's unchanged local part)."""
+        for e, p1, p2, walls in _WALLS:
+            if e is env and p1 is env.p1 and p2 is env.p2:
+                return walls
+        walls = _Walls._build(env)
+        _WALLS.insert(0, (env, env.p1, env.p2, walls))
+        del _WALLS[4:]
+        return walls
+
+    @staticmethod
+    def _build(env: Environment) -> _Walls:
         idx = np.flatnonzero(env.sonar_visible).astype(np.int64)
         p1, p2 = env.p1[idx], env.p2[idx]
         d = p2 - p1
@@ -148,6 +172,9 @@ class _Walls:
         nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.maximum(ln, 1e-300)[:, None]
         return _Walls(idx, p1, p2, d, ln, nrm, np.einsum("ij,ij->i", nrm, p1),
                       env.reflectivity[idx])
+
+
+_WALLS: list[tuple[Environment, FloatArray, FloatArray, _Walls]] = []
 
 
 def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -290,6 +317,8 @@ def rough_echoes(
     spec = np.zeros((npath, env.segment_count), dtype=np.bool_)
     fr, fc = np.nonzero((geo.feature >= 0) & (geo.feature < geo.segment_count))
     spec[fr, geo.feature[fr, fc]] = True
+    if acoustics.compiled_kernel() is not None:
+        return _rough_compiled(ring, w, walls, spec[:, walls.idx], speckle, rad, gain)
     pi, si = np.nonzero(~spec[:, walls.idx])
     tp, rp = w.tpos[pi], w.rpos[pi]
     nrm, off = walls.nrm[si], walls.off[si]
@@ -334,6 +363,28 @@ def rough_echoes(
     return pi[~hit], length[~hit]
 
 
+def _rough_compiled(
+    ring: SensorRing, w: _World, walls: _Walls, spec: BoolArray, speckle: FloatArray,
+    rad: Radiation, gain: float,
+) -> tuple[IntArray, FloatArray]:
+    """:func:`rough_echoes` after its draws in the compiled kernel (``_acousticsc.c``): the
+    same operations in the same order, bit-identical returns."""
+    npath, ns = w.tpos.shape[0], walls.idx.size
+    c, f64 = np.ascontiguousarray, np.float64
+    rows = np.empty(npath * ns, dtype=np.int64)
+    length = np.empty(npath * ns)
+    kernel = acoustics.compiled_kernel()
+    assert kernel is not None
+    m = kernel.rough(
+        npath, ns, c(w.tpos, f64), c(w.rpos, f64), c(w.th, f64), c(w.rh, f64),
+        c(w.direct, np.bool_), c(spec, np.bool_), c(speckle, f64), c(walls.p1, f64),
+        c(walls.p2, f64), c(walls.d, f64), c(walls.length, f64), c(walls.nrm, f64),
+        c(walls.off, f64), c(walls.refl, f64), rows, length, ring.range_max**2, float(gain),
+        0.5 * ring.cone, ring.range_min, rad.ka, _EDGE,
+    )
+    return rows[:m], length[:m]
+
+
 def crosstalk_echoes(
     ring: SensorRing, env: Environment, w: _World, geo: PathEchoes, group_of: IntArray,
     prob: float, rng: np.random.Generator,
@@ -341,22 +392,72 @@ def crosstalk_echoes(
     """(path, length) of the group neighbours' echoes heard on the paths (module doc).
     Draws two uniforms per path."""
     paths = ring.paths
-    npath, n = paths.count, ring.count
+    npath = paths.count
     hit = rng.random(npath) < prob
     pick = rng.random(npath)
-    group_of = np.asarray(group_of, dtype=np.int64)
-    others = [np.flatnonzero((group_of == group_of[k]) & (np.arange(n) != k)) for k in range(n)]
-    count = np.array([o.size for o in others], dtype=np.int64)
-    table = np.full((n, max(int(count.max(initial=0)), 1)), -1, dtype=np.int64)
-    for k, o in enumerate(others):
-        table[k, : o.size] = o
+    table, count = _group_table(ring.count, group_of)
     tx = paths.tx
     rows = np.flatnonzero(hit & (count[tx] > 0))
     if rows.size == 0:
         return np.zeros(0, np.int64), np.zeros(0)
     slot = np.minimum((pick[rows] * count[tx[rows]]).astype(np.int64), count[tx[rows]] - 1)
-    m = table[tx[rows], slot]
-    own = paths.lookup(m, m)
+    return _heard_from(ring, env, w, geo, rows, table[tx[rows], slot])
+
+
+def crosstalk_candidates(
+    ring: SensorRing, env: Environment, w: _World, geo: PathEchoes, group_of: IntArray,
+    rows: IntArray,
+) -> tuple[IntArray, FloatArray]:
+    """(path, length) of every group neighbour's echo that may be heard on the paths
+    ``rows`` (indices into ``ring.paths``): :func:`crosstalk_echoes` with every path hit by
+    every member of its transmitter's group in turn (member-major, the members ascending).
+    ``geo`` needs only the direct paths of those members."""
+    table, count = _group_table(ring.count, group_of)
+    rows = np.asarray(rows, dtype=np.int64)
+    tx = ring.paths.tx[rows]
+    j = np.repeat(np.arange(table.shape[1], dtype=np.int64), rows.size)
+    r = np.tile(rows, table.shape[1])
+    ok = j < np.tile(count[tx], table.shape[1])
+    if not ok.any():
+        return np.zeros(0, np.int64), np.zeros(0)
+    return _heard_from(ring, env, w, geo, r[ok], table[ring.paths.tx[r[ok]], j[ok]])
+
+
+def crosstalk_members(ring: SensorRing, group_of: IntArray, rows: IntArray) -> IntArray:
+    """The sensors whose direct echoes :func:`crosstalk_candidates` needs for ``rows``."""
+    table, _ = _group_table(ring.count, group_of)
+    m = table[ring.paths.tx[np.asarray(rows, dtype=np.int64)]].ravel()
+    return np.unique(m[m >= 0])
+
+
+def _group_table(n: int, group_of: IntArray) -> tuple[IntArray, IntArray]:
+    """(N, G) the other members of each sensor's firing group, ascending (−1 padded), and
+    their number (kept for the last grouping seen: a ring's is fixed)."""
+    group_of = np.asarray(group_of, dtype=np.int64)
+    key = (n, group_of.tobytes())
+    if _GROUPS and _GROUPS[0][0] == key:
+        return _GROUPS[0][1], _GROUPS[0][2]
+    others = [np.flatnonzero((group_of == group_of[k]) & (np.arange(n) != k)) for k in range(n)]
+    count = np.array([o.size for o in others], dtype=np.int64)
+    table = np.full((n, max(int(count.max(initial=0)), 1)), -1, dtype=np.int64)
+    for k, o in enumerate(others):
+        table[k, : o.size] = o
+    table.flags.writeable = False
+    count.flags.writeable = False
+    _GROUPS[:] = [(key, table, count)]
+    return table, count
+
+
+_GROUPS: list[tuple[tuple[int, bytes], IntArray, IntArray]] = []
+
+
+def _heard_from(
+    ring: SensorRing, env: Environment, w: _World, geo: PathEchoes, rows: IntArray,
+    m: IntArray,
+) -> tuple[IntArray, FloatArray]:
+    """(path, length) of member m's own first echo heard on path ``rows`` (module doc:
+    L_mm/2 + |Q_m − rx|, within the measuring window), where m has one."""
+    own = ring.paths.lookup(m, m)
     ok = own >= 0
     rows, m, own = rows[ok], m[ok], own[ok]
     l_mm = geo.length_m[own, 0]

@@ -13,9 +13,16 @@ from sonard.config.model import SonardConfig
 from sonard.geometry.pose import Pose2
 from sonard.geometry.sound import speed_of_sound
 from sonard.maps.model import LineMap, MapSegment
-from sonard.sim.acoustics import Radiation, simulate_echoes
+from sonard.sim.acoustics import PathEchoes, Radiation, simulate_echoes
 from sonard.sim.environment import Environment
-from sonard.sim.multipath import _World, crosstalk_echoes, ghost_echoes, rough_echoes
+from sonard.sim.multipath import (
+    _World,
+    crosstalk_candidates,
+    crosstalk_echoes,
+    crosstalk_members,
+    ghost_echoes,
+    rough_echoes,
+)
 from sonard.sim.noise import HARSH
 from sonard.sim.scenarios import map_scenario
 from sonard.sim.schedule import FiringSchedule
@@ -261,3 +268,83 @@ def test_harsh_level_runs_and_noise_off_switches_every_effect_off() -> None:
     assert np.isfinite(cyc.cycle.tof_us).any()
     quiet = Simulator(cfg, "office", seed=1, path="locations", noise=False)
     np.testing.assert_array_equal(quiet.cycle(0).cycle.tof_us, cyc.echoes.tof_us(sim.c))
+
+
+class _EveryMember(np.random.Generator):
+    """Uniform draws that hit every path and pick the member of slot ``j`` (the simulator's
+    crosstalk made deterministic, one member at a time)."""
+
+    def __init__(self, size: np.ndarray, j: int) -> None:
+        super().__init__(np.random.PCG64(0))
+        self._draws = [np.zeros(size.shape[0]), (j + 0.5) / np.maximum(size, 1)]
+
+    def random(self, size: object = None, dtype: object = None, out: object = None) -> object:  # noqa: ARG002
+        return self._draws.pop(0)
+
+
+def test_crosstalk_candidates_are_every_members_crosstalk_of_the_simulator() -> None:
+    """crosstalk_candidates (the fault model's "may be heard") is crosstalk_echoes with
+    every path hit by each member of its group in turn; on a subset of paths it gives those
+    paths' entries, in the same order, and needs only crosstalk_members' direct echoes."""
+    cfg = SonardConfig()
+    ring = cfg.sensors.ring()
+    sim = Simulator(cfg, "office", seed=1, path="locations")
+    env = sim.scenario.environment
+    groups = FiringSchedule.for_ring(ring).group_of()
+    size = np.bincount(groups)[groups[ring.paths.tx]] - 1
+    for k in (0, 3, 7):
+        poses = sim.sensor_poses(0.3 * k)
+        geo = simulate_echoes(ring, env, poses)
+        w = _World.of(ring, poses)
+        want_p, want_l = [], []
+        for j in range(int(size.max())):
+            p, ln = crosstalk_echoes(ring, env, w, geo, groups, 1.0, _EveryMember(size, j))
+            want_p.append(p[j < size[p]])
+            want_l.append(ln[j < size[p]])
+        rows, length = crosstalk_candidates(ring, env, w, geo, groups, np.arange(ring.paths.count))
+        np.testing.assert_array_equal(rows, np.concatenate(want_p))
+        np.testing.assert_array_equal(length, np.concatenate(want_l))
+        sub = np.array([2, 17, 40, 41, 100, 150])
+        only = np.zeros_like(geo.length_m) + np.nan
+        own = ring.paths.lookup(*(2 * [crosstalk_members(ring, groups, sub)]))
+        only[own] = geo.length_m[own]
+        part = PathEchoes(only, geo.feature, geo.segment_count)
+        r2, l2 = crosstalk_candidates(ring, env, w, part, groups, sub)
+        keep = np.isin(rows, sub)
+        np.testing.assert_array_equal(r2, rows[keep])
+        np.testing.assert_array_equal(l2, length[keep])
+
+
+def test_compiled_rough_returns_equal_numpy(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The diffuse returns in the compiled kernel (_acousticsc.rough) are the numpy code's,
+    bit for bit (the same speckle draws), on poses all over the office at three gains."""
+    from sonard.sim import acoustics
+
+    if acoustics._acousticsc is None:  # pragma: no cover - no compiler at install time
+        pytest.skip("compiled kernel not built")
+    from tests.conftest import numpy_is_libm
+
+    cfg = SonardConfig()
+    ring = cfg.sensors.ring()
+    env = Simulator(cfg, "office", seed=1, path="locations").scenario.environment
+    rad = Radiation.for_cone(0.5 * ring.cone)
+    rng = np.random.default_rng(1)
+    lo, hi = env.p1.min(axis=0), env.p1.max(axis=0)
+    total = 0
+    for i in range(60):
+        pose = np.array([*rng.uniform(lo, hi), rng.uniform(-math.pi, math.pi)])
+        poses = pose + rng.normal(0.0, 0.01, (ring.count, 3))
+        geo = simulate_echoes(ring, env, poses, radiation=rad)
+        w = _World.of(ring, poses)
+        for gain in (0.1, 0.3, 1.0):
+            got = rough_echoes(ring, env, w, geo, rad, gain, np.random.default_rng(i))
+            with monkeypatch.context() as m:
+                m.setattr(acoustics, "_acousticsc", None)
+                want = rough_echoes(ring, env, w, geo, rad, gain, np.random.default_rng(i))
+            np.testing.assert_array_equal(got[0], want[0])
+            if numpy_is_libm():
+                np.testing.assert_array_equal(got[1], want[1])
+            else:  # pragma: no cover - numpy's SIMD trigonometry (AVX-512)
+                np.testing.assert_allclose(got[1], want[1], rtol=0.0, atol=1e-12)
+            total += got[0].size
+    assert total > 1000
