@@ -177,7 +177,8 @@ class PossibleEchoes:
         self.group_of = group_of
         self._rows: dict[int, FloatArray] = {}
         # the members' own first echoes (the crosstalk's sources), simulated once each
-        self._own: dict[int, tuple[FloatArray, IntArray]] = {}
+        self._own: PathEchoes | None = None
+        self._own_done = np.zeros(0, dtype=np.bool_)  # per sensor: in _own
         self._local: tuple[Environment, Environment | None, _World] | None = None
 
     def _prepare(self) -> tuple[Environment, Environment | None, _World]:
@@ -232,24 +233,29 @@ class PossibleEchoes:
         return _with_columns(d_spec, pi, cross_circle_radius(ln, hs[pi]))
 
     def _own_echoes(self, local: Environment, sel: IntArray) -> PathEchoes:
-        """The direct echoes (every path's row, NaN elsewhere) of the group members
-        :func:`crosstalk_candidates` needs for the paths ``sel``."""
+        """The direct echoes (every path's row, NaN where not simulated) of the group
+        members :func:`crosstalk_candidates` needs for the paths ``sel``, each simulated
+        once."""
         assert self.group_of is not None
         ring = self.model.ring
+        if self._own is None:
+            npath = ring.paths.count
+            self._own = PathEchoes(np.full((npath, MAX_ECHOES), np.nan),
+                                   np.full((npath, MAX_ECHOES), -1, dtype=np.int64),
+                                   local.segment_count)
+            self._own_done = np.zeros(ring.count, dtype=np.bool_)
         members = crosstalk_members(ring, self.group_of, sel)
-        direct = ring.paths.lookup(members, members)
-        members, direct = members[direct >= 0], direct[direct >= 0]
-        new = [i for i, k in enumerate(members.tolist()) if k not in self._own]
-        if new:
-            geo = simulate_echoes(ring, local, self.poses, radiation=self.model.radiation,
-                                  subset=direct[new])
-            for j, i in enumerate(new):
-                self._own[int(members[i])] = (geo.length_m[j], geo.feature[j])
-        length = np.full((ring.paths.count, MAX_ECHOES), np.nan)
-        feature = np.full((ring.paths.count, MAX_ECHOES), -1, dtype=np.int64)
-        for k, p in zip(members.tolist(), direct.tolist(), strict=True):
-            length[p], feature[p] = self._own[k]
-        return PathEchoes(length, feature, local.segment_count)
+        todo = members[~self._own_done[members]]
+        if todo.size:
+            direct = ring.paths.lookup(todo, todo)
+            direct = direct[direct >= 0]
+            if direct.size:
+                geo = simulate_echoes(ring, local, self.poses, radiation=self.model.radiation,
+                                      subset=direct)
+                self._own.length_m[direct] = geo.length_m
+                self._own.feature[direct] = geo.feature
+            self._own_done[todo] = True
+        return self._own
 
     def at(self, paths: IntArray) -> FloatArray:
         """(len(paths), K) the possible distances of these paths (NaN padded)."""

@@ -124,8 +124,25 @@ class _World:
 
     @staticmethod
     def of(ring: SensorRing, poses: FloatArray) -> _World:
+        """The world of ``ring``'s paths at the firing ``poses`` (N, 3); in the compiled
+        kernel (acoustics' own: the same arithmetic) when it is built."""
         tx, rx = ring.paths.tx, ring.paths.rx
         mpos, head = _mount_tables(ring)
+        kernel = acoustics.compiled_kernel()
+        if kernel is not None:
+            arr = np.ascontiguousarray(poses, np.float64)
+            out = []
+            for t, r in ((tx, rx), (_sensor_indices(ring.count), _sensor_indices(ring.count))):
+                npath = t.shape[0]
+                tpos, rpos = np.empty((npath, 2)), np.empty((npath, 2))
+                th, rh = np.empty(npath), np.empty(npath)
+                direct = np.empty(npath, dtype=np.bool_)
+                kernel.world(npath, arr.shape[0], mpos.shape[0], arr, mpos, head,
+                             np.ascontiguousarray(t, np.int64),
+                             np.ascontiguousarray(r, np.int64), tpos, rpos, th, rh, direct)
+                out.append((tpos, rpos, th, rh, direct))
+            (tpos, rpos, th, rh, direct), spos = out[0], out[1][0]
+            return _World(tpos, rpos, th, rh, direct, spos)
         pp = poses[tx]
         c, s = np.cos(pp[:, 2]), np.sin(pp[:, 2])
 
@@ -175,6 +192,19 @@ class _Walls:
 
 
 _WALLS: list[tuple[Environment, FloatArray, FloatArray, _Walls]] = []
+
+
+def _sensor_indices(n: int) -> IntArray:
+    """0 … n−1 (kept: the sensors of a ring)."""
+    a = _ARANGES.get(n)
+    if a is None:
+        a = np.arange(n, dtype=np.int64)
+        a.flags.writeable = False
+        _ARANGES[n] = a
+    return a
+
+
+_ARANGES: dict[int, IntArray] = {}
 
 
 def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -412,15 +442,12 @@ def crosstalk_candidates(
     ``rows`` (indices into ``ring.paths``): :func:`crosstalk_echoes` with every path hit by
     every member of its transmitter's group in turn (member-major, the members ascending).
     ``geo`` needs only the direct paths of those members."""
-    table, count = _group_table(ring.count, group_of)
+    table, _ = _group_table(ring.count, group_of)
     rows = np.asarray(rows, dtype=np.int64)
-    tx = ring.paths.tx[rows]
-    j = np.repeat(np.arange(table.shape[1], dtype=np.int64), rows.size)
+    members = table[ring.paths.tx[rows]].T.ravel()  # (G·R,) member-major, −1: none
     r = np.tile(rows, table.shape[1])
-    ok = j < np.tile(count[tx], table.shape[1])
-    if not ok.any():
-        return np.zeros(0, np.int64), np.zeros(0)
-    return _heard_from(ring, env, w, geo, r[ok], table[ring.paths.tx[r[ok]], j[ok]])
+    ok = members >= 0
+    return _heard_from(ring, env, w, geo, r[ok], members[ok])
 
 
 def crosstalk_members(ring: SensorRing, group_of: IntArray, rows: IntArray) -> IntArray:

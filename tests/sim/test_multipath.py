@@ -348,3 +348,20 @@ def test_compiled_rough_returns_equal_numpy(monkeypatch: pytest.MonkeyPatch) -> 
                 np.testing.assert_allclose(got[1], want[1], rtol=0.0, atol=1e-12)
             total += got[0].size
     assert total > 1000
+
+
+def test_compiled_world_equals_numpy(monkeypatch: pytest.MonkeyPatch) -> None:
+    """_World.of through acoustics' compiled world kernel is the numpy code's, bit for bit."""
+    from sonard.sim import acoustics
+    from tests.conftest import numpy_is_libm
+
+    if acoustics._acousticsc is None or not numpy_is_libm():  # pragma: no cover
+        pytest.skip("compiled kernel not built or numpy's trigonometry is not libm's")
+    ring = SonardConfig().sensors.ring()
+    poses = np.random.default_rng(2).normal(0.0, 2.0, (ring.count, 3))
+    got = _World.of(ring, poses)
+    with monkeypatch.context() as m:
+        m.setattr(acoustics, "_acousticsc", None)
+        want = _World.of(ring, poses)
+    for name in ("tpos", "rpos", "th", "rh", "direct", "spos"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
