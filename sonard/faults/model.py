@@ -21,14 +21,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sonard.cycles.model import MAX_ECHOES
 from sonard.faults import kernels
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.geometry.sound import cross_circle_radius
 from sonard.maps.model import LineMap, MapSegment
 from sonard.sim.acoustics import (
-    PathEchoes,
     Radiation,
     shortest_distances,
     simulate_echoes,
@@ -37,8 +35,9 @@ from sonard.sim.acoustics import (
 from sonard.sim.environment import Environment
 from sonard.sim.multipath import (
     _World,
-    crosstalk_candidates,
-    crosstalk_members,
+    crosstalk_heard,
+    crosstalk_pairs,
+    crosstalk_sources,
     rough_echoes,
 )
 
@@ -177,8 +176,13 @@ class PossibleEchoes:
         self.group_of = group_of
         self._rows: dict[int, FloatArray] = {}
         # the members' own first echoes (the crosstalk's sources), simulated once each
-        self._own: PathEchoes | None = None
-        self._own_done = np.zeros(0, dtype=np.bool_)  # per sensor: in _own
+        # per sensor its own first echo as a crosstalk source (L_mm, Q_m, whether it has
+        # one), simulated once each, when first needed
+        n = ring.count
+        self._src_len = np.full(n, np.nan)
+        self._src_q = np.full((n, 2), np.nan)
+        self._src_ok = np.zeros(n, dtype=np.bool_)
+        self._src_done = np.zeros(n, dtype=np.bool_)
         self._local: tuple[Environment, Environment | None, _World] | None = None
 
     def _prepare(self) -> tuple[Environment, Environment | None, _World]:
@@ -217,8 +221,7 @@ class PossibleEchoes:
         if self.group_of is not None:
             # crosstalk in a firing group: a member's own (direct) first echo heard on the
             # path; only the members of these paths' transmitters' groups are simulated
-            xp, xl = crosstalk_candidates(ring, local, world, self._own_echoes(local, sel),
-                                          self.group_of, sel)
+            xp, xl = self._crosstalk(local, world, sel)
             d_spec = _with_columns(d_spec, xp, cross_circle_radius(xl, hs[xp]))
         if near is None:
             return np.asarray(d_spec, np.float64)
@@ -232,30 +235,27 @@ class PossibleEchoes:
         pi = sel[pi]
         return _with_columns(d_spec, pi, cross_circle_radius(ln, hs[pi]))
 
-    def _own_echoes(self, local: Environment, sel: IntArray) -> PathEchoes:
-        """The direct echoes (every path's row, NaN where not simulated) of the group
-        members :func:`crosstalk_candidates` needs for the paths ``sel``, each simulated
-        once."""
+    def _crosstalk(self, local: Environment, world: _World, sel: IntArray
+                   ) -> tuple[IntArray, FloatArray]:
+        """:func:`sonard.sim.multipath.crosstalk_candidates` of the paths ``sel``, each
+        member's own first echo simulated once (only the members of these paths' groups)."""
         assert self.group_of is not None
         ring = self.model.ring
-        if self._own is None:
-            npath = ring.paths.count
-            self._own = PathEchoes(np.full((npath, MAX_ECHOES), np.nan),
-                                   np.full((npath, MAX_ECHOES), -1, dtype=np.int64),
-                                   local.segment_count)
-            self._own_done = np.zeros(ring.count, dtype=np.bool_)
-        members = crosstalk_members(ring, self.group_of, sel)
-        todo = members[~self._own_done[members]]
+        r, m = crosstalk_pairs(ring, self.group_of, sel)
+        todo = np.unique(m[~self._src_done[m]])
         if todo.size:
+            self._src_done[todo] = True
             direct = ring.paths.lookup(todo, todo)
-            direct = direct[direct >= 0]
-            if direct.size:
+            todo, direct = todo[direct >= 0], direct[direct >= 0]
+            if todo.size:
                 geo = simulate_echoes(ring, local, self.poses, radiation=self.model.radiation,
                                       subset=direct)
-                self._own.length_m[direct] = geo.length_m
-                self._own.feature[direct] = geo.feature
-            self._own_done[todo] = True
-        return self._own
+                ln, q, ok = crosstalk_sources(ring, local, world, geo, todo,
+                                              np.arange(todo.size, dtype=np.int64))
+                self._src_len[todo], self._src_q[todo], self._src_ok[todo] = ln, q, ok
+        ok = self._src_ok[m]
+        r, m = r[ok], m[ok]
+        return crosstalk_heard(ring, world, r, self._src_len[m], self._src_q[m])
 
     def at(self, paths: IntArray) -> FloatArray:
         """(len(paths), K) the possible distances of these paths (NaN padded)."""

@@ -431,7 +431,9 @@ def crosstalk_echoes(
     if rows.size == 0:
         return np.zeros(0, np.int64), np.zeros(0)
     slot = np.minimum((pick[rows] * count[tx[rows]]).astype(np.int64), count[tx[rows]] - 1)
-    return _heard_from(ring, env, w, geo, rows, table[tx[rows], slot])
+    m = table[tx[rows], slot]
+    l_mm, q, ok = crosstalk_sources(ring, env, w, geo, m)
+    return crosstalk_heard(ring, w, rows[ok], l_mm[ok], q[ok])
 
 
 def crosstalk_candidates(
@@ -442,19 +444,64 @@ def crosstalk_candidates(
     ``rows`` (indices into ``ring.paths``): :func:`crosstalk_echoes` with every path hit by
     every member of its transmitter's group in turn (member-major, the members ascending).
     ``geo`` needs only the direct paths of those members."""
+    r, m = crosstalk_pairs(ring, group_of, rows)
+    l_mm, q, ok = crosstalk_sources(ring, env, w, geo, m)
+    return crosstalk_heard(ring, w, r[ok], l_mm[ok], q[ok])
+
+
+def crosstalk_pairs(
+    ring: SensorRing, group_of: IntArray, rows: IntArray
+) -> tuple[IntArray, IntArray]:
+    """(path, member) of every group member ≠ tx that may be heard on the paths ``rows``,
+    member-major (the members ascending), paths in the order given."""
     table, _ = _group_table(ring.count, group_of)
     rows = np.asarray(rows, dtype=np.int64)
-    members = table[ring.paths.tx[rows]].T.ravel()  # (G·R,) member-major, −1: none
+    members = table[ring.paths.tx[rows]].T.ravel()  # (G·R,) −1: none
     r = np.tile(rows, table.shape[1])
     ok = members >= 0
-    return _heard_from(ring, env, w, geo, r[ok], members[ok])
+    return r[ok], members[ok]
 
 
-def crosstalk_members(ring: SensorRing, group_of: IntArray, rows: IntArray) -> IntArray:
-    """The sensors whose direct echoes :func:`crosstalk_candidates` needs for ``rows``."""
-    table, _ = _group_table(ring.count, group_of)
-    m = table[ring.paths.tx[np.asarray(rows, dtype=np.int64)]].ravel()
-    return np.unique(m[m >= 0])
+def crosstalk_sources(
+    ring: SensorRing, env: Environment, w: _World, geo: PathEchoes, m: IntArray,
+    own: IntArray | None = None,
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Per sensor of ``m``: the length L_mm of its own first echo, that echo's reflecting
+    point Q_m (the foot of the perpendicular from the sensor at its firing on the wall, or
+    the corner) and whether it has one (``geo``: the echoes of its direct path, row
+    ``own`` of ``geo``, default the direct path's index; −1: none)."""
+    if own is None:
+        own = ring.paths.lookup(m, m)
+    ok = own >= 0
+    l_mm = np.full(m.shape[0], np.nan)
+    f = np.full(m.shape[0], -1, dtype=np.int64)
+    l_mm[ok] = geo.length_m[own[ok], 0]
+    f[ok] = geo.feature[own[ok], 0]
+    ok &= np.isfinite(l_mm) & (f >= 0)
+    src = w.spos[m]
+    q = np.full((m.shape[0], 2), np.nan)
+    seg = ok & (f < geo.segment_count)
+    if np.any(seg):
+        s = f[seg]
+        d = env.p2[s] - env.p1[s]
+        nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.hypot(d[:, 0], d[:, 1])[:, None]
+        delta = _dot(src[seg] - env.p1[s], nrm)
+        q[seg] = src[seg] - delta[:, None] * nrm
+    corner = ok & ~seg
+    if np.any(corner):
+        q[corner] = env.corners[f[corner] - geo.segment_count]
+    return l_mm, q, ok
+
+
+def crosstalk_heard(
+    ring: SensorRing, w: _World, rows: IntArray, l_mm: FloatArray, q: FloatArray
+) -> tuple[IntArray, FloatArray]:
+    """(path, length) of a member's echo (L_mm, Q_m) heard on path ``rows``:
+    L_mm/2 + |Q_m − rx|, within the measuring window (module doc)."""
+    rpos = w.rpos[rows]
+    length = 0.5 * l_mm + np.hypot(q[:, 0] - rpos[:, 0], q[:, 1] - rpos[:, 1])
+    ok = length <= 2.0 * ring.range_max
+    return rows[ok], length[ok]
 
 
 def _group_table(n: int, group_of: IntArray) -> tuple[IntArray, IntArray]:
@@ -476,33 +523,3 @@ def _group_table(n: int, group_of: IntArray) -> tuple[IntArray, IntArray]:
 
 
 _GROUPS: list[tuple[tuple[int, bytes], IntArray, IntArray]] = []
-
-
-def _heard_from(
-    ring: SensorRing, env: Environment, w: _World, geo: PathEchoes, rows: IntArray,
-    m: IntArray,
-) -> tuple[IntArray, FloatArray]:
-    """(path, length) of member m's own first echo heard on path ``rows`` (module doc:
-    L_mm/2 + |Q_m − rx|, within the measuring window), where m has one."""
-    own = ring.paths.lookup(m, m)
-    ok = own >= 0
-    rows, m, own = rows[ok], m[ok], own[ok]
-    l_mm = geo.length_m[own, 0]
-    f = geo.feature[own, 0]
-    ok = np.isfinite(l_mm) & (f >= 0)
-    rows, m, l_mm, f = rows[ok], m[ok], l_mm[ok], f[ok]
-    src = w.spos[m]
-    q = np.empty_like(src)
-    seg = f < geo.segment_count
-    if np.any(seg):
-        s = f[seg]
-        d = env.p2[s] - env.p1[s]
-        nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.hypot(d[:, 0], d[:, 1])[:, None]
-        delta = _dot(src[seg] - env.p1[s], nrm)
-        q[seg] = src[seg] - delta[:, None] * nrm
-    if np.any(~seg):
-        q[~seg] = env.corners[f[~seg] - geo.segment_count]
-    rpos = w.rpos[rows]
-    length = 0.5 * l_mm + np.hypot(q[:, 0] - rpos[:, 0], q[:, 1] - rpos[:, 1])
-    ok = length <= 2.0 * ring.range_max
-    return rows[ok], length[ok]

@@ -19,7 +19,7 @@ from sonard.sim.multipath import (
     _World,
     crosstalk_candidates,
     crosstalk_echoes,
-    crosstalk_members,
+    crosstalk_pairs,
     ghost_echoes,
     rough_echoes,
 )
@@ -285,7 +285,8 @@ class _EveryMember(np.random.Generator):
 def test_crosstalk_candidates_are_every_members_crosstalk_of_the_simulator() -> None:
     """crosstalk_candidates (the fault model's "may be heard") is crosstalk_echoes with
     every path hit by each member of its group in turn; on a subset of paths it gives those
-    paths' entries, in the same order, and needs only crosstalk_members' direct echoes."""
+    paths' entries, in the same order, and needs only the direct echoes of the members
+    crosstalk_pairs names."""
     cfg = SonardConfig()
     ring = cfg.sensors.ring()
     sim = Simulator(cfg, "office", seed=1, path="locations")
@@ -306,7 +307,8 @@ def test_crosstalk_candidates_are_every_members_crosstalk_of_the_simulator() -> 
         np.testing.assert_array_equal(length, np.concatenate(want_l))
         sub = np.array([2, 17, 40, 41, 100, 150])
         only = np.zeros_like(geo.length_m) + np.nan
-        own = ring.paths.lookup(*(2 * [crosstalk_members(ring, groups, sub)]))
+        members = np.unique(crosstalk_pairs(ring, groups, sub)[1])
+        own = ring.paths.lookup(members, members)
         only[own] = geo.length_m[own]
         part = PathEchoes(only, geo.feature, geo.segment_count)
         r2, l2 = crosstalk_candidates(ring, env, w, part, groups, sub)
