@@ -35,14 +35,14 @@ from sonard.sim.acoustics import (
 from sonard.sim.environment import Environment
 from sonard.sim.multipath import (
     _World,
-    crosstalk_heard,
-    crosstalk_pairs,
+    crosstalk_heard_by,
     crosstalk_sources,
     rough_echoes,
 )
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 
 def _point_segment_distance(pt: FloatArray, p1: FloatArray, p2: FloatArray) -> FloatArray:
@@ -176,13 +176,8 @@ class PossibleEchoes:
         self.group_of = group_of
         self._rows: dict[int, FloatArray] = {}
         # the members' own first echoes (the crosstalk's sources), simulated once each
-        # per sensor its own first echo as a crosstalk source (L_mm, Q_m, whether it has
-        # one), simulated once each, when first needed
-        n = ring.count
-        self._src_len = np.full(n, np.nan)
-        self._src_q = np.full((n, 2), np.nan)
-        self._src_ok = np.zeros(n, dtype=np.bool_)
-        self._src_done = np.zeros(n, dtype=np.bool_)
+        # per sensor its own first echo as a crosstalk source (L_mm, Q_m, whether it has one)
+        self._sources: tuple[FloatArray, FloatArray, BoolArray] | None = None
         self._local: tuple[Environment, Environment | None, _World] | None = None
 
     def _prepare(self) -> tuple[Environment, Environment | None, _World]:
@@ -237,25 +232,20 @@ class PossibleEchoes:
 
     def _crosstalk(self, local: Environment, world: _World, sel: IntArray
                    ) -> tuple[IntArray, FloatArray]:
-        """:func:`sonard.sim.multipath.crosstalk_candidates` of the paths ``sel``, each
-        member's own first echo simulated once (only the members of these paths' groups)."""
+        """:func:`sonard.sim.multipath.crosstalk_candidates` of the paths ``sel``; every
+        sensor's own first echo (the sources) simulated once, when first needed."""
         assert self.group_of is not None
         ring = self.model.ring
-        r, m = crosstalk_pairs(ring, self.group_of, sel)
-        todo = np.unique(m[~self._src_done[m]])
-        if todo.size:
-            self._src_done[todo] = True
-            direct = ring.paths.lookup(todo, todo)
-            todo, direct = todo[direct >= 0], direct[direct >= 0]
-            if todo.size:
-                geo = simulate_echoes(ring, local, self.poses, radiation=self.model.radiation,
-                                      subset=direct)
-                ln, q, ok = crosstalk_sources(ring, local, world, geo, todo,
-                                              np.arange(todo.size, dtype=np.int64))
-                self._src_len[todo], self._src_q[todo], self._src_ok[todo] = ln, q, ok
-        ok = self._src_ok[m]
-        r, m = r[ok], m[ok]
-        return crosstalk_heard(ring, world, r, self._src_len[m], self._src_q[m])
+        if self._sources is None:
+            every = np.arange(ring.count, dtype=np.int64)
+            direct = ring.paths.lookup(every, every)
+            has = direct >= 0
+            geo = simulate_echoes(ring, local, self.poses, radiation=self.model.radiation,
+                                  subset=direct[has])
+            own = np.full(ring.count, -1, dtype=np.int64)
+            own[has] = np.arange(int(has.sum()))
+            self._sources = crosstalk_sources(ring, local, world, geo, every, own)
+        return crosstalk_heard_by(ring, world, self.group_of, sel, *self._sources)
 
     def at(self, paths: IntArray) -> FloatArray:
         """(len(paths), K) the possible distances of these paths (NaN padded)."""

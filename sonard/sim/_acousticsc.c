@@ -538,6 +538,108 @@ static PyObject *rough(PyObject *self, PyObject *args) {
     return PyLong_FromSsize_t(m);
 }
 
+/* multipath.crosstalk_sources for sensors m with their direct path's first echo (len, feat;
+ * feat -1: none): the reflecting point Q_m, the foot of the perpendicular from the sensor's
+ * position src on segment feat, or corner feat - nseg; ok whether it has one. */
+static PyObject *xt_sources(PyObject *self, PyObject *args) {
+    PyObject *o[8];
+    Py_ssize_t nm, nseg, nc;
+    if (!PyArg_ParseTuple(args, "nnnOOOOOOOO", &nm, &nseg, &nc, &o[0], &o[1], &o[2], &o[3],
+                          &o[4], &o[5], &o[6], &o[7]))
+        return NULL;
+    static const char *names[8] = {"len", "feat", "src", "p1", "p2", "corners", "q_out",
+                                   "ok_out"};
+    const Py_ssize_t item[8] = {8, 8, 8, 8, 8, 8, 8, 1};
+    const Py_ssize_t count[8] = {nm, nm, 2 * nm, 2 * nseg, 2 * nseg, 2 * nc, 2 * nm, nm};
+    Buf b[8];
+    memset(b, 0, sizeof(b));
+    for (int i = 0; i < 8; i++) {
+        if (get(o[i], &b[i], item[i], count[i], i >= 6, names[i]) < 0) {
+            release(b, 8);
+            return NULL;
+        }
+    }
+    const double *len = (const double *)b[0].view.buf;
+    const int64_t *feat = (const int64_t *)b[1].view.buf;
+    const double *src = (const double *)b[2].view.buf, *p1 = (const double *)b[3].view.buf;
+    const double *p2 = (const double *)b[4].view.buf, *cp = (const double *)b[5].view.buf;
+    double *q = (double *)b[6].view.buf;
+    uint8_t *ok = (uint8_t *)b[7].view.buf;
+    for (Py_ssize_t i = 0; i < nm; i++) {
+        int64_t f = feat[i];
+        q[2 * i] = q[2 * i + 1] = NAN;
+        ok[i] = isfinite(len[i]) && f >= 0 && f < nseg + nc;
+        if (!ok[i]) continue;
+        if (f < nseg) {
+            double dx = p2[2 * f] - p1[2 * f], dy = p2[2 * f + 1] - p1[2 * f + 1];
+            double h = hypot(dx, dy);
+            double n0 = -dy / h, n1 = dx / h;
+            double delta = (src[2 * i] - p1[2 * f]) * n0 + (src[2 * i + 1] - p1[2 * f + 1]) * n1;
+            q[2 * i] = src[2 * i] - delta * n0;
+            q[2 * i + 1] = src[2 * i + 1] - delta * n1;
+        } else {
+            q[2 * i] = cp[2 * (f - nseg)];
+            q[2 * i + 1] = cp[2 * (f - nseg) + 1];
+        }
+    }
+    release(b, 8);
+    Py_RETURN_NONE;
+}
+
+/* multipath.crosstalk_pairs then crosstalk_heard: for member slot j (outer) and path rows[r]
+ * (inner), member m = table[tx[rows[r]], j] (-1: none) with a source (ok[m]) is heard on the
+ * path over L_mm/2 + |Q_m - rx| when that is within lmax. Returns how many it wrote. */
+static PyObject *xt_heard(PyObject *self, PyObject *args) {
+    PyObject *o[9];
+    Py_ssize_t nr, nsens, g, npath;
+    double lmax;
+    if (!PyArg_ParseTuple(args, "nnnnOOOOOOOOOd", &nr, &nsens, &g, &npath, &o[0], &o[1],
+                          &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &lmax))
+        return NULL;
+    static const char *names[9] = {"rows", "table", "tx", "rpos", "len", "q", "ok",
+                                   "rows_out", "length_out"};
+    const Py_ssize_t item[9] = {8, 8, 8, 8, 8, 8, 1, 8, 8};
+    const Py_ssize_t count[9] = {nr, nsens * g, npath, 2 * npath, nsens, 2 * nsens, nsens,
+                                 nr * g, nr * g};
+    Buf b[9];
+    memset(b, 0, sizeof(b));
+    for (int i = 0; i < 9; i++) {
+        if (get(o[i], &b[i], item[i], count[i], i >= 7, names[i]) < 0) {
+            release(b, 9);
+            return NULL;
+        }
+    }
+    const int64_t *rows = (const int64_t *)b[0].view.buf;
+    const int64_t *table = (const int64_t *)b[1].view.buf;
+    const int64_t *tx = (const int64_t *)b[2].view.buf;
+    const double *rpos = (const double *)b[3].view.buf, *len = (const double *)b[4].view.buf;
+    const double *q = (const double *)b[5].view.buf;
+    const uint8_t *ok = (const uint8_t *)b[6].view.buf;
+    int64_t *rows_out = (int64_t *)b[7].view.buf;
+    double *len_out = (double *)b[8].view.buf;
+    Py_ssize_t m = 0;
+    for (Py_ssize_t j = 0; j < g; j++) {
+        for (Py_ssize_t r = 0; r < nr; r++) {
+            int64_t p = rows[r];
+            if (p < 0 || p >= npath || tx[p] < 0 || tx[p] >= nsens) {
+                release(b, 9);
+                PyErr_Format(PyExc_IndexError, "row %zd: path or sensor out of range", r);
+                return NULL;
+            }
+            int64_t k = table[tx[p] * g + j];
+            if (k < 0 || k >= nsens || !ok[k]) continue;
+            double length =
+                0.5 * len[k] + hypot(q[2 * k] - rpos[2 * p], q[2 * k + 1] - rpos[2 * p + 1]);
+            if (!(length <= lmax)) continue;
+            rows_out[m] = p;
+            len_out[m] = length;
+            m++;
+        }
+    }
+    release(b, 9);
+    return PyLong_FromSsize_t(m);
+}
+
 static PyObject *py_j1(PyObject *self, PyObject *arg) {
     double x = PyFloat_AsDouble(arg);
     if (x == -1.0 && PyErr_Occurred()) return NULL;
@@ -554,6 +656,8 @@ static PyMethodDef methods[] = {
     {"simulate", simulate, METH_VARARGS, "Echoes of every path (see acoustics._simulate)."},
     {"world", world, METH_VARARGS, "Sensor world poses of every path (acoustics._simulate)."},
     {"rough", rough, METH_VARARGS, "Diffuse returns of rough walls (multipath.rough_echoes)."},
+    {"xt_sources", xt_sources, METH_VARARGS, "Crosstalk sources (multipath.crosstalk_sources)."},
+    {"xt_heard", xt_heard, METH_VARARGS, "Crosstalk heard on paths (multipath.crosstalk_heard)."},
     {"j1", py_j1, METH_O, "Bessel J1 as scipy.special.j1 computes it."},
     {"wrap", py_wrap, METH_O, "(a + pi) % (2 pi) - pi as numpy computes it."},
     {NULL, NULL, 0, NULL},

@@ -477,8 +477,17 @@ def crosstalk_sources(
     f = np.full(m.shape[0], -1, dtype=np.int64)
     l_mm[ok] = geo.length_m[own[ok], 0]
     f[ok] = geo.feature[own[ok], 0]
-    ok &= np.isfinite(l_mm) & (f >= 0)
     src = w.spos[m]
+    kernel = acoustics.compiled_kernel()
+    if kernel is not None:
+        c, f64 = np.ascontiguousarray, np.float64
+        q = np.empty((m.shape[0], 2))
+        ok = np.empty(m.shape[0], dtype=np.bool_)
+        kernel.xt_sources(m.shape[0], geo.segment_count, env.corner_count, l_mm, f,
+                          c(src, f64), c(env.p1, f64), c(env.p2, f64), c(env.corners, f64),
+                          q, ok)
+        return l_mm, q, ok
+    ok &= np.isfinite(l_mm) & (f >= 0)
     q = np.full((m.shape[0], 2), np.nan)
     seg = ok & (f < geo.segment_count)
     if np.any(seg):
@@ -502,6 +511,32 @@ def crosstalk_heard(
     length = 0.5 * l_mm + np.hypot(q[:, 0] - rpos[:, 0], q[:, 1] - rpos[:, 1])
     ok = length <= 2.0 * ring.range_max
     return rows[ok], length[ok]
+
+
+def crosstalk_heard_by(
+    ring: SensorRing, w: _World, group_of: IntArray, rows: IntArray, l_src: FloatArray,
+    q_src: FloatArray, ok_src: BoolArray,
+) -> tuple[IntArray, FloatArray]:
+    """:func:`crosstalk_pairs` then :func:`crosstalk_heard` with every sensor's source given
+    (N,) (:func:`crosstalk_sources` of all of them; ``ok_src`` false: none or not needed):
+    the same entries in the same order, in the compiled kernel when it is built."""
+    rows = np.asarray(rows, dtype=np.int64)
+    kernel = acoustics.compiled_kernel()
+    if kernel is None:
+        r, m = crosstalk_pairs(ring, group_of, rows)
+        keep = ok_src[m]
+        r, m = r[keep], m[keep]
+        return crosstalk_heard(ring, w, r, l_src[m], q_src[m])
+    table, _ = _group_table(ring.count, group_of)
+    c, f64 = np.ascontiguousarray, np.float64
+    g = table.shape[1]
+    out_r = np.empty(rows.size * g, dtype=np.int64)
+    out_l = np.empty(rows.size * g)
+    k = kernel.xt_heard(rows.size, ring.count, g, ring.paths.count, c(rows), c(table),
+                        c(ring.paths.tx, np.int64), c(w.rpos, f64), c(l_src, f64),
+                        c(q_src, f64), c(ok_src, np.bool_), out_r, out_l,
+                        2.0 * ring.range_max)
+    return out_r[:k], out_l[:k]
 
 
 def _group_table(n: int, group_of: IntArray) -> tuple[IntArray, IntArray]:

@@ -19,7 +19,9 @@ from sonard.sim.multipath import (
     _World,
     crosstalk_candidates,
     crosstalk_echoes,
+    crosstalk_heard_by,
     crosstalk_pairs,
+    crosstalk_sources,
     ghost_echoes,
     rough_echoes,
 )
@@ -367,3 +369,38 @@ def test_compiled_world_equals_numpy(monkeypatch: pytest.MonkeyPatch) -> None:
         want = _World.of(ring, poses)
     for name in ("tpos", "rpos", "th", "rh", "direct", "spos"):
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+
+
+def test_compiled_crosstalk_equals_numpy(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The crosstalk sources and the pairing of sources with paths (_acousticsc.xt_sources,
+    xt_heard) give the numpy code's entries, bit for bit and in its order; with every
+    sensor's source given, crosstalk_heard_by is crosstalk_candidates."""
+    from sonard.sim import acoustics
+
+    if acoustics._acousticsc is None:  # pragma: no cover - no compiler at install time
+        pytest.skip("compiled kernel not built")
+    cfg = SonardConfig()
+    ring = cfg.sensors.ring()
+    sim = Simulator(cfg, "office", seed=1, path="drive")
+    env = sim.scenario.environment
+    groups = FiringSchedule.for_ring(ring).group_of()
+    every = np.arange(ring.count)
+    sub = np.array([0, 1, 5, 40, 41, 90, 120, 167])
+    total = 0
+    for t in (0.0, 4.0, 9.0, 17.0):
+        poses = sim.sensor_poses(t)
+        geo = simulate_echoes(ring, env, poses)
+        w = _World.of(ring, poses)
+        got = [crosstalk_candidates(ring, env, w, geo, groups, sub),
+               crosstalk_heard_by(ring, w, groups, sub,
+                                  *crosstalk_sources(ring, env, w, geo, every))]
+        with monkeypatch.context() as m:
+            m.setattr(acoustics, "_acousticsc", None)
+            want = crosstalk_candidates(ring, env, w, geo, groups, sub)
+            got.append(crosstalk_heard_by(ring, w, groups, sub,
+                                          *crosstalk_sources(ring, env, w, geo, every)))
+        total += want[0].size
+        for rows, length in got:
+            np.testing.assert_array_equal(rows, want[0])
+            np.testing.assert_array_equal(length, want[1])
+    assert total > 10
