@@ -213,22 +213,29 @@ class PossibleEchoes:
                               ring.paths.rx[sel], radiation=self.wide.radiation)
         d_spec = np.full((npath, spec.length_m.shape[1]), np.nan)
         d_spec[sel] = cross_circle_radius(spec.length_m, hs[sel][:, None])
+        extra_p: list[IntArray] = []
+        extra_l: list[FloatArray] = []  # path lengths of the extra entries
         if self.group_of is not None:
             # crosstalk in a firing group: a member's own (direct) first echo heard on the
-            # path; only the members of these paths' transmitters' groups are simulated
+            # path; every sensor's first echo simulated once
             xp, xl = self._crosstalk(local, world, sel)
-            d_spec = _with_columns(d_spec, xp, cross_circle_radius(xl, hs[xp]))
-        if near is None:
+            extra_p.append(xp)
+            extra_l.append(xl)
+        if near is not None:
+            # the diffuse returns: walls with a specular echo on the path in the configured
+            # cone give none there (the simulator's rule)
+            geo = simulate_echoes(ring, near, arr, radiation=self.model.radiation, subset=sel)
+            w = world
+            w = _World(w.tpos[sel], w.rpos[sel], w.th[sel], w.rh[sel], w.direct[sel], w.spos)
+            pi, ln = rough_echoes(ring, near, w, geo, self.model.radiation, self.rough_gain,
+                                  _UNIT_SPECKLE)
+            extra_p.append(sel[pi])
+            extra_l.append(ln)
+        if not extra_p:
             return np.asarray(d_spec, np.float64)
-        # the diffuse returns: walls with a specular echo on the path in the configured
-        # cone give none there (the simulator's rule)
-        geo = simulate_echoes(ring, near, arr, radiation=self.model.radiation, subset=sel)
-        w = world
-        w = _World(w.tpos[sel], w.rpos[sel], w.th[sel], w.rh[sel], w.direct[sel], w.spos)
-        pi, ln = rough_echoes(ring, near, w, geo, self.model.radiation, self.rough_gain,
-                              _UNIT_SPECKLE)
-        pi = sel[pi]
-        return _with_columns(d_spec, pi, cross_circle_radius(ln, hs[pi]))
+        # the crosstalk's columns, then the diffuse returns' (a stable sort by path)
+        xp, xl = np.concatenate(extra_p), np.concatenate(extra_l)
+        return _with_columns(d_spec, xp, cross_circle_radius(xl, hs[xp]))
 
     def _crosstalk(self, local: Environment, world: _World, sel: IntArray
                    ) -> tuple[IntArray, FloatArray]:
@@ -250,7 +257,7 @@ class PossibleEchoes:
     def at(self, paths: IntArray) -> FloatArray:
         """(len(paths), K) the possible distances of these paths (NaN padded)."""
         p = np.asarray(paths, np.int64).ravel()
-        todo = np.asarray(sorted({int(k) for k in np.unique(p)} - self._rows.keys()), np.int64)
+        todo = np.asarray(sorted(set(p.tolist()) - self._rows.keys()), np.int64)
         if todo.size:
             d = self.table(todo)
             for k in todo.tolist():
