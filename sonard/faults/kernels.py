@@ -39,7 +39,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
-MEMO_SIZE = 4  # local models kept (the prior map or SLAM model, its pessimistic twin, …)
+MEMO_SIZE = 8  # local models kept (the prior map or SLAM model, what may be heard, …)
 _memo: list[tuple[Environment, bytes, bytes, Environment]] = []
 
 

@@ -23,6 +23,7 @@ to four echoes, ascending, merged when they arrive within one pulse duration.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 from types import ModuleType
 
@@ -351,10 +352,12 @@ class _EnvTables:
 
 
 def _env_tables(env: Environment) -> _EnvTables:
-    """The kernel's tables of ``env``, kept for the last few environments seen (the same
-    object with the same arrays: the simulator's world, an unchanged local model)."""
+    """The kernel's tables of ``env``, kept for the last few environments used (the same
+    object with the same arrays: the simulator's world, an unchanged local model; the least
+    recently used one goes first: a model built anew every cycle does not evict the map's)."""
     hit = _ENVS.get(id(env))
     if hit is not None and hit[0] is env and hit[1] is env.p1 and hit[2] is env.p2:
+        _ENVS.move_to_end(id(env))
         return hit[3]
     f64, c = np.float64, np.ascontiguousarray
     p1 = c(env.p1, f64)
@@ -370,13 +373,15 @@ def _env_tables(env: Environment) -> _EnvTables:
         c(env.corner_bisector, f64), c(env.corner_half_opening, f64),
         c(env.corner_segments, np.int64), c(env.corner_reflectivity, f64),
     )
-    if len(_ENVS) >= 8:
-        _ENVS.clear()
     _ENVS[id(env)] = (env, env.p1, env.p2, t)
+    _ENVS.move_to_end(id(env))
+    while len(_ENVS) > ENV_MEMO:
+        _ENVS.popitem(last=False)
     return t
 
 
-_ENVS: dict[int, tuple[Environment, FloatArray, FloatArray, _EnvTables]] = {}
+ENV_MEMO = 8  # environments whose tables are kept
+_ENVS: OrderedDict[int, tuple[Environment, FloatArray, FloatArray, _EnvTables]] = OrderedDict()
 
 
 def _simulate_compiled(
