@@ -174,7 +174,9 @@ class PossibleEchoes:
         self.poses = np.broadcast_to(arr, (ring.count, 3)) if arr.ndim == 1 else arr
         self.model, self.wide, self.env, self.rough_gain = model, wide, env, rough_gain
         self.group_of = group_of
-        self._rows: dict[int, FloatArray] = {}
+        # the paths simulated so far and their possible distances (NaN padded)
+        self._have = np.zeros(0, dtype=np.bool_)
+        self._kept = np.zeros((0, 1))
         # the members' own first echoes (the crosstalk's sources), simulated once each
         # per sensor its own first echo as a crosstalk source (L_mm, Q_m, whether it has one)
         self._sources: tuple[FloatArray, FloatArray, BoolArray] | None = None
@@ -255,20 +257,23 @@ class PossibleEchoes:
         return crosstalk_heard_by(ring, world, self.group_of, sel, *self._sources)
 
     def at(self, paths: IntArray) -> FloatArray:
-        """(len(paths), K) the possible distances of these paths (NaN padded)."""
+        """(len(paths), K) the possible distances of these paths (NaN where none: padding,
+        and between a path's entries)."""
         p = np.asarray(paths, np.int64).ravel()
-        todo = np.asarray(sorted(set(p.tolist()) - self._rows.keys()), np.int64)
+        if self._have.size == 0:
+            npath = self.model.ring.paths.count
+            self._have = np.zeros(npath, dtype=np.bool_)
+            self._kept = np.full((npath, 1), np.nan)
+        todo = np.flatnonzero((np.bincount(p, minlength=self._have.size) > 0) & ~self._have)
         if todo.size:
             d = self.table(todo)
-            for k in todo.tolist():
-                row = d[k]
-                self._rows[k] = row[np.isfinite(row)]
-        width = max([self._rows[k].size for k in p.tolist()] + [1])
-        out = np.full((p.size, width), np.nan)
-        for i, k in enumerate(p.tolist()):
-            row = self._rows[k]
-            out[i, : row.size] = row
-        return out
+            if d.shape[1] > self._kept.shape[1]:
+                wider = np.full((self._kept.shape[0], d.shape[1]), np.nan)
+                wider[:, : self._kept.shape[1]] = self._kept
+                self._kept = wider
+            self._kept[todo, : d.shape[1]] = d[todo]
+            self._have[todo] = True
+        return np.asarray(self._kept[p], np.float64)
 
 
 def _with_columns(table: FloatArray, path: IntArray, value: FloatArray) -> FloatArray:
