@@ -27,17 +27,22 @@ from sonard.geometry.ring import SensorRing
 from sonard.geometry.sound import cross_circle_radius
 from sonard.maps.model import LineMap, MapSegment
 from sonard.sim.acoustics import (
-    PathEchoes,
     Radiation,
     shortest_distances,
     simulate_echoes,
     simulate_pairs,
 )
 from sonard.sim.environment import Environment
-from sonard.sim.multipath import _World, crosstalk_echoes, rough_echoes
+from sonard.sim.multipath import (
+    _World,
+    crosstalk_heard_by,
+    crosstalk_sources,
+    rough_echoes,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 
 def _point_segment_distance(pt: FloatArray, p1: FloatArray, p2: FloatArray) -> FloatArray:
@@ -140,38 +145,6 @@ class _UnitSpeckle(np.random.Generator):
 _UNIT_SPECKLE = _UnitSpeckle(np.random.PCG64(0))
 
 
-class _Draws(np.random.Generator):
-    """A generator whose uniform draws are given: the crosstalk model's per-path hit and
-    member pick made deterministic (every path hit, the member of the given slot)."""
-
-    def __init__(self, draws: list[FloatArray]) -> None:
-        super().__init__(np.random.PCG64(0))
-        self._draws = list(draws)
-
-    def random(self, size: object = None, dtype: object = None, out: object = None) -> Any:  # noqa: ARG002
-        return self._draws.pop(0)
-
-
-def _crosstalk(ring: SensorRing, env: Environment, w: _World, geo: Any, group_of: IntArray
-               ) -> tuple[IntArray, FloatArray]:
-    """(path, length) of every group member's crosstalk on every path (the simulator's
-    geometry, :func:`sonard.sim.multipath.crosstalk_echoes`, each member in turn)."""
-    npath = ring.paths.count
-    tx = ring.paths.tx
-    size = np.bincount(group_of, minlength=int(group_of.max()) + 1)[group_of[tx]] - 1
-    out_p, out_l = [], []
-    for j in range(int(size.max(initial=0))):
-        pick = (j + 0.5) / np.maximum(size, 1)
-        pi, ln = crosstalk_echoes(ring, env, w, geo, group_of, 1.0,
-                                  _Draws([np.zeros(npath), pick.astype(np.float64)]))
-        keep = j < size[pi]
-        out_p.append(pi[keep])
-        out_l.append(ln[keep])
-    if not out_p:
-        return np.zeros(0, np.int64), np.zeros(0)
-    return np.concatenate(out_p), np.concatenate(out_l)
-
-
 def possible_distances(
     model: SimulationModel, wide: SimulationModel, env: Environment, poses: FloatArray,
     subset: IntArray | None = None, rough_gain: float = 0.3,
@@ -201,8 +174,12 @@ class PossibleEchoes:
         self.poses = np.broadcast_to(arr, (ring.count, 3)) if arr.ndim == 1 else arr
         self.model, self.wide, self.env, self.rough_gain = model, wide, env, rough_gain
         self.group_of = group_of
-        self._rows: dict[int, FloatArray] = {}
-        self._xtalk: tuple[IntArray, FloatArray] | None = None
+        # the paths simulated so far and their possible distances (NaN padded)
+        self._have = np.zeros(0, dtype=np.bool_)
+        self._kept = np.zeros((0, 1))
+        # the members' own first echoes (the crosstalk's sources), simulated once each
+        # per sensor its own first echo as a crosstalk source (L_mm, Q_m, whether it has one)
+        self._sources: tuple[FloatArray, FloatArray, BoolArray] | None = None
         self._local: tuple[Environment, Environment | None, _World] | None = None
 
     def _prepare(self) -> tuple[Environment, Environment | None, _World]:
@@ -210,7 +187,7 @@ class PossibleEchoes:
             ring, arr = self.model.ring, self.poses
             centre = arr.mean(axis=0)[:2]
             spread = float(np.ptp(arr[:, :2], axis=0).max())
-            local = nearby(self.env, centre, self.wide.reach + spread)
+            local = kernels.nearby(self.env, centre, self.wide.reach + spread)
             # a diffuse return is heard only if lt·lr ≤ range_max²·amplitude (amplitude ≤
             # reflectivity·gain): only walls that near, and what may occlude them, count
             near = None
@@ -218,7 +195,7 @@ class PossibleEchoes:
                 refl = max(1.0, float(local.reflectivity.max()))
                 body = self.model.reach - ring.range_max - 0.1
                 r = ring.range_max * math.sqrt(self.rough_gain * refl) + body + spread
-                near = nearby(local, centre, r)
+                near = kernels.nearby(local, centre, r)
                 near = near if near.segment_count else None
             self._local = (local, near, _World.of(ring, arr))
         return self._local
@@ -238,48 +215,65 @@ class PossibleEchoes:
                               ring.paths.rx[sel], radiation=self.wide.radiation)
         d_spec = np.full((npath, spec.length_m.shape[1]), np.nan)
         d_spec[sel] = cross_circle_radius(spec.length_m, hs[sel][:, None])
+        extra_p: list[IntArray] = []
+        extra_l: list[FloatArray] = []  # path lengths of the extra entries
         if self.group_of is not None:
-            # crosstalk in a firing group: a member's own first echo heard on the path
-            if self._xtalk is None:
-                # only the members' own (direct) first echoes matter
-                direct = np.flatnonzero(ring.paths.tx == ring.paths.rx)
-                geo_d = simulate_echoes(ring, local, arr, radiation=self.model.radiation,
-                                        subset=direct)
-                length = np.full((npath, geo_d.length_m.shape[1]), np.nan)
-                feature = np.full((npath, geo_d.feature.shape[1]), -1, dtype=np.int64)
-                length[direct], feature[direct] = geo_d.length_m, geo_d.feature
-                geo_all = PathEchoes(length, feature, geo_d.segment_count)
-                self._xtalk = _crosstalk(ring, local, world, geo_all, self.group_of)
-            xp, xl = self._xtalk
-            keep = np.isin(xp, sel)
-            d_spec = _with_columns(d_spec, xp[keep], cross_circle_radius(xl[keep], hs[xp[keep]]))
-        if near is None:
+            # crosstalk in a firing group: a member's own (direct) first echo heard on the
+            # path; every sensor's first echo simulated once
+            xp, xl = self._crosstalk(local, world, sel)
+            extra_p.append(xp)
+            extra_l.append(xl)
+        if near is not None:
+            # the diffuse returns: walls with a specular echo on the path in the configured
+            # cone give none there (the simulator's rule)
+            geo = simulate_echoes(ring, near, arr, radiation=self.model.radiation, subset=sel)
+            w = world
+            w = _World(w.tpos[sel], w.rpos[sel], w.th[sel], w.rh[sel], w.direct[sel], w.spos)
+            pi, ln = rough_echoes(ring, near, w, geo, self.model.radiation, self.rough_gain,
+                                  _UNIT_SPECKLE)
+            extra_p.append(sel[pi])
+            extra_l.append(ln)
+        if not extra_p:
             return np.asarray(d_spec, np.float64)
-        # the diffuse returns: walls with a specular echo on the path in the configured
-        # cone give none there (the simulator's rule)
-        geo = simulate_echoes(ring, near, arr, radiation=self.model.radiation, subset=sel)
-        w = world
-        w = _World(w.tpos[sel], w.rpos[sel], w.th[sel], w.rh[sel], w.direct[sel], w.spos)
-        pi, ln = rough_echoes(ring, near, w, geo, self.model.radiation, self.rough_gain,
-                              _UNIT_SPECKLE)
-        pi = sel[pi]
-        return _with_columns(d_spec, pi, cross_circle_radius(ln, hs[pi]))
+        # the crosstalk's columns, then the diffuse returns' (a stable sort by path)
+        xp, xl = np.concatenate(extra_p), np.concatenate(extra_l)
+        return _with_columns(d_spec, xp, cross_circle_radius(xl, hs[xp]))
+
+    def _crosstalk(self, local: Environment, world: _World, sel: IntArray
+                   ) -> tuple[IntArray, FloatArray]:
+        """:func:`sonard.sim.multipath.crosstalk_candidates` of the paths ``sel``; every
+        sensor's own first echo (the sources) simulated once, when first needed."""
+        assert self.group_of is not None
+        ring = self.model.ring
+        if self._sources is None:
+            every = np.arange(ring.count, dtype=np.int64)
+            direct = ring.paths.lookup(every, every)
+            has = direct >= 0
+            geo = simulate_echoes(ring, local, self.poses, radiation=self.model.radiation,
+                                  subset=direct[has])
+            own = np.full(ring.count, -1, dtype=np.int64)
+            own[has] = np.arange(int(has.sum()))
+            self._sources = crosstalk_sources(ring, local, world, geo, every, own)
+        return crosstalk_heard_by(ring, world, self.group_of, sel, *self._sources)
 
     def at(self, paths: IntArray) -> FloatArray:
-        """(len(paths), K) the possible distances of these paths (NaN padded)."""
+        """(len(paths), K) the possible distances of these paths (NaN where none: padding,
+        and between a path's entries)."""
         p = np.asarray(paths, np.int64).ravel()
-        todo = np.asarray(sorted({int(k) for k in np.unique(p)} - self._rows.keys()), np.int64)
+        if self._have.size == 0:
+            npath = self.model.ring.paths.count
+            self._have = np.zeros(npath, dtype=np.bool_)
+            self._kept = np.full((npath, 1), np.nan)
+        todo = np.flatnonzero((np.bincount(p, minlength=self._have.size) > 0) & ~self._have)
         if todo.size:
             d = self.table(todo)
-            for k in todo.tolist():
-                row = d[k]
-                self._rows[k] = row[np.isfinite(row)]
-        width = max([self._rows[k].size for k in p.tolist()] + [1])
-        out = np.full((p.size, width), np.nan)
-        for i, k in enumerate(p.tolist()):
-            row = self._rows[k]
-            out[i, : row.size] = row
-        return out
+            if d.shape[1] > self._kept.shape[1]:
+                wider = np.full((self._kept.shape[0], d.shape[1]), np.nan)
+                wider[:, : self._kept.shape[1]] = self._kept
+                self._kept = wider
+            self._kept[todo, : d.shape[1]] = d[todo]
+            self._have[todo] = True
+        return np.asarray(self._kept[p], np.float64)
 
 
 def _with_columns(table: FloatArray, path: IntArray, value: FloatArray) -> FloatArray:

@@ -19,5 +19,19 @@ def simulate(
     half_cone: float, lmax0: float, range_min: float, attenuation: bool, ka: float,
     merge_m: float, max_echoes: int, /,
 ) -> None: ...
+def rough(
+    paths: int, walls: int, tpos: _F, rpos: _F, th: _F, rh: _F, direct: _B, spec: _B,
+    speckle: _F, p1: _F, p2: _F, d: _F, length: _F, nrm: _F, off: _F, refl: _F,
+    rows_out: _I, length_out: _F, range_max_sq: float, gain: float, half_cone: float,
+    range_min: float, ka: float, edge: float, /,
+) -> int: ...
+def xt_sources(
+    members: int, segments: int, corners: int, length: _F, feature: _I, src: _F, p1: _F,
+    p2: _F, corner_xy: _F, q_out: _F, ok_out: _B, /,
+) -> None: ...
+def xt_heard(
+    rows: int, sensors: int, group_slots: int, paths: int, path_rows: _I, table: _I, tx: _I,
+    rpos: _F, length: _F, q: _F, ok: _B, rows_out: _I, length_out: _F, lmax: float, /,
+) -> int: ...
 def j1(x: float, /) -> float: ...
 def wrap(a: float, /) -> float: ...

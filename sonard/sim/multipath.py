@@ -29,7 +29,11 @@ model of 7.2 and is not changed); each one is off when its ``[sim]`` key is 0, t
   additional echo, or as an early one when it is shorter than the path's own.
 
 Pure and vectorised over (path × wall pair) and (path × wall); the random draws come from the
-caller's generator, a fixed number per cycle.
+caller's generator, a fixed number per cycle. The rough-surface returns run in the compiled
+kernel (``_acousticsc.rough``: the numpy code's operations in its order, bit-identical; the
+numpy code is the reference and the fallback). The fault model asks what *may* be heard:
+:func:`crosstalk_candidates` is the crosstalk of every group member on the paths it is asked
+for (the same geometry, no draws).
 """
 
 from __future__ import annotations
@@ -41,7 +45,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.geometry.ring import SensorRing
-from sonard.sim.acoustics import PathEchoes, Radiation, _blocked, _merge, _wrap
+from sonard.sim import acoustics
+from sonard.sim.acoustics import (
+    PathEchoes,
+    Radiation,
+    _blocked,
+    _merge,
+    _mount_tables,
+    _wrap,
+)
 from sonard.sim.environment import Environment
 
 FloatArray = NDArray[np.float64]
@@ -112,8 +124,25 @@ class _World:
 
     @staticmethod
     def of(ring: SensorRing, poses: FloatArray) -> _World:
+        """The world of ``ring``'s paths at the firing ``poses`` (N, 3); in the compiled
+        kernel (acoustics' own: the same arithmetic) when it is built."""
         tx, rx = ring.paths.tx, ring.paths.rx
-        mpos, head = ring.positions, ring.headings
+        mpos, head = _mount_tables(ring)
+        kernel = acoustics.compiled_kernel()
+        if kernel is not None:
+            arr = np.ascontiguousarray(poses, np.float64)
+            out = []
+            for t, r in ((tx, rx), (_sensor_indices(ring.count), _sensor_indices(ring.count))):
+                npath = t.shape[0]
+                tpos, rpos = np.empty((npath, 2)), np.empty((npath, 2))
+                th, rh = np.empty(npath), np.empty(npath)
+                direct = np.empty(npath, dtype=np.bool_)
+                kernel.world(npath, arr.shape[0], mpos.shape[0], arr, mpos, head,
+                             np.ascontiguousarray(t, np.int64),
+                             np.ascontiguousarray(r, np.int64), tpos, rpos, th, rh, direct)
+                out.append((tpos, rpos, th, rh, direct))
+            (tpos, rpos, th, rh, direct), spos = out[0], out[1][0]
+            return _World(tpos, rpos, th, rh, direct, spos)
         pp = poses[tx]
         c, s = np.cos(pp[:, 2]), np.sin(pp[:, 2])
 
@@ -141,6 +170,18 @@ class _Walls:
 
     @staticmethod
     def of(env: Environment) -> _Walls:
+        """The walls of ``env``, kept for the last environments seen (the same object with
+        the same arrays: the fault model's unchanged local part)."""
+        for e, p1, p2, walls in _WALLS:
+            if e is env and p1 is env.p1 and p2 is env.p2:
+                return walls
+        walls = _Walls._build(env)
+        _WALLS.insert(0, (env, env.p1, env.p2, walls))
+        del _WALLS[4:]
+        return walls
+
+    @staticmethod
+    def _build(env: Environment) -> _Walls:
         idx = np.flatnonzero(env.sonar_visible).astype(np.int64)
         p1, p2 = env.p1[idx], env.p2[idx]
         d = p2 - p1
@@ -148,6 +189,22 @@ class _Walls:
         nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.maximum(ln, 1e-300)[:, None]
         return _Walls(idx, p1, p2, d, ln, nrm, np.einsum("ij,ij->i", nrm, p1),
                       env.reflectivity[idx])
+
+
+_WALLS: list[tuple[Environment, FloatArray, FloatArray, _Walls]] = []
+
+
+def _sensor_indices(n: int) -> IntArray:
+    """0 … n−1 (kept: the sensors of a ring)."""
+    a = _ARANGES.get(n)
+    if a is None:
+        a = np.arange(n, dtype=np.int64)
+        a.flags.writeable = False
+        _ARANGES[n] = a
+    return a
+
+
+_ARANGES: dict[int, IntArray] = {}
 
 
 def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -290,6 +347,8 @@ def rough_echoes(
     spec = np.zeros((npath, env.segment_count), dtype=np.bool_)
     fr, fc = np.nonzero((geo.feature >= 0) & (geo.feature < geo.segment_count))
     spec[fr, geo.feature[fr, fc]] = True
+    if acoustics.compiled_kernel() is not None:
+        return _rough_compiled(ring, w, walls, spec[:, walls.idx], speckle, rad, gain)
     pi, si = np.nonzero(~spec[:, walls.idx])
     tp, rp = w.tpos[pi], w.rpos[pi]
     nrm, off = walls.nrm[si], walls.off[si]
@@ -334,6 +393,28 @@ def rough_echoes(
     return pi[~hit], length[~hit]
 
 
+def _rough_compiled(
+    ring: SensorRing, w: _World, walls: _Walls, spec: BoolArray, speckle: FloatArray,
+    rad: Radiation, gain: float,
+) -> tuple[IntArray, FloatArray]:
+    """:func:`rough_echoes` after its draws in the compiled kernel (``_acousticsc.c``): the
+    same operations in the same order, bit-identical returns."""
+    npath, ns = w.tpos.shape[0], walls.idx.size
+    c, f64 = np.ascontiguousarray, np.float64
+    rows = np.empty(npath * ns, dtype=np.int64)
+    length = np.empty(npath * ns)
+    kernel = acoustics.compiled_kernel()
+    assert kernel is not None
+    m = kernel.rough(
+        npath, ns, c(w.tpos, f64), c(w.rpos, f64), c(w.th, f64), c(w.rh, f64),
+        c(w.direct, np.bool_), c(spec, np.bool_), c(speckle, f64), c(walls.p1, f64),
+        c(walls.p2, f64), c(walls.d, f64), c(walls.length, f64), c(walls.nrm, f64),
+        c(walls.off, f64), c(walls.refl, f64), rows, length, ring.range_max**2, float(gain),
+        0.5 * ring.cone, ring.range_min, rad.ka, _EDGE,
+    )
+    return rows[:m], length[:m]
+
+
 def crosstalk_echoes(
     ring: SensorRing, env: Environment, w: _World, geo: PathEchoes, group_of: IntArray,
     prob: float, rng: np.random.Generator,
@@ -341,40 +422,139 @@ def crosstalk_echoes(
     """(path, length) of the group neighbours' echoes heard on the paths (module doc).
     Draws two uniforms per path."""
     paths = ring.paths
-    npath, n = paths.count, ring.count
+    npath = paths.count
     hit = rng.random(npath) < prob
     pick = rng.random(npath)
-    group_of = np.asarray(group_of, dtype=np.int64)
-    others = [np.flatnonzero((group_of == group_of[k]) & (np.arange(n) != k)) for k in range(n)]
-    count = np.array([o.size for o in others], dtype=np.int64)
-    table = np.full((n, max(int(count.max(initial=0)), 1)), -1, dtype=np.int64)
-    for k, o in enumerate(others):
-        table[k, : o.size] = o
+    table, count = _group_table(ring.count, group_of)
     tx = paths.tx
     rows = np.flatnonzero(hit & (count[tx] > 0))
     if rows.size == 0:
         return np.zeros(0, np.int64), np.zeros(0)
     slot = np.minimum((pick[rows] * count[tx[rows]]).astype(np.int64), count[tx[rows]] - 1)
     m = table[tx[rows], slot]
-    own = paths.lookup(m, m)
+    l_mm, q, ok = crosstalk_sources(ring, env, w, geo, m)
+    return crosstalk_heard(ring, w, rows[ok], l_mm[ok], q[ok])
+
+
+def crosstalk_candidates(
+    ring: SensorRing, env: Environment, w: _World, geo: PathEchoes, group_of: IntArray,
+    rows: IntArray,
+) -> tuple[IntArray, FloatArray]:
+    """(path, length) of every group neighbour's echo that may be heard on the paths
+    ``rows`` (indices into ``ring.paths``): :func:`crosstalk_echoes` with every path hit by
+    every member of its transmitter's group in turn (member-major, the members ascending).
+    ``geo`` needs only the direct paths of those members."""
+    r, m = crosstalk_pairs(ring, group_of, rows)
+    l_mm, q, ok = crosstalk_sources(ring, env, w, geo, m)
+    return crosstalk_heard(ring, w, r[ok], l_mm[ok], q[ok])
+
+
+def crosstalk_pairs(
+    ring: SensorRing, group_of: IntArray, rows: IntArray
+) -> tuple[IntArray, IntArray]:
+    """(path, member) of every group member ≠ tx that may be heard on the paths ``rows``,
+    member-major (the members ascending), paths in the order given."""
+    table, _ = _group_table(ring.count, group_of)
+    rows = np.asarray(rows, dtype=np.int64)
+    members = table[ring.paths.tx[rows]].T.ravel()  # (G·R,) −1: none
+    r = np.tile(rows, table.shape[1])
+    ok = members >= 0
+    return r[ok], members[ok]
+
+
+def crosstalk_sources(
+    ring: SensorRing, env: Environment, w: _World, geo: PathEchoes, m: IntArray,
+    own: IntArray | None = None,
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Per sensor of ``m``: the length L_mm of its own first echo, that echo's reflecting
+    point Q_m (the foot of the perpendicular from the sensor at its firing on the wall, or
+    the corner) and whether it has one (``geo``: the echoes of its direct path, row
+    ``own`` of ``geo``, default the direct path's index; −1: none)."""
+    if own is None:
+        own = ring.paths.lookup(m, m)
     ok = own >= 0
-    rows, m, own = rows[ok], m[ok], own[ok]
-    l_mm = geo.length_m[own, 0]
-    f = geo.feature[own, 0]
-    ok = np.isfinite(l_mm) & (f >= 0)
-    rows, m, l_mm, f = rows[ok], m[ok], l_mm[ok], f[ok]
+    l_mm = np.full(m.shape[0], np.nan)
+    f = np.full(m.shape[0], -1, dtype=np.int64)
+    l_mm[ok] = geo.length_m[own[ok], 0]
+    f[ok] = geo.feature[own[ok], 0]
     src = w.spos[m]
-    q = np.empty_like(src)
-    seg = f < geo.segment_count
+    kernel = acoustics.compiled_kernel()
+    if kernel is not None:
+        c, f64 = np.ascontiguousarray, np.float64
+        q = np.empty((m.shape[0], 2))
+        ok = np.empty(m.shape[0], dtype=np.bool_)
+        kernel.xt_sources(m.shape[0], geo.segment_count, env.corner_count, l_mm, f,
+                          c(src, f64), c(env.p1, f64), c(env.p2, f64), c(env.corners, f64),
+                          q, ok)
+        return l_mm, q, ok
+    ok &= np.isfinite(l_mm) & (f >= 0)
+    q = np.full((m.shape[0], 2), np.nan)
+    seg = ok & (f < geo.segment_count)
     if np.any(seg):
         s = f[seg]
         d = env.p2[s] - env.p1[s]
         nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.hypot(d[:, 0], d[:, 1])[:, None]
         delta = _dot(src[seg] - env.p1[s], nrm)
         q[seg] = src[seg] - delta[:, None] * nrm
-    if np.any(~seg):
-        q[~seg] = env.corners[f[~seg] - geo.segment_count]
+    corner = ok & ~seg
+    if np.any(corner):
+        q[corner] = env.corners[f[corner] - geo.segment_count]
+    return l_mm, q, ok
+
+
+def crosstalk_heard(
+    ring: SensorRing, w: _World, rows: IntArray, l_mm: FloatArray, q: FloatArray
+) -> tuple[IntArray, FloatArray]:
+    """(path, length) of a member's echo (L_mm, Q_m) heard on path ``rows``:
+    L_mm/2 + |Q_m − rx|, within the measuring window (module doc)."""
     rpos = w.rpos[rows]
     length = 0.5 * l_mm + np.hypot(q[:, 0] - rpos[:, 0], q[:, 1] - rpos[:, 1])
     ok = length <= 2.0 * ring.range_max
     return rows[ok], length[ok]
+
+
+def crosstalk_heard_by(
+    ring: SensorRing, w: _World, group_of: IntArray, rows: IntArray, l_src: FloatArray,
+    q_src: FloatArray, ok_src: BoolArray,
+) -> tuple[IntArray, FloatArray]:
+    """:func:`crosstalk_pairs` then :func:`crosstalk_heard` with every sensor's source given
+    (N,) (:func:`crosstalk_sources` of all of them; ``ok_src`` false: none or not needed):
+    the same entries in the same order, in the compiled kernel when it is built."""
+    rows = np.asarray(rows, dtype=np.int64)
+    kernel = acoustics.compiled_kernel()
+    if kernel is None:
+        r, m = crosstalk_pairs(ring, group_of, rows)
+        keep = ok_src[m]
+        r, m = r[keep], m[keep]
+        return crosstalk_heard(ring, w, r, l_src[m], q_src[m])
+    table, _ = _group_table(ring.count, group_of)
+    c, f64 = np.ascontiguousarray, np.float64
+    g = table.shape[1]
+    out_r = np.empty(rows.size * g, dtype=np.int64)
+    out_l = np.empty(rows.size * g)
+    k = kernel.xt_heard(rows.size, ring.count, g, ring.paths.count, c(rows), c(table),
+                        c(ring.paths.tx, np.int64), c(w.rpos, f64), c(l_src, f64),
+                        c(q_src, f64), c(ok_src, np.bool_), out_r, out_l,
+                        2.0 * ring.range_max)
+    return out_r[:k], out_l[:k]
+
+
+def _group_table(n: int, group_of: IntArray) -> tuple[IntArray, IntArray]:
+    """(N, G) the other members of each sensor's firing group, ascending (−1 padded), and
+    their number (kept for the last grouping seen: a ring's is fixed)."""
+    group_of = np.asarray(group_of, dtype=np.int64)
+    key = (n, group_of.tobytes())
+    if _GROUPS and _GROUPS[0][0] == key:
+        return _GROUPS[0][1], _GROUPS[0][2]
+    others = [np.flatnonzero((group_of == group_of[k]) & (np.arange(n) != k)) for k in range(n)]
+    count = np.array([o.size for o in others], dtype=np.int64)
+    table = np.full((n, max(int(count.max(initial=0)), 1)), -1, dtype=np.int64)
+    for k, o in enumerate(others):
+        table[k, : o.size] = o
+    table.flags.writeable = False
+    count.flags.writeable = False
+    _GROUPS[:] = [(key, table, count)]
+    return table, count
+
+
+_GROUPS: list[tuple[tuple[int, bytes], IntArray, IntArray]] = []
