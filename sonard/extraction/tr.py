@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -554,7 +554,8 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         # readings, not found before, are added
         lay = _second_layer(echoes, first, np.concatenate(used) if used else first[:0])
         more, rows2 = _extract_rows(echoes, lay, ring, cfg)
-        lines += [ln for ln, r in zip(more or [], rows2, strict=True)
+        # (flagged: a map starts no target from them, docs/mapping.md)
+        lines += [replace(ln, second_echo=True) for ln, r in zip(more or [], rows2, strict=True)
                   if bool((echoes.rank[r] > 0).any()) and not _near_any(ln, lines)]
     if lines is None:
         return []
@@ -729,17 +730,18 @@ def _extract_rows(
         rows = idx[e0 : int(ub[s % nu + ln])]
         line = Line.normalized(float(fits.rho[k]), float(fits.theta[k]))
         cov = fits.cov(k, cfg.range_sigma_min_m)
+        refit = None
         if cfg.outlier_k > 0.0:
             refit = _inlier_refit(
                 echoes.origin[rows], echoes.range_m[rows], float(fits.rho[k]),
                 float(fits.theta[k]), float(fits.sse[k]), cfg,
             )
-            if refit is not None:
+            if refit is not None:  # flagged: a map starts no target from it (docs/mapping.md)
                 keep, line, cov = refit
                 rows = rows[keep]
         p1, p2 = segment_endpoints(line, echoes, rows)
         paths = tuple(zip(echoes.tx[rows].tolist(), echoes.rx[rows].tolist(), strict=True))
-        lines.append(ExtractedLine("tr", line, cov, p1, p2, paths))
+        lines.append(ExtractedLine("tr", line, cov, p1, p2, paths, refit=refit is not None))
         used.append(rows)
     return lines, used
 

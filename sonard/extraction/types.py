@@ -18,6 +18,10 @@ class ExtractedLine:
 
     ``cov`` is the 2×2 covariance of (ρ, θ); ``paths`` the (tx, rx) echo paths that support it
     (empty for laser lines); ``pseudo`` marks laser pseudo segments (scanner transitions).
+    ``second_echo`` marks a line of TR's second-echo pass (docs/extraction-tr.md section 12),
+    ``refit`` one TR fitted again without outlying readings (section 11): such a line is
+    published and may match a map target, but starts no new one (:attr:`seeds_map`;
+    docs/mapping.md, "Lines that start no target"). No flag is part of the record.
     """
 
     method: str
@@ -27,6 +31,13 @@ class ExtractedLine:
     p2: tuple[float, float]
     paths: tuple[tuple[int, int], ...] = ()
     pseudo: bool = False
+    second_echo: bool = False
+    refit: bool = False
+
+    @property
+    def seeds_map(self) -> bool:
+        """Whether a map may start a new target or segment from this line."""
+        return not (self.pseudo or self.second_echo or self.refit)
 
     def as_record(self) -> dict[str, object]:
         return {

@@ -245,6 +245,38 @@ def _phantom(s: MapLine, walls: WallArrays, rule: CornerRule) -> bool:
     return bool(np.any(_point_segments(c[near], ends) <= rule.radius_m))
 
 
+def seen_through_wall(s: MapLine, viewpoint: FloatArray, walls: WallArrays,
+                      rule: CornerRule) -> bool:
+    """Whether the short segment ``s``, seen from ``viewpoint``, lies behind a wall.
+
+    ``s`` (movable, at most ``max_length_m`` long) is behind a wall when the sight line from
+    ``viewpoint`` to its midpoint crosses a wall segment at least ``wall_ratio`` times longer
+    and the midpoint lies more than ``line_tol_m`` beyond that wall's line. Sound does not
+    pass through a wall: such a line is an echo of the corner or of a second bounce (the
+    concave corner's phantom whose line runs on behind one of its walls while the other wall
+    is not mapped yet, which :func:`is_corner_phantom` cannot see). Only sonar segments (no
+    laser observation): a laser line behind a target says more often that the target or the
+    pose is off (the ACES log: ATE 2.61 → 6.57 m with laser lines tested too).
+    """
+    if "laser" in s.methods or not _short_movable(s, rule):
+        return False
+    use = (walls.ids != s.id) & (walls.length >= rule.wall_ratio * s.length)
+    if not use.any():
+        return False
+    th, rho, seg = walls.theta[use], walls.rho[use], walls.seg[use]
+    v = np.asarray(viewpoint, dtype=np.float64).reshape(2)
+    mid = 0.5 * (np.array(s.p1, dtype=np.float64) + np.array(s.p2, dtype=np.float64))
+    c, sn = np.cos(th), np.sin(th)
+    side_v = c * v[0] + sn * v[1] - rho
+    side_m = c * mid[0] + sn * mid[1] - rho
+    cross = (side_v * side_m < 0.0) & (np.abs(side_m) > rule.line_tol_m)
+    if not cross.any():
+        return False
+    f = side_v[cross] / (side_v[cross] - side_m[cross])
+    x = v[None, :] + f[:, None] * (mid - v)[None, :]
+    return bool(np.any(_point_segments(x, seg[cross]) <= 1e-9))
+
+
 def _angles(a: float | FloatArray, b: FloatArray) -> FloatArray:
     """:func:`angle_between` of directions ``a`` and ``b``, vectorised."""
     d = np.abs(np.remainder(np.asarray(a) - b + math.pi, 2.0 * math.pi) - math.pi)

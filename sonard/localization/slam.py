@@ -70,6 +70,7 @@ from sonard.landmarks.corners import (
     WallArrays,
     corner_phantoms_among,
     is_corner_phantom_among,
+    seen_through_wall,
 )
 from sonard.landmarks.linalg import solve
 from sonard.landmarks.segments import (
@@ -726,7 +727,9 @@ class CoupledSlam(Localizer):
             far = segment_distances(self._ekf.x[:2].copy(), geometry_of(self._pool)[2])
             self._pool = [c for c, d in zip(self._pool, far.tolist(), strict=True)
                           if d <= cfg.active_radius_m + cfg.active_hysteresis_m]
-        use = [i for i, ln in enumerate(lines) if i not in taken and not ln.pseudo]
+        # a line of TR's second-echo pass or refit updates a target it matches but starts
+        # none (ExtractedLine.seeds_map; docs/mapping.md, "Lines that start no target")
+        use = [i for i, ln in enumerate(lines) if i not in taken and ln.seeds_map]
         if not use:
             return False
         ends_r = np.array([[lines[i].p1, lines[i].p2] for i in use], dtype=np.float64)
@@ -810,7 +813,9 @@ class CoupledSlam(Localizer):
             if c.observations >= cfg.promote_observations and c.length >= cfg.min_length_m:
                 if wall_arrays is None:
                     wall_arrays = self._wall_arrays(wall_of, wall_geo)
-                if is_corner_phantom_among(c, wall_arrays, self._corner_rule()):
+                rule = self._corner_rule()
+                if is_corner_phantom_among(c, wall_arrays, rule) or seen_through_wall(
+                        c, np.array([pose.x, pose.y]), wall_arrays, rule):
                     continue
                 del self._pool[k]
                 pool_mask = np.delete(pool_mask, k, axis=0)

@@ -129,7 +129,7 @@ class GlobalMap:
                 merged = merge_into(self._lines[best[1]], line_w.rho, line_w.theta, cov_w, ends,
                                     1, methods, t, floor)
                 self._put(merged)
-            else:
+            elif ln.seeds_map:  # second-echo and refit lines start none (docs/mapping.md)
                 q1, q2 = extent(line_w, ends)
                 self._put(MapLine(
                     id=self._take_id(), rho=line_w.rho, theta=line_w.theta, cov=cov_w,

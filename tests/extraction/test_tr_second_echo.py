@@ -76,3 +76,17 @@ def test_the_dispatcher_gives_tr_the_later_echoes_and_psc_the_first(ring: Sensor
     # a first-echo set: the pass has nothing to work on
     firsts = EchoSet.from_cycle(cyc, ring)
     assert _wall_lines(extract_tr(firsts, ring, TRConfig())) == []
+
+
+def test_lines_of_the_second_pass_are_flagged_and_start_no_map_target(ring: SensorRing) -> None:
+    """The pass's lines carry ``second_echo`` (a map starts no target from them,
+    docs/mapping.md), the first run's do not; the flag is not written into the record."""
+    later = EchoSet.from_cycle(_cycle(ring, hidden={0, 1}), ring, later_echoes=True)
+    [found] = _wall_lines(extract_tr(later, ring, TRConfig()))
+    assert found.second_echo
+    assert not found.seeds_map
+    assert "second_echo" not in found.as_record()
+    clean = EchoSet.from_cycle(_cycle(ring, hidden=set()), ring, later_echoes=True)
+    lines = extract_tr(clean, ring, TRConfig())
+    assert lines
+    assert not any(ln.second_echo for ln in lines)

@@ -279,6 +279,44 @@ def test_a_corner_phantom_does_not_become_a_target() -> None:
     assert all(m.length > 1.0 for m in slam.map_lines())
 
 
+@pytest.mark.parametrize("flag", ["second_echo", "refit"])
+def test_a_second_echo_or_refit_line_never_starts_a_target(flag: str) -> None:
+    """A line of TR's second-echo pass or a refit line (ExtractedLine.seeds_map) seen in
+    every cycle never becomes a target; along a target it still updates it (docs/mapping.md,
+    "Lines that start no target": 7bb712e's second-echo lines took the SLAM tour's spurious
+    share 0.040 -> 0.126)."""
+    slam = _slam()
+    at = Pose2(0.0, 0.0, 0.0)
+    north = _piece(1.0, -1.0, 1.5, at)
+    ghost = replace(_seen((1.5, -1.0), (1.5, 1.0), at), **{flag: True})
+    for k in range(3 * slam.mapping.promote_observations):
+        slam.step(0.25 * k, at, [north, ghost])
+    assert len(slam) == 1
+    [m] = slam.map_lines()
+    assert abs(math.sin(m.theta)) > 0.99  # the wall y = 1
+    seen = m.observations
+    slam.step(10.0, at, [replace(north, **{flag: True})])
+    assert slam.map_lines()[0].observations == seen + 1
+
+
+def test_a_line_behind_a_mapped_wall_does_not_become_a_target() -> None:
+    """A concave corner's phantom whose line runs on behind one of its walls, the other wall
+    not mapped (the office tour's alcove corner): sound does not pass through the mapped
+    wall, so it starts no target (landmarks.corners.seen_through_wall)."""
+    slam = _slam()
+    at = Pose2(0.0, 0.0, 0.0)
+    north = _piece(1.0, -1.0, 1.5, at)
+    # 45° to the wall y = 1, from its corner at (1.2, 1.0) to 0.1 m behind it
+    behind = _seen((1.2, 1.0), (1.1, 1.1), at)
+    # the same line in front of the wall (0.1 m before it): a real short wall
+    front = _seen((-0.4, 0.9), (-0.5, 0.8), at)
+    for k in range(3 * slam.mapping.promote_observations):
+        slam.step(0.25 * k, at, [north] if k < 3 else [north, behind, front])
+    ends = sorted(round(float(np.mean([m.p1[0], m.p2[0]])), 2) for m in slam.map_lines())
+    assert len(slam) == 2, ends
+    assert ends[0] == pytest.approx(-0.45, abs=0.02)  # the one in front
+
+
 def test_a_line_without_a_usable_covariance_does_not_become_a_target() -> None:
     slam = _slam()
     at = Pose2(0.0, 0.0, 0.0)

@@ -286,3 +286,30 @@ def test_integrate_consolidates_every_period(observe) -> None:  # type: ignore[n
     for k, (a, b) in enumerate([(0.0, 1.0), (3.0, 4.0), (0.5, 3.5)]):
         off.integrate(e, [observe(((a, 1.0), (b, 1.0)), e.pose)], 10.0 * k)
     assert len(off) == 2
+
+
+@pytest.mark.parametrize("flag", ["second_echo", "refit"])
+def test_a_second_echo_or_refit_line_joins_a_segment_but_starts_none(observe, flag) -> None:  # type: ignore[no-untyped-def]
+    """Lines of TR's second-echo pass and refit lines (ExtractedLine.seeds_map) may merge into
+    a map segment they are similar to, never start one (docs/mapping.md, "Lines that start
+    no target"): a spurious one would stay in the map."""
+    from dataclasses import replace
+
+    e = est(0.0, 0.0, 0.0)
+    wall = ((2.0, -1.0), (2.0, 1.0))
+    ghost = replace(observe(((-1.0, 1.5), (1.0, 1.5)), e.pose, method="tr"), **{flag: True})
+    gm = GlobalMap()
+    for k in range(5):
+        gm.integrate(e, [ghost], float(k))
+    gm.consolidate()
+    assert len(gm) == 0
+    assert gm.targets() == []
+    # along an existing segment it is one more observation of it
+    gm.integrate(e, [observe(wall, e.pose, method="tr")], 5.0)
+    gm.integrate(e, [replace(observe(wall, e.pose, method="tr"), **{flag: True})], 6.0)
+    [m] = gm.segments()
+    assert m.observations == 2
+    assert on_wall(m.line, wall)
+    # the flag is no part of the record (interfaces.md section 5)
+    assert flag not in ghost.as_record()
+    assert not ghost.seeds_map
