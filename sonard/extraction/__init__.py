@@ -72,7 +72,8 @@ def extract(
 
     ``methods`` defaults to ``cfg.methods``; ``exclude`` marks faulty sensors whose echo paths
     are ignored. ``laser`` runs only when the cycle carries a scan. With ``timing`` the ms of
-    each step go there: ``extract_echoes`` (the EchoSet) and ``extract_<method>``.
+    each step go there: ``extract_echoes`` (the EchoSets: with TR's second-echo pass the set
+    of every echo, the first echoes taken from it) and ``extract_<method>``.
     """
     wanted = tuple(cfg.methods if methods is None else methods)
     bad = [m for m in wanted if m not in KNOWN]
@@ -81,7 +82,14 @@ def extract(
     out: list[ExtractedLine] = []
     sonar = any(m in ("psc", "tr") for m in wanted)
     t0 = time.perf_counter()
-    echoes = echo_set(cycle, ring, cfg, exclude) if sonar else None
+    echoes = tr_echoes = None
+    if sonar:
+        if "tr" in wanted and cfg.tr.second_echo_pass and not cfg.later_echoes:
+            # TR's set with every echo built once; the first echoes are its rank-0 rows
+            tr_echoes = echo_set(cycle, ring, cfg, exclude, later_echoes=True)
+            echoes = tr_echoes.first_only()
+        else:
+            echoes = echo_set(cycle, ring, cfg, exclude)
     if timing is not None and sonar:
         timing["extract_echoes"] = 1e3 * (time.perf_counter() - t0)
     for method in wanted:
@@ -89,7 +97,9 @@ def extract(
         if method == "psc" and echoes is not None:
             out.extend(extract_psc(echoes, ring, cfg.psc))
         elif method == "tr" and echoes is not None:
-            out.extend(extract_tr(tr_echo_set(cycle, ring, cfg, echoes, exclude), ring, cfg.tr))
+            tr_set = tr_echoes if tr_echoes is not None else tr_echo_set(
+                cycle, ring, cfg, echoes, exclude)
+            out.extend(extract_tr(tr_set, ring, cfg.tr))
         elif method == "laser" and cycle.laser is not None:
             out.extend(extract_laser(cycle.laser, cfg.laser))
         else:

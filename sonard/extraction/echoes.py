@@ -43,6 +43,19 @@ class EchoSet:
     def is_direct(self) -> BoolArray:
         return np.equal(self.tx, self.rx)
 
+    def first_only(self) -> EchoSet:
+        """The rows of first echoes (rank 0), in their order: the set ``from_cycle`` gives
+        with ``later_echoes`` false, row for row (every row is computed on its own)."""
+        k = np.flatnonzero(self.rank == 0)
+        if k.size == self.count:
+            return self
+        return EchoSet(
+            path=self.path[k], tx=self.tx[k], rx=self.rx[k], rank=self.rank[k],
+            path_m=self.path_m[k], range_m=self.range_m[k], origin=self.origin[k],
+            axis=self.axis[k], half_width=self.half_width[k],
+            half_separation=self.half_separation[k],
+        )
+
     @staticmethod
     def from_cycle(
         cycle: Cycle,

@@ -49,9 +49,11 @@ def segment_endpoints(
     are ordered along the line's direction (−sin θ, cos θ), i.e. counter-clockwise about the
     robot seen from the origin. With one contributing (virtual) sensor both ends coincide.
     """
-    idx = np.unique(np.asarray(members, dtype=np.int64))
+    idx = np.asarray(members, dtype=np.int64)
     if idx.size == 0:
         foot = point_at(line, 0.0)
         return foot, foot
-    t = perpendicular_feet(line, echoes.origin[idx])
+    # the extremes over the rows as given: a repeated row repeats its foot (no np.unique)
+    o = echoes.origin[idx]
+    t = -o[:, 0] * math.sin(line.theta) + o[:, 1] * math.cos(line.theta)
     return point_at(line, float(t.min())), point_at(line, float(t.max()))

@@ -545,7 +545,8 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
     A window needs ``min_window`` readings from ``min_sensors`` distinct (virtual) sensors.
     """
     first = np.flatnonzero(echoes.rank == 0)
-    lines, used = _extract_rows(echoes, first, ring, cfg)
+    ax_all = _axis_key(echoes.axis)  # the sort key of every row, for both passes
+    lines, used = _extract_rows(echoes, first, ring, cfg, ax_all)
     if cfg.second_echo_pass and lines is not None and bool((echoes.rank > 0).any()):
         # addition (docs/extraction-tr.md section 12): a near return (a rough wall's diffuse
         # echo, crosstalk, a spurious echo) can hide the echo of the wall behind it on a
@@ -553,7 +554,7 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
         # a line or has a second one behind it: lines with a second echo among their
         # readings, not found before, are added
         lay = _second_layer(echoes, first, np.concatenate(used) if used else first[:0])
-        more, rows2 = _extract_rows(echoes, lay, ring, cfg)
+        more, rows2 = _extract_rows(echoes, lay, ring, cfg, ax_all)
         # (flagged: a map starts no target from them, docs/mapping.md)
         lines += [replace(ln, second_echo=True) for ln, r in zip(more or [], rows2, strict=True)
                   if bool((echoes.rank[r] > 0).any()) and not _near_any(ln, lines)]
@@ -602,10 +603,12 @@ def _near_any(ln: ExtractedLine, lines: list[ExtractedLine]) -> bool:
 
 
 def _extract_rows(
-    echoes: EchoSet, use: IntArray, ring: SensorRing, cfg: TRConfig
+    echoes: EchoSet, use: IntArray, ring: SensorRing, cfg: TRConfig,
+    ax_all: FloatArray | None = None,
 ) -> tuple[list[ExtractedLine] | None, list[IntArray]]:
     """TR over the readings ``use`` (one per path): the lines before the corner rule and the
-    rows each uses (None: too few readings)."""
+    rows each uses (None: too few readings). ``ax_all``: :func:`_axis_key` of every row's
+    axis when the caller has it."""
     n0 = cfg.min_window
     none: tuple[None, list[IntArray]] = (None, [])
     if cfg.reciprocity_m > 0.0:
@@ -615,7 +618,8 @@ def _extract_rows(
     tx, rx = echoes.tx[use], echoes.rx[use]
     pair = np.minimum(tx, rx) * (ring.count + 1) + np.maximum(tx, rx)
     # Ascending axis angle; ties: the wider detection domain first, then the sensor pair.
-    ax_all = _axis_key(echoes.axis)
+    if ax_all is None:
+        ax_all = _axis_key(echoes.axis)
     key = np.lexsort((echoes.path[use], pair, -echoes.half_width[use], ax_all[use]))
     order = use[key].astype(np.int64)
     e = int(order.size)
