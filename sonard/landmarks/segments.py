@@ -269,7 +269,26 @@ def robust_extent(line: Line, points: FloatArray,
     does not stretch the published segment; two observations close together do.
     ``stray`` = 0 keeps the outermost.
     """
-    s = np.sort(along(line, points))
+    return _robust(line, np.sort(along(line, points)), stray)
+
+
+def outermost_extent(line: Line, points: FloatArray, stray: float, keep: int = EXT_KEEP
+                     ) -> tuple[FloatArray, tuple[tuple[float, float], tuple[float, float]]]:
+    """:func:`outermost` of ``points`` and :func:`robust_extent` of those, with the
+    projections computed once (the same values: a point's projection is its own)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    s_all = along(line, p)
+    if p.shape[0] <= 2 * keep:
+        return p, _robust(line, np.sort(s_all), stray)
+    order = np.argsort(s_all, kind="stable")
+    idx = np.concatenate([order[:keep], order[-keep:]])
+    out: FloatArray = p[idx]
+    return out, _robust(line, np.sort(s_all[idx]), stray)
+
+
+def _robust(line: Line, s: FloatArray, stray: float
+            ) -> tuple[tuple[float, float], tuple[float, float]]:
+    """:func:`robust_extent` from the sorted projections ``s``."""
     lo, hi = 0, s.size - 1
     if stray > 0.0:
         limit = min(EXT_KEEP - 1, (s.size - 1) // 2)
@@ -291,7 +310,15 @@ def merge_into(a: MapLine, rho: float, theta: float, cov: FloatArray, ends: Floa
     if p is not None:
         p = floor_cov(p, *floor)
     line = Line(r, th)
-    q1, q2 = extent(line, np.vstack([np.array([a.p1, a.p2]), ends]))
+    e = np.asarray(ends, dtype=np.float64)
+    if e.shape == (2, 2):  # extent() of a's and the new end points, in scalars (same operations)
+        sn, c = math.sin(th), math.cos(th)
+        (x1, y1), (x2, y2) = a.p1, a.p2
+        (x3, y3), (x4, y4) = e.tolist()
+        sv = (-x1 * sn + y1 * c, -x2 * sn + y2 * c, -x3 * sn + y3 * c, -x4 * sn + y4 * c)
+        q1, q2 = at(line, min(sv)), at(line, max(sv))
+    else:
+        q1, q2 = extent(line, np.vstack([np.array([a.p1, a.p2]), ends]))
     return replace(a, rho=r, theta=th, cov=p, p1=q1, p2=q2,
                    observations=a.observations + observations, methods=a.methods | methods,
                    last_t=max(a.last_t, t),

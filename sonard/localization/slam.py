@@ -75,10 +75,10 @@ from sonard.landmarks.corners import (
 from sonard.landmarks.linalg import solve
 from sonard.landmarks.segments import (
     MapLine,
-    along,
     extent,
     merge_into,
     outermost,
+    outermost_extent,
     robust_extent,
     similar,
 )
@@ -521,13 +521,19 @@ class CoupledSlam(Localizer):
             line_w = self._line(k)
             ends = line_w.project(pose.compose(shifts[m.line_index]).to_world(
                 np.array([ln.p1, ln.p2], dtype=np.float64)))
-            s_new, s_old = along(line_w, ends), along(line_w, lm.extent)
-            gap = max(float(s_new.min() - s_old.max()), float(s_old.min() - s_new.max()))
+            # along(line_w, ·) of the new and the chosen end points, in scalars
+            sn, cs = math.sin(line_w.theta), math.cos(line_w.theta)
+            (a1, b1), (a2, b2) = ends.tolist()
+            (c1, d1), (c2, d2) = lm.extent.tolist()
+            n1, n2 = -a1 * sn + b1 * cs, -a2 * sn + b2 * cs
+            o1, o2 = -c1 * sn + d1 * cs, -c2 * sn + d2 * cs
+            gap = max(min(n1, n2) - max(o1, o2), min(o1, o2) - max(n1, n2))
             if gap > self.mapping.max_gap_m:
                 apart.add(m.line_index)
                 continue
-            ext = outermost(line_w, np.vstack([lm.ends, ends]))
-            self._marks[k] = replace(lm, ends=ext, extent=self._chosen(line_w, ext),
+            ext, chosen = outermost_extent(line_w, np.vstack([lm.ends, ends]),
+                                           self.mapping.extent_stray_m)
+            self._marks[k] = replace(lm, ends=ext, extent=np.array(chosen),
                                      observations=lm.observations + 1,
                                      methods=lm.methods | {ln.method}, last_t=t)
         self.revision += 1

@@ -22,7 +22,7 @@ from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line
 from sonard.geometry.pose import Pose2
 from sonard.landmarks.corners import CornerRule, WallArrays, absorbs, corner_phantoms_among
-from sonard.landmarks.transform import segment_to_world
+from sonard.landmarks.transform import segment_to_world, segments_to_world
 from sonard.landmarks.types import MapTarget, PoseWithCovariance
 from sonard.mapping.fusion import (
     FloatArray,
@@ -109,10 +109,12 @@ class GlobalMap:
             pose_cov = None
         cfg = self.cfg
         floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
-        for ln in lines:
-            if ln.pseudo:
-                continue
-            seen = segment_to_world(ln, pose, pose_cov, floor)  # 6.2
+        real = [ln for ln in lines if not ln.pseudo]
+        # 6.2, all lines at once when the pose has a covariance (the same results)
+        seen_all = (segments_to_world(real, [pose] * len(real), pose_cov, floor)
+                    if pose_cov is not None else
+                    [segment_to_world(ln, pose, pose_cov, floor) for ln in real])
+        for ln, seen in zip(real, seen_all, strict=True):
             if seen is None:
                 continue
             line_w, cov_w, ends = seen
