@@ -69,8 +69,8 @@ class FaultsConfig(Section):
     # the prior map is a model only at a pose known this well (1 σ of the estimate): a
     # robot that barely matches walls (16 direct-only sonars) has the map's walls a cone's
     # width off, and a healthy sensor hearing one was declared hallucinating
-    model_heading_sigma_deg: Annotated[float, Field(gt=0.0)] = 5.0
-    model_position_sigma_m: Annotated[float, Field(gt=0.0)] = 0.3
+    model_heading_sigma_deg: Annotated[float, Field(gt=0.0)] = 5.0  # prior map: heading 1 σ
+    model_position_sigma_m: Annotated[float, Field(gt=0.0)] = 0.3  # … and position 1 σ
     min_rows: Annotated[int, Field(ge=1)] = 2  # informative pairs for a cycle's verdict
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them
