@@ -38,6 +38,20 @@ static int get(PyObject *obj, Buf *b, Py_ssize_t item, Py_ssize_t count, int wri
     return get_buffer(obj, b, item, count, writable, 0, name);
 }
 
+/* the n arrays of a call (the ones from first_out on writable), all or none: on failure the
+ * ones taken are released and -1 returned */
+static int get_all(PyObject *const *o, Buf *b, int n, const Py_ssize_t *item,
+                   const Py_ssize_t *count, int first_out, const char *const *names) {
+    memset(b, 0, sizeof(Buf) * (size_t)n);
+    for (int i = 0; i < n; i++) {
+        if (get(o[i], &b[i], item[i], count[i], i >= first_out, names[i]) < 0) {
+            release(b, n);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 /* a and b are the same double, bit for bit (cos and sin of one are those of the other; -0.0
  * and 0.0 have sines of different sign) */
 static int same_bits(double a, double b) { return memcmp(&a, &b, sizeof(double)) == 0; }
@@ -201,13 +215,7 @@ static PyObject *simulate(PyObject *self, PyObject *args) {
         2 * np_, 2 * np_, np_, np_, np_, 2 * ns, 2 * ns, ns, 2 * ns, np_ * ns, np_ * ns, ns, ns,
         2 * nc, nc, nc, 2 * nc, nc, no, 2 * no, 2 * no, np_ * k, np_ * k};
     Buf b[N_ARR];
-    memset(b, 0, sizeof(b));
-    for (int i = 0; i < N_ARR; i++) {
-        if (get(o[i], &b[i], item[i], count[i], i >= A_LEN_OUT, names[i]) < 0) {
-            release(b, N_ARR);
-            return NULL;
-        }
-    }
+    if (get_all(o, b, N_ARR, item, count, A_LEN_OUT, names) < 0) return NULL;
 #define D(i) ((const double *)b[i].view.buf)
     const double *tpos = D(A_TPOS), *rpos = D(A_RPOS), *th = D(A_TH), *rh = D(A_RH);
     const uint8_t *direct = (const uint8_t *)b[A_DIRECT].view.buf;
@@ -464,13 +472,7 @@ static PyObject *rough(PyObject *self, PyObject *args) {
                                        2 * ns, 2 * ns, 2 * ns, ns, 2 * ns, ns, ns,
                                        np_ * ns, np_ * ns};
     Buf b[N_ROUGH];
-    memset(b, 0, sizeof(b));
-    for (int i = 0; i < N_ROUGH; i++) {
-        if (get(o[i], &b[i], item[i], count[i], i >= R_ROWS_OUT, names[i]) < 0) {
-            release(b, N_ROUGH);
-            return NULL;
-        }
-    }
+    if (get_all(o, b, N_ROUGH, item, count, R_ROWS_OUT, names) < 0) return NULL;
 #define RB(i) ((const double *)b[i].view.buf)
     const double *tpos = RB(R_TPOS), *rpos = RB(R_RPOS), *th = RB(R_TH), *rh = RB(R_RH);
     const uint8_t *direct = (const uint8_t *)b[R_DIRECT].view.buf;
