@@ -371,13 +371,7 @@ static PyObject *world(PyObject *self, PyObject *args) {
     const Py_ssize_t count[10] = {3 * nposes, 2 * nmounts, nmounts, np_, np_,
                                   2 * np_, 2 * np_, np_, np_, np_};
     Buf b[10];
-    memset(b, 0, sizeof(b));
-    for (int i = 0; i < 10; i++) {
-        if (get(o[i], &b[i], item[i], count[i], i >= 5, names[i]) < 0) {
-            release(b, 10);
-            return NULL;
-        }
-    }
+    if (get_all(o, b, 10, item, count, 5, names) < 0) return NULL;
     const double *poses = (const double *)b[0].view.buf;
     const double *pos = (const double *)b[1].view.buf, *head = (const double *)b[2].view.buf;
     const int64_t *tx = (const int64_t *)b[3].view.buf, *rx = (const int64_t *)b[4].view.buf;
@@ -554,13 +548,7 @@ static PyObject *xt_sources(PyObject *self, PyObject *args) {
     const Py_ssize_t item[8] = {8, 8, 8, 8, 8, 8, 8, 1};
     const Py_ssize_t count[8] = {nm, nm, 2 * nm, 2 * nseg, 2 * nseg, 2 * nc, 2 * nm, nm};
     Buf b[8];
-    memset(b, 0, sizeof(b));
-    for (int i = 0; i < 8; i++) {
-        if (get(o[i], &b[i], item[i], count[i], i >= 6, names[i]) < 0) {
-            release(b, 8);
-            return NULL;
-        }
-    }
+    if (get_all(o, b, 8, item, count, 6, names) < 0) return NULL;
     const double *len = (const double *)b[0].view.buf;
     const int64_t *feat = (const int64_t *)b[1].view.buf;
     const double *src = (const double *)b[2].view.buf, *p1 = (const double *)b[3].view.buf;
@@ -604,13 +592,7 @@ static PyObject *xt_heard(PyObject *self, PyObject *args) {
     const Py_ssize_t count[9] = {nr, nsens * g, npath, 2 * npath, nsens, 2 * nsens, nsens,
                                  nr * g, nr * g};
     Buf b[9];
-    memset(b, 0, sizeof(b));
-    for (int i = 0; i < 9; i++) {
-        if (get(o[i], &b[i], item[i], count[i], i >= 7, names[i]) < 0) {
-            release(b, 9);
-            return NULL;
-        }
-    }
+    if (get_all(o, b, 9, item, count, 7, names) < 0) return NULL;
     const int64_t *rows = (const int64_t *)b[0].view.buf;
     const int64_t *table = (const int64_t *)b[1].view.buf;
     const int64_t *tx = (const int64_t *)b[2].view.buf;
