@@ -239,8 +239,14 @@ def main(argv: list[str] | None = None) -> int:
                     say(f"{k:>4}-{last:<4} {row['p50']:>8.3f} {row['p99']:>8.3f} "
                         f"{row['max']:>8.3f} {row['targets']:>8}")
                 slam_p99 += [float(r["p99"]) for r in blocks if r["p99"] is not None]
+                stages = sorted({k for t in timings for k in t if not k.endswith("_cpu")})
+                per_stage = {k: stats([t[k] for t in timings if k in t]) for k in stages}
+                say("  stages p50/p99 ms: " + ", ".join(
+                    f"{k} {v['p50']}/{v['p99']}" for k, v in per_stage.items()
+                    if k not in ("chain", "total")))
                 real[log.name] = {"scans": len(cycles), "blocks": blocks,
-                                  "chain": stats([t["chain"] for t in timings])}
+                                  "chain": stats([t["chain"] for t in timings]),
+                                  "stages": per_stage}
         out["carmen"] = real
 
     chain = stage["chain"]
