@@ -24,8 +24,14 @@ from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.localization import plant
 from sonard.localization.ekf import PoseEKF
-from sonard.localization.matching import Match, jointly_compatible, match_lines, stack
-from sonard.localization.measurement import TargetArrays, residual
+from sonard.localization.matching import (
+    Match,
+    corner_refused,
+    jointly_compatible,
+    match_lines,
+    stack,
+)
+from sonard.localization.measurement import TargetArrays, predict_targets, residual
 from sonard.localization.motion import deskew, rotated
 from sonard.localization.relocalise import (
     Relocalised,
@@ -458,7 +464,8 @@ class Localizer:
         if lines and targets:
             ta = TargetArrays.from_targets(targets)
             shifts = self.measurement_shifts(lines)
-            matches = match_lines(lines, ta, self.pose, self.cov, self.cfg, shifts)
+            refused = self._corner_refused(lines, targets, ta)
+            matches = match_lines(lines, ta, self.pose, self.cov, self.cfg, shifts, refused)
             matches = jointly_compatible(matches, self.cov, self.cfg)
             if self._jumped and matches:
                 # after a jump the gates were as wide as the jump's uncertainty: update with
@@ -466,8 +473,10 @@ class Localizer:
                 nis = self._update(matches)
                 rest = [i for i in range(len(lines)) if i not in {m.line_index for m in matches}]
                 taken = {m.target_index for m in matches}
-                more = match_lines([lines[i] for i in rest], ta, self.pose, self.cov, self.cfg,
-                                   [shifts[i] for i in rest])
+                rest_lines = [lines[i] for i in rest]
+                more = match_lines(rest_lines, ta, self.pose, self.cov, self.cfg,
+                                   [shifts[i] for i in rest],
+                                   self._corner_refused(rest_lines, targets, ta))
                 more = jointly_compatible(
                     [replace(m, line_index=rest[m.line_index]) for m in more
                      if m.target_index not in taken],
@@ -477,6 +486,20 @@ class Localizer:
                     nis += self._update(more)
                 return self._conclude(t, matches + more, True, lines, nis=nis, updated=True)
         return self._conclude(t, matches, bool(targets), lines)
+
+    def _corner_refused(
+        self, lines: Sequence[ExtractedLine], targets: Sequence[MapTarget], ta: TargetArrays
+    ) -> NDArray[np.bool_] | None:
+        """The (line, target) pairs a concave corner of the prior map refuses at the pose
+        (:func:`~sonard.localization.matching.corner_refused`): with a prior map (its
+        environment and the targets' ids, the map's segment indices) and the ring only."""
+        env, ring = self._environment, self._ring
+        if env is None or ring is None or env.corner_count == 0 or not lines:
+            return None
+        if any(tg.cov is not None for tg in targets):
+            return None
+        theta = predict_targets(ta, self.pose).z[:, 1]
+        return corner_refused(lines, [tg.id for tg in targets], theta, env, ring, self.pose)
 
     def _begin(
         self, t: float, odom: Pose2 | None, lines: Sequence[ExtractedLine]

@@ -31,9 +31,11 @@ from sonard.config.localization import LocalizationConfig
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import wrap_angles
 from sonard.geometry.pose import Pose2
+from sonard.geometry.ring import SensorRing
 from sonard.landmarks.linalg import solve
 from sonard.localization.measurement import TargetArrays, predict_targets, residual
 from sonard.localization.plant import holonomic_jacobian
+from sonard.sim.environment import Environment
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -80,12 +82,16 @@ def match_lines(
     p: FloatArray,
     cfg: LocalizationConfig,
     shifts: Sequence[Pose2] | None = None,
+    refused: BoolArray | None = None,
 ) -> list[Match]:
     """Gated one-to-one matches of ``lines`` (robot frame) with the targets ``ta`` (world).
 
     ``shifts[i]`` is the robot's motion from ``pose`` to where line i was measured (its echoes'
     firing times, in the robot frame); line i is then predicted with h(x ⊕ shift) and the
     Jacobian H(x ⊕ shift)·∂(x ⊕ shift)/∂x (eq. 5.42 with the shift as input).
+    ``refused[i, j]`` (len(lines), M): pairs that are no candidates — line i turned towards
+    the phantom of a concave corner of target j (:func:`corner_refused`, docs/localization.md,
+    "Lines next to a concave corner").
     """
     use = [i for i, ln in enumerate(lines) if not ln.pseudo]
     if not use or ta.size == 0:
@@ -127,6 +133,8 @@ def match_lines(
     nu[..., 0] = z_e[:, None, 0] - z_p[..., 0]
     nu[..., 1] = wrap_angles(z_e[:, None, 1] - z_p[..., 1])
     ok = ok_t & (np.abs(nu[..., 1]) <= cfg.max_angle_diff_rad)
+    if refused is not None:
+        ok &= ~refused[use]
 
     # overlap along the target direction
     sin_t = np.sin(ta.theta) if ta.sin is None else ta.sin
@@ -228,3 +236,75 @@ def stack(matches: Sequence[Match]) -> tuple[FloatArray, FloatArray, FloatArray,
     for i, mt in enumerate(matches):
         r[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = mt.r
     return z, zp, h, r
+
+
+
+
+# the largest share of the turn from a wall's normal towards the bearing of one of its corners
+# that a line may show and still be matched with the wall (docs/localization.md, "Lines next
+# to a concave corner")
+CORNER_SHARE = 0.25
+
+
+def corner_refused(
+    lines: Sequence[ExtractedLine],
+    target_ids: Sequence[int],
+    theta_pred: FloatArray,
+    env: Environment,
+    ring: SensorRing,
+    pose: Pose2,
+) -> BoolArray | None:
+    """(len(lines), M): the pairs (line i, target j) refused because line i is turned from
+    target j's wall towards the phantom of a concave corner on that wall, at ``pose``
+    (``theta_pred`` (M,): the targets' predicted robot-frame normals); None when there is
+    none (docs/localization.md, "Lines next to a concave corner").
+
+    A concave corner C retro-reflects like a point (7.2): its echoes lie on circles through C,
+    and the line fitted to them (PSC or TR) is the phantom through C across the bearing θc to
+    it. Next to a wall's corner the corner's echoes come in with the wall's, and the fitted
+    line is a mixture: it passes near C (the wall and the phantom both do) with its normal
+    turned from the wall's θ̂ towards θc by w·Δ, Δ = θc − θ̂, w ∈ [0, 1] the unknown weight
+    of the corner's echoes in the fit (the wheelchair's flat front face: 8–18° at w ≈ 0.5–1).
+    The line's own normal gives w: a pair is refused when (θ − θ̂)·sign Δ > CORNER_SHARE·|Δ|
+    (no allowance for the heading σ: docs/localization.md). A corner counts when the robot
+    is inside its opening and one of the line's sensors has it inside its cone within
+    range_max; the pair is refused when one of the corners it counts refuses it.
+    """
+    n, m = len(lines), len(target_ids)
+    if n == 0 or m == 0 or env.corner_count == 0:
+        return None
+    cw = env.corners - np.array([pose.x, pose.y])  # (C, 2) robot → corner, world
+    bearing_w = np.arctan2(cw[:, 1], cw[:, 0])
+    inside = np.abs(wrap_angles(bearing_w + math.pi - env.corner_bisector)) < (
+        env.corner_half_opening
+    )
+    ids = np.asarray(target_ids, dtype=np.int64)
+    segs = env.corner_segments
+    on = ((ids[:, None] == segs[None, :, 0]) | (ids[:, None] == segs[None, :, 1])) & (
+        inside[None, :]
+    )  # (M, C): corner on target j, robot in its opening
+    keep = np.flatnonzero(on.any(axis=0))
+    if keep.size == 0:
+        return None
+    on = on[:, keep]
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    wx, wy = cw[keep, 0], cw[keep, 1]
+    cr = np.stack([c * wx + s * wy, -s * wx + c * wy], axis=1)  # (K, 2) robot frame
+    bearing = np.arctan2(cr[:, 1], cr[:, 0])  # (K,) from the robot centre
+    pos, head = ring.positions, ring.headings
+    rel = cr[None, :, :] - pos[:, None, :]  # (S, K, 2)
+    off = np.abs(wrap_angles(np.arctan2(rel[..., 1], rel[..., 0]) - head[:, None]))
+    sees = (off <= 0.5 * ring.cone) & (np.hypot(rel[..., 0], rel[..., 1]) <= ring.range_max)
+    delta = wrap_angles(bearing[None, :] - theta_pred[:, None])  # (M, K)
+    out = np.zeros((n, m), dtype=np.bool_)
+    for i, ln in enumerate(lines):
+        if not ln.paths:
+            continue
+        sensors = np.unique(np.array(ln.paths, dtype=np.int64).reshape(-1))
+        sensors = sensors[(sensors >= 0) & (sensors < pos.shape[0])]
+        pair = on & sees[sensors].any(axis=0)[None, :]  # (M, K)
+        if not pair.any():
+            continue
+        turn = wrap_angles(ln.line.theta - theta_pred)[:, None] * np.sign(delta)  # (M, K)
+        out[i] = (pair & (turn > CORNER_SHARE * np.abs(delta))).any(axis=1)
+    return out if out.any() else None
