@@ -72,6 +72,7 @@ from sonard.mapping.global_map import GlobalMap
 from sonard.mapping.quality import map_quality
 from sonard.maps.model import LineMap
 from sonard.pipeline import POSE_METHODS, CycleProcessor, prior_targets, uses_coupled_slam
+from sonard.sim.environment import Environment
 from sonard.sim.faults import FaultSet
 from sonard.sim.noise import NOISE_LEVELS
 from sonard.sim.scenarios import Scenario, load_scenario
@@ -153,11 +154,15 @@ def run_chain(
     cfg: SonardConfig, drive: Drive, lines: list[list[ExtractedLine]], prior: LineMap | None
 ) -> Run:
     """Localizer (with the ring: lines moved to the cycle start) against the prior map, or in
-    SLAM mode CoupledSlam (``localization.slam = "coupled"``) or Localizer → GlobalMap."""
+    SLAM mode CoupledSlam (``localization.slam = "coupled"``) or Localizer → GlobalMap. With
+    a prior map the Localizer has its walls and corners (``environment``), as in the
+    pipeline: the matching refuses lines turned towards a wall's corner (docs/localization.md,
+    "Lines next to a concave corner")."""
     ring = cfg.sensors.ring()
     coupled = uses_coupled_slam(cfg, prior)
+    env = Environment.from_map(prior) if prior is not None else None
     loc = (CoupledSlam(cfg.localization, cfg.mapping, ring=ring) if coupled
-           else Localizer(cfg.localization, ring=ring))
+           else Localizer(cfg.localization, ring=ring, environment=env))
     loc.reset(drive.odom[0])  # recorded odometry is world-aligned at the start
     targets = prior_targets(prior) if prior is not None else None
     gmap = GlobalMap(cfg.mapping) if prior is None and not coupled else None

@@ -10,6 +10,10 @@ A target is a candidate for an extracted line when, at the predicted pose,
   target's direction (with ``overlap_margin_m`` plus the 3σ pose uncertainty);
 - the Mahalanobis distance νᵀ S⁻¹ ν of the innovation (angle wrapped) is within the χ² gate
   ``gate_chi2`` with S = H P Hᵀ + R_line + R_target (eq. 5.46).
+- with a prior map's corners (``refused``, :func:`corner_refused`): the line is not turned
+  from the target's normal towards one of its concave corners by more than CORNER_SHARE of
+  the way (a mixture with the corner's echoes; docs/localization.md, "Lines next to a
+  concave corner").
 
 Among the gated pairs a one-to-one assignment minimises the summed Mahalanobis distances
 (scipy.optimize.linear_sum_assignment).
