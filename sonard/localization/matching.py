@@ -248,6 +248,9 @@ def stack(matches: Sequence[Match]) -> tuple[FloatArray, FloatArray, FloatArray,
 # that a line may show and still be matched with the wall (docs/localization.md, "Lines next
 # to a concave corner")
 CORNER_SHARE = 0.25
+# … and by more than this: a line turned less is biased less than its own σθ (1.5–4°), and
+# next to a corner seen almost along the wall's normal (Δ → 0) noise alone would exceed the share
+CORNER_MIN_TURN_RAD = math.radians(2.0)
 
 
 def corner_refused(
@@ -270,9 +273,10 @@ def corner_refused(
     turned from the wall's θ̂ towards θc by w·Δ, Δ = θc − θ̂, w ∈ [0, 1] the unknown weight
     of the corner's echoes in the fit (the wheelchair's flat front face: 8–18° at w ≈ 0.5–1).
     The line's own normal gives w: a pair is refused when (θ − θ̂)·sign Δ > CORNER_SHARE·|Δ|
-    (no allowance for the heading σ: docs/localization.md). A corner counts when the robot
-    is inside its opening and one of the line's sensors has it inside its cone within
-    range_max; the pair is refused when one of the corners it counts refuses it.
+    and > CORNER_MIN_TURN_RAD (no allowance for the heading σ: docs/localization.md). A
+    corner counts when the robot is inside its opening and one of the line's sensors has it
+    inside its cone within range_max; the pair is refused when one of the corners it counts
+    refuses it.
     """
     n, m = len(lines), len(target_ids)
     if n == 0 or m == 0 or env.corner_count == 0:
@@ -310,5 +314,6 @@ def corner_refused(
         if not pair.any():
             continue
         turn = wrap_angles(ln.line.theta - theta_pred)[:, None] * np.sign(delta)  # (M, K)
-        out[i] = (pair & (turn > CORNER_SHARE * np.abs(delta))).any(axis=1)
+        turned = turn > np.maximum(CORNER_SHARE * np.abs(delta), CORNER_MIN_TURN_RAD)
+        out[i] = (pair & turned).any(axis=1)
     return out if out.any() else None
