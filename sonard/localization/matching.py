@@ -304,16 +304,18 @@ def corner_refused(
     off = np.abs(wrap_angles(np.arctan2(rel[..., 1], rel[..., 0]) - head[:, None]))
     sees = (off <= 0.5 * ring.cone) & (np.hypot(rel[..., 0], rel[..., 1]) <= ring.range_max)
     delta = wrap_angles(bearing[None, :] - theta_pred[:, None])  # (M, K)
-    out = np.zeros((n, m), dtype=np.bool_)
+    # the sensors of each line's paths (N, S), and the corners they see (N, K)
+    member = np.zeros((n, pos.shape[0]), dtype=np.float64)
     for i, ln in enumerate(lines):
-        if not ln.paths:
-            continue
-        sensors = np.unique(np.array(ln.paths, dtype=np.int64).reshape(-1))
-        sensors = sensors[(sensors >= 0) & (sensors < pos.shape[0])]
-        pair = on & sees[sensors].any(axis=0)[None, :]  # (M, K)
-        if not pair.any():
-            continue
-        turn = wrap_angles(ln.line.theta - theta_pred)[:, None] * np.sign(delta)  # (M, K)
-        turned = turn > np.maximum(CORNER_SHARE * np.abs(delta), CORNER_MIN_TURN_RAD)
-        out[i] = (pair & turned).any(axis=1)
+        if ln.paths:
+            idx = np.array(ln.paths, dtype=np.int64).reshape(-1)
+            member[i, idx[(idx >= 0) & (idx < pos.shape[0])]] = 1.0
+    seen = (member @ sees.astype(np.float64)) > 0.0
+    if not seen.any():
+        return None
+    theta_l = np.array([ln.line.theta for ln in lines], dtype=np.float64)
+    turn = wrap_angles(theta_l[:, None] - theta_pred[None, :])  # (N, M)
+    limit = np.maximum(CORNER_SHARE * np.abs(delta), CORNER_MIN_TURN_RAD)  # (M, K)
+    turned = turn[:, :, None] * np.sign(delta)[None, :, :] > limit[None, :, :]  # (N, M, K)
+    out = (turned & on[None, :, :] & seen[:, None, :]).any(axis=2)
     return out if out.any() else None
