@@ -19,6 +19,7 @@
 #include "_kernel_buffers.h" /* includes Python.h first */
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
 
 static int get(PyObject *obj, Buf *b, Py_ssize_t item, Py_ssize_t count, int writable,
@@ -476,6 +477,197 @@ done:
     return res;
 }
 
+/* verdicts(n, nop, columns, flags, op, src, cats, others, declared, corr_nb, quiet_nb,
+ *          owner_op, quiet_op, lost_op, gap_op, excused_le, excused_x,
+ *          ni_out, nb_out, cats_out, nbm_out, dis_out)
+ *
+ * EvidenceRows.cycle's two verdict passes with the explaining away between them (the numpy
+ * code: evidence._verdicts_numpy). Rows r (R) of (owner, pair) op[r], source src[r] (0 error
+ * code, 1 model, 2 overlap, 3 neighbourhood lines, 4 gap), category cats[r] (−1: none) and
+ * other sensors others[r] (R × columns, −1: none); the last Rn rows are the overlaps (src 2),
+ * corr_nb / quiet_nb (Rn,) theirs. flags: 1 the model's rows are rows nop…2·nop−1 (a model),
+ * 2 confirmed, 4 model evidence (a complete model or slam_model_evidence), 8
+ * slam_quiet_evidence. Outputs per sensor: informative and bad pairs, (N × NCAT) categories,
+ * bad pairs against the model, pairs the model disagrees with. Counting only, but for the
+ * explaining away's fractions nb / max(ni, 1) in double as numpy's true division. */
+#define NCAT 6
+static void verdict_pass(Py_ssize_t n, Py_ssize_t nop, Py_ssize_t nr, Py_ssize_t rn, int flags,
+                         const int64_t *op, const int64_t *src, const int64_t *cats,
+                         const uint8_t *keep, const uint8_t *corr_nb, const uint8_t *quiet_nb,
+                         const int64_t *owner_op, const uint8_t *quiet_op,
+                         const uint8_t *lost_op, const uint8_t *gap_op,
+                         const uint8_t *excused_le, const uint8_t *excused_x, int64_t *work,
+                         int64_t *ni, int64_t *nb, int64_t *cats_out, int64_t *nbm,
+                         int64_t *dis) {
+    /* work per op: cc[6], srcs[5], nb_ok, sim_ok, corr, quiet, sim_extra, sim_miss */
+    enum { W = 17 };
+    memset(work, 0, (size_t)(nop * W) * sizeof(int64_t));
+    for (Py_ssize_t r = 0; r < nr; r++) {
+        if (!keep[r]) continue;
+        int64_t *w = work + op[r] * W;
+        if (r >= nr - rn) {
+            w[13] += corr_nb[r - (nr - rn)] != 0;
+            w[14] += quiet_nb[r - (nr - rn)] != 0;
+        }
+        int64_t c = cats[r];
+        if (c < 0) continue;
+        int64_t s = src[r];
+        w[c]++;
+        w[NCAT + s]++;
+        if (s == 2 && c == 0) w[11]++;
+        if (s == 1) {
+            if (c == 0) w[12]++;
+            else if (c == 4) w[15]++;
+            else if (c == 3) w[16]++;
+        }
+    }
+    memset(ni, 0, (size_t)n * sizeof(int64_t));
+    memset(nb, 0, (size_t)n * sizeof(int64_t));
+    if (nbm) memset(nbm, 0, (size_t)n * sizeof(int64_t));
+    if (dis) memset(dis, 0, (size_t)n * sizeof(int64_t));
+    if (cats_out) memset(cats_out, 0, (size_t)(n * NCAT) * sizeof(int64_t));
+    int has_sim = flags & 1, confirmed = (flags & 2) != 0;
+    for (Py_ssize_t o = 0; o < nop; o++) {
+        const int64_t *w = work + o * W;
+        const int64_t *srcs = w + NCAT;
+        int64_t nb_ok = w[11], sim_ok = w[12], sim_extra = w[15], sim_miss = w[16];
+        int corroborated = w[13] > 0 || confirmed;
+        int quiet = w[14] > 0 || confirmed;
+        int64_t sim_bad = corroborated ? srcs[1] - sim_ok - sim_extra : 0;
+        sim_bad += quiet ? sim_extra : 0;
+        if (!(flags & 4))
+            sim_bad = (corroborated && quiet_op[o] && (flags & 8)) ? sim_miss : 0;
+        int err = srcs[0] > 0;
+        int good = !err && (nb_ok > 0 || sim_ok > 0);
+        int bad_n = !good && (srcs[3] > 0 || srcs[4] > 0);
+        int bad_m = err || (!good && sim_bad > 0);
+        int bad_p = bad_m || bad_n;
+        bad_m = bad_m || (bad_n && lost_op[o]);
+        bad_m = bad_m || (!good && srcs[4] > 0 && gap_op[o]);
+        int64_t who = owner_op[o];
+        ni[who] += good || bad_p;
+        nb[who] += bad_p;
+        if (nbm) nbm[who] += bad_m;
+        if (dis) {
+            int k1 = has_sim ? keep[nop + o] != 0 : 0;
+            int hint = (corroborated && excused_le[o] && k1) || (quiet && excused_x[o] && k1);
+            dis[who] += !err && sim_ok == 0 && (sim_bad > 0 || hint);
+        }
+        if (cats_out)
+            for (int c = 0; c < NCAT; c++) cats_out[who * NCAT + c] += w[c];
+    }
+}
+
+static PyObject *verdicts(PyObject *self, PyObject *args) {
+    enum { NB = 19 };
+    PyObject *o[NB];
+    Py_ssize_t n, nop, nc;
+    int flags;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    uint8_t *keep = NULL;
+    int64_t *work = NULL;
+    if (!PyArg_ParseTuple(args, "nnniOOOOOOOOOOOOOOOOOOO", &n, &nop, &nc, &flags, &o[0], &o[1],
+                          &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10],
+                          &o[11], &o[12], &o[13], &o[14], &o[15], &o[16], &o[17], &o[18]))
+        return NULL;
+    if (n <= 0 || nop < 0 || nc <= 0) {
+        PyErr_SetString(PyExc_ValueError, "verdicts: sizes");
+        return NULL;
+    }
+    if (get(o[0], &b[0], 8, -1, 0, "op") < 0) goto done;
+    Py_ssize_t nr = b[0].view.len / 8;
+    if (get(o[1], &b[1], 8, nr, 0, "src") < 0) goto done;
+    if (get(o[2], &b[2], 8, nr, 0, "cats") < 0) goto done;
+    if (get(o[3], &b[3], 8, nr * nc, 0, "others") < 0) goto done;
+    if (get(o[4], &b[4], 1, n, 0, "declared") < 0) goto done;
+    if (get(o[5], &b[5], 1, -1, 0, "corr_nb") < 0) goto done;
+    Py_ssize_t rn = b[5].view.len;
+    if (get(o[6], &b[6], 1, rn, 0, "quiet_nb") < 0) goto done;
+    if (get(o[7], &b[7], 8, nop, 0, "owner_op") < 0) goto done;
+    const char *names[] = {"quiet_op", "lost_op", "gap_op", "excused_le", "excused_x"};
+    for (int i = 0; i < 5; i++)
+        if (get(o[8 + i], &b[8 + i], 1, nop, 0, names[i]) < 0) goto done;
+    if (get(o[13], &b[13], 8, n, 1, "ni_out") < 0) goto done;
+    if (get(o[14], &b[14], 8, n, 1, "nb_out") < 0) goto done;
+    if (get(o[15], &b[15], 8, n * NCAT, 1, "cats_out") < 0) goto done;
+    if (get(o[16], &b[16], 8, n, 1, "nbm_out") < 0) goto done;
+    if (get(o[17], &b[17], 8, n, 1, "dis_out") < 0) goto done;
+    if (get(o[18], &b[18], 1, nr, 1, "keep_out") < 0) goto done;
+    if (rn > nr || ((flags & 1) && 2 * nop > nr)) {
+        PyErr_SetString(PyExc_ValueError, "verdicts: rows");
+        goto done;
+    }
+    const int64_t *op = b[0].view.buf, *src = b[1].view.buf, *cats = b[2].view.buf;
+    const int64_t *oth = b[3].view.buf, *owner_op = b[7].view.buf;
+    const uint8_t *declared = b[4].view.buf;
+    for (Py_ssize_t r = 0; r < nr; r++) {
+        if (op[r] < 0 || op[r] >= nop || src[r] < 0 || src[r] > 4 || cats[r] >= NCAT) {
+            PyErr_SetString(PyExc_ValueError, "verdicts: op, src or category out of range");
+            goto done;
+        }
+    }
+    for (Py_ssize_t i = 0; i < nr * nc; i++) {
+        if (oth[i] >= n) {
+            PyErr_SetString(PyExc_IndexError, "others: sensor out of range");
+            goto done;
+        }
+    }
+    for (Py_ssize_t i = 0; i < nop; i++) {
+        if (owner_op[i] < 0 || owner_op[i] >= n) {
+            PyErr_SetString(PyExc_IndexError, "owner_op: sensor out of range");
+            goto done;
+        }
+    }
+    keep = b[18].view.buf;
+    work = malloc((size_t)(nop > 0 ? nop : 1) * 17 * sizeof(int64_t));
+    double *frac = malloc((size_t)n * sizeof(double));
+    if (!work || !frac) {
+        free(frac);
+        PyErr_NoMemory();
+        goto done;
+    }
+    int64_t *ni = b[13].view.buf, *nb = b[14].view.buf;
+    /* masking: rows with a declared other sensor */
+    for (Py_ssize_t r = 0; r < nr; r++) {
+        uint8_t any = 0;
+        for (Py_ssize_t c = 0; c < nc; c++) {
+            int64_t s = oth[r * nc + c];
+            any |= s >= 0 && declared[s];
+        }
+        keep[r] = !any;
+    }
+    const uint8_t *cn = b[5].view.buf, *qn = b[6].view.buf;
+    const uint8_t *qo = b[8].view.buf, *lo = b[9].view.buf, *go = b[10].view.buf;
+    const uint8_t *el = b[11].view.buf, *ex = b[12].view.buf;
+    verdict_pass(n, nop, nr, rn, flags, op, src, cats, keep, cn, qn, owner_op, qo, lo, go, el,
+                 ex, work, ni, nb, NULL, NULL, NULL);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        frac[i] = ni[i] > 0 ? (double)nb[i] / (double)(ni[i] > 1 ? ni[i] : 1) : 0.0;
+        if (declared[i]) frac[i] = 1.0;
+    }
+    /* explaining away: rows whose other sensors are clearly more suspect this cycle */
+    for (Py_ssize_t r = 0; r < nr; r++) {
+        double m = 0.0;
+        for (Py_ssize_t c = 0; c < nc; c++) {
+            int64_t s = oth[r * nc + c];
+            double v = s >= 0 ? frac[s] : 0.0;
+            m = c == 0 ? v : np_max(m, v);
+        }
+        if (m > 0.5 && m > frac[owner_op[op[r]]] + 0.2) keep[r] = 0;
+    }
+    free(frac);
+    verdict_pass(n, nop, nr, rn, flags, op, src, cats, keep, cn, qn, owner_op, qo, lo, go, el,
+                 ex, work, ni, nb, b[15].view.buf, b[16].view.buf, b[17].view.buf);
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    free(work);
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
@@ -486,6 +678,7 @@ static PyMethodDef methods[] = {
     {"max_of", max_of, METH_VARARGS, "Per row the largest value of its sensors."},
     {"any_by", any_by, METH_VARARGS, "Per bin whether any value is true (evidence._any_by)."},
     {"lengths", lengths, METH_VARARGS, "A cycle's acoustic lengths per ring path."},
+    {"verdicts", verdicts, METH_VARARGS, "The evidence rows' two verdict passes (evidence)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -212,6 +212,98 @@ def real_len_to_tof(
     return np.asarray(length / ring.speed_of_sound * 1e6, dtype=np.float64)
 
 
+Verdicts = tuple["IntArray", "IntArray", "IntArray", "IntArray", "IntArray"]
+
+
+def _verdicts_numpy(
+    n: int, nop: int, op: IntArray, src: IntArray, cats: IntArray, others: IntArray,
+    declared: BoolArray, corr_nb: BoolArray, quiet_nb: BoolArray, owner_op: IntArray,
+    quiet_op: BoolArray, lost_op: BoolArray, gap_strong_op: BoolArray, excused_le: BoolArray,
+    excused_x: BoolArray, *, has_sim: bool, confirmed: bool, model_evidence: bool,
+    slam_quiet: bool,
+) -> Verdicts:
+    """:meth:`EvidenceRows.cycle`'s per-sensor verdicts (the reference of
+    :func:`sonard.faults.kernels.verdicts`): rows (op, src, cats, others; the last
+    ``corr_nb.size`` are the overlaps) masked by ``declared``, sorted into per-(owner, pair)
+    verdicts twice — the second time without the rows whose other sensors are clearly more
+    suspect (explaining away). (informative, bad, (N, NCAT) categories, bad against the
+    model, pairs the model disagrees with) per sensor."""
+    lead = np.zeros(op.shape[0] - corr_nb.shape[0], np.bool_)
+    corr_row = np.concatenate([lead, corr_nb])
+    quiet_row = np.concatenate([lead, quiet_nb])
+    # masking: rows involving a declared-faulty other sensor say nothing about the owner
+    keep: BoolArray = kernels.none_of(declared, others)
+
+    def verdicts(
+        keep_rows: BoolArray,
+    ) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray]:
+        # per (owner, pair): the error code is bad; one agreeing independent overlap or
+        # the model's agreement is good (7.5's reasoning: one agreeing reference
+        # suffices); else the model's disagreement is bad
+        kc = keep_rows & corr_row
+        kq = keep_rows & quiet_row
+        kr = keep_rows & (cats >= 0)
+        cc = np.bincount(op[kr] * NCAT + cats[kr], minlength=nop * NCAT).reshape(nop, NCAT)
+        srcs = np.bincount(op[kr] * 5 + src[kr], minlength=nop * 5).reshape(nop, 5)
+        nb_ok = np.bincount(op[kr & (src == 2) & (cats == OK)], minlength=nop)
+        sim_ok = np.bincount(op[kr & (src == 1) & (cats == OK)], minlength=nop)
+        # the model's disagreement counts only where an independent overlapping pair
+        # confirms the model (a wrong or incomplete model is not the sensor's fault)
+        corroborated = (np.bincount(op[kc], minlength=nop) > 0) | confirmed
+        quiet = (np.bincount(op[kq], minlength=nop) > 0) | confirmed
+        sim_extra = np.bincount(op[kr & (src == 1) & (cats == EXTRA)], minlength=nop)
+        sim_bad = np.where(corroborated, srcs[:, 1] - sim_ok - sim_extra, 0)
+        sim_bad += np.where(quiet, sim_extra, 0)
+        if not model_evidence:
+            # a self-built model only confirms — except for a sensor that heard nothing
+            # at all: its echoes missing where an independent pair confirms the model
+            sim_miss = np.bincount(
+                op[kr & (src == 1) & (cats == MISSING)], minlength=nop
+            )
+            sim_bad = np.where(
+                corroborated & quiet_op & slam_quiet, sim_miss, 0
+            )
+        err = srcs[:, 0] > 0
+        good = ~err & ((nb_ok > 0) | (sim_ok > 0))
+        bad_n = ~good & ((srcs[:, 3] > 0) | (srcs[:, 4] > 0))
+        bad_m = err | (~good & (sim_bad > 0))  # against the model or the error code
+        bad_p = bad_m | bad_n
+        # a pair the lines predict that was heard in the previous cycle is an echo lost
+        # from one cycle to the next: as strong as the model's disagreement
+        bad_m = bad_m | (bad_n & lost_op)
+        # … and the gap signature held in two consecutive cycles (one cycle's may be a
+        # dropout of its direct path next to a wall both neighbours hear)
+        bad_m = bad_m | (~good & (srcs[:, 4] > 0) & gap_strong_op)
+        # without a model the overlaps only confirm: neighbours legitimately disagree
+        # (partly overlapping cones, specular surfaces: 16 % of a real ring's sensor
+        # cycles looked faulty when their disagreement counted), so it is not evidence
+        inf_p = good | bad_p
+        ni = np.bincount(owner_op, inf_p, minlength=n).astype(np.int64)
+        nb = np.bincount(owner_op, bad_p, minlength=n).astype(np.int64)
+        nbm_ = np.bincount(owner_op, bad_m, minlength=n).astype(np.int64)
+        # the model's confirmed disagreement, even where an agreeing overlap made the
+        # pair good (a turned cone hears a real wall its neighbours hear too)
+        k1 = keep_rows[nop: 2 * nop] if has_sim else np.zeros(nop, np.bool_)
+        hint = (corroborated & excused_le & k1) | (quiet & excused_x & k1)
+        dis = np.bincount(owner_op, ~err & (sim_ok == 0) & ((sim_bad > 0) | hint),
+                          minlength=n)
+        return ni, nb, cc, nbm_, dis.astype(np.int64)
+
+    ni, nb, _, _, _ = verdicts(keep)
+    frac = np.where(ni > 0, nb / np.maximum(ni, 1), 0.0)
+    frac = np.where(declared, 1.0, frac)
+    # explain away rows whose other sensors are clearly more suspect this cycle
+    row_owner = owner_op[op]
+    of = kernels.max_of(frac, others, 0.0)
+    keep &= ~((of > 0.5) & (of > frac[row_owner] + 0.2))
+    ni2, nb2, cc, nb_model, model_dis = verdicts(keep)
+    cats_counted = np.bincount(
+        (owner_op[:, None] * NCAT + np.arange(NCAT)[None, :]).ravel(), cc.ravel(),
+        minlength=n * NCAT,
+    ).reshape(n, NCAT).astype(np.int64)
+    return ni2, nb2, cats_counted, nb_model, model_dis
+
+
 class EvidenceRows:
     """Static row bookkeeping of a ring for :meth:`cycle`."""
 
@@ -259,6 +351,7 @@ class EvidenceRows:
         self.cat_index = (
             rows.sim_owner[:, None] * NCAT + np.arange(NCAT)[None, :]
         ).ravel().astype(np.int64)
+        self._rows_cache: dict[tuple[int, ...], tuple[IntArray, IntArray, IntArray]] = {}
 
     def _gap_static(self) -> None:
         """The gap signature's geometry (beyond the text, model-free): for sensor s between
@@ -325,6 +418,19 @@ class EvidenceRows:
         oth[:, 1] = np.where(oth[:, 1] == oth[:, 0], -1, oth[:, 1])
         oth[:, 2] = np.where(oth[:, 2] == oth[:, 0], -1, oth[:, 2])
         self.gap_others = oth.astype(np.int64)
+
+    def _static_rows(
+        self, parts_op: list[IntArray], parts_src: list[IntArray], parts_oth: list[IntArray]
+    ) -> tuple[IntArray, IntArray, IntArray]:
+        """The rows' (owner, pair), source and other sensors — the same for each set of row
+        kinds present (model, neighbourhood's lines, gap): concatenated once per set."""
+        key = tuple(int(a[0]) if a.size else -1 for a in parts_src)
+        got = self._rows_cache.get(key)
+        if got is None:
+            got = (np.concatenate(parts_op), np.concatenate(parts_src),
+                   np.ascontiguousarray(np.concatenate(parts_oth), dtype=np.int64))
+            self._rows_cache[key] = got
+        return got
 
     def gap(
         self, real: PairReadings, dmax: float, quiet: BoolArray,
@@ -539,85 +645,21 @@ class EvidenceRows:
         parts_cat.append(cat)
         parts_oth.append(self.nb_others)
         parts_src.append(np.full(t.shape[0], 2, dtype=np.int64))
-        lead = np.zeros(sum(a.shape[0] for a in parts_op[:-1]), np.bool_)
-        corr_row = np.concatenate([lead, model_ok[r] & available[self.nb_order]])
-        quiet_row = np.concatenate([lead, model_quiet[r] & available[self.nb_order]])
-        op = np.concatenate(parts_op)
-        src = np.concatenate(parts_src)
+        corr_nb = model_ok[r] & available[self.nb_order]
+        quiet_nb = model_quiet[r] & available[self.nb_order]
+        op, src, others = self._static_rows(parts_op, parts_src, parts_oth)
         cats = np.concatenate(parts_cat)
-        others = np.concatenate(parts_oth)
-        # masking: rows involving a declared-faulty other sensor say nothing about the owner
-        keep: BoolArray = kernels.none_of(declared, others)
         owner_op = rows.sim_owner
-        quiet_op = quiet_n[owner_op]
-        gap_strong_op = gap_strong[owner_op]
         lost_op = (
             np.zeros(nop, np.bool_) if prev_heard is None else prev_heard[sp] & (st[sp] == SILENT)
         )
-
-        def verdicts(
-            keep_rows: BoolArray,
-        ) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray]:
-            # per (owner, pair): the error code is bad; one agreeing independent overlap or
-            # the model's agreement is good (7.5's reasoning: one agreeing reference
-            # suffices); else the model's disagreement is bad
-            kc = keep_rows & corr_row
-            kq = keep_rows & quiet_row
-            kr = keep_rows & (cats >= 0)
-            cc = np.bincount(op[kr] * NCAT + cats[kr], minlength=nop * NCAT).reshape(nop, NCAT)
-            srcs = np.bincount(op[kr] * 5 + src[kr], minlength=nop * 5).reshape(nop, 5)
-            nb_ok = np.bincount(op[kr & (src == 2) & (cats == OK)], minlength=nop)
-            sim_ok = np.bincount(op[kr & (src == 1) & (cats == OK)], minlength=nop)
-            # the model's disagreement counts only where an independent overlapping pair
-            # confirms the model (a wrong or incomplete model is not the sensor's fault)
-            corroborated = (np.bincount(op[kc], minlength=nop) > 0) | confirmed
-            quiet = (np.bincount(op[kq], minlength=nop) > 0) | confirmed
-            sim_extra = np.bincount(op[kr & (src == 1) & (cats == EXTRA)], minlength=nop)
-            sim_bad = np.where(corroborated, srcs[:, 1] - sim_ok - sim_extra, 0)
-            sim_bad += np.where(quiet, sim_extra, 0)
-            if not (model_complete or cfg.slam_model_evidence):
-                # a self-built model only confirms — except for a sensor that heard nothing
-                # at all: its echoes missing where an independent pair confirms the model
-                sim_miss = np.bincount(
-                    op[kr & (src == 1) & (cats == MISSING)], minlength=nop
-                )
-                sim_bad = np.where(
-                    corroborated & quiet_op & cfg.slam_quiet_evidence, sim_miss, 0
-                )
-            err = srcs[:, 0] > 0
-            good = ~err & ((nb_ok > 0) | (sim_ok > 0))
-            bad_n = ~good & ((srcs[:, 3] > 0) | (srcs[:, 4] > 0))
-            bad_m = err | (~good & (sim_bad > 0))  # against the model or the error code
-            bad_p = bad_m | bad_n
-            # a pair the lines predict that was heard in the previous cycle is an echo lost
-            # from one cycle to the next: as strong as the model's disagreement
-            bad_m = bad_m | (bad_n & lost_op)
-            # … and the gap signature held in two consecutive cycles (one cycle's may be a
-            # dropout of its direct path next to a wall both neighbours hear)
-            bad_m = bad_m | (~good & (srcs[:, 4] > 0) & gap_strong_op)
-            # without a model the overlaps only confirm: neighbours legitimately disagree
-            # (partly overlapping cones, specular surfaces: 16 % of a real ring's sensor
-            # cycles looked faulty when their disagreement counted), so it is not evidence
-            inf_p = good | bad_p
-            ni = np.bincount(owner_op, inf_p, minlength=n).astype(np.int64)
-            nb = np.bincount(owner_op, bad_p, minlength=n).astype(np.int64)
-            nbm_ = np.bincount(owner_op, bad_m, minlength=n).astype(np.int64)
-            # the model's confirmed disagreement, even where an agreeing overlap made the
-            # pair good (a turned cone hears a real wall its neighbours hear too)
-            k1 = keep_rows[nop: 2 * nop] if sim is not None else np.zeros(nop, np.bool_)
-            hint = (corroborated & excused_le & k1) | (quiet & excused_x & k1)
-            dis = np.bincount(owner_op, ~err & (sim_ok == 0) & ((sim_bad > 0) | hint),
-                              minlength=n)
-            return ni, nb, cc, nbm_, dis.astype(np.int64)
-
-        ni, nb, _, _, _ = verdicts(keep)
-        frac = np.where(ni > 0, nb / np.maximum(ni, 1), 0.0)
-        frac = np.where(declared, 1.0, frac)
-        # explain away rows whose other sensors are clearly more suspect this cycle
-        row_owner = owner_op[op]
-        of = kernels.max_of(frac, others, 0.0)
-        keep &= ~((of > 0.5) & (of > frac[row_owner] + 0.2))
-        ni2, nb2, cc, nb_model, model_dis = verdicts(keep)
+        ni2, nb2, cats_counted, nb_model, model_dis = kernels.verdicts(
+            n, nop, op, src, cats, others, declared, corr_nb, quiet_nb, owner_op,
+            quiet_n[owner_op], lost_op, gap_strong[owner_op], excused_le, excused_x,
+            has_sim=sim is not None, confirmed=confirmed,
+            model_evidence=model_complete or cfg.slam_model_evidence,
+            slam_quiet=cfg.slam_quiet_evidence,
+        )
         llr = nb2 * self.l_bad + (ni2 - nb2) * self.l_good
         cap = cfg.cycle_llr_max
         # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
@@ -635,9 +677,6 @@ class EvidenceRows:
         # cycles, not after one dropout
         hi = cap * np.maximum(1.0, nb_model / max(cfg.min_rows, 1))
         llr = np.where(ni2 >= need, np.minimum(np.maximum(llr, -cap), hi), 0.0)
-        cats_counted = np.bincount(
-            self.cat_index, cc.ravel(), minlength=n * NCAT
-        ).reshape(n, NCAT).astype(np.int64)
         ha = heard & available[rows.pair_order]
         own_heard = kernels.any_by(rows.pair_a, ha, n) | kernels.any_by(rows.pair_b, ha, n)
         # a neighbour expects an echo: an overlapping independent pair heard one

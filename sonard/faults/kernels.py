@@ -261,3 +261,40 @@ def quiet_sensors(rows: AssessmentRows, real: PairReadings, dmax: float) -> Bool
     q.flags.writeable = False
     _quiet[:] = [(rows, real, dmax, q)]
     return q
+
+
+def verdicts(
+    n: int, nop: int, op: IntArray, src: IntArray, cats: IntArray, others: IntArray,
+    declared: BoolArray, corr_nb: BoolArray, quiet_nb: BoolArray, owner_op: IntArray,
+    quiet_op: BoolArray, lost_op: BoolArray, gap_strong_op: BoolArray, excused_le: BoolArray,
+    excused_x: BoolArray, *, has_sim: bool, confirmed: bool, model_evidence: bool,
+    slam_quiet: bool,
+) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray]:
+    """:func:`sonard.faults.evidence._verdicts_numpy`: the evidence rows' two verdict passes
+    and the explaining away between them in one call — (informative, bad, (N, NCAT)
+    categories, bad against the model, pairs the model disagrees with) per sensor."""
+    if _faultsc is None or others.shape[1] == 0 or n == 0:
+        from sonard.faults.evidence import _verdicts_numpy  # evidence imports this module
+
+        return _verdicts_numpy(
+            n, nop, op, src, cats, others, declared, corr_nb, quiet_nb, owner_op, quiet_op,
+            lost_op, gap_strong_op, excused_le, excused_x, has_sim=has_sim,
+            confirmed=confirmed, model_evidence=model_evidence, slam_quiet=slam_quiet,
+        )
+    ni = np.empty(n, dtype=np.int64)
+    nb = np.empty(n, dtype=np.int64)
+    cats_out = np.empty((n, 6), dtype=np.int64)
+    nbm = np.empty(n, dtype=np.int64)
+    dis = np.empty(n, dtype=np.int64)
+    keep = np.empty(op.shape[0], dtype=np.bool_)
+    flags = (1 if has_sim else 0) | (2 if confirmed else 0) | (4 if model_evidence else 0) | (
+        8 if slam_quiet else 0
+    )
+    c, i64, b = np.ascontiguousarray, np.int64, np.bool_
+    _faultsc.verdicts(
+        n, nop, others.shape[1], flags, c(op, i64), c(src, i64), c(cats, i64), c(others, i64),
+        c(declared, b), c(corr_nb, b), c(quiet_nb, b), c(owner_op, i64), c(quiet_op, b),
+        c(lost_op, b), c(gap_strong_op, b), c(excused_le, b), c(excused_x, b), ni, nb,
+        cats_out, nbm, dis, keep,
+    )
+    return ni, nb, cats_out, nbm, dis

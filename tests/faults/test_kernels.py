@@ -291,3 +291,74 @@ def test_assessment_without_the_kernels_is_the_same(
         for x, y in zip(a[2:5], b[2:5], strict=True):
             np.testing.assert_array_equal(x, y)
         assert a[5] == b[5]
+
+
+def _recorded_verdict_inputs(cfg: SonardConfig, prior: bool, spec: str) -> list[Any]:
+    """The arguments of every kernels.verdicts call of a short faulty drive."""
+    calls: list[Any] = []
+    real = kernels.verdicts
+
+    def record(*args: Any, **kw: Any) -> Any:
+        calls.append((args, kw))
+        return real(*args, **kw)
+
+    scen = load_scenario(cfg.sim.scenario)
+    sim = Simulator(cfg, scen, faults=FaultSet.parse([spec]), seed=5, path="drive")
+    proc = CycleProcessor(cfg, scen.map if prior else None)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(kernels, "verdicts", record)
+        for k in range(12):
+            proc.process(sim.cycle(k).cycle, now=float(k))
+    return calls
+
+
+@pytest.mark.parametrize(("prior", "spec"), [(True, "5:dead"), (False, "9:covered")])
+def test_verdicts_equal_numpy_on_recorded_rows(cfg: SonardConfig, prior: bool, spec: str) -> None:
+    """The compiled verdict passes give the numpy reference's counts on the rows of a drive,
+    also with sensors declared (masking) and every flag flipped."""
+    calls = _recorded_verdict_inputs(cfg, prior, spec)
+    assert calls
+    rng = np.random.default_rng(11)
+    for args, kw in calls:
+        variants = [(args, kw)]
+        declared = np.asarray(rng.random(args[0]) < 0.15)
+        variants.append(((*args[:6], declared, *args[7:]), kw))
+        for flag in ("confirmed", "model_evidence", "slam_quiet"):
+            variants.append((args, {**kw, flag: not kw[flag]}))
+        for a, k in variants:
+            got = kernels.verdicts(*a, **k)
+            want = evidence._verdicts_numpy(*a, **k)
+            for x, y in zip(got, want, strict=True):
+                np.testing.assert_array_equal(x, y)
+                assert x.dtype == y.dtype
+
+
+def test_verdicts_equal_numpy_on_random_rows() -> None:
+    """Random rows: every source, category and flag, suspects explained away."""
+    rng = np.random.default_rng(12)
+    for n, nop, rn in ((24, 120, 90), (8, 30, 0), (5, 12, 12)):
+        nr = 2 * nop + rn + 7
+        op = np.concatenate([np.arange(nop), np.arange(nop), rng.integers(0, nop, 7 + rn)])
+        src = np.concatenate([np.zeros(nop, np.int64), np.ones(nop, np.int64),
+                              rng.choice([3, 4], 7), np.full(rn, 2)]).astype(np.int64)
+        cats = rng.integers(-1, 6, nr).astype(np.int64)
+        others = rng.integers(-1, n, (nr, 4)).astype(np.int64)
+        owner_op = rng.integers(0, n, nop).astype(np.int64)
+        b = [np.asarray(rng.random(size) < p) for size, p in (
+            (n, 0.1), (rn, 0.5), (rn, 0.3), (nop, 0.3), (nop, 0.3), (nop, 0.3), (nop, 0.2),
+            (nop, 0.2))]
+        for flags in range(16):
+            kw = {"has_sim": bool(flags & 1), "confirmed": bool(flags & 2),
+                  "model_evidence": bool(flags & 4), "slam_quiet": bool(flags & 8)}
+            args = (n, nop, op, src, cats, others, *b[:3], owner_op, *b[3:])
+            got = kernels.verdicts(*args, **kw)
+            want = evidence._verdicts_numpy(*args, **kw)
+            for x, y in zip(got, want, strict=True):
+                np.testing.assert_array_equal(x, y)
+    bad = np.full(3, 9, dtype=np.int64)
+    z = np.zeros(3, np.bool_)
+    with pytest.raises(ValueError, match="out of range"):
+        kernels.verdicts(4, 3, bad, np.zeros(3, np.int64), np.zeros(3, np.int64),
+                         np.full((3, 1), -1, np.int64), np.zeros(4, np.bool_), z[:0], z[:0],
+                         np.zeros(3, np.int64), z, z, z, z, z, has_sim=False,
+                         confirmed=False, model_evidence=True, slam_quiet=False)
