@@ -43,6 +43,7 @@ from sonard.cycles.model import Cycle
 from sonard.extraction.types import ExtractedLine
 from sonard.faults import kernels
 from sonard.faults.confidence import (
+    SILENT,
     ArcElements,
     PairReadings,
     StepResults,
@@ -53,6 +54,7 @@ from sonard.faults.confidence import (
 from sonard.faults.diagnosis import Diagnosis, SensorTracker
 from sonard.faults.events import FaultEvent
 from sonard.faults.evidence import (
+    RANGE_EPS_M,
     CycleEvidence,
     EvidenceRows,
     _possible,
@@ -294,6 +296,7 @@ class FaultAssessor:
         real: PairReadings,
         gone: BoolArray,
         pose: Pose2 | None,
+        need: BoolArray | None = None,
     ) -> tuple[FloatArray | None, FloatArray | None]:
         """Per pair, the distance the sonar lines of this and the last
         ``neighbour_memory`` cycles predict for the sensors that heard nothing on any pair
@@ -304,7 +307,8 @@ class FaultAssessor:
         lines: the evidence is its neighbours' geometry, or its own and its neighbours' of
         the last cycles (a wall does not vanish from every path at once while the robot
         moves a few cm). One simulation of the silent sensors' paths (and one with the
-        narrowed cone), robot frame, each sensor at its firing time."""
+        narrowed cone), robot frame, each sensor at its firing time. ``need``: the pairs
+        whose prediction can count this cycle (the others are d_max, not simulated)."""
         fc = self.fcfg
         n = self.count
         if not fc.neighbour_model:
@@ -323,6 +327,13 @@ class FaultAssessor:
         w = np.zeros((len(members), n), dtype=np.bool_)
         for j, who in enumerate(members):
             w[j, who] = True
+        rows = self.rows
+        quiet = kernels.quiet_sensors(rows, real, self.ring.range_max) & ~gone
+        mask = quiet[rows.pair_a] | quiet[rows.pair_b]
+        if need is not None:
+            mask &= need
+        # no prediction could count (evidence.cycle: rows without one): the memory only
+        active = bool(quiet.any() and mask.any())
         past = self._nb_memory
         now = e.shape[0]
         if pose is None:
@@ -333,7 +344,7 @@ class FaultAssessor:
             world = np.empty_like(e)
             world[:, 0::2] = c * e[:, 0::2] - s_ * e[:, 1::2] + x0
             world[:, 1::2] = s_ * e[:, 0::2] + c * e[:, 1::2] + y0
-            if past:
+            if past and active:
                 ow = np.concatenate([q for q, _ in past])
                 om = np.concatenate([m_ for _, m_ in past])
                 # earlier cycles' lines into this cycle's robot frame
@@ -345,11 +356,7 @@ class FaultAssessor:
                 w = np.concatenate([w, om])
             past.append((world, w[:now]))
             del past[: max(0, len(past) - fc.neighbour_memory)]
-        if e.shape[0] == 0:
-            return None, None
-        rows = self.rows
-        quiet = kernels.quiet_sensors(rows, real, self.ring.range_max) & ~gone
-        if not quiet.any():
+        if e.shape[0] == 0 or not active:
             return None, None
         # this cycle's lines; of the earlier cycles' only those a now silent sensor supported
         # (the others are seen again this cycle, or gone)
@@ -370,10 +377,9 @@ class FaultAssessor:
             return None, None
         planes = np.concatenate([qa[near], qb[near]], axis=1)
         poses = firing_poses(Pose2(0.0, 0.0, 0.0), self._velocity, self.fire_offsets)
-        paths = self.ring.paths
-        subset = np.flatnonzero(quiet[paths.tx] | quiet[paths.rx]).astype(np.int64)
+        # a pair's distance is its path pair_ab's (simulated_pairs): those paths only
+        subset = np.unique(rows.pair_ab[mask]).astype(np.int64)
         d_sure = self.sure_model.distances(_planes_xy(planes), poses, subset)
-        mask = quiet[rows.pair_a] | quiet[rows.pair_b]
         nbm = np.where(mask, simulated_pairs(rows, self.ring, d_sure), self.ring.range_max)
         return np.asarray(nbm, np.float64), None
 
@@ -430,11 +436,14 @@ class FaultAssessor:
             ok = real.status[mine] <= 1
             dd = np.abs(np.where(ok, dist, 0.0)[None, :] - sim)
             if lenient:
-                both = np.concatenate([rows.pair_ab[mine], rows.pair_ba[mine]])
+                # what may be heard, asked for the heard pairs only (the others keep dd)
                 with np.errstate(invalid="ignore"):
-                    heard = ok & (dist < dmax - 0.02)
-                pos = _possible(np.concatenate([dist, dist]), may.at(both), self.fcfg.agree_m)
-                dd[k0, heard & (pos[: mine.size] | pos[mine.size:])] = 0.0
+                    h = np.flatnonzero(ok & (dist < dmax - 0.02))
+                if h.size:
+                    both = np.concatenate([rows.pair_ab[mine[h]], rows.pair_ba[mine[h]]])
+                    dh = dist[h]
+                    pos = _possible(np.concatenate([dh, dh]), may.at(both), self.fcfg.agree_m)
+                    dd[k0, h[pos[: h.size] | pos[h.size:]]] = 0.0
             per_pair.append(np.where(ok[None, :], np.minimum(dd, 0.5), 0.25))
         pp = np.array(per_pair)  # (H, K, pairs)
         pc = pp.sum(axis=2)
@@ -642,7 +651,12 @@ class FaultAssessor:
         self._board_mask[sorted(board)] = True
         declared_mask = self.tracker.declared | self._board_mask
         avail = self._availability(real)
-        nbm, nbm_sure = self._neighbour_model(lines, real, declared_mask, pose)
+        # the lines' prediction counts only for a silent pair of an order heard on the ring
+        # (and, with the prior map, one the map expects an echo on): evidence.cycle
+        need_nb = (real.status == SILENT) & avail[self.rows.pair_order]
+        if sim is not None and self.model_source == "map":
+            need_nb &= sim < ring.range_max - RANGE_EPS_M
+        nbm, nbm_sure = self._neighbour_model(lines, real, declared_mask, pose, need_nb)
         ev = self.evidence.cycle(
             real, sim, res.nb_x, ring.range_max, declared_mask, avail, sure=sure,
             sim_path=sim_path, nbm=nbm, nbm_sure=nbm_sure, prev_heard=self._prev_heard,

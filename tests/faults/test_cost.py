@@ -1,0 +1,101 @@
+"""The assessment's shortcuts (issues 11/13, docs/faults.md §7 "Cost") change no result: the
+neighbour model simulates only the pairs whose prediction can count, the squint search asks
+what may be heard for the heard pairs only."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sonard.config.load import load_config
+from sonard.config.model import SonardConfig
+from sonard.faults import assessor as assessor_mod
+from sonard.faults.assessor import FaultAssessor
+from sonard.pipeline import CycleProcessor
+from sonard.sim.faults import FaultSet
+from sonard.sim.scenarios import load_scenario
+from sonard.sim.simulator import Simulator
+
+
+@pytest.fixture(scope="module")
+def cfg() -> SonardConfig:
+    return load_config(None)
+
+
+def _drive(cfg: SonardConfig, prior: bool, spec: str, cycles: int) -> list[Any]:
+    scen = load_scenario(cfg.sim.scenario)
+    sim = Simulator(cfg, scen, faults=FaultSet.parse([spec]), seed=4, path="drive")
+    proc = CycleProcessor(cfg, scen.map if prior else None)
+    out = []
+    for k in range(cycles):
+        res = proc.process(sim.cycle(k).cycle, now=float(k))
+        out.append((res.confidence, [repr(e) for e in res.events]))
+    return out
+
+
+@pytest.mark.parametrize(("prior", "spec"), [(True, "5:dead"), (False, "9:dead")])
+def test_neighbour_model_needed_pairs_only(
+    cfg: SonardConfig, prior: bool, spec: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where its prediction can count (``need``) the neighbour model gives the distances of
+    the full simulation; where none can, none; the records stay those of the full model."""
+    full = FaultAssessor._neighbour_model
+    seen: list[int] = []
+
+    def check(self: FaultAssessor, lines: Any, real: Any, gone: Any, pose: Any,
+              need: Any = None) -> Any:
+        # the memory of earlier lines is updated by each call: the same memory for both
+        before = [(w.copy(), m.copy()) for w, m in self._nb_memory]
+        nbm, sure = full(self, lines, real, gone, pose, need)
+        after = list(self._nb_memory)
+        self._nb_memory[:] = before
+        ref, _ = full(self, lines, real, gone, pose, None)
+        self._nb_memory[:] = after
+        if nbm is None:
+            assert ref is None or need is None or not np.any(need & (ref < self.ring.range_max))
+        else:
+            assert ref is not None
+            np.testing.assert_array_equal(nbm[need], ref[need])
+            seen.append(int(need.sum()))
+        return nbm, sure
+
+    reference = _drive(cfg, prior, spec, 10)
+    monkeypatch.setattr(FaultAssessor, "_neighbour_model", check)
+    assert _drive(cfg, prior, spec, 10) == reference
+    assert seen  # the model ran
+
+
+def test_squint_search_asks_heard_pairs_only(cfg: SonardConfig) -> None:
+    """The lenient search's configured heading explains what a healthy sensor may hear on
+    the heard pairs: asking what may be heard for those pairs only (the search's) excuses
+    the same readings as asking for all of the sensor's pairs, along a faulty drive."""
+    scen = load_scenario(cfg.sim.scenario)
+    sim = Simulator(cfg, scen, faults=FaultSet.parse(["11:squinting"]), seed=4, path="drive")
+    proc = CycleProcessor(cfg, scen.map)
+    a: FaultAssessor = proc.assessor
+    rows, dmax, tol = a.rows, a.ring.range_max, a.fcfg.agree_m
+    compared = 0
+    for k in range(8):
+        proc.process(sim.cycle(k).cycle, now=float(k))
+        for i in (10, 11, 12):
+            mine = np.flatnonzero((rows.pair_a == i) | (rows.pair_b == i))
+            for _, _, real, may in a._history:
+                dist = real.distance[mine]
+                ok = real.status[mine] <= 1
+                with np.errstate(invalid="ignore"):
+                    heard = ok & (dist < dmax - 0.02)
+                both = np.concatenate([rows.pair_ab[mine], rows.pair_ba[mine]])
+                pos = assessor_mod._possible(np.concatenate([dist, dist]), may.at(both), tol)
+                old = heard & (pos[: mine.size] | pos[mine.size:])
+                h = np.flatnonzero(heard)
+                new = np.zeros(mine.size, np.bool_)
+                if h.size:
+                    b2 = np.concatenate([rows.pair_ab[mine[h]], rows.pair_ba[mine[h]]])
+                    dh = dist[h]
+                    p2 = assessor_mod._possible(np.concatenate([dh, dh]), may.at(b2), tol)
+                    new[h[p2[: h.size] | p2[h.size:]]] = True
+                np.testing.assert_array_equal(new, old)
+                compared += int(old.sum())
+    assert compared > 0  # some readings were excused
