@@ -263,9 +263,21 @@ class FaultAssessor:
         if c.shape != (3, 3) or not np.all(np.isfinite(c)):
             return False
         heading = math.degrees(math.sqrt(max(float(c[2, 2]), 0.0)))
+        if not heading <= self.fcfg.model_heading_sigma_deg:
+            return False
+        # the largest eigenvalue lies in [max(a, d), max(a, d) + |b|] (Gershgorin): the
+        # eigensolver only where that interval holds the limit (with a margin far beyond
+        # its rounding)
+        limit = self.fcfg.model_position_sigma_m
+        a, d, b = float(c[0, 0]), float(c[1, 1]), abs(float(c[1, 0]))  # eigvalsh: lower
+        lo = math.sqrt(max(max(a, d), 0.0))
+        hi = math.sqrt(max(max(a, d) + b, 0.0))
+        if hi * (1.0 + 1e-9) <= limit:
+            return True
+        if lo > limit * (1.0 + 1e-9):
+            return False
         position = math.sqrt(max(float(np.linalg.eigvalsh(c[:2, :2])[-1]), 0.0))
-        return (heading <= self.fcfg.model_heading_sigma_deg
-                and position <= self.fcfg.model_position_sigma_m)
+        return position <= limit
 
     def _motion(self, t: float, pose: Pose2 | None) -> None:
         if pose is None:

@@ -83,6 +83,7 @@ class SensorTracker:
         self.by_scale = np.zeros(count, dtype=np.bool_)
         self.m_llr = np.zeros(count)
         self.off_hist = np.zeros((cfg.scale_window, count, count), dtype=np.int8)  # ±1 per partner
+        self.off_any = np.zeros(cfg.scale_window, dtype=np.bool_)  # … any in that cycle
         self.scale_seen: list[list[float]] = [[] for _ in range(count)]  # ratios while off
         self.l_off = np.log(cfg.scale_p_faulty / cfg.scale_p_healthy)
         self.l_on = np.log((1.0 - cfg.scale_p_faulty) / (1.0 - cfg.scale_p_healthy))
@@ -199,6 +200,11 @@ class SensorTracker:
         now = sign.astype(np.int8)
         w = self.cfg.scale_window
         self.off_hist[self.k % w] = now
+        self.off_any[self.k % w] = now.any()
+        if not self.off_any.any():  # no ratio off within the window: nothing against anyone
+            bad = np.zeros(n, dtype=np.int64)
+            good = np.maximum(ev.scale_pairs, 0)
+            return np.asarray(bad * self.l_off + good * self.l_on, dtype=np.float64)
         hist = self.off_hist
         up = (hist == 1).any(axis=0)  # (N, N) partners off upwards within the window
         dn = (hist == -1).any(axis=0)

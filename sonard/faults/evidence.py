@@ -432,6 +432,76 @@ class EvidenceRows:
             self._rows_cache[key] = got
         return got
 
+    def _covered(
+        self, real: PairReadings, sim: FloatArray | None, dmax: float, declared: BoolArray,
+        available: BoolArray, direct_d: FloatArray, partner: IntArray,
+        model_ok_lately: BoolArray, sure_confirmed: bool, may: PossibleEchoes | None,
+    ) -> tuple[BoolArray, BoolArray, BoolArray]:
+        """The covered signature of :meth:`cycle`: (full, held, may start a run) per sensor."""
+        cfg, rows, n, st = self.cfg, self.rows, self.n, real.status
+        dp = self.direct_pair
+        dq = np.maximum(dp, 0)
+        # covered (blocked membrane): a direct echo nearer than covered_max_m while all its
+        # available cross pairs (both directions) are silent — a reflector that near in its
+        # cone would be heard on the cross paths to the first neighbours too
+        xs = self.x_pair
+        x_av = available[rows.pair_order[xs]] & (st[xs] != UNHEARD) & ~declared[partner]
+        x_silent = x_av & (st[xs] == SILENT)
+        n_av = np.bincount(self.x_owner, x_av, minlength=n)
+        n_silent = np.bincount(self.x_owner, x_silent, minlength=n)
+        first = rows.pair_order[xs] == 1
+        n_first = np.bincount(self.x_owner, x_silent & first, minlength=n)
+        near = np.where(np.isnan(direct_d), dmax, direct_d)
+        # one direction of one cross pair heard something (a spurious echo on a partner's
+        # reception, or on its own): the signature neither holds nor fails — the run is held
+        x_err = x_av & (st[xs] == ERROR)
+        n_err = np.bincount(self.x_owner, x_err, minlength=n)
+        n_first_err = np.bincount(self.x_owner, x_err & first, minlength=n)
+        base = np.isfinite(direct_d) & (near < cfg.covered_max_m) & (n_av >= 2)
+        covered = base & (n_silent == n_av) & (n_first >= 2)
+        hold = base & (n_err == 1) & (n_silent + 1 == n_av) & (n_first + n_first_err >= 2)
+        # … a run may start on one only when the echo is on a partner's reception of its pulse
+        # (noise): a hallucinating sensor's extra echoes are on the directions it receives
+        own_rx = np.where(self.x_owner_is_b, real.length_ab[xs], real.length_ba[xs])
+        n_err_own = np.bincount(self.x_owner, x_err & np.isfinite(own_rx), minlength=n)
+        start = hold & (n_err_own == 0)
+        # … and nothing else there: the neighbours' direct paths hear nothing that near (an
+        # oblique wall close by is heard directly but on no cross path), and the model, if
+        # any, expects no echo that near. Where the model (map, SLAM or laser) predicts a
+        # neighbour's direct reading, that reading is the modelled wall, not an object at the
+        # sensor; and where it does (or a prior map the ring confirms), a modelled echo that
+        # the near reading comes before by more than agree_m is not what the sensor hears — a
+        # healthy one hears that wall and its reading would agree with the model
+        clear = np.ones(n, np.bool_)
+        local = np.zeros(n, np.bool_)
+        sure_map = sim is not None and sure_confirmed
+        idx = np.arange(n)
+        for nb_i in (idx - 1, idx + 1):
+            ok_nb = (nb_i >= 0) & (nb_i < n)
+            if self.ring.closed:
+                nb_i, ok_nb = nb_i % n, np.ones(n, np.bool_)
+            nb_i = np.minimum(np.maximum(nb_i, 0), n - 1)
+            near_nb = near[nb_i] < near + COVERED_CLEAR_M
+            if sim is not None:
+                explained = ok_nb & (dp[nb_i] >= 0) & model_ok_lately[dq[nb_i]]
+                near_nb &= ~explained
+                local |= explained
+            clear &= ~ok_nb | ~near_nb
+        if sim is not None:
+            with np.errstate(invalid="ignore"):
+                near_sim = sim[dq] < near + COVERED_CLEAR_M
+                near_sim &= ~((sim[dq] - near > cfg.agree_m) & (local | sure_map))
+            clear &= ~near_sim
+        cand = np.flatnonzero((covered | hold | start) & clear & (dp >= 0))
+        if may is not None and cand.size:
+            # … nor where the model says a healthy sensor may hear that near echo (a wall at
+            # its cone's edge: heard or not as the pose estimate moves by millimetres)
+            clear[cand] &= ~_possible(near[cand], may.at(rows.pair_ab[dq[cand]]), cfg.agree_m)
+        covered &= clear
+        hold &= clear
+        start &= clear
+        return covered, hold, start
+
     def gap(
         self, real: PairReadings, dmax: float, quiet: BoolArray,
         model_quiet: BoolArray | None = None,
@@ -707,65 +777,16 @@ class EvidenceRows:
             mid2 = starts + cnt // 2
             med = 0.5 * (v[np.minimum(mid, v.size - 1)] + v[np.minimum(mid2, v.size - 1)])
             ratios = np.where(has, med, np.nan)
-        # covered (blocked membrane): a direct echo nearer than covered_max_m while all its
-        # available cross pairs (both directions) are silent — a reflector that near in its
-        # cone would be heard on the cross paths to the first neighbours too
-        xs = self.x_pair
-        x_av = available[rows.pair_order[xs]] & (st[xs] != UNHEARD) & ~declared[partner]
-        x_silent = x_av & (st[xs] == SILENT)
-        n_av = np.bincount(self.x_owner, x_av, minlength=n)
-        n_silent = np.bincount(self.x_owner, x_silent, minlength=n)
-        first = rows.pair_order[xs] == 1
-        n_first = np.bincount(self.x_owner, x_silent & first, minlength=n)
-        near = np.where(np.isnan(direct_d), dmax, direct_d)
-        # one direction of one cross pair heard something (a spurious echo on a partner's
-        # reception, or on its own): the signature neither holds nor fails — the run is held
-        x_err = x_av & (st[xs] == ERROR)
-        n_err = np.bincount(self.x_owner, x_err, minlength=n)
-        n_first_err = np.bincount(self.x_owner, x_err & first, minlength=n)
-        base = np.isfinite(direct_d) & (near < cfg.covered_max_m) & (n_av >= 2)
-        covered = base & (n_silent == n_av) & (n_first >= 2)
-        hold = base & (n_err == 1) & (n_silent + 1 == n_av) & (n_first + n_first_err >= 2)
-        # … a run may start on one only when the echo is on a partner's reception of its pulse
-        # (noise): a hallucinating sensor's extra echoes are on the directions it receives
-        own_rx = np.where(self.x_owner_is_b, real.length_ab[xs], real.length_ba[xs])
-        n_err_own = np.bincount(self.x_owner, x_err & np.isfinite(own_rx), minlength=n)
-        start = hold & (n_err_own == 0)
-        # … and nothing else there: the neighbours' direct paths hear nothing that near (an
-        # oblique wall close by is heard directly but on no cross path), and the model, if
-        # any, expects no echo that near. Where the model (map, SLAM or laser) predicts a
-        # neighbour's direct reading, that reading is the modelled wall, not an object at the
-        # sensor; and where it does (or a prior map the ring confirms), a modelled echo that
-        # the near reading comes before by more than agree_m is not what the sensor hears — a
-        # healthy one hears that wall and its reading would agree with the model
-        clear = np.ones(n, np.bool_)
-        local = np.zeros(n, np.bool_)
-        sure_map = sim is not None and model_complete and confirmed
-        idx = np.arange(n)
-        for nb_i in (idx - 1, idx + 1):
-            ok_nb = (nb_i >= 0) & (nb_i < n)
-            if self.ring.closed:
-                nb_i, ok_nb = nb_i % n, np.ones(n, np.bool_)
-            nb_i = np.minimum(np.maximum(nb_i, 0), n - 1)
-            near_nb = near[nb_i] < near + COVERED_CLEAR_M
-            if sim is not None:
-                explained = ok_nb & (dp[nb_i] >= 0) & model_ok_lately[dq[nb_i]]
-                near_nb &= ~explained
-                local |= explained
-            clear &= ~ok_nb | ~near_nb
-        if sim is not None:
-            with np.errstate(invalid="ignore"):
-                near_sim = sim[dq] < near + COVERED_CLEAR_M
-                near_sim &= ~((sim[dq] - near > cfg.agree_m) & (local | sure_map))
-            clear &= ~near_sim
-        cand = np.flatnonzero((covered | hold | start) & clear & (dp >= 0))
-        if may is not None and cand.size:
-            # … nor where the model says a healthy sensor may hear that near echo (a wall at
-            # its cone's edge: heard or not as the pose estimate moves by millimetres)
-            clear[cand] &= ~_possible(near[cand], may.at(rows.pair_ab[dq[cand]]), cfg.agree_m)
-        covered &= clear
-        hold &= clear
-        start &= clear
+        with np.errstate(invalid="ignore"):
+            ringing = bool(np.any(direct_d < cfg.covered_max_m))  # NaN: False
+        if not ringing:
+            # no direct echo near enough to be a blocked membrane's: no signature
+            covered = hold = start = np.zeros(n, np.bool_)
+        else:
+            covered, hold, start = self._covered(
+                real, sim, dmax, declared, available, direct_d, partner, model_ok_lately,
+                model_complete and confirmed, may,
+            )
         return CycleEvidence(
             ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios, need,
             np.asarray(covered, dtype=np.bool_), covered_hold=np.asarray(hold, dtype=np.bool_),

@@ -99,3 +99,26 @@ def test_squint_search_asks_heard_pairs_only(cfg: SonardConfig) -> None:
                 np.testing.assert_array_equal(new, old)
                 compared += int(old.sum())
     assert compared > 0  # some readings were excused
+
+
+def test_certain_pose_equals_the_eigensolver(cfg: SonardConfig) -> None:
+    """The pose-certainty test's bounds decide as the eigenvalue itself would, also next to
+    the limits and for slightly asymmetric covariances."""
+    a = FaultAssessor(cfg)
+    fc = cfg.faults
+    rng = np.random.default_rng(3)
+    lim_p, lim_h = fc.model_position_sigma_m, np.radians(fc.model_heading_sigma_deg)
+    for _ in range(3000):
+        s = lim_p * rng.choice([0.3, 0.9, 1.0, 1.1, 2.0]) * rng.random(2)
+        rot = rng.random() * np.pi
+        r = np.array([[np.cos(rot), -np.sin(rot)], [np.sin(rot), np.cos(rot)]])
+        cov = np.zeros((3, 3))
+        cov[:2, :2] = r @ np.diag(s * s) @ r.T
+        cov[1, 0] += rng.choice([0.0, 1e-7]) * lim_p * lim_p
+        cov[2, 2] = (lim_h * rng.choice([0.5, 1.0, 1.5])) ** 2
+        if rng.random() < 0.05:  # exactly at the limit
+            cov[:2, :2] = np.diag([lim_p * lim_p, 0.0])
+        heading = np.degrees(np.sqrt(max(cov[2, 2], 0.0)))
+        position = np.sqrt(max(float(np.linalg.eigvalsh(cov[:2, :2])[-1]), 0.0))
+        want = heading <= fc.model_heading_sigma_deg and position <= lim_p
+        assert a._certain(cov) == want
