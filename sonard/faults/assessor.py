@@ -674,6 +674,7 @@ class FaultAssessor:
             sim_path=sim_path, nbm=nbm, nbm_sure=nbm_sure, prev_heard=self._prev_heard,
             model_complete=self.model_source == "map", may=may,
         )
+        tests: dict[str, Any] = {}  # the reciprocity and time-base figures (one replace)
         if fc.reciprocity:
             lengths = kernels.all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
             rp, rx_ = reciprocity(
@@ -682,12 +683,14 @@ class FaultAssessor:
                 half_separation=ring.paths.half_separation, may_tol_m=fc.agree_m,
             )
             self._prev_lengths = lengths
-            ev = replace(ev, recip_pairs=rp, recip_extra=rx_)
+            tests.update(recip_pairs=rp, recip_extra=rx_)
         if fc.scale_test:
             if not fc.reciprocity:
                 lengths = kernels.all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
             sp_, sq_ = time_base(self.rows, lengths, declared_mask, fc.consistency_m, fc.scale_dev)
-            ev = replace(ev, scale_pairs=sp_, scale_ratio=sq_)
+            tests.update(scale_pairs=sp_, scale_ratio=sq_)
+        if tests:
+            ev = replace(ev, **tests)
         dm = ring.range_max - 0.02
         self._prev_heard = (real.status == 0) & (real.distance < dm)  # NaN: False
         new, back = self.tracker.update(ev)
