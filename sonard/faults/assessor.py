@@ -186,8 +186,9 @@ class FaultAssessor:
         self._k = 0
         # per recent cycle the model, the firing poses, the readings and what may be heard
         self._history: list[tuple[Environment, FloatArray, PairReadings, PossibleEchoes]] = []
+        # … and the pessimistic model's distances with the paths simulated so far
         self._sim_cache: tuple[
-            Environment, bytes, FloatArray, FloatArray | None, PossibleEchoes
+            Environment, bytes, FloatArray, tuple[FloatArray, BoolArray] | None, PossibleEchoes
         ] | None = None
         self._diag: dict[int, Diagnosis] = {}
         self._board_mask = np.zeros(self.count, dtype=np.bool_)
@@ -634,13 +635,24 @@ class FaultAssessor:
             # the pessimistic model only matters where an expected echo is missing
             silent = (real.status == 1) & (sim < ring.range_max - 0.02)
             if silent.any():
+                # … on the pairs where evidence.cycle reads it: an echo expected, the pair
+                # silent or heard only beyond reach (the others' entries are never read)
+                st_, dm_ = real.status, ring.range_max - RANGE_EPS_M
+                with np.errstate(invalid="ignore"):
+                    far = (st_ == SILENT) | ((st_ == 0) & ~(real.distance < dm_))
+                want = np.zeros(ring.paths.count, dtype=np.bool_)
+                want[self.rows.pair_ab[far & (sim < dm_)]] = True
                 if sure_cached is None:
-                    sure_env = self._slam_sure_env if self.model_source == "slam" else env
-                    sure_cached = (
-                        np.full(ring.paths.count, np.nan) if sure_env is None
-                        else self.sure_model.distances(sure_env, poses)
-                    )
-                sure = simulated_pairs(self.rows, ring, sure_cached)
+                    sure_cached = (np.full(ring.paths.count, np.nan),
+                                   np.zeros(ring.paths.count, dtype=np.bool_))
+                todo = np.flatnonzero(want & ~sure_cached[1])
+                sure_env = self._slam_sure_env if self.model_source == "slam" else env
+                if todo.size and sure_env is not None:
+                    d_s = self.sure_model.distances(sure_env, poses, todo)
+                    table = sure_cached[0].copy()
+                    table[todo] = d_s[todo]
+                    sure_cached = (table, sure_cached[1] | want)
+                sure = simulated_pairs(self.rows, ring, sure_cached[0])
             self._sim_cache = (env, key, sim_path, sure_cached, may)
 
             # what may be heard in three cycles on end: the diffuse returns at their mean

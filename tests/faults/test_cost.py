@@ -122,3 +122,39 @@ def test_certain_pose_equals_the_eigensolver(cfg: SonardConfig) -> None:
         position = np.sqrt(max(float(np.linalg.eigvalsh(cov[:2, :2])[-1]), 0.0))
         want = heading <= fc.model_heading_sigma_deg and position <= lim_p
         assert a._certain(cov) == want
+
+
+@pytest.mark.parametrize(("path", "spec"), [("drive", "5:dead"), ("static", "9:dead")])
+def test_pessimistic_model_where_it_is_read(
+    cfg: SonardConfig, path: str, spec: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The narrowed cone is simulated on the pairs evidence.cycle reads it on (an echo
+    expected, silent or heard beyond reach), also when standing still (kept, completed):
+    there it equals the simulation of every path."""
+    from sonard.faults.confidence import SILENT, simulated_pairs
+    from sonard.faults.evidence import RANGE_EPS_M, EvidenceRows
+
+    scen = load_scenario(cfg.sim.scenario)
+    sim = Simulator(cfg, scen, faults=FaultSet.parse([spec]), seed=2, path=path)
+    proc = CycleProcessor(cfg, scen.map)
+    a: FaultAssessor = proc.assessor
+    cycle_fn = EvidenceRows.cycle
+    checked: list[int] = []
+
+    def check(self: EvidenceRows, real: Any, sim_d: Any, *args: Any, **kw: Any) -> Any:
+        sure = kw.get("sure")
+        if sure is not None:
+            env, poses = a._history[-1][0], a._history[-1][1]
+            full = simulated_pairs(a.rows, a.ring, a.sure_model.distances(env, poses))
+            dm = a.ring.range_max - RANGE_EPS_M
+            with np.errstate(invalid="ignore"):
+                far = (real.status == SILENT) | ((real.status == 0) & ~(real.distance < dm))
+            read = far & (sim_d < dm)
+            np.testing.assert_array_equal(sure[read], full[read])
+            checked.append(int(read.sum()))
+        return cycle_fn(self, real, sim_d, *args, **kw)
+
+    monkeypatch.setattr(EvidenceRows, "cycle", check)
+    for k in range(8):
+        proc.process(sim.cycle(k).cycle, now=float(k))
+    assert checked and sum(checked) > 0
