@@ -523,6 +523,8 @@ class EvidenceRows:
         s, lft, rgt = self.gap_sensor, self.gap_left, self.gap_right
         dl, dr = dd[lft], dd[rgt]
         ok = quiet[s] & (dl < cfg.gap_max_m) & (dr < cfg.gap_max_m)
+        if not ok.any():  # the tests below only narrow it
+            return out
         with np.errstate(invalid="ignore"):
             ok &= np.abs(dl - dr) <= cfg.gap_tol_m
         ol, orr = self.gap_outer_l, self.gap_outer_r
