@@ -347,10 +347,7 @@ class EvidenceRows:
         self.prev_len = np.full((rows.pair_count, 2), np.nan)
         self._gap_static()
         self.gap_prev = np.zeros(n, dtype=np.bool_)  # the gap signature held last cycle
-        # (owner, category) bin of every (owner, pair) × category count
-        self.cat_index = (
-            rows.sim_owner[:, None] * NCAT + np.arange(NCAT)[None, :]
-        ).ravel().astype(np.int64)
+        # the rows' static part per set of row kinds present (_static_rows)
         self._rows_cache: dict[tuple[int, ...], tuple[IntArray, IntArray, IntArray]] = {}
 
     def _gap_static(self) -> None:
