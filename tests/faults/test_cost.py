@@ -157,4 +157,5 @@ def test_pessimistic_model_where_it_is_read(
     monkeypatch.setattr(EvidenceRows, "cycle", check)
     for k in range(8):
         proc.process(sim.cycle(k).cycle, now=float(k))
-    assert checked and sum(checked) > 0
+    assert checked
+    assert sum(checked) > 0
