@@ -398,14 +398,17 @@ class FaultAssessor:
 
     # -- squint offset ------------------------------------------------------------------------
 
-    def _squint_offset(self, i: int, lenient: bool = False
+    def _squint_offset(self, i: int, lenient: bool = False, prefilter: bool = False
                        ) -> tuple[float, float, float, float] | None:
         """Heading offset of sensor i that best explains its recent readings (model search):
         (offset, its score, the score of the configured heading, the score of a dead
         sensor), scores summed over the last cycles (lower is better). ``lenient``: the
         configured heading also explains what a healthy sensor may hear there steadily
         (declaring a sensor on the search alone); else only its specular echoes (telling
-        squint from dead in a sensor declared anyway, keeping a squinting one declared)."""
+        squint from dead in a sensor declared anyway, keeping a squinting one declared).
+        ``prefilter`` (with ``lenient``): ``None`` where the specular scores alone already
+        fail the declaration's tests (:meth:`_squint_may_pass`), before asking what may be
+        heard."""
         if not self._history:
             return None
         rows = self.rows
@@ -441,6 +444,7 @@ class FaultAssessor:
         at = np.searchsorted(sub, rows.pair_ab[mine])
         per_pair: list[FloatArray] = []  # (K, pairs) score per cycle
         k0 = int(np.argmin(np.abs(SQUINT_GRID_DEG)))
+        seen: list[tuple[FloatArray, FloatArray, BoolArray, PairReadings, PossibleEchoes]] = []
         for env, poses, real, may in self._history:
             px = np.concatenate([poses, np.repeat(poses[i : i + 1], k, axis=0)])
             d = self.model.pair_distances(env, px, tx, rx, half, ring=view).reshape(k, -1)
@@ -448,6 +452,10 @@ class FaultAssessor:
             dist = real.distance[mine]
             ok = real.status[mine] <= 1
             dd = np.abs(np.where(ok, dist, 0.0)[None, :] - sim)
+            seen.append((dd, dist, ok, real, may))
+        if lenient and prefilter and not self._squint_may_pass(seen, k0, dead):
+            return None
+        for dd, dist, ok, _, may in seen:
             if lenient:
                 # what may be heard, asked for the heard pairs only (the others keep dd)
                 with np.errstate(invalid="ignore"):
@@ -491,6 +499,31 @@ class FaultAssessor:
             hi += 1
         return 0.5 * (scores[lo][1] + scores[hi][1]), best[0], at0, dead
 
+    def _squint_may_pass(
+        self, seen: list[tuple[FloatArray, FloatArray, BoolArray, PairReadings, PossibleEchoes]],
+        k0: int, dead: float,
+    ) -> bool:
+        """Whether the lenient squint search could still declare: its scores differ from the
+        specular ones (``seen``: per cycle the distances' differences) only at the configured
+        heading k0, lower there (what may be heard counts as agreement), so a turned cone
+        that does not beat the specular configured heading by the declaration's margins
+        (the best offset at k0 or the search's edge, a cycle where it fits worse, the best
+        score not below the configured and the dead one by SQUINT_DETECT_M per cycle) cannot
+        beat the lenient one: the same sums of the same non-negative scores, only k0's
+        smaller, so the best offset and its score stay and k0's totals only fall."""
+        pp = np.array([np.where(ok[None, :], np.minimum(dd, 0.5), 0.25)
+                       for dd, _, ok, _, _ in seen])
+        pc = pp.sum(axis=2)
+        totals = pc.sum(axis=0)
+        jb = int(np.argmin(totals))
+        k = totals.shape[0]
+        if jb == k0 or not 0 < jb < k - 1:
+            return False
+        if not np.all(pc[:, jb] <= pc[:, k0] - SQUINT_DETECT_M / SQUINT_CYCLES):
+            return False
+        margin = SQUINT_DETECT_M * len(seen)
+        return not float(totals[jb]) > min(float(totals[k0]), dead) - margin
+
     def _squint_detect(self, ev: CycleEvidence, board: set[int]) -> dict[int, Diagnosis]:
         """Squint as evidence (beyond the text): a sensor with a bad pair verdict against a
         prior map in each of the last SQUINT_CYCLES cycles while it still hears is tested
@@ -515,7 +548,7 @@ class FaultAssessor:
             return {}
         i = max(cand, key=lambda j: (int(ev.bad[j]), -j))
         self._searched[i] = k
-        fit = self._squint_offset(i, lenient=True)
+        fit = self._squint_offset(i, lenient=True, prefilter=True)
         if fit is None:
             return {}
         off, best, at0, dead = fit

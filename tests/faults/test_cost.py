@@ -159,3 +159,43 @@ def test_pessimistic_model_where_it_is_read(
         proc.process(sim.cycle(k).cycle, now=float(k))
     assert checked
     assert sum(checked) > 0
+
+
+def test_squint_prefilter_rejects_only_what_would_not_declare(
+    cfg: SonardConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where the specular scores already fail the declaration's tests, the lenient search
+    (what may be heard as agreement) does not declare either: checked on every search of a
+    drive with a squinting and a healthy ring (the searches the prefilter lets through are
+    the full search)."""
+    full = FaultAssessor._squint_offset
+    rejected, passed = [0], [0]
+
+    def check(self: FaultAssessor, i: int, lenient: bool = False, prefilter: bool = False
+              ) -> Any:
+        if not prefilter:
+            return full(self, i, lenient)
+        ref = full(self, i, lenient)
+        steady = self._squint_steady
+        got = full(self, i, lenient, prefilter)
+        if got is None and ref is not None:
+            off, best, at0, dead = ref
+            margin = assessor_mod.SQUINT_DETECT_M * len(self._history)
+            declares = (abs(off) >= assessor_mod.SQUINT_MIN_DEG
+                        and best <= min(at0, dead) - margin and steady)
+            assert not declares
+            rejected[0] += 1
+        else:
+            assert got == ref
+            passed[0] += 1
+        return got
+
+    monkeypatch.setattr(FaultAssessor, "_squint_offset", check)
+    scen = load_scenario(cfg.sim.scenario)
+    for spec in ("11:squinting", "3:squinting:-20"):
+        sim = Simulator(cfg, scen, faults=FaultSet.parse([spec]), seed=6, path="drive")
+        proc = CycleProcessor(cfg, scen.map)
+        for k in range(40):
+            proc.process(sim.cycle(k).cycle, now=float(k))
+    assert rejected[0] > 0
+    assert passed[0] > 0
