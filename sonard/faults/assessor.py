@@ -43,6 +43,7 @@ from sonard.cycles.model import Cycle
 from sonard.extraction.types import ExtractedLine
 from sonard.faults import kernels
 from sonard.faults.confidence import (
+    SILENT,
     ArcElements,
     PairReadings,
     StepResults,
@@ -53,6 +54,7 @@ from sonard.faults.confidence import (
 from sonard.faults.diagnosis import Diagnosis, SensorTracker
 from sonard.faults.events import FaultEvent
 from sonard.faults.evidence import (
+    RANGE_EPS_M,
     CycleEvidence,
     EvidenceRows,
     _possible,
@@ -184,8 +186,9 @@ class FaultAssessor:
         self._k = 0
         # per recent cycle the model, the firing poses, the readings and what may be heard
         self._history: list[tuple[Environment, FloatArray, PairReadings, PossibleEchoes]] = []
+        # … and the pessimistic model's distances with the paths simulated so far
         self._sim_cache: tuple[
-            Environment, bytes, FloatArray, FloatArray | None, PossibleEchoes
+            Environment, bytes, FloatArray, tuple[FloatArray, BoolArray] | None, PossibleEchoes
         ] | None = None
         self._diag: dict[int, Diagnosis] = {}
         self._board_mask = np.zeros(self.count, dtype=np.bool_)
@@ -261,9 +264,21 @@ class FaultAssessor:
         if c.shape != (3, 3) or not np.all(np.isfinite(c)):
             return False
         heading = math.degrees(math.sqrt(max(float(c[2, 2]), 0.0)))
+        if not heading <= self.fcfg.model_heading_sigma_deg:
+            return False
+        # the largest eigenvalue lies in [max(a, d), max(a, d) + |b|] (Gershgorin): the
+        # eigensolver only where that interval holds the limit (with a margin far beyond
+        # its rounding)
+        limit = self.fcfg.model_position_sigma_m
+        a, d, b = float(c[0, 0]), float(c[1, 1]), abs(float(c[1, 0]))  # eigvalsh: lower
+        lo = math.sqrt(max(max(a, d), 0.0))
+        hi = math.sqrt(max(max(a, d) + b, 0.0))
+        if hi * (1.0 + 1e-9) <= limit:
+            return True
+        if lo > limit * (1.0 + 1e-9):
+            return False
         position = math.sqrt(max(float(np.linalg.eigvalsh(c[:2, :2])[-1]), 0.0))
-        return (heading <= self.fcfg.model_heading_sigma_deg
-                and position <= self.fcfg.model_position_sigma_m)
+        return position <= limit
 
     def _motion(self, t: float, pose: Pose2 | None) -> None:
         if pose is None:
@@ -294,6 +309,7 @@ class FaultAssessor:
         real: PairReadings,
         gone: BoolArray,
         pose: Pose2 | None,
+        need: BoolArray | None = None,
     ) -> tuple[FloatArray | None, FloatArray | None]:
         """Per pair, the distance the sonar lines of this and the last
         ``neighbour_memory`` cycles predict for the sensors that heard nothing on any pair
@@ -304,7 +320,8 @@ class FaultAssessor:
         lines: the evidence is its neighbours' geometry, or its own and its neighbours' of
         the last cycles (a wall does not vanish from every path at once while the robot
         moves a few cm). One simulation of the silent sensors' paths (and one with the
-        narrowed cone), robot frame, each sensor at its firing time."""
+        narrowed cone), robot frame, each sensor at its firing time. ``need``: the pairs
+        whose prediction can count this cycle (the others are d_max, not simulated)."""
         fc = self.fcfg
         n = self.count
         if not fc.neighbour_model:
@@ -323,6 +340,13 @@ class FaultAssessor:
         w = np.zeros((len(members), n), dtype=np.bool_)
         for j, who in enumerate(members):
             w[j, who] = True
+        rows = self.rows
+        quiet = kernels.quiet_sensors(rows, real, self.ring.range_max) & ~gone
+        mask = quiet[rows.pair_a] | quiet[rows.pair_b]
+        if need is not None:
+            mask &= need
+        # no prediction could count (evidence.cycle: rows without one): the memory only
+        active = bool(quiet.any() and mask.any())
         past = self._nb_memory
         now = e.shape[0]
         if pose is None:
@@ -333,7 +357,7 @@ class FaultAssessor:
             world = np.empty_like(e)
             world[:, 0::2] = c * e[:, 0::2] - s_ * e[:, 1::2] + x0
             world[:, 1::2] = s_ * e[:, 0::2] + c * e[:, 1::2] + y0
-            if past:
+            if past and active:
                 ow = np.concatenate([q for q, _ in past])
                 om = np.concatenate([m_ for _, m_ in past])
                 # earlier cycles' lines into this cycle's robot frame
@@ -345,11 +369,7 @@ class FaultAssessor:
                 w = np.concatenate([w, om])
             past.append((world, w[:now]))
             del past[: max(0, len(past) - fc.neighbour_memory)]
-        if e.shape[0] == 0:
-            return None, None
-        rows = self.rows
-        quiet = kernels.quiet_sensors(rows, real, self.ring.range_max) & ~gone
-        if not quiet.any():
+        if e.shape[0] == 0 or not active:
             return None, None
         # this cycle's lines; of the earlier cycles' only those a now silent sensor supported
         # (the others are seen again this cycle, or gone)
@@ -370,23 +390,25 @@ class FaultAssessor:
             return None, None
         planes = np.concatenate([qa[near], qb[near]], axis=1)
         poses = firing_poses(Pose2(0.0, 0.0, 0.0), self._velocity, self.fire_offsets)
-        paths = self.ring.paths
-        subset = np.flatnonzero(quiet[paths.tx] | quiet[paths.rx]).astype(np.int64)
+        # a pair's distance is its path pair_ab's (simulated_pairs): those paths only
+        subset = np.unique(rows.pair_ab[mask]).astype(np.int64)
         d_sure = self.sure_model.distances(_planes_xy(planes), poses, subset)
-        mask = quiet[rows.pair_a] | quiet[rows.pair_b]
         nbm = np.where(mask, simulated_pairs(rows, self.ring, d_sure), self.ring.range_max)
         return np.asarray(nbm, np.float64), None
 
     # -- squint offset ------------------------------------------------------------------------
 
-    def _squint_offset(self, i: int, lenient: bool = False
+    def _squint_offset(self, i: int, lenient: bool = False, prefilter: bool = False
                        ) -> tuple[float, float, float, float] | None:
         """Heading offset of sensor i that best explains its recent readings (model search):
         (offset, its score, the score of the configured heading, the score of a dead
         sensor), scores summed over the last cycles (lower is better). ``lenient``: the
         configured heading also explains what a healthy sensor may hear there steadily
         (declaring a sensor on the search alone); else only its specular echoes (telling
-        squint from dead in a sensor declared anyway, keeping a squinting one declared)."""
+        squint from dead in a sensor declared anyway, keeping a squinting one declared).
+        ``prefilter`` (with ``lenient``): ``None`` where the specular scores alone already
+        fail the declaration's tests (:meth:`_squint_may_pass`), before asking what may be
+        heard."""
         if not self._history:
             return None
         rows = self.rows
@@ -422,6 +444,7 @@ class FaultAssessor:
         at = np.searchsorted(sub, rows.pair_ab[mine])
         per_pair: list[FloatArray] = []  # (K, pairs) score per cycle
         k0 = int(np.argmin(np.abs(SQUINT_GRID_DEG)))
+        seen: list[tuple[FloatArray, FloatArray, BoolArray, PairReadings, PossibleEchoes]] = []
         for env, poses, real, may in self._history:
             px = np.concatenate([poses, np.repeat(poses[i : i + 1], k, axis=0)])
             d = self.model.pair_distances(env, px, tx, rx, half, ring=view).reshape(k, -1)
@@ -429,12 +452,19 @@ class FaultAssessor:
             dist = real.distance[mine]
             ok = real.status[mine] <= 1
             dd = np.abs(np.where(ok, dist, 0.0)[None, :] - sim)
+            seen.append((dd, dist, ok, real, may))
+        if lenient and prefilter and not self._squint_may_pass(seen, k0, dead):
+            return None
+        for dd, dist, ok, _, may in seen:
             if lenient:
-                both = np.concatenate([rows.pair_ab[mine], rows.pair_ba[mine]])
+                # what may be heard, asked for the heard pairs only (the others keep dd)
                 with np.errstate(invalid="ignore"):
-                    heard = ok & (dist < dmax - 0.02)
-                pos = _possible(np.concatenate([dist, dist]), may.at(both), self.fcfg.agree_m)
-                dd[k0, heard & (pos[: mine.size] | pos[mine.size:])] = 0.0
+                    h = np.flatnonzero(ok & (dist < dmax - 0.02))
+                if h.size:
+                    both = np.concatenate([rows.pair_ab[mine[h]], rows.pair_ba[mine[h]]])
+                    dh = dist[h]
+                    pos = _possible(np.concatenate([dh, dh]), may.at(both), self.fcfg.agree_m)
+                    dd[k0, h[pos[: h.size] | pos[h.size:]]] = 0.0
             per_pair.append(np.where(ok[None, :], np.minimum(dd, 0.5), 0.25))
         pp = np.array(per_pair)  # (H, K, pairs)
         pc = pp.sum(axis=2)
@@ -469,6 +499,31 @@ class FaultAssessor:
             hi += 1
         return 0.5 * (scores[lo][1] + scores[hi][1]), best[0], at0, dead
 
+    def _squint_may_pass(
+        self, seen: list[tuple[FloatArray, FloatArray, BoolArray, PairReadings, PossibleEchoes]],
+        k0: int, dead: float,
+    ) -> bool:
+        """Whether the lenient squint search could still declare: its scores differ from the
+        specular ones (``seen``: per cycle the distances' differences) only at the configured
+        heading k0, lower there (what may be heard counts as agreement), so a turned cone
+        that does not beat the specular configured heading by the declaration's margins
+        (the best offset at k0 or the search's edge, a cycle where it fits worse, the best
+        score not below the configured and the dead one by SQUINT_DETECT_M per cycle) cannot
+        beat the lenient one: the same sums of the same non-negative scores, only k0's
+        smaller, so the best offset and its score stay and k0's totals only fall."""
+        pp = np.array([np.where(ok[None, :], np.minimum(dd, 0.5), 0.25)
+                       for dd, _, ok, _, _ in seen])
+        pc = pp.sum(axis=2)
+        totals = pc.sum(axis=0)
+        jb = int(np.argmin(totals))
+        k = totals.shape[0]
+        if jb == k0 or not 0 < jb < k - 1:
+            return False
+        if not np.all(pc[:, jb] <= pc[:, k0] - SQUINT_DETECT_M / SQUINT_CYCLES):
+            return False
+        margin = SQUINT_DETECT_M * len(seen)
+        return not float(totals[jb]) > min(float(totals[k0]), dead) - margin
+
     def _squint_detect(self, ev: CycleEvidence, board: set[int]) -> dict[int, Diagnosis]:
         """Squint as evidence (beyond the text): a sensor with a bad pair verdict against a
         prior map in each of the last SQUINT_CYCLES cycles while it still hears is tested
@@ -493,7 +548,7 @@ class FaultAssessor:
             return {}
         i = max(cand, key=lambda j: (int(ev.bad[j]), -j))
         self._searched[i] = k
-        fit = self._squint_offset(i, lenient=True)
+        fit = self._squint_offset(i, lenient=True, prefilter=True)
         if fit is None:
             return {}
         off, best, at0, dead = fit
@@ -613,13 +668,24 @@ class FaultAssessor:
             # the pessimistic model only matters where an expected echo is missing
             silent = (real.status == 1) & (sim < ring.range_max - 0.02)
             if silent.any():
+                # … on the pairs where evidence.cycle reads it: an echo expected, the pair
+                # silent or heard only beyond reach (the others' entries are never read)
+                st_, dm_ = real.status, ring.range_max - RANGE_EPS_M
+                with np.errstate(invalid="ignore"):
+                    far = (st_ == SILENT) | ((st_ == 0) & ~(real.distance < dm_))
+                want = np.zeros(ring.paths.count, dtype=np.bool_)
+                want[self.rows.pair_ab[far & (sim < dm_)]] = True
                 if sure_cached is None:
-                    sure_env = self._slam_sure_env if self.model_source == "slam" else env
-                    sure_cached = (
-                        np.full(ring.paths.count, np.nan) if sure_env is None
-                        else self.sure_model.distances(sure_env, poses)
-                    )
-                sure = simulated_pairs(self.rows, ring, sure_cached)
+                    sure_cached = (np.full(ring.paths.count, np.nan),
+                                   np.zeros(ring.paths.count, dtype=np.bool_))
+                todo = np.flatnonzero(want & ~sure_cached[1])
+                sure_env = self._slam_sure_env if self.model_source == "slam" else env
+                if todo.size and sure_env is not None:
+                    d_s = self.sure_model.distances(sure_env, poses, todo)
+                    table = sure_cached[0].copy()
+                    table[todo] = d_s[todo]
+                    sure_cached = (table, sure_cached[1] | want)
+                sure = simulated_pairs(self.rows, ring, sure_cached[0])
             self._sim_cache = (env, key, sim_path, sure_cached, may)
 
             # what may be heard in three cycles on end: the diffuse returns at their mean
@@ -642,12 +708,18 @@ class FaultAssessor:
         self._board_mask[sorted(board)] = True
         declared_mask = self.tracker.declared | self._board_mask
         avail = self._availability(real)
-        nbm, nbm_sure = self._neighbour_model(lines, real, declared_mask, pose)
+        # the lines' prediction counts only for a silent pair of an order heard on the ring
+        # (and, with the prior map, one the map expects an echo on): evidence.cycle
+        need_nb = (real.status == SILENT) & avail[self.rows.pair_order]
+        if sim is not None and self.model_source == "map":
+            need_nb &= sim < ring.range_max - RANGE_EPS_M
+        nbm, nbm_sure = self._neighbour_model(lines, real, declared_mask, pose, need_nb)
         ev = self.evidence.cycle(
             real, sim, res.nb_x, ring.range_max, declared_mask, avail, sure=sure,
             sim_path=sim_path, nbm=nbm, nbm_sure=nbm_sure, prev_heard=self._prev_heard,
             model_complete=self.model_source == "map", may=may,
         )
+        tests: dict[str, Any] = {}  # the reciprocity and time-base figures (one replace)
         if fc.reciprocity:
             lengths = kernels.all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
             rp, rx_ = reciprocity(
@@ -656,12 +728,14 @@ class FaultAssessor:
                 half_separation=ring.paths.half_separation, may_tol_m=fc.agree_m,
             )
             self._prev_lengths = lengths
-            ev = replace(ev, recip_pairs=rp, recip_extra=rx_)
+            tests.update(recip_pairs=rp, recip_extra=rx_)
         if fc.scale_test:
             if not fc.reciprocity:
                 lengths = kernels.all_lengths(cycle.tx, cycle.rx, cycle.tof_us, ring)
             sp_, sq_ = time_base(self.rows, lengths, declared_mask, fc.consistency_m, fc.scale_dev)
-            ev = replace(ev, scale_pairs=sp_, scale_ratio=sq_)
+            tests.update(scale_pairs=sp_, scale_ratio=sq_)
+        if tests:
+            ev = replace(ev, **tests)
         dm = ring.range_max - 0.02
         self._prev_heard = (real.status == 0) & (real.distance < dm)  # NaN: False
         new, back = self.tracker.update(ev)
