@@ -330,23 +330,26 @@ static int rows_args(PyObject *args, Buf *b, Py_ssize_t item, double *fill, int 
     return 0;
 }
 
+/* keep[r] = none of row r's other sensors (oth, -1: none) is flagged in val */
+static void rows_none_of(Py_ssize_t nr, Py_ssize_t nc, const int64_t *oth, const uint8_t *val,
+                         uint8_t *keep) {
+    for (Py_ssize_t r = 0; r < nr; r++) {
+        uint8_t any = 0;
+        for (Py_ssize_t c = 0; c < nc; c++) {
+            int64_t s = oth[r * nc + c];
+            any |= s >= 0 && val[s];
+        }
+        keep[r] = !any;
+    }
+}
+
 static PyObject *none_of(PyObject *self, PyObject *args) {
     Buf b[3];
     Py_ssize_t nv, nr, nc;
     PyObject *res = NULL;
     if (rows_args(args, b, 1, NULL, 0, &nv, &nr, &nc) < 0) goto done;
     {
-        const uint8_t *val = b[0].view.buf;
-        const int64_t *oth = b[1].view.buf;
-        uint8_t *out = b[2].view.buf;
-        for (Py_ssize_t r = 0; r < nr; r++) {
-            uint8_t any = 0;
-            for (Py_ssize_t c = 0; c < nc; c++) {
-                int64_t s = oth[r * nc + c];
-                any |= s >= 0 && val[s];
-            }
-            out[r] = !any;
-        }
+        rows_none_of(nr, nc, b[1].view.buf, b[0].view.buf, b[2].view.buf);
         Py_INCREF(Py_None);
         res = Py_None;
     }
@@ -630,14 +633,7 @@ static PyObject *verdicts(PyObject *self, PyObject *args) {
     }
     int64_t *ni = b[13].view.buf, *nb = b[14].view.buf;
     /* masking: rows with a declared other sensor */
-    for (Py_ssize_t r = 0; r < nr; r++) {
-        uint8_t any = 0;
-        for (Py_ssize_t c = 0; c < nc; c++) {
-            int64_t s = oth[r * nc + c];
-            any |= s >= 0 && declared[s];
-        }
-        keep[r] = !any;
-    }
+    rows_none_of(nr, nc, oth, declared, keep);
     const uint8_t *cn = b[5].view.buf, *qn = b[6].view.buf;
     const uint8_t *qo = b[8].view.buf, *lo = b[9].view.buf, *go = b[10].view.buf;
     const uint8_t *el = b[11].view.buf, *ex = b[12].view.buf;
