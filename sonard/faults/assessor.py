@@ -125,6 +125,23 @@ def _shortened(env: Environment, cut: float) -> Environment | None:
     return _planes_xy(np.concatenate([qa, qb], axis=1))
 
 
+def _seen_again(ends: FloatArray, cycle_of: NDArray[np.int64], tol_m: float = 0.1,
+                tol_rad: float = 0.15) -> BoolArray:
+    """(L,) whether each segment (L, 4) lies along a segment of another cycle: both of its
+    end points within ``tol_m`` of the other's line and the directions within ``tol_rad``."""
+    d = ends[:, 2:] - ends[:, :2]
+    ln = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+    nx, ny = -d[:, 1] / ln, d[:, 0] / ln  # (L,) unit normals
+    rho = nx * ends[:, 0] + ny * ends[:, 1]
+    # (i, j): segment j's end points against segment i's line
+    off1 = np.abs(nx[:, None] * ends[None, :, 0] + ny[:, None] * ends[None, :, 1] - rho[:, None])
+    off2 = np.abs(nx[:, None] * ends[None, :, 2] + ny[:, None] * ends[None, :, 3] - rho[:, None])
+    along = np.abs(nx[:, None] * nx[None, :] + ny[:, None] * ny[None, :]) >= math.cos(tol_rad)
+    other = cycle_of[:, None] != cycle_of[None, :]
+    near = (off1 <= tol_m) & (off2 <= tol_m) & along & other
+    return np.asarray(near.any(axis=0), dtype=np.bool_)
+
+
 def _planes_xy(ends: FloatArray) -> Environment:
     """Bare planes, no corners, from (L, 4) end points x1, y1, x2, y2: lines extracted in one
     cycle do not say where walls meet (and overlapping copies of one wall must not make a
@@ -360,6 +377,10 @@ class FaultAssessor:
             if past and active:
                 ow = np.concatenate([q for q, _ in past])
                 om = np.concatenate([m_ for _, m_ in past])
+                cycle_of = np.concatenate(
+                    [np.zeros(now, np.int64)]
+                    + [np.full(q.shape[0], j + 1, np.int64) for j, (q, _) in enumerate(past)]
+                )
                 # earlier cycles' lines into this cycle's robot frame
                 dx, dy = ow[:, 0::2] - x0, ow[:, 1::2] - y0
                 back = np.empty_like(ow)
@@ -374,6 +395,11 @@ class FaultAssessor:
         # this cycle's lines; of the earlier cycles' only those a now silent sensor supported
         # (the others are seen again this cycle, or gone)
         use = ~(w & gone).any(axis=1) & ((np.arange(e.shape[0]) < now) | (w & quiet).any(axis=1))
+        if e.shape[0] > now:
+            # … and of those only walls seen in more than one cycle: a line of one cycle's
+            # ghost or crosstalk echoes a sensor took part in is no wall it must hear next
+            # (harsh noise, SLAM: a healthy sensor facing open space declared dead on it)
+            use[now:] &= _seen_again(e, cycle_of)[now:]
         # the pessimistic model only (as for a missing echo against the map): the narrowed
         # cone on the lines shortened at both ends (an extracted line's end points are
         # uncertain; a wall that ends is not the sensor's fault), lines within reach only

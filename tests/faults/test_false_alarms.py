@@ -138,3 +138,12 @@ def test_the_prior_map_is_no_model_at_a_pose_the_filter_barely_knows() -> None:
         models.add(res.confidence["model"])
     assert entries == []
     assert None in models  # the uncertain cycles had no model
+
+
+def test_a_line_of_one_cycle_is_no_wall_a_silent_sensor_must_hear() -> None:
+    """Harsh noise, SLAM, office drive: sensor 2 faces open space; in cycle 65 a ghost echo
+    of its makes part of a line, and for the next three cycles that line, remembered and
+    moved by the pose, predicted echoes on its silent pairs — declared dead at cycle 68. Of
+    the earlier cycles' lines only walls seen in more than one cycle count now."""
+    got = _entries(70, seed=1, path="drive", prior=False, xr=True, **HARSH)
+    assert [e for e in got if e[2] == "dead"] == []
