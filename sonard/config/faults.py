@@ -82,6 +82,7 @@ class FaultsConfig(Section):
     # squint: test sensors that disagree with a confirmed prior map for 3 cycles against
     # turned cones (one simulation per offset, at most one sensor per cycle)
     squint_search: bool = True  # declare squinting sensors found by the heading search
+    squint_heading_sigma_deg: Annotated[float, Field(gt=0.0)] = 1.5  # … only at a heading σ ≤
     # … also search a sensor the confirmed map disagrees with in each of those cycles where
     # an agreeing overlap made the pair good (a turned cone hears a wall its neighbours hear)
     squint_model_trigger: bool = True  # the map's outvoted disagreement starts the search too

@@ -184,6 +184,7 @@ class FaultAssessor:
         self._declared: set[int] = set()  # link / board level
         self._supply_bad = False
         self._pose_certain = True  # the pose is known well enough for the prior map's model
+        self._heading_sd_deg = 0.0  # … and its heading σ (the squint search's gate)
         self._lost = False
         self._prev: tuple[float, Pose2] | None = None
         self._velocity = np.zeros(3)
@@ -623,6 +624,13 @@ class FaultAssessor:
         model).
         """
         self._pose_certain = pose_cov is None or self._certain(pose_cov)
+        # a heading search needs the robot's own heading known better than the offsets it
+        # tells apart (SQUINT_MIN_DEG): turned by an uncertain pose, the configured cone of
+        # a healthy sensor is beaten by a turned one (maid body, harsh rectangle: the pose
+        # 2.7° off at σ 4°, a healthy sensor declared squinting by +25°)
+        self._heading_sd_deg = 0.0 if pose_cov is None else math.degrees(
+            math.sqrt(max(float(np.asarray(pose_cov, np.float64)[2, 2]), 0.0))
+        ) if np.asarray(pose_cov).shape == (3, 3) else math.inf
         t_now = time.time() if now is None else now
         events = list(link_events)
         for ev in events:
@@ -778,7 +786,8 @@ class FaultAssessor:
                         self.tracker.force(i)
                         back.remove(i)
         squint: dict[int, Diagnosis] = {}
-        if sim is not None and self.model_source == "map" and fc.squint_search:
+        if (sim is not None and self.model_source == "map" and fc.squint_search
+                and self._heading_sd_deg <= fc.squint_heading_sigma_deg):
             squint = self._squint_detect(ev, board)
             for i in squint:
                 self.tracker.force(i)

@@ -147,3 +147,20 @@ def test_a_line_of_one_cycle_is_no_wall_a_silent_sensor_must_hear() -> None:
     the earlier cycles' lines only walls seen in more than one cycle count now."""
     got = _entries(70, seed=1, path="drive", prior=False, xr=True, **HARSH)
     assert [e for e in got if e[2] == "dead"] == []
+
+
+def test_no_heading_search_at_a_heading_the_filter_does_not_know() -> None:
+    """The maid body in the rectangle room at harsh noise: the pose is 2.7° off while its
+    heading σ grows to 4°; against the map at that pose a turned cone explained sensor 0's
+    readings better than its configured one and the healthy sensor was declared squinting
+    by +25° at cycle 24. The search needs the heading within 1.5° (1 σ)."""
+    cfg = load_config(CONFIG_DIR / "maid.toml")
+    cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=dict(HARSH))})
+    scen = load_scenario("rectangle")
+    src = Simulator(cfg, scen, faults=FaultSet(), seed=7)
+    proc = CycleProcessor(cfg, scen.map)
+    squint = []
+    for k in range(28):
+        res = proc.process(src.cycle(k).cycle, now=float(k))
+        squint += [(k, ev.sensors) for ev in res.events if ev.kind == "squinting"]
+    assert squint == []
