@@ -84,3 +84,35 @@ def test_an_import_that_fails_without_a_stop_is_still_an_error() -> None:
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 1
     assert "ImportError: initialization failed" in done.stderr
+
+
+# The same callback as importlib's own frozen code runs it (its module-lock clean-up is
+# ``_get_module_lock.<locals>.cb`` in "<frozen importlib._bootstrap>"): the handler only
+# records the stop there, so nothing is printed, and the next check point exits.
+IN_IMPORTLIB = """
+import os, signal, weakref
+from sonard import earlystop
+earlystop.install()
+class Target: pass
+target = Target()
+ns = {"os": os, "signal": signal}
+exec(compile(
+    "def callback(ref):\\n    os.kill(os.getpid(), signal.SIGTERM)\\n"
+    "    for _ in range(1000):\\n        pass\\n",
+    "<frozen importlib._bootstrap>", "exec"), ns)
+ref = weakref.ref(target, ns["callback"])
+del target
+print("ran on after the stop; requested =", earlystop.requested(), flush=True)
+earlystop.raise_if_requested()
+print("ran past the check point", flush=True)
+"""
+
+
+def test_a_stop_inside_importlib_is_recorded_quietly_and_exits_at_the_next_check_point() -> None:
+    done = subprocess.run(
+        [sys.executable, "-c", IN_IMPORTLIB], capture_output=True, text=True, timeout=60
+    )
+    assert "Traceback" not in done.stderr
+    assert "Exception ignored" not in done.stderr
+    assert done.stdout.splitlines() == ["ran on after the stop; requested = True"]
+    assert done.returncode == 0
