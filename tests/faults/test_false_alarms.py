@@ -36,6 +36,26 @@ def _entries(
     return out
 
 
+def _body_run(
+    config: str, scene: str, cycles: int, harsh: bool = False
+) -> tuple[list[tuple[int, str, tuple[int, ...]]], set[str | None]]:
+    """A faultless seed-7 run of ``config`` in ``scene`` with the scenario map as prior map:
+    the entries that name sensors (cycle, kind, sensors) and the models step 1 used."""
+    cfg = load_config(CONFIG_DIR / f"{config}.toml")
+    if harsh:
+        cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=dict(HARSH))})
+    scen = load_scenario(scene)
+    src = Simulator(cfg, scen, faults=FaultSet(), seed=7)
+    proc = CycleProcessor(cfg, scen.map)
+    entries: list[tuple[int, str, tuple[int, ...]]] = []
+    models: set[str | None] = set()
+    for k in range(cycles):
+        res = proc.process(src.cycle(k).cycle, now=float(k))
+        entries += [(k, ev.kind, tuple(ev.sensors)) for ev in res.events if ev.sensors]
+        models.add(res.confidence["model"])
+    return entries, models
+
+
 def test_a_desk_at_the_edge_of_a_cone_is_not_a_covered_sensor() -> None:
     """The office tour passes the low desk 0.45 m away: sensor 16 hears it at 0.235 m at
     its cone's edge (30° off its normal) while its neighbours and cross paths are silent —
@@ -109,15 +129,8 @@ def test_silence_a_surveyed_map_predicts_is_not_outvoted_by_the_neighbours_lines
     than the dead time and hides the wall behind it), but the line of the wall 0.45 m ahead
     that the outer front sensors hear predicted echoes on their paths: both were declared
     dead at cycle 83 on the neighbours' lines alone."""
-    cfg = load_config(CONFIG_DIR / "wheelchair.toml")
-    scen = load_scenario("office")
-    src = Simulator(cfg, scen, faults=FaultSet(), seed=7)
-    proc = CycleProcessor(cfg, scen.map)
-    dead = []
-    for k in range(90):
-        res = proc.process(src.cycle(k).cycle, now=float(k))
-        dead += [(k, ev.sensors) for ev in res.events if ev.kind == "dead"]
-    assert dead == []
+    entries, _ = _body_run("wheelchair", "office", 90)
+    assert [e for e in entries if e[1] == "dead"] == []
 
 
 def test_the_prior_map_is_no_model_at_a_pose_the_filter_barely_knows() -> None:
@@ -126,16 +139,7 @@ def test_the_prior_map_is_no_model_at_a_pose_the_filter_barely_knows() -> None:
     ones; sensor 1, hearing a real wall the model at that pose lacks, was declared
     hallucinating at cycle 194 of the office drive (faultless). Beyond 5° / 0.3 m (1 σ) the
     map is not used as a model: such sensors are unassessed, not faulty."""
-    cfg = load_config(CONFIG_DIR / "pioneer3dx.toml")
-    scen = load_scenario("office")
-    src = Simulator(cfg, scen, faults=FaultSet(), seed=7)
-    proc = CycleProcessor(cfg, scen.map)
-    entries = []
-    models = set()
-    for k in range(198):
-        res = proc.process(src.cycle(k).cycle, now=float(k))
-        entries += [(k, ev.kind, ev.sensors) for ev in res.events if ev.sensors]
-        models.add(res.confidence["model"])
+    entries, models = _body_run("pioneer3dx", "office", 198)
     assert entries == []
     assert None in models  # the uncertain cycles had no model
 
@@ -154,13 +158,5 @@ def test_no_heading_search_at_a_heading_the_filter_does_not_know() -> None:
     heading σ grows to 4°; against the map at that pose a turned cone explained sensor 0's
     readings better than its configured one and the healthy sensor was declared squinting
     by +25° at cycle 24. The search needs the heading within 1.5° (1 σ)."""
-    cfg = load_config(CONFIG_DIR / "maid.toml")
-    cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=dict(HARSH))})
-    scen = load_scenario("rectangle")
-    src = Simulator(cfg, scen, faults=FaultSet(), seed=7)
-    proc = CycleProcessor(cfg, scen.map)
-    squint = []
-    for k in range(28):
-        res = proc.process(src.cycle(k).cycle, now=float(k))
-        squint += [(k, ev.sensors) for ev in res.events if ev.kind == "squinting"]
-    assert squint == []
+    entries, _ = _body_run("maid", "rectangle", 28, harsh=True)
+    assert [e for e in entries if e[1] == "squinting"] == []

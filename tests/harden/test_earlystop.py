@@ -8,22 +8,30 @@ import sys
 # A SIGTERM that lands inside a weak-reference callback (as importlib's module-lock clean-up
 # is): the handler's SystemExit is printed as "Exception ignored" and dropped, and the
 # interpreter runs on. The stop must still be on record for the next check point.
-DROPPED_STOP = """
+CALLBACK = "def callback(ref):\n    os.kill(os.getpid(), signal.SIGTERM)\n" \
+    "    for _ in range(1000):\n        pass\n"
+
+
+def _stop_in_callback(filename: str) -> str:
+    """The script: a SIGTERM sent from a weak-reference callback whose code says it is from
+    ``filename``, then the check point."""
+    return f"""
 import os, signal, weakref
 from sonard import earlystop
 earlystop.install()
 class Target: pass
 target = Target()
-def callback(ref):
-    os.kill(os.getpid(), signal.SIGTERM)
-    for _ in range(1000):
-        pass
-ref = weakref.ref(target, callback)
+ns = {{"os": os, "signal": signal}}
+exec(compile({CALLBACK!r}, {filename!r}, "exec"), ns)
+ref = weakref.ref(target, ns["callback"])
 del target
 print("ran on after the stop; requested =", earlystop.requested(), flush=True)
 earlystop.raise_if_requested()
 print("ran past the check point", flush=True)
 """
+
+
+DROPPED_STOP = _stop_in_callback("<string>")
 
 
 def test_a_stop_whose_exception_python_dropped_still_exits_0_at_the_next_check_point() -> None:
@@ -89,23 +97,7 @@ def test_an_import_that_fails_without_a_stop_is_still_an_error() -> None:
 # The same callback as importlib's own frozen code runs it (its module-lock clean-up is
 # ``_get_module_lock.<locals>.cb`` in "<frozen importlib._bootstrap>"): the handler only
 # records the stop there, so nothing is printed, and the next check point exits.
-IN_IMPORTLIB = """
-import os, signal, weakref
-from sonard import earlystop
-earlystop.install()
-class Target: pass
-target = Target()
-ns = {"os": os, "signal": signal}
-exec(compile(
-    "def callback(ref):\\n    os.kill(os.getpid(), signal.SIGTERM)\\n"
-    "    for _ in range(1000):\\n        pass\\n",
-    "<frozen importlib._bootstrap>", "exec"), ns)
-ref = weakref.ref(target, ns["callback"])
-del target
-print("ran on after the stop; requested =", earlystop.requested(), flush=True)
-earlystop.raise_if_requested()
-print("ran past the check point", flush=True)
-"""
+IN_IMPORTLIB = _stop_in_callback("<frozen importlib._bootstrap>")
 
 
 def test_a_stop_inside_importlib_is_recorded_quietly_and_exits_at_the_next_check_point() -> None:
