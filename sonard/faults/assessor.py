@@ -275,15 +275,22 @@ class FaultAssessor:
         self.model_source = None
         return None, None
 
-    def _certain(self, cov: FloatArray) -> bool:
-        """Whether a pose with covariance ``cov`` is known well enough to simulate the prior
-        map from it (1 σ of heading and of the worst position direction)."""
+    @staticmethod
+    def _heading_sd(cov: FloatArray) -> float:
+        """1 σ of the heading (°) of a pose with covariance ``cov``; inf for a covariance
+        that is not a finite 3 × 3."""
         c = np.asarray(cov, dtype=np.float64)
         if c.shape != (3, 3) or not np.all(np.isfinite(c)):
-            return False
-        heading = math.degrees(math.sqrt(max(float(c[2, 2]), 0.0)))
+            return math.inf
+        return math.degrees(math.sqrt(max(float(c[2, 2]), 0.0)))
+
+    def _certain(self, cov: FloatArray, heading: float) -> bool:
+        """Whether a pose with covariance ``cov`` (heading σ ``heading``, °) is known well
+        enough to simulate the prior map from it (1 σ of heading and of the worst position
+        direction)."""
         if not heading <= self.fcfg.model_heading_sigma_deg:
             return False
+        c = np.asarray(cov, dtype=np.float64)
         # the largest eigenvalue lies in [max(a, d), max(a, d) + |b|] (Gershgorin): the
         # eigensolver only where that interval holds the limit (with a margin far beyond
         # its rounding)
@@ -623,14 +630,12 @@ class FaultAssessor:
         map being built (SLAM); ``lines``: this cycle's extracted lines (laser lines as a
         model).
         """
-        self._pose_certain = pose_cov is None or self._certain(pose_cov)
         # a heading search needs the robot's own heading known better than the offsets it
         # tells apart (SQUINT_MIN_DEG): turned by an uncertain pose, the configured cone of
         # a healthy sensor is beaten by a turned one (maid body, harsh rectangle: the pose
         # 2.7° off at σ 4°, a healthy sensor declared squinting by +25°)
-        self._heading_sd_deg = 0.0 if pose_cov is None else math.degrees(
-            math.sqrt(max(float(np.asarray(pose_cov, np.float64)[2, 2]), 0.0))
-        ) if np.asarray(pose_cov).shape == (3, 3) else math.inf
+        self._heading_sd_deg = 0.0 if pose_cov is None else self._heading_sd(pose_cov)
+        self._pose_certain = pose_cov is None or self._certain(pose_cov, self._heading_sd_deg)
         t_now = time.time() if now is None else now
         events = list(link_events)
         for ev in events:

@@ -121,7 +121,7 @@ def test_certain_pose_equals_the_eigensolver(cfg: SonardConfig) -> None:
         heading = np.degrees(np.sqrt(max(cov[2, 2], 0.0)))
         position = np.sqrt(max(float(np.linalg.eigvalsh(cov[:2, :2])[-1]), 0.0))
         want = heading <= fc.model_heading_sigma_deg and position <= lim_p
-        assert a._certain(cov) == want
+        assert a._certain(cov, a._heading_sd(cov)) == want
 
 
 @pytest.mark.parametrize(("path", "spec"), [("drive", "5:dead"), ("static", "9:dead")])
