@@ -31,7 +31,8 @@ hypothesis generation and tracking (docs/localization.md, *Relocalisation*):
 
    (As implemented: the best pose, driven on by the odometry, must stay the best cycle after
    cycle and be *clear* — ``reloc_min_lines``, ``reloc_miss_share`` (lines explained by a
-   target or by the phantom of a concave corner), two thirds of ``reloc_margin`` ahead of every
+   target or by the phantom of a concave corner) of the window's lines and of the cycle's own
+   lines (at least one of those), two thirds of ``reloc_margin`` ahead of every
    distinct rival — in ``reloc_confirm_cycles`` of those cycles, with their margins (each
    counted up to twice ``reloc_margin``) summing to ``reloc_confirm_cycles`` ×
    ``reloc_margin``; a cycle in which it stays best without being clear neither counts nor
@@ -393,7 +394,10 @@ class Relocaliser:
         rows = [_moved(s.line, rel) for s, rel in local]
         z = np.array([[r[0], r[1]] for r in rows])
         ends = np.array([r[2] for r in rows])
-        newest = np.array([rel == Pose2(0.0, 0.0, 0.0) for _, rel in local])
+        # this cycle's lines: by their place in the window (the last cycle's entries), not by
+        # a zero relative pose, which odom⁻¹ ∘ odom misses by rounding (1e-18) in most cycles
+        n_new = len(self._seen[-1])
+        newest = np.arange(n) >= n - n_new
         self.trace["lines"] = n
         ii, jj = np.triu_indices(n, 1)
         sep = np.abs(wrap_angles(z[ii, 1] - z[jj, 1]))
@@ -506,11 +510,18 @@ class Relocaliser:
         rival_s = float(score[rival].max(initial=-np.inf))
         cfg = self.cfg
         lines_n = int(counts[k_best])
-        accounted = self._accounted(best, z, ends, ta)
+        ok = self._accounted(best, z, ends, ta)
+        accounted = int(ok.sum())
+        # a cycle counts only with lines of its own, at least one and 1 − miss share of them
+        # (rounded down) explained: the window's older lines are placed by the odometry, and
+        # a robot carried without it (a kidnap while relocalising) leaves them where it was —
+        # a pose that explains them but nothing seen now is not confirmed by this cycle
+        accounted_new = int(ok[newest].sum())
         margin = float(score[k_best]) - rival_s
         clear = (
             lines_n >= cfg.reloc_min_lines
             and accounted >= (1.0 - cfg.reloc_miss_share) * n
+            and accounted_new >= max(1, math.floor((1.0 - cfg.reloc_miss_share) * n_new))
             and margin >= MARGIN_FLOOR * cfg.reloc_margin
         )
         if single:
@@ -530,7 +541,8 @@ class Relocaliser:
         self.trace.update({
             "poses": poses, "score": score, "line_score": line_score, "counts": counts,
             "best": bp, "single": single, "hyp": self.hypotheses, "explained": lines_n,
-            "accounted": accounted, "restart": restart,
+            "accounted": accounted, "accounted_newest": f"{accounted_new}/{n_new}",
+            "restart": restart,
             "margin": round(margin, 2), "lead": round(self._lead, 2),
             "unscored_gap": round(float(line_score[k_best]) - unscored, 2),
             "clear": clear, "count": self._clear,
@@ -545,7 +557,7 @@ class Relocaliser:
         if (self._clear < cfg.reloc_confirm_cycles
                 or self._lead < cfg.reloc_confirm_cycles * cfg.reloc_margin):
             return None
-        return self._refine(bp, [s.line for s, rel in local if rel == Pose2(0.0, 0.0, 0.0)],
+        return self._refine(bp, [s.line for s in self._seen[-1]],
                             ta, len(poses))
 
     def _restart(self) -> None:
@@ -577,14 +589,14 @@ class Relocaliser:
 
     def _accounted(
         self, pose: FloatArray, z: FloatArray, ends: FloatArray, ta: TargetArrays
-    ) -> int:
-        """Lines at ``pose`` (3,) explained by a target or the phantoms of a corner
+    ) -> BoolArray:
+        """(N,): lines at ``pose`` (3,) explained by a target or the phantoms of a corner
         (:func:`corner_lines`): what the lines leave unexplained (``reloc_miss_share``)."""
         p = pose[None, :]
         tol_r, tol_a = self.cfg.reloc_rho_tol_m, self.cfg.reloc_angle_tol_rad
         lines_ok, _ = explained(p, z, ends, ta, tol_r, tol_a)
-        ok = lines_ok | corner_lines(p, z, self._environment(ta), tol_r, tol_a)
-        return int(ok.sum())
+        ok: BoolArray = (lines_ok | corner_lines(p, z, self._environment(ta), tol_r, tol_a))[0]
+        return ok
 
     def _top(self, poses: FloatArray, score: FloatArray, limit: int) -> NDArray[np.int64]:
         """Indices of the ``limit`` best distinct poses (greedy)."""

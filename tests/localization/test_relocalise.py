@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -18,7 +19,13 @@ from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.localization import Localizer
 from sonard.localization.measurement import TargetArrays
-from sonard.localization.relocalise import Relocaliser, explained, line_poses, pair_poses
+from sonard.localization.relocalise import (
+    Relocalised,
+    Relocaliser,
+    explained,
+    line_poses,
+    pair_poses,
+)
 from sonard.mapping.types import MapTarget
 from sonard.pipeline import CycleProcessor
 from sonard.sim.acoustics import simulated_distances
@@ -68,6 +75,21 @@ def short(target: MapTarget, pose: Pose2, rng: np.random.Generator) -> Extracted
     return replace(ln, p1=tuple(foot - 0.2 * d), p2=tuple(foot + 0.2 * d))
 
 
+def run_until_found(
+    reloc: Relocaliser, odom: Pose2, pose: Pose2, walls: tuple[int, ...],
+    rng: np.random.Generator, cycles: int, check: Callable[[Relocaliser], None] | None = None,
+) -> Relocalised | None:
+    """Cycles of ``walls`` of ROOM seen from ``pose`` until the relocaliser confirms one."""
+    ta = TargetArrays.from_targets(ROOM)
+    for _ in range(cycles):
+        found = reloc.step(odom, [short(ROOM[k], pose, rng) for k in walls], ta)
+        if check is not None:
+            check(reloc)
+        if found is not None:
+            return found
+    return None
+
+
 def test_relocaliser_finds_the_pose_and_refuses_to_guess() -> None:
     """Lines of the L room over a few cycles: the pose is found; a single wall (one
     direction) never gives a pose."""
@@ -75,13 +97,7 @@ def test_relocaliser_finds_the_pose_and_refuses_to_guess() -> None:
     truth = Pose2(1.5, 2.4, -2.5)
     ta = TargetArrays.from_targets(ROOM)
     rng = np.random.default_rng(2)
-    reloc = Relocaliser(cfg)
-    found = None
-    for _ in range(8):
-        lines = [short(ROOM[k], truth, rng) for k in (3, 4, 5, 0)]
-        found = reloc.step(Pose2(0.0, 0.0, 0.0), lines, ta)
-        if found is not None:
-            break
+    found = run_until_found(Relocaliser(cfg), Pose2(0.0, 0.0, 0.0), truth, (3, 4, 5, 0), rng, 8)
     assert found is not None
     assert math.hypot(found.pose.x - truth.x, found.pose.y - truth.y) < 0.03
     assert abs(wrap_angle(found.pose.theta - truth.theta)) < math.radians(2.0)
@@ -319,3 +335,45 @@ def test_a_symmetric_room_is_never_relocalised_wrongly() -> None:
         assert est is not None
         if not est.lost:
             assert math.hypot(est.pose.x - c.truth.x, est.pose.y - c.truth.y) < 0.3
+
+
+def test_a_cycle_without_lines_of_its_own_does_not_confirm() -> None:
+    """The window's earlier lines are placed by the odometry; a robot carried without it
+    (the harsh office tour, kidnap trial 19: a relocalisation running when the robot was
+    carried 1.8 m, then two cycles without lines) leaves them where it was. Cycles that bring
+    no line of their own do not confirm the pose those earlier lines give (it was taken 1.8 m
+    and 66° off); the pose is found once lines of the new place arrive."""
+    cfg = LocalizationConfig()
+    before, after = Pose2(1.5, 2.4, -2.5), Pose2(2.6, 1.0, 0.4)
+    ta = TargetArrays.from_targets(ROOM)
+    rng = np.random.default_rng(4)
+    reloc = Relocaliser(cfg)
+    for _ in range(2):  # heard at `before`: clear, not yet confirmed
+        lines = [short(ROOM[k], before, rng) for k in (3, 4, 5, 0)]
+        assert reloc.step(Pose2(0.0, 0.0, 0.0), lines, ta) is None
+    assert reloc.trace.get("clear") is True
+    for _ in range(6):  # carried to `after`, the odometry unchanged, nothing heard
+        assert reloc.step(Pose2(0.0, 0.0, 0.0), [], ta) is None
+        assert reloc.trace.get("clear") is not True
+    found = run_until_found(reloc, Pose2(0.0, 0.0, 0.0), after, (0, 1, 2), rng, 12)
+    assert found is not None
+    assert math.hypot(found.pose.x - after.x, found.pose.y - after.y) < 0.05
+
+
+def test_the_cycles_own_lines_are_known_by_their_place_in_the_window() -> None:
+    """odom⁻¹ ∘ odom is not exactly the zero pose for most odometry poses (rounding, 1e-18):
+    this cycle's lines must not be told from the window's by that equality (they were missed
+    in 65 % of cycles: not preferred for hypotheses, not in the confirmed pose's refinement,
+    the relocalised pose then refined from no line at all)."""
+    odom = Pose2(1.3, 0.7, 0.9)
+    assert odom.inverse().compose(odom) != Pose2(0.0, 0.0, 0.0)  # the trap itself
+    cfg = LocalizationConfig()
+
+    def all_four_are_this_cycles(reloc: Relocaliser) -> None:
+        assert str(reloc.trace.get("accounted_newest", "0/4")).endswith("/4")
+
+    found = run_until_found(Relocaliser(cfg), odom, Pose2(1.5, 2.4, -2.5), (3, 4, 5, 0),
+                            np.random.default_rng(2), 8, all_four_are_this_cycles)
+    assert found is not None
+    prior = (cfg.reloc_angle_tol_rad / 2.0) ** 2
+    assert found.cov[2, 2] < 0.5 * prior  # refined with this cycle's lines, not left at the prior
