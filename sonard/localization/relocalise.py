@@ -191,10 +191,12 @@ def expected(poses: FloatArray, ta: TargetArrays, reach_m: float, inset_m: float
     t1, t2 = np.einsum("mc,mc->m", ta.p1, d), np.einsum("mc,mc->m", ta.p2, d)
     lo, hi = np.minimum(t1, t2) + inset_m, np.maximum(t1, t2) - inset_m
     ok = (np.abs(dist) <= reach_m) & (np.abs(dist) > 0.05) & (t >= lo) & (t <= hi)
-    # occlusion: the way robot → foot (K, M) crossed by target j (strictly inside both)
-    a0 = np.broadcast_to(xy, foot.shape)[:, :, None, :]  # (K, M, 1, 2)
-    a1 = foot[:, :, None, :]
-    b0, b1 = ta.p1[None, None, :, :], ta.p2[None, None, :, :]  # (1, 1, M, 2)
+    # occlusion: the way robot → foot crossed by target j (strictly inside both), for the
+    # (pose, target) pairs still in question only (P of the K × M)
+    kk, mm = np.nonzero(ok)
+    a0 = xy[kk]  # (P, 1, 2)
+    a1 = foot[kk, mm][:, None, :]
+    b0, b1 = ta.p1[None, :, :], ta.p2[None, :, :]  # (1, M, 2)
 
     def cross(u: FloatArray, v: FloatArray) -> FloatArray:
         return np.asarray(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0], dtype=np.float64)
@@ -205,10 +207,10 @@ def expected(poses: FloatArray, ta: TargetArrays, reach_m: float, inset_m: float
     with np.errstate(invalid="ignore"):
         ua = cross(b0 - a0, q) / den
         ub = cross(b0 - a0, r) / den
-    hit = (ua > 1e-6) & (ua < 1.0 - 1e-3) & (ub >= 0.0) & (ub <= 1.0)
-    m = ta.size
-    hit[:, np.arange(m), np.arange(m)] = False
-    ok &= ~hit.any(axis=2)
+    hit = (ua > 1e-6) & (ua < 1.0 - 1e-3) & (ub >= 0.0) & (ub <= 1.0)  # (P, M)
+    hit[np.arange(kk.shape[0]), mm] = False
+    blocked = hit.any(axis=1)
+    ok[kk[blocked], mm[blocked]] = False
     out: BoolArray = ok
     return out
 
@@ -599,20 +601,39 @@ class Relocaliser:
         return ok
 
     def _top(self, poses: FloatArray, score: FloatArray, limit: int) -> NDArray[np.int64]:
-        """Indices of the ``limit`` best distinct poses (greedy)."""
+        """Indices of the ``limit`` best distinct poses (greedy): best first, each taken
+        when no pose taken before lies within ``reloc_distinct_m`` and ``reloc_distinct_rad``
+        of it — each pose taken rules out its look-alikes among the rest at once."""
         order = np.argsort(-score, kind="stable")
+        ranked = poses[order]
+        n = order.shape[0]
+        alive = np.ones(n, dtype=np.bool_)
+        # look-alikes lie in the 3 × 3 cells of reloc_distinct_m around a pose
+        step = self.cfg.reloc_distinct_m
+        cell = np.floor(ranked[:, :2] / step).astype(np.int64)
+        by_cell = np.lexsort((np.arange(n), cell[:, 1], cell[:, 0]))
+        keys, first = np.unique(cell[by_cell], axis=0, return_index=True)
+        bounds = np.append(first, n)
+        members = {(int(a), int(b)): by_cell[bounds[j] : bounds[j + 1]]
+                   for j, (a, b) in enumerate(keys.tolist())}
+        empty = np.zeros(0, dtype=np.int64)
         out: list[int] = []
-        for k in order.tolist():
-            p = poses[k]
-            if all(
-                math.hypot(p[0] - poses[j][0], p[1] - poses[j][1]) > self.cfg.reloc_distinct_m
-                or abs(math.remainder(p[2] - poses[j][2], 2 * math.pi))
-                > self.cfg.reloc_distinct_rad
-                for j in out
-            ):
-                out.append(k)
-                if len(out) >= limit:
-                    break
+        i = 0
+        while len(out) < limit and i < n:
+            i += int(np.argmax(alive[i:]))
+            if not alive[i]:
+                break
+            out.append(int(order[i]))
+            cx, cy = int(cell[i, 0]), int(cell[i, 1])
+            near = np.concatenate([members.get((cx + a, cy + b), empty)
+                                   for a in (-1, 0, 1) for b in (-1, 0, 1)])
+            near = near[near > i]
+            alike = (np.hypot(ranked[near, 0] - ranked[i, 0], ranked[near, 1] - ranked[i, 1])
+                     <= step) & (
+                np.abs(wrap_angles(ranked[near, 2] - ranked[i, 2])) <= self.cfg.reloc_distinct_rad
+            )
+            alive[near[alike]] = False
+            i += 1
         return np.array(out, dtype=np.int64)
 
     def _environment(self, ta: TargetArrays) -> Environment:

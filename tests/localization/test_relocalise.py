@@ -22,6 +22,7 @@ from sonard.localization.measurement import TargetArrays
 from sonard.localization.relocalise import (
     Relocalised,
     Relocaliser,
+    expected,
     explained,
     line_poses,
     pair_poses,
@@ -377,3 +378,41 @@ def test_the_cycles_own_lines_are_known_by_their_place_in_the_window() -> None:
     assert found is not None
     prior = (cfg.reloc_angle_tol_rad / 2.0) ** 2
     assert found.cov[2, 2] < 0.5 * prior  # refined with this cycle's lines, not left at the prior
+
+
+def test_expected_walls_are_the_near_ones_in_plain_view() -> None:
+    """A wall the ring cannot miss: the foot of the perpendicular on it (inset from its ends)
+    within reach and nothing in between. Behind a nearer wall, beyond reach, or with the foot
+    off its end, it is not expected; the occlusion is tested per pose."""
+    walls = [
+        wall(0, (-1.0, 0.5), (1.0, 0.5)),  # in front of the first pose, 0.5 m
+        wall(1, (-1.0, 0.9), (1.0, 0.9)),  # behind wall 0 there, in plain view of the third
+        wall(2, (3.0, -1.0), (3.0, 1.0)),  # 3 m to the side: beyond reach
+        wall(3, (1.2, -0.2), (1.6, -0.2)),  # foot off its end
+    ]
+    ta = TargetArrays.from_targets(walls)
+    poses = np.array([[0.0, 0.0, 0.0], [5.0, 5.0, 0.0], [0.0, 1.3, 0.0]])
+    exp = expected(poses, ta, reach_m=1.0, inset_m=0.15)
+    assert exp[0].tolist() == [True, False, False, False]
+    assert not exp[1].any()
+    assert exp[2].tolist() == [False, True, False, False]
+
+
+def test_the_best_distinct_poses_are_taken_best_first_once_each() -> None:
+    """Of look-alike poses (within reloc_distinct_m and reloc_distinct_rad) only the best is
+    taken; a pose as near but turned beyond reloc_distinct_rad, or as turned but further,
+    is a pose of its own."""
+    cfg = LocalizationConfig()
+    m, r = cfg.reloc_distinct_m, cfg.reloc_distinct_rad
+    poses = np.array([
+        [0.0, 0.0, 0.0],  # 0: best
+        [0.5 * m, 0.0, 0.5 * r],  # 1: alike 0
+        [0.0, 0.0, 1.5 * r],  # 2: turned away from 0 (alike 1 only: 1.0 r)
+        [1.5 * m, 0.0, 0.0],  # 3: further than m from 0, within m of 1
+        [10.0, 10.0, math.pi - 0.01],  # 4
+        [10.0, 10.0, -math.pi + 0.01],  # 5: alike 4 across ±π
+    ])
+    score = np.array([9.0, 8.0, 7.0, 6.0, 5.0, 4.0])
+    top = Relocaliser(cfg)._top(poses, score, 10)
+    assert top.tolist() == [0, 2, 3, 4]
+    assert Relocaliser(cfg)._top(poses, score, 2).tolist() == [0, 2]
