@@ -135,18 +135,20 @@ def explained(
     drho = np.abs(z[None, :, None, 0] - rho_hat[:, None, :])  # (K, N, 2M)
     dth = np.abs(wrap_angles(z[None, :, None, 1] - th_hat[:, None, :]))
     ok = (rho_hat[:, None, :] > 0.0) & (drho <= rho_tol) & (dth <= theta_tol)
-    # overlap along the target direction (the segment moved to the world frame)
-    cp, sp = np.cos(poses[:, 2])[:, None, None], np.sin(poses[:, 2])[:, None, None]
-    ex, ey = ends[None, ..., 0], ends[None, ..., 1]  # (1, N, 2)
-    wx = poses[:, None, None, 0] + cp * ex - sp * ey  # (K, N, 2)
-    wy = poses[:, None, None, 1] + sp * ex + cp * ey
+    # overlap along the target direction (the segment moved to the world frame), for the
+    # (pose, line, target) triples that fit in ρ and θ only
+    kk, nn, mm = np.nonzero(ok)
+    cp, sp = np.cos(poses[kk, 2])[:, None], np.sin(poses[kk, 2])[:, None]
+    ex, ey = ends[nn, :, 0], ends[nn, :, 1]  # (P, 2)
+    wx = poses[kk, 0, None] + cp * ex - sp * ey  # (P, 2)
+    wy = poses[kk, 1, None] + sp * ex + cp * ey
     d = np.stack([-np.sin(ta.theta), np.cos(ta.theta)], axis=1)[idx]  # (2M, 2)
-    te = wx[..., None] * d[:, 0] + wy[..., None] * d[:, 1]  # (K, N, 2, 2M)
+    te = wx * d[mm, 0, None] + wy * d[mm, 1, None]  # (P, 2)
     t1 = np.einsum("mc,mc->m", ta.p1[idx], d)
     t2 = np.einsum("mc,mc->m", ta.p2[idx], d)
-    lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
-    ok &= te.max(axis=2) >= lo - OVERLAP_MARGIN_M
-    ok &= te.min(axis=2) <= hi + OVERLAP_MARGIN_M
+    lo, hi = np.minimum(t1, t2)[mm], np.maximum(t1, t2)[mm]
+    apart = (te.max(axis=1) < lo - OVERLAP_MARGIN_M) | (te.min(axis=1) > hi + OVERLAP_MARGIN_M)
+    ok[kk[apart], nn[apart], mm[apart]] = False
     lines_ok: BoolArray = np.asarray(ok.any(axis=2), dtype=np.bool_)
     seen = np.asarray(ok.any(axis=1), dtype=np.bool_)  # (K, 2M)
     targets_ok: BoolArray = seen[:, : ta.size] | seen[:, ta.size :]
