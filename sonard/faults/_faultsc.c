@@ -482,7 +482,7 @@ done:
 
 /* verdicts(n, nop, columns, flags, op, src, cats, others, declared, corr_nb, quiet_nb,
  *          owner_op, quiet_op, lost_op, gap_op, excused_le, excused_x,
- *          ni_out, nb_out, cats_out, nbm_out, dis_out)
+ *          ni_out, nb_out, cats_out, nbm_out, dis_out, keep_out, verdict_out)
  *
  * EvidenceRows.cycle's two verdict passes with the explaining away between them (the numpy
  * code: evidence._verdicts_numpy). Rows r (R) of (owner, pair) op[r], source src[r] (0 error
@@ -491,7 +491,8 @@ done:
  * corr_nb / quiet_nb (Rn,) theirs. flags: 1 the model's rows are rows nop…2·nop−1 (a model),
  * 2 confirmed, 4 model evidence (a complete model or slam_model_evidence), 8
  * slam_quiet_evidence. Outputs per sensor: informative and bad pairs, (N × NCAT) categories,
- * bad pairs against the model, pairs the model disagrees with. Counting only, but for the
+ * bad pairs against the model, pairs the model disagrees with; per (owner, pair) its verdict
+ * (0 none or good, 1 bad, 2 bad as strongly as against the model). Counting only, but for the
  * explaining away's fractions nb / max(ni, 1) in double as numpy's true division. */
 #define NCAT 6
 static void verdict_pass(Py_ssize_t n, Py_ssize_t nop, Py_ssize_t nr, Py_ssize_t rn, int flags,
@@ -501,7 +502,7 @@ static void verdict_pass(Py_ssize_t n, Py_ssize_t nop, Py_ssize_t nr, Py_ssize_t
                          const uint8_t *lost_op, const uint8_t *gap_op,
                          const uint8_t *excused_le, const uint8_t *excused_x, int64_t *work,
                          int64_t *ni, int64_t *nb, int64_t *cats_out, int64_t *nbm,
-                         int64_t *dis) {
+                         int64_t *dis, int64_t *vop) {
     /* work per op: cc[6], srcs[5], nb_ok, sim_ok, corr, quiet, sim_extra, sim_miss */
     enum { W = 17 };
     memset(work, 0, (size_t)(nop * W) * sizeof(int64_t));
@@ -551,6 +552,7 @@ static void verdict_pass(Py_ssize_t n, Py_ssize_t nop, Py_ssize_t nr, Py_ssize_t
         ni[who] += good || bad_p;
         nb[who] += bad_p;
         if (nbm) nbm[who] += bad_m;
+        if (vop) vop[o] = bad_m ? 2 : (bad_p ? 1 : 0);
         if (dis) {
             int k1 = has_sim ? keep[nop + o] != 0 : 0;
             int hint = (corroborated && excused_le[o] && k1) || (quiet && excused_x[o] && k1);
@@ -562,7 +564,7 @@ static void verdict_pass(Py_ssize_t n, Py_ssize_t nop, Py_ssize_t nr, Py_ssize_t
 }
 
 static PyObject *verdicts(PyObject *self, PyObject *args) {
-    enum { NB = 19 };
+    enum { NB = 20 };
     PyObject *o[NB];
     Py_ssize_t n, nop, nc;
     int flags;
@@ -571,9 +573,10 @@ static PyObject *verdicts(PyObject *self, PyObject *args) {
     PyObject *res = NULL;
     uint8_t *keep = NULL;
     int64_t *work = NULL;
-    if (!PyArg_ParseTuple(args, "nnniOOOOOOOOOOOOOOOOOOO", &n, &nop, &nc, &flags, &o[0], &o[1],
-                          &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10],
-                          &o[11], &o[12], &o[13], &o[14], &o[15], &o[16], &o[17], &o[18]))
+    if (!PyArg_ParseTuple(args, "nnniOOOOOOOOOOOOOOOOOOOO", &n, &nop, &nc, &flags, &o[0],
+                          &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10],
+                          &o[11], &o[12], &o[13], &o[14], &o[15], &o[16], &o[17], &o[18],
+                          &o[19]))
         return NULL;
     if (n <= 0 || nop < 0 || nc <= 0) {
         PyErr_SetString(PyExc_ValueError, "verdicts: sizes");
@@ -598,6 +601,7 @@ static PyObject *verdicts(PyObject *self, PyObject *args) {
     if (get(o[16], &b[16], 8, n, 1, "nbm_out") < 0) goto done;
     if (get(o[17], &b[17], 8, n, 1, "dis_out") < 0) goto done;
     if (get(o[18], &b[18], 1, nr, 1, "keep_out") < 0) goto done;
+    if (get(o[19], &b[19], 8, nop, 1, "verdict_out") < 0) goto done;
     if (rn > nr || ((flags & 1) && 2 * nop > nr)) {
         PyErr_SetString(PyExc_ValueError, "verdicts: rows");
         goto done;
@@ -638,7 +642,7 @@ static PyObject *verdicts(PyObject *self, PyObject *args) {
     const uint8_t *qo = b[8].view.buf, *lo = b[9].view.buf, *go = b[10].view.buf;
     const uint8_t *el = b[11].view.buf, *ex = b[12].view.buf;
     verdict_pass(n, nop, nr, rn, flags, op, src, cats, keep, cn, qn, owner_op, qo, lo, go, el,
-                 ex, work, ni, nb, NULL, NULL, NULL);
+                 ex, work, ni, nb, NULL, NULL, NULL, NULL);
     for (Py_ssize_t i = 0; i < n; i++) {
         frac[i] = ni[i] > 0 ? (double)nb[i] / (double)(ni[i] > 1 ? ni[i] : 1) : 0.0;
         if (declared[i]) frac[i] = 1.0;
@@ -655,7 +659,8 @@ static PyObject *verdicts(PyObject *self, PyObject *args) {
     }
     free(frac);
     verdict_pass(n, nop, nr, rn, flags, op, src, cats, keep, cn, qn, owner_op, qo, lo, go, el,
-                 ex, work, ni, nb, b[15].view.buf, b[16].view.buf, b[17].view.buf);
+                 ex, work, ni, nb, b[15].view.buf, b[16].view.buf, b[17].view.buf,
+                 b[19].view.buf);
     Py_INCREF(Py_None);
     res = Py_None;
 done:

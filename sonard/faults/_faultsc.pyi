@@ -32,5 +32,5 @@ def verdicts(
     n: int, nop: int, columns: int, flags: int, op: _I, src: _I, cats: _I, others: _I,
     declared: _B, corr_nb: _B, quiet_nb: _B, owner_op: _I, quiet_op: _B, lost_op: _B,
     gap_op: _B, excused_le: _B, excused_x: _B, ni_out: _I, nb_out: _I, cats_out: _I,
-    nbm_out: _I, dis_out: _I, keep_out: _B, /,
+    nbm_out: _I, dis_out: _I, keep_out: _B, verdict_out: _I, /,
 ) -> None: ...

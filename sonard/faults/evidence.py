@@ -102,6 +102,9 @@ class CycleEvidence:
     scale_ratio: FloatArray | None = None  # (N, N), NaN where not off
     # pairs the (confirmed) model disagrees with, good or bad (the squint search's trigger)
     model_dis: IntArray | None = None
+    # a silent sensor's cross pairs silent both ways against the model while the partner
+    # hears (each a verdict by itself)
+    silent_cross: IntArray | None = None
 
 
 def all_lengths(cycle_tx: IntArray, cycle_rx: IntArray, tof_us: FloatArray,
@@ -212,7 +215,7 @@ def real_len_to_tof(
     return np.asarray(length / ring.speed_of_sound * 1e6, dtype=np.float64)
 
 
-Verdicts = tuple["IntArray", "IntArray", "IntArray", "IntArray", "IntArray"]
+Verdicts = tuple["IntArray", "IntArray", "IntArray", "IntArray", "IntArray", "IntArray"]
 
 
 def _verdicts_numpy(
@@ -227,7 +230,8 @@ def _verdicts_numpy(
     ``corr_nb.size`` are the overlaps) masked by ``declared``, sorted into per-(owner, pair)
     verdicts twice — the second time without the rows whose other sensors are clearly more
     suspect (explaining away). (informative, bad, (N, NCAT) categories, bad against the
-    model, pairs the model disagrees with) per sensor."""
+    model, pairs the model disagrees with) per sensor, and per (owner, pair) its verdict
+    (0 none or good, 1 bad, 2 bad as strongly as against the model)."""
     lead = np.zeros(op.shape[0] - corr_nb.shape[0], np.bool_)
     corr_row = np.concatenate([lead, corr_nb])
     quiet_row = np.concatenate([lead, quiet_nb])
@@ -236,7 +240,7 @@ def _verdicts_numpy(
 
     def verdicts(
         keep_rows: BoolArray,
-    ) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray]:
+    ) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray, IntArray]:
         # per (owner, pair): the error code is bad; one agreeing independent overlap or
         # the model's agreement is good (7.5's reasoning: one agreeing reference
         # suffices); else the model's disagreement is bad
@@ -287,21 +291,22 @@ def _verdicts_numpy(
         hint = (corroborated & excused_le & k1) | (quiet & excused_x & k1)
         dis = np.bincount(owner_op, ~err & (sim_ok == 0) & ((sim_bad > 0) | hint),
                           minlength=n)
-        return ni, nb, cc, nbm_, dis.astype(np.int64)
+        strength = np.where(bad_m, 2, np.where(bad_p, 1, 0)).astype(np.int64)
+        return ni, nb, cc, nbm_, dis.astype(np.int64), strength
 
-    ni, nb, _, _, _ = verdicts(keep)
+    ni, nb, _, _, _, _ = verdicts(keep)
     frac = np.where(ni > 0, nb / np.maximum(ni, 1), 0.0)
     frac = np.where(declared, 1.0, frac)
     # explain away rows whose other sensors are clearly more suspect this cycle
     row_owner = owner_op[op]
     of = kernels.max_of(frac, others, 0.0)
     keep &= ~((of > 0.5) & (of > frac[row_owner] + 0.2))
-    ni2, nb2, cc, nb_model, model_dis = verdicts(keep)
+    ni2, nb2, cc, nb_model, model_dis, strength = verdicts(keep)
     cats_counted = np.bincount(
         (owner_op[:, None] * NCAT + np.arange(NCAT)[None, :]).ravel(), cc.ravel(),
         minlength=n * NCAT,
     ).reshape(n, NCAT).astype(np.int64)
-    return ni2, nb2, cats_counted, nb_model, model_dis
+    return ni2, nb2, cats_counted, nb_model, model_dis, strength
 
 
 class EvidenceRows:
@@ -326,6 +331,11 @@ class EvidenceRows:
         self.nb_op = lut[arcs.rows_owner, arcs.rows_test]
         self.l_bad = math.log(cfg.p_faulty / cfg.p_healthy)
         self.l_good = math.log((1.0 - cfg.p_faulty) / (1.0 - cfg.p_healthy))
+        self.l_silent_x = math.log(cfg.p_faulty / cfg.silent_cross_p_healthy)
+        # per (owner, pair): a cross pair, and the owner's partner on it
+        sp_a, sp_b = rows.pair_a[rows.sim_pair], rows.pair_b[rows.sim_pair]
+        self.op_cross = sp_a != sp_b
+        self.op_partner = np.where(sp_a == rows.sim_owner, sp_b, sp_a).astype(np.int64)
         self.n = n
         direct = rows.pair_a == rows.pair_b
         self.direct_pair = np.full(n, -1, dtype=np.int64)
@@ -722,14 +732,25 @@ class EvidenceRows:
         lost_op = (
             np.zeros(nop, np.bool_) if prev_heard is None else prev_heard[sp] & (st[sp] == SILENT)
         )
-        ni2, nb2, cats_counted, nb_model, model_dis = kernels.verdicts(
+        ni2, nb2, cats_counted, nb_model, model_dis, verdict_op = kernels.verdicts(
             n, nop, op, src, cats, others, declared, corr_nb, quiet_nb, owner_op,
             quiet_n[owner_op], lost_op, gap_strong[owner_op], excused_le, excused_x,
             has_sim=sim is not None, confirmed=confirmed,
             model_evidence=model_complete or cfg.slam_model_evidence,
             slam_quiet=cfg.slam_quiet_evidence,
         )
-        llr = nb2 * self.l_bad + (ni2 - nb2) * self.l_good
+        ha = heard & available[rows.pair_order]
+        own_heard = kernels.any_by(rows.pair_a, ha, n) | kernels.any_by(rows.pair_b, ha, n)
+        # a silent sensor's cross pair silent both ways, against the model (or the lines or
+        # the gap) as strongly as a disagreement with it, while the partner hears this cycle
+        # (it transmits and receives): beyond the text — a healthy sensor loses such an
+        # echo only when both directions drop out, a dead one never hears it
+        silent_x = (
+            (verdict_op == 2) & self.op_cross & (st[sp] == SILENT) & quiet_n[owner_op]
+            & own_heard[self.op_partner]
+        )
+        nbx = np.bincount(owner_op, silent_x, minlength=n).astype(np.int64)
+        llr = (nbx * self.l_silent_x + (nb2 - nbx) * self.l_bad + (ni2 - nb2) * self.l_good)
         cap = cfg.cycle_llr_max
         # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
         # needs only as many
@@ -745,9 +766,13 @@ class EvidenceRows:
         # one cap per cycle, so a sensor silent against them is declared after three
         # cycles, not after one dropout
         hi = cap * np.maximum(1.0, nb_model / max(cfg.min_rows, 1))
+        # … and a silent cross pair is a verdict by itself, worth its double dropout — but the
+        # silent cross pairs of one cycle only one pair's worth: they share the sensor's one
+        # firing in that cycle (a covered sensor's ringing lost once looks dead for a cycle),
+        # so it takes two cycles
+        hi = np.where(nbx > 0, np.maximum(hi, self.l_silent_x), hi)
+        need = np.where(nbx > 0, 1, need)
         llr = np.where(ni2 >= need, np.minimum(np.maximum(llr, -cap), hi), 0.0)
-        ha = heard & available[rows.pair_order]
-        own_heard = kernels.any_by(rows.pair_a, ha, n) | kernels.any_by(rows.pair_b, ha, n)
         # a neighbour expects an echo: an overlapping independent pair heard one
         expected_by |= kernels.any_by(arcs.rows_owner, heard[r] & available[self.nb_order], n)
         dp = self.direct_pair
@@ -790,6 +815,7 @@ class EvidenceRows:
             ni2, nb2, llr, cats_counted, own_heard, expected_by, direct_d, ratios, need,
             np.asarray(covered, dtype=np.bool_), covered_hold=np.asarray(hold, dtype=np.bool_),
             model_dis=model_dis, covered_start=np.asarray(start, dtype=np.bool_),
+            silent_cross=nbx,
         )
 
 

@@ -269,10 +269,11 @@ def verdicts(
     quiet_op: BoolArray, lost_op: BoolArray, gap_strong_op: BoolArray, excused_le: BoolArray,
     excused_x: BoolArray, *, has_sim: bool, confirmed: bool, model_evidence: bool,
     slam_quiet: bool,
-) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray]:
+) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray, IntArray]:
     """:func:`sonard.faults.evidence._verdicts_numpy`: the evidence rows' two verdict passes
     and the explaining away between them in one call — (informative, bad, (N, NCAT)
-    categories, bad against the model, pairs the model disagrees with) per sensor."""
+    categories, bad against the model, pairs the model disagrees with) per sensor and the
+    verdict per (owner, pair) (0 none or good, 1 bad, 2 bad as against the model)."""
     if _faultsc is None or others.shape[1] == 0 or n == 0:
         from sonard.faults.evidence import _verdicts_numpy  # evidence imports this module
 
@@ -287,6 +288,7 @@ def verdicts(
     nbm = np.empty(n, dtype=np.int64)
     dis = np.empty(n, dtype=np.int64)
     keep = np.empty(op.shape[0], dtype=np.bool_)
+    verdict = np.empty(nop, dtype=np.int64)
     flags = (1 if has_sim else 0) | (2 if confirmed else 0) | (4 if model_evidence else 0) | (
         8 if slam_quiet else 0
     )
@@ -295,6 +297,6 @@ def verdicts(
         n, nop, others.shape[1], flags, c(op, i64), c(src, i64), c(cats, i64), c(others, i64),
         c(declared, b), c(corr_nb, b), c(quiet_nb, b), c(owner_op, i64), c(quiet_op, b),
         c(lost_op, b), c(gap_strong_op, b), c(excused_le, b), c(excused_x, b), ni, nb,
-        cats_out, nbm, dis, keep,
+        cats_out, nbm, dis, keep, verdict,
     )
-    return ni, nb, cats_out, nbm, dis
+    return ni, nb, cats_out, nbm, dis, verdict
