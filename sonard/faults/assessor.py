@@ -196,7 +196,6 @@ class FaultAssessor:
             np.arange(self.count, dtype=np.int64) % cfg.localization.firing_groups
             if cfg.faults.may_crosstalk else None
         )
-        self._prev_heard: BoolArray | None = None  # per pair, heard in the previous cycle
         self._prev_lengths: FloatArray | None = None  # every echo of every path, last cycle
         self._nb_memory: list[tuple[FloatArray, BoolArray]] = []  # world ends, supporters
         self._heard = np.zeros((AVAIL_WINDOW, int(self.rows.pair_order.max()) + 1))
@@ -755,7 +754,7 @@ class FaultAssessor:
         nbm, nbm_sure = self._neighbour_model(lines, real, declared_mask, pose, need_nb)
         ev = self.evidence.cycle(
             real, sim, res.nb_x, ring.range_max, declared_mask, avail, sure=sure,
-            sim_path=sim_path, nbm=nbm, nbm_sure=nbm_sure, prev_heard=self._prev_heard,
+            sim_path=sim_path, nbm=nbm, nbm_sure=nbm_sure,
             model_complete=self.model_source == "map", may=may,
         )
         tests: dict[str, Any] = {}  # the reciprocity and time-base figures (one replace)
@@ -775,8 +774,6 @@ class FaultAssessor:
             tests.update(scale_pairs=sp_, scale_ratio=sq_)
         if tests:
             ev = replace(ev, **tests)
-        dm = ring.range_max - 0.02
-        self._prev_heard = (real.status == 0) & (real.distance < dm)  # NaN: False
         new, back = self.tracker.update(ev)
         for i in list(back):
             # a squinting sensor's rows agree with its neighbours' (the turned cone hears real

@@ -357,6 +357,10 @@ class EvidenceRows:
         self.prev_len = np.full((rows.pair_count, 2), np.nan)
         self._gap_static()
         self.gap_prev = np.zeros(n, dtype=np.bool_)  # the gap signature held last cycle
+        # per pair the cycles since it was last heard (1: the previous cycle), per sensor the
+        # cycles on end before this one in which it heard nothing on any pair
+        self.heard_age = np.full(rows.pair_count, 1 << 30, dtype=np.int64)
+        self.quiet_run = np.zeros(n, dtype=np.int64)
         # the rows' static part per set of row kinds present (_static_rows)
         self._rows_cache: dict[tuple[int, ...], tuple[IntArray, IntArray, IntArray]] = {}
 
@@ -558,14 +562,13 @@ class EvidenceRows:
         sim_path: FloatArray | None = None,
         nbm: FloatArray | None = None,
         nbm_sure: FloatArray | None = None,
-        prev_heard: BoolArray | None = None,
         may: PossibleEchoes | None = None,
     ) -> CycleEvidence:
         """Sort this cycle's rows into per-(sensor, pair) verdicts; ``available[k]``: paths of
         neighbour order k are heard somewhere on the ring (else not informative); ``nbm``,
         ``nbm_sure``: per pair, the distance the other sensors' lines of this cycle predict
         (and with the narrowed cone), for the sensors silent on every pair (d_max: none);
-        ``prev_heard``: per pair, heard in the previous cycle; ``may``: per path the
+        ``may``: per path the
         distances at which a healthy sensor may hear an echo in the model (a widened cone,
         diffuse returns of rough walls): a reading there is no evidence against it."""
         cfg = self.cfg
@@ -729,9 +732,17 @@ class EvidenceRows:
         op, src, others = self._static_rows(parts_op, parts_src, parts_oth)
         cats = np.concatenate(parts_cat)
         owner_op = rows.sim_owner
-        lost_op = (
-            np.zeros(nop, np.bool_) if prev_heard is None else prev_heard[sp] & (st[sp] == SILENT)
+        # an echo lost: the pair heard in the previous cycle, or — by a sensor silent on every
+        # pair since — in the last cycle it heard anything, at most neighbour_memory cycles
+        # ago (it fell silent at once on every pair while the walls it heard remain)
+        age = self.heard_age[sp]
+        qrun = self.quiet_run[owner_op]
+        lost_op = (st[sp] == SILENT) & (
+            (age == 1) | (quiet_n[owner_op] & (age <= qrun + 1) & (age <= cfg.neighbour_memory))
         )
+        self.heard_age += 1
+        self.heard_age[heard] = 1
+        self.quiet_run = np.where(quiet_n, self.quiet_run + 1, 0)
         ni2, nb2, cats_counted, nb_model, model_dis, verdict_op = kernels.verdicts(
             n, nop, op, src, cats, others, declared, corr_nb, quiet_nb, owner_op,
             quiet_n[owner_op], lost_op, gap_strong[owner_op], excused_le, excused_x,

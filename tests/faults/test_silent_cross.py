@@ -1,7 +1,8 @@
 """A silent sensor's cross pairs silent both ways while its partner hears (beyond the text):
 a healthy sensor loses such an echo only when both directions drop out, a dead one never
 hears it — each such pair is a verdict by itself (evidence.EvidenceRows.cycle,
-``faults.silent_cross_p_healthy``)."""
+``faults.silent_cross_p_healthy``); and an echo a sensor heard before it fell silent on every
+pair is lost while the neighbourhood's lines still predict it."""
 
 from __future__ import annotations
 
@@ -144,3 +145,12 @@ def test_a_dead_sensor_whose_one_cross_path_reaches_a_wall_its_neighbour_hears()
     assert lat is not None
     assert lat <= 3
 
+
+def test_echoes_lost_when_a_sensor_fell_silent_count_while_the_lines_predict_them() -> None:
+    """Corridor drive, SLAM: sensor 13 dead in front of a wall 11 and 12 hear (1.37 m and
+    receding); its cross pair with 12, heard before the onset, is predicted by the
+    neighbours' lines in the second cycle too — an echo lost since the sensor fell silent,
+    not one that was never there: declared in 2 cycles (never before)."""
+    lat = _declared_within("corridor", "drive", False, 13, seed=4)
+    assert lat is not None
+    assert lat <= 3
