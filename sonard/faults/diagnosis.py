@@ -138,6 +138,12 @@ class SensorTracker:
         bad_count = (self.window == 1).sum(axis=0)
         good_count = (self.window == -1).sum(axis=0)
         intermittent = (bad_count >= cfg.intermittent_bad) & (good_count >= 1)
+        # … with a good cycle between strongly bad ones (a sensor that went dead has its good
+        # cycles before the bad ones): intermittent even when the CUSUM declares in the same
+        # cycle (two silent cycles on end suffice for it since the silent cross pairs)
+        w = np.roll(self.window, -(self.k % cfg.intermittent_window), axis=0)  # oldest first
+        nb_before = np.cumsum(w == 1, axis=0)
+        interleaved = ((w == -1) & (nb_before > 0) & (nb_before < bad_count)).any(axis=0)
         # covered: the signature (a near direct echo all its first-neighbour cross paths
         # miss) at a constant distance in covered_cycles consecutive cycles
         d = ev.direct_d
@@ -166,7 +172,9 @@ class SensorTracker:
         self.by_cover = new & by_cover
         self.by_recip = np.where(new, by_recip & ~by_cover, self.by_recip)
         self.by_scale = np.where(new, by_scale & ~by_recip & ~by_cover, self.by_scale)
-        self.by_window = new & ~by_cusum & ~by_cover & ~by_recip & ~by_scale
+        self.by_window = (
+            new & (~by_cusum | (intermittent & interleaved)) & ~by_cover & ~by_recip & ~by_scale
+        )
         back = (
             self.declared & (self.r >= cfg.clear_llr) & (bad_count == 0) & ~ev.covered
             & ~(h_llr > 0.0)  # still hearing echoes its partners do not
