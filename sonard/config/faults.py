@@ -75,7 +75,7 @@ class FaultsConfig(Section):
     # a silent sensor's cross pair silent both ways where an echo is expected (its partner
     # hearing this cycle): P(that | healthy) — both directions lost (a dropout each) —
     # per pair, uncapped, a verdict by itself
-    silent_cross_p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.005
+    silent_cross_p_healthy: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.005  # P(silent pair | ok)
     intermittent_window: Annotated[int, Field(ge=2)] = 12  # cycles looked back on
     intermittent_bad: Annotated[int, Field(ge=1)] = 4  # strongly bad cycles among them
     # covered: a direct echo this near, constant within covered_spread_m over
