@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.config.mapping import MappingConfig
-from sonard.geometry.lines import Line, wrap_angles
+from sonard.geometry.lines import Line
 from sonard.landmarks.segments import MapLine
 
 FloatArray = NDArray[np.float64]
@@ -64,6 +64,7 @@ def segment_distances(pos: FloatArray, seg: FloatArray) -> FloatArray:
 
 
 Geometry = tuple[FloatArray, FloatArray, FloatArray]  # ρ (n,), θ (n,), end points (n, 2, 2)
+_SLACK = 1e-9  # similar_mask's bounds widened by this (m, and in cos Δθ)
 
 
 def concat(a: Geometry, b: Geometry) -> Geometry:
@@ -86,18 +87,35 @@ def may_be_similar(a: Sequence[MapLine], b: Sequence[MapLine],
 def similar_mask(ga: Geometry, gb: Geometry, cfg: MappingConfig) -> NDArray[np.bool_]:
     """(len a, len b): pairs that can pass ``similar`` — a cheap vectorised necessary test:
     nearly parallel and facing the same way (< 3 θs), b's midpoint within ds of a's line,
-    and b within dp of a's extent along a's line."""
+    and b within dp of a's extent along a's line.
+
+    Only a pre-filter (every pair it lets through is tested by ``similar`` itself, in the
+    callers' order), so it is written for speed: the angle test as |cos Δθ| > cos 3θs
+    (min(|Δθ|, π − |Δθ|) < 3θs, Δθ wrapped, for 3θs < π/2), the offsets and positions
+    along a's line as products with a's normals and directions; each bound is widened by
+    ``_SLACK`` so that rounding never drops a pair the element-wise form keeps.
+    """
     rho_a, th_a, ends_a = ga
     _, th_b, ends_b = gb
-    c, s = np.cos(th_a)[:, None], np.sin(th_a)[:, None]
-    dth = np.abs(wrap_angles(th_a[:, None] - th_b[None, :]))
-    dth = np.minimum(dth, math.pi - dth)  # as ``similar``: a line through the origin flips
-    mid = (ends_b[:, 0] + ends_b[:, 1]) / 2.0  # (nb, 2): the mean of the two ends
-    off = np.abs(mid[None, :, 0] * c + mid[None, :, 1] * s - rho_a[:, None])
-    ua = -ends_a[..., 0] * s + ends_a[..., 1] * c  # (na, 2): a's ends along a
-    ub = -ends_b[None, :, :, 0] * s[..., None] + ends_b[None, :, :, 1] * c[..., None]
-    gap = np.maximum(ub.min(axis=2) - ua.max(axis=1)[:, None],
-                     ua.min(axis=1)[:, None] - ub.max(axis=2))
-    out: NDArray[np.bool_] = ((dth < 3.0 * cfg.theta_step_rad) & (off < cfg.rho_step_m)
-                              & (gap <= cfg.max_gap_m))
+    na, nb = th_a.shape[0], th_b.shape[0]
+    if na == 0 or nb == 0:
+        return np.zeros((na, nb), dtype=np.bool_)
+    c_a, s_a = np.cos(th_a), np.sin(th_a)
+    n_a = np.stack([c_a, s_a])  # (2, na): a's normals
+    d_a = np.stack([-s_a, c_a])  # (2, na): a's directions
+    n_b = np.stack([np.cos(th_b), np.sin(th_b)])
+    lim = 3.0 * cfg.theta_step_rad
+    out: NDArray[np.bool_]
+    if lim < 0.5 * math.pi:
+        out = np.asarray(np.abs(n_a.T @ n_b) > math.cos(lim) - _SLACK, dtype=np.bool_)
+    else:  # every pair is within 3 θs of parallel (mod π)
+        out = np.ones((na, nb), dtype=np.bool_)
+    mid = 0.5 * (ends_b[:, 0] + ends_b[:, 1])  # (nb, 2)
+    out &= np.abs(n_a.T @ mid.T - rho_a[:, None]) < cfg.rho_step_m + _SLACK
+    ua0 = -ends_a[:, 0, 0] * s_a + ends_a[:, 0, 1] * c_a  # (na,): a's ends along a
+    ua1 = -ends_a[:, 1, 0] * s_a + ends_a[:, 1, 1] * c_a
+    ub0, ub1 = d_a.T @ ends_b[:, 0].T, d_a.T @ ends_b[:, 1].T  # (na, nb)
+    lo_a, hi_a = np.minimum(ua0, ua1)[:, None], np.maximum(ua0, ua1)[:, None]
+    gap = np.maximum(np.minimum(ub0, ub1) - hi_a, lo_a - np.maximum(ub0, ub1))
+    out &= gap <= cfg.max_gap_m + _SLACK
     return out
