@@ -84,6 +84,20 @@ def may_be_similar(a: Sequence[MapLine], b: Sequence[MapLine],
     return similar_mask(geometry_of(a), geometry_of(b), cfg)
 
 
+def normals(theta: FloatArray) -> FloatArray:
+    """The unit normals (cos θ, sin θ) of lines, (2, n)."""
+    return np.stack([np.cos(theta), np.sin(theta)])
+
+
+def parallel_mask(n_a: FloatArray, n_b: FloatArray, cfg: MappingConfig) -> NDArray[np.bool_]:
+    """(len a, len b): the angle bound of :func:`similar_mask` alone, from the lines' normals
+    (:func:`normals`): |cos Δθ| > cos 3θs, widened by ``_SLACK`` (every pair when 3θs ≥ π/2)."""
+    lim = 3.0 * cfg.theta_step_rad
+    if lim >= 0.5 * math.pi:  # every pair is within 3 θs of parallel (mod π)
+        return np.ones((n_a.shape[1], n_b.shape[1]), dtype=np.bool_)
+    return np.asarray(np.abs(n_a.T @ n_b) > math.cos(lim) - _SLACK, dtype=np.bool_)
+
+
 def similar_mask(ga: Geometry, gb: Geometry, cfg: MappingConfig) -> NDArray[np.bool_]:
     """(len a, len b): pairs that can pass ``similar`` — a cheap vectorised necessary test:
     nearly parallel and facing the same way (< 3 θs), b's midpoint within ds of a's line,
@@ -103,13 +117,7 @@ def similar_mask(ga: Geometry, gb: Geometry, cfg: MappingConfig) -> NDArray[np.b
     c_a, s_a = np.cos(th_a), np.sin(th_a)
     n_a = np.stack([c_a, s_a])  # (2, na): a's normals
     d_a = np.stack([-s_a, c_a])  # (2, na): a's directions
-    n_b = np.stack([np.cos(th_b), np.sin(th_b)])
-    lim = 3.0 * cfg.theta_step_rad
-    out: NDArray[np.bool_]
-    if lim < 0.5 * math.pi:
-        out = np.asarray(np.abs(n_a.T @ n_b) > math.cos(lim) - _SLACK, dtype=np.bool_)
-    else:  # every pair is within 3 θs of parallel (mod π)
-        out = np.ones((na, nb), dtype=np.bool_)
+    out = parallel_mask(n_a, normals(th_b), cfg)
     mid = 0.5 * (ends_b[:, 0] + ends_b[:, 1])  # (nb, 2)
     out &= np.abs(n_a.T @ mid.T - rho_a[:, None]) < cfg.rho_step_m + _SLACK
     ua0 = -ends_a[:, 0, 0] * s_a + ends_a[:, 0, 1] * c_a  # (na,): a's ends along a

@@ -62,6 +62,8 @@ from sonard.landmarks.bookkeeping import (
     StoredTarget,
     concat,
     geometry_of,
+    normals,
+    parallel_mask,
     segment_distances,
     similar_mask,
 )
@@ -784,13 +786,16 @@ class CoupledSlam(Localizer):
         # a line that joins the pool unmerged is its own item: its row is the items' own
         self_mask = similar_mask(g_items, g_items, cfg)
 
-        def later_row(g: Geometry, col: int) -> NDArray[np.bool_]:
-            """The pre-test rows of ``g`` against the lines after ``col`` (False before)."""
-            out = np.zeros((g[0].shape[0], n_items), dtype=np.bool_)
+        n_items_w = normals(g_items[1])
+
+        def later_row(theta: float, col: int) -> NDArray[np.bool_]:
+            """The pre-test row of a line of normal angle ``theta`` that changed while line
+            ``col`` was handled, against the lines after it (False before): the angle bound
+            of ``similar_mask`` alone, a cheaper superset (``similar`` decides each pair)."""
+            out = np.zeros((1, n_items), dtype=np.bool_)
             if col + 1 < n_items:
-                out[:, col + 1 :] = similar_mask(
-                    g, (g_items[0][col + 1 :], g_items[1][col + 1 :], g_items[2][col + 1 :]),
-                    cfg)
+                out[:, col + 1 :] = parallel_mask(normals(np.array([theta])),
+                                                  n_items_w[:, col + 1 :], cfg)
             return out
 
         augmented = False
@@ -815,7 +820,7 @@ class CoupledSlam(Localizer):
             c = merge_into(self._pool[k], line_w.rho, line_w.theta, cov_w, ends, 1, new.methods,
                            t, floor)
             self._pool[k] = c
-            pool_mask[k] = later_row(geometry_of([c]), col)[0]
+            pool_mask[k] = later_row(c.theta, col)[0]
             if c.observations >= cfg.promote_observations and c.length >= cfg.min_length_m:
                 if wall_arrays is None:
                     wall_arrays = self._wall_arrays(wall_of, wall_geo)
@@ -833,7 +838,7 @@ class CoupledSlam(Localizer):
                 wall_of.append(view.size - 1)
                 wall_geo = concat(wall_geo, added)
                 wall_arrays = None
-                wall_mask = np.vstack([wall_mask, later_row(added, col)])
+                wall_mask = np.vstack([wall_mask, later_row(float(added[1][0]), col)])
         return augmented
 
     def _wall_arrays(self, wall_of: Sequence[int], geo: Geometry) -> WallArrays:
