@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +23,7 @@ from sonard.landmarks.segments import FloatArray, MapLine, along
 # two walls form a corner when they are at least this far from parallel ("roughly
 # perpendicular": 90° ± 30°)
 _WALL_ANGLE_MIN = math.radians(60.0)
+_SLACK = 1e-9  # WallArrays.within's bound widened by this (m)
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +111,20 @@ class WallArrays:
     rho: FloatArray
     seg: FloatArray  # (k, 2, 2)
     length: FloatArray
+    centre: FloatArray = field(init=False)  # (k, 2): the segments' midpoints
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "centre", 0.5 * (self.seg[:, 0] + self.seg[:, 1]))
+
+    def within(self, points: FloatArray, reach: FloatArray | float) -> NDArray[np.bool_]:
+        """(…, k): which walls may come within ``reach`` of each of ``points`` (…, 2): a
+        cheap necessary test (no point of a segment is nearer to a point than its midpoint's
+        distance less half its length; widened by ``_SLACK`` against rounding). Only the
+        walls it passes can take part in a phantom rule, which then tests them exactly."""
+        p = np.asarray(points, dtype=np.float64)[..., None, :]
+        d = np.hypot(self.centre[:, 0] - p[..., 0], self.centre[:, 1] - p[..., 1])
+        return np.asarray(d - 0.5 * self.length <= np.asarray(reach)[..., None] + _SLACK,
+                          dtype=np.bool_)
 
     @classmethod
     def of(cls, walls: Sequence[MapLine]) -> WallArrays:
@@ -150,13 +165,12 @@ def corner_phantoms_among(walls: WallArrays, exempt: Sequence[bool], rule: Corne
     th_s, rho_s = walls.theta[cand], walls.rho[cand]
     ends_s = walls.seg[cand]  # (S, 2, 2)
     len_s = walls.length[cand]
-    n_s, n_w = cand.size, walls.ids.size
+    n_s = cand.size
     mid = ends_s.mean(axis=1)  # (S, 2)
-    seg_w = np.broadcast_to(walls.seg, (n_s, n_w, 2, 2)).reshape(-1, 2, 2)
-    far = _point_segments(np.repeat(mid, n_w, axis=0), seg_w).reshape(n_s, n_w)
+    # a wall further than reach + radius + |s| from s's midpoint can take part in neither rule
     use = ((walls.ids[None, :] != walls.ids[cand][:, None])
            & (walls.length[None, :] >= rule.wall_ratio * len_s[:, None])
-           & (far <= (rule.reach_m + rule.radius_m + len_s)[:, None]))
+           & walls.within(mid, rule.reach_m + rule.radius_m + len_s))
     if is_wall is not None:
         use &= is_wall[None, :]
     ang_s = _angles(th_s[:, None], walls.theta[None, :])  # (S, W)
@@ -208,9 +222,8 @@ def _phantom(s: MapLine, walls: WallArrays, rule: CornerRule) -> bool:
     ends_s = np.array([s.p1, s.p2], dtype=np.float64)
     # a wall further than reach + radius + |s| from s's midpoint can take part in neither rule
     mid = ends_s.mean(axis=0)
-    far = _point_segments(np.broadcast_to(mid, (walls.ids.size, 2)), walls.seg)
     use = ((walls.ids != s.id) & (walls.length >= rule.wall_ratio * s_len)
-           & (far <= rule.reach_m + rule.radius_m + s_len))
+           & walls.within(mid, rule.reach_m + rule.radius_m + s_len))
     if not use.any():
         return False
     # vectorised over the walls (the loops of the definition above, in numpy)
