@@ -591,7 +591,9 @@ class CoupledSlam(Localizer):
             stay = stay[keep[keep < stay.size]]
         if stay.size == n and enter.size == 0:
             return
-        leave = np.setdiff1d(np.arange(n), stay)
+        gone = np.ones(n, dtype=np.bool_)
+        gone[stay] = False
+        leave = np.flatnonzero(gone)  # np.setdiff1d(arange(n), stay), without its sort
         if leave.size == 0 or enter.size == 0 or not self.defer_target_checks:
             self._store(leave)
             self._activate(enter)
@@ -731,10 +733,13 @@ class CoupledSlam(Localizer):
         cfg = self.mapping
         floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
         pose, pose_cov = self.pose, self.cov
+        pool_geo = geometry_of(self._pool)  # the pool's lines, kept in step with it below
         if self._pool:
-            far = segment_distances(self._ekf.x[:2].copy(), geometry_of(self._pool)[2])
-            self._pool = [c for c, d in zip(self._pool, far.tolist(), strict=True)
-                          if d <= cfg.active_radius_m + cfg.active_hysteresis_m]
+            far = segment_distances(self._ekf.x[:2].copy(), pool_geo[2])
+            keep = far <= cfg.active_radius_m + cfg.active_hysteresis_m
+            if not keep.all():
+                self._pool = [c for c, k in zip(self._pool, keep.tolist(), strict=True) if k]
+                pool_geo = _take(pool_geo, np.flatnonzero(keep))
         # a line of TR's second-echo pass or refit updates a target it matches but starts
         # none (ExtractedLine.seeds_map; docs/mapping.md, "Lines that start no target")
         use = [i for i, ln in enumerate(lines) if i not in taken and ln.seeds_map]
@@ -782,7 +787,7 @@ class CoupledSlam(Localizer):
             return view.line(r) if r >= 0 else self._stored[-1 - r].line
 
         wall_mask = similar_mask(wall_geo, g_items, cfg)
-        pool_mask = similar_mask(geometry_of(self._pool), g_items, cfg)
+        pool_mask = similar_mask(pool_geo, g_items, cfg)
         # a line that joins the pool unmerged is its own item: its row is the items' own
         self_mask = similar_mask(g_items, g_items, cfg)
 
