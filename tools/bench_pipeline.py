@@ -54,6 +54,7 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Iterable, Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -62,6 +63,7 @@ from sonard.config.model import SonardConfig  # noqa: E402
 from sonard.cycles.jsonl import iter_cycles  # noqa: E402
 from sonard.cycles.model import Cycle  # noqa: E402
 from sonard.faults.assessor import FaultAssessor  # noqa: E402
+from sonard.localization.slam import CoupledSlam  # noqa: E402
 from sonard.maps.model import LineMap  # noqa: E402
 from sonard.pipeline import CycleProcessor  # noqa: E402
 from sonard.sim.scenarios import load_scenario  # noqa: E402
@@ -78,6 +80,16 @@ STAGES = ("extract_echoes", "extract_psc", "extract_tr", "extract_laser", "extra
           "chain_cpu")
 CPU_STAGES = ("extract", "ekf", "map", "faults")  # CycleResult.cpu_ms → <stage>_cpu
 BLOCK = 25  # scans per block of a real log
+# the coupled SLAM's step in parts (CPU ms per scan, the CARMEN logs): method → part
+SLAM_PARTS = {
+    "_predict_motion": "predict",  # odometry prediction with the scan alignment (ICP)
+    "_window": "window",  # targets marginalised out / brought back (active window)
+    "_match": "match",  # gates, full-state Jacobians, joint compatibility
+    "_conclude": "update",  # the stacked EKF update
+    "_observed": "observed",  # matched targets' extents and counts
+    "_explore": "explore",  # the candidate pool, new targets
+    "consolidate": "consolidate",  # same-wall fusion, corner phantoms
+}
 CARMEN_LOGS = ("aces-corrected.log.gz", "intel-corrected.log.gz")
 
 
@@ -102,20 +114,47 @@ def stats(values: Sequence[float]) -> dict[str, float | None]:
             "max": round(float(a.max()), 3), "n": int(a.size)}
 
 
+def _time_parts(obj: object, parts: dict[str, str], acc: dict[str, float]) -> None:
+    """Wrap the methods ``parts`` (method name → part) of ``obj`` (its instance attributes):
+    each call's CPU ms is added to ``acc[part]``. A bench-side probe; the modules are not
+    changed (a method that calls another wrapped one counts both: the parts are disjoint
+    calls of CoupledSlam.step)."""
+    for name, part in parts.items():
+        method = getattr(obj, name, None)
+        if method is None:
+            continue
+
+        def timed(*a: object, _m: Any = method, _p: str = part, **k: object) -> object:
+            c0 = time.process_time()
+            try:
+                return _m(*a, **k)
+            finally:
+                acc[_p] = acc.get(_p, 0.0) + 1e3 * (time.process_time() - c0)
+
+        setattr(obj, name, timed)
+
+
 def run(
-    cfg: SonardConfig, cycles: Iterable[Cycle], prior: LineMap | None
+    cfg: SonardConfig, cycles: Iterable[Cycle], prior: LineMap | None,
+    parts: dict[str, str] | None = None,
 ) -> tuple[list[dict[str, float]], list[int]]:
     """Every cycle through the pipeline and the fault assessment: the timing_ms of each and
-    the number of map targets after it."""
+    the number of map targets after it (``parts``: the localizer's methods to time as
+    ``slam_<part>_cpu``, :data:`SLAM_PARTS`)."""
     proc = CycleProcessor(cfg, prior)
     assessor = FaultAssessor(cfg)
+    acc: dict[str, float] = {}
+    if parts and isinstance(proc.localizer, CoupledSlam):
+        _time_parts(proc.localizer, parts, acc)
     timings: list[dict[str, float]] = []
     sizes: list[int] = []
     for cyc in cycles:
+        acc.clear()
         c0 = time.process_time()
         result = proc.process(cyc)
         cpu = 1e3 * (time.process_time() - c0)
         timing = dict(result.timing_ms)
+        timing.update({f"slam_{k}_cpu": v for k, v in acc.items()})
         for k in CPU_STAGES:
             if k in result.cpu_ms:
                 timing[f"{k}_cpu"] = result.cpu_ms[k]
@@ -187,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # 2. office tour in SLAM
     slam_p99: list[float] = []
+    slam_cpu_p99: list[float] = []  # the same figures in CPU time (load-proof)
     if args.slam_laps > 0:
         cycles, per_lap = sim_cycles(cfg, "tour", args.slam_laps, args.seed)
         timings, sizes = run(cfg, cycles, None)
@@ -199,12 +239,14 @@ def main(argv: list[str] | None = None) -> int:
             if len(part) < per_lap // 2 and laps:
                 break  # a short last part is no lap (unless it is all there is)
             row = stats([t["chain"] for t in part])
+            row["cpu_p99"] = stats([t["chain_cpu"] for t in part])["p99"]
             row["targets"] = sizes[min(k + per_lap, len(sizes)) - 1]
             row["ekf_p99"] = stats([t["ekf"] for t in part])["p99"]
             laps.append(row)
             say(f"{len(laps):>4} {row['p50']:>8.3f} {row['p99']:>8.3f} {row['max']:>8.3f} "
                 f"{row['targets']:>8} {row['ekf_p99']:>8.3f}")
         slam_p99 += [float(r["p99"]) for r in laps if r["p99"] is not None]
+        slam_cpu_p99 += [float(r["cpu_p99"]) for r in laps if r["cpu_p99"] is not None]
         tour = {s: stats([t[s] for t in timings if s in t]) for s in STAGES}
         out["tour_slam"] = {
             "cycles": len(cycles), "laps": laps, "stages": {s: v for s, v in tour.items() if v["n"]}
@@ -225,25 +267,39 @@ def main(argv: list[str] | None = None) -> int:
                 cycles = carmen_cycles(
                     log, Path(tmp), args.real_scans, ccfg.sensors.sensor_count
                 )
-                timings, sizes = run(ccfg, cycles, None)
+                timings, sizes = run(ccfg, cycles, None, SLAM_PARTS)
                 say(f"\n{log.name}, SLAM ({ccfg.localization.slam}): {len(cycles)} scans; "
-                    f"chain ms per block of {BLOCK} scans")
-                say(f"{'scans':>9} {'p50':>8} {'p99':>8} {'max':>8} {'targets':>8}")
+                    f"chain ms per block of {BLOCK} scans (wall; cpu: this process's CPU time)")
+                say(f"{'scans':>9} {'p50':>8} {'p99':>8} {'max':>8} {'cpu p50':>8} "
+                    f"{'cpu p99':>8} {'targets':>8}")
                 blocks = []
                 for k in range(0, len(cycles), BLOCK):
                     row = stats([t["chain"] for t in timings[k : k + BLOCK]])
+                    cpu = stats([t["chain_cpu"] for t in timings[k : k + BLOCK]])
+                    row["cpu_p50"], row["cpu_p99"] = cpu["p50"], cpu["p99"]
                     row["first_scan"] = k
                     row["targets"] = sizes[min(k + BLOCK, len(sizes)) - 1]
                     blocks.append(row)
                     last = min(k + BLOCK, len(cycles)) - 1
                     say(f"{k:>4}-{last:<4} {row['p50']:>8.3f} {row['p99']:>8.3f} "
-                        f"{row['max']:>8.3f} {row['targets']:>8}")
+                        f"{row['max']:>8.3f} {row['cpu_p50']:>8.3f} {row['cpu_p99']:>8.3f} "
+                        f"{row['targets']:>8}")
                 slam_p99 += [float(r["p99"]) for r in blocks if r["p99"] is not None]
-                stages = sorted({k for t in timings for k in t if not k.endswith("_cpu")})
-                per_stage = {k: stats([t[k] for t in timings if k in t]) for k in stages}
+                slam_cpu_p99 += [float(r["cpu_p99"]) for r in blocks
+                                 if r["cpu_p99"] is not None]
+                stages = sorted({k for t in timings for k in t
+                                 if not k.endswith("_cpu") or k.startswith("slam_")})
+                stages += [k for k in ("extract_cpu", "ekf_cpu", "chain_cpu")
+                           if any(k in t for t in timings)]
+                per_stage = {k: stats([t.get(k, 0.0) if k.startswith("slam_") else t[k]
+                                       for t in timings if k in t or k.startswith("slam_")])
+                             for k in stages}
                 say("  stages p50/p99 ms: " + ", ".join(
                     f"{k} {v['p50']}/{v['p99']}" for k, v in per_stage.items()
-                    if k not in ("chain", "total")))
+                    if k not in ("chain", "total") and not k.startswith("slam_")))
+                say("  SLAM step in parts, CPU p50/p99 ms: " + ", ".join(
+                    f"{k[5:-4]} {v['p50']}/{v['p99']}" for k, v in per_stage.items()
+                    if k.startswith("slam_")))
                 real[log.name] = {"scans": len(cycles), "blocks": blocks,
                                   "chain": stats([t["chain"] for t in timings]),
                                   "stages": per_stage}
@@ -258,6 +314,7 @@ def main(argv: list[str] | None = None) -> int:
         "chain_cpu_ms_p50": stage["chain_cpu"]["p50"],
         "chain_cpu_ms_p99": stage["chain_cpu"]["p99"],
         "slam_ms_p99_max": round(max(slam_p99), 3) if slam_p99 else None,
+        "slam_cpu_ms_p99_max": round(max(slam_cpu_p99), 3) if slam_cpu_p99 else None,
         "psc_ms_p50": psc_p50,
         "psc_ms_issue": ISSUE_PSC_MS,
         "psc_speedup_vs_issue": round(ISSUE_PSC_MS / psc_p50, 2) if psc_p50 else None,
