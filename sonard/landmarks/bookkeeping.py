@@ -114,8 +114,8 @@ def similar_mask(ga: Geometry, gb: Geometry, cfg: MappingConfig) -> NDArray[np.b
     na, nb = th_a.shape[0], th_b.shape[0]
     if na == 0 or nb == 0:
         return np.zeros((na, nb), dtype=np.bool_)
-    c_a, s_a = np.cos(th_a), np.sin(th_a)
-    n_a = np.stack([c_a, s_a])  # (2, na): a's normals
+    n_a = normals(th_a)  # (2, na): a's normals
+    c_a, s_a = n_a[0], n_a[1]
     d_a = np.stack([-s_a, c_a])  # (2, na): a's directions
     out = parallel_mask(n_a, normals(th_b), cfg)
     mid = 0.5 * (ends_b[:, 0] + ends_b[:, 1])  # (nb, 2)
