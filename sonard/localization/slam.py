@@ -62,6 +62,8 @@ from sonard.landmarks.bookkeeping import (
     StoredTarget,
     concat,
     geometry_of,
+    normals,
+    parallel_mask,
     segment_distances,
     similar_mask,
 )
@@ -589,7 +591,9 @@ class CoupledSlam(Localizer):
             stay = stay[keep[keep < stay.size]]
         if stay.size == n and enter.size == 0:
             return
-        leave = np.setdiff1d(np.arange(n), stay)
+        gone = np.ones(n, dtype=np.bool_)
+        gone[stay] = False
+        leave = np.flatnonzero(gone)  # np.setdiff1d(arange(n), stay), without its sort
         if leave.size == 0 or enter.size == 0 or not self.defer_target_checks:
             self._store(leave)
             self._activate(enter)
@@ -729,10 +733,13 @@ class CoupledSlam(Localizer):
         cfg = self.mapping
         floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
         pose, pose_cov = self.pose, self.cov
+        pool_geo = geometry_of(self._pool)  # the pool's lines, kept in step with it below
         if self._pool:
-            far = segment_distances(self._ekf.x[:2].copy(), geometry_of(self._pool)[2])
-            self._pool = [c for c, d in zip(self._pool, far.tolist(), strict=True)
-                          if d <= cfg.active_radius_m + cfg.active_hysteresis_m]
+            far = segment_distances(self._ekf.x[:2].copy(), pool_geo[2])
+            keep = far <= cfg.active_radius_m + cfg.active_hysteresis_m
+            if not keep.all():
+                self._pool = [c for c, k in zip(self._pool, keep.tolist(), strict=True) if k]
+                pool_geo = _take(pool_geo, np.flatnonzero(keep))
         # a line of TR's second-echo pass or refit updates a target it matches but starts
         # none (ExtractedLine.seeds_map; docs/mapping.md, "Lines that start no target")
         use = [i for i, ln in enumerate(lines) if i not in taken and ln.seeds_map]
@@ -780,17 +787,20 @@ class CoupledSlam(Localizer):
             return view.line(r) if r >= 0 else self._stored[-1 - r].line
 
         wall_mask = similar_mask(wall_geo, g_items, cfg)
-        pool_mask = similar_mask(geometry_of(self._pool), g_items, cfg)
+        pool_mask = similar_mask(pool_geo, g_items, cfg)
         # a line that joins the pool unmerged is its own item: its row is the items' own
         self_mask = similar_mask(g_items, g_items, cfg)
 
-        def later_row(g: Geometry, col: int) -> NDArray[np.bool_]:
-            """The pre-test rows of ``g`` against the lines after ``col`` (False before)."""
-            out = np.zeros((g[0].shape[0], n_items), dtype=np.bool_)
+        n_items_w = normals(g_items[1])
+
+        def later_row(theta: float, col: int) -> NDArray[np.bool_]:
+            """The pre-test row of a line of normal angle ``theta`` that changed while line
+            ``col`` was handled, against the lines after it (False before): the angle bound
+            of ``similar_mask`` alone, a cheaper superset (``similar`` decides each pair)."""
+            out = np.zeros((1, n_items), dtype=np.bool_)
             if col + 1 < n_items:
-                out[:, col + 1 :] = similar_mask(
-                    g, (g_items[0][col + 1 :], g_items[1][col + 1 :], g_items[2][col + 1 :]),
-                    cfg)
+                out[:, col + 1 :] = parallel_mask(normals(np.array([theta])),
+                                                  n_items_w[:, col + 1 :], cfg)
             return out
 
         augmented = False
@@ -815,7 +825,7 @@ class CoupledSlam(Localizer):
             c = merge_into(self._pool[k], line_w.rho, line_w.theta, cov_w, ends, 1, new.methods,
                            t, floor)
             self._pool[k] = c
-            pool_mask[k] = later_row(geometry_of([c]), col)[0]
+            pool_mask[k] = later_row(c.theta, col)[0]
             if c.observations >= cfg.promote_observations and c.length >= cfg.min_length_m:
                 if wall_arrays is None:
                     wall_arrays = self._wall_arrays(wall_of, wall_geo)
@@ -833,7 +843,7 @@ class CoupledSlam(Localizer):
                 wall_of.append(view.size - 1)
                 wall_geo = concat(wall_geo, added)
                 wall_arrays = None
-                wall_mask = np.vstack([wall_mask, later_row(added, col)])
+                wall_mask = np.vstack([wall_mask, later_row(float(added[1][0]), col)])
         return augmented
 
     def _wall_arrays(self, wall_of: Sequence[int], geo: Geometry) -> WallArrays:
