@@ -65,8 +65,16 @@ def calibration_std(cfg: LocalizationConfig) -> FloatArray:
 
 def corrected_motion(u: FloatArray, c: FloatArray) -> FloatArray:
     """u' = ((1+s)Δx, (1+s)Δy, (1+r)Δθ + b·d), d = |(Δx, Δy)|, for c = (s, r, b)."""
-    d = math.hypot(float(u[0]), float(u[1]))
-    return np.array([u[0] * (1.0 + c[0]), u[1] * (1.0 + c[0]), u[2] * (1.0 + c[1]) + c[2] * d])
+    ux, uy, ut = float(u[0]), float(u[1]), float(u[2])
+    return np.array(_corrected(ux, uy, ut, math.hypot(ux, uy), float(c[0]), float(c[1]),
+                               float(c[2])))
+
+
+def _corrected(
+    ux: float, uy: float, ut: float, d: float, s: float, r: float, b: float
+) -> tuple[float, float, float]:
+    """:func:`corrected_motion` on floats (d = |(Δx, Δy)|)."""
+    return (ux * (1.0 + s), uy * (1.0 + s), ut * (1.0 + r) + b * d)
 
 
 class Localizer:
@@ -257,18 +265,28 @@ class Localizer:
         c = self._ekf.x[3 : self._o].copy()
         u_c = corrected_motion(u, c)
         pr = plant.predict(x3, u_c, self._plant_cfg)
-        f_c = np.empty((3, nc))
+        # ∂f/∂c by central differences of step c ± eps·e_i, on floats (the figures of the
+        # arrays: c ± (0, …, eps, …, 0) elementwise)
         eps = 1e-6
+        step = plant.transition_step(self.cfg)
+        px, py, pt = float(x3[0]), float(x3[1]), float(x3[2])
+        ux, uy, ut = float(u[0]), float(u[1]), float(u[2])
+        d = math.hypot(ux, uy)
+        cl = c.tolist()
+        cols = []
         for i in range(nc):
-            dc = np.zeros(nc)
-            dc[i] = eps
-            diff = (plant.transition(x3, corrected_motion(u, c + dc), self.cfg)
-                    - plant.transition(x3, corrected_motion(u, c - dc), self.cfg))
-            diff[2] = wrap_angle(float(diff[2]))
-            f_c[:, i] = diff / (2.0 * eps)
+            ch = [v + (eps if j == i else 0.0) for j, v in enumerate(cl)]
+            cl_ = [v - (eps if j == i else 0.0) for j, v in enumerate(cl)]
+            hi = step(px, py, pt, *_corrected(ux, uy, ut, d, ch[0], ch[1], ch[2]))
+            lo = step(px, py, pt, *_corrected(ux, uy, ut, d, cl_[0], cl_[1], cl_[2]))
+            cols.append((
+                (hi[0] - lo[0]) / (2.0 * eps),
+                (hi[1] - lo[1]) / (2.0 * eps),
+                wrap_angle(hi[2] - lo[2]) / (2.0 * eps),
+            ))
         a = np.eye(self._o)
         a[:3, :3] = pr.f_x
-        a[:3, 3:] = f_c
+        a[:3, 3:] = np.array(cols).T
         q = np.zeros((self._o, self._o))
         q[:3, :3] = pr.q
         walk = self.cfg.odom_calibration_walk_per_m
@@ -328,20 +346,32 @@ class Localizer:
             return list(lines)
         v = self._last_u[:2] / self._last_dt
         omega = float(self._last_u[2]) / self._last_dt
+        # every line's echo paths looked up at once; per line its rows of them
+        flat = [pt for ln in lines for pt in ln.paths]
+        if not flat:
+            return list(lines)
+        txrx = np.array(flat, dtype=np.int64).reshape(-1, 2)
+        ids = ring.paths.lookup(txrx[:, 0], txrx[:, 1])
+        ok = ids >= 0
+        every = bool(ok.all())
+        taus_all = self._fire_offsets(txrx[:, 0])
+        origins_all = ring.paths.origin[ids if every else np.where(ok, ids, 0)]
         out = []
+        end = 0
         for ln in lines:
             if not ln.paths:
                 out.append(ln)
                 continue
-            txrx = np.array(ln.paths, dtype=np.int64).reshape(-1, 2)
-            tx, rx = txrx[:, 0], txrx[:, 1]
-            ids = ring.paths.lookup(tx, rx)
-            ok = ids >= 0
-            if not ok.any():
-                out.append(ln)
-                continue
-            taus = self._fire_offsets(tx[ok])
-            moved = deskew(ln, ring.paths.origin[ids[ok]], taus, v)
+            start, end = end, end + len(ln.paths)
+            if every:
+                taus, origins = taus_all[start:end], origins_all[start:end]
+            else:
+                ok_l = ok[start:end]
+                if not ok_l.any():
+                    out.append(ln)
+                    continue
+                taus, origins = taus_all[start:end][ok_l], origins_all[start:end][ok_l]
+            moved = deskew(ln, origins, taus, v)
             out.append(rotated(moved, omega * float(taus.mean())))
         return out
 

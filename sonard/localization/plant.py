@@ -7,6 +7,7 @@ expressed in the earlier robot frame (eq. 5.34, ``Pose2.relative_to``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,10 +43,16 @@ def control_from_odometry(earlier: Pose2, later: Pose2) -> FloatArray:
 
 def holonomic_f(x: FloatArray, u: FloatArray) -> FloatArray:
     """Eq. 5.35."""
-    c, s = math.cos(x[2]), math.sin(x[2])
-    return np.array(
-        [x[0] + u[0] * c - u[1] * s, x[1] + u[0] * s + u[1] * c, wrap_angle(x[2] + u[2])]
-    )
+    return np.array(holonomic_step(float(x[0]), float(x[1]), float(x[2]),
+                                   float(u[0]), float(u[1]), float(u[2])))
+
+
+def holonomic_step(
+    x: float, y: float, th: float, dx: float, dy: float, dth: float
+) -> tuple[float, float, float]:
+    """Eq. 5.35 on floats (:func:`holonomic_f`'s figures, without its arrays)."""
+    c, s = math.cos(th), math.sin(th)
+    return (x + dx * c - dy * s, y + dx * s + dy * c, wrap_angle(th + dth))
 
 
 def holonomic_jacobian(x: FloatArray, u: FloatArray) -> FloatArray:
@@ -94,17 +101,27 @@ def unicycle_input(u: FloatArray) -> tuple[float, float]:
     lateral component of ``u`` beyond that (wheel slip, odometry noise) is not kinematic
     and is dropped.
     """
-    d = math.hypot(u[0], u[1])
-    if u[0] < 0.0:
-        d = -d
-    return d, float(u[2])
+    return _signed_chord(float(u[0]), float(u[1])), float(u[2])
+
+
+def _signed_chord(dx: float, dy: float) -> float:
+    d = math.hypot(dx, dy)
+    return -d if dx < 0.0 else d
 
 
 def differential_f(x: FloatArray, u: FloatArray) -> FloatArray:
     """x + d·cos(θ + Δθ/2), y + d·sin(θ + Δθ/2), θ + Δθ (exact for an arc)."""
-    d, dth = unicycle_input(u)
-    phi = x[2] + 0.5 * dth
-    return np.array([x[0] + d * math.cos(phi), x[1] + d * math.sin(phi), wrap_angle(x[2] + dth)])
+    return np.array(differential_step(float(x[0]), float(x[1]), float(x[2]),
+                                      float(u[0]), float(u[1]), float(u[2])))
+
+
+def differential_step(
+    x: float, y: float, th: float, dx: float, dy: float, dth: float
+) -> tuple[float, float, float]:
+    """:func:`differential_f` on floats."""
+    d = _signed_chord(dx, dy)  # unicycle_input
+    phi = th + 0.5 * dth
+    return (x + d * math.cos(phi), y + d * math.sin(phi), wrap_angle(th + dth))
 
 
 def differential_jacobian(x: FloatArray, u: FloatArray) -> FloatArray:
@@ -167,6 +184,14 @@ def transition(x: FloatArray, u: FloatArray, cfg: LocalizationConfig) -> FloatAr
     if cfg.plant == "differential":
         return differential_f(x, u)
     return holonomic_f(x, u)
+
+
+def transition_step(cfg: LocalizationConfig) -> Callable[
+    [float, float, float, float, float, float], tuple[float, float, float]
+]:
+    """:func:`transition` on floats, (x, y, θ, Δx, Δy, Δθ) → (x, y, θ): the plant model's
+    :func:`holonomic_step` or :func:`differential_step`."""
+    return differential_step if cfg.plant == "differential" else holonomic_step
 
 
 def idle_noise(dt: float, cfg: LocalizationConfig) -> FloatArray:
