@@ -107,8 +107,9 @@ class PoseEKF:
         x[2] = wrap_angle(float(x[2]))
         p = self.p.copy()
         p[:m, :m] = f_x @ self.p[:m, :m] @ f_x.T + q
-        p[:m, m:] = f_x @ self.p[:m, m:]
-        p[m:, :m] = p[:m, m:].T
+        if m < p.shape[0]:  # else the blocks are empty
+            p[:m, m:] = f_x @ self.p[:m, m:]
+            p[m:, :m] = p[:m, m:].T
         self.x = x
         self.p = make_spd(p, self.eig_floor)
 

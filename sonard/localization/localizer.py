@@ -31,8 +31,13 @@ from sonard.localization.matching import (
     match_lines,
     stack,
 )
-from sonard.localization.measurement import TargetArrays, predict_targets, residual
-from sonard.localization.motion import deskew, rotated
+from sonard.localization.measurement import (
+    Predicted,
+    TargetArrays,
+    predict_targets,
+    residual,
+)
+from sonard.localization.motion import deskew, mean_of
 from sonard.localization.relocalise import (
     Relocalised,
     Relocaliser,
@@ -371,8 +376,7 @@ class Localizer:
                     out.append(ln)
                     continue
                 taus, origins = taus_all[start:end][ok_l], origins_all[start:end][ok_l]
-            moved = deskew(ln, origins, taus, v)
-            out.append(rotated(moved, omega * float(taus.mean())))
+            out.append(deskew(ln, origins, taus, v, omega * mean_of(taus)))
         return out
 
     def step(
@@ -494,9 +498,11 @@ class Localizer:
         if lines and targets:
             ta = TargetArrays.from_targets(targets)
             shifts = self.measurement_shifts(lines)
-            refused = self._corner_refused(lines, targets, ta)
-            matches = match_lines(lines, ta, self.pose, self.cov, self.cfg, shifts, refused)
-            matches = jointly_compatible(matches, self.cov, self.cfg)
+            pose, cov = self.pose, self.cov
+            pred = predict_targets(ta, pose)  # for the corner rule and the matching alike
+            refused = self._corner_refused(lines, targets, ta, pose, pred)
+            matches = match_lines(lines, ta, pose, cov, self.cfg, shifts, refused, pred)
+            matches = jointly_compatible(matches, cov, self.cfg)
             if self._jumped and matches:
                 # after a jump the gates were as wide as the jump's uncertainty: update with
                 # what matched, then gate the remaining lines again at the corrected pose
@@ -504,13 +510,16 @@ class Localizer:
                 rest = [i for i in range(len(lines)) if i not in {m.line_index for m in matches}]
                 taken = {m.target_index for m in matches}
                 rest_lines = [lines[i] for i in rest]
-                more = match_lines(rest_lines, ta, self.pose, self.cov, self.cfg,
+                pose, cov = self.pose, self.cov
+                pred = predict_targets(ta, pose)
+                more = match_lines(rest_lines, ta, pose, cov, self.cfg,
                                    [shifts[i] for i in rest],
-                                   self._corner_refused(rest_lines, targets, ta))
+                                   self._corner_refused(rest_lines, targets, ta, pose, pred),
+                                   pred)
                 more = jointly_compatible(
                     [replace(m, line_index=rest[m.line_index]) for m in more
                      if m.target_index not in taken],
-                    self.cov, self.cfg,
+                    cov, self.cfg,
                 )
                 if more:
                     nis += self._update(more)
@@ -518,18 +527,23 @@ class Localizer:
         return self._conclude(t, matches, bool(targets), lines)
 
     def _corner_refused(
-        self, lines: Sequence[ExtractedLine], targets: Sequence[MapTarget], ta: TargetArrays
+        self,
+        lines: Sequence[ExtractedLine],
+        targets: Sequence[MapTarget],
+        ta: TargetArrays,
+        pose: Pose2,
+        pred: Predicted,
     ) -> NDArray[np.bool_] | None:
-        """The (line, target) pairs a concave corner of the prior map refuses at the pose
-        (:func:`~sonard.localization.matching.corner_refused`): with a prior map (its
-        environment and the targets' ids, the map's segment indices) and the ring only."""
+        """The (line, target) pairs a concave corner of the prior map refuses at ``pose``
+        (:func:`~sonard.localization.matching.corner_refused`; ``pred``: the targets predicted
+        there): with a prior map (its environment and the targets' ids, the map's segment
+        indices) and the ring only."""
         env, ring = self._environment, self._ring
         if env is None or ring is None or env.corner_count == 0 or not lines:
             return None
-        if any(tg.cov is not None for tg in targets):
+        if not ta.stationary:  # some target has a covariance: not a prior map
             return None
-        theta = predict_targets(ta, self.pose).z[:, 1]
-        return corner_refused(lines, [tg.id for tg in targets], theta, env, ring, self.pose)
+        return corner_refused(lines, [tg.id for tg in targets], pred.z[:, 1], env, ring, pose)
 
     def _begin(
         self, t: float, odom: Pose2 | None, lines: Sequence[ExtractedLine]

@@ -22,6 +22,7 @@ Among the gated pairs a one-to-one assignment minimises the summed Mahalanobis d
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -37,7 +38,12 @@ from sonard.geometry.lines import wrap_angles
 from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.landmarks.linalg import solve
-from sonard.localization.measurement import TargetArrays, predict_targets, residual
+from sonard.localization.measurement import (
+    Predicted,
+    TargetArrays,
+    predict_targets,
+    residual,
+)
 from sonard.localization.plant import holonomic_jacobian
 from sonard.sim.environment import Environment
 
@@ -87,6 +93,7 @@ def match_lines(
     cfg: LocalizationConfig,
     shifts: Sequence[Pose2] | None = None,
     refused: BoolArray | None = None,
+    predicted: Predicted | None = None,
 ) -> list[Match]:
     """Gated one-to-one matches of ``lines`` (robot frame) with the targets ``ta`` (world).
 
@@ -95,7 +102,8 @@ def match_lines(
     Jacobian H(x ⊕ shift)·∂(x ⊕ shift)/∂x (eq. 5.42 with the shift as input).
     ``refused[i, j]`` (len(lines), M): pairs that are no candidates — line i turned towards
     the phantom of a concave corner of target j (:func:`corner_refused`, docs/localization.md,
-    "Lines next to a concave corner").
+    "Lines next to a concave corner"). ``predicted``: ``predict_targets(ta, pose)`` when the
+    caller has it already (used where a line's measurement pose is ``pose`` to the bit).
     """
     use = [i for i, ln in enumerate(lines) if not ln.pseudo]
     if not use or ta.size == 0:
@@ -106,37 +114,42 @@ def match_lines(
     r_e = np.array([lines[i].cov for i in use], dtype=np.float64).reshape(n, 2, 2)
     ends_r = np.array([[lines[i].p1, lines[i].p2] for i in use], dtype=np.float64)
 
-    # predictions per line at its measurement pose: z (N, M, 2), H (N, M, 2, 3), R_t (N, M, 2, 2)
-    x = pose.as_array()
-    z_p = np.empty((n, m, 2))
-    h_p = np.empty((n, m, 2, 3))
-    r_t = np.empty((n, m, 2, 2))
-    hph = np.empty((n, m, 2, 2))  # H P Hᵀ, the same for the lines of one measurement pose
-    ends_w = np.empty((n, 2, 2))
-    ok_t = np.empty((n, m), dtype=np.bool_)
     # the lines measured from the same pose (all of them when the ring deskews: no shift)
     # share one prediction; elementwise the same figures as line by line
     groups: dict[Pose2, list[int]] = {}
     for row, i in enumerate(use):
         groups.setdefault(shifts[i] if shifts is not None else ZERO, []).append(row)
+    x = pose.as_array()
+    # predictions per measurement pose: z (G, M, 2), H (G, M, 2, 3), R_t (G, M, 2, 2),
+    # H P Hᵀ (G, M, 2, 2), the targets in view (G, M), with G = 1 for one measurement pose
+    # (broadcast over the lines), else G = N (row k: line use[k])
+    one = len(groups) == 1
+    g = 1 if one else n
+    z_p = np.empty((g, m, 2))
+    h_p = np.empty((g, m, 2, 3))
+    r_t = np.empty((g, m, 2, 2))
+    hph = np.empty((g, m, 2, 2))
+    ok_t = np.empty((g, m), dtype=np.bool_)
+    ends_w = np.empty((n, 2, 2))
     for shift, rows_k in groups.items():
         at = pose.compose(shift)
-        pred = predict_targets(ta, at)
+        pred = predicted if predicted is not None and _same_pose(at, pose) else (
+            predict_targets(ta, at))
         f = holonomic_jacobian(x, shift.as_array())
         pos = np.array([at.x, at.y])
         dist = segment_distance(pos, ta.p1, ta.p2, ta.ab, ta.ab2)
         seen = (dist <= cfg.max_range_m) & (pred.z[:, 0] >= cfg.min_range_m)
         sel = slice(None) if len(rows_k) == n else rows_k
         h_k = pred.h @ f
-        z_p[sel], h_p[sel], r_t[sel], ok_t[sel] = pred.z, h_k, pred.r, seen
-        hph[sel] = h_k @ p @ h_k.transpose(0, 2, 1)
+        gsel = 0 if one else sel
+        z_p[gsel], h_p[gsel], r_t[gsel], ok_t[gsel] = pred.z, h_k, pred.r, seen
+        hph[gsel] = h_k @ p @ h_k.transpose(0, 2, 1)
         ends_w[sel] = at.to_world(ends_r[sel])
 
     # facing side: normals agree (N, M)
-    nu = np.empty((n, m, 2))
-    nu[..., 0] = z_e[:, None, 0] - z_p[..., 0]
-    nu[..., 1] = wrap_angles(z_e[:, None, 1] - z_p[..., 1])
-    ok = ok_t & (np.abs(nu[..., 1]) <= cfg.max_angle_diff_rad)
+    nu0 = z_e[:, None, 0] - z_p[..., 0]
+    nu1 = wrap_angles(z_e[:, None, 1] - z_p[..., 1])
+    ok = ok_t & (np.abs(nu1) <= cfg.max_angle_diff_rad)
     if refused is not None:
         ok &= ~refused[use]
 
@@ -145,8 +158,12 @@ def match_lines(
     cos_t = np.cos(ta.theta) if ta.cos is None else ta.cos
     d = np.stack([-sin_t, cos_t], axis=1) if ta.direction is None else ta.direction  # (M, 2)
     te = np.einsum("nkc,mc->nkm", ends_w, d)  # (N, 2, M)
-    t1 = np.einsum("mc,mc->m", ta.p1, d) if ta.t1 is None else ta.t1
-    t2 = np.einsum("mc,mc->m", ta.p2, d) if ta.t2 is None else ta.t2
+    if ta.t_lo is None or ta.t_hi is None:
+        t1 = np.einsum("mc,mc->m", ta.p1, d) if ta.t1 is None else ta.t1
+        t2 = np.einsum("mc,mc->m", ta.p2, d) if ta.t2 is None else ta.t2
+        t_lo, t_hi = np.minimum(t1, t2), np.maximum(t1, t2)
+    else:
+        t_lo, t_hi = ta.t_lo, ta.t_hi
     norm = np.hypot(ends_r[..., 0], ends_r[..., 1])  # (N, 2)
     reach = np.maximum(norm[:, 0], norm[:, 1])  # (N,): the max over the two end points
     margin = (
@@ -154,8 +171,8 @@ def match_lines(
         + 3.0 * math.sqrt(max(p[0, 0] + p[1, 1], 0.0))
         + 3.0 * math.sqrt(max(p[2, 2], 0.0)) * reach
     )
-    ok &= np.maximum(te[:, 0], te[:, 1]) >= np.minimum(t1, t2)[None, :] - margin[:, None]
-    ok &= np.minimum(te[:, 0], te[:, 1]) <= np.maximum(t1, t2)[None, :] + margin[:, None]
+    ok &= np.maximum(te[:, 0], te[:, 1]) >= t_lo[None, :] - margin[:, None]
+    ok &= np.minimum(te[:, 0], te[:, 1]) <= t_hi[None, :] + margin[:, None]
     if not ok.any():
         return []
 
@@ -164,9 +181,9 @@ def match_lines(
     det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
     det = np.where(det > 0.0, det, np.inf)
     d2 = (
-        nu[..., 0] ** 2 * s[..., 1, 1]
-        - 2.0 * nu[..., 0] * nu[..., 1] * s[..., 0, 1]
-        + nu[..., 1] ** 2 * s[..., 0, 0]
+        nu0 ** 2 * s[..., 1, 1]
+        - 2.0 * nu0 * nu1 * s[..., 0, 1]
+        + nu1 ** 2 * s[..., 0, 0]
     ) / det
     ok &= np.isfinite(d2) & (d2 <= cfg.gate_chi2)
     if not ok.any():
@@ -179,18 +196,27 @@ def match_lines(
     for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
         if not ok[i, j]:
             continue
+        k = 0 if one else i
         out.append(
             Match(
                 line_index=use[i],
                 target_index=j,
                 z=z_e[i].copy(),
-                z_pred=z_p[i, j].copy(),
-                h=h_p[i, j].copy(),
-                r=r_e[i] + r_t[i, j],
+                z_pred=z_p[k, j].copy(),
+                h=h_p[k, j].copy(),
+                r=r_e[i] + r_t[k, j],
                 d2=float(d2[i, j]),
             )
         )
     return out
+
+
+def _same_pose(a: Pose2, b: Pose2) -> bool:
+    """Whether two poses are the same to the bit (signed zeros too)."""
+    return _POSE_BITS.pack(a.x, a.y, a.theta) == _POSE_BITS.pack(b.x, b.y, b.theta)
+
+
+_POSE_BITS = struct.Struct("<3d")
 
 
 def joint_nis(matches: Sequence[Match], p: FloatArray) -> float:
@@ -281,41 +307,90 @@ def corner_refused(
     n, m = len(lines), len(target_ids)
     if n == 0 or m == 0 or env.corner_count == 0:
         return None
-    cw = env.corners - np.array([pose.x, pose.y])  # (C, 2) robot → corner, world
+    geo = _corner_geometry(env, ring, target_ids)
+    if geo.corners.shape[0] == 0:  # no corner is on one of the targets
+        return None
+    cw = geo.corners - np.array([pose.x, pose.y])  # (C', 2) robot → corner, world
     bearing_w = np.arctan2(cw[:, 1], cw[:, 0])
-    inside = np.abs(wrap_angles(bearing_w + math.pi - env.corner_bisector)) < (
-        env.corner_half_opening
-    )
-    ids = np.asarray(target_ids, dtype=np.int64)
-    segs = env.corner_segments
-    on = ((ids[:, None] == segs[None, :, 0]) | (ids[:, None] == segs[None, :, 1])) & (
-        inside[None, :]
-    )  # (M, C): corner on target j, robot in its opening
-    keep = np.flatnonzero(on.any(axis=0))
+    # robot inside the opening; every corner here is on a target (the per-map selection)
+    keep = np.flatnonzero(np.abs(wrap_angles(bearing_w + math.pi - geo.bisector)) < (
+        geo.half_opening
+    ))
     if keep.size == 0:
         return None
-    on = on[:, keep]
+    on = geo.on[:, keep]  # (M, K): corner on target j, robot in its opening
     c, s = math.cos(pose.theta), math.sin(pose.theta)
     wx, wy = cw[keep, 0], cw[keep, 1]
-    cr = np.stack([c * wx + s * wy, -s * wx + c * wy], axis=1)  # (K, 2) robot frame
-    bearing = np.arctan2(cr[:, 1], cr[:, 0])  # (K,) from the robot centre
-    pos, head = ring.positions, ring.headings
-    rel = cr[None, :, :] - pos[:, None, :]  # (S, K, 2)
-    off = np.abs(wrap_angles(np.arctan2(rel[..., 1], rel[..., 0]) - head[:, None]))
-    sees = (off <= 0.5 * ring.cone) & (np.hypot(rel[..., 0], rel[..., 1]) <= ring.range_max)
-    delta = wrap_angles(bearing[None, :] - theta_pred[:, None])  # (M, K)
+    crx, cry = c * wx + s * wy, -s * wx + c * wy  # (K,) robot frame
+    bearing = np.arctan2(cry, crx)  # (K,) from the robot centre
+    rel_x = crx[None, :] - geo.sensor_x[:, None]  # (S, K)
+    rel_y = cry[None, :] - geo.sensor_y[:, None]
+    off = np.abs(wrap_angles(np.arctan2(rel_y, rel_x) - geo.sensor_heading[:, None]))
+    sees = (off <= geo.half_cone) & (np.hypot(rel_x, rel_y) <= ring.range_max)
     # the sensors of each line's paths (N, S), and the corners they see (N, K)
-    member = np.zeros((n, pos.shape[0]), dtype=np.float64)
-    for i, ln in enumerate(lines):
-        if ln.paths:
-            idx = np.array(ln.paths, dtype=np.int64).reshape(-1)
-            member[i, idx[(idx >= 0) & (idx < pos.shape[0])]] = 1.0
+    member = np.zeros((n, geo.sensor_x.shape[0]), dtype=np.float64)
+    rows = [i for i, ln in enumerate(lines) for _ in range(2 * len(ln.paths))]
+    if rows:
+        idx = np.array([e for ln in lines for pt in ln.paths for e in pt], dtype=np.int64)
+        inside = (idx >= 0) & (idx < member.shape[1])
+        member[np.array(rows, dtype=np.int64)[inside], idx[inside]] = 1.0
     seen = (member @ sees.astype(np.float64)) > 0.0
     if not seen.any():
         return None
+    delta = wrap_angles(bearing[None, :] - theta_pred[:, None])  # (M, K)
     theta_l = np.array([ln.line.theta for ln in lines], dtype=np.float64)
     turn = wrap_angles(theta_l[:, None] - theta_pred[None, :])  # (N, M)
     limit = np.maximum(CORNER_SHARE * np.abs(delta), CORNER_MIN_TURN_RAD)  # (M, K)
     turned = turn[:, :, None] * np.sign(delta)[None, :, :] > limit[None, :, :]  # (N, M, K)
     out = (turned & on[None, :, :] & seen[:, None, :]).any(axis=2)
     return out if out.any() else None
+
+
+@dataclass(frozen=True, slots=True)
+class _CornerGeometry:
+    """What :func:`corner_refused` takes from a static map and the ring: the corners on one of
+    the targets (C' of the environment's C, in its order), their openings, which target each
+    is on (M, C'), and the sensors' positions and headings (S,)."""
+
+    corners: FloatArray
+    bisector: FloatArray
+    half_opening: FloatArray
+    on: BoolArray
+    sensor_x: FloatArray
+    sensor_y: FloatArray
+    sensor_heading: FloatArray
+    half_cone: float
+
+
+# the last (environment, ring, target ids) and its geometry: a prior map gives the same each
+# cycle (Environment and SensorRing are frozen; one read of the pair, as measurement.py does)
+_last_corner_geometry: tuple[tuple[object, object, tuple[int, ...]], _CornerGeometry | None] = (
+    (None, None, ()), None
+)
+
+
+def _corner_geometry(
+    env: Environment, ring: SensorRing, target_ids: Sequence[int]
+) -> _CornerGeometry:
+    global _last_corner_geometry
+    ids_t = tuple(target_ids)
+    (last_env, last_ring, last_ids), last = _last_corner_geometry
+    if last is not None and last_env is env and last_ring is ring and last_ids == ids_t:
+        return last
+    ids = np.asarray(ids_t, dtype=np.int64)
+    segs = env.corner_segments
+    on = (ids[:, None] == segs[None, :, 0]) | (ids[:, None] == segs[None, :, 1])  # (M, C)
+    use = np.flatnonzero(on.any(axis=0))
+    pos = ring.positions
+    geo = _CornerGeometry(
+        corners=env.corners[use],
+        bisector=env.corner_bisector[use],
+        half_opening=env.corner_half_opening[use],
+        on=on[:, use],
+        sensor_x=pos[:, 0].copy(),
+        sensor_y=pos[:, 1].copy(),
+        sensor_heading=ring.headings,
+        half_cone=0.5 * ring.cone,
+    )
+    _last_corner_geometry = ((env, ring, ids_t), geo)
+    return geo

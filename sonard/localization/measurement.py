@@ -35,9 +35,10 @@ class TargetArrays:
     """Map targets as arrays: (M,) ρ, θ; (M, 2) end points; (M, 2, 2) covariance (0 if None).
 
     ``cos``/``sin`` (cos θ, sin θ), ``t1``/``t2`` (the end points along the direction
-    (−sin θ, cos θ)), ``direction`` (that direction, (M, 2)), ``ab`` (p2 − p1) and ``ab2``
-    (|p2 − p1|²) depend only on the targets: :meth:`from_targets` computes them once per
-    target set (None: computed where needed). ``stationary``: every ``cov`` is zero (a prior
+    (−sin θ, cos θ)) and ``t_lo``/``t_hi`` (their min and max), ``direction`` (that
+    direction, (M, 2)), ``ab`` (p2 − p1) and ``ab2`` (|p2 − p1|²) depend only on the
+    targets: :meth:`from_targets` computes them once per target set (None: computed where
+    needed). ``stationary``: every ``cov`` is zero (a prior
     map), so the targets add nothing to R.
     """
 
@@ -54,6 +55,8 @@ class TargetArrays:
     ab: FloatArray | None = None
     ab2: FloatArray | None = None
     stationary: bool = False
+    t_lo: FloatArray | None = None
+    t_hi: FloatArray | None = None
 
     @property
     def size(self) -> int:
@@ -94,14 +97,18 @@ class TargetArrays:
         c, s = np.cos(theta), np.sin(theta)
         d = np.stack([-s, c], axis=1)  # the targets' directions (M, 2)
         ab = p2 - p1
+        t1 = np.einsum("mc,mc->m", p1, d)
+        t2 = np.einsum("mc,mc->m", p2, d)
         return TargetArrays(
             rho=rho, theta=theta, p1=p1, p2=p2, cov=cov, cos=c, sin=s,
-            t1=np.einsum("mc,mc->m", p1, d),
-            t2=np.einsum("mc,mc->m", p2, d),
+            t1=t1,
+            t2=t2,
             direction=d,
             ab=ab,
             ab2=np.einsum("ij,ij->i", ab, ab),
             stationary=stationary,
+            t_lo=np.minimum(t1, t2),
+            t_hi=np.maximum(t1, t2),
         )
 
 

@@ -26,9 +26,14 @@ GAUSS_NEWTON_STEPS = 3
 
 
 def deskew(
-    line: ExtractedLine, origins: FloatArray, taus: FloatArray, velocity: FloatArray
+    line: ExtractedLine,
+    origins: FloatArray,
+    taus: FloatArray,
+    velocity: FloatArray,
+    turn: float = 0.0,
 ) -> ExtractedLine:
-    """``line`` as seen from the cycle-start position of a robot translating at ``velocity``.
+    """``line`` as seen from the cycle-start position of a robot translating at ``velocity``
+    (and then :func:`rotated` by ``turn``, in the same record).
 
     ``origins`` (K, 2) are the (virtual) sensor positions of the line's echo paths, ``taus``
     (K,) their firing times after the cycle start, ``velocity`` the robot-frame (vx, vy) in
@@ -39,7 +44,7 @@ def deskew(
     in closed form from the data's moments). At rest the line is returned unchanged.
     """
     if origins.shape[0] == 0:
-        return line
+        return rotated(line, turn)
     rho, th = line.line.rho, line.line.theta
     vx, vy = float(velocity[0]), float(velocity[1])
     c, s = math.cos(th), math.sin(th)
@@ -51,7 +56,7 @@ def deskew(
     else:
         spread = 0.0
     if spread < MIN_SPREAD_M:
-        new = Line.normalized(rho + (c * vx + s * vy) * float(np.mean(taus)), th)
+        new = Line.normalized(rho + (c * vx + s * vy) * mean_of(taus), th)
     else:
         # Gauss-Newton on r_k = ρ − n·o_k − ranges_k − (n·v) τ_k, Jacobian row [1, −a_k],
         # a_k = t·o_k, with every sum from the data's means and centred second moments (one
@@ -84,7 +89,14 @@ def deskew(
             rho += big_a * d_th - big_r
             th += d_th
         new = Line.normalized(rho, th)
-    return replace(line, line=new, p1=_foot(new, line.p1), p2=_foot(new, line.p2))
+    out, p1, p2 = _turned(new, _foot(new, line.p1), _foot(new, line.p2), turn)
+    return replace(line, line=out, p1=p1, p2=p2)
+
+
+def mean_of(a: FloatArray) -> float:
+    """``float(a.mean())`` of a 1-D array: the same sum (np.add.reduce, pairwise) over the
+    same count, without ndarray.mean's wrapper."""
+    return float(np.add.reduce(a)) / int(a.shape[0])
 
 
 def _foot(line: Line, p: tuple[float, float]) -> tuple[float, float]:
@@ -100,10 +112,19 @@ def rotated(line: ExtractedLine, angle: float) -> ExtractedLine:
     unturned frame: θ + angle, ρ unchanged (end points turned likewise)."""
     if angle == 0.0:
         return line
+    new, p1, p2 = _turned(line.line, line.p1, line.p2, angle)
+    return replace(line, line=new, p1=p1, p2=p2)
+
+
+def _turned(
+    line: Line, p1: tuple[float, float], p2: tuple[float, float], angle: float
+) -> tuple[Line, tuple[float, float], tuple[float, float]]:
+    """The line and end points turned by ``angle`` about the robot centre (:func:`rotated`)."""
+    if angle == 0.0:
+        return line, p1, p2
     c, s = math.cos(angle), math.sin(angle)
-
-    def turn(p: tuple[float, float]) -> tuple[float, float]:
-        return (c * p[0] - s * p[1], s * p[0] + c * p[1])
-
-    new = Line.normalized(line.line.rho, line.line.theta + angle)
-    return replace(line, line=new, p1=turn(line.p1), p2=turn(line.p2))
+    return (
+        Line.normalized(line.rho, line.theta + angle),
+        (c * p1[0] - s * p1[1], s * p1[0] + c * p1[1]),
+        (c * p2[0] - s * p2[1], s * p2[0] + c * p2[1]),
+    )
