@@ -154,6 +154,8 @@ class Localizer:
         self._agree_pending: deque[float] = deque()  # passed tests waiting for REF_DELAY more
         self._checks = 0
         self._direct = replace(ring, neighbors=0) if ring is not None else None
+        # every sensor's firing offset (the echo test's, each lost_echo_every cycles)
+        self._fire_direct = self._fire_offsets(np.arange(ring.count if ring is not None else 0))
         self._radiation = (
             Radiation.for_cone(0.5 * ring.cone) if ring is not None and environment is not None
             else None
@@ -435,7 +437,7 @@ class Localizer:
             return False
         self._checks += 1
         if self._checks % self.cfg.lost_echo_every == 0:
-            fire = self._fire_offsets(np.arange(ring.count))
+            fire = self._fire_direct
             vel = self._last_u / self._last_dt if self._last_dt > 0.0 else np.zeros(3)
             a = float(np.mean(echo_agreement(ring, env, self.pose, ranges, fire, vel,
                                              self._radiation)))

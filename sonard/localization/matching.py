@@ -72,14 +72,19 @@ def segment_distance(
     b: FloatArray,
     ab: FloatArray | None = None,
     ll: FloatArray | None = None,
+    long: BoolArray | None = None,
+    ll_div: FloatArray | None = None,
 ) -> FloatArray:
-    """Distance of the point ``p`` (2,) to the segments a–b (M, 2); ``ab`` (b − a) and
-    ``ll`` (|b − a|²) when known already."""
+    """Distance of the point ``p`` (2,) to the segments a–b (M, 2); ``ab`` (b − a), ``ll``
+    (|b − a|²), ``long`` (ll > 0) and ``ll_div`` (ll where > 0, else 1) when known already."""
     if ab is None:
         ab = b - a
     if ll is None:
         ll = np.einsum("ij,ij->i", ab, ab)
-    t = np.where(ll > 0.0, np.einsum("ij,ij->i", p - a, ab) / np.where(ll > 0.0, ll, 1.0), 0.0)
+    if long is None or ll_div is None:
+        long = ll > 0.0
+        ll_div = np.where(long, ll, 1.0)
+    t = np.where(long, np.einsum("ij,ij->i", p - a, ab) / ll_div, 0.0)
     t = np.minimum(np.maximum(t, 0.0), 1.0)  # np.clip without its wrapper
     foot = a + t[:, None] * ab
     return np.asarray(np.hypot(foot[:, 0] - p[0], foot[:, 1] - p[1]), dtype=np.float64)
@@ -137,7 +142,7 @@ def match_lines(
             predict_targets(ta, at))
         f = holonomic_jacobian(x, shift.as_array())
         pos = np.array([at.x, at.y])
-        dist = segment_distance(pos, ta.p1, ta.p2, ta.ab, ta.ab2)
+        dist = segment_distance(pos, ta.p1, ta.p2, ta.ab, ta.ab2, ta.ab2_long, ta.ab2_div)
         seen = (dist <= cfg.max_range_m) & (pred.z[:, 0] >= cfg.min_range_m)
         sel = slice(None) if len(rows_k) == n else rows_k
         h_k = pred.h @ f
@@ -325,7 +330,19 @@ def corner_refused(
     bearing = np.arctan2(cry, crx)  # (K,) from the robot centre
     rel_x = crx[None, :] - geo.sensor_x[:, None]  # (S, K)
     rel_y = cry[None, :] - geo.sensor_y[:, None]
-    off = np.abs(wrap_angles(np.arctan2(rel_y, rel_x) - geo.sensor_heading[:, None]))
+    theta_l = np.array([ln.line.theta for ln in lines], dtype=np.float64)
+    # the three angle differences wrapped in one call (elementwise: the same figures):
+    # corner off each sensor's axis (S, K), corner bearing off the target's normal (M, K),
+    # line normal off the target's (N, M)
+    sk, mk = rel_x.size, m * keep.size
+    wrapped = wrap_angles(np.concatenate([
+        (np.arctan2(rel_y, rel_x) - geo.sensor_heading[:, None]).ravel(),
+        (bearing[None, :] - theta_pred[:, None]).ravel(),
+        (theta_l[:, None] - theta_pred[None, :]).ravel(),
+    ]))
+    off = np.abs(wrapped[:sk]).reshape(rel_x.shape)
+    delta = wrapped[sk : sk + mk].reshape(m, keep.size)  # (M, K)
+    turn = wrapped[sk + mk :].reshape(n, m)  # (N, M)
     sees = (off <= geo.half_cone) & (np.hypot(rel_x, rel_y) <= ring.range_max)
     # the sensors of each line's paths (N, S), and the corners they see (N, K)
     member = np.zeros((n, geo.sensor_x.shape[0]), dtype=np.float64)
@@ -337,9 +354,6 @@ def corner_refused(
     seen = (member @ sees.astype(np.float64)) > 0.0
     if not seen.any():
         return None
-    delta = wrap_angles(bearing[None, :] - theta_pred[:, None])  # (M, K)
-    theta_l = np.array([ln.line.theta for ln in lines], dtype=np.float64)
-    turn = wrap_angles(theta_l[:, None] - theta_pred[None, :])  # (N, M)
     limit = np.maximum(CORNER_SHARE * np.abs(delta), CORNER_MIN_TURN_RAD)  # (M, K)
     turned = turn[:, :, None] * np.sign(delta)[None, :, :] > limit[None, :, :]  # (N, M, K)
     out = (turned & on[None, :, :] & seen[:, None, :]).any(axis=2)

@@ -36,10 +36,11 @@ class TargetArrays:
 
     ``cos``/``sin`` (cos θ, sin θ), ``t1``/``t2`` (the end points along the direction
     (−sin θ, cos θ)) and ``t_lo``/``t_hi`` (their min and max), ``direction`` (that
-    direction, (M, 2)), ``ab`` (p2 − p1) and ``ab2`` (|p2 − p1|²) depend only on the
-    targets: :meth:`from_targets` computes them once per target set (None: computed where
-    needed). ``stationary``: every ``cov`` is zero (a prior
-    map), so the targets add nothing to R.
+    direction, (M, 2)), ``ab`` (p2 − p1), ``ab2`` (|p2 − p1|²), ``ab2_long`` (ab2 > 0) and
+    ``ab2_div`` (ab2 where > 0, else 1; :func:`~sonard.localization.matching.segment_distance`)
+    depend only on the targets: :meth:`from_targets` computes them once per target set
+    (None: computed where needed). ``stationary``: every ``cov`` is zero (a prior map), so the
+    targets add nothing to R.
     """
 
     rho: FloatArray
@@ -57,6 +58,8 @@ class TargetArrays:
     stationary: bool = False
     t_lo: FloatArray | None = None
     t_hi: FloatArray | None = None
+    ab2_long: NDArray[np.bool_] | None = None
+    ab2_div: FloatArray | None = None
 
     @property
     def size(self) -> int:
@@ -99,16 +102,20 @@ class TargetArrays:
         ab = p2 - p1
         t1 = np.einsum("mc,mc->m", p1, d)
         t2 = np.einsum("mc,mc->m", p2, d)
+        ab2 = np.einsum("ij,ij->i", ab, ab)
+        long = ab2 > 0.0
         return TargetArrays(
             rho=rho, theta=theta, p1=p1, p2=p2, cov=cov, cos=c, sin=s,
             t1=t1,
             t2=t2,
             direction=d,
             ab=ab,
-            ab2=np.einsum("ij,ij->i", ab, ab),
+            ab2=ab2,
             stationary=stationary,
             t_lo=np.minimum(t1, t2),
             t_hi=np.maximum(t1, t2),
+            ab2_long=long,
+            ab2_div=np.where(long, ab2, 1.0),
         )
 
 

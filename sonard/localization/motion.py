@@ -51,8 +51,8 @@ def deskew(
     ranges = rho - origins @ np.array([c, s])  # of the paths on the measured line
     k = origins.shape[0]
     if k >= 2:
-        along = origins @ np.array([-s, c])
-        spread = float(along.max() - along.min())
+        along = (origins @ np.array([-s, c])).tolist()
+        spread = max(along) - min(along)  # the figures of along.max() - along.min()
     else:
         spread = 0.0
     if spread < MIN_SPREAD_M:

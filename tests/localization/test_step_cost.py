@@ -168,8 +168,9 @@ def test_a_prediction_handed_to_the_matching_gives_the_same_matches() -> None:
 
 
 def test_cached_target_arrays_carry_the_overlap_bounds() -> None:
-    """t_lo/t_hi, the targets' extents along their direction, are min/max of t1, t2; arrays
-    built without them give the same matches (computed where needed)."""
+    """t_lo/t_hi, the targets' extents along their direction, are min/max of t1, t2, and
+    the segment distance's divisors are kept with them; arrays built without these give the
+    same matches (computed where needed)."""
     sc = load_scenario("office")
     targets = prior_targets(sc.map)
     ta = TargetArrays.from_targets(targets)
@@ -179,12 +180,18 @@ def test_cached_target_arrays_carry_the_overlap_bounds() -> None:
     assert ta.t2 is not None
     assert np.array_equal(ta.t_lo, np.minimum(ta.t1, ta.t2))
     assert np.array_equal(ta.t_hi, np.maximum(ta.t1, ta.t2))
-    bare = replace(ta, t_lo=None, t_hi=None)
+    assert ta.ab2 is not None
+    assert ta.ab2_long is not None
+    assert ta.ab2_div is not None
+    assert np.array_equal(ta.ab2_long, ta.ab2 > 0.0)
+    assert np.array_equal(ta.ab2_div, np.where(ta.ab2 > 0.0, ta.ab2, 1.0))
+    bare = replace(ta, t_lo=None, t_hi=None, ab2_long=None, ab2_div=None)
     rng = np.random.default_rng(8)
     cfg = SonardConfig().localization
     pose = Pose2(0.2, -0.3, 0.4)
     lines = [observe(t, pose, rng) for t in targets[:6]]
     p = np.diag([0.02, 0.02, 0.01]) ** 2
     a, b = match_lines(lines, ta, pose, p, cfg), match_lines(lines, bare, pose, p, cfg)
+    assert a
     assert [(m.line_index, m.target_index, m.d2) for m in a] == [
         (m.line_index, m.target_index, m.d2) for m in b]
