@@ -129,13 +129,13 @@ def match_lines(
     # H P Hᵀ (G, M, 2, 2), the targets in view (G, M), with G = 1 for one measurement pose
     # (broadcast over the lines), else G = N (row k: line use[k])
     one = len(groups) == 1
-    g = 1 if one else n
-    z_p = np.empty((g, m, 2))
-    h_p = np.empty((g, m, 2, 3))
-    r_t = np.empty((g, m, 2, 2))
-    hph = np.empty((g, m, 2, 2))
-    ok_t = np.empty((g, m), dtype=np.bool_)
-    ends_w = np.empty((n, 2, 2))
+    if not one:
+        z_p = np.empty((n, m, 2))
+        h_p = np.empty((n, m, 2, 3))
+        r_t = np.empty((n, m, 2, 2))
+        hph = np.empty((n, m, 2, 2))
+        ok_t = np.empty((n, m), dtype=np.bool_)
+        ends_w = np.empty((n, 2, 2))
     for shift, rows_k in groups.items():
         at = pose.compose(shift)
         pred = predicted if predicted is not None and _same_pose(at, pose) else (
@@ -144,12 +144,16 @@ def match_lines(
         pos = np.array([at.x, at.y])
         dist = segment_distance(pos, ta.p1, ta.p2, ta.ab, ta.ab2, ta.ab2_long, ta.ab2_div)
         seen = (dist <= cfg.max_range_m) & (pred.z[:, 0] >= cfg.min_range_m)
-        sel = slice(None) if len(rows_k) == n else rows_k
         h_k = pred.h @ f
-        gsel = 0 if one else sel
-        z_p[gsel], h_p[gsel], r_t[gsel], ok_t[gsel] = pred.z, h_k, pred.r, seen
-        hph[gsel] = h_k @ p @ h_k.transpose(0, 2, 1)
-        ends_w[sel] = at.to_world(ends_r[sel])
+        hph_k = h_k @ p @ h_k.transpose(0, 2, 1)
+        if one:  # the arrays themselves, broadcast over the lines
+            z_p, h_p, r_t, ok_t, hph = (
+                pred.z[None], h_k[None], pred.r[None], seen[None], hph_k[None])
+            ends_w = at.to_world(ends_r)
+        else:
+            z_p[rows_k], h_p[rows_k], r_t[rows_k], ok_t[rows_k] = pred.z, h_k, pred.r, seen
+            hph[rows_k] = hph_k
+            ends_w[rows_k] = at.to_world(ends_r[rows_k])
 
     # facing side: normals agree (N, M)
     nu0 = z_e[:, None, 0] - z_p[..., 0]

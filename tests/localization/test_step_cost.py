@@ -195,3 +195,36 @@ def test_cached_target_arrays_carry_the_overlap_bounds() -> None:
     assert a
     assert [(m.line_index, m.target_index, m.d2) for m in a] == [
         (m.line_index, m.target_index, m.d2) for m in b]
+
+
+def test_lines_measured_from_several_poses_are_predicted_each_from_its_own() -> None:
+    """With shifts (no ring to deskew) the lines fall into measurement poses; each pose's
+    predictions fill the rows of its lines: a matched pair has the figures of that line
+    matched alone at its shift."""
+    cfg = SonardConfig().localization
+    sc = load_scenario("office")
+    targets = prior_targets(sc.map)
+    ta = TargetArrays.from_targets(targets)
+    rng = np.random.default_rng(9)
+    p = np.diag([0.03, 0.03, 0.02]) ** 2
+    compared = 0
+    for _ in range(30):
+        pose = Pose2(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.0, 3.0))
+        lines = [observe(targets[int(j)], pose, rng)
+                 for j in rng.choice(len(targets), 5, replace=False)]
+        # two lines share a pose, the others have their own
+        shifts = [Pose2(0.01, 0.0, 0.002), Pose2(0.0, 0.0, 0.0), Pose2(0.01, 0.0, 0.002),
+                  Pose2(-0.02, 0.01, -0.004), Pose2(0.03, -0.01, 0.006)]
+        for m in match_lines(lines, ta, pose, p, cfg, shifts):
+            i = m.line_index
+            alone = match_lines([lines[i]], ta, pose, p, cfg, [shifts[i]])
+            same = [a for a in alone if a.target_index == m.target_index]
+            if not same:
+                continue  # alone the line chose another target
+            a = same[0]
+            assert _bits(a.z_pred) == _bits(m.z_pred)
+            assert _bits(a.h) == _bits(m.h)
+            assert _bits(a.r) == _bits(m.r)
+            assert a.d2 == m.d2
+            compared += 1
+    assert compared > 40
