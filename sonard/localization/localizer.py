@@ -358,10 +358,18 @@ class Localizer:
         if not flat:
             return list(lines)
         txrx = np.array(flat, dtype=np.int64).reshape(-1, 2)
-        ids = ring.paths.lookup(txrx[:, 0], txrx[:, 1])
+        table, fire = ring.paths.index, self._fire
+        if (fire is not None and int(txrx.min()) >= 0
+                and int(txrx.max()) < min(table.shape[0], fire.shape[0])):
+            # every sensor on the ring and in the firing table: EchoPaths.lookup's and
+            # _fire_offsets' in-range case, the tables read directly
+            ids = table[txrx[:, 0], txrx[:, 1]]
+            taus_all = fire[txrx[:, 0]]
+        else:
+            ids = ring.paths.lookup(txrx[:, 0], txrx[:, 1])
+            taus_all = self._fire_offsets(txrx[:, 0])
         ok = ids >= 0
         every = bool(ok.all())
-        taus_all = self._fire_offsets(txrx[:, 0])
         origins_all = ring.paths.origin[ids if every else np.where(ok, ids, 0)]
         out = []
         end = 0
