@@ -105,11 +105,13 @@ class PoseEKF:
         x = self.x.copy()
         x[:m] = x_pred
         x[2] = wrap_angle(float(x[2]))
-        p = self.p.copy()
-        p[:m, :m] = f_x @ self.p[:m, :m] @ f_x.T + q
-        if m < p.shape[0]:  # else the blocks are empty
+        if m < self.p.shape[0]:
+            p = self.p.copy()
+            p[:m, :m] = f_x @ self.p[:m, :m] @ f_x.T + q
             p[:m, m:] = f_x @ self.p[:m, m:]
             p[m:, :m] = p[:m, m:].T
+        else:  # every state moves: no stationary blocks to carry
+            p = f_x @ self.p @ f_x.T + q
         self.x = x
         self.p = make_spd(p, self.eig_floor)
 
@@ -120,15 +122,18 @@ class PoseEKF:
         h_x: FloatArray,
         r: FloatArray,
         residual: Residual = plain_residual,
+        nu: FloatArray | None = None,
     ) -> UpdateResult:
-        """Update with the stacked measurement ``z`` against its prediction (5.13–5.19).
+        """Update with the stacked measurement ``z`` against its prediction (5.13–5.19);
+        ``nu``: ``residual(z, z_pred)`` when the caller has it already.
 
         The covariance uses the Joseph form P = (I − W H) P (I − W H)ᵀ + W R Wᵀ, which equals
         eq. 5.19 for the optimal gain but stays symmetric positive definite numerically. It is
         expanded as P − W(HP) − (W(HP))ᵀ + W S Wᵀ, so a state of n (pose, calibration, map
         targets) costs O(n²·m) for m measurements instead of products of n×n matrices.
         """
-        nu = residual(z, z_pred)  # (5.14), angles wrapped by the residual
+        if nu is None:
+            nu = residual(z, z_pred)  # (5.14), angles wrapped by the residual
         r = make_spd(r, self.eig_floor)
         hp = h_x @ self.p
         s, cho = _spd_factor(hp @ h_x.T + r, self.eig_floor)  # (5.15)

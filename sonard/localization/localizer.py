@@ -26,8 +26,9 @@ from sonard.localization import plant
 from sonard.localization.ekf import PoseEKF
 from sonard.localization.matching import (
     Match,
+    Stacked,
     corner_refused,
-    jointly_compatible,
+    jointly_compatible_stacked,
     match_lines,
     stack,
 )
@@ -512,11 +513,12 @@ class Localizer:
             pred = predict_targets(ta, pose)  # for the corner rule and the matching alike
             refused = self._corner_refused(lines, targets, ta, pose, pred)
             matches = match_lines(lines, ta, pose, cov, self.cfg, shifts, refused, pred)
-            matches = jointly_compatible(matches, cov, self.cfg)
+            # the joint test's stacked matches and innovation go on to the update
+            matches, st = jointly_compatible_stacked(matches, cov, self.cfg)
             if self._jumped and matches:
                 # after a jump the gates were as wide as the jump's uncertainty: update with
                 # what matched, then gate the remaining lines again at the corrected pose
-                nis = self._update(matches)
+                nis = self._update(matches, st)
                 rest = [i for i in range(len(lines)) if i not in {m.line_index for m in matches}]
                 taken = {m.target_index for m in matches}
                 rest_lines = [lines[i] for i in rest]
@@ -526,14 +528,15 @@ class Localizer:
                                    [shifts[i] for i in rest],
                                    self._corner_refused(rest_lines, targets, ta, pose, pred),
                                    pred)
-                more = jointly_compatible(
+                more, st_more = jointly_compatible_stacked(
                     [replace(m, line_index=rest[m.line_index]) for m in more
                      if m.target_index not in taken],
                     cov, self.cfg,
                 )
                 if more:
-                    nis += self._update(more)
+                    nis += self._update(more, st_more)
                 return self._conclude(t, matches + more, True, lines, nis=nis, updated=True)
+            return self._conclude(t, matches, True, lines, stacked=st)
         return self._conclude(t, matches, bool(targets), lines)
 
     def _corner_refused(
@@ -567,13 +570,18 @@ class Localizer:
         self._last_t = t
         return out
 
-    def _update(self, matches: Sequence[Match]) -> float:
-        """One stacked update with ``matches`` (5.47–5.49); returns its NIS."""
-        z, zp, h, r = stack(matches)
+    def _update(self, matches: Sequence[Match], st: Stacked | None = None) -> float:
+        """One stacked update with ``matches`` (5.47–5.49; ``st``: them stacked already, with
+        their innovation); returns its NIS."""
+        if st is None:
+            z, zp, h, r = stack(matches)
+            nu = None
+        else:
+            z, zp, h, r, nu = st.z, st.z_pred, st.h, st.r, st.nu
         n = self._ekf.x.shape[0]
         if h.shape[1] < n:  # pose-only Jacobians: the other states are not measured
             h = np.hstack([h, np.zeros((h.shape[0], n - h.shape[1]))])
-        return self._ekf.update(z, zp, h, r, residual).nis
+        return self._ekf.update(z, zp, h, r, residual, nu).nis
 
     def _drift_within_bounds(self) -> bool:
         """Whether the pose σ grown since the last match (or reset) is within
@@ -608,12 +616,13 @@ class Localizer:
         *,
         nis: float = 0.0,
         updated: bool = False,
+        stacked: Stacked | None = None,
     ) -> PoseEstimate:
         """The update with ``matches`` (5.47–5.49, unless ``updated`` already with the NIS
-        ``nis``) and the lost test."""
+        ``nis``; ``stacked``: the matches stacked by the joint test) and the lost test."""
         if matches:
             if not updated:
-                nis = self._update(matches)
+                nis = self._update(matches, stacked)
             a = self.cfg.nis_smoothing
             self._nis_ema = (1.0 - a) * self._nis_ema + a * nis / (2 * len(matches))
             self._starve_since = None

@@ -230,10 +230,28 @@ _POSE_BITS = struct.Struct("<3d")
 
 def joint_nis(matches: Sequence[Match], p: FloatArray) -> float:
     """νᵀ S⁻¹ ν of the stacked matches (eq. 5.31, 5.46)."""
+    return _nis(stacked(matches), p)
+
+
+@dataclass(frozen=True, slots=True)
+class Stacked:
+    """:func:`stack` of some matches and their innovation ν = residual(z, ẑ) (5.31)."""
+
+    z: FloatArray
+    z_pred: FloatArray
+    h: FloatArray
+    r: FloatArray
+    nu: FloatArray
+
+
+def stacked(matches: Sequence[Match]) -> Stacked:
     z, zp, h, r = stack(matches)
-    nu = residual(z, zp)
-    s = h @ p @ h.T + r
-    return float(nu @ solve(s, nu))
+    return Stacked(z, zp, h, r, residual(z, zp))
+
+
+def _nis(st: Stacked, p: FloatArray) -> float:
+    s = st.h @ p @ st.h.T + st.r
+    return float(st.nu @ solve(s, st.nu))
 
 
 @lru_cache(maxsize=256)
@@ -252,13 +270,22 @@ def jointly_compatible(
     ``gate_chi2`` (χ²(2) CDF = 1 − exp(−g/2)); otherwise the match whose removal lowers the
     joint NIS most is dropped, and so on.
     """
+    return jointly_compatible_stacked(matches, p, cfg)[0]
+
+
+def jointly_compatible_stacked(
+    matches: Sequence[Match], p: FloatArray, cfg: LocalizationConfig
+) -> tuple[list[Match], Stacked | None]:
+    """:func:`jointly_compatible`, and the kept matches :func:`stacked` when the test stacked
+    them (two or more kept), for the update to take (None: stack them there)."""
     ms = list(matches)
     while len(ms) > 1:
-        if joint_nis(ms, p) <= _joint_gate(cfg.gate_chi2, len(ms)):
-            break
+        st = stacked(ms)
+        if _nis(st, p) <= _joint_gate(cfg.gate_chi2, len(ms)):
+            return ms, st
         k = min(range(len(ms)), key=lambda i: joint_nis(ms[:i] + ms[i + 1 :], p))
         ms.pop(k)
-    return ms
+    return ms, None
 
 
 def stack(matches: Sequence[Match]) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

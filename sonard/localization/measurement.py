@@ -143,8 +143,9 @@ def predict_targets(ta: TargetArrays, pose: Pose2) -> Predicted:
     z[:, 0] = sign * rho_r
     z[:, 1] = wrap_angles(ta.theta - pose.theta + np.where(sign < 0.0, math.pi, 0.0))
     h = np.zeros((ta.size, 2, 3))
-    h[:, 0, 0] = -sign * c
-    h[:, 0, 1] = -sign * s
+    neg = -sign
+    h[:, 0, 0] = neg * c
+    h[:, 0, 1] = neg * s
     h[:, 1, 2] = -1.0
     if ta.stationary:  # J_t 0 J_tᵀ
         return Predicted(z, h, np.zeros((ta.size, 2, 2)), sign)

@@ -228,3 +228,41 @@ def test_lines_measured_from_several_poses_are_predicted_each_from_its_own() -> 
             assert a.d2 == m.d2
             compared += 1
     assert compared > 40
+
+
+def test_the_joint_tests_stack_is_the_updates() -> None:
+    """jointly_compatible_stacked hands its stacked matches and innovation to the update:
+    they are stack() and residual() of the kept matches, and the update given them ends
+    where the update computing them ends, to the bit."""
+    from sonard.localization import PoseEKF, residual
+    from sonard.localization.matching import jointly_compatible, jointly_compatible_stacked, stack
+
+    cfg = SonardConfig().localization
+    sc = load_scenario("office")
+    targets = prior_targets(sc.map)
+    ta = TargetArrays.from_targets(targets)
+    rng = np.random.default_rng(6)
+    p = np.diag([0.03, 0.03, 0.02]) ** 2
+    stacked_once = 0
+    for _ in range(30):
+        pose = Pose2(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.0, 3.0))
+        lines = [observe(targets[int(j)], pose, rng)
+                 for j in rng.choice(len(targets), 5, replace=False)]
+        ms = match_lines(lines, ta, pose, p, cfg)
+        kept, st = jointly_compatible_stacked(ms, p, cfg)
+        assert kept == jointly_compatible(ms, p, cfg)
+        if len(kept) < 2:
+            assert st is None
+            continue
+        assert st is not None
+        z, zp, h, r = stack(kept)
+        for a, b in ((st.z, z), (st.z_pred, zp), (st.h, h), (st.r, r), (st.nu, residual(z, zp))):
+            assert _bits(a) == _bits(b)
+        ekf_a, ekf_b = PoseEKF(pose.as_array(), p), PoseEKF(pose.as_array(), p)
+        ra = ekf_a.update(z, zp, h, r, residual)
+        rb = ekf_b.update(st.z, st.z_pred, st.h, st.r, residual, st.nu)
+        assert ra.nis == rb.nis
+        assert _bits(ekf_a.x) == _bits(ekf_b.x)
+        assert _bits(ekf_a.p) == _bits(ekf_b.p)
+        stacked_once += 1
+    assert stacked_once > 10
