@@ -160,7 +160,7 @@ def match_lines(
     nu1 = wrap_angles(z_e[:, None, 1] - z_p[..., 1])
     ok = ok_t & (np.abs(nu1) <= cfg.max_angle_diff_rad)
     if refused is not None:
-        ok &= ~refused[use]
+        ok &= ~(refused if n == len(lines) else refused[use])
 
     # overlap along the target direction
     sin_t = np.sin(ta.theta) if ta.sin is None else ta.sin
