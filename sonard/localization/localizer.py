@@ -13,6 +13,7 @@ import math
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
@@ -355,7 +356,7 @@ class Localizer:
         v = self._last_u[:2] / self._last_dt
         omega = float(self._last_u[2]) / self._last_dt
         # every line's echo paths looked up at once; per line its rows of them
-        flat = [pt for ln in lines for pt in ln.paths]
+        flat = list(chain.from_iterable(ln.paths for ln in lines))
         if not flat:
             return list(lines)
         txrx = np.array(flat, dtype=np.int64).reshape(-1, 2)
@@ -580,7 +581,9 @@ class Localizer:
             z, zp, h, r, nu = st.z, st.z_pred, st.h, st.r, st.nu
         n = self._ekf.x.shape[0]
         if h.shape[1] < n:  # pose-only Jacobians: the other states are not measured
-            h = np.hstack([h, np.zeros((h.shape[0], n - h.shape[1]))])
+            full = np.zeros((h.shape[0], n))
+            full[:, : h.shape[1]] = h
+            h = full
         return self._ekf.update(z, zp, h, r, residual, nu).nis
 
     def _drift_within_bounds(self) -> bool:

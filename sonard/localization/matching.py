@@ -26,6 +26,7 @@ import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
@@ -377,11 +378,13 @@ def corner_refused(
     sees = (off <= geo.half_cone) & (np.hypot(rel_x, rel_y) <= ring.range_max)
     # the sensors of each line's paths (N, S), and the corners they see (N, K)
     member = np.zeros((n, geo.sensor_x.shape[0]), dtype=np.float64)
-    rows = [i for i, ln in enumerate(lines) for _ in range(2 * len(ln.paths))]
-    if rows:
-        idx = np.array([e for ln in lines for pt in ln.paths for e in pt], dtype=np.int64)
+    counts = [2 * len(ln.paths) for ln in lines]
+    if any(counts):
+        idx = np.array(list(chain.from_iterable(ln.paths for ln in lines)),
+                       dtype=np.int64).reshape(-1)  # tx, rx of every path, line by line
+        rows = np.repeat(np.arange(n), counts)
         inside = (idx >= 0) & (idx < member.shape[1])
-        member[np.array(rows, dtype=np.int64)[inside], idx[inside]] = 1.0
+        member[rows[inside], idx[inside]] = 1.0
     seen = (member @ sees.astype(np.float64)) > 0.0
     if not seen.any():
         return None

@@ -82,7 +82,7 @@ def holonomic_noise(u: FloatArray, cfg: LocalizationConfig) -> FloatArray:
         + cfg.rot_noise_frac**2 * abs(u[2]) * UNIT_RAD
         + cfg.heading_noise_rad_per_m**2 * d * UNIT_M
     )
-    return np.diag([var_t, var_t, var_r])
+    return _diag3(var_t, var_t, var_r)
 
 
 def predict_holonomic(x: FloatArray, u: FloatArray, cfg: LocalizationConfig) -> PlantPrediction:
@@ -199,4 +199,9 @@ def idle_noise(dt: float, cfg: LocalizationConfig) -> FloatArray:
     dt = max(dt, 0.0)
     vt = cfg.trans_noise_floor_m**2 + cfg.idle_trans_noise_m_per_s**2 * dt
     vr = cfg.rot_noise_floor_rad**2 + cfg.idle_rot_noise_rad_per_s**2 * dt
-    return np.diag([vt, vt, vr])
+    return _diag3(vt, vt, vr)
+
+
+def _diag3(a: float, b: float, c: float) -> FloatArray:
+    """np.diag([a, b, c]) (the same array, built directly)."""
+    return np.array([[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]])
