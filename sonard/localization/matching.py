@@ -348,48 +348,46 @@ def corner_refused(
     if geo.corners.shape[0] == 0:  # no corner is on one of the targets
         return None
     cw = geo.corners - np.array([pose.x, pose.y])  # (C', 2) robot → corner, world
-    bearing_w = np.arctan2(cw[:, 1], cw[:, 0])
-    # robot inside the opening; every corner here is on a target (the per-map selection)
-    keep = np.flatnonzero(np.abs(wrap_angles(bearing_w + math.pi - geo.bisector)) < (
-        geo.half_opening
-    ))
-    if keep.size == 0:
-        return None
-    on = geo.on[:, keep]  # (M, K): corner on target j, robot in its opening
+    wx, wy = cw[:, 0], cw[:, 1]
     c, s = math.cos(pose.theta), math.sin(pose.theta)
-    wx, wy = cw[keep, 0], cw[keep, 1]
-    crx, cry = c * wx + s * wy, -s * wx + c * wy  # (K,) robot frame
-    bearing = np.arctan2(cry, crx)  # (K,) from the robot centre
-    rel_x = crx[None, :] - geo.sensor_x[:, None]  # (S, K)
+    crx, cry = c * wx + s * wy, -s * wx + c * wy  # (C',) robot frame
+    bearing = np.arctan2(cry, crx)  # (C',) from the robot centre
+    rel_x = crx[None, :] - geo.sensor_x[:, None]  # (S, C')
     rel_y = cry[None, :] - geo.sensor_y[:, None]
     theta_l = np.array([ln.line.theta for ln in lines], dtype=np.float64)
-    # the three angle differences wrapped in one call (elementwise: the same figures):
-    # corner off each sensor's axis (S, K), corner bearing off the target's normal (M, K),
-    # line normal off the target's (N, M)
-    sk, mk = rel_x.size, m * keep.size
+    # every angle difference wrapped in one call (elementwise: the same figures): the robot
+    # off each corner's bisector (C',), the corner off each sensor's axis (S, C'), the
+    # corner's bearing off each target's normal (M, C'), each line's normal off the
+    # target's (N, M); every corner here is on a target (the per-map selection), those the
+    # robot is not inside the opening of are masked out at the end
+    nc = geo.corners.shape[0]
+    sc, mc = rel_x.size, m * nc
     wrapped = wrap_angles(np.concatenate([
+        np.arctan2(wy, wx) + math.pi - geo.bisector,
         (np.arctan2(rel_y, rel_x) - geo.sensor_heading[:, None]).ravel(),
         (bearing[None, :] - theta_pred[:, None]).ravel(),
         (theta_l[:, None] - theta_pred[None, :]).ravel(),
     ]))
-    off = np.abs(wrapped[:sk]).reshape(rel_x.shape)
-    delta = wrapped[sk : sk + mk].reshape(m, keep.size)  # (M, K)
-    turn = wrapped[sk + mk :].reshape(n, m)  # (N, M)
+    inside = np.abs(wrapped[:nc]) < geo.half_opening  # (C',): robot in the opening
+    if not inside.any():
+        return None
+    off = np.abs(wrapped[nc : nc + sc]).reshape(rel_x.shape)
+    delta = wrapped[nc + sc : nc + sc + mc].reshape(m, nc)  # (M, C')
+    turn = wrapped[nc + sc + mc :].reshape(n, m)  # (N, M)
     sees = (off <= geo.half_cone) & (np.hypot(rel_x, rel_y) <= ring.range_max)
-    # the sensors of each line's paths (N, S), and the corners they see (N, K)
+    # the sensors of each line's paths (N, S), and the corners they see (N, C')
     member = np.zeros((n, geo.sensor_x.shape[0]), dtype=np.float64)
     counts = [2 * len(ln.paths) for ln in lines]
     if any(counts):
         idx = np.array(list(chain.from_iterable(ln.paths for ln in lines)),
                        dtype=np.int64).reshape(-1)  # tx, rx of every path, line by line
         rows = np.repeat(np.arange(n), counts)
-        inside = (idx >= 0) & (idx < member.shape[1])
-        member[rows[inside], idx[inside]] = 1.0
+        valid = (idx >= 0) & (idx < member.shape[1])
+        member[rows[valid], idx[valid]] = 1.0
     seen = (member @ sees.astype(np.float64)) > 0.0
-    if not seen.any():
-        return None
-    limit = np.maximum(CORNER_SHARE * np.abs(delta), CORNER_MIN_TURN_RAD)  # (M, K)
-    turned = turn[:, :, None] * np.sign(delta)[None, :, :] > limit[None, :, :]  # (N, M, K)
+    limit = np.maximum(CORNER_SHARE * np.abs(delta), CORNER_MIN_TURN_RAD)  # (M, C')
+    turned = turn[:, :, None] * np.sign(delta)[None, :, :] > limit[None, :, :]  # (N, M, C')
+    on = geo.on & inside[None, :]  # (M, C'): corner on target j, robot in its opening
     out = (turned & on[None, :, :] & seen[:, None, :]).any(axis=2)
     return out if out.any() else None
 
