@@ -13,6 +13,7 @@ import math
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,13 +27,19 @@ from sonard.localization import plant
 from sonard.localization.ekf import PoseEKF
 from sonard.localization.matching import (
     Match,
+    Stacked,
     corner_refused,
-    jointly_compatible,
+    jointly_compatible_stacked,
     match_lines,
     stack,
 )
-from sonard.localization.measurement import TargetArrays, predict_targets, residual
-from sonard.localization.motion import deskew, rotated
+from sonard.localization.measurement import (
+    Predicted,
+    TargetArrays,
+    predict_targets,
+    residual,
+)
+from sonard.localization.motion import deskew, mean_of
 from sonard.localization.relocalise import (
     Relocalised,
     Relocaliser,
@@ -65,8 +72,16 @@ def calibration_std(cfg: LocalizationConfig) -> FloatArray:
 
 def corrected_motion(u: FloatArray, c: FloatArray) -> FloatArray:
     """u' = ((1+s)Δx, (1+s)Δy, (1+r)Δθ + b·d), d = |(Δx, Δy)|, for c = (s, r, b)."""
-    d = math.hypot(float(u[0]), float(u[1]))
-    return np.array([u[0] * (1.0 + c[0]), u[1] * (1.0 + c[0]), u[2] * (1.0 + c[1]) + c[2] * d])
+    ux, uy, ut = float(u[0]), float(u[1]), float(u[2])
+    return np.array(_corrected(ux, uy, ut, math.hypot(ux, uy), float(c[0]), float(c[1]),
+                               float(c[2])))
+
+
+def _corrected(
+    ux: float, uy: float, ut: float, d: float, s: float, r: float, b: float
+) -> tuple[float, float, float]:
+    """:func:`corrected_motion` on floats (d = |(Δx, Δy)|)."""
+    return (ux * (1.0 + s), uy * (1.0 + s), ut * (1.0 + r) + b * d)
 
 
 class Localizer:
@@ -141,6 +156,8 @@ class Localizer:
         self._agree_pending: deque[float] = deque()  # passed tests waiting for REF_DELAY more
         self._checks = 0
         self._direct = replace(ring, neighbors=0) if ring is not None else None
+        # every sensor's firing offset (the echo test's, each lost_echo_every cycles)
+        self._fire_direct = self._fire_offsets(np.arange(ring.count if ring is not None else 0))
         self._radiation = (
             Radiation.for_cone(0.5 * ring.cone) if ring is not None and environment is not None
             else None
@@ -257,18 +274,28 @@ class Localizer:
         c = self._ekf.x[3 : self._o].copy()
         u_c = corrected_motion(u, c)
         pr = plant.predict(x3, u_c, self._plant_cfg)
-        f_c = np.empty((3, nc))
+        # ∂f/∂c by central differences of step c ± eps·e_i, on floats (the figures of the
+        # arrays: c ± (0, …, eps, …, 0) elementwise)
         eps = 1e-6
+        step = plant.transition_step(self.cfg)
+        px, py, pt = float(x3[0]), float(x3[1]), float(x3[2])
+        ux, uy, ut = float(u[0]), float(u[1]), float(u[2])
+        d = math.hypot(ux, uy)
+        cl = c.tolist()
+        cols = []
         for i in range(nc):
-            dc = np.zeros(nc)
-            dc[i] = eps
-            diff = (plant.transition(x3, corrected_motion(u, c + dc), self.cfg)
-                    - plant.transition(x3, corrected_motion(u, c - dc), self.cfg))
-            diff[2] = wrap_angle(float(diff[2]))
-            f_c[:, i] = diff / (2.0 * eps)
+            ch = [v + (eps if j == i else 0.0) for j, v in enumerate(cl)]
+            cl_ = [v - (eps if j == i else 0.0) for j, v in enumerate(cl)]
+            hi = step(px, py, pt, *_corrected(ux, uy, ut, d, ch[0], ch[1], ch[2]))
+            lo = step(px, py, pt, *_corrected(ux, uy, ut, d, cl_[0], cl_[1], cl_[2]))
+            cols.append((
+                (hi[0] - lo[0]) / (2.0 * eps),
+                (hi[1] - lo[1]) / (2.0 * eps),
+                wrap_angle(hi[2] - lo[2]) / (2.0 * eps),
+            ))
         a = np.eye(self._o)
         a[:3, :3] = pr.f_x
-        a[:3, 3:] = f_c
+        a[:3, 3:] = np.array(cols).T
         q = np.zeros((self._o, self._o))
         q[:3, :3] = pr.q
         walk = self.cfg.odom_calibration_walk_per_m
@@ -328,21 +355,40 @@ class Localizer:
             return list(lines)
         v = self._last_u[:2] / self._last_dt
         omega = float(self._last_u[2]) / self._last_dt
+        # every line's echo paths looked up at once; per line its rows of them
+        flat = list(chain.from_iterable(ln.paths for ln in lines))
+        if not flat:
+            return list(lines)
+        txrx = np.array(flat, dtype=np.int64).reshape(-1, 2)
+        table, fire = ring.paths.index, self._fire
+        if (fire is not None and int(txrx.min()) >= 0
+                and int(txrx.max()) < min(table.shape[0], fire.shape[0])):
+            # every sensor on the ring and in the firing table: EchoPaths.lookup's and
+            # _fire_offsets' in-range case, the tables read directly
+            ids = table[txrx[:, 0], txrx[:, 1]]
+            taus_all = fire[txrx[:, 0]]
+        else:
+            ids = ring.paths.lookup(txrx[:, 0], txrx[:, 1])
+            taus_all = self._fire_offsets(txrx[:, 0])
+        ok = ids >= 0
+        every = bool(ok.all())
+        origins_all = ring.paths.origin[ids if every else np.where(ok, ids, 0)]
         out = []
+        end = 0
         for ln in lines:
             if not ln.paths:
                 out.append(ln)
                 continue
-            txrx = np.array(ln.paths, dtype=np.int64).reshape(-1, 2)
-            tx, rx = txrx[:, 0], txrx[:, 1]
-            ids = ring.paths.lookup(tx, rx)
-            ok = ids >= 0
-            if not ok.any():
-                out.append(ln)
-                continue
-            taus = self._fire_offsets(tx[ok])
-            moved = deskew(ln, ring.paths.origin[ids[ok]], taus, v)
-            out.append(rotated(moved, omega * float(taus.mean())))
+            start, end = end, end + len(ln.paths)
+            if every:
+                taus, origins = taus_all[start:end], origins_all[start:end]
+            else:
+                ok_l = ok[start:end]
+                if not ok_l.any():
+                    out.append(ln)
+                    continue
+                taus, origins = taus_all[start:end][ok_l], origins_all[start:end][ok_l]
+            out.append(deskew(ln, origins, taus, v, omega * mean_of(taus)))
         return out
 
     def step(
@@ -401,7 +447,7 @@ class Localizer:
             return False
         self._checks += 1
         if self._checks % self.cfg.lost_echo_every == 0:
-            fire = self._fire_offsets(np.arange(ring.count))
+            fire = self._fire_direct
             vel = self._last_u / self._last_dt if self._last_dt > 0.0 else np.zeros(3)
             a = float(np.mean(echo_agreement(ring, env, self.pose, ranges, fire, vel,
                                              self._radiation)))
@@ -464,42 +510,54 @@ class Localizer:
         if lines and targets:
             ta = TargetArrays.from_targets(targets)
             shifts = self.measurement_shifts(lines)
-            refused = self._corner_refused(lines, targets, ta)
-            matches = match_lines(lines, ta, self.pose, self.cov, self.cfg, shifts, refused)
-            matches = jointly_compatible(matches, self.cov, self.cfg)
+            pose, cov = self.pose, self.cov
+            pred = predict_targets(ta, pose)  # for the corner rule and the matching alike
+            refused = self._corner_refused(lines, targets, ta, pose, pred)
+            matches = match_lines(lines, ta, pose, cov, self.cfg, shifts, refused, pred)
+            # the joint test's stacked matches and innovation go on to the update
+            matches, st = jointly_compatible_stacked(matches, cov, self.cfg)
             if self._jumped and matches:
                 # after a jump the gates were as wide as the jump's uncertainty: update with
                 # what matched, then gate the remaining lines again at the corrected pose
-                nis = self._update(matches)
+                nis = self._update(matches, st)
                 rest = [i for i in range(len(lines)) if i not in {m.line_index for m in matches}]
                 taken = {m.target_index for m in matches}
                 rest_lines = [lines[i] for i in rest]
-                more = match_lines(rest_lines, ta, self.pose, self.cov, self.cfg,
+                pose, cov = self.pose, self.cov
+                pred = predict_targets(ta, pose)
+                more = match_lines(rest_lines, ta, pose, cov, self.cfg,
                                    [shifts[i] for i in rest],
-                                   self._corner_refused(rest_lines, targets, ta))
-                more = jointly_compatible(
+                                   self._corner_refused(rest_lines, targets, ta, pose, pred),
+                                   pred)
+                more, st_more = jointly_compatible_stacked(
                     [replace(m, line_index=rest[m.line_index]) for m in more
                      if m.target_index not in taken],
-                    self.cov, self.cfg,
+                    cov, self.cfg,
                 )
                 if more:
-                    nis += self._update(more)
+                    nis += self._update(more, st_more)
                 return self._conclude(t, matches + more, True, lines, nis=nis, updated=True)
+            return self._conclude(t, matches, True, lines, stacked=st)
         return self._conclude(t, matches, bool(targets), lines)
 
     def _corner_refused(
-        self, lines: Sequence[ExtractedLine], targets: Sequence[MapTarget], ta: TargetArrays
+        self,
+        lines: Sequence[ExtractedLine],
+        targets: Sequence[MapTarget],
+        ta: TargetArrays,
+        pose: Pose2,
+        pred: Predicted,
     ) -> NDArray[np.bool_] | None:
-        """The (line, target) pairs a concave corner of the prior map refuses at the pose
-        (:func:`~sonard.localization.matching.corner_refused`): with a prior map (its
-        environment and the targets' ids, the map's segment indices) and the ring only."""
+        """The (line, target) pairs a concave corner of the prior map refuses at ``pose``
+        (:func:`~sonard.localization.matching.corner_refused`; ``pred``: the targets predicted
+        there): with a prior map (its environment and the targets' ids, the map's segment
+        indices) and the ring only."""
         env, ring = self._environment, self._ring
         if env is None or ring is None or env.corner_count == 0 or not lines:
             return None
-        if any(tg.cov is not None for tg in targets):
+        if not ta.stationary:  # some target has a covariance: not a prior map
             return None
-        theta = predict_targets(ta, self.pose).z[:, 1]
-        return corner_refused(lines, [tg.id for tg in targets], theta, env, ring, self.pose)
+        return corner_refused(lines, [tg.id for tg in targets], pred.z[:, 1], env, ring, pose)
 
     def _begin(
         self, t: float, odom: Pose2 | None, lines: Sequence[ExtractedLine]
@@ -513,13 +571,20 @@ class Localizer:
         self._last_t = t
         return out
 
-    def _update(self, matches: Sequence[Match]) -> float:
-        """One stacked update with ``matches`` (5.47–5.49); returns its NIS."""
-        z, zp, h, r = stack(matches)
+    def _update(self, matches: Sequence[Match], st: Stacked | None = None) -> float:
+        """One stacked update with ``matches`` (5.47–5.49; ``st``: them stacked already, with
+        their innovation); returns its NIS."""
+        if st is None:
+            z, zp, h, r = stack(matches)
+            nu = None
+        else:
+            z, zp, h, r, nu = st.z, st.z_pred, st.h, st.r, st.nu
         n = self._ekf.x.shape[0]
         if h.shape[1] < n:  # pose-only Jacobians: the other states are not measured
-            h = np.hstack([h, np.zeros((h.shape[0], n - h.shape[1]))])
-        return self._ekf.update(z, zp, h, r, residual).nis
+            full = np.zeros((h.shape[0], n))
+            full[:, : h.shape[1]] = h
+            h = full
+        return self._ekf.update(z, zp, h, r, residual, nu).nis
 
     def _drift_within_bounds(self) -> bool:
         """Whether the pose σ grown since the last match (or reset) is within
@@ -554,12 +619,13 @@ class Localizer:
         *,
         nis: float = 0.0,
         updated: bool = False,
+        stacked: Stacked | None = None,
     ) -> PoseEstimate:
         """The update with ``matches`` (5.47–5.49, unless ``updated`` already with the NIS
-        ``nis``) and the lost test."""
+        ``nis``; ``stacked``: the matches stacked by the joint test) and the lost test."""
         if matches:
             if not updated:
-                nis = self._update(matches)
+                nis = self._update(matches, stacked)
             a = self.cfg.nis_smoothing
             self._nis_ema = (1.0 - a) * self._nis_ema + a * nis / (2 * len(matches))
             self._starve_since = None
