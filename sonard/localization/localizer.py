@@ -154,6 +154,9 @@ class Localizer:
         self._agree_var = 0.0  # … and the variance of one test about it
         self._agree_ref_n = 0  # tests in it (the first one sets it: weight 1)
         self._agree_pending: deque[float] = deque()  # passed tests waiting for REF_DELAY more
+        # the tests not yet in the reference when a test raised lost while localised: they
+        # join it if the relocalisation then finds the pose the filter had (a false lost)
+        self._agree_suspect: list[float] = []
         self._checks = 0
         self._direct = replace(ring, neighbors=0) if ring is not None else None
         # every sensor's firing offset (the echo test's, each lost_echo_every cycles)
@@ -457,6 +460,8 @@ class Localizer:
             # value, which lags), and only REF_DELAY tests later, when no lost came since: the
             # first tests after a kidnap, the filter still locked onto similar walls, must not
             # drag it down before the test catches the kidnap
+            if localised and lost:
+                self._agree_suspect = [*self._agree_pending, a]
             if not localised or lost:
                 self._agree_pending.clear()
             elif a >= self._echo_threshold():
@@ -497,6 +502,19 @@ class Localizer:
         self.last_matches = []
         if found is None:
             return PoseEstimate(self.pose, self.cov, lost=True)
+        suspect, self._agree_suspect = self._agree_suspect, []
+        here = self.pose  # the lost pose, dead-reckoned since
+        if suspect and (
+            math.hypot(found.pose.x - here.x, found.pose.y - here.y) <= self.cfg.reloc_distinct_m
+            and abs(math.remainder(found.pose.theta - here.theta, 2.0 * math.pi))
+            <= self.cfg.reloc_distinct_rad
+        ):
+            # the lines and echoes found the pose the filter had: the lost was false, and the
+            # tests that raised it were taken at the right pose — they belong in the reference
+            # (without them it learns only the tests that passed, and a body and room that
+            # agree less than lost_echo_agreement from the start never learn at all)
+            for a in suspect:
+                self._learn_agreement(a)
         self.reset(found.pose, found.cov)
         self.last_relocalised = found
         return PoseEstimate(self.pose, self.cov, lost=False)

@@ -416,3 +416,31 @@ def test_the_best_distinct_poses_are_taken_best_first_once_each() -> None:
     top = Relocaliser(cfg)._top(poses, score, 10)
     assert top.tolist() == [0, 2, 3, 4]
     assert Relocaliser(cfg)._top(poses, score, 2).tolist() == [0, 2]
+
+
+def test_a_false_lost_teaches_the_echo_test_the_bodys_agreement() -> None:
+    """The SCITOS ring at the harsh level agrees 0.45–0.6 with the model at the right pose
+    (a third of its 24 echoes come from furniture the map lacks): the fixed start threshold
+    (lost_echo_agreement 0.65) raised lost within a few tests, the relocalisation found the
+    same pose, and the reference of the test never learnt anything — the tests that failed
+    were never in it — so lost came back every 20 cycles (96 of 200 cycles on the office
+    drive). A relocalisation that finds the pose the filter had proves the lost false: the
+    tests that raised it join the reference, and the flag stays down once it holds enough
+    (after four episodes here: 74 lost cycles of 200, none after cycle 140)."""
+    base = load_config(ROOT / "config" / "scitos.toml")
+    cfg = base.model_copy(update={"sim": base.sim.model_copy(update=dict(HARSH))})
+    scene = load_scenario("office")
+    s = Simulator(cfg, scene, seed=7)
+    proc = CycleProcessor(cfg, scene.map, build_map=False)
+    lost = []
+    for k in range(200):
+        c = s.cycle(k)
+        if k == 0:
+            proc.reset_pose(c.truth)
+        est = proc.process(c.cycle).estimate
+        assert est is not None
+        lost.append(est.lost)
+        if not est.lost:
+            assert math.hypot(est.pose.x - c.truth.x, est.pose.y - c.truth.y) < 0.08
+    assert any(lost[:40])  # the first episodes: the start threshold is too high for this ring
+    assert not any(lost[140:]), [k for k, f in enumerate(lost) if f]
