@@ -84,6 +84,7 @@ class SensorTracker:
         self.m_llr = np.zeros(count)
         self.off_hist = np.zeros((cfg.scale_window, count, count), dtype=np.int8)  # ±1 per partner
         self.off_any = np.zeros(cfg.scale_window, dtype=np.bool_)  # … any in that cycle
+        self._no_off = np.zeros((count, count), dtype=np.int8)  # a cycle without any
         self.scale_seen: list[list[float]] = [[] for _ in range(count)]  # ratios while off
         self.l_off = np.log(cfg.scale_p_faulty / cfg.scale_p_healthy)
         self.l_on = np.log((1.0 - cfg.scale_p_faulty) / (1.0 - cfg.scale_p_healthy))
@@ -138,12 +139,6 @@ class SensorTracker:
         bad_count = (self.window == 1).sum(axis=0)
         good_count = (self.window == -1).sum(axis=0)
         intermittent = (bad_count >= cfg.intermittent_bad) & (good_count >= 1)
-        # … with a good cycle between strongly bad ones (a sensor that went dead has its good
-        # cycles before the bad ones): intermittent even when the CUSUM declares in the same
-        # cycle (two silent cycles on end suffice for it since the silent cross pairs)
-        w = np.roll(self.window, -(self.k % cfg.intermittent_window), axis=0)  # oldest first
-        nb_before = np.cumsum(w == 1, axis=0)
-        interleaved = ((w == -1) & (nb_before > 0) & (nb_before < bad_count)).any(axis=0)
         # covered: the signature (a near direct echo all its first-neighbour cross paths
         # miss) at a constant distance in covered_cycles consecutive cycles
         d = ev.direct_d
@@ -169,6 +164,11 @@ class SensorTracker:
         by_recip = self.h >= cfg.declare_llr
         by_scale = self.m >= cfg.declare_llr
         new = ~self.declared & (by_cusum | intermittent | by_cover | by_recip | by_scale)
+        # … with a good cycle between strongly bad ones (a sensor that went dead has its good
+        # cycles before the bad ones): intermittent even when the CUSUM declares in the same
+        # cycle (two silent cycles on end suffice for it since the silent cross pairs). Only
+        # a newly declared intermittent sensor reads it: not computed otherwise
+        interleaved = self._interleaved(bad_count) if (new & intermittent).any() else intermittent
         self.by_cover = new & by_cover
         self.by_recip = np.where(new, by_recip & ~by_cover, self.by_recip)
         self.by_scale = np.where(new, by_scale & ~by_recip & ~by_cover, self.by_scale)
@@ -195,6 +195,12 @@ class SensorTracker:
             self.window[:, back] = 0
         return np.flatnonzero(new).tolist(), np.flatnonzero(back).tolist()
 
+    def _interleaved(self, bad_count: NDArray[np.int64]) -> BoolArray:
+        """(N,) a good cycle in the window between strongly bad ones."""
+        w = np.roll(self.window, -(self.k % self.cfg.intermittent_window), axis=0)  # oldest first
+        nb_before = np.cumsum(w == 1, axis=0)
+        return np.asarray(((w == -1) & (nb_before > 0) & (nb_before < bad_count)).any(axis=0))
+
     def _scale_llr(self, ev: CycleEvidence) -> FloatArray:
         """The time-base test's evidence this cycle: a compared pair whose ratio is off
         counts against the sensor only if, within ``scale_window`` cycles, it was off the
@@ -204,11 +210,16 @@ class SensorTracker:
         if ev.scale_pairs is None or ev.scale_ratio is None:
             return np.zeros(n)
         q = ev.scale_ratio
-        sign = np.where(np.isfinite(q), np.sign(np.nan_to_num(q, nan=1.0) - 1.0), 0.0)
-        now = sign.astype(np.int8)
         w = self.cfg.scale_window
+        fin = np.isfinite(q)
+        if fin.any():
+            sign = np.where(fin, np.sign(np.nan_to_num(q, nan=1.0) - 1.0), 0.0)
+            now = sign.astype(np.int8)
+            self.off_any[self.k % w] = now.any()
+        else:  # no ratio off this cycle (the usual case): nothing to sign
+            now = self._no_off
+            self.off_any[self.k % w] = False
         self.off_hist[self.k % w] = now
-        self.off_any[self.k % w] = now.any()
         if not self.off_any.any():  # no ratio off within the window: nothing against anyone
             bad = np.zeros(n, dtype=np.int64)
             good = np.maximum(ev.scale_pairs, 0)

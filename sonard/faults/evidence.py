@@ -363,6 +363,13 @@ class EvidenceRows:
         self.quiet_run = np.zeros(n, dtype=np.int64)
         # the rows' static part per set of row kinds present (_static_rows)
         self._rows_cache: dict[tuple[int, ...], tuple[IntArray, IntArray, IntArray]] = {}
+        # the rows' constant index and source columns (never written to)
+        nop = rows.sim_pair.shape[0]
+        self._op_all = np.arange(nop)
+        self._src = {k: np.full(m, k, dtype=np.int64) for k, m in
+                     ((0, nop), (1, nop), (3, nop), (2, arcs.rows_test.shape[0]),
+                      (4, self.gap_op.size))}
+        self._none_op = np.zeros(0, np.int64)
 
     def _gap_static(self) -> None:
         """The gap signature's geometry (beyond the text, model-free): for sensor s between
@@ -579,7 +586,9 @@ class EvidenceRows:
         nop = sp.shape[0]  # (owner, pair) combinations = the step-1 rows
         expected_by = np.zeros(n, dtype=np.bool_)
         # the error code counts once per (owner, pair)
-        is_err = (st[sp] == ERROR) & available[self.sim_order]
+        st_sp = st[sp]
+        avail_op = available[self.sim_order]
+        is_err = (st_sp == ERROR) & avail_op
         if sim_path is not None:
             # the directions of a cross pair fire at different times: the model predicts
             # each direction at its transmitter's pose; the error code is the owner's only
@@ -599,16 +608,16 @@ class EvidenceRows:
             seen = _possible(own, self.prev_len[sp], cfg.recip_persist_m)
             is_err &= ~(np.isfinite(own) & seen)
         self.prev_len = np.stack([real.length_ab, real.length_ba], axis=1)
-        parts_op = [np.arange(nop)]
-        parts_cat: list[IntArray] = [np.zeros(0, np.int64)]  # error codes, below (may clears)
+        parts_op = [self._op_all]
+        parts_cat: list[IntArray] = [self._none_op]  # error codes, below (may clears)
         parts_oth = [self.sim_others]
-        parts_src = [np.zeros(nop, np.int64)]
+        parts_src = [self._src[0]]
         excused_le = np.zeros(nop, np.bool_)
         excused_x = np.zeros(nop, np.bool_)
         if sim is not None:
             exp = sim[sp] < dmax - RANGE_EPS_M
             h = heard[sp]
-            s = st[sp]
+            s = st_sp
             x = real.distance[sp] - sim[sp]
             cat = np.full(sp.shape, -1, dtype=np.int64)
             both = h & exp
@@ -644,12 +653,12 @@ class EvidenceRows:
                 excused_x[exc] = cat[exc] == EXTRA
                 cat[exc] = -1
             cat[(s == ERROR) | (s == UNHEARD)] = -1
-            cat[~available[self.sim_order]] = -1
-            parts_op.append(np.arange(nop))
+            cat[~avail_op] = -1
+            parts_op.append(self._op_all)
             parts_cat.append(cat)
             parts_oth.append(self.sim_others)
-            parts_src.append(np.ones(nop, np.int64))
-            expected_by |= kernels.any_by(rows.sim_owner, exp & available[self.sim_order], n)
+            parts_src.append(self._src[1])
+            expected_by |= kernels.any_by(rows.sim_owner, exp & avail_op, n)
         parts_cat[0] = np.where(is_err, ERR, -1)
         if nbm is not None:
             # the neighbourhood's lines (beyond the text): a sensor silent on every pair
@@ -665,11 +674,11 @@ class EvidenceRows:
                 # hides the wall the neighbours hear (a wheelchair's front sensors at a
                 # table edge, 0.20 m, then silent: declared dead on the lines alone)
                 exp_n &= sim[sp] < dmax - RANGE_EPS_M
-            cat = np.where(exp_n & (st[sp] == SILENT) & available[self.sim_order], MISSING, -1)
-            parts_op.append(np.arange(nop))
+            cat = np.where(exp_n & (st_sp == SILENT) & avail_op, MISSING, -1)
+            parts_op.append(self._op_all)
             parts_cat.append(cat.astype(np.int64))
             parts_oth.append(self.sim_others)
-            parts_src.append(np.full(nop, 3, np.int64))
+            parts_src.append(self._src[3])
             expected_by |= kernels.any_by(rows.sim_owner, cat == MISSING, n)
         # the gap signature (beyond the text, model-free): silent between two neighbours that
         # hear one plane facing it; counted on its pairs that plane must reach
@@ -687,7 +696,7 @@ class EvidenceRows:
             parts_op.append(self.gap_op)
             parts_cat.append(np.where(g_row, MISSING, -1).astype(np.int64))
             parts_oth.append(self.gap_others)
-            parts_src.append(np.full(self.gap_op.size, 4, np.int64))
+            parts_src.append(self._src[4])
             expected_by |= kernels.any_by(self.gap_sensor, g_row, n)
         t, r = arcs.rows_test, arcs.rows_ref
         # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
@@ -726,7 +735,7 @@ class EvidenceRows:
         parts_op.append(self.nb_op)
         parts_cat.append(cat)
         parts_oth.append(self.nb_others)
-        parts_src.append(np.full(t.shape[0], 2, dtype=np.int64))
+        parts_src.append(self._src[2])
         corr_nb = model_ok[r] & available[self.nb_order]
         quiet_nb = model_quiet[r] & available[self.nb_order]
         op, src, others = self._static_rows(parts_op, parts_src, parts_oth)
@@ -737,7 +746,7 @@ class EvidenceRows:
         # ago (it fell silent at once on every pair while the walls it heard remain)
         age = self.heard_age[sp]
         qrun = self.quiet_run[owner_op]
-        lost_op = (st[sp] == SILENT) & (
+        lost_op = (st_sp == SILENT) & (
             (age == 1) | (quiet_n[owner_op] & (age <= qrun + 1) & (age <= cfg.neighbour_memory))
         )
         self.heard_age += 1
@@ -757,7 +766,7 @@ class EvidenceRows:
         # (it transmits and receives): beyond the text — a healthy sensor loses such an
         # echo only when both directions drop out, a dead one never hears it
         silent_x = (
-            (verdict_op == 2) & self.op_cross & (st[sp] == SILENT) & quiet_n[owner_op]
+            (verdict_op == 2) & self.op_cross & (st_sp == SILENT) & quiet_n[owner_op]
             & own_heard[self.op_partner]
         )
         nbx = np.bincount(owner_op, silent_x, minlength=n).astype(np.int64)
@@ -765,7 +774,7 @@ class EvidenceRows:
         cap = cfg.cycle_llr_max
         # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
         # needs only as many
-        listened_pairs = (st[sp] != UNHEARD) & available[self.sim_order]
+        listened_pairs = (st_sp != UNHEARD) & avail_op
         need = np.minimum(
             cfg.min_rows, np.bincount(owner_op, listened_pairs, minlength=n)
         ).astype(np.int64)
