@@ -669,6 +669,227 @@ done:
     return res;
 }
 
+/* tracker(n, k, window_len, keep, flags, scalars, <state ×20>, <evidence ×15>) -> (new, back)
+ *
+ * sonard.faults.diagnosis.SensorTracker._update_numpy after its time-base evidence (m_llr,
+ * computed in Python): one cycle folded into the CUSUMs, the verdict window, the episode
+ * signature and the covered run, in place on the tracker's arrays, the numpy code's
+ * operations in its order (the CUSUM steps and recovery sums as numpy adds them: the same
+ * doubles). ``k`` is the cycle count after this cycle (the window slot written is
+ * (k − 1) mod window_len); flags: 1 reciprocity evidence given, 2 covered_hold given,
+ * 4 covered_start given. scalars: cycle_llr_max, cusum_drift, covered_spread_m,
+ * declare_llr, clear_llr, l_extra, l_same, intermittent_bad, covered_cycles. Returns the
+ * newly declared and the reintegrated sensors (ascending). */
+static PyObject *tracker(PyObject *self, PyObject *args) {
+    enum { NB = 36 };
+    PyObject *o[NB];
+    Py_ssize_t n, k, wl, keep;
+    int flags;
+    double cap, drift, spread, declare, clear, l_extra, l_same, ibad, ccyc;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL, *lnew = NULL, *lback = NULL;
+    uint8_t *tmp = NULL;
+    if (!PyArg_ParseTuple(args, "nnnni(ddddddddd)OOOOOOOOOOOOOOOOOOOOOOOOOOOOOOOOOOOO", &n, &k,
+                          &wl, &keep, &flags, &cap, &drift, &spread, &declare, &clear,
+                          &l_extra, &l_same, &ibad, &ccyc, &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13],
+                          &o[14], &o[15], &o[16], &o[17], &o[18], &o[19], &o[20], &o[21],
+                          &o[22], &o[23], &o[24], &o[25], &o[26], &o[27], &o[28], &o[29],
+                          &o[30], &o[31], &o[32], &o[33], &o[34], &o[35]))
+        return NULL;
+    if (n <= 0 || wl <= 0 || keep <= 0 || k <= 0) {
+        PyErr_SetString(PyExc_ValueError, "tracker: sizes");
+        return NULL;
+    }
+    const Py_ssize_t nc = 2 * keep + 1;
+    /* state (writable): s r h m declared window ep_cats ep_cycles ep_assessed ep_dead_like
+     * ep_direct ep_ratios ep_n_direct ep_n_ratios by_window by_cover by_recip by_scale
+     * cov_run cov_d h_llr_out */
+    const Py_ssize_t item[NB] = {8, 8, 8, 8, 1, 1, 8, 8, 8, 8, 8, 8, 8, 8, 1, 1, 1, 1, 8, 8, 8,
+                                 /* evidence: llr informative need bad categories own_heard
+                                  * own_expected direct_d ratios covered covered_hold
+                                  * covered_start recip_pairs recip_extra m_llr */
+                                 8, 8, 8, 8, 8, 1, 1, 8, 8, 1, 1, 1, 8, 8, 8};
+    const Py_ssize_t count[NB] = {n, n, n, n, n, wl * n, n * 6, n, n, n, n * nc, n * nc, n, n,
+                                  n, n, n, n, n, n, n,
+                                  n, n, n, n, n * 6, n, n, n, n, n, n, n, n, n, n};
+    const char *names[NB] = {
+        "s", "r", "h", "m", "declared", "window", "ep_cats", "ep_cycles", "ep_assessed",
+        "ep_dead_like", "ep_direct", "ep_ratios", "ep_n_direct", "ep_n_ratios", "by_window",
+        "by_cover", "by_recip", "by_scale", "cov_run", "cov_d", "h_llr_out", "llr",
+        "informative", "need", "bad", "categories", "own_heard", "own_expected", "direct_d",
+        "ratios", "covered", "covered_hold", "covered_start", "recip_pairs", "recip_extra",
+        "m_llr"};
+    for (int i = 0; i < NB; i++) {
+        int none_ok = (i == 31 && !(flags & 2)) || (i == 32 && !(flags & 4)) ||
+                      ((i == 33 || i == 34) && !(flags & 1));
+        if (get_buffer(o[i], &b[i], item[i], count[i], i <= 20, none_ok, names[i]) < 0)
+            goto done;
+    }
+    {
+        double *s = b[0].view.buf, *r = b[1].view.buf, *h = b[2].view.buf, *m = b[3].view.buf;
+        uint8_t *declared = b[4].view.buf;
+        int8_t *window = b[5].view.buf;
+        int64_t *ep_cats = b[6].view.buf, *ep_cycles = b[7].view.buf;
+        int64_t *ep_assessed = b[8].view.buf, *ep_dead = b[9].view.buf;
+        double *ep_direct = b[10].view.buf, *ep_ratios = b[11].view.buf;
+        int64_t *n_direct = b[12].view.buf, *n_ratios = b[13].view.buf;
+        uint8_t *by_window = b[14].view.buf, *by_cover = b[15].view.buf;
+        uint8_t *by_recip = b[16].view.buf, *by_scale = b[17].view.buf;
+        int64_t *cov_run = b[18].view.buf;
+        double *cov_d = b[19].view.buf, *h_llr = b[20].view.buf;
+        const double *llr = b[21].view.buf;
+        const int64_t *inf = b[22].view.buf, *need = b[23].view.buf, *bad = b[24].view.buf;
+        const int64_t *cats = b[25].view.buf;
+        const uint8_t *own_heard = b[26].view.buf, *own_exp = b[27].view.buf;
+        const double *dd = b[28].view.buf, *ratios = b[29].view.buf;
+        const uint8_t *covered = b[30].view.buf;
+        const uint8_t *chold = (flags & 2) ? b[31].view.buf : NULL;
+        const uint8_t *cstart = (flags & 4) ? b[32].view.buf : NULL;
+        const int64_t *rp = (flags & 1) ? b[33].view.buf : NULL;
+        const int64_t *rx = (flags & 1) ? b[34].view.buf : NULL;
+        const double *m_llr = b[35].view.buf;
+        const double strong_at = 0.75 * cap;
+        const double mcap = -cap;
+        int8_t *slot = window + ((k - 1) % wl) * n;
+        const int64_t oldest = k % wl;
+        tmp = malloc((size_t)n * 2);
+        lnew = PyList_New(0);
+        lback = PyList_New(0);
+        if (!tmp || !lnew || !lback) {
+            if (!tmp) PyErr_NoMemory();
+            goto done;
+        }
+        uint8_t *isnew = tmp, *isback = tmp + n;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            int assessed = inf[i] >= need[i];
+            int strong = assessed && llr[i] >= strong_at;
+            int good = assessed && llr[i] < 0.0;
+            slot[i] = (int8_t)(strong ? 1 : (good ? -1 : 0));
+        }
+        for (Py_ssize_t i = 0; i < n; i++) {
+            int dec = declared[i];
+            int assessed = inf[i] >= need[i];
+            /* episode signatures (restart when the evidence has gone back to zero) */
+            if (!dec && s[i] <= 0.0 && llr[i] > 0.0) {
+                for (int c = 0; c < 6; c++) ep_cats[i * 6 + c] = 0;
+                ep_cycles[i] = ep_assessed[i] = ep_dead[i] = n_direct[i] = n_ratios[i] = 0;
+            }
+            int upd = (assessed || dec) && !(dec && ep_cycles[i] >= keep);
+            if (upd) {
+                for (int c = 0; c < 6; c++) ep_cats[i * 6 + c] += cats[i * 6 + c];
+                ep_cycles[i] += 1;
+                ep_assessed[i] += assessed;
+                ep_dead[i] += !own_heard[i] && own_exp[i];
+                if (isfinite(dd[i])) {
+                    ep_direct[i * nc + n_direct[i]] = dd[i];
+                    if (++n_direct[i] > 2 * keep) {
+                        memmove(ep_direct + i * nc, ep_direct + i * nc + n_direct[i] - keep,
+                                (size_t)keep * sizeof(double));
+                        n_direct[i] = keep;
+                    }
+                }
+                if (isfinite(ratios[i])) {
+                    ep_ratios[i * nc + n_ratios[i]] = ratios[i];
+                    if (++n_ratios[i] > 2 * keep) {
+                        memmove(ep_ratios + i * nc, ep_ratios + i * nc + n_ratios[i] - keep,
+                                (size_t)keep * sizeof(double));
+                        n_ratios[i] = keep;
+                    }
+                }
+            }
+            /* the CUSUM: a weak good cycle decays it in proportion */
+            int weak_good = !assessed && inf[i] > 0 && bad[i] == 0;
+            double decay = mcap * (double)inf[i] / (double)(need[i] > 1 ? need[i] : 1);
+            double step = assessed ? llr[i] - drift : (weak_good ? decay : 0.0);
+            s[i] = dec ? 0.0 : np_max(0.0, s[i] + step);
+            double hl = rp ? (double)rx[i] * l_extra + (double)(rp[i] - rx[i]) * l_same : 0.0;
+            h_llr[i] = hl;
+            h[i] = dec ? 0.0 : np_max(0.0, h[i] + hl);
+            m[i] = dec ? 0.0 : np_max(0.0, m[i] + m_llr[i]);
+            double rec = llr[i] + ((dec && by_recip[i]) ? hl : 0.0);
+            rec += (dec && by_scale[i]) ? m_llr[i] : 0.0;
+            r[i] = dec ? np_max(0.0, r[i] - rec) : 0.0;
+            int64_t nbad = 0, ngood = 0;
+            for (Py_ssize_t j = 0; j < wl; j++) {
+                int8_t v = window[j * n + i];
+                nbad += v == 1;
+                ngood += v == -1;
+            }
+            int intermittent = (double)nbad >= ibad && ngood >= 1;
+            /* covered: the signature at a constant distance on end */
+            double d = dd[i];
+            int same = fabs(d - cov_d[i]) <= spread;
+            int run = cov_run[i] > 0;
+            int cont = covered[i] && run && same;
+            int hold = !covered[i] && !isfinite(d) && run;
+            if (chold) hold = hold || (!covered[i] && chold[i] && run && same);
+            int start = covered[i] || (cstart && cstart[i] && cov_run[i] == 0);
+            cov_d[i] = (cont || hold) ? cov_d[i] : (start ? d : NAN);
+            cov_run[i] = cont ? cov_run[i] + 1 : (hold ? cov_run[i] : (start ? 1 : 0));
+            int bcover = (double)cov_run[i] >= ccyc;
+            int bcusum = s[i] >= declare, brecip = h[i] >= declare, bscale = m[i] >= declare;
+            int nw = !dec && (bcusum || intermittent || bcover || brecip || bscale);
+            int interleaved = 0;
+            if (nw && intermittent) { /* a good cycle between strongly bad ones */
+                int64_t before = 0;
+                for (Py_ssize_t j = 0; j < wl; j++) {
+                    int8_t v = window[((oldest + j) % wl) * n + i];
+                    before += v == 1;
+                    if (v == -1 && before > 0 && before < nbad) interleaved = 1;
+                }
+            }
+            by_cover[i] = nw && bcover;
+            if (nw) {
+                by_recip[i] = brecip && !bcover;
+                by_scale[i] = bscale && !brecip && !bcover;
+            }
+            by_window[i] = nw && (!bcusum || (intermittent && interleaved)) && !bcover &&
+                           !brecip && !bscale;
+            int bk = dec && r[i] >= clear && nbad == 0 && !covered[i] && !(hl > 0.0) &&
+                     !(m_llr[i] > 0.0);
+            declared[i] = (dec || nw) && !bk;
+            if (nw || bk) s[i] = r[i] = h[i] = m[i] = 0.0;
+            if (bk) {
+                by_recip[i] = by_scale[i] = 0;
+                cov_run[i] = 0;
+                cov_d[i] = NAN;
+                for (Py_ssize_t j = 0; j < wl; j++) window[j * n + i] = 0;
+            }
+            isnew[i] = (uint8_t)nw;
+            isback[i] = (uint8_t)bk;
+        }
+        for (Py_ssize_t i = 0; i < n; i++) {
+            PyObject *v;
+            if (isnew[i]) {
+                if (!(v = PyLong_FromSsize_t(i)) || PyList_Append(lnew, v) < 0) {
+                    Py_XDECREF(v);
+                    goto done;
+                }
+                Py_DECREF(v);
+            }
+        }
+        for (Py_ssize_t i = 0; i < n; i++) {
+            PyObject *v;
+            if (isback[i]) {
+                if (!(v = PyLong_FromSsize_t(i)) || PyList_Append(lback, v) < 0) {
+                    Py_XDECREF(v);
+                    goto done;
+                }
+                Py_DECREF(v);
+            }
+        }
+        res = PyTuple_Pack(2, lnew, lback);
+    }
+done:
+    free(tmp);
+    Py_XDECREF(lnew);
+    Py_XDECREF(lback);
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
@@ -680,6 +901,7 @@ static PyMethodDef methods[] = {
     {"any_by", any_by, METH_VARARGS, "Per bin whether any value is true (evidence._any_by)."},
     {"lengths", lengths, METH_VARARGS, "A cycle's acoustic lengths per ring path."},
     {"verdicts", verdicts, METH_VARARGS, "The evidence rows' two verdict passes (evidence)."},
+    {"tracker", tracker, METH_VARARGS, "One cycle of the sensor tracker (diagnosis)."},
     {NULL, NULL, 0, NULL},
 };
 

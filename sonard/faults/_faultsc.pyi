@@ -34,3 +34,14 @@ def verdicts(
     gap_op: _B, excused_le: _B, excused_x: _B, ni_out: _I, nb_out: _I, cats_out: _I,
     nbm_out: _I, dis_out: _I, keep_out: _B, verdict_out: _I, /,
 ) -> None: ...
+def tracker(
+    n: int, k: int, window_len: int, keep: int, flags: int,
+    scalars: tuple[float, float, float, float, float, float, float, float, float],
+    s: _F, r: _F, h: _F, m: _F, declared: _B, window: NDArray[np.int8], ep_cats: _I,
+    ep_cycles: _I, ep_assessed: _I, ep_dead_like: _I, ep_direct: _F, ep_ratios: _F,
+    ep_n_direct: _I, ep_n_ratios: _I, by_window: _B, by_cover: _B, by_recip: _B,
+    by_scale: _B, cov_run: _I, cov_d: _F, h_llr_out: _F, llr: _F, informative: _I,
+    need: _I, bad: _I, categories: _I, own_heard: _B, own_expected: _B, direct_d: _F,
+    ratios: _F, covered: _B, covered_hold: _B | None, covered_start: _B | None,
+    recip_pairs: _I | None, recip_extra: _I | None, m_llr: _F, /,
+) -> tuple[list[int], list[int]]: ...

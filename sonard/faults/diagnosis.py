@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonard.config.faults import FaultsConfig
+from sonard.faults import kernels
 from sonard.faults.events import SENSOR_KINDS
 from sonard.faults.evidence import EARLY, ERR, EXTRA, LATE, MISSING, NCAT, OK, CycleEvidence
 
@@ -92,7 +93,19 @@ class SensorTracker:
         self.l_same = np.log((1.0 - cfg.recip_p_faulty) / (1.0 - cfg.recip_p_healthy))
 
     def update(self, ev: CycleEvidence) -> tuple[list[int], list[int]]:
-        """Fold in one cycle; returns (newly declared, newly reintegrated) sensors."""
+        """Fold in one cycle; returns (newly declared, newly reintegrated) sensors.
+
+        In the compiled kernel (``_faultsc.tracker``: :meth:`_update_numpy`'s operations in
+        its order, on the tracker's arrays in place) when it is built; the numpy code is the
+        reference and the fallback (tests/faults/test_kernels.py)."""
+        if not kernels.compiled():
+            return self._update_numpy(ev)
+        self.k += 1
+        self.m_llr = self._scale_llr(ev) if self.cfg.scale_test else np.zeros(self.count)
+        return kernels.tracker(self, ev)
+
+    def _update_numpy(self, ev: CycleEvidence) -> tuple[list[int], list[int]]:
+        """:meth:`update` in numpy (the reference)."""
         cfg = self.cfg
         llr = ev.llr
         assessed = ev.informative >= ev.need

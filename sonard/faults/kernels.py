@@ -33,6 +33,8 @@ except ImportError:  # pragma: no cover - no compiler at install time: the numpy
 if TYPE_CHECKING:
     from sonard.cycles.model import Cycle
     from sonard.faults.confidence import ArcElements, PairReadings
+    from sonard.faults.diagnosis import SensorTracker
+    from sonard.faults.evidence import CycleEvidence
     from sonard.faults.rows import AssessmentRows
 
 FloatArray = NDArray[np.float64]
@@ -300,3 +302,35 @@ def verdicts(
         cats_out, nbm, dis, keep, verdict,
     )
     return ni, nb, cats_out, nbm, dis, verdict
+
+
+def tracker(t: SensorTracker, ev: CycleEvidence) -> tuple[list[int], list[int]]:
+    """:meth:`sonard.faults.diagnosis.SensorTracker._update_numpy` after ``t.k`` was counted
+    on and ``t.m_llr`` (the time-base evidence) computed: the rest of the cycle in one
+    compiled call on ``t``'s arrays in place; (newly declared, reintegrated) sensors."""
+    assert _faultsc is not None
+    cfg = t.cfg
+    c, i64, f64, b = np.ascontiguousarray, np.int64, np.float64, np.bool_
+    recip = cfg.reciprocity and ev.recip_pairs is not None and ev.recip_extra is not None
+    flags = (1 if recip else 0) | (2 if ev.covered_hold is not None else 0) | (
+        4 if ev.covered_start is not None else 0
+    )
+    if t.h_llr.shape != (t.count,):
+        t.h_llr = np.zeros(t.count)
+    new, back = _faultsc.tracker(
+        t.count, t.k, cfg.intermittent_window, t.keep, flags,
+        (float(cfg.cycle_llr_max), float(cfg.cusum_drift), float(cfg.covered_spread_m),
+         float(cfg.declare_llr), float(cfg.clear_llr), float(t.l_extra), float(t.l_same),
+         float(cfg.intermittent_bad), float(cfg.covered_cycles)),
+        t.s, t.r, t.h, t.m, t.declared, t.window, t.ep_cats, t.ep_cycles, t.ep_assessed,
+        t.ep_dead_like, t.ep_direct, t.ep_ratios, t.ep_n_direct, t.ep_n_ratios, t.by_window,
+        t.by_cover, t.by_recip, t.by_scale, t.cov_run, t.cov_d, t.h_llr,
+        c(ev.llr, f64), c(ev.informative, i64), c(ev.need, i64), c(ev.bad, i64),
+        c(ev.categories, i64), c(ev.own_heard, b), c(ev.own_expected, b), c(ev.direct_d, f64),
+        c(ev.ratios, f64), c(ev.covered, b),
+        None if ev.covered_hold is None else c(ev.covered_hold, b),
+        None if ev.covered_start is None else c(ev.covered_start, b),
+        c(ev.recip_pairs, i64) if recip else None, c(ev.recip_extra, i64) if recip else None,
+        c(t.m_llr, f64),
+    )
+    return new, back

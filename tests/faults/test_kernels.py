@@ -362,3 +362,84 @@ def test_verdicts_equal_numpy_on_random_rows() -> None:
                          np.full((3, 1), -1, np.int64), np.zeros(4, np.bool_), z[:0], z[:0],
                          np.zeros(3, np.int64), z, z, z, z, z, has_sim=False,
                          confirmed=False, model_evidence=True, slam_quiet=False)
+
+
+_TRACKER_STATE = (
+    "s", "r", "h", "m", "declared", "window", "k", "ep_cats", "ep_cycles", "ep_assessed",
+    "ep_dead_like", "ep_direct", "ep_ratios", "ep_n_direct", "ep_n_ratios", "by_window",
+    "by_cover", "cov_run", "cov_d", "by_recip", "by_scale", "h_llr", "m_llr", "off_hist",
+    "off_any",
+)
+
+
+def _random_evidence(rng: np.random.Generator, n: int, k: int) -> evidence.CycleEvidence:
+    """A cycle's evidence with every tracker branch likely: strong and good verdicts, weak
+    cycles, covered runs held and started, reciprocity and time-base evidence, and phases
+    (sensor-wise) of faulty and healthy cycles so that sensors are declared and come back."""
+    phase = ((np.arange(n) * 7 + k) // 9) % 3  # 0 healthy, 1 faulty, 2 flickering
+    informative = rng.integers(0, 8, n)
+    need = rng.integers(1, 4, n)
+    bad = np.minimum(informative, rng.integers(0, 5, n) * (phase > 0))
+    llr = np.where(phase == 1, rng.uniform(-1, 6, n), rng.uniform(-6, 2, n))
+    llr = np.where(phase == 2, np.where(rng.random(n) < 0.5, 6.0, -6.0), llr)
+    llr[rng.random(n) < 0.05] = 0.0
+    # always healthy but for sensor 5's time base (below): episodes never restart (their
+    # readings are trimmed)
+    well = np.r_[5, n - 4:n]
+    llr[well] = -3.0
+    informative[well] = need[well] + 1
+    bad[well] = 0
+    direct = np.where(rng.random(n) < 0.6, 0.2 + 0.01 * rng.random(n), np.nan)
+    ratios = np.where(rng.random(n) < 0.3, rng.uniform(0.8, 1.4, n), np.nan)
+    covered = (phase == 1) & (rng.random(n) < 0.6)
+    ratio = np.full((n, n), np.nan)
+    if k % 4 == 0:
+        i, j = rng.integers(0, n, 6), rng.integers(0, n, 6)
+        ratio[i, j] = rng.uniform(0.7, 1.4, 6)
+    if (k // 30) % 2:  # sensor 5's time base off against three partners (miscalibrated)
+        ratio[5, [4, 6, 7]] = 1.3
+        ratio[[4, 6, 7], 5] = 1.0 / 1.3
+    return evidence.CycleEvidence(
+        informative, bad, llr, rng.integers(0, 4, (n, evidence.NCAT)), rng.random(n) < 0.5,
+        rng.random(n) < 0.7, direct, ratios, need, covered,
+        covered_hold=rng.random(n) < 0.2, covered_start=rng.random(n) < 0.2,
+        recip_pairs=rng.integers(0, 5, n), recip_extra=rng.integers(0, 3, n) * (phase == 1),
+        scale_pairs=rng.integers(0, 5, n), scale_ratio=ratio,
+    )
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_tracker_equals_numpy(cfg: SonardConfig, seed: int,
+                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """``_faultsc.tracker`` folds every cycle in as ``SensorTracker._update_numpy`` does:
+    the same declared and reintegrated sensors and the same state, double for double, over
+    400 random cycles (declarations of every route, reintegrations, episodes trimmed)."""
+    from sonard.faults.diagnosis import SensorTracker
+
+    n = 24
+    fc = cfg.faults
+    compiled, ref = SensorTracker(n, fc), SensorTracker(n, fc)
+    rng = np.random.default_rng(seed)
+    declared = reintegrated = 0
+    for k in range(400):
+        ev = _random_evidence(rng, n, k)
+        got = compiled.update(ev)
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "_faultsc", None)
+            want = ref.update(ev)
+        assert got == want, k
+        declared += len(want[0])
+        reintegrated += len(want[1])
+        for name in _TRACKER_STATE:
+            a, b = np.asarray(getattr(compiled, name)), np.asarray(getattr(ref, name))
+            assert a.dtype == b.dtype, (k, name)
+            assert np.array_equal(a, b, equal_nan=True), (k, name)
+        if k % 50 == 7:
+            compiled.force(k % n)
+            ref.force(k % n)
+        for i in range(n):
+            if compiled.declared[i]:
+                assert compiled.diagnose(i) == ref.diagnose(i)
+    assert compiled.scale_seen == ref.scale_seen
+    assert declared > 20
+    assert reintegrated > 10
