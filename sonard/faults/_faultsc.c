@@ -890,6 +890,248 @@ done:
     return res;
 }
 
+/* sensor_llr(n, min_rows, (l_silent_x, l_bad, l_good, cap), verdict_op, op_cross, st_op,
+ *            avail_op, quiet, owner_op, op_partner, own_heard, ni, nb, nb_model,
+ *            llr_out, need_out, nbx_out)
+ *
+ * The tail of sonard.faults.evidence.EvidenceRows.cycle (_sensor_llr_numpy, the reference):
+ * per sensor its silent cross pairs (a bad verdict against the model on a cross pair silent
+ * both ways, the sensor quiet, the partner hearing), the capped log-likelihood ratio of its
+ * verdicts and the informative pairs it needs, numpy's arithmetic in its order. */
+static PyObject *sensor_llr(PyObject *self, PyObject *args) {
+    enum { NB = 14 };
+    PyObject *o[NB];
+    Py_ssize_t n, min_rows;
+    double l_sx, l_bad, l_good, cap;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    int64_t *listened = NULL;
+    if (!PyArg_ParseTuple(args, "nn(dddd)OOOOOOOOOOOOOO", &n, &min_rows, &l_sx, &l_bad, &l_good,
+                          &cap, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8],
+                          &o[9], &o[10], &o[11], &o[12], &o[13]))
+        return NULL;
+    if (n <= 0) {
+        PyErr_SetString(PyExc_ValueError, "sensor_llr: sizes");
+        return NULL;
+    }
+    if (get(o[0], &b[0], 8, -1, 0, "verdict_op") < 0) goto done;
+    Py_ssize_t nop = b[0].view.len / 8;
+    const Py_ssize_t item[NB] = {8, 1, 8, 1, 1, 8, 8, 1, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t count[NB] = {nop, nop, nop, nop, n, nop, nop, n, n, n, n, n, n, n};
+    const char *names[NB] = {"verdict_op", "op_cross", "st_op", "avail_op", "quiet", "owner_op",
+                             "op_partner", "own_heard", "ni", "nb", "nb_model", "llr_out",
+                             "need_out", "nbx_out"};
+    for (int i = 1; i < 14; i++)
+        if (get(o[i], &b[i], item[i], count[i], i >= 11, names[i]) < 0) goto done;
+    const int64_t *verdict = b[0].view.buf, *st = b[2].view.buf, *owner = b[5].view.buf;
+    const int64_t *partner = b[6].view.buf;
+    const uint8_t *cross = b[1].view.buf, *avail = b[3].view.buf, *quiet = b[4].view.buf;
+    const uint8_t *heard = b[7].view.buf;
+    const int64_t *ni = b[8].view.buf, *nb = b[9].view.buf, *nbm = b[10].view.buf;
+    double *llr = b[11].view.buf;
+    int64_t *need = b[12].view.buf, *nbx = b[13].view.buf;
+    for (Py_ssize_t q = 0; q < nop; q++) {
+        if (owner[q] < 0 || owner[q] >= n || partner[q] < 0 || partner[q] >= n) {
+            PyErr_SetString(PyExc_IndexError, "sensor_llr: sensor out of range");
+            goto done;
+        }
+    }
+    listened = calloc((size_t)n, sizeof(int64_t));
+    if (!listened) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) nbx[i] = 0;
+    for (Py_ssize_t q = 0; q < nop; q++) {
+        int64_t o_ = owner[q];
+        /* st: 0 heard, 1 silent, 2 error, 3 unheard (sonard.faults.confidence) */
+        if (verdict[q] == 2 && cross[q] && st[q] == 1 && quiet[o_] && heard[partner[q]])
+            nbx[o_] += 1;
+        if (st[q] != 3 && avail[q]) listened[o_] += 1;
+    }
+    const double mr = (double)(min_rows > 1 ? min_rows : 1);
+    const double mcap = -cap;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double v = (double)nbx[i] * l_sx + (double)(nb[i] - nbx[i]) * l_bad +
+                   (double)(ni[i] - nb[i]) * l_good;
+        double ne = (double)listened[i] < (double)min_rows ? (double)listened[i]
+                                                           : (double)min_rows;
+        int64_t nd = (int64_t)ne;
+        if (nd < 1) nd = 1;
+        double hi = cap * np_max(1.0, (double)nbm[i] / mr);
+        if (nbx[i] > 0) {
+            hi = np_max(hi, l_sx);
+            nd = 1;
+        }
+        need[i] = nd;
+        llr[i] = ni[i] >= nd ? np_min(np_max(v, mcap), hi) : 0.0;
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    free(listened);
+    release(b, NB);
+    return res;
+}
+
+/* ratios(n, length_ab, length_ba, x_pair, x_owner, x_owner_is_b, x_partner, declared, out)
+ *
+ * sonard.faults.evidence._ratios_numpy: per sensor the median (numpy's: the mean of the two
+ * middle values) received / transmitted length ratio over its cross pairs heard both ways
+ * whose partner is not declared; NaN where none. */
+static PyObject *ratios(PyObject *self, PyObject *args) {
+    enum { NB = 8 };
+    PyObject *o[NB];
+    Py_ssize_t n;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    double *vals = NULL;
+    Py_ssize_t *cnt = NULL;
+    if (!PyArg_ParseTuple(args, "nOOOOOOOO", &n, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7]))
+        return NULL;
+    if (n <= 0) {
+        PyErr_SetString(PyExc_ValueError, "ratios: sizes");
+        return NULL;
+    }
+    if (get(o[0], &b[0], 8, -1, 0, "length_ab") < 0) goto done;
+    Py_ssize_t np_ = b[0].view.len / 8;
+    if (get(o[1], &b[1], 8, np_, 0, "length_ba") < 0) goto done;
+    if (get(o[2], &b[2], 8, -1, 0, "x_pair") < 0) goto done;
+    Py_ssize_t nx = b[2].view.len / 8;
+    if (get(o[3], &b[3], 8, nx, 0, "x_owner") < 0) goto done;
+    if (get(o[4], &b[4], 1, nx, 0, "x_owner_is_b") < 0) goto done;
+    if (get(o[5], &b[5], 8, nx, 0, "x_partner") < 0) goto done;
+    if (get(o[6], &b[6], 1, n, 0, "declared") < 0) goto done;
+    if (get(o[7], &b[7], 8, n, 1, "out") < 0) goto done;
+    const double *la = b[0].view.buf, *lb = b[1].view.buf;
+    const int64_t *xp = b[2].view.buf, *xo = b[3].view.buf, *xq = b[5].view.buf;
+    const uint8_t *isb = b[4].view.buf, *declared = b[6].view.buf;
+    double *out = b[7].view.buf;
+    for (Py_ssize_t j = 0; j < nx; j++) {
+        if (xp[j] < 0 || xp[j] >= np_ || xo[j] < 0 || xo[j] >= n || xq[j] < 0 || xq[j] >= n) {
+            PyErr_SetString(PyExc_IndexError, "ratios: index out of range");
+            goto done;
+        }
+    }
+    vals = malloc((size_t)(nx > 0 ? nx : 1) * sizeof(double));
+    cnt = calloc((size_t)n + 1, sizeof(Py_ssize_t));
+    if (!vals || !cnt) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    /* per owner its values, in blocks (counting sort by owner), each block sorted */
+    for (Py_ssize_t j = 0; j < nx; j++) {
+        double r = isb[j] ? la[xp[j]] / lb[xp[j]] : lb[xp[j]] / la[xp[j]];
+        if (isfinite(r) && !declared[xq[j]]) cnt[xo[j] + 1] += 1;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) cnt[i + 1] += cnt[i];
+    {
+        Py_ssize_t *fill = malloc((size_t)n * sizeof(Py_ssize_t));
+        if (!fill) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t i = 0; i < n; i++) fill[i] = cnt[i];
+        for (Py_ssize_t j = 0; j < nx; j++) {
+            double r = isb[j] ? la[xp[j]] / lb[xp[j]] : lb[xp[j]] / la[xp[j]];
+            if (isfinite(r) && !declared[xq[j]]) {
+                /* insertion into the owner's block, ascending */
+                Py_ssize_t lo = cnt[xo[j]], k = fill[xo[j]]++;
+                while (k > lo && vals[k - 1] > r) {
+                    vals[k] = vals[k - 1];
+                    k--;
+                }
+                vals[k] = r;
+            }
+        }
+        free(fill);
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        Py_ssize_t lo = cnt[i], c = cnt[i + 1] - cnt[i];
+        out[i] = c > 0 ? 0.5 * (vals[lo + (c - 1) / 2] + vals[lo + c / 2]) : NAN;
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    free(vals);
+    free(cnt);
+    release(b, NB);
+    return res;
+}
+
+/* pair_readings(length, listened, pair_ab, pair_ba, half_separation, consistency, range_max,
+ *               distance_out, status_out, la_out, lb_out)
+ *
+ * sonard.faults.confidence.pair_readings without masked paths (Dr of 7.3): both directions
+ * averaged when consistent, the error code when not; the distance about the (virtual)
+ * sensor by eq. 4.94 (sonard.geometry.sound.cross_circle_radius's operations) confined to
+ * d_max, numpy's arithmetic in its order. Status: 0 heard, 1 silent, 2 error, 3 unheard. */
+static PyObject *pair_readings(PyObject *self, PyObject *args) {
+    enum { NB = 9 };
+    PyObject *o[NB];
+    double tol, rmax;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOddOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &tol, &rmax,
+                          &o[5], &o[6], &o[7], &o[8]))
+        return NULL;
+    if (get(o[0], &b[0], 8, -1, 0, "length") < 0) goto done;
+    Py_ssize_t np_ = b[0].view.len / 8;
+    if (get(o[1], &b[1], 1, np_, 0, "listened") < 0) goto done;
+    if (get(o[2], &b[2], 8, -1, 0, "pair_ab") < 0) goto done;
+    Py_ssize_t nq = b[2].view.len / 8;
+    if (get(o[3], &b[3], 8, nq, 0, "pair_ba") < 0) goto done;
+    if (get(o[4], &b[4], 8, np_, 0, "half_separation") < 0) goto done;
+    if (get(o[5], &b[5], 8, nq, 1, "distance_out") < 0) goto done;
+    if (get(o[6], &b[6], 8, nq, 1, "status_out") < 0) goto done;
+    if (get(o[7], &b[7], 8, nq, 1, "la_out") < 0) goto done;
+    if (get(o[8], &b[8], 8, nq, 1, "lb_out") < 0) goto done;
+    {
+        const double *length = b[0].view.buf, *hs = b[4].view.buf;
+        const uint8_t *listened = b[1].view.buf;
+        const int64_t *ab = b[2].view.buf, *ba = b[3].view.buf;
+        double *dist = b[5].view.buf, *la_o = b[7].view.buf, *lb_o = b[8].view.buf;
+        int64_t *status = b[6].view.buf;
+        for (Py_ssize_t q = 0; q < nq; q++) {
+            if (ab[q] < 0 || ab[q] >= np_ || ba[q] < 0 || ba[q] >= np_) {
+                PyErr_SetString(PyExc_IndexError, "pair_readings: path out of range");
+                goto done;
+            }
+        }
+        for (Py_ssize_t q = 0; q < nq; q++) {
+            int sa = listened[ab[q]], sb = listened[ba[q]];
+            double la = sa ? length[ab[q]] : NAN, lb = sb ? length[ba[q]] : NAN;
+            int ha = isfinite(la), hb = isfinite(lb);
+            int agree = ha && hb && fabs(la - lb) <= tol;
+            double mean = agree ? 0.5 * (la + lb)
+                                : ((ha && !sb) ? la : ((hb && !sa) ? lb : NAN));
+            int64_t st = 2;
+            if (isfinite(mean)) st = 0;
+            if ((sa && sb && !ha && !hb) || (sa && !sb && !ha) || (sb && !sa && !hb)) st = 1;
+            if (!sa && !sb) st = 3;
+            double half = 0.5 * mean, sep = hs[ab[q]];
+            double sq = half * half - sep * sep;
+            double d = sq >= 0.0 ? sqrt(np_max(sq, 0.0)) : NAN;
+            d = np_min(d, rmax);
+            d = st == 1 ? rmax : (st == 0 ? d : NAN);
+            if (st == 0 && !isfinite(d)) st = 2;
+            dist[q] = d;
+            status[q] = st;
+            la_o[q] = la;
+            lb_o[q] = lb;
+        }
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
@@ -902,6 +1144,9 @@ static PyMethodDef methods[] = {
     {"lengths", lengths, METH_VARARGS, "A cycle's acoustic lengths per ring path."},
     {"verdicts", verdicts, METH_VARARGS, "The evidence rows' two verdict passes (evidence)."},
     {"tracker", tracker, METH_VARARGS, "One cycle of the sensor tracker (diagnosis)."},
+    {"sensor_llr", sensor_llr, METH_VARARGS, "Per sensor the cycle's capped LLR (evidence)."},
+    {"ratios", ratios, METH_VARARGS, "Per sensor the median cross-pair length ratio."},
+    {"pair_readings", pair_readings, METH_VARARGS, "Dr of 7.3 (confidence.pair_readings)."},
     {NULL, NULL, 0, NULL},
 };
 

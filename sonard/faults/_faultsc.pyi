@@ -45,3 +45,16 @@ def tracker(
     ratios: _F, covered: _B, covered_hold: _B | None, covered_start: _B | None,
     recip_pairs: _I | None, recip_extra: _I | None, m_llr: _F, /,
 ) -> tuple[list[int], list[int]]: ...
+def sensor_llr(
+    n: int, min_rows: int, scalars: tuple[float, float, float, float], verdict_op: _I,
+    op_cross: _B, st_op: _I, avail_op: _B, quiet: _B, owner_op: _I, op_partner: _I,
+    own_heard: _B, ni: _I, nb: _I, nb_model: _I, llr_out: _F, need_out: _I, nbx_out: _I, /,
+) -> None: ...
+def ratios(
+    n: int, length_ab: _F, length_ba: _F, x_pair: _I, x_owner: _I, x_owner_is_b: _B,
+    x_partner: _I, declared: _B, out: _F, /,
+) -> None: ...
+def pair_readings(
+    length: _F, listened: _B, pair_ab: _I, pair_ba: _I, half_separation: _F, consistency: float,
+    range_max: float, distance_out: _F, status_out: _I, la_out: _F, lb_out: _F, /,
+) -> None: ...

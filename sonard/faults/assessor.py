@@ -48,7 +48,6 @@ from sonard.faults.confidence import (
     PairReadings,
     StepResults,
     confidences,
-    pair_readings,
     simulated_pairs,
 )
 from sonard.faults.diagnosis import Diagnosis, SensorTracker
@@ -689,7 +688,7 @@ class FaultAssessor:
         ring = self.ring
         self._motion(cycle.t, pose)
         length, listened = kernels.path_lengths(cycle, ring)
-        real = pair_readings(self.rows, ring, length, listened, fc.consistency_m)
+        real = kernels.pair_readings(self.rows, ring, length, listened, fc.consistency_m)
         env, poses = self._model_env(pose, targets, lines)
         sim = sure = sim_path = may = None
         if env is not None and poses is not None:

@@ -124,6 +124,25 @@ def _matched(x: FloatArray, y: FloatArray, tol: float) -> BoolArray:
     return np.asarray((d <= tol).any(axis=2), dtype=np.bool_)
 
 
+_CROSS: list[tuple[AssessmentRows, tuple[IntArray, IntArray, IntArray, IntArray, IntArray,
+                                          IntArray]]] = []
+
+
+def _cross_pairs(rows: AssessmentRows) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray,
+                                                IntArray]:
+    """The cross pairs of ``rows`` (index, both directions' paths, both sensors, and the
+    paths (Q, 2) ab, ba): a ring's are fixed, kept for the last rows asked (read-only)."""
+    if _CROSS and _CROSS[0][0] is rows:
+        return _CROSS[0][1]
+    cross = np.flatnonzero(rows.pair_a != rows.pair_b)
+    ab, ba = rows.pair_ab[cross], rows.pair_ba[cross]
+    got = (cross, ab, ba, rows.pair_a[cross], rows.pair_b[cross], np.stack([ab, ba], axis=1))
+    for a in got:
+        a.flags.writeable = False
+    _CROSS[:] = [(rows, got)]
+    return got
+
+
 def reciprocity(
     rows: AssessmentRows,
     lengths: FloatArray,
@@ -154,9 +173,7 @@ def reciprocity(
     ``may_tol_m`` as a distance: a group member's crosstalk, a rough wall's diffuse return
     whose speckle differs between the two directions' firings) is not extra."""
     n = rows.count
-    cross = np.flatnonzero(rows.pair_a != rows.pair_b)
-    ab, ba = rows.pair_ab[cross], rows.pair_ba[cross]
-    a, b = rows.pair_a[cross], rows.pair_b[cross]
+    _, ab, ba, a, b, abba = _cross_pairs(rows)
     xa, xb = lengths[ab], lengths[ba]  # received by b, received by a
     last = xa.shape[1] - 1
     lim = np.minimum(
@@ -169,30 +186,108 @@ def reciprocity(
         ub = fb & ~kernels.matched(xb, xa, tol_m) & (xb <= lim)
     na, nb = ua.copy(), ub.copy()
     if prev is not None:
-        before = np.concatenate([prev[ab], prev[ba]], axis=1)
+        before = prev[abba].reshape(abba.shape[0], 2 * prev.shape[1])  # [prev[ab], prev[ba]]
         na &= ~kernels.matched(xa, before, persist_m)
         nb &= ~kernels.matched(xb, before, persist_m)
     comp = listened[ab] & listened[ba]
     comp_b, comp_a = comp & ~declared[a], comp & ~declared[b]  # the partner is not declared
+    not_ub, not_ua = ~ub.any(axis=1), ~ua.any(axis=1)
+    extra_b = comp_b & na.any(axis=1) & not_ub
+    extra_a = comp_a & nb.any(axis=1) & not_ua
     if may is not None and half_separation is not None:
         # only where it can matter: a sensor with one extra pair among its compared ones
         # gains no evidence (log(pf/ph) < the others' log((1−ph)/(1−pf)))
-        pre = np.bincount(b, comp_b & na.any(axis=1) & ~ub.any(axis=1), minlength=n)
-        pre += np.bincount(a, comp_a & nb.any(axis=1) & ~ua.any(axis=1), minlength=n)
+        pre = np.bincount(b, extra_b, minlength=n)
+        pre += np.bincount(a, extra_a, minlength=n)
         suspect = pre >= 2
-        for nx, x, path, rx in ((na, xa, ab, b), (nb, xb, ba, a)):
-            at = np.flatnonzero(nx.any(axis=1) & suspect[rx])
-            if at.size:
-                d = cross_circle_radius(x[at], half_separation[path[at]][:, None])
-                cand = may.at(path[at])
-                with np.errstate(invalid="ignore"):
-                    hit = (np.abs(d[:, :, None] - cand[:, None, :]) <= may_tol_m).any(axis=2)
-                nx[at] &= ~hit
-    extra_b = comp_b & na.any(axis=1) & ~ub.any(axis=1)
-    extra_a = comp_a & nb.any(axis=1) & ~ua.any(axis=1)
+        if suspect.any():
+            for nx, x, path, rx in ((na, xa, ab, b), (nb, xb, ba, a)):
+                at = np.flatnonzero(nx.any(axis=1) & suspect[rx])
+                if at.size:
+                    d = cross_circle_radius(x[at], half_separation[path[at]][:, None])
+                    cand = may.at(path[at])
+                    with np.errstate(invalid="ignore"):
+                        hit = (np.abs(d[:, :, None] - cand[:, None, :]) <= may_tol_m).any(axis=2)
+                    nx[at] &= ~hit
+            extra_b = comp_b & na.any(axis=1) & not_ub
+            extra_a = comp_a & nb.any(axis=1) & not_ua
     pairs = np.bincount(a, comp_a, minlength=n) + np.bincount(b, comp_b, minlength=n)
     extra = np.bincount(b, extra_b, minlength=n) + np.bincount(a, extra_a, minlength=n)
     return pairs.astype(np.int64), extra.astype(np.int64)
+
+
+def _sensor_llr_numpy(
+    n: int, verdict_op: IntArray, op_cross: BoolArray, st_op: IntArray, avail_op: BoolArray,
+    quiet: BoolArray, owner_op: IntArray, op_partner: IntArray, own_heard: BoolArray,
+    ni2: IntArray, nb2: IntArray, nb_model: IntArray, l_silent_x: float, l_bad: float,
+    l_good: float, cap: float, min_rows: int,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """:meth:`EvidenceRows.cycle`'s per-sensor log-likelihood ratio (the reference of
+    :func:`sonard.faults.kernels.sensor_llr`): (llr capped, informative pairs needed, silent
+    cross pairs)."""
+    # a silent sensor's cross pair silent both ways, against the model (or the lines or
+    # the gap) as strongly as a disagreement with it, while the partner hears this cycle
+    # (it transmits and receives): beyond the text — a healthy sensor loses such an
+    # echo only when both directions drop out, a dead one never hears it
+    silent_x = (
+        (verdict_op == 2) & op_cross & (st_op == SILENT) & quiet[owner_op]
+        & own_heard[op_partner]
+    )
+    nbx = np.bincount(owner_op, silent_x, minlength=n).astype(np.int64)
+    llr = (nbx * l_silent_x + (nb2 - nbx) * l_bad + (ni2 - nb2) * l_good)
+    # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
+    # needs only as many
+    listened_pairs = (st_op != UNHEARD) & avail_op
+    need = np.minimum(
+        min_rows, np.bincount(owner_op, listened_pairs, minlength=n)
+    ).astype(np.int64)
+    need = np.maximum(need, 1)
+    # the cap grows with the disagreeing pairs: min_rows bad pairs are one cap's worth,
+    # so many strongly disagreeing pairs suffice in one cycle (7.5: one cycle suffices)
+    # … but not the neighbourhood's lines alone (a partial model, whose predicted cross
+    # paths hinge on the fitted line's angle) unless the pairs were heard last cycle:
+    # one cap per cycle, so a sensor silent against them is declared after three
+    # cycles, not after one dropout
+    hi = cap * np.maximum(1.0, nb_model / max(min_rows, 1))
+    # … and a silent cross pair is a verdict by itself, worth its double dropout — but the
+    # silent cross pairs of one cycle only one pair's worth: they share the sensor's one
+    # firing in that cycle (a covered sensor's ringing lost once looks dead for a cycle),
+    # so it takes two cycles
+    hi = np.where(nbx > 0, np.maximum(hi, l_silent_x), hi)
+    need = np.where(nbx > 0, 1, need)
+    llr = np.where(ni2 >= need, np.minimum(np.maximum(llr, -cap), hi), 0.0)
+    return np.asarray(llr, np.float64), np.asarray(need, np.int64), nbx
+
+
+def _ratios_numpy(
+    n: int, length_ab: FloatArray, length_ba: FloatArray, x_pair: IntArray, x_owner: IntArray,
+    x_owner_is_b: BoolArray, x_partner: IntArray, declared: BoolArray,
+) -> FloatArray:
+    """(N,) per sensor the median received / transmitted length ratio of its cross pairs
+    heard both ways, masked partners giving none (NaN: none); the reference of
+    :func:`sonard.faults.kernels.ratios`."""
+    la = length_ab[x_pair]
+    lb = length_ba[x_pair]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(x_owner_is_b, la / lb, lb / la)
+    okr = np.isfinite(ratio)
+    # masked partners give no ratio
+    okr &= ~declared[x_partner]
+    ratios = np.full(n, np.nan)
+    if okr.any():
+        o = x_owner[okr]
+        v = ratio[okr]
+        order = np.lexsort((v, o))
+        o, v = o[order], v[order]
+        starts = np.searchsorted(o, np.arange(n), side="left")
+        ends = np.searchsorted(o, np.arange(n), side="right")
+        cnt = ends - starts
+        has = cnt > 0
+        mid = starts + np.maximum(cnt - 1, 0) // 2
+        mid2 = starts + cnt // 2
+        med = 0.5 * (v[np.minimum(mid, v.size - 1)] + v[np.minimum(mid2, v.size - 1)])
+        ratios = np.where(has, med, np.nan)
+    return np.asarray(ratios, np.float64)
 
 
 def _possible(d: FloatArray, cand: FloatArray, tol: float) -> BoolArray:
@@ -347,6 +442,9 @@ class EvidenceRows:
         self.x_owner_is_b = np.concatenate(
             [np.zeros(cross.size, np.bool_), np.ones(cross.size, np.bool_)]
         )
+        # … and the partner on it (whose declaration masks the ratio)
+        self.x_partner = np.where(self.x_owner_is_b, rows.pair_a[self.x_pair],
+                                  rows.pair_b[self.x_pair]).astype(np.int64)
         self.max_order = int(rows.pair_order.max()) if rows.pair_count else 0
         # per pair: the reading the model last agreed with, and the cycles since (a wall at
         # the edge of a cone is in the model in one cycle, not in the next: the pose
@@ -765,62 +863,20 @@ class EvidenceRows:
         # the gap) as strongly as a disagreement with it, while the partner hears this cycle
         # (it transmits and receives): beyond the text — a healthy sensor loses such an
         # echo only when both directions drop out, a dead one never hears it
-        silent_x = (
-            (verdict_op == 2) & self.op_cross & (st_sp == SILENT) & quiet_n[owner_op]
-            & own_heard[self.op_partner]
+        llr, need, nbx = kernels.sensor_llr(
+            n, verdict_op, self.op_cross, st_sp, avail_op, quiet_n, owner_op, self.op_partner,
+            own_heard, ni2, nb2, nb_model, self.l_silent_x, self.l_bad, self.l_good,
+            cfg.cycle_llr_max, cfg.min_rows,
         )
-        nbx = np.bincount(owner_op, silent_x, minlength=n).astype(np.int64)
-        llr = (nbx * self.l_silent_x + (nb2 - nbx) * self.l_bad + (ni2 - nb2) * self.l_good)
-        cap = cfg.cycle_llr_max
-        # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
-        # needs only as many
-        listened_pairs = (st_sp != UNHEARD) & avail_op
-        need = np.minimum(
-            cfg.min_rows, np.bincount(owner_op, listened_pairs, minlength=n)
-        ).astype(np.int64)
-        need = np.maximum(need, 1)
-        # the cap grows with the disagreeing pairs: min_rows bad pairs are one cap's worth,
-        # so many strongly disagreeing pairs suffice in one cycle (7.5: one cycle suffices)
-        # … but not the neighbourhood's lines alone (a partial model, whose predicted cross
-        # paths hinge on the fitted line's angle) unless the pairs were heard last cycle:
-        # one cap per cycle, so a sensor silent against them is declared after three
-        # cycles, not after one dropout
-        hi = cap * np.maximum(1.0, nb_model / max(cfg.min_rows, 1))
-        # … and a silent cross pair is a verdict by itself, worth its double dropout — but the
-        # silent cross pairs of one cycle only one pair's worth: they share the sensor's one
-        # firing in that cycle (a covered sensor's ringing lost once looks dead for a cycle),
-        # so it takes two cycles
-        hi = np.where(nbx > 0, np.maximum(hi, self.l_silent_x), hi)
-        need = np.where(nbx > 0, 1, need)
-        llr = np.where(ni2 >= need, np.minimum(np.maximum(llr, -cap), hi), 0.0)
         # a neighbour expects an echo: an overlapping independent pair heard one
         expected_by |= kernels.any_by(arcs.rows_owner, heard[r] & available[self.nb_order], n)
         dp = self.direct_pair
         dq = np.maximum(dp, 0)
         direct_d = np.where((dp >= 0) & heard[dq], real.distance[dq], np.nan)
         # received/transmitted length ratio of the owner's cross pairs (both heard)
-        la = real.length_ab[self.x_pair]
-        lb = real.length_ba[self.x_pair]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.where(self.x_owner_is_b, la / lb, lb / la)
-        okr = np.isfinite(ratio)
-        # masked partners give no ratio
-        partner = np.where(self.x_owner_is_b, rows.pair_a[self.x_pair], rows.pair_b[self.x_pair])
-        okr &= ~declared[partner]
-        ratios = np.full(n, np.nan)
-        if okr.any():
-            o = self.x_owner[okr]
-            v = ratio[okr]
-            order = np.lexsort((v, o))
-            o, v = o[order], v[order]
-            starts = np.searchsorted(o, np.arange(n), side="left")
-            ends = np.searchsorted(o, np.arange(n), side="right")
-            cnt = ends - starts
-            has = cnt > 0
-            mid = starts + np.maximum(cnt - 1, 0) // 2
-            mid2 = starts + cnt // 2
-            med = 0.5 * (v[np.minimum(mid, v.size - 1)] + v[np.minimum(mid2, v.size - 1)])
-            ratios = np.where(has, med, np.nan)
+        partner = self.x_partner
+        ratios = kernels.ratios(n, real.length_ab, real.length_ba, self.x_pair, self.x_owner,
+                                self.x_owner_is_b, partner, declared)
         with np.errstate(invalid="ignore"):
             ringing = bool(np.any(direct_d < cfg.covered_max_m))  # NaN: False
         if not ringing:
@@ -856,9 +912,7 @@ def time_base(
     A first echo lost in one direction makes the second echo look scaled: pairs where either
     direction's first echo matches the other's second are not compared."""
     n = rows.count
-    cross = np.flatnonzero(rows.pair_a != rows.pair_b)
-    ab, ba = rows.pair_ab[cross], rows.pair_ba[cross]
-    a, b = rows.pair_a[cross], rows.pair_b[cross]
+    _, ab, ba, a, b, _ = _cross_pairs(rows)
     xa, xb = lengths[ab], lengths[ba]  # received by b, received by a
     with np.errstate(invalid="ignore", divide="ignore"):
         drop = (np.abs(xa[:, 0] - xb[:, 1]) <= tol_m) | (np.abs(xb[:, 0] - xa[:, 1]) <= tol_m)

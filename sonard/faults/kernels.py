@@ -334,3 +334,69 @@ def tracker(t: SensorTracker, ev: CycleEvidence) -> tuple[list[int], list[int]]:
         c(t.m_llr, f64),
     )
     return new, back
+
+
+def sensor_llr(
+    n: int, verdict_op: IntArray, op_cross: BoolArray, st_op: IntArray, avail_op: BoolArray,
+    quiet: BoolArray, owner_op: IntArray, op_partner: IntArray, own_heard: BoolArray,
+    ni2: IntArray, nb2: IntArray, nb_model: IntArray, l_silent_x: float, l_bad: float,
+    l_good: float, cap: float, min_rows: int,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """:func:`sonard.faults.evidence._sensor_llr_numpy`: per sensor the cycle's capped
+    log-likelihood ratio, the informative pairs it needs and its silent cross pairs."""
+    if _faultsc is None or n == 0:
+        from sonard.faults.evidence import _sensor_llr_numpy  # evidence imports this module
+
+        return _sensor_llr_numpy(n, verdict_op, op_cross, st_op, avail_op, quiet, owner_op,
+                                 op_partner, own_heard, ni2, nb2, nb_model, l_silent_x, l_bad,
+                                 l_good, cap, min_rows)
+    llr = np.empty(n)
+    need = np.empty(n, dtype=np.int64)
+    nbx = np.empty(n, dtype=np.int64)
+    c, i64, b = np.ascontiguousarray, np.int64, np.bool_
+    _faultsc.sensor_llr(
+        n, int(min_rows), (float(l_silent_x), float(l_bad), float(l_good), float(cap)),
+        c(verdict_op, i64), c(op_cross, b), c(st_op, i64), c(avail_op, b), c(quiet, b),
+        c(owner_op, i64), c(op_partner, i64), c(own_heard, b), c(ni2, i64), c(nb2, i64),
+        c(nb_model, i64), llr, need, nbx,
+    )
+    return llr, need, nbx
+
+
+def ratios(
+    n: int, length_ab: FloatArray, length_ba: FloatArray, x_pair: IntArray, x_owner: IntArray,
+    x_owner_is_b: BoolArray, x_partner: IntArray, declared: BoolArray,
+) -> FloatArray:
+    """:func:`sonard.faults.evidence._ratios_numpy`: per sensor the median received /
+    transmitted length ratio of its cross pairs heard both ways (NaN: none)."""
+    if _faultsc is None or n == 0:
+        from sonard.faults.evidence import _ratios_numpy  # evidence imports this module
+
+        return _ratios_numpy(n, length_ab, length_ba, x_pair, x_owner, x_owner_is_b,
+                             x_partner, declared)
+    out = np.empty(n)
+    c, i64, f64 = np.ascontiguousarray, np.int64, np.float64
+    _faultsc.ratios(n, c(length_ab, f64), c(length_ba, f64), c(x_pair, i64), c(x_owner, i64),
+                    c(x_owner_is_b, np.bool_), c(x_partner, i64), c(declared, np.bool_), out)
+    return out
+
+
+def pair_readings(
+    rows: AssessmentRows, ring: SensorRing, length: FloatArray, listened: BoolArray,
+    consistency_m: float,
+) -> PairReadings:
+    """:func:`sonard.faults.confidence.pair_readings` (no masked paths): Dr of 7.3."""
+    from sonard.faults.confidence import PairReadings
+    from sonard.faults.confidence import pair_readings as reference
+
+    if _faultsc is None:
+        return reference(rows, ring, length, listened, consistency_m)
+    q = rows.pair_count
+    d, st, la, lb = np.empty(q), np.empty(q, dtype=np.int64), np.empty(q), np.empty(q)
+    c, i64 = np.ascontiguousarray, np.int64
+    _faultsc.pair_readings(
+        c(length, np.float64), c(listened, np.bool_), c(rows.pair_ab, i64), c(rows.pair_ba, i64),
+        c(ring.paths.half_separation, np.float64), float(consistency_m), float(ring.range_max),
+        d, st, la, lb,
+    )
+    return PairReadings(d, st, la, lb)

@@ -443,3 +443,62 @@ def test_tracker_equals_numpy(cfg: SonardConfig, seed: int,
     assert compiled.scale_seen == ref.scale_seen
     assert declared > 20
     assert reintegrated > 10
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_sensor_llr_and_ratios_equal_numpy(seed: int) -> None:
+    """``_faultsc.sensor_llr`` and ``_faultsc.ratios`` give the numpy references' values
+    double for double on random rows (silent cross pairs, caps, needs; ratios with ties,
+    masked partners, sensors without any, a zero length)."""
+    rng = np.random.default_rng(seed)
+    n, nop = 24, 168
+    owner = rng.integers(0, n, nop)
+    args = (
+        rng.integers(0, 3, nop), rng.random(nop) < 0.7, rng.integers(0, 4, nop),
+        rng.random(nop) < 0.9, rng.random(n) < 0.3, owner, rng.integers(0, n, nop),
+        rng.random(n) < 0.6, rng.integers(3, 9, n), rng.integers(0, 4, n),
+        rng.integers(0, 12, n),
+    )
+    for cap, min_rows in ((2.0, 3), (1.5, 1), (3.0, 0)):
+        scal = (math.log(0.5 / 0.02), math.log(0.5 / 0.1), math.log(0.5 / 0.9), cap, min_rows)
+        got = kernels.sensor_llr(n, *args, *scal)
+        want = evidence._sensor_llr_numpy(n, *args, *scal)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype
+            assert np.array_equal(g, w)
+    q, nx = 100, 150
+    la = np.where(rng.random(q) < 0.7, rng.uniform(0.5, 3.0, q), np.nan)
+    lb = np.where(rng.random(q) < 0.7, la * rng.choice([1.0, 1.1, 0.9, 1.3], q), np.nan)
+    la[3], lb[3] = 1.0, 0.0
+    xr = (la, lb, rng.integers(0, q, nx), rng.integers(0, n - 2, nx), rng.random(nx) < 0.5,
+          rng.integers(0, n, nx))
+    for declared in (np.zeros(n, np.bool_), rng.random(n) < 0.3):
+        got_r = kernels.ratios(n, *xr, declared)
+        want_r = evidence._ratios_numpy(n, *xr, declared)
+        assert np.array_equal(got_r, want_r, equal_nan=True)
+        assert np.isnan(got_r[n - 2:]).all()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_pair_readings_equal_numpy(cfg: SonardConfig, seed: int) -> None:
+    """``_faultsc.pair_readings`` gives confidence.pair_readings' distances, status and
+    lengths double for double: consistent and inconsistent directions, one direction
+    listened or heard only, paths shorter than the separation (the error code), beyond d_max."""
+    rng = np.random.default_rng(seed)
+    for ring in _rings(cfg):
+        rows = AssessmentRows.from_ring(ring)
+        p = ring.paths.count
+        length = np.where(rng.random(p) < 0.6, rng.uniform(0.0, 2.5 * ring.range_max, p), np.nan)
+        length[rng.random(p) < 0.2] = 0.01  # shorter than the separation
+        # the reverse directions near, at, or far from the forward ones
+        rev = ring.paths.lookup(ring.paths.rx, ring.paths.tx)
+        near = (rng.random(p) < 0.5) & (rev >= 0)
+        length[rev[near]] = length[near] + rng.choice([0.0, 0.01, 0.3], int(near.sum()))
+        listened = rng.random(p) < 0.85
+        got = kernels.pair_readings(rows, ring, length, listened, 0.05)
+        want = confidence.pair_readings(rows, ring, length, listened, 0.05)
+        for name in ("distance", "status", "length_ab", "length_ba"):
+            g, w = getattr(got, name), getattr(want, name)
+            assert g.dtype == w.dtype, name
+            assert np.array_equal(g, w, equal_nan=True), name
+        assert set(np.unique(want.status).tolist()) == {0, 1, 2, 3}
