@@ -1132,6 +1132,80 @@ done:
     return res;
 }
 
+/* step1(sp, heard, status, distance, sim, sure, dmax_eps, agree, expect_max, complete,
+ *       cat_out, exp_out, heard_out)
+ *
+ * sonard.faults.evidence._step1_numpy: each (owner, pair) step-1 row's category against the
+ * model before what may be heard — ok / late / early where both the pair and the model
+ * have an echo, missing where the (narrowed-cone) model's echo is sure and within reach
+ * and the pair silent, extra where the pair heard one the model lacks (complete model
+ * only); per row also whether the model expects an echo and the pair heard one. ``sure``
+ * None: the model itself. Status: 0 heard, 1 silent. */
+static PyObject *step1(PyObject *self, PyObject *args) {
+    enum { NB = 9 };
+    PyObject *o[NB];
+    double dmax_eps, agree, expect_max;
+    int complete;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOOdddpOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &dmax_eps, &agree, &expect_max, &complete, &o[6], &o[7], &o[8]))
+        return NULL;
+    if (get(o[0], &b[0], 8, -1, 0, "sp") < 0) goto done;
+    Py_ssize_t nop = b[0].view.len / 8;
+    if (get(o[1], &b[1], 1, -1, 0, "heard") < 0) goto done;
+    Py_ssize_t np_ = b[1].view.len;
+    if (get(o[2], &b[2], 8, np_, 0, "status") < 0) goto done;
+    if (get(o[3], &b[3], 8, np_, 0, "distance") < 0) goto done;
+    if (get(o[4], &b[4], 8, np_, 0, "sim") < 0) goto done;
+    if (get_buffer(o[5], &b[5], 8, np_, 0, 1, "sure") < 0) goto done;
+    if (get(o[6], &b[6], 8, nop, 1, "cat_out") < 0) goto done;
+    if (get(o[7], &b[7], 1, nop, 1, "exp_out") < 0) goto done;
+    if (get(o[8], &b[8], 1, nop, 1, "heard_out") < 0) goto done;
+    {
+        const int64_t *sp = b[0].view.buf, *st = b[2].view.buf;
+        const uint8_t *heard = b[1].view.buf;
+        const double *dist = b[3].view.buf, *sim = b[4].view.buf;
+        const double *sure = o[5] == Py_None ? sim : (const double *)b[5].view.buf;
+        int64_t *cat = b[6].view.buf;
+        uint8_t *exp_o = b[7].view.buf, *h_o = b[8].view.buf;
+        for (Py_ssize_t r = 0; r < nop; r++) {
+            if (sp[r] < 0 || sp[r] >= np_) {
+                PyErr_SetString(PyExc_IndexError, "step1: pair out of range");
+                goto done;
+            }
+        }
+        for (Py_ssize_t r = 0; r < nop; r++) {
+            int64_t q = sp[r];
+            double sq = sim[q];
+            int exp = sq < dmax_eps;
+            int h = heard[q];
+            int64_t s = st[q];
+            double x = dist[q] - sq;
+            int64_t c = -1;
+            if (h && exp) {
+                if (fabs(x) <= agree) c = 0;
+                if (x > agree) c = 1;
+                if (x < -agree) c = 2;
+            }
+            double sd = sure[q];
+            int sure_exp = sd < expect_max && fabs(sd - sq) <= agree;
+            if (exp && sure_exp && s == 1) c = 3;
+            if (exp && sure_exp && s == 0 && !h) c = 3;
+            if (h && !exp) c = complete ? 4 : -1;
+            cat[r] = c;
+            exp_o[r] = (uint8_t)exp;
+            h_o[r] = (uint8_t)h;
+        }
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
@@ -1147,6 +1221,7 @@ static PyMethodDef methods[] = {
     {"sensor_llr", sensor_llr, METH_VARARGS, "Per sensor the cycle's capped LLR (evidence)."},
     {"ratios", ratios, METH_VARARGS, "Per sensor the median cross-pair length ratio."},
     {"pair_readings", pair_readings, METH_VARARGS, "Dr of 7.3 (confidence.pair_readings)."},
+    {"step1", step1, METH_VARARGS, "The step-1 rows' categories before what may be heard."},
     {NULL, NULL, 0, NULL},
 };
 

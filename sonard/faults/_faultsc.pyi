@@ -58,3 +58,7 @@ def pair_readings(
     length: _F, listened: _B, pair_ab: _I, pair_ba: _I, half_separation: _F, consistency: float,
     range_max: float, distance_out: _F, status_out: _I, la_out: _F, lb_out: _F, /,
 ) -> None: ...
+def step1(
+    sp: _I, heard: _B, status: _I, distance: _F, sim: _F, sure: _F | None, dmax_eps: float,
+    agree: float, expect_max: float, complete: bool, cat_out: _I, exp_out: _B, heard_out: _B, /,
+) -> None: ...

@@ -290,6 +290,34 @@ def _ratios_numpy(
     return np.asarray(ratios, np.float64)
 
 
+def _step1_numpy(
+    sp: IntArray, heard: BoolArray, st: IntArray, distance: FloatArray, sim: FloatArray,
+    sure: FloatArray | None, dmax_eps: float, agree: float, expect_max: float, complete: bool,
+) -> tuple[IntArray, BoolArray, BoolArray]:
+    """:meth:`EvidenceRows.cycle`'s step-1 categories (7.3's rows sorted) before what may be
+    heard: (category per (owner, pair) row, the model expects an echo, the pair heard one);
+    the reference of :func:`sonard.faults.kernels.step1`."""
+    exp = sim[sp] < dmax_eps
+    h = heard[sp]
+    s = st[sp]
+    x = distance[sp] - sim[sp]
+    cat = np.full(sp.shape, -1, dtype=np.int64)
+    both = h & exp
+    with np.errstate(invalid="ignore"):
+        cat[both & (np.abs(x) <= agree)] = OK
+        cat[both & (x > agree)] = LATE
+        cat[both & (x < -agree)] = EARLY
+    # a missing echo only counts where the model's echo is well within reach (the
+    # model's reflectivity and extent are uncertain near the range limit)
+    sure_d = (sim if sure is None else sure)[sp]
+    sure_exp = sure_d < expect_max
+    sure_exp &= np.abs(sure_d - sim[sp]) <= agree
+    cat[exp & sure_exp & (s == SILENT)] = MISSING
+    cat[exp & sure_exp & (s == HEARD) & ~h] = MISSING
+    cat[h & ~exp] = EXTRA if complete else -1  # an unmapped object
+    return cat, np.asarray(exp, np.bool_), np.asarray(h, np.bool_)
+
+
 def _possible(d: FloatArray, cand: FloatArray, tol: float) -> BoolArray:
     """(M,) whether each reading ``d`` is within ``tol`` of one of its (M, K) candidates
     (:func:`_matched` of one echo per row)."""
@@ -446,6 +474,9 @@ class EvidenceRows:
         self.x_partner = np.where(self.x_owner_is_b, rows.pair_a[self.x_pair],
                                   rows.pair_b[self.x_pair]).astype(np.int64)
         self.max_order = int(rows.pair_order.max()) if rows.pair_count else 0
+        # per (owner, pair) the path of the direction the owner received
+        self.recv_op = np.where(rows.sim_owner == rows.pair_b[rows.sim_pair],
+                                rows.pair_ab[rows.sim_pair], rows.pair_ba[rows.sim_pair])
         # per pair: the reading the model last agreed with, and the cycles since (a wall at
         # the edge of a cone is in the model in one cycle, not in the next: the pose
         # estimate moves by millimetres)
@@ -691,7 +722,7 @@ class EvidenceRows:
             # the directions of a cross pair fire at different times: the model predicts
             # each direction at its transmitter's pose; the error code is the owner's only
             # when the direction it received disagrees with the model's prediction
-            recv = np.where(rows.sim_owner == rows.pair_b[sp], rows.pair_ab[sp], rows.pair_ba[sp])
+            recv = self.recv_op
             got = self.ring.distances(recv, real_len_to_tof(real, rows, sp, self.ring))
             want = np.where(np.isfinite(sim_path[recv]), np.minimum(sim_path[recv], dmax), dmax)
             got = np.where(np.isfinite(got), np.minimum(got, dmax), dmax)
@@ -713,24 +744,11 @@ class EvidenceRows:
         excused_le = np.zeros(nop, np.bool_)
         excused_x = np.zeros(nop, np.bool_)
         if sim is not None:
-            exp = sim[sp] < dmax - RANGE_EPS_M
-            h = heard[sp]
             s = st_sp
-            x = real.distance[sp] - sim[sp]
-            cat = np.full(sp.shape, -1, dtype=np.int64)
-            both = h & exp
-            with np.errstate(invalid="ignore"):
-                cat[both & (np.abs(x) <= cfg.agree_m)] = OK
-                cat[both & (x > cfg.agree_m)] = LATE
-                cat[both & (x < -cfg.agree_m)] = EARLY
-            # a missing echo only counts where the model's echo is well within reach (the
-            # model's reflectivity and extent are uncertain near the range limit)
-            sure_d = (sim if sure is None else sure)[sp]
-            sure_exp = sure_d < (cfg.expect_max_m if model_complete else cfg.expect_max_slam_m)
-            sure_exp &= np.abs(sure_d - sim[sp]) <= cfg.agree_m
-            cat[exp & sure_exp & (s == SILENT)] = MISSING
-            cat[exp & sure_exp & (s == HEARD) & ~h] = MISSING
-            cat[h & ~exp] = EXTRA if model_complete else -1  # an unmapped object
+            cat, exp, h = kernels.step1(
+                sp, heard, st, real.distance, sim, sure, dmax - RANGE_EPS_M, cfg.agree_m,
+                cfg.expect_max_m if model_complete else cfg.expect_max_slam_m, model_complete,
+            )
             if may is not None and sim_path is not None:
                 # an echo a healthy sensor may hear there (a wall at a cone's edge, a rough
                 # wall's diffuse return) is neither agreement nor evidence against it, nor is

@@ -400,3 +400,24 @@ def pair_readings(
         d, st, la, lb,
     )
     return PairReadings(d, st, la, lb)
+
+
+def step1(
+    sp: IntArray, heard: BoolArray, status: IntArray, distance: FloatArray, sim: FloatArray,
+    sure: FloatArray | None, dmax_eps: float, agree: float, expect_max: float, complete: bool,
+) -> tuple[IntArray, BoolArray, BoolArray]:
+    """:func:`sonard.faults.evidence._step1_numpy`: the step-1 rows' categories before
+    what may be heard, whether the model expects an echo and whether the pair heard one."""
+    if _faultsc is None:
+        from sonard.faults.evidence import _step1_numpy  # evidence imports this module
+
+        return _step1_numpy(sp, heard, status, distance, sim, sure, dmax_eps, agree,
+                            expect_max, complete)
+    nop = sp.shape[0]
+    cat = np.empty(nop, dtype=np.int64)
+    exp, h = np.empty(nop, dtype=np.bool_), np.empty(nop, dtype=np.bool_)
+    c, f64 = np.ascontiguousarray, np.float64
+    _faultsc.step1(c(sp, np.int64), c(heard, np.bool_), c(status, np.int64), c(distance, f64),
+                   c(sim, f64), None if sure is None else c(sure, f64), float(dmax_eps),
+                   float(agree), float(expect_max), bool(complete), cat, exp, h)
+    return cat, exp, h

@@ -502,3 +502,29 @@ def test_pair_readings_equal_numpy(cfg: SonardConfig, seed: int) -> None:
             assert g.dtype == w.dtype, name
             assert np.array_equal(g, w, equal_nan=True), name
         assert set(np.unique(want.status).tolist()) == {0, 1, 2, 3}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_step1_equal_numpy(seed: int) -> None:
+    """``_faultsc.step1`` sorts the step-1 rows as evidence._step1_numpy does (ok, late,
+    early, missing with a sure or an unsure narrowed cone, extra with a complete model or
+    none with an incomplete one), with the pessimistic model given or not."""
+    rng = np.random.default_rng(seed)
+    p, nop, dmax = 60, 168, 3.0
+    sp = rng.integers(0, p, nop)
+    status = rng.integers(0, 4, p)
+    heard = (status == 0) & (rng.random(p) < 0.9)
+    dist = np.where(status == 0, rng.uniform(0.1, dmax, p), np.nan)
+    sim = np.where(rng.random(p) < 0.6, dist + rng.choice([0.0, 0.05, 0.3, -0.3], p), dmax)
+    sim = np.where(np.isfinite(sim), sim, rng.uniform(0.2, dmax, p))
+    sure = np.where(rng.random(p) < 0.7, sim, sim + 0.5)
+    kinds = set()
+    for s_ in (None, sure):
+        for complete, reach in ((True, 1.6), (False, 1.2)):
+            args = (sp, heard, status, dist, sim, s_, dmax - 0.02, 0.12, reach, complete)
+            got, want = kernels.step1(*args), evidence._step1_numpy(*args)
+            for g, w in zip(got, want, strict=True):
+                assert g.dtype == w.dtype
+                assert np.array_equal(g, w)
+            kinds |= set(want[0].tolist())
+    assert kinds == {-1, 0, 1, 2, 3, 4}
