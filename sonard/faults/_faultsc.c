@@ -1206,6 +1206,96 @@ done:
     return res;
 }
 
+/* step2(heard, status, distance, sim, dmax_eps, agree, memory, complete, agreed_age,
+ *       agreed_d, rows_test, rows_ref, nb_x, avail_nb, lately_out, cat_out, corr_out,
+ *       quiet_out) -> confirmed
+ *
+ * sonard.faults.evidence._step2_numpy: per pair whether the model agrees with it (and its
+ * memory of MODEL_MEMORY cycles: agreed_age and agreed_d updated in place), whether a
+ * surveyed map is confirmed by the ring as a whole; per step-2 row (7.4) its category and
+ * whether its reference pair confirms the model or is silent as the model predicts.
+ * ``sim`` None: no model. Status: 0 heard, 1 silent. */
+static PyObject *step2(PyObject *self, PyObject *args) {
+    enum { NB = 14 };
+    PyObject *o[NB];
+    double dmax_eps, agree;
+    Py_ssize_t memory;
+    int complete;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOddnpOOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &dmax_eps,
+                          &agree, &memory, &complete, &o[4], &o[5], &o[6], &o[7], &o[8], &o[9],
+                          &o[10], &o[11], &o[12], &o[13]))
+        return NULL;
+    if (get(o[0], &b[0], 1, -1, 0, "heard") < 0) goto done;
+    Py_ssize_t np_ = b[0].view.len;
+    if (get(o[1], &b[1], 8, np_, 0, "status") < 0) goto done;
+    if (get(o[2], &b[2], 8, np_, 0, "distance") < 0) goto done;
+    if (get_buffer(o[3], &b[3], 8, np_, 0, 1, "sim") < 0) goto done;
+    if (get(o[4], &b[4], 8, np_, 1, "agreed_age") < 0) goto done;
+    if (get(o[5], &b[5], 8, np_, 1, "agreed_d") < 0) goto done;
+    if (get(o[6], &b[6], 8, -1, 0, "rows_test") < 0) goto done;
+    Py_ssize_t rn = b[6].view.len / 8;
+    if (get(o[7], &b[7], 8, rn, 0, "rows_ref") < 0) goto done;
+    if (get(o[8], &b[8], 8, rn, 0, "nb_x") < 0) goto done;
+    if (get(o[9], &b[9], 1, rn, 0, "avail_nb") < 0) goto done;
+    if (get(o[10], &b[10], 1, np_, 1, "lately_out") < 0) goto done;
+    if (get(o[11], &b[11], 8, rn, 1, "cat_out") < 0) goto done;
+    if (get(o[12], &b[12], 1, rn, 1, "corr_out") < 0) goto done;
+    if (get(o[13], &b[13], 1, rn, 1, "quiet_out") < 0) goto done;
+    {
+        const uint8_t *heard = b[0].view.buf, *avail = b[9].view.buf;
+        const int64_t *st = b[1].view.buf, *t = b[6].view.buf, *r = b[7].view.buf;
+        const double *dist = b[2].view.buf, *nbx = b[8].view.buf;
+        const double *sim = o[3] == Py_None ? NULL : (const double *)b[3].view.buf;
+        int64_t *age = b[4].view.buf, *cat = b[11].view.buf;
+        double *agreed = b[5].view.buf;
+        uint8_t *lately = b[10].view.buf, *corr = b[12].view.buf, *quiet = b[13].view.buf;
+        for (Py_ssize_t k = 0; k < rn; k++) {
+            if (t[k] < 0 || t[k] >= np_ || r[k] < 0 || r[k] >= np_) {
+                PyErr_SetString(PyExc_IndexError, "step2: pair out of range");
+                goto done;
+            }
+        }
+        /* model_ok and model_quiet per pair, kept in lately_out's bits 1 and 2 meanwhile */
+        Py_ssize_t n_both = 0, n_ok = 0;
+        for (Py_ssize_t q = 0; q < np_; q++) {
+            int ok = 0, mq = 0;
+            if (sim) {
+                mq = st[q] == 1 && sim[q] >= dmax_eps;
+                ok = heard[q] && sim[q] < dmax_eps && fabs(dist[q] - sim[q]) <= agree;
+                n_both += heard[q] && sim[q] < dmax_eps;
+                n_ok += ok;
+            }
+            age[q] += 1;
+            if (ok) {
+                age[q] = 0;
+                agreed[q] = dist[q];
+            }
+            int late = ok || (heard[q] && age[q] < memory && fabs(dist[q] - agreed[q]) <= agree);
+            lately[q] = (uint8_t)(late | (ok << 1) | (mq << 2));
+        }
+        for (Py_ssize_t k = 0; k < rn; k++) {
+            int64_t c = -1;
+            if (heard[t[k]] && heard[r[k]]) {
+                if (fabs(nbx[k]) <= agree) c = 0;
+                if (nbx[k] > agree) c = 1;
+                if (nbx[k] < -agree) c = 2;
+            }
+            cat[k] = avail[k] ? c : -1;
+            corr[k] = (uint8_t)(((lately[r[k]] >> 1) & 1) && avail[k]);
+            quiet[k] = (uint8_t)(((lately[r[k]] >> 2) & 1) && avail[k]);
+        }
+        for (Py_ssize_t q = 0; q < np_; q++) lately[q] &= 1;
+        int confirmed = sim && complete && n_both >= 3 && (double)n_ok >= 0.7 * (double)n_both;
+        res = PyBool_FromLong(confirmed);
+    }
+done:
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
@@ -1222,6 +1312,7 @@ static PyMethodDef methods[] = {
     {"ratios", ratios, METH_VARARGS, "Per sensor the median cross-pair length ratio."},
     {"pair_readings", pair_readings, METH_VARARGS, "Dr of 7.3 (confidence.pair_readings)."},
     {"step1", step1, METH_VARARGS, "The step-1 rows' categories before what may be heard."},
+    {"step2", step2, METH_VARARGS, "The model's agreement per pair and the step-2 rows."},
     {NULL, NULL, 0, NULL},
 };
 

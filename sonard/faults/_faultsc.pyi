@@ -62,3 +62,8 @@ def step1(
     sp: _I, heard: _B, status: _I, distance: _F, sim: _F, sure: _F | None, dmax_eps: float,
     agree: float, expect_max: float, complete: bool, cat_out: _I, exp_out: _B, heard_out: _B, /,
 ) -> None: ...
+def step2(
+    heard: _B, status: _I, distance: _F, sim: _F | None, dmax_eps: float, agree: float,
+    memory: int, complete: bool, agreed_age: _I, agreed_d: _F, rows_test: _I, rows_ref: _I,
+    nb_x: _F, avail_nb: _B, lately_out: _B, cat_out: _I, corr_out: _B, quiet_out: _B, /,
+) -> bool: ...

@@ -318,6 +318,47 @@ def _step1_numpy(
     return cat, np.asarray(exp, np.bool_), np.asarray(h, np.bool_)
 
 
+def _step2_numpy(
+    heard: BoolArray, st: IntArray, distance: FloatArray, sim: FloatArray | None,
+    dmax_eps: float, agree: float, memory: int, complete: bool, agreed_age: IntArray,
+    agreed_d: FloatArray, t: IntArray, r: IntArray, nb_x: FloatArray, avail_nb: BoolArray,
+) -> tuple[BoolArray, bool, IntArray, BoolArray, BoolArray]:
+    """:meth:`EvidenceRows.cycle`'s model agreement per pair and step-2 rows (the reference
+    of :func:`sonard.faults.kernels.step2`); ``agreed_age``, ``agreed_d`` updated in place."""
+    # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
+    # where a pair is silent as predicted)
+    model_ok = np.zeros(heard.shape[0], dtype=np.bool_)
+    model_quiet = np.zeros(heard.shape[0], dtype=np.bool_)
+    if sim is not None:
+        model_quiet = (st == SILENT) & (sim >= dmax_eps)
+        with np.errstate(invalid="ignore"):
+            model_ok = heard & (sim < dmax_eps) & (np.abs(distance - sim) <= agree)
+    # … or agreed within the last MODEL_MEMORY cycles with this same reading
+    agreed_age += 1
+    agreed_age[model_ok] = 0
+    agreed_d[model_ok] = distance[model_ok]
+    with np.errstate(invalid="ignore"):
+        model_ok_lately = model_ok | (
+            heard & (agreed_age < memory) & (np.abs(distance - agreed_d) <= agree)
+        )
+    # a surveyed (prior) map the ring confirms as a whole needs no local confirmation
+    confirmed = False
+    if sim is not None and complete:
+        with np.errstate(invalid="ignore"):
+            both = heard & (sim < dmax_eps)
+        confirmed = bool(both.sum() >= 3 and model_ok.sum() >= 0.7 * both.sum())
+    cat = np.full(t.shape, -1, dtype=np.int64)
+    hb = heard[t] & heard[r]
+    with np.errstate(invalid="ignore"):
+        cat[hb & (np.abs(nb_x) <= agree)] = OK
+        cat[hb & (nb_x > agree)] = LATE
+        cat[hb & (nb_x < -agree)] = EARLY
+    cat[~avail_nb] = -1
+    corr_nb = model_ok[r] & avail_nb
+    quiet_nb = model_quiet[r] & avail_nb
+    return np.asarray(model_ok_lately, np.bool_), confirmed, cat, corr_nb, quiet_nb
+
+
 def _possible(d: FloatArray, cand: FloatArray, tol: float) -> BoolArray:
     """(M,) whether each reading ``d`` is within ``tol`` of one of its (M, K) candidates
     (:func:`_matched` of one echo per row)."""
@@ -814,46 +855,16 @@ class EvidenceRows:
             parts_oth.append(self.gap_others)
             parts_src.append(self._src[4])
             expected_by |= kernels.any_by(self.gap_sensor, g_row, n)
-        t, r = arcs.rows_test, arcs.rows_ref
-        # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
-        # where a pair is silent as predicted)
-        model_ok = np.zeros(rows.pair_count, dtype=np.bool_)
-        model_quiet = np.zeros(rows.pair_count, dtype=np.bool_)
-        if sim is not None:
-            model_quiet = (st == SILENT) & (sim >= dmax - RANGE_EPS_M)
-            with np.errstate(invalid="ignore"):
-                model_ok = (
-                    heard & (sim < dmax - RANGE_EPS_M)
-                    & (np.abs(real.distance - sim) <= cfg.agree_m)
-                )
-        # … or agreed within the last MODEL_MEMORY cycles with this same reading
-        self.agreed_age += 1
-        self.agreed_age[model_ok] = 0
-        self.agreed_d[model_ok] = real.distance[model_ok]
-        with np.errstate(invalid="ignore"):
-            model_ok_lately = model_ok | (
-                heard & (self.agreed_age < MODEL_MEMORY)
-                & (np.abs(real.distance - self.agreed_d) <= cfg.agree_m)
-            )
-        # a surveyed (prior) map the ring confirms as a whole needs no local confirmation
-        confirmed = False
-        if sim is not None and model_complete:
-            with np.errstate(invalid="ignore"):
-                both = heard & (sim < dmax - RANGE_EPS_M)
-            confirmed = bool(both.sum() >= 3 and model_ok.sum() >= 0.7 * both.sum())
-        cat = np.full(t.shape, -1, dtype=np.int64)
-        hb = heard[t] & heard[r]
-        with np.errstate(invalid="ignore"):
-            cat[hb & (np.abs(nb_x) <= cfg.agree_m)] = OK
-            cat[hb & (nb_x > cfg.agree_m)] = LATE
-            cat[hb & (nb_x < -cfg.agree_m)] = EARLY
-        cat[~available[self.nb_order]] = -1
+        r = arcs.rows_ref
+        model_ok_lately, confirmed, cat, corr_nb, quiet_nb = kernels.step2(
+            heard, st, real.distance, sim, dmax - RANGE_EPS_M, cfg.agree_m, MODEL_MEMORY,
+            model_complete, self.agreed_age, self.agreed_d, arcs.rows_test, r, nb_x,
+            available[self.nb_order],
+        )
         parts_op.append(self.nb_op)
         parts_cat.append(cat)
         parts_oth.append(self.nb_others)
         parts_src.append(self._src[2])
-        corr_nb = model_ok[r] & available[self.nb_order]
-        quiet_nb = model_quiet[r] & available[self.nb_order]
         op, src, others = self._static_rows(parts_op, parts_src, parts_oth)
         cats = np.concatenate(parts_cat)
         owner_op = rows.sim_owner

@@ -421,3 +421,33 @@ def step1(
                    c(sim, f64), None if sure is None else c(sure, f64), float(dmax_eps),
                    float(agree), float(expect_max), bool(complete), cat, exp, h)
     return cat, exp, h
+
+
+def step2(
+    heard: BoolArray, status: IntArray, distance: FloatArray, sim: FloatArray | None,
+    dmax_eps: float, agree: float, memory: int, complete: bool, agreed_age: IntArray,
+    agreed_d: FloatArray, rows_test: IntArray, rows_ref: IntArray, nb_x: FloatArray,
+    avail_nb: BoolArray,
+) -> tuple[BoolArray, bool, IntArray, BoolArray, BoolArray]:
+    """:func:`sonard.faults.evidence._step2_numpy`: (model agreed lately per pair, the
+    surveyed map confirmed, step-2 row categories, rows whose reference confirms the
+    model, rows whose reference is silent as the model predicts); ``agreed_age`` and
+    ``agreed_d`` updated in place."""
+    if (_faultsc is None or agreed_age.dtype != np.int64 or agreed_d.dtype != np.float64
+            or not agreed_age.flags.c_contiguous or not agreed_d.flags.c_contiguous):
+        from sonard.faults.evidence import _step2_numpy  # evidence imports this module
+
+        return _step2_numpy(heard, status, distance, sim, dmax_eps, agree, memory, complete,
+                            agreed_age, agreed_d, rows_test, rows_ref, nb_x, avail_nb)
+    rn = rows_test.shape[0]
+    lately = np.empty(heard.shape[0], dtype=np.bool_)
+    cat = np.empty(rn, dtype=np.int64)
+    corr, quiet = np.empty(rn, dtype=np.bool_), np.empty(rn, dtype=np.bool_)
+    c, f64, i64, b = np.ascontiguousarray, np.float64, np.int64, np.bool_
+    confirmed = _faultsc.step2(
+        c(heard, b), c(status, i64), c(distance, f64), None if sim is None else c(sim, f64),
+        float(dmax_eps), float(agree), int(memory), bool(complete), agreed_age, agreed_d,
+        c(rows_test, i64), c(rows_ref, i64), c(nb_x, f64), c(avail_nb, b), lately, cat, corr,
+        quiet,
+    )
+    return lately, confirmed, cat, corr, quiet

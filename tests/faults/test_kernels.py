@@ -528,3 +528,36 @@ def test_step1_equal_numpy(seed: int) -> None:
                 assert np.array_equal(g, w)
             kinds |= set(want[0].tolist())
     assert kinds == {-1, 0, 1, 2, 3, 4}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_step2_equal_numpy(seed: int) -> None:
+    """``_faultsc.step2`` gives evidence._step2_numpy's model agreement (and updates the
+    agreement memory the same way over cycles), confirmation and step-2 rows, with a model
+    and without one, complete or not."""
+    rng = np.random.default_rng(seed)
+    p, rn, dmax = 60, 120, 3.0
+    t, r = rng.integers(0, p, rn), rng.integers(0, p, rn)
+    ages = [np.full(p, 1 << 30, dtype=np.int64) for _ in range(2)]
+    agreed = [np.full(p, np.nan) for _ in range(2)]
+    seen_confirmed = set()
+    for k in range(40):
+        status = rng.integers(0, 4, p)
+        heard = (status == 0) & (rng.random(p) < 0.9)
+        dist = np.where(status == 0, rng.uniform(0.1, dmax, p), dmax)
+        sim = None if k % 7 == 3 else np.where(
+            rng.random(p) < 0.7 - 0.02 * k, dist + rng.choice([0.0, 0.05, 0.3], p), dmax)
+        nb_x = np.where(rng.random(rn) < 0.8, rng.normal(0.0, 0.15, rn), np.nan)
+        avail = rng.random(rn) < 0.9
+        complete = k % 2 == 0
+        args = (heard, status, dist, sim, dmax - 0.02, 0.12, 3, complete)
+        got = kernels.step2(*args, ages[0], agreed[0], t, r, nb_x, avail)
+        want = evidence._step2_numpy(*args, ages[1], agreed[1], t, r, nb_x, avail)
+        assert got[1] == want[1]
+        seen_confirmed.add(want[1])
+        for i in (0, 2, 3, 4):
+            assert got[i].dtype == want[i].dtype
+            assert np.array_equal(got[i], want[i])
+        assert np.array_equal(ages[0], ages[1])
+        assert np.array_equal(agreed[0], agreed[1], equal_nan=True)
+    assert seen_confirmed == {True, False}
