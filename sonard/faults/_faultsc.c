@@ -6,12 +6,17 @@
  * (eq. 7.2, ArcElements.delta_rho), which echoes of one list have one in another within a
  * tolerance (the reciprocity test's evidence._matched), the sensors of a line's paths (the
  * neighbour model), per evidence row whether any / the largest value of its other sensors
- * (masking, explaining away), per bin whether any row is true, and a cycle's acoustic
- * lengths per ring path (path_lengths, all_lengths). Each is the numpy code's arithmetic operation for
- * operation (the numpy
+ * (masking, explaining away), per bin whether any row is true, a cycle's acoustic
+ * lengths per ring path (path_lengths, all_lengths); and (branch fcost4) the per-cycle
+ * passes of the evidence and of the decision itself, the numpy code's decisions exactly:
+ * Dr of 7.3 (pair_readings), the step-1 and step-2 rows' categories (step1, step2), the
+ * per-sensor LLR and the length ratios (sensor_llr, ratios), the sensor tracker's cycle
+ * (tracker). Each is the numpy code's
+ * arithmetic operation for operation (the numpy
  * code stays the reference and the fallback, tests/faults/test_kernels.py), so the results
  * are bit-identical: compiled with -ffp-contract=off (no fused multiply-add), hypot is the C
- * library's as numpy's, numpy's NaN rules of maximum, minimum and argmin kept.
+ * library's as numpy's, sqrt correctly rounded in both, numpy's NaN rules of maximum, minimum
+ * and argmin kept.
  *
  * No numpy C API: arrays arrive through the buffer protocol (C-contiguous, item sizes and
  * counts checked, sonard/_kernel_buffers.h), so the build needs only Python's headers.

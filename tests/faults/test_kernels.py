@@ -1,8 +1,9 @@
 """The fault assessment's compiled kernels (sonard/faults/_faultsc.c) give the numpy code's
 results bit for bit, and the assessment runs the same without them (the numpy fallback).
 
-The kernels only compute (no libm call other than hypot, which numpy's float64 hypot is),
-so every value must be the same double: the tests compare with ``array_equal``.
+The kernels only compute (no libm call other than hypot, which numpy's float64 hypot is,
+and sqrt, correctly rounded in both), so every value must be the same double: the tests
+compare with ``array_equal``.
 """
 
 from __future__ import annotations
