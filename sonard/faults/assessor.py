@@ -88,7 +88,8 @@ POSE_QUANTUM = np.array([1e-3, 1e-3, 1e-3])  # m, m, rad: poses this close simul
 
 
 def _r(v: FloatArray | None) -> list[float] | None:
-    return None if v is None else [float(x) for x in np.round(v, 4).tolist()]
+    # float64's tolist() gives Python floats already
+    return None if v is None else list(np.round(np.asarray(v, np.float64), 4).tolist())
 
 
 def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
