@@ -6,12 +6,17 @@
  * (eq. 7.2, ArcElements.delta_rho), which echoes of one list have one in another within a
  * tolerance (the reciprocity test's evidence._matched), the sensors of a line's paths (the
  * neighbour model), per evidence row whether any / the largest value of its other sensors
- * (masking, explaining away), per bin whether any row is true, and a cycle's acoustic
- * lengths per ring path (path_lengths, all_lengths). Each is the numpy code's arithmetic operation for
- * operation (the numpy
+ * (masking, explaining away), per bin whether any row is true, a cycle's acoustic
+ * lengths per ring path (path_lengths, all_lengths); and (branch fcost4) the per-cycle
+ * passes of the evidence and of the decision itself, the numpy code's decisions exactly:
+ * Dr of 7.3 (pair_readings), the step-1 and step-2 rows' categories (step1, step2), the
+ * per-sensor LLR and the length ratios (sensor_llr, ratios), the sensor tracker's cycle
+ * (tracker). Each is the numpy code's
+ * arithmetic operation for operation (the numpy
  * code stays the reference and the fallback, tests/faults/test_kernels.py), so the results
  * are bit-identical: compiled with -ffp-contract=off (no fused multiply-add), hypot is the C
- * library's as numpy's, numpy's NaN rules of maximum, minimum and argmin kept.
+ * library's as numpy's, sqrt correctly rounded in both, numpy's NaN rules of maximum, minimum
+ * and argmin kept.
  *
  * No numpy C API: arrays arrive through the buffer protocol (C-contiguous, item sizes and
  * counts checked, sonard/_kernel_buffers.h), so the build needs only Python's headers.
@@ -669,6 +674,633 @@ done:
     return res;
 }
 
+/* tracker(n, k, window_len, keep, flags, scalars, <state ×20>, <evidence ×15>) -> (new, back)
+ *
+ * sonard.faults.diagnosis.SensorTracker._update_numpy after its time-base evidence (m_llr,
+ * computed in Python): one cycle folded into the CUSUMs, the verdict window, the episode
+ * signature and the covered run, in place on the tracker's arrays, the numpy code's
+ * operations in its order (the CUSUM steps and recovery sums as numpy adds them: the same
+ * doubles). ``k`` is the cycle count after this cycle (the window slot written is
+ * (k − 1) mod window_len); flags: 1 reciprocity evidence given, 2 covered_hold given,
+ * 4 covered_start given. scalars: cycle_llr_max, cusum_drift, covered_spread_m,
+ * declare_llr, clear_llr, l_extra, l_same, intermittent_bad, covered_cycles. Returns the
+ * newly declared and the reintegrated sensors (ascending). */
+static PyObject *tracker(PyObject *self, PyObject *args) {
+    enum { NB = 36 };
+    PyObject *o[NB];
+    Py_ssize_t n, k, wl, keep;
+    int flags;
+    double cap, drift, spread, declare, clear, l_extra, l_same, ibad, ccyc;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL, *lnew = NULL, *lback = NULL;
+    uint8_t *tmp = NULL;
+    if (!PyArg_ParseTuple(args, "nnnni(ddddddddd)OOOOOOOOOOOOOOOOOOOOOOOOOOOOOOOOOOOO", &n, &k,
+                          &wl, &keep, &flags, &cap, &drift, &spread, &declare, &clear,
+                          &l_extra, &l_same, &ibad, &ccyc, &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13],
+                          &o[14], &o[15], &o[16], &o[17], &o[18], &o[19], &o[20], &o[21],
+                          &o[22], &o[23], &o[24], &o[25], &o[26], &o[27], &o[28], &o[29],
+                          &o[30], &o[31], &o[32], &o[33], &o[34], &o[35]))
+        return NULL;
+    if (n <= 0 || wl <= 0 || keep <= 0 || k <= 0) {
+        PyErr_SetString(PyExc_ValueError, "tracker: sizes");
+        return NULL;
+    }
+    const Py_ssize_t nc = 2 * keep + 1;
+    /* state (writable): s r h m declared window ep_cats ep_cycles ep_assessed ep_dead_like
+     * ep_direct ep_ratios ep_n_direct ep_n_ratios by_window by_cover by_recip by_scale
+     * cov_run cov_d h_llr_out */
+    const Py_ssize_t item[NB] = {8, 8, 8, 8, 1, 1, 8, 8, 8, 8, 8, 8, 8, 8, 1, 1, 1, 1, 8, 8, 8,
+                                 /* evidence: llr informative need bad categories own_heard
+                                  * own_expected direct_d ratios covered covered_hold
+                                  * covered_start recip_pairs recip_extra m_llr */
+                                 8, 8, 8, 8, 8, 1, 1, 8, 8, 1, 1, 1, 8, 8, 8};
+    const Py_ssize_t count[NB] = {n, n, n, n, n, wl * n, n * 6, n, n, n, n * nc, n * nc, n, n,
+                                  n, n, n, n, n, n, n,
+                                  n, n, n, n, n * 6, n, n, n, n, n, n, n, n, n, n};
+    const char *names[NB] = {
+        "s", "r", "h", "m", "declared", "window", "ep_cats", "ep_cycles", "ep_assessed",
+        "ep_dead_like", "ep_direct", "ep_ratios", "ep_n_direct", "ep_n_ratios", "by_window",
+        "by_cover", "by_recip", "by_scale", "cov_run", "cov_d", "h_llr_out", "llr",
+        "informative", "need", "bad", "categories", "own_heard", "own_expected", "direct_d",
+        "ratios", "covered", "covered_hold", "covered_start", "recip_pairs", "recip_extra",
+        "m_llr"};
+    for (int i = 0; i < NB; i++) {
+        int none_ok = (i == 31 && !(flags & 2)) || (i == 32 && !(flags & 4)) ||
+                      ((i == 33 || i == 34) && !(flags & 1));
+        if (get_buffer(o[i], &b[i], item[i], count[i], i <= 20, none_ok, names[i]) < 0)
+            goto done;
+    }
+    {
+        double *s = b[0].view.buf, *r = b[1].view.buf, *h = b[2].view.buf, *m = b[3].view.buf;
+        uint8_t *declared = b[4].view.buf;
+        int8_t *window = b[5].view.buf;
+        int64_t *ep_cats = b[6].view.buf, *ep_cycles = b[7].view.buf;
+        int64_t *ep_assessed = b[8].view.buf, *ep_dead = b[9].view.buf;
+        double *ep_direct = b[10].view.buf, *ep_ratios = b[11].view.buf;
+        int64_t *n_direct = b[12].view.buf, *n_ratios = b[13].view.buf;
+        uint8_t *by_window = b[14].view.buf, *by_cover = b[15].view.buf;
+        uint8_t *by_recip = b[16].view.buf, *by_scale = b[17].view.buf;
+        int64_t *cov_run = b[18].view.buf;
+        double *cov_d = b[19].view.buf, *h_llr = b[20].view.buf;
+        const double *llr = b[21].view.buf;
+        const int64_t *inf = b[22].view.buf, *need = b[23].view.buf, *bad = b[24].view.buf;
+        const int64_t *cats = b[25].view.buf;
+        const uint8_t *own_heard = b[26].view.buf, *own_exp = b[27].view.buf;
+        const double *dd = b[28].view.buf, *ratios = b[29].view.buf;
+        const uint8_t *covered = b[30].view.buf;
+        const uint8_t *chold = (flags & 2) ? b[31].view.buf : NULL;
+        const uint8_t *cstart = (flags & 4) ? b[32].view.buf : NULL;
+        const int64_t *rp = (flags & 1) ? b[33].view.buf : NULL;
+        const int64_t *rx = (flags & 1) ? b[34].view.buf : NULL;
+        const double *m_llr = b[35].view.buf;
+        const double strong_at = 0.75 * cap;
+        const double mcap = -cap;
+        int8_t *slot = window + ((k - 1) % wl) * n;
+        const int64_t oldest = k % wl;
+        tmp = malloc((size_t)n * 2);
+        lnew = PyList_New(0);
+        lback = PyList_New(0);
+        if (!tmp || !lnew || !lback) {
+            if (!tmp) PyErr_NoMemory();
+            goto done;
+        }
+        uint8_t *isnew = tmp, *isback = tmp + n;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            int assessed = inf[i] >= need[i];
+            int strong = assessed && llr[i] >= strong_at;
+            int good = assessed && llr[i] < 0.0;
+            slot[i] = (int8_t)(strong ? 1 : (good ? -1 : 0));
+        }
+        for (Py_ssize_t i = 0; i < n; i++) {
+            int dec = declared[i];
+            int assessed = inf[i] >= need[i];
+            /* episode signatures (restart when the evidence has gone back to zero) */
+            if (!dec && s[i] <= 0.0 && llr[i] > 0.0) {
+                for (int c = 0; c < 6; c++) ep_cats[i * 6 + c] = 0;
+                ep_cycles[i] = ep_assessed[i] = ep_dead[i] = n_direct[i] = n_ratios[i] = 0;
+            }
+            int upd = (assessed || dec) && !(dec && ep_cycles[i] >= keep);
+            if (upd) {
+                for (int c = 0; c < 6; c++) ep_cats[i * 6 + c] += cats[i * 6 + c];
+                ep_cycles[i] += 1;
+                ep_assessed[i] += assessed;
+                ep_dead[i] += !own_heard[i] && own_exp[i];
+                if (isfinite(dd[i])) {
+                    ep_direct[i * nc + n_direct[i]] = dd[i];
+                    if (++n_direct[i] > 2 * keep) {
+                        memmove(ep_direct + i * nc, ep_direct + i * nc + n_direct[i] - keep,
+                                (size_t)keep * sizeof(double));
+                        n_direct[i] = keep;
+                    }
+                }
+                if (isfinite(ratios[i])) {
+                    ep_ratios[i * nc + n_ratios[i]] = ratios[i];
+                    if (++n_ratios[i] > 2 * keep) {
+                        memmove(ep_ratios + i * nc, ep_ratios + i * nc + n_ratios[i] - keep,
+                                (size_t)keep * sizeof(double));
+                        n_ratios[i] = keep;
+                    }
+                }
+            }
+            /* the CUSUM: a weak good cycle decays it in proportion */
+            int weak_good = !assessed && inf[i] > 0 && bad[i] == 0;
+            double decay = mcap * (double)inf[i] / (double)(need[i] > 1 ? need[i] : 1);
+            double step = assessed ? llr[i] - drift : (weak_good ? decay : 0.0);
+            s[i] = dec ? 0.0 : np_max(0.0, s[i] + step);
+            double hl = rp ? (double)rx[i] * l_extra + (double)(rp[i] - rx[i]) * l_same : 0.0;
+            h_llr[i] = hl;
+            h[i] = dec ? 0.0 : np_max(0.0, h[i] + hl);
+            m[i] = dec ? 0.0 : np_max(0.0, m[i] + m_llr[i]);
+            double rec = llr[i] + ((dec && by_recip[i]) ? hl : 0.0);
+            rec += (dec && by_scale[i]) ? m_llr[i] : 0.0;
+            r[i] = dec ? np_max(0.0, r[i] - rec) : 0.0;
+            int64_t nbad = 0, ngood = 0;
+            for (Py_ssize_t j = 0; j < wl; j++) {
+                int8_t v = window[j * n + i];
+                nbad += v == 1;
+                ngood += v == -1;
+            }
+            int intermittent = (double)nbad >= ibad && ngood >= 1;
+            /* covered: the signature at a constant distance on end */
+            double d = dd[i];
+            int same = fabs(d - cov_d[i]) <= spread;
+            int run = cov_run[i] > 0;
+            int cont = covered[i] && run && same;
+            int hold = !covered[i] && !isfinite(d) && run;
+            if (chold) hold = hold || (!covered[i] && chold[i] && run && same);
+            int start = covered[i] || (cstart && cstart[i] && cov_run[i] == 0);
+            cov_d[i] = (cont || hold) ? cov_d[i] : (start ? d : NAN);
+            cov_run[i] = cont ? cov_run[i] + 1 : (hold ? cov_run[i] : (start ? 1 : 0));
+            int bcover = (double)cov_run[i] >= ccyc;
+            int bcusum = s[i] >= declare, brecip = h[i] >= declare, bscale = m[i] >= declare;
+            int nw = !dec && (bcusum || intermittent || bcover || brecip || bscale);
+            int interleaved = 0;
+            if (nw && intermittent) { /* a good cycle between strongly bad ones */
+                int64_t before = 0;
+                for (Py_ssize_t j = 0; j < wl; j++) {
+                    int8_t v = window[((oldest + j) % wl) * n + i];
+                    before += v == 1;
+                    if (v == -1 && before > 0 && before < nbad) interleaved = 1;
+                }
+            }
+            by_cover[i] = nw && bcover;
+            if (nw) {
+                by_recip[i] = brecip && !bcover;
+                by_scale[i] = bscale && !brecip && !bcover;
+            }
+            by_window[i] = nw && (!bcusum || (intermittent && interleaved)) && !bcover &&
+                           !brecip && !bscale;
+            int bk = dec && r[i] >= clear && nbad == 0 && !covered[i] && !(hl > 0.0) &&
+                     !(m_llr[i] > 0.0);
+            declared[i] = (dec || nw) && !bk;
+            if (nw || bk) s[i] = r[i] = h[i] = m[i] = 0.0;
+            if (bk) {
+                by_recip[i] = by_scale[i] = 0;
+                cov_run[i] = 0;
+                cov_d[i] = NAN;
+                for (Py_ssize_t j = 0; j < wl; j++) window[j * n + i] = 0;
+            }
+            isnew[i] = (uint8_t)nw;
+            isback[i] = (uint8_t)bk;
+        }
+        for (Py_ssize_t i = 0; i < n; i++) {
+            PyObject *v;
+            if (isnew[i]) {
+                if (!(v = PyLong_FromSsize_t(i)) || PyList_Append(lnew, v) < 0) {
+                    Py_XDECREF(v);
+                    goto done;
+                }
+                Py_DECREF(v);
+            }
+        }
+        for (Py_ssize_t i = 0; i < n; i++) {
+            PyObject *v;
+            if (isback[i]) {
+                if (!(v = PyLong_FromSsize_t(i)) || PyList_Append(lback, v) < 0) {
+                    Py_XDECREF(v);
+                    goto done;
+                }
+                Py_DECREF(v);
+            }
+        }
+        res = PyTuple_Pack(2, lnew, lback);
+    }
+done:
+    free(tmp);
+    Py_XDECREF(lnew);
+    Py_XDECREF(lback);
+    release(b, NB);
+    return res;
+}
+
+/* sensor_llr(n, min_rows, (l_silent_x, l_bad, l_good, cap), verdict_op, op_cross, st_op,
+ *            avail_op, quiet, owner_op, op_partner, own_heard, ni, nb, nb_model,
+ *            llr_out, need_out, nbx_out)
+ *
+ * The tail of sonard.faults.evidence.EvidenceRows.cycle (_sensor_llr_numpy, the reference):
+ * per sensor its silent cross pairs (a bad verdict against the model on a cross pair silent
+ * both ways, the sensor quiet, the partner hearing), the capped log-likelihood ratio of its
+ * verdicts and the informative pairs it needs, numpy's arithmetic in its order. */
+static PyObject *sensor_llr(PyObject *self, PyObject *args) {
+    enum { NB = 14 };
+    PyObject *o[NB];
+    Py_ssize_t n, min_rows;
+    double l_sx, l_bad, l_good, cap;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    int64_t *listened = NULL;
+    if (!PyArg_ParseTuple(args, "nn(dddd)OOOOOOOOOOOOOO", &n, &min_rows, &l_sx, &l_bad, &l_good,
+                          &cap, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8],
+                          &o[9], &o[10], &o[11], &o[12], &o[13]))
+        return NULL;
+    if (n <= 0) {
+        PyErr_SetString(PyExc_ValueError, "sensor_llr: sizes");
+        return NULL;
+    }
+    if (get(o[0], &b[0], 8, -1, 0, "verdict_op") < 0) goto done;
+    Py_ssize_t nop = b[0].view.len / 8;
+    const Py_ssize_t item[NB] = {8, 1, 8, 1, 1, 8, 8, 1, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t count[NB] = {nop, nop, nop, nop, n, nop, nop, n, n, n, n, n, n, n};
+    const char *names[NB] = {"verdict_op", "op_cross", "st_op", "avail_op", "quiet", "owner_op",
+                             "op_partner", "own_heard", "ni", "nb", "nb_model", "llr_out",
+                             "need_out", "nbx_out"};
+    for (int i = 1; i < 14; i++)
+        if (get(o[i], &b[i], item[i], count[i], i >= 11, names[i]) < 0) goto done;
+    const int64_t *verdict = b[0].view.buf, *st = b[2].view.buf, *owner = b[5].view.buf;
+    const int64_t *partner = b[6].view.buf;
+    const uint8_t *cross = b[1].view.buf, *avail = b[3].view.buf, *quiet = b[4].view.buf;
+    const uint8_t *heard = b[7].view.buf;
+    const int64_t *ni = b[8].view.buf, *nb = b[9].view.buf, *nbm = b[10].view.buf;
+    double *llr = b[11].view.buf;
+    int64_t *need = b[12].view.buf, *nbx = b[13].view.buf;
+    for (Py_ssize_t q = 0; q < nop; q++) {
+        if (owner[q] < 0 || owner[q] >= n || partner[q] < 0 || partner[q] >= n) {
+            PyErr_SetString(PyExc_IndexError, "sensor_llr: sensor out of range");
+            goto done;
+        }
+    }
+    listened = calloc((size_t)n, sizeof(int64_t));
+    if (!listened) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) nbx[i] = 0;
+    for (Py_ssize_t q = 0; q < nop; q++) {
+        int64_t o_ = owner[q];
+        /* st: 0 heard, 1 silent, 2 error, 3 unheard (sonard.faults.confidence) */
+        if (verdict[q] == 2 && cross[q] && st[q] == 1 && quiet[o_] && heard[partner[q]])
+            nbx[o_] += 1;
+        if (st[q] != 3 && avail[q]) listened[o_] += 1;
+    }
+    const double mr = (double)(min_rows > 1 ? min_rows : 1);
+    const double mcap = -cap;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double v = (double)nbx[i] * l_sx + (double)(nb[i] - nbx[i]) * l_bad +
+                   (double)(ni[i] - nb[i]) * l_good;
+        double ne = (double)listened[i] < (double)min_rows ? (double)listened[i]
+                                                           : (double)min_rows;
+        int64_t nd = (int64_t)ne;
+        if (nd < 1) nd = 1;
+        double hi = cap * np_max(1.0, (double)nbm[i] / mr);
+        if (nbx[i] > 0) {
+            hi = np_max(hi, l_sx);
+            nd = 1;
+        }
+        need[i] = nd;
+        llr[i] = ni[i] >= nd ? np_min(np_max(v, mcap), hi) : 0.0;
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    free(listened);
+    release(b, NB);
+    return res;
+}
+
+/* ratios(n, length_ab, length_ba, x_pair, x_owner, x_owner_is_b, x_partner, declared, out)
+ *
+ * sonard.faults.evidence._ratios_numpy: per sensor the median (numpy's: the mean of the two
+ * middle values) received / transmitted length ratio over its cross pairs heard both ways
+ * whose partner is not declared; NaN where none. */
+static PyObject *ratios(PyObject *self, PyObject *args) {
+    enum { NB = 8 };
+    PyObject *o[NB];
+    Py_ssize_t n;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    double *vals = NULL;
+    Py_ssize_t *cnt = NULL;
+    if (!PyArg_ParseTuple(args, "nOOOOOOOO", &n, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7]))
+        return NULL;
+    if (n <= 0) {
+        PyErr_SetString(PyExc_ValueError, "ratios: sizes");
+        return NULL;
+    }
+    if (get(o[0], &b[0], 8, -1, 0, "length_ab") < 0) goto done;
+    Py_ssize_t np_ = b[0].view.len / 8;
+    if (get(o[1], &b[1], 8, np_, 0, "length_ba") < 0) goto done;
+    if (get(o[2], &b[2], 8, -1, 0, "x_pair") < 0) goto done;
+    Py_ssize_t nx = b[2].view.len / 8;
+    if (get(o[3], &b[3], 8, nx, 0, "x_owner") < 0) goto done;
+    if (get(o[4], &b[4], 1, nx, 0, "x_owner_is_b") < 0) goto done;
+    if (get(o[5], &b[5], 8, nx, 0, "x_partner") < 0) goto done;
+    if (get(o[6], &b[6], 1, n, 0, "declared") < 0) goto done;
+    if (get(o[7], &b[7], 8, n, 1, "out") < 0) goto done;
+    const double *la = b[0].view.buf, *lb = b[1].view.buf;
+    const int64_t *xp = b[2].view.buf, *xo = b[3].view.buf, *xq = b[5].view.buf;
+    const uint8_t *isb = b[4].view.buf, *declared = b[6].view.buf;
+    double *out = b[7].view.buf;
+    for (Py_ssize_t j = 0; j < nx; j++) {
+        if (xp[j] < 0 || xp[j] >= np_ || xo[j] < 0 || xo[j] >= n || xq[j] < 0 || xq[j] >= n) {
+            PyErr_SetString(PyExc_IndexError, "ratios: index out of range");
+            goto done;
+        }
+    }
+    vals = malloc((size_t)(nx > 0 ? nx : 1) * sizeof(double));
+    cnt = calloc((size_t)n + 1, sizeof(Py_ssize_t));
+    if (!vals || !cnt) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    /* per owner its values, in blocks (counting sort by owner), each block sorted */
+    for (Py_ssize_t j = 0; j < nx; j++) {
+        double r = isb[j] ? la[xp[j]] / lb[xp[j]] : lb[xp[j]] / la[xp[j]];
+        if (isfinite(r) && !declared[xq[j]]) cnt[xo[j] + 1] += 1;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) cnt[i + 1] += cnt[i];
+    {
+        Py_ssize_t *fill = malloc((size_t)n * sizeof(Py_ssize_t));
+        if (!fill) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t i = 0; i < n; i++) fill[i] = cnt[i];
+        for (Py_ssize_t j = 0; j < nx; j++) {
+            double r = isb[j] ? la[xp[j]] / lb[xp[j]] : lb[xp[j]] / la[xp[j]];
+            if (isfinite(r) && !declared[xq[j]]) {
+                /* insertion into the owner's block, ascending */
+                Py_ssize_t lo = cnt[xo[j]], k = fill[xo[j]]++;
+                while (k > lo && vals[k - 1] > r) {
+                    vals[k] = vals[k - 1];
+                    k--;
+                }
+                vals[k] = r;
+            }
+        }
+        free(fill);
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        Py_ssize_t lo = cnt[i], c = cnt[i + 1] - cnt[i];
+        out[i] = c > 0 ? 0.5 * (vals[lo + (c - 1) / 2] + vals[lo + c / 2]) : NAN;
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    free(vals);
+    free(cnt);
+    release(b, NB);
+    return res;
+}
+
+/* pair_readings(length, listened, pair_ab, pair_ba, half_separation, consistency, range_max,
+ *               distance_out, status_out, la_out, lb_out)
+ *
+ * sonard.faults.confidence.pair_readings without masked paths (Dr of 7.3): both directions
+ * averaged when consistent, the error code when not; the distance about the (virtual)
+ * sensor by eq. 4.94 (sonard.geometry.sound.cross_circle_radius's operations) confined to
+ * d_max, numpy's arithmetic in its order. Status: 0 heard, 1 silent, 2 error, 3 unheard. */
+static PyObject *pair_readings(PyObject *self, PyObject *args) {
+    enum { NB = 9 };
+    PyObject *o[NB];
+    double tol, rmax;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOddOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &tol, &rmax,
+                          &o[5], &o[6], &o[7], &o[8]))
+        return NULL;
+    if (get(o[0], &b[0], 8, -1, 0, "length") < 0) goto done;
+    Py_ssize_t np_ = b[0].view.len / 8;
+    if (get(o[1], &b[1], 1, np_, 0, "listened") < 0) goto done;
+    if (get(o[2], &b[2], 8, -1, 0, "pair_ab") < 0) goto done;
+    Py_ssize_t nq = b[2].view.len / 8;
+    if (get(o[3], &b[3], 8, nq, 0, "pair_ba") < 0) goto done;
+    if (get(o[4], &b[4], 8, np_, 0, "half_separation") < 0) goto done;
+    if (get(o[5], &b[5], 8, nq, 1, "distance_out") < 0) goto done;
+    if (get(o[6], &b[6], 8, nq, 1, "status_out") < 0) goto done;
+    if (get(o[7], &b[7], 8, nq, 1, "la_out") < 0) goto done;
+    if (get(o[8], &b[8], 8, nq, 1, "lb_out") < 0) goto done;
+    {
+        const double *length = b[0].view.buf, *hs = b[4].view.buf;
+        const uint8_t *listened = b[1].view.buf;
+        const int64_t *ab = b[2].view.buf, *ba = b[3].view.buf;
+        double *dist = b[5].view.buf, *la_o = b[7].view.buf, *lb_o = b[8].view.buf;
+        int64_t *status = b[6].view.buf;
+        for (Py_ssize_t q = 0; q < nq; q++) {
+            if (ab[q] < 0 || ab[q] >= np_ || ba[q] < 0 || ba[q] >= np_) {
+                PyErr_SetString(PyExc_IndexError, "pair_readings: path out of range");
+                goto done;
+            }
+        }
+        for (Py_ssize_t q = 0; q < nq; q++) {
+            int sa = listened[ab[q]], sb = listened[ba[q]];
+            double la = sa ? length[ab[q]] : NAN, lb = sb ? length[ba[q]] : NAN;
+            int ha = isfinite(la), hb = isfinite(lb);
+            int agree = ha && hb && fabs(la - lb) <= tol;
+            double mean = agree ? 0.5 * (la + lb)
+                                : ((ha && !sb) ? la : ((hb && !sa) ? lb : NAN));
+            int64_t st = 2;
+            if (isfinite(mean)) st = 0;
+            if ((sa && sb && !ha && !hb) || (sa && !sb && !ha) || (sb && !sa && !hb)) st = 1;
+            if (!sa && !sb) st = 3;
+            double half = 0.5 * mean, sep = hs[ab[q]];
+            double sq = half * half - sep * sep;
+            double d = sq >= 0.0 ? sqrt(np_max(sq, 0.0)) : NAN;
+            d = np_min(d, rmax);
+            d = st == 1 ? rmax : (st == 0 ? d : NAN);
+            if (st == 0 && !isfinite(d)) st = 2;
+            dist[q] = d;
+            status[q] = st;
+            la_o[q] = la;
+            lb_o[q] = lb;
+        }
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    release(b, NB);
+    return res;
+}
+
+/* step1(sp, heard, status, distance, sim, sure, dmax_eps, agree, expect_max, complete,
+ *       cat_out, exp_out, heard_out)
+ *
+ * sonard.faults.evidence._step1_numpy: each (owner, pair) step-1 row's category against the
+ * model before what may be heard — ok / late / early where both the pair and the model
+ * have an echo, missing where the (narrowed-cone) model's echo is sure and within reach
+ * and the pair silent, extra where the pair heard one the model lacks (complete model
+ * only); per row also whether the model expects an echo and the pair heard one. ``sure``
+ * None: the model itself. Status: 0 heard, 1 silent. */
+static PyObject *step1(PyObject *self, PyObject *args) {
+    enum { NB = 9 };
+    PyObject *o[NB];
+    double dmax_eps, agree, expect_max;
+    int complete;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOOdddpOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &dmax_eps, &agree, &expect_max, &complete, &o[6], &o[7], &o[8]))
+        return NULL;
+    if (get(o[0], &b[0], 8, -1, 0, "sp") < 0) goto done;
+    Py_ssize_t nop = b[0].view.len / 8;
+    if (get(o[1], &b[1], 1, -1, 0, "heard") < 0) goto done;
+    Py_ssize_t np_ = b[1].view.len;
+    if (get(o[2], &b[2], 8, np_, 0, "status") < 0) goto done;
+    if (get(o[3], &b[3], 8, np_, 0, "distance") < 0) goto done;
+    if (get(o[4], &b[4], 8, np_, 0, "sim") < 0) goto done;
+    if (get_buffer(o[5], &b[5], 8, np_, 0, 1, "sure") < 0) goto done;
+    if (get(o[6], &b[6], 8, nop, 1, "cat_out") < 0) goto done;
+    if (get(o[7], &b[7], 1, nop, 1, "exp_out") < 0) goto done;
+    if (get(o[8], &b[8], 1, nop, 1, "heard_out") < 0) goto done;
+    {
+        const int64_t *sp = b[0].view.buf, *st = b[2].view.buf;
+        const uint8_t *heard = b[1].view.buf;
+        const double *dist = b[3].view.buf, *sim = b[4].view.buf;
+        const double *sure = o[5] == Py_None ? sim : (const double *)b[5].view.buf;
+        int64_t *cat = b[6].view.buf;
+        uint8_t *exp_o = b[7].view.buf, *h_o = b[8].view.buf;
+        for (Py_ssize_t r = 0; r < nop; r++) {
+            if (sp[r] < 0 || sp[r] >= np_) {
+                PyErr_SetString(PyExc_IndexError, "step1: pair out of range");
+                goto done;
+            }
+        }
+        for (Py_ssize_t r = 0; r < nop; r++) {
+            int64_t q = sp[r];
+            double sq = sim[q];
+            int exp = sq < dmax_eps;
+            int h = heard[q];
+            int64_t s = st[q];
+            double x = dist[q] - sq;
+            int64_t c = -1;
+            if (h && exp) {
+                if (fabs(x) <= agree) c = 0;
+                if (x > agree) c = 1;
+                if (x < -agree) c = 2;
+            }
+            double sd = sure[q];
+            int sure_exp = sd < expect_max && fabs(sd - sq) <= agree;
+            if (exp && sure_exp && s == 1) c = 3;
+            if (exp && sure_exp && s == 0 && !h) c = 3;
+            if (h && !exp) c = complete ? 4 : -1;
+            cat[r] = c;
+            exp_o[r] = (uint8_t)exp;
+            h_o[r] = (uint8_t)h;
+        }
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    release(b, NB);
+    return res;
+}
+
+/* step2(heard, status, distance, sim, dmax_eps, agree, memory, complete, agreed_age,
+ *       agreed_d, rows_test, rows_ref, nb_x, avail_nb, lately_out, cat_out, corr_out,
+ *       quiet_out) -> confirmed
+ *
+ * sonard.faults.evidence._step2_numpy: per pair whether the model agrees with it (and its
+ * memory of MODEL_MEMORY cycles: agreed_age and agreed_d updated in place), whether a
+ * surveyed map is confirmed by the ring as a whole; per step-2 row (7.4) its category and
+ * whether its reference pair confirms the model or is silent as the model predicts.
+ * ``sim`` None: no model. Status: 0 heard, 1 silent. */
+static PyObject *step2(PyObject *self, PyObject *args) {
+    enum { NB = 14 };
+    PyObject *o[NB];
+    double dmax_eps, agree;
+    Py_ssize_t memory;
+    int complete;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOddnpOOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &dmax_eps,
+                          &agree, &memory, &complete, &o[4], &o[5], &o[6], &o[7], &o[8], &o[9],
+                          &o[10], &o[11], &o[12], &o[13]))
+        return NULL;
+    if (get(o[0], &b[0], 1, -1, 0, "heard") < 0) goto done;
+    Py_ssize_t np_ = b[0].view.len;
+    if (get(o[1], &b[1], 8, np_, 0, "status") < 0) goto done;
+    if (get(o[2], &b[2], 8, np_, 0, "distance") < 0) goto done;
+    if (get_buffer(o[3], &b[3], 8, np_, 0, 1, "sim") < 0) goto done;
+    if (get(o[4], &b[4], 8, np_, 1, "agreed_age") < 0) goto done;
+    if (get(o[5], &b[5], 8, np_, 1, "agreed_d") < 0) goto done;
+    if (get(o[6], &b[6], 8, -1, 0, "rows_test") < 0) goto done;
+    Py_ssize_t rn = b[6].view.len / 8;
+    if (get(o[7], &b[7], 8, rn, 0, "rows_ref") < 0) goto done;
+    if (get(o[8], &b[8], 8, rn, 0, "nb_x") < 0) goto done;
+    if (get(o[9], &b[9], 1, rn, 0, "avail_nb") < 0) goto done;
+    if (get(o[10], &b[10], 1, np_, 1, "lately_out") < 0) goto done;
+    if (get(o[11], &b[11], 8, rn, 1, "cat_out") < 0) goto done;
+    if (get(o[12], &b[12], 1, rn, 1, "corr_out") < 0) goto done;
+    if (get(o[13], &b[13], 1, rn, 1, "quiet_out") < 0) goto done;
+    {
+        const uint8_t *heard = b[0].view.buf, *avail = b[9].view.buf;
+        const int64_t *st = b[1].view.buf, *t = b[6].view.buf, *r = b[7].view.buf;
+        const double *dist = b[2].view.buf, *nbx = b[8].view.buf;
+        const double *sim = o[3] == Py_None ? NULL : (const double *)b[3].view.buf;
+        int64_t *age = b[4].view.buf, *cat = b[11].view.buf;
+        double *agreed = b[5].view.buf;
+        uint8_t *lately = b[10].view.buf, *corr = b[12].view.buf, *quiet = b[13].view.buf;
+        for (Py_ssize_t k = 0; k < rn; k++) {
+            if (t[k] < 0 || t[k] >= np_ || r[k] < 0 || r[k] >= np_) {
+                PyErr_SetString(PyExc_IndexError, "step2: pair out of range");
+                goto done;
+            }
+        }
+        /* model_ok and model_quiet per pair, kept in lately_out's bits 1 and 2 meanwhile */
+        Py_ssize_t n_both = 0, n_ok = 0;
+        for (Py_ssize_t q = 0; q < np_; q++) {
+            int ok = 0, mq = 0;
+            if (sim) {
+                mq = st[q] == 1 && sim[q] >= dmax_eps;
+                ok = heard[q] && sim[q] < dmax_eps && fabs(dist[q] - sim[q]) <= agree;
+                n_both += heard[q] && sim[q] < dmax_eps;
+                n_ok += ok;
+            }
+            age[q] += 1;
+            if (ok) {
+                age[q] = 0;
+                agreed[q] = dist[q];
+            }
+            int late = ok || (heard[q] && age[q] < memory && fabs(dist[q] - agreed[q]) <= agree);
+            lately[q] = (uint8_t)(late | (ok << 1) | (mq << 2));
+        }
+        for (Py_ssize_t k = 0; k < rn; k++) {
+            int64_t c = -1;
+            if (heard[t[k]] && heard[r[k]]) {
+                if (fabs(nbx[k]) <= agree) c = 0;
+                if (nbx[k] > agree) c = 1;
+                if (nbx[k] < -agree) c = 2;
+            }
+            cat[k] = avail[k] ? c : -1;
+            corr[k] = (uint8_t)(((lately[r[k]] >> 1) & 1) && avail[k]);
+            quiet[k] = (uint8_t)(((lately[r[k]] >> 2) & 1) && avail[k]);
+        }
+        for (Py_ssize_t q = 0; q < np_; q++) lately[q] &= 1;
+        int confirmed = sim && complete && n_both >= 3 && (double)n_ok >= 0.7 * (double)n_both;
+        res = PyBool_FromLong(confirmed);
+    }
+done:
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
@@ -680,6 +1312,12 @@ static PyMethodDef methods[] = {
     {"any_by", any_by, METH_VARARGS, "Per bin whether any value is true (evidence._any_by)."},
     {"lengths", lengths, METH_VARARGS, "A cycle's acoustic lengths per ring path."},
     {"verdicts", verdicts, METH_VARARGS, "The evidence rows' two verdict passes (evidence)."},
+    {"tracker", tracker, METH_VARARGS, "One cycle of the sensor tracker (diagnosis)."},
+    {"sensor_llr", sensor_llr, METH_VARARGS, "Per sensor the cycle's capped LLR (evidence)."},
+    {"ratios", ratios, METH_VARARGS, "Per sensor the median cross-pair length ratio."},
+    {"pair_readings", pair_readings, METH_VARARGS, "Dr of 7.3 (confidence.pair_readings)."},
+    {"step1", step1, METH_VARARGS, "The step-1 rows' categories before what may be heard."},
+    {"step2", step2, METH_VARARGS, "The model's agreement per pair and the step-2 rows."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -34,3 +34,36 @@ def verdicts(
     gap_op: _B, excused_le: _B, excused_x: _B, ni_out: _I, nb_out: _I, cats_out: _I,
     nbm_out: _I, dis_out: _I, keep_out: _B, verdict_out: _I, /,
 ) -> None: ...
+def tracker(
+    n: int, k: int, window_len: int, keep: int, flags: int,
+    scalars: tuple[float, float, float, float, float, float, float, float, float],
+    s: _F, r: _F, h: _F, m: _F, declared: _B, window: NDArray[np.int8], ep_cats: _I,
+    ep_cycles: _I, ep_assessed: _I, ep_dead_like: _I, ep_direct: _F, ep_ratios: _F,
+    ep_n_direct: _I, ep_n_ratios: _I, by_window: _B, by_cover: _B, by_recip: _B,
+    by_scale: _B, cov_run: _I, cov_d: _F, h_llr_out: _F, llr: _F, informative: _I,
+    need: _I, bad: _I, categories: _I, own_heard: _B, own_expected: _B, direct_d: _F,
+    ratios: _F, covered: _B, covered_hold: _B | None, covered_start: _B | None,
+    recip_pairs: _I | None, recip_extra: _I | None, m_llr: _F, /,
+) -> tuple[list[int], list[int]]: ...
+def sensor_llr(
+    n: int, min_rows: int, scalars: tuple[float, float, float, float], verdict_op: _I,
+    op_cross: _B, st_op: _I, avail_op: _B, quiet: _B, owner_op: _I, op_partner: _I,
+    own_heard: _B, ni: _I, nb: _I, nb_model: _I, llr_out: _F, need_out: _I, nbx_out: _I, /,
+) -> None: ...
+def ratios(
+    n: int, length_ab: _F, length_ba: _F, x_pair: _I, x_owner: _I, x_owner_is_b: _B,
+    x_partner: _I, declared: _B, out: _F, /,
+) -> None: ...
+def pair_readings(
+    length: _F, listened: _B, pair_ab: _I, pair_ba: _I, half_separation: _F, consistency: float,
+    range_max: float, distance_out: _F, status_out: _I, la_out: _F, lb_out: _F, /,
+) -> None: ...
+def step1(
+    sp: _I, heard: _B, status: _I, distance: _F, sim: _F, sure: _F | None, dmax_eps: float,
+    agree: float, expect_max: float, complete: bool, cat_out: _I, exp_out: _B, heard_out: _B, /,
+) -> None: ...
+def step2(
+    heard: _B, status: _I, distance: _F, sim: _F | None, dmax_eps: float, agree: float,
+    memory: int, complete: bool, agreed_age: _I, agreed_d: _F, rows_test: _I, rows_ref: _I,
+    nb_x: _F, avail_nb: _B, lately_out: _B, cat_out: _I, corr_out: _B, quiet_out: _B, /,
+) -> bool: ...

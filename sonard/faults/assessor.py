@@ -48,7 +48,6 @@ from sonard.faults.confidence import (
     PairReadings,
     StepResults,
     confidences,
-    pair_readings,
     simulated_pairs,
 )
 from sonard.faults.diagnosis import Diagnosis, SensorTracker
@@ -89,7 +88,8 @@ POSE_QUANTUM = np.array([1e-3, 1e-3, 1e-3])  # m, m, rad: poses this close simul
 
 
 def _r(v: FloatArray | None) -> list[float] | None:
-    return None if v is None else [float(x) for x in np.round(v, 4).tolist()]
+    # float64's tolist() gives Python floats already
+    return None if v is None else list(np.round(np.asarray(v, np.float64), 4).tolist())
 
 
 def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
@@ -689,7 +689,7 @@ class FaultAssessor:
         ring = self.ring
         self._motion(cycle.t, pose)
         length, listened = kernels.path_lengths(cycle, ring)
-        real = pair_readings(self.rows, ring, length, listened, fc.consistency_m)
+        real = kernels.pair_readings(self.rows, ring, length, listened, fc.consistency_m)
         env, poses = self._model_env(pose, targets, lines)
         sim = sure = sim_path = may = None
         if env is not None and poses is not None:

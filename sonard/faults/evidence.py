@@ -124,6 +124,25 @@ def _matched(x: FloatArray, y: FloatArray, tol: float) -> BoolArray:
     return np.asarray((d <= tol).any(axis=2), dtype=np.bool_)
 
 
+_CROSS: list[tuple[AssessmentRows, tuple[IntArray, IntArray, IntArray, IntArray, IntArray,
+                                          IntArray]]] = []
+
+
+def _cross_pairs(rows: AssessmentRows) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray,
+                                                IntArray]:
+    """The cross pairs of ``rows`` (index, both directions' paths, both sensors, and the
+    paths (Q, 2) ab, ba): a ring's are fixed, kept for the last rows asked (read-only)."""
+    if _CROSS and _CROSS[0][0] is rows:
+        return _CROSS[0][1]
+    cross = np.flatnonzero(rows.pair_a != rows.pair_b)
+    ab, ba = rows.pair_ab[cross], rows.pair_ba[cross]
+    got = (cross, ab, ba, rows.pair_a[cross], rows.pair_b[cross], np.stack([ab, ba], axis=1))
+    for a in got:
+        a.flags.writeable = False
+    _CROSS[:] = [(rows, got)]
+    return got
+
+
 def reciprocity(
     rows: AssessmentRows,
     lengths: FloatArray,
@@ -154,9 +173,7 @@ def reciprocity(
     ``may_tol_m`` as a distance: a group member's crosstalk, a rough wall's diffuse return
     whose speckle differs between the two directions' firings) is not extra."""
     n = rows.count
-    cross = np.flatnonzero(rows.pair_a != rows.pair_b)
-    ab, ba = rows.pair_ab[cross], rows.pair_ba[cross]
-    a, b = rows.pair_a[cross], rows.pair_b[cross]
+    _, ab, ba, a, b, abba = _cross_pairs(rows)
     xa, xb = lengths[ab], lengths[ba]  # received by b, received by a
     last = xa.shape[1] - 1
     lim = np.minimum(
@@ -169,30 +186,177 @@ def reciprocity(
         ub = fb & ~kernels.matched(xb, xa, tol_m) & (xb <= lim)
     na, nb = ua.copy(), ub.copy()
     if prev is not None:
-        before = np.concatenate([prev[ab], prev[ba]], axis=1)
+        before = prev[abba].reshape(abba.shape[0], 2 * prev.shape[1])  # [prev[ab], prev[ba]]
         na &= ~kernels.matched(xa, before, persist_m)
         nb &= ~kernels.matched(xb, before, persist_m)
     comp = listened[ab] & listened[ba]
     comp_b, comp_a = comp & ~declared[a], comp & ~declared[b]  # the partner is not declared
+    not_ub, not_ua = ~ub.any(axis=1), ~ua.any(axis=1)
+    extra_b = comp_b & na.any(axis=1) & not_ub
+    extra_a = comp_a & nb.any(axis=1) & not_ua
     if may is not None and half_separation is not None:
         # only where it can matter: a sensor with one extra pair among its compared ones
         # gains no evidence (log(pf/ph) < the others' log((1−ph)/(1−pf)))
-        pre = np.bincount(b, comp_b & na.any(axis=1) & ~ub.any(axis=1), minlength=n)
-        pre += np.bincount(a, comp_a & nb.any(axis=1) & ~ua.any(axis=1), minlength=n)
+        pre = np.bincount(b, extra_b, minlength=n)
+        pre += np.bincount(a, extra_a, minlength=n)
         suspect = pre >= 2
-        for nx, x, path, rx in ((na, xa, ab, b), (nb, xb, ba, a)):
-            at = np.flatnonzero(nx.any(axis=1) & suspect[rx])
-            if at.size:
-                d = cross_circle_radius(x[at], half_separation[path[at]][:, None])
-                cand = may.at(path[at])
-                with np.errstate(invalid="ignore"):
-                    hit = (np.abs(d[:, :, None] - cand[:, None, :]) <= may_tol_m).any(axis=2)
-                nx[at] &= ~hit
-    extra_b = comp_b & na.any(axis=1) & ~ub.any(axis=1)
-    extra_a = comp_a & nb.any(axis=1) & ~ua.any(axis=1)
+        if suspect.any():
+            for nx, x, path, rx in ((na, xa, ab, b), (nb, xb, ba, a)):
+                at = np.flatnonzero(nx.any(axis=1) & suspect[rx])
+                if at.size:
+                    d = cross_circle_radius(x[at], half_separation[path[at]][:, None])
+                    cand = may.at(path[at])
+                    with np.errstate(invalid="ignore"):
+                        hit = (np.abs(d[:, :, None] - cand[:, None, :]) <= may_tol_m).any(axis=2)
+                    nx[at] &= ~hit
+            extra_b = comp_b & na.any(axis=1) & not_ub
+            extra_a = comp_a & nb.any(axis=1) & not_ua
     pairs = np.bincount(a, comp_a, minlength=n) + np.bincount(b, comp_b, minlength=n)
     extra = np.bincount(b, extra_b, minlength=n) + np.bincount(a, extra_a, minlength=n)
     return pairs.astype(np.int64), extra.astype(np.int64)
+
+
+def _sensor_llr_numpy(
+    n: int, verdict_op: IntArray, op_cross: BoolArray, st_op: IntArray, avail_op: BoolArray,
+    quiet: BoolArray, owner_op: IntArray, op_partner: IntArray, own_heard: BoolArray,
+    ni2: IntArray, nb2: IntArray, nb_model: IntArray, l_silent_x: float, l_bad: float,
+    l_good: float, cap: float, min_rows: int,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """:meth:`EvidenceRows.cycle`'s per-sensor log-likelihood ratio (the reference of
+    :func:`sonard.faults.kernels.sensor_llr`): (llr capped, informative pairs needed, silent
+    cross pairs)."""
+    # a silent sensor's cross pair silent both ways, against the model (or the lines or
+    # the gap) as strongly as a disagreement with it, while the partner hears this cycle
+    # (it transmits and receives): beyond the text — a healthy sensor loses such an
+    # echo only when both directions drop out, a dead one never hears it
+    silent_x = (
+        (verdict_op == 2) & op_cross & (st_op == SILENT) & quiet[owner_op]
+        & own_heard[op_partner]
+    )
+    nbx = np.bincount(owner_op, silent_x, minlength=n).astype(np.int64)
+    llr = (nbx * l_silent_x + (nb2 - nbx) * l_bad + (ni2 - nb2) * l_good)
+    # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
+    # needs only as many
+    listened_pairs = (st_op != UNHEARD) & avail_op
+    need = np.minimum(
+        min_rows, np.bincount(owner_op, listened_pairs, minlength=n)
+    ).astype(np.int64)
+    need = np.maximum(need, 1)
+    # the cap grows with the disagreeing pairs: min_rows bad pairs are one cap's worth,
+    # so many strongly disagreeing pairs suffice in one cycle (7.5: one cycle suffices)
+    # … but not the neighbourhood's lines alone (a partial model, whose predicted cross
+    # paths hinge on the fitted line's angle) unless the pairs were heard last cycle:
+    # one cap per cycle, so a sensor silent against them is declared after three
+    # cycles, not after one dropout
+    hi = cap * np.maximum(1.0, nb_model / max(min_rows, 1))
+    # … and a silent cross pair is a verdict by itself, worth its double dropout — but the
+    # silent cross pairs of one cycle only one pair's worth: they share the sensor's one
+    # firing in that cycle (a covered sensor's ringing lost once looks dead for a cycle),
+    # so it takes two cycles
+    hi = np.where(nbx > 0, np.maximum(hi, l_silent_x), hi)
+    need = np.where(nbx > 0, 1, need)
+    llr = np.where(ni2 >= need, np.minimum(np.maximum(llr, -cap), hi), 0.0)
+    return np.asarray(llr, np.float64), np.asarray(need, np.int64), nbx
+
+
+def _ratios_numpy(
+    n: int, length_ab: FloatArray, length_ba: FloatArray, x_pair: IntArray, x_owner: IntArray,
+    x_owner_is_b: BoolArray, x_partner: IntArray, declared: BoolArray,
+) -> FloatArray:
+    """(N,) per sensor the median received / transmitted length ratio of its cross pairs
+    heard both ways, masked partners giving none (NaN: none); the reference of
+    :func:`sonard.faults.kernels.ratios`."""
+    la = length_ab[x_pair]
+    lb = length_ba[x_pair]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(x_owner_is_b, la / lb, lb / la)
+    okr = np.isfinite(ratio)
+    # masked partners give no ratio
+    okr &= ~declared[x_partner]
+    ratios = np.full(n, np.nan)
+    if okr.any():
+        o = x_owner[okr]
+        v = ratio[okr]
+        order = np.lexsort((v, o))
+        o, v = o[order], v[order]
+        starts = np.searchsorted(o, np.arange(n), side="left")
+        ends = np.searchsorted(o, np.arange(n), side="right")
+        cnt = ends - starts
+        has = cnt > 0
+        mid = starts + np.maximum(cnt - 1, 0) // 2
+        mid2 = starts + cnt // 2
+        med = 0.5 * (v[np.minimum(mid, v.size - 1)] + v[np.minimum(mid2, v.size - 1)])
+        ratios = np.where(has, med, np.nan)
+    return np.asarray(ratios, np.float64)
+
+
+def _step1_numpy(
+    sp: IntArray, heard: BoolArray, st: IntArray, distance: FloatArray, sim: FloatArray,
+    sure: FloatArray | None, dmax_eps: float, agree: float, expect_max: float, complete: bool,
+) -> tuple[IntArray, BoolArray, BoolArray]:
+    """:meth:`EvidenceRows.cycle`'s step-1 categories (7.3's rows sorted) before what may be
+    heard: (category per (owner, pair) row, the model expects an echo, the pair heard one);
+    the reference of :func:`sonard.faults.kernels.step1`."""
+    exp = sim[sp] < dmax_eps
+    h = heard[sp]
+    s = st[sp]
+    x = distance[sp] - sim[sp]
+    cat = np.full(sp.shape, -1, dtype=np.int64)
+    both = h & exp
+    with np.errstate(invalid="ignore"):
+        cat[both & (np.abs(x) <= agree)] = OK
+        cat[both & (x > agree)] = LATE
+        cat[both & (x < -agree)] = EARLY
+    # a missing echo only counts where the model's echo is well within reach (the
+    # model's reflectivity and extent are uncertain near the range limit)
+    sure_d = (sim if sure is None else sure)[sp]
+    sure_exp = sure_d < expect_max
+    sure_exp &= np.abs(sure_d - sim[sp]) <= agree
+    cat[exp & sure_exp & (s == SILENT)] = MISSING
+    cat[exp & sure_exp & (s == HEARD) & ~h] = MISSING
+    cat[h & ~exp] = EXTRA if complete else -1  # an unmapped object
+    return cat, np.asarray(exp, np.bool_), np.asarray(h, np.bool_)
+
+
+def _step2_numpy(
+    heard: BoolArray, st: IntArray, distance: FloatArray, sim: FloatArray | None,
+    dmax_eps: float, agree: float, memory: int, complete: bool, agreed_age: IntArray,
+    agreed_d: FloatArray, t: IntArray, r: IntArray, nb_x: FloatArray, avail_nb: BoolArray,
+) -> tuple[BoolArray, bool, IntArray, BoolArray, BoolArray]:
+    """:meth:`EvidenceRows.cycle`'s model agreement per pair and step-2 rows (the reference
+    of :func:`sonard.faults.kernels.step2`); ``agreed_age``, ``agreed_d`` updated in place."""
+    # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
+    # where a pair is silent as predicted)
+    model_ok = np.zeros(heard.shape[0], dtype=np.bool_)
+    model_quiet = np.zeros(heard.shape[0], dtype=np.bool_)
+    if sim is not None:
+        model_quiet = (st == SILENT) & (sim >= dmax_eps)
+        with np.errstate(invalid="ignore"):
+            model_ok = heard & (sim < dmax_eps) & (np.abs(distance - sim) <= agree)
+    # … or agreed within the last MODEL_MEMORY cycles with this same reading
+    agreed_age += 1
+    agreed_age[model_ok] = 0
+    agreed_d[model_ok] = distance[model_ok]
+    with np.errstate(invalid="ignore"):
+        model_ok_lately = model_ok | (
+            heard & (agreed_age < memory) & (np.abs(distance - agreed_d) <= agree)
+        )
+    # a surveyed (prior) map the ring confirms as a whole needs no local confirmation
+    confirmed = False
+    if sim is not None and complete:
+        with np.errstate(invalid="ignore"):
+            both = heard & (sim < dmax_eps)
+        confirmed = bool(both.sum() >= 3 and model_ok.sum() >= 0.7 * both.sum())
+    cat = np.full(t.shape, -1, dtype=np.int64)
+    hb = heard[t] & heard[r]
+    with np.errstate(invalid="ignore"):
+        cat[hb & (np.abs(nb_x) <= agree)] = OK
+        cat[hb & (nb_x > agree)] = LATE
+        cat[hb & (nb_x < -agree)] = EARLY
+    cat[~avail_nb] = -1
+    corr_nb = model_ok[r] & avail_nb
+    quiet_nb = model_quiet[r] & avail_nb
+    return np.asarray(model_ok_lately, np.bool_), confirmed, cat, corr_nb, quiet_nb
 
 
 def _possible(d: FloatArray, cand: FloatArray, tol: float) -> BoolArray:
@@ -347,7 +511,13 @@ class EvidenceRows:
         self.x_owner_is_b = np.concatenate(
             [np.zeros(cross.size, np.bool_), np.ones(cross.size, np.bool_)]
         )
+        # … and the partner on it (whose declaration masks the ratio)
+        self.x_partner = np.where(self.x_owner_is_b, rows.pair_a[self.x_pair],
+                                  rows.pair_b[self.x_pair]).astype(np.int64)
         self.max_order = int(rows.pair_order.max()) if rows.pair_count else 0
+        # per (owner, pair) the path of the direction the owner received
+        self.recv_op = np.where(rows.sim_owner == rows.pair_b[rows.sim_pair],
+                                rows.pair_ab[rows.sim_pair], rows.pair_ba[rows.sim_pair])
         # per pair: the reading the model last agreed with, and the cycles since (a wall at
         # the edge of a cone is in the model in one cycle, not in the next: the pose
         # estimate moves by millimetres)
@@ -363,6 +533,13 @@ class EvidenceRows:
         self.quiet_run = np.zeros(n, dtype=np.int64)
         # the rows' static part per set of row kinds present (_static_rows)
         self._rows_cache: dict[tuple[int, ...], tuple[IntArray, IntArray, IntArray]] = {}
+        # the rows' constant index and source columns (never written to)
+        nop = rows.sim_pair.shape[0]
+        self._op_all = np.arange(nop)
+        self._src = {k: np.full(m, k, dtype=np.int64) for k, m in
+                     ((0, nop), (1, nop), (3, nop), (2, arcs.rows_test.shape[0]),
+                      (4, self.gap_op.size))}
+        self._none_op = np.zeros(0, np.int64)
 
     def _gap_static(self) -> None:
         """The gap signature's geometry (beyond the text, model-free): for sensor s between
@@ -579,12 +756,14 @@ class EvidenceRows:
         nop = sp.shape[0]  # (owner, pair) combinations = the step-1 rows
         expected_by = np.zeros(n, dtype=np.bool_)
         # the error code counts once per (owner, pair)
-        is_err = (st[sp] == ERROR) & available[self.sim_order]
+        st_sp = st[sp]
+        avail_op = available[self.sim_order]
+        is_err = (st_sp == ERROR) & avail_op
         if sim_path is not None:
             # the directions of a cross pair fire at different times: the model predicts
             # each direction at its transmitter's pose; the error code is the owner's only
             # when the direction it received disagrees with the model's prediction
-            recv = np.where(rows.sim_owner == rows.pair_b[sp], rows.pair_ab[sp], rows.pair_ba[sp])
+            recv = self.recv_op
             got = self.ring.distances(recv, real_len_to_tof(real, rows, sp, self.ring))
             want = np.where(np.isfinite(sim_path[recv]), np.minimum(sim_path[recv], dmax), dmax)
             got = np.where(np.isfinite(got), np.minimum(got, dmax), dmax)
@@ -599,31 +778,18 @@ class EvidenceRows:
             seen = _possible(own, self.prev_len[sp], cfg.recip_persist_m)
             is_err &= ~(np.isfinite(own) & seen)
         self.prev_len = np.stack([real.length_ab, real.length_ba], axis=1)
-        parts_op = [np.arange(nop)]
-        parts_cat: list[IntArray] = [np.zeros(0, np.int64)]  # error codes, below (may clears)
+        parts_op = [self._op_all]
+        parts_cat: list[IntArray] = [self._none_op]  # error codes, below (may clears)
         parts_oth = [self.sim_others]
-        parts_src = [np.zeros(nop, np.int64)]
+        parts_src = [self._src[0]]
         excused_le = np.zeros(nop, np.bool_)
         excused_x = np.zeros(nop, np.bool_)
         if sim is not None:
-            exp = sim[sp] < dmax - RANGE_EPS_M
-            h = heard[sp]
-            s = st[sp]
-            x = real.distance[sp] - sim[sp]
-            cat = np.full(sp.shape, -1, dtype=np.int64)
-            both = h & exp
-            with np.errstate(invalid="ignore"):
-                cat[both & (np.abs(x) <= cfg.agree_m)] = OK
-                cat[both & (x > cfg.agree_m)] = LATE
-                cat[both & (x < -cfg.agree_m)] = EARLY
-            # a missing echo only counts where the model's echo is well within reach (the
-            # model's reflectivity and extent are uncertain near the range limit)
-            sure_d = (sim if sure is None else sure)[sp]
-            sure_exp = sure_d < (cfg.expect_max_m if model_complete else cfg.expect_max_slam_m)
-            sure_exp &= np.abs(sure_d - sim[sp]) <= cfg.agree_m
-            cat[exp & sure_exp & (s == SILENT)] = MISSING
-            cat[exp & sure_exp & (s == HEARD) & ~h] = MISSING
-            cat[h & ~exp] = EXTRA if model_complete else -1  # an unmapped object
+            s = st_sp
+            cat, exp, h = kernels.step1(
+                sp, heard, st, real.distance, sim, sure, dmax - RANGE_EPS_M, cfg.agree_m,
+                cfg.expect_max_m if model_complete else cfg.expect_max_slam_m, model_complete,
+            )
             if may is not None and sim_path is not None:
                 # an echo a healthy sensor may hear there (a wall at a cone's edge, a rough
                 # wall's diffuse return) is neither agreement nor evidence against it, nor is
@@ -644,12 +810,12 @@ class EvidenceRows:
                 excused_x[exc] = cat[exc] == EXTRA
                 cat[exc] = -1
             cat[(s == ERROR) | (s == UNHEARD)] = -1
-            cat[~available[self.sim_order]] = -1
-            parts_op.append(np.arange(nop))
+            cat[~avail_op] = -1
+            parts_op.append(self._op_all)
             parts_cat.append(cat)
             parts_oth.append(self.sim_others)
-            parts_src.append(np.ones(nop, np.int64))
-            expected_by |= kernels.any_by(rows.sim_owner, exp & available[self.sim_order], n)
+            parts_src.append(self._src[1])
+            expected_by |= kernels.any_by(rows.sim_owner, exp & avail_op, n)
         parts_cat[0] = np.where(is_err, ERR, -1)
         if nbm is not None:
             # the neighbourhood's lines (beyond the text): a sensor silent on every pair
@@ -665,11 +831,11 @@ class EvidenceRows:
                 # hides the wall the neighbours hear (a wheelchair's front sensors at a
                 # table edge, 0.20 m, then silent: declared dead on the lines alone)
                 exp_n &= sim[sp] < dmax - RANGE_EPS_M
-            cat = np.where(exp_n & (st[sp] == SILENT) & available[self.sim_order], MISSING, -1)
-            parts_op.append(np.arange(nop))
+            cat = np.where(exp_n & (st_sp == SILENT) & avail_op, MISSING, -1)
+            parts_op.append(self._op_all)
             parts_cat.append(cat.astype(np.int64))
             parts_oth.append(self.sim_others)
-            parts_src.append(np.full(nop, 3, np.int64))
+            parts_src.append(self._src[3])
             expected_by |= kernels.any_by(rows.sim_owner, cat == MISSING, n)
         # the gap signature (beyond the text, model-free): silent between two neighbours that
         # hear one plane facing it; counted on its pairs that plane must reach
@@ -687,48 +853,18 @@ class EvidenceRows:
             parts_op.append(self.gap_op)
             parts_cat.append(np.where(g_row, MISSING, -1).astype(np.int64))
             parts_oth.append(self.gap_others)
-            parts_src.append(np.full(self.gap_op.size, 4, np.int64))
+            parts_src.append(self._src[4])
             expected_by |= kernels.any_by(self.gap_sensor, g_row, n)
-        t, r = arcs.rows_test, arcs.rows_ref
-        # the model is confirmed where a pair hears what it predicts (for an unexpected echo:
-        # where a pair is silent as predicted)
-        model_ok = np.zeros(rows.pair_count, dtype=np.bool_)
-        model_quiet = np.zeros(rows.pair_count, dtype=np.bool_)
-        if sim is not None:
-            model_quiet = (st == SILENT) & (sim >= dmax - RANGE_EPS_M)
-            with np.errstate(invalid="ignore"):
-                model_ok = (
-                    heard & (sim < dmax - RANGE_EPS_M)
-                    & (np.abs(real.distance - sim) <= cfg.agree_m)
-                )
-        # … or agreed within the last MODEL_MEMORY cycles with this same reading
-        self.agreed_age += 1
-        self.agreed_age[model_ok] = 0
-        self.agreed_d[model_ok] = real.distance[model_ok]
-        with np.errstate(invalid="ignore"):
-            model_ok_lately = model_ok | (
-                heard & (self.agreed_age < MODEL_MEMORY)
-                & (np.abs(real.distance - self.agreed_d) <= cfg.agree_m)
-            )
-        # a surveyed (prior) map the ring confirms as a whole needs no local confirmation
-        confirmed = False
-        if sim is not None and model_complete:
-            with np.errstate(invalid="ignore"):
-                both = heard & (sim < dmax - RANGE_EPS_M)
-            confirmed = bool(both.sum() >= 3 and model_ok.sum() >= 0.7 * both.sum())
-        cat = np.full(t.shape, -1, dtype=np.int64)
-        hb = heard[t] & heard[r]
-        with np.errstate(invalid="ignore"):
-            cat[hb & (np.abs(nb_x) <= cfg.agree_m)] = OK
-            cat[hb & (nb_x > cfg.agree_m)] = LATE
-            cat[hb & (nb_x < -cfg.agree_m)] = EARLY
-        cat[~available[self.nb_order]] = -1
+        r = arcs.rows_ref
+        model_ok_lately, confirmed, cat, corr_nb, quiet_nb = kernels.step2(
+            heard, st, real.distance, sim, dmax - RANGE_EPS_M, cfg.agree_m, MODEL_MEMORY,
+            model_complete, self.agreed_age, self.agreed_d, arcs.rows_test, r, nb_x,
+            available[self.nb_order],
+        )
         parts_op.append(self.nb_op)
         parts_cat.append(cat)
         parts_oth.append(self.nb_others)
-        parts_src.append(np.full(t.shape[0], 2, dtype=np.int64))
-        corr_nb = model_ok[r] & available[self.nb_order]
-        quiet_nb = model_quiet[r] & available[self.nb_order]
+        parts_src.append(self._src[2])
         op, src, others = self._static_rows(parts_op, parts_src, parts_oth)
         cats = np.concatenate(parts_cat)
         owner_op = rows.sim_owner
@@ -737,7 +873,7 @@ class EvidenceRows:
         # ago (it fell silent at once on every pair while the walls it heard remain)
         age = self.heard_age[sp]
         qrun = self.quiet_run[owner_op]
-        lost_op = (st[sp] == SILENT) & (
+        lost_op = (st_sp == SILENT) & (
             (age == 1) | (quiet_n[owner_op] & (age <= qrun + 1) & (age <= cfg.neighbour_memory))
         )
         self.heard_age += 1
@@ -756,62 +892,20 @@ class EvidenceRows:
         # the gap) as strongly as a disagreement with it, while the partner hears this cycle
         # (it transmits and receives): beyond the text — a healthy sensor loses such an
         # echo only when both directions drop out, a dead one never hears it
-        silent_x = (
-            (verdict_op == 2) & self.op_cross & (st[sp] == SILENT) & quiet_n[owner_op]
-            & own_heard[self.op_partner]
+        llr, need, nbx = kernels.sensor_llr(
+            n, verdict_op, self.op_cross, st_sp, avail_op, quiet_n, owner_op, self.op_partner,
+            own_heard, ni2, nb2, nb_model, self.l_silent_x, self.l_bad, self.l_good,
+            cfg.cycle_llr_max, cfg.min_rows,
         )
-        nbx = np.bincount(owner_op, silent_x, minlength=n).astype(np.int64)
-        llr = (nbx * self.l_silent_x + (nb2 - nbx) * self.l_bad + (ni2 - nb2) * self.l_good)
-        cap = cfg.cycle_llr_max
-        # a sensor with fewer listened pairs than min_rows (a ring without cross echoes)
-        # needs only as many
-        listened_pairs = (st[sp] != UNHEARD) & available[self.sim_order]
-        need = np.minimum(
-            cfg.min_rows, np.bincount(owner_op, listened_pairs, minlength=n)
-        ).astype(np.int64)
-        need = np.maximum(need, 1)
-        # the cap grows with the disagreeing pairs: min_rows bad pairs are one cap's worth,
-        # so many strongly disagreeing pairs suffice in one cycle (7.5: one cycle suffices)
-        # … but not the neighbourhood's lines alone (a partial model, whose predicted cross
-        # paths hinge on the fitted line's angle) unless the pairs were heard last cycle:
-        # one cap per cycle, so a sensor silent against them is declared after three
-        # cycles, not after one dropout
-        hi = cap * np.maximum(1.0, nb_model / max(cfg.min_rows, 1))
-        # … and a silent cross pair is a verdict by itself, worth its double dropout — but the
-        # silent cross pairs of one cycle only one pair's worth: they share the sensor's one
-        # firing in that cycle (a covered sensor's ringing lost once looks dead for a cycle),
-        # so it takes two cycles
-        hi = np.where(nbx > 0, np.maximum(hi, self.l_silent_x), hi)
-        need = np.where(nbx > 0, 1, need)
-        llr = np.where(ni2 >= need, np.minimum(np.maximum(llr, -cap), hi), 0.0)
         # a neighbour expects an echo: an overlapping independent pair heard one
         expected_by |= kernels.any_by(arcs.rows_owner, heard[r] & available[self.nb_order], n)
         dp = self.direct_pair
         dq = np.maximum(dp, 0)
         direct_d = np.where((dp >= 0) & heard[dq], real.distance[dq], np.nan)
         # received/transmitted length ratio of the owner's cross pairs (both heard)
-        la = real.length_ab[self.x_pair]
-        lb = real.length_ba[self.x_pair]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.where(self.x_owner_is_b, la / lb, lb / la)
-        okr = np.isfinite(ratio)
-        # masked partners give no ratio
-        partner = np.where(self.x_owner_is_b, rows.pair_a[self.x_pair], rows.pair_b[self.x_pair])
-        okr &= ~declared[partner]
-        ratios = np.full(n, np.nan)
-        if okr.any():
-            o = self.x_owner[okr]
-            v = ratio[okr]
-            order = np.lexsort((v, o))
-            o, v = o[order], v[order]
-            starts = np.searchsorted(o, np.arange(n), side="left")
-            ends = np.searchsorted(o, np.arange(n), side="right")
-            cnt = ends - starts
-            has = cnt > 0
-            mid = starts + np.maximum(cnt - 1, 0) // 2
-            mid2 = starts + cnt // 2
-            med = 0.5 * (v[np.minimum(mid, v.size - 1)] + v[np.minimum(mid2, v.size - 1)])
-            ratios = np.where(has, med, np.nan)
+        partner = self.x_partner
+        ratios = kernels.ratios(n, real.length_ab, real.length_ba, self.x_pair, self.x_owner,
+                                self.x_owner_is_b, partner, declared)
         with np.errstate(invalid="ignore"):
             ringing = bool(np.any(direct_d < cfg.covered_max_m))  # NaN: False
         if not ringing:
@@ -847,9 +941,7 @@ def time_base(
     A first echo lost in one direction makes the second echo look scaled: pairs where either
     direction's first echo matches the other's second are not compared."""
     n = rows.count
-    cross = np.flatnonzero(rows.pair_a != rows.pair_b)
-    ab, ba = rows.pair_ab[cross], rows.pair_ba[cross]
-    a, b = rows.pair_a[cross], rows.pair_b[cross]
+    _, ab, ba, a, b, _ = _cross_pairs(rows)
     xa, xb = lengths[ab], lengths[ba]  # received by b, received by a
     with np.errstate(invalid="ignore", divide="ignore"):
         drop = (np.abs(xa[:, 0] - xb[:, 1]) <= tol_m) | (np.abs(xb[:, 0] - xa[:, 1]) <= tol_m)

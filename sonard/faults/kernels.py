@@ -33,6 +33,8 @@ except ImportError:  # pragma: no cover - no compiler at install time: the numpy
 if TYPE_CHECKING:
     from sonard.cycles.model import Cycle
     from sonard.faults.confidence import ArcElements, PairReadings
+    from sonard.faults.diagnosis import SensorTracker
+    from sonard.faults.evidence import CycleEvidence
     from sonard.faults.rows import AssessmentRows
 
 FloatArray = NDArray[np.float64]
@@ -300,3 +302,152 @@ def verdicts(
         cats_out, nbm, dis, keep, verdict,
     )
     return ni, nb, cats_out, nbm, dis, verdict
+
+
+def tracker(t: SensorTracker, ev: CycleEvidence) -> tuple[list[int], list[int]]:
+    """:meth:`sonard.faults.diagnosis.SensorTracker._update_numpy` after ``t.k`` was counted
+    on and ``t.m_llr`` (the time-base evidence) computed: the rest of the cycle in one
+    compiled call on ``t``'s arrays in place; (newly declared, reintegrated) sensors."""
+    assert _faultsc is not None
+    cfg = t.cfg
+    c, i64, f64, b = np.ascontiguousarray, np.int64, np.float64, np.bool_
+    recip = cfg.reciprocity and ev.recip_pairs is not None and ev.recip_extra is not None
+    flags = (1 if recip else 0) | (2 if ev.covered_hold is not None else 0) | (
+        4 if ev.covered_start is not None else 0
+    )
+    if t.h_llr.shape != (t.count,):
+        t.h_llr = np.zeros(t.count)
+    new, back = _faultsc.tracker(
+        t.count, t.k, cfg.intermittent_window, t.keep, flags,
+        (float(cfg.cycle_llr_max), float(cfg.cusum_drift), float(cfg.covered_spread_m),
+         float(cfg.declare_llr), float(cfg.clear_llr), float(t.l_extra), float(t.l_same),
+         float(cfg.intermittent_bad), float(cfg.covered_cycles)),
+        t.s, t.r, t.h, t.m, t.declared, t.window, t.ep_cats, t.ep_cycles, t.ep_assessed,
+        t.ep_dead_like, t.ep_direct, t.ep_ratios, t.ep_n_direct, t.ep_n_ratios, t.by_window,
+        t.by_cover, t.by_recip, t.by_scale, t.cov_run, t.cov_d, t.h_llr,
+        c(ev.llr, f64), c(ev.informative, i64), c(ev.need, i64), c(ev.bad, i64),
+        c(ev.categories, i64), c(ev.own_heard, b), c(ev.own_expected, b), c(ev.direct_d, f64),
+        c(ev.ratios, f64), c(ev.covered, b),
+        None if ev.covered_hold is None else c(ev.covered_hold, b),
+        None if ev.covered_start is None else c(ev.covered_start, b),
+        c(ev.recip_pairs, i64) if recip else None, c(ev.recip_extra, i64) if recip else None,
+        c(t.m_llr, f64),
+    )
+    return new, back
+
+
+def sensor_llr(
+    n: int, verdict_op: IntArray, op_cross: BoolArray, st_op: IntArray, avail_op: BoolArray,
+    quiet: BoolArray, owner_op: IntArray, op_partner: IntArray, own_heard: BoolArray,
+    ni2: IntArray, nb2: IntArray, nb_model: IntArray, l_silent_x: float, l_bad: float,
+    l_good: float, cap: float, min_rows: int,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """:func:`sonard.faults.evidence._sensor_llr_numpy`: per sensor the cycle's capped
+    log-likelihood ratio, the informative pairs it needs and its silent cross pairs."""
+    if _faultsc is None or n == 0:
+        from sonard.faults.evidence import _sensor_llr_numpy  # evidence imports this module
+
+        return _sensor_llr_numpy(n, verdict_op, op_cross, st_op, avail_op, quiet, owner_op,
+                                 op_partner, own_heard, ni2, nb2, nb_model, l_silent_x, l_bad,
+                                 l_good, cap, min_rows)
+    llr = np.empty(n)
+    need = np.empty(n, dtype=np.int64)
+    nbx = np.empty(n, dtype=np.int64)
+    c, i64, b = np.ascontiguousarray, np.int64, np.bool_
+    _faultsc.sensor_llr(
+        n, int(min_rows), (float(l_silent_x), float(l_bad), float(l_good), float(cap)),
+        c(verdict_op, i64), c(op_cross, b), c(st_op, i64), c(avail_op, b), c(quiet, b),
+        c(owner_op, i64), c(op_partner, i64), c(own_heard, b), c(ni2, i64), c(nb2, i64),
+        c(nb_model, i64), llr, need, nbx,
+    )
+    return llr, need, nbx
+
+
+def ratios(
+    n: int, length_ab: FloatArray, length_ba: FloatArray, x_pair: IntArray, x_owner: IntArray,
+    x_owner_is_b: BoolArray, x_partner: IntArray, declared: BoolArray,
+) -> FloatArray:
+    """:func:`sonard.faults.evidence._ratios_numpy`: per sensor the median received /
+    transmitted length ratio of its cross pairs heard both ways (NaN: none)."""
+    if _faultsc is None or n == 0:
+        from sonard.faults.evidence import _ratios_numpy  # evidence imports this module
+
+        return _ratios_numpy(n, length_ab, length_ba, x_pair, x_owner, x_owner_is_b,
+                             x_partner, declared)
+    out = np.empty(n)
+    c, i64, f64 = np.ascontiguousarray, np.int64, np.float64
+    _faultsc.ratios(n, c(length_ab, f64), c(length_ba, f64), c(x_pair, i64), c(x_owner, i64),
+                    c(x_owner_is_b, np.bool_), c(x_partner, i64), c(declared, np.bool_), out)
+    return out
+
+
+def pair_readings(
+    rows: AssessmentRows, ring: SensorRing, length: FloatArray, listened: BoolArray,
+    consistency_m: float,
+) -> PairReadings:
+    """:func:`sonard.faults.confidence.pair_readings` (no masked paths): Dr of 7.3."""
+    from sonard.faults.confidence import PairReadings
+    from sonard.faults.confidence import pair_readings as reference
+
+    if _faultsc is None:
+        return reference(rows, ring, length, listened, consistency_m)
+    q = rows.pair_count
+    d, st, la, lb = np.empty(q), np.empty(q, dtype=np.int64), np.empty(q), np.empty(q)
+    c, i64 = np.ascontiguousarray, np.int64
+    _faultsc.pair_readings(
+        c(length, np.float64), c(listened, np.bool_), c(rows.pair_ab, i64), c(rows.pair_ba, i64),
+        c(ring.paths.half_separation, np.float64), float(consistency_m), float(ring.range_max),
+        d, st, la, lb,
+    )
+    return PairReadings(d, st, la, lb)
+
+
+def step1(
+    sp: IntArray, heard: BoolArray, status: IntArray, distance: FloatArray, sim: FloatArray,
+    sure: FloatArray | None, dmax_eps: float, agree: float, expect_max: float, complete: bool,
+) -> tuple[IntArray, BoolArray, BoolArray]:
+    """:func:`sonard.faults.evidence._step1_numpy`: the step-1 rows' categories before
+    what may be heard, whether the model expects an echo and whether the pair heard one."""
+    if _faultsc is None:
+        from sonard.faults.evidence import _step1_numpy  # evidence imports this module
+
+        return _step1_numpy(sp, heard, status, distance, sim, sure, dmax_eps, agree,
+                            expect_max, complete)
+    nop = sp.shape[0]
+    cat = np.empty(nop, dtype=np.int64)
+    exp, h = np.empty(nop, dtype=np.bool_), np.empty(nop, dtype=np.bool_)
+    c, f64 = np.ascontiguousarray, np.float64
+    _faultsc.step1(c(sp, np.int64), c(heard, np.bool_), c(status, np.int64), c(distance, f64),
+                   c(sim, f64), None if sure is None else c(sure, f64), float(dmax_eps),
+                   float(agree), float(expect_max), bool(complete), cat, exp, h)
+    return cat, exp, h
+
+
+def step2(
+    heard: BoolArray, status: IntArray, distance: FloatArray, sim: FloatArray | None,
+    dmax_eps: float, agree: float, memory: int, complete: bool, agreed_age: IntArray,
+    agreed_d: FloatArray, rows_test: IntArray, rows_ref: IntArray, nb_x: FloatArray,
+    avail_nb: BoolArray,
+) -> tuple[BoolArray, bool, IntArray, BoolArray, BoolArray]:
+    """:func:`sonard.faults.evidence._step2_numpy`: (model agreed lately per pair, the
+    surveyed map confirmed, step-2 row categories, rows whose reference confirms the
+    model, rows whose reference is silent as the model predicts); ``agreed_age`` and
+    ``agreed_d`` updated in place."""
+    if (_faultsc is None or agreed_age.dtype != np.int64 or agreed_d.dtype != np.float64
+            or not agreed_age.flags.c_contiguous or not agreed_d.flags.c_contiguous):
+        from sonard.faults.evidence import _step2_numpy  # evidence imports this module
+
+        return _step2_numpy(heard, status, distance, sim, dmax_eps, agree, memory, complete,
+                            agreed_age, agreed_d, rows_test, rows_ref, nb_x, avail_nb)
+    rn = rows_test.shape[0]
+    lately = np.empty(heard.shape[0], dtype=np.bool_)
+    cat = np.empty(rn, dtype=np.int64)
+    corr, quiet = np.empty(rn, dtype=np.bool_), np.empty(rn, dtype=np.bool_)
+    c, f64, i64, b = np.ascontiguousarray, np.float64, np.int64, np.bool_
+    confirmed = _faultsc.step2(
+        c(heard, b), c(status, i64), c(distance, f64), None if sim is None else c(sim, f64),
+        float(dmax_eps), float(agree), int(memory), bool(complete), agreed_age, agreed_d,
+        c(rows_test, i64), c(rows_ref, i64), c(nb_x, f64), c(avail_nb, b), lately, cat, corr,
+        quiet,
+    )
+    return lately, confirmed, cat, corr, quiet

@@ -1,8 +1,9 @@
 """The fault assessment's compiled kernels (sonard/faults/_faultsc.c) give the numpy code's
 results bit for bit, and the assessment runs the same without them (the numpy fallback).
 
-The kernels only compute (no libm call other than hypot, which numpy's float64 hypot is),
-so every value must be the same double: the tests compare with ``array_equal``.
+The kernels only compute (no libm call other than hypot, which numpy's float64 hypot is,
+and sqrt, correctly rounded in both), so every value must be the same double: the tests
+compare with ``array_equal``.
 """
 
 from __future__ import annotations
@@ -362,3 +363,202 @@ def test_verdicts_equal_numpy_on_random_rows() -> None:
                          np.full((3, 1), -1, np.int64), np.zeros(4, np.bool_), z[:0], z[:0],
                          np.zeros(3, np.int64), z, z, z, z, z, has_sim=False,
                          confirmed=False, model_evidence=True, slam_quiet=False)
+
+
+_TRACKER_STATE = (
+    "s", "r", "h", "m", "declared", "window", "k", "ep_cats", "ep_cycles", "ep_assessed",
+    "ep_dead_like", "ep_direct", "ep_ratios", "ep_n_direct", "ep_n_ratios", "by_window",
+    "by_cover", "cov_run", "cov_d", "by_recip", "by_scale", "h_llr", "m_llr", "off_hist",
+    "off_any",
+)
+
+
+def _random_evidence(rng: np.random.Generator, n: int, k: int) -> evidence.CycleEvidence:
+    """A cycle's evidence with every tracker branch likely: strong and good verdicts, weak
+    cycles, covered runs held and started, reciprocity and time-base evidence, and phases
+    (sensor-wise) of faulty and healthy cycles so that sensors are declared and come back."""
+    phase = ((np.arange(n) * 7 + k) // 9) % 3  # 0 healthy, 1 faulty, 2 flickering
+    informative = rng.integers(0, 8, n)
+    need = rng.integers(1, 4, n)
+    bad = np.minimum(informative, rng.integers(0, 5, n) * (phase > 0))
+    llr = np.where(phase == 1, rng.uniform(-1, 6, n), rng.uniform(-6, 2, n))
+    llr = np.where(phase == 2, np.where(rng.random(n) < 0.5, 6.0, -6.0), llr)
+    llr[rng.random(n) < 0.05] = 0.0
+    # always healthy but for sensor 5's time base (below): episodes never restart (their
+    # readings are trimmed)
+    well = np.r_[5, n - 4:n]
+    llr[well] = -3.0
+    informative[well] = need[well] + 1
+    bad[well] = 0
+    direct = np.where(rng.random(n) < 0.6, 0.2 + 0.01 * rng.random(n), np.nan)
+    ratios = np.where(rng.random(n) < 0.3, rng.uniform(0.8, 1.4, n), np.nan)
+    covered = (phase == 1) & (rng.random(n) < 0.6)
+    ratio = np.full((n, n), np.nan)
+    if k % 4 == 0:
+        i, j = rng.integers(0, n, 6), rng.integers(0, n, 6)
+        ratio[i, j] = rng.uniform(0.7, 1.4, 6)
+    if (k // 30) % 2:  # sensor 5's time base off against three partners (miscalibrated)
+        ratio[5, [4, 6, 7]] = 1.3
+        ratio[[4, 6, 7], 5] = 1.0 / 1.3
+    return evidence.CycleEvidence(
+        informative, bad, llr, rng.integers(0, 4, (n, evidence.NCAT)), rng.random(n) < 0.5,
+        rng.random(n) < 0.7, direct, ratios, need, covered,
+        covered_hold=rng.random(n) < 0.2, covered_start=rng.random(n) < 0.2,
+        recip_pairs=rng.integers(0, 5, n), recip_extra=rng.integers(0, 3, n) * (phase == 1),
+        scale_pairs=rng.integers(0, 5, n), scale_ratio=ratio,
+    )
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_tracker_equals_numpy(cfg: SonardConfig, seed: int,
+                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """``_faultsc.tracker`` folds every cycle in as ``SensorTracker._update_numpy`` does:
+    the same declared and reintegrated sensors and the same state, double for double, over
+    400 random cycles (declarations of every route, reintegrations, episodes trimmed)."""
+    from sonard.faults.diagnosis import SensorTracker
+
+    n = 24
+    fc = cfg.faults
+    compiled, ref = SensorTracker(n, fc), SensorTracker(n, fc)
+    rng = np.random.default_rng(seed)
+    declared = reintegrated = 0
+    for k in range(400):
+        ev = _random_evidence(rng, n, k)
+        got = compiled.update(ev)
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "_faultsc", None)
+            want = ref.update(ev)
+        assert got == want, k
+        declared += len(want[0])
+        reintegrated += len(want[1])
+        for name in _TRACKER_STATE:
+            a, b = np.asarray(getattr(compiled, name)), np.asarray(getattr(ref, name))
+            assert a.dtype == b.dtype, (k, name)
+            assert np.array_equal(a, b, equal_nan=True), (k, name)
+        if k % 50 == 7:
+            compiled.force(k % n)
+            ref.force(k % n)
+        for i in range(n):
+            if compiled.declared[i]:
+                assert compiled.diagnose(i) == ref.diagnose(i)
+    assert compiled.scale_seen == ref.scale_seen
+    assert declared > 20
+    assert reintegrated > 10
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_sensor_llr_and_ratios_equal_numpy(seed: int) -> None:
+    """``_faultsc.sensor_llr`` and ``_faultsc.ratios`` give the numpy references' values
+    double for double on random rows (silent cross pairs, caps, needs; ratios with ties,
+    masked partners, sensors without any, a zero length)."""
+    rng = np.random.default_rng(seed)
+    n, nop = 24, 168
+    owner = rng.integers(0, n, nop)
+    args = (
+        rng.integers(0, 3, nop), rng.random(nop) < 0.7, rng.integers(0, 4, nop),
+        rng.random(nop) < 0.9, rng.random(n) < 0.3, owner, rng.integers(0, n, nop),
+        rng.random(n) < 0.6, rng.integers(3, 9, n), rng.integers(0, 4, n),
+        rng.integers(0, 12, n),
+    )
+    for cap, min_rows in ((2.0, 3), (1.5, 1), (3.0, 0)):
+        scal = (math.log(0.5 / 0.02), math.log(0.5 / 0.1), math.log(0.5 / 0.9), cap, min_rows)
+        got = kernels.sensor_llr(n, *args, *scal)
+        want = evidence._sensor_llr_numpy(n, *args, *scal)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype
+            assert np.array_equal(g, w)
+    q, nx = 100, 150
+    la = np.where(rng.random(q) < 0.7, rng.uniform(0.5, 3.0, q), np.nan)
+    lb = np.where(rng.random(q) < 0.7, la * rng.choice([1.0, 1.1, 0.9, 1.3], q), np.nan)
+    la[3], lb[3] = 1.0, 0.0
+    xr = (la, lb, rng.integers(0, q, nx), rng.integers(0, n - 2, nx), rng.random(nx) < 0.5,
+          rng.integers(0, n, nx))
+    for declared in (np.zeros(n, np.bool_), rng.random(n) < 0.3):
+        got_r = kernels.ratios(n, *xr, declared)
+        want_r = evidence._ratios_numpy(n, *xr, declared)
+        assert np.array_equal(got_r, want_r, equal_nan=True)
+        assert np.isnan(got_r[n - 2:]).all()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_pair_readings_equal_numpy(cfg: SonardConfig, seed: int) -> None:
+    """``_faultsc.pair_readings`` gives confidence.pair_readings' distances, status and
+    lengths double for double: consistent and inconsistent directions, one direction
+    listened or heard only, paths shorter than the separation (the error code), beyond d_max."""
+    rng = np.random.default_rng(seed)
+    for ring in _rings(cfg):
+        rows = AssessmentRows.from_ring(ring)
+        p = ring.paths.count
+        length = np.where(rng.random(p) < 0.6, rng.uniform(0.0, 2.5 * ring.range_max, p), np.nan)
+        length[rng.random(p) < 0.2] = 0.01  # shorter than the separation
+        # the reverse directions near, at, or far from the forward ones
+        rev = ring.paths.lookup(ring.paths.rx, ring.paths.tx)
+        near = (rng.random(p) < 0.5) & (rev >= 0)
+        length[rev[near]] = length[near] + rng.choice([0.0, 0.01, 0.3], int(near.sum()))
+        listened = rng.random(p) < 0.85
+        got = kernels.pair_readings(rows, ring, length, listened, 0.05)
+        want = confidence.pair_readings(rows, ring, length, listened, 0.05)
+        for name in ("distance", "status", "length_ab", "length_ba"):
+            g, w = getattr(got, name), getattr(want, name)
+            assert g.dtype == w.dtype, name
+            assert np.array_equal(g, w, equal_nan=True), name
+        assert set(np.unique(want.status).tolist()) == {0, 1, 2, 3}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_step1_equal_numpy(seed: int) -> None:
+    """``_faultsc.step1`` sorts the step-1 rows as evidence._step1_numpy does (ok, late,
+    early, missing with a sure or an unsure narrowed cone, extra with a complete model or
+    none with an incomplete one), with the pessimistic model given or not."""
+    rng = np.random.default_rng(seed)
+    p, nop, dmax = 60, 168, 3.0
+    sp = rng.integers(0, p, nop)
+    status = rng.integers(0, 4, p)
+    heard = (status == 0) & (rng.random(p) < 0.9)
+    dist = np.where(status == 0, rng.uniform(0.1, dmax, p), np.nan)
+    sim = np.where(rng.random(p) < 0.6, dist + rng.choice([0.0, 0.05, 0.3, -0.3], p), dmax)
+    sim = np.where(np.isfinite(sim), sim, rng.uniform(0.2, dmax, p))
+    sure = np.where(rng.random(p) < 0.7, sim, sim + 0.5)
+    kinds = set()
+    for s_ in (None, sure):
+        for complete, reach in ((True, 1.6), (False, 1.2)):
+            args = (sp, heard, status, dist, sim, s_, dmax - 0.02, 0.12, reach, complete)
+            got, want = kernels.step1(*args), evidence._step1_numpy(*args)
+            for g, w in zip(got, want, strict=True):
+                assert g.dtype == w.dtype
+                assert np.array_equal(g, w)
+            kinds |= set(want[0].tolist())
+    assert kinds == {-1, 0, 1, 2, 3, 4}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_step2_equal_numpy(seed: int) -> None:
+    """``_faultsc.step2`` gives evidence._step2_numpy's model agreement (and updates the
+    agreement memory the same way over cycles), confirmation and step-2 rows, with a model
+    and without one, complete or not."""
+    rng = np.random.default_rng(seed)
+    p, rn, dmax = 60, 120, 3.0
+    t, r = rng.integers(0, p, rn), rng.integers(0, p, rn)
+    ages = [np.full(p, 1 << 30, dtype=np.int64) for _ in range(2)]
+    agreed = [np.full(p, np.nan) for _ in range(2)]
+    seen_confirmed = set()
+    for k in range(40):
+        status = rng.integers(0, 4, p)
+        heard = (status == 0) & (rng.random(p) < 0.9)
+        dist = np.where(status == 0, rng.uniform(0.1, dmax, p), dmax)
+        sim = None if k % 7 == 3 else np.where(
+            rng.random(p) < 0.7 - 0.02 * k, dist + rng.choice([0.0, 0.05, 0.3], p), dmax)
+        nb_x = np.where(rng.random(rn) < 0.8, rng.normal(0.0, 0.15, rn), np.nan)
+        avail = rng.random(rn) < 0.9
+        complete = k % 2 == 0
+        args = (heard, status, dist, sim, dmax - 0.02, 0.12, 3, complete)
+        got = kernels.step2(*args, ages[0], agreed[0], t, r, nb_x, avail)
+        want = evidence._step2_numpy(*args, ages[1], agreed[1], t, r, nb_x, avail)
+        assert got[1] == want[1]
+        seen_confirmed.add(want[1])
+        for i in (0, 2, 3, 4):
+            assert got[i].dtype == want[i].dtype
+            assert np.array_equal(got[i], want[i])
+        assert np.array_equal(ages[0], ages[1])
+        assert np.array_equal(agreed[0], agreed[1], equal_nan=True)
+    assert seen_confirmed == {True, False}
