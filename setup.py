@@ -42,6 +42,9 @@ ACOUSTICS_KERNEL = Extension(  # sonard/sim/_acousticsc.c: the echo geometry, bi
 FAULTS_KERNEL = Extension(  # sonard/faults/_faultsc.c: the fault assessment's numerics
     "sonard.faults._faultsc", ["sonard/faults/_faultsc.c"], **KERNEL_BUILD
 )
+SCANMATCH_KERNEL = Extension(  # sonard/localization/_scanmatchc.c: the scan alignment's ICP
+    "sonard.localization._scanmatchc", ["sonard/localization/_scanmatchc.c"], **KERNEL_BUILD
+)
 
 
 class BuildPy(build_py):  # type: ignore[misc]
@@ -56,4 +59,5 @@ class BuildPy(build_py):  # type: ignore[misc]
                 shutil.copy2(src, dest / src.name)
 
 
-setup(cmdclass={"build_py": BuildPy}, ext_modules=[PSC_KERNEL, ACOUSTICS_KERNEL, FAULTS_KERNEL])
+setup(cmdclass={"build_py": BuildPy}, ext_modules=[PSC_KERNEL, ACOUSTICS_KERNEL, FAULTS_KERNEL,
+                                               SCANMATCH_KERNEL])

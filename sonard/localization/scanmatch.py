@@ -48,6 +48,11 @@ from scipy.spatial import cKDTree
 from sonard.config.localization import ScanMatchConfig
 from sonard.landmarks.linalg import inv, solve
 
+try:  # the compiled ICP (sonard/localization/_scanmatchc.c, built by setup.py; optional)
+    from sonard.localization import _scanmatchc
+except ImportError:  # pragma: no cover - no compiler: the numpy reference runs
+    _scanmatchc = None  # type: ignore[assignment]
+
 FloatArray = NDArray[np.float64]
 
 
@@ -130,12 +135,20 @@ def rotation_candidates(scan_w: FloatArray, ref: FloatArray, search: float,
 
 
 class Reference:
-    """The reference of an alignment: world-frame segments sampled, in a k-d tree."""
+    """The reference of an alignment: world-frame segments sampled, and for the numpy ICP
+    in a k-d tree (built when first asked for: the compiled ICP grids the samples itself)."""
 
     def __init__(self, segments: FloatArray, spacing: float) -> None:
         self.segments = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
         self.samples = sample_segments(self.segments, spacing)
-        self.tree = cKDTree(self.samples.points) if self.samples.size else None
+        self._tree: cKDTree | None = None
+
+    @property
+    def tree(self) -> cKDTree | None:
+        """The samples' k-d tree; ``None`` without samples."""
+        if self._tree is None and self.samples.size:
+            self._tree = cKDTree(self.samples.points)
+        return self._tree
 
 
 _REG = 1e-9 * np.eye(3)  # the regularisation of the normal equations (the same values each call)
@@ -212,6 +225,34 @@ def _icp_round(scan: Samples, ref: Reference, rq: _Query, x: FloatArray, dist: f
 
 def _icp(scan: Samples, ref: Reference, starts: Sequence[FloatArray],
          p: ScanMatchConfig) -> _Round | None:
+    """Point-to-line ICP from each start (:func:`_icp_numpy`), compiled when the kernel is
+    built (``_scanmatchc.icp``: the same pairs, steps and decisions, sums and solve in another
+    order, so the poses agree to ~1e-15, not to the bit; tests/localization/
+    test_scanmatch_kernel.py)."""
+    if _scanmatchc is None:
+        return _icp_numpy(scan, ref, starts, p)
+    return _icp_compiled(scan, ref, starts, p)
+
+
+def _icp_compiled(scan: Samples, ref: Reference, starts: Sequence[FloatArray],
+                  p: ScanMatchConfig) -> _Round | None:
+    """:func:`_icp_numpy` in one call of the compiled kernel."""
+    x, a = np.empty(3), np.empty((3, 3))
+    e = np.empty(scan.size)
+    got = _scanmatchc.icp(
+        np.ascontiguousarray(scan.points), np.ascontiguousarray(scan.normals),
+        np.ascontiguousarray(ref.samples.points), np.ascontiguousarray(ref.samples.normals),
+        np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 3)),
+        p.max_dist_m, p.min_dist_m, p.iterations, math.cos(p.max_angle_rad), p.huber_m,
+        x, a, e)
+    if got is None:
+        return None
+    count, weight = got
+    return x, a, weight, e[:count].copy()
+
+
+def _icp_numpy(scan: Samples, ref: Reference, starts: Sequence[FloatArray],
+               p: ScanMatchConfig) -> _Round | None:
     """Point-to-line ICP from each start, the correspondence distance halved each round from
     ``max_dist_m`` down to ``min_dist_m``; the start with the largest inlier weight wins.
     The starts run round by round: one that has reached the pose of another (1 mm, 0.006°)
@@ -246,7 +287,7 @@ def align(scan_segments: FloatArray, ref: Reference, guess: FloatArray,
     """The pose (world) that lays the scan's segments (robot frame) onto the reference,
     started from ``guess`` (module docstring); ``None`` when it is not supported."""
     seg = np.asarray(scan_segments, dtype=np.float64).reshape(-1, 2, 2)
-    if ref.tree is None or seg.shape[0] == 0:
+    if ref.samples.size == 0 or seg.shape[0] == 0:
         return None
     scan = sample_segments(seg, p.spacing_m)
     if scan.size < p.min_inliers:

@@ -1,0 +1,351 @@
+/* The point-to-line ICP of the laser scan alignment in C (issue 13; sonard/localization/scanmatch.py).
+ *
+ * One call runs scanmatch._icp_numpy (the reference and the fallback) whole: every start,
+ * every correspondence-distance round (max_dist halved down to min_dist), up to `iterations`
+ * Gauss–Newton steps a round, the twin rule between starts and the choice of the start with
+ * the largest inlier weight. The numpy code pays a k-d tree query and about 60 small array
+ * operations per step (~15 steps a scan); here a step is one pass over the samples.
+ *
+ * Same decisions, rounding-level differences: each sample pairs with the nearest of its
+ * min(3, n) nearest reference samples strictly within the round's distance (cKDTree.query(k=3,
+ * distance_upper_bound): squared distance < dist², ties to the lower index) whose normal is
+ * parallel within max_angle (|n_ref · R n| >= cos max_angle); residual e = n·(R p + t − a),
+ * J = [n_x, n_y, n·(R' p)], Huber weights w (Censi 2008, point-to-line; the module docstring,
+ * step 3), A = Σ w JᵀJ, b = Σ w J e summed in sample order, δ = −(A + 1e-9 I)⁻¹ b by Gaussian
+ * elimination with partial pivoting (LAPACK dgesv's pivots; a zero pivot is dgesv's
+ * "singular"). numpy sums these with BLAS (another order, fused multiply-adds), so A, b and
+ * the poses agree to ~1e-15 relative, not to the bit (tests/localization/test_scanmatch_kernel.py
+ * holds them within 1e-12 with the same pairs and iteration counts).
+ *
+ * The reference's nearest samples come from a hashed grid of cell = the round's distance
+ * (a query visits the 3 × 3 cells, widened by 1e-9 m, around it; a bucket shared by two
+ * of them is visited once); every sample within the distance is among them.
+ *
+ * No numpy C API: arrays arrive through the buffer protocol (sonard/_kernel_buffers.h).
+ */
+#include "_kernel_buffers.h" /* includes Python.h first */
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct {
+    const double *sp, *sn; /* scan samples and normals, (m, 2) */
+    Py_ssize_t m;
+    const double *rp, *rn; /* reference samples and normals, (n, 2) */
+    Py_ssize_t n;
+    int iterations, k;
+    double cos_max, huber;
+    /* hashed grid of the reference */
+    double cell, ox, oy;
+    uint32_t mask;
+    int32_t *start; /* mask + 2 bucket starts into order */
+    int32_t *order; /* n reference indices grouped by bucket */
+    int32_t *row_i, *row_j; /* per step: the paired samples and their reference sample */
+} Ctx;
+
+typedef struct {
+    double x[3], a[9], w;
+    Py_ssize_t ne;
+    double *e; /* m */
+} Res;
+
+static uint32_t bucket(const Ctx *c, int64_t ix, int64_t iy) {
+    uint64_t h = (uint64_t)ix * 0x9E3779B97F4A7C15ull ^ (uint64_t)iy * 0xC2B2AE3D27D4EB4Full;
+    return (uint32_t)(h >> 32) & c->mask;
+}
+
+static int64_t cell_of(double v, double o, double cell) { return (int64_t)floor((v - o) / cell); }
+
+/* The grid of cell `dist` over the reference samples (counting sort by bucket). */
+static void build_grid(Ctx *c, double dist) {
+    c->cell = dist;
+    uint32_t nb = c->mask + 1;
+    memset(c->start, 0, (nb + 1) * sizeof(int32_t));
+    for (Py_ssize_t i = 0; i < c->n; i++) {
+        uint32_t b = bucket(c, cell_of(c->rp[2 * i], c->ox, dist),
+                            cell_of(c->rp[2 * i + 1], c->oy, dist));
+        c->start[b + 1]++;
+    }
+    for (uint32_t b = 0; b < nb; b++) c->start[b + 1] += c->start[b];
+    for (Py_ssize_t i = 0; i < c->n; i++) {
+        uint32_t b = bucket(c, cell_of(c->rp[2 * i], c->ox, dist),
+                            cell_of(c->rp[2 * i + 1], c->oy, dist));
+        c->order[c->start[b]++] = (int32_t)i;
+    }
+    for (uint32_t b = nb; b > 0; b--) c->start[b] = c->start[b - 1];
+    c->start[0] = 0;
+}
+
+/* The reference sample paired with the point q of normal nq: the first parallel one of the
+ * k nearest strictly within dist (cKDTree order: by squared distance, then index); -1: none. */
+static int32_t pair_of(const Ctx *c, double qx, double qy, double nqx, double nqy, double dist) {
+    double d2max = dist * dist, margin = 1e-9 + 1e-9 * dist;
+    int64_t x0 = cell_of(qx - dist - margin, c->ox, c->cell);
+    int64_t x1 = cell_of(qx + dist + margin, c->ox, c->cell);
+    int64_t y0 = cell_of(qy - dist - margin, c->oy, c->cell);
+    int64_t y1 = cell_of(qy + dist + margin, c->oy, c->cell);
+    double bd[3];
+    int32_t bi[3];
+    int cnt = 0, k = c->k;
+    uint32_t seen[16];
+    int nseen = 0;
+    for (int64_t ix = x0; ix <= x1; ix++) {
+        for (int64_t iy = y0; iy <= y1; iy++) {
+            uint32_t b = bucket(c, ix, iy);
+            int dup = 0;
+            for (int s = 0; s < nseen; s++) dup |= seen[s] == b;
+            if (dup) continue;
+            if (nseen < 16) seen[nseen++] = b;
+            for (int32_t t = c->start[b]; t < c->start[b + 1]; t++) {
+                int32_t j = c->order[t];
+                double dx = c->rp[2 * j] - qx, dy = c->rp[2 * j + 1] - qy;
+                double d2 = dx * dx + dy * dy;
+                if (!(d2 < d2max)) continue;
+                if (cnt == k && (d2 > bd[k - 1] || (d2 == bd[k - 1] && j > bi[k - 1])))
+                    continue;
+                int p = cnt < k ? cnt++ : k - 1; /* insertion into the sorted k best */
+                while (p > 0 && (bd[p - 1] > d2 || (bd[p - 1] == d2 && bi[p - 1] > j))) {
+                    bd[p] = bd[p - 1];
+                    bi[p] = bi[p - 1];
+                    p--;
+                }
+                bd[p] = d2;
+                bi[p] = j;
+            }
+        }
+    }
+    for (int t = 0; t < cnt; t++) {
+        int32_t j = bi[t];
+        if (fabs(c->rn[2 * j] * nqx + c->rn[2 * j + 1] * nqy) >= c->cos_max) return j;
+    }
+    return -1;
+}
+
+/* (A + 1e-9 I) δ = b by Gaussian elimination with partial pivoting; 0: a zero pivot. */
+static int solve3(const double a_in[9], const double b_in[3], double out[3]) {
+    double a[3][3], b[3];
+    for (int r = 0; r < 3; r++) {
+        for (int q = 0; q < 3; q++) a[r][q] = a_in[3 * r + q] + (r == q ? 1e-9 : 0.0);
+        b[r] = b_in[r];
+    }
+    for (int col = 0; col < 3; col++) {
+        int piv = col;
+        for (int r = col + 1; r < 3; r++)
+            if (fabs(a[r][col]) > fabs(a[piv][col])) piv = r;
+        if (a[piv][col] == 0.0) return 0;
+        if (piv != col) {
+            for (int q = 0; q < 3; q++) {
+                double t = a[col][q];
+                a[col][q] = a[piv][q];
+                a[piv][q] = t;
+            }
+            double t = b[col];
+            b[col] = b[piv];
+            b[piv] = t;
+        }
+        for (int r = col + 1; r < 3; r++) {
+            double l = a[r][col] / a[col][col];
+            for (int q = col; q < 3; q++) a[r][q] -= l * a[col][q];
+            b[r] -= l * b[col];
+        }
+    }
+    for (int r = 2; r >= 0; r--) {
+        double s = b[r];
+        for (int q = r + 1; q < 3; q++) s -= a[r][q] * out[q];
+        out[r] = s / a[r][r];
+    }
+    return 1;
+}
+
+/* One correspondence-distance round from x0 (scanmatch._icp_round); 0: None. */
+static int icp_round(const Ctx *c, const double x0[3], double dist, Res *out) {
+    double x[3] = {x0[0], x0[1], x0[2]};
+    int have = 0;
+    for (int it = 0; it < c->iterations; it++) {
+        double cs = cos(x[2]), sn = sin(x[2]);
+        Py_ssize_t nr = 0;
+        for (Py_ssize_t i = 0; i < c->m; i++) {
+            double px = c->sp[2 * i], py = c->sp[2 * i + 1];
+            double nx = c->sn[2 * i], ny = c->sn[2 * i + 1];
+            double qx = px * cs + py * -sn + x[0], qy = px * sn + py * cs + x[1];
+            double nqx = nx * cs + ny * -sn, nqy = nx * sn + ny * cs;
+            int32_t j = pair_of(c, qx, qy, nqx, nqy, dist);
+            if (j >= 0) {
+                c->row_i[nr] = (int32_t)i;
+                c->row_j[nr] = j;
+                nr++;
+            }
+        }
+        if (nr < 3) return 0;
+        double a[9] = {0}, b[3] = {0}, wsum = 0.0;
+        for (Py_ssize_t r = 0; r < nr; r++) {
+            int32_t i = c->row_i[r], j = c->row_j[r];
+            double px = c->sp[2 * i], py = c->sp[2 * i + 1];
+            double rpx = px * cs + py * -sn, rpy = px * sn + py * cs; /* R p */
+            double qx = rpx + x[0], qy = rpy + x[1];
+            double nx = c->rn[2 * j], ny = c->rn[2 * j + 1];
+            double e = nx * (qx - c->rp[2 * j]) + ny * (qy - c->rp[2 * j + 1]);
+            double jac[3] = {nx, ny, -nx * rpy + ny * rpx};
+            double ae = fabs(e);
+            double w = ae <= c->huber ? 1.0 : c->huber / (ae > 1e-12 ? ae : 1e-12);
+            for (int u = 0; u < 3; u++) {
+                double ju = jac[u] * w;
+                for (int v = 0; v < 3; v++) a[3 * u + v] += ju * jac[v];
+                b[u] += ju * e;
+            }
+            wsum += w;
+            out->e[r] = e;
+        }
+        double d[3];
+        if (!solve3(a, b, d)) return 0;
+        for (int u = 0; u < 3; u++) x[u] += -d[u];
+        memcpy(out->x, x, sizeof(x));
+        memcpy(out->a, a, sizeof(a));
+        out->w = wsum;
+        out->ne = nr;
+        have = 1;
+        if (fabs(-d[2]) < 1e-5 && hypot(-d[0], -d[1]) < 1e-4) break;
+    }
+    return have;
+}
+
+static void copy_res(Res *dst, const Res *src) {
+    memcpy(dst->x, src->x, sizeof(src->x));
+    memcpy(dst->a, src->a, sizeof(src->a));
+    dst->w = src->w;
+    dst->ne = src->ne;
+    memcpy(dst->e, src->e, (size_t)src->ne * sizeof(double));
+}
+
+/* icp(scan_points, scan_normals, ref_points, ref_normals, starts, max_dist, min_dist,
+ *     iterations, cos_max, huber, x_out, a_out, e_out) -> None | (count, inlier_weight)
+ *
+ * scanmatch._icp_numpy: the winner's pose into x_out (3), Σ w JᵀJ into a_out (3 × 3), its
+ * residuals into e_out[:count] (e_out has room for every scan sample). */
+static PyObject *icp(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[8];
+    double max_dist, min_dist, cos_max, huber;
+    int iterations;
+    if (!PyArg_ParseTuple(args, "OOOOOddiddOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &max_dist,
+                          &min_dist, &iterations, &cos_max, &huber, &o[5], &o[6], &o[7]))
+        return NULL;
+    Buf bf[8];
+    for (int i = 0; i < 8; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    Ctx c;
+    memset(&c, 0, sizeof(c));
+    Res *slots = NULL;
+    double *ebuf = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "scan_points") < 0) goto done;
+    c.m = bf[0].view.len / 16;
+    if (get_buffer(o[1], &bf[1], 8, 2 * c.m, 0, 0, "scan_normals") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, -1, 0, 0, "ref_points") < 0) goto done;
+    c.n = bf[2].view.len / 16;
+    if (get_buffer(o[3], &bf[3], 8, 2 * c.n, 0, 0, "ref_normals") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, -1, 0, 0, "starts") < 0) goto done;
+    Py_ssize_t ns = bf[4].view.len / 24;
+    if (get_buffer(o[5], &bf[5], 8, 3, 1, 0, "x_out") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 8, 9, 1, 0, "a_out") < 0) goto done;
+    if (get_buffer(o[7], &bf[7], 8, c.m, 1, 0, "e_out") < 0) goto done;
+    if (c.n == 0 || c.m == 0 || ns == 0 || c.n > INT32_MAX / 2 || c.m > INT32_MAX / 2) {
+        res = Py_None;
+        Py_INCREF(res);
+        goto done;
+    }
+    c.sp = bf[0].view.buf;
+    c.sn = bf[1].view.buf;
+    c.rp = bf[2].view.buf;
+    c.rn = bf[3].view.buf;
+    c.iterations = iterations;
+    c.k = c.n < 3 ? (int)c.n : 3;
+    c.cos_max = cos_max;
+    c.huber = huber;
+    c.ox = c.rp[0];
+    c.oy = c.rp[1];
+    for (Py_ssize_t i = 1; i < c.n; i++) {
+        if (c.rp[2 * i] < c.ox) c.ox = c.rp[2 * i];
+        if (c.rp[2 * i + 1] < c.oy) c.oy = c.rp[2 * i + 1];
+    }
+    uint32_t nb = 16;
+    while (nb < 2 * (uint64_t)c.n && nb < (1u << 30)) nb <<= 1;
+    c.mask = nb - 1;
+    c.start = malloc((nb + 1) * sizeof(int32_t));
+    c.order = malloc((size_t)c.n * sizeof(int32_t));
+    c.row_i = malloc((size_t)c.m * sizeof(int32_t));
+    c.row_j = malloc((size_t)c.m * sizeof(int32_t));
+    Py_ssize_t nslot = 2 * ns + 1; /* live, next, and the round being run */
+    slots = calloc((size_t)nslot, sizeof(Res));
+    ebuf = malloc((size_t)(nslot * c.m) * sizeof(double));
+    if (!c.start || !c.order || !c.row_i || !c.row_j || !slots || !ebuf) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t s = 0; s < nslot; s++) slots[s].e = ebuf + s * c.m;
+    {
+        Res *live = slots, *nxt = slots + ns, *tmp = slots + 2 * ns;
+        const double *st = bf[4].view.buf;
+        Py_ssize_t nlive = ns;
+        int first = 1;
+        double dist = max_dist;
+        while (nlive > 0) {
+            build_grid(&c, dist);
+            Py_ssize_t nn = 0;
+            for (Py_ssize_t s = 0; s < nlive; s++) {
+                const double *xs = first ? st + 3 * s : live[s].x;
+                if (!icp_round(&c, xs, dist, tmp)) continue;
+                Py_ssize_t twin = -1;
+                for (Py_ssize_t q = 0; q < nn && twin < 0; q++)
+                    if (fabs(nxt[q].x[2] - tmp->x[2]) < 1e-4 &&
+                        hypot(nxt[q].x[0] - tmp->x[0], nxt[q].x[1] - tmp->x[1]) < 1e-3)
+                        twin = q;
+                if (twin < 0)
+                    copy_res(&nxt[nn++], tmp);
+                else if (tmp->w > nxt[twin].w)
+                    copy_res(&nxt[twin], tmp);
+            }
+            Res *sw = live;
+            live = nxt;
+            nxt = sw;
+            nlive = nn;
+            first = 0;
+            if (dist <= min_dist) break;
+            dist = 0.5 * dist > min_dist ? 0.5 * dist : min_dist;
+        }
+        if (nlive == 0) {
+            res = Py_None;
+            Py_INCREF(res);
+            goto done;
+        }
+        Py_ssize_t best = 0;
+        for (Py_ssize_t s = 1; s < nlive; s++)
+            if (live[s].w > live[best].w) best = s;
+        memcpy(bf[5].view.buf, live[best].x, 3 * sizeof(double));
+        memcpy(bf[6].view.buf, live[best].a, 9 * sizeof(double));
+        memcpy(bf[7].view.buf, live[best].e, (size_t)live[best].ne * sizeof(double));
+        res = Py_BuildValue("(nd)", live[best].ne, live[best].w);
+    }
+done:
+    release(bf, 8);
+    free(c.start);
+    free(c.order);
+    free(c.row_i);
+    free(c.row_j);
+    free(slots);
+    free(ebuf);
+    return res;
+}
+
+static PyMethodDef methods[] = {
+    {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_scanmatchc",
+    "The point-to-line ICP of the laser scan alignment (sonard.localization.scanmatch).", -1,
+    methods,
+};
+
+PyMODINIT_FUNC PyInit__scanmatchc(void) { return PyModule_Create(&module); }
