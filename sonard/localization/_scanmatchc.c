@@ -1,4 +1,4 @@
-/* The point-to-line ICP of the laser scan alignment in C (issue 13; sonard/localization/scanmatch.py).
+/* The point-to-line ICP of the laser scan alignment in C (issue 13; localization/scanmatch.py).
  *
  * One call runs scanmatch._icp_numpy (the reference and the fallback) whole: every start,
  * every correspondence-distance round (max_dist halved down to min_dist), up to `iterations`
@@ -11,15 +11,15 @@
  * distance_upper_bound): squared distance < dist², ties to the lower index) whose normal is
  * parallel within max_angle (|n_ref · R n| >= cos max_angle); residual e = n·(R p + t − a),
  * J = [n_x, n_y, n·(R' p)], Huber weights w (Censi 2008, point-to-line; the module docstring,
- * step 3), A = Σ w JᵀJ, b = Σ w J e summed in sample order, δ = −(A + 1e-9 I)⁻¹ b by Gaussian
- * elimination with partial pivoting (LAPACK dgesv's pivots; a zero pivot is dgesv's
+ * step 3), A = Σ w JᵀJ, b = Σ w J e summed in sample order, δ = −(A + 1e-9 I)⁻¹ b by
+ * Gaussian elimination with partial pivoting (LAPACK dgesv's pivots; a zero pivot is dgesv's
  * "singular"). numpy sums these with BLAS (another order, fused multiply-adds), so A, b and
- * the poses agree to ~1e-15 relative, not to the bit (tests/localization/test_scanmatch_kernel.py
- * holds them within 1e-12 with the same pairs and iteration counts).
+ * the poses agree to ~1e-15 relative, not to the bit (tests/localization/
+ * test_scanmatch_kernel.py holds them within 1e-12 with the same pairs and iteration counts).
  *
- * The reference's nearest samples come from a hashed grid of cell = the round's distance
- * (a query visits the 3 × 3 cells, widened by 1e-9 m, around it; a bucket shared by two
- * of them is visited once); every sample within the distance is among them.
+ * The reference's nearest samples come from a hashed grid of cell min_dist (at least
+ * max_dist / 16), searched ring by ring around the query until the k nearest are certain
+ * (pair_of).
  *
  * No numpy C API: arrays arrive through the buffer protocol (sonard/_kernel_buffers.h).
  */
@@ -41,6 +41,7 @@ typedef struct {
     uint32_t mask;
     int32_t *start; /* mask + 2 bucket starts into order */
     int32_t *order; /* n reference indices grouped by bucket */
+    int64_t *cx, *cy; /* each reference sample's cell */
     int32_t *row_i, *row_j; /* per step: the paired samples and their reference sample */
 } Ctx;
 
@@ -57,63 +58,71 @@ static uint32_t bucket(const Ctx *c, int64_t ix, int64_t iy) {
 
 static int64_t cell_of(double v, double o, double cell) { return (int64_t)floor((v - o) / cell); }
 
-/* The grid of cell `dist` over the reference samples (counting sort by bucket). */
-static void build_grid(Ctx *c, double dist) {
-    c->cell = dist;
+/* The grid of the reference samples (counting sort by bucket; each sample's cell kept, so a
+ * bucket holding two cells is read for the asked one only). */
+static void build_grid(Ctx *c) {
     uint32_t nb = c->mask + 1;
     memset(c->start, 0, (nb + 1) * sizeof(int32_t));
     for (Py_ssize_t i = 0; i < c->n; i++) {
-        uint32_t b = bucket(c, cell_of(c->rp[2 * i], c->ox, dist),
-                            cell_of(c->rp[2 * i + 1], c->oy, dist));
-        c->start[b + 1]++;
+        c->cx[i] = cell_of(c->rp[2 * i], c->ox, c->cell);
+        c->cy[i] = cell_of(c->rp[2 * i + 1], c->oy, c->cell);
+        c->start[bucket(c, c->cx[i], c->cy[i]) + 1]++;
     }
     for (uint32_t b = 0; b < nb; b++) c->start[b + 1] += c->start[b];
-    for (Py_ssize_t i = 0; i < c->n; i++) {
-        uint32_t b = bucket(c, cell_of(c->rp[2 * i], c->ox, dist),
-                            cell_of(c->rp[2 * i + 1], c->oy, dist));
-        c->order[c->start[b]++] = (int32_t)i;
-    }
+    for (Py_ssize_t i = 0; i < c->n; i++)
+        c->order[c->start[bucket(c, c->cx[i], c->cy[i])]++] = (int32_t)i;
     for (uint32_t b = nb; b > 0; b--) c->start[b] = c->start[b - 1];
     c->start[0] = 0;
 }
 
+/* The samples of cell (ix, iy) into the sorted k best (squared distance, then index) of
+ * those strictly within d2max of q. */
+static void visit(const Ctx *c, int64_t ix, int64_t iy, double qx, double qy, double d2max,
+                  double *bd, int32_t *bi, int *cnt) {
+    int k = c->k;
+    uint32_t b = bucket(c, ix, iy);
+    for (int32_t t = c->start[b]; t < c->start[b + 1]; t++) {
+        int32_t j = c->order[t];
+        if (c->cx[j] != ix || c->cy[j] != iy) continue;
+        double dx = c->rp[2 * j] - qx, dy = c->rp[2 * j + 1] - qy;
+        double d2 = dx * dx + dy * dy;
+        if (!(d2 < d2max)) continue;
+        if (*cnt == k && (d2 > bd[k - 1] || (d2 == bd[k - 1] && j > bi[k - 1]))) continue;
+        int p = *cnt < k ? (*cnt)++ : k - 1; /* insertion into the sorted k best */
+        while (p > 0 && (bd[p - 1] > d2 || (bd[p - 1] == d2 && bi[p - 1] > j))) {
+            bd[p] = bd[p - 1];
+            bi[p] = bi[p - 1];
+            p--;
+        }
+        bd[p] = d2;
+        bi[p] = j;
+    }
+}
+
 /* The reference sample paired with the point q of normal nq: the first parallel one of the
- * k nearest strictly within dist (cKDTree order: by squared distance, then index); -1: none. */
+ * k nearest strictly within dist (cKDTree order: by squared distance, then index); -1: none.
+ * Rings of cells around q's cell, nearest first: after ring r every sample nearer than
+ * r · cell has been seen, so the search stops once the k-th best is nearer than that (less
+ * 1e-9 m against rounding) or r · cell covers dist. */
 static int32_t pair_of(const Ctx *c, double qx, double qy, double nqx, double nqy, double dist) {
-    double d2max = dist * dist, margin = 1e-9 + 1e-9 * dist;
-    int64_t x0 = cell_of(qx - dist - margin, c->ox, c->cell);
-    int64_t x1 = cell_of(qx + dist + margin, c->ox, c->cell);
-    int64_t y0 = cell_of(qy - dist - margin, c->oy, c->cell);
-    int64_t y1 = cell_of(qy + dist + margin, c->oy, c->cell);
+    double d2max = dist * dist, cell = c->cell;
+    int64_t ix = cell_of(qx, c->ox, cell), iy = cell_of(qy, c->oy, cell);
     double bd[3];
     int32_t bi[3];
-    int cnt = 0, k = c->k;
-    uint32_t seen[16];
-    int nseen = 0;
-    for (int64_t ix = x0; ix <= x1; ix++) {
-        for (int64_t iy = y0; iy <= y1; iy++) {
-            uint32_t b = bucket(c, ix, iy);
-            int dup = 0;
-            for (int s = 0; s < nseen; s++) dup |= seen[s] == b;
-            if (dup) continue;
-            if (nseen < 16) seen[nseen++] = b;
-            for (int32_t t = c->start[b]; t < c->start[b + 1]; t++) {
-                int32_t j = c->order[t];
-                double dx = c->rp[2 * j] - qx, dy = c->rp[2 * j + 1] - qy;
-                double d2 = dx * dx + dy * dy;
-                if (!(d2 < d2max)) continue;
-                if (cnt == k && (d2 > bd[k - 1] || (d2 == bd[k - 1] && j > bi[k - 1])))
-                    continue;
-                int p = cnt < k ? cnt++ : k - 1; /* insertion into the sorted k best */
-                while (p > 0 && (bd[p - 1] > d2 || (bd[p - 1] == d2 && bi[p - 1] > j))) {
-                    bd[p] = bd[p - 1];
-                    bi[p] = bi[p - 1];
-                    p--;
-                }
-                bd[p] = d2;
-                bi[p] = j;
-            }
+    int cnt = 0;
+    visit(c, ix, iy, qx, qy, d2max, bd, bi, &cnt);
+    for (int64_t r = 1;; r++) {
+        for (int64_t u = -r; u <= r; u++) {
+            visit(c, ix + u, iy - r, qx, qy, d2max, bd, bi, &cnt);
+            visit(c, ix + u, iy + r, qx, qy, d2max, bd, bi, &cnt);
         }
+        for (int64_t u = -r + 1; u <= r - 1; u++) {
+            visit(c, ix - r, iy + u, qx, qy, d2max, bd, bi, &cnt);
+            visit(c, ix + r, iy + u, qx, qy, d2max, bd, bi, &cnt);
+        }
+        double covered = (double)r * cell - 1e-9;
+        if (covered > dist) break;
+        if (cnt == c->k && covered > 0.0 && bd[cnt - 1] < covered * covered) break;
     }
     for (int t = 0; t < cnt; t++) {
         int32_t j = bi[t];
@@ -273,12 +282,15 @@ static PyObject *icp(PyObject *self, PyObject *args) {
     c.mask = nb - 1;
     c.start = malloc((nb + 1) * sizeof(int32_t));
     c.order = malloc((size_t)c.n * sizeof(int32_t));
+    c.cx = malloc((size_t)c.n * sizeof(int64_t));
+    c.cy = malloc((size_t)c.n * sizeof(int64_t));
+    c.cell = fmax(min_dist, max_dist / 16.0); /* at most 16 rings */
     c.row_i = malloc((size_t)c.m * sizeof(int32_t));
     c.row_j = malloc((size_t)c.m * sizeof(int32_t));
     Py_ssize_t nslot = 2 * ns + 1; /* live, next, and the round being run */
     slots = calloc((size_t)nslot, sizeof(Res));
     ebuf = malloc((size_t)(nslot * c.m) * sizeof(double));
-    if (!c.start || !c.order || !c.row_i || !c.row_j || !slots || !ebuf) {
+    if (!c.start || !c.order || !c.cx || !c.cy || !c.row_i || !c.row_j || !slots || !ebuf) {
         PyErr_NoMemory();
         goto done;
     }
@@ -289,8 +301,8 @@ static PyObject *icp(PyObject *self, PyObject *args) {
         Py_ssize_t nlive = ns;
         int first = 1;
         double dist = max_dist;
+        build_grid(&c);
         while (nlive > 0) {
-            build_grid(&c, dist);
             Py_ssize_t nn = 0;
             for (Py_ssize_t s = 0; s < nlive; s++) {
                 const double *xs = first ? st + 3 * s : live[s].x;
@@ -330,6 +342,8 @@ done:
     release(bf, 8);
     free(c.start);
     free(c.order);
+    free(c.cx);
+    free(c.cy);
     free(c.row_i);
     free(c.row_j);
     free(slots);
