@@ -42,8 +42,8 @@ ACOUSTICS_KERNEL = Extension(  # sonard/sim/_acousticsc.c: the echo geometry, bi
 FAULTS_KERNEL = Extension(  # sonard/faults/_faultsc.c: the fault assessment's numerics
     "sonard.faults._faultsc", ["sonard/faults/_faultsc.c"], **KERNEL_BUILD
 )
-SCANMATCH_KERNEL = Extension(  # sonard/localization/_scanmatchc.c: the scan alignment's ICP
-    "sonard.localization._scanmatchc", ["sonard/localization/_scanmatchc.c"], **KERNEL_BUILD
+LASER_KERNEL = Extension(  # sonard/_laserc.c: the laser front end (scan alignment ICP, split)
+    "sonard._laserc", ["sonard/_laserc.c"], **KERNEL_BUILD
 )
 
 
@@ -60,4 +60,4 @@ class BuildPy(build_py):  # type: ignore[misc]
 
 
 setup(cmdclass={"build_py": BuildPy}, ext_modules=[PSC_KERNEL, ACOUSTICS_KERNEL, FAULTS_KERNEL,
-                                               SCANMATCH_KERNEL])
+                                               LASER_KERNEL])

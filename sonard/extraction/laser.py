@@ -24,6 +24,11 @@ from sonard.cycles.model import LaserScan
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line, wrap_angle
 
+try:  # the compiled split (sonard/_laserc.c, built by setup.py; optional)
+    from sonard import _laserc
+except ImportError:  # pragma: no cover - no compiler: the numpy reference runs
+    _laserc = None  # type: ignore[assignment]
+
 FloatArray = NDArray[np.float64]
 Point = tuple[float, float]
 
@@ -75,7 +80,22 @@ def split_groups(
 
     ``split_first``: cut the whole list once before the first fit (a closed 360° scan is never
     one line; the text draws the first chord through the first and last sample).
+    :func:`_split_groups_numpy`, compiled when the kernel is built (``_laserc.split_groups``:
+    the same operations, the same groups to the bit).
     """
+    if _laserc is None:
+        return _split_groups_numpy(pts, rmse_max, split_first)
+    p = np.ascontiguousarray(pts, dtype=np.float64)
+    out = np.empty(2 * max(p.shape[0] - 1, 0), dtype=np.int64)
+    n = _laserc.split_groups(p, rmse_max, split_first, out)
+    g: list[int] = out[: 2 * n].tolist()
+    return list(zip(g[0::2], g[1::2], strict=True))
+
+
+def _split_groups_numpy(
+    pts: FloatArray, rmse_max: float, split_first: bool = False
+) -> list[tuple[int, int]]:
+    """:func:`split_groups` in numpy and scalars: the reference and the fallback."""
     m = pts.shape[0]
     groups: list[tuple[int, int]] = []
     start = 0

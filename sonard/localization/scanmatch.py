@@ -48,10 +48,10 @@ from scipy.spatial import cKDTree
 from sonard.config.localization import ScanMatchConfig
 from sonard.landmarks.linalg import inv, solve
 
-try:  # the compiled ICP (sonard/localization/_scanmatchc.c, built by setup.py; optional)
-    from sonard.localization import _scanmatchc
+try:  # the compiled ICP (sonard/_laserc.c, built by setup.py; optional)
+    from sonard import _laserc
 except ImportError:  # pragma: no cover - no compiler: the numpy reference runs
-    _scanmatchc = None  # type: ignore[assignment]
+    _laserc = None  # type: ignore[assignment]
 
 FloatArray = NDArray[np.float64]
 
@@ -226,10 +226,10 @@ def _icp_round(scan: Samples, ref: Reference, rq: _Query, x: FloatArray, dist: f
 def _icp(scan: Samples, ref: Reference, starts: Sequence[FloatArray],
          p: ScanMatchConfig) -> _Round | None:
     """Point-to-line ICP from each start (:func:`_icp_numpy`), compiled when the kernel is
-    built (``_scanmatchc.icp``: the same pairs, steps and decisions, sums and solve in another
+    built (``_laserc.icp``: the same pairs, steps and decisions, sums and solve in another
     order, so the poses agree to ~1e-15, not to the bit; tests/localization/
     test_scanmatch_kernel.py)."""
-    if _scanmatchc is None:
+    if _laserc is None:
         return _icp_numpy(scan, ref, starts, p)
     return _icp_compiled(scan, ref, starts, p)
 
@@ -239,7 +239,7 @@ def _icp_compiled(scan: Samples, ref: Reference, starts: Sequence[FloatArray],
     """:func:`_icp_numpy` in one call of the compiled kernel."""
     x, a = np.empty(3), np.empty((3, 3))
     e = np.empty(scan.size)
-    got = _scanmatchc.icp(
+    got = _laserc.icp(
         np.ascontiguousarray(scan.points), np.ascontiguousarray(scan.normals),
         np.ascontiguousarray(ref.samples.points), np.ascontiguousarray(ref.samples.normals),
         np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 3)),

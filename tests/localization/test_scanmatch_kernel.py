@@ -1,18 +1,24 @@
-"""The compiled ICP (sonard/localization/_scanmatchc.c) against the numpy reference
-(scanmatch._icp_numpy): the same pairs, steps and winner, poses within 1e-12."""
+"""The laser front end's kernels (sonard/_laserc.c) against their numpy references: the ICP
+(scanmatch._icp_numpy: the same pairs, steps and winner, poses within 1e-12) and the laser
+extraction's split (laser._split_groups_numpy: the same groups)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
+from sonard.config.extraction import LaserLinesConfig
 from sonard.config.localization import ScanMatchConfig
+from sonard.cycles.model import LaserScan
+from sonard.extraction import laser
+from sonard.extraction.laser import extract_laser
 from sonard.localization import scanmatch
 from sonard.localization.scanmatch import Reference, _icp_compiled, _icp_numpy, sample_segments
 
-pytestmark = pytest.mark.skipif(scanmatch._scanmatchc is None, reason="kernel not built")
+pytestmark = pytest.mark.skipif(scanmatch._laserc is None, reason="kernel not built")
 
 _ROOM = np.array([
     [[-3.0, -2.0], [6.0, -2.0]], [[6.0, -2.0], [6.0, 1.5]], [[6.0, 1.5], [1.0, 1.5]],
@@ -94,3 +100,52 @@ def test_duplicated_reference_and_tiny_references() -> None:
     _same(p, scan, np.array([[[-3.0, -2.0], [-2.85, -2.0]]]), x0)  # two samples
     _same(p, scan, np.array([[[-3.0, -2.0], [-2.96, -2.0]]]), x0)  # one sample
     assert not _same(p, scan, _ROOM + [100.0, 0.0], x0)
+
+
+# ------------------------------------------------------------------ the laser split (4.2)
+
+
+def _polyline(rng: np.random.Generator) -> np.ndarray:
+    """Points along a few random connected walls, noisy, in order (a scan's run)."""
+    corners = np.cumsum(rng.uniform(-2.0, 2.0, (int(rng.integers(2, 7)), 2)), axis=0)
+    pts = [a + np.linspace(0.0, 1.0, int(rng.integers(2, 40)), endpoint=False)[:, None] * (b - a)
+           for a, b in zip(corners[:-1], corners[1:], strict=True)]
+    out = np.concatenate([*pts, corners[-1:]])
+    return out + rng.normal(0.0, float(rng.choice([0.0, 0.002, 0.02])), out.shape)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_split_is_the_numpy_split(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        pts = _polyline(rng)
+        for rmse_max in (0.005, 0.02, 0.1):
+            for first in (False, True):
+                assert laser.split_groups(pts, rmse_max, first) == laser._split_groups_numpy(
+                    pts, rmse_max, first)
+    same = np.zeros((7, 2))  # a zero chord: the farthest point by distance to the first
+    same[3] = [0.5, 0.2]
+    assert laser.split_groups(same, 0.01) == laser._split_groups_numpy(same, 0.01)
+    assert laser.split_groups(np.zeros((1, 2)), 0.01) == []
+
+
+def test_extraction_with_the_compiled_split_is_bit_identical(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(5)
+    cfg = LaserLinesConfig()
+    n = 361
+    for _ in range(5):
+        ang = -math.pi / 2 + math.pi / (n - 1) * np.arange(n)
+        r = 3.0 + np.cumsum(rng.normal(0.0, 0.05, n))
+        r[rng.random(n) < 0.03] = np.nan
+        scan = LaserScan(float(ang[0]), math.pi / (n - 1), np.abs(r))
+        got = extract_laser(scan, cfg)
+        with monkeypatch.context() as m:
+            m.setattr(laser, "_laserc", None)
+            want = extract_laser(scan, cfg)
+        assert len(got) == len(want)
+        assert len(got) >= 3
+        for a, b in zip(got, want, strict=True):
+            for f in dataclasses.fields(a):
+                va, vb = getattr(a, f.name), getattr(b, f.name)
+                assert np.array_equal(va, vb) if isinstance(va, np.ndarray) else va == vb

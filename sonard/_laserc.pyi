@@ -1,13 +1,15 @@
-"""The point-to-line ICP of the laser scan alignment (``_scanmatchc.c``): arrays are
-C-contiguous float64 numpy arrays."""
+"""The laser front end's kernels (``_laserc.c``): the scan alignment's point-to-line ICP and
+the laser extraction's split; arrays are C-contiguous numpy arrays."""
 
 import numpy as np
 from numpy.typing import NDArray
 
 _F = NDArray[np.float64]
+_I = NDArray[np.int64]
 
 def icp(
     scan_points: _F, scan_normals: _F, ref_points: _F, ref_normals: _F, starts: _F,
     max_dist: float, min_dist: float, iterations: int, cos_max: float, huber: float,
     x_out: _F, a_out: _F, e_out: _F, /,
 ) -> tuple[int, float] | None: ...
+def split_groups(points: _F, rmse_max: float, split_first: bool, out: _I, /) -> int: ...

@@ -1,6 +1,13 @@
-/* The point-to-line ICP of the laser scan alignment in C (issue 13; localization/scanmatch.py).
+/* The laser front end's compiled kernels (issue 13): the point-to-line ICP of the scan
+ * alignment (localization/scanmatch.py, icp) and the split of a laser scan into groups
+ * (extraction/laser.py, split_groups).
  *
- * One call runs scanmatch._icp_numpy (the reference and the fallback) whole: every start,
+ * split_groups is extraction.laser._split_groups_numpy operation for operation (prefix sums
+ * in order as numpy's cumsum, the RMSE in the same scalar operations, the farthest point as
+ * numpy's argmax, hypot the C library's as numpy's; -ffp-contract=off): the same groups, to
+ * the bit (tests/localization/test_scanmatch_kernel.py).
+ *
+ * icp: one call runs scanmatch._icp_numpy (the reference and the fallback) whole: every start,
  * every correspondence-distance round (max_dist halved down to min_dist), up to `iterations`
  * Gauss–Newton steps a round, the twin rule between starts and the choice of the start with
  * the largest inlier weight. The numpy code pays a k-d tree query and about 60 small array
@@ -351,15 +358,104 @@ done:
     return res;
 }
 
+/* ------------------------------------------------------------------ laser split */
+
+/* extraction.laser._farthest: index in (i, j) of the point farthest from the chord i–j. */
+static Py_ssize_t farthest(const double *p, Py_ssize_t i, Py_ssize_t j) {
+    double ax = p[2 * i], ay = p[2 * i + 1];
+    double dx = p[2 * j] - ax, dy = p[2 * j + 1] - ay;
+    double norm = hypot(dx, dy);
+    Py_ssize_t best = i + 1;
+    double bv = 0.0;
+    for (Py_ssize_t k = i + 1; k < j; k++) {
+        double v = norm == 0.0 ? hypot(p[2 * k] - ax, p[2 * k + 1] - ay)
+                               : fabs(dx * (p[2 * k + 1] - ay) - dy * (p[2 * k] - ax)) / norm;
+        if (k == i + 1) {
+            bv = v;
+            if (v != v) break; /* numpy's argmax: the first NaN */
+        } else if (v > bv || v != v) {
+            bv = v;
+            best = k;
+            if (v != v) break;
+        }
+    }
+    return best;
+}
+
+/* split_groups(points, rmse_max, split_first, out) -> groups
+ *
+ * extraction.laser._split_groups_numpy: the groups [i, j] into out (int64, 2 per group; room
+ * for m − 1 groups). */
+static PyObject *split_groups(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[2];
+    double rmse_max;
+    int split_first;
+    if (!PyArg_ParseTuple(args, "OdpO", &o[0], &rmse_max, &split_first, &o[1])) return NULL;
+    Buf bf[2];
+    bf[0].held = bf[1].held = 0;
+    PyObject *res = NULL;
+    double *c = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "points") < 0) goto done;
+    Py_ssize_t m = bf[0].view.len / 16;
+    if (get_buffer(o[1], &bf[1], 8, m > 1 ? 2 * (m - 1) : 0, 1, 0, "out") < 0) goto done;
+    {
+        const double *p = bf[0].view.buf;
+        int64_t *out = bf[1].view.buf;
+        /* _prefix_rmse: cumulative x, y, x², y², xy about the first point, a zero row first */
+        c = malloc((size_t)(5 * (m + 1)) * sizeof(double));
+        if (!c) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (int u = 0; u < 5; u++) c[u] = 0.0;
+        for (Py_ssize_t i = 0; i < m; i++) {
+            double qx = p[2 * i] - p[0], qy = p[2 * i + 1] - p[1];
+            double v[5] = {qx, qy, qx * qx, qy * qy, qx * qy};
+            for (int u = 0; u < 5; u++) c[5 * (i + 1) + u] = i == 0 ? v[u] : c[5 * i + u] + v[u];
+        }
+        Py_ssize_t ng = 0, start = 0;
+        int first = split_first;
+        while (start < m - 1) {
+            Py_ssize_t end = m - 1;
+            if (first && end - start >= 2) end = farthest(p, start, end);
+            first = 0;
+            while (end - start >= 2) {
+                const double *a = c + 5 * start, *b = c + 5 * (end + 1);
+                double n = (double)(end - start + 1);
+                double sx = b[0] - a[0], sy = b[1] - a[1];
+                double sxx = b[2] - a[2] - sx * sx / n; /* eq. 4.9 */
+                double syy = b[3] - a[3] - sy * sy / n; /* eq. 4.10 */
+                double sxy = b[4] - a[4] - sx * sy / n; /* eq. 4.11 */
+                double dd = syy - sxx;
+                double sse = 0.5 * (sxx + syy - sqrt(4.0 * sxy * sxy + dd * dd)); /* 4.6 */
+                double rmse = sqrt((0.0 > sse ? 0.0 : sse) / n);                 /* 4.12 */
+                if (!(rmse >= rmse_max)) break;
+                end = farthest(p, start, end);
+            }
+            out[2 * ng] = start;
+            out[2 * ng + 1] = end;
+            ng++;
+            start = end;
+        }
+        res = PyLong_FromSsize_t(ng);
+    }
+done:
+    release(bf, 2);
+    free(c);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
+    {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "_scanmatchc",
-    "The point-to-line ICP of the laser scan alignment (sonard.localization.scanmatch).", -1,
-    methods,
+    PyModuleDef_HEAD_INIT, "_laserc",
+    "The laser front end's kernels: scan alignment ICP (localization.scanmatch), split"
+    " (extraction.laser).", -1, methods,
 };
 
-PyMODINIT_FUNC PyInit__scanmatchc(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__laserc(void) { return PyModule_Create(&module); }
