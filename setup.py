@@ -42,8 +42,8 @@ ACOUSTICS_KERNEL = Extension(  # sonard/sim/_acousticsc.c: the echo geometry, bi
 FAULTS_KERNEL = Extension(  # sonard/faults/_faultsc.c: the fault assessment's numerics
     "sonard.faults._faultsc", ["sonard/faults/_faultsc.c"], **KERNEL_BUILD
 )
-LASER_KERNEL = Extension(  # sonard/_laserc.c: the laser front end (scan alignment ICP, split)
-    "sonard._laserc", ["sonard/_laserc.c"], **KERNEL_BUILD
+LASER_KERNEL = Extension(  # sonard/extraction/_laserc.c: scan alignment ICP, laser split
+    "sonard.extraction._laserc", ["sonard/extraction/_laserc.c"], **KERNEL_BUILD
 )
 
 

@@ -24,8 +24,8 @@ from sonard.cycles.model import LaserScan
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line, wrap_angle
 
-try:  # the compiled split (sonard/_laserc.c, built by setup.py; optional)
-    from sonard import _laserc
+try:  # the compiled split (sonard/extraction/_laserc.c, built by setup.py; optional)
+    from sonard.extraction import _laserc
 except ImportError:  # pragma: no cover - no compiler: the numpy reference runs
     _laserc = None  # type: ignore[assignment]
 

@@ -48,8 +48,8 @@ from scipy.spatial import cKDTree
 from sonard.config.localization import ScanMatchConfig
 from sonard.landmarks.linalg import inv, solve
 
-try:  # the compiled ICP (sonard/_laserc.c, built by setup.py; optional)
-    from sonard import _laserc
+try:  # the compiled ICP (sonard/extraction/_laserc.c, built by setup.py; optional)
+    from sonard.extraction import _laserc
 except ImportError:  # pragma: no cover - no compiler: the numpy reference runs
     _laserc = None  # type: ignore[assignment]
 

@@ -1,5 +1,5 @@
-"""The laser front end's kernels (sonard/_laserc.c) against their numpy references: the ICP
-(scanmatch._icp_numpy: the same pairs, steps and winner, poses within 1e-12) and the laser
+"""The laser front end's kernels (sonard/extraction/_laserc.c) against their numpy references:
+the ICP (scanmatch._icp_numpy: the same pairs, steps and winner, poses within 1e-12) and the laser
 extraction's split (laser._split_groups_numpy: the same groups)."""
 
 from __future__ import annotations
