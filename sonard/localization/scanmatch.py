@@ -23,7 +23,9 @@ lines (4.2), so it needs no raw points and costs O(points · log(reference point
    current correspondence distance (``max_dist_m`` halved each round down to ``min_dist_m``);
    the residual is the distance to the reference segment's line, e = n·(R p + t − a); the
    pose increment solves the Huber-weighted normal equations Σ w JᵀJ δ = −Σ w J e with
-   J = [n_x, n_y, n·(R' p)] (Gauss–Newton, a few iterations per round);
+   J = [n_x, n_y, n·(R' p)] (Gauss–Newton, a few iterations per round); compiled
+   (``sonard/extraction/_laserc.c``) the whole ICP is one call, the nearest samples from a
+   grid instead of the k-d tree (the same pairs; :func:`_icp`);
 4. the start with the largest inlier weight wins; its covariance is σ² (Σ w JᵀJ)⁻¹ scaled by
    ``spacing_m / correlation_m`` (samples of one segment are not independent: one segment
    per ``correlation_m`` of its length), σ = max(``point_sigma_m``, the weighted RMS of the
