@@ -49,7 +49,7 @@ def fit_line(pts: FloatArray) -> Fit:
     SSE = ½ (Sxx + Syy − sqrt(4 Sxy² + (Syy − Sxx)²)) (4.6), RMSE = sqrt(SSE / n) (4.12).
     """
     n = pts.shape[0]
-    mean = pts.mean(axis=0)
+    mean = np.add.reduce(pts, axis=0) / n  # pts.mean(axis=0) without its Python wrapper
     d = pts - mean
     sxx = float(d[:, 0] @ d[:, 0])  # eq. 4.9
     syy = float(d[:, 1] @ d[:, 1])  # eq. 4.10
