@@ -4,7 +4,8 @@
  *
  * split_groups is extraction.laser._split_groups_numpy operation for operation (prefix sums
  * in order as numpy's cumsum, the RMSE in the same scalar operations, the farthest point as
- * numpy's argmax, hypot the C library's as numpy's; -ffp-contract=off): the same groups, to
+ * numpy's argmax, np.hypot the C library's and the chord's length Python's own math.hypot,
+ * which differs from it in the last bit now and then; -ffp-contract=off): the same groups, to
  * the bit (tests/localization/test_scanmatch_kernel.py).
  *
  * icp: one call runs scanmatch._icp_numpy (the reference and the fallback) whole: every start,
@@ -360,11 +361,18 @@ done:
 
 /* ------------------------------------------------------------------ laser split */
 
-/* extraction.laser._farthest: index in (i, j) of the point farthest from the chord i–j. */
+static PyObject *math_hypot; /* Python's math.hypot (module init) */
+
+/* extraction.laser._farthest: index in (i, j) of the point farthest from the chord i–j;
+ * -1 with a Python exception set when math.hypot fails. */
 static Py_ssize_t farthest(const double *p, Py_ssize_t i, Py_ssize_t j) {
     double ax = p[2 * i], ay = p[2 * i + 1];
     double dx = p[2 * j] - ax, dy = p[2 * j + 1] - ay;
-    double norm = hypot(dx, dy);
+    PyObject *h = PyObject_CallFunction(math_hypot, "dd", dx, dy);
+    if (h == NULL) return -1;
+    double norm = PyFloat_AsDouble(h);
+    Py_DECREF(h);
+    if (norm == -1.0 && PyErr_Occurred()) return -1;
     Py_ssize_t best = i + 1;
     double bv = 0.0;
     for (Py_ssize_t k = i + 1; k < j; k++) {
@@ -419,6 +427,7 @@ static PyObject *split_groups(PyObject *self, PyObject *args) {
         while (start < m - 1) {
             Py_ssize_t end = m - 1;
             if (first && end - start >= 2) end = farthest(p, start, end);
+            if (end < 0) goto done;
             first = 0;
             while (end - start >= 2) {
                 const double *a = c + 5 * start, *b = c + 5 * (end + 1);
@@ -432,6 +441,7 @@ static PyObject *split_groups(PyObject *self, PyObject *args) {
                 double rmse = sqrt((0.0 > sse ? 0.0 : sse) / n);                 /* 4.12 */
                 if (!(rmse >= rmse_max)) break;
                 end = farthest(p, start, end);
+                if (end < 0) goto done;
             }
             out[2 * ng] = start;
             out[2 * ng + 1] = end;
@@ -458,4 +468,11 @@ static struct PyModuleDef module = {
     " (extraction.laser).", -1, methods,
 };
 
-PyMODINIT_FUNC PyInit__laserc(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__laserc(void) {
+    PyObject *math = PyImport_ImportModule("math");
+    if (math == NULL) return NULL;
+    math_hypot = PyObject_GetAttrString(math, "hypot");
+    Py_DECREF(math);
+    if (math_hypot == NULL) return NULL;
+    return PyModule_Create(&module);
+}
