@@ -1,6 +1,12 @@
 /* The laser front end's compiled kernels (issue 13): the point-to-line ICP of the scan
- * alignment (localization/scanmatch.py, icp) and the split of a laser scan into groups
- * (extraction/laser.py, split_groups).
+ * alignment (localization/scanmatch.py, icp), the split of a laser scan into groups
+ * (extraction/laser.py, split_groups), and the corner-phantom rules of the map's
+ * consolidation (landmarks/corners.py, corner_flags; sonar maps use them too).
+ *
+ * corner_flags is landmarks.corners._corner_flags_numpy operation for operation (numpy's
+ * remainder, sin, cos and hypot are the C library's here; tests/landmarks/
+ * test_corners_kernel.py): the same phantoms. It skips the corner of a wall pair no
+ * candidate uses both walls of (that corner can flag none).
  *
  * split_groups is extraction.laser._split_groups_numpy operation for operation (prefix sums
  * in order as numpy's cumsum, the RMSE in the same scalar operations, the farthest point as
@@ -456,9 +462,200 @@ done:
     return res;
 }
 
+/* ------------------------------------------------------------------ corner phantoms */
+
+/* numpy's remainder (npy_divmod's mod): fmod, moved to the divisor's sign */
+static double np_remainder(double a, double b) {
+    double mod = fmod(a, b);
+    if (mod != 0.0) {
+        if ((b < 0) != (mod < 0)) mod += b;
+    } else {
+        mod = copysign(0.0, b);
+    }
+    return mod;
+}
+
+/* landmarks.corners._angles of two directions */
+static double angle_of(double a, double b) {
+    double d = fabs(np_remainder(a - b + M_PI, 2.0 * M_PI) - M_PI);
+    double e = M_PI - d;
+    return (d != d || d <= e) ? d : e; /* np.minimum */
+}
+
+/* landmarks.corners._intersections of one pair of lines (ρ, cos θ, sin θ); 0 when (nearly)
+ * parallel */
+static int intersect(double rho_a, double ca, double sa, double rho_b, double cb, double sb,
+                     double *x, double *y) {
+    double det = ca * sb - sa * cb;
+    int ok = fabs(det) >= 1e-9;
+    double safe = ok ? det : 1.0;
+    *x = (rho_a * sb - rho_b * sa) / safe;
+    *y = (rho_b * ca - rho_a * cb) / safe;
+    return ok;
+}
+
+/* landmarks.corners._point_segments of one point and one segment (x1, y1, x2, y2) */
+static double point_segment(double px, double py, const double *sg) {
+    double dx = sg[2] - sg[0], dy = sg[3] - sg[1];
+    double ll = dx * dx + dy * dy;
+    double u = ((px - sg[0]) * dx + (py - sg[1]) * dy) / (ll > 0.0 ? ll : 1.0);
+    u = u != u ? u : (u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u)); /* np.clip */
+    if (!(ll > 0.0)) u = 0.0;
+    double fx = sg[0] + u * dx, fy = sg[1] + u * dy;
+    return hypot(px - fx, py - fy);
+}
+
+/* corner_flags(ids, theta, rho, seg, length, centre, is_wall, cand, wall_ratio, reach, line_tol,
+ *              radius, min_angle, one_max, wall_angle_min, slack, flag_out)
+ *
+ * landmarks.corners._corner_flags_numpy: which candidates cand (indices into the walls) are
+ * corner phantoms among the walls (is_wall: uint8 per wall, which may serve as walls). */
+static PyObject *corner_flags(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[9];
+    double wall_ratio, reach, line_tol, radius, min_angle, one_max, wall_angle_min, slack;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOddddddddO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7], &wall_ratio, &reach, &line_tol, &radius, &min_angle,
+                          &one_max, &wall_angle_min, &slack, &o[8]))
+        return NULL;
+    Buf bf[9];
+    for (int i = 0; i < 9; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    uint8_t *use = NULL, *rowuse = NULL;
+    double *wcs = NULL, *cs = NULL;
+    uint64_t *bits = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "ids") < 0) goto done;
+    Py_ssize_t nw = bf[0].view.len / 8;
+    if (get_buffer(o[1], &bf[1], 8, nw, 0, 0, "theta") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, nw, 0, 0, "rho") < 0) goto done;
+    if (get_buffer(o[3], &bf[3], 8, 4 * nw, 0, 0, "seg") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, nw, 0, 0, "length") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 2 * nw, 0, 0, "centre") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 1, nw, 0, 0, "is_wall") < 0) goto done;
+    if (get_buffer(o[7], &bf[7], 8, -1, 0, 0, "cand") < 0) goto done;
+    Py_ssize_t ns = bf[7].view.len / 8;
+    if (get_buffer(o[8], &bf[8], 1, ns, 1, 0, "flag_out") < 0) goto done;
+    {
+        const int64_t *ids = bf[0].view.buf, *cand = bf[7].view.buf;
+        const double *th = bf[1].view.buf, *rho = bf[2].view.buf, *seg = bf[3].view.buf;
+        const double *len = bf[4].view.buf, *cen = bf[5].view.buf;
+        const uint8_t *is_wall = bf[6].view.buf;
+        uint8_t *flag = bf[8].view.buf;
+        for (Py_ssize_t s = 0; s < ns; s++) {
+            if (cand[s] < 0 || cand[s] >= nw) {
+                PyErr_SetString(PyExc_IndexError, "cand: segment out of range");
+                goto done;
+            }
+        }
+        use = calloc((size_t)(ns * nw) + 1, 1);
+        rowuse = calloc((size_t)nw + 1, 1);
+        wcs = malloc((size_t)(2 * nw + 1) * sizeof(double));
+        cs = malloc((size_t)(2 * ns + 1) * sizeof(double));
+        if (!use || !rowuse || !wcs || !cs) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t w = 0; w < nw; w++) {
+            wcs[2 * w] = cos(th[w]);
+            wcs[2 * w + 1] = sin(th[w]);
+        }
+        memset(flag, 0, (size_t)ns);
+        for (Py_ssize_t s = 0; s < ns; s++) {
+            int64_t k = cand[s];
+            const double *e = seg + 4 * k;
+            double mx = (e[0] + e[2]) / 2.0, my = (e[1] + e[3]) / 2.0; /* ends.mean(axis=1) */
+            double reach_s = reach + radius + len[k];
+            double ths = th[k], rhos = rho[k], sn = sin(ths), cn = cos(ths);
+            cs[2 * s] = cn;
+            cs[2 * s + 1] = sn;
+            double se0 = -e[0] * sn + e[1] * cn, se1 = -e[2] * sn + e[3] * cn;
+            double se_lo = se0 <= se1 ? se0 : se1, se_hi = se0 >= se1 ? se0 : se1;
+            double margin = line_tol / 3.0;
+            for (Py_ssize_t w = 0; w < nw; w++) {
+                double d = hypot(cen[2 * w] - mx, cen[2 * w + 1] - my);
+                int u = ids[w] != ids[k] && len[w] >= wall_ratio * len[k] &&
+                        d - 0.5 * len[w] <= reach_s + slack && is_wall[w];
+                double a = u ? angle_of(ths, th[w]) : 0.0;
+                u = u && a >= min_angle;
+                use[s * nw + w] = (uint8_t)u;
+                /* one wall: s crosses it */
+                if (u && !flag[s] && a <= one_max) {
+                    double x, y;
+                    int ok = intersect(rhos, cn, sn, rho[w], wcs[2 * w], wcs[2 * w + 1], &x, &y);
+                    double sx = -x * sn + y * cn;
+                    if (ok && sx >= se_lo + margin && sx <= se_hi - margin &&
+                        point_segment(x, y, seg + 4 * w) <= line_tol)
+                        flag[s] = 1;
+                }
+            }
+        }
+        /* two walls at least 60° apart meeting near s, among the walls any s not flagged by
+         * one wall may use: per wall the bit set of those rows using it; a pair no row uses
+         * both of can flag none, so its corner is not computed */
+        Py_ssize_t words = (ns + 63) / 64, ncols = 0;
+        bits = calloc((size_t)(nw * words) + 1, sizeof(uint64_t));
+        if (!bits) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t s = 0; s < ns; s++) {
+            if (flag[s]) continue;
+            for (Py_ssize_t w = 0; w < nw; w++)
+                if (use[s * nw + w]) bits[w * words + s / 64] |= (uint64_t)1 << (s % 64);
+        }
+        for (Py_ssize_t w = 0; w < nw; w++) {
+            for (Py_ssize_t q = 0; q < words; q++) rowuse[w] |= bits[w * words + q] != 0;
+            ncols += rowuse[w];
+        }
+        if (ncols >= 2) {
+            for (Py_ssize_t i = 0; i < nw; i++) {
+                if (!rowuse[i]) continue;
+                for (Py_ssize_t j = i + 1; j < nw; j++) {
+                    if (!rowuse[j]) continue;
+                    int any = 0;
+                    for (Py_ssize_t q = 0; q < words && !any; q++)
+                        any = (bits[i * words + q] & bits[j * words + q]) != 0;
+                    if (!any) continue;
+                    if (!(angle_of(th[i], th[j]) >= wall_angle_min)) continue;
+                    double cx, cy;
+                    if (!intersect(rho[i], wcs[2 * i], wcs[2 * i + 1], rho[j], wcs[2 * j],
+                                   wcs[2 * j + 1], &cx, &cy))
+                        continue;
+                    if (!(point_segment(cx, cy, seg + 4 * i) <= reach &&
+                          point_segment(cx, cy, seg + 4 * j) <= reach))
+                        continue;
+                    for (Py_ssize_t q = 0; q < words; q++) {
+                        uint64_t both = bits[i * words + q] & bits[j * words + q];
+                        while (both) {
+                            Py_ssize_t s = q * 64 + __builtin_ctzll(both);
+                            both &= both - 1;
+                            int64_t k = cand[s];
+                            double dist = fabs(cx * cs[2 * s] + cy * cs[2 * s + 1] - rho[k]);
+                            if (dist <= line_tol && point_segment(cx, cy, seg + 4 * k) <= radius)
+                                flag[s] = 2; /* by the pair rule */
+                        }
+                    }
+                }
+            }
+        }
+        for (Py_ssize_t s = 0; s < ns; s++) flag[s] = flag[s] != 0;
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(bf, 9);
+    free(use);
+    free(rowuse);
+    free(wcs);
+    free(cs);
+    free(bits);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
     {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
+    {"corner_flags", corner_flags, METH_VARARGS, "landmarks.corners._corner_flags_numpy."},
     {NULL, NULL, 0, NULL},
 };
 

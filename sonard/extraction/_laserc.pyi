@@ -13,3 +13,9 @@ def icp(
     x_out: _F, a_out: _F, e_out: _F, /,
 ) -> tuple[int, float] | None: ...
 def split_groups(points: _F, rmse_max: float, split_first: bool, out: _I, /) -> int: ...
+def corner_flags(
+    ids: _I, theta: _F, rho: _F, seg: _F, length: _F, centre: _F, is_wall: NDArray[np.bool_],
+    cand: _I, wall_ratio: float, reach: float, line_tol: float, radius: float,
+    min_angle: float, one_max: float, wall_angle_min: float, slack: float,
+    flag_out: NDArray[np.bool_], /,
+) -> None: ...

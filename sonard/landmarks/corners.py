@@ -20,6 +20,11 @@ from sonard.geometry.lines import wrap_angle
 from sonard.landmarks.linalg import solve
 from sonard.landmarks.segments import FloatArray, MapLine, along
 
+try:  # the compiled corner rules (sonard/extraction/_laserc.c, built by setup.py; optional)
+    from sonard.extraction import _laserc as _kernels
+except ImportError:  # pragma: no cover - no compiler: the numpy reference runs
+    _kernels = None  # type: ignore[assignment]
+
 # two walls form a corner when they are at least this far from parallel ("roughly
 # perpendicular": 90° ± 30°)
 _WALL_ANGLE_MIN = math.radians(60.0)
@@ -162,6 +167,28 @@ def corner_phantoms_among(walls: WallArrays, exempt: Sequence[bool], rule: Corne
                     dtype=np.int64)
     if cand.size == 0 or walls.ids.size < 2:
         return []
+    if _kernels is not None:
+        flag = np.empty(cand.size, dtype=np.bool_)
+        wall_ok = (np.ones(walls.ids.size, dtype=np.bool_) if is_wall is None
+                   else np.ascontiguousarray(is_wall, dtype=np.bool_))
+        _kernels.corner_flags(
+            np.ascontiguousarray(walls.ids, dtype=np.int64), np.ascontiguousarray(walls.theta),
+            np.ascontiguousarray(walls.rho), np.ascontiguousarray(walls.seg),
+            np.ascontiguousarray(walls.length), np.ascontiguousarray(walls.centre), wall_ok,
+            cand, rule.wall_ratio, rule.reach_m, rule.line_tol_m, rule.radius_m,
+            rule.min_angle_rad, 0.5 * math.pi - rule.min_angle_rad, _WALL_ANGLE_MIN, _SLACK,
+            flag)
+    else:
+        flag = _corner_flags_numpy(walls, cand, rule, is_wall)
+    out: list[int] = cand[flag].tolist()
+    return out
+
+
+def _corner_flags_numpy(walls: WallArrays, cand: NDArray[np.int64], rule: CornerRule,
+                        is_wall: NDArray[np.bool_] | None) -> NDArray[np.bool_]:
+    """Which of the short segments ``cand`` (indices of ``walls``) are phantoms
+    (:func:`corner_phantoms_among`'s rules): the numpy reference and fallback of
+    ``_laserc.corner_flags`` (the same operations, the same flags)."""
     th_s, rho_s = walls.theta[cand], walls.rho[cand]
     ends_s = walls.seg[cand]  # (S, 2, 2)
     len_s = walls.length[cand]
@@ -212,8 +239,7 @@ def corner_phantoms_among(walls: WallArrays, exempt: Sequence[bool], rule: Corne
             if si.size:
                 hit = _point_segments(c[pi], ends_s[rows[si]]) <= rule.radius_m
                 flag[rows[si[hit]]] = True
-    out: list[int] = cand[flag].tolist()
-    return out
+    return flag
 
 
 def _phantom(s: MapLine, walls: WallArrays, rule: CornerRule) -> bool:
