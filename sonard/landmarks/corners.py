@@ -98,7 +98,30 @@ def is_corner_phantom(s: MapLine, walls: Sequence[MapLine], rule: CornerRule) ->
 
 def is_corner_phantom_among(s: MapLine, walls: WallArrays, rule: CornerRule) -> bool:
     """:func:`is_corner_phantom` with the walls given as arrays (built once for many tests)."""
-    return _short_movable(s, rule) and _phantom(s, walls, rule)
+    if not _short_movable(s, rule):
+        return False
+    if _kernels is None:
+        return _phantom(s, walls, rule)
+    return _phantom_compiled(s, walls, rule)
+
+
+def _phantom_compiled(s: MapLine, walls: WallArrays, rule: CornerRule) -> bool:
+    """:func:`_phantom` by ``_laserc.corner_flags``: ``s`` appended to the walls as the one
+    candidate (its length ``s.length``, as :func:`_phantom` takes it) and not a wall itself;
+    the same operations, the same answer."""
+    n = walls.ids.size
+    ends = np.array([[s.p1, s.p2]], dtype=np.float64)
+    flag = np.zeros(1, dtype=np.bool_)
+    wall_ok = np.ones(n + 1, dtype=np.bool_)
+    wall_ok[n] = False
+    _kernels.corner_flags(
+        np.append(walls.ids, np.int64(s.id)), np.append(walls.theta, s.theta),
+        np.append(walls.rho, s.rho), np.concatenate([walls.seg, ends]),
+        np.append(walls.length, s.length), np.concatenate([walls.centre, ends.mean(axis=1)]),
+        wall_ok, np.array([n], dtype=np.int64), rule.wall_ratio, rule.reach_m,
+        rule.line_tol_m, rule.radius_m, rule.min_angle_rad, 0.5 * math.pi - rule.min_angle_rad,
+        _WALL_ANGLE_MIN, _SLACK, flag)
+    return bool(flag[0])
 
 
 def _short_movable(s: MapLine, rule: CornerRule) -> bool:

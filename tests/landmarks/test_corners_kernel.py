@@ -10,6 +10,7 @@ import pytest
 
 from sonard.landmarks import corners
 from sonard.landmarks.corners import CornerRule, WallArrays, corner_phantoms_among
+from sonard.landmarks.segments import MapLine
 
 pytestmark = pytest.mark.skipif(corners._kernels is None, reason="kernel not built")
 
@@ -75,3 +76,24 @@ def test_compiled_corner_rules_are_the_numpy_rules(seed: int,
         assert got == want
         flagged += len(want)
     assert flagged >= 20  # the scenes have phantoms: not a comparison of empty lists
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_one_candidate_by_the_kernel_is_the_numpy_test(seed: int) -> None:
+    """is_corner_phantom_among of a segment that is not among the walls (a pool candidate):
+    ``_phantom_compiled`` gives ``_phantom``'s answer."""
+    rng = np.random.default_rng(100 + seed)
+    found = 0
+    for _ in range(30):
+        walls = _scene(rng)
+        rule = CornerRule()
+        for k in np.flatnonzero(walls.length <= rule.max_length_m).tolist():
+            sg = walls.seg[k]
+            s = MapLine(id=-1, rho=float(walls.rho[k]), theta=float(walls.theta[k]),
+                        cov=np.eye(2), p1=(float(sg[0, 0]), float(sg[0, 1])),
+                        p2=(float(sg[1, 0]), float(sg[1, 1])), observations=2,
+                        methods=frozenset({"laser"}), first_t=0.0, last_t=1.0)
+            want = corners._phantom(s, walls, rule)
+            assert corners._phantom_compiled(s, walls, rule) == want
+            found += want
+    assert found >= 10
