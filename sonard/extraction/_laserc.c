@@ -662,7 +662,7 @@ static PyMethodDef methods[] = {
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_laserc",
     "The laser front end's kernels: scan alignment ICP (localization.scanmatch), split"
-    " (extraction.laser).", -1, methods,
+    " (extraction.laser), corner-phantom rules (landmarks.corners).", -1, methods,
 };
 
 PyMODINIT_FUNC PyInit__laserc(void) {

@@ -1,5 +1,6 @@
-"""The laser front end's kernels (``_laserc.c``): the scan alignment's point-to-line ICP and
-the laser extraction's split; arrays are C-contiguous numpy arrays."""
+"""The laser front end's kernels (``_laserc.c``): the scan alignment's point-to-line ICP, the
+laser extraction's split and the corner-phantom rules; arrays are C-contiguous numpy
+arrays."""
 
 import numpy as np
 from numpy.typing import NDArray
