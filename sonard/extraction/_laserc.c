@@ -1,0 +1,675 @@
+/* The laser front end's compiled kernels (issue 13): the point-to-line ICP of the scan
+ * alignment (localization/scanmatch.py, icp), the split of a laser scan into groups
+ * (extraction/laser.py, split_groups), and the corner-phantom rules of the map's
+ * consolidation (landmarks/corners.py, corner_flags; sonar maps use them too).
+ *
+ * corner_flags is landmarks.corners._corner_flags_numpy operation for operation (numpy's
+ * remainder, sin, cos and hypot are the C library's here; tests/landmarks/
+ * test_corners_kernel.py): the same phantoms. It skips the corner of a wall pair no
+ * candidate uses both walls of (that corner can flag none).
+ *
+ * split_groups is extraction.laser._split_groups_numpy operation for operation (prefix sums
+ * in order as numpy's cumsum, the RMSE in the same scalar operations, the farthest point as
+ * numpy's argmax, np.hypot the C library's and the chord's length Python's own math.hypot,
+ * which differs from it in the last bit now and then; -ffp-contract=off): the same groups, to
+ * the bit (tests/localization/test_scanmatch_kernel.py).
+ *
+ * icp: one call runs scanmatch._icp_numpy (the reference and the fallback) whole: every start,
+ * every correspondence-distance round (max_dist halved down to min_dist), up to `iterations`
+ * Gauss–Newton steps a round, the twin rule between starts and the choice of the start with
+ * the largest inlier weight. The numpy code pays a k-d tree query and about 60 small array
+ * operations per step (~15 steps a scan); here a step is one pass over the samples.
+ *
+ * Same decisions, rounding-level differences: each sample pairs with the nearest of its
+ * min(3, n) nearest reference samples strictly within the round's distance (cKDTree.query(k=3,
+ * distance_upper_bound): squared distance < dist², ties to the lower index) whose normal is
+ * parallel within max_angle (|n_ref · R n| >= cos max_angle); residual e = n·(R p + t − a),
+ * J = [n_x, n_y, n·(R' p)], Huber weights w (Censi 2008, point-to-line; the module docstring,
+ * step 3), A = Σ w JᵀJ, b = Σ w J e summed in sample order, δ = −(A + 1e-9 I)⁻¹ b by
+ * Gaussian elimination with partial pivoting (LAPACK dgesv's pivots; a zero pivot is dgesv's
+ * "singular"). numpy sums these with BLAS (another order, fused multiply-adds), so A, b and
+ * the poses agree to ~1e-15 relative, not to the bit (tests/localization/
+ * test_scanmatch_kernel.py holds them within 1e-12 with the same pairs and iteration counts).
+ *
+ * The reference's nearest samples come from a hashed grid of cell min_dist (at least
+ * max_dist / 16), searched ring by ring around the query until the k nearest are certain
+ * (pair_of).
+ *
+ * No numpy C API: arrays arrive through the buffer protocol (sonard/_kernel_buffers.h).
+ */
+#include "_kernel_buffers.h" /* includes Python.h first */
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct {
+    const double *sp, *sn; /* scan samples and normals, (m, 2) */
+    Py_ssize_t m;
+    const double *rp, *rn; /* reference samples and normals, (n, 2) */
+    Py_ssize_t n;
+    int iterations, k;
+    double cos_max, huber;
+    /* hashed grid of the reference */
+    double cell, ox, oy;
+    uint32_t mask;
+    int32_t *start; /* mask + 2 bucket starts into order */
+    int32_t *order; /* n reference indices grouped by bucket */
+    int64_t *cx, *cy; /* each reference sample's cell */
+    int32_t *row_i, *row_j; /* per step: the paired samples and their reference sample */
+} Ctx;
+
+typedef struct {
+    double x[3], a[9], w;
+    Py_ssize_t ne;
+    double *e; /* m */
+} Res;
+
+static uint32_t bucket(const Ctx *c, int64_t ix, int64_t iy) {
+    uint64_t h = (uint64_t)ix * 0x9E3779B97F4A7C15ull ^ (uint64_t)iy * 0xC2B2AE3D27D4EB4Full;
+    return (uint32_t)(h >> 32) & c->mask;
+}
+
+static int64_t cell_of(double v, double o, double cell) { return (int64_t)floor((v - o) / cell); }
+
+/* The grid of the reference samples (counting sort by bucket; each sample's cell kept, so a
+ * bucket holding two cells is read for the asked one only). */
+static void build_grid(Ctx *c) {
+    uint32_t nb = c->mask + 1;
+    memset(c->start, 0, (nb + 1) * sizeof(int32_t));
+    for (Py_ssize_t i = 0; i < c->n; i++) {
+        c->cx[i] = cell_of(c->rp[2 * i], c->ox, c->cell);
+        c->cy[i] = cell_of(c->rp[2 * i + 1], c->oy, c->cell);
+        c->start[bucket(c, c->cx[i], c->cy[i]) + 1]++;
+    }
+    for (uint32_t b = 0; b < nb; b++) c->start[b + 1] += c->start[b];
+    for (Py_ssize_t i = 0; i < c->n; i++)
+        c->order[c->start[bucket(c, c->cx[i], c->cy[i])]++] = (int32_t)i;
+    for (uint32_t b = nb; b > 0; b--) c->start[b] = c->start[b - 1];
+    c->start[0] = 0;
+}
+
+/* The samples of cell (ix, iy) into the sorted k best (squared distance, then index) of
+ * those strictly within d2max of q. */
+static void visit(const Ctx *c, int64_t ix, int64_t iy, double qx, double qy, double d2max,
+                  double *bd, int32_t *bi, int *cnt) {
+    int k = c->k;
+    uint32_t b = bucket(c, ix, iy);
+    for (int32_t t = c->start[b]; t < c->start[b + 1]; t++) {
+        int32_t j = c->order[t];
+        if (c->cx[j] != ix || c->cy[j] != iy) continue;
+        double dx = c->rp[2 * j] - qx, dy = c->rp[2 * j + 1] - qy;
+        double d2 = dx * dx + dy * dy;
+        if (!(d2 < d2max)) continue;
+        if (*cnt == k && (d2 > bd[k - 1] || (d2 == bd[k - 1] && j > bi[k - 1]))) continue;
+        int p = *cnt < k ? (*cnt)++ : k - 1; /* insertion into the sorted k best */
+        while (p > 0 && (bd[p - 1] > d2 || (bd[p - 1] == d2 && bi[p - 1] > j))) {
+            bd[p] = bd[p - 1];
+            bi[p] = bi[p - 1];
+            p--;
+        }
+        bd[p] = d2;
+        bi[p] = j;
+    }
+}
+
+/* The reference sample paired with the point q of normal nq: the first parallel one of the
+ * k nearest strictly within dist (cKDTree order: by squared distance, then index); -1: none.
+ * Rings of cells around q's cell, nearest first: after ring r every sample nearer than
+ * r · cell has been seen, so the search stops once the k-th best is nearer than that (less
+ * 1e-9 m against rounding) or r · cell covers dist. */
+static int32_t pair_of(const Ctx *c, double qx, double qy, double nqx, double nqy, double dist) {
+    double d2max = dist * dist, cell = c->cell;
+    int64_t ix = cell_of(qx, c->ox, cell), iy = cell_of(qy, c->oy, cell);
+    double bd[3];
+    int32_t bi[3];
+    int cnt = 0;
+    visit(c, ix, iy, qx, qy, d2max, bd, bi, &cnt);
+    for (int64_t r = 1;; r++) {
+        for (int64_t u = -r; u <= r; u++) {
+            visit(c, ix + u, iy - r, qx, qy, d2max, bd, bi, &cnt);
+            visit(c, ix + u, iy + r, qx, qy, d2max, bd, bi, &cnt);
+        }
+        for (int64_t u = -r + 1; u <= r - 1; u++) {
+            visit(c, ix - r, iy + u, qx, qy, d2max, bd, bi, &cnt);
+            visit(c, ix + r, iy + u, qx, qy, d2max, bd, bi, &cnt);
+        }
+        double covered = (double)r * cell - 1e-9;
+        if (covered > dist) break;
+        if (cnt == c->k && covered > 0.0 && bd[cnt - 1] < covered * covered) break;
+    }
+    for (int t = 0; t < cnt; t++) {
+        int32_t j = bi[t];
+        if (fabs(c->rn[2 * j] * nqx + c->rn[2 * j + 1] * nqy) >= c->cos_max) return j;
+    }
+    return -1;
+}
+
+/* (A + 1e-9 I) δ = b by Gaussian elimination with partial pivoting; 0: a zero pivot. */
+static int solve3(const double a_in[9], const double b_in[3], double out[3]) {
+    double a[3][3], b[3];
+    for (int r = 0; r < 3; r++) {
+        for (int q = 0; q < 3; q++) a[r][q] = a_in[3 * r + q] + (r == q ? 1e-9 : 0.0);
+        b[r] = b_in[r];
+    }
+    for (int col = 0; col < 3; col++) {
+        int piv = col;
+        for (int r = col + 1; r < 3; r++)
+            if (fabs(a[r][col]) > fabs(a[piv][col])) piv = r;
+        if (a[piv][col] == 0.0) return 0;
+        if (piv != col) {
+            for (int q = 0; q < 3; q++) {
+                double t = a[col][q];
+                a[col][q] = a[piv][q];
+                a[piv][q] = t;
+            }
+            double t = b[col];
+            b[col] = b[piv];
+            b[piv] = t;
+        }
+        for (int r = col + 1; r < 3; r++) {
+            double l = a[r][col] / a[col][col];
+            for (int q = col; q < 3; q++) a[r][q] -= l * a[col][q];
+            b[r] -= l * b[col];
+        }
+    }
+    for (int r = 2; r >= 0; r--) {
+        double s = b[r];
+        for (int q = r + 1; q < 3; q++) s -= a[r][q] * out[q];
+        out[r] = s / a[r][r];
+    }
+    return 1;
+}
+
+/* One correspondence-distance round from x0 (scanmatch._icp_round); 0: None. */
+static int icp_round(const Ctx *c, const double x0[3], double dist, Res *out) {
+    double x[3] = {x0[0], x0[1], x0[2]};
+    int have = 0;
+    for (int it = 0; it < c->iterations; it++) {
+        double cs = cos(x[2]), sn = sin(x[2]);
+        Py_ssize_t nr = 0;
+        for (Py_ssize_t i = 0; i < c->m; i++) {
+            double px = c->sp[2 * i], py = c->sp[2 * i + 1];
+            double nx = c->sn[2 * i], ny = c->sn[2 * i + 1];
+            double qx = px * cs + py * -sn + x[0], qy = px * sn + py * cs + x[1];
+            double nqx = nx * cs + ny * -sn, nqy = nx * sn + ny * cs;
+            int32_t j = pair_of(c, qx, qy, nqx, nqy, dist);
+            if (j >= 0) {
+                c->row_i[nr] = (int32_t)i;
+                c->row_j[nr] = j;
+                nr++;
+            }
+        }
+        if (nr < 3) return 0;
+        double a[9] = {0}, b[3] = {0}, wsum = 0.0;
+        for (Py_ssize_t r = 0; r < nr; r++) {
+            int32_t i = c->row_i[r], j = c->row_j[r];
+            double px = c->sp[2 * i], py = c->sp[2 * i + 1];
+            double rpx = px * cs + py * -sn, rpy = px * sn + py * cs; /* R p */
+            double qx = rpx + x[0], qy = rpy + x[1];
+            double nx = c->rn[2 * j], ny = c->rn[2 * j + 1];
+            double e = nx * (qx - c->rp[2 * j]) + ny * (qy - c->rp[2 * j + 1]);
+            double jac[3] = {nx, ny, -nx * rpy + ny * rpx};
+            double ae = fabs(e);
+            double w = ae <= c->huber ? 1.0 : c->huber / (ae > 1e-12 ? ae : 1e-12);
+            for (int u = 0; u < 3; u++) {
+                double ju = jac[u] * w;
+                for (int v = 0; v < 3; v++) a[3 * u + v] += ju * jac[v];
+                b[u] += ju * e;
+            }
+            wsum += w;
+            out->e[r] = e;
+        }
+        double d[3];
+        if (!solve3(a, b, d)) return 0;
+        for (int u = 0; u < 3; u++) x[u] += -d[u];
+        memcpy(out->x, x, sizeof(x));
+        memcpy(out->a, a, sizeof(a));
+        out->w = wsum;
+        out->ne = nr;
+        have = 1;
+        if (fabs(-d[2]) < 1e-5 && hypot(-d[0], -d[1]) < 1e-4) break;
+    }
+    return have;
+}
+
+static void copy_res(Res *dst, const Res *src) {
+    memcpy(dst->x, src->x, sizeof(src->x));
+    memcpy(dst->a, src->a, sizeof(src->a));
+    dst->w = src->w;
+    dst->ne = src->ne;
+    memcpy(dst->e, src->e, (size_t)src->ne * sizeof(double));
+}
+
+/* icp(scan_points, scan_normals, ref_points, ref_normals, starts, max_dist, min_dist,
+ *     iterations, cos_max, huber, x_out, a_out, e_out) -> None | (count, inlier_weight)
+ *
+ * scanmatch._icp_numpy: the winner's pose into x_out (3), Σ w JᵀJ into a_out (3 × 3), its
+ * residuals into e_out[:count] (e_out has room for every scan sample). */
+static PyObject *icp(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[8];
+    double max_dist, min_dist, cos_max, huber;
+    int iterations;
+    if (!PyArg_ParseTuple(args, "OOOOOddiddOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &max_dist,
+                          &min_dist, &iterations, &cos_max, &huber, &o[5], &o[6], &o[7]))
+        return NULL;
+    Buf bf[8];
+    for (int i = 0; i < 8; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    Ctx c;
+    memset(&c, 0, sizeof(c));
+    Res *slots = NULL;
+    double *ebuf = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "scan_points") < 0) goto done;
+    c.m = bf[0].view.len / 16;
+    if (get_buffer(o[1], &bf[1], 8, 2 * c.m, 0, 0, "scan_normals") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, -1, 0, 0, "ref_points") < 0) goto done;
+    c.n = bf[2].view.len / 16;
+    if (get_buffer(o[3], &bf[3], 8, 2 * c.n, 0, 0, "ref_normals") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, -1, 0, 0, "starts") < 0) goto done;
+    Py_ssize_t ns = bf[4].view.len / 24;
+    if (get_buffer(o[5], &bf[5], 8, 3, 1, 0, "x_out") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 8, 9, 1, 0, "a_out") < 0) goto done;
+    if (get_buffer(o[7], &bf[7], 8, c.m, 1, 0, "e_out") < 0) goto done;
+    if (c.n == 0 || c.m == 0 || ns == 0 || c.n > INT32_MAX / 2 || c.m > INT32_MAX / 2) {
+        res = Py_None;
+        Py_INCREF(res);
+        goto done;
+    }
+    c.sp = bf[0].view.buf;
+    c.sn = bf[1].view.buf;
+    c.rp = bf[2].view.buf;
+    c.rn = bf[3].view.buf;
+    c.iterations = iterations;
+    c.k = c.n < 3 ? (int)c.n : 3;
+    c.cos_max = cos_max;
+    c.huber = huber;
+    c.ox = c.rp[0];
+    c.oy = c.rp[1];
+    for (Py_ssize_t i = 1; i < c.n; i++) {
+        if (c.rp[2 * i] < c.ox) c.ox = c.rp[2 * i];
+        if (c.rp[2 * i + 1] < c.oy) c.oy = c.rp[2 * i + 1];
+    }
+    uint32_t nb = 16;
+    while (nb < 2 * (uint64_t)c.n && nb < (1u << 30)) nb <<= 1;
+    c.mask = nb - 1;
+    c.start = malloc((nb + 1) * sizeof(int32_t));
+    c.order = malloc((size_t)c.n * sizeof(int32_t));
+    c.cx = malloc((size_t)c.n * sizeof(int64_t));
+    c.cy = malloc((size_t)c.n * sizeof(int64_t));
+    c.cell = fmax(min_dist, max_dist / 16.0); /* at most 16 rings */
+    c.row_i = malloc((size_t)c.m * sizeof(int32_t));
+    c.row_j = malloc((size_t)c.m * sizeof(int32_t));
+    Py_ssize_t nslot = 2 * ns + 1; /* live, next, and the round being run */
+    slots = calloc((size_t)nslot, sizeof(Res));
+    ebuf = malloc((size_t)(nslot * c.m) * sizeof(double));
+    if (!c.start || !c.order || !c.cx || !c.cy || !c.row_i || !c.row_j || !slots || !ebuf) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t s = 0; s < nslot; s++) slots[s].e = ebuf + s * c.m;
+    {
+        Res *live = slots, *nxt = slots + ns, *tmp = slots + 2 * ns;
+        const double *st = bf[4].view.buf;
+        Py_ssize_t nlive = ns;
+        int first = 1;
+        double dist = max_dist;
+        build_grid(&c);
+        while (nlive > 0) {
+            Py_ssize_t nn = 0;
+            for (Py_ssize_t s = 0; s < nlive; s++) {
+                const double *xs = first ? st + 3 * s : live[s].x;
+                if (!icp_round(&c, xs, dist, tmp)) continue;
+                Py_ssize_t twin = -1;
+                for (Py_ssize_t q = 0; q < nn && twin < 0; q++)
+                    if (fabs(nxt[q].x[2] - tmp->x[2]) < 1e-4 &&
+                        hypot(nxt[q].x[0] - tmp->x[0], nxt[q].x[1] - tmp->x[1]) < 1e-3)
+                        twin = q;
+                if (twin < 0)
+                    copy_res(&nxt[nn++], tmp);
+                else if (tmp->w > nxt[twin].w)
+                    copy_res(&nxt[twin], tmp);
+            }
+            Res *sw = live;
+            live = nxt;
+            nxt = sw;
+            nlive = nn;
+            first = 0;
+            if (dist <= min_dist) break;
+            dist = 0.5 * dist > min_dist ? 0.5 * dist : min_dist;
+        }
+        if (nlive == 0) {
+            res = Py_None;
+            Py_INCREF(res);
+            goto done;
+        }
+        Py_ssize_t best = 0;
+        for (Py_ssize_t s = 1; s < nlive; s++)
+            if (live[s].w > live[best].w) best = s;
+        memcpy(bf[5].view.buf, live[best].x, 3 * sizeof(double));
+        memcpy(bf[6].view.buf, live[best].a, 9 * sizeof(double));
+        memcpy(bf[7].view.buf, live[best].e, (size_t)live[best].ne * sizeof(double));
+        res = Py_BuildValue("(nd)", live[best].ne, live[best].w);
+    }
+done:
+    release(bf, 8);
+    free(c.start);
+    free(c.order);
+    free(c.cx);
+    free(c.cy);
+    free(c.row_i);
+    free(c.row_j);
+    free(slots);
+    free(ebuf);
+    return res;
+}
+
+/* ------------------------------------------------------------------ laser split */
+
+static PyObject *math_hypot; /* Python's math.hypot (module init) */
+
+/* extraction.laser._farthest: index in (i, j) of the point farthest from the chord i–j;
+ * -1 with a Python exception set when math.hypot fails. */
+static Py_ssize_t farthest(const double *p, Py_ssize_t i, Py_ssize_t j) {
+    double ax = p[2 * i], ay = p[2 * i + 1];
+    double dx = p[2 * j] - ax, dy = p[2 * j + 1] - ay;
+    PyObject *h = PyObject_CallFunction(math_hypot, "dd", dx, dy);
+    if (h == NULL) return -1;
+    double norm = PyFloat_AsDouble(h);
+    Py_DECREF(h);
+    if (norm == -1.0 && PyErr_Occurred()) return -1;
+    Py_ssize_t best = i + 1;
+    double bv = 0.0;
+    for (Py_ssize_t k = i + 1; k < j; k++) {
+        double v = norm == 0.0 ? hypot(p[2 * k] - ax, p[2 * k + 1] - ay)
+                               : fabs(dx * (p[2 * k + 1] - ay) - dy * (p[2 * k] - ax)) / norm;
+        if (k == i + 1) {
+            bv = v;
+            if (v != v) break; /* numpy's argmax: the first NaN */
+        } else if (v > bv || v != v) {
+            bv = v;
+            best = k;
+            if (v != v) break;
+        }
+    }
+    return best;
+}
+
+/* split_groups(points, rmse_max, split_first, out) -> groups
+ *
+ * extraction.laser._split_groups_numpy: the groups [i, j] into out (int64, 2 per group; room
+ * for m − 1 groups). */
+static PyObject *split_groups(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[2];
+    double rmse_max;
+    int split_first;
+    if (!PyArg_ParseTuple(args, "OdpO", &o[0], &rmse_max, &split_first, &o[1])) return NULL;
+    Buf bf[2];
+    bf[0].held = bf[1].held = 0;
+    PyObject *res = NULL;
+    double *c = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "points") < 0) goto done;
+    Py_ssize_t m = bf[0].view.len / 16;
+    if (get_buffer(o[1], &bf[1], 8, m > 1 ? 2 * (m - 1) : 0, 1, 0, "out") < 0) goto done;
+    {
+        const double *p = bf[0].view.buf;
+        int64_t *out = bf[1].view.buf;
+        /* _prefix_rmse: cumulative x, y, x², y², xy about the first point, a zero row first */
+        c = malloc((size_t)(5 * (m + 1)) * sizeof(double));
+        if (!c) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (int u = 0; u < 5; u++) c[u] = 0.0;
+        for (Py_ssize_t i = 0; i < m; i++) {
+            double qx = p[2 * i] - p[0], qy = p[2 * i + 1] - p[1];
+            double v[5] = {qx, qy, qx * qx, qy * qy, qx * qy};
+            for (int u = 0; u < 5; u++) c[5 * (i + 1) + u] = i == 0 ? v[u] : c[5 * i + u] + v[u];
+        }
+        Py_ssize_t ng = 0, start = 0;
+        int first = split_first;
+        while (start < m - 1) {
+            Py_ssize_t end = m - 1;
+            if (first && end - start >= 2) end = farthest(p, start, end);
+            if (end < 0) goto done;
+            first = 0;
+            while (end - start >= 2) {
+                const double *a = c + 5 * start, *b = c + 5 * (end + 1);
+                double n = (double)(end - start + 1);
+                double sx = b[0] - a[0], sy = b[1] - a[1];
+                double sxx = b[2] - a[2] - sx * sx / n; /* eq. 4.9 */
+                double syy = b[3] - a[3] - sy * sy / n; /* eq. 4.10 */
+                double sxy = b[4] - a[4] - sx * sy / n; /* eq. 4.11 */
+                double dd = syy - sxx;
+                double sse = 0.5 * (sxx + syy - sqrt(4.0 * sxy * sxy + dd * dd)); /* 4.6 */
+                double rmse = sqrt((0.0 > sse ? 0.0 : sse) / n);                 /* 4.12 */
+                if (!(rmse >= rmse_max)) break;
+                end = farthest(p, start, end);
+                if (end < 0) goto done;
+            }
+            out[2 * ng] = start;
+            out[2 * ng + 1] = end;
+            ng++;
+            start = end;
+        }
+        res = PyLong_FromSsize_t(ng);
+    }
+done:
+    release(bf, 2);
+    free(c);
+    return res;
+}
+
+/* ------------------------------------------------------------------ corner phantoms */
+
+/* numpy's remainder (npy_divmod's mod): fmod, moved to the divisor's sign */
+static double np_remainder(double a, double b) {
+    double mod = fmod(a, b);
+    if (mod != 0.0) {
+        if ((b < 0) != (mod < 0)) mod += b;
+    } else {
+        mod = copysign(0.0, b);
+    }
+    return mod;
+}
+
+/* landmarks.corners._angles of two directions */
+static double angle_of(double a, double b) {
+    double d = fabs(np_remainder(a - b + M_PI, 2.0 * M_PI) - M_PI);
+    double e = M_PI - d;
+    return (d != d || d <= e) ? d : e; /* np.minimum */
+}
+
+/* landmarks.corners._intersections of one pair of lines (ρ, cos θ, sin θ); 0 when (nearly)
+ * parallel */
+static int intersect(double rho_a, double ca, double sa, double rho_b, double cb, double sb,
+                     double *x, double *y) {
+    double det = ca * sb - sa * cb;
+    int ok = fabs(det) >= 1e-9;
+    double safe = ok ? det : 1.0;
+    *x = (rho_a * sb - rho_b * sa) / safe;
+    *y = (rho_b * ca - rho_a * cb) / safe;
+    return ok;
+}
+
+/* landmarks.corners._point_segments of one point and one segment (x1, y1, x2, y2) */
+static double point_segment(double px, double py, const double *sg) {
+    double dx = sg[2] - sg[0], dy = sg[3] - sg[1];
+    double ll = dx * dx + dy * dy;
+    double u = ((px - sg[0]) * dx + (py - sg[1]) * dy) / (ll > 0.0 ? ll : 1.0);
+    u = u != u ? u : (u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u)); /* np.clip */
+    if (!(ll > 0.0)) u = 0.0;
+    double fx = sg[0] + u * dx, fy = sg[1] + u * dy;
+    return hypot(px - fx, py - fy);
+}
+
+/* corner_flags(ids, theta, rho, seg, length, centre, is_wall, cand, wall_ratio, reach, line_tol,
+ *              radius, min_angle, one_max, wall_angle_min, slack, flag_out)
+ *
+ * landmarks.corners._corner_flags_numpy: which candidates cand (indices into the walls) are
+ * corner phantoms among the walls (is_wall: uint8 per wall, which may serve as walls). */
+static PyObject *corner_flags(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[9];
+    double wall_ratio, reach, line_tol, radius, min_angle, one_max, wall_angle_min, slack;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOddddddddO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7], &wall_ratio, &reach, &line_tol, &radius, &min_angle,
+                          &one_max, &wall_angle_min, &slack, &o[8]))
+        return NULL;
+    Buf bf[9];
+    for (int i = 0; i < 9; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    uint8_t *use = NULL, *rowuse = NULL;
+    double *wcs = NULL, *cs = NULL;
+    uint64_t *bits = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "ids") < 0) goto done;
+    Py_ssize_t nw = bf[0].view.len / 8;
+    if (get_buffer(o[1], &bf[1], 8, nw, 0, 0, "theta") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, nw, 0, 0, "rho") < 0) goto done;
+    if (get_buffer(o[3], &bf[3], 8, 4 * nw, 0, 0, "seg") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, nw, 0, 0, "length") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 2 * nw, 0, 0, "centre") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 1, nw, 0, 0, "is_wall") < 0) goto done;
+    if (get_buffer(o[7], &bf[7], 8, -1, 0, 0, "cand") < 0) goto done;
+    Py_ssize_t ns = bf[7].view.len / 8;
+    if (get_buffer(o[8], &bf[8], 1, ns, 1, 0, "flag_out") < 0) goto done;
+    {
+        const int64_t *ids = bf[0].view.buf, *cand = bf[7].view.buf;
+        const double *th = bf[1].view.buf, *rho = bf[2].view.buf, *seg = bf[3].view.buf;
+        const double *len = bf[4].view.buf, *cen = bf[5].view.buf;
+        const uint8_t *is_wall = bf[6].view.buf;
+        uint8_t *flag = bf[8].view.buf;
+        for (Py_ssize_t s = 0; s < ns; s++) {
+            if (cand[s] < 0 || cand[s] >= nw) {
+                PyErr_SetString(PyExc_IndexError, "cand: segment out of range");
+                goto done;
+            }
+        }
+        use = calloc((size_t)(ns * nw) + 1, 1);
+        rowuse = calloc((size_t)nw + 1, 1);
+        wcs = malloc((size_t)(2 * nw + 1) * sizeof(double));
+        cs = malloc((size_t)(2 * ns + 1) * sizeof(double));
+        if (!use || !rowuse || !wcs || !cs) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t w = 0; w < nw; w++) {
+            wcs[2 * w] = cos(th[w]);
+            wcs[2 * w + 1] = sin(th[w]);
+        }
+        memset(flag, 0, (size_t)ns);
+        for (Py_ssize_t s = 0; s < ns; s++) {
+            int64_t k = cand[s];
+            const double *e = seg + 4 * k;
+            double mx = (e[0] + e[2]) / 2.0, my = (e[1] + e[3]) / 2.0; /* ends.mean(axis=1) */
+            double reach_s = reach + radius + len[k];
+            double ths = th[k], rhos = rho[k], sn = sin(ths), cn = cos(ths);
+            cs[2 * s] = cn;
+            cs[2 * s + 1] = sn;
+            double se0 = -e[0] * sn + e[1] * cn, se1 = -e[2] * sn + e[3] * cn;
+            double se_lo = se0 <= se1 ? se0 : se1, se_hi = se0 >= se1 ? se0 : se1;
+            double margin = line_tol / 3.0;
+            for (Py_ssize_t w = 0; w < nw; w++) {
+                double d = hypot(cen[2 * w] - mx, cen[2 * w + 1] - my);
+                int u = ids[w] != ids[k] && len[w] >= wall_ratio * len[k] &&
+                        d - 0.5 * len[w] <= reach_s + slack && is_wall[w];
+                double a = u ? angle_of(ths, th[w]) : 0.0;
+                u = u && a >= min_angle;
+                use[s * nw + w] = (uint8_t)u;
+                /* one wall: s crosses it */
+                if (u && !flag[s] && a <= one_max) {
+                    double x, y;
+                    int ok = intersect(rhos, cn, sn, rho[w], wcs[2 * w], wcs[2 * w + 1], &x, &y);
+                    double sx = -x * sn + y * cn;
+                    if (ok && sx >= se_lo + margin && sx <= se_hi - margin &&
+                        point_segment(x, y, seg + 4 * w) <= line_tol)
+                        flag[s] = 1;
+                }
+            }
+        }
+        /* two walls at least 60° apart meeting near s, among the walls any s not flagged by
+         * one wall may use: per wall the bit set of those rows using it; a pair no row uses
+         * both of can flag none, so its corner is not computed */
+        Py_ssize_t words = (ns + 63) / 64, ncols = 0;
+        bits = calloc((size_t)(nw * words) + 1, sizeof(uint64_t));
+        if (!bits) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t s = 0; s < ns; s++) {
+            if (flag[s]) continue;
+            for (Py_ssize_t w = 0; w < nw; w++)
+                if (use[s * nw + w]) bits[w * words + s / 64] |= (uint64_t)1 << (s % 64);
+        }
+        for (Py_ssize_t w = 0; w < nw; w++) {
+            for (Py_ssize_t q = 0; q < words; q++) rowuse[w] |= bits[w * words + q] != 0;
+            ncols += rowuse[w];
+        }
+        if (ncols >= 2) {
+            for (Py_ssize_t i = 0; i < nw; i++) {
+                if (!rowuse[i]) continue;
+                for (Py_ssize_t j = i + 1; j < nw; j++) {
+                    if (!rowuse[j]) continue;
+                    int any = 0;
+                    for (Py_ssize_t q = 0; q < words && !any; q++)
+                        any = (bits[i * words + q] & bits[j * words + q]) != 0;
+                    if (!any) continue;
+                    if (!(angle_of(th[i], th[j]) >= wall_angle_min)) continue;
+                    double cx, cy;
+                    if (!intersect(rho[i], wcs[2 * i], wcs[2 * i + 1], rho[j], wcs[2 * j],
+                                   wcs[2 * j + 1], &cx, &cy))
+                        continue;
+                    if (!(point_segment(cx, cy, seg + 4 * i) <= reach &&
+                          point_segment(cx, cy, seg + 4 * j) <= reach))
+                        continue;
+                    for (Py_ssize_t q = 0; q < words; q++) {
+                        uint64_t both = bits[i * words + q] & bits[j * words + q];
+                        while (both) {
+                            Py_ssize_t s = q * 64 + __builtin_ctzll(both);
+                            both &= both - 1;
+                            int64_t k = cand[s];
+                            double dist = fabs(cx * cs[2 * s] + cy * cs[2 * s + 1] - rho[k]);
+                            if (dist <= line_tol && point_segment(cx, cy, seg + 4 * k) <= radius)
+                                flag[s] = 2; /* by the pair rule */
+                        }
+                    }
+                }
+            }
+        }
+        for (Py_ssize_t s = 0; s < ns; s++) flag[s] = flag[s] != 0;
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(bf, 9);
+    free(use);
+    free(rowuse);
+    free(wcs);
+    free(cs);
+    free(bits);
+    return res;
+}
+
+static PyMethodDef methods[] = {
+    {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
+    {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
+    {"corner_flags", corner_flags, METH_VARARGS, "landmarks.corners._corner_flags_numpy."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_laserc",
+    "The laser front end's kernels: scan alignment ICP (localization.scanmatch), split"
+    " (extraction.laser), corner-phantom rules (landmarks.corners).", -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__laserc(void) {
+    PyObject *math = PyImport_ImportModule("math");
+    if (math == NULL) return NULL;
+    math_hypot = PyObject_GetAttrString(math, "hypot");
+    Py_DECREF(math);
+    if (math_hypot == NULL) return NULL;
+    return PyModule_Create(&module);
+}

@@ -1,0 +1,22 @@
+"""The laser front end's kernels (``_laserc.c``): the scan alignment's point-to-line ICP, the
+laser extraction's split and the corner-phantom rules; arrays are C-contiguous numpy
+arrays."""
+
+import numpy as np
+from numpy.typing import NDArray
+
+_F = NDArray[np.float64]
+_I = NDArray[np.int64]
+
+def icp(
+    scan_points: _F, scan_normals: _F, ref_points: _F, ref_normals: _F, starts: _F,
+    max_dist: float, min_dist: float, iterations: int, cos_max: float, huber: float,
+    x_out: _F, a_out: _F, e_out: _F, /,
+) -> tuple[int, float] | None: ...
+def split_groups(points: _F, rmse_max: float, split_first: bool, out: _I, /) -> int: ...
+def corner_flags(
+    ids: _I, theta: _F, rho: _F, seg: _F, length: _F, centre: _F, is_wall: NDArray[np.bool_],
+    cand: _I, wall_ratio: float, reach: float, line_tol: float, radius: float,
+    min_angle: float, one_max: float, wall_angle_min: float, slack: float,
+    flag_out: NDArray[np.bool_], /,
+) -> None: ...
