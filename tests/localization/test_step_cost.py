@@ -5,6 +5,7 @@ rule's per-map geometry, a prediction handed to the matching."""
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import replace
 
 import numpy as np
@@ -135,20 +136,28 @@ def test_corner_geometry_follows_the_target_ids() -> None:
     assert hits >= 5, "the poses must put lines next to corners"
 
 
+OFFICE_TARGETS = prior_targets(load_scenario("office").map)
+OFFICE_TA = TargetArrays.from_targets(OFFICE_TARGETS)
+OFFICE_P = np.diag([0.03, 0.03, 0.02]) ** 2
+
+
+def office_lines(
+    rng: np.random.Generator, n: int
+) -> Iterator[tuple[Pose2, list[ExtractedLine]]]:
+    """``n`` random poses in the office, each with five of its walls seen from there."""
+    for _ in range(n):
+        pose = Pose2(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.0, 3.0))
+        yield pose, [observe(OFFICE_TARGETS[int(j)], pose, rng)
+                     for j in rng.choice(len(OFFICE_TARGETS), 5, replace=False)]
+
+
 def test_a_prediction_handed_to_the_matching_gives_the_same_matches() -> None:
     """match_lines with ``predicted`` (the targets at ``pose``) gives what it computes itself;
     a prediction at another pose is not used for lines measured elsewhere (shifts)."""
-    cfg = SonardConfig().localization
-    sc = load_scenario("office")
-    targets = prior_targets(sc.map)
-    ta = TargetArrays.from_targets(targets)
+    cfg, ta, p = SonardConfig().localization, OFFICE_TA, OFFICE_P
     rng = np.random.default_rng(4)
-    p = np.diag([0.03, 0.03, 0.02]) ** 2
     matched = 0
-    for _ in range(40):
-        pose = Pose2(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.0, 3.0))
-        lines = [observe(targets[int(j)], pose, rng)
-                 for j in rng.choice(len(targets), 5, replace=False)]
+    for pose, lines in office_lines(rng, 40):
         guess = Pose2(pose.x + 0.01, pose.y - 0.02, pose.theta + 0.01)
         pred = predict_targets(ta, guess)
         elsewhere = predict_targets(ta, pose)
@@ -201,17 +210,10 @@ def test_lines_measured_from_several_poses_are_predicted_each_from_its_own() -> 
     """With shifts (no ring to deskew) the lines fall into measurement poses; each pose's
     predictions fill the rows of its lines: a matched pair has the figures of that line
     matched alone at its shift."""
-    cfg = SonardConfig().localization
-    sc = load_scenario("office")
-    targets = prior_targets(sc.map)
-    ta = TargetArrays.from_targets(targets)
+    cfg, ta, p = SonardConfig().localization, OFFICE_TA, OFFICE_P
     rng = np.random.default_rng(9)
-    p = np.diag([0.03, 0.03, 0.02]) ** 2
     compared = 0
-    for _ in range(30):
-        pose = Pose2(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.0, 3.0))
-        lines = [observe(targets[int(j)], pose, rng)
-                 for j in rng.choice(len(targets), 5, replace=False)]
+    for pose, lines in office_lines(rng, 30):
         # two lines share a pose, the others have their own
         shifts = [Pose2(0.01, 0.0, 0.002), Pose2(0.0, 0.0, 0.0), Pose2(0.01, 0.0, 0.002),
                   Pose2(-0.02, 0.01, -0.004), Pose2(0.03, -0.01, 0.006)]
