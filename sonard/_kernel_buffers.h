@@ -1,4 +1,5 @@
-/* The buffers of sonard's compiled kernels (sonard/extraction/_pscc.c, sonard/sim/_acousticsc.c):
+/* The buffers of sonard's compiled kernels (sonard/extraction/_pscc.c and _laserc.c,
+ * sonard/sim/_acousticsc.c, sonard/faults/_faultsc.c):
  * numpy arrays reached through Python's buffer protocol only (no numpy C API), C-contiguous,
  * checked for element size and count, released together on every way out. */
 #ifndef SONARD_KERNEL_BUFFERS_H
