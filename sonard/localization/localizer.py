@@ -44,6 +44,7 @@ from sonard.localization.relocalise import (
     Relocalised,
     Relocaliser,
     corner_lines,
+    distinct,
     echo_agreement,
 )
 from sonard.localization.types import PoseEstimate
@@ -193,9 +194,7 @@ class Localizer:
         clearance = 0.2 if ring is None else 0.8 * float(
             min(math.hypot(m.x, m.y) for m in ring.mounts)
         )
-        fire = None
-        if ring is not None:
-            fire = self._fire_offsets(np.arange(ring.count))
+        fire = self._fire_direct if ring is not None else None
         self._reloc = Relocaliser(self.cfg, clearance, ring=direct, fire_offsets_s=fire,
                                   environment=self._environment)
 
@@ -503,12 +502,8 @@ class Localizer:
         if found is None:
             return PoseEstimate(self.pose, self.cov, lost=True)
         suspect, self._agree_suspect = self._agree_suspect, []
-        here = self.pose  # the lost pose, dead-reckoned since
-        if suspect and (
-            math.hypot(found.pose.x - here.x, found.pose.y - here.y) <= self.cfg.reloc_distinct_m
-            and abs(math.remainder(found.pose.theta - here.theta, 2.0 * math.pi))
-            <= self.cfg.reloc_distinct_rad
-        ):
+        # self.pose: the lost pose, dead-reckoned since
+        if suspect and not distinct(found.pose, self.pose, self.cfg):
             # the lines and echoes found the pose the filter had: the lost was false, and the
             # tests that raised it were taken at the right pose — they belong in the reference
             # (without them it learns only the tests that passed, and a body and room that

@@ -305,8 +305,6 @@ def stack(matches: Sequence[Match]) -> tuple[FloatArray, FloatArray, FloatArray,
     return z, zp, h, r
 
 
-
-
 # the largest share of the turn from a wall's normal towards the bearing of one of its corners
 # that a line may show and still be matched with the wall (docs/localization.md, "Lines next
 # to a concave corner")

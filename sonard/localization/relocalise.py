@@ -311,6 +311,15 @@ def _moved(ln: ExtractedLine, rel: Pose2) -> tuple[float, float, FloatArray]:
     return line.rho, line.theta, ends
 
 
+def distinct(a: Pose2, b: Pose2, cfg: LocalizationConfig) -> bool:
+    """Whether two poses are distinct places for the relocalisation: further apart than
+    ``reloc_distinct_m`` in position or ``reloc_distinct_rad`` in heading."""
+    return (
+        math.hypot(a.x - b.x, a.y - b.y) > cfg.reloc_distinct_m
+        or abs(float(wrap_angles(np.array([a.theta - b.theta]))[0])) > cfg.reloc_distinct_rad
+    )
+
+
 class Relocaliser:
     """Global localisation over cycles (module doc); one instance per relocalisation.
 
@@ -535,7 +544,7 @@ class Relocaliser:
         # the same best pose (driven on by the odometry) cycle after cycle, its margins summed
         # over the cycles it was clear in; a cycle where it stays best but is not clear keeps
         # it, without counting: a distinct best pose (or no hypothesis) starts again
-        restart = self._best is None or self._distinct(self._best, bp)
+        restart = self._best is None or distinct(self._best, bp, cfg)
         if restart:
             self._restart()
         self._best = bp
@@ -672,12 +681,6 @@ class Relocaliser:
                 out[k] += float(np.sum(f - 1.0))
         return out / max(len(window), 1)
 
-    def _distinct(self, a: Pose2, b: Pose2) -> bool:
-        return (
-            math.hypot(a.x - b.x, a.y - b.y) > self.cfg.reloc_distinct_m
-            or abs(float(wrap_angles(np.array([a.theta - b.theta]))[0]))
-            > self.cfg.reloc_distinct_rad
-        )
 
     def _refine(
         self, pose: Pose2, lines: Sequence[ExtractedLine], ta: TargetArrays, k: int
