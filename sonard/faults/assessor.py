@@ -142,6 +142,14 @@ def _seen_again(ends: FloatArray, cycle_of: NDArray[np.int64], tol_m: float = 0.
     return np.asarray(near.any(axis=0), dtype=np.bool_)
 
 
+def _squint_scores(dd: FloatArray, ok: BoolArray) -> FloatArray:
+    """The squint search's score per pair (and trial heading, ``dd`` (…, pairs)): the
+    distance difference capped at 0.5 m where the pair was heard or silent (``ok`` (pairs,)),
+    0.25 m where its directions disagree or it was not listened to."""
+    out: FloatArray = np.where(ok, np.minimum(dd, 0.5), 0.25)
+    return out
+
+
 def _planes_xy(ends: FloatArray) -> Environment:
     """Bare planes, no corners, from (L, 4) end points x1, y1, x2, y2: lines extracted in one
     cycle do not say where walls meet (and overlapping copies of one wall must not make a
@@ -290,19 +298,11 @@ class FaultAssessor:
         if not heading <= self.fcfg.model_heading_sigma_deg:
             return False
         c = np.asarray(cov, dtype=np.float64)
-        # the largest eigenvalue lies in [max(a, d), max(a, d) + |b|] (Gershgorin): the
-        # eigensolver only where that interval holds the limit (with a margin far beyond
-        # its rounding)
-        limit = self.fcfg.model_position_sigma_m
-        a, d, b = float(c[0, 0]), float(c[1, 1]), abs(float(c[1, 0]))  # eigvalsh: lower
-        lo = math.sqrt(max(max(a, d), 0.0))
-        hi = math.sqrt(max(max(a, d) + b, 0.0))
-        if hi * (1.0 + 1e-9) <= limit:
-            return True
-        if lo > limit * (1.0 + 1e-9):
-            return False
-        position = math.sqrt(max(float(np.linalg.eigvalsh(c[:2, :2])[-1]), 0.0))
-        return position <= limit
+        # the position block's largest eigenvalue in closed form (symmetric 2 × 2; the lower
+        # triangle, as eigvalsh reads it)
+        a, d, b = float(c[0, 0]), float(c[1, 1]), float(c[1, 0])
+        largest = 0.5 * (a + d) + math.hypot(0.5 * (a - d), b)
+        return math.sqrt(max(largest, 0.0)) <= self.fcfg.model_position_sigma_m
 
     def _motion(self, t: float, pose: Pose2 | None) -> None:
         if pose is None:
@@ -456,7 +456,7 @@ class FaultAssessor:
             d = real.distance[mine]
             ok = real.status[mine] <= 1
             dd = np.abs(np.where(ok, d, 0.0) - sim)
-            return float(np.sum(np.where(ok, np.minimum(dd, 0.5), 0.25)))
+            return float(np.sum(_squint_scores(dd, ok)))
 
         dead = sum(score(np.full(mine.size, dmax), real) for _, _, real, _ in self._history)
         # all trial headings in one simulation per cycle: K turned copies of sensor i appended
@@ -498,7 +498,7 @@ class FaultAssessor:
                     dh = dist[h]
                     pos = _possible(np.concatenate([dh, dh]), may.at(both), self.fcfg.agree_m)
                     dd[k0, h[pos[: h.size] | pos[h.size:]]] = 0.0
-            per_pair.append(np.where(ok[None, :], np.minimum(dd, 0.5), 0.25))
+            per_pair.append(_squint_scores(dd, ok))
         pp = np.array(per_pair)  # (H, K, pairs)
         pc = pp.sum(axis=2)
         totals = pc.sum(axis=0)
@@ -544,8 +544,7 @@ class FaultAssessor:
         score not below the configured and the dead one by SQUINT_DETECT_M per cycle) cannot
         beat the lenient one: the same sums of the same non-negative scores, only k0's
         smaller, so the best offset and its score stay and k0's totals only fall."""
-        pp = np.array([np.where(ok[None, :], np.minimum(dd, 0.5), 0.25)
-                       for dd, _, ok, _, _ in seen])
+        pp = np.array([_squint_scores(dd, ok) for dd, _, ok, _, _ in seen])
         pc = pp.sum(axis=2)
         totals = pc.sum(axis=0)
         jb = int(np.argmin(totals))
