@@ -111,17 +111,32 @@ def _phantom_compiled(s: MapLine, walls: WallArrays, rule: CornerRule) -> bool:
     the same operations, the same answer."""
     n = walls.ids.size
     ends = np.array([[s.p1, s.p2]], dtype=np.float64)
-    flag = np.zeros(1, dtype=np.bool_)
     wall_ok = np.ones(n + 1, dtype=np.bool_)
     wall_ok[n] = False
-    _kernels.corner_flags(
+    flag = _corner_flags_compiled(
         np.append(walls.ids, np.int64(s.id)), np.append(walls.theta, s.theta),
         np.append(walls.rho, s.rho), np.concatenate([walls.seg, ends]),
         np.append(walls.length, s.length), np.concatenate([walls.centre, ends.mean(axis=1)]),
-        wall_ok, np.array([n], dtype=np.int64), rule.wall_ratio, rule.reach_m,
-        rule.line_tol_m, rule.radius_m, rule.min_angle_rad, 0.5 * math.pi - rule.min_angle_rad,
-        _WALL_ANGLE_MIN, _SLACK, flag)
+        wall_ok, np.array([n], dtype=np.int64), rule)
     return bool(flag[0])
+
+
+def _corner_flags_compiled(
+    ids: NDArray[np.int64], theta: FloatArray, rho: FloatArray, seg: FloatArray,
+    length: FloatArray, centre: FloatArray, wall_ok: NDArray[np.bool_],
+    cand: NDArray[np.int64], rule: CornerRule,
+) -> NDArray[np.bool_]:
+    """``_laserc.corner_flags`` (:func:`_corner_flags_numpy`'s rules) on the segments'
+    arrays: which of ``cand`` are phantoms, ``wall_ok`` the segments that may be walls."""
+    flag = np.zeros(cand.size, dtype=np.bool_)
+    assert _kernels is not None
+    _kernels.corner_flags(
+        np.ascontiguousarray(ids, dtype=np.int64), np.ascontiguousarray(theta),
+        np.ascontiguousarray(rho), np.ascontiguousarray(seg), np.ascontiguousarray(length),
+        np.ascontiguousarray(centre), np.ascontiguousarray(wall_ok, dtype=np.bool_), cand,
+        rule.wall_ratio, rule.reach_m, rule.line_tol_m, rule.radius_m, rule.min_angle_rad,
+        0.5 * math.pi - rule.min_angle_rad, _WALL_ANGLE_MIN, _SLACK, flag)
+    return flag
 
 
 def _short_movable(s: MapLine, rule: CornerRule) -> bool:
@@ -191,16 +206,9 @@ def corner_phantoms_among(walls: WallArrays, exempt: Sequence[bool], rule: Corne
     if cand.size == 0 or walls.ids.size < 2:
         return []
     if _kernels is not None:
-        flag = np.empty(cand.size, dtype=np.bool_)
-        wall_ok = (np.ones(walls.ids.size, dtype=np.bool_) if is_wall is None
-                   else np.ascontiguousarray(is_wall, dtype=np.bool_))
-        _kernels.corner_flags(
-            np.ascontiguousarray(walls.ids, dtype=np.int64), np.ascontiguousarray(walls.theta),
-            np.ascontiguousarray(walls.rho), np.ascontiguousarray(walls.seg),
-            np.ascontiguousarray(walls.length), np.ascontiguousarray(walls.centre), wall_ok,
-            cand, rule.wall_ratio, rule.reach_m, rule.line_tol_m, rule.radius_m,
-            rule.min_angle_rad, 0.5 * math.pi - rule.min_angle_rad, _WALL_ANGLE_MIN, _SLACK,
-            flag)
+        wall_ok = np.ones(walls.ids.size, dtype=np.bool_) if is_wall is None else is_wall
+        flag = _corner_flags_compiled(walls.ids, walls.theta, walls.rho, walls.seg,
+                                      walls.length, walls.centre, wall_ok, cand, rule)
     else:
         flag = _corner_flags_numpy(walls, cand, rule, is_wall)
     out: list[int] = cand[flag].tolist()
