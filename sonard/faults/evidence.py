@@ -290,6 +290,15 @@ def _ratios_numpy(
     return np.asarray(ratios, np.float64)
 
 
+def _by_difference(cat: IntArray, heard: BoolArray, x: FloatArray, agree: float) -> None:
+    """``cat`` set in place where ``heard``: OK within ``agree`` of the reference, LATE
+    beyond it, EARLY before it (``x``: real minus reference)."""
+    with np.errstate(invalid="ignore"):
+        cat[heard & (np.abs(x) <= agree)] = OK
+        cat[heard & (x > agree)] = LATE
+        cat[heard & (x < -agree)] = EARLY
+
+
 def _step1_numpy(
     sp: IntArray, heard: BoolArray, st: IntArray, distance: FloatArray, sim: FloatArray,
     sure: FloatArray | None, dmax_eps: float, agree: float, expect_max: float, complete: bool,
@@ -302,11 +311,7 @@ def _step1_numpy(
     s = st[sp]
     x = distance[sp] - sim[sp]
     cat = np.full(sp.shape, -1, dtype=np.int64)
-    both = h & exp
-    with np.errstate(invalid="ignore"):
-        cat[both & (np.abs(x) <= agree)] = OK
-        cat[both & (x > agree)] = LATE
-        cat[both & (x < -agree)] = EARLY
+    _by_difference(cat, h & exp, x, agree)
     # a missing echo only counts where the model's echo is well within reach (the
     # model's reflectivity and extent are uncertain near the range limit)
     sure_d = (sim if sure is None else sure)[sp]
@@ -348,11 +353,7 @@ def _step2_numpy(
             both = heard & (sim < dmax_eps)
         confirmed = bool(both.sum() >= 3 and model_ok.sum() >= 0.7 * both.sum())
     cat = np.full(t.shape, -1, dtype=np.int64)
-    hb = heard[t] & heard[r]
-    with np.errstate(invalid="ignore"):
-        cat[hb & (np.abs(nb_x) <= agree)] = OK
-        cat[hb & (nb_x > agree)] = LATE
-        cat[hb & (nb_x < -agree)] = EARLY
+    _by_difference(cat, heard[t] & heard[r], nb_x, agree)
     cat[~avail_nb] = -1
     corr_nb = model_ok[r] & avail_nb
     quiet_nb = model_quiet[r] & avail_nb
