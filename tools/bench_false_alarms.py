@@ -15,7 +15,11 @@ dropouts and 5 % spurious echoes). ``--sim key=value,...`` overrides sim keys on
 
 ``--cases`` items are ``scene:path`` or ``config/scene:path`` (config file stem in config/,
 default xr4000; e.g. ``wheelchair/corridor:drive``). ``--detail`` prints every entry (cycle,
-sensor, kind, diagnosis figures).
+sensor, kind, diagnosis figures). ``--rate HZ`` runs the ring at that cycle rate instead of the
+configuration's (``daemon.cycle_period_s``; the robot drives the same path in the same time,
+e.g. ``--rate 40`` with ``--cycles 4000`` for 100 s at 40 Hz: the decisions' time base,
+``faults.evidence_period_s``). ``--faults key=value,...`` overrides fault keys (e.g.
+``evidence_period_s=0``: every cycle is evidence).
 """
 
 from __future__ import annotations
@@ -65,11 +69,19 @@ def parse_sim(spec: str) -> dict[str, float]:
     return out
 
 
-def run(case: tuple[str, str, str, str, int, int, str, dict[str, float], bool]) -> dict[str, Any]:
-    config, scene, path, level, seed, cycles, model, extra, detail = case
+def run(
+    case: tuple[str, str, str, str, int, int, str, dict[str, float], bool, float,
+                dict[str, float]]
+) -> dict[str, Any]:
+    config, scene, path, level, seed, cycles, model, extra, detail, rate, fover = case
     cfg = load_config(f"config/{config}.toml")
+    if rate > 0.0:
+        cfg = cfg.model_copy(
+            update={"daemon": cfg.daemon.model_copy(update={"cycle_period_s": 1.0 / rate})}
+        )
     over = {**level_overrides(level), **extra}
-    cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=over)})
+    cfg = cfg.model_copy(update={"sim": cfg.sim.model_copy(update=over),
+                                 "faults": cfg.faults.model_copy(update=fover)})
     scen = load_scenario(scene)
     sim = Simulator(cfg, scen, faults=FaultSet(), seed=seed, path=path)
     proc = CycleProcessor(cfg, scen.map if model == "map" else None)
@@ -103,7 +115,8 @@ def run(case: tuple[str, str, str, str, int, int, str, dict[str, float], bool]) 
             faulty_sc += len(res.confidence.get("faulty", []))
     out: dict[str, Any] = {
         "config": config, "scene": scene, "path": path, "level": level, "seed": seed,
-        "model": model, "sim": extra, "cycles": cycles, "sensor_cycles": cycles * n,
+        "model": model, "sim": extra, "rate_hz": round(1.0 / cfg.daemon.cycle_period_s, 3),
+        "cycles": cycles, "sensor_cycles": cycles * n,
         "entries": dict(kinds), "entries_total": int(sum(kinds.values())),
         "faulty_sensor_cycles": faulty_sc, "sensors": dict(sorted(sensors.items())),
         "other": dict(other), "cpu_s": round(time.process_time() - t0, 1),
@@ -123,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sim", default="", help="sim overrides key=value,... on top of the level")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--detail", action="store_true", help="print every entry")
+    ap.add_argument("--rate", type=float, default=0.0,
+                    help="cycle rate in Hz (default: the configuration's daemon.cycle_period_s)")
+    ap.add_argument("--faults", default="", help="faults overrides key=value,...")
     args = ap.parse_args(argv)
     extra = parse_sim(args.sim)
     cases = []
@@ -133,7 +149,8 @@ def main(argv: list[str] | None = None) -> int:
             for model in filter(None, args.models.split(",")):
                 for seed in (int(s) for s in args.seeds.split(",")):
                     cases.append((config or "xr4000", scene, path or "drive", level, seed,
-                                  args.cycles, model, extra, args.detail))
+                                  args.cycles, model, extra, args.detail, args.rate,
+                                  parse_sim(args.faults)))
     results: list[dict[str, Any]] = []
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as ex:
@@ -164,9 +181,9 @@ def main(argv: list[str] | None = None) -> int:
         "runs": len(results), "sensor_cycles": total_sc, "false_entries": total_e,
         "faulty_sensor_cycles": total_f, "entries_by_kind": dict(by_kind),
         "false_alarms_per_10k": round(1e4 * total_f / max(total_sc, 1), 2),
-        "sim": extra,
+        "sim": extra, "faults": parse_sim(args.faults),
         "per_run": [
-            {k: r[k] for k in ("config", "scene", "path", "level", "model", "seed",
+            {k: r[k] for k in ("config", "scene", "path", "level", "model", "seed", "rate_hz",
                                "entries_total", "faulty_sensor_cycles")}
             for r in results
         ],

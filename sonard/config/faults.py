@@ -30,6 +30,11 @@ class FaultsConfig(Section):
     cusum_drift: Annotated[float, Field(ge=0.0)] = 0.5  # subtracted per cycle (CUSUM reference)
     declare_llr: Annotated[float, Field(gt=0.0)] = 9.0  # CUSUM level that declares a fault
     clear_llr: Annotated[float, Field(gt=0.0)] = 12.0  # sustained recovery that reintegrates
+    # the decisions' time base: the text's 250 ms measurement cycle. A faster ring (40 Hz)
+    # still gets its confidences every cycle, but its evidence only from cycles this far
+    # apart (all cycles counts — declare in 3, covered in 2, windows — are of this period;
+    # consecutive 25 ms cycles see the same geometry and are not independent evidence)
+    evidence_period_s: Annotated[float, Field(ge=0.0)] = 0.25  # 0: every cycle is evidence
     expect_max_m: Annotated[float, Field(gt=0.0)] = 1.85  # a missing echo counts nearer (map)
     expect_max_slam_m: Annotated[float, Field(gt=0.0)] = 1.2  # … with a SLAM / laser model
     sure_margin_deg: Annotated[float, Field(ge=0.0, lt=15.0)] = 4.0  # cone narrowed by 2× (missing)

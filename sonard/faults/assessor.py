@@ -221,6 +221,11 @@ class FaultAssessor:
         self._odd = np.zeros((SQUINT_CYCLES, self.count), dtype=np.bool_)  # disagreeing rows
         self._searched = np.full(self.count, -SQUINT_CYCLES, dtype=np.int64)  # squint search
         self._blind: tuple[int, ...] | None = None
+        # the decisions' time base (faults.evidence_period_s): the last cycle's and the last
+        # evidence cycle's times, and that cycle's unassessed sensors
+        self._t_cycle: float | None = None
+        self._t_evidence: float | None = None
+        self._unassessed: list[int] = []
         self.last: StepResults | None = None
         self.model_source: str | None = None
 
@@ -314,6 +319,19 @@ class FaultAssessor:
             dt = t - self._prev[0]
             self._velocity = np.array([u.x, u.y, u.theta]) / dt
         self._prev = (t, pose)
+
+    def _evidence_due(self, t: float) -> bool:
+        """Whether the cycle at ``t`` is evidence for the decisions: the first one, one about
+        ``faults.evidence_period_s`` after the last evidence cycle (within half a cycle), or
+        one after the clock went back. At the text's 250 ms cycle every cycle is."""
+        period = self.fcfg.evidence_period_s
+        prev, last = self._t_cycle, self._t_evidence
+        self._t_cycle = t
+        due = (period <= 0.0 or prev is None or last is None or t <= prev or t < last
+               or t - last + 0.5 * (t - prev) >= period)
+        if due:
+            self._t_evidence = t
+        return due
 
     def _availability(self, real: PairReadings) -> BoolArray:
         """Neighbour orders heard somewhere on the ring lately (real data: no cross echoes)."""
@@ -687,6 +705,9 @@ class FaultAssessor:
         fc = self.fcfg
         ring = self.ring
         self._motion(cycle.t, pose)
+        # between evidence cycles (a ring faster than the text's 250 ms): this cycle's
+        # confidences, the last evidence cycle's decisions
+        due = self._evidence_due(cycle.t)
         length, listened = kernels.path_lengths(cycle, ring)
         real = kernels.pair_readings(self.rows, ring, length, listened, fc.consistency_m)
         env, poses = self._model_env(pose, targets, lines)
@@ -704,7 +725,7 @@ class FaultAssessor:
             sim = simulated_pairs(self.rows, ring, sim_path)
             # the pessimistic model only matters where an expected echo is missing
             silent = (real.status == 1) & (sim < ring.range_max - 0.02)
-            if silent.any():
+            if due and silent.any():
                 # … on the pairs where evidence.cycle reads it: an echo expected, the pair
                 # silent or heard only beyond reach (the others' entries are never read)
                 st_, dm_ = real.status, ring.range_max - RANGE_EPS_M
@@ -724,14 +745,14 @@ class FaultAssessor:
                     sure_cached = (table, sure_cached[1] | want)
                 sure = simulated_pairs(self.rows, ring, sure_cached[0])
             self._sim_cache = (env, key, sim_path, sure_cached, may)
-
+        if env is not None and poses is not None and due:
             # what may be heard in three cycles on end: the diffuse returns at their mean
             # amplitude (the speckle changes from cycle to cycle as the robot moves)
             steady = PossibleEchoes(self.model, self.wide_model, env, poses,
                                     fc.may_rough_gain_steady)
             self._history.append((env, poses, real, steady))
             del self._history[:-SQUINT_CYCLES]
-        else:
+        elif env is None or poses is None:
             self._history.clear()
         res = confidences(self.rows, self.arcs, real, sim, fc.alpha_m, fc.sigma_rho_m)
         if fc.threshold is not None:
@@ -741,6 +762,9 @@ class FaultAssessor:
             simulation=_r(res.cs), neighborhood=_r(res.cn), overall=_r(res.co),
             threshold=_r(res.tf), model=self.model_source,
         )
+        if not due:
+            declared = {int(i) for i in np.flatnonzero(self.tracker.declared)}
+            return declared, [i for i in self._unassessed if i not in declared], []
         self._board_mask = np.zeros(self.count, dtype=np.bool_)
         self._board_mask[sorted(board)] = True
         declared_mask = self.tracker.declared | self._board_mask
@@ -830,6 +854,7 @@ class FaultAssessor:
             i for i in range(self.count)
             if ev.informative[i] < ev.need[i] and i not in perceptual
         ]
+        self._unassessed = unassessed
         return perceptual, unassessed, events
 
     def _declare_event(
