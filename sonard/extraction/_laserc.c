@@ -652,10 +652,329 @@ done:
     return res;
 }
 
+/* ------------------------------------------------------------------ SLAM explore pass */
+
+/* geometry.lines.wrap_angle: math.remainder(a, 2π) (IEEE remainder, exact: the C library's),
+ * −π moved to π */
+static double wrap(double a) {
+    double w = remainder(a, 2.0 * M_PI);
+    return w == -M_PI ? M_PI : w;
+}
+
+/* Python's min(a, b) and max(a, b): the first unless the second is smaller / larger */
+static double pmin(double a, double b) { return b < a ? b : a; }
+static double pmax(double a, double b) { return b > a ? b : a; }
+
+/* 2×2 solve a x = b by LAPACK dgesv's steps (partial pivoting, the multiplier by the pivot's
+ * reciprocal; `recip`: the back substitution by the reciprocals of the diagonal too, as
+ * OpenBLAS's dgetrs does for more than one right-hand side (dtrsm), else divided (dtrsv));
+ * 0 when dgesv reports a singular matrix (an exactly zero pivot) */
+static int solve2(const double a[4], const double b[2], double x[2], int recip) {
+    double a00 = a[0], a01 = a[1], a10 = a[2], a11 = a[3], b0 = b[0], b1 = b[1];
+    if (fabs(a10) > fabs(a00)) { /* idamax: the first of the largest */
+        double t;
+        t = a00, a00 = a10, a10 = t;
+        t = a01, a01 = a11, a11 = t;
+        t = b0, b0 = b1, b1 = t;
+    }
+    if (a00 == 0.0) return 0;
+    double l = a10 * (1.0 / a00);
+    double u11 = a11 - l * a01;
+    if (u11 == 0.0) return 0;
+    double y1 = b1 - l * b0;
+    x[1] = recip ? y1 * (1.0 / u11) : y1 / u11;
+    x[0] = recip ? (b0 - a01 * x[1]) * (1.0 / a00) : (b0 - a01 * x[1]) / a00;
+    return 1;
+}
+
+/* j c jᵀ symmetrised (geometry.lines._finish) for j = [[j00, j01], [0, 1]]: numpy's 2 × 2
+ * products as OpenBLAS's Haswell kernel forms them, r_ij = fma(x_i1, y_1j, x_i0 y_0j) (the
+ * same figures to the bit on this machine; elsewhere to rounding) */
+static double mm2(double x0, double x1, double y0, double y1) { return fma(x1, y1, x0 * y0); }
+
+static void jcj(double j00, double j01, const double c[4], double out[4]) {
+    double t00 = mm2(j00, j01, c[0], c[2]), t01 = mm2(j00, j01, c[1], c[3]);
+    double t10 = mm2(0.0, 1.0, c[0], c[2]), t11 = mm2(0.0, 1.0, c[1], c[3]);
+    double o00 = mm2(t00, t01, j00, j01), o01 = mm2(t00, t01, 0.0, 1.0);
+    double o10 = mm2(t10, t11, j00, j01), o11 = mm2(t10, t11, 0.0, 1.0);
+    out[0] = 0.5 * (o00 + o00);
+    out[1] = 0.5 * (o01 + o10);
+    out[2] = 0.5 * (o10 + o01);
+    out[3] = 0.5 * (o11 + o11);
+}
+
+/* Line.to_robot of (ρ, θ) with covariance c at the pose (x, y, 0): the line and its cov */
+static void to_robot0(double rho, double th, const double c[4], double x, double y,
+                      double *r_out, double *t_out, double cov[4]) {
+    double rr = rho - x * cos(th) - y * sin(th);
+    double j00 = 1.0, j01 = x * sin(th) - y * cos(th);
+    double tr = th - 0.0;
+    if (rr < 0.0) { /* _finish: the row of ρ negated; Line.normalized */
+        j00 = -j00;
+        j01 = -j01;
+        *r_out = -rr;
+        tr = tr + M_PI;
+    } else {
+        *r_out = rr;
+    }
+    *t_out = wrap(tr);
+    jcj(j00, j01, c, cov);
+}
+
+/* landmarks.segments.mahalanobis2 about (mx, my) */
+static double mahalanobis2(double rho1, double th1, const double c1[4], double rho2,
+                           double th2, const double c2[4], double mx, double my) {
+    double r1, t1, p1[4], r2, t2, p2[4];
+    to_robot0(rho1, th1, c1, mx, my, &r1, &t1, p1);
+    to_robot0(rho2, th2, c2, mx, my, &r2, &t2, p2);
+    double d = wrap(t2 - t1); /* segments.align to t1 */
+    if (fabs(d) > 0.5 * M_PI) {
+        r2 = -r2;
+        d = wrap(d + M_PI);
+        p2[1] = -p2[1];
+        p2[2] = -p2[2];
+    }
+    t2 = t1 + d;
+    double diff[2] = {r2 - r1, t2 - t1};
+    double s[4] = {p1[0] + p2[0], p1[1] + p2[1], p1[2] + p2[2], p1[3] + p2[3]};
+    double xs[2];
+    if (!solve2(s, diff, xs, 0)) return INFINITY;
+    return diff[0] * xs[0] + diff[1] * xs[1];
+}
+
+/* landmarks.segments.similar (its _similar_two) of map segment a — ρ, θ, end points
+ * a[2..5], covariance a[6..9] — and a new line (ρ, θ, cov, two end points e): the score,
+ * or −1 for None */
+static double similar2(const double *a, double rho, double th, const double *cov,
+                       const double *e, double ds, double theta_s, double dp, double gate) {
+    double dth = fabs(wrap(th - a[1]));
+    dth = pmin(dth, M_PI - dth);
+    if (dth >= 3.0 * theta_s) return -1.0;
+    double c = cos(a[1]), s = sin(a[1]);
+    double x1 = e[0], y1 = e[1], x2 = e[2], y2 = e[3];
+    double sa1 = -a[2] * s + a[3] * c, sa2 = -a[4] * s + a[5] * c;
+    double sn1 = -x1 * s + y1 * c, sn2 = -x2 * s + y2 * c;
+    double gap = pmax(pmax(pmin(sn1, sn2) - pmax(sa1, sa2), pmin(sa1, sa2) - pmax(sn1, sn2)),
+                      0.0);
+    if (gap > dp) return -1.0;
+    double mx = (x1 + x2) / 2.0, my = (y1 + y2) / 2.0;
+    if (fabs(mx * c + my * s - a[0]) >= ds) return -1.0;
+    double d1 = fabs(x1 * c + y1 * s - a[0]), d2 = fabs(x2 * c + y2 * s - a[0]);
+    if (dth < theta_s && pmax(d1, d2) < ds) return (d1 + d2) / 2.0;
+    if (gate <= 0.0) return -1.0;
+    double m2 = mahalanobis2(a[0], a[1], a + 6, rho, th, cov, mx, my);
+    return m2 < gate ? (d1 + d2) / 2.0 : -1.0;
+}
+
+#define EXT_KEEP 8 /* landmarks.segments.EXT_KEEP */
+#define POOL_W 11  /* pool row: ρ, θ, p1, p2, cov (4), last_t */
+#define WALL_W 10  /* wall row: ρ, θ, p1, p2, cov (4) */
+#define ITEM_W 10  /* item row: ρ, θ, cov (4), two end points */
+
+/* segments.outermost of the n points pts (≤ 2 EXT_KEEP + 2) on the line of normal angle θ,
+ * into out: all when n ≤ 2 EXT_KEEP, else the EXT_KEEP with the smallest and the EXT_KEEP
+ * with the largest projections in a stable order (np.argsort kind="stable"); the count */
+static int outermost(double th, const double *pts, int n, double *out) {
+    if (n <= 2 * EXT_KEEP) {
+        memmove(out, pts, (size_t)(2 * n) * sizeof(double));
+        return n;
+    }
+    double sn = sin(th), c = cos(th), s[2 * EXT_KEEP + 2];
+    int order[2 * EXT_KEEP + 2];
+    for (int i = 0; i < n; i++) {
+        s[i] = -pts[2 * i] * sn + pts[2 * i + 1] * c;
+        int k = i;
+        while (k > 0 && s[order[k - 1]] > s[i]) { /* insertion: stable */
+            order[k] = order[k - 1];
+            k--;
+        }
+        order[k] = i;
+    }
+    double tmp[4 * EXT_KEEP];
+    for (int i = 0; i < EXT_KEEP; i++) {
+        tmp[2 * i] = pts[2 * order[i]], tmp[2 * i + 1] = pts[2 * order[i] + 1];
+        int h = order[n - EXT_KEEP + i];
+        tmp[2 * (EXT_KEEP + i)] = pts[2 * h], tmp[2 * (EXT_KEEP + i) + 1] = pts[2 * h + 1];
+    }
+    memcpy(out, tmp, sizeof(tmp));
+    return 2 * EXT_KEEP;
+}
+
+/* segments.merge_into of pool row a (its end points ext, next of them) and the item (ρ, θ,
+ * cov, end points e) at time t: a, ext and next updated in place */
+static void merge_into(double *a, double *ext, int64_t *next, double rho, double th,
+                       const double *cov, const double *e, double t, double floor_r,
+                       double floor_t) {
+    /* segments.align to a's θ */
+    double d = wrap(th - a[1]);
+    double c2[4] = {cov[0], cov[1], cov[2], cov[3]};
+    double r2 = rho;
+    if (fabs(d) > 0.5 * M_PI) {
+        r2 = -r2;
+        d = wrap(d + M_PI);
+        c2[1] = -c2[1];
+        c2[2] = -c2[2];
+    }
+    double t2 = a[1] + d;
+    /* kalman_merge: K = P1 S⁻¹ (solve(Sᵀ, P1ᵀ)ᵀ), u = u1 + K Δ, P = P1 − K P1 */
+    const double *p1 = a + 6;
+    double u0 = a[0], u1 = a[1], p[4] = {p1[0], p1[1], p1[2], p1[3]};
+    double st[4] = {p1[0] + c2[0], p1[2] + c2[2], p1[1] + c2[1], p1[3] + c2[3]}; /* Sᵀ */
+    double k[4], col[2], b[2];
+    int ok = 1;
+    for (int j = 0; j < 2 && ok; j++) { /* Sᵀ Kᵀ = P1ᵀ column by column: K's row j */
+        b[0] = p1[j * 2 + 0], b[1] = p1[j * 2 + 1]; /* P1ᵀ's column j = P1's row j */
+        ok = solve2(st, b, col, 1); /* dgesv with both columns of P1ᵀ */
+        k[j * 2 + 0] = col[0], k[j * 2 + 1] = col[1];
+    }
+    if (ok) {
+        double df0 = r2 - a[0], df1 = wrap(t2 - a[1]);
+        u0 = a[0] + (k[0] * df0 + k[1] * df1);
+        u1 = a[1] + (k[2] * df0 + k[3] * df1);
+        /* K P1 as numpy's 2 × 2 product (mm2); K Δ as its product with a vector, plain */
+        double q00 = p1[0] - mm2(k[0], k[1], p1[0], p1[2]);
+        double q01 = p1[1] - mm2(k[0], k[1], p1[1], p1[3]);
+        double q10 = p1[2] - mm2(k[2], k[3], p1[0], p1[2]);
+        double q11 = p1[3] - mm2(k[2], k[3], p1[1], p1[3]);
+        p[0] = 0.5 * (q00 + q00);
+        p[1] = 0.5 * (q01 + q10);
+        p[2] = 0.5 * (q10 + q01);
+        p[3] = 0.5 * (q11 + q11);
+    }
+    /* segments.normalize, floor_cov */
+    double r = u0, h = u1;
+    if (r < 0.0) {
+        r = -r;
+        h = h + M_PI;
+        p[1] = -p[1];
+        p[2] = -p[2];
+    }
+    h = wrap(h);
+    p[0] = pmax(p[0], floor_r * floor_r);
+    p[3] = pmax(p[3], floor_t * floor_t);
+    /* the extent of a's and the new end points (merge_into's scalar form), at() */
+    double sn = sin(h), c = cos(h);
+    double sv[4] = {-a[2] * sn + a[3] * c, -a[4] * sn + a[5] * c, -e[0] * sn + e[1] * c,
+                    -e[2] * sn + e[3] * c};
+    double lo = sv[0], hi = sv[0];
+    for (int i = 1; i < 4; i++) {
+        lo = pmin(lo, sv[i]);
+        hi = pmax(hi, sv[i]);
+    }
+    double ac = cos(h), an = sin(h);
+    a[2] = r * ac - lo * an, a[3] = r * an + lo * ac;
+    a[4] = r * ac - hi * an, a[5] = r * an + hi * ac;
+    a[0] = r, a[1] = h;
+    a[6] = p[0], a[7] = p[1], a[8] = p[2], a[9] = p[3];
+    a[10] = pmax(a[10], t);
+    /* ext = outermost(line, vstack([a.ext, ends])) */
+    int n = (int)*next;
+    ext[2 * n] = e[0], ext[2 * n + 1] = e[1], ext[2 * n + 2] = e[2], ext[2 * n + 3] = e[3];
+    *next = outermost(h, ext, n + 2, ext);
+}
+
+/* explore(items, walls, n_walls, pool, ext, ints, n_pool, start, params, act) -> (stop, n_pool)
+ *
+ * The loop of CoupledSlam._explore_pass_numpy over the items from `start` (the lines of this
+ * cycle in the world frame, ITEM_W columns): a line similar to a wall (the targets and the
+ * stored targets near, WALL_W columns) is dropped (act −1); else it merges into the most
+ * similar candidate of the pool (act: that row) or joins it (act −2). Stops after a merge
+ * that makes a candidate a promotion candidate (observations ≥ promote and length ≥
+ * min_length; the length by Python's math.hypot, as MapLine.length's math.dist): the
+ * caller decides on it (corner rules, new target) and calls again from stop + 1; stop =
+ * len(items) when done. The pool rows (POOL_W), end points (ext, (cap, 2 EXT_KEEP + 2, 2))
+ * and ints (observations, end point count) are updated in place, n_pool is the new count.
+ * params: ds, θs, dp, gate, σρ floor, σθ floor, min_length, promote, t. */
+static PyObject *explore(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[7];
+    Py_ssize_t n_walls, n_pool, start;
+    if (!PyArg_ParseTuple(args, "OOnOOOnnOO", &o[0], &o[1], &n_walls, &o[2], &o[3], &o[4],
+                          &n_pool, &start, &o[5], &o[6]))
+        return NULL;
+    Buf bf[7];
+    for (int i = 0; i < 7; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "items") < 0) goto done;
+    Py_ssize_t ni = bf[0].view.len / (8 * ITEM_W);
+    if (get_buffer(o[1], &bf[1], 8, -1, 0, 0, "walls") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, -1, 1, 0, "pool") < 0) goto done;
+    Py_ssize_t cap = bf[2].view.len / (8 * POOL_W);
+    if (get_buffer(o[3], &bf[3], 8, cap * 2 * (2 * EXT_KEEP + 2), 1, 0, "ext") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, cap * 2, 1, 0, "ints") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 9, 0, 0, "params") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 8, ni, 1, 0, "act") < 0) goto done;
+    if (n_walls * WALL_W * 8 > bf[1].view.len || n_pool > cap || n_pool + ni - start > cap) {
+        PyErr_SetString(PyExc_ValueError, "explore: walls or pool beyond their arrays");
+        goto done;
+    }
+    {
+        const double *it = bf[0].view.buf, *wl = bf[1].view.buf, *pr = bf[5].view.buf;
+        double *pool = bf[2].view.buf, *ext = bf[3].view.buf;
+        int64_t *ints = bf[4].view.buf, *act = bf[6].view.buf;
+        double ds = pr[0], theta_s = pr[1], dp = pr[2], gate = pr[3], fr = pr[4], ft = pr[5];
+        double min_length = pr[6], t = pr[8];
+        int64_t promote = (int64_t)pr[7];
+        const Py_ssize_t ew = 2 * (2 * EXT_KEEP + 2);
+        Py_ssize_t col = start;
+        for (; col < ni; col++) {
+            const double *x = it + ITEM_W * col;
+            double rho = x[0], th = x[1];
+            const double *cov = x + 2, *e = x + 6;
+            int wall = 0;
+            for (Py_ssize_t j = 0; j < n_walls && !wall; j++)
+                wall = similar2(wl + WALL_W * j, rho, th, cov, e, ds, theta_s, dp, gate) >= 0.0;
+            if (wall) {
+                act[col] = -1;
+                continue;
+            }
+            Py_ssize_t best = -1;
+            double best_s = 0.0;
+            for (Py_ssize_t k = 0; k < n_pool; k++) {
+                double sc = similar2(pool + POOL_W * k, rho, th, cov, e, ds, theta_s, dp, gate);
+                if (sc >= 0.0 && (best < 0 || sc < best_s)) best = k, best_s = sc;
+            }
+            if (best < 0) { /* a new candidate: the item as a MapLine (extent of its ends) */
+                double *a = pool + POOL_W * n_pool;
+                double sn = sin(th), c = cos(th);
+                double s1 = -e[0] * sn + e[1] * c, s2 = -e[2] * sn + e[3] * c;
+                double lo = pmin(s1, s2), hi = pmax(s1, s2), ac = cos(th), an = sin(th);
+                a[0] = rho, a[1] = th;
+                a[2] = rho * ac - lo * an, a[3] = rho * an + lo * ac;
+                a[4] = rho * ac - hi * an, a[5] = rho * an + hi * ac;
+                for (int u = 0; u < 4; u++) a[6 + u] = cov[u];
+                a[10] = t;
+                memcpy(ext + ew * n_pool, e, 4 * sizeof(double));
+                ints[2 * n_pool] = 1, ints[2 * n_pool + 1] = 2;
+                n_pool++;
+                act[col] = -2;
+                continue;
+            }
+            double *a = pool + POOL_W * best;
+            merge_into(a, ext + ew * best, ints + 2 * best + 1, rho, th, cov, e, t, fr, ft);
+            ints[2 * best] += 1;
+            act[col] = best;
+            if (ints[2 * best] >= promote) {
+                PyObject *h = PyObject_CallFunction(math_hypot, "dd", a[2] - a[4], a[3] - a[5]);
+                if (h == NULL) goto done;
+                double len = PyFloat_AsDouble(h);
+                Py_DECREF(h);
+                if (len == -1.0 && PyErr_Occurred()) goto done;
+                if (len >= min_length) break;
+            }
+        }
+        res = Py_BuildValue("nn", col, n_pool);
+    }
+done:
+    release(bf, 7);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
     {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
     {"corner_flags", corner_flags, METH_VARARGS, "landmarks.corners._corner_flags_numpy."},
+    {"explore", explore, METH_VARARGS, "localization.slam's candidate pool loop (_explore)."},
     {NULL, NULL, 0, NULL},
 };
 

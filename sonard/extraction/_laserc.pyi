@@ -20,3 +20,7 @@ def corner_flags(
     min_angle: float, one_max: float, wall_angle_min: float, slack: float,
     flag_out: NDArray[np.bool_], /,
 ) -> None: ...
+def explore(
+    items: _F, walls: _F, n_walls: int, pool: _F, ext: _F, ints: _I, n_pool: int, start: int,
+    params: _F, act: _I, /,
+) -> tuple[int, int]: ...

@@ -76,6 +76,7 @@ from sonard.landmarks.corners import (
 )
 from sonard.landmarks.linalg import solve
 from sonard.landmarks.segments import (
+    EXT_KEEP,
     MapLine,
     extent,
     merge_into,
@@ -99,6 +100,11 @@ from sonard.localization.plant import (
 from sonard.localization.scanmatch import Reference, align, fuse_motion
 from sonard.localization.types import PoseEstimate
 from sonard.maps.model import LineMap
+
+try:  # the compiled explore loop (sonard/extraction/_laserc.c, built by setup.py; optional)
+    from sonard.extraction import _laserc
+except ImportError:  # pragma: no cover - no compiler: the numpy reference runs
+    _laserc = None  # type: ignore[assignment]
 
 FloatArray = NDArray[np.float64]
 _CONSTRAINT_VAR = 1e-10  # variance of the "same wall" constraint t_i − t_j = 0
@@ -138,6 +144,26 @@ def _geometry_of_stored(stored: Sequence[StoredTarget]) -> Geometry:
 
 def _take(g: Geometry, idx: NDArray[np.intp]) -> Geometry:
     return g[0][idx], g[1][idx], g[2][idx]
+
+
+# a line of :meth:`CoupledSlam._explore_pass`: its index, measurement pose, world line,
+# world covariance, world end points and robot-frame covariance
+_Item = tuple[int, Pose2, Line, FloatArray, FloatArray, FloatArray]
+_ITEM_W, _WALL_W, _POOL_W = 10, 10, 11  # the row widths of _laserc.explore's arrays
+
+
+def _wall_rows(rho: FloatArray, theta: FloatArray, seg: FloatArray,
+               cov: FloatArray) -> FloatArray:
+    """Walls as ``_laserc.explore``'s rows: ρ, θ, the two end points, the covariance."""
+    n = rho.shape[0]
+    return np.concatenate([rho[:, None], theta[:, None], seg.reshape(n, 4),
+                           cov.reshape(n, 4)], axis=1)
+
+
+def _wall_geometry(rows: FloatArray) -> Geometry:
+    """(ρ, θ, end points) of wall rows (:func:`_wall_rows`)."""
+    return (rows[:, 0].copy(), rows[:, 1].copy(),
+            np.ascontiguousarray(rows[:, 2:6]).reshape(-1, 2, 2))
 
 
 class _ActiveView:
@@ -194,6 +220,9 @@ class CoupledSlam(Localizer):
     # new targets of one pass checked once at its end (:meth:`_explore`; False: after each,
     # the same result)
     defer_target_checks = True
+    # the loop of the explore pass compiled (_laserc.explore) when the kernel is built
+    # (False: the numpy reference, :meth:`_explore_numpy`)
+    compiled_explore = True
 
     def __init__(
         self,
@@ -729,26 +758,40 @@ class CoupledSlam(Localizer):
         would leave the state at once; it is mapped when the robot comes nearer), and
         candidates further than ``active_radius_m`` + ``active_hysteresis_m`` are dropped, so
         the pool, like the state, holds only what is near the robot.
+
+        The loop over the lines is :meth:`_explore_numpy` (the reference and the fallback),
+        or when the kernel is built and ``compiled_explore`` is on :meth:`_explore_compiled`
+        (``_laserc.explore``: the same decisions; the candidates' merged lines and
+        covariances agree to rounding, tests/localization/test_slam_kernel.py).
         """
+        items = self._explore_items(lines, shifts, taken, t)
+        if not items:
+            return False
+        if _laserc is None or not self.compiled_explore:
+            return self._explore_numpy(lines, shifts, items, t, defer)
+        return self._explore_compiled(lines, shifts, items, t, defer)
+
+    def _explore_items(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2],
+                       taken: set[int], t: float) -> list[_Item]:
+        """The pool without the candidates out of reach, and the lines that may start a
+        target, in the world frame (:data:`_Item`)."""
         cfg = self.mapping
         floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
         pose, pose_cov = self.pose, self.cov
-        pool_geo = geometry_of(self._pool)  # the pool's lines, kept in step with it below
         if self._pool:
-            far = segment_distances(self._ekf.x[:2].copy(), pool_geo[2])
+            far = segment_distances(self._ekf.x[:2].copy(), geometry_of(self._pool)[2])
             keep = far <= cfg.active_radius_m + cfg.active_hysteresis_m
             if not keep.all():
                 self._pool = [c for c, k in zip(self._pool, keep.tolist(), strict=True) if k]
-                pool_geo = _take(pool_geo, np.flatnonzero(keep))
         # a line of TR's second-echo pass or refit updates a target it matches but starts
         # none (ExtractedLine.seeds_map; docs/mapping.md, "Lines that start no target")
         use = [i for i, ln in enumerate(lines) if i not in taken and ln.seeds_map]
         if not use:
-            return False
+            return []
         ends_r = np.array([[lines[i].p1, lines[i].p2] for i in use], dtype=np.float64)
         near_r = segment_distances(np.zeros(2), ends_r.reshape(-1, 2, 2))
         # the lines within reach in the world frame (the pose does not change in this pass)
-        items: list[tuple[int, Pose2, Line, FloatArray, FloatArray, FloatArray, MapLine]] = []
+        items: list[_Item] = []
         # (a target further than active_radius_m would leave the state at once; it is
         # mapped when the robot comes nearer)
         reach = [i for i, d_r in zip(use, near_r.tolist(), strict=True)
@@ -756,18 +799,30 @@ class CoupledSlam(Localizer):
         ats = [pose.compose(shifts[i]) for i in reach]
         seen_all = segments_to_world([lines[i] for i in reach], ats, pose_cov, floor)
         for i, at, seen in zip(reach, ats, seen_all, strict=True):
-            ln = lines[i]
-            cov_r = np.asarray(ln.cov, dtype=np.float64)
+            cov_r = np.asarray(lines[i].cov, dtype=np.float64)
             if seen is None or not _positive_definite(cov_r):
                 continue  # a target must not start from a line without a usable covariance
             line_w, cov_w, ends = seen
+            items.append((i, at, line_w, cov_w, ends, cov_r))
+        return items
+
+    def _explore_numpy(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2],
+                       items_in: Sequence[_Item], t: float, defer: bool) -> bool:
+        """The loop of :meth:`_explore_pass` over its lines: each is dropped when it lies
+        along a wall (a target, a stored target near), merged into the most similar
+        candidate of the pool or added to it; a merged candidate seen often enough becomes
+        a target unless it is a corner phantom."""
+        cfg = self.mapping
+        floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
+        pose = self.pose
+        pool_geo = geometry_of(self._pool)  # the pool's lines, kept in step with it below
+        items = []
+        for i, at, line_w, cov_w, ends, cov_r in items_in:
             q1, q2 = extent(line_w, ends)
             new = MapLine(id=-1, rho=line_w.rho, theta=line_w.theta, cov=cov_w, p1=q1, p2=q2,
-                          observations=1, methods=frozenset({ln.method}), first_t=t,
+                          observations=1, methods=frozenset({lines[i].method}), first_t=t,
                           last_t=t, ext=ends)
             items.append((i, at, line_w, cov_w, ends, cov_r, new))
-        if not items:
-            return False
         # the cheap ``similar`` pre-tests of every line at once: against the walls (again
         # after a new target), and a row per candidate kept up to date as the pool changes;
         # a row written while line ``col`` is handled is only read for the lines after it
@@ -844,6 +899,127 @@ class CoupledSlam(Localizer):
                 wall_geo = concat(wall_geo, added)
                 wall_arrays = None
                 wall_mask = np.vstack([wall_mask, later_row(float(added[1][0]), col)])
+        return augmented
+
+    def _explore_compiled(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2],
+                          items: Sequence[_Item], t: float, defer: bool) -> bool:
+        """:meth:`_explore_numpy` with the loop in ``_laserc.explore``: the ``similar`` tests
+        against every wall and candidate (the numpy loop's pre-tests only skip pairs that
+        ``similar`` rejects), the merges and new candidates on arrays; the kernel returns
+        at each candidate that reaches ``promote_observations`` and ``min_length_m``, whose
+        corner rules and new target stay here. The candidates' records are rebuilt at the
+        end for the ones that changed."""
+        cfg = self.mapping
+        pose = self.pose
+        n_items = len(items)
+        it = np.empty((n_items, _ITEM_W))
+        for r, (_, _, line_w, cov_w, ends, _) in enumerate(items):
+            it[r, 0], it[r, 1] = line_w.rho, line_w.theta
+            it[r, 2:6] = cov_w.reshape(4)
+            it[r, 6:10] = ends.reshape(4)
+        # the walls (rows ρ, θ, p1, p2, cov): the targets in the state, the stored ones near,
+        # the targets added here (``wall_of`` as in _explore_numpy)
+        view = self._active()
+        n0 = view.size
+        near = self._stored_near()
+        wall_of = [*range(n0), *(-1 - near).tolist()]
+        n_walls = len(wall_of)
+        walls = np.empty((n_walls + n_items, _WALL_W))
+        walls[:n0] = _wall_rows(view.rho, view.theta, view.seg, view.cov)
+        if near.size:
+            g = _take(self._stored_geometry(), near)
+            walls[n0:n_walls] = _wall_rows(
+                g[0], g[1], g[2], np.array([self._stored[j].cov for j in near.tolist()]))
+        wall_arrays: WallArrays | None = None
+        # the pool (rows ρ, θ, p1, p2, cov, last_t; end points; observations and their count)
+        # and per row the record while it is unchanged, methods, first_t and the record it
+        # was merged from (id, prior, corner carried over as merge_into's replace does)
+        pool = self._pool
+        n_pool = len(pool)
+        cap = n_pool + n_items
+        rows = np.empty((cap, _POOL_W))
+        ext = np.empty((cap, 2 * EXT_KEEP + 2, 2))
+        ints = np.empty((cap, 2), dtype=np.int64)
+        for k, c in enumerate(pool):
+            assert c.cov is not None
+            rows[k, 0], rows[k, 1] = c.rho, c.theta
+            rows[k, 2:4], rows[k, 4:6] = c.p1, c.p2
+            rows[k, 6:10] = c.cov.reshape(4)
+            rows[k, 10] = c.last_t
+            e = c.end_points
+            ext[k, : e.shape[0]] = e
+            ints[k] = (c.observations, e.shape[0])
+        same: list[MapLine | None] = list(pool)
+        origin: list[MapLine | None] = list(pool)
+        methods = [c.methods for c in pool]
+        first = [c.first_t for c in pool]
+        params = np.array([cfg.rho_step_m, cfg.theta_step_rad, cfg.max_gap_m,
+                           cfg.merge_gate_chi2, cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad,
+                           cfg.min_length_m, float(cfg.promote_observations), t])
+        act = np.empty(n_items, dtype=np.int64)
+
+        def record(k: int) -> MapLine:
+            m = same[k]
+            if m is not None:
+                return m
+            r = rows[k].tolist()
+            b = origin[k]
+            m = MapLine(id=-1 if b is None else b.id, rho=r[0], theta=r[1],
+                        cov=rows[k, 6:10].reshape(2, 2).copy(), p1=(r[2], r[3]),
+                        p2=(r[4], r[5]), observations=int(ints[k, 0]), methods=methods[k],
+                        first_t=first[k], last_t=r[10],
+                        prior=None if b is None else b.prior,
+                        corner=False if b is None else b.corner,
+                        ext=ext[k, : int(ints[k, 1])].copy())
+            return m
+
+        augmented = False
+        col = 0
+        while col < n_items:
+            stop, n_pool = _laserc.explore(it, walls, n_walls, rows, ext, ints, n_pool, col,
+                                           params, act)
+            for c_ in range(col, min(stop + 1, n_items)):  # the records follow the rows
+                k = int(act[c_])
+                if k == -2:
+                    same.append(None)
+                    origin.append(None)
+                    methods.append(frozenset({lines[items[c_][0]].method}))
+                    first.append(t)
+                elif k >= 0:
+                    same[k] = None
+                    methods[k] = methods[k] | {lines[items[c_][0]].method}
+            col = stop + 1
+            if stop >= n_items:
+                break
+            k = int(act[stop])  # a candidate to promote
+            c = record(k)
+            same[k] = c
+            if wall_arrays is None:
+                wall_arrays = self._wall_arrays(wall_of, _wall_geometry(walls[:n_walls]))
+            rule = self._corner_rule()
+            if is_corner_phantom_among(c, wall_arrays, rule) or seen_through_wall(
+                    c, np.array([pose.x, pose.y]), wall_arrays, rule):
+                continue
+            rows[k : n_pool - 1] = rows[k + 1 : n_pool]
+            ext[k : n_pool - 1] = ext[k + 1 : n_pool]
+            ints[k : n_pool - 1] = ints[k + 1 : n_pool]
+            n_pool -= 1
+            for lst in (same, origin, methods, first):
+                del lst[k]
+            i, at, _, _, _, cov_r = items[stop]
+            self._augment(lines[i], cov_r, at, shifts[i], c, t, defer)
+            augmented = True
+            # the new target joins the walls; the targets' rows again from the state (a
+            # checked covariance may have changed: _explore_numpy reads the new view)
+            view = self._active()
+            act_rows = _wall_rows(view.rho, view.theta, view.seg, view.cov)
+            walls[:n0] = act_rows[:n0]
+            ns = n_walls - (view.size - 1)  # the stored ones
+            walls[n0 + ns : n0 + ns + view.size - n0] = act_rows[n0:]
+            wall_of.append(view.size - 1)
+            n_walls += 1
+            wall_arrays = None
+        self._pool = [record(k) for k in range(n_pool)]
         return augmented
 
     def _wall_arrays(self, wall_of: Sequence[int], geo: Geometry) -> WallArrays:
