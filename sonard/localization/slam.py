@@ -245,6 +245,9 @@ class CoupledSlam(Localizer):
         # the targets in the state as arrays and lines, cached until they change
         self._view: _ActiveView | None = None
         self._pool: list[MapLine] = []
+        # the pool's arrays as the last compiled explore pass left them (_pool_arrays)
+        self._pool_cache: tuple[list[MapLine], dict[int, int], FloatArray, FloatArray,
+                                NDArray[np.int64]] | None = None
         self._next_id = 0
         self._last_maintain: float | None = None
         self.revision = 0  # bumps whenever the map changes
@@ -779,7 +782,9 @@ class CoupledSlam(Localizer):
         floor = (cfg.min_sigma_rho_m, cfg.min_sigma_theta_rad)
         pose, pose_cov = self.pose, self.cov
         if self._pool:
-            far = segment_distances(self._ekf.x[:2].copy(), geometry_of(self._pool)[2])
+            seg = (geometry_of(self._pool)[2] if _laserc is None or not self.compiled_explore
+                   else self._pool_arrays()[0][:, 2:6].reshape(-1, 2, 2))
+            far = segment_distances(self._ekf.x[:2].copy(), seg)
             keep = far <= cfg.active_radius_m + cfg.active_hysteresis_m
             if not keep.all():
                 self._pool = [c for c, k in zip(self._pool, keep.tolist(), strict=True) if k]
@@ -912,11 +917,10 @@ class CoupledSlam(Localizer):
         cfg = self.mapping
         pose = self.pose
         n_items = len(items)
-        it = np.empty((n_items, _ITEM_W))
-        for r, (_, _, line_w, cov_w, ends, _) in enumerate(items):
-            it[r, 0], it[r, 1] = line_w.rho, line_w.theta
-            it[r, 2:6] = cov_w.reshape(4)
-            it[r, 6:10] = ends.reshape(4)
+        it = np.concatenate([
+            np.array([(x[2].rho, x[2].theta) for x in items], dtype=np.float64),
+            np.array([x[3] for x in items], dtype=np.float64).reshape(n_items, 4),
+            np.array([x[4] for x in items], dtype=np.float64).reshape(n_items, 4)], axis=1)
         # the walls (rows ρ, θ, p1, p2, cov): the targets in the state, the stored ones near,
         # the targets added here (``wall_of`` as in _explore_numpy)
         view = self._active()
@@ -940,15 +944,8 @@ class CoupledSlam(Localizer):
         rows = np.empty((cap, _POOL_W))
         ext = np.empty((cap, 2 * EXT_KEEP + 2, 2))
         ints = np.empty((cap, 2), dtype=np.int64)
-        for k, c in enumerate(pool):
-            assert c.cov is not None
-            rows[k, 0], rows[k, 1] = c.rho, c.theta
-            rows[k, 2:4], rows[k, 4:6] = c.p1, c.p2
-            rows[k, 6:10] = c.cov.reshape(4)
-            rows[k, 10] = c.last_t
-            e = c.end_points
-            ext[k, : e.shape[0]] = e
-            ints[k] = (c.observations, e.shape[0])
+        have = self._pool_arrays()
+        rows[:n_pool], ext[:n_pool], ints[:n_pool] = have
         same: list[MapLine | None] = list(pool)
         origin: list[MapLine | None] = list(pool)
         methods = [c.methods for c in pool]
@@ -1020,7 +1017,35 @@ class CoupledSlam(Localizer):
             n_walls += 1
             wall_arrays = None
         self._pool = [record(k) for k in range(n_pool)]
+        self._pool_cache = (list(self._pool), {id(c): k for k, c in enumerate(self._pool)},
+                            rows[:n_pool], ext[:n_pool], ints[:n_pool])
         return augmented
+
+    def _pool_arrays(self) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+        """The pool as ``_laserc.explore``'s arrays (rows, end points, observations and
+        their count): taken from those the last compiled pass left when the pool holds the
+        same records (the same objects, some of them dropped since), else built."""
+        pool = self._pool
+        cache = self._pool_cache
+        if cache is not None:
+            held, index, rows, ext, ints = cache
+            idx = [index.get(id(c), -1) for c in pool]
+            if -1 not in idx and all(map(operator.is_, (held[j] for j in idx), pool)):
+                return rows[idx], ext[idx], ints[idx]
+        n = len(pool)
+        rows = np.empty((n, _POOL_W))
+        ext = np.empty((n, 2 * EXT_KEEP + 2, 2))
+        ints = np.empty((n, 2), dtype=np.int64)
+        for k, c in enumerate(pool):
+            assert c.cov is not None
+            rows[k, 0], rows[k, 1] = c.rho, c.theta
+            rows[k, 2:4], rows[k, 4:6] = c.p1, c.p2
+            rows[k, 6:10] = c.cov.reshape(4)
+            rows[k, 10] = c.last_t
+            e = c.end_points
+            ext[k, : e.shape[0]] = e
+            ints[k] = (c.observations, e.shape[0])
+        return rows, ext, ints
 
     def _wall_arrays(self, wall_of: Sequence[int], geo: Geometry) -> WallArrays:
         """:meth:`WallArrays.of` the walls of :meth:`_explore` (``wall_of``, geometry ``geo``)."""
