@@ -278,15 +278,32 @@ def jointly_compatible_stacked(
     matches: Sequence[Match], p: FloatArray, cfg: LocalizationConfig
 ) -> tuple[list[Match], Stacked | None]:
     """:func:`jointly_compatible`, and the kept matches :func:`stacked` when the test stacked
-    them (two or more kept), for the update to take (None: stack them there)."""
+    them (two or more kept), for the update to take (None: stack them there).
+
+    S = H P Hᵀ + R of all the matches is formed once: the S of a subset is its rows and
+    columns (each entry is the same sum over the state — the same products in the same
+    order; checked to the bit on the replays), and so is its innovation, so each trial
+    removal costs one small solve instead of a product with the whole covariance.
+    """
     ms = list(matches)
-    while len(ms) > 1:
-        st = stacked(ms)
-        if _nis(st, p) <= _joint_gate(cfg.gate_chi2, len(ms)):
-            return ms, st
-        k = min(range(len(ms)), key=lambda i: joint_nis(ms[:i] + ms[i + 1 :], p))
-        ms.pop(k)
-    return ms, None
+    if len(ms) <= 1:
+        return ms, None
+    st = stacked(ms)
+    s_all = st.h @ p @ st.h.T + st.r
+    keep = list(range(len(ms)))
+
+    def nis(sub: Sequence[int]) -> float:
+        rows = np.array([r for i in sub for r in (2 * i, 2 * i + 1)], dtype=np.intp)
+        nu = st.nu[rows]
+        return float(nu @ solve(s_all[np.ix_(rows, rows)], nu))
+
+    while len(keep) > 1:
+        if nis(keep) <= _joint_gate(cfg.gate_chi2, len(keep)):
+            kept = [ms[i] for i in keep]
+            return kept, (st if len(kept) == len(ms) else stacked(kept))
+        k = min(range(len(keep)), key=lambda i: nis(keep[:i] + keep[i + 1 :]))
+        keep.pop(k)
+    return [ms[i] for i in keep], None
 
 
 def stack(matches: Sequence[Match]) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
