@@ -25,8 +25,11 @@ The machine is shared: wall-clock figures (``timing_ms``, what a deadline sees) 
 load from other processes; ``chain_cpu`` is the same chain in CPU time of this process
 (``time.process_time`` around ``process``, which runs the fault assessment itself, or around
 ``process`` and the bench's own assessment when it does not), which time slicing does not
-inflate. (Until 2026-12-21 the fault assessment's wall ms was added to a ``process`` that
-already held it: the double-counted faults stage made ``chain_cpu`` exceed ``chain``.)
+inflate. The cycles of a run are loaded before it and kept out of the cyclic garbage
+collector's full collections (``gc.freeze``): with a whole log in memory one such collection
+took 40 ms of one scan, the bench's heap and not the pipeline's. (Until 2026-12-21 the fault
+assessment's wall ms was added to a ``process`` that already held it: the double-counted
+faults stage made ``chain_cpu`` exceed ``chain``.)
 ``extract_cpu``, ``ekf_cpu``, ``map_cpu`` and ``faults_cpu`` are the pipeline's stages in CPU
 time (``CycleResult.cpu_ms``): the per-stage figures to compare across runs on a loaded machine.
 ``psc_ms_p50`` is compared with issue 13's measurement of the PSC before its speed-up
@@ -47,6 +50,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")  # "one core": set before numpy loads
 
 import argparse  # noqa: E402
+import gc  # noqa: E402
 import json  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -148,6 +152,25 @@ def run(
         _time_parts(proc.localizer, parts, acc)
     timings: list[dict[str, float]] = []
     sizes: list[int] = []
+    # the bench's own objects (every cycle of the run, loaded up front, the earlier runs'
+    # results) out of the cyclic collector's reach: a full collection walks all tracked
+    # objects, and with a whole log in memory one took 40 ms of a single scan (Intel scan
+    # 63, after the ACES run) — a cost of the bench's heap, not of the pipeline's (the
+    # daemon holds one cycle). The pipeline's own objects are collected as usual.
+    cycles = list(cycles)
+    gc.collect()
+    gc.freeze()
+    try:
+        return _run_cycles(proc, assessor, cycles, prior, acc, timings, sizes)
+    finally:
+        gc.unfreeze()
+
+
+def _run_cycles(
+    proc: CycleProcessor, assessor: FaultAssessor, cycles: list[Cycle], prior: LineMap | None,
+    acc: dict[str, float], timings: list[dict[str, float]], sizes: list[int],
+) -> tuple[list[dict[str, float]], list[int]]:
+    """:func:`run`'s loop over the cycles."""
     for cyc in cycles:
         acc.clear()
         c0 = time.process_time()

@@ -1006,14 +1006,22 @@ class CoupledSlam(Localizer):
             i, at, _, _, _, cov_r = items[stop]
             self._augment(lines[i], cov_r, at, shifts[i], c, t, defer)
             augmented = True
-            # the new target joins the walls; the targets' rows again from the state (a
-            # checked covariance may have changed: _explore_numpy reads the new view)
-            view = self._active()
-            act_rows = _wall_rows(view.rho, view.theta, view.seg, view.cov)
-            walls[:n0] = act_rows[:n0]
-            ns = n_walls - (view.size - 1)  # the stored ones
-            walls[n0 + ns : n0 + ns + view.size - n0] = act_rows[n0:]
-            wall_of.append(view.size - 1)
+            # the new target joins the walls
+            k_new = len(self._marks) - 1
+            if defer:  # the state's other rows as they were: the new target's row alone
+                o = self._o
+                t_new = self._ekf.x[o + 2 * k_new : o + 2 * k_new + 2].reshape(1, 2)
+                walls[n_walls] = _wall_rows(
+                    t_new[:, 0], t_new[:, 1], self._segments(t_new, self._marks[-1:]),
+                    self._ekf.p[-2:, -2:].reshape(1, 2, 2))[0]
+            else:  # a checked covariance may have changed: every target's row again, from
+                # the new view (_explore_numpy reads it)
+                view = self._active()
+                act_rows = _wall_rows(view.rho, view.theta, view.seg, view.cov)
+                walls[:n0] = act_rows[:n0]
+                ns = n_walls - k_new  # the stored ones
+                walls[n0 + ns : n0 + ns + view.size - n0] = act_rows[n0:]
+            wall_of.append(k_new)
             n_walls += 1
             wall_arrays = None
         self._pool = [record(k) for k in range(n_pool)]
