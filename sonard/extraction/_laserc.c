@@ -969,12 +969,106 @@ done:
     release(bf, 7);
     return res;
 }
+/* ------------------------------------------------------------------ lines to the world frame */
+
+/* numpy's matmul of small stacked matrices as OpenBLAS's Haswell kernel forms each entry: the
+ * first product, then a fused multiply-add per further term (k = 2 or 3) */
+static double dot_fwd(const double *x, Py_ssize_t xs, const double *y, Py_ssize_t ys, int k) {
+    double acc = x[0] * y[0];
+    for (int l = 1; l < k; l++) acc = fma(x[l * xs], y[l * ys], acc);
+    return acc;
+}
+
+/* lines_to_world(lines, poses, cov, ends, pose_cov, floor_rho, floor_theta, out)
+ *
+ * landmarks.transform.segments_to_world's arithmetic for n segments (the same operations in
+ * the same order; numpy's stacked 2 × 2 and 2 × 3 products as dot_fwd): lines (n, 2) robot
+ * frame ρ, θ; poses (n, 3) the measurement poses; cov (n, 2, 2); ends (n, 2, 2) robot frame;
+ * pose_cov (3, 3). out (n, 10): the world ρ, θ, covariance (4) and end points projected
+ * onto the world line (4), the rows of explore's items. */
+static PyObject *lines_to_world(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[6];
+    double fr, ft;
+    if (!PyArg_ParseTuple(args, "OOOOOddO", &o[0], &o[1], &o[2], &o[3], &o[4], &fr, &ft, &o[5]))
+        return NULL;
+    Buf bf[6];
+    for (int i = 0; i < 6; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "lines") < 0) goto done;
+    Py_ssize_t n = bf[0].view.len / 16;
+    if (get_buffer(o[1], &bf[1], 8, 3 * n, 0, 0, "poses") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, 4 * n, 0, 0, "cov") < 0) goto done;
+    if (get_buffer(o[3], &bf[3], 8, 4 * n, 0, 0, "ends") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, 9, 0, 0, "pose_cov") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 10 * n, 1, 0, "out") < 0) goto done;
+    {
+        const double *ln = bf[0].view.buf, *ps = bf[1].view.buf, *cv = bf[2].view.buf;
+        const double *en = bf[3].view.buf, *pc = bf[4].view.buf;
+        double *out = bf[5].view.buf;
+        for (Py_ssize_t m = 0; m < n; m++) {
+            double rho_r = ln[2 * m], th_r = ln[2 * m + 1];
+            double px = ps[3 * m], py = ps[3 * m + 1], ph = ps[3 * m + 2];
+            const double *c_r = cv + 4 * m, *e = en + 4 * m;
+            double *r = out + 10 * m;
+            /* Line.to_world and its _finish */
+            double tw = th_r + ph;
+            double c = cos(tw), s = sin(tw);
+            double rw = rho_r + px * c + py * s;
+            int flip = rw < 0.0;
+            double lever = -px * s + py * c;
+            double j[4] = {1.0, lever, 0.0, 1.0};
+            if (flip) j[0] = -j[0], j[1] = -j[1];
+            double rho_w = flip ? -rw : rw;
+            double th_w = wrap(flip ? tw + M_PI : tw);
+            double t[4], w[4]; /* j cov, then (j cov) jᵀ */
+            for (int a = 0; a < 2; a++)
+                for (int b = 0; b < 2; b++) t[2 * a + b] = dot_fwd(j + 2 * a, 1, c_r + b, 2, 2);
+            for (int a = 0; a < 2; a++)
+                for (int b = 0; b < 2; b++) w[2 * a + b] = dot_fwd(t + 2 * a, 1, j + 2 * b, 1, 2);
+            double cw[4] = {0.5 * (w[0] + w[0]), 0.5 * (w[1] + w[2]), 0.5 * (w[2] + w[1]),
+                            0.5 * (w[3] + w[3])};
+            /* line_to_world: the pose's covariance by jacobian_to_world_wrt_pose */
+            double jp[6] = {c, s, lever, 0.0, 0.0, 1.0};
+            if (flip) jp[0] = -jp[0], jp[1] = -jp[1], jp[2] = -jp[2];
+            double u[6], q[4];
+            for (int a = 0; a < 2; a++)
+                for (int b = 0; b < 3; b++) u[3 * a + b] = dot_fwd(jp + 3 * a, 1, pc + b, 3, 3);
+            for (int a = 0; a < 2; a++)
+                for (int b = 0; b < 2; b++) q[2 * a + b] = dot_fwd(u + 3 * a, 1, jp + 3 * b, 1, 3);
+            double v[4] = {cw[0] + q[0], cw[1] + q[1], cw[2] + q[2], cw[3] + q[3]};
+            double f[4] = {0.5 * (v[0] + v[0]), 0.5 * (v[1] + v[2]), 0.5 * (v[2] + v[1]),
+                           0.5 * (v[3] + v[3])};
+            /* floor_cov (np.maximum) */
+            double f0 = fr * fr, f1 = ft * ft;
+            if (!(f[0] >= f0) && f[0] == f[0]) f[0] = f0;
+            if (!(f[3] >= f1) && f[3] == f[3]) f[3] = f1;
+            /* Pose2.to_world of the end points, then Line.project onto the world line */
+            double cp = cos(ph), sp = sin(ph), cn = cos(th_w), sn = sin(th_w);
+            r[0] = rho_w, r[1] = th_w;
+            r[2] = f[0], r[3] = f[1], r[4] = f[2], r[5] = f[3];
+            for (int k = 0; k < 2; k++) {
+                double ex = px + cp * e[2 * k] - sp * e[2 * k + 1];
+                double ey = py + sp * e[2 * k] + cp * e[2 * k + 1];
+                double d = ex * cn + ey * sn - rho_w;
+                r[6 + 2 * k] = ex - d * cn;
+                r[7 + 2 * k] = ey - d * sn;
+            }
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(bf, 6);
+    return res;
+}
 
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
     {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
     {"corner_flags", corner_flags, METH_VARARGS, "landmarks.corners._corner_flags_numpy."},
     {"explore", explore, METH_VARARGS, "localization.slam's candidate pool loop (_explore)."},
+    {"lines_to_world", lines_to_world, METH_VARARGS, "landmarks.transform.segments_to_world."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -24,3 +24,7 @@ def explore(
     items: _F, walls: _F, n_walls: int, pool: _F, ext: _F, ints: _I, n_pool: int, start: int,
     params: _F, act: _I, /,
 ) -> tuple[int, int]: ...
+def lines_to_world(
+    lines: _F, poses: _F, cov: _F, ends: _F, pose_cov: _F, floor_rho: float,
+    floor_theta: float, out: _F, /,
+) -> None: ...

@@ -13,6 +13,11 @@ from sonard.geometry.lines import Line, wrap_angle
 from sonard.geometry.pose import Pose2
 from sonard.landmarks.segments import floor_cov
 
+try:  # the compiled transform (sonard/extraction/_laserc.c, built by setup.py; optional)
+    from sonard.extraction import _laserc
+except ImportError:  # pragma: no cover - no compiler: the numpy reference runs
+    _laserc = None  # type: ignore[assignment]
+
 FloatArray = NDArray[np.float64]
 
 
@@ -78,6 +83,22 @@ def segments_to_world(
     the same results to the bit.
     """
     out: list[tuple[Line, FloatArray, FloatArray] | None] = [None] * len(lines)
+    use, rows = segments_to_world_rows(lines, poses, pose_cov, floor)
+    for m, k in enumerate(use):
+        r = rows[m]
+        out[k] = (Line(float(r[0]), float(r[1])), r[2:6].reshape(2, 2), r[6:10].reshape(2, 2))
+    return out
+
+
+def segments_to_world_rows(
+    lines: Sequence[ExtractedLine], poses: Sequence[Pose2], pose_cov: FloatArray,
+    floor: tuple[float, float],
+) -> tuple[list[int], FloatArray]:
+    """:func:`segments_to_world` as the indices of the usable segments and one row each:
+    world ρ, θ, covariance (4), end points (4) — by ``_laserc.lines_to_world`` when the
+    kernel is built (numpy's stacked products formed as OpenBLAS's kernel forms them: the
+    same figures to the bit here, tests/landmarks/test_transform_kernel.py), else
+    :func:`_world_rows_numpy`."""
     use: list[int] = []
     for k, ln in enumerate(lines):
         c = np.asarray(ln.cov, dtype=np.float64)
@@ -85,15 +106,26 @@ def segments_to_world(
                 and all(map(math.isfinite, (*ln.p1, *ln.p2)))):
             use.append(k)
     if not use:
-        return out
+        return use, np.zeros((0, 10))
     n = len(use)
     cov_r = np.array([lines[k].cov for k in use], dtype=np.float64).reshape(n, 2, 2)
     ends_r = np.array([[lines[k].p1, lines[k].p2] for k in use], dtype=np.float64)
-    rho_r = np.array([lines[k].line.rho for k in use], dtype=np.float64)
-    th_r = np.array([lines[k].line.theta for k in use], dtype=np.float64)
-    px = np.array([poses[k].x for k in use], dtype=np.float64)
-    py = np.array([poses[k].y for k in use], dtype=np.float64)
-    ph = np.array([poses[k].theta for k in use], dtype=np.float64)
+    lr = np.array([(lines[k].line.rho, lines[k].line.theta) for k in use], dtype=np.float64)
+    ps = np.array([(poses[k].x, poses[k].y, poses[k].theta) for k in use], dtype=np.float64)
+    pc = np.ascontiguousarray(pose_cov, dtype=np.float64)
+    if _laserc is None:
+        return use, _world_rows_numpy(lr, ps, cov_r, ends_r, pc, floor)
+    rows = np.empty((n, 10))
+    _laserc.lines_to_world(lr, ps, cov_r, ends_r, pc, floor[0], floor[1], rows)
+    return use, rows
+
+
+def _world_rows_numpy(lr: FloatArray, ps: FloatArray, cov_r: FloatArray, ends_r: FloatArray,
+                      pose_cov: FloatArray, floor: tuple[float, float]) -> FloatArray:
+    """:func:`segments_to_world_rows`'s arithmetic in numpy (the reference and fallback)."""
+    n = lr.shape[0]
+    rho_r, th_r = lr[:, 0], lr[:, 1]
+    px, py, ph = ps[:, 0], ps[:, 1], ps[:, 2]
     # Line.to_world and its _finish
     tw = th_r + ph
     c, s = np.cos(tw), np.sin(tw)
@@ -115,7 +147,7 @@ def segments_to_world(
     jp[:, 0, 2] = -px * s + py * c
     jp[:, 1, 2] = 1.0
     jp[flip, 0] = -jp[flip, 0]
-    cw = cw + jp @ np.asarray(pose_cov, dtype=np.float64) @ np.swapaxes(jp, 1, 2)
+    cw = cw + jp @ pose_cov @ np.swapaxes(jp, 1, 2)
     cw = 0.5 * (cw + np.swapaxes(cw, 1, 2))
     # floor_cov
     cw[:, 0, 0] = np.maximum(cw[:, 0, 0], floor[0] * floor[0])
@@ -127,6 +159,5 @@ def segments_to_world(
     cn, sn = np.cos(th_w)[:, None], np.sin(th_w)[:, None]
     d = ex * cn + ey * sn - rho_w[:, None]
     ends = np.stack([ex - d * cn, ey - d * sn], axis=-1)  # (n, 2, 2)
-    for m, k in enumerate(use):
-        out[k] = (Line(float(rho_w[m]), float(th_w[m])), cw[m], ends[m])
-    return out
+    return np.concatenate([rho_w[:, None], th_w[:, None], cw.reshape(n, 4),
+                           ends.reshape(n, 4)], axis=1)

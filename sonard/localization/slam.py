@@ -85,7 +85,7 @@ from sonard.landmarks.segments import (
     robust_extent,
     similar,
 )
-from sonard.landmarks.transform import jacobian_to_world_wrt_pose, segments_to_world
+from sonard.landmarks.transform import jacobian_to_world_wrt_pose, segments_to_world_rows
 from sonard.landmarks.types import MapTarget
 from sonard.localization.ekf import PoseEKF
 from sonard.localization.localizer import Localizer
@@ -245,6 +245,7 @@ class CoupledSlam(Localizer):
         # the targets in the state as arrays and lines, cached until they change
         self._view: _ActiveView | None = None
         self._pool: list[MapLine] = []
+        self._item_rows = np.zeros((0, _ITEM_W))  # the explore pass's lines as kernel rows
         # the pool's arrays as the last compiled explore pass left them (_pool_arrays)
         self._pool_cache: tuple[list[MapLine], dict[int, int], FloatArray, FloatArray,
                                 NDArray[np.int64]] | None = None
@@ -802,13 +803,18 @@ class CoupledSlam(Localizer):
         reach = [i for i, d_r in zip(use, near_r.tolist(), strict=True)
                  if d_r <= cfg.active_radius_m]
         ats = [pose.compose(shifts[i]) for i in reach]
-        seen_all = segments_to_world([lines[i] for i in reach], ats, pose_cov, floor)
-        for i, at, seen in zip(reach, ats, seen_all, strict=True):
+        ok, rows = segments_to_world_rows([lines[i] for i in reach], ats, pose_cov, floor)
+        kept: list[int] = []
+        for m, r in enumerate(ok):
+            i = reach[r]
             cov_r = np.asarray(lines[i].cov, dtype=np.float64)
-            if seen is None or not _positive_definite(cov_r):
+            if not _positive_definite(cov_r):
                 continue  # a target must not start from a line without a usable covariance
-            line_w, cov_w, ends = seen
-            items.append((i, at, line_w, cov_w, ends, cov_r))
+            row = rows[m]
+            items.append((i, ats[r], Line(float(row[0]), float(row[1])),
+                          row[2:6].reshape(2, 2), row[6:10].reshape(2, 2), cov_r))
+            kept.append(m)
+        self._item_rows = rows[kept]
         return items
 
     def _explore_numpy(self, lines: Sequence[ExtractedLine], shifts: Sequence[Pose2],
@@ -917,10 +923,7 @@ class CoupledSlam(Localizer):
         cfg = self.mapping
         pose = self.pose
         n_items = len(items)
-        it = np.concatenate([
-            np.array([(x[2].rho, x[2].theta) for x in items], dtype=np.float64),
-            np.array([x[3] for x in items], dtype=np.float64).reshape(n_items, 4),
-            np.array([x[4] for x in items], dtype=np.float64).reshape(n_items, 4)], axis=1)
+        it = self._item_rows  # the items' rows (ρ, θ, covariance, end points), in order
         # the walls (rows ρ, θ, p1, p2, cov): the targets in the state, the stored ones near,
         # the targets added here (``wall_of`` as in _explore_numpy)
         view = self._active()
