@@ -1027,7 +1027,7 @@ class CoupledSlam(Localizer):
             wall_of.append(k_new)
             n_walls += 1
             wall_arrays = None
-        self._pool = [record(k) for k in range(n_pool)]
+        self._pool = [m if m is not None else record(k) for k, m in enumerate(same)]
         self._pool_cache = (list(self._pool), {id(c): k for k, c in enumerate(self._pool)},
                             rows[:n_pool], ext[:n_pool], ints[:n_pool])
         return augmented
