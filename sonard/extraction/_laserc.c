@@ -1062,6 +1062,45 @@ done:
     release(bf, 6);
     return res;
 }
+/* ------------------------------------------------------------------ point to segments */
+
+/* segment_distances(pos, seg, out): landmarks.bookkeeping._segment_distances_numpy, the
+ * distance of the point pos (2,) to each segment of seg (n, 2, 2), into out (n,): the same
+ * operations (einsum's two-term sums plain, np.clip as max then min, np.hypot the C
+ * library's), the same figures to the bit. */
+static PyObject *segment_distances(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[3];
+    if (!PyArg_ParseTuple(args, "OOO", &o[0], &o[1], &o[2])) return NULL;
+    Buf bf[3];
+    for (int i = 0; i < 3; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    if (get_buffer(o[0], &bf[0], 8, 2, 0, 0, "pos") < 0) goto done;
+    if (get_buffer(o[1], &bf[1], 8, -1, 0, 0, "seg") < 0) goto done;
+    Py_ssize_t n = bf[1].view.len / 32;
+    if (get_buffer(o[2], &bf[2], 8, n, 1, 0, "out") < 0) goto done;
+    {
+        const double *p = bf[0].view.buf, *sg = bf[1].view.buf;
+        double *out = bf[2].view.buf;
+        double px = p[0], py = p[1];
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const double *s = sg + 4 * i;
+            double abx = s[2] - s[0], aby = s[3] - s[1];
+            double ll = abx * abx + aby * aby;
+            double u = ((px - s[0]) * abx + (py - s[1]) * aby) / (ll > 0.0 ? ll : 1.0);
+            u = ll > 0.0 ? u : 0.0;
+            u = u != u ? u : (u > 0.0 ? u : 0.0); /* np.maximum(u, 0) */
+            u = u != u ? u : (u < 1.0 ? u : 1.0); /* np.minimum(u, 1) */
+            double fx = s[0] + u * abx, fy = s[1] + u * aby;
+            out[i] = hypot(fx - px, fy - py);
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(bf, 3);
+    return res;
+}
 
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
@@ -1069,6 +1108,7 @@ static PyMethodDef methods[] = {
     {"corner_flags", corner_flags, METH_VARARGS, "landmarks.corners._corner_flags_numpy."},
     {"explore", explore, METH_VARARGS, "localization.slam's candidate pool loop (_explore)."},
     {"lines_to_world", lines_to_world, METH_VARARGS, "landmarks.transform.segments_to_world."},
+    {"segment_distances", segment_distances, METH_VARARGS, "landmarks.bookkeeping's distances."},
     {NULL, NULL, 0, NULL},
 };
 

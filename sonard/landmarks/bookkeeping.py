@@ -15,6 +15,11 @@ from sonard.config.mapping import MappingConfig
 from sonard.geometry.lines import Line
 from sonard.landmarks.segments import MapLine
 
+try:  # the compiled distances (sonard/extraction/_laserc.c, built by setup.py; optional)
+    from sonard.extraction import _laserc
+except ImportError:  # pragma: no cover - no compiler: the numpy reference runs
+    _laserc = None  # type: ignore[assignment]
+
 FloatArray = NDArray[np.float64]
 
 
@@ -54,7 +59,20 @@ class StoredTarget:
 
 
 def segment_distances(pos: FloatArray, seg: FloatArray) -> FloatArray:
-    """Distance of the point ``pos`` (2,) to the segments ``seg`` (n, 2, 2)."""
+    """Distance of the point ``pos`` (2,) to the segments ``seg`` (n, 2, 2): by
+    ``_laserc.segment_distances`` when the kernel is built (the same operations, the same
+    figures to the bit; tests/landmarks/test_transform_kernel.py), else
+    :func:`_segment_distances_numpy`."""
+    if _laserc is None:
+        return _segment_distances_numpy(pos, seg)
+    out = np.empty(seg.shape[0])
+    _laserc.segment_distances(np.ascontiguousarray(pos, dtype=np.float64),
+                              np.ascontiguousarray(seg, dtype=np.float64), out)
+    return out
+
+
+def _segment_distances_numpy(pos: FloatArray, seg: FloatArray) -> FloatArray:
+    """:func:`segment_distances` in numpy (the reference and the fallback)."""
     a, b = seg[:, 0], seg[:, 1]
     ab = b - a
     ll = np.einsum("ij,ij->i", ab, ab)

@@ -68,3 +68,19 @@ def test_many_segments_at_once_are_each_segment_alone() -> None:
         assert g[0].theta == pytest.approx(want[0].theta, abs=1e-12)
         np.testing.assert_allclose(g[1], want[1], rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(g[2], want[2], rtol=0.0, atol=1e-12)
+
+
+def test_the_compiled_distances_are_the_numpy_distances() -> None:
+    """``_laserc.segment_distances`` against ``bookkeeping._segment_distances_numpy``: equal
+    (the same operations), with zero-length segments and feet at both ends and between."""
+    from sonard.landmarks import bookkeeping
+
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        n = int(rng.integers(0, 60))
+        seg = rng.normal(size=(n, 2, 2)) * float(rng.uniform(0.1, 30.0))
+        if n:
+            seg[:: 4, 1] = seg[:: 4, 0]  # points
+        pos = rng.normal(size=2) * 10.0
+        want = bookkeeping._segment_distances_numpy(pos, seg)
+        np.testing.assert_array_equal(bookkeeping.segment_distances(pos, seg), want)
