@@ -255,6 +255,9 @@ def _nis(st: Stacked, p: FloatArray) -> float:
     return float(st.nu @ solve(s, st.nu))
 
 
+_PAIR = np.array([0, 1], dtype=np.intp)  # a match's two rows
+
+
 @lru_cache(maxsize=256)
 def _joint_gate(gate_chi2: float, n: int) -> float:
     """χ²(2n) quantile at the confidence of the per-match gate (χ²(2) CDF = 1 − e^(−g/2))."""
@@ -293,7 +296,9 @@ def jointly_compatible_stacked(
     keep = list(range(len(ms)))
 
     def nis(sub: Sequence[int]) -> float:
-        rows = np.array([r for i in sub for r in (2 * i, 2 * i + 1)], dtype=np.intp)
+        if len(sub) == len(ms):  # all of them: S itself
+            return float(st.nu @ solve(s_all, st.nu))
+        rows = (2 * np.asarray(sub, dtype=np.intp)[:, None] + _PAIR).ravel()
         nu = st.nu[rows]
         return float(nu @ solve(s_all[np.ix_(rows, rows)], nu))
 
