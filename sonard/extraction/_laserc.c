@@ -1,7 +1,9 @@
 /* The laser front end's compiled kernels (issue 13): the point-to-line ICP of the scan
  * alignment (localization/scanmatch.py, icp), the split of a laser scan into groups
- * (extraction/laser.py, split_groups), and the corner-phantom rules of the map's
- * consolidation (landmarks/corners.py, corner_flags; sonar maps use them too).
+ * (extraction/laser.py, split_groups), the corner-phantom rules of the map's
+ * consolidation (landmarks/corners.py, corner_flags; sonar maps use them too), and the
+ * coupled SLAM's explore loop with its geometry (explore, lines_to_world,
+ * segment_distances).
  *
  * corner_flags is landmarks.corners._corner_flags_numpy operation for operation (numpy's
  * remainder, sin, cos and hypot are the C library's here; tests/landmarks/
@@ -34,6 +36,17 @@
  * The reference's nearest samples come from a hashed grid of cell min_dist (at least
  * max_dist / 16), searched ring by ring around the query until the k nearest are certain
  * (pair_of).
+ *
+ * explore: the coupled SLAM's explore loop (localization/slam.py, _explore_numpy's loop over
+ * the unmatched lines: the `similar` tests against the walls and the candidates, the Kalman
+ * merges, new candidates), returning at each candidate to promote; lines_to_world:
+ * landmarks/transform.py's segments to the world frame; segment_distances: landmarks/
+ * bookkeeping.py's point-to-segment distances. The same operations in the same order as
+ * the numpy code; where numpy calls BLAS or LAPACK on 2 × 2 and 2 × 3 matrices they are
+ * formed as OpenBLAS's Haswell kernels form them (an entry as x0 y0 then one fused
+ * multiply-add per further term; dgesv's pivoting and reciprocals), so the results are the
+ * numpy code's to the bit on this build (tests/localization/test_slam_kernel.py,
+ * tests/landmarks/test_transform_kernel.py) and to rounding on another BLAS kernel.
  *
  * No numpy C API: arrays arrive through the buffer protocol (sonard/_kernel_buffers.h).
  */
