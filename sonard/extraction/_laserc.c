@@ -1,7 +1,9 @@
 /* The laser front end's compiled kernels (issue 13): the point-to-line ICP of the scan
  * alignment (localization/scanmatch.py, icp), the split of a laser scan into groups
- * (extraction/laser.py, split_groups), and the corner-phantom rules of the map's
- * consolidation (landmarks/corners.py, corner_flags; sonar maps use them too).
+ * (extraction/laser.py, split_groups), the corner-phantom rules of the map's
+ * consolidation (landmarks/corners.py, corner_flags; sonar maps use them too), and the
+ * coupled SLAM's explore loop with its geometry (explore, lines_to_world,
+ * segment_distances).
  *
  * corner_flags is landmarks.corners._corner_flags_numpy operation for operation (numpy's
  * remainder, sin, cos and hypot are the C library's here; tests/landmarks/
@@ -34,6 +36,17 @@
  * The reference's nearest samples come from a hashed grid of cell min_dist (at least
  * max_dist / 16), searched ring by ring around the query until the k nearest are certain
  * (pair_of).
+ *
+ * explore: the coupled SLAM's explore loop (localization/slam.py, _explore_numpy's loop over
+ * the unmatched lines: the `similar` tests against the walls and the candidates, the Kalman
+ * merges, new candidates), returning at each candidate to promote; lines_to_world:
+ * landmarks/transform.py's segments to the world frame; segment_distances: landmarks/
+ * bookkeeping.py's point-to-segment distances. The same operations in the same order as
+ * the numpy code; where numpy calls BLAS or LAPACK on 2 × 2 and 2 × 3 matrices they are
+ * formed as OpenBLAS's Haswell kernels form them (an entry as x0 y0 then one fused
+ * multiply-add per further term; dgesv's pivoting and reciprocals), so the results are the
+ * numpy code's to the bit on this build (tests/localization/test_slam_kernel.py,
+ * tests/landmarks/test_transform_kernel.py) and to rounding on another BLAS kernel.
  *
  * No numpy C API: arrays arrive through the buffer protocol (sonard/_kernel_buffers.h).
  */
@@ -652,10 +665,463 @@ done:
     return res;
 }
 
+/* ------------------------------------------------------------------ SLAM explore pass */
+
+/* geometry.lines.wrap_angle: math.remainder(a, 2π) (IEEE remainder, exact: the C library's),
+ * −π moved to π */
+static double wrap(double a) {
+    double w = remainder(a, 2.0 * M_PI);
+    return w == -M_PI ? M_PI : w;
+}
+
+/* Python's min(a, b) and max(a, b): the first unless the second is smaller / larger */
+static double pmin(double a, double b) { return b < a ? b : a; }
+static double pmax(double a, double b) { return b > a ? b : a; }
+
+/* 2×2 solve a x = b by LAPACK dgesv's steps (partial pivoting, the multiplier by the pivot's
+ * reciprocal; `recip`: the back substitution by the reciprocals of the diagonal too, as
+ * OpenBLAS's dgetrs does for more than one right-hand side (dtrsm), else divided (dtrsv));
+ * 0 when dgesv reports a singular matrix (an exactly zero pivot) */
+static int solve2(const double a[4], const double b[2], double x[2], int recip) {
+    double a00 = a[0], a01 = a[1], a10 = a[2], a11 = a[3], b0 = b[0], b1 = b[1];
+    if (fabs(a10) > fabs(a00)) { /* idamax: the first of the largest */
+        double t;
+        t = a00, a00 = a10, a10 = t;
+        t = a01, a01 = a11, a11 = t;
+        t = b0, b0 = b1, b1 = t;
+    }
+    if (a00 == 0.0) return 0;
+    double l = a10 * (1.0 / a00);
+    double u11 = a11 - l * a01;
+    if (u11 == 0.0) return 0;
+    double y1 = b1 - l * b0;
+    x[1] = recip ? y1 * (1.0 / u11) : y1 / u11;
+    x[0] = recip ? (b0 - a01 * x[1]) * (1.0 / a00) : (b0 - a01 * x[1]) / a00;
+    return 1;
+}
+
+/* j c jᵀ symmetrised (geometry.lines._finish) for j = [[j00, j01], [0, 1]]: numpy's 2 × 2
+ * products as OpenBLAS's Haswell kernel forms them, r_ij = fma(x_i1, y_1j, x_i0 y_0j) (the
+ * same figures to the bit on this machine; elsewhere to rounding) */
+static double mm2(double x0, double x1, double y0, double y1) { return fma(x1, y1, x0 * y0); }
+
+static void jcj(double j00, double j01, const double c[4], double out[4]) {
+    double t00 = mm2(j00, j01, c[0], c[2]), t01 = mm2(j00, j01, c[1], c[3]);
+    double t10 = mm2(0.0, 1.0, c[0], c[2]), t11 = mm2(0.0, 1.0, c[1], c[3]);
+    double o00 = mm2(t00, t01, j00, j01), o01 = mm2(t00, t01, 0.0, 1.0);
+    double o10 = mm2(t10, t11, j00, j01), o11 = mm2(t10, t11, 0.0, 1.0);
+    out[0] = 0.5 * (o00 + o00);
+    out[1] = 0.5 * (o01 + o10);
+    out[2] = 0.5 * (o10 + o01);
+    out[3] = 0.5 * (o11 + o11);
+}
+
+/* Line.to_robot of (ρ, θ) with covariance c at the pose (x, y, 0): the line and its cov */
+static void to_robot0(double rho, double th, const double c[4], double x, double y,
+                      double *r_out, double *t_out, double cov[4]) {
+    double rr = rho - x * cos(th) - y * sin(th);
+    double j00 = 1.0, j01 = x * sin(th) - y * cos(th);
+    double tr = th - 0.0;
+    if (rr < 0.0) { /* _finish: the row of ρ negated; Line.normalized */
+        j00 = -j00;
+        j01 = -j01;
+        *r_out = -rr;
+        tr = tr + M_PI;
+    } else {
+        *r_out = rr;
+    }
+    *t_out = wrap(tr);
+    jcj(j00, j01, c, cov);
+}
+
+/* landmarks.segments.mahalanobis2 about (mx, my) */
+static double mahalanobis2(double rho1, double th1, const double c1[4], double rho2,
+                           double th2, const double c2[4], double mx, double my) {
+    double r1, t1, p1[4], r2, t2, p2[4];
+    to_robot0(rho1, th1, c1, mx, my, &r1, &t1, p1);
+    to_robot0(rho2, th2, c2, mx, my, &r2, &t2, p2);
+    double d = wrap(t2 - t1); /* segments.align to t1 */
+    if (fabs(d) > 0.5 * M_PI) {
+        r2 = -r2;
+        d = wrap(d + M_PI);
+        p2[1] = -p2[1];
+        p2[2] = -p2[2];
+    }
+    t2 = t1 + d;
+    double diff[2] = {r2 - r1, t2 - t1};
+    double s[4] = {p1[0] + p2[0], p1[1] + p2[1], p1[2] + p2[2], p1[3] + p2[3]};
+    double xs[2];
+    if (!solve2(s, diff, xs, 0)) return INFINITY;
+    return diff[0] * xs[0] + diff[1] * xs[1];
+}
+
+/* landmarks.segments.similar (its _similar_two) of map segment a — ρ, θ, end points
+ * a[2..5], covariance a[6..9] — and a new line (ρ, θ, cov, two end points e): the score,
+ * or −1 for None */
+static double similar2(const double *a, double rho, double th, const double *cov,
+                       const double *e, double ds, double theta_s, double dp, double gate) {
+    double dth = fabs(wrap(th - a[1]));
+    dth = pmin(dth, M_PI - dth);
+    if (dth >= 3.0 * theta_s) return -1.0;
+    double c = cos(a[1]), s = sin(a[1]);
+    double x1 = e[0], y1 = e[1], x2 = e[2], y2 = e[3];
+    double sa1 = -a[2] * s + a[3] * c, sa2 = -a[4] * s + a[5] * c;
+    double sn1 = -x1 * s + y1 * c, sn2 = -x2 * s + y2 * c;
+    double gap = pmax(pmax(pmin(sn1, sn2) - pmax(sa1, sa2), pmin(sa1, sa2) - pmax(sn1, sn2)),
+                      0.0);
+    if (gap > dp) return -1.0;
+    double mx = (x1 + x2) / 2.0, my = (y1 + y2) / 2.0;
+    if (fabs(mx * c + my * s - a[0]) >= ds) return -1.0;
+    double d1 = fabs(x1 * c + y1 * s - a[0]), d2 = fabs(x2 * c + y2 * s - a[0]);
+    if (dth < theta_s && pmax(d1, d2) < ds) return (d1 + d2) / 2.0;
+    if (gate <= 0.0) return -1.0;
+    double m2 = mahalanobis2(a[0], a[1], a + 6, rho, th, cov, mx, my);
+    return m2 < gate ? (d1 + d2) / 2.0 : -1.0;
+}
+
+#define EXT_KEEP 8 /* landmarks.segments.EXT_KEEP */
+#define POOL_W 11  /* pool row: ρ, θ, p1, p2, cov (4), last_t */
+#define WALL_W 10  /* wall row: ρ, θ, p1, p2, cov (4) */
+#define ITEM_W 10  /* item row: ρ, θ, cov (4), two end points */
+
+/* segments.outermost of the n points pts (≤ 2 EXT_KEEP + 2) on the line of normal angle θ,
+ * into out: all when n ≤ 2 EXT_KEEP, else the EXT_KEEP with the smallest and the EXT_KEEP
+ * with the largest projections in a stable order (np.argsort kind="stable"); the count */
+static int outermost(double th, const double *pts, int n, double *out) {
+    if (n <= 2 * EXT_KEEP) {
+        memmove(out, pts, (size_t)(2 * n) * sizeof(double));
+        return n;
+    }
+    double sn = sin(th), c = cos(th), s[2 * EXT_KEEP + 2];
+    int order[2 * EXT_KEEP + 2];
+    for (int i = 0; i < n; i++) {
+        s[i] = -pts[2 * i] * sn + pts[2 * i + 1] * c;
+        int k = i;
+        while (k > 0 && s[order[k - 1]] > s[i]) { /* insertion: stable */
+            order[k] = order[k - 1];
+            k--;
+        }
+        order[k] = i;
+    }
+    double tmp[4 * EXT_KEEP];
+    for (int i = 0; i < EXT_KEEP; i++) {
+        tmp[2 * i] = pts[2 * order[i]], tmp[2 * i + 1] = pts[2 * order[i] + 1];
+        int h = order[n - EXT_KEEP + i];
+        tmp[2 * (EXT_KEEP + i)] = pts[2 * h], tmp[2 * (EXT_KEEP + i) + 1] = pts[2 * h + 1];
+    }
+    memcpy(out, tmp, sizeof(tmp));
+    return 2 * EXT_KEEP;
+}
+
+/* segments.merge_into of pool row a (its end points ext, next of them) and the item (ρ, θ,
+ * cov, end points e) at time t: a, ext and next updated in place */
+static void merge_into(double *a, double *ext, int64_t *next, double rho, double th,
+                       const double *cov, const double *e, double t, double floor_r,
+                       double floor_t) {
+    /* segments.align to a's θ */
+    double d = wrap(th - a[1]);
+    double c2[4] = {cov[0], cov[1], cov[2], cov[3]};
+    double r2 = rho;
+    if (fabs(d) > 0.5 * M_PI) {
+        r2 = -r2;
+        d = wrap(d + M_PI);
+        c2[1] = -c2[1];
+        c2[2] = -c2[2];
+    }
+    double t2 = a[1] + d;
+    /* kalman_merge: K = P1 S⁻¹ (solve(Sᵀ, P1ᵀ)ᵀ), u = u1 + K Δ, P = P1 − K P1 */
+    const double *p1 = a + 6;
+    double u0 = a[0], u1 = a[1], p[4] = {p1[0], p1[1], p1[2], p1[3]};
+    double st[4] = {p1[0] + c2[0], p1[2] + c2[2], p1[1] + c2[1], p1[3] + c2[3]}; /* Sᵀ */
+    double k[4], col[2], b[2];
+    int ok = 1;
+    for (int j = 0; j < 2 && ok; j++) { /* Sᵀ Kᵀ = P1ᵀ column by column: K's row j */
+        b[0] = p1[j * 2 + 0], b[1] = p1[j * 2 + 1]; /* P1ᵀ's column j = P1's row j */
+        ok = solve2(st, b, col, 1); /* dgesv with both columns of P1ᵀ */
+        k[j * 2 + 0] = col[0], k[j * 2 + 1] = col[1];
+    }
+    if (ok) {
+        double df0 = r2 - a[0], df1 = wrap(t2 - a[1]);
+        u0 = a[0] + (k[0] * df0 + k[1] * df1);
+        u1 = a[1] + (k[2] * df0 + k[3] * df1);
+        /* K P1 as numpy's 2 × 2 product (mm2); K Δ as its product with a vector, plain */
+        double q00 = p1[0] - mm2(k[0], k[1], p1[0], p1[2]);
+        double q01 = p1[1] - mm2(k[0], k[1], p1[1], p1[3]);
+        double q10 = p1[2] - mm2(k[2], k[3], p1[0], p1[2]);
+        double q11 = p1[3] - mm2(k[2], k[3], p1[1], p1[3]);
+        p[0] = 0.5 * (q00 + q00);
+        p[1] = 0.5 * (q01 + q10);
+        p[2] = 0.5 * (q10 + q01);
+        p[3] = 0.5 * (q11 + q11);
+    }
+    /* segments.normalize, floor_cov */
+    double r = u0, h = u1;
+    if (r < 0.0) {
+        r = -r;
+        h = h + M_PI;
+        p[1] = -p[1];
+        p[2] = -p[2];
+    }
+    h = wrap(h);
+    p[0] = pmax(p[0], floor_r * floor_r);
+    p[3] = pmax(p[3], floor_t * floor_t);
+    /* the extent of a's and the new end points (merge_into's scalar form), at() */
+    double sn = sin(h), c = cos(h);
+    double sv[4] = {-a[2] * sn + a[3] * c, -a[4] * sn + a[5] * c, -e[0] * sn + e[1] * c,
+                    -e[2] * sn + e[3] * c};
+    double lo = sv[0], hi = sv[0];
+    for (int i = 1; i < 4; i++) {
+        lo = pmin(lo, sv[i]);
+        hi = pmax(hi, sv[i]);
+    }
+    double ac = cos(h), an = sin(h);
+    a[2] = r * ac - lo * an, a[3] = r * an + lo * ac;
+    a[4] = r * ac - hi * an, a[5] = r * an + hi * ac;
+    a[0] = r, a[1] = h;
+    a[6] = p[0], a[7] = p[1], a[8] = p[2], a[9] = p[3];
+    a[10] = pmax(a[10], t);
+    /* ext = outermost(line, vstack([a.ext, ends])) */
+    int n = (int)*next;
+    ext[2 * n] = e[0], ext[2 * n + 1] = e[1], ext[2 * n + 2] = e[2], ext[2 * n + 3] = e[3];
+    *next = outermost(h, ext, n + 2, ext);
+}
+
+/* explore(items, walls, n_walls, pool, ext, ints, n_pool, start, params, act) -> (stop, n_pool)
+ *
+ * The loop of CoupledSlam._explore_pass_numpy over the items from `start` (the lines of this
+ * cycle in the world frame, ITEM_W columns): a line similar to a wall (the targets and the
+ * stored targets near, WALL_W columns) is dropped (act −1); else it merges into the most
+ * similar candidate of the pool (act: that row) or joins it (act −2). Stops after a merge
+ * that makes a candidate a promotion candidate (observations ≥ promote and length ≥
+ * min_length; the length by Python's math.hypot, as MapLine.length's math.dist): the
+ * caller decides on it (corner rules, new target) and calls again from stop + 1; stop =
+ * len(items) when done. The pool rows (POOL_W), end points (ext, (cap, 2 EXT_KEEP + 2, 2))
+ * and ints (observations, end point count) are updated in place, n_pool is the new count.
+ * params: ds, θs, dp, gate, σρ floor, σθ floor, min_length, promote, t. */
+static PyObject *explore(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[7];
+    Py_ssize_t n_walls, n_pool, start;
+    if (!PyArg_ParseTuple(args, "OOnOOOnnOO", &o[0], &o[1], &n_walls, &o[2], &o[3], &o[4],
+                          &n_pool, &start, &o[5], &o[6]))
+        return NULL;
+    Buf bf[7];
+    for (int i = 0; i < 7; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "items") < 0) goto done;
+    Py_ssize_t ni = bf[0].view.len / (8 * ITEM_W);
+    if (get_buffer(o[1], &bf[1], 8, -1, 0, 0, "walls") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, -1, 1, 0, "pool") < 0) goto done;
+    Py_ssize_t cap = bf[2].view.len / (8 * POOL_W);
+    if (get_buffer(o[3], &bf[3], 8, cap * 2 * (2 * EXT_KEEP + 2), 1, 0, "ext") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, cap * 2, 1, 0, "ints") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 9, 0, 0, "params") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 8, ni, 1, 0, "act") < 0) goto done;
+    if (n_walls * WALL_W * 8 > bf[1].view.len || n_pool > cap || n_pool + ni - start > cap) {
+        PyErr_SetString(PyExc_ValueError, "explore: walls or pool beyond their arrays");
+        goto done;
+    }
+    {
+        const double *it = bf[0].view.buf, *wl = bf[1].view.buf, *pr = bf[5].view.buf;
+        double *pool = bf[2].view.buf, *ext = bf[3].view.buf;
+        int64_t *ints = bf[4].view.buf, *act = bf[6].view.buf;
+        double ds = pr[0], theta_s = pr[1], dp = pr[2], gate = pr[3], fr = pr[4], ft = pr[5];
+        double min_length = pr[6], t = pr[8];
+        int64_t promote = (int64_t)pr[7];
+        const Py_ssize_t ew = 2 * (2 * EXT_KEEP + 2);
+        Py_ssize_t col = start;
+        for (; col < ni; col++) {
+            const double *x = it + ITEM_W * col;
+            double rho = x[0], th = x[1];
+            const double *cov = x + 2, *e = x + 6;
+            int wall = 0;
+            for (Py_ssize_t j = 0; j < n_walls && !wall; j++)
+                wall = similar2(wl + WALL_W * j, rho, th, cov, e, ds, theta_s, dp, gate) >= 0.0;
+            if (wall) {
+                act[col] = -1;
+                continue;
+            }
+            Py_ssize_t best = -1;
+            double best_s = 0.0;
+            for (Py_ssize_t k = 0; k < n_pool; k++) {
+                double sc = similar2(pool + POOL_W * k, rho, th, cov, e, ds, theta_s, dp, gate);
+                if (sc >= 0.0 && (best < 0 || sc < best_s)) best = k, best_s = sc;
+            }
+            if (best < 0) { /* a new candidate: the item as a MapLine (extent of its ends) */
+                double *a = pool + POOL_W * n_pool;
+                double sn = sin(th), c = cos(th);
+                double s1 = -e[0] * sn + e[1] * c, s2 = -e[2] * sn + e[3] * c;
+                double lo = pmin(s1, s2), hi = pmax(s1, s2), ac = cos(th), an = sin(th);
+                a[0] = rho, a[1] = th;
+                a[2] = rho * ac - lo * an, a[3] = rho * an + lo * ac;
+                a[4] = rho * ac - hi * an, a[5] = rho * an + hi * ac;
+                for (int u = 0; u < 4; u++) a[6 + u] = cov[u];
+                a[10] = t;
+                memcpy(ext + ew * n_pool, e, 4 * sizeof(double));
+                ints[2 * n_pool] = 1, ints[2 * n_pool + 1] = 2;
+                n_pool++;
+                act[col] = -2;
+                continue;
+            }
+            double *a = pool + POOL_W * best;
+            merge_into(a, ext + ew * best, ints + 2 * best + 1, rho, th, cov, e, t, fr, ft);
+            ints[2 * best] += 1;
+            act[col] = best;
+            if (ints[2 * best] >= promote) {
+                PyObject *h = PyObject_CallFunction(math_hypot, "dd", a[2] - a[4], a[3] - a[5]);
+                if (h == NULL) goto done;
+                double len = PyFloat_AsDouble(h);
+                Py_DECREF(h);
+                if (len == -1.0 && PyErr_Occurred()) goto done;
+                if (len >= min_length) break;
+            }
+        }
+        res = Py_BuildValue("nn", col, n_pool);
+    }
+done:
+    release(bf, 7);
+    return res;
+}
+/* ------------------------------------------------------------------ lines to the world frame */
+
+/* numpy's matmul of small stacked matrices as OpenBLAS's Haswell kernel forms each entry: the
+ * first product, then a fused multiply-add per further term (k = 2 or 3) */
+static double dot_fwd(const double *x, Py_ssize_t xs, const double *y, Py_ssize_t ys, int k) {
+    double acc = x[0] * y[0];
+    for (int l = 1; l < k; l++) acc = fma(x[l * xs], y[l * ys], acc);
+    return acc;
+}
+
+/* lines_to_world(lines, poses, cov, ends, pose_cov, floor_rho, floor_theta, out)
+ *
+ * landmarks.transform.segments_to_world's arithmetic for n segments (the same operations in
+ * the same order; numpy's stacked 2 × 2 and 2 × 3 products as dot_fwd): lines (n, 2) robot
+ * frame ρ, θ; poses (n, 3) the measurement poses; cov (n, 2, 2); ends (n, 2, 2) robot frame;
+ * pose_cov (3, 3). out (n, 10): the world ρ, θ, covariance (4) and end points projected
+ * onto the world line (4), the rows of explore's items. */
+static PyObject *lines_to_world(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[6];
+    double fr, ft;
+    if (!PyArg_ParseTuple(args, "OOOOOddO", &o[0], &o[1], &o[2], &o[3], &o[4], &fr, &ft, &o[5]))
+        return NULL;
+    Buf bf[6];
+    for (int i = 0; i < 6; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "lines") < 0) goto done;
+    Py_ssize_t n = bf[0].view.len / 16;
+    if (get_buffer(o[1], &bf[1], 8, 3 * n, 0, 0, "poses") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, 4 * n, 0, 0, "cov") < 0) goto done;
+    if (get_buffer(o[3], &bf[3], 8, 4 * n, 0, 0, "ends") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, 9, 0, 0, "pose_cov") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 10 * n, 1, 0, "out") < 0) goto done;
+    {
+        const double *ln = bf[0].view.buf, *ps = bf[1].view.buf, *cv = bf[2].view.buf;
+        const double *en = bf[3].view.buf, *pc = bf[4].view.buf;
+        double *out = bf[5].view.buf;
+        for (Py_ssize_t m = 0; m < n; m++) {
+            double rho_r = ln[2 * m], th_r = ln[2 * m + 1];
+            double px = ps[3 * m], py = ps[3 * m + 1], ph = ps[3 * m + 2];
+            const double *c_r = cv + 4 * m, *e = en + 4 * m;
+            double *r = out + 10 * m;
+            /* Line.to_world and its _finish */
+            double tw = th_r + ph;
+            double c = cos(tw), s = sin(tw);
+            double rw = rho_r + px * c + py * s;
+            int flip = rw < 0.0;
+            double lever = -px * s + py * c;
+            double j[4] = {1.0, lever, 0.0, 1.0};
+            if (flip) j[0] = -j[0], j[1] = -j[1];
+            double rho_w = flip ? -rw : rw;
+            double th_w = wrap(flip ? tw + M_PI : tw);
+            double t[4], w[4]; /* j cov, then (j cov) jᵀ */
+            for (int a = 0; a < 2; a++)
+                for (int b = 0; b < 2; b++) t[2 * a + b] = dot_fwd(j + 2 * a, 1, c_r + b, 2, 2);
+            for (int a = 0; a < 2; a++)
+                for (int b = 0; b < 2; b++) w[2 * a + b] = dot_fwd(t + 2 * a, 1, j + 2 * b, 1, 2);
+            double cw[4] = {0.5 * (w[0] + w[0]), 0.5 * (w[1] + w[2]), 0.5 * (w[2] + w[1]),
+                            0.5 * (w[3] + w[3])};
+            /* line_to_world: the pose's covariance by jacobian_to_world_wrt_pose */
+            double jp[6] = {c, s, lever, 0.0, 0.0, 1.0};
+            if (flip) jp[0] = -jp[0], jp[1] = -jp[1], jp[2] = -jp[2];
+            double u[6], q[4];
+            for (int a = 0; a < 2; a++)
+                for (int b = 0; b < 3; b++) u[3 * a + b] = dot_fwd(jp + 3 * a, 1, pc + b, 3, 3);
+            for (int a = 0; a < 2; a++)
+                for (int b = 0; b < 2; b++) q[2 * a + b] = dot_fwd(u + 3 * a, 1, jp + 3 * b, 1, 3);
+            double v[4] = {cw[0] + q[0], cw[1] + q[1], cw[2] + q[2], cw[3] + q[3]};
+            double f[4] = {0.5 * (v[0] + v[0]), 0.5 * (v[1] + v[2]), 0.5 * (v[2] + v[1]),
+                           0.5 * (v[3] + v[3])};
+            /* floor_cov (np.maximum) */
+            double f0 = fr * fr, f1 = ft * ft;
+            if (!(f[0] >= f0) && f[0] == f[0]) f[0] = f0;
+            if (!(f[3] >= f1) && f[3] == f[3]) f[3] = f1;
+            /* Pose2.to_world of the end points, then Line.project onto the world line */
+            double cp = cos(ph), sp = sin(ph), cn = cos(th_w), sn = sin(th_w);
+            r[0] = rho_w, r[1] = th_w;
+            r[2] = f[0], r[3] = f[1], r[4] = f[2], r[5] = f[3];
+            for (int k = 0; k < 2; k++) {
+                double ex = px + cp * e[2 * k] - sp * e[2 * k + 1];
+                double ey = py + sp * e[2 * k] + cp * e[2 * k + 1];
+                double d = ex * cn + ey * sn - rho_w;
+                r[6 + 2 * k] = ex - d * cn;
+                r[7 + 2 * k] = ey - d * sn;
+            }
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(bf, 6);
+    return res;
+}
+/* ------------------------------------------------------------------ point to segments */
+
+/* segment_distances(pos, seg, out): landmarks.bookkeeping._segment_distances_numpy, the
+ * distance of the point pos (2,) to each segment of seg (n, 2, 2), into out (n,): the same
+ * operations (einsum's two-term sums plain, np.clip as max then min, np.hypot the C
+ * library's), the same figures to the bit. */
+static PyObject *segment_distances(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[3];
+    if (!PyArg_ParseTuple(args, "OOO", &o[0], &o[1], &o[2])) return NULL;
+    Buf bf[3];
+    for (int i = 0; i < 3; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    if (get_buffer(o[0], &bf[0], 8, 2, 0, 0, "pos") < 0) goto done;
+    if (get_buffer(o[1], &bf[1], 8, -1, 0, 0, "seg") < 0) goto done;
+    Py_ssize_t n = bf[1].view.len / 32;
+    if (get_buffer(o[2], &bf[2], 8, n, 1, 0, "out") < 0) goto done;
+    {
+        const double *p = bf[0].view.buf, *sg = bf[1].view.buf;
+        double *out = bf[2].view.buf;
+        double px = p[0], py = p[1];
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const double *s = sg + 4 * i;
+            double abx = s[2] - s[0], aby = s[3] - s[1];
+            double ll = abx * abx + aby * aby;
+            double u = ((px - s[0]) * abx + (py - s[1]) * aby) / (ll > 0.0 ? ll : 1.0);
+            u = ll > 0.0 ? u : 0.0;
+            u = u != u ? u : (u > 0.0 ? u : 0.0); /* np.maximum(u, 0) */
+            u = u != u ? u : (u < 1.0 ? u : 1.0); /* np.minimum(u, 1) */
+            double fx = s[0] + u * abx, fy = s[1] + u * aby;
+            out[i] = hypot(fx - px, fy - py);
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(bf, 3);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
     {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
     {"corner_flags", corner_flags, METH_VARARGS, "landmarks.corners._corner_flags_numpy."},
+    {"explore", explore, METH_VARARGS, "localization.slam's candidate pool loop (_explore)."},
+    {"lines_to_world", lines_to_world, METH_VARARGS, "landmarks.transform.segments_to_world."},
+    {"segment_distances", segment_distances, METH_VARARGS, "landmarks.bookkeeping's distances."},
     {NULL, NULL, 0, NULL},
 };
 

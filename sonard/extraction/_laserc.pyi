@@ -1,6 +1,7 @@
 """The laser front end's kernels (``_laserc.c``): the scan alignment's point-to-line ICP, the
-laser extraction's split and the corner-phantom rules; arrays are C-contiguous numpy
-arrays."""
+laser extraction's split, the corner-phantom rules and the coupled SLAM's explore loop with
+its geometry (lines to the world frame, point-to-segment distances); arrays are C-contiguous
+numpy arrays."""
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,3 +21,12 @@ def corner_flags(
     min_angle: float, one_max: float, wall_angle_min: float, slack: float,
     flag_out: NDArray[np.bool_], /,
 ) -> None: ...
+def explore(
+    items: _F, walls: _F, n_walls: int, pool: _F, ext: _F, ints: _I, n_pool: int, start: int,
+    params: _F, act: _I, /,
+) -> tuple[int, int]: ...
+def lines_to_world(
+    lines: _F, poses: _F, cov: _F, ends: _F, pose_cov: _F, floor_rho: float,
+    floor_theta: float, out: _F, /,
+) -> None: ...
+def segment_distances(pos: _F, seg: _F, out: _F, /) -> None: ...
