@@ -1577,18 +1577,134 @@ static double tr_min_near(double a, double b, double d, double gx, double gy, do
     return wrap(t);
 }
 
-/* tr.fit_windows with the exact solver (tr._exact_batch), operation for operation: prefix
- * sums of the circle columns (sequential, as np.cumsum), the window sums, the eigenbasis of
- * S, Newton on the quartic's largest root, both candidates, validity, the valid-side minimum
- * (valid_side) and the half-plane check of the unsure windows. */
+/* The prefix sums of the circle columns 1, x, y, x², xy, y², r, rx, ry, r² (sequential, as
+ * np.cumsum): pref (ne + 1) x 10, row 0 zero. */
+static void tr_prefix(const double *c, const double *r, Py_ssize_t ne, double *pref) {
+    for (int j = 0; j < 10; j++) pref[j] = 0.0;
+    for (Py_ssize_t i = 0; i < ne; i++) {
+        double x = c[2 * i], y = c[2 * i + 1], ri = r[i];
+        double col[10] = {1.0, x, y, x * x, x * y, y * y, ri, ri * x, ri * y, ri * ri};
+        const double *p = pref + 10 * i;
+        double *q = pref + 10 * (i + 1);
+        for (int j = 0; j < 10; j++) q[j] = p[j] + col[j];
+    }
+}
+
+typedef struct {
+    double rmse_max, tol, widen;
+    int valid_side;
+    const double *grid;
+} TRCfg;
+
+typedef struct {
+    double rho, theta, sse, sums[6]; /* sums: n, Σx, Σy, a, b, d */
+    int valid;
+} TRFit;
+
+/* One window [start, start + length) of tr.fit_windows with the exact solver
+ * (tr._exact_batch), operation for operation: the window sums from the prefix sums, the
+ * eigenbasis of S, Newton on the quartic's largest root, both candidates, validity, the
+ * valid-side minimum (valid_side) and the half-plane check of an unsure window. */
+static void tr_fit_one(const double *pref, const double *c, int64_t start, int64_t length,
+                       double lo, double hi, double rmin, const TRCfg *tc, TRFit *out) {
+    const double rmse_max = tc->rmse_max, tol = tc->tol;
+    const double *p1 = pref + 10 * (start + length), *p0 = pref + 10 * start;
+    double nn = p1[0] - p0[0], sx = p1[1] - p0[1], sy = p1[2] - p0[2];
+    double sxx = p1[3] - p0[3], sxy = p1[4] - p0[4], syy = p1[5] - p0[5];
+    double sr = p1[6] - p0[6], srx = p1[7] - p0[7], sry = p1[8] - p0[8];
+    double srr = p1[9] - p0[9];
+    double mx = sx / nn, my = sy / nn, mr = sr / nn;
+    double a = sxx - sx * mx, bb = sxy - sx * my, d = syy - sy * my;
+    double gx = srx - sr * mx, gy = sry - sr * my;
+    double q = npmax(srr - sr * mr, 0.0);
+    double rad = hypot(0.5 * (a - d), bb);
+    double e1 = 0.5 * (a + d) - rad, e2 = 0.5 * (a + d) + rad, delta = 2.0 * rad;
+    double phi = 0.5 * atan2(2.0 * bb, a - d);
+    double cp = cos(phi), sp = sin(phi);
+    double h1 = (-sp) * gx + cp * gy, h2 = cp * gx + sp * gy;
+    /* _exact_batch */
+    double hn = hypot(h1, h2);
+    double scale = npmax(hn + e2, 1e-300);
+    double lo_mu = npmax(npmax(fabs(h1), fabs(h2) - delta), 1e-15 * scale);
+    double mu = lo_mu, hi_mu = npmax(hn, lo_mu);
+    double h1s = h1 * h1, h2s = h2 * h2;
+    for (int it = 0; it < 8; it++) {
+        double s1 = h1s / (mu * mu);
+        double md = mu + delta;
+        double s2 = h2s / (md * md);
+        double nrm = sqrt(s1 + s2);
+        double psi = 1.0 / nrm - 1.0;
+        double dpsi = (s1 / mu + s2 / md) / ((nrm * nrm) * nrm);
+        double step = dpsi > 0.0 ? (-psi) / dpsi : 0.0;
+        mu = npmin(npmax(mu + step, lo_mu), hi_mu);
+    }
+    int hard = (fabs(h1) <= 1e-10 * scale) && (fabs(h2) <= delta);
+    double n1 = (-h1) / mu, n2 = (-h2) / (mu + delta);
+    double norm = hypot(n1, n2);
+    n1 = n1 / norm;
+    n2 = n2 / norm;
+    double n2h = delta > 0.0 ? (-h2) / delta : 0.0;
+    double n1h = sqrt(npmax(1.0 - n2h * n2h, 0.0));
+    double n1a = hard ? n1h : n1, n2a = hard ? n2h : n2, n1b = hard ? -n1h : n1;
+    double n2b = n2a;
+    double nxa = (-sp) * n1a + cp * n2a, nya = cp * n1a + sp * n2a;
+    double nxb = (-sp) * n1b + cp * n2b, nyb = cp * n1b + sp * n2b;
+    double fa = npmax(((e1 * (n1a * n1a) + e2 * (n2a * n2a)) +
+                       2.0 * (h1 * n1a + h2 * n2a)) + q, 0.0);
+    double fb = npmax(((e1 * (n1b * n1b) + e2 * (n2b * n2b)) +
+                       2.0 * (h1 * n1b + h2 * n2b)) + q, 0.0);
+    double rho_a = (nxa * mx + nya * my) + mr, rho_b = (nxb * mx + nyb * my) + mr;
+    double th_a = atan2(nya, nxa), th_b = atan2(nyb, nxb);
+    int ok_a = tr_valid(th_a, rho_a, fa, nn, lo, hi, rmin, rmse_max, tol);
+    int ok_b = tr_valid(th_b, rho_b, fb, nn, lo, hi, rmin, rmse_max, tol);
+    int use_b = (ok_b && !ok_a) || ((ok_a == ok_b) && (fb < fa));
+    double theta = use_b ? th_b : th_a, rho = use_b ? rho_b : rho_a;
+    double sse = use_b ? fb : fa;
+    int valid = use_b ? ok_b : ok_a;
+    if (tc->valid_side && !valid && (sqrt(sse / nn) < rmse_max) && (rmin > 0.0)) {
+        double thc = tr_min_near(a, bb, d, gx, gy, lo, hi, tc->widen, tc->grid);
+        double cc = cos(thc), sc = sin(thc);
+        double fc = npmax(((((a * cc) * cc + ((2.0 * bb) * cc) * sc) + (d * sc) * sc) +
+                           2.0 * (gx * cc + gy * sc)) + q, 0.0);
+        double rho_c = (cc * mx + sc * my) + mr;
+        if (tr_valid(thc, rho_c, fc, nn, lo, hi, rmin, rmse_max, tol)) {
+            theta = thc;
+            rho = rho_c;
+            sse = fc;
+            valid = 1;
+        }
+    }
+    /* half-plane n.c_i < rho of every member unless min r_i > sqrt(F) implies it */
+    if (valid && !(rmin > sqrt(sse))) {
+        double ct = cos(theta), st = sin(theta);
+        for (int64_t i = start; i < start + length; i++) {
+            double fitted = rho - (c[2 * i] * ct + c[2 * i + 1] * st);
+            if (!(fitted > 0.0)) {
+                valid = 0;
+                break;
+            }
+        }
+    }
+    out->rho = rho;
+    out->theta = theta;
+    out->sse = sse;
+    out->valid = valid;
+    out->sums[0] = nn;
+    out->sums[1] = sx;
+    out->sums[2] = sy;
+    out->sums[3] = a;
+    out->sums[4] = bb;
+    out->sums[5] = d;
+}
+
+/* tr.fit_windows with the exact solver: every window through tr_fit_one. */
 static PyObject *py_tr_fit(PyObject *self, PyObject *args) {
     PyObject *oc, *orad, *ost, *oln, *olo, *ohi, *ormin, *ogrid, *orho, *oth, *osse, *ova,
         *osums;
-    double rmse_max, tol, widen;
-    int valid_side;
+    TRCfg tc;
     if (!PyArg_ParseTuple(args, "OOOOOOOOdddpOOOOO", &oc, &orad, &ost, &oln, &olo, &ohi,
-                          &ormin, &ogrid, &rmse_max, &tol, &widen, &valid_side, &orho, &oth,
-                          &osse, &ova, &osums))
+                          &ormin, &ogrid, &tc.rmse_max, &tc.tol, &tc.widen, &tc.valid_side,
+                          &orho, &oth, &osse, &ova, &osums))
         return NULL;
     Buf b[13];
     memset(b, 0, sizeof(b));
@@ -1614,7 +1730,8 @@ static PyObject *py_tr_fit(PyObject *self, PyObject *args) {
     const int64_t *start = (const int64_t *)b[2].view.buf;
     const int64_t *length = (const int64_t *)b[3].view.buf;
     const double *lo = (const double *)b[4].view.buf, *hi = (const double *)b[5].view.buf;
-    const double *rmin = (const double *)b[6].view.buf, *grid = (const double *)b[7].view.buf;
+    const double *rmin = (const double *)b[6].view.buf;
+    tc.grid = (const double *)b[7].view.buf;
     double *rho_o = (double *)b[8].view.buf, *th_o = (double *)b[9].view.buf;
     double *sse_o = (double *)b[10].view.buf, *sums_o = (double *)b[12].view.buf;
     uint8_t *va_o = (uint8_t *)b[11].view.buf;
@@ -1629,109 +1746,470 @@ static PyObject *py_tr_fit(PyObject *self, PyObject *args) {
         PyErr_NoMemory();
         goto done;
     }
-    for (int j = 0; j < 10; j++) pref[j] = 0.0;
-    for (Py_ssize_t i = 0; i < ne; i++) {
-        double x = c[2 * i], y = c[2 * i + 1], ri = r[i];
-        double col[10] = {1.0, x, y, x * x, x * y, y * y, ri, ri * x, ri * y, ri * ri};
-        const double *p = pref + 10 * i;
-        double *q = pref + 10 * (i + 1);
-        for (int j = 0; j < 10; j++) q[j] = p[j] + col[j];
-    }
+    tr_prefix(c, r, ne, pref);
     for (Py_ssize_t k = 0; k < nk; k++) {
-        const double *p1 = pref + 10 * (start[k] + length[k]), *p0 = pref + 10 * start[k];
-        double nn = p1[0] - p0[0], sx = p1[1] - p0[1], sy = p1[2] - p0[2];
-        double sxx = p1[3] - p0[3], sxy = p1[4] - p0[4], syy = p1[5] - p0[5];
-        double sr = p1[6] - p0[6], srx = p1[7] - p0[7], sry = p1[8] - p0[8];
-        double srr = p1[9] - p0[9];
-        double mx = sx / nn, my = sy / nn, mr = sr / nn;
-        double a = sxx - sx * mx, bb = sxy - sx * my, d = syy - sy * my;
-        double gx = srx - sr * mx, gy = sry - sr * my;
-        double q = npmax(srr - sr * mr, 0.0);
-        double rad = hypot(0.5 * (a - d), bb);
-        double e1 = 0.5 * (a + d) - rad, e2 = 0.5 * (a + d) + rad, delta = 2.0 * rad;
-        double phi = 0.5 * atan2(2.0 * bb, a - d);
-        double cp = cos(phi), sp = sin(phi);
-        double h1 = (-sp) * gx + cp * gy, h2 = cp * gx + sp * gy;
-        /* _exact_batch */
-        double hn = hypot(h1, h2);
-        double scale = npmax(hn + e2, 1e-300);
-        double lo_mu = npmax(npmax(fabs(h1), fabs(h2) - delta), 1e-15 * scale);
-        double mu = lo_mu, hi_mu = npmax(hn, lo_mu);
-        double h1s = h1 * h1, h2s = h2 * h2;
-        for (int it = 0; it < 8; it++) {
-            double s1 = h1s / (mu * mu);
-            double md = mu + delta;
-            double s2 = h2s / (md * md);
-            double nrm = sqrt(s1 + s2);
-            double psi = 1.0 / nrm - 1.0;
-            double dpsi = (s1 / mu + s2 / md) / ((nrm * nrm) * nrm);
-            double step = dpsi > 0.0 ? (-psi) / dpsi : 0.0;
-            mu = npmin(npmax(mu + step, lo_mu), hi_mu);
-        }
-        int hard = (fabs(h1) <= 1e-10 * scale) && (fabs(h2) <= delta);
-        double n1 = (-h1) / mu, n2 = (-h2) / (mu + delta);
-        double norm = hypot(n1, n2);
-        n1 = n1 / norm;
-        n2 = n2 / norm;
-        double n2h = delta > 0.0 ? (-h2) / delta : 0.0;
-        double n1h = sqrt(npmax(1.0 - n2h * n2h, 0.0));
-        double n1a = hard ? n1h : n1, n2a = hard ? n2h : n2, n1b = hard ? -n1h : n1;
-        double n2b = n2a;
-        double nxa = (-sp) * n1a + cp * n2a, nya = cp * n1a + sp * n2a;
-        double nxb = (-sp) * n1b + cp * n2b, nyb = cp * n1b + sp * n2b;
-        double fa = npmax(((e1 * (n1a * n1a) + e2 * (n2a * n2a)) +
-                           2.0 * (h1 * n1a + h2 * n2a)) + q, 0.0);
-        double fb = npmax(((e1 * (n1b * n1b) + e2 * (n2b * n2b)) +
-                           2.0 * (h1 * n1b + h2 * n2b)) + q, 0.0);
-        double rho_a = (nxa * mx + nya * my) + mr, rho_b = (nxb * mx + nyb * my) + mr;
-        double th_a = atan2(nya, nxa), th_b = atan2(nyb, nxb);
-        int ok_a = tr_valid(th_a, rho_a, fa, nn, lo[k], hi[k], rmin[k], rmse_max, tol);
-        int ok_b = tr_valid(th_b, rho_b, fb, nn, lo[k], hi[k], rmin[k], rmse_max, tol);
-        int use_b = (ok_b && !ok_a) || ((ok_a == ok_b) && (fb < fa));
-        double theta = use_b ? th_b : th_a, rho = use_b ? rho_b : rho_a;
-        double sse = use_b ? fb : fa;
-        int valid = use_b ? ok_b : ok_a;
-        if (valid_side && !valid && (sqrt(sse / nn) < rmse_max) && (rmin[k] > 0.0)) {
-            double thc = tr_min_near(a, bb, d, gx, gy, lo[k], hi[k], widen, grid);
-            double cc = cos(thc), sc = sin(thc);
-            double fc = npmax(((((a * cc) * cc + ((2.0 * bb) * cc) * sc) + (d * sc) * sc) +
-                               2.0 * (gx * cc + gy * sc)) + q, 0.0);
-            double rho_c = (cc * mx + sc * my) + mr;
-            if (tr_valid(thc, rho_c, fc, nn, lo[k], hi[k], rmin[k], rmse_max, tol)) {
-                theta = thc;
-                rho = rho_c;
-                sse = fc;
-                valid = 1;
-            }
-        }
-        /* half-plane n.c_i < rho of every member unless min r_i > sqrt(F) implies it */
-        if (valid && !(rmin[k] > sqrt(sse))) {
-            double ct = cos(theta), st = sin(theta);
-            for (int64_t i = start[k]; i < start[k] + length[k]; i++) {
-                double fitted = rho - (c[2 * i] * ct + c[2 * i + 1] * st);
-                if (!(fitted > 0.0)) {
-                    valid = 0;
-                    break;
-                }
-            }
-        }
-        rho_o[k] = rho;
-        th_o[k] = theta;
-        sse_o[k] = sse;
-        va_o[k] = (uint8_t)valid;
-        double *sm = sums_o + 6 * k;
-        sm[0] = nn;
-        sm[1] = sx;
-        sm[2] = sy;
-        sm[3] = a;
-        sm[4] = bb;
-        sm[5] = d;
+        TRFit f;
+        tr_fit_one(pref, c, start[k], length[k], lo[k], hi[k], rmin[k], &tc, &f);
+        rho_o[k] = f.rho;
+        th_o[k] = f.theta;
+        sse_o[k] = f.sse;
+        va_o[k] = (uint8_t)f.valid;
+        memcpy(sums_o + 6 * k, f.sums, sizeof(f.sums));
     }
     Py_INCREF(Py_None);
     ret = Py_None;
 done:
     free(pref);
     release(b, 13);
+    return ret;
+}
+
+/* ---------------------------------------------------------------- TR list */
+
+/* np.searchsorted(a, v, side="left") of a sorted int64 array: the first i with a[i] >= v */
+static Py_ssize_t ss_left(const int64_t *a, Py_ssize_t n, int64_t v) {
+    Py_ssize_t lo = 0, hi = n;
+    while (lo < hi) {
+        Py_ssize_t mid = lo + (hi - lo) / 2;
+        if (a[mid] < v)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* np.searchsorted(a, v, side="right") of a sorted float64 array: the first i with a[i] > v */
+static Py_ssize_t ss_right(const double *a, Py_ssize_t n, double v) {
+    Py_ssize_t lo = 0, hi = n;
+    while (lo < hi) {
+        Py_ssize_t mid = lo + (hi - lo) / 2;
+        if (a[mid] <= v)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* the sort key of a reading of the list: np.lexsort((path, pair, -half_width, axis)), stable
+ * (the position among the readings breaks ties, as lexsort keeps their order) */
+typedef struct {
+    double ax, neg_hw;
+    int64_t pair, path, pos;
+} TRKey;
+
+static int cmp_trkey(const void *pa, const void *pb) {
+    const TRKey *x = (const TRKey *)pa, *y = (const TRKey *)pb;
+    if (x->ax != y->ax) return x->ax < y->ax ? -1 : 1;
+    if (x->neg_hw != y->neg_hw) return x->neg_hw < y->neg_hw ? -1 : 1;
+    if (x->pair != y->pair) return x->pair < y->pair ? -1 : 1;
+    if (x->path != y->path) return x->path < y->path ? -1 : 1;
+    return (x->pos > y->pos) - (x->pos < y->pos);
+}
+
+/* an element of the search: (position in the list, length in units) */
+typedef struct {
+    int64_t s, len;
+} TREl;
+
+static int cmp_trel(const void *pa, const void *pb) {
+    const TREl *x = (const TREl *)pa, *y = (const TREl *)pb;
+    if (x->s != y->s) return x->s < y->s ? -1 : 1;
+    return (x->len > y->len) - (x->len < y->len);
+}
+
+typedef struct {
+    const int64_t *grow, *l0;
+    int64_t nu;
+} TRScan;
+
+/* tr._extract_rows' scan: valid elements in the list positions [lo, hi), appended to out */
+static Py_ssize_t tr_scan(const TRScan *sc, int64_t lo, int64_t hi, TREl *out) {
+    Py_ssize_t n = 0;
+    int64_t i = lo;
+    while (i < hi) {
+        int64_t u = i % sc->nu;
+        int64_t g = sc->grow[u] < hi - i ? sc->grow[u] : hi - i;
+        if (g >= sc->l0[u] && g > 0) {
+            out[n].s = i;
+            out[n].len = g;
+            n++;
+            i += g;
+        } else {
+            i += 1;
+        }
+    }
+    return n;
+}
+
+/* tr._merge_wrap: middle + new (starts modulo nu), sorted; into out, returns the count */
+static Py_ssize_t tr_merge_wrap(const TREl *middle, Py_ssize_t nm, const TREl *nw,
+                                Py_ssize_t nn, int64_t nu, TREl *out) {
+    Py_ssize_t n = 0;
+    for (Py_ssize_t k = 0; k < nm; k++) out[n++] = middle[k];
+    for (Py_ssize_t k = 0; k < nn; k++) {
+        out[n].s = nw[k].s % nu;
+        out[n].len = nw[k].len;
+        n++;
+    }
+    qsort(out, (size_t)n, sizeof(TREl), cmp_trel);
+    return n;
+}
+
+/* tr_rows(tx, rx, path, range_m, origin, half_width, axis_key, use, ints, floats, grid)
+ *   -> None | [(rows, rho, theta, c_rr, c_rt, c_tt, p1x, p1y, p2x, p2y, paths, refit, rho0,
+ *               theta0, sse0), ...]
+ * tr._extract_rows_numpy, the numpy code's operations in order: the reciprocity check
+ * (tr.reciprocal), the list in ascending axis key, its units (sensors or paths), over the
+ * doubled list of a closed ring the units' domains and least radii, the initial window of
+ * every start (min_window readings, min_sensors sensors), the running domain intersection
+ * (tr._running), the window fits (tr_fit_one; a start's lengths are fitted up to its first
+ * invalid window: the numpy code fits them all, a window's fit depends on no other), the
+ * search with the data fusion across the list's end (tr._fuse, tr._merge_wrap), and per
+ * element the normalised line (Line.normalized), its covariance (tr.covariance), end points
+ * (endpoints.segment_endpoints) and (tx, rx) paths. None: too few readings.
+ * ints: (count, closed, min_window, min_sensors, unit_sensor, valid_side, outlier_on);
+ * floats: (reciprocity_m, reciprocity_rel, rmse_max, tol, widen, sigma_min).
+ * rows: the element's echo rows; refit: the window's F exceeds (2 rmse_max)² with outlier_on (tr._inlier_refit may refit it: rho0,
+ * theta0, sse0 are the fit before normalisation). */
+static PyObject *py_tr_rows(PyObject *self, PyObject *args) {
+    PyObject *otx, *orx, *opath, *orng, *oorg, *ohw, *oax, *ouse, *ogrid;
+    long long count_ll;
+    int closed, n0i, min_sensors, unit_sensor, outlier_on;
+    double rec_m, rec_rel;
+    TRCfg tc;
+    double sigma_min;
+    if (!PyArg_ParseTuple(args, "OOOOOOOO(Lpiippp)(dddddd)O", &otx, &orx, &opath, &orng, &oorg, &ohw, &oax, &ouse, &count_ll, &closed, &n0i,
+                          &min_sensors, &unit_sensor, &tc.valid_side, &outlier_on, &rec_m,
+                          &rec_rel, &tc.rmse_max, &tc.tol, &tc.widen, &sigma_min, &ogrid))
+        return NULL;
+    Buf b[9];
+    memset(b, 0, sizeof(b));
+    PyObject *ret = NULL;
+    void *mem = NULL, *mem2 = NULL;
+    if (get(otx, &b[0], 8, 0, 0, "tx") < 0) goto done;
+    Py_ssize_t ne = NELEM(b[0]);
+    if (get_buffer(orx, &b[1], 8, ne, 0, 0, "rx") < 0 ||
+        get_buffer(opath, &b[2], 8, ne, 0, 0, "path") < 0 ||
+        get_buffer(orng, &b[3], 8, ne, 0, 0, "range_m") < 0 ||
+        get_buffer(oorg, &b[4], 8, 2 * ne, 0, 0, "origin") < 0 ||
+        get_buffer(ohw, &b[5], 8, ne, 0, 0, "half_width") < 0 ||
+        get_buffer(oax, &b[6], 8, ne, 0, 0, "axis_key") < 0 ||
+        get(ouse, &b[7], 8, 0, 0, "use") < 0 ||
+        get_buffer(ogrid, &b[8], 8, 13, 0, 0, "grid") < 0)
+        goto done;
+    const int64_t *tx = (const int64_t *)b[0].view.buf, *rx = (const int64_t *)b[1].view.buf;
+    const int64_t *pth = (const int64_t *)b[2].view.buf;
+    const double *rng = (const double *)b[3].view.buf, *org = (const double *)b[4].view.buf;
+    const double *hw_e = (const double *)b[5].view.buf, *ax_e = (const double *)b[6].view.buf;
+    const int64_t *use0 = (const int64_t *)b[7].view.buf;
+    tc.grid = (const double *)b[8].view.buf;
+    Py_ssize_t nuse = NELEM(b[7]);
+    for (Py_ssize_t k = 0; k < nuse; k++) {
+        if (use0[k] < 0 || use0[k] >= ne) {
+            PyErr_SetString(PyExc_IndexError, "tr_rows: row beyond the echo set");
+            goto done;
+        }
+    }
+    const int64_t count = (int64_t)count_ll, n0 = n0i;
+    const int reps = closed ? 2 : 1;
+    Py_ssize_t U = nuse > 0 ? nuse : 1;
+    /* workspace, sized for the largest case (nu = e = nuse); width <= nu */
+    size_t sz = 0;
+#define TAKE(T, n) (sz += (((size_t)(n) * sizeof(T)) + 15) & ~(size_t)15)
+    TAKE(int64_t, U);               /* use */
+    TAKE(TRKey, U);                 /* keys (also the reciprocity sort) */
+    TAKE(uint8_t, U);               /* keep */
+    TAKE(int64_t, 2 * U);           /* idx */
+    TAKE(double, 2 * U);            /* axis */
+    TAKE(double, 2 * U);            /* hw */
+    TAKE(double, 4 * U);            /* centres */
+    TAKE(double, 2 * U);            /* radii */
+    TAKE(int64_t, U);               /* sid */
+    TAKE(int64_t, U);               /* ustart */
+    TAKE(int64_t, 2 * U + 1);       /* ub */
+    TAKE(double, 2 * U);            /* u_lo */
+    TAKE(double, 2 * U);            /* u_hi */
+    TAKE(double, 2 * U);            /* u_r */
+    TAKE(double, 2 * U);            /* u_axis */
+    TAKE(int64_t, 2 * U);           /* u_sid_last */
+    TAKE(int64_t, U);               /* cap */
+    TAKE(int64_t, U);               /* l0 */
+    TAKE(int64_t, U);               /* lmax */
+    TAKE(int64_t, U);               /* grow */
+    TAKE(int64_t, U + 1);           /* fit offset */
+    TAKE(double, 10 * (2 * U + 1)); /* prefix sums */
+    TAKE(TREl, 10 * U + 10);        /* elements */
+#undef TAKE
+    mem = malloc(sz);
+    if (mem == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    char *cur = (char *)mem;
+#define CARVE(T, name, n)                                            \
+    T *name = (T *)cur;                                              \
+    cur += (((size_t)(n) * sizeof(T)) + 15) & ~(size_t)15
+    CARVE(int64_t, use, U);
+    CARVE(TRKey, key, U);
+    CARVE(uint8_t, keep, U);
+    CARVE(int64_t, idx, 2 * U);
+    CARVE(double, axis, 2 * U);
+    CARVE(double, hw, 2 * U);
+    CARVE(double, cen, 4 * U);
+    CARVE(double, rad, 2 * U);
+    CARVE(int64_t, sid, U);
+    CARVE(int64_t, ustart, U);
+    CARVE(int64_t, ub, 2 * U + 1);
+    CARVE(double, u_lo, 2 * U);
+    CARVE(double, u_hi, 2 * U);
+    CARVE(double, u_r, 2 * U);
+    CARVE(double, u_axis, 2 * U);
+    CARVE(int64_t, u_sid_last, 2 * U);
+    CARVE(int64_t, cap, U);
+    CARVE(int64_t, l0, U);
+    CARVE(int64_t, lmax, U);
+    CARVE(int64_t, grow, U);
+    CARVE(int64_t, foff, U + 1);
+    CARVE(double, pref, 10 * (2 * U + 1));
+    CARVE(TREl, el, 10 * U + 10);
+#undef CARVE
+    /* the reciprocity check (tr.reciprocal): a cross reading with the reverse path's within
+     * tol + rel * the lesser range, neighbours in the stable order of their pair key */
+    Py_ssize_t e = 0;
+    if (rec_m > 0.0) {
+        Py_ssize_t nc = 0;
+        for (Py_ssize_t k = 0; k < nuse; k++) {
+            int64_t t = tx[use0[k]], r = rx[use0[k]];
+            keep[k] = t == r;
+            if (t != r) {
+                int64_t lo = t < r ? t : r, hi = t < r ? r : t;
+                key[nc].pair = lo * (count + 1) + hi;
+                key[nc].pos = k;
+                key[nc].ax = key[nc].neg_hw = 0.0;
+                key[nc].path = 0;
+                nc++;
+            }
+        }
+        qsort(key, (size_t)nc, sizeof(TRKey), cmp_trkey);
+        for (Py_ssize_t j = 0; j + 1 < nc; j++) {
+            if (key[j + 1].pair != key[j].pair) continue;
+            double r1 = rng[use0[key[j + 1].pos]], r0 = rng[use0[key[j].pos]];
+            double lim = rec_m + rec_rel * npmin(r1, r0);
+            if (fabs(r1 - r0) <= lim) keep[key[j].pos] = keep[key[j + 1].pos] = 1;
+        }
+        for (Py_ssize_t k = 0; k < nuse; k++)
+            if (keep[k]) use[e++] = use0[k];
+    } else {
+        for (Py_ssize_t k = 0; k < nuse; k++) use[e++] = use0[k];
+    }
+    if (e < 3) {
+        Py_INCREF(Py_None);
+        ret = Py_None;
+        goto done;
+    }
+    /* the list: ascending axis key; ties: the wider domain first, then the sensor pair */
+    for (Py_ssize_t k = 0; k < e; k++) {
+        int64_t row = use[k], t = tx[row], r = rx[row];
+        int64_t lo = t < r ? t : r, hi = t < r ? r : t;
+        key[k].ax = ax_e[row];
+        key[k].neg_hw = -hw_e[row];
+        key[k].pair = lo * (count + 1) + hi;
+        key[k].path = pth[row];
+        key[k].pos = k;
+    }
+    qsort(key, (size_t)e, sizeof(TRKey), cmp_trkey);
+    Py_ssize_t nu = 0;
+    int64_t n_sens = 0;
+    for (Py_ssize_t k = 0; k < e; k++) {
+        int fresh = k == 0 || key[k].pair != key[k - 1].pair;
+        n_sens += fresh;
+        sid[k] = n_sens - 1;
+        if (!unit_sensor || fresh) ustart[nu++] = k;
+    }
+    if (e < n0) {
+        Py_INCREF(Py_None);
+        ret = Py_None;
+        goto done;
+    }
+    const Py_ssize_t L = reps * e, LU = reps * nu;
+    double hw_max = 0.0;
+    for (Py_ssize_t i = 0; i < L; i++) {
+        int64_t row = use[key[i % e].pos];
+        idx[i] = row;
+        axis[i] = ax_e[row] + (double)(i / e) * (2.0 * M_PI);
+        hw[i] = hw_e[row];
+        cen[2 * i] = org[2 * row];
+        cen[2 * i + 1] = org[2 * row + 1];
+        rad[i] = rng[row];
+        hw_max = i == 0 ? hw[i] : npmax(hw_max, hw[i]);
+    }
+    for (int k = 0; k < reps; k++)
+        for (Py_ssize_t j = 0; j < nu; j++) ub[k * nu + j] = ustart[j] + k * e;
+    ub[LU] = L;
+    for (Py_ssize_t j = 0; j < LU; j++) {
+        int64_t f = ub[j];
+        u_lo[j] = axis[f] - hw[f];
+        u_hi[j] = axis[f] + hw[f];
+        double m = rad[f];
+        for (int64_t i = f + 1; i < ub[j + 1]; i++) m = npmin(m, rad[i]);
+        u_r[j] = m;
+        u_axis[j] = axis[f];
+        int64_t last = ub[j + 1] - 1;
+        u_sid_last[j] = sid[last % e] + (last / e) * n_sens;
+    }
+    /* the initial window of each start and the widest window worth looking at */
+    const int64_t span = closed ? nu : 0;
+    int64_t width = 0, l0_min = 0, reach_max = 0;
+    for (Py_ssize_t s = 0; s < nu; s++) {
+        cap[s] = nu < (nu + span) - s ? nu : (nu + span) - s;
+        int64_t l_read = (int64_t)ss_left(ub, LU + 1, ub[s] + n0) - s;
+        int64_t l_sens = (int64_t)ss_left(u_sid_last, LU, sid[ub[s]] + min_sensors - 1) + 1;
+        int64_t v = l_read > l_sens - s ? l_read : l_sens - s;
+        l0[s] = v <= cap[s] ? v : nu + 1;
+        int64_t reach = (int64_t)ss_right(u_axis, LU, (u_axis[s] + 2.0 * hw_max) + 1e-6) - s;
+        if (s == 0 || reach > reach_max) reach_max = reach;
+        if (s == 0 || l0[s] < l0_min) l0_min = l0[s];
+    }
+    width = reach_max > l0_min ? reach_max : l0_min;
+    if (width > nu) width = nu;
+    /* tr._running: the running domain intersection and least radius, lengths 1 .. width;
+     * the windows' fits (at most width per start) */
+    mem2 = malloc((size_t)(nu * width) * (3 * sizeof(double) + sizeof(TRFit)));
+    if (mem2 == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double *run = (double *)mem2;
+    TRFit *fits = (TRFit *)(run + 3 * nu * width);
+    double *run_lo = run, *run_hi = run + nu * width, *run_r = run + 2 * nu * width;
+    for (Py_ssize_t s = 0; s < nu; s++) {
+        int64_t okn = 0;
+        double lo = 0.0, hi = 0.0, rr = 0.0;
+        for (int64_t col = 0; col < width; col++) {
+            int64_t i = s + col < LU - 1 ? s + col : LU - 1;
+            lo = col == 0 ? u_lo[i] : npmax(lo, u_lo[i]);
+            hi = col == 0 ? u_hi[i] : npmin(hi, u_hi[i]);
+            rr = col == 0 ? u_r[i] : npmin(rr, u_r[i]);
+            run_lo[s * width + col] = lo;
+            run_hi[s * width + col] = hi;
+            run_r[s * width + col] = rr;
+            okn += (lo <= hi + 2.0 * tc.tol) && (col < cap[s]);
+        }
+        lmax[s] = okn;
+    }
+    /* the windows of every start from its initial length up to its first invalid one */
+    tr_prefix(cen, rad, L, pref);
+    foff[0] = 0;
+    for (Py_ssize_t s = 0; s < nu; s++) {
+        int64_t nwin = lmax[s] >= l0[s] ? lmax[s] - l0[s] + 1 : 0;
+        foff[s + 1] = foff[s] + nwin;
+        grow[s] = 0;
+        for (int64_t w = 0; w < nwin; w++) {
+            int64_t ln = l0[s] + w, col = ln - 1;
+            int64_t e0 = ub[s];
+            TRFit *f = fits + foff[s] + w;
+            tr_fit_one(pref, cen, e0, ub[s + ln] - e0, run_lo[s * width + col],
+                       run_hi[s * width + col], run_r[s * width + col], &tc, f);
+            if (!f->valid) {
+                grow[s] = w == 0 ? 0 : ln - 1;
+                break;
+            }
+            if (w == nwin - 1) grow[s] = lmax[s];
+        }
+    }
+    /* the search (4.3.2) and the data fusion across the list's end (Fig. 4.28) */
+    TRScan sc = {grow, l0, nu};
+    TREl *found = el, *tmp = el + 2 * U + 2, *alt = el + 4 * U + 4, *fin = el + 6 * U + 6;
+    /* found <= nu elements, tmp and alt <= 2 nu (a search over at most 2 nu positions),
+     * fin <= 3 nu (the middle of found and a search) */
+    Py_ssize_t nf = tr_scan(&sc, 0, nu, found), nfin = 0;
+    if (closed && nf == 0) {
+        int64_t first = -1;
+        for (int64_t i = nu - width > 0 ? nu - width : 0; i < nu; i++) {
+            if (grow[i] >= l0[i] && grow[i] > 0 && i + grow[i] > nu) {
+                first = i;
+                break;
+            }
+        }
+        if (first >= 0) {
+            Py_ssize_t nt = tr_scan(&sc, first, first + nu, tmp);
+            nfin = tr_merge_wrap(NULL, 0, tmp, nt, nu, fin);
+        }
+    } else if (closed && nf >= 2) {
+        int64_t s_f = found[0].s, l_f = found[0].len, s_l = found[nf - 1].s;
+        Py_ssize_t nt = tr_scan(&sc, s_l, nu + s_f + l_f, tmp);
+        nfin = tr_merge_wrap(found + 1, nf - 2, tmp, nt, nu, fin);
+    } else if (closed && nf == 1) {
+        int64_t s0 = found[0].s, ln0 = found[0].len;
+        Py_ssize_t na = tr_scan(&sc, s0, s0 + nu, tmp);
+        Py_ssize_t nb = tr_scan(&sc, s0 + ln0, s0 + ln0 + nu, alt);
+        int64_t sa = 0, sb = 0;
+        for (Py_ssize_t k = 0; k < na; k++) sa += tmp[k].len;
+        for (Py_ssize_t k = 0; k < nb; k++) sb += alt[k].len;
+        nfin = sb > sa ? tr_merge_wrap(NULL, 0, alt, nb, nu, fin)
+                       : tr_merge_wrap(NULL, 0, tmp, na, nu, fin);
+    } else {
+        for (Py_ssize_t k = 0; k < nf; k++) fin[k] = found[k];
+        nfin = nf;
+    }
+    /* the lines */
+    PyObject *out = PyList_New(nfin);
+    if (out == NULL) goto done;
+    for (Py_ssize_t k = 0; k < nfin; k++) {
+        int64_t s = fin[k].s % nu, ln = fin[k].len;
+        const TRFit *f = fits + foff[s] + (ln - l0[s]);
+        int64_t r0 = ub[s], r1 = ub[s + ln];
+        Py_ssize_t m = (Py_ssize_t)(r1 - r0);
+        double rho = f->rho, theta = f->theta;
+        normalized(&rho, &theta);
+        /* tr.covariance (Python floats, left to right) */
+        const double nn = f->sums[0], sx = f->sums[1], sy = f->sums[2];
+        const double a = f->sums[3], bb = f->sums[4], d = f->sums[5];
+        double ct = cos(f->theta), st = sin(f->theta);
+        double t_sum = (-st) * sx + ct * sy;
+        double spread = ((st * st) * a - ((2.0 * st) * ct) * bb) + (ct * ct) * d;
+        double t2 = spread + (t_sum * t_sum) / nn;
+        double dof = 1.0 > nn - 2.0 ? 1.0 : nn - 2.0;
+        double s2a = f->sse / dof, s2b = sigma_min * sigma_min;
+        double sigma2 = s2b > s2a ? s2b : s2a;
+        double det = 1e-12 > nn * spread ? 1e-12 : nn * spread;
+        double kk = sigma2 / det;
+        /* endpoints.segment_endpoints on the normalised line */
+        double cn = cos(theta), sn = sin(theta), tlo = 0.0, thi = 0.0;
+        PyObject *rows = PyList_New(m), *paths = PyTuple_New(m);
+        if (rows == NULL || paths == NULL) {
+            Py_XDECREF(rows);
+            Py_XDECREF(paths);
+            Py_DECREF(out);
+            goto done;
+        }
+        for (Py_ssize_t j = 0; j < m; j++) {
+            int64_t row = idx[r0 + j];
+            double t = (-org[2 * row]) * sn + org[2 * row + 1] * cn;
+            tlo = j == 0 ? t : npmin(tlo, t);
+            thi = j == 0 ? t : npmax(thi, t);
+            PyList_SET_ITEM(rows, j, PyLong_FromLongLong((long long)row));
+            PyTuple_SET_ITEM(paths, j, Py_BuildValue("(LL)", (long long)tx[row],
+                                                     (long long)rx[row]));
+        }
+        int refit = outlier_on && !(f->sse <= (2.0 * tc.rmse_max) * (2.0 * tc.rmse_max));
+        PyObject *item = Py_BuildValue(
+            "(NdddddddddNNddd)", rows, rho, theta, kk * t2, kk * t_sum, kk * nn,
+            rho * cn - tlo * sn, rho * sn + tlo * cn, rho * cn - thi * sn, rho * sn + thi * cn,
+            paths, PyBool_FromLong(refit), f->rho, f->theta, f->sse);
+        if (item == NULL) {
+            Py_DECREF(out);
+            goto done;
+        }
+        PyList_SET_ITEM(out, k, item);
+    }
+    ret = out;
+done:
+    free(mem);
+    free(mem2);
+    release(b, 9);
     return ret;
 }
 
@@ -1743,6 +2221,7 @@ static PyMethodDef methods[] = {
     {"clusters", py_clusters, METH_VARARGS, "Centres, covariances, misfits of the clusters."},
     {"extract", py_extract, METH_VARARGS, "The lines of one cycle (extract_psc)."},
     {"tr_fit", py_tr_fit, METH_VARARGS, "TR: fit and validate windows (tr.fit_windows)."},
+    {"tr_rows", py_tr_rows, METH_VARARGS, "TR: the lines of one list (tr._extract_rows)."},
     {NULL, NULL, 0, NULL},
 };
 

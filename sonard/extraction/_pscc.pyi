@@ -46,3 +46,9 @@ def tr_fit(
     rmse_max: float, tol: float, widen: float, valid_side: bool, rho_out: _F, theta_out: _F,
     sse_out: _F, valid_out: NDArray[np.bool_], sums_out: _F, /,
 ) -> None: ...
+def tr_rows(
+    tx: _I, rx: _I, path: _I, range_m: _F, origin: _F, half_width: _F,
+    axis_key: _F, use: _I, ints: tuple[int | bool, ...], floats: tuple[float, ...],
+    grid: _F, /,
+) -> list[tuple[list[int], float, float, float, float, float, float, float, float, float,
+                tuple[tuple[int, int], ...], bool, float, float, float]] | None: ...

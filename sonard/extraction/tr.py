@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -608,7 +609,61 @@ def _extract_rows(
 ) -> tuple[list[ExtractedLine] | None, list[IntArray]]:
     """TR over the readings ``use`` (one per path): the lines before the corner rule and the
     rows each uses (None: too few readings). ``ax_all``: :func:`_axis_key` of every row's
-    axis when the caller has it."""
+    axis when the caller has it.
+
+    With the exact solver the compiled kernel (``_pscc.tr_rows``, issue 13) runs the list
+    (reciprocity, order, units, windows, fits, search, fusion across the list's end) and
+    gives each element's normalised line, covariance, end points and paths, the operations of
+    :func:`_extract_rows_numpy` in their order (bit-identical lines); the refit of a window
+    with outlying readings (:func:`_inlier_refit`, rare) stays here. Else numpy.
+    """
+    if _pscc is None or cfg.solver != "exact":
+        return _extract_rows_numpy(echoes, use, ring, cfg, ax_all)
+    if ax_all is None:
+        ax_all = _axis_key(echoes.axis)
+    i64, f64 = partial(np.ascontiguousarray, dtype=np.int64), partial(
+        np.ascontiguousarray, dtype=np.float64)
+    found = _pscc.tr_rows(
+        i64(echoes.tx), i64(echoes.rx), i64(echoes.path), f64(echoes.range_m),
+        f64(echoes.origin), f64(echoes.half_width), f64(ax_all), i64(use),
+        (ring.count, ring.closed, cfg.min_window, cfg.min_sensors,
+         cfg.window_unit == "sensor", cfg.valid_side, cfg.outlier_k > 0.0),
+        (cfg.reciprocity_m, cfg.reciprocity_rel, cfg.rmse_max_m,
+         _DOMAIN_EPS + math.radians(cfg.domain_tol_deg), math.radians(cfg.domain_tol_deg + 5.0),
+         cfg.range_sigma_min_m),
+        _GRID,
+    )
+    if found is None:
+        return None, []
+    lines: list[ExtractedLine] = []
+    used: list[IntArray] = []
+    for (rows_l, rho, theta, c_rr, c_rt, c_tt, p1x, p1y, p2x, p2y, paths, maybe_refit, rho0,
+         theta0, sse0) in found:
+        rows = np.array(rows_l, dtype=np.int64)
+        line = Line(rho, theta)  # normalised by the kernel (Line.normalized)
+        cov = np.array([[c_rr, c_rt], [c_rt, c_tt]])
+        p1, p2 = (p1x, p1y), (p2x, p2y)
+        refit = None
+        if maybe_refit:
+            refit = _inlier_refit(echoes.origin[rows], echoes.range_m[rows], rho0, theta0,
+                                  sse0, cfg)
+            if refit is not None:  # flagged: a map starts no target from it (docs/mapping.md)
+                keep, line, cov = refit
+                rows = rows[keep]
+                p1, p2 = segment_endpoints(line, echoes, rows)
+                paths = tuple(zip(echoes.tx[rows].tolist(), echoes.rx[rows].tolist(),
+                                  strict=True))
+        lines.append(ExtractedLine("tr", line, cov, p1, p2, paths, refit=refit is not None))
+        used.append(rows)
+    return lines, used
+
+
+def _extract_rows_numpy(
+    echoes: EchoSet, use: IntArray, ring: SensorRing, cfg: TRConfig,
+    ax_all: FloatArray | None = None,
+) -> tuple[list[ExtractedLine] | None, list[IntArray]]:
+    """:func:`_extract_rows` in numpy (the reference of the compiled kernel, and the
+    approximate and 1-D solvers)."""
     n0 = cfg.min_window
     none: tuple[None, list[IntArray]] = (None, [])
     if cfg.reciprocity_m > 0.0:

@@ -1,5 +1,7 @@
 """The compiled TR window fit (``_pscc.tr_fit``) gives :func:`tr.fit_windows_numpy`'s fits, bit
-for bit (issue 13: TR's cost was the batched numpy fit of the windows).
+for bit (issue 13: TR's cost was the batched numpy fit of the windows), and the compiled list
+(``_pscc.tr_rows``: reciprocity, order, windows, search, fusion, covariance, end points) gives
+:func:`tr._extract_rows_numpy`'s lines, every field.
 
 The kernel repeats the numpy code's operations in the same order (prefix sums as np.cumsum,
 the eigenbasis of S, Newton on the quartic's largest root, both candidates, validity, the
@@ -39,6 +41,7 @@ def _equal(a: np.ndarray, b: np.ndarray) -> None:
 def test_tr_kernel_is_built() -> None:
     assert tr._pscc is not None, "_pscc is not built: pip install -e . with a C compiler"
     assert hasattr(tr._pscc, "tr_fit"), "a stale _pscc build: pip install -e . again"
+    assert hasattr(tr._pscc, "tr_rows"), "a stale _pscc build: pip install -e . again"
 
 
 @pytest.mark.parametrize("valid_side", [True, False])
@@ -75,6 +78,8 @@ def _same(a: list[ExtractedLine], b: list[ExtractedLine]) -> None:
     assert len(a) == len(b)
     for x, y in zip(a, b, strict=True):
         assert x.paths == y.paths
+        assert (x.method, x.pseudo, x.second_echo, x.refit) == (
+            y.method, y.pseudo, y.second_echo, y.refit)
         _equal(np.array([x.line.rho, x.line.theta, *x.p1, *x.p2, *x.cov.ravel()]),
                np.array([y.line.rho, y.line.theta, *y.p1, *y.p2, *y.cov.ravel()]))
 
@@ -106,3 +111,63 @@ def test_extract_tr_with_the_kernel_gives_the_numpy_lines(
     assert sum(len(x) for x in plain) > 2 * len(cycles)  # lines to compare
     for a, b in zip(with_kernel, plain, strict=True):
         _same(a, b)
+
+
+# TR settings the compiled list must follow as the numpy one does
+VARIANTS = [
+    {"window_unit": "path"},
+    {"reciprocity_m": 0.0},
+    {"valid_side": False, "outlier_k": 0.0},
+    {"min_sensors": 2, "min_window": 3},
+    {"min_sensors": 8, "min_window": 10, "domain_tol_deg": 6.0},
+    {"rmse_max_m": 0.005, "outlier_k": 1.0},  # many invalid windows, refits
+    {"second_echo_pass": False, "corner_radius_m": 0.0},
+]
+
+
+def _open(ring: SensorRing) -> SensorRing:
+    return SensorRing(mounts=ring.mounts, cone=ring.cone, neighbors=ring.neighbors,
+                      closed=False, range_min=ring.range_min, range_max=ring.range_max,
+                      speed_of_sound=ring.speed_of_sound)
+
+
+def _both(monkeypatch: pytest.MonkeyPatch, runs: list[tuple[SensorRing, EchoSet, TRConfig]],
+          ) -> int:
+    with_kernel = [tr.extract_tr(es, ring, cfg) for ring, es, cfg in runs]
+    with monkeypatch.context() as m:
+        m.setattr(tr, "_pscc", None)
+        plain = [tr.extract_tr(es, ring, cfg) for ring, es, cfg in runs]
+    for a, b in zip(with_kernel, plain, strict=True):
+        _same(a, b)
+    return sum(len(x) for x in plain)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_the_compiled_list_follows_the_settings(
+    cycles: list[tuple[SensorRing, EchoSet, TRConfig]], variant: dict[str, object],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    runs = [(ring, es, cfg.model_copy(update=variant)) for ring, es, cfg in cycles]
+    assert _both(monkeypatch, runs) >= 10  # lines to compare
+
+
+def test_the_compiled_list_on_an_open_ring(
+    cycles: list[tuple[SensorRing, EchoSet, TRConfig]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    runs = [(_open(ring), es, cfg) for ring, es, cfg in cycles]
+    assert _both(monkeypatch, runs) > len(cycles)
+
+
+def test_the_compiled_list_of_stacked_cycles(
+    cycles: list[tuple[SensorRing, EchoSet, TRConfig]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Stacked cycles repeat every path (equal sort keys: the stable order decides) and hold
+    long windows with outlying readings (the refit)."""
+    runs = []
+    for k in range(0, len(cycles) - 2, 3):
+        ring, _, cfg = cycles[k]
+        if any(c[0] is not ring for c in cycles[k : k + 3]):
+            continue
+        runs.append((ring, tr.stack_echoes([c[1] for c in cycles[k : k + 3]]), cfg))
+    assert runs
+    assert _both(monkeypatch, runs) > len(runs)
