@@ -56,14 +56,13 @@ def regions(ends: FloatArray, link_m: float) -> NDArray[np.intp]:
     n = ends.shape[0]
     if n <= 1:
         return np.zeros(n, dtype=np.intp)
-    nodes = np.concatenate([ends[:, 0], ends[:, 1], ends.mean(axis=1)])
-    owner = np.tile(np.arange(n), 3)
+    # the midpoints as ends.mean(axis=1) computes them (the sum of the two, halved)
+    nodes = np.concatenate([ends[:, 0], ends[:, 1], (ends[:, 0] + ends[:, 1]) / 2.0])
     # the tree's radius a little wide, the link decided by the same hypot as always
     pairs = cKDTree(nodes).query_pairs(link_m * (1.0 + 1e-9), output_type="ndarray")
     a, b = pairs[:, 0], pairs[:, 1]
     keep = np.hypot(*(nodes[a] - nodes[b]).T) <= link_m
-    oa, ob = owner[a[keep]], owner[b[keep]]
-    return components(n, oa, ob)
+    return components(n, a[keep] % n, b[keep] % n)  # node k belongs to segment k mod n
 
 
 def components(n: int, a: NDArray[np.intp], b: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -71,23 +70,28 @@ def components(n: int, a: NDArray[np.intp], b: NDArray[np.intp]) -> NDArray[np.i
     labels 0, 1, … in the order of each component's smallest node (what scipy's
     ``connected_components`` numbers them by, without building a sparse matrix).
 
-    Every node takes the smallest label among its neighbours' and its label's label (min-label
-    propagation with pointer jumping) until the labels stop changing; each node is then
-    labelled with its component's smallest node.
+    Union–find whose root is always its set's smallest node (the lesser root wins a union,
+    paths halved on the way up); the labels number the roots in node order. (Until
+    2026-12-22 min-label propagation in numpy: the same labels, ~70 µs for the twenty edges
+    of a consolidation against ~10 µs.)
     """
-    lab = np.arange(n, dtype=np.intp)
-    if a.size:
-        while True:
-            low = np.minimum(lab[a], lab[b])
-            new = lab.copy()
-            np.minimum.at(new, a, low)
-            np.minimum.at(new, b, low)
-            new = new[new]
-            if np.array_equal(new, lab):
-                break
-            lab = new
-    _, labels = np.unique(lab, return_inverse=True)
-    return np.asarray(labels, dtype=np.intp).reshape(n)
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in zip(a.tolist(), b.tolist(), strict=True):
+        ri, rj = root(i), root(j)
+        if ri < rj:
+            parent[rj] = ri
+        elif rj < ri:
+            parent[ri] = rj
+    number: dict[int, int] = {}
+    labels = [number.setdefault(root(i), len(number)) for i in range(n)]
+    return np.array(labels, dtype=np.intp)
 
 
 # ----------------------------------------------------------------------------- fusion (6.4)

@@ -253,31 +253,40 @@ class GlobalMap:
         self._next_id[0] += 1
         return self._next_id[0] - 1
 
-    def _cells_for(self, pts: FloatArray, margin: float | None = None) -> list[tuple[int, int]]:
+    def _cells_for(self, pts: FloatArray | Sequence[tuple[float, float]],
+                   margin: float | None = None) -> list[tuple[int, int]]:
+        """The hash cells of the box around ``pts`` (an (n, 2) array or (x, y) pairs) grown by
+        ``margin`` (default ``max_gap_m + rho_step_m``)."""
         if margin is None:
             margin = self.cfg.max_gap_m + self.cfg.rho_step_m
         c = self.cfg.hash_cell_m
-        rows = pts.tolist()  # a few end points: the bounds in floats, as numpy would
+        # a few end points: the bounds in floats, as numpy would (no array for a segment's two)
+        rows = pts.tolist() if isinstance(pts, np.ndarray) else pts
         xs, ys = [r[0] for r in rows], [r[1] for r in rows]
         if not all(map(math.isfinite, xs + ys)):  # (not reached: what numpy made of it)
-            lo = np.floor((pts.min(axis=0) - margin) / c).astype(int)
-            hi = np.floor((pts.max(axis=0) + margin) / c).astype(int)
+            arr = np.asarray(pts, dtype=np.float64)
+            lo = np.floor((arr.min(axis=0) - margin) / c).astype(int)
+            hi = np.floor((arr.max(axis=0) + margin) / c).astype(int)
             return [(i, j) for i in range(lo[0], hi[0] + 1) for j in range(lo[1], hi[1] + 1)]
         i0, i1 = math.floor((min(xs) - margin) / c), math.floor((max(xs) + margin) / c)
         j0, j1 = math.floor((min(ys) - margin) / c), math.floor((max(ys) + margin) / c)
         return [(i, j) for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]
 
-    def _near(self, ends: FloatArray, margin: float | None = None) -> set[int]:
+    def _near(self, ends: FloatArray | Sequence[tuple[float, float]],
+              margin: float | None = None) -> set[int]:
         out: set[int] = set()
+        get = self._hash.get
         for cell in self._cells_for(ends, margin):
-            out |= self._hash.get(cell, set())
+            bucket = get(cell)
+            if bucket:  # (a union with an empty set changes nothing, not even the order)
+                out |= bucket
         return out
 
     def _put(self, m: MapLine) -> None:
         if m.id in self._lines:
             self._unhash(m.id)
         self._lines[m.id] = m
-        cells = self._cells_for(np.array([m.p1, m.p2]))
+        cells = self._cells_for((m.p1, m.p2))
         self._cells[m.id] = cells
         for cell in cells:
             self._hash.setdefault(cell, set()).add(m.id)
@@ -314,7 +323,7 @@ class GlobalMap:
             s = self._lines.get(sid)
             if s is None or s.fixed:
                 continue
-            hosts = [self._lines[i] for i in self._near(np.array([s.p1, s.p2]))
+            hosts = [self._lines[i] for i in self._near((s.p1, s.p2))
                      if i != sid and i in self._lines]
             hosts = [a for a in hosts if not a.fixed
                      and absorbs(a, s, cfg.rho_step_m, 3.0 * cfg.theta_step_rad)]
@@ -337,7 +346,7 @@ class GlobalMap:
             pool = set(short)
             for sid in short:
                 s = self._lines[sid]
-                pool |= {i for i in self._near(np.array([s.p1, s.p2]), reach) if i in self._lines}
+                pool |= {i for i in self._near((s.p1, s.p2), reach) if i in self._lines}
             order = sorted(pool)
             segs = [self._lines[i] for i in order]
             is_wall = np.array([not w.corner and (
