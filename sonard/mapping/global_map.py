@@ -274,9 +274,13 @@ class GlobalMap:
 
     def _near(self, ends: FloatArray | Sequence[tuple[float, float]],
               margin: float | None = None) -> set[int]:
+        return self._in_cells(self._cells_for(ends, margin))
+
+    def _in_cells(self, cells: list[tuple[int, int]]) -> set[int]:
+        """The map segments hashed into any of ``cells``."""
         out: set[int] = set()
         get = self._hash.get
-        for cell in self._cells_for(ends, margin):
+        for cell in cells:
             bucket = get(cell)
             if bucket:  # (a union with an empty set changes nothing, not even the order)
                 out |= bucket
@@ -323,7 +327,9 @@ class GlobalMap:
             s = self._lines.get(sid)
             if s is None or s.fixed:
                 continue
-            hosts = [self._lines[i] for i in self._near((s.p1, s.p2))
+            # the segments near s: those in its own cells (_put hashed s by its end points
+            # with the default margin; a map line is put again whenever its ends change)
+            hosts = [self._lines[i] for i in self._in_cells(self._cells[sid])
                      if i != sid and i in self._lines]
             hosts = [a for a in hosts if not a.fixed
                      and absorbs(a, s, cfg.rho_step_m, 3.0 * cfg.theta_step_rad)]
