@@ -2213,6 +2213,111 @@ done:
     return ret;
 }
 
+/* ---------------------------------------------------------------- echo set */
+
+/* echoes(tx, rx, tof, index, half_separation, origin, axis, half_width, exclude, later,
+ *        c_scale, range_cap, path_o, tx_o, rx_o, rank_o, path_m_o, range_o, origin_o, axis_o,
+ *        half_width_o, half_separation_o) -> n
+ * EchoSet.from_cycle_numpy, row for row: every finite tof of the cycle (path by path, echo by
+ * echo: Cycle.all_echoes, rank = the echo's column), the first ones only unless later, of a
+ * path of the ring (RingPaths.lookup: index[tx, rx] >= 0 with both in range) and no excluded
+ * sensor (exclude[clip(tx)], exclude[clip(rx)]; None: none), its range about the (virtual)
+ * sensor sqrt((0.5 c t)^2 - s^2) (eq. 4.94) finite, positive and at most range_cap; the
+ * first n rows of the outputs (sized for every tof) are the set. */
+static PyObject *py_echoes(PyObject *self, PyObject *args) {
+    PyObject *o[22];
+    int later;
+    double c_scale, range_cap;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOpddOOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &later, &c_scale, &range_cap, &o[9],
+                          &o[10], &o[11], &o[12], &o[13], &o[14], &o[15], &o[16], &o[17],
+                          &o[18]))
+        return NULL;
+    Buf b[19];
+    memset(b, 0, sizeof(b));
+    PyObject *ret = NULL;
+    if (get(o[0], &b[0], 8, 0, 0, "tx") < 0) goto done;
+    Py_ssize_t np_ = NELEM(b[0]);
+    if (get_buffer(o[1], &b[1], 8, np_, 0, 0, "rx") < 0 || get(o[2], &b[2], 8, 0, 0, "tof") < 0)
+        goto done;
+    Py_ssize_t ntof = NELEM(b[2]);
+    if (np_ == 0 ? ntof != 0 : ntof % np_ != 0) {
+        PyErr_SetString(PyExc_ValueError, "echoes: tof is not (paths, echoes)");
+        goto done;
+    }
+    Py_ssize_t m = np_ ? ntof / np_ : 0;
+    if (get(o[3], &b[3], 8, 0, 0, "index") < 0 || get(o[4], &b[4], 8, 0, 0, "half_sep") < 0)
+        goto done;
+    Py_ssize_t nidx = NELEM(b[3]), npath = NELEM(b[4]);
+    Py_ssize_t n = 0;
+    while ((n + 1) * (n + 1) <= nidx) n++;
+    if (n * n != nidx) {
+        PyErr_SetString(PyExc_ValueError, "echoes: index is not square");
+        goto done;
+    }
+    if (get_buffer(o[5], &b[5], 8, 2 * npath, 0, 0, "origin") < 0 ||
+        get_buffer(o[6], &b[6], 8, npath, 0, 0, "axis") < 0 ||
+        get_buffer(o[7], &b[7], 8, npath, 0, 0, "half_width") < 0 ||
+        get(o[8], &b[8], 1, 0, 1, "exclude") < 0)
+        goto done;
+    Py_ssize_t nex = b[8].held ? NELEM(b[8]) : 0;
+    const char *names[10] = {"path_o", "tx_o", "rx_o", "rank_o", "path_m_o", "range_o",
+                             "origin_o", "axis_o", "half_width_o", "half_separation_o"};
+    for (int j = 0; j < 10; j++)
+        if (get_buffer(o[9 + j], &b[9 + j], 8, j == 6 ? 2 * ntof : ntof, 1, 0, names[j]) < 0)
+            goto done;
+    const int64_t *tx = (const int64_t *)b[0].view.buf, *rx = (const int64_t *)b[1].view.buf;
+    const double *tof = (const double *)b[2].view.buf;
+    const int64_t *index = (const int64_t *)b[3].view.buf;
+    const double *hs = (const double *)b[4].view.buf, *org = (const double *)b[5].view.buf;
+    const double *ax = (const double *)b[6].view.buf, *hw = (const double *)b[7].view.buf;
+    const uint8_t *ex = (const uint8_t *)b[8].view.buf;
+    int64_t *path_o = (int64_t *)b[9].view.buf, *tx_o = (int64_t *)b[10].view.buf;
+    int64_t *rx_o = (int64_t *)b[11].view.buf, *rank_o = (int64_t *)b[12].view.buf;
+    double *pm_o = (double *)b[13].view.buf, *rng_o = (double *)b[14].view.buf;
+    double *org_o = (double *)b[15].view.buf, *ax_o = (double *)b[16].view.buf;
+    double *hw_o = (double *)b[17].view.buf, *hs_o = (double *)b[18].view.buf;
+    Py_ssize_t out = 0;
+    for (Py_ssize_t p = 0; p < np_; p++) {
+        int64_t t = tx[p], r = rx[p];
+        int64_t path = (t >= 0 && t < n && r >= 0 && r < n) ? index[t * n + r] : -1;
+        if (path < 0) continue;
+        if (path >= npath) {
+            PyErr_SetString(PyExc_IndexError, "echoes: path beyond the ring's paths");
+            goto done;
+        }
+        if (nex > 0) {
+            int64_t ct = t < 0 ? 0 : (t > nex - 1 ? nex - 1 : t);
+            int64_t cr = r < 0 ? 0 : (r > nex - 1 ? nex - 1 : r);
+            if (ex[ct] || ex[cr]) continue;
+        }
+        for (Py_ssize_t k = 0; k < (later ? m : (m > 0 ? 1 : 0)); k++) {
+            double tv = tof[p * m + k];
+            if (!isfinite(tv)) continue;
+            double pm = tv * c_scale;
+            double s = hs[path], h = 0.5 * pm;
+            double rng = sqrt(h * h - s * s);
+            if (!(isfinite(rng) && rng > 0.0 && rng <= range_cap)) continue;
+            path_o[out] = path;
+            tx_o[out] = t;
+            rx_o[out] = r;
+            rank_o[out] = k;
+            pm_o[out] = pm;
+            rng_o[out] = rng;
+            org_o[2 * out] = org[2 * path];
+            org_o[2 * out + 1] = org[2 * path + 1];
+            ax_o[out] = ax[path];
+            hw_o[out] = hw[path];
+            hs_o[out] = s;
+            out++;
+        }
+    }
+    ret = PyLong_FromSsize_t(out);
+done:
+    release(b, 19);
+    return ret;
+}
+
 static PyMethodDef methods[] = {
     {"arcs", py_arcs, METH_VARARGS, "The discretised echo arcs and their potential lines."},
     {"grid", py_grid, METH_VARARGS, "Votes, sparse low-pass and components of one cycle."},
@@ -2221,6 +2326,7 @@ static PyMethodDef methods[] = {
     {"clusters", py_clusters, METH_VARARGS, "Centres, covariances, misfits of the clusters."},
     {"extract", py_extract, METH_VARARGS, "The lines of one cycle (extract_psc)."},
     {"tr_fit", py_tr_fit, METH_VARARGS, "TR: fit and validate windows (tr.fit_windows)."},
+    {"echoes", py_echoes, METH_VARARGS, "The echo set of one cycle (EchoSet.from_cycle)."},
     {"tr_rows", py_tr_rows, METH_VARARGS, "TR: the lines of one list (tr._extract_rows)."},
     {NULL, NULL, 0, NULL},
 };

@@ -52,3 +52,10 @@ def tr_rows(
     grid: _F, /,
 ) -> list[tuple[list[int], float, float, float, float, float, float, float, float, float,
                 tuple[tuple[int, int], ...], bool, float, float, float]] | None: ...
+def echoes(
+    tx: _I, rx: _I, tof: _F, index: _I, half_separation: _F, origin: _F, axis: _F,
+    half_width: _F, exclude: NDArray[np.bool_] | None, later: bool, c_scale: float,
+    range_cap: float, path_out: _I, tx_out: _I, rx_out: _I, rank_out: _I, path_m_out: _F,
+    range_out: _F, origin_out: _F, axis_out: _F, half_width_out: _F,
+    half_separation_out: _F, /,
+) -> int: ...

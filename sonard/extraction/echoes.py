@@ -10,6 +10,11 @@ from numpy.typing import NDArray
 from sonard.cycles.model import Cycle
 from sonard.geometry.ring import SensorRing
 
+try:  # the compiled kernel (setup.py builds it; without a compiler the set is built in numpy)
+    from sonard.extraction import _pscc
+except ImportError:  # pragma: no cover - depends on the build
+    _pscc = None  # type: ignore[assignment]
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
@@ -64,7 +69,46 @@ class EchoSet:
         exclude: BoolArray | None = None,
     ) -> EchoSet:
         """Echoes of a cycle; paths unknown to the ring, out of range or involving an excluded
-        (faulty) sensor are dropped."""
+        (faulty) sensor are dropped.
+
+        The compiled kernel (``_pscc.echoes``, issue 13) when it is built: one pass over the
+        cycle's paths, the rows and values of :meth:`from_cycle_numpy` (each row is computed
+        on its own, by the same operations); else numpy.
+        """
+        if _pscc is None:
+            return EchoSet.from_cycle_numpy(cycle, ring, later_echoes, exclude)
+        p = ring.paths
+        tof = np.ascontiguousarray(cycle.tof_us, dtype=np.float64)
+        size = int(tof.size)
+        path, tx, rx, rank = (np.empty(size, dtype=np.int64) for _ in range(4))
+        path_m, range_m, axis, hw, hs = (np.empty(size) for _ in range(5))
+        origin = np.empty((size, 2))
+        ex = None if exclude is None else np.ascontiguousarray(exclude, dtype=np.bool_)
+        n = _pscc.echoes(
+            np.ascontiguousarray(cycle.tx, dtype=np.int64),
+            np.ascontiguousarray(cycle.rx, dtype=np.int64), tof,
+            np.ascontiguousarray(p.index, dtype=np.int64),
+            np.ascontiguousarray(p.half_separation, dtype=np.float64),
+            np.ascontiguousarray(p.origin, dtype=np.float64),
+            np.ascontiguousarray(p.axis, dtype=np.float64),
+            np.ascontiguousarray(p.half_width, dtype=np.float64), ex, later_echoes,
+            ring.speed_of_sound * 1e-6, ring.range_max * 1.5,
+            path, tx, rx, rank, path_m, range_m, origin, axis, hw, hs,
+        )
+        return EchoSet(
+            path=path[:n], tx=tx[:n], rx=rx[:n], rank=rank[:n], path_m=path_m[:n],
+            range_m=range_m[:n], origin=origin[:n], axis=axis[:n], half_width=hw[:n],
+            half_separation=hs[:n],
+        )
+
+    @staticmethod
+    def from_cycle_numpy(
+        cycle: Cycle,
+        ring: SensorRing,
+        later_echoes: bool = False,
+        exclude: BoolArray | None = None,
+    ) -> EchoSet:
+        """:meth:`from_cycle` in numpy (the reference of the compiled kernel)."""
         tx, rx, tof, rank = cycle.all_echoes()
         keep = np.ones(tx.shape, dtype=np.bool_) if later_echoes else rank == 0
         path = ring.paths.lookup(tx, rx)
