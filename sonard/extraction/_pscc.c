@@ -1792,6 +1792,21 @@ static Py_ssize_t ss_right(const double *a, Py_ssize_t n, double v) {
     return lo;
 }
 
+/* tr._axis_key of one axis: np.round(np.mod(axis + pi, 2 pi), 9) (numpy's round: rint of
+ * the product by 1e9, divided by 1e9; its mod: fmod with the divisor's sign), 0 from the
+ * rounded 2 pi (two_pi_9 = round(2 pi, 9)) on, minus pi */
+static double tr_axis_key(double axis, double two_pi_9) {
+    const double b = 2.0 * M_PI;
+    double mod = fmod(axis + M_PI, b);
+    if (mod != 0.0) {
+        if ((b < 0) != (mod < 0)) mod += b;
+    } else {
+        mod = copysign(0.0, b);
+    }
+    double r = rint(mod * 1e9) / 1e9;
+    return (r >= two_pi_9 ? 0.0 : r) - M_PI;
+}
+
 /* the sort key of a reading of the list: np.lexsort((path, pair, -half_width, axis)), stable
  * (the position among the readings breaks ties, as lexsort keeps their order) */
 typedef struct {
@@ -1857,11 +1872,11 @@ static Py_ssize_t tr_merge_wrap(const TREl *middle, Py_ssize_t nm, const TREl *n
     return n;
 }
 
-/* tr_rows(tx, rx, path, range_m, origin, half_width, axis_key, use, ints, floats, grid)
+/* tr_rows(tx, rx, path, range_m, origin, half_width, axis, use, ints, floats, grid)
  *   -> None | [(rows, rho, theta, c_rr, c_rt, c_tt, p1x, p1y, p2x, p2y, paths, refit, rho0,
  *               theta0, sse0), ...]
  * tr._extract_rows_numpy, the numpy code's operations in order: the reciprocity check
- * (tr.reciprocal), the list in ascending axis key, its units (sensors or paths), over the
+ * (tr.reciprocal), the list in ascending axis key (tr._axis_key of the echoes' axes), its units (sensors or paths), over the
  * doubled list of a closed ring the units' domains and least radii, the initial window of
  * every start (min_window readings, min_sensors sensors), the running domain intersection
  * (tr._running), the window fits (tr_fit_one; a start's lengths are fitted up to its first
@@ -1870,7 +1885,7 @@ static Py_ssize_t tr_merge_wrap(const TREl *middle, Py_ssize_t nm, const TREl *n
  * element the normalised line (Line.normalized), its covariance (tr.covariance), end points
  * (endpoints.segment_endpoints) and (tx, rx) paths. None: too few readings.
  * ints: (count, closed, min_window, min_sensors, unit_sensor, valid_side, outlier_on);
- * floats: (reciprocity_m, reciprocity_rel, rmse_max, tol, widen, sigma_min).
+ * floats: (reciprocity_m, reciprocity_rel, rmse_max, tol, widen, sigma_min, two_pi_9).
  * rows: the element's echo rows; refit: the window's F exceeds (2 rmse_max)² with outlier_on (tr._inlier_refit may refit it: rho0,
  * theta0, sse0 are the fit before normalisation). */
 static PyObject *py_tr_rows(PyObject *self, PyObject *args) {
@@ -1879,10 +1894,11 @@ static PyObject *py_tr_rows(PyObject *self, PyObject *args) {
     int closed, n0i, min_sensors, unit_sensor, outlier_on;
     double rec_m, rec_rel;
     TRCfg tc;
-    double sigma_min;
-    if (!PyArg_ParseTuple(args, "OOOOOOOO(Lpiippp)(dddddd)O", &otx, &orx, &opath, &orng, &oorg, &ohw, &oax, &ouse, &count_ll, &closed, &n0i,
-                          &min_sensors, &unit_sensor, &tc.valid_side, &outlier_on, &rec_m,
-                          &rec_rel, &tc.rmse_max, &tc.tol, &tc.widen, &sigma_min, &ogrid))
+    double sigma_min, two_pi_9;
+    if (!PyArg_ParseTuple(args, "OOOOOOOO(Lpiippp)(ddddddd)O", &otx, &orx, &opath, &orng,
+                          &oorg, &ohw, &oax, &ouse, &count_ll, &closed, &n0i, &min_sensors,
+                          &unit_sensor, &tc.valid_side, &outlier_on, &rec_m, &rec_rel,
+                          &tc.rmse_max, &tc.tol, &tc.widen, &sigma_min, &two_pi_9, &ogrid))
         return NULL;
     Buf b[9];
     memset(b, 0, sizeof(b));
@@ -1895,7 +1911,7 @@ static PyObject *py_tr_rows(PyObject *self, PyObject *args) {
         get_buffer(orng, &b[3], 8, ne, 0, 0, "range_m") < 0 ||
         get_buffer(oorg, &b[4], 8, 2 * ne, 0, 0, "origin") < 0 ||
         get_buffer(ohw, &b[5], 8, ne, 0, 0, "half_width") < 0 ||
-        get_buffer(oax, &b[6], 8, ne, 0, 0, "axis_key") < 0 ||
+        get_buffer(oax, &b[6], 8, ne, 0, 0, "axis") < 0 ||
         get(ouse, &b[7], 8, 0, 0, "use") < 0 ||
         get_buffer(ogrid, &b[8], 8, 13, 0, 0, "grid") < 0)
         goto done;
@@ -2013,7 +2029,7 @@ static PyObject *py_tr_rows(PyObject *self, PyObject *args) {
     for (Py_ssize_t k = 0; k < e; k++) {
         int64_t row = use[k], t = tx[row], r = rx[row];
         int64_t lo = t < r ? t : r, hi = t < r ? r : t;
-        key[k].ax = ax_e[row];
+        key[k].ax = tr_axis_key(ax_e[row], two_pi_9);
         key[k].neg_hw = -hw_e[row];
         key[k].pair = lo * (count + 1) + hi;
         key[k].path = pth[row];
@@ -2038,7 +2054,7 @@ static PyObject *py_tr_rows(PyObject *self, PyObject *args) {
     for (Py_ssize_t i = 0; i < L; i++) {
         int64_t row = use[key[i % e].pos];
         idx[i] = row;
-        axis[i] = ax_e[row] + (double)(i / e) * (2.0 * M_PI);
+        axis[i] = key[i % e].ax + (double)(i / e) * (2.0 * M_PI);
         hw[i] = hw_e[row];
         cen[2 * i] = org[2 * row];
         cen[2 * i + 1] = org[2 * row + 1];

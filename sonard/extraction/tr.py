@@ -55,6 +55,7 @@ except ImportError:  # pragma: no cover - depends on the build
     _pscc = None  # type: ignore[assignment]
 
 _INT64_MAX = int(np.iinfo(np.int64).max)
+_TWO_PI_9 = round(2.0 * math.pi, 9)  # the axis key's full turn (_axis_key)
 _DOMAIN_EPS = 1e-9  # rad; a perpendicular exactly on a domain boundary counts as inside
 _GRID = np.linspace(0.0, 1.0, 13)  # _min_near's grid over the widened domain intersection
 
@@ -546,7 +547,8 @@ def extract_tr(echoes: EchoSet, ring: SensorRing, cfg: TRConfig) -> list[Extract
     A window needs ``min_window`` readings from ``min_sensors`` distinct (virtual) sensors.
     """
     first = np.flatnonzero(echoes.rank == 0)
-    ax_all = _axis_key(echoes.axis)  # the sort key of every row, for both passes
+    # the sort key of every row, for both passes (the compiled list computes its own)
+    ax_all = _axis_key(echoes.axis) if _pscc is None or cfg.solver != "exact" else None
     lines, used = _extract_rows(echoes, first, ring, cfg, ax_all)
     if cfg.second_echo_pass and lines is not None and bool((echoes.rank > 0).any()):
         # addition (docs/extraction-tr.md section 12): a near return (a rough wall's diffuse
@@ -609,28 +611,26 @@ def _extract_rows(
 ) -> tuple[list[ExtractedLine] | None, list[IntArray]]:
     """TR over the readings ``use`` (one per path): the lines before the corner rule and the
     rows each uses (None: too few readings). ``ax_all``: :func:`_axis_key` of every row's
-    axis when the caller has it.
+    axis when the caller has it (the compiled list computes the key itself).
 
     With the exact solver the compiled kernel (``_pscc.tr_rows``, issue 13) runs the list
-    (reciprocity, order, units, windows, fits, search, fusion across the list's end) and
+    (reciprocity, sort key, order, units, windows, fits, search, fusion across the list's end) and
     gives each element's normalised line, covariance, end points and paths, the operations of
     :func:`_extract_rows_numpy` in their order (bit-identical lines); the refit of a window
     with outlying readings (:func:`_inlier_refit`, rare) stays here. Else numpy.
     """
     if _pscc is None or cfg.solver != "exact":
         return _extract_rows_numpy(echoes, use, ring, cfg, ax_all)
-    if ax_all is None:
-        ax_all = _axis_key(echoes.axis)
     i64, f64 = partial(np.ascontiguousarray, dtype=np.int64), partial(
         np.ascontiguousarray, dtype=np.float64)
     found = _pscc.tr_rows(
         i64(echoes.tx), i64(echoes.rx), i64(echoes.path), f64(echoes.range_m),
-        f64(echoes.origin), f64(echoes.half_width), f64(ax_all), i64(use),
+        f64(echoes.origin), f64(echoes.half_width), f64(echoes.axis), i64(use),
         (ring.count, ring.closed, cfg.min_window, cfg.min_sensors,
          cfg.window_unit == "sensor", cfg.valid_side, cfg.outlier_k > 0.0),
         (cfg.reciprocity_m, cfg.reciprocity_rel, cfg.rmse_max_m,
          _DOMAIN_EPS + math.radians(cfg.domain_tol_deg), math.radians(cfg.domain_tol_deg + 5.0),
-         cfg.range_sigma_min_m),
+         cfg.range_sigma_min_m, _TWO_PI_9),
         _GRID,
     )
     if found is None:
@@ -860,7 +860,7 @@ def _axis_key(axis: FloatArray) -> FloatArray:
     (one at −π, one at π, other sensors between them) and count as two sensors.
     """
     a = np.round(np.mod(axis + math.pi, 2.0 * math.pi), 9)
-    out: FloatArray = np.where(a >= round(2.0 * math.pi, 9), 0.0, a) - math.pi
+    out: FloatArray = np.where(a >= _TWO_PI_9, 0.0, a) - math.pi
     return out
 
 

@@ -23,6 +23,7 @@ from sonard.config.sim import SimConfig
 from sonard.extraction import echo_set, tr, tr_echo_set
 from sonard.extraction.echoes import EchoSet
 from sonard.extraction.types import ExtractedLine
+from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.sim.noise import HARSH
 from sonard.sim.simulator import Simulator
@@ -168,6 +169,10 @@ def test_the_compiled_list_of_stacked_cycles(
         ring, _, cfg = cycles[k]
         if any(c[0] is not ring for c in cycles[k : k + 3]):
             continue
-        runs.append((ring, tr.stack_echoes([c[1] for c in cycles[k : k + 3]]), cfg))
+        sets = [c[1] for c in cycles[k : k + 3]]
+        runs.append((ring, tr.stack_echoes(sets), cfg))
+        # turned frames: axes off the ring's 15° steps and across ±π (the sort key's rounding)
+        frames = [Pose2(0.01 * j, -0.02 * j, 0.0137 * j + 0.5 * k) for j in range(3)]
+        runs.append((ring, tr.stack_echoes(sets, frames), cfg))
     assert runs
     assert _both(monkeypatch, runs) > len(runs)
