@@ -50,51 +50,41 @@ static void unite(int32_t *parent, int32_t a, int32_t b) {
 }
 
 /* Components of mask (0/1 per cell, rows x cols), 8-neighbours, columns closed into a circle;
- * labels[c] = 1.. numbered by each component's first cell in raster order, 0 = none. */
-static Py_ssize_t components(const uint8_t *mask, Py_ssize_t rows, Py_ssize_t cols,
-                             int64_t *labels) {
+ * labels[c] = 1.. numbered by each component's first cell in raster order, 0 = none. on: the
+ * non ones of mask in raster order (the only cells visited). A union keeps the lesser root,
+ * so a root is its component's first cell in raster order: the raster pass meets it before
+ * the rest and numbers the components as they are met. */
+static Py_ssize_t components(const uint8_t *mask, const int32_t *on, Py_ssize_t non,
+                             Py_ssize_t rows, Py_ssize_t cols, int64_t *labels) {
     Py_ssize_t n = rows * cols;
-    int32_t *parent = (int32_t *)malloc((size_t)n * sizeof(int32_t));
+    int32_t *parent = (int32_t *)malloc((size_t)(n > 0 ? n : 1) * sizeof(int32_t));
     if (parent == NULL) return -1;
-    for (Py_ssize_t r = 0; r < rows; r++) {
-        for (Py_ssize_t t = 0; t < cols; t++) {
-            Py_ssize_t c = r * cols + t;
-            if (!mask[c]) continue;
-            parent[c] = (int32_t)c;
-            /* neighbours already visited in raster order: (r, t-1) and row r-1 (t-1, t, t+1),
-             * plus the wrap: the last column meets the first (same row and rows r +- 1) */
-            Py_ssize_t tl = (t + cols - 1) % cols, tr = (t + 1) % cols;
-            if (t > 0 && mask[c - 1]) unite(parent, (int32_t)c, (int32_t)(c - 1));
-            if (r > 0) {
-                Py_ssize_t up = (r - 1) * cols;
-                if (mask[up + tl] && (t > 0 || cols > 1)) unite(parent, (int32_t)c, (int32_t)(up + tl));
-                if (mask[up + t]) unite(parent, (int32_t)c, (int32_t)(up + t));
-                if (mask[up + tr]) unite(parent, (int32_t)c, (int32_t)(up + tr));
-            }
-            if (t == cols - 1 && cols > 1) {
-                Py_ssize_t row0 = r * cols;
-                if (mask[row0]) unite(parent, (int32_t)c, (int32_t)row0);
-            }
+    for (Py_ssize_t k = 0; k < non; k++) {
+        Py_ssize_t c = on[k], r = c / cols, t = c % cols;
+        parent[c] = (int32_t)c;
+        /* neighbours already visited in raster order: (r, t-1) and row r-1 (t-1, t, t+1),
+         * plus the wrap: the last column meets the first (same row and rows r +- 1) */
+        Py_ssize_t tl = (t + cols - 1) % cols, tr = (t + 1) % cols;
+        if (t > 0 && mask[c - 1]) unite(parent, (int32_t)c, (int32_t)(c - 1));
+        if (r > 0) {
+            Py_ssize_t up = (r - 1) * cols;
+            if (mask[up + tl] && (t > 0 || cols > 1)) unite(parent, (int32_t)c, (int32_t)(up + tl));
+            if (mask[up + t]) unite(parent, (int32_t)c, (int32_t)(up + t));
+            if (mask[up + tr]) unite(parent, (int32_t)c, (int32_t)(up + tr));
+        }
+        if (t == cols - 1 && cols > 1) {
+            Py_ssize_t row0 = r * cols;
+            if (mask[row0]) unite(parent, (int32_t)c, (int32_t)row0);
         }
     }
     /* the first column against the last of the next row is reached from that row's last
      * cell (its up-right neighbour wraps to column 0): every wrap pair is covered */
+    memset(labels, 0, (size_t)n * sizeof(int64_t));
     int64_t next = 0;
-    int64_t *id = (int64_t *)calloc((size_t)n, sizeof(int64_t));
-    if (id == NULL) {
-        free(parent);
-        return -1;
+    for (Py_ssize_t k = 0; k < non; k++) {
+        int32_t c = on[k], root = find(parent, c);
+        labels[c] = root == c ? ++next : labels[root];
     }
-    for (Py_ssize_t c = 0; c < n; c++) {
-        if (!mask[c]) {
-            labels[c] = 0;
-            continue;
-        }
-        int32_t root = find(parent, (int32_t)c);
-        if (id[root] == 0) id[root] = ++next;
-        labels[c] = id[root];
-    }
-    free(id);
     free(parent);
     return (Py_ssize_t)next;
 }
@@ -141,17 +131,32 @@ static Py_ssize_t label_core(const double *B, double level, const int64_t *prev,
                              const uint8_t *mixed, Py_ssize_t nmixed, Py_ssize_t rows,
                              Py_ssize_t cols, int64_t *labels) {
     Py_ssize_t n = rows * cols;
-    uint8_t *mask = (uint8_t *)malloc((size_t)n);
-    if (mask == NULL) return -1;
-    for (Py_ssize_t c = 0; c < n; c++) {
-        int m = B[c] >= level;
-        if (m && prev != NULL) {
-            int64_t p = prev[c];
-            m = p >= 0 && p < nmixed && mixed[p];
-        }
-        mask[c] = (uint8_t)m;
+    uint8_t *mask = (uint8_t *)malloc((size_t)(n > 0 ? n : 1));
+    int32_t *on = (int32_t *)malloc((size_t)(n > 0 ? n : 1) * sizeof(int32_t));
+    if (mask == NULL || on == NULL) {
+        free(mask);
+        free(on);
+        return -1;
     }
-    Py_ssize_t count = components(mask, rows, cols, labels);
+    if (prev == NULL) {
+        for (Py_ssize_t c = 0; c < n; c++) mask[c] = (uint8_t)(B[c] >= level);
+    } else {
+        for (Py_ssize_t c = 0; c < n; c++) {
+            int m = B[c] >= level;
+            if (m) {
+                int64_t p = prev[c];
+                m = p >= 0 && p < nmixed && mixed[p];
+            }
+            mask[c] = (uint8_t)m;
+        }
+    }
+    Py_ssize_t non = 0;
+    for (Py_ssize_t c = 0; c < n; c++) { /* the set cells, in raster order (no branch) */
+        on[non] = (int32_t)c;
+        non += mask[c];
+    }
+    Py_ssize_t count = components(mask, on, non, rows, cols, labels);
+    free(on);
     free(mask);
     return count;
 }
