@@ -2234,6 +2234,79 @@ done:
     return ret;
 }
 
+/* tr_second(path, rank, first, used, out) -> n
+ * tr._second_layer_numpy: the rows of TR's second list, ascending (np.sort of the
+ * concatenation, repeats kept): every second echo (rank 1), and each row of first whose path
+ * has no second echo and which no line used; the first n entries of out (sized for both). */
+static PyObject *py_tr_second(PyObject *self, PyObject *args) {
+    PyObject *opath, *orank, *ofirst, *oused, *oout;
+    if (!PyArg_ParseTuple(args, "OOOOO", &opath, &orank, &ofirst, &oused, &oout)) return NULL;
+    Buf b[5];
+    memset(b, 0, sizeof(b));
+    PyObject *ret = NULL;
+    int64_t *has2 = NULL, *mult = NULL;
+    if (get(opath, &b[0], 8, 0, 0, "path") < 0) goto done;
+    Py_ssize_t ne = NELEM(b[0]);
+    if (get_buffer(orank, &b[1], 8, ne, 0, 0, "rank") < 0 ||
+        get(ofirst, &b[2], 8, 0, 0, "first") < 0 || get(oused, &b[3], 8, 0, 0, "used") < 0 ||
+        get(oout, &b[4], 8, 1, 0, "out") < 0)
+        goto done;
+    const int64_t *path = (const int64_t *)b[0].view.buf, *rank = (const int64_t *)b[1].view.buf;
+    const int64_t *first = (const int64_t *)b[2].view.buf, *used = (const int64_t *)b[3].view.buf;
+    int64_t *out = (int64_t *)b[4].view.buf;
+    Py_ssize_t nf = NELEM(b[2]), nu = NELEM(b[3]), nout = NELEM(b[4]);
+    int64_t pmax = -1;
+    for (Py_ssize_t i = 0; i < ne; i++) pmax = path[i] > pmax ? path[i] : pmax;
+    for (Py_ssize_t i = 0; i < nf; i++)
+        if (first[i] < 0 || first[i] >= ne) {
+            PyErr_SetString(PyExc_IndexError, "tr_second: row beyond the echo set");
+            goto done;
+        }
+    for (Py_ssize_t i = 0; i < nu; i++)
+        if (used[i] < 0 || used[i] >= ne) {
+            PyErr_SetString(PyExc_IndexError, "tr_second: row beyond the echo set");
+            goto done;
+        }
+    has2 = (int64_t *)calloc((size_t)(pmax + 2), sizeof(int64_t));
+    mult = (int64_t *)calloc((size_t)(ne > 0 ? ne : 1), sizeof(int64_t));
+    if (has2 == NULL || mult == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t i = 0; i < ne; i++)
+        if (rank[i] == 1) {
+            has2[path[i]] = 1;
+            mult[i] += 1;
+        }
+    uint8_t *is_used = (uint8_t *)calloc((size_t)(ne > 0 ? ne : 1), 1);
+    if (is_used == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t i = 0; i < nu; i++) is_used[used[i]] = 1;
+    for (Py_ssize_t i = 0; i < nf; i++) {
+        int64_t f = first[i];
+        if (!has2[path[f]] && !is_used[f]) mult[f] += 1;
+    }
+    free(is_used);
+    Py_ssize_t n = 0;
+    for (Py_ssize_t i = 0; i < ne; i++) {
+        for (int64_t j = 0; j < mult[i]; j++) {
+            if (n >= nout) {
+                PyErr_SetString(PyExc_ValueError, "tr_second: out too short");
+                goto done;
+            }
+            out[n++] = i;
+        }
+    }
+    ret = PyLong_FromSsize_t(n);
+done:
+    free(has2);
+    free(mult);
+    release(b, 5);
+    return ret;
+}
+
 /* ---------------------------------------------------------------- echo set */
 
 /* echoes(tx, rx, tof, index, half_separation, origin, axis, half_width, exclude, later,
@@ -2348,6 +2421,7 @@ static PyMethodDef methods[] = {
     {"extract", py_extract, METH_VARARGS, "The lines of one cycle (extract_psc)."},
     {"tr_fit", py_tr_fit, METH_VARARGS, "TR: fit and validate windows (tr.fit_windows)."},
     {"echoes", py_echoes, METH_VARARGS, "The echo set of one cycle (EchoSet.from_cycle)."},
+    {"tr_second", py_tr_second, METH_VARARGS, "TR: the rows of the second list."},
     {"tr_rows", py_tr_rows, METH_VARARGS, "TR: the lines of one list (tr._extract_rows)."},
     {NULL, NULL, 0, NULL},
 };

@@ -585,7 +585,19 @@ def _corner_drop(lines: list[ExtractedLine], radius: float) -> list[bool]:
 def _second_layer(echoes: EchoSet, first: IntArray, used: IntArray) -> IntArray:
     """Rows of the second list: per path its second echo where it has one (its first echo
     is then either used by a line or a nearer return hiding it), else its first echo if no
-    line used it."""
+    line used it. The compiled kernel's (``_pscc.tr_second``) when it is built: the rows of
+    :func:`_second_layer_numpy`."""
+    if _pscc is None:
+        return _second_layer_numpy(echoes, first, used)
+    i64 = partial(np.ascontiguousarray, dtype=np.int64)
+    f, u = i64(first), i64(used)
+    out = np.empty(echoes.count + f.shape[0], dtype=np.int64)
+    n = _pscc.tr_second(i64(echoes.path), i64(echoes.rank), f, u, out)
+    return out[:n]
+
+
+def _second_layer_numpy(echoes: EchoSet, first: IntArray, used: IntArray) -> IntArray:
+    """:func:`_second_layer` in numpy (the reference of the compiled kernel)."""
     second = np.flatnonzero(echoes.rank == 1)
     has2 = np.zeros(int(echoes.path.max(initial=-1)) + 1, dtype=np.bool_)
     has2[echoes.path[second]] = True

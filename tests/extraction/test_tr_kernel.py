@@ -176,3 +176,22 @@ def test_the_compiled_list_of_stacked_cycles(
         runs.append((ring, tr.stack_echoes(sets, frames), cfg))
     assert runs
     assert _both(monkeypatch, runs) > len(runs)
+
+
+def test_the_compiled_second_list_has_the_numpy_rows(
+    cycles: list[tuple[SensorRing, EchoSet, TRConfig]],
+) -> None:
+    """``_pscc.tr_second`` against :func:`tr._second_layer_numpy`: the same rows in the same
+    order for random sets of used rows (none, some, repeated, all first echoes)."""
+    rng = np.random.default_rng(5)
+    later = 0
+    for _, es, _ in cycles:
+        first = np.flatnonzero(es.rank == 0)
+        later += int((es.rank > 0).sum())
+        for used in (first[:0], rng.choice(first, first.size // 3),
+                     np.repeat(first[::4], 2), first):
+            got = tr._second_layer(es, first, used)
+            want = tr._second_layer_numpy(es, first, used)
+            assert got.dtype == want.dtype
+            np.testing.assert_array_equal(got, want)
+    assert later > 0  # second echoes to place
