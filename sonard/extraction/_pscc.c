@@ -2256,7 +2256,13 @@ static PyObject *py_tr_second(PyObject *self, PyObject *args) {
     int64_t *out = (int64_t *)b[4].view.buf;
     Py_ssize_t nf = NELEM(b[2]), nu = NELEM(b[3]), nout = NELEM(b[4]);
     int64_t pmax = -1;
-    for (Py_ssize_t i = 0; i < ne; i++) pmax = path[i] > pmax ? path[i] : pmax;
+    for (Py_ssize_t i = 0; i < ne; i++) {
+        if (path[i] < 0) { /* an echo set holds paths of the ring only */
+            PyErr_SetString(PyExc_ValueError, "tr_second: negative path");
+            goto done;
+        }
+        pmax = path[i] > pmax ? path[i] : pmax;
+    }
     for (Py_ssize_t i = 0; i < nf; i++)
         if (first[i] < 0 || first[i] >= ne) {
             PyErr_SetString(PyExc_IndexError, "tr_second: row beyond the echo set");
