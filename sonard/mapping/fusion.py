@@ -58,11 +58,23 @@ def regions(ends: FloatArray, link_m: float) -> NDArray[np.intp]:
         return np.zeros(n, dtype=np.intp)
     # the midpoints as ends.mean(axis=1) computes them (the sum of the two, halved)
     nodes = np.concatenate([ends[:, 0], ends[:, 1], (ends[:, 0] + ends[:, 1]) / 2.0])
-    # the tree's radius a little wide, the link decided by the same hypot as always
-    pairs = cKDTree(nodes).query_pairs(link_m * (1.0 + 1e-9), output_type="ndarray")
-    a, b = pairs[:, 0], pairs[:, 1]
-    keep = np.hypot(*(nodes[a] - nodes[b]).T) <= link_m
-    return components(n, a[keep] % n, b[keep] % n)  # node k belongs to segment k mod n
+    if nodes.shape[0] <= _DENSE_NODES:
+        # a consolidation's neighbourhood: every pair's hypot at once (no tree to build)
+        x, y = nodes[:, 0], nodes[:, 1]
+        near = np.hypot(x[:, None] - x[None, :], y[:, None] - y[None, :]) <= link_m
+        a, b = np.nonzero(np.triu(near, 1))
+    else:
+        # the tree's radius a little wide, the link decided by the same hypot as always
+        pairs = cKDTree(nodes).query_pairs(link_m * (1.0 + 1e-9), output_type="ndarray")
+        a, b = pairs[:, 0], pairs[:, 1]
+        keep = np.hypot(*(nodes[a] - nodes[b]).T) <= link_m
+        a, b = a[keep], b[keep]
+    return components(n, a % n, b % n)  # node k belongs to segment k mod n
+
+
+# up to this many nodes (3 per segment) regions() takes every pair's distance at once: the
+# same links as the k-d tree's (each pair a < b by the same hypot), ~4x faster at 40 nodes
+_DENSE_NODES = 150
 
 
 def components(n: int, a: NDArray[np.intp], b: NDArray[np.intp]) -> NDArray[np.intp]:

@@ -4,6 +4,7 @@ connected_components numbers them (by each component's smallest node)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
@@ -43,3 +44,24 @@ def test_regions_link_collinear_pieces_and_separate_far_ones() -> None:
     labels = regions(ends, 0.3)
     assert labels[0] == labels[1] != labels[2]
     assert labels.tolist() == [0, 0, 1]
+
+
+def test_regions_dense_and_tree_links_give_the_same_labels(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Small neighbourhoods take every pair's distance at once, large ones the k-d tree: the
+    same links (the same hypot per pair), so the same labels — on random maps with rounded
+    coordinates (pairs exactly at the link distance) and shared end points."""
+    from sonard.mapping import fusion
+
+    rng = np.random.default_rng(3)
+    for t in range(600):
+        n = int(rng.integers(2, 40))
+        ends = np.round(rng.uniform(0.0, 4.0, (n, 2, 2)), int(rng.integers(1, 4)))
+        if t % 3 == 0:
+            ends[1:, 0] = ends[:-1, 1]
+        link = float(rng.choice([0.1, 0.25, 0.3, 0.5]))
+        monkeypatch.setattr(fusion, "_DENSE_NODES", 10**9)
+        dense = regions(ends, link)
+        monkeypatch.setattr(fusion, "_DENSE_NODES", 0)
+        np.testing.assert_array_equal(dense, regions(ends, link))
