@@ -46,3 +46,17 @@ def tr_fit(
     rmse_max: float, tol: float, widen: float, valid_side: bool, rho_out: _F, theta_out: _F,
     sse_out: _F, valid_out: NDArray[np.bool_], sums_out: _F, /,
 ) -> None: ...
+def tr_rows(
+    tx: _I, rx: _I, path: _I, range_m: _F, origin: _F, half_width: _F,
+    axis_key: _F, use: _I, ints: tuple[int | bool, ...], floats: tuple[float, ...],
+    grid: _F, /,
+) -> list[tuple[list[int], float, float, float, float, float, float, float, float, float,
+                tuple[tuple[int, int], ...], bool, float, float, float]] | None: ...
+def echoes(
+    tx: _I, rx: _I, tof: _F, index: _I, half_separation: _F, origin: _F, axis: _F,
+    half_width: _F, exclude: NDArray[np.bool_] | None, later: bool, c_scale: float,
+    range_cap: float, path_out: _I, tx_out: _I, rx_out: _I, rank_out: _I, path_m_out: _F,
+    range_out: _F, origin_out: _F, axis_out: _F, half_width_out: _F,
+    half_separation_out: _F, /,
+) -> int: ...
+def tr_second(path: _I, rank: _I, first: _I, used: _I, out: _I, /) -> int: ...
