@@ -230,11 +230,13 @@ class CycleProcessor:
         t3, c3 = time.perf_counter(), time.process_time()
         self.stage = "faults"
         lost = None if estimate is None else bool(estimate.lost)
+        odometry = odom is not None or cycle.odom is not None
         confidence, events = self.assessor.assess(
             cycle, link_events, pose_lost=lost, now=now,
             pose=None if estimate is None or estimate.lost else estimate.pose,
-            targets=self._model_targets(odom is not None or cycle.odom is not None),
+            targets=self._model_targets(odometry),
             lines=lines, pose_cov=None if estimate is None else estimate.cov,
+            motion_known=odometry,
         )
         self.set_excluded(self.assessor.declared)
         t4, c4 = time.perf_counter(), time.process_time()

@@ -917,9 +917,20 @@ static PyObject *explore(PyObject *self, PyObject *args) {
     if (get_buffer(o[4], &bf[4], 8, cap * 2, 1, 0, "ints") < 0) goto done;
     if (get_buffer(o[5], &bf[5], 8, 9, 0, 0, "params") < 0) goto done;
     if (get_buffer(o[6], &bf[6], 8, ni, 1, 0, "act") < 0) goto done;
-    if (n_walls * WALL_W * 8 > bf[1].view.len || n_pool > cap || n_pool + ni - start > cap) {
-        PyErr_SetString(PyExc_ValueError, "explore: walls or pool beyond their arrays");
+    /* every count from Python checked before use (a pool row holds at most 2 EXT_KEEP end
+     * points; merge_into appends two and outermost keeps 2 EXT_KEEP of them) */
+    if (n_walls < 0 || n_pool < 0 || start < 0 || start > ni
+        || n_walls > bf[1].view.len / (WALL_W * 8) || n_pool > cap
+        || n_pool + ni - start > cap || bf[0].view.len % (ITEM_W * 8) != 0) {
+        PyErr_SetString(PyExc_ValueError, "explore: walls, items or pool beyond their arrays");
         goto done;
+    }
+    for (Py_ssize_t k = 0; k < n_pool; k++) {
+        int64_t cnt = ((const int64_t *)bf[4].view.buf)[2 * k + 1];
+        if (cnt < 0 || cnt > 2 * EXT_KEEP) {
+            PyErr_SetString(PyExc_ValueError, "explore: a pool row's end-point count is out of range");
+            goto done;
+        }
     }
     {
         const double *it = bf[0].view.buf, *wl = bf[1].view.buf, *pr = bf[5].view.buf;

@@ -656,8 +656,17 @@ static PyObject *py_clusters(PyObject *self, PyObject *args) {
                 goto done;
             }
             for (Py_ssize_t i = 0; i < cd->m; i++) {
-                PyList_SET_ITEM(rl, i, PyLong_FromLongLong(f.ia[cd->off + i]));
-                PyList_SET_ITEM(ql, i, PyFloat_FromDouble(f.da[cd->off + i]));
+                PyObject *iv = PyLong_FromLongLong(f.ia[cd->off + i]);
+                PyObject *dv = PyFloat_FromDouble(f.da[cd->off + i]);
+                if (iv == NULL || dv == NULL) {
+                    Py_XDECREF(iv);
+                    Py_XDECREF(dv);
+                    Py_DECREF(rl);
+                    Py_DECREF(ql);
+                    goto done;
+                }
+                PyList_SET_ITEM(rl, i, iv);
+                PyList_SET_ITEM(ql, i, dv);
             }
             item = Py_BuildValue("(ndddddddddOnNNd)", cd->k, cd->rho, cd->theta, cd->s_rr,
                                  cd->s_rt, cd->s_tt, 0.0, 0.0, 0.0, 0.0, Py_None, cd->m, rl,
@@ -2211,9 +2220,18 @@ static PyObject *py_tr_rows(PyObject *self, PyObject *args) {
             double t = (-org[2 * row]) * sn + org[2 * row + 1] * cn;
             tlo = j == 0 ? t : npmin(tlo, t);
             thi = j == 0 ? t : npmax(thi, t);
-            PyList_SET_ITEM(rows, j, PyLong_FromLongLong((long long)row));
-            PyTuple_SET_ITEM(paths, j, Py_BuildValue("(LL)", (long long)tx[row],
-                                                     (long long)rx[row]));
+            PyObject *rv = PyLong_FromLongLong((long long)row);
+            PyObject *pv = Py_BuildValue("(LL)", (long long)tx[row], (long long)rx[row]);
+            if (rv == NULL || pv == NULL) { /* out of memory: no NULL items handed back */
+                Py_XDECREF(rv);
+                Py_XDECREF(pv);
+                Py_DECREF(rows);
+                Py_DECREF(paths);
+                Py_DECREF(out);
+                goto done;
+            }
+            PyList_SET_ITEM(rows, j, rv);
+            PyTuple_SET_ITEM(paths, j, pv);
         }
         int refit = outlier_on && !(f->sse <= (2.0 * tc.rmse_max) * (2.0 * tc.rmse_max));
         PyObject *item = Py_BuildValue(

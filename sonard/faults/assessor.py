@@ -221,6 +221,7 @@ class FaultAssessor:
         self._odd = np.zeros((SQUINT_CYCLES, self.count), dtype=np.bool_)  # disagreeing rows
         self._searched = np.full(self.count, -SQUINT_CYCLES, dtype=np.int64)  # squint search
         self._blind: tuple[int, ...] | None = None
+        self._motion_known = True  # assess(motion_known=…): this cycle's odometry
         # the decisions' time base (faults.evidence_period_s): the last cycle's and the last
         # evidence cycle's times, and that cycle's unassessed sensors
         self._t_cycle: float | None = None
@@ -328,7 +329,7 @@ class FaultAssessor:
         prev, last = self._t_cycle, self._t_evidence
         self._t_cycle = t
         due = (period <= 0.0 or prev is None or last is None or t <= prev or t < last
-               or t - last + 0.5 * (t - prev) >= period)
+               or t - last + 0.5 * (t - prev) >= period - 1e-6)  # times as sums of periods
         if due:
             self._t_evidence = t
         return due
@@ -394,6 +395,11 @@ class FaultAssessor:
         if pose is None:
             past.clear()
         else:
+            if not self._motion_known:
+                # no odometry this cycle: the pose is a random walk from the last one, the
+                # earlier lines moved by it would be walls where there are none (an odometry
+                # gap at 4 Hz declared three healthy sensors dead, a blind sector)
+                past.clear()
             c, s_ = math.cos(pose.theta), math.sin(pose.theta)
             x0, y0 = pose.x, pose.y
             world = np.empty_like(e)
@@ -635,6 +641,7 @@ class FaultAssessor:
         targets: Sequence[MapTarget] | None = None,
         lines: Sequence[ExtractedLine] | None = None,
         pose_cov: FloatArray | None = None,
+        motion_known: bool = True,
     ) -> tuple[dict[str, Any], list[FaultEvent]]:
         """The confidence record of ``cycle`` and the fault events to record.
 
@@ -644,8 +651,10 @@ class FaultAssessor:
         covariance (the prior map is no model at a pose less certain than
         ``faults.model_heading_sigma_deg`` / ``model_position_sigma_m``); ``targets``: the
         map being built (SLAM); ``lines``: this cycle's extracted lines (laser lines as a
-        model).
+        model); ``motion_known``: the robot's motion since the last cycle is known (odometry):
+        else earlier cycles' lines are not moved into this one (the neighbourhood's memory).
         """
+        self._motion_known = motion_known
         # a heading search needs the robot's own heading known better than the offsets it
         # tells apart (SQUINT_MIN_DEG): turned by an uncertain pose, the configured cone of
         # a healthy sensor is beaten by a turned one (maid body, harsh rectangle: the pose

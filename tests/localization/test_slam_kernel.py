@@ -130,3 +130,25 @@ def test_the_kernel_keeps_the_reference_on_a_carmen_log() -> None:
         procs[1].process(cyc)
         _same(loc_a, loc_b)
     assert len(loc_a) >= 20
+
+
+@pytest.mark.parametrize(("count", "start", "n_pool"), [(17, 0, 1), (100_000, 0, 1), (-2, 0, 1),
+                                                        (2, -1, 1), (2, 2, 1), (2, 0, -1)])
+def test_explore_refuses_counts_beyond_its_arrays(count: int, start: int, n_pool: int) -> None:
+    """A pool row holds at most 2 EXT_KEEP end points, the items start within the items and
+    the pool is not negative: else the kernel raises instead of writing past its rows (a pool
+    row of 17 end points had overwritten the next row, 100,000 crashed)."""
+    keep = 8  # landmarks.segments.EXT_KEEP
+    items = np.array([[1.0, 0.0, 1e-2, 0, 0, 1e-3, 1.0, -0.5, 1.0, 0.5]])
+    pool = np.zeros((2, 11))
+    pool[0] = [1.0, 0.0, 1.0, -1.0, 1.0, 1.0, 1e-2, 0, 0, 1e-3, 0.0]
+    ext = np.zeros((2, 2 * keep + 2, 2))
+    ext[1] = 777.0
+    ints = np.zeros((2, 2), dtype=np.int64)
+    ints[0] = (1, count)
+    params = np.array([0.2, 0.1, 0.5, 9.0, 0.01, 0.001, 0.5, 100.0, 1.0])
+    act = np.empty(1, dtype=np.int64)
+    with pytest.raises(ValueError, match="explore"):
+        slam_module._laserc.explore(items, np.zeros((0, 10)), 0, pool, ext, ints, n_pool, start,
+                                    params, act)
+    assert np.all(ext[1] == 777.0)  # the next row untouched

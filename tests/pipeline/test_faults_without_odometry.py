@@ -47,3 +47,20 @@ def test_a_dead_sensor_is_still_declared_across_the_gap() -> None:
     assert got, "dead sensor 14 not declared"
     assert got[0][1:] == ("dead", (14,))
     assert all(s == (14,) for _, _, s in got), got
+
+
+def test_no_sensor_is_declared_in_an_odometry_gap_at_4_hz() -> None:
+    """The same drive at the text's 250 ms cycle: without odometry the neighbourhood's memory
+    (earlier cycles' lines moved by the pose) is not used — moved by a pose that walks at
+    random it predicted walls where there are none (healthy sensors 5, 6, 7, 18 and 19
+    declared dead, a blind-sector stop, in the gap)."""
+    cfg = parse_config({"daemon": {"cycle_period_s": 0.25}})
+    sim = Simulator(cfg, faults=FaultSet.parse([], 24))
+    proc = CycleProcessor(cfg, None)
+    out = []
+    for seq in range(12, 76):  # the gap from cycle 12 to 26 (3 s to 6.5 s of the drive)
+        sc = sim.cycle(seq)
+        odom = sc.odom if seq >= 26 else None
+        res = proc.process(dataclasses.replace(sc.cycle, odom=None), odom, now=float(seq))
+        out += [(seq, e.kind, e.sensors) for e in res.events if e.sensors]
+    assert out == []
