@@ -26,6 +26,7 @@ from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.geometry.sound import cross_circle_radius
 from sonard.maps.model import LineMap, MapSegment
+from sonard.sim import acoustics
 from sonard.sim.acoustics import (
     Radiation,
     shortest_distances,
@@ -37,6 +38,7 @@ from sonard.sim.multipath import (
     _World,
     crosstalk_heard_by,
     crosstalk_sources,
+    possible_rows_compiled,
     rough_echoes,
 )
 
@@ -207,10 +209,15 @@ class PossibleEchoes:
         local, near, world = self._prepare()
         if local.segment_count == 0:
             return np.full((npath, 1), np.nan)
+        sel = np.arange(npath) if subset is None else np.asarray(subset, np.int64)
+        rows = self._rows_compiled(local, near, world, sel)
+        if rows is not None:
+            out = np.full((npath, rows.shape[1]), np.nan)
+            out[sel] = rows
+            return out
         hs = ring.paths.half_separation
         # the widened ring may have more paths (cones that overlap only when widened):
         # simulate this ring's (tx, rx) pairs with the wide cone
-        sel = np.arange(npath) if subset is None else np.asarray(subset, np.int64)
         spec = simulate_pairs(self.wide.ring, local, arr, ring.paths.tx[sel],
                               ring.paths.rx[sel], radiation=self.wide.radiation)
         d_spec = np.full((npath, spec.length_m.shape[1]), np.nan)
@@ -239,13 +246,24 @@ class PossibleEchoes:
         xp, xl = np.concatenate(extra_p), np.concatenate(extra_l)
         return _with_columns(d_spec, xp, cross_circle_radius(xl, hs[xp]))
 
-    def _crosstalk(self, local: Environment, world: _World, sel: IntArray
-                   ) -> tuple[IntArray, FloatArray]:
-        """:func:`sonard.sim.multipath.crosstalk_candidates` of the paths ``sel``; every
-        sensor's own first echo (the sources) simulated once, when first needed."""
-        assert self.group_of is not None
-        ring = self.model.ring
+    def _rows_compiled(self, local: Environment, near: Environment | None, world: _World,
+                       sel: IntArray) -> FloatArray | None:
+        """The rows ``sel`` of :meth:`table` in one compiled pass
+        (:func:`sonard.sim.multipath.possible_rows_compiled`; ``None``: not available)."""
+        if acoustics.compiled_kernel() is None:
+            return None
+        sources = None if self.group_of is None else self._crosstalk_sources(local, world)
+        return possible_rows_compiled(
+            self.model.ring, self.wide.ring, local, near, world, sel, self.wide.radiation,
+            self.model.radiation, self.rough_gain, self.group_of, sources,
+        )
+
+    def _crosstalk_sources(self, local: Environment, world: _World
+                           ) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """Every sensor's own first echo as a crosstalk source
+        (:func:`sonard.sim.multipath.crosstalk_sources`), simulated once, when first needed."""
         if self._sources is None:
+            ring = self.model.ring
             every = np.arange(ring.count, dtype=np.int64)
             direct = ring.paths.lookup(every, every)
             has = direct >= 0
@@ -254,7 +272,15 @@ class PossibleEchoes:
             own = np.full(ring.count, -1, dtype=np.int64)
             own[has] = np.arange(int(has.sum()))
             self._sources = crosstalk_sources(ring, local, world, geo, every, own)
-        return crosstalk_heard_by(ring, world, self.group_of, sel, *self._sources)
+        return self._sources
+
+    def _crosstalk(self, local: Environment, world: _World, sel: IntArray
+                   ) -> tuple[IntArray, FloatArray]:
+        """:func:`sonard.sim.multipath.crosstalk_candidates` of the paths ``sel``; every
+        sensor's own first echo (the sources) simulated once, when first needed."""
+        assert self.group_of is not None
+        sources = self._crosstalk_sources(local, world)
+        return crosstalk_heard_by(self.model.ring, world, self.group_of, sel, *sources)
 
     def at(self, paths: IntArray) -> FloatArray:
         """(len(paths), K) the possible distances of these paths (NaN where none: padding,

@@ -13,6 +13,12 @@
  * of rough walls, the fault model's "may be heard") the same way: every (path, wall) in the
  * numpy code's row-major order, its tests in one pass (tests/sim/test_multipath.py).
  *
+ * possible() is sonard.faults.model.PossibleEchoes.table (what a healthy sensor may hear)
+ * in one pass per path: the widened cone's echoes (sim_one, the per-path body of
+ * simulate()), the crosstalk (xt_heard's), the configured cone on the near walls and their
+ * diffuse returns (rough()'s loop with unit speckle), as eq. 4.94 distances in the table's
+ * columns (tests/faults/test_model_possible.py holds it equal to the calls one by one).
+ *
  * The signed distances of the sensors to the planes (a matrix product in numpy, BLAS's
  * rounding) arrive computed by numpy. J1 is the Cephes rational approximation that
  * scipy.special.j1 evaluates (same coefficients, same Horner order); sin, cos, atan2, hypot
@@ -181,6 +187,165 @@ typedef struct {
     int64_t col;
 } Cand;
 
+/* One environment's tables and the simulation's parameters (acoustics._simulate). */
+typedef struct {
+    Py_ssize_t ns, nc;
+    const double *p1, *dd, *seglen, *nrm, *refl;
+    const uint8_t *vis;
+    const double *cp, *bis, *ho, *crefl;
+    const int64_t *cseg;
+    Occluders occ;
+    double *bdir; /* (nc, 3) bisector direction and the opening pre-test cosine */
+    double cone, cone_cos, dead, lmax0, ka, merge_m;
+    int attenuation;
+    Py_ssize_t k;
+} Scene;
+
+/* the derived parts of a scene (its bisector table allocated: scene_free); -1: no memory */
+static int scene_init(Scene *sc, double half, double range_min) {
+    sc->bdir = (double *)malloc(sizeof(double) * (size_t)(3 * sc->nc + 1));
+    if (!sc->bdir) return -1;
+    sc->cone = half + 1e-12;
+    sc->dead = 2.0 * range_min;
+    sc->cone_cos = pre_cos(sc->cone);
+    for (Py_ssize_t c = 0; c < sc->nc; c++) { /* bisector directions, opening pre-test cosines */
+        sc->bdir[3 * c] = cos(sc->bis[c]);
+        sc->bdir[3 * c + 1] = sin(sc->bis[c]);
+        sc->bdir[3 * c + 2] = pre_cos(sc->ho[c] - OPENING_EPS_RAD);
+    }
+    return 0;
+}
+
+static void scene_free(Scene *sc) {
+    free(sc->bdir);
+    sc->bdir = NULL;
+}
+
+/* The echoes of one path (tx at (tx, ty) heading th with cosine and sine tc, ts; rx the
+ * same), dtm / drm its signed distances to the scene's planes: the first k lengths and
+ * features into lo / fo (NaN / -1 padded); cand holds ns + nc + 1 entries. */
+static void sim_one(const Scene *sc, Cand *cand, double tx, double ty, double rx, double ry,
+                    double th, double rh, int dir, double tc, double ts, double rc, double rs,
+                    const double *dtm, const double *drm, double *lo, int64_t *fo) {
+    const Py_ssize_t ns = sc->ns, nc = sc->nc, k = sc->k;
+    const double *p1 = sc->p1, *dd = sc->dd, *seglen = sc->seglen, *nrm = sc->nrm;
+    const double *refl = sc->refl, *cp = sc->cp, *bis = sc->bis, *ho = sc->ho;
+    const double *crefl = sc->crefl, *bdir = sc->bdir;
+    const uint8_t *vis = sc->vis;
+    const int64_t *cseg = sc->cseg;
+    const Occluders *occ = &sc->occ;
+    const double cone = sc->cone, dead = sc->dead, cone_cos = sc->cone_cos;
+    const double lmax0 = sc->lmax0, ka = sc->ka;
+    const int attenuation = sc->attenuation;
+    Py_ssize_t m = 0;
+    /* planes */
+    for (Py_ssize_t s = 0; s < ns; s++) {
+        double dt = dtm[s], dr = drm[s];
+        if (!(dt * dr > 0.0) || !vis[s]) continue;
+        double reach = lmax0 * refl[s];
+        if (!(fabs(dt + dr) <= reach)) continue;
+        double u = dt / (dt + dr);
+        double nx = nrm[2 * s], ny = nrm[2 * s + 1];
+        double mx = rx - 2.0 * dr * nx, my = ry - 2.0 * dr * ny;
+        double qx = tx + u * (mx - tx), qy = ty + u * (my - ty);
+        double ddx = dd[2 * s], ddy = dd[2 * s + 1];
+        double w = ((qx - p1[2 * s]) * ddx + (qy - p1[2 * s + 1]) * ddy) /
+                   (seglen[s] * seglen[s]);
+        if (!(w >= 0.0 && w <= 1.0)) continue;
+        if (surely_outside(qx - tx, qy - ty, tc, ts, cone_cos) ||
+            surely_outside(qx - rx, qy - ry, rc, rs, cone_cos))
+            continue;
+        double length = hypot(mx - tx, my - ty);
+        double at = wrap(atan2(qy - ty, qx - tx) - th);
+        double ar = wrap(atan2(qy - ry, qx - rx) - rh);
+        if (!(fabs(at) <= cone && fabs(ar) <= cone)) continue;
+        if (dir && length < dead) continue;
+        double lim = reach;
+        if (attenuation) lim = lim * gain(ka, at) * gain(ka, ar);
+        if (!(length <= lim)) continue;
+        if (blocked(occ, tx, ty, qx, qy, s, s) || blocked(occ, rx, ry, qx, qy, s, s))
+            continue;
+        cand[m].len = length;
+        cand[m].col = s;
+        m++;
+    }
+    /* corners */
+    for (Py_ssize_t c = 0; c < nc; c++) {
+        double cx = cp[2 * c], cy = cp[2 * c + 1];
+        double vtx = cx - tx, vty = cy - ty, vrx = cx - rx, vry = cy - ry;
+        if (surely_outside(vtx, vty, tc, ts, cone_cos) ||
+            surely_outside(vrx, vry, rc, rs, cone_cos) ||
+            surely_outside(-vtx, -vty, bdir[3 * c], bdir[3 * c + 1], bdir[3 * c + 2]) ||
+            surely_outside(-vrx, -vry, bdir[3 * c], bdir[3 * c + 1], bdir[3 * c + 2]))
+            continue;
+        double length = hypot(vtx, vty) + hypot(vrx, vry);
+        double reach = lmax0 * crefl[c];
+        if (!(length <= reach)) continue;
+        if (dir && length < dead) continue;
+        double at = wrap(atan2(vty, vtx) - th);
+        double ar = wrap(atan2(vry, vrx) - rh);
+        if (!(fabs(at) <= cone && fabs(ar) <= cone)) continue;
+        double bt = wrap(atan2(-vty, -vtx) - bis[c]);
+        double br = wrap(atan2(-vry, -vrx) - bis[c]);
+        double open = ho[c] - OPENING_EPS_RAD;
+        if (!(fabs(bt) < open && fabs(br) < open)) continue;
+        double lim = reach;
+        if (attenuation) lim = lim * gain(ka, at) * gain(ka, ar);
+        if (!(length <= lim)) continue;
+        int64_t e0 = cseg[2 * c], e1 = cseg[2 * c + 1];
+        if (blocked(occ, tx, ty, cx, cy, e0, e1) || blocked(occ, rx, ry, cx, cy, e0, e1))
+            continue;
+        cand[m].len = length;
+        cand[m].col = ns + c;
+        m++;
+    }
+    /* _merge: ascending (stable: equal lengths keep the column order), an echo within
+     * merge_m of the previous one merges, at most k */
+    for (Py_ssize_t i = 1; i < m; i++) {
+        Cand v = cand[i];
+        Py_ssize_t j = i;
+        while (j > 0 && cand[j - 1].len > v.len) {
+            cand[j] = cand[j - 1];
+            j--;
+        }
+        cand[j] = v;
+    }
+    Py_ssize_t r = 0;
+    for (Py_ssize_t i = 0; i < m && r < k; i++) {
+        if (i > 0 && !(cand[i].len - cand[i - 1].len > sc->merge_m)) continue;
+        lo[r] = cand[i].len;
+        fo[r] = cand[i].col;
+        r++;
+    }
+    for (; r < k; r++) {
+        lo[r] = NAN;
+        fo[r] = -1;
+    }
+}
+
+/* a path's transmitter and receiver heading cosines and sines, the transmitter's kept from
+ * the previous path (a transmitter's paths are consecutive) */
+typedef struct {
+    int any;
+    double last_th, tc, ts, rc, rs;
+} Heading;
+
+static void heading_of(Heading *h, double th, double rh) {
+    if (!h->any || !same_bits(th, h->last_th)) {
+        h->any = 1;
+        h->last_th = th;
+        h->tc = cos(th);
+        h->ts = sin(th);
+    }
+    if (same_bits(rh, h->last_th)) {
+        h->rc = h->tc;
+        h->rs = h->ts;
+    } else {
+        h->rc = cos(rh);
+        h->rs = sin(rh);
+    }
+}
+
 enum {
     A_TPOS, A_RPOS, A_TH, A_RH, A_DIRECT,
     A_P1, A_D, A_SEGLEN, A_NRM, A_DT, A_DR, A_REFL, A_VIS,
@@ -219,139 +384,31 @@ static PyObject *simulate(PyObject *self, PyObject *args) {
 #define D(i) ((const double *)b[i].view.buf)
     const double *tpos = D(A_TPOS), *rpos = D(A_RPOS), *th = D(A_TH), *rh = D(A_RH);
     const uint8_t *direct = (const uint8_t *)b[A_DIRECT].view.buf;
-    const double *p1 = D(A_P1), *dd = D(A_D), *seglen = D(A_SEGLEN), *nrm = D(A_NRM);
-    const double *dtm = D(A_DT), *drm = D(A_DR), *refl = D(A_REFL);
-    const uint8_t *vis = (const uint8_t *)b[A_VIS].view.buf;
-    const double *cp = D(A_CP), *bis = D(A_BIS), *ho = D(A_HO), *crefl = D(A_CREFL);
-    const int64_t *cseg = (const int64_t *)b[A_CSEG].view.buf;
-    Occluders occ = {D(A_Q1), D(A_Q2), (const int64_t *)b[A_OCC].view.buf, no};
+    const double *dtm = D(A_DT), *drm = D(A_DR);
+    Scene sc = {ns, nc, D(A_P1), D(A_D), D(A_SEGLEN), D(A_NRM), D(A_REFL),
+                (const uint8_t *)b[A_VIS].view.buf, D(A_CP), D(A_BIS), D(A_HO), D(A_CREFL),
+                (const int64_t *)b[A_CSEG].view.buf,
+                {D(A_Q1), D(A_Q2), (const int64_t *)b[A_OCC].view.buf, no},
+                NULL, 0.0, 0.0, 0.0, lmax0, ka, merge_m, attenuation, k};
     double *len_out = (double *)b[A_LEN_OUT].view.buf;
     int64_t *feat_out = (int64_t *)b[A_FEAT_OUT].view.buf;
 #undef D
     Cand *cand = (Cand *)malloc(sizeof(Cand) * (size_t)(ns + nc + 1));
-    double *bdir = (double *)malloc(sizeof(double) * (size_t)(3 * nc + 1));
-    if (!cand || !bdir) {
+    if (!cand || scene_init(&sc, half, range_min) < 0) {
         free(cand);
-        free(bdir);
+        scene_free(&sc);
         release(b, N_ARR);
         return PyErr_NoMemory();
     }
-    const double cone = half + 1e-12;
-    const double dead = 2.0 * range_min;
-    const double cone_cos = pre_cos(cone);
-    for (Py_ssize_t c = 0; c < nc; c++) { /* bisector directions, opening pre-test cosines */
-        bdir[3 * c] = cos(bis[c]);
-        bdir[3 * c + 1] = sin(bis[c]);
-        bdir[3 * c + 2] = pre_cos(ho[c] - OPENING_EPS_RAD);
-    }
-
-    double last_th = 0.0, tc = 1.0, ts = 0.0, rc = 1.0, rs = 0.0;
+    Heading hd = {0, 0.0, 1.0, 0.0, 1.0, 0.0};
     for (Py_ssize_t p = 0; p < np_; p++) {
-        const double tx = tpos[2 * p], ty = tpos[2 * p + 1];
-        const double rx = rpos[2 * p], ry = rpos[2 * p + 1];
-        const int dir = direct[p] != 0;
-        /* a transmitter's paths are consecutive: its heading's cosine and sine once */
-        if (p == 0 || !same_bits(th[p], last_th)) {
-            last_th = th[p];
-            tc = cos(last_th);
-            ts = sin(last_th);
-        }
-        if (same_bits(rh[p], last_th)) {
-            rc = tc;
-            rs = ts;
-        } else {
-            rc = cos(rh[p]);
-            rs = sin(rh[p]);
-        }
-        Py_ssize_t m = 0;
-        /* planes */
-        for (Py_ssize_t s = 0; s < ns; s++) {
-            double dt = dtm[p * ns + s], dr = drm[p * ns + s];
-            if (!(dt * dr > 0.0) || !vis[s]) continue;
-            double reach = lmax0 * refl[s];
-            if (!(fabs(dt + dr) <= reach)) continue;
-            double u = dt / (dt + dr);
-            double nx = nrm[2 * s], ny = nrm[2 * s + 1];
-            double mx = rx - 2.0 * dr * nx, my = ry - 2.0 * dr * ny;
-            double qx = tx + u * (mx - tx), qy = ty + u * (my - ty);
-            double ddx = dd[2 * s], ddy = dd[2 * s + 1];
-            double w = ((qx - p1[2 * s]) * ddx + (qy - p1[2 * s + 1]) * ddy) /
-                       (seglen[s] * seglen[s]);
-            if (!(w >= 0.0 && w <= 1.0)) continue;
-            if (surely_outside(qx - tx, qy - ty, tc, ts, cone_cos) ||
-                surely_outside(qx - rx, qy - ry, rc, rs, cone_cos))
-                continue;
-            double length = hypot(mx - tx, my - ty);
-            double at = wrap(atan2(qy - ty, qx - tx) - th[p]);
-            double ar = wrap(atan2(qy - ry, qx - rx) - rh[p]);
-            if (!(fabs(at) <= cone && fabs(ar) <= cone)) continue;
-            if (dir && length < dead) continue;
-            double lim = reach;
-            if (attenuation) lim = lim * gain(ka, at) * gain(ka, ar);
-            if (!(length <= lim)) continue;
-            if (blocked(&occ, tx, ty, qx, qy, s, s) || blocked(&occ, rx, ry, qx, qy, s, s))
-                continue;
-            cand[m].len = length;
-            cand[m].col = s;
-            m++;
-        }
-        /* corners */
-        for (Py_ssize_t c = 0; c < nc; c++) {
-            double cx = cp[2 * c], cy = cp[2 * c + 1];
-            double vtx = cx - tx, vty = cy - ty, vrx = cx - rx, vry = cy - ry;
-            if (surely_outside(vtx, vty, tc, ts, cone_cos) ||
-                surely_outside(vrx, vry, rc, rs, cone_cos) ||
-                surely_outside(-vtx, -vty, bdir[3 * c], bdir[3 * c + 1], bdir[3 * c + 2]) ||
-                surely_outside(-vrx, -vry, bdir[3 * c], bdir[3 * c + 1], bdir[3 * c + 2]))
-                continue;
-            double length = hypot(vtx, vty) + hypot(vrx, vry);
-            double reach = lmax0 * crefl[c];
-            if (!(length <= reach)) continue;
-            if (dir && length < dead) continue;
-            double at = wrap(atan2(vty, vtx) - th[p]);
-            double ar = wrap(atan2(vry, vrx) - rh[p]);
-            if (!(fabs(at) <= cone && fabs(ar) <= cone)) continue;
-            double bt = wrap(atan2(-vty, -vtx) - bis[c]);
-            double br = wrap(atan2(-vry, -vrx) - bis[c]);
-            double open = ho[c] - OPENING_EPS_RAD;
-            if (!(fabs(bt) < open && fabs(br) < open)) continue;
-            double lim = reach;
-            if (attenuation) lim = lim * gain(ka, at) * gain(ka, ar);
-            if (!(length <= lim)) continue;
-            int64_t e0 = cseg[2 * c], e1 = cseg[2 * c + 1];
-            if (blocked(&occ, tx, ty, cx, cy, e0, e1) || blocked(&occ, rx, ry, cx, cy, e0, e1))
-                continue;
-            cand[m].len = length;
-            cand[m].col = ns + c;
-            m++;
-        }
-        /* _merge: ascending (stable: equal lengths keep the column order), an echo within
-         * merge_m of the previous one merges, at most k */
-        for (Py_ssize_t i = 1; i < m; i++) {
-            Cand v = cand[i];
-            Py_ssize_t j = i;
-            while (j > 0 && cand[j - 1].len > v.len) {
-                cand[j] = cand[j - 1];
-                j--;
-            }
-            cand[j] = v;
-        }
-        double *lo = len_out + p * k;
-        int64_t *fo = feat_out + p * k;
-        Py_ssize_t r = 0;
-        for (Py_ssize_t i = 0; i < m && r < k; i++) {
-            if (i > 0 && !(cand[i].len - cand[i - 1].len > merge_m)) continue;
-            lo[r] = cand[i].len;
-            fo[r] = cand[i].col;
-            r++;
-        }
-        for (; r < k; r++) {
-            lo[r] = NAN;
-            fo[r] = -1;
-        }
+        heading_of(&hd, th[p], rh[p]);
+        sim_one(&sc, cand, tpos[2 * p], tpos[2 * p + 1], rpos[2 * p], rpos[2 * p + 1], th[p],
+                rh[p], direct[p] != 0, hd.tc, hd.ts, hd.rc, hd.rs, dtm + p * ns, drm + p * ns,
+                len_out + p * k, feat_out + p * k);
     }
     free(cand);
-    free(bdir);
+    scene_free(&sc);
     release(b, N_ARR);
     Py_RETURN_NONE;
 }
@@ -624,6 +681,254 @@ static PyObject *xt_heard(PyObject *self, PyObject *args) {
     return PyLong_FromSsize_t(m);
 }
 
+/* eq. 4.94 as geometry.sound.cross_circle_radius computes it: r = sqrt((L/2)^2 - s^2), NaN
+ * where (L/2)^2 < s^2 (and for a NaN length); sqrt is correctly rounded in C as in numpy */
+static double circle_radius(double length, double s) {
+    double half = 0.5 * length;
+    double sq = half * half - s * s;
+    return sq >= 0.0 ? sqrt(sq) : NAN;
+}
+
+/* a scene's 15 arrays, in the order of acoustics._EnvTables' fields: p1, d, seglen, nrm, off,
+ * refl, visible, corners, bisector, half_opening, corner_segments, corner_reflectivity,
+ * occ, q1, q2 */
+enum {
+    E_P1, E_D, E_SEGLEN, E_NRM, E_OFF, E_REFL, E_VIS, E_CP, E_BIS, E_HO, E_CSEG, E_CREFL,
+    E_OCC, E_Q1, E_Q2, N_ENV
+};
+
+static void env_spec(Py_ssize_t ns, Py_ssize_t nc, Py_ssize_t no, Py_ssize_t *item,
+                     Py_ssize_t *count) {
+    const Py_ssize_t it[N_ENV] = {8, 8, 8, 8, 8, 8, 1, 8, 8, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t ct[N_ENV] = {2 * ns, 2 * ns, ns, 2 * ns, ns, ns, ns,
+                                  2 * nc, nc, nc, 2 * nc, nc, no, 2 * no, 2 * no};
+    memcpy(item, it, sizeof(it));
+    memcpy(count, ct, sizeof(ct));
+}
+
+static Scene env_scene(const Buf *b, Py_ssize_t ns, Py_ssize_t nc, Py_ssize_t no, double lmax0,
+                       double ka, double merge_m, Py_ssize_t k) {
+#define D(i) ((const double *)b[i].view.buf)
+    Scene sc = {ns, nc, D(E_P1), D(E_D), D(E_SEGLEN), D(E_NRM), D(E_REFL),
+                (const uint8_t *)b[E_VIS].view.buf, D(E_CP), D(E_BIS), D(E_HO), D(E_CREFL),
+                (const int64_t *)b[E_CSEG].view.buf,
+                {D(E_Q1), D(E_Q2), (const int64_t *)b[E_OCC].view.buf, no},
+                NULL, 0.0, 0.0, 0.0, lmax0, ka, merge_m, 1, k};
+#undef D
+    return sc;
+}
+
+/* the rows' arrays, then the widened scene's, the near scene's, the near scene's walls
+ * (multipath._Walls), the crosstalk's and the output */
+enum {
+    Q_SEL, Q_TP, Q_RP, Q_TH, Q_RH, Q_DIRECT, Q_HS, Q_WDT, Q_WDR, Q_NDT, Q_NDR,
+    Q_WENV, Q_NENV = Q_WENV + N_ENV,
+    Q_WIDX = Q_NENV + N_ENV, Q_WP1, Q_WP2, Q_WD, Q_WLEN, Q_WNRM, Q_WOFF, Q_WREFL,
+    Q_XTX, Q_XTABLE, Q_XLEN, Q_XQ, Q_XOK,
+    Q_OUT, N_POSSIBLE
+};
+
+/* model.PossibleEchoes.table's rows in one pass: for each path sel[r] (its sensors' world
+ * poses tp, rp, th, rh, direct; wdt / wdr and ndt / ndr the products of tp and rp with the
+ * widened and the near scene's unit normals, numpy's, the offsets subtracted here as numpy
+ * subtracts them) the widened cone's echoes (acoustics.simulate_pairs), every group member's
+ * own echo heard on it (multipath.crosstalk_heard_by with the sources given), the near
+ * scene's echoes in the configured cone and the diffuse returns of its walls without one
+ * (multipath.rough_echoes with unit speckle), as distances (eq. 4.94) in the columns of
+ * model._with_columns: the widened cone's k, then the crosstalk's (member slot ascending),
+ * then the diffuse returns' (wall ascending); NaN padded to the output's width. Returns
+ * the width used (k + the most extra entries of a row). */
+static PyObject *possible(PyObject *self, PyObject *args) {
+    PyObject *tup;
+    Py_ssize_t n, npath, wns, wnc, wno, nns, nnc, nno, nw, nsens, g, width, k;
+    double whalf, wka, half, ka, lmax0, range_min, merge_m, rm2, rgain, edge, xt_lmax;
+    int has_near, has_xt;
+    if (!PyArg_ParseTuple(args, "O!nnnnnnnnnnnnnddddddddddd" "pp", &PyTuple_Type, &tup, &n,
+                          &npath, &wns, &wnc, &wno, &nns, &nnc, &nno, &nw, &nsens, &g, &width,
+                          &k, &whalf, &wka, &half, &ka, &lmax0, &range_min, &merge_m, &rm2,
+                          &rgain, &edge, &xt_lmax, &has_near, &has_xt))
+        return NULL;
+    if (PyTuple_GET_SIZE(tup) != N_POSSIBLE) {
+        PyErr_Format(PyExc_ValueError, "possible: %d arrays expected", (int)N_POSSIBLE);
+        return NULL;
+    }
+    if (n < 0 || npath < 0 || wns < 0 || wnc < 0 || wno < 0 || nns < 0 || nnc < 0 || nno < 0 ||
+        nw < 0 || nsens < 0 || g < 0 || k < 1 || width < k + (has_xt ? g : 0) +
+        (has_near ? nw : 0)) {
+        PyErr_SetString(PyExc_ValueError, "possible: bad sizes");
+        return NULL;
+    }
+    static const char *names[N_POSSIBLE] = {
+        "sel", "tp", "rp", "th", "rh", "direct", "hs", "wdt", "wdr", "ndt", "ndr",
+        "w.p1", "w.d", "w.seglen", "w.nrm", "w.off", "w.refl", "w.visible", "w.corners",
+        "w.bisector", "w.half_opening", "w.corner_segments", "w.corner_reflectivity",
+        "w.occ", "w.q1", "w.q2",
+        "n.p1", "n.d", "n.seglen", "n.nrm", "n.off", "n.refl", "n.visible", "n.corners",
+        "n.bisector", "n.half_opening", "n.corner_segments", "n.corner_reflectivity",
+        "n.occ", "n.q1", "n.q2",
+        "walls.idx", "walls.p1", "walls.p2", "walls.d", "walls.length", "walls.nrm",
+        "walls.off", "walls.refl", "tx", "group_table", "src_length", "src_q", "src_ok",
+        "out"};
+    Py_ssize_t item[N_POSSIBLE], count[N_POSSIBLE];
+    const Py_ssize_t it0[Q_WENV] = {8, 8, 8, 8, 8, 1, 8, 8, 8, 8, 8};
+    const Py_ssize_t ct0[Q_WENV] = {n, 2 * n, 2 * n, n, n, n, npath,
+                                    n * wns, n * wns, n * nns, n * nns};
+    memcpy(item, it0, sizeof(it0));
+    memcpy(count, ct0, sizeof(ct0));
+    env_spec(wns, wnc, wno, item + Q_WENV, count + Q_WENV);
+    env_spec(nns, nnc, nno, item + Q_NENV, count + Q_NENV);
+    const Py_ssize_t it1[N_POSSIBLE - Q_WIDX] = {8, 8, 8, 8, 8, 8, 8, 8, 8, 8, 8, 8, 1, 8};
+    const Py_ssize_t ct1[N_POSSIBLE - Q_WIDX] = {nw, 2 * nw, 2 * nw, 2 * nw, nw, 2 * nw, nw,
+                                                 nw, npath, nsens * g, nsens, 2 * nsens,
+                                                 nsens, n * width};
+    memcpy(item + Q_WIDX, it1, sizeof(it1));
+    memcpy(count + Q_WIDX, ct1, sizeof(ct1));
+    PyObject *o[N_POSSIBLE];
+    for (int i = 0; i < N_POSSIBLE; i++) o[i] = PyTuple_GET_ITEM(tup, i);
+    Buf b[N_POSSIBLE];
+    if (get_all(o, b, N_POSSIBLE, item, count, Q_OUT, names) < 0) return NULL;
+#define D(i) ((const double *)b[i].view.buf)
+    const int64_t *sel = (const int64_t *)b[Q_SEL].view.buf;
+    const double *tp = D(Q_TP), *rp = D(Q_RP), *th = D(Q_TH), *rh = D(Q_RH), *hs = D(Q_HS);
+    const uint8_t *direct = (const uint8_t *)b[Q_DIRECT].view.buf;
+    const double *wdt = D(Q_WDT), *wdr = D(Q_WDR), *ndt = D(Q_NDT), *ndr = D(Q_NDR);
+    const double *woff = D(Q_WENV + E_OFF), *noff = D(Q_NENV + E_OFF);
+    const int64_t *widx = (const int64_t *)b[Q_WIDX].view.buf;
+    const double *wp1 = D(Q_WP1), *wd = D(Q_WD), *wlen = D(Q_WLEN), *wnrm = D(Q_WNRM);
+    const double *wof = D(Q_WOFF), *wrefl = D(Q_WREFL);
+    const int64_t *xtx = (const int64_t *)b[Q_XTX].view.buf;
+    const int64_t *table = (const int64_t *)b[Q_XTABLE].view.buf;
+    const double *xlen = D(Q_XLEN), *xq = D(Q_XQ);
+    const uint8_t *xok = (const uint8_t *)b[Q_XOK].view.buf;
+    double *out = (double *)b[Q_OUT].view.buf;
+    Occluders wocc = {wp1, D(Q_WP2), widx, nw}; /* rough_echoes: every wall, by local index */
+#undef D
+    Scene ws = env_scene(b + Q_WENV, wns, wnc, wno, lmax0, wka, merge_m, k);
+    Scene nsc = env_scene(b + Q_NENV, nns, nnc, nno, lmax0, ka, merge_m, k);
+    Py_ssize_t most = wns + wnc > nns + nnc ? wns + wnc : nns + nnc;
+    Cand *cand = (Cand *)malloc(sizeof(Cand) * (size_t)(most + 1));
+    double *row = (double *)malloc(sizeof(double) * (size_t)(2 * (wns > nns ? wns : nns) + 2 * k + 1));
+    int64_t *feat = (int64_t *)malloc(sizeof(int64_t) * (size_t)(2 * k));
+    int64_t *lidx = (int64_t *)malloc(sizeof(int64_t) * (size_t)(nw + 1));
+    int ok_mem = cand && row && feat && lidx;
+    ok_mem = ok_mem && scene_init(&ws, whalf, range_min) == 0;
+    ok_mem = ok_mem && scene_init(&nsc, half, range_min) == 0;
+    if (!ok_mem) {
+        free(cand);
+        free(row);
+        free(feat);
+        free(lidx);
+        scene_free(&ws);
+        scene_free(&nsc);
+        release(b, N_POSSIBLE);
+        return PyErr_NoMemory();
+    }
+    for (Py_ssize_t j = 0; j < nw; j++) lidx[j] = (int64_t)j;
+    wocc.idx = lidx;
+    double *lens = row + 2 * (wns > nns ? wns : nns);
+    Py_ssize_t used = k;
+    Heading hd = {0, 0.0, 1.0, 0.0, 1.0, 0.0};
+    for (Py_ssize_t r = 0; r < n; r++) {
+        int64_t p = sel[r];
+        if (p < 0 || p >= npath || xtx[p] < 0 || xtx[p] >= nsens) {
+            free(cand);
+            free(row);
+            free(feat);
+            free(lidx);
+            scene_free(&ws);
+            scene_free(&nsc);
+            release(b, N_POSSIBLE);
+            PyErr_Format(PyExc_IndexError, "row %zd: path or sensor out of range", r);
+            return NULL;
+        }
+        const double tx = tp[2 * r], ty = tp[2 * r + 1], rx = rp[2 * r], ry = rp[2 * r + 1];
+        const int dir = direct[r] != 0;
+        double *o_r = out + r * width;
+        for (Py_ssize_t c = 0; c < width; c++) o_r[c] = NAN;
+        heading_of(&hd, th[r], rh[r]);
+        /* the widened cone (acoustics._simulate_compiled: dt = tpos @ nrm.T - off) */
+        for (Py_ssize_t s = 0; s < wns; s++) {
+            row[s] = wdt[r * wns + s] - woff[s];
+            row[wns + s] = wdr[r * wns + s] - woff[s];
+        }
+        sim_one(&ws, cand, tx, ty, rx, ry, th[r], rh[r], dir, hd.tc, hd.ts, hd.rc, hd.rs, row,
+                row + wns, lens, feat);
+        for (Py_ssize_t c = 0; c < k; c++) o_r[c] = circle_radius(lens[c], hs[p]);
+        Py_ssize_t col = k;
+        /* crosstalk: member slot j of the transmitter's group (multipath.xt_heard) */
+        if (has_xt) {
+            for (Py_ssize_t j = 0; j < g; j++) {
+                int64_t mm = table[xtx[p] * g + j];
+                if (mm < 0 || mm >= nsens || !xok[mm]) continue;
+                double length =
+                    0.5 * xlen[mm] + hypot(xq[2 * mm] - rx, xq[2 * mm + 1] - ry);
+                if (!(length <= xt_lmax)) continue;
+                o_r[col++] = circle_radius(length, hs[p]);
+            }
+        }
+        /* the near walls' diffuse returns where the configured cone has no specular echo */
+        if (has_near) {
+            for (Py_ssize_t s = 0; s < nns; s++) {
+                row[s] = ndt[r * nns + s] - noff[s];
+                row[nns + s] = ndr[r * nns + s] - noff[s];
+            }
+            sim_one(&nsc, cand, tx, ty, rx, ry, th[r], rh[r], dir, hd.tc, hd.ts, hd.rc, hd.rs,
+                    row, row + nns, lens + k, feat + k);
+            for (Py_ssize_t kk = 0; kk < nw; kk++) {
+                int spec = 0;
+                for (Py_ssize_t c = 0; c < k; c++) {
+                    int64_t f = feat[k + c];
+                    if (f >= 0 && f < nns && f == widx[kk]) spec = 1;
+                }
+                if (spec) continue;
+                double n0 = wnrm[2 * kk], n1 = wnrm[2 * kk + 1];
+                double dt = (tx * n0 + ty * n1) - wof[kk];
+                double dr = (rx * n0 + ry * n1) - wof[kk];
+                if (!(dt * dr > 0.0)) continue;
+                if (!(fabs(dt * dr) <= rm2 * wrefl[kk] * rgain * 1.0)) continue;
+                double p10 = wp1[2 * kk], p11 = wp1[2 * kk + 1];
+                double e0 = wd[2 * kk] / wlen[kk], e1 = wd[2 * kk + 1] / wlen[kk];
+                double m0 = rx - 2.0 * dr * n0, m1 = ry - 2.0 * dr * n1;
+                double u = dt / (dt + dr);
+                double q0 = tx + u * (m0 - tx), q1 = ty + u * (m1 - ty);
+                double t_star = (q0 - p10) * e0 + (q1 - p11) * e1;
+                double lo_t, hi_t, lo_r, hi_r;
+                cone_interval(tx, ty, th[r], half, p10, p11, e0, e1, n0, n1, wof[kk], edge,
+                              &lo_t, &hi_t);
+                cone_interval(rx, ry, rh[r], half, p10, p11, e0, e1, n0, n1, wof[kk], edge,
+                              &lo_r, &hi_r);
+                double lo = np_max(np_max(lo_t, lo_r), 0.0);
+                double hi = np_min(np_min(hi_t, hi_r), wlen[kk]);
+                if (!(lo <= hi)) continue;
+                double t_c = np_min(np_max(t_star, np_min(lo, hi)), hi);
+                if (!(fabs(t_c - t_star) > 1e-6)) continue;
+                double pt0 = p10 + t_c * e0, pt1 = p11 + t_c * e1;
+                double vt0 = pt0 - tx, vt1 = pt1 - ty, vr0 = pt0 - rx, vr1 = pt1 - ry;
+                double lt = hypot(vt0, vt1), lr = hypot(vr0, vr1);
+                double length = lt + lr;
+                if (dir && length < 2.0 * range_min) continue;
+                double at = wrap(atan2(vt1, vt0) - th[r]);
+                double ar = wrap(atan2(vr1, vr0) - rh[r]);
+                double cos_in = sqrt(fabs(dt) / lt * fabs(dr) / lr);
+                double amp = wrefl[kk] * rgain * gain(ka, at) * gain(ka, ar) * cos_in * 1.0;
+                if (!(lt * lr <= rm2 * amp)) continue;
+                if (blocked(&wocc, tx, ty, pt0, pt1, (int64_t)kk, (int64_t)kk)) continue;
+                if (blocked(&wocc, rx, ry, pt0, pt1, (int64_t)kk, (int64_t)kk)) continue;
+                o_r[col++] = circle_radius(length, hs[p]);
+            }
+        }
+        if (col > used) used = col;
+    }
+    free(cand);
+    free(row);
+    free(feat);
+    free(lidx);
+    scene_free(&ws);
+    scene_free(&nsc);
+    release(b, N_POSSIBLE);
+    return PyLong_FromSsize_t(used);
+}
+
 static PyObject *py_j1(PyObject *self, PyObject *arg) {
     double x = PyFloat_AsDouble(arg);
     if (x == -1.0 && PyErr_Occurred()) return NULL;
@@ -642,6 +947,7 @@ static PyMethodDef methods[] = {
     {"rough", rough, METH_VARARGS, "Diffuse returns of rough walls (multipath.rough_echoes)."},
     {"xt_sources", xt_sources, METH_VARARGS, "Crosstalk sources (multipath.crosstalk_sources)."},
     {"xt_heard", xt_heard, METH_VARARGS, "Crosstalk heard on paths (multipath.crosstalk_heard)."},
+    {"possible", possible, METH_VARARGS, "What may be heard (model.PossibleEchoes.table)."},
     {"j1", py_j1, METH_O, "Bessel J1 as scipy.special.j1 computes it."},
     {"wrap", py_wrap, METH_O, "(a + pi) % (2 pi) - pi as numpy computes it."},
     {NULL, NULL, 0, NULL},

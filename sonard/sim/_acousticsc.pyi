@@ -33,5 +33,13 @@ def xt_heard(
     rows: int, sensors: int, group_slots: int, paths: int, path_rows: _I, table: _I, tx: _I,
     rpos: _F, length: _F, q: _F, ok: _B, rows_out: _I, length_out: _F, lmax: float, /,
 ) -> int: ...
+def possible(
+    arrays: tuple[NDArray[np.generic], ...], rows: int, paths: int, wide_segments: int,
+    wide_corners: int, wide_occluders: int, near_segments: int, near_corners: int,
+    near_occluders: int, walls: int, sensors: int, group_slots: int, width: int,
+    max_echoes: int, wide_half_cone: float, wide_ka: float, half_cone: float, ka: float,
+    lmax0: float, range_min: float, merge_m: float, range_max_sq: float, rough_gain: float,
+    edge: float, crosstalk_lmax: float, near: bool, crosstalk: bool, /,
+) -> int: ...
 def j1(x: float, /) -> float: ...
 def wrap(a: float, /) -> float: ...

@@ -33,7 +33,10 @@ caller's generator, a fixed number per cycle. The rough-surface returns run in t
 kernel (``_acousticsc.rough``: the numpy code's operations in its order, bit-identical; the
 numpy code is the reference and the fallback). The fault model asks what *may* be heard:
 :func:`crosstalk_candidates` is the crosstalk of every group member on the paths it is asked
-for (the same geometry, no draws).
+for (the same geometry, no draws); :func:`possible_rows_compiled` is the fault model's whole
+"may be heard" table (a widened cone's echoes, the crosstalk, the rough returns) in one
+compiled pass over the same code (``_acousticsc.possible``, the per-path simulation of
+``_acousticsc.simulate`` and the loop of ``_acousticsc.rough``).
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from sonard.cycles.model import MAX_ECHOES
 from sonard.geometry.ring import SensorRing
 from sonard.sim import acoustics
 from sonard.sim.acoustics import (
@@ -558,3 +562,86 @@ def _group_table(n: int, group_of: IntArray) -> tuple[IntArray, IntArray]:
 
 
 _GROUPS: list[tuple[tuple[int, bytes], IntArray, IntArray]] = []
+
+
+def possible_rows_compiled(
+    ring: SensorRing, wide: SensorRing, local: Environment, near: Environment | None,
+    w: _World, sel: IntArray, wide_rad: Radiation, rad: Radiation, rough_gain: float,
+    group_of: IntArray | None, sources: tuple[FloatArray, FloatArray, BoolArray] | None,
+) -> FloatArray | None:
+    """What may be heard on the paths ``sel`` (ascending, distinct) in one compiled pass
+    (``_acousticsc.possible``; ``None``: no kernel, or rings the pass does not cover): per
+    row the distances (eq. 4.94) of the widened ring's echoes in ``local``
+    (:func:`acoustics.simulate_pairs` with ``wide_rad``), then of every group member's own
+    echo heard on the path (:func:`crosstalk_heard_by` with the ``sources``; none without
+    ``group_of``), then of the diffuse returns of ``near``'s walls without a specular echo
+    in ``ring``'s cone (:func:`rough_echoes` with unit speckle; none without ``near``) —
+    the columns of ``sonard.faults.model._with_columns``, NaN padded. The same operations
+    as those functions in their order (the planes' signed distances numpy's products, as
+    there): bit-identical, the numpy composition the reference (tests/sim)."""
+    kernel = acoustics.compiled_kernel()
+    merge = acoustics.PULSE_US * 1e-6 * ring.speed_of_sound
+    if (kernel is None or wide.range_max != ring.range_max or wide.range_min != ring.range_min
+            or acoustics.PULSE_US * 1e-6 * wide.speed_of_sound != merge):
+        return None
+    if sel.size > 1 and not bool(np.all(sel[1:] > sel[:-1])):
+        return None
+    f64, c = np.float64, np.ascontiguousarray
+    k = MAX_ECHOES
+    n = sel.shape[0]
+    sel = c(sel, np.int64)
+    tp, rp = w.tpos[sel], w.rpos[sel]
+    tw = acoustics._env_tables(local)
+    wdt, wdr = tp @ tw.nrm.T, rp @ tw.nrm.T
+    if near is not None:
+        tn = acoustics._env_tables(near)
+        walls = _Walls.of(near)
+        ndt, ndr = tp @ tn.nrm.T, rp @ tn.nrm.T
+        near_arrays = _scene_arrays(tn)
+        wall_arrays: tuple[NDArray[np.generic], ...] = (
+            walls.idx, walls.p1, walls.p2, walls.d, walls.length, walls.nrm, walls.off,
+            walls.refl,
+        )
+        nns, nnc, nno, nw = near.segment_count, near.corner_count, tn.occ.shape[0], \
+            walls.idx.shape[0]
+    else:
+        ndt = ndr = _EMPTY_F
+        near_arrays = _EMPTY_SCENE
+        wall_arrays = (_EMPTY_F,) * 8
+        nns = nnc = nno = nw = 0
+    if group_of is not None and sources is not None:
+        table, _ = _group_table(ring.count, group_of)
+        l_src, q_src, ok_src = sources
+        g = table.shape[1]
+    else:
+        table = np.zeros(0, dtype=np.int64)
+        l_src, q_src = np.full(ring.count, np.nan), np.full((ring.count, 2), np.nan)
+        ok_src = np.zeros(ring.count, dtype=np.bool_)
+        g = 0
+    width = k + g + (nw if near is not None else 0)
+    out = np.empty((n, width))
+    arrays = (
+        sel, tp, rp, c(w.th[sel], f64), c(w.rh[sel], f64), c(w.direct[sel], np.bool_),
+        c(ring.paths.half_separation, f64), c(wdt, f64), c(wdr, f64), c(ndt, f64),
+        c(ndr, f64), *_scene_arrays(tw), *near_arrays, *(c(a) for a in wall_arrays),
+        c(ring.paths.tx, np.int64), c(table, np.int64), c(l_src, f64), c(q_src, f64),
+        c(ok_src, np.bool_), out,
+    )
+    used = kernel.possible(
+        arrays, n, ring.paths.count, local.segment_count, local.corner_count,
+        tw.occ.shape[0], nns, nnc, nno, nw, ring.count, g, width, k, 0.5 * wide.cone,
+        wide_rad.ka, 0.5 * ring.cone, rad.ka, 2.0 * ring.range_max, ring.range_min, merge,
+        ring.range_max**2, float(rough_gain), _EDGE, 2.0 * ring.range_max,
+        near is not None, g > 0,
+    )
+    return out[:, :used]
+
+
+def _scene_arrays(t: acoustics._EnvTables) -> tuple[NDArray[np.generic], ...]:
+    """An environment's kernel tables in the order ``_acousticsc.possible`` takes them."""
+    return (t.p1, t.d, t.seglen, t.nrm, t.off, t.refl, t.visible, t.corners, t.bisector,
+            t.half_opening, t.corner_segments, t.corner_refl, t.occ, t.q1, t.q2)
+
+
+_EMPTY_F = np.zeros(0)
+_EMPTY_SCENE = (_EMPTY_F,) * 6 + (np.zeros(0, dtype=np.bool_),) + (_EMPTY_F,) * 8

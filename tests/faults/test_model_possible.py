@@ -48,3 +48,52 @@ def test_lazy_rows_are_the_full_tables(compiled: bool, monkeypatch: pytest.Monke
                     np.testing.assert_array_equal(row, want)
                     heard += want.size
     assert heard > 100
+
+
+def test_one_compiled_pass_is_the_composition_of_the_simulations(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The table's rows in one compiled pass (sonard.sim.multipath.possible_rows_compiled:
+    the widened cone, the crosstalk, the configured cone on the near walls and their rough
+    returns) are those of the simulations one after the other (``table`` without the pass),
+    bit for bit and column for column, on the office drive and on random poses all over the
+    office, with and without firing groups and rough walls, on random path subsets; and
+    with the whole numpy fallback too (numpy's trigonometry libm's)."""
+    from tests.conftest import numpy_is_libm
+
+    if acoustics._acousticsc is None:  # pragma: no cover - no compiler at install time
+        pytest.skip("compiled kernel not built")
+    cfg = SonardConfig()
+    ring = cfg.sensors.ring()
+    model = SimulationModel.for_ring(ring)
+    wide = SimulationModel.for_ring(replace(ring, cone=ring.cone + math.radians(8.0)))
+    sim = Simulator(cfg, "office", seed=1, path="drive")
+    env = sim.scenario.environment
+    groups = FiringSchedule.for_ring(ring).group_of()
+    rng = np.random.default_rng(7)
+    lo, hi = env.p1.min(axis=0), env.p1.max(axis=0)
+    npath = ring.paths.count
+    poses_all = [sim.sensor_poses(float(t)) for t in np.arange(0.0, 40.0, 2.0)]
+    for _ in range(30):
+        pose = np.array([*rng.uniform(lo, hi), rng.uniform(-math.pi, math.pi)])
+        poses_all.append(pose + rng.normal(0.0, 0.01, (ring.count, 3)))
+    extra = 0
+    for i, poses in enumerate(poses_all):
+        for gain, grp in ((0.3, groups), (1.0, groups), (0.5, None), (0.0, groups)):
+            for sub in (None, np.unique(rng.choice(npath, size=int(rng.integers(1, 30))))):
+                echoes = PossibleEchoes(model, wide, env, poses, gain, grp)
+                got = echoes.table(sub)
+                assert echoes._rows_compiled(*echoes._prepare(),
+                                             np.arange(npath) if sub is None else sub) is not None
+                with monkeypatch.context() as m:
+                    m.setattr(PossibleEchoes, "_rows_compiled", lambda *a: None)
+                    want = PossibleEchoes(model, wide, env, poses, gain, grp).table(sub)
+                    assert got.shape == want.shape
+                    assert got.tobytes() == want.tobytes()
+                    if numpy_is_libm() and i % 5 == 0:
+                        m.setattr(acoustics, "_acousticsc", None)
+                        ref = PossibleEchoes(model, wide, env, poses, gain, grp).table(sub)
+                        assert ref.shape == got.shape
+                        np.testing.assert_array_equal(ref, got)
+                extra += int(np.isfinite(got[:, 4:]).sum())
+    assert extra > 1000  # crosstalk and rough returns in the extra columns
