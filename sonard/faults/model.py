@@ -29,6 +29,7 @@ from sonard.maps.model import LineMap, MapSegment
 from sonard.sim import acoustics
 from sonard.sim.acoustics import (
     Radiation,
+    first_echo_distances,
     shortest_distances,
     simulate_echoes,
     simulate_pairs,
@@ -76,6 +77,49 @@ def nearby(env: Environment, xy: FloatArray, radius: float) -> Environment:
     )
 
 
+def _centre_spread(arr: FloatArray) -> tuple[FloatArray, float]:
+    """The centre of the poses ``arr`` ((3,) or (N, 3)) and their spread (the largest extent
+    of their positions): where the model's elements within reach are looked for. Kept for
+    the last poses seen (the map model, what may be heard and the pessimistic model of a
+    cycle ask for the same)."""
+    if arr.ndim == 1:
+        return arr[:2], 0.0
+    key = arr.tobytes()
+    if _SPREAD and _SPREAD[0][0] == key:
+        return _SPREAD[0][1], _SPREAD[0][2]
+    centre = arr.mean(axis=0)[:2]
+    centre.flags.writeable = False
+    spread = float(np.ptp(arr[:, :2], axis=0).max())
+    _SPREAD[:] = [(key, centre, spread)]
+    return centre, spread
+
+
+_SPREAD: list[tuple[bytes, FloatArray, float]] = []
+
+
+def _direct_paths(ring: SensorRing) -> tuple[IntArray, IntArray, IntArray]:
+    """Every sensor of ``ring``, the direct paths of those that have one and, per sensor,
+    its row among them (−1: none); kept for the last rings seen (a ring's are fixed)."""
+    hit = _DIRECT.get(id(ring))
+    if hit is not None and hit[0] is ring and hit[1] is ring.paths:
+        return hit[2]
+    every = np.arange(ring.count, dtype=np.int64)
+    direct = ring.paths.lookup(every, every)
+    has = direct >= 0
+    own = np.full(ring.count, -1, dtype=np.int64)
+    own[has] = np.arange(int(has.sum()))
+    out = (every, direct[has], own)
+    for a in out:
+        a.flags.writeable = False
+    if len(_DIRECT) >= 8:
+        _DIRECT.clear()
+    _DIRECT[id(ring)] = (ring, ring.paths, out)
+    return out
+
+
+_DIRECT: dict[int, tuple[SensorRing, object, tuple[IntArray, IntArray, IntArray]]] = {}
+
+
 @dataclass(frozen=True, slots=True)
 class SimulationModel:
     """Shortest detectable distance of every path of ``ring`` in a polygonal model (7.2)."""
@@ -99,8 +143,7 @@ class SimulationModel:
         ``poses``: the robot pose, or (N, 3) the pose at each sensor's firing (world frame of
         ``env``); ``subset``: only these paths (the others NaN)."""
         arr = poses.as_array() if isinstance(poses, Pose2) else np.asarray(poses, np.float64)
-        centre = arr[:2] if arr.ndim == 1 else arr.mean(axis=0)[:2]
-        spread = 0.0 if arr.ndim == 1 else float(np.ptp(arr[:, :2], axis=0).max())
+        centre, spread = _centre_spread(arr)
         local = kernels.nearby(env, centre, self.reach + spread)
         if local.segment_count == 0:
             return np.full(self.ring.paths.count, np.nan)
@@ -108,9 +151,7 @@ class SimulationModel:
         if subset is None:
             return shortest_distances(self.ring, echoes)
         out = np.full(self.ring.paths.count, np.nan)
-        out[subset] = cross_circle_radius(
-            echoes.length_m[:, 0], self.ring.paths.half_separation[subset]
-        )
+        out[subset] = first_echo_distances(echoes, self.ring.paths.half_separation[subset])
         return out
 
 
@@ -127,13 +168,12 @@ class SimulationModel:
         model's; NaN: no echo); ``poses`` (ring.count, 3) or (3,)."""
         ring = self.ring if ring is None else ring
         arr = np.asarray(poses, np.float64)
-        centre = arr[:2] if arr.ndim == 1 else arr.mean(axis=0)[:2]
-        spread = 0.0 if arr.ndim == 1 else float(np.ptp(arr[:, :2], axis=0).max())
+        centre, spread = _centre_spread(arr)
         local = kernels.nearby(env, centre, self.reach + spread)
         if local.segment_count == 0:
             return np.full(tx.shape[0], np.nan)
         echoes = simulate_pairs(ring, local, arr, tx, rx, radiation=self.radiation)
-        return np.asarray(cross_circle_radius(echoes.length_m[:, 0], half_separation))
+        return first_echo_distances(echoes, half_separation)
 
 
 class _UnitSpeckle(np.random.Generator):
@@ -187,8 +227,7 @@ class PossibleEchoes:
     def _prepare(self) -> tuple[Environment, Environment | None, _World]:
         if self._local is None:
             ring, arr = self.model.ring, self.poses
-            centre = arr.mean(axis=0)[:2]
-            spread = float(np.ptp(arr[:, :2], axis=0).max())
+            centre, spread = _centre_spread(arr)
             local = kernels.nearby(self.env, centre, self.wide.reach + spread)
             # a diffuse return is heard only if lt·lr ≤ range_max²·amplitude (amplitude ≤
             # reflectivity·gain): only walls that near, and what may occlude them, count
@@ -246,6 +285,15 @@ class PossibleEchoes:
         xp, xl = np.concatenate(extra_p), np.concatenate(extra_l)
         return _with_columns(d_spec, xp, cross_circle_radius(xl, hs[xp]))
 
+    def _rows(self, sel: IntArray) -> FloatArray:
+        """(len(sel), K) the rows ``sel`` (ascending, distinct) of :meth:`table`."""
+        local, near, world = self._prepare()
+        if local.segment_count:
+            rows = self._rows_compiled(local, near, world, sel)
+            if rows is not None:
+                return rows
+        return np.asarray(self.table(sel)[sel], np.float64)
+
     def _rows_compiled(self, local: Environment, near: Environment | None, world: _World,
                        sel: IntArray) -> FloatArray | None:
         """The rows ``sel`` of :meth:`table` in one compiled pass
@@ -264,13 +312,9 @@ class PossibleEchoes:
         (:func:`sonard.sim.multipath.crosstalk_sources`), simulated once, when first needed."""
         if self._sources is None:
             ring = self.model.ring
-            every = np.arange(ring.count, dtype=np.int64)
-            direct = ring.paths.lookup(every, every)
-            has = direct >= 0
+            every, direct, own = _direct_paths(ring)
             geo = simulate_echoes(ring, local, self.poses, radiation=self.model.radiation,
-                                  subset=direct[has])
-            own = np.full(ring.count, -1, dtype=np.int64)
-            own[has] = np.arange(int(has.sum()))
+                                  subset=direct)
             self._sources = crosstalk_sources(ring, local, world, geo, every, own)
         return self._sources
 
@@ -292,12 +336,12 @@ class PossibleEchoes:
             self._kept = np.full((npath, 1), np.nan)
         todo = np.flatnonzero((np.bincount(p, minlength=self._have.size) > 0) & ~self._have)
         if todo.size:
-            d = self.table(todo)
+            d = self._rows(todo)
             if d.shape[1] > self._kept.shape[1]:
                 wider = np.full((self._kept.shape[0], d.shape[1]), np.nan)
                 wider[:, : self._kept.shape[1]] = self._kept
                 self._kept = wider
-            self._kept[todo, : d.shape[1]] = d[todo]
+            self._kept[todo, : d.shape[1]] = d
             self._have[todo] = True
         return np.asarray(self._kept[p], np.float64)
 

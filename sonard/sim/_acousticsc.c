@@ -689,6 +689,29 @@ static double circle_radius(double length, double s) {
     return sq >= 0.0 ? sqrt(sq) : NAN;
 }
 
+/* acoustics.first_echo_distances: circle_radius of column col of each row of lengths
+ * (rows, cols) with that row's half separation */
+static PyObject *first_radius(PyObject *self, PyObject *args) {
+    PyObject *o[3];
+    Py_ssize_t rows, cols, col;
+    if (!PyArg_ParseTuple(args, "nnnOOO", &rows, &cols, &col, &o[0], &o[1], &o[2]))
+        return NULL;
+    if (rows < 0 || cols < 1 || col < 0 || col >= cols) {
+        PyErr_SetString(PyExc_ValueError, "first_radius: bad sizes");
+        return NULL;
+    }
+    static const char *names[3] = {"lengths", "half_separation", "out"};
+    const Py_ssize_t item[3] = {8, 8, 8};
+    const Py_ssize_t count[3] = {rows * cols, rows, rows};
+    Buf b[3];
+    if (get_all(o, b, 3, item, count, 2, names) < 0) return NULL;
+    const double *len = (const double *)b[0].view.buf, *hs = (const double *)b[1].view.buf;
+    double *out = (double *)b[2].view.buf;
+    for (Py_ssize_t r = 0; r < rows; r++) out[r] = circle_radius(len[r * cols + col], hs[r]);
+    release(b, 3);
+    Py_RETURN_NONE;
+}
+
 /* a scene's 15 arrays, in the order of acoustics._EnvTables' fields: p1, d, seglen, nrm, off,
  * refl, visible, corners, bisector, half_opening, corner_segments, corner_reflectivity,
  * occ, q1, q2 */
@@ -948,6 +971,7 @@ static PyMethodDef methods[] = {
     {"xt_sources", xt_sources, METH_VARARGS, "Crosstalk sources (multipath.crosstalk_sources)."},
     {"xt_heard", xt_heard, METH_VARARGS, "Crosstalk heard on paths (multipath.crosstalk_heard)."},
     {"possible", possible, METH_VARARGS, "What may be heard (model.PossibleEchoes.table)."},
+    {"first_radius", first_radius, METH_VARARGS, "Eq. 4.94 of the first echoes."},
     {"j1", py_j1, METH_O, "Bessel J1 as scipy.special.j1 computes it."},
     {"wrap", py_wrap, METH_O, "(a + pi) % (2 pi) - pi as numpy computes it."},
     {NULL, NULL, 0, NULL},

@@ -471,10 +471,25 @@ def shortest_distances(
 
     Paths with no echo get ``fill`` (the dissertation draws them at d_max; default NaN).
     """
-    d = cross_circle_radius(echoes.length_m[:, 0], ring.paths.half_separation)
+    d = first_echo_distances(echoes, ring.paths.half_separation)
     if fill is not None:
         d = np.where(np.isfinite(d), d, fill)
     return np.asarray(d, dtype=np.float64)
+
+
+def first_echo_distances(echoes: PathEchoes, half_separation: FloatArray) -> FloatArray:
+    """(P,) the distance of each path's first echo, eq. 4.94 with the path's half sensor
+    separation (:func:`sonard.geometry.sound.cross_circle_radius`; NaN: none); in the
+    compiled kernel when it is built (the same operations, sqrt correctly rounded in both)."""
+    length = echoes.length_m
+    hs = np.ascontiguousarray(half_separation, dtype=np.float64)
+    if _acousticsc is None or length.ndim != 2 or length.shape[1] == 0 \
+            or hs.shape != (length.shape[0],):
+        return np.asarray(cross_circle_radius(length[:, 0], half_separation), np.float64)
+    out = np.empty(length.shape[0])
+    _acousticsc.first_radius(length.shape[0], length.shape[1], 0,
+                             np.ascontiguousarray(length, np.float64), hs, out)
+    return out
 
 
 def _wrap(a: FloatArray) -> FloatArray:

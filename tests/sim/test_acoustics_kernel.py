@@ -143,3 +143,29 @@ def test_kernel_j1_is_scipys_and_wrap_is_numpys() -> None:
     a = np.random.default_rng(4).uniform(-30.0, 30.0, 3000)
     a[:4] = [-math.pi, math.pi, 3 * math.pi, 0.0]
     np.testing.assert_array_equal([kernel.wrap(float(v)) for v in a], acoustics._wrap(a))
+
+
+def test_first_echo_distances_are_eq_4_94_of_geometry_sound(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The compiled first-echo distances (eq. 4.94) are cross_circle_radius's, bit for bit
+    and NaN for NaN: no echo, a path shorter than the sensor separation, a direct path, an
+    exact grazing length; on the echoes of a ring and on random lengths."""
+    from sonard.geometry.sound import cross_circle_radius
+
+    assert acoustics._acousticsc is not None
+    rng = np.random.default_rng(5)
+    hs = rng.uniform(0.0, 0.4, 500)
+    hs[:10] = 0.0
+    length = rng.uniform(0.0, 10.0, (500, 4))
+    length[rng.random((500, 4)) < 0.3] = np.nan
+    length[10:20, 0] = 2.0 * hs[10:20]  # (m/2)² − s² = 0
+    length[20:30, 0] = 2.0 * hs[20:30] * 0.999  # shorter than the separation: NaN
+    length[30, 0] = np.inf
+    echoes = PathEchoes(length, np.zeros((500, 4), dtype=np.int64), 0)
+    got = acoustics.first_echo_distances(echoes, hs)
+    want = cross_circle_radius(length[:, 0], hs)
+    assert got.tobytes() == np.asarray(want, np.float64).tobytes()
+    monkeypatch.setattr(acoustics, "_acousticsc", None)
+    assert acoustics.first_echo_distances(echoes, hs).tobytes() == got.tobytes()
+    assert np.isnan(got[20:30]).all() and (got[10:20] == 0.0).all()
