@@ -1301,8 +1301,170 @@ done:
     return res;
 }
 
+/* evidence._recip_numpy: the reciprocity test's pass over the cross pairs q (paths ab[q],
+ * ba[q], sensors a[q], b[q]) with e echoes per path: ua / ub the echoes of one direction the
+ * other lacks (not within tol of any of its echoes, not beyond the last of a full list +
+ * tol), na / nb those also not within persist of the pair's echoes of the previous cycle
+ * (prev, both directions; none: has_prev 0), comp_a / comp_b compared both ways with the
+ * partner not declared, not_ua / not_ub no echo the other lacks; per sensor the pairs
+ * compared and the extra ones (bincounts as counts). */
+static PyObject *recip(PyObject *self, PyObject *args) {
+    enum { NB = 16 };
+    PyObject *o[NB];
+    Py_ssize_t nq, e, np_, n;
+    double tol, persist;
+    int has_prev;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nnnnddpOOOOOOOOOOOOOOOO", &nq, &e, &np_, &n, &tol, &persist,
+                          &has_prev, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7],
+                          &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15]))
+        return NULL;
+    if (nq < 0 || e < 1 || np_ < 0 || n < 0) {
+        PyErr_SetString(PyExc_ValueError, "recip: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"lengths", "listened", "prev", "declared", "ab", "ba", "a",
+                                    "b", "na_out", "nb_out", "not_ua_out", "not_ub_out",
+                                    "comp_a_out", "comp_b_out", "pairs_out", "extra_out"};
+    const Py_ssize_t item[NB] = {8, 1, 8, 1, 8, 8, 8, 8, 1, 1, 1, 1, 1, 1, 8, 8};
+    const Py_ssize_t count[NB] = {np_ * e, np_, has_prev ? np_ * e : -1, n, nq, nq, nq, nq,
+                                  nq * e, nq * e, nq, nq, nq, nq, n, n};
+    for (int i = 0; i < NB; i++) {
+        if (i == 2 && !has_prev) continue;
+        if (get(o[i], &b[i], item[i], count[i], i >= 8, names[i]) < 0) goto done;
+    }
+    const double *len = b[0].view.buf, *prev = has_prev ? b[2].view.buf : NULL;
+    const uint8_t *listened = b[1].view.buf, *declared = b[3].view.buf;
+    const int64_t *ab = b[4].view.buf, *ba = b[5].view.buf, *pa = b[6].view.buf;
+    const int64_t *pb = b[7].view.buf;
+    uint8_t *na = b[8].view.buf, *nb = b[9].view.buf, *not_ua = b[10].view.buf;
+    uint8_t *not_ub = b[11].view.buf, *comp_a = b[12].view.buf, *comp_b = b[13].view.buf;
+    int64_t *pairs = b[14].view.buf, *extra = b[15].view.buf;
+    for (Py_ssize_t q = 0; q < nq; q++) {
+        if (ab[q] < 0 || ab[q] >= np_ || ba[q] < 0 || ba[q] >= np_ || pa[q] < 0 || pa[q] >= n ||
+            pb[q] < 0 || pb[q] >= n) {
+            PyErr_SetString(PyExc_IndexError, "recip: index out of range");
+            goto done;
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) pairs[i] = extra[i] = 0;
+    for (Py_ssize_t q = 0; q < nq; q++) {
+        const double *xa = len + ab[q] * e, *xb = len + ba[q] * e;
+        double la = isfinite(xa[e - 1]) ? xa[e - 1] : INFINITY;
+        double lb = isfinite(xb[e - 1]) ? xb[e - 1] : INFINITY;
+        double lim = np_min(la, lb) + tol;
+        int any_ua = 0, any_ub = 0, any_na = 0, any_nb = 0;
+        for (int side = 0; side < 2; side++) {
+            const double *x = side ? xb : xa, *y = side ? xa : xb;
+            uint8_t *nx = (side ? nb : na) + q * e;
+            for (Py_ssize_t k = 0; k < e; k++) {
+                double v = x[k];
+                int u = isfinite(v) && v <= lim;
+                for (Py_ssize_t j = 0; u && j < e; j++)
+                    if (fabs(v - y[j]) <= tol) u = 0;
+                if (u) {
+                    if (side) any_ub = 1; else any_ua = 1;
+                }
+                int nn = u;
+                if (nn && prev) {
+                    const double *p1 = prev + ab[q] * e, *p2 = prev + ba[q] * e;
+                    for (Py_ssize_t j = 0; nn && j < e; j++)
+                        if (fabs(v - p1[j]) <= persist || fabs(v - p2[j]) <= persist) nn = 0;
+                }
+                nx[k] = (uint8_t)nn;
+                if (nn) {
+                    if (side) any_nb = 1; else any_na = 1;
+                }
+            }
+        }
+        int comp = listened[ab[q]] && listened[ba[q]];
+        int cb = comp && !declared[pa[q]], ca = comp && !declared[pb[q]];
+        comp_a[q] = (uint8_t)ca;
+        comp_b[q] = (uint8_t)cb;
+        not_ua[q] = (uint8_t)!any_ua;
+        not_ub[q] = (uint8_t)!any_ub;
+        pairs[pa[q]] += ca;
+        pairs[pb[q]] += cb;
+        extra[pb[q]] += cb && any_na && !any_ub;
+        extra[pa[q]] += ca && any_nb && !any_ua;
+    }
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
+/* evidence._time_base_numpy: per cross pair (paths ab, ba, sensors a, b; e >= 2 echoes) the
+ * first echoes compared both ways (both finite, neither the other's second within tol),
+ * the ratio q = received by b / sent by b where it is off (by more than tol and than dev);
+ * per sensor the pairs compared with the partner not declared; ratio_out (n, n) q at
+ * [b, a], 1 / q at [a, b], NaN elsewhere and in the declared sensors' columns. */
+static PyObject *time_base(PyObject *self, PyObject *args) {
+    enum { NB = 8 };
+    PyObject *o[NB];
+    Py_ssize_t nq, e, np_, n;
+    double tol, dev;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nnnnddOOOOOOOO", &nq, &e, &np_, &n, &tol, &dev, &o[0],
+                          &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7]))
+        return NULL;
+    if (nq < 0 || e < 2 || np_ < 0 || n < 0) {
+        PyErr_SetString(PyExc_ValueError, "time_base: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"lengths", "declared", "ab", "ba", "a", "b", "pairs_out",
+                                    "ratio_out"};
+    const Py_ssize_t item[NB] = {8, 1, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t count[NB] = {np_ * e, n, nq, nq, nq, nq, n, n * n};
+    for (int i = 0; i < NB; i++)
+        if (get(o[i], &b[i], item[i], count[i], i >= 6, names[i]) < 0) goto done;
+    const double *len = b[0].view.buf;
+    const uint8_t *declared = b[1].view.buf;
+    const int64_t *ab = b[2].view.buf, *ba = b[3].view.buf, *pa = b[4].view.buf;
+    const int64_t *pb = b[5].view.buf;
+    int64_t *pairs = b[6].view.buf;
+    double *ratio = b[7].view.buf;
+    for (Py_ssize_t q = 0; q < nq; q++) {
+        if (ab[q] < 0 || ab[q] >= np_ || ba[q] < 0 || ba[q] >= np_ || pa[q] < 0 || pa[q] >= n ||
+            pb[q] < 0 || pb[q] >= n) {
+            PyErr_SetString(PyExc_IndexError, "time_base: index out of range");
+            goto done;
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) pairs[i] = 0;
+    for (Py_ssize_t i = 0; i < n * n; i++) ratio[i] = NAN;
+    for (Py_ssize_t q = 0; q < nq; q++) {
+        const double *xa = len + ab[q] * e, *xb = len + ba[q] * e;
+        int drop = fabs(xa[0] - xb[1]) <= tol || fabs(xb[0] - xa[1]) <= tol;
+        int comp = isfinite(xa[0]) && isfinite(xb[0]) && !drop;
+        double r = xa[0] / xb[0];
+        int off = comp && fabs(xa[0] - xb[0]) > tol && fabs(r - 1.0) > dev;
+        pairs[pa[q]] += comp && !declared[pb[q]];
+        pairs[pb[q]] += comp && !declared[pa[q]];
+        if (off) {
+            ratio[pb[q] * n + pa[q]] = r;
+            ratio[pa[q] * n + pb[q]] = 1.0 / r;
+        }
+    }
+    for (Py_ssize_t j = 0; j < n; j++)
+        if (declared[j])
+            for (Py_ssize_t i = 0; i < n; i++) ratio[i * n + j] = NAN;
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
+    {"recip", recip, METH_VARARGS, "The reciprocity test's pass (evidence._recip_numpy)."},
+    {"time_base", time_base, METH_VARARGS, "The time-base test (evidence._time_base_numpy)."},
     {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
     {"matched", matched, METH_VARARGS, "Echoes with one in another list (evidence._matched)."},
     {"segment_distance", segment_distance, METH_VARARGS, "model._point_segment_distance."},

@@ -67,3 +67,13 @@ def step2(
     memory: int, complete: bool, agreed_age: _I, agreed_d: _F, rows_test: _I, rows_ref: _I,
     nb_x: _F, avail_nb: _B, lately_out: _B, cat_out: _I, corr_out: _B, quiet_out: _B, /,
 ) -> bool: ...
+def recip(
+    pairs: int, echoes: int, paths: int, sensors: int, tol: float, persist: float,
+    has_prev: bool, lengths: _F, listened: _B, prev: _F | None, declared: _B, ab: _I, ba: _I,
+    a: _I, b: _I, na_out: _B, nb_out: _B, not_ua_out: _B, not_ub_out: _B, comp_a_out: _B,
+    comp_b_out: _B, pairs_out: _I, extra_out: _I, /,
+) -> None: ...
+def time_base(
+    pairs: int, echoes: int, paths: int, sensors: int, tol: float, dev: float, lengths: _F,
+    declared: _B, ab: _I, ba: _I, a: _I, b: _I, pairs_out: _I, ratio_out: _F, /,
+) -> None: ...

@@ -173,6 +173,42 @@ def reciprocity(
     ``may_tol_m`` as a distance: a group member's crosstalk, a rough wall's diffuse return
     whose speckle differs between the two directions' firings) is not extra."""
     n = rows.count
+    _, ab, ba, a, b, _ = _cross_pairs(rows)
+    na, nb, not_ua, not_ub, comp_a, comp_b, pairs, extra = kernels.recip(
+        rows, lengths, listened, prev, declared, tol_m, persist_m
+    )
+    if may is not None and half_separation is not None:
+        # only where it can matter: a sensor with one extra pair among its compared ones
+        # gains no evidence (log(pf/ph) < the others' log((1−ph)/(1−pf)))
+        suspect = extra >= 2
+        if suspect.any():
+            xa, xb = lengths[ab], lengths[ba]  # received by b, received by a
+            for nx, x, path, rx in ((na, xa, ab, b), (nb, xb, ba, a)):
+                at = np.flatnonzero(nx.any(axis=1) & suspect[rx])
+                if at.size:
+                    d = cross_circle_radius(x[at], half_separation[path[at]][:, None])
+                    cand = may.at(path[at])
+                    with np.errstate(invalid="ignore"):
+                        hit = (np.abs(d[:, :, None] - cand[:, None, :]) <= may_tol_m).any(axis=2)
+                    nx[at] &= ~hit
+            extra_b = comp_b & na.any(axis=1) & not_ub
+            extra_a = comp_a & nb.any(axis=1) & not_ua
+            extra = (np.bincount(b, extra_b, minlength=n)
+                     + np.bincount(a, extra_a, minlength=n)).astype(np.int64)
+    return pairs, extra
+
+
+def _recip_numpy(
+    rows: AssessmentRows, lengths: FloatArray, listened: BoolArray, prev: FloatArray | None,
+    declared: BoolArray, tol_m: float, persist_m: float,
+) -> tuple[BoolArray, BoolArray, BoolArray, BoolArray, BoolArray, BoolArray, IntArray,
+           IntArray]:
+    """:func:`reciprocity`'s pass over the cross pairs before what may be heard (the
+    reference of :func:`sonard.faults.kernels.recip`): per pair and echo the extra echoes of
+    each direction (``na``, ``nb``), per pair no echo the other direction lacks
+    (``not_ua``, ``not_ub``) and compared with the partner not declared (``comp_a``,
+    ``comp_b``); per sensor the pairs compared and the extra ones."""
+    n = rows.count
     _, ab, ba, a, b, abba = _cross_pairs(rows)
     xa, xb = lengths[ab], lengths[ba]  # received by b, received by a
     last = xa.shape[1] - 1
@@ -191,29 +227,14 @@ def reciprocity(
         nb &= ~kernels.matched(xb, before, persist_m)
     comp = listened[ab] & listened[ba]
     comp_b, comp_a = comp & ~declared[a], comp & ~declared[b]  # the partner is not declared
-    not_ub, not_ua = ~ub.any(axis=1), ~ua.any(axis=1)
+    not_ub = np.asarray(~ub.any(axis=1), dtype=np.bool_)
+    not_ua = np.asarray(~ua.any(axis=1), dtype=np.bool_)
     extra_b = comp_b & na.any(axis=1) & not_ub
     extra_a = comp_a & nb.any(axis=1) & not_ua
-    if may is not None and half_separation is not None:
-        # only where it can matter: a sensor with one extra pair among its compared ones
-        # gains no evidence (log(pf/ph) < the others' log((1−ph)/(1−pf)))
-        pre = np.bincount(b, extra_b, minlength=n)
-        pre += np.bincount(a, extra_a, minlength=n)
-        suspect = pre >= 2
-        if suspect.any():
-            for nx, x, path, rx in ((na, xa, ab, b), (nb, xb, ba, a)):
-                at = np.flatnonzero(nx.any(axis=1) & suspect[rx])
-                if at.size:
-                    d = cross_circle_radius(x[at], half_separation[path[at]][:, None])
-                    cand = may.at(path[at])
-                    with np.errstate(invalid="ignore"):
-                        hit = (np.abs(d[:, :, None] - cand[:, None, :]) <= may_tol_m).any(axis=2)
-                    nx[at] &= ~hit
-            extra_b = comp_b & na.any(axis=1) & not_ub
-            extra_a = comp_a & nb.any(axis=1) & not_ua
     pairs = np.bincount(a, comp_a, minlength=n) + np.bincount(b, comp_b, minlength=n)
     extra = np.bincount(b, extra_b, minlength=n) + np.bincount(a, extra_a, minlength=n)
-    return pairs.astype(np.int64), extra.astype(np.int64)
+    return (na, nb, not_ua, not_ub, comp_a, comp_b, pairs.astype(np.int64),
+            extra.astype(np.int64))
 
 
 def _sensor_llr_numpy(
@@ -941,6 +962,17 @@ def time_base(
     first echo it receives is ``scale`` × the one its partner receives from it, on every pair.
     A first echo lost in one direction makes the second echo look scaled: pairs where either
     direction's first echo matches the other's second are not compared."""
+    return kernels.time_base(rows, lengths, declared, tol_m, dev)
+
+
+def _time_base_numpy(
+    rows: AssessmentRows,
+    lengths: FloatArray,
+    declared: BoolArray,
+    tol_m: float,
+    dev: float,
+) -> tuple[IntArray, FloatArray]:
+    """:func:`time_base` in numpy (the reference of :func:`sonard.faults.kernels.time_base`)."""
     n = rows.count
     _, ab, ba, a, b, _ = _cross_pairs(rows)
     xa, xb = lengths[ab], lengths[ba]  # received by b, received by a

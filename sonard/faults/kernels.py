@@ -381,6 +381,55 @@ def ratios(
     return out
 
 
+def recip(
+    rows: AssessmentRows, lengths: FloatArray, listened: BoolArray, prev: FloatArray | None,
+    declared: BoolArray, tol_m: float, persist_m: float,
+) -> tuple[BoolArray, BoolArray, BoolArray, BoolArray, BoolArray, BoolArray, IntArray,
+           IntArray]:
+    """:func:`sonard.faults.evidence._recip_numpy`: the reciprocity test's pass over the
+    cross pairs (the extra echoes of each direction, per sensor the pairs compared and the
+    extra ones)."""
+    from sonard.faults.evidence import _cross_pairs, _recip_numpy  # evidence imports this
+
+    e = lengths.shape[1] if lengths.ndim == 2 else 0
+    if _faultsc is None or e == 0 or (prev is not None and prev.shape != lengths.shape):
+        return _recip_numpy(rows, lengths, listened, prev, declared, tol_m, persist_m)
+    _, ab, ba, a, b, _ = _cross_pairs(rows)
+    nq, n = ab.shape[0], rows.count
+    c, f64 = np.ascontiguousarray, np.float64
+    na, nb = np.empty((nq, e), dtype=np.bool_), np.empty((nq, e), dtype=np.bool_)
+    flags = np.empty((4, nq), dtype=np.bool_)
+    pairs, extra = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    _faultsc.recip(
+        nq, e, lengths.shape[0], n, float(tol_m), float(persist_m), prev is not None,
+        c(lengths, f64), c(listened, np.bool_), None if prev is None else c(prev, f64),
+        c(declared, np.bool_), ab, ba, a, b, na, nb, flags[0], flags[1], flags[2], flags[3],
+        pairs, extra,
+    )
+    return na, nb, flags[0], flags[1], flags[2], flags[3], pairs, extra
+
+
+def time_base(
+    rows: AssessmentRows, lengths: FloatArray, declared: BoolArray, tol_m: float, dev: float,
+) -> tuple[IntArray, FloatArray]:
+    """:func:`sonard.faults.evidence._time_base_numpy`: per sensor the cross pairs compared
+    by their first echoes, per (sensor, partner) the received / sent ratio where it is off."""
+    from sonard.faults.evidence import _cross_pairs, _time_base_numpy  # evidence imports this
+
+    if _faultsc is None or lengths.ndim != 2 or lengths.shape[1] < 2:
+        return _time_base_numpy(rows, lengths, declared, tol_m, dev)
+    _, ab, ba, a, b, _ = _cross_pairs(rows)
+    n = rows.count
+    pairs = np.empty(n, dtype=np.int64)
+    ratio = np.empty((n, n))
+    _faultsc.time_base(
+        ab.shape[0], lengths.shape[1], lengths.shape[0], n, float(tol_m), float(dev),
+        np.ascontiguousarray(lengths, np.float64), np.ascontiguousarray(declared, np.bool_),
+        ab, ba, a, b, pairs, ratio,
+    )
+    return pairs, ratio
+
+
 def pair_readings(
     rows: AssessmentRows, ring: SensorRing, length: FloatArray, listened: BoolArray,
     consistency_m: float,

@@ -562,3 +562,53 @@ def test_step2_equal_numpy(seed: int) -> None:
         assert np.array_equal(ages[0], ages[1])
         assert np.array_equal(agreed[0], agreed[1], equal_nan=True)
     assert seen_confirmed == {True, False}
+
+
+def _cross_lengths(rng: np.random.Generator, rows: AssessmentRows, p: int, e: int
+                   ) -> np.ndarray:
+    """Random (P, E) echo lengths, ascending with NaN after the last, where the two
+    directions of a cross pair often hold the same echoes (within a few mm), one direction
+    an extra or a lost one, a scaled one, or a full list."""
+    x = np.sort(rng.uniform(0.3, 6.0, (p, e)), axis=1)
+    x[rng.random((p, e)) < 0.35] = np.nan
+    x = np.sort(x, axis=1)
+    _, ab, ba, _, _, _ = evidence._cross_pairs(rows)
+    same = rng.random(ab.shape[0]) < 0.6
+    x[ba[same]] = x[ab[same]] + rng.choice([0.0, 0.004, 0.03, 0.2], (int(same.sum()), 1))
+    scaled = rng.random(ab.shape[0]) < 0.1
+    x[ba[scaled]] = x[ab[scaled]] * rng.choice([0.7, 1.3, 1.02], (int(scaled.sum()), 1))
+    x[rng.integers(0, p, 5), 0] = 0.0
+    return np.asarray(x, np.float64)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_reciprocity_and_time_base_passes_equal_numpy(cfg: SonardConfig, seed: int) -> None:
+    """``_faultsc.recip`` and ``_faultsc.time_base`` give the numpy references' flags,
+    counts and ratios exactly: echoes matched within the tolerance and the persistence,
+    lists cut at MAX_ECHOES, a previous cycle or none, declared partners, unlistened paths,
+    first echoes lost (the second matches), zero lengths; on every ring of the tests."""
+    rng = np.random.default_rng(seed)
+    for ring in _rings(cfg):
+        rows = AssessmentRows.from_ring(ring)
+        p = ring.paths.count
+        for e in (4, 2, 1):
+            for k in range(6):
+                x = _cross_lengths(rng, rows, p, e)
+                prev = None if k % 3 == 0 else np.where(
+                    rng.random((p, e)) < 0.5, x + rng.choice([0.0, 0.01, 0.5], (p, e)), np.nan)
+                listened = rng.random(p) < 0.9
+                declared = rng.random(rows.count) < (0.0 if k < 2 else 0.2)
+                got = kernels.recip(rows, x, listened, prev, declared, 0.03, 0.05)
+                want = evidence._recip_numpy(rows, x, listened, prev, declared, 0.03, 0.05)
+                for g, w in zip(got, want, strict=True):
+                    assert g.dtype == w.dtype
+                    assert g.shape == w.shape
+                    assert np.array_equal(g, w)
+                if e >= 2:
+                    gt = kernels.time_base(rows, x, declared, 0.03, 0.1)
+                    with np.errstate(divide="ignore"):  # 1 / q of a zero length: inf
+                        wt = evidence._time_base_numpy(rows, x, declared, 0.03, 0.1)
+                    assert gt[0].dtype == wt[0].dtype
+                    assert np.array_equal(gt[0], wt[0])
+                    assert gt[1].tobytes() == wt[1].tobytes()
+    assert np.isfinite(wt[1]).any()

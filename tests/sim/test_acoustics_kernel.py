@@ -168,4 +168,5 @@ def test_first_echo_distances_are_eq_4_94_of_geometry_sound(
     assert got.tobytes() == np.asarray(want, np.float64).tobytes()
     monkeypatch.setattr(acoustics, "_acousticsc", None)
     assert acoustics.first_echo_distances(echoes, hs).tobytes() == got.tobytes()
-    assert np.isnan(got[20:30]).all() and (got[10:20] == 0.0).all()
+    assert np.isnan(got[20:30]).all()
+    assert (got[10:20] == 0.0).all()
