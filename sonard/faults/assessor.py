@@ -68,7 +68,7 @@ from sonard.faults.model import (
 )
 from sonard.faults.rows import AssessmentRows
 from sonard.geometry.pose import Pose2
-from sonard.geometry.ring import SensorMount
+from sonard.geometry.ring import SensorMount, SensorRing
 from sonard.mapping.types import MapTarget
 from sonard.maps.model import LineMap
 from sonard.sim.environment import Environment
@@ -211,6 +211,7 @@ class FaultAssessor:
         self._k = 0
         # per recent cycle the model, the firing poses, the readings and what may be heard
         self._history: list[tuple[Environment, FloatArray, PairReadings, PossibleEchoes]] = []
+        self._squint_views: dict[int, tuple[SensorRing, FloatArray, SensorRing]] = {}
         # … and the pessimistic model's distances with the paths simulated so far
         self._sim_cache: tuple[
             Environment, bytes, FloatArray, tuple[FloatArray, BoolArray] | None, PossibleEchoes
@@ -465,11 +466,7 @@ class FaultAssessor:
         sub = np.unique(rows.pair_ab[mine])  # the paths its pairs are simulated on
         grid = np.radians(SQUINT_GRID_DEG)
         n, k = self.count, grid.shape[0]
-        m = self.ring.mounts[i]
-        view = copy.copy(self.ring)
-        object.__setattr__(view, "mounts", self.ring.mounts + tuple(
-            SensorMount(m.x, m.y, m.heading + float(g)) for g in grid
-        ))
+        view = self._squint_view(i, grid)
         copies = (n + np.arange(k))[:, None]
         tx = np.where(paths.tx[sub] == i, copies, paths.tx[sub]).reshape(-1)
         rx = np.where(paths.rx[sub] == i, copies, paths.rx[sub]).reshape(-1)
@@ -531,6 +528,21 @@ class FaultAssessor:
         while hi < len(scores) - 1 and scores[hi + 1][0] <= tol:
             hi += 1
         return 0.5 * (scores[lo][1] + scores[hi][1]), best[0], at0, dead
+
+    def _squint_view(self, i: int, grid: FloatArray) -> SensorRing:
+        """The ring with K turned copies of sensor i appended (the trial headings ``grid``),
+        kept per sensor (a ring's and the grid's are fixed; the simulator keeps its mount
+        tables per ring object)."""
+        hit = self._squint_views.get(i)
+        if hit is not None and hit[0] is self.ring and np.array_equal(hit[1], grid):
+            return hit[2]
+        m = self.ring.mounts[i]
+        view = copy.copy(self.ring)
+        object.__setattr__(view, "mounts", self.ring.mounts + tuple(
+            SensorMount(m.x, m.y, m.heading + float(g)) for g in grid
+        ))
+        self._squint_views[i] = (self.ring, grid, view)
+        return view
 
     def _squint_may_pass(
         self, seen: list[tuple[FloatArray, FloatArray, BoolArray, PairReadings, PossibleEchoes]],
@@ -728,7 +740,7 @@ class FaultAssessor:
             # what may be heard in three cycles on end: the diffuse returns at their mean
             # amplitude (the speckle changes from cycle to cycle as the robot moves)
             steady = PossibleEchoes(self.model, self.wide_model, env, poses,
-                                    fc.may_rough_gain_steady)
+                                    fc.may_rough_gain_steady, like=may)
             self._history.append((env, poses, real, steady))
             del self._history[:-SQUINT_CYCLES]
         else:

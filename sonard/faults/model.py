@@ -210,12 +210,20 @@ class PossibleEchoes:
     def __init__(
         self, model: SimulationModel, wide: SimulationModel, env: Environment,
         poses: FloatArray, rough_gain: float, group_of: IntArray | None = None,
+        like: PossibleEchoes | None = None,
     ) -> None:
         ring = model.ring
         arr = np.asarray(poses, np.float64)
         self.poses = np.broadcast_to(arr, (ring.count, 3)) if arr.ndim == 1 else arr
         self.model, self.wide, self.env, self.rough_gain = model, wide, env, rough_gain
         self.group_of = group_of
+        # ``like``: what may be heard in the same model at the same poses (another rough
+        # gain, no crosstalk): its model within reach and its world poses are these
+        if like is not None and not (like.model is model and like.wide is wide
+                                     and like.env is env and like.poses is self.poses):
+            like = None
+        self._like = like
+        self._reach: tuple[Environment, float, FloatArray, _World] | None = None
         # the paths simulated so far and their possible distances (NaN padded)
         self._have = np.zeros(0, dtype=np.bool_)
         self._kept = np.zeros((0, 1))
@@ -224,11 +232,21 @@ class PossibleEchoes:
         self._sources: tuple[FloatArray, FloatArray, BoolArray] | None = None
         self._local: tuple[Environment, Environment | None, _World] | None = None
 
+    def _within_reach(self) -> tuple[Environment, float, FloatArray, _World]:
+        """The model within the widened cone's reach of the poses, their spread and centre,
+        the world poses of the ring's paths (shared with ``like``)."""
+        if self._like is not None:
+            return self._like._within_reach()
+        if self._reach is None:
+            centre, spread = _centre_spread(self.poses)
+            local = kernels.nearby(self.env, centre, self.wide.reach + spread)
+            self._reach = (local, spread, centre, _World.of(self.model.ring, self.poses))
+        return self._reach
+
     def _prepare(self) -> tuple[Environment, Environment | None, _World]:
         if self._local is None:
-            ring, arr = self.model.ring, self.poses
-            centre, spread = _centre_spread(arr)
-            local = kernels.nearby(self.env, centre, self.wide.reach + spread)
+            ring = self.model.ring
+            local, spread, centre, world = self._within_reach()
             # a diffuse return is heard only if lt·lr ≤ range_max²·amplitude (amplitude ≤
             # reflectivity·gain): only walls that near, and what may occlude them, count
             near = None
@@ -238,7 +256,7 @@ class PossibleEchoes:
                 r = ring.range_max * math.sqrt(self.rough_gain * refl) + body + spread
                 near = kernels.nearby(local, centre, r)
                 near = near if near.segment_count else None
-            self._local = (local, near, _World.of(ring, arr))
+            self._local = (local, near, world)
         return self._local
 
     def table(self, subset: IntArray | None = None) -> FloatArray:
