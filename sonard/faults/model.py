@@ -307,21 +307,22 @@ class PossibleEchoes:
         """(len(sel), K) the rows ``sel`` (ascending, distinct) of :meth:`table`."""
         local, near, world = self._prepare()
         if local.segment_count:
-            rows = self._rows_compiled(local, near, world, sel)
+            rows = self._rows_compiled(local, near, world, sel, ascending=True)
             if rows is not None:
                 return rows
         return np.asarray(self.table(sel)[sel], np.float64)
 
     def _rows_compiled(self, local: Environment, near: Environment | None, world: _World,
-                       sel: IntArray) -> FloatArray | None:
+                       sel: IntArray, ascending: bool = False) -> FloatArray | None:
         """The rows ``sel`` of :meth:`table` in one compiled pass
-        (:func:`sonard.sim.multipath.possible_rows_compiled`; ``None``: not available)."""
+        (:func:`sonard.sim.multipath.possible_rows_compiled`; ``None``: not available;
+        ``ascending``: ``sel`` is known to ascend strictly)."""
         if acoustics.compiled_kernel() is None:
             return None
         sources = None if self.group_of is None else self._crosstalk_sources(local, world)
         return possible_rows_compiled(
             self.model.ring, self.wide.ring, local, near, world, sel, self.wide.radiation,
-            self.model.radiation, self.rough_gain, self.group_of, sources,
+            self.model.radiation, self.rough_gain, self.group_of, sources, ascending,
         )
 
     def _crosstalk_sources(self, local: Environment, world: _World
@@ -349,18 +350,20 @@ class PossibleEchoes:
         and between a path's entries)."""
         p = np.asarray(paths, np.int64).ravel()
         if self._have.size == 0:
-            npath = self.model.ring.paths.count
-            self._have = np.zeros(npath, dtype=np.bool_)
-            self._kept = np.full((npath, 1), np.nan)
+            self._have = np.zeros(self.model.ring.paths.count, dtype=np.bool_)
         todo = np.flatnonzero((np.bincount(p, minlength=self._have.size) > 0) & ~self._have)
         if todo.size:
             d = self._rows(todo)
-            if d.shape[1] > self._kept.shape[1]:
+            if self._kept.shape[0] == 0:
+                self._kept = np.full((self._have.size, max(d.shape[1], 1)), np.nan)
+            elif d.shape[1] > self._kept.shape[1]:
                 wider = np.full((self._kept.shape[0], d.shape[1]), np.nan)
                 wider[:, : self._kept.shape[1]] = self._kept
                 self._kept = wider
             self._kept[todo, : d.shape[1]] = d
             self._have[todo] = True
+        if self._kept.shape[0] == 0:  # nothing asked yet
+            self._kept = np.full((self._have.size, 1), np.nan)
         return np.asarray(self._kept[p], np.float64)
 
 

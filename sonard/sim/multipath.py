@@ -568,6 +568,7 @@ def possible_rows_compiled(
     ring: SensorRing, wide: SensorRing, local: Environment, near: Environment | None,
     w: _World, sel: IntArray, wide_rad: Radiation, rad: Radiation, rough_gain: float,
     group_of: IntArray | None, sources: tuple[FloatArray, FloatArray, BoolArray] | None,
+    ascending: bool = False,
 ) -> FloatArray | None:
     """What may be heard on the paths ``sel`` (ascending, distinct) in one compiled pass
     (``_acousticsc.possible``; ``None``: no kernel, or rings the pass does not cover): per
@@ -576,6 +577,7 @@ def possible_rows_compiled(
     echo heard on the path (:func:`crosstalk_heard_by` with the ``sources``; none without
     ``group_of``), then of the diffuse returns of ``near``'s walls without a specular echo
     in ``ring``'s cone (:func:`rough_echoes` with unit speckle; none without ``near``) —
+    ``ascending``: the caller knows ``sel`` ascends (not checked again) —
     the columns of ``sonard.faults.model._with_columns``, NaN padded. The same operations
     as those functions in their order (the planes' signed distances numpy's products, as
     there): bit-identical, the numpy composition the reference (tests/sim)."""
@@ -584,7 +586,7 @@ def possible_rows_compiled(
     if (kernel is None or wide.range_max != ring.range_max or wide.range_min != ring.range_min
             or acoustics.PULSE_US * 1e-6 * wide.speed_of_sound != merge):
         return None
-    if sel.size > 1 and not bool(np.all(sel[1:] > sel[:-1])):
+    if not ascending and sel.size > 1 and not bool(np.all(sel[1:] > sel[:-1])):
         return None
     f64, c = np.float64, np.ascontiguousarray
     k = MAX_ECHOES
