@@ -1461,9 +1461,178 @@ done:
     return res;
 }
 
+/* confidence.confidences before its exponentials (f_conf's argument -(x/alpha)^2, with x
+ * 0 where NaN): per pair ok = status <= 1 (heard or silent), dist_out its distance where ok
+ * (else 0); with a model (has_sim) per step-1 row sim_x = Dr - Ds of its pair (NaN where
+ * not ok) and arg_out; without, the step-1 outputs are not touched. */
+static PyObject *conf_rows(PyObject *self, PyObject *args) {
+    enum { NB = 7 };
+    PyObject *o[NB];
+    Py_ssize_t nq, rs;
+    double alpha;
+    int has_sim;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nndpOOOOOOO", &nq, &rs, &alpha, &has_sim, &o[0], &o[1], &o[2],
+                          &o[3], &o[4], &o[5], &o[6]))
+        return NULL;
+    if (nq < 0 || rs < 0) {
+        PyErr_SetString(PyExc_ValueError, "conf_rows: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"status", "distance", "sim", "sim_pair", "dist_out",
+                                    "sim_x_out", "arg_out"};
+    const Py_ssize_t item[NB] = {8, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t count[NB] = {nq, nq, nq, rs, nq, rs, rs};
+    for (int i = 0; i < NB; i++) {
+        if (!has_sim && (i == 2 || i == 3 || i == 5 || i == 6)) continue;
+        if (get(o[i], &b[i], item[i], count[i], i >= 4, names[i]) < 0) goto done;
+    }
+    const int64_t *status = b[0].view.buf;
+    const double *distance = b[1].view.buf;
+    double *dist = b[4].view.buf;
+    for (Py_ssize_t q = 0; q < nq; q++) dist[q] = status[q] <= 1 ? distance[q] : 0.0;
+    if (has_sim) {
+        const double *sim = b[2].view.buf;
+        const int64_t *sp = b[3].view.buf;
+        double *sim_x = b[5].view.buf, *arg = b[6].view.buf;
+        for (Py_ssize_t r = 0; r < rs; r++) {
+            int64_t q = sp[r];
+            if (q < 0 || q >= nq) {
+                PyErr_SetString(PyExc_IndexError, "conf_rows: pair out of range");
+                goto done;
+            }
+            double x = status[q] <= 1 ? distance[q] - sim[q] : NAN;
+            sim_x[r] = x;
+            double t = (isnan(x) ? 0.0 : x) / alpha;
+            arg[r] = -(t * t);
+        }
+    }
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
+/* confidence.confidences' step-2 rows before the exponentials: valid where both pairs are
+ * ok (status <= 1), nb_x = delta rho where valid (else NaN), arg_out f_conf's argument. */
+static PyObject *conf_nb(PyObject *self, PyObject *args) {
+    enum { NB = 7 };
+    PyObject *o[NB];
+    Py_ssize_t nq, rn;
+    double alpha;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nndOOOOOOO", &nq, &rn, &alpha, &o[0], &o[1], &o[2], &o[3],
+                          &o[4], &o[5], &o[6]))
+        return NULL;
+    if (nq < 0 || rn < 0) {
+        PyErr_SetString(PyExc_ValueError, "conf_nb: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"status", "nb", "rows_test", "rows_ref", "valid_out",
+                                    "nb_x_out", "arg_out"};
+    const Py_ssize_t item[NB] = {8, 8, 8, 8, 1, 8, 8};
+    const Py_ssize_t count[NB] = {nq, rn, rn, rn, rn, rn, rn};
+    for (int i = 0; i < NB; i++)
+        if (get(o[i], &b[i], item[i], count[i], i >= 4, names[i]) < 0) goto done;
+    const int64_t *status = b[0].view.buf, *rt = b[2].view.buf, *rr = b[3].view.buf;
+    const double *nb = b[1].view.buf;
+    uint8_t *valid = b[4].view.buf;
+    double *nb_x = b[5].view.buf, *arg = b[6].view.buf;
+    for (Py_ssize_t r = 0; r < rn; r++) {
+        if (rt[r] < 0 || rt[r] >= nq || rr[r] < 0 || rr[r] >= nq) {
+            PyErr_SetString(PyExc_IndexError, "conf_nb: pair out of range");
+            goto done;
+        }
+        int v = status[rt[r]] <= 1 && status[rr[r]] <= 1;
+        valid[r] = (uint8_t)v;
+        double x = v ? nb[r] : NAN;
+        nb_x[r] = x;
+        double t = (isnan(x) ? 0.0 : x) / alpha;
+        arg[r] = -(t * t);
+    }
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
+/* confidence.confidences after its exponentials: cs = the step-1 rows' f (0 where sim_x is
+ * not finite) summed per owner in row order (np.bincount) / max(ms, 1), cn the same of the
+ * valid step-2 rows / max(mn, 1), co = l1 cs + l2 cn (without a model l2 cn). */
+static PyObject *conf_sums(PyObject *self, PyObject *args) {
+    enum { NB = 13 };
+    PyObject *o[NB];
+    Py_ssize_t n, rs, rn;
+    int has_sim;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nnnpOOOOOOOOOOOOO", &n, &rs, &rn, &has_sim, &o[0], &o[1],
+                          &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10],
+                          &o[11], &o[12]))
+        return NULL;
+    if (n < 0 || rs < 0 || rn < 0) {
+        PyErr_SetString(PyExc_ValueError, "conf_sums: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"sim_x", "es", "sim_owner", "ms", "valid", "en",
+                                    "rows_owner", "mn", "l1", "l2", "cs_out", "cn_out",
+                                    "co_out"};
+    const Py_ssize_t item[NB] = {8, 8, 8, 8, 1, 8, 8, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t count[NB] = {rs, rs, rs, n, rn, rn, rn, n, n, n, n, n, n};
+    for (int i = 0; i < NB; i++) {
+        if (!has_sim && (i <= 3 || i == 8 || i == 10)) continue;
+        if (get(o[i], &b[i], item[i], count[i], i >= 10, names[i]) < 0) goto done;
+    }
+    const uint8_t *valid = b[4].view.buf;
+    const double *en = b[5].view.buf, *l2 = b[9].view.buf;
+    const int64_t *ro = b[6].view.buf, *mn = b[7].view.buf;
+    double *cn = b[11].view.buf, *co = b[12].view.buf;
+    for (Py_ssize_t r = 0; r < rn; r++)
+        if (ro[r] < 0 || ro[r] >= n) {
+            PyErr_SetString(PyExc_IndexError, "conf_sums: owner out of range");
+            goto done;
+        }
+    for (Py_ssize_t i = 0; i < n; i++) cn[i] = 0.0;
+    for (Py_ssize_t r = 0; r < rn; r++) cn[ro[r]] += valid[r] ? en[r] : 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) cn[i] = cn[i] / (double)(mn[i] > 1 ? mn[i] : 1);
+    if (has_sim) {
+        const double *sim_x = b[0].view.buf, *es = b[1].view.buf, *l1 = b[8].view.buf;
+        const int64_t *so = b[2].view.buf, *ms = b[3].view.buf;
+        double *cs = b[10].view.buf;
+        for (Py_ssize_t r = 0; r < rs; r++)
+            if (so[r] < 0 || so[r] >= n) {
+                PyErr_SetString(PyExc_IndexError, "conf_sums: owner out of range");
+                goto done;
+            }
+        for (Py_ssize_t i = 0; i < n; i++) cs[i] = 0.0;
+        for (Py_ssize_t r = 0; r < rs; r++) cs[so[r]] += isfinite(sim_x[r]) ? es[r] : 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            cs[i] = cs[i] / (double)(ms[i] > 1 ? ms[i] : 1);
+            co[i] = l1[i] * cs[i] + l2[i] * cn[i];
+        }
+    } else {
+        for (Py_ssize_t i = 0; i < n; i++) co[i] = l2[i] * cn[i];
+    }
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"recip", recip, METH_VARARGS, "The reciprocity test's pass (evidence._recip_numpy)."},
+    {"conf_rows", conf_rows, METH_VARARGS, "Step-1 rows of confidence.confidences."},
+    {"conf_nb", conf_nb, METH_VARARGS, "Step-2 rows of confidence.confidences."},
+    {"conf_sums", conf_sums, METH_VARARGS, "cs, cn, co of confidence.confidences."},
     {"time_base", time_base, METH_VARARGS, "The time-base test (evidence._time_base_numpy)."},
     {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
     {"matched", matched, METH_VARARGS, "Echoes with one in another list (evidence._matched)."},

@@ -77,3 +77,16 @@ def time_base(
     pairs: int, echoes: int, paths: int, sensors: int, tol: float, dev: float, lengths: _F,
     declared: _B, ab: _I, ba: _I, a: _I, b: _I, pairs_out: _I, ratio_out: _F, /,
 ) -> None: ...
+def conf_rows(
+    pairs: int, rows: int, alpha: float, has_sim: bool, status: _I, distance: _F,
+    sim: _F | None, sim_pair: _I, dist_out: _F, sim_x_out: _F | None, arg_out: _F | None, /,
+) -> None: ...
+def conf_nb(
+    pairs: int, rows: int, alpha: float, status: _I, nb: _F, rows_test: _I, rows_ref: _I,
+    valid_out: _B, nb_x_out: _F, arg_out: _F, /,
+) -> None: ...
+def conf_sums(
+    sensors: int, sim_rows: int, nb_rows: int, has_sim: bool, sim_x: _F | None, es: _F | None,
+    sim_owner: _I, ms: _I, valid: _B, en: _F, rows_owner: _I, mn: _I, l1: _F, l2: _F,
+    cs_out: _F | None, cn_out: _F, co_out: _F, /,
+) -> None: ...

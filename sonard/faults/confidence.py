@@ -205,7 +205,23 @@ def confidences(
     alpha: float,
     sigma_rho: float,
 ) -> StepResults:
-    """cs (7.3), cn (7.4), co and tf (7.5, eqs. 7.3–7.6) exactly as the text defines them."""
+    """cs (7.3), cn (7.4), co and tf (7.5, eqs. 7.3–7.6) exactly as the text defines them;
+    the steps around the exponentials in the compiled kernel when it is built
+    (:func:`sonard.faults.kernels.confidences`, this code the reference)."""
+    if kernels.compiled():
+        return kernels.confidences(rows, arcs, real, sim, alpha, sigma_rho)
+    return _confidences_numpy(rows, arcs, real, sim, alpha, sigma_rho)
+
+
+def _confidences_numpy(
+    rows: AssessmentRows,
+    arcs: ArcElements,
+    real: PairReadings,
+    sim: FloatArray | None,
+    alpha: float,
+    sigma_rho: float,
+) -> StepResults:
+    """:func:`confidences` in numpy (the reference and the fallback)."""
     n = rows.count
     ok = real.status <= SILENT
     sim_x: FloatArray | None = None

@@ -32,7 +32,7 @@ except ImportError:  # pragma: no cover - no compiler at install time: the numpy
 
 if TYPE_CHECKING:
     from sonard.cycles.model import Cycle
-    from sonard.faults.confidence import ArcElements, PairReadings
+    from sonard.faults.confidence import ArcElements, PairReadings, StepResults
     from sonard.faults.diagnosis import SensorTracker
     from sonard.faults.evidence import CycleEvidence
     from sonard.faults.rows import AssessmentRows
@@ -428,6 +428,41 @@ def time_base(
         ab, ba, a, b, pairs, ratio,
     )
     return pairs, ratio
+
+
+def confidences(
+    rows: AssessmentRows, arcs: ArcElements, real: PairReadings, sim: FloatArray | None,
+    alpha: float, sigma_rho: float,
+) -> StepResults:
+    """:func:`sonard.faults.confidence._confidences_numpy`: cs, cn, co and tf of 7.3–7.5,
+    the rows and sums in C, the exponentials of f (eq. 7.1) numpy's."""
+    from sonard.faults.confidence import StepResults, _confidences_numpy
+
+    if _faultsc is None:
+        return _confidences_numpy(rows, arcs, real, sim, alpha, sigma_rho)
+    c, i64, f64 = np.ascontiguousarray, np.int64, np.float64
+    n, nq = rows.count, real.status.shape[0]
+    rs, rn = rows.sim_pair.shape[0], arcs.rows_test.shape[0]
+    status = c(real.status, i64)
+    has_sim = sim is not None
+    dist = np.empty(nq)
+    sim_x, arg_s = (np.empty(rs), np.empty(rs)) if has_sim else (None, None)
+    _faultsc.conf_rows(nq, rs, float(alpha), has_sim, status, c(real.distance, f64),
+                       None if sim is None else c(sim, f64), c(rows.sim_pair, i64), dist,
+                       sim_x, arg_s)
+    nb = delta_rho(arcs, dist, sigma_rho)
+    valid, nb_x, arg_n = np.empty(rn, dtype=np.bool_), np.empty(rn), np.empty(rn)
+    _faultsc.conf_nb(nq, rn, float(alpha), status, c(nb, f64), c(arcs.rows_test, i64),
+                     c(arcs.rows_ref, i64), valid, nb_x, arg_n)
+    l1, l2, tf = rows.weights(has_sim)
+    cs = np.empty(n) if has_sim else None
+    cn, co = np.empty(n), np.empty(n)
+    _faultsc.conf_sums(
+        n, rs, rn, has_sim, sim_x, None if arg_s is None else np.exp(arg_s),
+        c(rows.sim_owner, i64), c(rows.ms, i64), valid, np.exp(arg_n), c(arcs.rows_owner, i64),
+        c(rows.mn, i64), c(l1, f64), c(l2, f64), cs, cn, co,
+    )
+    return StepResults(cs, cn, co, tf, sim_x, nb_x)
 
 
 def pair_readings(

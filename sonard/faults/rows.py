@@ -141,8 +141,23 @@ class AssessmentRows:
 
     def weights(self, with_model: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
         """λ1, λ2 (eqs. 7.4, 7.5) and tf (eq. 7.6) per sensor; without a model λ1 = 0 and
-        tf = 1/mn (7.5: "the first step … can be completely omitted")."""
+        tf = 1/mn (7.5: "the first step … can be completely omitted"). Kept per rows
+        (a ring's are fixed; read-only)."""
+        key = (id(self), with_model)
+        hit = _WEIGHTS.get(key)
+        if hit is not None and hit[0] is self:
+            return hit[1]
         ms = self.ms.astype(np.float64) if with_model else np.zeros(self.count)
         mn = self.mn.astype(np.float64)
         tot = np.maximum(ms + mn, 1.0)
-        return ms / tot, mn / tot, 1.0 / tot
+        out = (ms / tot, mn / tot, 1.0 / tot)
+        for a in out:
+            a.flags.writeable = False
+        if len(_WEIGHTS) >= 16:
+            _WEIGHTS.clear()
+        _WEIGHTS[key] = (self, out)
+        return out
+
+
+_WEIGHTS: dict[tuple[int, bool], tuple[AssessmentRows, tuple[FloatArray, FloatArray,
+                                                          FloatArray]]] = {}

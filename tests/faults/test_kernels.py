@@ -612,3 +612,35 @@ def test_reciprocity_and_time_base_passes_equal_numpy(cfg: SonardConfig, seed: i
                     assert np.array_equal(gt[0], wt[0])
                     assert gt[1].tobytes() == wt[1].tobytes()
     assert np.isfinite(wt[1]).any()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_confidences_equal_numpy(cfg: SonardConfig, seed: int) -> None:
+    """``kernels.confidences`` (the rows and sums of 7.3–7.5 in C, numpy's exponentials)
+    gives confidence._confidences_numpy's cs, cn, co, tf and rows double for double, NaN for
+    NaN: every pair status, models with and without echoes, no model, a model farther than
+    every reading, on every ring of the tests."""
+    rng = np.random.default_rng(seed)
+    for ring in _rings(cfg):
+        rows = AssessmentRows.from_ring(ring)
+        arcs = ArcElements.build(rows, ring, cfg.faults.arc_points)
+        q = rows.pair_a.shape[0]
+        for k in range(8):
+            status = rng.integers(0, 4, q).astype(np.int64)
+            dist = np.where(status <= 1, rng.uniform(0.2, ring.range_max, q), np.nan)
+            dist[status == 1] = ring.range_max
+            base = confidence.pair_readings(
+                rows, ring, np.full(ring.paths.count, np.nan),
+                np.ones(ring.paths.count, dtype=np.bool_), 0.05)
+            real = replace(base, distance=dist, status=status)
+            sim = None if k % 4 == 0 else np.where(
+                rng.random(q) < 0.7, dist + rng.normal(0.0, 0.2 * k, q), np.nan)
+            got = kernels.confidences(rows, arcs, real, sim, 0.3, 0.05)
+            want = confidence._confidences_numpy(rows, arcs, real, sim, 0.3, 0.05)
+            for name in ("cs", "cn", "co", "tf", "sim_x", "nb_x"):
+                g, w = getattr(got, name), getattr(want, name)
+                if w is None:
+                    assert g is None, name
+                    continue
+                assert g.dtype == w.dtype, name
+                assert g.tobytes() == w.tobytes(), name
