@@ -11,7 +11,9 @@
  * passes of the evidence and of the decision itself, the numpy code's decisions exactly:
  * Dr of 7.3 (pair_readings), the step-1 and step-2 rows' categories (step1, step2), the
  * per-sensor LLR and the length ratios (sensor_llr, ratios), the sensor tracker's cycle
- * (tracker). Each is the numpy code's
+ * (tracker); (branch fcost5) the reciprocity and time-base tests' passes over the cross
+ * pairs (recip, time_base) and the confidences of 7.3-7.5 around their exponentials, which
+ * stay numpy's (conf_rows, conf_nb, conf_sums). Each is the numpy code's
  * arithmetic operation for operation (the numpy
  * code stays the reference and the fallback, tests/faults/test_kernels.py), so the results
  * are bit-identical: compiled with -ffp-contract=off (no fused multiply-add), hypot is the C

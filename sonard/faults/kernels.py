@@ -4,7 +4,10 @@ code as reference and fallback (issues 11/13).
 Only parts that encode no decision: the simulation model's local part (which segments and
 corners of the model are within reach, :func:`sonard.faults.model.nearby`), the closest pair
 of line elements of every overlap (eq. 7.2, :meth:`ArcElements.delta_rho`) and the echo
-matching of the reciprocity test (:func:`sonard.faults.evidence._matched`). Each function
+matching of the reciprocity test (:func:`sonard.faults.evidence._matched`); and the
+per-cycle passes of the evidence and the decision (branches fcost4, fcost5: Dr, the step-1
+and step-2 categories, the verdicts, the LLR, the ratios, the tracker, the reciprocity and
+time-base passes, the confidences of 7.3–7.5 around their exponentials). Each function
 gives the reference's result bit for bit (tests/faults/test_kernels.py); without the
 compiled module (no compiler at install time) it runs the reference.
 
