@@ -1629,9 +1629,74 @@ done:
     return res;
 }
 
+/* eq. 4.94 as geometry.sound.cross_circle_radius computes it (NaN where (L/2)^2 < s^2) */
+static double circle_radius(double length, double s) {
+    double half = 0.5 * length;
+    double sq = half * half - s * s;
+    return sq >= 0.0 ? sqrt(np_max(sq, 0.0)) : NAN;
+}
+
+/* EvidenceRows.cycle's error-code test against the model (evidence._err_code_numpy): per
+ * step-1 row r (pair sp[r], owner sim_owner[r]) the distance of the direction the owner
+ * received (ring.distances of real_len_to_tof: c t / 2 direct, eq. 4.94 cross, from the
+ * length / c * 1e6 of the time of flight), both it and the model's (sim_path of the path
+ * recv[r]) clipped to dmax (NaN or infinite: dmax) into got_out; is_err (in place) keeps
+ * the rows where the two differ by more than agree. */
+static PyObject *err_code(PyObject *self, PyObject *args) {
+    enum { NB = 10 };
+    PyObject *o[NB];
+    Py_ssize_t nop, nq, np_;
+    double c, dmax, agree;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nnndddOOOOOOOOOO", &nop, &nq, &np_, &c, &dmax, &agree, &o[0],
+                          &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9]))
+        return NULL;
+    if (nop < 0 || nq < 0 || np_ < 0) {
+        PyErr_SetString(PyExc_ValueError, "err_code: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"sim_pair", "sim_owner", "pair_b", "length_ab",
+                                    "length_ba", "recv", "half_separation", "sim_path",
+                                    "is_err", "got_out"};
+    const Py_ssize_t item[NB] = {8, 8, 8, 8, 8, 8, 8, 8, 1, 8};
+    const Py_ssize_t count[NB] = {nop, nop, nq, nq, nq, nop, np_, np_, nop, nop};
+    for (int i = 0; i < NB; i++)
+        if (get(o[i], &b[i], item[i], count[i], i >= 8, names[i]) < 0) goto done;
+    const int64_t *sp = b[0].view.buf, *so = b[1].view.buf, *pb = b[2].view.buf;
+    const double *lab = b[3].view.buf, *lba = b[4].view.buf;
+    const int64_t *recv = b[5].view.buf;
+    const double *hs = b[6].view.buf, *sim = b[7].view.buf;
+    uint8_t *is_err = b[8].view.buf;
+    double *got = b[9].view.buf;
+    const double half_c = c * 0.5e-6, full_c = c * 1e-6;
+    for (Py_ssize_t r = 0; r < nop; r++) {
+        int64_t q = sp[r], p = recv[r];
+        if (q < 0 || q >= nq || p < 0 || p >= np_) {
+            PyErr_SetString(PyExc_IndexError, "err_code: index out of range");
+            goto done;
+        }
+        double length = so[r] == pb[q] ? lab[q] : lba[q];
+        double tof = length / c * 1e6;
+        double s = hs[p];
+        double d = s == 0.0 ? tof * half_c : circle_radius(tof * full_c, s);
+        double g = isfinite(d) ? np_min(d, dmax) : dmax;
+        double w = isfinite(sim[p]) ? np_min(sim[p], dmax) : dmax;
+        got[r] = g;
+        is_err[r] = (uint8_t)(is_err[r] && fabs(g - w) > agree);
+    }
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"recip", recip, METH_VARARGS, "The reciprocity test's pass (evidence._recip_numpy)."},
+    {"err_code", err_code, METH_VARARGS, "The error-code test (evidence._err_code_numpy)."},
     {"conf_rows", conf_rows, METH_VARARGS, "Step-1 rows of confidence.confidences."},
     {"conf_nb", conf_nb, METH_VARARGS, "Step-2 rows of confidence.confidences."},
     {"conf_sums", conf_sums, METH_VARARGS, "cs, cn, co of confidence.confidences."},

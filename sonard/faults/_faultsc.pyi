@@ -90,3 +90,8 @@ def conf_sums(
     sim_owner: _I, ms: _I, valid: _B, en: _F, rows_owner: _I, mn: _I, l1: _F, l2: _F,
     cs_out: _F | None, cn_out: _F, co_out: _F, /,
 ) -> None: ...
+def err_code(
+    rows: int, pairs: int, paths: int, speed_of_sound: float, dmax: float, agree: float,
+    sim_pair: _I, sim_owner: _I, pair_b: _I, length_ab: _F, length_ba: _F, recv: _I,
+    half_separation: _F, sim_path: _F, is_err: _B, got_out: _F, /,
+) -> None: ...

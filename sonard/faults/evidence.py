@@ -392,6 +392,21 @@ def _any_by(index: IntArray, value: BoolArray, n: int) -> BoolArray:
     return np.asarray(np.bincount(index, value, minlength=n) > 0, dtype=np.bool_)
 
 
+def _err_code_numpy(
+    rows: AssessmentRows, ring: SensorRing, real: PairReadings, recv: IntArray,
+    sim_path: FloatArray, dmax: float, agree: float, is_err: BoolArray,
+) -> FloatArray:
+    """:meth:`EvidenceRows.cycle`'s error-code test against the model (the reference of
+    :func:`sonard.faults.kernels.err_code`): per step-1 row the distance the owner received
+    and the model's on that direction's path, both clipped to ``dmax``; ``is_err`` (in place)
+    keeps the rows where they differ by more than ``agree``. Returns the clipped distances."""
+    got = ring.distances(recv, real_len_to_tof(real, rows, rows.sim_pair, ring))
+    want = np.where(np.isfinite(sim_path[recv]), np.minimum(sim_path[recv], dmax), dmax)
+    got = np.where(np.isfinite(got), np.minimum(got, dmax), dmax)
+    is_err &= np.abs(got - want) > agree
+    return np.asarray(got, np.float64)
+
+
 def real_len_to_tof(
     real: PairReadings, rows: AssessmentRows, sp: IntArray, ring: SensorRing
 ) -> FloatArray:
@@ -786,10 +801,8 @@ class EvidenceRows:
             # each direction at its transmitter's pose; the error code is the owner's only
             # when the direction it received disagrees with the model's prediction
             recv = self.recv_op
-            got = self.ring.distances(recv, real_len_to_tof(real, rows, sp, self.ring))
-            want = np.where(np.isfinite(sim_path[recv]), np.minimum(sim_path[recv], dmax), dmax)
-            got = np.where(np.isfinite(got), np.minimum(got, dmax), dmax)
-            is_err &= np.abs(got - want) > cfg.agree_m
+            got = kernels.err_code(rows, self.ring, real, recv, sim_path, dmax, cfg.agree_m,
+                                   is_err)
         else:
             # no model: the error code is the owner's when the direction it received is the
             # silent one, or holds an echo this pair did not hear in the previous cycle (a

@@ -433,6 +433,28 @@ def time_base(
     return pairs, ratio
 
 
+def err_code(
+    rows: AssessmentRows, ring: SensorRing, real: PairReadings, recv: IntArray,
+    sim_path: FloatArray, dmax: float, agree: float, is_err: BoolArray,
+) -> FloatArray:
+    """:func:`sonard.faults.evidence._err_code_numpy`: the error-code test against the
+    model (``is_err`` in place), the received and clipped distances returned."""
+    from sonard.faults.evidence import _err_code_numpy  # evidence imports this module
+
+    if _faultsc is None or not (is_err.flags.c_contiguous and is_err.dtype == np.bool_):
+        return _err_code_numpy(rows, ring, real, recv, sim_path, dmax, agree, is_err)
+    c, i64, f64 = np.ascontiguousarray, np.int64, np.float64
+    got = np.empty(rows.sim_pair.shape[0])
+    _faultsc.err_code(
+        rows.sim_pair.shape[0], real.length_ab.shape[0], ring.paths.count,
+        float(ring.speed_of_sound), float(dmax), float(agree), c(rows.sim_pair, i64),
+        c(rows.sim_owner, i64), c(rows.pair_b, i64), c(real.length_ab, f64),
+        c(real.length_ba, f64), c(recv, i64), c(ring.paths.half_separation, f64),
+        c(sim_path, f64), is_err, got,
+    )
+    return got
+
+
 def confidences(
     rows: AssessmentRows, arcs: ArcElements, real: PairReadings, sim: FloatArray | None,
     alpha: float, sigma_rho: float,

@@ -644,3 +644,36 @@ def test_confidences_equal_numpy(cfg: SonardConfig, seed: int) -> None:
                     continue
                 assert g.dtype == w.dtype, name
                 assert g.tobytes() == w.tobytes(), name
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_error_code_test_equals_numpy(cfg: SonardConfig, seed: int) -> None:
+    """``kernels.err_code`` (the error-code test against the model) gives
+    evidence._err_code_numpy's received distances (direct c·t/2, cross eq. 4.94, shorter
+    than the separation, none, beyond d_max) and kept error codes exactly."""
+    rng = np.random.default_rng(seed)
+    for ring in _rings(cfg):
+        rows = AssessmentRows.from_ring(ring)
+        q, p, nop = rows.pair_a.shape[0], ring.paths.count, rows.sim_pair.shape[0]
+        base = confidence.pair_readings(
+            rows, ring, np.full(p, np.nan), np.ones(p, dtype=np.bool_), 0.05)
+        ev = evidence.EvidenceRows(rows, ArcElements.build(rows, ring, cfg.faults.arc_points),
+                                   cfg.faults, ring)
+        for _ in range(6):
+            lab = np.where(rng.random(q) < 0.7, rng.uniform(0.0, 2.5 * ring.range_max, q),
+                           np.nan)
+            lba = np.where(rng.random(q) < 0.5, lab + rng.choice([0.0, 0.01, 0.4], q),
+                           np.where(rng.random(q) < 0.5, np.nan, rng.uniform(0.0, 6.0, q)))
+            lab[:3] = 0.001  # shorter than any separation
+            real = replace(base, length_ab=lab, length_ba=lba)
+            sim_path = np.where(rng.random(p) < 0.7, rng.uniform(0.1, 1.2 * ring.range_max, p),
+                                np.nan)
+            err = rng.random(nop) < 0.6
+            e1, e2 = err.copy(), err.copy()
+            got = kernels.err_code(rows, ring, real, ev.recv_op, sim_path, ring.range_max,
+                                   0.12, e1)
+            want = evidence._err_code_numpy(rows, ring, real, ev.recv_op, sim_path,
+                                            ring.range_max, 0.12, e2)
+            assert got.tobytes() == want.tobytes()
+            assert np.array_equal(e1, e2)
+            assert e1.sum() < err.sum()
