@@ -11,7 +11,9 @@
  * passes of the evidence and of the decision itself, the numpy code's decisions exactly:
  * Dr of 7.3 (pair_readings), the step-1 and step-2 rows' categories (step1, step2), the
  * per-sensor LLR and the length ratios (sensor_llr, ratios), the sensor tracker's cycle
- * (tracker). Each is the numpy code's
+ * (tracker); (branch fcost5) the reciprocity and time-base tests' passes over the cross
+ * pairs (recip, time_base) and the confidences of 7.3-7.5 around their exponentials, which
+ * stay numpy's (conf_rows, conf_nb, conf_sums). Each is the numpy code's
  * arithmetic operation for operation (the numpy
  * code stays the reference and the fallback, tests/faults/test_kernels.py), so the results
  * are bit-identical: compiled with -ffp-contract=off (no fused multiply-add), hypot is the C
@@ -1301,8 +1303,404 @@ done:
     return res;
 }
 
+/* evidence._recip_numpy: the reciprocity test's pass over the cross pairs q (paths ab[q],
+ * ba[q], sensors a[q], b[q]) with e echoes per path: ua / ub the echoes of one direction the
+ * other lacks (not within tol of any of its echoes, not beyond the last of a full list +
+ * tol), na / nb those also not within persist of the pair's echoes of the previous cycle
+ * (prev, both directions; none: has_prev 0), comp_a / comp_b compared both ways with the
+ * partner not declared, not_ua / not_ub no echo the other lacks; per sensor the pairs
+ * compared and the extra ones (bincounts as counts). */
+static PyObject *recip(PyObject *self, PyObject *args) {
+    enum { NB = 16 };
+    PyObject *o[NB];
+    Py_ssize_t nq, e, np_, n;
+    double tol, persist;
+    int has_prev;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nnnnddpOOOOOOOOOOOOOOOO", &nq, &e, &np_, &n, &tol, &persist,
+                          &has_prev, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7],
+                          &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15]))
+        return NULL;
+    if (nq < 0 || e < 1 || np_ < 0 || n < 0) {
+        PyErr_SetString(PyExc_ValueError, "recip: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"lengths", "listened", "prev", "declared", "ab", "ba", "a",
+                                    "b", "na_out", "nb_out", "not_ua_out", "not_ub_out",
+                                    "comp_a_out", "comp_b_out", "pairs_out", "extra_out"};
+    const Py_ssize_t item[NB] = {8, 1, 8, 1, 8, 8, 8, 8, 1, 1, 1, 1, 1, 1, 8, 8};
+    const Py_ssize_t count[NB] = {np_ * e, np_, has_prev ? np_ * e : -1, n, nq, nq, nq, nq,
+                                  nq * e, nq * e, nq, nq, nq, nq, n, n};
+    for (int i = 0; i < NB; i++) {
+        if (i == 2 && !has_prev) continue;
+        if (get(o[i], &b[i], item[i], count[i], i >= 8, names[i]) < 0) goto done;
+    }
+    const double *len = b[0].view.buf, *prev = has_prev ? b[2].view.buf : NULL;
+    const uint8_t *listened = b[1].view.buf, *declared = b[3].view.buf;
+    const int64_t *ab = b[4].view.buf, *ba = b[5].view.buf, *pa = b[6].view.buf;
+    const int64_t *pb = b[7].view.buf;
+    uint8_t *na = b[8].view.buf, *nb = b[9].view.buf, *not_ua = b[10].view.buf;
+    uint8_t *not_ub = b[11].view.buf, *comp_a = b[12].view.buf, *comp_b = b[13].view.buf;
+    int64_t *pairs = b[14].view.buf, *extra = b[15].view.buf;
+    for (Py_ssize_t q = 0; q < nq; q++) {
+        if (ab[q] < 0 || ab[q] >= np_ || ba[q] < 0 || ba[q] >= np_ || pa[q] < 0 || pa[q] >= n ||
+            pb[q] < 0 || pb[q] >= n) {
+            PyErr_SetString(PyExc_IndexError, "recip: index out of range");
+            goto done;
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) pairs[i] = extra[i] = 0;
+    for (Py_ssize_t q = 0; q < nq; q++) {
+        const double *xa = len + ab[q] * e, *xb = len + ba[q] * e;
+        double la = isfinite(xa[e - 1]) ? xa[e - 1] : INFINITY;
+        double lb = isfinite(xb[e - 1]) ? xb[e - 1] : INFINITY;
+        double lim = np_min(la, lb) + tol;
+        int any_ua = 0, any_ub = 0, any_na = 0, any_nb = 0;
+        for (int side = 0; side < 2; side++) {
+            const double *x = side ? xb : xa, *y = side ? xa : xb;
+            uint8_t *nx = (side ? nb : na) + q * e;
+            for (Py_ssize_t k = 0; k < e; k++) {
+                double v = x[k];
+                int u = isfinite(v) && v <= lim;
+                for (Py_ssize_t j = 0; u && j < e; j++)
+                    if (fabs(v - y[j]) <= tol) u = 0;
+                if (u) {
+                    if (side) any_ub = 1; else any_ua = 1;
+                }
+                int nn = u;
+                if (nn && prev) {
+                    const double *p1 = prev + ab[q] * e, *p2 = prev + ba[q] * e;
+                    for (Py_ssize_t j = 0; nn && j < e; j++)
+                        if (fabs(v - p1[j]) <= persist || fabs(v - p2[j]) <= persist) nn = 0;
+                }
+                nx[k] = (uint8_t)nn;
+                if (nn) {
+                    if (side) any_nb = 1; else any_na = 1;
+                }
+            }
+        }
+        int comp = listened[ab[q]] && listened[ba[q]];
+        int cb = comp && !declared[pa[q]], ca = comp && !declared[pb[q]];
+        comp_a[q] = (uint8_t)ca;
+        comp_b[q] = (uint8_t)cb;
+        not_ua[q] = (uint8_t)!any_ua;
+        not_ub[q] = (uint8_t)!any_ub;
+        pairs[pa[q]] += ca;
+        pairs[pb[q]] += cb;
+        extra[pb[q]] += cb && any_na && !any_ub;
+        extra[pa[q]] += ca && any_nb && !any_ua;
+    }
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
+/* evidence._time_base_numpy: per cross pair (paths ab, ba, sensors a, b; e >= 2 echoes) the
+ * first echoes compared both ways (both finite, neither the other's second within tol),
+ * the ratio q = received by b / sent by b where it is off (by more than tol and than dev);
+ * per sensor the pairs compared with the partner not declared; ratio_out (n, n) q at
+ * [b, a], 1 / q at [a, b], NaN elsewhere and in the declared sensors' columns. */
+static PyObject *time_base(PyObject *self, PyObject *args) {
+    enum { NB = 8 };
+    PyObject *o[NB];
+    Py_ssize_t nq, e, np_, n;
+    double tol, dev;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nnnnddOOOOOOOO", &nq, &e, &np_, &n, &tol, &dev, &o[0],
+                          &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7]))
+        return NULL;
+    if (nq < 0 || e < 2 || np_ < 0 || n < 0) {
+        PyErr_SetString(PyExc_ValueError, "time_base: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"lengths", "declared", "ab", "ba", "a", "b", "pairs_out",
+                                    "ratio_out"};
+    const Py_ssize_t item[NB] = {8, 1, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t count[NB] = {np_ * e, n, nq, nq, nq, nq, n, n * n};
+    for (int i = 0; i < NB; i++)
+        if (get(o[i], &b[i], item[i], count[i], i >= 6, names[i]) < 0) goto done;
+    const double *len = b[0].view.buf;
+    const uint8_t *declared = b[1].view.buf;
+    const int64_t *ab = b[2].view.buf, *ba = b[3].view.buf, *pa = b[4].view.buf;
+    const int64_t *pb = b[5].view.buf;
+    int64_t *pairs = b[6].view.buf;
+    double *ratio = b[7].view.buf;
+    for (Py_ssize_t q = 0; q < nq; q++) {
+        if (ab[q] < 0 || ab[q] >= np_ || ba[q] < 0 || ba[q] >= np_ || pa[q] < 0 || pa[q] >= n ||
+            pb[q] < 0 || pb[q] >= n) {
+            PyErr_SetString(PyExc_IndexError, "time_base: index out of range");
+            goto done;
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) pairs[i] = 0;
+    for (Py_ssize_t i = 0; i < n * n; i++) ratio[i] = NAN;
+    for (Py_ssize_t q = 0; q < nq; q++) {
+        const double *xa = len + ab[q] * e, *xb = len + ba[q] * e;
+        int drop = fabs(xa[0] - xb[1]) <= tol || fabs(xb[0] - xa[1]) <= tol;
+        int comp = isfinite(xa[0]) && isfinite(xb[0]) && !drop;
+        double r = xa[0] / xb[0];
+        int off = comp && fabs(xa[0] - xb[0]) > tol && fabs(r - 1.0) > dev;
+        pairs[pa[q]] += comp && !declared[pb[q]];
+        pairs[pb[q]] += comp && !declared[pa[q]];
+        if (off) {
+            ratio[pb[q] * n + pa[q]] = r;
+            ratio[pa[q] * n + pb[q]] = 1.0 / r;
+        }
+    }
+    for (Py_ssize_t j = 0; j < n; j++)
+        if (declared[j])
+            for (Py_ssize_t i = 0; i < n; i++) ratio[i * n + j] = NAN;
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
+/* confidence.confidences before its exponentials (f_conf's argument -(x/alpha)^2, with x
+ * 0 where NaN): per pair ok = status <= 1 (heard or silent), dist_out its distance where ok
+ * (else 0); with a model (has_sim) per step-1 row sim_x = Dr - Ds of its pair (NaN where
+ * not ok) and arg_out; without, the step-1 outputs are not touched. */
+static PyObject *conf_rows(PyObject *self, PyObject *args) {
+    enum { NB = 7 };
+    PyObject *o[NB];
+    Py_ssize_t nq, rs;
+    double alpha;
+    int has_sim;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nndpOOOOOOO", &nq, &rs, &alpha, &has_sim, &o[0], &o[1], &o[2],
+                          &o[3], &o[4], &o[5], &o[6]))
+        return NULL;
+    if (nq < 0 || rs < 0) {
+        PyErr_SetString(PyExc_ValueError, "conf_rows: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"status", "distance", "sim", "sim_pair", "dist_out",
+                                    "sim_x_out", "arg_out"};
+    const Py_ssize_t item[NB] = {8, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t count[NB] = {nq, nq, nq, rs, nq, rs, rs};
+    for (int i = 0; i < NB; i++) {
+        if (!has_sim && (i == 2 || i == 3 || i == 5 || i == 6)) continue;
+        if (get(o[i], &b[i], item[i], count[i], i >= 4, names[i]) < 0) goto done;
+    }
+    const int64_t *status = b[0].view.buf;
+    const double *distance = b[1].view.buf;
+    double *dist = b[4].view.buf;
+    for (Py_ssize_t q = 0; q < nq; q++) dist[q] = status[q] <= 1 ? distance[q] : 0.0;
+    if (has_sim) {
+        const double *sim = b[2].view.buf;
+        const int64_t *sp = b[3].view.buf;
+        double *sim_x = b[5].view.buf, *arg = b[6].view.buf;
+        for (Py_ssize_t r = 0; r < rs; r++) {
+            int64_t q = sp[r];
+            if (q < 0 || q >= nq) {
+                PyErr_SetString(PyExc_IndexError, "conf_rows: pair out of range");
+                goto done;
+            }
+            double x = status[q] <= 1 ? distance[q] - sim[q] : NAN;
+            sim_x[r] = x;
+            double t = (isnan(x) ? 0.0 : x) / alpha;
+            arg[r] = -(t * t);
+        }
+    }
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
+/* confidence.confidences' step-2 rows before the exponentials: valid where both pairs are
+ * ok (status <= 1), nb_x = delta rho where valid (else NaN), arg_out f_conf's argument. */
+static PyObject *conf_nb(PyObject *self, PyObject *args) {
+    enum { NB = 7 };
+    PyObject *o[NB];
+    Py_ssize_t nq, rn;
+    double alpha;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nndOOOOOOO", &nq, &rn, &alpha, &o[0], &o[1], &o[2], &o[3],
+                          &o[4], &o[5], &o[6]))
+        return NULL;
+    if (nq < 0 || rn < 0) {
+        PyErr_SetString(PyExc_ValueError, "conf_nb: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"status", "nb", "rows_test", "rows_ref", "valid_out",
+                                    "nb_x_out", "arg_out"};
+    const Py_ssize_t item[NB] = {8, 8, 8, 8, 1, 8, 8};
+    const Py_ssize_t count[NB] = {nq, rn, rn, rn, rn, rn, rn};
+    for (int i = 0; i < NB; i++)
+        if (get(o[i], &b[i], item[i], count[i], i >= 4, names[i]) < 0) goto done;
+    const int64_t *status = b[0].view.buf, *rt = b[2].view.buf, *rr = b[3].view.buf;
+    const double *nb = b[1].view.buf;
+    uint8_t *valid = b[4].view.buf;
+    double *nb_x = b[5].view.buf, *arg = b[6].view.buf;
+    for (Py_ssize_t r = 0; r < rn; r++) {
+        if (rt[r] < 0 || rt[r] >= nq || rr[r] < 0 || rr[r] >= nq) {
+            PyErr_SetString(PyExc_IndexError, "conf_nb: pair out of range");
+            goto done;
+        }
+        int v = status[rt[r]] <= 1 && status[rr[r]] <= 1;
+        valid[r] = (uint8_t)v;
+        double x = v ? nb[r] : NAN;
+        nb_x[r] = x;
+        double t = (isnan(x) ? 0.0 : x) / alpha;
+        arg[r] = -(t * t);
+    }
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
+/* confidence.confidences after its exponentials: cs = the step-1 rows' f (0 where sim_x is
+ * not finite) summed per owner in row order (np.bincount) / max(ms, 1), cn the same of the
+ * valid step-2 rows / max(mn, 1), co = l1 cs + l2 cn (without a model l2 cn). */
+static PyObject *conf_sums(PyObject *self, PyObject *args) {
+    enum { NB = 13 };
+    PyObject *o[NB];
+    Py_ssize_t n, rs, rn;
+    int has_sim;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nnnpOOOOOOOOOOOOO", &n, &rs, &rn, &has_sim, &o[0], &o[1],
+                          &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10],
+                          &o[11], &o[12]))
+        return NULL;
+    if (n < 0 || rs < 0 || rn < 0) {
+        PyErr_SetString(PyExc_ValueError, "conf_sums: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"sim_x", "es", "sim_owner", "ms", "valid", "en",
+                                    "rows_owner", "mn", "l1", "l2", "cs_out", "cn_out",
+                                    "co_out"};
+    const Py_ssize_t item[NB] = {8, 8, 8, 8, 1, 8, 8, 8, 8, 8, 8, 8, 8};
+    const Py_ssize_t count[NB] = {rs, rs, rs, n, rn, rn, rn, n, n, n, n, n, n};
+    for (int i = 0; i < NB; i++) {
+        if (!has_sim && (i <= 3 || i == 8 || i == 10)) continue;
+        if (get(o[i], &b[i], item[i], count[i], i >= 10, names[i]) < 0) goto done;
+    }
+    const uint8_t *valid = b[4].view.buf;
+    const double *en = b[5].view.buf, *l2 = b[9].view.buf;
+    const int64_t *ro = b[6].view.buf, *mn = b[7].view.buf;
+    double *cn = b[11].view.buf, *co = b[12].view.buf;
+    for (Py_ssize_t r = 0; r < rn; r++)
+        if (ro[r] < 0 || ro[r] >= n) {
+            PyErr_SetString(PyExc_IndexError, "conf_sums: owner out of range");
+            goto done;
+        }
+    for (Py_ssize_t i = 0; i < n; i++) cn[i] = 0.0;
+    for (Py_ssize_t r = 0; r < rn; r++) cn[ro[r]] += valid[r] ? en[r] : 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) cn[i] = cn[i] / (double)(mn[i] > 1 ? mn[i] : 1);
+    if (has_sim) {
+        const double *sim_x = b[0].view.buf, *es = b[1].view.buf, *l1 = b[8].view.buf;
+        const int64_t *so = b[2].view.buf, *ms = b[3].view.buf;
+        double *cs = b[10].view.buf;
+        for (Py_ssize_t r = 0; r < rs; r++)
+            if (so[r] < 0 || so[r] >= n) {
+                PyErr_SetString(PyExc_IndexError, "conf_sums: owner out of range");
+                goto done;
+            }
+        for (Py_ssize_t i = 0; i < n; i++) cs[i] = 0.0;
+        for (Py_ssize_t r = 0; r < rs; r++) cs[so[r]] += isfinite(sim_x[r]) ? es[r] : 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            cs[i] = cs[i] / (double)(ms[i] > 1 ? ms[i] : 1);
+            co[i] = l1[i] * cs[i] + l2[i] * cn[i];
+        }
+    } else {
+        for (Py_ssize_t i = 0; i < n; i++) co[i] = l2[i] * cn[i];
+    }
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
+/* eq. 4.94 as geometry.sound.cross_circle_radius computes it (NaN where (L/2)^2 < s^2) */
+static double circle_radius(double length, double s) {
+    double half = 0.5 * length;
+    double sq = half * half - s * s;
+    return sq >= 0.0 ? sqrt(np_max(sq, 0.0)) : NAN;
+}
+
+/* EvidenceRows.cycle's error-code test against the model (evidence._err_code_numpy): per
+ * step-1 row r (pair sp[r], owner sim_owner[r]) the distance of the direction the owner
+ * received (ring.distances of real_len_to_tof: c t / 2 direct, eq. 4.94 cross, from the
+ * length / c * 1e6 of the time of flight), both it and the model's (sim_path of the path
+ * recv[r]) clipped to dmax (NaN or infinite: dmax) into got_out; is_err (in place) keeps
+ * the rows where the two differ by more than agree. */
+static PyObject *err_code(PyObject *self, PyObject *args) {
+    enum { NB = 10 };
+    PyObject *o[NB];
+    Py_ssize_t nop, nq, np_;
+    double c, dmax, agree;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "nnndddOOOOOOOOOO", &nop, &nq, &np_, &c, &dmax, &agree, &o[0],
+                          &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9]))
+        return NULL;
+    if (nop < 0 || nq < 0 || np_ < 0) {
+        PyErr_SetString(PyExc_ValueError, "err_code: sizes");
+        return NULL;
+    }
+    static const char *names[NB] = {"sim_pair", "sim_owner", "pair_b", "length_ab",
+                                    "length_ba", "recv", "half_separation", "sim_path",
+                                    "is_err", "got_out"};
+    const Py_ssize_t item[NB] = {8, 8, 8, 8, 8, 8, 8, 8, 1, 8};
+    const Py_ssize_t count[NB] = {nop, nop, nq, nq, nq, nop, np_, np_, nop, nop};
+    for (int i = 0; i < NB; i++)
+        if (get(o[i], &b[i], item[i], count[i], i >= 8, names[i]) < 0) goto done;
+    const int64_t *sp = b[0].view.buf, *so = b[1].view.buf, *pb = b[2].view.buf;
+    const double *lab = b[3].view.buf, *lba = b[4].view.buf;
+    const int64_t *recv = b[5].view.buf;
+    const double *hs = b[6].view.buf, *sim = b[7].view.buf;
+    uint8_t *is_err = b[8].view.buf;
+    double *got = b[9].view.buf;
+    const double half_c = c * 0.5e-6, full_c = c * 1e-6;
+    for (Py_ssize_t r = 0; r < nop; r++) {
+        int64_t q = sp[r], p = recv[r];
+        if (q < 0 || q >= nq || p < 0 || p >= np_) {
+            PyErr_SetString(PyExc_IndexError, "err_code: index out of range");
+            goto done;
+        }
+        double length = so[r] == pb[q] ? lab[q] : lba[q];
+        double tof = length / c * 1e6;
+        double s = hs[p];
+        double d = s == 0.0 ? tof * half_c : circle_radius(tof * full_c, s);
+        double g = isfinite(d) ? np_min(d, dmax) : dmax;
+        double w = isfinite(sim[p]) ? np_min(sim[p], dmax) : dmax;
+        got[r] = g;
+        is_err[r] = (uint8_t)(is_err[r] && fabs(g - w) > agree);
+    }
+    res = Py_None;
+    Py_INCREF(res);
+done:
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
+    {"recip", recip, METH_VARARGS, "The reciprocity test's pass (evidence._recip_numpy)."},
+    {"err_code", err_code, METH_VARARGS, "The error-code test (evidence._err_code_numpy)."},
+    {"conf_rows", conf_rows, METH_VARARGS, "Step-1 rows of confidence.confidences."},
+    {"conf_nb", conf_nb, METH_VARARGS, "Step-2 rows of confidence.confidences."},
+    {"conf_sums", conf_sums, METH_VARARGS, "cs, cn, co of confidence.confidences."},
+    {"time_base", time_base, METH_VARARGS, "The time-base test (evidence._time_base_numpy)."},
     {"delta_rho", delta_rho, METH_VARARGS, "Δρ of the closest line elements (eq. 7.2)."},
     {"matched", matched, METH_VARARGS, "Echoes with one in another list (evidence._matched)."},
     {"segment_distance", segment_distance, METH_VARARGS, "model._point_segment_distance."},

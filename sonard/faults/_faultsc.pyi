@@ -67,3 +67,31 @@ def step2(
     memory: int, complete: bool, agreed_age: _I, agreed_d: _F, rows_test: _I, rows_ref: _I,
     nb_x: _F, avail_nb: _B, lately_out: _B, cat_out: _I, corr_out: _B, quiet_out: _B, /,
 ) -> bool: ...
+def recip(
+    pairs: int, echoes: int, paths: int, sensors: int, tol: float, persist: float,
+    has_prev: bool, lengths: _F, listened: _B, prev: _F | None, declared: _B, ab: _I, ba: _I,
+    a: _I, b: _I, na_out: _B, nb_out: _B, not_ua_out: _B, not_ub_out: _B, comp_a_out: _B,
+    comp_b_out: _B, pairs_out: _I, extra_out: _I, /,
+) -> None: ...
+def time_base(
+    pairs: int, echoes: int, paths: int, sensors: int, tol: float, dev: float, lengths: _F,
+    declared: _B, ab: _I, ba: _I, a: _I, b: _I, pairs_out: _I, ratio_out: _F, /,
+) -> None: ...
+def conf_rows(
+    pairs: int, rows: int, alpha: float, has_sim: bool, status: _I, distance: _F,
+    sim: _F | None, sim_pair: _I, dist_out: _F, sim_x_out: _F | None, arg_out: _F | None, /,
+) -> None: ...
+def conf_nb(
+    pairs: int, rows: int, alpha: float, status: _I, nb: _F, rows_test: _I, rows_ref: _I,
+    valid_out: _B, nb_x_out: _F, arg_out: _F, /,
+) -> None: ...
+def conf_sums(
+    sensors: int, sim_rows: int, nb_rows: int, has_sim: bool, sim_x: _F | None, es: _F | None,
+    sim_owner: _I, ms: _I, valid: _B, en: _F, rows_owner: _I, mn: _I, l1: _F, l2: _F,
+    cs_out: _F | None, cn_out: _F, co_out: _F, /,
+) -> None: ...
+def err_code(
+    rows: int, pairs: int, paths: int, speed_of_sound: float, dmax: float, agree: float,
+    sim_pair: _I, sim_owner: _I, pair_b: _I, length_ab: _F, length_ba: _F, recv: _I,
+    half_separation: _F, sim_path: _F, is_err: _B, got_out: _F, /,
+) -> None: ...

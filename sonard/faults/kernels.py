@@ -4,7 +4,10 @@ code as reference and fallback (issues 11/13).
 Only parts that encode no decision: the simulation model's local part (which segments and
 corners of the model are within reach, :func:`sonard.faults.model.nearby`), the closest pair
 of line elements of every overlap (eq. 7.2, :meth:`ArcElements.delta_rho`) and the echo
-matching of the reciprocity test (:func:`sonard.faults.evidence._matched`). Each function
+matching of the reciprocity test (:func:`sonard.faults.evidence._matched`); and the
+per-cycle passes of the evidence and the decision (branches fcost4, fcost5: Dr, the step-1
+and step-2 categories, the verdicts, the LLR, the ratios, the tracker, the reciprocity and
+time-base passes, the confidences of 7.3–7.5 around their exponentials). Each function
 gives the reference's result bit for bit (tests/faults/test_kernels.py); without the
 compiled module (no compiler at install time) it runs the reference.
 
@@ -32,7 +35,7 @@ except ImportError:  # pragma: no cover - no compiler at install time: the numpy
 
 if TYPE_CHECKING:
     from sonard.cycles.model import Cycle
-    from sonard.faults.confidence import ArcElements, PairReadings
+    from sonard.faults.confidence import ArcElements, PairReadings, StepResults
     from sonard.faults.diagnosis import SensorTracker
     from sonard.faults.evidence import CycleEvidence
     from sonard.faults.rows import AssessmentRows
@@ -379,6 +382,112 @@ def ratios(
     _faultsc.ratios(n, c(length_ab, f64), c(length_ba, f64), c(x_pair, i64), c(x_owner, i64),
                     c(x_owner_is_b, np.bool_), c(x_partner, i64), c(declared, np.bool_), out)
     return out
+
+
+def recip(
+    rows: AssessmentRows, lengths: FloatArray, listened: BoolArray, prev: FloatArray | None,
+    declared: BoolArray, tol_m: float, persist_m: float,
+) -> tuple[BoolArray, BoolArray, BoolArray, BoolArray, BoolArray, BoolArray, IntArray,
+           IntArray]:
+    """:func:`sonard.faults.evidence._recip_numpy`: the reciprocity test's pass over the
+    cross pairs (the extra echoes of each direction, per sensor the pairs compared and the
+    extra ones)."""
+    from sonard.faults.evidence import _cross_pairs, _recip_numpy  # evidence imports this
+
+    e = lengths.shape[1] if lengths.ndim == 2 else 0
+    if _faultsc is None or e == 0 or (prev is not None and prev.shape != lengths.shape):
+        return _recip_numpy(rows, lengths, listened, prev, declared, tol_m, persist_m)
+    _, ab, ba, a, b, _ = _cross_pairs(rows)
+    nq, n = ab.shape[0], rows.count
+    c, f64 = np.ascontiguousarray, np.float64
+    na, nb = np.empty((nq, e), dtype=np.bool_), np.empty((nq, e), dtype=np.bool_)
+    flags = np.empty((4, nq), dtype=np.bool_)
+    pairs, extra = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    _faultsc.recip(
+        nq, e, lengths.shape[0], n, float(tol_m), float(persist_m), prev is not None,
+        c(lengths, f64), c(listened, np.bool_), None if prev is None else c(prev, f64),
+        c(declared, np.bool_), ab, ba, a, b, na, nb, flags[0], flags[1], flags[2], flags[3],
+        pairs, extra,
+    )
+    return na, nb, flags[0], flags[1], flags[2], flags[3], pairs, extra
+
+
+def time_base(
+    rows: AssessmentRows, lengths: FloatArray, declared: BoolArray, tol_m: float, dev: float,
+) -> tuple[IntArray, FloatArray]:
+    """:func:`sonard.faults.evidence._time_base_numpy`: per sensor the cross pairs compared
+    by their first echoes, per (sensor, partner) the received / sent ratio where it is off."""
+    from sonard.faults.evidence import _cross_pairs, _time_base_numpy  # evidence imports this
+
+    if _faultsc is None or lengths.ndim != 2 or lengths.shape[1] < 2:
+        return _time_base_numpy(rows, lengths, declared, tol_m, dev)
+    _, ab, ba, a, b, _ = _cross_pairs(rows)
+    n = rows.count
+    pairs = np.empty(n, dtype=np.int64)
+    ratio = np.empty((n, n))
+    _faultsc.time_base(
+        ab.shape[0], lengths.shape[1], lengths.shape[0], n, float(tol_m), float(dev),
+        np.ascontiguousarray(lengths, np.float64), np.ascontiguousarray(declared, np.bool_),
+        ab, ba, a, b, pairs, ratio,
+    )
+    return pairs, ratio
+
+
+def err_code(
+    rows: AssessmentRows, ring: SensorRing, real: PairReadings, recv: IntArray,
+    sim_path: FloatArray, dmax: float, agree: float, is_err: BoolArray,
+) -> FloatArray:
+    """:func:`sonard.faults.evidence._err_code_numpy`: the error-code test against the
+    model (``is_err`` in place), the received and clipped distances returned."""
+    from sonard.faults.evidence import _err_code_numpy  # evidence imports this module
+
+    if _faultsc is None or not (is_err.flags.c_contiguous and is_err.dtype == np.bool_):
+        return _err_code_numpy(rows, ring, real, recv, sim_path, dmax, agree, is_err)
+    c, i64, f64 = np.ascontiguousarray, np.int64, np.float64
+    got = np.empty(rows.sim_pair.shape[0])
+    _faultsc.err_code(
+        rows.sim_pair.shape[0], real.length_ab.shape[0], ring.paths.count,
+        float(ring.speed_of_sound), float(dmax), float(agree), c(rows.sim_pair, i64),
+        c(rows.sim_owner, i64), c(rows.pair_b, i64), c(real.length_ab, f64),
+        c(real.length_ba, f64), c(recv, i64), c(ring.paths.half_separation, f64),
+        c(sim_path, f64), is_err, got,
+    )
+    return got
+
+
+def confidences(
+    rows: AssessmentRows, arcs: ArcElements, real: PairReadings, sim: FloatArray | None,
+    alpha: float, sigma_rho: float,
+) -> StepResults:
+    """:func:`sonard.faults.confidence._confidences_numpy`: cs, cn, co and tf of 7.3–7.5,
+    the rows and sums in C, the exponentials of f (eq. 7.1) numpy's."""
+    from sonard.faults.confidence import StepResults, _confidences_numpy
+
+    if _faultsc is None:
+        return _confidences_numpy(rows, arcs, real, sim, alpha, sigma_rho)
+    c, i64, f64 = np.ascontiguousarray, np.int64, np.float64
+    n, nq = rows.count, real.status.shape[0]
+    rs, rn = rows.sim_pair.shape[0], arcs.rows_test.shape[0]
+    status = c(real.status, i64)
+    has_sim = sim is not None
+    dist = np.empty(nq)
+    sim_x, arg_s = (np.empty(rs), np.empty(rs)) if has_sim else (None, None)
+    _faultsc.conf_rows(nq, rs, float(alpha), has_sim, status, c(real.distance, f64),
+                       None if sim is None else c(sim, f64), c(rows.sim_pair, i64), dist,
+                       sim_x, arg_s)
+    nb = delta_rho(arcs, dist, sigma_rho)
+    valid, nb_x, arg_n = np.empty(rn, dtype=np.bool_), np.empty(rn), np.empty(rn)
+    _faultsc.conf_nb(nq, rn, float(alpha), status, c(nb, f64), c(arcs.rows_test, i64),
+                     c(arcs.rows_ref, i64), valid, nb_x, arg_n)
+    l1, l2, tf = rows.weights(has_sim)
+    cs = np.empty(n) if has_sim else None
+    cn, co = np.empty(n), np.empty(n)
+    _faultsc.conf_sums(
+        n, rs, rn, has_sim, sim_x, None if arg_s is None else np.exp(arg_s),
+        c(rows.sim_owner, i64), c(rows.ms, i64), valid, np.exp(arg_n), c(arcs.rows_owner, i64),
+        c(rows.mn, i64), c(l1, f64), c(l2, f64), cs, cn, co,
+    )
+    return StepResults(cs, cn, co, tf, sim_x, nb_x)
 
 
 def pair_readings(

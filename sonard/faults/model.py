@@ -26,8 +26,10 @@ from sonard.geometry.pose import Pose2
 from sonard.geometry.ring import SensorRing
 from sonard.geometry.sound import cross_circle_radius
 from sonard.maps.model import LineMap, MapSegment
+from sonard.sim import acoustics
 from sonard.sim.acoustics import (
     Radiation,
+    first_echo_distances,
     shortest_distances,
     simulate_echoes,
     simulate_pairs,
@@ -37,6 +39,7 @@ from sonard.sim.multipath import (
     _World,
     crosstalk_heard_by,
     crosstalk_sources,
+    possible_rows_compiled,
     rough_echoes,
 )
 
@@ -74,6 +77,49 @@ def nearby(env: Environment, xy: FloatArray, radius: float) -> Environment:
     )
 
 
+def _centre_spread(arr: FloatArray) -> tuple[FloatArray, float]:
+    """The centre of the poses ``arr`` ((3,) or (N, 3)) and their spread (the largest extent
+    of their positions): where the model's elements within reach are looked for. Kept for
+    the last poses seen (the map model, what may be heard and the pessimistic model of a
+    cycle ask for the same)."""
+    if arr.ndim == 1:
+        return arr[:2], 0.0
+    key = arr.tobytes()
+    if _SPREAD and _SPREAD[0][0] == key:
+        return _SPREAD[0][1], _SPREAD[0][2]
+    centre = arr.mean(axis=0)[:2]
+    centre.flags.writeable = False
+    spread = float(np.ptp(arr[:, :2], axis=0).max())
+    _SPREAD[:] = [(key, centre, spread)]
+    return centre, spread
+
+
+_SPREAD: list[tuple[bytes, FloatArray, float]] = []
+
+
+def _direct_paths(ring: SensorRing) -> tuple[IntArray, IntArray, IntArray]:
+    """Every sensor of ``ring``, the direct paths of those that have one and, per sensor,
+    its row among them (−1: none); kept for the last rings seen (a ring's are fixed)."""
+    hit = _DIRECT.get(id(ring))
+    if hit is not None and hit[0] is ring and hit[1] is ring.paths:
+        return hit[2]
+    every = np.arange(ring.count, dtype=np.int64)
+    direct = ring.paths.lookup(every, every)
+    has = direct >= 0
+    own = np.full(ring.count, -1, dtype=np.int64)
+    own[has] = np.arange(int(has.sum()))
+    out = (every, direct[has], own)
+    for a in out:
+        a.flags.writeable = False
+    if len(_DIRECT) >= 8:
+        _DIRECT.clear()
+    _DIRECT[id(ring)] = (ring, ring.paths, out)
+    return out
+
+
+_DIRECT: dict[int, tuple[SensorRing, object, tuple[IntArray, IntArray, IntArray]]] = {}
+
+
 @dataclass(frozen=True, slots=True)
 class SimulationModel:
     """Shortest detectable distance of every path of ``ring`` in a polygonal model (7.2)."""
@@ -97,8 +143,7 @@ class SimulationModel:
         ``poses``: the robot pose, or (N, 3) the pose at each sensor's firing (world frame of
         ``env``); ``subset``: only these paths (the others NaN)."""
         arr = poses.as_array() if isinstance(poses, Pose2) else np.asarray(poses, np.float64)
-        centre = arr[:2] if arr.ndim == 1 else arr.mean(axis=0)[:2]
-        spread = 0.0 if arr.ndim == 1 else float(np.ptp(arr[:, :2], axis=0).max())
+        centre, spread = _centre_spread(arr)
         local = kernels.nearby(env, centre, self.reach + spread)
         if local.segment_count == 0:
             return np.full(self.ring.paths.count, np.nan)
@@ -106,9 +151,7 @@ class SimulationModel:
         if subset is None:
             return shortest_distances(self.ring, echoes)
         out = np.full(self.ring.paths.count, np.nan)
-        out[subset] = cross_circle_radius(
-            echoes.length_m[:, 0], self.ring.paths.half_separation[subset]
-        )
+        out[subset] = first_echo_distances(echoes, self.ring.paths.half_separation[subset])
         return out
 
 
@@ -125,13 +168,12 @@ class SimulationModel:
         model's; NaN: no echo); ``poses`` (ring.count, 3) or (3,)."""
         ring = self.ring if ring is None else ring
         arr = np.asarray(poses, np.float64)
-        centre = arr[:2] if arr.ndim == 1 else arr.mean(axis=0)[:2]
-        spread = 0.0 if arr.ndim == 1 else float(np.ptp(arr[:, :2], axis=0).max())
+        centre, spread = _centre_spread(arr)
         local = kernels.nearby(env, centre, self.reach + spread)
         if local.segment_count == 0:
             return np.full(tx.shape[0], np.nan)
         echoes = simulate_pairs(ring, local, arr, tx, rx, radiation=self.radiation)
-        return np.asarray(cross_circle_radius(echoes.length_m[:, 0], half_separation))
+        return first_echo_distances(echoes, half_separation)
 
 
 class _UnitSpeckle(np.random.Generator):
@@ -168,12 +210,20 @@ class PossibleEchoes:
     def __init__(
         self, model: SimulationModel, wide: SimulationModel, env: Environment,
         poses: FloatArray, rough_gain: float, group_of: IntArray | None = None,
+        like: PossibleEchoes | None = None,
     ) -> None:
         ring = model.ring
         arr = np.asarray(poses, np.float64)
         self.poses = np.broadcast_to(arr, (ring.count, 3)) if arr.ndim == 1 else arr
         self.model, self.wide, self.env, self.rough_gain = model, wide, env, rough_gain
         self.group_of = group_of
+        # ``like``: what may be heard in the same model at the same poses (another rough
+        # gain, no crosstalk): its model within reach and its world poses are these
+        if like is not None and not (like.model is model and like.wide is wide
+                                     and like.env is env and like.poses is self.poses):
+            like = None
+        self._like = like
+        self._reach: tuple[Environment, float, FloatArray, _World] | None = None
         # the paths simulated so far and their possible distances (NaN padded)
         self._have = np.zeros(0, dtype=np.bool_)
         self._kept = np.zeros((0, 1))
@@ -182,12 +232,21 @@ class PossibleEchoes:
         self._sources: tuple[FloatArray, FloatArray, BoolArray] | None = None
         self._local: tuple[Environment, Environment | None, _World] | None = None
 
+    def _within_reach(self) -> tuple[Environment, float, FloatArray, _World]:
+        """The model within the widened cone's reach of the poses, their spread and centre,
+        the world poses of the ring's paths (shared with ``like``)."""
+        if self._like is not None:
+            return self._like._within_reach()
+        if self._reach is None:
+            centre, spread = _centre_spread(self.poses)
+            local = kernels.nearby(self.env, centre, self.wide.reach + spread)
+            self._reach = (local, spread, centre, _World.of(self.model.ring, self.poses))
+        return self._reach
+
     def _prepare(self) -> tuple[Environment, Environment | None, _World]:
         if self._local is None:
-            ring, arr = self.model.ring, self.poses
-            centre = arr.mean(axis=0)[:2]
-            spread = float(np.ptp(arr[:, :2], axis=0).max())
-            local = kernels.nearby(self.env, centre, self.wide.reach + spread)
+            ring = self.model.ring
+            local, spread, centre, world = self._within_reach()
             # a diffuse return is heard only if lt·lr ≤ range_max²·amplitude (amplitude ≤
             # reflectivity·gain): only walls that near, and what may occlude them, count
             near = None
@@ -197,7 +256,7 @@ class PossibleEchoes:
                 r = ring.range_max * math.sqrt(self.rough_gain * refl) + body + spread
                 near = kernels.nearby(local, centre, r)
                 near = near if near.segment_count else None
-            self._local = (local, near, _World.of(ring, arr))
+            self._local = (local, near, world)
         return self._local
 
     def table(self, subset: IntArray | None = None) -> FloatArray:
@@ -207,10 +266,15 @@ class PossibleEchoes:
         local, near, world = self._prepare()
         if local.segment_count == 0:
             return np.full((npath, 1), np.nan)
+        sel = np.arange(npath) if subset is None else np.asarray(subset, np.int64)
+        rows = self._rows_compiled(local, near, world, sel)
+        if rows is not None:
+            out = np.full((npath, rows.shape[1]), np.nan)
+            out[sel] = rows
+            return out
         hs = ring.paths.half_separation
         # the widened ring may have more paths (cones that overlap only when widened):
         # simulate this ring's (tx, rx) pairs with the wide cone
-        sel = np.arange(npath) if subset is None else np.asarray(subset, np.int64)
         spec = simulate_pairs(self.wide.ring, local, arr, ring.paths.tx[sel],
                               ring.paths.rx[sel], radiation=self.wide.radiation)
         d_spec = np.full((npath, spec.length_m.shape[1]), np.nan)
@@ -239,40 +303,67 @@ class PossibleEchoes:
         xp, xl = np.concatenate(extra_p), np.concatenate(extra_l)
         return _with_columns(d_spec, xp, cross_circle_radius(xl, hs[xp]))
 
+    def _rows(self, sel: IntArray) -> FloatArray:
+        """(len(sel), K) the rows ``sel`` (ascending, distinct) of :meth:`table`."""
+        local, near, world = self._prepare()
+        if local.segment_count:
+            rows = self._rows_compiled(local, near, world, sel, ascending=True)
+            if rows is not None:
+                return rows
+        return np.asarray(self.table(sel)[sel], np.float64)
+
+    def _rows_compiled(self, local: Environment, near: Environment | None, world: _World,
+                       sel: IntArray, ascending: bool = False) -> FloatArray | None:
+        """The rows ``sel`` of :meth:`table` in one compiled pass
+        (:func:`sonard.sim.multipath.possible_rows_compiled`; ``None``: not available;
+        ``ascending``: ``sel`` is known to ascend strictly)."""
+        if acoustics.compiled_kernel() is None:
+            return None
+        sources = None if self.group_of is None else self._crosstalk_sources(local, world)
+        return possible_rows_compiled(
+            self.model.ring, self.wide.ring, local, near, world, sel, self.wide.radiation,
+            self.model.radiation, self.rough_gain, self.group_of, sources, ascending,
+        )
+
+    def _crosstalk_sources(self, local: Environment, world: _World
+                           ) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """Every sensor's own first echo as a crosstalk source
+        (:func:`sonard.sim.multipath.crosstalk_sources`), simulated once, when first needed."""
+        if self._sources is None:
+            ring = self.model.ring
+            every, direct, own = _direct_paths(ring)
+            geo = simulate_echoes(ring, local, self.poses, radiation=self.model.radiation,
+                                  subset=direct)
+            self._sources = crosstalk_sources(ring, local, world, geo, every, own)
+        return self._sources
+
     def _crosstalk(self, local: Environment, world: _World, sel: IntArray
                    ) -> tuple[IntArray, FloatArray]:
         """:func:`sonard.sim.multipath.crosstalk_candidates` of the paths ``sel``; every
         sensor's own first echo (the sources) simulated once, when first needed."""
         assert self.group_of is not None
-        ring = self.model.ring
-        if self._sources is None:
-            every = np.arange(ring.count, dtype=np.int64)
-            direct = ring.paths.lookup(every, every)
-            has = direct >= 0
-            geo = simulate_echoes(ring, local, self.poses, radiation=self.model.radiation,
-                                  subset=direct[has])
-            own = np.full(ring.count, -1, dtype=np.int64)
-            own[has] = np.arange(int(has.sum()))
-            self._sources = crosstalk_sources(ring, local, world, geo, every, own)
-        return crosstalk_heard_by(ring, world, self.group_of, sel, *self._sources)
+        sources = self._crosstalk_sources(local, world)
+        return crosstalk_heard_by(self.model.ring, world, self.group_of, sel, *sources)
 
     def at(self, paths: IntArray) -> FloatArray:
         """(len(paths), K) the possible distances of these paths (NaN where none: padding,
         and between a path's entries)."""
         p = np.asarray(paths, np.int64).ravel()
         if self._have.size == 0:
-            npath = self.model.ring.paths.count
-            self._have = np.zeros(npath, dtype=np.bool_)
-            self._kept = np.full((npath, 1), np.nan)
+            self._have = np.zeros(self.model.ring.paths.count, dtype=np.bool_)
         todo = np.flatnonzero((np.bincount(p, minlength=self._have.size) > 0) & ~self._have)
         if todo.size:
-            d = self.table(todo)
-            if d.shape[1] > self._kept.shape[1]:
+            d = self._rows(todo)
+            if self._kept.shape[0] == 0:
+                self._kept = np.full((self._have.size, max(d.shape[1], 1)), np.nan)
+            elif d.shape[1] > self._kept.shape[1]:
                 wider = np.full((self._kept.shape[0], d.shape[1]), np.nan)
                 wider[:, : self._kept.shape[1]] = self._kept
                 self._kept = wider
-            self._kept[todo, : d.shape[1]] = d[todo]
+            self._kept[todo, : d.shape[1]] = d
             self._have[todo] = True
+        if self._kept.shape[0] == 0:  # nothing asked yet
+            self._kept = np.full((self._have.size, 1), np.nan)
         return np.asarray(self._kept[p], np.float64)
 
 

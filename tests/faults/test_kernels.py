@@ -562,3 +562,118 @@ def test_step2_equal_numpy(seed: int) -> None:
         assert np.array_equal(ages[0], ages[1])
         assert np.array_equal(agreed[0], agreed[1], equal_nan=True)
     assert seen_confirmed == {True, False}
+
+
+def _cross_lengths(rng: np.random.Generator, rows: AssessmentRows, p: int, e: int
+                   ) -> np.ndarray:
+    """Random (P, E) echo lengths, ascending with NaN after the last, where the two
+    directions of a cross pair often hold the same echoes (within a few mm), one direction
+    an extra or a lost one, a scaled one, or a full list."""
+    x = np.sort(rng.uniform(0.3, 6.0, (p, e)), axis=1)
+    x[rng.random((p, e)) < 0.35] = np.nan
+    x = np.sort(x, axis=1)
+    _, ab, ba, _, _, _ = evidence._cross_pairs(rows)
+    same = rng.random(ab.shape[0]) < 0.6
+    x[ba[same]] = x[ab[same]] + rng.choice([0.0, 0.004, 0.03, 0.2], (int(same.sum()), 1))
+    scaled = rng.random(ab.shape[0]) < 0.1
+    x[ba[scaled]] = x[ab[scaled]] * rng.choice([0.7, 1.3, 1.02], (int(scaled.sum()), 1))
+    x[rng.integers(0, p, 5), 0] = 0.0
+    return np.asarray(x, np.float64)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_reciprocity_and_time_base_passes_equal_numpy(cfg: SonardConfig, seed: int) -> None:
+    """``_faultsc.recip`` and ``_faultsc.time_base`` give the numpy references' flags,
+    counts and ratios exactly: echoes matched within the tolerance and the persistence,
+    lists cut at MAX_ECHOES, a previous cycle or none, declared partners, unlistened paths,
+    first echoes lost (the second matches), zero lengths; on every ring of the tests."""
+    rng = np.random.default_rng(seed)
+    for ring in _rings(cfg):
+        rows = AssessmentRows.from_ring(ring)
+        p = ring.paths.count
+        for e in (4, 2, 1):
+            for k in range(6):
+                x = _cross_lengths(rng, rows, p, e)
+                prev = None if k % 3 == 0 else np.where(
+                    rng.random((p, e)) < 0.5, x + rng.choice([0.0, 0.01, 0.5], (p, e)), np.nan)
+                listened = rng.random(p) < 0.9
+                declared = rng.random(rows.count) < (0.0 if k < 2 else 0.2)
+                got = kernels.recip(rows, x, listened, prev, declared, 0.03, 0.05)
+                want = evidence._recip_numpy(rows, x, listened, prev, declared, 0.03, 0.05)
+                for g, w in zip(got, want, strict=True):
+                    assert g.dtype == w.dtype
+                    assert g.shape == w.shape
+                    assert np.array_equal(g, w)
+                if e >= 2:
+                    gt = kernels.time_base(rows, x, declared, 0.03, 0.1)
+                    with np.errstate(divide="ignore"):  # 1 / q of a zero length: inf
+                        wt = evidence._time_base_numpy(rows, x, declared, 0.03, 0.1)
+                    assert gt[0].dtype == wt[0].dtype
+                    assert np.array_equal(gt[0], wt[0])
+                    assert gt[1].tobytes() == wt[1].tobytes()
+    assert np.isfinite(wt[1]).any()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_confidences_equal_numpy(cfg: SonardConfig, seed: int) -> None:
+    """``kernels.confidences`` (the rows and sums of 7.3–7.5 in C, numpy's exponentials)
+    gives confidence._confidences_numpy's cs, cn, co, tf and rows double for double, NaN for
+    NaN: every pair status, models with and without echoes, no model, a model farther than
+    every reading, on every ring of the tests."""
+    rng = np.random.default_rng(seed)
+    for ring in _rings(cfg):
+        rows = AssessmentRows.from_ring(ring)
+        arcs = ArcElements.build(rows, ring, cfg.faults.arc_points)
+        q = rows.pair_a.shape[0]
+        for k in range(8):
+            status = rng.integers(0, 4, q).astype(np.int64)
+            dist = np.where(status <= 1, rng.uniform(0.2, ring.range_max, q), np.nan)
+            dist[status == 1] = ring.range_max
+            base = confidence.pair_readings(
+                rows, ring, np.full(ring.paths.count, np.nan),
+                np.ones(ring.paths.count, dtype=np.bool_), 0.05)
+            real = replace(base, distance=dist, status=status)
+            sim = None if k % 4 == 0 else np.where(
+                rng.random(q) < 0.7, dist + rng.normal(0.0, 0.2 * k, q), np.nan)
+            got = kernels.confidences(rows, arcs, real, sim, 0.3, 0.05)
+            want = confidence._confidences_numpy(rows, arcs, real, sim, 0.3, 0.05)
+            for name in ("cs", "cn", "co", "tf", "sim_x", "nb_x"):
+                g, w = getattr(got, name), getattr(want, name)
+                if w is None:
+                    assert g is None, name
+                    continue
+                assert g.dtype == w.dtype, name
+                assert g.tobytes() == w.tobytes(), name
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_error_code_test_equals_numpy(cfg: SonardConfig, seed: int) -> None:
+    """``kernels.err_code`` (the error-code test against the model) gives
+    evidence._err_code_numpy's received distances (direct c·t/2, cross eq. 4.94, shorter
+    than the separation, none, beyond d_max) and kept error codes exactly."""
+    rng = np.random.default_rng(seed)
+    for ring in _rings(cfg):
+        rows = AssessmentRows.from_ring(ring)
+        q, p, nop = rows.pair_a.shape[0], ring.paths.count, rows.sim_pair.shape[0]
+        base = confidence.pair_readings(
+            rows, ring, np.full(p, np.nan), np.ones(p, dtype=np.bool_), 0.05)
+        ev = evidence.EvidenceRows(rows, ArcElements.build(rows, ring, cfg.faults.arc_points),
+                                   cfg.faults, ring)
+        for _ in range(6):
+            lab = np.where(rng.random(q) < 0.7, rng.uniform(0.0, 2.5 * ring.range_max, q),
+                           np.nan)
+            lba = np.where(rng.random(q) < 0.5, lab + rng.choice([0.0, 0.01, 0.4], q),
+                           np.where(rng.random(q) < 0.5, np.nan, rng.uniform(0.0, 6.0, q)))
+            lab[:3] = 0.001  # shorter than any separation
+            real = replace(base, length_ab=lab, length_ba=lba)
+            sim_path = np.where(rng.random(p) < 0.7, rng.uniform(0.1, 1.2 * ring.range_max, p),
+                                np.nan)
+            err = rng.random(nop) < 0.6
+            e1, e2 = err.copy(), err.copy()
+            got = kernels.err_code(rows, ring, real, ev.recv_op, sim_path, ring.range_max,
+                                   0.12, e1)
+            want = evidence._err_code_numpy(rows, ring, real, ev.recv_op, sim_path,
+                                            ring.range_max, 0.12, e2)
+            assert got.tobytes() == want.tobytes()
+            assert np.array_equal(e1, e2)
+            assert e1.sum() < err.sum()
