@@ -1440,19 +1440,23 @@ static PyObject *time_base(PyObject *self, PyObject *args) {
     }
     for (Py_ssize_t i = 0; i < n; i++) pairs[i] = 0;
     for (Py_ssize_t i = 0; i < n * n; i++) ratio[i] = NAN;
-    for (Py_ssize_t q = 0; q < nq; q++) {
-        const double *xa = len + ab[q] * e, *xb = len + ba[q] * e;
-        int drop = fabs(xa[0] - xb[1]) <= tol || fabs(xb[0] - xa[1]) <= tol;
-        int comp = isfinite(xa[0]) && isfinite(xb[0]) && !drop;
-        double r = xa[0] / xb[0];
-        int off = comp && fabs(xa[0] - xb[0]) > tol && fabs(r - 1.0) > dev;
-        pairs[pa[q]] += comp && !declared[pb[q]];
-        pairs[pb[q]] += comp && !declared[pa[q]];
-        if (off) {
-            ratio[pb[q] * n + pa[q]] = r;
-            ratio[pa[q] * n + pb[q]] = 1.0 / r;
+    /* numpy's order: every ratio[b, a] = q first, then every ratio[a, b] = 1/q (the same
+     * entries only if both orders of a pair were cross pairs) */
+    for (int pass = 0; pass < 2; pass++)
+        for (Py_ssize_t q = 0; q < nq; q++) {
+            const double *xa = len + ab[q] * e, *xb = len + ba[q] * e;
+            int drop = fabs(xa[0] - xb[1]) <= tol || fabs(xb[0] - xa[1]) <= tol;
+            int comp = isfinite(xa[0]) && isfinite(xb[0]) && !drop;
+            double r = xa[0] / xb[0];
+            int off = comp && fabs(xa[0] - xb[0]) > tol && fabs(r - 1.0) > dev;
+            if (pass == 0) {
+                pairs[pa[q]] += comp && !declared[pb[q]];
+                pairs[pb[q]] += comp && !declared[pa[q]];
+                if (off) ratio[pb[q] * n + pa[q]] = r;
+            } else if (off) {
+                ratio[pa[q] * n + pb[q]] = 1.0 / r;
+            }
         }
-    }
     for (Py_ssize_t j = 0; j < n; j++)
         if (declared[j])
             for (Py_ssize_t i = 0; i < n; i++) ratio[i * n + j] = NAN;
