@@ -221,6 +221,9 @@ class Daemon:
                 "listen": ",".join(st.cfg.zenoh.listen),
                 "fault_db": st.fault_db_path,
                 "gc_frozen": frozen,
+                "cycle_period_s": st.cfg.daemon.cycle_period_s,
+                # the fault decisions' time base (docs/faults.md): at 40 Hz one cycle in ten
+                "fault_evidence_period_s": st.cfg.faults.evidence_period_s,
             },
         )
         code = 0

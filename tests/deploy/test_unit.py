@@ -105,6 +105,9 @@ def test_daemon_runs_10_s_on_the_emulator_under_the_units_filter(
     assert "applied SystemCallFilter" in err
     assert "applied MemoryDenyWriteExecute" in err
     assert "first cycle processed" in err
+    # the start line names the fault decisions' time base beside the cycle period
+    assert re.search(r'msg="sonard started" .*cycle_period_s=0\.25 .*fault_evidence_period_s=0\.25',
+                     err), err
     m = re.search(r'msg="sonard stopped" processed=(\d+)', err)
     assert m is not None, err
     assert int(m.group(1)) >= 10, err  # 10 s at 4 Hz: about 40
