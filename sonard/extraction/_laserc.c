@@ -1126,6 +1126,163 @@ done:
     return res;
 }
 
+
+/* ------------------------------------------------------------------ corner rule of the EKF */
+
+/* geometry.lines.wrap_angles of one value: numpy's remainder(a + π, 2π) − π, ≤ −π moved by 2π */
+static double wrap_np(double a) {
+    double w = np_remainder(a + M_PI, 2.0 * M_PI) - M_PI;
+    return w <= -M_PI ? w + 2.0 * M_PI : w;
+}
+
+/* np.maximum (NaN propagates) and np.sign */
+static double np_max(double a, double b) { return (a >= b || a != a) ? a : b; }
+static double np_sign(double a) { return a > 0.0 ? 1.0 : (a < 0.0 ? -1.0 : (a == 0.0 ? 0.0 : a)); }
+
+/* localization.matching._corner_refused_numpy after the per-map geometry, operation for
+ * operation (numpy's arctan2, hypot and remainder are the C library's; -ffp-contract=off):
+ * the same refused pairs (tests/localization/test_corner_kernel.py). corners (C, 2), bisector,
+ * half_opening (C,), on (M, C) bytes, sensors (S, 3) x, y, heading, pose (x, y, cos Φ, sin Φ),
+ * theta_pred (M,), theta_l (N,), idx: every line's path sensors (tx, rx, …) line by line,
+ * counts (N,) how many of them each line has, out (N, M) bytes. Returns -1 when the robot
+ * is inside no corner's opening (out untouched), else the number of refused pairs. */
+static PyObject *corner_refused(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[11];
+    double half_cone, range_max, limit_share, min_turn;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOdddd", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7], &o[8], &o[9], &o[10], &half_cone, &range_max,
+                          &limit_share, &min_turn))
+        return NULL;
+    Buf bf[11];
+    for (int i = 0; i < 11; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    int8_t *inside = NULL, *sees = NULL, *seen = NULL;
+    double *delta = NULL, *limit = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "corners") < 0) goto done;
+    Py_ssize_t nc = bf[0].view.len / 16;
+    if (bf[0].view.len != nc * 16) {
+        PyErr_SetString(PyExc_ValueError, "corners: not (C, 2)");
+        goto done;
+    }
+    if (get_buffer(o[1], &bf[1], 8, nc, 0, 0, "bisector") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, nc, 0, 0, "half_opening") < 0) goto done;
+    if (get_buffer(o[8], &bf[8], 8, -1, 0, 0, "theta_pred") < 0) goto done;
+    Py_ssize_t m = bf[8].view.len / 8;
+    if (get_buffer(o[3], &bf[3], 1, m * nc, 0, 0, "on") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, -1, 0, 0, "sensors") < 0) goto done;
+    Py_ssize_t ns = bf[4].view.len / 24;
+    if (bf[4].view.len != ns * 24) {
+        PyErr_SetString(PyExc_ValueError, "sensors: not (S, 3)");
+        goto done;
+    }
+    if (get_buffer(o[5], &bf[5], 8, 4, 0, 0, "pose") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 8, -1, 0, 0, "theta_l") < 0) goto done;
+    Py_ssize_t n = bf[6].view.len / 8;
+    if (get_buffer(o[7], &bf[7], 8, -1, 0, 0, "idx") < 0) goto done;
+    Py_ssize_t n_idx = bf[7].view.len / 8;
+    if (get_buffer(o[9], &bf[9], 8, n, 0, 0, "counts") < 0) goto done;
+    if (get_buffer(o[10], &bf[10], 1, n * m, 1, 0, "out") < 0) goto done;
+    {
+        const double *cn = bf[0].view.buf, *bis = bf[1].view.buf, *hop = bf[2].view.buf;
+        const int8_t *on = bf[3].view.buf;
+        const double *sen = bf[4].view.buf, *ps = bf[5].view.buf, *thp = bf[8].view.buf;
+        const double *thl = bf[6].view.buf;
+        const int64_t *idx = bf[7].view.buf, *counts = bf[9].view.buf;
+        int8_t *out = bf[10].view.buf;
+        Py_ssize_t total = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (counts[i] < 0 || counts[i] > n_idx - total) {
+                PyErr_SetString(PyExc_ValueError, "counts: more path sensors than idx holds");
+                goto done;
+            }
+            total += (Py_ssize_t)counts[i];
+        }
+        if (total != n_idx) {
+            PyErr_SetString(PyExc_ValueError, "counts: do not sum to len(idx)");
+            goto done;
+        }
+        Py_ssize_t nc1 = nc > 0 ? nc : 1;
+        inside = malloc((size_t)nc1);
+        sees = malloc((size_t)((ns > 0 ? ns : 1) * nc1));
+        seen = malloc((size_t)((n > 0 ? n : 1) * nc1));
+        delta = malloc(sizeof(double) * (size_t)((m > 0 ? m : 1) * nc1));
+        limit = malloc(sizeof(double) * (size_t)((m > 0 ? m : 1) * nc1));
+        if (!inside || !sees || !seen || !delta || !limit) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        double px = ps[0], py = ps[1], c = ps[2], s = ps[3];
+        int any_inside = 0;
+        double *rx = malloc(sizeof(double) * (size_t)nc1 * 2); /* corners, robot frame */
+        if (!rx) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t k = 0; k < nc; k++) {
+            double wx = cn[2 * k] - px, wy = cn[2 * k + 1] - py;
+            rx[2 * k] = c * wx + s * wy;
+            rx[2 * k + 1] = -s * wx + c * wy;
+            double a = wrap_np(atan2(wy, wx) + M_PI - bis[k]);
+            inside[k] = fabs(a) < hop[k];
+            any_inside |= inside[k];
+        }
+        if (!any_inside) {
+            free(rx);
+            res = PyLong_FromLong(-1);
+            goto done;
+        }
+        for (Py_ssize_t q = 0; q < ns; q++) {
+            for (Py_ssize_t k = 0; k < nc; k++) {
+                double ex = rx[2 * k] - sen[3 * q], ey = rx[2 * k + 1] - sen[3 * q + 1];
+                double off = fabs(wrap_np(atan2(ey, ex) - sen[3 * q + 2]));
+                sees[q * nc + k] = (off <= half_cone) && (hypot(ex, ey) <= range_max);
+            }
+        }
+        for (Py_ssize_t j = 0; j < m; j++) {
+            for (Py_ssize_t k = 0; k < nc; k++) {
+                double bearing = atan2(rx[2 * k + 1], rx[2 * k]);
+                double d = wrap_np(bearing - thp[j]);
+                delta[j * nc + k] = d;
+                limit[j * nc + k] = np_max(limit_share * fabs(d), min_turn);
+            }
+        }
+        free(rx);
+        Py_ssize_t at = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            int8_t *row = seen + i * nc;
+            memset(row, 0, (size_t)nc);
+            for (int64_t e = 0; e < counts[i]; e++, at++) {
+                int64_t q = idx[at];
+                if (q < 0 || q >= ns) continue; /* a sensor the ring does not have */
+                for (Py_ssize_t k = 0; k < nc; k++) row[k] |= sees[q * nc + k];
+            }
+        }
+        long refused = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            for (Py_ssize_t j = 0; j < m; j++) {
+                double turn = wrap_np(thl[i] - thp[j]);
+                int8_t r = 0;
+                for (Py_ssize_t k = 0; k < nc && !r; k++) {
+                    if (!on[j * nc + k] || !inside[k] || !seen[i * nc + k]) continue;
+                    r = turn * np_sign(delta[j * nc + k]) > limit[j * nc + k];
+                }
+                out[i * m + j] = r;
+                refused += r;
+            }
+        }
+        res = PyLong_FromLong(refused);
+    }
+done:
+    release(bf, 11);
+    free(inside);
+    free(sees);
+    free(seen);
+    free(delta);
+    free(limit);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
     {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
@@ -1133,6 +1290,7 @@ static PyMethodDef methods[] = {
     {"explore", explore, METH_VARARGS, "localization.slam's candidate pool loop (_explore)."},
     {"lines_to_world", lines_to_world, METH_VARARGS, "landmarks.transform.segments_to_world."},
     {"segment_distances", segment_distances, METH_VARARGS, "landmarks.bookkeeping's distances."},
+    {"corner_refused", corner_refused, METH_VARARGS, "localization.matching's corner rule."},
     {NULL, NULL, 0, NULL},
 };
 

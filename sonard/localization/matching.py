@@ -48,6 +48,11 @@ from sonard.localization.measurement import (
 from sonard.localization.plant import holonomic_jacobian
 from sonard.sim.environment import Environment
 
+try:  # the compiled corner rule (sonard/extraction/_laserc.c, built by setup.py; optional)
+    from sonard.extraction import _laserc
+except ImportError:  # pragma: no cover - no compiler at install time
+    _laserc = None  # type: ignore[assignment]
+
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
@@ -367,6 +372,32 @@ def corner_refused(
     geo = _corner_geometry(env, ring, target_ids)
     if geo.corners.shape[0] == 0:  # no corner is on one of the targets
         return None
+    if _laserc is None:
+        return _corner_refused_numpy(lines, theta_pred, geo, ring.range_max, pose)
+    theta_l = np.array([ln.line.theta for ln in lines], dtype=np.float64)
+    counts = np.array([2 * len(ln.paths) for ln in lines], dtype=np.int64)
+    idx = np.array(list(chain.from_iterable(ln.paths for ln in lines)),
+                   dtype=np.int64).reshape(-1)
+    out = np.empty((n, m), dtype=np.bool_)
+    refused = _laserc.corner_refused(
+        geo.corners, geo.bisector, geo.half_opening, geo.on_bytes, geo.sensors,
+        np.array([pose.x, pose.y, math.cos(pose.theta), math.sin(pose.theta)]),
+        theta_l, idx, np.ascontiguousarray(theta_pred, dtype=np.float64), counts, out,
+        geo.half_cone, float(ring.range_max), CORNER_SHARE, CORNER_MIN_TURN_RAD,
+    )
+    return out if refused > 0 else None
+
+
+def _corner_refused_numpy(
+    lines: Sequence[ExtractedLine],
+    theta_pred: FloatArray,
+    geo: _CornerGeometry,
+    range_max: float,
+    pose: Pose2,
+) -> BoolArray | None:
+    """:func:`corner_refused` after the per-map geometry: the reference of the compiled
+    ``_laserc.corner_refused`` (operation for operation) and its fallback."""
+    n, m = len(lines), theta_pred.shape[0]
     cw = geo.corners - np.array([pose.x, pose.y])  # (C', 2) robot → corner, world
     wx, wy = cw[:, 0], cw[:, 1]
     c, s = math.cos(pose.theta), math.sin(pose.theta)
@@ -394,7 +425,7 @@ def corner_refused(
     off = np.abs(wrapped[nc : nc + sc]).reshape(rel_x.shape)
     delta = wrapped[nc + sc : nc + sc + mc].reshape(m, nc)  # (M, C')
     turn = wrapped[nc + sc + mc :].reshape(n, m)  # (N, M)
-    sees = (off <= geo.half_cone) & (np.hypot(rel_x, rel_y) <= ring.range_max)
+    sees = (off <= geo.half_cone) & (np.hypot(rel_x, rel_y) <= range_max)
     # the sensors of each line's paths (N, S), and the corners they see (N, C')
     member = np.zeros((n, geo.sensor_x.shape[0]), dtype=np.float64)
     counts = [2 * len(ln.paths) for ln in lines]
@@ -426,6 +457,8 @@ class _CornerGeometry:
     sensor_y: FloatArray
     sensor_heading: FloatArray
     half_cone: float
+    on_bytes: NDArray[np.int8]  # ``on`` as bytes, C-contiguous (the compiled rule's)
+    sensors: FloatArray  # (S, 3): x, y, heading (the compiled rule's)
 
 
 # the last (environment, ring, target ids) and its geometry: a prior map gives the same each
@@ -457,6 +490,9 @@ def _corner_geometry(
         sensor_y=pos[:, 1].copy(),
         sensor_heading=ring.headings,
         half_cone=0.5 * ring.cone,
+        on_bytes=np.ascontiguousarray(on[:, use], dtype=np.int8),
+        sensors=np.ascontiguousarray(np.column_stack([pos[:, 0], pos[:, 1], ring.headings]),
+                                     dtype=np.float64),
     )
     _last_corner_geometry = ((env, ring, ids_t), geo)
     return geo
