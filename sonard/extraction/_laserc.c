@@ -1283,6 +1283,116 @@ done:
     return res;
 }
 
+/* ------------------------------------------------------------------ the EKF's validation gates */
+
+static double np_min(double a, double b) { return (a <= b || a != a) ? a : b; }
+
+/* localization.matching._gate_numpy, operation for operation (numpy's hypot and remainder the
+ * C library's, its two-term einsum products the plain x0 y0 + x1 y1 as on this machine;
+ * -ffp-contract=off): the lines measured from one pose `at` (x, y, cos, sin) against the M
+ * targets. Targets: p1, ab (M, 2), ab_long (M,) bytes, ab_div (M,), z_pred (M, 2),
+ * hph (M, 2, 2) H P Hᵀ (numpy's product), r_t (M, 2, 2), direction (M, 2), t_lo, t_hi (M,);
+ * lines: z (N, 2), r (N, 2, 2), ends (N, 2, 2) robot frame; refused (N, M) bytes or None.
+ * params: max_range, min_range, max_angle, margin0 (overlap margin + 3σ position), margin1
+ * (3σ heading), gate_chi2, big. Out: ok (N, M) bytes, d2 and cost (N, M). Returns the
+ * number of pairs ok. */
+static PyObject *gate(PyObject *self, PyObject *args) {
+    (void)self;
+    enum { NB = 19 };
+    PyObject *o[NB];
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13],
+                          &o[14], &o[15], &o[16], &o[17], &o[18]))
+        return NULL;
+    Buf bf[NB];
+    for (int i = 0; i < NB; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    if (get_buffer(o[9], &bf[9], 8, -1, 0, 0, "t_lo") < 0) goto done;
+    Py_ssize_t m = bf[9].view.len / 8;
+    if (get_buffer(o[11], &bf[11], 8, -1, 0, 0, "z") < 0) goto done;
+    Py_ssize_t n = bf[11].view.len / 16;
+    if (bf[11].view.len != n * 16) {
+        PyErr_SetString(PyExc_ValueError, "z: not (N, 2)");
+        goto done;
+    }
+    if (get_buffer(o[0], &bf[0], 8, 2 * m, 0, 0, "p1") < 0) goto done;
+    if (get_buffer(o[1], &bf[1], 8, 2 * m, 0, 0, "ab") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 1, m, 0, 0, "ab_long") < 0) goto done;
+    if (get_buffer(o[3], &bf[3], 8, m, 0, 0, "ab_div") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, 2 * m, 0, 0, "z_pred") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 4 * m, 0, 0, "hph") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 8, 4 * m, 0, 0, "r_t") < 0) goto done;
+    if (get_buffer(o[7], &bf[7], 8, 2 * m, 0, 0, "direction") < 0) goto done;
+    if (get_buffer(o[8], &bf[8], 8, 4, 0, 0, "at") < 0) goto done;
+    if (get_buffer(o[10], &bf[10], 8, m, 0, 0, "t_hi") < 0) goto done;
+    if (get_buffer(o[12], &bf[12], 8, 4 * n, 0, 0, "r") < 0) goto done;
+    if (get_buffer(o[13], &bf[13], 8, 4 * n, 0, 0, "ends") < 0) goto done;
+    if (get_buffer(o[14], &bf[14], 1, n * m, 0, 1, "refused") < 0) goto done;
+    if (get_buffer(o[15], &bf[15], 8, 7, 0, 0, "params") < 0) goto done;
+    if (get_buffer(o[16], &bf[16], 1, n * m, 1, 0, "ok") < 0) goto done;
+    if (get_buffer(o[17], &bf[17], 8, n * m, 1, 0, "d2") < 0) goto done;
+    if (get_buffer(o[18], &bf[18], 8, n * m, 1, 0, "cost") < 0) goto done;
+    {
+        const double *p1 = bf[0].view.buf, *ab = bf[1].view.buf, *div = bf[3].view.buf;
+        const int8_t *lng = bf[2].view.buf, *refused = bf[14].view.buf;
+        const double *zp = bf[4].view.buf, *hph = bf[5].view.buf, *rt = bf[6].view.buf;
+        const double *dir = bf[7].view.buf, *at = bf[8].view.buf, *tlo = bf[9].view.buf;
+        const double *thi = bf[10].view.buf, *z = bf[11].view.buf, *r = bf[12].view.buf;
+        const double *ends = bf[13].view.buf, *prm = bf[15].view.buf;
+        int8_t *ok = bf[16].view.buf;
+        double *d2 = bf[17].view.buf, *cost = bf[18].view.buf;
+        double px = at[0], py = at[1], c = at[2], s = at[3];
+        double max_range = prm[0], min_range = prm[1], max_angle = prm[2], margin0 = prm[3];
+        double margin1 = prm[4], gate_chi2 = prm[5], big = prm[6];
+        Py_ssize_t n_ok = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const double *e = ends + 4 * i;
+            /* Pose2.to_world of the end points, the reach and the overlap margin */
+            double w[4] = {px + c * e[0] - s * e[1], py + s * e[0] + c * e[1],
+                           px + c * e[2] - s * e[3], py + s * e[2] + c * e[3]};
+            double reach = np_max(hypot(e[0], e[1]), hypot(e[2], e[3]));
+            double margin = margin0 + margin1 * reach;
+            for (Py_ssize_t j = 0; j < m; j++) {
+                Py_ssize_t q = i * m + j;
+                d2[q] = 0.0;
+                cost[q] = big;
+                ok[q] = 0;
+                /* segment_distance of the pose to the target segment */
+                double t = ((px - p1[2 * j]) * ab[2 * j] + (py - p1[2 * j + 1]) * ab[2 * j + 1])
+                           / div[j];
+                t = lng[j] ? t : 0.0;
+                t = np_min(np_max(t, 0.0), 1.0);
+                double fx = p1[2 * j] + t * ab[2 * j], fy = p1[2 * j + 1] + t * ab[2 * j + 1];
+                int good = (hypot(fx - px, fy - py) <= max_range) & (zp[2 * j] >= min_range);
+                double nu0 = z[2 * i] - zp[2 * j];
+                double nu1 = wrap_np(z[2 * i + 1] - zp[2 * j + 1]);
+                good &= fabs(nu1) <= max_angle;
+                if (refused != NULL) good &= !refused[q];
+                double te0 = w[0] * dir[2 * j] + w[1] * dir[2 * j + 1];
+                double te1 = w[2] * dir[2 * j] + w[3] * dir[2 * j + 1];
+                good &= np_max(te0, te1) >= tlo[j] - margin;
+                good &= np_min(te0, te1) <= thi[j] + margin;
+                /* Mahalanobis gate, S = H P Hᵀ + R (5.46) */
+                const double *h = hph + 4 * j, *b = rt + 4 * j, *a = r + 4 * i;
+                double s00 = h[0] + b[0] + a[0], s01 = h[1] + b[1] + a[1];
+                double s10 = h[2] + b[2] + a[2], s11 = h[3] + b[3] + a[3];
+                double det = s00 * s11 - s01 * s10;
+                det = det > 0.0 ? det : INFINITY;
+                double v = (nu0 * nu0 * s11 - 2.0 * nu0 * nu1 * s01 + nu1 * nu1 * s00) / det;
+                good &= isfinite(v) && v <= gate_chi2;
+                d2[q] = v;
+                ok[q] = (int8_t)good;
+                cost[q] = good ? v : big;
+                n_ok += good;
+            }
+        }
+        res = PyLong_FromSsize_t(n_ok);
+    }
+done:
+    release(bf, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
     {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
@@ -1291,6 +1401,7 @@ static PyMethodDef methods[] = {
     {"lines_to_world", lines_to_world, METH_VARARGS, "landmarks.transform.segments_to_world."},
     {"segment_distances", segment_distances, METH_VARARGS, "landmarks.bookkeeping's distances."},
     {"corner_refused", corner_refused, METH_VARARGS, "localization.matching's corner rule."},
+    {"gate", gate, METH_VARARGS, "localization.matching's validation gates (_gate_numpy)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -35,3 +35,9 @@ def corner_refused(
     theta_l: _F, idx: _I, theta_pred: _F, counts: _I, out: NDArray[np.bool_], half_cone: float,
     range_max: float, share: float, min_turn: float, /,
 ) -> int: ...
+def gate(
+    p1: _F, ab: _F, ab_long: NDArray[np.bool_], ab_div: _F, z_pred: _F, hph: _F, r_t: _F,
+    direction: _F, at: _F, t_lo: _F, t_hi: _F, z: _F, r: _F, ends: _F,
+    refused: NDArray[np.bool_] | None, params: _F, ok_out: NDArray[np.bool_], d2_out: _F,
+    cost_out: _F, /,
+) -> int: ...

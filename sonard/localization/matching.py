@@ -48,7 +48,8 @@ from sonard.localization.measurement import (
 from sonard.localization.plant import holonomic_jacobian
 from sonard.sim.environment import Environment
 
-try:  # the compiled corner rule (sonard/extraction/_laserc.c, built by setup.py; optional)
+try:  # the compiled gates and corner rule (sonard/extraction/_laserc.c, built by setup.py;
+    # optional)
     from sonard.extraction import _laserc
 except ImportError:  # pragma: no cover - no compiler at install time
     _laserc = None  # type: ignore[assignment]
@@ -131,6 +132,10 @@ def match_lines(
     for row, i in enumerate(use):
         groups.setdefault(shifts[i] if shifts is not None else ZERO, []).append(row)
     x = pose.as_array()
+    if len(groups) == 1 and _laserc is not None:
+        shift = next(iter(groups))
+        return _match_compiled(use, ta, pose, shift, p, cfg, refused if refused is None or (
+            n == len(lines)) else refused[use], predicted, z_e, r_e, ends_r, x)
     # predictions per measurement pose: z (G, M, 2), H (G, M, 2, 3), R_t (G, M, 2, 2),
     # H P Hᵀ (G, M, 2, 2), the targets in view (G, M), with G = 1 for one measurement pose
     # (broadcast over the lines), else G = N (row k: line use[k])
@@ -169,23 +174,12 @@ def match_lines(
         ok &= ~(refused if n == len(lines) else refused[use])
 
     # overlap along the target direction
-    sin_t = np.sin(ta.theta) if ta.sin is None else ta.sin
-    cos_t = np.cos(ta.theta) if ta.cos is None else ta.cos
-    d = np.stack([-sin_t, cos_t], axis=1) if ta.direction is None else ta.direction  # (M, 2)
+    d, t_lo, t_hi = _along(ta)
     te = np.einsum("nkc,mc->nkm", ends_w, d)  # (N, 2, M)
-    if ta.t_lo is None or ta.t_hi is None:
-        t1 = np.einsum("mc,mc->m", ta.p1, d) if ta.t1 is None else ta.t1
-        t2 = np.einsum("mc,mc->m", ta.p2, d) if ta.t2 is None else ta.t2
-        t_lo, t_hi = np.minimum(t1, t2), np.maximum(t1, t2)
-    else:
-        t_lo, t_hi = ta.t_lo, ta.t_hi
     norm = np.hypot(ends_r[..., 0], ends_r[..., 1])  # (N, 2)
     reach = np.maximum(norm[:, 0], norm[:, 1])  # (N,): the max over the two end points
-    margin = (
-        cfg.overlap_margin_m
-        + 3.0 * math.sqrt(max(p[0, 0] + p[1, 1], 0.0))
-        + 3.0 * math.sqrt(max(p[2, 2], 0.0)) * reach
-    )
+    margin0, margin1 = _margins(p, cfg)
+    margin = margin0 + margin1 * reach
     ok &= np.maximum(te[:, 0], te[:, 1]) >= t_lo[None, :] - margin[:, None]
     ok &= np.minimum(te[:, 0], te[:, 1]) <= t_hi[None, :] + margin[:, None]
     if not ok.any():
@@ -204,8 +198,101 @@ def match_lines(
     if not ok.any():
         return []
 
-    big = cfg.gate_chi2 * 1e3 + 1.0
-    cost = np.where(ok, d2, big)
+    cost = np.where(ok, d2, _big(cfg))
+    return _assign(use, ok, d2, cost, z_e, r_e, z_p, h_p, r_t, one)
+
+
+def _big(cfg: LocalizationConfig) -> float:
+    """The assignment's cost of a pair outside the gates."""
+    return cfg.gate_chi2 * 1e3 + 1.0
+
+
+def _along(ta: TargetArrays) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The targets' directions (M, 2) and their end points' min and max along them."""
+    sin_t = np.sin(ta.theta) if ta.sin is None else ta.sin
+    cos_t = np.cos(ta.theta) if ta.cos is None else ta.cos
+    d = np.stack([-sin_t, cos_t], axis=1) if ta.direction is None else ta.direction  # (M, 2)
+    if ta.t_lo is None or ta.t_hi is None:
+        t1 = np.einsum("mc,mc->m", ta.p1, d) if ta.t1 is None else ta.t1
+        t2 = np.einsum("mc,mc->m", ta.p2, d) if ta.t2 is None else ta.t2
+        return d, np.minimum(t1, t2), np.maximum(t1, t2)
+    return d, ta.t_lo, ta.t_hi
+
+
+def _margins(p: FloatArray, cfg: LocalizationConfig) -> tuple[float, float]:
+    """The overlap margin of a line reaching r from the robot is m0 + m1·r: the configured
+    margin plus the 3σ position, and the 3σ heading."""
+    return (cfg.overlap_margin_m + 3.0 * math.sqrt(max(p[0, 0] + p[1, 1], 0.0)),
+            3.0 * math.sqrt(max(p[2, 2], 0.0)))
+
+
+def _match_compiled(
+    use: list[int],
+    ta: TargetArrays,
+    pose: Pose2,
+    shift: Pose2,
+    p: FloatArray,
+    cfg: LocalizationConfig,
+    refused: BoolArray | None,
+    predicted: Predicted | None,
+    z_e: FloatArray,
+    r_e: FloatArray,
+    ends_r: FloatArray,
+    x: FloatArray,
+) -> list[Match]:
+    """:func:`match_lines` for lines measured from one pose, the gates compiled
+    (``_laserc.gate``: the numpy gates of :func:`match_lines`, operation for operation; the
+    products H·F and H P Hᵀ stay numpy's)."""
+    assert _laserc is not None
+    at = pose.compose(shift)
+    pred = predicted if predicted is not None and _same_pose(at, pose) else (
+        predict_targets(ta, at))
+    f = holonomic_jacobian(x, shift.as_array())
+    h_k = pred.h @ f
+    hph_k = h_k @ p @ h_k.transpose(0, 2, 1)
+    ab = ta.p2 - ta.p1 if ta.ab is None else ta.ab
+    if ta.ab2_long is None or ta.ab2_div is None:
+        ll = np.einsum("ij,ij->i", ab, ab) if ta.ab2 is None else ta.ab2
+        long, div = ll > 0.0, np.where(ll > 0.0, ll, 1.0)
+    else:
+        long, div = ta.ab2_long, ta.ab2_div
+    d, t_lo, t_hi = _along(ta)
+    margin0, margin1 = _margins(p, cfg)
+    n, m = z_e.shape[0], ta.size
+    ok = np.empty((n, m), dtype=np.bool_)
+    d2 = np.empty((n, m))
+    cost = np.empty((n, m))
+    c = np.ascontiguousarray
+    f64 = np.float64
+    n_ok = _laserc.gate(
+        c(ta.p1, dtype=f64), c(ab, dtype=f64), c(long, dtype=np.bool_), c(div, dtype=f64),
+        c(pred.z, dtype=f64), hph_k, c(pred.r, dtype=f64), c(d, dtype=f64),
+        np.array([at.x, at.y, math.cos(at.theta), math.sin(at.theta)]),
+        c(t_lo, dtype=f64), c(t_hi, dtype=f64), z_e, r_e, ends_r,
+        None if refused is None else c(refused, dtype=np.bool_),
+        np.array([cfg.max_range_m, cfg.min_range_m, cfg.max_angle_diff_rad, margin0, margin1,
+                  cfg.gate_chi2, _big(cfg)]),
+        ok, d2, cost,
+    )
+    if n_ok == 0:
+        return []
+    return _assign(use, ok, d2, cost, z_e, r_e, pred.z[None], h_k[None], pred.r[None], True)
+
+
+def _assign(
+    use: list[int],
+    ok: BoolArray,
+    d2: FloatArray,
+    cost: FloatArray,
+    z_e: FloatArray,
+    r_e: FloatArray,
+    z_p: FloatArray,
+    h_p: FloatArray,
+    r_t: FloatArray,
+    one: bool,
+) -> list[Match]:
+    """The one-to-one assignment among the gated pairs and its matches (``z_p``, ``h_p``,
+    ``r_t``: per measurement pose, row 0 for all lines when ``one``)."""
     rows, cols = linear_sum_assignment(cost)
     out: list[Match] = []
     for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
