@@ -1393,6 +1393,191 @@ done:
     return res;
 }
 
+/* ------------------------------------------------------------------ deskew of the EKF's lines */
+
+/* np.add.reduce of a contiguous 1-D array: numpy's pairwise sum */
+static double pairwise_sum(const double *a, Py_ssize_t n) {
+    if (n < 8) {
+        double res = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) res += a[i];
+        return res;
+    }
+    if (n <= 128) {
+        double r[8];
+        for (int j = 0; j < 8; j++) r[j] = a[j];
+        Py_ssize_t i;
+        for (i = 8; i < n - (n % 8); i += 8)
+            for (int j = 0; j < 8; j++) r[j] += a[i + j];
+        double res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for (; i < n; i++) res += a[i];
+        return res;
+    }
+    Py_ssize_t n2 = n / 2;
+    n2 -= n2 % 8;
+    return pairwise_sum(a, n2) + pairwise_sum(a + n2, n - n2);
+}
+
+/* geometry.lines.Line.normalized */
+static void normalized(double rho, double th, double *out) {
+    if (rho < 0.0) {
+        rho = -rho;
+        th = th + M_PI;
+    }
+    out[0] = rho;
+    out[1] = wrap(th);
+}
+
+/* motion._foot of (px, py) on the line (rho, th) */
+static void foot(double rho, double th, double px, double py, double *out) {
+    double c = cos(th), s = sin(th);
+    double d = px * c + py * s - rho;
+    out[0] = px - d * c;
+    out[1] = py - d * s;
+}
+
+#define DESKEW_MAX_PATHS 4096 /* per line; more is no ring's */
+
+/* deskew_lines(lines, counts, origins, taus, motion, out)
+ *
+ * localization.motion.deskew of each line, operation for operation, with the turn
+ * omega · mean_of(taus) (Localizer.deskewed): lines (L, 6) ρ, θ, p1, p2; counts (L,) the
+ * line's echo paths (>= 1), their rows of origins (K, 2) and taus (K,) in order; motion
+ * (vx, vy, omega). numpy's (K, 2) @ (2,) products as OpenBLAS's gemv forms them for K >= 2,
+ * fma(o0, v0, o1 v1) (only those enter the fit), the moment matrix cenᵀ cen as its syrk,
+ * dot_fwd over the rows, np.add.reduce's sums (pairwise for a 1-D array, in row order along
+ * axis 0); the same figures to the bit on this machine (tests/localization/
+ * test_deskew_kernel.py). out (L, 6): the deskewed ρ, θ, p1, p2. */
+static PyObject *deskew_lines(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5]))
+        return NULL;
+    Buf bf[6];
+    for (int i = 0; i < 6; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    double *scratch = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "lines") < 0) goto done;
+    Py_ssize_t nl = bf[0].view.len / 48;
+    if (bf[0].view.len != nl * 48) {
+        PyErr_SetString(PyExc_ValueError, "lines: not (L, 6)");
+        goto done;
+    }
+    if (get_buffer(o[1], &bf[1], 8, nl, 0, 0, "counts") < 0) goto done;
+    if (get_buffer(o[3], &bf[3], 8, -1, 0, 0, "taus") < 0) goto done;
+    Py_ssize_t k_all = bf[3].view.len / 8;
+    if (get_buffer(o[2], &bf[2], 8, 2 * k_all, 0, 0, "origins") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, 3, 0, 0, "motion") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 6 * nl, 1, 0, "out") < 0) goto done;
+    {
+        const double *ln = bf[0].view.buf, *org = bf[2].view.buf, *tau = bf[3].view.buf;
+        const int64_t *counts = bf[1].view.buf;
+        const double *mo = bf[4].view.buf;
+        double *out = bf[5].view.buf;
+        Py_ssize_t total = 0;
+        for (Py_ssize_t l = 0; l < nl; l++) {
+            if (counts[l] < 1 || counts[l] > DESKEW_MAX_PATHS || counts[l] > k_all - total) {
+                PyErr_SetString(PyExc_ValueError, "counts: each in [1, 4096], summing to K");
+                goto done;
+            }
+            total += (Py_ssize_t)counts[l];
+        }
+        if (total != k_all) {
+            PyErr_SetString(PyExc_ValueError, "counts: each in [1, 4096], summing to K");
+            goto done;
+        }
+        scratch = malloc(sizeof(double) * 4 * DESKEW_MAX_PATHS);
+        if (scratch == NULL) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        double vx = mo[0], vy = mo[1], omega = mo[2];
+        Py_ssize_t at = 0;
+        for (Py_ssize_t l = 0; l < nl; l++) {
+            const double *li = ln + 6 * l;
+            Py_ssize_t k = (Py_ssize_t)counts[l];
+            const double *og = org + 2 * at, *ta = tau + at;
+            double rho = li[0], th = li[1];
+            double c = cos(th), s = sin(th);
+            double mean_tau = pairwise_sum(ta, k) / (double)k;
+            double turn = omega * mean_tau;
+            double spread = 0.0;
+            double *cen = scratch; /* (k, 4): origins, ranges, τ, then centred */
+            if (k >= 2) {
+                double lo = 0.0, hi = 0.0;
+                for (Py_ssize_t q = 0; q < k; q++) {
+                    double ox = og[2 * q], oy = og[2 * q + 1];
+                    double along = fma(ox, -s, oy * c);
+                    cen[4 * q] = ox;
+                    cen[4 * q + 1] = oy;
+                    cen[4 * q + 2] = rho - fma(ox, c, oy * s);
+                    cen[4 * q + 3] = ta[q];
+                    if (q == 0 || along > hi) hi = along; /* Python's max and min */
+                    if (q == 0 || along < lo) lo = along;
+                }
+                spread = hi - lo;
+            }
+            double nw[2];
+            if (spread < 0.01) { /* MIN_SPREAD_M */
+                normalized(rho + (c * vx + s * vy) * mean_tau, th, nw);
+            } else {
+                double mean[4];
+                for (int a = 0; a < 4; a++) mean[a] = cen[a];
+                for (Py_ssize_t q = 1; q < k; q++)
+                    for (int a = 0; a < 4; a++) mean[a] = mean[a] + cen[4 * q + a];
+                for (int a = 0; a < 4; a++) mean[a] = mean[a] / (double)k;
+                for (Py_ssize_t q = 0; q < k; q++)
+                    for (int a = 0; a < 4; a++) cen[4 * q + a] = cen[4 * q + a] - mean[a];
+                double g[16];
+                for (int a = 0; a < 4; a++)
+                    for (int b = 0; b < 4; b++) g[4 * a + b] = dot_fwd(cen + a, 4, cen + b, 4, (int)k);
+                double mx = mean[0], my = mean[1], mr = mean[2], mt = mean[3];
+                double sxx = g[0], sxy = g[1], syy = g[5], sxr = g[2], syr = g[6];
+                double sxt = g[3], syt = g[7];
+                for (int it = 0; it < 3; it++) { /* GAUSS_NEWTON_STEPS */
+                    double cc = cos(th), ss = sin(th);
+                    double w = cc * vx + ss * vy;
+                    double big_a = cc * my - ss * mx;
+                    double big_r = rho - (cc * mx + ss * my) - mr - w * mt;
+                    double q = cc * cc * syy - 2.0 * cc * ss * sxy + ss * ss * sxx;
+                    double pp = -(cc * ss * (syy - sxx) + (cc * cc - ss * ss) * sxy)
+                                - (cc * syr - ss * sxr) - w * (cc * syt - ss * sxt);
+                    if (!(q > 0.0)) break;
+                    double d_th = pp / q;
+                    rho += big_a * d_th - big_r;
+                    th += d_th;
+                }
+                normalized(rho, th, nw);
+            }
+            double f1[2], f2[2];
+            foot(nw[0], nw[1], li[2], li[3], f1);
+            foot(nw[0], nw[1], li[4], li[5], f2);
+            double *ot = out + 6 * l;
+            if (turn == 0.0) {
+                ot[0] = nw[0];
+                ot[1] = nw[1];
+                ot[2] = f1[0];
+                ot[3] = f1[1];
+                ot[4] = f2[0];
+                ot[5] = f2[1];
+            } else {
+                double ct = cos(turn), st = sin(turn);
+                normalized(nw[0], nw[1] + turn, ot);
+                ot[2] = ct * f1[0] - st * f1[1];
+                ot[3] = st * f1[0] + ct * f1[1];
+                ot[4] = ct * f2[0] - st * f2[1];
+                ot[5] = st * f2[0] + ct * f2[1];
+            }
+            at += k;
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(bf, 6);
+    free(scratch);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
     {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
@@ -1402,6 +1587,7 @@ static PyMethodDef methods[] = {
     {"segment_distances", segment_distances, METH_VARARGS, "landmarks.bookkeeping's distances."},
     {"corner_refused", corner_refused, METH_VARARGS, "localization.matching's corner rule."},
     {"gate", gate, METH_VARARGS, "localization.matching's validation gates (_gate_numpy)."},
+    {"deskew_lines", deskew_lines, METH_VARARGS, "localization.motion.deskew of lines."},
     {NULL, NULL, 0, NULL},
 };
 

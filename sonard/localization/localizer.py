@@ -39,7 +39,7 @@ from sonard.localization.measurement import (
     predict_targets,
     residual,
 )
-from sonard.localization.motion import deskew, mean_of
+from sonard.localization.motion import deskew, deskew_all, mean_of
 from sonard.localization.relocalise import (
     Relocalised,
     Relocaliser,
@@ -375,6 +375,10 @@ class Localizer:
         ok = ids >= 0
         every = bool(ok.all())
         origins_all = ring.paths.origin[ids if every else np.where(ok, ids, 0)]
+        if every:  # each line with paths has its rows of origins_all and taus_all, in order
+            moved = iter(deskew_all([ln for ln in lines if ln.paths], origins_all, taus_all,
+                                    v, omega))
+            return [next(moved) if ln.paths else ln for ln in lines]
         out = []
         end = 0
         for ln in lines:

@@ -11,6 +11,7 @@ moves every supporting range back to the cycle start and refits the common tange
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -18,6 +19,11 @@ from numpy.typing import NDArray
 
 from sonard.extraction.types import ExtractedLine
 from sonard.geometry.lines import Line
+
+try:  # the compiled deskew (sonard/extraction/_laserc.c, built by setup.py; optional)
+    from sonard.extraction import _laserc
+except ImportError:  # pragma: no cover - no compiler at install time
+    _laserc = None  # type: ignore[assignment]
 
 FloatArray = NDArray[np.float64]
 
@@ -91,6 +97,38 @@ def deskew(
         new = Line.normalized(rho, th)
     out, p1, p2 = _turned(new, _foot(new, line.p1), _foot(new, line.p2), turn)
     return replace(line, line=out, p1=p1, p2=p2)
+
+
+def deskew_all(
+    lines: Sequence[ExtractedLine],
+    origins: FloatArray,
+    taus: FloatArray,
+    velocity: FloatArray,
+    omega: float,
+) -> list[ExtractedLine]:
+    """:func:`deskew` of each of ``lines`` (every one with echo paths; its rows of ``origins``
+    (K, 2) and ``taus`` (K,) follow the previous line's, in the order of its paths), turned by
+    ``omega`` · its mean τ. Compiled when the kernel is built (``_laserc.deskew_lines``:
+    :func:`deskew` operation for operation, numpy's small products as OpenBLAS forms them on
+    this machine; tests/localization/test_deskew_kernel.py), else line by line."""
+    counts = [len(ln.paths) for ln in lines]
+    if _laserc is None or not lines or min(counts) < 1:
+        out, end = [], 0
+        for ln, k in zip(lines, counts, strict=True):
+            start, end = end, end + k
+            t = taus[start:end]
+            out.append(deskew(ln, origins[start:end], t, velocity, omega * mean_of(t)))
+        return out
+    geo = np.array([[ln.line.rho, ln.line.theta, ln.p1[0], ln.p1[1], ln.p2[0], ln.p2[1]]
+                    for ln in lines], dtype=np.float64)
+    res = np.empty((len(lines), 6))
+    _laserc.deskew_lines(
+        geo, np.array(counts, dtype=np.int64), np.ascontiguousarray(origins, dtype=np.float64),
+        np.ascontiguousarray(taus, dtype=np.float64),
+        np.array([float(velocity[0]), float(velocity[1]), omega]), res,
+    )
+    return [replace(ln, line=Line(r[0], r[1]), p1=(r[2], r[3]), p2=(r[4], r[5]))
+            for ln, r in zip(lines, res.tolist(), strict=True)]
 
 
 def mean_of(a: FloatArray) -> float:
