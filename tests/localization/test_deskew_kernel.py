@@ -1,10 +1,12 @@
 """The compiled deskew (``_laserc.deskew_lines``) against :func:`motion.deskew` line by line:
-the same lines to the bit on random and replayed inputs, and every count from Python checked
-before use."""
+the same lines on random and replayed inputs — to the bit where numpy's small products are
+OpenBLAS's fused forms the kernel copies (probed: :func:`_blas_as_kernel`; this machine's
+Haswell kernel), else within rounding — and every count from Python checked before use."""
 
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -21,17 +23,39 @@ from sonard.sim.simulator import Simulator
 pytestmark = pytest.mark.skipif(motion._laserc is None, reason="no compiled kernel")
 
 
-def _key(lines: list[ExtractedLine]) -> list[str]:
-    return [" ".join(float(v).hex() for v in (ln.line.rho, ln.line.theta, *ln.p1, *ln.p2))
-            for ln in lines]
+def _blas_as_kernel() -> bool:
+    """Whether numpy's (K, 2) @ (2,) product is fma(o0, v0, o1·v1) here (the kernel's form),
+    with fma emulated exactly (Fraction arithmetic, rounded once)."""
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        o, v = rng.normal(size=(5, 2)), rng.normal(size=2)
+        got = o @ v
+        for i in range(5):
+            want = float(Fraction(o[i, 0]) * Fraction(v[0]) + Fraction(o[i, 1] * v[1]))
+            if got[i] != want:
+                return False
+    return True
 
 
-def _both(monkeypatch: pytest.MonkeyPatch, *args: object) -> tuple[list[str], list[str]]:
+BITWISE = _blas_as_kernel()
+
+
+def _key(lines: list[ExtractedLine]) -> np.ndarray:
+    return np.array([(ln.line.rho, ln.line.theta, *ln.p1, *ln.p2) for ln in lines])
+
+
+def _both(monkeypatch: pytest.MonkeyPatch, *args: object) -> tuple[np.ndarray, np.ndarray]:
     compiled = motion.deskew_all(*args)  # type: ignore[arg-type]
     with monkeypatch.context() as mp:
         mp.setattr(motion, "_laserc", None)
         ref = motion.deskew_all(*args)  # type: ignore[arg-type]
     return _key(compiled), _key(ref)
+
+
+def _same(got: np.ndarray, ref: np.ndarray) -> bool:
+    if BITWISE:
+        return got.shape == ref.shape and got.tobytes() == ref.tobytes()
+    return got.shape == ref.shape and bool(np.allclose(got, ref, rtol=1e-12, atol=1e-12))
 
 
 def test_random_inputs_give_the_same_lines(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -55,7 +79,7 @@ def test_random_inputs_give_the_same_lines(monkeypatch: pytest.MonkeyPatch) -> N
         omega = float(rng.normal(0.0, 0.5)) * (trial % 7 != 0)
         got, ref = _both(monkeypatch, lines, np.concatenate(origins), np.concatenate(taus), v,
                          omega)
-        assert got == ref
+        assert _same(got, ref)
 
 
 def test_replayed_inputs_give_the_same_lines(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -77,7 +101,7 @@ def test_replayed_inputs_give_the_same_lines(monkeypatch: pytest.MonkeyPatch) ->
     assert len(calls) > 100
     for args in calls:
         got, ref = _both(monkeypatch, *args)
-        assert got == ref
+        assert _same(got, ref)
 
 
 def test_counts_are_checked() -> None:
