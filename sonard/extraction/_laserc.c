@@ -1578,6 +1578,59 @@ done:
     return res;
 }
 
+/* ------------------------------------------------------------------ the EKF's measurement model */
+
+/* predict_targets(rho, theta, cos, sin, pose, z, h, sign)
+ *
+ * localization.measurement._predict_numpy's ẑ, H and σ of M targets at pose (x, y, Φ)
+ * (eq. 5.38–5.40, 5.45), operation for operation: rho, theta, cos, sin (M,) (cos θ and sin θ
+ * numpy's), out z (M, 2), h (M, 2, 3), sign (M,). */
+static PyObject *predict_targets(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[8];
+    if (!PyArg_ParseTuple(args, "OOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &o[7]))
+        return NULL;
+    Buf bf[8];
+    for (int i = 0; i < 8; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "rho") < 0) goto done;
+    Py_ssize_t m = bf[0].view.len / 8;
+    if (get_buffer(o[1], &bf[1], 8, m, 0, 0, "theta") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, m, 0, 0, "cos") < 0) goto done;
+    if (get_buffer(o[3], &bf[3], 8, m, 0, 0, "sin") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, 3, 0, 0, "pose") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 2 * m, 1, 0, "z") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 8, 6 * m, 1, 0, "h") < 0) goto done;
+    if (get_buffer(o[7], &bf[7], 8, m, 1, 0, "sign") < 0) goto done;
+    {
+        const double *rho = bf[0].view.buf, *th = bf[1].view.buf, *c = bf[2].view.buf;
+        const double *s = bf[3].view.buf, *ps = bf[4].view.buf;
+        double *z = bf[5].view.buf, *h = bf[6].view.buf, *sg = bf[7].view.buf;
+        double x = ps[0], y = ps[1], phi = ps[2];
+        for (Py_ssize_t j = 0; j < m; j++) {
+            double rr = rho[j] - x * c[j] - y * s[j];
+            double sign = rr < 0.0 ? -1.0 : 1.0;
+            z[2 * j] = sign * rr;
+            z[2 * j + 1] = wrap_np(th[j] - phi + (sign < 0.0 ? M_PI : 0.0));
+            double neg = -sign;
+            double *hj = h + 6 * j;
+            hj[0] = neg * c[j];
+            hj[1] = neg * s[j];
+            hj[2] = 0.0;
+            hj[3] = 0.0;
+            hj[4] = 0.0;
+            hj[5] = -1.0;
+            sg[j] = sign;
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(bf, 8);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
     {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
@@ -1588,6 +1641,7 @@ static PyMethodDef methods[] = {
     {"corner_refused", corner_refused, METH_VARARGS, "localization.matching's corner rule."},
     {"gate", gate, METH_VARARGS, "localization.matching's validation gates (_gate_numpy)."},
     {"deskew_lines", deskew_lines, METH_VARARGS, "localization.motion.deskew of lines."},
+    {"predict_targets", predict_targets, METH_VARARGS, "localization.measurement's ẑ, H."},
     {NULL, NULL, 0, NULL},
 };
 

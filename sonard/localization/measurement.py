@@ -27,6 +27,11 @@ from sonard.geometry.lines import wrap_angles
 from sonard.geometry.pose import Pose2
 from sonard.mapping.types import MapTarget
 
+try:  # the compiled prediction (sonard/extraction/_laserc.c, built by setup.py; optional)
+    from sonard.extraction import _laserc
+except ImportError:  # pragma: no cover - no compiler at install time
+    _laserc = None  # type: ignore[assignment]
+
 FloatArray = NDArray[np.float64]
 
 
@@ -134,9 +139,36 @@ class Predicted:
 
 
 def predict_targets(ta: TargetArrays, pose: Pose2) -> Predicted:
-    """Eq. 5.38–5.40 and 5.45 for all targets at once (module docstring)."""
+    """Eq. 5.38–5.40 and 5.45 for all targets at once (module docstring); ẑ, H and σ compiled
+    when the kernel is built (``_laserc.predict_targets``: :func:`_predict_numpy` operation for
+    operation; tests/localization/test_gate_kernel.py)."""
     c = np.cos(ta.theta) if ta.cos is None else ta.cos
     s = np.sin(ta.theta) if ta.sin is None else ta.sin
+    if _laserc is None:
+        z, h, sign = _predict_numpy(ta, pose, c, s)
+    else:
+        m = ta.size
+        z, h, sign = np.empty((m, 2)), np.empty((m, 2, 3)), np.empty(m)
+        f64 = np.float64
+        _laserc.predict_targets(
+            np.ascontiguousarray(ta.rho, dtype=f64), np.ascontiguousarray(ta.theta, dtype=f64),
+            np.ascontiguousarray(c, dtype=f64), np.ascontiguousarray(s, dtype=f64),
+            np.array([pose.x, pose.y, pose.theta]), z, h, sign)
+    if ta.stationary:  # J_t 0 J_tᵀ
+        return Predicted(z, h, np.zeros((ta.size, 2, 2)), sign)
+    jt = np.zeros((ta.size, 2, 2))
+    jt[:, 0, 0] = sign
+    jt[:, 0, 1] = sign * (pose.x * s - pose.y * c)
+    jt[:, 1, 1] = 1.0
+    r = jt @ ta.cov @ jt.transpose(0, 2, 1)
+    return Predicted(z, h, 0.5 * (r + r.transpose(0, 2, 1)), sign)
+
+
+def _predict_numpy(
+    ta: TargetArrays, pose: Pose2, c: FloatArray, s: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """ẑ (M, 2), H (M, 2, 3) and σ (M,) of :func:`predict_targets` (``c``, ``s``: cos θ and
+    sin θ of the targets): the reference of the compiled prediction and its fallback."""
     rho_r = ta.rho - pose.x * c - pose.y * s
     sign = np.where(rho_r < 0.0, -1.0, 1.0)
     z = np.empty((ta.size, 2))
@@ -147,14 +179,7 @@ def predict_targets(ta: TargetArrays, pose: Pose2) -> Predicted:
     h[:, 0, 0] = neg * c
     h[:, 0, 1] = neg * s
     h[:, 1, 2] = -1.0
-    if ta.stationary:  # J_t 0 J_tᵀ
-        return Predicted(z, h, np.zeros((ta.size, 2, 2)), sign)
-    jt = np.zeros((ta.size, 2, 2))
-    jt[:, 0, 0] = sign
-    jt[:, 0, 1] = sign * (pose.x * s - pose.y * c)
-    jt[:, 1, 1] = 1.0
-    r = jt @ ta.cov @ jt.transpose(0, 2, 1)
-    return Predicted(z, h, 0.5 * (r + r.transpose(0, 2, 1)), sign)
+    return z, h, sign
 
 
 def predict_target(target: MapTarget, pose: Pose2) -> tuple[FloatArray, FloatArray, FloatArray]:

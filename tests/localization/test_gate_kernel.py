@@ -137,3 +137,38 @@ def test_counts_are_checked() -> None:
                       ("z", np.ones(5)), ("params", np.ones(6))):
         with pytest.raises(ValueError, match="elements|not"):
             matching._laserc.gate(*args(**{name: bad}))
+
+
+def test_the_compiled_prediction_is_the_numpy_prediction(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """predict_targets compiled and in numpy: the same ẑ, H, R and σ to the bit, for targets
+    on both sides of the pose, with and without covariances."""
+    from sonard.localization import measurement
+
+    rng = np.random.default_rng(9)
+    for trial in range(300):
+        targets = _random_targets(rng, int(rng.integers(1, 40)), trial % 2 == 1)
+        ta = TargetArrays.from_targets(targets)
+        pose = Pose2(*(float(v) for v in rng.uniform(-3.0, 3.0, 3)))
+        got = measurement.predict_targets(ta, pose)
+        with monkeypatch.context() as mp:
+            mp.setattr(measurement, "_laserc", None)
+            want = measurement.predict_targets(ta, pose)
+        for a, b in ((got.z, want.z), (got.h, want.h), (got.r, want.r),
+                     (got.sign, want.sign)):
+            assert a.shape == b.shape
+            assert a.tobytes() == b.tobytes()
+
+
+def test_prediction_sizes_are_checked() -> None:
+    assert matching._laserc is not None
+    m = 4
+    with pytest.raises(ValueError, match="elements"):
+        matching._laserc.predict_targets(np.zeros(m), np.zeros(m), np.ones(m), np.zeros(m - 1),
+                                         np.zeros(3), np.empty((m, 2)), np.empty((m, 2, 3)),
+                                         np.empty(m))
+    with pytest.raises(ValueError, match="elements"):
+        matching._laserc.predict_targets(np.zeros(m), np.zeros(m), np.ones(m), np.zeros(m),
+                                         np.zeros(3), np.empty((m, 2)), np.empty((m, 2, 2)),
+                                         np.empty(m))
