@@ -3,7 +3,9 @@
  * (extraction/laser.py, split_groups), the corner-phantom rules of the map's
  * consolidation (landmarks/corners.py, corner_flags; sonar maps use them too), and the
  * coupled SLAM's explore loop with its geometry (explore, lines_to_world,
- * segment_distances).
+ * segment_distances), and the EKF step's elementwise work (localization/: the deskew of a
+ * cycle's lines, deskew_lines; the targets' prediction, predict_targets; the corner rule,
+ * corner_refused; the validation gates, gate; each at its section below).
  *
  * corner_flags is landmarks.corners._corner_flags_numpy operation for operation (numpy's
  * remainder, sin, cos and hypot are the C library's here; tests/landmarks/
@@ -1648,7 +1650,8 @@ static PyMethodDef methods[] = {
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_laserc",
     "The laser front end's kernels: scan alignment ICP (localization.scanmatch), split"
-    " (extraction.laser), corner-phantom rules (landmarks.corners).", -1, methods,
+    " (extraction.laser), corner-phantom rules (landmarks.corners), the EKF step's deskew,"
+    " prediction, corner rule and gates (localization).", -1, methods,
 };
 
 PyMODINIT_FUNC PyInit__laserc(void) {

@@ -1,7 +1,7 @@
 """The laser front end's kernels (``_laserc.c``): the scan alignment's point-to-line ICP, the
 laser extraction's split, the corner-phantom rules and the coupled SLAM's explore loop with
-its geometry (lines to the world frame, point-to-segment distances); arrays are C-contiguous
-numpy arrays."""
+its geometry (lines to the world frame, point-to-segment distances), and the EKF step's deskew,
+target prediction, corner rule and validation gates; arrays are C-contiguous numpy arrays."""
 
 import numpy as np
 from numpy.typing import NDArray
