@@ -29,6 +29,7 @@ FloatArray = NDArray[np.float64]
 
 MIN_SPREAD_M = 0.01  # tangent points closer than this give no direction
 GAUSS_NEWTON_STEPS = 3
+KERNEL_MAX_PATHS = 4096  # the compiled deskew's paths per line (_laserc.c, DESKEW_MAX_PATHS)
 
 
 def deskew(
@@ -112,7 +113,7 @@ def deskew_all(
     :func:`deskew` operation for operation, numpy's small products as OpenBLAS forms them on
     this machine; tests/localization/test_deskew_kernel.py), else line by line."""
     counts = [len(ln.paths) for ln in lines]
-    if _laserc is None or not lines or min(counts) < 1:
+    if _laserc is None or not lines or min(counts) < 1 or max(counts) > KERNEL_MAX_PATHS:
         out, end = [], 0
         for ln, k in zip(lines, counts, strict=True):
             start, end = end, end + k

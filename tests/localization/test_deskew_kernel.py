@@ -119,3 +119,15 @@ def test_counts_are_checked() -> None:
                                     taus, np.zeros(3), out)
     motion._laserc.deskew_lines(lines, np.array([2, 2], dtype=np.int64), origins, taus,
                                 np.zeros(3), out)
+
+
+def test_a_line_of_more_paths_than_the_kernel_takes_is_deskewed_in_numpy(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    k = motion.KERNEL_MAX_PATHS + 1
+    rng = np.random.default_rng(2)
+    line = ExtractedLine("tr", Line.normalized(1.0, 0.3), np.eye(2) * 1e-4, (1.0, -0.2),
+                         (1.0, 0.2), tuple((0, 0) for _ in range(k)))
+    got, ref = _both(monkeypatch, [line], rng.normal(0.0, 0.3, (k, 2)), np.full(k, 0.02),
+                     np.array([0.2, 0.0]), 0.1)
+    assert got.tobytes() == ref.tobytes()
