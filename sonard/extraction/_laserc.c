@@ -3,7 +3,9 @@
  * (extraction/laser.py, split_groups), the corner-phantom rules of the map's
  * consolidation (landmarks/corners.py, corner_flags; sonar maps use them too), and the
  * coupled SLAM's explore loop with its geometry (explore, lines_to_world,
- * segment_distances).
+ * segment_distances), and the EKF step's elementwise work (localization/: the deskew of a
+ * cycle's lines, deskew_lines; the targets' prediction, predict_targets; the corner rule,
+ * corner_refused; the validation gates, gate; each at its section below).
  *
  * corner_flags is landmarks.corners._corner_flags_numpy operation for operation (numpy's
  * remainder, sin, cos and hypot are the C library's here; tests/landmarks/
@@ -1126,6 +1128,511 @@ done:
     return res;
 }
 
+
+/* ------------------------------------------------------------------ corner rule of the EKF */
+
+/* geometry.lines.wrap_angles of one value: numpy's remainder(a + π, 2π) − π, ≤ −π moved by 2π */
+static double wrap_np(double a) {
+    double w = np_remainder(a + M_PI, 2.0 * M_PI) - M_PI;
+    return w <= -M_PI ? w + 2.0 * M_PI : w;
+}
+
+/* np.maximum (NaN propagates) and np.sign */
+static double np_max(double a, double b) { return (a >= b || a != a) ? a : b; }
+static double np_sign(double a) { return a > 0.0 ? 1.0 : (a < 0.0 ? -1.0 : (a == 0.0 ? 0.0 : a)); }
+
+/* localization.matching._corner_refused_numpy after the per-map geometry, operation for
+ * operation (numpy's arctan2, hypot and remainder are the C library's; -ffp-contract=off):
+ * the same refused pairs (tests/localization/test_corner_kernel.py). corners (C, 2), bisector,
+ * half_opening (C,), on (M, C) bytes, sensors (S, 3) x, y, heading, pose (x, y, cos Φ, sin Φ),
+ * theta_pred (M,), theta_l (N,), idx: every line's path sensors (tx, rx, …) line by line,
+ * counts (N,) how many of them each line has, out (N, M) bytes. Returns -1 when the robot
+ * is inside no corner's opening (out untouched), else the number of refused pairs. */
+static PyObject *corner_refused(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[11];
+    double half_cone, range_max, limit_share, min_turn;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOdddd", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7], &o[8], &o[9], &o[10], &half_cone, &range_max,
+                          &limit_share, &min_turn))
+        return NULL;
+    Buf bf[11];
+    for (int i = 0; i < 11; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    int8_t *inside = NULL, *sees = NULL, *seen = NULL;
+    double *delta = NULL, *limit = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "corners") < 0) goto done;
+    Py_ssize_t nc = bf[0].view.len / 16;
+    if (bf[0].view.len != nc * 16) {
+        PyErr_SetString(PyExc_ValueError, "corners: not (C, 2)");
+        goto done;
+    }
+    if (get_buffer(o[1], &bf[1], 8, nc, 0, 0, "bisector") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, nc, 0, 0, "half_opening") < 0) goto done;
+    if (get_buffer(o[8], &bf[8], 8, -1, 0, 0, "theta_pred") < 0) goto done;
+    Py_ssize_t m = bf[8].view.len / 8;
+    if (get_buffer(o[3], &bf[3], 1, m * nc, 0, 0, "on") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, -1, 0, 0, "sensors") < 0) goto done;
+    Py_ssize_t ns = bf[4].view.len / 24;
+    if (bf[4].view.len != ns * 24) {
+        PyErr_SetString(PyExc_ValueError, "sensors: not (S, 3)");
+        goto done;
+    }
+    if (get_buffer(o[5], &bf[5], 8, 4, 0, 0, "pose") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 8, -1, 0, 0, "theta_l") < 0) goto done;
+    Py_ssize_t n = bf[6].view.len / 8;
+    if (get_buffer(o[7], &bf[7], 8, -1, 0, 0, "idx") < 0) goto done;
+    Py_ssize_t n_idx = bf[7].view.len / 8;
+    if (get_buffer(o[9], &bf[9], 8, n, 0, 0, "counts") < 0) goto done;
+    if (get_buffer(o[10], &bf[10], 1, n * m, 1, 0, "out") < 0) goto done;
+    {
+        const double *cn = bf[0].view.buf, *bis = bf[1].view.buf, *hop = bf[2].view.buf;
+        const int8_t *on = bf[3].view.buf;
+        const double *sen = bf[4].view.buf, *ps = bf[5].view.buf, *thp = bf[8].view.buf;
+        const double *thl = bf[6].view.buf;
+        const int64_t *idx = bf[7].view.buf, *counts = bf[9].view.buf;
+        int8_t *out = bf[10].view.buf;
+        Py_ssize_t total = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (counts[i] < 0 || counts[i] > n_idx - total) {
+                PyErr_SetString(PyExc_ValueError, "counts: more path sensors than idx holds");
+                goto done;
+            }
+            total += (Py_ssize_t)counts[i];
+        }
+        if (total != n_idx) {
+            PyErr_SetString(PyExc_ValueError, "counts: do not sum to len(idx)");
+            goto done;
+        }
+        Py_ssize_t nc1 = nc > 0 ? nc : 1;
+        inside = malloc((size_t)nc1);
+        sees = malloc((size_t)((ns > 0 ? ns : 1) * nc1));
+        seen = malloc((size_t)((n > 0 ? n : 1) * nc1));
+        delta = malloc(sizeof(double) * (size_t)((m > 0 ? m : 1) * nc1));
+        limit = malloc(sizeof(double) * (size_t)((m > 0 ? m : 1) * nc1));
+        if (!inside || !sees || !seen || !delta || !limit) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        double px = ps[0], py = ps[1], c = ps[2], s = ps[3];
+        int any_inside = 0;
+        double *rx = malloc(sizeof(double) * (size_t)nc1 * 2); /* corners, robot frame */
+        if (!rx) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        for (Py_ssize_t k = 0; k < nc; k++) {
+            double wx = cn[2 * k] - px, wy = cn[2 * k + 1] - py;
+            rx[2 * k] = c * wx + s * wy;
+            rx[2 * k + 1] = -s * wx + c * wy;
+            double a = wrap_np(atan2(wy, wx) + M_PI - bis[k]);
+            inside[k] = fabs(a) < hop[k];
+            any_inside |= inside[k];
+        }
+        if (!any_inside) {
+            free(rx);
+            res = PyLong_FromLong(-1);
+            goto done;
+        }
+        for (Py_ssize_t q = 0; q < ns; q++) {
+            for (Py_ssize_t k = 0; k < nc; k++) {
+                double ex = rx[2 * k] - sen[3 * q], ey = rx[2 * k + 1] - sen[3 * q + 1];
+                double off = fabs(wrap_np(atan2(ey, ex) - sen[3 * q + 2]));
+                sees[q * nc + k] = (off <= half_cone) && (hypot(ex, ey) <= range_max);
+            }
+        }
+        for (Py_ssize_t j = 0; j < m; j++) {
+            for (Py_ssize_t k = 0; k < nc; k++) {
+                double bearing = atan2(rx[2 * k + 1], rx[2 * k]);
+                double d = wrap_np(bearing - thp[j]);
+                delta[j * nc + k] = d;
+                limit[j * nc + k] = np_max(limit_share * fabs(d), min_turn);
+            }
+        }
+        free(rx);
+        Py_ssize_t at = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            int8_t *row = seen + i * nc;
+            memset(row, 0, (size_t)nc);
+            for (int64_t e = 0; e < counts[i]; e++, at++) {
+                int64_t q = idx[at];
+                if (q < 0 || q >= ns) continue; /* a sensor the ring does not have */
+                for (Py_ssize_t k = 0; k < nc; k++) row[k] |= sees[q * nc + k];
+            }
+        }
+        long refused = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            for (Py_ssize_t j = 0; j < m; j++) {
+                double turn = wrap_np(thl[i] - thp[j]);
+                int8_t r = 0;
+                for (Py_ssize_t k = 0; k < nc && !r; k++) {
+                    if (!on[j * nc + k] || !inside[k] || !seen[i * nc + k]) continue;
+                    r = turn * np_sign(delta[j * nc + k]) > limit[j * nc + k];
+                }
+                out[i * m + j] = r;
+                refused += r;
+            }
+        }
+        res = PyLong_FromLong(refused);
+    }
+done:
+    release(bf, 11);
+    free(inside);
+    free(sees);
+    free(seen);
+    free(delta);
+    free(limit);
+    return res;
+}
+
+/* ------------------------------------------------------------------ the EKF's validation gates */
+
+static double np_min(double a, double b) { return (a <= b || a != a) ? a : b; }
+
+/* localization.matching._gate_numpy, operation for operation (numpy's hypot and remainder the
+ * C library's, its two-term einsum products the plain x0 y0 + x1 y1 as on this machine;
+ * -ffp-contract=off): the lines measured from one pose `at` (x, y, cos, sin) against the M
+ * targets. Targets: p1, ab (M, 2), ab_long (M,) bytes, ab_div (M,), z_pred (M, 2),
+ * hph (M, 2, 2) H P Hᵀ (numpy's product), r_t (M, 2, 2), direction (M, 2), t_lo, t_hi (M,);
+ * lines: z (N, 2), r (N, 2, 2), ends (N, 2, 2) robot frame; refused (N, M) bytes or None.
+ * params: max_range, min_range, max_angle, margin0 (overlap margin + 3σ position), margin1
+ * (3σ heading), gate_chi2, big. Out: ok (N, M) bytes, d2 and cost (N, M). Returns the
+ * number of pairs ok. */
+static PyObject *gate(PyObject *self, PyObject *args) {
+    (void)self;
+    enum { NB = 19 };
+    PyObject *o[NB];
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12], &o[13],
+                          &o[14], &o[15], &o[16], &o[17], &o[18]))
+        return NULL;
+    Buf bf[NB];
+    for (int i = 0; i < NB; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    if (get_buffer(o[9], &bf[9], 8, -1, 0, 0, "t_lo") < 0) goto done;
+    Py_ssize_t m = bf[9].view.len / 8;
+    if (get_buffer(o[11], &bf[11], 8, -1, 0, 0, "z") < 0) goto done;
+    Py_ssize_t n = bf[11].view.len / 16;
+    if (bf[11].view.len != n * 16) {
+        PyErr_SetString(PyExc_ValueError, "z: not (N, 2)");
+        goto done;
+    }
+    if (get_buffer(o[0], &bf[0], 8, 2 * m, 0, 0, "p1") < 0) goto done;
+    if (get_buffer(o[1], &bf[1], 8, 2 * m, 0, 0, "ab") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 1, m, 0, 0, "ab_long") < 0) goto done;
+    if (get_buffer(o[3], &bf[3], 8, m, 0, 0, "ab_div") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, 2 * m, 0, 0, "z_pred") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 4 * m, 0, 0, "hph") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 8, 4 * m, 0, 0, "r_t") < 0) goto done;
+    if (get_buffer(o[7], &bf[7], 8, 2 * m, 0, 0, "direction") < 0) goto done;
+    if (get_buffer(o[8], &bf[8], 8, 4, 0, 0, "at") < 0) goto done;
+    if (get_buffer(o[10], &bf[10], 8, m, 0, 0, "t_hi") < 0) goto done;
+    if (get_buffer(o[12], &bf[12], 8, 4 * n, 0, 0, "r") < 0) goto done;
+    if (get_buffer(o[13], &bf[13], 8, 4 * n, 0, 0, "ends") < 0) goto done;
+    if (get_buffer(o[14], &bf[14], 1, n * m, 0, 1, "refused") < 0) goto done;
+    if (get_buffer(o[15], &bf[15], 8, 7, 0, 0, "params") < 0) goto done;
+    if (get_buffer(o[16], &bf[16], 1, n * m, 1, 0, "ok") < 0) goto done;
+    if (get_buffer(o[17], &bf[17], 8, n * m, 1, 0, "d2") < 0) goto done;
+    if (get_buffer(o[18], &bf[18], 8, n * m, 1, 0, "cost") < 0) goto done;
+    {
+        const double *p1 = bf[0].view.buf, *ab = bf[1].view.buf, *div = bf[3].view.buf;
+        const int8_t *lng = bf[2].view.buf, *refused = bf[14].view.buf;
+        const double *zp = bf[4].view.buf, *hph = bf[5].view.buf, *rt = bf[6].view.buf;
+        const double *dir = bf[7].view.buf, *at = bf[8].view.buf, *tlo = bf[9].view.buf;
+        const double *thi = bf[10].view.buf, *z = bf[11].view.buf, *r = bf[12].view.buf;
+        const double *ends = bf[13].view.buf, *prm = bf[15].view.buf;
+        int8_t *ok = bf[16].view.buf;
+        double *d2 = bf[17].view.buf, *cost = bf[18].view.buf;
+        double px = at[0], py = at[1], c = at[2], s = at[3];
+        double max_range = prm[0], min_range = prm[1], max_angle = prm[2], margin0 = prm[3];
+        double margin1 = prm[4], gate_chi2 = prm[5], big = prm[6];
+        Py_ssize_t n_ok = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const double *e = ends + 4 * i;
+            /* Pose2.to_world of the end points, the reach and the overlap margin */
+            double w[4] = {px + c * e[0] - s * e[1], py + s * e[0] + c * e[1],
+                           px + c * e[2] - s * e[3], py + s * e[2] + c * e[3]};
+            double reach = np_max(hypot(e[0], e[1]), hypot(e[2], e[3]));
+            double margin = margin0 + margin1 * reach;
+            for (Py_ssize_t j = 0; j < m; j++) {
+                Py_ssize_t q = i * m + j;
+                d2[q] = 0.0;
+                cost[q] = big;
+                ok[q] = 0;
+                /* segment_distance of the pose to the target segment */
+                double t = ((px - p1[2 * j]) * ab[2 * j] + (py - p1[2 * j + 1]) * ab[2 * j + 1])
+                           / div[j];
+                t = lng[j] ? t : 0.0;
+                t = np_min(np_max(t, 0.0), 1.0);
+                double fx = p1[2 * j] + t * ab[2 * j], fy = p1[2 * j + 1] + t * ab[2 * j + 1];
+                int good = (hypot(fx - px, fy - py) <= max_range) & (zp[2 * j] >= min_range);
+                double nu0 = z[2 * i] - zp[2 * j];
+                double nu1 = wrap_np(z[2 * i + 1] - zp[2 * j + 1]);
+                good &= fabs(nu1) <= max_angle;
+                if (refused != NULL) good &= !refused[q];
+                double te0 = w[0] * dir[2 * j] + w[1] * dir[2 * j + 1];
+                double te1 = w[2] * dir[2 * j] + w[3] * dir[2 * j + 1];
+                good &= np_max(te0, te1) >= tlo[j] - margin;
+                good &= np_min(te0, te1) <= thi[j] + margin;
+                /* Mahalanobis gate, S = H P Hᵀ + R (5.46) */
+                const double *h = hph + 4 * j, *b = rt + 4 * j, *a = r + 4 * i;
+                double s00 = h[0] + b[0] + a[0], s01 = h[1] + b[1] + a[1];
+                double s10 = h[2] + b[2] + a[2], s11 = h[3] + b[3] + a[3];
+                double det = s00 * s11 - s01 * s10;
+                det = det > 0.0 ? det : INFINITY;
+                double v = (nu0 * nu0 * s11 - 2.0 * nu0 * nu1 * s01 + nu1 * nu1 * s00) / det;
+                good &= isfinite(v) && v <= gate_chi2;
+                d2[q] = v;
+                ok[q] = (int8_t)good;
+                cost[q] = good ? v : big;
+                n_ok += good;
+            }
+        }
+        res = PyLong_FromSsize_t(n_ok);
+    }
+done:
+    release(bf, NB);
+    return res;
+}
+
+/* ------------------------------------------------------------------ deskew of the EKF's lines */
+
+/* np.add.reduce of a contiguous 1-D array: numpy's pairwise sum */
+static double pairwise_sum(const double *a, Py_ssize_t n) {
+    if (n < 8) {
+        double res = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) res += a[i];
+        return res;
+    }
+    if (n <= 128) {
+        double r[8];
+        for (int j = 0; j < 8; j++) r[j] = a[j];
+        Py_ssize_t i;
+        for (i = 8; i < n - (n % 8); i += 8)
+            for (int j = 0; j < 8; j++) r[j] += a[i + j];
+        double res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for (; i < n; i++) res += a[i];
+        return res;
+    }
+    Py_ssize_t n2 = n / 2;
+    n2 -= n2 % 8;
+    return pairwise_sum(a, n2) + pairwise_sum(a + n2, n - n2);
+}
+
+/* geometry.lines.Line.normalized */
+static void normalized(double rho, double th, double *out) {
+    if (rho < 0.0) {
+        rho = -rho;
+        th = th + M_PI;
+    }
+    out[0] = rho;
+    out[1] = wrap(th);
+}
+
+/* motion._foot of (px, py) on the line (rho, th) */
+static void foot(double rho, double th, double px, double py, double *out) {
+    double c = cos(th), s = sin(th);
+    double d = px * c + py * s - rho;
+    out[0] = px - d * c;
+    out[1] = py - d * s;
+}
+
+#define DESKEW_MAX_PATHS 4096 /* per line; more is no ring's */
+
+/* deskew_lines(lines, counts, origins, taus, motion, out)
+ *
+ * localization.motion.deskew of each line, operation for operation, with the turn
+ * omega · mean_of(taus) (Localizer.deskewed): lines (L, 6) ρ, θ, p1, p2; counts (L,) the
+ * line's echo paths (>= 1), their rows of origins (K, 2) and taus (K,) in order; motion
+ * (vx, vy, omega). numpy's (K, 2) @ (2,) products as OpenBLAS's gemv forms them for K >= 2,
+ * fma(o0, v0, o1 v1) (only those enter the fit), the moment matrix cenᵀ cen as its syrk,
+ * dot_fwd over the rows, np.add.reduce's sums (pairwise for a 1-D array, in row order along
+ * axis 0); the same figures to the bit on this machine (tests/localization/
+ * test_deskew_kernel.py). out (L, 6): the deskewed ρ, θ, p1, p2. */
+static PyObject *deskew_lines(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5]))
+        return NULL;
+    Buf bf[6];
+    for (int i = 0; i < 6; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    double *scratch = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "lines") < 0) goto done;
+    Py_ssize_t nl = bf[0].view.len / 48;
+    if (bf[0].view.len != nl * 48) {
+        PyErr_SetString(PyExc_ValueError, "lines: not (L, 6)");
+        goto done;
+    }
+    if (get_buffer(o[1], &bf[1], 8, nl, 0, 0, "counts") < 0) goto done;
+    if (get_buffer(o[3], &bf[3], 8, -1, 0, 0, "taus") < 0) goto done;
+    Py_ssize_t k_all = bf[3].view.len / 8;
+    if (get_buffer(o[2], &bf[2], 8, 2 * k_all, 0, 0, "origins") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, 3, 0, 0, "motion") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 6 * nl, 1, 0, "out") < 0) goto done;
+    {
+        const double *ln = bf[0].view.buf, *org = bf[2].view.buf, *tau = bf[3].view.buf;
+        const int64_t *counts = bf[1].view.buf;
+        const double *mo = bf[4].view.buf;
+        double *out = bf[5].view.buf;
+        Py_ssize_t total = 0;
+        for (Py_ssize_t l = 0; l < nl; l++) {
+            if (counts[l] < 1 || counts[l] > DESKEW_MAX_PATHS || counts[l] > k_all - total) {
+                PyErr_SetString(PyExc_ValueError, "counts: each in [1, 4096], summing to K");
+                goto done;
+            }
+            total += (Py_ssize_t)counts[l];
+        }
+        if (total != k_all) {
+            PyErr_SetString(PyExc_ValueError, "counts: each in [1, 4096], summing to K");
+            goto done;
+        }
+        scratch = malloc(sizeof(double) * 4 * DESKEW_MAX_PATHS);
+        if (scratch == NULL) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        double vx = mo[0], vy = mo[1], omega = mo[2];
+        Py_ssize_t at = 0;
+        for (Py_ssize_t l = 0; l < nl; l++) {
+            const double *li = ln + 6 * l;
+            Py_ssize_t k = (Py_ssize_t)counts[l];
+            const double *og = org + 2 * at, *ta = tau + at;
+            double rho = li[0], th = li[1];
+            double c = cos(th), s = sin(th);
+            double mean_tau = pairwise_sum(ta, k) / (double)k;
+            double turn = omega * mean_tau;
+            double spread = 0.0;
+            double *cen = scratch; /* (k, 4): origins, ranges, τ, then centred */
+            if (k >= 2) {
+                double lo = 0.0, hi = 0.0;
+                for (Py_ssize_t q = 0; q < k; q++) {
+                    double ox = og[2 * q], oy = og[2 * q + 1];
+                    double along = fma(ox, -s, oy * c);
+                    cen[4 * q] = ox;
+                    cen[4 * q + 1] = oy;
+                    cen[4 * q + 2] = rho - fma(ox, c, oy * s);
+                    cen[4 * q + 3] = ta[q];
+                    if (q == 0 || along > hi) hi = along; /* Python's max and min */
+                    if (q == 0 || along < lo) lo = along;
+                }
+                spread = hi - lo;
+            }
+            double nw[2];
+            if (spread < 0.01) { /* MIN_SPREAD_M */
+                normalized(rho + (c * vx + s * vy) * mean_tau, th, nw);
+            } else {
+                double mean[4];
+                for (int a = 0; a < 4; a++) mean[a] = cen[a];
+                for (Py_ssize_t q = 1; q < k; q++)
+                    for (int a = 0; a < 4; a++) mean[a] = mean[a] + cen[4 * q + a];
+                for (int a = 0; a < 4; a++) mean[a] = mean[a] / (double)k;
+                for (Py_ssize_t q = 0; q < k; q++)
+                    for (int a = 0; a < 4; a++) cen[4 * q + a] = cen[4 * q + a] - mean[a];
+                double g[16];
+                for (int a = 0; a < 4; a++)
+                    for (int b = 0; b < 4; b++) g[4 * a + b] = dot_fwd(cen + a, 4, cen + b, 4, (int)k);
+                double mx = mean[0], my = mean[1], mr = mean[2], mt = mean[3];
+                double sxx = g[0], sxy = g[1], syy = g[5], sxr = g[2], syr = g[6];
+                double sxt = g[3], syt = g[7];
+                for (int it = 0; it < 3; it++) { /* GAUSS_NEWTON_STEPS */
+                    double cc = cos(th), ss = sin(th);
+                    double w = cc * vx + ss * vy;
+                    double big_a = cc * my - ss * mx;
+                    double big_r = rho - (cc * mx + ss * my) - mr - w * mt;
+                    double q = cc * cc * syy - 2.0 * cc * ss * sxy + ss * ss * sxx;
+                    double pp = -(cc * ss * (syy - sxx) + (cc * cc - ss * ss) * sxy)
+                                - (cc * syr - ss * sxr) - w * (cc * syt - ss * sxt);
+                    if (!(q > 0.0)) break;
+                    double d_th = pp / q;
+                    rho += big_a * d_th - big_r;
+                    th += d_th;
+                }
+                normalized(rho, th, nw);
+            }
+            double f1[2], f2[2];
+            foot(nw[0], nw[1], li[2], li[3], f1);
+            foot(nw[0], nw[1], li[4], li[5], f2);
+            double *ot = out + 6 * l;
+            if (turn == 0.0) {
+                ot[0] = nw[0];
+                ot[1] = nw[1];
+                ot[2] = f1[0];
+                ot[3] = f1[1];
+                ot[4] = f2[0];
+                ot[5] = f2[1];
+            } else {
+                double ct = cos(turn), st = sin(turn);
+                normalized(nw[0], nw[1] + turn, ot);
+                ot[2] = ct * f1[0] - st * f1[1];
+                ot[3] = st * f1[0] + ct * f1[1];
+                ot[4] = ct * f2[0] - st * f2[1];
+                ot[5] = st * f2[0] + ct * f2[1];
+            }
+            at += k;
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(bf, 6);
+    free(scratch);
+    return res;
+}
+
+/* ------------------------------------------------------------------ the EKF's measurement model */
+
+/* predict_targets(rho, theta, cos, sin, pose, z, h, sign)
+ *
+ * localization.measurement._predict_numpy's ẑ, H and σ of M targets at pose (x, y, Φ)
+ * (eq. 5.38–5.40, 5.45), operation for operation: rho, theta, cos, sin (M,) (cos θ and sin θ
+ * numpy's), out z (M, 2), h (M, 2, 3), sign (M,). */
+static PyObject *predict_targets(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[8];
+    if (!PyArg_ParseTuple(args, "OOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &o[7]))
+        return NULL;
+    Buf bf[8];
+    for (int i = 0; i < 8; i++) bf[i].held = 0;
+    PyObject *res = NULL;
+    if (get_buffer(o[0], &bf[0], 8, -1, 0, 0, "rho") < 0) goto done;
+    Py_ssize_t m = bf[0].view.len / 8;
+    if (get_buffer(o[1], &bf[1], 8, m, 0, 0, "theta") < 0) goto done;
+    if (get_buffer(o[2], &bf[2], 8, m, 0, 0, "cos") < 0) goto done;
+    if (get_buffer(o[3], &bf[3], 8, m, 0, 0, "sin") < 0) goto done;
+    if (get_buffer(o[4], &bf[4], 8, 3, 0, 0, "pose") < 0) goto done;
+    if (get_buffer(o[5], &bf[5], 8, 2 * m, 1, 0, "z") < 0) goto done;
+    if (get_buffer(o[6], &bf[6], 8, 6 * m, 1, 0, "h") < 0) goto done;
+    if (get_buffer(o[7], &bf[7], 8, m, 1, 0, "sign") < 0) goto done;
+    {
+        const double *rho = bf[0].view.buf, *th = bf[1].view.buf, *c = bf[2].view.buf;
+        const double *s = bf[3].view.buf, *ps = bf[4].view.buf;
+        double *z = bf[5].view.buf, *h = bf[6].view.buf, *sg = bf[7].view.buf;
+        double x = ps[0], y = ps[1], phi = ps[2];
+        for (Py_ssize_t j = 0; j < m; j++) {
+            double rr = rho[j] - x * c[j] - y * s[j];
+            double sign = rr < 0.0 ? -1.0 : 1.0;
+            z[2 * j] = sign * rr;
+            z[2 * j + 1] = wrap_np(th[j] - phi + (sign < 0.0 ? M_PI : 0.0));
+            double neg = -sign;
+            double *hj = h + 6 * j;
+            hj[0] = neg * c[j];
+            hj[1] = neg * s[j];
+            hj[2] = 0.0;
+            hj[3] = 0.0;
+            hj[4] = 0.0;
+            hj[5] = -1.0;
+            sg[j] = sign;
+        }
+        Py_INCREF(Py_None);
+        res = Py_None;
+    }
+done:
+    release(bf, 8);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"icp", icp, METH_VARARGS, "Point-to-line ICP from each start (scanmatch._icp_numpy)."},
     {"split_groups", split_groups, METH_VARARGS, "extraction.laser._split_groups_numpy."},
@@ -1133,13 +1640,18 @@ static PyMethodDef methods[] = {
     {"explore", explore, METH_VARARGS, "localization.slam's candidate pool loop (_explore)."},
     {"lines_to_world", lines_to_world, METH_VARARGS, "landmarks.transform.segments_to_world."},
     {"segment_distances", segment_distances, METH_VARARGS, "landmarks.bookkeeping's distances."},
+    {"corner_refused", corner_refused, METH_VARARGS, "localization.matching's corner rule."},
+    {"gate", gate, METH_VARARGS, "localization.matching's validation gates (_gate_numpy)."},
+    {"deskew_lines", deskew_lines, METH_VARARGS, "localization.motion.deskew of lines."},
+    {"predict_targets", predict_targets, METH_VARARGS, "localization.measurement's ẑ, H."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_laserc",
     "The laser front end's kernels: scan alignment ICP (localization.scanmatch), split"
-    " (extraction.laser), corner-phantom rules (landmarks.corners).", -1, methods,
+    " (extraction.laser), corner-phantom rules (landmarks.corners), the EKF step's deskew,"
+    " prediction, corner rule and gates (localization).", -1, methods,
 };
 
 PyMODINIT_FUNC PyInit__laserc(void) {

@@ -1,7 +1,7 @@
 """The laser front end's kernels (``_laserc.c``): the scan alignment's point-to-line ICP, the
 laser extraction's split, the corner-phantom rules and the coupled SLAM's explore loop with
-its geometry (lines to the world frame, point-to-segment distances); arrays are C-contiguous
-numpy arrays."""
+its geometry (lines to the world frame, point-to-segment distances), and the EKF step's deskew,
+target prediction, corner rule and validation gates; arrays are C-contiguous numpy arrays."""
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,3 +30,18 @@ def lines_to_world(
     floor_theta: float, out: _F, /,
 ) -> None: ...
 def segment_distances(pos: _F, seg: _F, out: _F, /) -> None: ...
+def corner_refused(
+    corners: _F, bisector: _F, half_opening: _F, on: NDArray[np.int8], sensors: _F, pose: _F,
+    theta_l: _F, idx: _I, theta_pred: _F, counts: _I, out: NDArray[np.bool_], half_cone: float,
+    range_max: float, share: float, min_turn: float, /,
+) -> int: ...
+def gate(
+    p1: _F, ab: _F, ab_long: NDArray[np.bool_], ab_div: _F, z_pred: _F, hph: _F, r_t: _F,
+    direction: _F, at: _F, t_lo: _F, t_hi: _F, z: _F, r: _F, ends: _F,
+    refused: NDArray[np.bool_] | None, params: _F, ok_out: NDArray[np.bool_], d2_out: _F,
+    cost_out: _F, /,
+) -> int: ...
+def deskew_lines(lines: _F, counts: _I, origins: _F, taus: _F, motion: _F, out: _F, /) -> None: ...
+def predict_targets(
+    rho: _F, theta: _F, cos: _F, sin: _F, pose: _F, z_out: _F, h_out: _F, sign_out: _F, /,
+) -> None: ...
