@@ -1697,6 +1697,81 @@ done:
     return res;
 }
 
+/* gap(heard, distance, direct_pair, quiet, model_quiet, sensor, left, right, outer_l, outer_r,
+ *     gap_max, gap_tol, tol3, out)
+ *
+ * sonard.faults.evidence._gap_numpy: the gap signature per sensor (out, (N,), all written).
+ * dd[i] = distance[direct_pair[i]] where that pair is heard, inf elsewhere; per gap row g
+ * (sensor s, neighbours l, r, next ones out ol, orr): quiet[s], dd[l] and dd[r] nearer than
+ * gap_max, |dd[l] - dd[r]| <= gap_tol, neither next one out (when on the ring) nearer than
+ * dd[l] - tol3 (dd[r] - tol3), not model_quiet[s] (None: no map). Comparisons and one
+ * subtraction each: numpy's results exactly. */
+static PyObject *gap(PyObject *self, PyObject *args) {
+    enum { NB = 11 };
+    PyObject *o[NB];
+    double gap_max, gap_tol, tol3;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOdddO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &o[7], &o[8], &o[9], &gap_max, &gap_tol, &tol3, &o[10]))
+        return NULL;
+    if (get(o[0], &b[0], 1, -1, 0, "heard") < 0) goto done;
+    Py_ssize_t np_ = b[0].view.len;
+    if (get(o[1], &b[1], 8, np_, 0, "distance") < 0) goto done;
+    if (get(o[2], &b[2], 8, -1, 0, "direct_pair") < 0) goto done;
+    Py_ssize_t n = b[2].view.len / 8;
+    if (get(o[3], &b[3], 1, n, 0, "quiet") < 0) goto done;
+    if (get_buffer(o[4], &b[4], 1, n, 0, 1, "model_quiet") < 0) goto done;
+    if (get(o[5], &b[5], 8, -1, 0, "sensor") < 0) goto done;
+    Py_ssize_t ng = b[5].view.len / 8;
+    if (get(o[6], &b[6], 8, ng, 0, "left") < 0) goto done;
+    if (get(o[7], &b[7], 8, ng, 0, "right") < 0) goto done;
+    if (get(o[8], &b[8], 8, ng, 0, "outer_l") < 0) goto done;
+    if (get(o[9], &b[9], 8, ng, 0, "outer_r") < 0) goto done;
+    if (get(o[10], &b[10], 1, n, 1, "out") < 0) goto done;
+    {
+        const uint8_t *heard = b[0].view.buf, *quiet = b[3].view.buf;
+        const uint8_t *mq = o[4] == Py_None ? NULL : (const uint8_t *)b[4].view.buf;
+        const double *dist = b[1].view.buf;
+        const int64_t *dp = b[2].view.buf, *gs = b[5].view.buf, *gl = b[6].view.buf;
+        const int64_t *gr = b[7].view.buf, *ol = b[8].view.buf, *orr = b[9].view.buf;
+        uint8_t *out = b[10].view.buf;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (dp[i] >= np_) {
+                PyErr_SetString(PyExc_IndexError, "gap: direct pair out of range");
+                goto done;
+            }
+        }
+        for (Py_ssize_t g = 0; g < ng; g++) {
+            if (gs[g] < 0 || gs[g] >= n || gl[g] < 0 || gl[g] >= n || gr[g] < 0 || gr[g] >= n) {
+                PyErr_SetString(PyExc_IndexError, "gap: sensor out of range");
+                goto done;
+            }
+        }
+        memset(out, 0, (size_t)n);
+#define DD(i) ((dp[i] >= 0 && heard[dp[i]]) ? dist[dp[i]] : INFINITY)
+        for (Py_ssize_t g = 0; g < ng; g++) {
+            int64_t s = gs[g];
+            if (!quiet[s]) continue;
+            double dl = DD(gl[g]), dr = DD(gr[g]);
+            if (!(dl < gap_max && dr < gap_max)) continue;
+            if (!(fabs(dl - dr) <= gap_tol)) continue;
+            double vl = (ol[g] >= 0 && ol[g] < n) ? DD(ol[g]) : INFINITY;
+            double vr = (orr[g] >= 0 && orr[g] < n) ? DD(orr[g]) : INFINITY;
+            if (vl < dl - tol3 || vr < dr - tol3) continue;
+            if (mq && mq[s]) continue;
+            out[s] = 1;
+        }
+#undef DD
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"recip", recip, METH_VARARGS, "The reciprocity test's pass (evidence._recip_numpy)."},
@@ -1718,6 +1793,7 @@ static PyMethodDef methods[] = {
     {"sensor_llr", sensor_llr, METH_VARARGS, "Per sensor the cycle's capped LLR (evidence)."},
     {"ratios", ratios, METH_VARARGS, "Per sensor the median cross-pair length ratio."},
     {"pair_readings", pair_readings, METH_VARARGS, "Dr of 7.3 (confidence.pair_readings)."},
+    {"gap", gap, METH_VARARGS, "The gap signature per sensor (evidence._gap_numpy)."},
     {"step1", step1, METH_VARARGS, "The step-1 rows' categories before what may be heard."},
     {"step2", step2, METH_VARARGS, "The model's agreement per pair and the step-2 rows."},
     {NULL, NULL, 0, NULL},

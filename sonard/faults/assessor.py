@@ -89,7 +89,7 @@ POSE_QUANTUM = np.array([1e-3, 1e-3, 1e-3])  # m, m, rad: poses this close simul
 
 def _r(v: FloatArray | None) -> list[float] | None:
     # float64's tolist() gives Python floats already
-    return None if v is None else list(np.round(np.asarray(v, np.float64), 4).tolist())
+    return None if v is None else list(np.asarray(v, np.float64).round(4).tolist())
 
 
 def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
@@ -208,6 +208,9 @@ class FaultAssessor:
         self._nb_memory: list[tuple[FloatArray, BoolArray]] = []  # world ends, supporters
         self._heard = np.zeros((AVAIL_WINDOW, int(self.rows.pair_order.max()) + 1))
         self._listened = np.zeros_like(self._heard)
+        # the window's sums, kept (counts: integers, exact in float64 in any order)
+        self._heard_sum = np.zeros(self._heard.shape[1])
+        self._listened_sum = np.zeros(self._heard.shape[1])
         self._k = 0
         # per recent cycle the model, the firing poses, the readings and what may be heard
         self._history: list[tuple[Environment, FloatArray, PairReadings, PossibleEchoes]] = []
@@ -340,11 +343,14 @@ class FaultAssessor:
         order = self.rows.pair_order
         k = self._k % AVAIL_WINDOW
         self._k += 1
-        m = order.max() + 1
-        self._heard[k] = np.bincount(order, real.status == 0, minlength=m)
-        self._listened[k] = np.bincount(order, real.status < 3, minlength=m)
-        listened = self._listened.sum(axis=0)
-        frac = self._heard.sum(axis=0) / np.maximum(listened, 1.0)
+        m = self._heard.shape[1]
+        heard = np.bincount(order, real.status == 0, minlength=m)
+        listened_now = np.bincount(order, real.status < 3, minlength=m)
+        self._heard_sum += heard - self._heard[k]
+        self._listened_sum += listened_now - self._listened[k]
+        self._heard[k], self._listened[k] = heard, listened_now
+        listened = self._listened_sum
+        frac = self._heard_sum / np.maximum(listened, 1.0)
         return np.asarray((frac >= self.fcfg.path_availability_min) & (listened > 0))
 
     def _neighbour_model(

@@ -729,39 +729,28 @@ class EvidenceRows:
 
     def gap(
         self, real: PairReadings, dmax: float, quiet: BoolArray,
-        model_quiet: BoolArray | None = None,
+        model_quiet: BoolArray | None = None, heard: BoolArray | None = None,
     ) -> BoolArray:
         """(N,) the gap signature this cycle: s silent on every pair while both periphery
         neighbours hear a plane directly nearer than ``gap_max_m`` at distances within
         ``gap_tol_m`` of each other (one plane facing s), neither of the next sensors out
         nearer than its neighbour by ``gap_tol_m``/3 (the faces of a convex edge pointing
         at s come nearer outwards, one plane's recede), and — with a confirmed map — the
-        map not predicting silence on s's direct path (an edge the map knows)."""
+        map not predicting silence on s's direct path (an edge the map knows). ``heard``:
+        the pairs heard nearer than d_max (computed here when not given); in the compiled
+        kernel when it is built (:func:`_gap_numpy` the reference)."""
         cfg, n = self.cfg, self.n
-        out = np.zeros(n, dtype=np.bool_)
         if not cfg.gap_evidence or self.gap_sensor.size == 0:
-            return out
-        dp = self.direct_pair
-        heard = (real.status == HEARD) & (real.distance < dmax - RANGE_EPS_M)
-        dd = np.where((dp >= 0) & heard[np.maximum(dp, 0)], real.distance[np.maximum(dp, 0)],
-                      np.inf)
-        s, lft, rgt = self.gap_sensor, self.gap_left, self.gap_right
-        dl, dr = dd[lft], dd[rgt]
-        ok = quiet[s] & (dl < cfg.gap_max_m) & (dr < cfg.gap_max_m)
-        if not ok.any():  # the tests below only narrow it
-            return out
-        with np.errstate(invalid="ignore"):
-            ok &= np.abs(dl - dr) <= cfg.gap_tol_m
-        ol, orr = self.gap_outer_l, self.gap_outer_r
-        vl = (ol >= 0) & (ol < n)
-        vr = (orr >= 0) & (orr < n)
-        near_l = np.where(vl, dd[np.clip(ol, 0, n - 1)], np.inf) < dl - cfg.gap_tol_m / 3.0
-        near_r = np.where(vr, dd[np.clip(orr, 0, n - 1)], np.inf) < dr - cfg.gap_tol_m / 3.0
-        ok &= ~near_l & ~near_r
-        if model_quiet is not None:
-            ok &= ~model_quiet[s]
-        out[s[ok]] = True
-        return out
+            return np.zeros(n, dtype=np.bool_)
+        if not quiet[self.gap_sensor].any():  # the signature needs s silent on every pair
+            return np.zeros(n, dtype=np.bool_)
+        if heard is None:
+            heard = (real.status == HEARD) & (real.distance < dmax - RANGE_EPS_M)
+        return kernels.gap(
+            heard, real.distance, self.direct_pair, quiet, model_quiet, self.gap_sensor,
+            self.gap_left, self.gap_right, self.gap_outer_l, self.gap_outer_r, cfg.gap_max_m,
+            cfg.gap_tol_m, cfg.gap_tol_m / 3.0,
+        )
 
     def cycle(
         self,
@@ -880,7 +869,7 @@ class EvidenceRows:
             model_quiet = (self.direct_pair >= 0) & (
                 sim[np.maximum(self.direct_pair, 0)] >= dmax - RANGE_EPS_M
             )
-        gap = self.gap(real, dmax, quiet_n, model_quiet)
+        gap = self.gap(real, dmax, quiet_n, model_quiet, heard)
         gap_strong = gap & self.gap_prev
         self.gap_prev = gap
         if self.gap_op.size:
@@ -957,6 +946,37 @@ class EvidenceRows:
             model_dis=model_dis, covered_start=np.asarray(start, dtype=np.bool_),
             silent_cross=nbx,
         )
+
+
+def _gap_numpy(
+    heard: BoolArray, distance: FloatArray, direct_pair: IntArray, quiet: BoolArray,
+    model_quiet: BoolArray | None, sensor: IntArray, left: IntArray, right: IntArray,
+    outer_l: IntArray, outer_r: IntArray, gap_max: float, gap_tol: float, tol3: float,
+) -> BoolArray:
+    """:meth:`EvidenceRows.gap` in numpy (the reference of
+    :func:`sonard.faults.kernels.gap`): per gap row (sensor, neighbours, next ones out) the
+    signature's tests on the direct pairs' distances heard (inf: none)."""
+    n = direct_pair.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    dp = direct_pair
+    dd = np.where((dp >= 0) & heard[np.maximum(dp, 0)], distance[np.maximum(dp, 0)], np.inf)
+    s, lft, rgt = sensor, left, right
+    dl, dr = dd[lft], dd[rgt]
+    ok = quiet[s] & (dl < gap_max) & (dr < gap_max)
+    if not ok.any():  # the tests below only narrow it
+        return out
+    with np.errstate(invalid="ignore"):
+        ok &= np.abs(dl - dr) <= gap_tol
+    ol, orr = outer_l, outer_r
+    vl = (ol >= 0) & (ol < n)
+    vr = (orr >= 0) & (orr < n)
+    near_l = np.where(vl, dd[np.clip(ol, 0, n - 1)], np.inf) < dl - tol3
+    near_r = np.where(vr, dd[np.clip(orr, 0, n - 1)], np.inf) < dr - tol3
+    ok &= ~near_l & ~near_r
+    if model_quiet is not None:
+        ok &= ~model_quiet[s]
+    out[s[ok]] = True
+    return out
 
 
 def time_base(

@@ -212,6 +212,26 @@ def any_by(index: IntArray, value: BoolArray, n: int) -> BoolArray:
     return out
 
 
+def gap(
+    heard: BoolArray, distance: FloatArray, direct_pair: IntArray, quiet: BoolArray,
+    model_quiet: BoolArray | None, sensor: IntArray, left: IntArray, right: IntArray,
+    outer_l: IntArray, outer_r: IntArray, gap_max: float, gap_tol: float, tol3: float,
+) -> BoolArray:
+    """:func:`sonard.faults.evidence._gap_numpy`: (N,) the gap signature per sensor."""
+    if _faultsc is None:
+        from sonard.faults.evidence import _gap_numpy  # evidence imports this module
+
+        return _gap_numpy(heard, distance, direct_pair, quiet, model_quiet, sensor, left,
+                          right, outer_l, outer_r, gap_max, gap_tol, tol3)
+    out = np.empty(direct_pair.shape[0], dtype=np.bool_)
+    c, i64, b = np.ascontiguousarray, np.int64, np.bool_
+    _faultsc.gap(c(heard, b), c(distance, np.float64), c(direct_pair, i64), c(quiet, b),
+                 None if model_quiet is None else c(model_quiet, b), c(sensor, i64),
+                 c(left, i64), c(right, i64), c(outer_l, i64), c(outer_r, i64),
+                 float(gap_max), float(gap_tol), float(tol3), out)
+    return out
+
+
 def path_lengths(cycle: Cycle, ring: SensorRing) -> tuple[FloatArray, BoolArray]:
     """:func:`sonard.faults.confidence.path_lengths`: (P,) first-echo acoustic length of
     every ring path (NaN: none) and whether it was listened to."""

@@ -677,3 +677,38 @@ def test_error_code_test_equals_numpy(cfg: SonardConfig, seed: int) -> None:
             assert got.tobytes() == want.tobytes()
             assert np.array_equal(e1, e2)
             assert e1.sum() < err.sum()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_gap_equals_numpy(seed: int) -> None:
+    """``_faultsc.gap`` finds the gap signature as evidence._gap_numpy does (neighbours
+    heard near and alike, the next ones out nearer or off the ring, the map's silence), with
+    and without the map's prediction; indices from Python are checked before use."""
+    rng = np.random.default_rng(seed)
+    n, p, g = 24, 60, 40
+    heard = rng.random(p) < 0.7
+    dist = np.where(rng.random(p) < 0.9, rng.uniform(0.1, 1.6, p), np.nan)
+    dp = np.where(rng.random(n) < 0.9, rng.integers(0, p, n), -1)
+    quiet = rng.random(n) < 0.6
+    mq = rng.random(n) < 0.2
+    s = rng.integers(0, n, g)
+    lft, rgt = (s - 1) % n, (s + 1) % n
+    ol = np.where(rng.random(g) < 0.8, (s - 2) % n, rng.choice([-1, n], g))
+    orr = np.where(rng.random(g) < 0.8, (s + 2) % n, rng.choice([-1, n], g))
+    hits = 0
+    for model_quiet in (None, mq):
+        for gap_max, tol in ((1.2, 0.3), (0.8, 0.1), (2.0, 2.0)):
+            args = (heard, dist, dp, quiet, model_quiet, s, lft, rgt, ol, orr, gap_max, tol,
+                    tol / 3.0)
+            got, want = kernels.gap(*args), evidence._gap_numpy(*args)
+            assert got.dtype == want.dtype
+            assert np.array_equal(got, want)
+            hits += int(want.sum())
+    assert hits > 0
+    bad = np.array([n], dtype=np.int64)
+    with pytest.raises(IndexError):
+        kernels.gap(heard, dist, dp, quiet, None, bad, bad - 1, bad - 1, bad, bad, 1.0, 0.3,
+                    0.1)
+    with pytest.raises(IndexError):
+        kernels.gap(heard, dist, np.full(n, p), quiet, None, s, lft, rgt, ol, orr, 1.0, 0.3,
+                    0.1)
