@@ -1772,6 +1772,67 @@ done:
     return res;
 }
 
+/* quiet(n, pair_a, pair_b, status, distance, dmax_eps, out)
+ *
+ * sonard.faults.evidence.quiet_sensors: per sensor (out, (n,)) whether it listened on two
+ * or more of its pairs (status != 3, unheard) and heard on none (status 0, heard, nearer
+ * than dmax_eps; NaN: not); a direct pair counts once. Counts: numpy's bincount exactly. */
+static PyObject *quiet(PyObject *self, PyObject *args) {
+    enum { NB = 5 };
+    PyObject *o[NB];
+    Py_ssize_t n;
+    double dmax_eps;
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    PyObject *res = NULL;
+    int64_t *cnt = NULL;
+    if (!PyArg_ParseTuple(args, "nOOOOdO", &n, &o[0], &o[1], &o[2], &o[3], &dmax_eps, &o[4]))
+        return NULL;
+    if (n < 0) {
+        PyErr_SetString(PyExc_ValueError, "quiet: sizes");
+        return NULL;
+    }
+    if (get(o[0], &b[0], 8, -1, 0, "pair_a") < 0) goto done;
+    Py_ssize_t q = b[0].view.len / 8;
+    if (get(o[1], &b[1], 8, q, 0, "pair_b") < 0) goto done;
+    if (get(o[2], &b[2], 8, q, 0, "status") < 0) goto done;
+    if (get(o[3], &b[3], 8, q, 0, "distance") < 0) goto done;
+    if (get(o[4], &b[4], 1, n, 1, "out") < 0) goto done;
+    {
+        const int64_t *pa = b[0].view.buf, *pb = b[1].view.buf, *st = b[2].view.buf;
+        const double *dist = b[3].view.buf;
+        uint8_t *out = b[4].view.buf;
+        for (Py_ssize_t p = 0; p < q; p++) {
+            if (pa[p] < 0 || pa[p] >= n || pb[p] < 0 || pb[p] >= n) {
+                PyErr_SetString(PyExc_IndexError, "quiet: sensor out of range");
+                goto done;
+            }
+        }
+        cnt = calloc((size_t)(2 * n + 1), sizeof(int64_t));
+        if (!cnt) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        int64_t *nl = cnt, *nh = cnt + n;
+        for (Py_ssize_t p = 0; p < q; p++) {
+            int l = st[p] != 3, h = st[p] == 0 && dist[p] < dmax_eps;
+            nl[pa[p]] += l;
+            nh[pa[p]] += h;
+            if (pa[p] != pb[p]) {
+                nl[pb[p]] += l;
+                nh[pb[p]] += h;
+            }
+        }
+        for (Py_ssize_t i = 0; i < n; i++) out[i] = (uint8_t)(nl[i] >= 2 && nh[i] == 0);
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    free(cnt);
+    release(b, NB);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"within", within, METH_VARARGS, "Segments and corners within reach (model.nearby)."},
     {"recip", recip, METH_VARARGS, "The reciprocity test's pass (evidence._recip_numpy)."},
@@ -1793,6 +1854,7 @@ static PyMethodDef methods[] = {
     {"sensor_llr", sensor_llr, METH_VARARGS, "Per sensor the cycle's capped LLR (evidence)."},
     {"ratios", ratios, METH_VARARGS, "Per sensor the median cross-pair length ratio."},
     {"pair_readings", pair_readings, METH_VARARGS, "Dr of 7.3 (confidence.pair_readings)."},
+    {"quiet", quiet, METH_VARARGS, "Sensors silent on every pair (evidence.quiet_sensors)."},
     {"gap", gap, METH_VARARGS, "The gap signature per sensor (evidence._gap_numpy)."},
     {"step1", step1, METH_VARARGS, "The step-1 rows' categories before what may be heard."},
     {"step2", step2, METH_VARARGS, "The model's agreement per pair and the step-2 rows."},

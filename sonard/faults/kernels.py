@@ -280,9 +280,18 @@ def quiet_sensors(rows: AssessmentRows, real: PairReadings, dmax: float) -> Bool
         r, p, d, q = _quiet[0]
         if r is rows and p is real and d == dmax:
             return q
-    from sonard.faults.evidence import quiet_sensors as reference
+    if _faultsc is None:
+        from sonard.faults.evidence import quiet_sensors as reference
 
-    q = reference(rows, real, dmax)
+        q = reference(rows, real, dmax)
+    else:
+        from sonard.faults.evidence import RANGE_EPS_M
+
+        q = np.empty(rows.count, dtype=np.bool_)
+        c = np.ascontiguousarray
+        _faultsc.quiet(rows.count, c(rows.pair_a, np.int64), c(rows.pair_b, np.int64),
+                       c(real.status, np.int64), c(real.distance, np.float64),
+                       dmax - RANGE_EPS_M, q)
     q.flags.writeable = False
     _quiet[:] = [(rows, real, dmax, q)]
     return q

@@ -85,13 +85,23 @@ def _centre_spread(arr: FloatArray) -> tuple[FloatArray, float]:
     if arr.ndim == 1:
         return arr[:2], 0.0
     key = arr.tobytes()
-    if _SPREAD and _SPREAD[0][0] == key:
-        return _SPREAD[0][1], _SPREAD[0][2]
-    centre = arr.mean(axis=0)[:2]
+    for i, (k, centre, spread) in enumerate(_SPREAD):
+        if k == key:
+            if i:
+                _SPREAD.insert(0, _SPREAD.pop(i))
+            return centre, spread
+    # the ufuncs of ``arr.mean(axis=0)`` and ``np.ptp`` without their Python layers: the
+    # same sums and extremes, the same division
+    centre = (np.add.reduce(arr, axis=0) / arr.shape[0])[:2]
     centre.flags.writeable = False
-    spread = float(np.ptp(arr[:, :2], axis=0).max())
-    _SPREAD[:] = [(key, centre, spread)]
+    xy = arr[:, :2]
+    spread = float((np.maximum.reduce(xy, axis=0) - np.minimum.reduce(xy, axis=0)).max())
+    _SPREAD.insert(0, (key, centre, spread))
+    del _SPREAD[SPREAD_MEMO:]
     return centre, spread
+
+
+SPREAD_MEMO = 4  # poses kept (the map's firing poses, the robot frame's, the squint search's)
 
 
 _SPREAD: list[tuple[bytes, FloatArray, float]] = []

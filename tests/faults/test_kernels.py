@@ -712,3 +712,44 @@ def test_gap_equals_numpy(seed: int) -> None:
     with pytest.raises(IndexError):
         kernels.gap(heard, dist, np.full(n, p), quiet, None, s, lft, rgt, ol, orr, 1.0, 0.3,
                     0.1)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_quiet_sensors_equal_numpy_on_random_readings(cfg: SonardConfig, seed: int) -> None:
+    """``_faultsc.quiet`` counts listened and heard pairs per sensor as the numpy bincounts
+    do (a direct pair once, NaN distances and echoes at d_max not heard, every status);
+    sensors out of range are refused."""
+    rng = np.random.default_rng(seed)
+    found = 0
+    for ring in _rings(cfg):
+        rows = AssessmentRows.from_ring(ring)
+        q = rows.pair_count
+        for _ in range(20):
+            status = rng.choice([0, 1, 2, 3], q, p=[0.2, 0.5, 0.1, 0.2]).astype(np.int64)
+            dist = np.where(rng.random(q) < 0.9, rng.uniform(0.1, 3.2, q), np.nan)
+            real = confidence.PairReadings(dist, status, dist, dist)
+            kernels._quiet.clear()
+            got = kernels.quiet_sensors(rows, real, 3.0)
+            want = evidence.quiet_sensors(rows, real, 3.0)
+            assert got.dtype == want.dtype
+            assert np.array_equal(got, want)
+            found += int(want.sum())
+    assert found > 0
+    bad = np.array([0, 5], dtype=np.int64)
+    with pytest.raises(IndexError):
+        kernels._faultsc.quiet(5, bad, bad, bad, np.zeros(2), 1.0, np.empty(5, np.bool_))
+
+
+def test_centre_and_spread_of_poses_equal_mean_and_ptp() -> None:
+    """model._centre_spread: the poses' mean and largest extent, bit for bit as ndarray.mean
+    and np.ptp compute them, kept for the last few poses (the same objects again)."""
+    rng = np.random.default_rng(0)
+    seen = []
+    for _ in range(300):
+        arr = rng.normal(size=(int(rng.integers(1, 40)), 3)) * 10.0 ** rng.uniform(-3, 3)
+        centre, spread = model._centre_spread(arr)
+        assert centre.tobytes() == arr.mean(axis=0)[:2].tobytes()
+        assert spread == float(np.ptp(arr[:, :2], axis=0).max())
+        seen.append((arr, centre))
+    for arr, centre in seen[-model.SPREAD_MEMO:]:
+        assert model._centre_spread(arr.copy())[0] is centre
