@@ -388,8 +388,8 @@ class FaultAssessor:
                 members.append(who)
         e = np.array(ends, dtype=np.float64).reshape(-1, 4)
         w = np.zeros((len(members), n), dtype=np.bool_)
-        for j, who in enumerate(members):
-            w[j, who] = True
+        if members:  # one assignment: (line, sensor) flat
+            w.reshape(-1)[[j * n + k for j, who in enumerate(members) for k in who]] = True
         rows = self.rows
         quiet = kernels.quiet_sensors(rows, real, self.ring.range_max) & ~gone
         mask = quiet[rows.pair_a] | quiet[rows.pair_b]
@@ -409,9 +409,13 @@ class FaultAssessor:
                 past.clear()
             c, s_ = math.cos(pose.theta), math.sin(pose.theta)
             x0, y0 = pose.x, pose.y
-            world = np.empty_like(e)
-            world[:, 0::2] = c * e[:, 0::2] - s_ * e[:, 1::2] + x0
-            world[:, 1::2] = s_ * e[:, 0::2] + c * e[:, 1::2] + y0
+            # (c·x − s·y) + x0, (s·x + c·y) + y0 per end point: numpy's element-wise
+            # operations in their order, on the few lines' floats directly
+            world = np.array(
+                [(c * ax - s_ * ay + x0, s_ * ax + c * ay + y0,
+                  c * bx - s_ * by + x0, s_ * bx + c * by + y0)
+                 for ax, ay, bx, by in e.tolist()], dtype=np.float64,
+            ).reshape(-1, 4)
             if past and active:
                 ow = np.concatenate([q for q, _ in past])
                 om = np.concatenate([m_ for _, m_ in past])
