@@ -801,7 +801,9 @@ class EvidenceRows:
                            real.length_ba[sp])
             seen = _possible(own, self.prev_len[sp], cfg.recip_persist_m)
             is_err &= ~(np.isfinite(own) & seen)
-        self.prev_len = np.stack([real.length_ab, real.length_ba], axis=1)
+        prev = np.empty((real.length_ab.shape[0], 2))  # np.stack's columns, without its layers
+        prev[:, 0], prev[:, 1] = real.length_ab, real.length_ba
+        self.prev_len = prev
         parts_op = [self._op_all]
         parts_cat: list[IntArray] = [self._none_op]  # error codes, below (may clears)
         parts_oth = [self.sim_others]
@@ -819,8 +821,8 @@ class EvidenceRows:
                 # wall's diffuse return) is neither agreement nor evidence against it, nor is
                 # the error code of a direction that received such an echo (one simulation
                 # of this cycle's doubtful paths)
-                doubt = np.flatnonzero(h & (cat >= 0) & (cat != OK))
-                ie = np.flatnonzero(is_err)
+                doubt = (h & (cat >= 0) & (cat != OK)).nonzero()[0]  # 1-D: flatnonzero
+                ie = is_err.nonzero()[0]
                 sd = sp[doubt]
                 d_may = may.at(np.concatenate([recv[ie], rows.pair_ab[sd], rows.pair_ba[sd]]))
                 dr = real.distance[sd]
@@ -931,7 +933,7 @@ class EvidenceRows:
         ratios = kernels.ratios(n, real.length_ab, real.length_ba, self.x_pair, self.x_owner,
                                 self.x_owner_is_b, partner, declared)
         with np.errstate(invalid="ignore"):
-            ringing = bool(np.any(direct_d < cfg.covered_max_m))  # NaN: False
+            ringing = bool((direct_d < cfg.covered_max_m).any())  # NaN: False
         if not ringing:
             # no direct echo near enough to be a blocked membrane's: no signature
             covered = hold = start = np.zeros(n, np.bool_)
