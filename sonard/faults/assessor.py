@@ -700,7 +700,7 @@ class FaultAssessor:
         ok_bits = np.ones(self.count, dtype=np.bool_)
         bits = np.asarray(cycle.sensor_ok, dtype=np.bool_)[: self.count]
         ok_bits[: bits.shape[0]] = bits
-        board = set(self._declared) | {int(i) for i in np.flatnonzero(~ok_bits)}
+        board = set(self._declared) | set((~ok_bits).nonzero()[0].tolist())
         if self._supply_bad or not cycle.supply_ok:
             board = set(range(self.count))
         confidence: dict[str, Any] = {
@@ -745,7 +745,7 @@ class FaultAssessor:
         sim = sure = sim_path = may = None
         if env is not None and poses is not None:
             # standing still (same model, poses within 1 mm / 0.06°): the same simulation
-            key = np.round(poses / POSE_QUANTUM).astype(np.int64).tobytes()
+            key = (poses / POSE_QUANTUM).round().astype(np.int64).tobytes()
             c = self._sim_cache
             if c is not None and c[0] is env and c[1] == key:
                 sim_path, sure_cached, may = c[2], c[3], c[4]
@@ -880,7 +880,7 @@ class FaultAssessor:
                     (i,), {"seq": float(cycle.seq), "overall": float(res.co[i])},
                 )
             )
-        perceptual = {int(i) for i in np.flatnonzero(self.tracker.declared)}
+        perceptual = set(self.tracker.declared.nonzero()[0].tolist())
         unassessed = [
             i for i in range(self.count)
             if ev.informative[i] < ev.need[i] and i not in perceptual
@@ -962,4 +962,4 @@ class FaultAssessor:
         """Sensors declared faulty (debounced: link, board and perceptual) after the last cycle."""
         if self._supply_bad:
             return list(range(self.count))
-        return sorted(self._declared | {int(i) for i in np.flatnonzero(self.tracker.declared)})
+        return sorted(self._declared | set(self.tracker.declared.nonzero()[0].tolist()))

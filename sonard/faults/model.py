@@ -361,7 +361,7 @@ class PossibleEchoes:
         p = np.asarray(paths, np.int64).ravel()
         if self._have.size == 0:
             self._have = np.zeros(self.model.ring.paths.count, dtype=np.bool_)
-        todo = np.flatnonzero((np.bincount(p, minlength=self._have.size) > 0) & ~self._have)
+        todo = ((np.bincount(p, minlength=self._have.size) > 0) & ~self._have).nonzero()[0]
         if todo.size:
             d = self._rows(todo)
             if self._kept.shape[0] == 0:
