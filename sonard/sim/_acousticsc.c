@@ -502,6 +502,50 @@ enum {
  * a specular echo on p (spec), the diffuse return from the nearest point of k inside both
  * cones, its amplitude test and the occlusion of both legs; the numpy code's operations in
  * its order, the (p, k) combinations in its (row-major) order. Returns how many it wrote. */
+/* multipath's rough-wall return of segment k (normal n, offset off, from p1 along d of length
+ * len, reflectivity refl) on the path tx -> rx (headings th, rh; direct: a direct path), the
+ * speckle sp: its length, or -1 when there is none (the two ends on different sides, too weak
+ * by the exact pre-test, no point of the segment inside both cones beyond the specular
+ * condition, nearer than the dead time, too weak, occluded). Shared by rough() and
+ * possible(), the numpy code's operations in its order. */
+static double rough_return(double tx, double ty, double rx, double ry, double th, double rh,
+                           int direct, double sp, double n0, double n1, double off, double p10,
+                           double p11, double d0, double d1, double len, double refl,
+                           const Occluders *occ, int64_t k, double rm2, double gain_,
+                           double half, double range_min, double ka, double edge) {
+    double dt = (tx * n0 + ty * n1) - off;
+    double dr = (rx * n0 + ry * n1) - off;
+    if (!(dt * dr > 0.0)) return -1.0;
+    /* the exact pre-test: lt lr >= |dt| |dr|, every factor at most 1 */
+    if (!(fabs(dt * dr) <= rm2 * refl * gain_ * sp)) return -1.0;
+    double e0 = d0 / len, e1 = d1 / len;
+    double m0 = rx - 2.0 * dr * n0, m1 = ry - 2.0 * dr * n1;
+    double u = dt / (dt + dr);
+    double q0 = tx + u * (m0 - tx), q1 = ty + u * (m1 - ty);
+    double t_star = (q0 - p10) * e0 + (q1 - p11) * e1;
+    double lo_t, hi_t, lo_r, hi_r;
+    cone_interval(tx, ty, th, half, p10, p11, e0, e1, n0, n1, off, edge, &lo_t, &hi_t);
+    cone_interval(rx, ry, rh, half, p10, p11, e0, e1, n0, n1, off, edge, &lo_r, &hi_r);
+    double lo = np_max(np_max(lo_t, lo_r), 0.0);
+    double hi = np_min(np_min(hi_t, hi_r), len);
+    if (!(lo <= hi)) return -1.0;
+    double t_c = np_min(np_max(t_star, np_min(lo, hi)), hi);
+    if (!(fabs(t_c - t_star) > 1e-6)) return -1.0; /* beyond the specular condition */
+    double pt0 = p10 + t_c * e0, pt1 = p11 + t_c * e1;
+    double vt0 = pt0 - tx, vt1 = pt1 - ty, vr0 = pt0 - rx, vr1 = pt1 - ry;
+    double lt = hypot(vt0, vt1), lr = hypot(vr0, vr1);
+    double length = lt + lr;
+    if (direct && length < 2.0 * range_min) return -1.0;
+    double at = wrap(atan2(vt1, vt0) - th);
+    double ar = wrap(atan2(vr1, vr0) - rh);
+    double cos_in = sqrt(fabs(dt) / lt * fabs(dr) / lr);
+    double amp = refl * gain_ * gain(ka, at) * gain(ka, ar) * cos_in * sp;
+    if (!(lt * lr <= rm2 * amp)) return -1.0;
+    if (blocked(occ, tx, ty, pt0, pt1, k, k)) return -1.0;
+    if (blocked(occ, rx, ry, pt0, pt1, k, k)) return -1.0;
+    return length;
+}
+
 static PyObject *rough(PyObject *self, PyObject *args) {
     PyObject *o[N_ROUGH];
     Py_ssize_t np_, ns;
@@ -546,41 +590,11 @@ static PyObject *rough(PyObject *self, PyObject *args) {
         double rp0 = rpos[2 * p], rp1 = rpos[2 * p + 1];
         for (Py_ssize_t k = 0; k < ns; k++) {
             if (spec[p * ns + k]) continue;
-            double n0 = nrm[2 * k], n1 = nrm[2 * k + 1];
-            double dt = (tp0 * n0 + tp1 * n1) - off[k];
-            double dr = (rp0 * n0 + rp1 * n1) - off[k];
-            double sp = speckle[p * ns + k];
-            if (!(dt * dr > 0.0)) continue;
-            /* the exact pre-test: lt lr >= |dt| |dr|, every factor at most 1 */
-            if (!(fabs(dt * dr) <= rm2 * refl[k] * gain_ * sp)) continue;
-            double p10 = p1[2 * k], p11 = p1[2 * k + 1];
-            double e0 = d[2 * k] / len[k], e1 = d[2 * k + 1] / len[k];
-            double m0 = rp0 - 2.0 * dr * n0, m1 = rp1 - 2.0 * dr * n1;
-            double u = dt / (dt + dr);
-            double q0 = tp0 + u * (m0 - tp0), q1 = tp1 + u * (m1 - tp1);
-            double t_star = (q0 - p10) * e0 + (q1 - p11) * e1;
-            double lo_t, hi_t, lo_r, hi_r;
-            cone_interval(tp0, tp1, th[p], half, p10, p11, e0, e1, n0, n1, off[k], edge,
-                          &lo_t, &hi_t);
-            cone_interval(rp0, rp1, rh[p], half, p10, p11, e0, e1, n0, n1, off[k], edge,
-                          &lo_r, &hi_r);
-            double lo = np_max(np_max(lo_t, lo_r), 0.0);
-            double hi = np_min(np_min(hi_t, hi_r), len[k]);
-            if (!(lo <= hi)) continue;
-            double t_c = np_min(np_max(t_star, np_min(lo, hi)), hi);
-            if (!(fabs(t_c - t_star) > 1e-6)) continue; /* beyond the specular condition */
-            double pt0 = p10 + t_c * e0, pt1 = p11 + t_c * e1;
-            double vt0 = pt0 - tp0, vt1 = pt1 - tp1, vr0 = pt0 - rp0, vr1 = pt1 - rp1;
-            double lt = hypot(vt0, vt1), lr = hypot(vr0, vr1);
-            double length = lt + lr;
-            if (direct[p] && length < 2.0 * range_min) continue;
-            double at = wrap(atan2(vt1, vt0) - th[p]);
-            double ar = wrap(atan2(vr1, vr0) - rh[p]);
-            double cos_in = sqrt(fabs(dt) / lt * fabs(dr) / lr);
-            double amp = refl[k] * gain_ * gain(ka, at) * gain(ka, ar) * cos_in * sp;
-            if (!(lt * lr <= rm2 * amp)) continue;
-            if (blocked(&occ, tp0, tp1, pt0, pt1, (int64_t)k, (int64_t)k)) continue;
-            if (blocked(&occ, rp0, rp1, pt0, pt1, (int64_t)k, (int64_t)k)) continue;
+            double length = rough_return(
+                tp0, tp1, rp0, rp1, th[p], rh[p], direct[p], speckle[p * ns + k], nrm[2 * k],
+                nrm[2 * k + 1], off[k], p1[2 * k], p1[2 * k + 1], d[2 * k], d[2 * k + 1], len[k],
+                refl[k], &occ, (int64_t)k, rm2, gain_, half, range_min, ka, edge);
+            if (length < 0.0) continue;
             rows_out[m] = (int64_t)p;
             len_out[m] = length;
             m++;
@@ -904,39 +918,11 @@ static PyObject *possible(PyObject *self, PyObject *args) {
                     if (f >= 0 && f < nns && f == widx[kk]) spec = 1;
                 }
                 if (spec) continue;
-                double n0 = wnrm[2 * kk], n1 = wnrm[2 * kk + 1];
-                double dt = (tx * n0 + ty * n1) - wof[kk];
-                double dr = (rx * n0 + ry * n1) - wof[kk];
-                if (!(dt * dr > 0.0)) continue;
-                if (!(fabs(dt * dr) <= rm2 * wrefl[kk] * rgain * 1.0)) continue;
-                double p10 = wp1[2 * kk], p11 = wp1[2 * kk + 1];
-                double e0 = wd[2 * kk] / wlen[kk], e1 = wd[2 * kk + 1] / wlen[kk];
-                double m0 = rx - 2.0 * dr * n0, m1 = ry - 2.0 * dr * n1;
-                double u = dt / (dt + dr);
-                double q0 = tx + u * (m0 - tx), q1 = ty + u * (m1 - ty);
-                double t_star = (q0 - p10) * e0 + (q1 - p11) * e1;
-                double lo_t, hi_t, lo_r, hi_r;
-                cone_interval(tx, ty, th[r], half, p10, p11, e0, e1, n0, n1, wof[kk], edge,
-                              &lo_t, &hi_t);
-                cone_interval(rx, ry, rh[r], half, p10, p11, e0, e1, n0, n1, wof[kk], edge,
-                              &lo_r, &hi_r);
-                double lo = np_max(np_max(lo_t, lo_r), 0.0);
-                double hi = np_min(np_min(hi_t, hi_r), wlen[kk]);
-                if (!(lo <= hi)) continue;
-                double t_c = np_min(np_max(t_star, np_min(lo, hi)), hi);
-                if (!(fabs(t_c - t_star) > 1e-6)) continue;
-                double pt0 = p10 + t_c * e0, pt1 = p11 + t_c * e1;
-                double vt0 = pt0 - tx, vt1 = pt1 - ty, vr0 = pt0 - rx, vr1 = pt1 - ry;
-                double lt = hypot(vt0, vt1), lr = hypot(vr0, vr1);
-                double length = lt + lr;
-                if (dir && length < 2.0 * range_min) continue;
-                double at = wrap(atan2(vt1, vt0) - th[r]);
-                double ar = wrap(atan2(vr1, vr0) - rh[r]);
-                double cos_in = sqrt(fabs(dt) / lt * fabs(dr) / lr);
-                double amp = wrefl[kk] * rgain * gain(ka, at) * gain(ka, ar) * cos_in * 1.0;
-                if (!(lt * lr <= rm2 * amp)) continue;
-                if (blocked(&wocc, tx, ty, pt0, pt1, (int64_t)kk, (int64_t)kk)) continue;
-                if (blocked(&wocc, rx, ry, pt0, pt1, (int64_t)kk, (int64_t)kk)) continue;
+                double length = rough_return(
+                    tx, ty, rx, ry, th[r], rh[r], dir, 1.0, wnrm[2 * kk], wnrm[2 * kk + 1],
+                    wof[kk], wp1[2 * kk], wp1[2 * kk + 1], wd[2 * kk], wd[2 * kk + 1], wlen[kk],
+                    wrefl[kk], &wocc, (int64_t)kk, rm2, rgain, half, range_min, ka, edge);
+                if (length < 0.0) continue;
                 o_r[col++] = circle_radius(length, hs[p]);
             }
         }
