@@ -89,7 +89,7 @@ POSE_QUANTUM = np.array([1e-3, 1e-3, 1e-3])  # m, m, rad: poses this close simul
 
 def _r(v: FloatArray | None) -> list[float] | None:
     # float64's tolist() gives Python floats already
-    return None if v is None else list(np.round(np.asarray(v, np.float64), 4).tolist())
+    return None if v is None else list(np.asarray(v, np.float64).round(4).tolist())
 
 
 def sectors(faulty: BoolArray, closed: bool) -> list[list[int]]:
@@ -208,6 +208,9 @@ class FaultAssessor:
         self._nb_memory: list[tuple[FloatArray, BoolArray]] = []  # world ends, supporters
         self._heard = np.zeros((AVAIL_WINDOW, int(self.rows.pair_order.max()) + 1))
         self._listened = np.zeros_like(self._heard)
+        # the window's sums, kept (counts: integers, exact in float64 in any order)
+        self._heard_sum = np.zeros(self._heard.shape[1])
+        self._listened_sum = np.zeros(self._heard.shape[1])
         self._k = 0
         # per recent cycle the model, the firing poses, the readings and what may be heard
         self._history: list[tuple[Environment, FloatArray, PairReadings, PossibleEchoes]] = []
@@ -340,11 +343,14 @@ class FaultAssessor:
         order = self.rows.pair_order
         k = self._k % AVAIL_WINDOW
         self._k += 1
-        m = order.max() + 1
-        self._heard[k] = np.bincount(order, real.status == 0, minlength=m)
-        self._listened[k] = np.bincount(order, real.status < 3, minlength=m)
-        listened = self._listened.sum(axis=0)
-        frac = self._heard.sum(axis=0) / np.maximum(listened, 1.0)
+        m = self._heard.shape[1]
+        heard = np.bincount(order, real.status == 0, minlength=m)
+        listened_now = np.bincount(order, real.status < 3, minlength=m)
+        self._heard_sum += heard - self._heard[k]
+        self._listened_sum += listened_now - self._listened[k]
+        self._heard[k], self._listened[k] = heard, listened_now
+        listened = self._listened_sum
+        frac = self._heard_sum / np.maximum(listened, 1.0)
         return np.asarray((frac >= self.fcfg.path_availability_min) & (listened > 0))
 
     def _neighbour_model(
@@ -382,8 +388,8 @@ class FaultAssessor:
                 members.append(who)
         e = np.array(ends, dtype=np.float64).reshape(-1, 4)
         w = np.zeros((len(members), n), dtype=np.bool_)
-        for j, who in enumerate(members):
-            w[j, who] = True
+        if members:  # one assignment: (line, sensor) flat
+            w.reshape(-1)[[j * n + k for j, who in enumerate(members) for k in who]] = True
         rows = self.rows
         quiet = kernels.quiet_sensors(rows, real, self.ring.range_max) & ~gone
         mask = quiet[rows.pair_a] | quiet[rows.pair_b]
@@ -403,9 +409,13 @@ class FaultAssessor:
                 past.clear()
             c, s_ = math.cos(pose.theta), math.sin(pose.theta)
             x0, y0 = pose.x, pose.y
-            world = np.empty_like(e)
-            world[:, 0::2] = c * e[:, 0::2] - s_ * e[:, 1::2] + x0
-            world[:, 1::2] = s_ * e[:, 0::2] + c * e[:, 1::2] + y0
+            # (c·x − s·y) + x0, (s·x + c·y) + y0 per end point: numpy's element-wise
+            # operations in their order, on the few lines' floats directly
+            world = np.array(
+                [(c * ax - s_ * ay + x0, s_ * ax + c * ay + y0,
+                  c * bx - s_ * by + x0, s_ * bx + c * by + y0)
+                 for ax, ay, bx, by in e.tolist()], dtype=np.float64,
+            ).reshape(-1, 4)
             if past and active:
                 ow = np.concatenate([q for q, _ in past])
                 om = np.concatenate([m_ for _, m_ in past])
@@ -690,7 +700,7 @@ class FaultAssessor:
         ok_bits = np.ones(self.count, dtype=np.bool_)
         bits = np.asarray(cycle.sensor_ok, dtype=np.bool_)[: self.count]
         ok_bits[: bits.shape[0]] = bits
-        board = set(self._declared) | {int(i) for i in np.flatnonzero(~ok_bits)}
+        board = set(self._declared) | set((~ok_bits).nonzero()[0].tolist())
         if self._supply_bad or not cycle.supply_ok:
             board = set(range(self.count))
         confidence: dict[str, Any] = {
@@ -735,7 +745,7 @@ class FaultAssessor:
         sim = sure = sim_path = may = None
         if env is not None and poses is not None:
             # standing still (same model, poses within 1 mm / 0.06°): the same simulation
-            key = np.round(poses / POSE_QUANTUM).astype(np.int64).tobytes()
+            key = (poses / POSE_QUANTUM).round().astype(np.int64).tobytes()
             c = self._sim_cache
             if c is not None and c[0] is env and c[1] == key:
                 sim_path, sure_cached, may = c[2], c[3], c[4]
@@ -870,7 +880,7 @@ class FaultAssessor:
                     (i,), {"seq": float(cycle.seq), "overall": float(res.co[i])},
                 )
             )
-        perceptual = {int(i) for i in np.flatnonzero(self.tracker.declared)}
+        perceptual = set(self.tracker.declared.nonzero()[0].tolist())
         unassessed = [
             i for i in range(self.count)
             if ev.informative[i] < ev.need[i] and i not in perceptual
@@ -952,4 +962,4 @@ class FaultAssessor:
         """Sensors declared faulty (debounced: link, board and perceptual) after the last cycle."""
         if self._supply_bad:
             return list(range(self.count))
-        return sorted(self._declared | {int(i) for i in np.flatnonzero(self.tracker.declared)})
+        return sorted(self._declared | set(self.tracker.declared.nonzero()[0].tolist()))
