@@ -847,18 +847,13 @@ static PyObject *possible(PyObject *self, PyObject *args) {
     double *row = (double *)malloc(sizeof(double) * (size_t)(2 * (wns > nns ? wns : nns) + 2 * k + 1));
     int64_t *feat = (int64_t *)malloc(sizeof(int64_t) * (size_t)(2 * k));
     int64_t *lidx = (int64_t *)malloc(sizeof(int64_t) * (size_t)(nw + 1));
+    PyObject *res = NULL;
     int ok_mem = cand && row && feat && lidx;
     ok_mem = ok_mem && scene_init(&ws, whalf, range_min) == 0;
     ok_mem = ok_mem && scene_init(&nsc, half, range_min) == 0;
     if (!ok_mem) {
-        free(cand);
-        free(row);
-        free(feat);
-        free(lidx);
-        scene_free(&ws);
-        scene_free(&nsc);
-        release(b, N_POSSIBLE);
-        return PyErr_NoMemory();
+        PyErr_NoMemory();
+        goto done;
     }
     for (Py_ssize_t j = 0; j < nw; j++) lidx[j] = (int64_t)j;
     wocc.idx = lidx;
@@ -868,15 +863,8 @@ static PyObject *possible(PyObject *self, PyObject *args) {
     for (Py_ssize_t r = 0; r < n; r++) {
         int64_t p = sel[r];
         if (p < 0 || p >= npath || xtx[p] < 0 || xtx[p] >= nsens) {
-            free(cand);
-            free(row);
-            free(feat);
-            free(lidx);
-            scene_free(&ws);
-            scene_free(&nsc);
-            release(b, N_POSSIBLE);
             PyErr_Format(PyExc_IndexError, "row %zd: path or sensor out of range", r);
-            return NULL;
+            goto done;
         }
         const double tx = tp[2 * r], ty = tp[2 * r + 1], rx = rp[2 * r], ry = rp[2 * r + 1];
         const int dir = direct[r] != 0;
@@ -928,6 +916,8 @@ static PyObject *possible(PyObject *self, PyObject *args) {
         }
         if (col > used) used = col;
     }
+    res = PyLong_FromSsize_t(used);
+done: /* every way out frees the work space */
     free(cand);
     free(row);
     free(feat);
@@ -935,7 +925,7 @@ static PyObject *possible(PyObject *self, PyObject *args) {
     scene_free(&ws);
     scene_free(&nsc);
     release(b, N_POSSIBLE);
-    return PyLong_FromSsize_t(used);
+    return res;
 }
 
 static PyObject *py_j1(PyObject *self, PyObject *arg) {

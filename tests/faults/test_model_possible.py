@@ -8,12 +8,28 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from sonard.config.model import SonardConfig
 from sonard.faults.model import PossibleEchoes, SimulationModel
+from sonard.geometry.ring import SensorRing
 from sonard.sim import acoustics
+from sonard.sim.environment import Environment
 from sonard.sim.schedule import FiringSchedule
 from sonard.sim.simulator import Simulator
+
+
+def _office_drive() -> tuple[
+    SensorRing, SimulationModel, SimulationModel, Simulator, Environment, NDArray[np.int64]
+]:
+    """The ring, its model and the model widened by 8°, the office drive's simulator, the
+    office and the firing groups."""
+    ring = SonardConfig().sensors.ring()
+    model = SimulationModel.for_ring(ring)
+    wide = SimulationModel.for_ring(replace(ring, cone=ring.cone + math.radians(8.0)))
+    sim = Simulator(SonardConfig(), "office", seed=1, path="drive")
+    groups = FiringSchedule.for_ring(ring).group_of()
+    return ring, model, wide, sim, sim.scenario.environment, groups
 
 
 @pytest.mark.parametrize("compiled", [True, False])
@@ -24,13 +40,7 @@ def test_lazy_rows_are_the_full_tables(compiled: bool, monkeypatch: pytest.Monke
     and the compiled and numpy geometry agree."""
     if not compiled:
         monkeypatch.setattr(acoustics, "_acousticsc", None)
-    cfg = SonardConfig()
-    ring = cfg.sensors.ring()
-    model = SimulationModel.for_ring(ring)
-    wide = SimulationModel.for_ring(replace(ring, cone=ring.cone + math.radians(8.0)))
-    sim = Simulator(cfg, "office", seed=1, path="drive")
-    env = sim.scenario.environment
-    groups = FiringSchedule.for_ring(ring).group_of()
+    ring, model, wide, sim, env, groups = _office_drive()
     rng = np.random.default_rng(4)
     npath = ring.paths.count
     heard = 0
@@ -63,13 +73,7 @@ def test_one_compiled_pass_is_the_composition_of_the_simulations(
 
     if acoustics._acousticsc is None:  # pragma: no cover - no compiler at install time
         pytest.skip("compiled kernel not built")
-    cfg = SonardConfig()
-    ring = cfg.sensors.ring()
-    model = SimulationModel.for_ring(ring)
-    wide = SimulationModel.for_ring(replace(ring, cone=ring.cone + math.radians(8.0)))
-    sim = Simulator(cfg, "office", seed=1, path="drive")
-    env = sim.scenario.environment
-    groups = FiringSchedule.for_ring(ring).group_of()
+    ring, model, wide, sim, env, groups = _office_drive()
     rng = np.random.default_rng(7)
     lo, hi = env.p1.min(axis=0), env.p1.max(axis=0)
     npath = ring.paths.count
